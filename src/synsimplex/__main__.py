@@ -1,0 +1,5 @@
+import sys
+
+from synsimplex.cli import main
+
+sys.exit(main())

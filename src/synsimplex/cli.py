@@ -1,0 +1,65 @@
+"""Command-line entry point: ``synsimplex <command> …``.
+
+Each command lives in its own module under ``synsimplex.commands`` exposing
+``register(subparsers)``; heavy imports happen inside the command's handler so that
+``synsimplex --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Order = order in `synsimplex --help`.
+COMMAND_MODULES = (
+    "synsimplex.commands.sensors",
+    "synsimplex.commands.detect",
+    "synsimplex.commands.detectability",
+    "synsimplex.commands.graph",
+    "synsimplex.commands.paper",
+    "synsimplex.commands.run",
+    "synsimplex.commands.campaign",
+    "synsimplex.commands.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="synsimplex",
+        description=(
+            "Synergistic Simplex runtime assurance for AV obstacle detection: a verifiable LiDAR "
+            "detector with its detectability envelope, fault-graph admissibility checks, and "
+            "closed-loop ML / Perception Simplex / Synergistic Simplex experiments."
+        ),
+    )
+    from synsimplex import __version__
+
+    parser.add_argument("--version", action="version", version=f"synsimplex {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # command not built yet in this checkout
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "handler", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.handler(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
