@@ -1,0 +1,505 @@
+"""Many closed-loop episodes: a local process pool (default) or Ray, with crash-safe results
+(DESIGN.md "Closed loop and experiments", "Errors and safety of the tool itself").
+
+* An :class:`EpisodeTask` names one episode: the study it belongs to (``experiment``), the
+  scenario (name or YAML path), ``--set`` overrides, the architecture and the seed. Its
+  :attr:`EpisodeTask.key` ``experiment/architecture/seed/<scenario hash>`` identifies it across
+  restarts; the hash covers the resolved scenario and the overrides, so editing a scenario file
+  makes its episodes run again instead of silently reusing stale results.
+* :func:`run_many` runs the tasks and appends one JSON line per *finished* episode to the
+  results file (write + flush + fsync per record). Restarting with ``resume=True`` reads the
+  file, drops a torn last line (a write cut by ``kill -9``), and runs only the missing tasks.
+  Everything is validated (task keys, executor, Ray connection) before anything is written.
+* Workers are started with the ``spawn`` method (safe with numba and threads) and each warms
+  the numba kernels once in its initializer.
+
+A worker failure stops the campaign with the task's key and its reproduce command; the records
+finished so far stay in the file and a restart resumes from there.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import shlex
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+EXECUTORS: tuple[str, ...] = ("process", "ray")
+
+EpisodeFn = Callable[["EpisodeTask", "Path | None"], dict]
+ProgressFn = Callable[[int, int, dict], None]
+
+
+class CampaignError(RuntimeError):
+    """A campaign cannot start or cannot go on; the message names the field, value or task."""
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to run.
+
+    Attributes:
+        experiment: study key the episode is reported under (``exp1``, ``exp2``, ``s2m`` or a
+            campaign name); not necessarily the scenario's own name.
+        scenario: scenario name (``examples/scenarios/<name>.yaml``) or YAML path, as
+            ``load_scenario`` takes it.
+        architecture: ``ml``, ``ps``, ``ss-m2s``, ``ss-s2m`` or ``ss``.
+        seed: episode seed (ScenarioConfig.sample(seed) and every random draw of the episode).
+        overrides: ``--set key=value`` pairs applied on top of the scenario, in order.
+        scenario_hash: fingerprint of the resolved scenario; :func:`fingerprint` when empty.
+        params: extra fields copied into the record (e.g. the campaign sample index).
+    """
+
+    experiment: str
+    scenario: str
+    architecture: str
+    seed: int
+    overrides: tuple[tuple[str, str], ...] = ()
+    scenario_hash: str = ""
+    params: tuple[tuple[str, Any], ...] = field(default=())
+
+    @property
+    def key(self) -> str:
+        """``experiment/architecture/seed/<12-hex scenario hash>``: the resume identity."""
+        digest = self.scenario_hash or fingerprint(self.scenario, self.overrides)
+        return f"{self.experiment}/{self.architecture}/{self.seed}/{digest[:12]}"
+
+    @property
+    def trace_name(self) -> str:
+        """File stem of the episode's trace: ``<experiment>-<architecture>-<seed>`` (+ hash when
+        the experiment holds several scenarios with the same seed)."""
+        return f"{self.experiment}-{self.architecture}-{self.seed}"
+
+    def command(self) -> str:
+        """The ``synsimplex run …`` command line that reproduces this episode exactly."""
+        parts = ["synsimplex", "run", "--scenario", self.scenario, "--arch", self.architecture, "--seed", str(self.seed)]
+        for k, v in self.overrides:
+            parts += ["--set", f"{k}={v}"]
+        return shlex.join(parts)
+
+
+def fingerprint(scenario: str, overrides: Sequence[tuple[str, str]] = (), resolved: str | None = None) -> str:
+    """SHA-1 hex of the scenario identity: its name/path, the overrides and (when given) the
+    resolved configuration text; used in :attr:`EpisodeTask.key`."""
+    payload = json.dumps({"scenario": scenario, "overrides": [list(p) for p in overrides], "resolved": resolved},
+                         sort_keys=True)
+    return hashlib.sha1(payload.encode()).hexdigest()
+
+
+def resolved_fingerprint(scenario: str, overrides: Sequence[tuple[str, str]] = ()) -> str:
+    """:func:`fingerprint` including the resolved ``ScenarioConfig`` (loads the scenario)."""
+    from synsimplex.sim.scenarios import load_scenario
+
+    config = load_scenario(scenario, dict(overrides) if overrides else None)
+    return fingerprint(scenario, overrides, config.model_dump_json())
+
+
+# ----------------------------------------------------------------------------------------------
+# Results file: JSON Lines, one finished episode per line.
+
+
+class RecordStore:
+    """Append-only JSON Lines file of finished episodes, safe against ``kill -9``.
+
+    Each record is written as one line, flushed and fsync'ed before the next; a line without
+    its terminating newline (or that is not valid JSON) at the *end* of the file is a torn write
+    and is cut off on open. A bad line anywhere else is corruption and an error.
+    """
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self._fh = None
+        self.dropped_torn_bytes = 0
+
+    def read(self) -> list[dict]:
+        """Records in the file (without a torn last line); [] when the file does not exist."""
+        if not self.path.exists():
+            return []
+        data = self.path.read_bytes()
+        records, good_end = self._parse(data)
+        self.dropped_torn_bytes = len(data) - good_end
+        return records
+
+    def _parse(self, data: bytes) -> tuple[list[dict], int]:
+        records: list[dict] = []
+        pos = 0
+        lines = data.split(b"\n")
+        for i, line in enumerate(lines):
+            last = i == len(lines) - 1
+            if last:  # no newline after it: torn (or empty tail)
+                break
+            try:
+                rec = json.loads(line)
+                if not isinstance(rec, dict) or "key" not in rec:
+                    raise ValueError("not a record")
+            except ValueError:
+                if i == len(lines) - 2 and lines[-1] == b"":
+                    break  # garbage in the very last line: treat as torn too
+                raise CampaignError(f"results file {self.path} is corrupt at line {i + 1}: {line[:80]!r}") from None
+            records.append(rec)
+            pos += len(line) + 1
+        return records, pos
+
+    def open_for_append(self) -> None:
+        """Open for appending, first cutting off a torn last line."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists():
+            data = self.path.read_bytes()
+            _, good_end = self._parse(data)
+            if good_end < len(data):
+                with open(self.path, "r+b") as fh:
+                    fh.truncate(good_end)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                self.dropped_torn_bytes = len(data) - good_end
+        self._fh = open(self.path, "ab")
+
+    def append(self, record: dict) -> None:
+        line = json.dumps(record, sort_keys=True, default=_json_default).encode() + b"\n"
+        assert self._fh is not None, "open_for_append() first"
+        self._fh.write(line)
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+def _json_default(obj: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        pass
+    if isinstance(obj, (set, tuple)):
+        return list(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temp file in the same folder + fsync + os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# ----------------------------------------------------------------------------------------------
+# Running one task (in a worker).
+
+
+def run_task(task: EpisodeTask, trace_dir: Path | None = None) -> dict:
+    """Run one episode with the real simulator and return its record (flat dict).
+
+    The record is ``EpisodeResult.to_record()`` plus ``key``, ``experiment`` (the study key),
+    ``scenario``, ``overrides``, ``command`` (reproduce line), ``wall_s`` and, when ``trace_dir``
+    is given, ``trace_file`` (the trace written there atomically as JSON).
+    """
+    from synsimplex.sim.runner import run_episode
+    from synsimplex.sim.scenarios import load_scenario
+
+    t0 = time.perf_counter()
+    config = load_scenario(task.scenario, dict(task.overrides) if task.overrides else None)
+    result = run_episode(config, task.architecture, task.seed, trace=trace_dir is not None)
+    record = dict(result.to_record())
+    if trace_dir is not None and getattr(result, "trace", None) is not None:
+        name = f"{task.trace_name}.json"
+        atomic_write_text(Path(trace_dir) / name, json.dumps(_trace_payload(task, result), default=_json_default))
+        record["trace_file"] = name  # relative to the trace folder
+    return finish_record(task, record, time.perf_counter() - t0)
+
+
+def _trace_payload(task: EpisodeTask, result: Any) -> dict:
+    return {
+        "key": task.key,
+        "experiment": task.experiment,
+        "scenario": task.scenario,
+        "architecture": task.architecture,
+        "seed": task.seed,
+        "command": task.command(),
+        "params": getattr(result, "params", {}),
+        "trace": result.trace,
+    }
+
+
+def finish_record(task: EpisodeTask, record: dict, wall_s: float) -> dict:
+    """Stamp a worker's record with the task identity (key, study, reproduce command, wall time)."""
+    own_experiment = record.get("experiment")
+    if own_experiment not in (None, task.experiment):
+        record["scenario_experiment"] = own_experiment
+    record.update(
+        key=task.key,
+        experiment=task.experiment,
+        architecture=task.architecture,
+        seed=task.seed,
+        scenario=task.scenario,
+        overrides={k: v for k, v in task.overrides},
+        command=task.command(),
+        wall_s=round(float(wall_s), 4),
+    )
+    for k, v in task.params:
+        record.setdefault(k, v)
+    return record
+
+
+def warm_up() -> None:
+    """Compile (or load from the numba cache) the kernels an episode uses, once per worker.
+
+    Calls ``synsimplex.sim.runner.warm_up()``; importing the runner already pulls in the
+    simulator stack so that the first episode of each worker does not pay for imports.
+    """
+    from synsimplex.sim import runner
+
+    warm = getattr(runner, "warm_up", None)
+    if callable(warm):
+        warm()
+
+
+def _worker_init(warm: bool) -> None:
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    if warm:
+        warm_up()
+
+
+# ----------------------------------------------------------------------------------------------
+# The engine.
+
+
+def check_tasks(tasks: Sequence[EpisodeTask]) -> None:
+    """Validate a task list: architectures known, seeds ints, keys unique (else CampaignError)."""
+    from synsimplex.sim.metrics import ARCHITECTURE_ORDER
+
+    seen: dict[str, int] = {}
+    for i, task in enumerate(tasks):
+        if not isinstance(task, EpisodeTask):
+            raise CampaignError(f"tasks[{i}] must be an EpisodeTask, got {type(task).__name__}")
+        if task.architecture not in ARCHITECTURE_ORDER:
+            raise CampaignError(
+                f"tasks[{i}].architecture: unknown architecture {task.architecture!r} "
+                f"(choose from {', '.join(ARCHITECTURE_ORDER)})"
+            )
+        if isinstance(task.seed, bool) or not isinstance(task.seed, int) or task.seed < 0:
+            raise CampaignError(f"tasks[{i}].seed must be an integer >= 0, got {task.seed!r}")
+        key = task.key
+        if key in seen:
+            raise CampaignError(f"tasks[{i}] and tasks[{seen[key]}] are the same episode (key {key})")
+        seen[key] = i
+
+
+def check_executor(executor: str, jobs: int | None, address: str | None) -> None:
+    """Validate executor name and jobs (CampaignError naming the field)."""
+    if executor not in EXECUTORS:
+        raise CampaignError(f"executor: unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise CampaignError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if address is not None and executor != "ray":
+        raise CampaignError(f"address {address!r} is only used with executor 'ray' (got executor {executor!r})")
+
+
+def default_jobs() -> int:
+    """Worker count when none is given: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_many(
+    tasks: Iterable[EpisodeTask],
+    *,
+    out: Path | str | None = None,
+    jobs: int | None = None,
+    executor: str = "process",
+    address: str | None = None,
+    resume: bool = True,
+    trace_dir: Path | str | None = None,
+    progress: ProgressFn | None = None,
+    episode_fn: EpisodeFn | None = None,
+    warm: bool = True,
+) -> list[dict]:
+    """Run ``tasks`` and return one record per task, in task order.
+
+    Args:
+        tasks: the episodes (keys must be unique).
+        out: JSON Lines results file; each finished episode is appended (fsync'ed) as it ends.
+            ``None`` keeps results in memory only.
+        jobs: worker processes (default: the usable CPUs); 1 runs in this process.
+        executor: ``"process"`` (local spawn pool) or ``"ray"`` (needs the ``ray`` extra).
+        address: Ray cluster address (``ray.init(address=…)``; ``None`` starts a local Ray).
+        resume: reuse the finished records already in ``out`` (matched by task key); with
+            ``False`` an existing non-empty ``out`` is an error (nothing is overwritten).
+        trace_dir: folder for per-episode traces (``<experiment>-<arch>-<seed>.json``).
+        progress: called as ``progress(done, total, record)`` after every finished episode
+            (also once per reused record, before new work starts).
+        episode_fn: ``fn(task, trace_dir) -> record`` run in the workers (default
+            :func:`run_task`; must be importable, i.e. a module-level function).
+        warm: warm the numba kernels once per worker (:func:`warm_up`).
+
+    Raises:
+        CampaignError: invalid tasks/executor, Ray missing or unreachable (raised before
+            anything is written), an existing results file without ``resume``, or a failed episode.
+    """
+    tasks = list(tasks)
+    check_tasks(tasks)
+    check_executor(executor, jobs, address)
+    jobs = jobs or default_jobs()
+    fn = episode_fn or run_task
+    trace_path = Path(trace_dir) if trace_dir is not None else None
+
+    store = RecordStore(Path(out)) if out is not None else None
+    done: dict[str, dict] = {}
+    if store is not None:
+        existing = store.read()
+        if existing and not resume:
+            raise CampaignError(f"results file {store.path} already holds {len(existing)} episodes; "
+                                "resume or choose another --out")
+        wanted = {t.key for t in tasks}
+        done = {r["key"]: r for r in existing if r["key"] in wanted}
+    todo = [t for t in tasks if t.key not in done]
+
+    ray_mod = _connect_ray(address) if executor == "ray" and todo else None  # before any write
+
+    total = len(tasks)
+    n_done = 0
+    if progress is not None:
+        for task in tasks:
+            if task.key in done:
+                n_done += 1
+                progress(n_done, total, done[task.key])
+
+    if store is not None:
+        store.open_for_append()
+    if trace_path is not None:
+        trace_path.mkdir(parents=True, exist_ok=True)
+
+    def finished(task: EpisodeTask, record: dict) -> None:
+        nonlocal n_done
+        if record.get("key") != task.key:
+            record = finish_record(task, dict(record), float(record.get("wall_s", 0.0)))
+        if store is not None:
+            store.append(record)
+        done[task.key] = record
+        n_done += 1
+        if progress is not None:
+            progress(n_done, total, record)
+
+    try:
+        if not todo:
+            pass
+        elif executor == "ray":
+            _run_ray(ray_mod, todo, fn, trace_path, finished, warm)
+        elif jobs == 1:
+            if warm:
+                warm_up()
+            for task in todo:
+                finished(task, _call(fn, task, trace_path))
+        else:
+            _run_pool(todo, fn, trace_path, finished, jobs, warm)
+    finally:
+        if store is not None:
+            store.close()
+    return [done[t.key] for t in tasks]
+
+
+def _call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None) -> dict:
+    try:
+        return fn(task, trace_dir)
+    except Exception as exc:
+        raise CampaignError(f"episode {task.key} failed: {type(exc).__name__}: {exc}\n"
+                            f"  reproduce: {task.command()}") from exc
+
+
+def _pool_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None) -> dict:
+    t0 = time.perf_counter()
+    record = fn(task, trace_dir)
+    if record.get("key") != task.key:
+        record = finish_record(task, dict(record), time.perf_counter() - t0)
+    return record
+
+
+def _run_pool(todo, fn, trace_dir, finished, jobs, warm) -> None:
+    ctx = mp.get_context("spawn")
+    pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
+                                  initializer=_worker_init, initargs=(warm,))
+    try:
+        futures = {pool.submit(_pool_call, fn, task, trace_dir): task for task in todo}
+        for fut in cf.as_completed(futures):
+            task = futures[fut]
+            try:
+                record = fut.result()
+            except Exception as exc:
+                raise CampaignError(f"episode {task.key} failed: {type(exc).__name__}: {exc}\n"
+                                    f"  reproduce: {task.command()}") from exc
+            finished(task, record)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _connect_ray(address: str | None):
+    try:
+        import ray
+    except ImportError:
+        raise CampaignError("executor 'ray' needs Ray: pip install 'synergistic-simplex[ray]' "
+                            "(or use --executor process)") from None
+    try:
+        if not ray.is_initialized():
+            ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
+                     runtime_env={"env_vars": {"MPLBACKEND": "Agg", "SDL_VIDEODRIVER": "dummy"}})
+    except Exception as exc:
+        raise CampaignError(f"address: cannot connect to Ray at {address!r}: {type(exc).__name__}: {exc}") from None
+    return ray
+
+
+def _run_ray(ray, todo, fn, trace_dir, finished, warm) -> None:
+    remote = ray.remote(_ray_call)
+    refs = {remote.remote(fn, task, trace_dir, warm): task for task in todo}
+    pending = list(refs)
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        for ref in ready:
+            task = refs[ref]
+            try:
+                record = ray.get(ref)
+            except Exception as exc:
+                raise CampaignError(f"episode {task.key} failed on Ray: {exc}\n  reproduce: {task.command()}") from exc
+            finished(task, record)
+
+
+_RAY_WARM = {"done": False}
+
+
+def _ray_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, warm: bool) -> dict:
+    if not _RAY_WARM["done"]:  # once per Ray worker process
+        _worker_init(warm)
+        _RAY_WARM["done"] = True
+    return _pool_call(fn, task, trace_dir)
