@@ -17,7 +17,7 @@ def fake_record(task: EpisodeTask) -> dict:
     h = int(hashlib.sha1(task.key.encode()).hexdigest(), 16)
     collided = task.architecture == "ml" and task.experiment == "exp1"
     completed = not collided and (h % 3 != 0 or task.architecture == "ml")
-    level = {"ml": "none", "ps": "brake"}.get(task.architecture, "throttle_release")
+    level = {"ml": "speed_cap", "ps": "brake"}.get(task.architecture, "throttle_release")
     return {
         "experiment": "scenario-own-name",
         "architecture": task.architecture,
