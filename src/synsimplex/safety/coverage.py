@@ -1,0 +1,178 @@
+"""Coverage of a verified obstacle by the ML detections (DESIGN.md "Safety layer — Coverage";
+Perception Simplex / VOD matching).
+
+For a verified obstacle S with closest point c (distance d = |c| > 0 from the sensor at the
+ego-frame origin), let u = c/d be the line of sight and n ⊥ u. Every point p in front of the
+sensor (p·u > 0) is projected centrally onto the line {c + t·n}:
+
+    t(p) = d · (p·n) / (p·u)        (= d·tan of p's bearing from the line of sight)
+
+A polygon projects to the interval [min t, max t] over its vertices (t is monotone in the
+bearing, and a polygon's bearing range is reached at its vertices). Polygons are first clipped
+to the half-plane p·u ≥ δ (δ = 1e-6·d): a detection reaching behind the sensor's perpendicular
+plane then projects to a very long (but finite) interval instead of a wrapped-around one.
+
+coverage(S) = |∪_k (I_S ∩ I_k)| / |I_S| ∈ [0, 1]; S is *seen* by the ML layer when
+coverage ≥ 0.75 (Perception Simplex's limit). Only inner products are used: no slopes or
+intercepts, so vertical lines of sight and rotations of the scene are harmless.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+from shapely.ops import nearest_points
+
+from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
+
+_REL_CLIP = 1e-6
+_MIN_CLIP = 1e-12
+
+
+def _rings(geom: Any, what: str) -> list[np.ndarray]:
+    """Vertex arrays (K, 2) of a polygon-like input: shapely geometry or (K, 2) sequence."""
+    if isinstance(geom, shapely.Geometry):
+        if geom.is_empty:
+            return []
+        if geom.geom_type == "Polygon":
+            parts = [geom]
+        elif geom.geom_type in ("MultiPolygon", "GeometryCollection"):
+            parts = [g for g in geom.geoms if not g.is_empty]
+        else:
+            return [np.asarray(shapely.get_coordinates(geom), dtype=np.float64)]
+        out = []
+        for g in parts:
+            if g.geom_type == "Polygon":
+                out.append(np.asarray(g.exterior.coords, dtype=np.float64)[:-1])
+            else:
+                out.extend(_rings(g, what))
+        return out
+    arr = np.asarray(geom, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
+        raise ValueError(f"{what} must be a polygon or an (N>=1, 2) vertex list, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} has non-finite vertices: {geom!r}")
+    return [arr]
+
+
+def _to_geometry(geom: Any, what: str) -> Any:
+    if isinstance(geom, shapely.Geometry):
+        return geom
+    arr = _rings(geom, what)[0]
+    if len(arr) >= 3:
+        poly = Polygon(arr)
+        return poly if poly.is_valid else shapely.make_valid(poly)
+    return shapely.multipoints(arr) if len(arr) > 1 else Point(arr[0])
+
+
+def clip_front(ring: np.ndarray, u: np.ndarray, delta: float) -> np.ndarray:
+    """Clip a closed ring (K, 2) (last vertex joined to the first) to the half-plane p·u ≥ delta
+    (one Sutherland–Hodgman pass, vectorised). Returns the clipped vertices (possibly none)."""
+    a = ring
+    b = np.roll(ring, -1, axis=0)
+    fa = a @ u - delta
+    fb = b @ u - delta
+    inside = fa >= 0
+    crossing = (fa * fb) < 0
+    frac = np.where(crossing, fa / np.where(crossing, fa - fb, 1.0), 0.0)
+    cross_pts = a + (b - a) * frac[:, None]
+    # keep order: for each edge, the start vertex if inside, then the crossing point if any
+    stacked = np.stack([a, cross_pts], axis=1).reshape(-1, 2)
+    mask = np.stack([inside, crossing], axis=1).reshape(-1)
+    return stacked[mask]
+
+
+def projected_interval(geom: Any, u: np.ndarray, d: float, what: str = "polygon") -> tuple[float, float] | None:
+    """Interval [t_min, t_max] (m) of the central projection of ``geom`` onto the line through
+    d·u perpendicular to the line of sight u (unit vector); None if nothing is in front."""
+    n = np.array([-u[1], u[0]])
+    delta = max(_REL_CLIP * d, _MIN_CLIP)
+    lo, hi = math.inf, -math.inf
+    for ring in _rings(geom, what):
+        pts = clip_front(ring, u, delta) if len(ring) > 1 else ring[(ring @ u) >= delta]
+        if len(pts) == 0:
+            continue
+        t = d * (pts @ n) / (pts @ u)
+        lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
+    return None if lo > hi else (lo, hi)
+
+
+def _union_length(intervals: Iterable[tuple[float, float]]) -> float:
+    ivs = sorted(intervals)
+    total, cur_lo, cur_hi = 0.0, None, None
+    for lo, hi in ivs:
+        if cur_hi is None or lo > cur_hi:
+            if cur_hi is not None:
+                total += cur_hi - cur_lo
+            cur_lo, cur_hi = lo, hi
+        else:
+            cur_hi = max(cur_hi, hi)
+    if cur_hi is not None:
+        total += cur_hi - cur_lo
+    return total
+
+
+def coverage(
+    verified: Any,
+    detections: Sequence[Any],
+    *,
+    closest_point: Sequence[float] | None = None,
+    depth_tolerance_m: float | None = None,
+) -> float:
+    """Coverage ∈ [0, 1] of the verified obstacle footprint ``verified`` (ego frame, m) by the ML
+    detection footprints ``detections`` (polygons or vertex lists, ego frame, m).
+
+    ``closest_point`` (x, y) overrides the closest point of ``verified`` to the sensor (default:
+    computed from the footprint). ``depth_tolerance_m``: if given, a detection farther than this
+    from S (polygon distance, m) does not count (Perception Simplex does not gate on depth: None).
+    A footprint containing the sensor has no line of sight: coverage 0 (conservative: unseen).
+    """
+    s_geom = _to_geometry(verified, "verified footprint")
+    if s_geom.is_empty:
+        raise ValueError("verified footprint is empty")
+    if closest_point is None:
+        c = np.asarray(nearest_points(s_geom, Point(0.0, 0.0))[0].coords[0], dtype=np.float64)
+    else:
+        c = np.asarray(closest_point, dtype=np.float64)[:2]
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"closest_point must be finite (x, y), got {closest_point!r}")
+    d = float(np.hypot(c[0], c[1]))
+    if d <= 1e-9:
+        return 0.0
+    u = c / d
+    s_iv = projected_interval(s_geom, u, d, "verified footprint")
+    if s_iv is None:
+        return 0.0
+    s_lo, s_hi = s_iv
+    overlaps: list[tuple[float, float]] = []
+    for k, det in enumerate(detections):
+        what = f"detections[{k}]"
+        if depth_tolerance_m is not None and s_geom.distance(_to_geometry(det, what)) > depth_tolerance_m:
+            continue
+        iv = projected_interval(det, u, d, what)
+        if iv is None:
+            continue
+        lo, hi = max(iv[0], s_lo), min(iv[1], s_hi)
+        if lo <= hi:
+            overlaps.append((lo, hi))
+    length = s_hi - s_lo
+    if length <= 1e-12 * max(1.0, d):
+        # point-like projection: seen iff some detection's interval contains it
+        return 1.0 if overlaps else 0.0
+    return float(min(1.0, max(0.0, _union_length(overlaps) / length)))
+
+
+def is_seen(
+    verified: Any,
+    detections: Sequence[Any],
+    limit: float = PS_COVERAGE_LIMIT,
+    **kwargs: Any,
+) -> bool:
+    """True when the ML detections cover the verified obstacle: coverage ≥ ``limit`` (0.75, PS)."""
+    if not (isinstance(limit, (int, float)) and 0.0 < limit <= 1.0):
+        raise ValueError(f"coverage limit must be in (0, 1], got {limit!r}")
+    return coverage(verified, detections, **kwargs) >= limit

@@ -1,0 +1,331 @@
+"""Braking envelope, speed cap and the plan verifier Ver(x, plan) of the AV safety layer.
+
+Paper §Application to AVs ("Safety Layer", "Safety Layer to ML Layer Communication") and
+DESIGN.md "Safety layer" / "LiDAR safety perception — v_max_safe". The numbers default to
+Perception Simplex's override decision (``data/sensors/apollo-lgsvl-32.json``,
+``override_decision``): guaranteed braking deceleration 7.0 m/s², control latency 0.01 s,
+distance adjustment adjust(d) = 0.95·d − 0.1 m, contact tolerance 0.1 m.
+
+Ego frame (docs/interfaces.md): origin on the ground under the LiDAR, x forward, y left, m.
+The ego body is the rectangle x ∈ [front_overhang − length, front_overhang], |y| ≤ width/2.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+
+from synsimplex.mission.types import EgoState, Plan
+
+#: Perception Simplex override-decision numbers (apollo-lgsvl-32.json "override_decision").
+PS_BRAKE_DECEL_MPS2 = 7.0
+PS_CONTROL_LATENCY_S = 0.01
+PS_COVERAGE_LIMIT = 0.75
+PS_ADJUST_SCALE = 0.95
+PS_ADJUST_OFFSET_M = 0.1
+PS_CONTACT_TOLERANCE_M = 0.1
+
+
+def _check_number(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, allow_inf: bool = False) -> float:
+    """Validate a scalar: a real number (not bool), finite unless ``allow_inf``, ≥ lo (or > lo)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if math.isnan(v) or (not allow_inf and not math.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if (v <= lo) if lo_open else (v < lo):
+        raise ValueError(f"{name} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+    return v
+
+
+def _check_array(name: str, value: Any) -> np.ndarray:
+    """Validate a scalar or array of non-negative finite numbers; returns float64 array."""
+    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (bool, np.bool_)) else None
+    if arr is None or arr.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if np.any(arr < 0):
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return arr
+
+
+def _out(arr: np.ndarray) -> Any:
+    return float(arr) if arr.ndim == 0 else arr
+
+
+def braking_distance(v_mps: Any, a_brake_mps2: float, latency_s: float) -> Any:
+    """D_b(v) = v·τ + v²/(2a), m: distance travelled from the moment an obstacle is sensed until
+    standstill, with τ the total latency (LiDAR period + processing + actuation, s) and ``a`` the
+    guaranteed braking deceleration (m/s²). DESIGN.md "Safety layer — Braking zone".
+
+    ``v_mps`` may be a scalar (returns float) or an array (returns an array).
+    """
+    v = _check_array("v_mps", v_mps)
+    a = _check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
+    tau = _check_number("latency_s", latency_s)
+    return _out(v * tau + v * v / (2.0 * a))
+
+
+def adjust_distance(d_m: Any, scale: float = PS_ADJUST_SCALE, offset_m: float = PS_ADJUST_OFFSET_M) -> Any:
+    """adjust(d) = scale·d − offset (Perception Simplex margin: 0.95·d − 0.1 m), m.
+
+    The measured distance is shrunk by 5 % and 0.1 m to absorb range and localisation error.
+    """
+    d = _check_array("d_m", d_m)
+    s = _check_number("scale", scale, lo_open=True)
+    o = _check_number("offset_m", offset_m)
+    return _out(s * d - o)
+
+
+def inverse_adjust_distance(y_m: Any, scale: float = PS_ADJUST_SCALE, offset_m: float = PS_ADJUST_OFFSET_M) -> Any:
+    """The measured distance d with adjust(d) = y: (y + offset)/scale, m."""
+    y = np.asarray(y_m, dtype=np.float64)
+    if not np.all(np.isfinite(y)):
+        raise ValueError(f"y_m must be finite, got {y_m!r}")
+    s = _check_number("scale", scale, lo_open=True)
+    o = _check_number("offset_m", offset_m)
+    return _out((y + o) / s)
+
+
+def is_critical(
+    distance_m: Any,
+    v_mps: Any,
+    a_brake_mps2: float = PS_BRAKE_DECEL_MPS2,
+    latency_s: float = PS_CONTROL_LATENCY_S,
+    front_overhang_m: float = 0.0,
+    lookahead_m: Any = 0.0,
+    *,
+    scale: float = PS_ADJUST_SCALE,
+    offset_m: float = PS_ADJUST_OFFSET_M,
+) -> Any:
+    """An obstacle at horizontal distance ``distance_m`` (sensor → closest point, m) is critical
+    when adjust(d) − front_overhang ≤ D_b(v) + lookahead (DESIGN.md "Braking zone"; S2M adds the
+    look-ahead band ``lookahead_m``, m). Broadcasts over arrays; returns bool or a bool array.
+    """
+    d = _check_array("distance_m", distance_m)
+    oh = _check_number("front_overhang_m", front_overhang_m)
+    la = _check_array("lookahead_m", lookahead_m)
+    gap = adjust_distance(d, scale, offset_m) - oh
+    need = np.asarray(braking_distance(v_mps, a_brake_mps2, latency_s)) + la
+    out = np.asarray(gap) <= need
+    return bool(out) if out.ndim == 0 else out
+
+
+def stopping_horizon_m(
+    v_mps: float,
+    a_brake_mps2: float = PS_BRAKE_DECEL_MPS2,
+    latency_s: float = PS_CONTROL_LATENCY_S,
+    front_overhang_m: float = 0.0,
+    lookahead_m: float = 0.0,
+    *,
+    scale: float = PS_ADJUST_SCALE,
+    offset_m: float = PS_ADJUST_OFFSET_M,
+) -> float:
+    """Arc length (m) of the plan path that must be free for Ver: the reference point travels H
+    with H + overhang = adjust⁻¹(D_b(v) + lookahead + overhang).
+
+    Why the inverse adjust: then a straight path is rejected exactly when an obstacle on it is
+    critical by the Perception Simplex rule (adjust(d) − overhang ≤ D_b + lookahead), so Ver is
+    never less conservative than PS along the path.
+    """
+    oh = _check_number("front_overhang_m", front_overhang_m)
+    la = _check_number("lookahead_m", lookahead_m)
+    db = braking_distance(_check_number("v_mps", v_mps), a_brake_mps2, latency_s)
+    return max(0.0, float(inverse_adjust_distance(db + la + oh, scale, offset_m)) - oh)
+
+
+def speed_cap(spec: Any, h_min_m: float, a_brake_mps2: float, latency_s: float, **kwargs: Any) -> Any:
+    """v_max_safe of the sensor for obstacles of height ≥ ``h_min_m`` (m), a SafeSpeed with every
+    term (DESIGN.md "v_max_safe"; delegates to :func:`synsimplex.lidar.detectability.v_max_safe`).
+    ``latency_s`` is the total latency τ in s, ``kwargs`` go to ``v_max_safe``.
+    """
+    from synsimplex.lidar.detectability import v_max_safe
+
+    _check_number("h_min_m", h_min_m, lo_open=True)
+    _check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
+    _check_number("latency_s", latency_s)
+    return v_max_safe(spec, h_min_m, a_brake_mps2, latency_s, **kwargs)
+
+
+# --- Ver(x, plan) -----------------------------------------------------------------------------
+
+
+class PlanCheck(NamedTuple):
+    """Ver(x, plan) result: ``ok`` and a one-line ``reason``; unpacks as ``(ok, reason)``."""
+
+    ok: bool
+    reason: str
+
+
+def _as_polygon(obj: Any, index: int) -> Polygon:
+    if isinstance(obj, shapely.Geometry):
+        geom = obj
+    else:
+        pts = np.asarray(obj, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3:
+            raise ValueError(f"keep_out_polygons[{index}] must be a polygon or an (N>=3, 2) vertex list, got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError(f"keep_out_polygons[{index}] has non-finite vertices: {obj!r}")
+        geom = Polygon(pts)
+    if geom.is_empty:
+        raise ValueError(f"keep_out_polygons[{index}] is empty")
+    if not geom.is_valid:
+        geom = shapely.make_valid(geom)
+    return geom
+
+
+def _path_array(plan: Plan) -> np.ndarray:
+    pts = np.asarray(plan.path, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
+        raise ValueError(f"Plan.path must be an (N>=1, 2) polyline, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"Plan.path has non-finite points: {plan.path!r}")
+    return pts
+
+
+def ego_poses_along_path(
+    path_xy: np.ndarray, horizon_m: float, step_m: float
+) -> np.ndarray:
+    """Poses (x, y, heading) of the reference point along a path (ego frame, m / rad) covering
+    arc length [0, horizon_m], starting with the current pose (0, 0, 0).
+
+    The path is extended straight along its last segment (along +x for a single point) when it is
+    shorter than the horizon. Each segment is sampled at ≤ ``step_m`` with its own heading, so a
+    vertex appears once with each adjacent heading (the hull of the two covers the turn).
+    """
+    pts = np.asarray(path_xy, dtype=np.float64)
+    seg = np.diff(pts, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    keep = seg_len > 1e-9
+    pts = np.vstack([pts[:1], pts[1:][keep]])
+    seg, seg_len = seg[keep], seg_len[keep]
+    total = float(seg_len.sum())
+    if total < horizon_m:
+        direction = seg[-1] / seg_len[-1] if len(seg) else np.array([1.0, 0.0])
+        extra = horizon_m - total + step_m
+        pts = np.vstack([pts, pts[-1] + direction * extra])
+        seg = np.diff(pts, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    s0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+    use = s0 < horizon_m + 1e-12
+    poses = [np.array([[0.0, 0.0, 0.0]])]
+    for p, d, L, s in zip(pts[:-1][use], seg[use], seg_len[use], s0[use]):
+        length = min(L, horizon_m - s)
+        n = max(1, int(math.ceil(length / step_m)))
+        t = np.linspace(0.0, length, n + 1)
+        u = d / L
+        xy = p[None, :] + t[:, None] * u[None, :]
+        heading = math.atan2(u[1], u[0])
+        poses.append(np.column_stack([xy, np.full(len(t), heading)]))
+    return np.vstack(poses)
+
+
+def ego_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    """Corner coordinates (M, 4, 2) of the ego body at each pose (x, y, heading) (ego frame, m)."""
+    local = np.array(
+        [
+            [front_overhang_m, width_m / 2.0],
+            [front_overhang_m - length_m, width_m / 2.0],
+            [front_overhang_m - length_m, -width_m / 2.0],
+            [front_overhang_m, -width_m / 2.0],
+        ]
+    )
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (M, 2, 2)
+    return poses[:, None, :2] + np.einsum("mij,kj->mki", rot, local)
+
+
+def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    """Swept footprint as an array of convex polygons: the hull of the ego rectangles at each
+    pair of consecutive poses (exact for straight motion; the sampling step bounds the error on
+    turns). Returns a numpy array of shapely Polygons (one per pair; one if a single pose)."""
+    corners = ego_rectangles(poses, length_m, width_m, front_overhang_m)
+    if len(corners) == 1:
+        pairs = corners
+    else:
+        pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # (M-1, 8, 2)
+    flat = pairs.reshape(-1, 2)
+    idx = np.repeat(np.arange(len(pairs)), pairs.shape[1])
+    return shapely.convex_hull(shapely.multipoints(flat, indices=idx))
+
+
+def verify_plan(
+    plan: Plan,
+    ego: EgoState,
+    keep_out_polygons: Sequence[Any],
+    speed_cap_mps: float,
+    a_brake_mps2: float = PS_BRAKE_DECEL_MPS2,
+    latency_s: float = PS_CONTROL_LATENCY_S,
+    *,
+    lookahead_m: float = 0.0,
+    contact_tolerance_m: float = PS_CONTACT_TOLERANCE_M,
+    scale: float = PS_ADJUST_SCALE,
+    offset_m: float = PS_ADJUST_OFFSET_M,
+    step_m: float = 0.5,
+    path_start_tolerance_m: float = 0.5,
+    speed_tolerance_mps: float = 1e-6,
+) -> PlanCheck:
+    """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; DESIGN.md "S2M").
+
+    The plan passes when (1) its target speed ≤ ``speed_cap_mps`` (m/s) and (2) the ego's swept
+    footprint (rectangle ``ego.length_m`` × ``ego.width_m``, front bumper ``ego.front_overhang_m``
+    ahead of the reference point, oriented along the path) over the stopping horizon keeps more
+    than ``contact_tolerance_m`` (m) away from every keep-out polygon (ego frame, m).
+
+    The stopping horizon is :func:`stopping_horizon_m` at v = max(ego speed, plan target speed),
+    i.e. the arc length in which the ego could still have to stop, plus ``lookahead_m`` (m).
+    The path must start at the ego (its first point within ``path_start_tolerance_m`` of the
+    origin, which then replaces it); a path that does not is rejected (not verifiable).
+    The ego is assumed to track the plan between two ticks; the check is repeated every tick
+    from the ego's actual pose.
+    """
+    if not isinstance(plan, Plan):
+        raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
+    cap = _check_number("speed_cap_mps", speed_cap_mps, allow_inf=True)
+    tol = _check_number("contact_tolerance_m", contact_tolerance_m)
+    step = _check_number("step_m", step_m, lo_open=True)
+    target = plan.target_speed_mps
+    if isinstance(target, bool) or not isinstance(target, (int, float)) or not math.isfinite(target) or target < 0:
+        return PlanCheck(False, f"plan target_speed_mps must be finite and >= 0, got {target!r}")
+    if target > cap + speed_tolerance_mps:
+        return PlanCheck(False, f"plan target speed {target:.2f} m/s exceeds the speed cap {cap:.2f} m/s")
+    try:
+        pts = _path_array(plan)
+    except ValueError as exc:
+        return PlanCheck(False, str(exc))
+    start_gap = float(np.hypot(*pts[0]))
+    if start_gap > path_start_tolerance_m:
+        return PlanCheck(
+            False, f"plan path starts {start_gap:.2f} m from the ego (> {path_start_tolerance_m} m): not verifiable"
+        )
+    pts = pts.copy()
+    pts[0] = 0.0
+    polygons = [_as_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
+    v = max(_check_number("ego.speed_mps", ego.speed_mps), float(target))
+    horizon = stopping_horizon_m(
+        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m
+    )
+    if not polygons:
+        return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
+    poses = ego_poses_along_path(pts, horizon, step)
+    parts = swept_footprint_parts(poses, ego.length_m, ego.width_m, ego.front_overhang_m)
+    hits = shapely.dwithin(parts[:, None], np.asarray(polygons, dtype=object)[None, :], tol)
+    if hits.any():
+        i, k = np.argwhere(hits)[0]
+        x, y = poses[min(i + 1, len(poses) - 1), :2]
+        return PlanCheck(
+            False,
+            f"swept footprint within {tol} m of keep-out #{k} near ({x:.1f}, {y:.1f}) m "
+            f"(stopping horizon {horizon:.1f} m at {v:.1f} m/s)",
+        )
+    return PlanCheck(True, f"path clear over the stopping horizon {horizon:.1f} m at {v:.1f} m/s; speed <= cap")
+
+
+def distance_to_polygon(polygon: Any) -> float:
+    """Horizontal distance (m) from the ego-frame origin (the sensor) to a polygon; 0 if inside."""
+    return float(Point(0.0, 0.0).distance(polygon))

@@ -1,0 +1,197 @@
+"""Zone policies of the AV safety layer (paper §Application to AVs, "ML Layer to Safety Layer
+Communication", Fig. "zoning policy"; DESIGN.md "Safety layer — Zones").
+
+* :class:`PerceptionSimplexZones` — Perception Simplex: the whole field of view is zone 1.
+* :class:`LaneZones` — Synergistic Simplex with the M2S link: the ML layer's lane boundaries
+  (``Proposal.lanes``, ego frame) classify each obstacle footprint:
+  zone 1 = intersects the ego lane, zone 2 = intersects an adjacent lane, zone 3 = elsewhere.
+
+Responses (:data:`ZONE_RESPONSE`): zone 1 → ``"brake"`` (emergency brake), zone 2 →
+``"throttle_release"`` (throttle forced to 0, the safety layer adds no brake, steering kept),
+zone 3 → ``"none"``.
+
+Safe default: when the lanes are missing or invalid (fewer than two usable boundaries, non-finite
+points, a self-intersecting or reversed lane polygon, an ego lane that does not contain the ego),
+:class:`LaneZones` falls back to Perception Simplex behaviour — every obstacle is zone 1. An
+obstacle reaching beyond the longitudinal extent of the lane estimate cannot be placed in a lane
+and is zone 1 as well. Lane input is admissible because lane detection is independent of
+obstacle detection (Theorem 2); with faulty lanes the system is outside the guarantee region of
+both PS and SS (paper §Application, "Lane-Detection Correctness").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+
+from synsimplex.mission.types import LaneEstimate
+
+Level = Literal["none", "throttle_release", "brake"]
+LEVELS: tuple[Level, ...] = ("none", "throttle_release", "brake")
+LEVEL_RANK: dict[str, int] = {lvl: i for i, lvl in enumerate(LEVELS)}
+ZONE_RESPONSE: dict[int, Level] = {1: "brake", 2: "throttle_release", 3: "none"}
+
+
+def strongest(levels: Sequence[str]) -> Level:
+    """The strongest response among ``levels`` (brake > throttle_release > none)."""
+    best: Level = "none"
+    for lvl in levels:
+        if lvl not in LEVEL_RANK:
+            raise ValueError(f"unknown response level {lvl!r}; expected one of {LEVELS}")
+        if LEVEL_RANK[lvl] > LEVEL_RANK[best]:
+            best = lvl  # type: ignore[assignment]
+    return best
+
+
+@dataclass(frozen=True)
+class ZoneAssignment:
+    """Zones of a list of obstacle footprints.
+
+    Attributes:
+        zones: zone (1, 2 or 3) of each footprint, in input order.
+        lanes_used: True when the ML lanes decided (M2S); False for PS behaviour (by policy or
+            because the lanes were missing/invalid).
+        reason: why — in particular the reason the lanes were rejected.
+    """
+
+    zones: tuple[int, ...]
+    lanes_used: bool
+    reason: str
+
+    @property
+    def responses(self) -> tuple[Level, ...]:
+        return tuple(ZONE_RESPONSE[z] for z in self.zones)
+
+
+@runtime_checkable
+class ZonePolicy(Protocol):
+    """Classifies verified obstacle footprints (ego frame) into zones 1/2/3.
+
+    ``lanes`` is the *only* ML output a zone policy receives: the admissible M2S input.
+    """
+
+    name: str
+
+    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None) -> ZoneAssignment: ...
+
+
+@dataclass(frozen=True)
+class PerceptionSimplexZones:
+    """Perception Simplex: the whole field of view is zone 1 (lanes are not used)."""
+
+    name: str = "ps"
+
+    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None = None) -> ZoneAssignment:
+        return ZoneAssignment(tuple(1 for _ in footprints), False, "PS: whole field of view is zone 1")
+
+
+class LaneError(ValueError):
+    """The ML lane estimate cannot be used (the message says why)."""
+
+
+@dataclass(frozen=True)
+class LanePolygons:
+    """Lane polygons (ego frame, m) built from a :class:`LaneEstimate`."""
+
+    lanes: tuple[Polygon, ...]
+    ego_lane: int
+    x_min_m: float
+    """Where the ego and adjacent lanes all have started (largest start x), m."""
+    x_max_m: float
+    """Where the first of the ego and adjacent lanes ends (smallest end x), m."""
+
+    @property
+    def ego(self) -> Polygon:
+        return self.lanes[self.ego_lane]
+
+    @property
+    def adjacent(self) -> tuple[Polygon, ...]:
+        return tuple(self.lanes[i] for i in (self.ego_lane - 1, self.ego_lane + 1) if 0 <= i < len(self.lanes))
+
+
+def lane_polygons(lanes: LaneEstimate, *, origin_tolerance_m: float = 1.0) -> LanePolygons:
+    """Build lane i's polygon from boundaries i (left) and i+1 (right); raise :class:`LaneError`
+    when the estimate is unusable (see module docstring)."""
+    if not isinstance(lanes, LaneEstimate):
+        raise LaneError(f"lanes must be a LaneEstimate, got {type(lanes).__name__}")
+    arrays = []
+    for i, b in enumerate(lanes.boundaries):
+        try:
+            arr = np.asarray(b, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise LaneError(f"lane boundary {i} is not a polyline of numbers: {b!r}") from None
+        if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2:
+            raise LaneError(f"lane boundary {i} must be an (N>=2, 2) polyline, got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise LaneError(f"lane boundary {i} has non-finite points")
+        arrays.append(arr)
+    polys = []
+    for i in range(len(arrays) - 1):
+        ring = np.vstack([arrays[i], arrays[i + 1][::-1]])
+        poly = Polygon(ring)
+        if not poly.is_valid or poly.area <= 1e-6:
+            raise LaneError(f"lane {i} polygon is invalid or empty (boundaries {i} and {i + 1} cross or coincide)")
+        # left boundary forward, right boundary back = clockwise; counter-clockwise = swapped boundaries
+        if poly.exterior.is_ccw:
+            raise LaneError(f"lane {i}: boundary {i} is not to the left of boundary {i + 1} (order must be left to right)")
+        polys.append(poly)
+    ego = polys[lanes.ego_lane]
+    gap = ego.distance(Point(0.0, 0.0))
+    if gap > origin_tolerance_m:
+        raise LaneError(f"ego lane {lanes.ego_lane} is {gap:.2f} m from the ego (> {origin_tolerance_m} m): inconsistent")
+    near = [polys[i] for i in (lanes.ego_lane - 1, lanes.ego_lane, lanes.ego_lane + 1) if 0 <= i < len(polys)]
+    # the lanes are only known up to where the shortest of the ego and adjacent lanes ends
+    x_max = min(p.bounds[2] for p in near)
+    x_min = max(p.bounds[0] for p in near)
+    return LanePolygons(tuple(polys), lanes.ego_lane, float(x_min), float(x_max))
+
+
+@dataclass(frozen=True)
+class LaneZones:
+    """Synergistic Simplex zones from the ML lane estimate (M2S).
+
+    Attributes:
+        margin_m: footprints are buffered by this much (m) before the lane test (0 = plain
+            intersection, as the paper).
+        origin_tolerance_m: the ego lane polygon must lie within this distance of the ego (m).
+    """
+
+    margin_m: float = 0.0
+    origin_tolerance_m: float = 1.0
+    name: str = "lanes"
+
+    def __post_init__(self) -> None:
+        for field_name in ("margin_m", "origin_tolerance_m"):
+            v = getattr(self, field_name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"LaneZones.{field_name} must be finite and >= 0, got {v!r}")
+
+    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None) -> ZoneAssignment:
+        n = len(footprints)
+        if lanes is None:
+            return ZoneAssignment((1,) * n, False, "no ML lanes: PS fallback (zone 1 everywhere)")
+        try:
+            lp = lane_polygons(lanes, origin_tolerance_m=self.origin_tolerance_m)
+        except LaneError as exc:
+            return ZoneAssignment((1,) * n, False, f"invalid ML lanes ({exc}): PS fallback (zone 1 everywhere)")
+        if n == 0:
+            return ZoneAssignment((), True, "lanes valid")
+        geoms = np.asarray([shapely.buffer(f, self.margin_m) if self.margin_m > 0 else f for f in footprints], dtype=object)
+        in_ego = shapely.intersects(geoms, lp.ego)
+        in_adj = np.zeros(n, dtype=bool)
+        for adj in lp.adjacent:
+            in_adj |= shapely.intersects(geoms, adj)
+        bounds = shapely.bounds(geoms)  # (n, 4): xmin, ymin, xmax, ymax
+        # Only the far end matters: the ego lane starts within origin_tolerance_m of the ego, so a
+        # footprint part behind the lanes' start is behind the front bumper (unreachable ahead).
+        beyond = bounds[:, 2] > lp.x_max_m
+        zones = np.where(in_ego | beyond, 1, np.where(in_adj, 2, 3))
+        reason = "zones from ML lanes"
+        if np.any(beyond & ~in_ego):
+            reason += f"; obstacle beyond the lane estimate (x > {lp.x_max_m:.1f} m) is zone 1"
+        return ZoneAssignment(tuple(int(z) for z in zones), True, reason)

@@ -1,0 +1,176 @@
+"""Tests of safety/envelope.py: D_b, adjust, criticality, the stopping horizon and Ver(x, plan)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import box
+
+from synsimplex.mission.types import EgoState, Plan
+from synsimplex.safety.envelope import (
+    adjust_distance,
+    braking_distance,
+    ego_poses_along_path,
+    ego_rectangles,
+    inverse_adjust_distance,
+    is_critical,
+    stopping_horizon_m,
+    verify_plan,
+)
+
+EGO = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=15.0)
+
+
+def test_braking_distance_formula():
+    # 15 m/s, a = 7, tau = 0.11: 15*0.11 + 225/14
+    assert braking_distance(15.0, 7.0, 0.11) == pytest.approx(1.65 + 225 / 14)
+    assert braking_distance(0.0, 7.0, 0.11) == 0.0
+    out = braking_distance(np.array([0.0, 10.0]), 5.0, 0.0)
+    np.testing.assert_allclose(out, [0.0, 10.0])
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(v_mps=-1.0, a_brake_mps2=7.0, latency_s=0.1), "v_mps"),
+        (dict(v_mps=math.nan, a_brake_mps2=7.0, latency_s=0.1), "v_mps"),
+        (dict(v_mps=1.0, a_brake_mps2=0.0, latency_s=0.1), "a_brake_mps2"),
+        (dict(v_mps=1.0, a_brake_mps2=7.0, latency_s=-0.1), "latency_s"),
+        (dict(v_mps=1.0, a_brake_mps2=True, latency_s=0.1), "a_brake_mps2"),
+    ],
+)
+def test_braking_distance_bad_input_names_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        braking_distance(**kwargs)
+
+
+def test_adjust_and_inverse():
+    assert adjust_distance(10.0) == pytest.approx(9.4)
+    assert inverse_adjust_distance(9.4) == pytest.approx(10.0)
+    with pytest.raises(ValueError, match="d_m"):
+        adjust_distance(-1.0)
+
+
+def test_is_critical_boundary():
+    v, a, tau, oh = 10.0, 7.0, 0.11, 2.4
+    db = braking_distance(v, a, tau)
+    d_edge = inverse_adjust_distance(db + oh)
+    assert is_critical(d_edge - 1e-6, v, a, tau, oh)
+    assert is_critical(d_edge, v, a, tau, oh)
+    assert not is_critical(d_edge + 1e-3, v, a, tau, oh)
+    # the look-ahead band makes farther obstacles critical
+    assert is_critical(d_edge + 5.0, v, a, tau, oh, lookahead_m=5.0 * 0.95 + 1e-6)
+    arr = is_critical(np.array([d_edge - 1, d_edge + 1]), v, a, tau, oh)
+    assert arr.tolist() == [True, False]
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=st.floats(0, 40), d=st.floats(0, 150), la=st.floats(0, 20))
+def test_is_critical_monotone(v, d, la):
+    # closer, faster or a wider band can only make an obstacle (more) critical
+    if is_critical(d, v, 7.0, 0.11, 2.4, la):
+        assert is_critical(d * 0.9, v, 7.0, 0.11, 2.4, la)
+        assert is_critical(d, v * 1.1, 7.0, 0.11, 2.4, la)
+        assert is_critical(d, v, 7.0, 0.11, 2.4, la + 1.0)
+
+
+def test_stopping_horizon_matches_ps_rule_on_straight_path():
+    v, oh = 14.0, 2.4
+    h = stopping_horizon_m(v, 7.0, 0.11, oh)
+    # an obstacle whose near face is exactly at the front reach is PS-critical (boundary)
+    assert is_critical(h + oh, v, 7.0, 0.11, oh)
+    assert not is_critical(h + oh + 0.01, v, 7.0, 0.11, oh)
+
+
+def test_poses_cover_horizon_and_extend_straight():
+    poses = ego_poses_along_path(np.array([[0.0, 0.0], [5.0, 0.0]]), 20.0, 0.5)
+    assert poses[0].tolist() == [0.0, 0.0, 0.0]
+    assert poses[:, 0].max() >= 20.0 - 1e-9
+    assert np.allclose(poses[:, 1], 0.0)
+    single = ego_poses_along_path(np.array([[0.0, 0.0]]), 3.0, 1.0)
+    assert single[:, 0].max() >= 3.0
+
+
+def test_rectangle_corners_oriented():
+    poses = np.array([[0.0, 0.0, math.pi / 2]])
+    c = ego_rectangles(poses, 4.0, 2.0, 3.0)[0]
+    # heading +90°: front bumper at y = +3, rear at y = -1, width along x
+    assert c[:, 1].max() == pytest.approx(3.0)
+    assert c[:, 1].min() == pytest.approx(-1.0)
+    assert c[:, 0].max() == pytest.approx(1.0)
+
+
+def straight(speed=15.0, length=60.0):
+    return Plan(target_speed_mps=speed, target_lane=1, path=((0.0, 0.0), (length, 0.0)))
+
+
+def lane_change(speed=15.0, dy=3.5, start=2.0, length=25.0):
+    xs = np.linspace(0.0, 80.0, 161)
+    s = np.clip((xs - start) / length, 0.0, 1.0)
+    ys = dy * (3 * s**2 - 2 * s**3)
+    return Plan(target_speed_mps=speed, target_lane=0, path=tuple(zip(xs.tolist(), ys.tolist())))
+
+
+def test_verify_plan_straight_blocked_and_clear():
+    car_ahead = box(20.0, -1.0, 24.5, 1.0)  # in lane, 20 m ahead (front reach at 15 m/s: 21.3 m)
+    ok, reason = verify_plan(straight(), EGO, [car_ahead], 30.0, 7.0, 0.11)
+    assert not ok and "keep-out" in reason
+    far = box(80.0, -1.0, 85.0, 1.0)
+    ok, _ = verify_plan(straight(), EGO, [far], 30.0, 7.0, 0.11)
+    assert ok
+
+
+def test_verify_plan_lane_change_avoids_obstacle():
+    car_ahead = box(20.0, -1.0, 24.5, 1.0)
+    ok, reason = verify_plan(lane_change(), EGO, [car_ahead], 30.0, 7.0, 0.11)
+    assert ok, reason
+    # but not if the target lane is blocked too
+    other = box(20.0, 2.5, 24.5, 4.5)
+    ok, _ = verify_plan(lane_change(), EGO, [car_ahead, other], 30.0, 7.0, 0.11)
+    assert not ok
+
+
+def test_verify_plan_speed_cap_and_bad_plans():
+    ok, reason = verify_plan(straight(speed=20.0), EGO, [], 15.0, 7.0, 0.11)
+    assert not ok and "speed cap" in reason
+    ok, reason = verify_plan(Plan(10.0, 0, ((5.0, 0.0), (20.0, 0.0))), EGO, [], 15.0)
+    assert not ok and "starts" in reason
+    ok, reason = verify_plan(Plan(10.0, 0, ((0.0, 0.0), (math.nan, 0.0))), EGO, [], 15.0)
+    assert not ok and "non-finite" in reason
+    ok, reason = verify_plan(Plan(-1.0, 0, ((0.0, 0.0),)), EGO, [], 15.0)
+    assert not ok
+    with pytest.raises(ValueError, match="keep_out_polygons\\[0\\]"):
+        verify_plan(straight(), EGO, [((0.0, 0.0), (1.0, 0.0))], 30.0)
+
+
+def test_verify_plan_contact_tolerance():
+    # obstacle beside the straight path, 0.05 m from the ego's side: within the 0.1 m tolerance
+    side = box(10.0, 1.05, 14.0, 3.0)
+    assert not verify_plan(straight(), EGO, [side], 30.0).ok
+    assert verify_plan(straight(), EGO, [side], 30.0, contact_tolerance_m=0.01).ok
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    v=st.floats(0.0, 30.0),
+    x=st.floats(3.0, 120.0),
+    y=st.floats(-0.9, 0.9),
+)
+def test_verify_plan_at_least_as_strict_as_ps_on_straight_path(v, x, y):
+    """Ver on a straight path rejects every in-path obstacle that PS would call critical."""
+    ego = EgoState(0.0, 0.0, 0.0, speed_mps=v)
+    obstacle = box(x, y - 0.5, x + 4.0, y + 0.5)
+    d = math.hypot(x, max(0.0, abs(y) - 0.5))
+    if is_critical(d, v, 7.0, 0.11, ego.front_overhang_m):
+        assert not verify_plan(straight(speed=v, length=200.0), ego, [obstacle], 40.0, 7.0, 0.11).ok
+
+
+def test_verify_plan_ignores_obstacle_beyond_horizon():
+    # 30 m ahead at 15 m/s is beyond the front reach (21.3 m): not (yet) a constraint
+    assert verify_plan(straight(), EGO, [box(30.0, -1.0, 34.5, 1.0)], 30.0, 7.0, 0.11).ok
+    # ... but with a 10 m look-ahead it is
+    assert not verify_plan(straight(), EGO, [box(30.0, -1.0, 34.5, 1.0)], 30.0, 7.0, 0.11, lookahead_m=10.0).ok
