@@ -1,0 +1,235 @@
+"""`synsimplex detect`: run the verifiable LiDAR detector on one scan.
+
+Prints the obstacles (rich table), writes a bird's-eye PNG, and with ``--json`` prints the
+DESIGN.md "Detect" contract in the file's sensor frame (x, y, z as stored).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from synsimplex.commands import fail
+
+_EPILOG = """\
+examples:
+  synsimplex detect ../shared/data/nuscenes-demo/LIDAR_TOP.pcd.bin --sensor hdl32
+  synsimplex detect scan.bin --sensor hdl64 --json > obstacles.json
+  synsimplex detect sweep.bin --format nuscenes --sensor hdl32 --ground-method smoothed --image bev.png
+
+formats (from the suffix unless --format is given):
+  kitti     .bin       float32 x, y, z, intensity
+  nuscenes  .pcd.bin   float32 x, y, z, intensity, ring (ring 0 = bottom beam)
+  pcd       .pcd       PCL PCD, DATA ascii or binary (x y z [intensity] [ring])
+  npy       .npy       (N, 3..5) array: x, y, z [, intensity [, ring]]
+
+--json prints {"obstacles": [{"footprint": [[x, y], ...], "z_min": m, "z_max": m, "points": n,
+"distance": m}], "timing_ms": {...}}. Coordinates are in the file's own sensor frame (nuScenes:
+x right, y forward). The picture shows ground returns grey, clustered obstacles in colour, other
+returns black, and annotated boxes (green = covered by an obstacle, red = not) when an
+annotations JSON is given or lies next to the scan as annotations.json.
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "detect",
+        help="detect obstacles in a LiDAR scan (KITTI, nuScenes, PCD, npy)",
+        description="Run the verifiable LiDAR obstacle detector (range image -> angle-based ground "
+        "removal -> depth clustering -> obstacle footprints) on one scan and report the obstacles.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", help="point file (.bin, .pcd.bin, .pcd, .npy)")
+    p.add_argument("--sensor", required=True, help="sensor preset (see `synsimplex sensors`) or a YAML/JSON spec file")
+    p.add_argument("--format", choices=["kitti", "nuscenes", "pcd", "npy"], help="override the format guessed from the suffix")
+    p.add_argument("--mount-height", type=float, metavar="M", help="sensor height above the ground, m (default: the preset's)")
+    p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal angle threshold, degrees (default 10)")
+    p.add_argument(
+        "--ground-method",
+        choices=["verified", "smoothed"],
+        default="verified",
+        help="verified = raw angle, column scan, stops at the first obstacle pixel (the rule the detectability "
+        "guarantee is proven for; default); smoothed = PRBonn's Savitzky-Golay + BFS (cleaner on rough ground)",
+    )
+    p.add_argument("--smooth-window", type=int, default=5, metavar="N", help="Savitzky-Golay window of the smoothed method (odd, default 5)")
+    p.add_argument("--beta", type=float, default=10.0, metavar="DEG", help="depth-clustering angle threshold, degrees (default 10)")
+    p.add_argument("--min-cluster", type=int, default=10, metavar="N", help="smallest obstacle, in returns (default 10)")
+    p.add_argument("--max-cluster", type=int, default=20000, metavar="N", help="largest obstacle, in returns (default 20000)")
+    p.add_argument("--json", action="store_true", help="print the obstacles as JSON (the detect contract) instead of a table")
+    p.add_argument("--image", metavar="PNG", help="bird's-eye picture path (default: <stem>-bev.png in --out or the cwd)")
+    p.add_argument("--out", metavar="DIR", help="folder for the default picture")
+    p.add_argument("--no-image", action="store_true", help="do not write the picture")
+    p.add_argument("--annotations", metavar="JSON", help="annotated boxes to draw (default: annotations.json next to the scan, if any)")
+    p.add_argument("--view", type=float, default=50.0, metavar="M", help="half-width of the picture, m (default 50)")
+    p.add_argument("--rows", type=int, default=40, metavar="N", help="table rows to print, nearest first (default 40)")
+    p.set_defaults(handler=_run)
+
+
+def _stem(path: Path) -> str:
+    name = path.name
+    for suffix in (".pcd.bin", ".bin", ".pcd", ".npy"):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return path.stem
+
+
+def _default_annotations(scan: Path) -> Path | None:
+    cand = scan.parent / "annotations.json"
+    if not cand.is_file():
+        return None
+    try:
+        meta = json.loads(cand.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    pf = meta.get("points_file") if isinstance(meta, dict) else None
+    if pf is not None and Path(str(pf)).name != scan.name:
+        return None  # annotations of another scan in the same folder
+    return cand
+
+
+def _run(args: argparse.Namespace) -> int:
+    from synsimplex.lidar.io import PointCloudError, read_points
+    from synsimplex.lidar.obstacles import AnnotationError, covering_obstacle, load_annotations
+    from synsimplex.lidar.pipeline import ConfigError, DetectorConfig, LidarDetector
+    from synsimplex.lidar.sensors import SpecError, get_sensor
+
+    scan = Path(args.file)
+    if args.mount_height is not None and not (math.isfinite(args.mount_height) and args.mount_height >= 0):
+        return fail(f"--mount-height must be a finite height >= 0 m, got {args.mount_height!r}")
+    if not (math.isfinite(args.view) and args.view > 0):
+        return fail(f"--view must be > 0 m, got {args.view!r}")
+    try:
+        spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
+        config = DetectorConfig(
+            ground_angle_deg=args.ground_angle,
+            ground_method=args.ground_method,
+            beta_deg=args.beta,
+            smooth_window=args.smooth_window,
+            min_cluster_size=args.min_cluster,
+            max_cluster_size=args.max_cluster,
+        )
+        cloud = read_points(scan, args.format)
+        detector = LidarDetector(spec, config, warmup=True)  # timings without JIT / cache loading
+        detection = detector.detect(cloud)
+    except (SpecError, ConfigError, PointCloudError) as exc:
+        return fail(str(exc))
+    ann_path = Path(args.annotations) if args.annotations else _default_annotations(scan)
+    boxes = []
+    if ann_path is not None:
+        try:
+            boxes, _ = load_annotations(str(ann_path))
+        except AnnotationError as exc:
+            return fail(str(exc))
+    covered = [covering_obstacle(b, detection.obstacles) is not None for b in boxes]
+
+    if args.json:
+        print(json.dumps(detection.to_dict()))
+    else:
+        _print_table(args, scan, spec, detection, boxes, covered)
+    if not args.no_image and (not args.json or args.image or args.out):
+        out = Path(args.image) if args.image else Path(args.out or ".") / f"{_stem(scan)}-bev.png"
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            _draw_bev(out, detection, boxes, covered, args.view, title=f"{scan.name} ({spec.name}, {config.ground_method})")
+        except OSError as exc:
+            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror}")
+        if not args.json:
+            print(f"bird's-eye view written to {out}")
+        else:
+            print(f"bird's-eye view written to {out}", file=sys.stderr)
+    return 0
+
+
+def _print_table(args, scan, spec, detection, boxes, covered) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=120)
+    ri = detection.range_image
+    obstacles = sorted(detection.obstacles, key=lambda o: o.distance_m)
+    table = Table(title=f"{len(obstacles)} obstacles in {scan.name} (sensor {spec.name}, frame of the file)")
+    for col, just in (
+        ("id", "right"), ("distance m", "right"), ("centre x, y m", "right"), ("size m", "right"),
+        ("z-range m", "right"), ("points", "right"),
+    ):
+        table.add_column(col, justify=just)
+    for o in obstacles[: max(args.rows, 0)]:
+        c = o.footprint.centroid
+        rect = o.footprint.minimum_rotated_rectangle
+        xs, ys = rect.exterior.coords.xy
+        sides = sorted(math.hypot(xs[i + 1] - xs[i], ys[i + 1] - ys[i]) for i in range(2))
+        table.add_row(
+            str(o.label),
+            f"{o.distance_m:.2f}",
+            f"{c.x:.2f}, {c.y:.2f}",
+            f"{sides[1]:.2f} x {sides[0]:.2f}",
+            f"{o.z_min_m:.2f} .. {o.z_max_m:.2f}",
+            str(o.n_points),
+        )
+    console.print(table)
+    if len(obstacles) > args.rows:
+        console.print(f"... and {len(obstacles) - args.rows} more (use --rows N or --json)")
+    dropped = ", ".join(f"{k} {v}" for k, v in ri.dropped.items() if v)
+    console.print(
+        f"{len(detection.range_image.point_index[detection.range_image.point_index >= 0])} returns in the "
+        f"{ri.shape[0]}x{ri.shape[1]} range image, {int(detection.ground.sum())} ground; dropped: {dropped or 'none'}"
+    )
+    console.print("timing ms: " + ", ".join(f"{k} {v:.2f}" for k, v in detection.timing_ms.items()))
+    if boxes:
+        n_cov = sum(covered)
+        console.print(f"annotated boxes covered by an obstacle (>= 3 returns inside): {n_cov}/{len(boxes)}")
+
+
+def _draw_bev(path: Path, detection, boxes, covered, view_m: float, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    ri = detection.range_image
+    valid = ri.valid
+    xyz = ri.xyz
+    ground = detection.ground
+    labels = detection.labels
+    other = valid & ~ground & (labels == 0)
+    fig, ax = plt.subplots(figsize=(9, 9), dpi=110)
+    g = xyz[ground]
+    ax.scatter(g[:, 0], g[:, 1], s=0.3, c="0.7", linewidths=0, label="ground")
+    o = xyz[other]
+    ax.scatter(o[:, 0], o[:, 1], s=0.4, c="k", linewidths=0, label="unclustered")
+    cl = labels > 0
+    if cl.any():
+        cmap = plt.get_cmap("tab20")
+        colors = cmap((labels[cl] * 7 % 20) / 20.0)
+        p = xyz[cl]
+        ax.scatter(p[:, 0], p[:, 1], s=1.2, c=colors, linewidths=0)
+        for ob in detection.obstacles:
+            x, y = ob.footprint.exterior.xy
+            ax.plot(x, y, lw=0.6, c=cmap((ob.label * 7 % 20) / 20.0))
+    for box, ok in zip(boxes, covered):
+        corners = np.vstack([box.corners_xy(), box.corners_xy()[:1]])
+        ax.plot(corners[:, 0], corners[:, 1], lw=1.0, c="tab:green" if ok else "tab:red")
+    if boxes:
+        ax.plot([], [], c="tab:green", label="annotated box, covered")
+        ax.plot([], [], c="tab:red", label="annotated box, missed")
+    ax.plot([0], [0], marker="^", c="tab:blue", ms=6, ls="none", label="sensor")
+    ax.set_xlim(-view_m, view_m)
+    ax.set_ylim(-view_m, view_m)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m, file frame)")
+    ax.set_ylabel("y (m, file frame)")
+    ax.set_title(f"{title}: {len(detection.obstacles)} obstacles")
+    legend = ax.legend(loc="upper right", fontsize=7)
+    for handle in legend.legend_handles[:2]:  # the scatter dots are tiny: enlarge them in the legend
+        handle.set_sizes([12.0])
+    ax.grid(lw=0.3, alpha=0.5)
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)

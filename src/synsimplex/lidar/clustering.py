@@ -1,0 +1,185 @@
+"""Depth clustering on a range image (Bogoslavskyi & Stachniss; DESIGN.md §"LiDAR safety perception").
+
+Two 4-neighbours (up, down, left, right; the azimuth wraps around) with ranges d1 ≥ d2 (m,
+3-D) and angle ψ between their beams belong to the same object when
+
+    β = atan2(d2·sin ψ, d1 − d2·cos ψ) > θ          (default θ = 10°)
+
+ψ is the column width 2π/n_cols for horizontal neighbours and the actual inclination difference
+of the two rows (``spec.beam_inclinations_rad``) for vertical ones (real beam tables are not
+uniform). The test is evaluated without trigonometry: with ψ ∈ (0, π), β > θ ⇔
+``d1 − d2·cos ψ ≤ 0`` or ``d2·sin ψ > tan θ · (d1 − d2·cos ψ)``.
+
+Only pixels in ``valid_mask`` with a range > 0 take part: empty pixels are neither points at the
+origin nor bridges (no hole filling), so vertical neighbours are adjacent rows only. Labelling is
+breadth-first with an explicit queue (numba). Components whose size lies outside
+``[min_size, max_size]`` are dropped (label 0); the rest are numbered 1..K in scan order
+(row-major from the top-left pixel), int32.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.sensors import LidarSpec
+
+
+class ClusteringError(ValueError):
+    """Invalid clustering input; the message names the field and the value."""
+
+
+@numba.njit(cache=True)
+def _same(d_a, d_b, sin_psi, cos_psi, tan_thr):
+    if d_a >= d_b:
+        d1 = d_a
+        d2 = d_b
+    else:
+        d1 = d_b
+        d2 = d_a
+    den = d1 - d2 * cos_psi
+    if den <= 0.0:
+        return True
+    return d2 * sin_psi > tan_thr * den
+
+
+@numba.njit(cache=True)
+def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size):
+    """BFS labelling. sin_v/cos_v[r] = ψ between rows r and r+1. Returns (labels int32, n_clusters)."""
+    n_rows, n_cols = range_m.shape
+    raw = np.zeros((n_rows, n_cols), dtype=np.int32)
+    queue = np.empty(n_rows * n_cols, dtype=np.int64)
+    sizes = np.zeros(n_rows * n_cols + 1, dtype=np.int64)
+    n_raw = 0
+    for r0 in range(n_rows):
+        for c0 in range(n_cols):
+            if raw[r0, c0] != 0 or not valid[r0, c0] or range_m[r0, c0] <= 0.0:
+                continue
+            n_raw += 1
+            lab = n_raw
+            raw[r0, c0] = lab
+            head = 0
+            tail = 0
+            queue[tail] = r0 * n_cols + c0
+            tail += 1
+            while head < tail:
+                p = queue[head]
+                head += 1
+                r = p // n_cols
+                c = p % n_cols
+                d = np.float64(range_m[r, c])
+                for k in range(4):
+                    rr = r
+                    cc = c
+                    if k == 0:
+                        rr = r - 1
+                    elif k == 1:
+                        rr = r + 1
+                    elif k == 2:
+                        cc = c - 1 if c > 0 else n_cols - 1
+                    else:
+                        cc = c + 1 if c < n_cols - 1 else 0
+                    if rr < 0 or rr >= n_rows:
+                        continue
+                    if raw[rr, cc] != 0 or not valid[rr, cc] or range_m[rr, cc] <= 0.0:
+                        continue
+                    if k == 0:
+                        s = sin_v[rr]
+                        co = cos_v[rr]
+                    elif k == 1:
+                        s = sin_v[r]
+                        co = cos_v[r]
+                    else:
+                        s = sin_h
+                        co = cos_h
+                    if _same(d, np.float64(range_m[rr, cc]), s, co, tan_thr):
+                        raw[rr, cc] = lab
+                        queue[tail] = rr * n_cols + cc
+                        tail += 1
+            sizes[lab] = tail
+    # size filter and consecutive renumbering
+    new_id = np.zeros(n_raw + 1, dtype=np.int32)
+    k = 0
+    for lab in range(1, n_raw + 1):
+        if min_size <= sizes[lab] <= max_size:
+            k += 1
+            new_id[lab] = k
+    labels = np.zeros((n_rows, n_cols), dtype=np.int32)
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if raw[r, c] != 0:
+                labels[r, c] = new_id[raw[r, c]]
+    return labels, k
+
+
+def _check_int(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ClusteringError(f"clustering {name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def label_clusters(
+    range_m: np.ndarray | RangeImage,
+    valid_mask: np.ndarray,
+    beta_deg: float = 10.0,
+    min_size: int = 10,
+    max_size: int = 20000,
+    *,
+    spec: LidarSpec | None = None,
+) -> np.ndarray:
+    """Depth-cluster labels, (R, C) int32, 0 = no cluster (ground, empty, or size-filtered).
+
+    Args:
+        range_m: (R, C) ranges in m (0 = empty), or a :class:`RangeImage` (then its spec is used).
+        valid_mask: (R, C) bool, the pixels to cluster (typically ``valid & ~ground``).
+        beta_deg: θ in degrees, in (0, 90).
+        min_size, max_size: kept component sizes in pixels (inclusive), positive, min ≤ max.
+        spec: the sensor geometry for ψ; required when ``range_m`` is a plain array.
+    """
+    if isinstance(range_m, RangeImage):
+        spec = range_m.spec if spec is None else spec
+        rng = range_m.range_m
+    else:
+        rng = np.asarray(range_m)
+    if spec is None:
+        raise ClusteringError("label_clusters needs spec= (the beam table) when range_m is a plain array")
+    if rng.ndim != 2 or rng.shape != spec.shape:
+        raise ClusteringError(f"clustering range_m must have the spec's shape {spec.shape}, got {rng.shape}")
+    if rng.dtype.kind != "f":
+        raise ClusteringError(f"clustering range_m must be a float array, got dtype {rng.dtype}")
+    mask = np.asarray(valid_mask)
+    if mask.shape != rng.shape or mask.dtype != np.bool_:
+        raise ClusteringError(
+            f"clustering valid_mask must be a bool array of shape {rng.shape}, got {mask.dtype} {mask.shape}"
+        )
+    if isinstance(beta_deg, bool) or not isinstance(beta_deg, (int, float, np.floating, np.integer)) or not (
+        0.0 < float(beta_deg) < 90.0
+    ):
+        raise ClusteringError(f"clustering beta_deg must be in (0, 90) degrees, got {beta_deg!r}")
+    lo, hi = _check_int("min_size", min_size), _check_int("max_size", max_size)
+    if lo > hi:
+        raise ClusteringError(f"clustering min_size ({lo}) must be <= max_size ({hi})")
+    bad = ~np.isfinite(rng) | (rng < 0)
+    if bad.any():
+        r, c = (int(v) for v in np.argwhere(bad)[0])
+        raise ClusteringError(f"clustering range_m must be finite and >= 0; pixel ({r}, {c}) is {rng[r, c]!r}")
+    psi_v = -np.diff(spec.inclinations)  # > 0: rows are sorted top-down
+    psi_h = spec.azimuth_resolution_rad
+    labels, _ = label_kernel(
+        np.ascontiguousarray(rng, dtype=np.float32),
+        np.ascontiguousarray(mask),
+        np.sin(psi_v),
+        np.cos(psi_v),
+        math.sin(psi_h),
+        math.cos(psi_h),
+        math.tan(math.radians(float(beta_deg))),
+        lo,
+        hi,
+    )
+    return labels
+
+
+__all__ = ["ClusteringError", "label_clusters", "label_kernel"]

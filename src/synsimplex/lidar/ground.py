@@ -1,0 +1,279 @@
+"""Angle-based ground removal on a range image (Bogoslavskyi & Stachniss; DESIGN.md §"LiDAR safety
+perception", "Making the guarantee true").
+
+For two returns of the same column, the inclination angle of the segment joining them is
+``α = atan2(|Δz|, |Δρ|)`` with ``ρ = hypot(x, y)`` the horizontal range (m) and ``z`` the height,
+both taken from the returns' own coordinates. A pixel's α is always measured to the **next valid
+pixel below it in its column**: empty cells are skipped, never treated as points at the origin,
+and never filled (unlike the C++ reference's ``RepairDepth``, which inpaints holes before the
+angle image — inpainted ranges are not measurements, and a verified detector must not reason
+about returns that do not exist).
+
+Two variants:
+
+``verified`` (default; the rule the VOD detectability analysis models)
+    Per column, scan upwards from the lowest valid pixel. The **lowest** valid pixel is ground when
+    the segment to the next valid pixel above is flat (α < threshold) *or* it lies within
+    ``lowest_tol_m`` of the flat-ground plane ``z = −spec.mount_height_m``; a column's only valid
+    pixel is ground only by the height test. Every further pixel is ground while its α to the
+    pixel below is < threshold and the pixel below is ground; the first non-ground pixel ends
+    the scan and every pixel above it is non-ground. So an obstacle face (α ≈ 90°) is never eaten
+    from above, and at most the one return that touches the ground plane is lost.
+
+``smoothed`` (PRBonn depth_clustering)
+    α image as above (the lowest pixel takes the α of the segment to the pixel above), a
+    Savitzky–Golay filter of ``window`` taps (quadratic, reflect-101 borders) along each column's
+    *sequence of valid pixels*, then a breadth-first search from the lowest valid pixel of every
+    column whose smoothed α ≤ 30° (PRBonn's start threshold), spreading to the 4-neighbours
+    (azimuth wraps) while ``|α_s(a) − α_s(b)| < threshold``; finally the ground mask is dilated
+    vertically by ``(max(window − 2, 3) − 1) / 2`` rows (PRBonn's dilation kernel), onto valid
+    pixels only. Better on rough real ground; it can swallow a face row, so its h_req is one beam
+    higher (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numba
+import numpy as np
+
+from synsimplex.lidar.range_image import RangeImage
+
+GroundMethod = Literal["verified", "smoothed"]
+METHODS = ("verified", "smoothed")
+SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
+
+
+class GroundError(ValueError):
+    """Invalid ground-removal parameter; the message names the field and the value."""
+
+
+@numba.njit(cache=True)
+def _flat(z0, rho0, z1, rho1, tan_thr):
+    """α = atan2(|Δz|, |Δρ|) < threshold, without trigonometry."""
+    return abs(z1 - z0) < tan_thr * abs(rho1 - rho0)
+
+
+@numba.njit(cache=True)
+def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
+    """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask."""
+    n_rows, n_cols = range_m.shape
+    ground = np.zeros((n_rows, n_cols), dtype=np.bool_)
+    for c in range(n_cols):
+        # lowest valid pixel
+        r0 = n_rows - 1
+        while r0 >= 0 and range_m[r0, c] <= 0.0:
+            r0 -= 1
+        if r0 < 0:
+            continue
+        x0 = np.float64(xyz[r0, c, 0])
+        y0 = np.float64(xyz[r0, c, 1])
+        z0 = np.float64(xyz[r0, c, 2])
+        rho0 = math.sqrt(x0 * x0 + y0 * y0)
+        r1 = r0 - 1
+        while r1 >= 0 and range_m[r1, c] <= 0.0:
+            r1 -= 1
+        is_ground = abs(z0 - ground_z) <= lowest_tol
+        if not is_ground and r1 >= 0:
+            x1 = np.float64(xyz[r1, c, 0])
+            y1 = np.float64(xyz[r1, c, 1])
+            is_ground = _flat(z0, rho0, np.float64(xyz[r1, c, 2]), math.sqrt(x1 * x1 + y1 * y1), tan_thr)
+        if not is_ground:
+            continue
+        ground[r0, c] = True
+        z_prev = z0
+        rho_prev = rho0
+        for r in range(r0 - 1, -1, -1):
+            if range_m[r, c] <= 0.0:
+                continue
+            x = np.float64(xyz[r, c, 0])
+            y = np.float64(xyz[r, c, 1])
+            z = np.float64(xyz[r, c, 2])
+            rho = math.sqrt(x * x + y * y)
+            if not _flat(z_prev, rho_prev, z, rho, tan_thr):
+                break
+            ground[r, c] = True
+            z_prev = z
+            rho_prev = rho
+    return ground
+
+
+@numba.njit(cache=True)
+def angle_image_kernel(range_m, xyz):
+    """α (rad) of every valid pixel to the next valid pixel below; the lowest valid pixel of a
+    column takes the α of the segment to the pixel above (0 if alone). Empty pixels: 0."""
+    n_rows, n_cols = range_m.shape
+    alpha = np.zeros((n_rows, n_cols), dtype=np.float32)
+    for c in range(n_cols):
+        r_below = -1
+        rho_below = 0.0
+        z_below = 0.0
+        lowest = -1
+        for r in range(n_rows - 1, -1, -1):
+            if range_m[r, c] <= 0.0:
+                continue
+            x = np.float64(xyz[r, c, 0])
+            y = np.float64(xyz[r, c, 1])
+            z = np.float64(xyz[r, c, 2])
+            rho = math.sqrt(x * x + y * y)
+            if r_below >= 0:
+                alpha[r, c] = math.atan2(abs(z - z_below), abs(rho - rho_below))
+                if r_below == lowest:
+                    alpha[lowest, c] = alpha[r, c]
+            else:
+                lowest = r
+            r_below = r
+            rho_below = rho
+            z_below = z
+    return alpha
+
+
+@numba.njit(cache=True)
+def _reflect101(i, n):
+    if n == 1:
+        return 0
+    period = 2 * (n - 1)
+    i = abs(i) % period
+    if i >= n:
+        i = period - i
+    return i
+
+
+@numba.njit(cache=True)
+def savgol_columns_kernel(range_m, alpha, coeffs):
+    """Savitzky–Golay filter along each column's sequence of valid pixels (reflect-101 borders)."""
+    n_rows, n_cols = range_m.shape
+    half = coeffs.shape[0] // 2
+    out = np.zeros_like(alpha)
+    rows = np.empty(n_rows, dtype=np.int64)
+    for c in range(n_cols):
+        n = 0
+        for r in range(n_rows):
+            if range_m[r, c] > 0.0:
+                rows[n] = r
+                n += 1
+        for k in range(n):
+            s = 0.0
+            for j in range(-half, half + 1):
+                s += coeffs[j + half] * alpha[rows[_reflect101(k + j, n)], c]
+            out[rows[k], c] = s
+    return out
+
+
+@numba.njit(cache=True)
+def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
+    """PRBonn's BFS on the smoothed angle image plus vertical dilation (valid pixels only)."""
+    n_rows, n_cols = range_m.shape
+    ground = np.zeros((n_rows, n_cols), dtype=np.bool_)
+    queue = np.empty(n_rows * n_cols, dtype=np.int64)
+    for c0 in range(n_cols):
+        r0 = n_rows - 1
+        while r0 >= 0 and range_m[r0, c0] <= 0.0:
+            r0 -= 1
+        if r0 < 0 or ground[r0, c0] or alpha_s[r0, c0] > start_thr:
+            continue
+        head = 0
+        tail = 0
+        ground[r0, c0] = True
+        queue[tail] = r0 * n_cols + c0
+        tail += 1
+        while head < tail:
+            p = queue[head]
+            head += 1
+            r = p // n_cols
+            c = p % n_cols
+            a = alpha_s[r, c]
+            for k in range(4):
+                rr = r
+                cc = c
+                if k == 0:
+                    rr = r - 1
+                elif k == 1:
+                    rr = r + 1
+                elif k == 2:
+                    cc = c - 1 if c > 0 else n_cols - 1
+                else:
+                    cc = c + 1 if c < n_cols - 1 else 0
+                if rr < 0 or rr >= n_rows or ground[rr, cc] or range_m[rr, cc] <= 0.0:
+                    continue
+                if abs(alpha_s[rr, cc] - a) < thr:
+                    ground[rr, cc] = True
+                    queue[tail] = rr * n_cols + cc
+                    tail += 1
+    if dilate_rows <= 0:
+        return ground
+    out = ground.copy()
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if ground[r, c]:
+                for d in range(1, dilate_rows + 1):
+                    if r - d >= 0 and range_m[r - d, c] > 0.0:
+                        out[r - d, c] = True
+                    if r + d < n_rows and range_m[r + d, c] > 0.0:
+                        out[r + d, c] = True
+    return out
+
+
+def savgol_coefficients(window: int) -> np.ndarray:
+    """Quadratic Savitzky–Golay smoothing taps (PRBonn: window 5 → [−3, 12, 17, 12, −3]/35)."""
+    from scipy.signal import savgol_coeffs
+
+    return np.asarray(savgol_coeffs(window, 2), dtype=np.float64)
+
+
+def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: float) -> None:
+    if isinstance(threshold_deg, bool) or not isinstance(threshold_deg, (int, float, np.floating, np.integer)):
+        raise GroundError(f"ground threshold_deg must be a number, got {threshold_deg!r}")
+    if not (0.0 < float(threshold_deg) < 90.0):
+        raise GroundError(f"ground threshold_deg must be in (0, 90) degrees, got {threshold_deg!r}")
+    if method not in METHODS:
+        raise GroundError(f"ground method must be one of {METHODS}, got {method!r}")
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 3 or window % 2 == 0:
+        raise GroundError(f"ground window must be an odd integer >= 3, got {window!r}")
+    if not (math.isfinite(float(lowest_tol_m)) and lowest_tol_m >= 0.0):
+        raise GroundError(f"ground lowest_tol_m must be finite and >= 0, got {lowest_tol_m!r}")
+
+
+def ground_mask(
+    range_image: RangeImage,
+    threshold_deg: float = 10.0,
+    method: GroundMethod = "verified",
+    window: int = 5,
+    *,
+    lowest_tol_m: float = 0.2,
+) -> np.ndarray:
+    """Ground pixels of a range image, (R, C) bool (True = ground; empty pixels are False).
+
+    Args:
+        range_image: from :func:`synsimplex.lidar.range_image.project`.
+        threshold_deg: ground angle threshold, degrees in (0, 90) (Perception Simplex: 10°).
+        method: ``"verified"`` (default, modelled by the detectability analysis) or ``"smoothed"``.
+        window: Savitzky–Golay window of the ``smoothed`` method (odd ≥ 3; ignored by ``verified``).
+        lowest_tol_m: ``verified`` only: the lowest valid pixel of a column counts as ground when
+            within this height of the plane ``z = −mount_height_m`` (m).
+    """
+    _check_params(threshold_deg, method, window, lowest_tol_m)
+    thr = math.radians(float(threshold_deg))
+    rng, xyz = range_image.range_m, range_image.xyz
+    if method == "verified":
+        return verified_ground_kernel(
+            rng, xyz, math.tan(thr), -float(range_image.spec.mount_height_m), float(lowest_tol_m)
+        )
+    alpha = angle_image_kernel(rng, xyz)
+    alpha_s = savgol_columns_kernel(rng, alpha, savgol_coefficients(int(window)))
+    dilate_rows = (max(int(window) - 2, 3) - 1) // 2
+    return smoothed_ground_kernel(rng, alpha_s, thr, math.radians(SMOOTHED_START_DEG), dilate_rows)
+
+
+__all__ = [
+    "GroundError",
+    "METHODS",
+    "angle_image_kernel",
+    "ground_mask",
+    "savgol_coefficients",
+    "savgol_columns_kernel",
+    "smoothed_ground_kernel",
+    "verified_ground_kernel",
+]

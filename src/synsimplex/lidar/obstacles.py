@@ -1,0 +1,371 @@
+"""Clusters → obstacles (DESIGN.md §"LiDAR safety perception"; the safety layer's verified obstacles).
+
+Each cluster label of a range image becomes an :class:`Obstacle`: the convex hull of its returns'
+(x, y) in the sensor frame (shapely polygon, m), its height range, its point count, its closest
+return and the horizontal distance to it. Points are grouped by a counting sort and the hulls are
+computed by Andrew's monotone chain in one numba kernel; shapely only wraps the hull vertices.
+
+Degenerate hulls: when a cluster's (x, y) are collinear or coincide (e.g. a thin pole seen by
+one column, or a wall segment seen edge-on), the hull is a line or a point. It is then buffered
+by ``degenerate_buffer_m`` (default 5 cm) so that every footprint is a valid polygon with area
+> 0; this only grows a footprint, which keeps it conservative for the safety layer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Sequence
+
+import numba
+import numpy as np
+import shapely
+from shapely.geometry import MultiPoint, Point, Polygon
+from shapely.geometry.polygon import orient
+
+from synsimplex.lidar.range_image import RangeImage
+
+DEGENERATE_BUFFER_M = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """One verified obstacle in the sensor frame.
+
+    Attributes:
+        footprint: convex hull of the returns' (x, y), m (valid, area > 0).
+        z_min_m, z_max_m: lowest / highest return height, m (sensor frame).
+        n_points: number of returns (range-image pixels).
+        closest_point: (x, y, z) of the return nearest to the sensor horizontally, m.
+        distance_m: horizontal distance sensor → closest return, m.
+        points: (M, 3) float32 returns, m.
+        label: the cluster label in the range image.
+    """
+
+    footprint: Polygon
+    z_min_m: float
+    z_max_m: float
+    n_points: int
+    closest_point: tuple[float, float, float]
+    distance_m: float
+    points: np.ndarray
+    label: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``synsimplex detect --json`` obstacle record (DESIGN.md "Contracts"): footprint
+        vertices counter-clockwise, not repeating the first one."""
+        ring = orient(self.footprint, 1.0).exterior.coords[:-1]
+        return {
+            "footprint": [[round(float(x), 4), round(float(y), 4)] for x, y in ring],
+            "z_min": round(self.z_min_m, 4),
+            "z_max": round(self.z_max_m, 4),
+            "points": self.n_points,
+            "distance": round(self.distance_m, 4),
+        }
+
+
+@numba.njit(cache=True)
+def _cross(ox, oy, ax, ay, bx, by):
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@numba.njit(cache=True)
+def group_kernel(labels, xyz, n_labels):
+    """Group the returns of labels 1..n_labels (counting sort) and compute per cluster:
+    offsets (K+1), grouped points (M, 3), z_min, z_max, index of the horizontally closest
+    point (into the grouped points), its distance (m), and the convex hull of (x, y)
+    (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1) into hull_xy (H, 2))."""
+    n_rows, n_cols = labels.shape
+    counts = np.zeros(n_labels + 1, dtype=np.int64)
+    for r in range(n_rows):
+        for c in range(n_cols):
+            counts[labels[r, c]] += 1
+    offsets = np.zeros(n_labels + 1, dtype=np.int64)
+    for k in range(1, n_labels + 1):
+        offsets[k] = offsets[k - 1] + counts[k]
+    total = offsets[n_labels]
+    pts = np.empty((total, 3), dtype=np.float32)
+    fill = offsets[:-1].copy()
+    for r in range(n_rows):
+        for c in range(n_cols):
+            lab = labels[r, c]
+            if lab > 0:
+                j = fill[lab - 1]
+                pts[j, 0] = xyz[r, c, 0]
+                pts[j, 1] = xyz[r, c, 1]
+                pts[j, 2] = xyz[r, c, 2]
+                fill[lab - 1] = j + 1
+    z_min = np.empty(n_labels, dtype=np.float64)
+    z_max = np.empty(n_labels, dtype=np.float64)
+    closest = np.empty(n_labels, dtype=np.int64)
+    dist = np.empty(n_labels, dtype=np.float64)
+    hull_xy = np.empty((total + n_labels, 2), dtype=np.float64)
+    hull_offsets = np.zeros(n_labels + 1, dtype=np.int64)
+    h = 0
+    for k in range(n_labels):
+        a = offsets[k]
+        b = offsets[k + 1]
+        zmn = np.inf
+        zmx = -np.inf
+        best = np.inf
+        bi = a
+        for j in range(a, b):
+            z = np.float64(pts[j, 2])
+            zmn = min(zmn, z)
+            zmx = max(zmx, z)
+            x = np.float64(pts[j, 0])
+            y = np.float64(pts[j, 1])
+            d = math.sqrt(x * x + y * y)
+            if d < best:
+                best = d
+                bi = j
+        z_min[k] = zmn
+        z_max[k] = zmx
+        closest[k] = bi
+        dist[k] = best
+        # monotone chain on (x, y) in lexicographic order
+        xs = pts[a:b, 0].astype(np.float64)
+        ys = pts[a:b, 1].astype(np.float64)
+        order = np.argsort(xs)
+        m = b - a
+        for i in range(1, m):  # ties in x: order by y (runs of equal x are short)
+            j = i
+            while j > 0 and xs[order[j - 1]] == xs[order[j]] and ys[order[j - 1]] > ys[order[j]]:
+                tmp = order[j - 1]
+                order[j - 1] = order[j]
+                order[j] = tmp
+                j -= 1
+        stack = np.empty(2 * m + 1, dtype=np.int64)
+        t = 0
+        for i in range(m):  # lower hull
+            p = order[i]
+            while t >= 2 and _cross(xs[stack[t - 2]], ys[stack[t - 2]], xs[stack[t - 1]], ys[stack[t - 1]], xs[p], ys[p]) <= 0.0:
+                t -= 1
+            stack[t] = p
+            t += 1
+        lower = t + 1
+        for i in range(m - 2, -1, -1):  # upper hull
+            p = order[i]
+            while t >= lower and _cross(xs[stack[t - 2]], ys[stack[t - 2]], xs[stack[t - 1]], ys[stack[t - 1]], xs[p], ys[p]) <= 0.0:
+                t -= 1
+            stack[t] = p
+            t += 1
+        n_h = t - 1 if m > 1 else 1  # the last point repeats the first
+        for i in range(n_h):
+            hull_xy[h + i, 0] = xs[stack[i]]
+            hull_xy[h + i, 1] = ys[stack[i]]
+        h += n_h
+        hull_offsets[k + 1] = h
+    return offsets, pts, z_min, z_max, closest, dist, hull_xy[:h], hull_offsets
+
+
+def extract_obstacles(
+    range_image: RangeImage,
+    labels: np.ndarray,
+    *,
+    degenerate_buffer_m: float = DEGENERATE_BUFFER_M,
+) -> list[Obstacle]:
+    """Build one :class:`Obstacle` per label 1..K (labels must be numbered consecutively, as
+    :func:`synsimplex.lidar.clustering.label_clusters` returns them), ordered by label.
+
+    Args:
+        range_image: the projected sweep (its ``xyz`` gives the returns).
+        labels: (R, C) int labels, 0 = none, 1..K = clusters.
+        degenerate_buffer_m: buffer radius for collinear / single-point hulls, m (> 0).
+    """
+    labels = np.asarray(labels)
+    if labels.shape != range_image.range_m.shape or labels.dtype.kind not in "iu":
+        raise ValueError(
+            f"obstacle labels must be an integer array of shape {range_image.range_m.shape}, "
+            f"got {labels.dtype} {labels.shape}"
+        )
+    if not (np.isfinite(degenerate_buffer_m) and degenerate_buffer_m > 0):
+        raise ValueError(f"degenerate_buffer_m must be > 0, got {degenerate_buffer_m!r}")
+    n_labels = int(labels.max(initial=0))
+    if n_labels == 0:
+        return []
+    if labels.min() < 0:
+        raise ValueError(f"obstacle labels must be >= 0, got {int(labels.min())}")
+    offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = group_kernel(
+        np.ascontiguousarray(labels, dtype=np.int64), range_image.xyz, n_labels
+    )
+    n_hull = np.diff(hull_off)
+    if (np.diff(offsets) == 0).any():
+        k = int(np.flatnonzero(np.diff(offsets) == 0)[0])
+        raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {k + 1} has no pixel")
+    polys = np.empty(n_labels, dtype=object)
+    full = np.flatnonzero(n_hull >= 3)
+    if full.size:
+        sel = np.repeat(n_hull >= 3, n_hull)
+        ring_idx = np.repeat(np.arange(full.size), n_hull[full])
+        polys[full] = shapely.polygons(shapely.linearrings(hull_xy[sel], indices=ring_idx))
+    for k in np.flatnonzero((n_hull < 3) | ~(shapely.area(np.where(n_hull >= 3, polys, None)) > 0.0)):
+        ha, hb = int(hull_off[k]), int(hull_off[k + 1])
+        geom = MultiPoint(hull_xy[ha:hb]) if hb - ha > 1 else Point(hull_xy[ha])
+        polys[k] = geom.convex_hull.buffer(degenerate_buffer_m, quad_segs=4)
+    out: list[Obstacle] = []
+    for k in range(n_labels):
+        a, b = int(offsets[k]), int(offsets[k + 1])
+        poly = polys[k]
+        cp = pts[int(closest[k])]
+        out.append(
+            Obstacle(
+                footprint=poly,
+                z_min_m=float(z_min[k]),
+                z_max_m=float(z_max[k]),
+                n_points=b - a,
+                closest_point=(float(cp[0]), float(cp[1]), float(cp[2])),
+                distance_m=float(dist[k]),
+                points=pts[a:b],
+                label=k + 1,
+            )
+        )
+    return out
+
+
+
+
+# --- matching against annotated 3-D boxes (evaluation on real scans) -----------------------
+@dataclass(frozen=True)
+class AnnotatedBox:
+    """A ground-truth 3-D box in the sensor frame (nuScenes-style annotation).
+
+    Attributes:
+        label: class name.
+        center_xyz: box centre (half-way up), m.
+        size_xyz: extent along the box's own x, y, z axes, m.
+        yaw_rad: rotation about +z from the sensor x axis, counter-clockwise, rad.
+        num_lidar_pts: annotated number of LiDAR returns inside the box.
+        valid: the annotation's own validity flag.
+    """
+
+    label: str
+    center_xyz: tuple[float, float, float]
+    size_xyz: tuple[float, float, float]
+    yaw_rad: float
+    num_lidar_pts: int = 0
+    valid: bool = True
+
+    def corners_xy(self) -> np.ndarray:
+        """Footprint corners (4, 2), m, counter-clockwise."""
+        cx, cy, _ = self.center_xyz
+        hl, hw = 0.5 * self.size_xyz[0], 0.5 * self.size_xyz[1]
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+        return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+
+    def footprint(self) -> Polygon:
+        """Footprint polygon (sensor frame x, y), m."""
+        return Polygon(self.corners_xy())
+
+    def contains(self, points: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+        """Which of the (M, 3) points lie inside the box grown by ``margin_m`` on every side."""
+        p = np.asarray(points, dtype=np.float64)
+        d = p - np.asarray(self.center_xyz)
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        lx = c * d[:, 0] + s * d[:, 1]
+        ly = -s * d[:, 0] + c * d[:, 1]
+        hx, hy, hz = (0.5 * v + margin_m for v in self.size_xyz)
+        return (np.abs(lx) <= hx) & (np.abs(ly) <= hy) & (np.abs(d[:, 2]) <= hz)
+
+    @property
+    def distance_m(self) -> float:
+        """Horizontal distance from the sensor to the nearest footprint point, m (0 if the sensor
+        is inside the footprint)."""
+        return float(self.footprint().distance(Point(0.0, 0.0)))
+
+    def apparent_width_m(self) -> float:
+        """Extent of the footprint perpendicular to the line of sight to its centre, m."""
+        cx, cy, _ = self.center_xyz
+        n = math.hypot(cx, cy)
+        if n == 0.0:
+            return float(max(self.size_xyz[:2]))
+        perp = np.array([-cy / n, cx / n])
+        proj = self.corners_xy() @ perp
+        return float(proj.max() - proj.min())
+
+
+class AnnotationError(ValueError):
+    """Malformed annotations file; the message names the field and the value."""
+
+
+def load_annotations(path: str) -> tuple[list[AnnotatedBox], dict[str, Any]]:
+    """Read an annotations JSON (``{"boxes": [{"label", "center_xyz", "size_xyz", "yaw",
+    "num_lidar_pts", "valid"}, …], …}``, boxes in the LiDAR frame). Returns (boxes, metadata)."""
+    import json
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise AnnotationError(f"cannot read annotations {str(p)!r}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise AnnotationError(f"annotations {str(p)!r} are not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("boxes"), list):
+        raise AnnotationError(f"annotations {str(p)!r} must be an object with a 'boxes' list")
+    boxes = []
+    for i, b in enumerate(data["boxes"]):
+        try:
+            center = tuple(float(v) for v in b["center_xyz"])
+            size = tuple(float(v) for v in b["size_xyz"])
+            yaw = float(b.get("yaw", 0.0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise AnnotationError(f"annotations {str(p)!r}: boxes[{i}] needs center_xyz, size_xyz, yaw ({exc!r})") from None
+        if len(center) != 3 or len(size) != 3 or not all(math.isfinite(v) for v in center + size + (yaw,)):
+            raise AnnotationError(f"annotations {str(p)!r}: boxes[{i}] has bad center/size/yaw: {b!r}")
+        if min(size) <= 0:
+            raise AnnotationError(f"annotations {str(p)!r}: boxes[{i}].size_xyz must be > 0, got {size}")
+        boxes.append(
+            AnnotatedBox(
+                label=str(b.get("label", "object")),
+                center_xyz=center,  # type: ignore[arg-type]
+                size_xyz=size,  # type: ignore[arg-type]
+                yaw_rad=yaw,
+                num_lidar_pts=int(b.get("num_lidar_pts", 0)),
+                valid=bool(b.get("valid", True)),
+            )
+        )
+    meta = {k: v for k, v in data.items() if k != "boxes"}
+    return boxes, meta
+
+
+#: a box counts as covered when one obstacle has at least this many returns inside it
+COVER_MIN_POINTS = 3
+#: ... inside the box grown by this margin on every side, m (annotation tolerance)
+COVER_MARGIN_M = 0.1
+
+
+def covering_obstacle(
+    box: AnnotatedBox,
+    obstacles: Sequence[Obstacle],
+    *,
+    min_points: int = COVER_MIN_POINTS,
+    margin_m: float = COVER_MARGIN_M,
+) -> Obstacle | None:
+    """The obstacle with the most returns inside ``box`` (grown by ``margin_m``), if it has at
+    least ``min_points`` of them; else None. (An obstacle's footprint merely touching the box
+    does not count: a large cluster next to the box would then "cover" it.)"""
+    fp = box.footprint().buffer(margin_m)
+    best, best_n = None, 0
+    for o in obstacles:
+        if not o.footprint.intersects(fp):
+            continue
+        n = int(np.count_nonzero(box.contains(o.points, margin_m)))
+        if n > best_n:
+            best, best_n = o, n
+    return best if best_n >= min_points else None
+
+
+__all__ = [
+    "AnnotatedBox",
+    "AnnotationError",
+    "COVER_MARGIN_M",
+    "COVER_MIN_POINTS",
+    "DEGENERATE_BUFFER_M",
+    "Obstacle",
+    "covering_obstacle",
+    "extract_obstacles",
+    "group_kernel",
+    "load_annotations",
+]

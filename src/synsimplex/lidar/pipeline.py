@@ -1,0 +1,190 @@
+"""The verifiable LiDAR obstacle detector: projection → ground removal → depth clustering →
+obstacles (DESIGN.md §"LiDAR safety perception"; paper §Related Work / Perception Simplex).
+
+``LidarDetector(spec, config).detect(cloud)`` runs the four numba/numpy stages and reports the
+wall time of each (ms). The configuration is frozen and validated: the detectability envelope
+(``detectability.py``) is derived for a given configuration, so a detector must not change its
+thresholds behind the analysis' back.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from synsimplex.lidar.clustering import label_clusters
+from synsimplex.lidar.ground import METHODS, ground_mask
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.obstacles import Obstacle, extract_obstacles
+from synsimplex.lidar.range_image import RangeImage, project
+from synsimplex.lidar.sensors import LidarSpec
+
+STAGES = ("projection", "ground", "clustering", "obstacles", "total")
+
+
+class ConfigError(ValueError):
+    """Invalid detector configuration; the message names the field and the value."""
+
+
+def _angle(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"DetectorConfig.{name} must be a number of degrees, got {value!r}")
+    if not (math.isfinite(float(value)) and 0.0 < float(value) < 90.0):
+        raise ConfigError(f"DetectorConfig.{name} must be in (0, 90) degrees, got {value!r}")
+
+
+def _posint(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"DetectorConfig.{name} must be a positive integer, got {value!r}")
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Detector parameters (frozen, validated on construction).
+
+    Attributes:
+        ground_angle_deg: ground-removal threshold on α, degrees in (0, 90) (PS: 10°).
+        ground_method: ``"verified"`` (default; the rule the detectability analysis models) or
+            ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS).
+        beta_deg: depth-clustering threshold θ on β, degrees in (0, 90) (PS: 10°).
+        smooth_window: Savitzky–Golay window of the ``smoothed`` method, odd ≥ 3.
+        min_cluster_size, max_cluster_size: kept cluster sizes in pixels, 1 ≤ min ≤ max.
+        lowest_ground_tol_m: ``verified``: the lowest valid pixel of a column is ground when within
+            this height of the plane ``z = −mount_height_m`` (m, ≥ 0); see ``ground.py``.
+    """
+
+    ground_angle_deg: float = 10.0
+    ground_method: Literal["verified", "smoothed"] = "verified"
+    beta_deg: float = 10.0
+    smooth_window: int = 5
+    min_cluster_size: int = 10
+    max_cluster_size: int = 20000
+    lowest_ground_tol_m: float = 0.2
+
+    def __post_init__(self) -> None:
+        _angle("ground_angle_deg", self.ground_angle_deg)
+        _angle("beta_deg", self.beta_deg)
+        if self.ground_method not in METHODS:
+            raise ConfigError(f"DetectorConfig.ground_method must be one of {METHODS}, got {self.ground_method!r}")
+        _posint("smooth_window", self.smooth_window)
+        if self.smooth_window < 3 or self.smooth_window % 2 == 0:
+            raise ConfigError(f"DetectorConfig.smooth_window must be odd and >= 3, got {self.smooth_window!r}")
+        _posint("min_cluster_size", self.min_cluster_size)
+        _posint("max_cluster_size", self.max_cluster_size)
+        if self.min_cluster_size > self.max_cluster_size:
+            raise ConfigError(
+                f"DetectorConfig.min_cluster_size ({self.min_cluster_size}) must be <= "
+                f"max_cluster_size ({self.max_cluster_size})"
+            )
+        tol = self.lowest_ground_tol_m
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol >= 0):
+            raise ConfigError(f"DetectorConfig.lowest_ground_tol_m must be finite and >= 0, got {tol!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """Result of one sweep.
+
+    Attributes:
+        obstacles: the clusters as :class:`Obstacle`, by label.
+        range_image: the projected sweep (with its drop counts).
+        ground: (R, C) bool ground mask.
+        labels: (R, C) int32 cluster labels (0 = none).
+        timing_ms: wall time per stage, ms (keys :data:`STAGES`).
+    """
+
+    obstacles: list[Obstacle]
+    range_image: RangeImage
+    ground: np.ndarray
+    labels: np.ndarray
+    timing_ms: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The ``synsimplex detect --json`` document (DESIGN.md "Contracts")."""
+        return {
+            "obstacles": [o.to_dict() for o in self.obstacles],
+            "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()},
+        }
+
+
+class LidarDetector:
+    """Range image → ground removal → depth clustering → obstacles for one sensor.
+
+    Args:
+        spec: the sensor geometry (beam table, columns, mount height, range limits).
+        config: thresholds (default: Perception Simplex's 10°/10°, clusters 10…20000 pixels).
+        warmup: compile / load the numba kernels now (on a tiny synthetic sweep), so that the
+            first :meth:`detect` is not slowed by JIT compilation.
+    """
+
+    def __init__(self, spec: LidarSpec, config: DetectorConfig | None = None, *, warmup: bool = False) -> None:
+        if not isinstance(spec, LidarSpec):
+            raise ConfigError(f"LidarDetector needs a LidarSpec, got {type(spec).__name__}")
+        config = DetectorConfig() if config is None else config
+        if not isinstance(config, DetectorConfig):
+            raise ConfigError(f"LidarDetector config must be a DetectorConfig, got {type(config).__name__}")
+        self.spec = spec
+        self.config = config
+        if warmup:
+            self.warmup()
+
+    def warmup(self) -> None:
+        """Run every kernel once on a small synthetic sweep (both ground methods)."""
+        warm_kernels()
+
+    def detect(self, cloud: PointCloud) -> Detection:
+        """Detect obstacles in one sweep (sensor frame). Raises ``PointCloudError`` on bad input."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        ri = project(cloud, self.spec)
+        t1 = time.perf_counter()
+        ground = ground_mask(
+            ri, cfg.ground_angle_deg, cfg.ground_method, cfg.smooth_window, lowest_tol_m=cfg.lowest_ground_tol_m
+        )
+        t2 = time.perf_counter()
+        labels = label_clusters(
+            ri, ri.valid & ~ground, cfg.beta_deg, cfg.min_cluster_size, cfg.max_cluster_size
+        )
+        t3 = time.perf_counter()
+        obstacles = extract_obstacles(ri, labels)
+        t4 = time.perf_counter()
+        timing = {
+            "projection": (t1 - t0) * 1e3,
+            "ground": (t2 - t1) * 1e3,
+            "clustering": (t3 - t2) * 1e3,
+            "obstacles": (t4 - t3) * 1e3,
+            "total": (t4 - t0) * 1e3,
+        }
+        return Detection(obstacles=obstacles, range_image=ri, ground=ground, labels=labels, timing_ms=timing)
+
+
+def warm_kernels() -> None:
+    """Compile (or load from numba's cache) every pipeline kernel once."""
+    spec = LidarSpec(
+        name="warmup", beam_inclinations_rad=(0.05, 0.0, -0.1, -0.2), n_cols=16, mount_height_m=1.0, max_range_m=50.0
+    )
+    ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    pts = []
+    for inc in spec.beam_inclinations_rad:
+        d = 1.0 / max(np.tan(-inc), 0.05) if inc < 0 else 5.0
+        pts.append(np.c_[d * np.cos(inc) * np.cos(ang), d * np.cos(inc) * np.sin(ang), d * np.sin(inc) * np.ones(16)])
+    xyz = np.vstack(pts).astype(np.float32)
+    for ring in (None, np.repeat(np.arange(4), 16)):
+        cloud = PointCloud(xyz=xyz, ring=ring, ring_order="top_down", source="warmup")
+        for method in METHODS:
+            LidarDetector(spec, DetectorConfig(ground_method=method, min_cluster_size=1)).detect(cloud)
+
+
+def time_detector(detector: LidarDetector, cloud: PointCloud, repeats: int = 50, warmup_runs: int = 3) -> dict[str, float]:
+    """Median wall time per stage over ``repeats`` runs after ``warmup_runs`` (ms)."""
+    for _ in range(max(warmup_runs, 1)):
+        detector.detect(cloud)
+    runs = [detector.detect(cloud).timing_ms for _ in range(repeats)]
+    return {k: float(np.median([r[k] for r in runs])) for k in STAGES}
+
+
+__all__ = ["ConfigError", "Detection", "DetectorConfig", "LidarDetector", "STAGES", "time_detector", "warm_kernels"]
