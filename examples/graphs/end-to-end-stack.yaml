@@ -5,7 +5,7 @@
 # (A backbone that only feeds both heads, without lanes -> obstacles, would leave lanes
 # independent by Definition 2, with the backbone as a shared input noted in the verdict.)
 #   synsimplex graph check examples/graphs/end-to-end-stack.yaml --evidence obstacles=1,lanes=1
-#   -> PS = 0 but SS > 0.
+#   -> PS = 0.8 (lanes -> planner), SS = 0.88: the M2S edge adds the path lanes -> safety -> planner.
 name: end-to-end-stack
 nodes:
   - lidar
@@ -14,7 +14,7 @@ nodes:
   - lanes: 0.01          # map / lane head
   - obstacles: 0.05      # agent / obstacle head: the covered node D_M
   - safety               # the verified LiDAR safety layer: the monitor D_S
-  - planner: 0.001
+  - planner
   - control
 edges:
   - {from: camera, to: backbone, f: 0.9}

@@ -3,8 +3,8 @@
 # detector's output (M2S, zones 1/2/3). Lane detection is independent of obstacle detection
 # (no directed path either way), so the M2S use is admissible (Theorem 2): exit status 0.
 #   synsimplex graph check examples/graphs/reference-stack.yaml
-#   synsimplex graph check examples/graphs/reference-stack.yaml --evidence obstacles=1
-#   -> PS = SS = 0 when only the obstacle detector is faulty.
+#   synsimplex graph check examples/graphs/reference-stack.yaml --evidence obstacles=1,lanes=0
+#   -> ML = 0.8, PS = SS = 0: when only the obstacle detector is faulty the M2S link changes nothing.
 # Intrinsic fault probabilities (per decision) are illustrative, not measured.
 name: reference-stack
 nodes:
@@ -13,7 +13,7 @@ nodes:
   - lanes: 0.01          # lane detector
   - obstacles: 0.05      # obstacle detector: the covered node D_M
   - safety               # the verified LiDAR safety layer: the monitor D_S
-  - planner: 0.001
+  - planner
   - control
 edges:
   - {from: camera, to: lanes, f: 0.9}

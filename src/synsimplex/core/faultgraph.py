@@ -1009,16 +1009,23 @@ class AutonomyGraph:
         pos[self._monitor] = (cx, cy - 1.2)
 
         n_cols = max(columns) + 1
+        node_size = 1900
         fig, ax = plt.subplots(figsize=(max(6.0, 2.2 * n_cols), 5.5))
         pair = FancyBboxPatch((cx - 0.35, cy - 1.65), 0.7, 2.1, boxstyle="round,pad=0.08",
                               fill=False, linestyle="--", edgecolor="#555555", linewidth=1.2)
         ax.add_patch(pair)
         ax.text(cx, cy + 0.62, "Simplex pair", ha="center", va="bottom", fontsize=8, color="#555555")
-        depend = [(e.source, e.target) for e in self._edges]
-        nx.draw_networkx_edges(g, pos, edgelist=depend, ax=ax, edge_color="#616161", arrows=True,
-                               arrowsize=14, node_size=1500)
-        nx.draw_networkx_edge_labels(g, pos, edge_labels={(e.source, e.target): f"{e.f:g}" for e in self._edges},
-                                     ax=ax, font_size=7)
+        # edges skipping a layer are curved so that they do not hide behind collinear ones
+        for long_edges, rad in ((False, 0.0), (True, 0.2)):
+            chosen = [e for e in self._edges if (abs(layer[e.target] - layer[e.source]) > 1) == long_edges]
+            if not chosen:
+                continue
+            style = f"arc3,rad={rad}"
+            nx.draw_networkx_edges(g, pos, edgelist=[(e.source, e.target) for e in chosen], ax=ax,
+                                   edge_color="#616161", arrows=True, arrowsize=14, node_size=node_size,
+                                   connectionstyle=style)
+            nx.draw_networkx_edge_labels(g, pos, edge_labels={(e.source, e.target): f"{e.f:g}" for e in chosen},
+                                         ax=ax, font_size=7, connectionstyle=style)
         verdicts = report.verdicts
         m2s_graph = nx.DiGraph()
         m2s_graph.add_nodes_from(pos)
@@ -1027,11 +1034,13 @@ class AutonomyGraph:
         for s in self._m2s:
             colour = "#2e7d32" if verdicts[s].admissible else "#c62828"
             nx.draw_networkx_edges(m2s_graph, pos, edgelist=[(s, self._monitor)], ax=ax, edge_color=colour,
-                                   style="dashed", arrows=True, arrowsize=14, node_size=1500,
+                                   style="dashed", arrows=True, arrowsize=14, node_size=node_size,
                                    connectionstyle="arc3,rad=0.25")
-        nx.draw_networkx_nodes(g, pos, ax=ax, node_size=1500,
+            nx.draw_networkx_edge_labels(m2s_graph, pos, edge_labels={(s, self._monitor): f"M2S {self._m2s_f[s]:g}"},
+                                         ax=ax, font_size=7, font_color=colour, connectionstyle="arc3,rad=0.25")
+        nx.draw_networkx_nodes(g, pos, ax=ax, node_size=node_size,
                                node_color=[colours[classes[n]] for n in g.nodes], edgecolors="black")
-        nx.draw_networkx_labels(g, pos, ax=ax, font_size=8)
+        nx.draw_networkx_labels(g, pos, ax=ax, font_size=7)
         handles = [Patch(color=c, label=k) for k, c in colours.items()]
         handles += [Line2D([0], [0], color="#2e7d32", linestyle="--", label="M2S admissible"),
                     Line2D([0], [0], color="#c62828", linestyle="--", label="M2S inadmissible")]
