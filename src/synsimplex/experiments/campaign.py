@@ -22,6 +22,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import json
+import math
 import multiprocessing as mp
 import os
 import shlex
@@ -31,6 +32,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 
@@ -503,3 +506,272 @@ def _ray_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, warm: bo
         _worker_init(warm)
         _RAY_WARM["done"] = True
     return _pool_call(fn, task, trace_dir)
+
+
+# ----------------------------------------------------------------------------------------------
+# Campaign spec (YAML): N randomized scenarios × architectures.
+
+
+#: Spec range name → (scenario override key, lower bound, strict?) — the draw must be >= / > the bound.
+RANGE_FIELDS: dict[str, tuple[str, float | None, bool]] = {
+    "obstacle_distance_m": ("obstacle_distance_m", 0.0, True),
+    "obstacle_height_m": ("obstacle_height_m", 0.0, True),
+    "obstacle_width_m": ("obstacle_width_m", 0.0, True),
+    "lateral_offset_m": ("obstacle_lateral_offset_m", None, False),
+    "ego_speed_mps": ("ego_speed_mps", 0.0, False),
+    "lidar_rate_hz": ("lidar_rate_hz", 0.0, True),
+}
+#: Spec choice name → scenario override key.
+CHOICE_FIELDS: dict[str, str] = {"sensor": "sensor", "fault": "fault"}
+
+
+def _known_faults() -> tuple[str, ...]:
+    from synsimplex.sim import scenarios
+
+    return tuple(getattr(scenarios, "FAULT_TYPES", ()))
+
+
+class Ranges(BaseModel):
+    """Uniform ranges ``[min, max]`` of the randomized scenario parameters (omit = scenario default)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    obstacle_distance_m: tuple[float, float] | None = None
+    obstacle_height_m: tuple[float, float] | None = None
+    obstacle_width_m: tuple[float, float] | None = None
+    lateral_offset_m: tuple[float, float] | None = None
+    ego_speed_mps: tuple[float, float] | None = None
+    lidar_rate_hz: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> "Ranges":
+        for name, (_, bound, strict) in RANGE_FIELDS.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            lo, hi = value
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError(f"{name} must be finite, got [{lo}, {hi}]")
+            if lo > hi:
+                raise ValueError(f"{name}: min {lo} > max {hi}")
+            if bound is not None and (lo <= bound if strict else lo < bound):
+                raise ValueError(f"{name} must be {'>' if strict else '>='} {bound:g}, got min {lo}")
+        return self
+
+
+class Choices(BaseModel):
+    """Discrete parameters drawn uniformly per scenario (omit = scenario default)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sensor: list[str] | None = Field(default=None, min_length=1)
+    fault: list[str] | None = Field(default=None, min_length=1)
+
+    @field_validator("sensor")
+    @classmethod
+    def _sensors(cls, value):
+        if value is None:
+            return value
+        from synsimplex.lidar.sensors import preset_names
+
+        known = tuple(preset_names())
+        for s in value:
+            if s not in known:
+                raise ValueError(f"unknown sensor preset {s!r} (choose from {', '.join(known)})")
+        return value
+
+    @field_validator("fault")
+    @classmethod
+    def _faults(cls, value):
+        if value is None:
+            return value
+        known = _known_faults()
+        for f in value:
+            if known and f not in known:
+                raise ValueError(f"unknown fault type {f!r} (choose from {', '.join(known)})")
+        return value
+
+
+class CampaignSpec(BaseModel):
+    """A randomized falsification campaign (examples/campaigns/*.yaml; docs/experiments.md).
+
+    Draw ``i`` (0 ≤ i < episodes) samples every range and choice with its own generator
+    ``numpy.random.default_rng([seed, i])`` and runs on *every* listed architecture with the
+    episode seed ``seed + i``; the drawn values become ``--set`` overrides of ``scenario``, so each
+    episode is reproducible with one ``synsimplex run`` command.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(default="campaign", min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    scenario: str = Field(min_length=1)
+    episodes: int = Field(gt=0)
+    seed: int = Field(default=0, ge=0)
+    architectures: list[str] = Field(min_length=1)
+    ranges: Ranges = Ranges()
+    choices: Choices = Choices()
+    set: dict[str, str | float | int | bool] = Field(default_factory=dict)
+    executor: str = "process"
+    jobs: int | None = Field(default=None, gt=0)
+    address: str | None = None
+    trace: bool = False
+    decimals: int = Field(default=3, ge=0, le=9)
+
+    @field_validator("architectures")
+    @classmethod
+    def _archs(cls, value):
+        from synsimplex.sim.metrics import ARCHITECTURE_ORDER
+
+        for a in value:
+            if a not in ARCHITECTURE_ORDER:
+                raise ValueError(f"unknown architecture {a!r} (choose from {', '.join(ARCHITECTURE_ORDER)})")
+        if len(set(value)) != len(value):
+            raise ValueError(f"architectures listed twice: {value}")
+        return value
+
+    @field_validator("executor")
+    @classmethod
+    def _executor(cls, value):
+        if value not in EXECUTORS:
+            raise ValueError(f"unknown executor {value!r} (choose from {', '.join(EXECUTORS)})")
+        return value
+
+    @model_validator(mode="after")
+    def _address(self) -> "CampaignSpec":
+        if self.address is not None and self.executor != "ray":
+            raise ValueError(f"address {self.address!r} needs executor 'ray' (got {self.executor!r})")
+        return self
+
+    def draw(self, i: int) -> list[tuple[str, str]]:
+        """The ``--set`` overrides of draw ``i``: fixed ``set`` entries first, then the ranges and
+        choices in a fixed order, values rounded to ``decimals``."""
+        import numpy as np
+
+        rng = np.random.default_rng([self.seed, i])
+        pairs = [(k, _as_text(v)) for k, v in self.set.items()]
+        for name, (key, _, _) in RANGE_FIELDS.items():
+            value = getattr(self.ranges, name)
+            if value is not None:
+                x = round(float(rng.uniform(value[0], value[1])), self.decimals)
+                pairs.append((key, _as_text(min(max(x, value[0]), value[1]))))
+        for name, key in CHOICE_FIELDS.items():
+            options = getattr(self.choices, name)
+            if options is not None:
+                pairs.append((key, options[int(rng.integers(len(options)))]))
+        return pairs
+
+    def tasks(self, episodes: int | None = None, *, resolve: bool = True) -> list[EpisodeTask]:
+        """All tasks of the campaign (``episodes`` overrides the spec's count). With ``resolve``
+        every draw is loaded through ``load_scenario`` (a bad key or value fails here, before
+        anything runs) and its resolved configuration enters the task key."""
+        n = self.episodes if episodes is None else episodes
+        out = []
+        for i in range(n):
+            overrides = tuple(self.draw(i))
+            digest = ""
+            if resolve:
+                try:
+                    digest = resolved_fingerprint(self.scenario, overrides)
+                except (ValueError, KeyError, OSError) as exc:
+                    raise CampaignError(f"scenario {self.scenario!r} with draw {i} "
+                                        f"({', '.join(f'{k}={v}' for k, v in overrides)}): {exc}") from None
+            for arch in self.architectures:
+                out.append(EpisodeTask(self.name, self.scenario, arch, self.seed + i, overrides, digest,
+                                       params=(("draw", i),)))
+        return out
+
+
+def _as_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def load_campaign_spec(path: Path | str, **overrides: Any) -> CampaignSpec:
+    """Read and validate a campaign spec YAML; ``overrides`` (non-None) replace top-level fields
+    (the CLI's --jobs, --executor, --address). Raises CampaignError naming the field."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise CampaignError(f"campaign spec {str(path)!r} not found") from None
+    except yaml.YAMLError as exc:
+        raise CampaignError(f"campaign spec {str(path)!r} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise CampaignError(f"campaign spec {str(path)!r} must be a mapping, got {type(data).__name__}")
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return spec_from_dict(data, source=str(path))
+
+
+def spec_from_dict(data: dict, source: str = "campaign spec") -> CampaignSpec:
+    """Validate a spec mapping (CampaignError naming the first bad field and value)."""
+    try:
+        return CampaignSpec.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+            msg = err["msg"].removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                msg = "unknown field"
+            got = err.get("input")
+            problems.append(f"{loc}: {msg}" + (f" (got {got!r})" if err["type"] != "value_error" and not isinstance(got, dict) else ""))
+        raise CampaignError(f"{source}: " + "; ".join(problems)) from None
+
+
+# ----------------------------------------------------------------------------------------------
+# Progress display.
+
+
+class progress_bar:
+    """Context manager giving a :data:`ProgressFn` that drives a rich progress bar (episodes done,
+    rate, elapsed and remaining time, collisions so far). Quiet when stderr is not a terminal
+    unless ``always=True``, so logs of CI and batch jobs stay small."""
+
+    def __init__(self, total: int, label: str = "episodes", *, always: bool = False):
+        self.total = total
+        self.label = label
+        self.always = always
+        self.collisions = 0
+        self._progress = None
+        self._task = None
+
+    def __enter__(self) -> ProgressFn:
+        import sys
+
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        console = Console(stderr=True)
+        if self.always or sys.stderr.isatty():
+            self._progress = Progress(
+                TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
+                TextColumn("[red]{task.fields[coll]}"), console=console, transient=False,
+            )
+            self._progress.start()
+            self._task = self._progress.add_task(self.label, total=self.total, rate="", coll="")
+        self._t0 = time.perf_counter()
+        self._first_new: float | None = None
+        self._new = 0
+        return self.update
+
+    def update(self, done: int, total: int, record: dict) -> None:
+        if record.get("collided"):
+            self.collisions += 1
+        if self._progress is None:
+            return
+        now = time.perf_counter()
+        rate = ""
+        if done > 0:
+            rate = f"{done / max(now - self._t0, 1e-9):.1f} ep/s"
+        self._progress.update(self._task, completed=done, total=total, rate=rate,
+                              coll=f"{self.collisions} collided" if self.collisions else "")
+
+    def __exit__(self, *exc) -> None:
+        if self._progress is not None:
+            self._progress.stop()

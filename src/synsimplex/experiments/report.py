@@ -385,3 +385,99 @@ def write_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], meta
                                                          out / f"{plot_experiment}_interventions.png",
                                                          title=f"{plot_experiment}: safety-layer interventions per run")
     return paths
+
+
+# ----------------------------------------------------------------------------------------------
+# Campaign summary: in-envelope vs out-of-envelope, and every collision with its reproduce command.
+
+
+def envelope_of(record: Mapping[str, Any]) -> str | None:
+    """``"in"`` when the episode lies inside the verified envelope (ego speed ≤ v_max_safe and
+    obstacle height ≥ h_req at the obstacle's distance, as the runner reports in
+    ``params["in_envelope"]`` or through its terms), ``"out"`` otherwise, ``None`` if unknown."""
+    params = record.get("params") if isinstance(record.get("params"), Mapping) else {}
+    flat = {**{k[len("param_"):]: v for k, v in record.items() if isinstance(k, str) and k.startswith("param_")}, **params}
+    flag = flat.get("in_envelope")
+    if isinstance(flag, bool):
+        return "in" if flag else "out"
+    if isinstance(flag, str) and flag.lower() in ("true", "false"):
+        return "in" if flag.lower() == "true" else "out"
+    try:
+        speed_ok = float(flat["ego_speed_mps"]) <= float(flat["v_max_safe_mps"])
+        height_ok = float(flat["obstacle_height_m"]) >= float(flat["h_req_m"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return "in" if speed_ok and height_ok else "out"
+
+
+def campaign_summary(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> dict:
+    """``{"by_architecture": {arch: {"all"|"in_envelope"|"out_of_envelope"|"unknown_envelope":
+    metrics}}, "collisions": [...], "in_envelope_collisions": {arch: n}, "meta": meta}``; each
+    collision lists key, architecture, seed, envelope, params and the exact reproduce command."""
+    from synsimplex.sim.metrics import group_metrics
+
+    names = {"in": "in_envelope", "out": "out_of_envelope", None: "unknown_envelope"}
+    by_arch: dict[str, dict[str, list]] = {}
+    collisions = []
+    for r in records:
+        env = envelope_of(r)
+        arch = str(r["architecture"])
+        groups = by_arch.setdefault(arch, {})
+        groups.setdefault("all", []).append(r)
+        groups.setdefault(names[env], []).append(r)
+        if r.get("collided") in (True, "True", "true", 1) or float(r.get("n_collisions") or 0) > 0:
+            collisions.append({
+                "key": r.get("key"), "architecture": arch, "seed": r.get("seed"), "envelope": names[env],
+                "time_s": r.get("time_s"), "overrides": r.get("overrides", {}), "params": r.get("params", {}),
+                "command": r.get("command"),
+            })
+    ordered = sorted(by_arch, key=lambda a: ARCHITECTURE_ORDER.index(a) if a in ARCHITECTURE_ORDER else 99)
+    summary = {
+        "by_architecture": {a: {g: group_metrics(rs) for g, rs in by_arch[a].items()} for a in ordered},
+        "collisions": collisions,
+        "in_envelope_collisions": {a: sum(1 for c in collisions if c["architecture"] == a and c["envelope"] == "in_envelope")
+                                   for a in ordered},
+        "meta": dict(meta),
+    }
+    return summary
+
+
+def campaign_md(summary: Mapping[str, Any]) -> str:
+    """Markdown text of a campaign's summary.md."""
+    meta = summary.get("meta", {})
+    lines = [f"# Campaign {meta.get('name', '')}".rstrip(), ""]
+    if meta:
+        lines += [f"_{meta.get('episodes', '?')} episodes; scenario {meta.get('scenario', '?')}; "
+                  f"seed {meta.get('seed', '?')}; wall time {_fmt(meta.get('wall_s'), 1)} s_", ""]
+    lines += [
+        "In-envelope = ego speed ≤ v_max_safe and obstacle height ≥ h_req at its distance: there the safety "
+        "layer's guarantee applies and PS / SS must never collide.",
+        "",
+        "| Agent | envelope | runs | collisions | CR | TC, s | RCR |",
+        "|:--|:--|--:|--:|--:|--:|--:|",
+    ]
+    for arch, groups in summary.get("by_architecture", {}).items():
+        for g in ("in_envelope", "out_of_envelope", "unknown_envelope"):
+            m = groups.get(g)
+            if m:
+                lines.append(f"| {ARCH_LABELS.get(arch, arch)} | {g.replace('_', ' ')} | {m['runs']} | "
+                             f"{m['collisions']} | {_fmt(m['CR'])} | {_fmt(m['TC'])} | {_fmt(m['RCR'])} |")
+    coll = summary.get("collisions", [])
+    lines += ["", f"## Collisions ({len(coll)})", ""]
+    if not coll:
+        lines.append("None.")
+    for c in coll:
+        lines.append(f"- **{ARCH_LABELS.get(c['architecture'], c['architecture'])}**, {c['envelope'].replace('_', ' ')}, "
+                     f"seed {c['seed']}: `{c['command']}`")
+    return "\n".join(lines) + "\n"
+
+
+def write_campaign_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> dict[str, Path]:
+    """Write summary.json, summary.md and runs.csv of a campaign into ``out_dir`` (atomic)."""
+    out = Path(out_dir)
+    summary = campaign_summary(records, meta)
+    text = json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n"
+    atomic_write_text(out / "summary.json", text)
+    atomic_write_text(out / "summary.md", campaign_md(summary))
+    write_runs_csv(records, out / "runs.csv")
+    return {"summary": out / "summary.json", "summary_md": out / "summary.md", "runs": out / "runs.csv"}

@@ -1,0 +1,107 @@
+"""`synsimplex campaign`: a randomized falsification campaign from a spec YAML.
+
+    synsimplex campaign SPEC.yaml --out DIR [--jobs J] [--executor process|ray] [--address A]
+                        [--episodes N] [--no-resume]
+
+Draws ``episodes`` randomized scenarios from the spec's ranges (examples/campaigns/*.yaml,
+docs/experiments.md), runs each under every listed architecture, appends one fsync'ed JSON line
+per finished episode to ``DIR/records.jsonl`` (a restart skips finished episodes), then writes
+``DIR/summary.json``, ``DIR/summary.md`` (in-envelope vs out-of-envelope, every collision with its
+``synsimplex run`` reproduce command) and ``DIR/runs.csv``. Exit 0 when no episode inside the
+envelope collided under a safety-backed architecture (ps, ss-*), 1 otherwise, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "campaign",
+        help="run a randomized falsification campaign from a spec YAML",
+        description="Run N randomized scenarios × architectures on a local process pool or Ray; results are "
+        "appended per episode (resumable) and summarised in/out of the detectability envelope, with a "
+        "reproduce command for every collision.",
+    )
+    p.add_argument("spec", metavar="SPEC.yaml", help="campaign spec (see examples/campaigns/)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (records.jsonl, summary.json, summary.md, runs.csv)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: spec's jobs, else all usable CPUs)")
+    p.add_argument("--executor", default=None, help="process (default) or ray")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    p.add_argument("--episodes", type=int, default=None, help="number of randomized scenarios (overrides the spec)")
+    p.add_argument("--no-resume", action="store_true", help="refuse to continue an existing DIR/records.jsonl")
+    p.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from synsimplex.commands import fail
+
+    if args.episodes is not None and args.episodes < 1:
+        return fail(f"--episodes must be >= 1, got {args.episodes}")
+    if args.jobs is not None and args.jobs < 1:
+        return fail(f"--jobs must be >= 1, got {args.jobs}")
+
+    from synsimplex.experiments.campaign import (
+        CampaignError,
+        atomic_write_text,
+        default_jobs,
+        load_campaign_spec,
+        progress_bar,
+        run_many,
+    )
+    from synsimplex.experiments.report import campaign_md, write_campaign_report
+
+    t0 = time.perf_counter()
+    try:
+        spec = load_campaign_spec(args.spec, jobs=args.jobs, executor=args.executor, address=args.address,
+                                  episodes=args.episodes)
+        tasks = spec.tasks()  # every draw resolved through load_scenario: bad keys fail here
+    except CampaignError as exc:
+        return fail(str(exc))
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return fail(f"--out {str(out)!r} exists and is not a folder")
+    jobs = spec.jobs or default_jobs()
+    try:
+        with progress_bar(len(tasks), spec.name) as progress:
+            records = run_many(tasks, out=out / "records.jsonl", jobs=jobs, executor=spec.executor,
+                               address=spec.address, resume=not args.no_resume,
+                               trace_dir=(out / "traces") if spec.trace else None, progress=progress)
+    except CampaignError as exc:
+        status = 2 if ("needs Ray" in str(exc) or "cannot connect" in str(exc) or "already holds" in str(exc)) else 1
+        return fail(str(exc), status)
+    wall = time.perf_counter() - t0
+
+    import yaml
+
+    atomic_write_text(out / "spec.yaml", yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False))
+    meta = {
+        "name": spec.name,
+        "scenario": spec.scenario,
+        "seed": spec.seed,
+        "draws": spec.episodes,
+        "episodes": len(records),
+        "architectures": list(spec.architectures),
+        "executor": spec.executor,
+        "jobs": jobs,
+        "wall_s": round(wall, 2),
+        "episodes_per_s": round(len(records) / wall, 2) if wall > 0 else None,
+    }
+    write_campaign_report(out, records, meta)
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from synsimplex.experiments.report import campaign_summary
+
+    summary = campaign_summary(records, meta)
+    Console(width=140).print(Markdown(campaign_md(summary)))
+    unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}
+    if unsafe:
+        print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
+        return 1
+    return 0

@@ -1,0 +1,202 @@
+"""`synsimplex paper`: the paper's whole closed-loop evaluation in one command.
+
+    synsimplex paper [--runs 10] [--out results] [--seed 0] [--jobs J] [--s2m-runs 39]
+                     [--preset paper|default] [--resume] [--no-gif]
+
+Runs Exp 1 (in-lane obstacle) and Exp 2 (near-lane obstacle) for the five architectures
+(ml, ps, ss-m2s, ss-s2m, ss) × ``--runs`` seeds, plus the S2M planner study (in-lane obstacle,
+responsive planner, ``--s2m-runs`` seeds) through :func:`synsimplex.experiments.campaign.run_many`
+on a process pool, then writes ``summary.json`` (DESIGN.md "Contracts" / Paper run),
+``table.md`` (paper Table I layout), ``runs.csv``, ``records.jsonl``, ``traces/``, the plots and
+an animation, and prints the table and the wall time (paper §Evaluation, §Results).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from pathlib import Path
+
+#: Study → scenario per preset (names in examples/scenarios/). ``paper`` = the paper's protocol
+#: (fault by replay of nominal actions, episodes end at standstill after an emergency brake);
+#: ``default`` = the same scenarios with this project's defaults.
+PRESETS: dict[str, dict[str, str]] = {
+    "paper": {"exp1": "exp1_in_lane", "exp2": "exp2_near_lane", "s2m": "s2m_planner"},
+    "default": {"exp1": "exp1_in_lane", "exp2": "exp2_near_lane", "s2m": "s2m_planner"},
+}
+#: Architectures per study; the S2M study compares the stacks with and without the S2M link.
+STUDY_ARCHITECTURES: dict[str, tuple[str, ...]] = {
+    "exp1": ("ml", "ps", "ss-m2s", "ss-s2m", "ss"),
+    "exp2": ("ml", "ps", "ss-m2s", "ss-s2m", "ss"),
+    "s2m": ("ps", "ss-s2m", "ss"),
+}
+#: The run rendered to animation.gif: Exp 2 under SS(M2S), the paper's example figure.
+ANIMATION_RUN = ("exp2", "ss-m2s")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "paper",
+        help="reproduce the paper's evaluation (Table I + S2M study) and write results/",
+        description="Run Exp 1 and Exp 2 for ml, ps, ss-m2s, ss-s2m and ss (--runs seeds each) and the S2M "
+        "planner study (--s2m-runs seeds), then write summary.json, table.md, runs.csv, traces/, plots and "
+        "an animation into --out, and print the table.",
+    )
+    p.add_argument("--runs", type=int, default=10, help="runs per experiment and architecture (default 10, as the paper)")
+    p.add_argument("--out", default="results", help="output folder (default results/)")
+    p.add_argument("--seed", type=int, default=0, help="first seed; runs use seed, seed+1, … (default 0)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all usable CPUs)")
+    p.add_argument("--s2m-runs", type=int, default=39, help="runs per architecture of the S2M study (default 39, as the paper)")
+    p.add_argument("--preset", default="paper", help="scenario set: paper (default) or default")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse finished episodes from OUT/records.jsonl (same scenarios and seeds) instead of starting afresh")
+    p.add_argument("--no-gif", action="store_true", help="skip the rendered animation")
+    p.set_defaults(handler=_run)
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for dist in ("synergistic-simplex", "numpy", "numba", "shapely", "highway-env", "gymnasium", "pydantic"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def build_tasks(preset: str, runs: int, s2m_runs: int, seed: int):
+    """The paper's task list and the scenario of each study (CampaignError/ValueError on bad scenarios)."""
+    from synsimplex.experiments.campaign import EpisodeTask, resolved_fingerprint
+
+    tasks = []
+    scenarios = PRESETS[preset]
+    for study, scenario in scenarios.items():
+        n = s2m_runs if study == "s2m" else runs
+        if n == 0:
+            continue
+        digest = resolved_fingerprint(scenario)
+        for arch in STUDY_ARCHITECTURES[study]:
+            for s in range(seed, seed + n):
+                tasks.append(EpisodeTask(study, scenario, arch, s, (), digest))
+    return tasks
+
+
+def _scenario_file(name: str) -> str:
+    from synsimplex.sim import scenarios
+
+    finder = getattr(scenarios, "scenario_path", None)
+    if callable(finder):
+        try:
+            return str(finder(name))
+        except Exception:  # a name without a file (built-in) is fine
+            return name
+    return name
+
+
+def _run(args: argparse.Namespace) -> int:
+    from synsimplex.commands import fail
+
+    if args.runs < 1:
+        return fail(f"--runs must be >= 1, got {args.runs}")
+    if args.s2m_runs < 0:
+        return fail(f"--s2m-runs must be >= 0, got {args.s2m_runs}")
+    if args.jobs is not None and args.jobs < 1:
+        return fail(f"--jobs must be >= 1, got {args.jobs}")
+    if args.seed < 0:
+        return fail(f"--seed must be >= 0, got {args.seed}")
+    if args.preset not in PRESETS:
+        return fail(f"--preset: unknown preset {args.preset!r} (choose from {', '.join(PRESETS)})")
+
+    from synsimplex.experiments.campaign import CampaignError, default_jobs, progress_bar, run_many
+    from synsimplex.experiments.report import table_md, write_gif, write_report
+
+    t0 = time.perf_counter()
+    try:
+        tasks = build_tasks(args.preset, args.runs, args.s2m_runs, args.seed)
+    except (ValueError, KeyError, OSError) as exc:
+        return fail(f"--preset {args.preset!r}: cannot load its scenarios: {exc}")
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return fail(f"--out {str(out)!r} exists and is not a folder")
+    records_path = out / "records.jsonl"
+    trace_dir = out / "traces"
+    if not args.resume:
+        _clear_previous(records_path, trace_dir)
+    jobs = args.jobs or default_jobs()
+
+    try:
+        with progress_bar(len(tasks), "paper") as progress:
+            records = run_many(tasks, out=records_path, jobs=jobs, trace_dir=trace_dir, progress=progress)
+    except CampaignError as exc:
+        return fail(str(exc), 1)
+    episodes_wall = time.perf_counter() - t0
+
+    gif_path = None
+    if not args.no_gif:
+        gif_path = _animation(out, tasks, write_gif)
+
+    params = [r.get("params") or {} for r in records]
+    v_caps = sorted({round(float(p["v_max_safe_mps"]), 4) for p in params if p.get("v_max_safe_mps") is not None})
+    meta = {
+        "command": "synsimplex " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("synsimplex") else
+                   f"synsimplex paper --runs {args.runs} --out {args.out} --seed {args.seed} --s2m-runs {args.s2m_runs}",
+        "preset": args.preset,
+        "runs": args.runs,
+        "s2m_runs": args.s2m_runs,
+        "seed": args.seed,
+        "seeds": {study: [args.seed, args.seed + (args.s2m_runs if study == "s2m" else args.runs) - 1]
+                  for study in PRESETS[args.preset]},
+        "architectures": {study: list(a) for study, a in STUDY_ARCHITECTURES.items()},
+        "scenarios": {study: {"name": name, "file": _scenario_file(name)} for study, name in PRESETS[args.preset].items()},
+        "episodes": len(records),
+        "jobs": jobs,
+        "episodes_wall_s": round(episodes_wall, 2),
+        "v_max_safe_mps": v_caps[0] if len(v_caps) == 1 else (v_caps or None),
+        "versions": _versions(),
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "animation": str(gif_path.name) if gif_path else None,
+    }
+    meta["wall_s"] = round(time.perf_counter() - t0, 2)
+    write_report(out, records, meta)
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from synsimplex.experiments.report import build_summary
+
+    console = Console(width=120)
+    console.print(Markdown(table_md(build_summary(records, meta))))
+    console.print(f"[bold]{len(records)} episodes in {meta['wall_s']:.1f} s[/] with {jobs} worker(s) → {out}/")
+    return 0
+
+
+def _clear_previous(records_path: Path, trace_dir: Path) -> None:
+    """Start afresh: remove only the files this command writes (records, traces)."""
+    if records_path.exists():
+        records_path.unlink()
+    if trace_dir.is_dir():
+        for f in trace_dir.glob("*.json"):
+            f.unlink()
+
+
+def _animation(out: Path, tasks, write_gif) -> Path | None:
+    """Render the ANIMATION_RUN episode with highway-env into OUT/animation.gif."""
+    from synsimplex.sim.runner import run_episode
+    from synsimplex.sim.scenarios import load_scenario
+
+    study, arch = ANIMATION_RUN
+    task = next((t for t in tasks if t.experiment == study and t.architecture == arch), None)
+    if task is None:
+        return None
+    result = run_episode(load_scenario(task.scenario), arch, task.seed, trace=False, render=True)
+    frames = getattr(result, "frames", None)
+    if not frames:
+        print("warning: highway-env returned no frames; animation skipped", file=sys.stderr)
+        return None
+    return write_gif(frames, out / "animation.gif", fps=max(1.0, len(frames) / max(result.time_s, 1e-6)))
+

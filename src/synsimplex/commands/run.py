@@ -1,0 +1,133 @@
+"""`synsimplex run`: one closed-loop episode (the reproduce command a campaign lists).
+
+    synsimplex run --scenario NAME|FILE --arch A --seed S [--set key=value ...]
+                   [--trace out.json] [--gif out.gif] [--json]
+
+Runs ``run_episode(load_scenario(scenario, overrides), arch, seed)`` and prints its result
+(DESIGN.md "Closed loop and experiments"). Unknown architecture, scenario or scenario key →
+exit 2 with a message naming the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run one closed-loop episode and print its result",
+        description="Run one episode of a scenario (examples/scenarios/<name>.yaml or a YAML file) under one "
+        "architecture (ml, ps, ss-m2s, ss-s2m, ss) and seed. The same (scenario, --set, arch, seed) always "
+        "gives the same episode: this is the reproduce command that campaign summaries list.",
+    )
+    p.add_argument("--scenario", required=True, help="scenario name or YAML file")
+    p.add_argument("--arch", required=True, metavar="ARCH", help="ml | ps | ss-m2s | ss-s2m | ss")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario field (repeatable), e.g. --set ego_speed_mps=12")
+    p.add_argument("--trace", metavar="OUT.json", help="write the per-tick trace as JSON")
+    p.add_argument("--gif", metavar="OUT.gif", help="render the episode with highway-env and write a GIF")
+    p.add_argument("--fps", type=float, default=10.0, help="GIF frame rate (default 10)")
+    p.add_argument("--json", action="store_true", help="print the result record as JSON")
+    p.set_defaults(handler=_run)
+
+
+def parse_overrides(items: list[str], field: str = "--set") -> list[tuple[str, str]] | str:
+    """``["a=1", "b=x"]`` → ``[("a", "1"), ("b", "x")]``; an error message string on bad input."""
+    pairs = []
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            return f"{field}: expected KEY=VALUE, got {item!r}"
+        pairs.append((key.strip(), value.strip()))
+    return pairs
+
+
+def _run(args: argparse.Namespace) -> int:
+    from synsimplex.commands import fail
+    from synsimplex.sim.metrics import ARCHITECTURE_ORDER
+
+    if args.arch not in ARCHITECTURE_ORDER:
+        return fail(f"--arch: unknown architecture {args.arch!r} (choose from {', '.join(ARCHITECTURE_ORDER)})")
+    if args.seed < 0:
+        return fail(f"--seed must be >= 0, got {args.seed}")
+    if not args.fps > 0:
+        return fail(f"--fps must be > 0, got {args.fps}")
+    overrides = parse_overrides(args.overrides)
+    if isinstance(overrides, str):
+        return fail(overrides)
+
+    from synsimplex.experiments.campaign import EpisodeTask, _json_default, atomic_write_text, finish_record
+    from synsimplex.sim.scenarios import load_scenario
+
+    try:
+        config = load_scenario(args.scenario, dict(overrides) if overrides else None)
+    except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
+        return fail(f"--scenario {args.scenario!r}: {exc}")
+
+    import time
+
+    from synsimplex.sim.runner import run_episode
+
+    t0 = time.perf_counter()
+    result = run_episode(config, args.arch, args.seed, trace=bool(args.trace), render=bool(args.gif))
+    wall = time.perf_counter() - t0
+    task = EpisodeTask(str(getattr(result, "experiment", "") or args.scenario), args.scenario, args.arch, args.seed,
+                       tuple(overrides))
+    record = finish_record(task, dict(result.to_record()), wall)
+
+    if args.trace:
+        payload = {"key": task.key, "command": task.command(), "params": getattr(result, "params", {}),
+                   "trace": result.trace}
+        atomic_write_text(_path(args.trace), json.dumps(payload, default=_json_default))
+    if args.gif:
+        from synsimplex.experiments.report import write_gif
+
+        frames = getattr(result, "frames", None) or []
+        if not frames:
+            return fail("--gif: the episode produced no frames (is highway-env rendering available?)", 1)
+        write_gif(frames, _path(args.gif), fps=args.fps)
+
+    if args.json:
+        print(json.dumps(record, indent=1, default=_json_default))
+    else:
+        _print_record(record, args)
+    return 0
+
+
+def _path(text: str):
+    from pathlib import Path
+
+    return Path(text)
+
+
+def _print_record(record: dict, args: argparse.Namespace) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from synsimplex.sim.metrics import counts
+
+    table = Table(title=f"{args.scenario} · {args.arch} · seed {args.seed}", show_header=False)
+    table.add_column("field", style="bold")
+    table.add_column("value")
+    for key in ("end_reason", "collided", "n_collisions", "completed", "time_s"):
+        if key in record:
+            value = record[key]
+            table.add_row(key, f"{value:.2f}" if isinstance(value, float) else str(value))
+    for prefix in ("interventions", "branches"):
+        found = counts(record, prefix)
+        if found:
+            table.add_row(prefix, ", ".join(f"{k} {v:g}" for k, v in found.items()))
+    params = record.get("params")
+    if isinstance(params, dict):
+        for k, v in params.items():
+            table.add_row(k, f"{v:.3f}" if isinstance(v, float) else str(v))
+    table.add_row("wall time", f"{record['wall_s']:.2f} s")
+    if args.trace:
+        table.add_row("trace", args.trace)
+    if args.gif:
+        table.add_row("gif", args.gif)
+    Console(width=120, file=sys.stdout).print(table)
