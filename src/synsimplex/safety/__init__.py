@@ -1,0 +1,58 @@
+"""The AV safety layer (paper §Application to AVs; DESIGN.md "Safety layer"; docs/safety.md).
+
+* :mod:`.envelope` — braking distance D_b, adjust(d), criticality, speed cap, Ver(x, plan).
+* :mod:`.coverage` — projection coverage of verified obstacles by ML detections.
+* :mod:`.zones` — zone policies: Perception Simplex (all zone 1), lanes (M2S).
+* :mod:`.layer` — :class:`SafetyLayer`: detector + fail-safes + zones + response + S2M.
+"""
+
+from synsimplex.safety.coverage import coverage, is_seen
+from synsimplex.safety.envelope import (
+    PlanCheck,
+    adjust_distance,
+    braking_distance,
+    is_critical,
+    speed_cap,
+    stopping_horizon_m,
+    verify_plan,
+)
+from synsimplex.safety.layer import (
+    SAFETY_ARCHITECTURES,
+    LayerState,
+    SafetyConfig,
+    SafetyConfigError,
+    SafetyLayer,
+    SafetyStep,
+    TrackedObstacle,
+)
+from synsimplex.safety.zones import (
+    ZONE_RESPONSE,
+    LaneZones,
+    PerceptionSimplexZones,
+    ZoneAssignment,
+    ZonePolicy,
+)
+
+__all__ = [
+    "LaneZones",
+    "LayerState",
+    "PerceptionSimplexZones",
+    "PlanCheck",
+    "SAFETY_ARCHITECTURES",
+    "SafetyConfig",
+    "SafetyConfigError",
+    "SafetyLayer",
+    "SafetyStep",
+    "TrackedObstacle",
+    "ZONE_RESPONSE",
+    "ZoneAssignment",
+    "ZonePolicy",
+    "adjust_distance",
+    "braking_distance",
+    "coverage",
+    "is_critical",
+    "is_seen",
+    "speed_cap",
+    "stopping_horizon_m",
+    "verify_plan",
+]

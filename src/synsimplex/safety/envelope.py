@@ -139,17 +139,39 @@ def stopping_horizon_m(
     return max(0.0, float(inverse_adjust_distance(db + la + oh, scale, offset_m)) - oh)
 
 
-def speed_cap(spec: Any, h_min_m: float, a_brake_mps2: float, latency_s: float, **kwargs: Any) -> Any:
-    """v_max_safe of the sensor for obstacles of height ≥ ``h_min_m`` (m), a SafeSpeed with every
-    term (DESIGN.md "v_max_safe"; delegates to :func:`synsimplex.lidar.detectability.v_max_safe`).
-    ``latency_s`` is the total latency τ in s, ``kwargs`` go to ``v_max_safe``.
+def speed_cap(
+    spec: Any,
+    h_min_m: float,
+    a_brake_mps2: float = PS_BRAKE_DECEL_MPS2,
+    latency_s: float = PS_CONTROL_LATENCY_S,
+    *,
+    front_overhang_m: float = 0.0,
+    scale: float = PS_ADJUST_SCALE,
+    offset_m: float = PS_ADJUST_OFFSET_M,
+    include_period: bool = False,
+    **kwargs: Any,
+) -> Any:
+    """v_max_safe of the sensor for obstacles of height ≥ ``h_min_m`` (m): a ``SafeSpeed`` with
+    every term (DESIGN.md "v_max_safe"; :func:`synsimplex.lidar.detectability.v_max_safe`).
+
+    ``latency_s`` is the *total* latency τ (LiDAR period included), s, so that the safety layer's
+    τ and the cap's τ are the same number — or, with ``include_period=True``, the processing +
+    actuation part only and the spec's period is added (then the terms list both); ``kwargs`` (ground angle/method, width, min points,
+    β) go to ``v_max_safe`` and must match the detector's configuration.
     """
     from synsimplex.lidar.detectability import v_max_safe
 
     _check_number("h_min_m", h_min_m, lo_open=True)
-    _check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
-    _check_number("latency_s", latency_s)
-    return v_max_safe(spec, h_min_m, a_brake_mps2, latency_s, **kwargs)
+    return v_max_safe(
+        spec,
+        h_min_m,
+        _check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
+        _check_number("latency_s", latency_s),
+        (scale, offset_m),
+        front_overhang_m=_check_number("front_overhang_m", front_overhang_m),
+        include_period=bool(include_period),
+        **kwargs,
+    )
 
 
 # --- Ver(x, plan) -----------------------------------------------------------------------------

@@ -1,0 +1,84 @@
+"""Synthetic inputs for the safety-layer tests (no simulator)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from shapely.geometry import Polygon, box
+
+from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Plan, Proposal, as_polyline
+
+LANE_W = 3.5
+
+
+@dataclass(frozen=True)
+class FakeObstacle:
+    footprint: Polygon
+    z_max_m: float = -0.3
+    n_points: int = 40
+    label: int = 1
+
+
+@dataclass
+class FakeDetection:
+    obstacles: list
+
+
+@dataclass
+class FakeDetector:
+    """Returns the given footprints (ego frame at the frame's time) for every cloud."""
+
+    footprints: list = field(default_factory=list)
+    calls: int = 0
+
+    def detect(self, cloud):
+        self.calls += 1
+        return FakeDetection([FakeObstacle(fp, label=i + 1) for i, fp in enumerate(self.footprints)])
+
+
+CLOUD = object()  # any non-None value is "a new frame" for a fake detector
+
+
+def car(x: float, y: float = 0.0, length: float = 4.5, width: float = 1.8) -> Polygon:
+    """A car footprint whose rear face is at x (ego frame), centred at lateral y."""
+    return box(x, y - width / 2, x + length, y + width / 2)
+
+
+def lanes(n: int = 3, ego: int = 1, x0: float = -10.0, x1: float = 150.0, shift: float = 0.0) -> LaneEstimate:
+    top = LANE_W / 2 + ego * LANE_W + shift
+    return LaneEstimate(boundaries=tuple(((x0, top - i * LANE_W), (x1, top - i * LANE_W)) for i in range(n + 1)), ego_lane=ego)
+
+
+def ego_state(speed: float = 15.0, x: float = 0.0, y: float = 0.0, heading: float = 0.0, lane: int = 1) -> EgoState:
+    return EgoState(x_m=x, y_m=y, heading_rad=heading, speed_mps=speed, lane_index=lane)
+
+
+def straight_plan(speed: float = 15.0, lane: int = 1, length: float = 80.0) -> Plan:
+    return Plan(target_speed_mps=speed, target_lane=lane, path=((0.0, 0.0), (length, 0.0)))
+
+
+def lane_change_plan(speed: float = 12.0, dy: float = LANE_W, lane: int = 0, start: float = 1.0, length: float = 14.0) -> Plan:
+    xs = np.linspace(0.0, 100.0, 201)
+    s = np.clip((xs - start) / length, 0.0, 1.0)
+    ys = dy * (3 * s**2 - 2 * s**3)
+    return Plan(target_speed_mps=speed, target_lane=lane, path=tuple(zip(xs.tolist(), ys.tolist())))
+
+
+def proposal(
+    control: Control = Control(throttle=0.4),
+    plan: Plan | None = None,
+    detections: tuple = (),
+    lane_estimate: LaneEstimate | None = None,
+) -> Proposal:
+    dets = tuple(DetectedObject(footprint=as_polyline(np.asarray(p.exterior.coords)[:-1])) for p in detections)
+    return Proposal(control=control, plan=plan or straight_plan(), detections=dets, lanes=lane_estimate or lanes())
+
+
+def critical_distance(speed: float, tau: float = 0.11, a: float = 7.0, overhang: float = 2.4) -> float:
+    """Largest closest-point distance (m) at which an obstacle is critical."""
+    return (speed * tau + speed**2 / (2 * a) + overhang + 0.1) / 0.95
+
+
+assert math.isfinite(critical_distance(15.0))

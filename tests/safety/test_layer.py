@@ -1,0 +1,413 @@
+"""Tests of safety/layer.py: every branch of the safety layer with synthetic inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import box
+
+from synsimplex.lidar.sensors import get_sensor
+from synsimplex.mission.types import EMERGENCY_BRAKE, Control, Guardrails, Proposal
+from synsimplex.safety.layer import (
+    SafetyConfig,
+    SafetyConfigError,
+    SafetyLayer,
+    keep_out_polygon,
+    relative_transform,
+)
+from tests.safety.helpers import (
+    CLOUD,
+    FakeDetector,
+    car,
+    critical_distance,
+    ego_state,
+    lane_change_plan,
+    lanes,
+    proposal,
+    straight_plan,
+)
+
+SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.01 s
+FAST_CAP = 40.0  # a speed cap far above the test speeds (the cap has its own tests)
+
+
+def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
+    overrides.setdefault("speed_cap_mps", FAST_CAP)
+    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)))
+
+
+# --- config -------------------------------------------------------------------------------------
+
+
+def test_config_defaults_are_perception_simplex():
+    c = SafetyConfig()
+    assert (c.a_brake_mps2, c.control_latency_s, c.coverage_limit) == (7.0, 0.01, 0.75)
+    assert (c.adjust_scale, c.adjust_offset_m, c.contact_tolerance_m) == (0.95, 0.1, 0.1)
+    assert c.latency_s(SPEC) == pytest.approx(0.11)
+    assert c.deadline_s(SPEC) == pytest.approx(0.25)
+    assert c.architecture == "ps"
+
+
+@pytest.mark.parametrize("arch, lanes_, s2m", [("ps", False, False), ("ss-m2s", True, False), ("ss-s2m", False, True), ("ss", True, True)])
+def test_for_architecture_flags(arch, lanes_, s2m):
+    c = SafetyConfig.for_architecture(arch)
+    assert (c.use_lanes, c.use_s2m) == (lanes_, s2m)
+    assert c.architecture == arch
+
+
+def test_for_architecture_unknown_names_it():
+    with pytest.raises(SafetyConfigError, match="'ml'"):
+        SafetyConfig.for_architecture("ml")
+    with pytest.raises(SafetyConfigError, match="bogus"):
+        SafetyConfig.for_architecture("ps", bogus=1)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("a_brake_mps2", 0.0), ("coverage_limit", 1.5), ("control_latency_s", -0.1), ("frame_deadline_s", math.nan),
+     ("use_lanes", 1), ("s2m_lookahead_s", -1.0), ("h_min_m", 0.0), ("adjust_scale", 1.2)],
+)
+def test_config_validation_names_field(field, value):
+    with pytest.raises(SafetyConfigError, match=field):
+        SafetyConfig(**{field: value})
+
+
+def test_speed_cap_from_detectability():
+    lay = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector())
+    s = lay.safe_speed(2.4)
+    assert 5.0 < s.v_max_mps < 40.0
+    assert s.terms["tau_s"] == pytest.approx(0.11)
+    assert s.terms["h_min_m"] == 1.0
+    # the cap satisfies its own equation: D_b(v_max) = adjust(d_det) - overhang
+    from synsimplex.safety.envelope import braking_distance
+
+    assert braking_distance(s.v_max_mps, 7.0, 0.11) == pytest.approx(s.terms["available_m"], rel=1e-3)
+
+
+# --- PS / M2S obstacle responses -------------------------------------------------------------------
+
+
+def test_unseen_in_lane_obstacle_in_braking_zone_brakes():
+    d = critical_distance(15.0) - 1.0
+    lay = layer("ps", [car(d)])
+    out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
+    assert out.control == EMERGENCY_BRAKE
+    assert out.level == "brake" and out.branch == "fallback" and out.interventions == ("brake",)
+    assert len(out.critical) == 1 and out.critical[0].zone == 1
+    assert out.decision is not None and out.decision.branch == "fallback"
+    assert out.proposal_used is None
+
+
+def test_unseen_obstacle_beyond_braking_zone_passes():
+    d = critical_distance(15.0) + 1.0
+    out = layer("ps", [car(d)]).step(0.0, CLOUD, ego_state(15.0), proposal())
+    assert out.level == "none" and out.branch == "accepted" and out.control == Control(throttle=0.4)
+    assert len(out.unseen) == 1 and not out.critical
+
+
+def test_covered_obstacle_no_intervention():
+    fp = car(critical_distance(15.0) - 3.0)
+    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,)))
+    assert out.level == "none" and out.branch == "accepted"
+    assert out.verified_obstacles[0].seen and out.verified_obstacles[0].coverage == pytest.approx(1.0)
+    assert not out.unseen and not out.critical
+
+
+def test_partially_covered_obstacle_is_unseen():
+    fp = car(10.0)
+    half = box(10.0, 0.0, 14.5, 0.9)  # covers half of the bearing range
+    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(half,)))
+    assert out.level == "brake"
+    assert out.verified_obstacles[0].coverage == pytest.approx(0.5, abs=0.02)
+
+
+def test_ml_already_braking_is_accepted():
+    out = layer("ps", [car(10.0)]).step(0.0, CLOUD, ego_state(15.0), proposal(control=EMERGENCY_BRAKE))
+    assert out.branch == "accepted" and out.level == "none" and out.control == EMERGENCY_BRAKE
+
+
+@pytest.mark.parametrize("arch, level", [("ps", "brake"), ("ss-m2s", "throttle_release")])
+def test_adjacent_lane_obstacle(arch, level):
+    fp = car(12.0, y=3.5)  # parked in the left lane, 12 m ahead
+    ml = Control(throttle=0.4, brake=0.0, steer=0.05)
+    out = layer(arch, [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(control=ml))
+    assert out.level == level and out.branch == "fallback"
+    if level == "throttle_release":
+        assert out.control == Control(throttle=0.0, brake=0.0, steer=0.05)
+        assert out.critical[0].zone == 2
+    else:
+        assert out.control == EMERGENCY_BRAKE
+
+
+def test_zone_3_obstacle_ignored_under_m2s_but_not_ps():
+    fp = car(8.0, y=8.0)  # beyond the adjacent lane
+    assert layer("ss-m2s", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal()).level == "none"
+    assert layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
+
+
+def test_m2s_invalid_lanes_fall_back_to_ps():
+    fp = car(12.0, y=3.5)
+    out = layer("ss-m2s", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(lane_estimate=lanes(shift=7.0)))
+    assert out.level == "brake"
+    assert "PS fallback" in out.zones.reason
+
+
+def test_strongest_response_wins():
+    fps = [car(12.0, y=3.5), car(critical_distance(15.0) - 2.0)]
+    out = layer("ss-m2s", fps).step(0.0, CLOUD, ego_state(15.0), proposal())
+    assert out.level == "brake"
+    assert sorted(o.zone for o in out.critical) == [1, 2]
+
+
+def test_obstacle_behind_front_bumper_is_not_critical():
+    fp = box(-4.0, 2.5, 2.0, 4.5)  # beside the ego, ending before the front bumper (2.4 m)
+    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal())
+    assert out.level == "none" and not out.verified_obstacles[0].ahead
+
+
+def test_no_latch_decision_recomputed_every_tick():
+    fp = car(10.0)
+    lay = layer("ps", [fp])
+    assert lay.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
+    # the ML layer now sees the obstacle: the brake is released at once
+    assert lay.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "none"
+
+
+# --- fail-safes -------------------------------------------------------------------------------
+
+
+def test_proposal_none_brakes():
+    out = layer("ps", []).step(0.0, CLOUD, ego_state(15.0), None)
+    assert out.control == EMERGENCY_BRAKE and out.fault == "no proposal" and out.branch == "fallback"
+    assert out.decision is not None and "no proposal" in out.decision.faults[0]
+
+
+def test_bad_proposal_type_brakes():
+    out = layer("ps", []).step(0.0, CLOUD, ego_state(15.0), "go")
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad proposal"
+
+
+def test_lidar_deadline_brakes():
+    lay = layer("ps", [])
+    assert lay.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "none"
+    assert lay.step(0.2, None, ego_state(15.0, x=3.0), proposal()).level == "none"  # within 0.25 s
+    out = lay.step(0.3, None, ego_state(15.0, x=4.5), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "lidar deadline" and "lidar deadline" in out.reason
+    # a new frame restores normal operation
+    assert lay.step(0.35, CLOUD, ego_state(15.0, x=5.0), proposal()).level == "none"
+
+
+def test_no_frame_yet_brakes():
+    out = layer("ps", []).step(0.0, None, ego_state(15.0), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "lidar deadline"
+
+
+def test_detector_error_brakes():
+    class Broken:
+        def detect(self, cloud):
+            raise ValueError("cloud has NaN points")
+
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP), detector=Broken())
+    out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "lidar error" and "NaN" in out.reason
+
+
+def test_time_must_not_decrease_and_ego_validated():
+    lay = layer("ps", [])
+    lay.step(1.0, CLOUD, ego_state(), proposal())
+    with pytest.raises(ValueError, match="t_s"):
+        lay.step(0.5, CLOUD, ego_state(), proposal())
+    with pytest.raises(ValueError, match="speed_mps"):
+        layer("ps").step(0.0, CLOUD, ego_state(speed=math.nan), proposal())
+
+
+def test_malformed_detection_is_ignored_not_trusted():
+    from synsimplex.mission.types import DetectedObject
+
+    bad = Proposal(control=Control(throttle=0.4), plan=straight_plan(),
+                   detections=(DetectedObject(footprint=((math.nan, 0.0), (1.0, 1.0), (2.0, 0.0))),), lanes=lanes())
+    out = layer("ps", [car(10.0)]).step(0.0, CLOUD, ego_state(15.0), bad)
+    assert out.level == "brake" and "malformed" in out.reason
+
+
+# --- tracking between frames ---------------------------------------------------------------------
+
+
+def test_static_obstacle_moved_by_ego_displacement():
+    lay = layer("ps", [car(40.0)])
+    lay.step(0.0, CLOUD, ego_state(15.0, x=100.0), proposal())
+    out = lay.step(0.1, None, ego_state(15.0, x=101.5), proposal())
+    assert out.verified_obstacles[0].distance_m == pytest.approx(38.5)
+    assert lay.detector.calls == 1
+
+
+def test_relative_transform_rotation():
+    fp = [box(10.0, -1.0, 12.0, 1.0)]
+    # the ego turns 90° left in place: the obstacle that was ahead is now to the right
+    out = relative_transform(fp, (0.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2))[0]
+    minx, miny, maxx, maxy = out.bounds
+    assert (minx, maxx) == pytest.approx((-1.0, 1.0))
+    assert (miny, maxy) == pytest.approx((-12.0, -10.0))
+    # and translation with rotation: ego moved to (10, 10) heading +90°: obstacle at world (11, 0)
+    out = relative_transform(fp, (0.0, 0.0, 0.0), (10.0, 10.0, math.pi / 2))[0]
+    assert out.centroid.coords[0] == pytest.approx((-10.0, -1.0))
+
+
+def test_obstacle_becomes_critical_between_frames():
+    d = critical_distance(15.0)
+    lay = layer("ps", [car(d + 1.0)])
+    assert lay.step(0.0, CLOUD, ego_state(15.0, x=0.0), proposal()).level == "none"
+    assert lay.step(0.1, None, ego_state(15.0, x=1.5), proposal()).level == "brake"
+
+
+# --- speed cap ------------------------------------------------------------------------------------
+
+
+def test_speed_above_cap_is_limited():
+    lay = layer("ps", [], speed_cap_mps=10.0)
+    out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(control=Control(throttle=0.6), plan=straight_plan(12.0)))
+    assert out.speed_capped and "speed_cap" in out.interventions and out.level == "none"
+    assert out.control.throttle == 0.0
+    assert out.control.brake == pytest.approx(0.25 * (12.0 - 10.0 - 0.5))
+    assert "speed_cap" in out.reason
+    # just above the cap: throttle released, no brake
+    out = lay.step(0.05, None, ego_state(10.2), proposal(control=Control(throttle=0.6), plan=straight_plan(10.0)))
+    assert out.control == Control(throttle=0.0, brake=0.0) and out.speed_capped
+    # below the cap with a plan within it: untouched
+    out = lay.step(0.1, None, ego_state(8.0), proposal(control=Control(throttle=0.6), plan=straight_plan(10.0)))
+    assert not out.speed_capped and out.control.throttle == 0.6 and not out.interventions
+
+
+def test_plan_over_cap_near_cap_is_limited_and_reported():
+    lay = layer("ps", [], speed_cap_mps=10.0)
+    out = lay.step(0.0, CLOUD, ego_state(9.7), proposal(control=Control(throttle=0.6), plan=straight_plan(14.0)))
+    assert out.speed_capped and out.control.throttle == 0.0 and "plan target" in out.reason
+    out = lay.step(0.05, None, ego_state(5.0), proposal(control=Control(throttle=0.6), plan=straight_plan(14.0)))
+    assert not out.speed_capped and "plan target" in out.reason  # reported, accelerating allowed
+
+
+# --- S2M --------------------------------------------------------------------------------------------
+
+
+def in_lane_obstacle_s2m():
+    # 15 m/s, 2 s look-ahead: in band up to ~53 m; critical below ~22 m
+    return car(35.0)
+
+
+def test_s2m_triggers_before_critical_and_accepts_clear_plan():
+    lay = layer("ss-s2m", [in_lane_obstacle_s2m()])
+    calls = []
+    out = lay.step(0.0, CLOUD, ego_state(15.0), proposal(plan=lane_change_plan(15.0, length=25.0)),
+                   recompute=lambda g: calls.append(g))
+    assert not out.critical and out.unseen[0].in_band
+    assert out.branch == "accepted" and out.level == "none" and not calls
+    assert isinstance(out.guardrails, Guardrails) and len(out.guardrails.keep_out) == 1
+
+
+def test_s2m_recompute_changes_lane_no_brake():
+    fp = car(critical_distance(12.0) - 2.0)  # critical at 12 m/s
+    lay = layer("ss-s2m", [fp])
+    sent = []
+
+    def recompute(g: Guardrails):
+        sent.append(g)
+        return Proposal(control=Control(throttle=0.2, steer=0.1), plan=lane_change_plan(12.0), lanes=lanes())
+
+    out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
+    assert out.critical, "the obstacle must be critical for this test"
+    assert out.branch == "recomputed" and out.level == "none"
+    assert out.control == Control(throttle=0.2, steer=0.1)
+    assert out.proposal_used.plan.target_lane == 0
+    assert sent and sent[0] is out.guardrails and sent[0].speed_cap_mps == FAST_CAP
+    # the keep-out covers the footprint plus margin and the occluded shadow
+    from shapely.geometry import Polygon
+
+    assert Polygon(sent[0].keep_out[0]).contains(fp.buffer(0.1))
+
+
+@pytest.mark.parametrize("recompute", [None, lambda g: None, lambda g: 1 / 0])
+def test_s2m_no_recomputation_falls_back_to_brake(recompute):
+    fp = car(critical_distance(12.0) - 2.0)
+    out = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
+    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE and out.level == "brake"
+
+
+def test_s2m_recomputed_plan_still_colliding_falls_back():
+    fp = car(critical_distance(12.0) - 2.0)
+    still = lambda g: Proposal(control=Control(throttle=0.1), plan=straight_plan(8.0))  # noqa: E731
+    out = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), still)
+    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
+    assert out.decision.recomputed is not None
+    assert not out.decision.verdicts[-1].ok
+
+
+def test_s2m_recompute_into_blocked_lane_falls_back():
+    fps = [car(critical_distance(12.0) - 2.0), car(12.0, y=3.5)]
+    lc = lambda g: Proposal(control=Control(throttle=0.2), plan=lane_change_plan(12.0))  # noqa: E731
+    out = layer("ss-s2m", fps).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), lc)
+    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
+
+
+def test_s2m_speed_cap_in_ver():
+    fp = car(30.0)
+    faster = lambda g: Proposal(control=Control(throttle=0.2), plan=lane_change_plan(25.0))  # noqa: E731
+    out = layer("ss-s2m", [fp], speed_cap_mps=14.0).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), faster)
+    assert out.branch == "fallback"
+    assert "speed cap" in out.decision.verdicts[-1].violated[0].description
+
+
+def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
+    far_side = car(15.0, y=8.0)  # zone 3
+    left = car(15.0, y=3.5)  # zone 2
+    lay = layer("ss", [far_side, left])
+    out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)))
+    assert out.branch == "accepted" and out.level == "none"  # straight plan does not enter the left lane
+    assert len(out.guardrails.keep_out) == 1  # only the zone-2 obstacle
+    entering = proposal(plan=lane_change_plan(12.0))
+    out = lay.step(0.05, None, ego_state(12.0), entering, recompute=lambda g: None)
+    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
+
+
+def test_ss_zone_1_critical_brakes_when_recompute_fails():
+    fp = car(critical_distance(12.0) - 2.0)
+    out = layer("ss", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), lambda g: None)
+    assert out.level == "brake" and out.control == EMERGENCY_BRAKE
+
+
+def test_keep_out_polygon_shadow():
+    fp = box(20.0, -1.0, 20.1, 1.0)  # the visible rear face only
+    ko = keep_out_polygon(fp, 0.0, 5.0)
+    assert ko.bounds[2] == pytest.approx(25.1, abs=0.1)
+    assert ko.contains(box(20.5, -0.8, 24.5, 0.8))
+
+
+# --- property: in-lane unseen critical obstacles always brake fully -------------------------------------
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    arch=st.sampled_from(["ps", "ss-m2s", "ss-s2m", "ss"]),
+    v=st.floats(0.5, 30.0),
+    x=st.floats(2.5, 80.0),
+    y=st.floats(-1.6, 1.6),
+    length=st.floats(0.3, 6.0),
+    width=st.floats(0.3, 2.5),
+    throttle=st.floats(0.0, 1.0),
+    steer=st.floats(-1.0, 1.0),
+)
+def test_unseen_in_lane_critical_obstacle_always_brakes(arch, v, x, y, length, width, throttle, steer):
+    fp = box(x, y - width / 2, x + length, y + width / 2)
+    lay = layer(arch, [fp])
+    ml = proposal(control=Control(throttle=throttle, steer=steer), plan=straight_plan(v))
+    out = lay.step(0.0, CLOUD, ego_state(v), ml, recompute=lambda g: ml)
+    o = out.verified_obstacles[0]
+    if o.critical and o.zone == 1:
+        assert out.control.brake == 1.0 and out.control.throttle == 0.0
+    from synsimplex.safety.envelope import is_critical
+
+    if is_critical(o.distance_m, v, 7.0, 0.11, 2.4) and o.ahead:
+        assert o.critical and o.zone == 1  # in-lane obstacles are zone 1 under every policy
