@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 
-from synsimplex.core.faultgraph import AUTO_EXACT_EVENT_LIMIT, AutonomyGraph, GraphError
+from synsimplex.core.faultgraph import AutonomyGraph, GraphError, _enumerate
 
 prob = st.floats(0.0, 1.0, allow_nan=False)
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -130,27 +130,74 @@ def test_covered_node_as_the_sink():
 def test_only_relevant_events_are_enumerated():
     g = fig3a(0.3, 0.6, 0.5)
     ev = {"B": 1, "D_M": 1}
-    assert g.n_events(ev, "ml") == 2 and g.n_events(ev, "ps") == 1 and g.n_events(ev, "ss") == 3
+    # trees collapse exactly (series/parallel reduction): nothing left to enumerate
+    assert [g.n_events(ev, a) for a in ("ml", "ps", "ss")] == [0, 0, 0]
     assert g.n_events({"B": 0, "D_M": 1}, "ss") == 0  # D_S cannot fault: the pair is constant 0
-    assert g.n_events({"A": 1}, "ss") == 0
+    # a shared random node (reconvergence) must be enumerated: its event and its two edges
+    d = diamond([0.5], [0.3], [0.6])
+    assert d.n_events({}, "ml") == 3
+    assert d.risk({}, "ml").p == pytest.approx(diamond_closed_form([0.5], [0.3], [0.6]))
+    assert d.n_events({"s0": 1}, "ml") == 0
 
 
-def test_exact_limit_and_auto_switch_to_monte_carlo():
-    n = AUTO_EXACT_EVENT_LIMIT + 2
-    nodes = [f"s{i}" for i in range(n)] + ["D_M", "D_S", "A"]
-    edges = [(f"s{i}", "A", 0.5) for i in range(n)] + [("D_M", "A", 0.5)]
-    g = AutonomyGraph({**{f"s{i}": 0.0 for i in range(n)}, "D_M": 0.0, "D_S": 0.0, "A": 0.0}, edges, "D_M", "D_S")
-    ev = {f"s{i}": 1 for i in range(n)}
-    auto = g.risk(ev, "ml", samples=50_000)
-    assert auto.method == "monte-carlo" and auto.n_events == n + 0  # D_M never faults
-    exact = 1 - 0.5**n
-    assert auto.ci_low <= exact <= auto.ci_high
-    assert g.risk(ev, "ml", method="exact").p == pytest.approx(exact, abs=1e-12)
-    with pytest.raises(GraphError, match="exact inference would enumerate 2\\^24"):
-        g.risk(ev, "ml", method="exact", max_exact_events=20)
+def diamond(ps, fx, fy) -> AutonomyGraph:
+    """Sources s_i (intrinsic p_i) each feed X and Y, which both feed the sink A (f = 1): every
+    s_i is shared, so the enumeration keeps 3 events per source."""
+    n = len(ps)
+    nodes = {f"s{i}": ps[i] for i in range(n)} | {"X": 0.0, "Y": 0.0, "D_M": 0.0, "D_S": 0.0, "A": 0.0}
+    edges = [(f"s{i}", "X", fx[i]) for i in range(n)] + [(f"s{i}", "Y", fy[i]) for i in range(n)]
+    edges += [("X", "A", 1.0), ("Y", "A", 1.0), ("D_M", "A", 1.0)]
+    return AutonomyGraph(nodes, edges, "D_M", "D_S")
+
+
+def diamond_closed_form(ps, fx, fy) -> float:
+    return 1.0 - math.prod(1.0 - p_ * (1.0 - (1.0 - a) * (1.0 - b)) for p_, a, b in zip(ps, fx, fy))
+
+
+def test_factoring_and_enumeration_blocks_match_the_closed_form():
+    n = 9  # 27 events: beyond plain enumeration's reach, exact by factoring on the shared sources
+    rng = np.random.default_rng(0)
+    ps, fx, fy = (list(rng.uniform(0.1, 0.6, n)) for _ in range(3))
+    g = diamond(ps, fx, fy)
+    exact = diamond_closed_form(ps, fx, fy)
+    assert g.n_events({}, "ml") == 3 * n
+    r = g.risk({}, "ml")
+    assert r.method == "exact" and r.p == pytest.approx(exact, abs=1e-12)
+    with pytest.raises(GraphError, match="needs more than 2\\^10 assignment evaluations"):
+        g.risk({}, "ml", method="exact", max_exact_events=10)
+    # plain enumeration in several 2^20 blocks (no factoring) agrees too
+    small = diamond(ps[:7], fx[:7], fy[:7])
+    circuit = small._compile("ml", {})
+    assert circuit.n_events == 21
+    assert _enumerate(circuit) == pytest.approx(diamond_closed_form(ps[:7], fx[:7], fy[:7]), abs=1e-12)
+
+
+def _dense(n: int, seed: int) -> AutonomyGraph:
+    """Every node feeds every later node (maximal reconvergence), all random: too hard for exact."""
+    rng = np.random.default_rng(seed)
+    names = [f"v{i}" for i in range(n)]
+    edges = [(names[i], names[j], float(rng.uniform(0.2, 0.8))) for j in range(n) for i in range(j)]
+    return AutonomyGraph({m: 0.1 for m in names} | {"mon": 0.0}, edges, names[1], "mon")
+
+
+def test_auto_switches_to_monte_carlo_when_exact_is_too_expensive():
+    g = _dense(20, 0)
+    auto = g.risk({}, "ml", samples=20_000)
+    assert auto.method == "monte-carlo" and auto.samples == 20_000 and auto.n_events > 150
+    with pytest.raises(GraphError, match="use method='mc'"):
+        g.risk({}, "ml", method="exact", max_exact_events=16)
     with pytest.raises(GraphError, match="samples"):
-        g.risk(ev, "ml", method="mc", samples=0)
-    assert nodes  # (names used above)
+        g.risk({}, "ml", method="mc", samples=0)
+    # a smaller dense graph: exact (by factoring) inside the Monte Carlo interval
+    small = _dense(7, 1)
+    exact = small.risk({}, "ml", method="exact")
+    mc = small.risk({}, "ml", method="mc", samples=40_000, confidence=0.9999)
+    assert exact.method == "exact" and mc.ci_low <= exact.p <= mc.ci_high
+
+
+def test_explicit_monte_carlo_on_a_collapsible_graph_reports_the_exact_value():
+    r = fig3a(0.3, 0.6, 0.5).risk({"B": 1, "D_M": 1}, "ss", method="mc", samples=1000)
+    assert r.method == "exact" and r.p == pytest.approx(0.3 + 0.6 * 0.5 - 0.3 * 0.6 * 0.5)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -330,19 +377,3 @@ def test_theorem2_and_theorem4_on_random_graphs(case):
             # PS keeps the guarantee (0) that the M2S edge breaks
             if not g.in_degree(graph.monitor) and graph.sink != graph.covered and not nx.has_path(cut, s, graph.sink):
                 assert positive.risk(ev, "ps", method="exact").p == 0.0
-
-
-def test_enumeration_in_several_blocks_matches_the_closed_form():
-    # 22 independent parallel branches: > 2^20 assignments, i.e. several numpy blocks
-    n = 22
-    fs = np.linspace(0.05, 0.6, n)
-    intrinsic = {f"s{i}": 0.5 for i in range(n)} | {"D_M": 0.0, "D_S": 0.0, "A": 0.0}
-    edges = [(f"s{i}", "A", float(f)) for i, f in enumerate(fs)] + [("D_M", "A", 1.0)]
-    g = AutonomyGraph(intrinsic, edges, "D_M", "D_S")
-    assert g.n_events({}, "ml") == 2 * n
-    with pytest.raises(GraphError, match="2\\^44"):  # beyond the exact limit
-        g.risk({}, "ml", method="exact")
-    # with evidence on the branches their intrinsic events disappear
-    r = g.risk({f"s{i}": 1 for i in range(n)}, "ml", method="exact")
-    assert r.n_events == n
-    assert r.p == pytest.approx(1 - math.prod(1 - f for f in fs), abs=1e-12)

@@ -85,14 +85,24 @@ def test_table_output_names_nodes_classes_and_risk(capsys):
 
 
 def test_monte_carlo_flag(capsys):
-    code, out, _ = run(capsys, "graph", "check", str(EXAMPLES / "fig3a-independent.yaml"),
-                       "--evidence", "B=1,D_M=1", "--samples", "40000", "--seed", "3", "--json")
+    # the end-to-end stack has a shared random node (backbone): Monte Carlo really samples
+    path = str(EXAMPLES / "end-to-end-stack.yaml")
+    _, out, _ = run(capsys, "graph", "check", path, "--json")
+    exact = json.loads(out)["risk"]
+    code, out, _ = run(capsys, "graph", "check", path, "--samples", "40000", "--seed", "3",
+                       "--confidence", "0.999", "--json")
     data = json.loads(out)
-    assert code == 0
-    for arch, exact in EXPECTED["fig3a-independent.yaml"][4].items():
+    assert code == 1
+    methods = {}
+    for arch, p_exact in exact.items():
         d = data["risk_details"][arch]
-        assert d["method"] == "monte-carlo" and d["samples"] == 40000
-        assert d["ci"][0] <= exact <= d["ci"][1]
+        methods[arch] = d["method"]
+        if d["events"] == 0:  # PS: the monitor cannot fault, the tree left collapses exactly
+            assert d["method"] == "exact" and d["p"] == pytest.approx(p_exact, abs=1e-12)
+        else:
+            assert d["method"] == "monte-carlo" and d["samples"] == 40000
+            assert d["ci"][0] <= p_exact <= d["ci"][1]
+    assert methods == {"ml": "monte-carlo", "ps": "exact", "ss": "monte-carlo"}
 
 
 def test_plot(tmp_path, capsys):

@@ -60,10 +60,12 @@ VerdictName = Literal["admissible", "inadmissible"]
 Status = Literal["admissible", "inadmissible", "rejected"]
 Method = Literal["auto", "exact", "mc"]
 
-#: ``method="auto"`` enumerates exactly up to this many random events, else uses Monte Carlo.
-AUTO_EXACT_EVENT_LIMIT = 22
-#: ``method="exact"`` refuses more random events than this (2^26 ≈ 67 M assignments).
-MAX_EXACT_EVENTS = 26
+#: ``method="auto"`` computes exactly while the work stays within 2^24 assignment evaluations
+#: (what plain enumeration of 24 events costs, ≈ 0.5 s), else switches to Monte Carlo.
+AUTO_EXACT_EVENT_LIMIT = 24
+#: ``method="exact"`` refuses work beyond 2^28 assignment evaluations (≈ 270 M; ≈ 5 s).
+MAX_EXACT_EVENTS = 28
+_LEAF_EVENTS = 14  # factoring stops and enumerates once this few events are left
 #: default Monte Carlo sample count.
 DEFAULT_SAMPLES = 200_000
 
@@ -261,7 +263,8 @@ class _Circuit:
 
     ``ops`` are evaluated in order; each writes one slot: ``("or", terms)`` with terms
     ``(parent_slot | -1, event | -1)`` meaning (parent AND event), or ``("and", (a, b))``.
-    ``sink_const`` is the sink's value when it does not depend on any event.
+    ``sink_const`` is the sink's value when it does not depend on any event; ``sink_prob`` its
+    exact probability when the reduction (:func:`_reduce`) collapsed the whole circuit.
     """
 
     probs: np.ndarray
@@ -269,6 +272,7 @@ class _Circuit:
     ops: tuple[tuple[str, tuple[Any, ...]], ...]
     sink_slot: int
     sink_const: bool | None
+    sink_prob: float | None = None
 
     @property
     def n_events(self) -> int:
@@ -293,6 +297,222 @@ class _Circuit:
                 acc = term if acc is None else (acc | term)
             slots[i] = acc
         return slots[self.sink_slot]
+
+
+def _reduce(circuit: _Circuit) -> _Circuit:
+    """Series/parallel reduction: collapse every sub-circuit that is a single independent Bernoulli.
+
+    A slot is *pure* when it is an OR of terms whose events are used nowhere else: pure events,
+    or (pure parent used only by this term) AND event — then its value is one Bernoulli with
+    q = 1 − Π(1 − q_term), q_term = q_parent · f. An AND of two pure slots used only there is
+    pure with q_a · q_b. A pure slot used by several terms becomes one shared event. Only
+    reconvergent structure (a slot whose value several paths share) is left for enumeration, so
+    tree-shaped stacks need no enumeration at all. Exact: it only regroups independent events.
+    """
+    if circuit.sink_const is not None:
+        return circuit
+    fanout = [0] * len(circuit.ops)
+    for kind, payload in circuit.ops:
+        if kind == "and":
+            for a in payload:
+                fanout[a] += 1
+        else:
+            for parent, _event in payload:
+                if parent >= 0:
+                    fanout[parent] += 1
+    old_probs, old_labels = circuit.probs, circuit.labels
+    pure: dict[int, tuple[float, str]] = {}  # old slot -> (q, label), not materialized
+    new_slot: dict[int, int] = {}  # old slot -> slot in the reduced circuit
+    ops: list[tuple[str, tuple[Any, ...]]] = []
+    probs: list[float] = []
+    labels: list[str] = []
+
+    def new_event(q: float, label: str) -> int:
+        probs.append(q)
+        labels.append(label)
+        return len(probs) - 1
+
+    def materialize(old: int) -> int:
+        if old not in new_slot:  # a pure slot used several times: one shared event
+            q, label = pure[old]
+            ops.append(("or", ((-1, new_event(q, label)),)))
+            new_slot[old] = len(ops) - 1
+        return new_slot[old]
+
+    for i, (kind, payload) in enumerate(circuit.ops):
+        if kind == "and":
+            a, b = payload
+            if a in pure and b in pure and fanout[a] == 1 and fanout[b] == 1:
+                pure[i] = (pure[a][0] * pure[b][0], f"({pure[a][1]} & {pure[b][1]})")
+                continue
+            ops.append(("and", (materialize(a) if a in pure else new_slot[a], materialize(b) if b in pure else new_slot[b])))
+            new_slot[i] = len(ops) - 1
+            continue
+        merged: list[tuple[float, str]] = []
+        kept: list[tuple[int, int]] = []
+        for parent, event in payload:
+            q_edge = float(old_probs[event]) if event >= 0 else 1.0
+            l_edge = old_labels[event] if event >= 0 else ""
+            if parent < 0:
+                merged.append((q_edge, l_edge))
+            elif parent in pure and fanout[parent] == 1:
+                q_par, l_par = pure[parent]
+                merged.append((q_par * q_edge, f"({l_par} & {l_edge})" if l_edge else l_par))
+            else:
+                src = materialize(parent) if parent in pure else new_slot[parent]
+                kept.append((src, new_event(q_edge, l_edge) if event >= 0 else -1))
+        q_or = 1.0 - math.prod(1.0 - q for q, _l in merged) if merged else 0.0
+        l_or = " | ".join(l for _q, l in merged)
+        if not kept:
+            pure[i] = (q_or, l_or if len(merged) == 1 else f"({l_or})")
+            continue
+        terms = list(kept)
+        if merged:
+            terms.append((-1, new_event(q_or, l_or)))
+        ops.append(("or", tuple(terms)))
+        new_slot[i] = len(ops) - 1
+    sink = circuit.sink_slot
+    if sink in pure:
+        return _Circuit(np.zeros(0), (), (), -1, None, min(1.0, max(0.0, pure[sink][0])))
+    return _Circuit(np.asarray(probs, dtype=float), tuple(labels), tuple(ops), new_slot[sink], None)
+
+
+def _condition(circuit: _Circuit, event: int, value: bool) -> _Circuit:
+    """The circuit with one event fixed: constant folding, dead-slot removal, event renumbering,
+    then :func:`_reduce` again (the pivot step of factoring)."""
+    const: dict[int, bool] = {}
+    alias: dict[int, int] = {}
+    kept: dict[int, tuple[str, tuple[Any, ...]]] = {}
+
+    def resolve(x: int) -> int:
+        while x in alias:
+            x = alias[x]
+        return x
+
+    for i, (kind, payload) in enumerate(circuit.ops):
+        if kind == "and":
+            a, b = resolve(payload[0]), resolve(payload[1])
+            ca, cb = const.get(a), const.get(b)
+            if ca is False or cb is False:
+                const[i] = False
+            elif ca is True and cb is True:
+                const[i] = True
+            elif ca is True:
+                alias[i] = b
+            elif cb is True:
+                alias[i] = a
+            else:
+                kept[i] = ("and", (a, b))
+            continue
+        terms: list[tuple[int, int]] = []
+        one = False
+        for parent, ev in payload:
+            if ev == event:
+                if not value:
+                    continue
+                ev = -1
+            if parent >= 0:
+                parent = resolve(parent)
+                pv = const.get(parent)
+                if pv is False:
+                    continue
+                if pv is True:
+                    parent = -1
+            if parent < 0 and ev < 0:
+                one = True
+                break
+            terms.append((parent, ev))
+        if one:
+            const[i] = True
+        elif not terms:
+            const[i] = False
+        elif len(terms) == 1 and terms[0][1] < 0:
+            alias[i] = terms[0][0]
+        else:
+            kept[i] = ("or", tuple(terms))
+    sink = resolve(circuit.sink_slot)
+    if sink in const:
+        return _Circuit(np.zeros(0), (), (), -1, const[sink])
+    live: set[int] = set()
+    stack = [sink]
+    while stack:
+        i = stack.pop()
+        if i in live:
+            continue
+        live.add(i)
+        kind, payload = kept[i]
+        stack.extend(payload if kind == "and" else [p for p, _e in payload if p >= 0])
+    slot_of: dict[int, int] = {}
+    event_of: dict[int, int] = {}
+    ops: list[tuple[str, tuple[Any, ...]]] = []
+    for i in sorted(live):
+        kind, payload = kept[i]
+        if kind == "and":
+            ops.append(("and", (slot_of[payload[0]], slot_of[payload[1]])))
+        else:
+            ops.append(("or", tuple(
+                (slot_of[p] if p >= 0 else -1, event_of.setdefault(e, len(event_of)) if e >= 0 else -1)
+                for p, e in payload
+            )))
+        slot_of[i] = len(ops) - 1
+    order = sorted(event_of, key=event_of.__getitem__)
+    probs = circuit.probs[order] if order else np.zeros(0)
+    labels = tuple(circuit.labels[e] for e in order)
+    return _reduce(_Circuit(np.asarray(probs, dtype=float), labels, tuple(ops), slot_of[sink], None))
+
+
+class _BudgetExceeded(Exception):
+    pass
+
+
+def _pivot(circuit: _Circuit) -> int:
+    """The event to condition on: preferably a lone event of a widely shared slot (fixing it to 1
+    makes that slot constant for all its users)."""
+    fanout = [0] * len(circuit.ops)
+    for kind, payload in circuit.ops:
+        for parent in (payload if kind == "and" else [p for p, _e in payload]):
+            if parent >= 0:
+                fanout[parent] += 1
+    best, best_score = 0, -1.0
+    for i, (kind, payload) in enumerate(circuit.ops):
+        if kind != "or":
+            continue
+        for parent, ev in payload:
+            if ev >= 0:
+                score = 2.0 * fanout[i] + (1.0 if parent < 0 else 0.0) + (1.0 if len(payload) == 1 else 0.0)
+                if score > best_score:
+                    best, best_score = ev, score
+    return best
+
+
+def _exact(circuit: _Circuit, max_log2_work: int) -> float:
+    """Exact P(sink): factoring (condition on a pivot event, reduce again) down to small circuits,
+    which are enumerated. Never costs more than plain enumeration of all events; raises
+    :class:`_BudgetExceeded` past 2^max_log2_work assignment evaluations."""
+    budget = [float(2**max_log2_work)]
+
+    def spend(amount: float) -> None:
+        budget[0] -= amount
+        if budget[0] < 0:
+            raise _BudgetExceeded
+
+    def solve(c: _Circuit) -> float:
+        if c.sink_const is not None:
+            return float(c.sink_const)
+        if c.sink_prob is not None:
+            return c.sink_prob
+        k = c.n_events
+        if k <= _LEAF_EVENTS:
+            spend(2.0**k)
+            return _enumerate(c)
+        # a pivot step (two reductions in Python) costs about as much as ~256 numpy assignment
+        # evaluations per op: measured on 2 cores, keeps the budget a proxy for wall time
+        spend(256.0 * (len(c.ops) + k))
+        e = _pivot(c)
+        q = float(c.probs[e])
+        return q * solve(_condition(c, e, True)) + (1.0 - q) * solve(_condition(c, e, False))
+
+    return min(1.0, max(0.0, solve(circuit)))
 
 
 def _wilson(successes: int, n: int, confidence: float) -> tuple[float, float]:
@@ -895,7 +1115,7 @@ class AutonomyGraph:
                     compiled.append((slot[parent] if parent is not None else -1, event))
                 ops.append(("or", tuple(compiled)))
             slot[key] = len(ops) - 1
-        return _Circuit(np.asarray(probs, dtype=float), tuple(labels), tuple(ops), slot[sink_key], None)
+        return _reduce(_Circuit(np.asarray(probs, dtype=float), tuple(labels), tuple(ops), slot[sink_key], None))
 
     def n_events(self, evidence: Mapping[str, Any] | None = None, architecture: Architecture = "ss") -> int:
         """Number of random events exact inference would enumerate (2^n assignments)."""
@@ -917,9 +1137,12 @@ class AutonomyGraph:
         Args:
             evidence: ``{node: 0|1}``, an intervention on the named nodes.
             architecture: ``"ml"``, ``"ps"`` or ``"ss"``.
-            method: ``"exact"`` (enumeration; error above ``max_exact_events`` events),
-                ``"mc"`` (Monte Carlo) or ``"auto"`` (exact up to ``AUTO_EXACT_EVENT_LIMIT`` events).
-                A sink that depends on no random event is always reported exactly.
+            method: ``"exact"`` (series/parallel reduction, factoring on shared nodes and
+                enumeration of small remainders; error when the work would exceed
+                2^``max_exact_events`` assignment evaluations), ``"mc"`` (Monte Carlo) or
+                ``"auto"`` (exact within 2^``AUTO_EXACT_EVENT_LIMIT``, else Monte Carlo).
+                A sink that depends on no random event after the reduction is always reported
+                exactly (also for ``"mc"``).
             samples: Monte Carlo sample count.
             seed: Monte Carlo seed (``None`` = fresh entropy).
             confidence: level of the Monte Carlo Wilson interval, in (0, 1).
@@ -929,18 +1152,22 @@ class AutonomyGraph:
             raise GraphError(f"method must be 'auto', 'exact' or 'mc', got {method!r}")
         circuit = self._compile(architecture, ev)
         k = circuit.n_events
-        if circuit.sink_const is not None:
-            p = float(circuit.sink_const)
+        if circuit.sink_const is not None or circuit.sink_prob is not None:
+            # no random event left (constant, or collapsed exactly by the reduction)
+            p = float(circuit.sink_const) if circuit.sink_const is not None else float(circuit.sink_prob)  # type: ignore[arg-type]
             return RiskEstimate(architecture, p, "exact", p, p, 1.0, None, 0)
-        use_exact = method == "exact" or (method == "auto" and k <= AUTO_EXACT_EVENT_LIMIT)
-        if use_exact:
-            if k > max_exact_events:
-                raise GraphError(
-                    f"exact inference would enumerate 2^{k} assignments (limit 2^{max_exact_events}); "
-                    f"use method='mc' (CLI: --samples N)"
-                )
-            p = _enumerate(circuit)
-            return RiskEstimate(architecture, p, "exact", p, p, 1.0, None, k)
+        if method != "mc":
+            limit = max_exact_events if method == "exact" else min(max_exact_events, AUTO_EXACT_EVENT_LIMIT)
+            try:
+                p = _exact(circuit, limit)
+            except _BudgetExceeded:
+                if method == "exact":
+                    raise GraphError(
+                        f"exact inference over {k} random events needs more than 2^{limit} assignment "
+                        f"evaluations; use method='mc' (CLI: --samples N)"
+                    ) from None
+            else:
+                return RiskEstimate(architecture, p, "exact", p, p, 1.0, None, k)
         if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
             raise GraphError(f"samples must be a positive integer, got {samples!r}")
         if not (isinstance(confidence, float) and 0.0 < confidence < 1.0):
