@@ -411,3 +411,48 @@ def test_unseen_in_lane_critical_obstacle_always_brakes(arch, v, x, y, length, w
 
     if is_critical(o.distance_m, v, 7.0, 0.11, 2.4) and o.ahead:
         assert o.critical and o.zone == 1  # in-lane obstacles are zone 1 under every policy
+
+
+def test_s2m_fallback_in_band_before_critical():
+    fp = in_lane_obstacle_s2m()  # in the look-ahead band, not critical
+    ml = proposal(control=Control(throttle=0.3), plan=straight_plan(15.0))
+    brake = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
+    assert not brake.critical and brake.branch == "fallback" and brake.control == EMERGENCY_BRAKE
+    resp = layer("ss-s2m", [fp], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
+    # "response": nothing is critical yet, so the fallback is the PS decision = the ML control
+    assert resp.branch == "fallback" and resp.level == "none" and resp.control == Control(throttle=0.3)
+    # ... and once critical it brakes like PS
+    crit = layer("ss-s2m", [car(critical_distance(15.0) - 1.0)], s2m_fallback="response")
+    assert crit.step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None).control == EMERGENCY_BRAKE
+
+
+def test_s2m_fallback_response_under_ss_gives_throttle_release_for_zone_2():
+    left = car(12.0, y=3.5)  # zone 2, critical at 15 m/s
+    entering = proposal(control=Control(throttle=0.3, steer=0.2), plan=lane_change_plan(15.0))
+    out = layer("ss", [left], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), entering, lambda g: None)
+    assert out.branch == "fallback" and out.level == "throttle_release"
+    assert out.control == Control(throttle=0.0, brake=0.0, steer=0.2)
+    with pytest.raises(SafetyConfigError, match="s2m_fallback"):
+        SafetyConfig(s2m_fallback="coast")
+
+
+def test_broken_zone_policy_falls_back_to_ps():
+    class Broken:
+        name = "broken"
+
+        def classify(self, footprints, lanes):
+            raise RuntimeError("boom")
+
+    class Short:
+        name = "short"
+
+        def classify(self, footprints, lanes):
+            from synsimplex.safety.zones import ZoneAssignment
+
+            return ZoneAssignment((), True, "forgot")
+
+    for policy in (Broken(), Short()):
+        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP),
+                          detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy)
+        out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
+        assert out.level == "brake" and "PS fallback" in out.zones.reason

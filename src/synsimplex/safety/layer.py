@@ -110,6 +110,10 @@ class SafetyConfig:
         use_s2m: S2M — guardrails + Algorithm 1 with recomputation.
         s2m_lookahead_s: S2M look-ahead band, s: the link acts once an unseen obstacle is within
             D_b(v) + s2m_lookahead_s·v (this project's choice: 2.0 s).
+        s2m_fallback: a_safe when Algorithm 1 falls back: ``"brake"`` = emergency brake (default,
+            also in the look-ahead band before any obstacle is critical) or ``"response"`` = the
+            response the layer would give without S2M (brake / throttle release for critical
+            obstacles, else the ML control): S2M then only ever removes interventions.
         keep_out_margin_m: keep-out polygons are the footprints buffered by this, m.
         keep_out_shadow_m: and extended radially (away from the sensor) by this much, m, to
             cover the occluded body behind the visible face (a vehicle length, 5.0 m).
@@ -136,6 +140,7 @@ class SafetyConfig:
     use_lanes: bool = False
     use_s2m: bool = False
     s2m_lookahead_s: float = 2.0
+    s2m_fallback: Literal["brake", "response"] = "brake"
     keep_out_margin_m: float = 0.2
     keep_out_shadow_m: float = 5.0
     frame_deadline_s: float | None = None
@@ -161,6 +166,8 @@ class SafetyConfig:
             if not isinstance(getattr(self, flag), bool):
                 raise SafetyConfigError(f"SafetyConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
         _num("s2m_lookahead_s", self.s2m_lookahead_s)
+        if self.s2m_fallback not in ("brake", "response"):
+            raise SafetyConfigError(f"SafetyConfig.s2m_fallback must be 'brake' or 'response', got {self.s2m_fallback!r}")
         _num("keep_out_margin_m", self.keep_out_margin_m)
         _num("keep_out_shadow_m", self.keep_out_shadow_m)
         if self.frame_deadline_s is not None:
@@ -592,16 +599,12 @@ class SafetyLayer:
         if idx_unseen:
             # the lanes are the only ML output used for zoning (the admissible M2S input)
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
-            zones = self.zone_policy.classify([tracked[i].footprint for i in idx_unseen], lanes)
-            if len(zones.zones) != len(idx_unseen):
-                raise RuntimeError(
-                    f"zone policy {self.zone_policy!r} returned {len(zones.zones)} zones for {len(idx_unseen)} obstacles"
-                )
+            zones = self._classify([tracked[i].footprint for i in idx_unseen], lanes)
             lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
             for i, z in zip(idx_unseen, zones.zones):
                 o = tracked[i]
                 crit = band = False
-                if o.ahead and z in ZONE_RESPONSE:
+                if o.ahead:
                     kw = dict(scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m)
                     crit = bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.latency_s, oh, 0.0, **kw))
                     band = bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.latency_s, oh, lookahead, **kw))
@@ -618,7 +621,13 @@ class SafetyLayer:
         # (critical ⊂ in_band, so with S2M every critical zone-1/2 obstacle goes through Algorithm 1
         # with Ver; zone-3 obstacles are never keep-outs and need no response)
         if s2m_trigger:
-            decision, guardrails, level = self._s2m(state, proposal, recompute, s2m_obstacles, a_safe)
+            if cfg.s2m_fallback == "brake":
+                s2m_safe, s2m_level = a_safe, "brake"
+            else:  # "response": what the layer does without S2M (PS / M2S zone response)
+                s2m_safe = _safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
+                s2m_level = required
+            decision, guardrails = self._s2m(state, proposal, recompute, s2m_obstacles, s2m_safe)
+            level = s2m_level if decision.branch == "fallback" else "none"
         else:
             safe = _safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
 
@@ -636,8 +645,8 @@ class SafetyLayer:
         control = chosen.control
         proposal_used = None if decision.branch == "fallback" else chosen
 
-        # 6. speed cap
-        capped, control, cap_note = self._limit_speed(control, v, proposal_used.plan if proposal_used else None)
+        # 6. speed cap (on the plan whose control is applied; the ML's own plan on a fallback)
+        capped, control, cap_note = self._limit_speed(control, v, (proposal_used or proposal).plan)
         interventions = tuple(k for k in (level if level != "none" else None, "speed_cap" if capped else None) if k)
         timing["decide"] = (time.perf_counter() - t1) * 1e3
 
@@ -663,6 +672,19 @@ class SafetyLayer:
             zones=zones,
             timing_ms=timing,
         )
+
+    def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None) -> ZoneAssignment:
+        """The zone policy's answer; any failure of the policy (or a wrong answer length) falls
+        back to Perception Simplex zones (everything zone 1) — the safe default."""
+        try:
+            zones = self.zone_policy.classify(footprints, lanes)
+            if len(zones.zones) != len(footprints) or any(z not in ZONE_RESPONSE for z in zones.zones):
+                raise ValueError(f"returned zones {zones.zones!r} for {len(footprints)} obstacles")
+            return zones
+        except Exception as exc:  # a zone policy must never disable the layer: PS behaviour
+            return ZoneAssignment(
+                (1,) * len(footprints), False, f"zone policy failed ({type(exc).__name__}: {exc}): PS fallback (zone 1)"
+            )
 
     def _track(self, ego: EgoState, detections: list[Any]) -> list[TrackedObstacle]:
         """The stored frame's obstacles in the current ego frame, with coverage and 'ahead'."""
@@ -700,7 +722,7 @@ class SafetyLayer:
         recompute: Callable[[Guardrails], Proposal | None] | None,
         obstacles: list[TrackedObstacle],
         a_safe: Proposal,
-    ) -> tuple[Decision, Guardrails, Level]:
+    ) -> tuple[Decision, Guardrails]:
         """Algorithm 1 with Ver = verify_plan over the keep-outs of the unseen zone-1/2 obstacles."""
         cfg = self.config
         ego = state.ego
@@ -726,8 +748,7 @@ class SafetyLayer:
 
         rc = None if recompute is None else (lambda _s, g: recompute(g))
         decision = select_action(state, proposal, verify, rc, a_safe, lambda _s, _a: guardrails)
-        level: Level = "brake" if decision.branch == "fallback" else "none"
-        return decision, guardrails, level
+        return decision, guardrails
 
     def _limit_speed(self, control: Control, v: float, plan: Plan | None) -> tuple[bool, Control, str]:
         """Speed governor: throttle 0 when v > cap (or the plan asks for more than the cap and
