@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import box
+from shapely.geometry import Polygon, box
 
 from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import EMERGENCY_BRAKE, Control, Guardrails, Proposal
@@ -324,8 +324,6 @@ def test_s2m_recompute_changes_lane_no_brake():
     assert out.proposal_used.plan.target_lane == 0
     assert sent and sent[0] is out.guardrails and sent[0].speed_cap_mps == FAST_CAP
     # the keep-out covers the footprint plus margin and the occluded shadow
-    from shapely.geometry import Polygon
-
     assert Polygon(sent[0].keep_out[0]).contains(fp.buffer(0.1))
 
 
@@ -385,32 +383,72 @@ def test_keep_out_polygon_shadow():
     assert ko.contains(box(20.5, -0.8, 24.5, 0.8))
 
 
-# --- property: in-lane unseen critical obstacles always brake fully -------------------------------------
+# --- properties ---------------------------------------------------------------------------------------
+
+def obstacle_boxes(x_max: float = 80.0):
+    return st.builds(
+        lambda x, y, length, width: box(x, y - width / 2, x + length, y + width / 2),
+        st.floats(2.5, x_max), st.floats(-1.6, 1.6), st.floats(0.3, 6.0), st.floats(0.3, 2.5),
+    )
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    arch=st.sampled_from(["ps", "ss-m2s", "ss-s2m", "ss"]),
+    arch=st.sampled_from(["ps", "ss-m2s"]),
     v=st.floats(0.5, 30.0),
-    x=st.floats(2.5, 80.0),
-    y=st.floats(-1.6, 1.6),
-    length=st.floats(0.3, 6.0),
-    width=st.floats(0.3, 2.5),
+    fp=obstacle_boxes(),
     throttle=st.floats(0.0, 1.0),
     steer=st.floats(-1.0, 1.0),
 )
-def test_unseen_in_lane_critical_obstacle_always_brakes(arch, v, x, y, length, width, throttle, steer):
-    fp = box(x, y - width / 2, x + length, y + width / 2)
-    lay = layer(arch, [fp])
-    ml = proposal(control=Control(throttle=throttle, steer=steer), plan=straight_plan(v))
-    out = lay.step(0.0, CLOUD, ego_state(v), ml, recompute=lambda g: ml)
-    o = out.verified_obstacles[0]
-    if o.critical and o.zone == 1:
-        assert out.control.brake == 1.0 and out.control.throttle == 0.0
+def test_unseen_in_lane_critical_obstacle_always_brakes(arch, v, fp, throttle, steer):
+    """PS and M2S: an unseen obstacle in the ego lane within the braking zone => full brake."""
     from synsimplex.safety.envelope import is_critical
 
-    if is_critical(o.distance_m, v, 7.0, 0.11, 2.4) and o.ahead:
-        assert o.critical and o.zone == 1  # in-lane obstacles are zone 1 under every policy
+    lay = layer(arch, [fp])
+    ml = proposal(control=Control(throttle=throttle, steer=steer), plan=straight_plan(v))
+    out = lay.step(0.0, CLOUD, ego_state(v), ml)
+    o = out.verified_obstacles[0]
+    event(f"critical={o.critical}")
+    if o.ahead and is_critical(o.distance_m, v, 7.0, 0.11, 2.4):
+        assert o.critical and o.zone == 1  # in-lane obstacles are zone 1 under both policies
+        assert out.control.brake == 1.0 and out.control.throttle == 0.0
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    arch=st.sampled_from(["ss-s2m", "ss"]),
+    v=st.floats(0.5, 30.0),
+    fps=st.lists(obstacle_boxes(40.0), min_size=1, max_size=2),
+    ml_change=st.booleans(),
+    rc=st.sampled_from(["none", "straight", "left", "right"]),
+)
+def test_s2m_never_drives_into_a_critical_obstacle(arch, v, fps, ml_change, rc):
+    """S2M (Theorem 1 instance): unless the layer brakes fully, the applied plan passes Ver and
+    its swept footprint over the stopping horizon keeps the contact tolerance from every unseen
+    in-lane obstacle ahead."""
+    from synsimplex.safety.envelope import ego_poses_along_path, stopping_horizon_m, swept_footprint_parts, verify_plan
+
+    plans = {"straight": straight_plan(v), "left": lane_change_plan(v), "right": lane_change_plan(v, dy=-3.5, lane=2)}
+    lay = layer(arch, fps)
+    ml = proposal(plan=plans["left"] if ml_change else plans["straight"])
+    recompute = (lambda g: None) if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.1), plan=plans[rc]))
+    out = lay.step(0.0, CLOUD, ego_state(v), ml, recompute)
+    event(f"branch={out.branch} level={out.level} guardrails={out.guardrails is not None}")
+    if out.control.brake == 1.0:
+        return
+    if out.guardrails is None:  # S2M not triggered: nothing unseen in the band
+        assert not any(o.in_band and o.zone == 1 for o in out.verified_obstacles)
+        return
+    plan = out.proposal_used.plan
+    ego = ego_state(v)
+    keep_outs = [Polygon(k) for k in out.guardrails.keep_out]
+    lookahead = 2.0 * v
+    assert verify_plan(plan, ego, keep_outs, FAST_CAP, 7.0, 0.11, lookahead_m=lookahead).ok
+    horizon = stopping_horizon_m(max(v, plan.target_speed_mps), 7.0, 0.11, 2.4, lookahead)
+    swept = swept_footprint_parts(ego_poses_along_path(np.asarray(plan.path), horizon, 0.5), 4.8, 2.0, 2.4)
+    for o in out.verified_obstacles:
+        if o.zone in (1, 2):
+            assert not any(p.distance(o.footprint) <= 0.1 for p in swept)
 
 
 def test_s2m_fallback_in_band_before_critical():

@@ -165,7 +165,7 @@ def label_clusters(
     bad = ~np.isfinite(rng) | (rng < 0)
     if bad.any():
         r, c = (int(v) for v in np.argwhere(bad)[0])
-        raise ClusteringError(f"clustering range_m must be finite and >= 0; pixel ({r}, {c}) is {rng[r, c]!r}")
+        raise ClusteringError(f"clustering range_m must be finite and >= 0; pixel ({r}, {c}) is {rng[r, c].item()!r}")
     psi_v = -np.diff(spec.inclinations)  # > 0: rows are sorted top-down
     psi_h = spec.azimuth_resolution_rad
     labels, _ = label_kernel(

@@ -25,10 +25,14 @@ Two variants:
     Savitzky–Golay filter of ``window`` taps (quadratic, reflect-101 borders) along each column's
     *sequence of valid pixels*, then a breadth-first search from the lowest valid pixel of every
     column whose smoothed α ≤ 30° (PRBonn's start threshold), spreading to the 4-neighbours
-    (azimuth wraps) while ``|α_s(a) − α_s(b)| < threshold``; finally the ground mask is dilated
+    (azimuth wraps) while ``|α_s(a) − α_s(b)| < threshold``. Finally the ground mask is dilated
     vertically by ``(max(window − 2, 3) − 1) / 2`` rows (PRBonn's dilation kernel), onto valid
-    pixels only. Better on rough real ground; it can swallow a face row, so its h_req is one beam
-    higher (DESIGN.md).
+    pixels only. The BFS links adjacent valid pixels only: letting it jump over holes was tried
+    and let the search climb onto uniform-α vertical faces (a wall, then a pedestrian beside it)
+    through the gaps above box tops, swallowing them whole; an isolated ground return between
+    holes stays non-ground instead (a false positive, not a miss). Better on rough real ground,
+    but a face row can be swallowed, so its h_req is one beam higher (DESIGN.md), and a vertical
+    face that the search reaches at all is lost entirely (uniform α) — hence not the default.
 """
 
 from __future__ import annotations

@@ -102,12 +102,12 @@ def _ring_to_int32(ring: object, n: int, source: str) -> np.ndarray:
         bad = ~np.isfinite(r) | (r != np.round(r))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise PointCloudError(f"{source}: ring must hold integer laser indices; point {i} has ring {r[i]!r}")
+            raise PointCloudError(f"{source}: ring must hold integer laser indices; point {i} has ring {r[i].item()!r}")
     elif r.dtype.kind not in "iu":
         raise PointCloudError(f"{source}: ring must be an integer array, got dtype {r.dtype}")
     if n and (r.min() < 0 or r.max() > np.iinfo(np.int32).max):
         i = int(np.argmin(r)) if r.min() < 0 else int(np.argmax(r))
-        raise PointCloudError(f"{source}: ring must be a laser index >= 0; point {i} has ring {r[i]!r}")
+        raise PointCloudError(f"{source}: ring must be a laser index >= 0; point {i} has ring {r[i].item()!r}")
     return np.ascontiguousarray(r, dtype=np.int32)
 
 

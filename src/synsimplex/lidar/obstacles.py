@@ -150,7 +150,12 @@ def group_kernel(labels, xyz, n_labels):
                 t -= 1
             stack[t] = p
             t += 1
-        n_h = t - 1 if m > 1 else 1  # the last point repeats the first
+        if m == 0:  # a missing label: no hull (the caller reports it)
+            n_h = 0
+        elif m == 1:
+            n_h = 1
+        else:
+            n_h = t - 1  # the last point repeats the first
         for i in range(n_h):
             hull_xy[h + i, 0] = xs[stack[i]]
             hull_xy[h + i, 1] = ys[stack[i]]
