@@ -2,8 +2,8 @@
 
     .venv/bin/python benchmarks/bench_core.py [--repeats 5]
 
-1. exact risk P(sink | evidence) on a 20-edge graph (all edges random, 2^20 assignments) and on
-   the same graph with intrinsic faults (2^24+ assignments, several numpy blocks);
+1. exact risk P(sink | evidence) on a 20-edge graph (evidence on the roots; then intrinsic faults
+   on every node) and on dense graphs (every node feeds every later one);
 2. Monte Carlo on a 200-node / 600-edge graph: samples per second;
 3. select_action overhead per call for each branch, against a bare call of the verifier.
 """
@@ -50,22 +50,32 @@ def best_of(fn, repeats: int) -> tuple[float, object]:
     return min(times), result
 
 
+def dense_stack(n_nodes: int, seed: int) -> AutonomyGraph:
+    """Every node feeds every later one (maximal reconvergence), intrinsic p = 0.1 everywhere."""
+    rng = np.random.default_rng(seed)
+    names = [f"v{i}" for i in range(n_nodes)]
+    edges = [(names[i], names[j], float(rng.uniform(0.2, 0.8))) for j in range(n_nodes) for i in range(j)]
+    return AutonomyGraph({m: 0.1 for m in names} | {"mon": 0.0}, edges, names[1], "mon", name=f"dense-{n_nodes}")
+
+
 def bench_exact(repeats: int) -> None:
-    print("== exact risk (enumeration of the random events that can change the sink)")
+    print("== exact risk (series/parallel reduction, factoring on shared nodes, enumeration of the rest)")
     graph, roots = random_stack(12, 20, seed=0)
     evidence = {r: 1 for r in roots}
     for arch in ("ml", "ps", "ss"):
         dt, r = best_of(lambda a=arch: graph.risk(evidence, a, method="exact"), repeats)
-        print(f"  20 edges, evidence {evidence}, {arch}: {r.n_events} events (2^{r.n_events} assignments) "
+        print(f"  12 nodes / 20 edges, evidence on the {len(roots)} roots, {arch}: {r.n_events:3d} events "
+              f"after reduction, p = {r.p:.6f}  {dt * 1e3:8.1f} ms")
+    graph, _ = random_stack(12, 20, seed=0, intrinsic=0.02)
+    for arch in ("ml", "ps", "ss"):
+        dt, r = best_of(lambda a=arch: graph.risk({}, a, method="exact"), repeats)
+        print(f"  12 nodes / 20 edges, intrinsic p = 0.02 everywhere, {arch}: {r.n_events:3d} events, "
               f"p = {r.p:.6f}  {dt * 1e3:8.1f} ms")
-    graph, roots = random_stack(12, 20, seed=0, intrinsic=0.02)
-    for arch in ("ml", "ss"):
-        k = graph.n_events({}, arch)
-        if k <= 26:
-            dt, r = best_of(lambda a=arch: graph.risk({}, a, method="exact"), max(1, repeats // 2))
-            print(f"  20 edges + intrinsic faults, no evidence, {arch}: {k} events  p = {r.p:.6f}  {dt * 1e3:8.1f} ms")
-        else:
-            print(f"  20 edges + intrinsic faults, no evidence, {arch}: {k} events (beyond the exact limit)")
+    for n in (10, 14, 16):
+        graph = dense_stack(n, seed=0)
+        dt, r = best_of(lambda g=graph: g.risk({}, "ml", method="exact"), max(1, repeats // 2))
+        print(f"  dense {n} nodes / {n * (n - 1) // 2} edges, ml: {r.n_events:3d} events, p = {r.p:.6f}  "
+              f"{dt * 1e3:8.1f} ms")
 
 
 def bench_monte_carlo(repeats: int) -> None:

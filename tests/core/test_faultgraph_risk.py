@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from unittest import mock
 
 import hypothesis.strategies as st
 import networkx as nx
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 
+from synsimplex.core import faultgraph
 from synsimplex.core.faultgraph import AutonomyGraph, GraphError, _enumerate
 
 prob = st.floats(0.0, 1.0, allow_nan=False)
@@ -328,6 +330,18 @@ def test_exact_matches_brute_force_enumeration(case):
     for arch in ("ml", "ps", "ss"):
         got = graph.risk(evidence, arch, method="exact").p
         assert got == pytest.approx(brute_force(graph, evidence, arch), abs=1e-10), arch
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(random_graphs(max_nodes=6))
+def test_factoring_matches_brute_force_enumeration(case):
+    """Force the pivot/condition/reduce path down to circuits of <= 1 event."""
+    graph, evidence = case
+    assume(_random_event_count(graph) <= 12)
+    with mock.patch.object(faultgraph, "_LEAF_EVENTS", 1):
+        for arch in ("ml", "ps", "ss"):
+            got = graph.risk(evidence, arch, method="exact").p
+            assert got == pytest.approx(brute_force(graph, evidence, arch), abs=1e-10), arch
 
 
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])

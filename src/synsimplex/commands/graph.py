@@ -152,14 +152,16 @@ def _print_tables(graph: Any, report: Any, plot_path: str | None) -> None:
             table.add_row(escape(node), cls, f"[{styles[v.status]}]{label}[/]", escape(f"{v.theorem}: {v.reason}{witness}"))
     console.print(table)
 
-    ev = ", ".join(f"{k}={v}" for k, v in report.evidence.items()) or "none (intrinsic fault probabilities only)"
-    risk = Table(title=escape(f"P({report.sink} faulty | do({ev}))"))
+    ev = ", ".join(f"{k}={v}" for k, v in report.evidence.items())
+    title = f"P({report.sink} faulty | do({ev}))" if ev else f"P({report.sink} faulty), no evidence (intrinsic faults only)"
+    risk = Table(title=escape(title))
     for col in ("architecture", "P", "method", "interval"):
         risk.add_column(col)
     names = {"ml": "ML (no monitor)", "ps": "PS (monitor, no M2S)", "ss": "SS (monitor + M2S)"}
     for arch, r in report.risk.items():
         if r.method == "exact":
-            method, interval = f"exact ({r.n_events} events)", "—"
+            method = f"exact ({r.n_events} shared events)" if r.n_events else "exact"
+            interval = "—"
         else:
             method = f"Monte Carlo ({r.samples} samples)"
             interval = f"[{r.ci_low:.4g}, {r.ci_high:.4g}] ({r.confidence:.0%} Wilson)"
