@@ -1,0 +1,188 @@
+"""Fault injectors for the ML layer (paper §Fault Injection; DESIGN.md "Mission layer").
+
+Each injector wraps a :class:`~synsimplex.mission.types.MissionLayer` (or a record of one) and is
+itself a MissionLayer, so the runner and the safety layer see an ordinary ML layer.
+
+* :class:`ReplayFault` — the paper's injection: the ML layer's *nominal* proposals, recorded in
+  the same scenario **without** the obstacle (same seed), are replayed tick by tick with the
+  obstacle present. The replay exposes the recorded controls, plans and detections (so none of the
+  missed obstacle), while the lane estimate is **re-estimated from the current observation** by a
+  live lane detector: lane detection is independent of the obstacle (Theorem 2) and the paper's
+  Assumption 3 (lanes correct) must keep holding after the safety layer changed the ego's speed.
+  ``recompute`` (S2M) asks a live planner, fed with the replayed detections (the ML layer's belief:
+  the obstacle stays missed) and the guardrails. Past the end of the record the last proposal is
+  held (the runner records until shortly after the nominal route end: on the obstacle-free
+  straight road that last proposal is the steady cruise command).
+* :class:`DropDetections` — the obstacle-existence fault of a *live* ML layer: the chosen objects
+  are removed from every observation before the wrapped stack sees it, so its planner keeps
+  working and can replan under S2M guardrails (the paper's nuPlan S2M study).
+* :class:`PerturbLanes` — a lane-detection fault: every lane boundary the stack sees is shifted
+  by ``offset_m`` (+ = left) plus optional Gaussian jitter; the perturbed lanes are what the ML
+  layer exposes (outside the guarantee envelope: the paper's regions 2-3).
+* :class:`CrashAfter` — the ML layer raises from ``t_s`` on (an exception is a fault like any
+  other: the runner passes ``proposal=None`` to the safety layer, which brakes).
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, replace
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from synsimplex.mission.types import Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
+
+
+class MLCrash(RuntimeError):
+    """Raised by :class:`CrashAfter`: the injected ML-layer failure."""
+
+
+@dataclass(frozen=True)
+class RecordedProposal:
+    """One tick of a nominal run: its time (s) and the proposal the ML layer made."""
+
+    t_s: float
+    proposal: Proposal
+
+
+class ReplayFault:
+    """Replay recorded nominal proposals (see the module docstring).
+
+    Args:
+        record: the nominal run, in time order.
+        lane_detector: re-estimates the lanes from the current observation (anything with
+            ``detect(observation) -> LaneEstimate``, e.g. ``ReferenceStack.lane_detector``);
+            None = expose the recorded lanes.
+        live: a live stack whose ``recompute`` answers S2M requests (None = cannot replan).
+        hidden_object_ids: objects the live planner must not see in ``recompute`` (the missed
+            obstacles); None = every object absent from the record's detections.
+    """
+
+    def __init__(self, record: Sequence[RecordedProposal], *, lane_detector=None, live: MissionLayer | None = None,
+                 hidden_object_ids: Iterable[int] | None = None) -> None:
+        if not record:
+            raise ValueError("ReplayFault needs a non-empty record of nominal proposals")
+        times = [float(r.t_s) for r in record]
+        if any(b < a for a, b in zip(times, times[1:])):
+            raise ValueError("ReplayFault record must be in time order")
+        self.record = tuple(record)
+        self._times = times
+        self.lane_detector = lane_detector
+        self.live = live
+        self.hidden_object_ids = None if hidden_object_ids is None else frozenset(int(i) for i in hidden_object_ids)
+        self.replayed_index = -1
+
+    def reset(self, seed: int | None = None) -> None:
+        self.replayed_index = -1
+        if self.live is not None:
+            self.live.reset(seed)
+
+    def _at(self, t_s: float) -> Proposal:
+        k = bisect.bisect_right(self._times, float(t_s) + 1e-9) - 1
+        k = min(max(k, 0), len(self.record) - 1)
+        self.replayed_index = k
+        return self.record[k].proposal
+
+    def step(self, observation: Observation) -> Proposal:
+        rec = self._at(observation.t_s)
+        lanes = self.lane_detector.detect(observation) if self.lane_detector is not None else rec.lanes
+        return replace(rec, lanes=lanes, ego_speed_mps=float(observation.ego.speed_mps),
+                       meta={**rec.meta, "replayed_tick": self.replayed_index})
+
+    def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
+        if self.live is None:
+            return None
+        rec = self._at(observation.t_s)
+        if self.hidden_object_ids is None:
+            seen = {d.object_id for d in rec.detections}
+            objects = tuple(o for o in observation.objects if o.object_id in seen)
+        else:
+            objects = tuple(o for o in observation.objects if o.object_id not in self.hidden_object_ids)
+        return self.live.recompute(replace(observation, objects=objects), guardrails)
+
+
+class DropDetections:
+    """The wrapped stack never perceives ``object_ids`` (None = every object); its planner stays live."""
+
+    def __init__(self, stack: MissionLayer, object_ids: Iterable[int] | None = None) -> None:
+        self.stack = stack
+        self.object_ids = None if object_ids is None else frozenset(int(i) for i in object_ids)
+
+    def _filter(self, observation: Observation) -> Observation:
+        if self.object_ids is None:
+            return replace(observation, objects=())
+        return replace(observation, objects=tuple(o for o in observation.objects if o.object_id not in self.object_ids))
+
+    def reset(self, seed: int | None = None) -> None:
+        self.stack.reset(seed)
+
+    def step(self, observation: Observation) -> Proposal:
+        return self.stack.step(self._filter(observation))
+
+    def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
+        return self.stack.recompute(self._filter(observation), guardrails)
+
+
+class PerturbLanes:
+    """Shift every lane boundary the wrapped stack sees by ``offset_m`` (+ = left) plus jitter.
+
+    Args:
+        stack: the ML layer.
+        offset_m: constant lateral offset of all boundaries, m.
+        noise_std_m: per-point Gaussian jitter, m.
+        seed: seeds the jitter.
+    """
+
+    def __init__(self, stack: MissionLayer, offset_m: float = 0.0, noise_std_m: float = 0.0, seed: int | None = 0) -> None:
+        if not np.isfinite(offset_m) or not np.isfinite(noise_std_m) or noise_std_m < 0:
+            raise ValueError(f"PerturbLanes needs a finite offset_m and noise_std_m >= 0, got {offset_m!r}, {noise_std_m!r}")
+        self.stack = stack
+        self.offset_m = float(offset_m)
+        self.noise_std_m = float(noise_std_m)
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(self._seed if seed is None else seed)
+        self.stack.reset(seed)
+
+    def perturb(self, lanes: LaneEstimate) -> LaneEstimate:
+        out = []
+        for b in lanes.boundaries:
+            pts = np.asarray(b, dtype=np.float64).copy()
+            pts[:, 1] += self.offset_m
+            if self.noise_std_m > 0:
+                pts[:, 1] += self._rng.normal(0.0, self.noise_std_m, size=len(pts))
+            out.append(tuple(map(tuple, pts.tolist())))
+        return LaneEstimate(boundaries=tuple(out), ego_lane=lanes.ego_lane)
+
+    def _obs(self, observation: Observation) -> Observation:
+        return replace(observation, lanes=self.perturb(observation.lanes))
+
+    def step(self, observation: Observation) -> Proposal:
+        return self.stack.step(self._obs(observation))
+
+    def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
+        return self.stack.recompute(self._obs(observation), guardrails)
+
+
+class CrashAfter:
+    """The wrapped stack raises :class:`MLCrash` on every call from ``t_s`` (s) on."""
+
+    def __init__(self, stack: MissionLayer, t_s: float) -> None:
+        self.stack = stack
+        self.t_s = float(t_s)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.stack.reset(seed)
+
+    def step(self, observation: Observation) -> Proposal:
+        if observation.t_s >= self.t_s - 1e-9:
+            raise MLCrash(f"injected ML-layer crash at t = {observation.t_s:.2f} s")
+        return self.stack.step(observation)
+
+    def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
+        if observation.t_s >= self.t_s - 1e-9:
+            raise MLCrash(f"injected ML-layer crash at t = {observation.t_s:.2f} s (recompute)")
+        return self.stack.recompute(observation, guardrails)

@@ -1,0 +1,125 @@
+"""Reference ML-layer perception: an obstacle detector and a lane detector (DESIGN.md "Mission layer").
+
+Both turn the world's ground truth (:class:`~synsimplex.mission.types.Observation`, ego frame)
+into what an ML perception stack would report: obstacles within a sensing range with Gaussian
+position noise and a per-frame miss probability, lane boundaries with a per-frame lateral offset
+error and per-point jitter. All randomness comes from a seeded ``numpy.random.Generator`` so an
+episode is reproducible. The two detectors are independent functions of the scene (lane detection
+does not use obstacle detection), which is what makes lanes an admissible M2S input (paper
+§ML Layer to Safety Layer Communication, Theorem 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from synsimplex.mission.types import DetectedObject, LaneEstimate, Observation
+
+
+def _check(name: str, value: float, lo: float, hi: float = math.inf, *, hi_open: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and lo <= value
+    ok = ok and (value < hi if hi_open else value <= hi)
+    if not ok:
+        raise ValueError(f"{name} must be a finite number in [{lo}, {hi}{')' if hi_open else ']'}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ObstacleDetectorConfig:
+    """Attributes:
+    range_m: objects whose nearest footprint vertex is farther than this are not reported, m.
+    position_noise_std_m: std of the Gaussian offset added to a detected footprint (x and y), m.
+    miss_probability: per-frame probability that an in-range object is not reported.
+    """
+
+    range_m: float = 80.0
+    position_noise_std_m: float = 0.1
+    miss_probability: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check("perception.range_m", self.range_m, 0.0)
+        _check("perception.position_noise_std_m", self.position_noise_std_m, 0.0)
+        _check("perception.miss_probability", self.miss_probability, 0.0, 1.0)
+
+
+class ObstacleDetector:
+    """Noisy, missing-prone obstacle detector over the ground-truth objects (ego frame)."""
+
+    def __init__(self, config: ObstacleDetectorConfig = ObstacleDetectorConfig(), seed: int | None = 0) -> None:
+        self.config = config
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def detect(self, observation: Observation) -> tuple[DetectedObject, ...]:
+        """Objects of ``observation`` in range, each translated by the position noise, misses dropped."""
+        cfg = self.config
+        out = []
+        for obj in observation.objects:
+            pts = np.asarray(obj.footprint, dtype=np.float64)
+            if pts.size == 0 or float(np.min(np.hypot(pts[:, 0], pts[:, 1]))) > cfg.range_m:
+                continue
+            if cfg.miss_probability > 0.0 and self._rng.random() < cfg.miss_probability:
+                continue
+            if cfg.position_noise_std_m > 0.0:
+                pts = pts + self._rng.normal(0.0, cfg.position_noise_std_m, size=2)
+            out.append(DetectedObject(footprint=tuple(map(tuple, pts.tolist())), label=obj.label,
+                                      object_id=obj.object_id, confidence=obj.confidence))
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class LaneDetectorConfig:
+    """Attributes:
+    offset_std_m: std of a per-frame lateral offset common to all boundaries, m.
+    point_noise_std_m: std of an independent lateral jitter per boundary point, m.
+    range_m: boundary points farther ahead than this are not reported, m.
+    """
+
+    offset_std_m: float = 0.0
+    point_noise_std_m: float = 0.0
+    range_m: float = 100.0
+
+    def __post_init__(self) -> None:
+        _check("lanes.offset_std_m", self.offset_std_m, 0.0)
+        _check("lanes.point_noise_std_m", self.point_noise_std_m, 0.0)
+        _check("lanes.range_m", self.range_m, 0.0)
+
+
+class LaneDetector:
+    """Lane boundary polylines in the ego frame with a per-frame offset error and per-point jitter.
+
+    The defaults are noise-free: the paper's Assumption 3 (lane detection correct, B = 0) keeps the
+    experiments inside the guarantee envelope. Lane faults are injected with
+    :class:`synsimplex.mission.faults.PerturbLanes` or by raising the noise.
+    """
+
+    def __init__(self, config: LaneDetectorConfig = LaneDetectorConfig(), seed: int | None = 0) -> None:
+        self.config = config
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def detect(self, observation: Observation) -> LaneEstimate:
+        cfg = self.config
+        lanes = observation.lanes
+        noisy = cfg.offset_std_m > 0.0 or cfg.point_noise_std_m > 0.0
+        clipped = any(p[0] > cfg.range_m for b in lanes.boundaries for p in b)
+        if not noisy and not clipped:
+            return lanes
+        offset = self._rng.normal(0.0, cfg.offset_std_m) if cfg.offset_std_m > 0.0 else 0.0
+        out = []
+        for b in lanes.boundaries:
+            pts = np.asarray(b, dtype=np.float64)
+            pts = pts[pts[:, 0] <= cfg.range_m] if clipped else pts.copy()
+            if pts.shape[0] < 2:
+                pts = np.asarray(b, dtype=np.float64)[:2].copy()
+            pts[:, 1] += offset
+            if cfg.point_noise_std_m > 0.0:
+                pts[:, 1] += self._rng.normal(0.0, cfg.point_noise_std_m, size=pts.shape[0])
+            out.append(tuple(map(tuple, pts.tolist())))
+        return LaneEstimate(boundaries=tuple(out), ego_lane=lanes.ego_lane)

@@ -1,0 +1,444 @@
+"""Reference planner: IDM speed keeping + MOBIL-like lane changes, aware of S2M guardrails.
+
+DESIGN.md "Mission layer"; paper §Method (Algorithm 1: the planner is the ML layer's ``recompute``).
+Everything is in the **ego frame** (x forward, y left, origin on the ground under the LiDAR, m).
+
+* **Lanes** come from a :class:`LaneEstimate`: each boundary polyline is fitted with a straight
+  line ``y = a + b x`` (the road is straight); lane ``i`` lies between boundaries ``i`` and
+  ``i + 1`` and its centre line is their mean.
+* **Speed** (IDM, Treiber et al. 2000): ``a = a_max [1 - (v / v0)^delta - (s* / s)^2]`` with
+  ``s* = s0 + v T + v dv / (2 sqrt(a_max b))``, leader = the nearest object (detection or S2M
+  keep-out polygon) ahead whose footprint enters the ego-width corridor of the lane; parked
+  obstacles have speed 0. ``v0 = min(cruise, speed cap)``.
+* **Lane change** (MOBIL-like, Kesting et al. 2007, static traffic): move to an adjacent lane when
+  its IDM acceleration beats the current lane's by ``lane_change_gain_mps2``, the target lane's
+  IDM acceleration stays above ``-lane_change_safe_decel_mps2`` (safety criterion), no object sits
+  in the target corridor beside or just behind the ego, and the ego's swept footprint along the
+  lane-change path is clear of every object (+ ``clearance_m``).
+* **Path**: cubic Hermite blend from the ego's pose (offset and heading relative to the target
+  lane) to the target lane's centre line over ``max(min_lane_change_length_m, v T_lc sqrt(offset / w))``, then
+  along the centre line; sampled every ``path_step_m`` up to ``max(min_path_length_m, v * horizon_s)``.
+* **Guardrails** (:class:`Guardrails`): the keep-out polygons are treated as obstacles and the
+  speed cap bounds ``v0`` and the plan's target speed. :meth:`Planner.replan` returns ``None`` when
+  neither a clear lane (trying evasive lane-change durations too) nor a stop short of the keep-out
+  within ``max_stop_decel_mps2`` exists — the safety layer then applies the emergency brake.
+
+The planner is stateful only through its target lane (a committed lane change continues until
+the ego is in the target lane; a plan chosen under guardrails is committed the same way).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import shapely
+
+from synsimplex.mission.types import EgoState, Guardrails, LaneEstimate, Plan
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Planner parameters (units in the names). See the module docstring for the laws."""
+
+    cruise_speed_mps: float = 15.0
+    idm_max_accel_mps2: float = 1.5
+    idm_comfort_decel_mps2: float = 2.0
+    idm_time_headway_s: float = 1.5
+    idm_min_gap_m: float = 3.0
+    idm_delta: float = 4.0
+    max_decel_mps2: float = 6.0
+    speed_horizon_s: float = 1.0
+    lane_change_gain_mps2: float = 0.2
+    lane_change_safe_decel_mps2: float = 3.0
+    lane_change_time_s: float = 4.0
+    evasive_lane_change_times_s: tuple[float, ...] = (3.0, 2.5, 2.0, 1.6)
+    min_lane_change_length_m: float = 12.0
+    max_lateral_accel_mps2: float = 4.0
+    clearance_m: float = 0.3
+    rear_gap_m: float = 2.0
+    horizon_s: float = 4.0
+    min_path_length_m: float = 40.0
+    path_step_m: float = 2.0
+    stop_gap_m: float = 2.0
+    max_stop_decel_mps2: float = 5.0
+    lane_keep_tolerance_m: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if name == "evasive_lane_change_times_s":
+                vals = tuple(value)
+                object.__setattr__(self, name, tuple(float(v) for v in vals))
+                if any((not math.isfinite(v)) or v <= 0 for v in self.evasive_lane_change_times_s):
+                    raise ValueError(f"planner.{name} must hold positive durations, got {value!r}")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"planner.{name} must be a finite number, got {value!r}")
+            if value < 0 or (value == 0 and name not in ("clearance_m", "rear_gap_m", "stop_gap_m", "lane_change_gain_mps2")):
+                raise ValueError(f"planner.{name} must be > 0, got {value!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# geometry
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LaneLines:
+    """Straight-line fits of the lane boundaries, ego frame: boundary j is ``y = a[j] + b[j] x``."""
+
+    a: np.ndarray
+    b: np.ndarray
+    ego_lane: int
+
+    @classmethod
+    def from_estimate(cls, lanes: LaneEstimate) -> "LaneLines":
+        a = np.empty(len(lanes.boundaries))
+        b = np.empty(len(lanes.boundaries))
+        for j, poly in enumerate(lanes.boundaries):
+            p = np.asarray(poly, dtype=np.float64)
+            x, y = p[:, 0], p[:, 1]
+            xm, ym = x.mean(), y.mean()
+            sxx = float(((x - xm) ** 2).sum())
+            b[j] = float(((x - xm) * (y - ym)).sum()) / sxx if sxx > 1e-12 else 0.0
+            a[j] = ym - b[j] * xm
+        return cls(a=a, b=b, ego_lane=lanes.ego_lane)
+
+    @property
+    def n_lanes(self) -> int:
+        return len(self.a) - 1
+
+    def center(self, lane: int) -> tuple[float, float]:
+        """Centre line of ``lane`` as (intercept, slope)."""
+        return 0.5 * (self.a[lane] + self.a[lane + 1]), 0.5 * (self.b[lane] + self.b[lane + 1])
+
+    def width(self, lane: int) -> float:
+        slope = 0.5 * (self.b[lane] + self.b[lane + 1])
+        return float(self.a[lane] - self.a[lane + 1]) / math.sqrt(1.0 + slope * slope)
+
+
+def lateral_offsets(points: np.ndarray, intercept: float, slope: float) -> np.ndarray:
+    """Signed distance (m, + = left) of ego-frame points from the line ``y = intercept + slope x``."""
+    return (points[:, 1] - intercept - slope * points[:, 0]) / math.sqrt(1.0 + slope * slope)
+
+
+def along(points: np.ndarray, slope: float) -> np.ndarray:
+    """Coordinate of ego-frame points along a line of slope ``slope`` (m, + = ahead)."""
+    return (points[:, 0] + slope * points[:, 1]) / math.sqrt(1.0 + slope * slope)
+
+
+def obstacle_polygon(points: np.ndarray, max_vertices: int = 8) -> np.ndarray:
+    """A convex polygon containing the (N, 2) points: their hull, or the hull's minimum-area
+    enclosing rectangle when the hull has more than ``max_vertices`` vertices (e.g. buffered S2M
+    keep-outs). Enclosing, so the planner's clearance checks stay conservative."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) > max_vertices:
+        hull = shapely.convex_hull(shapely.multipoints(pts))
+        if hull.geom_type == "Polygon":
+            ring = np.asarray(hull.exterior.coords)[:-1]
+            if len(ring) > max_vertices:
+                ring = np.asarray(shapely.oriented_envelope(hull).exterior.coords)[:-1]
+            return ring
+        pts = np.asarray(hull.coords) if hull.geom_type == "LineString" else pts
+    return convex_hull(pts)
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain); <= 2 points as given."""
+    pts = np.unique(np.asarray(points, dtype=np.float64).reshape(-1, 2), axis=0)
+    if len(pts) <= 2:
+        return pts
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def first_overlap(path_xy: np.ndarray, headings: np.ndarray, polygon: np.ndarray, *, front_m: float,
+                  rear_m: float, half_width_m: float) -> int:
+    """Index of the first pose whose ego rectangle overlaps the convex ``polygon``; -1 if none.
+
+    The ego rectangle at pose k spans ``front_m`` ahead of and ``rear_m`` behind the reference
+    point along ``headings[k]``, ``half_width_m`` to each side (separating-axis test, vectorised).
+    """
+    n = len(path_xy)
+    if n == 0 or len(polygon) == 0:
+        return -1
+    reach = max(front_m, rear_m) + half_width_m
+    pmin, pmax = polygon.min(0), polygon.max(0)
+    qmin, qmax = path_xy.min(0) - reach, path_xy.max(0) + reach
+    if np.any(pmin > qmax) or np.any(pmax < qmin):
+        return -1  # bounding boxes apart
+    u = np.stack([np.cos(headings), np.sin(headings)], axis=1)  # (N, 2)
+    w = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    hl = 0.5 * (front_m + rear_m)
+    c = path_xy + (0.5 * (front_m - rear_m)) * u
+    overlap = np.ones(n, dtype=bool)
+    for axis, half in ((u, hl), (w, half_width_m)):
+        proj = polygon @ axis.T  # (M, N)
+        cp = (c * axis).sum(1)
+        overlap &= ~((proj.max(0) < cp - half) | (proj.min(0) > cp + half))
+    if len(polygon) >= 2:
+        edges = np.roll(polygon, -1, axis=0) - polygon
+        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        norm = np.linalg.norm(normals, axis=1)
+        keep = norm > 1e-9
+        normals = normals[keep] / norm[keep, None]
+        if len(normals):
+            pp = polygon @ normals.T  # (M, E)
+            pmin, pmax = pp.min(0), pp.max(0)
+            cp = c @ normals.T  # (N, E)
+            r = hl * np.abs(u @ normals.T) + half_width_m * np.abs(w @ normals.T)
+            sep = (cp + r < pmin[None]) | (cp - r > pmax[None])
+            overlap &= ~sep.any(1)
+    hits = np.flatnonzero(overlap)
+    return int(hits[0]) if hits.size else -1
+
+
+# --------------------------------------------------------------------------------------------
+# IDM
+# --------------------------------------------------------------------------------------------
+def idm_acceleration(cfg: PlannerConfig, v_mps: float, v0_mps: float, gap_m: float, leader_speed_mps: float = 0.0) -> float:
+    """IDM acceleration (m/s²), clipped to ``[-max_decel_mps2, idm_max_accel_mps2]``."""
+    a_max, b = cfg.idm_max_accel_mps2, cfg.idm_comfort_decel_mps2
+    v0 = max(v0_mps, 0.1)
+    free = 1.0 - (max(v_mps, 0.0) / v0) ** cfg.idm_delta
+    interaction = 0.0
+    if math.isfinite(gap_m):
+        if gap_m <= 0.0:
+            return -cfg.max_decel_mps2
+        dv = v_mps - leader_speed_mps
+        s_star = cfg.idm_min_gap_m + max(0.0, v_mps * cfg.idm_time_headway_s + v_mps * dv / (2.0 * math.sqrt(a_max * b)))
+        interaction = (s_star / gap_m) ** 2
+    return float(min(max(a_max * (free - interaction), -cfg.max_decel_mps2), a_max))
+
+
+# --------------------------------------------------------------------------------------------
+# planner
+# --------------------------------------------------------------------------------------------
+@dataclass
+class _Candidate:
+    lane: int
+    accel: float
+    path: np.ndarray
+    headings: np.ndarray
+    blocked_at: int  # first colliding pose index, -1 = clear
+    lane_change_time_s: float
+
+
+@dataclass
+class PlanResult:
+    """A plan plus the acceleration the planner wants now (m/s²), for the controller."""
+
+    plan: Plan
+    accel_mps2: float
+    reason: str = ""
+    candidates: dict = field(default_factory=dict)
+
+
+class Planner:
+    """IDM + MOBIL-like planner in the ego frame (see the module docstring)."""
+
+    def __init__(self, config: PlannerConfig = PlannerConfig()) -> None:
+        self.config = config
+        self.target_lane: int | None = None
+
+    def reset(self) -> None:
+        self.target_lane = None
+
+    # --- public -------------------------------------------------------------------------
+    def plan(self, ego: EgoState, objects: Sequence[np.ndarray], lanes: LaneEstimate,
+             speed_cap_mps: float = math.inf) -> PlanResult:
+        """Nominal plan from the ML layer's own detections (footprints, ego frame)."""
+        lines = LaneLines.from_estimate(lanes)
+        polys = [obstacle_polygon(p) for p in objects]
+        target = self._current_target(lines)
+        v0 = min(self.config.cruise_speed_mps, speed_cap_mps)
+        keep = self._candidate(ego, lines, polys, target, v0, self.config.lane_change_time_s)
+        chosen, reason = keep, "keep lane"
+        in_lane = target == lines.ego_lane and abs(self._offset(lines, target)) < self.config.lane_keep_tolerance_m
+        if in_lane:
+            best = None
+            for lane in (target - 1, target + 1):
+                if not 0 <= lane < lines.n_lanes:
+                    continue
+                cand = self._candidate(ego, lines, polys, lane, v0, self.config.lane_change_time_s)
+                if self._lane_change_ok(ego, lines, polys, cand, keep) and (best is None or cand.accel > best.accel):
+                    best = cand
+            if best is not None:
+                chosen, reason = best, f"lane change to {best.lane}"
+                self.target_lane = best.lane
+        return self._result(ego, chosen, v0, reason)
+
+    def replan(self, ego: EgoState, objects: Sequence[np.ndarray], lanes: LaneEstimate,
+               guardrails: Guardrails) -> PlanResult | None:
+        """Plan under S2M guardrails: keep-out polygons as obstacles, speed capped; None if no safe plan."""
+        cfg = self.config
+        lines = LaneLines.from_estimate(lanes)
+        keep_out = [obstacle_polygon(np.asarray(p, dtype=np.float64)) for p in guardrails.keep_out if len(p)]
+        polys = [obstacle_polygon(p) for p in objects] + keep_out
+        target = self._current_target(lines)
+        cap = guardrails.speed_cap_mps if math.isfinite(guardrails.speed_cap_mps) else math.inf
+        v0 = min(cfg.cruise_speed_mps, cap)
+        options: list[_Candidate] = []
+        for lane in (target, target - 1, target + 1):
+            if not 0 <= lane < lines.n_lanes:
+                continue
+            for t_lc in (cfg.lane_change_time_s, *cfg.evasive_lane_change_times_s):
+                cand = self._candidate(ego, lines, polys, lane, v0, t_lc)
+                if cand.blocked_at >= 0 or cand.accel < -cfg.lane_change_safe_decel_mps2:
+                    continue
+                if lane != target and not self._target_corridor_free(ego, lines, polys, lane):
+                    continue
+                if not self._lateral_ok(ego, lines, lane, t_lc):
+                    continue
+                options.append(cand)
+                break  # the smoothest clear duration for this lane
+        if options:
+            best = max(options, key=lambda c: (c.accel, c.lane == target))
+            self.target_lane = best.lane
+            return self._result(ego, best, v0, f"replanned: lane {best.lane} under guardrails")
+        return self._stop_plan(ego, lines, polys, target, v0)
+
+    # --- pieces -------------------------------------------------------------------------
+    def _current_target(self, lines: LaneLines) -> int:
+        if self.target_lane is None or not 0 <= self.target_lane < lines.n_lanes:
+            self.target_lane = lines.ego_lane
+        return self.target_lane
+
+    def _offset(self, lines: LaneLines, lane: int) -> float:
+        """Lateral offset of the ego (origin) from ``lane`` 's centre line, m (+ = ego left of centre)."""
+        c, m = lines.center(lane)
+        return -c / math.sqrt(1.0 + m * m)
+
+    def _path(self, ego: EgoState, lines: LaneLines, lane: int, t_lc: float) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.config
+        v = max(ego.speed_mps, 0.0)
+        c, m = lines.center(lane)
+        length = max(cfg.min_path_length_m, v * cfg.horizon_s)
+        x = np.arange(0.0, length + 1e-9, cfg.path_step_m)
+        l_lc = self._blend_length(v, abs(self._offset(lines, lane)), lines.width(lane), t_lc)
+        u = np.clip(x / l_lc, 0.0, 1.0)
+        h00 = 2 * u**3 - 3 * u**2 + 1
+        h10 = u**3 - 2 * u**2 + u
+        e = h00 * (-c) + h10 * l_lc * (-m)  # offset from the centre line: -c at x = 0, slope -m (ego heading)
+        de = ((6 * u**2 - 6 * u) * (-c) / l_lc + (3 * u**2 - 4 * u + 1) * (-m)) * (x < l_lc)
+        y = c + m * x + e
+        headings = np.arctan(m + de)
+        return np.stack([x, y], axis=1), headings
+
+    def _leader_gap(self, ego: EgoState, lines: LaneLines, polys: Sequence[np.ndarray], lane: int) -> float:
+        """Gap (m) from the front bumper to the nearest object ahead in ``lane`` 's ego-width corridor."""
+        c, m = lines.center(lane)
+        half = 0.5 * ego.width_m + self.config.clearance_m
+        gap = math.inf
+        rear = ego.length_m - ego.front_overhang_m
+        for p in polys:
+            lat = lateral_offsets(p, c, m)
+            if lat.max() < -half or lat.min() > half:
+                continue
+            s = along(p, m)
+            if s.max() < -rear:
+                continue  # behind the ego
+            gap = min(gap, float(s.min()) - ego.front_overhang_m)
+        return gap
+
+    def _target_corridor_free(self, ego: EgoState, lines: LaneLines, polys: Sequence[np.ndarray], lane: int) -> bool:
+        """No object in the target corridor beside the ego or within ``rear_gap_m`` behind it."""
+        c, m = lines.center(lane)
+        half = 0.5 * ego.width_m + self.config.clearance_m
+        lo = -(ego.length_m - ego.front_overhang_m) - self.config.rear_gap_m
+        hi = ego.front_overhang_m
+        for p in polys:
+            lat = lateral_offsets(p, c, m)
+            if lat.max() < -half or lat.min() > half:
+                continue
+            s = along(p, m)
+            if s.max() >= lo and s.min() <= hi:
+                return False
+        return True
+
+    def _lateral_ok(self, ego: EgoState, lines: LaneLines, lane: int, t_lc: float) -> bool:
+        """Peak lateral acceleration of the Hermite blend within ``max_lateral_accel_mps2``."""
+        v = max(ego.speed_mps, 0.0)
+        offset = abs(self._offset(lines, lane))
+        l_lc = self._blend_length(v, offset, lines.width(lane), t_lc)
+        return v * v * 6.0 * offset / (l_lc * l_lc) <= self.config.max_lateral_accel_mps2 + 1e-9
+
+    def _blend_length(self, v: float, offset_m: float, lane_width_m: float, t_lc: float) -> float:
+        """Length of the Hermite blend, m: ``v T_lc sqrt(offset / lane width)`` (>= the minimum).
+
+        Scaling with the square root of the remaining offset keeps the peak lateral acceleration
+        ``6 offset v^2 / L^2 = 6 w / T_lc^2`` constant while the plan is regenerated every tick, so a
+        lane change finishes in about ``T_lc`` instead of converging exponentially.
+        """
+        frac = min(max(offset_m / max(lane_width_m, 1e-6), 0.0), 1.0)
+        return max(self.config.min_lane_change_length_m, v * t_lc * math.sqrt(frac))
+
+    def _candidate(self, ego: EgoState, lines: LaneLines, polys: Sequence[np.ndarray], lane: int, v0: float,
+                   t_lc: float) -> _Candidate:
+        path, headings = self._path(ego, lines, lane, t_lc)
+        blocked = -1
+        rear = ego.length_m - ego.front_overhang_m
+        cl = self.config.clearance_m
+        for p in polys:
+            k = first_overlap(path, headings, p, front_m=ego.front_overhang_m + cl, rear_m=rear + cl,
+                              half_width_m=0.5 * ego.width_m + cl)
+            if k >= 0 and (blocked < 0 or k < blocked):
+                blocked = k
+        gap = self._leader_gap(ego, lines, polys, lane)
+        accel = idm_acceleration(self.config, ego.speed_mps, v0, gap)
+        return _Candidate(lane, accel, path, headings, blocked, t_lc)
+
+    def _lane_change_ok(self, ego: EgoState, lines: LaneLines, polys, cand: _Candidate, keep: _Candidate) -> bool:
+        cfg = self.config
+        return (
+            cand.accel - keep.accel > cfg.lane_change_gain_mps2
+            and cand.accel >= -cfg.lane_change_safe_decel_mps2
+            and cand.blocked_at < 0
+            and self._target_corridor_free(ego, lines, polys, cand.lane)
+            and self._lateral_ok(ego, lines, cand.lane, cand.lane_change_time_s)
+        )
+
+    def _stop_plan(self, ego: EgoState, lines: LaneLines, polys, lane: int, v0: float) -> PlanResult | None:
+        """Stay in lane and stop ``stop_gap_m`` short of the first blocking object, if gently enough."""
+        cfg = self.config
+        cand = self._candidate(ego, lines, polys, lane, v0, cfg.lane_change_time_s)
+        if cand.blocked_at < 0:
+            return None  # not blocked yet infeasible (e.g. the IDM would brake too hard): no safe plan
+        # the first colliding pose's reference point is where the ego would touch the object
+        stop_k = cand.blocked_at
+        s_touch = float(np.hypot(*cand.path[stop_k])) if stop_k > 0 else 0.0
+        s_stop = s_touch - cfg.path_step_m - cfg.stop_gap_m
+        v = max(ego.speed_mps, 0.0)
+        if s_stop <= 0.0:
+            return None
+        a_req = v * v / (2.0 * s_stop)
+        if a_req > cfg.max_stop_decel_mps2:
+            return None
+        keep_n = max(1, int(math.floor(s_stop / cfg.path_step_m)) + 1)
+        path, headings = cand.path[:keep_n], cand.headings[:keep_n]
+        stop = _Candidate(lane, -a_req, path, headings, -1, cand.lane_change_time_s)
+        self.target_lane = lane
+        return self._result(ego, stop, v, f"replanned: stop {s_stop:.1f} m ahead in lane {lane}")
+
+    def _result(self, ego: EgoState, cand: _Candidate, v0: float, reason: str) -> PlanResult:
+        cfg = self.config
+        v = max(ego.speed_mps, 0.0)
+        target_speed = float(min(max(v + cand.accel * cfg.speed_horizon_s, 0.0), max(v0, 0.0)))
+        length = float(np.hypot(*(cand.path[-1] - cand.path[0]))) if len(cand.path) > 1 else 0.0
+        horizon = length / max(v, 1.0)
+        plan = Plan(target_speed_mps=target_speed, target_lane=int(cand.lane),
+                    path=tuple((float(px), float(py)) for px, py in cand.path), horizon_s=float(horizon))
+        return PlanResult(plan=plan, accel_mps2=float(cand.accel), reason=reason)

@@ -1,0 +1,359 @@
+"""One closed-loop episode for an architecture (paper §Evaluation Setup; DESIGN.md "Closed loop").
+
+Architectures (:data:`ARCHITECTURES`): ``ml`` — the ML layer's control is applied directly;
+``ps``, ``ss-m2s``, ``ss-s2m``, ``ss`` — a :class:`~synsimplex.safety.layer.SafetyLayer` with
+``SafetyConfig.for_architecture(arch)`` (+ the scenario's ``safety`` fields) sits between the ML
+layer and the actuators.
+
+Episode protocol, per control tick of ``sim.dt_s``:
+
+1. a LiDAR frame is ray-cast when due (every ``1 / rate_hz`` s from t = 0; only when a safety layer
+   runs, the reference ML layer does not use the cloud), then the world is observed;
+2. the ML layer proposes (``MissionLayer.step``); an exception — or anything that is not a
+   :class:`Proposal` — is an ML fault: the safety layer gets ``proposal=None`` (and brakes); under
+   ``ml`` the previous command is held (there is nobody to notice);
+3. ``SafetyLayer.step(t, cloud_or_None, ego, proposal, recompute)`` with, for the S2M
+   architectures, ``recompute = lambda g: mission.recompute(obs, g)`` (an exception there counts as
+   "no plan");
+4. the command is applied and the world advances ``dt``.
+
+The episode ends on a collision (``"collision"``), route completion (``"completed"``), standstill
+(speed < ``sim.standstill_speed_mps``) after a brake-level intervention (``"stopped"``), or
+``sim.timeout_s`` (``"timeout"``).
+
+The replay fault needs the nominal run: :func:`record_nominal` drives the reference stack in the same
+sampled scene without obstacles until shortly after its route end (cached per scenario and seed).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+
+from synsimplex.mission.faults import CrashAfter, DropDetections, RecordedProposal, ReplayFault
+from synsimplex.mission.stack import ReferenceStack, merge_config, stack_config_for_vehicle
+from synsimplex.mission.types import Control, MissionLayer, Proposal
+from synsimplex.sim.scenarios import ARCHITECTURES, ScenarioConfig, ScenarioInstance
+from synsimplex.sim.world import World
+
+INTERVENTION_LEVELS: tuple[str, ...] = ("none", "throttle_release", "brake", "speed_cap")
+BRANCHES: tuple[str, ...] = ("accepted", "recomputed", "fallback")
+END_REASONS: tuple[str, ...] = ("completed", "collision", "stopped", "timeout")
+TRACE_FIELDS: tuple[str, ...] = (
+    "t", "x", "y", "heading", "speed", "accel", "throttle", "brake", "steer", "level", "branch",
+    "distance_to_obstacle", "lane", "ml_ok", "unseen", "critical", "speed_cap",
+)
+LEVEL_COLORS: dict[str, tuple[int, int, int]] = {
+    "none": (50, 200, 0), "throttle_release": (255, 165, 0), "brake": (220, 30, 30)}
+
+
+class RunnerError(ValueError):
+    """Bad arguments to :func:`run_episode`; the message names the argument and the value."""
+
+
+@dataclass
+class EpisodeResult:
+    """The outcome of one episode (docs/interfaces.md).
+
+    Attributes:
+        experiment, architecture, seed: what ran.
+        collided, n_collisions: whether / how many obstacles the ego hit (c(τ) of the paper).
+        completed: the route end was reached (τ = 1).
+        time_s: simulated time at the end, s (the TC of a completed run).
+        end_reason: ``completed`` | ``collision`` | ``stopped`` | ``timeout``.
+        interventions: control ticks per safety response level (``none``, ``throttle_release``,
+            ``brake``) and ticks where the speed cap limited the command (``speed_cap``).
+        branches: control ticks per Algorithm 1 branch (``accepted``, ``recomputed``, ``fallback``);
+            all zero for ``ml``.
+        params: the sampled values, v_max_safe and its terms, set-up names.
+        trace: per-tick lists (:data:`TRACE_FIELDS`) or None.
+        frames: rendered RGB frames (H, W, 3) or None.
+        occurred: per level, whether it occurred at least once.
+        ml_faults: ticks at which the ML layer raised or returned no Proposal.
+        wall_s: wall-clock time of the episode, s.
+    """
+
+    experiment: str
+    architecture: str
+    seed: int
+    collided: bool
+    n_collisions: int
+    completed: bool
+    time_s: float
+    end_reason: str
+    interventions: dict[str, int]
+    branches: dict[str, int]
+    params: dict
+    trace: dict[str, list] | None = None
+    frames: list | None = None
+    occurred: dict[str, bool] = field(default_factory=dict)
+    ml_faults: int = 0
+    wall_s: float = 0.0
+
+    def to_record(self) -> dict:
+        """Flat row for runs.csv / campaign records: the scalar fields, ``interventions_<level>``,
+        ``occurred_<level>``, ``branches_<branch>`` and every scalar parameter as ``param_<name>``."""
+        rec: dict[str, Any] = {
+            "experiment": self.experiment,
+            "architecture": self.architecture,
+            "seed": self.seed,
+            "collided": self.collided,
+            "n_collisions": self.n_collisions,
+            "completed": self.completed,
+            "time_s": round(float(self.time_s), 6),
+            "end_reason": self.end_reason,
+            "ml_faults": self.ml_faults,
+        }
+        for level in INTERVENTION_LEVELS:
+            rec[f"interventions_{level}"] = int(self.interventions.get(level, 0))
+        for level in INTERVENTION_LEVELS:
+            rec[f"occurred_{level}"] = bool(self.occurred.get(level, False))
+        for branch in BRANCHES:
+            rec[f"branches_{branch}"] = int(self.branches.get(branch, 0))
+        for k, v in self.params.items():
+            if isinstance(v, (bool, int, float, str)) or v is None:
+                rec[f"param_{k}"] = v
+        return rec
+
+
+# --------------------------------------------------------------------------------------------
+# ML layer construction
+# --------------------------------------------------------------------------------------------
+def stack_config(instance: ScenarioInstance) -> dict:
+    """The reference stack's config for a sampled scene (actuators from the vehicle, cruise speed sampled)."""
+    sc = instance.scenario
+    base = stack_config_for_vehicle(instance.world_config.vehicle, sc.mission)
+    return merge_config(base, {"planner": {"cruise_speed_mps": instance.cruise_speed_mps}})
+
+
+def _fault_object_ids(instance: ScenarioInstance) -> tuple[int, ...]:
+    ids = instance.scenario.fault.object_ids
+    return tuple(o.object_id for o in instance.obstacles) if ids is None else tuple(ids)
+
+
+def build_mission(instance: ScenarioInstance) -> MissionLayer:
+    """The reference ML layer of a scene, wrapped in the scenario's fault injector."""
+    sc = instance.scenario
+    cfg = stack_config(instance)
+    fault = sc.fault
+    if fault.type == "none":
+        return ReferenceStack(cfg, seed=instance.mission_seed)
+    if fault.type == "drop":
+        return DropDetections(ReferenceStack(cfg, seed=instance.mission_seed), _fault_object_ids(instance))
+    if fault.type == "crash":
+        return CrashAfter(ReferenceStack(cfg, seed=instance.mission_seed), fault.crash_at_s)
+    record = record_nominal(instance)
+    live = ReferenceStack(cfg, seed=instance.mission_seed)
+    return ReplayFault(record, lane_detector=live.lane_detector, live=live, hidden_object_ids=_fault_object_ids(instance))
+
+
+#: the nominal run is recorded until this long after it reaches the route end, s; a replay that
+#: lasts longer (the safety layer slowed the ego down) then holds the last proposal, which on the
+#: obstacle-free straight road is the steady cruise command the ML layer keeps issuing
+RECORD_PAST_ROUTE_END_S = 2.0
+
+
+def record_nominal(instance: ScenarioInstance) -> tuple[RecordedProposal, ...]:
+    """Nominal proposals of the reference stack in ``instance`` 's scene without obstacles.
+
+    Recorded until :data:`RECORD_PAST_ROUTE_END_S` after the nominal route end (or the timeout);
+    :class:`ReplayFault` holds the last one beyond. Cached per (scenario, seed) within the process.
+    """
+    return _record_cached(instance.scenario.model_dump_json(), instance.seed)
+
+
+@functools.lru_cache(maxsize=32)
+def _record_cached(scenario_json: str, seed: int) -> tuple[RecordedProposal, ...]:
+    sc = ScenarioConfig.model_validate_json(scenario_json)
+    inst = sc.sample(seed)
+    world = World(inst.world_config, (), ego_lane=sc.ego.lane, initial_speed_mps=inst.initial_speed_mps,
+                  seed=inst.world_seed)
+    stack = ReferenceStack(stack_config(inst), seed=inst.mission_seed)
+    n_ticks = int(math.ceil(sc.sim.timeout_s / sc.sim.dt_s)) + 1
+    hold_after = int(math.ceil(RECORD_PAST_ROUTE_END_S / sc.sim.dt_s))
+    out = []
+    done_at = None
+    for k in range(n_ticks):
+        obs = world.observe()
+        p = stack.step(obs)
+        out.append(RecordedProposal(t_s=obs.t_s, proposal=p))
+        world.apply(p.control)
+        world.step()
+        if done_at is None and world.route_completed:
+            done_at = k
+        if done_at is not None and k - done_at >= hold_after:
+            break
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------------------------
+# the episode
+# --------------------------------------------------------------------------------------------
+def _safety_layer(instance: ScenarioInstance, architecture: str):
+    from synsimplex.safety.layer import SafetyConfig
+
+    config = SafetyConfig.for_architecture(architecture, **instance.scenario.safety_overrides())
+    layer = _cached_layer(instance.world_config.lidar.spec, config)
+    layer.reset()
+    return layer
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_layer(spec, config):
+    """One SafetyLayer per (spec, config) and process, reset per episode: its v_max_safe (an exact
+    detectability analysis, ~0.1-0.3 s) is then computed once, not once per episode."""
+    from synsimplex.safety.layer import SafetyLayer
+
+    return SafetyLayer(spec, config)
+
+
+def episode_params(instance: ScenarioInstance) -> dict:
+    """Sampled values, v_max_safe (and its terms, flattened as ``v_max_<term>``) and set-up names."""
+    sc = instance.scenario
+    params: dict[str, Any] = dict(instance.values)
+    params.update({
+        "scenario": sc.name,
+        "preset": sc.preset,
+        "sensor": sc.lidar.sensor,
+        "lidar_rate_hz": sc.rate_hz,
+        "fault": sc.fault.type,
+        "v_max_safe_mps": instance.v_max_safe_mps,
+        "in_envelope": instance.in_envelope,
+        "cruise_exceeds_v_max_safe": instance.cruise_speed_mps > instance.v_max_safe_mps,
+    })
+    for k, v in instance.v_max_terms.items():
+        if isinstance(v, dict):
+            for kk, vv in v.items():
+                params[f"v_max_{k}_{kk}"] = vv
+        else:
+            params[f"v_max_{k}"] = v
+    return params
+
+
+def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace: bool = True,
+                render: bool = False, mission: MissionLayer | None = None,
+                on_tick: Callable[[dict], None] | None = None) -> EpisodeResult:
+    """Run one episode (see the module docstring for the protocol).
+
+    Args:
+        scenario: a loaded :class:`ScenarioConfig`.
+        architecture: one of :data:`ARCHITECTURES`.
+        seed: selects the sampled scene and the ML layer's noise (same seed = same scene and same
+            ML fault for every architecture).
+        trace: keep the per-tick trace.
+        render: keep highway-env frames (every ``sim.render_every`` ticks; the ego is coloured by
+            the safety response: green none, orange throttle release, red brake).
+        mission: a custom ML layer instead of the reference stack with the scenario's fault.
+        on_tick: called with each tick's trace row (for live displays and tests).
+    """
+    if architecture not in ARCHITECTURES:
+        raise RunnerError(f"architecture must be one of {', '.join(ARCHITECTURES)}, got {architecture!r}")
+    if not isinstance(scenario, ScenarioConfig):
+        raise RunnerError(f"scenario must be a ScenarioConfig (use load_scenario), got {type(scenario).__name__}")
+    wall0 = time.perf_counter()
+    inst = scenario.sample(seed)
+    sc = inst.scenario
+    world = World(inst.world_config, inst.obstacles, ego_lane=sc.ego.lane, initial_speed_mps=inst.initial_speed_mps,
+                  seed=inst.world_seed)
+    ml = build_mission(inst) if mission is None else mission
+    safety = None if architecture == "ml" else _safety_layer(inst, architecture)
+    use_s2m = bool(safety is not None and safety.config.use_s2m)
+
+    interventions = {k: 0 for k in INTERVENTION_LEVELS}
+    branches = {k: 0 for k in BRANCHES}
+    rows: dict[str, list] | None = {k: [] for k in TRACE_FIELDS} if trace else None
+    frames: list | None = [] if render else None
+    ml_faults = 0
+    braked = False
+    last_control = Control()
+    end_reason = "timeout"
+    n_max = int(math.ceil(sc.sim.timeout_s / sc.sim.dt_s))
+    level, branch = "none", "accepted"
+
+    for _ in range(n_max):
+        t = world.t_s
+        cloud = world.lidar_frame() if safety is not None and world.lidar_due else None
+        obs = world.observe(cloud)
+        ego = obs.ego
+        try:
+            proposal = ml.step(obs)
+            if not isinstance(proposal, Proposal):
+                raise TypeError(f"ML layer returned {type(proposal).__name__}, not a Proposal")
+        except Exception:  # any ML-layer failure is a fault handled like a missing proposal
+            proposal = None
+            ml_faults += 1
+
+        unseen = critical = 0
+        cap = math.inf
+        if safety is None:
+            control = proposal.control if proposal is not None else last_control
+            level, branch = "none", "accepted"
+            interventions["none"] += 1
+        else:
+            recompute = None
+            if use_s2m:
+                def recompute(g, _obs=obs):
+                    try:
+                        return ml.recompute(_obs, g)
+                    except Exception:  # a crashing planner has no plan
+                        return None
+            step = safety.step(t, cloud, ego, proposal, recompute)
+            control, level, branch = step.control, step.level, step.branch
+            interventions[level] += 1
+            if "speed_cap" in step.interventions:
+                interventions["speed_cap"] += 1
+            branches[branch] += 1
+            unseen, critical, cap = len(step.unseen), len(step.critical), step.speed_cap_mps
+            if level == "brake":
+                braked = True
+        last_control = control
+
+        if frames is not None and world.tick % sc.sim.render_every == 0:
+            frames.append(world.render(color=LEVEL_COLORS.get(level)))
+        if rows is not None or on_tick is not None:
+            row = {
+                "t": round(t, 6), "x": ego.x_m, "y": ego.y_m, "heading": ego.heading_rad, "speed": ego.speed_mps,
+                "accel": ego.accel_mps2, "throttle": control.throttle, "brake": control.brake, "steer": control.steer,
+                "level": level, "branch": branch, "distance_to_obstacle": world.distance_to_obstacles(),
+                "lane": ego.lane_index, "ml_ok": proposal is not None, "unseen": unseen, "critical": critical,
+                "speed_cap": cap,
+            }
+            if rows is not None:
+                for k in TRACE_FIELDS:
+                    rows[k].append(row[k])
+            if on_tick is not None:
+                on_tick(row)
+
+        world.apply(control)
+        info = world.step()
+        if info.collided_ids:
+            end_reason = "collision"
+            break
+        if info.route_completed:
+            end_reason = "completed"
+            break
+        if braked and world.ego.speed < sc.sim.standstill_speed_mps:
+            end_reason = "stopped"
+            break
+
+    if frames is not None:
+        frames.append(world.render(color=LEVEL_COLORS.get(level)))
+    occurred = {k: interventions[k] > 0 for k in INTERVENTION_LEVELS}
+    return EpisodeResult(
+        experiment=sc.experiment, architecture=architecture, seed=int(seed),
+        collided=world.n_collisions > 0, n_collisions=int(world.n_collisions),
+        completed=end_reason == "completed", time_s=float(world.t_s), end_reason=end_reason,
+        interventions=interventions, branches=branches if safety is not None else {k: 0 for k in BRANCHES},
+        params=episode_params(inst), trace=rows, frames=frames, occurred=occurred, ml_faults=ml_faults,
+        wall_s=time.perf_counter() - wall0,
+    )
+
+
+__all__ = [
+    "ARCHITECTURES", "BRANCHES", "END_REASONS", "EpisodeResult", "INTERVENTION_LEVELS", "RunnerError",
+    "TRACE_FIELDS", "build_mission", "episode_params", "record_nominal", "run_episode", "stack_config",
+]

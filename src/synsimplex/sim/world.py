@@ -1,0 +1,596 @@
+"""The closed-loop world on highway-env (DESIGN.md "Closed loop and experiments"; paper §Evaluation Setup).
+
+A straight multi-lane road built from highway-env ``StraightLane`` s, the ego as a highway-env
+kinematic bicycle (:class:`highway_env.vehicle.kinematics.Vehicle`) driven directly by our loop
+(``act`` + ``Road.step(dt)``, no gymnasium env and no discrete action space), parked obstacles as
+highway-env :class:`~highway_env.vehicle.objects.Obstacle` s carrying a height (3D boxes), a
+simulated LiDAR (:func:`synsimplex.lidar.raycast.simulate`) mounted on the ego, collision detection
+and the route end. Rendering uses highway-env's own road/vehicle graphics on an off-screen pygame
+surface.
+
+Frames (see docs/simulator.md):
+
+* **world frame** (ours, = ``docs/interfaces.md``): x along the road (m), y lateral with + = left,
+  lane 0 = leftmost lane, lane ``i`` centred at ``y = -i * lane_width_m``; heading + = to the left
+  (counter-clockwise).
+* **highway-env frame**: x along the road, y grows to the *right* (screen down); lane ``i`` at
+  ``+i * lane_width_m``; heading + = to the right. Conversion: ``(x_h, y_h) = (x, -y)``,
+  ``heading_h = -heading``, front-wheel angle ``delta_h = -delta``.
+* **ego frame** (mission/safety): the LiDAR's x/y axes, origin on the ground under the sensor
+  (``LidarMountConfig.x_offset_m`` ahead of the vehicle centre). ``EgoState.x_m / y_m`` are the
+  world coordinates of that origin.
+
+Vehicle model: highway-env's bicycle (slip angle ``beta = atan(tan(delta) / 2)``, yaw rate
+``v sin(beta) / (L / 2)``) with the longitudinal motion integrated *exactly* for the tick's constant
+acceleration and clamped at standstill. highway-env's own ``Vehicle.step`` uses explicit Euler
+(position with the speed before the update) which lengthens every braking distance by about
+``v * dt / 2`` (0.5 m at 20 m/s and dt = 0.05 s) and lets the speed go negative — both would make the
+safety layer's stopping-distance guarantee untestable, hence the override in :class:`EgoVehicle`.
+
+Actuators: ``a = throttle * max_accel_mps2 - brake * brake_decel_mps2 - coast_decel_mps2`` (the coast
+term — engine braking, rolling resistance and drag lumped into a constant — acts only while moving);
+full brake gives exactly the guaranteed deceleration ``a_brake`` the safety layer assumes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from highway_env.road.lane import LineType, StraightLane
+from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.kinematics import Vehicle
+from highway_env.vehicle.objects import Obstacle
+
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.mission.types import (
+    Control,
+    DetectedObject,
+    EgoState,
+    LaneEstimate,
+    Observation,
+)
+
+
+class WorldError(ValueError):
+    """Invalid world set-up; the message names the field and the value."""
+
+
+#: Footprint and height of the parked-object kinds, (length, width, height) in m. Heights are the
+#: real ones (DESIGN.md "parked obstacles as boxes with heights"): they decide LiDAR detectability.
+OBSTACLE_KINDS: dict[str, tuple[float, float, float]] = {
+    "car": (4.5, 1.8, 1.5),
+    "suv": (4.8, 1.9, 1.8),
+    "van": (5.2, 2.0, 2.2),
+    "truck": (8.0, 2.5, 3.0),
+    "bus": (12.0, 2.55, 3.2),
+    "motorcycle": (2.2, 0.8, 1.2),
+    "barrier": (2.0, 0.6, 1.0),
+}
+
+
+# --------------------------------------------------------------------------------------------
+# configuration
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class VehicleParams:
+    """The ego's body and actuator capability.
+
+    Attributes:
+        length_m, width_m: body footprint, m (the bicycle's wheelbase is ``length_m``, as highway-env).
+        max_accel_mps2: acceleration at full throttle, m/s² (> 0).
+        brake_decel_mps2: deceleration at full brake, m/s² — the guaranteed ``a_brake`` (paper: 7.0).
+        coast_decel_mps2: deceleration with throttle and brake released while moving, m/s² (>= 0).
+        max_steer_rad: front-wheel angle at ``steer = ±1``, rad.
+        max_speed_mps: speed ceiling, m/s.
+    """
+
+    length_m: float = 4.8
+    width_m: float = 2.0
+    max_accel_mps2: float = 3.0
+    brake_decel_mps2: float = 7.0
+    coast_decel_mps2: float = 0.5
+    max_steer_rad: float = 0.6
+    max_speed_mps: float = 40.0
+
+    def __post_init__(self) -> None:
+        for name in ("length_m", "width_m", "max_accel_mps2", "brake_decel_mps2", "max_steer_rad", "max_speed_mps"):
+            _positive(f"VehicleParams.{name}", getattr(self, name))
+        _positive("VehicleParams.coast_decel_mps2", self.coast_decel_mps2, allow_zero=True)
+        if self.max_steer_rad >= math.pi / 2:
+            raise WorldError(f"VehicleParams.max_steer_rad must be below pi/2, got {self.max_steer_rad!r}")
+
+    def acceleration(self, control: Control, speed_mps: float) -> float:
+        """Longitudinal acceleration (m/s²) the actuators produce for ``control`` at ``speed_mps``."""
+        a = control.throttle * self.max_accel_mps2 - control.brake * self.brake_decel_mps2
+        if speed_mps > 0.0:
+            a -= self.coast_decel_mps2
+        return a
+
+
+@dataclass(frozen=True)
+class LidarMountConfig:
+    """The simulated LiDAR on the ego.
+
+    Attributes:
+        spec: the beam geometry (:class:`LidarSpec`); its ``rotation_hz`` is the frame rate.
+        x_offset_m: sensor position ahead of the vehicle centre, m (0 = roof centre).
+        noise_std_m: Gaussian range noise, m.
+        dropout: probability that a return is lost.
+    """
+
+    spec: LidarSpec
+    x_offset_m: float = 0.0
+    noise_std_m: float = 0.0
+    dropout: float = 0.0
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self.spec.rotation_hz)
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A parked (static) box obstacle in the world frame.
+
+    Attributes:
+        x_m, y_m: footprint centre, world frame (m, y + = left).
+        length_m, width_m, height_m: box size, m (length along the road at yaw 0).
+        yaw_rad: heading in the world frame, rad (+ = left).
+        kind: label (``OBSTACLE_KINDS`` key or free text).
+        object_id: identifier carried into observations (fault injectors select by it).
+    """
+
+    x_m: float
+    y_m: float
+    length_m: float
+    width_m: float
+    height_m: float
+    yaw_rad: float = 0.0
+    kind: str = "car"
+    object_id: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("length_m", "width_m", "height_m"):
+            _positive(f"ObstacleSpec.{name}", getattr(self, name))
+        for name in ("x_m", "y_m", "yaw_rad"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise WorldError(f"ObstacleSpec.{name} must be finite, got {v!r}")
+
+    @classmethod
+    def of_kind(cls, kind: str, x_m: float, y_m: float, *, yaw_rad: float = 0.0, object_id: int = 1) -> "ObstacleSpec":
+        """An obstacle with the size of a known kind (``OBSTACLE_KINDS``)."""
+        if kind not in OBSTACLE_KINDS:
+            raise WorldError(f"ObstacleSpec.kind {kind!r} is unknown; use one of {sorted(OBSTACLE_KINDS)}")
+        length, width, height = OBSTACLE_KINDS[kind]
+        return cls(x_m, y_m, length, width, height, yaw_rad, kind, object_id)
+
+    def corners(self) -> np.ndarray:
+        """(4, 2) footprint corners in the world frame, counter-clockwise, m."""
+        return _rect_corners(self.x_m, self.y_m, self.yaw_rad, self.length_m, self.width_m)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Road, ego and sensor set-up of one episode.
+
+    Attributes:
+        n_lanes, lane_width_m: the straight road (lane 0 leftmost), m.
+        route_length_m: distance the ego's reference point must travel to complete the route, m.
+        road_margin_m: road drawn behind the start and beyond the route end, m.
+        dt_s: control tick, s.
+        vehicle: ego body and actuators.
+        lidar: the mounted LiDAR (None = no LiDAR, e.g. for the ML-only loop).
+        lane_sample_step_m, lane_behind_m, lane_ahead_m: lane-boundary polylines of an observation
+            (ego frame, from ``-lane_behind_m`` to ``lane_ahead_m`` every ``lane_sample_step_m``).
+        render_size_px, render_scaling: off-screen frame size (w, h) in pixels and pixels per metre.
+    """
+
+    n_lanes: int = 3
+    lane_width_m: float = 3.5
+    route_length_m: float = 150.0
+    road_margin_m: float = 60.0
+    dt_s: float = 0.05
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    lidar: LidarMountConfig | None = None
+    lane_sample_step_m: float = 10.0
+    lane_behind_m: float = 10.0
+    lane_ahead_m: float = 100.0
+    render_size_px: tuple[int, int] = (720, 160)
+    render_scaling: float = 5.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_lanes, bool) or not isinstance(self.n_lanes, (int, np.integer)) or self.n_lanes < 1:
+            raise WorldError(f"WorldConfig.n_lanes must be an integer >= 1, got {self.n_lanes!r}")
+        for name in ("lane_width_m", "route_length_m", "dt_s", "lane_sample_step_m", "lane_ahead_m", "render_scaling"):
+            _positive(f"WorldConfig.{name}", getattr(self, name))
+        _positive("WorldConfig.road_margin_m", self.road_margin_m, allow_zero=True)
+        _positive("WorldConfig.lane_behind_m", self.lane_behind_m, allow_zero=True)
+
+    def lane_center_y(self, lane: int) -> float:
+        """World y of lane ``lane`` 's centre line, m."""
+        return -lane * self.lane_width_m
+
+    @property
+    def road_left_y(self) -> float:
+        """World y of the road's left edge, m."""
+        return 0.5 * self.lane_width_m
+
+    @property
+    def road_right_y(self) -> float:
+        """World y of the road's right edge, m."""
+        return 0.5 * self.lane_width_m - self.n_lanes * self.lane_width_m
+
+    def lane_of(self, y_m: float) -> int:
+        """Lane index under world lateral position ``y_m`` (clamped to the road)."""
+        lane = int(math.floor((self.road_left_y - y_m) / self.lane_width_m))
+        return min(max(lane, 0), self.n_lanes - 1)
+
+
+def _positive(name: str, value: float, *, allow_zero: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise WorldError(f"{name} must be a number, got {value!r}")
+    ok = value >= 0 if allow_zero else value > 0
+    if not math.isfinite(float(value)) or not ok:
+        raise WorldError(f"{name} must be finite and {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# geometry kernels (numpy, no shapely in the per-tick path)
+# --------------------------------------------------------------------------------------------
+def _rect_corners(cx: float, cy: float, yaw: float, length: float, width: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    hl, hw = 0.5 * length, 0.5 * width
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    rot = np.array([[c, -s], [s, c]])
+    return local @ rot.T + np.array([cx, cy])
+
+
+def convex_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Do two convex polygons ((N, 2), (M, 2) vertices in order) overlap or touch? (separating axes)."""
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        pa = a @ normals.T
+        pb = b @ normals.T
+        if np.any(pa.max(axis=0) < pb.min(axis=0)) or np.any(pb.max(axis=0) < pa.min(axis=0)):
+            return False
+    return True
+
+
+def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Euclidean distance between two convex polygons (0 when they overlap), m."""
+    if convex_overlap(a, b):
+        return 0.0
+    return min(_points_to_edges(a, b), _points_to_edges(b, a))
+
+
+def _points_to_edges(points: np.ndarray, poly: np.ndarray) -> float:
+    p0 = poly
+    p1 = np.roll(poly, -1, axis=0)
+    e = p1 - p0  # (M, 2)
+    rel = points[:, None, :] - p0[None, :, :]  # (N, M, 2)
+    t = np.clip((rel * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-12), 0.0, 1.0)
+    nearest = p0[None] + t[..., None] * e[None]
+    return float(np.sqrt(((points[:, None, :] - nearest) ** 2).sum(-1)).min())
+
+
+# --------------------------------------------------------------------------------------------
+# highway-env objects
+# --------------------------------------------------------------------------------------------
+class EgoVehicle(Vehicle):
+    """highway-env's kinematic bicycle with exact longitudinal integration and no reversing.
+
+    The action is highway-env's ``{"acceleration": m/s², "steering": rad}`` (highway-env frame:
+    + steering = to the right). See the module docstring for why ``step`` is overridden.
+    """
+
+    def __init__(self, road: Road, position, heading: float, speed: float, *, length_m: float, width_m: float,
+                 max_speed_mps: float, lane_width_m: float, n_lanes: int) -> None:
+        self.LENGTH = float(length_m)
+        self.WIDTH = float(width_m)
+        self.MAX_SPEED = float(max_speed_mps)
+        self._lane_width = float(lane_width_m)
+        self._n_lanes = int(n_lanes)
+        super().__init__(road, position, heading, speed)
+        self.diagonal = math.hypot(self.LENGTH, self.WIDTH)
+        self.color = (50, 200, 0)
+        self.last_accel_mps2 = 0.0
+
+    def step(self, dt: float) -> None:
+        a = float(self.action["acceleration"])
+        delta = float(self.action["steering"])
+        v0 = float(self.speed)
+        if v0 + a * dt > self.MAX_SPEED:
+            a = (self.MAX_SPEED - v0) / dt
+        if v0 + a * dt < 0.0:
+            # stops within the tick: integrate only until standstill (no reversing)
+            t_stop = v0 / -a if a < 0 else 0.0
+            dist = v0 * t_stop + 0.5 * a * t_stop * t_stop
+            v1 = 0.0
+        else:
+            dist = v0 * dt + 0.5 * a * dt * dt
+            v1 = v0 + a * dt
+        beta = math.atan(0.5 * math.tan(delta))
+        dpsi = dist * math.sin(beta) / (0.5 * self.LENGTH)
+        mid = self.heading + 0.5 * dpsi + beta
+        self.position = self.position + dist * np.array([math.cos(mid), math.sin(mid)])
+        self.heading += dpsi
+        self.speed = v1
+        self.last_accel_mps2 = (v1 - v0) / dt
+        lane = int(math.floor((self.position[1] + 0.5 * self._lane_width) / self._lane_width))
+        lane = min(max(lane, 0), self._n_lanes - 1)
+        self.lane_index = ("0", "1", lane)
+        self.lane = self.road.network.graph["0"]["1"][lane]
+
+
+@dataclass
+class StepInfo:
+    """What one world tick produced."""
+
+    t_s: float
+    collided_ids: tuple[int, ...]
+    route_completed: bool
+
+
+class World:
+    """One episode's world: road, ego, parked obstacles, LiDAR, collisions, route end.
+
+    Args:
+        config: the road/ego/sensor set-up.
+        obstacles: parked obstacles (world frame).
+        ego_lane: lane the ego starts centred in.
+        initial_speed_mps: ego speed at t = 0, m/s.
+        ego_x_m: world x of the ego's reference point (LiDAR) at t = 0, m.
+        seed: seeds the LiDAR noise/dropout.
+    """
+
+    def __init__(self, config: WorldConfig, obstacles: Sequence[ObstacleSpec] = (), *, ego_lane: int = 0,
+                 initial_speed_mps: float = 0.0, ego_x_m: float = 0.0, seed: int = 0) -> None:
+        if isinstance(ego_lane, bool) or not isinstance(ego_lane, (int, np.integer)) or not 0 <= ego_lane < config.n_lanes:
+            raise WorldError(f"ego_lane must be in [0, {config.n_lanes - 1}], got {ego_lane!r}")
+        _positive("initial_speed_mps", initial_speed_mps, allow_zero=True)
+        if initial_speed_mps > config.vehicle.max_speed_mps:
+            raise WorldError(
+                f"initial_speed_mps {initial_speed_mps!r} exceeds VehicleParams.max_speed_mps {config.vehicle.max_speed_mps!r}"
+            )
+        self.config = config
+        self.t_s = 0.0
+        self.tick = 0
+        self._rng = np.random.default_rng(seed)
+        self._x_offset = config.lidar.x_offset_m if config.lidar is not None else 0.0
+        self.start_x_m = float(ego_x_m)
+        self.route_end_x_m = self.start_x_m + config.route_length_m
+        self.obstacles = tuple(obstacles)
+        ids = [o.object_id for o in self.obstacles]
+        if len(set(ids)) != len(ids):
+            raise WorldError(f"obstacle object_id values must be unique, got {ids}")
+
+        w, n = config.lane_width_m, config.n_lanes
+        x0 = self.start_x_m - config.road_margin_m
+        length = config.route_length_m + 2 * config.road_margin_m
+        net = RoadNetwork()
+        for lane in range(n):  # as RoadNetwork.straight_road_network, with our lane width
+            line_types = (
+                LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
+                LineType.CONTINUOUS_LINE if lane == n - 1 else LineType.NONE,
+            )
+            net.add_lane("0", "1", StraightLane([x0, lane * w], [x0 + length, lane * w], width=w, line_types=line_types,
+                                                speed_limit=config.vehicle.max_speed_mps))
+        self.road = Road(network=net, np_random=np.random.RandomState(seed), record_history=False)
+        vp = config.vehicle
+        center_x = self.start_x_m - self._x_offset
+        self.ego = EgoVehicle(self.road, [center_x, -config.lane_center_y(ego_lane)], 0.0, float(initial_speed_mps),
+                              length_m=vp.length_m, width_m=vp.width_m, max_speed_mps=vp.max_speed_mps,
+                              lane_width_m=w, n_lanes=n)
+        self.ego.check_collisions = False  # we detect contact ourselves (exact, no highway-env "impact" push)
+        self.road.vehicles.append(self.ego)
+        self._he_obstacles: list[Obstacle] = []
+        for spec in self.obstacles:
+            o = Obstacle(self.road, [spec.x_m, -spec.y_m], heading=-spec.yaw_rad)
+            o.LENGTH, o.WIDTH = spec.length_m, spec.width_m
+            o.diagonal = math.hypot(spec.length_m, spec.width_m)
+            o.check_collisions = False
+            o.height_m = spec.height_m  # our metadata: highway-env objects are 2D
+            o.object_id = spec.object_id
+            self.road.objects.append(o)
+            self._he_obstacles.append(o)
+        self._obstacle_corners = [o.corners() for o in self.obstacles]
+        self._obstacle_centers = np.array([[o.x_m, o.y_m] for o in self.obstacles]).reshape(-1, 2)
+        self._obstacle_radius = np.array([0.5 * math.hypot(o.length_m, o.width_m) for o in self.obstacles])
+        self.collided_ids: set[int] = set()
+        self.n_collisions = 0
+        self._next_frame_t = 0.0
+        self._control = Control()
+        self._surface = None
+
+    # --- state --------------------------------------------------------------------------
+    @property
+    def heading_rad(self) -> float:
+        """Ego heading in the world frame, rad (+ = left)."""
+        return -float(self.ego.heading)
+
+    def ego_center(self) -> tuple[float, float]:
+        """World position of the ego's vehicle centre, m."""
+        return float(self.ego.position[0]), -float(self.ego.position[1])
+
+    def sensor_xy(self) -> tuple[float, float]:
+        """World position of the ego-frame origin (the LiDAR's ground projection), m."""
+        cx, cy = self.ego_center()
+        h = self.heading_rad
+        return cx + self._x_offset * math.cos(h), cy + self._x_offset * math.sin(h)
+
+    def ego_corners(self) -> np.ndarray:
+        """(4, 2) ego footprint corners, world frame, m."""
+        cx, cy = self.ego_center()
+        return _rect_corners(cx, cy, self.heading_rad, self.config.vehicle.length_m, self.config.vehicle.width_m)
+
+    @property
+    def progress_m(self) -> float:
+        """Distance the reference point has travelled along the road since the start, m."""
+        return self.sensor_xy()[0] - self.start_x_m
+
+    @property
+    def route_completed(self) -> bool:
+        return self.sensor_xy()[0] >= self.route_end_x_m
+
+    def ego_state(self) -> EgoState:
+        """The ego's :class:`EgoState` (world frame; x, y = the ego-frame origin)."""
+        x, y = self.sensor_xy()
+        vp = self.config.vehicle
+        return EgoState(
+            x_m=x,
+            y_m=y,
+            heading_rad=self.heading_rad,
+            speed_mps=float(self.ego.speed),
+            accel_mps2=float(self.ego.last_accel_mps2),
+            lane_index=self.config.lane_of(y),
+            length_m=vp.length_m,
+            width_m=vp.width_m,
+            front_overhang_m=0.5 * vp.length_m - self._x_offset,
+        )
+
+    def distance_to_obstacles(self) -> float:
+        """Smallest footprint-to-footprint distance from the ego to any obstacle, m (inf if none)."""
+        if not self.obstacles:
+            return math.inf
+        ego = self.ego_corners()
+        return min(polygon_distance(ego, c) for c in self._obstacle_corners)
+
+    # --- frames -------------------------------------------------------------------------
+    def to_ego_frame(self, xy: np.ndarray) -> np.ndarray:
+        """World (N, 2) points → ego frame (x forward, y left, origin under the sensor), m."""
+        sx, sy = self.sensor_xy()
+        h = self.heading_rad
+        c, s = math.cos(h), math.sin(h)
+        d = np.asarray(xy, dtype=np.float64) - np.array([sx, sy])
+        return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+    # --- LiDAR --------------------------------------------------------------------------
+    @property
+    def lidar_due(self) -> bool:
+        """Is a LiDAR frame due at the current time (frames every 1 / rate_hz s, the first at t = 0)?"""
+        return self.config.lidar is not None and self.t_s >= self._next_frame_t - 1e-9
+
+    def lidar_boxes(self) -> list:
+        """The obstacles as :class:`synsimplex.lidar.raycast.Box` es in the sensor frame."""
+        from synsimplex.lidar.raycast import Box
+
+        lidar = self.config.lidar
+        if lidar is None:
+            raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
+        mount = lidar.spec.mount_height_m
+        h = self.heading_rad
+        centers = self.to_ego_frame(self._obstacle_centers) if self.obstacles else np.zeros((0, 2))
+        return [
+            Box(center_xyz=(float(c[0]), float(c[1]), 0.5 * o.height_m - mount),
+                size_xyz=(o.length_m, o.width_m, o.height_m), yaw_rad=o.yaw_rad - h)
+            for o, c in zip(self.obstacles, centers)
+        ]
+
+    def lidar_frame(self) -> PointCloud:
+        """Ray-cast one sweep (ground + every box) in the sensor frame and schedule the next one.
+
+        The sweep is an instantaneous snapshot at the current time (no motion distortion).
+        """
+        from synsimplex.lidar.raycast import simulate
+
+        lidar = self.config.lidar
+        if lidar is None:
+            raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
+        cloud = simulate(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
+                         rng=self._rng, ground=True)
+        period = 1.0 / lidar.rate_hz
+        while self._next_frame_t <= self.t_s + 1e-9:
+            self._next_frame_t += period
+        return cloud
+
+    # --- observation --------------------------------------------------------------------
+    def observe(self, cloud: PointCloud | None = None) -> Observation:
+        """Ground truth for the ML layer: every obstacle as a footprint and the lane boundaries, ego frame."""
+        ego = self.ego_state()
+        cfg = self.config
+        n_obj = len(self.obstacles)
+        xs = np.arange(-cfg.lane_behind_m, cfg.lane_ahead_m + 1e-9, cfg.lane_sample_step_m) + ego.x_m
+        ys = cfg.road_left_y - np.arange(cfg.n_lanes + 1) * cfg.lane_width_m
+        lane_pts = np.stack(np.broadcast_arrays(xs[None, :], ys[:, None]), axis=-1).reshape(-1, 2)
+        world_pts = np.concatenate([np.concatenate(self._obstacle_corners).reshape(-1, 2), lane_pts]) if n_obj else lane_pts
+        local = self.to_ego_frame(world_pts).tolist()  # one transform for every point of the observation
+        objects = tuple(
+            DetectedObject(footprint=tuple(map(tuple, local[4 * i: 4 * i + 4])), label=o.kind, object_id=o.object_id)
+            for i, o in enumerate(self.obstacles)
+        )
+        n_x = len(xs)
+        off = 4 * n_obj
+        boundaries = tuple(tuple(map(tuple, local[off + j * n_x: off + (j + 1) * n_x])) for j in range(cfg.n_lanes + 1))
+        lanes = LaneEstimate(boundaries=boundaries, ego_lane=ego.lane_index)
+        return Observation(t_s=self.t_s, ego=ego, objects=objects, lanes=lanes, lane_width_m=cfg.lane_width_m,
+                           n_lanes=cfg.n_lanes, cloud=cloud)
+
+    # --- dynamics -----------------------------------------------------------------------
+    def apply(self, control: Control) -> None:
+        """Set the actuator command held over the next tick."""
+        vp = self.config.vehicle
+        self._control = control
+        a = vp.acceleration(control, float(self.ego.speed))
+        delta = control.steer * vp.max_steer_rad  # + = left (world frame)
+        self.ego.act({"acceleration": a, "steering": -delta})
+
+    def step(self) -> StepInfo:
+        """Advance one tick: highway-env ``Road.step(dt)`` then the collision check."""
+        self.road.step(self.config.dt_s)
+        self.tick += 1
+        self.t_s = self.tick * self.config.dt_s
+        new = self._check_collisions()
+        return StepInfo(t_s=self.t_s, collided_ids=new, route_completed=self.route_completed)
+
+    def _check_collisions(self) -> tuple[int, ...]:
+        if not self.obstacles:
+            return ()
+        cx, cy = self.ego_center()
+        d = np.hypot(self._obstacle_centers[:, 0] - cx, self._obstacle_centers[:, 1] - cy)
+        near = np.flatnonzero(d <= self._obstacle_radius + 0.5 * self.ego.diagonal + 1e-6)
+        if near.size == 0:
+            return ()
+        ego = self.ego_corners()
+        new = []
+        for i in near:
+            if convex_overlap(ego, self._obstacle_corners[i]):
+                oid = self.obstacles[i].object_id
+                if oid not in self.collided_ids:
+                    self.collided_ids.add(oid)
+                    self.n_collisions += 1
+                    new.append(oid)
+                self._he_obstacles[i].crashed = True  # drawn red
+                self.ego.crashed = True
+        return tuple(new)
+
+    # --- rendering ----------------------------------------------------------------------
+    def render(self, *, color: tuple[int, int, int] | None = None) -> np.ndarray:
+        """An RGB frame (H, W, 3) uint8 from highway-env's road and vehicle graphics, off-screen.
+
+        ``color`` recolours the ego (e.g. by the safety layer's response level).
+        """
+        import pygame
+        from highway_env.road.graphics import RoadGraphics, WorldSurface
+
+        w_px, h_px = self.config.render_size_px
+        if self._surface is None:
+            self._surface = WorldSurface((w_px, h_px), 0, pygame.Surface((w_px, h_px)))
+            self._surface.scaling = self.config.render_scaling
+            self._surface.centering_position = [0.3, 0.5]
+        if color is not None:
+            self.ego.color = color
+        surf = self._surface
+        # centre the view laterally on the road, longitudinally on the ego
+        road_mid_h = 0.5 * (self.config.n_lanes - 1) * self.config.lane_width_m
+        surf.move_display_window_to(np.array([self.ego.position[0], road_mid_h]))
+        RoadGraphics.display(self.road, surf)
+        RoadGraphics.display_road_objects(self.road, surf, offscreen=True)
+        RoadGraphics.display_traffic(self.road, surf, offscreen=True)
+        return np.ascontiguousarray(np.moveaxis(pygame.surfarray.array3d(surf), 0, 1))
