@@ -235,16 +235,17 @@ def ego_poses_along_path(
         seg_len = np.hypot(seg[:, 0], seg[:, 1])
     s0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
     use = s0 < horizon_m + 1e-12
-    poses = [np.array([[0.0, 0.0, 0.0]])]
-    for p, d, L, s in zip(pts[:-1][use], seg[use], seg_len[use], s0[use]):
-        length = min(L, horizon_m - s)
-        n = max(1, int(math.ceil(length / step_m)))
-        t = np.linspace(0.0, length, n + 1)
-        u = d / L
-        xy = p[None, :] + t[:, None] * u[None, :]
-        heading = math.atan2(u[1], u[0])
-        poses.append(np.column_stack([xy, np.full(len(t), heading)]))
-    return np.vstack(poses)
+    p0, d, L, s_start = pts[:-1][use], seg[use], seg_len[use], s0[use]
+    length = np.minimum(L, horizon_m - s_start)
+    n = np.maximum(1, np.ceil(length / step_m).astype(np.int64))  # sub-steps per segment
+    # every segment contributes n + 1 samples t = 0, length/n, ..., length (both ends)
+    seg_id = np.repeat(np.arange(len(n)), n + 1)
+    k = np.arange(len(seg_id)) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
+    t = k * (length / n)[seg_id]
+    u = d / L[:, None]
+    xy = p0[seg_id] + t[:, None] * u[seg_id]
+    heading = np.arctan2(u[:, 1], u[:, 0])[seg_id]
+    return np.vstack([np.array([[0.0, 0.0, 0.0]]), np.column_stack([xy, heading])])
 
 
 def ego_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
@@ -271,9 +272,8 @@ def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, fr
         pairs = corners
     else:
         pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # (M-1, 8, 2)
-    flat = pairs.reshape(-1, 2)
-    idx = np.repeat(np.arange(len(pairs)), pairs.shape[1])
-    return shapely.convex_hull(shapely.multipoints(flat, indices=idx))
+    # (a linestring through the corners is only a cheap container of the points for the hull)
+    return shapely.convex_hull(shapely.linestrings(pairs))
 
 
 def verify_plan(
