@@ -391,3 +391,23 @@ def test_theorem2_and_theorem4_on_random_graphs(case):
             # PS keeps the guarantee (0) that the M2S edge breaks
             if not g.in_degree(graph.monitor) and graph.sink != graph.covered and not nx.has_path(cut, s, graph.sink):
                 assert positive.risk(ev, "ps", method="exact").p == 0.0
+
+
+def test_no_proposals_means_ss_equals_ps_and_exit_0():
+    g = AutonomyGraph({"B": 0.2, "D_M": 0.3, "D_S": 0.0, "A": 0.0}, [("B", "A", 0.5), ("D_M", "A", 0.5)], "D_M", "D_S")
+    report = g.check()
+    assert report.verdicts == {} and report.exit_code == 0
+    assert report.risk["ss"].p == report.risk["ps"].p == pytest.approx(0.2 * 0.5)
+
+
+def test_to_networkx_per_architecture():
+    g = AutonomyGraph(
+        ["L", "B", "D_M", "C", "D_S", "A"],
+        [("L", "D_S", 1.0), ("L", "D_M", 1.0), ("B", "A", 0.3), ("D_M", "C", 0.8), ("C", "A", 0.6)],
+        "D_M", "D_S", ["B", "C"],
+    )
+    assert "D_S" not in g.to_networkx("ml")
+    assert set(g.to_networkx("ps").predecessors("D_S")) == {"L"}
+    ss = g.to_networkx("ss")
+    assert set(ss.predecessors("D_S")) == {"L", "B"}  # C is rejected (downstream): left out
+    assert ss.edges["B", "D_S"]["kind"] == "m2s" and ss.edges["L", "D_S"]["kind"] == "depend"
