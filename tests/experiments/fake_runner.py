@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import sys
 import time
 from pathlib import Path
 
-from synsimplex.experiments.campaign import EpisodeTask, atomic_write_text, run_many
+from synsimplex.experiments.campaign import EpisodeTask, atomic_write_text, finite_or_none, run_many
 
 
 def fake_record(task: EpisodeTask) -> dict:
@@ -43,10 +44,11 @@ def fake_episode(task: EpisodeTask, trace_dir: Path | None) -> dict:
     record = fake_record(task)
     if trace_dir is not None:
         n = 20
-        trace = {"t_s": [0.1 * i for i in range(n)], "speed_mps": [10.0 - 0.3 * i for i in range(n)],
-                 "distance_m": [40.0 - i for i in range(n)], "level": ["none"] * (n - 3) + ["brake"] * 3}
+        trace = {"t": [0.1 * i for i in range(n)], "speed": [10.0 - 0.3 * i for i in range(n)],
+                 "distance_to_obstacle": [40.0 - i for i in range(n - 1)] + [math.inf],
+                 "level": ["none"] * (n - 6) + ["throttle_release"] * 3 + ["brake"] * 3}
         name = f"{task.trace_name}.json"
-        atomic_write_text(Path(trace_dir) / name, json.dumps({"key": task.key, "trace": trace}))
+        atomic_write_text(Path(trace_dir) / name, json.dumps({"key": task.key, "trace": finite_or_none(trace)}))
         record["trace_file"] = name
     return record
 

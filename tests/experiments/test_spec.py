@@ -104,8 +104,8 @@ def test_good_spec_tasks_and_commands():
     t = tasks[0]
     cmd = t.command()
     assert cmd.startswith("synsimplex run --scenario exp2_near_lane --arch ps --seed 3 --set ")
-    assert "--set ego_speed_mps=" in cmd
-    assert "--set sensor=" in cmd
+    assert "--set ego.cruise_speed_mps=" in cmd
+    assert "--set lidar.sensor=" in cmd
     assert len({x.key for x in tasks}) == len(tasks)
 
 
@@ -135,3 +135,28 @@ def test_malformed_and_missing_yaml(tmp_path):
 def test_example_specs_are_valid(path):
     spec = load_campaign_spec(path)
     assert spec.episodes > 0 and spec.architectures
+
+
+def test_draws_are_resolved_through_the_scenario_before_anything_runs(tmp_path):
+    """Ranges valid on their own but impossible for the scenario (obstacle beyond the route end,
+    both lateral placements) fail at load time naming the key; nothing is written."""
+    for ranges, field in (({"obstacle_distance_m": [220.0, 300.0]}, "distance_m"),
+                          ({"lateral_offset_m": [-0.2, 0.2]}, "lateral_offset_m or inner_edge_offset_m")):
+        spec = {**GOOD, "scenario": "exp2_near_lane", "ranges": ranges, "set": {"preset": "default"}}
+        path = tmp_path / "s.yaml"
+        path.write_text(yaml.safe_dump(spec))
+        with pytest.raises(CampaignError, match=field):
+            load_campaign_spec(path).tasks()
+        out = tmp_path / "out"
+        assert main(["campaign", str(path), "--out", str(out)]) == 2
+        assert not out.exists()
+
+
+def test_resolved_tasks_carry_the_scenario_hash():
+    spec = spec_from_dict({**GOOD, "ranges": {"inner_edge_offset_m": [0.0, 0.5], "ego_speed_mps": [8.0, 12.0]},
+                           "choices": {"obstacle_kind": ["car", "van"]}, "set": {"preset": "default"}})
+    tasks = spec.tasks(episodes=3)
+    assert len(tasks) == 6 and len({t.key for t in tasks}) == 6
+    assert tasks[0].scenario_hash and tasks[0].scenario_hash == tasks[1].scenario_hash  # same draw, two archs
+    assert tasks[0].scenario_hash != tasks[2].scenario_hash
+    assert tasks[0].overrides[0] == ("preset", "default")

@@ -116,3 +116,16 @@ def test_episode_result_like_object():
             return rec("exp2", "ss", 4, done=True, t=11.0)
 
     assert summarize([Fake()])["exp2"]["ss"]["TC"] == 11.0
+
+
+def test_occurred_share_from_flags_or_counts():
+    a = rec("exp2", "ss-m2s", 0, done=True, iv={"none": 5, "throttle_release": 3}, flat=True)
+    a.update({"occurred_none": True, "occurred_throttle_release": True, "occurred_brake": False})
+    b = rec("exp2", "ss-m2s", 1, done=True, iv={"none": 5, "brake": 2})  # no flags: derived from counts
+    c = rec("exp2", "ss-m2s", 2, done=True, iv={"none": 9}, flat=True)
+    c.update({"occurred_none": "True", "occurred_brake": "False"})  # as read back from runs.csv
+    m = group_metrics([a, b, c])
+    assert m["occurred"]["none"] == 1.0
+    assert m["occurred"]["throttle_release"] == pytest.approx(1 / 3)
+    assert m["occurred"]["brake"] == pytest.approx(1 / 3)
+    assert m["occurred"]["speed_cap"] == 0.0

@@ -19,19 +19,13 @@ import sys
 import time
 from pathlib import Path
 
-#: Study → scenario per preset (names in examples/scenarios/). ``paper`` = the paper's protocol
-#: (fault by replay of nominal actions, episodes end at standstill after an emergency brake);
-#: ``default`` = the same scenarios with this project's defaults.
-PRESETS: dict[str, dict[str, str]] = {
-    "paper": {"exp1": "exp1_in_lane", "exp2": "exp2_near_lane", "s2m": "s2m_planner"},
-    "default": {"exp1": "exp1_in_lane", "exp2": "exp2_near_lane", "s2m": "s2m_planner"},
-}
-#: Architectures per study; the S2M study compares the stacks with and without the S2M link.
-STUDY_ARCHITECTURES: dict[str, tuple[str, ...]] = {
-    "exp1": ("ml", "ps", "ss-m2s", "ss-s2m", "ss"),
-    "exp2": ("ml", "ps", "ss-m2s", "ss-s2m", "ss"),
-    "s2m": ("ps", "ss-s2m", "ss"),
-}
+#: Study → scenario (examples/scenarios/<name>.yaml). Each scenario file lists the architectures
+#: it is run with (``architectures``): all five for Exp 1 / Exp 2, the S2M study without ss-m2s.
+STUDY_SCENARIOS: dict[str, str] = {"exp1": "exp1_in_lane", "exp2": "exp2_near_lane", "s2m": "s2m_planner"}
+#: ``--preset``: ``paper`` = the paper's CARLA set-up (LiDAR at 2 Hz, ML cruise above v_max_safe);
+#: ``default`` = LiDAR at 10 Hz (sim/scenarios.py PRESET_RATES_HZ). Applied as ``--set preset=…``
+#: when it differs from the scenario file's own preset.
+PRESETS: tuple[str, ...] = ("paper", "default")
 #: The run rendered to animation.gif: Exp 2 under SS(M2S), the paper's example figure.
 ANIMATION_RUN = ("exp2", "ss-m2s")
 
@@ -49,7 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="first seed; runs use seed, seed+1, … (default 0)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all usable CPUs)")
     p.add_argument("--s2m-runs", type=int, default=39, help="runs per architecture of the S2M study (default 39, as the paper)")
-    p.add_argument("--preset", default="paper", help="scenario set: paper (default) or default")
+    p.add_argument("--preset", default="paper",
+                   help="paper (default: LiDAR at 2 Hz, ML cruise above v_max_safe, as the paper's CARLA set-up) "
+                        "or default (LiDAR at 10 Hz)")
     p.add_argument("--resume", action="store_true",
                    help="reuse finished episodes from OUT/records.jsonl (same scenarios and seeds) instead of starting afresh")
     p.add_argument("--no-gif", action="store_true", help="skip the rendered animation")
@@ -69,32 +65,39 @@ def _versions() -> dict[str, str]:
 
 
 def build_tasks(preset: str, runs: int, s2m_runs: int, seed: int):
-    """The paper's task list and the scenario of each study (CampaignError/ValueError on bad scenarios)."""
+    """The paper's task list: for each study, its scenario's architectures × seeds
+    ``seed … seed + n − 1`` (n = ``runs``, or ``s2m_runs`` for the S2M study), seed-major so the
+    architectures of one seed run close together (they share the recorded nominal run).
+    Returns ``(tasks, {study: (scenario name, overrides, architectures)})``."""
     from synsimplex.experiments.campaign import EpisodeTask, resolved_fingerprint
+    from synsimplex.sim.scenarios import load_scenario
 
     tasks = []
-    scenarios = PRESETS[preset]
-    for study, scenario in scenarios.items():
+    studies = {}
+    for study, scenario in STUDY_SCENARIOS.items():
         n = s2m_runs if study == "s2m" else runs
+        base = load_scenario(scenario)
+        overrides = (("preset", preset),) if base.preset != preset else ()
+        config = load_scenario(scenario, dict(overrides)) if overrides else base
+        archs = tuple(config.architectures)
+        studies[study] = (scenario, overrides, archs)
         if n == 0:
             continue
-        digest = resolved_fingerprint(scenario)
-        for arch in STUDY_ARCHITECTURES[study]:
-            for s in range(seed, seed + n):
-                tasks.append(EpisodeTask(study, scenario, arch, s, (), digest))
-    return tasks
+        digest = resolved_fingerprint(scenario, overrides)
+        for s in range(seed, seed + n):
+            for arch in archs:
+                tasks.append(EpisodeTask(study, scenario, arch, s, overrides, digest))
+    return tasks, studies
 
 
 def _scenario_file(name: str) -> str:
-    from synsimplex.sim import scenarios
+    from synsimplex.sim.scenarios import resolve_scenario_path
 
-    finder = getattr(scenarios, "scenario_path", None)
-    if callable(finder):
-        try:
-            return str(finder(name))
-        except Exception:  # a name without a file (built-in) is fine
-            return name
-    return name
+    path = resolve_scenario_path(name)
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -110,13 +113,15 @@ def _run(args: argparse.Namespace) -> int:
         return fail(f"--seed must be >= 0, got {args.seed}")
     if args.preset not in PRESETS:
         return fail(f"--preset: unknown preset {args.preset!r} (choose from {', '.join(PRESETS)})")
+    if args.out.strip() == "":
+        return fail("--out must not be empty")
 
     from synsimplex.experiments.campaign import CampaignError, default_jobs, progress_bar, run_many
     from synsimplex.experiments.report import table_md, write_gif, write_report
 
     t0 = time.perf_counter()
     try:
-        tasks = build_tasks(args.preset, args.runs, args.s2m_runs, args.seed)
+        tasks, studies = build_tasks(args.preset, args.runs, args.s2m_runs, args.seed)
     except (ValueError, KeyError, OSError) as exc:
         return fail(f"--preset {args.preset!r}: cannot load its scenarios: {exc}")
 
@@ -140,19 +145,20 @@ def _run(args: argparse.Namespace) -> int:
     if not args.no_gif:
         gif_path = _animation(out, tasks, write_gif)
 
-    params = [r.get("params") or {} for r in records]
-    v_caps = sorted({round(float(p["v_max_safe_mps"]), 4) for p in params if p.get("v_max_safe_mps") is not None})
+    v_caps = sorted({round(float(r["param_v_max_safe_mps"]), 4) for r in records
+                     if r.get("param_v_max_safe_mps") is not None})
     meta = {
-        "command": "synsimplex " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("synsimplex") else
-                   f"synsimplex paper --runs {args.runs} --out {args.out} --seed {args.seed} --s2m-runs {args.s2m_runs}",
+        "command": f"synsimplex paper --runs {args.runs} --out {args.out} --seed {args.seed} "
+                   f"--s2m-runs {args.s2m_runs} --preset {args.preset} --jobs {jobs}",
         "preset": args.preset,
         "runs": args.runs,
         "s2m_runs": args.s2m_runs,
         "seed": args.seed,
-        "seeds": {study: [args.seed, args.seed + (args.s2m_runs if study == "s2m" else args.runs) - 1]
-                  for study in PRESETS[args.preset]},
-        "architectures": {study: list(a) for study, a in STUDY_ARCHITECTURES.items()},
-        "scenarios": {study: {"name": name, "file": _scenario_file(name)} for study, name in PRESETS[args.preset].items()},
+        "seeds": {study: list(range(args.seed, args.seed + (args.s2m_runs if study == "s2m" else args.runs)))
+                  for study in studies},
+        "architectures": {study: list(archs) for study, (_, _, archs) in studies.items()},
+        "scenarios": {study: {"name": name, "file": _scenario_file(name), "overrides": dict(ov)}
+                      for study, (name, ov, _) in studies.items()},
         "episodes": len(records),
         "jobs": jobs,
         "episodes_wall_s": round(episodes_wall, 2),
@@ -193,7 +199,8 @@ def _animation(out: Path, tasks, write_gif) -> Path | None:
     task = next((t for t in tasks if t.experiment == study and t.architecture == arch), None)
     if task is None:
         return None
-    result = run_episode(load_scenario(task.scenario), arch, task.seed, trace=False, render=True)
+    result = run_episode(load_scenario(task.scenario, dict(task.overrides) or None), arch, task.seed,
+                         trace=False, render=True)
     frames = getattr(result, "frames", None)
     if not frames:
         print("warning: highway-env returned no frames; animation skipped", file=sys.stderr)

@@ -28,7 +28,7 @@ import os
 import shlex
 import tempfile
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -98,11 +98,40 @@ def fingerprint(scenario: str, overrides: Sequence[tuple[str, str]] = (), resolv
 
 
 def resolved_fingerprint(scenario: str, overrides: Sequence[tuple[str, str]] = ()) -> str:
-    """:func:`fingerprint` including the resolved ``ScenarioConfig`` (loads the scenario)."""
-    from synsimplex.sim.scenarios import load_scenario
+    """Validate ``scenario`` + ``overrides`` exactly as ``load_scenario`` does (ScenarioError naming
+    the key otherwise) and return :func:`fingerprint` over the name, the overrides and the
+    scenario file's text (so editing the file changes every key that uses it)."""
+    import copy
 
-    config = load_scenario(scenario, dict(overrides) if overrides else None)
-    return fingerprint(scenario, overrides, config.model_dump_json())
+    from synsimplex.sim.scenarios import apply_overrides, scenario_from_mapping
+
+    path, text, raw = _scenario_source(scenario)
+    data = apply_overrides(copy.deepcopy(raw), dict(overrides) if overrides else None)
+    scenario_from_mapping(data, source=path.name)
+    return fingerprint(scenario, overrides, text)
+
+
+_SOURCES: dict[str, tuple[float, Any]] = {}
+
+
+def _scenario_source(scenario: str):
+    """(path, text, parsed YAML) of a scenario, cached per file modification time."""
+    import yaml
+
+    from synsimplex.sim.scenarios import ScenarioError, load_scenario, resolve_scenario_path
+
+    path = resolve_scenario_path(scenario)
+    mtime = path.stat().st_mtime
+    cached = _SOURCES.get(str(path))
+    if cached is None or cached[0] != mtime:
+        load_scenario(scenario)  # the file's own errors (malformed YAML, not a mapping) with its messages
+        text = path.read_text(encoding="utf-8")
+        raw = yaml.safe_load(text)
+        if not isinstance(raw, dict):
+            raise ScenarioError(f"{path}: a scenario must be a mapping, got {type(raw).__name__}")
+        cached = (mtime, (path, text, raw))
+        _SOURCES[str(path)] = cached
+    return cached[1]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -166,7 +195,7 @@ class RecordStore:
         self._fh = open(self.path, "ab")
 
     def append(self, record: dict) -> None:
-        line = json.dumps(record, sort_keys=True, default=_json_default).encode() + b"\n"
+        line = json.dumps(finite_or_none(record), sort_keys=True, default=_json_default).encode() + b"\n"
         assert self._fh is not None, "open_for_append() first"
         self._fh.write(line)
         self._fh.flush()
@@ -195,6 +224,19 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _umask_mode() -> int:
+    """The mode a normally created file gets (mkstemp's temp files are 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def publish(tmp: str | Path, path: Path) -> None:
+    """Give a finished temp file normal permissions and move it over ``path`` atomically."""
+    os.chmod(tmp, _umask_mode())
+    os.replace(tmp, path)
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` via a temp file in the same folder + fsync + os.replace."""
     path = Path(path)
@@ -205,7 +247,7 @@ def atomic_write_text(path: Path, text: str) -> None:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)
@@ -247,9 +289,30 @@ def _trace_payload(task: EpisodeTask, result: Any) -> dict:
         "architecture": task.architecture,
         "seed": task.seed,
         "command": task.command(),
-        "params": getattr(result, "params", {}),
-        "trace": result.trace,
+        "params": finite_or_none(getattr(result, "params", {})),
+        "trace": finite_or_none(result.trace),
     }
+
+
+def finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float (inf distance when no obstacle is ahead, NaN) replaced
+    by ``None``, so that the JSON written is standard JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_none(v) for v in obj]
+    try:
+        import numpy as np
+
+        if isinstance(obj, np.floating):
+            return finite_or_none(float(obj))
+        if isinstance(obj, np.ndarray):
+            return finite_or_none(obj.tolist())
+    except ImportError:  # pragma: no cover
+        pass
+    return obj
 
 
 def finish_record(task: EpisodeTask, record: dict, wall_s: float) -> dict:
@@ -273,16 +336,14 @@ def finish_record(task: EpisodeTask, record: dict, wall_s: float) -> dict:
 
 
 def warm_up() -> None:
-    """Compile (or load from the numba cache) the kernels an episode uses, once per worker.
+    """Compile (or load from the numba cache) the kernels an episode uses, once per worker: runs
+    a two-tick episode of Exp 1 under ``ss`` (ray-cast LiDAR, detector, safety layer with both
+    links, replay fault), so that no measured episode pays for imports or JIT compilation."""
+    from synsimplex.sim.runner import run_episode
+    from synsimplex.sim.scenarios import load_scenario
 
-    Calls ``synsimplex.sim.runner.warm_up()``; importing the runner already pulls in the
-    simulator stack so that the first episode of each worker does not pay for imports.
-    """
-    from synsimplex.sim import runner
-
-    warm = getattr(runner, "warm_up", None)
-    if callable(warm):
-        warm()
+    config = load_scenario("exp1_in_lane", {"sim.timeout_s": "0.1", "preset": "default"})
+    run_episode(config, "ss", 0, trace=False)
 
 
 def _worker_init(warm: bool) -> None:
@@ -407,6 +468,7 @@ def run_many(
         nonlocal n_done
         if record.get("key") != task.key:
             record = finish_record(task, dict(record), float(record.get("wall_s", 0.0)))
+        record = finite_or_none(record)  # as a resumed run would read it back
         if store is not None:
             store.append(record)
         done[task.key] = record
@@ -512,23 +574,30 @@ def _ray_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, warm: bo
 # Campaign spec (YAML): N randomized scenarios × architectures.
 
 
-#: Spec range name → (scenario override key, lower bound, strict?) — the draw must be >= / > the bound.
+#: Spec range name → (scenario ``--set`` key, lower bound, strict?): every value drawn must be
+#: >= (or > when strict) the bound. The obstacle keys address the scenario's first obstacle.
 RANGE_FIELDS: dict[str, tuple[str, float | None, bool]] = {
-    "obstacle_distance_m": ("obstacle_distance_m", 0.0, True),
-    "obstacle_height_m": ("obstacle_height_m", 0.0, True),
-    "obstacle_width_m": ("obstacle_width_m", 0.0, True),
-    "lateral_offset_m": ("obstacle_lateral_offset_m", None, False),
-    "ego_speed_mps": ("ego_speed_mps", 0.0, False),
-    "lidar_rate_hz": ("lidar_rate_hz", 0.0, True),
+    "obstacle_distance_m": ("obstacles.0.distance_m", 0.0, True),
+    "obstacle_height_m": ("obstacles.0.height_m", 0.0, True),
+    "obstacle_width_m": ("obstacles.0.width_m", 0.0, True),
+    "lateral_offset_m": ("obstacles.0.lateral_offset_m", None, False),
+    "inner_edge_offset_m": ("obstacles.0.inner_edge_offset_m", None, False),
+    "ego_speed_mps": ("ego.cruise_speed_mps", 0.0, True),
+    "lidar_rate_hz": ("lidar.rate_hz", 0.0, True),
 }
-#: Spec choice name → scenario override key.
-CHOICE_FIELDS: dict[str, str] = {"sensor": "sensor", "fault": "fault"}
+#: Spec choice name → scenario ``--set`` key.
+CHOICE_FIELDS: dict[str, str] = {
+    "sensor": "lidar.sensor",
+    "fault": "fault.type",
+    "obstacle_kind": "obstacles.0.kind",
+    "preset": "preset",
+}
 
 
 def _known_faults() -> tuple[str, ...]:
     from synsimplex.sim import scenarios
 
-    return tuple(getattr(scenarios, "FAULT_TYPES", ()))
+    return tuple(scenarios.FAULT_TYPES)
 
 
 class Ranges(BaseModel):
@@ -540,6 +609,7 @@ class Ranges(BaseModel):
     obstacle_height_m: tuple[float, float] | None = None
     obstacle_width_m: tuple[float, float] | None = None
     lateral_offset_m: tuple[float, float] | None = None
+    inner_edge_offset_m: tuple[float, float] | None = None
     ego_speed_mps: tuple[float, float] | None = None
     lidar_rate_hz: tuple[float, float] | None = None
 
@@ -566,6 +636,32 @@ class Choices(BaseModel):
 
     sensor: list[str] | None = Field(default=None, min_length=1)
     fault: list[str] | None = Field(default=None, min_length=1)
+    obstacle_kind: list[str] | None = Field(default=None, min_length=1)
+    preset: list[str] | None = Field(default=None, min_length=1)
+
+    @field_validator("obstacle_kind")
+    @classmethod
+    def _kinds(cls, value):
+        if value is None:
+            return value
+        from synsimplex.sim.world import OBSTACLE_KINDS
+
+        for k in value:
+            if k not in OBSTACLE_KINDS:
+                raise ValueError(f"unknown obstacle kind {k!r} (choose from {', '.join(sorted(OBSTACLE_KINDS))})")
+        return value
+
+    @field_validator("preset")
+    @classmethod
+    def _presets(cls, value):
+        if value is None:
+            return value
+        from synsimplex.sim.scenarios import PRESET_RATES_HZ
+
+        for k in value:
+            if k not in PRESET_RATES_HZ:
+                raise ValueError(f"unknown scenario preset {k!r} (choose from {', '.join(PRESET_RATES_HZ)})")
+        return value
 
     @field_validator("sensor")
     @classmethod
@@ -587,7 +683,7 @@ class Choices(BaseModel):
             return value
         known = _known_faults()
         for f in value:
-            if known and f not in known:
+            if f not in known:
                 raise ValueError(f"unknown fault type {f!r} (choose from {', '.join(known)})")
         return value
 

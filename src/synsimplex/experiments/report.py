@@ -26,7 +26,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from synsimplex.experiments.campaign import _json_default, atomic_write_text
+from synsimplex.experiments.campaign import _json_default, atomic_write_text, publish
 from synsimplex.sim.metrics import ARCHITECTURE_ORDER, BRANCHES, INTERVENTION_LEVELS, as_record, counts, summarize
 
 #: Study keys of summary.json, in report order.
@@ -215,7 +215,7 @@ def _atomic_savefig(fig, path: Path) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -233,10 +233,11 @@ def _pyplot():
 
 
 #: Trace keys tried, in order, for time (s), ego speed (m/s) and distance to the obstacle (m).
-TIME_KEYS = ("t_s", "time_s", "t")
-SPEED_KEYS = ("speed_mps", "ego_speed_mps", "v_mps", "speed")
-DISTANCE_KEYS = ("obstacle_distance_m", "distance_m", "gap_m", "distance")
-SPEED_CAP_KEYS = ("speed_cap_mps", "v_max_safe_mps")
+#: (sim/runner.py TRACE_FIELDS: ``t``, ``speed``, ``distance_to_obstacle``, ``speed_cap``.)
+TIME_KEYS = ("t", "t_s", "time_s")
+SPEED_KEYS = ("speed", "speed_mps", "ego_speed_mps")
+DISTANCE_KEYS = ("distance_to_obstacle", "obstacle_distance_m", "distance_m")
+LEVEL_KEYS = ("level",)
 
 
 def _series(trace: Mapping[str, Sequence], keys: Sequence[str]) -> list | None:
@@ -264,9 +265,16 @@ def plot_runs(traces: Mapping[str, Mapping[str, Sequence]], path: Path | str, *,
         d = _series(tr, DISTANCE_KEYS)
         if d is not None:
             ax_d.plot(t[: len(d)], [math.nan if x is None else x for x in d], label=label)
+        lv = _series(tr, LEVEL_KEYS)
+        if lv is not None and v is not None:  # mark the ticks where the safety layer intervened
+            for level, marker in (("throttle_release", "o"), ("brake", "x")):
+                idx = [i for i, x in enumerate(lv[: len(v)]) if x == level]
+                if idx:
+                    ax_v.scatter([t[i] for i in idx], [v[i] for i in idx], marker=marker, s=12,
+                                 color=ax_v.lines[-1].get_color(), zorder=3)
     if v_max_safe_mps is not None and math.isfinite(v_max_safe_mps):
         ax_v.axhline(v_max_safe_mps, color="k", ls="--", lw=1, label="v_max_safe")
-    ax_v.set_ylabel("ego speed, m/s")
+    ax_v.set_ylabel("ego speed, m/s  (o throttle release, x brake)")
     ax_d.set_ylabel("distance to obstacle, m")
     ax_d.set_xlabel("time, s")
     ax_v.set_title(title)
@@ -281,24 +289,28 @@ def plot_runs(traces: Mapping[str, Mapping[str, Sequence]], path: Path | str, *,
 
 
 def plot_interventions(groups: Mapping[str, Mapping[str, Any]], path: Path | str, *,
-                       title: str = "Exp 2: safety-layer interventions per run") -> Path:
-    """Grouped bars: mean count per run of each intervention level (throttle release, brake,
-    speed cap) for each architecture of one study (paper Fig. "Analysis of safety layer
-    interventions in Exp. 2"). ``groups`` = ``summary["exp2"]``."""
+                       title: str = "Exp 2: safety-layer interventions") -> Path:
+    """Grouped bars per architecture of one study (paper Fig. "Analysis of safety layer
+    interventions in Exp. 2"): left, the share of runs in which each intervention level
+    (throttle release, brake, speed cap) occurred; right, the mean control ticks per run at each
+    level. ``groups`` = ``summary["exp2"]``."""
     plt = _pyplot()
     levels = [lv for lv in INTERVENTION_LEVELS if lv != "none"]
     archs = [a for a in _archs({"g": groups}, ARCHITECTURE_ORDER) if a in groups]
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     width = 0.8 / max(1, len(levels))
-    for j, level in enumerate(levels):
-        xs = [i + (j - (len(levels) - 1) / 2) * width for i in range(len(archs))]
-        ys = [groups[a].get("interventions", {}).get(level, 0.0) for a in archs]
-        ax.bar(xs, ys, width=width, label=level.replace("_", " "))
-    ax.set_xticks(range(len(archs)), [ARCH_LABELS.get(a, a) for a in archs])
-    ax.set_ylabel("mean count per run")
-    ax.set_title(title)
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
+    for ax, field, ylabel in ((axes[0], "occurred", "share of runs with the level"),
+                              (axes[1], "interventions", "mean control ticks per run")):
+        for j, level in enumerate(levels):
+            xs = [i + (j - (len(levels) - 1) / 2) * width for i in range(len(archs))]
+            ys = [groups[a].get(field, {}).get(level, 0.0) for a in archs]
+            ax.bar(xs, ys, width=width, label=level.replace("_", " "))
+        ax.set_xticks(range(len(archs)), [ARCH_LABELS.get(a, a) for a in archs], fontsize=8)
+        ax.set_ylabel(ylabel)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylim(0, 1.05)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
     try:
         return _atomic_savefig(fig, Path(path))
     finally:
@@ -323,7 +335,7 @@ def write_gif(frames: Sequence[Any], path: Path | str, *, fps: float = 10.0) -> 
     try:
         imageio.mimsave(tmp, [a[..., :3].astype(np.uint8) for a in arrays], format="GIF",
                         duration=1000.0 / fps, loop=0)
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -360,6 +372,10 @@ def pick_example_runs(records: Sequence[Mapping[str, Any]], experiment: str = "e
     return out
 
 
+def _single_float(value: Any) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
 def write_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], *,
                  studies: Sequence[str] = STUDIES, plot_experiment: str = "exp2") -> dict[str, Path]:
     """Write summary.json, table.md, runs.csv and the two plots into ``out_dir``; returns the paths.
@@ -379,11 +395,11 @@ def write_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], meta
         paths["plot_runs"] = plot_runs(traces, out / f"{plot_experiment}_runs.png",
                                        title=f"{plot_experiment}: one run per architecture (seed "
                                              f"{', '.join(sorted({str(r['seed']) for r in examples.values()}))})",
-                                       v_max_safe_mps=meta.get("v_max_safe_mps"))
+                                       v_max_safe_mps=_single_float(meta.get("v_max_safe_mps")))
     if summary.get(plot_experiment):
         paths["plot_interventions"] = plot_interventions(summary[plot_experiment],
                                                          out / f"{plot_experiment}_interventions.png",
-                                                         title=f"{plot_experiment}: safety-layer interventions per run")
+                                                         title=f"{plot_experiment}: safety-layer interventions")
     return paths
 
 

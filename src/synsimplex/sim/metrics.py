@@ -18,7 +18,9 @@ Definitions, per group of runs (one experiment × one architecture):
 * **interventions** = mean count per run of the safety layer's response level
   (``none`` / ``throttle_release`` / ``brake`` / ``speed_cap``), and **branches** = mean count
   per run of Algorithm 1's branch (``accepted`` / ``recomputed`` / ``fallback``), as counted by
-  the runner (control ticks at that level / decisions in that branch).
+  the runner (control ticks at that level / decisions in that branch), and **occurred** = share
+  of runs in which each level occurred at least once (``occurred_<level>`` flags; derived from
+  the counts when a record has no flags).
 """
 
 from __future__ import annotations
@@ -102,6 +104,15 @@ def counts(record: Mapping, prefix: str) -> dict[str, float]:
     return out
 
 
+def counts_raw(record: Mapping, prefix: str) -> dict[str, Any]:
+    """The raw values of ``record[prefix]`` (nested) or ``record[f"{prefix}_<name>"]`` (flat)."""
+    nested = record.get(prefix)
+    if isinstance(nested, Mapping):
+        return dict(nested)
+    head = prefix + "_"
+    return {k[len(head):]: v for k, v in record.items() if isinstance(k, str) and k.startswith(head)}
+
+
 def n_collisions(record: Mapping) -> float:
     """c(τ): the number of ego impacts of one run; falls back to ``collided`` (0/1) if absent."""
     if record.get("n_collisions") not in (None, ""):
@@ -114,7 +125,7 @@ def group_metrics(records: Iterable[Any]) -> dict:
 
     Returns ``{"CR": float, "TC": float | None, "RCR": float, "runs": int, "collisions": int,
     "completed": int, "interventions": {level: mean}, "branches": {branch: mean},
-    "end_reasons": {reason: n}}``. An empty group gives CR = RCR = 0.0, TC = None, runs = 0.
+    "occurred": {level: share of runs}, "end_reasons": {reason: n}}``. An empty group gives CR = RCR = 0.0, TC = None, runs = 0.
     """
     rows = [as_record(r) for r in records]
     n = len(rows)
@@ -123,8 +134,13 @@ def group_metrics(records: Iterable[Any]) -> dict:
     times = [_number(r, "time_s") for r, done in zip(rows, completed) if done]
     interventions = {level: 0.0 for level in INTERVENTION_LEVELS}
     branches = {branch: 0.0 for branch in BRANCHES}
+    occurred = {level: 0.0 for level in INTERVENTION_LEVELS}
     end_reasons: dict[str, int] = {}
     for r in rows:
+        flags = {k: bool(v) and str(v).lower() not in ("false", "0") for k, v in counts_raw(r, "occurred").items()}
+        for name in set(flags) | set(counts(r, "interventions")):
+            hit = flags.get(name, counts(r, "interventions").get(name, 0.0) > 0)
+            occurred[name] = occurred.get(name, 0.0) + float(hit)
         for name, value in counts(r, "interventions").items():
             interventions[name] = interventions.get(name, 0.0) + value
         for name, value in counts(r, "branches").items():
@@ -140,6 +156,7 @@ def group_metrics(records: Iterable[Any]) -> dict:
         "completed": int(sum(completed)),
         "interventions": {k: (v / n if n else 0.0) for k, v in interventions.items()},
         "branches": {k: (v / n if n else 0.0) for k, v in branches.items()},
+        "occurred": {k: (v / n if n else 0.0) for k, v in occurred.items()},
         "end_reasons": dict(sorted(end_reasons.items())),
     }
 
