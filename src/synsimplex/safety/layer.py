@@ -18,7 +18,7 @@ One :meth:`SafetyLayer.step` per control tick:
 5. with S2M: once an unseen obstacle (zone 1 or 2) is within the braking zone plus the
    look-ahead band, guardrails (keep-out polygons, speed cap) are sent and Algorithm 1 runs with
    Ver = :func:`~synsimplex.safety.envelope.verify_plan`, recompute = the caller's callable and
-   a_safe = emergency brake.
+   a_safe = emergency brake (``s2m_fallback="brake"``) or the step-4 response (``"response"``).
 6. the speed cap v_max_safe limits the final command (intervention kind ``"speed_cap"``).
 
 The decision is recomputed every tick (no latch).
