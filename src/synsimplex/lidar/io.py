@@ -423,7 +423,16 @@ def write_nuscenes_bin(cloud: PointCloud, path: str | os.PathLike[str]) -> None:
 
 
 def write_pcd(cloud: PointCloud, path: str | os.PathLike[str], *, binary: bool = True) -> None:
-    """Write a PCD v0.7 file (fields x y z intensity [ring]; ``DATA binary`` or ``ascii``)."""
+    """Write a PCD v0.7 file (fields x y z intensity [ring]; ``DATA binary`` or ``ascii``).
+
+    The ring is written as stored; PCD readers (and :func:`read_pcd`) take the Velodyne convention
+    (ring 0 = bottom beam), so a ``top_down`` ring is refused rather than silently flipped.
+    """
+    if cloud.ring is not None and cloud.ring_order != "bottom_up":
+        raise PointCloudError(
+            f"{cloud.source or 'PointCloud'}: PCD rings are read bottom-up; this cloud's ring_order is "
+            f"{cloud.ring_order!r} (convert the ring, or drop it: PointCloud(xyz=..., intensity=...))"
+        )
     n = len(cloud)
     fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4")]
     if cloud.ring is not None:

@@ -1,0 +1,106 @@
+"""`synsimplex detect`: JSON contract, table, picture, annotations, errors (exit 2)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from synsimplex.cli import main
+from synsimplex.lidar.io import PointCloud, PointCloudError, write_kitti_bin, write_pcd
+from synsimplex.lidar.raycast import ground_box, simulate
+from synsimplex.lidar.sensors import get_sensor
+
+
+def test_json_contract_on_the_real_sweep(nuscenes_sweep: Path, capsys, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert list(doc) == ["obstacles", "timing_ms"]
+    assert set(doc["timing_ms"]) == {"projection", "ground", "clustering", "obstacles", "total"}
+    assert len(doc["obstacles"]) > 50
+    for o in doc["obstacles"]:
+        assert list(o) == ["footprint", "z_min", "z_max", "points", "distance"]
+        poly = Polygon(o["footprint"])
+        assert poly.is_valid and poly.area > 0
+        assert o["z_min"] <= o["z_max"] and o["points"] >= 10 and o["distance"] >= 0
+    assert not list(tmp_path.iterdir())  # --json alone writes no picture
+
+
+def test_table_picture_and_annotations(nuscenes_sweep: Path, capsys, tmp_path: Path) -> None:
+    assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--out", str(tmp_path), "--rows", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "obstacles in LIDAR_TOP.pcd.bin" in out and "distance m" in out
+    assert "annotated boxes covered by an obstacle" in out  # annotations.json next to the scan
+    png = tmp_path / "LIDAR_TOP-bev.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # smoothed + explicit picture path + options
+    img = tmp_path / "s.png"
+    args = ["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--ground-method", "smoothed", "--image", str(img),
+            "--beta", "8", "--ground-angle", "12", "--min-cluster", "5", "--max-cluster", "5000", "--mount-height", "1.9"]
+    assert main(args) == 0 and img.exists()
+
+
+def test_format_override_and_other_formats(tmp_path: Path, capsys, nuscenes_sweep: Path) -> None:
+    spec = get_sensor("hdl64")
+    cloud = simulate(spec, [ground_box(spec.mount_height_m, 10.0, 0.0, 4.5, 1.9, 1.5)])
+    write_kitti_bin(cloud, tmp_path / "scan.bin")
+    with pytest.raises(PointCloudError, match="top_down"):  # PCD rings are bottom-up
+        write_pcd(cloud, tmp_path / "scan.pcd")
+    write_pcd(PointCloud(xyz=cloud.xyz), tmp_path / "scan.pcd")  # no ring: binned by inclination
+    for name in ("scan.bin", "scan.pcd"):
+        assert main(["detect", str(tmp_path / name), "--sensor", "hdl64", "--json"]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        near = min(doc["obstacles"], key=lambda o: o["distance"])
+        assert near["distance"] == pytest.approx(7.75, abs=0.05)  # the car's rear face at x = 10 − 2.25
+    # a nuScenes sweep renamed to .bin is read as KITTI unless told
+    renamed = tmp_path / "sweep.bin"
+    shutil.copy(nuscenes_sweep, renamed)
+    assert main(["detect", str(renamed), "--sensor", "hdl32", "--format", "nuscenes", "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["obstacles"]) > 50
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--sensor", "hdl99"], "unknown sensor 'hdl99'"),
+        (["--sensor", "hdl32", "--ground-angle", "95"], "ground_angle_deg must be in"),
+        (["--sensor", "hdl32", "--min-cluster", "50", "--max-cluster", "10"], "min_cluster_size"),
+        (["--sensor", "hdl32", "--smooth-window", "4"], "smooth_window"),
+        (["--sensor", "hdl32", "--mount-height", "-1"], "--mount-height"),
+    ],
+)
+def test_bad_options_exit_2(extra: list[str], match: str, nuscenes_sweep: Path, capsys) -> None:
+    assert main(["detect", str(nuscenes_sweep), *extra, "--json"]) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_bad_files_exit_2(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "odd.bin"
+    bad.write_bytes(b"\0" * 18)
+    assert main(["detect", str(bad), "--sensor", "hdl64"]) == 2
+    err = capsys.readouterr().err
+    assert "odd.bin" in err and "18 bytes" in err and "kitti" in err
+    assert main(["detect", str(tmp_path / "none.pcd.bin"), "--sensor", "hdl32"]) == 2
+    assert "not found" in capsys.readouterr().err
+    np.save(tmp_path / "wide.npy", np.zeros((5, 7)))
+    assert main(["detect", str(tmp_path / "wide.npy"), "--sensor", "hdl32"]) == 2
+    assert "(N, 3..5)" in capsys.readouterr().err
+    ann = tmp_path / "ann.json"
+    ann.write_text("{}")
+    np.save(tmp_path / "ok.npy", np.array([[5.0, 0, -1.0]] * 3))
+    assert main(["detect", str(tmp_path / "ok.npy"), "--sensor", "hdl32", "--annotations", str(ann), "--no-image"]) == 2
+    assert "'boxes' list" in capsys.readouterr().err
+
+
+def test_help(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["detect", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for word in ("--format", "--mount-height", "--ground-method", "--beta", "--annotations", "pcd.bin", "examples"):
+        assert word in out
