@@ -10,7 +10,7 @@ DESIGN.md "Mission layer". Inputs are a :class:`Plan` (path in the ego frame, ta
   curvature is ``delta = atan(2 tan(asin(kappa L / 2)))``; ``steer = delta / max_steer_rad``.
 * **Speed**: ``a_cmd = (v_target - v) / speed_time_constant_s`` clipped to the actuator range, then
   inverted through the actuator model of :class:`synsimplex.sim.world.VehicleParams`
-  (``a = throttle * max_accel - brake * brake_decel - coast_decel``).
+  (``a = throttle * max_accel - brake * brake_decel - coast_decel``, clipped to the capability).
 """
 
 from __future__ import annotations
@@ -82,9 +82,9 @@ class PathSpeedController:
         """(throttle, brake) in [0, 1] tracking ``target_speed_mps``."""
         cfg = self.config
         v = max(ego.speed_mps, 0.0)
-        a_cmd = (target_speed_mps - v) / cfg.speed_time_constant_s
-        a_cmd = min(max(a_cmd, -cfg.brake_decel_mps2), cfg.max_accel_mps2)
         coast = cfg.coast_decel_mps2 if v > 0.0 else 0.0
+        a_cmd = (target_speed_mps - v) / cfg.speed_time_constant_s
+        a_cmd = min(max(a_cmd, -cfg.brake_decel_mps2), cfg.max_accel_mps2 - coast)
         if target_speed_mps <= 0.0 and v <= 0.05:
             return 0.0, 1.0  # hold at standstill
         if a_cmd >= -coast:

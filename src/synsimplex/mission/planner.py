@@ -210,10 +210,13 @@ def first_overlap(path_xy: np.ndarray, headings: np.ndarray, polygon: np.ndarray
 # IDM
 # --------------------------------------------------------------------------------------------
 def idm_acceleration(cfg: PlannerConfig, v_mps: float, v0_mps: float, gap_m: float, leader_speed_mps: float = 0.0) -> float:
-    """IDM acceleration (m/s²), clipped to ``[-max_decel_mps2, idm_max_accel_mps2]``."""
+    """IDM acceleration (m/s²), clipped to ``[-max_decel_mps2, idm_max_accel_mps2]``; the free-road
+    term is bounded below by ``-idm_comfort_decel_mps2``."""
     a_max, b = cfg.idm_max_accel_mps2, cfg.idm_comfort_decel_mps2
     v0 = max(v0_mps, 0.1)
-    free = 1.0 - (max(v_mps, 0.0) / v0) ** cfg.idm_delta
+    # above the desired speed (e.g. a lowered speed cap) slow down at most comfortably, not at the
+    # IDM's (v / v0)^delta rate, which brakes at several g for v0 well below v
+    free = max(1.0 - (max(v_mps, 0.0) / v0) ** cfg.idm_delta, -b / a_max)
     interaction = 0.0
     if math.isfinite(gap_m):
         if gap_m <= 0.0:

@@ -75,6 +75,8 @@ class EpisodeResult:
         occurred: per level, whether it occurred at least once.
         ml_faults: ticks at which the ML layer raised or returned no Proposal.
         wall_s: wall-clock time of the episode, s.
+        timing_s: wall time by part, s: ``setup`` (scene, nominal record, layers), ``lidar``
+            (ray casting), ``world`` (observe + step), ``mission``, ``safety``, ``trace``, ``render``.
     """
 
     experiment: str
@@ -93,6 +95,7 @@ class EpisodeResult:
     occurred: dict[str, bool] = field(default_factory=dict)
     ml_faults: int = 0
     wall_s: float = 0.0
+    timing_s: dict[str, float] = field(default_factory=dict)
 
     def to_record(self) -> dict:
         """Flat row for runs.csv / campaign records: the scalar fields, ``interventions_<level>``,
@@ -255,6 +258,8 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
     if not isinstance(scenario, ScenarioConfig):
         raise RunnerError(f"scenario must be a ScenarioConfig (use load_scenario), got {type(scenario).__name__}")
     wall0 = time.perf_counter()
+    clock = time.perf_counter
+    timing = {k: 0.0 for k in ("setup", "lidar", "world", "mission", "safety", "trace", "render")}
     inst = scenario.sample(seed)
     sc = inst.scenario
     world = World(inst.world_config, inst.obstacles, ego_lane=sc.ego.lane, initial_speed_mps=inst.initial_speed_mps,
@@ -273,12 +278,16 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
     end_reason = "timeout"
     n_max = int(math.ceil(sc.sim.timeout_s / sc.sim.dt_s))
     level, branch = "none", "accepted"
+    timing["setup"] = clock() - wall0
 
     for _ in range(n_max):
         t = world.t_s
+        t0 = clock()
         cloud = world.lidar_frame() if safety is not None and world.lidar_due else None
+        t1 = clock()
         obs = world.observe(cloud)
         ego = obs.ego
+        t2 = clock()
         try:
             proposal = ml.step(obs)
             if not isinstance(proposal, Proposal):
@@ -286,6 +295,10 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
         except Exception:  # any ML-layer failure is a fault handled like a missing proposal
             proposal = None
             ml_faults += 1
+        t3 = clock()
+        timing["lidar"] += t1 - t0
+        timing["world"] += t2 - t1
+        timing["mission"] += t3 - t2
 
         unseen = critical = 0
         cap = math.inf
@@ -311,9 +324,13 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
             if level == "brake":
                 braked = True
         last_control = control
+        t4 = clock()
+        timing["safety"] += t4 - t3
 
         if frames is not None and world.tick % sc.sim.render_every == 0:
             frames.append(world.render(color=LEVEL_COLORS.get(level)))
+        t5 = clock()
+        timing["render"] += t5 - t4
         if rows is not None or on_tick is not None:
             row = {
                 "t": round(t, 6), "x": ego.x_m, "y": ego.y_m, "heading": ego.heading_rad, "speed": ego.speed_mps,
@@ -327,9 +344,12 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
                     rows[k].append(row[k])
             if on_tick is not None:
                 on_tick(row)
+        t6 = clock()
+        timing["trace"] += t6 - t5
 
         world.apply(control)
         info = world.step()
+        timing["world"] += clock() - t6
         if info.collided_ids:
             end_reason = "collision"
             break
@@ -349,7 +369,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
         completed=end_reason == "completed", time_s=float(world.t_s), end_reason=end_reason,
         interventions=interventions, branches=branches if safety is not None else {k: 0 for k in BRANCHES},
         params=episode_params(inst), trace=rows, frames=frames, occurred=occurred, ml_faults=ml_faults,
-        wall_s=time.perf_counter() - wall0,
+        wall_s=time.perf_counter() - wall0, timing_s=timing,
     )
 
 

@@ -27,9 +27,10 @@ acceleration and clamped at standstill. highway-env's own ``Vehicle.step`` uses 
 ``v * dt / 2`` (0.5 m at 20 m/s and dt = 0.05 s) and lets the speed go negative — both would make the
 safety layer's stopping-distance guarantee untestable, hence the override in :class:`EgoVehicle`.
 
-Actuators: ``a = throttle * max_accel_mps2 - brake * brake_decel_mps2 - coast_decel_mps2`` (the coast
-term — engine braking, rolling resistance and drag lumped into a constant — acts only while moving);
-full brake gives exactly the guaranteed deceleration ``a_brake`` the safety layer assumes.
+Actuators: ``a = throttle * max_accel_mps2 - brake * brake_decel_mps2 - coast_decel_mps2`` clipped to
+``[-brake_decel_mps2, max_accel_mps2]`` (the coast term — engine braking, rolling resistance and drag
+lumped into a constant — acts only while moving); full brake gives exactly the guaranteed
+deceleration ``a_brake`` the safety layer assumes, never more.
 """
 
 from __future__ import annotations
@@ -109,7 +110,8 @@ class VehicleParams:
         a = control.throttle * self.max_accel_mps2 - control.brake * self.brake_decel_mps2
         if speed_mps > 0.0:
             a -= self.coast_decel_mps2
-        return a
+        # the vehicle's capability: never more than full throttle, never harder than full brake
+        return min(max(a, -self.brake_decel_mps2), self.max_accel_mps2)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,189 @@
+"""Scenario files: loading, overrides, seeded sampling and clear errors."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from synsimplex.sim.scenarios import (
+    Normal,
+    ScenarioError,
+    Uniform,
+    draw,
+    load_scenario,
+    scenario_from_mapping,
+    scenario_names,
+    support,
+)
+
+SHIPPED = ("exp1_in_lane", "exp2_near_lane", "s2m_planner")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenarios_load_as_the_paper_set_up(name):
+    sc = load_scenario(name)
+    assert sc.preset == "paper" and sc.rate_hz == 2.0 and sc.lidar.sensor == "carla-64"
+    inst = sc.sample(0)
+    assert inst.cruise_speed_mps > inst.v_max_safe_mps  # the paper: the ML layer drives above v_max_safe
+    assert inst.v_max_terms["tau_s"] == pytest.approx(0.5 + 0.01)
+    assert inst.world_config.lidar.spec.rotation_hz == 2.0
+    assert set(SHIPPED) <= set(scenario_names())
+
+
+def test_aliases_and_paths(tmp_path):
+    assert load_scenario("exp1").name == "exp1_in_lane"
+    assert load_scenario("s2m").fault.type == "drop"
+    src = Path(__file__).resolve().parents[2] / "examples" / "scenarios" / "exp2_near_lane.yaml"
+    p = tmp_path / "mine.yaml"
+    p.write_text(src.read_text())
+    assert load_scenario(p).experiment == "exp2"
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(tmp_path / "missing.yaml")
+
+
+def test_sampling_is_seeded_and_within_the_stated_distributions():
+    sc = load_scenario("exp2_near_lane")
+    a, b, c = sc.sample(3), sc.sample(3), sc.sample(4)
+    assert a.values == b.values and a.obstacles == b.obstacles and a.mission_seed == b.mission_seed
+    assert a.values != c.values
+    offs, dist, speed = [], [], []
+    for seed in range(300):
+        v = sc.sample(seed).values
+        offs.append(v["obstacle0_inner_edge_offset_m"])
+        dist.append(v["obstacle0_distance_m"])
+        speed.append(v["cruise_speed_mps"])
+    assert min(offs) >= -0.5 and max(offs) <= 1.2
+    assert np.mean(offs) == pytest.approx(0.3, abs=0.06)
+    assert 0.05 < np.mean(np.asarray(offs) < 0) < 0.3  # sometimes encroaches (~16 %)
+    assert 70 <= min(dist) and max(dist) <= 110 and 19 <= min(speed) and max(speed) <= 23
+
+
+def test_exp2_obstacle_geometry_follows_the_inner_edge_offset():
+    sc = load_scenario("exp2_near_lane", {"obstacles.0.inner_edge_offset_m": "-0.2"})
+    ob = sc.sample(0).obstacles[0]
+    # the boundary between lanes 1 and 2 is at y = 1.75 - 2 * 3.5 = -5.25
+    assert ob.y_m + ob.width_m / 2 == pytest.approx(-5.25 + 0.2)  # 0.2 m into the ego lane
+    inst = load_scenario("exp1_in_lane", {"obstacles.0.distance_m": "50", "obstacles.0.lateral_offset_m": "0"}).sample(0)
+    ob = inst.obstacles[0]
+    assert ob.x_m - ob.length_m / 2 == pytest.approx(inst.world_config.vehicle.length_m / 2 + 50.0)
+    assert ob.y_m == -3.5 and ob.height_m == 1.5
+
+
+def test_overrides_dotted_yaml_typed_and_distribution_fields():
+    sc = load_scenario(
+        "exp1_in_lane",
+        {"preset": "default", "ego.cruise_speed_mps": "12.5", "obstacles.0.kind": "truck",
+         "obstacles.0.distance_m.low": "60", "fault.type": "none", "mission.planner.lane_change_time_s": "3",
+         "safety.s2m_lookahead_s": "1.5", "road.n_lanes": "2"},
+    )
+    assert sc.ego.cruise_speed_mps == 12.5 and sc.rate_hz == 10.0
+    assert sc.obstacles[0].kind == "truck" and sc.obstacles[0].distance_m.low == 60.0
+    assert sc.fault.type == "none" and sc.mission == {"planner": {"lane_change_time_s": 3}}
+    assert sc.safety["s2m_lookahead_s"] == 1.5 and sc.road.n_lanes == 2
+    sc2 = load_scenario("exp1", {"preset": "default", "ego.cruise_speed_mps": "{dist: normal, mean: 15, std: 1}"})
+    assert isinstance(sc2.ego.cruise_speed_mps, Normal) and support(sc2.ego.cruise_speed_mps) == (12.0, 18.0)
+    sc3 = load_scenario("exp1", {"lidar.rate_hz": "1.5"})  # an explicit rate beats the preset's
+    assert sc3.rate_hz == 1.5 and sc3.preset == "paper"
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        ({"ego_speed_mps": "12"}, "unknown key 'ego_speed_mps'"),
+        ({"ego.cruise": "12"}, "unknown key 'cruise'"),
+        ({"ego.cruise_speed_mps": "-3", "preset": "default"}, "ego.cruise_speed_mps must be > 0"),
+        ({"ego.initial_speed_mps": "-1"}, "ego.initial_speed_mps must be >= 0"),
+        ({"obstacles.0.distance_m": "-10"}, "distance_m must be > 0"),
+        ({"obstacles.0.distance_m": "{dist: uniform, low: -5, high: 20}"}, "distance_m must be > 0"),
+        ({"obstacles.0.lateral_offset_m": "5.0"}, "off the road"),
+        ({"obstacles.0.lane": "7"}, "obstacles.0.lane 7 is off the road"),
+        ({"obstacles.0.distance_m": "500"}, "beyond the route"),
+        ({"obstacles.0.kind": "spaceship"}, "unknown obstacle kind 'spaceship'"),
+        ({"obstacles.0.inner_edge_offset_m": "0.2"}, "either lateral_offset_m or inner_edge_offset_m"),
+        ({"obstacles.3.kind": "car"}, "index 3 out of range"),
+        ({"obstacles.x.kind": "car"}, "index it with a number"),
+        ({"ego.lane.x": "1"}, "has no sub-key"),
+        ({"ego.cruise_speed_mps": "20", "ego.cruise_speed_mps.low": "10"}, "not a mapping"),
+        ({"safety.h_min_m": "0.05"}, "no positive v_max_safe for safety.h_min_m = 0.05"),
+        ({"lidar.sensor": "vlp16", "safety.h_min_m": "0.2"}, "lidar.sensor 'vlp16'.*safety.h_min_m = 0.2"),
+        ({"lidar.sensor": "lidar-9000"}, "unknown sensor 'lidar-9000'"),
+        ({"safety.coverage_limit": "2"}, "coverage_limit"),
+        ({"safety.warp_drive": "1"}, "warp_drive"),
+        ({"ego.vehicle.brake_decel_mps2": "6"}, "below the guaranteed deceleration"),
+        ({"ego.cruise_speed_mps": "10"}, "preset 'paper' needs the ML cruise speed above v_max_safe"),
+        ({"fault.type": "gremlins"}, "fault.type"),
+        ({"ego.lane": "3"}, "ego.lane 3 is off the road"),
+        ({"architectures": "[ml, xx]"}, "architectures"),
+        ({"ego.cruise_speed_mps": "{dist: uniform, low: 30, high: 20}"}, "low <= high"),
+        ({"obstacles.0.lateral_offset_m": "{dist: normal, mean: 0, std: -1}"}, "std"),
+        ({"": "1"}, "malformed key"),
+    ],
+)
+def test_bad_scenarios_name_the_field(overrides, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario("exp1_in_lane", overrides)
+
+
+def test_exp2_only_errors():
+    with pytest.raises(ScenarioError, match="off the road"):
+        load_scenario("exp2_near_lane", {"obstacles.0.inner_edge_offset_m": "{dist: uniform, low: 0, high: 2.5}"})
+    with pytest.raises(ScenarioError, match="needs an obstacle lane other than the ego lane"):
+        load_scenario("exp2_near_lane", {"obstacles.0.lane": "1"})
+
+
+def test_malformed_files(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: [unclosed\n")
+    with pytest.raises(ScenarioError, match="malformed YAML"):
+        load_scenario(bad)
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    with pytest.raises(ScenarioError, match="empty"):
+        load_scenario(empty)
+    lst = tmp_path / "list.yaml"
+    lst.write_text("- 1\n- 2\n")
+    with pytest.raises(ScenarioError, match="mapping"):
+        load_scenario(lst)
+    with pytest.raises(ScenarioError, match="name"):
+        scenario_from_mapping({"experiment": "x"})
+    with pytest.raises(ScenarioError, match="seed"):
+        load_scenario("exp1").sample(-1)
+
+
+def test_in_envelope_flag():
+    sc = load_scenario("exp1_in_lane")
+    assert not sc.sample(0).in_envelope  # paper preset: cruise above v_max_safe
+    ok = load_scenario("exp1_in_lane", {"preset": "default", "lidar.rate_hz": "2", "ego.cruise_speed_mps": "15"})
+    assert ok.sample(0).in_envelope
+    lanes = load_scenario("exp1_in_lane", {"preset": "default", "ego.cruise_speed_mps": "15",
+                                           "mission.lanes.offset_std_m": "0.2"})
+    assert not lanes.sample(0).in_envelope
+    small = load_scenario("exp1_in_lane", {"preset": "default", "ego.cruise_speed_mps": "15",
+                                           "obstacles.0.kind": "motorcycle"})
+    assert not small.sample(0).in_envelope  # narrower than the 1.8 m the guarantee assumes
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-50, 50), st.floats(0, 10), st.integers(0, 2**31))
+def test_draw_stays_within_support(low, width, seed):
+    rng = np.random.default_rng(seed)
+    u = Uniform(dist="uniform", low=low, high=low + width)
+    n = Normal(dist="normal", mean=low + width / 2, std=width / 3 + 1e-3, low=low, high=low + width)
+    for d in (u, n):
+        x = draw(d, rng)
+        lo, hi = support(d)
+        assert lo <= x <= hi and math.isfinite(x)
+
+
+def test_the_yaml_states_its_distributions():
+    root = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
+    raw = yaml.safe_load((root / "exp2_near_lane.yaml").read_text())
+    assert raw["obstacles"][0]["inner_edge_offset_m"] == {"dist": "normal", "mean": 0.3, "std": 0.3, "low": -0.5, "high": 1.2}

@@ -1,0 +1,228 @@
+"""The highway-env world: kinematic limits, exact braking, collisions, route end, LiDAR, frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Polygon
+
+from synsimplex.lidar.sensors import get_sensor
+from synsimplex.mission.types import Control
+from synsimplex.sim.world import (
+    LidarMountConfig,
+    ObstacleSpec,
+    VehicleParams,
+    World,
+    WorldConfig,
+    WorldError,
+    convex_overlap,
+    polygon_distance,
+)
+
+
+def make_world(obstacles=(), *, speed=10.0, lane=1, lidar=False, rate_hz=10.0, **cfg):
+    mount = LidarMountConfig(get_sensor("carla-64").with_(rotation_hz=rate_hz)) if lidar else None
+    return World(WorldConfig(lidar=mount, **cfg), obstacles, ego_lane=lane, initial_speed_mps=speed)
+
+
+def drive(world, control, seconds):
+    for _ in range(int(round(seconds / world.config.dt_s))):
+        world.apply(control)
+        world.step()
+
+
+def test_full_throttle_is_limited_to_the_vehicle_capability():
+    w = make_world(speed=5.0)
+    drive(w, Control(throttle=1.0), 1.0)
+    vp = w.config.vehicle
+    assert w.ego_state().speed_mps == pytest.approx(5.0 + (vp.max_accel_mps2 - vp.coast_decel_mps2) * 1.0, abs=1e-9)
+    assert w.ego_state().accel_mps2 <= vp.max_accel_mps2 + 1e-12
+
+
+def test_full_brake_stops_in_exactly_the_guaranteed_distance_and_never_reverses():
+    # the safety layer's guarantee assumes d = v^2 / (2 a_brake); explicit Euler would overshoot by ~v dt / 2
+    for v0 in (3.0, 13.7, 25.0):
+        w = make_world(speed=v0)
+        x0 = w.ego_state().x_m
+        drive(w, Control(brake=1.0), v0 / 7.0 + 1.0)
+        e = w.ego_state()
+        assert e.speed_mps == 0.0
+        assert e.x_m - x0 == pytest.approx(v0 * v0 / (2 * 7.0), abs=1e-9)
+        x_stop = e.x_m
+        drive(w, Control(brake=1.0), 1.0)  # stays put: speed never negative
+        drive(w, Control(), 1.0)
+        assert w.ego_state().x_m == x_stop and w.ego_state().speed_mps == 0.0
+
+
+def test_coasting_decelerates_but_stops_at_zero():
+    w = make_world(speed=1.0)
+    drive(w, Control(), 5.0)
+    assert w.ego_state().speed_mps == 0.0
+
+
+def test_positive_steer_turns_left_in_the_world_frame():
+    w = make_world(speed=10.0)
+    drive(w, Control(throttle=0.2, steer=0.1), 1.0)
+    e = w.ego_state()
+    assert e.heading_rad > 0.0
+    assert e.y_m > w.config.lane_center_y(1)
+
+
+def test_lane_geometry_lane0_leftmost():
+    cfg = WorldConfig(n_lanes=3, lane_width_m=3.5)
+    assert cfg.lane_center_y(0) == 0.0 and cfg.lane_center_y(2) == -7.0
+    assert cfg.road_left_y == 1.75 and cfg.road_right_y == pytest.approx(-8.75)
+    assert [cfg.lane_of(y) for y in (1.0, -1.0, -2.0, -5.0, -8.0)] == [0, 0, 1, 1, 2]
+
+
+def test_collision_when_driving_into_a_parked_car_and_not_when_passing_beside():
+    car = ObstacleSpec.of_kind("car", 40.0, -3.5)  # lane 1, rear face at x = 37.75
+    w = make_world([car], speed=10.0, lane=1)
+    hit_t = None
+    for _ in range(200):
+        w.apply(Control(throttle=0.17))
+        info = w.step()
+        if info.collided_ids:
+            hit_t = info.t_s
+            break
+    assert hit_t is not None and w.n_collisions == 1 and w.collided_ids == {car.object_id}
+    front = w.ego_state().x_m + w.ego_state().front_overhang_m
+    assert 37.75 <= front < 37.75 + 10.0 * w.config.dt_s + 1e-6  # detected in the tick it happened
+
+    w2 = make_world([car], speed=10.0, lane=0)  # lane 0 beside it: 3.5 - 1.0 - 0.9 = 1.6 m clearance
+    drive(w2, Control(throttle=0.17), 8.0)
+    assert w2.n_collisions == 0
+    assert w2.distance_to_obstacles() > 1.5
+
+
+def test_route_end():
+    w = make_world(speed=20.0, route_length_m=50.0)
+    steps = 0
+    while not w.route_completed:
+        w.apply(Control(throttle=0.2))
+        w.step()
+        steps += 1
+    assert w.progress_m >= 50.0 and w.progress_m < 50.0 + 20.0 * w.config.dt_s + 0.1
+    assert steps == pytest.approx(50 / 20 / w.config.dt_s, abs=1)
+
+
+def test_lidar_frame_sees_the_box_at_the_right_distance_and_the_ground():
+    car = ObstacleSpec.of_kind("car", 30.0 + 2.25, -3.5)  # rear face 30 m ahead of the sensor (x offset 0)
+    w = make_world([car], lidar=True, lane=1)
+    spec = w.config.lidar.spec
+    cloud = w.lidar_frame()
+    z = cloud.xyz[:, 2]
+    ground = np.abs(z + spec.mount_height_m) < 1e-3
+    assert ground.sum() > 1000
+    box = (~ground) & (np.abs(cloud.xyz[:, 1]) < 1.0) & (cloud.xyz[:, 0] > 0)
+    assert box.sum() >= 10
+    assert cloud.xyz[box, 0].min() == pytest.approx(30.0, abs=0.01)
+    assert z[box].max() <= -spec.mount_height_m + 1.5 + 1e-3  # a 1.5 m tall car
+
+
+def test_lidar_frames_are_due_every_period():
+    w = make_world(lidar=True, rate_hz=2.0)
+    due = []
+    for _ in range(41):
+        if w.lidar_due:
+            w.lidar_frame()
+            due.append(round(w.t_s, 6))
+        w.apply(Control(throttle=0.17))
+        w.step()
+    assert due == [0.0, 0.5, 1.0, 1.5, 2.0]
+
+
+def test_lidar_boxes_follow_the_ego_pose():
+    car = ObstacleSpec.of_kind("truck", 50.0, -3.5)
+    w = make_world([car], lidar=True, lane=1)
+    drive(w, Control(throttle=0.17, steer=0.05), 1.0)
+    (box,) = w.lidar_boxes()
+    e = w.ego_state()
+    c, s = math.cos(e.heading_rad), math.sin(e.heading_rad)
+    dx, dy = 50.0 - e.x_m, -3.5 - e.y_m
+    assert box.center_xyz[0] == pytest.approx(c * dx + s * dy)
+    assert box.center_xyz[1] == pytest.approx(-s * dx + c * dy)
+    assert box.center_xyz[2] == pytest.approx(1.5 - w.config.lidar.spec.mount_height_m)  # truck 3.0 m tall
+    assert box.yaw_rad == pytest.approx(-e.heading_rad)
+
+
+def test_observation_in_the_ego_frame():
+    car = ObstacleSpec.of_kind("car", 30.0, 0.0)  # lane 0
+    w = make_world([car], lane=1)
+    obs = w.observe()
+    assert obs.n_lanes == 3 and obs.lane_width_m == 3.5 and obs.lanes.ego_lane == 1
+    fp = np.asarray(obs.objects[0].footprint)
+    assert fp[:, 0].min() == pytest.approx(30.0 - 2.25) and fp[:, 0].max() == pytest.approx(30.0 + 2.25)
+    assert fp[:, 1].min() == pytest.approx(3.5 - 0.9) and fp[:, 1].max() == pytest.approx(3.5 + 0.9)
+    ys = [np.asarray(b)[:, 1] for b in obs.lanes.boundaries]
+    for j, y in enumerate(ys):  # boundaries from the leftmost: 1.75 + 3.5 - 3.5 j relative to the ego
+        assert np.allclose(y, 1.75 + 3.5 - 3.5 * j)
+    # rotate the ego: ground truth rotates with it
+    drive(w, Control(throttle=0.17, steer=0.1), 0.5)
+    e = w.ego_state()
+    fp2 = np.asarray(w.observe().objects[0].footprint)
+    expect = w.to_ego_frame(car.corners())
+    assert np.allclose(fp2, expect)
+    assert abs(e.heading_rad) > 0.01
+
+
+def test_render_gives_an_rgb_frame():
+    w = make_world([ObstacleSpec.of_kind("car", 30.0, -3.5)], lane=1)
+    img = w.render(color=(220, 30, 30))
+    assert img.dtype == np.uint8 and img.shape == (w.config.render_size_px[1], w.config.render_size_px[0], 3)
+    assert img.std() > 5  # not a blank surface
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"n_lanes": 0}, "n_lanes"),
+        ({"lane_width_m": -3.5}, "lane_width_m"),
+        ({"dt_s": 0.0}, "dt_s"),
+        ({"route_length_m": float("nan")}, "route_length_m"),
+    ],
+)
+def test_bad_world_config_names_the_field(kwargs, field):
+    with pytest.raises(WorldError, match=field):
+        WorldConfig(**kwargs)
+
+
+def test_bad_vehicle_and_obstacles_name_the_field():
+    with pytest.raises(WorldError, match="brake_decel_mps2"):
+        VehicleParams(brake_decel_mps2=0.0)
+    with pytest.raises(WorldError, match="height_m"):
+        ObstacleSpec(10.0, 0.0, 4.5, 1.8, -1.0)
+    with pytest.raises(WorldError, match="kind"):
+        ObstacleSpec.of_kind("spaceship", 10.0, 0.0)
+    with pytest.raises(WorldError, match="ego_lane"):
+        World(WorldConfig(n_lanes=2), (), ego_lane=2)
+    with pytest.raises(WorldError, match="object_id"):
+        World(WorldConfig(), (ObstacleSpec.of_kind("car", 10, 0), ObstacleSpec.of_kind("car", 20, 0)))
+
+
+rect = st.tuples(
+    st.floats(-20, 20), st.floats(-20, 20), st.floats(-math.pi, math.pi), st.floats(0.2, 8), st.floats(0.2, 4)
+)
+
+
+def _corners(cx, cy, yaw, length, width):
+    return ObstacleSpec(cx, cy, length, width, 1.0, yaw).corners()
+
+
+@settings(max_examples=300, deadline=None)
+@given(rect, rect)
+def test_overlap_and_distance_agree_with_shapely(a, b):
+    pa, pb = _corners(*a), _corners(*b)
+    ga, gb = Polygon(pa), Polygon(pb)
+    d_ref = shapely.distance(ga, gb)
+    d = polygon_distance(pa, pb)
+    assert d == pytest.approx(d_ref, abs=1e-6)
+    if d_ref > 1e-6:
+        assert not convex_overlap(pa, pb)
+    if ga.intersection(gb).area > 1e-6:
+        assert convex_overlap(pa, pb)
