@@ -35,9 +35,13 @@ def _ri(xyz: np.ndarray) -> RangeImage:
     return RangeImage(range_m=rng, xyz=xyz.astype(np.float32), point_index=idx, spec=SPEC, dropped={})
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(
-    xyz=arrays(np.float32, (4, 32, 3), elements=st.floats(-30, 30, width=32)),
+    xyz=arrays(
+        np.float32,
+        (4, 32, 3),
+        elements=st.one_of(st.floats(-30, 30, width=32), st.sampled_from([0.0, 1.0, 2.0])),  # duplicates, collinear
+    ),
     labels=arrays(np.int32, (4, 32), elements=st.integers(0, 5)),
 )
 def test_obstacle_invariants(xyz: np.ndarray, labels: np.ndarray) -> None:

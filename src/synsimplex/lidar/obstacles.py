@@ -123,11 +123,53 @@ def group_kernel(labels, xyz, n_labels):
         z_max[k] = zmx
         closest[k] = bi
         dist[k] = best
+        # Akl–Toussaint: points strictly inside the octagon of the 8 extreme points (min/max of
+        # x, y, x+y, x−y) cannot be hull vertices; the survivors go to the monotone chain
+        xs_all = pts[a:b, 0].astype(np.float64)
+        ys_all = pts[a:b, 1].astype(np.float64)
+        m_all = b - a
+        keep = np.ones(m_all, dtype=np.bool_)
+        if m_all > 16:
+            ext = np.empty(8, dtype=np.int64)
+            ext[:] = 0
+            for j in range(m_all):
+                x = xs_all[j]
+                y = ys_all[j]
+                if x < xs_all[ext[0]]:
+                    ext[0] = j
+                if x + y < xs_all[ext[1]] + ys_all[ext[1]]:
+                    ext[1] = j
+                if y < ys_all[ext[2]]:
+                    ext[2] = j
+                if x - y > xs_all[ext[3]] - ys_all[ext[3]]:
+                    ext[3] = j
+                if x > xs_all[ext[4]]:
+                    ext[4] = j
+                if x + y > xs_all[ext[5]] + ys_all[ext[5]]:
+                    ext[5] = j
+                if y > ys_all[ext[6]]:
+                    ext[6] = j
+                if y - x > ys_all[ext[7]] - xs_all[ext[7]]:
+                    ext[7] = j
+            # the extremes in this order run counter-clockwise around the cloud
+            for j in range(m_all):
+                inside = True
+                edges = 0
+                for e in range(8):
+                    p0 = ext[e]
+                    p1 = ext[(e + 1) % 8]
+                    if p0 == p1:
+                        continue
+                    edges += 1
+                    if _cross(xs_all[p0], ys_all[p0], xs_all[p1], ys_all[p1], xs_all[j], ys_all[j]) <= 0.0:
+                        inside = False
+                        break
+                keep[j] = not (inside and edges > 0)  # all extremes at one index: nothing is inside
+        xs = xs_all[keep]
+        ys = ys_all[keep]
         # monotone chain on (x, y) in lexicographic order
-        xs = pts[a:b, 0].astype(np.float64)
-        ys = pts[a:b, 1].astype(np.float64)
         order = np.argsort(xs)
-        m = b - a
+        m = xs.shape[0]
         for i in range(1, m):  # ties in x: order by y (runs of equal x are short)
             j = i
             while j > 0 and xs[order[j - 1]] == xs[order[j]] and ys[order[j - 1]] > ys[order[j]]:
@@ -156,6 +198,9 @@ def group_kernel(labels, xyz, n_labels):
             n_h = 1
         else:
             n_h = t - 1  # the last point repeats the first
+            if n_h < 1:  # all points coincide
+                stack[0] = order[0]
+                n_h = 1
         for i in range(n_h):
             hull_xy[h + i, 0] = xs[stack[i]]
             hull_xy[h + i, 1] = ys[stack[i]]

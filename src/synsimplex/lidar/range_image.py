@@ -80,20 +80,20 @@ class RangeImage:
 
 
 @numba.njit(cache=True)
-def _project_kernel(xyz, rows_from_ring, use_ring, incl_desc, tol_top, tol_bottom, n_cols, min_range, max_range):
+def _project_kernel(xyz, rows_from_ring, use_ring, tan_mid, tan_top, tan_bottom, n_rows, n_cols, min_range, max_range):
     """Nearest return per (row, col). Returns range, xyz, point_index images and drop counts.
 
-    counts = [nonfinite, too_close, out_of_range, off_beam, bad_ring, duplicate_cell].
+    Without a ring the row is found on z/ρ against tan of the mid-angles between beams
+    (``tan_mid``, descending; tan is monotonic, so this is the nearest beam in angle without an
+    atan2 per point). counts = [nonfinite, too_close, out_of_range, off_beam, bad_ring, duplicate_cell].
     """
-    n_rows = incl_desc.shape[0]
     rng = np.zeros((n_rows, n_cols), dtype=np.float32)
     img = np.zeros((n_rows, n_cols, 3), dtype=np.float32)
     idx = np.full((n_rows, n_cols), -1, dtype=np.int32)
     counts = np.zeros(6, dtype=np.int64)
     two_pi = 2.0 * math.pi
     col_per_rad = n_cols / two_pi
-    top = incl_desc[0] + tol_top
-    bottom = incl_desc[n_rows - 1] - tol_bottom
+    n_mid = tan_mid.shape[0]
     for i in range(xyz.shape[0]):
         x = np.float64(xyz[i, 0])
         y = np.float64(xyz[i, 1])
@@ -115,29 +115,23 @@ def _project_kernel(xyz, rows_from_ring, use_ring, incl_desc, tol_top, tol_botto
                 counts[4] += 1
                 continue
         else:
-            inc = math.atan2(z, rho)
-            if inc > top or inc < bottom:
+            if rho == 0.0:  # straight up or down: outside every beam table (|beam| < 90°)
                 counts[3] += 1
                 continue
-            # binary search in the descending table: first index with incl_desc[k] <= inc
+            ratio = z / rho  # tan(inclination)
+            if ratio > tan_top or ratio < tan_bottom:
+                counts[3] += 1
+                continue
+            # row = #{k : ratio < tan_mid[k]} (ties, ratio == tan_mid[k], go to the upper beam k)
             lo = 0
-            hi = n_rows
+            hi = n_mid
             while lo < hi:
                 mid = (lo + hi) // 2
-                if incl_desc[mid] > inc:
+                if ratio < tan_mid[mid]:
                     lo = mid + 1
                 else:
                     hi = mid
-            if lo == 0:
-                row = 0
-            elif lo == n_rows:
-                row = n_rows - 1
-            else:
-                # lo-1 is above inc, lo is at/below: nearest wins, ties to the upper beam
-                if incl_desc[lo - 1] - inc <= inc - incl_desc[lo]:
-                    row = lo - 1
-                else:
-                    row = lo
+            row = lo
         az = math.atan2(y, x)
         if az < 0.0:
             az += two_pi
@@ -208,15 +202,20 @@ def project(
         rows = np.where(bad, -1, rows).astype(np.int32)
     else:
         rows = np.zeros(0, dtype=np.int32)
-    tol_top = 0.5 * (incl[0] - incl[1])
-    tol_bottom = 0.5 * (incl[-2] - incl[-1])
+    half = 0.5 * math.pi
+    top = min(incl[0] + 0.5 * (incl[0] - incl[1]), half)
+    bottom = max(incl[-1] - 0.5 * (incl[-2] - incl[-1]), -half)
+    tan_top = math.inf if top >= half else math.tan(top)
+    tan_bottom = -math.inf if bottom <= -half else math.tan(bottom)
+    tan_mid = np.tan(0.5 * (incl[:-1] + incl[1:]))
     rng, img, idx, counts = _project_kernel(
         cloud.xyz,
         rows,
         use_ring,
-        incl,
-        tol_top,
-        tol_bottom,
+        tan_mid,
+        tan_top,
+        tan_bottom,
+        n_beams,
         spec.n_cols,
         max(float(spec.min_range_m), _MIN_VALID_RANGE_M),
         float(spec.max_range_m),
