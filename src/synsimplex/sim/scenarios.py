@@ -219,7 +219,9 @@ class LidarConfig(_Model):
 
 
 class ObstacleConfig(_Model):
-    """A parked obstacle.
+    """An obstacle: parked, or moving at a constant ``speed_mps`` (m/s, default 0) along
+    ``heading_rad`` (world frame, rad, + = left; None = its yaw: 0 drives away along the road,
+    pi/2 crosses the road to the left) — see docs/beyond-the-paper.md.
 
     ``distance_m``: from the ego's front bumper to the obstacle's rear face at t = 0 (m, > 0).
     Lateral placement, one of: ``lateral_offset_m`` (centre offset from its lane centre, + = left)
@@ -237,6 +239,21 @@ class ObstacleConfig(_Model):
     length_m: float | None = Field(None, gt=0.0)
     width_m: float | None = Field(None, gt=0.0)
     height_m: float | None = Field(None, gt=0.0)
+    speed_mps: Number = 0.0
+    heading_rad: Number | None = None
+
+    @field_validator("speed_mps")
+    @classmethod
+    def _speed(cls, v: Any) -> Any:
+        _check_support("speed_mps", v, lo=0.0)
+        return v
+
+    @field_validator("heading_rad")
+    @classmethod
+    def _heading(cls, v: Any) -> Any:
+        if v is not None:
+            _check_support("heading_rad", v)
+        return v
 
     @field_validator("distance_m")
     @classmethod
@@ -395,14 +412,15 @@ class ScenarioInstance:
     @property
     def in_envelope(self) -> bool:
         """Inside the guarantee envelope: speeds ≤ v_max_safe, every obstacle ≥ h_min and ≥ the
-        width the detectability analysis assumes, lanes noise-free (the paper's Assumption 3)."""
+        width the detectability analysis assumes, lanes noise-free (the paper's Assumption 3), every
+        obstacle parked or moving straight away along the road (Assumption "Static Obstacles")."""
         h_min = self.v_max_terms.get("h_min_m", 0.0)
         width = self.v_max_terms.get("width_m") or 0.0
         speeds_ok = max(self.cruise_speed_mps, self.initial_speed_mps) <= self.v_max_safe_mps
         lanes = (self.scenario.mission or {}).get("lanes", {}) or {}
         lanes_ok = float(lanes.get("offset_std_m", 0.0)) == 0.0 and float(lanes.get("point_noise_std_m", 0.0)) == 0.0
         obs_ok = all(o.height_m >= h_min and o.width_m >= width - 1e-9 for o in self.obstacles)
-        return bool(speeds_ok and lanes_ok and obs_ok)
+        return bool(speeds_ok and lanes_ok and obs_ok and all(_static_or_moving_away(o) for o in self.obstacles))
 
 
 # --------------------------------------------------------------------------------------------
@@ -420,6 +438,13 @@ def _safe_speed(spec: LidarSpec, safety_items: tuple, front_overhang_m: float) -
 
     config = SafetyConfig.for_architecture("ps", **dict(safety_items))
     return SafetyLayer(spec, config).safe_speed(front_overhang_m)
+
+
+def _static_or_moving_away(o: ObstacleSpec) -> bool:
+    """Parked, or moving straight along the road away from the ego (vx >= 0, no lateral motion):
+    the motion the static-obstacle guarantee still covers (paper §Application, "Static Obstacles")."""
+    vx, vy = o.velocity_xy()
+    return vx >= 0.0 and abs(vy) <= 1e-9
 
 
 def _obstacle_size(ob: ObstacleConfig, kind: str) -> tuple[float, float, float]:
@@ -496,7 +521,12 @@ def _place(sc: ScenarioConfig, ob: ObstacleConfig, rng: np.random.Generator, ove
     yaw = float(draw(ob.yaw_rad, rng))
     x = overhang + distance + 0.5 * length  # ego reference point at x = 0
     drawn.update({"x_m": x, "y_m": y, "yaw_rad": yaw})
-    return ObstacleSpec(x, y, length, width, height, yaw, kind, object_id), drawn
+    # drawn after everything else (constants draw nothing): parked scenes sample exactly as before
+    speed = float(draw(ob.speed_mps, rng))
+    heading = None if ob.heading_rad is None else float(draw(ob.heading_rad, rng))
+    if speed > 0.0:
+        drawn.update({"speed_mps": speed, "heading_rad": yaw if heading is None else heading})
+    return ObstacleSpec(x, y, length, width, height, yaw, kind, object_id, speed_mps=speed, heading_rad=heading), drawn
 
 
 # --------------------------------------------------------------------------------------------

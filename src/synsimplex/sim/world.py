@@ -8,6 +8,11 @@ simulated LiDAR (:func:`synsimplex.lidar.raycast.simulate`) mounted on the ego, 
 and the route end. Rendering uses highway-env's own road/vehicle graphics on an off-screen pygame
 surface.
 
+Obstacles are parked by default; an :class:`ObstacleSpec` with ``speed_mps > 0`` moves at that
+constant speed along ``heading_rad`` (world frame; default = its yaw), advanced every tick before
+the collision check — for the "beyond static obstacles" studies (paper Assumption "Static
+Obstacles"; docs/beyond-the-paper.md).
+
 Frames (see docs/simulator.md):
 
 * **world frame** (ours, = ``docs/interfaces.md``): x along the road (m), y lateral with + = left,
@@ -137,14 +142,17 @@ class LidarMountConfig:
 
 @dataclass(frozen=True)
 class ObstacleSpec:
-    """A parked (static) box obstacle in the world frame.
+    """A box obstacle in the world frame, parked unless ``speed_mps > 0``.
 
     Attributes:
-        x_m, y_m: footprint centre, world frame (m, y + = left).
+        x_m, y_m: footprint centre at t = 0, world frame (m, y + = left).
         length_m, width_m, height_m: box size, m (length along the road at yaw 0).
         yaw_rad: heading in the world frame, rad (+ = left).
         kind: label (``OBSTACLE_KINDS`` key or free text).
         object_id: identifier carried into observations (fault injectors select by it).
+        speed_mps: constant speed, m/s (>= 0; 0 = parked).
+        heading_rad: direction of motion in the world frame, rad (+ = left); None = ``yaw_rad``
+            (the box keeps its yaw whatever the direction, e.g. a car sliding sideways).
     """
 
     x_m: float
@@ -155,6 +163,8 @@ class ObstacleSpec:
     yaw_rad: float = 0.0
     kind: str = "car"
     object_id: int = 1
+    speed_mps: float = 0.0
+    heading_rad: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("length_m", "width_m", "height_m"):
@@ -163,6 +173,16 @@ class ObstacleSpec:
             v = getattr(self, name)
             if not math.isfinite(v):
                 raise WorldError(f"ObstacleSpec.{name} must be finite, got {v!r}")
+        _positive("ObstacleSpec.speed_mps", self.speed_mps, allow_zero=True)
+        if self.heading_rad is not None and not (isinstance(self.heading_rad, (int, float)) and math.isfinite(self.heading_rad)):
+            raise WorldError(f"ObstacleSpec.heading_rad must be a finite number or None, got {self.heading_rad!r}")
+
+    def velocity_xy(self) -> tuple[float, float]:
+        """World-frame velocity (vx, vy), m/s (0, 0 when parked)."""
+        if self.speed_mps == 0.0:
+            return 0.0, 0.0
+        h = self.yaw_rad if self.heading_rad is None else float(self.heading_rad)
+        return self.speed_mps * math.cos(h), self.speed_mps * math.sin(h)
 
     @classmethod
     def of_kind(cls, kind: str, x_m: float, y_m: float, *, yaw_rad: float = 0.0, object_id: int = 1) -> "ObstacleSpec":
@@ -345,7 +365,7 @@ class World:
 
     Args:
         config: the road/ego/sensor set-up.
-        obstacles: parked obstacles (world frame).
+        obstacles: obstacles (world frame; parked unless ``speed_mps > 0``).
         ego_lane: lane the ego starts centred in.
         initial_speed_mps: ego speed at t = 0, m/s.
         ego_x_m: world x of the ego's reference point (LiDAR) at t = 0, m.
@@ -405,6 +425,8 @@ class World:
         self._obstacle_corners = [o.corners() for o in self.obstacles]
         self._obstacle_centers = np.array([[o.x_m, o.y_m] for o in self.obstacles]).reshape(-1, 2)
         self._obstacle_radius = np.array([0.5 * math.hypot(o.length_m, o.width_m) for o in self.obstacles])
+        self._obstacle_velocity = np.array([o.velocity_xy() for o in self.obstacles], dtype=np.float64).reshape(-1, 2)
+        self._moving = np.flatnonzero(np.any(self._obstacle_velocity != 0.0, axis=1))
         self.collided_ids: set[int] = set()
         self.n_collisions = 0
         self._next_frame_t = 0.0
@@ -546,10 +568,24 @@ class World:
     def step(self) -> StepInfo:
         """Advance one tick: highway-env ``Road.step(dt)`` then the collision check."""
         self.road.step(self.config.dt_s)
+        self._move_obstacles(self.config.dt_s)
         self.tick += 1
         self.t_s = self.tick * self.config.dt_s
         new = self._check_collisions()
         return StepInfo(t_s=self.t_s, collided_ids=new, route_completed=self.route_completed)
+
+    def obstacle_centers(self) -> np.ndarray:
+        """(N, 2) current footprint centres of the obstacles, world frame, m (moving ones move)."""
+        return self._obstacle_centers.copy()
+
+    def _move_obstacles(self, dt: float) -> None:
+        """Advance the moving obstacles by their constant velocity over ``dt`` s."""
+        for i in self._moving:
+            c = self._obstacle_centers[i] + self._obstacle_velocity[i] * dt
+            self._obstacle_centers[i] = c
+            o = self.obstacles[i]
+            self._obstacle_corners[i] = _rect_corners(float(c[0]), float(c[1]), o.yaw_rad, o.length_m, o.width_m)
+            self._he_obstacles[i].position = np.array([c[0], -c[1]])  # highway-env frame (drawing)
 
     def _check_collisions(self) -> tuple[int, ...]:
         if not self.obstacles:
