@@ -104,3 +104,16 @@ def test_help(capsys) -> None:
     out = capsys.readouterr().out
     for word in ("--format", "--mount-height", "--ground-method", "--beta", "--annotations", "pcd.bin", "examples"):
         assert word in out
+
+
+def test_bench_lidar_smoke(nuscenes_sweep: Path, capsys) -> None:
+    """Structure only (timings are figures, not pass/fail): both frames, both methods, rays/s."""
+    assert main(["bench", "lidar", "--scan", str(nuscenes_sweep), "--repeats", "1", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert [(c["frame"].split()[0], c["method"]) for c in res["cases"]] == [
+        ("LIDAR_TOP.pcd.bin", "verified"), ("LIDAR_TOP.pcd.bin", "smoothed"),
+        ("simulated", "verified"), ("simulated", "smoothed"),
+    ]
+    assert all(c["obstacles"] > 0 and c["median_ms"]["total"] > 0 for c in res["cases"])
+    assert res["raycast"]["rays"] == 64 * 2048 and res["raycast"]["rays_per_s"] > 0
+    assert main(["bench", "lidar", "--repeats", "0"]) == 2
