@@ -1,0 +1,425 @@
+"""Simulated LiDAR: exact beams of a :class:`LidarSpec` against a flat ground plane and oriented boxes.
+
+DESIGN.md §"LiDAR safety perception" ("Simulated LiDAR"); the detectability analysis
+(:mod:`synsimplex.lidar.detectability`) is checked against this ray-caster.
+
+Geometry (sensor frame: origin at the sensor, x forward, y left, z up, metres):
+
+* ray (r, c) leaves the origin with inclination ``spec.beam_inclinations_rad[r]`` (row 0 = top
+  beam) and azimuth ``(c + 0.5) · 2π / n_cols`` measured counter-clockwise from +x — the same
+  convention as the range-image projection (azimuth = atan2(y, x) mod 2π), so a simulated point
+  lands back in its own cell;
+* the ground is the plane z = −mount_height_m (only rays pointing down hit it);
+* a :class:`Box` is an oriented cuboid: centre, size (length along its own x, width, height),
+  yaw about +z. Its bottom may float above the ground (the ground-clearance "gap" case);
+* every ray keeps its nearest hit (boxes occlude the ground and each other); hits outside
+  [min_range_m, max_range_m] (slant range) give no return.
+
+Optional Gaussian range noise (σ, m) and dropout (probability per return) use the caller's
+``numpy.random.Generator``; without noise the output is exact to float32 rounding.
+
+The kernel is a numba loop over rays × boxes (slab intersection); there is no Python loop over
+rays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numba
+import numpy as np
+
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.sensors import LidarSpec, SpecError
+
+#: hit code of a ground return in :class:`RayCast.hit_id` (boxes are 0, 1, …; no return = -1)
+GROUND_HIT = -2
+NO_HIT = -1
+
+
+class RaycastError(ValueError):
+    """Invalid ray-caster input; the message names the field and the value."""
+
+
+def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise RaycastError(f"Box.{name} must be {n} numbers, got {value!r}") from None
+    if arr.shape != (n,):
+        raise RaycastError(f"Box.{name} must be {n} numbers, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise RaycastError(f"Box.{name} must be finite, got {value!r}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class Box:
+    """An oriented box obstacle in the sensor frame.
+
+    Attributes:
+        center_xyz: box centre (x, y, z), m, sensor frame (the ground is z = −mount height).
+        size_xyz: (length along the box's own x axis, width, height), m, all > 0.
+        yaw_rad: rotation of the box about +z, rad (0 = length along the sensor's x axis).
+    """
+
+    center_xyz: tuple[float, float, float]
+    size_xyz: tuple[float, float, float]
+    yaw_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center_xyz", _finite_tuple("center_xyz", self.center_xyz, 3))
+        size = _finite_tuple("size_xyz", self.size_xyz, 3)
+        for axis, v in zip(("length", "width", "height"), size):
+            if v <= 0:
+                raise RaycastError(f"Box.size_xyz {axis} must be > 0 m, got {v!r} (size_xyz={size})")
+        object.__setattr__(self, "size_xyz", size)
+        if isinstance(self.yaw_rad, bool) or not isinstance(self.yaw_rad, (int, float, np.floating, np.integer)):
+            raise RaycastError(f"Box.yaw_rad must be a number, got {self.yaw_rad!r}")
+        if not math.isfinite(float(self.yaw_rad)):
+            raise RaycastError(f"Box.yaw_rad must be finite, got {self.yaw_rad!r}")
+        object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
+
+    @property
+    def z_min(self) -> float:
+        """Bottom of the box, m (sensor frame)."""
+        return self.center_xyz[2] - 0.5 * self.size_xyz[2]
+
+    @property
+    def z_max(self) -> float:
+        """Top of the box, m (sensor frame)."""
+        return self.center_xyz[2] + 0.5 * self.size_xyz[2]
+
+    def corners_xy(self) -> np.ndarray:
+        """The footprint's four corners (x, y), m, counter-clockwise, shape (4, 2)."""
+        cx, cy, _ = self.center_xyz
+        hl, hw = 0.5 * self.size_xyz[0], 0.5 * self.size_xyz[1]
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+        rot = np.array([[c, -s], [s, c]])
+        return local @ rot.T + np.array([cx, cy])
+
+    def footprint(self):
+        """The footprint as a shapely Polygon (sensor frame x, y)."""
+        from shapely.geometry import Polygon
+
+        return Polygon(self.corners_xy())
+
+
+def ground_box(
+    mount_height_m: float,
+    x_m: float,
+    y_m: float,
+    length_m: float,
+    width_m: float,
+    height_m: float,
+    *,
+    yaw_rad: float = 0.0,
+    gap_m: float = 0.0,
+) -> Box:
+    """A box standing on flat ground, given by its footprint centre (x, y) in the sensor frame.
+
+    ``height_m`` is the box's own vertical extent; its bottom is ``gap_m`` above the ground and its
+    top therefore ``gap_m + height_m`` above the ground (the ground is z = −mount_height_m).
+    """
+    for name, v in (("mount_height_m", mount_height_m), ("gap_m", gap_m)):
+        if not math.isfinite(float(v)) or v < 0:
+            raise RaycastError(f"ground_box {name} must be finite and >= 0, got {v!r}")
+    zc = -float(mount_height_m) + float(gap_m) + 0.5 * float(height_m)
+    return Box((x_m, y_m, zc), (length_m, width_m, height_m), yaw_rad)
+
+
+def boxes_in_sensor_frame(
+    boxes_world: Iterable[Box],
+    sensor_pose: tuple[float, float, float],
+    mount_height_m: float,
+) -> list[Box]:
+    """Transform boxes given in a world frame (ground = world z 0) into the sensor frame.
+
+    Args:
+        boxes_world: boxes with world coordinates; ``center_xyz[2]`` is the height of the box
+            centre above the (flat) ground, m.
+        sensor_pose: (x, y, yaw) of the point on the ground under the sensor, m, m, rad (the
+            closed-loop simulator mounts the LiDAR on the ego: x forward = ego heading).
+        mount_height_m: sensor height above the ground, m.
+
+    Returns:
+        The same boxes in the sensor frame (x forward, y left, z up, origin at the sensor).
+    """
+    try:
+        px, py, pyaw = (float(v) for v in sensor_pose)
+    except (TypeError, ValueError):
+        raise RaycastError(f"sensor_pose must be (x, y, yaw), got {sensor_pose!r}") from None
+    if not all(math.isfinite(v) for v in (px, py, pyaw)):
+        raise RaycastError(f"sensor_pose must be finite, got {sensor_pose!r}")
+    if not math.isfinite(float(mount_height_m)) or mount_height_m < 0:
+        raise RaycastError(f"mount_height_m must be finite and >= 0, got {mount_height_m!r}")
+    c, s = math.cos(pyaw), math.sin(pyaw)
+    out = []
+    for b in boxes_world:
+        if not isinstance(b, Box):
+            raise RaycastError(f"boxes_world must hold Box objects, got {type(b).__name__}")
+        dx, dy = b.center_xyz[0] - px, b.center_xyz[1] - py
+        # rotate the world offset by -yaw into the sensor axes
+        sx, sy = c * dx + s * dy, -s * dx + c * dy
+        out.append(Box((sx, sy, b.center_xyz[2] - mount_height_m), b.size_xyz, b.yaw_rad - pyaw))
+    return out
+
+
+def beam_directions(spec: LidarSpec) -> np.ndarray:
+    """Unit direction of every ray, shape (n_beams, n_cols, 3), float64.
+
+    Row r has inclination ``spec.beam_inclinations_rad[r]``; column c has azimuth
+    ``(c + 0.5) · 2π / n_cols`` (counter-clockwise from +x).
+    """
+    incl = spec.inclinations
+    az = (np.arange(spec.n_cols) + 0.5) * spec.azimuth_resolution_rad
+    ce, se = np.cos(incl)[:, None], np.sin(incl)[:, None]
+    d = np.empty((spec.n_beams, spec.n_cols, 3))
+    d[..., 0] = ce * np.cos(az)[None, :]
+    d[..., 1] = ce * np.sin(az)[None, :]
+    d[..., 2] = np.broadcast_to(se, (spec.n_beams, spec.n_cols))
+    return d
+
+
+@numba.njit(cache=True, parallel=True)
+def _cast_kernel(
+    incl: np.ndarray,
+    n_cols: int,
+    boxes: np.ndarray,
+    mount_height: float,
+    use_ground: bool,
+    min_range: float,
+    max_range: float,
+    out_range: np.ndarray,
+    out_id: np.ndarray,
+) -> None:
+    """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
+
+    Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
+    """
+    n_rows = incl.shape[0]
+    n_boxes = boxes.shape[0]
+    dphi = 2.0 * np.pi / n_cols
+    for c in numba.prange(n_cols):
+        az = (c + 0.5) * dphi
+        ca, sa = np.cos(az), np.sin(az)
+        for r in range(n_rows):
+            ce = np.cos(incl[r])
+            dx = ce * ca
+            dy = ce * sa
+            dz = np.sin(incl[r])
+            best = np.inf
+            best_id = -1
+            if use_ground and dz < 0.0:
+                best = mount_height / (-dz)
+                best_id = -2
+            for b in range(n_boxes):
+                cb = np.cos(boxes[b, 6])
+                sb = np.sin(boxes[b, 6])
+                # ray origin and direction in the box frame (origin at the box centre)
+                ox = -boxes[b, 0]
+                oy = -boxes[b, 1]
+                oz = -boxes[b, 2]
+                lox = cb * ox + sb * oy
+                loy = -sb * ox + cb * oy
+                ldx = cb * dx + sb * dy
+                ldy = -sb * dx + cb * dy
+                t_near = -np.inf
+                t_far = np.inf
+                inside = True
+                for axis in range(3):
+                    if axis == 0:
+                        o, d, h = lox, ldx, 0.5 * boxes[b, 3]
+                    elif axis == 1:
+                        o, d, h = loy, ldy, 0.5 * boxes[b, 4]
+                    else:
+                        o, d, h = oz, dz, 0.5 * boxes[b, 5]
+                    if d == 0.0:
+                        if o < -h or o > h:
+                            inside = False
+                            break
+                    else:
+                        t1 = (-h - o) / d
+                        t2 = (h - o) / d
+                        if t1 > t2:
+                            t1, t2 = t2, t1
+                        if t1 > t_near:
+                            t_near = t1
+                        if t2 < t_far:
+                            t_far = t2
+                        if t_near > t_far:
+                            inside = False
+                            break
+                if not inside or t_far < 0.0:
+                    continue
+                # from inside a box the ray leaves it at t_far; a sensor inside a box sees its wall
+                t_hit = t_near if t_near >= 0.0 else t_far
+                if t_hit < best:
+                    best = t_hit
+                    best_id = b
+            if best_id != -1 and min_range <= best <= max_range:
+                out_range[r, c] = best
+                out_id[r, c] = best_id
+            else:
+                out_range[r, c] = 0.0
+                out_id[r, c] = -1
+
+
+@dataclass(frozen=True)
+class RayCast:
+    """Exact ray-cast result in range-image layout (rows = beams top-down, columns = azimuth bins).
+
+    Attributes:
+        range_m: (R, C) float64 slant range of the nearest hit, m (0 = no return; noise and
+            dropout applied when asked).
+        hit_id: (R, C) int32: index of the box hit, ``GROUND_HIT`` (-2) for the ground,
+            ``NO_HIT`` (-1) for no return (also for dropped returns).
+        xyz: (R, C, 3) float64 hit points in the sensor frame, m (0 where no return).
+    """
+
+    range_m: np.ndarray
+    hit_id: np.ndarray
+    xyz: np.ndarray
+
+
+def _boxes_array(boxes: Sequence[Box]) -> np.ndarray:
+    if isinstance(boxes, Box):
+        boxes = [boxes]
+    arr = np.zeros((len(boxes), 7), dtype=np.float64)
+    for i, b in enumerate(boxes):
+        if not isinstance(b, Box):
+            raise RaycastError(f"boxes[{i}] must be a Box, got {type(b).__name__}")
+        arr[i, :3] = b.center_xyz
+        arr[i, 3:6] = b.size_xyz
+        arr[i, 6] = b.yaw_rad
+    return arr
+
+
+def cast(
+    spec: LidarSpec,
+    boxes: Sequence[Box] = (),
+    *,
+    noise_std_m: float = 0.0,
+    dropout: float = 0.0,
+    rng: np.random.Generator | None = None,
+    ground: bool = True,
+) -> RayCast:
+    """Cast every ray of ``spec`` against the ground plane and ``boxes`` (sensor frame).
+
+    Args:
+        spec: the sensor (beams, columns, mount height, min/max range).
+        boxes: obstacles in the sensor frame.
+        noise_std_m: standard deviation of additive Gaussian range noise, m (>= 0). Noisy ranges
+            outside [min_range_m, max_range_m] are dropped.
+        dropout: probability that a return is lost, in [0, 1).
+        rng: random generator for noise and dropout (required when either is non-zero, so that
+            runs are reproducible).
+        ground: include the ground plane z = −mount_height_m.
+    """
+    if not isinstance(spec, LidarSpec):
+        raise RaycastError(f"spec must be a LidarSpec, got {type(spec).__name__}")
+    for name, v, hi in (("noise_std_m", noise_std_m, math.inf), ("dropout", dropout, 1.0)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+            raise RaycastError(f"{name} must be a finite number, got {v!r}")
+        if v < 0 or v >= hi:
+            raise RaycastError(f"{name} must be in [0, {hi}), got {v!r}")
+    if (noise_std_m > 0 or dropout > 0) and not isinstance(rng, np.random.Generator):
+        raise RaycastError(
+            f"rng must be a numpy.random.Generator when noise_std_m or dropout is set, got {type(rng).__name__}"
+        )
+    box_arr = _boxes_array(boxes)
+    rows, cols = spec.shape
+    rng_out = np.zeros((rows, cols), dtype=np.float64)
+    ids = np.full((rows, cols), NO_HIT, dtype=np.int32)
+    _cast_kernel(
+        spec.inclinations,
+        int(cols),
+        box_arr,
+        float(spec.mount_height_m),
+        bool(ground),
+        float(spec.min_range_m),
+        float(spec.max_range_m),
+        rng_out,
+        ids,
+    )
+    if noise_std_m > 0 or dropout > 0:
+        hit = ids != NO_HIT
+        if noise_std_m > 0:
+            rng_out = np.where(hit, rng_out + rng.normal(0.0, noise_std_m, size=rng_out.shape), 0.0)
+            out_of_range = hit & ((rng_out < spec.min_range_m) | (rng_out > spec.max_range_m))
+            hit &= ~out_of_range
+        if dropout > 0:
+            hit &= rng.random(size=rng_out.shape) >= dropout
+        rng_out = np.where(hit, rng_out, 0.0)
+        ids = np.where(hit, ids, NO_HIT).astype(np.int32)
+    xyz = beam_directions(spec) * rng_out[..., None]
+    return RayCast(range_m=rng_out, hit_id=ids, xyz=xyz)
+
+
+def simulate(
+    spec: LidarSpec,
+    boxes: Sequence[Box] = (),
+    *,
+    noise_std_m: float = 0.0,
+    dropout: float = 0.0,
+    rng: np.random.Generator | None = None,
+    ground: bool = True,
+) -> PointCloud:
+    """Simulated sweep as a :class:`PointCloud` (only returns; ring = range-image row, ``top_down``).
+
+    Points are ordered row by row (top beam first), then by column. Arguments as :func:`cast`.
+    """
+    rc = cast(spec, boxes, noise_std_m=noise_std_m, dropout=dropout, rng=rng, ground=ground)
+    return cast_to_cloud(rc, spec)
+
+
+def cast_to_cloud(rc: RayCast, spec: LidarSpec) -> PointCloud:
+    """The returns of a :class:`RayCast` as a point cloud (ring = row, ``top_down``)."""
+    rows, cols = np.nonzero(rc.hit_id != NO_HIT)
+    xyz = rc.xyz[rows, cols].astype(np.float32)
+    return PointCloud(
+        xyz=xyz,
+        intensity=None,
+        ring=rows.astype(np.int32),
+        ring_order="top_down",
+        source=f"raycast:{spec.name}",
+    )
+
+
+def simulate_range_image(
+    spec: LidarSpec,
+    boxes: Sequence[Box] = (),
+    *,
+    noise_std_m: float = 0.0,
+    dropout: float = 0.0,
+    rng: np.random.Generator | None = None,
+    ground: bool = True,
+):
+    """Simulated sweep projected to a :class:`~synsimplex.lidar.range_image.RangeImage`.
+
+    Built with :func:`synsimplex.lidar.range_image.project` (the same path real scans take), so
+    every return lands in its own ray's cell. Arguments as :func:`cast`.
+    """
+    from synsimplex.lidar.range_image import project
+
+    return project(simulate(spec, boxes, noise_std_m=noise_std_m, dropout=dropout, rng=rng, ground=ground), spec)
+
+
+__all__ = [
+    "Box",
+    "GROUND_HIT",
+    "NO_HIT",
+    "RayCast",
+    "RaycastError",
+    "SpecError",
+    "beam_directions",
+    "boxes_in_sensor_frame",
+    "cast",
+    "cast_to_cloud",
+    "ground_box",
+    "simulate",
+    "simulate_range_image",
+]
