@@ -37,6 +37,7 @@ Two variants:
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Literal
 
@@ -107,30 +108,32 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
 @numba.njit(cache=True)
 def angle_image_kernel(range_m, xyz):
     """α (rad) of every valid pixel to the next valid pixel below; the lowest valid pixel of a
-    column takes the α of the segment to the pixel above (0 if alone). Empty pixels: 0."""
+    column takes the α of the segment to the pixel above (0 if alone). Empty pixels: 0.
+    Walks the image row by row (bottom up) with per-column state, for memory locality."""
     n_rows, n_cols = range_m.shape
     alpha = np.zeros((n_rows, n_cols), dtype=np.float32)
-    for c in range(n_cols):
-        r_below = -1
-        rho_below = 0.0
-        z_below = 0.0
-        lowest = -1
-        for r in range(n_rows - 1, -1, -1):
+    below = np.full(n_cols, -1, dtype=np.int64)  # row of the last valid pixel seen in the column
+    lowest = np.full(n_cols, -1, dtype=np.int64)
+    rho_b = np.zeros(n_cols, dtype=np.float64)
+    z_b = np.zeros(n_cols, dtype=np.float64)
+    for r in range(n_rows - 1, -1, -1):
+        for c in range(n_cols):
             if range_m[r, c] <= 0.0:
                 continue
             x = np.float64(xyz[r, c, 0])
             y = np.float64(xyz[r, c, 1])
             z = np.float64(xyz[r, c, 2])
             rho = math.sqrt(x * x + y * y)
-            if r_below >= 0:
-                alpha[r, c] = math.atan2(abs(z - z_below), abs(rho - rho_below))
-                if r_below == lowest:
-                    alpha[lowest, c] = alpha[r, c]
+            if below[c] >= 0:
+                a = math.atan2(abs(z - z_b[c]), abs(rho - rho_b[c]))
+                alpha[r, c] = a
+                if below[c] == lowest[c]:
+                    alpha[lowest[c], c] = a
             else:
-                lowest = r
-            r_below = r
-            rho_below = rho
-            z_below = z
+                lowest[c] = r
+            below[c] = r
+            rho_b[c] = rho
+            z_b[c] = z
     return alpha
 
 
@@ -160,8 +163,12 @@ def savgol_columns_kernel(range_m, alpha, coeffs):
                 n += 1
         for k in range(n):
             s = 0.0
-            for j in range(-half, half + 1):
-                s += coeffs[j + half] * alpha[rows[_reflect101(k + j, n)], c]
+            if half <= k < n - half:  # interior: no border reflection
+                for j in range(-half, half + 1):
+                    s += coeffs[j + half] * alpha[rows[k + j], c]
+            else:
+                for j in range(-half, half + 1):
+                    s += coeffs[j + half] * alpha[rows[_reflect101(k + j, n)], c]
             out[rows[k], c] = s
     return out
 
@@ -220,11 +227,18 @@ def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
     return out
 
 
-def savgol_coefficients(window: int) -> np.ndarray:
-    """Quadratic Savitzky–Golay smoothing taps (PRBonn: window 5 → [−3, 12, 17, 12, −3]/35)."""
+@functools.lru_cache(maxsize=16)
+def _savgol_cached(window: int) -> np.ndarray:
     from scipy.signal import savgol_coeffs
 
-    return np.asarray(savgol_coeffs(window, 2), dtype=np.float64)
+    taps = np.asarray(savgol_coeffs(window, 2), dtype=np.float64)
+    taps.setflags(write=False)
+    return taps
+
+
+def savgol_coefficients(window: int) -> np.ndarray:
+    """Quadratic Savitzky–Golay smoothing taps (PRBonn: window 5 → [−3, 12, 17, 12, −3]/35)."""
+    return _savgol_cached(int(window))
 
 
 def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: float) -> None:
