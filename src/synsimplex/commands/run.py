@@ -121,10 +121,9 @@ def _print_record(record: dict, args: argparse.Namespace) -> None:
         found = counts(record, prefix)
         if found:
             table.add_row(prefix, ", ".join(f"{k} {v:g}" for k, v in found.items()))
-    params = record.get("params")
-    if isinstance(params, dict):
-        for k, v in params.items():
-            table.add_row(k, f"{v:.3f}" if isinstance(v, float) else str(v))
+    for k, v in record.items():  # the sampled scene and set-up (param_*), without the v_max_safe terms
+        if k.startswith("param_") and (not k.startswith("param_v_max_") or k == "param_v_max_safe_mps"):
+            table.add_row(k[len("param_"):], f"{v:.3f}" if isinstance(v, float) else str(v))
     table.add_row("wall time", f"{record['wall_s']:.2f} s")
     if args.trace:
         table.add_row("trace", args.trace)

@@ -591,6 +591,7 @@ CHOICE_FIELDS: dict[str, str] = {
     "fault": "fault.type",
     "obstacle_kind": "obstacles.0.kind",
     "preset": "preset",
+    "lidar_rate_hz": "lidar.rate_hz",
 }
 
 
@@ -638,6 +639,19 @@ class Choices(BaseModel):
     fault: list[str] | None = Field(default=None, min_length=1)
     obstacle_kind: list[str] | None = Field(default=None, min_length=1)
     preset: list[str] | None = Field(default=None, min_length=1)
+    #: discrete LiDAR frame rates, Hz: each distinct rate costs one v_max_safe computation
+    #: (~0.1-0.2 s) per process, so a few values are much cheaper than a continuous range.
+    lidar_rate_hz: list[float] | None = Field(default=None, min_length=1)
+
+    @field_validator("lidar_rate_hz")
+    @classmethod
+    def _rates(cls, value):
+        if value is None:
+            return value
+        for r in value:
+            if not (math.isfinite(r) and 0 < r <= 100):
+                raise ValueError(f"LiDAR rate must be in (0, 100] Hz, got {r!r}")
+        return value
 
     @field_validator("obstacle_kind")
     @classmethod
@@ -734,6 +748,10 @@ class CampaignSpec(BaseModel):
 
     @model_validator(mode="after")
     def _address(self) -> "CampaignSpec":
+        both = [n for n in CHOICE_FIELDS if n in RANGE_FIELDS and getattr(self.choices, n) is not None
+                and getattr(self.ranges, n) is not None]
+        if both:
+            raise ValueError(f"{both[0]} is given both as a range and as choices; keep one")
         if self.address is not None and self.executor != "ray":
             raise ValueError(f"address {self.address!r} needs executor 'ray' (got {self.executor!r})")
         return self
@@ -753,7 +771,7 @@ class CampaignSpec(BaseModel):
         for name, key in CHOICE_FIELDS.items():
             options = getattr(self.choices, name)
             if options is not None:
-                pairs.append((key, options[int(rng.integers(len(options)))]))
+                pairs.append((key, _as_text(options[int(rng.integers(len(options)))])))
         return pairs
 
     def tasks(self, episodes: int | None = None, *, resolve: bool = True) -> list[EpisodeTask]:
