@@ -185,3 +185,12 @@ def test_bad_parameters(kwargs: dict, match: str) -> None:
     ri = project(simulate(SMALL, []), SMALL)
     with pytest.raises(GroundError, match=match):
         ground_mask(ri, **kwargs)
+
+
+def test_bad_images() -> None:
+    ri = project(simulate(SMALL, []), SMALL)
+    with pytest.raises(GroundError, match="needs a RangeImage"):
+        ground_mask(ri.range_m)  # type: ignore[arg-type]
+    other = type(ri)(range_m=ri.range_m[:, :10], xyz=ri.xyz, point_index=ri.point_index, spec=SMALL)
+    with pytest.raises(GroundError, match="spec's shape"):
+        ground_mask(other)

@@ -273,6 +273,14 @@ def ground_mask(
             within this height of the plane ``z = −mount_height_m`` (m).
     """
     _check_params(threshold_deg, method, window, lowest_tol_m)
+    if not isinstance(range_image, RangeImage):
+        raise GroundError(f"ground_mask needs a RangeImage, got {type(range_image).__name__}")
+    shape = range_image.spec.shape
+    if range_image.range_m.shape != shape or range_image.xyz.shape != shape + (3,):
+        raise GroundError(
+            f"range image arrays must have the spec's shape {shape} (+3 for xyz), got "
+            f"{range_image.range_m.shape} and {range_image.xyz.shape}"
+        )
     thr = math.radians(float(threshold_deg))
     rng, xyz = range_image.range_m, range_image.xyz
     if method == "verified":
