@@ -60,7 +60,7 @@ def _run(args: argparse.Namespace) -> int:
     if isinstance(overrides, str):
         return fail(overrides)
 
-    from synsimplex.experiments.campaign import EpisodeTask, _json_default, atomic_write_text, finish_record
+    from synsimplex.experiments.campaign import EpisodeTask, _json_default, atomic_write_text, finish_record, trace_payload
     from synsimplex.sim.scenarios import load_scenario
 
     try:
@@ -80,9 +80,7 @@ def _run(args: argparse.Namespace) -> int:
     record = finish_record(task, dict(result.to_record()), wall)
 
     if args.trace:
-        payload = {"key": task.key, "command": task.command(), "params": getattr(result, "params", {}),
-                   "trace": result.trace}
-        atomic_write_text(_path(args.trace), json.dumps(payload, default=_json_default))
+        atomic_write_text(_path(args.trace), json.dumps(trace_payload(task, result), default=_json_default))
     if args.gif:
         from synsimplex.experiments.report import write_gif
 

@@ -276,12 +276,14 @@ def run_task(task: EpisodeTask, trace_dir: Path | None = None) -> dict:
     record = dict(result.to_record())
     if trace_dir is not None and getattr(result, "trace", None) is not None:
         name = f"{task.trace_name}.json"
-        atomic_write_text(Path(trace_dir) / name, json.dumps(_trace_payload(task, result), default=_json_default))
+        atomic_write_text(Path(trace_dir) / name, json.dumps(trace_payload(task, result), default=_json_default))
         record["trace_file"] = name  # relative to the trace folder
     return finish_record(task, record, time.perf_counter() - t0)
 
 
-def _trace_payload(task: EpisodeTask, result: Any) -> dict:
+def trace_payload(task: EpisodeTask, result: Any) -> dict:
+    """The JSON object of a trace file: the episode's identity, reproduce command, parameters
+    and per-tick trace (sim/runner.py TRACE_FIELDS), non-finite floats as ``null``."""
     return {
         "key": task.key,
         "experiment": task.experiment,

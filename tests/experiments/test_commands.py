@@ -1,0 +1,118 @@
+"""End-to-end: `synsimplex run` (errors, reproducing a campaign episode), `synsimplex campaign`
+and `synsimplex paper --runs 1` with the real simulator."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from synsimplex.cli import main
+from synsimplex.experiments.campaign import EpisodeTask, resolved_fingerprint, run_many
+from tests.experiments.test_report import check_contract
+
+
+def test_run_errors_name_the_field(capsys):
+    assert main(["run", "--scenario", "exp1_in_lane", "--arch", "mlx"]) == 2
+    assert "--arch: unknown architecture 'mlx'" in capsys.readouterr().err
+    assert main(["run", "--scenario", "exp1_in_lane", "--arch", "ps", "--set", "ego.top_speed=3"]) == 2
+    assert "ego.top_speed" in capsys.readouterr().err
+    assert main(["run", "--scenario", "no_such_scenario", "--arch", "ps"]) == 2
+    assert "no_such_scenario" in capsys.readouterr().err
+    assert main(["run", "--scenario", "exp1_in_lane", "--arch", "ps", "--set", "novalue"]) == 2
+    assert "--set: expected KEY=VALUE, got 'novalue'" in capsys.readouterr().err
+    assert main(["run", "--scenario", "exp1_in_lane", "--arch", "ps", "--set", "obstacles.0.distance_m=-5"]) == 2
+    assert "distance_m" in capsys.readouterr().err
+
+
+def test_reproduce_command_gives_the_same_episode(tmp_path, capsys):
+    overrides = (("preset", "default"), ("obstacles.0.distance_m", "45.5"), ("ego.cruise_speed_mps", "17.25"))
+    task = EpisodeTask("c", "exp1_in_lane", "ml", 5, overrides, resolved_fingerprint("exp1_in_lane", overrides))
+    (record,) = run_many([task], jobs=1, warm=False, trace_dir=tmp_path)
+    args = task.command().split()[1:]  # drop the program name
+    assert main([*args, "--json", "--trace", str(tmp_path / "again.json")]) == 0
+    again = json.loads(capsys.readouterr().out)
+    for field in ("collided", "n_collisions", "completed", "time_s", "end_reason", "interventions_none",
+                  "param_obstacle0_distance_m", "param_cruise_speed_mps"):
+        assert again[field] == record[field], field
+    assert record["param_obstacle0_distance_m"] == 45.5 and record["collided"]
+    first = json.loads((tmp_path / record["trace_file"]).read_text())
+    assert json.loads((tmp_path / "again.json").read_text())["trace"] == first["trace"]
+
+
+def test_campaign_command_end_to_end(tmp_path, capsys):
+    spec = {"name": "smoke", "scenario": "exp1_in_lane", "episodes": 2, "seed": 11, "architectures": ["ml", "ps"],
+            "set": {"preset": "default"}, "ranges": {"ego_speed_mps": [12.0, 16.0], "obstacle_distance_m": [45.0, 60.0]},
+            "choices": {"fault": ["replay"]}}
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--jobs", "1"]) == 0  # ml collisions are not violations
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["by_architecture"]) == {"ml", "ps"}
+    ps = summary["by_architecture"]["ps"]
+    assert ps["all"]["runs"] == 2 and ps["all"]["collisions"] == 0
+    assert ps["in_envelope"]["runs"] == 2  # 12-16 m/s < v_max_safe, car 1.5 m high: inside the envelope
+    assert summary["in_envelope_collisions"] == {"ml": 2, "ps": 0}
+    commands = [c["command"] for c in summary["collisions"]]
+    assert len(commands) == 2 and all(c.startswith("synsimplex run --scenario exp1_in_lane --arch ml --seed 1") for c in commands)
+    md = (out / "summary.md").read_text()
+    assert "## Collisions (2)" in md and commands[0] in md
+    rows = list(csv.DictReader((out / "runs.csv").read_text().splitlines()))
+    assert len(rows) == 4
+    assert yaml.safe_load((out / "spec.yaml").read_text())["name"] == "smoke"
+    # resumed: nothing to do, same records
+    before = (out / "records.jsonl").read_bytes()
+    assert main(["campaign", str(path), "--out", str(out), "--jobs", "1"]) == 0
+    assert (out / "records.jsonl").read_bytes() == before
+    assert main(["campaign", str(path), "--out", str(out), "--no-resume"]) == 2
+
+
+def test_campaign_ray_unavailable_is_exit_2_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("synsimplex.sim.runner")
+    spec = {"scenario": "exp1_in_lane", "episodes": 1, "architectures": ["ps"], "set": {"preset": "default"}}
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--executor", "ray", "--address", "127.0.0.1:1"]) == 2
+    assert "Ray" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_paper_runs_1_smoke(tmp_path, capsys):
+    out = tmp_path / "results"
+    assert main(["paper", "--runs", "1", "--s2m-runs", "1", "--out", str(out), "--jobs", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "Exp 1 CR" in printed and "episodes in" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    check_contract(summary)
+    assert set(summary["exp1"]) == {"ml", "ps", "ss-m2s", "ss-s2m", "ss"}
+    assert all(g["runs"] == 1 for g in summary["exp1"].values())
+    assert summary["meta"]["runs"] == 1 and summary["meta"]["episodes"] == len(summary["meta"]["architectures"]["s2m"]) + 10
+    # the paper's shape: ML collides in Exp 1, the safety-backed stacks never do
+    assert summary["exp1"]["ml"]["CR"] == 1.0
+    assert all(summary[e][a]["CR"] == 0.0 for e in ("exp1", "exp2", "s2m") for a in summary[e] if a != "ml")
+    for name in ("table.md", "runs.csv", "records.jsonl", "exp2_runs.png", "exp2_interventions.png", "animation.gif"):
+        assert (out / name).stat().st_size > 0, name
+    assert len(list((out / "traces").glob("*.json"))) == summary["meta"]["episodes"]
+    rows = list(csv.DictReader((out / "runs.csv").read_text().splitlines()))
+    assert len(rows) == summary["meta"]["episodes"]
+    assert {"experiment", "architecture", "seed", "collided", "completed", "time_s", "end_reason",
+            "interventions_brake", "param_v_max_safe_mps"} <= set(rows[0])
+    table = (out / "table.md").read_text()
+    assert "| ML | 1.00 | N/A | 0.00 |" in table
+    # --resume reuses every finished episode
+    before = (out / "records.jsonl").read_bytes()
+    assert main(["paper", "--runs", "1", "--s2m-runs", "1", "--out", str(out), "--resume", "--no-gif"]) == 0
+    assert (out / "records.jsonl").read_bytes() == before
+
+
+def test_paper_bad_arguments(tmp_path, capsys):
+    assert main(["paper", "--runs", "0", "--out", str(tmp_path / "r")]) == 2
+    assert "--runs must be >= 1" in capsys.readouterr().err
+    assert main(["paper", "--preset", "carla", "--out", str(tmp_path / "r")]) == 2
+    assert "--preset: unknown preset 'carla'" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
