@@ -131,6 +131,64 @@ def ground_box(
     return Box((x_m, y_m, zc), (length_m, width_m, height_m), yaw_rad)
 
 
+def facing_box(
+    mount_height_m: float,
+    azimuth_rad: float,
+    distance_m: float,
+    lateral_m: float,
+    length_m: float,
+    width_m: float,
+    height_m: float,
+    *,
+    gap_m: float = 0.0,
+) -> Box:
+    """A box on flat ground whose front face is perpendicular to the direction ``azimuth_rad``.
+
+    In the frame rotated by ``azimuth_rad`` (x' along that direction) the front face is the
+    plane x' = ``distance_m`` (m), the box is centred at y' = ``lateral_m`` (m) and extends
+    ``length_m`` behind its face; bottom ``gap_m`` and top ``gap_m + height_m`` above the ground.
+    With ``lateral_m = 0`` this is the detectability analysis' canonical obstacle at distance x.
+    """
+    c, s = math.cos(azimuth_rad), math.sin(azimuth_rad)
+    cx, cy = distance_m + 0.5 * length_m, lateral_m
+    return ground_box(
+        mount_height_m, c * cx - s * cy, s * cx + c * cy, length_m, width_m, height_m, yaw_rad=azimuth_rad, gap_m=gap_m
+    )
+
+
+def pack_around(
+    mount_height_m: float,
+    obstacles: Sequence[Sequence[float]],
+    *,
+    separation_deg: float = 3.0,
+) -> list[list[tuple[int, Box]]]:
+    """Place many test obstacles in as few sweeps as possible, each in its own azimuth sector.
+
+    ``obstacles`` rows are (distance_m, lateral_m, length_m, width_m, height_m, gap_m) as for
+    :func:`facing_box`. Sectors are separated by ``separation_deg`` of free ground so that no two
+    obstacles share a column (the detector treats columns independently except for clustering,
+    which cannot bridge ground columns). Returns one list of (obstacle index, Box) per sweep.
+    """
+    scans: list[list[tuple[int, Box]]] = []
+    current: list[tuple[int, Box]] = []
+    az = 0.0
+    sep = math.radians(separation_deg)
+    for i, row in enumerate(obstacles):
+        d, y0, length, width, height, gap = (float(v) for v in row)
+        half = math.atan2(abs(y0) + 0.5 * width, d)  # bounds the half-extent seen from the sensor
+        span = 2.0 * half + sep
+        if span > 2.0 * math.pi:
+            raise RaycastError(f"obstacle {i} (distance {d} m, width {width} m) does not fit in one sweep")
+        if az + span > 2.0 * math.pi:
+            scans.append(current)
+            current, az = [], 0.0
+        current.append((i, facing_box(mount_height_m, az + 0.5 * span, d, y0, length, width, height, gap_m=gap)))
+        az += span
+    if current:
+        scans.append(current)
+    return scans
+
+
 def boxes_in_sensor_frame(
     boxes_world: Iterable[Box],
     sensor_pose: tuple[float, float, float],
@@ -419,7 +477,9 @@ __all__ = [
     "boxes_in_sensor_frame",
     "cast",
     "cast_to_cloud",
+    "facing_box",
     "ground_box",
+    "pack_around",
     "simulate",
     "simulate_range_image",
 ]

@@ -1,0 +1,936 @@
+"""Detectability envelope of the verifiable LiDAR detector: h_req(x), the safe line y ≥ kx + b,
+the detection distance d_det(h) and the safe speed v_max_safe.
+
+Paper §Related Work / Perception Simplex (eq. "vod_obstacle_detection_requirement", after VOD,
+Bansal et al. 2022); DESIGN.md §"LiDAR safety perception" ("Detectability", "Making the guarantee
+true", "v_max_safe"). The derivation is written out in ``docs/detectability.md``; in short:
+
+**Obstacle model.** Flat ground (the plane at −H, H = mount height), a static obstacle with a
+vertical face, its bottom ``gap_m`` above the ground (0 = standing on it) and its top at height
+``h`` above the ground. A column (azimuth) that meets the face at horizontal range ρ sees, bottom
+up: ground returns of the beams that pass below the face (at ρ_g,i = H / tan(−β_i)), then face
+returns of the beams with face height z_i(ρ) = H + ρ·tan β_i in [gap, h] (empty cells skipped).
+
+**Ground rule** (the ``verified`` remover of ``ground.py``): scanning up a column, a pixel stays
+ground while α = atan2(|Δz|, |Δρ|) to the valid pixel below is < θ; the first non-ground pixel ends
+the scan. Flat ground returns have α = 0, two returns on the same vertical face have Δρ = 0, α = 90°.
+So the first face return f1 is non-ground iff α(last ground return → f1) ≥ θ; otherwise it is
+swallowed and the next face return f2 (α = 90°) starts the non-ground run. Every face pixel from
+the start row s up to the top is non-ground. ``smoothed`` (Savitzky–Golay + BFS) may swallow one
+more face row, so its analysis starts one beam higher (DESIGN.md item 2).
+
+**Cluster rule.** Depth clustering keeps clusters of ≥ ``min_points`` pixels. A face of width w
+whose nearest point is at distance x, perpendicular to the line of sight through its centre,
+spans the angle 2·atan(w / 2x); an open angular interval of that length contains at least
+``n = ceil(2·atan(w/2x) / Δφ) − 1`` column centres wherever the face sits (DESIGN.md quotes
+``2·floor(atan(w/2x)/Δφ) + 1``, which assumes a column centred on the face and over-counts by one
+for unlucky alignments). Each such column needs ``m = ceil(min_points / n)`` non-ground face rows.
+The column ranges lie in ``[x, sqrt(x² + w²/4)]``, so h_req(x) is the supremum of the one-column
+requirement over that window. Adjacent face pixels always satisfy the β criterion (β ≥ 90° −
+incidence on a flat vertical face; rows: β ≥ 90° − |inclination|), but 4-connectivity also needs
+the row runs of neighbouring columns to overlap: when the start row s changes inside the window
+the face's top must also cover the highest start row in every column (else a one-row face splits
+in two clusters at a sawtooth jump).
+
+**Exactness.** In ρ the one-column requirement is piecewise linear (the hit height of a fixed beam)
+between breakpoints that are known in closed form: beams entering/leaving the face (z_i = gap),
+leaving the range limits (ρ = r_lim·cos β_i) and the α = θ switch points of every beam pair. A
+supremum over an interval is therefore exact (both one-sided limits at every breakpoint), and a
+line is checked exactly by bounding every grid cell [x_i, x_{i+1}] (``_cell_bounds``). Windows are
+widened by 1 mm to absorb float32 rounding of the point coordinates.
+
+Heights are **top above the ground** (m), also in the ``gap`` case (VOD reports the body height
+top − gap; ``docs/detectability.md`` compares like with like). Where no guarantee holds (nearer
+than the first ground return, beyond range, too few beams or columns left) the value is ``inf``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Iterable, Literal, Sequence
+
+import numpy as np
+
+from synsimplex.lidar.sensors import LidarSpec
+
+GroundMethod = Literal["verified", "smoothed"]
+METHODS = ("verified", "smoothed")
+#: windows are widened by this much (m) so that float32 rounding of a return at a breakpoint
+#: cannot flip a decision outside the analysed interval
+ROUNDING_M = 1e-3
+#: ``smoothed`` only: a face counts as centred on the line of sight when the perpendicular from
+#: the sensor meets it within this fraction of its width from its middle
+SMOOTHED_CENTRE_TOL = 0.05
+#: default grid step of the exact cell bounds, m
+GRID_STEP_M = 0.01
+#: Perception Simplex's distance margin adjust(d) = 0.95·d − 0.1 (scale, offset m)
+PS_MARGIN = (0.95, 0.1)
+#: default front overhang (sensor → front bumper), m: the EgoState default
+DEFAULT_FRONT_OVERHANG_M = 2.4
+
+
+class DetectabilityError(ValueError):
+    """Invalid detectability input; the message names the field and the value."""
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+def _number(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise DetectabilityError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise DetectabilityError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def _check_common(
+    spec: LidarSpec,
+    ground_angle_deg: float,
+    ground_method: str,
+    gap_m: float,
+    width_m: float | None,
+    min_points: int,
+    beta_deg: float,
+) -> None:
+    if not isinstance(spec, LidarSpec):
+        raise DetectabilityError(f"spec must be a LidarSpec, got {type(spec).__name__}")
+    thr = _number("ground_angle_deg", ground_angle_deg)
+    if not 0.0 < thr < 90.0:
+        raise DetectabilityError(f"ground_angle_deg must be in (0, 90) degrees, got {ground_angle_deg!r}")
+    if ground_method not in METHODS:
+        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+    g = _number("gap_m", gap_m)
+    if g < 0:
+        raise DetectabilityError(f"gap_m must be >= 0 m, got {gap_m!r}")
+    if width_m is not None:
+        w = _number("width_m", width_m)
+        if w <= 0:
+            raise DetectabilityError(f"width_m must be > 0 m (or None for the one-column model), got {width_m!r}")
+    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 0:
+        raise DetectabilityError(f"min_points must be an integer >= 0, got {min_points!r}")
+    b = _number("beta_deg", beta_deg)
+    if not 0.0 < b < 90.0:
+        raise DetectabilityError(f"beta_deg must be in (0, 90) degrees, got {beta_deg!r}")
+
+
+def _distances(name: str, x: object) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DetectabilityError(f"{name} must be numbers (m), got {x!r}") from None
+    if arr.size and not np.all(np.isfinite(arr)):
+        bad = arr[~np.isfinite(arr)].ravel()[0]
+        raise DetectabilityError(f"{name} must be finite, got {bad!r}")
+    if arr.size and np.any(arr <= 0):
+        bad = arr[arr <= 0].ravel()[0]
+        raise DetectabilityError(f"{name} must be > 0 m, got {bad!r}")
+    return arr
+
+
+# --------------------------------------------------------------------------------------------
+# one-column geometry
+@dataclass(frozen=True, eq=False)
+class _Geometry:
+    """Beam table and thresholds of one analysis (rows = spec order, top beam first)."""
+
+    height_m: float
+    gap_m: float
+    tan_thr: float
+    tanb: np.ndarray  # (R,) tan of the inclinations
+    cosb: np.ndarray  # (R,)
+    min_range_m: float
+    max_range_m: float
+    ground_valid: np.ndarray  # (R,) the beam's ground return exists within the range limits
+    rho_ground: np.ndarray  # (R,) horizontal distance of that ground return, m (inf if none)
+    breakpoints: np.ndarray  # sorted ρ where the one-column structure may change, m
+    extra_rows: int  # 1 for the smoothed method (one beam higher)
+
+
+@lru_cache(maxsize=64)
+def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str) -> _Geometry:
+    beta = spec.inclinations
+    tanb, cosb = np.tan(beta), np.cos(beta)
+    H = float(spec.mount_height_m)
+    down = beta < 0
+    with np.errstate(divide="ignore"):
+        rho_g = np.where(down, H / np.where(down, -tanb, 1.0), np.inf)
+        slant_g = np.where(down, H / np.where(down, -np.sin(beta), 1.0), np.inf)
+    ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
+    tan_thr = math.tan(math.radians(ground_angle_deg))
+    bps: list[np.ndarray] = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # a beam enters / leaves the face: z_i(ρ) = gap
+        bps.append((gap_m - H) / tanb)
+        # a face return enters / leaves the range limits (slant = ρ / cos β)
+        bps.append(spec.min_range_m * cosb)
+        bps.append(spec.max_range_m * cosb)
+        # the kink of |ρ − ρ_g| of every ground return
+        bps.append(rho_g)
+        # α(ground return of beam g → face return of beam f) = θ, both branches of |ρ − ρ_g|:
+        # H + ρ·tan β_f = tanθ·(ρ − ρ_g)  and  H + ρ·tan β_f = tanθ·(ρ_g − ρ)
+        rg = rho_g[ground_valid][:, None]
+        tf = tanb[None, :]
+        bps.append(((H + tan_thr * rg) / (tan_thr - tf)).ravel())
+        bps.append(((tan_thr * rg - H) / (tan_thr + tf)).ravel())
+    allb = np.concatenate(bps)
+    allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
+    return _Geometry(
+        height_m=H,
+        gap_m=float(gap_m),
+        tan_thr=tan_thr,
+        tanb=tanb,
+        cosb=cosb,
+        min_range_m=float(spec.min_range_m),
+        max_range_m=float(spec.max_range_m),
+        ground_valid=ground_valid,
+        rho_ground=rho_g,
+        breakpoints=allb,
+        extra_rows=1 if ground_method == "smoothed" else 0,
+    )
+
+
+def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The one-column state at horizontal face ranges ``rho`` (n,).
+
+    Returns (covered (n,) bool, start_row (n,) int, top_valid_row (n,) int): the row where the
+    non-ground face run starts (after the method's extra row) and the highest valid face row.
+    Rows are spec rows (0 = top beam); ``covered`` is False when there is no valid ground return
+    below the face or no valid face return.
+    """
+    n_rows = geo.tanb.shape[0]
+    rows = np.arange(n_rows)
+    z = geo.height_m + rho[:, None] * geo.tanb[None, :]  # face height of every beam, m
+    slant = rho[:, None] / geo.cosb[None, :]
+    face = z >= geo.gap_m
+    face_valid = face & (slant >= geo.min_range_m) & (slant <= geo.max_range_m)
+    below_valid = ~face & geo.ground_valid[None, :]
+    g = np.where(below_valid, rows, n_rows).min(axis=1)  # highest valid return below the face
+    f1 = np.where(face_valid, rows, -1).max(axis=1)  # lowest valid face return
+    top_valid = np.where(face_valid, rows, n_rows).min(axis=1)
+    covered = (g < n_rows) & (f1 >= 0)
+    if geo.extra_rows:
+        # smoothed: the lowest pixel takes the α of the segment above it, so with a single ground
+        # return below the face that pixel can carry a face-like α and seed the BFS flood
+        covered &= below_valid.sum(axis=1) >= 2
+    gi = np.minimum(g, n_rows - 1)
+    fi = np.maximum(f1, 0)
+    dz = z[np.arange(rho.shape[0]), fi]  # ground return at height 0
+    drho = np.abs(rho - geo.rho_ground[gi])
+    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|
+    swallowed = dz < geo.tan_thr * drho
+    start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
+    covered &= start >= top_valid
+    return covered, start, top_valid
+
+
+def _z(geo: _Geometry, row: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """Face height (m above ground) of beam ``row`` at horizontal range ``rho``."""
+    return geo.height_m + rho * geo.tanb[np.clip(row, 0, geo.tanb.shape[0] - 1)]
+
+
+def _window_sup(
+    geo: _Geometry,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    rows_needed: np.ndarray,
+    connect: np.ndarray,
+) -> np.ndarray:
+    """Exact sup over ρ ∈ [lo, hi] of the face-top height that gives every column at ρ at least
+    ``rows_needed`` non-ground face rows (and, where ``connect``, a row shared by all columns).
+
+    All arguments are (W,) arrays; returns (W,) heights, m (inf where no guarantee).
+    """
+    lo = np.maximum(lo - ROUNDING_M, 1e-6)
+    hi = hi + ROUNDING_M
+    bp = geo.breakpoints
+    i0 = np.searchsorted(bp, lo, side="right")
+    i1 = np.searchsorted(bp, hi, side="left")
+    n_in = np.maximum(i1 - i0, 0)
+    n_pts = n_in + 2
+    w = lo.shape[0]
+    win = np.repeat(np.arange(w), n_pts)
+    offsets = np.concatenate(([0], np.cumsum(n_pts)))
+    k = np.arange(win.shape[0]) - offsets[win]
+    inner = np.clip(i0[win] + k - 1, 0, max(bp.shape[0] - 1, 0))
+    pts = np.where(k == 0, lo[win], np.where(k == n_pts[win] - 1, hi[win], bp[inner] if bp.size else 0.0))
+    # sub-intervals between consecutive points of the same window, probed at their midpoints;
+    # the points themselves are probed too (the state exactly at a breakpoint)
+    has_next = (k < n_pts[win] - 1)[:-1]
+    a, b = pts[:-1][has_next], pts[1:][has_next]
+    sub_win = win[:-1][has_next]
+    mids = 0.5 * (a + b)
+    probe_rho = np.concatenate((mids, pts))
+    probe_win = np.concatenate((sub_win, win))
+    left = np.concatenate((a, pts))
+    right = np.concatenate((b, pts))
+    covered, start, top_valid = _structure(geo, probe_rho)
+    m = rows_needed[probe_win]
+    def_row = start - (m - 1)
+    ok = covered & (def_row >= top_valid)
+    h = np.maximum(_z(geo, def_row, left), _z(geo, def_row, right))
+    h = np.where(ok, h, np.inf)
+    order = np.argsort(probe_win, kind="stable")
+    pw = probe_win[order]
+    seg = np.searchsorted(pw, np.arange(w))
+    out = np.maximum.reduceat(h[order], seg)
+    # connectivity: every column must contain the highest start row of the window
+    s_min = np.minimum.reduceat(np.where(ok, start, np.iinfo(np.int64).max)[order], seg)
+    need = connect & np.isfinite(out)
+    if np.any(need):
+        bad_top = np.maximum.reduceat((top_valid > s_min[probe_win])[order].astype(np.int8), seg).astype(bool)
+        h_conn = np.maximum(_z(geo, s_min, lo), _z(geo, s_min, hi))
+        out = np.where(need & bad_top, np.inf, out)
+        out = np.where(need, np.maximum(out, h_conn), out)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# columns and widths
+def column_count(spec: LidarSpec, x_m: object, width_m: float) -> np.ndarray:
+    """Columns guaranteed to hit a face of width ``width_m`` (m) at distance ``x_m`` (m).
+
+    The face (perpendicular to the line of sight through its centre) spans 2·atan(w / 2x) rad; an
+    open interval of that length contains at least ceil(span / Δφ) − 1 column centres, whatever
+    the face's azimuth. DESIGN.md item 3's 2·floor(atan(w/2x)/Δφ) + 1 assumes a centred column.
+    """
+    x = _distances("x_m", x_m)
+    w = _number("width_m", width_m)
+    if w <= 0:
+        raise DetectabilityError(f"width_m must be > 0 m, got {width_m!r}")
+    span = 2.0 * np.arctan(w / (2.0 * x))
+    # the tiny shrink keeps a span of exactly n·Δφ (computed as n·Δφ + ε) at n − 1
+    n = np.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12)) - 1
+    return np.maximum(n, 0).astype(np.int64)
+
+
+def rows_needed(n_cols: object, min_points: int) -> np.ndarray:
+    """Non-ground face rows needed per column so that ``n_cols`` columns give ``min_points`` pixels
+    (at least one row; a cluster has one pixel or more)."""
+    n = np.asarray(n_cols, dtype=np.int64)
+    with np.errstate(divide="ignore"):
+        m = np.where(n > 0, -(-int(min_points) // np.maximum(n, 1)), np.iinfo(np.int64).max // 4)
+    return np.maximum(m, 1)
+
+
+def min_width(spec: LidarSpec, x_m: object, rows: int, min_points: int = 10) -> np.ndarray:
+    """Smallest face width (m) at distance ``x_m`` (m) for which ``rows`` non-ground rows per
+    column reach ``min_points`` pixels: w = 2x·tan(n·Δφ / 2) with n = ceil(min_points / rows)
+    guaranteed columns (see :func:`column_count`; DESIGN.md item 3). inf when impossible."""
+    x = _distances("x_m", x_m)
+    if isinstance(rows, bool) or not isinstance(rows, (int, np.integer)) or rows < 1:
+        raise DetectabilityError(f"rows must be an integer >= 1, got {rows!r}")
+    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 0:
+        raise DetectabilityError(f"min_points must be an integer >= 0, got {min_points!r}")
+    n_req = max(1, -(-int(min_points) // int(rows)))
+    # ceil(span/Δφ) − 1 ≥ n_req  ⇔  span > n_req·Δφ
+    half = 0.5 * n_req * spec.azimuth_resolution_rad
+    if half >= math.pi / 2:
+        return np.full_like(x, np.inf)
+    # strictly more than the boundary value; nudge by a relative 1e-9
+    return 2.0 * x * math.tan(half) * (1.0 + 1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# the curve
+def _face_window(x: np.ndarray, width_m: float | None) -> np.ndarray:
+    if width_m is None:
+        return x.copy()
+    return np.sqrt(x * x + 0.25 * width_m * width_m)
+
+
+def _incidence_ok(x: np.ndarray, width_m: float | None, beta_deg: float) -> np.ndarray:
+    if width_m is None:
+        return np.ones_like(x, dtype=bool)
+    incidence = np.arctan(0.5 * width_m / x)
+    return (0.5 * math.pi - incidence) > math.radians(beta_deg)
+
+
+def _rows_at(spec: LidarSpec, x: np.ndarray, width_m: float | None, min_points: int) -> np.ndarray:
+    if width_m is None:
+        return np.full(x.shape, max(1, int(min_points)), dtype=np.int64)
+    return rows_needed(column_count(spec, x, width_m), min_points)
+
+
+def required_height(
+    spec: LidarSpec,
+    x_m: object,
+    *,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    min_points: int = 10,
+    beta_deg: float = 10.0,
+) -> np.ndarray:
+    """Required obstacle height h_req(x): top above the ground (m) that guarantees detection.
+
+    Paper eq. "vod_obstacle_detection_requirement"; DESIGN.md "Detectability" / "Making the
+    guarantee true". An obstacle whose vertical face (width ``width_m``, perpendicular to the line
+    of sight through its centre, bottom ``gap_m`` above flat ground) has its nearest point at
+    horizontal distance x (m) from the sensor and its top at h ≥ h_req(x) is one cluster of
+    ≥ ``min_points`` pixels for the detector with these thresholds. ``width_m=None`` is VOD's
+    one-column model (``max(1, min_points)`` rows in one column; with ``min_points=0`` it is
+    exactly VOD's "second / third beam" rule). inf where nothing is guaranteed.
+
+    Args:
+        spec: sensor (its mount height is H).
+        x_m: distances, m (> 0), any shape.
+        ground_angle_deg: ground-removal threshold θ, degrees.
+        ground_method: ``"verified"`` or ``"smoothed"`` (one beam higher).
+        gap_m: ground clearance of the obstacle's bottom, m.
+        width_m: face width, m, or None (one column).
+        min_points: the detector's minimum cluster size, pixels.
+        beta_deg: the depth-clustering threshold (only the incidence check uses it).
+    """
+    _check_common(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    x = _distances("x_m", x_m)
+    shape = x.shape
+    xf = x.ravel()
+    if xf.size == 0:
+        return x.copy()
+    geo = _geometry(spec, float(ground_angle_deg), float(gap_m), ground_method)
+    w = None if width_m is None else float(width_m)
+    m = _rows_at(spec, xf, w, min_points)
+    connect = np.full(xf.shape, w is not None)
+    h = _window_sup(geo, xf, _face_window(xf, w), m, connect)
+    h = np.where(_incidence_ok(xf, w, beta_deg), h, np.inf)
+    return h.reshape(shape)
+
+
+def face_required_height(
+    spec: LidarSpec,
+    rho_near_m: float,
+    rho_far_m: float,
+    n_cols: int,
+    *,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    gap_m: float = 0.0,
+    min_points: int = 10,
+) -> float:
+    """Top height (m above ground) that guarantees detection of a general vertical face.
+
+    The face is met by at least ``n_cols`` columns, all at horizontal ranges in
+    [``rho_near_m``, ``rho_far_m``] (m); the caller checks the incidence (β criterion). Used for
+    boxes at a lateral offset or yawed (:func:`box_required_height`).
+    """
+    _check_common(spec, ground_angle_deg, ground_method, gap_m, None, min_points, 10.0)
+    lo = _number("rho_near_m", rho_near_m)
+    hi = _number("rho_far_m", rho_far_m)
+    if lo <= 0 or hi < lo:
+        raise DetectabilityError(f"need 0 < rho_near_m <= rho_far_m, got {rho_near_m!r}, {rho_far_m!r}")
+    if int(n_cols) <= 0:
+        return math.inf
+    geo = _geometry(spec, float(ground_angle_deg), float(gap_m), ground_method)
+    m = rows_needed(np.array([int(n_cols)]), min_points)
+    return float(_window_sup(geo, np.array([lo]), np.array([hi]), m, np.array([int(n_cols) > 1]))[0])
+
+
+def box_required_height(
+    spec: LidarSpec,
+    box: Any,
+    *,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    min_points: int = 10,
+    beta_deg: float = 10.0,
+) -> float:
+    """Guaranteed-detection top height (m above ground) for a :class:`~synsimplex.lidar.raycast.Box`
+    of this footprint and bottom (sensor frame; any position and yaw).
+
+    Each vertical face the sensor sees is analysed on its own (:func:`face_required_height` with
+    its range window, its guaranteed column count and its ground clearance); a face is usable
+    only while its largest incidence angle stays below 90° − ``beta_deg`` (β criterion). The box
+    is guaranteed when its top (``box.z_max + H``) is at least the returned value (the minimum
+    over the visible faces). inf when no face qualifies.
+    """
+    _check_common(spec, ground_angle_deg, ground_method, 0.0, None, min_points, beta_deg)
+    corners = box.corners_xy()
+    gap = box.z_min + spec.mount_height_m
+    if gap < 0:
+        raise DetectabilityError(f"box bottom is below the ground (gap {gap!r} m)")
+    best = math.inf
+    for i in range(4):
+        p, q = corners[i], corners[(i + 1) % 4]
+        edge = q - p
+        length = float(np.hypot(*edge))
+        normal = np.array([edge[1], -edge[0]]) / length  # outward for counter-clockwise corners
+        mid = 0.5 * (p + q)
+        if float(normal @ (-mid)) <= 0:  # the sensor is behind this face
+            continue
+        t_foot = -(p @ edge) / (length * length)
+        if ground_method == "smoothed" and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
+            # the smoothed remover's BFS can flood a face seen off-centre (the ground-to-face angle
+            # sweeps across its columns): its envelope is only claimed for faces centred on the
+            # line of sight (docs/detectability.md, "smoothed")
+            continue
+        t = float(np.clip(t_foot, 0.0, 1.0))
+        rho_near = float(np.hypot(*(p + t * edge)))
+        rho_far = float(max(np.hypot(*p), np.hypot(*q)))
+        span = abs(math.remainder(math.atan2(q[1], q[0]) - math.atan2(p[1], p[0]), 2 * math.pi))
+        n = max(int(math.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12))) - 1, 0)
+        incid = max(math.acos(min(1.0, abs(float(normal @ v)) / float(np.hypot(*v)))) for v in (p, q))
+        if n == 0 or 0.5 * math.pi - incid <= math.radians(beta_deg):
+            continue
+        h = face_required_height(
+            spec,
+            rho_near,
+            rho_far,
+            n,
+            ground_angle_deg=ground_angle_deg,
+            ground_method=ground_method,
+            gap_m=gap,
+            min_points=min_points,
+        )
+        best = min(best, h)
+    return best
+
+
+def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "verified") -> float:
+    """Near limit x_min of the guarantee (m): the first ground return (of the lowest beam whose
+    ground return is within the range limits). Nearer obstacles have no ground return below them
+    in their columns and are not covered by the analysis. For ``smoothed`` it is the second
+    ground return (the lowest pixel of a column takes the α of the segment above it, so a single
+    ground return below a face can seed the BFS flood). Includes 2 mm for float32 rounding
+    (:data:`ROUNDING_M`)."""
+    if ground_method not in METHODS:
+        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+    geo = _geometry(spec, 10.0, 0.0, "verified")
+    need = 2 if ground_method == "smoothed" else 1
+    rho = np.sort(geo.rho_ground[geo.ground_valid])
+    if rho.shape[0] < need:
+        return math.inf
+    return float(rho[need - 1]) + 2.0 * ROUNDING_M
+
+
+# --------------------------------------------------------------------------------------------
+# exact cell bounds, lines, distances
+def _grid(x_min: float, x_max: float, step: float) -> np.ndarray:
+    n = max(1, int(math.ceil((x_max - x_min) / step - 1e-9)))
+    return np.linspace(x_min, x_max, n + 1)
+
+
+def _cell_bounds(
+    spec: LidarSpec,
+    nodes: np.ndarray,
+    ground_angle_deg: float,
+    ground_method: str,
+    gap_m: float,
+    width_m: float | None,
+    min_points: int,
+    beta_deg: float,
+) -> np.ndarray:
+    """U_i ≥ sup of h_req over [x_i, x_{i+1}] for consecutive grid nodes (exact up to the window
+    union): the face ranges of every x in the cell lie in [x_i, far(x_{i+1})] and the rows needed
+    grow with x (fewer columns), so the one-column supremum over that window with the rows of
+    x_{i+1} bounds the whole cell."""
+    geo = _geometry(spec, float(ground_angle_deg), float(gap_m), ground_method)
+    lo, hi = nodes[:-1], nodes[1:]
+    m = _rows_at(spec, hi, width_m, min_points)
+    connect = np.full(lo.shape, width_m is not None)
+    u = _window_sup(geo, lo, _face_window(hi, width_m), m, connect)
+    # incidence is largest at the near end of the cell
+    return np.where(_incidence_ok(lo, width_m, beta_deg), u, np.inf)
+
+
+@dataclass(frozen=True)
+class SafeLine:
+    """A guaranteed upper bound y = k·x + b on h_req(x) over [x_min_m, x_max_m].
+
+    Attributes:
+        k: slope, m per m.
+        b: intercept, m.
+        x_min_m, x_max_m: the range where the bound holds, m.
+        max_gap_m: largest (line − h_req) on the evaluation grid, m.
+        mean_gap_m: mean (line − h_req) on the grid, m (what the fit minimises).
+        params: the analysis parameters (sensor, thresholds, gap, width, min_points, method).
+    """
+
+    k: float
+    b: float
+    x_min_m: float
+    x_max_m: float
+    max_gap_m: float
+    mean_gap_m: float
+    params: dict = field(default_factory=dict)
+
+    def height(self, x_m: object) -> np.ndarray:
+        """The line's height at ``x_m`` (m)."""
+        return self.k * np.asarray(x_m, dtype=np.float64) + self.b
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "k": self.k,
+            "b": self.b,
+            "x_min": self.x_min_m,
+            "x_max": self.x_max_m,
+            "max_gap_m": self.max_gap_m,
+            "mean_gap_m": self.mean_gap_m,
+            **self.params,
+        }
+
+
+def _fit_line(nodes: np.ndarray, bounds: np.ndarray) -> tuple[float, float]:
+    """min ∫(kx + b) dx  s.t.  k·x_j + b ≥ max(U_{j−1}, U_j) at every node (an LP, not a fit)."""
+    from scipy.optimize import linprog
+
+    v = np.full(nodes.shape, -np.inf)
+    v[:-1] = np.maximum(v[:-1], bounds)
+    v[1:] = np.maximum(v[1:], bounds)
+    x0, x1 = nodes[0], nodes[-1]
+    # only the upper hull of (x_j, v_j) can be active: prune for speed
+    hull = _upper_hull(nodes, v)
+    xs, vs = nodes[hull], v[hull]
+    c = np.array([0.5 * (x1 * x1 - x0 * x0), x1 - x0])
+    a_ub = -np.column_stack((xs, np.ones_like(xs)))
+    res = linprog(c, A_ub=a_ub, b_ub=-vs, bounds=[(None, None), (None, None)], method="highs")
+    if not res.success:  # pragma: no cover - a bounded LP with finite data always solves
+        raise DetectabilityError(f"safe line LP failed: {res.message}")
+    k, b = float(res.x[0]), float(res.x[1])
+    # close any solver tolerance so that the bound holds exactly on every node
+    b += max(0.0, float(np.max(v - (k * nodes + b))))
+    return k, b
+
+
+def _upper_hull(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Indices of the upper convex hull of points sorted by x (monotone chain)."""
+    hull: list[int] = []
+    for i in range(x.shape[0]):
+        while len(hull) >= 2:
+            i0, i1 = hull[-2], hull[-1]
+            cross = (x[i1] - x[i0]) * (y[i] - y[i0]) - (y[i1] - y[i0]) * (x[i] - x[i0])
+            if cross >= 0:
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    return np.asarray(hull, dtype=np.int64)
+
+
+def _params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg) -> dict:
+    return {
+        "sensor": spec.name,
+        "mount_height_m": spec.mount_height_m,
+        "ground_angle_deg": float(ground_angle_deg),
+        "ground_method": ground_method,
+        "gap_m": float(gap_m),
+        "width_m": None if width_m is None else float(width_m),
+        "min_points": int(min_points),
+        "beta_deg": float(beta_deg),
+    }
+
+
+def safe_line(
+    spec: LidarSpec,
+    x_min_m: float | None = None,
+    x_max_m: float | None = None,
+    *,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    min_points: int = 10,
+    beta_deg: float = 10.0,
+    step_m: float = GRID_STEP_M,
+) -> SafeLine:
+    """The line y = kx + b on or above h_req(x) over [x_min_m, x_max_m] with the least mean gap.
+
+    Guaranteed between grid points too: every cell's exact bound (``_cell_bounds``) is below the
+    line at both cell ends, hence on the whole cell. Defaults: x_min = :func:`coverage_start`,
+    x_max = :func:`line_range`'s far end. Raises :class:`DetectabilityError` when h_req is
+    infinite somewhere in the range (no line can bound it).
+    """
+    _check_common(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    kw = dict(ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
+              width_m=width_m, min_points=min_points, beta_deg=beta_deg)
+    if x_min_m is None or x_max_m is None:
+        lo_d, hi_d = line_range(spec, **kw)
+        x_min_m = lo_d if x_min_m is None else x_min_m
+        x_max_m = hi_d if x_max_m is None else x_max_m
+    x0, x1 = _number("x_min_m", x_min_m), _number("x_max_m", x_max_m)
+    step = _number("step_m", step_m)
+    if step <= 0:
+        raise DetectabilityError(f"step_m must be > 0 m, got {step_m!r}")
+    start = coverage_start(spec, ground_method)
+    if x0 < start - 1e-9:
+        raise DetectabilityError(
+            f"x_min_m={x0!r} is nearer than the first ground return ({start:.3f} m): not covered"
+        )
+    if not x1 > x0:
+        raise DetectabilityError(f"x_max_m ({x1!r}) must be > x_min_m ({x0!r})")
+    nodes = _grid(x0, x1, step)
+    bounds = _cell_bounds(spec, nodes, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    if not np.all(np.isfinite(bounds)):
+        bad = float(nodes[:-1][~np.isfinite(bounds)][0])
+        raise DetectabilityError(
+            f"h_req is infinite from x = {bad:.2f} m (not guaranteed: range, beams or columns run out); "
+            f"choose x_max_m below it"
+        )
+    k, b = _fit_line(nodes, bounds)
+    curve = required_height(spec, nodes, **kw)
+    gaps = k * nodes + b - curve
+    return SafeLine(
+        k=k,
+        b=b,
+        x_min_m=float(x0),
+        x_max_m=float(x1),
+        max_gap_m=float(np.max(gaps)),
+        mean_gap_m=float(np.mean(gaps)),
+        params=_params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg),
+    )
+
+
+def safe_lines(
+    spec: LidarSpec,
+    x_min_m: float | None = None,
+    x_max_m: float | None = None,
+    *,
+    pieces: int | None = None,
+    breakpoints_m: Sequence[float] | None = None,
+    **kw: Any,
+) -> list[SafeLine]:
+    """A piecewise-linear guaranteed bound: one :func:`safe_line` per sub-range.
+
+    Give either ``pieces`` (equal sub-ranges of [x_min_m, x_max_m]) or ``breakpoints_m`` (the
+    interior breakpoints, m). For sensors like the HDL-32E, where one line over the whole range
+    is meaningless, this keeps the bound close to h_req.
+    """
+    if x_min_m is None or x_max_m is None:
+        lo_d, hi_d = line_range(spec, **{k: v for k, v in kw.items() if k != "step_m"})
+        x_min_m = lo_d if x_min_m is None else x_min_m
+        x_max_m = hi_d if x_max_m is None else x_max_m
+    x0, x1 = _number("x_min_m", x_min_m), _number("x_max_m", x_max_m)
+    if (pieces is None) == (breakpoints_m is None):
+        raise DetectabilityError("safe_lines needs exactly one of pieces= or breakpoints_m=")
+    if pieces is not None:
+        if isinstance(pieces, bool) or not isinstance(pieces, (int, np.integer)) or pieces < 1:
+            raise DetectabilityError(f"pieces must be an integer >= 1, got {pieces!r}")
+        edges = list(np.linspace(x0, x1, int(pieces) + 1))
+    else:
+        inner = [_number("breakpoints_m", v) for v in breakpoints_m]
+        if any(not x0 < v < x1 for v in inner) or any(b <= a for a, b in zip(inner, inner[1:])):
+            raise DetectabilityError(
+                f"breakpoints_m must be increasing and inside ({x0}, {x1}), got {list(breakpoints_m)!r}"
+            )
+        edges = [x0, *inner, x1]
+    return [safe_line(spec, a, b, **kw) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def line_range(
+    spec: LidarSpec,
+    h_cap_m: float = 1.0,
+    *,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    min_points: int = 10,
+    beta_deg: float = 10.0,
+) -> tuple[float, float]:
+    """Default range (m) where a single safe line is meaningful: from :func:`coverage_start` to
+    the distance where h_req first exceeds ``h_cap_m`` (default 1 m: beyond it only tall
+    obstacles are guaranteed, and a line summarising that is of little use), at most the range."""
+    x0 = coverage_start(spec, ground_method)
+    d = detection_distance(
+        spec, h_cap_m, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
+        width_m=width_m, min_points=min_points, beta_deg=beta_deg,
+    )
+    if not d > x0:
+        raise DetectabilityError(
+            f"h_req exceeds h_cap_m={h_cap_m!r} m already at the first ground return ({x0:.2f} m): no line range"
+        )
+    return x0, d
+
+
+def detection_range(
+    spec: LidarSpec,
+    h_min_m: float,
+    *,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    min_points: int = 10,
+    beta_deg: float = 10.0,
+    step_m: float = GRID_STEP_M,
+) -> tuple[float, float]:
+    """(x_min, d_det), m: every obstacle of top height ≥ ``h_min_m`` (and the stated width)
+    whose face is at a distance in [x_min, d_det] is guaranteed detected.
+
+    x_min is :func:`coverage_start`; d_det is the first grid node whose cell bound exceeds
+    ``h_min_m`` (a lower bound on the exact value, within ``step_m``), so it is also limited by
+    the sensor range. (x_min, x_min) when not even the first cell qualifies.
+    """
+    _check_common(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    h = _number("h_min_m", h_min_m)
+    if h < 0:
+        raise DetectabilityError(f"h_min_m must be >= 0 m, got {h_min_m!r}")
+    x0 = coverage_start(spec, ground_method)
+    if not math.isfinite(x0):
+        return (x0, x0)
+    nodes = _grid(x0, float(spec.max_range_m), _number("step_m", step_m))
+    u = _cell_bounds(spec, nodes, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    bad = np.flatnonzero(~(u <= h))
+    d = float(nodes[-1]) if bad.size == 0 else float(nodes[bad[0]])
+    return (x0, d)
+
+
+def detection_distance(spec: LidarSpec, h_min_m: float, **kw: Any) -> float:
+    """d_det(h_min), m: the distance within which every obstacle of height ≥ ``h_min_m`` (and the
+    stated width) is guaranteed detected (:func:`detection_range`; the near limit is
+    :func:`coverage_start`)."""
+    return detection_range(spec, h_min_m, **kw)[1]
+
+
+# --------------------------------------------------------------------------------------------
+# the guarantee, checked by simulation
+def sweep_detection(
+    spec: LidarSpec,
+    obstacles: Sequence[Sequence[float]],
+    *,
+    config: Any = None,
+    overlap_buffer_m: float = 0.02,
+) -> np.ndarray:
+    """Ray-cast test obstacles and run the full detector; which ones are detected? (bool (N,))
+
+    Rows of ``obstacles``: (distance_m, lateral_m, length_m, width_m, height_m, gap_m), see
+    :func:`synsimplex.lidar.raycast.facing_box`. The obstacles are packed into as few noise-free
+    sweeps as possible (:func:`synsimplex.lidar.raycast.pack_around`). An obstacle counts as
+    detected when some detector obstacle's footprint overlaps the box footprint (buffered by
+    ``overlap_buffer_m`` for float32 rounding of face points lying on its boundary).
+    ``config`` is a :class:`~synsimplex.lidar.pipeline.DetectorConfig` (default thresholds).
+    """
+    from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
+    from synsimplex.lidar.raycast import pack_around, simulate
+
+    detector = LidarDetector(spec, config if config is not None else DetectorConfig())
+    rows = np.asarray(obstacles, dtype=np.float64).reshape(-1, 6)
+    found = np.zeros(rows.shape[0], dtype=bool)
+    for scene in pack_around(spec.mount_height_m, rows):
+        result = detector.detect(simulate(spec, [b for _, b in scene]))
+        polys = [o.footprint for o in result.obstacles]
+        for i, box in scene:
+            fp = box.footprint().buffer(overlap_buffer_m)
+            found[i] = any(p.intersects(fp) for p in polys)
+    return found
+
+
+# --------------------------------------------------------------------------------------------
+# safe speed
+@dataclass(frozen=True)
+class SafeSpeed:
+    """The safe speed and every term it comes from (DESIGN.md "v_max_safe").
+
+    Attributes:
+        v_max_mps: largest v with v·τ + v²/(2a) ≤ adjust(d_det) − front overhang, m/s.
+        terms: d_det_m, x_min_m, adjust_d_det_m, front_overhang_m, available_m, tau_s and its
+            parts (lidar_period_s, latency_s), a_brake_mps2, h_min_m, width_m, min_points,
+            ground_angle_deg, ground_method, gap_m, margin (scale, offset_m), braking_distance_m.
+    """
+
+    v_max_mps: float
+    terms: dict
+
+
+def v_max_safe(
+    spec: LidarSpec,
+    h_min_m: float,
+    a_brake_mps2: float,
+    latency_s: float,
+    margin: tuple[float, float] = PS_MARGIN,
+    *,
+    front_overhang_m: float = DEFAULT_FRONT_OVERHANG_M,
+    include_period: bool = True,
+    ground_angle_deg: float = 10.0,
+    ground_method: GroundMethod = "verified",
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    min_points: int = 10,
+    beta_deg: float = 10.0,
+) -> SafeSpeed:
+    """Largest speed at which the ego stops before any guaranteed-detected obstacle (m/s).
+
+    v·τ + v²/(2a) ≤ adjust(d_det) − front_overhang, adjust(d) = scale·d − offset (``margin``,
+    Perception Simplex: 0.95·d − 0.1), τ = LiDAR period (when ``include_period``) + ``latency_s``
+    (processing + actuation, s), a = ``a_brake_mps2`` (guaranteed deceleration, m/s²), d_det =
+    :func:`detection_distance` for obstacles of top height ≥ ``h_min_m``. The guarantee assumes a
+    static obstacle that enters the covered band [x_min, d_det] from afar (it cannot appear
+    nearer than x_min). Raises :class:`DetectabilityError` naming the field for bad input and
+    when the result is not positive.
+    """
+    h = _number("h_min_m", h_min_m)
+    if h < 0:
+        raise DetectabilityError(f"h_min_m must be >= 0 m, got {h_min_m!r}")
+    a = _number("a_brake_mps2", a_brake_mps2)
+    if a <= 0:
+        raise DetectabilityError(f"a_brake_mps2 must be > 0 m/s², got {a_brake_mps2!r}")
+    lat = _number("latency_s", latency_s)
+    if lat < 0:
+        raise DetectabilityError(f"latency_s must be >= 0 s, got {latency_s!r}")
+    try:
+        scale, offset = (float(v) for v in margin)
+    except (TypeError, ValueError):
+        raise DetectabilityError(f"margin must be (scale, offset_m), got {margin!r}") from None
+    if not (math.isfinite(scale) and 0 < scale <= 1 and math.isfinite(offset) and offset >= 0):
+        raise DetectabilityError(f"margin must be (scale in (0, 1], offset_m >= 0), got {margin!r}")
+    over = _number("front_overhang_m", front_overhang_m)
+    if over < 0:
+        raise DetectabilityError(f"front_overhang_m must be >= 0 m, got {front_overhang_m!r}")
+    x0, d_det = detection_range(
+        spec, h, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
+        width_m=width_m, min_points=min_points, beta_deg=beta_deg,
+    )
+    period = spec.period_s if include_period else 0.0
+    tau = period + lat
+    adjusted = scale * d_det - offset
+    available = adjusted - over
+    terms = {
+        "d_det_m": d_det,
+        "x_min_m": x0,
+        "adjust_d_det_m": adjusted,
+        "front_overhang_m": over,
+        "available_m": available,
+        "tau_s": tau,
+        "lidar_period_s": period,
+        "latency_s": lat,
+        "a_brake_mps2": a,
+        "margin": {"scale": scale, "offset_m": offset},
+        **_params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg),
+        "h_min_m": h,
+    }
+    if not available > 0 or not d_det > x0:
+        raise DetectabilityError(
+            f"v_max_safe is not positive for h_min_m={h!r} m on sensor {spec.name!r}: d_det = {d_det:.2f} m "
+            f"(covered from {x0:.2f} m), adjust(d_det) − front_overhang_m = {available:.2f} m"
+        )
+    # v·τ + v²/(2a) = D  →  v = a·(−τ + sqrt(τ² + 2D/a))
+    v = a * (-tau + math.sqrt(tau * tau + 2.0 * available / a))
+    terms["braking_distance_m"] = v * tau + v * v / (2.0 * a)
+    terms["v_max_kmh"] = v * 3.6
+    return SafeSpeed(v_max_mps=v, terms=terms)
+
+
+__all__ = [
+    "DetectabilityError",
+    "METHODS",
+    "PS_MARGIN",
+    "SafeLine",
+    "SafeSpeed",
+    "box_required_height",
+    "column_count",
+    "coverage_start",
+    "detection_distance",
+    "detection_range",
+    "face_required_height",
+    "line_range",
+    "min_width",
+    "required_height",
+    "rows_needed",
+    "safe_line",
+    "safe_lines",
+    "sweep_detection",
+    "v_max_safe",
+]
