@@ -90,14 +90,17 @@ def bench_lidar(
     boxes = street_boxes(hdl64)
     rng = np.random.default_rng(0)
     frames.append(
-        (f"simulated street, hdl64 64x2048, noise {noise_m:g} m", hdl64, simulate(hdl64, boxes, noise_std_m=noise_m, rng=rng))
+        (f"simulated street hdl64 64x2048, noise {noise_m:g} m", hdl64, simulate(hdl64, boxes, noise_std_m=noise_m, rng=rng))
     )
     for name, spec, cloud in frames:
         for method in ("verified", "smoothed"):
             det = LidarDetector(spec, DetectorConfig(ground_method=method))
             t = time_detector(det, cloud, repeats=repeats, warmup_runs=3)
+            t_min = time_detector(det, cloud, repeats=repeats, warmup_runs=0, stat="min")
             n_obs = len(det.detect(cloud).obstacles)
-            cases.append({"frame": name, "points": len(cloud), "method": method, "obstacles": n_obs, "median_ms": t})
+            cases.append(
+                {"frame": name, "points": len(cloud), "method": method, "obstacles": n_obs, "median_ms": t, "min_ms": t_min}
+            )
     cast(hdl64, boxes)  # compile
     times = []
     for _ in range(max(5, repeats // 5)):
@@ -131,17 +134,21 @@ def _run_lidar(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    console = Console(width=140)
+    console = Console(width=160)
     table = Table(title=f"LiDAR detector, median ms per frame after warm-up ({args.repeats} frames)")
-    for col in ("frame", "points", "ground", "obstacles", "projection", "ground ms", "clustering", "obstacles ms", "total"):
+    cols = ("frame", "points", "ground", "obstacles", "projection", "ground ms", "clustering", "obstacles ms", "total", "min total")
+    for col in cols:
         table.add_column(col, justify="left" if col == "frame" else "right")
     for c in res["cases"]:
         t = c["median_ms"]
         table.add_row(
             c["frame"], str(c["points"]), c["method"], str(c["obstacles"]),
             f"{t['projection']:.2f}", f"{t['ground']:.2f}", f"{t['clustering']:.2f}", f"{t['obstacles']:.2f}", f"{t['total']:.2f}",
+            f"{c['min_ms']['total']:.2f}",
         )
     console.print(table)
+    console.print("stage columns: per-stage medians (they need not add up to the median total); "
+                  "min total: the fastest frame (least disturbed by other load)")
     if scan is None:
         console.print("real sweep not found (pass --scan FILE); only the simulated frame was timed")
     rc = res["raycast"]

@@ -179,12 +179,18 @@ def warm_kernels() -> None:
             LidarDetector(spec, DetectorConfig(ground_method=method, min_cluster_size=1)).detect(cloud)
 
 
-def time_detector(detector: LidarDetector, cloud: PointCloud, repeats: int = 50, warmup_runs: int = 3) -> dict[str, float]:
-    """Median wall time per stage over ``repeats`` runs after ``warmup_runs`` (ms)."""
+def time_detector(
+    detector: LidarDetector, cloud: PointCloud, repeats: int = 50, warmup_runs: int = 3, stat: str = "median"
+) -> dict[str, float]:
+    """Wall time per stage over ``repeats`` runs after ``warmup_runs`` (ms): the per-stage
+    ``"median"`` (default) or ``"min"`` (the least disturbed run, for a loaded machine)."""
+    if stat not in ("median", "min"):
+        raise ConfigError(f"time_detector stat must be 'median' or 'min', got {stat!r}")
     for _ in range(max(warmup_runs, 1)):
         detector.detect(cloud)
-    runs = [detector.detect(cloud).timing_ms for _ in range(repeats)]
-    return {k: float(np.median([r[k] for r in runs])) for k in STAGES}
+    runs = [detector.detect(cloud).timing_ms for _ in range(max(int(repeats), 1))]
+    reduce = np.median if stat == "median" else np.min
+    return {k: float(reduce([r[k] for r in runs])) for k in STAGES}
 
 
 __all__ = ["ConfigError", "Detection", "DetectorConfig", "LidarDetector", "STAGES", "time_detector", "warm_kernels"]
