@@ -229,8 +229,9 @@ def run_episode(policy_name: str, seed: int, *, shield: bool, architecture: str 
             break
         if terminated or truncated:
             break
-    # highway-env marks both parties of a collision as crashed (the ego is pushed apart afterwards)
-    hit = ego.crashed and any(bool(o.crashed) for o in scenario.obstacles)
+    # highway-env marks a crash on contact (both parties) or when the bodies will overlap within
+    # one simulation step (the ego alone, pushed apart): either way next to a parked obstacle
+    hit = ego.crashed and any(bool(o.crashed) or _gap(ego, o) < 0.5 for o in scenario.obstacles)
     env.close()
     return EpisodeOutcome(policy_name, shield, seed, bool(hit), bool(ego.crashed), end, steps, brake_frames, modified, min_gap)
 
