@@ -242,6 +242,29 @@ def beam_directions(spec: LidarSpec) -> np.ndarray:
     return d
 
 
+@numba.njit(cache=True)
+def _box_table(boxes: np.ndarray) -> np.ndarray:
+    """Per box: cx, cy, cz, half length, half width, half height, cos yaw, sin yaw, azimuth of the
+    centre, angular half-width of the bounding circle (π when the sensor is inside it)."""
+    n = boxes.shape[0]
+    out = np.empty((n, 10))
+    for b in range(n):
+        hl, hw, hh = 0.5 * boxes[b, 3], 0.5 * boxes[b, 4], 0.5 * boxes[b, 5]
+        out[b, 0] = boxes[b, 0]
+        out[b, 1] = boxes[b, 1]
+        out[b, 2] = boxes[b, 2]
+        out[b, 3] = hl
+        out[b, 4] = hw
+        out[b, 5] = hh
+        out[b, 6] = np.cos(boxes[b, 6])
+        out[b, 7] = np.sin(boxes[b, 6])
+        dist = np.hypot(boxes[b, 0], boxes[b, 1])
+        radius = np.hypot(hl, hw) * (1.0 + 1e-9) + 1e-9
+        out[b, 8] = np.arctan2(boxes[b, 1], boxes[b, 0])
+        out[b, 9] = np.arcsin(radius / dist) if dist > radius else np.pi
+    return out
+
+
 @numba.njit(cache=True, parallel=True)
 def _cast_kernel(
     incl: np.ndarray,
@@ -257,13 +280,22 @@ def _cast_kernel(
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
     Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
+    Per column only the boxes whose bounding circle overlaps the column's azimuth are tested.
     """
     n_rows = incl.shape[0]
     n_boxes = boxes.shape[0]
+    table = _box_table(boxes)
     dphi = 2.0 * np.pi / n_cols
     for c in numba.prange(n_cols):
         az = (c + 0.5) * dphi
         ca, sa = np.cos(az), np.sin(az)
+        cand = np.empty(n_boxes, dtype=np.int64)
+        n_cand = 0
+        for b in range(n_boxes):
+            dev = abs((az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi)
+            if dev <= table[b, 9] + 1e-9:
+                cand[n_cand] = b
+                n_cand += 1
         for r in range(n_rows):
             ce = np.cos(incl[r])
             dx = ce * ca
@@ -274,30 +306,31 @@ def _cast_kernel(
             if use_ground and dz < 0.0:
                 best = mount_height / (-dz)
                 best_id = -2
-            for b in range(n_boxes):
-                cb = np.cos(boxes[b, 6])
-                sb = np.sin(boxes[b, 6])
+            for k in range(n_cand):
+                b = cand[k]
+                cb = table[b, 6]
+                sb = table[b, 7]
                 # ray origin and direction in the box frame (origin at the box centre)
-                ox = -boxes[b, 0]
-                oy = -boxes[b, 1]
-                oz = -boxes[b, 2]
-                lox = cb * ox + sb * oy
-                loy = -sb * ox + cb * oy
-                ldx = cb * dx + sb * dy
-                ldy = -sb * dx + cb * dy
+                ox = -table[b, 0]
+                oy = -table[b, 1]
+                oz = -table[b, 2]
+                lo_x = cb * ox + sb * oy
+                lo_y = -sb * ox + cb * oy
+                ld_x = cb * dx + sb * dy
+                ld_y = -sb * dx + cb * dy
                 t_near = -np.inf
                 t_far = np.inf
-                inside = True
+                hit = True
                 for axis in range(3):
                     if axis == 0:
-                        o, d, h = lox, ldx, 0.5 * boxes[b, 3]
+                        o, d, h = lo_x, ld_x, table[b, 3]
                     elif axis == 1:
-                        o, d, h = loy, ldy, 0.5 * boxes[b, 4]
+                        o, d, h = lo_y, ld_y, table[b, 4]
                     else:
-                        o, d, h = oz, dz, 0.5 * boxes[b, 5]
+                        o, d, h = oz, dz, table[b, 5]
                     if d == 0.0:
                         if o < -h or o > h:
-                            inside = False
+                            hit = False
                             break
                     else:
                         t1 = (-h - o) / d
@@ -309,9 +342,9 @@ def _cast_kernel(
                         if t2 < t_far:
                             t_far = t2
                         if t_near > t_far:
-                            inside = False
+                            hit = False
                             break
-                if not inside or t_far < 0.0:
+                if not hit or t_far < 0.0:
                     continue
                 # from inside a box the ray leaves it at t_far; a sensor inside a box sees its wall
                 t_hit = t_near if t_near >= 0.0 else t_far
