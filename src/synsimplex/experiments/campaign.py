@@ -872,8 +872,6 @@ class progress_bar:
             self._progress.start()
             self._task = self._progress.add_task(self.label, total=self.total, rate="", coll="")
         self._t0 = time.perf_counter()
-        self._first_new: float | None = None
-        self._new = 0
         return self.update
 
     def update(self, done: int, total: int, record: dict) -> None:

@@ -1,0 +1,75 @@
+"""Campaign throughput: in-envelope SS episodes (issue 5: 10,000 in < 30 min).
+
+    python benchmarks/bench_campaign.py [--episodes 200] [--jobs J] [--spec examples/campaigns/in_envelope_ss.yaml]
+                                        [--full]
+
+Runs the spec's first N draws through ``run_many`` on a local process pool and prints
+episodes/s, per-core throughput, the projected wall time for 10,000 episodes on this machine and
+the cores needed for 30 min; also the in-envelope collision count (must be 0 for ss).
+``--full`` runs all 10,000 (about an hour on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--spec", default=str(REPO / "examples" / "campaigns" / "in_envelope_ss.yaml"))
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--jobs", type=int, default=None)
+    ap.add_argument("--full", action="store_true", help="run 10,000 draws")
+    ap.add_argument("--out", default=None, help="results folder (default: temporary)")
+    args = ap.parse_args()
+    os.environ.setdefault("MPLBACKEND", "Agg")
+
+    from synsimplex.experiments.campaign import default_jobs, load_campaign_spec, run_many
+    from synsimplex.experiments.report import campaign_summary
+
+    n = 10_000 if args.full else args.episodes
+    jobs = args.jobs or default_jobs()
+    spec = load_campaign_spec(args.spec)
+    t0 = time.perf_counter()
+    tasks = spec.tasks(episodes=n)
+    t_tasks = time.perf_counter() - t0
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench-campaign-"))
+    t1 = time.perf_counter()
+    first: list[float] = []
+    records = run_many(tasks, out=out / "records.jsonl", jobs=jobs,
+                       progress=lambda d, total, r: first.append(time.perf_counter()) if d == 1 else None)
+    wall = time.perf_counter() - t1
+    startup = (first[0] - t1) if first else 0.0
+    steady = wall - startup
+    m = len(records)
+    summary = campaign_summary(records, {})
+    rate = m / wall
+    steady_rate = (m - 1) / steady if steady > 0 and m > 1 else rate
+    projected = 10_000 / steady_rate + startup + t_tasks * 10_000 / max(n, 1)
+    cores_for_30min = math.ceil(10_000 / (steady_rate / jobs) / (1800 - startup))
+    in_env = sum(g.get("in_envelope", {}).get("runs", 0) for g in summary["by_architecture"].values())
+    print(f"bench_campaign: {m} episodes of {Path(args.spec).name} ({spec.architectures}), {jobs} workers, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    print(f"  task list (validate + hash {n} draws) {t_tasks:7.1f} s")
+    print(f"  pool start-up + warm-up (1st result)  {startup:7.1f} s")
+    print(f"  wall time                             {wall:7.1f} s   {rate:.2f} episodes/s overall")
+    print(f"  steady throughput                     {steady_rate:7.2f} episodes/s = {steady_rate / jobs:.2f} per core")
+    print(f"  projection for 10,000 episodes        {projected / 60:7.1f} min on {jobs} workers "
+          f"(target < 30 min: {'OK' if projected < 1800 else f'needs ~{cores_for_30min} cores'})")
+    print(f"  in-envelope episodes                  {in_env:7d} of {m}")
+    print(f"  in-envelope collisions                {summary['in_envelope_collisions']}")
+    print(f"  results                               {out}")
+    bad = {a: k for a, k in summary["in_envelope_collisions"].items() if k and a != "ml"}
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
