@@ -367,7 +367,25 @@ def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
     assert len(out.guardrails.keep_out) == 1  # only the zone-2 obstacle
     entering = proposal(plan=lane_change_plan(12.0))
     out = lay.step(0.05, None, ego_state(12.0), entering, recompute=lambda g: None)
+    # default fallback "response": the zone-2 car is not critical yet, so PS's own criterion
+    # accepts the ML control for this tick (the layer re-decides every tick)
+    assert out.branch == "fallback" and out.control == entering.control
+    strict = layer("ss", [far_side, left], s2m_fallback="brake")
+    out = strict.step(0.0, CLOUD, ego_state(12.0), entering, recompute=lambda g: None)
     assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
+
+
+@pytest.mark.parametrize("arch", ["ss-m2s", "ss"])
+def test_m2s_zone_2_obstacle_in_the_ml_path_is_zone_1(arch):
+    """M2S zones assume the ego keeps its lane: a critical adjacent-lane obstacle that the ML
+    plan steers into must get the zone-1 response (brake), not a throttle release."""
+    left = car(critical_distance(12.0) - 2.0, y=3.5)  # zone 2 (left lane), critical
+    straight = layer(arch, [left]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), lambda g: None)
+    # M2S alone: throttle release; with S2M too, Ver accepts a plan that keeps clear of the car
+    assert straight.level == ("throttle_release" if arch == "ss-m2s" else "none") and straight.control.brake == 0.0
+    entering = layer(arch, [left]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=lane_change_plan(12.0)), lambda g: None)
+    assert entering.level == "brake" and entering.control == EMERGENCY_BRAKE
+    assert [o.zone for o in entering.critical] == [1]
 
 
 def test_ss_zone_1_critical_brakes_when_recompute_fails():
@@ -421,15 +439,17 @@ def test_unseen_in_lane_critical_obstacle_always_brakes(arch, v, fp, throttle, s
     fps=st.lists(obstacle_boxes(40.0), min_size=1, max_size=2),
     ml_change=st.booleans(),
     rc=st.sampled_from(["none", "straight", "left", "right"]),
+    fallback=st.sampled_from(["brake", "response"]),
 )
-def test_s2m_never_drives_into_a_critical_obstacle(arch, v, fps, ml_change, rc):
+def test_s2m_never_drives_into_a_critical_obstacle(arch, v, fps, ml_change, rc, fallback):
     """S2M (Theorem 1 instance): unless the layer brakes fully, the applied plan passes Ver and
     its swept footprint over the stopping horizon keeps the contact tolerance from every unseen
-    in-lane obstacle ahead."""
+    zone-1/2 obstacle — over the horizon plus the look-ahead band with the "brake" fallback, over
+    the stopping horizon itself (PS's criterion) with the "response" fallback."""
     from synsimplex.safety.envelope import ego_poses_along_path, stopping_horizon_m, swept_footprint_parts, verify_plan
 
     plans = {"straight": straight_plan(v), "left": lane_change_plan(v), "right": lane_change_plan(v, dy=-3.5, lane=2)}
-    lay = layer(arch, fps)
+    lay = layer(arch, fps, s2m_fallback=fallback)
     ml = proposal(plan=plans["left"] if ml_change else plans["straight"])
     recompute = (lambda g: None) if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.1), plan=plans[rc]))
     out = lay.step(0.0, CLOUD, ego_state(v), ml, recompute)
@@ -439,10 +459,10 @@ def test_s2m_never_drives_into_a_critical_obstacle(arch, v, fps, ml_change, rc):
     if out.guardrails is None:  # S2M not triggered: nothing unseen in the band
         assert not any(o.in_band and o.zone == 1 for o in out.verified_obstacles)
         return
-    plan = out.proposal_used.plan
+    plan = (out.proposal_used or ml).plan  # a "response" fallback applies the ML's own plan
     ego = ego_state(v)
     keep_outs = [Polygon(k) for k in out.guardrails.keep_out]
-    lookahead = 2.0 * v
+    lookahead = 2.0 * v if fallback == "brake" or out.branch != "fallback" else 0.0
     assert verify_plan(plan, ego, keep_outs, FAST_CAP, 7.0, 0.11, lookahead_m=lookahead).ok
     horizon = stopping_horizon_m(max(v, plan.target_speed_mps), 7.0, 0.11, 2.4, lookahead)
     swept = swept_footprint_parts(ego_poses_along_path(np.asarray(plan.path), horizon, 0.5), 4.8, 2.0, 2.4)
@@ -454,7 +474,7 @@ def test_s2m_never_drives_into_a_critical_obstacle(arch, v, fps, ml_change, rc):
 def test_s2m_fallback_in_band_before_critical():
     fp = in_lane_obstacle_s2m()  # in the look-ahead band, not critical
     ml = proposal(control=Control(throttle=0.3), plan=straight_plan(15.0))
-    brake = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
+    brake = layer("ss-s2m", [fp], s2m_fallback="brake").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
     assert not brake.critical and brake.branch == "fallback" and brake.control == EMERGENCY_BRAKE
     resp = layer("ss-s2m", [fp], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
     # "response": nothing is critical yet, so the fallback is the PS decision = the ML control
@@ -464,12 +484,15 @@ def test_s2m_fallback_in_band_before_critical():
     assert crit.step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None).control == EMERGENCY_BRAKE
 
 
-def test_s2m_fallback_response_under_ss_gives_throttle_release_for_zone_2():
+def test_s2m_fallback_response_under_ss_brakes_when_the_ml_plan_enters_a_critical_zone_2_car():
     left = car(12.0, y=3.5)  # zone 2, critical at 15 m/s
     entering = proposal(control=Control(throttle=0.3, steer=0.2), plan=lane_change_plan(15.0))
     out = layer("ss", [left], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), entering, lambda g: None)
-    assert out.branch == "fallback" and out.level == "throttle_release"
-    assert out.control == Control(throttle=0.0, brake=0.0, steer=0.2)
+    # a throttle release would let the ego steer into the car: only the brake is in S(x)
+    assert out.branch == "fallback" and out.level == "brake" and out.control == EMERGENCY_BRAKE
+    keeping = proposal(control=Control(throttle=0.3, steer=0.0), plan=straight_plan(15.0))
+    out = layer("ss-m2s", [left]).step(0.0, CLOUD, ego_state(15.0), keeping, lambda g: None)
+    assert out.level == "throttle_release" and out.control == Control(throttle=0.0, brake=0.0, steer=0.0)
     with pytest.raises(SafetyConfigError, match="s2m_fallback"):
         SafetyConfig(s2m_fallback="coast")
 

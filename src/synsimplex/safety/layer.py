@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, Sequence
 
 import numpy as np
 import shapely
@@ -110,10 +110,13 @@ class SafetyConfig:
         use_s2m: S2M — guardrails + Algorithm 1 with recomputation.
         s2m_lookahead_s: S2M look-ahead band, s: the link acts once an unseen obstacle is within
             D_b(v) + s2m_lookahead_s·v (this project's choice: 2.0 s).
-        s2m_fallback: a_safe when Algorithm 1 falls back: ``"brake"`` = emergency brake (default,
-            also in the look-ahead band before any obstacle is critical) or ``"response"`` = the
-            response the layer would give without S2M (brake / throttle release for critical
-            obstacles, else the ML control): S2M then only ever removes interventions.
+        s2m_fallback: a_safe when Algorithm 1 falls back: ``"response"`` (default) = the response
+            the layer would give without S2M (brake / throttle release for critical obstacles, else
+            the ML control, which PS's own criterion verifies safe at this state), so S2M only ever
+            removes interventions; ``"brake"`` = emergency brake, also in the look-ahead band before
+            any obstacle is critical (the literal reading of Algorithm 1 with a_safe = brake; it
+            makes S2M more conservative than PS whenever the planner cannot replan, e.g. under the
+            replay fault of Exp 2).
         keep_out_margin_m: keep-out polygons are the footprints buffered by this, m.
         keep_out_shadow_m: and extended radially (away from the sensor) by this much, m, to
             cover the occluded body behind the visible face (a vehicle length, 5.0 m).
@@ -140,7 +143,7 @@ class SafetyConfig:
     use_lanes: bool = False
     use_s2m: bool = False
     s2m_lookahead_s: float = 2.0
-    s2m_fallback: Literal["brake", "response"] = "brake"
+    s2m_fallback: Literal["brake", "response"] = "response"
     keep_out_margin_m: float = 0.2
     keep_out_shadow_m: float = 5.0
     frame_deadline_s: float | None = None
@@ -609,6 +612,8 @@ class SafetyLayer:
                     crit = bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.latency_s, oh, 0.0, **kw))
                     band = bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.latency_s, oh, lookahead, **kw))
                 tracked[i] = replace(o, zone=int(z), critical=crit, in_band=band)
+            if cfg.use_lanes:
+                tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
         tracked_t = tuple(tracked)
         unseen = tuple(o for o in tracked_t if not o.seen)
         critical = tuple(o for o in tracked_t if o.critical)
@@ -622,6 +627,10 @@ class SafetyLayer:
         # with Ver; zone-3 obstacles are never keep-outs and need no response)
         if s2m_trigger:
             if cfg.s2m_fallback == "brake":
+                s2m_safe, s2m_level = a_safe, "brake"
+            elif not self._plan_clear(proposal, ego, s2m_obstacles):
+                # "response", but the ML plan itself enters an unseen obstacle within the
+                # stopping horizon (no look-ahead): only the brake is in S(x)
                 s2m_safe, s2m_level = a_safe, "brake"
             else:  # "response": what the layer does without S2M (PS / M2S zone response)
                 s2m_safe = _safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
@@ -714,6 +723,47 @@ class SafetyLayer:
                 )
             )
         return out
+
+    def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
+        """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
+        clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately)."""
+        if not obstacles:
+            return True
+        cfg = self.config
+        polys = [keep_out_polygon(o.footprint, cfg.keep_out_margin_m, cfg.keep_out_shadow_m) for o in obstacles]
+        try:
+            ok, _why = verify_plan(
+                proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
+                lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
+                scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+            )
+        except Exception:  # an unverifiable plan is not clear
+            return False
+        return bool(ok)
+
+    def _promote_entered(
+        self,
+        tracked: list[TrackedObstacle],
+        zones: ZoneAssignment,
+        idx_unseen: list[int],
+        proposal: Proposal,
+        ego: EgoState,
+    ) -> tuple[list[TrackedObstacle], ZoneAssignment]:
+        """M2S zones assume the ego stays in its lane. When the action being checked (the ML
+        plan) sweeps a critical zone-2/3 obstacle within the stopping horizon, that obstacle is in
+        the ego's path: it becomes zone 1 (brake). The plan is the action under verification, not
+        an M2S input, so this reads no further ML output (docs/safety.md "Zones")."""
+        promoted = []
+        for i in idx_unseen:
+            o = tracked[i]
+            if o.critical and o.zone in (2, 3) and not self._plan_clear(proposal, ego, [o]):
+                tracked[i] = replace(o, zone=1)
+                promoted.append(i)
+        if not promoted:
+            return tracked, zones
+        new_zones = tuple(tracked[i].zone for i in idx_unseen)
+        note = f"{len(promoted)} zone-2/3 obstacle(s) in the ML plan's path -> zone 1"
+        return tracked, replace(zones, zones=new_zones, reason=f"{zones.reason}; {note}" if zones.reason else note)
 
     def _s2m(
         self,
