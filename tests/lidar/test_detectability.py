@@ -338,3 +338,81 @@ def test_safe_line_errors():
         D.safe_line(spec, 10.0, 5.0)
     with pytest.raises(DetectabilityError, match="spec"):
         D.required_height("hdl32", 10.0)
+
+
+# --------------------------------------------------------------------------------------------
+# CLI
+def test_cli_json_contract(capsys):
+    from synsimplex.cli import main
+
+    assert main(["detectability", "--sensor", "hdl32", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms"}
+    spec = get_sensor("hdl32")
+    line = D.safe_line(spec)
+    assert doc["k"] == pytest.approx(line.k) and doc["b"] == pytest.approx(line.b)
+    assert doc["x_min"] == pytest.approx(D.coverage_start(spec))
+    assert doc["x_max"] == pytest.approx(D.line_range(spec)[1])
+    xs = np.array([p[0] for p in doc["curve"]])
+    hs = np.array([p[1] for p in doc["curve"]], dtype=float)
+    assert xs[0] == pytest.approx(doc["x_min"], abs=1e-3) and xs[-1] == pytest.approx(doc["x_max"], abs=1e-3)
+    assert np.all(doc["k"] * xs + doc["b"] >= hs - 1e-4)
+    v = D.v_max_safe(spec, 1.0, 7.0, 0.01)
+    assert doc["v_max_safe"] == pytest.approx(v.v_max_mps)
+    t = doc["terms"]
+    assert t["tau_s"] == pytest.approx(spec.period_s + 0.01)
+    assert t["d_det_m"] == pytest.approx(v.terms["d_det_m"]) and t["h_min_m"] == 1.0
+
+
+def test_cli_options_and_human_output(capsys, tmp_path):
+    from synsimplex.cli import main
+
+    args = ["detectability", "--sensor", "hdl64", "--ground-angle", "5", "--width", "1.0", "--min-points", "5",
+            "--gap", "0.2", "--x-min", "6", "--x-max", "40", "--h-min", "0.8", "--a-brake", "6",
+            "--latency", "0.05", "--mount-height", "1.9", "--json"]
+    assert main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    spec = get_sensor("hdl64", mount_height_m=1.9)
+    kw = dict(ground_angle_deg=5.0, width_m=1.0, min_points=5, gap_m=0.2)
+    line = D.safe_line(spec, 6.0, 40.0, **kw)
+    assert (doc["x_min"], doc["x_max"]) == (6.0, 40.0) and doc["k"] == pytest.approx(line.k)
+    assert doc["v_max_safe"] == pytest.approx(D.v_max_safe(spec, 0.8, 6.0, 0.05, **kw).v_max_mps)
+    assert doc["terms"]["mount_height_m"] == 1.9
+    out_png = tmp_path / "out.png"
+    assert main(["detectability", "--sensor", "hdl32", "--plot", str(out_png), "--pieces", "3"]) == 0
+    text = capsys.readouterr().out
+    assert out_png.stat().st_size > 10_000
+    assert "safe line" in text and "v_max_safe" in text and "piece" in text
+    assert "0 missed" in text  # the plot's ray-cast sweep found no miss above the curve
+
+
+def test_cli_vod_reference(capsys):
+    from synsimplex.cli import main
+
+    assert main(["detectability", "--sensor", "waymo-top", "--x-max", "74.9", "--vod-reference", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["terms"]["vod_reference"]
+    assert len(rows) == 6
+    for r in rows:
+        assert r["one_column"]["max_abs_diff_m"] <= WAYMO_LINE_TOL_M
+        assert r["w1.8_10pts"]["max_abs_diff_m"] <= WAYMO_LINE_TOL_M
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--sensor", "nope"], "unknown sensor"),
+        (["--sensor", "hdl32", "--h-min", "0.01"], "v_max_safe is not positive"),
+        (["--sensor", "hdl32", "--a-brake", "0"], "a_brake_mps2"),
+        (["--sensor", "hdl32", "--x-min", "1.0"], "first ground return"),
+        (["--sensor", "hdl32", "--x-max", "99.9"], "infinite"),
+        (["--sensor", "hdl32", "--gap", "-1"], "gap_m"),
+        (["--sensor", "hdl32", "--min-points", "-2"], "min-points"),
+        (["--sensor", "hdl32", "--vod-reference"], "reference_detectability"),
+    ],
+)
+def test_cli_errors(capsys, args, message):
+    from synsimplex.cli import main
+
+    assert main(["detectability", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and message in err
