@@ -32,7 +32,7 @@ from synsimplex.integrations.carla_agent import (
 from synsimplex.lidar.io import from_carla_buffer
 from synsimplex.lidar.raycast import ground_box, simulate
 from synsimplex.lidar.sensors import get_sensor
-from synsimplex.mission.types import Control, LaneEstimate, Plan
+from synsimplex.mission.types import LaneEstimate, Plan
 
 SPEC = get_sensor("carla-64")
 H = SPEC.mount_height_m

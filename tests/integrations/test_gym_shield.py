@@ -102,7 +102,8 @@ def test_scene_boxes_and_lanes_in_the_ego_frame():
     park(env, 30.0, lane_offset=1)  # the lane to the right
     boxes = env.scene_boxes()
     assert len(boxes) == 1
-    (x, y, z), size, yaw = boxes[0].center_xyz, boxes[0].size_xyz, boxes[0].yaw_rad
+    (x, y, z), size = boxes[0].center_xyz, boxes[0].size_xyz
+    assert boxes[0].yaw_rad == pytest.approx(0.0)
     assert x == pytest.approx(30.0) and y == pytest.approx(-4.0)  # right of the ego = −y
     assert size == (4.5, 1.8, 1.5) and z == pytest.approx(-env.lidar_spec.mount_height_m + 0.75)
     lanes = env.lane_estimate()

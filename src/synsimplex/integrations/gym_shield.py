@@ -62,7 +62,6 @@ from typing import Any, Callable, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
-import shapely
 from shapely.geometry import Point
 
 from synsimplex.lidar.io import PointCloud
@@ -70,7 +69,6 @@ from synsimplex.lidar.raycast import Box, boxes_in_sensor_frame, simulate
 from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.mission.types import (
     Control,
-    DetectedObject,
     EgoState,
     Guardrails,
     LaneEstimate,
