@@ -18,14 +18,15 @@ Geometry (sensor frame: origin at the sensor, x forward, y left, z up, metres):
 Optional Gaussian range noise (σ, m) and dropout (probability per return) use the caller's
 ``numpy.random.Generator``; without noise the output is exact to float32 rounding.
 
-The kernel is a numba loop over rays × boxes (slab intersection); there is no Python loop over
-rays.
+The kernel is a numba loop over rays × boxes (slab intersection; per column only the boxes whose
+bounding circle covers its azimuth); there is no Python loop over rays.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import numba
@@ -227,18 +228,24 @@ def boxes_in_sensor_frame(
 
 
 def beam_directions(spec: LidarSpec) -> np.ndarray:
-    """Unit direction of every ray, shape (n_beams, n_cols, 3), float64.
+    """Unit direction of every ray, shape (n_beams, n_cols, 3), float64 (read-only, cached).
 
     Row r has inclination ``spec.beam_inclinations_rad[r]``; column c has azimuth
     ``(c + 0.5) · 2π / n_cols`` (counter-clockwise from +x).
     """
-    incl = spec.inclinations
-    az = (np.arange(spec.n_cols) + 0.5) * spec.azimuth_resolution_rad
+    return _directions(spec.beam_inclinations_rad, int(spec.n_cols))
+
+
+@lru_cache(maxsize=16)
+def _directions(incl_rad: tuple[float, ...], n_cols: int) -> np.ndarray:
+    incl = np.asarray(incl_rad, dtype=np.float64)
+    az = (np.arange(n_cols) + 0.5) * (2.0 * math.pi / n_cols)
     ce, se = np.cos(incl)[:, None], np.sin(incl)[:, None]
-    d = np.empty((spec.n_beams, spec.n_cols, 3))
+    d = np.empty((incl.shape[0], n_cols, 3))
     d[..., 0] = ce * np.cos(az)[None, :]
     d[..., 1] = ce * np.sin(az)[None, :]
-    d[..., 2] = np.broadcast_to(se, (spec.n_beams, spec.n_cols))
+    d[..., 2] = np.broadcast_to(se, (incl.shape[0], n_cols))
+    d.setflags(write=False)
     return d
 
 
@@ -265,7 +272,7 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _cast_kernel(
     incl: np.ndarray,
     n_cols: int,
@@ -286,7 +293,9 @@ def _cast_kernel(
     n_boxes = boxes.shape[0]
     table = _box_table(boxes)
     dphi = 2.0 * np.pi / n_cols
-    for c in numba.prange(n_cols):
+    # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
+    # the cores when tests or campaigns run in parallel processes
+    for c in range(n_cols):
         az = (c + 0.5) * dphi
         ca, sa = np.cos(az), np.sin(az)
         cand = np.empty(n_boxes, dtype=np.int64)
