@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "synsimplex.commands.paper",
     "synsimplex.commands.run",
     "synsimplex.commands.campaign",
+    "synsimplex.commands.study",
     "synsimplex.commands.bench",
 )
 
