@@ -350,15 +350,18 @@ def test_s2m_accepts_a_plan_that_keeps_out_of_the_obstacle():
         def safety_plan(self):
             return self.plan
 
-    # the obstacle is ahead in the ego lane; a plan swerving to the left lane passes Ver
-    swerve = Plan(target_speed_mps=10.0, target_lane=0,
-                  path=((0.0, 0.0), (6.0, 1.0), (12.0, 3.5), (60.0, 3.5)), horizon_s=3.0)
+    # at 15 m/s the car ahead in the ego lane becomes critical (face 19.5 m away at the last
+    # tick); a plan swerving to the left lane passes Ver and the inner control is applied, a plan
+    # straight at it fails Ver and Algorithm 1 falls back to the brake
+    swerve = Plan(target_speed_mps=15.0, target_lane=0,
+                  path=((0.0, 0.0), (6.0, 1.0), (12.0, 3.5), (80.0, 3.5)), horizon_s=3.0)
     ok = SafetyShieldAgent.around(Planner(throttle=0.3, steer=-0.1, plan=swerve), {"architecture": "ss-s2m"})
-    out = drive(ok, [(30.0, 0.0)], speed=10.0)
+    out = drive(ok, [(24.0, 0.0)], speed=15.0)
+    assert any(crit for _, _, crit in ok.last_record.obstacles)
     assert ok.last_record.branch == "accepted" and out.brake == 0.0 and out.throttle == pytest.approx(0.3)
-    straight = Plan(target_speed_mps=10.0, target_lane=1, path=((0.0, 0.0), (60.0, 0.0)), horizon_s=3.0)
+    straight = Plan(target_speed_mps=15.0, target_lane=1, path=((0.0, 0.0), (80.0, 0.0)), horizon_s=3.0)
     bad = SafetyShieldAgent.around(Planner(throttle=0.3, plan=straight), {"architecture": "ss-s2m"})
-    out_bad = drive(bad, [(30.0, 0.0)], speed=10.0)
+    out_bad = drive(bad, [(24.0, 0.0)], speed=15.0)
     assert bad.last_record.branch == "fallback" and (out_bad.throttle, out_bad.brake) == (0.0, 1.0)
 
 

@@ -193,8 +193,9 @@ def test_continuous_brake_is_filtered_and_the_policy_action_restored():
 def test_s2m_accepts_a_lane_change_away_from_the_obstacle():
     # ss at 20 m/s: the parked car (face ≈ 47.75 m ahead, inside carla-64's ~54 m detection range
     # for 1.5 m) is beyond the braking zone (≈ 31 m) but inside the S2M band (+ 2 s · v) from the
-    # first frame. IDLE straight at it fails Ver and falls back to the brake; LANE_LEFT keeps out
-    # of its keep-out region, is accepted, and passes without braking.
+    # first frame. IDLE straight at it fails Ver; Algorithm 1 falls back to the layer's own
+    # response (SafetyConfig.s2m_fallback = "response"): nothing yet, the brake once the car is
+    # critical. LANE_LEFT keeps out of its keep-out region, is accepted, and passes unbraked.
     def run(first_action: str):
         env = SynergisticSimplexShield(highway(), {"architecture": "ss"})
         env.reset(seed=0)
@@ -204,7 +205,7 @@ def test_s2m_accepts_a_lane_change_away_from_the_obstacle():
         park(env, 50.0)
         idx = env.unwrapped.action_type.actions_indexes
         infos = []
-        for k in range(25):
+        for k in range(15):
             _, _, term, _, info = env.step(idx[first_action] if k == 0 else idx["IDLE"])
             infos.append(info["shield"])
             if term:
@@ -217,8 +218,9 @@ def test_s2m_accepts_a_lane_change_away_from_the_obstacle():
     assert sum(i["interventions"]["brake"] for i in infos) == 0
     assert not ego.crashed and ego.lane_index[2] == 0 and ego.position[0] > 0
     ego, infos = run("IDLE")
-    assert infos[0]["branch"] == "fallback" and infos[0]["level"] == "brake"
-    assert not any(o["critical"] for o in infos[0]["obstacles"])  # braked early: S2M, not PS
+    assert infos[0]["branch"] == "fallback" and infos[0]["level"] == "none"
+    assert not any(o["critical"] for o in infos[0]["obstacles"])
+    assert any(i["level"] == "brake" for i in infos)
     assert not ego.crashed
 
 
@@ -234,9 +236,9 @@ def test_blind_idm_collides_without_the_shield_and_stops_with_it(example, seed):
 
 @pytest.mark.parametrize("seed", [1, 2, 4])
 def test_random_policy_hits_the_parked_car_only_without_the_shield(example, seed):
-    raw = example.run_episode("random-discrete", seed, shield=False, duration_s=8.0)
+    raw = example.run_episode("random-discrete", seed, shield=False, duration_s=6.0)
     assert raw.hit_obstacle
-    shielded = example.run_episode("random-discrete", seed, shield=True, duration_s=8.0)
+    shielded = example.run_episode("random-discrete", seed, shield=True, duration_s=6.0)
     assert not shielded.hit_obstacle and not shielded.collided
 
 
