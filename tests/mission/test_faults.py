@@ -61,17 +61,30 @@ def test_replay_with_the_obstacle_misses_it_and_keeps_lanes_current(exp1):
     assert p2.lanes != p.lanes
 
 
-def test_replay_recompute_asks_a_live_planner_that_still_misses_the_obstacle(exp1):
+def test_replay_cannot_take_constraints_by_default(exp1):
     inst = exp1.sample(4)
     mission = build_mission(inst)
     w = World(inst.world_config, inst.obstacles, ego_lane=exp1.ego.lane, initial_speed_mps=inst.initial_speed_mps)
+    keep_out = tuple(map(tuple, w.to_ego_frame(inst.obstacles[0].corners())))
+    assert mission.recompute(w.observe(), Guardrails(keep_out=(keep_out,))) is None  # the paper's end-to-end case
+
+
+def test_replay_with_live_recompute_replans_blind_and_takes_over():
+    sc = load_scenario("exp1_in_lane", {"fault.replay_recompute": "live"})
+    inst = sc.sample(4)
+    mission = build_mission(inst)
+    w = World(inst.world_config, inst.obstacles, ego_lane=sc.ego.lane, initial_speed_mps=inst.initial_speed_mps)
     obs = w.observe()
+    assert mission.step(obs).meta.get("replayed_tick") == 0
     car = inst.obstacles[0]
     keep_out = tuple(map(tuple, w.to_ego_frame(car.corners())))
     r = mission.recompute(obs, Guardrails(keep_out=(keep_out,), speed_cap_mps=inst.v_max_safe_mps))
-    assert r is not None and r.plan.target_lane != exp1.ego.lane
-    assert all(d.object_id != car.object_id for d in r.detections)
+    assert r is not None and r.plan.target_lane != sc.ego.lane
+    assert all(d.object_id != car.object_id for d in r.detections)  # still blind to the car
     assert r.plan.target_speed_mps <= inst.v_max_safe_mps
+    assert mission.taken_over_at_s == 0.0
+    p = mission.step(obs)  # now the live planner drives, on the committed lane change
+    assert "replayed_tick" not in p.meta and p.plan.target_lane == r.plan.target_lane
 
 
 def test_replay_holds_the_last_proposal_past_the_record_and_rejects_bad_records():

@@ -177,3 +177,33 @@ def test_first_overlap_and_enclosing_polygon():
     from shapely.geometry import Polygon
 
     assert Polygon(poly).buffer(1e-9).contains(Polygon(circle))
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.tuples(st.floats(-15, 15), st.floats(-15, 15)), min_size=1, max_size=8),
+    st.floats(-math.pi, math.pi),
+    st.floats(-10, 10),
+    st.floats(-10, 10),
+    st.floats(0.5, 3.0),
+)
+def test_first_overlap_agrees_with_shapely(points, heading, px, py, hw):
+    from shapely.geometry import MultiPoint, Polygon
+
+    hull = MultiPoint(points).convex_hull
+    poly = np.asarray(hull.exterior.coords)[:-1] if hull.geom_type == "Polygon" else np.asarray(hull.coords)
+    path = np.array([[px, py], [px + 3 * math.cos(heading), py + 3 * math.sin(heading)]])
+    heads = np.array([heading, heading])
+    k = first_overlap(path, heads, poly, front_m=2.4, rear_m=2.4, half_width_m=hw)
+    c, s = math.cos(heading), math.sin(heading)
+    corners = ((2.4, hw), (-2.4, hw), (-2.4, -hw), (2.4, -hw))
+    rects = [Polygon([(x + c * a - s * b, y + s * a + c * b) for a, b in corners]) for x, y in path]
+    deep = [r.buffer(-1e-6).intersects(hull) for r in rects]  # a genuine overlap, not a touch
+    if k == -1:
+        assert not any(deep)
+    else:
+        assert rects[k].distance(hull) < 1e-6 and not any(deep[:k])

@@ -9,8 +9,12 @@ itself a MissionLayer, so the runner and the safety layer see an ordinary ML lay
   missed obstacle), while the lane estimate is **re-estimated from the current observation** by a
   live lane detector: lane detection is independent of the obstacle (Theorem 2) and the paper's
   Assumption 3 (lanes correct) must keep holding after the safety layer changed the ego's speed.
-  ``recompute`` (S2M) asks a live planner, fed with the replayed detections (the ML layer's belief:
-  the obstacle stays missed) and the guardrails. Past the end of the record the last proposal is
+  ``recompute`` (S2M): by default ``None`` — a replayed end-to-end policy cannot take constraints
+  (the paper: TransFuser++ "does not support constraint injection", so S2M falls back to the safe
+  action). With ``live`` given and ``takeover=True``, a recompute asks the live planner (fed with
+  the replayed detections — the obstacle stays missed — and the guardrails) and from then on the
+  live stack drives: replaying open-loop steering after the ego has been steered elsewhere would
+  leave it holding a heading that no longer fits the road. Past the end of the record the last proposal is
   held (the runner records until shortly after the nominal route end: on the obstacle-free
   straight road that last proposal is the steady cruise command).
 * :class:`DropDetections` — the obstacle-existence fault of a *live* ML layer: the chosen objects
@@ -54,9 +58,9 @@ class ReplayFault:
         lane_detector: re-estimates the lanes from the current observation (anything with
             ``detect(observation) -> LaneEstimate``, e.g. ``ReferenceStack.lane_detector``);
             None = expose the recorded lanes.
-        live: a live stack whose ``recompute`` answers S2M requests (None = cannot replan).
-        hidden_object_ids: objects the live planner must not see in ``recompute`` (the missed
-            obstacles); None = every object absent from the record's detections.
+        live: a live stack that answers S2M requests and then takes over (None = cannot replan).
+        hidden_object_ids: objects the live stack must not see (the missed obstacles); None =
+            every object absent from the record's detections.
     """
 
     def __init__(self, record: Sequence[RecordedProposal], *, lane_detector=None, live: MissionLayer | None = None,
@@ -72,11 +76,21 @@ class ReplayFault:
         self.live = live
         self.hidden_object_ids = None if hidden_object_ids is None else frozenset(int(i) for i in hidden_object_ids)
         self.replayed_index = -1
+        self.taken_over_at_s: float | None = None
 
     def reset(self, seed: int | None = None) -> None:
         self.replayed_index = -1
+        self.taken_over_at_s = None
         if self.live is not None:
             self.live.reset(seed)
+
+    def _blind(self, observation: Observation, rec: Proposal) -> Observation:
+        if self.hidden_object_ids is None:
+            seen = {d.object_id for d in rec.detections}
+            objects = tuple(o for o in observation.objects if o.object_id in seen)
+        else:
+            objects = tuple(o for o in observation.objects if o.object_id not in self.hidden_object_ids)
+        return replace(observation, objects=objects)
 
     def _at(self, t_s: float) -> Proposal:
         k = bisect.bisect_right(self._times, float(t_s) + 1e-9) - 1
@@ -86,6 +100,8 @@ class ReplayFault:
 
     def step(self, observation: Observation) -> Proposal:
         rec = self._at(observation.t_s)
+        if self.taken_over_at_s is not None and self.live is not None:
+            return self.live.step(self._blind(observation, rec))
         lanes = self.lane_detector.detect(observation) if self.lane_detector is not None else rec.lanes
         return replace(rec, lanes=lanes, ego_speed_mps=float(observation.ego.speed_mps),
                        meta={**rec.meta, "replayed_tick": self.replayed_index})
@@ -94,12 +110,10 @@ class ReplayFault:
         if self.live is None:
             return None
         rec = self._at(observation.t_s)
-        if self.hidden_object_ids is None:
-            seen = {d.object_id for d in rec.detections}
-            objects = tuple(o for o in observation.objects if o.object_id in seen)
-        else:
-            objects = tuple(o for o in observation.objects if o.object_id not in self.hidden_object_ids)
-        return self.live.recompute(replace(observation, objects=objects), guardrails)
+        plan = self.live.recompute(self._blind(observation, rec), guardrails)
+        if plan is not None and self.taken_over_at_s is None:
+            self.taken_over_at_s = float(observation.t_s)
+        return plan
 
 
 class DropDetections:

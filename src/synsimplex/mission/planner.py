@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
+import numba
 import numpy as np
 import shapely
 
@@ -170,40 +171,82 @@ def first_overlap(path_xy: np.ndarray, headings: np.ndarray, polygon: np.ndarray
     """Index of the first pose whose ego rectangle overlaps the convex ``polygon``; -1 if none.
 
     The ego rectangle at pose k spans ``front_m`` ahead of and ``rear_m`` behind the reference
-    point along ``headings[k]``, ``half_width_m`` to each side (separating-axis test, vectorised).
+    point along ``headings[k]``, ``half_width_m`` to each side (separating-axis test; touching
+    counts as overlap).
     """
-    n = len(path_xy)
-    if n == 0 or len(polygon) == 0:
+    path = np.ascontiguousarray(path_xy, dtype=np.float64).reshape(-1, 2)
+    poly = np.ascontiguousarray(polygon, dtype=np.float64).reshape(-1, 2)
+    heads = np.ascontiguousarray(headings, dtype=np.float64).reshape(-1)
+    if len(path) == 0 or len(poly) == 0:
         return -1
-    reach = max(front_m, rear_m) + half_width_m
-    pmin, pmax = polygon.min(0), polygon.max(0)
-    qmin, qmax = path_xy.min(0) - reach, path_xy.max(0) + reach
-    if np.any(pmin > qmax) or np.any(pmax < qmin):
-        return -1  # bounding boxes apart
-    u = np.stack([np.cos(headings), np.sin(headings)], axis=1)  # (N, 2)
-    w = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    hl = 0.5 * (front_m + rear_m)
-    c = path_xy + (0.5 * (front_m - rear_m)) * u
-    overlap = np.ones(n, dtype=bool)
-    for axis, half in ((u, hl), (w, half_width_m)):
-        proj = polygon @ axis.T  # (M, N)
-        cp = (c * axis).sum(1)
-        overlap &= ~((proj.max(0) < cp - half) | (proj.min(0) > cp + half))
-    if len(polygon) >= 2:
-        edges = np.roll(polygon, -1, axis=0) - polygon
-        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        norm = np.linalg.norm(normals, axis=1)
-        keep = norm > 1e-9
-        normals = normals[keep] / norm[keep, None]
-        if len(normals):
-            pp = polygon @ normals.T  # (M, E)
-            pmin, pmax = pp.min(0), pp.max(0)
-            cp = c @ normals.T  # (N, E)
-            r = hl * np.abs(u @ normals.T) + half_width_m * np.abs(w @ normals.T)
-            sep = (cp + r < pmin[None]) | (cp - r > pmax[None])
-            overlap &= ~sep.any(1)
-    hits = np.flatnonzero(overlap)
-    return int(hits[0]) if hits.size else -1
+    return int(_first_overlap_kernel(path, heads, poly, float(front_m), float(rear_m), float(half_width_m)))
+
+
+@numba.njit(cache=True)
+def _first_overlap_kernel(path: np.ndarray, heads: np.ndarray, poly: np.ndarray, front: float, rear: float,
+                          hw: float) -> int:
+    m = poly.shape[0]
+    hl = 0.5 * (front + rear)
+    off = 0.5 * (front - rear)
+    xmin, xmax, ymin, ymax = poly[0, 0], poly[0, 0], poly[0, 1], poly[0, 1]
+    for j in range(1, m):
+        xmin = min(xmin, poly[j, 0])
+        xmax = max(xmax, poly[j, 0])
+        ymin = min(ymin, poly[j, 1])
+        ymax = max(ymax, poly[j, 1])
+    pcx, pcy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+    reach = math.hypot(xmax - pcx, ymax - pcy) + math.hypot(hl, hw)
+    # polygon edge normals and the polygon's extent along each
+    n_edges = m if m >= 2 else 0
+    nrm = np.zeros((max(n_edges, 1), 2))
+    lo = np.zeros(max(n_edges, 1))
+    hi = np.zeros(max(n_edges, 1))
+    for e in range(n_edges):
+        ex = poly[(e + 1) % m, 0] - poly[e, 0]
+        ey = poly[(e + 1) % m, 1] - poly[e, 1]
+        ln = math.hypot(ex, ey)
+        if ln < 1e-12:
+            continue
+        nx, ny = -ey / ln, ex / ln
+        nrm[e, 0], nrm[e, 1] = nx, ny
+        a, b = np.inf, -np.inf
+        for j in range(m):
+            d = poly[j, 0] * nx + poly[j, 1] * ny
+            a = min(a, d)
+            b = max(b, d)
+        lo[e], hi[e] = a, b
+    for k in range(path.shape[0]):
+        ux, uy = math.cos(heads[k]), math.sin(heads[k])
+        wx, wy = -uy, ux
+        cx, cy = path[k, 0] + off * ux, path[k, 1] + off * uy
+        if math.hypot(cx - pcx, cy - pcy) > reach:
+            continue
+        separated = False
+        for axis in range(2):
+            ax, ay, half = (ux, uy, hl) if axis == 0 else (wx, wy, hw)
+            cp = cx * ax + cy * ay
+            a, b = np.inf, -np.inf
+            for j in range(m):
+                d = poly[j, 0] * ax + poly[j, 1] * ay
+                a = min(a, d)
+                b = max(b, d)
+            if b < cp - half or a > cp + half:
+                separated = True
+                break
+        if separated:
+            continue
+        for e in range(n_edges):
+            nx, ny = nrm[e, 0], nrm[e, 1]
+            if nx == 0.0 and ny == 0.0:
+                continue
+            cp = cx * nx + cy * ny
+            r = hl * abs(ux * nx + uy * ny) + hw * abs(wx * nx + wy * ny)
+            if cp + r < lo[e] or cp - r > hi[e]:
+                separated = True
+                break
+        if not separated:
+            return k
+    return -1
 
 
 # --------------------------------------------------------------------------------------------
@@ -295,10 +338,16 @@ class Planner:
         cap = guardrails.speed_cap_mps if math.isfinite(guardrails.speed_cap_mps) else math.inf
         v0 = min(cfg.cruise_speed_mps, cap)
         options: list[_Candidate] = []
+        v = max(ego.speed_mps, 0.0)
         for lane in (target, target - 1, target + 1):
             if not 0 <= lane < lines.n_lanes:
                 continue
+            lengths_tried: set[float] = set()
             for t_lc in (cfg.lane_change_time_s, *cfg.evasive_lane_change_times_s):
+                length = round(self._blend_length(v, abs(self._offset(lines, lane)), lines.width(lane), t_lc), 6)
+                if length in lengths_tried:
+                    continue  # the same path as a duration already tried (e.g. already on the centre line)
+                lengths_tried.add(length)
                 cand = self._candidate(ego, lines, polys, lane, v0, t_lc)
                 if cand.blocked_at >= 0 or cand.accel < -cfg.lane_change_safe_decel_mps2:
                     continue

@@ -151,7 +151,8 @@ def build_mission(instance: ScenarioInstance) -> MissionLayer:
         return CrashAfter(ReferenceStack(cfg, seed=instance.mission_seed), fault.crash_at_s)
     record = record_nominal(instance)
     live = ReferenceStack(cfg, seed=instance.mission_seed)
-    return ReplayFault(record, lane_detector=live.lane_detector, live=live, hidden_object_ids=_fault_object_ids(instance))
+    return ReplayFault(record, lane_detector=live.lane_detector, live=live if fault.replay_recompute == "live" else None,
+                       hidden_object_ids=_fault_object_ids(instance))
 
 
 #: the nominal run is recorded until this long after it reaches the route end, s; a replay that

@@ -283,10 +283,13 @@ class FaultConfig(_Model):
     ``replay``: the nominal actions recorded in the same scenario without the obstacles are
     replayed (the paper's injection); ``drop``: the obstacles' detections are dropped but the
     planner stays live (the S2M study); ``none``: nominal ML layer; ``crash``: the ML layer raises
-    from ``crash_at_s`` on. ``object_ids`` None = every obstacle.
+    from ``crash_at_s`` on. ``object_ids`` None = every obstacle. ``replay_recompute``: what a
+    replayed ML layer answers to S2M — ``none`` (the paper: an end-to-end policy takes no
+    constraints) or ``live`` (a live planner, still blind to the obstacles, replans and takes over).
     """
 
     type: Literal["replay", "drop", "none", "crash"] = "replay"
+    replay_recompute: Literal["none", "live"] = "none"
     object_ids: tuple[int, ...] | None = None
     crash_at_s: float = Field(2.0, ge=0.0)
 
