@@ -17,7 +17,9 @@ the scan. Flat ground returns have α = 0, two returns on the same vertical face
 So the first face return f1 is non-ground iff α(last ground return → f1) ≥ θ; otherwise it is
 swallowed and the next face return f2 (α = 90°) starts the non-ground run. Every face pixel from
 the start row s up to the top is non-ground. ``smoothed`` (Savitzky–Golay + BFS) may swallow one
-more face row, so its analysis starts one beam higher (DESIGN.md item 2).
+more face row, so its analysis starts one beam higher (DESIGN.md item 2) — and, because the ray-cast
+sweep found faces it floods entirely, only from the second ground return and (for boxes) only for
+faces centred on their line of sight; that envelope is empirical, the ``verified`` one is derived.
 
 **Cluster rule.** Depth clustering keeps clusters of ≥ ``min_points`` pixels. A face of width w
 whose nearest point is at distance x, perpendicular to the line of sight through its centre,
@@ -49,7 +51,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Iterable, Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
 
@@ -63,6 +65,8 @@ ROUNDING_M = 1e-3
 #: ``smoothed`` only: a face counts as centred on the line of sight when the perpendicular from
 #: the sensor meets it within this fraction of its width from its middle
 SMOOTHED_CENTRE_TOL = 0.05
+#: the default line range ends at least this far inside the sensor's max range, m
+LINE_RANGE_MARGIN_M = 0.5
 #: default grid step of the exact cell bounds, m
 GRID_STEP_M = 0.01
 #: Perception Simplex's distance margin adjust(d) = 0.95·d − 0.1 (scale, offset m)
@@ -379,7 +383,8 @@ def required_height(
         spec: sensor (its mount height is H).
         x_m: distances, m (> 0), any shape.
         ground_angle_deg: ground-removal threshold θ, degrees.
-        ground_method: ``"verified"`` or ``"smoothed"`` (one beam higher).
+        ground_method: ``"verified"`` or ``"smoothed"`` (one beam higher, covered from the second
+            ground return; an empirical envelope, see docs/detectability.md).
         gap_m: ground clearance of the obstacle's bottom, m.
         width_m: face width, m, or None (one column).
         min_points: the detector's minimum cluster size, pixels.
@@ -732,12 +737,16 @@ def line_range(
 ) -> tuple[float, float]:
     """Default range (m) where a single safe line is meaningful: from :func:`coverage_start` to
     the distance where h_req first exceeds ``h_cap_m`` (default 1 m: beyond it only tall
-    obstacles are guaranteed, and a line summarising that is of little use), at most the range."""
+    obstacles are guaranteed, and a line summarising that is of little use), and at most
+    :data:`LINE_RANGE_MARGIN_M` inside the sensor range (in the last centimetres before the range
+    limit the low beams' face returns leave the range one by one and h_req shoots up; a line
+    pinned by them would be needlessly steep everywhere else)."""
     x0 = coverage_start(spec, ground_method)
     d = detection_distance(
         spec, h_cap_m, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
         width_m=width_m, min_points=min_points, beta_deg=beta_deg,
     )
+    d = min(d, float(spec.max_range_m) - LINE_RANGE_MARGIN_M)
     if not d > x0:
         raise DetectabilityError(
             f"h_req exceeds h_cap_m={h_cap_m!r} m already at the first ground return ({x0:.2f} m): no line range"

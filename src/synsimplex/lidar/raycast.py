@@ -33,7 +33,7 @@ import numba
 import numpy as np
 
 from synsimplex.lidar.io import PointCloud
-from synsimplex.lidar.sensors import LidarSpec, SpecError
+from synsimplex.lidar.sensors import LidarSpec
 
 #: hit code of a ground return in :class:`RayCast.hit_id` (boxes are 0, 1, …; no return = -1)
 GROUND_HIT = -2
@@ -514,7 +514,6 @@ __all__ = [
     "NO_HIT",
     "RayCast",
     "RaycastError",
-    "SpecError",
     "beam_directions",
     "boxes_in_sensor_frame",
     "cast",
