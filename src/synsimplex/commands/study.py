@@ -1,10 +1,11 @@
 """`synsimplex study`: the two "beyond the paper" closed-loop studies (docs/beyond-the-paper.md).
 
-    synsimplex study regions --runs N --out DIR [--jobs J] [--seed S] [--experiments exp1,exp2]
+    synsimplex study regions --runs N --out DIR [--jobs J] [--seed S] [--architectures ml,ps,ss-m2s,ss]
+                             [--experiments exp1,exp2]
                              [--regions r1,r2,r3] [--kinds shift,drift,heading] [--channels m2s,planner]
                              [--trace] [--no-resume]
     synsimplex study regions --reproduce CELL/ARCH/SEED [--channels …]
-    synsimplex study dynamic --runs N --out DIR [--jobs J] [--seed S] [--trace] [--no-resume]
+    synsimplex study dynamic --runs N --out DIR [--jobs J] [--seed S] [--architectures …] [--trace] [--no-resume]
 
 ``regions`` measures the paper's ML fault regions (Fig. "ML fault regions": r1 obstacle-detection
 fault only, r2 lane + obstacle faults, r3 lane fault only) with
@@ -44,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (records.jsonl, summary.json, table.md, runs.csv)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all usable CPUs)")
     p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--architectures", default="ml,ps,ss-m2s,ss", help="architectures (default ml,ps,ss-m2s,ss)")
     p.add_argument("--experiments", default="exp1,exp2", help="regions: experiments (default exp1,exp2)")
     p.add_argument("--regions", default="r1,r2,r3", help="regions: regions to run (default r1,r2,r3)")
     p.add_argument("--kinds", default="shift,drift,heading", help="regions: lane-fault kinds (default shift,drift,heading)")
@@ -77,7 +79,7 @@ def _regions_study(args: argparse.Namespace, runs: int, seed: int):
 
     model = LaneFaultModel(channels=_csv(args.channels))
     return RegionsStudy(runs=runs, seed=seed, experiments=_csv(args.experiments), regions=_csv(args.regions),
-                        kinds=_csv(args.kinds), model=model)
+                        kinds=_csv(args.kinds), architectures=_csv(args.architectures), model=model)
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -98,6 +100,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                             architectures=(arch,), model=study.model)
         (task,) = study.tasks()
         record, _ = run_region_episode(task, trace=False)
+        record["experiment"] = task.experiment
     except StudyError as exc:
         return fail(str(exc))
     keep = ("experiment", "architecture", "seed", "region", "lane_fault", "lane_fault_channels", "obstacle_fault",
@@ -143,7 +146,7 @@ def _run(args: argparse.Namespace) -> int:
                 write_dynamic_report,
             )
 
-            study = DynamicStudy(runs=args.runs, seed=args.seed)
+            study = DynamicStudy(runs=args.runs, seed=args.seed, architectures=_csv(args.architectures))
             fn, write, summarize, table = run_dynamic_task, write_dynamic_report, summarize_dynamic, dynamic_table_md
         tasks = study.tasks()
     except (StudyError, ValueError, OSError) as exc:
@@ -158,7 +161,8 @@ def _run(args: argparse.Namespace) -> int:
         status = 2 if "already holds" in str(exc) else 1
         return fail(str(exc), status)
 
-    command = f"synsimplex study {args.which} --runs {args.runs} --out {args.out} --seed {args.seed} --jobs {jobs}"
+    command = (f"synsimplex study {args.which} --runs {args.runs} --out {args.out} --seed {args.seed} --jobs {jobs}"
+               f" --architectures {args.architectures}")
     if args.which == "regions":
         command += f" --experiments {args.experiments} --regions {args.regions} --kinds {args.kinds} --channels {args.channels}"
     meta = {

@@ -460,12 +460,15 @@ class RegionsStudy:
         """All episode tasks, seed-major within a cell (the architectures of one seed run together)."""
         model_json = json.dumps(self.model.to_dict(), sort_keys=True)
         out = []
+        resolved_of: dict[str, str] = {}
         for exp, region, kind in self.cells():
             scenario = self.scenarios[exp]
-            try:
-                resolved = resolved_fingerprint(scenario)  # covers the scenario file's text
-            except (ValueError, OSError) as exc:
-                raise StudyError(f"scenario {scenario!r} of {exp}: {exc}") from None
+            if scenario not in resolved_of:
+                try:
+                    resolved_of[scenario] = resolved_fingerprint(scenario)  # covers the scenario file's text
+                except (ValueError, OSError) as exc:
+                    raise StudyError(f"scenario {scenario!r} of {exp}: {exc}") from None
+            resolved = resolved_of[scenario]
             name = cell_name(exp, region, kind)
             for s in range(self.seed, self.seed + self.runs):
                 fault = self.model.sample(kind, s) if kind else None
