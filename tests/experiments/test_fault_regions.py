@@ -21,6 +21,7 @@ from synsimplex.experiments.fault_regions import (
     LaneFaultStack,
     RegionsStudy,
     StudyError,
+    ZONES_ONLY,
     build_region_mission,
     cell_name,
     ordering_check,
@@ -195,7 +196,9 @@ def test_cells_and_tasks():
     assert cells[:3] == [("exp1", "r1", None), ("exp1", "r2", "shift"), ("exp1", "r2", "heading")]
     assert len(cells) == 2 * (1 + 2 + 2)
     tasks = study.tasks()
-    assert len(tasks) == len(cells) * 2 * 4 and len({t.key for t in tasks}) == len(tasks)
+    n_r2 = sum(1 for c in cells if c[1] == "r2")
+    assert len(tasks) == len(cells) * 2 * 4 + n_r2 * 2  # + the zones-only ablation in region 2
+    assert len({t.key for t in tasks}) == len(tasks)
     by = {}
     for t in tasks:
         by.setdefault((t.experiment, t.seed), set()).add(dict(t.params)["lane_fault"])
@@ -338,3 +341,32 @@ def test_cli_reproduce_prints_the_record(capsys):
     assert main(["study", "regions", "--reproduce", "exp1-r1/ml/0"]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert rec["experiment"] == "exp1-r1" and rec["architecture"] == "ml" and rec["collided"] is True
+
+
+# ------------------------------------------------------------------------------------------
+# the zones-only ablation (SS(M2S) without the plan-path promotion)
+# ------------------------------------------------------------------------------------------
+def test_ablation_tasks_run_in_region2_only_under_their_own_label():
+    tasks = RegionsStudy(runs=2, kinds=("shift",)).tasks()
+    abl = [t for t in tasks if dict(t.params).get("variant") == ZONES_ONLY]
+    assert abl and all(t.architecture == "ss-m2s" and "-r2-" in t.experiment for t in abl)
+    assert len({t.key for t in tasks}) == len(tasks)
+    assert RegionsStudy(runs=2, kinds=("shift",), ablation_regions=()).tasks() == [t for t in tasks if t not in abl]
+    with pytest.raises(StudyError, match="ablation_regions"):
+        RegionsStudy(ablation_regions=("r5",))
+
+
+def test_ablation_switches_off_exactly_the_plan_path_promotion():
+    """Same seed, same shifted lanes: the project's SS(M2S) promotes the in-path obstacle to zone 1
+    (brake); the zones-only ablation keeps the lane zoning's answer (zone 2: throttle release)."""
+    study = RegionsStudy(runs=1, seed=0, experiments=("exp1",), regions=("r2",), kinds=("shift",), architectures=("ss-m2s",))
+    normal, ablation = study.tasks()
+    assert dict(ablation.params)["variant"] == ZONES_ONLY
+    fault = LaneFault.from_dict(json.loads(dict(normal.params)["lane_fault"]))
+    r_normal, _ = run_region_episode(normal, trace=False)
+    r_abl, _ = run_region_episode(ablation, trace=False)
+    assert r_abl["architecture"] == ZONES_ONLY and r_normal["architecture"] == "ss-m2s"
+    assert r_normal["first_critical_level"] == "brake"
+    assert fault.kind == "shift" and abs(fault.offset_lanes) > 0.63  # enough to move the car out of the ego lane
+    assert r_abl["first_critical_level"] == "throttle_release"
+    assert r_abl["first_critical_t_s"] == r_normal["first_critical_t_s"]

@@ -39,6 +39,12 @@ lane-fault kind) cell runs the same seeds for every architecture (``ml``, ``ps``
 
 Reported per cell and architecture: collisions k of n runs with the Wilson 95 % interval, RCR,
 and whether the ordering PS ≤ SS ≤ ML of Theorem 4 holds for the measured collision counts.
+
+Ablation ``ss-m2s-zones`` (region 2 only by default): SS(M2S) with the paper's lane zoning alone.
+The project's safety layer also promotes a critical zone-2/3 obstacle to zone 1 when the ML plan
+being verified sweeps it (``SafetyLayer._promote_entered``, docs/safety.md "Zones"); the ablation
+switches that rule off (:class:`ZonesOnlySafetyLayer`) to measure what the lane fault does to the
+zoning by itself. It is a measurement device, not an architecture to deploy.
 """
 
 from __future__ import annotations
@@ -64,6 +70,8 @@ LANE_FAULT_KINDS: tuple[str, ...] = ("shift", "drift", "heading")
 LANE_CHANNELS: tuple[str, ...] = ("m2s", "planner")
 #: the architectures of the study, in table order
 STUDY_ARCHITECTURES: tuple[str, ...] = ("ml", "ps", "ss-m2s", "ss")
+#: the zones-only ablation's label in records and tables (runs as ``ss-m2s`` with the promotion off)
+ZONES_ONLY: str = "ss-m2s-zones"
 #: experiment → scenario file (examples/scenarios/<name>.yaml)
 REGION_SCENARIOS: dict[str, str] = {"exp1": "region_exp1", "exp2": "region_exp2"}
 
@@ -390,6 +398,61 @@ def build_region_mission(instance: Any, region: str, fault: LaneFault | None) ->
 
 
 # ----------------------------------------------------------------------------------------------
+# the zones-only ablation
+# ----------------------------------------------------------------------------------------------
+def zones_only_layer_class() -> type:
+    """:class:`~synsimplex.safety.layer.SafetyLayer` with the plan-path promotion switched off
+    (the paper's M2S zoning alone); StudyError if the safety layer no longer has that rule."""
+    from synsimplex.safety.layer import SafetyLayer
+
+    if not callable(getattr(SafetyLayer, "_promote_entered", None)):
+        raise StudyError("the zones-only ablation needs SafetyLayer._promote_entered (the plan-path promotion rule); "
+                         "the safety layer no longer has it")
+
+    class ZonesOnlySafetyLayer(SafetyLayer):
+        """SS(M2S) zones from the ML lanes only: a critical zone-2/3 obstacle stays zone 2/3 even
+        when the ML plan drives into it (ablation of the fault-regions study)."""
+
+        def _promote_entered(self, tracked, zones, idx_unseen, proposal, ego):  # noqa: D401 - rule off
+            return tracked, zones
+
+    return ZonesOnlySafetyLayer
+
+
+_ZONES_ONLY_LAYERS: dict[Any, Any] = {}
+
+
+def _zones_only_safety_layer(instance: Any, architecture: str) -> Any:
+    """Stand-in for the runner's safety-layer factory during an ablation episode (one layer per
+    spec and config and process, reset per episode, as the runner does)."""
+    from synsimplex.safety.layer import SafetyConfig
+
+    if architecture != "ss-m2s":
+        raise StudyError(f"the zones-only ablation runs as ss-m2s, got {architecture!r}")
+    config = SafetyConfig.for_architecture("ss-m2s", **instance.scenario.safety_overrides())
+    key = (instance.world_config.lidar.spec, config)
+    if key not in _ZONES_ONLY_LAYERS:
+        _ZONES_ONLY_LAYERS[key] = zones_only_layer_class()(instance.world_config.lidar.spec, config)
+    layer = _ZONES_ONLY_LAYERS[key]
+    layer.reset()
+    return layer
+
+
+def _run_episode_zones_only(config: Any, seed: int, mission: Any) -> Any:
+    """run_episode as ss-m2s with the zones-only layer in place of the runner's own."""
+    from unittest import mock
+
+    from synsimplex.sim import runner
+
+    if not callable(getattr(runner, "_safety_layer", None)):
+        raise StudyError("the zones-only ablation needs synsimplex.sim.runner._safety_layer (the runner's "
+                         "safety-layer factory); the runner no longer has it")
+    zones_only_layer_class()  # fail early and clearly if the rule is gone
+    with mock.patch.object(runner, "_safety_layer", _zones_only_safety_layer):
+        return runner.run_episode(config, "ss-m2s", seed, trace=True, mission=mission)
+
+
+# ----------------------------------------------------------------------------------------------
 # tasks and the episode function
 # ----------------------------------------------------------------------------------------------
 def cell_name(experiment: str, region: str, kind: str | None) -> str:
@@ -418,6 +481,7 @@ class RegionsStudy:
         architectures: architectures per cell.
         model: the lane-fault distributions.
         scenarios: experiment → scenario name or YAML path.
+        ablation_regions: regions whose cells also run the zones-only ablation (:data:`ZONES_ONLY`).
     """
 
     runs: int = 30
@@ -428,6 +492,7 @@ class RegionsStudy:
     architectures: tuple[str, ...] = STUDY_ARCHITECTURES
     model: LaneFaultModel = field(default_factory=LaneFaultModel)
     scenarios: Mapping[str, str] = field(default_factory=lambda: dict(REGION_SCENARIOS))
+    ablation_regions: tuple[str, ...] = ("r2",)
 
     def __post_init__(self) -> None:
         from synsimplex.sim.runner import ARCHITECTURES
@@ -444,6 +509,9 @@ class RegionsStudy:
             bad = [v for v in vals if v not in allowed]
             if bad or len(set(vals)) != len(vals) or (not vals and name != "kinds"):
                 raise StudyError(f"{name} must be distinct values of {', '.join(allowed)}, got {list(values)!r}")
+        bad = [r for r in self.ablation_regions if r not in REGIONS]
+        if bad:
+            raise StudyError(f"ablation_regions must be values of {', '.join(REGIONS)}, got {list(self.ablation_regions)!r}")
         if not self.kinds and any(r in ("r2", "r3") for r in self.regions):
             raise StudyError("kinds must not be empty when regions r2 or r3 are run")
 
@@ -478,12 +546,24 @@ class RegionsStudy:
                           ("cell", name))
                 for arch in self.architectures:
                     out.append(EpisodeTask(name, scenario, arch, s, (), digest, params=params))
+                if region in self.ablation_regions:
+                    out.append(EpisodeTask(name, scenario, "ss-m2s", s, (), fingerprint(digest, (), ZONES_ONLY),
+                                           params=params + (("variant", ZONES_ONLY),)))
         return out
 
 
+def task_architecture(task: EpisodeTask) -> str:
+    """The architecture label of a task's record: its architecture, or :data:`ZONES_ONLY`."""
+    return ZONES_ONLY if dict(task.params).get("variant") == ZONES_ONLY else task.architecture
+
+
 def reproduce_command(task: EpisodeTask) -> str:
-    """The command that re-runs one region episode and prints its record."""
-    return f"synsimplex study regions --reproduce {task.experiment}/{task.architecture}/{task.seed}"
+    """The command that re-runs one region episode and prints its record (the channels when they
+    are not both)."""
+    p = dict(task.params)
+    chans = json.loads(p["lane_fault"]).get("channels") if p.get("lane_fault") else None
+    extra = f" --channels {','.join(chans)}" if chans and tuple(chans) != LANE_CHANNELS else ""
+    return f"synsimplex study regions --reproduce {task.experiment}/{task_architecture(task)}/{task.seed}{extra}"
 
 
 def _first_critical(trace: Mapping[str, list] | None) -> dict:
@@ -508,8 +588,12 @@ def run_region_episode(task: EpisodeTask, *, trace: bool = True) -> tuple[dict, 
     config = load_scenario(task.scenario, dict(task.overrides) if task.overrides else None)
     instance = config.sample(task.seed)
     mission = build_region_mission(instance, region, fault)
-    result = run_episode(config, task.architecture, task.seed, trace=True, mission=mission)
+    if p.get("variant") == ZONES_ONLY:
+        result = _run_episode_zones_only(config, task.seed, mission)
+    else:
+        result = run_episode(config, task.architecture, task.seed, trace=True, mission=mission)
     record = dict(result.to_record())
+    record["architecture"] = task_architecture(task)
     scene_in = bool(record.get("param_in_envelope"))
     record.update({
         "region": region,
@@ -538,10 +622,11 @@ def run_region_task(task: EpisodeTask, trace_dir: Path | None = None) -> dict:
     t0 = time.perf_counter()
     record, result = run_region_episode(task, trace=trace_dir is not None)
     if trace_dir is not None and result.trace is not None:
-        name = f"{task.trace_name}.json"
+        name = f"{task.experiment}-{task_architecture(task)}-{task.seed}.json"
         atomic_write_text(Path(trace_dir) / name, json.dumps(finite_or_none(trace_payload(task, result)), default=str))
         record["trace_file"] = name
     record = finish_record(task, record, time.perf_counter() - t0)
+    record["architecture"] = task_architecture(task)
     record["command"] = reproduce_command(task)
     return record
 
@@ -591,7 +676,7 @@ def summarize_regions(records: Iterable[Mapping[str, Any]], meta: Mapping[str, A
             acc = pooled.setdefault(exp, {}).setdefault(region, {}).setdefault(arch, [0, 0])
             acc[0] += k
             acc[1] += n
-        entry["ordering"] = {ss: ordering_check(counts, ss) for ss in ("ss-m2s", "ss") if ss in counts}
+        entry["ordering"] = {ss: ordering_check(counts, ss) for ss in ("ss-m2s", "ss", ZONES_ONLY) if ss in counts}
         cells[name] = entry
     regions = {exp: {reg: {a: rate_cell(k, n) for a, (k, n) in sorted(archs.items(), key=lambda kv: _arch_key(kv[0]))}
                      for reg, archs in sorted(by_reg.items())}
@@ -599,13 +684,13 @@ def summarize_regions(records: Iterable[Mapping[str, Any]], meta: Mapping[str, A
     for exp, by_reg in regions.items():
         for reg, archs in by_reg.items():
             counts = {a: c["k"] for a, c in archs.items()}
-            archs_order = {ss: ordering_check(counts, ss) for ss in ("ss-m2s", "ss") if ss in counts}
+            archs_order = {ss: ordering_check(counts, ss) for ss in ("ss-m2s", "ss", ZONES_ONLY) if ss in counts}
             by_reg[reg] = {"by_architecture": archs, "ordering": archs_order}
     return {"cells": cells, "regions": regions, "meta": dict(meta or {})}
 
 
 def _arch_key(arch: str) -> tuple[int, str]:
-    order = ("ml", "ps", "ss-m2s", "ss-s2m", "ss")
+    order = ("ml", "ps", "ss-m2s", "ss-s2m", "ss", ZONES_ONLY)
     return (order.index(arch), arch) if arch in order else (len(order), arch)
 
 
@@ -614,7 +699,8 @@ def _cell_sort_key(name: str) -> tuple:
     return (exp, REGIONS.index(region), LANE_FAULT_KINDS.index(kind) if kind else -1)
 
 
-ARCH_LABELS: dict[str, str] = {"ml": "ML", "ps": "PS", "ss-m2s": "SS(M2S)", "ss-s2m": "SS(S2M)", "ss": "SS(M2S+S2M)"}
+ARCH_LABELS: dict[str, str] = {"ml": "ML", "ps": "PS", "ss-m2s": "SS(M2S)", "ss-s2m": "SS(S2M)", "ss": "SS(M2S+S2M)",
+                               ZONES_ONLY: "SS(M2S) zones only"}
 
 
 def _cell_text(c: Mapping[str, Any]) -> str:
@@ -633,6 +719,7 @@ def regions_table_md(summary: Mapping[str, Any]) -> str:
     completion, and the Theorem 4 ordering check."""
     cells = summary.get("cells", {})
     archs = sorted({a for c in cells.values() for a in c["by_architecture"]}, key=_arch_key)
+    orders = [ss for ss in ("ss-m2s", "ss", ZONES_ONLY) if ss in archs]
     lines = [
         "# Fault regions in closed loop (paper Fig. \"ML fault regions\")",
         "",
@@ -641,21 +728,22 @@ def regions_table_md(summary: Mapping[str, Any]) -> str:
         "on the collision counts (Theorem 4).",
         "",
         "| Exp | region | lane fault | " + " | ".join(ARCH_LABELS.get(a, a) for a in archs)
-        + " | PS ≤ SS(M2S) ≤ ML | PS ≤ SS ≤ ML |",
-        "|:--|:--|:--|" + "--:|" * len(archs) + ":--|:--|",
+        + " | " + " | ".join(f"PS ≤ {ARCH_LABELS[ss]} ≤ ML" for ss in orders) + " |",
+        "|:--|:--|:--|" + "--:|" * len(archs) + ":--|" * len(orders),
     ]
     for name, c in cells.items():
         row = [c["experiment"], c["region"], c["kind"] or "none"]
         row += [_cell_text(c["by_architecture"][a]["collisions"]) if a in c["by_architecture"] else "–" for a in archs]
-        row += [_order_text(c["ordering"].get("ss-m2s")), _order_text(c["ordering"].get("ss"))]
+        row += [_order_text(c["ordering"].get(ss)) for ss in orders]
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", "## Pooled over lane-fault kinds", "",
-              "| Exp | region | " + " | ".join(ARCH_LABELS.get(a, a) for a in archs) + " | PS ≤ SS(M2S) ≤ ML | PS ≤ SS ≤ ML |",
-              "|:--|:--|" + "--:|" * len(archs) + ":--|:--|"]
+              "| Exp | region | " + " | ".join(ARCH_LABELS.get(a, a) for a in archs) + " | "
+              + " | ".join(f"PS ≤ {ARCH_LABELS[ss]} ≤ ML" for ss in orders) + " |",
+              "|:--|:--|" + "--:|" * len(archs) + ":--|" * len(orders)]
     for exp, by_reg in summary.get("regions", {}).items():
         for reg, g in by_reg.items():
             row = [exp, reg] + [_cell_text(g["by_architecture"][a]) if a in g["by_architecture"] else "–" for a in archs]
-            row += [_order_text(g["ordering"].get("ss-m2s")), _order_text(g["ordering"].get("ss"))]
+            row += [_order_text(g["ordering"].get(ss)) for ss in orders]
             lines.append("| " + " | ".join(row) + " |")
     lines += ["", "## Route completion (runs that completed / runs)", "",
               "| Exp | region | lane fault | " + " | ".join(ARCH_LABELS.get(a, a) for a in archs) + " |",
@@ -667,10 +755,10 @@ def regions_table_md(summary: Mapping[str, Any]) -> str:
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", "## Response at the first critical tick (SS(M2S): brake = zone 1, throttle_release = zone 2, "
               "none = zone 3; None = never critical)", "",
-              "| Exp | region | lane fault | PS | SS(M2S) |", "|:--|:--|:--|:--|:--|"]
+              "| Exp | region | lane fault | PS | SS(M2S) | SS(M2S) zones only |", "|:--|:--|:--|:--|:--|:--|"]
     for name, c in cells.items():
         row = [c["experiment"], c["region"], c["kind"] or "none"]
-        for a in ("ps", "ss-m2s"):
+        for a in ("ps", "ss-m2s", ZONES_ONLY):
             g = c["by_architecture"].get(a)
             row.append(", ".join(f"{k}: {v}" for k, v in g["first_critical_levels"].items()) if g else "–")
         lines.append("| " + " | ".join(row) + " |")
