@@ -167,3 +167,18 @@ def test_key_changes_with_scenario_and_overrides():
     assert len({a.key, b.key, c.key}) == 3
     assert a.key.startswith("exp1/ps/3/")
     assert b.command().endswith("--set ego_speed_mps=12")
+
+
+@pytest.mark.slow
+def test_ray_local_executor_runs_and_resumes(tmp_path):
+    pytest.importorskip("ray")
+    import ray
+
+    out = tmp_path / "r.jsonl"
+    try:
+        recs = run_many(make_tasks(4), out=out, executor="ray", episode_fn=fake_episode, warm=False)
+        assert [r["key"] for r in recs] == [t.key for t in make_tasks(4)]
+        recs = run_many(make_tasks(6), out=out, executor="ray", episode_fn=fake_episode, warm=False)
+        assert len(lines(out)) == 6 and len({r["key"] for r in lines(out)}) == 6
+    finally:
+        ray.shutdown()

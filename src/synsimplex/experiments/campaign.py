@@ -538,6 +538,7 @@ def _connect_ray(address: str | None):
     except ImportError:
         raise CampaignError("executor 'ray' needs Ray: pip install 'synergistic-simplex[ray]' "
                             "(or use --executor process)") from None
+    _check_reachable(address)
     try:
         if not ray.is_initialized():
             ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
@@ -545,6 +546,25 @@ def _connect_ray(address: str | None):
     except Exception as exc:
         raise CampaignError(f"address: cannot connect to Ray at {address!r}: {type(exc).__name__}: {exc}") from None
     return ray
+
+
+def _check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
+    """Fail fast (CampaignError) when a ``host:port`` / ``ray://host:port`` address does not accept
+    TCP connections: ``ray.init`` would otherwise retry for minutes. ``None`` / ``auto`` / ``local``
+    are left to Ray."""
+    import socket
+
+    if address is None or address in ("auto", "local"):
+        return
+    target = address.split("://", 1)[1] if "://" in address else address
+    host, sep, port = target.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        raise CampaignError(f"address: expected HOST:PORT, ray://HOST:PORT or auto, got {address!r}")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise CampaignError(f"address: cannot connect to Ray at {address!r}: {exc}") from None
 
 
 def _run_ray(ray, todo, fn, trace_dir, finished, warm) -> None:
