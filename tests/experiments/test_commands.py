@@ -84,7 +84,7 @@ def test_campaign_ray_unavailable_is_exit_2_and_writes_nothing(tmp_path, capsys)
 
 def test_paper_runs_1_smoke(tmp_path, capsys):
     out = tmp_path / "results"
-    assert main(["paper", "--runs", "1", "--s2m-runs", "1", "--out", str(out), "--jobs", "2"]) == 0
+    assert main(["paper", "--runs", "1", "--s2m-runs", "1", "--out", str(out), "--jobs", "1"]) == 0
     printed = capsys.readouterr().out
     assert "Exp 1 CR" in printed and "episodes in" in printed
     summary = json.loads((out / "summary.json").read_text())
@@ -116,3 +116,17 @@ def test_paper_bad_arguments(tmp_path, capsys):
     assert main(["paper", "--preset", "carla", "--out", str(tmp_path / "r")]) == 2
     assert "--preset: unknown preset 'carla'" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+def test_real_episodes_in_the_spawn_pool_match_inline_runs(tmp_path):
+    """The real simulator through the spawn process pool (warm-up in each worker) gives the
+    same records as running the same tasks in this process."""
+    overrides = (("preset", "default"), ("ego.cruise_speed_mps", "14.0"))
+    digest = resolved_fingerprint("exp2_near_lane", overrides)
+    tasks = [EpisodeTask("p", "exp2_near_lane", a, s, overrides, digest) for s in (0, 1) for a in ("ml", "ps", "ss-m2s")]
+    pooled = run_many(tasks, out=tmp_path / "pool.jsonl", jobs=2)
+    inline = run_many(tasks, out=tmp_path / "inline.jsonl", jobs=1, warm=False)
+    drop = ("wall_s",)
+    assert [{k: v for k, v in r.items() if k not in drop} for r in pooled] == \
+           [{k: v for k, v in r.items() if k not in drop} for r in inline]

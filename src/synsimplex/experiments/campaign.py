@@ -77,8 +77,8 @@ class EpisodeTask:
 
     @property
     def trace_name(self) -> str:
-        """File stem of the episode's trace: ``<experiment>-<architecture>-<seed>`` (+ hash when
-        the experiment holds several scenarios with the same seed)."""
+        """File stem of the episode's trace: ``<experiment>-<architecture>-<seed>`` (unique within
+        a paper run or a campaign, where every draw has its own seed)."""
         return f"{self.experiment}-{self.architecture}-{self.seed}"
 
     def command(self) -> str:
@@ -142,8 +142,9 @@ class RecordStore:
     """Append-only JSON Lines file of finished episodes, safe against ``kill -9``.
 
     Each record is written as one line, flushed and fsync'ed before the next; a line without
-    its terminating newline (or that is not valid JSON) at the *end* of the file is a torn write
-    and is cut off on open. A bad line anywhere else is corruption and an error.
+    its terminating newline at the end of the file is a torn write and is cut off on open (so is
+    a last line that is not a JSON record, which only a torn write followed by an external append
+    can produce). A bad line anywhere else is corruption and an error naming the line.
     """
 
     def __init__(self, path: Path):
