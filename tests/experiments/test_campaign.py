@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from synsimplex.experiments.campaign import CampaignError, EpisodeTask, RecordStore, run_many
 from tests.experiments.fake_runner import fake_episode, make_tasks
@@ -84,7 +86,7 @@ def test_corrupt_middle_line_is_an_error(tmp_path):
 def test_sigkill_mid_campaign_then_resume(tmp_path):
     """A real subprocess campaign (2 spawn workers) killed by SIGKILL: nothing finished is lost,
     the resumed run completes the rest, no duplicates."""
-    n = 40
+    n = 60
     out = tmp_path / "records.jsonl"
     env = dict(os.environ, FAKE_EPISODE_SLEEP_S="0.05", PYTHONPATH=str(REPO))
     proc = subprocess.Popen([sys.executable, "-m", "tests.experiments.fake_runner", str(out), str(n), "2"],
@@ -182,3 +184,25 @@ def test_ray_local_executor_runs_and_resumes(tmp_path):
         assert len(lines(out)) == 6 and len({r["key"] for r in lines(out)}) == 6
     finally:
         ray.shutdown()
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.data())
+def test_any_cut_keeps_exactly_the_complete_lines(data):
+    """Wherever a kill cuts the file, the records read back are the complete lines before the
+    cut, and appending after open_for_append() yields a valid file."""
+    import tempfile
+
+    tasks = make_tasks(6)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "r.jsonl"
+        run_many(tasks, out=out, jobs=1, episode_fn=fake_episode, warm=False)
+        full = out.read_bytes()
+        cut = data.draw(st.integers(0, len(full)))
+        out.write_bytes(full[:cut])
+        expected = full[:cut].count(b"\n")
+        store = RecordStore(out)
+        assert [r["key"] for r in store.read()] == [t.key for t in tasks[:expected]]
+        recs = run_many(tasks, out=out, jobs=1, episode_fn=fake_episode, warm=False)
+        assert sorted(r["key"] for r in lines(out)) == sorted(t.key for t in tasks)
+        assert len(recs) == 6
