@@ -6,7 +6,8 @@
 Runs the spec's first N draws through ``run_many`` on a local process pool and prints
 episodes/s, per-core throughput, the projected wall time for 10,000 episodes on this machine and
 the cores needed for 30 min; also the in-envelope collision count (must be 0 for ss).
-``--full`` runs all 10,000 (about an hour on 2 cores).
+``--full`` runs all 10,000. ``--engine-only`` replaces the simulator by a no-op episode to
+measure the engine's own overhead per episode (task dispatch, pickling, fsync'ed append).
 """
 
 from __future__ import annotations
@@ -22,6 +23,12 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+def noop_episode(task, trace_dir):
+    """A stand-in episode: measures the engine alone."""
+    return {"experiment": task.experiment, "architecture": task.architecture, "seed": task.seed,
+            "collided": False, "n_collisions": 0, "completed": True, "time_s": 10.0, "end_reason": "completed"}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--spec", default=str(REPO / "examples" / "campaigns" / "in_envelope_ss.yaml"))
@@ -29,6 +36,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=None)
     ap.add_argument("--full", action="store_true", help="run 10,000 draws")
     ap.add_argument("--out", default=None, help="results folder (default: temporary)")
+    ap.add_argument("--engine-only", action="store_true", help="no-op episodes: the engine's overhead alone")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -45,6 +53,7 @@ def main() -> int:
     t1 = time.perf_counter()
     first: list[float] = []
     records = run_many(tasks, out=out / "records.jsonl", jobs=jobs,
+                       episode_fn=noop_episode if args.engine_only else None, warm=not args.engine_only,
                        progress=lambda d, total, r: first.append(time.perf_counter()) if d == 1 else None)
     wall = time.perf_counter() - t1
     startup = (first[0] - t1) if first else 0.0
@@ -56,6 +65,11 @@ def main() -> int:
     projected = 10_000 / steady_rate + startup + t_tasks * 10_000 / max(n, 1)
     cores_for_30min = math.ceil(10_000 / (steady_rate / jobs) / (1800 - startup))
     in_env = sum(g.get("in_envelope", {}).get("runs", 0) for g in summary["by_architecture"].values())
+    if args.engine_only:
+        print(f"bench_campaign --engine-only: {m} no-op episodes, {jobs} workers: {wall:.2f} s, "
+              f"{steady_rate:.0f} episodes/s steady = {1000 / steady_rate:.2f} ms engine overhead per episode; "
+              f"10,000 episodes add {10_000 / steady_rate:.0f} s; task list of {n} draws {t_tasks:.1f} s")
+        return 0
     print(f"bench_campaign: {m} episodes of {Path(args.spec).name} ({spec.architectures}), {jobs} workers, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(f"  task list (validate + hash {n} draws) {t_tasks:7.1f} s")
