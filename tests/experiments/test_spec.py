@@ -160,3 +160,13 @@ def test_resolved_tasks_carry_the_scenario_hash():
     assert tasks[0].scenario_hash and tasks[0].scenario_hash == tasks[1].scenario_hash  # same draw, two archs
     assert tasks[0].scenario_hash != tasks[2].scenario_hash
     assert tasks[0].overrides[0] == ("preset", "default")
+
+
+def test_spec_scenario_file_errors_are_reported(tmp_path):
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("name: [x\n")
+    spec = spec_from_dict({**GOOD, "scenario": str(bad)})
+    with pytest.raises(CampaignError, match="malformed YAML"):
+        spec.tasks()
+    with pytest.raises(CampaignError, match="unknown scenario 'nope'"):
+        spec_from_dict({**GOOD, "scenario": "nope"}).tasks()

@@ -118,15 +118,20 @@ def _scenario_source(scenario: str):
     """(path, text, parsed YAML) of a scenario, cached per file modification time."""
     import yaml
 
-    from synsimplex.sim.scenarios import ScenarioError, load_scenario, resolve_scenario_path
+    from synsimplex.sim.scenarios import ScenarioError, resolve_scenario_path
 
     path = resolve_scenario_path(scenario)
     mtime = path.stat().st_mtime
     cached = _SOURCES.get(str(path))
     if cached is None or cached[0] != mtime:
-        load_scenario(scenario)  # the file's own errors (malformed YAML, not a mapping) with its messages
-        text = path.read_text(encoding="utf-8")
-        raw = yaml.safe_load(text)
+        # the same file checks as load_scenario; the content is validated with the overrides applied
+        try:
+            text = path.read_text(encoding="utf-8")
+            raw = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+        except OSError as exc:
+            raise ScenarioError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
         if not isinstance(raw, dict):
             raise ScenarioError(f"{path}: a scenario must be a mapping, got {type(raw).__name__}")
         cached = (mtime, (path, text, raw))
