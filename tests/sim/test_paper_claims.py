@@ -9,6 +9,7 @@ routes without collision.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
@@ -82,7 +83,7 @@ def test_s2m_completes_some_exp1_runs(results):
 # slow: the guarantee on randomized in-envelope episodes
 # --------------------------------------------------------------------------------------------
 IN_ENVELOPE_KINDS = ("car", "suv", "van", "truck", "bus")  # >= h_min 1.0 m tall, >= 1.8 m wide
-N_RANDOM = 200
+N_RANDOM = int(os.environ.get("SYNSIMPLEX_IN_ENVELOPE_RUNS", "200"))  # per architecture
 
 
 def random_in_envelope(i: int):
@@ -121,7 +122,8 @@ def _run_random(args):
 def test_no_collision_in_randomized_in_envelope_episodes():
     tasks = [(i, arch) for i in range(N_RANDOM) for arch in ("ps", "ss")]
     workers = min(2, os.cpu_count() or 1)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # spawn, not fork: the parent may already hold OpenMP worker threads (numba parallel kernels)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         out = list(pool.map(_run_random, tasks, chunksize=4))
     assert len(out) == 2 * N_RANDOM
     assert all(env for _, _, env, _, _ in out), [t for t in out if not t[2]][:5]
