@@ -62,7 +62,8 @@ def crossing_kinematics(instance: Any, *, a_brake_mps2: float, latency_s: float)
         latency_s: its latency τ (LiDAR period + control latency), s.
 
     Returns ``{"conflict_at_cruise": bool, "lane_entry_t_s": s | None, "lane_entry_margin_m": m | None}``
-    (see the module docstring); None when the obstacle never overlaps the ego lane ahead.
+    (see the module docstring; a conflict counts only before the ego would complete the route); None
+    when the obstacle never overlaps the ego lane ahead.
     """
     sc = instance.scenario
     ob = instance.obstacles[0]
@@ -78,7 +79,8 @@ def crossing_kinematics(instance: Any, *, a_brake_mps2: float, latency_s: float)
     # longitudinal overlap of the bodies, in the ego's moving frame: relative velocity vx − v
     lon = _interval_when(ob.x_m - ego_cx, half_l, vx - v, -0.5 * vp.length_m, 0.5 * vp.length_m)
     body = _interval_when(ob.y_m, half_w, vy, lane_y - 0.5 * vp.width_m, lane_y + 0.5 * vp.width_m)
-    conflict = bool(lon and body and max(lon[0], body[0]) <= min(lon[1], body[1]))
+    t_route_end = wc.route_length_m / v if v > 0 else math.inf  # the episode ends there (route completed)
+    conflict = bool(lon and body and max(lon[0], body[0]) <= min(lon[1], body[1], t_route_end))
     lane = _interval_when(ob.y_m, half_w, vy, lane_y - 0.5 * wc.lane_width_m, lane_y + 0.5 * wc.lane_width_m)
     entry_t = margin = None
     if lane is not None:
