@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Literal
 
 import numba
@@ -79,13 +80,47 @@ class RangeImage:
         return int(np.count_nonzero(self.range_m))
 
 
+#: a column guess is accepted when the point's bearing lies this far (rad) inside the guessed
+#: column's wedge; every rounding error of the exact rule (atan2, mod 2π, scaling, the wedge test
+#: itself) is below 1e-13 rad, so an accepted guess is the column atan2 gives
+_WEDGE_MARGIN_RAD = 1e-9
+
+
 @numba.njit(cache=True)
-def _project_kernel(xyz, rows_from_ring, use_ring, tan_mid, tan_top, tan_bottom, n_rows, n_cols, min_range, max_range):
+def _approx_azimuth(x, y):
+    """atan2(y, x) mod 2π within 1e-5 rad (Abramowitz & Stegun 4.4.49 after octant reduction)."""
+    ax = abs(x)
+    ay = abs(y)
+    if ax >= ay:
+        t = ay / ax
+    else:
+        t = ax / ay
+    t2 = t * t
+    a = t * (0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351))))
+    if ay > ax:
+        a = 0.5 * math.pi - a
+    if x < 0.0:
+        a = math.pi - a
+    if y < 0.0:
+        a = 2.0 * math.pi - a
+    return a
+
+
+@numba.njit(cache=True)
+def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_bottom, n_rows, n_cols, min_range, max_range,
+                    col_edges, wedge_margin):
     """Nearest return per (row, col). Returns range, xyz, point_index images and drop counts.
 
     Without a ring the row is found on z/ρ against tan of the mid-angles between beams
     (``tan_mid``, descending; tan is monotonic, so this is the nearest beam in angle without an
-    atan2 per point). counts = [nonfinite, too_close, out_of_range, off_beam, bad_ring, duplicate_cell].
+    atan2 per point). With a ring the row is the ring (``ring_bottom_up``: n_rows − 1 − ring); a
+    row outside [0, n_rows) is a bad ring.
+    counts = [nonfinite, too_close, out_of_range, off_beam, bad_ring, duplicate_cell].
+
+    The column is ⌊(atan2(y, x) mod 2π)·n_cols/2π⌋. To spare most atan2 calls, a guess from a
+    1e-5 rad approximation is kept when the point lies strictly inside that column's wedge
+    (between the unit vectors ``col_edges[c]`` and ``col_edges[c + 1]``, at angles c·2π/n_cols)
+    by ``wedge_margin`` rad; only points that close to a column edge pay the exact atan2.
     """
     rng = np.zeros((n_rows, n_cols), dtype=np.float32)
     img = np.zeros((n_rows, n_cols, 3), dtype=np.float32)
@@ -110,8 +145,10 @@ def _project_kernel(xyz, rows_from_ring, use_ring, tan_mid, tan_top, tan_bottom,
             counts[2] += 1
             continue
         if use_ring:
-            row = rows_from_ring[i]
-            if row < 0:
+            row = np.int64(ring[i])
+            if ring_bottom_up:
+                row = n_rows - 1 - row
+            if row < 0 or row >= n_rows:
                 counts[4] += 1
                 continue
         else:
@@ -132,12 +169,24 @@ def _project_kernel(xyz, rows_from_ring, use_ring, tan_mid, tan_top, tan_bottom,
                 else:
                     hi = mid
             row = lo
-        az = math.atan2(y, x)
-        if az < 0.0:
-            az += two_pi
-        col = int(az * col_per_rad)
-        if col >= n_cols:  # az rounded up to 2π ≡ 0
-            col = 0
+        col = -1
+        if rho > 0.0 and n_cols >= 4:  # a wedge narrower than π: two cross products decide it
+            g = int(_approx_azimuth(x, y) * col_per_rad)
+            if g < 0:
+                g = 0
+            elif g >= n_cols:
+                g = n_cols - 1
+            m = wedge_margin * rho
+            if (col_edges[g, 0] * y - col_edges[g, 1] * x > m
+                    and x * col_edges[g + 1, 1] - y * col_edges[g + 1, 0] > m):
+                col = g
+        if col < 0:
+            az = math.atan2(y, x)
+            if az < 0.0:
+                az += two_pi
+            col = int(az * col_per_rad)
+            if col >= n_cols:  # az rounded up to 2π ≡ 0
+                col = 0
         if idx[row, col] >= 0:
             counts[5] += 1
             if r3 >= rng[row, col]:
@@ -148,6 +197,29 @@ def _project_kernel(xyz, rows_from_ring, use_ring, tan_mid, tan_top, tan_bottom,
         img[row, col, 2] = xyz[i, 2]
         idx[row, col] = i
     return rng, img, idx, counts
+
+
+@lru_cache(maxsize=16)
+def _column_edges(n_cols: int) -> np.ndarray:
+    """(n_cols + 1, 2) unit vectors at the column edges c·2π/n_cols (read-only, cached)."""
+    ang = np.arange(n_cols + 1) * (2.0 * math.pi / n_cols)
+    edges = np.column_stack([np.cos(ang), np.sin(ang)])
+    edges.setflags(write=False)
+    return edges
+
+
+@lru_cache(maxsize=16)
+def _beam_tables(incl_rad: tuple[float, ...]) -> tuple[np.ndarray, float, float]:
+    """tan of the mid-angles between beams and of the outer limits (see :func:`project`; cached per beam table)."""
+    incl = np.asarray(incl_rad, dtype=np.float64)
+    half = 0.5 * math.pi
+    top = min(incl[0] + 0.5 * (incl[0] - incl[1]), half)
+    bottom = max(incl[-1] - 0.5 * (incl[-2] - incl[-1]), -half)
+    tan_top = math.inf if top >= half else math.tan(top)
+    tan_bottom = -math.inf if bottom <= -half else math.tan(bottom)
+    tan_mid = np.tan(0.5 * (incl[:-1] + incl[1:]))
+    tan_mid.setflags(write=False)
+    return tan_mid, float(tan_top), float(tan_bottom)
 
 
 def column_of(xyz: np.ndarray, n_cols: int) -> np.ndarray:
@@ -186,32 +258,24 @@ def project(
     if len(cloud) == 0:
         raise PointCloudError(f"{src}: the point cloud is empty (0 points); nothing to project")
     n_beams = spec.n_beams
-    incl = spec.inclinations
     use_ring = cloud.ring is not None
     if use_ring:
-        ring = cloud.ring
-        bad = ring >= n_beams
-        if bad.any():
-            if on_bad_ring == "error":
-                i = int(np.flatnonzero(bad)[0])
-                raise PointCloudError(
-                    f"{src}: ring index {int(ring[i])} at point {i} is outside the sensor spec "
-                    f"{spec.name!r} (rings 0..{n_beams - 1}); wrong --sensor?"
-                )
-        rows = (n_beams - 1 - ring) if cloud.ring_order == "bottom_up" else ring.copy()
-        rows = np.where(bad, -1, rows).astype(np.int32)
+        ring = np.ascontiguousarray(cloud.ring, dtype=np.int32)
+        # one max() pass; the kernel drops and counts bad rings itself
+        if on_bad_ring == "error" and ring.size and int(ring.max()) >= n_beams:
+            i = int(np.flatnonzero(ring >= n_beams)[0])
+            raise PointCloudError(
+                f"{src}: ring index {int(ring[i])} at point {i} is outside the sensor spec "
+                f"{spec.name!r} (rings 0..{n_beams - 1}); wrong --sensor?"
+            )
     else:
-        rows = np.zeros(0, dtype=np.int32)
-    half = 0.5 * math.pi
-    top = min(incl[0] + 0.5 * (incl[0] - incl[1]), half)
-    bottom = max(incl[-1] - 0.5 * (incl[-2] - incl[-1]), -half)
-    tan_top = math.inf if top >= half else math.tan(top)
-    tan_bottom = -math.inf if bottom <= -half else math.tan(bottom)
-    tan_mid = np.tan(0.5 * (incl[:-1] + incl[1:]))
+        ring = np.zeros(0, dtype=np.int32)
+    tan_mid, tan_top, tan_bottom = _beam_tables(tuple(spec.beam_inclinations_rad))
     rng, img, idx, counts = _project_kernel(
         cloud.xyz,
-        rows,
+        ring,
         use_ring,
+        cloud.ring_order == "bottom_up",
         tan_mid,
         tan_top,
         tan_bottom,
@@ -219,6 +283,8 @@ def project(
         spec.n_cols,
         max(float(spec.min_range_m), _MIN_VALID_RANGE_M),
         float(spec.max_range_m),
+        _column_edges(int(spec.n_cols)),
+        _WEDGE_MARGIN_RAD,
     )
     dropped = {k: int(v) for k, v in zip(DROP_KEYS, counts)}
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)

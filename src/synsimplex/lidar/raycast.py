@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numba
 import numpy as np
@@ -293,6 +293,12 @@ def _cast_kernel(
     n_boxes = boxes.shape[0]
     table = _box_table(boxes)
     dphi = 2.0 * np.pi / n_cols
+    # per-beam cos/sin once (the same values the row loop would recompute for every column)
+    cos_incl = np.empty(n_rows)
+    sin_incl = np.empty(n_rows)
+    for r in range(n_rows):
+        cos_incl[r] = np.cos(incl[r])
+        sin_incl[r] = np.sin(incl[r])
     # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
     # the cores when tests or campaigns run in parallel processes
     for c in range(n_cols):
@@ -306,10 +312,10 @@ def _cast_kernel(
                 cand[n_cand] = b
                 n_cand += 1
         for r in range(n_rows):
-            ce = np.cos(incl[r])
+            ce = cos_incl[r]
             dx = ce * ca
             dy = ce * sa
-            dz = np.sin(incl[r])
+            dz = sin_incl[r]
             best = np.inf
             best_id = -1
             if use_ground and dz < 0.0:
@@ -398,6 +404,31 @@ def _boxes_array(boxes: Sequence[Box]) -> np.ndarray:
     return arr
 
 
+@numba.njit(cache=True)
+def _gather_kernel(range_m: np.ndarray, hit_id: np.ndarray, dirs: np.ndarray, no_hit: int):
+    """The returns of a cast, row by row then column by column (``np.nonzero`` order): float32
+    points ``float32(direction · range)`` (the same products as ``RayCast.xyz``) and int32 rows."""
+    n_rows, n_cols = hit_id.shape
+    n = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if hit_id[r, c] != no_hit:
+                n += 1
+    xyz = np.empty((n, 3), dtype=np.float32)
+    rows = np.empty(n, dtype=np.int32)
+    k = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if hit_id[r, c] != no_hit:
+                rr = range_m[r, c]
+                xyz[k, 0] = np.float32(dirs[r, c, 0] * rr)
+                xyz[k, 1] = np.float32(dirs[r, c, 1] * rr)
+                xyz[k, 2] = np.float32(dirs[r, c, 2] * rr)
+                rows[k] = r
+                k += 1
+    return xyz, rows
+
+
 def cast(
     spec: LidarSpec,
     boxes: Sequence[Box] = (),
@@ -419,6 +450,13 @@ def cast(
             runs are reproducible).
         ground: include the ground plane z = −mount_height_m.
     """
+    _check_cast_args(spec, noise_std_m, dropout, rng)
+    rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
+    xyz = beam_directions(spec) * rng_out[..., None]
+    return RayCast(range_m=rng_out, hit_id=ids, xyz=xyz)
+
+
+def _check_cast_args(spec: Any, noise_std_m: Any, dropout: Any, rng: Any) -> None:
     if not isinstance(spec, LidarSpec):
         raise RaycastError(f"spec must be a LidarSpec, got {type(spec).__name__}")
     for name, v, hi in (("noise_std_m", noise_std_m, math.inf), ("dropout", dropout, 1.0)):
@@ -430,6 +468,12 @@ def cast(
         raise RaycastError(
             f"rng must be a numpy.random.Generator when noise_std_m or dropout is set, got {type(rng).__name__}"
         )
+
+
+def _cast_ranges(
+    spec: LidarSpec, boxes: Sequence[Box], noise_std_m: float, dropout: float, rng: Any, ground: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Range and hit-id images of :func:`cast` (arguments already validated)."""
     box_arr = _boxes_array(boxes)
     rows, cols = spec.shape
     rng_out = np.zeros((rows, cols), dtype=np.float64)
@@ -455,8 +499,7 @@ def cast(
             hit &= rng.random(size=rng_out.shape) >= dropout
         rng_out = np.where(hit, rng_out, 0.0)
         ids = np.where(hit, ids, NO_HIT).astype(np.int32)
-    xyz = beam_directions(spec) * rng_out[..., None]
-    return RayCast(range_m=rng_out, hit_id=ids, xyz=xyz)
+    return rng_out, ids
 
 
 def simulate(
@@ -472,8 +515,11 @@ def simulate(
 
     Points are ordered row by row (top beam first), then by column. Arguments as :func:`cast`.
     """
-    rc = cast(spec, boxes, noise_std_m=noise_std_m, dropout=dropout, rng=rng, ground=ground)
-    return cast_to_cloud(rc, spec)
+    # validation as cast(); then the returns straight from the range image (no (R, C, 3) image)
+    _check_cast_args(spec, noise_std_m, dropout, rng)
+    rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
+    xyz, rows = _gather_kernel(rng_out, ids, beam_directions(spec), NO_HIT)
+    return PointCloud(xyz=xyz, intensity=None, ring=rows, ring_order="top_down", source=f"raycast:{spec.name}")
 
 
 def cast_to_cloud(rc: RayCast, spec: LidarSpec) -> PointCloud:
