@@ -46,7 +46,6 @@ from synsimplex.mission.types import (
     LaneEstimate,
     Plan,
     Proposal,
-    as_polyline,
 )
 from synsimplex.safety.coverage import coverage as coverage_of
 from synsimplex.safety.envelope import (
@@ -355,13 +354,41 @@ def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Po
     """Keep-out region of a verified obstacle (ego frame, m): the convex hull of the footprint and
     its copy pushed radially away from the sensor by ``shadow_m`` (the occluded part behind the
     visible face), buffered by ``margin_m``."""
-    pts = np.asarray(footprint.exterior.coords, dtype=np.float64)
+    return keep_out_polygons([footprint], margin_m, shadow_m)[0]
+
+
+def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> list[Polygon]:
+    """:func:`keep_out_polygon` of every footprint, with one vectorised shapely call per step
+    (same points in the same order per polygon, so the same hulls and buffers)."""
+    if not footprints:
+        return []
+    rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
+    pts, idx = shapely.get_coordinates(rings, return_index=True)
     if shadow_m > 0:
         r = np.hypot(pts[:, 0], pts[:, 1])
         r = np.where(r > 1e-9, r, 1.0)
-        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])
-    hull = shapely.convex_hull(shapely.multipoints(pts))
-    return hull.buffer(margin_m) if margin_m > 0 else hull
+        # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
+        order = np.argsort(np.concatenate([idx, idx]), kind="stable")
+        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])[order]
+        idx = np.concatenate([idx, idx])[order]
+    hulls = shapely.convex_hull(shapely.multipoints(pts, indices=idx))
+    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
+    return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
+
+
+def _polylines(polygons: Sequence[Polygon]) -> tuple:
+    """Exterior rings (without the closing vertex) as tuple-of-tuples polylines (= ``as_polyline``
+    of each ring's coordinates), converted in one pass."""
+    if not polygons:
+        return ()
+    pts, idx = shapely.get_coordinates(shapely.get_exterior_ring(np.asarray(polygons, dtype=object)), return_index=True)
+    ends = np.flatnonzero(np.diff(idx)).tolist() + [len(idx) - 1]  # index of each ring's closing vertex
+    rows = list(zip(pts[:, 0].tolist(), pts[:, 1].tolist()))
+    out, start = [], 0
+    for end in ends:
+        out.append(tuple(rows[start:end]))
+        start = end + 1
+    return tuple(out)
 
 
 def _safe_proposal(control: Control, ego: EgoState, why: str) -> Proposal:
@@ -472,6 +499,18 @@ class SafetyLayer:
         """Forget the stored frame (a new episode)."""
         self._frame: _Frame | None = None
         self._last_t: float | None = None
+        self._keep_out_cache: dict[int, tuple[Polygon, Polygon]] = {}
+
+    def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
+        """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
+        tick (cached by footprint object; the cache is cleared at every :meth:`step`)."""
+        cfg = self.config
+        cache = self._keep_out_cache
+        missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
+        if missing:
+            for fp, poly in zip(missing, keep_out_polygons(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
+                cache[id(fp)] = (fp, poly)  # the footprint is held so that its id stays unique
+        return [cache[id(o.footprint)][1] for o in obstacles]
 
     # -- helpers -----------------------------------------------------------------------------
 
@@ -548,6 +587,7 @@ class SafetyLayer:
         if self._last_t is not None and t_s < self._last_t:
             raise ValueError(f"SafetyLayer.step: t_s must not decrease (got {t_s!r} after {self._last_t!r})")
         self._last_t = t_s
+        self._keep_out_cache = {}
         ego = _check_ego(ego)
         cfg = self.config
         timing: dict[str, float] = {}
@@ -604,14 +644,18 @@ class SafetyLayer:
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
             zones = self._classify([tracked[i].footprint for i in idx_unseen], lanes)
             lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
+            # criticality of every unseen obstacle ahead in one (elementwise) call per band
+            idx_ahead = [i for i in idx_unseen if tracked[i].ahead]
+            crit_of: dict[int, tuple[bool, bool]] = {}
+            if idx_ahead:
+                d = np.array([tracked[i].distance_m for i in idx_ahead], dtype=np.float64)
+                kw = dict(scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m)
+                crit_arr = is_critical(d, v, cfg.a_brake_mps2, self.latency_s, oh, 0.0, **kw)
+                band_arr = is_critical(d, v, cfg.a_brake_mps2, self.latency_s, oh, lookahead, **kw)
+                crit_of = {i: (bool(c), bool(b)) for i, c, b in zip(idx_ahead, crit_arr, band_arr)}
             for i, z in zip(idx_unseen, zones.zones):
-                o = tracked[i]
-                crit = band = False
-                if o.ahead:
-                    kw = dict(scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m)
-                    crit = bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.latency_s, oh, 0.0, **kw))
-                    band = bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.latency_s, oh, lookahead, **kw))
-                tracked[i] = replace(o, zone=int(z), critical=crit, in_band=band)
+                crit, band = crit_of.get(i, (False, False))
+                tracked[i] = replace(tracked[i], zone=int(z), critical=crit, in_band=band)
             if cfg.use_lanes:
                 tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
         tracked_t = tuple(tracked)
@@ -730,7 +774,7 @@ class SafetyLayer:
         if not obstacles:
             return True
         cfg = self.config
-        polys = [keep_out_polygon(o.footprint, cfg.keep_out_margin_m, cfg.keep_out_shadow_m) for o in obstacles]
+        polys = self._keep_outs(obstacles)
         try:
             ok, _why = verify_plan(
                 proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
@@ -754,6 +798,8 @@ class SafetyLayer:
         the ego's path: it becomes zone 1 (brake). The plan is the action under verification, not
         an M2S input, so this reads no further ML output (docs/safety.md "Zones")."""
         promoted = []
+        # keep-outs of every candidate in one batch (each _plan_clear below then hits the cache)
+        self._keep_outs([tracked[i] for i in idx_unseen if tracked[i].critical and tracked[i].zone in (2, 3)])
         for i in idx_unseen:
             o = tracked[i]
             if o.critical and o.zone in (2, 3) and not self._plan_clear(proposal, ego, [o]):
@@ -779,9 +825,9 @@ class SafetyLayer:
         v = float(ego.speed_mps)
         lookahead = cfg.s2m_lookahead_s * v
         # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
-        polys = [keep_out_polygon(o.footprint, cfg.keep_out_margin_m, cfg.keep_out_shadow_m) for o in obstacles]
+        polys = self._keep_outs(obstacles)
         guardrails = Guardrails(
-            keep_out=tuple(as_polyline(np.asarray(p.exterior.coords)[:-1]) for p in polys),
+            keep_out=_polylines(polys),
             speed_cap_mps=self.speed_cap_mps,
             reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
@@ -842,6 +888,7 @@ __all__ = [
     "SafetyStep",
     "TrackedObstacle",
     "keep_out_polygon",
+    "keep_out_polygons",
     "relative_transform",
     "response_control",
 ]
