@@ -7,6 +7,8 @@ Runs ``run_episode`` (trace off, no rendering) after one warm-up episode (numba 
 v_max_safe analysis and the nominal replay record are cached per process) and prints, per
 architecture, the real-time factor and where the wall time goes (ray casting, world, ML layer,
 safety layer). ``--threads`` sets numba's thread count (1 = the "one core" figure).
+``x cpu`` is simulated time / the process's CPU time: on a machine shared with other jobs it is
+the steadier estimate of the one-core figure (wall time then includes waiting for a core).
 """
 
 from __future__ import annotations
@@ -43,14 +45,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scenario {sc.name}: sensor {sc.lidar.sensor} at {sc.rate_hz:g} Hz, dt {sc.sim.dt_s} s, "
           f"numba threads {numba.get_num_threads()}, v_max_safe {sc.v_max_safe_mps():.2f} m/s")
     print(f"{'arch':8s} {'sim s':>7s} {'wall s':>7s} {'x real':>7s} {'frames':>6s} {'ms/frame':>8s} "
-          f"{'lidar':>6s} {'world':>6s} {'ML':>6s} {'safety':>6s}  (shares of wall time)")
+          f"{'lidar':>6s} {'world':>6s} {'ML':>6s} {'safety':>6s} {'x cpu':>6s}  (shares of wall time)")
     for arch in args.arch.split(","):
         run_episode(sc, arch, 0, trace=False)  # warm-up: JIT, caches
-        sims, walls, parts = [], [], []
+        sims, walls, cpus, parts = [], [], [], []
         for seed in range(args.runs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = run_episode(sc, arch, seed, trace=False)
             walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             sims.append(r.time_s)
             parts.append(r.timing_s)
         sim, wall = sum(sims), sum(walls)
@@ -59,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         per_frame = (sum(p["lidar"] for p in parts) * 1e3 / frames) if frames else 0.0
         print(f"{arch:8s} {sim:7.2f} {wall:7.2f} {sim / wall:7.1f} {frames:6d} {per_frame:8.2f} "
               f"{share['lidar']:6.0%} {share['world']:6.0%} {share['mission']:6.0%} {share['safety']:6.0%}"
+              f" {sim / sum(cpus):6.1f}"
               f"  (median {statistics.median(s / w for s, w in zip(sims, walls)):.1f}x)")
     return 0
 

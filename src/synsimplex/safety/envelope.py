@@ -263,17 +263,44 @@ def ego_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_ove
     return poses[:, None, :2] + np.einsum("mij,kj->mki", rot, local)
 
 
+def _swept_pairs(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    """Corner sets (M-1, 8, 2) of the ego rectangles at each pair of consecutive poses ((1, 4, 2)
+    for a single pose): the points whose hulls are :func:`swept_footprint_parts`."""
+    corners = ego_rectangles(poses, length_m, width_m, front_overhang_m)
+    if len(corners) == 1:
+        return corners
+    return np.concatenate([corners[:-1], corners[1:]], axis=1)  # (M-1, 8, 2)
+
+
 def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
     """Swept footprint as an array of convex polygons: the hull of the ego rectangles at each
     pair of consecutive poses (exact for straight motion; the sampling step bounds the error on
     turns). Returns a numpy array of shapely Polygons (one per pair; one if a single pose)."""
-    corners = ego_rectangles(poses, length_m, width_m, front_overhang_m)
-    if len(corners) == 1:
-        pairs = corners
-    else:
-        pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # (M-1, 8, 2)
     # (a linestring through the corners is only a cheap container of the points for the hull)
-    return shapely.convex_hull(shapely.linestrings(pairs))
+    return shapely.convex_hull(shapely.linestrings(_swept_pairs(poses, length_m, width_m, front_overhang_m)))
+
+
+#: slack (m) of Ver's bounding-box pre-filter: a part whose box is farther than tolerance + this
+#: from a keep-out's box cannot be within the tolerance (rounding of the box gaps is ~1e-13 m)
+_BBOX_SLACK_M = 1e-6
+
+
+def _swept_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
+    """hits[i, k] = dwithin(hull(pairs[i]), polygons[k], tol), with GEOS asked only for the parts
+    whose bounding box (= the box of its corner points) comes within tol + slack of some
+    keep-out's box; every other pair is farther than tol apart, so False."""
+    lo, hi = pairs.min(axis=1), pairs.max(axis=1)  # (M, 2)
+    pb = shapely.bounds(polygons)  # (K, 4): xmin, ymin, xmax, ymax
+    gap_x = np.maximum(lo[:, None, 0] - pb[None, :, 2], pb[None, :, 0] - hi[:, None, 0])
+    gap_y = np.maximum(lo[:, None, 1] - pb[None, :, 3], pb[None, :, 1] - hi[:, None, 1])
+    # NaN bounds (a keep-out with non-finite vertices) keep the pair for GEOS
+    near = ~(np.maximum(gap_x, gap_y) > tol + _BBOX_SLACK_M)
+    hits = np.zeros(near.shape, dtype=bool)
+    rows = np.flatnonzero(near.any(axis=1))
+    if rows.size:
+        parts = shapely.convex_hull(shapely.linestrings(pairs[rows]))
+        hits[rows] = shapely.dwithin(parts[:, None], polygons[None, :], tol)
+    return hits
 
 
 def verify_plan(
@@ -335,8 +362,8 @@ def verify_plan(
     if not polygons:
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
     poses = ego_poses_along_path(pts, horizon, step)
-    parts = swept_footprint_parts(poses, ego.length_m, ego.width_m, ego.front_overhang_m)
-    hits = shapely.dwithin(parts[:, None], np.asarray(polygons, dtype=object)[None, :], tol)
+    pairs = _swept_pairs(poses, ego.length_m, ego.width_m, ego.front_overhang_m)
+    hits = _swept_hits(pairs, np.asarray(polygons, dtype=object), tol)
     if hits.any():
         i, k = np.argwhere(hits)[0]
         x, y = poses[min(i + 1, len(poses) - 1), :2]

@@ -354,7 +354,13 @@ def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Po
     """Keep-out region of a verified obstacle (ego frame, m): the convex hull of the footprint and
     its copy pushed radially away from the sensor by ``shadow_m`` (the occluded part behind the
     visible face), buffered by ``margin_m``."""
-    return keep_out_polygons([footprint], margin_m, shadow_m)[0]
+    pts = np.asarray(footprint.exterior.coords, dtype=np.float64)
+    if shadow_m > 0:
+        r = np.hypot(pts[:, 0], pts[:, 1])
+        r = np.where(r > 1e-9, r, 1.0)
+        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])
+    hull = shapely.convex_hull(shapely.multipoints(pts))
+    return hull.buffer(margin_m) if margin_m > 0 else hull
 
 
 def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> list[Polygon]:
@@ -363,6 +369,8 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     if not footprints:
         return []
     rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
+    if shapely.get_num_coordinates(rings).min() < 2:  # degenerate input: one by one
+        return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
     pts, idx = shapely.get_coordinates(rings, return_index=True)
     if shadow_m > 0:
         r = np.hypot(pts[:, 0], pts[:, 1])
@@ -371,7 +379,9 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
         order = np.argsort(np.concatenate([idx, idx]), kind="stable")
         pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])[order]
         idx = np.concatenate([idx, idx])[order]
-    hulls = shapely.convex_hull(shapely.multipoints(pts, indices=idx))
+    # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
+    # the same coordinate list as for a multipoint, without building one Point per vertex)
+    hulls = shapely.convex_hull(shapely.linestrings(pts, indices=idx))
     # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
     return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
 
