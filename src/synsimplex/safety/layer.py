@@ -393,10 +393,10 @@ def _polylines(polygons: Sequence[Polygon]) -> tuple:
         return ()
     pts, idx = shapely.get_coordinates(shapely.get_exterior_ring(np.asarray(polygons, dtype=object)), return_index=True)
     ends = np.flatnonzero(np.diff(idx)).tolist() + [len(idx) - 1]  # index of each ring's closing vertex
-    rows = list(zip(pts[:, 0].tolist(), pts[:, 1].tolist()))
+    xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
     out, start = [], 0
     for end in ends:
-        out.append(tuple(rows[start:end]))
+        out.append(tuple(zip(xs[start:end], ys[start:end])))
         start = end + 1
     return tuple(out)
 
@@ -654,15 +654,17 @@ class SafetyLayer:
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
             zones = self._classify([tracked[i].footprint for i in idx_unseen], lanes)
             lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
-            # criticality of every unseen obstacle ahead in one (elementwise) call per band
+            # criticality of every unseen obstacle ahead, both bands, in one elementwise call:
+            # row 0 = the braking zone (no look-ahead), row 1 = + the S2M look-ahead band
             idx_ahead = [i for i in idx_unseen if tracked[i].ahead]
             crit_of: dict[int, tuple[bool, bool]] = {}
             if idx_ahead:
                 d = np.array([tracked[i].distance_m for i in idx_ahead], dtype=np.float64)
-                kw = dict(scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m)
-                crit_arr = is_critical(d, v, cfg.a_brake_mps2, self.latency_s, oh, 0.0, **kw)
-                band_arr = is_critical(d, v, cfg.a_brake_mps2, self.latency_s, oh, lookahead, **kw)
-                crit_of = {i: (bool(c), bool(b)) for i, c, b in zip(idx_ahead, crit_arr, band_arr)}
+                bands = is_critical(
+                    d[None, :], v, cfg.a_brake_mps2, self.latency_s, oh, np.array([[0.0], [lookahead]]),
+                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
+                )
+                crit_of = {i: (bool(c), bool(b)) for i, c, b in zip(idx_ahead, bands[0], bands[1])}
             for i, z in zip(idx_unseen, zones.zones):
                 crit, band = crit_of.get(i, (False, False))
                 tracked[i] = replace(tracked[i], zone=int(z), critical=crit, in_band=band)
