@@ -370,3 +370,11 @@ def test_ablation_switches_off_exactly_the_plan_path_promotion():
     assert fault.kind == "shift" and abs(fault.offset_lanes) > 0.63  # enough to move the car out of the ego lane
     assert r_abl["first_critical_level"] == "throttle_release"
     assert r_abl["first_critical_t_s"] == r_normal["first_critical_t_s"]
+
+
+def test_cli_reproduces_an_ablation_episode(capsys):
+    assert main(["study", "regions", "--reproduce", f"exp1-r2-shift/{ZONES_ONLY}/0"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["architecture"] == ZONES_ONLY and rec["experiment"] == "exp1-r2-shift" and rec["first_critical_level"] == "throttle_release"
+    assert main(["study", "regions", "--reproduce", "exp1-r2-shift/xx/0"]) == 2
+    assert "architectures" in capsys.readouterr().err

@@ -84,7 +84,7 @@ def _regions_study(args: argparse.Namespace, runs: int, seed: int):
 
 def _reproduce(args: argparse.Namespace) -> int:
     from synsimplex.commands import fail
-    from synsimplex.experiments.fault_regions import StudyError, parse_cell, run_region_episode
+    from synsimplex.experiments.fault_regions import ZONES_ONLY, StudyError, parse_cell, run_region_episode, task_architecture
 
     if args.which != "regions":
         return fail("--reproduce is for 'study regions'; a dynamic episode is reproduced with the "
@@ -97,8 +97,12 @@ def _reproduce(args: argparse.Namespace) -> int:
         exp, region, kind = parse_cell(cell)
         study = _regions_study(args, 1, seed)
         study = type(study)(runs=1, seed=seed, experiments=(exp,), regions=(region,), kinds=(kind,) if kind else (),
-                            architectures=(arch,), model=study.model)
-        (task,) = study.tasks()
+                            architectures=("ss-m2s",) if arch == ZONES_ONLY else (arch,), model=study.model,
+                            ablation_regions=(region,) if arch == ZONES_ONLY else ())
+        matching = [t for t in study.tasks() if task_architecture(t) == arch]
+        if not matching:
+            raise StudyError(f"--reproduce: no {arch} episode in cell {cell}")
+        task = matching[0]
         record, _ = run_region_episode(task, trace=False)
         record["experiment"] = task.experiment
     except StudyError as exc:
