@@ -267,25 +267,18 @@ def dynamic_table_md(summary: Mapping[str, Any]) -> str:
             if all(c == "–" for c in cells):
                 continue
             lines.append(f"| {study} | {cls} | " + " | ".join(cells) + " |")
-    meta = summary.get("meta", {})
-    if meta:
-        facts = [f"{k}: {meta[k]}" for k in ("command", "runs", "seed", "episodes", "jobs", "wall_s") if k in meta]
-        lines += ["", "_" + "; ".join(facts) + "_"]
+    from synsimplex.experiments.report import study_meta_footer
+
+    lines += study_meta_footer(summary.get("meta", {}))
     return "\n".join(lines) + "\n"
 
 
 def write_dynamic_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> dict[str, Path]:
     """Write summary.json, table.md and runs.csv of the dynamic study (atomic)."""
-    from synsimplex.experiments.campaign import atomic_write_text
-    from synsimplex.experiments.report import write_runs_csv, write_summary_json
+    from synsimplex.experiments.report import write_study_report
 
-    out = Path(out_dir)
     summary = summarize_dynamic(records, meta)
-    paths = {"summary": write_summary_json(summary, out / "summary.json"),
-             "runs": write_runs_csv(records, out / "runs.csv")}
-    atomic_write_text(out / "table.md", dynamic_table_md(summary))
-    paths["table"] = out / "table.md"
-    return paths
+    return write_study_report(out_dir, records, summary, dynamic_table_md(summary))
 
 
 __all__ = [

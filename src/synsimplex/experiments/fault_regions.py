@@ -762,25 +762,18 @@ def regions_table_md(summary: Mapping[str, Any]) -> str:
             g = c["by_architecture"].get(a)
             row.append(", ".join(f"{k}: {v}" for k, v in g["first_critical_levels"].items()) if g else "–")
         lines.append("| " + " | ".join(row) + " |")
-    meta = summary.get("meta", {})
-    if meta:
-        facts = [f"{k}: {meta[k]}" for k in ("command", "runs", "seed", "episodes", "jobs", "wall_s") if k in meta]
-        lines += ["", "_" + "; ".join(facts) + "_"]
+    from synsimplex.experiments.report import study_meta_footer
+
+    lines += study_meta_footer(summary.get("meta", {}))
     return "\n".join(lines) + "\n"
 
 
 def write_regions_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> dict[str, Path]:
     """Write summary.json, table.md and runs.csv of the regions study (atomic)."""
-    from synsimplex.experiments.report import write_runs_csv, write_summary_json
-    from synsimplex.experiments.campaign import atomic_write_text
+    from synsimplex.experiments.report import write_study_report
 
-    out = Path(out_dir)
     summary = summarize_regions(records, meta)
-    paths = {"summary": write_summary_json(summary, out / "summary.json"),
-             "runs": write_runs_csv(records, out / "runs.csv")}
-    atomic_write_text(out / "table.md", regions_table_md(summary))
-    paths["table"] = out / "table.md"
-    return paths
+    return write_study_report(out_dir, records, summary, regions_table_md(summary))
 
 
 __all__ = [

@@ -497,3 +497,23 @@ def write_campaign_report(out_dir: Path | str, records: Sequence[Mapping[str, An
     atomic_write_text(out / "summary.md", campaign_md(summary))
     write_runs_csv(records, out / "runs.csv")
     return {"summary": out / "summary.json", "summary_md": out / "summary.md", "runs": out / "runs.csv"}
+
+
+STUDY_META_KEYS = ("command", "runs", "seed", "episodes", "jobs", "wall_s")
+
+
+def study_meta_footer(meta: Mapping[str, Any]) -> list[str]:
+    """The italic run-facts line closing a study's table.md (empty when there is no meta)."""
+    facts = [f"{k}: {meta[k]}" for k in STUDY_META_KEYS if k in meta]
+    return ["", "_" + "; ".join(facts) + "_"] if meta else []
+
+
+def write_study_report(out_dir: Path | str, records: Sequence[Mapping[str, Any]], summary: Mapping[str, Any],
+                       table_text: str) -> dict[str, Path]:
+    """Write a study's summary.json, runs.csv and table.md into ``out_dir`` (each atomic)."""
+    out = Path(out_dir)
+    paths = {"summary": write_summary_json(summary, out / "summary.json"),
+             "runs": write_runs_csv(records, out / "runs.csv")}
+    atomic_write_text(out / "table.md", table_text)
+    paths["table"] = out / "table.md"
+    return paths
