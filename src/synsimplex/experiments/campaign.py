@@ -457,7 +457,7 @@ def run_many(
         done = {r["key"]: r for r in existing if r["key"] in wanted}
     todo = [t for t in tasks if t.key not in done]
 
-    ray_mod = _connect_ray(address) if executor == "ray" and todo else None  # before any write
+    ray_mod = _connect_ray(address, jobs) if executor == "ray" and todo else None  # before any write
 
     total = len(tasks)
     n_done = 0
@@ -538,7 +538,9 @@ def _run_pool(todo, fn, trace_dir, finished, jobs, warm) -> None:
     pool.shutdown(wait=True)
 
 
-def _connect_ray(address: str | None):
+def _connect_ray(address: str | None, jobs: int | None = None):
+    """Connect to (or, with no address, start) Ray. A local Ray started here gets ``num_cpus=jobs``
+    so that ``--jobs`` bounds its workers as it bounds the process pool; a cluster's size is its own."""
     try:
         import ray
     except ImportError:
@@ -547,8 +549,9 @@ def _connect_ray(address: str | None):
     _check_reachable(address)
     try:
         if not ray.is_initialized():
+            local = {"num_cpus": jobs} if address is None and jobs else {}
             ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
-                     runtime_env={"env_vars": {"MPLBACKEND": "Agg", "SDL_VIDEODRIVER": "dummy"}})
+                     runtime_env={"env_vars": {"MPLBACKEND": "Agg", "SDL_VIDEODRIVER": "dummy"}}, **local)
     except Exception as exc:
         raise CampaignError(f"address: cannot connect to Ray at {address!r}: {type(exc).__name__}: {exc}") from None
     return ray
