@@ -2,8 +2,9 @@
 # decodes lanes, and the agent/obstacle head attends to the map queries (lanes -> obstacles), as
 # in UniAD-style models. Lane output is then *upstream* of the covered obstacle output: using it
 # in the safety layer is inadmissible (Theorem 3), exit status 1.
-# (A backbone that only feeds both heads, without lanes -> obstacles, would leave lanes
-# independent by Definition 2, with the backbone as a shared input noted in the verdict.)
+# (A backbone that only feeds both heads, without lanes -> obstacles, leaves lanes independent by
+# Definition 2, but the backbone is then a shared, faultable input of lanes and obstacles: the
+# tool rejects that too — Theorem 4's argument applied to the backbone, "common upstream cause".)
 #   synsimplex graph check examples/graphs/end-to-end-stack.yaml --evidence obstacles=1,lanes=1
 #   -> PS = 0.8 (lanes -> planner), SS = 0.88: the M2S edge adds the path lanes -> safety -> planner.
 name: end-to-end-stack

@@ -26,3 +26,4 @@ edges:
 simplex: {covered: obstacles, monitor: safety}
 m2s: [lanes]
 m2s_f: {lanes: 0.5}
+assumed_fault_free: [camera, lidar]   # sensors: the paper's 'No Sensor Failure' assumption

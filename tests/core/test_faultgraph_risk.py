@@ -309,9 +309,17 @@ def test_classification_agrees_with_networkx_reachability(case):
             assert c == "independent" and not closure.has_edge(n, cov) and not closure.has_edge(cov, n)
     expected = {"independent": "admissible", "upstream": "inadmissible", "downstream": "inadmissible", "covered": "inadmissible"}
     for s, v in graph.verdicts().items():
-        assert v.node_class == classes[s] and v.verdict == expected[classes[s]]
+        # an independent source with a faultable input shared with D_M is inadmissible (common cause)
+        common = (nx.ancestors(g, s) & nx.ancestors(g, cov)) - graph.assumed_fault_free
+        want = "inadmissible" if classes[s] == "independent" and common else expected[classes[s]]
+        assert v.node_class == classes[s] and v.verdict == want
         if v.verdict == "inadmissible":
             w = v.witness
+            if classes[s] == "independent":  # common cause: E ⇝ s → D_S ⇝ sink, E a shared input
+                assert w[0] in common and nx.has_path(g, w[0], cov)
+                head = w[: w.index(s) + 1]
+                assert all(g.has_edge(a, b) for a, b in zip(head, head[1:]))
+                w = w[w.index(s):]
             assert w[0] == s and w[1] == graph.monitor
             if v.status == "rejected":
                 assert w[-1] == s  # a cycle through the pair
@@ -411,3 +419,63 @@ def test_to_networkx_per_architecture():
     ss = g.to_networkx("ss")
     assert set(ss.predecessors("D_S")) == {"L", "B"}  # C is rejected (downstream): left out
     assert ss.edges["B", "D_S"]["kind"] == "m2s" and ss.edges["L", "D_S"]["kind"] == "depend"
+
+
+def _shared_backbone(fault_free=()):
+    return AutonomyGraph.from_dict({
+        "nodes": ["camera", "backbone", "lanes", "obstacles", "safety", "planner"],
+        "edges": [{"from": "camera", "to": "backbone", "f": 0.9}, {"from": "backbone", "to": "lanes", "f": 0.8},
+                  {"from": "backbone", "to": "obstacles", "f": 0.8}, {"from": "lanes", "to": "planner", "f": 0.7},
+                  {"from": "obstacles", "to": "planner", "f": 0.6}],
+        "simplex": {"covered": "obstacles", "monitor": "safety"},
+        "m2s": ["lanes"], "m2s_f": {"lanes": 0.5},
+        "assumed_fault_free": list(fault_free),
+    })
+
+
+def test_shared_faultable_input_makes_an_independent_source_inadmissible():
+    """lanes is independent of obstacles (Definition 2) but both come from one backbone: a backbone
+    fault with D_M faulty reaches the sink through the M2S edge under SS, never under PS."""
+    g = _shared_backbone(["camera"])
+    v = g.verdicts()["lanes"]
+    assert g.classify()["lanes"] == "independent" and v.verdict == "inadmissible"
+    assert v.witness == ("backbone", "lanes", "safety", "planner")
+    ev = {"obstacles": 1, "backbone": 1}
+    assert g.risk(ev, "ps").p == pytest.approx(0.8 * 0.7)  # backbone -> lanes -> planner only
+    # SS adds backbone -> lanes -> safety (faulty monitor) -> pair output -> planner
+    assert g.risk(ev, "ss").p > g.risk(ev, "ps").p
+    # the camera alone is shared too, but declared fault-free: only the backbone is named
+    assert "['backbone']" in v.reason
+
+
+def test_fault_free_shared_inputs_keep_an_independent_source_admissible():
+    g = AutonomyGraph.from_dict({
+        "nodes": ["camera", "lanes", "obstacles", "safety", "planner"],
+        "edges": [{"from": "camera", "to": "lanes"}, {"from": "camera", "to": "obstacles"},
+                  {"from": "lanes", "to": "planner"}, {"from": "obstacles", "to": "planner"}],
+        "simplex": {"covered": "obstacles", "monitor": "safety"}, "m2s": ["lanes"],
+    })
+    assert g.verdicts()["lanes"].verdict == "inadmissible"  # the camera may fail: common cause
+    ok = AutonomyGraph.from_dict({**g.to_dict(), "assumed_fault_free": ["camera"]})
+    assert ok.verdicts()["lanes"].verdict == "admissible"
+    assert AutonomyGraph.from_dict(ok.to_dict()).assumed_fault_free == {"camera"}
+
+
+@pytest.mark.parametrize("bad, message", [
+    (["nope"], "unknown node 'nope'"),
+    ("camera", "must be a list"),
+    (["obstacles"], "Simplex pair"),
+])
+def test_assumed_fault_free_validation(bad, message):
+    d = _shared_backbone().to_dict()
+    d["assumed_fault_free"] = bad
+    with pytest.raises(GraphError, match=message):
+        AutonomyGraph.from_dict(d)
+
+
+def test_assumed_fault_free_node_must_have_no_intrinsic_fault():
+    d = _shared_backbone().to_dict()
+    d["nodes"] = [n if n != "camera" else {"camera": 0.1} for n in d["nodes"]]
+    d["assumed_fault_free"] = ["camera"]
+    with pytest.raises(GraphError, match="intrinsic fault probability"):
+        AutonomyGraph.from_dict(d)

@@ -70,7 +70,7 @@ _LEAF_EVENTS = 14  # factoring stops and enumerates once this few events are lef
 DEFAULT_SAMPLES = 200_000
 
 _BLOCK_BITS = 20  # one numpy block enumerates 2^20 assignments of the "low" events
-_TOP_LEVEL_KEYS = ("nodes", "edges", "simplex", "m2s", "m2s_f", "name", "description")
+_TOP_LEVEL_KEYS = ("nodes", "edges", "simplex", "m2s", "m2s_f", "assumed_fault_free", "name", "description")
 _EDGE_KEYS = ("from", "to", "f")
 
 
@@ -553,6 +553,9 @@ class AutonomyGraph:
         monitor: D_S, the safety-layer node.
         m2s: proposed ML-to-safety sources (each adds the edge source → monitor in ``ss``).
         m2s_f: propagation probability of each proposed edge (default 1.0).
+        assumed_fault_free: nodes the analysis may take as fault-free when they are a *shared
+            input* of an M2S source and D_M — typically the sensors, under the paper's "No Sensor
+            Failure" assumption. Any other common ancestor makes the source inadmissible (below).
         name: a label for reports.
 
     Raises:
@@ -569,6 +572,7 @@ class AutonomyGraph:
         m2s: Iterable[str] = (),
         m2s_f: Mapping[str, float] | None = None,
         *,
+        assumed_fault_free: Iterable[str] = (),
         name: str = "",
     ) -> None:
         self.name = str(name)
@@ -589,6 +593,7 @@ class AutonomyGraph:
         self._graph = graph
         self._check_structure()
         self._m2s, self._m2s_f = self._parse_m2s(m2s, m2s_f)
+        self._fault_free = self._parse_fault_free(assumed_fault_free)
         self._classes: dict[str, NodeClass] | None = None
         self._verdicts: dict[str, M2SVerdict] | None = None
 
@@ -695,6 +700,30 @@ class AutonomyGraph:
             )
         self._sink = sinks[0]
 
+    def _parse_fault_free(self, names: Any) -> frozenset[str]:
+        if names is None:
+            return frozenset()
+        if isinstance(names, (str, bytes)) or not isinstance(names, Iterable):
+            raise GraphError(f"assumed_fault_free must be a list of node names, got {names!r}")
+        out = set()
+        for item in names:
+            n = _check_name("assumed_fault_free item", item)
+            if n not in self._intrinsic:
+                raise GraphError(f"assumed_fault_free: unknown node {n!r} (not in nodes)")
+            if self._intrinsic[n] > 0:
+                raise GraphError(
+                    f"assumed_fault_free: node {n!r} has an intrinsic fault probability {self._intrinsic[n]!r} > 0"
+                )
+            if n in (self._covered, self._monitor):
+                raise GraphError(f"assumed_fault_free: {n!r} is part of the Simplex pair")
+            out.add(n)
+        return frozenset(out)
+
+    @property
+    def assumed_fault_free(self) -> frozenset[str]:
+        """Shared inputs the admissibility analysis takes as fault-free (e.g. sensors)."""
+        return self._fault_free
+
     def _parse_m2s(self, m2s: Any, m2s_f: Any) -> tuple[tuple[str, ...], dict[str, float]]:
         if m2s is None:
             m2s = ()
@@ -756,6 +785,7 @@ class AutonomyGraph:
             simplex["monitor"],
             data.get("m2s") or [],
             data.get("m2s_f"),
+            assumed_fault_free=data.get("assumed_fault_free") or (),
             name=str(label) if label is not None else "",
         )
 
@@ -824,6 +854,8 @@ class AutonomyGraph:
             "m2s": list(self._m2s),
             "m2s_f": dict(self._m2s_f),
         }
+        if self._fault_free:
+            out["assumed_fault_free"] = sorted(self._fault_free)
         if self.name:
             out["name"] = self.name
         return out
@@ -920,13 +952,30 @@ class AutonomyGraph:
         for src in self._m2s:
             cls_ = classes[src]
             f = self._m2s_f[src]
-            if cls_ == "independent":
-                shared = sorted(nx.ancestors(g, src) & nx.ancestors(g, cov))
+            shared_all = nx.ancestors(g, src) & nx.ancestors(g, cov)
+            common = sorted(shared_all - self._fault_free)
+            if cls_ == "independent" and common:
+                # Theorem 4's argument applied to the shared input E: E ⇝ D_M and E ⇝ src → D_S, so
+                # P(sink=1 | D_M=1, E=1) > 0 under SS where PS guarantees 0.
+                e = min(common, key=lambda n: (len(nx.shortest_path(g, n, src)), n))
+                to_src = nx.shortest_path(g, e, src)
+                witness = (*to_src, mon, *self._pair_to_sink())
+                out[src] = M2SVerdict(
+                    src, cls_, "inadmissible", "inadmissible", "Theorem 4 (common upstream cause)",
+                    f"independent of {cov!r} by Definition 2, but it shares the upstream input(s) {common} with "
+                    f"{cov!r}: a fault in {e!r} can corrupt both {cov!r} and {mon!r} "
+                    f"({_format_path(witness)}), so P({sink}=1 | {cov}=1, {e}=1) > 0 whereas Perception Simplex "
+                    f"guarantees 0. List {e!r} under assumed_fault_free if it is a sensor covered by the "
+                    f"'No Sensor Failure' assumption.",
+                    witness, f,
+                )
+            elif cls_ == "independent":
+                shared = sorted(shared_all)
                 note = ""
                 if shared:
                     note = (
-                        f" Note: it shares the input(s) {shared} with {cov!r}; a fault there reaches both "
-                        f"(a multi-function failure, outside the PS/SS guarantee, Theorem 3)."
+                        f" It shares the input(s) {shared} with {cov!r}, assumed fault-free "
+                        f"(assumed_fault_free; paper 'No Sensor Failure')."
                     )
                 out[src] = M2SVerdict(
                     src, cls_, "admissible", "admissible", "Theorem 2",
