@@ -687,50 +687,38 @@ class Choices(BaseModel):
     @field_validator("obstacle_kind")
     @classmethod
     def _kinds(cls, value):
-        if value is None:
-            return value
         from synsimplex.sim.world import OBSTACLE_KINDS
 
-        for k in value:
-            if k not in OBSTACLE_KINDS:
-                raise ValueError(f"unknown obstacle kind {k!r} (choose from {', '.join(sorted(OBSTACLE_KINDS))})")
-        return value
+        return _one_of(value, sorted(OBSTACLE_KINDS), "obstacle kind")
 
     @field_validator("preset")
     @classmethod
     def _presets(cls, value):
-        if value is None:
-            return value
         from synsimplex.sim.scenarios import PRESET_RATES_HZ
 
-        for k in value:
-            if k not in PRESET_RATES_HZ:
-                raise ValueError(f"unknown scenario preset {k!r} (choose from {', '.join(PRESET_RATES_HZ)})")
-        return value
+        return _one_of(value, list(PRESET_RATES_HZ), "scenario preset")
 
     @field_validator("sensor")
     @classmethod
     def _sensors(cls, value):
-        if value is None:
-            return value
         from synsimplex.lidar.sensors import preset_names
 
-        known = tuple(preset_names())
-        for s in value:
-            if s not in known:
-                raise ValueError(f"unknown sensor preset {s!r} (choose from {', '.join(known)})")
-        return value
+        return _one_of(value, preset_names(), "sensor preset")
 
     @field_validator("fault")
     @classmethod
     def _faults(cls, value):
-        if value is None:
-            return value
-        known = _known_faults()
-        for f in value:
-            if f not in known:
-                raise ValueError(f"unknown fault type {f!r} (choose from {', '.join(known)})")
+        return _one_of(value, list(_known_faults()), "fault type")
+
+
+def _one_of(value: list[str] | None, known: Sequence[str], what: str) -> list[str] | None:
+    """Every listed choice must be a known name (pydantic validator body; None = not drawn)."""
+    if value is None:
         return value
+    for item in value:
+        if item not in known:
+            raise ValueError(f"unknown {what} {item!r} (choose from {', '.join(known)})")
+    return value
 
 
 class CampaignSpec(BaseModel):
