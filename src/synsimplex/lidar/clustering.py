@@ -24,7 +24,7 @@ import math
 import numba
 import numpy as np
 
-from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.range_image import RangeImage, image_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -72,16 +72,7 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
                 c = p % n_cols
                 d = np.float64(range_m[r, c])
                 for k in range(4):
-                    rr = r
-                    cc = c
-                    if k == 0:
-                        rr = r - 1
-                    elif k == 1:
-                        rr = r + 1
-                    elif k == 2:
-                        cc = c - 1 if c > 0 else n_cols - 1
-                    else:
-                        cc = c + 1 if c < n_cols - 1 else 0
+                    rr, cc = image_neighbour(r, c, k, n_cols)
                     if rr < 0 or rr >= n_rows:
                         continue
                     if raw[rr, cc] != 0 or not valid[rr, cc] or range_m[rr, cc] <= 0.0:

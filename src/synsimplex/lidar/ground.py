@@ -44,7 +44,7 @@ from typing import Literal
 import numba
 import numpy as np
 
-from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.range_image import RangeImage, image_neighbour
 
 GroundMethod = Literal["verified", "smoothed"]
 METHODS = ("verified", "smoothed")
@@ -197,16 +197,7 @@ def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
             c = p % n_cols
             a = alpha_s[r, c]
             for k in range(4):
-                rr = r
-                cc = c
-                if k == 0:
-                    rr = r - 1
-                elif k == 1:
-                    rr = r + 1
-                elif k == 2:
-                    cc = c - 1 if c > 0 else n_cols - 1
-                else:
-                    cc = c + 1 if c < n_cols - 1 else 0
+                rr, cc = image_neighbour(r, c, k, n_cols)
                 if rr < 0 or rr >= n_rows or ground[rr, cc] or range_m[rr, cc] <= 0.0:
                     continue
                 if abs(alpha_s[rr, cc] - a) < thr:

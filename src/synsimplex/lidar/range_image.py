@@ -290,4 +290,17 @@ def project(
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)
 
 
-__all__ = ["DROP_KEYS", "RangeImage", "column_of", "project"]
+__all__ = ["DROP_KEYS", "RangeImage", "column_of", "image_neighbour", "project"]
+
+
+@numba.njit(cache=True, inline="always")
+def image_neighbour(r: int, c: int, k: int, n_cols: int) -> tuple[int, int]:
+    """The k-th 4-neighbour (k = 0 up, 1 down, 2 left, 3 right) of pixel (r, c); columns wrap
+    around in azimuth, rows do not (the caller checks 0 <= row < n_rows)."""
+    if k == 0:
+        return r - 1, c
+    if k == 1:
+        return r + 1, c
+    if k == 2:
+        return r, (c - 1 if c > 0 else n_cols - 1)
+    return r, (c + 1 if c < n_cols - 1 else 0)
