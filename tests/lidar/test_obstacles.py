@@ -102,6 +102,12 @@ def test_json_record_and_errors() -> None:
     with pytest.raises(ValueError, match="shape"):
         extract_obstacles(_ri(xyz), labels[:, :5])
     assert extract_obstacles(_ri(xyz), np.zeros_like(labels)) == []
+    negative = labels.copy()
+    negative[2, 7] = -3
+    with pytest.raises(ValueError, match=">= 0, got -3"):
+        extract_obstacles(_ri(xyz), negative)
+    # any integer dtype is accepted (the kernel runs on int32 / int64)
+    assert [o.n_points for o in extract_obstacles(_ri(xyz), labels.astype(np.uint8))] == [4]
 
 
 def test_annotated_box_geometry() -> None:
@@ -145,3 +151,22 @@ def test_load_annotations(nuscenes_annotations: Path, tmp_path: Path) -> None:
     bad.write_text('{"boxes": [{"center_xyz": [1, 2, 3], "size_xyz": [1, 0, 1], "yaw": 0}]}')
     with pytest.raises(AnnotationError, match="must be > 0"):
         load_annotations(str(bad))
+
+
+def test_hull_of_a_face_seen_head_on() -> None:
+    """A noise-free ray-cast box returns long runs of points at one x (its rear face) plus its
+    side; the hull must still be exact (the x-tie order once was an insertion sort)."""
+    rows, cols = 48, 64
+    xyz = np.zeros((rows, cols, 3), np.float32)
+    labels = np.ones((rows, cols), np.int32)
+    ys = np.linspace(-0.9, 0.9, cols - 8)
+    for r in range(rows):
+        xyz[r, : cols - 8, 0] = 20.0  # rear face: one x
+        xyz[r, : cols - 8, 1] = ys[::-1] if r % 2 else ys
+        xyz[r, cols - 8:, 0] = 20.0 + np.linspace(0.2, 4.5, 8)  # side face: one y
+        xyz[r, cols - 8:, 1] = 0.9
+        xyz[r, :, 2] = -1.5 + 0.03 * r
+    (o,) = extract_obstacles(_ri(xyz), labels)
+    expected = shapely.MultiPoint(xyz[..., :2].reshape(-1, 2).astype(float)).convex_hull
+    assert o.footprint.symmetric_difference(expected).area < 1e-9
+    assert o.footprint.area == pytest.approx(0.5 * 1.8 * 4.5, rel=1e-6)

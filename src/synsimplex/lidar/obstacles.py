@@ -70,31 +70,50 @@ def _cross(ox, oy, ax, ay, bx, by):
 
 
 @numba.njit(cache=True)
-def group_kernel(labels, xyz, n_labels):
-    """Group the returns of labels 1..n_labels (counting sort) and compute per cluster:
-    offsets (K+1), grouped points (M, 3), z_min, z_max, index of the horizontally closest
-    point (into the grouped points), its distance (m), and the convex hull of (x, y)
-    (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1) into hull_xy (H, 2))."""
+def group_kernel(labels, xyz):
+    """Group the labelled returns (labels 1..K, K = the largest label) by a counting sort over the
+    labelled pixels only and compute per cluster: offsets (K+1), grouped points (M, 3), z_min,
+    z_max, index of the horizontally closest point (into the grouped points), its distance (m),
+    and the convex hull of (x, y) (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1)
+    into hull_xy (H, 2)). Also returns K and the smallest label (< 0 = invalid input; then
+    nothing else is computed)."""
     n_rows, n_cols = labels.shape
+    flat = labels.ravel()
+    where = np.empty(flat.shape[0], dtype=np.int64)
+    n_lab_px = 0
+    n_labels = 0
+    smallest = 0
+    for i in range(flat.shape[0]):  # the one full pass over the image
+        lab = flat[i]
+        if lab != 0:
+            where[n_lab_px] = i
+            n_lab_px += 1
+            if lab > n_labels:
+                n_labels = lab
+            if lab < smallest:
+                smallest = lab
+    if smallest < 0:  # invalid input: the caller raises
+        n_labels = 0
+        n_lab_px = 0
     counts = np.zeros(n_labels + 1, dtype=np.int64)
-    for r in range(n_rows):
-        for c in range(n_cols):
-            counts[labels[r, c]] += 1
+    for j in range(n_lab_px):
+        counts[flat[where[j]]] += 1
     offsets = np.zeros(n_labels + 1, dtype=np.int64)
     for k in range(1, n_labels + 1):
         offsets[k] = offsets[k - 1] + counts[k]
     total = offsets[n_labels]
     pts = np.empty((total, 3), dtype=np.float32)
     fill = offsets[:-1].copy()
-    for r in range(n_rows):
-        for c in range(n_cols):
-            lab = labels[r, c]
-            if lab > 0:
-                j = fill[lab - 1]
-                pts[j, 0] = xyz[r, c, 0]
-                pts[j, 1] = xyz[r, c, 1]
-                pts[j, 2] = xyz[r, c, 2]
-                fill[lab - 1] = j + 1
+    for j in range(n_lab_px):
+        i = where[j]
+        lab = flat[i]
+        r = i // n_cols
+        c = i - r * n_cols
+        q = fill[lab - 1]
+        pts[q, 0] = xyz[r, c, 0]
+        pts[q, 1] = xyz[r, c, 1]
+        pts[q, 2] = xyz[r, c, 2]
+        fill[lab - 1] = q + 1
     z_min = np.empty(n_labels, dtype=np.float64)
     z_max = np.empty(n_labels, dtype=np.float64)
     closest = np.empty(n_labels, dtype=np.int64)
@@ -167,16 +186,12 @@ def group_kernel(labels, xyz, n_labels):
                 keep[j] = not (inside and edges > 0)  # all extremes at one index: nothing is inside
         xs = xs_all[keep]
         ys = ys_all[keep]
-        # monotone chain on (x, y) in lexicographic order
-        order = np.argsort(xs)
+        # monotone chain on (x, y) in lexicographic order: a stable sort by x of the points
+        # sorted by y (ties in x are not short: a box face seen head-on by a noise-free
+        # ray-caster returns hundreds of points at one x, where an insertion sort is quadratic)
+        by_y = np.argsort(ys, kind="mergesort")
+        order = by_y[np.argsort(xs[by_y], kind="mergesort")]
         m = xs.shape[0]
-        for i in range(1, m):  # ties in x: order by y (runs of equal x are short)
-            j = i
-            while j > 0 and xs[order[j - 1]] == xs[order[j]] and ys[order[j - 1]] > ys[order[j]]:
-                tmp = order[j - 1]
-                order[j - 1] = order[j]
-                order[j] = tmp
-                j -= 1
         stack = np.empty(2 * m + 1, dtype=np.int64)
         t = 0
         for i in range(m):  # lower hull
@@ -206,7 +221,7 @@ def group_kernel(labels, xyz, n_labels):
             hull_xy[h + i, 1] = ys[stack[i]]
         h += n_h
         hull_offsets[k + 1] = h
-    return offsets, pts, z_min, z_max, closest, dist, hull_xy[:h], hull_offsets
+    return n_labels, smallest, offsets, pts, z_min, z_max, closest, dist, hull_xy[:h], hull_offsets
 
 
 def extract_obstacles(
@@ -231,14 +246,16 @@ def extract_obstacles(
         )
     if not (np.isfinite(degenerate_buffer_m) and degenerate_buffer_m > 0):
         raise ValueError(f"degenerate_buffer_m must be > 0, got {degenerate_buffer_m!r}")
-    n_labels = int(labels.max(initial=0))
+    if labels.dtype not in (np.int32, np.int64):  # the kernel's two compiled label types
+        labels = labels.astype(np.int64)
+    n_labels, smallest, offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = group_kernel(
+        np.ascontiguousarray(labels), range_image.xyz
+    )
+    if smallest < 0:
+        raise ValueError(f"obstacle labels must be >= 0, got {int(smallest)}")
     if n_labels == 0:
         return []
-    if labels.min() < 0:
-        raise ValueError(f"obstacle labels must be >= 0, got {int(labels.min())}")
-    offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = group_kernel(
-        np.ascontiguousarray(labels, dtype=np.int64), range_image.xyz, n_labels
-    )
+    n_labels = int(n_labels)
     n_hull = np.diff(hull_off)
     if (np.diff(offsets) == 0).any():
         k = int(np.flatnonzero(np.diff(offsets) == 0)[0])
