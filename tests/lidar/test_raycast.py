@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from synsimplex.lidar.raycast import (
     GROUND_HIT,
@@ -19,6 +21,8 @@ from synsimplex.lidar.raycast import (
     simulate,
     simulate_range_image,
 )
+from synsimplex.lidar.io import PointCloudError
+from synsimplex.lidar.range_image import project
 from synsimplex.lidar.sensors import LidarSpec, get_sensor
 
 
@@ -236,3 +240,42 @@ def test_inside_a_box_sees_its_wall(small):
     room = Box((0.0, 0.0, 0.0), (10.0, 10.0, 10.0))
     rc = cast(small, [room], ground=False)
     np.testing.assert_allclose(rc.xyz[1, 0, 0], 5.0, atol=1e-9)  # horizontal beam hits x = +5 wall
+
+
+_box_params = st.tuples(
+    st.floats(-60.0, 60.0), st.floats(-30.0, 30.0),  # centre x, y, m
+    st.floats(0.3, 6.0), st.floats(0.3, 3.0), st.floats(0.3, 3.5),  # length, width, height, m
+    st.floats(-math.pi, math.pi),  # yaw, rad
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sensor=st.sampled_from(["hdl32", "vlp16", "carla-64"]),
+    params=st.lists(_box_params, max_size=4),
+    noise=st.sampled_from([0.0, 0.02, 0.5]),
+    dropout=st.sampled_from([0.0, 0.1]),
+    min_range=st.sampled_from([None, 3.0]),
+    seed=st.integers(0, 2**16),
+)
+def test_organized_frame_equals_the_projected_cloud(sensor, params, noise, dropout, min_range, seed):
+    """simulate_range_image builds the image directly; it must equal project(simulate()) array for
+    array (same rng state), drop counts included — the simulator hands it to the detector."""
+    spec = get_sensor(sensor)
+    if min_range is not None:
+        spec = spec.with_(min_range_m=min_range)
+    H = spec.mount_height_m
+    boxes = [ground_box(H, x, y, length, width, height, yaw_rad=yaw) for x, y, length, width, height, yaw in params]
+    kw = dict(noise_std_m=noise, dropout=dropout)
+    cloud = simulate(spec, boxes, rng=np.random.default_rng(seed), **kw)
+    if len(cloud) == 0:  # the sensor sits inside a box: both paths reject the empty sweep
+        with pytest.raises(PointCloudError, match="empty"):
+            simulate_range_image(spec, boxes, rng=np.random.default_rng(seed), **kw)
+        return
+    direct = simulate_range_image(spec, boxes, rng=np.random.default_rng(seed), **kw)
+    via_cloud = project(cloud, spec)
+    np.testing.assert_array_equal(direct.range_m, via_cloud.range_m)
+    np.testing.assert_array_equal(direct.xyz, via_cloud.xyz)
+    np.testing.assert_array_equal(direct.point_index, via_cloud.point_index)
+    assert direct.dropped == via_cloud.dropped
+    assert direct.spec == spec

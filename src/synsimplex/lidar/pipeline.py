@@ -18,7 +18,7 @@ import numpy as np
 
 from synsimplex.lidar.clustering import label_clusters
 from synsimplex.lidar.ground import METHODS, ground_mask
-from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.obstacles import Obstacle, extract_obstacles
 from synsimplex.lidar.range_image import RangeImage, project
 from synsimplex.lidar.sensors import LidarSpec
@@ -136,11 +136,24 @@ class LidarDetector:
         """Run every kernel once on a small synthetic sweep (both ground methods)."""
         warm_kernels()
 
-    def detect(self, cloud: PointCloud) -> Detection:
-        """Detect obstacles in one sweep (sensor frame). Raises ``PointCloudError`` on bad input."""
+    def detect(self, cloud: PointCloud | RangeImage) -> Detection:
+        """Detect obstacles in one sweep (sensor frame). Raises ``PointCloudError`` on bad input.
+
+        ``cloud`` is a point cloud (projected here) or an organized frame already laid out as
+        this detector's range image (e.g. :func:`synsimplex.lidar.raycast.simulate_range_image`);
+        the latter must carry this detector's spec, since the rows are its beams.
+        """
         cfg = self.config
         t0 = time.perf_counter()
-        ri = project(cloud, self.spec)
+        if isinstance(cloud, RangeImage):
+            if cloud.spec != self.spec:
+                raise PointCloudError(
+                    f"range image of sensor {cloud.spec.name!r} handed to a detector for {self.spec.name!r}: "
+                    "an organized frame must use the detector's own beam table and columns"
+                )
+            ri = cloud
+        else:
+            ri = project(cloud, self.spec)
         t1 = time.perf_counter()
         ground = ground_mask(
             ri, cfg.ground_angle_deg, cfg.ground_method, cfg.smooth_window, lowest_tol_m=cfg.lowest_ground_tol_m

@@ -44,7 +44,7 @@ from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.sensors import LidarSpec
 
 DROP_KEYS = ("nonfinite", "too_close", "out_of_range", "off_beam", "bad_ring", "duplicate_cell")
-_MIN_VALID_RANGE_M = 1e-3  # a 0 range must stay the "empty" marker
+MIN_VALID_RANGE_M = 1e-3  # a 0 range must stay the "empty" marker
 
 
 @dataclass(frozen=True, eq=False)
@@ -281,7 +281,7 @@ def project(
         tan_bottom,
         n_beams,
         spec.n_cols,
-        max(float(spec.min_range_m), _MIN_VALID_RANGE_M),
+        max(float(spec.min_range_m), MIN_VALID_RANGE_M),
         float(spec.max_range_m),
         _column_edges(int(spec.n_cols)),
         _WEDGE_MARGIN_RAD,

@@ -32,7 +32,7 @@ from typing import Any, Iterable, Sequence
 import numba
 import numpy as np
 
-from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.sensors import LidarSpec
 
 #: hit code of a ground return in :class:`RayCast.hit_id` (boxes are 0, 1, …; no return = -1)
@@ -237,14 +237,24 @@ def beam_directions(spec: LidarSpec) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _directions(incl_rad: tuple[float, ...], n_cols: int) -> np.ndarray:
+def _direction_factors(incl_rad: tuple[float, ...], n_cols: int) -> tuple[np.ndarray, ...]:
+    """cos / sin of the beam inclinations and of the column-centre azimuths (read-only, cached):
+    a ray's direction is (cos_incl·cos_az, cos_incl·sin_az, sin_incl)."""
     incl = np.asarray(incl_rad, dtype=np.float64)
     az = (np.arange(n_cols) + 0.5) * (2.0 * math.pi / n_cols)
-    ce, se = np.cos(incl)[:, None], np.sin(incl)[:, None]
-    d = np.empty((incl.shape[0], n_cols, 3))
-    d[..., 0] = ce * np.cos(az)[None, :]
-    d[..., 1] = ce * np.sin(az)[None, :]
-    d[..., 2] = np.broadcast_to(se, (incl.shape[0], n_cols))
+    out = (np.cos(incl), np.sin(incl), np.cos(az), np.sin(az))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=16)
+def _directions(incl_rad: tuple[float, ...], n_cols: int) -> np.ndarray:
+    ce, se, ca, sa = _direction_factors(incl_rad, n_cols)
+    d = np.empty((ce.shape[0], n_cols, 3))
+    d[..., 0] = ce[:, None] * ca[None, :]
+    d[..., 1] = ce[:, None] * sa[None, :]
+    d[..., 2] = np.broadcast_to(se[:, None], (ce.shape[0], n_cols))
     d.setflags(write=False)
     return d
 
@@ -299,30 +309,36 @@ def _cast_kernel(
     for r in range(n_rows):
         cos_incl[r] = np.cos(incl[r])
         sin_incl[r] = np.sin(incl[r])
-    # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
-    # the cores when tests or campaigns run in parallel processes
+    # per column, the boxes whose bounding circle overlaps its azimuth (most columns have none)
+    cand = np.empty((n_cols, max(n_boxes, 1)), dtype=np.int64)
+    n_cand = np.zeros(n_cols, dtype=np.int64)
+    cos_az = np.empty(n_cols)
+    sin_az = np.empty(n_cols)
     for c in range(n_cols):
         az = (c + 0.5) * dphi
-        ca, sa = np.cos(az), np.sin(az)
-        cand = np.empty(n_boxes, dtype=np.int64)
-        n_cand = 0
+        cos_az[c] = np.cos(az)
+        sin_az[c] = np.sin(az)
         for b in range(n_boxes):
             dev = abs((az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi)
             if dev <= table[b, 9] + 1e-9:
-                cand[n_cand] = b
-                n_cand += 1
-        for r in range(n_rows):
-            ce = cos_incl[r]
-            dx = ce * ca
-            dy = ce * sa
-            dz = sin_incl[r]
-            best = np.inf
-            best_id = -1
-            if use_ground and dz < 0.0:
-                best = mount_height / (-dz)
-                best_id = -2
-            for k in range(n_cand):
-                b = cand[k]
+                cand[c, n_cand[c]] = b
+                n_cand[c] += 1
+    # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
+    # the cores when tests or campaigns run in parallel processes. Row-major order: the writes
+    # run along the output rows, and a row's ground range is one number.
+    for r in range(n_rows):
+        ce = cos_incl[r]
+        dz = sin_incl[r]
+        ground = np.inf
+        if use_ground and dz < 0.0:
+            ground = mount_height / (-dz)
+        for c in range(n_cols):
+            best = ground
+            best_id = -2 if ground < np.inf else -1
+            for k in range(n_cand[c]):
+                b = cand[c, k]
+                dx = ce * cos_az[c]
+                dy = ce * sin_az[c]
                 cb = table[b, 6]
                 sb = table[b, 7]
                 # ray origin and direction in the box frame (origin at the box centre)
@@ -544,14 +560,70 @@ def simulate_range_image(
     rng: np.random.Generator | None = None,
     ground: bool = True,
 ):
-    """Simulated sweep projected to a :class:`~synsimplex.lidar.range_image.RangeImage`.
+    """Simulated sweep as an organized frame: a :class:`~synsimplex.lidar.range_image.RangeImage`.
 
-    Built with :func:`synsimplex.lidar.range_image.project` (the same path real scans take), so
-    every return lands in its own ray's cell. Arguments as :func:`cast`.
+    Identical, array for array, to ``project(simulate(...), spec)`` with the same ``rng`` state
+    (tested), without building the point list and projecting it back: every ray is cast at its
+    column's centre, so its return lands in its own ray's cell, and the cell values are computed
+    from the same float32 points with the same range limits as :func:`project`. This is the
+    frame an organized driver (ring and azimuth index per return) hands the detector.
+    Arguments as :func:`cast`.
     """
-    from synsimplex.lidar.range_image import project
+    from synsimplex.lidar.range_image import DROP_KEYS, MIN_VALID_RANGE_M, RangeImage
 
-    return project(simulate(spec, boxes, noise_std_m=noise_std_m, dropout=dropout, rng=rng, ground=ground), spec)
+    _check_cast_args(spec, noise_std_m, dropout, rng)
+    rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
+    ce, se, ca, sa = _direction_factors(spec.beam_inclinations_rad, int(spec.n_cols))
+    rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(
+        rng_out, ids, ce, se, ca, sa, NO_HIT, max(float(spec.min_range_m), MIN_VALID_RANGE_M),
+        float(spec.max_range_m),
+    )
+    if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
+        raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
+    dropped = dict.fromkeys(DROP_KEYS, 0)
+    dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
+    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped)
+
+
+@numba.njit(cache=True)
+def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, min_range, max_range):
+    """Range image of a cast: per hit, the float32 point of :func:`_gather_kernel` and its 3-D range
+    computed from it exactly as the projection kernel does (float64 sums, float32 result), the
+    range limits applied to that value; point_index in :func:`simulate` order; also the number of
+    returns. The ray direction is rebuilt from its row and column factors with the very products
+    :func:`beam_directions` holds (a fraction of the memory traffic of the (R, C, 3) table)."""
+    n_rows, n_cols = hit_id.shape
+    rng = np.zeros((n_rows, n_cols), dtype=np.float32)
+    img = np.zeros((n_rows, n_cols, 3), dtype=np.float32)
+    idx = np.full((n_rows, n_cols), -1, dtype=np.int32)
+    too_close = 0
+    too_far = 0
+    k = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if hit_id[r, c] == no_hit:
+                continue
+            rr = range_m[r, c]
+            px = np.float32((cos_incl[r] * cos_az[c]) * rr)
+            py = np.float32((cos_incl[r] * sin_az[c]) * rr)
+            pz = np.float32(sin_incl[r] * rr)
+            x = np.float64(px)
+            y = np.float64(py)
+            z = np.float64(pz)
+            rho = math.sqrt(x * x + y * y)
+            r3 = math.sqrt(rho * rho + z * z)
+            if r3 < min_range:
+                too_close += 1
+            elif r3 > max_range:
+                too_far += 1
+            else:
+                rng[r, c] = np.float32(r3)
+                img[r, c, 0] = px
+                img[r, c, 1] = py
+                img[r, c, 2] = pz
+                idx[r, c] = k
+            k += 1
+    return rng, img, idx, k, too_close, too_far
 
 
 __all__ = [
