@@ -11,6 +11,7 @@ seed: 0
 architectures: [ss]
 set:
   preset: default               # no "cruise above v_max_safe" requirement of the paper preset
+  sim.end_when_passed: true     # stop once the obstacle is behind the ego: the outcome is settled
 ranges:
   ego_speed_mps: [6.0, 20.5]    # ML cruise speed (= initial speed)
   obstacle_distance_m: [40.0, 110.0]

@@ -45,6 +45,25 @@ def test_replay_without_the_obstacle_reproduces_the_nominal_run_exactly(exp1):
     assert c_rep == c_nom and xs_rep == xs_nom
 
 
+def test_lazy_recording_equals_the_whole_nominal_run(exp1):
+    """build_mission records the nominal run on demand (NominalRecorder); replaying it in pieces
+    must hand out the very proposals of the run recorded at once, and stop growing at its end."""
+    from synsimplex.sim.runner import NominalRecorder
+
+    whole = list(NominalRecorder(exp1, 6).until(float("inf")))
+    rec = NominalRecorder(exp1, 6)
+    replay = ReplayFault(rec.until(0.0), extend=rec.until)
+    assert len(replay.record) < len(whole) / 5  # only about CHUNK_S recorded up front
+    dt = exp1.sim.dt_s
+    got = [replay._at(k * dt) for k in range(len(whole) + 40)]  # 40 ticks beyond the end: held
+    assert rec.finished and len(replay.record) == len(whole)
+    assert [r.t_s for r in replay.record] == [r.t_s for r in whole]
+    assert [p.control for p in got[: len(whole)]] == [r.proposal.control for r in whole]
+    assert [p.plan for p in got[: len(whole)]] == [r.proposal.plan for r in whole]
+    assert all(p is got[len(whole) - 1] for p in got[len(whole):])
+    assert [r.proposal.control for r in record_nominal(exp1.sample(6))] == [r.proposal.control for r in whole]
+
+
 def test_replay_with_the_obstacle_misses_it_and_keeps_lanes_current(exp1):
     inst = exp1.sample(4)
     mission = build_mission(inst)

@@ -73,6 +73,40 @@ def test_safety_layer_stops_before_the_missed_obstacle(exp1):
     assert r.trace["brake"][i] == 1.0 and r.trace["throttle"][i] == 0.0
 
 
+@pytest.mark.parametrize("fault", ["replay", "drop"])
+def test_end_when_passed_cuts_the_episode_but_not_its_outcome(fault):
+    """sim.end_when_passed ends an episode once the obstacle is behind the ego ("passed"): the
+    episode up to there is unchanged, and the full-route run of the same seed does not collide
+    afterwards (the outcome was settled). Uses the campaign's in-envelope ss set-up."""
+    base = {"preset": "default", "fault.type": fault, "ego.cruise_speed_mps": "15",
+            "obstacles.0.distance_m": "45"}
+    n_passed = 0
+    for seed in range(3):
+        short = run_episode(load_scenario("exp1_in_lane", {**base, "sim.end_when_passed": "true"}), "ss", seed)
+        full = run_episode(load_scenario("exp1_in_lane", base), "ss", seed)
+        n = len(short.trace["t"])
+        assert {k: v[:n] for k, v in full.trace.items()} == short.trace
+        assert short.collided == full.collided is False
+        if short.end_reason == "passed":
+            n_passed += 1
+            assert not short.completed and full.end_reason == "completed" and short.time_s < full.time_s - 1.0
+        else:
+            assert short.end_reason == full.end_reason
+    if fault == "drop":  # the live planner changes lanes around the obstacle: passed every time
+        assert n_passed == 3
+
+
+@pytest.mark.parametrize("arch", ["ps", "ss"])
+def test_organized_and_point_cloud_lidar_give_the_same_episode(arch):
+    """The simulator hands the detector range images by default; a point-cloud LiDAR (projected by
+    the detector) must give the very same episode, noise and dropout included."""
+    noisy = {**SHORT, "lidar.noise_std_m": "0.03", "lidar.dropout": "0.05", "preset": "default"}
+    organized = run_episode(load_scenario("exp1_in_lane", noisy), arch, 4)
+    cloud = run_episode(load_scenario("exp1_in_lane", {**noisy, "lidar.organized": "false"}), arch, 4)
+    assert organized.trace == cloud.trace and organized.to_record() == cloud.to_record()
+    assert organized.interventions["brake"] > 0  # the frames mattered: the layer braked for the obstacle
+
+
 @pytest.mark.parametrize("arch", ["ps", "ss"])
 def test_an_ml_exception_is_a_fault_the_safety_layer_brakes_for(arch):
     sc = load_scenario("exp1_in_lane", {**SHORT, "fault.type": "crash", "fault.crash_at_s": "0.5"})

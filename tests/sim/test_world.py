@@ -11,6 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import Control
 from synsimplex.sim.world import (
@@ -25,8 +27,8 @@ from synsimplex.sim.world import (
 )
 
 
-def make_world(obstacles=(), *, speed=10.0, lane=1, lidar=False, rate_hz=10.0, **cfg):
-    mount = LidarMountConfig(get_sensor("carla-64").with_(rotation_hz=rate_hz)) if lidar else None
+def make_world(obstacles=(), *, speed=10.0, lane=1, lidar=False, rate_hz=10.0, organized=True, **cfg):
+    mount = LidarMountConfig(get_sensor("carla-64").with_(rotation_hz=rate_hz), organized=organized) if lidar else None
     return World(WorldConfig(lidar=mount, **cfg), obstacles, ego_lane=lane, initial_speed_mps=speed)
 
 
@@ -113,9 +115,13 @@ def test_route_end():
 
 def test_lidar_frame_sees_the_box_at_the_right_distance_and_the_ground():
     car = ObstacleSpec.of_kind("car", 30.0 + 2.25, -3.5)  # rear face 30 m ahead of the sensor (x offset 0)
-    w = make_world([car], lidar=True, lane=1)
+    w = make_world([car], lidar=True, lane=1, organized=False)
     spec = w.config.lidar.spec
     cloud = w.lidar_frame()
+    assert isinstance(cloud, PointCloud)
+    organized = make_world([car], lidar=True, lane=1).lidar_frame()
+    assert isinstance(organized, RangeImage) and organized.spec == spec
+    np.testing.assert_array_equal(organized.xyz[organized.valid], cloud.xyz)  # the same returns, row by row
     z = cloud.xyz[:, 2]
     ground = np.abs(z + spec.mount_height_m) < 1e-3
     assert ground.sum() > 1000
@@ -226,3 +232,17 @@ def test_overlap_and_distance_agree_with_shapely(a, b):
         assert not convex_overlap(pa, pb)
     if ga.intersection(gb).area > 1e-6:
         assert convex_overlap(pa, pb)
+
+
+def test_obstacles_passed_needs_every_obstacle_behind_and_none_moving_forward():
+    car = ObstacleSpec.of_kind("car", 20.0, -3.5)  # ego lane 1 centre y = -3.5
+    w = make_world([car], lane=0, speed=15.0)  # beside it, one lane to the left
+    assert not w.obstacles_passed(5.0)
+    drive(w, Control(throttle=0.3), 1.4)  # ~21 m: the ego's rear is just past the car's front
+    rear = w.ego_corners()[:, 0].min()
+    front = car.x_m + 0.5 * car.length_m
+    assert rear > front  # the ego is past the car
+    assert w.obstacles_passed(rear - front - 0.01) and not w.obstacles_passed(rear - front + 0.01)
+    assert not make_world(speed=15.0).obstacles_passed(0.0)  # no obstacle: nothing to pass
+    mover = ObstacleSpec(x_m=-30.0, y_m=-3.5, length_m=4.5, width_m=1.8, height_m=1.5, speed_mps=20.0)
+    assert not make_world([mover], lane=1, speed=10.0).obstacles_passed(0.0)  # closing in from behind

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, replace
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -61,17 +61,22 @@ class ReplayFault:
         live: a live stack that answers S2M requests and then takes over (None = cannot replan).
         hidden_object_ids: objects the live stack must not see (the missed obstacles); None =
             every object absent from the record's detections.
+        extend: a lazily recorded nominal run: ``extend(t_s)`` returns the nominal record from
+            its first tick, run on to at least ``t_s`` where it can (``record`` is its first
+            part); what lies beyond the replay's copy is appended, and no growth means the
+            recording has ended. Called only when a tick lies beyond the copy, so an episode
+            that ends early never pays for the rest of the nominal run.
     """
 
     def __init__(self, record: Sequence[RecordedProposal], *, lane_detector=None, live: MissionLayer | None = None,
-                 hidden_object_ids: Iterable[int] | None = None) -> None:
+                 hidden_object_ids: Iterable[int] | None = None,
+                 extend: Callable[[float], Sequence[RecordedProposal]] | None = None) -> None:
         if not record:
             raise ValueError("ReplayFault needs a non-empty record of nominal proposals")
-        times = [float(r.t_s) for r in record]
-        if any(b < a for a, b in zip(times, times[1:])):
-            raise ValueError("ReplayFault record must be in time order")
-        self.record = tuple(record)
-        self._times = times
+        self.record: list[RecordedProposal] = []
+        self._times: list[float] = []
+        self._append(record)
+        self._extend = extend
         self.lane_detector = lane_detector
         self.live = live
         self.hidden_object_ids = None if hidden_object_ids is None else frozenset(int(i) for i in hidden_object_ids)
@@ -92,7 +97,21 @@ class ReplayFault:
             objects = tuple(o for o in observation.objects if o.object_id not in self.hidden_object_ids)
         return replace(observation, objects=objects)
 
+    def _append(self, more: Sequence[RecordedProposal]) -> None:
+        times = [float(r.t_s) for r in more]
+        seq = self._times[-1:] + times
+        if any(b < a for a, b in zip(seq, seq[1:])):
+            raise ValueError("ReplayFault record must be in time order")
+        self.record.extend(more)
+        self._times.extend(times)
+
     def _at(self, t_s: float) -> Proposal:
+        if self._extend is not None and float(t_s) > self._times[-1] + 1e-9:
+            more = self._extend(float(t_s))[len(self.record):]
+            if more:
+                self._append(more)
+            else:  # the recording has ended: hold its last proposal
+                self._extend = None
         k = bisect.bisect_right(self._times, float(t_s) + 1e-9) - 1
         k = min(max(k, 0), len(self.record) - 1)
         self.replayed_index = k

@@ -115,7 +115,8 @@ class Observation:
     """What the world hands the ML layer each control tick (ground truth, ego frame).
 
     The reference perception turns ``objects`` and ``lanes`` into noisy detections; a user's
-    stack may ignore them and use the raw ``cloud`` (a :class:`synsimplex.lidar.io.PointCloud`).
+    stack may ignore them and use the raw ``cloud`` (a :class:`synsimplex.lidar.io.PointCloud`, or a
+    :class:`synsimplex.lidar.range_image.RangeImage` from the simulator's organized LiDAR).
     """
 
     t_s: float

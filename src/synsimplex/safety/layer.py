@@ -585,7 +585,7 @@ class SafetyLayer:
 
         Args:
             t_s: simulation time, s (non-decreasing).
-            cloud: a new LiDAR sweep (PointCloud) or None (no new frame this tick).
+            cloud: a new LiDAR sweep (PointCloud, or a RangeImage in the detector's layout) or None (no new frame this tick).
             ego: the ego's state (world pose of the ego-frame origin, speed, body size).
             proposal: the ML layer's proposal; None = the ML layer raised / produced nothing.
             recompute: S2M: ``recompute(guardrails) -> Proposal | None`` (e.g. a bound

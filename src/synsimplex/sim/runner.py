@@ -18,8 +18,9 @@ Episode protocol, per control tick of ``sim.dt_s``:
 4. the command is applied and the world advances ``dt``.
 
 The episode ends on a collision (``"collision"``), route completion (``"completed"``), standstill
-(speed < ``sim.standstill_speed_mps``) after a brake-level intervention (``"stopped"``), or
-``sim.timeout_s`` (``"timeout"``).
+(speed < ``sim.standstill_speed_mps``) after a brake-level intervention (``"stopped"``), every
+obstacle behind the ego with ``sim.end_when_passed`` (``"passed"``; see ``World.obstacles_passed``),
+or ``sim.timeout_s`` (``"timeout"``).
 
 The replay fault needs the nominal run: :func:`record_nominal` drives the reference stack in the same
 sampled scene without obstacles until shortly after its route end (cached per scenario and seed).
@@ -31,7 +32,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 
 from synsimplex.mission.faults import CrashAfter, DropDetections, RecordedProposal, ReplayFault
@@ -42,7 +43,7 @@ from synsimplex.sim.world import World
 
 INTERVENTION_LEVELS: tuple[str, ...] = ("none", "throttle_release", "brake", "speed_cap")
 BRANCHES: tuple[str, ...] = ("accepted", "recomputed", "fallback")
-END_REASONS: tuple[str, ...] = ("completed", "collision", "stopped", "timeout")
+END_REASONS: tuple[str, ...] = ("completed", "collision", "stopped", "passed", "timeout")
 TRACE_FIELDS: tuple[str, ...] = (
     "t", "x", "y", "heading", "speed", "accel", "throttle", "brake", "steer", "level", "branch",
     "distance_to_obstacle", "lane", "ml_ok", "unseen", "critical", "speed_cap",
@@ -64,7 +65,7 @@ class EpisodeResult:
         collided, n_collisions: whether / how many obstacles the ego hit (c(τ) of the paper).
         completed: the route end was reached (τ = 1).
         time_s: simulated time at the end, s (the TC of a completed run).
-        end_reason: ``completed`` | ``collision`` | ``stopped`` | ``timeout``.
+        end_reason: ``completed`` | ``collision`` | ``stopped`` | ``passed`` | ``timeout``.
         interventions: control ticks per safety response level (``none``, ``throttle_release``,
             ``brake``) and ticks where the speed cap limited the command (``speed_cap``).
         branches: control ticks per Algorithm 1 branch (``accepted``, ``recomputed``, ``fallback``);
@@ -149,10 +150,11 @@ def build_mission(instance: ScenarioInstance) -> MissionLayer:
         return DropDetections(ReferenceStack(cfg, seed=instance.mission_seed), _fault_object_ids(instance))
     if fault.type == "crash":
         return CrashAfter(ReferenceStack(cfg, seed=instance.mission_seed), fault.crash_at_s)
-    record = record_nominal(instance)
+    recorder = _recorder_cached(sc.model_dump_json(), instance.seed)
     live = ReferenceStack(cfg, seed=instance.mission_seed)
-    return ReplayFault(record, lane_detector=live.lane_detector, live=live if fault.replay_recompute == "live" else None,
-                       hidden_object_ids=_fault_object_ids(instance))
+    return ReplayFault(recorder.until(0.0), lane_detector=live.lane_detector,
+                       live=live if fault.replay_recompute == "live" else None,
+                       hidden_object_ids=_fault_object_ids(instance), extend=recorder.until)
 
 
 #: the nominal run is recorded until this long after it reaches the route end, s; a replay that
@@ -161,37 +163,66 @@ def build_mission(instance: ScenarioInstance) -> MissionLayer:
 RECORD_PAST_ROUTE_END_S = 2.0
 
 
+class NominalRecorder:
+    """The reference stack driving ``instance`` 's scene without obstacles, recorded on demand.
+
+    ``until(t_s)`` runs the nominal loop (observe, ML step, apply, advance) until the record covers
+    ``t_s`` and returns it; the run stops :data:`RECORD_PAST_ROUTE_END_S` after the nominal route
+    end or at the timeout. The run is deterministic, so recording it in pieces gives the same
+    record as recording it at once (tested).
+    """
+
+    def __init__(self, scenario: ScenarioConfig, seed: int) -> None:
+        inst = scenario.sample(seed)
+        self._world = World(inst.world_config, (), ego_lane=scenario.ego.lane,
+                            initial_speed_mps=inst.initial_speed_mps, seed=inst.world_seed)
+        self._stack = ReferenceStack(stack_config(inst), seed=inst.mission_seed)
+        self._n_ticks = int(math.ceil(scenario.sim.timeout_s / scenario.sim.dt_s)) + 1
+        self._hold_after = int(math.ceil(RECORD_PAST_ROUTE_END_S / scenario.sim.dt_s))
+        self._done_at: int | None = None
+        self._k = 0
+        self.finished = False
+        self.record: list[RecordedProposal] = []
+
+    def _tick(self) -> None:
+        world = self._world
+        obs = world.observe()
+        p = self._stack.step(obs)
+        self.record.append(RecordedProposal(t_s=obs.t_s, proposal=p))
+        world.apply(p.control)
+        world.step()
+        if self._done_at is None and world.route_completed:
+            self._done_at = self._k
+        self._k += 1
+        if self._k >= self._n_ticks or (self._done_at is not None and self._k - 1 - self._done_at >= self._hold_after):
+            self.finished = True
+
+    #: each extension records this far beyond the asked time, s (one call per second of replay)
+    CHUNK_S = 1.0
+
+    def until(self, t_s: float) -> Sequence[RecordedProposal]:
+        """The record (the recorder's own list: do not modify), run on until its last tick is at
+        or after ``t_s`` + :attr:`CHUNK_S` (s) or the run has ended."""
+        if not self.finished and (not self.record or self.record[-1].t_s < t_s - 1e-9):
+            target = t_s + self.CHUNK_S
+            while not self.finished and (not self.record or self.record[-1].t_s < target - 1e-9):
+                self._tick()
+        return self.record
+
+
 def record_nominal(instance: ScenarioInstance) -> tuple[RecordedProposal, ...]:
     """Nominal proposals of the reference stack in ``instance`` 's scene without obstacles.
 
     Recorded until :data:`RECORD_PAST_ROUTE_END_S` after the nominal route end (or the timeout);
-    :class:`ReplayFault` holds the last one beyond. Cached per (scenario, seed) within the process.
+    :class:`ReplayFault` holds the last one beyond. The episode runner records lazily
+    (:class:`NominalRecorder`, shared per (scenario, seed) within the process).
     """
-    return _record_cached(instance.scenario.model_dump_json(), instance.seed)
+    return tuple(_recorder_cached(instance.scenario.model_dump_json(), instance.seed).until(math.inf))
 
 
 @functools.lru_cache(maxsize=32)
-def _record_cached(scenario_json: str, seed: int) -> tuple[RecordedProposal, ...]:
-    sc = ScenarioConfig.model_validate_json(scenario_json)
-    inst = sc.sample(seed)
-    world = World(inst.world_config, (), ego_lane=sc.ego.lane, initial_speed_mps=inst.initial_speed_mps,
-                  seed=inst.world_seed)
-    stack = ReferenceStack(stack_config(inst), seed=inst.mission_seed)
-    n_ticks = int(math.ceil(sc.sim.timeout_s / sc.sim.dt_s)) + 1
-    hold_after = int(math.ceil(RECORD_PAST_ROUTE_END_S / sc.sim.dt_s))
-    out = []
-    done_at = None
-    for k in range(n_ticks):
-        obs = world.observe()
-        p = stack.step(obs)
-        out.append(RecordedProposal(t_s=obs.t_s, proposal=p))
-        world.apply(p.control)
-        world.step()
-        if done_at is None and world.route_completed:
-            done_at = k
-        if done_at is not None and k - done_at >= hold_after:
-            break
-    return tuple(out)
+def _recorder_cached(scenario_json: str, seed: int) -> NominalRecorder:
+    return NominalRecorder(ScenarioConfig.model_validate_json(scenario_json), seed)
 
 
 # --------------------------------------------------------------------------------------------
@@ -279,6 +310,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
     end_reason = "timeout"
     n_max = int(math.ceil(sc.sim.timeout_s / sc.sim.dt_s))
     level, branch = "none", "accepted"
+    end_when_passed, passed_margin = sc.sim.end_when_passed, sc.sim.passed_margin_m
     timing["setup"] = clock() - wall0
 
     for _ in range(n_max):
@@ -359,6 +391,9 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
             break
         if braked and world.ego.speed < sc.sim.standstill_speed_mps:
             end_reason = "stopped"
+            break
+        if end_when_passed and world.obstacles_passed(passed_margin):
+            end_reason = "passed"
             break
 
     if frames is not None:

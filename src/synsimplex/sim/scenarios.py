@@ -216,6 +216,9 @@ class LidarConfig(_Model):
     x_offset_m: float = 0.0
     noise_std_m: float = Field(0.0, ge=0.0)
     dropout: float = Field(0.0, ge=0.0, lt=1.0)
+    #: organized frames (range images) rather than point clouds: identical episodes, faster
+    #: (sim/world.py LidarMountConfig.organized)
+    organized: bool = True
 
 
 class ObstacleConfig(_Model):
@@ -295,12 +298,21 @@ class FaultConfig(_Model):
 
 
 class SimConfig(_Model):
-    """Episode protocol."""
+    """Episode protocol.
+
+    ``end_when_passed``: end the episode (``"passed"``, not completed) once every obstacle lies
+    behind the ego's rearmost point by ``passed_margin_m`` and none moves forward
+    (:meth:`synsimplex.sim.world.World.obstacles_passed`): the rest of the route is an empty road,
+    so the collision outcome is settled for a lane-keeping ML layer. For collision campaigns
+    (docs/integrations.md); off by default because TC and RCR need the whole route.
+    """
 
     dt_s: float = Field(0.05, gt=0.0, le=0.5)
     timeout_s: float = Field(40.0, gt=0.0)
     standstill_speed_mps: float = Field(0.05, gt=0.0)
     render_every: int = Field(2, ge=1)
+    end_when_passed: bool = False
+    passed_margin_m: float = Field(5.0, ge=0.0)
 
 
 class ScenarioConfig(_Model):
@@ -360,7 +372,8 @@ class ScenarioConfig(_Model):
 
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
-                                 noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout)
+                                 noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
+                                 organized=self.lidar.organized)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)

@@ -52,6 +52,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.mission.types import (
     Control,
@@ -128,12 +129,18 @@ class LidarMountConfig:
         x_offset_m: sensor position ahead of the vehicle centre, m (0 = roof centre).
         noise_std_m: Gaussian range noise, m.
         dropout: probability that a return is lost.
+        organized: frames are organized (:class:`~synsimplex.lidar.range_image.RangeImage`, one
+            cell per ray, as a ring- and azimuth-indexed driver delivers them) rather than point
+            clouds the detector projects; both give identical arrays (tests/lidar/test_raycast.py)
+            and identical episodes (tests/sim/test_runner.py); organized skips the point list and
+            its projection (~1-2 ms per 64-beam frame).
     """
 
     spec: LidarSpec
     x_offset_m: float = 0.0
     noise_std_m: float = 0.0
     dropout: float = 0.0
+    organized: bool = True
 
     @property
     def rate_hz(self) -> float:
@@ -479,6 +486,22 @@ class World:
             front_overhang_m=0.5 * vp.length_m - self._x_offset,
         )
 
+    def obstacles_passed(self, margin_m: float = 5.0) -> bool:
+        """Is every obstacle behind the ego: its footprint wholly ``margin_m`` (m) or more behind the
+        ego's rearmost corner along the road (world x), none of them moving forward (vx > 0), and
+        the ego heading within ±45° of the road? False without obstacles.
+
+        The ego never reverses (speed >= 0), so from here a collision needs a turn of more than
+        90° on the straight road; the episode's outcome is settled for a lane-keeping ML layer
+        (``sim.end_when_passed``; the campaign test compares such episodes with full-route runs).
+        """
+        if not self.obstacles or abs(self.heading_rad) > 0.25 * math.pi:
+            return False
+        if self._moving.size and (self._obstacle_velocity[self._moving, 0] > 0.0).any():
+            return False
+        rear_x = float(self.ego_corners()[:, 0].min())
+        return all(float(c[:, 0].max()) <= rear_x - margin_m for c in self._obstacle_corners)
+
     def distance_to_obstacles(self) -> float:
         """Smallest footprint-to-footprint distance from the ego to any obstacle, m (inf if none)."""
         if not self.obstacles:
@@ -517,25 +540,27 @@ class World:
             for o, c in zip(self.obstacles, centers)
         ]
 
-    def lidar_frame(self) -> PointCloud:
+    def lidar_frame(self) -> PointCloud | RangeImage:
         """Ray-cast one sweep (ground + every box) in the sensor frame and schedule the next one.
 
-        The sweep is an instantaneous snapshot at the current time (no motion distortion).
+        The sweep is an instantaneous snapshot at the current time (no motion distortion): a
+        :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`.
         """
-        from synsimplex.lidar.raycast import simulate
+        from synsimplex.lidar.raycast import simulate, simulate_range_image
 
         lidar = self.config.lidar
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
-        cloud = simulate(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
-                         rng=self._rng, ground=True)
+        sweep = simulate_range_image if lidar.organized else simulate
+        cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
+                      rng=self._rng, ground=True)
         period = 1.0 / lidar.rate_hz
         while self._next_frame_t <= self.t_s + 1e-9:
             self._next_frame_t += period
         return cloud
 
     # --- observation --------------------------------------------------------------------
-    def observe(self, cloud: PointCloud | None = None) -> Observation:
+    def observe(self, cloud: PointCloud | RangeImage | None = None) -> Observation:
         """Ground truth for the ML layer: every obstacle as a footprint and the lane boundaries, ego frame."""
         ego = self.ego_state()
         cfg = self.config
