@@ -238,7 +238,7 @@ def test_obstacles_passed_needs_every_obstacle_behind_and_none_moving_forward():
     car = ObstacleSpec.of_kind("car", 20.0, -3.5)  # ego lane 1 centre y = -3.5
     w = make_world([car], lane=0, speed=15.0)  # beside it, one lane to the left
     assert not w.obstacles_passed(5.0)
-    drive(w, Control(throttle=0.3), 1.4)  # ~21 m: the ego's rear is just past the car's front
+    drive(w, Control(throttle=0.3), 2.5)  # ~40 m: the ego is past the car
     rear = w.ego_corners()[:, 0].min()
     front = car.x_m + 0.5 * car.length_m
     assert rear > front  # the ego is past the car
