@@ -93,6 +93,7 @@ def test_poses_cover_horizon_and_extend_straight():
     assert np.allclose(poses[:, 1], 0.0)
     single = ego_poses_along_path(np.array([[0.0, 0.0]]), 3.0, 1.0)
     assert single[:, 0].max() >= 3.0
+    assert ego_poses_along_path(np.zeros((2, 2)), 0.0, 0.5).tolist() == [[0.0, 0.0, 0.0]]  # nothing to sweep
 
 
 def test_rectangle_corners_oriented():
@@ -174,3 +175,75 @@ def test_verify_plan_ignores_obstacle_beyond_horizon():
     assert verify_plan(straight(), EGO, [box(30.0, -1.0, 34.5, 1.0)], 30.0, 7.0, 0.11).ok
     # ... but with a 10 m look-ahead it is
     assert not verify_plan(straight(), EGO, [box(30.0, -1.0, 34.5, 1.0)], 30.0, 7.0, 0.11, lookahead_m=10.0).ok
+
+
+# The numpy formulation the numba kernels replaced, kept as the oracle they must reproduce.
+def _reference_poses(
+    path_xy: np.ndarray, horizon_m: float, step_m: float
+) -> np.ndarray:
+    pts = np.asarray(path_xy, dtype=np.float64)
+    seg = np.diff(pts, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    keep = seg_len > 1e-9
+    pts = np.vstack([pts[:1], pts[1:][keep]])
+    seg, seg_len = seg[keep], seg_len[keep]
+    total = float(seg_len.sum())
+    if total < horizon_m:
+        direction = seg[-1] / seg_len[-1] if len(seg) else np.array([1.0, 0.0])
+        extra = horizon_m - total + step_m
+        pts = np.vstack([pts, pts[-1] + direction * extra])
+        seg = np.diff(pts, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    s0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
+    use = s0 < horizon_m + 1e-12
+    p0, d, L, s_start = pts[:-1][use], seg[use], seg_len[use], s0[use]
+    length = np.minimum(L, horizon_m - s_start)
+    n = np.maximum(1, np.ceil(length / step_m).astype(np.int64))  # sub-steps per segment
+    # every segment contributes n + 1 samples t = 0, length/n, ..., length (both ends)
+    seg_id = np.repeat(np.arange(len(n)), n + 1)
+    k = np.arange(len(seg_id)) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
+    t = k * (length / n)[seg_id]
+    u = d / L[:, None]
+    xy = p0[seg_id] + t[:, None] * u[seg_id]
+    heading = np.arctan2(u[:, 1], u[:, 0])[seg_id]
+    return np.vstack([np.array([[0.0, 0.0, 0.0]]), np.column_stack([xy, heading])])
+
+
+def _reference_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    local = np.array(
+        [
+            [front_overhang_m, width_m / 2.0],
+            [front_overhang_m - length_m, width_m / 2.0],
+            [front_overhang_m - length_m, -width_m / 2.0],
+            [front_overhang_m, -width_m / 2.0],
+        ]
+    )
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (M, 2, 2)
+    return poses[:, None, :2] + np.einsum("mij,kj->mki", rot, local)
+
+
+_point = st.tuples(st.floats(-40.0, 80.0), st.floats(-20.0, 20.0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    path=st.lists(_point, min_size=1, max_size=12).map(lambda p: [(0.0, 0.0)] + p),
+    repeat=st.integers(0, 3),
+    horizon=st.floats(0.01, 120.0),  # (the numpy version raised for 0 m on a one-point path)
+    step=st.sampled_from([0.1, 0.5, 1.0, 3.7]),
+    heading_geometry=st.tuples(st.floats(3.0, 6.0), st.floats(1.5, 2.5), st.floats(0.0, 3.0)),
+)
+def test_pose_and_rectangle_kernels_match_the_numpy_formulation(path, repeat, horizon, step, heading_geometry):
+    pts = np.array(path, dtype=np.float64)
+    if repeat and len(pts) > 1:  # zero-length segments are dropped
+        pts = np.insert(pts, repeat % len(pts), pts[repeat % len(pts)], axis=0)
+    got = ego_poses_along_path(pts, horizon, step)
+    want = _reference_poses(pts, horizon, step)
+    assert got.shape == want.shape
+    np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0, atol=1e-9)
+    dh = np.angle(np.exp(1j * (got[:, 2] - want[:, 2])))  # headings ±π are one direction
+    np.testing.assert_allclose(dh, 0.0, rtol=0, atol=1e-9)
+    length, width, overhang = heading_geometry
+    np.testing.assert_allclose(ego_rectangles(got, length, width, overhang),
+                               _reference_rectangles(want, length, width, overhang), rtol=0, atol=1e-9)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple, Sequence
 
+import numba
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
@@ -220,47 +221,100 @@ def ego_poses_along_path(
     shorter than the horizon. Each segment is sampled at ≤ ``step_m`` with its own heading, so a
     vertex appears once with each adjacent heading (the hull of the two covers the turn).
     """
-    pts = np.asarray(path_xy, dtype=np.float64)
-    seg = np.diff(pts, axis=0)
-    seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    keep = seg_len > 1e-9
-    pts = np.vstack([pts[:1], pts[1:][keep]])
-    seg, seg_len = seg[keep], seg_len[keep]
-    total = float(seg_len.sum())
-    if total < horizon_m:
-        direction = seg[-1] / seg_len[-1] if len(seg) else np.array([1.0, 0.0])
-        extra = horizon_m - total + step_m
-        pts = np.vstack([pts, pts[-1] + direction * extra])
-        seg = np.diff(pts, axis=0)
-        seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    s0 = np.concatenate([[0.0], np.cumsum(seg_len)[:-1]])
-    use = s0 < horizon_m + 1e-12
-    p0, d, L, s_start = pts[:-1][use], seg[use], seg_len[use], s0[use]
-    length = np.minimum(L, horizon_m - s_start)
-    n = np.maximum(1, np.ceil(length / step_m).astype(np.int64))  # sub-steps per segment
-    # every segment contributes n + 1 samples t = 0, length/n, ..., length (both ends)
-    seg_id = np.repeat(np.arange(len(n)), n + 1)
-    k = np.arange(len(seg_id)) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
-    t = k * (length / n)[seg_id]
-    u = d / L[:, None]
-    xy = p0[seg_id] + t[:, None] * u[seg_id]
-    heading = np.arctan2(u[:, 1], u[:, 0])[seg_id]
-    return np.vstack([np.array([[0.0, 0.0, 0.0]]), np.column_stack([xy, heading])])
+    pts = np.ascontiguousarray(path_xy, dtype=np.float64)
+    return _poses_kernel(pts, float(horizon_m), float(step_m))
+
+
+@numba.njit(cache=True)
+def _poses_kernel(pts, horizon, step):
+    """:func:`ego_poses_along_path` (one pass: Ver runs it every tick for every check)."""
+    n = pts.shape[0]
+    kept = np.empty((n + 1, 2))  # the path without zero-length segments, plus the extension
+    seg = np.empty((n + 1, 2))
+    seg_len = np.empty(n + 1)
+    kept[0, 0] = pts[0, 0]
+    kept[0, 1] = pts[0, 1]
+    m = 1
+    total = 0.0
+    for i in range(1, n):
+        dx = pts[i, 0] - pts[i - 1, 0]
+        dy = pts[i, 1] - pts[i - 1, 1]
+        length = math.hypot(dx, dy)
+        if length > 1e-9:
+            kept[m, 0] = pts[i, 0]
+            kept[m, 1] = pts[i, 1]
+            seg[m - 1, 0] = dx
+            seg[m - 1, 1] = dy
+            seg_len[m - 1] = length
+            total += length
+            m += 1
+    if total < horizon:  # extend straight along the last segment (+x for a single point)
+        if m > 1:
+            ux = seg[m - 2, 0] / seg_len[m - 2]
+            uy = seg[m - 2, 1] / seg_len[m - 2]
+        else:
+            ux, uy = 1.0, 0.0
+        extra = horizon - total + step
+        kept[m, 0] = kept[m - 1, 0] + ux * extra
+        kept[m, 1] = kept[m - 1, 1] + uy * extra
+        seg[m - 1, 0] = kept[m, 0] - kept[m - 1, 0]
+        seg[m - 1, 1] = kept[m, 1] - kept[m - 1, 1]
+        seg_len[m - 1] = math.hypot(seg[m - 1, 0], seg[m - 1, 1])
+        m += 1
+    n_seg = m - 1
+    # segments that start within the horizon, each sampled at n + 1 points (both ends)
+    subs = np.empty(n_seg, dtype=np.int64)
+    rows = 1
+    s0 = 0.0
+    n_use = 0
+    for j in range(n_seg):
+        if not s0 < horizon + 1e-12:
+            break
+        length = min(seg_len[j], horizon - s0)
+        subs[j] = max(1, int(math.ceil(length / step)))
+        rows += subs[j] + 1
+        s0 += seg_len[j]
+        n_use += 1
+    out = np.empty((rows, 3))
+    out[0, 0] = 0.0
+    out[0, 1] = 0.0
+    out[0, 2] = 0.0
+    row = 1
+    s0 = 0.0
+    for j in range(n_use):
+        length = min(seg_len[j], horizon - s0)
+        ux = seg[j, 0] / seg_len[j]
+        uy = seg[j, 1] / seg_len[j]
+        heading = math.atan2(uy, ux)
+        dt = length / subs[j]
+        for k in range(subs[j] + 1):
+            t = k * dt
+            out[row, 0] = kept[j, 0] + t * ux
+            out[row, 1] = kept[j, 1] + t * uy
+            out[row, 2] = heading
+            row += 1
+        s0 += seg_len[j]
+    return out
 
 
 def ego_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
     """Corner coordinates (M, 4, 2) of the ego body at each pose (x, y, heading) (ego frame, m)."""
-    local = np.array(
-        [
-            [front_overhang_m, width_m / 2.0],
-            [front_overhang_m - length_m, width_m / 2.0],
-            [front_overhang_m - length_m, -width_m / 2.0],
-            [front_overhang_m, -width_m / 2.0],
-        ]
-    )
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (M, 2, 2)
-    return poses[:, None, :2] + np.einsum("mij,kj->mki", rot, local)
+    return _rectangles_kernel(np.ascontiguousarray(poses, dtype=np.float64), float(length_m), float(width_m),
+                              float(front_overhang_m))
+
+
+@numba.njit(cache=True)
+def _rectangles_kernel(poses, length, width, overhang):
+    local = np.array([[overhang, 0.5 * width], [overhang - length, 0.5 * width],
+                      [overhang - length, -0.5 * width], [overhang, -0.5 * width]])
+    out = np.empty((poses.shape[0], 4, 2))
+    for i in range(poses.shape[0]):
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
+        for k in range(4):
+            out[i, k, 0] = poses[i, 0] + (c * local[k, 0] - s * local[k, 1])
+            out[i, k, 1] = poses[i, 1] + (s * local[k, 0] + c * local[k, 1])
+    return out
 
 
 def _swept_pairs(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:

@@ -572,11 +572,16 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     raise ScenarioError(f"unknown scenario {str(name_or_path)!r}: use a YAML file or one of {', '.join(scenario_names()) or '(none found)'}")
 
 
+#: libyaml's safe loader when the wheel has it (the same YAML 1.1 resolution, ~10x faster: a
+#: 10,000-draw campaign parses 100,000 override values up front)
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def _parse_value(text: Any) -> Any:
     if not isinstance(text, str):
         return text
     try:
-        return yaml.safe_load(text) if text.strip() else ""
+        return yaml.load(text, Loader=_SAFE_LOADER) if text.strip() else ""
     except yaml.YAMLError as exc:
         raise ScenarioError(f"cannot parse override value {text!r} as YAML: {exc}") from None
 
