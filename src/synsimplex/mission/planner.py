@@ -29,6 +29,8 @@ the ego is in the target lane; a plan chosen under guardrails is committed the s
 
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -94,6 +96,15 @@ class LaneLines:
 
     @classmethod
     def from_estimate(cls, lanes: LaneEstimate) -> "LaneLines":
+        """Least-squares line of every boundary (cached on the estimate's value, read-only
+        arrays: a lane-keeping ego sees the same boundaries tick after tick)."""
+        try:
+            return _lane_lines_cached(cls, lanes)
+        except TypeError:  # unhashable boundaries (lists, arrays)
+            return cls._fit(lanes)
+
+    @classmethod
+    def _fit(cls, lanes: LaneEstimate) -> "LaneLines":
         a = np.empty(len(lanes.boundaries))
         b = np.empty(len(lanes.boundaries))
         for j, poly in enumerate(lanes.boundaries):
@@ -103,6 +114,8 @@ class LaneLines:
             sxx = float(((x - xm) ** 2).sum())
             b[j] = float(((x - xm) * (y - ym)).sum()) / sxx if sxx > 1e-12 else 0.0
             a[j] = ym - b[j] * xm
+        a.setflags(write=False)
+        b.setflags(write=False)
         return cls(a=a, b=b, ego_lane=lanes.ego_lane)
 
     @property
@@ -116,6 +129,11 @@ class LaneLines:
     def width(self, lane: int) -> float:
         slope = 0.5 * (self.b[lane] + self.b[lane + 1])
         return float(self.a[lane] - self.a[lane + 1]) / math.sqrt(1.0 + slope * slope)
+
+
+@functools.lru_cache(maxsize=64)
+def _lane_lines_cached(cls: type, lanes: LaneEstimate) -> LaneLines:
+    return cls._fit(lanes)
 
 
 def lateral_offsets(points: np.ndarray, intercept: float, slope: float) -> np.ndarray:

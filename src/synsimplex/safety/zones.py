@@ -21,6 +21,8 @@ both PS and SS (paper §Application, "Lane-Detection Correctness").
 
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, Sequence, runtime_checkable
@@ -116,9 +118,24 @@ class LanePolygons:
 
 def lane_polygons(lanes: LaneEstimate, *, origin_tolerance_m: float = 1.0) -> LanePolygons:
     """Build lane i's polygon from boundaries i (left) and i+1 (right); raise :class:`LaneError`
-    when the estimate is unusable (see module docstring)."""
+    when the estimate is unusable (see module docstring).
+
+    Cached on the estimate's value (a lane-keeping ego sees the same boundaries tick after
+    tick); an estimate with unhashable contents is simply built every time."""
     if not isinstance(lanes, LaneEstimate):
         raise LaneError(f"lanes must be a LaneEstimate, got {type(lanes).__name__}")
+    try:
+        return _lane_polygons_cached(lanes, float(origin_tolerance_m))
+    except TypeError:  # unhashable boundaries (lists, arrays)
+        return _build_lane_polygons(lanes, origin_tolerance_m)
+
+
+@functools.lru_cache(maxsize=64)
+def _lane_polygons_cached(lanes: LaneEstimate, origin_tolerance_m: float) -> LanePolygons:
+    return _build_lane_polygons(lanes, origin_tolerance_m)
+
+
+def _build_lane_polygons(lanes: LaneEstimate, origin_tolerance_m: float) -> LanePolygons:
     arrays = []
     for i, b in enumerate(lanes.boundaries):
         try:

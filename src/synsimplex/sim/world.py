@@ -439,6 +439,7 @@ class World:
         self._next_frame_t = 0.0
         self._control = Control()
         self._surface = None
+        self._lanes_cache: tuple[tuple, LaneEstimate] | None = None
 
     # --- state --------------------------------------------------------------------------
     @property
@@ -564,22 +565,35 @@ class World:
         """Ground truth for the ML layer: every obstacle as a footprint and the lane boundaries, ego frame."""
         ego = self.ego_state()
         cfg = self.config
-        n_obj = len(self.obstacles)
-        xs = np.arange(-cfg.lane_behind_m, cfg.lane_ahead_m + 1e-9, cfg.lane_sample_step_m) + ego.x_m
-        ys = cfg.road_left_y - np.arange(cfg.n_lanes + 1) * cfg.lane_width_m
-        lane_pts = np.stack(np.broadcast_arrays(xs[None, :], ys[:, None]), axis=-1).reshape(-1, 2)
-        world_pts = np.concatenate([np.concatenate(self._obstacle_corners).reshape(-1, 2), lane_pts]) if n_obj else lane_pts
-        local = self.to_ego_frame(world_pts).tolist()  # one transform for every point of the observation
-        objects = tuple(
-            DetectedObject(footprint=tuple(map(tuple, local[4 * i: 4 * i + 4])), label=o.kind, object_id=o.object_id)
-            for i, o in enumerate(self.obstacles)
-        )
-        n_x = len(xs)
-        off = 4 * n_obj
-        boundaries = tuple(tuple(map(tuple, local[off + j * n_x: off + (j + 1) * n_x])) for j in range(cfg.n_lanes + 1))
+        objects = ()
+        if self.obstacles:
+            local = self.to_ego_frame(np.concatenate(self._obstacle_corners).reshape(-1, 2)).tolist()
+            objects = tuple(
+                DetectedObject(footprint=tuple(map(tuple, local[4 * i: 4 * i + 4])), label=o.kind, object_id=o.object_id)
+                for i, o in enumerate(self.obstacles)
+            )
+        return Observation(t_s=self.t_s, ego=ego, objects=objects, lanes=self._lanes_seen_from(ego),
+                           lane_width_m=cfg.lane_width_m, n_lanes=cfg.n_lanes, cloud=cloud)
+
+    def _lanes_seen_from(self, ego: EgoState) -> LaneEstimate:
+        """The lane boundaries in the ego frame, sampled every ``lane_sample_step_m`` from
+        ``-lane_behind_m`` to ``lane_ahead_m`` along the road. Computed from the offsets to the
+        sensor (no cancellation of the absolute x), so the estimate only depends on the ego's
+        lateral position and heading; it is reused while those stay the same (lane keeping), and
+        consumers that cache on it (zones, planner fits) then hit their caches."""
+        key = (ego.y_m, ego.heading_rad, ego.lane_index)
+        if self._lanes_cache is not None and self._lanes_cache[0] == key:
+            return self._lanes_cache[1]
+        cfg = self.config
+        dx = np.arange(-cfg.lane_behind_m, cfg.lane_ahead_m + 1e-9, cfg.lane_sample_step_m)
+        dy = (cfg.road_left_y - np.arange(cfg.n_lanes + 1) * cfg.lane_width_m) - ego.y_m
+        c, s = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
+        lx = c * dx[None, :] + s * dy[:, None]
+        ly = -s * dx[None, :] + c * dy[:, None]
+        boundaries = tuple(tuple(zip(bx, by)) for bx, by in zip(lx.tolist(), ly.tolist()))
         lanes = LaneEstimate(boundaries=boundaries, ego_lane=ego.lane_index)
-        return Observation(t_s=self.t_s, ego=ego, objects=objects, lanes=lanes, lane_width_m=cfg.lane_width_m,
-                           n_lanes=cfg.n_lanes, cloud=cloud)
+        self._lanes_cache = (key, lanes)
+        return lanes
 
     # --- dynamics -----------------------------------------------------------------------
     def apply(self, control: Control) -> None:
