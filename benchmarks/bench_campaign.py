@@ -46,8 +46,9 @@ def main() -> int:
     n = 10_000 if args.full else args.episodes
     jobs = args.jobs or default_jobs()
     spec = load_campaign_spec(args.spec)
-    t0 = time.perf_counter()
     tasks = spec.tasks(episodes=n)
+    t0 = time.perf_counter()  # the task list of the full run (validate + hash every draw), warm
+    spec.tasks(episodes=10_000)
     t_tasks = time.perf_counter() - t0
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="bench-campaign-"))
     t1 = time.perf_counter()
@@ -62,17 +63,17 @@ def main() -> int:
     summary = campaign_summary(records, {})
     rate = m / wall
     steady_rate = (m - 1) / steady if steady > 0 and m > 1 else rate
-    projected = 10_000 / steady_rate + startup + t_tasks * 10_000 / max(n, 1)
+    projected = 10_000 / steady_rate + startup + t_tasks
     cores_for_30min = math.ceil(10_000 / (steady_rate / jobs) / (1800 - startup))
     in_env = sum(g.get("in_envelope", {}).get("runs", 0) for g in summary["by_architecture"].values())
     if args.engine_only:
         print(f"bench_campaign --engine-only: {m} no-op episodes, {jobs} workers: {wall:.2f} s, "
               f"{steady_rate:.0f} episodes/s steady = {1000 / steady_rate:.2f} ms engine overhead per episode; "
-              f"10,000 episodes add {10_000 / steady_rate:.0f} s; task list of {n} draws {t_tasks:.1f} s")
+              f"10,000 episodes add {10_000 / steady_rate:.0f} s; task list of 10,000 draws {t_tasks:.1f} s")
         return 0
     print(f"bench_campaign: {m} episodes of {Path(args.spec).name} ({spec.architectures}), {jobs} workers, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
-    print(f"  task list (validate + hash {n} draws) {t_tasks:7.1f} s")
+    print(f"  task list (validate + hash 10,000 draws) {t_tasks:4.1f} s")
     print(f"  pool start-up + warm-up (1st result)  {startup:7.1f} s")
     print(f"  wall time                             {wall:7.1f} s   {rate:.2f} episodes/s overall")
     print(f"  steady throughput                     {steady_rate:7.2f} episodes/s = {steady_rate / jobs:.2f} per core")

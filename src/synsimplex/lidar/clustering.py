@@ -52,7 +52,7 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
     n_rows, n_cols = range_m.shape
     raw = np.zeros((n_rows, n_cols), dtype=np.int32)
     queue = np.empty(n_rows * n_cols, dtype=np.int64)
-    sizes = np.zeros(n_rows * n_cols + 1, dtype=np.int64)
+    sizes = np.empty(n_rows * n_cols + 1, dtype=np.int64)  # sizes[lab] is set when lab is done
     n_raw = 0
     for r0 in range(n_rows):
         for c0 in range(n_cols):

@@ -63,45 +63,47 @@ def _flat(z0, rho0, z1, rho1, tan_thr):
 
 @numba.njit(cache=True)
 def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
-    """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask."""
+    """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask.
+
+    Per column, bottom up: the lowest valid pixel is ground when within ``lowest_tol`` of
+    ``ground_z`` or flat (α < threshold) to the next valid pixel above; from there the scan
+    marks ground while consecutive valid pixels stay flat and stops at the first that is not.
+    All columns are walked together row by row (per-column state), for memory locality.
+    """
     n_rows, n_cols = range_m.shape
     ground = np.zeros((n_rows, n_cols), dtype=np.bool_)
-    for c in range(n_cols):
-        # lowest valid pixel
-        r0 = n_rows - 1
-        while r0 >= 0 and range_m[r0, c] <= 0.0:
-            r0 -= 1
-        if r0 < 0:
-            continue
-        x0 = np.float64(xyz[r0, c, 0])
-        y0 = np.float64(xyz[r0, c, 1])
-        z0 = np.float64(xyz[r0, c, 2])
-        rho0 = math.sqrt(x0 * x0 + y0 * y0)
-        r1 = r0 - 1
-        while r1 >= 0 and range_m[r1, c] <= 0.0:
-            r1 -= 1
-        is_ground = abs(z0 - ground_z) <= lowest_tol
-        if not is_ground and r1 >= 0:
-            x1 = np.float64(xyz[r1, c, 0])
-            y1 = np.float64(xyz[r1, c, 1])
-            is_ground = _flat(z0, rho0, np.float64(xyz[r1, c, 2]), math.sqrt(x1 * x1 + y1 * y1), tan_thr)
-        if not is_ground:
-            continue
-        ground[r0, c] = True
-        z_prev = z0
-        rho_prev = rho0
-        for r in range(r0 - 1, -1, -1):
-            if range_m[r, c] <= 0.0:
+    # state: 0 = no valid pixel yet, 1 = lowest pixel seen, its ground test waits for the next
+    # one, 2 = walking up the ground, 3 = done
+    state = np.zeros(n_cols, dtype=np.int8)
+    low_row = np.zeros(n_cols, dtype=np.int64)
+    z_prev = np.zeros(n_cols)
+    rho_prev = np.zeros(n_cols)
+    for r in range(n_rows - 1, -1, -1):
+        for c in range(n_cols):
+            st = state[c]
+            if st == 3 or range_m[r, c] <= 0.0:
                 continue
             x = np.float64(xyz[r, c, 0])
             y = np.float64(xyz[r, c, 1])
             z = np.float64(xyz[r, c, 2])
             rho = math.sqrt(x * x + y * y)
-            if not _flat(z_prev, rho_prev, z, rho, tan_thr):
-                break
-            ground[r, c] = True
-            z_prev = z
-            rho_prev = rho
+            if st == 0:  # the lowest valid pixel
+                if abs(z - ground_z) <= lowest_tol:
+                    ground[r, c] = True
+                    state[c] = 2
+                else:
+                    low_row[c] = r
+                    state[c] = 1
+            elif _flat(z_prev[c], rho_prev[c], z, rho, tan_thr):
+                if st == 1:  # the lowest pixel is ground after all (flat to this one)
+                    ground[low_row[c], c] = True
+                    state[c] = 2
+                ground[r, c] = True
+            else:
+                state[c] = 3
+                continue
+            z_prev[c] = z
+            rho_prev[c] = rho
     return ground
 
 

@@ -593,14 +593,20 @@ def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, m
     returns. The ray direction is rebuilt from its row and column factors with the very products
     :func:`beam_directions` holds (a fraction of the memory traffic of the (R, C, 3) table)."""
     n_rows, n_cols = hit_id.shape
-    rng = np.zeros((n_rows, n_cols), dtype=np.float32)
-    img = np.zeros((n_rows, n_cols, 3), dtype=np.float32)
-    idx = np.full((n_rows, n_cols), -1, dtype=np.int32)
+    # every cell is written below (empty ones with 0 / -1): no separate zero fill
+    rng = np.empty((n_rows, n_cols), dtype=np.float32)
+    img = np.empty((n_rows, n_cols, 3), dtype=np.float32)
+    idx = np.empty((n_rows, n_cols), dtype=np.int32)
     too_close = 0
     too_far = 0
     k = 0
     for r in range(n_rows):
         for c in range(n_cols):
+            rng[r, c] = 0.0
+            img[r, c, 0] = 0.0
+            img[r, c, 1] = 0.0
+            img[r, c, 2] = 0.0
+            idx[r, c] = -1
             if hit_id[r, c] == no_hit:
                 continue
             rr = range_m[r, c]
