@@ -98,12 +98,22 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
         if min_size <= sizes[lab] <= max_size:
             k += 1
             new_id[lab] = k
-    labels = np.zeros((n_rows, n_cols), dtype=np.int32)
-    for r in range(n_rows):
+    for r in range(n_rows):  # renumber in place
         for c in range(n_cols):
             if raw[r, c] != 0:
-                labels[r, c] = new_id[raw[r, c]]
-    return labels, k
+                raw[r, c] = new_id[raw[r, c]]
+    return raw, k
+
+
+@numba.njit(cache=True)
+def _first_bad_range(range_m):
+    """Flat index of the first pixel that is not finite or is negative, −1 if none."""
+    flat = range_m.ravel()
+    for i in range(flat.shape[0]):
+        v = flat[i]
+        if not (v >= 0.0 and v < np.inf):
+            return i
+    return -1
 
 
 def _check_int(name: str, value: object) -> int:
@@ -153,9 +163,9 @@ def label_clusters(
     lo, hi = _check_int("min_size", min_size), _check_int("max_size", max_size)
     if lo > hi:
         raise ClusteringError(f"clustering min_size ({lo}) must be <= max_size ({hi})")
-    bad = ~np.isfinite(rng) | (rng < 0)
-    if bad.any():
-        r, c = (int(v) for v in np.argwhere(bad)[0])
+    bad = _first_bad_range(rng)  # one pass (a per-frame cost) instead of three numpy ones
+    if bad >= 0:
+        r, c = divmod(int(bad), rng.shape[1])
         raise ClusteringError(f"clustering range_m must be finite and >= 0; pixel ({r}, {c}) is {rng[r, c].item()!r}")
     psi_v = -np.diff(spec.inclinations)  # > 0: rows are sorted top-down
     psi_h = spec.azimuth_resolution_rad

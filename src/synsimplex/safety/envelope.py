@@ -44,7 +44,11 @@ def _check_number(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = Fal
 
 
 def _check_array(name: str, value: Any) -> np.ndarray:
-    """Validate a scalar or array of non-negative finite numbers; returns float64 array."""
+    """Validate a scalar or array of non-negative finite numbers; returns float64 array (a
+    numpy float64 scalar for a plain number: the per-tick hot path skips the array checks)."""
+    if type(value) is float or type(value) is int:
+        if 0.0 <= value < math.inf:  # False for NaN
+            return np.float64(value)
     arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (bool, np.bool_)) else None
     if arr is None or arr.dtype.kind not in "fiu":
         raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}")
