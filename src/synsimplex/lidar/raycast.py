@@ -282,6 +282,10 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
     return out
 
 
+_NO_RANGE = np.zeros((0, 0))  # placeholders for the fused kernel's unused range / id outputs
+_NO_ID = np.zeros((0, 0), dtype=np.int32)
+
+
 @numba.njit(cache=True)
 def _cast_kernel(
     incl: np.ndarray,
@@ -293,11 +297,21 @@ def _cast_kernel(
     max_range: float,
     out_range: np.ndarray,
     out_id: np.ndarray,
-) -> None:
+    image: bool = False,
+    factors: tuple = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0)),
+    image_limits: tuple = (0.0, 0.0),
+    img_range: np.ndarray = np.zeros((0, 0), dtype=np.float32),
+    img_xyz: np.ndarray = np.zeros((0, 0, 3), dtype=np.float32),
+    img_index: np.ndarray = np.zeros((0, 0), dtype=np.int32),
+) -> tuple:
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
     Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
     Per column only the boxes whose bounding circle overlaps the column's azimuth are tested.
+
+    With ``image`` (a noise-free sweep) it writes the organized frame instead, each hit through
+    :func:`_image_cell` exactly as :func:`_image_kernel` would from out_range, and returns
+    (returns, too close, too far); out_range / out_id are then not written.
     """
     n_rows = incl.shape[0]
     n_boxes = boxes.shape[0]
@@ -326,6 +340,9 @@ def _cast_kernel(
     # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
     # the cores when tests or campaigns run in parallel processes. Row-major order: the writes
     # run along the output rows, and a row's ground range is one number.
+    n_returns = 0
+    too_close = 0
+    too_far = 0
     for r in range(n_rows):
         ce = cos_incl[r]
         dz = sin_incl[r]
@@ -382,12 +399,57 @@ def _cast_kernel(
                 if t_hit < best:
                     best = t_hit
                     best_id = b
-            if best_id != -1 and min_range <= best <= max_range:
+            hit = best_id != -1 and min_range <= best <= max_range
+            if image:
+                outcome = _image_cell(r, c, best if hit else 0.0, hit, factors, image_limits, n_returns,
+                                      img_range, img_xyz, img_index)
+                if outcome == 1:
+                    too_close += 1
+                elif outcome == 2:
+                    too_far += 1
+                if hit:
+                    n_returns += 1
+            elif hit:
                 out_range[r, c] = best
                 out_id[r, c] = best_id
             else:
                 out_range[r, c] = 0.0
                 out_id[r, c] = -1
+    return n_returns, too_close, too_far
+
+
+@numba.njit(cache=True, inline="always")
+def _image_cell(r, c, rr, hit, factors, limits, k, img_range, img_xyz, img_index):
+    """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m) as return number
+    ``k``: the float32 point along the ray, its 3-D range computed from that point exactly as
+    the projection kernel does (float64 sums, float32 result), the range limits applied to that
+    value. Returns 0 (written or no hit), 1 (too close) or 2 (too far)."""
+    img_range[r, c] = 0.0
+    img_xyz[r, c, 0] = 0.0
+    img_xyz[r, c, 1] = 0.0
+    img_xyz[r, c, 2] = 0.0
+    img_index[r, c] = -1
+    if not hit:
+        return 0
+    cos_incl, sin_incl, cos_az, sin_az = factors
+    px = np.float32((cos_incl[r] * cos_az[c]) * rr)
+    py = np.float32((cos_incl[r] * sin_az[c]) * rr)
+    pz = np.float32(sin_incl[r] * rr)
+    x = np.float64(px)
+    y = np.float64(py)
+    z = np.float64(pz)
+    rho = math.sqrt(x * x + y * y)
+    r3 = math.sqrt(rho * rho + z * z)
+    if r3 < limits[0]:
+        return 1
+    if r3 > limits[1]:
+        return 2
+    img_range[r, c] = np.float32(r3)
+    img_xyz[r, c, 0] = px
+    img_xyz[r, c, 1] = py
+    img_xyz[r, c, 2] = pz
+    img_index[r, c] = k
+    return 0
 
 
 @dataclass(frozen=True)
@@ -572,12 +634,21 @@ def simulate_range_image(
     from synsimplex.lidar.range_image import DROP_KEYS, MIN_VALID_RANGE_M, RangeImage
 
     _check_cast_args(spec, noise_std_m, dropout, rng)
-    rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
-    ce, se, ca, sa = _direction_factors(spec.beam_inclinations_rad, int(spec.n_cols))
-    rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(
-        rng_out, ids, ce, se, ca, sa, NO_HIT, max(float(spec.min_range_m), MIN_VALID_RANGE_M),
-        float(spec.max_range_m),
-    )
+    factors = _direction_factors(spec.beam_inclinations_rad, int(spec.n_cols))
+    limits = (max(float(spec.min_range_m), MIN_VALID_RANGE_M), float(spec.max_range_m))
+    if noise_std_m > 0 or dropout > 0:  # cast, perturb the ranges, then lay out the frame
+        rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
+        rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
+    else:  # noise-free: the cast writes the frame itself (same cells, one pass)
+        rows, cols = spec.shape
+        rng_img = np.empty((rows, cols), dtype=np.float32)
+        xyz = np.empty((rows, cols, 3), dtype=np.float32)
+        idx = np.empty((rows, cols), dtype=np.int32)
+        n_returns, too_close, too_far = _cast_kernel(
+            spec.inclinations, int(cols), _boxes_array(boxes), float(spec.mount_height_m), bool(ground),
+            float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
+            True, factors, limits, rng_img, xyz, idx,
+        )
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     dropped = dict.fromkeys(DROP_KEYS, 0)
@@ -587,48 +658,30 @@ def simulate_range_image(
 
 @numba.njit(cache=True)
 def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, min_range, max_range):
-    """Range image of a cast: per hit, the float32 point of :func:`_gather_kernel` and its 3-D range
-    computed from it exactly as the projection kernel does (float64 sums, float32 result), the
-    range limits applied to that value; point_index in :func:`simulate` order; also the number of
-    returns. The ray direction is rebuilt from its row and column factors with the very products
-    :func:`beam_directions` holds (a fraction of the memory traffic of the (R, C, 3) table)."""
+    """Range image of a cast (:func:`_image_cell` per cell; point_index in :func:`simulate`
+    order); also the number of returns and the too-close / too-far counts. The ray direction
+    is rebuilt from its row and column factors with the very products :func:`beam_directions`
+    holds (a fraction of the memory traffic of the (R, C, 3) table)."""
     n_rows, n_cols = hit_id.shape
-    # every cell is written below (empty ones with 0 / -1): no separate zero fill
+    # every cell is written by _image_cell (empty ones with 0 / -1): no separate zero fill
     rng = np.empty((n_rows, n_cols), dtype=np.float32)
     img = np.empty((n_rows, n_cols, 3), dtype=np.float32)
     idx = np.empty((n_rows, n_cols), dtype=np.int32)
+    factors = (cos_incl, sin_incl, cos_az, sin_az)
+    limits = (min_range, max_range)
     too_close = 0
     too_far = 0
     k = 0
     for r in range(n_rows):
         for c in range(n_cols):
-            rng[r, c] = 0.0
-            img[r, c, 0] = 0.0
-            img[r, c, 1] = 0.0
-            img[r, c, 2] = 0.0
-            idx[r, c] = -1
-            if hit_id[r, c] == no_hit:
-                continue
-            rr = range_m[r, c]
-            px = np.float32((cos_incl[r] * cos_az[c]) * rr)
-            py = np.float32((cos_incl[r] * sin_az[c]) * rr)
-            pz = np.float32(sin_incl[r] * rr)
-            x = np.float64(px)
-            y = np.float64(py)
-            z = np.float64(pz)
-            rho = math.sqrt(x * x + y * y)
-            r3 = math.sqrt(rho * rho + z * z)
-            if r3 < min_range:
+            hit = hit_id[r, c] != no_hit
+            outcome = _image_cell(r, c, range_m[r, c], hit, factors, limits, k, rng, img, idx)
+            if outcome == 1:
                 too_close += 1
-            elif r3 > max_range:
+            elif outcome == 2:
                 too_far += 1
-            else:
-                rng[r, c] = np.float32(r3)
-                img[r, c, 0] = px
-                img[r, c, 1] = py
-                img[r, c, 2] = pz
-                idx[r, c] = k
-            k += 1
+            if hit:
+                k += 1
     return rng, img, idx, k, too_close, too_far
 
 
