@@ -109,6 +109,12 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
 def _first_bad_range(range_m):
     """Flat index of the first pixel that is not finite or is negative, −1 if none."""
     flat = range_m.ravel()
+    ok = True
+    for i in range(flat.shape[0]):  # branch-free (vectorizes); the index only when needed
+        v = flat[i]
+        ok &= (v >= 0.0) & (v < np.inf)
+    if ok:
+        return -1
     for i in range(flat.shape[0]):
         v = flat[i]
         if not (v >= 0.0 and v < np.inf):
