@@ -302,16 +302,19 @@ def _cast_kernel(
     image_limits: tuple = (0.0, 0.0),
     img_range: np.ndarray = np.zeros((0, 0), dtype=np.float32),
     img_xyz: np.ndarray = np.zeros((0, 0, 3), dtype=np.float32),
-    img_index: np.ndarray = np.zeros((0, 0), dtype=np.int32),
-) -> tuple:
+    img_outcome: np.ndarray = np.zeros((0, 0), dtype=np.int8),
+    only_box_columns: bool = False,
+) -> None:
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
     Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
     Per column only the boxes whose bounding circle overlaps the column's azimuth are tested.
 
-    With ``image`` (a noise-free sweep) it writes the organized frame instead, each hit through
-    :func:`_image_cell` exactly as :func:`_image_kernel` would from out_range, and returns
-    (returns, too close, too far); out_range / out_id are then not written.
+    With ``image`` (a noise-free sweep) it writes the organized frame instead: each cell through
+    :func:`_image_cell` exactly as :func:`_image_kernel` would from out_range, and its outcome
+    code (numbered afterwards by :func:`_number_returns`); out_range / out_id are not written.
+    ``only_box_columns``: only the columns some box may cross are cast; the others must already
+    hold the frame of the scene without boxes (every column of that frame is the same cast).
     """
     n_rows = incl.shape[0]
     n_boxes = boxes.shape[0]
@@ -340,9 +343,6 @@ def _cast_kernel(
     # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
     # the cores when tests or campaigns run in parallel processes. Row-major order: the writes
     # run along the output rows, and a row's ground range is one number.
-    n_returns = 0
-    too_close = 0
-    too_far = 0
     for r in range(n_rows):
         ce = cos_incl[r]
         dz = sin_incl[r]
@@ -350,6 +350,8 @@ def _cast_kernel(
         if use_ground and dz < 0.0:
             ground = mount_height / (-dz)
         for c in range(n_cols):
+            if only_box_columns and n_cand[c] == 0:
+                continue
             best = ground
             best_id = -2 if ground < np.inf else -1
             for k in range(n_cand[c]):
@@ -401,34 +403,30 @@ def _cast_kernel(
                     best_id = b
             hit = best_id != -1 and min_range <= best <= max_range
             if image:
-                outcome = _image_cell(r, c, best if hit else 0.0, hit, factors, image_limits, n_returns,
-                                      img_range, img_xyz, img_index)
-                if outcome == 1:
-                    too_close += 1
-                elif outcome == 2:
-                    too_far += 1
-                if hit:
-                    n_returns += 1
+                img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, factors, image_limits,
+                                                img_range, img_xyz)
             elif hit:
                 out_range[r, c] = best
                 out_id[r, c] = best_id
             else:
                 out_range[r, c] = 0.0
                 out_id[r, c] = -1
-    return n_returns, too_close, too_far
+
+
+#: outcome codes of an organized-frame cell (:func:`_image_cell`)
+CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR = 0, 1, 2, 3
 
 
 @numba.njit(cache=True, inline="always")
-def _image_cell(r, c, rr, hit, factors, limits, k, img_range, img_xyz, img_index):
-    """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m) as return number
-    ``k``: the float32 point along the ray, its 3-D range computed from that point exactly as
-    the projection kernel does (float64 sums, float32 result), the range limits applied to that
-    value. Returns 0 (written or no hit), 1 (too close) or 2 (too far)."""
+def _image_cell(r, c, rr, hit, factors, limits, img_range, img_xyz):
+    """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m): the float32 point
+    along the ray, its 3-D range computed from that point exactly as the projection kernel does
+    (float64 sums, float32 result), the range limits applied to that value. Returns the cell's
+    outcome code (CELL_*)."""
     img_range[r, c] = 0.0
     img_xyz[r, c, 0] = 0.0
     img_xyz[r, c, 1] = 0.0
     img_xyz[r, c, 2] = 0.0
-    img_index[r, c] = -1
     if not hit:
         return 0
     cos_incl, sin_incl, cos_az, sin_az = factors
@@ -441,15 +439,36 @@ def _image_cell(r, c, rr, hit, factors, limits, k, img_range, img_xyz, img_index
     rho = math.sqrt(x * x + y * y)
     r3 = math.sqrt(rho * rho + z * z)
     if r3 < limits[0]:
-        return 1
-    if r3 > limits[1]:
         return 2
+    if r3 > limits[1]:
+        return 3
     img_range[r, c] = np.float32(r3)
     img_xyz[r, c, 0] = px
     img_xyz[r, c, 1] = py
     img_xyz[r, c, 2] = pz
-    img_index[r, c] = k
-    return 0
+    return 1
+
+
+@numba.njit(cache=True)
+def _number_returns(outcome, index):
+    """point_index of every written cell in :func:`simulate` order (row by row, column by column,
+    counting every return, also those the range limits then drop); −1 elsewhere. Returns
+    (returns, too close, too far)."""
+    n_rows, n_cols = outcome.shape
+    k = 0
+    too_close = 0
+    too_far = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            o = outcome[r, c]
+            index[r, c] = k if o == 1 else -1
+            if o != 0:
+                k += 1
+                if o == 2:
+                    too_close += 1
+                elif o == 3:
+                    too_far += 1
+    return k, too_close, too_far
 
 
 @dataclass(frozen=True)
@@ -613,6 +632,38 @@ def cast_to_cloud(rc: RayCast, spec: LidarSpec) -> PointCloud:
     )
 
 
+def _frame_constants(spec: LidarSpec) -> tuple[tuple[np.ndarray, ...], tuple[float, float]]:
+    """Direction factors and the projection's range limits (m) of a sensor's organized frame."""
+    from synsimplex.lidar.range_image import MIN_VALID_RANGE_M
+
+    factors = _direction_factors(spec.beam_inclinations_rad, int(spec.n_cols))
+    return factors, (max(float(spec.min_range_m), MIN_VALID_RANGE_M), float(spec.max_range_m))
+
+
+def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.ndarray, xyz: np.ndarray,
+                outcome: np.ndarray, *, only_box_columns: bool) -> None:
+    """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`)."""
+    factors, limits = _frame_constants(spec)
+    _cast_kernel(spec.inclinations, int(spec.n_cols), box_arr, float(spec.mount_height_m), ground,
+                 float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
+                 True, factors, limits, rng_img, xyz, outcome, only_box_columns)
+
+
+@lru_cache(maxsize=16)
+def _empty_scene_frame(spec: LidarSpec, ground: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Range, xyz and outcome images of the sweep without boxes (read-only, cached per sensor):
+    the noise-free frame is the sensor-frame ground returns, the same for every pose, so a
+    frame with boxes only casts the columns they may cross on a copy of it."""
+    rows, cols = spec.shape
+    rng_img = np.empty((rows, cols), dtype=np.float32)
+    xyz = np.empty((rows, cols, 3), dtype=np.float32)
+    outcome = np.empty((rows, cols), dtype=np.int8)
+    _cast_frame(spec, np.zeros((0, 7)), ground, rng_img, xyz, outcome, only_box_columns=False)
+    for a in (rng_img, xyz, outcome):
+        a.setflags(write=False)
+    return rng_img, xyz, outcome
+
+
 def simulate_range_image(
     spec: LidarSpec,
     boxes: Sequence[Box] = (),
@@ -631,24 +682,21 @@ def simulate_range_image(
     frame an organized driver (ring and azimuth index per return) hands the detector.
     Arguments as :func:`cast`.
     """
-    from synsimplex.lidar.range_image import DROP_KEYS, MIN_VALID_RANGE_M, RangeImage
+    from synsimplex.lidar.range_image import DROP_KEYS, RangeImage
 
     _check_cast_args(spec, noise_std_m, dropout, rng)
-    factors = _direction_factors(spec.beam_inclinations_rad, int(spec.n_cols))
-    limits = (max(float(spec.min_range_m), MIN_VALID_RANGE_M), float(spec.max_range_m))
     if noise_std_m > 0 or dropout > 0:  # cast, perturb the ranges, then lay out the frame
         rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
+        factors, limits = _frame_constants(spec)
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
-    else:  # noise-free: the cast writes the frame itself (same cells, one pass)
-        rows, cols = spec.shape
-        rng_img = np.empty((rows, cols), dtype=np.float32)
-        xyz = np.empty((rows, cols, 3), dtype=np.float32)
-        idx = np.empty((rows, cols), dtype=np.int32)
-        n_returns, too_close, too_far = _cast_kernel(
-            spec.inclinations, int(cols), _boxes_array(boxes), float(spec.mount_height_m), bool(ground),
-            float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
-            True, factors, limits, rng_img, xyz, idx,
-        )
+    else:  # noise-free: the cast writes the frame itself, on a copy of the box-free frame
+        empty = _empty_scene_frame(spec, bool(ground))
+        rng_img, xyz, outcome = (a.copy() for a in empty)
+        box_arr = _boxes_array(boxes)
+        if len(box_arr):  # only the columns a box may cross change
+            _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True)
+        idx = np.empty(spec.shape, dtype=np.int32)
+        n_returns, too_close, too_far = _number_returns(outcome, idx)
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     dropped = dict.fromkeys(DROP_KEYS, 0)
@@ -658,30 +706,22 @@ def simulate_range_image(
 
 @numba.njit(cache=True)
 def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, min_range, max_range):
-    """Range image of a cast (:func:`_image_cell` per cell; point_index in :func:`simulate`
-    order); also the number of returns and the too-close / too-far counts. The ray direction
-    is rebuilt from its row and column factors with the very products :func:`beam_directions`
-    holds (a fraction of the memory traffic of the (R, C, 3) table)."""
+    """Range image of a cast (:func:`_image_cell` per cell, :func:`_number_returns`); also the
+    number of returns and the too-close / too-far counts. The ray direction is rebuilt from its
+    row and column factors with the very products :func:`beam_directions` holds (a fraction of
+    the memory traffic of the (R, C, 3) table)."""
     n_rows, n_cols = hit_id.shape
-    # every cell is written by _image_cell (empty ones with 0 / -1): no separate zero fill
+    # every cell is written by _image_cell (empty ones with 0): no separate zero fill
     rng = np.empty((n_rows, n_cols), dtype=np.float32)
     img = np.empty((n_rows, n_cols, 3), dtype=np.float32)
     idx = np.empty((n_rows, n_cols), dtype=np.int32)
+    outcome = np.empty((n_rows, n_cols), dtype=np.int8)
     factors = (cos_incl, sin_incl, cos_az, sin_az)
     limits = (min_range, max_range)
-    too_close = 0
-    too_far = 0
-    k = 0
     for r in range(n_rows):
         for c in range(n_cols):
-            hit = hit_id[r, c] != no_hit
-            outcome = _image_cell(r, c, range_m[r, c], hit, factors, limits, k, rng, img, idx)
-            if outcome == 1:
-                too_close += 1
-            elif outcome == 2:
-                too_far += 1
-            if hit:
-                k += 1
+            outcome[r, c] = _image_cell(r, c, range_m[r, c], hit_id[r, c] != no_hit, factors, limits, rng, img)
+    k, too_close, too_far = _number_returns(outcome, idx)
     return rng, img, idx, k, too_close, too_far
 
 
