@@ -207,3 +207,30 @@ def test_first_overlap_agrees_with_shapely(points, heading, px, py, hw):
         assert not any(deep)
     else:
         assert rects[k].distance(hull) < 1e-6 and not any(deep[:k])
+
+
+def _reference_hermite_path(length, step, c, m, l_lc):
+    """The path law as first written (u powers recomputed per term): the cache must match it bit for bit."""
+    x = np.arange(0.0, length + 1e-9, step)
+    u = np.clip(x / l_lc, 0.0, 1.0)
+    h00 = 2 * u**3 - 3 * u**2 + 1
+    h10 = u**3 - 2 * u**2 + u
+    e = h00 * (-c) + h10 * l_lc * (-m)
+    de = ((6 * u**2 - 6 * u) * (-c) / l_lc + (3 * u**2 - 4 * u + 1) * (-m)) * (x < l_lc)
+    return np.stack([x, c + m * x + e], axis=1), np.arctan(m + de)
+
+
+@pytest.mark.parametrize("length, c, m, l_lc", [
+    (40.0, 0.0, 0.0, 12.0), (40.0, -0.0, -0.0, 12.0), (57.944, 3.5, 0.0, 57.944), (61.2, -3.37, 0.013, 23.1),
+    (40.0, 0.12, -0.002, 12.0), (81.0, 1.7, 0.04, 80.9),
+])
+def test_cached_path_is_the_path_law_bit_for_bit_and_read_only(length, c, m, l_lc):
+    from synsimplex.mission.planner import _hermite_path
+
+    ref_xy, ref_heads = _reference_hermite_path(length, 2.0, c, m, l_lc)
+    for _ in range(2):  # a miss, then a hit
+        got = _hermite_path(length, 2.0, c, m, l_lc, math.copysign(1.0, c), math.copysign(1.0, m))
+        assert got.xy.tobytes() == ref_xy.tobytes() and got.headings.tobytes() == ref_heads.tobytes()
+        assert got.polyline == tuple((float(px), float(py)) for px, py in ref_xy)
+        assert got.length_m == float(np.hypot(*(ref_xy[-1] - ref_xy[0])))
+        assert not got.xy.flags.writeable and not got.headings.flags.writeable

@@ -33,7 +33,7 @@ import functools
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numba
 import numpy as np
@@ -291,6 +291,38 @@ def idm_acceleration(cfg: PlannerConfig, v_mps: float, v0_mps: float, gap_m: flo
 # --------------------------------------------------------------------------------------------
 # planner
 # --------------------------------------------------------------------------------------------
+class _PathSamples(NamedTuple):
+    """A sampled path (ego frame): (N, 2) points and headings (rad), both read-only, the points as a
+    polyline and the straight-line distance from the first to the last point, m."""
+
+    xy: np.ndarray
+    headings: np.ndarray
+    polyline: tuple
+    length_m: float
+
+
+@functools.lru_cache(maxsize=1024)
+def _hermite_path(length_m: float, step_m: float, c: float, m: float, l_lc: float, c_sign: float,
+                  m_sign: float) -> _PathSamples:
+    """Cubic Hermite blend from the ego pose onto the centre line ``y = c + m x`` over ``l_lc`` m,
+    then along it, sampled every ``step_m`` m up to ``length_m`` (the signs are cache-key only)."""
+    x = np.arange(0.0, length_m + 1e-9, step_m)
+    u = np.clip(x / l_lc, 0.0, 1.0)
+    u2 = u**2
+    u3 = u**3
+    h00 = 2 * u3 - 3 * u2 + 1
+    h10 = u3 - 2 * u2 + u
+    e = h00 * (-c) + h10 * l_lc * (-m)  # offset from the centre line: -c at x = 0, slope -m (ego heading)
+    de = ((6 * u2 - 6 * u) * (-c) / l_lc + (3 * u2 - 4 * u + 1) * (-m)) * (x < l_lc)
+    y = c + m * x + e
+    headings = np.arctan(m + de)
+    xy = np.stack([x, y], axis=1)
+    xy.setflags(write=False)
+    headings.setflags(write=False)
+    length = float(np.hypot(*(xy[-1] - xy[0]))) if len(xy) > 1 else 0.0
+    return _PathSamples(xy, headings, tuple(map(tuple, xy.tolist())), length)
+
+
 @dataclass
 class _Candidate:
     lane: int
@@ -299,6 +331,8 @@ class _Candidate:
     headings: np.ndarray
     blocked_at: int  # first colliding pose index, -1 = clear
     lane_change_time_s: float
+    polyline: tuple | None = None  # ``path`` as a Plan polyline, when already converted
+    length_m: float | None = None  # distance from the first to the last path point, m
 
 
 @dataclass
@@ -392,21 +426,18 @@ class Planner:
         c, m = lines.center(lane)
         return -c / math.sqrt(1.0 + m * m)
 
-    def _path(self, ego: EgoState, lines: LaneLines, lane: int, t_lc: float) -> tuple[np.ndarray, np.ndarray]:
+    def _path(self, ego: EgoState, lines: LaneLines, lane: int, t_lc: float) -> _PathSamples:
+        """The sampled Hermite-blend path to ``lane`` (module docstring "Path"), shared read-only
+        arrays: a cruising ego asks for the same path tick after tick."""
         cfg = self.config
         v = max(ego.speed_mps, 0.0)
         c, m = lines.center(lane)
         length = max(cfg.min_path_length_m, v * cfg.horizon_s)
-        x = np.arange(0.0, length + 1e-9, cfg.path_step_m)
         l_lc = self._blend_length(v, abs(self._offset(lines, lane)), lines.width(lane), t_lc)
-        u = np.clip(x / l_lc, 0.0, 1.0)
-        h00 = 2 * u**3 - 3 * u**2 + 1
-        h10 = u**3 - 2 * u**2 + u
-        e = h00 * (-c) + h10 * l_lc * (-m)  # offset from the centre line: -c at x = 0, slope -m (ego heading)
-        de = ((6 * u**2 - 6 * u) * (-c) / l_lc + (3 * u**2 - 4 * u + 1) * (-m)) * (x < l_lc)
-        y = c + m * x + e
-        headings = np.arctan(m + de)
-        return np.stack([x, y], axis=1), headings
+        c, m = float(c), float(m)
+        # the signs keep -0.0 and 0.0 apart (equal keys, but they can give zeros of another sign)
+        return _hermite_path(float(length), cfg.path_step_m, c, m, float(l_lc), math.copysign(1.0, c),
+                             math.copysign(1.0, m))
 
     def _leader_gap(self, ego: EgoState, lines: LaneLines, polys: Sequence[np.ndarray], lane: int) -> float:
         """Gap (m) from the front bumper to the nearest object ahead in ``lane`` 's ego-width corridor."""
@@ -458,7 +489,8 @@ class Planner:
 
     def _candidate(self, ego: EgoState, lines: LaneLines, polys: Sequence[np.ndarray], lane: int, v0: float,
                    t_lc: float) -> _Candidate:
-        path, headings = self._path(ego, lines, lane, t_lc)
+        samples = self._path(ego, lines, lane, t_lc)
+        path, headings = samples.xy, samples.headings
         blocked = -1
         rear = ego.length_m - ego.front_overhang_m
         cl = self.config.clearance_m
@@ -469,7 +501,7 @@ class Planner:
                 blocked = k
         gap = self._leader_gap(ego, lines, polys, lane)
         accel = idm_acceleration(self.config, ego.speed_mps, v0, gap)
-        return _Candidate(lane, accel, path, headings, blocked, t_lc)
+        return _Candidate(lane, accel, path, headings, blocked, t_lc, samples.polyline, samples.length_m)
 
     def _lane_change_ok(self, ego: EgoState, lines: LaneLines, polys, cand: _Candidate, keep: _Candidate) -> bool:
         cfg = self.config
@@ -507,8 +539,11 @@ class Planner:
         cfg = self.config
         v = max(ego.speed_mps, 0.0)
         target_speed = float(min(max(v + cand.accel * cfg.speed_horizon_s, 0.0), max(v0, 0.0)))
-        length = float(np.hypot(*(cand.path[-1] - cand.path[0]))) if len(cand.path) > 1 else 0.0
+        if cand.polyline is not None:
+            polyline, length = cand.polyline, cand.length_m
+        else:
+            polyline = tuple(map(tuple, np.asarray(cand.path, dtype=np.float64).tolist()))
+            length = float(np.hypot(*(cand.path[-1] - cand.path[0]))) if len(cand.path) > 1 else 0.0
         horizon = length / max(v, 1.0)
-        plan = Plan(target_speed_mps=target_speed, target_lane=int(cand.lane),
-                    path=tuple((float(px), float(py)) for px, py in cand.path), horizon_s=float(horizon))
+        plan = Plan(target_speed_mps=target_speed, target_lane=int(cand.lane), path=polyline, horizon_s=float(horizon))
         return PlanResult(plan=plan, accel_mps2=float(cand.accel), reason=reason)
