@@ -133,3 +133,37 @@ def test_stack_proposal_exposes_its_outputs_and_recompute_reuses_the_tick_percep
 
     r = st.recompute(o, Guardrails())
     assert r is not None and r.detections == p.detections  # same draw, not a second one
+
+
+def test_control_reuses_the_steer_only_for_the_same_immutable_path_and_look_ahead():
+    left = tuple((float(x), 0.05 * x) for x in np.arange(0.0, 40.0, 2.0))
+    right = tuple((x, -y) for x, y in left)
+    ctl = PathSpeedController()
+    fresh = lambda e, path: PathSpeedController().steer(e, np.asarray(path, dtype=np.float64))  # noqa: E731
+    for e, path in [(ego(15.0), left), (ego(15.0), left), (ego(3.0), left), (ego(3.0), right), (ego(15.0), right)]:
+        assert ctl.control(e, Plan(10.0, 1, path)).steer == fresh(e, path)
+    # a mutable polyline edited in place is followed as it is now, not as it was
+    mutable = [list(p) for p in left]
+    assert ctl.control(ego(15.0), Plan(10.0, 1, mutable)).steer > 0.0
+    for p in mutable:
+        p[1] = -p[1]
+    assert ctl.control(ego(15.0), Plan(10.0, 1, mutable)).steer == fresh(ego(15.0), right) < 0.0
+
+
+def test_lane_detector_range_clip_follows_the_estimate_it_is_given():
+    from synsimplex.mission.types import LaneEstimate
+
+    det = LaneDetector(LaneDetectorConfig(range_m=50.0))
+    near = LaneEstimate(boundaries=(((0.0, 1.0), (40.0, 1.0)), ((0.0, -1.0), (40.0, -1.0))), ego_lane=0)
+    far = LaneEstimate(boundaries=(((0.0, 1.0), (40.0, 1.0), (60.0, 1.0)), ((0.0, -1.0), (40.0, -1.0), (60.0, -1.0))), ego_lane=0)
+    o = scene()
+    for lanes in (near, near, far, far, near):
+        got = det.detect(type(o)(**{**o.__dict__, "lanes": lanes}))
+        assert (got is lanes) == (lanes is near)
+        assert all(p[0] <= 50.0 for b in got.boundaries for p in b)
+    # boundaries as lists (unhashable) edited in place: the clip sees the new points
+    mutable = LaneEstimate(boundaries=([[0.0, 1.0], [40.0, 1.0]], [[0.0, -1.0], [40.0, -1.0]]), ego_lane=0)
+    obs = type(o)(**{**o.__dict__, "lanes": mutable})
+    assert det.detect(obs) is mutable
+    mutable.boundaries[0].append([70.0, 1.0])
+    assert det.detect(obs).boundaries[0] == ((0.0, 1.0), (40.0, 1.0))

@@ -49,6 +49,9 @@ class PathSpeedController:
 
     def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
         self.config = config
+        # (config, path polyline, look-ahead distance m, steer) of the last plan: a cruising ego
+        # follows the planner's same (cached) path at the same speed tick after tick
+        self._last_steer: tuple | None = None
 
     def steer(self, ego: EgoState, path: np.ndarray) -> float:
         """Normalised steering command in [-1, 1] (+ = left) to follow ``path`` (ego frame, m)."""
@@ -93,6 +96,24 @@ class PathSpeedController:
 
     def control(self, ego: EgoState, plan: Plan) -> Control:
         """The :class:`Control` for one tick."""
-        path = np.asarray(plan.path, dtype=np.float64).reshape(-1, 2)
         throttle, brake = self.pedals(ego, plan.target_speed_mps)
-        return Control(throttle=throttle, brake=brake, steer=self.steer(ego, path))
+        return Control(throttle=throttle, brake=brake, steer=self._steer_polyline(ego, plan.path))
+
+    def _steer_polyline(self, ego: EgoState, polyline) -> float:
+        """:meth:`steer` on a plan's polyline; the result is reused while the polyline is the same
+        object and the look-ahead distance the same (steer depends on the ego only through it).
+        Only hashable polylines are remembered (tuples of numbers: immutable, so the same object
+        holds the same points)."""
+        cfg = self.config
+        ld = max(cfg.lookahead_min_m, max(ego.speed_mps, 0.0) * cfg.lookahead_time_s)
+        last = self._last_steer
+        if last is not None and last[1] is polyline and last[0] is cfg and last[2] == ld:
+            return last[3]
+        steer = self.steer(ego, np.asarray(polyline, dtype=np.float64).reshape(-1, 2))
+        try:
+            hash(polyline)
+        except TypeError:  # lists or arrays: may change in place
+            self._last_steer = None
+        else:
+            self._last_steer = (cfg, polyline, ld, steer)
+        return steer

@@ -99,16 +99,35 @@ class LaneDetector:
 
     def __init__(self, config: LaneDetectorConfig = LaneDetectorConfig(), seed: int | None = 0) -> None:
         self.config = config
+        # (config, lanes, any point beyond range) of the last estimate: the world hands over the
+        # same estimate object while the ego's lateral pose is unchanged
+        self._last_range_check: tuple | None = None
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
         self._rng = np.random.default_rng(seed)
 
+    def _beyond_range(self, lanes: LaneEstimate) -> bool:
+        """Does any boundary point of ``lanes`` lie farther ahead than ``range_m``? Remembered for
+        the last hashable (immutable) estimate object."""
+        cfg = self.config
+        last = self._last_range_check
+        if last is not None and last[1] is lanes and last[0] is cfg:
+            return last[2]
+        clipped = any(p[0] > cfg.range_m for b in lanes.boundaries for p in b)
+        try:
+            hash(lanes)
+        except TypeError:  # boundaries as lists or arrays: may change in place
+            self._last_range_check = None
+        else:
+            self._last_range_check = (cfg, lanes, clipped)
+        return clipped
+
     def detect(self, observation: Observation) -> LaneEstimate:
         cfg = self.config
         lanes = observation.lanes
         noisy = cfg.offset_std_m > 0.0 or cfg.point_noise_std_m > 0.0
-        clipped = any(p[0] > cfg.range_m for b in lanes.boundaries for p in b)
+        clipped = self._beyond_range(lanes)
         if not noisy and not clipped:
             return lanes
         offset = self._rng.normal(0.0, cfg.offset_std_m) if cfg.offset_std_m > 0.0 else 0.0

@@ -98,10 +98,16 @@ class LaneLines:
     def from_estimate(cls, lanes: LaneEstimate) -> "LaneLines":
         """Least-squares line of every boundary (cached on the estimate's value, read-only
         arrays: a lane-keeping ego sees the same boundaries tick after tick)."""
+        global _last_lane_lines
+        last = _last_lane_lines
+        if last is not None and last[1] is lanes and last[0] is cls:
+            return last[2]  # the same (hashable, so immutable) estimate object as last time: no re-hash
         try:
-            return _lane_lines_cached(cls, lanes)
+            lines = _lane_lines_cached(cls, lanes)
         except TypeError:  # unhashable boundaries (lists, arrays)
             return cls._fit(lanes)
+        _last_lane_lines = (cls, lanes, lines)
+        return lines
 
     @classmethod
     def _fit(cls, lanes: LaneEstimate) -> "LaneLines":
@@ -129,6 +135,10 @@ class LaneLines:
     def width(self, lane: int) -> float:
         slope = 0.5 * (self.b[lane] + self.b[lane + 1])
         return float(self.a[lane] - self.a[lane + 1]) / math.sqrt(1.0 + slope * slope)
+
+
+#: (class, estimate, fit) of the last cached fit
+_last_lane_lines: tuple | None = None
 
 
 @functools.lru_cache(maxsize=64)
