@@ -12,6 +12,9 @@ from shapely.geometry import box
 
 from synsimplex.mission.types import EgoState, Plan
 from synsimplex.safety.envelope import (
+    PS_ADJUST_OFFSET_M,
+    PS_ADJUST_SCALE,
+    PS_CONTACT_TOLERANCE_M,
     adjust_distance,
     braking_distance,
     ego_poses_along_path,
@@ -247,3 +250,81 @@ def test_pose_and_rectangle_kernels_match_the_numpy_formulation(path, repeat, ho
     length, width, overhang = heading_geometry
     np.testing.assert_allclose(ego_rectangles(got, length, width, overhang),
                                _reference_rectangles(want, length, width, overhang), rtol=0, atol=1e-9)
+
+
+# --- the validated fast paths reproduce the public functions bit for bit ---------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=st.floats(0.0, 60.0), oh=st.floats(0.0, 4.0), la=st.floats(0.0, 80.0),
+       tau=st.floats(0.0, 0.5), a=st.floats(0.5, 12.0))
+def test_stopping_horizon_is_the_composition_of_db_and_inverse_adjust(v, oh, la, tau, a):
+    # the definition: adjust⁻¹(D_b(v) + lookahead + overhang) − overhang, same floats
+    composed = max(0.0, float(inverse_adjust_distance(braking_distance(v, a, tau) + la + oh)) - oh)
+    assert stopping_horizon_m(v, a, tau, oh, la) == composed
+
+
+def test_stopping_horizon_errors_in_check_order():
+    with pytest.raises(ValueError, match="front_overhang_m"):
+        stopping_horizon_m(10.0, 0.0, 0.1, -1.0)
+    with pytest.raises(ValueError, match="a_brake_mps2"):
+        stopping_horizon_m(10.0, 0.0, 0.1, 1.0, scale=0.0)
+    with pytest.raises(ValueError, match="y_m must be finite"):
+        stopping_horizon_m(1e200, 7.0, 0.1, 1.0, scale=0.0)  # D_b overflows before scale is checked
+    with pytest.raises(ValueError, match="scale"):
+        stopping_horizon_m(10.0, 7.0, 0.1, 1.0, scale=0.0)
+
+
+def _near_boxes_numpy(pairs, boxes, limit):
+    """The numpy bounding-box filter the numba kernel replaced (NaN keeps the pair)."""
+    lo, hi = pairs.min(axis=1), pairs.max(axis=1)
+    gap_x = np.maximum(lo[:, None, 0] - boxes[None, :, 2], boxes[None, :, 0] - hi[:, None, 0])
+    gap_y = np.maximum(lo[:, None, 1] - boxes[None, :, 3], boxes[None, :, 1] - hi[:, None, 1])
+    return ~(np.maximum(gap_x, gap_y) > limit)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_pairs=st.integers(1, 6), n_boxes=st.integers(1, 4),
+       nan_pair=st.booleans(), nan_box=st.booleans())
+def test_near_boxes_matches_numpy_filter(seed, n_pairs, n_boxes, nan_pair, nan_box):
+    from synsimplex.safety.envelope import _near_boxes
+
+    rng = np.random.default_rng(seed)
+    pairs = rng.normal(size=(n_pairs, 8, 2)) * 3.0
+    corners = rng.normal(size=(n_boxes, 2, 2)) * 3.0
+    boxes = np.column_stack([corners[:, :, 0].min(1), corners[:, :, 1].min(1), corners[:, :, 0].max(1), corners[:, :, 1].max(1)])
+    if nan_pair:
+        pairs[rng.integers(n_pairs), rng.integers(8), rng.integers(2)] = np.nan
+    if nan_box:
+        boxes[rng.integers(n_boxes), rng.integers(4)] = np.nan
+    limit = float(rng.random())
+    np.testing.assert_array_equal(_near_boxes(pairs, boxes, limit), _near_boxes_numpy(pairs, boxes, limit))
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    v=st.floats(0.0, 30.0),
+    # mostly verifiable plans (the sweep), some failing on their own (speed, path start)
+    target=st.floats(0.0, 25.0),
+    bad_target=st.sampled_from([None] * 8 + [-1.0, math.nan]),
+    cap=st.one_of(st.just(math.inf), st.floats(25.0, 40.0), st.floats(0.0, 40.0)),
+    la=st.floats(0.0, 40.0),
+    turn=st.floats(-0.3, 0.3),
+    start=st.floats(0.0, 0.6),
+    obstacles=st.lists(st.tuples(st.floats(-5.0, 60.0), st.floats(-6.0, 6.0), st.floats(0.2, 5.0)), min_size=1, max_size=4),
+    n_used=st.integers(0, 4),
+)
+def test_verify_plan_validated_matches_verify_plan(v, target, bad_target, cap, la, turn, start, obstacles, n_used):
+    from synsimplex.safety.envelope import _as_polygon, _verify_plan_validated
+
+    ego = EgoState(0.0, 0.0, 0.0, speed_mps=v)
+    path = ((start, 0.0), (20.0, 0.0), (40.0, 20.0 * math.tan(turn)), (70.0, 50.0 * math.tan(turn)))
+    plan = Plan(target if bad_target is None else bad_target, 1, path)
+    polys = [box(x, y, x + size, y + size).buffer(0.2) for x, y, size in obstacles][:n_used]
+    expected = verify_plan(plan, ego, polys, cap, 7.0, 0.11, lookahead_m=la)
+    arr = np.asarray([_as_polygon(p, i) for i, p in enumerate(polys)], dtype=object)
+    got = _verify_plan_validated(
+        plan, float(v), ego.length_m, ego.width_m, float(ego.front_overhang_m), arr,
+        cap, 7.0, 0.11, la, PS_CONTACT_TOLERANCE_M, 0.5, PS_ADJUST_SCALE, PS_ADJUST_OFFSET_M,
+    )
+    assert got == expected

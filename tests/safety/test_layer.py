@@ -517,3 +517,46 @@ def test_broken_zone_policy_falls_back_to_ps():
                           detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy)
         out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
         assert out.level == "brake" and "PS fallback" in out.zones.reason
+
+
+def _step_record(out):
+    """What a tick decided, as comparable values (the obstacles by their fields)."""
+    d = out.decision
+    verdicts = () if d is None else tuple((v.subject, v.ok, v.violated, v.error) for v in d.verdicts)
+    obstacles = tuple((o.footprint.wkb, o.distance_m, o.zone, o.critical, o.in_band) for o in out.verified_obstacles)
+    return (out.control, out.level, out.branch, out.reason, out.guardrails, verdicts,
+            None if d is None else d.faults, obstacles, out.zones)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    arch=st.sampled_from(["ss-s2m", "ss"]),
+    v=st.floats(0.5, 30.0),
+    fps=st.lists(obstacle_boxes(40.0), min_size=1, max_size=3),
+    side=st.lists(st.tuples(st.floats(5.0, 40.0), st.sampled_from([-3.5, 3.5])), max_size=2),
+    ml=st.sampled_from(["straight", "left", "right", "far start"]),
+    rc=st.sampled_from(["none", "straight", "left", "right", "fast"]),
+    fallback=st.sampled_from(["brake", "response"]),
+    cap=st.sampled_from([FAST_CAP, 14.0]),
+)
+def test_validated_ver_path_decides_as_public_verify_plan(arch, v, fps, side, ml, rc, fallback, cap):
+    """The layer's Ver calls on validated numbers (the plan's sweep and each keep-out's verdict
+    shared within a tick) give the same ticks as calling the public verify_plan every time."""
+    from synsimplex.mission.types import Plan
+
+    plans = {
+        "straight": straight_plan(v), "left": lane_change_plan(v), "right": lane_change_plan(v, dy=-3.5, lane=2),
+        "fast": straight_plan(25.0), "far start": Plan(v, 1, ((1.0, 0.0), (50.0, 0.0))),
+    }
+    footprints = list(fps) + [car(x, y=y) for x, y in side]
+    recompute = (lambda g: None) if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.1), plan=plans[rc]))
+    records = []
+    for fast in (True, False):
+        lay = layer(arch, footprints, s2m_fallback=fallback, speed_cap_mps=cap)
+        if not fast:
+            lay._ver_fast = lambda *a, **k: None  # every Ver call through verify_plan
+        ticks = [lay.step(0.0, CLOUD, ego_state(v), proposal(plan=plans[ml]), recompute)]
+        ticks.append(lay.step(0.05, None, ego_state(v, x=v * 0.05), proposal(plan=plans[ml]), recompute))
+        records.append([_step_record(t) for t in ticks])
+        event(f"branch={ticks[0].branch} level={ticks[0].level}")
+    assert records[0] == records[1]

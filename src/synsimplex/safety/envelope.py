@@ -30,6 +30,10 @@ PS_ADJUST_SCALE = 0.95
 PS_ADJUST_OFFSET_M = 0.1
 PS_CONTACT_TOLERANCE_M = 0.1
 
+#: Ver's defaults: the plan path must start within this of the ego, m; slack of the speed-cap test, m/s
+PATH_START_TOLERANCE_M = 0.5
+SPEED_TOLERANCE_MPS = 1e-6
+
 
 def _check_number(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, allow_inf: bool = False) -> float:
     """Validate a scalar: a real number (not bool), finite unless ``allow_inf``, ≥ lo (or > lo)."""
@@ -140,8 +144,25 @@ def stopping_horizon_m(
     """
     oh = _check_number("front_overhang_m", front_overhang_m)
     la = _check_number("lookahead_m", lookahead_m)
-    db = braking_distance(_check_number("v_mps", v_mps), a_brake_mps2, latency_s)
-    return max(0.0, float(inverse_adjust_distance(db + la + oh, scale, offset_m)) - oh)
+    v = _check_number("v_mps", v_mps)
+    # the checks (and their order) of braking_distance, then of inverse_adjust_distance
+    y = _stopping_reach(v, _check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
+                        _check_number("latency_s", latency_s), oh, la)
+    return _stopping_horizon(y, oh, _check_number("scale", scale, lo_open=True), _check_number("offset_m", offset_m))
+
+
+def _stopping_reach(v: float, a: float, tau: float, oh: float, la: float) -> float:
+    """D_b(v) + lookahead + overhang, m, on validated floats (braking_distance's operations in
+    its order, so the same float); non-finite → inverse_adjust_distance's error."""
+    y = v * tau + v * v / (2.0 * a) + la + oh
+    if not math.isfinite(y):
+        raise ValueError(f"y_m must be finite, got {y!r}")
+    return y
+
+
+def _stopping_horizon(y: float, oh: float, s: float, o: float) -> float:
+    """:func:`stopping_horizon_m` from y = :func:`_stopping_reach`: adjust⁻¹(y) − overhang, m."""
+    return max(0.0, (y + o) / s - oh)
 
 
 def speed_cap(
@@ -344,21 +365,52 @@ _BBOX_SLACK_M = 1e-6
 
 
 def _swept_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
-    """hits[i, k] = dwithin(hull(pairs[i]), polygons[k], tol), with GEOS asked only for the parts
-    whose bounding box (= the box of its corner points) comes within tol + slack of some
-    keep-out's box; every other pair is farther than tol apart, so False."""
-    lo, hi = pairs.min(axis=1), pairs.max(axis=1)  # (M, 2)
-    pb = shapely.bounds(polygons)  # (K, 4): xmin, ymin, xmax, ymax
-    gap_x = np.maximum(lo[:, None, 0] - pb[None, :, 2], pb[None, :, 0] - hi[:, None, 0])
-    gap_y = np.maximum(lo[:, None, 1] - pb[None, :, 3], pb[None, :, 1] - hi[:, None, 1])
-    # NaN bounds (a keep-out with non-finite vertices) keep the pair for GEOS
-    near = ~(np.maximum(gap_x, gap_y) > tol + _BBOX_SLACK_M)
+    """hits[i, k] = dwithin(hull(pairs[i]), polygons[k], tol), with GEOS asked only for the
+    (part, keep-out) pairs whose bounding boxes (a part's box = the box of its corner points) come
+    within tol + slack; every other pair is farther than tol apart, so False."""
+    near = _near_boxes(np.ascontiguousarray(pairs, dtype=np.float64), shapely.bounds(polygons), tol + _BBOX_SLACK_M)
     hits = np.zeros(near.shape, dtype=bool)
-    rows = np.flatnonzero(near.any(axis=1))
+    rows, cols = np.nonzero(near)
     if rows.size:
-        parts = shapely.convex_hull(shapely.linestrings(pairs[rows]))
-        hits[rows] = shapely.dwithin(parts[:, None], polygons[None, :], tol)
+        uniq, part_of = np.unique(rows, return_inverse=True)
+        parts = shapely.convex_hull(shapely.linestrings(pairs[uniq]))
+        hits[rows, cols] = shapely.dwithin(parts[part_of], polygons[cols], tol)
     return hits
+
+
+@numba.njit(cache=True)
+def _near_boxes(pairs, boxes, limit):
+    """near[i, k]: the box of the points pairs[i] (P, N, 2) and boxes[k] (xmin, ymin, xmax, ymax)
+    are not farther apart than ``limit`` along x or y (the gap of two boxes is a lower bound of the
+    distance of anything inside them). NaN anywhere keeps the pair (left to GEOS)."""
+    n_p, n_k = pairs.shape[0], boxes.shape[0]
+    near = np.empty((n_p, n_k), dtype=np.bool_)
+    for i in range(n_p):
+        lo_x = hi_x = pairs[i, 0, 0]
+        lo_y = hi_y = pairs[i, 0, 1]
+        for j in range(1, pairs.shape[1]):
+            x = pairs[i, j, 0]
+            y = pairs[i, j, 1]
+            # NaN sticks (as in numpy's min/max): a NaN is never replaced, and always taken
+            if x < lo_x or x != x:
+                lo_x = x
+            if x > hi_x or x != x:
+                hi_x = x
+            if y < lo_y or y != y:
+                lo_y = y
+            if y > hi_y or y != y:
+                hi_y = y
+        for k in range(n_k):
+            gaps = (lo_x - boxes[k, 2], boxes[k, 0] - hi_x, lo_y - boxes[k, 3], boxes[k, 1] - hi_y)
+            far = False
+            nan = False
+            for g in gaps:
+                if g != g:
+                    nan = True
+                elif g > limit:
+                    far = True
+            near[i, k] = nan or not far
+    return near
 
 
 def verify_plan(
@@ -374,8 +426,8 @@ def verify_plan(
     scale: float = PS_ADJUST_SCALE,
     offset_m: float = PS_ADJUST_OFFSET_M,
     step_m: float = 0.5,
-    path_start_tolerance_m: float = 0.5,
-    speed_tolerance_mps: float = 1e-6,
+    path_start_tolerance_m: float = PATH_START_TOLERANCE_M,
+    speed_tolerance_mps: float = SPEED_TOLERANCE_MPS,
 ) -> PlanCheck:
     """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; DESIGN.md "S2M").
 
@@ -396,6 +448,24 @@ def verify_plan(
     cap = _check_number("speed_cap_mps", speed_cap_mps, allow_inf=True)
     tol = _check_number("contact_tolerance_m", contact_tolerance_m)
     step = _check_number("step_m", step_m, lo_open=True)
+    pts = _plan_path(plan, cap, path_start_tolerance_m, speed_tolerance_mps)
+    if isinstance(pts, PlanCheck):
+        return pts
+    target = plan.target_speed_mps
+    polygons = [_as_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
+    v = max(_check_number("ego.speed_mps", ego.speed_mps), float(target))
+    horizon = stopping_horizon_m(
+        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m
+    )
+    if not polygons:
+        return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
+    poses, pairs = _plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, ego.front_overhang_m)
+    return _swept_check(poses, pairs, np.asarray(polygons, dtype=object), tol, horizon, v)
+
+
+def _plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_tolerance_mps: float) -> np.ndarray | PlanCheck:
+    """Ver's checks of the plan itself (target speed, path): the failing PlanCheck, or the path
+    (N, 2) with its first point moved onto the ego (a copy)."""
     target = plan.target_speed_mps
     if isinstance(target, bool) or not isinstance(target, (int, float)) or not math.isfinite(target) or target < 0:
         return PlanCheck(False, f"plan target_speed_mps must be finite and >= 0, got {target!r}")
@@ -412,25 +482,65 @@ def verify_plan(
         )
     pts = pts.copy()
     pts[0] = 0.0
-    polygons = [_as_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
-    v = max(_check_number("ego.speed_mps", ego.speed_mps), float(target))
-    horizon = stopping_horizon_m(
-        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m
-    )
-    if not polygons:
-        return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    poses = ego_poses_along_path(pts, horizon, step)
-    pairs = _swept_pairs(poses, ego.length_m, ego.width_m, ego.front_overhang_m)
-    hits = _swept_hits(pairs, np.asarray(polygons, dtype=object), tol)
+    return pts
+
+
+def _plan_sweep(
+    pts: np.ndarray, horizon_m: float, step_m: float, length_m: float, width_m: float, front_overhang_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Poses along the path over the horizon and the corner sets of their consecutive pairs."""
+    poses = ego_poses_along_path(pts, horizon_m, step_m)
+    return poses, _swept_pairs(poses, length_m, width_m, front_overhang_m)
+
+
+def _swept_check(
+    poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray, tol: float, horizon_m: float, v: float
+) -> PlanCheck:
+    """Ver's verdict on the swept footprint against the (non-empty) keep-out array."""
+    hits = _swept_hits(pairs, polygons, tol)
     if hits.any():
         i, k = np.argwhere(hits)[0]
         x, y = poses[min(i + 1, len(poses) - 1), :2]
         return PlanCheck(
             False,
             f"swept footprint within {tol} m of keep-out #{k} near ({x:.1f}, {y:.1f}) m "
-            f"(stopping horizon {horizon:.1f} m at {v:.1f} m/s)",
+            f"(stopping horizon {horizon_m:.1f} m at {v:.1f} m/s)",
         )
-    return PlanCheck(True, f"path clear over the stopping horizon {horizon:.1f} m at {v:.1f} m/s; speed <= cap")
+    return PlanCheck(True, f"path clear over the stopping horizon {horizon_m:.1f} m at {v:.1f} m/s; speed <= cap")
+
+
+def _verify_plan_validated(
+    plan: Any,
+    v_ego: float,
+    length_m: float,
+    width_m: float,
+    oh: float,
+    polygons: np.ndarray,
+    cap: float,
+    a: float,
+    tau: float,
+    la: float,
+    tol: float,
+    step: float,
+    s: float,
+    o: float,
+) -> PlanCheck:
+    """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
+    v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite) and converted the keep-outs
+    with :func:`_as_polygon` (object array): the same verdict and reason, without re-validating
+    the same configuration numbers at every call (the safety layer runs Ver every tick)."""
+    if not isinstance(plan, Plan):
+        raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
+    pts = _plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
+    if isinstance(pts, PlanCheck):
+        return pts
+    target = plan.target_speed_mps
+    v = max(v_ego, float(target))
+    horizon = _stopping_horizon(_stopping_reach(v, a, tau, oh, la), oh, s, o)
+    if not len(polygons):
+        return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
+    poses, pairs = _plan_sweep(pts, horizon, step, length_m, width_m, oh)
+    return _swept_check(poses, pairs, polygons, tol, horizon, v)
 
 
 def distance_to_polygon(polygon: Any) -> float:

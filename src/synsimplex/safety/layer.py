@@ -49,12 +49,22 @@ from synsimplex.mission.types import (
 )
 from synsimplex.safety.coverage import coverage as coverage_of
 from synsimplex.safety.envelope import (
+    PATH_START_TOLERANCE_M,
+    SPEED_TOLERANCE_MPS,
     PS_ADJUST_OFFSET_M,
     PS_ADJUST_SCALE,
     PS_BRAKE_DECEL_MPS2,
     PS_CONTACT_TOLERANCE_M,
     PS_CONTROL_LATENCY_S,
     PS_COVERAGE_LIMIT,
+    _as_polygon,
+    _check_number,
+    _plan_path,
+    _plan_sweep,
+    _stopping_horizon,
+    _stopping_reach,
+    _swept_hits,
+    _verify_plan_validated,
     is_critical,
     speed_cap as v_max_safe_of,
     verify_plan,
@@ -510,6 +520,43 @@ class SafetyLayer:
         self._frame: _Frame | None = None
         self._last_t: float | None = None
         self._keep_out_cache: dict[int, tuple[Polygon, Polygon]] = {}
+        self._clear_cache: dict[int, tuple[Any, Any, dict[int, bool]]] = {}
+        self._ver_numbers: tuple[Any, float, tuple[float, ...] | None] | None = None
+
+    def _ver_constants(self) -> tuple[float, ...] | None:
+        """Ver's configuration numbers (a, τ, contact tolerance, step, scale, offset) validated
+        once per config / latency with verify_plan's own checks; None if one fails (every call
+        then goes through the public verify_plan, which raises its error)."""
+        cfg = self.config
+        cached = self._ver_numbers
+        if cached is not None and cached[0] is cfg and cached[1] == self.latency_s:
+            return cached[2]
+        try:
+            consts: tuple[float, ...] | None = (
+                _check_number("a_brake_mps2", cfg.a_brake_mps2, lo_open=True),
+                _check_number("latency_s", self.latency_s),
+                _check_number("contact_tolerance_m", cfg.contact_tolerance_m),
+                _check_number("step_m", cfg.ver_step_m, lo_open=True),
+                _check_number("scale", cfg.adjust_scale, lo_open=True),
+                _check_number("offset_m", cfg.adjust_offset_m),
+            )
+        except ValueError:
+            consts = None
+        self._ver_numbers = (cfg, self.latency_s, consts)
+        return consts
+
+    def _ver_fast(self, ego: EgoState, cap: float, lookahead_m: float) -> tuple[float, ...] | None:
+        """The validated numbers of one Ver call (cap, v_ego, oh, lookahead + the constants), or
+        None when one of them would fail verify_plan's checks (then the public path is taken)."""
+        consts = self._ver_constants()
+        if consts is None:
+            return None
+        oh = float(ego.front_overhang_m)
+        la = float(lookahead_m)
+        # (ego speed: finite and >= 0 by _check_ego; cap: inf or finite)
+        if not (oh >= 0.0 and 0.0 <= la < math.inf and cap >= 0.0):
+            return None
+        return (float(cap), float(ego.speed_mps), oh, la) + consts
 
     def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
         """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
@@ -598,6 +645,7 @@ class SafetyLayer:
             raise ValueError(f"SafetyLayer.step: t_s must not decrease (got {t_s!r} after {self._last_t!r})")
         self._last_t = t_s
         self._keep_out_cache = {}
+        self._clear_cache = {}
         ego = _check_ego(ego)
         cfg = self.config
         timing: dict[str, float] = {}
@@ -782,20 +830,66 @@ class SafetyLayer:
 
     def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
         """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
-        clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately)."""
+        clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately).
+
+        Ver's hits are per keep-out, so the verdict on a set is the AND of the verdicts on its
+        members: the plan's sweep and each keep-out's verdict are computed once per tick and
+        shared by every call (the zone promotion and the S2M response check)."""
         if not obstacles:
             return True
         cfg = self.config
         polys = self._keep_outs(obstacles)
+        nums = self._ver_fast(ego, math.inf, 0.0)
+        if nums is None:
+            try:
+                ok, _why = verify_plan(
+                    proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
+                    lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
+                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                )
+            except Exception:  # an unverifiable plan is not clear
+                return False
+            return bool(ok)
         try:
-            ok, _why = verify_plan(
-                proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
-                lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
-                scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-            )
+            plan = proposal.plan
+            entry = self._clear_cache.get(id(plan))
+            if entry is None:
+                entry = (plan, self._clear_sweep(plan, ego, nums), {})
+                self._clear_cache[id(plan)] = entry  # the plan is held so that its id stays unique
+            _plan, pairs, verdicts = entry
+            if pairs is None:  # the plan itself fails Ver (or cannot be verified)
+                return False
+            missing = list({id(p): p for p in polys if id(p) not in verdicts}.values())
+            if missing:
+                geoms = []
+                for p in missing:
+                    try:
+                        geoms.append(_as_polygon(p, 0))
+                    except Exception:  # verify_plan raises on this keep-out: not clear
+                        verdicts[id(p)] = False
+                        geoms.append(None)
+                good = [(p, g) for p, g in zip(missing, geoms) if g is not None]
+                if good:
+                    hit = _swept_hits(pairs, np.asarray([g for _p, g in good], dtype=object), nums[6]).any(axis=0)
+                    for (p, _g), h in zip(good, hit):
+                        verdicts[id(p)] = not bool(h)
+            return all(verdicts[id(p)] for p in polys)
         except Exception:  # an unverifiable plan is not clear
             return False
-        return bool(ok)
+
+    @staticmethod
+    def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
+        """The corner pairs of the plan's swept footprint over the stopping horizon with no
+        look-ahead and no speed cap (verify_plan's steps), or None if the plan fails on its own."""
+        cap, v_ego, oh, la, a, tau, _tol, step, sc, off = nums
+        if not isinstance(plan, Plan):
+            raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
+        pts = _plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
+        if not isinstance(pts, np.ndarray):
+            return None
+        v = max(v_ego, float(plan.target_speed_mps))
+        horizon = _stopping_horizon(_stopping_reach(v, a, tau, oh, la), oh, sc, off)
+        return _plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh)[1]
 
     def _promote_entered(
         self,
@@ -844,14 +938,28 @@ class SafetyLayer:
             reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
 
+        nums = self._ver_fast(ego, self.speed_cap_mps, lookahead)
+        ver_polys = None
+        if nums is not None:
+            try:
+                ver_polys = np.asarray([_as_polygon(p, i) for i, p in enumerate(polys)], dtype=object)
+            except Exception:  # verify_plan raises its own error on this keep-out (below)
+                ver_polys = None
+
         def verify(_state: LayerState, action: Any) -> Check:
             if not isinstance(action, Proposal):
                 return Check(False, (Constraint("proposal", f"not a Proposal: {type(action).__name__}"),))
-            ok, why = verify_plan(
-                action.plan, ego, polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
-                lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
-                scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-            )
+            if ver_polys is not None:
+                cap, v_ego, oh, la, a, tau, tol, step, sc, off = nums
+                ok, why = _verify_plan_validated(
+                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off
+                )
+            else:
+                ok, why = verify_plan(
+                    action.plan, ego, polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
+                    lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
+                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                )
             return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
 
         rc = None if recompute is None else (lambda _s, g: recompute(g))
