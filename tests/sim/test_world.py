@@ -246,3 +246,36 @@ def test_obstacles_passed_needs_every_obstacle_behind_and_none_moving_forward():
     assert not make_world(speed=15.0).obstacles_passed(0.0)  # no obstacle: nothing to pass
     mover = ObstacleSpec(x_m=-30.0, y_m=-3.5, length_m=4.5, width_m=1.8, height_m=1.5, speed_mps=20.0)
     assert not make_world([mover], lane=1, speed=10.0).obstacles_passed(0.0)  # closing in from behind
+
+
+def _numpy_ego_frame(w, xy):
+    """The ego-frame transform as numpy array operations (what the plain-float path must equal)."""
+    sx, sy = w.sensor_xy()
+    c, s = math.cos(w.heading_rad), math.sin(w.heading_rad)
+    d = np.asarray(xy, dtype=np.float64) - np.array([sx, sy])
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-0.4, 0.4), st.floats(0.0, 1.0), st.integers(1, 40), st.integers(0, 2**31 - 1))
+def test_ego_frame_in_plain_floats_is_the_numpy_transform_bit_for_bit(steer, throttle, n, seed):
+    rng = np.random.default_rng(seed)
+    obstacles = [ObstacleSpec.of_kind("car", float(rng.uniform(10, 80)), float(rng.uniform(-7, 0)), yaw_rad=float(rng.uniform(-1, 1)),
+                                      object_id=i) for i in range(3)]
+    w = make_world(obstacles, lane=1)
+    drive(w, Control(throttle=throttle, steer=steer), 0.3)
+    pts = rng.uniform(-200, 200, size=(n, 2))
+    assert w.to_ego_frame(pts).tobytes() == _numpy_ego_frame(w, pts).tobytes()
+    fps = np.array([o.footprint for o in w.observe().objects])
+    assert fps.tobytes() == np.stack([_numpy_ego_frame(w, o.corners()) for o in obstacles]).tobytes()
+    assert w.to_ego_frame(np.zeros((0, 2))).shape == (0, 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-0.3, 0.3), st.floats(0.0, 1.0), st.floats(0.0, 4.0), st.floats(-3.0, 12.0))
+def test_obstacles_passed_pre_check_never_changes_the_answer(steer, throttle, seconds, margin):
+    car = ObstacleSpec.of_kind("car", 20.0, -3.5)
+    w = make_world([car], lane=0, speed=15.0)
+    drive(w, Control(throttle=throttle, steer=steer), seconds)
+    exact = abs(w.heading_rad) <= 0.25 * math.pi and float(car.corners()[:, 0].max()) <= float(w.ego_corners()[:, 0].min()) - margin
+    assert w.obstacles_passed(margin) == exact

@@ -63,6 +63,11 @@ from synsimplex.mission.types import (
 )
 
 
+#: up to this many points, ``World.to_ego_frame`` transforms in plain floats (numpy's per-call
+#: overhead dominates for an obstacle's corners); the results are the same either way
+_SCALAR_TRANSFORM_MAX_POINTS = 32
+
+
 class WorldError(ValueError):
     """Invalid world set-up; the message names the field and the value."""
 
@@ -430,6 +435,7 @@ class World:
             self.road.objects.append(o)
             self._he_obstacles.append(o)
         self._obstacle_corners = [o.corners() for o in self.obstacles]
+        self._corners_moved()
         self._obstacle_centers = np.array([[o.x_m, o.y_m] for o in self.obstacles]).reshape(-1, 2)
         self._obstacle_radius = np.array([0.5 * math.hypot(o.length_m, o.width_m) for o in self.obstacles])
         self._obstacle_velocity = np.array([o.velocity_xy() for o in self.obstacles], dtype=np.float64).reshape(-1, 2)
@@ -500,6 +506,10 @@ class World:
             return False
         if self._moving.size and (self._obstacle_velocity[self._moving, 0] > 0.0).any():
             return False
+        # the ego's rearmost corner is never ahead of its centre (1 µm for rounding): while some
+        # corner is not margin_m behind the centre, the exact test below cannot pass
+        if self._max_corner_x > self.ego_center()[0] + 1e-6 - margin_m:
+            return False
         rear_x = float(self.ego_corners()[:, 0].min())
         return all(float(c[:, 0].max()) <= rear_x - margin_m for c in self._obstacle_corners)
 
@@ -513,11 +523,26 @@ class World:
     # --- frames -------------------------------------------------------------------------
     def to_ego_frame(self, xy: np.ndarray) -> np.ndarray:
         """World (N, 2) points → ego frame (x forward, y left, origin under the sensor), m."""
+        pts = np.asarray(xy, dtype=np.float64)
+        if pts.ndim == 2 and pts.shape[1] == 2 and 0 < len(pts) <= _SCALAR_TRANSFORM_MAX_POINTS:
+            return np.array(self._to_ego_frame_list(pts.tolist()))
         sx, sy = self.sensor_xy()
         h = self.heading_rad
         c, s = math.cos(h), math.sin(h)
-        d = np.asarray(xy, dtype=np.float64) - np.array([sx, sy])
+        d = pts - np.array([sx, sy])
         return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+
+    def _to_ego_frame_list(self, points: list) -> list[tuple[float, float]]:
+        """:meth:`to_ego_frame` of a few world points given as [x, y] pairs of floats, as (x, y)
+        tuples: the same float operations in the same order, without the per-call numpy overhead."""
+        sx, sy = self.sensor_xy()
+        h = self.heading_rad
+        c, s = math.cos(h), math.sin(h)
+        out = []
+        for px, py in points:
+            dx, dy = px - sx, py - sy
+            out.append((c * dx + s * dy, -s * dx + c * dy))
+        return out
 
     # --- LiDAR --------------------------------------------------------------------------
     @property
@@ -567,9 +592,9 @@ class World:
         cfg = self.config
         objects = ()
         if self.obstacles:
-            local = self.to_ego_frame(np.concatenate(self._obstacle_corners).reshape(-1, 2)).tolist()
+            local = self._to_ego_frame_list(self._corner_points)
             objects = tuple(
-                DetectedObject(footprint=tuple(map(tuple, local[4 * i: 4 * i + 4])), label=o.kind, object_id=o.object_id)
+                DetectedObject(footprint=tuple(local[4 * i: 4 * i + 4]), label=o.kind, object_id=o.object_id)
                 for i, o in enumerate(self.obstacles)
             )
         return Observation(t_s=self.t_s, ego=ego, objects=objects, lanes=self._lanes_seen_from(ego),
@@ -625,6 +650,14 @@ class World:
             o = self.obstacles[i]
             self._obstacle_corners[i] = _rect_corners(float(c[0]), float(c[1]), o.yaw_rad, o.length_m, o.width_m)
             self._he_obstacles[i].position = np.array([c[0], -c[1]])  # highway-env frame (drawing)
+        if self._moving.size:
+            self._corners_moved()
+
+    def _corners_moved(self) -> None:
+        """Refresh what derives from ``_obstacle_corners``: every corner as an [x, y] pair of floats
+        (observations) and the largest corner x, m (the cheap pre-check of ``obstacles_passed``)."""
+        self._corner_points = [p for c in self._obstacle_corners for p in c.tolist()]
+        self._max_corner_x = max((p[0] for p in self._corner_points), default=-math.inf)
 
     def _check_collisions(self) -> tuple[int, ...]:
         if not self.obstacles:
