@@ -328,3 +328,17 @@ def test_verify_plan_validated_matches_verify_plan(v, target, bad_target, cap, l
         cap, 7.0, 0.11, la, PS_CONTACT_TOLERANCE_M, 0.5, PS_ADJUST_SCALE, PS_ADJUST_OFFSET_M,
     )
     assert got == expected
+
+
+@settings(max_examples=200, deadline=None)
+@given(d=st.lists(st.floats(0.0, 150.0), min_size=1, max_size=6), v=st.floats(0.0, 40.0),
+       oh=st.floats(0.0, 4.0), la=st.floats(0.0, 80.0), tau=st.floats(0.0, 0.5), a=st.floats(0.5, 12.0))
+def test_critical_bands_match_is_critical(d, v, oh, la, tau, a):
+    from synsimplex.safety.envelope import _critical_bands
+
+    bands = is_critical(np.array(d)[None, :], v, a, tau, oh, np.array([[0.0], [la]]))
+    expected = list(zip(bands[0].tolist(), bands[1].tolist()))
+    assert _critical_bands(d, v, a, tau, oh, la, PS_ADJUST_SCALE, PS_ADJUST_OFFSET_M) == expected
+    # at the boundary itself (gap == D_b): critical, as is_critical says
+    edge = float(inverse_adjust_distance(braking_distance(v, a, tau) + oh))
+    assert _critical_bands([edge], v, a, tau, oh, la, PS_ADJUST_SCALE, PS_ADJUST_OFFSET_M)[0][0] == is_critical(edge, v, a, tau, oh)

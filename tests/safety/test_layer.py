@@ -560,3 +560,11 @@ def test_validated_ver_path_decides_as_public_verify_plan(arch, v, fps, side, ml
         records.append([_step_record(t) for t in ticks])
         event(f"branch={ticks[0].branch} level={ticks[0].level}")
     assert records[0] == records[1]
+
+
+def test_negative_front_overhang_still_rejected_by_the_braking_zone_check():
+    from synsimplex.mission.types import EgoState
+
+    ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=10.0, front_overhang_m=-0.5, lane_index=1)
+    with pytest.raises(ValueError, match="front_overhang_m must be >= 0"):
+        layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)

@@ -125,6 +125,21 @@ def is_critical(
     return bool(out) if out.ndim == 0 else out
 
 
+def _critical_bands(
+    distances_m: Sequence[float], v: float, a: float, tau: float, oh: float, lookahead_m: float, s: float, o: float
+) -> list[tuple[bool, bool]]:
+    """(critical, in band) of each distance: :func:`is_critical` without and with the look-ahead,
+    on validated floats (distances finite ≥ 0, the rest as is_critical checks them), with
+    is_critical's operations in its order, so the same booleans."""
+    db = v * tau + v * v / (2.0 * a)
+    need, need_band = db + 0.0, db + lookahead_m
+    out = []
+    for d in distances_m:
+        gap = s * d - o - oh
+        out.append((gap <= need, gap <= need_band))
+    return out
+
+
 def stopping_horizon_m(
     v_mps: float,
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2,

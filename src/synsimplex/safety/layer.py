@@ -59,6 +59,7 @@ from synsimplex.safety.envelope import (
     PS_COVERAGE_LIMIT,
     _as_polygon,
     _check_number,
+    _critical_bands,
     _plan_path,
     _plan_sweep,
     _stopping_horizon,
@@ -325,6 +326,9 @@ class _Frame:
     labels: tuple[int, ...]
     pose: tuple[float, float, float]
     t_s: float
+
+
+_ORIGIN = shapely.points(0.0, 0.0)  # the sensor, ego frame (geometries are immutable)
 
 
 def _check_ego(ego: Any) -> EgoState:
@@ -682,9 +686,11 @@ class SafetyLayer:
                 t_s, "bad proposal", f"ML proposal is a {type(proposal).__name__}, not a Proposal: emergency brake", tracked, timing
             )
         detections, notes = self._detections(proposal) if proposal is not None else ([], [])
-        tracked = self._track(ego, detections)
+        fields_of = self._track_fields(ego, detections)
         a_safe = _safe_proposal(EMERGENCY_BRAKE, ego, "a_safe")
         if proposal is None:
+            tracked = [TrackedObstacle(fp, d, c, seen, ahead, 0, False, False, h, n, lab)
+                       for fp, d, c, seen, ahead, h, n, lab in fields_of]
             state = LayerState(t_s, ego, tuple(o for o in tracked if not o.seen), (), "brake", self.speed_cap_mps)
             decision = select_action(state, None, lambda s, a: False, None, a_safe)
             timing["decide"] = (time.perf_counter() - t1) * 1e3
@@ -695,29 +701,40 @@ class SafetyLayer:
         # the ego); criticality only for those ahead of the front bumper
         v = float(ego.speed_mps)
         oh = float(ego.front_overhang_m)
-        idx_unseen = [i for i, o in enumerate(tracked) if not o.seen]
+        idx_unseen = [i for i, f in enumerate(fields_of) if not f[3]]
         zones: ZoneAssignment | None = None
+        # (zone, critical, in_band) of the unseen obstacles; seen ones keep (0, False, False)
+        status: dict[int, tuple[int, bool, bool]] = {}
         if idx_unseen:
             # the lanes are the only ML output used for zoning (the admissible M2S input)
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
-            zones = self._classify([tracked[i].footprint for i in idx_unseen], lanes)
+            zones = self._classify([fields_of[i][0] for i in idx_unseen], lanes)
             lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
-            # criticality of every unseen obstacle ahead, both bands, in one elementwise call:
-            # row 0 = the braking zone (no look-ahead), row 1 = + the S2M look-ahead band
-            idx_ahead = [i for i in idx_unseen if tracked[i].ahead]
+            # criticality of every unseen obstacle ahead, both bands:
+            # the braking zone (no look-ahead), and + the S2M look-ahead band
+            idx_ahead = [i for i in idx_unseen if fields_of[i][4]]
             crit_of: dict[int, tuple[bool, bool]] = {}
             if idx_ahead:
-                d = np.array([tracked[i].distance_m for i in idx_ahead], dtype=np.float64)
-                bands = is_critical(
-                    d[None, :], v, cfg.a_brake_mps2, self.latency_s, oh, np.array([[0.0], [lookahead]]),
-                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
-                )
-                crit_of = {i: (bool(c), bool(b)) for i, c, b in zip(idx_ahead, bands[0], bands[1])}
+                dists = [fields_of[i][1] for i in idx_ahead]
+                consts = self._ver_constants()
+                if consts is not None and oh >= 0.0 and 0.0 <= lookahead < math.inf and all(0.0 <= d < math.inf for d in dists):
+                    a, tau, _tol, _step, sc, off = consts
+                    crit_of = dict(zip(idx_ahead, _critical_bands(dists, v, a, tau, oh, lookahead, sc, off)))
+                else:  # a number is_critical rejects: its error
+                    bands = is_critical(
+                        np.array(dists, dtype=np.float64)[None, :], v, cfg.a_brake_mps2, self.latency_s, oh,
+                        np.array([[0.0], [lookahead]]), scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
+                    )
+                    crit_of = {i: (bool(c), bool(b)) for i, c, b in zip(idx_ahead, bands[0], bands[1])}
             for i, z in zip(idx_unseen, zones.zones):
                 crit, band = crit_of.get(i, (False, False))
-                tracked[i] = replace(tracked[i], zone=int(z), critical=crit, in_band=band)
-            if cfg.use_lanes:
-                tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
+                status[i] = (int(z), crit, band)
+        tracked = []
+        for i, (fp, d, c, seen, ahead, h, n, lab) in enumerate(fields_of):
+            zone, crit, band = status.get(i, (0, False, False))
+            tracked.append(TrackedObstacle(fp, d, c, seen, ahead, zone, crit, band, h, n, lab))
+        if idx_unseen and cfg.use_lanes:
+            tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
         tracked_t = tuple(tracked)
         unseen = tuple(o for o in tracked_t if not o.seen)
         critical = tuple(o for o in tracked_t if o.critical)
@@ -801,31 +818,28 @@ class SafetyLayer:
 
     def _track(self, ego: EgoState, detections: list[Any]) -> list[TrackedObstacle]:
         """The stored frame's obstacles in the current ego frame, with coverage and 'ahead'."""
+        return [TrackedObstacle(fp, d, c, seen, ahead, 0, False, False, h, n, lab)
+                for fp, d, c, seen, ahead, h, n, lab in self._track_fields(ego, detections)]
+
+    def _track_fields(self, ego: EgoState, detections: list[Any]) -> list[tuple]:
+        """:meth:`_track`'s obstacles as field tuples (footprint, distance_m, coverage, seen,
+        ahead, height_m, n_points, label): the tick builds each TrackedObstacle once, with its
+        zone and criticality."""
         frame = self._frame
         if frame is None or not frame.footprints:
             return []
         cfg = self.config
         fps = relative_transform(frame.footprints, frame.pose, (ego.x_m, ego.y_m, ego.heading_rad))
-        dist = shapely.distance(np.asarray(fps, dtype=object), shapely.points(0.0, 0.0))
-        x_max = shapely.bounds(np.asarray(fps, dtype=object))[:, 2]
+        geoms = np.asarray(fps, dtype=object)
+        dist = shapely.distance(geoms, _ORIGIN).tolist()
+        x_max = shapely.bounds(geoms)[:, 2].tolist()
+        oh = ego.front_overhang_m
+        limit = cfg.coverage_limit
         out = []
         for k, fp in enumerate(fps):
-            cov = coverage_of(fp, detections, depth_tolerance_m=cfg.coverage_depth_tolerance_m) if detections else 0.0
-            out.append(
-                TrackedObstacle(
-                    footprint=fp,
-                    distance_m=float(dist[k]),
-                    coverage=float(cov),
-                    seen=bool(cov >= cfg.coverage_limit),
-                    ahead=bool(x_max[k] > ego.front_overhang_m),
-                    zone=0,
-                    critical=False,
-                    in_band=False,
-                    height_m=frame.heights_m[k],
-                    n_points=frame.n_points[k],
-                    label=frame.labels[k],
-                )
-            )
+            cov = float(coverage_of(fp, detections, depth_tolerance_m=cfg.coverage_depth_tolerance_m)) if detections else 0.0
+            out.append((fp, dist[k], cov, bool(cov >= limit), bool(x_max[k] > oh), frame.heights_m[k], frame.n_points[k],
+                        frame.labels[k]))
         return out
 
     def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
