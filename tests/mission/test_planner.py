@@ -234,3 +234,26 @@ def test_cached_path_is_the_path_law_bit_for_bit_and_read_only(length, c, m, l_l
         assert got.polyline == tuple((float(px), float(py)) for px, py in ref_xy)
         assert got.length_m == float(np.hypot(*(ref_xy[-1] - ref_xy[0])))
         assert not got.xy.flags.writeable and not got.headings.flags.writeable
+
+
+def test_plan_on_a_clear_road_reused_only_for_the_same_inputs():
+    world = World(WorldConfig(n_lanes=3, route_length_m=400.0), (), ego_lane=1, initial_speed_mps=12.0)
+    stack = stack_for(world, 15.0)
+    planner = stack.planner
+    hits = 0
+    for k in range(120):
+        obs = world.observe()
+        cap = 13.0 if 40 <= k < 60 else math.inf
+        if k == 80:
+            planner.target_lane = 0  # a committed lane change: the key must see the target lane
+        before = planner.target_lane
+        fresh = Planner(planner.config)
+        fresh.target_lane = before
+        want = fresh.plan(obs.ego, [], obs.lanes, cap)
+        hits += planner._last_free_plan is not None and planner._last_free_plan[2][0] == before
+        got = planner.plan(obs.ego, [], obs.lanes, cap)
+        assert (got.plan, got.accel_mps2, got.reason, planner.target_lane) == (want.plan, want.accel_mps2, want.reason,
+                                                                                fresh.target_lane)
+        world.apply(stack.controller.control(obs.ego, got.plan))
+        world.step()
+    assert planner.target_lane == 0 and hits > 20, hits

@@ -361,15 +361,37 @@ class Planner:
     def __init__(self, config: PlannerConfig = PlannerConfig()) -> None:
         self.config = config
         self.target_lane: int | None = None
+        # (inputs, plan, accel, reason, target lane after) of the last plan without objects
+        self._last_free_plan: tuple | None = None
 
     def reset(self) -> None:
         self.target_lane = None
+        self._last_free_plan = None
 
     # --- public -------------------------------------------------------------------------
     def plan(self, ego: EgoState, objects: Sequence[np.ndarray], lanes: LaneEstimate,
              speed_cap_mps: float = math.inf) -> PlanResult:
         """Nominal plan from the ML layer's own detections (footprints, ego frame)."""
         lines = LaneLines.from_estimate(lanes)
+        if len(objects):
+            return self._plan(ego, objects, lines, speed_cap_mps)
+        # Without objects the plan is a function of the config, the lane fit, the target lane and
+        # the ego's speed and size (and the cap): a cruising ego on a clear road asks the same
+        # question tick after tick. Exact-value key; the zero signs keep -0.0 and 0.0 apart.
+        v, cap = ego.speed_mps, speed_cap_mps
+        values = (self.target_lane, v, math.copysign(1.0, v), cap, math.copysign(1.0, cap), ego.length_m,
+                  ego.width_m, ego.front_overhang_m)
+        last = self._last_free_plan
+        if last is not None and last[0] is self.config and last[1] is lines and last[2] == values:
+            self.target_lane = last[6]
+            return PlanResult(plan=last[3], accel_mps2=last[4], reason=last[5])
+        result = self._plan(ego, objects, lines, speed_cap_mps)
+        self._last_free_plan = (self.config, lines, values, result.plan, result.accel_mps2, result.reason,
+                                self.target_lane)
+        return result
+
+    def _plan(self, ego: EgoState, objects: Sequence[np.ndarray], lines: LaneLines,
+              speed_cap_mps: float) -> PlanResult:
         polys = [obstacle_polygon(p) for p in objects]
         target = self._current_target(lines)
         v0 = min(self.config.cruise_speed_mps, speed_cap_mps)
