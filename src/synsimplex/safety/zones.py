@@ -115,6 +115,13 @@ class LanePolygons:
     def adjacent(self) -> tuple[Polygon, ...]:
         return tuple(self.lanes[i] for i in (self.ego_lane - 1, self.ego_lane + 1) if 0 <= i < len(self.lanes))
 
+    @functools.cached_property
+    def ego_and_adjacent(self) -> np.ndarray:
+        """The ego lane then the adjacent lanes, as an object array (built once per estimate)."""
+        out = np.empty(1 + len(self.adjacent), dtype=object)
+        out[:] = (self.ego, *self.adjacent)
+        return out
+
 
 def lane_polygons(lanes: LaneEstimate, *, origin_tolerance_m: float = 1.0) -> LanePolygons:
     """Build lane i's polygon from boundaries i (left) and i+1 (right); raise :class:`LaneError`
@@ -199,10 +206,10 @@ class LaneZones:
         if n == 0:
             return ZoneAssignment((), True, "lanes valid")
         geoms = np.asarray([shapely.buffer(f, self.margin_m) if self.margin_m > 0 else f for f in footprints], dtype=object)
-        in_ego = shapely.intersects(geoms, lp.ego)
-        in_adj = np.zeros(n, dtype=bool)
-        for adj in lp.adjacent:
-            in_adj |= shapely.intersects(geoms, adj)
+        # one elementwise call: column 0 = the ego lane, then the adjacent lanes
+        inside = shapely.intersects(geoms[:, None], lp.ego_and_adjacent[None, :])
+        in_ego = inside[:, 0]
+        in_adj = inside[:, 1:].any(axis=1)
         bounds = shapely.bounds(geoms)  # (n, 4): xmin, ymin, xmax, ymax
         # Only the far end matters: the ego lane starts within origin_tolerance_m of the ego, so a
         # footprint part behind the lanes' start is behind the front bumper (unreachable ahead).
@@ -211,4 +218,4 @@ class LaneZones:
         reason = "zones from ML lanes"
         if np.any(beyond & ~in_ego):
             reason += f"; obstacle beyond the lane estimate (x > {lp.x_max_m:.1f} m) is zone 1"
-        return ZoneAssignment(tuple(int(z) for z in zones), True, reason)
+        return ZoneAssignment(tuple(zones.tolist()), True, reason)
