@@ -353,7 +353,9 @@ class EgoVehicle(Vehicle):
         beta = math.atan(0.5 * math.tan(delta))
         dpsi = dist * math.sin(beta) / (0.5 * self.LENGTH)
         mid = self.heading + 0.5 * dpsi + beta
-        self.position = self.position + dist * np.array([math.cos(mid), math.sin(mid)])
+        # = position + dist * [cos, sin] element by element (one array instead of three)
+        px, py = self.position
+        self.position = np.array([px + dist * math.cos(mid), py + dist * math.sin(mid)])
         self.heading += dpsi
         self.speed = v1
         self.last_accel_mps2 = (v1 - v0) / dt
@@ -435,9 +437,10 @@ class World:
             self.road.objects.append(o)
             self._he_obstacles.append(o)
         self._obstacle_corners = [o.corners() for o in self.obstacles]
-        self._corners_moved()
         self._obstacle_centers = np.array([[o.x_m, o.y_m] for o in self.obstacles]).reshape(-1, 2)
         self._obstacle_radius = np.array([0.5 * math.hypot(o.length_m, o.width_m) for o in self.obstacles])
+        self._radius_list = self._obstacle_radius.tolist()
+        self._obstacles_moved()
         self._obstacle_velocity = np.array([o.velocity_xy() for o in self.obstacles], dtype=np.float64).reshape(-1, 2)
         self._moving = np.flatnonzero(np.any(self._obstacle_velocity != 0.0, axis=1))
         self.collided_ids: set[int] = set()
@@ -479,12 +482,16 @@ class World:
 
     def ego_state(self) -> EgoState:
         """The ego's :class:`EgoState` (world frame; x, y = the ego-frame origin)."""
-        x, y = self.sensor_xy()
+        ego = self.ego
+        h = -float(ego.heading)
+        # sensor_xy() inlined (the same operations)
+        x = float(ego.position[0]) + self._x_offset * math.cos(h)
+        y = -float(ego.position[1]) + self._x_offset * math.sin(h)
         vp = self.config.vehicle
         return EgoState(
             x_m=x,
             y_m=y,
-            heading_rad=self.heading_rad,
+            heading_rad=h,
             speed_mps=float(self.ego.speed),
             accel_mps2=float(self.ego.last_accel_mps2),
             lane_index=self.config.lane_of(y),
@@ -559,9 +566,9 @@ class World:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
         mount = lidar.spec.mount_height_m
         h = self.heading_rad
-        centers = self.to_ego_frame(self._obstacle_centers) if self.obstacles else np.zeros((0, 2))
+        centers = self._to_ego_frame_list(self._center_points) if self.obstacles else []
         return [
-            Box(center_xyz=(float(c[0]), float(c[1]), 0.5 * o.height_m - mount),
+            Box(center_xyz=(c[0], c[1], 0.5 * o.height_m - mount),
                 size_xyz=(o.length_m, o.width_m, o.height_m), yaw_rad=o.yaw_rad - h)
             for o, c in zip(self.obstacles, centers)
         ]
@@ -651,21 +658,25 @@ class World:
             self._obstacle_corners[i] = _rect_corners(float(c[0]), float(c[1]), o.yaw_rad, o.length_m, o.width_m)
             self._he_obstacles[i].position = np.array([c[0], -c[1]])  # highway-env frame (drawing)
         if self._moving.size:
-            self._corners_moved()
+            self._obstacles_moved()
 
-    def _corners_moved(self) -> None:
-        """Refresh what derives from ``_obstacle_corners``: every corner as an [x, y] pair of floats
-        (observations) and the largest corner x, m (the cheap pre-check of ``obstacles_passed``)."""
+    def _obstacles_moved(self) -> None:
+        """Refresh what derives from the obstacles' current corners and centres: every corner as an
+        [x, y] pair of floats (observations), the largest corner x, m (the cheap pre-check of
+        ``obstacles_passed``) and the centres as [x, y] floats (the collision pre-filter)."""
         self._corner_points = [p for c in self._obstacle_corners for p in c.tolist()]
+        self._center_points = self._obstacle_centers.tolist()
         self._max_corner_x = max((p[0] for p in self._corner_points), default=-math.inf)
 
     def _check_collisions(self) -> tuple[int, ...]:
         if not self.obstacles:
             return ()
         cx, cy = self.ego_center()
-        d = np.hypot(self._obstacle_centers[:, 0] - cx, self._obstacle_centers[:, 1] - cy)
-        near = np.flatnonzero(d <= self._obstacle_radius + 0.5 * self.ego.diagonal + 1e-6)
-        if near.size == 0:
+        # bounding-circle pre-filter (conservative by 1 µm, so the exact test below decides alone)
+        reach = 0.5 * self.ego.diagonal + 1e-6
+        near = [i for i, (ox, oy) in enumerate(self._center_points)
+                if math.hypot(ox - cx, oy - cy) <= self._radius_list[i] + reach]
+        if not near:
             return ()
         ego = self.ego_corners()
         new = []
