@@ -33,7 +33,7 @@ import functools
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from typing import Sequence
 
 import numba
 import numpy as np
@@ -301,14 +301,22 @@ def idm_acceleration(cfg: PlannerConfig, v_mps: float, v0_mps: float, gap_m: flo
 # --------------------------------------------------------------------------------------------
 # planner
 # --------------------------------------------------------------------------------------------
-class _PathSamples(NamedTuple):
-    """A sampled path (ego frame): (N, 2) points and headings (rad), both read-only, the points as a
-    polyline and the straight-line distance from the first to the last point, m."""
+class _PathSamples:
+    """A sampled path (ego frame): (N, 2) points ``xy`` and ``headings`` (rad), both read-only, the
+    straight-line distance ``length_m`` from the first to the last point (m) and, built on first
+    use (only the chosen candidate becomes a plan), the points as a Plan ``polyline``."""
 
-    xy: np.ndarray
-    headings: np.ndarray
-    polyline: tuple
-    length_m: float
+    __slots__ = ("xy", "headings", "length_m", "_polyline")
+
+    def __init__(self, xy: np.ndarray, headings: np.ndarray, length_m: float) -> None:
+        self.xy, self.headings, self.length_m = xy, headings, length_m
+        self._polyline: tuple | None = None
+
+    @property
+    def polyline(self) -> tuple:
+        if self._polyline is None:
+            self._polyline = tuple(zip(self.xy[:, 0].tolist(), self.xy[:, 1].tolist()))
+        return self._polyline
 
 
 @functools.lru_cache(maxsize=1024)
@@ -317,20 +325,22 @@ def _hermite_path(length_m: float, step_m: float, c: float, m: float, l_lc: floa
     """Cubic Hermite blend from the ego pose onto the centre line ``y = c + m x`` over ``l_lc`` m,
     then along it, sampled every ``step_m`` m up to ``length_m`` (the signs are cache-key only)."""
     x = np.arange(0.0, length_m + 1e-9, step_m)
-    u = np.clip(x / l_lc, 0.0, 1.0)
+    # = clip(x / l_lc, 0, 1): x >= +0 and l_lc > 0, so only the upper bound can apply
+    u = np.minimum(x / l_lc, 1.0)
     u2 = u**2
     u3 = u**3
     h00 = 2 * u3 - 3 * u2 + 1
     h10 = u3 - 2 * u2 + u
     e = h00 * (-c) + h10 * l_lc * (-m)  # offset from the centre line: -c at x = 0, slope -m (ego heading)
     de = ((6 * u2 - 6 * u) * (-c) / l_lc + (3 * u2 - 4 * u + 1) * (-m)) * (x < l_lc)
-    y = c + m * x + e
     headings = np.arctan(m + de)
-    xy = np.stack([x, y], axis=1)
+    xy = np.empty((len(x), 2))
+    xy[:, 0] = x
+    np.add(c + m * x, e, out=xy[:, 1])  # y = c + m x + e
     xy.setflags(write=False)
     headings.setflags(write=False)
     length = float(np.hypot(*(xy[-1] - xy[0]))) if len(xy) > 1 else 0.0
-    return _PathSamples(xy, headings, tuple(map(tuple, xy.tolist())), length)
+    return _PathSamples(xy, headings, length)
 
 
 @dataclass
@@ -341,8 +351,7 @@ class _Candidate:
     headings: np.ndarray
     blocked_at: int  # first colliding pose index, -1 = clear
     lane_change_time_s: float
-    polyline: tuple | None = None  # ``path`` as a Plan polyline, when already converted
-    length_m: float | None = None  # distance from the first to the last path point, m
+    samples: _PathSamples | None = None  # the cached path ``path`` comes from (None: cut, e.g. a stop)
 
 
 @dataclass
@@ -403,6 +412,8 @@ class Planner:
             for lane in (target - 1, target + 1):
                 if not 0 <= lane < lines.n_lanes:
                     continue
+                if not self._accel_gain_ok(self._lane_accel(ego, lines, polys, lane, v0), keep):
+                    continue  # _lane_change_ok would fail on the acceleration alone: no path needed
                 cand = self._candidate(ego, lines, polys, lane, v0, self.config.lane_change_time_s)
                 if self._lane_change_ok(ego, lines, polys, cand, keep) and (best is None or cand.accel > best.accel):
                     best = cand
@@ -426,6 +437,8 @@ class Planner:
         for lane in (target, target - 1, target + 1):
             if not 0 <= lane < lines.n_lanes:
                 continue
+            if self._lane_accel(ego, lines, polys, lane, v0) < -cfg.lane_change_safe_decel_mps2:
+                continue  # every duration's candidate has this acceleration: none is an option
             lengths_tried: set[float] = set()
             for t_lc in (cfg.lane_change_time_s, *cfg.evasive_lane_change_times_s):
                 length = round(self._blend_length(v, abs(self._offset(lines, lane)), lines.width(lane), t_lc), 6)
@@ -531,9 +544,17 @@ class Planner:
                               half_width_m=0.5 * ego.width_m + cl)
             if k >= 0 and (blocked < 0 or k < blocked):
                 blocked = k
-        gap = self._leader_gap(ego, lines, polys, lane)
-        accel = idm_acceleration(self.config, ego.speed_mps, v0, gap)
-        return _Candidate(lane, accel, path, headings, blocked, t_lc, samples.polyline, samples.length_m)
+        accel = self._lane_accel(ego, lines, polys, lane, v0)
+        return _Candidate(lane, accel, path, headings, blocked, t_lc, samples)
+
+    def _lane_accel(self, ego: EgoState, lines: LaneLines, polys: Sequence[np.ndarray], lane: int, v0: float) -> float:
+        """IDM acceleration (m/s²) behind ``lane`` 's leader: a candidate's ``accel``, which needs no path."""
+        return idm_acceleration(self.config, ego.speed_mps, v0, self._leader_gap(ego, lines, polys, lane))
+
+    def _accel_gain_ok(self, accel: float, keep: _Candidate) -> bool:
+        """The acceleration tests of :meth:`_lane_change_ok` (incentive and safety criterion)."""
+        cfg = self.config
+        return accel - keep.accel > cfg.lane_change_gain_mps2 and accel >= -cfg.lane_change_safe_decel_mps2
 
     def _lane_change_ok(self, ego: EgoState, lines: LaneLines, polys, cand: _Candidate, keep: _Candidate) -> bool:
         cfg = self.config
@@ -571,8 +592,8 @@ class Planner:
         cfg = self.config
         v = max(ego.speed_mps, 0.0)
         target_speed = float(min(max(v + cand.accel * cfg.speed_horizon_s, 0.0), max(v0, 0.0)))
-        if cand.polyline is not None:
-            polyline, length = cand.polyline, cand.length_m
+        if cand.samples is not None:
+            polyline, length = cand.samples.polyline, cand.samples.length_m
         else:
             polyline = tuple(map(tuple, np.asarray(cand.path, dtype=np.float64).tolist()))
             length = float(np.hypot(*(cand.path[-1] - cand.path[0]))) if len(cand.path) > 1 else 0.0
