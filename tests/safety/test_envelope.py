@@ -342,3 +342,45 @@ def test_critical_bands_match_is_critical(d, v, oh, la, tau, a):
     # at the boundary itself (gap == D_b): critical, as is_critical says
     edge = float(inverse_adjust_distance(braking_distance(v, a, tau) + oh))
     assert _critical_bands([edge], v, a, tau, oh, la, PS_ADJUST_SCALE, PS_ADJUST_OFFSET_M)[0][0] == is_critical(edge, v, a, tau, oh)
+
+
+def _first_hits_brute_force(pairs, polygons, tol):
+    """The definition: GEOS dwithin of every part hull with every keep-out, first hit row each."""
+    import shapely
+
+    hits = shapely.dwithin(shapely.convex_hull(shapely.linestrings(pairs))[:, None], polygons[None, :], tol)
+    return np.array([int(np.flatnonzero(h)[0]) if h.any() else -1 for h in hits.T])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    turn=st.floats(-0.6, 0.6),
+    horizon=st.floats(0.5, 60.0),
+    obstacles=st.lists(st.tuples(st.floats(-5.0, 60.0), st.floats(-8.0, 8.0), st.floats(0.2, 5.0), st.floats(0.0, 1.0),
+                                 st.floats(0.0, 1.5)), min_size=1, max_size=5),
+    tol=st.sampled_from([0.0, 0.1, 0.5]),
+)
+def test_swept_first_hits_are_those_of_every_dwithin(turn, horizon, obstacles, tol):
+    from shapely import affinity
+
+    from synsimplex.safety.envelope import _swept_first_hits, _swept_pairs
+
+    path = np.array([(0.0, 0.0), (15.0, 0.0), (35.0, 20.0 * math.tan(turn)), (60.0, 45.0 * math.tan(turn))])
+    poses = ego_poses_along_path(path, horizon, 0.5)
+    pairs = _swept_pairs(poses, 4.8, 2.0, 2.4)
+    # buffered (rounded corners) and rotated keep-outs: boxes near a part are not always within tol
+    polys = np.asarray([affinity.rotate(box(x, y, x + size, y + size), rot, use_radians=True).buffer(margin)
+                        for x, y, size, rot, margin in obstacles], dtype=object)
+    np.testing.assert_array_equal(_swept_first_hits(pairs, polys, tol), _first_hits_brute_force(pairs, polys, tol))
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+def test_swept_first_hits_with_a_non_finite_keep_out_vertex_left_to_geos():
+    from shapely.geometry import Polygon
+
+    from synsimplex.safety.envelope import _swept_first_hits, _swept_pairs
+
+    pairs = _swept_pairs(ego_poses_along_path(np.array([(0.0, 0.0), (30.0, 0.0)]), 20.0, 0.5), 4.8, 2.0, 2.4)
+    polys = np.asarray([box(10.0, -1.0, 12.0, 1.0), Polygon([(5.0, 3.0), (6.0, math.nan), (7.0, 4.0)]),
+                        box(30.0, -1.0, 32.0, 1.0)], dtype=object)
+    np.testing.assert_array_equal(_swept_first_hits(pairs, polys, 0.1), _first_hits_brute_force(pairs, polys, 0.1))

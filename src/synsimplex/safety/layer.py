@@ -64,7 +64,7 @@ from synsimplex.safety.envelope import (
     _plan_sweep,
     _stopping_horizon,
     _stopping_reach,
-    _swept_hits,
+    _swept_first_hits,
     _verify_plan_validated,
     is_critical,
     speed_cap as v_max_safe_of,
@@ -884,7 +884,7 @@ class SafetyLayer:
                         geoms.append(None)
                 good = [(p, g) for p, g in zip(missing, geoms) if g is not None]
                 if good:
-                    hit = _swept_hits(pairs, np.asarray([g for _p, g in good], dtype=object), nums[6]).any(axis=0)
+                    hit = _swept_first_hits(pairs, np.asarray([g for _p, g in good], dtype=object), nums[6]) >= 0
                     for (p, _g), h in zip(good, hit):
                         verdicts[id(p)] = not bool(h)
             return all(verdicts[id(p)] for p in polys)
