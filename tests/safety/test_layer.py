@@ -568,3 +568,16 @@ def test_negative_front_overhang_still_rejected_by_the_braking_zone_check():
     ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=10.0, front_overhang_m=-0.5, lane_index=1)
     with pytest.raises(ValueError, match="front_overhang_m must be >= 0"):
         layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+
+
+def test_polylines_are_the_exterior_rings_without_the_closing_vertex():
+    from shapely.geometry import LineString
+
+    from synsimplex.mission.types import as_polyline
+    from synsimplex.safety.layer import _polylines, keep_out_polygons
+
+    polys = keep_out_polygons([car(10.0), car(20.0, y=3.5), box(30.0, -0.5, 31.0, 0.5)], 0.2, 5.0)
+    assert _polylines(polys) == tuple(as_polyline(np.asarray(p.exterior.coords)[:-1]) for p in polys)
+    assert _polylines([]) == ()
+    # a degenerate hull (no exterior ring) gives no polyline
+    assert _polylines([polys[0], LineString([(0.0, 0.0), (1.0, 0.0)]), polys[1]]) == _polylines([polys[0], polys[1]])

@@ -405,11 +405,14 @@ def _polylines(polygons: Sequence[Polygon]) -> tuple:
     of each ring's coordinates), converted in one pass."""
     if not polygons:
         return ()
-    pts, idx = shapely.get_coordinates(shapely.get_exterior_ring(np.asarray(polygons, dtype=object)), return_index=True)
-    ends = np.flatnonzero(np.diff(idx)).tolist() + [len(idx) - 1]  # index of each ring's closing vertex
+    rings = shapely.get_exterior_ring(np.asarray(polygons, dtype=object))
+    pts = shapely.get_coordinates(rings)
     xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
     out, start = [], 0
-    for end in ends:
+    for n in shapely.get_num_coordinates(rings).tolist():
+        if not n:  # no exterior ring (a degenerate hull): no polyline, as before
+            continue
+        end = start + n - 1  # each ring's closing vertex
         out.append(tuple(zip(xs[start:end], ys[start:end])))
         start = end + 1
     return tuple(out)
