@@ -257,3 +257,21 @@ def test_plan_on_a_clear_road_reused_only_for_the_same_inputs():
         world.apply(stack.controller.control(obs.ego, got.plan))
         world.step()
     assert planner.target_lane == 0 and hits > 20, hits
+
+
+def test_lane_fit_is_the_mean_and_sum_formula_bit_for_bit():
+    from synsimplex.mission.types import LaneEstimate
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n, nb, scale = int(rng.integers(2, 40)), int(rng.integers(2, 6)), 10.0 ** rng.uniform(-2, 3)
+        bounds = tuple(tuple(map(tuple, (rng.normal(size=(n, 2)) * scale + rng.normal(size=2) * 100).tolist()))
+                       for _ in range(nb))
+        got = LaneLines._fit(LaneEstimate(boundaries=bounds, ego_lane=0))
+        for j, poly in enumerate(bounds):
+            p = np.asarray(poly)
+            x, y = p[:, 0], p[:, 1]
+            xm, ym = x.mean(), y.mean()
+            sxx = float(((x - xm) ** 2).sum())
+            b = float(((x - xm) * (y - ym)).sum()) / sxx if sxx > 1e-12 else 0.0
+            assert got.b[j].tobytes() == np.float64(b).tobytes() and got.a[j].tobytes() == (ym - np.float64(b) * xm).tobytes()

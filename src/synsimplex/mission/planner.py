@@ -113,12 +113,15 @@ class LaneLines:
     def _fit(cls, lanes: LaneEstimate) -> "LaneLines":
         a = np.empty(len(lanes.boundaries))
         b = np.empty(len(lanes.boundaries))
+        add = np.add.reduce  # what mean() and sum() reduce with, without their Python wrappers
         for j, poly in enumerate(lanes.boundaries):
             p = np.asarray(poly, dtype=np.float64)
             x, y = p[:, 0], p[:, 1]
-            xm, ym = x.mean(), y.mean()
-            sxx = float(((x - xm) ** 2).sum())
-            b[j] = float(((x - xm) * (y - ym)).sum()) / sxx if sxx > 1e-12 else 0.0
+            n = len(x)
+            xm, ym = add(x) / n, add(y) / n
+            dx = x - xm
+            sxx = float(add(dx ** 2))
+            b[j] = float(add(dx * (y - ym))) / sxx if sxx > 1e-12 else 0.0
             a[j] = ym - b[j] * xm
         a.setflags(write=False)
         b.setflags(write=False)
