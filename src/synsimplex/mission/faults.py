@@ -122,8 +122,11 @@ class ReplayFault:
         if self.taken_over_at_s is not None and self.live is not None:
             return self.live.step(self._blind(observation, rec))
         lanes = self.lane_detector.detect(observation) if self.lane_detector is not None else rec.lanes
-        return replace(rec, lanes=lanes, ego_speed_mps=float(observation.ego.speed_mps),
-                       meta={**rec.meta, "replayed_tick": self.replayed_index})
+        meta = {**rec.meta, "replayed_tick": self.replayed_index}
+        if type(rec) is Proposal:  # = replace(rec, ...) without its per-field introspection (every tick)
+            return Proposal(control=rec.control, plan=rec.plan, detections=rec.detections, lanes=lanes,
+                            ego_speed_mps=float(observation.ego.speed_mps), meta=meta)
+        return replace(rec, lanes=lanes, ego_speed_mps=float(observation.ego.speed_mps), meta=meta)
 
     def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
         if self.live is None:

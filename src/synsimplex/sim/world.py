@@ -449,6 +449,9 @@ class World:
         self._control = Control()
         self._surface = None
         self._lanes_cache: tuple[tuple, LaneEstimate] | None = None
+        # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
+        self._lane_sample_dx = np.arange(-config.lane_behind_m, config.lane_ahead_m + 1e-9, config.lane_sample_step_m)
+        self._boundary_y = config.road_left_y - np.arange(config.n_lanes + 1) * config.lane_width_m
 
     # --- state --------------------------------------------------------------------------
     @property
@@ -616,9 +619,8 @@ class World:
         key = (ego.y_m, ego.heading_rad, ego.lane_index)
         if self._lanes_cache is not None and self._lanes_cache[0] == key:
             return self._lanes_cache[1]
-        cfg = self.config
-        dx = np.arange(-cfg.lane_behind_m, cfg.lane_ahead_m + 1e-9, cfg.lane_sample_step_m)
-        dy = (cfg.road_left_y - np.arange(cfg.n_lanes + 1) * cfg.lane_width_m) - ego.y_m
+        dx, boundary_y = self._lane_sample_dx, self._boundary_y
+        dy = boundary_y - ego.y_m
         c, s = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
         lx = c * dx[None, :] + s * dy[:, None]
         ly = -s * dx[None, :] + c * dy[:, None]
