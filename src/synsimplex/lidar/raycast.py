@@ -282,6 +282,29 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(cache=True)
+def _column_trig_kernel(n_cols: int) -> tuple:
+    """cos and sin of the column-centre azimuths (c + ½)·2π/n_cols, as the cast kernel computes
+    them (numba's libm, which may differ from numpy's in the last bit: the cast keeps its own)."""
+    dphi = 2.0 * np.pi / n_cols
+    cos_az = np.empty(n_cols)
+    sin_az = np.empty(n_cols)
+    for c in range(n_cols):
+        az = (c + 0.5) * dphi
+        cos_az[c] = np.cos(az)
+        sin_az[c] = np.sin(az)
+    return cos_az, sin_az
+
+
+@lru_cache(maxsize=16)
+def _column_trig(n_cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_column_trig_kernel`, cached per column count (read-only)."""
+    out = _column_trig_kernel(n_cols)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 _NO_RANGE = np.zeros((0, 0))  # placeholders for the fused kernel's unused range / id outputs
 _NO_ID = np.zeros((0, 0), dtype=np.int32)
 
@@ -304,6 +327,7 @@ def _cast_kernel(
     img_xyz: np.ndarray = np.zeros((0, 0, 3), dtype=np.float32),
     img_outcome: np.ndarray = np.zeros((0, 0), dtype=np.int8),
     only_box_columns: bool = False,
+    column_trig: tuple = (np.zeros(0), np.zeros(0)),
 ) -> None:
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
@@ -315,11 +339,15 @@ def _cast_kernel(
     code (numbered afterwards by :func:`_number_returns`); out_range / out_id are not written.
     ``only_box_columns``: only the columns some box may cross are cast; the others must already
     hold the frame of the scene without boxes (every column of that frame is the same cast).
+    ``column_trig``: cos / sin of the column-centre azimuths from :func:`_column_trig_kernel`
+    (computed once per column count; empty = computed here, the same way).
     """
     n_rows = incl.shape[0]
     n_boxes = boxes.shape[0]
     table = _box_table(boxes)
     dphi = 2.0 * np.pi / n_cols
+    if column_trig[0].shape[0] != n_cols:
+        column_trig = _column_trig_kernel(n_cols)
     # per-beam cos/sin once (the same values the row loop would recompute for every column)
     cos_incl = np.empty(n_rows)
     sin_incl = np.empty(n_rows)
@@ -329,12 +357,9 @@ def _cast_kernel(
     # per column, the boxes whose bounding circle overlaps its azimuth (most columns have none)
     cand = np.empty((n_cols, max(n_boxes, 1)), dtype=np.int64)
     n_cand = np.zeros(n_cols, dtype=np.int64)
-    cos_az = np.empty(n_cols)
-    sin_az = np.empty(n_cols)
+    cos_az, sin_az = column_trig
     for c in range(n_cols):
         az = (c + 0.5) * dphi
-        cos_az[c] = np.cos(az)
-        sin_az[c] = np.sin(az)
         for b in range(n_boxes):
             dev = abs((az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi)
             if dev <= table[b, 9] + 1e-9:
@@ -343,15 +368,21 @@ def _cast_kernel(
     # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
     # the cores when tests or campaigns run in parallel processes. Row-major order: the writes
     # run along the output rows, and a row's ground range is one number.
+    # the columns to cast: all, or (only_box_columns) those with a candidate box
+    cast_cols = np.empty(n_cols, dtype=np.int64)
+    n_cast = 0
+    for c in range(n_cols):
+        if not only_box_columns or n_cand[c] > 0:
+            cast_cols[n_cast] = c
+            n_cast += 1
     for r in range(n_rows):
         ce = cos_incl[r]
         dz = sin_incl[r]
         ground = np.inf
         if use_ground and dz < 0.0:
             ground = mount_height / (-dz)
-        for c in range(n_cols):
-            if only_box_columns and n_cand[c] == 0:
-                continue
+        for j in range(n_cast):
+            c = cast_cols[j]
             best = ground
             best_id = -2 if ground < np.inf else -1
             for k in range(n_cand[c]):
@@ -646,7 +677,7 @@ def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.
     factors, limits = _frame_constants(spec)
     _cast_kernel(spec.inclinations, int(spec.n_cols), box_arr, float(spec.mount_height_m), ground,
                  float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
-                 True, factors, limits, rng_img, xyz, outcome, only_box_columns)
+                 True, factors, limits, rng_img, xyz, outcome, only_box_columns, _column_trig(int(spec.n_cols)))
 
 
 @lru_cache(maxsize=16)
