@@ -173,3 +173,20 @@ def test_bad_arrays() -> None:
     bad[2, 3] = np.nan
     with pytest.raises(ClusteringError, match=r"pixel \(2, 3\) is nan"):
         label_clusters(bad, valid, spec=SPEC)
+
+
+def test_empty_pixels_never_join_a_cluster_whatever_the_mask():
+    """The detector passes ~ground (not valid & ~ground): the kernel itself skips empty pixels."""
+    from synsimplex.lidar.ground import ground_mask
+    from synsimplex.lidar.raycast import ground_box, simulate_range_image
+    from synsimplex.lidar.sensors import get_sensor
+
+    spec = get_sensor("hdl32")
+    boxes = [ground_box(spec.mount_height_m, x, y, 4.5, 1.8, 1.5) for x, y in ((8.0, 0.5), (15.0, -3.0), (-9.0, 2.0))]
+    ri = simulate_range_image(spec, boxes, dropout=0.3, noise_std_m=0.02, rng=np.random.default_rng(3))
+    assert (~ri.valid).sum() > 1000  # plenty of empty pixels
+    ground = ground_mask(ri)
+    a = label_clusters(ri, ~ground, 10.0, 3, 20000)
+    b = label_clusters(ri, ri.valid & ~ground, 10.0, 3, 20000)
+    np.testing.assert_array_equal(a, b)
+    assert a.max() >= 3 and not (a[~ri.valid] > 0).any()

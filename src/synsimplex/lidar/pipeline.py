@@ -159,9 +159,9 @@ class LidarDetector:
             ri, cfg.ground_angle_deg, cfg.ground_method, cfg.smooth_window, lowest_tol_m=cfg.lowest_ground_tol_m
         )
         t2 = time.perf_counter()
-        labels = label_clusters(
-            ri, ri.valid & ~ground, cfg.beta_deg, cfg.min_cluster_size, cfg.max_cluster_size
-        )
+        # ~ground suffices: the labelling never starts from or joins an empty pixel (range 0),
+        # so "valid & ~ground" would give the same labels for one more pass over the image
+        labels = label_clusters(ri, ~ground, cfg.beta_deg, cfg.min_cluster_size, cfg.max_cluster_size)
         t3 = time.perf_counter()
         obstacles = extract_obstacles(ri, labels)
         t4 = time.perf_counter()
