@@ -190,3 +190,26 @@ def test_empty_pixels_never_join_a_cluster_whatever_the_mask():
     b = label_clusters(ri, ri.valid & ~ground, 10.0, 3, 20000)
     np.testing.assert_array_equal(a, b)
     assert a.max() >= 3 and not (a[~ri.valid] > 0).any()
+
+
+def test_seeded_labelling_equals_the_plain_one_and_reports_a_component_it_cut() -> None:
+    """label_seeded_kernel: all columns as seeds = label_kernel; seeds covering every pixel to
+    cluster = the same labels; seeds missing part of a component's columns: flagged incomplete."""
+    from synsimplex.lidar.clustering import label_kernel, label_seeded_kernel
+
+    rng = np.zeros((4, 12), dtype=np.float32)
+    rng[1:3, 2:5] = 10.0  # one component in columns 2..4
+    rng[0:2, 8:10] = 20.0  # another in columns 8..9
+    valid = rng > 0
+    args = (np.full(3, 0.03), np.cos(np.full(3, 0.03)), 0.05, math.cos(0.05), math.tan(math.radians(10.0)), 1, 100)
+    plain, k = label_kernel(rng, valid, *args)
+    assert k == 2
+    every = label_seeded_kernel(rng, valid, *args, np.arange(12))
+    np.testing.assert_array_equal(every[0], plain)
+    assert every[1] == 2 and every[3]
+    np.testing.assert_array_equal(every[2], np.flatnonzero(plain))
+    covering = label_seeded_kernel(rng, valid, *args, np.array([2, 3, 4, 8, 9]))
+    np.testing.assert_array_equal(covering[0], plain)
+    assert covering[3]
+    cut = label_seeded_kernel(rng, valid, *args, np.array([2, 8]))  # seeds in part of each component
+    assert not cut[3]  # the components grew into columns outside the seeds: not the plain result's proof

@@ -145,3 +145,71 @@ def test_random_clouds_never_crash(xyz: np.ndarray, method: str, with_ring: bool
     assert sum(o.n_points for o in det.obstacles) == int((det.labels > 0).sum())
     for o in det.obstacles:
         assert o.footprint.is_valid and o.footprint.area > 0 and np.isfinite(o.distance_m)
+
+
+def _same_detection(a, b) -> None:
+    np.testing.assert_array_equal(a.ground, b.ground)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    assert len(a.obstacles) == len(b.obstacles)
+    for oa, ob in zip(a.obstacles, b.obstacles):
+        assert oa.footprint.equals_exact(ob.footprint, 0.0)
+        np.testing.assert_array_equal(oa.points, ob.points)
+        assert (oa.z_min_m, oa.z_max_m, oa.n_points, oa.closest_point, oa.distance_m, oa.label) == (
+            ob.z_min_m, ob.z_max_m, ob.n_points, ob.closest_point, ob.distance_m, ob.label)
+
+
+_boxes = st.lists(
+    st.tuples(st.floats(-50.0, 50.0), st.floats(-25.0, 25.0), st.floats(0.3, 8.0), st.floats(0.3, 3.0),
+              st.floats(0.2, 3.5), st.floats(-3.2, 3.2)),
+    max_size=5,
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sensor=st.sampled_from(["carla-64", "hdl64", "vlp16"]),
+    params=_boxes,
+    min_size=st.sampled_from([1, 10]),
+    tol=st.sampled_from([0.0, 0.2]),
+)
+def test_frames_with_a_delta_detect_exactly_as_whole_frames(sensor, params, min_size, tol) -> None:
+    """A noise-free simulated frame carries a FrameDelta; the detector then redoes only its changed
+    columns. Same ground mask, labels and obstacles (bit for bit) as detecting the whole frame."""
+    import dataclasses
+
+    from synsimplex.lidar.raycast import simulate_range_image
+
+    spec = get_sensor(sensor)
+    boxes = [ground_box(spec.mount_height_m, x, y, ln, w, h, yaw_rad=yaw) for x, y, ln, w, h, yaw in params]
+    try:
+        ri = simulate_range_image(spec, boxes)
+    except PointCloudError:  # the sensor sits inside a box
+        return
+    det = LidarDetector(spec, DetectorConfig(min_cluster_size=min_size, lowest_ground_tol_m=tol))
+    assert det._clean_base_ground(ri) is not None  # the incremental path is the one taken
+    _same_detection(det.detect(ri), det.detect(dataclasses.replace(ri, delta=None)))
+
+
+def test_a_delta_on_a_base_with_obstacles_takes_the_whole_frame_path() -> None:
+    """A (truthful) delta whose base still has something to cluster cannot be detected column by
+    column; the detector sees that and detects the whole frame."""
+    import dataclasses
+
+    from synsimplex.lidar.range_image import FrameDelta
+    from synsimplex.lidar.raycast import simulate_range_image
+
+    spec = get_sensor("hdl64")
+    a = ground_box(spec.mount_height_m, 15.0, -4.0, 4.5, 2.0, 1.6)
+    b = ground_box(spec.mount_height_m, 25.0, 3.0, 4.5, 2.0, 1.6)
+    base = dataclasses.replace(simulate_range_image(spec, [a]), delta=None)
+    frame = simulate_range_image(spec, [a, b])
+    columns = np.flatnonzero((frame.range_m != base.range_m).any(axis=0)).astype(np.int64)
+    derived = dataclasses.replace(frame, delta=FrameDelta(base, columns, frame.range_m, frame.xyz))
+    assert derived.delta.holds_for(derived)
+    det = LidarDetector(spec)
+    assert det._clean_base_ground(derived) is None
+    got = det.detect(derived)
+    assert len(got.obstacles) >= 2  # both boxes (a box may split into faces)
+    _same_detection(got, det.detect(dataclasses.replace(frame, delta=None)))
+    smoothed = LidarDetector(spec, DetectorConfig(ground_method="smoothed"))  # not a per-column rule
+    assert smoothed._clean_base_ground(frame) is None

@@ -279,3 +279,55 @@ def test_organized_frame_equals_the_projected_cloud(sensor, params, noise, dropo
     np.testing.assert_array_equal(direct.point_index, via_cloud.point_index)
     assert direct.dropped == via_cloud.dropped
     assert direct.spec == spec
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sensor=st.sampled_from(["hdl32", "carla-64", "hdl64"]),
+    params=st.lists(_box_params, max_size=4),
+    min_range=st.sampled_from([None, 3.0]),
+)
+def test_noise_free_frame_differs_from_its_delta_base_only_in_the_delta_columns(sensor, params, min_range):
+    """The FrameDelta claim the detector relies on: outside ``delta.columns`` every array of the
+    frame equals the box-free base frame; the arrays are read-only, so the claim keeps holding."""
+    spec = get_sensor(sensor)
+    if min_range is not None:
+        spec = spec.with_(min_range_m=min_range)
+    boxes = [ground_box(spec.mount_height_m, x, y, l, w, h, yaw_rad=yaw) for x, y, l, w, h, yaw in params]
+    try:
+        ri = simulate_range_image(spec, boxes)
+    except PointCloudError:  # the sensor sits inside a box
+        return
+    delta = ri.delta
+    assert delta is not None and delta.holds_for(ri)
+    cols = delta.columns
+    assert cols.dtype == np.int64 and (np.diff(cols) > 0).all()
+    assert cols.size == 0 or (cols[0] >= 0 and cols[-1] < spec.n_cols)
+    base = delta.base
+    assert base.delta is None
+    np.testing.assert_array_equal(base.range_m, simulate_range_image(spec).range_m)
+    other = np.setdiff1d(np.arange(spec.n_cols), cols)
+    np.testing.assert_array_equal(ri.range_m[:, other], base.range_m[:, other])
+    np.testing.assert_array_equal(ri.xyz[:, other], base.xyz[:, other])
+    # every column a box changes is listed (the list may hold more: the candidate columns)
+    changed = np.flatnonzero((ri.range_m != base.range_m).any(axis=0))
+    assert np.isin(changed, cols).all()
+    for a in (ri.range_m, ri.xyz, ri.point_index, base.range_m, base.xyz):
+        assert not a.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        ri.range_m[0, 0] = 1.0
+
+
+def test_frame_delta_does_not_survive_a_rebuilt_or_noisy_frame(hdl32):
+    import dataclasses
+
+    ri = simulate_range_image(hdl32, [ground_box(hdl32.mount_height_m, 12.0, 0.0, 4.0, 2.0, 1.5)])
+    assert ri.delta.holds_for(ri)
+    rebuilt = dataclasses.replace(ri, range_m=ri.range_m.copy())  # the delta is carried, but not for these arrays
+    assert not rebuilt.delta.holds_for(rebuilt)
+    same = dataclasses.replace(ri)  # the very same arrays: the claim still holds
+    assert same.delta.holds_for(same)
+    ri.range_m.setflags(write=True)  # writable again: it could have been changed in place
+    assert not ri.delta.holds_for(ri)
+    noisy = simulate_range_image(hdl32, noise_std_m=0.02, rng=np.random.default_rng(0))
+    assert noisy.delta is None

@@ -49,20 +49,42 @@ def _same(d_a, d_b, sin_psi, cos_psi, tan_thr):
 @numba.njit(cache=True)
 def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size):
     """BFS labelling. sin_v/cos_v[r] = ψ between rows r and r+1. Returns (labels int32, n_clusters)."""
+    labels, n_clusters, _, _ = label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size,
+                                                max_size, np.arange(range_m.shape[1]))
+    return labels, n_clusters
+
+
+@numba.njit(cache=True)
+def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size, seed_columns):
+    """:func:`label_kernel` with components started only from pixels in ``seed_columns``
+    (ascending; all columns = the plain labelling). Returns (labels, n_clusters, labelled,
+    complete): the flat indices of the seed columns' pixels that keep a label, ascending, and
+    whether those are all the labelled pixels (no component grew outside the seed columns).
+
+    Starting from a subset gives the plain labelling when every pixel to cluster (``valid`` with
+    a range > 0) lies in those columns: seeds are then met in the same row-major order, and the
+    breadth-first growth never depends on where it started. ``complete`` False proves that this
+    premise failed (a component reached outside); True is necessary, not sufficient.
+    """
     n_rows, n_cols = range_m.shape
     raw = np.zeros((n_rows, n_cols), dtype=np.int32)
+    # one queue for all components: queue[start:tail] is a finished component, so the labelled
+    # pixels are queue[:tail] and the renumbering visits only them
     queue = np.empty(n_rows * n_cols, dtype=np.int64)
     sizes = np.empty(n_rows * n_cols + 1, dtype=np.int64)  # sizes[lab] is set when lab is done
     n_raw = 0
+    tail = 0
+    n_seed_cols = seed_columns.shape[0]
     for r0 in range(n_rows):
-        for c0 in range(n_cols):
+        for j0 in range(n_seed_cols):
+            c0 = seed_columns[j0]
             if raw[r0, c0] != 0 or not valid[r0, c0] or range_m[r0, c0] <= 0.0:
                 continue
             n_raw += 1
             lab = n_raw
             raw[r0, c0] = lab
-            head = 0
-            tail = 0
+            start = tail
+            head = tail
             queue[tail] = r0 * n_cols + c0
             tail += 1
             while head < tail:
@@ -90,19 +112,30 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
                         raw[rr, cc] = lab
                         queue[tail] = rr * n_cols + cc
                         tail += 1
-            sizes[lab] = tail
+            sizes[lab] = tail - start
     # size filter and consecutive renumbering
     new_id = np.zeros(n_raw + 1, dtype=np.int32)
     k = 0
+    n_labelled = 0
     for lab in range(1, n_raw + 1):
         if min_size <= sizes[lab] <= max_size:
             k += 1
             new_id[lab] = k
-    for r in range(n_rows):  # renumber in place
-        for c in range(n_cols):
-            if raw[r, c] != 0:
-                raw[r, c] = new_id[raw[r, c]]
-    return raw, k
+            n_labelled += sizes[lab]
+    flat = raw.ravel()
+    for i in range(tail):  # renumber in place, the labelled pixels only
+        p = queue[i]
+        flat[p] = new_id[flat[p]]
+    # the kept pixels in row-major order: a scan of the seed columns (every component pixel lies
+    # in them when the result equals the plain labelling)
+    n_kept = 0
+    for r in range(n_rows):
+        for j in range(n_seed_cols):
+            p = r * n_cols + seed_columns[j]
+            if flat[p] != 0:
+                queue[n_kept] = p
+                n_kept += 1
+    return raw, k, queue[:n_kept].copy(), n_kept == n_labelled
 
 
 @numba.njit(cache=True)
@@ -189,4 +222,4 @@ def label_clusters(
     return labels
 
 
-__all__ = ["ClusteringError", "label_clusters", "label_kernel"]
+__all__ = ["ClusteringError", "label_clusters", "label_kernel", "label_seeded_kernel"]

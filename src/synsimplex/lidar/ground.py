@@ -68,19 +68,33 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
     Per column, bottom up: the lowest valid pixel is ground when within ``lowest_tol`` of
     ``ground_z`` or flat (α < threshold) to the next valid pixel above; from there the scan
     marks ground while consecutive valid pixels stay flat and stops at the first that is not.
-    All columns are walked together row by row (per-column state), for memory locality.
     """
-    n_rows, n_cols = range_m.shape
-    ground = np.zeros((n_rows, n_cols), dtype=np.bool_)
+    ground = np.empty(range_m.shape, dtype=np.bool_)  # every cell is cleared by the column scan
+    verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol,
+                            np.arange(range_m.shape[1]), ground)
+    return ground
+
+
+@numba.njit(cache=True)
+def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground):
+    """:func:`verified_ground_kernel` for the given columns only: overwrites ``ground[:, c]`` for
+    every ``c`` in ``columns`` (each column's scan reads only that column). The columns are
+    walked together row by row (per-column state), for memory locality."""
+    n_rows = range_m.shape[0]
+    n_sel = columns.shape[0]
+    for r in range(n_rows):
+        for j in range(n_sel):
+            ground[r, columns[j]] = False
     # state: 0 = no valid pixel yet, 1 = lowest pixel seen, its ground test waits for the next
     # one, 2 = walking up the ground, 3 = done
-    state = np.zeros(n_cols, dtype=np.int8)
-    low_row = np.zeros(n_cols, dtype=np.int64)
-    z_prev = np.zeros(n_cols)
-    rho_prev = np.zeros(n_cols)
+    state = np.zeros(n_sel, dtype=np.int8)
+    low_row = np.zeros(n_sel, dtype=np.int64)
+    z_prev = np.zeros(n_sel)
+    rho_prev = np.zeros(n_sel)
     for r in range(n_rows - 1, -1, -1):
-        for c in range(n_cols):
-            st = state[c]
+        for j in range(n_sel):
+            c = columns[j]
+            st = state[j]
             if st == 3 or range_m[r, c] <= 0.0:
                 continue
             x = np.float64(xyz[r, c, 0])
@@ -90,21 +104,20 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
             if st == 0:  # the lowest valid pixel
                 if abs(z - ground_z) <= lowest_tol:
                     ground[r, c] = True
-                    state[c] = 2
+                    state[j] = 2
                 else:
-                    low_row[c] = r
-                    state[c] = 1
-            elif _flat(z_prev[c], rho_prev[c], z, rho, tan_thr):
+                    low_row[j] = r
+                    state[j] = 1
+            elif _flat(z_prev[j], rho_prev[j], z, rho, tan_thr):
                 if st == 1:  # the lowest pixel is ground after all (flat to this one)
-                    ground[low_row[c], c] = True
-                    state[c] = 2
+                    ground[low_row[j], c] = True
+                    state[j] = 2
                 ground[r, c] = True
             else:
-                state[c] = 3
+                state[j] = 3
                 continue
-            z_prev[c] = z
-            rho_prev[c] = rho
-    return ground
+            z_prev[j] = z
+            rho_prev[j] = rho
 
 
 @numba.njit(cache=True)
@@ -294,5 +307,6 @@ __all__ = [
     "savgol_coefficients",
     "savgol_columns_kernel",
     "smoothed_ground_kernel",
+    "verified_ground_columns",
     "verified_ground_kernel",
 ]

@@ -77,21 +77,31 @@ def group_kernel(labels, xyz):
     and the convex hull of (x, y) (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1)
     into hull_xy (H, 2)). Also returns K and the smallest label (< 0 = invalid input; then
     nothing else is computed)."""
-    n_rows, n_cols = labels.shape
     flat = labels.ravel()
     where = np.empty(flat.shape[0], dtype=np.int64)
     n_lab_px = 0
-    n_labels = 0
-    smallest = 0
     for i in range(flat.shape[0]):  # the one full pass over the image
-        lab = flat[i]
-        if lab != 0:
+        if flat[i] != 0:
             where[n_lab_px] = i
             n_lab_px += 1
-            if lab > n_labels:
-                n_labels = lab
-            if lab < smallest:
-                smallest = lab
+    return group_at_kernel(labels, xyz, where[:n_lab_px])
+
+
+@numba.njit(cache=True)
+def group_at_kernel(labels, xyz, where):
+    """:func:`group_kernel` given ``where``: the flat indices of every labelled pixel, ascending
+    (e.g. from :func:`synsimplex.lidar.clustering.label_seeded_kernel`); no pass over the image."""
+    n_rows, n_cols = labels.shape
+    flat = labels.ravel()
+    n_lab_px = where.shape[0]
+    n_labels = 0
+    smallest = 0
+    for j in range(n_lab_px):
+        lab = flat[where[j]]
+        if lab > n_labels:
+            n_labels = lab
+        if lab < smallest:
+            smallest = lab
     if smallest < 0:  # invalid input: the caller raises
         n_labels = 0
         n_lab_px = 0
@@ -248,9 +258,14 @@ def extract_obstacles(
         raise ValueError(f"degenerate_buffer_m must be > 0, got {degenerate_buffer_m!r}")
     if labels.dtype not in (np.int32, np.int64):  # the kernel's two compiled label types
         labels = labels.astype(np.int64)
-    n_labels, smallest, offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = group_kernel(
-        np.ascontiguousarray(labels), range_image.xyz
-    )
+    return obstacles_from_groups(group_kernel(np.ascontiguousarray(labels), range_image.xyz), degenerate_buffer_m)
+
+
+def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERATE_BUFFER_M) -> list[Obstacle]:
+    """The :class:`Obstacle` list of a :func:`group_kernel` / :func:`group_at_kernel` result
+    (what :func:`extract_obstacles` returns; raises ``ValueError`` on negative or non-consecutive
+    labels). ``degenerate_buffer_m`` as there, not checked here."""
+    n_labels, smallest, offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = grouped
     if smallest < 0:
         raise ValueError(f"obstacle labels must be >= 0, got {int(smallest)}")
     if n_labels == 0:
@@ -433,6 +448,8 @@ __all__ = [
     "Obstacle",
     "covering_obstacle",
     "extract_obstacles",
+    "group_at_kernel",
     "group_kernel",
     "load_annotations",
+    "obstacles_from_groups",
 ]

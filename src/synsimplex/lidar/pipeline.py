@@ -16,10 +16,10 @@ from typing import Literal
 
 import numpy as np
 
-from synsimplex.lidar.clustering import label_clusters
-from synsimplex.lidar.ground import METHODS, ground_mask
+from synsimplex.lidar.clustering import label_clusters, label_seeded_kernel
+from synsimplex.lidar.ground import METHODS, ground_mask, verified_ground_columns
 from synsimplex.lidar.io import PointCloud, PointCloudError
-from synsimplex.lidar.obstacles import Obstacle, extract_obstacles
+from synsimplex.lidar.obstacles import Obstacle, extract_obstacles, group_at_kernel, obstacles_from_groups
 from synsimplex.lidar.range_image import RangeImage, project
 from synsimplex.lidar.sensors import LidarSpec
 
@@ -129,8 +129,34 @@ class LidarDetector:
             raise ConfigError(f"LidarDetector config must be a DetectorConfig, got {type(config).__name__}")
         self.spec = spec
         self.config = config
+        # the kernels' arguments for frames with a FrameDelta (config validated above)
+        self._verified_args = (math.tan(math.radians(config.ground_angle_deg)), -float(spec.mount_height_m),
+                               float(config.lowest_ground_tol_m))
+        psi_v = -np.diff(spec.inclinations)
+        psi_h = spec.azimuth_resolution_rad
+        self._label_args = (np.sin(psi_v), np.cos(psi_v), math.sin(psi_h), math.cos(psi_h),
+                            math.tan(math.radians(config.beta_deg)), int(config.min_cluster_size),
+                            int(config.max_cluster_size))
+        self._base_grounds: dict[int, tuple[RangeImage, np.ndarray | None]] = {}
         if warmup:
             self.warmup()
+
+    def _clean_base_ground(self, ri: RangeImage) -> np.ndarray | None:
+        """The ground mask of ``ri``'s delta base when ``ri`` may be detected incrementally: a
+        delta that still holds, the ``verified`` method, and a base whose every return is ground
+        (nothing to cluster outside the changed columns). None = detect the whole frame."""
+        delta = ri.delta
+        if delta is None or self.config.ground_method != "verified" or not delta.holds_for(ri):
+            return None
+        entry = self._base_grounds.get(id(delta.base))
+        if entry is None or entry[0] is not delta.base:
+            cfg = self.config
+            g = ground_mask(delta.base, cfg.ground_angle_deg, "verified", lowest_tol_m=cfg.lowest_ground_tol_m)
+            clean = not (delta.base.valid & ~g).any()
+            if len(self._base_grounds) >= 8:  # bases are per sensor; a few at most
+                self._base_grounds.clear()
+            entry = self._base_grounds[id(delta.base)] = (delta.base, g if clean else None)  # holds the base
+        return entry[1]
 
     def warmup(self) -> None:
         """Run every kernel once on a small synthetic sweep (both ground methods)."""
@@ -155,15 +181,30 @@ class LidarDetector:
         else:
             ri = project(cloud, self.spec)
         t1 = time.perf_counter()
-        ground = ground_mask(
-            ri, cfg.ground_angle_deg, cfg.ground_method, cfg.smooth_window, lowest_tol_m=cfg.lowest_ground_tol_m
-        )
-        t2 = time.perf_counter()
-        # ~ground suffices: the labelling never starts from or joins an empty pixel (range 0),
-        # so "valid & ~ground" would give the same labels for one more pass over the image
-        labels = label_clusters(ri, ~ground, cfg.beta_deg, cfg.min_cluster_size, cfg.max_cluster_size)
-        t3 = time.perf_counter()
-        obstacles = extract_obstacles(ri, labels)
+        base_ground = self._clean_base_ground(ri)
+        obstacles = None
+        if base_ground is not None:
+            # a frame derived from a clean base (FrameDelta): the verified scan reads one column
+            # at a time, so only the changed columns can differ from the base's mask, and every
+            # pixel left to cluster lies in them; seeding there gives the very same labels
+            columns = ri.delta.columns
+            ground = base_ground.copy()
+            verified_ground_columns(ri.range_m, ri.xyz, *self._verified_args, columns, ground)
+            t2 = time.perf_counter()
+            labels, _, labelled, complete = label_seeded_kernel(ri.range_m, ~ground, *self._label_args, columns)
+            t3 = time.perf_counter()
+            if complete:  # (else the premise failed: a cluster left the columns; redo it all)
+                obstacles = obstacles_from_groups(group_at_kernel(labels, ri.xyz, labelled))
+        if obstacles is None:
+            ground = ground_mask(
+                ri, cfg.ground_angle_deg, cfg.ground_method, cfg.smooth_window, lowest_tol_m=cfg.lowest_ground_tol_m
+            )
+            t2 = time.perf_counter()
+            # ~ground suffices: the labelling never starts from or joins an empty pixel (range 0),
+            # so "valid & ~ground" would give the same labels for one more pass over the image
+            labels = label_clusters(ri, ~ground, cfg.beta_deg, cfg.min_cluster_size, cfg.max_cluster_size)
+            t3 = time.perf_counter()
+            obstacles = extract_obstacles(ri, labels)
         t4 = time.perf_counter()
         timing = {
             "projection": (t1 - t0) * 1e3,

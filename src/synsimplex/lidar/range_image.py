@@ -48,6 +48,35 @@ MIN_VALID_RANGE_M = 1e-3  # a 0 range must stay the "empty" marker
 
 
 @dataclass(frozen=True, eq=False)
+class FrameDelta:
+    """"This frame is ``base`` except possibly in ``columns``" (see :attr:`RangeImage.delta`).
+
+    The claim is about the very arrays it was made for: it holds only while the frame still has
+    the ``range_m`` and ``xyz`` arrays recorded here and they are read-only, as their producer
+    leaves them (:meth:`holds_for`); a frame rebuilt around other arrays (``dataclasses.replace``)
+    or made writable again loses it, and consumers then take the full path.
+
+    Attributes:
+        base: the frame this one was derived from (read-only arrays).
+        columns: (K,) int64 sorted column indices that may differ from ``base``.
+        range_m, xyz: the derived frame's own arrays the claim was made for.
+    """
+
+    base: "RangeImage"
+    columns: np.ndarray
+    range_m: np.ndarray
+    xyz: np.ndarray
+
+    def holds_for(self, frame: "RangeImage") -> bool:
+        """True when ``frame`` is still the frame this delta describes (same read-only arrays)."""
+        return (
+            frame.range_m is self.range_m and frame.xyz is self.xyz
+            and not self.range_m.flags.writeable and not self.xyz.flags.writeable
+            and frame.spec == self.base.spec
+        )
+
+
+@dataclass(frozen=True, eq=False)
 class RangeImage:
     """A (rows × cols) range image of one sweep.
 
@@ -57,6 +86,9 @@ class RangeImage:
         point_index: (R, C) int32 index of that return in the source cloud; −1 = empty.
         spec: the sensor geometry (rows = ``spec.beam_inclinations_rad``).
         dropped: point counts per drop reason (keys :data:`DROP_KEYS`).
+        delta: set only by a frame's producer (the ray-caster's noise-free organized frames):
+            this frame equals ``delta.base`` except possibly in ``delta.columns``, which lets
+            the detector redo only those columns (:class:`FrameDelta`). ``None`` = no claim.
     """
 
     range_m: np.ndarray
@@ -64,6 +96,7 @@ class RangeImage:
     point_index: np.ndarray
     spec: LidarSpec
     dropped: dict[str, int] = field(default_factory=dict)
+    delta: FrameDelta | None = field(default=None, repr=False)
 
     @property
     def valid(self) -> np.ndarray:
@@ -290,7 +323,7 @@ def project(
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)
 
 
-__all__ = ["DROP_KEYS", "RangeImage", "column_of", "image_neighbour", "project"]
+__all__ = ["DROP_KEYS", "FrameDelta", "RangeImage", "column_of", "image_neighbour", "project"]
 
 
 @numba.njit(cache=True, inline="always")

@@ -341,6 +341,7 @@ def _cast_kernel(
     hold the frame of the scene without boxes (every column of that frame is the same cast).
     ``column_trig``: cos / sin of the column-centre azimuths from :func:`_column_trig_kernel`
     (computed once per column count; empty = computed here, the same way).
+    Returns the cast columns (ascending).
     """
     n_rows = incl.shape[0]
     n_boxes = boxes.shape[0]
@@ -442,6 +443,7 @@ def _cast_kernel(
             else:
                 out_range[r, c] = 0.0
                 out_id[r, c] = -1
+    return cast_cols[:n_cast]
 
 
 #: outcome codes of an organized-frame cell (:func:`_image_cell`)
@@ -672,27 +674,35 @@ def _frame_constants(spec: LidarSpec) -> tuple[tuple[np.ndarray, ...], tuple[flo
 
 
 def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.ndarray, xyz: np.ndarray,
-                outcome: np.ndarray, *, only_box_columns: bool) -> None:
-    """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`)."""
+                outcome: np.ndarray, *, only_box_columns: bool) -> np.ndarray:
+    """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`);
+    returns the cast columns."""
     factors, limits = _frame_constants(spec)
-    _cast_kernel(spec.inclinations, int(spec.n_cols), box_arr, float(spec.mount_height_m), ground,
+    return _cast_kernel(spec.inclinations, int(spec.n_cols), box_arr, float(spec.mount_height_m), ground,
                  float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
                  True, factors, limits, rng_img, xyz, outcome, only_box_columns, _column_trig(int(spec.n_cols)))
 
 
 @lru_cache(maxsize=16)
-def _empty_scene_frame(spec: LidarSpec, ground: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Range, xyz and outcome images of the sweep without boxes (read-only, cached per sensor):
-    the noise-free frame is the sensor-frame ground returns, the same for every pose, so a
-    frame with boxes only casts the columns they may cross on a copy of it."""
+def _empty_scene_frame(spec: LidarSpec, ground: bool):
+    """The organized frame of the sweep without boxes (read-only arrays, cached per sensor) and
+    its cell outcomes: the noise-free frame is the sensor-frame ground returns, the same for
+    every pose, so a frame with boxes only casts the columns they may cross on a copy of it."""
+    from synsimplex.lidar.range_image import DROP_KEYS, RangeImage
+
     rows, cols = spec.shape
     rng_img = np.empty((rows, cols), dtype=np.float32)
     xyz = np.empty((rows, cols, 3), dtype=np.float32)
     outcome = np.empty((rows, cols), dtype=np.int8)
     _cast_frame(spec, np.zeros((0, 7)), ground, rng_img, xyz, outcome, only_box_columns=False)
-    for a in (rng_img, xyz, outcome):
+    idx = np.empty(spec.shape, dtype=np.int32)
+    n_returns, too_close, too_far = _number_returns(outcome, idx)
+    for a in (rng_img, xyz, outcome, idx):
         a.setflags(write=False)
-    return rng_img, xyz, outcome
+    dropped = dict.fromkeys(DROP_KEYS, 0)
+    dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
+    base = RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped)
+    return base, outcome, int(n_returns)
 
 
 def simulate_range_image(
@@ -713,7 +723,7 @@ def simulate_range_image(
     frame an organized driver (ring and azimuth index per return) hands the detector.
     Arguments as :func:`cast`.
     """
-    from synsimplex.lidar.range_image import DROP_KEYS, RangeImage
+    from synsimplex.lidar.range_image import DROP_KEYS, FrameDelta, RangeImage
 
     _check_cast_args(spec, noise_std_m, dropout, rng)
     if noise_std_m > 0 or dropout > 0:  # cast, perturb the ranges, then lay out the frame
@@ -721,18 +731,23 @@ def simulate_range_image(
         factors, limits = _frame_constants(spec)
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
     else:  # noise-free: the cast writes the frame itself, on a copy of the box-free frame
-        empty = _empty_scene_frame(spec, bool(ground))
-        rng_img, xyz, outcome = (a.copy() for a in empty)
+        base, base_outcome, _ = _empty_scene_frame(spec, bool(ground))
+        rng_img, xyz, outcome = base.range_m.copy(), base.xyz.copy(), base_outcome.copy()
         box_arr = _boxes_array(boxes)
+        columns = np.zeros(0, dtype=np.int64)
         if len(box_arr):  # only the columns a box may cross change
-            _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True)
+            columns = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True)
         idx = np.empty(spec.shape, dtype=np.int32)
         n_returns, too_close, too_far = _number_returns(outcome, idx)
+        # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for)
+        for a in (rng_img, xyz, idx):
+            a.setflags(write=False)
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     dropped = dict.fromkeys(DROP_KEYS, 0)
     dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
-    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped)
+    delta = None if noise_std_m > 0 or dropout > 0 else FrameDelta(base, columns, rng_img, xyz)
+    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped, delta=delta)
 
 
 @numba.njit(cache=True)
