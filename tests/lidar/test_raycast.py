@@ -331,3 +331,23 @@ def test_frame_delta_does_not_survive_a_rebuilt_or_noisy_frame(hdl32):
     assert not ri.delta.holds_for(ri)
     noisy = simulate_range_image(hdl32, noise_std_m=0.02, rng=np.random.default_rng(0))
     assert noisy.delta is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(params=_box_params)
+def test_box_bearing_interval_covers_every_footprint_point(params):
+    """The cast only tests a box in the columns whose azimuth lies in the box's bearing interval;
+    every point of the footprint (so every ray that can cross it) must lie inside that interval."""
+    from synsimplex.lidar.raycast import _box_table, _boxes_array
+
+    x, y, length, width, height, yaw = params
+    table = _box_table(_boxes_array([Box((x, y, 0.0), (length, width, height), yaw)]))[0]
+    az_c, lo, hi = table[8], table[9], table[10]
+    u, v = np.meshgrid(np.linspace(-0.5, 0.5, 41) * length, np.linspace(-0.5, 0.5, 41) * width)
+    px = x + math.cos(yaw) * u - math.sin(yaw) * v
+    py = y + math.sin(yaw) * u + math.cos(yaw) * v
+    dev = (np.arctan2(py, px) - az_c + np.pi) % (2 * np.pi) - np.pi
+    assert (lo <= dev).all() and (dev <= hi).all()
+    inside = abs(x * math.cos(yaw) + y * math.sin(yaw)) <= length / 2 and abs(-x * math.sin(yaw) + y * math.cos(yaw)) <= width / 2
+    if not inside:  # from outside, the interval is the footprint's, narrower than a half turn
+        assert hi - lo < math.pi + 1e-6

@@ -19,7 +19,7 @@ Optional Gaussian range noise (σ, m) and dropout (probability per return) use t
 ``numpy.random.Generator``; without noise the output is exact to float32 rounding.
 
 The kernel is a numba loop over rays × boxes (slab intersection; per column only the boxes whose
-bounding circle covers its azimuth); there is no Python loop over rays.
+footprint's bearings cover its azimuth); there is no Python loop over rays.
 """
 
 from __future__ import annotations
@@ -262,23 +262,43 @@ def _directions(incl_rad: tuple[float, ...], n_cols: int) -> np.ndarray:
 @numba.njit(cache=True)
 def _box_table(boxes: np.ndarray) -> np.ndarray:
     """Per box: cx, cy, cz, half length, half width, half height, cos yaw, sin yaw, azimuth of the
-    centre, angular half-width of the bounding circle (π when the sensor is inside it)."""
+    centre, and the azimuth interval [lo, hi] around it (rad, relative to the centre's azimuth)
+    that a ray must lie in to cross the footprint: the corners' extreme bearings when the sensor
+    is outside the footprint (a convex footprint then spans less than π), else everything."""
     n = boxes.shape[0]
-    out = np.empty((n, 10))
+    out = np.empty((n, 11))
     for b in range(n):
         hl, hw, hh = 0.5 * boxes[b, 3], 0.5 * boxes[b, 4], 0.5 * boxes[b, 5]
-        out[b, 0] = boxes[b, 0]
-        out[b, 1] = boxes[b, 1]
+        cx, cy = boxes[b, 0], boxes[b, 1]
+        cb, sb = np.cos(boxes[b, 6]), np.sin(boxes[b, 6])
+        out[b, 0] = cx
+        out[b, 1] = cy
         out[b, 2] = boxes[b, 2]
         out[b, 3] = hl
         out[b, 4] = hw
         out[b, 5] = hh
-        out[b, 6] = np.cos(boxes[b, 6])
-        out[b, 7] = np.sin(boxes[b, 6])
-        dist = np.hypot(boxes[b, 0], boxes[b, 1])
-        radius = np.hypot(hl, hw) * (1.0 + 1e-9) + 1e-9
-        out[b, 8] = np.arctan2(boxes[b, 1], boxes[b, 0])
-        out[b, 9] = np.arcsin(radius / dist) if dist > radius else np.pi
+        out[b, 6] = cb
+        out[b, 7] = sb
+        az_c = np.arctan2(cy, cx)
+        out[b, 8] = az_c
+        out[b, 9] = -4.0  # every bearing deviates from az_c by less than π < 4
+        out[b, 10] = 4.0
+        # the sensor (origin) in the box frame; clearly outside the footprint: the corner bearings
+        ox = -(cb * cx + sb * cy)
+        oy = -(-sb * cx + cb * cy)
+        if abs(ox) > hl * (1.0 + 1e-9) + 1e-9 or abs(oy) > hw * (1.0 + 1e-9) + 1e-9:
+            lo = np.inf
+            hi = -np.inf
+            for i in range(4):
+                u = hl if i < 2 else -hl
+                v = hw if i % 2 == 0 else -hw
+                px = cx + cb * u - sb * v
+                py = cy + sb * u + cb * v
+                dev = (np.arctan2(py, px) - az_c + np.pi) % (2.0 * np.pi) - np.pi
+                lo = min(lo, dev)
+                hi = max(hi, dev)
+            out[b, 9] = lo - 1e-9  # rounding of atan2 and the wrap is ~1e-15 rad
+            out[b, 10] = hi + 1e-9
     return out
 
 
@@ -332,7 +352,7 @@ def _cast_kernel(
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
     Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
-    Per column only the boxes whose bounding circle overlaps the column's azimuth are tested.
+    Per column only the boxes whose footprint's bearings cover the column's azimuth are tested.
 
     With ``image`` (a noise-free sweep) it writes the organized frame instead: each cell through
     :func:`_image_cell` exactly as :func:`_image_kernel` would from out_range, and its outcome
@@ -355,15 +375,15 @@ def _cast_kernel(
     for r in range(n_rows):
         cos_incl[r] = np.cos(incl[r])
         sin_incl[r] = np.sin(incl[r])
-    # per column, the boxes whose bounding circle overlaps its azimuth (most columns have none)
+    # per column, the boxes whose footprint's bearings cover its azimuth (most columns have none)
     cand = np.empty((n_cols, max(n_boxes, 1)), dtype=np.int64)
     n_cand = np.zeros(n_cols, dtype=np.int64)
     cos_az, sin_az = column_trig
     for c in range(n_cols):
         az = (c + 0.5) * dphi
         for b in range(n_boxes):
-            dev = abs((az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi)
-            if dev <= table[b, 9] + 1e-9:
+            dev = (az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi
+            if table[b, 9] <= dev <= table[b, 10]:
                 cand[c, n_cand[c]] = b
                 n_cand[c] += 1
     # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
