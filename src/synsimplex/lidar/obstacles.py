@@ -20,7 +20,7 @@ from typing import Any, Sequence
 import numba
 import numpy as np
 import shapely
-from shapely.geometry import MultiPoint, Point, Polygon
+from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 
 from synsimplex.lidar.range_image import RangeImage
@@ -281,10 +281,11 @@ def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERAT
         sel = np.repeat(n_hull >= 3, n_hull)
         ring_idx = np.repeat(np.arange(full.size), n_hull[full])
         polys[full] = shapely.polygons(shapely.linearrings(hull_xy[sel], indices=ring_idx))
-    for k in np.flatnonzero((n_hull < 3) | ~(shapely.area(np.where(n_hull >= 3, polys, None)) > 0.0)):
-        ha, hb = int(hull_off[k]), int(hull_off[k + 1])
-        geom = MultiPoint(hull_xy[ha:hb]) if hb - ha > 1 else Point(hull_xy[ha])
-        polys[k] = geom.convex_hull.buffer(degenerate_buffer_m, quad_segs=4)
+    thin = np.flatnonzero((n_hull < 3) | ~(shapely.area(np.where(n_hull >= 3, polys, None)) > 0.0))
+    if thin.size:  # all at once: hull (a point or a segment) of each, buffered
+        sel = np.repeat(np.isin(np.arange(n_labels), thin), n_hull)
+        points = shapely.multipoints(hull_xy[sel], indices=np.repeat(np.arange(thin.size), n_hull[thin]))
+        polys[thin] = shapely.buffer(shapely.convex_hull(points), degenerate_buffer_m, quad_segs=4)
     out: list[Obstacle] = []
     for k in range(n_labels):
         a, b = int(offsets[k]), int(offsets[k + 1])

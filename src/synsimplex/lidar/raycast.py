@@ -264,9 +264,12 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
     """Per box: cx, cy, cz, half length, half width, half height, cos yaw, sin yaw, azimuth of the
     centre, and the azimuth interval [lo, hi] around it (rad, relative to the centre's azimuth)
     that a ray must lie in to cross the footprint: the corners' extreme bearings when the sensor
-    is outside the footprint (a convex footprint then spans less than π), else everything."""
+    is outside the footprint (a convex footprint then spans less than π), else everything; and
+    the interval of beam inclinations [lo, hi] (rad) that can reach the box (from the nearest and
+    farthest horizontal distance of its footprint and its bottom and top; everything when the
+    sensor is above or below the footprint)."""
     n = boxes.shape[0]
-    out = np.empty((n, 11))
+    out = np.empty((n, 13))
     for b in range(n):
         hl, hw, hh = 0.5 * boxes[b, 3], 0.5 * boxes[b, 4], 0.5 * boxes[b, 5]
         cx, cy = boxes[b, 0], boxes[b, 1]
@@ -283,12 +286,15 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
         out[b, 8] = az_c
         out[b, 9] = -4.0  # every bearing deviates from az_c by less than π < 4
         out[b, 10] = 4.0
+        out[b, 11] = -4.0  # every inclination lies in [-π/2, π/2]
+        out[b, 12] = 4.0
         # the sensor (origin) in the box frame; clearly outside the footprint: the corner bearings
         ox = -(cb * cx + sb * cy)
         oy = -(-sb * cx + cb * cy)
         if abs(ox) > hl * (1.0 + 1e-9) + 1e-9 or abs(oy) > hw * (1.0 + 1e-9) + 1e-9:
             lo = np.inf
             hi = -np.inf
+            rho_max = 0.0
             for i in range(4):
                 u = hl if i < 2 else -hl
                 v = hw if i % 2 == 0 else -hw
@@ -297,8 +303,18 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
                 dev = (np.arctan2(py, px) - az_c + np.pi) % (2.0 * np.pi) - np.pi
                 lo = min(lo, dev)
                 hi = max(hi, dev)
+                rho_max = max(rho_max, np.hypot(px, py))
             out[b, 9] = lo - 1e-9  # rounding of atan2 and the wrap is ~1e-15 rad
             out[b, 10] = hi + 1e-9
+            # nearest footprint point: the origin's distance to the rectangle (> 0 outside it)
+            rho_min = np.hypot(max(abs(ox) - hl, 0.0), max(abs(oy) - hw, 0.0))
+            z_lo = boxes[b, 2] - hh
+            z_hi = boxes[b, 2] + hh
+            if rho_min > 0.0:
+                e_lo = np.arctan2(z_lo, rho_min if z_lo < 0.0 else rho_max * (1.0 + 1e-9))
+                e_hi = np.arctan2(z_hi, rho_min if z_hi > 0.0 else rho_max * (1.0 + 1e-9))
+                out[b, 11] = e_lo - 1e-9
+                out[b, 12] = e_hi + 1e-9
     return out
 
 
@@ -375,17 +391,28 @@ def _cast_kernel(
     for r in range(n_rows):
         cos_incl[r] = np.cos(incl[r])
         sin_incl[r] = np.sin(incl[r])
-    # per column, the boxes whose footprint's bearings cover its azimuth (most columns have none)
+    # per column, the boxes whose footprint's bearings cover its azimuth (most columns have none);
+    # per box only the columns around its bearing interval are tested (one spare column each
+    # side against rounding of the index; the test itself is exact), boxes in index order
     cand = np.empty((n_cols, max(n_boxes, 1)), dtype=np.int64)
     n_cand = np.zeros(n_cols, dtype=np.int64)
+    # the inclination interval of a column's candidate boxes (only_box_columns: rows outside it
+    # cannot hit a box and keep the box-free frame's cell)
+    col_incl_lo = np.full(n_cols, np.inf)
+    col_incl_hi = np.full(n_cols, -np.inf)
     cos_az, sin_az = column_trig
-    for c in range(n_cols):
-        az = (c + 0.5) * dphi
-        for b in range(n_boxes):
+    for b in range(n_boxes):
+        first = int(np.floor((table[b, 8] + table[b, 9]) / dphi - 0.5)) - 1
+        span = int(np.ceil((table[b, 10] - table[b, 9]) / dphi)) + 3
+        for i in range(min(span, n_cols)):
+            c = (first + i) % n_cols
+            az = (c + 0.5) * dphi
             dev = (az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi
             if table[b, 9] <= dev <= table[b, 10]:
                 cand[c, n_cand[c]] = b
                 n_cand[c] += 1
+                col_incl_lo[c] = min(col_incl_lo[c], table[b, 11])
+                col_incl_hi[c] = max(col_incl_hi[c], table[b, 12])
     # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
     # the cores when tests or campaigns run in parallel processes. Row-major order: the writes
     # run along the output rows, and a row's ground range is one number.
@@ -404,6 +431,8 @@ def _cast_kernel(
             ground = mount_height / (-dz)
         for j in range(n_cast):
             c = cast_cols[j]
+            if only_box_columns and not (col_incl_lo[c] <= incl[r] <= col_incl_hi[c]):
+                continue  # this beam passes every box of the column: the box-free cell stands
             best = ground
             best_id = -2 if ground < np.inf else -1
             for k in range(n_cand[c]):
