@@ -170,3 +170,19 @@ def test_hull_of_a_face_seen_head_on() -> None:
     expected = shapely.MultiPoint(xyz[..., :2].reshape(-1, 2).astype(float)).convex_hull
     assert o.footprint.symmetric_difference(expected).area < 1e-9
     assert o.footprint.area == pytest.approx(0.5 * 1.8 * 4.5, rel=1e-6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    xy=st.lists(st.tuples(st.sampled_from([0.0, -0.0, 1.5, -1.5, 2.25, 1e-30, -1e-30, 3e5]) | st.floats(-100, 100, width=32),
+                          st.sampled_from([0.0, -0.0, 1.5, -2.0]) | st.floats(-100, 100, width=32)), max_size=60),
+)
+def test_lexicographic_order_is_the_two_stable_sorts(xy) -> None:
+    """The hull's one-sort (x, y) order equals a stable sort by x of a stable sort by y, ties
+    (−0.0 = +0.0, duplicates) in index order, for float32-valued coordinates."""
+    from synsimplex.lidar.obstacles import _lexicographic_order
+
+    pts = np.asarray(xy, dtype=np.float32).reshape(-1, 2).astype(np.float64)
+    xs, ys = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    by_y = np.argsort(ys, kind="stable")
+    np.testing.assert_array_equal(_lexicographic_order(xs, ys), by_y[np.argsort(xs[by_y], kind="stable")])

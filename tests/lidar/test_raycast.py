@@ -351,3 +351,58 @@ def test_box_bearing_interval_covers_every_footprint_point(params):
     inside = abs(x * math.cos(yaw) + y * math.sin(yaw)) <= length / 2 and abs(-x * math.sin(yaw) + y * math.cos(yaw)) <= width / 2
     if not inside:  # from outside, the interval is the footprint's, narrower than a half turn
         assert hi - lo < math.pi + 1e-6
+
+
+def _fresh_frame(spec, boxes):
+    from synsimplex.lidar import raycast
+
+    getattr(raycast._FRAME_POOL, "frames", {}).clear()  # nothing to reuse: fresh copies
+    return simulate_range_image(spec, boxes)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    sensor=st.sampled_from(["carla-64", "hdl64"]),
+    scenes=st.lists(st.lists(_box_params, max_size=3), min_size=2, max_size=5),
+)
+def test_frames_built_in_reused_arrays_equal_fresh_ones(sensor, scenes):
+    """A noise-free frame is built in the arrays of the previous one once nothing refers to those
+    any more (its changed columns put back first); every frame must equal a freshly built one."""
+    spec = get_sensor(sensor)
+    H = spec.mount_height_m
+    scenes = [[ground_box(H, x, y, ln, w, h, yaw_rad=yaw) for x, y, ln, w, h, yaw in sc] for sc in scenes]
+    got = []
+    for boxes in scenes:
+        try:
+            ri = simulate_range_image(spec, boxes)
+        except PointCloudError:
+            continue
+        got.append((boxes, ri.range_m.copy(), ri.xyz.copy(), ri.point_index.copy(), ri.delta.columns.copy()))
+        del ri  # the next frame may reuse its arrays
+    for boxes, rng, xyz, idx, cols in got:
+        fresh = _fresh_frame(spec, boxes)
+        np.testing.assert_array_equal(rng, fresh.range_m)
+        np.testing.assert_array_equal(xyz, fresh.xyz)
+        np.testing.assert_array_equal(idx, fresh.point_index)
+        np.testing.assert_array_equal(cols, fresh.delta.columns)
+
+
+def test_a_frame_or_a_view_still_held_is_never_overwritten():
+    spec = get_sensor("hdl64")
+    H = spec.mount_height_m
+    a = simulate_range_image(spec, [ground_box(H, 10.0, 0.0, 4.5, 2.0, 1.5)])
+    a_rng = a.range_m.copy()
+    b = simulate_range_image(spec, [ground_box(H, 8.0, 3.0, 4.5, 2.0, 1.5)])  # a is held: fresh arrays
+    assert b.range_m is not a.range_m
+    np.testing.assert_array_equal(a.range_m, a_rng)
+    view = b.xyz[:, :10]  # a view keeps b's xyz in use even after b is gone
+    view_before = view.copy()
+    del b
+    c = simulate_range_image(spec, [ground_box(H, 9.0, 0.0, 4.5, 2.0, 1.5)])
+    assert view.base is not c.xyz
+    np.testing.assert_array_equal(view, view_before)
+    c_id = id(c.range_m)
+    del c
+    d = simulate_range_image(spec, [ground_box(H, 12.0, -2.0, 4.5, 2.0, 1.5)])
+    assert id(d.range_m) == c_id  # nothing held c: its arrays were reused
+    np.testing.assert_array_equal(d.range_m, _fresh_frame(spec, [ground_box(H, 12.0, -2.0, 4.5, 2.0, 1.5)]).range_m)

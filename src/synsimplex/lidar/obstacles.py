@@ -69,6 +69,28 @@ def _cross(ox, oy, ax, ay, bx, by):
     return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
 
+@numba.njit(cache=True, inline="always")
+def _float32_sort_bits(v):
+    """A uint64 holding the float32 value ``v``'s bits mapped so that unsigned order is numeric
+    order (−0.0 is first made +0.0, which compares equal to it)."""
+    b = np.uint64(np.float32(v + 0.0).view(np.uint32))
+    if b & np.uint64(0x80000000):
+        return ~b & np.uint64(0xFFFFFFFF)
+    return b | np.uint64(0x80000000)
+
+
+@numba.njit(cache=True)
+def _lexicographic_order(xs, ys):
+    """The permutation sorting float32-valued points by (x, y), ties in index order: one stable
+    sort on a 64-bit key (x's sort bits, then y's) — the same permutation as a stable sort by x
+    of a stable sort by y (tested), in one sort instead of two."""
+    m = xs.shape[0]
+    key = np.empty(m, dtype=np.uint64)
+    for i in range(m):
+        key[i] = (_float32_sort_bits(xs[i]) << np.uint64(32)) | _float32_sort_bits(ys[i])
+    return np.argsort(key, kind="mergesort")
+
+
 @numba.njit(cache=True)
 def group_kernel(labels, xyz):
     """Group the labelled returns (labels 1..K, K = the largest label) by a counting sort over the
@@ -196,11 +218,9 @@ def group_at_kernel(labels, xyz, where):
                 keep[j] = not (inside and edges > 0)  # all extremes at one index: nothing is inside
         xs = xs_all[keep]
         ys = ys_all[keep]
-        # monotone chain on (x, y) in lexicographic order: a stable sort by x of the points
-        # sorted by y (ties in x are not short: a box face seen head-on by a noise-free
-        # ray-caster returns hundreds of points at one x, where an insertion sort is quadratic)
-        by_y = np.argsort(ys, kind="mergesort")
-        order = by_y[np.argsort(xs[by_y], kind="mergesort")]
+        # monotone chain on (x, y) in lexicographic order (ties in x are not short: a box face
+        # seen head-on by a noise-free ray-caster returns hundreds of points at one x)
+        order = _lexicographic_order(xs, ys)
         m = xs.shape[0]
         stack = np.empty(2 * m + 1, dtype=np.int64)
         t = 0

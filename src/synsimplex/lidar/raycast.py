@@ -25,6 +25,8 @@ footprint's bearings cover its azimuth); there is no Python loop over rays.
 from __future__ import annotations
 
 import math
+import sys
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Iterable, Sequence
@@ -754,6 +756,55 @@ def _empty_scene_frame(spec: LidarSpec, ground: bool):
     return base, outcome, int(n_returns)
 
 
+#: per thread, the arrays of the last noise-free organized frame per (sensor, ground) and the
+#: columns it changed (see :func:`_frame_buffers`)
+_FRAME_POOL = threading.local()
+#: reference counts are exact only on CPython with the GIL; elsewhere frames are never reused
+_CAN_REUSE = sys.implementation.name == "cpython" and getattr(sys, "_is_gil_enabled", lambda: True)()
+
+
+def _frame_buffers(spec: LidarSpec, ground: bool, base, base_outcome: np.ndarray):
+    """Writable range, xyz, outcome and point-index arrays for a new noise-free frame holding the
+    box-free frame: those of the previous frame of this sensor once nothing else refers to
+    them any more (the frame, its views and its detection gone: then the pool's reference is
+    the only one left) with that frame's changed columns put back, else fresh copies."""
+    pool = getattr(_FRAME_POOL, "frames", None)
+    entry = pool.pop((spec, ground), None) if pool else None
+    # (getrefcount of entry[i]: the tuple's reference + the call's argument = 2 when unshared)
+    if (entry is not None and _CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
+            and sys.getrefcount(entry[2]) == 2 and sys.getrefcount(entry[3]) == 2):
+        rng_img, xyz, outcome, idx, columns = entry
+        for a in (rng_img, xyz, idx):
+            a.setflags(write=True)
+        _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns)
+        return rng_img, xyz, outcome, idx
+    return base.range_m.copy(), base.xyz.copy(), base_outcome.copy(), np.empty(spec.shape, dtype=np.int32)
+
+
+def _keep_frame_buffers(spec: LidarSpec, ground: bool, arrays: tuple) -> None:
+    """Hand a new frame's arrays (and its changed columns) to the pool (a few sensors per thread)."""
+    pool = getattr(_FRAME_POOL, "frames", None)
+    if pool is None:
+        pool = _FRAME_POOL.frames = {}
+    if len(pool) >= 4:
+        pool.clear()
+    pool[(spec, ground)] = arrays
+
+
+@numba.njit(cache=True)
+def _restore_columns(base_range, base_xyz, base_outcome, rng_img, xyz, outcome, columns):
+    """Copy the box-free frame's cells back into ``columns`` (all rows) of a frame's arrays."""
+    n_rows = rng_img.shape[0]
+    for r in range(n_rows):
+        for j in range(columns.shape[0]):
+            c = columns[j]
+            rng_img[r, c] = base_range[r, c]
+            xyz[r, c, 0] = base_xyz[r, c, 0]
+            xyz[r, c, 1] = base_xyz[r, c, 1]
+            xyz[r, c, 2] = base_xyz[r, c, 2]
+            outcome[r, c] = base_outcome[r, c]
+
+
 def simulate_range_image(
     spec: LidarSpec,
     boxes: Sequence[Box] = (),
@@ -781,16 +832,16 @@ def simulate_range_image(
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
     else:  # noise-free: the cast writes the frame itself, on a copy of the box-free frame
         base, base_outcome, _ = _empty_scene_frame(spec, bool(ground))
-        rng_img, xyz, outcome = base.range_m.copy(), base.xyz.copy(), base_outcome.copy()
         box_arr = _boxes_array(boxes)
+        rng_img, xyz, outcome, idx = _frame_buffers(spec, bool(ground), base, base_outcome)
         columns = np.zeros(0, dtype=np.int64)
         if len(box_arr):  # only the columns a box may cross change
             columns = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True)
-        idx = np.empty(spec.shape, dtype=np.int32)
         n_returns, too_close, too_far = _number_returns(outcome, idx)
         # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for)
         for a in (rng_img, xyz, idx):
             a.setflags(write=False)
+        _keep_frame_buffers(spec, bool(ground), (rng_img, xyz, outcome, idx, columns))
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     dropped = dict.fromkeys(DROP_KEYS, 0)

@@ -315,6 +315,8 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
 
     for _ in range(n_max):
         t = world.t_s
+        # last tick's frame is done with: dropping it first lets the simulator reuse its arrays
+        cloud = obs = recompute = None
         t0 = clock()
         cloud = world.lidar_frame() if safety is not None and world.lidar_due else None
         t1 = clock()
