@@ -730,15 +730,16 @@ def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.
     returns the cast columns."""
     factors, limits = _frame_constants(spec)
     return _cast_kernel(spec.inclinations, int(spec.n_cols), box_arr, float(spec.mount_height_m), ground,
-                 float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
-                 True, factors, limits, rng_img, xyz, outcome, only_box_columns, _column_trig(int(spec.n_cols)))
+                        float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
+                        True, factors, limits, rng_img, xyz, outcome, only_box_columns, _column_trig(int(spec.n_cols)))
 
 
 @lru_cache(maxsize=16)
 def _empty_scene_frame(spec: LidarSpec, ground: bool):
     """The organized frame of the sweep without boxes (read-only arrays, cached per sensor) and
     its cell outcomes: the noise-free frame is the sensor-frame ground returns, the same for
-    every pose, so a frame with boxes only casts the columns they may cross on a copy of it."""
+    every pose, so a frame with boxes only casts the columns they may cross on this frame
+    (:func:`_frame_buffers`)."""
     from synsimplex.lidar.range_image import DROP_KEYS, RangeImage
 
     rows, cols = spec.shape
@@ -747,13 +748,12 @@ def _empty_scene_frame(spec: LidarSpec, ground: bool):
     outcome = np.empty((rows, cols), dtype=np.int8)
     _cast_frame(spec, np.zeros((0, 7)), ground, rng_img, xyz, outcome, only_box_columns=False)
     idx = np.empty(spec.shape, dtype=np.int32)
-    n_returns, too_close, too_far = _number_returns(outcome, idx)
+    _, too_close, too_far = _number_returns(outcome, idx)
     for a in (rng_img, xyz, outcome, idx):
         a.setflags(write=False)
     dropped = dict.fromkeys(DROP_KEYS, 0)
     dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
-    base = RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped)
-    return base, outcome, int(n_returns)
+    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped), outcome
 
 
 #: per thread, the arrays of the last noise-free organized frame per (sensor, ground) and the
@@ -831,7 +831,7 @@ def simulate_range_image(
         factors, limits = _frame_constants(spec)
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
     else:  # noise-free: the cast writes the frame itself, on a copy of the box-free frame
-        base, base_outcome, _ = _empty_scene_frame(spec, bool(ground))
+        base, base_outcome = _empty_scene_frame(spec, bool(ground))
         box_arr = _boxes_array(boxes)
         rng_img, xyz, outcome, idx = _frame_buffers(spec, bool(ground), base, base_outcome)
         columns = np.zeros(0, dtype=np.int64)
