@@ -206,20 +206,20 @@ def label_clusters(
     if bad >= 0:
         r, c = divmod(int(bad), rng.shape[1])
         raise ClusteringError(f"clustering range_m must be finite and >= 0; pixel ({r}, {c}) is {rng[r, c].item()!r}")
-    psi_v = -np.diff(spec.inclinations)  # > 0: rows are sorted top-down
-    psi_h = spec.azimuth_resolution_rad
     labels, _ = label_kernel(
-        np.ascontiguousarray(rng, dtype=np.float32),
-        np.ascontiguousarray(mask),
-        np.sin(psi_v),
-        np.cos(psi_v),
-        math.sin(psi_h),
-        math.cos(psi_h),
-        math.tan(math.radians(float(beta_deg))),
-        lo,
-        hi,
+        np.ascontiguousarray(rng, dtype=np.float32), np.ascontiguousarray(mask), *label_kernel_args(spec, beta_deg, lo, hi)
     )
     return labels
 
 
-__all__ = ["ClusteringError", "label_clusters", "label_kernel", "label_seeded_kernel"]
+def label_kernel_args(spec: LidarSpec, beta_deg: float, min_size: int, max_size: int) -> tuple:
+    """The arguments of :func:`label_kernel` / :func:`label_seeded_kernel` after the two images:
+    sin / cos of ψ between rows and between columns, tan θ, the size bounds (values already
+    validated by the caller)."""
+    psi_v = -np.diff(spec.inclinations)  # > 0: rows are sorted top-down
+    psi_h = spec.azimuth_resolution_rad
+    return (np.sin(psi_v), np.cos(psi_v), math.sin(psi_h), math.cos(psi_h), math.tan(math.radians(float(beta_deg))),
+            int(min_size), int(max_size))
+
+
+__all__ = ["ClusteringError", "label_clusters", "label_kernel", "label_kernel_args", "label_seeded_kernel"]

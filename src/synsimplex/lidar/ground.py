@@ -45,6 +45,7 @@ import numba
 import numpy as np
 
 from synsimplex.lidar.range_image import RangeImage, image_neighbour
+from synsimplex.lidar.sensors import LidarSpec
 
 GroundMethod = Literal["verified", "smoothed"]
 METHODS = ("verified", "smoothed")
@@ -260,6 +261,12 @@ def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: 
         raise GroundError(f"ground lowest_tol_m must be finite and >= 0, got {lowest_tol_m!r}")
 
 
+def verified_kernel_args(spec: LidarSpec, threshold_deg: float, lowest_tol_m: float) -> tuple[float, float, float]:
+    """The ``verified`` kernels' rule arguments: tan of the threshold, the ground plane's z in the
+    sensor frame (m), the lowest-pixel tolerance (m); values already validated by the caller."""
+    return math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m)
+
+
 def ground_mask(
     range_image: RangeImage,
     threshold_deg: float = 10.0,
@@ -290,9 +297,7 @@ def ground_mask(
     thr = math.radians(float(threshold_deg))
     rng, xyz = range_image.range_m, range_image.xyz
     if method == "verified":
-        return verified_ground_kernel(
-            rng, xyz, math.tan(thr), -float(range_image.spec.mount_height_m), float(lowest_tol_m)
-        )
+        return verified_ground_kernel(rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m))
     alpha = angle_image_kernel(rng, xyz)
     alpha_s = savgol_columns_kernel(rng, alpha, savgol_coefficients(int(window)))
     dilate_rows = (max(int(window) - 2, 3) - 1) // 2
@@ -309,4 +314,5 @@ __all__ = [
     "smoothed_ground_kernel",
     "verified_ground_columns",
     "verified_ground_kernel",
+    "verified_kernel_args",
 ]

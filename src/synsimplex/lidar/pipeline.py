@@ -16,8 +16,8 @@ from typing import Literal
 
 import numpy as np
 
-from synsimplex.lidar.clustering import label_clusters, label_seeded_kernel
-from synsimplex.lidar.ground import METHODS, ground_mask, verified_ground_columns
+from synsimplex.lidar.clustering import label_clusters, label_kernel_args, label_seeded_kernel
+from synsimplex.lidar.ground import METHODS, ground_mask, verified_ground_columns, verified_kernel_args
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.obstacles import Obstacle, extract_obstacles, group_at_kernel, obstacles_from_groups
 from synsimplex.lidar.range_image import RangeImage, project
@@ -130,13 +130,8 @@ class LidarDetector:
         self.spec = spec
         self.config = config
         # the kernels' arguments for frames with a FrameDelta (config validated above)
-        self._verified_args = (math.tan(math.radians(config.ground_angle_deg)), -float(spec.mount_height_m),
-                               float(config.lowest_ground_tol_m))
-        psi_v = -np.diff(spec.inclinations)
-        psi_h = spec.azimuth_resolution_rad
-        self._label_args = (np.sin(psi_v), np.cos(psi_v), math.sin(psi_h), math.cos(psi_h),
-                            math.tan(math.radians(config.beta_deg)), int(config.min_cluster_size),
-                            int(config.max_cluster_size))
+        self._verified_args = verified_kernel_args(spec, config.ground_angle_deg, config.lowest_ground_tol_m)
+        self._label_args = label_kernel_args(spec, config.beta_deg, config.min_cluster_size, config.max_cluster_size)
         self._base_grounds: dict[int, tuple[RangeImage, np.ndarray | None]] = {}
         if warmup:
             self.warmup()
