@@ -437,10 +437,10 @@ def _cast_kernel(
                 continue  # this beam passes every box of the column: the box-free cell stands
             best = ground
             best_id = -2 if ground < np.inf else -1
+            dx = ce * cos_az[c]  # the ray direction (x, y); z is dz
+            dy = ce * sin_az[c]
             for k in range(n_cand[c]):
                 b = cand[c, k]
-                dx = ce * cos_az[c]
-                dy = ce * sin_az[c]
                 cb = table[b, 6]
                 sb = table[b, 7]
                 # ray origin and direction in the box frame (origin at the box centre)
@@ -740,7 +740,7 @@ def _empty_scene_frame(spec: LidarSpec, ground: bool):
     its cell outcomes: the noise-free frame is the sensor-frame ground returns, the same for
     every pose, so a frame with boxes only casts the columns they may cross on this frame
     (:func:`_frame_buffers`)."""
-    from synsimplex.lidar.range_image import DROP_KEYS, RangeImage
+    from synsimplex.lidar.range_image import RangeImage
 
     rows, cols = spec.shape
     rng_img = np.empty((rows, cols), dtype=np.float32)
@@ -751,9 +751,17 @@ def _empty_scene_frame(spec: LidarSpec, ground: bool):
     _, too_close, too_far = _number_returns(outcome, idx)
     for a in (rng_img, xyz, outcome, idx):
         a.setflags(write=False)
+    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec,
+                      dropped=_frame_dropped(too_close, too_far)), outcome
+
+
+def _frame_dropped(too_close: int, too_far: int) -> dict[str, int]:
+    """An organized frame's drop counts (``RangeImage.dropped``): only the range limits drop."""
+    from synsimplex.lidar.range_image import DROP_KEYS
+
     dropped = dict.fromkeys(DROP_KEYS, 0)
     dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
-    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped), outcome
+    return dropped
 
 
 #: per thread, the arrays of the last noise-free organized frame per (sensor, ground) and the
@@ -823,14 +831,15 @@ def simulate_range_image(
     frame an organized driver (ring and azimuth index per return) hands the detector.
     Arguments as :func:`cast`.
     """
-    from synsimplex.lidar.range_image import DROP_KEYS, FrameDelta, RangeImage
+    from synsimplex.lidar.range_image import FrameDelta, RangeImage
 
     _check_cast_args(spec, noise_std_m, dropout, rng)
     if noise_std_m > 0 or dropout > 0:  # cast, perturb the ranges, then lay out the frame
         rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
         factors, limits = _frame_constants(spec)
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
-    else:  # noise-free: the cast writes the frame itself, on a copy of the box-free frame
+        delta = None
+    else:  # noise-free: the cast writes the frame itself, on the box-free frame (_frame_buffers)
         base, base_outcome = _empty_scene_frame(spec, bool(ground))
         box_arr = _boxes_array(boxes)
         rng_img, xyz, outcome, idx = _frame_buffers(spec, bool(ground), base, base_outcome)
@@ -842,12 +851,11 @@ def simulate_range_image(
         for a in (rng_img, xyz, idx):
             a.setflags(write=False)
         _keep_frame_buffers(spec, bool(ground), (rng_img, xyz, outcome, idx, columns))
+        delta = FrameDelta(base, columns, rng_img, xyz)
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
-    dropped = dict.fromkeys(DROP_KEYS, 0)
-    dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
-    delta = None if noise_std_m > 0 or dropout > 0 else FrameDelta(base, columns, rng_img, xyz)
-    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec, dropped=dropped, delta=delta)
+    return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec,
+                      dropped=_frame_dropped(too_close, too_far), delta=delta)
 
 
 @numba.njit(cache=True)
