@@ -7,8 +7,11 @@ the top beam), the number of azimuth columns over 360°, the mount height above 
 (m), the maximum range (m) and the rotation rate (Hz).
 
 Presets use the real inclination tables where they are public (nuScenes/HDL-32E, Waymo TOP,
-the Perception Simplex 32-beam table), not uniform approximations (a known pitfall of the
-C++ depth_clustering presets). Custom specs load from YAML or JSON with the same field names.
+the Perception Simplex 32-beam table, Velodyne VLP-32C, Hesai Pandar64; Ouster OS1 beams are
+uniformly spaced by design), not uniform approximations (a known pitfall of the C++
+depth_clustering presets). Each table's source is cited in its data file or factory. Custom
+specs load from YAML or JSON with the same field names; :func:`fit_spec` derives one from a
+ring-labelled scan (``synsimplex sensors fit``).
 """
 
 from __future__ import annotations
@@ -248,10 +251,49 @@ def _apollo32() -> LidarSpec:
     )
 
 
+def _table_preset(file_name: str) -> LidarSpec:
+    """A preset whose published beam table (and its citation, field ``source``) is a data file."""
+    data = _data_json(file_name)
+    # the files list beams in the manufacturer's laser-ID order, as published; rows are top-down
+    rows = sorted(data["beam_inclinations_deg"], reverse=True)
+    spec = spec_from_mapping({**data, "beam_inclinations_deg": rows}, source=file_name)
+    return spec.with_(description=f"{data['description']} Table: {data['source']}")
+
+
+def _vlp32c() -> LidarSpec:
+    return _table_preset("velodyne-vlp32c.json")
+
+
+def _pandar64() -> LidarSpec:
+    return _table_preset("hesai-pandar64.json")
+
+
+def _ouster_os1(n_beams: int) -> LidarSpec:
+    # Ouster OS1 (Rev 7) datasheet: vertical field of view 45° (+22.5° .. -22.5°) with uniform
+    # beam spacing; 512 / 1024 / 2048 columns at 10 Hz (1024 x 10 is the factory default mode);
+    # range up to 200 m for bright targets, 100 m used here (a conservative figure for dark ones).
+    degs = [22.5 - i * (45.0 / (n_beams - 1)) for i in range(n_beams)]
+    return LidarSpec(
+        name=f"os1-{n_beams}",
+        beam_inclinations_rad=tuple(math.radians(d) for d in degs),
+        n_cols=1024,
+        mount_height_m=1.73,
+        max_range_m=100.0,
+        min_range_m=0.5,
+        rotation_hz=10.0,
+        description=f"Ouster OS1-{n_beams} (Rev 7 datasheet: uniform beams over +22.5°..-22.5°), 1024 columns at 10 Hz; "
+        "mount height 1.73 m (KITTI-like default; set --mount-height)",
+    )
+
+
 _PRESET_FACTORIES = {
     "hdl64": _hdl64,
     "hdl32": _hdl32,
     "vlp16": _vlp16,
+    "vlp-32c": _vlp32c,
+    "os1-64": lambda: _ouster_os1(64),
+    "os1-128": lambda: _ouster_os1(128),
+    "pandar64": _pandar64,
     "waymo-top": _waymo_top,
     "carla-64": _carla64,
     "apollo-32": _apollo32,
@@ -308,7 +350,7 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Lidar
     """
     if not isinstance(data, Mapping):
         raise SpecError(f"{source}: a sensor spec must be a mapping, got {type(data).__name__}")
-    unknown = set(data) - _KNOWN_FIELDS - {"reference_detectability", "depth_clustering", "override_decision"}
+    unknown = set(data) - _KNOWN_FIELDS - {"reference_detectability", "depth_clustering", "override_decision", "source"}
     if unknown:
         raise SpecError(f"{source}: unknown field(s) {sorted(unknown)}; known: {sorted(_KNOWN_FIELDS)}")
     if "beam_inclinations_deg" in data:
