@@ -20,15 +20,35 @@ def test_json_contract_on_the_real_sweep(nuscenes_sweep: Path, capsys, tmp_path:
     monkeypatch.chdir(tmp_path)
     assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert list(doc) == ["obstacles", "timing_ms"]
+    assert list(doc) == ["obstacles", "timing_ms", "points", "dropped"]  # contract keys first, additive after
     assert set(doc["timing_ms"]) == {"projection", "ground", "clustering", "obstacles", "total"}
     assert len(doc["obstacles"]) > 50
+    dists = [o["distance"] for o in doc["obstacles"]]
+    assert dists == sorted(dists)  # nearest first
+    ids = [o["id"] for o in doc["obstacles"]]
+    assert len(set(ids)) == len(ids) and all(isinstance(i, int) and i > 0 for i in ids)
+    assert doc["points"] == 34688
+    assert set(doc["dropped"]) == {"nonfinite", "too_close", "out_of_range", "off_beam", "bad_ring", "duplicate_cell"}
+    assert doc["points"] - sum(doc["dropped"].values()) > 25000  # what entered the image
+    assert "warning" not in capsys.readouterr().err  # a normal sweep (25 % dropped) is not warned about
     for o in doc["obstacles"]:
-        assert list(o) == ["footprint", "z_min", "z_max", "points", "distance"]
+        assert list(o) == ["id", "footprint", "z_min", "z_max", "points", "distance"]
         poly = Polygon(o["footprint"])
         assert poly.is_valid and poly.area > 0
         assert o["z_min"] <= o["z_max"] and o["points"] >= 10 and o["distance"] >= 0
     assert not list(tmp_path.iterdir())  # --json alone writes no picture
+
+
+def test_wrong_format_or_sensor_warns_on_stderr(nuscenes_sweep: Path, capsys) -> None:
+    # nuScenes' 5-float records read as KITTI's 4-float records: 81 % of the points are lost
+    assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--format", "kitti", "--json", "--no-image"]) == 0
+    cap = capsys.readouterr()
+    assert "warning:" in cap.err and "did not enter the range image" in cap.err and "wrong --format or --sensor" in cap.err
+    doc = json.loads(cap.out)
+    assert sum(doc["dropped"].values()) > 0.5 * doc["points"]
+    # a 32-ring sweep on a 64-beam spec drops nothing but maps rings to wrong rows
+    assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl64", "--json", "--no-image"]) == 0
+    assert "rings go up to 31 but the sensor spec has 64 beams" in capsys.readouterr().err
 
 
 def test_table_picture_and_annotations(nuscenes_sweep: Path, capsys, tmp_path: Path) -> None:

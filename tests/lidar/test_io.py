@@ -165,6 +165,71 @@ def test_pcd_ascii_organized_with_nan(tmp_path: Path) -> None:
     assert np.isnan(pc.xyz[1]).all()
 
 
+def test_pcd_count_2_on_a_coordinate_is_an_error_naming_the_field(tmp_path: Path) -> None:
+    head = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 2 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n"
+    p = tmp_path / "c.pcd"
+    p.write_bytes(_pcd(head, b"1 2 3 4\n"))
+    with pytest.raises(PointCloudError, match="field 'x' has COUNT 2"):
+        read_pcd(p)
+
+
+def test_pcd_count_2_exits_2_in_the_cli(tmp_path: Path, capsys) -> None:
+    from synsimplex.cli import main
+
+    head = "VERSION 0.7\nFIELDS x y z ring\nSIZE 4 4 4 2\nTYPE F F F U\nCOUNT 1 1 1 2\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n"
+    p = tmp_path / "c.pcd"
+    p.write_bytes(_pcd(head, b"1 2 3 4 5\n"))
+    assert main(["detect", str(p), "--sensor", "hdl32", "--json", "--no-image"]) == 2
+    assert "field 'ring' has COUNT 2" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "typ, size, value, ok",
+    [("U", 1, "300", False), ("U", 1, "255", True), ("U", 1, "-1", False), ("I", 1, "-128", True),
+     ("I", 1, "128", False), ("U", 2, "65536", False), ("U", 2, "2.5", False), ("U", 2, "nan", False),
+     ("I", 4, "2147483647", True), ("F", 4, "300", True)],
+)
+def test_pcd_ascii_values_must_fit_their_type(tmp_path: Path, typ: str, size: int, value: str, ok: bool) -> None:
+    head = (f"VERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 {size}\nTYPE F F F {typ}\nCOUNT 1 1 1 1\n"
+            "WIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n")
+    p = tmp_path / "v.pcd"
+    p.write_bytes(_pcd(head, f"1 2 3 7\n4 5 6 {value}\n".encode()))
+    if ok:
+        assert read_pcd(p).intensity[1] == float(value)  # no wrap-around
+    else:
+        with pytest.raises(PointCloudError, match=r"field 'intensity' .*point 1 has"):
+            read_pcd(p)
+
+
+@given(st.integers(min_value=-(2**20), max_value=2**20))
+@settings(max_examples=60, deadline=None)
+def test_pcd_ascii_u1_accepts_exactly_its_range(value: int) -> None:
+    import tempfile
+
+    head = "VERSION 0.7\nFIELDS x y z ring\nSIZE 4 4 4 1\nTYPE F F F U\nCOUNT 1 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n"
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "h.pcd"
+        p.write_bytes(_pcd(head, f"1 2 3 {value}\n".encode()))
+        if 0 <= value <= 255:
+            assert int(read_pcd(p).ring[0]) == value
+        else:
+            with pytest.raises(PointCloudError, match=f"has {float(value)!r}"):
+                read_pcd(p)
+
+
+def test_drop_warnings_threshold_and_ring_count() -> None:
+    from synsimplex.lidar.io import DROP_WARN_SHARE, drop_warnings
+
+    n = 1000
+    lost = int(DROP_WARN_SHARE * n)
+    assert drop_warnings(n, {"off_beam": lost}, "s") == []  # at the threshold: no warning
+    (w,) = drop_warnings(n, {"off_beam": lost + 1, "too_close": 0}, "s")
+    assert "50 % of the 1000 points" in w and "off_beam 50 %" in w and "too_close" not in w
+    ring = np.arange(32, dtype=np.int32)
+    assert drop_warnings(n, {}, "s", n_beams=32, ring=ring) == []
+    assert "64 beams" in drop_warnings(n, {}, "s", n_beams=64, ring=ring)[0]
+
+
 @pytest.mark.parametrize(
     "header, body, match",
     [

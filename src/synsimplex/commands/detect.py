@@ -26,8 +26,10 @@ formats (from the suffix unless --format is given):
   pcd       .pcd       PCL PCD, DATA ascii or binary (x y z [intensity] [ring])
   npy       .npy       (N, 3..5) array: x, y, z [, intensity [, ring]]
 
---json prints {"obstacles": [{"footprint": [[x, y], ...], "z_min": m, "z_max": m, "points": n,
-"distance": m}], "timing_ms": {...}}. Coordinates are in the file's own sensor frame (nuScenes:
+--json prints {"obstacles": [{"id": n, "footprint": [[x, y], ...], "z_min": m, "z_max": m,
+"points": n, "distance": m}], "timing_ms": {...}, "points": n, "dropped": {reason: n}}, the
+obstacles nearest first. A warning goes to stderr when most points do not enter the range image
+(wrong --format or --sensor). Coordinates are in the file's own sensor frame (nuScenes:
 x right, y forward). The picture shows ground returns grey, clustered obstacles in colour, other
 returns black, and annotated boxes (green = covered by an obstacle, red = not) when an
 annotations JSON is given or lies next to the scan as annotations.json.
@@ -92,7 +94,7 @@ def _default_annotations(scan: Path) -> Path | None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from synsimplex.lidar.io import PointCloudError, read_points
+    from synsimplex.lidar.io import PointCloudError, drop_warnings, read_points
     from synsimplex.lidar.obstacles import AnnotationError, covering_obstacle, load_annotations
     from synsimplex.lidar.pipeline import ConfigError, DetectorConfig, LidarDetector
     from synsimplex.lidar.sensors import SpecError, get_sensor
@@ -125,9 +127,11 @@ def _run(args: argparse.Namespace) -> int:
         except AnnotationError as exc:
             return fail(str(exc))
     covered = [covering_obstacle(b, detection.obstacles) is not None for b in boxes]
+    for warning in drop_warnings(len(cloud), detection.range_image.dropped, scan.name, n_beams=spec.n_beams, ring=cloud.ring):
+        print(f"warning: {warning}", file=sys.stderr)
 
     if args.json:
-        print(json.dumps(detection.to_dict()))
+        print(json.dumps(json_document(detection, len(cloud))))
     else:
         _print_table(args, scan, spec, detection, boxes, covered)
     if not args.no_image and (not args.json or args.image or args.out):
@@ -142,6 +146,19 @@ def _run(args: argparse.Namespace) -> int:
         else:
             print(f"bird's-eye view written to {out}", file=sys.stderr)
     return 0
+
+
+def json_document(detection, n_points: int) -> dict:
+    """The ``detect --json`` document (DESIGN.md "Contracts", Detect), with the additive keys:
+    each obstacle's ``id`` (its cluster label, as in the table and picture), obstacles sorted by
+    distance (nearest first), ``points`` (returns read) and ``dropped`` (returns that did not
+    enter the range image, per reason: a blind sensor shows here, not as an empty road)."""
+    doc = detection.to_dict()
+    order = sorted(range(len(detection.obstacles)), key=lambda i: (detection.obstacles[i].distance_m, i))
+    doc["obstacles"] = [{"id": int(detection.obstacles[i].label), **doc["obstacles"][i]} for i in order]
+    doc["points"] = int(n_points)
+    doc["dropped"] = {k: int(v) for k, v in detection.range_image.dropped.items()}
+    return doc
 
 
 def _print_table(args, scan, spec, detection, boxes, covered) -> None:

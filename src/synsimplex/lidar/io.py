@@ -22,6 +22,10 @@ Bad input policy (decided per case, see docs/lidar.md):
 * unreadable / empty files, byte sizes that are not a multiple of the record size, wrong column
   counts, non-numeric dtypes, malformed PCD headers, non-integer or negative ring values
   → :class:`PointCloudError` naming the file, the field and the value;
+* PCD: x, y, z, intensity, ring with COUNT ≠ 1, and ascii values outside their integer type
+  (300 in a ``U 1`` field) → :class:`PointCloudError` naming the field;
+* a projection that loses more than :data:`DROP_WARN_SHARE` of the points (wrong format or
+  sensor) → :func:`drop_warnings` (the CLI prints them on stderr);
 * NaN/inf coordinates are kept *as stored* (organized clouds use NaN for "no return");
   :func:`synsimplex.lidar.range_image.project` drops them and counts them as ``"nonfinite"``.
 """
@@ -182,11 +186,33 @@ def _parse_pcd_header(data: bytes, path: str) -> tuple[dict[str, list[str]], int
             return header, pos
 
 
+_PCD_SCALAR_FIELDS = ("x", "y", "z", "intensity", "i", "ring")
+
+
+def _check_ascii_values(values: np.ndarray, dtype: np.dtype, name: str, path: str) -> None:
+    """ASCII values must fit their declared TYPE/SIZE: an integer field takes integral values in
+    its range (300 in a U 1 field is an error, never 300 mod 256 = 44)."""
+    base = dtype.base
+    if base.kind not in "iu":
+        return
+    info = np.iinfo(base)
+    bad = ~np.isfinite(values) | (values != np.round(values)) | (values < info.min) | (values > info.max)
+    if bad.any():
+        flat_i = int(np.flatnonzero(bad.reshape(len(values), -1).any(axis=1))[0])
+        v = np.asarray(values[flat_i]).ravel()
+        v = v[bad[flat_i].ravel()] if v.size > 1 else v
+        raise PointCloudError(
+            f"pcd file {path!r}: field {name!r} (TYPE {base.kind.upper()} SIZE {base.itemsize}) takes integers in "
+            f"[{info.min}, {info.max}]; point {flat_i} has {float(v[0])!r}"
+        )
+
+
 def read_pcd(path: str | os.PathLike[str], *, ring_order: RingOrder = "bottom_up") -> PointCloud:
     """Read a PCL PCD file (v0.7; ``DATA ascii`` or ``DATA binary``).
 
     The header's FIELDS / SIZE / TYPE / COUNT define the record; x, y, z are required,
-    ``intensity`` (or ``i``) and ``ring`` are optional. Multi-count fields (e.g. PCL's padding
+    ``intensity`` (or ``i``) and ``ring`` are optional, each with COUNT 1 (else an error naming
+    the field). ASCII values must fit their integer TYPE/SIZE (no wrap-around). Multi-count fields (e.g. PCL's padding
     ``_``) are skipped. ``DATA binary_compressed`` (LZF) is not supported and raises a clear error.
     ``ring_order`` defaults to the Velodyne driver's convention (ring 0 = lowest beam); pass
     ``"top_down"`` for drivers whose ring 0 is the top beam (e.g. Ouster).
@@ -223,6 +249,11 @@ def read_pcd(path: str | os.PathLike[str], *, ring_order: RingOrder = "bottom_up
     for req in ("x", "y", "z"):
         if req not in names:
             raise PointCloudError(f"pcd file {spath!r}: FIELDS {fields} lack the required field {req!r}")
+    for name, cnt in zip(fields, counts):
+        if name in _PCD_SCALAR_FIELDS and int(cnt) != 1:
+            raise PointCloudError(
+                f"pcd file {spath!r}: field {name!r} has COUNT {cnt}; {', '.join(_PCD_SCALAR_FIELDS)} must have COUNT 1"
+            )
     rec = np.dtype(dtype_fields)
     try:
         width = int(header.get("WIDTH", ["0"])[0])
@@ -260,7 +291,9 @@ def read_pcd(path: str | os.PathLike[str], *, ring_order: RingOrder = "bottom_up
         table = np.zeros(n_points, dtype=rec)
         col = 0
         for name, cnt in zip(names, (int(c) for c in counts)):
-            table[name] = flat[:, col] if cnt == 1 else flat[:, col : col + cnt]
+            values = flat[:, col] if cnt == 1 else flat[:, col : col + cnt]
+            _check_ascii_values(values, table.dtype[name], name, spath)
+            table[name] = values
             col += cnt
     elif mode == "binary_compressed":
         raise PointCloudError(
@@ -363,6 +396,37 @@ def from_carla_buffer(
             )
         ring = np.repeat(np.arange(counts.size, dtype=np.int32), counts)
     return PointCloud(xyz=xyz, intensity=arr[:, 3], ring=ring, ring_order="top_down", source=source)
+
+
+DROP_WARN_SHARE = 0.5
+"""A scan whose projection drops more than this share of its points gets a warning: a normal
+sweep drops ~20-25 % (ego-body returns, several returns per cell: nuScenes 25 %, KITTI 21 %);
+a wrong ``--format`` or ``--sensor`` drops 60-85 % (nuScenes read as KITTI: 80 %)."""
+
+
+def drop_warnings(n_points: int, dropped: dict[str, int], source: str, *, n_beams: int | None = None,
+                  ring: np.ndarray | None = None) -> list[str]:
+    """Warnings for a projection that lost a large share of the scan (wrong --format / --sensor).
+
+    ``dropped`` are the projection's drop counts (:attr:`RangeImage.dropped`); ``ring`` and
+    ``n_beams`` add the check that a ring-labelled scan uses the spec's beam count (a 32-ring scan
+    on a 64-beam spec maps every ring to a wrong row without dropping a point). The caller prints
+    them (stderr) and reports the counts (``detect --json``: ``"dropped"``).
+    """
+    out: list[str] = []
+    n = max(int(n_points), 1)
+    lost = sum(int(v) for v in dropped.values())
+    if lost > DROP_WARN_SHARE * n:
+        parts = ", ".join(f"{k} {100.0 * v / n:.0f} %" for k, v in dropped.items() if v)
+        out.append(
+            f"{source}: {100.0 * lost / n:.0f} % of the {n_points} points did not enter the range image ({parts}); "
+            "a normal sweep loses ~20-25 %: wrong --format or --sensor?"
+        )
+    if ring is not None and n_beams is not None and len(ring):
+        used = int(ring.max()) + 1
+        if used <= 0.75 * n_beams:  # top rings may see only sky, but not a quarter of the beams
+            out.append(f"{source}: the scan's rings go up to {used - 1} but the sensor spec has {n_beams} beams: wrong --sensor?")
+    return out
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -475,10 +539,12 @@ def ring_to_row(ring: np.ndarray, ring_order: RingOrder, n_beams: int) -> np.nda
 
 
 __all__ = [
+    "DROP_WARN_SHARE",
     "FORMATS",
     "PointCloud",
     "PointCloudError",
     "detect_format",
+    "drop_warnings",
     "from_array",
     "from_carla_buffer",
     "read_kitti_bin",
