@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "synsimplex.commands.sensors",
     "synsimplex.commands.detect",
     "synsimplex.commands.detectability",
+    "synsimplex.commands.replay",
     "synsimplex.commands.graph",
     "synsimplex.commands.paper",
     "synsimplex.commands.run",

@@ -1,0 +1,152 @@
+"""`synsimplex replay`: the safety layer open-loop over a recorded drive (DESIGN.md "Replay of a
+recorded drive"; src/synsimplex/replay/; docs/replay.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from synsimplex.commands import fail
+
+_EPILOG = """\
+examples:
+  synsimplex replay drive.jsonl --json > decisions.json
+  synsimplex replay drive.jsonl --arch ss-m2s --speed 15 --foxglove drive-ss.mcap
+  synsimplex replay bag/ --sensor vlp-32c --sensor-to-ego 1.2 0 1.9 0 --speed 10 --foxglove out.mcap
+
+LOG: a JSON Lines log (header line + one line per frame, see docs/replay.md), an .mcap file or a
+rosbag2 folder with MCAP storage (sensor_msgs/PointCloud2 frames; nav_msgs/Odometry speed and a
+JSON ML topic /synsimplex/ml optional). --json prints {"frames": [{"t", "decision", "obstacles",
+"critical": [{"distance", "z_min", "z_max", "zone", "covered"}]}], "summary": {"frames", "none",
+"throttle_release", "brake"}}. Exit 0, 2 on invalid input (the message names the field and line).
+"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="run the safety layer open-loop over a recorded drive (JSONL, MCAP, rosbag2)",
+        description="Replay a recorded drive through the safety layer, frame by frame, and say what it "
+        "would have done (none / throttle release / brake) and why; optionally write a Foxglove MCAP.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("log", help="JSONL log, .mcap file or rosbag2 folder (MCAP storage)")
+    p.add_argument("--arch", choices=["ps", "ss-m2s", "ss"], default="ps",
+                   help="safety architecture: ps = Perception Simplex, ss-m2s = lanes zone the obstacles, ss = both links (default ps)")
+    p.add_argument("--speed", type=float, metavar="V", help="what-if ego speed for every frame, m/s (default: the logged one)")
+    p.add_argument("--json", action="store_true", help="print the per-frame decisions and the summary as JSON")
+    p.add_argument("--foxglove", metavar="OUT.mcap", help="write a Foxglove MCAP (points, obstacles by zone/coverage, decisions)")
+    p.add_argument("--no-progress", action="store_true", help="no progress output on stderr")
+    g = p.add_argument_group("MCAP / rosbag2 input (a JSONL log carries these in its header)")
+    g.add_argument("--sensor", help="sensor preset or spec file (required for MCAP input)")
+    g.add_argument("--sensor-to-ego", type=float, nargs=4, metavar=("X", "Y", "Z", "YAW_DEG"),
+                   help="LiDAR pose in the ego frame: position m, yaw deg (default 0 0 0 0)")
+    g.add_argument("--vehicle-width", type=float, metavar="M", help="ego width, m (default 2.0)")
+    g.add_argument("--vehicle-front", type=float, metavar="M", help="ego origin to front bumper, m (default: 2.4 m ahead of the sensor)")
+    g.add_argument("--points-topic", help="PointCloud2 topic (default: the only one)")
+    g.add_argument("--odom-topic", help="nav_msgs/Odometry topic for the speed (default: the only one, if any)")
+    g.add_argument("--ml-topic", default="/synsimplex/ml", help="JSON topic with ML obstacles/lanes (default /synsimplex/ml)")
+    g.add_argument("--ring-order", choices=["bottom_up", "top_down"], default="bottom_up",
+                   help="which beam ring 0 is: bottom_up (Velodyne driver, default) or top_down (Ouster driver)")
+    p.set_defaults(handler=_run)
+
+
+def _is_mcap(path: Path) -> bool:
+    return path.is_dir() or path.suffix.lower() == ".mcap"
+
+
+def _open_log(args: argparse.Namespace):
+    from synsimplex.lidar.sensors import SpecError, get_sensor
+    from synsimplex.replay.jsonl import JsonlLog
+    from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
+
+    path = Path(args.log)
+    if not _is_mcap(path):
+        for opt in ("sensor", "sensor_to_ego", "vehicle_width", "vehicle_front", "points_topic", "odom_topic"):
+            if getattr(args, opt) is not None:
+                raise ReplayLogError(f"--{opt.replace('_', '-')} is for MCAP input; a JSONL log sets it in its header line")
+        return JsonlLog(path)
+    from synsimplex.replay.mcap_log import McapLog
+
+    if not args.sensor:
+        raise ReplayLogError("--sensor is required for MCAP / rosbag2 input (a preset name or a spec file)")
+    try:
+        spec = get_sensor(args.sensor)
+    except SpecError as exc:
+        raise ReplayLogError(f"--sensor: {exc}") from None
+    pose_doc = None if args.sensor_to_ego is None else {"xyz": args.sensor_to_ego[:3], "yaw_deg": args.sensor_to_ego[3]}
+    pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
+    veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
+    vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
+    header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
+    return McapLog(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
+                   ring_order=args.ring_order)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from synsimplex.replay.log import ReplayLogError
+    from synsimplex.replay.progress import FrameProgress
+    from synsimplex.replay.runner import ReplayConfig, ReplayRunner, summarize
+
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed >= 0):
+        return fail(f"--speed must be a finite speed >= 0 m/s, got {args.speed!r}")
+    writer = None
+    try:
+        log = _open_log(args)
+        runner = ReplayRunner(log.header, ReplayConfig(architecture=args.arch, speed_override_mps=args.speed))
+        if args.foxglove:
+            from synsimplex.replay.foxglove import FoxgloveWriter
+
+            writer = FoxgloveWriter(args.foxglove, log.header, runner)
+        results = []
+        with FrameProgress(log.count_frames(), enabled=not args.no_progress) as progress:
+            for frame in log:
+                result = runner.step(frame)
+                results.append(result)
+                if writer is not None:
+                    writer.add(result)
+                progress.advance()
+        if not results:
+            raise ReplayLogError(f"{args.log}: the log has no frames")
+        if writer is not None:
+            writer.close()
+            writer = None
+    except ReplayLogError as exc:
+        return fail(str(exc))
+    except OSError as exc:
+        return fail(f"cannot write --foxglove {args.foxglove!r}: {exc.strerror}")
+    finally:
+        if writer is not None:
+            writer.abort()
+    summary = summarize(results)
+    if args.json:
+        print(json.dumps({"frames": [r.to_dict() for r in results], "summary": summary}))
+    else:
+        _print_table(results, summary, args)
+    if args.foxglove:
+        print(f"Foxglove MCAP written to {args.foxglove}", file=sys.stderr)
+    return 0
+
+
+def _print_table(results, summary, args) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"replay of {args.log} ({args.arch}{f', what-if {args.speed:g} m/s' if args.speed is not None else ''})")
+    for col in ("t s", "speed m/s", "decision", "obstacles", "in braking zone", "why"):
+        table.add_column(col)
+    for r in results:
+        crit = r.critical
+        unseen = [o for o in crit if not o.covered]
+        near = min(unseen or crit, key=lambda o: o.distance_m) if crit else None
+        crit = "-" if near is None else (f"{len(unseen)} unseen, {len(crit) - len(unseen)} covered; nearest "
+                                         f"{near.distance_m:.1f} m {'covered' if near.covered else f'zone {near.zone}'}")
+        table.add_row(f"{r.t_s:.2f}", f"{r.speed_mps:.1f}", r.decision, str(len(r.obstacles)), crit, r.reason[:70])
+    console = Console(width=150)
+    console.print(table)
+    console.print(f"{summary['frames']} frames: none {summary['none']}, throttle release {summary['throttle_release']}, "
+                  f"brake {summary['brake']}")

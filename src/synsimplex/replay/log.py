@@ -1,0 +1,223 @@
+"""Value types of a recorded drive and the checks of its fields (DESIGN.md "Replay of a recorded
+drive"). Readers (:mod:`.jsonl`, :mod:`.mcap_log`) build these; every bad value raises
+:class:`ReplayLogError` naming the line (or message), the field and the value.
+
+Frames: ML geometry is in the **ego frame** (x forward, y left, z up, origin where the log says:
+``sensor_to_ego`` places the LiDAR in it); the cloud is in the **sensor frame** as recorded.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.sensors import LidarSpec
+
+LANE_ROLES = ("left", "ego", "right")
+DEFAULT_FRONT_OVERHANG_M = 2.4
+"""Sensor → front bumper when the log gives no ``vehicle.front_m`` (the EgoState default), m."""
+
+
+class ReplayLogError(ValueError):
+    """An invalid recorded drive; the message names where (line / message), the field and the value."""
+
+
+@dataclass(frozen=True)
+class SensorToEgo:
+    """Pose of the LiDAR in the ego frame: position (m) and yaw about z (deg, counter-clockwise).
+
+    ``p_ego = R(yaw) · p_sensor + xyz``. nuScenes LIDAR_TOP (x right, y forward): yaw −90°.
+    """
+
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_deg: float = 0.0
+
+    def rotate_xy(self, xy: np.ndarray) -> np.ndarray:
+        """Sensor-frame x, y (N, 2) → ego-aligned axes about the sensor (no translation), m."""
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        return np.column_stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]])
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """The ego body: width (m) and ego origin → front bumper (m)."""
+
+    width_m: float = 2.0
+    front_m: float | None = None
+
+    def front_overhang_m(self, sensor: SensorToEgo) -> float:
+        """Sensor → front bumper along x, m (the safety layer measures from the sensor)."""
+        if self.front_m is None:
+            return DEFAULT_FRONT_OVERHANG_M
+        return float(self.front_m) - float(sensor.xyz[0])
+
+
+@dataclass(frozen=True)
+class ReplayHeader:
+    """What holds for the whole drive: the sensor spec, its pose on the ego, the ego body."""
+
+    spec: LidarSpec
+    sensor_to_ego: SensorToEgo = SensorToEgo()
+    vehicle: Vehicle = Vehicle()
+    source: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayFrame:
+    """One logged LiDAR frame with what the ML layer output at that instant.
+
+    Attributes:
+        t_s: time, s (strictly increasing over a log).
+        cloud: the sweep in the sensor frame.
+        speed_mps: ego speed, m/s (>= 0), or None when the log has none (``--speed`` needed).
+        ml_footprints: ML obstacle footprints, ego frame, m (each (4, 2)); None = no ML output logged.
+        lanes: lane boundaries by role (``"left"``/``"ego"``/``"right"``) → (left, right) polylines,
+            ego frame, m; None = no lanes (M2S falls back to PS).
+        where: ``"line 7"`` / ``"message 3 on /points"`` for messages.
+    """
+
+    t_s: float
+    cloud: PointCloud
+    speed_mps: float | None
+    ml_footprints: tuple[np.ndarray, ...] | None
+    lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None
+    where: str
+
+
+def number(value: Any, field: str, where: str, *, lo: float | None = None) -> float:
+    """A finite real number (bool refused), optionally >= ``lo``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+        raise ReplayLogError(f"{where}: {field} must be a finite number, got {value!r}")
+    if lo is not None and float(value) < lo:
+        raise ReplayLogError(f"{where}: {field} must be >= {lo:g}, got {value!r}")
+    return float(value)
+
+
+def vector(value: Any, n: int, field: str, where: str) -> tuple[float, ...]:
+    """A list of ``n`` finite numbers."""
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ReplayLogError(f"{where}: {field} must be a list of {n} numbers, got {value!r}")
+    return tuple(number(v, f"{field}[{i}]", where) for i, v in enumerate(value))
+
+
+def mapping(value: Any, field: str, where: str, known: Sequence[str]) -> Mapping[str, Any]:
+    """A JSON object with only the ``known`` keys."""
+    if not isinstance(value, Mapping):
+        raise ReplayLogError(f"{where}: {field} must be an object, got {value!r}")
+    unknown = sorted(set(value) - set(known))
+    if unknown:
+        raise ReplayLogError(f"{where}: {field} has unknown key(s) {unknown}; known: {list(known)}")
+    return value
+
+
+def polyline(value: Any, field: str, where: str) -> np.ndarray:
+    """At least two finite [x, y] points, m."""
+    if not isinstance(value, (list, tuple)) or len(value) < 2:
+        raise ReplayLogError(f"{where}: {field} must be a list of at least 2 [x, y] points, got {value!r}")
+    return np.array([vector(p, 2, f"{field}[{i}]", where) for i, p in enumerate(value)], dtype=np.float64)
+
+
+def box_footprint(box: Any, field: str, where: str) -> np.ndarray:
+    """Footprint (4, 2) of ``{"center_xyz", "size_xyz", "yaw"}`` (ego frame, m, rad)."""
+    box = mapping(box, field, where, ("center_xyz", "size_xyz", "yaw", "label", "id", "score"))
+    for key in ("center_xyz", "size_xyz"):
+        if key not in box:
+            raise ReplayLogError(f"{where}: {field} lacks {key!r}")
+    cx, cy, _cz = vector(box["center_xyz"], 3, f"{field}.center_xyz", where)
+    size = vector(box["size_xyz"], 3, f"{field}.size_xyz", where)
+    if min(size) <= 0:
+        raise ReplayLogError(f"{where}: {field}.size_xyz must be > 0 m each, got {list(size)}")
+    yaw = number(box.get("yaw", 0.0), f"{field}.yaw", where)
+    hl, hw = size[0] / 2.0, size[1] / 2.0
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+
+
+def parse_ml(ml: Any, where: str) -> tuple[tuple[np.ndarray, ...] | None, dict[str, tuple[np.ndarray, np.ndarray]] | None]:
+    """The ``ml`` field: ``{"obstacles": [box, ...], "lanes": [{"role", "left", "right"}, ...]}``.
+
+    Returns (footprints or None, lanes by role or None). Absent keys = the ML layer output nothing.
+    """
+    if ml is None:
+        return None, None
+    ml = mapping(ml, "ml", where, ("obstacles", "lanes"))
+    footprints = None
+    if "obstacles" in ml:
+        obs = ml["obstacles"]
+        if not isinstance(obs, list):
+            raise ReplayLogError(f"{where}: ml.obstacles must be a list, got {obs!r}")
+        footprints = tuple(box_footprint(b, f"ml.obstacles[{i}]", where) for i, b in enumerate(obs))
+    lanes = None
+    if "lanes" in ml and ml["lanes"] is not None:
+        raw = ml["lanes"]
+        if not isinstance(raw, list):
+            raise ReplayLogError(f"{where}: ml.lanes must be a list, got {raw!r}")
+        lanes = {}
+        for i, lane in enumerate(raw):
+            lane = mapping(lane, f"ml.lanes[{i}]", where, ("role", "left", "right"))
+            role = lane.get("role")
+            if role not in LANE_ROLES:
+                raise ReplayLogError(f"{where}: ml.lanes[{i}].role must be one of {list(LANE_ROLES)}, got {role!r}")
+            if role in lanes:
+                raise ReplayLogError(f"{where}: ml.lanes[{i}].role {role!r} appears twice")
+            for side in ("left", "right"):
+                if side not in lane:
+                    raise ReplayLogError(f"{where}: ml.lanes[{i}] lacks {side!r}")
+            lanes[role] = (polyline(lane["left"], f"ml.lanes[{i}].left", where),
+                           polyline(lane["right"], f"ml.lanes[{i}].right", where))
+        if lanes and "ego" not in lanes:
+            raise ReplayLogError(f"{where}: ml.lanes has no lane with role 'ego' (roles: {sorted(lanes)})")
+        lanes = lanes or None
+    return footprints, lanes
+
+
+def parse_sensor_to_ego(value: Any, where: str) -> SensorToEgo:
+    """``{"xyz": [x, y, z], "yaw_deg": ψ}`` (both optional)."""
+    if value is None:
+        return SensorToEgo()
+    value = mapping(value, "sensor_to_ego", where, ("xyz", "yaw_deg"))
+    xyz = vector(value.get("xyz", [0.0, 0.0, 0.0]), 3, "sensor_to_ego.xyz", where)
+    yaw = number(value.get("yaw_deg", 0.0), "sensor_to_ego.yaw_deg", where)
+    return SensorToEgo(xyz=xyz, yaw_deg=yaw)  # type: ignore[arg-type]
+
+
+def parse_vehicle(value: Any, where: str, sensor: SensorToEgo) -> Vehicle:
+    """``{"width_m": w, "front_m": ego origin → front bumper}`` (both optional)."""
+    if value is None:
+        return Vehicle()
+    value = mapping(value, "vehicle", where, ("width_m", "front_m"))
+    width = number(value.get("width_m", 2.0), "vehicle.width_m", where)
+    if width <= 0:
+        raise ReplayLogError(f"{where}: vehicle.width_m must be > 0 m, got {width!r}")
+    front = number(value["front_m"], "vehicle.front_m", where) if "front_m" in value else None
+    vehicle = Vehicle(width_m=width, front_m=front)
+    if vehicle.front_overhang_m(sensor) < 0:
+        raise ReplayLogError(
+            f"{where}: vehicle.front_m ({front!r}) lies behind the sensor (sensor_to_ego.xyz[0] = {sensor.xyz[0]!r}): "
+            "the front bumper must be ahead of the LiDAR"
+        )
+    return vehicle
+
+
+__all__ = [
+    "DEFAULT_FRONT_OVERHANG_M",
+    "LANE_ROLES",
+    "ReplayFrame",
+    "ReplayHeader",
+    "ReplayLogError",
+    "SensorToEgo",
+    "Vehicle",
+    "box_footprint",
+    "mapping",
+    "number",
+    "parse_ml",
+    "parse_sensor_to_ego",
+    "parse_vehicle",
+    "polyline",
+    "vector",
+]

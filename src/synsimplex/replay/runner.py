@@ -1,0 +1,243 @@
+"""The safety layer open-loop over a recorded drive, frame by frame (DESIGN.md "Replay of a
+recorded drive"; docs/replay.md).
+
+Per frame, with the public :class:`~synsimplex.safety.SafetyLayer` API:
+
+* the cloud is rotated by ``sensor_to_ego.yaw_deg`` about the sensor (ego-aligned axes, origin
+  at the LiDAR: the safety layer's ego frame measures from its sensor); the detector runs on it;
+* the ML obstacles and lanes (ego frame) are shifted by the sensor's position in the ego frame;
+* the ego is at the origin with the frame's speed (or ``--speed``); the front overhang is
+  ``vehicle.front_m − sensor_to_ego.xyz[0]``;
+* the ML layer is taken to **keep driving** (throttle 0.3, no brake, straight path at its speed):
+  the decision is what the safety layer would have demanded (``none`` / ``throttle_release`` /
+  ``brake``). Every frame carries a new sweep, so stored obstacles are never moved by odometry.
+
+``critical`` lists the verified obstacles ahead of the front bumper within the braking zone
+(adjust(d) − overhang ≤ D_b(v), envelope.py), covered by the ML layer or not: ``covered``
+(coverage ≥ the limit) says why such an obstacle did not trigger a response; ``zone`` is the
+zone of an uncovered one (null when covered). Distances are from the sensor, m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
+from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Plan, Proposal, as_polyline
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
+from synsimplex.safety import SafetyConfig, SafetyLayer, SafetyStep, TrackedObstacle, is_critical
+
+REPLAY_ARCHITECTURES = ("ps", "ss-m2s", "ss")
+ML_THROTTLE = 0.3  # the "ML keeps driving" command; any throttle > 0 gives the same decisions
+DECISIONS = ("none", "throttle_release", "brake")
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Replay options: the safety architecture, and an optional what-if speed (m/s) replacing
+    every frame's ego speed."""
+
+    architecture: str = "ps"
+    speed_override_mps: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.architecture not in REPLAY_ARCHITECTURES:
+            raise ReplayLogError(f"--arch must be one of {', '.join(REPLAY_ARCHITECTURES)}, got {self.architecture!r}")
+        v = self.speed_override_mps
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0):
+            raise ReplayLogError(f"--speed must be a finite speed >= 0 m/s, got {v!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleView:
+    """A verified obstacle of a frame, as replay reports and draws it (ego-aligned, sensor origin)."""
+
+    obstacle_id: int
+    footprint_xy: np.ndarray
+    distance_m: float
+    z_min_m: float
+    z_max_m: float
+    coverage: float
+    covered: bool
+    zone: int | None
+    in_braking_zone: bool
+    triggered: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """The contract's ``critical`` record (+ ``id``, ``coverage``, additive)."""
+        return {
+            "distance": round(self.distance_m, 3),
+            "z_min": round(self.z_min_m, 3),
+            "z_max": round(self.z_max_m, 3),
+            "zone": self.zone,
+            "covered": self.covered,
+            "id": self.obstacle_id,
+            "coverage": round(self.coverage, 3),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """What the layer would have done at one frame, plus what the Foxglove writer draws."""
+
+    t_s: float
+    decision: str
+    speed_mps: float
+    reason: str
+    fault: str | None
+    speed_cap_mps: float
+    speed_capped: bool
+    obstacles: tuple[ObstacleView, ...]
+    points_xyz: np.ndarray = field(repr=False)
+    point_class: np.ndarray = field(repr=False)
+    ml_footprints: tuple[np.ndarray, ...] = ()
+    lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+
+    @property
+    def critical(self) -> tuple[ObstacleView, ...]:
+        return tuple(o for o in self.obstacles if o.in_braking_zone)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The contract's per-frame record (``reason``, ``fault``, speeds additive)."""
+        return {
+            "t": self.t_s,
+            "decision": self.decision,
+            "obstacles": len(self.obstacles),
+            "critical": [o.to_dict() for o in self.critical],
+            "speed_mps": self.speed_mps,
+            "speed_cap_mps": None if math.isinf(self.speed_cap_mps) else round(self.speed_cap_mps, 3),
+            "speed_capped": self.speed_capped,
+            "fault": self.fault,
+            "reason": self.reason,
+        }
+
+
+class _RecordingDetector:
+    """The verified detector, keeping the last Detection (z range and labels for the report)."""
+
+    def __init__(self, detector: LidarDetector) -> None:
+        self.inner = detector
+        self.config = detector.config  # SafetyLayer.safe_speed reads the detector's settings
+        self.last: Any = None
+
+    def detect(self, cloud: Any) -> Any:
+        self.last = None
+        self.last = self.inner.detect(cloud)
+        return self.last
+
+
+class ReplayRunner:
+    """One :meth:`SafetyLayer.step` per logged frame (see the module docstring)."""
+
+    def __init__(self, header: ReplayHeader, config: ReplayConfig | None = None) -> None:
+        self.header = header
+        self.config = ReplayConfig() if config is None else config
+        self.detector = _RecordingDetector(LidarDetector(header.spec, DetectorConfig(ground_method="verified")))
+        self.layer = SafetyLayer(header.spec, SafetyConfig.for_architecture(self.config.architecture), detector=self.detector)
+        self.sensor_xy = np.array(header.sensor_to_ego.xyz[:2], dtype=np.float64)
+        self.overhang_m = header.vehicle.front_overhang_m(header.sensor_to_ego)
+
+    def step(self, frame: ReplayFrame) -> FrameResult:
+        """Run the layer on one frame (raises :class:`ReplayLogError` only for a missing speed)."""
+        v = self.config.speed_override_mps if self.config.speed_override_mps is not None else frame.speed_mps
+        if v is None:
+            raise ReplayLogError(f"{frame.where}: ego.speed_mps is missing; log it or pass --speed V (m/s)")
+        ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=float(v),
+                       width_m=self.header.vehicle.width_m, front_overhang_m=self.overhang_m)
+        cloud = self._aligned(frame.cloud)
+        proposal = self._proposal(frame, float(v))
+        step = self.layer.step(frame.t_s, cloud, ego, proposal)
+        return self._result(frame, float(v), step)
+
+    def _aligned(self, cloud: PointCloud) -> PointCloud:
+        xyz = cloud.xyz.astype(np.float64)
+        xy = self.header.sensor_to_ego.rotate_xy(xyz[:, :2])
+        return PointCloud(xyz=np.column_stack([xy, xyz[:, 2]]), intensity=cloud.intensity, ring=cloud.ring,
+                          ring_order=cloud.ring_order, source=cloud.source)
+
+    def _proposal(self, frame: ReplayFrame, v: float) -> Proposal:
+        dets = tuple(DetectedObject(footprint=as_polyline(fp - self.sensor_xy), object_id=i)
+                     for i, fp in enumerate(frame.ml_footprints or ()))
+        return Proposal(
+            control=Control(throttle=ML_THROTTLE, brake=0.0, steer=0.0),
+            plan=Plan(target_speed_mps=v, target_lane=0, path=((0.0, 0.0), (max(3.0 * v, 1.0), 0.0))),
+            detections=dets,
+            lanes=self._lanes(frame.lanes),
+            ego_speed_mps=v,
+        )
+
+    def _lanes(self, lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None) -> LaneEstimate | None:
+        """Left-to-right boundaries: [left lane's left], ego left, ego right, [right lane's right]
+        (the ego lane's own boundaries are the shared ones)."""
+        if not lanes:
+            return None
+        shift = self.sensor_xy
+        bounds = []
+        if "left" in lanes:
+            bounds.append(lanes["left"][0] - shift)
+        bounds += [lanes["ego"][0] - shift, lanes["ego"][1] - shift]
+        if "right" in lanes:
+            bounds.append(lanes["right"][1] - shift)
+        return LaneEstimate(boundaries=tuple(as_polyline(b) for b in bounds), ego_lane=1 if "left" in lanes else 0)
+
+    def _result(self, frame: ReplayFrame, v: float, step: SafetyStep) -> FrameResult:
+        detection = self.detector.last if step.fault is None else None
+        by_label = {int(o.label): o for o in detection.obstacles} if detection is not None else {}
+        views = tuple(self._view(o, v, by_label.get(int(o.label))) for o in step.verified_obstacles)
+        pts, cls = self._points(detection, views)
+        return FrameResult(
+            t_s=frame.t_s, decision=step.level, speed_mps=v, reason=step.reason, fault=step.fault,
+            speed_cap_mps=float(step.speed_cap_mps), speed_capped=bool(step.speed_capped), obstacles=views,
+            points_xyz=pts, point_class=cls,
+            ml_footprints=tuple(fp - self.sensor_xy for fp in frame.ml_footprints or ()),
+            lanes={r: (a - self.sensor_xy, b - self.sensor_xy) for r, (a, b) in frame.lanes.items()} if frame.lanes else None,
+        )
+
+    def _view(self, o: TrackedObstacle, v: float, raw: Any) -> ObstacleView:
+        cfg = self.layer.config
+        if o.seen:  # the layer does not classify covered obstacles: the same criterion, for the report
+            in_zone = bool(o.ahead) and bool(is_critical(o.distance_m, v, cfg.a_brake_mps2, self.layer.latency_s,
+                                                          self.overhang_m, scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m))
+        else:
+            in_zone = bool(o.critical)
+        ground_z = -float(self.header.spec.mount_height_m)
+        z_min = float(raw.z_min_m) if raw is not None else ground_z
+        z_max = float(raw.z_max_m) if raw is not None else float(o.height_m) + ground_z
+        return ObstacleView(
+            obstacle_id=int(o.label), footprint_xy=np.asarray(o.footprint.exterior.coords, dtype=np.float64)[:-1],
+            distance_m=float(o.distance_m), z_min_m=z_min, z_max_m=z_max, coverage=float(o.coverage),
+            covered=bool(o.seen), zone=None if o.seen else int(o.zone), in_braking_zone=in_zone,
+            triggered=in_zone and not o.seen and o.zone in (1, 2),
+        )
+
+    @staticmethod
+    def _points(detection: Any, views: tuple[ObstacleView, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Returns in the range image (ego-aligned, sensor origin) and their class: 0 other,
+        1 ground, 2 obstacle, 3 obstacle in the braking zone."""
+        if detection is None:
+            return np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)
+        ri = detection.range_image
+        valid = ri.valid
+        labels = detection.labels[valid]
+        cls = np.zeros(labels.shape, np.uint8)
+        cls[detection.ground[valid]] = 1
+        cls[labels > 0] = 2
+        hot = [o.obstacle_id for o in views if o.in_braking_zone]
+        if hot:
+            cls[np.isin(labels, hot)] = 3
+        return ri.xyz[valid].astype(np.float32), cls
+
+
+def summarize(results: list[FrameResult]) -> dict[str, Any]:
+    """The contract's ``summary`` (counts per decision) + ``first_brake_t`` (additive)."""
+    counts = {d: sum(1 for r in results if r.decision == d) for d in DECISIONS}
+    brakes = [r.t_s for r in results if r.decision == "brake"]
+    return {"frames": len(results), **counts, "first_brake_t": brakes[0] if brakes else None}
+
+
+__all__ = ["DECISIONS", "FrameResult", "ObstacleView", "REPLAY_ARCHITECTURES", "ReplayConfig", "ReplayRunner", "summarize"]
