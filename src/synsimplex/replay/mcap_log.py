@@ -10,8 +10,9 @@
   driver: bottom, the default; Ouster driver: ``top_down``).
 * speed: ``nav_msgs/Odometry`` (``odom_topic``, default: the only one), |twist.linear| of the
   message nearest in log time within :data:`MATCH_TOLERANCE_S`; else ``--speed``.
-* ML outputs (optional): a JSON-encoded topic (``ml_topic``, default :data:`ML_TOPIC`) whose
-  messages are the JSONL frame's ``ml`` object (``{"obstacles": [...], "lanes": [...]}``, ego
+* ML outputs (optional): a topic (``ml_topic``, default :data:`ML_TOPIC`) of JSON-encoded
+  messages, or of ``std_msgs/String`` holding JSON text (easy to publish from a ROS node), each the
+  JSONL frame's ``ml`` object (``{"obstacles": [...], "lanes": [...]}``, ego
   frame), matched the same way. No message near a sweep = the ML layer reported nothing there
   (every verified obstacle is then unseen: the conservative reading).
 
@@ -35,6 +36,7 @@ ML_TOPIC = "/synsimplex/ml"
 MATCH_TOLERANCE_S = 0.15
 POINTCLOUD2 = ("sensor_msgs/msg/PointCloud2", "sensor_msgs/PointCloud2")
 ODOMETRY = ("nav_msgs/msg/Odometry", "nav_msgs/Odometry")
+STRING = ("std_msgs/msg/String", "std_msgs/String")
 # sensor_msgs/PointField datatypes -> numpy
 _POINTFIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
@@ -145,8 +147,14 @@ class McapLog:
         self.points_topic = _pick(topics, points_topic, POINTCLOUD2, "points", required=True)
         self.odom_topic = _pick(topics, odom_topic, ODOMETRY, "odom", required=False)
         self.ml_topic = ml_topic if ml_topic in topics else None
-        if self.ml_topic is not None and topics[self.ml_topic][1] != "json":
-            raise ReplayLogError(f"ML topic {ml_topic!r} has message encoding {topics[ml_topic][1]!r}; expected json")
+        self.ml_kind = "json"
+        if self.ml_topic is not None:
+            name, encoding, _n = topics[self.ml_topic]
+            if name in STRING:
+                self.ml_kind = "string"
+            elif encoding != "json":
+                raise ReplayLogError(f"ML topic {ml_topic!r} carries {name!r} ({encoding}); expected JSON messages "
+                                     "(message encoding json, or std_msgs/String holding the JSON text)")
         self._n_frames = topics[self.points_topic][2]
         self.ring_order = ring_order
 
@@ -168,6 +176,9 @@ class McapLog:
                 if kind == "json":
                     for k, (_s, _c, message) in enumerate(reader.iter_messages(topics=[topic])):
                         out.append((message.log_time, _ml_of(message.data, f"{f.name} message {k} on {topic}")))
+                elif kind == "string":
+                    for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
+                        out.append((message.log_time, _ml_of(msg.data, f"{f.name} message {k} on {topic}")))
                 else:
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
                         out.append((message.log_time, _speed_of(msg, f"{f.name} message {k} on {topic}")))
@@ -179,7 +190,7 @@ class McapLog:
         from mcap_ros2.decoder import DecoderFactory
 
         odom_t, odom_v = self._side_channel(self.odom_topic, "odom")
-        ml_t, ml_v = self._side_channel(self.ml_topic, "json")
+        ml_t, ml_v = self._side_channel(self.ml_topic, self.ml_kind)
         t0: int | None = None
         last: int | None = None
         k = 0
