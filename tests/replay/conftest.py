@@ -138,9 +138,10 @@ def nuscenes_log(tmp_path: Path, nuscenes_sweep: Path, nuscenes_boxes_ego: list[
     """A factory: a JSONL log of the nuScenes sweep repeated ``n`` times (20 Hz)."""
     shutil.copy(nuscenes_sweep, tmp_path / "LIDAR_TOP.pcd.bin")
 
-    def make(n: int = 2, *, speed: float = 5.0, ml: bool = True, lanes: bool = True, name: str = "nus.jsonl") -> Path:
+    def make(n: int = 2, *, speed: float = 5.0, ml: bool = True, lanes: bool = True, boxes: bool = True,
+             name: str = "nus.jsonl") -> Path:
         header = {"sensor": "hdl32", "sensor_to_ego": NUSCENES_POSE, "vehicle": NUSCENES_VEHICLE}
-        frame_ml = {"obstacles": nuscenes_boxes_ego, **({"lanes": EGO_LANES} if lanes else {})}
+        frame_ml = {**({"obstacles": nuscenes_boxes_ego} if boxes else {}), **({"lanes": EGO_LANES} if lanes else {})}
         frames = [{"t": 0.05 * i, "points": "LIDAR_TOP.pcd.bin", "format": "nuscenes", "ego": {"speed_mps": speed},
                    **({"ml": frame_ml} if ml else {})} for i in range(n)]
         return write_jsonl(tmp_path / name, header, frames)

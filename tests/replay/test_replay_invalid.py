@@ -128,7 +128,8 @@ def test_any_json_in_any_frame_field_is_accepted_or_named(field: str, value, fol
         msg = str(exc)
         assert msg.startswith("log line 2: ")
         leaf = field.split(".")[-1]
-        assert leaf in msg or "frame" in msg or "ml" in msg or "ego" in msg, msg
+        assert (f"{leaf} must" in msg or f"{leaf} has" in msg or f"{leaf}[" in msg or f"{leaf} '" in msg
+                or f"{leaf} " in msg), msg  # the message names the field that is wrong
         return
     # accepted: every number that reached the frame is finite, speeds >= 0
     assert math.isfinite(frame.t_s)

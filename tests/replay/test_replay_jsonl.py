@@ -91,7 +91,7 @@ def test_sensor_to_ego_places_the_clusters_like_the_calibration(nuscenes_log, tm
 
 
 def test_m2s_never_more_severe_than_ps_on_the_same_frames(nuscenes_log, capsys) -> None:
-    log = str(nuscenes_log(1))
+    log = str(nuscenes_log(1, boxes=False))  # lanes only: every verified obstacle is unseen, zoned by M2S
     ps = _replay_json(capsys, log, "--arch", "ps", "--speed", "12")
     m2s = _replay_json(capsys, log, "--arch", "ss-m2s", "--speed", "12")
     ss = _replay_json(capsys, log, "--arch", "ss", "--speed", "12")
@@ -135,7 +135,7 @@ def test_what_if_speed_makes_a_real_obstacle_critical_and_brakes(nuscenes_log, n
 
 
 def test_table_output_and_progress_lines(nuscenes_log, capsys) -> None:
-    assert main(["replay", str(nuscenes_log(2))]) == 0
+    assert main(["replay", str(nuscenes_log(2, ml=False))]) == 0
     cap = capsys.readouterr()
     assert "replay of" in cap.out and "2 frames:" in cap.out
     assert "replay: 2/2 frames" in cap.err  # not a terminal: a plain progress line on stderr
