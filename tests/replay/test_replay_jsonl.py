@@ -139,3 +139,13 @@ def test_table_output_and_progress_lines(nuscenes_log, capsys) -> None:
     cap = capsys.readouterr()
     assert "replay of" in cap.out and "2 frames:" in cap.out
     assert "replay: 2/2 frames" in cap.err  # not a terminal: a plain progress line on stderr
+
+
+def test_wrong_format_in_a_log_warns_once(nuscenes_log, capsys) -> None:
+    log = nuscenes_log(2, ml=False)
+    log.write_text(log.read_text().replace('"format": "nuscenes"', '"format": "kitti"'))
+    assert main(["replay", str(log), "--json", "--no-progress"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.count("did not enter the range image") == 1  # once, not once per frame
+    frames = json.loads(cap.out)["frames"]
+    assert all(any("wrong --format or --sensor" in w for w in f["warnings"]) for f in frames)

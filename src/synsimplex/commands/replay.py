@@ -102,11 +102,16 @@ def _run(args: argparse.Namespace) -> int:
             from synsimplex.replay.foxglove import FoxgloveWriter
 
             writer = FoxgloveWriter(args.foxglove, log.header, runner)
-        results = []
+        results, warned = [], set()
         with FrameProgress(log.count_frames(), enabled=not args.no_progress) as progress:
             for frame in log:
                 result = runner.step(frame)
                 results.append(result)
+                for w in result.warnings:
+                    key = "drops" if "did not enter" in w else "rings"
+                    if key not in warned:  # once per kind of warning, not once per frame (--json has them all)
+                        warned.add(key)
+                        print(f"warning: {w} (first frame with it; --json lists every frame's warnings)", file=sys.stderr)
                 if writer is not None:
                     writer.add(result)
                 progress.advance()

@@ -15,7 +15,9 @@ Per frame, with the public :class:`~synsimplex.safety.SafetyLayer` API:
 ``critical`` lists the verified obstacles ahead of the front bumper within the braking zone
 (adjust(d) − overhang ≤ D_b(v), envelope.py), covered by the ML layer or not: ``covered``
 (coverage ≥ the limit) says why such an obstacle did not trigger a response; ``zone`` is the
-zone of an uncovered one (null when covered). Distances are from the sensor, m.
+zone of an uncovered one (null when covered). Distances are from the sensor, m. A frame whose
+projection loses most of its points (wrong format or sensor, :func:`~synsimplex.lidar.io.drop_warnings`)
+carries ``warnings``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.io import PointCloud, drop_warnings
 from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Plan, Proposal, as_polyline
 from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
@@ -97,6 +99,7 @@ class FrameResult:
     point_class: np.ndarray = field(repr=False)
     ml_footprints: tuple[np.ndarray, ...] = ()
     lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def critical(self) -> tuple[ObstacleView, ...]:
@@ -114,6 +117,7 @@ class FrameResult:
             "speed_capped": self.speed_capped,
             "fault": self.fault,
             "reason": self.reason,
+            "warnings": list(self.warnings),
         }
 
 
@@ -190,12 +194,16 @@ class ReplayRunner:
         by_label = {int(o.label): o for o in detection.obstacles} if detection is not None else {}
         views = tuple(self._view(o, v, by_label.get(int(o.label))) for o in step.verified_obstacles)
         pts, cls = self._points(detection, views)
+        warnings = () if detection is None else tuple(drop_warnings(
+            len(frame.cloud), detection.range_image.dropped, frame.where, n_beams=self.header.spec.n_beams,
+            ring=frame.cloud.ring))
         return FrameResult(
             t_s=frame.t_s, decision=step.level, speed_mps=v, reason=step.reason, fault=step.fault,
             speed_cap_mps=float(step.speed_cap_mps), speed_capped=bool(step.speed_capped), obstacles=views,
             points_xyz=pts, point_class=cls,
             ml_footprints=tuple(fp - self.sensor_xy for fp in frame.ml_footprints or ()),
             lanes={r: (a - self.sensor_xy, b - self.sensor_xy) for r, (a, b) in frame.lanes.items()} if frame.lanes else None,
+            warnings=warnings,
         )
 
     def _view(self, o: TrackedObstacle, v: float, raw: Any) -> ObstacleView:
