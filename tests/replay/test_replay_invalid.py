@@ -29,8 +29,14 @@ def _frame(**over) -> dict:
 
 @pytest.fixture()
 def folder(tmp_path: Path) -> Path:
+    # returns on the hdl32 beams at 10 m (a cloud the sensor could give: no drop warning)
+    from synsimplex.lidar.sensors import get_sensor
+
     rng = np.random.default_rng(0)
-    np.save(tmp_path / "p.npy", rng.uniform(-20, 20, size=(2000, 3)).astype(np.float32))
+    incl = rng.choice(get_sensor("hdl32").inclinations, 2000)
+    az = rng.uniform(-np.pi, np.pi, 2000)
+    xyz = np.column_stack([10 * np.cos(az), 10 * np.sin(az), 10 * np.tan(incl)])
+    np.save(tmp_path / "p.npy", xyz.astype(np.float32))
     return tmp_path
 
 
@@ -78,7 +84,8 @@ def test_valid_small_log_passes(folder: Path, capsys) -> None:
     # the same fixture, valid: the cases above fail for their own reason only
     log = _write(folder, [HEADER, _frame(), _frame(t=0.1)])
     assert main(["replay", str(log), "--json", "--no-progress"]) == 0
-    assert json.loads(capsys.readouterr().out)["summary"]["frames"] == 2
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["summary"]["frames"] == 2 and cap.err == ""
 
 
 @pytest.mark.parametrize("extra, fragment", [(["--speed", "-1"], "--speed must be a finite speed"),
