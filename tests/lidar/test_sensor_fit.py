@@ -113,3 +113,17 @@ def test_fitted_nuscenes_spec_projects_the_sweep(nuscenes_sweep: Path) -> None:
     cloud = read_points(nuscenes_sweep)
     ri = project(cloud, fit_spec(cloud))
     assert ri.dropped["bad_ring"] == 0 and ri.valid.sum() > 0.9 * len(cloud) - sum(ri.dropped.values())
+
+
+@pytest.mark.parametrize("name", sorted(NEW_PRESETS))
+def test_new_presets_detect_a_car_ahead_end_to_end(name: str) -> None:
+    from synsimplex.lidar.pipeline import LidarDetector
+    from synsimplex.lidar.raycast import ground_box, simulate
+
+    spec = get_sensor(name)
+    cloud = simulate(spec, [ground_box(spec.mount_height_m, 15.0, 0.0, 4.5, 1.9, 1.5)])
+    obstacles = LidarDetector(spec).detect(cloud).obstacles
+    nearest = min(obstacles, key=lambda o: o.distance_m)
+    ground = -spec.mount_height_m
+    assert abs(nearest.distance_m - 12.75) < 0.1  # the car's rear face at 15 - 4.5 / 2
+    assert nearest.z_min_m < ground + 0.5 and nearest.z_max_m > ground + 1.0  # the face, not a roof or ground strip
