@@ -207,6 +207,30 @@ def _check_ascii_values(values: np.ndarray, dtype: np.dtype, name: str, path: st
         )
 
 
+def _pcd_ascii_table(body: bytes, rec: np.dtype, names: list[str], counts: list[int], n_points: int,
+                     spath: str) -> np.ndarray:
+    """The records of a ``DATA ascii`` section, each value checked against its field's type."""
+    tokens = body.split()
+    total = sum(counts)
+    if len(tokens) != n_points * total:
+        raise PointCloudError(
+            f"pcd file {spath!r}: ascii data has {len(tokens)} values, POINTS {n_points} x {total} values "
+            f"= {n_points * total} expected"
+        )
+    try:
+        flat = np.array(tokens, dtype=np.float64).reshape(n_points, total)
+    except ValueError as exc:
+        raise PointCloudError(f"pcd file {spath!r}: ascii data has a non-numeric value ({exc})") from None
+    table = np.zeros(n_points, dtype=rec)
+    col = 0
+    for name, cnt in zip(names, counts):
+        values = flat[:, col] if cnt == 1 else flat[:, col : col + cnt]
+        _check_ascii_values(values, table.dtype[name], name, spath)
+        table[name] = values
+        col += cnt
+    return table
+
+
 def read_pcd(path: str | os.PathLike[str], *, ring_order: RingOrder = "bottom_up") -> PointCloud:
     """Read a PCL PCD file (v0.7; ``DATA ascii`` or ``DATA binary``).
 
@@ -277,24 +301,7 @@ def read_pcd(path: str | os.PathLike[str], *, ring_order: RingOrder = "bottom_up
             )
         table = np.frombuffer(body[:need], dtype=rec)
     elif mode == "ascii":
-        tokens = data[offset:].split()
-        total = sum(int(c) for c in counts)
-        if len(tokens) != n_points * total:
-            raise PointCloudError(
-                f"pcd file {spath!r}: ascii data has {len(tokens)} values, POINTS {n_points} x {total} values "
-                f"= {n_points * total} expected"
-            )
-        try:
-            flat = np.array(tokens, dtype=np.float64).reshape(n_points, total)
-        except ValueError as exc:
-            raise PointCloudError(f"pcd file {spath!r}: ascii data has a non-numeric value ({exc})") from None
-        table = np.zeros(n_points, dtype=rec)
-        col = 0
-        for name, cnt in zip(names, (int(c) for c in counts)):
-            values = flat[:, col] if cnt == 1 else flat[:, col : col + cnt]
-            _check_ascii_values(values, table.dtype[name], name, spath)
-            table[name] = values
-            col += cnt
+        table = _pcd_ascii_table(data[offset:], rec, names, [int(c) for c in counts], n_points, spath)
     elif mode == "binary_compressed":
         raise PointCloudError(
             f"pcd file {spath!r}: DATA binary_compressed (LZF) is not supported; convert it with "
