@@ -225,6 +225,8 @@ def test_drop_warnings_threshold_and_ring_count() -> None:
     assert drop_warnings(n, {"off_beam": lost}, "s") == []  # at the threshold: no warning
     (w,) = drop_warnings(n, {"off_beam": lost + 1, "too_close": 0}, "s")
     assert "50 % of the 1000 points" in w and "off_beam 50 %" in w and "too_close" not in w
+    (blind,) = drop_warnings(n, {"nonfinite": n}, "s")
+    assert "blind, blocked or failed sensor" in blind and "--format" not in blind
     ring = np.arange(32, dtype=np.int32)
     assert drop_warnings(n, {}, "s", n_beams=32, ring=ring) == []
     assert "64 beams" in drop_warnings(n, {}, "s", n_beams=64, ring=ring)[0]

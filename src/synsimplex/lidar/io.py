@@ -425,9 +425,12 @@ def drop_warnings(n_points: int, dropped: dict[str, int], source: str, *, n_beam
     lost = sum(int(v) for v in dropped.values())
     if lost > DROP_WARN_SHARE * n:
         parts = ", ".join(f"{k} {100.0 * v / n:.0f} %" for k, v in dropped.items() if v)
+        worst = max(dropped, key=lambda k: dropped[k])
+        hint = ("most returns are NaN/inf: a blind, blocked or failed sensor?" if worst == "nonfinite"
+                else "wrong --format or --sensor?")
         out.append(
             f"{source}: {100.0 * lost / n:.0f} % of the {n_points} points did not enter the range image ({parts}); "
-            "a normal sweep loses ~20-25 %: wrong --format or --sensor?"
+            f"a normal sweep loses ~20-25 %: {hint}"
         )
     if ring is not None and n_beams is not None and len(ring):
         used = int(ring.max()) + 1
