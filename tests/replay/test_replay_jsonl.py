@@ -59,6 +59,19 @@ def test_kitti_jsonl_with_annotations(kitti_log, capsys) -> None:
     doc = _replay_json(capsys, str(kitti_log()), "--arch", "ss-m2s")
     _check_contract(doc, 3)
     assert [f["t"] for f in doc["frames"]] == [0.0, 0.1, 0.2]
+    # the annotated objects (velodyne frame = ego axes) cover the clusters lying mostly inside them
+    log = JsonlLog(kitti_log())
+    runner = ReplayRunner(log.header)
+    inside = 0
+    for frame in log:
+        result = runner.step(frame)
+        for box in (Polygon(fp) for fp in result.ml_footprints):
+            for o in result.obstacles:
+                fp = Polygon(o.footprint_xy)
+                if fp.intersection(box).area > 0.5 * fp.area:
+                    inside += 1
+                    assert o.covered, (frame.where, o.obstacle_id, o.coverage)
+    assert inside >= 5  # measured: 10 clusters in the 6 annotated boxes of the three sweeps
 
 
 def _centroid_error_m(log_path: Path, lidar2ego: np.ndarray) -> float:
