@@ -1,7 +1,8 @@
 # An end-to-end (query-based) stack: a shared BEV backbone encodes camera and LiDAR, a map head
 # decodes lanes, and the agent/obstacle head attends to the map queries (lanes -> obstacles), as
 # in UniAD-style models. Lane output is then *upstream* of the covered obstacle output: using it
-# in the safety layer is inadmissible (Theorem 3), exit status 1.
+# in the safety layer is inadmissible (Theorem 4), exit status 1. The LiDAR feeds both the backbone
+# and the safety layer without being declared assumed_fault_free: that monitor input is inadmissible too.
 # (A backbone that only feeds both heads, without lanes -> obstacles, leaves lanes independent by
 # Definition 2, but the backbone is then a shared, faultable input of lanes and obstacles: the
 # tool rejects that too — Theorem 4's argument applied to the backbone, "common upstream cause".)

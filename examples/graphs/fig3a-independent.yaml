@@ -1,4 +1,4 @@
-# Paper Fig. 3a — independent M2S use (Theorem 2, Theorem 4).
+# Paper Fig. 3a — independent M2S use (Theorem 2; the risk ordering PS <= SS <= ML is Theorem 3).
 # B (e.g. lane detection) and D_M (obstacle detection) feed the downstream node A on disjoint
 # branches; the safety layer D_S covers D_M and uses B through the proposed M2S edge B -> D_S.
 #   synsimplex graph check examples/graphs/fig3a-independent.yaml --evidence B=1,D_M=1

@@ -1,4 +1,4 @@
-# Paper Fig. 3b — upstream M2S use (Theorem 3: inadmissible).
+# Paper Fig. 3b — upstream M2S use (Theorem 4: inadmissible).
 # E (e.g. a preprocessing stage) feeds D_M; the proposed M2S edge E -> D_S opens the fault path
 # E -> D_S -> A that Perception Simplex structurally excludes.
 #   synsimplex graph check examples/graphs/fig3b-upstream.yaml --evidence D_M=1,E=1

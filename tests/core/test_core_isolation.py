@@ -25,7 +25,7 @@ def test_importing_core_loads_no_av_module():
 
 
 def test_no_import_statement_in_core_names_an_av_package():
-    for path in CORE.glob("*.py"):
+    for path in CORE.rglob("*.py"):
         tree = ast.parse(path.read_text(), filename=str(path))
         for node in ast.walk(tree):
             names = []

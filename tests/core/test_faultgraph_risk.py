@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, assume, given, settings
 
 from synsimplex.core import faultgraph
 from synsimplex.core.faultgraph import AutonomyGraph, GraphError, _enumerate
+from synsimplex.core.faultgraph.compile import compile_circuit
 
 prob = st.floats(0.0, 1.0, allow_nan=False)
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -111,7 +112,9 @@ def test_evidence_is_an_intervention_and_the_monitor_semantics():
     # the monitor's own (file) inputs count in PS too
     g = AutonomyGraph(["L", "D_M", "D_S", "A"], [("L", "D_M", 0.5), ("L", "D_S", 0.25), ("D_M", "A", 1.0)], "D_M", "D_S")
     assert p(g, {"L": 1}, "ps") == pytest.approx(0.5 * 0.25)
-    assert any("upstream of the covered node" in w for w in g.warnings())
+    # ... and such an input, upstream of D_M, is inadmissible (issue 10.8): PS itself can fail
+    gate = g.monitor_inputs()["L"]
+    assert gate.verdict == "inadmissible" and gate.shared == ("L",) and g.check().exit_code == 1
 
 
 def test_intrinsic_faults_without_evidence():
@@ -169,7 +172,7 @@ def test_factoring_and_enumeration_blocks_match_the_closed_form():
         g.risk({}, "ml", method="exact", max_exact_events=10)
     # plain enumeration in several 2^20 blocks (no factoring) agrees too
     small = diamond(ps[:7], fx[:7], fy[:7])
-    circuit = small._compile("ml", {})
+    circuit = compile_circuit(small.structure, "ml", {}, ())
     assert circuit.n_events == 21
     assert _enumerate(circuit) == pytest.approx(diamond_closed_form(ps[:7], fx[:7], fy[:7]), abs=1e-12)
 
@@ -346,7 +349,7 @@ def test_factoring_matches_brute_force_enumeration(case):
     """Force the pivot/condition/reduce path down to circuits of <= 1 event."""
     graph, evidence = case
     assume(_random_event_count(graph) <= 12)
-    with mock.patch.object(faultgraph, "_LEAF_EVENTS", 1):
+    with mock.patch.object(faultgraph.circuit, "_LEAF_EVENTS", 1):
         for arch in ("ml", "ps", "ss"):
             got = graph.risk(evidence, arch, method="exact").p
             assert got == pytest.approx(brute_force(graph, evidence, arch), abs=1e-10), arch

@@ -85,7 +85,8 @@ def test_table_output_names_nodes_classes_and_risk(capsys):
 
 
 def test_monte_carlo_flag(capsys):
-    # the end-to-end stack has a shared random node (backbone): Monte Carlo really samples
+    # the end-to-end stack has a shared random node (backbone): Monte Carlo really samples, and all
+    # three architectures share the samples (common random numbers), so the printed PS <= SS <= ML
     path = str(EXAMPLES / "end-to-end-stack.yaml")
     _, out, _ = run(capsys, "graph", "check", path, "--json")
     exact = json.loads(out)["risk"]
@@ -93,16 +94,12 @@ def test_monte_carlo_flag(capsys):
                        "--confidence", "0.999", "--json")
     data = json.loads(out)
     assert code == 1
-    methods = {}
     for arch, p_exact in exact.items():
         d = data["risk_details"][arch]
-        methods[arch] = d["method"]
-        if d["events"] == 0:  # PS: the monitor cannot fault, the tree left collapses exactly
-            assert d["method"] == "exact" and d["p"] == pytest.approx(p_exact, abs=1e-12)
-        else:
-            assert d["method"] == "monte-carlo" and d["samples"] == 40000
-            assert d["ci"][0] <= p_exact <= d["ci"][1]
-    assert methods == {"ml": "monte-carlo", "ps": "exact", "ss": "monte-carlo"}
+        assert d["method"] == "monte-carlo" and d["samples"] == 40000
+        assert d["ci"][0] <= p_exact <= d["ci"][1]
+    risk = data["risk"]
+    assert risk["ps"] <= risk["ss"] <= risk["ml"]
 
 
 def test_plot(tmp_path, capsys):

@@ -1,10 +1,11 @@
 """`synsimplex graph check STACK.yaml`: fault-graph admissibility of ML-to-safety (M2S) sources.
 
 Classifies every node relative to the covered node D_M (paper Definition 2), gives a verdict per
-proposed M2S source (paper Theorems 2 and 4; downstream = rejected) and P(sink faulty | evidence) for the
-ML, PS and SS architectures (DESIGN.md "Contracts / Graph YAML").
+proposed M2S source (paper Theorems 2 and 4; downstream = rejected) and per ordinary monitor input
+(the same gate: no faultable input shared with D_M), and P(sink faulty | evidence) for the ML, PS and
+SS architectures, ordered by paper Theorem 3 (docs/faultgraph.md; docs/design.md "Contracts / Graph YAML").
 
-Exit status: 0 every proposed source admissible, 1 some inadmissible, 2 invalid input.
+Exit status: 0 every proposed source and monitor input admissible, 1 some inadmissible, 2 invalid input.
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Read an autonomy graph (YAML or JSON: nodes, edges with propagation probability f, "
             "simplex: {covered, monitor}, m2s sources, optional m2s_f), classify every node relative "
             "to the covered node (independent / upstream / downstream), judge each proposed M2S "
-            "source and print P(sink faulty | evidence) for ML, PS and SS. "
-            "Exit status: 0 all proposals admissible, 1 some inadmissible, 2 invalid input."
+            "source and every monitor input and print P(sink faulty | evidence) for ML, PS and SS. "
+            "Exit status: 0 all admissible, 1 some inadmissible, 2 invalid input."
         ),
     )
     c.add_argument("graph", metavar="STACK.yaml", help="graph file (.yaml/.yml, or .json)")
@@ -113,6 +114,8 @@ def _run_check(args: argparse.Namespace) -> int:
 
     if args.json:
         print(json.dumps(report.to_json_dict(), indent=1, allow_nan=False))
+        for warning in report.warnings:  # stdout is the JSON: say it where a script's user sees it
+            print(f"warning: {warning}", file=sys.stderr)
     else:
         _print_tables(graph, report, args.plot)
     return report.exit_code
@@ -151,6 +154,7 @@ def _print_tables(graph: Any, report: Any, plot_path: str | None) -> None:
             witness = f" Witness: {' -> '.join(v.witness)}." if v.witness else ""
             table.add_row(escape(node), cls, f"[{styles[v.status]}]{label}[/]", escape(f"{v.theorem}: {v.reason}{witness}"))
     console.print(table)
+    _print_monitor_inputs(console, report)
 
     ev = ", ".join(f"{k}={v}" for k, v in report.evidence.items())
     title = f"P({report.sink} faulty | do({ev}))" if ev else f"P({report.sink} faulty), no evidence (intrinsic faults only)"
@@ -171,10 +175,23 @@ def _print_tables(graph: Any, report: Any, plot_path: str | None) -> None:
         console.print(f"[yellow]note:[/] {escape(w)}")
     if plot_path:
         console.print(f"plot written to {escape(plot_path)}")
+    bad_inputs = [s for s, v in report.monitor_inputs.items() if not v.admissible]
+    if bad_inputs:
+        console.print(f"[red]inadmissible monitor input(s): {escape(', '.join(bad_inputs))}[/]")
     if not report.verdicts:
         console.print("no M2S sources proposed")
-    elif report.all_admissible:
+    elif all(v.admissible for v in report.verdicts.values()):
         console.print("[green]all proposed M2S sources are admissible[/]")
     else:
         bad = ", ".join(s for s, v in report.verdicts.items() if not v.admissible)
         console.print(f"[red]inadmissible M2S source(s): {escape(bad)}[/]")
+
+
+def _print_monitor_inputs(console: Any, report: Any) -> None:
+    """One line per ordinary monitor input: its gate verdict and reason (with the witness)."""
+    from rich.markup import escape
+
+    for node, v in report.monitor_inputs.items():
+        style = "green" if v.admissible else "red"
+        witness = f" Witness: {' -> '.join(v.witness)}." if v.witness else ""
+        console.print(f"monitor input [bold]{escape(node)}[/]: [{style}]{v.verdict}[/] — {escape(v.reason + witness)}")

@@ -1,10 +1,11 @@
-"""Domain-agnostic assurance core (paper §Method; DESIGN.md "Core").
+"""Domain-agnostic assurance core (paper §Method; docs/design.md "Core").
 
 * :mod:`synsimplex.core.arbiter` — Algorithm 1, cooperative action selection (``select_action``).
 * :mod:`synsimplex.core.actions` — its value types (``Constraint``, ``Check``, ``Verdict``,
   ``Decision``, ``DecisionLog``).
 * :mod:`synsimplex.core.faultgraph` — fault-propagation DAGs: classification (Definition 2),
-  M2S admissibility (Theorems 2–3), exact / Monte Carlo risk (Theorem 4).
+  M2S admissibility (Theorems 2 and 4), exact / Monte Carlo risk ordered by Theorem 3
+  (Comparative Risk Bounds).
 
 Nothing here imports AV, LiDAR, mission or simulator code (a test enforces it).
 """

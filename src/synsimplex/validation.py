@@ -1,0 +1,91 @@
+"""Number and name checks shared by every module (docs/design.md "Errors").
+
+One place for the test written out across the code base as
+``isinstance(v, bool) or not isinstance(v, (int, float, ...))``: booleans are not numbers here
+(``True`` is an ``int`` to Python, never a speed or a probability to us), numpy scalars are.
+Each checker returns the clean value or raises the caller's error class with a message naming
+the field and the value.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from synsimplex.errors import Error
+
+REAL_TYPES = (int, float, np.integer, np.floating)
+INTEGER_TYPES = (int, np.integer)
+BOOL_TYPES = (bool, np.bool_)
+
+
+def is_real(value: Any) -> bool:
+    """True for an int, float or numpy real scalar that is not a boolean."""
+    return isinstance(value, REAL_TYPES) and not isinstance(value, BOOL_TYPES)
+
+
+def is_integer(value: Any) -> bool:
+    """True for an int or numpy integer scalar that is not a boolean."""
+    return isinstance(value, INTEGER_TYPES) and not isinstance(value, BOOL_TYPES)
+
+
+def _kind(value: Any) -> str:
+    return "a string" if isinstance(value, str) else f"a {type(value).__name__}"
+
+
+def check_real(
+    name: str,
+    value: Any,
+    *,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    allow_inf: bool = False,
+    error: type[Exception] = Error,
+) -> float:
+    """``value`` as a float in the interval [lo, hi] (open ends by flag); NaN is always refused,
+    ±inf only with ``allow_inf``. Raises ``error`` naming ``name`` and the value."""
+    if not is_real(value):
+        raise error(f"{name} must be a number, got {value!r} ({_kind(value)})")
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise error(f"{name} must be a finite number, got {value!r}")
+    below = v <= lo if lo_open else v < lo
+    above = v >= hi if hi_open else v > hi
+    if below or above:
+        left, right = "(" if lo_open else "[", ")" if hi_open else "]"
+        raise error(f"{name} must be in {left}{lo:g}, {hi:g}{right}, got {value!r}")
+    return v
+
+
+def check_probability(name: str, value: Any, *, error: type[Exception] = Error) -> float:
+    """``value`` as a float in [0, 1] (a probability)."""
+    if not is_real(value):
+        raise error(f"{name} must be a number in [0, 1], got {value!r} ({_kind(value)})")
+    v = float(value)
+    if not math.isfinite(v) or not 0.0 <= v <= 1.0:
+        raise error(f"{name} must be a number in [0, 1], got {value!r}")
+    return v
+
+
+def check_integer(
+    name: str, value: Any, *, lo: int | None = None, hi: int | None = None, error: type[Exception] = Error
+) -> int:
+    """``value`` as an int in [lo, hi] (booleans and integral floats refused)."""
+    if not is_integer(value):
+        raise error(f"{name} must be an integer, got {value!r} ({_kind(value)})")
+    v = int(value)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        bounds = f">= {lo}" if hi is None else (f"<= {hi}" if lo is None else f"in [{lo}, {hi}]")
+        raise error(f"{name} must be an integer {bounds}, got {value!r}")
+    return v
+
+
+def check_bool(name: str, value: Any, *, error: type[Exception] = Error) -> bool:
+    """``value`` as a bool; only ``True``/``False`` (and numpy booleans) are accepted, not 0/1."""
+    if not isinstance(value, BOOL_TYPES):
+        raise error(f"{name} must be true or false, got {value!r} ({_kind(value)})")
+    return bool(value)
