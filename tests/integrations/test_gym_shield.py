@@ -247,3 +247,99 @@ def test_example_cli_prints_the_table(example, capsys):
     out = capsys.readouterr().out
     assert "idm-blind" in out and "obstacle hits" in out
     assert example.main(["--episodes", "0"]) == 2
+
+
+# --- bad actions (issue 11 items 6-7) and "modified" (issue 13) ---------------------------------
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (2.5, r"action 2\.5 \(a float\) is not a meta-action: expected an integer in 0\.\.4 of the env's action space Discrete\(5\)"),
+        (True, r"action True \(a bool\) is not a meta-action"),
+        (np.bool_(True), r"is not a meta-action"),
+        (2.0, r"action 2\.0 \(a float\) is not a meta-action"),
+        (7, r"action 7 is out of range: expected an integer in 0\.\.4"),
+        (-1, r"action -1 is out of range"),
+        ("IDLE", r"action 'IDLE' \(a str\) is not a meta-action"),
+        (np.array([1, 2]), r"shape \(2,\)\) is not a meta-action"),
+        (np.array([1.0]), r"dtype float64"),
+    ],
+)
+def test_bad_discrete_actions_are_refused_before_the_env_moves(action, message):
+    env = SynergisticSimplexShield(highway())
+    env.reset(seed=0)
+    ego = env.unwrapped.vehicle
+    x0, t0 = float(ego.position[0]), env.unwrapped.time
+    with pytest.raises(ShieldError, match=message) as err:
+        env.step(action)
+    assert "0=LANE_LEFT, 1=IDLE, 2=LANE_RIGHT, 3=FASTER, 4=SLOWER" in str(err.value)
+    assert float(ego.position[0]) == x0 and env.unwrapped.time == t0  # nothing moved
+    assert type(ego) is MDPVehicle  # no hook left behind
+
+
+def test_a_one_element_integer_array_is_the_meta_action_it_holds():
+    # what a vectorised policy returns; unshielded highway-env raises TypeError on it
+    env = SynergisticSimplexShield(highway())
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1]))
+    assert info["shield"]["action"] == "IDLE"
+    raw = highway()
+    raw.reset(seed=0)
+    with pytest.raises(TypeError):
+        raw.step(np.array([1]))
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.array([0.1, 0.0, 0.0]), r"has shape \(3,\): expected 2 finite number\(s\) \(acceleration, steering\)"),
+        (np.array([0.1]), r"has shape \(1,\)"),
+        (0.5, r"has shape \(\)"),
+        (np.array([[0.1, 0.0]]), r"has shape \(1, 2\)"),
+        (np.array([np.nan, 0.0]), r"non-finite entry"),
+        (np.array([True, False]), r"dtype bool"),
+        (["fast", "left"], r"is not an array of numbers"),
+    ],
+)
+def test_bad_continuous_actions_are_refused(action, message):
+    env = SynergisticSimplexShield(highway("ContinuousAction"))
+    env.reset(seed=0)
+    with pytest.raises(ShieldError, match=message):
+        env.step(action)
+
+
+def _hard_slower(env):
+    """SLOWER at 25 m/s: highway-env's speed controller brakes at 8.3 m/s² (> a_brake = 7) with
+    nothing around; the safety layer passes the command through (level none)."""
+    env.reset(seed=0)
+    ego = env.unwrapped.vehicle
+    v0 = float(ego.speed)
+    _, _, _, _, info = env.step(env.unwrapped.action_type.actions_indexes["SLOWER"])
+    return info["shield"], v0 - float(ego.speed)
+
+
+def test_modified_means_the_action_changed():
+    env = SynergisticSimplexShield(highway())
+    s, dv = _hard_slower(env)
+    assert s["level"] == "none" and not any(s["interventions"].values())
+    assert s["effective_action"] == s["action"] == "SLOWER" and not s["modified"]
+    raw = highway()
+    raw.reset(seed=0)
+    v0 = float(raw.unwrapped.vehicle.speed)
+    raw.step(raw.unwrapped.action_type.actions_indexes["SLOWER"])
+    assert dv == pytest.approx(v0 - float(raw.unwrapped.vehicle.speed), abs=1e-9)  # the policy's own braking
+    assert dv > 7.0 * 4 / 20.0  # harder than a_brake: the shield did not weaken it
+
+
+def test_mutant_passed_through_brake_read_as_emergency_is_caught(monkeypatch):
+    # the old rule: any full-brake control is an emergency, also the policy's own one passed through;
+    # then the shield weakens the policy's braking to a_brake and reports "modified" at level none
+    from synsimplex.integrations.gym_shield import shield as shield_module
+
+    def old_rule(step, proposal):
+        ctrl = step.control
+        return step.level == "brake" or step.fault is not None or (ctrl.throttle == 0.0 and ctrl.brake >= 1.0)
+
+    monkeypatch.setattr(shield_module.SynergisticSimplexShield, "_is_emergency", staticmethod(old_rule))
+    s, dv = _hard_slower(SynergisticSimplexShield(highway()))
+    assert s["level"] == "none" and s["modified"]
+    assert dv <= 7.0 * 4 / 20.0 + 1e-9  # weakened to a_brake, which the test above rejects
