@@ -56,9 +56,17 @@ def check_real(
     below = v <= lo if lo_open else v < lo
     above = v >= hi if hi_open else v > hi
     if below or above:
-        left, right = "(" if lo_open else "[", ")" if hi_open else "]"
-        raise error(f"{name} must be in {left}{lo:g}, {hi:g}{right}, got {value!r}")
+        raise error(f"{name} must be {_bounds(lo, hi, lo_open, hi_open)}, got {value!r}")
     return v
+
+
+def _bounds(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    """'> 0', '<= 1' or 'in [0, 1)' for an error message."""
+    if math.isinf(hi):
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if math.isinf(lo):
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
 def check_probability(name: str, value: Any, *, error: type[Exception] = Error) -> float:

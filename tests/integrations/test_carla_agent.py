@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -417,3 +418,17 @@ def test_with_carla_value_types():
     # a point 10 m ahead / 2 m right of the hero, as carla.Location, lands 2 m to the *right* (−y)
     pts = ca.points_from_carla([carla.Location(x=10.0, y=2.0, z=0.0)])
     np.testing.assert_allclose(carla_vehicle_to_ego_xy(pts), [[10.0, -2.0]])
+
+
+def test_the_entry_point_file_loads_by_path_as_the_leaderboard_does():
+    # the leaderboard imports the --agent file by its path and asks get_entry_point(); the module
+    # must stay a plain file that re-exports the agent from synsimplex.integrations.carla_shield
+    import importlib.util
+
+    path = Path(ca.__file__)
+    assert path.name == "carla_agent.py"
+    spec = importlib.util.spec_from_file_location("leaderboard_loaded_agent", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    cls = getattr(module, module.get_entry_point())
+    assert cls is ca.SafetyShieldAgent

@@ -1,0 +1,8 @@
+"""The parts of the CARLA safety-shield agent (docs/integrations.md "CARLA agent"); the public
+names are re-exported by :mod:`synsimplex.integrations.carla_agent`, the leaderboard entry point.
+
+* :mod:`.config` — ``CarlaShieldConfig``, ``CarlaAgentError``;
+* :mod:`.controls` — ``VehicleControl`` and the control / frame conversions;
+* :mod:`.sweeps` — ``SweepJoiner``: partial sweeps → full frames;
+* :mod:`.agent` — ``SafetyShieldAgent`` and its ``ShieldRecord``.
+"""
