@@ -9,7 +9,8 @@ from pathlib import Path
 
 import synsimplex.core
 
-FORBIDDEN = ("synsimplex.lidar", "synsimplex.safety", "synsimplex.mission", "synsimplex.sim")
+# synsimplex.architectures is the AV closed-loop registry (ps, ss-m2s, ...): not core's concern
+FORBIDDEN = ("synsimplex.lidar", "synsimplex.safety", "synsimplex.mission", "synsimplex.sim", "synsimplex.architectures")
 CORE = Path(synsimplex.core.__file__).parent
 
 

@@ -28,6 +28,8 @@ from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 
+from synsimplex.validation import BOOL_TYPES
+
 A = TypeVar("A")
 
 Branch = Literal["accepted", "recomputed", "fallback"]
@@ -64,7 +66,7 @@ class Check:
     violated: tuple[Constraint, ...] = ()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.ok, (bool, np.bool_)):
+        if not isinstance(self.ok, BOOL_TYPES):
             raise ValueError(f"Check.ok must be a bool, got {self.ok!r}")
         object.__setattr__(self, "ok", bool(self.ok))
         object.__setattr__(self, "violated", tuple(self.violated))

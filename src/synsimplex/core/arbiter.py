@@ -27,9 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
-import numpy as np
-
 from synsimplex.core.actions import Check, Constraint, Decision, DecisionLog, Subject, Verdict
+from synsimplex.validation import BOOL_TYPES
 
 A = TypeVar("A")
 S = TypeVar("S")
@@ -91,7 +90,7 @@ def _run_verify(
     else:
         if isinstance(result, Check):
             ok, violated = result.ok, result.violated
-        elif isinstance(result, (bool, np.bool_)):
+        elif isinstance(result, BOOL_TYPES):
             ok = bool(result)
         else:
             ok = False

@@ -18,7 +18,7 @@ from synsimplex.core.faultgraph.circuit import _BudgetExceeded, _Circuit, _wilso
 from synsimplex.core.faultgraph.compile import compile_circuit
 from synsimplex.core.faultgraph.schema import GraphStructure
 from synsimplex.core.faultgraph.values import ARCHITECTURES, Architecture, GraphError, Method, RiskEstimate
-from synsimplex.validation import is_integer
+from synsimplex.validation import BOOL_TYPES, is_integer
 
 
 def check_evidence(s: GraphStructure, evidence: Mapping[str, Any] | None) -> dict[str, int]:
@@ -31,7 +31,7 @@ def check_evidence(s: GraphStructure, evidence: Mapping[str, Any] | None) -> dic
     for node, value in evidence.items():
         if not isinstance(node, str) or node not in s.intrinsic:
             raise GraphError(f"evidence names unknown node {node!r} (nodes: {', '.join(s.intrinsic)})")
-        if isinstance(value, (bool, np.bool_)):
+        if isinstance(value, BOOL_TYPES):
             out[node] = int(bool(value))
         elif is_integer(value) and int(value) in (0, 1):
             out[node] = int(value)
