@@ -3,6 +3,7 @@ property test (plus the counter-example with an unsound verifier)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -11,6 +12,7 @@ import hypothesis.strategies as st
 import pytest
 from hypothesis import HealthCheck, find, given, settings
 
+from synsimplex.core import arbiter
 from synsimplex.core import (
     Arbiter,
     Check,
@@ -282,10 +284,7 @@ def test_theorem1_sound_verifier_always_yields_a_safe_action(case):
 
 
 def test_theorem1_needs_soundness_counter_example():
-    # deterministic instance: Ver accepts an action outside S(x)
-    d = select_action(0, 7, lambda x, a: True, None, 1)
-    assert d.branch == "accepted" and d.action not in {1, 2}
-    # and the property above fails for unsound verifiers: hypothesis finds a violating case
+    # Theorem 1 rests on Assumption 1: with an unsound verifier hypothesis finds a violating case
     case = find(
         selection_cases(sound=False),
         lambda c: _run_case(c)[0].action not in _run_case(c)[1],
@@ -293,3 +292,46 @@ def test_theorem1_needs_soundness_counter_example():
     )
     decision, safe_set = _run_case(case)
     assert decision.action not in safe_set and decision.branch in ("accepted", "recomputed")
+
+
+def _verify_mutant(kind: str):
+    """``_run_verify`` with one safeguard of Algorithm 1 removed (the code under test, not its
+    assumptions): the proposal or the recomputation taken as verified, or a raising verifier
+    read as "verified" (fail-open)."""
+    real = arbiter._run_verify
+
+    def mutant(verify, state, action, subject, faults, timing):
+        verdict = real(verify, state, action, subject, faults, timing)
+        if (kind == "proposal unverified" and subject == "proposal") or (
+            kind == "recomputation unverified" and subject == "recomputed"
+        ) or (kind == "fail-open verifier" and verdict.error is not None):
+            return dataclasses.replace(verdict, ok=True)
+        return verdict
+
+    return mutant
+
+
+def test_theorem1_at_the_edge_and_the_mutant_it_catches(monkeypatch):
+    # a sound verifier that accepts exactly S(x) = {1, 2}; the ML proposes 7, just outside
+    sound = lambda x, a: a in {1, 2}  # noqa: E731
+    d = select_action(0, 7, sound, None, 1)
+    assert d.branch == "fallback" and d.action == 1
+    assert [(v.subject, v.ok) for v in d.verdicts] == [("proposal", False)]
+    d = select_action(0, 2, sound, None, 1)  # the largest safe proposal passes unchanged
+    assert d.branch == "accepted" and d.action == 2
+    monkeypatch.setattr(arbiter, "_run_verify", _verify_mutant("proposal unverified"))
+    assert select_action(0, 7, sound, None, 1).action == 7  # the unsafe action comes out
+
+
+@pytest.mark.parametrize("kind", ["proposal unverified", "recomputation unverified", "fail-open verifier"])
+def test_theorem1_property_finds_each_mutant(monkeypatch, kind):
+    # the property of test_theorem1_sound_verifier_always_yields_a_safe_action, over sound
+    # verifiers only, fails once a safeguard of select_action is removed
+    monkeypatch.setattr(arbiter, "_run_verify", _verify_mutant(kind))
+    case = find(
+        selection_cases(sound=True),
+        lambda c: _run_case(c)[0].action not in _run_case(c)[1],
+        settings=settings(max_examples=3000, database=None),
+    )
+    decision, safe_set = _run_case(case)
+    assert decision.action not in safe_set
