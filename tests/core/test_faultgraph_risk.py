@@ -246,7 +246,7 @@ def random_graphs(draw, max_nodes: int = 7):
 
 def brute_force(graph: AutonomyGraph, evidence: dict, arch: str) -> float:
     """Reference: enumerate every intrinsic and edge event by itertools.product, evaluate the
-    DESIGN.md semantics by recursion — no pruning, no constant folding."""
+    docs/design.md semantics by recursion — no pruning, no constant folding."""
     cov, mon = graph.covered, graph.monitor
     edges = [(e.source, e.target, e.f) for e in graph.edges]
     if arch == "ml":

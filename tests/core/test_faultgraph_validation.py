@@ -1,4 +1,4 @@
-"""Graph input validation: every bad input gets a GraphError naming the item (DESIGN.md "Errors")."""
+"""Graph input validation: every bad input gets a GraphError naming the item (docs/design.md "Errors")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`synsimplex graph check`: the DESIGN.md contract (flags, --json, exit codes) on every example."""
+"""`synsimplex graph check`: the docs/design.md contract (flags, --json, exit codes) on every example."""
 
 from __future__ import annotations
 

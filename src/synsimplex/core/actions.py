@@ -1,5 +1,5 @@
 """Value types of the cooperative action selection (paper §Method, "Safety Layer to ML Layer
-Communication", Algorithm 1; DESIGN.md "Core").
+Communication", Algorithm 1; docs/design.md "Core").
 
 These types are generic over the action type: an action can be anything (an AV ``Control``,
 a drone's climb rate, an integer index). Nothing here knows about vehicles or LiDAR.
@@ -261,7 +261,7 @@ class DecisionLog(Generic[A]):
         return json.dumps(self.to_dict(encode, include_decisions), indent=indent, allow_nan=False)
 
     def save(self, path: str | os.PathLike[str], encode: Callable[[Any], Any] | None = None, include_decisions: bool = True) -> Path:
-        """Write the JSON atomically (temporary file + rename, DESIGN.md "Errors")."""
+        """Write the JSON atomically (temporary file + rename, docs/design.md "Errors")."""
         target = Path(path)
         text = self.to_json(encode, include_decisions)
         target.parent.mkdir(parents=True, exist_ok=True)

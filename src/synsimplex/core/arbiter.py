@@ -1,5 +1,5 @@
 """Algorithm 1 — Safety-to-ML cooperative action selection (paper §Method, "Safety Layer to ML
-Layer Communication"; DESIGN.md "Core").
+Layer Communication"; docs/design.md "Core").
 
 ::
 
