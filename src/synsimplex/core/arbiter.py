@@ -135,6 +135,47 @@ def select_action(
         a :class:`~synsimplex.core.actions.Decision` with the branch, the action, the guardrails
         sent, the verdicts, the faults caught and the time spent (s).
     """
+    _check_callables(verify, recompute, to_guardrails)
+    run = _Selection(state, verify, safe_action, check_safe_action)
+
+    # 1. a_M
+    run.propose(proposal)
+    a_m = run.a_m
+
+    # 2. Ver(x, a_M)
+    if a_m is not None:
+        v = run.verify(a_m, "proposal")
+        if v.ok:
+            return run.finish("accepted", a_m, "proposal verified")
+        why = "proposal failed Ver(x, a_M)"
+    else:
+        why = "no valid proposal"
+
+    # 3. Perception Simplex: no recomputation
+    if recompute is None:
+        return run.finish("fallback", safe_action, f"{why}; no recomputation (Perception Simplex)")
+
+    # 4. f_S2M(C_S)
+    guardrails: Any = None
+    if to_guardrails is not None:
+        ok, guardrails = run.timed("guardrails", "to_guardrails", to_guardrails, state, a_m)
+        if not ok:  # cannot tell the ML layer what to respect: fail safe
+            return run.finish("fallback", safe_action, f"{why}; guardrail conversion failed")
+
+    # 5. â_M = recompute(x, f_S2M(C_S))
+    ok, a_hat = run.timed("recompute", "recompute", recompute, state, guardrails)
+    if not ok:  # an ML-layer fault during recomputation
+        return run.finish("fallback", safe_action, f"{why}; recomputation raised", guardrails)
+    if a_hat is None:
+        return run.finish("fallback", safe_action, f"{why}; no recomputation possible", guardrails)
+
+    # 6. Ver(x, â_M)
+    if run.verify(a_hat, "recomputed").ok:
+        return run.finish("recomputed", a_hat, f"{why}; recomputed action verified", guardrails, a_hat)
+    return run.finish("fallback", safe_action, f"{why}; recomputed action failed Ver(x, â_M)", guardrails, a_hat)
+
+
+def _check_callables(verify: Any, recompute: Any, to_guardrails: Any) -> None:
     if not callable(verify):
         raise TypeError(f"select_action: verify must be callable, got {verify!r}")
     if recompute is not None and not callable(recompute):
@@ -142,91 +183,71 @@ def select_action(
     if to_guardrails is not None and not callable(to_guardrails):
         raise TypeError(f"select_action: to_guardrails must be callable or None, got {to_guardrails!r}")
 
-    t_start = time.perf_counter()
-    faults: list[str] = []
-    verdicts: list[Verdict] = []
-    timing: dict[str, float] = {}
 
-    def finish(branch: str, action: Any, reason: str, guardrails: Any = None, recomputed: Any = None) -> Decision[A]:
-        if branch == "fallback" and check_safe_action:
-            v = _run_verify(verify, state, action, "safe_action", faults, timing)
-            verdicts.append(v)
-            if not v.ok:
-                faults.append("a_safe failed Ver(x, a_safe): Assumption 2 (a_safe in S(x)) may not hold")
+class _Selection:
+    """The record of one :func:`select_action` call as it runs: faults, verdicts, timing (s)."""
+
+    def __init__(self, state: Any, verifier: Verifier, safe_action: Any, check_safe_action: bool) -> None:
+        self.state = state
+        self.verifier = verifier
+        self.safe_action = safe_action
+        self.check_safe_action = check_safe_action
+        self.t_start = time.perf_counter()
+        self.faults: list[str] = []
+        self.verdicts: list[Verdict] = []
+        self.timing: dict[str, float] = {}
+        self.a_m: Any = None
+
+    def propose(self, proposal: Any) -> None:
+        """a_M: a value, ``None`` (no proposal: a fault) or a :class:`Deferred` run here."""
+        if isinstance(proposal, Deferred):
+            t0 = time.perf_counter()
+            try:
+                self.a_m = proposal()
+            except Exception as exc:  # an ML-layer fault: record it, continue towards recompute/fallback
+                self.faults.append(f"proposal raised {_describe(exc)}")
+                self.a_m = None
+            self.timing["propose"] = time.perf_counter() - t0
+            if self.a_m is None and not self.faults:
+                self.faults.append("proposal returned None (no action)")
+        elif proposal is None:
+            self.faults.append("no proposal (None)")
+        else:
+            self.a_m = proposal
+
+    def verify(self, action: Any, subject: Subject) -> Verdict:
+        v = _run_verify(self.verifier, self.state, action, subject, self.faults, self.timing)
+        self.verdicts.append(v)
+        return v
+
+    def timed(self, key: str, name: str, fn: Callable[..., Any], *args: Any) -> tuple[bool, Any]:
+        """``(True, fn(*args))``, or ``(False, None)`` with the fault recorded when it raises."""
+        t0 = time.perf_counter()
+        try:
+            out = fn(*args)
+        except Exception as exc:  # an ML-layer (or conversion) fault: fail safe, keep the record
+            self.faults.append(f"{name} raised {_describe(exc)}")
+            return False, None
+        finally:
+            self.timing[key] = time.perf_counter() - t0
+        return True, out
+
+    def finish(self, branch: str, action: Any, reason: str, guardrails: Any = None, recomputed: Any = None) -> Decision[Any]:
+        if branch == "fallback" and self.check_safe_action:
+            if not self.verify(action, "safe_action").ok:
+                self.faults.append("a_safe failed Ver(x, a_safe): Assumption 2 (a_safe in S(x)) may not hold")
         return Decision(
             branch=branch,  # type: ignore[arg-type]
             action=action,
             constraints_sent=guardrails,
-            verdicts=tuple(verdicts),
-            elapsed_s=time.perf_counter() - t_start,
-            proposal=a_m,
+            verdicts=tuple(self.verdicts),
+            elapsed_s=time.perf_counter() - self.t_start,
+            proposal=self.a_m,
             recomputed=recomputed,
-            faults=tuple(faults),
-            timing_s=timing,
+            faults=tuple(self.faults),
+            timing_s=self.timing,
             reason=reason,
         )
-
-    # 1. a_M
-    a_m: Any = None
-    if isinstance(proposal, Deferred):
-        t0 = time.perf_counter()
-        try:
-            a_m = proposal()
-        except Exception as exc:  # an ML-layer fault: record it, continue towards recompute/fallback
-            faults.append(f"proposal raised {_describe(exc)}")
-            a_m = None
-        timing["propose"] = time.perf_counter() - t0
-        if a_m is None and not faults:
-            faults.append("proposal returned None (no action)")
-    elif proposal is None:
-        faults.append("no proposal (None)")
-    else:
-        a_m = proposal
-
-    # 2. Ver(x, a_M)
-    if a_m is not None:
-        v = _run_verify(verify, state, a_m, "proposal", faults, timing)
-        verdicts.append(v)
-        if v.ok:
-            return finish("accepted", a_m, "proposal verified")
-        why = "proposal failed Ver(x, a_M)"
-    else:
-        why = "no valid proposal"
-
-    # 3. Perception Simplex: no recomputation
-    if recompute is None:
-        return finish("fallback", safe_action, f"{why}; no recomputation (Perception Simplex)")
-
-    # 4. f_S2M(C_S)
-    guardrails: Any = None
-    if to_guardrails is not None:
-        t0 = time.perf_counter()
-        try:
-            guardrails = to_guardrails(state, a_m)
-        except Exception as exc:  # cannot tell the ML layer what to respect: fail safe
-            faults.append(f"to_guardrails raised {_describe(exc)}")
-            timing["guardrails"] = time.perf_counter() - t0
-            return finish("fallback", safe_action, f"{why}; guardrail conversion failed")
-        timing["guardrails"] = time.perf_counter() - t0
-
-    # 5. â_M = recompute(x, f_S2M(C_S))
-    t0 = time.perf_counter()
-    try:
-        a_hat = recompute(state, guardrails)
-    except Exception as exc:  # an ML-layer fault during recomputation
-        timing["recompute"] = time.perf_counter() - t0
-        faults.append(f"recompute raised {_describe(exc)}")
-        return finish("fallback", safe_action, f"{why}; recomputation raised", guardrails)
-    timing["recompute"] = time.perf_counter() - t0
-    if a_hat is None:
-        return finish("fallback", safe_action, f"{why}; no recomputation possible", guardrails)
-
-    # 6. Ver(x, â_M)
-    v = _run_verify(verify, state, a_hat, "recomputed", faults, timing)
-    verdicts.append(v)
-    if v.ok:
-        return finish("recomputed", a_hat, f"{why}; recomputed action verified", guardrails, a_hat)
-    return finish("fallback", safe_action, f"{why}; recomputed action failed Ver(x, â_M)", guardrails, a_hat)
 
 
 class Arbiter(Generic[A]):

@@ -81,6 +81,16 @@ class _Circuit:
         return slots[self.sink_slot]
 
 
+def _fanout(circuit: _Circuit) -> list[int]:
+    """How many terms read each slot."""
+    fanout = [0] * len(circuit.ops)
+    for kind, payload in circuit.ops:
+        for parent in (payload if kind == "and" else [p for p, _e in payload]):
+            if parent >= 0:
+                fanout[parent] += 1
+    return fanout
+
+
 def _reduce(circuit: _Circuit) -> _Circuit:
     """Series/parallel reduction: collapse every sub-circuit that is a single independent Bernoulli.
 
@@ -93,15 +103,7 @@ def _reduce(circuit: _Circuit) -> _Circuit:
     """
     if circuit.sink_const is not None:
         return circuit
-    fanout = [0] * len(circuit.ops)
-    for kind, payload in circuit.ops:
-        if kind == "and":
-            for a in payload:
-                fanout[a] += 1
-        else:
-            for parent, _event in payload:
-                if parent >= 0:
-                    fanout[parent] += 1
+    fanout = _fanout(circuit)
     old_probs, old_labels = circuit.probs, circuit.labels
     pure: dict[int, tuple[float, str]] = {}  # old slot -> (q, label), not materialized
     new_slot: dict[int, int] = {}  # old slot -> slot in the reduced circuit
@@ -215,6 +217,11 @@ def _condition(circuit: _Circuit, event: int, value: bool) -> _Circuit:
     sink = resolve(circuit.sink_slot)
     if sink in const:
         return _Circuit(np.zeros(0), (), (), -1, const[sink])
+    return _reduce(_compact(circuit, kept, sink))
+
+
+def _compact(circuit: _Circuit, kept: dict[int, tuple[str, tuple[Any, ...]]], sink: int) -> _Circuit:
+    """The slots the sink still depends on, renumbered (slots and events), as a new circuit."""
     live: set[int] = set()
     stack = [sink]
     while stack:
@@ -240,7 +247,7 @@ def _condition(circuit: _Circuit, event: int, value: bool) -> _Circuit:
     order = sorted(event_of, key=event_of.__getitem__)
     probs = circuit.probs[order] if order else np.zeros(0)
     labels = tuple(circuit.labels[e] for e in order)
-    return _reduce(_Circuit(np.asarray(probs, dtype=float), labels, tuple(ops), slot_of[sink], None))
+    return _Circuit(np.asarray(probs, dtype=float), labels, tuple(ops), slot_of[sink], None)
 
 
 class _BudgetExceeded(Exception):
@@ -250,11 +257,7 @@ class _BudgetExceeded(Exception):
 def _pivot(circuit: _Circuit) -> int:
     """The event to condition on: preferably a lone event of a widely shared slot (fixing it to 1
     makes that slot constant for all its users)."""
-    fanout = [0] * len(circuit.ops)
-    for kind, payload in circuit.ops:
-        for parent in (payload if kind == "and" else [p for p, _e in payload]):
-            if parent >= 0:
-                fanout[parent] += 1
+    fanout = _fanout(circuit)
     best, best_score = 0, -1.0
     for i, (kind, payload) in enumerate(circuit.ops):
         if kind != "or":
