@@ -9,7 +9,9 @@ the field and the value.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -97,3 +99,15 @@ def check_bool(name: str, value: Any, *, error: type[Exception] = Error) -> bool
     if not isinstance(value, BOOL_TYPES):
         raise error(f"{name} must be true or false, got {value!r} ({_kind(value)})")
     return bool(value)
+
+
+def dataclass_kwargs(
+    cls: type, data: Mapping[str, Any], *, error: type[Exception] = Error, label: str = "", prefix: str = ""
+) -> dict[str, Any]:
+    """``data`` as keyword arguments of the dataclass ``cls``; unknown keys raise ``error`` naming
+    them and the known ones (``f"{prefix}unknown {label}field(s) [...]; known: [...]"``)."""
+    known = sorted(f.name for f in dataclasses.fields(cls))
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise error(f"{prefix}unknown {label}field(s) {unknown}; known: {known}")
+    return dict(data)

@@ -96,20 +96,19 @@ class AutonomyGraph:
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> "AutonomyGraph":
         """Load a graph YAML file (docs/design.md "Contracts / Graph YAML")."""
-        p = Path(path)
-        text = schema.read_graph_file(p)
-        try:
-            return cls.from_yaml_text(text, name=p.stem)
-        except GraphError as exc:
-            raise GraphError(f"{p}: {exc}") from exc
+        return cls._from_file(Path(path), schema.parse_yaml_text)
 
     @classmethod
     def from_json(cls, path: str | os.PathLike[str]) -> "AutonomyGraph":
         """Load a graph JSON file (same schema as the YAML)."""
-        p = Path(path)
-        data = schema.parse_json_text(p, schema.read_graph_file(p))
+        return cls._from_file(Path(path), schema.parse_json_text)
+
+    @classmethod
+    def _from_file(cls, p: Path, parse: Any) -> "AutonomyGraph":
+        """Read, parse (``parse(text)``) and build; errors name the file."""
+        text = schema.read_graph_file(p)
         try:
-            return cls.from_dict(data, name=p.stem)
+            return cls.from_dict(parse(text), name=p.stem)
         except GraphError as exc:
             raise GraphError(f"{p}: {exc}") from exc
 

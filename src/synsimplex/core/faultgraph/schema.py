@@ -325,12 +325,12 @@ def parse_yaml_text(text: str) -> Any:
     return data
 
 
-def parse_json_text(path: Path, text: str) -> Any:
+def parse_json_text(text: str) -> Any:
     """JSON text → Python data; syntax errors are :class:`GraphError` with line and column."""
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise GraphError(f"{path}: malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from exc
+        raise GraphError(f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from exc
 
 
 def read_graph_file(p: Path) -> str:

@@ -4,7 +4,7 @@ docs/integrations.md "CARLA agent"; architectures from :mod:`synsimplex.architec
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -12,7 +12,7 @@ from synsimplex.architectures import SAFETY_ARCHITECTURES
 from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.safety.envelope import PS_BRAKE_DECEL_MPS2
-from synsimplex.validation import check_integer, check_real
+from synsimplex.validation import check_integer, check_real, dataclass_kwargs
 
 #: the architectures the agent accepts (every monitored one of the registry).
 ARCHITECTURES = SAFETY_ARCHITECTURES
@@ -118,12 +118,9 @@ class CarlaShieldConfig:
             data = {}
         if not isinstance(data, Mapping):
             raise CarlaAgentError(f"{source}: the agent configuration must be a mapping, got {type(data).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise CarlaAgentError(f"{source}: unknown field(s) {unknown}; known: {sorted(known)}")
+        kwargs = dataclass_kwargs(cls, data, error=CarlaAgentError, prefix=f"{source}: ")
         try:
-            return cls(**dict(data))
+            return cls(**kwargs)
         except CarlaAgentError as exc:
             raise CarlaAgentError(f"{source}: {exc}") from None
 

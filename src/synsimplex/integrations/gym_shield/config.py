@@ -3,14 +3,14 @@ architectures of :mod:`synsimplex.architectures`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from synsimplex.architectures import SAFETY_ARCHITECTURES
 from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.safety.envelope import PS_BRAKE_DECEL_MPS2
-from synsimplex.validation import check_bool, check_integer, check_real
+from synsimplex.validation import check_bool, check_integer, check_real, dataclass_kwargs
 
 #: the architectures the shield accepts (every monitored one of the registry).
 ARCHITECTURES = SAFETY_ARCHITECTURES
@@ -101,11 +101,7 @@ class ShieldConfig:
         data = {} if data is None else data
         if not isinstance(data, Mapping):
             raise ShieldError(f"shield config must be a mapping or a ShieldConfig, got {type(data).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ShieldError(f"unknown shield config field(s) {unknown}; known: {sorted(known)}")
-        return cls(**dict(data))
+        return cls(**dataclass_kwargs(cls, data, error=ShieldError, label="shield config "))
 
     def lidar_spec(self) -> LidarSpec:
         """The sensor spec with the configured mount height and rate."""
