@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 
 from synsimplex.lidar.range_image import RangeImage, image_neighbour
@@ -32,7 +32,7 @@ class ClusteringError(ValueError):
     """Invalid clustering input; the message names the field and the value."""
 
 
-@numba.njit(cache=True)
+@kernel
 def _same(d_a, d_b, sin_psi, cos_psi, tan_thr):
     if d_a >= d_b:
         d1 = d_a
@@ -46,7 +46,7 @@ def _same(d_a, d_b, sin_psi, cos_psi, tan_thr):
     return d2 * sin_psi > tan_thr * den
 
 
-@numba.njit(cache=True)
+@kernel
 def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size):
     """BFS labelling. sin_v/cos_v[r] = ψ between rows r and r+1. Returns (labels int32, n_clusters)."""
     labels, n_clusters, _, _ = label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size,
@@ -54,7 +54,7 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
     return labels, n_clusters
 
 
-@numba.njit(cache=True)
+@kernel
 def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size, seed_columns):
     """:func:`label_kernel` with components started only from pixels in ``seed_columns``
     (ascending; all columns = the plain labelling). Returns (labels, n_clusters, labelled,
@@ -138,7 +138,7 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
     return raw, k, queue[:n_kept].copy(), n_kept == n_labelled
 
 
-@numba.njit(cache=True)
+@kernel
 def _first_bad_range(range_m):
     """Flat index of the first pixel that is not finite or is negative, −1 if none."""
     flat = range_m.ravel()

@@ -41,7 +41,7 @@ import functools
 import math
 from typing import Literal
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 
 from synsimplex.lidar.range_image import RangeImage, image_neighbour
@@ -56,13 +56,13 @@ class GroundError(ValueError):
     """Invalid ground-removal parameter; the message names the field and the value."""
 
 
-@numba.njit(cache=True)
+@kernel
 def _flat(z0, rho0, z1, rho1, tan_thr):
     """α = atan2(|Δz|, |Δρ|) < threshold, without trigonometry."""
     return abs(z1 - z0) < tan_thr * abs(rho1 - rho0)
 
 
-@numba.njit(cache=True)
+@kernel
 def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
     """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask.
 
@@ -76,7 +76,7 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
     return ground
 
 
-@numba.njit(cache=True)
+@kernel
 def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground):
     """:func:`verified_ground_kernel` for the given columns only: overwrites ``ground[:, c]`` for
     every ``c`` in ``columns`` (each column's scan reads only that column). The columns are
@@ -121,7 +121,7 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
             rho_prev[j] = rho
 
 
-@numba.njit(cache=True)
+@kernel
 def angle_image_kernel(range_m, xyz):
     """α (rad) of every valid pixel to the next valid pixel below; the lowest valid pixel of a
     column takes the α of the segment to the pixel above (0 if alone). Empty pixels: 0.
@@ -153,7 +153,7 @@ def angle_image_kernel(range_m, xyz):
     return alpha
 
 
-@numba.njit(cache=True)
+@kernel
 def _reflect101(i, n):
     if n == 1:
         return 0
@@ -164,7 +164,7 @@ def _reflect101(i, n):
     return i
 
 
-@numba.njit(cache=True)
+@kernel
 def savgol_columns_kernel(range_m, alpha, coeffs):
     """Savitzky–Golay filter along each column's sequence of valid pixels (reflect-101 borders)."""
     n_rows, n_cols = range_m.shape
@@ -189,7 +189,7 @@ def savgol_columns_kernel(range_m, alpha, coeffs):
     return out
 
 
-@numba.njit(cache=True)
+@kernel
 def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
     """PRBonn's BFS on the smoothed angle image plus vertical dilation (valid pixels only)."""
     n_rows, n_cols = range_m.shape

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import math
 from typing import Any, Sequence
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
@@ -64,12 +64,12 @@ class Obstacle:
         }
 
 
-@numba.njit(cache=True)
+@kernel
 def _cross(ox, oy, ax, ay, bx, by):
     return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _float32_sort_bits(v):
     """A uint64 holding the float32 value ``v``'s bits mapped so that unsigned order is numeric
     order (−0.0 is first made +0.0, which compares equal to it)."""
@@ -79,7 +79,7 @@ def _float32_sort_bits(v):
     return b | np.uint64(0x80000000)
 
 
-@numba.njit(cache=True)
+@kernel
 def _lexicographic_order(xs, ys):
     """The permutation sorting float32-valued points by (x, y), ties in index order: one stable
     sort on a 64-bit key (x's sort bits, then y's) — the same permutation as a stable sort by x
@@ -91,7 +91,7 @@ def _lexicographic_order(xs, ys):
     return np.argsort(key, kind="mergesort")
 
 
-@numba.njit(cache=True)
+@kernel
 def group_kernel(labels, xyz):
     """Group the labelled returns (labels 1..K, K = the largest label) by a counting sort over the
     labelled pixels only and compute per cluster: offsets (K+1), grouped points (M, 3), z_min,
@@ -109,7 +109,7 @@ def group_kernel(labels, xyz):
     return group_at_kernel(labels, xyz, where[:n_lab_px])
 
 
-@numba.njit(cache=True)
+@kernel
 def group_at_kernel(labels, xyz, where):
     """:func:`group_kernel` given ``where``: the flat indices of every labelled pixel, ascending
     (e.g. from :func:`synsimplex.lidar.clustering.label_seeded_kernel`); no pass over the image."""

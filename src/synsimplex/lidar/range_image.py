@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Literal
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 
 from synsimplex.lidar.io import PointCloud, PointCloudError
@@ -119,7 +119,7 @@ class RangeImage:
 _WEDGE_MARGIN_RAD = 1e-9
 
 
-@numba.njit(cache=True)
+@kernel
 def _approx_azimuth(x, y):
     """atan2(y, x) mod 2π within 1e-5 rad (Abramowitz & Stegun 4.4.49 after octant reduction)."""
     ax = abs(x)
@@ -139,7 +139,7 @@ def _approx_azimuth(x, y):
     return a
 
 
-@numba.njit(cache=True)
+@kernel
 def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_bottom, n_rows, n_cols, min_range, max_range,
                     col_edges, wedge_margin):
     """Nearest return per (row, col). Returns range, xyz, point_index images and drop counts.
@@ -326,7 +326,7 @@ def project(
 __all__ = ["DROP_KEYS", "FrameDelta", "RangeImage", "column_of", "image_neighbour", "project"]
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def image_neighbour(r: int, c: int, k: int, n_cols: int) -> tuple[int, int]:
     """The k-th 4-neighbour (k = 0 up, 1 down, 2 left, 3 right) of pixel (r, c); columns wrap
     around in azimuth, rows do not (the caller checks 0 <= row < n_rows)."""

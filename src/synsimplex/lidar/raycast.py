@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Iterable, Sequence
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 
 from synsimplex.lidar.io import PointCloud, PointCloudError
@@ -261,7 +261,7 @@ def _directions(incl_rad: tuple[float, ...], n_cols: int) -> np.ndarray:
     return d
 
 
-@numba.njit(cache=True)
+@kernel
 def _box_table(boxes: np.ndarray) -> np.ndarray:
     """Per box: cx, cy, cz, half length, half width, half height, cos yaw, sin yaw, azimuth of the
     centre, and the azimuth interval [lo, hi] around it (rad, relative to the centre's azimuth)
@@ -320,7 +320,7 @@ def _box_table(boxes: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True)
+@kernel
 def _column_trig_kernel(n_cols: int) -> tuple:
     """cos and sin of the column-centre azimuths (c + ½)·2π/n_cols, as the cast kernel computes
     them (numba's libm, which may differ from numpy's in the last bit: the cast keeps its own)."""
@@ -347,7 +347,7 @@ _NO_RANGE = np.zeros((0, 0))  # placeholders for the fused kernel's unused range
 _NO_ID = np.zeros((0, 0), dtype=np.int32)
 
 
-@numba.njit(cache=True)
+@kernel
 def _cast_kernel(
     incl: np.ndarray,
     n_cols: int,
@@ -501,7 +501,7 @@ def _cast_kernel(
 CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR = 0, 1, 2, 3
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _image_cell(r, c, rr, hit, factors, limits, img_range, img_xyz):
     """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m): the float32 point
     along the ray, its 3-D range computed from that point exactly as the projection kernel does
@@ -533,7 +533,7 @@ def _image_cell(r, c, rr, hit, factors, limits, img_range, img_xyz):
     return 1
 
 
-@numba.njit(cache=True)
+@kernel
 def _number_returns(outcome, index):
     """point_index of every written cell in :func:`simulate` order (row by row, column by column,
     counting every return, also those the range limits then drop); −1 elsewhere. Returns
@@ -585,7 +585,7 @@ def _boxes_array(boxes: Sequence[Box]) -> np.ndarray:
     return arr
 
 
-@numba.njit(cache=True)
+@kernel
 def _gather_kernel(range_m: np.ndarray, hit_id: np.ndarray, dirs: np.ndarray, no_hit: int):
     """The returns of a cast, row by row then column by column (``np.nonzero`` order): float32
     points ``float32(direction · range)`` (the same products as ``RayCast.xyz``) and int32 rows."""
@@ -799,7 +799,7 @@ def _keep_frame_buffers(spec: LidarSpec, ground: bool, arrays: tuple) -> None:
     pool[(spec, ground)] = arrays
 
 
-@numba.njit(cache=True)
+@kernel
 def _restore_columns(base_range, base_xyz, base_outcome, rng_img, xyz, outcome, columns):
     """Copy the box-free frame's cells back into ``columns`` (all rows) of a frame's arrays."""
     n_rows = rng_img.shape[0]
@@ -858,7 +858,7 @@ def simulate_range_image(
                       dropped=_frame_dropped(too_close, too_far), delta=delta)
 
 
-@numba.njit(cache=True)
+@kernel
 def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, min_range, max_range):
     """Range image of a cast (:func:`_image_cell` per cell, :func:`_number_returns`); also the
     number of returns and the too-close / too-far counts. The ray direction is rebuilt from its

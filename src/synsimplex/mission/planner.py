@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 import shapely
 
@@ -213,7 +213,7 @@ def first_overlap(path_xy: np.ndarray, headings: np.ndarray, polygon: np.ndarray
     return int(_first_overlap_kernel(path, heads, poly, float(front_m), float(rear_m), float(half_width_m)))
 
 
-@numba.njit(cache=True)
+@kernel
 def _first_overlap_kernel(path: np.ndarray, heads: np.ndarray, poly: np.ndarray, front: float, rear: float,
                           hw: float) -> int:
     m = poly.shape[0]

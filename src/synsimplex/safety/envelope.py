@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple, Sequence
 
-import numba
+from synsimplex.jit import kernel
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
@@ -265,7 +265,7 @@ def ego_poses_along_path(
     return _poses_kernel(pts, float(horizon_m), float(step_m))
 
 
-@numba.njit(cache=True)
+@kernel
 def _poses_kernel(pts, horizon, step):
     """:func:`ego_poses_along_path` (one pass: Ver runs it every tick for every check)."""
     n = pts.shape[0]
@@ -343,7 +343,7 @@ def ego_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_ove
                               float(front_overhang_m))
 
 
-@numba.njit(cache=True)
+@kernel
 def _rectangles_kernel(poses, length, width, overhang):
     local = np.array([[overhang, 0.5 * width], [overhang - length, 0.5 * width],
                       [overhang - length, -0.5 * width], [overhang, -0.5 * width]])
@@ -426,7 +426,7 @@ def _swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np
     return first
 
 
-@numba.njit(cache=True)
+@kernel
 def _separated_on_part_axes(pairs, rows, cols, coords, starts, limit):
     """sep[j]: part pairs[rows[j]] (its rectangles' corners, 4 per rectangle) and the keep-out
     vertices coords[starts[k]:starts[k + 1]] (k = cols[j]) are more than ``limit`` apart along
@@ -464,7 +464,7 @@ def _separated_on_part_axes(pairs, rows, cols, coords, starts, limit):
     return out
 
 
-@numba.njit(cache=True)
+@kernel
 def _near_boxes(pairs, boxes, limit):
     """near[i, k]: the box of the points pairs[i] (P, N, 2) and boxes[k] (xmin, ymin, xmax, ymax)
     are not farther apart than ``limit`` along x or y (the gap of two boxes is a lower bound of the

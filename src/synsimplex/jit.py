@@ -1,0 +1,136 @@
+"""numba kernels compiled lazily, cached on disk, and announced (docs/benchmarks.md "Cold start").
+
+Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` or
+``@kernel(inline="always")``), which is ``numba.njit(cache=True, ...)``:
+
+* **lazy**: no signature is given, so a kernel is compiled on its first call with the argument
+  types of that call; a command compiles only the kernels it runs;
+* **cached**: the machine code is written to numba's cache and loaded by every later process
+  (campaign workers included: they import the same modules and find the same cache files).
+  The cache lives next to the sources (``__pycache__``) when that is writable; otherwise (a
+  read-only install) in the user cache directory, ``<platform cache dir>/synsimplex/numba``,
+  unless ``NUMBA_CACHE_DIR`` names another. The choice is made once, when this module is
+  imported, before any kernel is declared, and exported as ``NUMBA_CACHE_DIR`` so that spawned
+  workers use the same directory;
+* **announced**: the first time a process really compiles (a cache miss) one of the package's
+  kernels, one line goes to stderr, e.g. ``compiling LiDAR kernels (first run only)…``. Loading
+  from the cache says nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numba
+from numba.core import event
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+# what a kernel module's compile notice calls its kernels (the first matching prefix wins)
+_KERNEL_GROUPS = (
+    ("synsimplex.lidar.raycast", "LiDAR simulation"),
+    ("synsimplex.lidar", "LiDAR"),
+    ("synsimplex.safety", "safety-layer"),
+    ("synsimplex.mission", "planner"),
+    ("synsimplex", "synsimplex"),
+)
+
+
+def user_cache_dir(env: Mapping[str, str] | None = None, platform: str | None = None) -> Path:
+    """The platform's per-user cache directory for synsimplex's numba cache: ``$XDG_CACHE_HOME``
+    or ``~/.cache`` on Linux, ``~/Library/Caches`` on macOS, ``%LOCALAPPDATA%`` on Windows;
+    then ``synsimplex/numba``."""
+    env = os.environ if env is None else env
+    platform = sys.platform if platform is None else platform
+    home = Path(env.get("HOME") or Path.home())
+    if platform.startswith("win"):
+        base = Path(env.get("LOCALAPPDATA") or home / "AppData" / "Local")
+    elif platform == "darwin":
+        base = home / "Library" / "Caches"
+    else:
+        base = Path(env.get("XDG_CACHE_HOME") or home / ".cache")
+    return base / "synsimplex" / "numba"
+
+
+def choose_cache_dir(package_dir: Path, env: Mapping[str, str] | None = None) -> Path | None:
+    """Where numba should cache the package's kernels: ``None`` = next to the sources (numba's
+    default, the package directory is writable), else a user directory. ``NUMBA_CACHE_DIR``,
+    when set, is numba's own setting and wins (returned as is)."""
+    env = os.environ if env is None else env
+    if env.get("NUMBA_CACHE_DIR"):
+        return Path(env["NUMBA_CACHE_DIR"])
+    if os.access(package_dir, os.W_OK):
+        return None
+    return user_cache_dir(env)
+
+
+def _configure_cache() -> Path | None:
+    chosen = choose_cache_dir(PACKAGE_DIR)
+    if chosen is not None and not os.environ.get("NUMBA_CACHE_DIR"):
+        os.environ["NUMBA_CACHE_DIR"] = str(chosen)  # inherited by spawned campaign workers
+        numba.config.CACHE_DIR = str(chosen)  # read by numba's cache locator when a kernel is declared
+    return chosen
+
+
+CACHE_DIR = _configure_cache()
+
+
+def kernel_group(module: str) -> str:
+    """The name the compile notice gives the kernels of ``module`` ("LiDAR", "planner", ...)."""
+    for prefix, name in _KERNEL_GROUPS:
+        if module == prefix or module.startswith(prefix + "."):
+            return name
+    return "numba"
+
+
+class _CompileNotice(event.Listener):
+    """Says once per process and kernel group, on stderr, that kernels are being compiled.
+    numba fires ``numba:compile`` only on a cache miss (a real compile), never on a cache load."""
+
+    def __init__(self) -> None:
+        self.announced: set[str] = set()
+        self.compiled: list[str] = []  # "module.function" of every package kernel compiled here
+        self._lock = threading.Lock()
+
+    def on_start(self, ev: event.Event) -> None:
+        func = getattr(ev.data.get("dispatcher"), "py_func", None)
+        module = getattr(func, "__module__", "") or ""
+        if not module.startswith("synsimplex"):
+            return
+        with self._lock:
+            self.compiled.append(f"{module}.{func.__name__}")
+            group = kernel_group(module)
+            if group in self.announced:
+                return
+            self.announced.add(group)
+        print(f"compiling {group} kernels (first run only)…", file=sys.stderr, flush=True)
+
+    def on_end(self, ev: event.Event) -> None:
+        pass
+
+
+COMPILE_NOTICE = _CompileNotice()
+event.register("numba:compile", COMPILE_NOTICE)
+
+
+def compiled_kernels() -> list[str]:
+    """The package kernels this process compiled (cache misses), in order: empty when every
+    kernel came from the cache."""
+    return list(COMPILE_NOTICE.compiled)
+
+
+def kernel(fn: Callable | None = None, **options: Any) -> Any:
+    """``numba.njit(cache=True, **options)``: the decorator of every package kernel (see the
+    module docstring). Use as ``@kernel`` or ``@kernel(inline="always")``."""
+    options.setdefault("cache", True)
+    if fn is None:
+        return numba.njit(**options)
+    return numba.njit(**options)(fn)
+
+
+__all__ = ["CACHE_DIR", "choose_cache_dir", "compiled_kernels", "kernel", "kernel_group", "user_cache_dir"]
