@@ -1,0 +1,83 @@
+"""Cold start of `synsimplex detect` (issue 13): the first run after install (empty numba cache)
+against a warm one (cache filled); target: first within 4x warm.
+
+    python benchmarks/bench_cold_start.py [--warm-runs 3] [--path cli|api] [--cloud FILE] [--sensor hdl32]
+
+``--path cli`` (default) times the whole command
+``synsimplex detect <cloud> --sensor hdl32 --out <tmp>`` in a fresh interpreter; ``--path api``
+times the least a caller needs (import, read the sweep, ``LidarDetector(spec).detect(cloud)``
+with the default ``verified`` ground method), i.e. what lazy compilation alone costs. Each
+interpreter gets its own ``NUMBA_CACHE_DIR``: a new empty one for the first run, the one the first
+run filled for the warm runs. Prints the first run's wall time, the warm runs' (median and min),
+the ratio first / median warm, and how many package kernels each run compiled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_CLOUD = ROOT.parent / "shared" / "data" / "nuscenes-demo" / "LIDAR_TOP.pcd.bin"
+
+API_SCRIPT = """
+import sys
+from synsimplex.jit import compiled_kernels
+from synsimplex.lidar.io import read_points
+from synsimplex.lidar.pipeline import LidarDetector
+from synsimplex.lidar.sensors import get_sensor
+det = LidarDetector(get_sensor(sys.argv[2])).detect(read_points(sys.argv[1]))
+print(len(det.obstacles), "obstacles", file=sys.stderr)
+print("compiled", len(compiled_kernels()), "scipy.signal" in sys.modules, file=sys.stderr)
+"""
+
+
+def run_once(path: str, cloud: Path, sensor: str, cache_dir: Path, out_dir: Path) -> tuple[float, str]:
+    """Wall time (s) of one fresh interpreter and its stderr."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), MPLBACKEND="Agg")
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "src"), env.get("PYTHONPATH")) if p)
+    if path == "cli":
+        cmd = [sys.executable, "-m", "synsimplex", "detect", str(cloud), "--sensor", sensor, "--out", str(out_dir)]
+    else:
+        cmd = [sys.executable, "-c", API_SCRIPT, str(cloud), sensor]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+    return wall, proc.stderr
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--warm-runs", type=int, default=3, help="warm runs after the first (default: 3)")
+    ap.add_argument("--path", choices=("cli", "api"), default="cli", help="what to time (default: cli)")
+    ap.add_argument("--cloud", type=Path, default=DEFAULT_CLOUD, help="sweep file (default: the nuScenes demo)")
+    ap.add_argument("--sensor", default="hdl32", help="sensor preset (default: hdl32)")
+    args = ap.parse_args()
+    if args.warm_runs < 1:
+        ap.error(f"--warm-runs must be >= 1, got {args.warm_runs}")
+    with tempfile.TemporaryDirectory(prefix="bench-cold-") as tmp:
+        cache, out = Path(tmp) / "numba-cache", Path(tmp) / "out"
+        out.mkdir()
+        first, first_err = run_once(args.path, args.cloud, args.sensor, cache, out)
+        warm = [run_once(args.path, args.cloud, args.sensor, cache, out) for _ in range(args.warm_runs)]
+    warm_s = [w for w, _ in warm]
+    median = statistics.median(warm_s)
+    announced = "compiling" in first_err
+    print(f"path: {args.path}  cloud: {args.cloud.name}  sensor: {args.sensor}  load average: {os.getloadavg()[0]:.2f}")
+    print(f"first run (empty cache): {first:.2f} s  (compile notice on stderr: {'yes' if announced else 'no'})")
+    print(f"warm runs ({len(warm_s)}): median {median:.2f} s, min {min(warm_s):.2f} s"
+          f"  (compile notice: {'yes' if any('compiling' in e for _, e in warm) else 'no'})")
+    print(f"ratio first / median warm: {first / median:.2f}x  (target <= 4x)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

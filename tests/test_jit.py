@@ -1,0 +1,103 @@
+"""synsimplex.jit: lazy, cached, announced kernels (issue 13 "cold start")."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from synsimplex.jit import choose_cache_dir, kernel_group, user_cache_dir
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+# compiles (or loads) one small LiDAR kernel and reports what this process compiled
+ONE_KERNEL = """
+import json, sys
+import numpy as np
+from synsimplex.jit import compiled_kernels
+from synsimplex.lidar.obstacles import _cross
+assert _cross(0.0, 0.0, 1.0, 0.0, 0.0, 1.0) == 1.0
+print(json.dumps(compiled_kernels()))
+"""
+
+# the default detector (verified ground) on a tiny synthetic sweep: which heavy modules it loads
+VERIFIED_PATH = """
+import json, sys
+import numpy as np
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
+from synsimplex.lidar.sensors import LidarSpec
+spec = LidarSpec(name="t", beam_inclinations_rad=(0.0, -0.1, -0.2), n_cols=16, mount_height_m=1.0, max_range_m=50.0)
+ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+xyz = np.vstack([np.c_[5 * np.cos(ang), 5 * np.sin(ang), np.full(16, z)] for z in (0.0, -0.5, -1.0)])
+cloud = PointCloud(xyz=xyz.astype(np.float32), ring=None, ring_order="top_down", source="test")
+LidarDetector(spec, DetectorConfig(ground_method=sys.argv[1], min_cluster_size=1)).detect(cloud)
+print(json.dumps({"scipy.signal": "scipy.signal" in sys.modules}))
+"""
+
+
+def _run(script: str, cache_dir: Path | None, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    proc = subprocess.run([sys.executable, "-c", script, *args], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_second_process_loads_the_cache_and_compiles_nothing(tmp_path):
+    first = _run(ONE_KERNEL, tmp_path / "cache")
+    assert json.loads(first.stdout) == ["synsimplex.lidar.obstacles._cross"]
+    assert "compiling LiDAR kernels (first run only)…" in first.stderr
+    assert any((tmp_path / "cache").rglob("*.nbi")), "no cache index written"
+    second = _run(ONE_KERNEL, tmp_path / "cache")
+    assert json.loads(second.stdout) == []
+    assert "compiling" not in second.stderr  # the notice says only what really happens
+
+
+def test_a_fresh_cache_dir_compiles_again(tmp_path):
+    """The oracle of the test above can fail: another empty cache means another compile."""
+    _run(ONE_KERNEL, tmp_path / "a")
+    assert json.loads(_run(ONE_KERNEL, tmp_path / "b").stdout) == ["synsimplex.lidar.obstacles._cross"]
+
+
+@pytest.mark.slow
+def test_verified_path_does_not_import_scipy_signal():
+    # the project's own cache (filled by the rest of the suite or a first run)
+    assert json.loads(_run(VERIFIED_PATH, None, "verified").stdout) == {"scipy.signal": False}
+    # and the smoothed method, which needs Savitzky-Golay taps, does import it (the check can fail)
+    assert json.loads(_run(VERIFIED_PATH, None, "smoothed").stdout) == {"scipy.signal": True}
+
+
+def test_cache_dir_next_to_sources_when_writable(tmp_path):
+    assert choose_cache_dir(tmp_path, env={}) is None
+
+
+def test_read_only_install_caches_in_the_user_cache_dir(tmp_path, monkeypatch):
+    # (root may write anywhere, so the read-only install is what os.access reports for it)
+    monkeypatch.setattr("synsimplex.jit.os.access", lambda path, mode: path != tmp_path)
+    env = {"HOME": str(tmp_path / "home"), "XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    assert choose_cache_dir(tmp_path, env=env) == tmp_path / "xdg" / "synsimplex" / "numba"
+    assert choose_cache_dir(tmp_path / "writable", env=env) is None
+
+
+def test_numba_cache_dir_wins(tmp_path):
+    assert choose_cache_dir(tmp_path, env={"NUMBA_CACHE_DIR": "/x/y"}) == Path("/x/y")
+
+
+def test_user_cache_dir_per_platform(tmp_path):
+    home = str(tmp_path)
+    assert user_cache_dir({"HOME": home}, "linux") == tmp_path / ".cache" / "synsimplex" / "numba"
+    assert user_cache_dir({"HOME": home}, "darwin") == tmp_path / "Library" / "Caches" / "synsimplex" / "numba"
+    assert user_cache_dir({"HOME": home, "LOCALAPPDATA": home}, "win32") == tmp_path / "synsimplex" / "numba"
+
+
+def test_kernel_groups_name_the_layer():
+    assert kernel_group("synsimplex.lidar.ground") == "LiDAR"
+    assert kernel_group("synsimplex.lidar.raycast") == "LiDAR simulation"
+    assert kernel_group("synsimplex.safety.envelope") == "safety-layer"
+    assert kernel_group("synsimplex.mission.planner") == "planner"
