@@ -36,6 +36,7 @@ from highway_env.vehicle.objects import Obstacle
 from shapely.geometry import Polygon
 
 from synsimplex.integrations.gym_shield import ARCHITECTURES, SynergisticSimplexShield
+from synsimplex.progress import Progress
 
 POLICIES = ("random-discrete", "random-continuous", "idm-blind", "idm")
 PARKED_CAR = (4.5, 1.8, 1.5)  # length, width, height (m)
@@ -237,13 +238,14 @@ def run_episode(policy_name: str, seed: int, *, shield: bool, architecture: str 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--episodes", type=int, default=20, help="episodes per policy and setting (default 20)")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--episodes", type=int, default=20, help="episodes per policy and setting")
     ap.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed+1, …)")
     ap.add_argument("--policies", default=",".join(POLICIES), help=f"comma list of {', '.join(POLICIES)}")
-    ap.add_argument("--architecture", default="ss-m2s", choices=ARCHITECTURES)
+    ap.add_argument("--architecture", default="ss-m2s", choices=ARCHITECTURES, help="safety-layer architecture")
     ap.add_argument("--sensor", default="carla-64", help="LiDAR preset of the safety layer")
-    ap.add_argument("--vehicles", type=int, default=0, help="other (IDM) vehicles on the road (default 0)")
+    ap.add_argument("--vehicles", type=int, default=0, help="other (IDM) vehicles on the road")
     ap.add_argument("--duration", type=float, default=15.0, help="episode duration, s")
     args = ap.parse_args(argv)
     if args.episodes < 1:
@@ -254,20 +256,25 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"error: unknown --policies {bad}; use {', '.join(POLICIES)}", file=sys.stderr)
         return 2
+    n_rows, row = 2 * len(policies), 0
     print(f"{'policy':<18} {'shield':<8} {'obstacle hits':>13} {'collisions':>10} {'stopped':>7} {'brake frames':>12} {'s':>6}")
     for name in policies:
         for shielded in (False, True):
             t0 = time.perf_counter()
-            outs = [
-                run_episode(name, args.seed + k, shield=shielded, architecture=args.architecture,
-                            sensor=args.sensor, vehicles=args.vehicles, duration_s=args.duration)
-                for k in range(args.episodes)
-            ]
             label = args.architecture if shielded else "off"
+            outs = []
+            row += 1
+            # per-row progress on stderr (a bar on a terminal, a line every 10 s otherwise)
+            with Progress(args.episodes, f"row {row}/{n_rows} {name} shield {label}", "episodes") as progress:
+                for k in range(args.episodes):
+                    outs.append(run_episode(name, args.seed + k, shield=shielded, architecture=args.architecture,
+                                            sensor=args.sensor, vehicles=args.vehicles, duration_s=args.duration))
+                    progress.advance(note=f"{sum(o.hit_obstacle for o in outs)} obstacle hits")
             print(
                 f"{name:<18} {label:<8} {sum(o.hit_obstacle for o in outs):>7}/{len(outs):<5} "
                 f"{sum(o.collided for o in outs):>10} {sum(o.end == 'stopped' for o in outs):>7} "
-                f"{sum(o.brake_frames for o in outs):>12} {time.perf_counter() - t0:>6.1f}"
+                f"{sum(o.brake_frames for o in outs):>12} {time.perf_counter() - t0:>6.1f}",
+                flush=True,
             )
     return 0
 

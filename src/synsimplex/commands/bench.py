@@ -77,9 +77,11 @@ def bench_lidar(
     import numpy as np
 
     from synsimplex.lidar.io import read_points
-    from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector, time_detector, warm_kernels
+    from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector, warm_kernels
     from synsimplex.lidar.raycast import cast, simulate
     from synsimplex.lidar.sensors import get_sensor
+
+    from synsimplex.progress import Progress
 
     warm_kernels()
     cases = []
@@ -92,27 +94,45 @@ def bench_lidar(
     frames.append(
         (f"simulated street hdl64 64x2048, noise {noise_m:g} m", hdl64, simulate(hdl64, boxes, noise_std_m=noise_m, rng=rng))
     )
-    for name, spec, cloud in frames:
-        for method in ("verified", "smoothed"):
-            det = LidarDetector(spec, DetectorConfig(ground_method=method))
-            t = time_detector(det, cloud, repeats=repeats, warmup_runs=3)
-            t_min = time_detector(det, cloud, repeats=repeats, warmup_runs=0, stat="min")
-            n_obs = len(det.detect(cloud).obstacles)
-            cases.append(
-                {"frame": name, "points": len(cloud), "method": method, "obstacles": n_obs, "median_ms": t, "min_ms": t_min}
-            )
-    cast(hdl64, boxes)  # compile
-    times = []
-    for _ in range(max(5, repeats // 5)):
-        t0 = time.perf_counter()
-        cast(hdl64, boxes)
-        times.append(time.perf_counter() - t0)
+    with Progress(2 * len(frames) + 1, "bench lidar", "cases", interval_s=5.0) as progress:
+        for name, spec, cloud in frames:
+            for method in ("verified", "smoothed"):
+                det = LidarDetector(spec, DetectorConfig(ground_method=method))
+                median_ms, min_ms = _stage_stats(det, cloud, repeats)
+                n_obs = len(det.detect(cloud).obstacles)
+                cases.append(
+                    {"frame": name, "points": len(cloud), "method": method, "obstacles": n_obs, "median_ms": median_ms,
+                     "min_ms": min_ms}
+                )
+                progress.advance()
+        cast(hdl64, boxes)  # compile
+        times = []
+        for _ in range(max(5, repeats // 5)):
+            t0 = time.perf_counter()
+            cast(hdl64, boxes)
+            times.append(time.perf_counter() - t0)
+        progress.advance()
     med = float(np.median(times))
     rays = hdl64.n_beams * hdl64.n_cols
     return {
         "cases": cases,
         "raycast": {"sensor": "hdl64", "rays": rays, "boxes": len(boxes), "median_ms": med * 1e3, "rays_per_s": rays / med},
     }
+
+
+def _stage_stats(detector, cloud, repeats: int, warmup_runs: int = 3) -> tuple[dict[str, float], dict[str, float]]:
+    """Per-stage median and min (ms) over the same ``repeats`` timed frames after ``warmup_runs``,
+    so that no min can exceed its median."""
+    import numpy as np
+
+    from synsimplex.lidar.pipeline import STAGES
+
+    for _ in range(warmup_runs):
+        detector.detect(cloud)
+    runs = [detector.detect(cloud).timing_ms for _ in range(repeats)]
+    median = {k: float(np.median([r[k] for r in runs])) for k in STAGES}
+    fastest = {k: float(np.min([r[k] for r in runs])) for k in STAGES}
+    return median, fastest
 
 
 def _run_lidar(args: argparse.Namespace) -> int:

@@ -861,48 +861,25 @@ def spec_from_dict(data: dict, source: str = "campaign spec") -> CampaignSpec:
 
 
 class progress_bar:
-    """Context manager giving a :data:`ProgressFn` that drives a rich progress bar (episodes done,
-    rate, elapsed and remaining time, collisions so far). Quiet when stderr is not a terminal
-    unless ``always=True``, so logs of CI and batch jobs stay small."""
+    """Context manager giving a :data:`ProgressFn` that reports episodes done, rate, elapsed and
+    remaining time and the collisions so far through :class:`synsimplex.progress.Progress`: a rich
+    bar on a terminal, else a plain line on stderr at start, every ``interval_s`` and at the end
+    (``always=True`` forces the rich bar)."""
 
-    def __init__(self, total: int, label: str = "episodes", *, always: bool = False):
-        self.total = total
-        self.label = label
-        self.always = always
+    def __init__(self, total: int, label: str = "episodes", *, always: bool = False, interval_s: float = 10.0):
+        from synsimplex.progress import Progress
+
         self.collisions = 0
-        self._progress = None
-        self._task = None
+        self._progress = Progress(total, label, "episodes", interval_s=interval_s, terminal=True if always else None)
 
     def __enter__(self) -> ProgressFn:
-        import sys
-
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        console = Console(stderr=True)
-        if self.always or sys.stderr.isatty():
-            self._progress = Progress(
-                TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),
-                TextColumn("[red]{task.fields[coll]}"), console=console, transient=False,
-            )
-            self._progress.start()
-            self._task = self._progress.add_task(self.label, total=self.total, rate="", coll="")
-        self._t0 = time.perf_counter()
+        self._progress.__enter__()
         return self.update
 
     def update(self, done: int, total: int, record: dict) -> None:
         if record.get("collided"):
             self.collisions += 1
-        if self._progress is None:
-            return
-        now = time.perf_counter()
-        rate = ""
-        if done > 0:
-            rate = f"{done / max(now - self._t0, 1e-9):.1f} ep/s"
-        self._progress.update(self._task, completed=done, total=total, rate=rate,
-                              coll=f"{self.collisions} collided" if self.collisions else "")
+        self._progress.update(done, total, note=f"{self.collisions} collided" if self.collisions else "")
 
     def __exit__(self, *exc) -> None:
-        if self._progress is not None:
-            self._progress.stop()
+        self._progress.__exit__(*exc)

@@ -1,0 +1,126 @@
+"""synsimplex.progress and its users: rich bar on a terminal, plain periodic lines otherwise."""
+
+from __future__ import annotations
+
+import io
+import re
+from types import SimpleNamespace
+
+import pytest
+
+import synsimplex.progress as progress_mod
+from synsimplex.progress import Progress, format_duration, progress_line
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    c = FakeClock()
+    monkeypatch.setattr(progress_mod.time, "perf_counter", c)
+    return c
+
+
+def test_plain_lines_start_periodically_and_at_the_end(clock):
+    out = io.StringIO()
+    with Progress(100, "paper", "episodes", stream=out, interval_s=10.0) as p:
+        for k in range(1, 41):
+            clock.t += 0.5  # 2 episodes/s
+            p.update(k)
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "paper: started, 100 episodes to do"
+    # 20 s of work at one line per 10 s, then the final line
+    assert lines[1:] == [
+        "paper: 20/100 episodes (20.0 %), 2 episodes/s, elapsed 0:00:10, eta 0:00:40",
+        "paper: 40/100 episodes (40.0 %), 2 episodes/s, elapsed 0:00:20, eta 0:00:30",
+        "paper: 40/100 episodes (40.0 %), 2 episodes/s, elapsed 0:00:20, eta 0:00:30",
+    ]
+
+
+def test_plain_lines_are_throttled(clock):
+    out = io.StringIO()
+    with Progress(1000, "x", stream=out, interval_s=60.0) as p:
+        for k in range(1000):
+            clock.t += 0.01
+            p.update(k + 1)
+    assert len(out.getvalue().splitlines()) == 2  # start + end only: 10 s < 60 s
+
+
+def test_a_huge_job_says_something_at_once():
+    out = io.StringIO()
+    with Progress(100_000_000, "campaign", "episodes", stream=out):
+        assert out.getvalue() == "campaign: started, 100000000 episodes to do\n"
+
+
+def test_an_interrupted_job_says_so(clock):
+    out = io.StringIO()
+    with pytest.raises(KeyboardInterrupt):
+        with Progress(10, "study", stream=out) as p:
+            p.update(3)
+            raise KeyboardInterrupt
+    assert out.getvalue().splitlines()[-1].endswith("(stopped)")
+
+
+def test_terminal_draws_a_rich_bar():
+    out = io.StringIO()
+    with Progress(4, "bench", "cases", stream=out, terminal=True) as p:
+        p.update(4)
+    text = out.getvalue()
+    assert "bench" in text and "4/4" in text
+    assert "started" not in text  # the plain lines are for non-terminals
+
+
+def test_progress_line_fields():
+    assert progress_line("a", 0, 10, 5.0) == "a: 0/10 (0.0 %), -/s, elapsed 0:00:05, eta ?"
+    assert progress_line("a", 10, 10, 3600.0, "rows", "ok") == (
+        "a: 10/10 rows (100.0 %), 0.00278 rows/s, elapsed 1:00:00, eta 0:00:00, ok")
+    assert format_duration(3725.4) == "1:02:05"
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "3"])
+def test_bad_total_is_named(bad):
+    with pytest.raises(ValueError, match="total"):
+        Progress(bad, "x")
+
+
+def test_campaign_progress_bar_reports_collisions(clock, capsys):
+    from synsimplex.experiments.campaign import progress_bar
+
+    bar = progress_bar(3, "demo", interval_s=1.0)
+    with bar as update:
+        for k, collided in enumerate((False, True, False), start=1):
+            clock.t += 2.0
+            update(k, 3, {"collided": collided})
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "demo: started, 3 episodes to do"
+    assert err[-1].startswith("demo: 3/3 episodes (100.0 %), 0.5 episodes/s") and err[-1].endswith("1 collided")
+
+
+def test_bench_min_never_exceeds_median():
+    """bench lidar --repeats 1 used to time the min and the median on different frames."""
+    from synsimplex.commands.bench import _stage_stats
+    from synsimplex.lidar.pipeline import STAGES
+
+    totals = iter([9.0, 9.0, 9.0, 4.0, 1.0, 7.0])  # three warm-up frames, then the timed ones
+
+    class Detector:
+        def detect(self, cloud):
+            t = next(totals)
+            return SimpleNamespace(timing_ms={k: t for k in STAGES})
+
+    median, fastest = _stage_stats(Detector(), None, repeats=1)
+    assert median["total"] == fastest["total"] == 4.0
+    median, fastest = _stage_stats(Detector(), None, repeats=2, warmup_runs=0)
+    assert (median["total"], fastest["total"]) == (4.0, 1.0)
+    assert all(fastest[k] <= median[k] for k in STAGES)
+
+
+def test_plain_line_format_is_parseable():
+    line = progress_line("study regions", 5, 20, 10.0, "episodes")
+    assert re.fullmatch(r"study regions: 5/20 episodes \(25\.0 %\), 0\.5 episodes/s, elapsed 0:00:10, eta 0:00:30", line)
