@@ -130,3 +130,40 @@ def test_real_episodes_in_the_spawn_pool_match_inline_runs(tmp_path):
     drop = ("wall_s",)
     assert [{k: v for k, v in r.items() if k not in drop} for r in pooled] == \
            [{k: v for k, v in r.items() if k not in drop} for r in inline]
+
+
+def _options_hiding_their_default(parser, path=()):
+    """(command, option, default) of every option whose --help does not show its default."""
+    import argparse
+
+    flags = (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse._HelpAction, argparse._VersionAction)
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _options_hiding_their_default(sub, (*path, name))
+        elif action.option_strings and action.default not in (None, argparse.SUPPRESS) and not isinstance(action, flags):
+            text = (action.help or "").lower()
+            shown = "default" in text or f"({str(action.default).lower()})" in text
+            if not shown and not issubclass(parser.formatter_class, argparse.ArgumentDefaultsHelpFormatter):
+                yield " ".join(path), action.option_strings[-1], action.default
+
+
+# `run` is left out: its --set help (example and default) is being rewritten with the scenario keys
+HELP_COMMANDS = ("paper", "study", "bench", "detectability", "graph", "detect", "sensors", "campaign")
+
+
+@pytest.mark.parametrize("command", HELP_COMMANDS)
+def test_every_help_shows_its_defaults(command):
+    from synsimplex.cli import build_parser
+
+    hidden = [h for h in _options_hiding_their_default(build_parser()) if h[0].split(" ")[0] == command]
+    assert hidden == []
+
+
+def test_help_default_check_can_fail():
+    import argparse
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--gap", type=float, default=0.0, help="ground clearance, m")
+    p.add_argument("--step", type=float, default=0.1, help="spacing, m (0.1)")
+    assert list(_options_hiding_their_default(p)) == [("", "--gap", 0.0)]

@@ -203,3 +203,20 @@ def test_cli_dynamic_small_run(tmp_path):
     assert set(summary["studies"]) == {"moving_away", "crossing"}
     rec = json.loads((out / "records.jsonl").read_text().splitlines()[0])
     assert rec["command"].startswith("synsimplex run --scenario") and "crossing_class" in rec
+
+
+def test_cli_study_without_out_writes_to_the_default_folder(tmp_path, monkeypatch, capsys):
+    """The tour runs `synsimplex study dynamic` as written: no --out (issue 13)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", "dynamic", "--runs", "1", "--jobs", "1", "--architectures", "ml"]) == 0
+    out = tmp_path / "runs" / "study-dynamic"
+    summary = json.loads((out / "summary.json").read_text())
+    assert "--out runs/study-dynamic " in summary["meta"]["command"]
+    captured = capsys.readouterr()
+    assert "-> runs/study-dynamic/" in captured.out
+    assert "study dynamic: started" in captured.err  # progress, not on a terminal: plain lines
+
+
+def test_cli_study_blank_out_is_an_error(tmp_path, capsys):
+    assert main(["study", "dynamic", "--out", " "]) == 2
+    assert "--out must name a folder, got ' '" in capsys.readouterr().err

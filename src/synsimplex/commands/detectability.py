@@ -45,13 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--sensor", required=True, help="preset name (see `synsimplex sensors`) or a YAML/JSON spec file")
-    p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal threshold (10)")
-    p.add_argument("--ground-method", choices=("verified", "smoothed"), default="verified")
+    p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal threshold, deg (default 10)")
+    p.add_argument("--ground-method", choices=("verified", "smoothed"), default="verified", help="ground-removal method (default verified)")
     p.add_argument("--width", type=_width, default=1.8, metavar="M",
                    help="obstacle face width, m (1.8), or 'none' for VOD's one-column model")
     p.add_argument("--min-points", type=int, default=10, metavar="N", help="minimum cluster size, pixels (10)")
-    p.add_argument("--gap", type=float, default=0.0, metavar="M", help="ground clearance of the obstacle bottom, m")
-    p.add_argument("--beta", type=float, default=10.0, metavar="DEG", help="depth-clustering threshold (10)")
+    p.add_argument("--gap", type=float, default=0.0, metavar="M", help="ground clearance of the obstacle bottom, m (default 0.0)")
+    p.add_argument("--beta", type=float, default=10.0, metavar="DEG", help="depth-clustering threshold, deg (default 10)")
     p.add_argument("--x-min", type=float, default=None, metavar="M", help="line range start (first ground return)")
     p.add_argument("--x-max", type=float, default=None, metavar="M", help="line range end (where h_req exceeds 1 m)")
     p.add_argument("--pieces", type=int, default=None, metavar="N", help="also fit N piecewise lines over the range")
@@ -63,7 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"processing + actuation latency, s ({DEFAULT_LATENCY_S}); the LiDAR period is added")
     p.add_argument("--overhang", type=float, default=2.4, metavar="M", help="sensor to front bumper, m (2.4)")
     p.add_argument("--mount-height", type=float, default=None, metavar="M", help="override the sensor mount height")
-    p.add_argument("--curve-step", type=float, default=0.1, metavar="M", help="spacing of the printed curve, m")
+    p.add_argument("--curve-step", type=float, default=0.1, metavar="M", help="spacing of the printed curve, m (default 0.1)")
     p.add_argument("--sweep", action="store_true",
                    help="ray-cast a distance x height grid of boxes, run the detector and report misses/tightness")
     p.add_argument("--vod-reference", action="store_true",

@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="NODE=0|1,...",
-        help="fix node faults as an intervention, e.g. --evidence B=1,D_M=1 (repeatable)",
+        help="fix node faults as an intervention, e.g. --evidence B=1,D_M=1 (repeatable; default: none)",
     )
     c.add_argument("--json", action="store_true", help="print one JSON object (see docs/faultgraph.md)")
     c.add_argument("--plot", metavar="GRAPH.png", help="draw the DAG coloured by class to this PNG")

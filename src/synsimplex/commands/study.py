@@ -42,7 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("which", choices=("regions", "dynamic"), help="the study")
     p.add_argument("--runs", type=int, default=30, help="seeds per cell / scenario (default 30)")
-    p.add_argument("--out", default=None, metavar="DIR", help="output folder (records.jsonl, summary.json, table.md, runs.csv)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder: records.jsonl, summary.json, table.md, runs.csv (default runs/study-WHICH, "
+                        "e.g. runs/study-regions)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all usable CPUs)")
     p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--architectures", default="ml,ps,ss-m2s,ss", help="architectures (default ml,ps,ss-m2s,ss)")
@@ -50,7 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--regions", default="r1,r2,r3", help="regions: regions to run (default r1,r2,r3)")
     p.add_argument("--kinds", default="shift,drift,heading", help="regions: lane-fault kinds (default shift,drift,heading)")
     p.add_argument("--channels", default="m2s,planner",
-                   help="regions: consumers of the faulty lanes: m2s (safety-layer zones), planner (ML lane semantics)")
+                   help="regions: consumers of the faulty lanes: m2s (safety-layer zones), planner (ML lane semantics) "
+                        "(default m2s,planner)")
     p.add_argument("--reproduce", default=None, metavar="CELL/ARCH/SEED",
                    help="regions: run one episode (e.g. exp1-r2-shift/ss-m2s/4) and print its record as JSON")
     p.add_argument("--trace", action="store_true", help="write per-episode traces to DIR/traces")
@@ -125,9 +128,9 @@ def _run(args: argparse.Namespace) -> int:
         return fail(f"--seed must be >= 0, got {args.seed}")
     if args.reproduce is not None:
         return _reproduce(args)
-    if not args.out or not str(args.out).strip():
-        return fail("--out is required (the output folder)")
-    out = Path(args.out)
+    if args.out is not None and not str(args.out).strip():
+        return fail(f"--out must name a folder, got {args.out!r}")
+    out = Path(args.out) if args.out is not None else Path("runs") / f"study-{args.which}"
     if out.exists() and not out.is_dir():
         return fail(f"--out {str(out)!r} exists and is not a folder")
 
@@ -165,7 +168,7 @@ def _run(args: argparse.Namespace) -> int:
         status = 2 if "already holds" in str(exc) else 1
         return fail(str(exc), status)
 
-    command = (f"synsimplex study {args.which} --runs {args.runs} --out {args.out} --seed {args.seed} --jobs {jobs}"
+    command = (f"synsimplex study {args.which} --runs {args.runs} --out {out} --seed {args.seed} --jobs {jobs}"
                f" --architectures {args.architectures}")
     if args.which == "regions":
         command += f" --experiments {args.experiments} --regions {args.regions} --kinds {args.kinds} --channels {args.channels}"
