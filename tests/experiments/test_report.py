@@ -131,3 +131,111 @@ def test_gif(tmp_path):
     with pytest.raises(ValueError, match="frame 1 has shape"):
         write_gif([frames[0], np.zeros((5, 5, 3), np.uint8)], tmp_path / "b.gif")
     assert not (tmp_path / "b.gif").exists()
+
+
+# --- figures a reader can trust (issue 13) ------------------------------------------------------
+def _five_runs_two_hidden():
+    """Five traces where PS = SS(S2M) and SS(M2S) = SS exactly (as in Exp 2 seed 0)."""
+    t = [0.1 * k for k in range(60)]
+    brake = {"t": t, "speed": [max(0.0, 20 - 0.5 * x) for x in range(60)], "distance_to_obstacle": [90 - x for x in range(60)]}
+    swerve = {"t": t, "speed": [20 - 0.05 * x for x in range(60)], "distance_to_obstacle": [90 - 1.5 * x for x in range(60)]}
+    ml = {"t": t, "speed": [20.0] * 60, "distance_to_obstacle": [90 - 2 * x for x in range(60)]}
+    return {"ml": ml, "ps": brake, "ss-m2s": swerve, "ss-s2m": dict(brake), "ss": dict(swerve)}
+
+
+def _style(line):
+    return line.get_color(), line.get_marker(), tuple(line._unscaled_dash_pattern[1] or ())
+
+
+def _overlaps_any_axes(fig, legend):
+    fig.canvas.draw()
+    box = legend.get_window_extent()
+    return any(box.overlaps(ax.get_window_extent()) for ax in fig.axes)
+
+
+def test_runs_figure_keeps_identical_runs_visible():
+    import matplotlib.pyplot as plt
+
+    from synsimplex.experiments.plots import runs_figure
+
+    fig = runs_figure(_five_runs_two_hidden(), v_max_safe_mps=18.0)
+    try:
+        lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines() if not ln.get_label().startswith("_")}
+        archs = [lb for lb in lines if lb != "v_max_safe"]
+        assert archs == ["ML", "PS", "SS(M2S)", "SS(S2M) (= PS)", "SS(M2S+S2M) (= SS(M2S))"]
+        styles = [_style(lines[a]) for a in archs]
+        for k in range(3):  # colour, marker and dash pattern each differ between every two runs
+            assert len({s[k] for s in styles}) == len(styles), k
+        # a run drawn over an identical one puts its markers elsewhere and is drawn thinner
+        for top, under in (("SS(S2M) (= PS)", "PS"), ("SS(M2S+S2M) (= SS(M2S))", "SS(M2S)")):
+            assert lines[top].get_markevery() != lines[under].get_markevery()
+            assert lines[top].get_linewidth() < lines[under].get_linewidth()
+        legend = fig.legends[0]
+        assert [t.get_text() for t in legend.get_texts()] == [*archs, "v_max_safe"]
+        assert not _overlaps_any_axes(fig, legend)
+    finally:
+        plt.close(fig)
+
+
+def test_legend_overlap_check_can_fail():
+    """The oracle above: a legend placed inside the axes (the old layout) is caught."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.bar([0, 1], [1.0, 0.5], label="brake")
+    try:
+        assert _overlaps_any_axes(fig, ax.legend())
+    finally:
+        plt.close(fig)
+
+
+def test_interventions_legend_is_off_the_bars():
+    import matplotlib.pyplot as plt
+
+    from synsimplex.experiments.plots import interventions_figure
+
+    groups = {a: {"occurred": {"brake": 1.0, "speed_cap": 1.0, "throttle_release": 1.0},
+                  "interventions": {"brake": 52.0, "speed_cap": 61.0}} for a in ("ps", "ss", "ss-m2s")}
+    groups["ml"] = {"occurred": {}, "interventions": {}}
+    fig = interventions_figure(groups)
+    try:
+        assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
+        assert not _overlaps_any_axes(fig, fig.legends[0])
+        assert [t.get_text() for t in fig.legends[0].get_texts()] == ["throttle release", "brake", "speed cap"]
+        # the all-zero ML group is labelled, not left blank
+        assert "none" in [t.get_text() for t in fig.axes[0].texts]
+    finally:
+        plt.close(fig)
+
+
+def test_gif_frames_carry_title_time_and_legend(tmp_path):
+    import imageio.v2 as imageio
+
+    from synsimplex.experiments.plots import HEADER_PX
+
+    frames = [np.full((60, 400, 3), 100, dtype=np.uint8) for _ in range(3)]
+    legend = [("none", (50, 200, 0)), ("brake", (220, 30, 30))]
+    captions = [f"t = {k * 0.5:.2f} s   safety layer: none" for k in range(3)]
+    path = write_gif(frames, tmp_path / "l.gif", fps=5, title="exp2, SS(M2S)", captions=captions, legend=legend)
+    back = [np.asarray(f)[..., :3].astype(int) for f in imageio.mimread(path)]
+    assert back[0].shape[:2] == (60 + HEADER_PX, 400)
+    header = [f[:HEADER_PX] for f in back]
+    assert (header[0].sum(-1) < 200).sum() > 50  # dark text pixels in the white band
+    assert np.array_equal(header[0][:20], header[2][:20])  # the same title on every frame
+    assert not np.array_equal(header[0][20:], header[2][20:])  # the time changes
+    for rgb in (c for _, c in legend):  # the swatches
+        assert (np.abs(header[0] - np.array(rgb)).sum(-1) < 40).any(), rgb
+    assert np.array_equal(back[1][HEADER_PX:], np.full((60, 400, 3), 100))  # the picture itself untouched
+    with pytest.raises(ValueError, match="2 captions for 3 frames"):
+        write_gif(frames, tmp_path / "m.gif", captions=captions[:2])
+
+
+def test_animation_captions_follow_the_rendered_ticks():
+    from synsimplex.commands.paper import _frame_captions
+
+    trace = {"t": [0.05 * k for k in range(7)], "level": ["none"] * 3 + ["brake"] * 4}
+    caps = _frame_captions(trace, 5, 2)  # ticks 0, 2, 4, 6 and the final one (6)
+    assert caps[0] == "t =  0.00 s   safety layer: none"
+    assert caps[2] == "t =  0.20 s   safety layer: brake"
+    assert caps[-1] == "t =  0.30 s   safety layer: brake"
+    assert _frame_captions(None, 5, 2) is None

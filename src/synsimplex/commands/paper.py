@@ -191,19 +191,37 @@ def _clear_previous(records_path: Path, trace_dir: Path) -> None:
 
 
 def _animation(out: Path, tasks, write_gif) -> Path | None:
-    """Render the ANIMATION_RUN episode with highway-env into OUT/animation.gif."""
-    from synsimplex.sim.runner import run_episode
+    """Render the ANIMATION_RUN episode with highway-env into OUT/animation.gif, each frame
+    labelled with the experiment, the architecture, the time (s) and the safety-layer level, and
+    the legend of the ego's colour (= that level)."""
+    from synsimplex.experiments.plots import ARCH_LABELS
+    from synsimplex.progress import status
+    from synsimplex.sim.runner import LEVEL_COLORS, run_episode
     from synsimplex.sim.scenarios import load_scenario
 
     study, arch = ANIMATION_RUN
     task = next((t for t in tasks if t.experiment == study and t.architecture == arch), None)
     if task is None:
         return None
-    result = run_episode(load_scenario(task.scenario, dict(task.overrides) or None), arch, task.seed,
-                         trace=False, render=True)
+    status(f"rendering the animation ({study}, {arch}, seed {task.seed})")
+    scenario = load_scenario(task.scenario, dict(task.overrides) or None)
+    result = run_episode(scenario, arch, task.seed, trace=True, render=True)
     frames = getattr(result, "frames", None)
     if not frames:
         print("warning: highway-env returned no frames; animation skipped", file=sys.stderr)
         return None
-    return write_gif(frames, out / "animation.gif", fps=max(1.0, len(frames) / max(result.time_s, 1e-6)))
+    captions = _frame_captions(result.trace, len(frames), scenario.sim.render_every)
+    title = f"{study}, {ARCH_LABELS.get(arch, arch)} ({arch}), seed {task.seed}: {task.scenario}"
+    legend = [(level.replace("_", " "), LEVEL_COLORS[level]) for level in ("none", "throttle_release", "brake")]
+    return write_gif(frames, out / "animation.gif", fps=max(1.0, len(frames) / max(result.time_s, 1e-6)),
+                     title=title, captions=captions, legend=legend)
 
+
+def _frame_captions(trace: dict | None, n_frames: int, render_every: int) -> list[str] | None:
+    """"t = 3.20 s   safety layer: brake" per frame: frame k is tick k * render_every, the last one
+    the final tick (sim/runner.py renders so)."""
+    if not trace or not trace.get("t"):
+        return None
+    ts, levels = trace["t"], trace.get("level") or ["?"] * len(trace["t"])
+    rows = [min(k * render_every, len(ts) - 1) for k in range(n_frames - 1)] + [len(ts) - 1]
+    return [f"t = {float(ts[i]):5.2f} s   safety layer: {str(levels[i]).replace('_', ' ')}" for i in rows]

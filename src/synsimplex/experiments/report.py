@@ -11,7 +11,7 @@ reader never sees half a table and an interrupted run leaves the previous file i
 * :func:`write_runs_csv` — ``runs.csv``, one row per episode.
 * :func:`plot_runs` — speed and obstacle distance over time of one Exp 2 run per architecture.
 * :func:`plot_interventions` — mean safety-layer interventions per run by level, Exp 2.
-* :func:`write_gif` — an animation of rendered frames.
+* :func:`write_gif` — an animation of rendered frames (the figures live in :mod:`synsimplex.experiments.plots`).
 """
 
 from __future__ import annotations
@@ -20,25 +20,22 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from synsimplex.experiments.campaign import _json_default, atomic_write_text, publish
+from synsimplex.experiments.campaign import _json_default, atomic_write_text
+from synsimplex.experiments.plots import (  # noqa: F401  (re-exported: the report's figures)
+    ARCH_LABELS,
+    plot_interventions,
+    plot_runs,
+    write_gif,
+)
 from synsimplex.sim.metrics import ARCHITECTURE_ORDER, BRANCHES, INTERVENTION_LEVELS, as_record, counts, summarize
 
 #: Study keys of summary.json, in report order.
 STUDIES: tuple[str, ...] = ("exp1", "exp2", "s2m")
 
-ARCH_LABELS: dict[str, str] = {
-    "ml": "ML",
-    "ps": "PS",
-    "ss-m2s": "SS(M2S)",
-    "ss-s2m": "SS(S2M)",
-    "ss": "SS(M2S+S2M)",
-}
 
 #: Leading runs.csv columns, in this order; the rest follow sorted.
 CSV_HEAD: tuple[str, ...] = (
@@ -202,145 +199,6 @@ def write_runs_csv(records: Iterable[Any], path: Path | str) -> Path:
     """Write :func:`runs_csv` to ``path`` (atomic)."""
     atomic_write_text(Path(path), runs_csv(records))
     return Path(path)
-
-
-# ----------------------------------------------------------------------------------------------
-# Plots (matplotlib, Agg backend: no display needed).
-
-
-def _atomic_savefig(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-#: Trace keys tried, in order, for time (s), ego speed (m/s) and distance to the obstacle (m).
-#: (sim/runner.py TRACE_FIELDS: ``t``, ``speed``, ``distance_to_obstacle``, ``speed_cap``.)
-TIME_KEYS = ("t", "t_s", "time_s")
-SPEED_KEYS = ("speed", "speed_mps", "ego_speed_mps")
-DISTANCE_KEYS = ("distance_to_obstacle", "obstacle_distance_m", "distance_m")
-LEVEL_KEYS = ("level",)
-
-
-def _series(trace: Mapping[str, Sequence], keys: Sequence[str]) -> list | None:
-    for k in keys:
-        if k in trace and trace[k] is not None and len(trace[k]):
-            return list(trace[k])
-    return None
-
-
-def plot_runs(traces: Mapping[str, Mapping[str, Sequence]], path: Path | str, *, title: str = "Exp 2: one run per architecture",
-              v_max_safe_mps: float | None = None) -> Path:
-    """Speed (m/s) and distance to the obstacle (m) over time (s) of one run per architecture on
-    one figure (paper Fig. "Example run from Exp. 2"). ``traces`` maps architecture → trace dict."""
-    plt = _pyplot()
-    fig, (ax_v, ax_d) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for arch in sorted(traces, key=lambda a: ARCHITECTURE_ORDER.index(a) if a in ARCHITECTURE_ORDER else 99):
-        tr = traces[arch]
-        t = _series(tr, TIME_KEYS)
-        if t is None:
-            raise ValueError(f"trace of {arch!r} has no time series (one of {', '.join(TIME_KEYS)})")
-        label = ARCH_LABELS.get(arch, arch)
-        v = _series(tr, SPEED_KEYS)
-        if v is not None:
-            ax_v.plot(t[: len(v)], v, label=label)
-        d = _series(tr, DISTANCE_KEYS)
-        if d is not None:
-            ax_d.plot(t[: len(d)], [math.nan if x is None else x for x in d], label=label)
-        lv = _series(tr, LEVEL_KEYS)
-        if lv is not None and v is not None:  # mark the ticks where the safety layer intervened
-            for level, marker in (("throttle_release", "o"), ("brake", "x")):
-                idx = [i for i, x in enumerate(lv[: len(v)]) if x == level]
-                if idx:
-                    ax_v.scatter([t[i] for i in idx], [v[i] for i in idx], marker=marker, s=12,
-                                 color=ax_v.lines[-1].get_color(), zorder=3)
-    if v_max_safe_mps is not None and math.isfinite(v_max_safe_mps):
-        ax_v.axhline(v_max_safe_mps, color="k", ls="--", lw=1, label="v_max_safe")
-    ax_v.set_ylabel("ego speed, m/s  (o throttle release, x brake)")
-    ax_d.set_ylabel("distance to obstacle, m")
-    ax_d.set_xlabel("time, s")
-    ax_v.set_title(title)
-    for ax in (ax_v, ax_d):
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
-    try:
-        return _atomic_savefig(fig, Path(path))
-    finally:
-        plt.close(fig)
-
-
-def plot_interventions(groups: Mapping[str, Mapping[str, Any]], path: Path | str, *,
-                       title: str = "Exp 2: safety-layer interventions") -> Path:
-    """Grouped bars per architecture of one study (paper Fig. "Analysis of safety layer
-    interventions in Exp. 2"): left, the share of runs in which each intervention level
-    (throttle release, brake, speed cap) occurred; right, the mean control ticks per run at each
-    level. ``groups`` = ``summary["exp2"]``."""
-    plt = _pyplot()
-    levels = [lv for lv in INTERVENTION_LEVELS if lv != "none"]
-    archs = [a for a in _archs({"g": groups}, ARCHITECTURE_ORDER) if a in groups]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    width = 0.8 / max(1, len(levels))
-    for ax, field, ylabel in ((axes[0], "occurred", "share of runs with the level"),
-                              (axes[1], "interventions", "mean control ticks per run")):
-        for j, level in enumerate(levels):
-            xs = [i + (j - (len(levels) - 1) / 2) * width for i in range(len(archs))]
-            ys = [groups[a].get(field, {}).get(level, 0.0) for a in archs]
-            ax.bar(xs, ys, width=width, label=level.replace("_", " "))
-        ax.set_xticks(range(len(archs)), [ARCH_LABELS.get(a, a) for a in archs], fontsize=8)
-        ax.set_ylabel(ylabel)
-        ax.grid(axis="y", alpha=0.3)
-    axes[0].set_ylim(0, 1.05)
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    try:
-        return _atomic_savefig(fig, Path(path))
-    finally:
-        plt.close(fig)
-
-
-def write_gif(frames: Sequence[Any], path: Path | str, *, fps: float = 10.0) -> Path:
-    """Write RGB frames ((H, W, 3) uint8 arrays, e.g. highway-env renders) as a looping GIF (atomic)."""
-    import imageio.v2 as imageio
-    import numpy as np
-
-    if not frames:
-        raise ValueError("write_gif: no frames to write (run the episode with render=True)")
-    arrays = [np.asarray(f) for f in frames]
-    for i, a in enumerate(arrays):
-        if a.ndim != 3 or a.shape[2] not in (3, 4) or a.shape[:2] != arrays[0].shape[:2]:
-            raise ValueError(f"write_gif: frame {i} has shape {a.shape}, expected {arrays[0].shape[:2] + (3,)}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)
-    os.close(fd)
-    try:
-        imageio.mimsave(tmp, [a[..., :3].astype(np.uint8) for a in arrays], format="GIF",
-                        duration=1000.0 / fps, loop=0)
-        publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def load_trace(trace_dir: Path | str, record: Mapping[str, Any]) -> dict | None:
