@@ -94,12 +94,12 @@ def test_campaign_progress_bar_reports_collisions(clock, capsys):
 
     bar = progress_bar(3, "demo", interval_s=1.0)
     with bar as update:
-        for k, collided in enumerate((False, True, False), start=1):
+        for k, (arch, collided) in enumerate((("ml", False), ("ml", True), ("ss", True)), start=1):
             clock.t += 2.0
-            update(k, 3, {"collided": collided})
+            update(k, 3, {"architecture": arch, "collided": collided})
     err = capsys.readouterr().err.splitlines()
     assert err[0] == "demo: started, 3 episodes to do"
-    assert err[-1].startswith("demo: 3/3 episodes (100.0 %), 0.5 episodes/s") and err[-1].endswith("1 collided")
+    assert err[-1].startswith("demo: 3/3 episodes (100.0 %), 0.5 episodes/s") and err[-1].endswith("1 collided under a safety layer, 1 under ML")
 
 
 def test_bench_min_never_exceeds_median():

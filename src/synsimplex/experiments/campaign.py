@@ -870,6 +870,7 @@ class progress_bar:
         from synsimplex.progress import Progress
 
         self.collisions = 0
+        self.ml_collisions = 0
         self._progress = Progress(total, label, "episodes", interval_s=interval_s, terminal=True if always else None)
 
     def __enter__(self) -> ProgressFn:
@@ -879,7 +880,12 @@ class progress_bar:
     def update(self, done: int, total: int, record: dict) -> None:
         if record.get("collided"):
             self.collisions += 1
-        self._progress.update(done, total, note=f"{self.collisions} collided" if self.collisions else "")
+            if record.get("architecture") == "ml":
+                self.ml_collisions += 1
+        note = ""
+        if self.collisions:  # ML alone is expected to collide (the injected fault); say which is which
+            note = f"{self.collisions - self.ml_collisions} collided under a safety layer, {self.ml_collisions} under ML"
+        self._progress.update(done, total, note=note)
 
     def __exit__(self, *exc) -> None:
         self._progress.__exit__(*exc)
