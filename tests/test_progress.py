@@ -35,12 +35,17 @@ def test_plain_lines_start_periodically_and_at_the_end(clock):
             p.update(k)
     lines = out.getvalue().splitlines()
     assert lines[0] == "paper: started, 100 episodes to do"
-    # 20 s of work at one line per 10 s, then the final line
+    # 20 s of work at one line per 10 s; the final line is not repeated (the last update wrote it)
     assert lines[1:] == [
         "paper: 20/100 episodes (20.0 %), 2 episodes/s, elapsed 0:00:10, eta 0:00:40",
         "paper: 40/100 episodes (40.0 %), 2 episodes/s, elapsed 0:00:20, eta 0:00:30",
-        "paper: 40/100 episodes (40.0 %), 2 episodes/s, elapsed 0:00:20, eta 0:00:30",
     ]
+    out = io.StringIO()
+    with Progress(100, "paper", "episodes", stream=out, interval_s=10.0) as p:
+        for k in range(1, 42):
+            clock.t += 0.5
+            p.update(k)
+    assert out.getvalue().splitlines()[-1] == "paper: 41/100 episodes (41.0 %), 2 episodes/s, elapsed 0:00:20, eta 0:00:30"
 
 
 def test_plain_lines_are_throttled(clock):

@@ -68,6 +68,7 @@ class Progress:
         self._bar: Any = None
         self._task: Any = None
         self._t0 = self._last = 0.0
+        self._written = -1  # the count of the last plain line written
 
     def __enter__(self) -> Progress:
         self._t0 = time.perf_counter()
@@ -103,6 +104,7 @@ class Progress:
         elif now - self._last >= self.interval_s:
             self._last = now
             self._write(progress_line(self.label, self.done, self.total, now - self._t0, self.unit, self.note))
+            self._written = self.done
 
     def advance(self, n: int = 1, note: str | None = None) -> None:
         """One more (or ``n`` more) finished items."""
@@ -111,7 +113,7 @@ class Progress:
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
             self._bar.stop()
-        else:
+        elif exc[0] is not None or self._written != self.done:  # (not the line just written again)
             line = progress_line(self.label, self.done, self.total, time.perf_counter() - self._t0, self.unit, self.note)
             self._write(line + (" (stopped)" if exc[0] is not None else ""))
 
