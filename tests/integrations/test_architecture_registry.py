@@ -44,7 +44,7 @@ def test_registry_shape():
         pytest.param(layer, "_ARCH_FLAGS", "FLAGS", marks=PENDING),
         pytest.param(scenarios, "ARCHITECTURES", "ARCHITECTURES", marks=PENDING),
         pytest.param(metrics, "ARCHITECTURE_ORDER", "ARCHITECTURES", marks=PENDING),
-        pytest.param(report, "ARCH_LABELS", "LABELS", marks=PENDING),
+        pytest.param(report, "ARCH_LABELS", "LABELS"),
     ],
 )
 def test_every_definition_site_is_the_registry_object(module, name, registry_name):

@@ -57,6 +57,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from synsimplex.architectures import LABELS
 from synsimplex.experiments.campaign import EpisodeTask, finish_record, fingerprint, resolved_fingerprint
 from synsimplex.mission.types import Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
 
@@ -699,8 +700,7 @@ def _cell_sort_key(name: str) -> tuple:
     return (exp, REGIONS.index(region), LANE_FAULT_KINDS.index(kind) if kind else -1)
 
 
-ARCH_LABELS: dict[str, str] = {"ml": "ML", "ps": "PS", "ss-m2s": "SS(M2S)", "ss-s2m": "SS(S2M)", "ss": "SS(M2S+S2M)",
-                               ZONES_ONLY: "SS(M2S) zones only"}
+ARCH_LABELS: dict[str, str] = {**LABELS, ZONES_ONLY: "SS(M2S) zones only"}
 
 
 def _cell_text(c: Mapping[str, Any]) -> str:

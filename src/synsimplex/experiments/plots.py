@@ -21,16 +21,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from synsimplex.architectures import LABELS as ARCH_LABELS  # display labels, defined once
 from synsimplex.experiments.campaign import publish
 from synsimplex.sim.metrics import ARCHITECTURE_ORDER, INTERVENTION_LEVELS
 
-ARCH_LABELS: dict[str, str] = {
-    "ml": "ML",
-    "ps": "PS",
-    "ss-m2s": "SS(M2S)",
-    "ss-s2m": "SS(S2M)",
-    "ss": "SS(M2S+S2M)",
-}
 
 #: colour, line style, marker per architecture: no two alike in any of the three.
 ARCH_STYLES: dict[str, tuple[str, Any, str]] = {
