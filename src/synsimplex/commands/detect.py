@@ -115,7 +115,10 @@ def _run(args: argparse.Namespace) -> int:
             max_cluster_size=args.max_cluster,
         )
         cloud = read_points(scan, args.format)
-        detector = LidarDetector(spec, config, warmup=True)  # timings without JIT / cache loading
+        detector = LidarDetector(spec, config)
+        # an untimed first pass compiles (or loads from numba's cache) only the kernels this
+        # configuration runs, so the reported timings exclude JIT / cache loading
+        detector.detect(cloud)
         detection = detector.detect(cloud)
     except (SpecError, ConfigError, PointCloudError) as exc:
         return fail(str(exc))
