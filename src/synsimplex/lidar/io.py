@@ -138,10 +138,33 @@ def _records(data: bytes, n_values: int, path: str | os.PathLike[str], fmt: str)
 
 
 # --- readers ------------------------------------------------------------------------------
-def read_kitti_bin(path: str | os.PathLike[str]) -> PointCloud:
-    """Read a KITTI Velodyne scan: float32 × 4 (x, y, z m, intensity) per point, no ring."""
+# --- KITTI loader (lidargeo: ring recovery, lidar/rings.py) -------------------------------
+def read_kitti_bin(path: str | os.PathLike[str], *, recover_rings: bool = True) -> PointCloud:
+    """Read a KITTI Velodyne scan: float32 × 4 (x, y, z m, intensity) per point, no ring field.
+
+    With ``recover_rings`` (default) the laser index is recovered from the native point order
+    (laser by laser, :func:`synsimplex.lidar.rings.recover_rings_from_order`; ring 0 = top laser,
+    ``top_down``). When the order is not native the cloud has no ring (the projection bins by
+    inclination) and a :class:`UserWarning` names the file and the reason.
+    """
+    import warnings
+
+    from synsimplex.lidar.rings import recover_rings_from_order
+
     arr = _records(_read_bytes(path, "kitti"), 4, path, "kitti")
-    return PointCloud(xyz=arr[:, :3], intensity=arr[:, 3], ring=None, ring_order="top_down", source=str(path))
+    ring = None
+    if recover_rings:
+        found = recover_rings_from_order(arr[:, :3])
+        ring = found.ring
+        if ring is None:
+            warnings.warn(
+                f"kitti file {str(path)!r}: laser index not recoverable from the point order ({found.reason}); "
+                "binning by inclination against the sensor's nominal beam table",
+                UserWarning,
+                stacklevel=2,
+            )
+    return PointCloud(xyz=arr[:, :3], intensity=arr[:, 3], ring=ring, ring_order="top_down", source=str(path))
+# --- end of KITTI loader -------------------------------------------------------------------
 
 
 def read_nuscenes_bin(path: str | os.PathLike[str]) -> PointCloud:
