@@ -153,3 +153,37 @@ def test_smoothed_guarantee_dense(name):
     spec = get_sensor(name)
     rows, req = _grid(spec, "smoothed", (0.5, 1.0, 1.8, 2.5), (0.0, 0.04), 24, HEIGHTS, seed=6)
     _check(spec, "smoothed", rows, req)
+
+
+# --- noise_aware: the guarantee under bounded range noise ---------------------------------------
+def _check_noisy(spec, method, rows, req, bound, seed=0):
+    cfg = DetectorConfig(ground_method=method)
+    found = D.sweep_detection(spec, rows, config=cfg, range_noise_bound_m=bound, seed=seed)
+    top = rows[:, 4] + rows[:, 5]
+    missed = np.flatnonzero((top >= req) & ~found)
+    return missed, found
+
+
+@pytest.mark.parametrize("name", ["hdl64", "hdl32"])
+def test_noise_aware_guarantee_under_bounded_noise(name):
+    """Boxes on (h_req + 1 mm) and above the noise-aware curve, every return's range off by ±σ
+    (the sensor's stated bound, random signs = the analysis' worst cases): none missed."""
+    from synsimplex.lidar.ground import range_noise_bound_m
+
+    spec = get_sensor(name)
+    sigma = range_noise_bound_m(spec)
+    rows, req = _grid(spec, "noise_aware", (1.0, 1.8), (0.0, 1.2), 10, HEIGHTS, seed=5, x_max=40.0)
+    for seed in (0, 1):
+        missed, _ = _check_noisy(spec, "noise_aware", rows, req, sigma, seed)
+        detail = [tuple(np.round(rows[i], 3)) + (round(float(req[i]), 3),) for i in missed[:5]]
+        assert missed.size == 0, f"{name}: {missed.size} guaranteed obstacles missed under ±{sigma} m, e.g. {detail}"
+
+
+def test_noise_aware_curve_needs_its_noise_terms():
+    """Mutant: the noise-aware detector judged by the noise-free verified curve (no restart
+    tolerance, no noise slack in h_req) misses obstacles the mutant curve claims — so the terms
+    added to the derivation are needed, and the sweep above can fail."""
+    spec = get_sensor("hdl64")
+    rows, req = _grid(spec, "verified", (1.0, 1.8), (0.0, 1.2), 10, HEIGHTS, seed=5, x_max=40.0)
+    missed, _ = _check_noisy(spec, "noise_aware", rows, req, 0.02)
+    assert missed.size > 0

@@ -55,10 +55,13 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.sensors import LidarSpec
 
-GroundMethod = Literal["verified", "smoothed"]
-METHODS = ("verified", "smoothed")
+GroundMethod = Literal["verified", "smoothed", "noise_aware"]
+METHODS = ("verified", "smoothed", "noise_aware")
+#: ``noise_aware``: the lowest-pixel / restart tolerance the analysis assumes (DetectorConfig default)
+NOISE_AWARE_TOL_M = 0.2
 #: windows are widened by this much (m) so that float32 rounding of a return at a breakpoint
 #: cannot flip a decision outside the analysed interval
 ROUNDING_M = 1e-3
@@ -151,6 +154,18 @@ class _Geometry:
     rho_ground: np.ndarray  # (R,) horizontal distance of that ground return, m (inf if none)
     breakpoints: np.ndarray  # sorted ρ where the one-column structure may change, m
     extra_rows: int  # 1 for the smoothed method (one beam higher)
+    noise_m: float = 0.0  # noise_aware: the range-error bound σ (m); 0 = noise-free verified rule
+    sinb: np.ndarray | None = None  # (R,) |sin| of the inclinations (noise slacks)
+    restart_tol_m: float = -1.0  # noise_aware: face returns at most this high may restart as ground
+
+
+def _pair_slack(sigma, tan_thr, sin_a, cos_a, sin_b, cos_b):
+    """Worst-case slack (m) of the noise-aware pair test for two returns on beams a, b with range
+    errors |e| ≤ σ: the test ``|Δz| − ε_z < tanθ·(|Δρ| + ε_ρ)`` (ε_z = σ(|sin a| + |sin b|),
+    ε_ρ = σ(cos a + cos b)) can pass for a true segment with |Δz| < tanθ·|Δρ| + slack,
+    slack = 2σ(|sin a| + |sin b|) + 2σ·tanθ·(cos a + cos b): the errors themselves move Δz and Δρ
+    by up to ε_z and ε_ρ, and the test grants ε_z and ε_ρ again. 0 when σ = 0."""
+    return 2.0 * sigma * (sin_a + sin_b) + 2.0 * sigma * tan_thr * (cos_a + cos_b)
 
 
 @lru_cache(maxsize=64)
@@ -164,6 +179,9 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         slant_g = np.where(down, H / np.where(down, -np.sin(beta), 1.0), np.inf)
     ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
     tan_thr = math.tan(math.radians(ground_angle_deg))
+    noisy = ground_method == "noise_aware"
+    sigma = range_noise_bound_m(spec) if noisy else 0.0
+    sinb = np.abs(np.sin(beta))
     bps: list[np.ndarray] = []
     with np.errstate(divide="ignore", invalid="ignore"):
         # a beam enters / leaves the face: z_i(ρ) = gap
@@ -177,8 +195,18 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         # H + ρ·tan β_f = tanθ·(ρ − ρ_g)  and  H + ρ·tan β_f = tanθ·(ρ_g − ρ)
         rg = rho_g[ground_valid][:, None]
         tf = tanb[None, :]
-        bps.append(((H + tan_thr * rg) / (tan_thr - tf)).ravel())
-        bps.append(((tan_thr * rg - H) / (tan_thr + tf)).ravel())
+        # (noise_aware: |Δz| − slack = ±tanθ·(ρ − ρ_g), slack of the pair, see _pair_slack)
+        slack = _pair_slack(sigma, tan_thr, sinb[ground_valid][:, None], cosb[ground_valid][:, None],
+                            sinb[None, :], cosb[None, :])
+        bps.append(((H - slack + tan_thr * rg) / (tan_thr - tf)).ravel())
+        bps.append(((tan_thr * rg - H + slack) / (tan_thr + tf)).ravel())
+        if noisy:
+            # a face return reaches the restart height; a pair of face rows reaches its slack
+            bps.append((NOISE_AWARE_TOL_M + 2.0 * sigma - H) / tanb)
+            dtan = tanb[:, None] - tanb[None, :]  # beam i above the swallowed face return f
+            bps.append(((NOISE_AWARE_TOL_M + 2.0 * sigma) / np.where(dtan > 0, dtan, np.nan)).ravel())
+            face_slack = _pair_slack(sigma, tan_thr, sinb[:-1], cosb[:-1], sinb[1:], cosb[1:])
+            bps.append(face_slack / (tanb[:-1] - tanb[1:]))
     allb = np.concatenate(bps)
     allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
     return _Geometry(
@@ -193,6 +221,9 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         rho_ground=rho_g,
         breakpoints=allb,
         extra_rows=1 if ground_method == "smoothed" else 0,
+        noise_m=sigma,
+        sinb=sinb,
+        restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
     )
 
 
@@ -223,9 +254,26 @@ def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     fi = np.maximum(f1, 0)
     dz = z[np.arange(rho.shape[0]), fi]  # ground return at height 0
     drho = np.abs(rho - geo.rho_ground[gi])
-    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|
-    swallowed = dz < geo.tan_thr * drho
+    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|; noise_aware: while it could be for
+    # some range errors within ±σ, worst case |Δz| − 4σ < tanθ·(|Δρ| + 4σ)
+    sinb = geo.sinb
+    slack = _pair_slack(geo.noise_m, geo.tan_thr, sinb[gi], geo.cosb[gi], sinb[fi], geo.cosb[fi])
+    swallowed = dz - slack < geo.tan_thr * drho
     start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
+    if geo.restart_tol_m >= 0.0:
+        # noise_aware restarts on face returns within the tolerance of the ground plane (their
+        # noisy height included): the non-ground run starts at the lowest face row above it
+        # the restart reference is the last ground pixel: a ground return (height 0) or the
+        # swallowed first face return; heights compared with noise on both (restart_tol = tol + 2σ)
+        ref = np.where(swallowed, dz, 0.0)
+        cut = np.where(face_valid & (z > geo.restart_tol_m + ref[:, None]), rows, -1).max(axis=1)
+        start = np.minimum(start, cut)
+        covered &= cut >= 0
+        # two face rows must never pass the noisy pair test: spacing ≥ the slack on every pair
+        pair = face_valid[:, :-1] & face_valid[:, 1:]
+        spacing = z[:, :-1] - z[:, 1:]
+        face_slack = _pair_slack(geo.noise_m, geo.tan_thr, sinb[:-1], geo.cosb[:-1], sinb[1:], geo.cosb[1:])
+        covered &= ~(pair & (spacing <= face_slack[None, :])).any(axis=1)
     covered &= start >= top_valid
     return covered, start, top_valid
 
@@ -802,6 +850,8 @@ def sweep_detection(
     *,
     config: Any = None,
     overlap_buffer_m: float = 0.02,
+    range_noise_bound_m: float = 0.0,
+    seed: int = 0,
 ) -> np.ndarray:
     """Ray-cast test obstacles and run the full detector; which ones are detected? (bool (N,))
 
@@ -811,15 +861,21 @@ def sweep_detection(
     detected when some detector obstacle's footprint overlaps the box footprint (buffered by
     ``overlap_buffer_m`` for float32 rounding of face points lying on its boundary).
     ``config`` is a :class:`~synsimplex.lidar.pipeline.DetectorConfig` (default thresholds).
+    ``range_noise_bound_m`` > 0 adds a range error of ±bound (random signs, ``seed``) to every
+    return (:func:`synsimplex.lidar.raycast.with_bounded_range_noise`).
     """
     from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
-    from synsimplex.lidar.raycast import pack_around, simulate
+    from synsimplex.lidar.raycast import pack_around, simulate, with_bounded_range_noise
 
     detector = LidarDetector(spec, config if config is not None else DetectorConfig())
     rows = np.asarray(obstacles, dtype=np.float64).reshape(-1, 6)
     found = np.zeros(rows.shape[0], dtype=bool)
+    rng = np.random.default_rng(seed)
     for scene in pack_around(spec.mount_height_m, rows):
-        result = detector.detect(simulate(spec, [b for _, b in scene]))
+        cloud = simulate(spec, [b for _, b in scene])
+        if range_noise_bound_m > 0.0:
+            cloud = with_bounded_range_noise(cloud, range_noise_bound_m, rng)
+        result = detector.detect(cloud)
         polys = [o.footprint for o in result.obstacles]
         for i, box in scene:
             fp = box.footprint().buffer(overlap_buffer_m)

@@ -47,8 +47,14 @@ import numpy as np
 from synsimplex.lidar.range_image import RangeImage, image_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
-GroundMethod = Literal["verified", "smoothed"]
-METHODS = ("verified", "smoothed")
+GroundMethod = Literal["verified", "smoothed", "noise_aware"]
+METHODS = ("verified", "smoothed", "noise_aware")
+#: stated bound on the range error |e| of one return (m) per sensor preset, used by the
+#: ``noise_aware`` rule and its detectability analysis (datasheet accuracies: HDL-64E < 2 cm,
+#: HDL-32E / VLP-16 ±2 cm / ±3 cm); any other sensor: :data:`DEFAULT_RANGE_NOISE_BOUND_M`
+RANGE_NOISE_BOUND_M = {"hdl64": 0.02, "hdl32": 0.02, "vlp16": 0.03, "waymo-top": 0.02, "carla-64": 0.02,
+                       "apollo-32": 0.02}
+DEFAULT_RANGE_NOISE_BOUND_M = 0.03
 SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
 
 
@@ -63,7 +69,27 @@ def _flat(z0, rho0, z1, rho1, tan_thr):
 
 
 @numba.njit(cache=True)
-def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
+def _noise_slack(z, rho, sigma):
+    """Worst-case error of one return's (|z| part, ρ part) for a range error |e| ≤ sigma along
+    its ray: a return at slant range d moves by e·(ρ/d, z/d) — so ±sigma·|z|/d in height and
+    ±sigma·ρ/d horizontally (noise-aware verified rule, docs/lidar.md)."""
+    d = math.sqrt(z * z + rho * rho)
+    if d <= 0.0:
+        return 0.0, 0.0
+    return sigma * abs(z) / d, sigma * rho / d
+
+
+@numba.njit(cache=True)
+def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma):
+    """Could the segment be flat (α < threshold) for some range errors within ±sigma on both
+    returns? |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks."""
+    ez0, er0 = _noise_slack(z0, rho0, sigma)
+    ez1, er1 = _noise_slack(z1, rho1, sigma)
+    return abs(z1 - z0) - (ez0 + ez1) < tan_thr * (abs(rho1 - rho0) + er0 + er1)
+
+
+@numba.njit(cache=True)
+def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.0, restart=False):
     """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask.
 
     Per column, bottom up: the lowest valid pixel is ground when within ``lowest_tol`` of
@@ -72,12 +98,12 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
     """
     ground = np.empty(range_m.shape, dtype=np.bool_)  # every cell is cleared by the column scan
     verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol,
-                            np.arange(range_m.shape[1]), ground)
+                            np.arange(range_m.shape[1]), ground, sigma, restart)
     return ground
 
 
 @numba.njit(cache=True)
-def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground):
+def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground, sigma=0.0, restart=False):
     """:func:`verified_ground_kernel` for the given columns only: overwrites ``ground[:, c]`` for
     every ``c`` in ``columns`` (each column's scan reads only that column). The columns are
     walked together row by row (per-column state), for memory locality."""
@@ -87,11 +113,16 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
         for j in range(n_sel):
             ground[r, columns[j]] = False
     # state: 0 = no valid pixel yet, 1 = lowest pixel seen, its ground test waits for the next
-    # one, 2 = walking up the ground, 3 = done
+    # one, 2 = walking up the ground, 3 = done, 4 = stopped but may restart (noise_aware)
     state = np.zeros(n_sel, dtype=np.int8)
     low_row = np.zeros(n_sel, dtype=np.int64)
     z_prev = np.zeros(n_sel)
     rho_prev = np.zeros(n_sel)
+    # noise_aware: the local ground height a restart is measured against — the plane until a
+    # ground pixel anchored by a height test (the plane test or a restart), then the last ground
+    # pixel of the walk from it (follows grades and a pitched mount)
+    z_ref = np.full(n_sel, ground_z)
+    anchored = np.zeros(n_sel, dtype=np.bool_)
     for r in range(n_rows - 1, -1, -1):
         for j in range(n_sel):
             c = columns[j]
@@ -106,16 +137,28 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
                 if abs(z - ground_z) <= lowest_tol:
                     ground[r, c] = True
                     state[j] = 2
+                    anchored[j] = True
+                    z_ref[j] = z
                 else:
                     low_row[j] = r
                     state[j] = 1
-            elif _flat(z_prev[j], rho_prev[j], z, rho, tan_thr):
+            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if sigma <= 0.0
+                              else _flat_within_noise(z_prev[j], rho_prev[j], z, rho, tan_thr, sigma)):
                 if st == 1:  # the lowest pixel is ground after all (flat to this one)
                     ground[low_row[j], c] = True
                     state[j] = 2
                 ground[r, c] = True
+                if anchored[j]:
+                    z_ref[j] = z
+            elif restart and abs(z - z_ref[j]) <= lowest_tol:
+                # noise_aware: a return at the local ground height restarts the walk above a
+                # stop (a self-return or a noisy pair below it); never more than lowest_tol up
+                ground[r, c] = True
+                state[j] = 2
+                anchored[j] = True
+                z_ref[j] = z
             else:
-                state[j] = 3
+                state[j] = 4 if restart else 3
                 continue
             z_prev[j] = z
             rho_prev[j] = rho
@@ -261,10 +304,20 @@ def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: 
         raise GroundError(f"ground lowest_tol_m must be finite and >= 0, got {lowest_tol_m!r}")
 
 
-def verified_kernel_args(spec: LidarSpec, threshold_deg: float, lowest_tol_m: float) -> tuple[float, float, float]:
-    """The ``verified`` kernels' rule arguments: tan of the threshold, the ground plane's z in the
-    sensor frame (m), the lowest-pixel tolerance (m); values already validated by the caller."""
-    return math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m)
+def range_noise_bound_m(spec: LidarSpec) -> float:
+    """The stated range-error bound of ``spec``'s sensor (m), :data:`RANGE_NOISE_BOUND_M`."""
+    return float(RANGE_NOISE_BOUND_M.get(spec.name, DEFAULT_RANGE_NOISE_BOUND_M))
+
+
+def verified_kernel_args(
+    spec: LidarSpec, threshold_deg: float, lowest_tol_m: float, method: str = "verified"
+) -> tuple[float, float, float, float, bool]:
+    """The column-scan kernels' rule arguments: tan of the threshold, the ground plane's z in the
+    sensor frame (m), the lowest-pixel tolerance (m), the range-noise bound σ (m; 0 for
+    ``verified``) and whether a return on the ground plane restarts the walk (``noise_aware``)."""
+    noisy = method == "noise_aware"
+    return (math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m),
+            range_noise_bound_m(spec) if noisy else 0.0, noisy)
 
 
 def ground_mask(
@@ -296,8 +349,10 @@ def ground_mask(
         )
     thr = math.radians(float(threshold_deg))
     rng, xyz = range_image.range_m, range_image.xyz
-    if method == "verified":
-        return verified_ground_kernel(rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m))
+    if method in ("verified", "noise_aware"):
+        return verified_ground_kernel(
+            rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m, method)
+        )
     alpha = angle_image_kernel(rng, xyz)
     alpha_s = savgol_columns_kernel(rng, alpha, savgol_coefficients(int(window)))
     dilate_rows = (max(int(window) - 2, 3) - 1) // 2
@@ -306,9 +361,12 @@ def ground_mask(
 
 __all__ = [
     "GroundError",
+    "DEFAULT_RANGE_NOISE_BOUND_M",
     "METHODS",
+    "RANGE_NOISE_BOUND_M",
     "angle_image_kernel",
     "ground_mask",
+    "range_noise_bound_m",
     "savgol_coefficients",
     "savgol_columns_kernel",
     "smoothed_ground_kernel",

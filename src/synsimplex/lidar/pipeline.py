@@ -49,7 +49,8 @@ class DetectorConfig:
     Attributes:
         ground_angle_deg: ground-removal threshold on α, degrees in (0, 90) (PS: 10°).
         ground_method: ``"verified"`` (default; the rule the detectability analysis models) or
-            ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS).
+            ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS) or ``"noise_aware"`` (the column scan
+            with the sensor's stated range-noise bound and restarts on the ground plane).
         beta_deg: depth-clustering threshold θ on β, degrees in (0, 90) (PS: 10°).
         smooth_window: Savitzky–Golay window of the ``smoothed`` method, odd ≥ 3.
         min_cluster_size, max_cluster_size: kept cluster sizes in pixels, 1 ≤ min ≤ max.
@@ -58,7 +59,7 @@ class DetectorConfig:
     """
 
     ground_angle_deg: float = 10.0
-    ground_method: Literal["verified", "smoothed"] = "verified"
+    ground_method: Literal["verified", "smoothed", "noise_aware"] = "verified"
     beta_deg: float = 10.0
     smooth_window: int = 5
     min_cluster_size: int = 10
@@ -130,7 +131,9 @@ class LidarDetector:
         self.spec = spec
         self.config = config
         # the kernels' arguments for frames with a FrameDelta (config validated above)
-        self._verified_args = verified_kernel_args(spec, config.ground_angle_deg, config.lowest_ground_tol_m)
+        self._verified_args = verified_kernel_args(
+            spec, config.ground_angle_deg, config.lowest_ground_tol_m, config.ground_method
+        )
         self._label_args = label_kernel_args(spec, config.beta_deg, config.min_cluster_size, config.max_cluster_size)
         self._base_grounds: dict[int, tuple[RangeImage, np.ndarray | None]] = {}
         if warmup:
@@ -141,12 +144,12 @@ class LidarDetector:
         delta that still holds, the ``verified`` method, and a base whose every return is ground
         (nothing to cluster outside the changed columns). None = detect the whole frame."""
         delta = ri.delta
-        if delta is None or self.config.ground_method != "verified" or not delta.holds_for(ri):
+        if delta is None or self.config.ground_method == "smoothed" or not delta.holds_for(ri):
             return None
         entry = self._base_grounds.get(id(delta.base))
         if entry is None or entry[0] is not delta.base:
             cfg = self.config
-            g = ground_mask(delta.base, cfg.ground_angle_deg, "verified", lowest_tol_m=cfg.lowest_ground_tol_m)
+            g = ground_mask(delta.base, cfg.ground_angle_deg, cfg.ground_method, lowest_tol_m=cfg.lowest_ground_tol_m)
             clean = not (delta.base.valid & ~g).any()
             if len(self._base_grounds) >= 8:  # bases are per sensor; a few at most
                 self._base_grounds.clear()

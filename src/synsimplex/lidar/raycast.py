@@ -703,6 +703,23 @@ def simulate(
     return PointCloud(xyz=xyz, intensity=None, ring=rows, ring_order="top_down", source=f"raycast:{spec.name}")
 
 
+def with_bounded_range_noise(
+    cloud: PointCloud, bound_m: float, rng: np.random.Generator, *, extreme: bool = True
+) -> PointCloud:
+    """The cloud with a bounded range error |e| ≤ ``bound_m`` (m) added along every return's ray
+    (the noise model of the ``noise_aware`` ground rule, docs/detectability.md): ``extreme`` draws
+    e = ±bound (random signs, the worst cases of the analysis), else e ~ U(−bound, bound)."""
+    if not (math.isfinite(float(bound_m)) and bound_m >= 0.0):
+        raise RaycastError(f"with_bounded_range_noise bound_m must be finite and >= 0, got {bound_m!r}")
+    xyz = cloud.xyz.astype(np.float64)
+    d = np.linalg.norm(xyz, axis=1)
+    n = d.shape[0]
+    e = bound_m * (rng.choice((-1.0, 1.0), n) if extreme else rng.uniform(-1.0, 1.0, n))
+    scale = np.where(d > 0, (d + e) / np.where(d > 0, d, 1.0), 1.0)
+    return PointCloud(xyz=xyz * scale[:, None], intensity=cloud.intensity, ring=cloud.ring,
+                      ring_order=cloud.ring_order, source=cloud.source)
+
+
 def cast_to_cloud(rc: RayCast, spec: LidarSpec) -> PointCloud:
     """The returns of a :class:`RayCast` as a point cloud (ring = row, ``top_down``)."""
     rows, cols = np.nonzero(rc.hit_id != NO_HIT)
