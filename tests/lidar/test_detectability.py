@@ -79,9 +79,10 @@ def test_required_height_by_hand(toy):
 
 
 def test_matches_the_vod_rule_on_waymo(waymo):
-    x = np.arange(D.coverage_start(waymo) + 0.005, 74.0, 0.0137)
+    # VOD models the noise-free column scan: the verified rule
+    x = np.arange(D.coverage_start(waymo, "verified") + 0.005, 74.0, 0.0137)
     for thr in (0.01, 5.0, 10.0):
-        ours = D.required_height(waymo, x, ground_angle_deg=thr, width_m=None, min_points=0)
+        ours = D.required_height(waymo, x, ground_angle_deg=thr, width_m=None, min_points=0, ground_method="verified")
         vod = np.array([_vod_rule(waymo, xi, math.radians(thr)) for xi in x])
         assert np.all(ours >= vod - 1e-12)
         same = np.isclose(ours, vod, atol=2e-3)
@@ -91,8 +92,9 @@ def test_matches_the_vod_rule_on_waymo(waymo):
 
 def test_gap_differs_from_vod_only_where_the_ground_return_is_out_of_range(waymo):
     gap, thr = 0.271, math.radians(5.0)
-    x = np.arange(D.coverage_start(waymo) + 0.005, 74.0, 0.0213)
-    ours = D.required_height(waymo, x, ground_angle_deg=5.0, gap_m=gap, width_m=None, min_points=0)
+    x = np.arange(D.coverage_start(waymo, "verified") + 0.005, 74.0, 0.0213)
+    ours = D.required_height(waymo, x, ground_angle_deg=5.0, gap_m=gap, width_m=None, min_points=0,
+                             ground_method="verified")
     vod = np.array([_vod_rule(waymo, xi, thr, gap) for xi in x])
     lower = ours < vod - 1e-9
     assert lower.any()
@@ -110,9 +112,9 @@ def test_gap_differs_from_vod_only_where_the_ground_return_is_out_of_range(waymo
 @pytest.mark.parametrize("width, min_points", [(None, 0), (1.8, 10)])
 def test_waymo_reference_lines(waymo, waymo_reference, case, gap, thr, key, width, min_points):
     k_ref, b_ref = waymo_reference[case][key]
-    kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=width, min_points=min_points)
-    line = D.safe_line(waymo, D.coverage_start(waymo), 74.9, **kw)
-    x = np.arange(D.coverage_start(waymo), 74.9, 0.003)
+    kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=width, min_points=min_points, ground_method="verified")
+    line = D.safe_line(waymo, D.coverage_start(waymo, "verified"), 74.9, **kw)
+    x = np.arange(D.coverage_start(waymo, "verified"), 74.9, 0.003)
     h = D.required_height(waymo, x, **kw)
     assert np.all(line.height(x) >= h)
     # VOD reports body height (top − gap); ours is top above ground
@@ -124,7 +126,7 @@ def test_waymo_reference_lines(waymo, waymo_reference, case, gap, thr, key, widt
 def test_the_public_waymo_line_is_not_a_bound(waymo, waymo_reference):
     k_ref, b_ref = waymo_reference["simple"]["alpha_10deg"]
     x = np.arange(10.0, 74.9, 0.002)
-    h = D.required_height(waymo, x, width_m=None, min_points=0)
+    h = D.required_height(waymo, x, width_m=None, min_points=0, ground_method="verified")
     excess = h - (k_ref * x + b_ref)
     assert excess.max() > 0.003  # DESIGN.md: "rises above it by up to ~6 mm near 24 m"
 
@@ -160,12 +162,14 @@ def _hdl64_line(w: float):
     return _LINES[w]
 
 
-def test_cell_bounds_bound_dense_samples():
-    spec = get_sensor("hdl32")
+@pytest.mark.parametrize("name", ["hdl32", "hdl64"])
+@pytest.mark.parametrize("method", ["verified", "noise_aware"])
+def test_cell_bounds_bound_dense_samples(name, method):
+    spec = get_sensor(name)
     nodes = np.arange(3.2, 29.0, 0.05)
-    u = D._cell_bounds(spec, nodes, 10.0, "verified", 0.0, 1.8, 10, 10.0)
+    u = D._cell_bounds(spec, nodes, 10.0, method, 0.0, 1.8, 10, 10.0)
     fine = np.linspace(0, 1, 41)[None, :] * 0.05 + nodes[:-1, None]
-    h = D.required_height(spec, fine)
+    h = D.required_height(spec, fine, ground_method=method)
     assert np.all(h.max(axis=1) <= u + 1e-12)
 
 
@@ -229,7 +233,7 @@ def test_min_width_and_rows():
 def test_smoothed_is_one_beam_higher_and_gap_adds_clearance():
     spec = get_sensor("hdl32")
     x = np.arange(4.0, 28.0, 0.01)
-    hv = D.required_height(spec, x)
+    hv = D.required_height(spec, x, ground_method="verified")
     hs = D.required_height(spec, x, ground_method="smoothed")
     fin = np.isfinite(hs)
     assert np.all(hs[fin] > hv[fin])

@@ -54,7 +54,7 @@ def _columns_are_prefixes(ground: np.ndarray, valid: np.ndarray) -> bool:
     return True
 
 
-@pytest.mark.parametrize("method", ["verified", "smoothed"])
+@pytest.mark.parametrize("method", ["verified", "smoothed", "noise_aware"])
 @pytest.mark.parametrize("sensor", ["hdl64", "hdl32", "vlp16"])
 def test_flat_ground_is_all_ground(method: str, sensor: str) -> None:
     spec = get_sensor(sensor)
@@ -68,7 +68,7 @@ def test_holes_are_skipped_not_points_at_the_origin() -> None:
     # the angle computation as a point at the origin, α would be ~|z|/ρ-steep and the scan would stop.
     cloud = simulate(HDL64, [], dropout=0.4, rng=np.random.default_rng(3))
     ri = project(cloud, HDL64)
-    assert np.array_equal(ground_mask(ri), ri.valid)
+    assert np.array_equal(ground_mask(ri, method="verified"), ri.valid)
     # smoothed: the BFS links adjacent pixels only, so a ground return walled in by holes may stay
     # non-ground (a false positive); the α image itself skips the holes, so nearly all is ground
     ri = project(simulate(HDL64, [], dropout=0.1, rng=np.random.default_rng(3)), HDL64)
@@ -78,8 +78,8 @@ def test_holes_are_skipped_not_points_at_the_origin() -> None:
 
 def test_threshold_semantics_on_a_ramp() -> None:
     ri = project(cone_cloud(SMALL, 8.0), SMALL)
-    assert np.array_equal(ground_mask(ri, threshold_deg=10.0), ri.valid)
-    steep = ground_mask(ri, threshold_deg=5.0)
+    assert np.array_equal(ground_mask(ri, threshold_deg=10.0, method="verified"), ri.valid)
+    steep = ground_mask(ri, threshold_deg=5.0, method="verified")
     # α = 8° ≥ 5°: only each column's lowest return can be ground (by the height test), nothing above it
     assert steep.sum(axis=0).max() <= 1
     assert _columns_are_prefixes(steep, ri.valid)
@@ -90,7 +90,7 @@ def test_box_face_is_not_ground_and_scan_stops() -> None:
     boxes = [ground_box(H, 10.0, 0.0, 4.5, 1.9, 1.5), ground_box(H, 0.0, -15.0, 1.0, 1.0, 0.5)]
     rc = cast(HDL64, boxes)
     ri = project(simulate(HDL64, boxes), HDL64)
-    g = ground_mask(ri)
+    g = ground_mask(ri, method="verified")
     box = rc.hit_id >= 0
     # at most the one box return touching the ground plane per column may be ground
     assert (g & box).sum(axis=0).max() <= 1
@@ -115,15 +115,15 @@ def _single_return_image(z: float, extra_above: tuple[float, float] | None = Non
 def test_lowest_pixel_rule() -> None:
     H = SMALL.mount_height_m
     # lone return close to the ground plane: ground; far above it: not ground
-    assert ground_mask(_single_return_image(-H + 0.1)).sum() == 1
-    assert ground_mask(_single_return_image(-H + 0.1), lowest_tol_m=0.05).sum() == 0
-    assert ground_mask(_single_return_image(-H + 1.0)).sum() == 0
+    assert ground_mask(_single_return_image(-H + 0.1), method="verified").sum() == 1
+    assert ground_mask(_single_return_image(-H + 0.1), lowest_tol_m=0.05, method="verified").sum() == 0
+    assert ground_mask(_single_return_image(-H + 1.0), method="verified").sum() == 0
     # a lowest return off the plane is ground when the segment to the return above is flat ...
     ri = project(PointCloud(xyz=np.array([[4.0, 0, -H + 0.5], [8.0, 0, -H + 0.6]], np.float32)), SMALL)
-    assert ground_mask(ri).sum() == 2
+    assert ground_mask(ri, method="verified").sum() == 2
     # ... and not when it is steep (a vertical face with no ground below it in the column)
     ri = project(PointCloud(xyz=np.array([[4.0, 0, -H + 0.5], [4.0, 0, -H + 0.8]], np.float32)), SMALL)
-    assert ground_mask(ri).sum() == 0
+    assert ground_mask(ri, method="verified").sum() == 0
 
 
 coords = st.floats(-40, 40, width=32)
@@ -133,7 +133,7 @@ coords = st.floats(-40, 40, width=32)
 @given(xyz=st.integers(1, 400).flatmap(lambda n: arrays(np.float32, (n, 3), elements=coords)), thr=st.floats(1.0, 45.0))
 def test_verified_invariants_on_random_clouds(xyz: np.ndarray, thr: float) -> None:
     ri = project(PointCloud(xyz=xyz), SMALL)
-    g = ground_mask(ri, threshold_deg=thr)
+    g = ground_mask(ri, threshold_deg=thr, method="verified")
     valid = ri.valid
     assert g.dtype == np.bool_ and not (g & ~valid).any()
     assert _columns_are_prefixes(g, valid)
@@ -190,7 +190,44 @@ def test_bad_parameters(kwargs: dict, match: str) -> None:
 def test_bad_images() -> None:
     ri = project(simulate(SMALL, []), SMALL)
     with pytest.raises(GroundError, match="needs a RangeImage"):
-        ground_mask(ri.range_m)  # type: ignore[arg-type]
+        ground_mask(ri.range_m, method="verified")  # type: ignore[arg-type]
     other = type(ri)(range_m=ri.range_m[:, :10], xyz=ri.xyz, point_index=ri.point_index, spec=SMALL)
     with pytest.raises(GroundError, match="spec's shape"):
-        ground_mask(other)
+        ground_mask(other, method="verified")
+
+
+# --- noise_aware -------------------------------------------------------------------------------
+def test_noise_aware_eats_a_face_only_up_to_the_restart_height() -> None:
+    """A box face loses at most its returns within lowest_tol + 2σ of the ground (restarts), never
+    more, also with the range of every return off by ±σ; the old rule's stop would keep them."""
+    from synsimplex.lidar.ground import range_noise_bound_m
+    from synsimplex.lidar.raycast import with_bounded_range_noise
+
+    H = HDL64.mount_height_m
+    sigma = range_noise_bound_m(HDL64)
+    boxes = [ground_box(H, 10.0, 0.0, 4.5, 1.9, 1.5), ground_box(H, 6.0, -6.0, 1.0, 1.0, 0.5)]
+    rc = cast(HDL64, boxes)
+    box = rc.hit_id >= 0
+    for seed in range(3):
+        cloud = with_bounded_range_noise(simulate(HDL64, boxes), sigma, np.random.default_rng(seed))
+        ri = project(cloud, HDL64)
+        g = ground_mask(ri, method="noise_aware")
+        eaten = g & box
+        assert eaten.any()  # the restart does eat the lowest face returns ...
+        assert (rc.xyz[eaten][:, 2] + H).max() <= 0.2 + 2 * sigma  # ... but only these
+        # every box column keeps its face above the restart height as non-ground
+        high = box & (rc.xyz[..., 2] + H > 0.2 + 2 * sigma)
+        assert not (g & high).any()
+
+
+def test_noise_aware_restart_removes_the_self_return_stop() -> None:
+    """A column whose lowest returns are the ego's own body (above the ground, near): the verified
+    scan stops there and the whole road above it is non-ground; noise_aware restarts on the road."""
+    H = SMALL.mount_height_m
+    rho = [1.5, 1.8, 4.0, 4.4, 4.9, 5.5]
+    z = [-H + 1.0, -H + 0.95, -H + 0.02, -H - 0.01, -H + 0.03, -H]
+    ri = project(PointCloud(xyz=np.array([[r, 0.0, zz] for r, zz in zip(rho, z)], np.float32)), SMALL)
+    assert ground_mask(ri, method="verified").sum() <= 2
+    g = ground_mask(ri, method="noise_aware")
+    road = ri.valid & (ri.xyz[..., 2] < -H + 0.1)
+    assert np.array_equal(g & road, road)

@@ -99,7 +99,7 @@ def test_smoothed_offset_faces_have_no_claim():
     H = spec.mount_height_m
     box = facing_box(H, 0.0, 3.8569, 1.9603, 0.5, 1.0, 1.5)
     assert math.isinf(D.box_required_height(spec, box, ground_method="smoothed"))
-    assert D.box_required_height(spec, box) <= 0.3
+    assert D.box_required_height(spec, box, ground_method="verified") <= 0.3
     row = [(3.8569, 1.9603, 0.5, 1.0, 1.5, 0.0)]
     assert not D.sweep_detection(spec, row, config=DetectorConfig(ground_method="smoothed"))[0]
     assert D.sweep_detection(spec, row)[0]

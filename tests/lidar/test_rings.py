@@ -91,6 +91,6 @@ def test_recovered_rings_stop_smoothed_ground_phantoms() -> None:
     for c in (cloud, PointCloud(xyz=cloud.xyz)):
         ri = project(c, spec)
         far = np.hypot(ri.xyz[..., 0], ri.xyz[..., 1]) > 12.0
-        ground = LidarDetector(spec).detect(ri).ground & far
+        ground = LidarDetector(spec, DetectorConfig(ground_method="verified")).detect(ri).ground & far
         rates.append(float((ground & (smoothed.detect(ri).labels > 0)).sum() / ground.sum()))
     assert rates[0] < 0.01 and rates[1] > 0.2, rates

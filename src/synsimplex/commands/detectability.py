@@ -46,7 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--sensor", required=True, help="preset name (see `synsimplex sensors`) or a YAML/JSON spec file")
     p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal threshold (10)")
-    p.add_argument("--ground-method", choices=("verified", "smoothed"), default="verified")
+    p.add_argument("--ground-method", choices=("noise_aware", "verified", "smoothed"), default="noise_aware",
+                   help="noise_aware (default): the column scan with the sensor's stated range-noise bound")
     p.add_argument("--width", type=_width, default=1.8, metavar="M",
                    help="obstacle face width, m (1.8), or 'none' for VOD's one-column model")
     p.add_argument("--min-points", type=int, default=10, metavar="N", help="minimum cluster size, pixels (10)")
@@ -166,12 +167,14 @@ def vod_reference_table(spec, sensor_arg: str) -> tuple[list[dict[str, Any]], st
             out: dict[str, Any] = {"case": case, "alpha_deg": thr, "gap_m": gap, "vod": [k_ref, b_ref]}
             cells = []
             for label, w, mp in (("one_column", None, 0), ("w1.8_10pts", 1.8, 10)):
-                kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=w, min_points=mp)
-                line = D.safe_line(spec, D.coverage_start(spec), VOD_REFERENCE_X[1], **kw)
+                # VOD models the noise-free column scan: compare it with the verified rule
+                kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=w, min_points=mp, ground_method="verified")
+                line = D.safe_line(spec, D.coverage_start(spec, "verified"), VOD_REFERENCE_X[1], **kw)
                 diff = float(np.max(np.abs(line.height(x) - gap - ref_y)))
                 out[label] = {"k": line.k, "b": line.b - gap, "max_abs_diff_m": diff}
                 cells.append(f"{line.k:.5f}, {line.b - gap:.4f} | {diff:.3f}")
-            h = D.required_height(spec, x, ground_angle_deg=thr, gap_m=gap, width_m=None, min_points=0) - gap
+            h = D.required_height(spec, x, ground_angle_deg=thr, gap_m=gap, width_m=None, min_points=0,
+                                  ground_method="verified") - gap
             out["max_h_req_above_vod_m"] = float(np.max(h - ref_y))
             rows.append(out)
             lines.append(

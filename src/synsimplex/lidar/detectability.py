@@ -269,11 +269,17 @@ def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         cut = np.where(face_valid & (z > geo.restart_tol_m + ref[:, None]), rows, -1).max(axis=1)
         start = np.minimum(start, cut)
         covered &= cut >= 0
-        # two face rows must never pass the noisy pair test: spacing ≥ the slack on every pair
-        pair = face_valid[:, :-1] & face_valid[:, 1:]
-        spacing = z[:, :-1] - z[:, 1:]
-        face_slack = _pair_slack(geo.noise_m, geo.tan_thr, sinb[:-1], geo.cosb[:-1], sinb[1:], geo.cosb[1:])
-        covered &= ~(pair & (spacing <= face_slack[None, :])).any(axis=1)
+        # the run's first row s is compared by the flat test with the face row below it when that
+        # one was eaten (swallowed or restarted): that pair must fail the noisy test, else s is
+        # ground, the walk's reference moves up to it and restarts could climb the face. (Above
+        # s the walk is stopped: the flat test is not applied again, only the restart test.)
+        n = rho.shape[0]
+        s_row = np.clip(start, 0, n_rows - 2)
+        below = s_row + 1
+        eaten_face = (below <= f1) & face_valid[np.arange(n), below]
+        spacing = z[np.arange(n), s_row] - z[np.arange(n), below]
+        pair_slack = _pair_slack(geo.noise_m, geo.tan_thr, sinb[s_row], geo.cosb[s_row], sinb[below], geo.cosb[below])
+        covered &= ~eaten_face | (spacing > pair_slack)
     covered &= start >= top_valid
     return covered, start, top_valid
 
@@ -411,7 +417,7 @@ def required_height(
     x_m: object,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -460,7 +466,7 @@ def face_required_height(
     n_cols: int,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     min_points: int = 10,
 ) -> float:
@@ -487,7 +493,7 @@ def box_required_height(
     box: Any,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     min_points: int = 10,
     beta_deg: float = 10.0,
 ) -> float:
@@ -542,7 +548,7 @@ def box_required_height(
     return best
 
 
-def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "verified") -> float:
+def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> float:
     """Near limit x_min of the guarantee (m): the first ground return (of the lowest beam whose
     ground return is within the range limits). Nearer obstacles have no ground return below them
     in their columns and are not covered by the analysis. For ``smoothed`` it is the second
@@ -682,7 +688,7 @@ def safe_line(
     x_max_m: float | None = None,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -777,7 +783,7 @@ def line_range(
     h_cap_m: float = 1.0,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -789,8 +795,7 @@ def line_range(
     :data:`LINE_RANGE_MARGIN_M` inside the sensor range (in the last centimetres before the range
     limit the low beams' face returns leave the range one by one and h_req shoots up; a line
     pinned by them would be needlessly steep everywhere else)."""
-    x0 = coverage_start(spec, ground_method)
-    d = detection_distance(
+    x0, d = detection_range(
         spec, h_cap_m, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
         width_m=width_m, min_points=min_points, beta_deg=beta_deg,
     )
@@ -807,7 +812,7 @@ def detection_range(
     h_min_m: float,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -830,6 +835,13 @@ def detection_range(
         return (x0, x0)
     nodes = _grid(x0, float(spec.max_range_m), _number("step_m", step_m))
     u = _cell_bounds(spec, nodes, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    if ground_method == "noise_aware":
+        # its guarantee may begin beyond the first ground return (a face pair closer than the
+        # noise slack): x_min is the first node from which the cells are bounded
+        ok = np.flatnonzero(np.isfinite(u))
+        if ok.size == 0:
+            return (x0, x0)
+        x0, nodes, u = float(nodes[ok[0]]), nodes[ok[0]:], u[ok[0]:]
     bad = np.flatnonzero(~(u <= h))
     d = float(nodes[-1]) if bad.size == 0 else float(nodes[bad[0]])
     return (x0, d)
@@ -910,7 +922,7 @@ def v_max_safe(
     front_overhang_m: float = DEFAULT_FRONT_OVERHANG_M,
     include_period: bool = True,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,

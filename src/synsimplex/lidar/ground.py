@@ -119,8 +119,8 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
     z_prev = np.zeros(n_sel)
     rho_prev = np.zeros(n_sel)
     # noise_aware: the local ground height a restart is measured against — the plane until a
-    # ground pixel anchored by a height test (the plane test or a restart), then the last ground
-    # pixel of the walk from it (follows grades and a pitched mount)
+    # ground pixel anchored by a height test (the plane test or a restart), then the last pixel
+    # the flat test accepted on the walk from it (follows grades and a pitched mount)
     z_ref = np.full(n_sel, ground_z)
     anchored = np.zeros(n_sel, dtype=np.bool_)
     for r in range(n_rows - 1, -1, -1):
@@ -152,11 +152,11 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
                     z_ref[j] = z
             elif restart and abs(z - z_ref[j]) <= lowest_tol:
                 # noise_aware: a return at the local ground height restarts the walk above a
-                # stop (a self-return or a noisy pair below it); never more than lowest_tol up
+                # stop (a self-return or a noisy pair below it). The reference stays where it
+                # was: chained restarts must not climb a face in steps of lowest_tol
                 ground[r, c] = True
                 state[j] = 2
                 anchored[j] = True
-                z_ref[j] = z
             else:
                 state[j] = 4 if restart else 3
                 continue
@@ -323,7 +323,7 @@ def verified_kernel_args(
 def ground_mask(
     range_image: RangeImage,
     threshold_deg: float = 10.0,
-    method: GroundMethod = "verified",
+    method: GroundMethod = "noise_aware",
     window: int = 5,
     *,
     lowest_tol_m: float = 0.2,

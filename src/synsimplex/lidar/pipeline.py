@@ -59,7 +59,7 @@ class DetectorConfig:
     """
 
     ground_angle_deg: float = 10.0
-    ground_method: Literal["verified", "smoothed", "noise_aware"] = "verified"
+    ground_method: Literal["verified", "smoothed", "noise_aware"] = "noise_aware"
     beta_deg: float = 10.0
     smooth_window: int = 5
     min_cluster_size: int = 10
@@ -187,7 +187,8 @@ class LidarDetector:
             # pixel left to cluster lies in them; seeding there gives the very same labels
             columns = ri.delta.columns
             ground = base_ground.copy()
-            verified_ground_columns(ri.range_m, ri.xyz, *self._verified_args, columns, ground)
+            tan_thr, ground_z, tol, sigma, restart = self._verified_args
+            verified_ground_columns(ri.range_m, ri.xyz, tan_thr, ground_z, tol, columns, ground, sigma, restart)
             t2 = time.perf_counter()
             labels, _, labelled, complete = label_seeded_kernel(ri.range_m, ~ground, *self._label_args, columns)
             t3 = time.perf_counter()
