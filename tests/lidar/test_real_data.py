@@ -1,0 +1,85 @@
+"""Issue 12 "done when" on the shared real sweeps (experiments/real_data.py, docs/real-data.md):
+with the annotations as a perfect ML layer, no road-surface obstacle in the ego lane within the
+braking distance at 15 m/s under the default ground method, and recall of annotated objects
+(≥ 15 returns, ≤ 40 m) not below the verified rule's. The old verified rule (the mutant) fails
+the first check on every shared sweep."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from synsimplex.experiments import real_data as RD
+from synsimplex.lidar.detectability import box_required_height
+from synsimplex.lidar.obstacles import load_annotations
+from synsimplex.lidar.pipeline import DetectorConfig
+from synsimplex.lidar.raycast import Box
+from synsimplex.lidar.sensors import get_sensor
+from synsimplex.safety.layer import SafetyConfig
+
+SWEEPS = RD.shared_sweeps()
+pytestmark = pytest.mark.skipif(len(SWEEPS) < 4, reason="shared real sweeps not present (../shared/data)")
+DEFAULT = DetectorConfig().ground_method
+
+
+@pytest.fixture(scope="module")
+def results():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return {(s.name, m): RD.analyse(s, m) for s in SWEEPS for m in (DEFAULT, "verified")}
+
+
+def _road_alarms(r: RD.SweepResult, sweep: RD.Sweep):
+    cfg = SafetyConfig()
+    return r.road_surface_within(RD.CHECK_SPEED_MPS, cfg, cfg.latency_s(get_sensor(sweep.sensor)))
+
+
+@pytest.mark.parametrize("sweep", SWEEPS, ids=lambda s: s.name)
+def test_no_road_surface_alarm_within_braking_distance_at_15_mps(results, sweep):
+    assert DEFAULT == "noise_aware"
+    assert _road_alarms(results[(sweep.name, DEFAULT)], sweep) == []
+    # mutant: the old default (verified) brakes for the road on every shared sweep
+    assert len(_road_alarms(results[(sweep.name, "verified")], sweep)) > 0
+
+
+@pytest.mark.parametrize("sweep", SWEEPS, ids=lambda s: s.name)
+def test_recall_does_not_drop(results, sweep):
+    new, old = results[(sweep.name, DEFAULT)], results[(sweep.name, "verified")]
+    assert new.n_recall_boxes == old.n_recall_boxes
+    assert new.recall >= old.recall
+
+
+def test_recall_misses_lie_outside_the_envelope(results):
+    """Recall ≥ 0.95 holds on the KITTI sweeps; the nuScenes sweep has 8 of 9: the one box
+    missed (a car at 35.7 m, 15 returns on two beams) has h_req far above its height, so no
+    verified rule is obliged to find it (smoothed does)."""
+    for s in SWEEPS:
+        r = results[(s.name, DEFAULT)]
+        if s.name.startswith("kitti"):
+            assert r.recall >= 0.95
+    nus = results[("nuscenes", DEFAULT)]
+    assert nus.n_recall_boxes == 9 and nus.recall == pytest.approx(8 / 9)
+    boxes, _ = load_annotations(str(SWEEPS[0].annotations))
+    car = next(b for b in boxes if b.label == "car" and abs(b.distance_m - 35.7) < 0.2)
+    bottom = car.center_xyz[2] - car.size_xyz[2] / 2
+    spec = get_sensor("hdl32").with_mount_height(-bottom)  # the box base as local ground
+    h_req = box_required_height(spec, Box(car.center_xyz, car.size_xyz, car.yaw_rad), ground_method=DEFAULT)
+    assert h_req > car.size_xyz[2] + 0.3  # measured: 2.38 m vs 1.96 m tall
+
+
+def test_lowest_brake_speed_is_the_critical_threshold():
+    cfg = SafetyConfig()
+    tau = cfg.latency_s(get_sensor("hdl32"))
+    from synsimplex.safety.envelope import is_critical
+
+    for d in (3.0, 8.0, 20.0, 60.0):
+        v = RD.lowest_brake_speed(d, cfg, tau)
+        assert is_critical(d, v + 1e-6, cfg.a_brake_mps2, tau, RD.FRONT_OVERHANG_M)
+        assert not is_critical(d, max(v - 1e-3, 0.0), cfg.a_brake_mps2, tau, RD.FRONT_OVERHANG_M) or v == 0.0
+
+
+def test_cli_bad_data_dir_exits_2(tmp_path, capsys):
+    assert RD.main(["--data", str(tmp_path / "missing")]) == 2
+    assert "--data" in capsys.readouterr().err
+    assert RD.main(["--data", str(tmp_path)]) == 2
