@@ -253,6 +253,7 @@ def _run(args: argparse.Namespace) -> int:
             "x_max": line.x_max_m,
             "curve": [[round(float(x), 4), _finite_or_none(round(float(h), 5))] for x, h in zip(xs, hs)],
             "v_max_safe": speed.v_max_mps,
+            "model": D.noise_road_model(spec, kw["ground_method"]),
             "terms": terms,
         }
         print(json.dumps(doc, allow_nan=False))
@@ -276,6 +277,9 @@ def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
         f"[bold]{spec.name}[/bold]: H = {spec.mount_height_m:g} m, {spec.n_beams} beams, {spec.n_cols} columns; "
         f"ground {kw['ground_method']} {kw['ground_angle_deg']:g}°, width {w}, ≥ {kw['min_points']} points, gap {kw['gap_m']:g} m"
     )
+    from synsimplex.lidar.detectability import noise_road_model
+
+    con.print(noise_road_model(spec, kw["ground_method"]))
     con.print(
         f"safe line  y = {line.k:.5f}·x + {line.b:.4f}  on [{line.x_min_m:.2f}, {line.x_max_m:.2f}] m "
         f"(guaranteed bound; max gap {line.max_gap_m:.3f} m, mean {line.mean_gap_m:.3f} m)"

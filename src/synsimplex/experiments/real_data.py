@@ -200,9 +200,9 @@ def _fmt_speed(v: float) -> str:
 
 def markdown(results: list[SweepResult]) -> str:
     """The docs/real-data.md tables."""
-    lines = ["| sweep | ground | obstacles | unexplained ahead (lane) | " + " | ".join(KINDS) + " (lane) | "
-             "ego body | PS brakes from | SS(M2S) brakes from | recall (boxes) |",
-             "|---|---|--:|--:|" + "--:|" * len(KINDS) + "--:|---|---|---|"]
+    lines = ["| sweep | ground | obstacles | unexplained ahead (lane) | " + " | ".join(f"{k} (lane)" for k in KINDS)
+             + " | proven overhead | ego body | PS brakes from | SS(M2S) brakes from | recall (boxes) |",
+             "|---|---|--:|--:|" + "--:|" * len(KINDS) + "--:|--:|---|---|---|"]
     for r in results:
         kinds = []
         for k in KINDS:
@@ -210,7 +210,7 @@ def markdown(results: list[SweepResult]) -> str:
             kinds.append(f"{len(a)} ({sum(x.in_lane for x in a)})")
         lane = sum(a.in_lane for a in r.alarms)
         lines.append(f"| {r.sweep} | {r.method} | {r.n_obstacles} | {len(r.alarms)} ({lane}) | " + " | ".join(kinds)
-                     + f" | {r.ego_body} | {_fmt_speed(r.lowest_brake(False))} | {_fmt_speed(r.lowest_brake(True))} | "
+                     + f" | {sum(a.proven_overhead for a in r.alarms)} | {r.ego_body} | {_fmt_speed(r.lowest_brake(False))} | {_fmt_speed(r.lowest_brake(True))} | "
                      f"{r.recall:.3f} ({r.n_recall_boxes}) |")
     return "\n".join(lines)
 

@@ -548,6 +548,21 @@ def box_required_height(
     return best
 
 
+def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> str:
+    """The noise and road-geometry model a guarantee of ``ground_method`` holds under, one line
+    (printed next to every guarantee; docs/detectability.md, "Noise and road model")."""
+    if ground_method not in METHODS:
+        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+    road = "flat ground z = -H (no grade, crest or curb)"
+    if ground_method == "noise_aware":
+        noise = f"range error |e| <= {range_noise_bound_m(spec):g} m per return, no angle noise"
+    elif ground_method == "verified":
+        noise = "noise-free returns"
+    else:
+        noise = "noise-free returns; empirical envelope (centred faces, from the 2nd ground return)"
+    return f"model: {road}; {noise}; static obstacles with vertical faces"
+
+
 def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> float:
     """Near limit x_min of the guarantee (m): the first ground return (of the lowest beam whose
     ground return is within the range limits). Nearer obstacles have no ground return below them
