@@ -351,7 +351,8 @@ def test_cli_json_contract(capsys):
 
     assert main(["detectability", "--sensor", "hdl32", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms"}
+    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms", "model"}
+    assert "flat ground" in doc["model"] and "0.02 m" in doc["model"]  # the guarantee's noise and road model
     spec = get_sensor("hdl32")
     line = D.safe_line(spec)
     assert doc["k"] == pytest.approx(line.k) and doc["b"] == pytest.approx(line.b)
