@@ -156,25 +156,29 @@ def test_smoothed_guarantee_dense(name):
 
 
 # --- noise_aware: the guarantee under bounded range noise ---------------------------------------
-def _check_noisy(spec, method, rows, req, bound, seed=0):
+def _check_noisy(spec, method, rows, req, bound, seed=0, angle_bound=0.0):
     cfg = DetectorConfig(ground_method=method)
-    found = D.sweep_detection(spec, rows, config=cfg, range_noise_bound_m=bound, seed=seed)
+    found = D.sweep_detection(spec, rows, config=cfg, range_noise_bound_m=bound, seed=seed,
+                              angle_noise_bound_rad=angle_bound)
     top = rows[:, 4] + rows[:, 5]
     missed = np.flatnonzero((top >= req) & ~found)
     return missed, found
 
 
-@pytest.mark.parametrize("name", ["hdl64", "hdl32"])
+@pytest.mark.parametrize("name", ["hdl64", "hdl32", "waymo-top"])
 def test_noise_aware_guarantee_under_bounded_noise(name):
-    """Boxes on (h_req + 1 mm) and above the noise-aware curve, every return's range off by ±σ
-    (the sensor's stated bound, random signs = the analysis' worst cases): none missed."""
-    from synsimplex.lidar.ground import range_noise_bound_m
+    """Boxes on (h_req + 1 mm) and above the noise-aware curve, every return's range off by ±σ and
+    its inclination by ±σ_a (the stated bounds, random signs = the analysis' worst cases): none
+    missed."""
+    from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 
     spec = get_sensor(name)
     sigma = range_noise_bound_m(spec)
     rows, req = _grid(spec, "noise_aware", (1.0, 1.8), (0.0, 1.2), 10, HEIGHTS, seed=5, x_max=40.0)
     for seed in (0, 1):
-        missed, _ = _check_noisy(spec, "noise_aware", rows, req, sigma, seed)
+        missed, found = _check_noisy(spec, "noise_aware", rows, req, sigma, seed, ANGLE_NOISE_BOUND_RAD)
+        below = (rows[:, 4] + rows[:, 5]) < req
+        assert (below & ~found).any()  # the sweep discriminates: some below the curve are missed
         detail = [tuple(np.round(rows[i], 3)) + (round(float(req[i]), 3),) for i in missed[:5]]
         assert missed.size == 0, f"{name}: {missed.size} guaranteed obstacles missed under ±{sigma} m, e.g. {detail}"
 

@@ -55,7 +55,7 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
-from synsimplex.lidar.ground import range_noise_bound_m
+from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.sensors import LidarSpec
 
 GroundMethod = Literal["verified", "smoothed", "noise_aware"]
@@ -155,17 +155,22 @@ class _Geometry:
     breakpoints: np.ndarray  # sorted ρ where the one-column structure may change, m
     extra_rows: int  # 1 for the smoothed method (one beam higher)
     noise_m: float = 0.0  # noise_aware: the range-error bound σ (m); 0 = noise-free verified rule
+    angle_noise_rad: float = 0.0  # noise_aware: the inclination-error bound σ_a (rad)
     sinb: np.ndarray | None = None  # (R,) |sin| of the inclinations (noise slacks)
     restart_tol_m: float = -1.0  # noise_aware: face returns at most this high may restart as ground
 
 
-def _pair_slack(sigma, tan_thr, sin_a, cos_a, sin_b, cos_b):
-    """Worst-case slack (m) of the noise-aware pair test for two returns on beams a, b with range
-    errors |e| ≤ σ: the test ``|Δz| − ε_z < tanθ·(|Δρ| + ε_ρ)`` (ε_z = σ(|sin a| + |sin b|),
-    ε_ρ = σ(cos a + cos b)) can pass for a true segment with |Δz| < tanθ·|Δρ| + slack,
-    slack = 2σ(|sin a| + |sin b|) + 2σ·tanθ·(cos a + cos b): the errors themselves move Δz and Δρ
-    by up to ε_z and ε_ρ, and the test grants ε_z and ε_ρ again. 0 when σ = 0."""
-    return 2.0 * sigma * (sin_a + sin_b) + 2.0 * sigma * tan_thr * (cos_a + cos_b)
+def _pair_slack(sigma, sigma_a, tan_thr, sin_a, cos_a, rho_a, z_a, sin_b, cos_b, rho_b, z_b):
+    """Worst-case slack (m) of the noise-aware pair test for returns on beams a, b (|sin|, cos of
+    the inclinations; horizontal ranges ρ and |z| in the sensor frame, m) with range errors
+    |e| ≤ σ and inclination errors |δ| ≤ σ_a: each return's height is off by at most
+    ε_z = σ|sin| + σ_a·ρ and its range by ε_ρ = σ·cos + σ_a·|z| (``ground._noise_slack``); the test
+    ``|Δz| − Σε_z < tanθ·(|Δρ| + Σε_ρ)`` can then pass for a true segment with
+    |Δz| < tanθ·|Δρ| + slack, slack = 2·Σε_z + 2·tanθ·Σε_ρ (the errors move Δz and Δρ by up to
+    Σε_z, Σε_ρ, and the test grants them again). 0 when σ = σ_a = 0."""
+    ez = sigma * (sin_a + sin_b) + sigma_a * (rho_a + rho_b)
+    er = sigma * (cos_a + cos_b) + sigma_a * (z_a + z_b)
+    return 2.0 * ez + 2.0 * tan_thr * er
 
 
 @lru_cache(maxsize=64)
@@ -181,7 +186,9 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
     tan_thr = math.tan(math.radians(ground_angle_deg))
     noisy = ground_method == "noise_aware"
     sigma = range_noise_bound_m(spec) if noisy else 0.0
+    sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
     sinb = np.abs(np.sin(beta))
+    atan_b = np.abs(tanb)
     bps: list[np.ndarray] = []
     with np.errstate(divide="ignore", invalid="ignore"):
         # a beam enters / leaves the face: z_i(ρ) = gap
@@ -195,18 +202,22 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         # H + ρ·tan β_f = tanθ·(ρ − ρ_g)  and  H + ρ·tan β_f = tanθ·(ρ_g − ρ)
         rg = rho_g[ground_valid][:, None]
         tf = tanb[None, :]
-        # (noise_aware: |Δz| − slack = ±tanθ·(ρ − ρ_g), slack of the pair, see _pair_slack)
-        slack = _pair_slack(sigma, tan_thr, sinb[ground_valid][:, None], cosb[ground_valid][:, None],
-                            sinb[None, :], cosb[None, :])
-        bps.append(((H - slack + tan_thr * rg) / (tan_thr - tf)).ravel())
-        bps.append(((tan_thr * rg - H + slack) / (tan_thr + tf)).ravel())
+        # (noise_aware: H + ρ·tan β_f − slack(ρ) = ±tanθ·(ρ − ρ_g), slack = A + B·ρ, _pair_slack)
+        sg, cg = sinb[ground_valid][:, None], cosb[ground_valid][:, None]
+        slack_a = _pair_slack(sigma, sig_a, tan_thr, sg, cg, rg, H, sinb[None, :], cosb[None, :], 0.0, 0.0)
+        slack_b = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, atan_b[None, :])
+        bps.append(((H - slack_a + tan_thr * rg) / (tan_thr - tf + slack_b)).ravel())
+        bps.append(((tan_thr * rg - H + slack_a) / (tan_thr + tf - slack_b)).ravel())
         if noisy:
-            # a face return reaches the restart height; a pair of face rows reaches its slack
-            bps.append((NOISE_AWARE_TOL_M + 2.0 * sigma - H) / tanb)
-            dtan = tanb[:, None] - tanb[None, :]  # beam i above the swallowed face return f
-            bps.append(((NOISE_AWARE_TOL_M + 2.0 * sigma) / np.where(dtan > 0, dtan, np.nan)).ravel())
-            face_slack = _pair_slack(sigma, tan_thr, sinb[:-1], cosb[:-1], sinb[1:], cosb[1:])
-            bps.append(face_slack / (tanb[:-1] - tanb[1:]))
+            # a face return reaches the restart height (tol + 2σ + 2σ_a·ρ above the reference:
+            # the ground, or a swallowed face return f); a pair of face rows reaches its slack
+            base = NOISE_AWARE_TOL_M + 2.0 * sigma
+            bps.append((base - H) / (tanb - 2.0 * sig_a))
+            dtan = tanb[:, None] - tanb[None, :] - 2.0 * sig_a
+            bps.append((base / np.where(dtan > 0, dtan, np.nan)).ravel())
+            pa = _pair_slack(sigma, 0.0, tan_thr, sinb[:-1], cosb[:-1], 0.0, 0.0, sinb[1:], cosb[1:], 0.0, 0.0)
+            pb = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 1.0, atan_b[:-1], 0.0, 0.0, 1.0, atan_b[1:])
+            bps.append(pa / (tanb[:-1] - tanb[1:] - pb))
     allb = np.concatenate(bps)
     allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
     return _Geometry(
@@ -222,6 +233,7 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         breakpoints=allb,
         extra_rows=1 if ground_method == "smoothed" else 0,
         noise_m=sigma,
+        angle_noise_rad=sig_a,
         sinb=sinb,
         restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
     )
@@ -256,8 +268,9 @@ def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     drho = np.abs(rho - geo.rho_ground[gi])
     # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|; noise_aware: while it could be for
     # some range errors within ±σ, worst case |Δz| − 4σ < tanθ·(|Δρ| + 4σ)
-    sinb = geo.sinb
-    slack = _pair_slack(geo.noise_m, geo.tan_thr, sinb[gi], geo.cosb[gi], sinb[fi], geo.cosb[fi])
+    sinb, sig, sig_a = geo.sinb, geo.noise_m, geo.angle_noise_rad
+    slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[gi], geo.cosb[gi], geo.rho_ground[gi], geo.height_m,
+                        sinb[fi], geo.cosb[fi], rho, np.abs(rho * geo.tanb[fi]))
     swallowed = dz - slack < geo.tan_thr * drho
     start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
     if geo.restart_tol_m >= 0.0:
@@ -266,7 +279,8 @@ def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         # the restart reference is the last ground pixel: a ground return (height 0) or the
         # swallowed first face return; heights compared with noise on both (restart_tol = tol + 2σ)
         ref = np.where(swallowed, dz, 0.0)
-        cut = np.where(face_valid & (z > geo.restart_tol_m + ref[:, None]), rows, -1).max(axis=1)
+        cut_h = geo.restart_tol_m + 2.0 * sig_a * rho + ref
+        cut = np.where(face_valid & (z > cut_h[:, None]), rows, -1).max(axis=1)
         start = np.minimum(start, cut)
         covered &= cut >= 0
         # the run's first row s is compared by the flat test with the face row below it when that
@@ -278,7 +292,9 @@ def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         below = s_row + 1
         eaten_face = (below <= f1) & face_valid[np.arange(n), below]
         spacing = z[np.arange(n), s_row] - z[np.arange(n), below]
-        pair_slack = _pair_slack(geo.noise_m, geo.tan_thr, sinb[s_row], geo.cosb[s_row], sinb[below], geo.cosb[below])
+        pair_slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[s_row], geo.cosb[s_row], rho,
+                                 np.abs(rho * geo.tanb[s_row]), sinb[below], geo.cosb[below], rho,
+                                 np.abs(rho * geo.tanb[below]))
         covered &= ~eaten_face | (spacing > pair_slack)
     covered &= start >= top_valid
     return covered, start, top_valid
@@ -555,7 +571,8 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
         raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
     road = "flat ground z = -H (no grade, crest or curb)"
     if ground_method == "noise_aware":
-        noise = f"range error |e| <= {range_noise_bound_m(spec):g} m per return, no angle noise"
+        noise = (f"range error |e| <= {range_noise_bound_m(spec):g} m and inclination error <= "
+                 f"{math.degrees(ANGLE_NOISE_BOUND_RAD):g} deg per return (no azimuth error)")
     elif ground_method == "verified":
         noise = "noise-free returns"
     else:
@@ -878,6 +895,7 @@ def sweep_detection(
     config: Any = None,
     overlap_buffer_m: float = 0.02,
     range_noise_bound_m: float = 0.0,
+    angle_noise_bound_rad: float = 0.0,
     seed: int = 0,
 ) -> np.ndarray:
     """Ray-cast test obstacles and run the full detector; which ones are detected? (bool (N,))
@@ -888,8 +906,8 @@ def sweep_detection(
     detected when some detector obstacle's footprint overlaps the box footprint (buffered by
     ``overlap_buffer_m`` for float32 rounding of face points lying on its boundary).
     ``config`` is a :class:`~synsimplex.lidar.pipeline.DetectorConfig` (default thresholds).
-    ``range_noise_bound_m`` > 0 adds a range error of ±bound (random signs, ``seed``) to every
-    return (:func:`synsimplex.lidar.raycast.with_bounded_range_noise`).
+    ``range_noise_bound_m`` / ``angle_noise_bound_rad`` > 0 add a range / inclination error of
+    ±bound (random signs, ``seed``) to every return (:func:`synsimplex.lidar.raycast.with_bounded_range_noise`).
     """
     from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
     from synsimplex.lidar.raycast import pack_around, simulate, with_bounded_range_noise
@@ -900,8 +918,8 @@ def sweep_detection(
     rng = np.random.default_rng(seed)
     for scene in pack_around(spec.mount_height_m, rows):
         cloud = simulate(spec, [b for _, b in scene])
-        if range_noise_bound_m > 0.0:
-            cloud = with_bounded_range_noise(cloud, range_noise_bound_m, rng)
+        if range_noise_bound_m > 0.0 or angle_noise_bound_rad > 0.0:
+            cloud = with_bounded_range_noise(cloud, range_noise_bound_m, rng, angle_bound_rad=angle_noise_bound_rad)
         result = detector.detect(cloud)
         polys = [o.footprint for o in result.obstacles]
         for i, box in scene:

@@ -55,6 +55,9 @@ METHODS = ("verified", "smoothed", "noise_aware")
 RANGE_NOISE_BOUND_M = {"hdl64": 0.02, "hdl32": 0.02, "vlp16": 0.03, "waymo-top": 0.02, "carla-64": 0.02,
                        "apollo-32": 0.02}
 DEFAULT_RANGE_NOISE_BOUND_M = 0.03
+#: stated bound on the inclination error of one return (rad), every sensor: 0.02° (a spinning
+#: LiDAR's laser elevation is fixed; this covers calibration residue, not a mis-set beam table)
+ANGLE_NOISE_BOUND_RAD = math.radians(0.02)
 SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
 
 
@@ -69,27 +72,29 @@ def _flat(z0, rho0, z1, rho1, tan_thr):
 
 
 @numba.njit(cache=True)
-def _noise_slack(z, rho, sigma):
-    """Worst-case error of one return's (|z| part, ρ part) for a range error |e| ≤ sigma along
-    its ray: a return at slant range d moves by e·(ρ/d, z/d) — so ±sigma·|z|/d in height and
-    ±sigma·ρ/d horizontally (noise-aware verified rule, docs/lidar.md)."""
+def _noise_slack(z, rho, sigma, sigma_angle):
+    """Worst-case error of one return's (height, horizontal range) for a range error |e| ≤ sigma
+    (m) along its ray and an inclination error |δ| ≤ sigma_angle (rad): the range error moves it
+    by e·(ρ/d, z/d), the angle error by d·δ across the ray, i.e. by δ·(|z|, ρ) in (ρ, z) — so
+    ±(sigma·|z|/d + sigma_angle·ρ) in height and ±(sigma·ρ/d + sigma_angle·|z|) horizontally
+    (noise-aware rule, docs/lidar.md)."""
     d = math.sqrt(z * z + rho * rho)
     if d <= 0.0:
         return 0.0, 0.0
-    return sigma * abs(z) / d, sigma * rho / d
+    return sigma * abs(z) / d + sigma_angle * rho, sigma * rho / d + sigma_angle * abs(z)
 
 
 @numba.njit(cache=True)
-def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma):
-    """Could the segment be flat (α < threshold) for some range errors within ±sigma on both
+def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle):
+    """Could the segment be flat (α < threshold) for some errors within the bounds on both
     returns? |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks."""
-    ez0, er0 = _noise_slack(z0, rho0, sigma)
-    ez1, er1 = _noise_slack(z1, rho1, sigma)
+    ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
+    ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
     return abs(z1 - z0) - (ez0 + ez1) < tan_thr * (abs(rho1 - rho0) + er0 + er1)
 
 
 @numba.njit(cache=True)
-def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.0, restart=False):
+def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.0, restart=False, sigma_angle=0.0):
     """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask.
 
     Per column, bottom up: the lowest valid pixel is ground when within ``lowest_tol`` of
@@ -98,12 +103,14 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.
     """
     ground = np.empty(range_m.shape, dtype=np.bool_)  # every cell is cleared by the column scan
     verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol,
-                            np.arange(range_m.shape[1]), ground, sigma, restart)
+                            np.arange(range_m.shape[1]), ground, sigma, restart, sigma_angle)
     return ground
 
 
 @numba.njit(cache=True)
-def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground, sigma=0.0, restart=False):
+def verified_ground_columns(
+    range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground, sigma=0.0, restart=False, sigma_angle=0.0
+):
     """:func:`verified_ground_kernel` for the given columns only: overwrites ``ground[:, c]`` for
     every ``c`` in ``columns`` (each column's scan reads only that column). The columns are
     walked together row by row (per-column state), for memory locality."""
@@ -142,8 +149,8 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
                 else:
                     low_row[j] = r
                     state[j] = 1
-            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if sigma <= 0.0
-                              else _flat_within_noise(z_prev[j], rho_prev[j], z, rho, tan_thr, sigma)):
+            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if not restart
+                              else _flat_within_noise(z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle)):
                 if st == 1:  # the lowest pixel is ground after all (flat to this one)
                     ground[low_row[j], c] = True
                     state[j] = 2
@@ -311,13 +318,14 @@ def range_noise_bound_m(spec: LidarSpec) -> float:
 
 def verified_kernel_args(
     spec: LidarSpec, threshold_deg: float, lowest_tol_m: float, method: str = "verified"
-) -> tuple[float, float, float, float, bool]:
+) -> tuple[float, float, float, float, bool, float]:
     """The column-scan kernels' rule arguments: tan of the threshold, the ground plane's z in the
-    sensor frame (m), the lowest-pixel tolerance (m), the range-noise bound σ (m; 0 for
-    ``verified``) and whether a return on the ground plane restarts the walk (``noise_aware``)."""
+    sensor frame (m), the lowest-pixel tolerance (m), the range-noise bound σ (m), whether the walk
+    restarts at the local ground height, and the angle-noise bound (rad) — the last three only for
+    ``noise_aware`` (else 0, False, 0)."""
     noisy = method == "noise_aware"
     return (math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m),
-            range_noise_bound_m(spec) if noisy else 0.0, noisy)
+            range_noise_bound_m(spec) if noisy else 0.0, noisy, ANGLE_NOISE_BOUND_RAD if noisy else 0.0)
 
 
 def ground_mask(
@@ -361,6 +369,7 @@ def ground_mask(
 
 __all__ = [
     "GroundError",
+    "ANGLE_NOISE_BOUND_RAD",
     "DEFAULT_RANGE_NOISE_BOUND_M",
     "METHODS",
     "RANGE_NOISE_BOUND_M",

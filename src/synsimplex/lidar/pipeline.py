@@ -187,8 +187,10 @@ class LidarDetector:
             # pixel left to cluster lies in them; seeding there gives the very same labels
             columns = ri.delta.columns
             ground = base_ground.copy()
-            tan_thr, ground_z, tol, sigma, restart = self._verified_args
-            verified_ground_columns(ri.range_m, ri.xyz, tan_thr, ground_z, tol, columns, ground, sigma, restart)
+            tan_thr, ground_z, tol, sigma, restart, sigma_angle = self._verified_args
+            verified_ground_columns(
+                ri.range_m, ri.xyz, tan_thr, ground_z, tol, columns, ground, sigma, restart, sigma_angle
+            )
             t2 = time.perf_counter()
             labels, _, labelled, complete = label_seeded_kernel(ri.range_m, ~ground, *self._label_args, columns)
             t3 = time.perf_counter()
