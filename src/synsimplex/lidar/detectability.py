@@ -569,7 +569,7 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
     (printed next to every guarantee; docs/detectability.md, "Noise and road model")."""
     if ground_method not in METHODS:
         raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
-    road = "flat ground z = -H (no grade, crest or curb)"
+    road = "flat ground z = -H (grade changes up to 5 % only with h_req + 0.4 m, ray-cast checked; no curbs)"
     if ground_method == "noise_aware":
         noise = (f"range error |e| <= {range_noise_bound_m(spec):g} m and inclination error <= "
                  f"{math.degrees(ANGLE_NOISE_BOUND_RAD):g} deg per return (no azimuth error)")
