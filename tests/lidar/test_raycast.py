@@ -404,5 +404,34 @@ def test_a_frame_or_a_view_still_held_is_never_overwritten():
     c_id = id(c.range_m)
     del c
     d = simulate_range_image(spec, [ground_box(H, 12.0, -2.0, 4.5, 2.0, 1.5)])
-    assert id(d.range_m) == c_id  # nothing held c: its arrays were reused
+    from synsimplex.lidar import raycast as R
+
+    if R._CAN_REUSE:
+        assert id(d.range_m) == c_id  # nothing held c: its arrays were reused
+    # else (no exact reference counts: not CPython, or free-threaded) the fallback is fresh arrays
+    # every frame; the frame must still equal a fresh one
     np.testing.assert_array_equal(d.range_m, _fresh_frame(spec, [ground_box(H, 12.0, -2.0, 4.5, 2.0, 1.5)]).range_m)
+
+
+@pytest.mark.parametrize("can_reuse", [True, False])
+def test_frame_reuse_and_its_fallback(monkeypatch, can_reuse):
+    """With exact reference counts a released frame's arrays are reused; where they are not
+    available (``_CAN_REUSE`` False: not CPython, or free-threaded) every frame is fresh — and
+    either way equal to a fresh frame."""
+    import weakref
+
+    from synsimplex.lidar import raycast as R
+
+    if can_reuse and not R._CAN_REUSE:
+        pytest.skip("reference-count reuse is disabled on this interpreter")
+    monkeypatch.setattr(R, "_CAN_REUSE", can_reuse)
+    spec = get_sensor("hdl64")
+    H = spec.mount_height_m
+    simulate_range_image(spec, [ground_box(H, 9.0, 0.0, 4.5, 2.0, 1.5)])  # fill the pool
+    c = simulate_range_image(spec, [ground_box(H, 9.0, 1.0, 4.5, 2.0, 1.5)])
+    old = weakref.ref(c.range_m)
+    del c
+    boxes = [ground_box(H, 12.0, -2.0, 4.5, 2.0, 1.5)]
+    d = simulate_range_image(spec, boxes)
+    assert (d.range_m is old()) == can_reuse
+    np.testing.assert_array_equal(d.range_m, _fresh_frame(spec, boxes).range_m)
