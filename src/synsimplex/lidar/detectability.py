@@ -173,6 +173,20 @@ def _pair_slack(sigma, sigma_a, tan_thr, sin_a, cos_a, rho_a, z_a, sin_b, cos_b,
     return 2.0 * ez + 2.0 * tan_thr * er
 
 
+def _noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb) -> list[np.ndarray]:
+    """``noise_aware`` only: ρ where a face return reaches the restart height (tol + 2σ + 2σ_a·ρ
+    above the reference: the ground, or a swallowed face return f) and where a pair of adjacent
+    face rows reaches its slack (all linear in ρ)."""
+    atan_b = np.abs(tanb)
+    base = NOISE_AWARE_TOL_M + 2.0 * sigma
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dtan = tanb[:, None] - tanb[None, :] - 2.0 * sig_a
+        pa = _pair_slack(sigma, 0.0, tan_thr, sinb[:-1], cosb[:-1], 0.0, 0.0, sinb[1:], cosb[1:], 0.0, 0.0)
+        pb = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 1.0, atan_b[:-1], 0.0, 0.0, 1.0, atan_b[1:])
+        return [(base - H) / (tanb - 2.0 * sig_a), (base / np.where(dtan > 0, dtan, np.nan)).ravel(),
+                pa / (tanb[:-1] - tanb[1:] - pb)]
+
+
 @lru_cache(maxsize=64)
 def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str) -> _Geometry:
     beta = spec.inclinations
@@ -209,15 +223,7 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         bps.append(((H - slack_a + tan_thr * rg) / (tan_thr - tf + slack_b)).ravel())
         bps.append(((tan_thr * rg - H + slack_a) / (tan_thr + tf - slack_b)).ravel())
         if noisy:
-            # a face return reaches the restart height (tol + 2σ + 2σ_a·ρ above the reference:
-            # the ground, or a swallowed face return f); a pair of face rows reaches its slack
-            base = NOISE_AWARE_TOL_M + 2.0 * sigma
-            bps.append((base - H) / (tanb - 2.0 * sig_a))
-            dtan = tanb[:, None] - tanb[None, :] - 2.0 * sig_a
-            bps.append((base / np.where(dtan > 0, dtan, np.nan)).ravel())
-            pa = _pair_slack(sigma, 0.0, tan_thr, sinb[:-1], cosb[:-1], 0.0, 0.0, sinb[1:], cosb[1:], 0.0, 0.0)
-            pb = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 1.0, atan_b[:-1], 0.0, 0.0, 1.0, atan_b[1:])
-            bps.append(pa / (tanb[:-1] - tanb[1:] - pb))
+            bps.extend(_noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb))
     allb = np.concatenate(bps)
     allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
     return _Geometry(
