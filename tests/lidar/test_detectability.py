@@ -421,3 +421,32 @@ def test_cli_errors(capsys, args, message):
     assert main(["detectability", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and message in err
+
+
+# --- the detector's config as the analysis' parameters (issue 14) -----------------------------
+def test_config_gives_the_same_analysis_as_the_old_keywords():
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    spec = get_sensor("hdl32")
+    cfg = DetectorConfig(ground_angle_deg=8.0, ground_method="verified", beta_deg=9.0, min_cluster_size=6)
+    x = np.linspace(4.0, 30.0, 50)
+    with pytest.warns(DeprecationWarning, match=r"required_height\(ground_angle_deg, ground_method, beta_deg, min_points"):
+        old = D.required_height(spec, x, ground_angle_deg=8.0, ground_method="verified", beta_deg=9.0, min_points=6)
+    np.testing.assert_array_equal(D.required_height(spec, x, config=cfg), old)
+    with pytest.warns(DeprecationWarning):
+        v_old = D.v_max_safe(spec, 1.0, 7.0, 0.01, ground_method="verified", ground_angle_deg=8.0, min_points=6,
+                             beta_deg=9.0)
+    assert D.v_max_safe(spec, 1.0, 7.0, 0.01, config=cfg).v_max_mps == v_old.v_max_mps
+    assert D.coverage_start(spec, config=DetectorConfig(ground_method="smoothed")) == D.coverage_start(spec, "smoothed")
+
+
+def test_config_and_old_keywords_together_are_refused():
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    spec = get_sensor("hdl32")
+    with pytest.raises(D.DetectabilityError, match="min_points, not both"):
+        D.required_height(spec, 10.0, config=DetectorConfig(), min_points=5)
+    with pytest.raises(D.DetectabilityError, match="config must be a DetectorConfig"):
+        D.safe_line(spec, config={"ground_method": "verified"})
+    with pytest.raises(D.DetectabilityError, match="lowest_ground_tol_m"):
+        D.detection_range(spec, 1.0, config=DetectorConfig(lowest_ground_tol_m=0.3))

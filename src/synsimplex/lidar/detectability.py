@@ -48,7 +48,11 @@ than the first ground return, beyond range, too few beams or columns left) the v
 
 from __future__ import annotations
 
+import contextvars
+import functools
+import inspect
 import math
+import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Literal, Sequence
@@ -84,6 +88,56 @@ class DetectabilityError(ValueError):
 
 # --------------------------------------------------------------------------------------------
 # validation
+#: analysis keyword ← DetectorConfig field (the detector's own names)
+DETECTOR_KEYWORDS = {"ground_angle_deg": "ground_angle_deg", "ground_method": "ground_method",
+                     "beta_deg": "beta_deg", "min_points": "min_cluster_size"}
+_IN_ANALYSIS = contextvars.ContextVar("synsimplex_detectability_nested", default=False)
+
+
+def accepts_detector_config(fn):
+    """Let an analysis function take the detector's :class:`~synsimplex.lidar.pipeline.DetectorConfig`
+    as ``config=`` (its ground angle, ground method, β threshold and minimum cluster size), so the
+    analysis cannot drift from the detector it is about. The old keywords (``ground_angle_deg``,
+    ``ground_method``, ``beta_deg``, ``min_points``) still work and raise a ``DeprecationWarning``
+    at the outermost call; passing both is an error naming the keywords."""
+    params = inspect.signature(fn).parameters
+    open_kw = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    names = [k for k in DETECTOR_KEYWORDS if open_kw or k in params]
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, config: Any = None, **kw: Any) -> Any:
+        outer = not _IN_ANALYSIS.get()
+        if config is not None:
+            _config_kwargs(fn.__name__, config, names, kw)
+        elif outer and any(k in kw for k in DETECTOR_KEYWORDS):
+            given = ", ".join(k for k in DETECTOR_KEYWORDS if k in kw)
+            warnings.warn(f"{fn.__name__}({given}=…) is deprecated: pass the detector's DetectorConfig as config=",
+                          DeprecationWarning, stacklevel=2)
+        token = _IN_ANALYSIS.set(True)
+        try:
+            return fn(*args, **kw)
+        finally:
+            _IN_ANALYSIS.reset(token)
+
+    return wrapper
+
+
+def _config_kwargs(fname: str, config: Any, names: list[str], kw: dict) -> None:
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    if not isinstance(config, DetectorConfig):
+        raise DetectabilityError(f"{fname} config must be a DetectorConfig, got {type(config).__name__}")
+    clash = [k for k in DETECTOR_KEYWORDS if k in kw]
+    if clash:
+        raise DetectabilityError(f"{fname}: pass config= or {', '.join(clash)}, not both")
+    if config.ground_method == "noise_aware" and config.lowest_ground_tol_m != NOISE_AWARE_TOL_M:
+        raise DetectabilityError(
+            f"{fname}: the noise_aware analysis is for lowest_ground_tol_m = {NOISE_AWARE_TOL_M} m, "
+            f"the config has {config.lowest_ground_tol_m!r}"
+        )
+    kw.update({k: getattr(config, DETECTOR_KEYWORDS[k]) for k in names})
+
+
 def _number(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise DetectabilityError(f"{name} must be a number, got {value!r}")
@@ -434,6 +488,7 @@ def _rows_at(spec: LidarSpec, x: np.ndarray, width_m: float | None, min_points: 
     return rows_needed(column_count(spec, x, width_m), min_points)
 
 
+@accepts_detector_config
 def required_height(
     spec: LidarSpec,
     x_m: object,
@@ -481,6 +536,7 @@ def required_height(
     return h.reshape(shape)
 
 
+@accepts_detector_config
 def face_required_height(
     spec: LidarSpec,
     rho_near_m: float,
@@ -510,6 +566,7 @@ def face_required_height(
     return float(_window_sup(geo, np.array([lo]), np.array([hi]), m, np.array([int(n_cols) > 1]))[0])
 
 
+@accepts_detector_config
 def box_required_height(
     spec: LidarSpec,
     box: Any,
@@ -586,6 +643,7 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
     return f"model: {road}; {noise}; static obstacles with vertical faces"
 
 
+@accepts_detector_config
 def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> float:
     """Near limit x_min of the guarantee (m): the first ground return (of the lowest beam whose
     ground return is within the range limits). Nearer obstacles have no ground return below them
@@ -720,6 +778,7 @@ def _params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, b
     }
 
 
+@accepts_detector_config
 def safe_line(
     spec: LidarSpec,
     x_min_m: float | None = None,
@@ -780,6 +839,7 @@ def safe_line(
     )
 
 
+@accepts_detector_config
 def safe_lines(
     spec: LidarSpec,
     x_min_m: float | None = None,
@@ -816,6 +876,7 @@ def safe_lines(
     return [safe_line(spec, a, b, **kw) for a, b in zip(edges[:-1], edges[1:])]
 
 
+@accepts_detector_config
 def line_range(
     spec: LidarSpec,
     h_cap_m: float = 1.0,
@@ -845,6 +906,7 @@ def line_range(
     return x0, d
 
 
+@accepts_detector_config
 def detection_range(
     spec: LidarSpec,
     h_min_m: float,
@@ -885,6 +947,7 @@ def detection_range(
     return (x0, d)
 
 
+@accepts_detector_config
 def detection_distance(spec: LidarSpec, h_min_m: float, **kw: Any) -> float:
     """d_det(h_min), m: the distance within which every obstacle of height ≥ ``h_min_m`` (and the
     stated width) is guaranteed detected (:func:`detection_range`; the near limit is
@@ -951,6 +1014,7 @@ class SafeSpeed:
     terms: dict
 
 
+@accepts_detector_config
 def v_max_safe(
     spec: LidarSpec,
     h_min_m: float,
