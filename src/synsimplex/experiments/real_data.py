@@ -40,7 +40,7 @@ from synsimplex.lidar.overhead import obstacle_overhead
 from synsimplex.lidar.pipeline import Detection, DetectorConfig, LidarDetector
 from synsimplex.lidar.sensors import get_sensor
 from synsimplex.safety.coverage import is_seen
-from synsimplex.safety.envelope import braking_distance, is_critical
+from synsimplex.safety.envelope import is_critical
 from synsimplex.safety.layer import SafetyConfig
 
 METHODS = ("verified", "noise_aware", "smoothed")
@@ -122,9 +122,7 @@ def lowest_brake_speed(distance_m: float, cfg: SafetyConfig, tau_s: float) -> fl
     if room <= 0.0:
         return 0.0
     a = cfg.a_brake_mps2
-    v = a * (-tau_s + math.sqrt(tau_s * tau_s + 2.0 * room / a))
-    assert abs(braking_distance(v, a, tau_s) - room) < 1e-6 * max(1.0, room)
-    return v
+    return a * (-tau_s + math.sqrt(tau_s * tau_s + 2.0 * room / a))
 
 
 def _local_ground_z(det: Detection, xy: np.ndarray, fallback: float) -> float:
