@@ -54,21 +54,26 @@ import inspect
 import math
 import warnings
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from synsimplex.lidar.column_model import (  # noqa: F401 - re-exported for the analysis' tests
+    NOISE_AWARE_TOL_M,
+    ROUNDING_M,
+    _Geometry,
+    _geometry,
+    _noise_breakpoints,
+    _pair_slack,
+    _structure,
+    _window_sup,
+    _z,
+)
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.sensors import LidarSpec
 
 GroundMethod = Literal["verified", "smoothed", "noise_aware"]
 METHODS = ("verified", "smoothed", "noise_aware")
-#: ``noise_aware``: the lowest-pixel / restart tolerance the analysis assumes (DetectorConfig default)
-NOISE_AWARE_TOL_M = 0.2
-#: windows are widened by this much (m) so that float32 rounding of a return at a breakpoint
-#: cannot flip a decision outside the analysed interval
-ROUNDING_M = 1e-3
 #: ``smoothed`` only: a face counts as centred on the line of sight when the perpendicular from
 #: the sensor meets it within this fraction of its width from its middle
 SMOOTHED_CENTRE_TOL = 0.05
@@ -189,236 +194,6 @@ def _distances(name: str, x: object) -> np.ndarray:
         bad = arr[arr <= 0].ravel()[0]
         raise DetectabilityError(f"{name} must be > 0 m, got {bad!r}")
     return arr
-
-
-# --------------------------------------------------------------------------------------------
-# one-column geometry
-@dataclass(frozen=True, eq=False)
-class _Geometry:
-    """Beam table and thresholds of one analysis (rows = spec order, top beam first)."""
-
-    height_m: float
-    gap_m: float
-    tan_thr: float
-    tanb: np.ndarray  # (R,) tan of the inclinations
-    cosb: np.ndarray  # (R,)
-    min_range_m: float
-    max_range_m: float
-    ground_valid: np.ndarray  # (R,) the beam's ground return exists within the range limits
-    rho_ground: np.ndarray  # (R,) horizontal distance of that ground return, m (inf if none)
-    breakpoints: np.ndarray  # sorted ρ where the one-column structure may change, m
-    extra_rows: int  # 1 for the smoothed method (one beam higher)
-    noise_m: float = 0.0  # noise_aware: the range-error bound σ (m); 0 = noise-free verified rule
-    angle_noise_rad: float = 0.0  # noise_aware: the inclination-error bound σ_a (rad)
-    sinb: np.ndarray | None = None  # (R,) |sin| of the inclinations (noise slacks)
-    restart_tol_m: float = -1.0  # noise_aware: face returns at most this high may restart as ground
-
-
-def _pair_slack(sigma, sigma_a, tan_thr, sin_a, cos_a, rho_a, z_a, sin_b, cos_b, rho_b, z_b):
-    """Worst-case slack (m) of the noise-aware pair test for returns on beams a, b (|sin|, cos of
-    the inclinations; horizontal ranges ρ and |z| in the sensor frame, m) with range errors
-    |e| ≤ σ and inclination errors |δ| ≤ σ_a: each return's height is off by at most
-    ε_z = σ|sin| + σ_a·ρ and its range by ε_ρ = σ·cos + σ_a·|z| (``ground._noise_slack``); the test
-    ``|Δz| − Σε_z < tanθ·(|Δρ| + Σε_ρ)`` can then pass for a true segment with
-    |Δz| < tanθ·|Δρ| + slack, slack = 2·Σε_z + 2·tanθ·Σε_ρ (the errors move Δz and Δρ by up to
-    Σε_z, Σε_ρ, and the test grants them again). 0 when σ = σ_a = 0."""
-    ez = sigma * (sin_a + sin_b) + sigma_a * (rho_a + rho_b)
-    er = sigma * (cos_a + cos_b) + sigma_a * (z_a + z_b)
-    return 2.0 * ez + 2.0 * tan_thr * er
-
-
-def _noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb) -> list[np.ndarray]:
-    """``noise_aware`` only: ρ where a face return reaches the restart height (tol + 2σ + 2σ_a·ρ
-    above the reference: the ground, or a swallowed face return f) and where a pair of adjacent
-    face rows reaches its slack (all linear in ρ)."""
-    atan_b = np.abs(tanb)
-    base = NOISE_AWARE_TOL_M + 2.0 * sigma
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dtan = tanb[:, None] - tanb[None, :] - 2.0 * sig_a
-        pa = _pair_slack(sigma, 0.0, tan_thr, sinb[:-1], cosb[:-1], 0.0, 0.0, sinb[1:], cosb[1:], 0.0, 0.0)
-        pb = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 1.0, atan_b[:-1], 0.0, 0.0, 1.0, atan_b[1:])
-        return [(base - H) / (tanb - 2.0 * sig_a), (base / np.where(dtan > 0, dtan, np.nan)).ravel(),
-                pa / (tanb[:-1] - tanb[1:] - pb)]
-
-
-@lru_cache(maxsize=64)
-def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str) -> _Geometry:
-    beta = spec.inclinations
-    tanb, cosb = np.tan(beta), np.cos(beta)
-    H = float(spec.mount_height_m)
-    down = beta < 0
-    with np.errstate(divide="ignore"):
-        rho_g = np.where(down, H / np.where(down, -tanb, 1.0), np.inf)
-        slant_g = np.where(down, H / np.where(down, -np.sin(beta), 1.0), np.inf)
-    ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
-    tan_thr = math.tan(math.radians(ground_angle_deg))
-    noisy = ground_method == "noise_aware"
-    sigma = range_noise_bound_m(spec) if noisy else 0.0
-    sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
-    sinb = np.abs(np.sin(beta))
-    atan_b = np.abs(tanb)
-    bps: list[np.ndarray] = []
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # a beam enters / leaves the face: z_i(ρ) = gap
-        bps.append((gap_m - H) / tanb)
-        # a face return enters / leaves the range limits (slant = ρ / cos β)
-        bps.append(spec.min_range_m * cosb)
-        bps.append(spec.max_range_m * cosb)
-        # the kink of |ρ − ρ_g| of every ground return
-        bps.append(rho_g)
-        # α(ground return of beam g → face return of beam f) = θ, both branches of |ρ − ρ_g|:
-        # H + ρ·tan β_f = tanθ·(ρ − ρ_g)  and  H + ρ·tan β_f = tanθ·(ρ_g − ρ)
-        rg = rho_g[ground_valid][:, None]
-        tf = tanb[None, :]
-        # (noise_aware: H + ρ·tan β_f − slack(ρ) = ±tanθ·(ρ − ρ_g), slack = A + B·ρ, _pair_slack)
-        sg, cg = sinb[ground_valid][:, None], cosb[ground_valid][:, None]
-        slack_a = _pair_slack(sigma, sig_a, tan_thr, sg, cg, rg, H, sinb[None, :], cosb[None, :], 0.0, 0.0)
-        slack_b = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, atan_b[None, :])
-        bps.append(((H - slack_a + tan_thr * rg) / (tan_thr - tf + slack_b)).ravel())
-        bps.append(((tan_thr * rg - H + slack_a) / (tan_thr + tf - slack_b)).ravel())
-        if noisy:
-            bps.extend(_noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb))
-    allb = np.concatenate(bps)
-    allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
-    return _Geometry(
-        height_m=H,
-        gap_m=float(gap_m),
-        tan_thr=tan_thr,
-        tanb=tanb,
-        cosb=cosb,
-        min_range_m=float(spec.min_range_m),
-        max_range_m=float(spec.max_range_m),
-        ground_valid=ground_valid,
-        rho_ground=rho_g,
-        breakpoints=allb,
-        extra_rows=1 if ground_method == "smoothed" else 0,
-        noise_m=sigma,
-        angle_noise_rad=sig_a,
-        sinb=sinb,
-        restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
-    )
-
-
-def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The one-column state at horizontal face ranges ``rho`` (n,).
-
-    Returns (covered (n,) bool, start_row (n,) int, top_valid_row (n,) int): the row where the
-    non-ground face run starts (after the method's extra row) and the highest valid face row.
-    Rows are spec rows (0 = top beam); ``covered`` is False when there is no valid ground return
-    below the face or no valid face return.
-    """
-    n_rows = geo.tanb.shape[0]
-    rows = np.arange(n_rows)
-    z = geo.height_m + rho[:, None] * geo.tanb[None, :]  # face height of every beam, m
-    slant = rho[:, None] / geo.cosb[None, :]
-    face = z >= geo.gap_m
-    face_valid = face & (slant >= geo.min_range_m) & (slant <= geo.max_range_m)
-    below_valid = ~face & geo.ground_valid[None, :]
-    g = np.where(below_valid, rows, n_rows).min(axis=1)  # highest valid return below the face
-    f1 = np.where(face_valid, rows, -1).max(axis=1)  # lowest valid face return
-    top_valid = np.where(face_valid, rows, n_rows).min(axis=1)
-    covered = (g < n_rows) & (f1 >= 0)
-    if geo.extra_rows:
-        # smoothed: the lowest pixel takes the α of the segment above it, so with a single ground
-        # return below the face that pixel can carry a face-like α and seed the BFS flood
-        covered &= below_valid.sum(axis=1) >= 2
-    gi = np.minimum(g, n_rows - 1)
-    fi = np.maximum(f1, 0)
-    dz = z[np.arange(rho.shape[0]), fi]  # ground return at height 0
-    drho = np.abs(rho - geo.rho_ground[gi])
-    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|; noise_aware: while it could be for
-    # some range errors within ±σ, worst case |Δz| − 4σ < tanθ·(|Δρ| + 4σ)
-    sinb, sig, sig_a = geo.sinb, geo.noise_m, geo.angle_noise_rad
-    slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[gi], geo.cosb[gi], geo.rho_ground[gi], geo.height_m,
-                        sinb[fi], geo.cosb[fi], rho, np.abs(rho * geo.tanb[fi]))
-    swallowed = dz - slack < geo.tan_thr * drho
-    start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
-    if geo.restart_tol_m >= 0.0:
-        # noise_aware restarts on face returns within the tolerance of the ground plane (their
-        # noisy height included): the non-ground run starts at the lowest face row above it
-        # the restart reference is the last ground pixel: a ground return (height 0) or the
-        # swallowed first face return; heights compared with noise on both (restart_tol = tol + 2σ)
-        ref = np.where(swallowed, dz, 0.0)
-        cut_h = geo.restart_tol_m + 2.0 * sig_a * rho + ref
-        cut = np.where(face_valid & (z > cut_h[:, None]), rows, -1).max(axis=1)
-        start = np.minimum(start, cut)
-        covered &= cut >= 0
-        # the run's first row s is compared by the flat test with the face row below it when that
-        # one was eaten (swallowed or restarted): that pair must fail the noisy test, else s is
-        # ground, the walk's reference moves up to it and restarts could climb the face. (Above
-        # s the walk is stopped: the flat test is not applied again, only the restart test.)
-        n = rho.shape[0]
-        s_row = np.clip(start, 0, n_rows - 2)
-        below = s_row + 1
-        eaten_face = (below <= f1) & face_valid[np.arange(n), below]
-        spacing = z[np.arange(n), s_row] - z[np.arange(n), below]
-        pair_slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[s_row], geo.cosb[s_row], rho,
-                                 np.abs(rho * geo.tanb[s_row]), sinb[below], geo.cosb[below], rho,
-                                 np.abs(rho * geo.tanb[below]))
-        covered &= ~eaten_face | (spacing > pair_slack)
-    covered &= start >= top_valid
-    return covered, start, top_valid
-
-
-def _z(geo: _Geometry, row: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """Face height (m above ground) of beam ``row`` at horizontal range ``rho``."""
-    return geo.height_m + rho * geo.tanb[np.clip(row, 0, geo.tanb.shape[0] - 1)]
-
-
-def _window_sup(
-    geo: _Geometry,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    rows_needed: np.ndarray,
-    connect: np.ndarray,
-) -> np.ndarray:
-    """Exact sup over ρ ∈ [lo, hi] of the face-top height that gives every column at ρ at least
-    ``rows_needed`` non-ground face rows (and, where ``connect``, a row shared by all columns).
-
-    All arguments are (W,) arrays; returns (W,) heights, m (inf where no guarantee).
-    """
-    lo = np.maximum(lo - ROUNDING_M, 1e-6)
-    hi = hi + ROUNDING_M
-    bp = geo.breakpoints
-    i0 = np.searchsorted(bp, lo, side="right")
-    i1 = np.searchsorted(bp, hi, side="left")
-    n_in = np.maximum(i1 - i0, 0)
-    n_pts = n_in + 2
-    w = lo.shape[0]
-    win = np.repeat(np.arange(w), n_pts)
-    offsets = np.concatenate(([0], np.cumsum(n_pts)))
-    k = np.arange(win.shape[0]) - offsets[win]
-    inner = np.clip(i0[win] + k - 1, 0, max(bp.shape[0] - 1, 0))
-    pts = np.where(k == 0, lo[win], np.where(k == n_pts[win] - 1, hi[win], bp[inner] if bp.size else 0.0))
-    # sub-intervals between consecutive points of the same window, probed at their midpoints;
-    # the points themselves are probed too (the state exactly at a breakpoint)
-    has_next = (k < n_pts[win] - 1)[:-1]
-    a, b = pts[:-1][has_next], pts[1:][has_next]
-    sub_win = win[:-1][has_next]
-    mids = 0.5 * (a + b)
-    probe_rho = np.concatenate((mids, pts))
-    probe_win = np.concatenate((sub_win, win))
-    left = np.concatenate((a, pts))
-    right = np.concatenate((b, pts))
-    covered, start, top_valid = _structure(geo, probe_rho)
-    m = rows_needed[probe_win]
-    def_row = start - (m - 1)
-    ok = covered & (def_row >= top_valid)
-    h = np.maximum(_z(geo, def_row, left), _z(geo, def_row, right))
-    h = np.where(ok, h, np.inf)
-    order = np.argsort(probe_win, kind="stable")
-    pw = probe_win[order]
-    seg = np.searchsorted(pw, np.arange(w))
-    out = np.maximum.reduceat(h[order], seg)
-    # connectivity: every column must contain the highest start row of the window
-    s_min = np.minimum.reduceat(np.where(ok, start, np.iinfo(np.int64).max)[order], seg)
-    need = connect & np.isfinite(out)
-    if np.any(need):
-        bad_top = np.maximum.reduceat((top_valid > s_min[probe_win])[order].astype(np.int8), seg).astype(bool)
-        h_conn = np.maximum(_z(geo, s_min, lo), _z(geo, s_min, hi))
-        out = np.where(need & bad_top, np.inf, out)
-        out = np.where(need, np.maximum(out, h_conn), out)
-    return out
 
 
 # --------------------------------------------------------------------------------------------
