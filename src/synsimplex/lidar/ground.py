@@ -9,9 +9,17 @@ and never filled (unlike the C++ reference's ``RepairDepth``, which inpaints hol
 angle image — inpainted ranges are not measurements, and a verified detector must not reason
 about returns that do not exist).
 
-Two variants:
+Three variants:
 
-``verified`` (default; the rule the VOD detectability analysis models)
+``noise_aware`` (default; issue 12)
+    The ``verified`` column scan below with its flat test made robust to the sensor's stated
+    range / inclination error bounds (:data:`RANGE_NOISE_BOUND_M`, :data:`ANGLE_NOISE_BOUND_RAD`):
+    a segment is flat when it could be for some errors within the bounds; and after a stop a
+    return within ``lowest_tol`` of the walk's local ground reference restarts the walk (the
+    reference does not move on a restart, so restarts cannot climb a face). The detectability
+    analysis carries the same terms (docs/detectability.md).
+
+``verified`` (the noise-free rule the VOD detectability analysis models)
     Per column, scan upwards from the lowest valid pixel. The **lowest** valid pixel is ground when
     the segment to the next valid pixel above is flat (α < threshold) *or* it lies within
     ``lowest_tol_m`` of the flat-ground plane ``z = −spec.mount_height_m``; a column's only valid
@@ -341,7 +349,7 @@ def ground_mask(
     Args:
         range_image: from :func:`synsimplex.lidar.range_image.project`.
         threshold_deg: ground angle threshold, degrees in (0, 90) (Perception Simplex: 10°).
-        method: ``"verified"`` (default, modelled by the detectability analysis) or ``"smoothed"``.
+        method: ``"noise_aware"`` (default), ``"verified"`` or ``"smoothed"`` (module docstring).
         window: Savitzky–Golay window of the ``smoothed`` method (odd ≥ 3; ignored by ``verified``).
         lowest_tol_m: ``verified`` only: the lowest valid pixel of a column counts as ground when
             within this height of the plane ``z = −mount_height_m`` (m).

@@ -48,14 +48,16 @@ class DetectorConfig:
 
     Attributes:
         ground_angle_deg: ground-removal threshold on α, degrees in (0, 90) (PS: 10°).
-        ground_method: ``"verified"`` (default; the rule the detectability analysis models) or
-            ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS) or ``"noise_aware"`` (the column scan
-            with the sensor's stated range-noise bound and restarts on the ground plane).
+        ground_method: ``"noise_aware"`` (default: the column scan with the sensor's stated range
+            and angle noise bounds and restarts at the local ground height; the detectability
+            analysis models it for those bounds), ``"verified"`` (the noise-free rule VOD models)
+            or ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS).
         beta_deg: depth-clustering threshold θ on β, degrees in (0, 90) (PS: 10°).
         smooth_window: Savitzky–Golay window of the ``smoothed`` method, odd ≥ 3.
         min_cluster_size, max_cluster_size: kept cluster sizes in pixels, 1 ≤ min ≤ max.
-        lowest_ground_tol_m: ``verified``: the lowest valid pixel of a column is ground when within
-            this height of the plane ``z = −mount_height_m`` (m, ≥ 0); see ``ground.py``.
+        lowest_ground_tol_m: ``verified`` / ``noise_aware``: the lowest valid pixel of a column is
+            ground when within this height of the plane ``z = −mount_height_m`` (m, ≥ 0), and the
+            ``noise_aware`` restart tolerance; its analysis assumes 0.2 m (``ground.py``).
     """
 
     ground_angle_deg: float = 10.0
