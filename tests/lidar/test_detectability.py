@@ -79,9 +79,10 @@ def test_required_height_by_hand(toy):
 
 
 def test_matches_the_vod_rule_on_waymo(waymo):
-    x = np.arange(D.coverage_start(waymo) + 0.005, 74.0, 0.0137)
+    # VOD models the noise-free column scan: the verified rule
+    x = np.arange(D.coverage_start(waymo, "verified") + 0.005, 74.0, 0.0137)
     for thr in (0.01, 5.0, 10.0):
-        ours = D.required_height(waymo, x, ground_angle_deg=thr, width_m=None, min_points=0)
+        ours = D.required_height(waymo, x, ground_angle_deg=thr, width_m=None, min_points=0, ground_method="verified")
         vod = np.array([_vod_rule(waymo, xi, math.radians(thr)) for xi in x])
         assert np.all(ours >= vod - 1e-12)
         same = np.isclose(ours, vod, atol=2e-3)
@@ -91,8 +92,9 @@ def test_matches_the_vod_rule_on_waymo(waymo):
 
 def test_gap_differs_from_vod_only_where_the_ground_return_is_out_of_range(waymo):
     gap, thr = 0.271, math.radians(5.0)
-    x = np.arange(D.coverage_start(waymo) + 0.005, 74.0, 0.0213)
-    ours = D.required_height(waymo, x, ground_angle_deg=5.0, gap_m=gap, width_m=None, min_points=0)
+    x = np.arange(D.coverage_start(waymo, "verified") + 0.005, 74.0, 0.0213)
+    ours = D.required_height(waymo, x, ground_angle_deg=5.0, gap_m=gap, width_m=None, min_points=0,
+                             ground_method="verified")
     vod = np.array([_vod_rule(waymo, xi, thr, gap) for xi in x])
     lower = ours < vod - 1e-9
     assert lower.any()
@@ -110,9 +112,9 @@ def test_gap_differs_from_vod_only_where_the_ground_return_is_out_of_range(waymo
 @pytest.mark.parametrize("width, min_points", [(None, 0), (1.8, 10)])
 def test_waymo_reference_lines(waymo, waymo_reference, case, gap, thr, key, width, min_points):
     k_ref, b_ref = waymo_reference[case][key]
-    kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=width, min_points=min_points)
-    line = D.safe_line(waymo, D.coverage_start(waymo), 74.9, **kw)
-    x = np.arange(D.coverage_start(waymo), 74.9, 0.003)
+    kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=width, min_points=min_points, ground_method="verified")
+    line = D.safe_line(waymo, D.coverage_start(waymo, "verified"), 74.9, **kw)
+    x = np.arange(D.coverage_start(waymo, "verified"), 74.9, 0.003)
     h = D.required_height(waymo, x, **kw)
     assert np.all(line.height(x) >= h)
     # VOD reports body height (top − gap); ours is top above ground
@@ -124,7 +126,7 @@ def test_waymo_reference_lines(waymo, waymo_reference, case, gap, thr, key, widt
 def test_the_public_waymo_line_is_not_a_bound(waymo, waymo_reference):
     k_ref, b_ref = waymo_reference["simple"]["alpha_10deg"]
     x = np.arange(10.0, 74.9, 0.002)
-    h = D.required_height(waymo, x, width_m=None, min_points=0)
+    h = D.required_height(waymo, x, width_m=None, min_points=0, ground_method="verified")
     excess = h - (k_ref * x + b_ref)
     assert excess.max() > 0.003  # DESIGN.md: "rises above it by up to ~6 mm near 24 m"
 
@@ -160,12 +162,14 @@ def _hdl64_line(w: float):
     return _LINES[w]
 
 
-def test_cell_bounds_bound_dense_samples():
-    spec = get_sensor("hdl32")
+@pytest.mark.parametrize("name", ["hdl32", "hdl64"])
+@pytest.mark.parametrize("method", ["verified", "noise_aware"])
+def test_cell_bounds_bound_dense_samples(name, method):
+    spec = get_sensor(name)
     nodes = np.arange(3.2, 29.0, 0.05)
-    u = D._cell_bounds(spec, nodes, 10.0, "verified", 0.0, 1.8, 10, 10.0)
+    u = D._cell_bounds(spec, nodes, 10.0, method, 0.0, 1.8, 10, 10.0)
     fine = np.linspace(0, 1, 41)[None, :] * 0.05 + nodes[:-1, None]
-    h = D.required_height(spec, fine)
+    h = D.required_height(spec, fine, ground_method=method)
     assert np.all(h.max(axis=1) <= u + 1e-12)
 
 
@@ -229,7 +233,7 @@ def test_min_width_and_rows():
 def test_smoothed_is_one_beam_higher_and_gap_adds_clearance():
     spec = get_sensor("hdl32")
     x = np.arange(4.0, 28.0, 0.01)
-    hv = D.required_height(spec, x)
+    hv = D.required_height(spec, x, ground_method="verified")
     hs = D.required_height(spec, x, ground_method="smoothed")
     fin = np.isfinite(hs)
     assert np.all(hs[fin] > hv[fin])
@@ -347,7 +351,8 @@ def test_cli_json_contract(capsys):
 
     assert main(["detectability", "--sensor", "hdl32", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms"}
+    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms", "model"}
+    assert "flat ground" in doc["model"] and "0.02 m" in doc["model"]  # the guarantee's noise and road model
     spec = get_sensor("hdl32")
     line = D.safe_line(spec)
     assert doc["k"] == pytest.approx(line.k) and doc["b"] == pytest.approx(line.b)
@@ -416,3 +421,32 @@ def test_cli_errors(capsys, args, message):
     assert main(["detectability", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and message in err
+
+
+# --- the detector's config as the analysis' parameters (issue 14) -----------------------------
+def test_config_gives_the_same_analysis_as_the_old_keywords():
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    spec = get_sensor("hdl32")
+    cfg = DetectorConfig(ground_angle_deg=8.0, ground_method="verified", beta_deg=9.0, min_cluster_size=6)
+    x = np.linspace(4.0, 30.0, 50)
+    with pytest.warns(DeprecationWarning, match=r"required_height\(ground_angle_deg, ground_method, beta_deg, min_points"):
+        old = D.required_height(spec, x, ground_angle_deg=8.0, ground_method="verified", beta_deg=9.0, min_points=6)
+    np.testing.assert_array_equal(D.required_height(spec, x, config=cfg), old)
+    with pytest.warns(DeprecationWarning):
+        v_old = D.v_max_safe(spec, 1.0, 7.0, 0.01, ground_method="verified", ground_angle_deg=8.0, min_points=6,
+                             beta_deg=9.0)
+    assert D.v_max_safe(spec, 1.0, 7.0, 0.01, config=cfg).v_max_mps == v_old.v_max_mps
+    assert D.coverage_start(spec, config=DetectorConfig(ground_method="smoothed")) == D.coverage_start(spec, "smoothed")
+
+
+def test_config_and_old_keywords_together_are_refused():
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    spec = get_sensor("hdl32")
+    with pytest.raises(D.DetectabilityError, match="min_points, not both"):
+        D.required_height(spec, 10.0, config=DetectorConfig(), min_points=5)
+    with pytest.raises(D.DetectabilityError, match="config must be a DetectorConfig"):
+        D.safe_line(spec, config={"ground_method": "verified"})
+    with pytest.raises(D.DetectabilityError, match="lowest_ground_tol_m"):
+        D.detection_range(spec, 1.0, config=DetectorConfig(lowest_ground_tol_m=0.3))

@@ -46,7 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--sensor", required=True, help="preset name (see `synsimplex sensors`) or a YAML/JSON spec file")
     p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal threshold, deg (default 10)")
-    p.add_argument("--ground-method", choices=("verified", "smoothed"), default="verified", help="ground-removal method (default verified)")
+    p.add_argument("--ground-method", choices=("noise_aware", "verified", "smoothed"), default="noise_aware",
+                   help="ground-removal method (default noise_aware: the column scan with the sensor's stated range-noise bound)")
     p.add_argument("--width", type=_width, default=1.8, metavar="M",
                    help="obstacle face width, m (1.8), or 'none' for VOD's one-column model")
     p.add_argument("--min-points", type=int, default=10, metavar="N", help="minimum cluster size, pixels (10)")
@@ -166,12 +167,14 @@ def vod_reference_table(spec, sensor_arg: str) -> tuple[list[dict[str, Any]], st
             out: dict[str, Any] = {"case": case, "alpha_deg": thr, "gap_m": gap, "vod": [k_ref, b_ref]}
             cells = []
             for label, w, mp in (("one_column", None, 0), ("w1.8_10pts", 1.8, 10)):
-                kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=w, min_points=mp)
-                line = D.safe_line(spec, D.coverage_start(spec), VOD_REFERENCE_X[1], **kw)
+                # VOD models the noise-free column scan: compare it with the verified rule
+                kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=w, min_points=mp, ground_method="verified")
+                line = D.safe_line(spec, D.coverage_start(spec, "verified"), VOD_REFERENCE_X[1], **kw)
                 diff = float(np.max(np.abs(line.height(x) - gap - ref_y)))
                 out[label] = {"k": line.k, "b": line.b - gap, "max_abs_diff_m": diff}
                 cells.append(f"{line.k:.5f}, {line.b - gap:.4f} | {diff:.3f}")
-            h = D.required_height(spec, x, ground_angle_deg=thr, gap_m=gap, width_m=None, min_points=0) - gap
+            h = D.required_height(spec, x, ground_angle_deg=thr, gap_m=gap, width_m=None, min_points=0,
+                                  ground_method="verified") - gap
             out["max_h_req_above_vod_m"] = float(np.max(h - ref_y))
             rows.append(out)
             lines.append(
@@ -250,6 +253,7 @@ def _run(args: argparse.Namespace) -> int:
             "x_max": line.x_max_m,
             "curve": [[round(float(x), 4), _finite_or_none(round(float(h), 5))] for x, h in zip(xs, hs)],
             "v_max_safe": speed.v_max_mps,
+            "model": D.noise_road_model(spec, kw["ground_method"]),
             "terms": terms,
         }
         print(json.dumps(doc, allow_nan=False))
@@ -273,6 +277,9 @@ def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
         f"[bold]{spec.name}[/bold]: H = {spec.mount_height_m:g} m, {spec.n_beams} beams, {spec.n_cols} columns; "
         f"ground {kw['ground_method']} {kw['ground_angle_deg']:g}°, width {w}, ≥ {kw['min_points']} points, gap {kw['gap_m']:g} m"
     )
+    from synsimplex.lidar.detectability import noise_road_model
+
+    con.print(noise_road_model(spec, kw["ground_method"]))
     con.print(
         f"safe line  y = {line.k:.5f}·x + {line.b:.4f}  on [{line.x_min_m:.2f}, {line.x_max_m:.2f}] m "
         f"(guaranteed bound; max gap {line.max_gap_m:.3f} m, mean {line.mean_gap_m:.3f} m)"

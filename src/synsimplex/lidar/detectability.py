@@ -48,20 +48,32 @@ than the first ground return, beyond range, too few beams or columns left) the v
 
 from __future__ import annotations
 
+import contextvars
+import functools
+import inspect
 import math
+import warnings
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from synsimplex.lidar.column_model import (  # noqa: F401 - re-exported for the analysis' tests
+    NOISE_AWARE_TOL_M,
+    ROUNDING_M,
+    _Geometry,
+    _geometry,
+    _noise_breakpoints,
+    _pair_slack,
+    _structure,
+    _window_sup,
+    _z,
+)
+from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.sensors import LidarSpec
 
-GroundMethod = Literal["verified", "smoothed"]
-METHODS = ("verified", "smoothed")
-#: windows are widened by this much (m) so that float32 rounding of a return at a breakpoint
-#: cannot flip a decision outside the analysed interval
-ROUNDING_M = 1e-3
+GroundMethod = Literal["verified", "smoothed", "noise_aware"]
+METHODS = ("verified", "smoothed", "noise_aware")
 #: ``smoothed`` only: a face counts as centred on the line of sight when the perpendicular from
 #: the sensor meets it within this fraction of its width from its middle
 SMOOTHED_CENTRE_TOL = 0.05
@@ -81,6 +93,56 @@ class DetectabilityError(ValueError):
 
 # --------------------------------------------------------------------------------------------
 # validation
+#: analysis keyword ← DetectorConfig field (the detector's own names)
+DETECTOR_KEYWORDS = {"ground_angle_deg": "ground_angle_deg", "ground_method": "ground_method",
+                     "beta_deg": "beta_deg", "min_points": "min_cluster_size"}
+_IN_ANALYSIS = contextvars.ContextVar("synsimplex_detectability_nested", default=False)
+
+
+def accepts_detector_config(fn):
+    """Let an analysis function take the detector's :class:`~synsimplex.lidar.pipeline.DetectorConfig`
+    as ``config=`` (its ground angle, ground method, β threshold and minimum cluster size), so the
+    analysis cannot drift from the detector it is about. The old keywords (``ground_angle_deg``,
+    ``ground_method``, ``beta_deg``, ``min_points``) still work and raise a ``DeprecationWarning``
+    at the outermost call; passing both is an error naming the keywords."""
+    params = inspect.signature(fn).parameters
+    open_kw = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    names = [k for k in DETECTOR_KEYWORDS if open_kw or k in params]
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, config: Any = None, **kw: Any) -> Any:
+        outer = not _IN_ANALYSIS.get()
+        if config is not None:
+            _config_kwargs(fn.__name__, config, names, kw)
+        elif outer and any(k in kw for k in DETECTOR_KEYWORDS):
+            given = ", ".join(k for k in DETECTOR_KEYWORDS if k in kw)
+            warnings.warn(f"{fn.__name__}({given}=…) is deprecated: pass the detector's DetectorConfig as config=",
+                          DeprecationWarning, stacklevel=2)
+        token = _IN_ANALYSIS.set(True)
+        try:
+            return fn(*args, **kw)
+        finally:
+            _IN_ANALYSIS.reset(token)
+
+    return wrapper
+
+
+def _config_kwargs(fname: str, config: Any, names: list[str], kw: dict) -> None:
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    if not isinstance(config, DetectorConfig):
+        raise DetectabilityError(f"{fname} config must be a DetectorConfig, got {type(config).__name__}")
+    clash = [k for k in DETECTOR_KEYWORDS if k in kw]
+    if clash:
+        raise DetectabilityError(f"{fname}: pass config= or {', '.join(clash)}, not both")
+    if config.ground_method == "noise_aware" and config.lowest_ground_tol_m != NOISE_AWARE_TOL_M:
+        raise DetectabilityError(
+            f"{fname}: the noise_aware analysis is for lowest_ground_tol_m = {NOISE_AWARE_TOL_M} m, "
+            f"the config has {config.lowest_ground_tol_m!r}"
+        )
+    kw.update({k: getattr(config, DETECTOR_KEYWORDS[k]) for k in names})
+
+
 def _number(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise DetectabilityError(f"{name} must be a number, got {value!r}")
@@ -132,163 +194,6 @@ def _distances(name: str, x: object) -> np.ndarray:
         bad = arr[arr <= 0].ravel()[0]
         raise DetectabilityError(f"{name} must be > 0 m, got {bad!r}")
     return arr
-
-
-# --------------------------------------------------------------------------------------------
-# one-column geometry
-@dataclass(frozen=True, eq=False)
-class _Geometry:
-    """Beam table and thresholds of one analysis (rows = spec order, top beam first)."""
-
-    height_m: float
-    gap_m: float
-    tan_thr: float
-    tanb: np.ndarray  # (R,) tan of the inclinations
-    cosb: np.ndarray  # (R,)
-    min_range_m: float
-    max_range_m: float
-    ground_valid: np.ndarray  # (R,) the beam's ground return exists within the range limits
-    rho_ground: np.ndarray  # (R,) horizontal distance of that ground return, m (inf if none)
-    breakpoints: np.ndarray  # sorted ρ where the one-column structure may change, m
-    extra_rows: int  # 1 for the smoothed method (one beam higher)
-
-
-@lru_cache(maxsize=64)
-def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str) -> _Geometry:
-    beta = spec.inclinations
-    tanb, cosb = np.tan(beta), np.cos(beta)
-    H = float(spec.mount_height_m)
-    down = beta < 0
-    with np.errstate(divide="ignore"):
-        rho_g = np.where(down, H / np.where(down, -tanb, 1.0), np.inf)
-        slant_g = np.where(down, H / np.where(down, -np.sin(beta), 1.0), np.inf)
-    ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
-    tan_thr = math.tan(math.radians(ground_angle_deg))
-    bps: list[np.ndarray] = []
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # a beam enters / leaves the face: z_i(ρ) = gap
-        bps.append((gap_m - H) / tanb)
-        # a face return enters / leaves the range limits (slant = ρ / cos β)
-        bps.append(spec.min_range_m * cosb)
-        bps.append(spec.max_range_m * cosb)
-        # the kink of |ρ − ρ_g| of every ground return
-        bps.append(rho_g)
-        # α(ground return of beam g → face return of beam f) = θ, both branches of |ρ − ρ_g|:
-        # H + ρ·tan β_f = tanθ·(ρ − ρ_g)  and  H + ρ·tan β_f = tanθ·(ρ_g − ρ)
-        rg = rho_g[ground_valid][:, None]
-        tf = tanb[None, :]
-        bps.append(((H + tan_thr * rg) / (tan_thr - tf)).ravel())
-        bps.append(((tan_thr * rg - H) / (tan_thr + tf)).ravel())
-    allb = np.concatenate(bps)
-    allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
-    return _Geometry(
-        height_m=H,
-        gap_m=float(gap_m),
-        tan_thr=tan_thr,
-        tanb=tanb,
-        cosb=cosb,
-        min_range_m=float(spec.min_range_m),
-        max_range_m=float(spec.max_range_m),
-        ground_valid=ground_valid,
-        rho_ground=rho_g,
-        breakpoints=allb,
-        extra_rows=1 if ground_method == "smoothed" else 0,
-    )
-
-
-def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The one-column state at horizontal face ranges ``rho`` (n,).
-
-    Returns (covered (n,) bool, start_row (n,) int, top_valid_row (n,) int): the row where the
-    non-ground face run starts (after the method's extra row) and the highest valid face row.
-    Rows are spec rows (0 = top beam); ``covered`` is False when there is no valid ground return
-    below the face or no valid face return.
-    """
-    n_rows = geo.tanb.shape[0]
-    rows = np.arange(n_rows)
-    z = geo.height_m + rho[:, None] * geo.tanb[None, :]  # face height of every beam, m
-    slant = rho[:, None] / geo.cosb[None, :]
-    face = z >= geo.gap_m
-    face_valid = face & (slant >= geo.min_range_m) & (slant <= geo.max_range_m)
-    below_valid = ~face & geo.ground_valid[None, :]
-    g = np.where(below_valid, rows, n_rows).min(axis=1)  # highest valid return below the face
-    f1 = np.where(face_valid, rows, -1).max(axis=1)  # lowest valid face return
-    top_valid = np.where(face_valid, rows, n_rows).min(axis=1)
-    covered = (g < n_rows) & (f1 >= 0)
-    if geo.extra_rows:
-        # smoothed: the lowest pixel takes the α of the segment above it, so with a single ground
-        # return below the face that pixel can carry a face-like α and seed the BFS flood
-        covered &= below_valid.sum(axis=1) >= 2
-    gi = np.minimum(g, n_rows - 1)
-    fi = np.maximum(f1, 0)
-    dz = z[np.arange(rho.shape[0]), fi]  # ground return at height 0
-    drho = np.abs(rho - geo.rho_ground[gi])
-    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|
-    swallowed = dz < geo.tan_thr * drho
-    start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
-    covered &= start >= top_valid
-    return covered, start, top_valid
-
-
-def _z(geo: _Geometry, row: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """Face height (m above ground) of beam ``row`` at horizontal range ``rho``."""
-    return geo.height_m + rho * geo.tanb[np.clip(row, 0, geo.tanb.shape[0] - 1)]
-
-
-def _window_sup(
-    geo: _Geometry,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    rows_needed: np.ndarray,
-    connect: np.ndarray,
-) -> np.ndarray:
-    """Exact sup over ρ ∈ [lo, hi] of the face-top height that gives every column at ρ at least
-    ``rows_needed`` non-ground face rows (and, where ``connect``, a row shared by all columns).
-
-    All arguments are (W,) arrays; returns (W,) heights, m (inf where no guarantee).
-    """
-    lo = np.maximum(lo - ROUNDING_M, 1e-6)
-    hi = hi + ROUNDING_M
-    bp = geo.breakpoints
-    i0 = np.searchsorted(bp, lo, side="right")
-    i1 = np.searchsorted(bp, hi, side="left")
-    n_in = np.maximum(i1 - i0, 0)
-    n_pts = n_in + 2
-    w = lo.shape[0]
-    win = np.repeat(np.arange(w), n_pts)
-    offsets = np.concatenate(([0], np.cumsum(n_pts)))
-    k = np.arange(win.shape[0]) - offsets[win]
-    inner = np.clip(i0[win] + k - 1, 0, max(bp.shape[0] - 1, 0))
-    pts = np.where(k == 0, lo[win], np.where(k == n_pts[win] - 1, hi[win], bp[inner] if bp.size else 0.0))
-    # sub-intervals between consecutive points of the same window, probed at their midpoints;
-    # the points themselves are probed too (the state exactly at a breakpoint)
-    has_next = (k < n_pts[win] - 1)[:-1]
-    a, b = pts[:-1][has_next], pts[1:][has_next]
-    sub_win = win[:-1][has_next]
-    mids = 0.5 * (a + b)
-    probe_rho = np.concatenate((mids, pts))
-    probe_win = np.concatenate((sub_win, win))
-    left = np.concatenate((a, pts))
-    right = np.concatenate((b, pts))
-    covered, start, top_valid = _structure(geo, probe_rho)
-    m = rows_needed[probe_win]
-    def_row = start - (m - 1)
-    ok = covered & (def_row >= top_valid)
-    h = np.maximum(_z(geo, def_row, left), _z(geo, def_row, right))
-    h = np.where(ok, h, np.inf)
-    order = np.argsort(probe_win, kind="stable")
-    pw = probe_win[order]
-    seg = np.searchsorted(pw, np.arange(w))
-    out = np.maximum.reduceat(h[order], seg)
-    # connectivity: every column must contain the highest start row of the window
-    s_min = np.minimum.reduceat(np.where(ok, start, np.iinfo(np.int64).max)[order], seg)
-    need = connect & np.isfinite(out)
-    if np.any(need):
-        bad_top = np.maximum.reduceat((top_valid > s_min[probe_win])[order].astype(np.int8), seg).astype(bool)
-        h_conn = np.maximum(_z(geo, s_min, lo), _z(geo, s_min, hi))
-        out = np.where(need & bad_top, np.inf, out)
-        out = np.where(need, np.maximum(out, h_conn), out)
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -358,12 +263,13 @@ def _rows_at(spec: LidarSpec, x: np.ndarray, width_m: float | None, min_points: 
     return rows_needed(column_count(spec, x, width_m), min_points)
 
 
+@accepts_detector_config
 def required_height(
     spec: LidarSpec,
     x_m: object,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -405,6 +311,7 @@ def required_height(
     return h.reshape(shape)
 
 
+@accepts_detector_config
 def face_required_height(
     spec: LidarSpec,
     rho_near_m: float,
@@ -412,7 +319,7 @@ def face_required_height(
     n_cols: int,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     min_points: int = 10,
 ) -> float:
@@ -434,12 +341,13 @@ def face_required_height(
     return float(_window_sup(geo, np.array([lo]), np.array([hi]), m, np.array([int(n_cols) > 1]))[0])
 
 
+@accepts_detector_config
 def box_required_height(
     spec: LidarSpec,
     box: Any,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     min_points: int = 10,
     beta_deg: float = 10.0,
 ) -> float:
@@ -494,7 +402,24 @@ def box_required_height(
     return best
 
 
-def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "verified") -> float:
+def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> str:
+    """The noise and road-geometry model a guarantee of ``ground_method`` holds under, one line
+    (printed next to every guarantee; docs/detectability.md, "Noise and road model")."""
+    if ground_method not in METHODS:
+        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+    road = "flat ground z = -H (grade changes up to 5 % only with h_req + 0.4 m, ray-cast checked; no curbs)"
+    if ground_method == "noise_aware":
+        noise = (f"range error |e| <= {range_noise_bound_m(spec):g} m and inclination error <= "
+                 f"{math.degrees(ANGLE_NOISE_BOUND_RAD):g} deg per return (no azimuth error)")
+    elif ground_method == "verified":
+        noise = "noise-free returns"
+    else:
+        noise = "noise-free returns; empirical envelope (centred faces, from the 2nd ground return)"
+    return f"model: {road}; {noise}; static obstacles with vertical faces"
+
+
+@accepts_detector_config
+def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> float:
     """Near limit x_min of the guarantee (m): the first ground return (of the lowest beam whose
     ground return is within the range limits). Nearer obstacles have no ground return below them
     in their columns and are not covered by the analysis. For ``smoothed`` it is the second
@@ -628,13 +553,14 @@ def _params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, b
     }
 
 
+@accepts_detector_config
 def safe_line(
     spec: LidarSpec,
     x_min_m: float | None = None,
     x_max_m: float | None = None,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -688,6 +614,7 @@ def safe_line(
     )
 
 
+@accepts_detector_config
 def safe_lines(
     spec: LidarSpec,
     x_min_m: float | None = None,
@@ -724,12 +651,13 @@ def safe_lines(
     return [safe_line(spec, a, b, **kw) for a, b in zip(edges[:-1], edges[1:])]
 
 
+@accepts_detector_config
 def line_range(
     spec: LidarSpec,
     h_cap_m: float = 1.0,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -741,8 +669,7 @@ def line_range(
     :data:`LINE_RANGE_MARGIN_M` inside the sensor range (in the last centimetres before the range
     limit the low beams' face returns leave the range one by one and h_req shoots up; a line
     pinned by them would be needlessly steep everywhere else)."""
-    x0 = coverage_start(spec, ground_method)
-    d = detection_distance(
+    x0, d = detection_range(
         spec, h_cap_m, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
         width_m=width_m, min_points=min_points, beta_deg=beta_deg,
     )
@@ -754,12 +681,13 @@ def line_range(
     return x0, d
 
 
+@accepts_detector_config
 def detection_range(
     spec: LidarSpec,
     h_min_m: float,
     *,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,
@@ -782,11 +710,19 @@ def detection_range(
         return (x0, x0)
     nodes = _grid(x0, float(spec.max_range_m), _number("step_m", step_m))
     u = _cell_bounds(spec, nodes, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    if ground_method == "noise_aware":
+        # its guarantee may begin beyond the first ground return (a face pair closer than the
+        # noise slack): x_min is the first node from which the cells are bounded
+        ok = np.flatnonzero(np.isfinite(u))
+        if ok.size == 0:
+            return (x0, x0)
+        x0, nodes, u = float(nodes[ok[0]]), nodes[ok[0]:], u[ok[0]:]
     bad = np.flatnonzero(~(u <= h))
     d = float(nodes[-1]) if bad.size == 0 else float(nodes[bad[0]])
     return (x0, d)
 
 
+@accepts_detector_config
 def detection_distance(spec: LidarSpec, h_min_m: float, **kw: Any) -> float:
     """d_det(h_min), m: the distance within which every obstacle of height ≥ ``h_min_m`` (and the
     stated width) is guaranteed detected (:func:`detection_range`; the near limit is
@@ -802,6 +738,9 @@ def sweep_detection(
     *,
     config: Any = None,
     overlap_buffer_m: float = 0.02,
+    range_noise_bound_m: float = 0.0,
+    angle_noise_bound_rad: float = 0.0,
+    seed: int = 0,
 ) -> np.ndarray:
     """Ray-cast test obstacles and run the full detector; which ones are detected? (bool (N,))
 
@@ -811,15 +750,21 @@ def sweep_detection(
     detected when some detector obstacle's footprint overlaps the box footprint (buffered by
     ``overlap_buffer_m`` for float32 rounding of face points lying on its boundary).
     ``config`` is a :class:`~synsimplex.lidar.pipeline.DetectorConfig` (default thresholds).
+    ``range_noise_bound_m`` / ``angle_noise_bound_rad`` > 0 add a range / inclination error of
+    ±bound (random signs, ``seed``) to every return (:func:`synsimplex.lidar.raycast.with_bounded_range_noise`).
     """
     from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
-    from synsimplex.lidar.raycast import pack_around, simulate
+    from synsimplex.lidar.raycast import pack_around, simulate, with_bounded_range_noise
 
     detector = LidarDetector(spec, config if config is not None else DetectorConfig())
     rows = np.asarray(obstacles, dtype=np.float64).reshape(-1, 6)
     found = np.zeros(rows.shape[0], dtype=bool)
+    rng = np.random.default_rng(seed)
     for scene in pack_around(spec.mount_height_m, rows):
-        result = detector.detect(simulate(spec, [b for _, b in scene]))
+        cloud = simulate(spec, [b for _, b in scene])
+        if range_noise_bound_m > 0.0 or angle_noise_bound_rad > 0.0:
+            cloud = with_bounded_range_noise(cloud, range_noise_bound_m, rng, angle_bound_rad=angle_noise_bound_rad)
+        result = detector.detect(cloud)
         polys = [o.footprint for o in result.obstacles]
         for i, box in scene:
             fp = box.footprint().buffer(overlap_buffer_m)
@@ -844,6 +789,7 @@ class SafeSpeed:
     terms: dict
 
 
+@accepts_detector_config
 def v_max_safe(
     spec: LidarSpec,
     h_min_m: float,
@@ -854,7 +800,7 @@ def v_max_safe(
     front_overhang_m: float = DEFAULT_FRONT_OVERHANG_M,
     include_period: bool = True,
     ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "verified",
+    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     min_points: int = 10,

@@ -9,9 +9,17 @@ and never filled (unlike the C++ reference's ``RepairDepth``, which inpaints hol
 angle image — inpainted ranges are not measurements, and a verified detector must not reason
 about returns that do not exist).
 
-Two variants:
+Three variants:
 
-``verified`` (default; the rule the VOD detectability analysis models)
+``noise_aware`` (default; issue 12)
+    The ``verified`` column scan below with its flat test made robust to the sensor's stated
+    range / inclination error bounds (:data:`RANGE_NOISE_BOUND_M`, :data:`ANGLE_NOISE_BOUND_RAD`):
+    a segment is flat when it could be for some errors within the bounds; and after a stop a
+    return within ``lowest_tol`` of the walk's local ground reference restarts the walk (the
+    reference does not move on a restart, so restarts cannot climb a face). The detectability
+    analysis carries the same terms (docs/detectability.md).
+
+``verified`` (the noise-free rule the VOD detectability analysis models)
     Per column, scan upwards from the lowest valid pixel. The **lowest** valid pixel is ground when
     the segment to the next valid pixel above is flat (α < threshold) *or* it lies within
     ``lowest_tol_m`` of the flat-ground plane ``z = −spec.mount_height_m``; a column's only valid
@@ -47,8 +55,17 @@ import numpy as np
 from synsimplex.lidar.range_image import RangeImage, image_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
-GroundMethod = Literal["verified", "smoothed"]
-METHODS = ("verified", "smoothed")
+GroundMethod = Literal["verified", "smoothed", "noise_aware"]
+METHODS = ("verified", "smoothed", "noise_aware")
+#: stated bound on the range error |e| of one return (m) per sensor preset, used by the
+#: ``noise_aware`` rule and its detectability analysis (datasheet accuracies: HDL-64E < 2 cm,
+#: HDL-32E / VLP-16 ±2 cm / ±3 cm); any other sensor: :data:`DEFAULT_RANGE_NOISE_BOUND_M`
+RANGE_NOISE_BOUND_M = {"hdl64": 0.02, "hdl32": 0.02, "vlp16": 0.03, "waymo-top": 0.02, "carla-64": 0.02,
+                       "apollo-32": 0.02}
+DEFAULT_RANGE_NOISE_BOUND_M = 0.03
+#: stated bound on the inclination error of one return (rad), every sensor: 0.02° (a spinning
+#: LiDAR's laser elevation is fixed; this covers calibration residue, not a mis-set beam table)
+ANGLE_NOISE_BOUND_RAD = math.radians(0.02)
 SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
 
 
@@ -63,7 +80,29 @@ def _flat(z0, rho0, z1, rho1, tan_thr):
 
 
 @kernel
-def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
+def _noise_slack(z, rho, sigma, sigma_angle):
+    """Worst-case error of one return's (height, horizontal range) for a range error |e| ≤ sigma
+    (m) along its ray and an inclination error |δ| ≤ sigma_angle (rad): the range error moves it
+    by e·(ρ/d, z/d), the angle error by d·δ across the ray, i.e. by δ·(|z|, ρ) in (ρ, z) — so
+    ±(sigma·|z|/d + sigma_angle·ρ) in height and ±(sigma·ρ/d + sigma_angle·|z|) horizontally
+    (noise-aware rule, docs/lidar.md)."""
+    d = math.sqrt(z * z + rho * rho)
+    if d <= 0.0:
+        return 0.0, 0.0
+    return sigma * abs(z) / d + sigma_angle * rho, sigma * rho / d + sigma_angle * abs(z)
+
+
+@kernel
+def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle):
+    """Could the segment be flat (α < threshold) for some errors within the bounds on both
+    returns? |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks."""
+    ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
+    ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
+    return abs(z1 - z0) - (ez0 + ez1) < tan_thr * (abs(rho1 - rho0) + er0 + er1)
+
+
+@kernel
+def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.0, restart=False, sigma_angle=0.0):
     """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask.
 
     Per column, bottom up: the lowest valid pixel is ground when within ``lowest_tol`` of
@@ -72,12 +111,14 @@ def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol):
     """
     ground = np.empty(range_m.shape, dtype=np.bool_)  # every cell is cleared by the column scan
     verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol,
-                            np.arange(range_m.shape[1]), ground)
+                            np.arange(range_m.shape[1]), ground, sigma, restart, sigma_angle)
     return ground
 
 
 @kernel
-def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground):
+def verified_ground_columns(
+    range_m, xyz, tan_thr, ground_z, lowest_tol, columns, ground, sigma=0.0, restart=False, sigma_angle=0.0
+):
     """:func:`verified_ground_kernel` for the given columns only: overwrites ``ground[:, c]`` for
     every ``c`` in ``columns`` (each column's scan reads only that column). The columns are
     walked together row by row (per-column state), for memory locality."""
@@ -87,11 +128,16 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
         for j in range(n_sel):
             ground[r, columns[j]] = False
     # state: 0 = no valid pixel yet, 1 = lowest pixel seen, its ground test waits for the next
-    # one, 2 = walking up the ground, 3 = done
+    # one, 2 = walking up the ground, 3 = done, 4 = stopped but may restart (noise_aware)
     state = np.zeros(n_sel, dtype=np.int8)
     low_row = np.zeros(n_sel, dtype=np.int64)
     z_prev = np.zeros(n_sel)
     rho_prev = np.zeros(n_sel)
+    # noise_aware: the local ground height a restart is measured against — the plane until a
+    # ground pixel anchored by a height test (the plane test or a restart), then the last pixel
+    # the flat test accepted on the walk from it (follows grades and a pitched mount)
+    z_ref = np.full(n_sel, ground_z)
+    anchored = np.zeros(n_sel, dtype=np.bool_)
     for r in range(n_rows - 1, -1, -1):
         for j in range(n_sel):
             c = columns[j]
@@ -106,16 +152,28 @@ def verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol, columns
                 if abs(z - ground_z) <= lowest_tol:
                     ground[r, c] = True
                     state[j] = 2
+                    anchored[j] = True
+                    z_ref[j] = z
                 else:
                     low_row[j] = r
                     state[j] = 1
-            elif _flat(z_prev[j], rho_prev[j], z, rho, tan_thr):
+            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if not restart
+                              else _flat_within_noise(z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle)):
                 if st == 1:  # the lowest pixel is ground after all (flat to this one)
                     ground[low_row[j], c] = True
                     state[j] = 2
                 ground[r, c] = True
+                if anchored[j]:
+                    z_ref[j] = z
+            elif restart and abs(z - z_ref[j]) <= lowest_tol:
+                # noise_aware: a return at the local ground height restarts the walk above a
+                # stop (a self-return or a noisy pair below it). The reference stays where it
+                # was: chained restarts must not climb a face in steps of lowest_tol
+                ground[r, c] = True
+                state[j] = 2
+                anchored[j] = True
             else:
-                state[j] = 3
+                state[j] = 4 if restart else 3
                 continue
             z_prev[j] = z
             rho_prev[j] = rho
@@ -261,16 +319,27 @@ def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: 
         raise GroundError(f"ground lowest_tol_m must be finite and >= 0, got {lowest_tol_m!r}")
 
 
-def verified_kernel_args(spec: LidarSpec, threshold_deg: float, lowest_tol_m: float) -> tuple[float, float, float]:
-    """The ``verified`` kernels' rule arguments: tan of the threshold, the ground plane's z in the
-    sensor frame (m), the lowest-pixel tolerance (m); values already validated by the caller."""
-    return math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m)
+def range_noise_bound_m(spec: LidarSpec) -> float:
+    """The stated range-error bound of ``spec``'s sensor (m), :data:`RANGE_NOISE_BOUND_M`."""
+    return float(RANGE_NOISE_BOUND_M.get(spec.name, DEFAULT_RANGE_NOISE_BOUND_M))
+
+
+def verified_kernel_args(
+    spec: LidarSpec, threshold_deg: float, lowest_tol_m: float, method: str = "verified"
+) -> tuple[float, float, float, float, bool, float]:
+    """The column-scan kernels' rule arguments: tan of the threshold, the ground plane's z in the
+    sensor frame (m), the lowest-pixel tolerance (m), the range-noise bound σ (m), whether the walk
+    restarts at the local ground height, and the angle-noise bound (rad) — the last three only for
+    ``noise_aware`` (else 0, False, 0)."""
+    noisy = method == "noise_aware"
+    return (math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m),
+            range_noise_bound_m(spec) if noisy else 0.0, noisy, ANGLE_NOISE_BOUND_RAD if noisy else 0.0)
 
 
 def ground_mask(
     range_image: RangeImage,
     threshold_deg: float = 10.0,
-    method: GroundMethod = "verified",
+    method: GroundMethod = "noise_aware",
     window: int = 5,
     *,
     lowest_tol_m: float = 0.2,
@@ -280,7 +349,7 @@ def ground_mask(
     Args:
         range_image: from :func:`synsimplex.lidar.range_image.project`.
         threshold_deg: ground angle threshold, degrees in (0, 90) (Perception Simplex: 10°).
-        method: ``"verified"`` (default, modelled by the detectability analysis) or ``"smoothed"``.
+        method: ``"noise_aware"`` (default), ``"verified"`` or ``"smoothed"`` (module docstring).
         window: Savitzky–Golay window of the ``smoothed`` method (odd ≥ 3; ignored by ``verified``).
         lowest_tol_m: ``verified`` only: the lowest valid pixel of a column counts as ground when
             within this height of the plane ``z = −mount_height_m`` (m).
@@ -296,8 +365,10 @@ def ground_mask(
         )
     thr = math.radians(float(threshold_deg))
     rng, xyz = range_image.range_m, range_image.xyz
-    if method == "verified":
-        return verified_ground_kernel(rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m))
+    if method in ("verified", "noise_aware"):
+        return verified_ground_kernel(
+            rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m, method)
+        )
     alpha = angle_image_kernel(rng, xyz)
     alpha_s = savgol_columns_kernel(rng, alpha, savgol_coefficients(int(window)))
     dilate_rows = (max(int(window) - 2, 3) - 1) // 2
@@ -306,9 +377,13 @@ def ground_mask(
 
 __all__ = [
     "GroundError",
+    "ANGLE_NOISE_BOUND_RAD",
+    "DEFAULT_RANGE_NOISE_BOUND_M",
     "METHODS",
+    "RANGE_NOISE_BOUND_M",
     "angle_image_kernel",
     "ground_mask",
+    "range_noise_bound_m",
     "savgol_coefficients",
     "savgol_columns_kernel",
     "smoothed_ground_kernel",

@@ -48,17 +48,20 @@ class DetectorConfig:
 
     Attributes:
         ground_angle_deg: ground-removal threshold on α, degrees in (0, 90) (PS: 10°).
-        ground_method: ``"verified"`` (default; the rule the detectability analysis models) or
-            ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS).
+        ground_method: ``"noise_aware"`` (default: the column scan with the sensor's stated range
+            and angle noise bounds and restarts at the local ground height; the detectability
+            analysis models it for those bounds), ``"verified"`` (the noise-free rule VOD models)
+            or ``"smoothed"`` (PRBonn: Savitzky–Golay + BFS).
         beta_deg: depth-clustering threshold θ on β, degrees in (0, 90) (PS: 10°).
         smooth_window: Savitzky–Golay window of the ``smoothed`` method, odd ≥ 3.
         min_cluster_size, max_cluster_size: kept cluster sizes in pixels, 1 ≤ min ≤ max.
-        lowest_ground_tol_m: ``verified``: the lowest valid pixel of a column is ground when within
-            this height of the plane ``z = −mount_height_m`` (m, ≥ 0); see ``ground.py``.
+        lowest_ground_tol_m: ``verified`` / ``noise_aware``: the lowest valid pixel of a column is
+            ground when within this height of the plane ``z = −mount_height_m`` (m, ≥ 0), and the
+            ``noise_aware`` restart tolerance; its analysis assumes 0.2 m (``ground.py``).
     """
 
     ground_angle_deg: float = 10.0
-    ground_method: Literal["verified", "smoothed"] = "verified"
+    ground_method: Literal["verified", "smoothed", "noise_aware"] = "noise_aware"
     beta_deg: float = 10.0
     smooth_window: int = 5
     min_cluster_size: int = 10
@@ -130,7 +133,9 @@ class LidarDetector:
         self.spec = spec
         self.config = config
         # the kernels' arguments for frames with a FrameDelta (config validated above)
-        self._verified_args = verified_kernel_args(spec, config.ground_angle_deg, config.lowest_ground_tol_m)
+        self._verified_args = verified_kernel_args(
+            spec, config.ground_angle_deg, config.lowest_ground_tol_m, config.ground_method
+        )
         self._label_args = label_kernel_args(spec, config.beta_deg, config.min_cluster_size, config.max_cluster_size)
         self._base_grounds: dict[int, tuple[RangeImage, np.ndarray | None]] = {}
         if warmup:
@@ -141,12 +146,12 @@ class LidarDetector:
         delta that still holds, the ``verified`` method, and a base whose every return is ground
         (nothing to cluster outside the changed columns). None = detect the whole frame."""
         delta = ri.delta
-        if delta is None or self.config.ground_method != "verified" or not delta.holds_for(ri):
+        if delta is None or self.config.ground_method == "smoothed" or not delta.holds_for(ri):
             return None
         entry = self._base_grounds.get(id(delta.base))
         if entry is None or entry[0] is not delta.base:
             cfg = self.config
-            g = ground_mask(delta.base, cfg.ground_angle_deg, "verified", lowest_tol_m=cfg.lowest_ground_tol_m)
+            g = ground_mask(delta.base, cfg.ground_angle_deg, cfg.ground_method, lowest_tol_m=cfg.lowest_ground_tol_m)
             clean = not (delta.base.valid & ~g).any()
             if len(self._base_grounds) >= 8:  # bases are per sensor; a few at most
                 self._base_grounds.clear()
@@ -184,7 +189,10 @@ class LidarDetector:
             # pixel left to cluster lies in them; seeding there gives the very same labels
             columns = ri.delta.columns
             ground = base_ground.copy()
-            verified_ground_columns(ri.range_m, ri.xyz, *self._verified_args, columns, ground)
+            tan_thr, ground_z, tol, sigma, restart, sigma_angle = self._verified_args
+            verified_ground_columns(
+                ri.range_m, ri.xyz, tan_thr, ground_z, tol, columns, ground, sigma, restart, sigma_angle
+            )
             t2 = time.perf_counter()
             labels, _, labelled, complete = label_seeded_kernel(ri.range_m, ~ground, *self._label_args, columns)
             t3 = time.perf_counter()
