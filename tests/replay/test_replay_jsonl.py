@@ -78,13 +78,13 @@ def _centroid_error_m(log_path: Path, lidar2ego: np.ndarray) -> float:
     """Median distance from each verified obstacle of the raw sweep, moved into ego axes with
     nuScenes' own calibration matrix (an oracle independent of sensor_to_ego), to the nearest
     obstacle the replay placed (ego axes, sensor origin)."""
-    from synsimplex.lidar.pipeline import LidarDetector
-
     log = JsonlLog(log_path)
     frame = next(iter(log))
-    result = ReplayRunner(log.header).step(frame)
+    runner = ReplayRunner(log.header)
+    result = runner.step(frame)
     placed = np.array([Polygon(o.footprint_xy).centroid.coords[0] for o in result.obstacles])
-    raw = LidarDetector(log.header.spec).detect(frame.cloud).obstacles
+    # the replay's own detector (same ground method), run on the raw sweep in the sensor frame
+    raw = runner.detector.inner.detect(frame.cloud).obstacles
     ref = np.array([o.footprint.centroid.coords[0] for o in raw if o.n_points >= 30])
     moved = ref @ lidar2ego[:2, :2].T
     return float(np.median([np.min(np.hypot(*(placed - p).T)) for p in moved]))
