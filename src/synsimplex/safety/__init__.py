@@ -3,7 +3,13 @@
 * :mod:`.envelope` — braking distance D_b, adjust(d), criticality, speed cap, Ver(x, plan).
 * :mod:`.coverage` — projection coverage of verified obstacles by ML detections.
 * :mod:`.zones` — zone policies: Perception Simplex (all zone 1), lanes (M2S).
-* :mod:`.layer` — :class:`SafetyLayer`: detector + fail-safes + zones + response + S2M.
+* :mod:`.config` — :class:`SafetyConfig` (frozen, validated) and the architecture flags.
+* :mod:`.tracking` — the stored LiDAR frame, its transform to the current ego frame, TrackedObstacle.
+* :mod:`.keep_out` — keep-out polygons and their polylines (S2M guardrails).
+* :mod:`.response` — zone responses, a_safe proposals, the speed governor.
+* :mod:`.verification` — Ver as the layer runs it every tick (keep-outs, shared sweeps, S2M call).
+* :mod:`.layer` — :class:`SafetyLayer`: the tick as named stages (sense, deadline, proposal
+  check, assess, decide, finish).
 """
 
 from synsimplex.safety.coverage import coverage, is_seen

@@ -35,7 +35,7 @@ PATH_START_TOLERANCE_M = 0.5
 SPEED_TOLERANCE_MPS = 1e-6
 
 
-def _check_number(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, allow_inf: bool = False) -> float:
+def check_number(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, allow_inf: bool = False) -> float:
     """Validate a scalar: a real number (not bool), finite unless ``allow_inf``, ≥ lo (or > lo)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a number, got {value!r}")
@@ -75,8 +75,8 @@ def braking_distance(v_mps: Any, a_brake_mps2: float, latency_s: float) -> Any:
     ``v_mps`` may be a scalar (returns float) or an array (returns an array).
     """
     v = _check_array("v_mps", v_mps)
-    a = _check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
-    tau = _check_number("latency_s", latency_s)
+    a = check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
+    tau = check_number("latency_s", latency_s)
     return _out(v * tau + v * v / (2.0 * a))
 
 
@@ -86,8 +86,8 @@ def adjust_distance(d_m: Any, scale: float = PS_ADJUST_SCALE, offset_m: float = 
     The measured distance is shrunk by 5 % and 0.1 m to absorb range and localisation error.
     """
     d = _check_array("d_m", d_m)
-    s = _check_number("scale", scale, lo_open=True)
-    o = _check_number("offset_m", offset_m)
+    s = check_number("scale", scale, lo_open=True)
+    o = check_number("offset_m", offset_m)
     return _out(s * d - o)
 
 
@@ -96,8 +96,8 @@ def inverse_adjust_distance(y_m: Any, scale: float = PS_ADJUST_SCALE, offset_m: 
     y = np.asarray(y_m, dtype=np.float64)
     if not np.all(np.isfinite(y)):
         raise ValueError(f"y_m must be finite, got {y_m!r}")
-    s = _check_number("scale", scale, lo_open=True)
-    o = _check_number("offset_m", offset_m)
+    s = check_number("scale", scale, lo_open=True)
+    o = check_number("offset_m", offset_m)
     return _out((y + o) / s)
 
 
@@ -117,7 +117,7 @@ def is_critical(
     look-ahead band ``lookahead_m``, m). Broadcasts over arrays; returns bool or a bool array.
     """
     d = _check_array("distance_m", distance_m)
-    oh = _check_number("front_overhang_m", front_overhang_m)
+    oh = check_number("front_overhang_m", front_overhang_m)
     la = _check_array("lookahead_m", lookahead_m)
     gap = adjust_distance(d, scale, offset_m) - oh
     need = np.asarray(braking_distance(v_mps, a_brake_mps2, latency_s)) + la
@@ -125,12 +125,22 @@ def is_critical(
     return bool(out) if out.ndim == 0 else out
 
 
-def _critical_bands(
+def critical_bands(
     distances_m: Sequence[float], v: float, a: float, tau: float, oh: float, lookahead_m: float, s: float, o: float
 ) -> list[tuple[bool, bool]]:
-    """(critical, in band) of each distance: :func:`is_critical` without and with the look-ahead,
-    on validated floats (distances finite ≥ 0, the rest as is_critical checks them), with
-    is_critical's operations in its order, so the same booleans."""
+    """(critical, in band) of each distance (m): :func:`is_critical` without and with the
+    look-ahead ``lookahead_m`` (m), the safety layer's one criticality test (DESIGN.md "Braking
+    zone"). Every number is checked as is_critical checks it (ValueError naming it); the
+    operations are is_critical's in its order, so the same booleans."""
+    for k, d in enumerate(distances_m):
+        check_number(f"distance_m[{k}]", d)
+    oh = check_number("front_overhang_m", oh)
+    lookahead_m = check_number("lookahead_m", lookahead_m)
+    v = check_number("v_mps", v)
+    a = check_number("a_brake_mps2", a, lo_open=True)
+    tau = check_number("latency_s", tau)
+    s = check_number("scale", s, lo_open=True)
+    o = check_number("offset_m", o)
     db = v * tau + v * v / (2.0 * a)
     need, need_band = db + 0.0, db + lookahead_m
     out = []
@@ -157,16 +167,16 @@ def stopping_horizon_m(
     critical by the Perception Simplex rule (adjust(d) − overhang ≤ D_b + lookahead), so Ver is
     never less conservative than PS along the path.
     """
-    oh = _check_number("front_overhang_m", front_overhang_m)
-    la = _check_number("lookahead_m", lookahead_m)
-    v = _check_number("v_mps", v_mps)
+    oh = check_number("front_overhang_m", front_overhang_m)
+    la = check_number("lookahead_m", lookahead_m)
+    v = check_number("v_mps", v_mps)
     # the checks (and their order) of braking_distance, then of inverse_adjust_distance
-    y = _stopping_reach(v, _check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
-                        _check_number("latency_s", latency_s), oh, la)
-    return _stopping_horizon(y, oh, _check_number("scale", scale, lo_open=True), _check_number("offset_m", offset_m))
+    y = stopping_reach(v, check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
+                        check_number("latency_s", latency_s), oh, la)
+    return stopping_horizon_from_reach(y, oh, check_number("scale", scale, lo_open=True), check_number("offset_m", offset_m))
 
 
-def _stopping_reach(v: float, a: float, tau: float, oh: float, la: float) -> float:
+def stopping_reach(v: float, a: float, tau: float, oh: float, la: float) -> float:
     """D_b(v) + lookahead + overhang, m, on validated floats (braking_distance's operations in
     its order, so the same float); non-finite → inverse_adjust_distance's error."""
     y = v * tau + v * v / (2.0 * a) + la + oh
@@ -175,8 +185,8 @@ def _stopping_reach(v: float, a: float, tau: float, oh: float, la: float) -> flo
     return y
 
 
-def _stopping_horizon(y: float, oh: float, s: float, o: float) -> float:
-    """:func:`stopping_horizon_m` from y = :func:`_stopping_reach`: adjust⁻¹(y) − overhang, m."""
+def stopping_horizon_from_reach(y: float, oh: float, s: float, o: float) -> float:
+    """:func:`stopping_horizon_m` from y = :func:`stopping_reach`: adjust⁻¹(y) − overhang, m."""
     return max(0.0, (y + o) / s - oh)
 
 
@@ -202,14 +212,14 @@ def speed_cap(
     """
     from synsimplex.lidar.detectability import v_max_safe
 
-    _check_number("h_min_m", h_min_m, lo_open=True)
+    check_number("h_min_m", h_min_m, lo_open=True)
     return v_max_safe(
         spec,
         h_min_m,
-        _check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
-        _check_number("latency_s", latency_s),
+        check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
+        check_number("latency_s", latency_s),
         (scale, offset_m),
-        front_overhang_m=_check_number("front_overhang_m", front_overhang_m),
+        front_overhang_m=check_number("front_overhang_m", front_overhang_m),
         include_period=bool(include_period),
         **kwargs,
     )
@@ -225,7 +235,7 @@ class PlanCheck(NamedTuple):
     reason: str
 
 
-def _as_polygon(obj: Any, index: int) -> Polygon:
+def as_keep_out_polygon(obj: Any, index: int) -> Polygon:
     if isinstance(obj, shapely.Geometry):
         geom = obj
     else:
@@ -384,7 +394,7 @@ _BBOX_SLACK_M = 1e-6
 _FIRST_CHUNK = 8
 
 
-def _swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
+def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
     """first[k] = the smallest i with dwithin(hull(pairs[i]), polygons[k], tol), or -1 if none.
 
     GEOS is asked only about candidate pairs: those whose bounding boxes come within tol + slack
@@ -531,25 +541,25 @@ def verify_plan(
     """
     if not isinstance(plan, Plan):
         raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
-    cap = _check_number("speed_cap_mps", speed_cap_mps, allow_inf=True)
-    tol = _check_number("contact_tolerance_m", contact_tolerance_m)
-    step = _check_number("step_m", step_m, lo_open=True)
-    pts = _plan_path(plan, cap, path_start_tolerance_m, speed_tolerance_mps)
+    cap = check_number("speed_cap_mps", speed_cap_mps, allow_inf=True)
+    tol = check_number("contact_tolerance_m", contact_tolerance_m)
+    step = check_number("step_m", step_m, lo_open=True)
+    pts = plan_path(plan, cap, path_start_tolerance_m, speed_tolerance_mps)
     if isinstance(pts, PlanCheck):
         return pts
     target = plan.target_speed_mps
-    polygons = [_as_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
-    v = max(_check_number("ego.speed_mps", ego.speed_mps), float(target))
+    polygons = [as_keep_out_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
+    v = max(check_number("ego.speed_mps", ego.speed_mps), float(target))
     horizon = stopping_horizon_m(
         v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m
     )
     if not polygons:
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    poses, pairs = _plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, ego.front_overhang_m)
+    poses, pairs = plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, ego.front_overhang_m)
     return _swept_check(poses, pairs, np.asarray(polygons, dtype=object), tol, horizon, v)
 
 
-def _plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_tolerance_mps: float) -> np.ndarray | PlanCheck:
+def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_tolerance_mps: float) -> np.ndarray | PlanCheck:
     """Ver's checks of the plan itself (target speed, path): the failing PlanCheck, or the path
     (N, 2) with its first point moved onto the ego (a copy)."""
     target = plan.target_speed_mps
@@ -571,7 +581,7 @@ def _plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_tole
     return pts
 
 
-def _plan_sweep(
+def plan_sweep(
     pts: np.ndarray, horizon_m: float, step_m: float, length_m: float, width_m: float, front_overhang_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Poses along the path over the horizon and the corner sets of their consecutive pairs."""
@@ -583,7 +593,7 @@ def _swept_check(
     poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray, tol: float, horizon_m: float, v: float
 ) -> PlanCheck:
     """Ver's verdict on the swept footprint against the (non-empty) keep-out array."""
-    first = _swept_first_hits(pairs, polygons, tol)
+    first = swept_first_hits(pairs, polygons, tol)
     if (first >= 0).any():
         # the first hit in row-major order: the earliest part, then the lowest keep-out index
         i = int(first[first >= 0].min())
@@ -597,7 +607,7 @@ def _swept_check(
     return PlanCheck(True, f"path clear over the stopping horizon {horizon_m:.1f} m at {v:.1f} m/s; speed <= cap")
 
 
-def _verify_plan_validated(
+def verify_plan_validated(
     plan: Any,
     v_ego: float,
     length_m: float,
@@ -615,22 +625,34 @@ def _verify_plan_validated(
 ) -> PlanCheck:
     """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
     v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite) and converted the keep-outs
-    with :func:`_as_polygon` (object array): the same verdict and reason, without re-validating
+    with :func:`as_keep_out_polygon` (object array): the same verdict and reason, without re-validating
     the same configuration numbers at every call (the safety layer runs Ver every tick)."""
     if not isinstance(plan, Plan):
         raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
-    pts = _plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
+    pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
     if isinstance(pts, PlanCheck):
         return pts
     target = plan.target_speed_mps
     v = max(v_ego, float(target))
-    horizon = _stopping_horizon(_stopping_reach(v, a, tau, oh, la), oh, s, o)
+    horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la), oh, s, o)
     if not len(polygons):
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    poses, pairs = _plan_sweep(pts, horizon, step, length_m, width_m, oh)
+    poses, pairs = plan_sweep(pts, horizon, step, length_m, width_m, oh)
     return _swept_check(poses, pairs, polygons, tol, horizon, v)
 
 
 def distance_to_polygon(polygon: Any) -> float:
     """Horizontal distance (m) from the ego-frame origin (the sensor) to a polygon; 0 if inside."""
     return float(Point(0.0, 0.0).distance(polygon))
+
+
+# private names kept for existing callers and tests (the public functions above are the API)
+_check_number = check_number
+_critical_bands = critical_bands
+_stopping_reach = stopping_reach
+_stopping_horizon = stopping_horizon_from_reach
+_as_polygon = as_keep_out_polygon
+_plan_path = plan_path
+_plan_sweep = plan_sweep
+_swept_first_hits = swept_first_hits
+_verify_plan_validated = verify_plan_validated

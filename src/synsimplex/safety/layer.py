@@ -1,25 +1,20 @@
 """The AV safety layer: verified LiDAR obstacles + fault handler + zone policy + response, and the
-S2M link through Algorithm 1 (paper §Application to AVs; DESIGN.md "Safety layer"; the
-behaviour is spelled out in docs/safety.md).
+S2M link through Algorithm 1 (paper §Application to AVs; docs/safety.md spells out the behaviour).
 
-One :meth:`SafetyLayer.step` per control tick:
+One :meth:`SafetyLayer.step` per control tick, as a short sequence of named stages (each a method,
+testable alone):
 
-1. a new LiDAR frame (``cloud``) runs the verifiable detector; its obstacles are kept in the ego
-   frame of that instant together with the ego pose. Between frames the stored footprints are
-   moved by the ego's own displacement (paper Assumption "Static Obstacles").
-2. fail-safes: no frame within ``frame_deadline_s`` → emergency brake ("lidar deadline"); a
-   detector error → emergency brake; no ML proposal (``None``) → emergency brake (fault).
-3. *unseen* = verified obstacles whose coverage by the ML detections is < ``coverage_limit``;
-   an unseen obstacle ahead of the front bumper is *critical* when
-   adjust(d) − overhang ≤ D_b(v) (envelope.py).
-4. without S2M: the zone policy (PS: all zone 1; M2S: lanes) maps each critical obstacle to a
-   response, the strongest wins; Algorithm 1 runs as Perception Simplex (no recomputation):
-   a proposal that does not already respect the response is replaced by it (branch "fallback").
-5. with S2M: once an unseen obstacle (zone 1 or 2) is within the braking zone plus the
-   look-ahead band, guardrails (keep-out polygons, speed cap) are sent and Algorithm 1 runs with
-   Ver = :func:`~synsimplex.safety.envelope.verify_plan`, recompute = the caller's callable and
-   a_safe = emergency brake (``s2m_fallback="brake"``) or the step-4 response (``"response"``).
-6. the speed cap v_max_safe limits the final command (intervention kind ``"speed_cap"``).
+1. :meth:`~SafetyLayer._begin_tick` — validate time and ego state, reset the per-tick caches.
+2. :meth:`~SafetyLayer._sense` — a new LiDAR frame runs the verifiable detector; its obstacles
+   are kept with the ego pose (between frames they are moved by the ego's own motion, paper
+   Assumption "Static Obstacles"; tracking.py). A detector error → emergency brake.
+3. :meth:`~SafetyLayer._check_deadline` — no frame within ``frame_deadline_s`` → emergency brake.
+4. :meth:`~SafetyLayer._check_proposal` — no ML proposal / not a Proposal → emergency brake.
+5. :meth:`~SafetyLayer._assess` — coverage (unseen = coverage < ``coverage_limit``), zones,
+   criticality (one path: :func:`~synsimplex.safety.envelope.critical_bands`), plan-path promotion.
+6. :meth:`~SafetyLayer._decide` — Algorithm 1: as Perception Simplex (a_safe = the zone
+   response), or with S2M (Ver = verify_plan, recompute, a_safe).
+7. :meth:`~SafetyLayer._finish` — speed cap v_max_safe, interventions, reason.
 
 The decision is recomputed every tick (no latch).
 """
@@ -28,11 +23,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Callable, Literal, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Literal
 
 import numpy as np
-import shapely
 from shapely.geometry import Polygon
 
 from synsimplex.core.actions import Check, Constraint, Decision
@@ -44,32 +38,14 @@ from synsimplex.mission.types import (
     EgoState,
     Guardrails,
     LaneEstimate,
-    Plan,
     Proposal,
 )
-from synsimplex.safety.coverage import coverage as coverage_of
-from synsimplex.safety.envelope import (
-    PATH_START_TOLERANCE_M,
-    SPEED_TOLERANCE_MPS,
-    PS_ADJUST_OFFSET_M,
-    PS_ADJUST_SCALE,
-    PS_BRAKE_DECEL_MPS2,
-    PS_CONTACT_TOLERANCE_M,
-    PS_CONTROL_LATENCY_S,
-    PS_COVERAGE_LIMIT,
-    _as_polygon,
-    _check_number,
-    _critical_bands,
-    _plan_path,
-    _plan_sweep,
-    _stopping_horizon,
-    _stopping_reach,
-    _swept_first_hits,
-    _verify_plan_validated,
-    is_critical,
-    speed_cap as v_max_safe_of,
-    verify_plan,
-)
+from synsimplex.safety.config import SAFETY_ARCHITECTURES, SafetyConfig, SafetyConfigError
+from synsimplex.safety.envelope import critical_bands, speed_cap as v_max_safe_of
+from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
+from synsimplex.safety.response import limit_speed, meets, response_control, safe_proposal
+from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, relative_transform, track_fields
+from synsimplex.safety.verification import VerificationMixin
 from synsimplex.safety.zones import (
     ZONE_RESPONSE,
     LaneZones,
@@ -81,186 +57,6 @@ from synsimplex.safety.zones import (
 )
 
 Branch = Literal["accepted", "recomputed", "fallback"]
-SAFETY_ARCHITECTURES: tuple[str, ...] = ("ps", "ss-m2s", "ss-s2m", "ss")
-_ARCH_FLAGS: dict[str, tuple[bool, bool]] = {
-    "ps": (False, False),
-    "ss-m2s": (True, False),
-    "ss-s2m": (False, True),
-    "ss": (True, True),
-}
-
-
-class SafetyConfigError(ValueError):
-    """Invalid safety-layer configuration; the message names the field and the value."""
-
-
-def _num(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, hi: float | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise SafetyConfigError(f"SafetyConfig.{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or ((v <= lo) if lo_open else (v < lo)) or (hi is not None and v > hi):
-        rng = f"{'>' if lo_open else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
-        raise SafetyConfigError(f"SafetyConfig.{name} must be finite and {rng}, got {value!r}")
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    """Safety-layer parameters (frozen, validated). Defaults: Perception Simplex's override
-    decision (``data/sensors/apollo-lgsvl-32.json``) unless said otherwise; see docs/safety.md.
-
-    Attributes:
-        a_brake_mps2: guaranteed braking deceleration a, m/s² (PS: 7.0).
-        control_latency_s: processing + actuation latency, s (PS: 0.01).
-        lidar_period_s: LiDAR sweep period, s; ``None`` = ``1 / spec.rotation_hz``. The total
-            latency τ = lidar_period_s + control_latency_s (DESIGN.md "Braking zone").
-        coverage_limit: an obstacle is seen by the ML layer when its coverage ≥ this (PS: 0.75).
-        adjust_scale, adjust_offset_m: adjust(d) = scale·d − offset (PS: 0.95, 0.1 m).
-        contact_tolerance_m: Ver's minimum clearance to a keep-out polygon, m (PS: 0.1).
-        use_lanes: M2S — zones from ``Proposal.lanes`` (else PS: the whole view is zone 1).
-        use_s2m: S2M — guardrails + Algorithm 1 with recomputation.
-        s2m_lookahead_s: S2M look-ahead band, s: the link acts once an unseen obstacle is within
-            D_b(v) + s2m_lookahead_s·v (this project's choice: 2.0 s).
-        s2m_fallback: a_safe when Algorithm 1 falls back: ``"response"`` (default) = the response
-            the layer would give without S2M (brake / throttle release for critical obstacles, else
-            the ML control, which PS's own criterion verifies safe at this state), so S2M only ever
-            removes interventions; ``"brake"`` = emergency brake, also in the look-ahead band before
-            any obstacle is critical (the literal reading of Algorithm 1 with a_safe = brake; it
-            makes S2M more conservative than PS whenever the planner cannot replan, e.g. under the
-            replay fault of Exp 2).
-        keep_out_margin_m: keep-out polygons are the footprints buffered by this, m.
-        keep_out_shadow_m: and extended radially (away from the sensor) by this much, m, to
-            cover the occluded body behind the visible face (a vehicle length, 5.0 m).
-        frame_deadline_s: fail-safe deadline since the last LiDAR frame, s; ``None`` =
-            2 LiDAR periods + 0.05 s.
-        h_min_m: smallest obstacle height of interest for v_max_safe, m (this project's
-            default 1.0 m: a car body, an upright child); ``None`` = no detectability-based cap
-            (only ``speed_cap_mps`` if set).
-        speed_cap_mps: explicit speed cap, m/s (overrides the v_max_safe computation).
-        speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
-        speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
-        lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
-        coverage_depth_tolerance_m: optional depth gate of the coverage test, m (PS: None).
-        ver_step_m: arc-length sampling step of Ver's swept footprint, m.
-    """
-
-    a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
-    control_latency_s: float = PS_CONTROL_LATENCY_S
-    lidar_period_s: float | None = None
-    coverage_limit: float = PS_COVERAGE_LIMIT
-    adjust_scale: float = PS_ADJUST_SCALE
-    adjust_offset_m: float = PS_ADJUST_OFFSET_M
-    contact_tolerance_m: float = PS_CONTACT_TOLERANCE_M
-    use_lanes: bool = False
-    use_s2m: bool = False
-    s2m_lookahead_s: float = 2.0
-    s2m_fallback: Literal["brake", "response"] = "response"
-    keep_out_margin_m: float = 0.2
-    keep_out_shadow_m: float = 5.0
-    frame_deadline_s: float | None = None
-    h_min_m: float | None = 1.0
-    speed_cap_mps: float | None = None
-    speed_cap_margin_mps: float = 0.5
-    speed_cap_brake_gain_per_mps: float = 0.25
-    lane_margin_m: float = 0.0
-    lane_origin_tolerance_m: float = 1.0
-    coverage_depth_tolerance_m: float | None = None
-    ver_step_m: float = 0.5
-
-    def __post_init__(self) -> None:
-        _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
-        _num("control_latency_s", self.control_latency_s)
-        if self.lidar_period_s is not None:
-            _num("lidar_period_s", self.lidar_period_s, lo_open=True)
-        _num("coverage_limit", self.coverage_limit, lo_open=True, hi=1.0)
-        _num("adjust_scale", self.adjust_scale, lo_open=True, hi=1.0)
-        _num("adjust_offset_m", self.adjust_offset_m)
-        _num("contact_tolerance_m", self.contact_tolerance_m)
-        for flag in ("use_lanes", "use_s2m"):
-            if not isinstance(getattr(self, flag), bool):
-                raise SafetyConfigError(f"SafetyConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
-        _num("s2m_lookahead_s", self.s2m_lookahead_s)
-        if self.s2m_fallback not in ("brake", "response"):
-            raise SafetyConfigError(f"SafetyConfig.s2m_fallback must be 'brake' or 'response', got {self.s2m_fallback!r}")
-        _num("keep_out_margin_m", self.keep_out_margin_m)
-        _num("keep_out_shadow_m", self.keep_out_shadow_m)
-        if self.frame_deadline_s is not None:
-            _num("frame_deadline_s", self.frame_deadline_s, lo_open=True)
-        if self.h_min_m is not None:
-            _num("h_min_m", self.h_min_m, lo_open=True)
-        if self.speed_cap_mps is not None:
-            _num("speed_cap_mps", self.speed_cap_mps, lo_open=True)
-        _num("speed_cap_margin_mps", self.speed_cap_margin_mps)
-        _num("speed_cap_brake_gain_per_mps", self.speed_cap_brake_gain_per_mps)
-        _num("lane_margin_m", self.lane_margin_m)
-        _num("lane_origin_tolerance_m", self.lane_origin_tolerance_m)
-        if self.coverage_depth_tolerance_m is not None:
-            _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
-        _num("ver_step_m", self.ver_step_m, lo_open=True)
-
-    @classmethod
-    def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":
-        """The flags of an architecture: ``"ps"`` (none), ``"ss-m2s"`` (lanes), ``"ss-s2m"``
-        (S2M), ``"ss"`` (both); other fields from ``overrides``. Unknown → SafetyConfigError."""
-        if architecture not in _ARCH_FLAGS:
-            raise SafetyConfigError(
-                f"unknown safety architecture {architecture!r}; expected one of {', '.join(SAFETY_ARCHITECTURES)}"
-            )
-        known = {f.name for f in fields(cls)}
-        unknown = set(overrides) - known
-        if unknown:
-            raise SafetyConfigError(f"unknown SafetyConfig field(s) {sorted(unknown)}")
-        use_lanes, use_s2m = _ARCH_FLAGS[architecture]
-        return cls(**{**overrides, "use_lanes": use_lanes, "use_s2m": use_s2m})
-
-    @property
-    def architecture(self) -> str:
-        """The architecture name these flags correspond to."""
-        return {v: k for k, v in _ARCH_FLAGS.items()}[(self.use_lanes, self.use_s2m)]
-
-    def lidar_period(self, spec: LidarSpec) -> float:
-        """The LiDAR period used (s)."""
-        return float(self.lidar_period_s) if self.lidar_period_s is not None else float(spec.period_s)
-
-    def latency_s(self, spec: LidarSpec) -> float:
-        """Total latency τ = LiDAR period + processing + actuation, s."""
-        return self.lidar_period(spec) + float(self.control_latency_s)
-
-    def deadline_s(self, spec: LidarSpec) -> float:
-        """The LiDAR frame deadline, s (default 2 periods + 0.05 s)."""
-        if self.frame_deadline_s is not None:
-            return float(self.frame_deadline_s)
-        return 2.0 * self.lidar_period(spec) + 0.05
-
-
-@dataclass(frozen=True, eq=False)
-class TrackedObstacle:
-    """A verified obstacle at the current tick, in the current ego frame.
-
-    Attributes:
-        footprint: polygon, m (ego frame now).
-        distance_m: horizontal distance sensor → footprint, m.
-        coverage: by the ML detections, [0, 1].
-        seen: coverage ≥ coverage_limit.
-        ahead: part of the footprint lies ahead of the front bumper (braking can matter).
-        zone: 1, 2 or 3 for unseen obstacles (0 = seen, not classified).
-        critical: unseen, ahead and within the braking zone.
-        in_band: unseen, ahead and within the braking zone + S2M look-ahead.
-        height_m: top of the returns above the ground, m.
-        n_points: LiDAR returns in the cluster.
-        label: cluster label in its frame.
-    """
-
-    footprint: Polygon
-    distance_m: float
-    coverage: float
-    seen: bool
-    ahead: bool
-    zone: int
-    critical: bool
-    in_band: bool
-    height_m: float
-    n_points: int
-    label: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,17 +114,55 @@ class LayerState:
     speed_cap_mps: float
 
 
-@dataclass(frozen=True, eq=False)
-class _Frame:
-    footprints: tuple[Polygon, ...]
-    heights_m: tuple[float, ...]
-    n_points: tuple[int, ...]
-    labels: tuple[int, ...]
-    pose: tuple[float, float, float]
+
+
+@dataclass
+class _Tick:
+    """What the stages of one tick share: its time, ego state and timings (ms)."""
+
     t_s: float
+    ego: EgoState
+    timing: dict[str, float]
+    t_decide0: float = 0.0
 
 
-_ORIGIN = shapely.points(0.0, 0.0)  # the sensor, ego frame (geometries are immutable)
+@dataclass(frozen=True)
+class Assessment:
+    """The state of the world at a tick as the safety layer judges it (stage "assess").
+
+    Attributes:
+        tracked: every verified obstacle, with zone and criticality.
+        unseen, critical: the obstacles not covered by the ML detections / of those the critical.
+        zones: the zone assignment of the unseen obstacles (None if none).
+        required: the strongest response of the critical obstacles.
+        state: Algorithm 1's x.
+        notes: remarks for the reason (ignored ML detections).
+    """
+
+    tracked: tuple[TrackedObstacle, ...]
+    unseen: tuple[TrackedObstacle, ...]
+    critical: tuple[TrackedObstacle, ...]
+    zones: ZoneAssignment | None
+    required: Level
+    state: LayerState
+    notes: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Algorithm 1's outcome at a tick (stage "decide").
+
+    Attributes:
+        decision: the core Decision.
+        level: the obstacle response applied.
+        guardrails: the S2M guardrails sent (None if none).
+        s2m: the S2M link acted this tick.
+    """
+
+    decision: Decision
+    level: Level
+    guardrails: Guardrails | None
+    s2m: bool
 
 
 def _check_ego(ego: Any) -> EgoState:
@@ -345,107 +179,8 @@ def _check_ego(ego: Any) -> EgoState:
     return ego
 
 
-def relative_transform(
-    footprints: tuple[Polygon, ...], pose_then: tuple[float, float, float], pose_now: tuple[float, float, float]
-) -> list[Polygon]:
-    """Move ego-frame polygons from the frame at ``pose_then`` to the frame at ``pose_now`` (poses
-    = world x, y (m), heading (rad) of the ego-frame origin): p_now = R(−h1)(R(h0)·p + t0 − t1)."""
-    x0, y0, h0 = pose_then
-    x1, y1, h1 = pose_now
-    if (x0, y0, h0) == (x1, y1, h1) or not footprints:
-        return list(footprints)
-    dh = h0 - h1
-    c, s = math.cos(dh), math.sin(dh)
-    c1, s1 = math.cos(h1), math.sin(h1)
-    dx, dy = x0 - x1, y0 - y1
-    tx, ty = c1 * dx + s1 * dy, -s1 * dx + c1 * dy
-    rot = np.array([[c, -s], [s, c]])
-    shift = np.array([tx, ty])
-    return list(shapely.transform(np.asarray(footprints, dtype=object), lambda xy: xy @ rot.T + shift))
 
-
-def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Polygon:
-    """Keep-out region of a verified obstacle (ego frame, m): the convex hull of the footprint and
-    its copy pushed radially away from the sensor by ``shadow_m`` (the occluded part behind the
-    visible face), buffered by ``margin_m``."""
-    pts = np.asarray(footprint.exterior.coords, dtype=np.float64)
-    if shadow_m > 0:
-        r = np.hypot(pts[:, 0], pts[:, 1])
-        r = np.where(r > 1e-9, r, 1.0)
-        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])
-    hull = shapely.convex_hull(shapely.multipoints(pts))
-    return hull.buffer(margin_m) if margin_m > 0 else hull
-
-
-def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> list[Polygon]:
-    """:func:`keep_out_polygon` of every footprint, with one vectorised shapely call per step
-    (same points in the same order per polygon, so the same hulls and buffers)."""
-    if not footprints:
-        return []
-    rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
-    if shapely.get_num_coordinates(rings).min() < 2:  # degenerate input: one by one
-        return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
-    pts, idx = shapely.get_coordinates(rings, return_index=True)
-    if shadow_m > 0:
-        r = np.hypot(pts[:, 0], pts[:, 1])
-        r = np.where(r > 1e-9, r, 1.0)
-        # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
-        order = np.argsort(np.concatenate([idx, idx]), kind="stable")
-        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])[order]
-        idx = np.concatenate([idx, idx])[order]
-    # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
-    # the same coordinate list as for a multipoint, without building one Point per vertex)
-    hulls = shapely.convex_hull(shapely.linestrings(pts, indices=idx))
-    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
-    return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
-
-
-def _polylines(polygons: Sequence[Polygon]) -> tuple:
-    """Exterior rings (without the closing vertex) as tuple-of-tuples polylines (= ``as_polyline``
-    of each ring's coordinates), converted in one pass."""
-    if not polygons:
-        return ()
-    rings = shapely.get_exterior_ring(np.asarray(polygons, dtype=object))
-    pts = shapely.get_coordinates(rings)
-    xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
-    out, start = [], 0
-    for n in shapely.get_num_coordinates(rings).tolist():
-        if not n:  # no exterior ring (a degenerate hull): no polyline, as before
-            continue
-        end = start + n - 1  # each ring's closing vertex
-        out.append(tuple(zip(xs[start:end], ys[start:end])))
-        start = end + 1
-    return tuple(out)
-
-
-def _safe_proposal(control: Control, ego: EgoState, why: str) -> Proposal:
-    return Proposal(
-        control=control,
-        plan=Plan(target_speed_mps=0.0, target_lane=int(ego.lane_index), path=((0.0, 0.0),), horizon_s=0.0),
-        meta={"source": "safety", "why": why},
-    )
-
-
-def _meets(control: Control, level: str) -> bool:
-    """Does ``control`` already respect the response ``level``?"""
-    if level == "brake":
-        return control.throttle == 0.0 and control.brake >= 1.0
-    if level == "throttle_release":
-        return control.throttle == 0.0
-    return True
-
-
-def response_control(level: str, ml_control: Control | None) -> Control:
-    """The safety layer's command for a response level: brake = EMERGENCY_BRAKE; throttle release
-    = throttle 0 with the ML's own brake and steering (the layer adds no brake)."""
-    if level == "brake" or ml_control is None:
-        return EMERGENCY_BRAKE
-    if level == "throttle_release":
-        return Control(throttle=0.0, brake=ml_control.brake, steer=ml_control.steer)
-    return ml_control
-
-
-class SafetyLayer:
+class SafetyLayer(VerificationMixin):
     """The AV safety layer (paper §Application to AVs, "Safety Layer"; docs/safety.md).
 
     Args:
@@ -524,59 +259,11 @@ class SafetyLayer:
 
     def reset(self) -> None:
         """Forget the stored frame (a new episode)."""
-        self._frame: _Frame | None = None
+        self._frame: Frame | None = None
         self._last_t: float | None = None
         self._keep_out_cache: dict[int, tuple[Polygon, Polygon]] = {}
         self._clear_cache: dict[int, tuple[Any, Any, dict[int, bool]]] = {}
         self._ver_numbers: tuple[Any, float, tuple[float, ...] | None] | None = None
-
-    def _ver_constants(self) -> tuple[float, ...] | None:
-        """Ver's configuration numbers (a, τ, contact tolerance, step, scale, offset) validated
-        once per config / latency with verify_plan's own checks; None if one fails (every call
-        then goes through the public verify_plan, which raises its error)."""
-        cfg = self.config
-        cached = self._ver_numbers
-        if cached is not None and cached[0] is cfg and cached[1] == self.latency_s:
-            return cached[2]
-        try:
-            consts: tuple[float, ...] | None = (
-                _check_number("a_brake_mps2", cfg.a_brake_mps2, lo_open=True),
-                _check_number("latency_s", self.latency_s),
-                _check_number("contact_tolerance_m", cfg.contact_tolerance_m),
-                _check_number("step_m", cfg.ver_step_m, lo_open=True),
-                _check_number("scale", cfg.adjust_scale, lo_open=True),
-                _check_number("offset_m", cfg.adjust_offset_m),
-            )
-        except ValueError:
-            consts = None
-        self._ver_numbers = (cfg, self.latency_s, consts)
-        return consts
-
-    def _ver_fast(self, ego: EgoState, cap: float, lookahead_m: float) -> tuple[float, ...] | None:
-        """The validated numbers of one Ver call (cap, v_ego, oh, lookahead + the constants), or
-        None when one of them would fail verify_plan's checks (then the public path is taken)."""
-        consts = self._ver_constants()
-        if consts is None:
-            return None
-        oh = float(ego.front_overhang_m)
-        la = float(lookahead_m)
-        # (ego speed: finite and >= 0 by _check_ego; cap: inf or finite)
-        if not (oh >= 0.0 and 0.0 <= la < math.inf and cap >= 0.0):
-            return None
-        return (float(cap), float(ego.speed_mps), oh, la) + consts
-
-    def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
-        """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
-        tick (cached by footprint object; the cache is cleared at every :meth:`step`)."""
-        cfg = self.config
-        cache = self._keep_out_cache
-        missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
-        if missing:
-            for fp, poly in zip(missing, keep_out_polygons(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
-                cache[id(fp)] = (fp, poly)  # the footprint is held so that its id stays unique
-        return [cache[id(o.footprint)][1] for o in obstacles]
-
-    # -- helpers -----------------------------------------------------------------------------
 
     def _ingest(self, t_s: float, cloud: Any, ego: EgoState) -> None:
         detection = self.detector.detect(cloud)
@@ -590,7 +277,7 @@ class SafetyLayer:
             hs.append(float(o.z_max_m) - ground_z)
             ns.append(int(o.n_points))
             ls.append(int(o.label))
-        self._frame = _Frame(tuple(fps), tuple(hs), tuple(ns), tuple(ls), (ego.x_m, ego.y_m, ego.heading_rad), t_s)
+        self._frame = Frame(tuple(fps), tuple(hs), tuple(ns), tuple(ls), (ego.x_m, ego.y_m, ego.heading_rad), t_s)
 
     def _fail(self, t_s: float, fault: str, reason: str, obstacles: Any, timing: dict) -> SafetyStep:
         obstacles = tuple(obstacles)
@@ -625,6 +312,7 @@ class SafetyLayer:
             good.append(pts)
         return good, bad
 
+
     # -- the tick ----------------------------------------------------------------------------
 
     def step(
@@ -645,6 +333,17 @@ class SafetyLayer:
             recompute: S2M: ``recompute(guardrails) -> Proposal | None`` (e.g. a bound
                 ``MissionLayer.recompute``); None = no recomputation possible.
         """
+        tick = self._begin_tick(t_s, ego)
+        failed = self._sense(tick, cloud) or self._check_deadline(tick) or self._check_proposal(tick, proposal)
+        if failed is not None:
+            return failed
+        assessment = self._assess(tick, proposal)
+        verdict = self._decide(assessment, proposal, recompute)
+        return self._finish(tick, assessment, verdict, proposal)
+
+    def _begin_tick(self, t_s: Any, ego: Any) -> _Tick:
+        """Stage "begin tick": validate the time and the ego state; clear the per-tick caches;
+        the speed cap for this ego."""
         if isinstance(t_s, bool) or not isinstance(t_s, (int, float, np.integer, np.floating)) or not math.isfinite(t_s):
             raise ValueError(f"SafetyLayer.step: t_s must be a finite number, got {t_s!r}")
         t_s = float(t_s)
@@ -654,102 +353,104 @@ class SafetyLayer:
         self._keep_out_cache = {}
         self._clear_cache = {}
         ego = _check_ego(ego)
-        cfg = self.config
-        timing: dict[str, float] = {}
         self.speed_cap_mps = self._cap_for(ego)
+        return _Tick(t_s, ego, {})
 
-        # 1. new LiDAR frame
+    def _sense(self, tick: _Tick, cloud: Any | None) -> SafetyStep | None:
+        """Stage "sense": a new LiDAR frame runs the detector and replaces the stored frame;
+        a detector error → emergency brake (the frame is not stored)."""
         if cloud is not None:
             t0 = time.perf_counter()
             try:
-                self._ingest(t_s, cloud, ego)
+                self._ingest(tick.t_s, cloud, tick.ego)
             except Exception as exc:  # the safety layer's own sensor path failed: fail safe
-                timing["detect"] = (time.perf_counter() - t0) * 1e3
-                tracked = self._track(ego, ())
-                return self._fail(
-                    t_s, "lidar error", f"LiDAR frame rejected ({type(exc).__name__}: {exc}): emergency brake", tracked, timing
-                )
-            timing["detect"] = (time.perf_counter() - t0) * 1e3
+                tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
+                return self._fail(tick.t_s, "lidar error", f"LiDAR frame rejected ({type(exc).__name__}: {exc}): emergency brake",
+                                  self._track(tick.ego, ()), tick.timing)
+            tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
+        tick.t_decide0 = time.perf_counter()
+        return None
 
-        t1 = time.perf_counter()
-        # 2. fail-safe: LiDAR deadline
+    def _check_deadline(self, tick: _Tick) -> SafetyStep | None:
+        """Stage "deadline": no frame yet, or the last one older than the deadline → brake."""
         if self._frame is None:
-            return self._fail(t_s, "lidar deadline", "lidar deadline: no LiDAR frame received yet", (), timing)
-        age = t_s - self._frame.t_s
+            return self._fail(tick.t_s, "lidar deadline", "lidar deadline: no LiDAR frame received yet", (), tick.timing)
+        age = tick.t_s - self._frame.t_s
         if age > self.deadline_s:
-            tracked = self._track(ego, ())
-            return self._fail(
-                t_s, "lidar deadline", f"lidar deadline: last frame {age:.3f} s ago (> {self.deadline_s:.3f} s)", tracked, timing
-            )
+            return self._fail(tick.t_s, "lidar deadline", f"lidar deadline: last frame {age:.3f} s ago (> {self.deadline_s:.3f} s)",
+                              self._track(tick.ego, ()), tick.timing)
+        return None
 
-        # 3. fail-safe: no ML proposal
+    def _check_proposal(self, tick: _Tick, proposal: Any) -> SafetyStep | None:
+        """Stage "proposal check": not a Proposal, or none (the ML layer raised) → brake."""
         if proposal is not None and not isinstance(proposal, Proposal):
-            tracked = self._track(ego, ())
-            return self._fail(
-                t_s, "bad proposal", f"ML proposal is a {type(proposal).__name__}, not a Proposal: emergency brake", tracked, timing
-            )
-        detections, notes = self._detections(proposal) if proposal is not None else ([], [])
-        fields_of = self._track_fields(ego, detections)
-        a_safe = _safe_proposal(EMERGENCY_BRAKE, ego, "a_safe")
+            return self._fail(tick.t_s, "bad proposal",
+                              f"ML proposal is a {type(proposal).__name__}, not a Proposal: emergency brake",
+                              self._track(tick.ego, ()), tick.timing)
         if proposal is None:
-            tracked = [TrackedObstacle(fp, d, c, seen, ahead, 0, False, False, h, n, lab)
-                       for fp, d, c, seen, ahead, h, n, lab in fields_of]
-            state = LayerState(t_s, ego, tuple(o for o in tracked if not o.seen), (), "brake", self.speed_cap_mps)
+            tracked = self._track(tick.ego, ())
+            state = LayerState(tick.t_s, tick.ego, tuple(o for o in tracked if not o.seen), (), "brake", self.speed_cap_mps)
+            a_safe = safe_proposal(EMERGENCY_BRAKE, tick.ego, "a_safe")
             decision = select_action(state, None, lambda s, a: False, None, a_safe)
-            timing["decide"] = (time.perf_counter() - t1) * 1e3
-            step = self._fail(t_s, "no proposal", "no ML proposal (the ML layer raised or returned nothing): emergency brake", tracked, timing)
-            return replace(step, decision=decision)
+            tick.timing["decide"] = (time.perf_counter() - tick.t_decide0) * 1e3
+            out = self._fail(tick.t_s, "no proposal", "no ML proposal (the ML layer raised or returned nothing): emergency brake",
+                             tracked, tick.timing)
+            return replace(out, decision=decision)
+        return None
 
-        # 4. zones of the unseen obstacles (all of them: S2M keep-outs include obstacles beside
-        # the ego); criticality only for those ahead of the front bumper
-        v = float(ego.speed_mps)
-        oh = float(ego.front_overhang_m)
-        idx_unseen = [i for i, f in enumerate(fields_of) if not f[3]]
+    def _assess(self, tick: _Tick, proposal: Proposal) -> Assessment:
+        """Stage "assess": coverage of every verified obstacle by the ML detections, zones of the
+        unseen ones (all of them: S2M keep-outs include obstacles beside the ego), criticality of
+        those ahead of the front bumper, and the plan-path promotion (M2S)."""
+        cfg = self.config
+        ego = tick.ego
+        detections, notes = self._detections(proposal)
+        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, cfg.coverage_depth_tolerance_m)
+        idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]
         zones: ZoneAssignment | None = None
-        # (zone, critical, in_band) of the unseen obstacles; seen ones keep (0, False, False)
-        status: dict[int, tuple[int, bool, bool]] = {}
+        tracked = [f.tracked() for f in fields_of]
         if idx_unseen:
             # the lanes are the only ML output used for zoning (the admissible M2S input)
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
-            zones = self._classify([fields_of[i][0] for i in idx_unseen], lanes)
-            lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
-            # criticality of every unseen obstacle ahead, both bands:
-            # the braking zone (no look-ahead), and + the S2M look-ahead band
-            idx_ahead = [i for i in idx_unseen if fields_of[i][4]]
-            crit_of: dict[int, tuple[bool, bool]] = {}
-            if idx_ahead:
-                dists = [fields_of[i][1] for i in idx_ahead]
-                consts = self._ver_constants()
-                if consts is not None and oh >= 0.0 and 0.0 <= lookahead < math.inf and all(0.0 <= d < math.inf for d in dists):
-                    a, tau, _tol, _step, sc, off = consts
-                    crit_of = dict(zip(idx_ahead, _critical_bands(dists, v, a, tau, oh, lookahead, sc, off)))
-                else:  # a number is_critical rejects: its error
-                    bands = is_critical(
-                        np.array(dists, dtype=np.float64)[None, :], v, cfg.a_brake_mps2, self.latency_s, oh,
-                        np.array([[0.0], [lookahead]]), scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
-                    )
-                    crit_of = {i: (bool(c), bool(b)) for i, c, b in zip(idx_ahead, bands[0], bands[1])}
-            for i, z in zip(idx_unseen, zones.zones):
-                crit, band = crit_of.get(i, (False, False))
-                status[i] = (int(z), crit, band)
-        tracked = []
-        for i, (fp, d, c, seen, ahead, h, n, lab) in enumerate(fields_of):
-            zone, crit, band = status.get(i, (0, False, False))
-            tracked.append(TrackedObstacle(fp, d, c, seen, ahead, zone, crit, band, h, n, lab))
-        if idx_unseen and cfg.use_lanes:
-            tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
+            zones = self._classify([fields_of[i].footprint for i in idx_unseen], lanes)
+            bands = self._criticality(ego, [fields_of[i] for i in idx_unseen])
+            for i, z, (crit, band) in zip(idx_unseen, zones.zones, bands):
+                tracked[i] = fields_of[i].tracked(int(z), crit, band)
+            if cfg.use_lanes:
+                tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
         tracked_t = tuple(tracked)
         unseen = tuple(o for o in tracked_t if not o.seen)
         critical = tuple(o for o in tracked_t if o.critical)
         required = strongest([ZONE_RESPONSE[o.zone] for o in critical])
-        state = LayerState(t_s, ego, unseen, critical, required, self.speed_cap_mps)
+        state = LayerState(tick.t_s, ego, unseen, critical, required, self.speed_cap_mps)
+        return Assessment(tracked_t, unseen, critical, zones, required, state, tuple(notes))
 
-        guardrails: Guardrails | None = None
-        s2m_obstacles = [o for o in unseen if o.zone in (1, 2)]
-        s2m_trigger = cfg.use_s2m and any(o.in_band for o in s2m_obstacles)
+    def _criticality(self, ego: EgoState, obstacles: list[ObstacleFields]) -> list[tuple[bool, bool]]:
+        """(critical, in band) of each obstacle: ahead of the front bumper and within the braking
+        zone D_b(v) (and + the S2M look-ahead band); obstacles not ahead are neither."""
+        cfg = self.config
+        v = float(ego.speed_mps)
+        lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
+        ahead = [o.distance_m for o in obstacles if o.ahead]
+        if not ahead:
+            return [(False, False)] * len(obstacles)
+        it = iter(critical_bands(ahead, v, cfg.a_brake_mps2, self.latency_s, float(ego.front_overhang_m), lookahead,
+                                 cfg.adjust_scale, cfg.adjust_offset_m))
+        return [next(it) if o.ahead else (False, False) for o in obstacles]
+
+    def _decide(
+        self, assessment: Assessment, proposal: Proposal, recompute: Callable[[Guardrails], Proposal | None] | None
+    ) -> Verdict:
+        """Stage "decide": Algorithm 1 — with S2M once an unseen zone-1/2 obstacle is in the band,
+        else as Perception Simplex with the zone response as a_safe."""
+        cfg = self.config
+        ego = assessment.state.ego
+        required = assessment.required
+        s2m_obstacles = [o for o in assessment.unseen if o.zone in (1, 2)]
         # (critical ⊂ in_band, so with S2M every critical zone-1/2 obstacle goes through Algorithm 1
         # with Ver; zone-3 obstacles are never keep-outs and need no response)
-        if s2m_trigger:
+        if cfg.use_s2m and any(o.in_band for o in s2m_obstacles):
+            a_safe = safe_proposal(EMERGENCY_BRAKE, ego, "a_safe")
             if cfg.s2m_fallback == "brake":
                 s2m_safe, s2m_level = a_safe, "brake"
             elif not self._plan_clear(proposal, ego, s2m_obstacles):
@@ -757,54 +458,57 @@ class SafetyLayer:
                 # stopping horizon (no look-ahead): only the brake is in S(x)
                 s2m_safe, s2m_level = a_safe, "brake"
             else:  # "response": what the layer does without S2M (PS / M2S zone response)
-                s2m_safe = _safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
+                s2m_safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
                 s2m_level = required
-            decision, guardrails = self._s2m(state, proposal, recompute, s2m_obstacles, s2m_safe)
-            level = s2m_level if decision.branch == "fallback" else "none"
-        else:
-            safe = _safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
+            decision, guardrails = self._s2m(assessment.state, proposal, recompute, s2m_obstacles, s2m_safe)
+            return Verdict(decision, s2m_level if decision.branch == "fallback" else "none", guardrails, True)
+        safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
 
-            def verify_response(_state: LayerState, action: Any) -> Check:
-                if not isinstance(action, Proposal):
-                    return Check(False)
-                if _meets(action.control, required):
-                    return Check(True)
-                return Check(False, (Constraint("braking_zone", f"unseen critical obstacle requires {required}", required),))
+        def verify_response(_state: LayerState, action: Any) -> Check:
+            if not isinstance(action, Proposal):
+                return Check(False)
+            if meets(action.control, required):
+                return Check(True)
+            return Check(False, (Constraint("braking_zone", f"unseen critical obstacle requires {required}", required),))
 
-            decision = select_action(state, proposal, verify_response, None, safe)
-            level = required if decision.branch == "fallback" else "none"
+        decision = select_action(assessment.state, proposal, verify_response, None, safe)
+        return Verdict(decision, required if decision.branch == "fallback" else "none", None, False)
 
+    def _finish(self, tick: _Tick, assessment: Assessment, verdict: Verdict, proposal: Proposal) -> SafetyStep:
+        """Stage "finish": the speed cap on the chosen control (on the plan whose control is
+        applied; the ML's own plan on a fallback), interventions and the reason."""
+        decision, level = verdict.decision, verdict.level
         chosen: Proposal = decision.action
-        control = chosen.control
         proposal_used = None if decision.branch == "fallback" else chosen
-
-        # 6. speed cap (on the plan whose control is applied; the ML's own plan on a fallback)
-        capped, control, cap_note = self._limit_speed(control, v, (proposal_used or proposal).plan)
+        cfg = self.config
+        capped, control, cap_note = limit_speed(chosen.control, float(tick.ego.speed_mps), (proposal_used or proposal).plan,
+                                                self.speed_cap_mps, cfg.speed_cap_margin_mps, cfg.speed_cap_brake_gain_per_mps)
         interventions = tuple(k for k in (level if level != "none" else None, "speed_cap" if capped else None) if k)
-        timing["decide"] = (time.perf_counter() - t1) * 1e3
-
-        parts = [self._explain(decision, level, critical, zones, s2m_trigger)]
+        tick.timing["decide"] = (time.perf_counter() - tick.t_decide0) * 1e3
+        parts = [self._explain(decision, level, assessment.critical, assessment.zones, verdict.s2m)]
         if cap_note:
             parts.append(cap_note)
-        parts.extend(notes)
+        parts.extend(assessment.notes)
         return SafetyStep(
             control=control,
             level=level,
             branch=decision.branch,
             proposal_used=proposal_used,
-            verified_obstacles=tracked_t,
-            unseen=unseen,
-            critical=critical,
-            guardrails=guardrails,
+            verified_obstacles=assessment.tracked,
+            unseen=assessment.unseen,
+            critical=assessment.critical,
+            guardrails=verdict.guardrails,
             decision=decision,
             reason="; ".join(parts),
             interventions=interventions,
             speed_capped=capped,
             speed_cap_mps=self.speed_cap_mps,
             fault=None,
-            zones=zones,
-            timing_ms=timing,
+            zones=assessment.zones,
+            timing_ms=tick.timing,
         )
+
+    # -- stage helpers -------------------------------------------------------------------------
 
     def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None) -> ZoneAssignment:
         """The zone policy's answer; any failure of the policy (or a wrong answer length) falls
@@ -821,92 +525,14 @@ class SafetyLayer:
 
     def _track(self, ego: EgoState, detections: list[Any]) -> list[TrackedObstacle]:
         """The stored frame's obstacles in the current ego frame, with coverage and 'ahead'."""
-        return [TrackedObstacle(fp, d, c, seen, ahead, 0, False, False, h, n, lab)
-                for fp, d, c, seen, ahead, h, n, lab in self._track_fields(ego, detections)]
-
-    def _track_fields(self, ego: EgoState, detections: list[Any]) -> list[tuple]:
-        """:meth:`_track`'s obstacles as field tuples (footprint, distance_m, coverage, seen,
-        ahead, height_m, n_points, label): the tick builds each TrackedObstacle once, with its
-        zone and criticality."""
-        frame = self._frame
-        if frame is None or not frame.footprints:
-            return []
         cfg = self.config
-        fps = relative_transform(frame.footprints, frame.pose, (ego.x_m, ego.y_m, ego.heading_rad))
-        geoms = np.asarray(fps, dtype=object)
-        dist = shapely.distance(geoms, _ORIGIN).tolist()
-        x_max = shapely.bounds(geoms)[:, 2].tolist()
-        oh = ego.front_overhang_m
-        limit = cfg.coverage_limit
-        out = []
-        for k, fp in enumerate(fps):
-            cov = float(coverage_of(fp, detections, depth_tolerance_m=cfg.coverage_depth_tolerance_m)) if detections else 0.0
-            out.append((fp, dist[k], cov, bool(cov >= limit), bool(x_max[k] > oh), frame.heights_m[k], frame.n_points[k],
-                        frame.labels[k]))
-        return out
+        return [f.tracked() for f in track_fields(self._frame, ego, detections, cfg.coverage_limit,
+                                                  cfg.coverage_depth_tolerance_m)]
 
-    def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
-        """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
-        clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately).
-
-        Ver's hits are per keep-out, so the verdict on a set is the AND of the verdicts on its
-        members: the plan's sweep and each keep-out's verdict are computed once per tick and
-        shared by every call (the zone promotion and the S2M response check)."""
-        if not obstacles:
-            return True
+    def _limit_speed(self, control: Control, v: float, plan: Any) -> tuple[bool, Control, str]:
+        """:func:`~synsimplex.safety.response.limit_speed` with this layer's cap and settings."""
         cfg = self.config
-        polys = self._keep_outs(obstacles)
-        nums = self._ver_fast(ego, math.inf, 0.0)
-        if nums is None:
-            try:
-                ok, _why = verify_plan(
-                    proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
-                    lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
-                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                )
-            except Exception:  # an unverifiable plan is not clear
-                return False
-            return bool(ok)
-        try:
-            plan = proposal.plan
-            entry = self._clear_cache.get(id(plan))
-            if entry is None:
-                entry = (plan, self._clear_sweep(plan, ego, nums), {})
-                self._clear_cache[id(plan)] = entry  # the plan is held so that its id stays unique
-            _plan, pairs, verdicts = entry
-            if pairs is None:  # the plan itself fails Ver (or cannot be verified)
-                return False
-            missing = list({id(p): p for p in polys if id(p) not in verdicts}.values())
-            if missing:
-                geoms = []
-                for p in missing:
-                    try:
-                        geoms.append(_as_polygon(p, 0))
-                    except Exception:  # verify_plan raises on this keep-out: not clear
-                        verdicts[id(p)] = False
-                        geoms.append(None)
-                good = [(p, g) for p, g in zip(missing, geoms) if g is not None]
-                if good:
-                    hit = _swept_first_hits(pairs, np.asarray([g for _p, g in good], dtype=object), nums[6]) >= 0
-                    for (p, _g), h in zip(good, hit):
-                        verdicts[id(p)] = not bool(h)
-            return all(verdicts[id(p)] for p in polys)
-        except Exception:  # an unverifiable plan is not clear
-            return False
-
-    @staticmethod
-    def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
-        """The corner pairs of the plan's swept footprint over the stopping horizon with no
-        look-ahead and no speed cap (verify_plan's steps), or None if the plan fails on its own."""
-        cap, v_ego, oh, la, a, tau, _tol, step, sc, off = nums
-        if not isinstance(plan, Plan):
-            raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
-        pts = _plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
-        if not isinstance(pts, np.ndarray):
-            return None
-        v = max(v_ego, float(plan.target_speed_mps))
-        horizon = _stopping_horizon(_stopping_reach(v, a, tau, oh, la), oh, sc, off)
-        return _plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh)[1]
+        return limit_speed(control, v, plan, self.speed_cap_mps, cfg.speed_cap_margin_mps, cfg.speed_cap_brake_gain_per_mps)
 
     def _promote_entered(
         self,
@@ -934,77 +560,6 @@ class SafetyLayer:
         note = f"{len(promoted)} zone-2/3 obstacle(s) in the ML plan's path -> zone 1"
         return tracked, replace(zones, zones=new_zones, reason=f"{zones.reason}; {note}" if zones.reason else note)
 
-    def _s2m(
-        self,
-        state: LayerState,
-        proposal: Proposal,
-        recompute: Callable[[Guardrails], Proposal | None] | None,
-        obstacles: list[TrackedObstacle],
-        a_safe: Proposal,
-    ) -> tuple[Decision, Guardrails]:
-        """Algorithm 1 with Ver = verify_plan over the keep-outs of the unseen zone-1/2 obstacles."""
-        cfg = self.config
-        ego = state.ego
-        v = float(ego.speed_mps)
-        lookahead = cfg.s2m_lookahead_s * v
-        # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
-        polys = self._keep_outs(obstacles)
-        guardrails = Guardrails(
-            keep_out=_polylines(polys),
-            speed_cap_mps=self.speed_cap_mps,
-            reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
-        )
-
-        nums = self._ver_fast(ego, self.speed_cap_mps, lookahead)
-        ver_polys = None
-        if nums is not None:
-            try:
-                ver_polys = np.asarray([_as_polygon(p, i) for i, p in enumerate(polys)], dtype=object)
-            except Exception:  # verify_plan raises its own error on this keep-out (below)
-                ver_polys = None
-
-        def verify(_state: LayerState, action: Any) -> Check:
-            if not isinstance(action, Proposal):
-                return Check(False, (Constraint("proposal", f"not a Proposal: {type(action).__name__}"),))
-            if ver_polys is not None:
-                cap, v_ego, oh, la, a, tau, tol, step, sc, off = nums
-                ok, why = _verify_plan_validated(
-                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off
-                )
-            else:
-                ok, why = verify_plan(
-                    action.plan, ego, polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
-                    lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
-                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                )
-            return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
-
-        rc = None if recompute is None else (lambda _s, g: recompute(g))
-        decision = select_action(state, proposal, verify, rc, a_safe, lambda _s, _a: guardrails)
-        return decision, guardrails
-
-    def _limit_speed(self, control: Control, v: float, plan: Plan | None) -> tuple[bool, Control, str]:
-        """Speed governor: throttle 0 when v > cap (or the plan asks for more than the cap and
-        v ≥ cap − margin); above cap + margin a proportional brake (DESIGN.md "Speed cap")."""
-        cfg = self.config
-        cap = self.speed_cap_mps
-        if not math.isfinite(cap) or (control.throttle == 0.0 and control.brake >= 1.0):
-            return False, control, ""
-        target = plan.target_speed_mps if plan is not None else 0.0
-        plan_over = target > cap
-        over = v > cap or (plan_over and v >= cap - cfg.speed_cap_margin_mps)
-        note = f"plan target {target:.2f} m/s > speed cap {cap:.2f} m/s" if plan_over else ""
-        if not over:
-            return False, control, note
-        brake = control.brake
-        if v > cap + cfg.speed_cap_margin_mps:
-            brake = max(brake, min(1.0, cfg.speed_cap_brake_gain_per_mps * (v - cap - cfg.speed_cap_margin_mps)))
-        new = Control(throttle=0.0, brake=brake, steer=control.steer)
-        if new == control:
-            return False, control, note
-        msg = f"speed_cap: {v:.2f} m/s vs cap {cap:.2f} m/s -> throttle 0" + (f", brake {brake:.2f}" if brake > control.brake else "")
-        return True, new, msg if not note else f"{msg} ({note})"
-
     def _explain(self, decision: Decision, level: str, critical: tuple, zones: ZoneAssignment | None, s2m: bool) -> str:
         if s2m:
             return f"S2M {decision.branch}: {decision.reason}" + (f" -> {level}" if level != "none" else "")
@@ -1015,6 +570,9 @@ class SafetyLayer:
         zone_note = f" ({zones.reason})" if zones is not None else ""
         return f"{len(critical)} unseen critical obstacle(s) -> {level}{zone_note}"
 
+
+_safe_proposal = safe_proposal  # private names of the former single-file layer
+_meets = meets
 
 __all__ = [
     "LayerState",

@@ -1,0 +1,173 @@
+"""Safety-layer configuration: :class:`SafetyConfig` (frozen, validated) and the architecture
+flags (paper §Application to AVs; docs/safety.md "Numbers and their sources")."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Literal
+
+import numpy as np
+
+from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.safety.envelope import (
+    PS_ADJUST_OFFSET_M,
+    PS_ADJUST_SCALE,
+    PS_BRAKE_DECEL_MPS2,
+    PS_CONTACT_TOLERANCE_M,
+    PS_CONTROL_LATENCY_S,
+    PS_COVERAGE_LIMIT,
+)
+
+SAFETY_ARCHITECTURES: tuple[str, ...] = ("ps", "ss-m2s", "ss-s2m", "ss")
+_ARCH_FLAGS: dict[str, tuple[bool, bool]] = {
+    "ps": (False, False),
+    "ss-m2s": (True, False),
+    "ss-s2m": (False, True),
+    "ss": (True, True),
+}
+
+
+class SafetyConfigError(ValueError):
+    """Invalid safety-layer configuration; the message names the field and the value."""
+
+
+def _num(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, hi: float | None = None) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SafetyConfigError(f"SafetyConfig.{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or ((v <= lo) if lo_open else (v < lo)) or (hi is not None and v > hi):
+        rng = f"{'>' if lo_open else '>='} {lo}" + (f" and <= {hi}" if hi is not None else "")
+        raise SafetyConfigError(f"SafetyConfig.{name} must be finite and {rng}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Safety-layer parameters (frozen, validated). Defaults: Perception Simplex's override
+    decision (``data/sensors/apollo-lgsvl-32.json``) unless said otherwise; see docs/safety.md.
+
+    Attributes:
+        a_brake_mps2: guaranteed braking deceleration a, m/s² (PS: 7.0).
+        control_latency_s: processing + actuation latency, s (PS: 0.01).
+        lidar_period_s: LiDAR sweep period, s; ``None`` = ``1 / spec.rotation_hz``. The total
+            latency τ = lidar_period_s + control_latency_s (DESIGN.md "Braking zone").
+        coverage_limit: an obstacle is seen by the ML layer when its coverage ≥ this (PS: 0.75).
+        adjust_scale, adjust_offset_m: adjust(d) = scale·d − offset (PS: 0.95, 0.1 m).
+        contact_tolerance_m: Ver's minimum clearance to a keep-out polygon, m (PS: 0.1).
+        use_lanes: M2S — zones from ``Proposal.lanes`` (else PS: the whole view is zone 1).
+        use_s2m: S2M — guardrails + Algorithm 1 with recomputation.
+        s2m_lookahead_s: S2M look-ahead band, s: the link acts once an unseen obstacle is within
+            D_b(v) + s2m_lookahead_s·v (this project's choice: 2.0 s).
+        s2m_fallback: a_safe when Algorithm 1 falls back: ``"response"`` (default) = the response
+            the layer would give without S2M (brake / throttle release for critical obstacles, else
+            the ML control, which PS's own criterion verifies safe at this state), so S2M only ever
+            removes interventions; ``"brake"`` = emergency brake, also in the look-ahead band before
+            any obstacle is critical (the literal reading of Algorithm 1 with a_safe = brake; it
+            makes S2M more conservative than PS whenever the planner cannot replan, e.g. under the
+            replay fault of Exp 2).
+        keep_out_margin_m: keep-out polygons are the footprints buffered by this, m.
+        keep_out_shadow_m: and extended radially (away from the sensor) by this much, m, to
+            cover the occluded body behind the visible face (a vehicle length, 5.0 m).
+        frame_deadline_s: fail-safe deadline since the last LiDAR frame, s; ``None`` =
+            2 LiDAR periods + 0.05 s.
+        h_min_m: smallest obstacle height of interest for v_max_safe, m (this project's
+            default 1.0 m: a car body, an upright child); ``None`` = no detectability-based cap
+            (only ``speed_cap_mps`` if set).
+        speed_cap_mps: explicit speed cap, m/s (overrides the v_max_safe computation).
+        speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
+        speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
+        lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
+        coverage_depth_tolerance_m: optional depth gate of the coverage test, m (PS: None).
+        ver_step_m: arc-length sampling step of Ver's swept footprint, m.
+    """
+
+    a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
+    control_latency_s: float = PS_CONTROL_LATENCY_S
+    lidar_period_s: float | None = None
+    coverage_limit: float = PS_COVERAGE_LIMIT
+    adjust_scale: float = PS_ADJUST_SCALE
+    adjust_offset_m: float = PS_ADJUST_OFFSET_M
+    contact_tolerance_m: float = PS_CONTACT_TOLERANCE_M
+    use_lanes: bool = False
+    use_s2m: bool = False
+    s2m_lookahead_s: float = 2.0
+    s2m_fallback: Literal["brake", "response"] = "response"
+    keep_out_margin_m: float = 0.2
+    keep_out_shadow_m: float = 5.0
+    frame_deadline_s: float | None = None
+    h_min_m: float | None = 1.0
+    speed_cap_mps: float | None = None
+    speed_cap_margin_mps: float = 0.5
+    speed_cap_brake_gain_per_mps: float = 0.25
+    lane_margin_m: float = 0.0
+    lane_origin_tolerance_m: float = 1.0
+    coverage_depth_tolerance_m: float | None = None
+    ver_step_m: float = 0.5
+
+    def __post_init__(self) -> None:
+        _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
+        _num("control_latency_s", self.control_latency_s)
+        if self.lidar_period_s is not None:
+            _num("lidar_period_s", self.lidar_period_s, lo_open=True)
+        _num("coverage_limit", self.coverage_limit, lo_open=True, hi=1.0)
+        _num("adjust_scale", self.adjust_scale, lo_open=True, hi=1.0)
+        _num("adjust_offset_m", self.adjust_offset_m)
+        _num("contact_tolerance_m", self.contact_tolerance_m)
+        for flag in ("use_lanes", "use_s2m"):
+            if not isinstance(getattr(self, flag), bool):
+                raise SafetyConfigError(f"SafetyConfig.{flag} must be a bool, got {getattr(self, flag)!r}")
+        _num("s2m_lookahead_s", self.s2m_lookahead_s)
+        if self.s2m_fallback not in ("brake", "response"):
+            raise SafetyConfigError(f"SafetyConfig.s2m_fallback must be 'brake' or 'response', got {self.s2m_fallback!r}")
+        _num("keep_out_margin_m", self.keep_out_margin_m)
+        _num("keep_out_shadow_m", self.keep_out_shadow_m)
+        if self.frame_deadline_s is not None:
+            _num("frame_deadline_s", self.frame_deadline_s, lo_open=True)
+        if self.h_min_m is not None:
+            _num("h_min_m", self.h_min_m, lo_open=True)
+        if self.speed_cap_mps is not None:
+            _num("speed_cap_mps", self.speed_cap_mps, lo_open=True)
+        _num("speed_cap_margin_mps", self.speed_cap_margin_mps)
+        _num("speed_cap_brake_gain_per_mps", self.speed_cap_brake_gain_per_mps)
+        _num("lane_margin_m", self.lane_margin_m)
+        _num("lane_origin_tolerance_m", self.lane_origin_tolerance_m)
+        if self.coverage_depth_tolerance_m is not None:
+            _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
+        _num("ver_step_m", self.ver_step_m, lo_open=True)
+
+    @classmethod
+    def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":
+        """The flags of an architecture: ``"ps"`` (none), ``"ss-m2s"`` (lanes), ``"ss-s2m"``
+        (S2M), ``"ss"`` (both); other fields from ``overrides``. Unknown → SafetyConfigError."""
+        if architecture not in _ARCH_FLAGS:
+            raise SafetyConfigError(
+                f"unknown safety architecture {architecture!r}; expected one of {', '.join(SAFETY_ARCHITECTURES)}"
+            )
+        known = {f.name for f in fields(cls)}
+        unknown = set(overrides) - known
+        if unknown:
+            raise SafetyConfigError(f"unknown SafetyConfig field(s) {sorted(unknown)}")
+        use_lanes, use_s2m = _ARCH_FLAGS[architecture]
+        return cls(**{**overrides, "use_lanes": use_lanes, "use_s2m": use_s2m})
+
+    @property
+    def architecture(self) -> str:
+        """The architecture name these flags correspond to."""
+        return {v: k for k, v in _ARCH_FLAGS.items()}[(self.use_lanes, self.use_s2m)]
+
+    def lidar_period(self, spec: LidarSpec) -> float:
+        """The LiDAR period used (s)."""
+        return float(self.lidar_period_s) if self.lidar_period_s is not None else float(spec.period_s)
+
+    def latency_s(self, spec: LidarSpec) -> float:
+        """Total latency τ = LiDAR period + processing + actuation, s."""
+        return self.lidar_period(spec) + float(self.control_latency_s)
+
+    def deadline_s(self, spec: LidarSpec) -> float:
+        """The LiDAR frame deadline, s (default 2 periods + 0.05 s)."""
+        if self.frame_deadline_s is not None:
+            return float(self.frame_deadline_s)
+        return 2.0 * self.lidar_period(spec) + 0.05
+
+
+__all__ = ["SAFETY_ARCHITECTURES", "SafetyConfig", "SafetyConfigError"]

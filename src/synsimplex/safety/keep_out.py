@@ -1,0 +1,67 @@
+"""Keep-out regions of verified obstacles for S2M guardrails and Ver (paper §Application to AVs,
+"Safety Layer to ML Layer Communication"; docs/safety.md "Keep-outs")."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+
+def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Polygon:
+    """Keep-out region of a verified obstacle (ego frame, m): the convex hull of the footprint and
+    its copy pushed radially away from the sensor by ``shadow_m`` (the occluded part behind the
+    visible face), buffered by ``margin_m``."""
+    pts = np.asarray(footprint.exterior.coords, dtype=np.float64)
+    if shadow_m > 0:
+        r = np.hypot(pts[:, 0], pts[:, 1])
+        r = np.where(r > 1e-9, r, 1.0)
+        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])
+    hull = shapely.convex_hull(shapely.multipoints(pts))
+    return hull.buffer(margin_m) if margin_m > 0 else hull
+
+
+def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> list[Polygon]:
+    """:func:`keep_out_polygon` of every footprint, with one vectorised shapely call per step
+    (same points in the same order per polygon, so the same hulls and buffers)."""
+    if not footprints:
+        return []
+    rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
+    if shapely.get_num_coordinates(rings).min() < 2:  # degenerate input: one by one
+        return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
+    pts, idx = shapely.get_coordinates(rings, return_index=True)
+    if shadow_m > 0:
+        r = np.hypot(pts[:, 0], pts[:, 1])
+        r = np.where(r > 1e-9, r, 1.0)
+        # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
+        order = np.argsort(np.concatenate([idx, idx]), kind="stable")
+        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])[order]
+        idx = np.concatenate([idx, idx])[order]
+    # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
+    # the same coordinate list as for a multipoint, without building one Point per vertex)
+    hulls = shapely.convex_hull(shapely.linestrings(pts, indices=idx))
+    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
+    return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
+
+
+def polylines(polygons: Sequence[Polygon]) -> tuple:
+    """Exterior rings (without the closing vertex) as tuple-of-tuples polylines (= ``as_polyline``
+    of each ring's coordinates), converted in one pass: the form of ``Guardrails.keep_out``."""
+    if not polygons:
+        return ()
+    rings = shapely.get_exterior_ring(np.asarray(polygons, dtype=object))
+    pts = shapely.get_coordinates(rings)
+    xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
+    out, start = [], 0
+    for n in shapely.get_num_coordinates(rings).tolist():
+        if not n:  # no exterior ring (a degenerate hull): no polyline, as before
+            continue
+        end = start + n - 1  # each ring's closing vertex
+        out.append(tuple(zip(xs[start:end], ys[start:end])))
+        start = end + 1
+    return tuple(out)
+
+
+__all__ = ["keep_out_polygon", "keep_out_polygons", "polylines"]

@@ -1,0 +1,205 @@
+"""Ver(x, plan) as the safety layer runs it every tick: keep-out polygons and Ver's numbers
+validated once per tick, the plan's sweep shared by every check of the tick, and Algorithm 1's
+S2M call (paper §Method Algorithm 1, Assumption 1 "Sound Verification"; docs/safety.md "S2M").
+
+:class:`VerificationMixin` is part of :class:`~synsimplex.safety.layer.SafetyLayer` (it needs
+the layer's ``config``, ``latency_s``, ``speed_cap_mps`` and per-tick caches)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from synsimplex.core.actions import Check, Constraint, Decision
+from synsimplex.core.arbiter import select_action
+from synsimplex.mission.types import EgoState, Guardrails, Plan, Proposal
+from synsimplex.safety.envelope import (
+    PATH_START_TOLERANCE_M,
+    SPEED_TOLERANCE_MPS,
+    as_keep_out_polygon,
+    check_number,
+    plan_path,
+    plan_sweep,
+    stopping_horizon_from_reach,
+    stopping_reach,
+    swept_first_hits,
+    verify_plan,
+    verify_plan_validated,
+)
+from synsimplex.safety.keep_out import keep_out_polygons, polylines
+from synsimplex.safety.tracking import TrackedObstacle
+
+
+class VerificationMixin:
+    """Ver and the keep-outs of :class:`~synsimplex.safety.layer.SafetyLayer` (see the module)."""
+
+    config: Any
+    latency_s: float
+    speed_cap_mps: float
+    _keep_out_cache: dict
+    _clear_cache: dict
+    _ver_numbers: Any
+
+    def _ver_constants(self) -> tuple[float, ...] | None:
+        """Ver's configuration numbers (a, τ, contact tolerance, step, scale, offset) validated
+        once per config / latency with verify_plan's own checks; None if one fails (every call
+        then goes through the public verify_plan, which raises its error)."""
+        cfg = self.config
+        cached = self._ver_numbers
+        if cached is not None and cached[0] is cfg and cached[1] == self.latency_s:
+            return cached[2]
+        try:
+            consts: tuple[float, ...] | None = (
+                check_number("a_brake_mps2", cfg.a_brake_mps2, lo_open=True),
+                check_number("latency_s", self.latency_s),
+                check_number("contact_tolerance_m", cfg.contact_tolerance_m),
+                check_number("step_m", cfg.ver_step_m, lo_open=True),
+                check_number("scale", cfg.adjust_scale, lo_open=True),
+                check_number("offset_m", cfg.adjust_offset_m),
+            )
+        except ValueError:
+            consts = None
+        self._ver_numbers = (cfg, self.latency_s, consts)
+        return consts
+
+    def _ver_fast(self, ego: EgoState, cap: float, lookahead_m: float) -> tuple[float, ...] | None:
+        """The validated numbers of one Ver call (cap, v_ego, oh, lookahead + the constants), or
+        None when one of them would fail verify_plan's checks (then the public path is taken)."""
+        consts = self._ver_constants()
+        if consts is None:
+            return None
+        oh = float(ego.front_overhang_m)
+        la = float(lookahead_m)
+        # (ego speed: finite and >= 0 by _check_ego; cap: inf or finite)
+        if not (oh >= 0.0 and 0.0 <= la < math.inf and cap >= 0.0):
+            return None
+        return (float(cap), float(ego.speed_mps), oh, la) + consts
+
+    def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
+        """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
+        tick (cached by footprint object; the cache is cleared at every :meth:`step`)."""
+        cfg = self.config
+        cache = self._keep_out_cache
+        missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
+        if missing:
+            for fp, poly in zip(missing, keep_out_polygons(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
+                cache[id(fp)] = (fp, poly)  # the footprint is held so that its id stays unique
+        return [cache[id(o.footprint)][1] for o in obstacles]
+
+    def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
+        """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
+        clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately).
+
+        Ver's hits are per keep-out, so the verdict on a set is the AND of the verdicts on its
+        members: the plan's sweep and each keep-out's verdict are computed once per tick and
+        shared by every call (the zone promotion and the S2M response check)."""
+        if not obstacles:
+            return True
+        cfg = self.config
+        polys = self._keep_outs(obstacles)
+        nums = self._ver_fast(ego, math.inf, 0.0)
+        if nums is None:
+            try:
+                ok, _why = verify_plan(
+                    proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
+                    lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
+                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                )
+            except Exception:  # an unverifiable plan is not clear
+                return False
+            return bool(ok)
+        try:
+            plan = proposal.plan
+            entry = self._clear_cache.get(id(plan))
+            if entry is None:
+                entry = (plan, self._clear_sweep(plan, ego, nums), {})
+                self._clear_cache[id(plan)] = entry  # the plan is held so that its id stays unique
+            _plan, pairs, verdicts = entry
+            if pairs is None:  # the plan itself fails Ver (or cannot be verified)
+                return False
+            missing = list({id(p): p for p in polys if id(p) not in verdicts}.values())
+            if missing:
+                geoms = []
+                for p in missing:
+                    try:
+                        geoms.append(as_keep_out_polygon(p, 0))
+                    except Exception:  # verify_plan raises on this keep-out: not clear
+                        verdicts[id(p)] = False
+                        geoms.append(None)
+                good = [(p, g) for p, g in zip(missing, geoms) if g is not None]
+                if good:
+                    hit = swept_first_hits(pairs, np.asarray([g for _p, g in good], dtype=object), nums[6]) >= 0
+                    for (p, _g), h in zip(good, hit):
+                        verdicts[id(p)] = not bool(h)
+            return all(verdicts[id(p)] for p in polys)
+        except Exception:  # an unverifiable plan is not clear
+            return False
+
+    @staticmethod
+    def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
+        """The corner pairs of the plan's swept footprint over the stopping horizon with no
+        look-ahead and no speed cap (verify_plan's steps), or None if the plan fails on its own."""
+        cap, v_ego, oh, la, a, tau, _tol, step, sc, off = nums
+        if not isinstance(plan, Plan):
+            raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
+        pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
+        if not isinstance(pts, np.ndarray):
+            return None
+        v = max(v_ego, float(plan.target_speed_mps))
+        horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la), oh, sc, off)
+        return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh)[1]
+
+    def _s2m(
+        self,
+        state: Any,
+        proposal: Proposal,
+        recompute: Callable[[Guardrails], Proposal | None] | None,
+        obstacles: list[TrackedObstacle],
+        a_safe: Proposal,
+    ) -> tuple[Decision, Guardrails]:
+        """Algorithm 1 with Ver = verify_plan over the keep-outs of the unseen zone-1/2 obstacles."""
+        cfg = self.config
+        ego = state.ego
+        v = float(ego.speed_mps)
+        lookahead = cfg.s2m_lookahead_s * v
+        # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
+        polys = self._keep_outs(obstacles)
+        guardrails = Guardrails(
+            keep_out=polylines(polys),
+            speed_cap_mps=self.speed_cap_mps,
+            reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
+        )
+
+        nums = self._ver_fast(ego, self.speed_cap_mps, lookahead)
+        ver_polys = None
+        if nums is not None:
+            try:
+                ver_polys = np.asarray([as_keep_out_polygon(p, i) for i, p in enumerate(polys)], dtype=object)
+            except Exception:  # verify_plan raises its own error on this keep-out (below)
+                ver_polys = None
+
+        def verify(_state: Any, action: Any) -> Check:
+            if not isinstance(action, Proposal):
+                return Check(False, (Constraint("proposal", f"not a Proposal: {type(action).__name__}"),))
+            if ver_polys is not None:
+                cap, v_ego, oh, la, a, tau, tol, step, sc, off = nums
+                ok, why = verify_plan_validated(
+                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off
+                )
+            else:
+                ok, why = verify_plan(
+                    action.plan, ego, polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
+                    lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
+                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                )
+            return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
+
+        rc = None if recompute is None else (lambda _s, g: recompute(g))
+        decision = select_action(state, proposal, verify, rc, a_safe, lambda _s, _a: guardrails)
+        return decision, guardrails
+
+
+__all__ = ["VerificationMixin"]
