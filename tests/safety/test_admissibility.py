@@ -66,7 +66,7 @@ class SpyZones(LaneZones):
 def _layer(arch: str, footprints, policy=None):
     return SafetyLayer(
         get_sensor("apollo-32"),
-        SafetyConfig.for_architecture(arch, speed_cap_mps=40.0),
+        SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None),
         detector=FakeDetector(list(footprints)),
         zone_policy=policy,
     )

@@ -32,11 +32,13 @@ from tests.safety.helpers import (
 )
 
 SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.01 s
-FAST_CAP = 40.0  # a speed cap far above the test speeds (the cap has its own tests)
+FAST_CAP = 40.0  # a speed cap far above the test speeds, with h_min_m=None (the cap has its own tests)
 
 
 def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
     overrides.setdefault("speed_cap_mps", FAST_CAP)
+    # a user cap can only lower v_max_safe: these tests use the user cap alone
+    overrides.setdefault("h_min_m", None)
     return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)))
 
 
@@ -211,18 +213,23 @@ def test_detector_error_brakes():
         def detect(self, cloud):
             raise ValueError("cloud has NaN points")
 
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP), detector=Broken())
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP, h_min_m=None), detector=Broken())
     out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar error" and "NaN" in out.reason
 
 
-def test_time_must_not_decrease_and_ego_validated():
+def test_bad_time_and_ego_fail_safe_with_the_reason():
     lay = layer("ps", [])
-    lay.step(1.0, CLOUD, ego_state(), proposal())
-    with pytest.raises(ValueError, match="t_s"):
-        lay.step(0.5, CLOUD, ego_state(), proposal())
-    with pytest.raises(ValueError, match="speed_mps"):
-        layer("ps").step(0.0, CLOUD, ego_state(speed=math.nan), proposal())
+    assert lay.step(1.0, CLOUD, ego_state(), proposal()).level == "none"
+    out = lay.step(0.5, CLOUD, ego_state(), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad time" and "must not decrease" in out.reason
+    out = lay.step(math.nan, None, ego_state(), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad time" and "t_s" in out.reason
+    # the bad ticks did not advance the clock: 1.05 is still accepted
+    assert lay.step(1.05, None, ego_state(), proposal()).level == "none"
+    for bad in (ego_state(speed=math.nan), ego_state(speed=-1.0), ego_state(x=math.inf)):
+        out = layer("ps").step(0.0, CLOUD, bad, proposal())
+        assert out.control == EMERGENCY_BRAKE and out.fault == "bad ego state" and "EgoState." in out.reason
 
 
 def test_malformed_detection_is_ignored_not_trusted():
@@ -513,7 +520,7 @@ def test_broken_zone_policy_falls_back_to_ps():
             return ZoneAssignment((), True, "forgot")
 
     for policy in (Broken(), Short()):
-        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP),
+        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP, h_min_m=None),
                           detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy)
         out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
         assert out.level == "brake" and "PS fallback" in out.zones.reason
@@ -562,12 +569,13 @@ def test_validated_ver_path_decides_as_public_verify_plan(arch, v, fps, side, ml
     assert records[0] == records[1]
 
 
-def test_negative_front_overhang_still_rejected_by_the_braking_zone_check():
+def test_negative_front_overhang_fails_safe():
     from synsimplex.mission.types import EgoState
 
     ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=10.0, front_overhang_m=-0.5, lane_index=1)
-    with pytest.raises(ValueError, match="front_overhang_m must be >= 0"):
-        layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+    out = layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad ego state"
+    assert "front_overhang_m must be >= 0" in out.reason
 
 
 def test_polylines_are_the_exterior_rings_without_the_closing_vertex():

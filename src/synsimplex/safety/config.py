@@ -73,12 +73,20 @@ class SafetyConfig:
         h_min_m: smallest obstacle height of interest for v_max_safe, m (this project's
             default 1.0 m: a car body, an upright child); ``None`` = no detectability-based cap
             (only ``speed_cap_mps`` if set).
-        speed_cap_mps: explicit speed cap, m/s (overrides the v_max_safe computation).
+        speed_cap_mps: explicit speed cap, m/s; it can only lower the cap: the cap in force is
+            min(speed_cap_mps, v_max_safe) (v_max_safe from ``h_min_m``).
         speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
         speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
         coverage_depth_tolerance_m: optional depth gate of the coverage test, m (PS: None).
         ver_step_m: arc-length sampling step of Ver's swept footprint, m.
+        health_check: judge every frame's health in the braking corridor (lidar/health.py); an
+            unhealthy frame is not stored and the layer brakes until a healthy one arrives.
+        health_corridor_half_width_m: half-width of the corridor ahead whose cells must return, m.
+        health_min_valid_share: smallest share of valid returns there, (0, 1].
+        health_max_dark_columns: widest run of dark corridor columns accepted.
+        health_max_range_noise_m: largest range-noise σ accepted (the noise model the guarantee
+            assumes), m; None = not checked.
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -103,6 +111,11 @@ class SafetyConfig:
     lane_origin_tolerance_m: float = 1.0
     coverage_depth_tolerance_m: float | None = None
     ver_step_m: float = 0.5
+    health_check: bool = True
+    health_corridor_half_width_m: float = 1.5
+    health_min_valid_share: float = 0.8
+    health_max_dark_columns: int = 2
+    health_max_range_noise_m: float | None = 0.1
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -134,6 +147,16 @@ class SafetyConfig:
         if self.coverage_depth_tolerance_m is not None:
             _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
         _num("ver_step_m", self.ver_step_m, lo_open=True)
+        if not isinstance(self.health_check, bool):
+            raise SafetyConfigError(f"SafetyConfig.health_check must be a bool, got {self.health_check!r}")
+        _num("health_corridor_half_width_m", self.health_corridor_half_width_m, lo_open=True)
+        _num("health_min_valid_share", self.health_min_valid_share, lo_open=True, hi=1.0)
+        if isinstance(self.health_max_dark_columns, bool) or not isinstance(self.health_max_dark_columns, (int, np.integer)) \
+                or self.health_max_dark_columns < 0:
+            raise SafetyConfigError(
+                f"SafetyConfig.health_max_dark_columns must be an integer >= 0, got {self.health_max_dark_columns!r}")
+        if self.health_max_range_noise_m is not None:
+            _num("health_max_range_noise_m", self.health_max_range_noise_m, lo_open=True)
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":

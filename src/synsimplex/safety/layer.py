@@ -31,6 +31,8 @@ from shapely.geometry import Polygon
 
 from synsimplex.core.actions import Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
+from synsimplex.lidar.health import FrameHealth, frame_health
+from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.mission.types import (
     EMERGENCY_BRAKE,
@@ -43,7 +45,7 @@ from synsimplex.mission.types import (
 from synsimplex.safety.config import SAFETY_ARCHITECTURES, SafetyConfig, SafetyConfigError
 from synsimplex.safety.envelope import critical_bands, speed_cap as v_max_safe_of
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
-from synsimplex.safety.response import limit_speed, meets, response_control, safe_proposal
+from synsimplex.safety.response import control_problem, limit_speed, meets, response_control, safe_proposal
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, relative_transform, track_fields
 from synsimplex.safety.verification import VerificationMixin
 from synsimplex.safety.zones import (
@@ -165,18 +167,31 @@ class Verdict:
     s2m: bool
 
 
-def _check_ego(ego: Any) -> EgoState:
+def ego_problem(ego: Any) -> str | None:
+    """Why ``ego`` cannot be trusted (None = valid): an :class:`EgoState` with finite pose, speed
+    and body numbers, speed ≥ 0, length and width > 0, front overhang ≥ 0."""
     if not isinstance(ego, EgoState):
-        raise TypeError(f"SafetyLayer.step: ego must be an EgoState, got {type(ego).__name__}")
+        return f"ego must be an EgoState, got {type(ego).__name__}"
     for name in ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "front_overhang_m"):
         v = getattr(ego, name)
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-            raise ValueError(f"EgoState.{name} must be a finite number, got {v!r}")
+            return f"EgoState.{name} must be a finite number, got {v!r}"
     if ego.speed_mps < 0:
-        raise ValueError(f"EgoState.speed_mps must be >= 0, got {ego.speed_mps!r}")
+        return f"EgoState.speed_mps must be >= 0, got {ego.speed_mps!r}"
     if ego.length_m <= 0 or ego.width_m <= 0:
-        raise ValueError(f"EgoState length_m/width_m must be > 0, got {ego.length_m!r}/{ego.width_m!r}")
-    return ego
+        return f"EgoState length_m/width_m must be > 0, got {ego.length_m!r}/{ego.width_m!r}"
+    if ego.front_overhang_m < 0:
+        return f"EgoState.front_overhang_m must be >= 0, got {ego.front_overhang_m!r}"
+    return None
+
+
+def time_problem(t_s: Any, last_t_s: float | None) -> str | None:
+    """Why the tick time ``t_s`` (s) cannot be used (None = valid): finite, not decreasing."""
+    if isinstance(t_s, bool) or not isinstance(t_s, (int, float, np.integer, np.floating)) or not math.isfinite(t_s):
+        return f"t_s must be a finite number, got {t_s!r}"
+    if last_t_s is not None and float(t_s) < last_t_s:
+        return f"t_s must not decrease (got {t_s!r} after {last_t_s!r})"
+    return None
 
 
 
@@ -227,14 +242,25 @@ class SafetyLayer(VerificationMixin):
         self.reset()
 
     def safe_speed(self, front_overhang_m: float) -> Any:
-        """The speed cap for an ego with this front overhang (m): ``config.speed_cap_mps`` if
-        set, else v_max_safe (a ``SafeSpeed`` with its terms) for ``config.h_min_m``, else inf.
-        Computed once per overhang with the detector's ground/cluster settings."""
+        """The speed cap in force for an ego with this front overhang (m): v_max_safe (a
+        ``SafeSpeed`` with its terms) for ``config.h_min_m``, lowered to ``config.speed_cap_mps``
+        (a float) when that is smaller — a user cap never raises the cap above v_max_safe; inf
+        when neither is set."""
+        computed = self.v_max_safe(front_overhang_m)
+        user = self.config.speed_cap_mps
+        if computed is None:
+            return math.inf if user is None else float(user)
+        if user is not None and float(user) < computed.v_max_mps:
+            return float(user)
+        return computed
+
+    def v_max_safe(self, front_overhang_m: float) -> Any:
+        """v_max_safe (a ``SafeSpeed`` with every term) for ``config.h_min_m`` and this front
+        overhang (m), never a user cap; None when ``h_min_m`` is None. Computed once per
+        overhang with the detector's ground/cluster settings."""
         cfg = self.config
-        if cfg.speed_cap_mps is not None:
-            return float(cfg.speed_cap_mps)
         if cfg.h_min_m is None:
-            return math.inf
+            return None
         key = float(front_overhang_m)
         if key not in self._safe_speed:
             det_cfg = getattr(self.detector, "config", None)
@@ -264,9 +290,11 @@ class SafetyLayer(VerificationMixin):
         self._keep_out_cache: dict[int, tuple[Polygon, Polygon]] = {}
         self._clear_cache: dict[int, tuple[Any, Any, dict[int, bool]]] = {}
         self._ver_numbers: tuple[Any, float, tuple[float, ...] | None] | None = None
+        self._health_fault: str | None = None
+        self.last_health: FrameHealth | None = None
 
-    def _ingest(self, t_s: float, cloud: Any, ego: EgoState) -> None:
-        detection = self.detector.detect(cloud)
+    def _ingest(self, t_s: float, detection: Any, ego: EgoState) -> None:
+        """Store a detection's obstacles as the current frame (with the ego pose and time)."""
         ground_z = -float(self.spec.mount_height_m)
         fps, hs, ns, ls = [], [], [], []
         for o in detection.obstacles:
@@ -333,36 +361,67 @@ class SafetyLayer(VerificationMixin):
             recompute: S2M: ``recompute(guardrails) -> Proposal | None`` (e.g. a bound
                 ``MissionLayer.recompute``); None = no recomputation possible.
         """
+        try:
+            out = self._run_stages(t_s, cloud, ego, proposal, recompute)
+        except Exception as exc:  # the layer never raises at run time: it fails safe and says why
+            out = self._fail(float("nan"), "internal error",
+                             f"safety layer error ({type(exc).__name__}: {exc}): emergency brake", (), {})
+        return self._validated(out)
+
+    def _run_stages(self, t_s: Any, cloud: Any, ego: Any, proposal: Any, recompute: Any) -> SafetyStep:
         tick = self._begin_tick(t_s, ego)
-        failed = self._sense(tick, cloud) or self._check_deadline(tick) or self._check_proposal(tick, proposal)
+        if isinstance(tick, SafetyStep):
+            return tick
+        failed = (self._sense(tick, cloud) or self._check_health(tick) or self._check_deadline(tick)
+                  or self._check_proposal(tick, proposal))
         if failed is not None:
             return failed
         assessment = self._assess(tick, proposal)
         verdict = self._decide(assessment, proposal, recompute)
         return self._finish(tick, assessment, verdict, proposal)
 
-    def _begin_tick(self, t_s: Any, ego: Any) -> _Tick:
-        """Stage "begin tick": validate the time and the ego state; clear the per-tick caches;
-        the speed cap for this ego."""
-        if isinstance(t_s, bool) or not isinstance(t_s, (int, float, np.integer, np.floating)) or not math.isfinite(t_s):
-            raise ValueError(f"SafetyLayer.step: t_s must be a finite number, got {t_s!r}")
+    def _begin_tick(self, t_s: Any, ego: Any) -> _Tick | SafetyStep:
+        """Stage "begin tick": validate the time and the ego state (invalid → emergency brake
+        with the reason; a bad time does not advance the layer's clock); clear the per-tick
+        caches; the speed cap for this ego."""
+        why = time_problem(t_s, self._last_t)
+        if why is not None:
+            return self._fail(float("nan"), "bad time", f"{why}: emergency brake", (), {})
         t_s = float(t_s)
-        if self._last_t is not None and t_s < self._last_t:
-            raise ValueError(f"SafetyLayer.step: t_s must not decrease (got {t_s!r} after {self._last_t!r})")
+        why = ego_problem(ego)
+        if why is not None:
+            return self._fail(t_s, "bad ego state", f"{why}: emergency brake", (), {})
         self._last_t = t_s
         self._keep_out_cache = {}
         self._clear_cache = {}
-        ego = _check_ego(ego)
         self.speed_cap_mps = self._cap_for(ego)
         return _Tick(t_s, ego, {})
 
+    def _validated(self, out: SafetyStep) -> SafetyStep:
+        """Every command is checked before it is returned, whatever branch produced it: an
+        invalid one becomes the emergency brake, with the reason (docs/safety.md "Fail-safes")."""
+        why = control_problem(out.control)
+        if why is None:
+            return out
+        return replace(out, control=EMERGENCY_BRAKE, level="brake", branch="fallback", proposal_used=None,
+                       fault="invalid control", reason=f"{why}: emergency brake; {out.reason}",
+                       interventions=("brake",) + tuple(k for k in out.interventions if k != "brake"))
+
     def _sense(self, tick: _Tick, cloud: Any | None) -> SafetyStep | None:
-        """Stage "sense": a new LiDAR frame runs the detector and replaces the stored frame;
-        a detector error → emergency brake (the frame is not stored)."""
+        """Stage "sense": a new LiDAR frame runs the detector; a healthy frame replaces the
+        stored one. A detector error → emergency brake (the frame is not stored); an unhealthy
+        frame (blind, dropout, blackout, noisy: lidar/health.py) is not stored either — it never
+        refreshes the frame deadline — and the layer brakes until a healthy frame arrives."""
         if cloud is not None:
             t0 = time.perf_counter()
             try:
-                self._ingest(tick.t_s, cloud, tick.ego)
+                detection = self.detector.detect(cloud)
+                health = self._frame_health(detection, cloud)
+                if health is not None and not health.ok:
+                    self.last_health, self._health_fault = health, health.reason
+                else:
+                    self.last_health, self._health_fault = health, None
+                    self._ingest(tick.t_s, detection, tick.ego)
             except Exception as exc:  # the safety layer's own sensor path failed: fail safe
                 tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
                 return self._fail(tick.t_s, "lidar error", f"LiDAR frame rejected ({type(exc).__name__}: {exc}): emergency brake",
@@ -370,6 +429,29 @@ class SafetyLayer(VerificationMixin):
             tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
         tick.t_decide0 = time.perf_counter()
         return None
+
+    def _frame_health(self, detection: Any, cloud: Any) -> FrameHealth | None:
+        """The frame's health in the braking corridor (None = no organized frame to judge, e.g.
+        a custom detector without ``range_image``, or ``health_check=False``)."""
+        cfg = self.config
+        if not cfg.health_check:
+            return None
+        frame = getattr(detection, "range_image", None)
+        if not isinstance(frame, RangeImage):
+            frame = cloud if isinstance(cloud, RangeImage) else None
+        if frame is None:
+            return None
+        return frame_health(frame, corridor_half_width_m=cfg.health_corridor_half_width_m,
+                            min_valid_share=cfg.health_min_valid_share, max_dark_columns=cfg.health_max_dark_columns,
+                            max_range_noise_m=cfg.health_max_range_noise_m)
+
+    def _check_health(self, tick: _Tick) -> SafetyStep | None:
+        """Stage "health": the last frame received was unhealthy → the layer cannot see the
+        corridor → emergency brake (fault "lidar health") until a healthy frame."""
+        if self._health_fault is None:
+            return None
+        return self._fail(tick.t_s, "lidar health", f"lidar health: {self._health_fault}: cannot see the braking corridor: "
+                          "emergency brake", self._track(tick.ego, ()), tick.timing)
 
     def _check_deadline(self, tick: _Tick) -> SafetyStep | None:
         """Stage "deadline": no frame yet, or the last one older than the deadline → brake."""
@@ -386,6 +468,10 @@ class SafetyLayer(VerificationMixin):
         if proposal is not None and not isinstance(proposal, Proposal):
             return self._fail(tick.t_s, "bad proposal",
                               f"ML proposal is a {type(proposal).__name__}, not a Proposal: emergency brake",
+                              self._track(tick.ego, ()), tick.timing)
+        if proposal is not None and not isinstance(proposal.control, Control):
+            return self._fail(tick.t_s, "bad proposal",
+                              f"ML proposal's control is a {type(proposal.control).__name__}, not a Control: emergency brake",
                               self._track(tick.ego, ()), tick.timing)
         if proposal is None:
             tracked = self._track(tick.ego, ())

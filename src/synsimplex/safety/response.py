@@ -63,4 +63,18 @@ def limit_speed(
     return True, new, msg if not note else f"{msg} ({note})"
 
 
-__all__ = ["limit_speed", "meets", "response_control", "safe_proposal"]
+
+def control_problem(control: object) -> str | None:
+    """Why ``control`` may not reach the vehicle (None = valid): it must be a :class:`Control`
+    with finite throttle and brake in [0, 1] and steer in [-1, 1] (docs/safety.md "Fail-safes").
+    Checked on every command the layer returns, whatever branch produced it."""
+    if not isinstance(control, Control):
+        return f"control is a {type(control).__name__}, not a Control"
+    for name, lo, hi in (("throttle", 0.0, 1.0), ("brake", 0.0, 1.0), ("steer", -1.0, 1.0)):
+        v = getattr(control, name, None)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+            return f"invalid control: {name} = {v!r} (must be finite in [{lo:g}, {hi:g}])"
+    return None
+
+
+__all__ = ["control_problem", "limit_speed", "meets", "response_control", "safe_proposal"]
