@@ -76,9 +76,13 @@ def proposal(
     return Proposal(control=control, plan=plan or straight_plan(), detections=dets, lanes=lane_estimate or lanes())
 
 
-def critical_distance(speed: float, tau: float = 0.11, a: float = 7.0, overhang: float = 2.4) -> float:
-    """Largest closest-point distance (m) at which an obstacle is critical."""
-    return (speed * tau + speed**2 / (2 * a) + overhang + 0.1) / 0.95
+def critical_distance(speed: float, tau: float = 0.27, a: float = 7.0, overhang: float = 2.4, ramp: float = 0.2) -> float:
+    """Largest closest-point distance (m) at which an obstacle is critical, for the default latency
+    chain at 10 Hz (tau = 0.1 frame age + 0.02 detection + 0.05 control + 0.1 dead time) and a
+    0.2 s brake ramp: D_b = v tau + v^2/(2a) + v T/2 - a T^2/24 (stop after the ramp)."""
+    assert speed >= a * ramp / 2
+    d_b = speed * tau + speed**2 / (2 * a) + speed * ramp / 2 - a * ramp**2 / 24
+    return (d_b + overhang + 0.1) / 0.95
 
 
 assert math.isfinite(critical_distance(15.0))

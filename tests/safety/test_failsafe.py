@@ -123,7 +123,7 @@ def _blackout(cloud: PointCloud, half_deg: float) -> PointCloud:
 
 @pytest.mark.parametrize("name", ["all-nan", "all-inf", "all-origin"])
 def test_blind_frame_brakes_and_never_refreshes_the_deadline(name, healthy):
-    lay = SafetyLayer(HDL32, SafetyConfig())
+    lay = SafetyLayer(HDL32, SafetyConfig(), clock=None)
     ego = ego_state(10.0)
     assert lay.step(0.0, healthy, ego, proposal(plan=straight_plan(10.0))).level == "none"
     out = lay.step(0.1, _blind_clouds()[name], ego_state(10.0, x=1.0), proposal(plan=straight_plan(10.0)))
@@ -140,7 +140,7 @@ def test_blind_frame_brakes_and_never_refreshes_the_deadline(name, healthy):
 
 @pytest.mark.parametrize("half_deg, verdicts", [(10.0, ("blind", "blackout", "dropout")), (3.0, ("blackout", "dropout"))])
 def test_front_sector_blackout_brakes(half_deg, verdicts, healthy):
-    lay = SafetyLayer(HDL32, SafetyConfig())
+    lay = SafetyLayer(HDL32, SafetyConfig(), clock=None)
     out = lay.step(0.0, _blackout(healthy, half_deg), ego_state(10.0), proposal(plan=straight_plan(10.0)))
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar health"
     assert lay.last_health.verdict in verdicts
@@ -150,7 +150,7 @@ def test_blackout_behind_the_ego_is_not_a_fault(healthy):
     xyz = healthy.xyz.copy()
     az = np.degrees(np.arctan2(xyz[:, 1], xyz[:, 0]))
     xyz[np.abs(az) >= 60.0] = np.nan  # everything but the front 120 degrees
-    lay = SafetyLayer(HDL32, SafetyConfig())
+    lay = SafetyLayer(HDL32, SafetyConfig(), clock=None)
     out = lay.step(0.0, PointCloud(xyz, ring=healthy.ring, ring_order=healthy.ring_order), ego_state(10.0),
                    proposal(plan=straight_plan(10.0)))
     assert out.level == "none" and out.fault is None and lay.last_health.ok
@@ -161,7 +161,7 @@ def test_blackout_behind_the_ego_is_not_a_fault(healthy):
 def test_degraded_frames_brake(kw, verdict):
     box = ground_box(HDL32.mount_height_m, 40.0, 0.0, 4.5, 1.8, 1.5)
     frame = simulate_range_image(HDL32, [box], rng=np.random.default_rng(1), **kw)
-    lay = SafetyLayer(HDL32, SafetyConfig())
+    lay = SafetyLayer(HDL32, SafetyConfig(), clock=None)
     out = lay.step(0.0, frame, ego_state(10.0), proposal(plan=straight_plan(10.0)))
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar health" and lay.last_health.verdict == verdict
 
@@ -200,7 +200,7 @@ def test_health_counts_and_dict():
 def test_health_check_mutant_lets_a_blind_frame_through(healthy):
     """Mutant: with the health check off, the blind frame is trusted as an empty road (issue 11's
     failure) — the health test above is what catches it."""
-    lay = SafetyLayer(HDL32, SafetyConfig(health_check=False))
+    lay = SafetyLayer(HDL32, SafetyConfig(health_check=False), clock=None)
     lay.step(0.0, healthy, ego_state(10.0), proposal(plan=straight_plan(10.0)))
     out = lay.step(0.1, _blind_clouds()["all-nan"], ego_state(10.0, x=1.0),
                    proposal(plan=straight_plan(10.0)))

@@ -31,7 +31,7 @@ from tests.safety.helpers import (
     straight_plan,
 )
 
-SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.01 s
+SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.02 + 0.05 + 0.1 s, brake ramp 0.2 s
 FAST_CAP = 40.0  # a speed cap far above the test speeds, with h_min_m=None (the cap has its own tests)
 
 
@@ -47,9 +47,14 @@ def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
 
 def test_config_defaults_are_perception_simplex():
     c = SafetyConfig()
-    assert (c.a_brake_mps2, c.control_latency_s, c.coverage_limit) == (7.0, 0.01, 0.75)
+    assert (c.a_brake_mps2, c.coverage_limit) == (7.0, 0.75)
     assert (c.adjust_scale, c.adjust_offset_m, c.contact_tolerance_m) == (0.95, 0.1, 0.1)
-    assert c.latency_s(SPEC) == pytest.approx(0.11)
+    # the latency chain (issue 10): frame age + detection deadline + control period + dead time
+    assert c.latency_terms(SPEC) == pytest.approx({"frame_age_s": 0.1, "detection_deadline_s": 0.02,
+                                                    "control_period_s": 0.05, "actuator_dead_time_s": 0.1,
+                                                    "extra_latency_s": 0.0})
+    assert c.latency_s(SPEC) == pytest.approx(0.27) and c.brake_ramp_s == 0.2
+    assert SafetyConfig(latency_includes_frame_age=False).latency_s(SPEC) == pytest.approx(0.17)
     assert c.deadline_s(SPEC) == pytest.approx(0.25)
     assert c.architecture == "ps"
 
@@ -82,12 +87,14 @@ def test_speed_cap_from_detectability():
     lay = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector())
     s = lay.safe_speed(2.4)
     assert 5.0 < s.v_max_mps < 40.0
-    assert s.terms["tau_s"] == pytest.approx(0.11)
-    assert s.terms["h_min_m"] == 1.0
+    assert s.terms["tau_s"] == pytest.approx(0.27)
+    assert s.terms["h_min_m"] == 1.0 and s.terms["brake_ramp_s"] == 0.2
+    assert sum(s.terms["latency_terms"].values()) == pytest.approx(s.terms["tau_s"])
     # the cap satisfies its own equation: D_b(v_max) = adjust(d_det) - overhang
     from synsimplex.safety.envelope import braking_distance
 
-    assert braking_distance(s.v_max_mps, 7.0, 0.11) == pytest.approx(s.terms["available_m"], rel=1e-3)
+    assert braking_distance(s.v_max_mps, 7.0, 0.27, 0.2) == pytest.approx(s.terms["available_m"], rel=1e-9)
+    assert s.terms["braking_distance_m"] == pytest.approx(s.terms["available_m"], rel=1e-9)
 
 
 # --- PS / M2S obstacle responses -------------------------------------------------------------------
@@ -366,8 +373,8 @@ def test_s2m_speed_cap_in_ver():
 
 
 def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
-    far_side = car(15.0, y=8.0)  # zone 3
-    left = car(15.0, y=3.5)  # zone 2
+    far_side = car(20.0, y=8.0)  # zone 3
+    left = car(20.0, y=3.5)  # zone 2, not critical at 12 m/s (critical within 18.1 m)
     lay = layer("ss", [far_side, left])
     out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)))
     assert out.branch == "accepted" and out.level == "none"  # straight plan does not enter the left lane

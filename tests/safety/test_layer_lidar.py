@@ -24,13 +24,13 @@ def scene():
 
 
 def test_default_detector_is_verified_pipeline():
-    lay = SafetyLayer(SPEC, SafetyConfig())
+    lay = SafetyLayer(SPEC, SafetyConfig(), clock=None)
     assert isinstance(lay.detector, LidarDetector) and lay.detector.config.ground_method == "verified"
 
 
 def test_ps_brakes_for_unseen_simulated_car(scene):
     in_lane, _ = scene
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None))
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), clock=None)
     out = lay.step(0.0, simulate(SPEC, [in_lane]), ego_state(12.0), proposal(plan=straight_plan(12.0)))
     assert len(out.verified_obstacles) == 1
     o = out.verified_obstacles[0]
@@ -41,7 +41,7 @@ def test_ps_brakes_for_unseen_simulated_car(scene):
 
 def test_ps_no_intervention_when_ml_detects_it(scene):
     in_lane, _ = scene
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None))
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), clock=None)
     out = lay.step(0.0, simulate(SPEC, [in_lane]), ego_state(12.0),
                    proposal(plan=straight_plan(12.0), detections=(in_lane.footprint(),)))
     assert out.level == "none" and out.control == Control(throttle=0.4)
@@ -51,13 +51,13 @@ def test_ps_no_intervention_when_ml_detects_it(scene):
 @pytest.mark.parametrize("arch, level", [("ps", "brake"), ("ss-m2s", "throttle_release")])
 def test_adjacent_simulated_car(scene, arch, level):
     _, left = scene
-    lay = SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None))
+    lay = SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None), clock=None)
     out = lay.step(0.0, simulate(SPEC, [left]), ego_state(12.0), proposal(plan=straight_plan(12.0)))
     assert out.level == level
 
 
 def test_cap_from_default_config_limits_speed(scene):
-    lay = SafetyLayer(SPEC, SafetyConfig())
+    lay = SafetyLayer(SPEC, SafetyConfig(), clock=None)
     cap = lay.safe_speed(2.4).v_max_mps
     out = lay.step(0.0, simulate(SPEC, []), ego_state(cap + 3.0), proposal(plan=straight_plan(cap + 3.0)))
     assert out.speed_capped and out.control.throttle == 0.0 and out.control.brake > 0.0

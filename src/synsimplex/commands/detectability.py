@@ -223,6 +223,10 @@ def _run(args: argparse.Namespace) -> int:
     xs = np.linspace(line.x_min_m, line.x_max_m, n + 1)
     hs = D.required_height(spec, xs, **kw)
     terms = dict(speed.terms)
+    try:
+        terms["safety_layer"] = _safety_layer_terms(spec, args, kw)
+    except (ValueError, D.DetectabilityError) as exc:
+        return fail(str(exc))
     terms["line"] = {
         "max_gap_m": line.max_gap_m,
         "mean_gap_m": line.mean_gap_m,
@@ -261,6 +265,22 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         print(f"plot written to {args.plot}")
     return 0
+
+
+def _safety_layer_terms(spec: Any, args: argparse.Namespace, kw: dict) -> dict:
+    """v_max_safe as the safety layer computes it (docs/safety.md "Latency chain and brake
+    profile"): τ = frame age + detection deadline + control period + actuator dead time (each a
+    named term, SafetyConfig defaults), D_b for the brake ramp, with this command's h_min, a_brake
+    and overhang (``--latency`` is the Perception Simplex figure above, not part of this chain)."""
+    from synsimplex.safety.config import SafetyConfig
+    from synsimplex.safety.envelope import speed_cap
+
+    cfg = SafetyConfig(a_brake_mps2=args.a_brake)
+    s = speed_cap(spec, args.h_min, cfg.a_brake_mps2, cfg.latency_s(spec), front_overhang_m=args.overhang,
+                  include_period=False, ramp_s=cfg.brake_ramp_s, latency_terms=cfg.latency_terms(spec), **kw)
+    keep = ("tau_s", "latency_terms", "brake_ramp_s", "a_brake_mps2", "available_m", "latency_distance_m",
+            "ramp_distance_m", "full_decel_distance_m", "braking_distance_m", "stops_during_ramp")
+    return {"v_max_safe_mps": s.v_max_mps, **{k: s.terms[k] for k in keep}}
 
 
 def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:

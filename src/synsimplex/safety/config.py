@@ -15,7 +15,6 @@ from synsimplex.safety.envelope import (
     PS_ADJUST_SCALE,
     PS_BRAKE_DECEL_MPS2,
     PS_CONTACT_TOLERANCE_M,
-    PS_CONTROL_LATENCY_S,
     PS_COVERAGE_LIMIT,
 )
 
@@ -48,9 +47,23 @@ class SafetyConfig:
 
     Attributes:
         a_brake_mps2: guaranteed braking deceleration a, m/s² (PS: 7.0).
-        control_latency_s: processing + actuation latency, s (PS: 0.01).
-        lidar_period_s: LiDAR sweep period, s; ``None`` = ``1 / spec.rotation_hz``. The total
-            latency τ = lidar_period_s + control_latency_s (DESIGN.md "Braking zone").
+        control_latency_s: any further latency not in the chain below, s (default 0; PS's 0.01 s
+            "processing + actuation" is now split into ``detection_deadline_s`` and
+            ``actuator_dead_time_s``).
+        lidar_period_s: LiDAR sweep period, s; ``None`` = ``1 / spec.rotation_hz``: the
+            worst-case frame age (an obstacle sensed just after the beam passed it waits one
+            period for the next frame).
+        control_period_s: the control tick, s (the decision on a frame can wait one tick; the
+            simulator's ``sim.dt_s``, 0.05 s).
+        detection_deadline_s: declared compute deadline of the detector, s (measured 3–12 ms per
+            frame; docs/benchmarks.md); a frame whose measured processing exceeds it is stale.
+        actuator_dead_time_s: time from the brake command until the deceleration starts, s.
+        brake_ramp_s: then the deceleration ramps linearly (jerk-limited) from 0 to
+            ``a_brake_mps2`` over this time, s.
+        latency_includes_frame_age: τ includes the LiDAR period (True). A mutation switch only
+            (the campaign's ``no-frame-latency`` mutant): False drops that term and is unsafe.
+            τ = frame age + detection deadline + control period + actuator dead time
+            + control_latency_s (docs/safety.md "Latency chain and brake profile").
         coverage_limit: an obstacle is seen by the ML layer when its coverage ≥ this (PS: 0.75).
         adjust_scale, adjust_offset_m: adjust(d) = scale·d − offset (PS: 0.95, 0.1 m).
         contact_tolerance_m: Ver's minimum clearance to a keep-out polygon, m (PS: 0.1).
@@ -90,8 +103,13 @@ class SafetyConfig:
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
-    control_latency_s: float = PS_CONTROL_LATENCY_S
+    control_latency_s: float = 0.0
     lidar_period_s: float | None = None
+    control_period_s: float = 0.05
+    detection_deadline_s: float = 0.02
+    actuator_dead_time_s: float = 0.1
+    brake_ramp_s: float = 0.2
+    latency_includes_frame_age: bool = True
     coverage_limit: float = PS_COVERAGE_LIMIT
     adjust_scale: float = PS_ADJUST_SCALE
     adjust_offset_m: float = PS_ADJUST_OFFSET_M
@@ -120,6 +138,11 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
         _num("control_latency_s", self.control_latency_s)
+        for name in ("control_period_s", "detection_deadline_s", "actuator_dead_time_s", "brake_ramp_s"):
+            _num(name, getattr(self, name))
+        if not isinstance(self.latency_includes_frame_age, bool):
+            raise SafetyConfigError(
+                f"SafetyConfig.latency_includes_frame_age must be a bool, got {self.latency_includes_frame_age!r}")
         if self.lidar_period_s is not None:
             _num("lidar_period_s", self.lidar_period_s, lo_open=True)
         _num("coverage_limit", self.coverage_limit, lo_open=True, hi=1.0)
@@ -182,9 +205,21 @@ class SafetyConfig:
         """The LiDAR period used (s)."""
         return float(self.lidar_period_s) if self.lidar_period_s is not None else float(spec.period_s)
 
+    def latency_terms(self, spec: LidarSpec) -> dict[str, float]:
+        """The named terms of τ, s: ``frame_age_s`` (the LiDAR period; 0 when
+        ``latency_includes_frame_age`` is False), ``detection_deadline_s``, ``control_period_s``,
+        ``actuator_dead_time_s``, ``extra_latency_s`` (``control_latency_s``)."""
+        return {
+            "frame_age_s": self.lidar_period(spec) if self.latency_includes_frame_age else 0.0,
+            "detection_deadline_s": float(self.detection_deadline_s),
+            "control_period_s": float(self.control_period_s),
+            "actuator_dead_time_s": float(self.actuator_dead_time_s),
+            "extra_latency_s": float(self.control_latency_s),
+        }
+
     def latency_s(self, spec: LidarSpec) -> float:
-        """Total latency τ = LiDAR period + processing + actuation, s."""
-        return self.lidar_period(spec) + float(self.control_latency_s)
+        """Total latency τ, s: the sum of :meth:`latency_terms` (docs/safety.md "Latency chain")."""
+        return float(sum(self.latency_terms(spec).values()))
 
     def deadline_s(self, spec: LidarSpec) -> float:
         """The LiDAR frame deadline, s (default 2 periods + 0.05 s)."""

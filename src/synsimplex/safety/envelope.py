@@ -67,17 +67,80 @@ def _out(arr: np.ndarray) -> Any:
     return float(arr) if arr.ndim == 0 else arr
 
 
-def braking_distance(v_mps: Any, a_brake_mps2: float, latency_s: float) -> Any:
-    """D_b(v) = v·τ + v²/(2a), m: distance travelled from the moment an obstacle is sensed until
-    standstill, with τ the total latency (LiDAR period + processing + actuation, s) and ``a`` the
-    guaranteed braking deceleration (m/s²). DESIGN.md "Safety layer — Braking zone".
+def braking_distance(v_mps: Any, a_brake_mps2: float, latency_s: float, ramp_s: float = 0.0) -> Any:
+    """D_b(v), m: distance travelled from the moment an obstacle is sensed until standstill
+    (DESIGN.md "Braking zone"; docs/safety.md "Latency chain and brake profile"). The speed stays
+    v during the total latency τ (``latency_s``: frame age + detection deadline + control period
+    + actuator dead time, s); then the deceleration ramps linearly from 0 to ``a`` (m/s²) over
+    ``ramp_s`` (s, jerk a/ramp_s) and stays at ``a``:
+
+    * ramp_s = 0: D_b = v·τ + v²/(2a) (Perception Simplex);
+    * v ≥ a·T/2 (the ramp ends before standstill): D_b = v·τ + v²/(2a) + v·T/2 − a·T²/24;
+    * v < a·T/2 (standstill during the ramp, at t* = √(2vT/a)): D_b = v·τ + (2/3)·v·t*.
 
     ``v_mps`` may be a scalar (returns float) or an array (returns an array).
     """
     v = _check_array("v_mps", v_mps)
     a = check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
     tau = check_number("latency_s", latency_s)
-    return _out(v * tau + v * v / (2.0 * a))
+    ramp = check_number("ramp_s", ramp_s)
+    if ramp == 0.0:
+        return _out(v * tau + v * v / (2.0 * a))
+    return _out(v * tau + ramp_distance(v, a, ramp))
+
+
+def ramp_distance(v_mps: Any, a: float, ramp_s: float) -> Any:
+    """Distance (m) from brake onset (after the dead time) to standstill at speed v (m/s) for a
+    linear deceleration ramp 0 → ``a`` (m/s²) over ``ramp_s`` (s) then full deceleration; the
+    integral of v(t) = v − a·t²/(2T) on the ramp and v₁ − a·t after it (:func:`braking_distance`).
+    Numbers are not validated (the callers have)."""
+    v = np.asarray(v_mps, dtype=np.float64)
+    if ramp_s <= 0.0:
+        return _out(v * v / (2.0 * a))
+    full = v * v / (2.0 * a) + v * ramp_s / 2.0 - a * ramp_s * ramp_s / 24.0
+    in_ramp = (2.0 / 3.0) * v * np.sqrt(np.maximum(2.0 * v * ramp_s / a, 0.0))
+    return _out(np.where(v >= a * ramp_s / 2.0, full, in_ramp))
+
+
+def braking_terms(v_mps: float, a_brake_mps2: float, latency_s: float, ramp_s: float) -> dict:
+    """The parts of D_b(v) (m) at one speed: ``latency_distance_m`` = v·τ, ``ramp_distance_m``
+    (travelled during the ramp), ``full_decel_distance_m`` (after it), ``braking_distance_m``
+    (their sum), and ``stops_during_ramp``."""
+    v, a, tau, ramp = float(v_mps), float(a_brake_mps2), float(latency_s), float(ramp_s)
+    if ramp > 0.0 and v < a * ramp / 2.0:
+        t_stop = math.sqrt(2.0 * v * ramp / a)
+        ramp_d, full_d, during = v * t_stop - a * t_stop**3 / (6.0 * ramp), 0.0, True
+    else:
+        ramp_d = v * ramp - a * ramp * ramp / 6.0
+        v1 = v - a * ramp / 2.0
+        full_d, during = v1 * v1 / (2.0 * a), False
+    return {"latency_distance_m": v * tau, "ramp_distance_m": ramp_d, "full_decel_distance_m": full_d,
+            "braking_distance_m": v * tau + ramp_d + full_d, "stops_during_ramp": during}
+
+
+def max_speed_within(distance_m: float, a_brake_mps2: float, latency_s: float, ramp_s: float = 0.0) -> float:
+    """The largest v (m/s) with D_b(v) ≤ ``distance_m`` (m) for this brake profile (the inverse
+    of :func:`braking_distance`, which increases with v): closed form on the full-deceleration
+    branch, bisection when the stop falls inside the ramp. 0 for a distance ≤ 0."""
+    d = check_number("distance_m", distance_m, lo=-math.inf)
+    a = check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
+    tau = check_number("latency_s", latency_s)
+    ramp = check_number("ramp_s", ramp_s)
+    if d <= 0.0:
+        return 0.0
+    # v²/(2a) + v·(τ + T/2) − a·T²/24 = d
+    tau_eff = tau + ramp / 2.0
+    v = a * (-tau_eff + math.sqrt(tau_eff * tau_eff + 2.0 * (d + a * ramp * ramp / 24.0) / a))
+    if ramp == 0.0 or v >= a * ramp / 2.0:
+        return v
+    lo, hi = 0.0, a * ramp / 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if float(mid * tau + ramp_distance(mid, a, ramp)) <= d:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 def adjust_distance(d_m: Any, scale: float = PS_ADJUST_SCALE, offset_m: float = PS_ADJUST_OFFSET_M) -> Any:
@@ -111,22 +174,25 @@ def is_critical(
     *,
     scale: float = PS_ADJUST_SCALE,
     offset_m: float = PS_ADJUST_OFFSET_M,
+    ramp_s: float = 0.0,
 ) -> Any:
     """An obstacle at horizontal distance ``distance_m`` (sensor → closest point, m) is critical
     when adjust(d) − front_overhang ≤ D_b(v) + lookahead (DESIGN.md "Braking zone"; S2M adds the
-    look-ahead band ``lookahead_m``, m). Broadcasts over arrays; returns bool or a bool array.
+    look-ahead band ``lookahead_m``, m; D_b for the brake ramp ``ramp_s``, s: :func:`braking_distance`).
+    Broadcasts over arrays; returns bool or a bool array.
     """
     d = _check_array("distance_m", distance_m)
     oh = check_number("front_overhang_m", front_overhang_m)
     la = _check_array("lookahead_m", lookahead_m)
     gap = adjust_distance(d, scale, offset_m) - oh
-    need = np.asarray(braking_distance(v_mps, a_brake_mps2, latency_s)) + la
+    need = np.asarray(braking_distance(v_mps, a_brake_mps2, latency_s, ramp_s)) + la
     out = np.asarray(gap) <= need
     return bool(out) if out.ndim == 0 else out
 
 
 def critical_bands(
-    distances_m: Sequence[float], v: float, a: float, tau: float, oh: float, lookahead_m: float, s: float, o: float
+    distances_m: Sequence[float], v: float, a: float, tau: float, oh: float, lookahead_m: float, s: float, o: float,
+    ramp_s: float = 0.0,
 ) -> list[tuple[bool, bool]]:
     """(critical, in band) of each distance (m): :func:`is_critical` without and with the
     look-ahead ``lookahead_m`` (m), the safety layer's one criticality test (DESIGN.md "Braking
@@ -141,7 +207,8 @@ def critical_bands(
     tau = check_number("latency_s", tau)
     s = check_number("scale", s, lo_open=True)
     o = check_number("offset_m", o)
-    db = v * tau + v * v / (2.0 * a)
+    ramp_s = check_number("ramp_s", ramp_s)
+    db = _db(v, a, tau, ramp_s)
     need, need_band = db + 0.0, db + lookahead_m
     out = []
     for d in distances_m:
@@ -159,9 +226,11 @@ def stopping_horizon_m(
     *,
     scale: float = PS_ADJUST_SCALE,
     offset_m: float = PS_ADJUST_OFFSET_M,
+    ramp_s: float = 0.0,
 ) -> float:
     """Arc length (m) of the plan path that must be free for Ver: the reference point travels H
-    with H + overhang = adjust⁻¹(D_b(v) + lookahead + overhang).
+    with H + overhang = adjust⁻¹(D_b(v) + lookahead + overhang) (D_b with the brake ramp
+    ``ramp_s``, s: :func:`braking_distance`).
 
     Why the inverse adjust: then a straight path is rejected exactly when an obstacle on it is
     critical by the Perception Simplex rule (adjust(d) − overhang ≤ D_b + lookahead), so Ver is
@@ -172,14 +241,24 @@ def stopping_horizon_m(
     v = check_number("v_mps", v_mps)
     # the checks (and their order) of braking_distance, then of inverse_adjust_distance
     y = stopping_reach(v, check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
-                        check_number("latency_s", latency_s), oh, la)
+                       check_number("latency_s", latency_s), oh, la, check_number("ramp_s", ramp_s))
     return stopping_horizon_from_reach(y, oh, check_number("scale", scale, lo_open=True), check_number("offset_m", offset_m))
 
 
-def stopping_reach(v: float, a: float, tau: float, oh: float, la: float) -> float:
-    """D_b(v) + lookahead + overhang, m, on validated floats (braking_distance's operations in
-    its order, so the same float); non-finite → inverse_adjust_distance's error."""
-    y = v * tau + v * v / (2.0 * a) + la + oh
+def _db(v: float, a: float, tau: float, ramp: float) -> float:
+    """D_b(v) on validated floats (braking_distance's operations in its order: the same float)."""
+    if ramp == 0.0:
+        return v * tau + v * v / (2.0 * a)
+    if v >= a * ramp / 2.0:
+        return v * tau + (v * v / (2.0 * a) + v * ramp / 2.0 - a * ramp * ramp / 24.0)
+    return v * tau + (2.0 / 3.0) * v * math.sqrt(2.0 * v * ramp / a)
+
+
+def stopping_reach(v: float, a: float, tau: float, oh: float, la: float, ramp: float = 0.0) -> float:
+    """D_b(v) + lookahead + overhang, m, on validated floats (v, a, τ, overhang, look-ahead,
+    brake ramp as braking_distance validates them; the same float as braking_distance);
+    non-finite → inverse_adjust_distance's error. Ver's stopping horizon (:func:`stopping_horizon_m`)."""
+    y = _db(v, a, tau, ramp) + la + oh
     if not math.isfinite(y):
         raise ValueError(f"y_m must be finite, got {y!r}")
     return y
@@ -200,29 +279,50 @@ def speed_cap(
     scale: float = PS_ADJUST_SCALE,
     offset_m: float = PS_ADJUST_OFFSET_M,
     include_period: bool = False,
+    ramp_s: float = 0.0,
+    latency_terms: dict | None = None,
     **kwargs: Any,
 ) -> Any:
     """v_max_safe of the sensor for obstacles of height ≥ ``h_min_m`` (m): a ``SafeSpeed`` with
-    every term (DESIGN.md "v_max_safe"; :func:`synsimplex.lidar.detectability.v_max_safe`).
+    every term (DESIGN.md "v_max_safe"; :func:`synsimplex.lidar.detectability.v_max_safe`): the
+    largest v with D_b(v) ≤ adjust(d_det) − overhang for the brake profile (:func:`braking_distance`
+    with ``ramp_s``, s; :func:`max_speed_within`).
 
     ``latency_s`` is the *total* latency τ (LiDAR period included), s, so that the safety layer's
     τ and the cap's τ are the same number — or, with ``include_period=True``, the processing +
-    actuation part only and the spec's period is added (then the terms list both); ``kwargs`` (ground angle/method, width, min points,
-    β) go to ``v_max_safe`` and must match the detector's configuration.
+    actuation part only and the spec's period is added. ``latency_terms`` (name → s, summing to τ)
+    are added to the terms as ``latency_terms``; the terms also hold ``brake_ramp_s`` and the parts
+    of D_b(v_max) (:func:`braking_terms`). ``kwargs`` (ground angle/method, width, min points, β)
+    go to ``v_max_safe`` and must match the detector's configuration.
     """
-    from synsimplex.lidar.detectability import v_max_safe
+    from synsimplex.lidar.detectability import SafeSpeed, v_max_safe
 
     check_number("h_min_m", h_min_m, lo_open=True)
-    return v_max_safe(
+    a = check_number("a_brake_mps2", a_brake_mps2, lo_open=True)
+    ramp = check_number("ramp_s", ramp_s)
+    base = v_max_safe(
         spec,
         h_min_m,
-        check_number("a_brake_mps2", a_brake_mps2, lo_open=True),
+        a,
         check_number("latency_s", latency_s),
         (scale, offset_m),
         front_overhang_m=check_number("front_overhang_m", front_overhang_m),
         include_period=bool(include_period),
         **kwargs,
     )
+    terms = dict(base.terms)
+    tau = float(terms["tau_s"])
+    v = max_speed_within(float(terms["available_m"]), a, tau, ramp) if ramp > 0.0 else base.v_max_mps
+    terms.update(braking_terms(v, a, tau, ramp))
+    terms["brake_ramp_s"] = ramp
+    terms["v_max_kmh"] = v * 3.6
+    if latency_terms is not None:
+        parts = {k: float(x) for k, x in latency_terms.items()}
+        terms["latency_terms"] = parts
+        if not include_period:  # the LiDAR-period term is the frame age of the chain
+            terms["lidar_period_s"] = parts.get("frame_age_s", 0.0)
+            terms["latency_s"] = tau - terms["lidar_period_s"]
+    return SafeSpeed(v_max_mps=v, terms=terms)
 
 
 # --- Ver(x, plan) -----------------------------------------------------------------------------
@@ -524,6 +624,7 @@ def verify_plan(
     step_m: float = 0.5,
     path_start_tolerance_m: float = PATH_START_TOLERANCE_M,
     speed_tolerance_mps: float = SPEED_TOLERANCE_MPS,
+    ramp_s: float = 0.0,
 ) -> PlanCheck:
     """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; DESIGN.md "S2M").
 
@@ -533,7 +634,8 @@ def verify_plan(
     than ``contact_tolerance_m`` (m) away from every keep-out polygon (ego frame, m).
 
     The stopping horizon is :func:`stopping_horizon_m` at v = max(ego speed, plan target speed),
-    i.e. the arc length in which the ego could still have to stop, plus ``lookahead_m`` (m).
+    i.e. the arc length in which the ego could still have to stop (brake ramp ``ramp_s``, s),
+    plus ``lookahead_m`` (m).
     The path must start at the ego (its first point within ``path_start_tolerance_m`` of the
     origin, which then replaces it); a path that does not is rejected (not verifiable).
     The ego is assumed to track the plan between two ticks; the check is repeated every tick
@@ -551,7 +653,7 @@ def verify_plan(
     polygons = [as_keep_out_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
     v = max(check_number("ego.speed_mps", ego.speed_mps), float(target))
     horizon = stopping_horizon_m(
-        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m
+        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m, ramp_s=ramp_s
     )
     if not polygons:
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
@@ -622,6 +724,7 @@ def verify_plan_validated(
     step: float,
     s: float,
     o: float,
+    ramp: float = 0.0,
 ) -> PlanCheck:
     """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
     v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite) and converted the keep-outs
@@ -634,7 +737,7 @@ def verify_plan_validated(
         return pts
     target = plan.target_speed_mps
     v = max(v_ego, float(target))
-    horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la), oh, s, o)
+    horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp), oh, s, o)
     if not len(polygons):
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
     poses, pairs = plan_sweep(pts, horizon, step, length_m, width_m, oh)

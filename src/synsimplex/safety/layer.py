@@ -205,6 +205,11 @@ class SafetyLayer(VerificationMixin):
             ``footprint``, ``z_max_m``, ``n_points``, ``label``); default
             ``LidarDetector(spec)`` with the ``verified`` ground method.
         zone_policy: override the zone policy (default from ``config.use_lanes``).
+        clock: measures each frame's processing time (s, monotonic; default
+            ``time.perf_counter``): a frame whose detection took longer than
+            ``config.detection_deadline_s`` is stale → emergency brake. ``None`` = processing
+            time not measured: for simulation, where time is virtual and τ already budgets the
+            deadline (keeps closed-loop runs deterministic).
     """
 
     def __init__(
@@ -214,7 +219,11 @@ class SafetyLayer(VerificationMixin):
         detector: Any | None = None,
         *,
         zone_policy: ZonePolicy | None = None,
+        clock: Callable[[], float] | None = time.perf_counter,
     ) -> None:
+        if clock is not None and not callable(clock):
+            raise TypeError(f"SafetyLayer clock must be callable or None, got {type(clock).__name__}")
+        self.clock = clock
         if not isinstance(spec, LidarSpec):
             raise TypeError(f"SafetyLayer needs a LidarSpec, got {type(spec).__name__}")
         self.spec = spec
@@ -269,13 +278,11 @@ class SafetyLayer(VerificationMixin):
                               ("beta_deg", "beta_deg"), ("min_cluster_size", "min_points")):
                 if det_cfg is not None and hasattr(det_cfg, name):
                     kw[arg] = getattr(det_cfg, name)
-            # same τ as the braking zone: spec period (or the configured one) + control latency
-            own_period = cfg.lidar_period_s is None
+            # the braking zone's τ (every term named) and brake profile
             self._safe_speed[key] = v_max_safe_of(
-                self.spec, cfg.h_min_m, cfg.a_brake_mps2,
-                cfg.control_latency_s if own_period else self.latency_s,
+                self.spec, cfg.h_min_m, cfg.a_brake_mps2, self.latency_s,
                 front_overhang_m=key, scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
-                include_period=own_period, **kw,
+                include_period=False, ramp_s=cfg.brake_ramp_s, latency_terms=cfg.latency_terms(self.spec), **kw,
             )
         return self._safe_speed[key]
 
@@ -290,7 +297,7 @@ class SafetyLayer(VerificationMixin):
         self._keep_out_cache: dict[int, tuple[Polygon, Polygon]] = {}
         self._clear_cache: dict[int, tuple[Any, Any, dict[int, bool]]] = {}
         self._ver_numbers: tuple[Any, float, tuple[float, ...] | None] | None = None
-        self._health_fault: str | None = None
+        self._health_fault: tuple[str, str] | None = None  # (fault, reason) of the last frame
         self.last_health: FrameHealth | None = None
 
     def _ingest(self, t_s: float, detection: Any, ego: EgoState) -> None:
@@ -415,10 +422,17 @@ class SafetyLayer(VerificationMixin):
         if cloud is not None:
             t0 = time.perf_counter()
             try:
+                c0 = self.clock() if self.clock is not None else 0.0
                 detection = self.detector.detect(cloud)
+                took = (self.clock() - c0) if self.clock is not None else 0.0
                 health = self._frame_health(detection, cloud)
-                if health is not None and not health.ok:
-                    self.last_health, self._health_fault = health, health.reason
+                if self.clock is not None and not took <= self.config.detection_deadline_s:
+                    # (not <=: a NaN from a broken clock is stale too)
+                    self._health_fault = ("stale frame", f"stale frame: detection took {took * 1e3:.1f} ms "
+                                          f"(> detection_deadline_s {self.config.detection_deadline_s * 1e3:.1f} ms)")
+                    self.last_health = health
+                elif health is not None and not health.ok:
+                    self.last_health, self._health_fault = health, ("lidar health", f"lidar health: {health.reason}")
                 else:
                     self.last_health, self._health_fault = health, None
                     self._ingest(tick.t_s, detection, tick.ego)
@@ -446,12 +460,14 @@ class SafetyLayer(VerificationMixin):
                             max_range_noise_m=cfg.health_max_range_noise_m)
 
     def _check_health(self, tick: _Tick) -> SafetyStep | None:
-        """Stage "health": the last frame received was unhealthy → the layer cannot see the
-        corridor → emergency brake (fault "lidar health") until a healthy frame."""
+        """Stage "health": the last frame received was unhealthy (fault "lidar health") or stale
+        (fault "stale frame") → the layer cannot see the corridor → emergency brake until a
+        healthy, timely frame."""
         if self._health_fault is None:
             return None
-        return self._fail(tick.t_s, "lidar health", f"lidar health: {self._health_fault}: cannot see the braking corridor: "
-                          "emergency brake", self._track(tick.ego, ()), tick.timing)
+        fault, why = self._health_fault
+        return self._fail(tick.t_s, fault, f"{why}: cannot see the braking corridor: emergency brake",
+                          self._track(tick.ego, ()), tick.timing)
 
     def _check_deadline(self, tick: _Tick) -> SafetyStep | None:
         """Stage "deadline": no frame yet, or the last one older than the deadline → brake."""
@@ -521,7 +537,7 @@ class SafetyLayer(VerificationMixin):
         if not ahead:
             return [(False, False)] * len(obstacles)
         it = iter(critical_bands(ahead, v, cfg.a_brake_mps2, self.latency_s, float(ego.front_overhang_m), lookahead,
-                                 cfg.adjust_scale, cfg.adjust_offset_m))
+                                 cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s))
         return [next(it) if o.ahead else (False, False) for o in obstacles]
 
     def _decide(

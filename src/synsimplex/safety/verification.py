@@ -44,7 +44,7 @@ class VerificationMixin:
     _ver_numbers: Any
 
     def _ver_constants(self) -> tuple[float, ...] | None:
-        """Ver's configuration numbers (a, τ, contact tolerance, step, scale, offset) validated
+        """Ver's configuration numbers (a, τ, contact tolerance, step, scale, offset, brake ramp) validated
         once per config / latency with verify_plan's own checks; None if one fails (every call
         then goes through the public verify_plan, which raises its error)."""
         cfg = self.config
@@ -59,6 +59,7 @@ class VerificationMixin:
                 check_number("step_m", cfg.ver_step_m, lo_open=True),
                 check_number("scale", cfg.adjust_scale, lo_open=True),
                 check_number("offset_m", cfg.adjust_offset_m),
+                check_number("ramp_s", cfg.brake_ramp_s),
             )
         except ValueError:
             consts = None
@@ -107,6 +108,7 @@ class VerificationMixin:
                     proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
                     lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                    ramp_s=cfg.brake_ramp_s,
                 )
             except Exception:  # an unverifiable plan is not clear
                 return False
@@ -142,14 +144,14 @@ class VerificationMixin:
     def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
         """The corner pairs of the plan's swept footprint over the stopping horizon with no
         look-ahead and no speed cap (verify_plan's steps), or None if the plan fails on its own."""
-        cap, v_ego, oh, la, a, tau, _tol, step, sc, off = nums
+        cap, v_ego, oh, la, a, tau, _tol, step, sc, off, ramp = nums
         if not isinstance(plan, Plan):
             raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
         pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
         if not isinstance(pts, np.ndarray):
             return None
         v = max(v_ego, float(plan.target_speed_mps))
-        horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la), oh, sc, off)
+        horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp), oh, sc, off)
         return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh)[1]
 
     def _s2m(
@@ -185,15 +187,16 @@ class VerificationMixin:
             if not isinstance(action, Proposal):
                 return Check(False, (Constraint("proposal", f"not a Proposal: {type(action).__name__}"),))
             if ver_polys is not None:
-                cap, v_ego, oh, la, a, tau, tol, step, sc, off = nums
+                cap, v_ego, oh, la, a, tau, tol, step, sc, off, ramp = nums
                 ok, why = verify_plan_validated(
-                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off
+                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off, ramp
                 )
             else:
                 ok, why = verify_plan(
                     action.plan, ego, polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
                     lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                    ramp_s=cfg.brake_ramp_s,
                 )
             return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
 
