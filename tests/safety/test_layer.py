@@ -178,12 +178,16 @@ def test_obstacle_behind_front_bumper_is_not_critical():
     assert out.level == "none" and not out.verified_obstacles[0].ahead
 
 
-def test_no_latch_decision_recomputed_every_tick():
+def test_without_latch_decision_recomputed_every_tick():
     fp = car(10.0)
-    lay = layer("ps", [fp])
+    lay = layer("ps", [fp], brake_latch_clear_frames=0)
     assert lay.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
     # the ML layer now sees the obstacle: the brake is released at once
     assert lay.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "none"
+    # with the latch (default): held although the ML layer now covers it (tests/safety/test_latch.py)
+    latched = layer("ps", [fp])
+    assert latched.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
+    assert latched.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "brake"
 
 
 # --- fail-safes -------------------------------------------------------------------------------

@@ -93,6 +93,11 @@ class SafetyConfig:
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
         coverage_depth_tolerance_m: optional depth gate of the coverage test, m (PS: None).
         ver_step_m: arc-length sampling step of Ver's swept footprint, m.
+        brake_latch_clear_frames: once the layer brakes for an uncovered critical obstacle it holds
+            the brake until standstill or until that obstacle has been outside the braking zone
+            (of the latch speed) for this many consecutive LiDAR frames (safety/latch.py); 0 = no
+            latch (the re-decide-every-tick behaviour of PS).
+        brake_latch_standstill_mps: the latch releases at or below this speed, m/s.
         health_check: judge every frame's health in the braking corridor (lidar/health.py); an
             unhealthy frame is not stored and the layer brakes until a healthy one arrives.
         health_corridor_half_width_m: half-width of the corridor ahead whose cells must return, m.
@@ -129,6 +134,8 @@ class SafetyConfig:
     lane_origin_tolerance_m: float = 1.0
     coverage_depth_tolerance_m: float | None = None
     ver_step_m: float = 0.5
+    brake_latch_clear_frames: int = 3
+    brake_latch_standstill_mps: float = 0.05
     health_check: bool = True
     health_corridor_half_width_m: float = 1.5
     health_min_valid_share: float = 0.8
@@ -170,6 +177,11 @@ class SafetyConfig:
         if self.coverage_depth_tolerance_m is not None:
             _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
         _num("ver_step_m", self.ver_step_m, lo_open=True)
+        if isinstance(self.brake_latch_clear_frames, bool) or not isinstance(self.brake_latch_clear_frames, (int, np.integer)) \
+                or self.brake_latch_clear_frames < 0:
+            raise SafetyConfigError(
+                f"SafetyConfig.brake_latch_clear_frames must be an integer >= 0, got {self.brake_latch_clear_frames!r}")
+        _num("brake_latch_standstill_mps", self.brake_latch_standstill_mps)
         if not isinstance(self.health_check, bool):
             raise SafetyConfigError(f"SafetyConfig.health_check must be a bool, got {self.health_check!r}")
         _num("health_corridor_half_width_m", self.health_corridor_half_width_m, lo_open=True)

@@ -44,6 +44,7 @@ from synsimplex.mission.types import (
 )
 from synsimplex.safety.config import SAFETY_ARCHITECTURES, SafetyConfig, SafetyConfigError
 from synsimplex.safety.envelope import critical_bands, speed_cap as v_max_safe_of
+from synsimplex.safety.latch import BrakeLatch
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
 from synsimplex.safety.response import control_problem, limit_speed, meets, response_control, safe_proposal
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, relative_transform, track_fields
@@ -126,6 +127,8 @@ class _Tick:
     ego: EgoState
     timing: dict[str, float]
     t_decide0: float = 0.0
+    new_frame: bool = False
+    latch_note: str = ""
 
 
 @dataclass(frozen=True)
@@ -159,12 +162,14 @@ class Verdict:
         level: the obstacle response applied.
         guardrails: the S2M guardrails sent (None if none).
         s2m: the S2M link acted this tick.
+        latched: the latched-brake reason when the latch decided ("" otherwise).
     """
 
     decision: Decision
     level: Level
     guardrails: Guardrails | None
     s2m: bool
+    latched: str = ""
 
 
 def ego_problem(ego: Any) -> str | None:
@@ -298,6 +303,7 @@ class SafetyLayer(VerificationMixin):
         self._clear_cache: dict[int, tuple[Any, Any, dict[int, bool]]] = {}
         self._ver_numbers: tuple[Any, float, tuple[float, ...] | None] | None = None
         self._health_fault: tuple[str, str] | None = None  # (fault, reason) of the last frame
+        self.latch = BrakeLatch(int(self.config.brake_latch_clear_frames), float(self.config.brake_latch_standstill_mps))
         self.last_health: FrameHealth | None = None
 
     def _ingest(self, t_s: float, detection: Any, ego: EgoState) -> None:
@@ -384,8 +390,41 @@ class SafetyLayer(VerificationMixin):
         if failed is not None:
             return failed
         assessment = self._assess(tick, proposal)
-        verdict = self._decide(assessment, proposal, recompute)
+        self._update_latch(tick, assessment)
+        verdict = self._latched(assessment, proposal) if self.latch.active else self._decide(assessment, proposal, recompute)
         return self._finish(tick, assessment, verdict, proposal)
+
+    def _update_latch(self, tick: _Tick, assessment: Assessment) -> None:
+        """Stage "latch": release the latched brake at standstill or once its obstacle has been
+        outside the braking zone (at the latch speed) for ``brake_latch_clear_frames`` frames."""
+        cfg = self.config
+        ego = tick.ego
+        oh = float(ego.front_overhang_m)
+
+        def in_zone(o: TrackedObstacle, v: float) -> bool:
+            return o.ahead and critical_bands([o.distance_m], v, cfg.a_brake_mps2, self.latency_s, oh, 0.0,
+                                              cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s)[0][0]
+
+        safe = self.v_max_safe(oh)
+        x_min = None if safe is None else float(safe.terms.get("x_min_m", math.nan))
+        note = self.latch.update(ego, tick.new_frame, assessment.tracked, in_zone,
+                                 x_min if x_min is not None and math.isfinite(x_min) else None)
+        tick.latch_note = note or ""
+
+    def _latched(self, assessment: Assessment, proposal: Proposal) -> Verdict:
+        """Stage "decide" while the brake is latched: Algorithm 1 with a verifier that accepts
+        only a full brake and a_safe = the emergency brake."""
+        why = (f"latched emergency brake (engaged at {self.latch.v_latch_mps:.2f} m/s; "
+               f"{self.latch.frames_clear}/{self.latch.clear_frames} frames clear)")
+
+        def verify_latched(_state: LayerState, action: Any) -> Check:
+            if isinstance(action, Proposal) and meets(action.control, "brake"):
+                return Check(True)
+            return Check(False, (Constraint("brake_latch", why, "brake"),))
+
+        a_safe = safe_proposal(EMERGENCY_BRAKE, assessment.state.ego, why)
+        decision = select_action(assessment.state, proposal, verify_latched, None, a_safe)
+        return Verdict(decision, "brake" if decision.branch == "fallback" else "none", None, False, why)
 
     def _begin_tick(self, t_s: Any, ego: Any) -> _Tick | SafetyStep:
         """Stage "begin tick": validate the time and the ego state (invalid → emergency brake
@@ -436,6 +475,7 @@ class SafetyLayer(VerificationMixin):
                 else:
                     self.last_health, self._health_fault = health, None
                     self._ingest(tick.t_s, detection, tick.ego)
+                    tick.new_frame = True
             except Exception as exc:  # the safety layer's own sensor path failed: fail safe
                 tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
                 return self._fail(tick.t_s, "lidar error", f"LiDAR frame rejected ({type(exc).__name__}: {exc}): emergency brake",
@@ -580,6 +620,9 @@ class SafetyLayer(VerificationMixin):
         """Stage "finish": the speed cap on the chosen control (on the plan whose control is
         applied; the ML's own plan on a fallback), interventions and the reason."""
         decision, level = verdict.decision, verdict.level
+        braking_for = [o for o in assessment.critical if ZONE_RESPONSE[o.zone] == "brake"]
+        if level == "brake" and braking_for:  # an uncovered critical obstacle: latch the brake
+            self.latch.engage([o.footprint for o in braking_for], tick.ego)
         chosen: Proposal = decision.action
         proposal_used = None if decision.branch == "fallback" else chosen
         cfg = self.config
@@ -587,7 +630,9 @@ class SafetyLayer(VerificationMixin):
                                                 self.speed_cap_mps, cfg.speed_cap_margin_mps, cfg.speed_cap_brake_gain_per_mps)
         interventions = tuple(k for k in (level if level != "none" else None, "speed_cap" if capped else None) if k)
         tick.timing["decide"] = (time.perf_counter() - tick.t_decide0) * 1e3
-        parts = [self._explain(decision, level, assessment.critical, assessment.zones, verdict.s2m)]
+        parts = [verdict.latched or self._explain(decision, level, assessment.critical, assessment.zones, verdict.s2m)]
+        if tick.latch_note:
+            parts.append(tick.latch_note)
         if cap_note:
             parts.append(cap_note)
         parts.extend(assessment.notes)
