@@ -91,7 +91,10 @@ class SafetyConfig:
         speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
         speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
-        coverage_depth_tolerance_m: optional depth gate of the coverage test, m (PS: None).
+        coverage_depth_tolerance_m: depth-aware coverage, m: an ML detection covers a verified
+            obstacle only if its near range ≤ the obstacle's + this (default 1.0 m: the ML
+            detections' range error; coverage.py). None = bearing only (PS; the
+            ``no-depth-coverage`` mutant).
         ver_step_m: arc-length sampling step of Ver's swept footprint, m.
         brake_latch_clear_frames: once the layer brakes for an uncovered critical obstacle it holds
             the brake until standstill or until that obstacle has been outside the braking zone
@@ -132,7 +135,7 @@ class SafetyConfig:
     speed_cap_brake_gain_per_mps: float = 0.25
     lane_margin_m: float = 0.0
     lane_origin_tolerance_m: float = 1.0
-    coverage_depth_tolerance_m: float | None = None
+    coverage_depth_tolerance_m: float | None = 1.0
     ver_step_m: float = 0.5
     brake_latch_clear_frames: int = 3
     brake_latch_standstill_mps: float = 0.05

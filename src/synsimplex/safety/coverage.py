@@ -116,6 +116,9 @@ def _union_length(intervals: Iterable[tuple[float, float]]) -> float:
     return total
 
 
+_ORIGIN = Point(0.0, 0.0)  # the sensor, ego frame
+
+
 def coverage(
     verified: Any,
     detections: Sequence[Any],
@@ -127,8 +130,11 @@ def coverage(
     detection footprints ``detections`` (polygons or vertex lists, ego frame, m).
 
     ``closest_point`` (x, y) overrides the closest point of ``verified`` to the sensor (default:
-    computed from the footprint). ``depth_tolerance_m``: if given, a detection farther than this
-    from S (polygon distance, m) does not count (Perception Simplex does not gate on depth: None).
+    computed from the footprint). ``depth_tolerance_m`` (depth-aware coverage, issue 10): if given,
+    a detection counts only if it places something at least as close as S: its near range (sensor
+    → detection polygon, m) ≤ d + tolerance, d = the sensor → S distance. So an ML detection of a
+    truck at 40 m does not cover a missed pedestrian at 10 m on the same bearing. None = bearing
+    only (Perception Simplex; the ``no-depth-coverage`` mutant).
     A footprint containing the sensor has no line of sight: coverage 0 (conservative: unseen).
     """
     s_geom = _to_geometry(verified, "verified footprint")
@@ -151,7 +157,8 @@ def coverage(
     overlaps: list[tuple[float, float]] = []
     for k, det in enumerate(detections):
         what = f"detections[{k}]"
-        if depth_tolerance_m is not None and s_geom.distance(_to_geometry(det, what)) > depth_tolerance_m:
+        # (1e-9 m: the rounding between GEOS's distance and the nearest point's norm)
+        if depth_tolerance_m is not None and _ORIGIN.distance(_to_geometry(det, what)) > d + depth_tolerance_m + 1e-9:
             continue
         iv = projected_interval(det, u, d, what)
         if iv is None:
