@@ -385,9 +385,10 @@ def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
     assert len(out.guardrails.keep_out) == 1  # only the zone-2 obstacle
     entering = proposal(plan=lane_change_plan(12.0))
     out = lay.step(0.05, None, ego_state(12.0), entering, recompute=lambda g: None)
-    # default fallback "response": the zone-2 car is not critical yet, so PS's own criterion
-    # accepts the ML control for this tick (the layer re-decides every tick)
-    assert out.branch == "fallback" and out.control == entering.control
+    # default fallback "response": the zone-2 car is not critical yet and the ML path keeps clear
+    # of it over the stopping horizon: a_safe = throttle release on that path (verified)
+    assert out.branch == "fallback" and out.control == Control(throttle=0.0, brake=entering.control.brake,
+                                                               steer=entering.control.steer)
     strict = layer("ss", [far_side, left], s2m_fallback="brake")
     out = strict.step(0.0, CLOUD, ego_state(12.0), entering, recompute=lambda g: None)
     assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
@@ -495,8 +496,10 @@ def test_s2m_fallback_in_band_before_critical():
     brake = layer("ss-s2m", [fp], s2m_fallback="brake").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
     assert not brake.critical and brake.branch == "fallback" and brake.control == EMERGENCY_BRAKE
     resp = layer("ss-s2m", [fp], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
-    # "response": nothing is critical yet, so the fallback is the PS decision = the ML control
-    assert resp.branch == "fallback" and resp.level == "none" and resp.control == Control(throttle=0.3)
+    # "response": nothing is critical yet; a_safe must itself pass Ver's criterion, so it is a
+    # throttle release on the ML path (never the ML control that just failed Ver) — a real override
+    assert resp.branch == "fallback" and resp.level == "throttle_release" and resp.control == Control(throttle=0.0)
+    assert resp.override and resp.decision.action.plan.path == ml.plan.path
     # ... and once critical it brakes like PS
     crit = layer("ss-s2m", [car(critical_distance(15.0) - 1.0)], s2m_fallback="response")
     assert crit.step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None).control == EMERGENCY_BRAKE

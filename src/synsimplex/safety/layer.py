@@ -40,6 +40,7 @@ from synsimplex.mission.types import (
     EgoState,
     Guardrails,
     LaneEstimate,
+    Plan,
     Proposal,
 )
 from synsimplex.safety.config import SAFETY_ARCHITECTURES, SafetyConfig, SafetyConfigError
@@ -85,6 +86,9 @@ class SafetyStep:
         fault: the fail-safe that fired (``"lidar deadline"``, ``"no proposal"``, ...) or None.
         zones: the zone assignment of the unseen obstacles, in their order (None if none).
         timing_ms: wall time of ``detect`` and ``decide``, ms.
+        override: the applied control differs from the ML layer's own control (a real override:
+            a response, a speed cap, a recomputation or a fail-safe); False = the ML control
+            passed through (issue 10: tables count the two apart).
     """
 
     control: Control
@@ -103,6 +107,7 @@ class SafetyStep:
     fault: str | None = None
     zones: ZoneAssignment | None = None
     timing_ms: dict[str, float] = field(default_factory=dict)
+    override: bool = True
 
 
 @dataclass(frozen=True)
@@ -450,7 +455,7 @@ class SafetyLayer(VerificationMixin):
         if why is None:
             return out
         return replace(out, control=EMERGENCY_BRAKE, level="brake", branch="fallback", proposal_used=None,
-                       fault="invalid control", reason=f"{why}: emergency brake; {out.reason}",
+                       fault="invalid control", override=True, reason=f"{why}: emergency brake; {out.reason}",
                        interventions=("brake",) + tuple(k for k in out.interventions if k != "brake"))
 
     def _sense(self, tick: _Tick, cloud: Any | None) -> SafetyStep | None:
@@ -599,9 +604,8 @@ class SafetyLayer(VerificationMixin):
                 # "response", but the ML plan itself enters an unseen obstacle within the
                 # stopping horizon (no look-ahead): only the brake is in S(x)
                 s2m_safe, s2m_level = a_safe, "brake"
-            else:  # "response": what the layer does without S2M (PS / M2S zone response)
-                s2m_safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
-                s2m_level = required
+            else:  # "response": what the layer does without S2M, itself verified
+                s2m_safe, s2m_level = self._verified_response(required, proposal, ego, s2m_obstacles, a_safe)
             decision, guardrails = self._s2m(assessment.state, proposal, recompute, s2m_obstacles, s2m_safe)
             return Verdict(decision, s2m_level if decision.branch == "fallback" else "none", guardrails, True)
         safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
@@ -615,6 +619,27 @@ class SafetyLayer(VerificationMixin):
 
         decision = select_action(assessment.state, proposal, verify_response, None, safe)
         return Verdict(decision, required if decision.branch == "fallback" else "none", None, False)
+
+    def _verified_response(
+        self, required: Level, proposal: Proposal, ego: EgoState, obstacles: list[TrackedObstacle], brake: Proposal
+    ) -> tuple[Proposal, Level]:
+        """a_safe of ``s2m_fallback="response"``, which must itself pass Ver's criterion (issue 10):
+        the zone response — at least a throttle release, never the ML control that just failed
+        Ver — on the ML's own path with the target speed limited to the cap; the path must keep
+        clear of the keep-outs over the stopping horizon (no look-ahead, PS's criterion) and the
+        speed limiter acts on top. If that cannot be shown, a_safe is the emergency brake."""
+        level: Level = "throttle_release" if required == "none" else required
+        if level == "brake":
+            return brake, "brake"
+        plan = proposal.plan
+        if not isinstance(plan, Plan) or not isinstance(plan.target_speed_mps, (int, float)):
+            return brake, "brake"
+        capped_plan = replace(plan, target_speed_mps=min(float(plan.target_speed_mps), self.speed_cap_mps))
+        candidate = Proposal(control=response_control(level, proposal.control), plan=capped_plan,
+                             meta={"source": "safety", "why": f"zone response: {level} (a_safe)"})
+        if not self._plan_clear(candidate, ego, obstacles):
+            return brake, "brake"
+        return candidate, level
 
     def _finish(self, tick: _Tick, assessment: Assessment, verdict: Verdict, proposal: Proposal) -> SafetyStep:
         """Stage "finish": the speed cap on the chosen control (on the plan whose control is
@@ -653,6 +678,7 @@ class SafetyLayer(VerificationMixin):
             fault=None,
             zones=assessment.zones,
             timing_ms=tick.timing,
+            override=control != proposal.control,
         )
 
     # -- stage helpers -------------------------------------------------------------------------
