@@ -243,7 +243,9 @@ class SafetyLayer(VerificationMixin):
         if detector is None:
             from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
 
-            detector = LidarDetector(spec, DetectorConfig(ground_method="verified"))
+            # with a clock the first frame's processing time counts: load the kernels now, so
+            # that JIT compilation / cache loading is not mistaken for a stale frame
+            detector = LidarDetector(spec, DetectorConfig(ground_method="verified"), warmup=clock is not None)
         if not callable(getattr(detector, "detect", None)):
             raise TypeError(f"SafetyLayer detector must have a detect(cloud) method, got {type(detector).__name__}")
         self.detector = detector
