@@ -81,18 +81,18 @@ def make_proposal(kind: str):
 @given(arch=st.sampled_from(["ps", "ss-m2s", "ss-s2m", "ss"]), seq=steps)
 def test_step_never_raises_never_invalid_never_none_when_blind(arch, seq):
     lay = SafetyLayer(SPEC, SafetyConfig.for_architecture(arch), clock=None)
-    t = 0.0
+    t: float | None = None  # the layer's clock: the last valid tick time
     blind = True  # until a healthy frame: nothing observed
     for (kind, param, seed), dt, speed, prop, y in seq:
         frame, observed = make_frame(kind, param, seed)
-        t_s = t + dt
+        t_s = (t or 0.0) + dt
         ego = EgoState(x_m=0.0, y_m=y, heading_rad=0.0, speed_mps=speed, lane_index=1)
         out = lay.step(t_s, frame, ego, make_proposal(prop), lambda g: None)
         c = out.control
         assert isinstance(c, Control)
         assert all(math.isfinite(v) for v in (c.throttle, c.brake, c.steer))
         assert 0.0 <= c.throttle <= 1.0 and 0.0 <= c.brake <= 1.0 and -1.0 <= c.steer <= 1.0
-        good_tick = math.isfinite(t_s) and t_s >= t and math.isfinite(speed) and speed >= 0.0
+        good_tick = math.isfinite(t_s) and (t is None or t_s >= t) and math.isfinite(speed) and speed >= 0.0
         if good_tick and observed is not None:
             blind = not observed
         if blind:
