@@ -4,35 +4,39 @@ S2M link through Algorithm 1 (paper §Application to AVs; docs/safety.md spells 
 One :meth:`SafetyLayer.step` per control tick, as a short sequence of named stages (each a method,
 testable alone):
 
-1. :meth:`~SafetyLayer._begin_tick` — validate time and ego state, reset the per-tick caches.
-2. :meth:`~SafetyLayer._sense` — a new LiDAR frame runs the verifiable detector; its obstacles
-   are kept with the ego pose (between frames they are moved by the ego's own motion, paper
-   Assumption "Static Obstacles"; tracking.py). A detector error → emergency brake.
-3. :meth:`~SafetyLayer._check_deadline` — no frame within ``frame_deadline_s`` → emergency brake.
-4. :meth:`~SafetyLayer._check_proposal` — no ML proposal / not a Proposal → emergency brake.
-5. :meth:`~SafetyLayer._assess` — coverage (unseen = coverage < ``coverage_limit``), zones,
-   criticality (one path: :func:`~synsimplex.safety.envelope.critical_bands`), plan-path promotion.
-6. :meth:`~SafetyLayer._decide` — Algorithm 1: as Perception Simplex (a_safe = the zone
-   response), or with S2M (Ver = verify_plan, recompute, a_safe).
-7. :meth:`~SafetyLayer._finish` — speed cap v_max_safe, interventions, reason.
+1. :meth:`~SafetyLayer._begin_tick` — validate time and ego state (invalid → brake), reset caches.
+2. :meth:`~SafetyLayer._sense` — a new LiDAR frame runs the verifiable detector; a healthy
+   (lidar/health.py), timely frame replaces the stored one (between frames obstacles are moved by
+   the ego's own motion, paper Assumption "Static Obstacles"; tracking.py). A detector error → brake.
+3. :meth:`~SafetyLayer._check_health` — last frame unhealthy or stale → brake until a good one.
+4. :meth:`~SafetyLayer._check_deadline` — no frame within ``frame_deadline_s`` → emergency brake.
+5. :meth:`~SafetyLayer._check_proposal` — no ML proposal / not a Proposal / no Control → brake.
+6. :meth:`~SafetyLayer._assess` — coverage (unseen = coverage < ``coverage_limit``, depth-aware),
+   zones, criticality (one path: :func:`~synsimplex.safety.envelope.critical_bands`), promotion.
+7. :meth:`~SafetyLayer._update_latch` — release the latched brake (standstill / obstacle clear).
+8. :meth:`~SafetyLayer._decide` — Algorithm 1: as Perception Simplex (a_safe = the zone
+   response), or with S2M (Ver = verify_plan, recompute, verified a_safe); :meth:`_latched`
+   while the brake is latched.
+9. :meth:`~SafetyLayer._finish` — latch engagement, speed cap, interventions, reason; then
+   :meth:`~SafetyLayer._validated` checks the command.
 
-The decision is recomputed every tick (no latch).
+A brake for an uncovered critical obstacle is latched (latch.py); every returned control is
+validated (invalid → emergency brake), and ``step`` never raises: any stage error fails safe.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Literal
+from dataclasses import replace
+from typing import Any, Callable
 
 import numpy as np
 from shapely.geometry import Polygon
 
 from synsimplex.core.actions import Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
-from synsimplex.lidar.health import FrameHealth, frame_health
-from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.health import FrameHealth
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.mission.types import (
     EMERGENCY_BRAKE,
@@ -49,6 +53,17 @@ from synsimplex.safety.latch import BrakeLatch
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
 from synsimplex.safety.response import control_problem, limit_speed, meets, response_control, safe_proposal
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, relative_transform, track_fields
+from synsimplex.safety.step_types import (
+    Assessment,
+    Branch,  # noqa: F401 - re-exported
+    LayerState,
+    SafetyStep,
+    Tick,
+    Verdict,
+    ego_problem,
+    time_problem,
+)
+from synsimplex.safety.sensing import SensingMixin
 from synsimplex.safety.verification import VerificationMixin
 from synsimplex.safety.zones import (
     ZONE_RESPONSE,
@@ -60,152 +75,7 @@ from synsimplex.safety.zones import (
     strongest,
 )
 
-Branch = Literal["accepted", "recomputed", "fallback"]
-
-
-@dataclass(frozen=True, eq=False)
-class SafetyStep:
-    """The safety layer's output for one tick (docs/interfaces.md).
-
-    Attributes:
-        control: the command to apply.
-        level: obstacle response applied: ``"none"``, ``"throttle_release"`` or ``"brake"``.
-        branch: Algorithm 1's branch: ``"accepted"`` (ML control passes), ``"recomputed"``
-            (S2M replanned), ``"fallback"`` (the safety layer overrode).
-        proposal_used: the proposal whose control is applied (None on fallback).
-        verified_obstacles: every verified obstacle, tracked into the current ego frame.
-        unseen: those not covered by the ML detections.
-        critical: unseen obstacles ahead within the braking zone.
-        guardrails: the S2M guardrails sent this tick (None if none).
-        decision: the core Decision (None when a fail-safe acted before Algorithm 1).
-        reason: one line: why.
-        interventions: kinds applied this tick: a subset of ``("throttle_release", "brake",
-            "speed_cap")`` (empty = none); ``"speed_cap"`` is counted apart from the level.
-        speed_capped: the speed cap limited the command.
-        speed_cap_mps: the cap in force (inf = none), m/s.
-        fault: the fail-safe that fired (``"lidar deadline"``, ``"no proposal"``, ...) or None.
-        zones: the zone assignment of the unseen obstacles, in their order (None if none).
-        timing_ms: wall time of ``detect`` and ``decide``, ms.
-        override: the applied control differs from the ML layer's own control (a real override:
-            a response, a speed cap, a recomputation or a fail-safe); False = the ML control
-            passed through (issue 10: tables count the two apart).
-    """
-
-    control: Control
-    level: Level
-    branch: Branch
-    proposal_used: Proposal | None
-    verified_obstacles: tuple[TrackedObstacle, ...]
-    unseen: tuple[TrackedObstacle, ...]
-    critical: tuple[TrackedObstacle, ...]
-    guardrails: Guardrails | None
-    decision: Decision | None
-    reason: str
-    interventions: tuple[str, ...] = ()
-    speed_capped: bool = False
-    speed_cap_mps: float = math.inf
-    fault: str | None = None
-    zones: ZoneAssignment | None = None
-    timing_ms: dict[str, float] = field(default_factory=dict)
-    override: bool = True
-
-
-@dataclass(frozen=True)
-class LayerState:
-    """The state x handed to Algorithm 1's callables (for logs and custom verifiers)."""
-
-    t_s: float
-    ego: EgoState
-    unseen: tuple[TrackedObstacle, ...]
-    critical: tuple[TrackedObstacle, ...]
-    required_level: Level
-    speed_cap_mps: float
-
-
-
-
-@dataclass
-class _Tick:
-    """What the stages of one tick share: its time, ego state and timings (ms)."""
-
-    t_s: float
-    ego: EgoState
-    timing: dict[str, float]
-    t_decide0: float = 0.0
-    new_frame: bool = False
-    latch_note: str = ""
-
-
-@dataclass(frozen=True)
-class Assessment:
-    """The state of the world at a tick as the safety layer judges it (stage "assess").
-
-    Attributes:
-        tracked: every verified obstacle, with zone and criticality.
-        unseen, critical: the obstacles not covered by the ML detections / of those the critical.
-        zones: the zone assignment of the unseen obstacles (None if none).
-        required: the strongest response of the critical obstacles.
-        state: Algorithm 1's x.
-        notes: remarks for the reason (ignored ML detections).
-    """
-
-    tracked: tuple[TrackedObstacle, ...]
-    unseen: tuple[TrackedObstacle, ...]
-    critical: tuple[TrackedObstacle, ...]
-    zones: ZoneAssignment | None
-    required: Level
-    state: LayerState
-    notes: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """Algorithm 1's outcome at a tick (stage "decide").
-
-    Attributes:
-        decision: the core Decision.
-        level: the obstacle response applied.
-        guardrails: the S2M guardrails sent (None if none).
-        s2m: the S2M link acted this tick.
-        latched: the latched-brake reason when the latch decided ("" otherwise).
-    """
-
-    decision: Decision
-    level: Level
-    guardrails: Guardrails | None
-    s2m: bool
-    latched: str = ""
-
-
-def ego_problem(ego: Any) -> str | None:
-    """Why ``ego`` cannot be trusted (None = valid): an :class:`EgoState` with finite pose, speed
-    and body numbers, speed ≥ 0, length and width > 0, front overhang ≥ 0."""
-    if not isinstance(ego, EgoState):
-        return f"ego must be an EgoState, got {type(ego).__name__}"
-    for name in ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "front_overhang_m"):
-        v = getattr(ego, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-            return f"EgoState.{name} must be a finite number, got {v!r}"
-    if ego.speed_mps < 0:
-        return f"EgoState.speed_mps must be >= 0, got {ego.speed_mps!r}"
-    if ego.length_m <= 0 or ego.width_m <= 0:
-        return f"EgoState length_m/width_m must be > 0, got {ego.length_m!r}/{ego.width_m!r}"
-    if ego.front_overhang_m < 0:
-        return f"EgoState.front_overhang_m must be >= 0, got {ego.front_overhang_m!r}"
-    return None
-
-
-def time_problem(t_s: Any, last_t_s: float | None) -> str | None:
-    """Why the tick time ``t_s`` (s) cannot be used (None = valid): finite, not decreasing."""
-    if isinstance(t_s, bool) or not isinstance(t_s, (int, float, np.integer, np.floating)) or not math.isfinite(t_s):
-        return f"t_s must be a finite number, got {t_s!r}"
-    if last_t_s is not None and float(t_s) < last_t_s:
-        return f"t_s must not decrease (got {t_s!r} after {last_t_s!r})"
-    return None
-
-
-
-class SafetyLayer(VerificationMixin):
+class SafetyLayer(SensingMixin, VerificationMixin):
     """The AV safety layer (paper §Application to AVs, "Safety Layer"; docs/safety.md).
 
     Args:
@@ -313,20 +183,6 @@ class SafetyLayer(VerificationMixin):
         self.latch = BrakeLatch(int(self.config.brake_latch_clear_frames), float(self.config.brake_latch_standstill_mps))
         self.last_health: FrameHealth | None = None
 
-    def _ingest(self, t_s: float, detection: Any, ego: EgoState) -> None:
-        """Store a detection's obstacles as the current frame (with the ego pose and time)."""
-        ground_z = -float(self.spec.mount_height_m)
-        fps, hs, ns, ls = [], [], [], []
-        for o in detection.obstacles:
-            fp = o.footprint
-            if not isinstance(fp, Polygon) or fp.is_empty:
-                raise ValueError(f"detector returned an obstacle without a polygon footprint: {fp!r}")
-            fps.append(fp)
-            hs.append(float(o.z_max_m) - ground_z)
-            ns.append(int(o.n_points))
-            ls.append(int(o.label))
-        self._frame = Frame(tuple(fps), tuple(hs), tuple(ns), tuple(ls), (ego.x_m, ego.y_m, ego.heading_rad), t_s)
-
     def _fail(self, t_s: float, fault: str, reason: str, obstacles: Any, timing: dict) -> SafetyStep:
         obstacles = tuple(obstacles)
         return SafetyStep(
@@ -401,7 +257,7 @@ class SafetyLayer(VerificationMixin):
         verdict = self._latched(assessment, proposal) if self.latch.active else self._decide(assessment, proposal, recompute)
         return self._finish(tick, assessment, verdict, proposal)
 
-    def _update_latch(self, tick: _Tick, assessment: Assessment) -> None:
+    def _update_latch(self, tick: Tick, assessment: Assessment) -> None:
         """Stage "latch": release the latched brake at standstill or once its obstacle has been
         outside the braking zone (at the latch speed) for ``brake_latch_clear_frames`` frames."""
         cfg = self.config
@@ -433,7 +289,7 @@ class SafetyLayer(VerificationMixin):
         decision = select_action(assessment.state, proposal, verify_latched, None, a_safe)
         return Verdict(decision, "brake" if decision.branch == "fallback" else "none", None, False, why)
 
-    def _begin_tick(self, t_s: Any, ego: Any) -> _Tick | SafetyStep:
+    def _begin_tick(self, t_s: Any, ego: Any) -> Tick | SafetyStep:
         """Stage "begin tick": validate the time and the ego state (invalid → emergency brake
         with the reason; a bad time does not advance the layer's clock); clear the per-tick
         caches; the speed cap for this ego."""
@@ -448,7 +304,7 @@ class SafetyLayer(VerificationMixin):
         self._keep_out_cache = {}
         self._clear_cache = {}
         self.speed_cap_mps = self._cap_for(ego)
-        return _Tick(t_s, ego, {})
+        return Tick(t_s, ego, {})
 
     def _validated(self, out: SafetyStep) -> SafetyStep:
         """Every command is checked before it is returned, whatever branch produced it: an
@@ -460,73 +316,7 @@ class SafetyLayer(VerificationMixin):
                        fault="invalid control", override=True, reason=f"{why}: emergency brake; {out.reason}",
                        interventions=("brake",) + tuple(k for k in out.interventions if k != "brake"))
 
-    def _sense(self, tick: _Tick, cloud: Any | None) -> SafetyStep | None:
-        """Stage "sense": a new LiDAR frame runs the detector; a healthy frame replaces the
-        stored one. A detector error → emergency brake (the frame is not stored); an unhealthy
-        frame (blind, dropout, blackout, noisy: lidar/health.py) is not stored either — it never
-        refreshes the frame deadline — and the layer brakes until a healthy frame arrives."""
-        if cloud is not None:
-            t0 = time.perf_counter()
-            try:
-                c0 = self.clock() if self.clock is not None else 0.0
-                detection = self.detector.detect(cloud)
-                took = (self.clock() - c0) if self.clock is not None else 0.0
-                health = self._frame_health(detection, cloud)
-                if self.clock is not None and not took <= self.config.detection_deadline_s:
-                    # (not <=: a NaN from a broken clock is stale too)
-                    self._health_fault = ("stale frame", f"stale frame: detection took {took * 1e3:.1f} ms "
-                                          f"(> detection_deadline_s {self.config.detection_deadline_s * 1e3:.1f} ms)")
-                    self.last_health = health
-                elif health is not None and not health.ok:
-                    self.last_health, self._health_fault = health, ("lidar health", f"lidar health: {health.reason}")
-                else:
-                    self.last_health, self._health_fault = health, None
-                    self._ingest(tick.t_s, detection, tick.ego)
-                    tick.new_frame = True
-            except Exception as exc:  # the safety layer's own sensor path failed: fail safe
-                tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
-                return self._fail(tick.t_s, "lidar error", f"LiDAR frame rejected ({type(exc).__name__}: {exc}): emergency brake",
-                                  self._track(tick.ego, ()), tick.timing)
-            tick.timing["detect"] = (time.perf_counter() - t0) * 1e3
-        tick.t_decide0 = time.perf_counter()
-        return None
-
-    def _frame_health(self, detection: Any, cloud: Any) -> FrameHealth | None:
-        """The frame's health in the braking corridor (None = no organized frame to judge, e.g.
-        a custom detector without ``range_image``, or ``health_check=False``)."""
-        cfg = self.config
-        if not cfg.health_check:
-            return None
-        frame = getattr(detection, "range_image", None)
-        if not isinstance(frame, RangeImage):
-            frame = cloud if isinstance(cloud, RangeImage) else None
-        if frame is None:
-            return None
-        return frame_health(frame, corridor_half_width_m=cfg.health_corridor_half_width_m,
-                            min_valid_share=cfg.health_min_valid_share, max_dark_columns=cfg.health_max_dark_columns,
-                            max_range_noise_m=cfg.health_max_range_noise_m)
-
-    def _check_health(self, tick: _Tick) -> SafetyStep | None:
-        """Stage "health": the last frame received was unhealthy (fault "lidar health") or stale
-        (fault "stale frame") → the layer cannot see the corridor → emergency brake until a
-        healthy, timely frame."""
-        if self._health_fault is None:
-            return None
-        fault, why = self._health_fault
-        return self._fail(tick.t_s, fault, f"{why}: cannot see the braking corridor: emergency brake",
-                          self._track(tick.ego, ()), tick.timing)
-
-    def _check_deadline(self, tick: _Tick) -> SafetyStep | None:
-        """Stage "deadline": no frame yet, or the last one older than the deadline → brake."""
-        if self._frame is None:
-            return self._fail(tick.t_s, "lidar deadline", "lidar deadline: no LiDAR frame received yet", (), tick.timing)
-        age = tick.t_s - self._frame.t_s
-        if age > self.deadline_s:
-            return self._fail(tick.t_s, "lidar deadline", f"lidar deadline: last frame {age:.3f} s ago (> {self.deadline_s:.3f} s)",
-                              self._track(tick.ego, ()), tick.timing)
-        return None
-
-    def _check_proposal(self, tick: _Tick, proposal: Any) -> SafetyStep | None:
+    def _check_proposal(self, tick: Tick, proposal: Any) -> SafetyStep | None:
         """Stage "proposal check": not a Proposal, or none (the ML layer raised) → brake."""
         if proposal is not None and not isinstance(proposal, Proposal):
             return self._fail(tick.t_s, "bad proposal",
@@ -547,7 +337,7 @@ class SafetyLayer(VerificationMixin):
             return replace(out, decision=decision)
         return None
 
-    def _assess(self, tick: _Tick, proposal: Proposal) -> Assessment:
+    def _assess(self, tick: Tick, proposal: Proposal) -> Assessment:
         """Stage "assess": coverage of every verified obstacle by the ML detections, zones of the
         unseen ones (all of them: S2M keep-outs include obstacles beside the ego), criticality of
         those ahead of the front bumper, and the plan-path promotion (M2S)."""
@@ -643,7 +433,7 @@ class SafetyLayer(VerificationMixin):
             return brake, "brake"
         return candidate, level
 
-    def _finish(self, tick: _Tick, assessment: Assessment, verdict: Verdict, proposal: Proposal) -> SafetyStep:
+    def _finish(self, tick: Tick, assessment: Assessment, verdict: Verdict, proposal: Proposal) -> SafetyStep:
         """Stage "finish": the speed cap on the chosen control (on the plan whose control is
         applied; the ML's own plan on a fallback), interventions and the reason."""
         decision, level = verdict.decision, verdict.level
