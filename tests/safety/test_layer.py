@@ -31,12 +31,14 @@ from tests.safety.helpers import (
     straight_plan,
 )
 
-SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.01 s
-FAST_CAP = 40.0  # a speed cap far above the test speeds (the cap has its own tests)
+SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.02 + 0.05 + 0.1 s, brake ramp 0.2 s
+FAST_CAP = 40.0  # a speed cap far above the test speeds, with h_min_m=None (the cap has its own tests)
 
 
 def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
     overrides.setdefault("speed_cap_mps", FAST_CAP)
+    # a user cap can only lower v_max_safe: these tests use the user cap alone
+    overrides.setdefault("h_min_m", None)
     return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)))
 
 
@@ -45,9 +47,14 @@ def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
 
 def test_config_defaults_are_perception_simplex():
     c = SafetyConfig()
-    assert (c.a_brake_mps2, c.control_latency_s, c.coverage_limit) == (7.0, 0.01, 0.75)
+    assert (c.a_brake_mps2, c.coverage_limit) == (7.0, 0.75)
     assert (c.adjust_scale, c.adjust_offset_m, c.contact_tolerance_m) == (0.95, 0.1, 0.1)
-    assert c.latency_s(SPEC) == pytest.approx(0.11)
+    # the latency chain (issue 10): frame age + detection deadline + control period + dead time
+    assert c.latency_terms(SPEC) == pytest.approx({"frame_age_s": 0.1, "detection_deadline_s": 0.02,
+                                                    "control_period_s": 0.05, "actuator_dead_time_s": 0.1,
+                                                    "extra_latency_s": 0.0})
+    assert c.latency_s(SPEC) == pytest.approx(0.27) and c.brake_ramp_s == 0.2
+    assert SafetyConfig(latency_includes_frame_age=False).latency_s(SPEC) == pytest.approx(0.17)
     assert c.deadline_s(SPEC) == pytest.approx(0.25)
     assert c.architecture == "ps"
 
@@ -80,12 +87,14 @@ def test_speed_cap_from_detectability():
     lay = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector())
     s = lay.safe_speed(2.4)
     assert 5.0 < s.v_max_mps < 40.0
-    assert s.terms["tau_s"] == pytest.approx(0.11)
-    assert s.terms["h_min_m"] == 1.0
+    assert s.terms["tau_s"] == pytest.approx(0.27)
+    assert s.terms["h_min_m"] == 1.0 and s.terms["brake_ramp_s"] == 0.2
+    assert sum(s.terms["latency_terms"].values()) == pytest.approx(s.terms["tau_s"])
     # the cap satisfies its own equation: D_b(v_max) = adjust(d_det) - overhang
     from synsimplex.safety.envelope import braking_distance
 
-    assert braking_distance(s.v_max_mps, 7.0, 0.11) == pytest.approx(s.terms["available_m"], rel=1e-3)
+    assert braking_distance(s.v_max_mps, 7.0, 0.27, 0.2) == pytest.approx(s.terms["available_m"], rel=1e-9)
+    assert s.terms["braking_distance_m"] == pytest.approx(s.terms["available_m"], rel=1e-9)
 
 
 # --- PS / M2S obstacle responses -------------------------------------------------------------------
@@ -169,12 +178,16 @@ def test_obstacle_behind_front_bumper_is_not_critical():
     assert out.level == "none" and not out.verified_obstacles[0].ahead
 
 
-def test_no_latch_decision_recomputed_every_tick():
+def test_without_latch_decision_recomputed_every_tick():
     fp = car(10.0)
-    lay = layer("ps", [fp])
+    lay = layer("ps", [fp], brake_latch_clear_frames=0)
     assert lay.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
     # the ML layer now sees the obstacle: the brake is released at once
     assert lay.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "none"
+    # with the latch (default): held although the ML layer now covers it (tests/safety/test_latch.py)
+    latched = layer("ps", [fp])
+    assert latched.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
+    assert latched.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "brake"
 
 
 # --- fail-safes -------------------------------------------------------------------------------
@@ -211,18 +224,23 @@ def test_detector_error_brakes():
         def detect(self, cloud):
             raise ValueError("cloud has NaN points")
 
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP), detector=Broken())
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP, h_min_m=None), detector=Broken())
     out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar error" and "NaN" in out.reason
 
 
-def test_time_must_not_decrease_and_ego_validated():
+def test_bad_time_and_ego_fail_safe_with_the_reason():
     lay = layer("ps", [])
-    lay.step(1.0, CLOUD, ego_state(), proposal())
-    with pytest.raises(ValueError, match="t_s"):
-        lay.step(0.5, CLOUD, ego_state(), proposal())
-    with pytest.raises(ValueError, match="speed_mps"):
-        layer("ps").step(0.0, CLOUD, ego_state(speed=math.nan), proposal())
+    assert lay.step(1.0, CLOUD, ego_state(), proposal()).level == "none"
+    out = lay.step(0.5, CLOUD, ego_state(), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad time" and "must not decrease" in out.reason
+    out = lay.step(math.nan, None, ego_state(), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad time" and "t_s" in out.reason
+    # the bad ticks did not advance the clock: 1.05 is still accepted
+    assert lay.step(1.05, None, ego_state(), proposal()).level == "none"
+    for bad in (ego_state(speed=math.nan), ego_state(speed=-1.0), ego_state(x=math.inf)):
+        out = layer("ps").step(0.0, CLOUD, bad, proposal())
+        assert out.control == EMERGENCY_BRAKE and out.fault == "bad ego state" and "EgoState." in out.reason
 
 
 def test_malformed_detection_is_ignored_not_trusted():
@@ -359,17 +377,18 @@ def test_s2m_speed_cap_in_ver():
 
 
 def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
-    far_side = car(15.0, y=8.0)  # zone 3
-    left = car(15.0, y=3.5)  # zone 2
+    far_side = car(20.0, y=8.0)  # zone 3
+    left = car(20.0, y=3.5)  # zone 2, not critical at 12 m/s (critical within 18.1 m)
     lay = layer("ss", [far_side, left])
     out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)))
     assert out.branch == "accepted" and out.level == "none"  # straight plan does not enter the left lane
     assert len(out.guardrails.keep_out) == 1  # only the zone-2 obstacle
     entering = proposal(plan=lane_change_plan(12.0))
     out = lay.step(0.05, None, ego_state(12.0), entering, recompute=lambda g: None)
-    # default fallback "response": the zone-2 car is not critical yet, so PS's own criterion
-    # accepts the ML control for this tick (the layer re-decides every tick)
-    assert out.branch == "fallback" and out.control == entering.control
+    # default fallback "response": the zone-2 car is not critical yet and the ML path keeps clear
+    # of it over the stopping horizon: a_safe = throttle release on that path (verified)
+    assert out.branch == "fallback" and out.control == Control(throttle=0.0, brake=entering.control.brake,
+                                                               steer=entering.control.steer)
     strict = layer("ss", [far_side, left], s2m_fallback="brake")
     out = strict.step(0.0, CLOUD, ego_state(12.0), entering, recompute=lambda g: None)
     assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
@@ -477,8 +496,10 @@ def test_s2m_fallback_in_band_before_critical():
     brake = layer("ss-s2m", [fp], s2m_fallback="brake").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
     assert not brake.critical and brake.branch == "fallback" and brake.control == EMERGENCY_BRAKE
     resp = layer("ss-s2m", [fp], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
-    # "response": nothing is critical yet, so the fallback is the PS decision = the ML control
-    assert resp.branch == "fallback" and resp.level == "none" and resp.control == Control(throttle=0.3)
+    # "response": nothing is critical yet; a_safe must itself pass Ver's criterion, so it is a
+    # throttle release on the ML path (never the ML control that just failed Ver) — a real override
+    assert resp.branch == "fallback" and resp.level == "throttle_release" and resp.control == Control(throttle=0.0)
+    assert resp.override and resp.decision.action.plan.path == ml.plan.path
     # ... and once critical it brakes like PS
     crit = layer("ss-s2m", [car(critical_distance(15.0) - 1.0)], s2m_fallback="response")
     assert crit.step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None).control == EMERGENCY_BRAKE
@@ -513,7 +534,7 @@ def test_broken_zone_policy_falls_back_to_ps():
             return ZoneAssignment((), True, "forgot")
 
     for policy in (Broken(), Short()):
-        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP),
+        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP, h_min_m=None),
                           detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy)
         out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
         assert out.level == "brake" and "PS fallback" in out.zones.reason
@@ -562,12 +583,13 @@ def test_validated_ver_path_decides_as_public_verify_plan(arch, v, fps, side, ml
     assert records[0] == records[1]
 
 
-def test_negative_front_overhang_still_rejected_by_the_braking_zone_check():
+def test_negative_front_overhang_fails_safe():
     from synsimplex.mission.types import EgoState
 
     ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=10.0, front_overhang_m=-0.5, lane_index=1)
-    with pytest.raises(ValueError, match="front_overhang_m must be >= 0"):
-        layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+    out = layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad ego state"
+    assert "front_overhang_m must be >= 0" in out.reason
 
 
 def test_polylines_are_the_exterior_rings_without_the_closing_vertex():
