@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 
@@ -159,8 +159,9 @@ class LidarDetector:
         return entry[1]
 
     def warmup(self) -> None:
-        """Run every kernel once on a small synthetic sweep (both ground methods)."""
-        warm_kernels()
+        """Run this detector's kernels once on a small synthetic sweep (its own ground method
+        only: a first run compiles, or loads from numba's cache, just what it will use)."""
+        warm_kernels((self.config.ground_method,))
 
     def detect(self, cloud: PointCloud | RangeImage) -> Detection:
         """Detect obstacles in one sweep (sensor frame). Raises ``PointCloudError`` on bad input.
@@ -219,8 +220,9 @@ class LidarDetector:
         return Detection(obstacles=obstacles, range_image=ri, ground=ground, labels=labels, timing_ms=timing)
 
 
-def warm_kernels() -> None:
-    """Compile (or load from numba's cache) every pipeline kernel once."""
+def warm_kernels(methods: Sequence[str] = METHODS) -> None:
+    """Compile (or load from numba's cache) the pipeline kernels of the given ground ``methods``
+    (default: all) once, for point clouds with and without a ring index."""
     spec = LidarSpec(
         name="warmup", beam_inclinations_rad=(0.05, 0.0, -0.1, -0.2), n_cols=16, mount_height_m=1.0, max_range_m=50.0
     )
@@ -232,7 +234,7 @@ def warm_kernels() -> None:
     xyz = np.vstack(pts).astype(np.float32)
     for ring in (None, np.repeat(np.arange(4), 16)):
         cloud = PointCloud(xyz=xyz, ring=ring, ring_order="top_down", source="warmup")
-        for method in METHODS:
+        for method in methods:
             LidarDetector(spec, DetectorConfig(ground_method=method, min_cluster_size=1)).detect(cloud)
 
 
