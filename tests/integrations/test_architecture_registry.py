@@ -16,6 +16,7 @@ from synsimplex.experiments import report
 from synsimplex.integrations import carla_agent, gym_shield
 from synsimplex.integrations.carla_agent import CarlaAgentError, CarlaShieldConfig
 from synsimplex.integrations.gym_shield import ShieldConfig, ShieldError
+from synsimplex.safety import config as safety_config
 from synsimplex.safety import layer
 from synsimplex.sim import metrics, scenarios
 
@@ -40,8 +41,8 @@ def test_registry_shape():
     [
         (gym_shield, "ARCHITECTURES", "SAFETY_ARCHITECTURES"),
         (carla_agent, "ARCHITECTURES", "SAFETY_ARCHITECTURES"),
-        pytest.param(layer, "SAFETY_ARCHITECTURES", "SAFETY_ARCHITECTURES", marks=PENDING),
-        pytest.param(layer, "_ARCH_FLAGS", "FLAGS", marks=PENDING),
+        (safety_config, "SAFETY_ARCHITECTURES", "SAFETY_ARCHITECTURES"),
+        (safety_config, "_ARCH_FLAGS", "FLAGS"),
         pytest.param(scenarios, "ARCHITECTURES", "ARCHITECTURES", marks=PENDING),
         pytest.param(metrics, "ARCHITECTURE_ORDER", "ARCHITECTURES", marks=PENDING),
         pytest.param(report, "ARCH_LABELS", "LABELS"),
@@ -54,8 +55,8 @@ def test_every_definition_site_is_the_registry_object(module, name, registry_nam
 @pytest.mark.parametrize(
     "module, name, registry_name",
     [
-        (layer, "SAFETY_ARCHITECTURES", "SAFETY_ARCHITECTURES"),
-        (layer, "_ARCH_FLAGS", "FLAGS"),
+        (safety_config, "SAFETY_ARCHITECTURES", "SAFETY_ARCHITECTURES"),
+        (safety_config, "_ARCH_FLAGS", "FLAGS"),
         (scenarios, "ARCHITECTURES", "ARCHITECTURES"),
         (metrics, "ARCHITECTURE_ORDER", "ARCHITECTURES"),
         (report, "ARCH_LABELS", "LABELS"),

@@ -18,13 +18,9 @@ from synsimplex.safety.envelope import (
     PS_COVERAGE_LIMIT,
 )
 
-SAFETY_ARCHITECTURES: tuple[str, ...] = ("ps", "ss-m2s", "ss-s2m", "ss")
-_ARCH_FLAGS: dict[str, tuple[bool, bool]] = {
-    "ps": (False, False),
-    "ss-m2s": (True, False),
-    "ss-s2m": (False, True),
-    "ss": (True, True),
-}
+# the architectures and their (use_lanes, use_s2m) flags are defined once, in synsimplex.architectures
+from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
+from synsimplex.architectures import SAFETY_ARCHITECTURES  # noqa: E402
 
 
 class SafetyConfigError(ValueError):
