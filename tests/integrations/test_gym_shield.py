@@ -155,7 +155,7 @@ def test_speed_cap_cancels_faster():
     _, info = env.reset(seed=0)
     ego = env.unwrapped.vehicle
     cap = env.speed_cap_mps()
-    assert 24.0 < cap < 26.0  # carla-64, 1.5 m obstacles: v_max_safe ≈ 25 m/s
+    assert 23.5 < cap < 25.5  # carla-64, 1.5 m obstacles, latency chain with highway-env's ideal brake: ≈ 24.6 m/s
     faster = env.unwrapped.action_type.actions_indexes["FASTER"]
     speeds = []
     for _ in range(10):
@@ -194,8 +194,9 @@ def test_s2m_accepts_a_lane_change_away_from_the_obstacle():
     # ss at 20 m/s: the parked car (face ≈ 47.75 m ahead, inside carla-64's ~54 m detection range
     # for 1.5 m) is beyond the braking zone (≈ 31 m) but inside the S2M band (+ 2 s · v) from the
     # first frame. IDLE straight at it fails Ver; Algorithm 1 falls back to the layer's own
-    # response (SafetyConfig.s2m_fallback = "response"): nothing yet, the brake once the car is
-    # critical. LANE_LEFT keeps out of its keep-out region, is accepted, and passes unbraked.
+    # response (SafetyConfig.s2m_fallback = "response"), itself verified: a throttle release
+    # before the car is critical (never the rejected ML control), the brake once it is.
+    # LANE_LEFT keeps out of its keep-out region, is accepted, and passes unbraked.
     def run(first_action: str):
         env = SynergisticSimplexShield(highway(), {"architecture": "ss"})
         env.reset(seed=0)
@@ -218,7 +219,7 @@ def test_s2m_accepts_a_lane_change_away_from_the_obstacle():
     assert sum(i["interventions"]["brake"] for i in infos) == 0
     assert not ego.crashed and ego.lane_index[2] == 0 and ego.position[0] > 0
     ego, infos = run("IDLE")
-    assert infos[0]["branch"] == "fallback" and infos[0]["level"] == "none"
+    assert infos[0]["branch"] == "fallback" and infos[0]["level"] == "throttle_release"
     assert not any(o["critical"] for o in infos[0]["obstacles"])
     assert any(i["level"] == "brake" for i in infos)
     assert not ego.crashed
@@ -231,7 +232,10 @@ def test_blind_idm_collides_without_the_shield_and_stops_with_it(example, seed):
     assert raw.hit_obstacle and raw.end == "collision"
     shielded = example.run_episode("idm-blind", seed, shield=True, duration_s=8.0)
     assert not shielded.collided and shielded.end == "stopped"
-    assert 0.0 < shielded.min_gap_m < 1.0  # stops close to the car: the envelope is not slack
+    # the latched brake stops once, at the margin the envelope keeps against highway-env's ideal
+    # brake: adjust(d) = 0.95 d - 0.1 plus the unused part of the latency chain (measured
+    # 5.7-6.6 m from ~20 m/s; it crept to 0.3-0.9 m while the brake pulsed, before the latch)
+    assert 0.0 < shielded.min_gap_m < 8.0
 
 
 @pytest.mark.parametrize("seed", [1, 2, 4])

@@ -140,11 +140,18 @@ class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper
         overrides = {"h_min_m": h_min, **cfg.safety}
         overrides.setdefault("lidar_period_s", self.frame_interval_s)
         overrides.setdefault("control_latency_s", cfg.control_latency_s + 0.5 * self.dt_s)
+        overrides.setdefault("control_period_s", self.dt_s)  # the layer decides once per simulation step
+        # highway-env applies the commanded acceleration in the same simulation step: no brake dead
+        # time or pressure ramp to budget (a plant with one sets these through ShieldConfig.safety)
+        overrides.setdefault("actuator_dead_time_s", 0.0)
+        overrides.setdefault("brake_ramp_s", 0.0)
         try:
             self.safety_config = SafetyConfig.for_architecture(cfg.architecture, a_brake_mps2=cfg.a_brake_mps2, **overrides)
         except SafetyConfigError as exc:
             raise ShieldError(f"ShieldConfig.safety: {exc}") from None
-        self.safety = SafetyLayer(self.lidar_spec, self.safety_config)
+        # clock=None: highway-env time is virtual, so the detector's wall time is not a frame age
+        # (the latency chain budgets the declared detection deadline instead; docs/safety.md)
+        self.safety = SafetyLayer(self.lidar_spec, self.safety_config, clock=None)
         self.last_step: SafetyStep | None = None
         self._rng = np.random.default_rng(cfg.seed)
         self._reset_state()
