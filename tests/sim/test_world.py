@@ -46,10 +46,13 @@ def test_full_throttle_is_limited_to_the_vehicle_capability():
     assert w.ego_state().accel_mps2 <= vp.max_accel_mps2 + 1e-12
 
 
+IDEAL_BRAKE = VehicleParams(brake_dead_time_s=0.0, brake_ramp_s=0.0)
+
+
 def test_full_brake_stops_in_exactly_the_guaranteed_distance_and_never_reverses():
-    # the safety layer's guarantee assumes d = v^2 / (2 a_brake); explicit Euler would overshoot by ~v dt / 2
+    # an ideal brake stops in d = v^2 / (2 a_brake); explicit Euler would overshoot by ~v dt / 2
     for v0 in (3.0, 13.7, 25.0):
-        w = make_world(speed=v0)
+        w = make_world(speed=v0, vehicle=IDEAL_BRAKE)
         x0 = w.ego_state().x_m
         drive(w, Control(brake=1.0), v0 / 7.0 + 1.0)
         e = w.ego_state()
@@ -59,6 +62,69 @@ def test_full_brake_stops_in_exactly_the_guaranteed_distance_and_never_reverses(
         drive(w, Control(brake=1.0), 1.0)  # stays put: speed never negative
         drive(w, Control(), 1.0)
         assert w.ego_state().x_m == x_stop and w.ego_state().speed_mps == 0.0
+
+
+def _stop_distance_closed_form(v: float, a: float, td: float, tr: float) -> float:
+    """Independent oracle: distance to standstill for dead time td, then deceleration rising
+    linearly from 0 to a over tr, then a (no coast), from speed v (m/s); derived by hand."""
+    if v <= a * tr / 2:  # stops during the ramp: v = a t^2 / (2 tr) at t = sqrt(2 v tr / a)
+        t = math.sqrt(2 * v * tr / a)
+        return v * td + v * t - a * t ** 3 / (6 * tr)
+    return v * td + v * tr - a * tr ** 2 / 6 + (v - a * tr / 2) ** 2 / (2 * a)
+
+
+@settings(max_examples=40, deadline=None)
+@given(v0=st.floats(0.5, 35.0), td=st.floats(0.0, 0.4), tr=st.floats(0.0, 0.5), dt=st.sampled_from([0.05, 0.02, 0.1]))
+def test_brake_actuator_stopping_distance_is_the_closed_form_of_dead_time_plus_ramp(v0, td, tr, dt):
+    vp = VehicleParams(coast_decel_mps2=0.0, brake_dead_time_s=td, brake_ramp_s=tr)
+    w = make_world(speed=v0, vehicle=vp, dt_s=dt, route_length_m=400.0)
+    x0 = w.ego_state().x_m
+    drive(w, Control(brake=1.0), td + tr + v0 / 7.0 + 1.0)
+    assert w.ego_state().speed_mps == 0.0
+    assert w.ego_state().x_m - x0 == pytest.approx(_stop_distance_closed_form(v0, 7.0, td, tr), abs=1e-9)
+
+
+def test_brake_actuator_dead_time_ramp_rate_and_release():
+    vp = VehicleParams(coast_decel_mps2=0.0)  # defaults: 0.1 s dead time, 0.2 s ramp
+    assert (vp.brake_dead_time_s, vp.brake_ramp_s) == (0.1, 0.2)
+    w = make_world(speed=20.0, vehicle=vp)
+    speeds = [w.ego_state().speed_mps]
+    for _ in range(8):
+        w.apply(Control(brake=1.0))
+        w.step()
+        speeds.append(w.ego_state().speed_mps)
+    decel = [(a - b) / 0.05 for a, b in zip(speeds, speeds[1:])]
+    assert decel[0] == 0.0 and decel[1] == 0.0  # dead time: the first 0.1 s brake nothing
+    assert all(d2 >= d1 - 1e-12 for d1, d2 in zip(decel, decel[1:]))  # builds up, never jumps down
+    assert all(d2 - d1 <= 7.0 / 0.2 * 0.05 + 1e-9 for d1, d2 in zip(decel, decel[1:]))  # jerk-limited
+    assert decel[-1] == pytest.approx(7.0) and w.brake_decel_mps2 == 7.0  # full after 0.3 s
+    w.apply(Control(brake=0.5))  # a lower command: at once
+    w.step()
+    assert w.brake_decel_mps2 == 3.5
+    w.apply(Control())  # full release ...
+    w.step()
+    v = w.ego_state().speed_mps
+    w.apply(Control(brake=1.0))  # ... so the next application pays the dead time again
+    w.step()
+    assert w.ego_state().speed_mps == v and w.brake_decel_mps2 == 0.0
+
+
+def test_an_ideal_brake_is_the_constant_deceleration_arithmetic():
+    a, b = make_world(speed=17.0, vehicle=IDEAL_BRAKE), make_world(speed=17.0, vehicle=IDEAL_BRAKE)
+    for k in range(40):
+        c = Control(throttle=0.3 if k < 5 else 0.0, brake=0.0 if k < 5 else 0.6)
+        a.apply(c)
+        a.step()
+        b.ego.act({"acceleration": b.config.vehicle.acceleration(c, float(b.ego.speed)), "steering": 0.0})
+        b.road.step(b.config.dt_s)
+        assert (a.ego_state().x_m, a.ego_state().speed_mps) == (b.ego_state().x_m, b.ego_state().speed_mps)
+
+
+@pytest.mark.parametrize("name", ["brake_dead_time_s", "brake_ramp_s"])
+def test_bad_brake_actuator_values_name_the_field(name):
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(WorldError, match=f"VehicleParams.{name}"):
+            VehicleParams(**{name: bad})
 
 
 def test_coasting_decelerates_but_stops_at_zero():

@@ -180,6 +180,9 @@ class VehicleConfig(_Model):
     coast_decel_mps2: float = Field(0.5, ge=0.0)
     max_steer_rad: float = Field(0.6, gt=0.0, lt=math.pi / 2)
     max_speed_mps: float = Field(40.0, gt=0.0)
+    #: brake actuator (sim/world.py BrakeActuator; docs/simulator.md "Brake actuator")
+    brake_dead_time_s: float = Field(0.1, ge=0.0, le=2.0)
+    brake_ramp_s: float = Field(0.2, ge=0.0, le=2.0)
 
     def params(self) -> VehicleParams:
         return VehicleParams(**self.model_dump())
@@ -358,12 +361,23 @@ class ScenarioConfig(_Model):
         return 0.5 * self.ego.vehicle.length_m - self.lidar.x_offset_m
 
     def safety_overrides(self) -> dict[str, Any]:
-        """``safety`` fields for :meth:`SafetyConfig.for_architecture`."""
-        return dict(self.safety)
+        """``safety`` fields for :meth:`SafetyConfig.for_architecture`: the set-up's own timing
+        (``control_period_s`` = ``sim.dt_s``; the brake actuator's ``actuator_dead_time_s`` and
+        ``brake_ramp_s`` from ``ego.vehicle``, the layer's assumption = the vehicle's), then the
+        scenario's ``safety`` section, which wins (a mutant that lets the layer assume an ideal
+        brake sets them there). A field the installed SafetyConfig does not have is left out."""
+        vehicle = self.ego.vehicle
+        timing = {"control_period_s": self.sim.dt_s, "actuator_dead_time_s": vehicle.brake_dead_time_s,
+                  "brake_ramp_s": vehicle.brake_ramp_s}
+        merged = {**timing, **self.safety}
+        known = _safety_config_fields()
+        if all(k in known for k in timing):
+            return merged
+        return _fold_timing_into_latency(merged, known)
 
     def safe_speed(self) -> Any:
         """v_max_safe of this set-up (a ``SafeSpeed`` with its terms, or a float if capped explicitly)."""
-        return _safe_speed(self.lidar_spec(), tuple(sorted(self.safety.items(), key=lambda kv: kv[0])),
+        return _safe_speed(self.lidar_spec(), tuple(sorted(self.safety_overrides().items(), key=lambda kv: kv[0])),
                            self.front_overhang_m())
 
     def v_max_safe_mps(self) -> float:
@@ -446,6 +460,32 @@ class ScenarioInstance:
 def _lidar_spec(sensor: str, mount_height_m: float | None, rate_hz: float) -> LidarSpec:
     spec = get_sensor(sensor, mount_height_m=mount_height_m)
     return spec.with_(rotation_hz=float(rate_hz))
+
+
+def _fold_timing_into_latency(merged: dict[str, Any], known: frozenset[str]) -> dict[str, Any]:
+    """For a SafetyConfig without the separate timing fields: the control period, the dead time and
+    half the ramp added to ``control_latency_s``. An ideal brake ``td + tr / 2`` s late stops
+    ``a tr² / 24`` m *later* than the real profile (dead time ``td``, linear ramp ``tr`` to ``a``):
+    ``v td + v tr - a tr²/6 + (v - a tr/2)²/(2a) = v²/(2a) + v (td + tr/2) - a tr²/24``, so the fold is
+    conservative."""
+    from synsimplex.safety.envelope import PS_CONTROL_LATENCY_S
+
+    out = {k: v for k, v in merged.items() if k in known or k not in ("control_period_s", "actuator_dead_time_s",
+                                                                       "brake_ramp_s")}
+    extra = (float(merged.get("control_period_s", 0.0)) + float(merged.get("actuator_dead_time_s", 0.0))
+             + 0.5 * float(merged.get("brake_ramp_s", 0.0)))
+    out["control_latency_s"] = float(merged.get("control_latency_s", PS_CONTROL_LATENCY_S)) + extra
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _safety_config_fields() -> frozenset[str]:
+    """Field names of the installed :class:`SafetyConfig`."""
+    import dataclasses
+
+    from synsimplex.safety.layer import SafetyConfig
+
+    return frozenset(f.name for f in dataclasses.fields(SafetyConfig))
 
 
 @functools.lru_cache(maxsize=64)
