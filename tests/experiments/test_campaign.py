@@ -206,3 +206,85 @@ def test_any_cut_keeps_exactly_the_complete_lines(data):
         recs = run_many(tasks, out=out, jobs=1, episode_fn=fake_episode, warm=False)
         assert sorted(r["key"] for r in lines(out)) == sorted(t.key for t in tasks)
         assert len(recs) == 6
+
+
+# ----------------------------------------------------------------------------------------------
+# One writer per folder, one spec per folder, workers die with the driver (issue 11).
+
+
+def test_a_second_writer_of_a_campaign_folder_is_refused_until_the_first_ends(tmp_path):
+    from synsimplex.experiments.campaign import CampaignFolder
+
+    with CampaignFolder(tmp_path / "c", "a" * 64):
+        with pytest.raises(CampaignError, match=r"being written by another campaign \(pid %d" % os.getpid()):
+            with CampaignFolder(tmp_path / "c", "a" * 64):
+                pass
+    with CampaignFolder(tmp_path / "c", "a" * 64):  # released on exit
+        pass
+
+
+def test_the_campaign_command_refuses_a_concurrent_writer_and_a_different_spec(tmp_path, monkeypatch, capsys):
+    from synsimplex.cli import main
+    from synsimplex.experiments.campaign import CampaignFolder, load_campaign_spec
+
+    monkeypatch.chdir(REPO)
+    spec_path = "examples/campaigns/in_envelope_ss.yaml"
+    digest = load_campaign_spec(spec_path).digest()
+    out = tmp_path / "c"
+    with CampaignFolder(out, digest):  # another writer holds the folder
+        assert main(["campaign", spec_path, "--out", str(out), "--episodes", "1"]) == 2
+    assert "being written by another campaign" in capsys.readouterr().err
+    assert (out / "spec.digest").read_text().strip() == digest
+    other = load_campaign_spec("examples/campaigns/falsify_out_of_envelope.yaml").digest()
+    with pytest.raises(CampaignError, match="holds another campaign"):
+        with CampaignFolder(out, other):
+            pass
+    # the episode count, jobs and executor do not change episodes: the same folder resumes
+    assert load_campaign_spec(spec_path, episodes=7, jobs=1).digest() == digest
+    assert not (out / "records.jsonl").exists()
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")  # a zombie has ended (nobody may reap it in a container)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_workers_and_the_resource_tracker_die_with_the_driver(tmp_path, sig):
+    env = {**os.environ, "FAKE_EPISODE_SLEEP_S": "60", "PYTHONPATH": f"{REPO / 'src'}{os.pathsep}{REPO}"}
+    driver = subprocess.Popen([sys.executable, "-m", "tests.experiments.fake_runner", str(tmp_path / "r.jsonl"), "4", "2"],
+                              cwd=REPO, env=env)
+    try:
+        deadline = time.monotonic() + 90
+        while len(kids := [k for k in _children(driver.pid) if _alive(k)]) < 3:  # 2 workers + resource tracker
+            assert time.monotonic() < deadline, f"driver started only {kids}"
+            assert driver.poll() is None
+            time.sleep(0.2)
+        time.sleep(1.0)  # the workers are in their 60 s episodes
+        driver.send_signal(sig)
+        driver.wait(timeout=10)
+        deadline = time.monotonic() + 20  # well below the 60 s episode: only the parent-death signal ends them
+        while alive := [k for k in kids if _alive(k)]:
+            assert time.monotonic() < deadline, f"orphans still running after the driver died: {alive}"
+            time.sleep(0.2)
+    finally:
+        if driver.poll() is None:
+            driver.kill()

@@ -71,6 +71,14 @@ def test_safety_layer_stops_before_the_missed_obstacle(exp1):
     assert r.trace["distance_to_obstacle"][-1] > 0.0
     i = r.trace["level"].index("brake")
     assert r.trace["brake"][i] == 1.0 and r.trace["throttle"][i] == 0.0
+    # real overrides: ticks where the applied control is not the ML's own (issue 10.5)
+    n = len(r.trace["t"])
+    assert r.control_overridden + r.control_passed_through == n
+    assert r.control_overridden >= r.interventions["brake"] > 0
+    rec = r.to_record()
+    assert (rec["control_overridden"], rec["control_passed_through"]) == (r.control_overridden, r.control_passed_through)
+    ml = run_episode(exp1, "ml", 1, trace=False)
+    assert ml.control_overridden == 0 and ml.control_passed_through > 0
 
 
 @pytest.mark.parametrize("fault", ["replay", "drop"])

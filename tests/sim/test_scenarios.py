@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,8 @@ def test_shipped_scenarios_load_as_the_paper_set_up(name):
     assert sc.preset == "paper" and sc.rate_hz == 2.0 and sc.lidar.sensor == "carla-64"
     inst = sc.sample(0)
     assert inst.cruise_speed_mps > inst.v_max_safe_mps  # the paper: the ML layer drives above v_max_safe
-    assert inst.v_max_terms["tau_s"] == pytest.approx(0.5 + 0.01)
+    # τ covers at least the frame period, the control period and the brake's dead time (issue 10.1)
+    assert inst.v_max_terms["tau_s"] >= 0.5 + 0.05 + 0.1 - 1e-9
     assert inst.world_config.lidar.spec.rotation_hz == 2.0
     assert set(SHIPPED) <= set(scenario_names())
 
@@ -169,6 +171,49 @@ def test_in_envelope_flag():
     small = load_scenario("exp1_in_lane", {"preset": "default", "ego.cruise_speed_mps": "15",
                                            "obstacles.0.kind": "motorcycle"})
     assert not small.sample(0).in_envelope  # narrower than the 1.8 m the guarantee assumes
+
+
+def test_in_envelope_uses_the_computed_v_max_safe_never_a_user_cap():
+    base = {"preset": "default", "ego.cruise_speed_mps": "35"}
+    plain = load_scenario("exp1_in_lane", base).sample(0)
+    capped = load_scenario("exp1_in_lane", {**base, "safety.speed_cap_mps": "40"}).sample(0)
+    assert capped.v_max_safe_mps == plain.v_max_safe_mps < 35.0  # computed, the cap left out
+    assert capped.user_speed_cap_mps == 40.0 and plain.user_speed_cap_mps is None
+    assert not capped.in_envelope
+    # a cap below the computed v_max_safe does not widen the envelope either
+    slow = load_scenario("exp1_in_lane", {"preset": "default", "ego.cruise_speed_mps": "12", "safety.speed_cap_mps": "5"})
+    assert slow.sample(0).in_envelope and slow.sample(0).v_max_safe_mps > 12.0
+
+
+@pytest.mark.parametrize("lidar, healthy", [({}, True), ({"lidar.dropout": "0.9"}, False), ({"lidar.dropout": "0.01"}, False),
+                                           ({"lidar.noise_std_m": "5"}, False)])
+def test_sensor_health_is_part_of_the_envelope(lidar, healthy):
+    sc = load_scenario("exp1_in_lane", {"preset": "default", "ego.cruise_speed_mps": "15", **lidar})
+    assert sc.sensor_healthy is healthy and sc.sample(0).in_envelope is healthy
+    assert sc.lidar.noise_std_m <= sc.range_noise_model_m() or not healthy
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"ego.cruise_speed_mps": "100"}, "ego.cruise_speed_mps can be 100.0 m/s, above ego.vehicle.max_speed_mps = 40.0"),
+    ({"ego.initial_speed_mps": "41"}, "ego.initial_speed_mps can be 41.0 m/s"),
+    ({"mission.nosuch": "1"}, "mission: unknown key 'nosuch'"),
+    ({"mission.planner.nosuch": "1"}, "mission.planner: unknown key 'nosuch'"),
+    ({"ego.vehicle.brake_ramp_s": "-1"}, "ego.vehicle.brake_ramp_s"),
+])
+def test_what_the_world_or_the_ml_layer_would_refuse_mid_run_is_refused_at_load(overrides, message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_scenario("exp1_in_lane", {"preset": "default", **overrides})
+
+
+def test_scenario_files_reject_duplicate_keys_and_deep_nesting(tmp_path):
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("name: a\nname: b\nexperiment: x\n")
+    with pytest.raises(ScenarioError, match="duplicate key 'name'"):
+        load_scenario(dup)
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("name: a\nexperiment: x\nmission: " + "[" * 3000 + "]" * 3000 + "\n")
+    with pytest.raises(ScenarioError, match="nested more than 32 levels deep"):
+        load_scenario(deep)
 
 
 @settings(max_examples=60, deadline=None)

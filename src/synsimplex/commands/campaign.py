@@ -8,7 +8,9 @@ docs/experiments.md), runs each under every listed architecture, appends one fsy
 per finished episode to ``DIR/records.jsonl`` (a restart skips finished episodes), then writes
 ``DIR/summary.json``, ``DIR/summary.md`` (in-envelope vs out-of-envelope, every collision with its
 ``synsimplex run`` reproduce command) and ``DIR/runs.csv``. Exit 0 when no episode inside the
-envelope collided under a safety-backed architecture (ps, ss-*), 1 otherwise, 2 on bad input.
+envelope collided under a safety-backed architecture (ps, ss-*), 1 otherwise, 2 on bad input
+(including a folder that cannot be written, one another campaign is writing, or one that holds
+another spec's records: experiments/campaign.py CampaignFolder).
 """
 
 from __future__ import annotations
@@ -38,23 +40,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.commands import fail
+    from synsimplex.experiments.campaign import MAX_EPISODES
 
-    if args.episodes is not None and args.episodes < 1:
-        return fail(f"--episodes must be >= 1, got {args.episodes}")
+    if args.episodes is not None and not 1 <= args.episodes <= MAX_EPISODES:
+        return fail(f"--episodes must be in [1, {MAX_EPISODES}], got {args.episodes}")
     if args.jobs is not None and args.jobs < 1:
         return fail(f"--jobs must be >= 1, got {args.jobs}")
 
-    from synsimplex.experiments.campaign import (
-        CampaignError,
-        atomic_write_text,
-        default_jobs,
-        load_campaign_spec,
-        progress_bar,
-        run_many,
-    )
-    from synsimplex.experiments.report import campaign_md, write_campaign_report
+    from synsimplex.experiments.campaign import CampaignError, CampaignFolder, load_campaign_spec
 
-    t0 = time.perf_counter()
     try:
         spec = load_campaign_spec(args.spec, jobs=args.jobs, executor=args.executor, address=args.address,
                                   episodes=args.episodes)
@@ -65,6 +59,21 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         return fail(f"--out {str(out)!r} exists and is not a folder")
+    try:
+        with CampaignFolder(out, spec.digest()):  # one writer, one spec per folder
+            return _run_locked(args, spec, tasks, out)
+    except CampaignError as exc:
+        return fail(str(exc))
+    except OSError as exc:
+        return fail(f"--out {str(out)!r}: cannot write: {exc.strerror or exc}")
+
+
+def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
+    from synsimplex.commands import fail
+    from synsimplex.experiments.campaign import CampaignError, atomic_write_text, default_jobs, progress_bar, run_many
+    from synsimplex.experiments.report import campaign_md, campaign_summary, write_campaign_report
+
+    t0 = time.perf_counter()
     jobs = spec.jobs or default_jobs()
     try:
         with progress_bar(len(tasks), spec.name) as progress:
@@ -96,12 +105,33 @@ def _run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.markdown import Markdown
 
-    from synsimplex.experiments.report import campaign_summary
-
     summary = campaign_summary(records, meta)
-    Console(width=140).print(Markdown(campaign_md(summary)))
+    console = Console(width=140)
+    console.print(Markdown(campaign_md(summary)))
+    for line in end_reason_lines(records):
+        console.print(line, highlight=False)
     unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}
     if unsafe:
         print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
         return 1
     return 0
+
+
+def end_reason_lines(records: list[dict]) -> list[str]:
+    """How the episodes ended, per architecture (passed / stopped / completed / collision / timeout),
+    and, when some ended ``passed``, why RCR and TC read 0 / N/A (issue 13)."""
+    from synsimplex.sim.runner import END_REASONS
+
+    by_arch: dict[str, dict[str, int]] = {}
+    for r in records:
+        reasons = by_arch.setdefault(str(r.get("architecture")), {})
+        reasons[str(r.get("end_reason"))] = reasons.get(str(r.get("end_reason")), 0) + 1
+    lines = ["end of episode, per architecture:"]
+    for arch, reasons in by_arch.items():
+        order = [k for k in END_REASONS if k in reasons] + sorted(k for k in reasons if k not in END_REASONS)
+        lines.append(f"  {arch}: " + ", ".join(f"{k} {reasons[k]}" for k in order))
+    if any("passed" in reasons for reasons in by_arch.values()):
+        lines.append("  note: 'passed' episodes (sim.end_when_passed) end once every obstacle is behind the ego, "
+                     "before the route end; RCR and TC count completed routes only, so RCR 0.00 / TC N/A here "
+                     "is expected and not a failure — read passed (drove by) vs stopped (braked to standstill).")
+    return lines

@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--arch", required=True, metavar="ARCH", help="ml | ps | ss-m2s | ss-s2m | ss")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario field (repeatable), e.g. --set ego_speed_mps=12")
+                   help="override a scenario field (repeatable), e.g. --set ego.cruise_speed_mps=12 --set obstacles.0.kind=truck")
     p.add_argument("--trace", metavar="OUT.json", help="write the per-tick trace as JSON")
     p.add_argument("--gif", metavar="OUT.gif", help="render the episode with highway-env and write a GIF")
     p.add_argument("--fps", type=float, default=10.0, help="GIF frame rate (default 10)")
@@ -67,33 +67,62 @@ def _run(args: argparse.Namespace) -> int:
         config = load_scenario(args.scenario, dict(overrides) if overrides else None)
     except (ValueError, KeyError, FileNotFoundError, OSError) as exc:
         return fail(f"--scenario {args.scenario!r}: {exc}")
+    for flag, target in (("--trace", args.trace), ("--gif", args.gif)):
+        problem = _unwritable(target) if target else None
+        if problem:
+            return fail(f"{flag} {target!r}: {problem}")
 
     import time
 
     from synsimplex.sim.runner import run_episode
 
+    from synsimplex.sim.runner import RunnerError
+    from synsimplex.sim.world import WorldError
+
     t0 = time.perf_counter()
-    result = run_episode(config, args.arch, args.seed, trace=bool(args.trace), render=bool(args.gif))
+    try:
+        result = run_episode(config, args.arch, args.seed, trace=bool(args.trace), render=bool(args.gif))
+    except (WorldError, RunnerError) as exc:  # load_scenario checks these first; a set-up it missed
+        return fail(f"--scenario {args.scenario!r}: {exc}")
     wall = time.perf_counter() - t0
     task = EpisodeTask(str(getattr(result, "experiment", "") or args.scenario), args.scenario, args.arch, args.seed,
                        tuple(overrides))
     record = finish_record(task, dict(result.to_record()), wall)
 
-    if args.trace:
-        atomic_write_text(_path(args.trace), json.dumps(trace_payload(task, result), default=_json_default))
-    if args.gif:
-        from synsimplex.experiments.report import write_gif
+    try:
+        if args.trace:
+            atomic_write_text(_path(args.trace), json.dumps(trace_payload(task, result), default=_json_default))
+        if args.gif:
+            from synsimplex.experiments.report import write_gif
 
-        frames = getattr(result, "frames", None) or []
-        if not frames:
-            return fail("--gif: the episode produced no frames (is highway-env rendering available?)", 1)
-        write_gif(frames, _path(args.gif), fps=args.fps)
+            frames = getattr(result, "frames", None) or []
+            if not frames:
+                return fail("--gif: the episode produced no frames (is highway-env rendering available?)", 1)
+            write_gif(frames, _path(args.gif), fps=args.fps)
+    except OSError as exc:  # disk full, read-only file system, permissions
+        return fail(f"cannot write {exc.filename or args.trace or args.gif!r}: {exc.strerror or exc}")
 
     if args.json:
         print(json.dumps(record, indent=1, default=_json_default))
     else:
         _print_record(record, args)
     return 0
+
+
+def _unwritable(target: str) -> str | None:
+    """Why ``target`` cannot be written (None if it can): a folder, a missing or read-only parent."""
+    import os
+    from pathlib import Path
+
+    path = Path(target)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        return "is a folder"
+    if not parent.is_dir():
+        return f"folder {str(parent)!r} does not exist"
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        return "not writable (permission denied or read-only file system)"
+    return None
 
 
 def _path(text: str):

@@ -213,6 +213,73 @@ class RecordStore:
             self._fh = None
 
 
+class CampaignFolder:
+    """One writer per campaign folder, and one spec per folder (issue 11), as a context manager.
+
+    Entering creates the folder, takes an exclusive non-blocking ``flock`` on ``DIR/.writer.lock``
+    (held until exit; the kernel drops it when the process dies, ``kill -9`` included, so a stale
+    lock never blocks a restart) and compares the spec's digest with ``DIR/spec.digest`` (written
+    on first use): a second writer, a different spec, or a folder that cannot be written is a
+    :class:`CampaignError` naming the folder, before anything is written.
+    """
+
+    LOCK_NAME = ".writer.lock"
+    DIGEST_NAME = "spec.digest"
+
+    def __init__(self, folder: Path | str, spec_digest: str | None = None) -> None:
+        self.folder = Path(folder)
+        self.spec_digest = spec_digest
+        self._fh = None
+
+    def __enter__(self) -> "CampaignFolder":
+        import fcntl
+
+        lock = self.folder / self.LOCK_NAME
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self._fh = open(lock, "a+")
+        except OSError as exc:
+            raise CampaignError(f"--out {str(self.folder)!r}: cannot write there: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._fh.seek(0)
+            holder = self._fh.read().strip() or "?"
+            self._fh.close()
+            self._fh = None
+            raise CampaignError(f"--out {str(self.folder)!r} is being written by another campaign (pid {holder}; "
+                                f"lock {lock}); wait for it or choose another --out") from None
+        try:
+            self._fh.seek(0)
+            self._fh.truncate()
+            self._fh.write(f"{os.getpid()}\n")
+            self._fh.flush()
+            self._check_digest()
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def _check_digest(self) -> None:
+        if self.spec_digest is None:
+            return
+        path = self.folder / self.DIGEST_NAME
+        try:
+            stored = path.read_text(encoding="utf-8").strip() if path.exists() else None
+            if stored is None:
+                atomic_write_text(path, self.spec_digest + "\n")
+        except OSError as exc:
+            raise CampaignError(f"--out {str(self.folder)!r}: cannot write there: {exc.strerror or exc}") from None
+        if stored is not None and stored != self.spec_digest:
+            raise CampaignError(f"--out {str(self.folder)!r} holds another campaign (spec digest {stored[:12]}, this "
+                                f"spec {self.spec_digest[:12]}): its records would mix; choose another --out")
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._fh is not None:
+            self._fh.close()  # closing the file releases the flock
+            self._fh = None
+
+
 def _json_default(obj: Any) -> Any:
     try:
         import numpy as np
@@ -354,7 +421,39 @@ def warm_up() -> None:
     run_episode(config, "ss", 0, trace=False)
 
 
-def _worker_init(warm: bool) -> None:
+def die_with_parent(parent_pid: int) -> None:
+    """Make this worker process end when its driver ends, however the driver ends (``kill -9``
+    included; issue 11): on Linux the kernel's parent-death signal (``prctl(PR_SET_PDEATHSIG,
+    SIGKILL)``), elsewhere a daemon thread that polls the parent pid once a second. A driver that
+    died before this call is noticed at once. With every worker gone the multiprocessing resource
+    tracker sees its pipe close and exits too."""
+    import signal
+    import sys
+    import threading
+
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    if not armed:
+        def watch() -> None:
+            while os.getppid() == parent_pid:
+                time.sleep(1.0)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _worker_init(warm: bool, parent_pid: int | None = None) -> None:
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
     os.environ.setdefault("MPLBACKEND", "Agg")
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     if warm:
@@ -521,7 +620,7 @@ def _pool_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None) -> dict
 def _run_pool(todo, fn, trace_dir, finished, jobs, warm) -> None:
     ctx = mp.get_context("spawn")
     pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
-                                  initializer=_worker_init, initargs=(warm,))
+                                  initializer=_worker_init, initargs=(warm, os.getpid()))
     try:
         futures = {pool.submit(_pool_call, fn, task, trace_dir): task for task in todo}
         for fut in cf.as_completed(futures):
@@ -721,6 +820,14 @@ def _one_of(value: list[str] | None, known: Sequence[str], what: str) -> list[st
     return value
 
 
+#: most draws a campaign may have: tasks are built (and every draw validated) before the first
+#: episode runs, so the bound is checked before anything is allocated (10x the 10,000-draw run)
+MAX_EPISODES = 100_000
+
+#: spec fields that do not change any episode: a folder may be resumed with other values
+_DIGEST_EXCLUDED = frozenset({"episodes", "jobs", "executor", "address"})
+
+
 class CampaignSpec(BaseModel):
     """A randomized falsification campaign (examples/campaigns/*.yaml; docs/experiments.md).
 
@@ -734,7 +841,7 @@ class CampaignSpec(BaseModel):
 
     name: str = Field(default="campaign", min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
     scenario: str = Field(min_length=1)
-    episodes: int = Field(gt=0)
+    episodes: int = Field(gt=0, le=MAX_EPISODES)
     seed: int = Field(default=0, ge=0)
     architectures: list[str] = Field(min_length=1)
     ranges: Ranges = Ranges()
@@ -774,6 +881,12 @@ class CampaignSpec(BaseModel):
         if self.address is not None and self.executor != "ray":
             raise ValueError(f"address {self.address!r} needs executor 'ray' (got {self.executor!r})")
         return self
+
+    def digest(self) -> str:
+        """SHA-256 of the spec without the fields that do not change episodes (episode count,
+        jobs, executor, address): a folder's records belong to one digest (:class:`CampaignFolder`)."""
+        payload = json.dumps(self.model_dump(mode="json", exclude=set(_DIGEST_EXCLUDED)), sort_keys=True)
+        return hashlib.sha256(payload.encode()).hexdigest()
 
     def draw(self, i: int) -> list[tuple[str, str]]:
         """The ``--set`` overrides of draw ``i``: fixed ``set`` entries first, then the ranges and
@@ -827,13 +940,19 @@ def load_campaign_spec(path: Path | str, **overrides: Any) -> CampaignSpec:
     (the CLI's --jobs, --executor, --address). Raises CampaignError naming the field."""
     import yaml
 
+    from synsimplex.sim.scenarios import strict_yaml_load
+
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = strict_yaml_load(path.read_text())
     except FileNotFoundError:
         raise CampaignError(f"campaign spec {str(path)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CampaignError(f"campaign spec {str(path)!r} cannot be read: {exc}") from None
     except yaml.YAMLError as exc:
         raise CampaignError(f"campaign spec {str(path)!r} is not valid YAML: {exc}") from None
+    except ValueError as exc:
+        raise CampaignError(f"campaign spec {str(path)!r}: {exc}") from None
     if not isinstance(data, dict):
         raise CampaignError(f"campaign spec {str(path)!r} must be a mapping, got {type(data).__name__}")
     data.update({k: v for k, v in overrides.items() if v is not None})

@@ -76,6 +76,10 @@ class EpisodeResult:
         occurred: per level, whether it occurred at least once.
         ml_faults: ticks at which the ML layer raised or returned no Proposal.
         wall_s: wall-clock time of the episode, s.
+        control_overridden: control ticks where the applied control differs from the ML layer's
+            own (or the ML layer gave none): the safety layer's *real* overrides (issue 10.5),
+            whatever its level or Algorithm 1 branch says; 0 for ``ml``.
+        control_passed_through: control ticks where the ML layer's own control was applied.
         timing_s: wall time by part, s: ``setup`` (scene, nominal record, layers), ``lidar``
             (ray casting), ``world`` (observe + step), ``mission``, ``safety``, ``trace``, ``render``.
     """
@@ -97,6 +101,8 @@ class EpisodeResult:
     ml_faults: int = 0
     wall_s: float = 0.0
     timing_s: dict[str, float] = field(default_factory=dict)
+    control_overridden: int = 0
+    control_passed_through: int = 0
 
     def to_record(self) -> dict:
         """Flat row for runs.csv / campaign records: the scalar fields, ``interventions_<level>``,
@@ -111,6 +117,8 @@ class EpisodeResult:
             "time_s": round(float(self.time_s), 6),
             "end_reason": self.end_reason,
             "ml_faults": self.ml_faults,
+            "control_overridden": int(self.control_overridden),
+            "control_passed_through": int(self.control_passed_through),
         }
         for level in INTERVENTION_LEVELS:
             rec[f"interventions_{level}"] = int(self.interventions.get(level, 0))
@@ -261,7 +269,9 @@ def episode_params(instance: ScenarioInstance) -> dict:
         "sensor": sc.lidar.sensor,
         "lidar_rate_hz": sc.rate_hz,
         "fault": sc.fault.type,
-        "v_max_safe_mps": instance.v_max_safe_mps,
+        "v_max_safe_mps": instance.v_max_safe_mps,  # computed (issue 11), never the user cap below
+        "speed_cap_mps": instance.user_speed_cap_mps,
+        "sensor_healthy": instance.sensor_healthy,
         "in_envelope": instance.in_envelope,
         "cruise_exceeds_v_max_safe": instance.cruise_speed_mps > instance.v_max_safe_mps,
     })
@@ -310,6 +320,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
     rows: dict[str, list] | None = {k: [] for k in TRACE_FIELDS} if trace else None
     frames: list | None = [] if render else None
     ml_faults = 0
+    overridden = passed_through = 0
     braked = False
     last_control = Control()
     end_reason = "timeout"
@@ -363,6 +374,10 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
             unseen, critical, cap = len(step.unseen), len(step.critical), step.speed_cap_mps
             if level == "brake":
                 braked = True
+        if proposal is not None and control == proposal.control:
+            passed_through += 1
+        elif safety is not None:
+            overridden += 1
         last_control = control
         t4 = clock()
         timing["safety"] += t4 - t3
@@ -413,6 +428,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
         interventions=interventions, branches=branches if safety is not None else {k: 0 for k in BRANCHES},
         params=episode_params(inst), trace=rows, frames=frames, occurred=occurred, ml_faults=ml_faults,
         wall_s=time.perf_counter() - wall0, timing_s=timing,
+        control_overridden=overridden, control_passed_through=passed_through,
     )
 
 

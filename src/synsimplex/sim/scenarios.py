@@ -376,13 +376,42 @@ class ScenarioConfig(_Model):
         return _fold_timing_into_latency(merged, known)
 
     def safe_speed(self) -> Any:
-        """v_max_safe of this set-up (a ``SafeSpeed`` with its terms, or a float if capped explicitly)."""
-        return _safe_speed(self.lidar_spec(), tuple(sorted(self.safety_overrides().items(), key=lambda kv: kv[0])),
+        """The *computed* v_max_safe of this set-up (a ``SafeSpeed`` with its terms): a user
+        ``safety.speed_cap_mps`` is left out (issue 11: a cap is what the user asks the layer to
+        enforce, not what the guarantee supports; see :attr:`user_speed_cap_mps`)."""
+        items = {k: v for k, v in self.safety_overrides().items() if k != "speed_cap_mps"}
+        return _safe_speed(self.lidar_spec(), tuple(sorted(items.items(), key=lambda kv: kv[0])),
                            self.front_overhang_m())
 
     def v_max_safe_mps(self) -> float:
         s = self.safe_speed()
         return float(s) if isinstance(s, (int, float)) else float(s.v_max_mps)
+
+    @property
+    def user_speed_cap_mps(self) -> float | None:
+        """``safety.speed_cap_mps`` as given (None: the layer caps at the computed v_max_safe)."""
+        cap = self.safety.get("speed_cap_mps")
+        return None if cap is None else float(cap)
+
+    def range_noise_model_m(self) -> float:
+        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the
+        safety layer's ``health_max_range_noise_m`` when its SafetyConfig has one, else 0 (the
+        beam-geometry guarantee assumes exact ranges)."""
+        import dataclasses
+
+        from synsimplex.safety.layer import SafetyConfig
+
+        known = {f.name: f for f in dataclasses.fields(SafetyConfig)}
+        if "health_max_range_noise_m" not in known:
+            return 0.0
+        value = self.safety.get("health_max_range_noise_m", known["health_max_range_noise_m"].default)
+        return 0.0 if value is None else float(value)
+
+    @property
+    def sensor_healthy(self) -> bool:
+        """The LiDAR as the guarantee assumes it: no dropout and range noise within
+        :meth:`range_noise_model_m` (issue 11: sensor health is part of the validity domain)."""
+        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
 
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
@@ -420,6 +449,7 @@ class ScenarioConfig(_Model):
             obstacles=tuple(obstacles), world_config=self.world_config(), v_max_safe_mps=v_max,
             v_max_terms=terms, values=values,
             mission_seed=int(s_mission.generate_state(1)[0]), world_seed=int(s_world.generate_state(1)[0]),
+            user_speed_cap_mps=self.user_speed_cap_mps, sensor_healthy=self.sensor_healthy,
         )
 
 
@@ -438,12 +468,18 @@ class ScenarioInstance:
     values: dict = field(default_factory=dict)
     mission_seed: int = 0
     world_seed: int = 0
+    user_speed_cap_mps: float | None = None
+    sensor_healthy: bool = True
 
     @property
     def in_envelope(self) -> bool:
-        """Inside the guarantee envelope: speeds ≤ v_max_safe, every obstacle ≥ h_min and ≥ the
-        width the detectability analysis assumes, lanes noise-free (the paper's Assumption 3), every
-        obstacle parked or moving straight away along the road (Assumption "Static Obstacles")."""
+        """Inside the guarantee envelope: speeds ≤ the *computed* v_max_safe (never a user cap),
+        every obstacle ≥ h_min and ≥ the width the detectability analysis assumes, lanes
+        noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
+        the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
+        the guarantee's noise model: Assumption "no sensor failure")."""
+        if not self.sensor_healthy:
+            return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
         width = self.v_max_terms.get("width_m") or 0.0
         speeds_ok = max(self.cruise_speed_mps, self.initial_speed_mps) <= self.v_max_safe_mps
@@ -617,13 +653,71 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+#: deepest nesting of mappings/lists accepted in a scenario or campaign file (the shipped ones use 4)
+MAX_YAML_DEPTH = 32
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate mapping keys (plain PyYAML keeps the last silently)."""
+
+
+def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    loader.flatten_mapping(node)
+    out: dict = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            duplicate = key in out
+        except TypeError:
+            raise yaml.constructor.ConstructorError(None, None, f"unhashable mapping key {key!r}",
+                                                    key_node.start_mark) from None
+        if duplicate:
+            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+        out[key] = loader.construct_object(value_node, deep=deep)
+    return out
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+
+
+def _depth(obj: Any, limit: int) -> int:
+    """Nesting depth of mappings/lists, counted up to ``limit + 1`` (iteratively: no recursion)."""
+    deepest, stack = 0, [(obj, 1)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, (dict, list, tuple)):
+            deepest = max(deepest, d)
+            if deepest > limit:
+                return deepest
+            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def strict_yaml_load(text: str) -> Any:
+    """Parse a scenario or campaign file: duplicate keys are an error (``yaml.YAMLError`` naming
+    the key and line), and so is nesting deeper than :data:`MAX_YAML_DEPTH` (``ValueError``; a
+    deeper document would exhaust the parser's recursion)."""
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+    except RecursionError:
+        raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep") from None
+    if _depth(data, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
+        raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep")
+    return data
+
+
 def _parse_value(text: Any) -> Any:
     if not isinstance(text, str):
         return text
     try:
-        return yaml.load(text, Loader=_SAFE_LOADER) if text.strip() else ""
+        value = yaml.load(text, Loader=_SAFE_LOADER) if text.strip() else ""
     except yaml.YAMLError as exc:
         raise ScenarioError(f"cannot parse override value {text!r} as YAML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"override value {text[:40]!r}… is nested more than {MAX_YAML_DEPTH} levels deep") from None
+    if isinstance(value, (dict, list)) and _depth(value, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
+        raise ScenarioError(f"override value {text[:40]!r}… is nested more than {MAX_YAML_DEPTH} levels deep")
+    return value
 
 
 def _model_for(annotation: Any) -> list[Any]:
@@ -754,6 +848,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
         SafetyConfig.for_architecture("ps", **sc.safety_overrides())
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{source}: safety: {exc}") from None
+    _check_vehicle_and_mission(sc, source)
     a_brake = float(sc.safety.get("a_brake_mps2", 7.0))
     if sc.ego.vehicle.brake_decel_mps2 < a_brake:
         raise ScenarioError(
@@ -779,6 +874,39 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
     return sc
 
 
+def _check_vehicle_and_mission(sc: ScenarioConfig, source: str) -> None:
+    """What the world and the ML layer would refuse mid-episode, refused at load time
+    (ScenarioError naming the field): speeds above ``ego.vehicle.max_speed_mps``, a world set-up
+    ``WorldConfig`` rejects, unknown or ill-typed ``mission`` keys."""
+    from synsimplex.sim.world import WorldError
+
+    v_cap = sc.ego.vehicle.max_speed_mps
+    for name, dist in (("ego.cruise_speed_mps", sc.ego.cruise_speed_mps), ("ego.initial_speed_mps", sc.ego.initial_speed_mps)):
+        if dist is not None and support(dist)[1] > v_cap:
+            raise ScenarioError(f"{source}: {name} can be {support(dist)[1]!r} m/s, above "
+                                f"ego.vehicle.max_speed_mps = {v_cap!r} m/s")
+    try:
+        sc.world_config()
+    except WorldError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    try:
+        _check_mission(sc.model_dump_json(include={"mission", "ego"}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+@functools.lru_cache(maxsize=64)
+def _check_mission(mission_and_ego_json: str) -> None:
+    """Build the reference ML stack from a scenario's ``mission`` section (ValueError naming the key)."""
+    import json
+
+    from synsimplex.mission.stack import ReferenceStack, stack_config_for_vehicle
+
+    data = json.loads(mission_and_ego_json)
+    vehicle = VehicleConfig(**data["ego"]["vehicle"]).params()
+    ReferenceStack(stack_config_for_vehicle(vehicle, data["mission"]), seed=0)
+
+
 def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> ScenarioConfig:
     """Load a scenario by name (examples/scenarios/<name>.yaml) or path and apply ``--set`` overrides.
 
@@ -787,9 +915,11 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     """
     path = resolve_scenario_path(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+        raw = strict_yaml_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
     if raw is None:
