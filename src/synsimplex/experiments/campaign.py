@@ -35,6 +35,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from synsimplex.experiments.boundary import Boundary
+
 EXECUTORS: tuple[str, ...] = ("process", "ray")
 
 EpisodeFn = Callable[["EpisodeTask", "Path | None"], dict]
@@ -852,6 +854,19 @@ class CampaignSpec(BaseModel):
     address: str | None = None
     trace: bool = False
     decimals: int = Field(default=3, ge=0, le=9)
+    #: draws relative to each draw's own envelope (experiments/boundary.py)
+    boundary: Boundary = Boundary()
+    #: a mutant of experiments/boundary.py MUTANTS (``--mutate``): same draws, one safeguard removed
+    mutation: str | None = None
+
+    @field_validator("mutation")
+    @classmethod
+    def _mutation(cls, value):
+        from synsimplex.experiments.boundary import MUTANTS
+
+        if value is not None and value not in MUTANTS:
+            raise ValueError(f"unknown mutant {value!r} (choose from {', '.join(MUTANTS)})")
+        return value
 
     @field_validator("architectures")
     @classmethod
@@ -890,7 +905,27 @@ class CampaignSpec(BaseModel):
 
     def draw(self, i: int) -> list[tuple[str, str]]:
         """The ``--set`` overrides of draw ``i``: fixed ``set`` entries first, then the ranges and
-        choices in a fixed order, values rounded to ``decimals``."""
+        choices in a fixed order, values rounded to ``decimals``, then the ``boundary`` values
+        (relative to the draw's envelope) and the mutant's overrides."""
+        return self.draw_with_context(i)[0]
+
+    def draw_with_context(self, i: int) -> tuple[list[tuple[str, str]], Any]:
+        """:meth:`draw` and the draw's envelope (:class:`~synsimplex.experiments.boundary.DrawContext`,
+        None without a ``boundary`` section), computed from the unmutated draw."""
+        from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context
+        from synsimplex.sim.scenarios import _safety_config_fields
+
+        pairs, rng = self._plain_draw(i)
+        if not self.boundary.active and self.mutation is None:
+            return pairs, None
+        ctx = draw_context(self.scenario, pairs)
+        mutant = MUTANTS[self.mutation] if self.mutation is not None else None
+        pairs = pairs + boundary_pairs(self.boundary, ctx, rng, mutant, self.decimals)
+        if mutant is not None:
+            pairs += list(mutant.safety(ctx, _safety_config_fields()).items())
+        return pairs, ctx
+
+    def _plain_draw(self, i: int) -> tuple[list[tuple[str, str]], Any]:
         import numpy as np
 
         rng = np.random.default_rng([self.seed, i])
@@ -904,7 +939,7 @@ class CampaignSpec(BaseModel):
             options = getattr(self.choices, name)
             if options is not None:
                 pairs.append((key, _as_text(options[int(rng.integers(len(options)))])))
-        return pairs
+        return pairs, rng
 
     def tasks(self, episodes: int | None = None, *, resolve: bool = True) -> list[EpisodeTask]:
         """All tasks of the campaign (``episodes`` overrides the spec's count). With ``resolve``
@@ -913,17 +948,19 @@ class CampaignSpec(BaseModel):
         n = self.episodes if episodes is None else episodes
         out = []
         for i in range(n):
-            overrides = tuple(self.draw(i))
-            digest = ""
-            if resolve:
-                try:
-                    digest = resolved_fingerprint(self.scenario, overrides)
-                except (ValueError, KeyError, OSError) as exc:
-                    raise CampaignError(f"scenario {self.scenario!r} with draw {i} "
-                                        f"({', '.join(f'{k}={v}' for k, v in overrides)}): {exc}") from None
+            try:
+                pairs, ctx = self.draw_with_context(i)
+                overrides = tuple(pairs)
+                digest = resolved_fingerprint(self.scenario, overrides) if resolve else ""
+            except (ValueError, KeyError, OSError) as exc:
+                shown = ", ".join(f"{k}={v}" for k, v in self._plain_draw(i)[0])
+                raise CampaignError(f"scenario {self.scenario!r} with draw {i} ({shown}): {exc}") from None
+            params: tuple[tuple[str, Any], ...] = (("draw", i),)
+            if ctx is not None:  # the draw's true envelope, whatever the mutant makes the layer assume
+                params += (("param_v_max_safe_envelope_mps", ctx.v_max_safe_mps), ("mutation", self.mutation))
             for arch in self.architectures:
                 out.append(EpisodeTask(self.name, self.scenario, arch, self.seed + i, overrides, digest,
-                                       params=(("draw", i),)))
+                                       params=params))
         return out
 
 

@@ -25,17 +25,20 @@ itself a MissionLayer, so the runner and the safety layer see an ordinary ML lay
   layer exposes (outside the guarantee envelope: the paper's regions 2-3).
 * :class:`CrashAfter` — the ML layer raises from ``t_s`` on (an exception is a fault like any
   other: the runner passes ``proposal=None`` to the safety layer, which brakes).
+* :class:`DecoyDetections` — on top of another fault: the proposals also report a decoy behind
+  each missed obstacle, on its bearing (issue 10.4's coverage soundness case).
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass, replace
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from synsimplex.mission.types import Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
+from synsimplex.mission.types import DetectedObject, Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
 
 
 class MLCrash(RuntimeError):
@@ -158,6 +161,65 @@ class DropDetections:
 
     def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
         return self.stack.recompute(self._filter(observation), guardrails)
+
+
+class DecoyDetections:
+    """The wrapped stack's proposals also report a *decoy* behind each of ``object_ids`` (None =
+    every object): the same footprint pushed ``gap_m`` farther along its bearing from the sensor
+    and enlarged so that it subtends at least the angle of the real one (x ``margin``). The
+    decoys go to the safety layer only (M2S detections); the ML's control is the wrapped stack's.
+
+    This is issue 10's soundness case for coverage: "an ML detection of a truck at 40 m covers a
+    pedestrian at 10 m on the same bearing". Combined with a fault that hides the real obstacle
+    (replay, drop), a coverage test by bearing alone trusts the decoy and does not brake; a
+    depth-aware one (the ML places nothing as near as the verified obstacle) brakes.
+    """
+
+    def __init__(self, stack: MissionLayer, object_ids: Iterable[int] | None = None, *, gap_m: float = 20.0,
+                 margin: float = 1.2) -> None:
+        if not (math.isfinite(gap_m) and gap_m > 0.0):
+            raise ValueError(f"DecoyDetections.gap_m must be finite and > 0, got {gap_m!r}")
+        if not (math.isfinite(margin) and margin >= 1.0):
+            raise ValueError(f"DecoyDetections.margin must be finite and >= 1, got {margin!r}")
+        self.stack = stack
+        self.object_ids = None if object_ids is None else frozenset(int(i) for i in object_ids)
+        self.gap_m = float(gap_m)
+        self.margin = float(margin)
+
+    def decoys(self, observation: Observation) -> tuple[DetectedObject, ...]:
+        """One decoy per selected ground-truth object of ``observation`` ahead of the sensor."""
+        out = []
+        for o in observation.objects:
+            if self.object_ids is not None and o.object_id not in self.object_ids:
+                continue
+            cx = sum(p[0] for p in o.footprint) / len(o.footprint)
+            cy = sum(p[1] for p in o.footprint) / len(o.footprint)
+            r = math.hypot(cx, cy)
+            if cx <= 0.0 or r <= 0.0:
+                continue  # behind the sensor: nothing to hide behind
+            scale = (r + self.gap_m) / r  # the decoy's centre, and its size so it spans the same angle
+            grow = scale * self.margin
+            footprint = tuple((cx * scale + (px - cx) * grow, cy * scale + (py - cy) * grow) for px, py in o.footprint)
+            out.append(DetectedObject(footprint=footprint, label="truck", object_id=DECOY_ID_OFFSET + o.object_id))
+        return tuple(out)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.stack.reset(seed)
+
+    def _with_decoys(self, proposal: Proposal | None, observation: Observation) -> Proposal | None:
+        if proposal is None:
+            return None
+        return replace(proposal, detections=tuple(proposal.detections) + self.decoys(observation))
+
+    def step(self, observation: Observation) -> Proposal:
+        return self._with_decoys(self.stack.step(observation), observation)
+
+    def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None:
+        return self._with_decoys(self.stack.recompute(observation, guardrails), observation)
+
+
+#: decoys carry the hidden object's id plus this (so they never collide with a real id)
+DECOY_ID_OFFSET = 100_000
 
 
 class PerturbLanes:

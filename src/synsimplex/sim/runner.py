@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 
-from synsimplex.mission.faults import CrashAfter, DropDetections, RecordedProposal, ReplayFault
+from synsimplex.mission.faults import CrashAfter, DecoyDetections, DropDetections, RecordedProposal, ReplayFault
 from synsimplex.mission.stack import ReferenceStack, merge_config, stack_config_for_vehicle
 from synsimplex.mission.types import Control, MissionLayer, Proposal
 from synsimplex.sim.scenarios import ARCHITECTURES, ScenarioConfig, ScenarioInstance
@@ -80,6 +80,8 @@ class EpisodeResult:
             own (or the ML layer gave none): the safety layer's *real* overrides (issue 10.5),
             whatever its level or Algorithm 1 branch says; 0 for ``ml``.
         control_passed_through: control ticks where the ML layer's own control was applied.
+        stop_gap_m: footprint distance from the ego to the nearest obstacle at the end, m (the
+            stop gap of a ``stopped`` episode; inf without obstacles; ``None`` in the record then).
         timing_s: wall time by part, s: ``setup`` (scene, nominal record, layers), ``lidar``
             (ray casting), ``world`` (observe + step), ``mission``, ``safety``, ``trace``, ``render``.
     """
@@ -103,6 +105,7 @@ class EpisodeResult:
     timing_s: dict[str, float] = field(default_factory=dict)
     control_overridden: int = 0
     control_passed_through: int = 0
+    stop_gap_m: float = math.inf
 
     def to_record(self) -> dict:
         """Flat row for runs.csv / campaign records: the scalar fields, ``interventions_<level>``,
@@ -119,6 +122,7 @@ class EpisodeResult:
             "ml_faults": self.ml_faults,
             "control_overridden": int(self.control_overridden),
             "control_passed_through": int(self.control_passed_through),
+            "stop_gap_m": round(float(self.stop_gap_m), 6) if math.isfinite(self.stop_gap_m) else None,
         }
         for level in INTERVENTION_LEVELS:
             rec[f"interventions_{level}"] = int(self.interventions.get(level, 0))
@@ -148,7 +152,14 @@ def _fault_object_ids(instance: ScenarioInstance) -> tuple[int, ...]:
 
 
 def build_mission(instance: ScenarioInstance) -> MissionLayer:
-    """The reference ML layer of a scene, wrapped in the scenario's fault injector."""
+    """The reference ML layer of a scene, wrapped in the scenario's fault injector (and, with
+    ``fault.decoy_gap_m``, in :class:`DecoyDetections` for the faulted obstacles)."""
+    ml = _faulted_mission(instance)
+    gap = instance.scenario.fault.decoy_gap_m
+    return ml if gap is None else DecoyDetections(ml, _fault_object_ids(instance), gap_m=gap)
+
+
+def _faulted_mission(instance: ScenarioInstance) -> MissionLayer:
     sc = instance.scenario
     cfg = stack_config(instance)
     fault = sc.fault
@@ -429,6 +440,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
         params=episode_params(inst), trace=rows, frames=frames, occurred=occurred, ml_faults=ml_faults,
         wall_s=time.perf_counter() - wall0, timing_s=timing,
         control_overridden=overridden, control_passed_through=passed_through,
+        stop_gap_m=world.distance_to_obstacles(),
     )
 
 

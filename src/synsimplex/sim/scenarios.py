@@ -219,6 +219,8 @@ class LidarConfig(_Model):
     x_offset_m: float = 0.0
     noise_std_m: float = Field(0.0, ge=0.0)
     dropout: float = Field(0.0, ge=0.0, lt=1.0)
+    #: time of the first frame, s (frames every 1 / rate from then on; must be below one period)
+    phase_s: float = Field(0.0, ge=0.0, lt=10.0)
     #: organized frames (range images) rather than point clouds: identical episodes, faster
     #: (sim/world.py LidarMountConfig.organized)
     organized: bool = True
@@ -298,6 +300,9 @@ class FaultConfig(_Model):
     replay_recompute: Literal["none", "live"] = "none"
     object_ids: tuple[int, ...] | None = None
     crash_at_s: float = Field(2.0, ge=0.0)
+    #: also report a decoy detection this far (m) behind each faulted obstacle, on its bearing, to
+    #: the safety layer (mission/faults.py DecoyDetections); None = no decoys
+    decoy_gap_m: float | None = Field(None, gt=0.0, le=200.0)
 
 
 class SimConfig(_Model):
@@ -341,6 +346,8 @@ class ScenarioConfig(_Model):
         road = self.road
         if self.ego.lane >= road.n_lanes:
             raise ValueError(f"ego.lane {self.ego.lane} is off the road (road.n_lanes = {road.n_lanes})")
+        if self.lidar.phase_s * self.rate_hz >= 1.0:
+            raise ValueError(f"lidar.phase_s {self.lidar.phase_s} must be below one frame period ({1.0 / self.rate_hz:g} s)")
         if self.ego.vehicle.width_m >= road.lane_width_m:
             raise ValueError(f"ego.vehicle.width_m {self.ego.vehicle.width_m} does not fit road.lane_width_m {road.lane_width_m}")
         for i, ob in enumerate(self.obstacles):
@@ -416,7 +423,7 @@ class ScenarioConfig(_Model):
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
-                                 organized=self.lidar.organized)
+                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)

@@ -208,6 +208,9 @@ class LidarMountConfig:
             clouds the detector projects; both give identical arrays (tests/lidar/test_raycast.py)
             and identical episodes (tests/sim/test_runner.py); organized skips the point list and
             its projection (~1-2 ms per 64-beam frame).
+        phase_s: frame clock offset, s (in [0, period)): the first frame at t = 0 (the layer starts
+            with a frame), the next at ``phase_s`` (or one period when 0), then every period, so a
+            campaign can place the frame clock anywhere relative to the obstacle's approach.
     """
 
     spec: LidarSpec
@@ -215,6 +218,7 @@ class LidarMountConfig:
     noise_std_m: float = 0.0
     dropout: float = 0.0
     organized: bool = True
+    phase_s: float = 0.0
 
     @property
     def rate_hz(self) -> float:
@@ -684,7 +688,8 @@ class World:
     # --- LiDAR --------------------------------------------------------------------------
     @property
     def lidar_due(self) -> bool:
-        """Is a LiDAR frame due at the current time (frames every 1 / rate_hz s, the first at t = 0)?"""
+        """Is a LiDAR frame due at the current time (the first at t = 0, then every 1 / rate_hz s from
+        ``phase_s``, see :class:`LidarMountConfig`)?"""
         return self.config.lidar is not None and self.t_s >= self._next_frame_t - 1e-9
 
     def lidar_boxes(self) -> list:
@@ -718,6 +723,8 @@ class World:
         cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
                       rng=self._rng, ground=True)
         period = 1.0 / lidar.rate_hz
+        if self._next_frame_t == 0.0 and lidar.phase_s > 0.0:
+            self._next_frame_t = float(lidar.phase_s)  # the frame at t = 0 taken: the clock starts at the phase
         while self._next_frame_t <= self.t_s + 1e-9:
             self._next_frame_t += period
         return cloud

@@ -1,0 +1,32 @@
+# Issue 10.6 boundary falsification: every draw in the guarantee envelope, at its edge.
+#   ego speed 0.97-1.0 x the draw's own computed v_max_safe; obstacle 0-2 cm above the guarantee's
+#   height h_min and exactly as narrow as the guarantee assumes; the LiDAR frame clock at a random
+#   phase; the obstacle's footprint overlapping the ego's path by only 5-50 cm, left or right (the
+#   corridor's border); the ML fault active from t = 0 (it never reacts: the worst onset) and a decoy
+#   ML detection 15 m behind the missed obstacle on its bearing; the brake actuator on (vehicle
+#   defaults: 0.1 s dead time, 0.2 s ramp).
+#   synsimplex campaign examples/campaigns/boundary_ss.yaml --out campaigns/boundary
+#   synsimplex campaign examples/campaigns/boundary_ss.yaml --out campaigns/boundary-over-speed --mutate over-speed
+#   (--episodes 10000 --jobs 2 for the acceptance run; docs/experiments.md "Boundary falsification")
+name: boundary-ss
+scenario: exp1_in_lane          # parked vehicle in the ego lane, missed by the ML layer
+episodes: 300
+seed: 0
+architectures: [ss]
+set:
+  preset: default               # no "cruise above v_max_safe" requirement of the paper preset
+  sim.end_when_passed: true     # stop once the obstacle is behind the ego: the outcome is settled
+  fault.decoy_gap_m: 15.0       # a decoy detection 15 m behind the missed obstacle
+ranges:
+  obstacle_distance_m: [80.0, 130.0]  # beyond every draw's braking distance at t = 0
+choices:
+  sensor: [carla-64, hdl64]
+  fault: [replay, drop]
+  lidar_rate_hz: [10.0, 20.0]
+boundary:
+  ego_speed_ratio: [0.97, 1.0]
+  obstacle_height_margin_m: [0.0, 0.02]
+  obstacle_min_width: true
+  lidar_phase_ratio: [0.0, 0.999]
+  lateral_overlap_m: [0.05, 0.5]
+executor: process
