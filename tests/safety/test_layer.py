@@ -31,12 +31,14 @@ from tests.safety.helpers import (
     straight_plan,
 )
 
-SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.01 s
-FAST_CAP = 40.0  # a speed cap far above the test speeds (the cap has its own tests)
+SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.02 + 0.05 + 0.1 s, brake ramp 0.2 s
+FAST_CAP = 40.0  # a speed cap far above the test speeds, with h_min_m=None (the cap has its own tests)
 
 
 def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
     overrides.setdefault("speed_cap_mps", FAST_CAP)
+    # a user cap can only lower v_max_safe: these tests use the user cap alone
+    overrides.setdefault("h_min_m", None)
     return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)))
 
 
@@ -45,9 +47,14 @@ def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
 
 def test_config_defaults_are_perception_simplex():
     c = SafetyConfig()
-    assert (c.a_brake_mps2, c.control_latency_s, c.coverage_limit) == (7.0, 0.01, 0.75)
+    assert (c.a_brake_mps2, c.coverage_limit) == (7.0, 0.75)
     assert (c.adjust_scale, c.adjust_offset_m, c.contact_tolerance_m) == (0.95, 0.1, 0.1)
-    assert c.latency_s(SPEC) == pytest.approx(0.11)
+    # the latency chain (issue 10): frame age + detection deadline + control period + dead time
+    assert c.latency_terms(SPEC) == pytest.approx({"frame_age_s": 0.1, "detection_deadline_s": 0.02,
+                                                    "control_period_s": 0.05, "actuator_dead_time_s": 0.1,
+                                                    "extra_latency_s": 0.0})
+    assert c.latency_s(SPEC) == pytest.approx(0.27) and c.brake_ramp_s == 0.2
+    assert SafetyConfig(latency_includes_frame_age=False).latency_s(SPEC) == pytest.approx(0.17)
     assert c.deadline_s(SPEC) == pytest.approx(0.25)
     assert c.architecture == "ps"
 
@@ -80,12 +87,14 @@ def test_speed_cap_from_detectability():
     lay = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector())
     s = lay.safe_speed(2.4)
     assert 5.0 < s.v_max_mps < 40.0
-    assert s.terms["tau_s"] == pytest.approx(0.11)
-    assert s.terms["h_min_m"] == 1.0
+    assert s.terms["tau_s"] == pytest.approx(0.27)
+    assert s.terms["h_min_m"] == 1.0 and s.terms["brake_ramp_s"] == 0.2
+    assert sum(s.terms["latency_terms"].values()) == pytest.approx(s.terms["tau_s"])
     # the cap satisfies its own equation: D_b(v_max) = adjust(d_det) - overhang
     from synsimplex.safety.envelope import braking_distance
 
-    assert braking_distance(s.v_max_mps, 7.0, 0.11) == pytest.approx(s.terms["available_m"], rel=1e-3)
+    assert braking_distance(s.v_max_mps, 7.0, 0.27, 0.2) == pytest.approx(s.terms["available_m"], rel=1e-9)
+    assert s.terms["braking_distance_m"] == pytest.approx(s.terms["available_m"], rel=1e-9)
 
 
 # --- PS / M2S obstacle responses -------------------------------------------------------------------
@@ -211,18 +220,23 @@ def test_detector_error_brakes():
         def detect(self, cloud):
             raise ValueError("cloud has NaN points")
 
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP), detector=Broken())
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP, h_min_m=None), detector=Broken())
     out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar error" and "NaN" in out.reason
 
 
-def test_time_must_not_decrease_and_ego_validated():
+def test_bad_time_and_ego_fail_safe_with_the_reason():
     lay = layer("ps", [])
-    lay.step(1.0, CLOUD, ego_state(), proposal())
-    with pytest.raises(ValueError, match="t_s"):
-        lay.step(0.5, CLOUD, ego_state(), proposal())
-    with pytest.raises(ValueError, match="speed_mps"):
-        layer("ps").step(0.0, CLOUD, ego_state(speed=math.nan), proposal())
+    assert lay.step(1.0, CLOUD, ego_state(), proposal()).level == "none"
+    out = lay.step(0.5, CLOUD, ego_state(), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad time" and "must not decrease" in out.reason
+    out = lay.step(math.nan, None, ego_state(), proposal())
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad time" and "t_s" in out.reason
+    # the bad ticks did not advance the clock: 1.05 is still accepted
+    assert lay.step(1.05, None, ego_state(), proposal()).level == "none"
+    for bad in (ego_state(speed=math.nan), ego_state(speed=-1.0), ego_state(x=math.inf)):
+        out = layer("ps").step(0.0, CLOUD, bad, proposal())
+        assert out.control == EMERGENCY_BRAKE and out.fault == "bad ego state" and "EgoState." in out.reason
 
 
 def test_malformed_detection_is_ignored_not_trusted():
@@ -359,8 +373,8 @@ def test_s2m_speed_cap_in_ver():
 
 
 def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
-    far_side = car(15.0, y=8.0)  # zone 3
-    left = car(15.0, y=3.5)  # zone 2
+    far_side = car(20.0, y=8.0)  # zone 3
+    left = car(20.0, y=3.5)  # zone 2, not critical at 12 m/s (critical within 18.1 m)
     lay = layer("ss", [far_side, left])
     out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)))
     assert out.branch == "accepted" and out.level == "none"  # straight plan does not enter the left lane
@@ -513,7 +527,7 @@ def test_broken_zone_policy_falls_back_to_ps():
             return ZoneAssignment((), True, "forgot")
 
     for policy in (Broken(), Short()):
-        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP),
+        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP, h_min_m=None),
                           detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy)
         out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
         assert out.level == "brake" and "PS fallback" in out.zones.reason
@@ -562,12 +576,13 @@ def test_validated_ver_path_decides_as_public_verify_plan(arch, v, fps, side, ml
     assert records[0] == records[1]
 
 
-def test_negative_front_overhang_still_rejected_by_the_braking_zone_check():
+def test_negative_front_overhang_fails_safe():
     from synsimplex.mission.types import EgoState
 
     ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=10.0, front_overhang_m=-0.5, lane_index=1)
-    with pytest.raises(ValueError, match="front_overhang_m must be >= 0"):
-        layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+    out = layer("ss", [car(15.0)]).step(0.0, CLOUD, ego, proposal(plan=straight_plan(10.0)), lambda g: None)
+    assert out.control == EMERGENCY_BRAKE and out.fault == "bad ego state"
+    assert "front_overhang_m must be >= 0" in out.reason
 
 
 def test_polylines_are_the_exterior_rings_without_the_closing_vertex():
