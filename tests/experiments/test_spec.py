@@ -170,3 +170,67 @@ def test_spec_scenario_file_errors_are_reported(tmp_path):
         spec.tasks()
     with pytest.raises(CampaignError, match="unknown scenario 'nope'"):
         spec_from_dict({**GOOD, "scenario": "nope"}).tasks()
+
+
+# ----------------------------------------------------------------------------------------------
+# Boundary draws and mutants (issue 10.6)
+
+def _boundary_spec(**kw):
+    from pathlib import Path
+
+    from synsimplex.experiments.campaign import load_campaign_spec
+
+    return load_campaign_spec(Path(__file__).resolve().parents[2] / "examples" / "campaigns" / "boundary_ss.yaml", **kw)
+
+
+def test_every_boundary_draw_is_in_its_own_envelope_and_at_its_edge():
+    from synsimplex.sim.scenarios import load_scenario
+
+    spec = _boundary_spec()
+    for i in range(8):
+        pairs, ctx = spec.draw_with_context(i)
+        inst = load_scenario(spec.scenario, dict(pairs)).sample(spec.seed + i)
+        assert inst.in_envelope, pairs
+        assert inst.v_max_safe_mps == ctx.v_max_safe_mps
+        assert 0.97 * ctx.v_max_safe_mps - 1e-3 <= inst.cruise_speed_mps <= ctx.v_max_safe_mps
+        assert inst.initial_speed_mps == inst.cruise_speed_mps
+        ob = inst.obstacles[0]
+        assert ctx.h_min_m <= ob.height_m <= ctx.h_min_m + 0.02 + 1e-3 and ob.width_m == ctx.width_m == 1.8
+        # the footprint overlaps the ego's lateral extent by 5-50 cm: on the path, at its border
+        overlap = 0.5 * (ctx.ego_width_m + ob.width_m) - abs(ob.y_m - inst.world_config.lane_center_y(1))
+        assert 0.05 - 1e-3 <= overlap <= 0.5 + 1e-3
+        assert 0.0 <= inst.world_config.lidar.phase_s < 1.0 / ctx.rate_hz
+        assert inst.scenario.fault.decoy_gap_m == 15.0
+
+
+def test_mutants_run_the_same_draws_with_one_change():
+    from synsimplex.experiments.boundary import MUTANTS
+
+    base = _boundary_spec()
+    for name in MUTANTS:
+        mutant = _boundary_spec(mutation=name)
+        assert mutant.digest() != base.digest()
+        for i in range(3):
+            b, m = dict(base.draw(i)), dict(mutant.draw(i))
+            changed = {k for k in set(b) | set(m) if b.get(k) != m.get(k)}
+            if name == "over-speed":
+                assert changed == {"ego.cruise_speed_mps", "ego.initial_speed_mps"}
+                assert abs(float(m["ego.cruise_speed_mps"]) / float(b["ego.cruise_speed_mps"]) - 1.05) < 1e-3
+            elif name == "under-height":
+                h_min = base.draw_with_context(i)[1].h_min_m
+                assert changed == {"obstacles.0.height_m"} and float(m["obstacles.0.height_m"]) == round(h_min - 0.02, 3)
+            else:
+                assert changed and all(k.startswith("safety.") for k in changed), changed
+    assert dict(_boundary_spec(mutation="no-depth-coverage").draw(0))["safety.coverage_depth_tolerance_m"] == "null"
+
+
+def test_an_unknown_mutant_and_bad_boundary_ranges_are_refused():
+    from synsimplex.experiments.campaign import CampaignError, spec_from_dict
+
+    with pytest.raises(CampaignError, match="unknown mutant 'nosuch'"):
+        _boundary_spec(mutation="nosuch")
+    base = {"scenario": "exp1_in_lane", "episodes": 1, "architectures": ["ss"]}
+    for bad, msg in (({"ego_speed_ratio": [1.0, 0.9]}, "min <= max"), ({"lidar_phase_ratio": [0.0, 1.0]}, "below 1"),
+                     ({"lateral_overlap_m": [0.0, 0.3]}, "lateral_overlap_m must lie")):
+        with pytest.raises(CampaignError, match=msg):
+            spec_from_dict({**base, "boundary": bad})

@@ -159,3 +159,33 @@ def test_crash_after():
         crash.step(w.observe())
     with pytest.raises(MLCrash):
         crash.recompute(w.observe(), Guardrails())
+
+
+def test_decoys_sit_behind_the_hidden_obstacle_on_its_bearing_and_span_its_angle():
+    import math
+
+    from synsimplex.mission.faults import DECOY_ID_OFFSET, DecoyDetections
+    from synsimplex.sim.world import WorldConfig
+
+    world = World(WorldConfig(), (ObstacleSpec(22.0, -3.0, 1.0, 0.8, 1.7, kind="barrier", object_id=3),), ego_lane=1,
+                  initial_speed_mps=10.0)
+    obs = world.observe()
+    near = obs.objects[0]
+    ml = DecoyDetections(DropDetections(ReferenceStack(), [3]), [3], gap_m=20.0)
+    proposal = ml.step(obs)
+    assert [d.object_id for d in proposal.detections] == [DECOY_ID_OFFSET + 3]  # the real one is dropped
+    decoy = proposal.detections[0]
+    assert decoy.label == "truck"
+
+    def bearings(fp):
+        return [math.atan2(y, x) for x, y in fp]
+
+    def nearest(fp):
+        return min(math.hypot(x, y) for x, y in fp)
+
+    assert nearest(decoy.footprint) > nearest(near.footprint) + 15.0  # behind it
+    assert min(bearings(decoy.footprint)) <= min(bearings(near.footprint))  # spans its whole angle
+    assert max(bearings(decoy.footprint)) >= max(bearings(near.footprint))
+    assert proposal.control == DropDetections(ReferenceStack(), [3]).step(obs).control  # the ML's control is its own
+    with pytest.raises(ValueError, match="gap_m"):
+        DecoyDetections(ReferenceStack(), gap_m=0.0)

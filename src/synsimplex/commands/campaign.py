@@ -35,6 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     p.add_argument("--episodes", type=int, default=None, help="number of randomized scenarios (overrides the spec)")
     p.add_argument("--no-resume", action="store_true", help="refuse to continue an existing DIR/records.jsonl")
+    from synsimplex.experiments.boundary import MUTANTS, mutants_help
+
+    p.add_argument("--mutate", default=None, metavar="NAME", choices=sorted(MUTANTS),
+                   help="run the same draws with one safeguard removed or one envelope bound exceeded (use its own "
+                   f"--out): {mutants_help()}")
     p.set_defaults(handler=_run)
 
 
@@ -51,7 +56,7 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         spec = load_campaign_spec(args.spec, jobs=args.jobs, executor=args.executor, address=args.address,
-                                  episodes=args.episodes)
+                                  episodes=args.episodes, mutation=getattr(args, "mutate", None))
         tasks = spec.tasks()  # every draw resolved through load_scenario: bad keys fail here
     except CampaignError as exc:
         return fail(str(exc))
@@ -101,6 +106,8 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
         "episodes_per_s": round(len(records) / wall, 2) if wall > 0 else None,
     }
     write_campaign_report(out, records, meta)
+    if spec.boundary.active or spec.mutation is not None:
+        _add_boundary_summary(out, spec, records)
 
     from rich.console import Console
     from rich.markdown import Markdown
@@ -115,6 +122,27 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
         print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
         return 1
     return 0
+
+
+def _add_boundary_summary(out: Path, spec, records: list[dict]) -> None:
+    """``summary.json`` gains ``boundary`` (issue 10.6; the rest of the file keeps its shape): the
+    mutant and, per architecture, where collisions start and the stop gaps at the boundary."""
+    import json
+
+    from synsimplex.experiments.boundary import MUTANTS, tightness
+    from synsimplex.experiments.campaign import atomic_write_text
+
+    path = out / "summary.json"
+    summary = json.loads(path.read_text(encoding="utf-8"))
+    mutant = MUTANTS.get(spec.mutation) if spec.mutation else None
+    summary["boundary"] = {"mutation": spec.mutation, "mutation_description": mutant.description if mutant else None,
+                           "tightness": tightness(records)}
+    atomic_write_text(path, json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    for arch, t in summary["boundary"]["tightness"].items():
+        gap = t["stop_gap_m"]
+        print(f"boundary{' (' + spec.mutation + ')' if spec.mutation else ''} {arch}: {t['collisions']}/{t['episodes']} "
+              f"collided; smallest v/v_max_safe collided {t['min_speed_ratio_collided']}; largest height deficit "
+              f"collided {t['max_height_deficit_collided_m']} m; stop gap m {gap}")
 
 
 def end_reason_lines(records: list[dict]) -> list[str]:
