@@ -10,7 +10,7 @@ per finished episode to ``DIR/records.jsonl`` (a restart skips finished episodes
 ``synsimplex run`` reproduce command) and ``DIR/runs.csv``. Exit 0 when no episode inside the
 envelope collided under a safety-backed architecture (ps, ss-*), 1 otherwise, 2 on bad input
 (including a folder that cannot be written, one another campaign is writing, or one that holds
-another spec's records: experiments/campaign.py CampaignFolder).
+another spec's records: experiments/campaign_store.py CampaignFolder).
 """
 
 from __future__ import annotations
