@@ -108,6 +108,10 @@ def _no_actuator_delay(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     return {"safety.actuator_dead_time_s": "0.0", "safety.brake_ramp_s": "0.0"}
 
 
+def _no_latency_chain(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    return {**_no_frame_latency(ctx, known), **_no_actuator_delay(ctx, known)}
+
+
 def _no_depth_coverage(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     return {"safety.coverage_depth_tolerance_m": "null"}
 
@@ -117,6 +121,8 @@ MUTANTS: dict[str, Mutant] = {m.name: m for m in (
     Mutant("no-frame-latency", "the layer's latency τ leaves out the frame age (LiDAR period)", _no_frame_latency),
     Mutant("no-actuator-delay", "the layer assumes an ideal brake (0 dead time, 0 ramp); the vehicle keeps both",
            _no_actuator_delay),
+    Mutant("no-latency-chain", "no-frame-latency and no-actuator-delay together (each alone is absorbed by slack)",
+           _no_latency_chain),
     Mutant("no-depth-coverage", "coverage by bearing only: a decoy behind the missed obstacle covers it",
            _no_depth_coverage),
     Mutant("over-speed", "ego speed 1.05 x the drawn ratio of v_max_safe (envelope bound exceeded)",
