@@ -234,3 +234,19 @@ def test_an_unknown_mutant_and_bad_boundary_ranges_are_refused():
                      ({"lateral_overlap_m": [0.0, 0.3]}, "lateral_overlap_m must lie")):
         with pytest.raises(CampaignError, match=msg):
             spec_from_dict({**base, "boundary": bad})
+
+
+@pytest.mark.slow
+def test_a_boundary_draw_stops_and_the_mutants_that_remove_a_needed_safeguard_collide():
+    # draw 0: hdl64 at 10 Hz, replay fault, 0.97 v_max_safe, 1.7 cm above h_min, decoy 15 m behind
+    from synsimplex.experiments.campaign import run_task
+
+    outcomes = {}
+    for mutation in (None, "no-depth-coverage", "no-latency-chain"):
+        task = _boundary_spec(mutation=mutation).tasks(1)[0]
+        record = run_task(task)
+        assert record["param_in_envelope"], mutation
+        outcomes[mutation] = (record["end_reason"], record["stop_gap_m"])
+    assert outcomes[None][0] == "stopped" and 0.0 < outcomes[None][1] < 1.0  # at the edge: a tight stop
+    assert outcomes["no-depth-coverage"][0] == "collision"
+    assert outcomes["no-latency-chain"][0] == "collision"
