@@ -91,8 +91,16 @@ class SafetyConfig:
         speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
         speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
-        coverage_depth_tolerance_m: optional depth gate of the coverage test, m (PS: None).
+        coverage_depth_tolerance_m: depth-aware coverage, m: an ML detection covers a verified
+            obstacle only if its near range ≤ the obstacle's + this (default 1.0 m: the ML
+            detections' range error; coverage.py). None = bearing only (PS; the
+            ``no-depth-coverage`` mutant).
         ver_step_m: arc-length sampling step of Ver's swept footprint, m.
+        brake_latch_clear_frames: once the layer brakes for an uncovered critical obstacle it holds
+            the brake until standstill or until that obstacle has been outside the braking zone
+            (of the latch speed) for this many consecutive LiDAR frames (safety/latch.py); 0 = no
+            latch (the re-decide-every-tick behaviour of PS).
+        brake_latch_standstill_mps: the latch releases at or below this speed, m/s.
         health_check: judge every frame's health in the braking corridor (lidar/health.py); an
             unhealthy frame is not stored and the layer brakes until a healthy one arrives.
         health_corridor_half_width_m: half-width of the corridor ahead whose cells must return, m.
@@ -127,8 +135,10 @@ class SafetyConfig:
     speed_cap_brake_gain_per_mps: float = 0.25
     lane_margin_m: float = 0.0
     lane_origin_tolerance_m: float = 1.0
-    coverage_depth_tolerance_m: float | None = None
+    coverage_depth_tolerance_m: float | None = 1.0
     ver_step_m: float = 0.5
+    brake_latch_clear_frames: int = 3
+    brake_latch_standstill_mps: float = 0.05
     health_check: bool = True
     health_corridor_half_width_m: float = 1.5
     health_min_valid_share: float = 0.8
@@ -170,6 +180,11 @@ class SafetyConfig:
         if self.coverage_depth_tolerance_m is not None:
             _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
         _num("ver_step_m", self.ver_step_m, lo_open=True)
+        if isinstance(self.brake_latch_clear_frames, bool) or not isinstance(self.brake_latch_clear_frames, (int, np.integer)) \
+                or self.brake_latch_clear_frames < 0:
+            raise SafetyConfigError(
+                f"SafetyConfig.brake_latch_clear_frames must be an integer >= 0, got {self.brake_latch_clear_frames!r}")
+        _num("brake_latch_standstill_mps", self.brake_latch_standstill_mps)
         if not isinstance(self.health_check, bool):
             raise SafetyConfigError(f"SafetyConfig.health_check must be a bool, got {self.health_check!r}")
         _num("health_corridor_half_width_m", self.health_corridor_half_width_m, lo_open=True)
