@@ -17,7 +17,7 @@ set:
   preset: default               # no "cruise above v_max_safe" requirement of the paper preset
   sim.end_when_passed: true     # stop once the obstacle is behind the ego: the outcome is settled
   fault.decoy_gap_m: 15.0       # a decoy detection 15 m behind the missed obstacle
-  safety.coverage_depth_tolerance_m: 1.0  # depth-aware coverage (issue 10.4) on; the no-depth-coverage mutant removes it
+  safety.coverage_depth_tolerance_m: 1.0  # depth-aware coverage (issue 10.4; the layer default), explicit: the no-depth-coverage mutant removes it
 ranges:
   obstacle_distance_m: [80.0, 130.0]  # beyond every draw's braking distance at t = 0
 choices:
