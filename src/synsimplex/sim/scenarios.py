@@ -180,6 +180,9 @@ class VehicleConfig(_Model):
     coast_decel_mps2: float = Field(0.5, ge=0.0)
     max_steer_rad: float = Field(0.6, gt=0.0, lt=math.pi / 2)
     max_speed_mps: float = Field(40.0, gt=0.0)
+    #: brake actuator (sim/world.py BrakeActuator; docs/simulator.md "Brake actuator")
+    brake_dead_time_s: float = Field(0.1, ge=0.0, le=2.0)
+    brake_ramp_s: float = Field(0.2, ge=0.0, le=2.0)
 
     def params(self) -> VehicleParams:
         return VehicleParams(**self.model_dump())
@@ -216,6 +219,8 @@ class LidarConfig(_Model):
     x_offset_m: float = 0.0
     noise_std_m: float = Field(0.0, ge=0.0)
     dropout: float = Field(0.0, ge=0.0, lt=1.0)
+    #: time of the first frame, s (frames every 1 / rate from then on; must be below one period)
+    phase_s: float = Field(0.0, ge=0.0, lt=10.0)
     #: organized frames (range images) rather than point clouds: identical episodes, faster
     #: (sim/world.py LidarMountConfig.organized)
     organized: bool = True
@@ -295,6 +300,9 @@ class FaultConfig(_Model):
     replay_recompute: Literal["none", "live"] = "none"
     object_ids: tuple[int, ...] | None = None
     crash_at_s: float = Field(2.0, ge=0.0)
+    #: also report a decoy detection this far (m) behind each faulted obstacle, on its bearing, to
+    #: the safety layer (mission/faults.py DecoyDetections); None = no decoys
+    decoy_gap_m: float | None = Field(None, gt=0.0, le=200.0)
 
 
 class SimConfig(_Model):
@@ -338,6 +346,8 @@ class ScenarioConfig(_Model):
         road = self.road
         if self.ego.lane >= road.n_lanes:
             raise ValueError(f"ego.lane {self.ego.lane} is off the road (road.n_lanes = {road.n_lanes})")
+        if self.lidar.phase_s * self.rate_hz >= 1.0:
+            raise ValueError(f"lidar.phase_s {self.lidar.phase_s} must be below one frame period ({1.0 / self.rate_hz:g} s)")
         if self.ego.vehicle.width_m >= road.lane_width_m:
             raise ValueError(f"ego.vehicle.width_m {self.ego.vehicle.width_m} does not fit road.lane_width_m {road.lane_width_m}")
         for i, ob in enumerate(self.obstacles):
@@ -358,22 +368,62 @@ class ScenarioConfig(_Model):
         return 0.5 * self.ego.vehicle.length_m - self.lidar.x_offset_m
 
     def safety_overrides(self) -> dict[str, Any]:
-        """``safety`` fields for :meth:`SafetyConfig.for_architecture`."""
-        return dict(self.safety)
+        """``safety`` fields for :meth:`SafetyConfig.for_architecture`: the set-up's own timing
+        (``control_period_s`` = ``sim.dt_s``; the brake actuator's ``actuator_dead_time_s`` and
+        ``brake_ramp_s`` from ``ego.vehicle``, the layer's assumption = the vehicle's), then the
+        scenario's ``safety`` section, which wins (a mutant that lets the layer assume an ideal
+        brake sets them there). A field the installed SafetyConfig does not have is left out."""
+        vehicle = self.ego.vehicle
+        timing = {"control_period_s": self.sim.dt_s, "actuator_dead_time_s": vehicle.brake_dead_time_s,
+                  "brake_ramp_s": vehicle.brake_ramp_s}
+        merged = {**timing, **self.safety}
+        known = _safety_config_fields()
+        if all(k in known for k in timing):
+            return merged
+        return _fold_timing_into_latency(merged, known)
 
     def safe_speed(self) -> Any:
-        """v_max_safe of this set-up (a ``SafeSpeed`` with its terms, or a float if capped explicitly)."""
-        return _safe_speed(self.lidar_spec(), tuple(sorted(self.safety.items(), key=lambda kv: kv[0])),
+        """The *computed* v_max_safe of this set-up (a ``SafeSpeed`` with its terms): a user
+        ``safety.speed_cap_mps`` is left out (issue 11: a cap is what the user asks the layer to
+        enforce, not what the guarantee supports; see :attr:`user_speed_cap_mps`)."""
+        items = {k: v for k, v in self.safety_overrides().items() if k != "speed_cap_mps"}
+        return _safe_speed(self.lidar_spec(), tuple(sorted(items.items(), key=lambda kv: kv[0])),
                            self.front_overhang_m())
 
     def v_max_safe_mps(self) -> float:
         s = self.safe_speed()
         return float(s) if isinstance(s, (int, float)) else float(s.v_max_mps)
 
+    @property
+    def user_speed_cap_mps(self) -> float | None:
+        """``safety.speed_cap_mps`` as given (None: the layer caps at the computed v_max_safe)."""
+        cap = self.safety.get("speed_cap_mps")
+        return None if cap is None else float(cap)
+
+    def range_noise_model_m(self) -> float:
+        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the
+        safety layer's ``health_max_range_noise_m`` when its SafetyConfig has one, else 0 (the
+        beam-geometry guarantee assumes exact ranges)."""
+        import dataclasses
+
+        from synsimplex.safety.layer import SafetyConfig
+
+        known = {f.name: f for f in dataclasses.fields(SafetyConfig)}
+        if "health_max_range_noise_m" not in known:
+            return 0.0
+        value = self.safety.get("health_max_range_noise_m", known["health_max_range_noise_m"].default)
+        return 0.0 if value is None else float(value)
+
+    @property
+    def sensor_healthy(self) -> bool:
+        """The LiDAR as the guarantee assumes it: no dropout and range noise within
+        :meth:`range_noise_model_m` (issue 11: sensor health is part of the validity domain)."""
+        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
-                                 organized=self.lidar.organized)
+                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)
@@ -406,6 +456,7 @@ class ScenarioConfig(_Model):
             obstacles=tuple(obstacles), world_config=self.world_config(), v_max_safe_mps=v_max,
             v_max_terms=terms, values=values,
             mission_seed=int(s_mission.generate_state(1)[0]), world_seed=int(s_world.generate_state(1)[0]),
+            user_speed_cap_mps=self.user_speed_cap_mps, sensor_healthy=self.sensor_healthy,
         )
 
 
@@ -424,12 +475,18 @@ class ScenarioInstance:
     values: dict = field(default_factory=dict)
     mission_seed: int = 0
     world_seed: int = 0
+    user_speed_cap_mps: float | None = None
+    sensor_healthy: bool = True
 
     @property
     def in_envelope(self) -> bool:
-        """Inside the guarantee envelope: speeds ≤ v_max_safe, every obstacle ≥ h_min and ≥ the
-        width the detectability analysis assumes, lanes noise-free (the paper's Assumption 3), every
-        obstacle parked or moving straight away along the road (Assumption "Static Obstacles")."""
+        """Inside the guarantee envelope: speeds ≤ the *computed* v_max_safe (never a user cap),
+        every obstacle ≥ h_min and ≥ the width the detectability analysis assumes, lanes
+        noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
+        the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
+        the guarantee's noise model: Assumption "no sensor failure")."""
+        if not self.sensor_healthy:
+            return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
         width = self.v_max_terms.get("width_m") or 0.0
         speeds_ok = max(self.cruise_speed_mps, self.initial_speed_mps) <= self.v_max_safe_mps
@@ -446,6 +503,32 @@ class ScenarioInstance:
 def _lidar_spec(sensor: str, mount_height_m: float | None, rate_hz: float) -> LidarSpec:
     spec = get_sensor(sensor, mount_height_m=mount_height_m)
     return spec.with_(rotation_hz=float(rate_hz))
+
+
+def _fold_timing_into_latency(merged: dict[str, Any], known: frozenset[str]) -> dict[str, Any]:
+    """For a SafetyConfig without the separate timing fields: the control period, the dead time and
+    half the ramp added to ``control_latency_s``. An ideal brake ``td + tr / 2`` s late stops
+    ``a tr² / 24`` m *later* than the real profile (dead time ``td``, linear ramp ``tr`` to ``a``):
+    ``v td + v tr - a tr²/6 + (v - a tr/2)²/(2a) = v²/(2a) + v (td + tr/2) - a tr²/24``, so the fold is
+    conservative."""
+    from synsimplex.safety.envelope import PS_CONTROL_LATENCY_S
+
+    out = {k: v for k, v in merged.items() if k in known or k not in ("control_period_s", "actuator_dead_time_s",
+                                                                       "brake_ramp_s")}
+    extra = (float(merged.get("control_period_s", 0.0)) + float(merged.get("actuator_dead_time_s", 0.0))
+             + 0.5 * float(merged.get("brake_ramp_s", 0.0)))
+    out["control_latency_s"] = float(merged.get("control_latency_s", PS_CONTROL_LATENCY_S)) + extra
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _safety_config_fields() -> frozenset[str]:
+    """Field names of the installed :class:`SafetyConfig`."""
+    import dataclasses
+
+    from synsimplex.safety.layer import SafetyConfig
+
+    return frozenset(f.name for f in dataclasses.fields(SafetyConfig))
 
 
 @functools.lru_cache(maxsize=64)
@@ -577,13 +660,71 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+#: deepest nesting of mappings/lists accepted in a scenario or campaign file (the shipped ones use 4)
+MAX_YAML_DEPTH = 32
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate mapping keys (plain PyYAML keeps the last silently)."""
+
+
+def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    loader.flatten_mapping(node)
+    out: dict = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            duplicate = key in out
+        except TypeError:
+            raise yaml.constructor.ConstructorError(None, None, f"unhashable mapping key {key!r}",
+                                                    key_node.start_mark) from None
+        if duplicate:
+            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+        out[key] = loader.construct_object(value_node, deep=deep)
+    return out
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+
+
+def _depth(obj: Any, limit: int) -> int:
+    """Nesting depth of mappings/lists, counted up to ``limit + 1`` (iteratively: no recursion)."""
+    deepest, stack = 0, [(obj, 1)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, (dict, list, tuple)):
+            deepest = max(deepest, d)
+            if deepest > limit:
+                return deepest
+            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def strict_yaml_load(text: str) -> Any:
+    """Parse a scenario or campaign file: duplicate keys are an error (``yaml.YAMLError`` naming
+    the key and line), and so is nesting deeper than :data:`MAX_YAML_DEPTH` (``ValueError``; a
+    deeper document would exhaust the parser's recursion)."""
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+    except RecursionError:
+        raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep") from None
+    if _depth(data, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
+        raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep")
+    return data
+
+
 def _parse_value(text: Any) -> Any:
     if not isinstance(text, str):
         return text
     try:
-        return yaml.load(text, Loader=_SAFE_LOADER) if text.strip() else ""
+        value = yaml.load(text, Loader=_SAFE_LOADER) if text.strip() else ""
     except yaml.YAMLError as exc:
         raise ScenarioError(f"cannot parse override value {text!r} as YAML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"override value {text[:40]!r}… is nested more than {MAX_YAML_DEPTH} levels deep") from None
+    if isinstance(value, (dict, list)) and _depth(value, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
+        raise ScenarioError(f"override value {text[:40]!r}… is nested more than {MAX_YAML_DEPTH} levels deep")
+    return value
 
 
 def _model_for(annotation: Any) -> list[Any]:
@@ -714,6 +855,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
         SafetyConfig.for_architecture("ps", **sc.safety_overrides())
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{source}: safety: {exc}") from None
+    _check_vehicle_and_mission(sc, source)
     a_brake = float(sc.safety.get("a_brake_mps2", 7.0))
     if sc.ego.vehicle.brake_decel_mps2 < a_brake:
         raise ScenarioError(
@@ -739,6 +881,39 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
     return sc
 
 
+def _check_vehicle_and_mission(sc: ScenarioConfig, source: str) -> None:
+    """What the world and the ML layer would refuse mid-episode, refused at load time
+    (ScenarioError naming the field): speeds above ``ego.vehicle.max_speed_mps``, a world set-up
+    ``WorldConfig`` rejects, unknown or ill-typed ``mission`` keys."""
+    from synsimplex.sim.world import WorldError
+
+    v_cap = sc.ego.vehicle.max_speed_mps
+    for name, dist in (("ego.cruise_speed_mps", sc.ego.cruise_speed_mps), ("ego.initial_speed_mps", sc.ego.initial_speed_mps)):
+        if dist is not None and support(dist)[1] > v_cap:
+            raise ScenarioError(f"{source}: {name} can be {support(dist)[1]!r} m/s, above "
+                                f"ego.vehicle.max_speed_mps = {v_cap!r} m/s")
+    try:
+        sc.world_config()
+    except WorldError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    try:
+        _check_mission(sc.model_dump_json(include={"mission", "ego"}))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+@functools.lru_cache(maxsize=64)
+def _check_mission(mission_and_ego_json: str) -> None:
+    """Build the reference ML stack from a scenario's ``mission`` section (ValueError naming the key)."""
+    import json
+
+    from synsimplex.mission.stack import ReferenceStack, stack_config_for_vehicle
+
+    data = json.loads(mission_and_ego_json)
+    vehicle = VehicleConfig(**data["ego"]["vehicle"]).params()
+    ReferenceStack(stack_config_for_vehicle(vehicle, data["mission"]), seed=0)
+
+
 def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> ScenarioConfig:
     """Load a scenario by name (examples/scenarios/<name>.yaml) or path and apply ``--set`` overrides.
 
@@ -747,9 +922,11 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     """
     path = resolve_scenario_path(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+        raw = strict_yaml_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
     if raw is None:
