@@ -64,6 +64,13 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         return fail(f"--out {str(out)!r} exists and is not a folder")
+    if spec.executor == "ray":  # before the folder exists: an unavailable Ray writes nothing
+        from synsimplex.experiments.campaign_exec import check_ray_available
+
+        try:
+            check_ray_available(spec.address)
+        except CampaignError as exc:
+            return fail(str(exc))
     try:
         with CampaignFolder(out, spec.digest()):  # one writer, one spec per folder
             return _run_locked(args, spec, tasks, out)

@@ -9,6 +9,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from synsimplex.experiments.campaign_store import CampaignError
 from synsimplex.experiments.campaign_tasks import EpisodeTask, finish_record, warm_up
@@ -113,15 +114,23 @@ def _run_pool(todo, fn, trace_dir, finished, jobs, warm) -> None:
     pool.shutdown(wait=True)
 
 
-def _connect_ray(address: str | None, jobs: int | None = None):
-    """Connect to (or, with no address, start) Ray. A local Ray started here gets ``num_cpus=jobs``
-    so that ``--jobs`` bounds its workers as it bounds the process pool; a cluster's size is its own."""
+def check_ray_available(address: str | None) -> Any:
+    """The ``ray`` module, after checking that it is installed and that ``address`` (if a
+    ``host:port``) accepts connections; CampaignError otherwise. Called before a campaign
+    folder is created, so an unavailable Ray writes nothing."""
     try:
         import ray
     except ImportError:
         raise CampaignError("executor 'ray' needs Ray: pip install 'synergistic-simplex[ray]' "
                             "(or use --executor process)") from None
     _check_reachable(address)
+    return ray
+
+
+def _connect_ray(address: str | None, jobs: int | None = None):
+    """Connect to (or, with no address, start) Ray. A local Ray started here gets ``num_cpus=jobs``
+    so that ``--jobs`` bounds its workers as it bounds the process pool; a cluster's size is its own."""
+    ray = check_ray_available(address)
     try:
         if not ray.is_initialized():
             local = {"num_cpus": jobs} if address is None and jobs else {}

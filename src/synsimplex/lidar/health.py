@@ -86,10 +86,12 @@ class FrameHealth:
 
 
 @lru_cache(maxsize=32)
-def corridor_cells(spec: LidarSpec, half_width_m: float) -> tuple[np.ndarray, np.ndarray]:
+def corridor_cells(spec: LidarSpec, half_width_m: float, min_ground_distance_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the corridor cells the geometry must return (read-only int arrays): for
-    each downward beam whose flat-ground hit lies in (min_range, RANGE_USE·max_range), the
-    columns with |azimuth| ≤ atan(half_width / ground distance) (docs/safety.md "Sensor health")."""
+    each downward beam whose flat-ground hit lies in (min_range, RANGE_USE·max_range) and at least
+    ``min_ground_distance_m`` away horizontally (nearer hits are hidden by the ego's own body, a
+    per-vehicle calibration: 0 = no self-occlusion), the columns with |azimuth| ≤
+    atan(half_width / ground distance) (docs/safety.md "Sensor health")."""
     h = float(spec.mount_height_m)
     n_cols = int(spec.n_cols)
     res = 2.0 * math.pi / n_cols
@@ -99,7 +101,7 @@ def corridor_cells(spec: LidarSpec, half_width_m: float) -> tuple[np.ndarray, np
             continue
         d = h / math.tan(-theta)
         rng3 = h / math.sin(-theta)
-        if not (spec.min_range_m < rng3 and rng3 < RANGE_USE * spec.max_range_m):
+        if not (spec.min_range_m < rng3 and rng3 < RANGE_USE * spec.max_range_m) or d < min_ground_distance_m:
             continue
         k = int(math.floor(math.atan2(half_width_m, d) / res))
         c = np.arange(-k - 1, k + 1) % n_cols  # column c covers azimuth [c·res, (c+1)·res)
@@ -153,6 +155,7 @@ def frame_health(
     min_valid_share: float = DEFAULT_MIN_VALID_SHARE,
     max_dark_columns: int = DEFAULT_MAX_DARK_COLUMNS,
     max_range_noise_m: float | None = DEFAULT_MAX_RANGE_NOISE_M,
+    min_ground_distance_m: float = 0.0,
 ) -> FrameHealth:
     """Health of one organized frame in the braking corridor ahead (module docstring).
 
@@ -163,10 +166,12 @@ def frame_health(
         min_valid_share: smallest acceptable valid / expected share, in (0, 1].
         max_dark_columns: widest acceptable run of dark corridor columns.
         max_range_noise_m: largest acceptable range-noise σ, m (None: not checked).
+        min_ground_distance_m: flat-ground hits nearer than this (m, horizontal) are hidden by
+            the ego's own body and not expected (:func:`corridor_cells`).
     """
     if not isinstance(frame, RangeImage):
         raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
-    rows, cols = corridor_cells(frame.spec, float(corridor_half_width_m))
+    rows, cols = corridor_cells(frame.spec, float(corridor_half_width_m), float(min_ground_distance_m))
     rng = np.asarray(frame.range_m)
     valid = np.isfinite(rng[rows, cols]) & (rng[rows, cols] > 0)
     expected, n_valid = int(len(rows)), int(valid.sum())

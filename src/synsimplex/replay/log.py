@@ -42,12 +42,31 @@ class SensorToEgo:
         return np.column_stack([c * xy[:, 0] - s * xy[:, 1], s * xy[:, 0] + c * xy[:, 1]])
 
 
+#: height of the front edge a roof sensor looks over (a passenger car's bonnet), m: the default
+#: self-occlusion of the sensor-health check is the ground hit of a ray grazing it
+BONNET_HEIGHT_M = 1.0
+
+
 @dataclass(frozen=True)
 class Vehicle:
-    """The ego body: width (m) and ego origin → front bumper (m)."""
+    """The ego body: width (m), ego origin → front bumper (m) and, optionally, the horizontal
+    distance within which the body hides the flat ground from the LiDAR (m)."""
 
     width_m: float = 2.0
     front_m: float | None = None
+    self_occlusion_m: float | None = None
+
+    def self_occlusion(self, sensor: SensorToEgo, mount_height_m: float) -> float:
+        """Flat-ground distance (m, from the sensor) hidden by the body ahead: the declared
+        ``self_occlusion_m``, else where a ray over the front bumper's top edge
+        (:data:`BONNET_HEIGHT_M`) meets the ground, o·H / (H − h_bonnet); 0 for a sensor mounted
+        no higher than the bonnet (SafetyConfig.health_self_occlusion_m)."""
+        if self.self_occlusion_m is not None:
+            return float(self.self_occlusion_m)
+        h = float(mount_height_m)
+        if h <= BONNET_HEIGHT_M:
+            return 0.0
+        return self.front_overhang_m(sensor) * h / (h - BONNET_HEIGHT_M)
 
     def front_overhang_m(self, sensor: SensorToEgo) -> float:
         """Sensor → front bumper along x, m (the safety layer measures from the sensor)."""
@@ -187,15 +206,19 @@ def parse_sensor_to_ego(value: Any, where: str) -> SensorToEgo:
 
 
 def parse_vehicle(value: Any, where: str, sensor: SensorToEgo) -> Vehicle:
-    """``{"width_m": w, "front_m": ego origin → front bumper}`` (both optional)."""
+    """``{"width_m": w, "front_m": ego origin → front bumper, "self_occlusion_m": d}`` (all
+    optional)."""
     if value is None:
         return Vehicle()
-    value = mapping(value, "vehicle", where, ("width_m", "front_m"))
+    value = mapping(value, "vehicle", where, ("width_m", "front_m", "self_occlusion_m"))
     width = number(value.get("width_m", 2.0), "vehicle.width_m", where)
     if width <= 0:
         raise ReplayLogError(f"{where}: vehicle.width_m must be > 0 m, got {width!r}")
     front = number(value["front_m"], "vehicle.front_m", where) if "front_m" in value else None
-    vehicle = Vehicle(width_m=width, front_m=front)
+    occl = number(value["self_occlusion_m"], "vehicle.self_occlusion_m", where) if "self_occlusion_m" in value else None
+    if occl is not None and occl < 0:
+        raise ReplayLogError(f"{where}: vehicle.self_occlusion_m must be >= 0 m, got {occl!r}")
+    vehicle = Vehicle(width_m=width, front_m=front, self_occlusion_m=occl)
     if vehicle.front_overhang_m(sensor) < 0:
         raise ReplayLogError(
             f"{where}: vehicle.front_m ({front!r}) lies behind the sensor (sensor_to_ego.xyz[0] = {sensor.xyz[0]!r}): "

@@ -142,7 +142,15 @@ class ReplayRunner:
         self.header = header
         self.config = ReplayConfig() if config is None else config
         self.detector = _RecordingDetector(LidarDetector(header.spec, DetectorConfig(ground_method="verified")))
-        self.layer = SafetyLayer(header.spec, SafetyConfig.for_architecture(self.config.architecture), detector=self.detector)
+        occlusion = header.vehicle.self_occlusion(header.sensor_to_ego, header.spec.mount_height_m)
+        self.layer = SafetyLayer(
+            header.spec,
+            SafetyConfig.for_architecture(self.config.architecture, health_self_occlusion_m=occlusion),
+            detector=self.detector,
+            # offline: this machine's detection time says nothing about the vehicle's computer, so
+            # the stale-frame check is off (the latency chain still budgets the declared deadline)
+            clock=None,
+        )
         self.sensor_xy = np.array(header.sensor_to_ego.xyz[:2], dtype=np.float64)
         self.overhang_m = header.vehicle.front_overhang_m(header.sensor_to_ego)
 
@@ -155,6 +163,7 @@ class ReplayRunner:
                        width_m=self.header.vehicle.width_m, front_overhang_m=self.overhang_m)
         cloud = self._aligned(frame.cloud)
         proposal = self._proposal(frame, float(v))
+        self.detector.last = None  # set again if the layer's detector runs on this frame
         step = self.layer.step(frame.t_s, cloud, ego, proposal)
         return self._result(frame, float(v), step)
 
@@ -190,7 +199,9 @@ class ReplayRunner:
         return LaneEstimate(boundaries=tuple(as_polyline(b) for b in bounds), ego_lane=1 if "left" in lanes else 0)
 
     def _result(self, frame: ReplayFrame, v: float, step: SafetyStep) -> FrameResult:
-        detection = self.detector.last if step.fault is None else None
+        # this frame's detection, also when the layer then refused the frame (health, deadline):
+        # its points and drop warnings show why
+        detection = self.detector.last
         by_label = {int(o.label): o for o in detection.obstacles} if detection is not None else {}
         views = tuple(self._view(o, v, by_label.get(int(o.label))) for o in step.verified_obstacles)
         pts, cls = self._points(detection, views)

@@ -104,6 +104,10 @@ class SafetyConfig:
         health_max_dark_columns: widest run of dark corridor columns accepted.
         health_max_range_noise_m: largest range-noise σ accepted (the noise model the guarantee
             assumes), m; None = not checked.
+        health_self_occlusion_m: flat-ground hits nearer than this horizontal distance are hidden
+            by the ego's own body (hood, roof edges) and not expected, m; a per-vehicle
+            calibration (0 = none, as in the simulator; a real roof-mounted sensor needs it: the
+            nuScenes car hides its lowest six HDL-32E beams, docs/safety.md "Sensor health").
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -140,6 +144,7 @@ class SafetyConfig:
     health_min_valid_share: float = 0.8
     health_max_dark_columns: int = 2
     health_max_range_noise_m: float | None = 0.1
+    health_self_occlusion_m: float = 0.0
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -191,6 +196,7 @@ class SafetyConfig:
                 f"SafetyConfig.health_max_dark_columns must be an integer >= 0, got {self.health_max_dark_columns!r}")
         if self.health_max_range_noise_m is not None:
             _num("health_max_range_noise_m", self.health_max_range_noise_m, lo_open=True)
+        _num("health_self_occlusion_m", self.health_self_occlusion_m)
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":

@@ -76,7 +76,8 @@ class SensingMixin:
             return None
         return frame_health(frame, corridor_half_width_m=cfg.health_corridor_half_width_m,
                             min_valid_share=cfg.health_min_valid_share, max_dark_columns=cfg.health_max_dark_columns,
-                            max_range_noise_m=cfg.health_max_range_noise_m)
+                            max_range_noise_m=cfg.health_max_range_noise_m,
+                            min_ground_distance_m=cfg.health_self_occlusion_m)
 
     def _check_health(self, tick: Tick) -> SafetyStep | None:
         """Stage "health": the last frame received was unhealthy (fault "lidar health") or stale
