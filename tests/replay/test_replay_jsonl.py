@@ -93,7 +93,9 @@ def _centroid_error_m(log_path: Path, lidar2ego: np.ndarray) -> float:
 def test_sensor_to_ego_places_the_clusters_like_the_calibration(nuscenes_log, tmp_path: Path, shared_data: Path) -> None:
     lidar2ego = np.array(json.loads((shared_data / "nuscenes-demo" / "annotations.json").read_text())["lidar2ego"])
     good = nuscenes_log(1)
-    assert _centroid_error_m(good, lidar2ego) < 0.05
+    # the log's yaw is -90° against the calibration's -89.88°: 0.12° moves a cluster 25 m out by
+    # ~5 cm, so 8 cm; the mutant below is off by metres
+    assert _centroid_error_m(good, lidar2ego) < 0.08
     # mutant: the same log without the yaw (nuScenes' sensor x points right, not forward)
     lines = good.read_text().splitlines()
     header = json.loads(lines[0])

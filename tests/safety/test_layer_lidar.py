@@ -23,9 +23,11 @@ def scene():
     return in_lane, left
 
 
-def test_default_detector_is_verified_pipeline():
+def test_default_detector_is_the_noise_aware_pipeline():
     lay = SafetyLayer(SPEC, SafetyConfig(), clock=None)
-    assert isinstance(lay.detector, LidarDetector) and lay.detector.config.ground_method == "verified"
+    assert isinstance(lay.detector, LidarDetector) and lay.detector.config.ground_method == "noise_aware"
+    # and v_max_safe is the guarantee of that ground rule (its h_req carries the noise bound)
+    assert lay.v_max_safe(2.4).terms["ground_method"] == "noise_aware"
 
 
 def test_ps_brakes_for_unseen_simulated_car(scene):

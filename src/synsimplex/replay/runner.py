@@ -141,7 +141,7 @@ class ReplayRunner:
     def __init__(self, header: ReplayHeader, config: ReplayConfig | None = None) -> None:
         self.header = header
         self.config = ReplayConfig() if config is None else config
-        self.detector = _RecordingDetector(LidarDetector(header.spec, DetectorConfig(ground_method="verified")))
+        self.detector = _RecordingDetector(LidarDetector(header.spec, DetectorConfig()))
         occlusion = header.vehicle.self_occlusion(header.sensor_to_ego, header.spec.mount_height_m)
         self.layer = SafetyLayer(
             header.spec,

@@ -115,7 +115,9 @@ class SafetyLayer(SensingMixin, VerificationMixin):
 
             # with a clock the first frame's processing time counts: load the kernels now, so
             # that JIT compilation / cache loading is not mistaken for a stale frame
-            detector = LidarDetector(spec, DetectorConfig(ground_method="verified"), warmup=clock is not None)
+            # the detector's default ground rule (noise_aware: the verified column scan robust to
+            # the preset's stated range-noise bound; docs/detectability.md)
+            detector = LidarDetector(spec, DetectorConfig(), warmup=clock is not None)
         if not callable(getattr(detector, "detect", None)):
             raise TypeError(f"SafetyLayer detector must have a detect(cloud) method, got {type(detector).__name__}")
         self.detector = detector
@@ -154,12 +156,12 @@ class SafetyLayer(SensingMixin, VerificationMixin):
             return None
         key = float(front_overhang_m)
         if key not in self._safe_speed:
+            from synsimplex.lidar.pipeline import DetectorConfig
+
             det_cfg = getattr(self.detector, "config", None)
-            kw: dict[str, Any] = {}
-            for name, arg in (("ground_angle_deg", "ground_angle_deg"), ("ground_method", "ground_method"),
-                              ("beta_deg", "beta_deg"), ("min_cluster_size", "min_points")):
-                if det_cfg is not None and hasattr(det_cfg, name):
-                    kw[arg] = getattr(det_cfg, name)
+            # the guarantee of the detector that runs (its ground rule, thresholds, cluster size);
+            # a custom detector without a DetectorConfig gets the analysis defaults
+            kw: dict[str, Any] = {"config": det_cfg} if isinstance(det_cfg, DetectorConfig) else {}
             # the braking zone's τ (every term named) and brake profile
             self._safe_speed[key] = v_max_safe_of(
                 self.spec, cfg.h_min_m, cfg.a_brake_mps2, self.latency_s,
