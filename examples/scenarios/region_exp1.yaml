@@ -7,7 +7,7 @@ name: region_exp1
 experiment: exp1
 description: >-
   Parked car/SUV/van in the ego lane 40-110 m ahead (centre within 0.4 m of the lane centre);
-  ML cruise 10-20.5 m/s (<= v_max_safe). The fault regions study decides what the ML layer misses.
+  ML cruise 10-19 m/s (<= v_max_safe). The fault regions study decides what the ML layer misses.
 preset: default          # LiDAR frames at 10 Hz, no "cruise above v_max_safe" requirement
 runs: 30
 architectures: [ml, ps, ss-m2s, ss]
@@ -19,7 +19,7 @@ road:
 
 ego:
   lane: 1
-  cruise_speed_mps: {dist: uniform, low: 10.0, high: 20.5}
+  cruise_speed_mps: {dist: uniform, low: 10.0, high: 19.0}   # v_max_safe 19.08 m/s at 10 Hz (full latency chain, brake ramp)
   initial_speed_mps: null
   vehicle: {length_m: 4.8, width_m: 2.0, max_accel_mps2: 3.0, brake_decel_mps2: 7.0, coast_decel_mps2: 0.5}
 
