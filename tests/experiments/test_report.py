@@ -28,7 +28,7 @@ ARCHS = ("ml", "ps", "ss-m2s", "ss-s2m", "ss")
 
 
 def check_contract(summary: dict) -> None:
-    """DESIGN.md "Contracts" / Paper run: the shape other tools rely on."""
+    """docs/design.md "Contracts" / Paper run: the shape other tools rely on."""
     assert {"exp1", "exp2", "s2m", "meta"} <= set(summary)
     assert isinstance(summary["meta"], dict)
     for study in ("exp1", "exp2", "s2m"):

@@ -20,7 +20,6 @@ from synsimplex.safety import config as safety_config
 from synsimplex.safety import layer
 from synsimplex.sim import metrics, scenarios
 
-PENDING = pytest.mark.xfail(strict=True, reason="converted by the coordinator after the merge (see the refactor report)")
 
 
 def test_registry_shape():
@@ -43,8 +42,8 @@ def test_registry_shape():
         (carla_agent, "ARCHITECTURES", "SAFETY_ARCHITECTURES"),
         (safety_config, "SAFETY_ARCHITECTURES", "SAFETY_ARCHITECTURES"),
         (safety_config, "_ARCH_FLAGS", "FLAGS"),
-        pytest.param(scenarios, "ARCHITECTURES", "ARCHITECTURES", marks=PENDING),
-        pytest.param(metrics, "ARCHITECTURE_ORDER", "ARCHITECTURES", marks=PENDING),
+        (scenarios, "ARCHITECTURES", "ARCHITECTURES"),
+        (metrics, "ARCHITECTURE_ORDER", "ARCHITECTURES"),
         pytest.param(report, "ARCH_LABELS", "LABELS"),
     ],
 )

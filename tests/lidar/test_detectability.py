@@ -128,7 +128,7 @@ def test_the_public_waymo_line_is_not_a_bound(waymo, waymo_reference):
     x = np.arange(10.0, 74.9, 0.002)
     h = D.required_height(waymo, x, width_m=None, min_points=0, ground_method="verified")
     excess = h - (k_ref * x + b_ref)
-    assert excess.max() > 0.003  # DESIGN.md: "rises above it by up to ~6 mm near 24 m"
+    assert excess.max() > 0.003  # docs/design.md: "rises above it by up to ~6 mm near 24 m"
 
 
 @pytest.mark.parametrize("name", ["hdl64", "hdl32", "waymo-top", "vlp16"])
@@ -176,7 +176,7 @@ def test_cell_bounds_bound_dense_samples(name, method):
 def test_hdl32_needs_pieces():
     spec = get_sensor("hdl32")
     x0, x1 = D.line_range(spec)
-    assert 27.0 < x1 < 31.0  # DESIGN.md: h_req exceeds 1 m beyond ~29 m
+    assert 27.0 < x1 < 31.0  # docs/design.md: h_req exceeds 1 m beyond ~29 m
     assert D.required_height(spec, 40.0) > 1.0
     one = D.safe_line(spec, x0, 60.0)
     pieces = D.safe_lines(spec, x0, 60.0, breakpoints_m=[10.0, 20.0, 30.0, 45.0])
@@ -209,7 +209,7 @@ def test_column_count_is_alignment_free():
         centres = (np.arange(spec.n_cols) + 0.5) * dphi
         inside = np.count_nonzero((np.mod(centres - start, 2 * math.pi) > 0) & (np.mod(centres - start, 2 * math.pi) < span))
         assert inside >= n
-    # DESIGN.md's 2·floor(a/Δφ)+1 over-counts for some alignments: 1.4 Δφ half-angle
+    # docs/design.md's 2·floor(a/Δφ)+1 over-counts for some alignments: 1.4 Δφ half-angle
     half = 1.4 * dphi
     w = 2 * 20.0 * math.tan(half)
     assert int(D.column_count(spec, 20.0, w)) == 2 < 2 * math.floor(half / dphi) + 1

@@ -2,7 +2,7 @@
 the full detector, and require that EVERY obstacle whose top is on or above its required height is
 detected (a detector cluster whose footprint overlaps the box footprint).
 
-DESIGN.md §"LiDAR safety perception" ("Making the guarantee true"); docs/detectability.md reports
+docs/design.md §"LiDAR safety perception" ("Making the guarantee true"); docs/detectability.md reports
 the tightness (share of obstacles below the curve that are still detected).
 
 The required height of each box is :func:`box_required_height` (for boxes centred on their line of

@@ -90,7 +90,7 @@ def test_street_scene_every_object_detected(method: str, noise_m: float) -> None
 
 
 def test_smoothed_swallows_a_grazing_wall_verified_does_not() -> None:
-    """Why ``verified`` is the default (DESIGN.md "Making the guarantee true"): on the exact street
+    """Why ``verified`` is the default (docs/design.md "Making the guarantee true"): on the exact street
     scene, the wall's base seen at grazing incidence gives a gradual α ramp across columns, the
     smoothed BFS climbs it onto the wall (uniform α = 90°) and from there onto the pedestrian beside
     it. The verified column scan never lets a face pixel become ground from above."""

@@ -1,4 +1,4 @@
-"""M2S admissibility of the safety layer's lane use (paper Theorem 2; DESIGN.md "Zones").
+"""M2S admissibility of the safety layer's lane use (paper Theorem 2; docs/design.md "Zones").
 
 1. The reference stack's fault graph says lane detection is independent of the obstacle
    detector, so its use by the safety layer is admissible (and PS = SS when only the obstacle

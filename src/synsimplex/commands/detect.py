@@ -1,7 +1,7 @@
 """`synsimplex detect`: run the verifiable LiDAR detector on one scan.
 
 Prints the obstacles (rich table), writes a bird's-eye PNG, and with ``--json`` prints the
-DESIGN.md "Detect" contract in the file's sensor frame (x, y, z as stored).
+docs/design.md "Detect" contract in the file's sensor frame (x, y, z as stored).
 """
 
 from __future__ import annotations
@@ -152,7 +152,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def json_document(detection, n_points: int) -> dict:
-    """The ``detect --json`` document (DESIGN.md "Contracts", Detect), with the additive keys:
+    """The ``detect --json`` document (docs/design.md "Contracts", Detect), with the additive keys:
     each obstacle's ``id`` (its cluster label, as in the table and picture), obstacles sorted by
     distance (nearest first), ``points`` (returns read) and ``dropped`` (returns that did not
     enter the range image, per reason: a blind sensor shows here, not as an empty road)."""

@@ -1,5 +1,5 @@
 """`synsimplex detectability`: the required-height curve, the safe line y ≥ kx + b, d_det and
-v_max_safe for a LiDAR (paper §Related Work / Perception Simplex; DESIGN.md "Detectability",
+v_max_safe for a LiDAR (paper §Related Work / Perception Simplex; docs/design.md "Detectability",
 "v_max_safe", "Contracts"). See docs/detectability.md.
 
 Defaults (documented there): ground angle 10°, ``verified`` ground removal, width 1.8 m, 10-point
@@ -69,7 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ray-cast a distance x height grid of boxes, run the detector and report misses/tightness")
     p.add_argument("--vod-reference", action="store_true",
                    help="compare with the VOD reference lines stored in the sensor file (waymo-top)")
-    p.add_argument("--json", action="store_true", help="print one JSON object (DESIGN.md Contracts)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (docs/design.md Contracts)")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
                    help="plot h_req, the safe line and a ray-cast sweep (detected / missed)")
     p.set_defaults(handler=_run)

@@ -6,7 +6,7 @@
 Runs Exp 1 (in-lane obstacle) and Exp 2 (near-lane obstacle) for the five architectures
 (ml, ps, ss-m2s, ss-s2m, ss) × ``--runs`` seeds, plus the S2M planner study (in-lane obstacle,
 responsive planner, ``--s2m-runs`` seeds) through :func:`synsimplex.experiments.campaign.run_many`
-on a process pool, then writes ``summary.json`` (DESIGN.md "Contracts" / Paper run),
+on a process pool, then writes ``summary.json`` (docs/design.md "Contracts" / Paper run),
 ``table.md`` (paper Table I layout), ``runs.csv``, ``records.jsonl``, ``traces/``, the plots and
 an animation, and prints the table and the wall time (paper §Evaluation, §Results).
 """

@@ -1,4 +1,4 @@
-"""`synsimplex replay`: the safety layer open-loop over a recorded drive (DESIGN.md "Replay of a
+"""`synsimplex replay`: the safety layer open-loop over a recorded drive (docs/design.md "Replay of a
 recorded drive"; src/synsimplex/replay/; docs/replay.md)."""
 
 from __future__ import annotations

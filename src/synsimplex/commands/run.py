@@ -4,7 +4,7 @@
                    [--trace out.json] [--gif out.gif] [--json]
 
 Runs ``run_episode(load_scenario(scenario, overrides), arch, seed)`` and prints its result
-(DESIGN.md "Closed loop and experiments"). Unknown architecture, scenario or scenario key →
+(docs/design.md "Closed loop and experiments"). Unknown architecture, scenario or scenario key →
 exit 2 with a message naming the field.
 """
 

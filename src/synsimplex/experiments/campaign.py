@@ -1,5 +1,5 @@
 """Many closed-loop episodes: a local process pool (default) or Ray, with crash-safe results
-(DESIGN.md "Closed loop and experiments", "Errors and safety of the tool itself").
+(docs/design.md "Closed loop and experiments", "Errors and safety of the tool itself").
 
 * An :class:`EpisodeTask` names one episode: the study it belongs to (``experiment``), the
   scenario (name or YAML path), ``--set`` overrides, the architecture and the seed. Its

@@ -10,9 +10,10 @@ import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+from synsimplex.errors import Error
 
 
-class CampaignError(RuntimeError):
+class CampaignError(Error, RuntimeError):
     """A campaign cannot start or cannot go on; the message names the field, value or task."""
 
 

@@ -57,6 +57,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from synsimplex.errors import Error
 from synsimplex.architectures import LABELS
 from synsimplex.experiments.campaign import EpisodeTask, finish_record, fingerprint, resolved_fingerprint
 from synsimplex.mission.types import Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
@@ -77,7 +78,7 @@ ZONES_ONLY: str = "ss-m2s-zones"
 REGION_SCENARIOS: dict[str, str] = {"exp1": "region_exp1", "exp2": "region_exp2"}
 
 
-class StudyError(ValueError):
+class StudyError(Error, ValueError):
     """Bad study input; the message names the field and the value."""
 
 

@@ -1,4 +1,4 @@
-"""Result writers of the paper run and of campaigns (DESIGN.md "Closed loop and experiments",
+"""Result writers of the paper run and of campaigns (docs/design.md "Closed loop and experiments",
 "Contracts" / Paper run; paper Table I and the intervention figure of §Results).
 
 Every file is written atomically (temp file in the same folder, fsync, ``os.replace``), so a

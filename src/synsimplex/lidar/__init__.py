@@ -1,4 +1,4 @@
-"""Verifiable LiDAR perception (DESIGN.md §"LiDAR safety perception").
+"""Verifiable LiDAR perception (docs/design.md §"LiDAR safety perception").
 
 Pipeline: :func:`read_points` → :func:`project` (range image) → :func:`ground_mask` →
 :func:`label_clusters` → :func:`extract_obstacles`, wrapped by :class:`LidarDetector`.

@@ -1,6 +1,6 @@
 """Box obstacles for the simulated LiDAR (sensor frame: x forward, y left, z up, m): the oriented
 :class:`Box`, constructors for boxes standing on flat ground or facing the sensor, packing test
-obstacles into sweeps, and the world → sensor transform (DESIGN.md §"LiDAR safety perception",
+obstacles into sweeps, and the world → sensor transform (docs/design.md §"LiDAR safety perception",
 "Simulated LiDAR"). Split from ``raycast.py`` (issue 14); ``raycast`` re-exports every name.
 """
 
@@ -11,9 +11,10 @@ from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 import numpy as np
+from synsimplex.errors import Error
 
 
-class RaycastError(ValueError):
+class RaycastError(Error, ValueError):
     """Invalid ray-caster input; the message names the field and the value."""
 
 

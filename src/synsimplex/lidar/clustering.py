@@ -1,4 +1,4 @@
-"""Depth clustering on a range image (Bogoslavskyi & Stachniss; DESIGN.md §"LiDAR safety perception").
+"""Depth clustering on a range image (Bogoslavskyi & Stachniss; docs/design.md §"LiDAR safety perception").
 
 Two 4-neighbours (up, down, left, right; the azimuth wraps around) with ranges d1 ≥ d2 (m,
 3-D) and angle ψ between their beams belong to the same object when
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
@@ -28,7 +29,7 @@ from synsimplex.lidar.range_image import RangeImage, image_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
 
-class ClusteringError(ValueError):
+class ClusteringError(Error, ValueError):
     """Invalid clustering input; the message names the field and the value."""
 
 

@@ -2,7 +2,7 @@
 the detection distance d_det(h) and the safe speed v_max_safe.
 
 Paper §Related Work / Perception Simplex (eq. "vod_obstacle_detection_requirement", after VOD,
-Bansal et al. 2022); DESIGN.md §"LiDAR safety perception" ("Detectability", "Making the guarantee
+Bansal et al. 2022); docs/design.md §"LiDAR safety perception" ("Detectability", "Making the guarantee
 true", "v_max_safe"). The derivation is written out in ``docs/detectability.md``; in short:
 
 **Obstacle model.** Flat ground (the plane at −H, H = mount height), a static obstacle with a
@@ -17,14 +17,14 @@ the scan. Flat ground returns have α = 0, two returns on the same vertical face
 So the first face return f1 is non-ground iff α(last ground return → f1) ≥ θ; otherwise it is
 swallowed and the next face return f2 (α = 90°) starts the non-ground run. Every face pixel from
 the start row s up to the top is non-ground. ``smoothed`` (Savitzky–Golay + BFS) may swallow one
-more face row, so its analysis starts one beam higher (DESIGN.md item 2) — and, because the ray-cast
+more face row, so its analysis starts one beam higher (docs/design.md item 2) — and, because the ray-cast
 sweep found faces it floods entirely, only from the second ground return and (for boxes) only for
 faces centred on their line of sight; that envelope is empirical, the ``verified`` one is derived.
 
 **Cluster rule.** Depth clustering keeps clusters of ≥ ``min_points`` pixels. A face of width w
 whose nearest point is at distance x, perpendicular to the line of sight through its centre,
 spans the angle 2·atan(w / 2x); an open angular interval of that length contains at least
-``n = ceil(2·atan(w/2x) / Δφ) − 1`` column centres wherever the face sits (DESIGN.md quotes
+``n = ceil(2·atan(w/2x) / Δφ) − 1`` column centres wherever the face sits (docs/design.md quotes
 ``2·floor(atan(w/2x)/Δφ) + 1``, which assumes a column centred on the face and over-counts by one
 for unlucky alignments). Each such column needs ``m = ceil(min_points / n)`` non-ground face rows.
 The column ranges lie in ``[x, sqrt(x² + w²/4)]``, so h_req(x) is the supremum of the one-column
@@ -58,6 +58,7 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from synsimplex.errors import Error
 from synsimplex.lidar.column_model import (  # noqa: F401 - re-exported for the analysis' tests
     NOISE_AWARE_TOL_M,
     ROUNDING_M,
@@ -87,7 +88,7 @@ PS_MARGIN = (0.95, 0.1)
 DEFAULT_FRONT_OVERHANG_M = 2.4
 
 
-class DetectabilityError(ValueError):
+class DetectabilityError(Error, ValueError):
     """Invalid detectability input; the message names the field and the value."""
 
 
@@ -203,7 +204,7 @@ def column_count(spec: LidarSpec, x_m: object, width_m: float) -> np.ndarray:
 
     The face (perpendicular to the line of sight through its centre) spans 2·atan(w / 2x) rad; an
     open interval of that length contains at least ceil(span / Δφ) − 1 column centres, whatever
-    the face's azimuth. DESIGN.md item 3's 2·floor(atan(w/2x)/Δφ) + 1 assumes a centred column.
+    the face's azimuth. docs/design.md item 3's 2·floor(atan(w/2x)/Δφ) + 1 assumes a centred column.
     """
     x = _distances("x_m", x_m)
     w = _number("width_m", width_m)
@@ -227,7 +228,7 @@ def rows_needed(n_cols: object, min_points: int) -> np.ndarray:
 def min_width(spec: LidarSpec, x_m: object, rows: int, min_points: int = 10) -> np.ndarray:
     """Smallest face width (m) at distance ``x_m`` (m) for which ``rows`` non-ground rows per
     column reach ``min_points`` pixels: w = 2x·tan(n·Δφ / 2) with n = ceil(min_points / rows)
-    guaranteed columns (see :func:`column_count`; DESIGN.md item 3). inf when impossible."""
+    guaranteed columns (see :func:`column_count`; docs/design.md item 3). inf when impossible."""
     x = _distances("x_m", x_m)
     if isinstance(rows, bool) or not isinstance(rows, (int, np.integer)) or rows < 1:
         raise DetectabilityError(f"rows must be an integer >= 1, got {rows!r}")
@@ -277,7 +278,7 @@ def required_height(
 ) -> np.ndarray:
     """Required obstacle height h_req(x): top above the ground (m) that guarantees detection.
 
-    Paper eq. "vod_obstacle_detection_requirement"; DESIGN.md "Detectability" / "Making the
+    Paper eq. "vod_obstacle_detection_requirement"; docs/design.md "Detectability" / "Making the
     guarantee true". An obstacle whose vertical face (width ``width_m``, perpendicular to the line
     of sight through its centre, bottom ``gap_m`` above flat ground) has its nearest point at
     horizontal distance x (m) from the sensor and its top at h ≥ h_req(x) is one cluster of
@@ -776,7 +777,7 @@ def sweep_detection(
 # safe speed
 @dataclass(frozen=True)
 class SafeSpeed:
-    """The safe speed and every term it comes from (DESIGN.md "v_max_safe").
+    """The safe speed and every term it comes from (docs/design.md "v_max_safe").
 
     Attributes:
         v_max_mps: largest v with v·τ + v²/(2a) ≤ adjust(d_det) − front overhang, m/s.

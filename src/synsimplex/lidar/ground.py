@@ -1,4 +1,4 @@
-"""Angle-based ground removal on a range image (Bogoslavskyi & Stachniss; DESIGN.md §"LiDAR safety
+"""Angle-based ground removal on a range image (Bogoslavskyi & Stachniss; docs/design.md §"LiDAR safety
 perception", "Making the guarantee true").
 
 For two returns of the same column, the inclination angle of the segment joining them is
@@ -39,7 +39,7 @@ Three variants:
     and let the search climb onto uniform-α vertical faces (a wall, then a pedestrian beside it)
     through the gaps above box tops, swallowing them whole; an isolated ground return between
     holes stays non-ground instead (a false positive, not a miss). Better on rough real ground,
-    but a face row can be swallowed, so its h_req is one beam higher (DESIGN.md), and a vertical
+    but a face row can be swallowed, so its h_req is one beam higher (docs/design.md), and a vertical
     face that the search reaches at all is lost entirely (uniform α) — hence not the default.
 """
 
@@ -49,6 +49,7 @@ import functools
 import math
 from typing import Literal
 
+from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
@@ -69,7 +70,7 @@ ANGLE_NOISE_BOUND_RAD = math.radians(0.02)
 SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
 
 
-class GroundError(ValueError):
+class GroundError(Error, ValueError):
     """Invalid ground-removal parameter; the message names the field and the value."""
 
 

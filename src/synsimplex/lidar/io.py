@@ -2,7 +2,7 @@
 
 All readers return a :class:`PointCloud` in the sensor frame of the file (x, y, z as stored,
 metres), except CARLA buffers, whose left-handed y axis is flipped to the right-handed
-convention (x forward, y left, z up). See docs/lidar.md ("Input formats") and DESIGN.md
+convention (x forward, y left, z up). See docs/lidar.md ("Input formats") and docs/design.md
 §"LiDAR safety perception".
 
 Formats and their layouts (all little-endian):
@@ -38,13 +38,14 @@ from pathlib import Path
 from typing import Literal, Sequence
 
 import numpy as np
+from synsimplex.errors import Error
 
 RingOrder = Literal["bottom_up", "top_down"]
 FORMATS = ("kitti", "nuscenes", "pcd", "npy")
 _RING_ORDERS = ("bottom_up", "top_down")
 
 
-class PointCloudError(ValueError):
+class PointCloudError(Error, ValueError):
     """Invalid point data; the message names the field and the offending value."""
 
 

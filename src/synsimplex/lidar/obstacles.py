@@ -1,4 +1,4 @@
-"""Clusters → obstacles (DESIGN.md §"LiDAR safety perception"; the safety layer's verified obstacles).
+"""Clusters → obstacles (docs/design.md §"LiDAR safety perception"; the safety layer's verified obstacles).
 
 Each cluster label of a range image becomes an :class:`Obstacle`: the convex hull of its returns'
 (x, y) in the sensor frame (shapely polygon, m), its height range, its point count, its closest
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import math
 from typing import Any, Sequence
 
+from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 import shapely
@@ -52,7 +53,7 @@ class Obstacle:
     label: int
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``synsimplex detect --json`` obstacle record (DESIGN.md "Contracts"): footprint
+        """The ``synsimplex detect --json`` obstacle record (docs/design.md "Contracts"): footprint
         vertices counter-clockwise, not repeating the first one."""
         ring = orient(self.footprint, 1.0).exterior.coords[:-1]
         return {
@@ -388,7 +389,7 @@ class AnnotatedBox:
         return float(proj.max() - proj.min())
 
 
-class AnnotationError(ValueError):
+class AnnotationError(Error, ValueError):
     """Malformed annotations file; the message names the field and the value."""
 
 

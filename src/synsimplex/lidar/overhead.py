@@ -34,13 +34,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec
 
 
 SAME_PART_M = 0.5  # a return below within this horizontal distance of the part's depth is the part
 
 
-class OverheadError(ValueError):
+class OverheadError(Error, ValueError):
     """Invalid overhead-clearance input; the message names the field and the value."""
 
 

@@ -1,5 +1,5 @@
 """The verifiable LiDAR obstacle detector: projection → ground removal → depth clustering →
-obstacles (DESIGN.md §"LiDAR safety perception"; paper §Related Work / Perception Simplex).
+obstacles (docs/design.md §"LiDAR safety perception"; paper §Related Work / Perception Simplex).
 
 ``LidarDetector(spec, config).detect(cloud)`` runs the four numba/numpy stages and reports the
 wall time of each (ms). The configuration is frozen and validated: the detectability envelope
@@ -16,6 +16,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
+from synsimplex.errors import Error
 from synsimplex.lidar.clustering import label_clusters, label_kernel_args, label_seeded_kernel
 from synsimplex.lidar.ground import METHODS, ground_mask, verified_ground_columns, verified_kernel_args
 from synsimplex.lidar.io import PointCloud, PointCloudError
@@ -26,7 +27,7 @@ from synsimplex.lidar.sensors import LidarSpec
 STAGES = ("projection", "ground", "clustering", "obstacles", "total")
 
 
-class ConfigError(ValueError):
+class ConfigError(Error, ValueError):
     """Invalid detector configuration; the message names the field and the value."""
 
 
@@ -107,7 +108,7 @@ class Detection:
     timing_ms: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        """The ``synsimplex detect --json`` document (DESIGN.md "Contracts")."""
+        """The ``synsimplex detect --json`` document (docs/design.md "Contracts")."""
         return {
             "obstacles": [o.to_dict() for o in self.obstacles],
             "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()},

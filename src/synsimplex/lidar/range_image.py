@@ -1,4 +1,4 @@
-"""Spherical projection of a point cloud to a range image (DESIGN.md §"LiDAR safety perception").
+"""Spherical projection of a point cloud to a range image (docs/design.md §"LiDAR safety perception").
 
 Layout:
   * **rows** = beams ordered by inclination, row 0 = highest beam (``LidarSpec.beam_inclinations_rad``

@@ -1,6 +1,6 @@
 """Simulated LiDAR: exact beams of a :class:`LidarSpec` against a flat ground plane and oriented boxes.
 
-DESIGN.md §"LiDAR safety perception" ("Simulated LiDAR"); the detectability analysis
+docs/design.md §"LiDAR safety perception" ("Simulated LiDAR"); the detectability analysis
 (:mod:`synsimplex.lidar.detectability`) is checked against this ray-caster.
 
 Geometry (sensor frame: origin at the sensor, x forward, y left, z up, metres):

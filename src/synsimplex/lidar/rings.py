@@ -1,5 +1,5 @@
 """Laser (ring) index recovered from a ring-less scan's native point order (docs/lidar.md,
-"Ring recovery"; DESIGN.md §"LiDAR safety perception": "use the ring when the format has it").
+"Ring recovery"; docs/design.md §"LiDAR safety perception": "use the ring when the format has it").
 
 A KITTI velodyne scan lists its returns laser by laser, top laser first, each laser's returns in
 increasing azimuth ``atan2(y, x) mod 2π`` from +x. Within one laser the azimuth therefore only

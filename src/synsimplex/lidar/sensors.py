@@ -24,9 +24,10 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from synsimplex.errors import Error
 
 
-class SpecError(ValueError):
+class SpecError(Error, ValueError):
     """A sensor specification is invalid; the message names the field and the value."""
 
 

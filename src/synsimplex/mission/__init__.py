@@ -6,5 +6,5 @@
   :mod:`~synsimplex.mission.control` — its parts.
 * :mod:`synsimplex.mission.faults` — fault injectors (replay, dropped detections, lanes, crash).
 
-See docs/simulator.md and DESIGN.md "Mission layer".
+See docs/simulator.md and docs/design.md "Mission layer".
 """

@@ -1,6 +1,6 @@
 """Reference low-level controller: pure-pursuit path tracking + speed tracking → throttle/brake/steer.
 
-DESIGN.md "Mission layer". Inputs are a :class:`Plan` (path in the ego frame, target speed) and the
+docs/design.md "Mission layer". Inputs are a :class:`Plan` (path in the ego frame, target speed) and the
 :class:`EgoState`; output a normalised :class:`Control`.
 
 * **Steering** (pure pursuit, Coulter 1992): the look-ahead point is where the path first reaches

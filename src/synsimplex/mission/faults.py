@@ -1,4 +1,4 @@
-"""Fault injectors for the ML layer (paper §Fault Injection; DESIGN.md "Mission layer").
+"""Fault injectors for the ML layer (paper §Fault Injection; docs/design.md "Mission layer").
 
 Each injector wraps a :class:`~synsimplex.mission.types.MissionLayer` (or a record of one) and is
 itself a MissionLayer, so the runner and the safety layer see an ordinary ML layer.

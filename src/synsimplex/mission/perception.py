@@ -1,4 +1,4 @@
-"""Reference ML-layer perception: an obstacle detector and a lane detector (DESIGN.md "Mission layer").
+"""Reference ML-layer perception: an obstacle detector and a lane detector (docs/design.md "Mission layer").
 
 Both turn the world's ground truth (:class:`~synsimplex.mission.types.Observation`, ego frame)
 into what an ML perception stack would report: obstacles within a sensing range with Gaussian

@@ -1,6 +1,6 @@
 """Reference planner: IDM speed keeping + MOBIL-like lane changes, aware of S2M guardrails.
 
-DESIGN.md "Mission layer"; paper §Method (Algorithm 1: the planner is the ML layer's ``recompute``).
+docs/design.md "Mission layer"; paper §Method (Algorithm 1: the planner is the ML layer's ``recompute``).
 Everything is in the **ego frame** (x forward, y left, origin on the ground under the LiDAR, m).
 
 * **Lanes** come from a :class:`LaneEstimate`: each boundary polyline is fitted with a straight

@@ -1,4 +1,4 @@
-"""The reference ML (mission) layer: perception → planner → controller (DESIGN.md "Mission layer").
+"""The reference ML (mission) layer: perception → planner → controller (docs/design.md "Mission layer").
 
 :class:`ReferenceStack` implements the :class:`~synsimplex.mission.types.MissionLayer` protocol.
 It is configured like a highway-env environment: a nested ``dict`` merged over

@@ -1,5 +1,5 @@
 """Replay of a recorded drive: the safety layer open-loop over logged LiDAR frames
-(DESIGN.md "Contracts" — "Replay of a recorded drive"; docs/replay.md).
+(docs/design.md "Contracts" — "Replay of a recorded drive"; docs/replay.md).
 
 * :mod:`.log` — the frame / header value types and the checks of the ML fields (shared by readers).
 * :mod:`.jsonl` — the JSON Lines log reader (the contract's format).

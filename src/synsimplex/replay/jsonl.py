@@ -1,4 +1,4 @@
-"""JSON Lines drive logs (DESIGN.md "Replay of a recorded drive"; docs/replay.md "JSONL").
+"""JSON Lines drive logs (docs/design.md "Replay of a recorded drive"; docs/replay.md "JSONL").
 
 Line 1, the header::
 

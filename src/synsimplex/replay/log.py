@@ -1,4 +1,4 @@
-"""Value types of a recorded drive and the checks of its fields (DESIGN.md "Replay of a recorded
+"""Value types of a recorded drive and the checks of its fields (docs/design.md "Replay of a recorded
 drive"). Readers (:mod:`.jsonl`, :mod:`.mcap_log`) build these; every bad value raises
 :class:`ReplayLogError` naming the line (or message), the field and the value.
 
@@ -14,6 +14,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from synsimplex.errors import Error
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.sensors import LidarSpec
 
@@ -22,7 +23,7 @@ DEFAULT_FRONT_OVERHANG_M = 2.4
 """Sensor → front bumper when the log gives no ``vehicle.front_m`` (the EgoState default), m."""
 
 
-class ReplayLogError(ValueError):
+class ReplayLogError(Error, ValueError):
     """An invalid recorded drive; the message names where (line / message), the field and the value."""
 
 

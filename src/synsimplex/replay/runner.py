@@ -1,4 +1,4 @@
-"""The safety layer open-loop over a recorded drive, frame by frame (DESIGN.md "Replay of a
+"""The safety layer open-loop over a recorded drive, frame by frame (docs/design.md "Replay of a
 recorded drive"; docs/replay.md).
 
 Per frame, with the public :class:`~synsimplex.safety.SafetyLayer` API:

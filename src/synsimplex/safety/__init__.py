@@ -1,4 +1,4 @@
-"""The AV safety layer (paper §Application to AVs; DESIGN.md "Safety layer"; docs/safety.md).
+"""The AV safety layer (paper §Application to AVs; docs/design.md "Safety layer"; docs/safety.md).
 
 * :mod:`.envelope` — braking distance D_b, adjust(d), criticality, speed cap, Ver(x, plan).
 * :mod:`.coverage` — projection coverage of verified obstacles by ML detections.

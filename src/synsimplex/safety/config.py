@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.safety.envelope import (
     PS_ADJUST_OFFSET_M,
@@ -23,7 +24,7 @@ from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
 from synsimplex.architectures import SAFETY_ARCHITECTURES  # noqa: E402
 
 
-class SafetyConfigError(ValueError):
+class SafetyConfigError(Error, ValueError):
     """Invalid safety-layer configuration; the message names the field and the value."""
 
 

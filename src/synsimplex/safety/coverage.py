@@ -1,4 +1,4 @@
-"""Coverage of a verified obstacle by the ML detections (DESIGN.md "Safety layer — Coverage";
+"""Coverage of a verified obstacle by the ML detections (docs/design.md "Safety layer — Coverage";
 Perception Simplex / VOD matching).
 
 For a verified obstacle S with closest point c (distance d = |c| > 0 from the sensor at the

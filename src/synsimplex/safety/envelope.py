@@ -1,7 +1,7 @@
 """Braking envelope, speed cap and the plan verifier Ver(x, plan) of the AV safety layer.
 
 Paper §Application to AVs ("Safety Layer", "Safety Layer to ML Layer Communication") and
-DESIGN.md "Safety layer" / "LiDAR safety perception — v_max_safe". The numbers default to
+docs/design.md "Safety layer" / "LiDAR safety perception — v_max_safe". The numbers default to
 Perception Simplex's override decision (``data/sensors/apollo-lgsvl-32.json``,
 ``override_decision``): guaranteed braking deceleration 7.0 m/s², control latency 0.01 s,
 distance adjustment adjust(d) = 0.95·d − 0.1 m, contact tolerance 0.1 m.
@@ -69,7 +69,7 @@ def _out(arr: np.ndarray) -> Any:
 
 def braking_distance(v_mps: Any, a_brake_mps2: float, latency_s: float, ramp_s: float = 0.0) -> Any:
     """D_b(v), m: distance travelled from the moment an obstacle is sensed until standstill
-    (DESIGN.md "Braking zone"; docs/safety.md "Latency chain and brake profile"). The speed stays
+    (docs/design.md "Braking zone"; docs/safety.md "Latency chain and brake profile"). The speed stays
     v during the total latency τ (``latency_s``: frame age + detection deadline + control period
     + actuator dead time, s); then the deceleration ramps linearly from 0 to ``a`` (m/s²) over
     ``ramp_s`` (s, jerk a/ramp_s) and stays at ``a``:
@@ -177,7 +177,7 @@ def is_critical(
     ramp_s: float = 0.0,
 ) -> Any:
     """An obstacle at horizontal distance ``distance_m`` (sensor → closest point, m) is critical
-    when adjust(d) − front_overhang ≤ D_b(v) + lookahead (DESIGN.md "Braking zone"; S2M adds the
+    when adjust(d) − front_overhang ≤ D_b(v) + lookahead (docs/design.md "Braking zone"; S2M adds the
     look-ahead band ``lookahead_m``, m; D_b for the brake ramp ``ramp_s``, s: :func:`braking_distance`).
     Broadcasts over arrays; returns bool or a bool array.
     """
@@ -195,7 +195,7 @@ def critical_bands(
     ramp_s: float = 0.0,
 ) -> list[tuple[bool, bool]]:
     """(critical, in band) of each distance (m): :func:`is_critical` without and with the
-    look-ahead ``lookahead_m`` (m), the safety layer's one criticality test (DESIGN.md "Braking
+    look-ahead ``lookahead_m`` (m), the safety layer's one criticality test (docs/design.md "Braking
     zone"). Every number is checked as is_critical checks it (ValueError naming it); the
     operations are is_critical's in its order, so the same booleans."""
     for k, d in enumerate(distances_m):
@@ -284,7 +284,7 @@ def speed_cap(
     **kwargs: Any,
 ) -> Any:
     """v_max_safe of the sensor for obstacles of height ≥ ``h_min_m`` (m): a ``SafeSpeed`` with
-    every term (DESIGN.md "v_max_safe"; :func:`synsimplex.lidar.detectability.v_max_safe`): the
+    every term (docs/design.md "v_max_safe"; :func:`synsimplex.lidar.detectability.v_max_safe`): the
     largest v with D_b(v) ≤ adjust(d_det) − overhang for the brake profile (:func:`braking_distance`
     with ``ramp_s``, s; :func:`max_speed_within`).
 
@@ -626,7 +626,7 @@ def verify_plan(
     speed_tolerance_mps: float = SPEED_TOLERANCE_MPS,
     ramp_s: float = 0.0,
 ) -> PlanCheck:
-    """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; DESIGN.md "S2M").
+    """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; docs/design.md "S2M").
 
     The plan passes when (1) its target speed ≤ ``speed_cap_mps`` (m/s) and (2) the ego's swept
     footprint (rectangle ``ego.length_m`` × ``ego.width_m``, front bumper ``ego.front_overhang_m``

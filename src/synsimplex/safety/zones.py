@@ -1,5 +1,5 @@
 """Zone policies of the AV safety layer (paper §Application to AVs, "ML Layer to Safety Layer
-Communication", Fig. "zoning policy"; DESIGN.md "Safety layer — Zones").
+Communication", Fig. "zoning policy"; docs/design.md "Safety layer — Zones").
 
 * :class:`PerceptionSimplexZones` — Perception Simplex: the whole field of view is zone 1.
 * :class:`LaneZones` — Synergistic Simplex with the M2S link: the ML layer's lane boundaries
@@ -31,6 +31,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
+from synsimplex.errors import Error
 from synsimplex.mission.types import LaneEstimate
 
 Level = Literal["none", "throttle_release", "brake"]
@@ -92,7 +93,7 @@ class PerceptionSimplexZones:
         return ZoneAssignment(tuple(1 for _ in footprints), False, "PS: whole field of view is zone 1")
 
 
-class LaneError(ValueError):
+class LaneError(Error, ValueError):
     """The ML lane estimate cannot be used (the message says why)."""
 
 

@@ -1,4 +1,4 @@
-"""Closed-loop simulation on highway-env (DESIGN.md "Closed loop and experiments"; docs/simulator.md).
+"""Closed-loop simulation on highway-env (docs/design.md "Closed loop and experiments"; docs/simulator.md).
 
 * :mod:`synsimplex.sim.world` — road, ego (bicycle model), parked boxes, LiDAR mount, collisions.
 * :mod:`synsimplex.sim.scenarios` — ``ScenarioConfig`` / ``load_scenario`` (examples/scenarios/*.yaml).

@@ -1,4 +1,4 @@
-"""Episode metrics of the closed-loop evaluation (paper §Evaluation Metrics, Table I; DESIGN.md
+"""Episode metrics of the closed-loop evaluation (paper §Evaluation Metrics, Table I; docs/design.md
 "Closed loop and experiments").
 
 A *record* is the flat mapping ``EpisodeResult.to_record()`` returns (or an ``EpisodeResult``
@@ -29,14 +29,18 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from synsimplex.architectures import ARCHITECTURES
+from synsimplex.errors import Error
+
 INTERVENTION_LEVELS: tuple[str, ...] = ("none", "throttle_release", "brake", "speed_cap")
 BRANCHES: tuple[str, ...] = ("accepted", "recomputed", "fallback")
 
 #: Table I row order (paper) extended with the S2M-only and both-links stacks.
-ARCHITECTURE_ORDER: tuple[str, ...] = ("ml", "ps", "ss-m2s", "ss-s2m", "ss")
+#: Table I order of the architectures (the registry's order)
+ARCHITECTURE_ORDER = ARCHITECTURES
 
 
-class MetricsError(ValueError):
+class MetricsError(Error, ValueError):
     """A record lacks a field the metrics need, or holds an impossible value."""
 
 

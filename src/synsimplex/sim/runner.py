@@ -1,4 +1,4 @@
-"""One closed-loop episode for an architecture (paper §Evaluation Setup; DESIGN.md "Closed loop").
+"""One closed-loop episode for an architecture (paper §Evaluation Setup; docs/design.md "Closed loop").
 
 Architectures (:data:`ARCHITECTURES`): ``ml`` — the ML layer's control is applied directly;
 ``ps``, ``ss-m2s``, ``ss-s2m``, ``ss`` — a :class:`~synsimplex.safety.layer.SafetyLayer` with
@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 
+from synsimplex.errors import Error
 from synsimplex.mission.faults import CrashAfter, DecoyDetections, DropDetections, RecordedProposal, ReplayFault
 from synsimplex.mission.stack import ReferenceStack, merge_config, stack_config_for_vehicle
 from synsimplex.mission.types import Control, MissionLayer, Proposal
@@ -52,7 +53,7 @@ LEVEL_COLORS: dict[str, tuple[int, int, int]] = {
     "none": (50, 200, 0), "throttle_release": (255, 165, 0), "brake": (220, 30, 30)}
 
 
-class RunnerError(ValueError):
+class RunnerError(Error, ValueError):
     """Bad arguments to :func:`run_episode`; the message names the argument and the value."""
 
 

@@ -34,10 +34,11 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from synsimplex.errors import Error
+from synsimplex.architectures import ARCHITECTURES  # defined once (re-exported here)
 from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.sim.world import OBSTACLE_KINDS, LidarMountConfig, ObstacleSpec, VehicleParams, WorldConfig
 
-ARCHITECTURES: tuple[str, ...] = ("ml", "ps", "ss-m2s", "ss-s2m", "ss")
 FAULT_TYPES: tuple[str, ...] = ("replay", "drop", "none", "crash")
 PRESET_RATES_HZ: dict[str, float] = {"default": 10.0, "paper": 2.0}
 
@@ -49,7 +50,7 @@ SCENARIO_DIRS: tuple[Path, ...] = (
 ALIASES: dict[str, str] = {"exp1": "exp1_in_lane", "exp2": "exp2_near_lane", "s2m": "s2m_planner"}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(Error, ValueError):
     """An invalid scenario; the message names the field and the value."""
 
 

@@ -1,4 +1,4 @@
-"""The closed-loop world on highway-env (DESIGN.md "Closed loop and experiments"; paper §Evaluation Setup).
+"""The closed-loop world on highway-env (docs/design.md "Closed loop and experiments"; paper §Evaluation Setup).
 
 A straight multi-lane road built from highway-env ``StraightLane`` s, the ego as a highway-env
 kinematic bicycle (:class:`highway_env.vehicle.kinematics.Vehicle`) driven directly by our loop
@@ -56,6 +56,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
+from synsimplex.errors import Error
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.sensors import LidarSpec
@@ -73,12 +74,12 @@ from synsimplex.mission.types import (
 _SCALAR_TRANSFORM_MAX_POINTS = 32
 
 
-class WorldError(ValueError):
+class WorldError(Error, ValueError):
     """Invalid world set-up; the message names the field and the value."""
 
 
 #: Footprint and height of the parked-object kinds, (length, width, height) in m. Heights are the
-#: real ones (DESIGN.md "parked obstacles as boxes with heights"): they decide LiDAR detectability.
+#: real ones (docs/design.md "parked obstacles as boxes with heights"): they decide LiDAR detectability.
 OBSTACLE_KINDS: dict[str, tuple[float, float, float]] = {
     "car": (4.5, 1.8, 1.5),
     "suv": (4.8, 1.9, 1.8),
