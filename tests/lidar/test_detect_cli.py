@@ -18,9 +18,12 @@ from synsimplex.lidar.sensors import get_sensor
 
 def test_json_contract_on_the_real_sweep(nuscenes_sweep: Path, capsys, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
-    assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--json"]) == 0
+    # the nuScenes car: forward is +90° in LIDAR_TOP's frame, the body hides the ground within ~5.4 m
+    assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--json", "--forward", "90",
+                 "--self-occlusion", "5.4"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert list(doc) == ["obstacles", "timing_ms", "points", "dropped"]  # contract keys first, additive after
+    assert list(doc) == ["obstacles", "timing_ms", "points", "dropped", "health"]  # contract keys first, additive after
+    assert doc["health"]["verdict"] == "ok"
     assert set(doc["timing_ms"]) == {"projection", "ground", "clustering", "obstacles", "total"}
     assert len(doc["obstacles"]) > 50
     dists = [o["distance"] for o in doc["obstacles"]]
@@ -137,3 +140,23 @@ def test_bench_lidar_smoke(nuscenes_sweep: Path, capsys) -> None:
     assert all(c["obstacles"] > 0 and c["median_ms"]["total"] > 0 for c in res["cases"])
     assert res["raycast"]["rays"] == 64 * 2048 and res["raycast"]["rays_per_s"] > 0
     assert main(["bench", "lidar", "--repeats", "0"]) == 2
+
+
+def test_json_health_verdict_blind_file_and_real_sweep(nuscenes_sweep: Path, capsys, tmp_path: Path) -> None:
+    """Issue 11: a blind sensor must not read as an empty road. An all-NaN KITTI file is judged
+    blind (and warned about); the real sweep is healthy once the car's forward azimuth (+90° in
+    nuScenes' LIDAR_TOP frame) and the body's self-occlusion are given; without the occlusion the
+    hood-hidden lowest beams make the check refuse it (the check is not blind to missing cells)."""
+    blind = tmp_path / "allnan.bin"
+    np.full((5000, 4), np.nan, dtype=np.float32).tofile(blind)
+    assert main(["detect", str(blind), "--sensor", "hdl32", "--json", "--no-image"]) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)
+    assert doc["obstacles"] == [] and doc["health"]["verdict"] == "blind" and not doc["health"]["ok"]
+    assert doc["dropped"]["nonfinite"] == 5000 and "sensor health" in cap.err
+    base = ["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--json", "--no-image", "--forward", "90"]
+    assert main([*base, "--self-occlusion", "5.4"]) == 0
+    assert json.loads(capsys.readouterr().out)["health"]["ok"]
+    assert main(base) == 0
+    assert not json.loads(capsys.readouterr().out)["health"]["ok"]
+    assert main([*base, "--self-occlusion", "-1"]) == 2

@@ -68,6 +68,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--annotations", metavar="JSON", help="annotated boxes to draw (default: annotations.json next to the scan, if any)")
     p.add_argument("--view", type=float, default=50.0, metavar="M", help="half-width of the picture, m (default 50)")
     p.add_argument("--rows", type=int, default=40, metavar="N", help="table rows to print, nearest first (default 40)")
+    p.add_argument("--forward", type=float, default=0.0, metavar="DEG",
+                   help="azimuth of the vehicle's forward direction in the file's frame, deg, for the health "
+                        "verdict's braking corridor (default 0 = +x; nuScenes LIDAR_TOP: 90)")
+    p.add_argument("--self-occlusion", type=float, default=0.0, metavar="M",
+                   help="flat-ground distance the vehicle body hides from the sensor, m, not expected to return "
+                        "(default 0; docs/safety.md \"Sensor health\")")
     p.set_defaults(handler=_run)
 
 
@@ -97,11 +103,15 @@ def _run(args: argparse.Namespace) -> int:
     from synsimplex.lidar.io import PointCloudError, drop_warnings, read_points
     from synsimplex.lidar.obstacles import AnnotationError, covering_obstacle, load_annotations
     from synsimplex.lidar.pipeline import ConfigError, DetectorConfig, LidarDetector
+    from synsimplex.lidar.health import frame_health
     from synsimplex.lidar.sensors import SpecError, get_sensor
 
     scan = Path(args.file)
     if args.mount_height is not None and not (math.isfinite(args.mount_height) and args.mount_height >= 0):
         return fail(f"--mount-height must be a finite height >= 0 m, got {args.mount_height!r}")
+    if not (math.isfinite(args.forward) and math.isfinite(args.self_occlusion) and args.self_occlusion >= 0):
+        return fail(f"--forward must be finite and --self-occlusion a finite distance >= 0 m, got "
+                    f"{args.forward!r} / {args.self_occlusion!r}")
     if not (math.isfinite(args.view) and args.view > 0):
         return fail(f"--view must be > 0 m, got {args.view!r}")
     try:
@@ -133,8 +143,13 @@ def _run(args: argparse.Namespace) -> int:
     for warning in drop_warnings(len(cloud), detection.range_image.dropped, scan.name, n_beams=spec.n_beams, ring=cloud.ring):
         print(f"warning: {warning}", file=sys.stderr)
 
+    health = frame_health(detection.range_image, forward_rad=math.radians(args.forward),
+                          min_ground_distance_m=args.self_occlusion)
+    if not health.ok:
+        print(f"warning: sensor health: {health.reason} (a safety layer would brake: it cannot see the "
+              "braking corridor)", file=sys.stderr)
     if args.json:
-        print(json.dumps(json_document(detection, len(cloud))))
+        print(json.dumps(json_document(detection, len(cloud), health)))
     else:
         _print_table(args, scan, spec, detection, boxes, covered)
     if not args.no_image and (not args.json or args.image or args.out):
@@ -151,16 +166,19 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def json_document(detection, n_points: int) -> dict:
+def json_document(detection, n_points: int, health=None) -> dict:
     """The ``detect --json`` document (docs/design.md "Contracts", Detect), with the additive keys:
     each obstacle's ``id`` (its cluster label, as in the table and picture), obstacles sorted by
-    distance (nearest first), ``points`` (returns read) and ``dropped`` (returns that did not
-    enter the range image, per reason: a blind sensor shows here, not as an empty road)."""
+    distance (nearest first), ``points`` (returns read), ``dropped`` (returns that did not
+    enter the range image, per reason: a blind sensor shows here, not as an empty road) and
+    ``health`` (lidar/health.py ``FrameHealth.to_dict()``: the braking corridor's verdict)."""
     doc = detection.to_dict()
     order = sorted(range(len(detection.obstacles)), key=lambda i: (detection.obstacles[i].distance_m, i))
     doc["obstacles"] = [{"id": int(detection.obstacles[i].label), **doc["obstacles"][i]} for i in order]
     doc["points"] = int(n_points)
     doc["dropped"] = {k: int(v) for k, v in detection.range_image.dropped.items()}
+    if health is not None:
+        doc["health"] = health.to_dict()
     return doc
 
 

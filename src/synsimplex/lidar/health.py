@@ -116,9 +116,9 @@ def corridor_cells(spec: LidarSpec, half_width_m: float, min_ground_distance_m: 
     return out_r, out_c
 
 
-def _widest_dark_run(cols: np.ndarray, valid: np.ndarray, n_cols: int) -> int:
+def _widest_dark_run(cols: np.ndarray, valid: np.ndarray, n_cols: int, forward_col: int = 0) -> int:
     """Widest run of adjacent columns (azimuth order, wrapping at 0) in which no expected cell
-    is valid, over the corridor's columns."""
+    is valid, over the corridor's columns (centred on column ``forward_col``)."""
     used = np.zeros(n_cols, dtype=bool)
     lit = np.zeros(n_cols, dtype=bool)
     used[cols] = True
@@ -127,7 +127,7 @@ def _widest_dark_run(cols: np.ndarray, valid: np.ndarray, n_cols: int) -> int:
     dark = used & ~lit
     if not dark.any():
         return 0
-    order = np.roll(np.arange(n_cols), n_cols // 2)  # columns from azimuth 180° round to 180°
+    order = (np.arange(n_cols) + forward_col + n_cols // 2) % n_cols  # from behind, round to behind
     seq = dark[order]
     best = run = 0
     for x in seq.tolist():
@@ -156,6 +156,7 @@ def frame_health(
     max_dark_columns: int = DEFAULT_MAX_DARK_COLUMNS,
     max_range_noise_m: float | None = DEFAULT_MAX_RANGE_NOISE_M,
     min_ground_distance_m: float = 0.0,
+    forward_rad: float = 0.0,
 ) -> FrameHealth:
     """Health of one organized frame in the braking corridor ahead (module docstring).
 
@@ -168,15 +169,21 @@ def frame_health(
         max_range_noise_m: largest acceptable range-noise σ, m (None: not checked).
         min_ground_distance_m: flat-ground hits nearer than this (m, horizontal) are hidden by
             the ego's own body and not expected (:func:`corridor_cells`).
+        forward_rad: azimuth of the vehicle's forward direction in the frame, rad (0: the
+            frame's +x, as the safety layer's ego-aligned frames; nuScenes LIDAR_TOP: +π/2).
     """
     if not isinstance(frame, RangeImage):
         raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
     rows, cols = corridor_cells(frame.spec, float(corridor_half_width_m), float(min_ground_distance_m))
+    n_cols = int(frame.spec.n_cols)
+    forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
+    if forward_col:
+        cols = (cols + forward_col) % n_cols
     rng = np.asarray(frame.range_m)
     valid = np.isfinite(rng[rows, cols]) & (rng[rows, cols] > 0)
     expected, n_valid = int(len(rows)), int(valid.sum())
     share = n_valid / expected if expected else 0.0
-    dark = _widest_dark_run(cols, valid, int(frame.spec.n_cols)) if expected else 0
+    dark = _widest_dark_run(cols, valid, n_cols, forward_col) if expected else 0
     noise = _range_noise(rows, cols, rng, valid) if n_valid else None
     dropped = {k: int(v) for k, v in frame.dropped.items()}
     dropped["corridor_missing"] = expected - n_valid
