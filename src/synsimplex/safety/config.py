@@ -105,6 +105,10 @@ class SafetyConfig:
         health_max_dark_columns: widest run of dark corridor columns accepted.
         health_max_range_noise_m: largest range-noise σ accepted (the noise model the guarantee
             assumes), m; None = not checked.
+        ego_height_m: the ego's height above the ground incl. roof load and sensor, m (2.0).
+        overhead_clearance_m: an obstacle part provably above ego_height_m + this (bridges, signs,
+            canopy; lidar/overhead.py: the beam below its lowest return passed under it) is
+            outside the ego's swept volume and not tracked, m (0.5); None = off.
         health_self_occlusion_m: flat-ground hits nearer than this horizontal distance are hidden
             by the ego's own body (hood, roof edges) and not expected, m; a per-vehicle
             calibration (0 = none, as in the simulator; a real roof-mounted sensor needs it: the
@@ -146,6 +150,8 @@ class SafetyConfig:
     health_max_dark_columns: int = 2
     health_max_range_noise_m: float | None = 0.1
     health_self_occlusion_m: float = 0.0
+    ego_height_m: float = 2.0
+    overhead_clearance_m: float | None = 0.5
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -198,6 +204,9 @@ class SafetyConfig:
         if self.health_max_range_noise_m is not None:
             _num("health_max_range_noise_m", self.health_max_range_noise_m, lo_open=True)
         _num("health_self_occlusion_m", self.health_self_occlusion_m)
+        _num("ego_height_m", self.ego_height_m, lo_open=True)
+        if self.overhead_clearance_m is not None:
+            _num("overhead_clearance_m", self.overhead_clearance_m)
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":

@@ -12,6 +12,7 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from synsimplex.lidar.health import FrameHealth, frame_health
+from synsimplex.lidar.overhead import obstacle_overhead
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.mission.types import EgoState
 from synsimplex.safety.step_types import SafetyStep, Tick
@@ -99,14 +100,36 @@ class SensingMixin:
                               self._track(tick.ego, ()), tick.timing)
         return None
 
+    def _overhead(self, detection: Any, obstacle: Any, ground_z: float) -> bool:
+        """Is this part provably above the ego's swept volume (lidar/overhead.py)? Only parts
+        whose lowest return is already above ego height + clearance are examined (the proof
+        needs it); any doubt — no range image or labels, an error — means not overhead."""
+        cfg = self.config
+        if cfg.overhead_clearance_m is None:
+            return False
+        z_min = getattr(obstacle, "z_min_m", None)  # a custom detector need not report it
+        if z_min is None or not float(z_min) - ground_z >= cfg.ego_height_m + cfg.overhead_clearance_m:
+            return False
+        frame, labels = getattr(detection, "range_image", None), getattr(detection, "labels", None)
+        if not isinstance(frame, RangeImage) or labels is None:
+            return False
+        try:
+            return bool(obstacle_overhead(frame, labels, int(obstacle.label), cfg.ego_height_m,
+                                          cfg.overhead_clearance_m).overhead)
+        except Exception:  # cannot prove it: keep the part (fail safe)
+            return False
+
     def _ingest(self, t_s: float, detection: Any, ego: EgoState) -> None:
-        """Store a detection's obstacles as the current frame (with the ego pose and time)."""
+        """Store a detection's obstacles as the current frame (with the ego pose and time),
+        except the parts proven overhead (outside the ego's swept volume)."""
         ground_z = -float(self.spec.mount_height_m)
         fps, hs, ns, ls = [], [], [], []
         for o in detection.obstacles:
             fp = o.footprint
             if not isinstance(fp, Polygon) or fp.is_empty:
                 raise ValueError(f"detector returned an obstacle without a polygon footprint: {fp!r}")
+            if self._overhead(detection, o, ground_z):
+                continue
             fps.append(fp)
             hs.append(float(o.z_max_m) - ground_z)
             ns.append(int(o.n_points))
