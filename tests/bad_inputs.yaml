@@ -35,3 +35,9 @@
 - argv: [campaign, examples/campaigns/in_envelope_ss.yaml, --out, /proc/synsimplex-no-such-dir/c, --episodes, "1"]
   exit: 2
   stderr_contains: "--out '/proc/synsimplex-no-such-dir/c': cannot write there"
+- argv: [detectability, --sensor, hdl32, --plot, /proc/synsimplex-no-such-dir/out.png]
+  exit: 2
+  stderr_contains: "detectability: cannot use '/proc/synsimplex-no-such-dir"
+- argv: [paper, --runs, "1", --out, /proc/synsimplex-no-such-dir/results]
+  exit: 2
+  stderr_contains: "paper: cannot use '/proc/synsimplex-no-such-dir"

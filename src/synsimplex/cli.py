@@ -61,6 +61,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        # an output folder or file that cannot be written (read-only, missing parent, disk full) or
+        # an input that cannot be read: the user's path, named, exit 2 (docs/design.md "Errors")
+        from synsimplex.commands import fail
+
+        where = exc.filename if exc.filename is not None else "a file"
+        return fail(f"{args.command}: cannot use {str(where)!r}: {exc.strerror or exc}")
 
 
 if __name__ == "__main__":  # pragma: no cover
