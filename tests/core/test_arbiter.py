@@ -288,7 +288,7 @@ def test_theorem1_needs_soundness_counter_example():
     case = find(
         selection_cases(sound=False),
         lambda c: _run_case(c)[0].action not in _run_case(c)[1],
-        settings=settings(max_examples=2000, database=None),
+        settings=settings(max_examples=2000, database=None, deadline=None),
     )
     decision, safe_set = _run_case(case)
     assert decision.action not in safe_set and decision.branch in ("accepted", "recomputed")

@@ -432,3 +432,14 @@ def test_the_entry_point_file_loads_by_path_as_the_leaderboard_does():
     spec.loader.exec_module(module)
     cls = getattr(module, module.get_entry_point())
     assert cls is ca.SafetyShieldAgent
+
+
+def test_synchronous_mode_decides_the_stale_frame_check():
+    """The leaderboard's synchronous CARLA waits for the agent: the detector's wall time does not
+    age a frame (no clock, deterministic); in asynchronous mode it does (the stale-frame check)."""
+    import time
+
+    assert SafetyShieldAgent.around(Inner()).safety.clock is None
+    assert SafetyShieldAgent.around(Inner(), {"synchronous": False}).safety.clock is time.perf_counter
+    with pytest.raises(CarlaAgentError, match="synchronous must be a bool"):
+        CarlaShieldConfig(synchronous=1)

@@ -57,6 +57,10 @@ def _run(args: argparse.Namespace) -> int:
     try:
         spec = load_campaign_spec(args.spec, jobs=args.jobs, executor=args.executor, address=args.address,
                                   episodes=args.episodes, mutation=getattr(args, "mutate", None))
+        if spec.episodes >= 1000:  # resolving draws takes ~0.3 s per 1,000: say so before it starts
+            from synsimplex.progress import status
+
+            status(f"{spec.name}: drawing and checking {spec.episodes} episodes")
         tasks = spec.tasks()  # every draw resolved through load_scenario: bad keys fail here
     except CampaignError as exc:
         return fail(str(exc))

@@ -193,7 +193,9 @@ class SafetyShieldAgent(InputsMixin, _AgentBase):  # type: ignore[misc, valid-ty
             self.safety_config = SafetyConfig.for_architecture(cfg.architecture, a_brake_mps2=cfg.a_brake_mps2, **overrides)
         except SafetyConfigError as exc:
             raise CarlaAgentError(f"safety: {exc}") from None
-        self.safety = SafetyLayer(self.spec, self.safety_config)
+        import time
+
+        self.safety = SafetyLayer(self.spec, self.safety_config, clock=None if cfg.synchronous else time.perf_counter)
         self.joiner = SweepJoiner(cfg.parts_per_sweep, sector_deg=cfg.sector_deg)
         self.records = []
         self.last_record = None

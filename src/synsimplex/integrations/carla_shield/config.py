@@ -44,6 +44,11 @@ class CarlaShieldConfig:
         vehicle_length_m, vehicle_width_m: the hero's footprint (Lincoln MKZ 2020 ≈ 4.9 × 2.1 m).
         a_brake_mps2: guaranteed braking deceleration of the hero, m/s² (safety layer's a).
         sector_deg: azimuth sector width for the sweep-completeness check, deg.
+        synchronous: CARLA runs in synchronous mode (the leaderboard's): the world waits for the
+            agent, so the detector's wall time does not age a frame and the stale-frame check is
+            off (the latency chain still budgets the declared detection deadline). False
+            (asynchronous mode, a real vehicle): frames whose detection takes longer than
+            ``detection_deadline_s`` are stale → brake.
         safety: extra :class:`~synsimplex.safety.layer.SafetyConfig` fields (overrides).
     """
 
@@ -68,6 +73,7 @@ class CarlaShieldConfig:
     vehicle_width_m: float = 2.1
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
     sector_deg: float = 10.0
+    synchronous: bool = True
     safety: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -97,6 +103,8 @@ class CarlaShieldConfig:
                 f"carla_fps ({self.carla_fps!r}) must be a whole multiple of rotation_frequency_hz "
                 f"({self.rotation_frequency_hz!r}) so that consecutive partial sweeps tile one turn"
             )
+        if not isinstance(self.synchronous, bool):
+            raise CarlaAgentError(f"synchronous must be a bool, got {self.synchronous!r}")
         if not isinstance(self.safety, Mapping):
             raise CarlaAgentError(f"safety must be a mapping of SafetyConfig fields, got {self.safety!r}")
         object.__setattr__(self, "safety", dict(self.safety))
