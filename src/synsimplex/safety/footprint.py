@@ -1,0 +1,264 @@
+"""The ego's swept footprint along a plan path and Ver's pre-filtered first-hit search (numba
+kernels on arrays): poses along the path, the ego rectangles, the hulls of consecutive pairs, and
+the first part within the contact tolerance of each keep-out polygon.
+
+Paper §Method, Assumption 1 "Sound Verification"; docs/design.md "S2M"; docs/safety.md "Ver(x, plan)".
+Ego frame (docs/interfaces.md): origin on the ground under the LiDAR, x forward, y left, m.
+The ego body is the rectangle x ∈ [front_overhang − length, front_overhang], |y| ≤ width/2.
+"""
+
+from __future__ import annotations
+
+import math
+
+from synsimplex.jit import kernel
+import numpy as np
+import shapely
+
+
+def ego_poses_along_path(
+    path_xy: np.ndarray, horizon_m: float, step_m: float
+) -> np.ndarray:
+    """Poses (x, y, heading) of the reference point along a path (ego frame, m / rad) covering
+    arc length [0, horizon_m], starting with the current pose (0, 0, 0).
+
+    The path is extended straight along its last segment (along +x for a single point) when it is
+    shorter than the horizon. Each segment is sampled at ≤ ``step_m`` with its own heading, so a
+    vertex appears once with each adjacent heading (the hull of the two covers the turn).
+    """
+    pts = np.ascontiguousarray(path_xy, dtype=np.float64)
+    return _poses_kernel(pts, float(horizon_m), float(step_m))
+
+
+@kernel
+def _poses_kernel(pts, horizon, step):
+    """:func:`ego_poses_along_path` (one pass: Ver runs it every tick for every check)."""
+    n = pts.shape[0]
+    kept = np.empty((n + 1, 2))  # the path without zero-length segments, plus the extension
+    seg = np.empty((n + 1, 2))
+    seg_len = np.empty(n + 1)
+    kept[0, 0] = pts[0, 0]
+    kept[0, 1] = pts[0, 1]
+    m = 1
+    total = 0.0
+    for i in range(1, n):
+        dx = pts[i, 0] - pts[i - 1, 0]
+        dy = pts[i, 1] - pts[i - 1, 1]
+        length = math.hypot(dx, dy)
+        if length > 1e-9:
+            kept[m, 0] = pts[i, 0]
+            kept[m, 1] = pts[i, 1]
+            seg[m - 1, 0] = dx
+            seg[m - 1, 1] = dy
+            seg_len[m - 1] = length
+            total += length
+            m += 1
+    if total < horizon:  # extend straight along the last segment (+x for a single point)
+        if m > 1:
+            ux = seg[m - 2, 0] / seg_len[m - 2]
+            uy = seg[m - 2, 1] / seg_len[m - 2]
+        else:
+            ux, uy = 1.0, 0.0
+        extra = horizon - total + step
+        kept[m, 0] = kept[m - 1, 0] + ux * extra
+        kept[m, 1] = kept[m - 1, 1] + uy * extra
+        seg[m - 1, 0] = kept[m, 0] - kept[m - 1, 0]
+        seg[m - 1, 1] = kept[m, 1] - kept[m - 1, 1]
+        seg_len[m - 1] = math.hypot(seg[m - 1, 0], seg[m - 1, 1])
+        m += 1
+    n_seg = m - 1
+    # segments that start within the horizon, each sampled at n + 1 points (both ends)
+    subs = np.empty(n_seg, dtype=np.int64)
+    rows = 1
+    s0 = 0.0
+    n_use = 0
+    for j in range(n_seg):
+        if not s0 < horizon + 1e-12:
+            break
+        length = min(seg_len[j], horizon - s0)
+        subs[j] = max(1, int(math.ceil(length / step)))
+        rows += subs[j] + 1
+        s0 += seg_len[j]
+        n_use += 1
+    out = np.empty((rows, 3))
+    out[0, 0] = 0.0
+    out[0, 1] = 0.0
+    out[0, 2] = 0.0
+    row = 1
+    s0 = 0.0
+    for j in range(n_use):
+        length = min(seg_len[j], horizon - s0)
+        ux = seg[j, 0] / seg_len[j]
+        uy = seg[j, 1] / seg_len[j]
+        heading = math.atan2(uy, ux)
+        dt = length / subs[j]
+        for k in range(subs[j] + 1):
+            t = k * dt
+            out[row, 0] = kept[j, 0] + t * ux
+            out[row, 1] = kept[j, 1] + t * uy
+            out[row, 2] = heading
+            row += 1
+        s0 += seg_len[j]
+    return out
+
+
+def ego_rectangles(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    """Corner coordinates (M, 4, 2) of the ego body at each pose (x, y, heading) (ego frame, m)."""
+    return _rectangles_kernel(np.ascontiguousarray(poses, dtype=np.float64), float(length_m), float(width_m),
+                              float(front_overhang_m))
+
+
+@kernel
+def _rectangles_kernel(poses, length, width, overhang):
+    local = np.array([[overhang, 0.5 * width], [overhang - length, 0.5 * width],
+                      [overhang - length, -0.5 * width], [overhang, -0.5 * width]])
+    out = np.empty((poses.shape[0], 4, 2))
+    for i in range(poses.shape[0]):
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
+        for k in range(4):
+            out[i, k, 0] = poses[i, 0] + (c * local[k, 0] - s * local[k, 1])
+            out[i, k, 1] = poses[i, 1] + (s * local[k, 0] + c * local[k, 1])
+    return out
+
+
+def _swept_pairs(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    """Corner sets (M-1, 8, 2) of the ego rectangles at each pair of consecutive poses ((1, 4, 2)
+    for a single pose): the points whose hulls are :func:`swept_footprint_parts`."""
+    corners = ego_rectangles(poses, length_m, width_m, front_overhang_m)
+    if len(corners) == 1:
+        return corners
+    return np.concatenate([corners[:-1], corners[1:]], axis=1)  # (M-1, 8, 2)
+
+
+def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, front_overhang_m: float) -> np.ndarray:
+    """Swept footprint as an array of convex polygons: the hull of the ego rectangles at each
+    pair of consecutive poses (exact for straight motion; the sampling step bounds the error on
+    turns). Returns a numpy array of shapely Polygons (one per pair; one if a single pose)."""
+    # (a linestring through the corners is only a cheap container of the points for the hull)
+    return shapely.convex_hull(shapely.linestrings(_swept_pairs(poses, length_m, width_m, front_overhang_m)))
+
+
+#: slack (m) of Ver's pre-filters: a part whose projection (on x, y or the part's own axes) is
+#: farther than tolerance + this from a keep-out's cannot be within the tolerance (the rounding of
+#: the projected gaps is ~1e-13 m)
+_BBOX_SLACK_M = 1e-6
+
+#: Ver asks GEOS about the candidate (part, keep-out) pairs in row-major chunks of this many, then
+#: growing ×4, and stops once every keep-out has a hit (most candidates are hits)
+_FIRST_CHUNK = 8
+
+
+def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
+    """first[k] = the smallest i with dwithin(hull(pairs[i]), polygons[k], tol), or -1 if none.
+
+    GEOS is asked only about candidate pairs: those whose bounding boxes come within tol + slack
+    and that are not separated by more than that along an edge direction of the part's
+    rectangles (a projection gap is a lower bound of the distance, so every other pair is farther
+    than tol apart). Candidates go in row-major order, in chunks, and stop once each keep-out has
+    its first hit, so the first hits are those of the full matrix."""
+    pairs = np.ascontiguousarray(pairs, dtype=np.float64)
+    limit = tol + _BBOX_SLACK_M
+    near = _near_boxes(pairs, shapely.bounds(polygons), limit)
+    first = np.full(near.shape[1], -1, dtype=np.int64)
+    rows, cols = np.nonzero(near)  # row-major
+    if not rows.size:
+        return first
+    coords, owner = shapely.get_coordinates(polygons, return_index=True)
+    # the axis test needs finite points (NaN leaves every candidate to GEOS)
+    use_axes = bool(np.isfinite(coords).all() and np.isfinite(pairs).all())
+    starts = np.searchsorted(owner, np.arange(len(polygons) + 1))
+    start, size, n = 0, _FIRST_CHUNK, len(rows)
+    while start < n:
+        r, c = rows[start:start + size], cols[start:start + size]
+        start, size = start + size, 4 * size
+        keep = first[c] < 0  # keep-outs without a hit so far
+        if use_axes:
+            keep &= ~_separated_on_part_axes(pairs, r, c, coords, starts, limit)
+        r, c = r[keep], c[keep]
+        if not r.size:
+            continue
+        new_part = np.empty(len(r), dtype=bool)
+        new_part[0] = True
+        np.not_equal(r[1:], r[:-1], out=new_part[1:])
+        parts = shapely.convex_hull(shapely.linestrings(pairs[r[new_part]]))
+        hit = shapely.dwithin(parts[np.cumsum(new_part) - 1], polygons[c], tol)
+        for j in np.flatnonzero(hit).tolist():
+            if first[c[j]] < 0:
+                first[c[j]] = r[j]
+        if (first >= 0).all():
+            break
+    return first
+
+
+@kernel
+def _separated_on_part_axes(pairs, rows, cols, coords, starts, limit):
+    """sep[j]: part pairs[rows[j]] (its rectangles' corners, 4 per rectangle) and the keep-out
+    vertices coords[starts[k]:starts[k + 1]] (k = cols[j]) are more than ``limit`` apart along
+    an edge direction of one of the part's rectangles (finite points only)."""
+    out = np.zeros(rows.shape[0], dtype=np.bool_)
+    n_rect = pairs.shape[1] // 4
+    for j in range(rows.shape[0]):
+        pts = pairs[rows[j]]
+        q0, q1 = starts[cols[j]], starts[cols[j] + 1]
+        if q1 == q0:
+            continue
+        for rect in range(n_rect):
+            for a in range(2):  # edges (0, 1) and (1, 2) of the rectangle: both of its axes
+                ex = pts[4 * rect + a + 1, 0] - pts[4 * rect + a, 0]
+                ey = pts[4 * rect + a + 1, 1] - pts[4 * rect + a, 1]
+                norm = math.hypot(ex, ey)
+                if not norm > 0.0:
+                    continue
+                ux, uy = ex / norm, ey / norm
+                p_lo = p_hi = pts[0, 0] * ux + pts[0, 1] * uy
+                for m in range(1, pts.shape[0]):
+                    t = pts[m, 0] * ux + pts[m, 1] * uy
+                    p_lo = min(p_lo, t)
+                    p_hi = max(p_hi, t)
+                q_lo = q_hi = coords[q0, 0] * ux + coords[q0, 1] * uy
+                for m in range(q0 + 1, q1):
+                    t = coords[m, 0] * ux + coords[m, 1] * uy
+                    q_lo = min(q_lo, t)
+                    q_hi = max(q_hi, t)
+                if q_lo - p_hi > limit or p_lo - q_hi > limit:
+                    out[j] = True
+                    break
+            if out[j]:
+                break
+    return out
+
+
+@kernel
+def _near_boxes(pairs, boxes, limit):
+    """near[i, k]: the box of the points pairs[i] (P, N, 2) and boxes[k] (xmin, ymin, xmax, ymax)
+    are not farther apart than ``limit`` along x or y (the gap of two boxes is a lower bound of the
+    distance of anything inside them). NaN anywhere keeps the pair (left to GEOS)."""
+    n_p, n_k = pairs.shape[0], boxes.shape[0]
+    near = np.empty((n_p, n_k), dtype=np.bool_)
+    for i in range(n_p):
+        lo_x = hi_x = pairs[i, 0, 0]
+        lo_y = hi_y = pairs[i, 0, 1]
+        for j in range(1, pairs.shape[1]):
+            x = pairs[i, j, 0]
+            y = pairs[i, j, 1]
+            # NaN sticks (as in numpy's min/max): a NaN is never replaced, and always taken
+            if x < lo_x or x != x:
+                lo_x = x
+            if x > hi_x or x != x:
+                hi_x = x
+            if y < lo_y or y != y:
+                lo_y = y
+            if y > hi_y or y != y:
+                hi_y = y
+        for k in range(n_k):
+            gaps = (lo_x - boxes[k, 2], boxes[k, 0] - hi_x, lo_y - boxes[k, 3], boxes[k, 1] - hi_y)
+            far = False
+            nan = False
+            for g in gaps:
+                if g != g:
+                    nan = True
+                elif g > limit:
+                    far = True
+            near[i, k] = nan or not far
+    return near
