@@ -11,8 +11,9 @@ testable alone):
 3. :meth:`~SafetyLayer._check_health` — last frame unhealthy or stale → brake until a good one.
 4. :meth:`~SafetyLayer._check_deadline` — no frame within ``frame_deadline_s`` → emergency brake.
 5. :meth:`~SafetyLayer._check_proposal` — no ML proposal / not a Proposal / no Control → brake.
-6. :meth:`~SafetyLayer._assess` — coverage (unseen = coverage < ``coverage_limit``, depth-aware),
-   zones, criticality (one path: :func:`~synsimplex.safety.envelope.critical_bands`), promotion.
+6. :meth:`~SafetyLayer._assess` (assessment.py) — coverage (unseen = coverage <
+   ``coverage_limit``, depth-aware), zones, criticality (one path:
+   :func:`~synsimplex.safety.braking.critical_bands`), promotion.
 7. :meth:`~SafetyLayer._update_latch` — release the latched brake (standstill / obstacle clear).
 8. :meth:`~SafetyLayer._decide` — Algorithm 1: as Perception Simplex (a_safe = the zone
    response), or with S2M (Ver = verify_plan, recompute, verified a_safe); :meth:`_latched`
@@ -43,7 +44,6 @@ from synsimplex.mission.types import (
     Control,
     EgoState,
     Guardrails,
-    LaneEstimate,
     Plan,
     Proposal,
 )
@@ -52,7 +52,7 @@ from synsimplex.safety.envelope import critical_bands, speed_cap as v_max_safe_o
 from synsimplex.safety.latch import BrakeLatch
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
 from synsimplex.safety.response import control_problem, limit_speed, meets, response_control, safe_proposal
-from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, relative_transform, track_fields
+from synsimplex.safety.tracking import Frame, TrackedObstacle, relative_transform
 from synsimplex.safety.step_types import (
     Assessment,
     Branch,  # noqa: F401 - re-exported
@@ -63,6 +63,7 @@ from synsimplex.safety.step_types import (
     ego_problem,
     time_problem,
 )
+from synsimplex.safety.assessment import AssessmentMixin
 from synsimplex.safety.sensing import SensingMixin
 from synsimplex.safety.verification import VerificationMixin
 from synsimplex.safety.zones import (
@@ -72,10 +73,9 @@ from synsimplex.safety.zones import (
     PerceptionSimplexZones,
     ZoneAssignment,
     ZonePolicy,
-    strongest,
 )
 
-class SafetyLayer(SensingMixin, VerificationMixin):
+class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
     """The AV safety layer (paper §Application to AVs, "Safety Layer"; docs/safety.md).
 
     Args:
@@ -339,46 +339,6 @@ class SafetyLayer(SensingMixin, VerificationMixin):
             return replace(out, decision=decision)
         return None
 
-    def _assess(self, tick: Tick, proposal: Proposal) -> Assessment:
-        """Stage "assess": coverage of every verified obstacle by the ML detections, zones of the
-        unseen ones (all of them: S2M keep-outs include obstacles beside the ego), criticality of
-        those ahead of the front bumper, and the plan-path promotion (M2S)."""
-        cfg = self.config
-        ego = tick.ego
-        detections, notes = self._detections(proposal)
-        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, cfg.coverage_depth_tolerance_m)
-        idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]
-        zones: ZoneAssignment | None = None
-        tracked = [f.tracked() for f in fields_of]
-        if idx_unseen:
-            # the lanes are the only ML output used for zoning (the admissible M2S input)
-            lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
-            zones = self._classify([fields_of[i].footprint for i in idx_unseen], lanes)
-            bands = self._criticality(ego, [fields_of[i] for i in idx_unseen])
-            for i, z, (crit, band) in zip(idx_unseen, zones.zones, bands):
-                tracked[i] = fields_of[i].tracked(int(z), crit, band)
-            if cfg.use_lanes:
-                tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
-        tracked_t = tuple(tracked)
-        unseen = tuple(o for o in tracked_t if not o.seen)
-        critical = tuple(o for o in tracked_t if o.critical)
-        required = strongest([ZONE_RESPONSE[o.zone] for o in critical])
-        state = LayerState(tick.t_s, ego, unseen, critical, required, self.speed_cap_mps)
-        return Assessment(tracked_t, unseen, critical, zones, required, state, tuple(notes))
-
-    def _criticality(self, ego: EgoState, obstacles: list[ObstacleFields]) -> list[tuple[bool, bool]]:
-        """(critical, in band) of each obstacle: ahead of the front bumper and within the braking
-        zone D_b(v) (and + the S2M look-ahead band); obstacles not ahead are neither."""
-        cfg = self.config
-        v = float(ego.speed_mps)
-        lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
-        ahead = [o.distance_m for o in obstacles if o.ahead]
-        if not ahead:
-            return [(False, False)] * len(obstacles)
-        it = iter(critical_bands(ahead, v, cfg.a_brake_mps2, self.latency_s, float(ego.front_overhang_m), lookahead,
-                                 cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s))
-        return [next(it) if o.ahead else (False, False) for o in obstacles]
-
     def _decide(
         self, assessment: Assessment, proposal: Proposal, recompute: Callable[[Guardrails], Proposal | None] | None
     ) -> Verdict:
@@ -477,55 +437,10 @@ class SafetyLayer(SensingMixin, VerificationMixin):
 
     # -- stage helpers -------------------------------------------------------------------------
 
-    def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None) -> ZoneAssignment:
-        """The zone policy's answer; any failure of the policy (or a wrong answer length) falls
-        back to Perception Simplex zones (everything zone 1) — the safe default."""
-        try:
-            zones = self.zone_policy.classify(footprints, lanes)
-            if len(zones.zones) != len(footprints) or any(z not in ZONE_RESPONSE for z in zones.zones):
-                raise ValueError(f"returned zones {zones.zones!r} for {len(footprints)} obstacles")
-            return zones
-        except Exception as exc:  # a zone policy must never disable the layer: PS behaviour
-            return ZoneAssignment(
-                (1,) * len(footprints), False, f"zone policy failed ({type(exc).__name__}: {exc}): PS fallback (zone 1)"
-            )
-
-    def _track(self, ego: EgoState, detections: list[Any]) -> list[TrackedObstacle]:
-        """The stored frame's obstacles in the current ego frame, with coverage and 'ahead'."""
-        cfg = self.config
-        return [f.tracked() for f in track_fields(self._frame, ego, detections, cfg.coverage_limit,
-                                                  cfg.coverage_depth_tolerance_m)]
-
     def _limit_speed(self, control: Control, v: float, plan: Any) -> tuple[bool, Control, str]:
         """:func:`~synsimplex.safety.response.limit_speed` with this layer's cap and settings."""
         cfg = self.config
         return limit_speed(control, v, plan, self.speed_cap_mps, cfg.speed_cap_margin_mps, cfg.speed_cap_brake_gain_per_mps)
-
-    def _promote_entered(
-        self,
-        tracked: list[TrackedObstacle],
-        zones: ZoneAssignment,
-        idx_unseen: list[int],
-        proposal: Proposal,
-        ego: EgoState,
-    ) -> tuple[list[TrackedObstacle], ZoneAssignment]:
-        """M2S zones assume the ego stays in its lane. When the action being checked (the ML
-        plan) sweeps a critical zone-2/3 obstacle within the stopping horizon, that obstacle is in
-        the ego's path: it becomes zone 1 (brake). The plan is the action under verification, not
-        an M2S input, so this reads no further ML output (docs/safety.md "Zones")."""
-        promoted = []
-        # keep-outs of every candidate in one batch (each _plan_clear below then hits the cache)
-        self._keep_outs([tracked[i] for i in idx_unseen if tracked[i].critical and tracked[i].zone in (2, 3)])
-        for i in idx_unseen:
-            o = tracked[i]
-            if o.critical and o.zone in (2, 3) and not self._plan_clear(proposal, ego, [o]):
-                tracked[i] = replace(o, zone=1)
-                promoted.append(i)
-        if not promoted:
-            return tracked, zones
-        new_zones = tuple(tracked[i].zone for i in idx_unseen)
-        note = f"{len(promoted)} zone-2/3 obstacle(s) in the ML plan's path -> zone 1"
-        return tracked, replace(zones, zones=new_zones, reason=f"{zones.reason}; {note}" if zones.reason else note)
 
     def _explain(self, decision: Decision, level: str, critical: tuple, zones: ZoneAssignment | None, s2m: bool) -> str:
         if s2m:
