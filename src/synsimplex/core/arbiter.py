@@ -155,6 +155,15 @@ def select_action(
     if recompute is None:
         return run.finish("fallback", safe_action, f"{why}; no recomputation (Perception Simplex)")
 
+    return _recompute_and_verify(run, recompute, to_guardrails, why)
+
+
+def _recompute_and_verify(
+    run: _Selection, recompute: Recompute, to_guardrails: ToGuardrails | None, why: str
+) -> Decision[A]:
+    """Steps 4–6 of Algorithm 1 (paper §Method) after a_M was rejected or missing: the guardrails
+    f_S2M(C_S), â_M = recompute(x, f_S2M(C_S)) and Ver(x, â_M); a_safe on any failure."""
+    state, safe_action, a_m = run.state, run.safe_action, run.a_m
     # 4. f_S2M(C_S)
     guardrails: Any = None
     if to_guardrails is not None:
