@@ -103,62 +103,80 @@ def _reduce(circuit: _Circuit) -> _Circuit:
     """
     if circuit.sink_const is not None:
         return circuit
-    fanout = _fanout(circuit)
-    old_probs, old_labels = circuit.probs, circuit.labels
-    pure: dict[int, tuple[float, str]] = {}  # old slot -> (q, label), not materialized
-    new_slot: dict[int, int] = {}  # old slot -> slot in the reduced circuit
-    ops: list[tuple[str, tuple[Any, ...]]] = []
-    probs: list[float] = []
-    labels: list[str] = []
-
-    def new_event(q: float, label: str) -> int:
-        probs.append(q)
-        labels.append(label)
-        return len(probs) - 1
-
-    def materialize(old: int) -> int:
-        if old not in new_slot:  # a pure slot used several times: one shared event
-            q, label = pure[old]
-            ops.append(("or", ((-1, new_event(q, label)),)))
-            new_slot[old] = len(ops) - 1
-        return new_slot[old]
-
+    red = _Reduction(circuit)
     for i, (kind, payload) in enumerate(circuit.ops):
         if kind == "and":
-            a, b = payload
-            if a in pure and b in pure and fanout[a] == 1 and fanout[b] == 1:
-                pure[i] = (pure[a][0] * pure[b][0], f"({pure[a][1]} & {pure[b][1]})")
-                continue
-            ops.append(("and", (materialize(a) if a in pure else new_slot[a], materialize(b) if b in pure else new_slot[b])))
-            new_slot[i] = len(ops) - 1
-            continue
+            red.add_and(i, payload)
+        else:
+            red.add_or(i, payload)
+    sink = circuit.sink_slot
+    if sink in red.pure:
+        return _Circuit(np.zeros(0), (), (), -1, None, min(1.0, max(0.0, red.pure[sink][0])))
+    return _Circuit(np.asarray(red.probs, dtype=float), tuple(red.labels), tuple(red.ops), red.new_slot[sink], None)
+
+
+class _Reduction:
+    """The reduced circuit as :func:`_reduce` builds it, slot by slot (old slots in order)."""
+
+    def __init__(self, circuit: _Circuit) -> None:
+        self.fanout = _fanout(circuit)
+        self.old_probs, self.old_labels = circuit.probs, circuit.labels
+        self.pure: dict[int, tuple[float, str]] = {}  # old slot -> (q, label), not materialized
+        self.new_slot: dict[int, int] = {}  # old slot -> slot in the reduced circuit
+        self.ops: list[tuple[str, tuple[Any, ...]]] = []
+        self.probs: list[float] = []
+        self.labels: list[str] = []
+
+    def new_event(self, q: float, label: str) -> int:
+        self.probs.append(q)
+        self.labels.append(label)
+        return len(self.probs) - 1
+
+    def materialize(self, old: int) -> int:
+        if old not in self.new_slot:  # a pure slot used several times: one shared event
+            q, label = self.pure[old]
+            self.ops.append(("or", ((-1, self.new_event(q, label)),)))
+            self.new_slot[old] = len(self.ops) - 1
+        return self.new_slot[old]
+
+    def slot_of(self, old: int) -> int:
+        return self.materialize(old) if old in self.pure else self.new_slot[old]
+
+    def add_and(self, i: int, payload: tuple[Any, ...]) -> None:
+        """An AND of two pure slots used only here is pure (q_a · q_b); otherwise an AND op."""
+        a, b = payload
+        pure, fanout = self.pure, self.fanout
+        if a in pure and b in pure and fanout[a] == 1 and fanout[b] == 1:
+            pure[i] = (pure[a][0] * pure[b][0], f"({pure[a][1]} & {pure[b][1]})")
+            return
+        self.ops.append(("and", (self.slot_of(a), self.slot_of(b))))
+        self.new_slot[i] = len(self.ops) - 1
+
+    def add_or(self, i: int, payload: tuple[Any, ...]) -> None:
+        """An OR: its pure terms merge into one Bernoulli q = 1 − Π(1 − q_term); pure if all are."""
         merged: list[tuple[float, str]] = []
         kept: list[tuple[int, int]] = []
         for parent, event in payload:
-            q_edge = float(old_probs[event]) if event >= 0 else 1.0
-            l_edge = old_labels[event] if event >= 0 else ""
+            q_edge = float(self.old_probs[event]) if event >= 0 else 1.0
+            l_edge = self.old_labels[event] if event >= 0 else ""
             if parent < 0:
                 merged.append((q_edge, l_edge))
-            elif parent in pure and fanout[parent] == 1:
-                q_par, l_par = pure[parent]
+            elif parent in self.pure and self.fanout[parent] == 1:
+                q_par, l_par = self.pure[parent]
                 merged.append((q_par * q_edge, f"({l_par} & {l_edge})" if l_edge else l_par))
             else:
-                src = materialize(parent) if parent in pure else new_slot[parent]
-                kept.append((src, new_event(q_edge, l_edge) if event >= 0 else -1))
+                src = self.slot_of(parent)
+                kept.append((src, self.new_event(q_edge, l_edge) if event >= 0 else -1))
         q_or = 1.0 - math.prod(1.0 - q for q, _l in merged) if merged else 0.0
         l_or = " | ".join(l for _q, l in merged)
         if not kept:
-            pure[i] = (q_or, l_or if len(merged) == 1 else f"({l_or})")
-            continue
+            self.pure[i] = (q_or, l_or if len(merged) == 1 else f"({l_or})")
+            return
         terms = list(kept)
         if merged:
-            terms.append((-1, new_event(q_or, l_or)))
-        ops.append(("or", tuple(terms)))
-        new_slot[i] = len(ops) - 1
-    sink = circuit.sink_slot
-    if sink in pure:
-        return _Circuit(np.zeros(0), (), (), -1, None, min(1.0, max(0.0, pure[sink][0])))
-    return _Circuit(np.asarray(probs, dtype=float), tuple(labels), tuple(ops), new_slot[sink], None)
+            terms.append((-1, self.new_event(q_or, l_or)))
+        self.ops.append(("or", tuple(terms)))
+        self.new_slot[i] = len(self.ops) - 1
 
 
 def _condition(circuit: _Circuit, event: int, value: bool) -> _Circuit:
