@@ -104,23 +104,7 @@ class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper
         super().__init__(env)
         self.config = config if isinstance(config, ShieldConfig) else ShieldConfig.from_mapping(config)
         base = env.unwrapped
-        if not all(hasattr(base, a) for a in ("road", "action_type", "config", "controlled_vehicles")):
-            raise ShieldError(
-                f"env must be a highway-env environment (road, action_type, config), got {type(base).__name__}"
-            )
-        from highway_env.envs.common.action import ContinuousAction, DiscreteMetaAction
-
-        if isinstance(base.action_type, ContinuousAction) and type(base.action_type).__name__ == "ContinuousAction":
-            self._kind = "continuous"
-        elif isinstance(base.action_type, DiscreteMetaAction):
-            self._kind = "discrete"
-        else:
-            raise ShieldError(
-                "env action type must be ContinuousAction or DiscreteMetaAction, got "
-                f"{type(base.action_type).__name__} (config['action']['type'])"
-            )
-        if len(base.controlled_vehicles) > 1:
-            raise ShieldError(f"env must control one vehicle, got {len(base.controlled_vehicles)} (config['controlled_vehicles'])")
+        self._kind = self._action_kind(base)
         if ml_detections is not None and not callable(ml_detections):
             raise ShieldError(f"ml_detections must be callable, got {ml_detections!r}")
         if recompute is not None and not callable(recompute):
@@ -135,6 +119,40 @@ class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper
         period = self.lidar_spec.period_s
         # simulated frames land on simulation steps: the longest gap is a whole number of steps
         self.frame_interval_s = math.ceil(period / self.dt_s - 1e-9) * self.dt_s
+        self.safety_config = self._safety_config()
+        # clock=None: highway-env time is virtual, so the detector's wall time is not a frame age
+        # (the latency chain budgets the declared detection deadline instead; docs/safety.md)
+        self.safety = SafetyLayer(self.lidar_spec, self.safety_config, clock=None)
+        self.last_step: SafetyStep | None = None
+        self._rng = np.random.default_rng(self.config.seed)
+        self._reset_state()
+
+    @staticmethod
+    def _action_kind(base: Any) -> str:
+        """The action type ("continuous" or "discrete") of a one-vehicle highway-env environment
+        (docs/integrations.md); ShieldError naming the config field otherwise."""
+        if not all(hasattr(base, a) for a in ("road", "action_type", "config", "controlled_vehicles")):
+            raise ShieldError(
+                f"env must be a highway-env environment (road, action_type, config), got {type(base).__name__}"
+            )
+        from highway_env.envs.common.action import ContinuousAction, DiscreteMetaAction
+
+        if isinstance(base.action_type, ContinuousAction) and type(base.action_type).__name__ == "ContinuousAction":
+            kind = "continuous"
+        elif isinstance(base.action_type, DiscreteMetaAction):
+            kind = "discrete"
+        else:
+            raise ShieldError(
+                "env action type must be ContinuousAction or DiscreteMetaAction, got "
+                f"{type(base.action_type).__name__} (config['action']['type'])"
+            )
+        if len(base.controlled_vehicles) > 1:
+            raise ShieldError(f"env must control one vehicle, got {len(base.controlled_vehicles)} (config['controlled_vehicles'])")
+        return kind
+
+    def _safety_config(self) -> SafetyConfig:
+        """The safety layer's configuration for this environment: the architecture's, with the
+        latency chain of the simulation step and ``ShieldConfig.safety`` on top (docs/safety.md)."""
         cfg = self.config
         h_min = cfg.h_min_m if cfg.h_min_m is not None else min(cfg.vehicle_height_m, cfg.obstacle_height_m)
         overrides = {"h_min_m": h_min, **cfg.safety}
@@ -146,15 +164,9 @@ class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper
         overrides.setdefault("actuator_dead_time_s", 0.0)
         overrides.setdefault("brake_ramp_s", 0.0)
         try:
-            self.safety_config = SafetyConfig.for_architecture(cfg.architecture, a_brake_mps2=cfg.a_brake_mps2, **overrides)
+            return SafetyConfig.for_architecture(cfg.architecture, a_brake_mps2=cfg.a_brake_mps2, **overrides)
         except SafetyConfigError as exc:
             raise ShieldError(f"ShieldConfig.safety: {exc}") from None
-        # clock=None: highway-env time is virtual, so the detector's wall time is not a frame age
-        # (the latency chain budgets the declared detection deadline instead; docs/safety.md)
-        self.safety = SafetyLayer(self.lidar_spec, self.safety_config, clock=None)
-        self.last_step: SafetyStep | None = None
-        self._rng = np.random.default_rng(cfg.seed)
-        self._reset_state()
 
     # -- gym API -------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
