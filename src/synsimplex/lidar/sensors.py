@@ -341,19 +341,9 @@ _KNOWN_FIELDS = {
 }
 
 
-def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> LidarSpec:
-    """Build a spec from a mapping (the YAML/JSON schema).
-
-    Fields: ``name``; ``beam_inclinations_deg`` or ``beam_inclinations_rad`` (any order is
-    accepted only if strictly monotonic; duplicates are an error); ``n_cols`` (or
-    ``horizontal_steps``, or ``azimuth_resolution_deg``); ``mount_height_m``; ``max_range_m``;
-    optional ``min_range_m``, ``rotation_hz``, ``description``. Unknown fields are an error.
-    """
-    if not isinstance(data, Mapping):
-        raise SpecError(f"{source}: a sensor spec must be a mapping, got {type(data).__name__}")
-    unknown = set(data) - _KNOWN_FIELDS - {"reference_detectability", "depth_clustering", "override_decision", "source"}
-    if unknown:
-        raise SpecError(f"{source}: unknown field(s) {sorted(unknown)}; known: {sorted(_KNOWN_FIELDS)}")
+def _spec_beams(data: Mapping[str, Any], source: str) -> tuple[float, ...]:
+    """The beam inclinations (rad, top beam first) of a spec mapping: ``beam_inclinations_deg``
+    or ``beam_inclinations_rad``, finite and strictly monotonic (either order)."""
     if "beam_inclinations_deg" in data:
         raw, unit = data["beam_inclinations_deg"], "deg"
     elif "beam_inclinations_rad" in data:
@@ -377,7 +367,12 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Lidar
         raise SpecError(
             f"{source}: {fname} must be sorted (strictly ascending or descending); index {i} ({raw[i]!r}) breaks the order"
         )
-    beams = tuple(sorted(vals, reverse=True))
+    return tuple(sorted(vals, reverse=True))
+
+
+def _spec_n_cols(data: Mapping[str, Any], source: str) -> Any:
+    """The column count of a spec mapping as given (``n_cols``, ``horizontal_steps``) or from
+    ``azimuth_resolution_deg`` (deg, in (0, 45]); :class:`LidarSpec` checks the value."""
     if "n_cols" in data:
         n_cols = data["n_cols"]
     elif "horizontal_steps" in data:
@@ -389,6 +384,24 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Lidar
         n_cols = int(round(360.0 / res))
     else:
         raise SpecError(f"{source}: missing field 'n_cols' (or 'horizontal_steps' / 'azimuth_resolution_deg')")
+    return n_cols
+
+
+def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> LidarSpec:
+    """Build a spec from a mapping (the YAML/JSON schema).
+
+    Fields: ``name``; ``beam_inclinations_deg`` or ``beam_inclinations_rad`` (any order is
+    accepted only if strictly monotonic; duplicates are an error); ``n_cols`` (or
+    ``horizontal_steps``, or ``azimuth_resolution_deg``); ``mount_height_m``; ``max_range_m``;
+    optional ``min_range_m``, ``rotation_hz``, ``description``. Unknown fields are an error.
+    """
+    if not isinstance(data, Mapping):
+        raise SpecError(f"{source}: a sensor spec must be a mapping, got {type(data).__name__}")
+    unknown = set(data) - _KNOWN_FIELDS - {"reference_detectability", "depth_clustering", "override_decision", "source"}
+    if unknown:
+        raise SpecError(f"{source}: unknown field(s) {sorted(unknown)}; known: {sorted(_KNOWN_FIELDS)}")
+    beams = _spec_beams(data, source)
+    n_cols = _spec_n_cols(data, source)
     for req in ("mount_height_m", "max_range_m"):
         if req not in data:
             raise SpecError(f"{source}: missing field {req!r}")
