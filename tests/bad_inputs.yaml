@@ -41,3 +41,6 @@
 - argv: [paper, --runs, "1", --out, /proc/synsimplex-no-such-dir/results]
   exit: 2
   stderr_contains: "paper: cannot use '/proc/synsimplex-no-such-dir"
+- argv: [detect, ../shared/data/nuscenes-demo/LIDAR_TOP.pcd.bin, --sensor, tests/data/bad_inputs/huge_sensor.json, --json]
+  exit: 2
+  stderr_contains: "n_cols 1000000000 is too large"

@@ -117,6 +117,13 @@ def _finite_positive(name: str, value: Any, *, allow_zero: bool = False) -> None
         raise SpecError(f"LidarSpec.{name} must be finite and {bound}, got {value!r}")
 
 
+#: size bounds of a spec (a real sensor: ≤ 128 beams, ≤ 4,500 columns per turn), so that a typo
+#: cannot make the range image exhaust memory
+MAX_BEAMS = 1024
+MAX_COLS = 65536
+MAX_CELLS = 1 << 22
+
+
 def _validate(spec: LidarSpec) -> None:
     beams = spec.beam_inclinations_rad
     if len(beams) < 2:
@@ -136,6 +143,11 @@ def _validate(spec: LidarSpec) -> None:
             )
     if isinstance(spec.n_cols, bool) or not isinstance(spec.n_cols, (int, np.integer)) or spec.n_cols < 8:
         raise SpecError(f"LidarSpec.n_cols must be an integer >= 8, got {spec.n_cols!r}")
+    if spec.n_cols > MAX_COLS or len(beams) > MAX_BEAMS or len(beams) * spec.n_cols > MAX_CELLS:
+        # checked before any range image is allocated (a typo like n_cols: 1e9 would exhaust memory)
+        raise SpecError(
+            f"LidarSpec of {len(beams)} beams x n_cols {spec.n_cols!r} is too large: at most {MAX_BEAMS} beams, "
+            f"{MAX_COLS} columns and {MAX_CELLS} cells (range-image pixels)")
     _finite_positive("mount_height_m", spec.mount_height_m, allow_zero=True)
     _finite_positive("max_range_m", spec.max_range_m)
     _finite_positive("min_range_m", spec.min_range_m, allow_zero=True)
