@@ -432,12 +432,18 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
     if frames is not None:
         frames.append(world.render(color=LEVEL_COLORS.get(level)))
     occurred = {k: interventions[k] > 0 for k in INTERVENTION_LEVELS}
+    params = episode_params(inst)
+    for i, o in enumerate(inst.obstacles):  # worst-case first detection: the frame that first showed it
+        if o.reveal_distance_m is not None:
+            seen = world.first_frame_seen.get(o.object_id)
+            params[f"obstacle{i}_first_frame_t_s"] = None if seen is None else round(seen[0], 6)
+            params[f"obstacle{i}_first_frame_distance_m"] = None if seen is None else round(seen[1], 6)
     return EpisodeResult(
         experiment=sc.experiment, architecture=architecture, seed=int(seed),
         collided=world.n_collisions > 0, n_collisions=int(world.n_collisions),
         completed=end_reason == "completed", time_s=float(world.t_s), end_reason=end_reason,
         interventions=interventions, branches=branches if safety is not None else {k: 0 for k in BRANCHES},
-        params=episode_params(inst), trace=rows, frames=frames, occurred=occurred, ml_faults=ml_faults,
+        params=params, trace=rows, frames=frames, occurred=occurred, ml_faults=ml_faults,
         wall_s=time.perf_counter() - wall0, timing_s=timing,
         control_overridden=overridden, control_passed_through=passed_through,
         stop_gap_m=world.distance_to_obstacles(),

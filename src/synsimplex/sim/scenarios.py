@@ -249,6 +249,9 @@ class ObstacleConfig(_Model):
     height_m: float | None = Field(None, gt=0.0)
     speed_mps: Number = 0.0
     heading_rad: Number | None = None
+    #: hidden from the LiDAR until the sensor is within this distance (m) of its footprint: the
+    #: worst-case first detection (sim/world.py ObstacleSpec; None = always visible)
+    reveal_distance_m: float | None = Field(None, gt=0.0, le=500.0)
 
     @field_validator("speed_mps")
     @classmethod
@@ -625,7 +628,10 @@ def _place(sc: ScenarioConfig, ob: ObstacleConfig, rng: np.random.Generator, ove
     heading = None if ob.heading_rad is None else float(draw(ob.heading_rad, rng))
     if speed > 0.0:
         drawn.update({"speed_mps": speed, "heading_rad": yaw if heading is None else heading})
-    return ObstacleSpec(x, y, length, width, height, yaw, kind, object_id, speed_mps=speed, heading_rad=heading), drawn
+    if ob.reveal_distance_m is not None:
+        drawn["reveal_distance_m"] = float(ob.reveal_distance_m)
+    return ObstacleSpec(x, y, length, width, height, yaw, kind, object_id, speed_mps=speed, heading_rad=heading,
+                        reveal_distance_m=ob.reveal_distance_m), drawn
 
 
 # --------------------------------------------------------------------------------------------

@@ -238,6 +238,11 @@ class ObstacleSpec:
         speed_mps: constant speed, m/s (>= 0; 0 = parked).
         heading_rad: direction of motion in the world frame, rad (+ = left); None = ``yaw_rad``
             (the box keeps its yaw whatever the direction, e.g. a car sliding sideways).
+        reveal_distance_m: worst-case first detection (docs/experiments.md "Boundary
+            falsification"): the box is hidden from the simulated LiDAR (an occlusion, e.g. by a
+            vehicle that pulls out) until the horizontal distance from the sensor to its footprint
+            is <= this (m), then visible for good; None = always visible. Only the LiDAR is
+            affected (the ML layer's ground truth and the collision check see the box throughout).
     """
 
     x_m: float
@@ -250,8 +255,13 @@ class ObstacleSpec:
     object_id: int = 1
     speed_mps: float = 0.0
     heading_rad: float | None = None
+    reveal_distance_m: float | None = None
 
     def __post_init__(self) -> None:
+        if self.reveal_distance_m is not None:
+            _positive("ObstacleSpec.reveal_distance_m", self.reveal_distance_m)
+            if not math.isfinite(self.reveal_distance_m):
+                raise WorldError(f"ObstacleSpec.reveal_distance_m must be finite, got {self.reveal_distance_m!r}")
         for name in ("length_m", "width_m", "height_m"):
             _positive(f"ObstacleSpec.{name}", getattr(self, name))
         for name in ("x_m", "y_m", "yaw_rad"):
@@ -375,6 +385,17 @@ def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
     if convex_overlap(a, b):
         return 0.0
     return min(_points_to_edges(a, b), _points_to_edges(b, a))
+
+
+def point_polygon_distance(x: float, y: float, poly: np.ndarray) -> float:
+    """Euclidean distance (m) from the point (x, y) to a convex polygon ((N, 2) vertices in
+    counter-clockwise order), 0 inside or on it."""
+    pts = np.asarray(poly, dtype=np.float64)
+    edges = np.roll(pts, -1, axis=0) - pts
+    rel = np.array([x, y]) - pts
+    if np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= 0.0):
+        return 0.0
+    return _points_to_edges(np.array([[x, y]]), pts)
 
 
 def _points_to_edges(points: np.ndarray, poly: np.ndarray) -> float:
@@ -573,6 +594,11 @@ class World:
         self._obstacles_moved()
         self._obstacle_velocity = np.array([o.velocity_xy() for o in self.obstacles], dtype=np.float64).reshape(-1, 2)
         self._moving = np.flatnonzero(np.any(self._obstacle_velocity != 0.0, axis=1))
+        #: per obstacle: visible to the LiDAR (no reveal distance, or revealed); see ObstacleSpec
+        self._revealed = [o.reveal_distance_m is None for o in self.obstacles]
+        #: object_id -> (t_s, sensor-to-footprint distance m) of the first frame that showed a
+        #: hidden obstacle (the worst-case first detection's actual frame)
+        self.first_frame_seen: dict[int, tuple[float, float]] = {}
         self.collided_ids: set[int] = set()
         self.n_collisions = 0
         self._next_frame_t = 0.0
@@ -692,8 +718,23 @@ class World:
         ``phase_s``, see :class:`LidarMountConfig`)?"""
         return self.config.lidar is not None and self.t_s >= self._next_frame_t - 1e-9
 
+    def sensor_distance_to(self, index: int) -> float:
+        """Horizontal distance (m) from the sensor (ego-frame origin) to obstacle ``index`` 's
+        current footprint (0 inside it)."""
+        sx, sy = self.sensor_xy()
+        return point_polygon_distance(sx, sy, self._obstacle_corners[index])
+
+    def lidar_visible(self) -> list[bool]:
+        """Which obstacles the LiDAR can see now: those without a reveal distance, and those whose
+        footprint has come within it of the sensor (then for good: the occlusion is released)."""
+        for i, o in enumerate(self.obstacles):
+            if not self._revealed[i] and self.sensor_distance_to(i) <= o.reveal_distance_m:
+                self._revealed[i] = True
+        return list(self._revealed)
+
     def lidar_boxes(self) -> list:
-        """The obstacles as :class:`synsimplex.lidar.raycast.Box` es in the sensor frame."""
+        """The obstacles the LiDAR can see now (:meth:`lidar_visible`) as
+        :class:`synsimplex.lidar.raycast.Box` es in the sensor frame."""
         from synsimplex.lidar.raycast import Box
 
         lidar = self.config.lidar
@@ -702,10 +743,11 @@ class World:
         mount = lidar.spec.mount_height_m
         h = self.heading_rad
         centers = self._to_ego_frame_list(self._center_points) if self.obstacles else []
+        visible = self.lidar_visible() if self.obstacles else []
         return [
             Box(center_xyz=(c[0], c[1], 0.5 * o.height_m - mount),
                 size_xyz=(o.length_m, o.width_m, o.height_m), yaw_rad=o.yaw_rad - h)
-            for o, c in zip(self.obstacles, centers)
+            for o, c, seen in zip(self.obstacles, centers, visible) if seen
         ]
 
     def lidar_frame(self) -> PointCloud | RangeImage:
@@ -722,6 +764,9 @@ class World:
         sweep = simulate_range_image if lidar.organized else simulate
         cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
                       rng=self._rng, ground=True)
+        for i, o in enumerate(self.obstacles):
+            if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
+                self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
         period = 1.0 / lidar.rate_hz
         if self._next_frame_t == 0.0 and lidar.phase_s > 0.0:
             self._next_frame_t = float(lidar.phase_s)  # the frame at t = 0 taken: the clock starts at the phase
