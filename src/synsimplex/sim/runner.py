@@ -270,6 +270,26 @@ def _cached_layer(spec, config):
     return SafetyLayer(spec, config)
 
 
+class _FrameDelivery:
+    """Hands each LiDAR frame on ``delay_s`` after its capture (``sim.frame_delivery_delay_s``):
+    at the first tick at or after capture + delay; a newer due frame replaces an older one. The
+    frame at t = 0 is handed on at once: the episode starts with the stack running (as the world's
+    frame clock starts with a frame), not with a layer that has never seen one and brakes."""
+
+    def __init__(self, delay_s: float) -> None:
+        self.delay_s = float(delay_s)
+        self.pending: list[tuple[float, Any]] = []
+
+    def pass_on(self, t_s: float, cloud: Any) -> Any:
+        if self.delay_s == 0.0 or (t_s == 0.0 and cloud is not None):
+            return cloud
+        if cloud is not None:
+            self.pending.append((t_s + self.delay_s, cloud))
+        due = [c for ready, c in self.pending if ready <= t_s + 1e-9]
+        self.pending = [(ready, c) for ready, c in self.pending if ready > t_s + 1e-9]
+        return due[-1] if due else None
+
+
 def episode_params(instance: ScenarioInstance) -> dict:
     """Sampled values, v_max_safe (and its terms, flattened as ``v_max_<term>``) and set-up names."""
     sc = instance.scenario
@@ -338,6 +358,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
     n_max = int(math.ceil(sc.sim.timeout_s / sc.sim.dt_s))
     level, branch = "none", "accepted"
     end_when_passed, passed_margin = sc.sim.end_when_passed, sc.sim.passed_margin_m
+    delivery = _FrameDelivery(sc.sim.frame_delivery_delay_s)
     timing["setup"] = clock() - wall0
 
     for _ in range(n_max):
@@ -346,6 +367,7 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
         cloud = obs = recompute = None
         t0 = clock()
         cloud = world.lidar_frame() if safety is not None and world.lidar_due else None
+        cloud = delivery.pass_on(t, cloud)
         t1 = clock()
         obs = world.observe(cloud)
         ego = obs.ego

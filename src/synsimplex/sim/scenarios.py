@@ -324,6 +324,10 @@ class SimConfig(_Model):
     render_every: int = Field(2, ge=1)
     end_when_passed: bool = False
     passed_margin_m: float = Field(5.0, ge=0.0)
+    #: a LiDAR frame reaches the safety layer this long after its capture (s; the first tick at or
+    #: after it): the detector's compute time and the wait for the control tick, which τ budgets as
+    #: detection deadline + control period (in the envelope while it is no longer). 0 = same tick.
+    frame_delivery_delay_s: float = Field(0.0, ge=0.0, le=1.0)
 
 
 class ScenarioConfig(_Model):
@@ -487,7 +491,8 @@ class ScenarioInstance:
         every obstacle ≥ h_min and ≥ the width the detectability analysis assumes, lanes
         noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
         the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
-        the guarantee's noise model: Assumption "no sensor failure")."""
+        the guarantee's noise model: Assumption "no sensor failure"), frames delivered within the
+        latency budget (:attr:`delivery_within_budget`)."""
         if not self.sensor_healthy:
             return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
@@ -496,7 +501,19 @@ class ScenarioInstance:
         lanes = (self.scenario.mission or {}).get("lanes", {}) or {}
         lanes_ok = float(lanes.get("offset_std_m", 0.0)) == 0.0 and float(lanes.get("point_noise_std_m", 0.0)) == 0.0
         obs_ok = all(o.height_m >= h_min and o.width_m >= width - 1e-9 for o in self.obstacles)
-        return bool(speeds_ok and lanes_ok and obs_ok and all(_static_or_moving_away(o) for o in self.obstacles))
+        return bool(speeds_ok and lanes_ok and obs_ok and self.delivery_within_budget
+                    and all(_static_or_moving_away(o) for o in self.obstacles))
+
+    @property
+    def delivery_within_budget(self) -> bool:
+        """``sim.frame_delivery_delay_s`` within what τ budgets from capture to the decision
+        (detection deadline + control period; latency terms of v_max_safe)."""
+        delay = self.scenario.sim.frame_delivery_delay_s
+        if delay == 0.0:
+            return True
+        parts = self.v_max_terms.get("latency_terms") or {}
+        budget = float(parts.get("detection_deadline_s", 0.0)) + float(parts.get("control_period_s", 0.0))
+        return delay <= budget + 1e-9
 
 
 # --------------------------------------------------------------------------------------------
