@@ -18,8 +18,11 @@ set:
   sim.end_when_passed: true     # stop once the obstacle is behind the ego: the outcome is settled
   fault.decoy_gap_m: 15.0       # a decoy detection 15 m behind the missed obstacle
   safety.coverage_depth_tolerance_m: 1.0  # depth-aware coverage (issue 10.4; the layer default), explicit: the no-depth-coverage mutant removes it
+  sim.frame_delivery_delay_s: 0.05  # a frame reaches the layer one tick after capture: uses the deadline + control period of τ (0.07 s)
+  safety.adjust_scale: 1.0          # no range-error margin: the simulated LiDAR and localisation are exact
+  safety.adjust_offset_m: 0.0       #   (the default 0.95 d - 0.1 m would leave 2.0-3.2 m of slack at d_det)
 ranges:
-  obstacle_distance_m: [80.0, 130.0]  # beyond every draw's braking distance at t = 0
+  obstacle_distance_m: [80.0, 125.0]  # beyond every draw's braking distance at t = 0 (shifted < 3 m to place the reveal)
 choices:
   sensor: [carla-64, hdl64]
   fault: [replay, drop]
@@ -28,6 +31,8 @@ boundary:
   ego_speed_ratio: [0.97, 1.0]
   obstacle_height_margin_m: [0.0, 0.02]
   obstacle_min_width: true
-  lidar_phase_ratio: [0.0, 0.999]
   lateral_overlap_m: [0.05, 0.5]
+  h_min_at_cell_edge: true            # h_min = the smallest height with the same d_det (same v_max_safe)
+  reveal_at_detection_distance: true  # hidden from the LiDAR until within d_det of its height
+  reveal_frame_lag_ratio: [0.0, 0.999]  # the first frame after the reveal comes 0-99.9 % of a period later
 executor: process

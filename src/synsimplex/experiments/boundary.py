@@ -15,6 +15,7 @@ collisions, which shows that the campaign can see the failures the envelope excl
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
@@ -34,6 +35,14 @@ class Boundary(BaseModel):
         lidar_phase_ratio: [min, max] of the frame clock's phase as a share of the frame period.
         lateral_overlap_m: [min, max] of the lateral overlap of the obstacle's footprint with the
             ego's (m, > 0 = on the ego's path); the side (left/right) is drawn too.
+        h_min_at_cell_edge: the layer's h_min lowered to the smallest height with the same
+            guaranteed detection distance d_det (so the same v_max_safe): the height bound at its
+            edge (d_det(h) is a step function of h: one step per beam ring).
+        reveal_at_detection_distance: worst-case first detection: the obstacle is hidden from
+            the LiDAR until the sensor is within d_det of its own height (``reveal_distance_m``).
+        reveal_frame_lag_ratio: [min, max] of the time from the reveal to the first frame after
+            it, as a share of the frame period (the worst frame phase is near 1); the obstacle's
+            start distance is shifted (by less than one period of travel) to place it.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -43,11 +52,15 @@ class Boundary(BaseModel):
     obstacle_min_width: bool = False
     lidar_phase_ratio: tuple[float, float] | None = None
     lateral_overlap_m: tuple[float, float] | None = None
+    h_min_at_cell_edge: bool = False
+    reveal_at_detection_distance: bool = False
+    reveal_frame_lag_ratio: tuple[float, float] | None = None
 
     @model_validator(mode="after")
     def _check(self) -> "Boundary":
         bounds = {"ego_speed_ratio": (0.0, 2.0), "obstacle_height_margin_m": (-1.0, 1.0),
-                  "lidar_phase_ratio": (0.0, 1.0), "lateral_overlap_m": (0.0, 3.0)}
+                  "lidar_phase_ratio": (0.0, 1.0), "lateral_overlap_m": (0.0, 3.0),
+                  "reveal_frame_lag_ratio": (0.0, 1.0)}
         for name, (lo_ok, hi_ok) in bounds.items():
             value = getattr(self, name)
             if value is None:
@@ -58,8 +71,17 @@ class Boundary(BaseModel):
             if lo < lo_ok or hi > hi_ok or (name in ("ego_speed_ratio", "lateral_overlap_m") and lo <= 0.0):
                 raise ValueError(f"boundary.{name} must lie in {'(' if lo_ok == 0.0 and name != 'lidar_phase_ratio' else '['}"
                                  f"{lo_ok:g}, {hi_ok:g}], got [{lo}, {hi}]")
-        if self.lidar_phase_ratio is not None and self.lidar_phase_ratio[1] >= 1.0:
-            raise ValueError(f"boundary.lidar_phase_ratio must stay below 1 (one period), got {list(self.lidar_phase_ratio)}")
+        for name in ("lidar_phase_ratio", "reveal_frame_lag_ratio"):
+            value = getattr(self, name)
+            if value is not None and value[1] >= 1.0:
+                raise ValueError(f"boundary.{name} must stay below 1 (one period), got {list(value)}")
+        if self.reveal_frame_lag_ratio is not None:
+            if not self.reveal_at_detection_distance:
+                raise ValueError("boundary.reveal_frame_lag_ratio needs boundary.reveal_at_detection_distance: true")
+            if self.lidar_phase_ratio is not None:
+                raise ValueError("give boundary.lidar_phase_ratio or boundary.reveal_frame_lag_ratio, not both")
+            if self.ego_speed_ratio is None:
+                raise ValueError("boundary.reveal_frame_lag_ratio needs boundary.ego_speed_ratio (the approach speed)")
         return self
 
     @property
@@ -76,6 +98,20 @@ class DrawContext:
     width_m: float
     rate_hz: float
     ego_width_m: float
+    #: the guarantee's analysis: the LiDAR spec and the detector keywords of d_det (SafeSpeed terms)
+    spec: Any = None
+    detect_kw: tuple = ()
+    d_det_m: float = math.nan
+    #: the braking budget of v_max_safe: τ (s), a (m/s²), ramp (s), adjust (scale, offset m), overhang (m)
+    tau_s: float = 0.0
+    a_brake_mps2: float = 7.0
+    ramp_s: float = 0.0
+    adjust: tuple[float, float] = (0.95, 0.1)
+    front_overhang_m: float = 0.0
+    #: the approach: control tick (s), obstacle start distance (m, bumper to rear face), its lateral offset (m)
+    dt_s: float = 0.05
+    obstacle_distance_m: float = math.nan
+    obstacle_lateral_offset_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -116,6 +152,24 @@ def _no_depth_coverage(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     return {"safety.coverage_depth_tolerance_m": "null"}
 
 
+#: the over-speed mutant's layer caps at least this much above the draw's v_max_safe
+OVER_SPEED_CAP_RATIO = 1.1
+
+
+def _raised_cap(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    """The layer's speed cap raised above the over-speed ego (else the cap brings the ego back to
+    v_max_safe before the obstacle): its h_min raised to the first height whose d_det gives a
+    v_max_safe >= OVER_SPEED_CAP_RATIO x the draw's (h_min only sets the cap; the braking zone and
+    the obstacle are unchanged). There is no other switch: ``speed_cap_mps`` can only lower the cap."""
+    h = ctx.h_min_m
+    for _ in range(200):
+        h = round(h + 0.01, 6)
+        if v_max_for_distance(ctx, detection_distance_of(ctx, h)) >= OVER_SPEED_CAP_RATIO * ctx.v_max_safe_mps:
+            return {"safety.h_min_m": repr(h)}
+    raise ValueError(f"over-speed: no h_min up to {h} m raises the cap of sensor {getattr(ctx.spec, 'name', '?')!r} "
+                     f"to {OVER_SPEED_CAP_RATIO} x {ctx.v_max_safe_mps:.2f} m/s")
+
+
 #: the mutants of ``synsimplex campaign … --mutate NAME``
 MUTANTS: dict[str, Mutant] = {m.name: m for m in (
     Mutant("no-frame-latency", "the layer's latency τ leaves out the frame age (LiDAR period)", _no_frame_latency),
@@ -125,10 +179,11 @@ MUTANTS: dict[str, Mutant] = {m.name: m for m in (
            _no_latency_chain),
     Mutant("no-depth-coverage", "coverage by bearing only: a decoy behind the missed obstacle covers it",
            _no_depth_coverage),
-    Mutant("over-speed", "ego speed 1.05 x the drawn ratio of v_max_safe (envelope bound exceeded)",
-           speed_ratio_scale=1.05),
-    Mutant("under-height", "obstacle 2 cm below the guarantee's height h_min (envelope bound exceeded)",
-           height_margin_m=-0.02),
+    Mutant("over-speed", "ego speed 1.05 x the drawn ratio of v_max_safe (envelope bound exceeded); the layer's "
+           "cap raised above it (h_min up), so that the ego still runs over v_max_safe at the reveal",
+           _raised_cap, speed_ratio_scale=1.05),
+    Mutant("under-height", "obstacle 2 cm below the guarantee's height bound (h_min, or its cell edge), revealed "
+           "at the guarantee's own d_det for that height (envelope bound exceeded)", height_margin_m=-0.02),
 )}
 
 
@@ -145,8 +200,97 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     sc = load_scenario(scenario, dict(pairs))
     safe = sc.safe_speed()
     terms = dict(safe.terms) if hasattr(safe, "terms") else {}
-    return DrawContext(v_max_safe_mps=sc.v_max_safe_mps(), h_min_m=float(terms.get("h_min_m", sc.safety.get("h_min_m", 1.0))),
-                       width_m=float(terms.get("width_m") or 1.8), rate_hz=sc.rate_hz, ego_width_m=sc.ego.vehicle.width_m)
+    margin = terms.get("margin") or {}
+    ob = sc.obstacles[0] if sc.obstacles else None
+    return DrawContext(
+        v_max_safe_mps=sc.v_max_safe_mps(), h_min_m=float(terms.get("h_min_m", sc.safety.get("h_min_m", 1.0))),
+        width_m=float(terms.get("width_m") or 1.8), rate_hz=sc.rate_hz, ego_width_m=sc.ego.vehicle.width_m,
+        spec=sc.lidar_spec(), detect_kw=tuple((k, terms[k]) for k in _DETECT_KEYS if k in terms),
+        d_det_m=float(terms.get("d_det_m", math.nan)), tau_s=float(terms.get("tau_s", 0.0)),
+        a_brake_mps2=float(terms.get("a_brake_mps2", 7.0)), ramp_s=float(terms.get("brake_ramp_s", 0.0)),
+        adjust=(float(margin.get("scale", 0.95)), float(margin.get("offset_m", 0.1))),
+        front_overhang_m=float(terms.get("front_overhang_m", sc.front_overhang_m())), dt_s=sc.sim.dt_s,
+        obstacle_distance_m=float(ob.distance_m) if ob is not None and isinstance(ob.distance_m, (int, float)) else math.nan,
+        obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
+    )
+
+
+#: the detector keywords of the guarantee (SafeSpeed terms) that d_det depends on
+_DETECT_KEYS = ("ground_angle_deg", "ground_method", "gap_m", "width_m", "min_points", "beta_deg")
+
+
+@functools.lru_cache(maxsize=256)
+def _d_det(spec: Any, h_m: float, detect_kw: tuple) -> float:
+    import warnings
+
+    from synsimplex.lidar.detectability import detection_range
+
+    with warnings.catch_warnings():  # the keywords are the SafeSpeed terms the layer's analysis used
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return float(detection_range(spec, float(h_m), **dict(detect_kw))[1])
+
+
+def detection_distance_of(ctx: DrawContext, h_m: float) -> float:
+    """d_det (m) of an obstacle of top height ``h_m`` (m) for the draw's sensor and detector: the
+    distance within which the guarantee promises detection (lidar/detectability.py
+    ``detection_range``, the analysis behind the layer's v_max_safe)."""
+    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detect_kw)
+
+
+@functools.lru_cache(maxsize=64)
+def _cell_edge(spec: Any, h_min_m: float, detect_kw: tuple) -> float:
+    target = _d_det(spec, h_min_m, detect_kw)
+    lo, hi = 0.0, h_min_m
+    while hi - lo > 1e-5:  # d_det(h) is non-decreasing in h
+        mid = 0.5 * (lo + hi)
+        if _d_det(spec, round(mid, 6), detect_kw) >= target:
+            hi = mid
+        else:
+            lo = mid
+    return round(hi, 6)
+
+
+def cell_edge_height(ctx: DrawContext) -> float:
+    """The smallest height (m, within 10 µm, rounded up) with d_det(h) = d_det(h_min): the height
+    bound at its edge, with the same v_max_safe."""
+    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), ctx.detect_kw)
+
+
+def v_max_for_distance(ctx: DrawContext, d_det_m: float) -> float:
+    """v_max_safe (m/s) the draw's braking budget gives for a guaranteed detection distance
+    (safety/envelope.py ``max_speed_within`` of adjust(d_det) − overhang)."""
+    from synsimplex.safety.envelope import max_speed_within
+
+    scale, offset = ctx.adjust
+    return max_speed_within(scale * d_det_m - offset - ctx.front_overhang_m, ctx.a_brake_mps2, ctx.tau_s, ctx.ramp_s)
+
+
+def frame_times_s(rate_hz: float, dt_s: float, until_s: float) -> list[float]:
+    """The ticks (s) at which the world takes a LiDAR frame with phase 0 (sim/world.py
+    ``World.lidar_due``: the first tick at or after each scheduled time, from t = 0)."""
+    period, nxt, out, k = 1.0 / rate_hz, 0.0, [], 0
+    while k * dt_s <= until_s + period:
+        t = k * dt_s
+        if t >= nxt - 1e-9:
+            out.append(t)
+            while nxt <= t + 1e-9:
+                nxt += period
+        k += 1
+    return out
+
+
+def reveal_placement(ctx: DrawContext, v_mps: float, reveal_m: float, lateral_gap_m: float, lag_ratio: float) -> float:
+    """The obstacle start distance (m, bumper to rear face) at which an ego at constant ``v_mps``
+    crosses the reveal distance ``reveal_m`` (sensor to footprint, m; lateral gap ``lateral_gap_m``)
+    ``lag_ratio`` of a frame interval before its next frame: the drawn start distance moved by
+    less than one frame interval of travel."""
+    along = math.sqrt(max(reveal_m * reveal_m - lateral_gap_m * lateral_gap_m, 0.0))
+    t0 = max((ctx.front_overhang_m + ctx.obstacle_distance_m - along) / v_mps, 0.0)
+    frames = frame_times_s(ctx.rate_hz, ctx.dt_s, t0 + 1.0)
+    m = max(j for j in range(len(frames) - 1) if frames[j] <= t0) if t0 >= frames[0] else 0
+    gap = frames[m + 1] - frames[m]
+    t_cross = frames[m + 1] - lag_ratio * gap
+    return along + v_mps * t_cross - ctx.front_overhang_m
 
 
 def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutant | None,
@@ -156,27 +300,44 @@ def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutan
     out: list[tuple[str, str]] = []
     scale = 10.0 ** decimals
     width = ctx.width_m
+    h_ref = ctx.h_min_m
+    if boundary.h_min_at_cell_edge:
+        h_ref = math.ceil(cell_edge_height(ctx) * scale) / scale  # rounded up: d_det(h_ref) = d_det(h_min)
+        out.append(("safety.h_min_m", repr(h_ref)))
     if boundary.obstacle_min_width:
         out.append(("obstacles.0.width_m", repr(math.ceil(width * scale) / scale)))
+    v = math.nan
     if boundary.ego_speed_ratio is not None:
         ratio = float(rng.uniform(*boundary.ego_speed_ratio)) * (mutant.speed_ratio_scale if mutant else 1.0)
         v = math.floor(ratio * ctx.v_max_safe_mps * scale) / scale  # down: ratio <= 1 stays <= v_max_safe
         out += [("ego.cruise_speed_mps", repr(v)), ("ego.initial_speed_mps", repr(v))]
+    h = h_ref
     if boundary.obstacle_height_margin_m is not None:
         margin = float(rng.uniform(*boundary.obstacle_height_margin_m))
         if mutant is not None and mutant.height_margin_m is not None:
             margin = mutant.height_margin_m
-        h = ctx.h_min_m + margin
+        h = h_ref + margin
         h = math.ceil(h * scale) / scale if margin >= 0 else math.floor(h * scale) / scale
         out.append(("obstacles.0.height_m", repr(h)))
     if boundary.lidar_phase_ratio is not None:
         phase = float(rng.uniform(*boundary.lidar_phase_ratio)) / ctx.rate_hz
         out.append(("lidar.phase_s", repr(math.floor(phase * scale) / scale)))
+    offset = ctx.obstacle_lateral_offset_m
     if boundary.lateral_overlap_m is not None:
         overlap = float(rng.uniform(*boundary.lateral_overlap_m))
         side = 1.0 if rng.integers(2) else -1.0
-        offset = side * (0.5 * (ctx.ego_width_m + width) - overlap)
-        out.append(("obstacles.0.lateral_offset_m", repr(round(offset, decimals))))
+        offset = round(side * (0.5 * (ctx.ego_width_m + width) - overlap), decimals)
+        out.append(("obstacles.0.lateral_offset_m", repr(offset)))
+    if boundary.reveal_at_detection_distance:
+        # rounded up: revealed no later than the guarantee's distance (inside the envelope)
+        reveal = math.ceil(detection_distance_of(ctx, h) * scale) / scale
+        out.append(("obstacles.0.reveal_distance_m", repr(reveal)))
+        if boundary.reveal_frame_lag_ratio is not None:
+            lag = float(rng.uniform(*boundary.reveal_frame_lag_ratio))
+            gap = max(abs(offset) - 0.5 * width, 0.0)
+            start = reveal_placement(ctx, v, reveal, gap, lag)
+            # rounded up: the crossing comes later, so the lag only shrinks (by < 1e-4 s)
+            out += [("lidar.phase_s", "0.0"), ("obstacles.0.distance_m", repr(math.ceil(start * scale) / scale))]
     return out
 
 
@@ -227,4 +388,5 @@ def _quantiles(values: list[float]) -> dict[str, float] | None:
             "p95": round(float(q[3]), 3), "max": round(float(q[4]), 3)}
 
 
-__all__ = ["Boundary", "DrawContext", "MUTANTS", "Mutant", "boundary_pairs", "draw_context", "mutants_help", "tightness"]
+__all__ = ["Boundary", "DrawContext", "MUTANTS", "Mutant", "boundary_pairs", "cell_edge_height", "detection_distance_of",
+           "draw_context", "frame_times_s", "mutants_help", "reveal_placement", "tightness", "v_max_for_distance"]
