@@ -91,6 +91,11 @@ def test_mutants_run_the_same_draws_with_one_change():
                 assert float(m["obstacles.0.height_m"]) == round(h_edge - 0.02, 3)
                 # revealed at the (shorter) guaranteed distance of its own height
                 assert float(m["obstacles.0.reveal_distance_m"]) < float(b["obstacles.0.reveal_distance_m"])
+            elif MUTANTS[name].speed_from_layer:
+                # a safeguard removed; the speed ratio applies to the mutated layer's own v_max_safe
+                safety = {k for k in changed if k.startswith("safety.")}
+                assert safety and changed - safety - placement <= {"ego.cruise_speed_mps", "ego.initial_speed_mps"}
+                assert float(m["ego.cruise_speed_mps"]) >= float(b["ego.cruise_speed_mps"])
             else:
                 assert changed and all(k.startswith("safety.") for k in changed), changed
     assert dict(_spec(mutation="no-depth-coverage").draw(0))["safety.coverage_depth_tolerance_m"] == "null"

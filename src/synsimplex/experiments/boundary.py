@@ -123,6 +123,9 @@ class Mutant:
         safety: ``(context, safety field names) -> {scenario --set key: value}`` for the layer.
         speed_ratio_scale: multiplies the drawn ``ego_speed_ratio``.
         height_margin_m: replaces the drawn ``obstacle_height_margin_m`` (None: keep it).
+        speed_from_layer: the drawn ``ego_speed_ratio`` applies to the *mutated* layer's own
+            v_max_safe (what a harness that asks the layer under test for its envelope drives at),
+            so a mutant that gets v_max_safe wrong is run at the edge of its wrong claim.
     """
 
     name: str
@@ -130,6 +133,7 @@ class Mutant:
     safety: Callable[[DrawContext, frozenset], dict[str, str]] = field(default=lambda ctx, known: {})
     speed_ratio_scale: float = 1.0
     height_margin_m: float | None = None
+    speed_from_layer: bool = False
 
 
 def _no_frame_latency(ctx: DrawContext, known: frozenset) -> dict[str, str]:
@@ -172,11 +176,12 @@ def _raised_cap(ctx: DrawContext, known: frozenset) -> dict[str, str]:
 
 #: the mutants of ``synsimplex campaign … --mutate NAME``
 MUTANTS: dict[str, Mutant] = {m.name: m for m in (
-    Mutant("no-frame-latency", "the layer's latency τ leaves out the frame age (LiDAR period)", _no_frame_latency),
-    Mutant("no-actuator-delay", "the layer assumes an ideal brake (0 dead time, 0 ramp); the vehicle keeps both",
-           _no_actuator_delay),
-    Mutant("no-latency-chain", "no-frame-latency and no-actuator-delay together (each alone is absorbed by slack)",
-           _no_latency_chain),
+    Mutant("no-frame-latency", "the layer's latency τ leaves out the frame age (LiDAR period); speed from its own "
+           "v_max_safe", _no_frame_latency, speed_from_layer=True),
+    Mutant("no-actuator-delay", "the layer assumes an ideal brake (0 dead time, 0 ramp), the vehicle keeps both; "
+           "speed from its own v_max_safe", _no_actuator_delay, speed_from_layer=True),
+    Mutant("no-latency-chain", "no-frame-latency and no-actuator-delay together; speed from its own v_max_safe",
+           _no_latency_chain, speed_from_layer=True),
     Mutant("no-depth-coverage", "coverage by bearing only: a decoy behind the missed obstacle covers it",
            _no_depth_coverage),
     Mutant("over-speed", "ego speed 1.05 x the drawn ratio of v_max_safe (envelope bound exceeded); the layer's "
@@ -294,9 +299,10 @@ def reveal_placement(ctx: DrawContext, v_mps: float, reveal_m: float, lateral_ga
 
 
 def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutant | None,
-                   decimals: int) -> list[tuple[str, str]]:
+                   decimals: int, speed_basis_mps: float | None = None) -> list[tuple[str, str]]:
     """The ``--set`` overrides of a draw's boundary values (and of its mutant), drawn from ``rng``
-    in a fixed order whatever the mutant, so that every mutant runs the same draws."""
+    in a fixed order whatever the mutant, so that every mutant runs the same draws.
+    ``speed_basis_mps``: the v_max_safe the speed ratio applies to (None: the draw's, ``ctx``)."""
     out: list[tuple[str, str]] = []
     scale = 10.0 ** decimals
     width = ctx.width_m
@@ -309,7 +315,8 @@ def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutan
     v = math.nan
     if boundary.ego_speed_ratio is not None:
         ratio = float(rng.uniform(*boundary.ego_speed_ratio)) * (mutant.speed_ratio_scale if mutant else 1.0)
-        v = math.floor(ratio * ctx.v_max_safe_mps * scale) / scale  # down: ratio <= 1 stays <= v_max_safe
+        basis = ctx.v_max_safe_mps if speed_basis_mps is None else speed_basis_mps
+        v = math.floor(ratio * basis * scale) / scale  # down: ratio <= 1 stays <= v_max_safe
         out += [("ego.cruise_speed_mps", repr(v)), ("ego.initial_speed_mps", repr(v))]
     h = h_ref
     if boundary.obstacle_height_margin_m is not None:

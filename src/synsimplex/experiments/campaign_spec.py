@@ -235,9 +235,9 @@ class CampaignSpec(BaseModel):
             return pairs, None
         ctx = draw_context(self.scenario, pairs)
         mutant = MUTANTS[self.mutation] if self.mutation is not None else None
-        pairs = pairs + boundary_pairs(self.boundary, ctx, rng, mutant, self.decimals)
-        if mutant is not None:
-            pairs += list(mutant.safety(ctx, _safety_config_fields()).items())
+        mutated = list(mutant.safety(ctx, _safety_config_fields()).items()) if mutant is not None else []
+        basis = draw_context(self.scenario, pairs + mutated).v_max_safe_mps if mutant and mutant.speed_from_layer else None
+        pairs = pairs + boundary_pairs(self.boundary, ctx, rng, mutant, self.decimals, basis) + mutated
         return pairs, ctx
 
     def _plain_draw(self, i: int) -> tuple[list[tuple[str, str]], Any]:
