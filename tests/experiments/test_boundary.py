@@ -135,3 +135,18 @@ def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_three_muta
     for mutation in ("under-height", "over-speed", "no-actuator-delay"):
         record = run(mutation)
         assert record["end_reason"] == "collision" and record["collided"], (mutation, record["end_reason"])
+
+
+def test_tightness_reads_the_envelope_not_the_mutated_layer():
+    from synsimplex.experiments.boundary import tightness
+
+    rec = {"architecture": "ss", "collided": True, "end_reason": "collision", "param_cruise_speed_mps": 21.0,
+           "param_v_max_safe_envelope_mps": 20.0, "param_v_max_safe_mps": 22.0, "param_obstacle0_height_m": 0.95,
+           "param_v_max_h_min_m": 1.14, "param_h_min_envelope_m": 0.971}
+    stopped = {"architecture": "ss", "collided": False, "end_reason": "stopped", "stop_gap_m": 1.5,
+               "param_cruise_speed_mps": 19.8, "param_v_max_safe_envelope_mps": 20.0}
+    t = tightness([rec, stopped])["ss"]
+    assert t["collisions"] == 1 and t["min_speed_ratio_collided"] == pytest.approx(1.05)
+    assert t["max_height_deficit_collided_m"] == pytest.approx(0.021)  # against 0.971, not the layer's 1.14
+    assert t["stop_gap_m"]["n"] == 1 and t["stop_gap_m"]["min"] == 1.5
+    assert t["speed_ratio_range"] == [0.99, 1.05]

@@ -376,7 +376,8 @@ def _ratio(r: Mapping[str, Any]) -> float | None:
 
 
 def _deficit(r: Mapping[str, Any]) -> float | None:
-    h, h_min = r.get("param_obstacle0_height_m"), r.get("param_v_max_h_min_m")
+    # the envelope's h_min (a mutant may move the layer's), else the layer's
+    h, h_min = r.get("param_obstacle0_height_m"), r.get("param_h_min_envelope_m", r.get("param_v_max_h_min_m"))
     return float(h_min) - float(h) if isinstance(h, (int, float)) and isinstance(h_min, (int, float)) else None
 
 

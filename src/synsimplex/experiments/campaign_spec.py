@@ -272,7 +272,10 @@ class CampaignSpec(BaseModel):
                 raise CampaignError(f"scenario {self.scenario!r} with draw {i} ({shown}): {exc}") from None
             params: tuple[tuple[str, Any], ...] = (("draw", i),)
             if ctx is not None:  # the draw's true envelope, whatever the mutant makes the layer assume
-                params += (("param_v_max_safe_envelope_mps", ctx.v_max_safe_mps), ("mutation", self.mutation))
+                h_env = next((float(v) for k, v in pairs if k == "safety.h_min_m"), ctx.h_min_m) \
+                    if self.boundary.h_min_at_cell_edge else ctx.h_min_m
+                params += (("param_v_max_safe_envelope_mps", ctx.v_max_safe_mps), ("mutation", self.mutation),
+                           ("param_h_min_envelope_m", h_env))
             for arch in self.architectures:
                 out.append(EpisodeTask(self.name, self.scenario, arch, self.seed + i, overrides, digest,
                                        params=params))
