@@ -24,6 +24,7 @@ See docs/simulator.md for the distributions of the shipped scenarios.
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from dataclasses import dataclass, field
@@ -736,6 +737,13 @@ def strict_yaml_load(text: str) -> Any:
     return data
 
 
+@functools.lru_cache(maxsize=32)
+def _parsed_text(text: str) -> Any:
+    """:func:`strict_yaml_load` of a scenario file's text, cached on the text (a campaign loads the
+    same file once per draw; callers get a deep copy; errors are not cached)."""
+    return strict_yaml_load(text)
+
+
 def _parse_value(text: Any) -> Any:
     if not isinstance(text, str):
         return text
@@ -945,7 +953,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     """
     path = resolve_scenario_path(name_or_path)
     try:
-        raw = strict_yaml_load(path.read_text(encoding="utf-8"))
+        raw = copy.deepcopy(_parsed_text(path.read_text(encoding="utf-8")))
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
     except ValueError as exc:
