@@ -1,10 +1,12 @@
 # Issue 10.6 boundary falsification: every draw in the guarantee envelope, at its edge.
-#   ego speed 0.97-1.0 x the draw's own computed v_max_safe; obstacle 0-2 cm above the guarantee's
-#   height h_min and exactly as narrow as the guarantee assumes; the LiDAR frame clock at a random
-#   phase; the obstacle's footprint overlapping the ego's path by only 5-50 cm, left or right (the
-#   corridor's border); the ML fault active from t = 0 (it never reacts: the worst onset) and a decoy
-#   ML detection 15 m behind the missed obstacle on its bearing; the brake actuator on (vehicle
-#   defaults: 0.1 s dead time, 0.2 s ramp).
+#   ego speed 0.97-1.0 x the draw's own computed v_max_safe; h_min at its cell edge (the smallest
+#   height with the same d_det, so the same v_max_safe) and the obstacle 0-2 cm above it, exactly as
+#   narrow as the guarantee assumes; worst-case first detection: the obstacle hidden from the LiDAR
+#   until the sensor is within d_det of its height, the first frame after that 0-99.9 % of a frame
+#   interval later, delivered one tick after capture (deadline + control period of tau); no range
+#   margin (the simulated LiDAR is exact); the footprint overlapping the ego's path by only 5-50 cm,
+#   left or right; the ML fault active from t = 0 and a decoy ML detection 15 m behind the missed
+#   obstacle on its bearing; the brake actuator on (0.1 s dead time, 0.2 s ramp).
 #   synsimplex campaign examples/campaigns/boundary_ss.yaml --out campaigns/boundary
 #   synsimplex campaign examples/campaigns/boundary_ss.yaml --out campaigns/boundary-over-speed --mutate over-speed
 #   (--episodes 10000 --jobs 2 for the acceptance run; docs/experiments.md "Boundary falsification")
