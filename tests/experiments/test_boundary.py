@@ -116,6 +116,10 @@ def test_an_unknown_mutant_and_bad_boundary_sections_are_refused():
                        "reveal_frame_lag_ratio": [0.0, 0.5]}, "not both")):
         with pytest.raises(CampaignError, match=msg):
             spec_from_dict({**base, "boundary": bad})
+    # the reveal placement needs a fixed start distance (exp1_in_lane draws its own from a distribution)
+    edge = {"ego_speed_ratio": [0.97, 1.0], "reveal_at_detection_distance": True, "reveal_frame_lag_ratio": [0.0, 0.5]}
+    with pytest.raises(CampaignError, match="needs a fixed obstacles.0.distance_m"):
+        spec_from_dict({**base, "set": {"preset": "default"}, "boundary": edge}).tasks(1)
 
 
 @pytest.mark.slow

@@ -289,6 +289,9 @@ def reveal_placement(ctx: DrawContext, v_mps: float, reveal_m: float, lateral_ga
     crosses the reveal distance ``reveal_m`` (sensor to footprint, m; lateral gap ``lateral_gap_m``)
     ``lag_ratio`` of a frame interval before its next frame: the drawn start distance moved by
     less than one frame interval of travel."""
+    if not (math.isfinite(ctx.obstacle_distance_m) and v_mps > 0.0):
+        raise ValueError("boundary.reveal_frame_lag_ratio needs a fixed obstacles.0.distance_m (spec ranges."
+                         f"obstacle_distance_m) and a positive speed, got {ctx.obstacle_distance_m!r} m, {v_mps!r} m/s")
     along = math.sqrt(max(reveal_m * reveal_m - lateral_gap_m * lateral_gap_m, 0.0))
     t0 = max((ctx.front_overhang_m + ctx.obstacle_distance_m - along) / v_mps, 0.0)
     frames = frame_times_s(ctx.rate_hz, ctx.dt_s, t0 + 1.0)
