@@ -24,6 +24,7 @@ See docs/simulator.md for the distributions of the shipped scenarios.
 
 from __future__ import annotations
 
+import copy
 import functools
 import math
 from dataclasses import dataclass, field
@@ -250,6 +251,9 @@ class ObstacleConfig(_Model):
     height_m: float | None = Field(None, gt=0.0)
     speed_mps: Number = 0.0
     heading_rad: Number | None = None
+    #: hidden from the LiDAR until the sensor is within this distance (m) of its footprint: the
+    #: worst-case first detection (sim/world.py ObstacleSpec; None = always visible)
+    reveal_distance_m: float | None = Field(None, gt=0.0, le=500.0)
 
     @field_validator("speed_mps")
     @classmethod
@@ -322,6 +326,10 @@ class SimConfig(_Model):
     render_every: int = Field(2, ge=1)
     end_when_passed: bool = False
     passed_margin_m: float = Field(5.0, ge=0.0)
+    #: a LiDAR frame reaches the safety layer this long after its capture (s; the first tick at or
+    #: after it): the detector's compute time and the wait for the control tick, which τ budgets as
+    #: detection deadline + control period (in the envelope while it is no longer). 0 = same tick.
+    frame_delivery_delay_s: float = Field(0.0, ge=0.0, le=1.0)
 
 
 class ScenarioConfig(_Model):
@@ -485,7 +493,8 @@ class ScenarioInstance:
         every obstacle ≥ h_min and ≥ the width the detectability analysis assumes, lanes
         noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
         the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
-        the guarantee's noise model: Assumption "no sensor failure")."""
+        the guarantee's noise model: Assumption "no sensor failure"), frames delivered within the
+        latency budget (:attr:`delivery_within_budget`)."""
         if not self.sensor_healthy:
             return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
@@ -494,7 +503,19 @@ class ScenarioInstance:
         lanes = (self.scenario.mission or {}).get("lanes", {}) or {}
         lanes_ok = float(lanes.get("offset_std_m", 0.0)) == 0.0 and float(lanes.get("point_noise_std_m", 0.0)) == 0.0
         obs_ok = all(o.height_m >= h_min and o.width_m >= width - 1e-9 for o in self.obstacles)
-        return bool(speeds_ok and lanes_ok and obs_ok and all(_static_or_moving_away(o) for o in self.obstacles))
+        return bool(speeds_ok and lanes_ok and obs_ok and self.delivery_within_budget
+                    and all(_static_or_moving_away(o) for o in self.obstacles))
+
+    @property
+    def delivery_within_budget(self) -> bool:
+        """``sim.frame_delivery_delay_s`` within what τ budgets from capture to the decision
+        (detection deadline + control period; latency terms of v_max_safe)."""
+        delay = self.scenario.sim.frame_delivery_delay_s
+        if delay == 0.0:
+            return True
+        parts = self.v_max_terms.get("latency_terms") or {}
+        budget = float(parts.get("detection_deadline_s", 0.0)) + float(parts.get("control_period_s", 0.0))
+        return delay <= budget + 1e-9
 
 
 # --------------------------------------------------------------------------------------------
@@ -626,7 +647,10 @@ def _place(sc: ScenarioConfig, ob: ObstacleConfig, rng: np.random.Generator, ove
     heading = None if ob.heading_rad is None else float(draw(ob.heading_rad, rng))
     if speed > 0.0:
         drawn.update({"speed_mps": speed, "heading_rad": yaw if heading is None else heading})
-    return ObstacleSpec(x, y, length, width, height, yaw, kind, object_id, speed_mps=speed, heading_rad=heading), drawn
+    if ob.reveal_distance_m is not None:
+        drawn["reveal_distance_m"] = float(ob.reveal_distance_m)
+    return ObstacleSpec(x, y, length, width, height, yaw, kind, object_id, speed_mps=speed, heading_rad=heading,
+                        reveal_distance_m=ob.reveal_distance_m), drawn
 
 
 # --------------------------------------------------------------------------------------------
@@ -712,6 +736,13 @@ def strict_yaml_load(text: str) -> Any:
     if _depth(data, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
         raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep")
     return data
+
+
+@functools.lru_cache(maxsize=32)
+def _parsed_text(text: str) -> Any:
+    """:func:`strict_yaml_load` of a scenario file's text, cached on the text (a campaign loads the
+    same file once per draw; callers get a deep copy; errors are not cached)."""
+    return strict_yaml_load(text)
 
 
 def _parse_value(text: Any) -> Any:
@@ -923,7 +954,7 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     """
     path = resolve_scenario_path(name_or_path)
     try:
-        raw = strict_yaml_load(path.read_text(encoding="utf-8"))
+        raw = copy.deepcopy(_parsed_text(path.read_text(encoding="utf-8")))
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
     except ValueError as exc:
