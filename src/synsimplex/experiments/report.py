@@ -85,7 +85,18 @@ def _archs(groups: Mapping[str, Any], order: Sequence[str]) -> list[str]:
 def table_md(summary: Mapping[str, Any], architectures: Sequence[str] = ARCHITECTURE_ORDER) -> str:
     """Markdown text of table.md (see module docstring)."""
     exp1, exp2 = summary.get("exp1", {}), summary.get("exp2", {})
-    archs = _archs({"exp1": exp1, "exp2": exp2}, architectures)
+    lines = _results_section(exp1, exp2, _archs({"exp1": exp1, "exp2": exp2}, architectures))
+    s2m = summary.get("s2m", {})
+    if s2m:
+        lines += _s2m_section(s2m, _archs({"s2m": s2m}, architectures))
+    if exp2:
+        lines += _interventions_section(exp2, _archs({"exp2": exp2}, architectures))
+    lines += _campaign_meta_footer(summary.get("meta", {}))
+    return "\n".join(lines) + "\n"
+
+
+def _results_section(exp1: Mapping[str, Any], exp2: Mapping[str, Any], archs: Sequence[str]) -> list[str]:
+    """The paper Table I rows: CR, TC and RCR of Exp 1 and Exp 2 per architecture."""
     lines = [
         "# Closed-loop results",
         "",
@@ -104,54 +115,64 @@ def table_md(summary: Mapping[str, Any], architectures: Sequence[str] = ARCHITEC
             cells += [_fmt(g["CR"]), _fmt(g["TC"]), _fmt(g["RCR"])] if g else ["–", "–", "–"]
         runs = "/".join(str(g["runs"]) if g else "0" for g in (a, b))
         lines.append(f"| {ARCH_LABELS.get(arch, arch)} | " + " | ".join(cells) + f" | {runs} |")
-    s2m = summary.get("s2m", {})
-    if s2m:
-        lines += [
-            "",
-            "## S2M planner study",
-            "",
-            "In-lane obstacle missed by the ML layer, with a planner that can replan early under the "
-            "safety layer's guardrails (paper §Results, S2M in nuPlan: RCR 74 %, 29/39).",
-            "",
-            "| Agent | CR | TC, s | RCR | completed / runs |",
-            "|:--|--:|--:|--:|--:|",
-        ]
-        for arch in _archs({"s2m": s2m}, architectures):
-            g = s2m.get(arch)
-            if g:
-                lines.append(f"| {ARCH_LABELS.get(arch, arch)} | {_fmt(g['CR'])} | {_fmt(g['TC'])} | "
-                             f"{_fmt(g['RCR'])} | {g.get('completed', round(g['RCR'] * g['runs']))}/{g['runs']} |")
-    if exp2:
-        lines += [
-            "",
-            "## Exp 2 safety-layer interventions (mean per run)",
-            "",
-            "| Agent | " + " | ".join(INTERVENTION_LEVELS) + " | " + " | ".join(BRANCHES) + " |",
-            "|:--|" + "--:|" * (len(INTERVENTION_LEVELS) + len(BRANCHES)),
-        ]
-        for arch in _archs({"exp2": exp2}, architectures):
-            g = exp2.get(arch)
-            if g:
-                iv, br = g.get("interventions", {}), g.get("branches", {})
-                lines.append(f"| {ARCH_LABELS.get(arch, arch)} | "
-                             + " | ".join(_fmt(iv.get(k, 0.0), 1) for k in INTERVENTION_LEVELS) + " | "
-                             + " | ".join(_fmt(br.get(k, 0.0), 1) for k in BRANCHES) + " |")
-    meta = summary.get("meta", {})
-    if meta:
-        facts = []
-        if "runs" in meta:
-            facts.append(f"runs per configuration: {meta['runs']}")
-        if "s2m_runs" in meta:
-            facts.append(f"S2M study runs: {meta['s2m_runs']}")
-        if "seed" in meta:
-            facts.append(f"base seed: {meta['seed']}")
-        if meta.get("v_max_safe_mps") is not None:
-            facts.append(f"v_max_safe: {_fmt(meta['v_max_safe_mps'])} m/s")
-        if "wall_s" in meta:
-            facts.append(f"wall time: {_fmt(meta['wall_s'], 1)} s")
-        if facts:
-            lines += ["", "_" + "; ".join(facts) + "_"]
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def _s2m_section(s2m: Mapping[str, Any], archs: Sequence[str]) -> list[str]:
+    """The S2M planner study's rows (paper §Results, S2M in nuPlan)."""
+    lines = [
+        "",
+        "## S2M planner study",
+        "",
+        "In-lane obstacle missed by the ML layer, with a planner that can replan early under the "
+        "safety layer's guardrails (paper §Results, S2M in nuPlan: RCR 74 %, 29/39).",
+        "",
+        "| Agent | CR | TC, s | RCR | completed / runs |",
+        "|:--|--:|--:|--:|--:|",
+    ]
+    return lines + [f"| {ARCH_LABELS.get(arch, arch)} | {_fmt(g['CR'])} | {_fmt(g['TC'])} | "
+                    f"{_fmt(g['RCR'])} | {g.get('completed', round(g['RCR'] * g['runs']))}/{g['runs']} |"
+                    for arch, g in _present(s2m, archs)]
+
+
+def _interventions_section(exp2: Mapping[str, Any], archs: Sequence[str]) -> list[str]:
+    """Exp 2's mean safety-layer interventions and Algorithm 1 branches per run."""
+    lines = [
+        "",
+        "## Exp 2 safety-layer interventions (mean per run)",
+        "",
+        "| Agent | " + " | ".join(INTERVENTION_LEVELS) + " | " + " | ".join(BRANCHES) + " |",
+        "|:--|" + "--:|" * (len(INTERVENTION_LEVELS) + len(BRANCHES)),
+    ]
+    for arch, g in _present(exp2, archs):
+        iv, br = g.get("interventions", {}), g.get("branches", {})
+        lines.append(f"| {ARCH_LABELS.get(arch, arch)} | "
+                     + " | ".join(_fmt(iv.get(k, 0.0), 1) for k in INTERVENTION_LEVELS) + " | "
+                     + " | ".join(_fmt(br.get(k, 0.0), 1) for k in BRANCHES) + " |")
+    return lines
+
+
+def _present(groups: Mapping[str, Any], archs: Sequence[str]) -> list[tuple[str, Any]]:
+    """``(arch, group)`` for each of ``archs`` with a non-empty group, in ``archs`` order."""
+    return [(arch, groups[arch]) for arch in archs if groups.get(arch)]
+
+
+def _campaign_meta_footer(meta: Mapping[str, Any]) -> list[str]:
+    """The italic footer line of the run facts (runs, seed, v_max_safe, wall time); none without meta."""
+    if not meta:
+        return []
+    facts = []
+    if "runs" in meta:
+        facts.append(f"runs per configuration: {meta['runs']}")
+    if "s2m_runs" in meta:
+        facts.append(f"S2M study runs: {meta['s2m_runs']}")
+    if "seed" in meta:
+        facts.append(f"base seed: {meta['seed']}")
+    if meta.get("v_max_safe_mps") is not None:
+        facts.append(f"v_max_safe: {_fmt(meta['v_max_safe_mps'])} m/s")
+    if "wall_s" in meta:
+        facts.append(f"wall time: {_fmt(meta['wall_s'], 1)} s")
+    return ["", "_" + "; ".join(facts) + "_"] if facts else []
 
 
 def write_table_md(summary: Mapping[str, Any], path: Path | str) -> Path:
