@@ -139,59 +139,84 @@ def run_many(
     trace_path = Path(trace_dir) if trace_dir is not None else None
 
     store = RecordStore(Path(out)) if out is not None else None
-    done: dict[str, dict] = {}
-    if store is not None:
-        existing = store.read()
-        if existing and not resume:
-            raise CampaignError(f"results file {store.path} already holds {len(existing)} episodes; "
-                                "resume or choose another --out")
-        wanted = {t.key for t in tasks}
-        done = {r["key"]: r for r in existing if r["key"] in wanted}
+    done = _resumed_records(store, tasks, resume)
     todo = [t for t in tasks if t.key not in done]
 
     ray_mod = _connect_ray(address, jobs) if executor == "ray" and todo else None  # before any write
 
-    total = len(tasks)
-    n_done = 0
-    if progress is not None:
-        for task in tasks:
-            if task.key in done:
-                n_done += 1
-                progress(n_done, total, done[task.key])
+    finished = _Finisher(done, store, progress, len(tasks))
+    finished.report_reused(tasks)
 
     if store is not None:
         store.open_for_append()
     if trace_path is not None:
         trace_path.mkdir(parents=True, exist_ok=True)
 
-    def finished(task: EpisodeTask, record: dict) -> None:
-        nonlocal n_done
-        if record.get("key") != task.key:
-            record = finish_record(task, dict(record), float(record.get("wall_s", 0.0)))
-        record = finite_or_none(record)  # as a resumed run would read it back
-        if store is not None:
-            store.append(record)
-        done[task.key] = record
-        n_done += 1
-        if progress is not None:
-            progress(n_done, total, record)
-
     try:
-        if not todo:
-            pass
-        elif executor == "ray":
-            _run_ray(ray_mod, todo, fn, trace_path, finished, warm)
-        elif jobs == 1:
-            if warm:
-                warm_up()
-            for task in todo:
-                finished(task, _call(fn, task, trace_path))
-        else:
-            _run_pool(todo, fn, trace_path, finished, jobs, warm)
+        _dispatch(todo, fn, trace_path, finished, executor=executor, ray_mod=ray_mod, jobs=jobs, warm=warm)
     finally:
         if store is not None:
             store.close()
     return [done[t.key] for t in tasks]
+
+
+def _resumed_records(store: RecordStore | None, tasks: Sequence[EpisodeTask], resume: bool) -> dict[str, dict]:
+    """The finished records of ``tasks`` already in the results file, by task key (none without a
+    file); CampaignError when the file holds episodes and ``resume`` is off."""
+    if store is None:
+        return {}
+    existing = store.read()
+    if existing and not resume:
+        raise CampaignError(f"results file {store.path} already holds {len(existing)} episodes; "
+                            "resume or choose another --out")
+    wanted = {t.key for t in tasks}
+    return {r["key"]: r for r in existing if r["key"] in wanted}
+
+
+class _Finisher:
+    """Takes each finished episode's record: completes it, stores it (appended to the results
+    file) and reports progress; ``done`` (task key → record) is updated in place."""
+
+    def __init__(self, done: dict[str, dict], store: RecordStore | None, progress: ProgressFn | None,
+                 total: int) -> None:
+        self.done, self.store, self.progress, self.total = done, store, progress, total
+        self.n_done = 0
+
+    def report_reused(self, tasks: Sequence[EpisodeTask]) -> None:
+        """Progress once per record reused from the results file, in task order."""
+        if self.progress is None:
+            return
+        for task in tasks:
+            if task.key in self.done:
+                self.n_done += 1
+                self.progress(self.n_done, self.total, self.done[task.key])
+
+    def __call__(self, task: EpisodeTask, record: dict) -> None:
+        if record.get("key") != task.key:
+            record = finish_record(task, dict(record), float(record.get("wall_s", 0.0)))
+        record = finite_or_none(record)  # as a resumed run would read it back
+        if self.store is not None:
+            self.store.append(record)
+        self.done[task.key] = record
+        self.n_done += 1
+        if self.progress is not None:
+            self.progress(self.n_done, self.total, record)
+
+
+def _dispatch(todo: Sequence[EpisodeTask], fn: EpisodeFn, trace_path: Path | None, finished: _Finisher, *,
+              executor: str, ray_mod: object, jobs: int, warm: bool) -> None:
+    """Run the ``todo`` episodes on the chosen executor, handing each record to ``finished``."""
+    if not todo:
+        return
+    if executor == "ray":
+        _run_ray(ray_mod, todo, fn, trace_path, finished, warm)
+    elif jobs == 1:
+        if warm:
+            warm_up()
+        for task in todo:
+            finished(task, _call(fn, task, trace_path))
+    else:
+        _run_pool(todo, fn, trace_path, finished, jobs, warm)
 
 
 # ----------------------------------------------------------------------------------------------
