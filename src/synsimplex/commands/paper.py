@@ -103,21 +103,11 @@ def _scenario_file(name: str) -> str:
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.commands import fail
 
-    if args.runs < 1:
-        return fail(f"--runs must be >= 1, got {args.runs}")
-    if args.s2m_runs < 0:
-        return fail(f"--s2m-runs must be >= 0, got {args.s2m_runs}")
-    if args.jobs is not None and args.jobs < 1:
-        return fail(f"--jobs must be >= 1, got {args.jobs}")
-    if args.seed < 0:
-        return fail(f"--seed must be >= 0, got {args.seed}")
-    if args.preset not in PRESETS:
-        return fail(f"--preset: unknown preset {args.preset!r} (choose from {', '.join(PRESETS)})")
-    if args.out.strip() == "":
-        return fail("--out must not be empty")
-
+    bad = _bad_argument(args)
+    if bad:
+        return fail(bad)
     from synsimplex.experiments.campaign import CampaignError, default_jobs, progress_bar, run_many
-    from synsimplex.experiments.report import table_md, write_gif, write_report
+    from synsimplex.experiments.report import write_gif, write_report
 
     t0 = time.perf_counter()
     try:
@@ -141,13 +131,34 @@ def _run(args: argparse.Namespace) -> int:
         return fail(str(exc), 1)
     episodes_wall = time.perf_counter() - t0
 
-    gif_path = None
-    if not args.no_gif:
-        gif_path = _animation(out, tasks, write_gif)
+    gif_path = None if args.no_gif else _animation(out, tasks, write_gif)
+    meta = _run_meta(args, studies, records, jobs, episodes_wall, gif_path)
+    meta["wall_s"] = round(time.perf_counter() - t0, 2)
+    write_report(out, records, meta)
+    _print_table(records, meta, jobs, out)
+    return 0
 
+
+def _bad_argument(args: argparse.Namespace) -> str | None:
+    """The message for the first invalid argument (checked before anything runs), else None."""
+    for flag, value, lowest in (("--runs", args.runs, 1), ("--s2m-runs", args.s2m_runs, 0),
+                                ("--jobs", args.jobs, 1), ("--seed", args.seed, 0)):
+        if value is not None and value < lowest:  # --jobs None = all CPUs
+            return f"{flag} must be >= {lowest}, got {value}"
+    if args.preset not in PRESETS:
+        return f"--preset: unknown preset {args.preset!r} (choose from {', '.join(PRESETS)})"
+    if args.out.strip() == "":
+        return "--out must not be empty"
+    return None
+
+
+def _run_meta(args: argparse.Namespace, studies: dict, records: list[dict], jobs: int, episodes_wall_s: float,
+              gif_path: Path | None) -> dict:
+    """The run facts of summary.json: command, seeds, scenarios, versions, timing (wall_s is added
+    by the caller once the animation is rendered)."""
     v_caps = sorted({round(float(r["param_v_max_safe_mps"]), 4) for r in records
                      if r.get("param_v_max_safe_mps") is not None})
-    meta = {
+    return {
         "command": f"synsimplex paper --runs {args.runs} --out {args.out} --seed {args.seed} "
                    f"--s2m-runs {args.s2m_runs} --preset {args.preset} --jobs {jobs}",
         "preset": args.preset,
@@ -161,24 +172,24 @@ def _run(args: argparse.Namespace) -> int:
                       for study, (name, ov, _) in studies.items()},
         "episodes": len(records),
         "jobs": jobs,
-        "episodes_wall_s": round(episodes_wall, 2),
+        "episodes_wall_s": round(episodes_wall_s, 2),
         "v_max_safe_mps": v_caps[0] if len(v_caps) == 1 else (v_caps or None),
         "versions": _versions(),
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "animation": str(gif_path.name) if gif_path else None,
     }
-    meta["wall_s"] = round(time.perf_counter() - t0, 2)
-    write_report(out, records, meta)
 
+
+def _print_table(records: list[dict], meta: dict, jobs: int, out: Path) -> None:
+    """Print table.md (rendered) and the one-line run summary."""
     from rich.console import Console
     from rich.markdown import Markdown
 
-    from synsimplex.experiments.report import build_summary
+    from synsimplex.experiments.report import build_summary, table_md
 
     console = Console(width=120)
     console.print(Markdown(table_md(build_summary(records, meta))))
     console.print(f"[bold]{len(records)} episodes in {meta['wall_s']:.1f} s[/] with {jobs} worker(s) → {out}/")
-    return 0
 
 
 def _clear_previous(records_path: Path, trace_dir: Path) -> None:

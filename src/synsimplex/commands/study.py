@@ -120,12 +120,9 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.commands import fail
 
-    if args.runs < 1:
-        return fail(f"--runs must be >= 1, got {args.runs}")
-    if args.jobs is not None and args.jobs < 1:
-        return fail(f"--jobs must be >= 1, got {args.jobs}")
-    if args.seed < 0:
-        return fail(f"--seed must be >= 0, got {args.seed}")
+    bad = _bad_argument(args)
+    if bad:
+        return fail(bad)
     if args.reproduce is not None:
         return _reproduce(args)
     if args.out is not None and not str(args.out).strip():
@@ -139,22 +136,7 @@ def _run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     try:
-        if args.which == "regions":
-            from synsimplex.experiments.fault_regions import regions_table_md, run_region_task, summarize_regions, write_regions_report
-
-            study = _regions_study(args, args.runs, args.seed)
-            fn, write, summarize, table = run_region_task, write_regions_report, summarize_regions, regions_table_md
-        else:
-            from synsimplex.experiments.dynamic import (
-                DynamicStudy,
-                dynamic_table_md,
-                run_dynamic_task,
-                summarize_dynamic,
-                write_dynamic_report,
-            )
-
-            study = DynamicStudy(runs=args.runs, seed=args.seed, architectures=_csv(args.architectures))
-            fn, write, summarize, table = run_dynamic_task, write_dynamic_report, summarize_dynamic, dynamic_table_md
+        study, (fn, write, summarize, table) = _study_and_steps(args)
         tasks = study.tasks()
     except (StudyError, ValueError, OSError) as exc:
         return fail(str(exc))
@@ -168,6 +150,41 @@ def _run(args: argparse.Namespace) -> int:
         status = 2 if "already holds" in str(exc) else 1
         return fail(str(exc), status)
 
+    meta = _study_meta(args, study, records, out, jobs, t0)
+    write(out, records, meta)
+    _print_table(table(summarize(records, meta)), records, meta, jobs, out)
+    return _safety_status(records)
+
+
+def _bad_argument(args: argparse.Namespace) -> str | None:
+    """The message for the first invalid number (checked before anything runs), else None."""
+    for flag, value, lowest in (("--runs", args.runs, 1), ("--jobs", args.jobs, 1), ("--seed", args.seed, 0)):
+        if value is not None and value < lowest:  # --jobs None = all CPUs
+            return f"{flag} must be >= {lowest}, got {value}"
+    return None
+
+
+def _study_and_steps(args: argparse.Namespace):
+    """The study of ``args.which`` and its steps ``(episode_fn, write_report, summarize, table_md)``."""
+    if args.which == "regions":
+        from synsimplex.experiments.fault_regions import regions_table_md, run_region_task, summarize_regions, write_regions_report
+
+        study = _regions_study(args, args.runs, args.seed)
+        return study, (run_region_task, write_regions_report, summarize_regions, regions_table_md)
+    from synsimplex.experiments.dynamic import (
+        DynamicStudy,
+        dynamic_table_md,
+        run_dynamic_task,
+        summarize_dynamic,
+        write_dynamic_report,
+    )
+
+    study = DynamicStudy(runs=args.runs, seed=args.seed, architectures=_csv(args.architectures))
+    return study, (run_dynamic_task, write_dynamic_report, summarize_dynamic, dynamic_table_md)
+
+
+def _study_meta(args: argparse.Namespace, study, records: list[dict], out: Path, jobs: int, t0: float) -> dict:
+    """The run facts of summary.json: the command that reproduces the study, counts, timing, code."""
     command = (f"synsimplex study {args.which} --runs {args.runs} --out {out} --seed {args.seed} --jobs {jobs}"
                f" --architectures {args.architectures}")
     if args.which == "regions":
@@ -184,15 +201,20 @@ def _run(args: argparse.Namespace) -> int:
     }
     if args.which == "regions":
         meta["lane_fault_model"] = study.model.to_dict()
-    write(out, records, meta)
+    return meta
 
+
+def _print_table(table_text: str, records: list[dict], meta: dict, jobs: int, out: Path) -> None:
+    """Print table.md (rendered) and the one-line run summary."""
     from rich.console import Console
     from rich.markdown import Markdown
 
-    summary = summarize(records, meta)
-    Console(width=160).print(Markdown(table(summary)))
+    Console(width=160).print(Markdown(table_text))
     print(f"{len(records)} episodes in {meta['wall_s']:.1f} s with {jobs} worker(s) -> {out}/")
 
+
+def _safety_status(records: list[dict]) -> int:
+    """1 (and a SAFETY VIOLATION line) when an in-envelope episode collided under a safety layer, else 0."""
     unsafe = [r for r in records if r["architecture"] != "ml" and r.get("collided") in (True, "true", "True")
               and r.get("param_in_envelope") in (True, "true", "True")]
     if unsafe:

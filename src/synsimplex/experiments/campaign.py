@@ -137,11 +137,9 @@ def run_many(
     jobs = jobs or default_jobs()
     fn = episode_fn or run_task
     trace_path = Path(trace_dir) if trace_dir is not None else None
-
     store = RecordStore(Path(out)) if out is not None else None
     done = _resumed_records(store, tasks, resume)
     todo = [t for t in tasks if t.key not in done]
-
     ray_mod = _connect_ray(address, jobs) if executor == "ray" and todo else None  # before any write
 
     finished = _Finisher(done, store, progress, len(tasks))
