@@ -198,8 +198,6 @@ def _reference_data(spec, sensor_arg: str) -> dict | None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from synsimplex.lidar import detectability as D
     from synsimplex.lidar.sensors import SpecError, get_sensor
 
@@ -207,40 +205,28 @@ def _run(args: argparse.Namespace) -> int:
         spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
     except SpecError as exc:
         return fail(str(exc))
-    if args.min_points < 0:
-        return fail(f"--min-points must be >= 0, got {args.min_points}")
-    if not (math.isfinite(args.curve_step) and args.curve_step > 0):
-        return fail(f"--curve-step must be > 0 m, got {args.curve_step}")
-    if args.pieces is not None and args.pieces < 1:
-        return fail(f"--pieces must be >= 1, got {args.pieces}")
+    bad = _bad_argument(args)
+    if bad:
+        return fail(bad)
     kw = _analysis_kw(args)
     try:
-        line = D.safe_line(spec, args.x_min, args.x_max, **kw)
-        pieces = D.safe_lines(spec, line.x_min_m, line.x_max_m, pieces=args.pieces, **kw) if args.pieces else []
-        speed = D.v_max_safe(
-            spec, args.h_min, args.a_brake, args.latency, front_overhang_m=args.overhang, **kw
-        )
+        line, pieces, speed = _line_and_speed(spec, args, kw)
     except D.DetectabilityError as exc:
         return fail(str(exc))
-    n = max(1, int(math.ceil((line.x_max_m - line.x_min_m) / args.curve_step)))
-    xs = np.linspace(line.x_min_m, line.x_max_m, n + 1)
-    hs = D.required_height(spec, xs, **kw)
+    xs, hs = _required_height_curve(spec, kw, line, args.curve_step)
     terms = dict(speed.terms)
     try:
         terms["safety_layer"] = _safety_layer_terms(spec, args, kw)
     except (ValueError, D.DetectabilityError) as exc:
         return fail(str(exc))
-    terms["line"] = {
-        "max_gap_m": line.max_gap_m,
-        "mean_gap_m": line.mean_gap_m,
-        "pieces": [{"k": p.k, "b": p.b, "x_min": p.x_min_m, "x_max": p.x_max_m} for p in pieces],
-    }
+    terms["line"] = _line_terms(line, pieces)
     if args.width is not None:
         terms["min_width_1_row_m"] = {f"{x:g}": float(D.min_width(spec, x, 1, args.min_points)) for x in (10.0, 30.0, 60.0)}
     sweep = None
     if args.sweep or args.plot is not None:
         sweep = sweep_grid(spec, kw, line.x_min_m, line.x_max_m)
         terms["sweep"] = _sweep_summary(*sweep)
+    vod_md = None
     if args.vod_reference:
         try:
             vod_rows, vod_md = vod_reference_table(spec, args.sensor)
@@ -250,25 +236,75 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _plot(args.plot, spec, kw, line, pieces, sweep)
     if args.json:
-        doc = {
-            "k": line.k,
-            "b": line.b,
-            "x_min": line.x_min_m,
-            "x_max": line.x_max_m,
-            "curve": [[round(float(x), 4), _finite_or_none(round(float(h), 5))] for x, h in zip(xs, hs)],
-            "v_max_safe": speed.v_max_mps,
-            "model": D.noise_road_model(spec, kw["ground_method"]),
-            "terms": terms,
-        }
-        print(json.dumps(doc, allow_nan=False))
+        print(json.dumps(_json_doc(spec, kw, line, speed, terms, xs, hs), allow_nan=False))
         return 0
     _print_summary(spec, kw, line, pieces, speed, terms, xs, hs)
-    if args.vod_reference:
+    if vod_md is not None:
         print()
         print(vod_md)
     if args.plot is not None:
         print(f"plot written to {args.plot}")
     return 0
+
+
+def _bad_argument(args: argparse.Namespace) -> str | None:
+    """The message for the first invalid analysis argument, else None."""
+    if args.min_points < 0:
+        return f"--min-points must be >= 0, got {args.min_points}"
+    if not (math.isfinite(args.curve_step) and args.curve_step > 0):
+        return f"--curve-step must be > 0 m, got {args.curve_step}"
+    if args.pieces is not None and args.pieces < 1:
+        return f"--pieces must be >= 1, got {args.pieces}"
+    return None
+
+
+def _line_and_speed(spec: Any, args: argparse.Namespace, kw: dict[str, Any]) -> tuple:
+    """The safe line y >= kx + b, its piecewise refinement (``--pieces``) and v_max_safe
+    (docs/detectability.md); DetectabilityError when the sensor cannot support them."""
+    from synsimplex.lidar import detectability as D
+
+    line = D.safe_line(spec, args.x_min, args.x_max, **kw)
+    pieces = D.safe_lines(spec, line.x_min_m, line.x_max_m, pieces=args.pieces, **kw) if args.pieces else []
+    speed = D.v_max_safe(
+        spec, args.h_min, args.a_brake, args.latency, front_overhang_m=args.overhang, **kw
+    )
+    return line, pieces, speed
+
+
+def _required_height_curve(spec: Any, kw: dict[str, Any], line: Any, step_m: float) -> tuple:
+    """Distances xs (m, every ``step_m`` over the line's range) and the required heights hs (m) there."""
+    import numpy as np
+
+    from synsimplex.lidar import detectability as D
+
+    n = max(1, int(math.ceil((line.x_max_m - line.x_min_m) / step_m)))
+    xs = np.linspace(line.x_min_m, line.x_max_m, n + 1)
+    return xs, D.required_height(spec, xs, **kw)
+
+
+def _line_terms(line: Any, pieces: list) -> dict[str, Any]:
+    """The line's gaps to the required-height curve and its pieces, for ``terms["line"]``."""
+    return {
+        "max_gap_m": line.max_gap_m,
+        "mean_gap_m": line.mean_gap_m,
+        "pieces": [{"k": p.k, "b": p.b, "x_min": p.x_min_m, "x_max": p.x_max_m} for p in pieces],
+    }
+
+
+def _json_doc(spec: Any, kw: dict[str, Any], line: Any, speed: Any, terms: dict, xs, hs) -> dict[str, Any]:
+    """The ``--json`` document: the line, the required-height curve, v_max_safe, the model, the terms."""
+    from synsimplex.lidar import detectability as D
+
+    return {
+        "k": line.k,
+        "b": line.b,
+        "x_min": line.x_min_m,
+        "x_max": line.x_max_m,
+        "curve": [[round(float(x), 4), _finite_or_none(round(float(h), 5))] for x, h in zip(xs, hs)],
+        "v_max_safe": speed.v_max_mps,
+        "model": D.noise_road_model(spec, kw["ground_method"]),
+        "terms": terms,
+    }
 
 
 def _safety_layer_terms(spec: Any, args: argparse.Namespace, kw: dict) -> dict:
