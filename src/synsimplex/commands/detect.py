@@ -100,54 +100,25 @@ def _default_annotations(scan: Path) -> Path | None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from synsimplex.lidar.io import PointCloudError, drop_warnings, read_points
-    from synsimplex.lidar.obstacles import AnnotationError, covering_obstacle, load_annotations
-    from synsimplex.lidar.pipeline import ConfigError, DetectorConfig, LidarDetector
-    from synsimplex.lidar.health import frame_health
-    from synsimplex.lidar.sensors import SpecError, get_sensor
+    from synsimplex.lidar.io import PointCloudError
+    from synsimplex.lidar.obstacles import AnnotationError, covering_obstacle
+    from synsimplex.lidar.pipeline import ConfigError
+    from synsimplex.lidar.sensors import SpecError
 
     scan = Path(args.file)
-    if args.mount_height is not None and not (math.isfinite(args.mount_height) and args.mount_height >= 0):
-        return fail(f"--mount-height must be a finite height >= 0 m, got {args.mount_height!r}")
-    if not (math.isfinite(args.forward) and math.isfinite(args.self_occlusion) and args.self_occlusion >= 0):
-        return fail(f"--forward must be finite and --self-occlusion a finite distance >= 0 m, got "
-                    f"{args.forward!r} / {args.self_occlusion!r}")
-    if not (math.isfinite(args.view) and args.view > 0):
-        return fail(f"--view must be > 0 m, got {args.view!r}")
+    bad = _bad_argument(args)
+    if bad:
+        return fail(bad)
     try:
-        spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
-        config = DetectorConfig(
-            ground_angle_deg=args.ground_angle,
-            ground_method=args.ground_method,
-            beta_deg=args.beta,
-            smooth_window=args.smooth_window,
-            min_cluster_size=args.min_cluster,
-            max_cluster_size=args.max_cluster,
-        )
-        cloud = read_points(scan, args.format)
-        detector = LidarDetector(spec, config)
-        # an untimed first pass compiles (or loads from numba's cache) only the kernels this
-        # configuration runs, so the reported timings exclude JIT / cache loading
-        detector.detect(cloud)
-        detection = detector.detect(cloud)
+        spec, config, cloud, detection = _detect(args, scan)
     except (SpecError, ConfigError, PointCloudError) as exc:
         return fail(str(exc))
-    ann_path = Path(args.annotations) if args.annotations else _default_annotations(scan)
-    boxes = []
-    if ann_path is not None:
-        try:
-            boxes, _ = load_annotations(str(ann_path))
-        except AnnotationError as exc:
-            return fail(str(exc))
+    try:
+        boxes = _annotation_boxes(args, scan)
+    except AnnotationError as exc:
+        return fail(str(exc))
     covered = [covering_obstacle(b, detection.obstacles) is not None for b in boxes]
-    for warning in drop_warnings(len(cloud), detection.range_image.dropped, scan.name, n_beams=spec.n_beams, ring=cloud.ring):
-        print(f"warning: {warning}", file=sys.stderr)
-
-    health = frame_health(detection.range_image, forward_rad=math.radians(args.forward),
-                          min_ground_distance_m=args.self_occlusion)
-    if not health.ok:
-        print(f"warning: sensor health: {health.reason} (a safety layer would brake: it cannot see the "
-              "braking corridor)", file=sys.stderr)
+    health = _warn_and_assess(args, scan, spec, cloud, detection)
     if args.json:
         print(json.dumps(json_document(detection, len(cloud), health)))
     else:
@@ -159,11 +130,70 @@ def _run(args: argparse.Namespace) -> int:
             _draw_bev(out, detection, boxes, covered, args.view, title=f"{scan.name} ({spec.name}, {config.ground_method})")
         except OSError as exc:
             return fail(f"cannot write the picture {str(out)!r}: {exc.strerror}")
-        if not args.json:
-            print(f"bird's-eye view written to {out}")
-        else:
-            print(f"bird's-eye view written to {out}", file=sys.stderr)
+        print(f"bird's-eye view written to {out}", file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _bad_argument(args: argparse.Namespace) -> str | None:
+    """The message for the first invalid number (checked before the file is read), else None."""
+    if args.mount_height is not None and not (math.isfinite(args.mount_height) and args.mount_height >= 0):
+        return f"--mount-height must be a finite height >= 0 m, got {args.mount_height!r}"
+    if not (math.isfinite(args.forward) and math.isfinite(args.self_occlusion) and args.self_occlusion >= 0):
+        return (f"--forward must be finite and --self-occlusion a finite distance >= 0 m, got "
+                f"{args.forward!r} / {args.self_occlusion!r}")
+    if not (math.isfinite(args.view) and args.view > 0):
+        return f"--view must be > 0 m, got {args.view!r}"
+    return None
+
+
+def _detect(args: argparse.Namespace, scan: Path) -> tuple:
+    """``(spec, config, cloud, detection)`` of the scan; SpecError, ConfigError or PointCloudError
+    on a bad sensor, detector setting or file."""
+    from synsimplex.lidar.io import read_points
+    from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
+    from synsimplex.lidar.sensors import get_sensor
+
+    spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
+    config = DetectorConfig(
+        ground_angle_deg=args.ground_angle,
+        ground_method=args.ground_method,
+        beta_deg=args.beta,
+        smooth_window=args.smooth_window,
+        min_cluster_size=args.min_cluster,
+        max_cluster_size=args.max_cluster,
+    )
+    cloud = read_points(scan, args.format)
+    detector = LidarDetector(spec, config)
+    # an untimed first pass compiles (or loads from numba's cache) only the kernels this
+    # configuration runs, so the reported timings exclude JIT / cache loading
+    detector.detect(cloud)
+    return spec, config, cloud, detector.detect(cloud)
+
+
+def _annotation_boxes(args: argparse.Namespace, scan: Path) -> list:
+    """The ground-truth boxes of ``--annotations`` (or the scan's default file), [] without one."""
+    from synsimplex.lidar.obstacles import load_annotations
+
+    ann_path = Path(args.annotations) if args.annotations else _default_annotations(scan)
+    if ann_path is None:
+        return []
+    boxes, _ = load_annotations(str(ann_path))
+    return boxes
+
+
+def _warn_and_assess(args: argparse.Namespace, scan: Path, spec, cloud, detection):
+    """Warn on stderr about dropped points and an unhealthy frame; returns the frame's health."""
+    from synsimplex.lidar.health import frame_health
+    from synsimplex.lidar.io import drop_warnings
+
+    for warning in drop_warnings(len(cloud), detection.range_image.dropped, scan.name, n_beams=spec.n_beams, ring=cloud.ring):
+        print(f"warning: {warning}", file=sys.stderr)
+    health = frame_health(detection.range_image, forward_rad=math.radians(args.forward),
+                          min_ground_distance_m=args.self_occlusion)
+    if not health.ok:
+        print(f"warning: sensor health: {health.reason} (a safety layer would brake: it cannot see the "
+              "braking corridor)", file=sys.stderr)
+    return health
 
 
 def json_document(detection, n_points: int, health=None) -> dict:
