@@ -48,19 +48,15 @@ def parse_overrides(items: list[str], field: str = "--set") -> list[tuple[str, s
 
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.commands import fail
-    from synsimplex.sim.metrics import ARCHITECTURE_ORDER
 
-    if args.arch not in ARCHITECTURE_ORDER:
-        return fail(f"--arch: unknown architecture {args.arch!r} (choose from {', '.join(ARCHITECTURE_ORDER)})")
-    if args.seed < 0:
-        return fail(f"--seed must be >= 0, got {args.seed}")
-    if not args.fps > 0:
-        return fail(f"--fps must be > 0, got {args.fps}")
+    bad = _bad_argument(args)
+    if bad:
+        return fail(bad)
     overrides = parse_overrides(args.overrides)
     if isinstance(overrides, str):
         return fail(overrides)
 
-    from synsimplex.experiments.campaign import EpisodeTask, _json_default, atomic_write_text, finish_record, trace_payload
+    from synsimplex.experiments.campaign import _json_default
     from synsimplex.sim.scenarios import load_scenario
 
     try:
@@ -72,41 +68,70 @@ def _run(args: argparse.Namespace) -> int:
         if problem:
             return fail(f"{flag} {target!r}: {problem}")
 
-    import time
-
-    from synsimplex.sim.runner import run_episode
-
     from synsimplex.sim.runner import RunnerError
     from synsimplex.sim.world import WorldError
 
-    t0 = time.perf_counter()
     try:
-        result = run_episode(config, args.arch, args.seed, trace=bool(args.trace), render=bool(args.gif))
+        task, result, record = _run_episode(config, args, overrides)
     except (WorldError, RunnerError) as exc:  # load_scenario checks these first; a set-up it missed
         return fail(f"--scenario {args.scenario!r}: {exc}")
-    wall = time.perf_counter() - t0
-    task = EpisodeTask(str(getattr(result, "experiment", "") or args.scenario), args.scenario, args.arch, args.seed,
-                       tuple(overrides))
-    record = finish_record(task, dict(result.to_record()), wall)
-
     try:
-        if args.trace:
-            atomic_write_text(_path(args.trace), json.dumps(trace_payload(task, result), default=_json_default))
-        if args.gif:
-            from synsimplex.experiments.report import write_gif
-
-            frames = getattr(result, "frames", None) or []
-            if not frames:
-                return fail("--gif: the episode produced no frames (is highway-env rendering available?)", 1)
-            write_gif(frames, _path(args.gif), fps=args.fps)
+        failure = _write_outputs(args, task, result)
     except OSError as exc:  # disk full, read-only file system, permissions
         return fail(f"cannot write {exc.filename or args.trace or args.gif!r}: {exc.strerror or exc}")
+    if failure:
+        return fail(failure, 1)
 
     if args.json:
         print(json.dumps(record, indent=1, default=_json_default))
     else:
         _print_record(record, args)
     return 0
+
+
+def _bad_argument(args: argparse.Namespace) -> str | None:
+    """The message for the first invalid option (checked before the scenario is loaded), else None."""
+    from synsimplex.sim.metrics import ARCHITECTURE_ORDER
+
+    if args.arch not in ARCHITECTURE_ORDER:
+        return f"--arch: unknown architecture {args.arch!r} (choose from {', '.join(ARCHITECTURE_ORDER)})"
+    if args.seed < 0:
+        return f"--seed must be >= 0, got {args.seed}"
+    if not args.fps > 0:
+        return f"--fps must be > 0, got {args.fps}"
+    return None
+
+
+def _run_episode(config, args: argparse.Namespace, overrides) -> tuple:
+    """Run the episode; ``(task, result, record)`` with the record finished as a campaign's is."""
+    import time
+
+    from synsimplex.experiments.campaign import EpisodeTask, finish_record
+    from synsimplex.sim.runner import run_episode
+
+    t0 = time.perf_counter()
+    result = run_episode(config, args.arch, args.seed, trace=bool(args.trace), render=bool(args.gif))
+    wall = time.perf_counter() - t0
+    task = EpisodeTask(str(getattr(result, "experiment", "") or args.scenario), args.scenario, args.arch, args.seed,
+                       tuple(overrides))
+    return task, result, finish_record(task, dict(result.to_record()), wall)
+
+
+def _write_outputs(args: argparse.Namespace, task, result) -> str | None:
+    """Write ``--trace`` and ``--gif`` (OSError when the disk refuses); the reason when there is
+    nothing to draw (no frames), else None."""
+    from synsimplex.experiments.campaign import _json_default, atomic_write_text, trace_payload
+
+    if args.trace:
+        atomic_write_text(_path(args.trace), json.dumps(trace_payload(task, result), default=_json_default))
+    if args.gif:
+        from synsimplex.experiments.report import write_gif
+
+        frames = getattr(result, "frames", None) or []
+        if not frames:
+            return "--gif: the episode produced no frames (is highway-env rendering available?)"
+        write_gif(frames, _path(args.gif), fps=args.fps)
+    return None
 
 
 def _unwritable(target: str) -> str | None:
