@@ -44,3 +44,6 @@
 - argv: [detect, ../shared/data/nuscenes-demo/LIDAR_TOP.pcd.bin, --sensor, tests/data/bad_inputs/huge_sensor.json, --json]
   exit: 2
   stderr_contains: "n_cols 1000000000 is too large"
+- argv: [detectability, --sensor, hdl32, --curve-step, "1e-9"]
+  exit: 2
+  stderr_contains: "--curve-step must be >= 0.001 m"

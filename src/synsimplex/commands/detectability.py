@@ -247,12 +247,17 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+#: finest spacing of the printed required-height curve, m
+MIN_CURVE_STEP_M = 0.001
+
+
 def _bad_argument(args: argparse.Namespace) -> str | None:
     """The message for the first invalid analysis argument, else None."""
     if args.min_points < 0:
         return f"--min-points must be >= 0, got {args.min_points}"
-    if not (math.isfinite(args.curve_step) and args.curve_step > 0):
-        return f"--curve-step must be > 0 m, got {args.curve_step}"
+    if not (math.isfinite(args.curve_step) and args.curve_step >= MIN_CURVE_STEP_M):
+        # checked before the curve is allocated: 1e-9 m asked for 191 GiB
+        return f"--curve-step must be >= {MIN_CURVE_STEP_M} m (at most ~10^5 curve points per 100 m), got {args.curve_step}"
     if args.pieces is not None and args.pieces < 1:
         return f"--pieces must be >= 1, got {args.pieces}"
     return None
