@@ -69,6 +69,7 @@ def _layer(arch: str, footprints, policy=None):
         SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None),
         detector=FakeDetector(list(footprints)),
         zone_policy=policy,
+        clock=None,
     )
 
 

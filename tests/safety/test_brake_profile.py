@@ -91,25 +91,25 @@ def test_ramp_enters_criticality_horizon_and_cap():
 
 def test_layer_braking_zone_edge_uses_the_full_chain():
     d = critical_distance(15.0)  # the helper's independent closed form of the chain
-    inside = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), detector=FakeDetector([car(d - 0.02)]))
-    outside = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), detector=FakeDetector([car(d + 0.02)]))
+    inside = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), detector=FakeDetector([car(d - 0.02)]), clock=None)
+    outside = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), detector=FakeDetector([car(d + 0.02)]), clock=None)
     assert inside.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
     assert outside.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "none"
     # mutant no-frame-latency: without the LiDAR-period term the same obstacle is not braked for
     mutant = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None, latency_includes_frame_age=False),
-                         detector=FakeDetector([car(d - 0.02)]))
+                         detector=FakeDetector([car(d - 0.02)]), clock=None)
     assert mutant.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "none"
 
 
 def test_v_max_safe_terms_name_every_latency_term_and_the_profile():
-    s = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector()).safe_speed(2.4)
+    s = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector(), clock=None).safe_speed(2.4)
     t = s.terms
     assert set(t["latency_terms"]) == {"frame_age_s", "detection_deadline_s", "control_period_s", "actuator_dead_time_s",
                                        "extra_latency_s"}
     assert t["tau_s"] == pytest.approx(0.27) and t["lidar_period_s"] == pytest.approx(0.1)
     assert t["latency_distance_m"] + t["ramp_distance_m"] + t["full_decel_distance_m"] == pytest.approx(t["available_m"])
     # the exact profile lowers v_max_safe against the ideal brake at the same tau
-    ideal = SafetyLayer(SPEC, SafetyConfig(brake_ramp_s=0.0), detector=FakeDetector()).safe_speed(2.4)
+    ideal = SafetyLayer(SPEC, SafetyConfig(brake_ramp_s=0.0), detector=FakeDetector(), clock=None).safe_speed(2.4)
     assert ideal.v_max_mps > s.v_max_mps
     assert simulated_stop(s.v_max_mps, 7.0, 0.27, 0.2) == pytest.approx(t["available_m"], rel=1e-4)
 

@@ -23,7 +23,7 @@ TRUCK = box(40.0, -1.3, 52.0, 1.3)  # same bearing, 40 m ahead: its projection c
 
 def layer(tol):
     return SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None, coverage_depth_tolerance_m=tol),
-                       detector=FakeDetector([PEDESTRIAN]))
+                       detector=FakeDetector([PEDESTRIAN]), clock=None)
 
 
 def test_decoy_truck_does_not_cover_the_missed_pedestrian():

@@ -34,7 +34,7 @@ def forged(throttle=0.4, brake=0.0, steer=0.0) -> Control:
 def fake_layer(arch="ps", footprints=(), **kw) -> SafetyLayer:
     kw.setdefault("speed_cap_mps", 40.0)
     kw.setdefault("h_min_m", None)
-    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **kw), detector=FakeDetector(list(footprints)))
+    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **kw), detector=FakeDetector(list(footprints)), clock=None)
 
 
 # --- controls --------------------------------------------------------------------------------------
@@ -84,10 +84,10 @@ def test_internal_error_of_a_stage_fails_safe():
 
 
 def test_user_speed_cap_never_raises_the_computed_cap():
-    computed = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector()).safe_speed(2.4).v_max_mps
-    high = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0), detector=FakeDetector())
+    computed = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector(), clock=None).safe_speed(2.4).v_max_mps
+    high = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0), detector=FakeDetector(), clock=None)
     assert high.safe_speed(2.4).v_max_mps == pytest.approx(computed)  # min(40, computed)
-    low = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=computed - 3.0), detector=FakeDetector())
+    low = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=computed - 3.0), detector=FakeDetector(), clock=None)
     assert low.safe_speed(2.4) == pytest.approx(computed - 3.0)
     assert high.v_max_safe(2.4).v_max_mps == low.v_max_safe(2.4).v_max_mps == pytest.approx(computed)
     out = high.step(0.0, CLOUD, ego_state(computed + 3.0), proposal(plan=straight_plan(computed + 3.0)))

@@ -16,7 +16,7 @@ SPEC = get_sensor("apollo-32")
 
 def layer(footprints, **kw) -> SafetyLayer:
     kw.setdefault("speed_cap_mps", 40.0)  # min(40, v_max_safe): x_min_m of the analysis is known
-    return SafetyLayer(SPEC, SafetyConfig(**kw), detector=FakeDetector(list(footprints)))
+    return SafetyLayer(SPEC, SafetyConfig(**kw), detector=FakeDetector(list(footprints)), clock=None)
 
 
 def test_latch_holds_although_the_ml_layer_now_covers_the_obstacle():

@@ -39,7 +39,7 @@ def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
     overrides.setdefault("speed_cap_mps", FAST_CAP)
     # a user cap can only lower v_max_safe: these tests use the user cap alone
     overrides.setdefault("h_min_m", None)
-    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)))
+    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)), clock=None)
 
 
 # --- config -------------------------------------------------------------------------------------
@@ -84,7 +84,7 @@ def test_config_validation_names_field(field, value):
 
 
 def test_speed_cap_from_detectability():
-    lay = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector())
+    lay = SafetyLayer(SPEC, SafetyConfig(), detector=FakeDetector(), clock=None)
     s = lay.safe_speed(2.4)
     assert 5.0 < s.v_max_mps < 40.0
     assert s.terms["tau_s"] == pytest.approx(0.27)
@@ -224,7 +224,7 @@ def test_detector_error_brakes():
         def detect(self, cloud):
             raise ValueError("cloud has NaN points")
 
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP, h_min_m=None), detector=Broken())
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=FAST_CAP, h_min_m=None), detector=Broken(), clock=None)
     out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar error" and "NaN" in out.reason
 
@@ -535,7 +535,7 @@ def test_broken_zone_policy_falls_back_to_ps():
 
     for policy in (Broken(), Short()):
         lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP, h_min_m=None),
-                          detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy)
+                          detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy, clock=None)
         out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
         assert out.level == "brake" and "PS fallback" in out.zones.reason
 

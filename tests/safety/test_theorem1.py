@@ -98,7 +98,7 @@ PLANS = {"straight": lambda v: straight_plan(v), "left": lambda v: lane_change_p
 
 def scene(arch, v, obstacles, ml, rc, fallback):
     lay = SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None, s2m_fallback=fallback),
-                      detector=FakeDetector(list(obstacles)))
+                      detector=FakeDetector(list(obstacles)), clock=None)
     recompute = None if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.2), plan=PLANS[rc](v), lanes=lanes()))
     return lay, proposal(control=Control(throttle=0.3), plan=PLANS[ml](v), lane_estimate=lanes()), recompute
 
