@@ -101,6 +101,29 @@ def check_bool(name: str, value: Any, *, error: type[Exception] = Error) -> bool
     return bool(value)
 
 
+def read_mapping_file(path: Any, what: str, *, error: type[Exception] = Error) -> Any:
+    """The parsed content of a YAML or JSON file (JSON by the ``.json`` suffix, else YAML); ``error``
+    naming the file when it cannot be read (``cannot read <what> 'path': reason``) or parsed
+    (``path: malformed JSON|YAML: parser message``). The caller validates the mapping."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"cannot read {what} {str(p)!r}: {exc.strerror}") from None
+    try:
+        if p.suffix.lower() == ".json":
+            import json
+
+            return json.loads(text)
+        import yaml
+
+        return yaml.safe_load(text)
+    except Exception as exc:  # malformed file: name it and the parser's message
+        raise error(f"{p}: malformed {p.suffix.lstrip('.').upper() or 'YAML'}: {exc}") from None
+
+
 def dataclass_kwargs(
     cls: type, data: Mapping[str, Any], *, error: type[Exception] = Error, label: str = "", prefix: str = ""
 ) -> dict[str, Any]:

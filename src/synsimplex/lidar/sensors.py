@@ -436,18 +436,6 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Lidar
 
 def load_spec(path: str | Path) -> LidarSpec:
     """Load a sensor spec from a YAML or JSON file (schema: :func:`spec_from_mapping`)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"cannot read sensor spec {str(p)!r}: {exc.strerror}") from None
-    try:
-        if p.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            import yaml
+    from synsimplex.validation import read_mapping_file
 
-            data = yaml.safe_load(text)
-    except Exception as exc:  # malformed YAML/JSON: name the file and the parser message
-        raise SpecError(f"{p}: malformed {p.suffix.lstrip('.').upper()}: {exc}") from None
-    return spec_from_mapping(data, source=str(p))
+    return spec_from_mapping(read_mapping_file(path, "sensor spec", error=SpecError), source=str(Path(path)))

@@ -3,7 +3,6 @@ docs/integrations.md "CARLA agent"; architectures from :mod:`synsimplex.architec
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -12,7 +11,7 @@ from synsimplex.architectures import SAFETY_ARCHITECTURES
 from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.safety.envelope import PS_BRAKE_DECEL_MPS2
-from synsimplex.validation import check_integer, check_real, dataclass_kwargs
+from synsimplex.validation import check_integer, check_real, dataclass_kwargs, read_mapping_file
 
 #: the architectures the agent accepts (every monitored one of the registry).
 ARCHITECTURES = SAFETY_ARCHITECTURES
@@ -135,21 +134,8 @@ class CarlaShieldConfig:
     @classmethod
     def from_file(cls, path: str | Path) -> "CarlaShieldConfig":
         """Load from a YAML or JSON file (same field names)."""
-        p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise CarlaAgentError(f"cannot read agent configuration {str(p)!r}: {exc.strerror}") from None
-        try:
-            if p.suffix.lower() == ".json":
-                data = json.loads(text)
-            else:
-                import yaml
-
-                data = yaml.safe_load(text)
-        except Exception as exc:  # malformed file: name it and the parser's message
-            raise CarlaAgentError(f"{p}: malformed {p.suffix.lstrip('.').upper() or 'YAML'}: {exc}") from None
-        return cls.from_mapping(data or {}, source=str(p))
+        data = read_mapping_file(path, "agent configuration", error=CarlaAgentError)
+        return cls.from_mapping(data or {}, source=str(Path(path)))
 
     def lidar_spec(self) -> LidarSpec:
         """The detector's :class:`LidarSpec`: the preset, mounted at ``lidar_z_m`` and capped at ``range_m``."""
