@@ -186,3 +186,14 @@ def test_lexicographic_order_is_the_two_stable_sorts(xy) -> None:
     xs, ys = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     by_y = np.argsort(ys, kind="stable")
     np.testing.assert_array_equal(_lexicographic_order(xs, ys), by_y[np.argsort(xs[by_y], kind="stable")])
+
+
+@settings(max_examples=200, deadline=None)
+@given(keys=st.lists(st.integers(0, 5) | st.integers(0, 2**64 - 1), max_size=300))
+def test_stable_argsort_is_numpys_stable_argsort(keys) -> None:
+    """The hull's hand-written sort (insertion-sorted runs, then merges) is numpy's stable
+    argsort: many ties (keys 0..5) keep index order, long inputs cross several merge widths."""
+    from synsimplex.lidar.obstacles import _stable_argsort
+
+    key = np.asarray(keys, dtype=np.uint64)
+    np.testing.assert_array_equal(_stable_argsort(key), np.argsort(key, kind="stable"))

@@ -19,6 +19,7 @@ breadth-first with an explicit queue (numba). Components whose size lies outside
 
 from __future__ import annotations
 
+import functools
 import math
 
 from synsimplex.errors import Error
@@ -47,12 +48,22 @@ def _same(d_a, d_b, sin_psi, cos_psi, tan_thr):
     return d2 * sin_psi > tan_thr * den
 
 
-@kernel
 def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size):
-    """BFS labelling. sin_v/cos_v[r] = ψ between rows r and r+1. Returns (labels int32, n_clusters)."""
+    """BFS labelling. sin_v/cos_v[r] = ψ between rows r and r+1. Returns (labels int32, n_clusters).
+
+    :func:`label_seeded_kernel` seeded from every column (a plain function, so that a cold start
+    compiles one labelling kernel, not two)."""
     labels, n_clusters, _, _ = label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size,
-                                                max_size, np.arange(range_m.shape[1]))
+                                                   max_size, _all_columns(int(range_m.shape[1])))
     return labels, n_clusters
+
+
+@functools.lru_cache(maxsize=16)
+def _all_columns(n_cols: int) -> np.ndarray:
+    """0..n_cols−1 as int64 (cached: one per image width). Left writable — numba types a
+    read-only array apart, and the frame-delta path passes writable seed columns: one
+    specialisation serves both — and never written (the kernel only reads its seeds)."""
+    return np.arange(n_cols, dtype=np.int64)
 
 
 @kernel
@@ -139,21 +150,13 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
     return raw, k, queue[:n_kept].copy(), n_kept == n_labelled
 
 
-@kernel
-def _first_bad_range(range_m):
-    """Flat index of the first pixel that is not finite or is negative, −1 if none."""
-    flat = range_m.ravel()
-    ok = True
-    for i in range(flat.shape[0]):  # branch-free (vectorizes); the index only when needed
-        v = flat[i]
-        ok &= (v >= 0.0) & (v < np.inf)
-    if ok:
+def _first_bad_range(range_m: np.ndarray) -> int:
+    """Flat index of the first pixel that is not finite or is negative, −1 if none. Two numpy
+    reductions in the common case (a NaN makes ``min`` NaN, so ``>= 0`` fails), the index only
+    when needed; numpy, so that no kernel is compiled for it."""
+    if range_m.size == 0 or (range_m.min() >= 0.0 and range_m.max() < np.inf):
         return -1
-    for i in range(flat.shape[0]):
-        v = flat[i]
-        if not (v >= 0.0 and v < np.inf):
-            return i
-    return -1
+    return int(np.flatnonzero(~((range_m >= 0.0) & (range_m < np.inf)))[0])
 
 
 def _check_int(name: str, value: object) -> int:

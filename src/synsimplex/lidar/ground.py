@@ -102,17 +102,20 @@ def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle):
     return abs(z1 - z0) - (ez0 + ez1) < tan_thr * (abs(rho1 - rho0) + er0 + er1)
 
 
-@kernel
 def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.0, restart=False, sigma_angle=0.0):
     """Column scan of the ``verified`` rule. Returns an (R, C) bool ground mask.
 
     Per column, bottom up: the lowest valid pixel is ground when within ``lowest_tol`` of
     ``ground_z`` or flat (α < threshold) to the next valid pixel above; from there the scan
     marks ground while consecutive valid pixels stay flat and stops at the first that is not.
+
+    :func:`verified_ground_columns` over every column (a plain function, so that a cold start
+    compiles one column-scan kernel, not two).
     """
     ground = np.empty(range_m.shape, dtype=np.bool_)  # every cell is cleared by the column scan
-    verified_ground_columns(range_m, xyz, tan_thr, ground_z, lowest_tol,
-                            np.arange(range_m.shape[1]), ground, sigma, restart, sigma_angle)
+    verified_ground_columns(range_m, xyz, float(tan_thr), float(ground_z), float(lowest_tol),
+                            np.arange(range_m.shape[1], dtype=np.int64), ground, float(sigma), bool(restart),
+                            float(sigma_angle))
     return ground
 
 

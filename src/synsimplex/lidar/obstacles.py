@@ -80,6 +80,50 @@ def _float32_sort_bits(v):
     return b | np.uint64(0x80000000)
 
 
+#: runs this short are insertion-sorted before the merges of :func:`_stable_argsort`
+_SORT_RUN = 8
+
+
+@kernel
+def _stable_argsort(key):
+    """The stable ascending argsort of ``key`` (ties in index order): insertion-sorted runs of
+    :data:`_SORT_RUN`, then bottom-up merges. The same permutation as
+    ``np.argsort(key, kind="stable")`` (a stable sort's permutation is unique); written out
+    because numba's generic mergesort behind ``np.argsort(kind="mergesort")`` took ~1.3 s of a
+    cold start's compile for this one call (docs/benchmarks.md "Cold start")."""
+    m = key.shape[0]
+    order = np.empty(m, dtype=np.int64)
+    spare = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        order[i] = i
+    for lo in range(0, m, _SORT_RUN):
+        hi = min(lo + _SORT_RUN, m)
+        for i in range(lo + 1, hi):
+            p = order[i]
+            j = i
+            while j > lo and key[order[j - 1]] > key[p]:  # strict: equal keys keep index order
+                order[j] = order[j - 1]
+                j -= 1
+            order[j] = p
+    width = _SORT_RUN
+    while width < m:
+        for lo in range(0, m, 2 * width):
+            mid = min(lo + width, m)
+            hi = min(lo + 2 * width, m)
+            i = lo
+            j = mid
+            for t in range(lo, hi):
+                if j >= hi or (i < mid and key[order[i]] <= key[order[j]]):  # left first on ties
+                    spare[t] = order[i]
+                    i += 1
+                else:
+                    spare[t] = order[j]
+                    j += 1
+        order, spare = spare, order
+        width *= 2
+    return order
+
+
 @kernel
 def _lexicographic_order(xs, ys):
     """The permutation sorting float32-valued points by (x, y), ties in index order: one stable
@@ -89,25 +133,20 @@ def _lexicographic_order(xs, ys):
     key = np.empty(m, dtype=np.uint64)
     for i in range(m):
         key[i] = (_float32_sort_bits(xs[i]) << np.uint64(32)) | _float32_sort_bits(ys[i])
-    return np.argsort(key, kind="mergesort")
+    return _stable_argsort(key)
 
 
-@kernel
-def group_kernel(labels, xyz):
+def group_kernel(labels: np.ndarray, xyz: np.ndarray) -> tuple:
     """Group the labelled returns (labels 1..K, K = the largest label) by a counting sort over the
     labelled pixels only and compute per cluster: offsets (K+1), grouped points (M, 3), z_min,
     z_max, index of the horizontally closest point (into the grouped points), its distance (m),
     and the convex hull of (x, y) (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1)
     into hull_xy (H, 2)). Also returns K and the smallest label (< 0 = invalid input; then
-    nothing else is computed)."""
-    flat = labels.ravel()
-    where = np.empty(flat.shape[0], dtype=np.int64)
-    n_lab_px = 0
-    for i in range(flat.shape[0]):  # the one full pass over the image
-        if flat[i] != 0:
-            where[n_lab_px] = i
-            n_lab_px += 1
-    return group_at_kernel(labels, xyz, where[:n_lab_px])
+    nothing else is computed).
+
+    :func:`group_at_kernel` given the labelled pixels' flat indices from numpy's
+    ``flatnonzero`` (one pass over the image, no second kernel to compile on a cold start)."""
+    return group_at_kernel(labels, xyz, np.flatnonzero(labels))
 
 
 @kernel
