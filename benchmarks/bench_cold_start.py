@@ -2,9 +2,11 @@
 against a warm one (cache filled); target: first within 4x warm.
 
     python benchmarks/bench_cold_start.py [--warm-runs 3] [--path cli|api] [--cloud FILE] [--sensor hdl32]
+                                          [-- DETECT ARGS]
 
 ``--path cli`` (default) times the whole command
-``synsimplex detect <cloud> --sensor hdl32 --out <tmp>`` in a fresh interpreter; ``--path api``
+``synsimplex detect <cloud> --sensor hdl32 --out <tmp> <DETECT ARGS>`` in a fresh interpreter
+(DETECT ARGS default: ``--forward 90 --self-occlusion 5.4``, the README's nuScenes example); ``--path api``
 times the least a caller needs (import, read the sweep, ``LidarDetector(spec).detect(cloud)``
 with the default ``verified`` ground method), i.e. what lazy compilation alone costs. Each
 interpreter gets its own ``NUMBA_CACHE_DIR``: a new empty one for the first run, the one the first
@@ -38,12 +40,18 @@ print("compiled", len(compiled_kernels()), "scipy.signal" in sys.modules, file=s
 """
 
 
-def run_once(path: str, cloud: Path, sensor: str, cache_dir: Path, out_dir: Path) -> tuple[float, str]:
+#: the README's nuScenes example (the sweep's forward axis, the ego body's returns masked)
+DEFAULT_DETECT_ARGS = ("--forward", "90", "--self-occlusion", "5.4")
+
+
+def run_once(path: str, cloud: Path, sensor: str, cache_dir: Path, out_dir: Path,
+             detect_args: tuple[str, ...] = DEFAULT_DETECT_ARGS) -> tuple[float, str]:
     """Wall time (s) of one fresh interpreter and its stderr."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), MPLBACKEND="Agg")
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "src"), env.get("PYTHONPATH")) if p)
     if path == "cli":
-        cmd = [sys.executable, "-m", "synsimplex", "detect", str(cloud), "--sensor", sensor, "--out", str(out_dir)]
+        cmd = [sys.executable, "-m", "synsimplex", "detect", str(cloud), "--sensor", sensor, "--out", str(out_dir),
+               *detect_args]
     else:
         cmd = [sys.executable, "-c", API_SCRIPT, str(cloud), sensor]
     t0 = time.perf_counter()
@@ -60,18 +68,24 @@ def main() -> int:
     ap.add_argument("--path", choices=("cli", "api"), default="cli", help="what to time (default: cli)")
     ap.add_argument("--cloud", type=Path, default=DEFAULT_CLOUD, help="sweep file (default: the nuScenes demo)")
     ap.add_argument("--sensor", default="hdl32", help="sensor preset (default: hdl32)")
+    ap.add_argument("detect_args", nargs="*", metavar="DETECT_ARGS",
+                    help="more detect arguments, after -- (default: --forward 90 --self-occlusion 5.4)")
     args = ap.parse_args()
+    detect_args = tuple(args.detect_args) or DEFAULT_DETECT_ARGS
     if args.warm_runs < 1:
         ap.error(f"--warm-runs must be >= 1, got {args.warm_runs}")
     with tempfile.TemporaryDirectory(prefix="bench-cold-") as tmp:
         cache, out = Path(tmp) / "numba-cache", Path(tmp) / "out"
         out.mkdir()
-        first, first_err = run_once(args.path, args.cloud, args.sensor, cache, out)
-        warm = [run_once(args.path, args.cloud, args.sensor, cache, out) for _ in range(args.warm_runs)]
+        load_before = os.getloadavg()[0]
+        first, first_err = run_once(args.path, args.cloud, args.sensor, cache, out, detect_args)
+        warm = [run_once(args.path, args.cloud, args.sensor, cache, out, detect_args) for _ in range(args.warm_runs)]
     warm_s = [w for w, _ in warm]
     median = statistics.median(warm_s)
     announced = "compiling" in first_err
-    print(f"path: {args.path}  cloud: {args.cloud.name}  sensor: {args.sensor}  load average: {os.getloadavg()[0]:.2f}")
+    extra = " ".join(detect_args) if args.path == "cli" else "(api)"
+    print(f"path: {args.path}  cloud: {args.cloud.name}  sensor: {args.sensor}  {extra}  "
+          f"load average (1 min) before / after: {load_before:.2f} / {os.getloadavg()[0]:.2f}")
     print(f"first run (empty cache): {first:.2f} s  (compile notice on stderr: {'yes' if announced else 'no'})")
     print(f"warm runs ({len(warm_s)}): median {median:.2f} s, min {min(warm_s):.2f} s"
           f"  (compile notice: {'yes' if any('compiling' in e for _, e in warm) else 'no'})")

@@ -126,7 +126,9 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                         tail += 1
             sizes[lab] = tail - start
     # size filter and consecutive renumbering
-    new_id = np.zeros(n_raw + 1, dtype=np.int32)
+    # int64 scratch throughout (one array constructor for numba to compile, not one per dtype)
+    new_id = np.empty(n_raw + 1, dtype=np.int64)
+    new_id[0] = 0
     k = 0
     n_labelled = 0
     for lab in range(1, n_raw + 1):
@@ -134,6 +136,8 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
             k += 1
             new_id[lab] = k
             n_labelled += sizes[lab]
+        else:
+            new_id[lab] = 0
     flat = raw.ravel()
     for i in range(tail):  # renumber in place, the labelled pixels only
         p = queue[i]
@@ -147,7 +151,10 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
             if flat[p] != 0:
                 queue[n_kept] = p
                 n_kept += 1
-    return raw, k, queue[:n_kept].copy(), n_kept == n_labelled
+    kept = np.empty(n_kept, dtype=np.int64)
+    for i in range(n_kept):
+        kept[i] = queue[i]
+    return raw, k, kept, n_kept == n_labelled
 
 
 def _first_bad_range(range_m: np.ndarray) -> int:

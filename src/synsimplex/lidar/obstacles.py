@@ -175,7 +175,9 @@ def group_at_kernel(labels, xyz, where):
         offsets[k] = offsets[k - 1] + counts[k]
     total = offsets[n_labels]
     pts = np.empty((total, 3), dtype=np.float32)
-    fill = offsets[:-1].copy()
+    fill = np.empty(n_labels, dtype=np.int64)  # loops, not slices / copies / masks: they compile slowly
+    for k in range(n_labels):
+        fill[k] = offsets[k]
     for j in range(n_lab_px):
         i = where[j]
         lab = flat[i]
@@ -216,13 +218,16 @@ def group_at_kernel(labels, xyz, where):
         dist[k] = best
         # Akl–Toussaint: points strictly inside the octagon of the 8 extreme points (min/max of
         # x, y, x+y, x−y) cannot be hull vertices; the survivors go to the monotone chain
-        xs_all = pts[a:b, 0].astype(np.float64)
-        ys_all = pts[a:b, 1].astype(np.float64)
         m_all = b - a
-        keep = np.ones(m_all, dtype=np.bool_)
+        xs_all = np.empty(m_all, dtype=np.float64)
+        ys_all = np.empty(m_all, dtype=np.float64)
+        keep = np.empty(m_all, dtype=np.bool_)
+        for j in range(m_all):
+            xs_all[j] = pts[a + j, 0]
+            ys_all[j] = pts[a + j, 1]
+            keep[j] = True
         if m_all > 16:
-            ext = np.empty(8, dtype=np.int64)
-            ext[:] = 0
+            ext = np.zeros(8, dtype=np.int64)
             for j in range(m_all):
                 x = xs_all[j]
                 y = ys_all[j]
@@ -256,8 +261,17 @@ def group_at_kernel(labels, xyz, where):
                         inside = False
                         break
                 keep[j] = not (inside and edges > 0)  # all extremes at one index: nothing is inside
-        xs = xs_all[keep]
-        ys = ys_all[keep]
+        m = 0
+        for j in range(m_all):
+            m += keep[j]
+        xs = np.empty(m, dtype=np.float64)
+        ys = np.empty(m, dtype=np.float64)
+        m = 0
+        for j in range(m_all):
+            if keep[j]:
+                xs[m] = xs_all[j]
+                ys[m] = ys_all[j]
+                m += 1
         # monotone chain on (x, y) in lexicographic order (ties in x are not short: a box face
         # seen head-on by a noise-free ray-caster returns hundreds of points at one x)
         order = _lexicographic_order(xs, ys)

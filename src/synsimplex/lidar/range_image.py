@@ -140,9 +140,12 @@ def _approx_azimuth(x, y):
 
 
 @kernel
-def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_bottom, n_rows, n_cols, min_range, max_range,
-                    col_edges, wedge_margin):
-    """Nearest return per (row, col). Returns range, xyz, point_index images and drop counts.
+def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_bottom, min_range, max_range,
+                    col_edges, wedge_margin, rng, img, idx, counts):
+    """Nearest return per (row, col), written into the output images ``rng`` (R, C) float32 and
+    ``img`` (R, C, 3) float32 (zeros on entry), ``idx`` (R, C) int32 (−1 on entry) and the drop
+    counts ``counts`` (6,) int64 (zeros on entry). The caller allocates them with numpy: four
+    fewer array constructors for numba to compile on a cold start (docs/benchmarks.md).
 
     Without a ring the row is found on z/ρ against tan of the mid-angles between beams
     (``tan_mid``, descending; tan is monotonic, so this is the nearest beam in angle without an
@@ -155,10 +158,7 @@ def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_b
     (between the unit vectors ``col_edges[c]`` and ``col_edges[c + 1]``, at angles c·2π/n_cols)
     by ``wedge_margin`` rad; only points that close to a column edge pay the exact atan2.
     """
-    rng = np.zeros((n_rows, n_cols), dtype=np.float32)
-    img = np.zeros((n_rows, n_cols, 3), dtype=np.float32)
-    idx = np.full((n_rows, n_cols), -1, dtype=np.int32)
-    counts = np.zeros(6, dtype=np.int64)
+    n_rows, n_cols = rng.shape
     two_pi = 2.0 * math.pi
     col_per_rad = n_cols / two_pi
     n_mid = tan_mid.shape[0]
@@ -229,7 +229,6 @@ def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_b
         img[row, col, 1] = xyz[i, 1]
         img[row, col, 2] = xyz[i, 2]
         idx[row, col] = i
-    return rng, img, idx, counts
 
 
 @lru_cache(maxsize=16)
@@ -304,7 +303,12 @@ def project(
     else:
         ring = np.zeros(0, dtype=np.int32)
     tan_mid, tan_top, tan_bottom = _beam_tables(tuple(spec.beam_inclinations_rad))
-    rng, img, idx, counts = _project_kernel(
+    n_cols = int(spec.n_cols)
+    rng = np.zeros((n_beams, n_cols), dtype=np.float32)
+    img = np.zeros((n_beams, n_cols, 3), dtype=np.float32)
+    idx = np.full((n_beams, n_cols), -1, dtype=np.int32)
+    counts = np.zeros(len(DROP_KEYS), dtype=np.int64)
+    _project_kernel(
         cloud.xyz,
         ring,
         use_ring,
@@ -312,12 +316,14 @@ def project(
         tan_mid,
         tan_top,
         tan_bottom,
-        n_beams,
-        spec.n_cols,
         max(float(spec.min_range_m), MIN_VALID_RANGE_M),
         float(spec.max_range_m),
-        _column_edges(int(spec.n_cols)),
+        _column_edges(n_cols),
         _WEDGE_MARGIN_RAD,
+        rng,
+        img,
+        idx,
+        counts,
     )
     dropped = {k: int(v) for k, v in zip(DROP_KEYS, counts)}
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)
