@@ -26,7 +26,7 @@ from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
-from synsimplex.lidar.range_image import RangeImage, image_neighbour
+from synsimplex.lidar.range_image import RangeImage, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -106,10 +106,8 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                 c = p % n_cols
                 d = np.float64(range_m[r, c])
                 for k in range(4):
-                    rr, cc = image_neighbour(r, c, k, n_cols)
-                    if rr < 0 or rr >= n_rows:
-                        continue
-                    if raw[rr, cc] != 0 or not valid[rr, cc] or range_m[rr, cc] <= 0.0:
+                    rr, cc, fresh = unvisited_neighbour(r, c, k, raw, range_m)
+                    if not fresh or not valid[rr, cc]:
                         continue
                     if k == 0:
                         s = sin_v[rr]

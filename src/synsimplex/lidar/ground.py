@@ -53,7 +53,7 @@ from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
-from synsimplex.lidar.range_image import RangeImage, image_neighbour
+from synsimplex.lidar.range_image import RangeImage, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
 GroundMethod = Literal["verified", "smoothed", "noise_aware"]
@@ -284,10 +284,8 @@ def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
             c = p % n_cols
             a = alpha_s[r, c]
             for k in range(4):
-                rr, cc = image_neighbour(r, c, k, n_cols)
-                if rr < 0 or rr >= n_rows or ground[rr, cc] or range_m[rr, cc] <= 0.0:
-                    continue
-                if abs(alpha_s[rr, cc] - a) < thr:
+                rr, cc, fresh = unvisited_neighbour(r, c, k, ground, range_m)
+                if fresh and abs(alpha_s[rr, cc] - a) < thr:
                     ground[rr, cc] = True
                     queue[tail] = rr * n_cols + cc
                     tail += 1

@@ -329,7 +329,7 @@ def project(
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)
 
 
-__all__ = ["DROP_KEYS", "FrameDelta", "RangeImage", "column_of", "image_neighbour", "project"]
+__all__ = ["DROP_KEYS", "FrameDelta", "RangeImage", "column_of", "image_neighbour", "project", "unvisited_neighbour"]
 
 
 @kernel(inline="always")
@@ -343,3 +343,15 @@ def image_neighbour(r: int, c: int, k: int, n_cols: int) -> tuple[int, int]:
     if k == 2:
         return r, (c - 1 if c > 0 else n_cols - 1)
     return r, (c + 1 if c < n_cols - 1 else 0)
+
+
+@kernel(inline="always")
+def unvisited_neighbour(r: int, c: int, k: int, mark: np.ndarray, range_m: np.ndarray) -> tuple[int, int, bool]:
+    """The k-th 4-neighbour (rr, cc) of pixel (r, c) (:func:`image_neighbour`) and whether a
+    breadth-first search over the image should look at it: inside the image, not yet marked
+    (``mark[rr, cc] == 0``) and holding a return (not ``range_m[rr, cc] <= 0``). The one
+    neighbour step of the depth clustering's and the smoothed ground's searches."""
+    rr, cc = image_neighbour(r, c, k, mark.shape[1])
+    if rr < 0 or rr >= mark.shape[0]:
+        return rr, cc, False
+    return rr, cc, mark[rr, cc] == 0 and not range_m[rr, cc] <= 0.0
