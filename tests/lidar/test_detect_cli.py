@@ -130,12 +130,13 @@ def test_help(capsys) -> None:
 
 
 def test_bench_lidar_smoke(nuscenes_sweep: Path, capsys) -> None:
-    """Structure only (timings are figures, not pass/fail): both frames, both methods, rays/s."""
+    """Structure only (timings are figures, not pass/fail): both frames, the three ground methods
+    (the default noise_aware first), rays/s."""
     assert main(["bench", "lidar", "--scan", str(nuscenes_sweep), "--repeats", "1", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert [(c["frame"].split()[0], c["method"]) for c in res["cases"]] == [
-        ("LIDAR_TOP.pcd.bin", "verified"), ("LIDAR_TOP.pcd.bin", "smoothed"),
-        ("simulated", "verified"), ("simulated", "smoothed"),
+        ("LIDAR_TOP.pcd.bin", "noise_aware"), ("LIDAR_TOP.pcd.bin", "verified"), ("LIDAR_TOP.pcd.bin", "smoothed"),
+        ("simulated", "noise_aware"), ("simulated", "verified"), ("simulated", "smoothed"),
     ]
     assert all(c["obstacles"] > 0 and c["median_ms"]["total"] > 0 for c in res["cases"])
     assert res["raycast"]["rays"] == 64 * 2048 and res["raycast"]["rays_per_s"] > 0

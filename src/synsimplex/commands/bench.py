@@ -28,6 +28,10 @@ STREET_SCENE = (
 )
 
 
+#: the ground methods timed per frame: the default first, then the two it is compared with
+BENCH_METHODS = ("noise_aware", "verified", "smoothed")
+
+
 def _default_scan() -> Path | None:
     rel = Path("shared") / "data" / "nuscenes-demo" / "LIDAR_TOP.pcd.bin"
     for base in (Path.cwd().parent, Path(__file__).resolve().parents[4], Path.cwd()):
@@ -48,8 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="per-frame time of the LiDAR detector and the ray-caster's rays per second",
         description="Median per-frame time of projection + ground removal + clustering + obstacle "
         "extraction after JIT warm-up, on the real nuScenes sweep (HDL-32E) and on a simulated HDL-64E "
-        "street scene (64 x 2048: cars, a truck, a pedestrian-sized box, two walls), for both ground "
-        "methods; plus the ray-caster's rays per second.",
+        "street scene (64 x 2048: cars, a truck, a pedestrian-sized box, two walls), for the three ground "
+        "methods (noise_aware = the default, verified, smoothed); plus the ray-caster's rays per second.",
     )
     lid.add_argument("--scan", metavar="FILE", help="real sweep (default: ../shared/data/nuscenes-demo/LIDAR_TOP.pcd.bin)")
     lid.add_argument("--sensor", default="hdl32", help="sensor of --scan (default hdl32)")
@@ -94,9 +98,9 @@ def bench_lidar(
     frames.append(
         (f"simulated street hdl64 64x2048, noise {noise_m:g} m", hdl64, simulate(hdl64, boxes, noise_std_m=noise_m, rng=rng))
     )
-    with Progress(2 * len(frames) + 1, "bench lidar", "cases", interval_s=5.0) as progress:
+    with Progress(len(BENCH_METHODS) * len(frames) + 1, "bench lidar", "cases", interval_s=5.0) as progress:
         for name, spec, cloud in frames:
-            for method in ("verified", "smoothed"):
+            for method in BENCH_METHODS:
                 det = LidarDetector(spec, DetectorConfig(ground_method=method))
                 median_ms, min_ms = _stage_stats(det, cloud, repeats)
                 n_obs = len(det.detect(cloud).obstacles)
