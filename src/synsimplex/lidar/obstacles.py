@@ -142,17 +142,34 @@ def group_kernel(labels: np.ndarray, xyz: np.ndarray) -> tuple:
     z_max, index of the horizontally closest point (into the grouped points), its distance (m),
     and the convex hull of (x, y) (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1)
     into hull_xy (H, 2)). Also returns K and the smallest label (< 0 = invalid input; then
-    nothing else is computed).
+    nothing else is computed)."""
+    return _group_points_kernel(labels, xyz, _NO_INDICES, True)
 
-    :func:`group_at_kernel` given the labelled pixels' flat indices from numpy's
-    ``flatnonzero`` (one pass over the image, no second kernel to compile on a cold start)."""
-    return group_at_kernel(labels, xyz, np.flatnonzero(labels))
+
+def group_at_kernel(labels: np.ndarray, xyz: np.ndarray, where: np.ndarray) -> tuple:
+    """:func:`group_kernel` given ``where``: the flat indices of every labelled pixel, ascending
+    (e.g. from :func:`synsimplex.lidar.clustering.label_seeded_kernel`); no pass over the image."""
+    return _group_points_kernel(labels, xyz, where, False)
+
+
+#: the ``where`` of a :func:`group_kernel` call (unused: the kernel finds the labelled pixels)
+_NO_INDICES = np.zeros(0, dtype=np.int64)
 
 
 @kernel
-def group_at_kernel(labels, xyz, where):
-    """:func:`group_kernel` given ``where``: the flat indices of every labelled pixel, ascending
-    (e.g. from :func:`synsimplex.lidar.clustering.label_seeded_kernel`); no pass over the image."""
+def _group_points_kernel(labels, xyz, where, scan_image):
+    """:func:`group_at_kernel`'s work; with ``scan_image`` the labelled pixels are first found by
+    one pass over the image (``where`` ignored). One kernel for both entry points, so that a cold
+    start compiles it once (both used to be kernels, the first calling the second)."""
+    if scan_image:
+        flat = labels.ravel()
+        found = np.empty(flat.shape[0], dtype=np.int64)
+        n_found = 0
+        for i in range(flat.shape[0]):  # the one full pass over the image
+            if flat[i] != 0:
+                found[n_found] = i
+                n_found += 1
+        where = found[:n_found]
     n_rows, n_cols = labels.shape
     flat = labels.ravel()
     n_lab_px = where.shape[0]
