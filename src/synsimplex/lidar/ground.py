@@ -133,24 +133,15 @@ def verified_ground_columns(
             ground[r, columns[j]] = False
     # state: 0 = no valid pixel yet, 1 = lowest pixel seen, its ground test waits for the next
     # one, 2 = walking up the ground, 3 = done, 4 = stopped but may restart (noise_aware)
-    # (np.empty of two dtypes and one init loop: each distinct array constructor is one more
-    # numba compile on a cold start)
-    state = np.empty(n_sel, dtype=np.int64)
-    low_row = np.empty(n_sel, dtype=np.int64)
-    z_prev = np.empty(n_sel, dtype=np.float64)
-    rho_prev = np.empty(n_sel, dtype=np.float64)
+    state = np.zeros(n_sel, dtype=np.int8)
+    low_row = np.zeros(n_sel, dtype=np.int64)
+    z_prev = np.zeros(n_sel)
+    rho_prev = np.zeros(n_sel)
     # noise_aware: the local ground height a restart is measured against — the plane until a
     # ground pixel anchored by a height test (the plane test or a restart), then the last pixel
     # the flat test accepted on the walk from it (follows grades and a pitched mount)
-    z_ref = np.empty(n_sel, dtype=np.float64)
-    anchored = np.empty(n_sel, dtype=np.bool_)
-    for j in range(n_sel):
-        state[j] = 0
-        low_row[j] = 0
-        z_prev[j] = 0.0
-        rho_prev[j] = 0.0
-        z_ref[j] = ground_z
-        anchored[j] = False
+    z_ref = np.full(n_sel, ground_z)
+    anchored = np.zeros(n_sel, dtype=np.bool_)
     for r in range(n_rows - 1, -1, -1):
         for j in range(n_sel):
             c = columns[j]
