@@ -175,25 +175,15 @@ def test_hull_of_a_face_seen_head_on() -> None:
 @settings(max_examples=200, deadline=None)
 @given(
     xy=st.lists(st.tuples(st.sampled_from([0.0, -0.0, 1.5, -1.5, 2.25, 1e-30, -1e-30, 3e5]) | st.floats(-100, 100, width=32),
-                          st.sampled_from([0.0, -0.0, 1.5, -2.0]) | st.floats(-100, 100, width=32)), max_size=60),
+                          st.sampled_from([0.0, -0.0, 1.5, -2.0]) | st.floats(-100, 100, width=32)), max_size=300),
 )
 def test_lexicographic_order_is_the_two_stable_sorts(xy) -> None:
     """The hull's one-sort (x, y) order equals a stable sort by x of a stable sort by y, ties
-    (−0.0 = +0.0, duplicates) in index order, for float32-valued coordinates."""
+    (−0.0 = +0.0, duplicates) in index order, for float32-valued coordinates; up to 300 points,
+    so that the hand-written sort's insertion runs and several merge widths are exercised."""
     from synsimplex.lidar.obstacles import _lexicographic_order
 
     pts = np.asarray(xy, dtype=np.float32).reshape(-1, 2).astype(np.float64)
     xs, ys = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     by_y = np.argsort(ys, kind="stable")
     np.testing.assert_array_equal(_lexicographic_order(xs, ys), by_y[np.argsort(xs[by_y], kind="stable")])
-
-
-@settings(max_examples=200, deadline=None)
-@given(keys=st.lists(st.integers(0, 5) | st.integers(0, 2**64 - 1), max_size=300))
-def test_stable_argsort_is_numpys_stable_argsort(keys) -> None:
-    """The hull's hand-written sort (insertion-sorted runs, then merges) is numpy's stable
-    argsort: many ties (keys 0..5) keep index order, long inputs cross several merge widths."""
-    from synsimplex.lidar.obstacles import _stable_argsort
-
-    key = np.asarray(keys, dtype=np.uint64)
-    np.testing.assert_array_equal(_stable_argsort(key), np.argsort(key, kind="stable"))

@@ -80,21 +80,26 @@ def _float32_sort_bits(v):
     return b | np.uint64(0x80000000)
 
 
-#: runs this short are insertion-sorted before the merges of :func:`_stable_argsort`
+#: runs this short are insertion-sorted before the merges of :func:`_lexicographic_order`
 _SORT_RUN = 8
 
 
 @kernel
-def _stable_argsort(key):
-    """The stable ascending argsort of ``key`` (ties in index order): insertion-sorted runs of
-    :data:`_SORT_RUN`, then bottom-up merges. The same permutation as
-    ``np.argsort(key, kind="stable")`` (a stable sort's permutation is unique); written out
-    because numba's generic mergesort behind ``np.argsort(kind="mergesort")`` took ~1.3 s of a
-    cold start's compile for this one call (docs/benchmarks.md "Cold start")."""
-    m = key.shape[0]
+def _lexicographic_order(xs, ys):
+    """The permutation sorting float32-valued points by (x, y), ties in index order: one stable
+    sort on a 64-bit key (x's sort bits, then y's) — the same permutation as a stable sort by x
+    of a stable sort by y (tested), in one sort instead of two.
+
+    The stable sort is written out (insertion-sorted runs of :data:`_SORT_RUN`, then bottom-up
+    merges; a stable sort's permutation is unique, so it is ``np.argsort(key, kind="stable")``):
+    numba's generic mergesort behind ``np.argsort(kind="mergesort")`` took ~1.3 s of a cold
+    start's compile for this one call (docs/benchmarks.md "Cold start")."""
+    m = xs.shape[0]
+    key = np.empty(m, dtype=np.uint64)
     order = np.empty(m, dtype=np.int64)
     spare = np.empty(m, dtype=np.int64)
     for i in range(m):
+        key[i] = (_float32_sort_bits(xs[i]) << np.uint64(32)) | _float32_sort_bits(ys[i])
         order[i] = i
     for lo in range(0, m, _SORT_RUN):
         hi = min(lo + _SORT_RUN, m)
@@ -122,18 +127,6 @@ def _stable_argsort(key):
         order, spare = spare, order
         width *= 2
     return order
-
-
-@kernel
-def _lexicographic_order(xs, ys):
-    """The permutation sorting float32-valued points by (x, y), ties in index order: one stable
-    sort on a 64-bit key (x's sort bits, then y's) — the same permutation as a stable sort by x
-    of a stable sort by y (tested), in one sort instead of two."""
-    m = xs.shape[0]
-    key = np.empty(m, dtype=np.uint64)
-    for i in range(m):
-        key[i] = (_float32_sort_bits(xs[i]) << np.uint64(32)) | _float32_sort_bits(ys[i])
-    return _stable_argsort(key)
 
 
 def group_kernel(labels: np.ndarray, xyz: np.ndarray) -> tuple:
