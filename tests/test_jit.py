@@ -39,6 +39,60 @@ LidarDetector(spec, DetectorConfig(ground_method=sys.argv[1], min_cluster_size=1
 print(json.dumps({"scipy.signal": "scipy.signal" in sys.modules}))
 """
 
+# the default detector on a tiny synthetic sweep, on an empty cache: every kernel compiled (the
+# package's via synsimplex.jit, numba's own library functions by a listener of its own)
+DEFAULT_PATH_COMPILES = """
+import json, sys
+import numpy as np
+from numba.core import event
+from synsimplex.jit import compiled_kernels
+from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.pipeline import LidarDetector
+from synsimplex.lidar.sensors import LidarSpec
+library = []
+class Library(event.Listener):
+    def on_start(self, ev):
+        f = getattr(ev.data.get("dispatcher"), "py_func", None)
+        library.append(f"{getattr(f, '__module__', '?')}.{getattr(f, '__name__', '?')}")
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Library())
+spec = LidarSpec(name="t", beam_inclinations_rad=(0.0, -0.1, -0.2), n_cols=16, mount_height_m=1.0, max_range_m=50.0)
+ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+xyz = np.vstack([np.c_[5 * np.cos(ang), 5 * np.sin(ang), np.full(16, z)] for z in (0.0, -0.5, -1.0)])
+cloud = PointCloud(xyz=xyz.astype(np.float32), ring=None, ring_order="top_down", source="test")
+LidarDetector(spec).detect(cloud)
+print(json.dumps({"package": compiled_kernels(), "all": library}))
+"""
+
+#: one kernel per detector stage on the default path (docs/benchmarks.md "Cold start")
+STAGE_KERNELS = {
+    "synsimplex.lidar.range_image._project_kernel",
+    "synsimplex.lidar.ground.verified_ground_columns",
+    "synsimplex.lidar.clustering.label_seeded_kernel",
+    "synsimplex.lidar.obstacles._group_points_kernel",
+}
+#: plain functions over the stage kernels (each was a kernel compiled beside the one it calls)
+NOT_KERNELS = {
+    "synsimplex.lidar.ground.verified_ground_kernel",
+    "synsimplex.lidar.clustering.label_kernel",
+    "synsimplex.lidar.clustering._first_bad_range",
+    "synsimplex.lidar.obstacles.group_kernel",
+    "synsimplex.lidar.obstacles.group_at_kernel",
+}
+
+
+@pytest.mark.slow
+def test_default_detector_compiles_one_kernel_per_stage_once(tmp_path):
+    """A cold default detection compiles each package kernel once (one type specialisation),
+    the four stage kernels and their helpers only, and none of numba's generic sorts."""
+    res = json.loads(_run(DEFAULT_PATH_COMPILES, tmp_path / "cache").stdout)
+    package = res["package"]
+    assert len(package) == len(set(package)), f"a kernel compiled twice: {package}"
+    assert STAGE_KERNELS <= set(package)
+    assert not NOT_KERNELS & set(package)
+    assert not [f for f in res["all"] if "sort" in f.lower() and not f.startswith("synsimplex.")], res["all"]
+
 
 def _run(script: str, cache_dir: Path | None, *args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
