@@ -166,7 +166,7 @@ def _project_kernel(xyz, ring, use_ring, ring_bottom_up, tan_mid, tan_top, tan_b
         x = np.float64(xyz[i, 0])
         y = np.float64(xyz[i, 1])
         z = np.float64(xyz[i, 2])
-        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):  # math: no ufunc to type
             counts[0] += 1
             continue
         rho = math.sqrt(x * x + y * y)
