@@ -133,10 +133,12 @@ def verified_ground_columns(
             ground[r, columns[j]] = False
     # state: 0 = no valid pixel yet, 1 = lowest pixel seen, its ground test waits for the next
     # one, 2 = walking up the ground, 3 = done, 4 = stopped but may restart (noise_aware)
-    state = np.zeros(n_sel, dtype=np.int8)
+    # (int64 / float64 with the dtype spelled out: numba compiles one array constructor per
+    # distinct call signature, and these are the ones the other stage kernels use)
+    state = np.zeros(n_sel, dtype=np.int64)
     low_row = np.zeros(n_sel, dtype=np.int64)
-    z_prev = np.zeros(n_sel)
-    rho_prev = np.zeros(n_sel)
+    z_prev = np.zeros(n_sel, dtype=np.float64)
+    rho_prev = np.zeros(n_sel, dtype=np.float64)
     # noise_aware: the local ground height a restart is measured against — the plane until a
     # ground pixel anchored by a height test (the plane test or a restart), then the last pixel
     # the flat test accepted on the walk from it (follows grades and a pitched mount)
