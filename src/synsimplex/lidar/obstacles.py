@@ -102,7 +102,7 @@ def _lexicographic_order(xs, ys):
         key[i] = (_float32_sort_bits(xs[i]) << np.uint64(32)) | _float32_sort_bits(ys[i])
         order[i] = i
     for lo in range(0, m, _SORT_RUN):
-        hi = min(lo + _SORT_RUN, m)
+        hi = lo + _SORT_RUN if lo + _SORT_RUN < m else m  # (no builtin min(): one more compile)
         for i in range(lo + 1, hi):
             p = order[i]
             j = i
@@ -113,8 +113,8 @@ def _lexicographic_order(xs, ys):
     width = _SORT_RUN
     while width < m:
         for lo in range(0, m, 2 * width):
-            mid = min(lo + width, m)
-            hi = min(lo + 2 * width, m)
+            mid = lo + width if lo + width < m else m
+            hi = lo + 2 * width if lo + 2 * width < m else m
             i = lo
             j = mid
             for t in range(lo, hi):
