@@ -8,16 +8,19 @@ against a warm one (cache filled); target: first within 4x warm.
 ``synsimplex detect <cloud> --sensor hdl32 --out <tmp> <DETECT ARGS>`` in a fresh interpreter
 (DETECT ARGS default: ``--forward 90 --self-occlusion 5.4``, the README's nuScenes example); ``--path api``
 times the least a caller needs (import, read the sweep, ``LidarDetector(spec).detect(cloud)``
-with the default ``verified`` ground method), i.e. what lazy compilation alone costs. Each
+with the default ``noise_aware`` ground method), i.e. what lazy compilation alone costs. Each
 interpreter gets its own ``NUMBA_CACHE_DIR``: a new empty one for the first run, the one the first
 run filled for the warm runs. Prints the first run's wall time, the warm runs' (median and min),
-the ratio first / median warm, and how many package kernels each run compiled.
+the ratio first / median warm, in wall time and in CPU time (user + system: what a quiet
+machine's wall time would be; other jobs' load inflates the wall time of the long first run more
+than that of the short warm ones), and whether each run printed the compile notice.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -45,8 +48,10 @@ DEFAULT_DETECT_ARGS = ("--forward", "90", "--self-occlusion", "5.4")
 
 
 def run_once(path: str, cloud: Path, sensor: str, cache_dir: Path, out_dir: Path,
-             detect_args: tuple[str, ...] = DEFAULT_DETECT_ARGS) -> tuple[float, str]:
-    """Wall time (s) of one fresh interpreter and its stderr."""
+             detect_args: tuple[str, ...] = DEFAULT_DETECT_ARGS) -> tuple[float, float, str]:
+    """Wall time and CPU time (user + system, s) of one fresh interpreter, and its stderr. The
+    command is single-threaded, so on a quiet machine its CPU time is its wall time; on a shared
+    one the CPU time is the figure that other jobs' load does not inflate."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), MPLBACKEND="Agg")
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "src"), env.get("PYTHONPATH")) if p)
     if path == "cli":
@@ -54,12 +59,15 @@ def run_once(path: str, cloud: Path, sensor: str, cache_dir: Path, out_dir: Path
                *detect_args]
     else:
         cmd = [sys.executable, "-c", API_SCRIPT, str(cloud), sensor]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
-    return wall, proc.stderr
+    return wall, cpu, proc.stderr
 
 
 def main() -> int:
@@ -78,18 +86,21 @@ def main() -> int:
         cache, out = Path(tmp) / "numba-cache", Path(tmp) / "out"
         out.mkdir()
         load_before = os.getloadavg()[0]
-        first, first_err = run_once(args.path, args.cloud, args.sensor, cache, out, detect_args)
+        first, first_cpu, first_err = run_once(args.path, args.cloud, args.sensor, cache, out, detect_args)
         warm = [run_once(args.path, args.cloud, args.sensor, cache, out, detect_args) for _ in range(args.warm_runs)]
-    warm_s = [w for w, _ in warm]
+    warm_s = [w for w, _, _ in warm]
+    warm_cpu = [c for _, c, _ in warm]
     median = statistics.median(warm_s)
+    median_cpu = statistics.median(warm_cpu)
     announced = "compiling" in first_err
     extra = " ".join(detect_args) if args.path == "cli" else "(api)"
     print(f"path: {args.path}  cloud: {args.cloud.name}  sensor: {args.sensor}  {extra}  "
           f"load average (1 min) before / after: {load_before:.2f} / {os.getloadavg()[0]:.2f}")
-    print(f"first run (empty cache): {first:.2f} s  (compile notice on stderr: {'yes' if announced else 'no'})")
-    print(f"warm runs ({len(warm_s)}): median {median:.2f} s, min {min(warm_s):.2f} s"
-          f"  (compile notice: {'yes' if any('compiling' in e for _, e in warm) else 'no'})")
-    print(f"ratio first / median warm: {first / median:.2f}x  (target <= 4x)")
+    print(f"first run (empty cache): {first:.2f} s wall, {first_cpu:.2f} s CPU"
+          f"  (compile notice on stderr: {'yes' if announced else 'no'})")
+    print(f"warm runs ({len(warm_s)}): median {median:.2f} s wall (min {min(warm_s):.2f} s), "
+          f"median {median_cpu:.2f} s CPU  (compile notice: {'yes' if any('compiling' in e for _, _, e in warm) else 'no'})")
+    print(f"ratio first / median warm: {first / median:.2f}x wall, {first_cpu / median_cpu:.2f}x CPU  (target <= 4x)")
     return 0
 
 
