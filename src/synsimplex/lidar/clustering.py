@@ -26,7 +26,7 @@ from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
-from synsimplex.lidar.range_image import RangeImage, unvisited_neighbour
+from synsimplex.lidar.range_image import RangeImage, pixel_of, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -100,10 +100,8 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
             queue[tail] = r0 * n_cols + c0
             tail += 1
             while head < tail:
-                p = queue[head]
+                r, c = pixel_of(queue[head], n_cols)
                 head += 1
-                r = p // n_cols
-                c = p % n_cols
                 d = np.float64(range_m[r, c])
                 for k in range(4):
                     rr, cc, fresh = unvisited_neighbour(r, c, k, raw, range_m)

@@ -53,7 +53,7 @@ from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
-from synsimplex.lidar.range_image import RangeImage, unvisited_neighbour
+from synsimplex.lidar.range_image import RangeImage, pixel_of, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
 GroundMethod = Literal["verified", "smoothed", "noise_aware"]
@@ -271,10 +271,8 @@ def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
         queue[tail] = r0 * n_cols + c0
         tail += 1
         while head < tail:
-            p = queue[head]
+            r, c = pixel_of(queue[head], n_cols)
             head += 1
-            r = p // n_cols
-            c = p % n_cols
             a = alpha_s[r, c]
             for k in range(4):
                 rr, cc, fresh = unvisited_neighbour(r, c, k, ground, range_m)

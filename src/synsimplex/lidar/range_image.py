@@ -329,7 +329,9 @@ def project(
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)
 
 
-__all__ = ["DROP_KEYS", "FrameDelta", "RangeImage", "column_of", "image_neighbour", "project", "unvisited_neighbour"]
+__all__ = [
+    "DROP_KEYS", "FrameDelta", "RangeImage", "column_of", "image_neighbour", "pixel_of", "project", "unvisited_neighbour",
+]
 
 
 @kernel(inline="always")
@@ -355,3 +357,11 @@ def unvisited_neighbour(r: int, c: int, k: int, mark: np.ndarray, range_m: np.nd
     if rr < 0 or rr >= mark.shape[0]:
         return rr, cc, False
     return rr, cc, mark[rr, cc] == 0 and not range_m[rr, cc] <= 0.0
+
+
+@kernel(inline="always")
+def pixel_of(p: int, n_cols: int) -> tuple[int, int]:
+    """The pixel (row, col) of the row-major flat index ``p`` >= 0 (a breadth-first search's queue
+    entry) in an image of ``n_cols`` columns."""
+    r = p // n_cols
+    return r, p - r * n_cols
