@@ -88,17 +88,12 @@ def test_rosbag2_folder_and_speed_fallback(nuscenes_mcap, tmp_path: Path, capsys
         ("one", ["--sensor", "nosuch"], "unknown sensor 'nosuch'"),
         ("one", ["--sensor-to-ego", "0", "0", "0", "nan"], "sensor_to_ego.yaw_deg must be a finite number"),
         ("one", ["--vehicle-front", "-3"], "vehicle.front_m"),
-        ("db3", [], "sqlite3 storage"),
         ("garbage", [], "not a readable MCAP file"),
     ],
 )
 def test_mcap_invalid_input_exits_2_naming_it(setup, extra, fragment, nuscenes_mcap, tmp_path: Path, capsys) -> None:
     if setup == "two":
         log = nuscenes_mcap(1, topics=("/lidar_top", "/lidar_front"))
-    elif setup == "db3":
-        log = tmp_path / "sqlite_bag"
-        log.mkdir()
-        (log / "sqlite_bag_0.db3").write_bytes(b"SQLite format 3\0")
     elif setup == "garbage":
         log = tmp_path / "x.mcap"
         log.write_bytes(b"\x89MCAP0\r\n" + b"\0" * 40)

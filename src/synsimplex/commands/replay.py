@@ -17,9 +17,9 @@ examples:
   synsimplex replay drive.jsonl --arch ss-m2s --speed 15 --foxglove drive-ss.mcap
   synsimplex replay bag/ --sensor vlp-32c --sensor-to-ego 1.2 0 1.9 0 --speed 10 --foxglove out.mcap
 
-LOG: a JSON Lines log (header line + one line per frame, see docs/replay.md), an .mcap file or a
-rosbag2 folder with MCAP storage (sensor_msgs/PointCloud2 frames; nav_msgs/Odometry speed and a
-JSON ML topic /synsimplex/ml optional). --json prints {"frames": [{"t", "decision", "obstacles",
+LOG: a JSON Lines log (header line + one line per frame, see docs/replay.md), an .mcap file, a
+rosbag2 folder (MCAP or sqlite3 .db3 storage) or a ROS 1 .bag file (sensor_msgs/PointCloud2
+frames; nav_msgs/Odometry speed and a JSON ML topic /synsimplex/ml optional). --json prints {"frames": [{"t", "decision", "obstacles",
 "critical": [{"distance", "z_min", "z_max", "zone", "covered"}]}], "summary": {"frames", "none",
 "throttle_release", "brake"}}. Exit 0, 2 on invalid input (the message names the field and line).
 """
@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("log", help="JSONL log, .mcap file or rosbag2 folder (MCAP storage)")
+    p.add_argument("log", help="JSONL log, .mcap file, rosbag2 folder (MCAP or .db3 storage) or ROS 1 .bag")
     p.add_argument("--arch", choices=["ps", "ss-m2s", "ss"], default="ps",
                    help="safety architecture: ps = Perception Simplex, ss-m2s = lanes zone the obstacles, ss = both links (default ps)")
     p.add_argument("--speed", type=float, metavar="V", help="what-if ego speed for every frame, m/s (default: the logged one)")
@@ -56,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _is_mcap(path: Path) -> bool:
-    return path.is_dir() or path.suffix.lower() == ".mcap"
+    """An MCAP / rosbag input (a folder, .mcap, .bag or .db3 storage) rather than a JSONL log."""
+    return path.is_dir() or path.suffix.lower() in (".mcap", ".bag", ".db3")
 
 
 def _open_log(args: argparse.Namespace):
@@ -71,7 +72,10 @@ def _open_log(args: argparse.Namespace):
                 raise ReplayLogError(f"--{opt.replace('_', '-')} is for MCAP input; a JSONL log sets it in its header line")
         return JsonlLog(path)
     from synsimplex.replay.mcap_log import McapLog
+    from synsimplex.replay.rosbag_log import RosbagLog, is_rosbag
 
+    if path.suffix.lower() == ".db3":  # one storage file of a rosbag2 folder: the folder is the bag
+        path = path.parent
     if not args.sensor:
         raise ReplayLogError("--sensor is required for MCAP / rosbag2 input (a preset name or a spec file)")
     try:
@@ -83,8 +87,9 @@ def _open_log(args: argparse.Namespace):
     veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
     vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
     header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
-    return McapLog(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
-                   ring_order=args.ring_order)
+    reader = RosbagLog if is_rosbag(path) else McapLog
+    return reader(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
+                  ring_order=args.ring_order)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -122,8 +127,10 @@ def _run(args: argparse.Namespace) -> int:
             writer = None
     except ReplayLogError as exc:
         return fail(str(exc))
-    except OSError as exc:
-        return fail(f"cannot write --foxglove {args.foxglove!r}: {exc.strerror}")
+    except OSError as exc:  # the log cannot be read or the --foxglove file cannot be written: name which
+        where = str(exc.filename) if exc.filename is not None else args.foxglove or args.log
+        what = "write --foxglove" if args.foxglove and where.startswith(str(args.foxglove)) else "read"  # or its .tmp
+        return fail(f"cannot {what} {where!r}: {exc.strerror or exc}")
     finally:
         if writer is not None:
             writer.abort()

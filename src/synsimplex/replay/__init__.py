@@ -5,6 +5,8 @@
 * :mod:`.jsonl` — the JSON Lines log reader (the contract's format).
 * :mod:`.mcap_log` — MCAP / rosbag2 (MCAP storage) reader: ``sensor_msgs/PointCloud2``, optional
   ``nav_msgs/Odometry`` speed and a JSON ML topic.
+* :mod:`.rosbag_log` — the same for rosbag2 sqlite3 (``.db3``) bags and ROS 1 ``.bag`` files (``rosbags``).
+* :mod:`.pointcloud2` — what both share: PointCloud2 decoding, topic choice, side-channel matching.
 * :mod:`.runner` — :class:`ReplayRunner`: one :class:`~synsimplex.safety.SafetyLayer` step per frame.
 * :mod:`.foxglove` — the Foxglove MCAP writer (point cloud, obstacles by zone/coverage, decisions).
 """

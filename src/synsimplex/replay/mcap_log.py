@@ -2,8 +2,7 @@
 ``mcap`` + ``mcap-ros2-support`` readers (no ROS installation); docs/replay.md "MCAP / rosbag2".
 
 * ``LOG`` is an ``.mcap`` file or a rosbag2 folder holding ``.mcap`` storage files (read in name
-  order). rosbag2's sqlite3 storage (``.db3``) carries no message definitions: convert it first
-  (``ros2 bag convert``, storage ``mcap``).
+  order). rosbag2's sqlite3 storage (``.db3``) and ROS 1 ``.bag`` files: :mod:`.rosbag_log`.
 * points: the PointCloud2 topic (``points_topic``, default: the only one in the log), fields
   ``x y z`` (FLOAT32/FLOAT64), optional ``intensity`` and ``ring``; organized clouds (NaN = no
   return) and row padding are handled. ``ring_order`` says which beam ring 0 is (Velodyne
@@ -21,24 +20,14 @@ Frame time ``t`` = the cloud's ``header.stamp`` minus the first cloud's, s.
 
 from __future__ import annotations
 
-import bisect
-import json
-import math
 from pathlib import Path
 from typing import Any, Iterator
 
-import numpy as np
-
-from synsimplex.lidar.io import PointCloud, PointCloudError, RingOrder
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, parse_ml
-
-ML_TOPIC = "/synsimplex/ml"
-MATCH_TOLERANCE_S = 0.15
-POINTCLOUD2 = ("sensor_msgs/msg/PointCloud2", "sensor_msgs/PointCloud2")
-ODOMETRY = ("nav_msgs/msg/Odometry", "nav_msgs/Odometry")
-STRING = ("std_msgs/msg/String", "std_msgs/String")
-# sensor_msgs/PointField datatypes -> numpy
-_POINTFIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+from synsimplex.lidar.io import RingOrder
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
+from synsimplex.replay.pointcloud2 import (  # noqa: F401  (MATCH_TOLERANCE_S, pointcloud2_to_cloud: re-exported)
+    MATCH_TOLERANCE_S, ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, pointcloud2_to_cloud, speed_of,
+)
 
 
 def mcap_files(path: Path) -> list[Path]:
@@ -49,11 +38,6 @@ def mcap_files(path: Path) -> list[Path]:
         files = sorted(path.glob("*.mcap"))
         if files:
             return files
-        if list(path.glob("*.db3")):
-            raise ReplayLogError(
-                f"{path}: rosbag2 with sqlite3 storage (.db3) stores no message definitions; convert it to MCAP "
-                "storage first (ros2 bag convert with storage_id: mcap)"
-            )
         raise ReplayLogError(f"{path}: folder holds no .mcap file (a rosbag2 folder with MCAP storage expected)")
     raise ReplayLogError(f"log not found: {str(path)!r}")
 
@@ -81,60 +65,6 @@ def _topics(files: list[Path]) -> dict[str, tuple[str, str, int]]:
     return out
 
 
-def _pick(topics: dict[str, tuple[str, str, int]], wanted: str | None, types: tuple[str, ...], what: str,
-          required: bool) -> str | None:
-    of_type = sorted(t for t, (name, _enc, _n) in topics.items() if name in types)
-    if wanted is not None:
-        if wanted not in topics:
-            raise ReplayLogError(f"{what} topic {wanted!r} is not in the log; topics: {sorted(topics)}")
-        if topics[wanted][0] not in types:
-            raise ReplayLogError(f"{what} topic {wanted!r} carries {topics[wanted][0]!r}, not {types[0]}")
-        return wanted
-    if len(of_type) == 1:
-        return of_type[0]
-    if not of_type and not required:
-        return None
-    listing = of_type or sorted(topics)
-    raise ReplayLogError(f"{'several' if of_type else 'no'} {types[0]} topics in the log ({listing}); choose one with --{what}-topic")
-
-
-def pointcloud2_to_cloud(msg: Any, where: str, ring_order: RingOrder) -> PointCloud:
-    """A decoded ``sensor_msgs/PointCloud2`` → :class:`PointCloud` (sensor frame)."""
-    fields = {f.name: f for f in msg.fields}
-    for req in ("x", "y", "z"):
-        if req not in fields:
-            raise ReplayLogError(f"{where}: PointCloud2 has no field {req!r} (fields: {sorted(fields)})")
-    names, formats, offsets = [], [], []
-    for name in ("x", "y", "z", "intensity", "ring"):
-        f = fields.get(name)
-        if f is None:
-            continue
-        if f.datatype not in _POINTFIELD_DTYPES or int(getattr(f, "count", 1) or 1) != 1:
-            raise ReplayLogError(f"{where}: PointCloud2 field {name!r} has datatype {f.datatype} / count {f.count}; "
-                                 "expected a scalar of a PointField datatype 1..8")
-        names.append(name)
-        formats.append((">" if msg.is_bigendian else "<") + _POINTFIELD_DTYPES[f.datatype])
-        offsets.append(int(f.offset))
-    step, width, height, row = int(msg.point_step), int(msg.width), int(msg.height), int(msg.row_step)
-    if step <= 0 or max(o + np.dtype(fm).itemsize for o, fm in zip(offsets, formats)) > step:
-        raise ReplayLogError(f"{where}: PointCloud2 point_step {step} does not hold its fields")
-    data = bytes(msg.data)
-    if width * height == 0:
-        raise ReplayLogError(f"{where}: PointCloud2 is empty (width {width} x height {height}): no points")
-    if row < width * step or len(data) < row * (height - 1) + width * step:
-        raise ReplayLogError(f"{where}: PointCloud2 data has {len(data)} bytes, row_step {row} x height {height} "
-                             f"(point_step {step} x width {width}) expected")
-    dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
-    rows = [np.frombuffer(data, dtype=dt, count=width, offset=r * row) for r in range(height)]
-    table = np.concatenate(rows) if height > 1 else rows[0]
-    xyz = np.column_stack([table["x"], table["y"], table["z"]]).astype(np.float32)
-    try:
-        return PointCloud(xyz=xyz, intensity=table["intensity"] if "intensity" in names else None,
-                          ring=table["ring"] if "ring" in names else None, ring_order=ring_order, source=where)
-    except PointCloudError as exc:
-        raise ReplayLogError(f"{where}: {exc}") from None
-
-
 class McapLog:
     """An MCAP / rosbag2 drive; iterate for frames. See the module docstring for topics."""
 
@@ -144,8 +74,8 @@ class McapLog:
         self.header = header
         self.files = mcap_files(self.path)
         topics = _topics(self.files)
-        self.points_topic = _pick(topics, points_topic, POINTCLOUD2, "points", required=True)
-        self.odom_topic = _pick(topics, odom_topic, ODOMETRY, "odom", required=False)
+        self.points_topic = pick_topic(topics, points_topic, POINTCLOUD2, "points", required=True)
+        self.odom_topic = pick_topic(topics, odom_topic, ODOMETRY, "odom", required=False)
         self.ml_topic = ml_topic if ml_topic in topics else None
         self.ml_kind = "json"
         if self.ml_topic is not None:
@@ -175,68 +105,32 @@ class McapLog:
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 if kind == "json":
                     for k, (_s, _c, message) in enumerate(reader.iter_messages(topics=[topic])):
-                        out.append((message.log_time, _ml_of(message.data, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, ml_of(message.data, f"{f.name} message {k} on {topic}")))
                 elif kind == "string":
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
-                        out.append((message.log_time, _ml_of(msg.data, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}")))
                 else:
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
-                        out.append((message.log_time, _speed_of(msg, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, speed_of(msg, f"{f.name} message {k} on {topic}")))
         out.sort(key=lambda p: p[0])
         return [p[0] for p in out], [p[1] for p in out]
 
-    def __iter__(self) -> Iterator[ReplayFrame]:
+    def _clouds(self) -> Iterator[tuple[int, Any, str]]:
+        """(log time ns, decoded PointCloud2, where) of the points topic, file by file."""
         from mcap.reader import make_reader
         from mcap_ros2.decoder import DecoderFactory
 
-        odom_t, odom_v = self._side_channel(self.odom_topic, "odom")
-        ml_t, ml_v = self._side_channel(self.ml_topic, self.ml_kind)
-        t0: int | None = None
-        last: int | None = None
         k = 0
         for f in self.files:
             with f.open("rb") as fh:
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 for _schema, _channel, message, msg in reader.iter_decoded_messages(topics=[self.points_topic]):
-                    where = f"{f.name} message {k} on {self.points_topic}"
+                    yield message.log_time, msg, f"{f.name} message {k} on {self.points_topic}"
                     k += 1
-                    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-                    t0 = stamp if t0 is None else t0
-                    if last is not None and stamp <= last:
-                        raise ReplayLogError(f"{where}: header.stamp must increase from sweep to sweep "
-                                             f"({stamp} ns after {last} ns)")
-                    last = stamp
-                    cloud = pointcloud2_to_cloud(msg, where, self.ring_order)
-                    speed = _nearest(odom_t, odom_v, message.log_time)
-                    ml = _nearest(ml_t, ml_v, message.log_time)
-                    footprints, lanes = ml if ml is not None else ((), None)
-                    yield ReplayFrame(t_s=(stamp - t0) / 1e9, cloud=cloud, speed_mps=speed,
-                                      ml_footprints=footprints, lanes=lanes, where=where)
 
-
-def _ml_of(data: bytes, where: str) -> Any:
-    try:
-        doc = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReplayLogError(f"{where}: ML message is not valid JSON ({exc})") from None
-    return parse_ml(doc, where)
-
-
-def _speed_of(msg: Any, where: str) -> float:
-    twist = msg.twist.twist.linear
-    v = math.hypot(float(twist.x), float(twist.y))
-    if not math.isfinite(v):
-        raise ReplayLogError(f"{where}: twist.twist.linear is not finite ({twist.x!r}, {twist.y!r})")
-    return v
-
-
-def _nearest(times: list[int], values: list[Any], t_ns: int) -> Any:
-    """The value logged nearest to ``t_ns`` within :data:`MATCH_TOLERANCE_S`, else None."""
-    if not times:
-        return None
-    i = bisect.bisect_left(times, t_ns)
-    best = min((j for j in (i - 1, i) if 0 <= j < len(times)), key=lambda j: abs(times[j] - t_ns))
-    return values[best] if abs(times[best] - t_ns) <= MATCH_TOLERANCE_S * 1e9 else None
+    def __iter__(self) -> Iterator[ReplayFrame]:
+        return frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
+                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order)
 
 
 __all__ = ["MATCH_TOLERANCE_S", "ML_TOPIC", "McapLog", "mcap_files", "pointcloud2_to_cloud"]
