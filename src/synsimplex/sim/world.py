@@ -1,12 +1,19 @@
 """The closed-loop world on highway-env (docs/design.md "Closed loop and experiments"; paper §Evaluation Setup).
 
 A straight multi-lane road built from highway-env ``StraightLane`` s, the ego as a highway-env
-kinematic bicycle (:class:`highway_env.vehicle.kinematics.Vehicle`) driven directly by our loop
+kinematic bicycle (:class:`~synsimplex.sim.vehicle.EgoVehicle`) driven directly by our loop
 (``act`` + ``Road.step(dt)``, no gymnasium env and no discrete action space), parked obstacles as
 highway-env :class:`~highway_env.vehicle.objects.Obstacle` s carrying a height (3D boxes), a
 simulated LiDAR (:func:`synsimplex.lidar.raycast.simulate`) mounted on the ego, collision detection
 and the route end. Rendering uses highway-env's own road/vehicle graphics on an off-screen pygame
 surface.
+
+Where the pieces live (this module re-exports every name it exported before the split):
+:mod:`synsimplex.sim.world_config` (the frozen set-up: ``VehicleParams``, ``LidarMountConfig``,
+``ObstacleSpec``, ``WorldConfig``, ``WorldError``, ``OBSTACLE_KINDS``),
+:mod:`synsimplex.sim.vehicle` (the bicycle with exact longitudinal integration and the brake
+actuator), :mod:`synsimplex.sim.geometry` (footprints, overlap, distances) and here the
+:class:`World` itself (state, frames, LiDAR glue, observation, the tick, collisions, rendering).
 
 Obstacles are parked by default; an :class:`ObstacleSpec` with ``speed_mps > 0`` moves at that
 constant speed along ``heading_rad`` (world frame; default = its yaw), advanced every tick before
@@ -25,496 +32,78 @@ Frames (see docs/simulator.md):
   (``LidarMountConfig.x_offset_m`` ahead of the vehicle centre). ``EgoState.x_m / y_m`` are the
   world coordinates of that origin.
 
-Vehicle model: highway-env's bicycle (slip angle ``beta = atan(tan(delta) / 2)``, yaw rate
-``v sin(beta) / (L / 2)``) with the longitudinal motion integrated *exactly* for the tick's constant
-acceleration and clamped at standstill. highway-env's own ``Vehicle.step`` uses explicit Euler
-(position with the speed before the update) which lengthens every braking distance by about
-``v * dt / 2`` (0.5 m at 20 m/s and dt = 0.05 s) and lets the speed go negative — both would make the
-safety layer's stopping-distance guarantee untestable, hence the override in :class:`EgoVehicle`.
-
-Actuators: ``a = throttle * max_accel_mps2 - d_brake(t) - coast_decel_mps2`` clipped to
-``[-brake_decel_mps2, max_accel_mps2]`` (the coast term — engine braking, rolling resistance and drag
-lumped into a constant — acts only while moving); full brake gives at most the guaranteed
-deceleration ``a_brake`` the safety layer assumes, never more. The brake is not ideal
-(:class:`BrakeActuator`, issue 10.2): after a brake command from a released brake nothing happens
-for ``brake_dead_time_s``, then the brake deceleration ``d_brake`` rises linearly (jerk-limited, at
-``brake_decel_mps2 / brake_ramp_s``) to the commanded ``brake * brake_decel_mps2``; a release (a
-lower command) takes effect at once, and a new application after a full release pays the dead time
-again. Within a tick the deceleration profile is piecewise linear and integrated exactly.
+The vehicle model and the actuators (exact integration, brake dead time and ramp) are described
+in :mod:`synsimplex.sim.vehicle`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
-from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
-from synsimplex.errors import Error
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.range_image import RangeImage
-from synsimplex.lidar.sensors import LidarSpec
-from synsimplex.mission.types import (
-    Control,
-    DetectedObject,
-    EgoState,
-    LaneEstimate,
-    Observation,
+from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Observation
+from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' home before the split)
+    _points_to_edges,
+    convex_overlap,
+    point_polygon_distance,
+    polygon_distance,
+    rect_corners,
 )
+from synsimplex.sim.vehicle import BrakeActuator, EgoVehicle, _first_stop, clip_profile, integrate_profile  # noqa: F401
+from synsimplex.sim.world_config import (  # noqa: F401
+    OBSTACLE_KINDS,
+    LidarMountConfig,
+    ObstacleSpec,
+    VehicleParams,
+    WorldConfig,
+    WorldError,
+    _positive,
+)
+from synsimplex.validation import check_integer
 
+
+#: the old private name of :func:`synsimplex.sim.geometry.rect_corners`
+_rect_corners = rect_corners
 
 #: up to this many points, ``World.to_ego_frame`` transforms in plain floats (numpy's per-call
 #: overhead dominates for an obstacle's corners); the results are the same either way
 _SCALAR_TRANSFORM_MAX_POINTS = 32
 
 
-class WorldError(Error, ValueError):
-    """Invalid world set-up; the message names the field and the value."""
+def _check_start(config: WorldConfig, ego_lane: int, initial_speed_mps: float) -> None:
+    """WorldError unless the ego starts in a lane of the road at a speed in [0, max_speed_mps]."""
+    check_integer("ego_lane", ego_lane, lo=0, hi=config.n_lanes - 1, error=WorldError)
+    _positive("initial_speed_mps", initial_speed_mps, allow_zero=True)
+    if initial_speed_mps > config.vehicle.max_speed_mps:
+        raise WorldError(
+            f"initial_speed_mps {initial_speed_mps!r} exceeds VehicleParams.max_speed_mps {config.vehicle.max_speed_mps!r}"
+        )
 
 
-#: Footprint and height of the parked-object kinds, (length, width, height) in m. Heights are the
-#: real ones (docs/design.md "parked obstacles as boxes with heights"): they decide LiDAR detectability.
-OBSTACLE_KINDS: dict[str, tuple[float, float, float]] = {
-    "car": (4.5, 1.8, 1.5),
-    "suv": (4.8, 1.9, 1.8),
-    "van": (5.2, 2.0, 2.2),
-    "truck": (8.0, 2.5, 3.0),
-    "bus": (12.0, 2.55, 3.2),
-    "motorcycle": (2.2, 0.8, 1.2),
-    "barrier": (2.0, 0.6, 1.0),
-}
-
-
-# --------------------------------------------------------------------------------------------
-# configuration
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class VehicleParams:
-    """The ego's body and actuator capability.
-
-    Attributes:
-        length_m, width_m: body footprint, m (the bicycle's wheelbase is ``length_m``, as highway-env).
-        max_accel_mps2: acceleration at full throttle, m/s² (> 0).
-        brake_decel_mps2: deceleration at full brake, m/s² — the guaranteed ``a_brake`` (paper: 7.0).
-        coast_decel_mps2: deceleration with throttle and brake released while moving, m/s² (>= 0).
-        max_steer_rad: front-wheel angle at ``steer = ±1``, rad.
-        max_speed_mps: speed ceiling, m/s.
-        brake_dead_time_s: time from a brake command (brake released before) to the first brake
-            deceleration, s (>= 0; default 0.1 s).
-        brake_ramp_s: time the brake deceleration takes to rise from 0 to ``brake_decel_mps2``
-            (a linear, jerk-limited ramp), s (>= 0; default 0.2 s; 0 = a step).
-
-    The brake defaults (0.1 s dead time + 0.2 s build-up = 0.3 s to full deceleration) sit at the
-    upper end of the 0.1-0.3 s range issue 10 gives for a hydraulic brake's pressure build-up
-    (docs/simulator.md "Brake actuator"); 0 and 0 give the ideal brake of the paper's equations.
-    """
-
-    length_m: float = 4.8
-    width_m: float = 2.0
-    max_accel_mps2: float = 3.0
-    brake_decel_mps2: float = 7.0
-    coast_decel_mps2: float = 0.5
-    max_steer_rad: float = 0.6
-    max_speed_mps: float = 40.0
-    brake_dead_time_s: float = 0.1
-    brake_ramp_s: float = 0.2
-
-    def __post_init__(self) -> None:
-        for name in ("length_m", "width_m", "max_accel_mps2", "brake_decel_mps2", "max_steer_rad", "max_speed_mps"):
-            _positive(f"VehicleParams.{name}", getattr(self, name))
-        for name in ("coast_decel_mps2", "brake_dead_time_s", "brake_ramp_s"):
-            _positive(f"VehicleParams.{name}", getattr(self, name), allow_zero=True)
-        if self.max_steer_rad >= math.pi / 2:
-            raise WorldError(f"VehicleParams.max_steer_rad must be below pi/2, got {self.max_steer_rad!r}")
-
-    def acceleration(self, control: Control, speed_mps: float) -> float:
-        """Longitudinal acceleration (m/s²) an *ideal* brake (no dead time, no ramp) and the
-        throttle produce for ``control`` at ``speed_mps``."""
-        return self.total_acceleration(control.throttle * self.max_accel_mps2 - control.brake * self.brake_decel_mps2,
-                                       speed_mps)
-
-    def total_acceleration(self, drive_minus_brake_mps2: float, speed_mps: float) -> float:
-        """Throttle acceleration minus brake deceleration (m/s²) plus the coast term while moving,
-        clipped to the vehicle's capability: never more than full throttle, never harder than full brake."""
-        a = drive_minus_brake_mps2 - (self.coast_decel_mps2 if speed_mps > 0.0 else 0.0)
-        return min(max(a, -self.brake_decel_mps2), self.max_accel_mps2)
-
-
-class BrakeActuator:
-    """The brake's state: dead time, then a linear ramp of deceleration (module docstring; issue 10.2).
-
-    ``profile(brake, t_s, dt_s)`` takes the brake command (0..1) held over ``[t_s, t_s + dt_s)`` and
-    returns the brake deceleration over that tick as breakpoints ``[(t_rel, d), ...]`` (s from the
-    tick start, m/s²; linear in between, ``t_rel`` from 0 to ``dt_s``), advancing the state.
-
-    Release: a command below the delivered deceleration takes effect at once (the model never
-    brakes harder than commanded, so it never helps the safety layer's guarantee), and a command of
-    0 releases the brake fully: the next application waits the dead time again.
-    """
-
-    def __init__(self, params: VehicleParams) -> None:
-        self.decel_max = float(params.brake_decel_mps2)
-        self.dead_s = float(params.brake_dead_time_s)
-        self.rate = math.inf if params.brake_ramp_s == 0.0 else self.decel_max / float(params.brake_ramp_s)
-        self.decel_mps2 = 0.0  # delivered brake deceleration at the tick start, m/s²
-        self.onset_t_s: float | None = None  # when the pressure build-up starts (after the dead time), s
-
-    def profile(self, brake: float, t_s: float, dt_s: float) -> list[tuple[float, float]]:
-        target = min(max(float(brake), 0.0), 1.0) * self.decel_max
-        if target <= 0.0:
-            self.decel_mps2, self.onset_t_s = 0.0, None
-            return [(0.0, 0.0), (dt_s, 0.0)]
-        if target <= self.decel_mps2:  # release to a lower command, or hold: at once
-            self.decel_mps2 = target
-            return [(0.0, target), (dt_s, target)]
-        if self.decel_mps2 == 0.0 and self.onset_t_s is None:
-            self.onset_t_s = t_s + self.dead_s  # a fresh application: the dead time starts now
-        start = 0.0 if self.decel_mps2 > 0.0 else max(0.0, self.onset_t_s - t_s)
-        points = [(0.0, self.decel_mps2)]
-        if start >= dt_s:  # still dead over the whole tick
-            points.append((dt_s, self.decel_mps2))
-            return points
-        if start > 0.0:
-            points.append((start, self.decel_mps2))
-        t_full = start + (target - self.decel_mps2) / self.rate
-        if t_full <= 0.0:  # no dead time and no ramp: the ideal brake
-            self.decel_mps2 = target
-            return [(0.0, target), (dt_s, target)]
-        if t_full < dt_s:
-            points += [(t_full, target), (dt_s, target)]
-            self.decel_mps2 = target
-        else:
-            self.decel_mps2 = self.decel_mps2 + self.rate * (dt_s - start)
-            points.append((dt_s, self.decel_mps2))
-        return points
-
-
-@dataclass(frozen=True)
-class LidarMountConfig:
-    """The simulated LiDAR on the ego.
-
-    Attributes:
-        spec: the beam geometry (:class:`LidarSpec`); its ``rotation_hz`` is the frame rate.
-        x_offset_m: sensor position ahead of the vehicle centre, m (0 = roof centre).
-        noise_std_m: Gaussian range noise, m.
-        dropout: probability that a return is lost.
-        organized: frames are organized (:class:`~synsimplex.lidar.range_image.RangeImage`, one
-            cell per ray, as a ring- and azimuth-indexed driver delivers them) rather than point
-            clouds the detector projects; both give identical arrays (tests/lidar/test_raycast.py)
-            and identical episodes (tests/sim/test_runner.py); organized skips the point list and
-            its projection (~1-2 ms per 64-beam frame).
-        phase_s: frame clock offset, s (in [0, period)): the first frame at t = 0 (the layer starts
-            with a frame), the next at ``phase_s`` (or one period when 0), then every period, so a
-            campaign can place the frame clock anywhere relative to the obstacle's approach.
-    """
-
-    spec: LidarSpec
-    x_offset_m: float = 0.0
-    noise_std_m: float = 0.0
-    dropout: float = 0.0
-    organized: bool = True
-    phase_s: float = 0.0
-
-    @property
-    def rate_hz(self) -> float:
-        return float(self.spec.rotation_hz)
-
-
-@dataclass(frozen=True)
-class ObstacleSpec:
-    """A box obstacle in the world frame, parked unless ``speed_mps > 0``.
-
-    Attributes:
-        x_m, y_m: footprint centre at t = 0, world frame (m, y + = left).
-        length_m, width_m, height_m: box size, m (length along the road at yaw 0).
-        yaw_rad: heading in the world frame, rad (+ = left).
-        kind: label (``OBSTACLE_KINDS`` key or free text).
-        object_id: identifier carried into observations (fault injectors select by it).
-        speed_mps: constant speed, m/s (>= 0; 0 = parked).
-        heading_rad: direction of motion in the world frame, rad (+ = left); None = ``yaw_rad``
-            (the box keeps its yaw whatever the direction, e.g. a car sliding sideways).
-        reveal_distance_m: worst-case first detection (docs/experiments.md "Boundary
-            falsification"): the box is hidden from the simulated LiDAR (an occlusion, e.g. by a
-            vehicle that pulls out) until the horizontal distance from the sensor to its footprint
-            is <= this (m), then visible for good; None = always visible. Only the LiDAR is
-            affected (the ML layer's ground truth and the collision check see the box throughout).
-    """
-
-    x_m: float
-    y_m: float
-    length_m: float
-    width_m: float
-    height_m: float
-    yaw_rad: float = 0.0
-    kind: str = "car"
-    object_id: int = 1
-    speed_mps: float = 0.0
-    heading_rad: float | None = None
-    reveal_distance_m: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.reveal_distance_m is not None:
-            _positive("ObstacleSpec.reveal_distance_m", self.reveal_distance_m)
-            if not math.isfinite(self.reveal_distance_m):
-                raise WorldError(f"ObstacleSpec.reveal_distance_m must be finite, got {self.reveal_distance_m!r}")
-        for name in ("length_m", "width_m", "height_m"):
-            _positive(f"ObstacleSpec.{name}", getattr(self, name))
-        for name in ("x_m", "y_m", "yaw_rad"):
-            v = getattr(self, name)
-            if not math.isfinite(v):
-                raise WorldError(f"ObstacleSpec.{name} must be finite, got {v!r}")
-        _positive("ObstacleSpec.speed_mps", self.speed_mps, allow_zero=True)
-        if self.heading_rad is not None and not (isinstance(self.heading_rad, (int, float)) and math.isfinite(self.heading_rad)):
-            raise WorldError(f"ObstacleSpec.heading_rad must be a finite number or None, got {self.heading_rad!r}")
-
-    def velocity_xy(self) -> tuple[float, float]:
-        """World-frame velocity (vx, vy), m/s (0, 0 when parked)."""
-        if self.speed_mps == 0.0:
-            return 0.0, 0.0
-        h = self.yaw_rad if self.heading_rad is None else float(self.heading_rad)
-        return self.speed_mps * math.cos(h), self.speed_mps * math.sin(h)
-
-    @classmethod
-    def of_kind(cls, kind: str, x_m: float, y_m: float, *, yaw_rad: float = 0.0, object_id: int = 1) -> "ObstacleSpec":
-        """An obstacle with the size of a known kind (``OBSTACLE_KINDS``)."""
-        if kind not in OBSTACLE_KINDS:
-            raise WorldError(f"ObstacleSpec.kind {kind!r} is unknown; use one of {sorted(OBSTACLE_KINDS)}")
-        length, width, height = OBSTACLE_KINDS[kind]
-        return cls(x_m, y_m, length, width, height, yaw_rad, kind, object_id)
-
-    def corners(self) -> np.ndarray:
-        """(4, 2) footprint corners in the world frame, counter-clockwise, m."""
-        return _rect_corners(self.x_m, self.y_m, self.yaw_rad, self.length_m, self.width_m)
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Road, ego and sensor set-up of one episode.
-
-    Attributes:
-        n_lanes, lane_width_m: the straight road (lane 0 leftmost), m.
-        route_length_m: distance the ego's reference point must travel to complete the route, m.
-        road_margin_m: road drawn behind the start and beyond the route end, m.
-        dt_s: control tick, s.
-        vehicle: ego body and actuators.
-        lidar: the mounted LiDAR (None = no LiDAR, e.g. for the ML-only loop).
-        lane_sample_step_m, lane_behind_m, lane_ahead_m: lane-boundary polylines of an observation
-            (ego frame, from ``-lane_behind_m`` to ``lane_ahead_m`` every ``lane_sample_step_m``).
-        render_size_px, render_scaling: off-screen frame size (w, h) in pixels and pixels per metre.
-    """
-
-    n_lanes: int = 3
-    lane_width_m: float = 3.5
-    route_length_m: float = 150.0
-    road_margin_m: float = 60.0
-    dt_s: float = 0.05
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    lidar: LidarMountConfig | None = None
-    lane_sample_step_m: float = 10.0
-    lane_behind_m: float = 10.0
-    lane_ahead_m: float = 100.0
-    render_size_px: tuple[int, int] = (720, 160)
-    render_scaling: float = 5.0
-
-    def __post_init__(self) -> None:
-        if isinstance(self.n_lanes, bool) or not isinstance(self.n_lanes, (int, np.integer)) or self.n_lanes < 1:
-            raise WorldError(f"WorldConfig.n_lanes must be an integer >= 1, got {self.n_lanes!r}")
-        for name in ("lane_width_m", "route_length_m", "dt_s", "lane_sample_step_m", "lane_ahead_m", "render_scaling"):
-            _positive(f"WorldConfig.{name}", getattr(self, name))
-        _positive("WorldConfig.road_margin_m", self.road_margin_m, allow_zero=True)
-        _positive("WorldConfig.lane_behind_m", self.lane_behind_m, allow_zero=True)
-
-    def lane_center_y(self, lane: int) -> float:
-        """World y of lane ``lane`` 's centre line, m."""
-        return -lane * self.lane_width_m
-
-    @property
-    def road_left_y(self) -> float:
-        """World y of the road's left edge, m."""
-        return 0.5 * self.lane_width_m
-
-    @property
-    def road_right_y(self) -> float:
-        """World y of the road's right edge, m."""
-        return 0.5 * self.lane_width_m - self.n_lanes * self.lane_width_m
-
-    def lane_of(self, y_m: float) -> int:
-        """Lane index under world lateral position ``y_m`` (clamped to the road)."""
-        lane = int(math.floor((self.road_left_y - y_m) / self.lane_width_m))
-        return min(max(lane, 0), self.n_lanes - 1)
-
-
-def _positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise WorldError(f"{name} must be a number, got {value!r}")
-    ok = value >= 0 if allow_zero else value > 0
-    if not math.isfinite(float(value)) or not ok:
-        raise WorldError(f"{name} must be finite and {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-
-
-# --------------------------------------------------------------------------------------------
-# geometry kernels (numpy, no shapely in the per-tick path)
-# --------------------------------------------------------------------------------------------
-def _rect_corners(cx: float, cy: float, yaw: float, length: float, width: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    hl, hw = 0.5 * length, 0.5 * width
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + np.array([cx, cy])
-
-
-def convex_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Do two convex polygons ((N, 2), (M, 2) vertices in order) overlap or touch? (separating axes)."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        pa = a @ normals.T
-        pb = b @ normals.T
-        if np.any(pa.max(axis=0) < pb.min(axis=0)) or np.any(pb.max(axis=0) < pa.min(axis=0)):
-            return False
-    return True
-
-
-def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Euclidean distance between two convex polygons (0 when they overlap), m."""
-    if convex_overlap(a, b):
-        return 0.0
-    return min(_points_to_edges(a, b), _points_to_edges(b, a))
-
-
-def point_polygon_distance(x: float, y: float, poly: np.ndarray) -> float:
-    """Euclidean distance (m) from the point (x, y) to a convex polygon ((N, 2) vertices in
-    counter-clockwise order), 0 inside or on it."""
-    pts = np.asarray(poly, dtype=np.float64)
-    edges = np.roll(pts, -1, axis=0) - pts
-    rel = np.array([x, y]) - pts
-    if np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= 0.0):
-        return 0.0
-    return _points_to_edges(np.array([[x, y]]), pts)
-
-
-def _points_to_edges(points: np.ndarray, poly: np.ndarray) -> float:
-    p0 = poly
-    p1 = np.roll(poly, -1, axis=0)
-    e = p1 - p0  # (M, 2)
-    rel = points[:, None, :] - p0[None, :, :]  # (N, M, 2)
-    t = np.clip((rel * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-12), 0.0, 1.0)
-    nearest = p0[None] + t[..., None] * e[None]
-    return float(np.sqrt(((points[:, None, :] - nearest) ** 2).sum(-1)).min())
-
-
-# --------------------------------------------------------------------------------------------
-# highway-env objects
-# --------------------------------------------------------------------------------------------
-def clip_profile(points: list[tuple[float, float]], lo: float, hi: float) -> list[tuple[float, float]]:
-    """A piecewise-linear function (breakpoints ``[(t, y), ...]``, t non-decreasing) clipped to
-    [lo, hi], with breakpoints added where a piece crosses a bound."""
-    out = [(points[0][0], min(max(points[0][1], lo), hi))]
-    for (t0, y0), (t1, y1) in zip(points, points[1:]):
-        for bound in (lo, hi):
-            if t1 > t0 and (y0 - bound) * (y1 - bound) < 0.0:
-                tc = t0 + (bound - y0) / (y1 - y0) * (t1 - t0)
-                out.append((tc, bound))
-        out.append((t1, min(max(y1, lo), hi)))
-    out.sort(key=lambda p: p[0])  # the crossings of one piece lie inside it: a stable sort keeps jumps in order
-    return out
-
-
-def integrate_profile(v0_mps: float, points: list[tuple[float, float]]) -> tuple[float, float]:
-    """Exact distance (m) and end speed (m/s) under a piecewise-linear acceleration (breakpoints
-    ``[(t_s, a_mps2), ...]``), from ``v0_mps``, stopping at standstill (no reversing)."""
-    v, x = float(v0_mps), 0.0
-    for (t0, a0), (t1, a1) in zip(points, points[1:]):
-        h = t1 - t0
-        if h <= 0.0:
-            continue
-        j = (a1 - a0) / h
-        v_end = v + a0 * h + 0.5 * j * h * h
-        if v_end < 0.0 or (v <= 0.0 and a0 <= 0.0):
-            tau = _first_stop(v, a0, j, h)
-            x += v * tau + 0.5 * a0 * tau * tau + j * tau ** 3 / 6.0
-            if a1 <= 0.0:  # the acceleration never rises within a tick (the brake only builds up)
-                return x, 0.0
-            v = 0.0
-            continue
-        x += v * h + 0.5 * a0 * h * h + j * h ** 3 / 6.0
-        v = v_end
-    return x, max(v, 0.0)
-
-
-def _first_stop(v: float, a0: float, j: float, h: float) -> float:
-    """First time in [0, h] (s) at which v + a0 t + j t²/2 reaches 0 (h if none, 0 if v <= 0)."""
-    if v <= 0.0:
-        return 0.0
-    if abs(j) < 1e-12:
-        return min(h, v / -a0) if a0 < 0.0 else h
-    disc = a0 * a0 - 2.0 * j * v
-    if disc < 0.0:
-        return h
-    roots = [r for r in ((-a0 - math.sqrt(disc)) / j, (-a0 + math.sqrt(disc)) / j) if 0.0 <= r <= h]
-    return min(roots) if roots else h
-
-
-class EgoVehicle(Vehicle):
-    """highway-env's kinematic bicycle with exact longitudinal integration and no reversing.
-
-    The action is highway-env's ``{"acceleration": m/s², "steering": rad}`` (highway-env frame:
-    + steering = to the right). See the module docstring for why ``step`` is overridden.
-    """
-
-    def __init__(self, road: Road, position, heading: float, speed: float, *, length_m: float, width_m: float,
-                 max_speed_mps: float, lane_width_m: float, n_lanes: int) -> None:
-        self.LENGTH = float(length_m)
-        self.WIDTH = float(width_m)
-        self.MAX_SPEED = float(max_speed_mps)
-        self._lane_width = float(lane_width_m)
-        self._n_lanes = int(n_lanes)
-        super().__init__(road, position, heading, speed)
-        self.diagonal = math.hypot(self.LENGTH, self.WIDTH)
-        self.color = (50, 200, 0)
-        self.last_accel_mps2 = 0.0
-
-    #: the tick's acceleration as breakpoints [(t_rel_s, a_mps2), ...] (linear in between) while
-    #: the brake builds up, else None (constant ``action["acceleration"]``); set by ``World.apply``
-    accel_profile: list[tuple[float, float]] | None = None
-
-    def step(self, dt: float) -> None:
-        a = float(self.action["acceleration"])
-        delta = float(self.action["steering"])
-        v0 = float(self.speed)
-        if self.accel_profile is not None:
-            dist, v1 = integrate_profile(v0, self.accel_profile)
-            v1 = min(v1, self.MAX_SPEED)
-        else:
-            if v0 + a * dt > self.MAX_SPEED:
-                a = (self.MAX_SPEED - v0) / dt
-            if v0 + a * dt < 0.0:
-                # stops within the tick: integrate only until standstill (no reversing)
-                t_stop = v0 / -a if a < 0 else 0.0
-                dist = v0 * t_stop + 0.5 * a * t_stop * t_stop
-                v1 = 0.0
-            else:
-                dist = v0 * dt + 0.5 * a * dt * dt
-                v1 = v0 + a * dt
-        beta = math.atan(0.5 * math.tan(delta))
-        dpsi = dist * math.sin(beta) / (0.5 * self.LENGTH)
-        mid = self.heading + 0.5 * dpsi + beta
-        # = position + dist * [cos, sin] element by element (one array instead of three)
-        px, py = self.position
-        self.position = np.array([px + dist * math.cos(mid), py + dist * math.sin(mid)])
-        self.heading += dpsi
-        self.speed = v1
-        self.last_accel_mps2 = (v1 - v0) / dt
-        lane = int(math.floor((self.position[1] + 0.5 * self._lane_width) / self._lane_width))
-        lane = min(max(lane, 0), self._n_lanes - 1)
-        self.lane_index = ("0", "1", lane)
-        self.lane = self.road.network.graph["0"]["1"][lane]
+def _straight_road(config: WorldConfig, start_x_m: float, seed: int) -> Road:
+    """The straight road (as highway-env's ``RoadNetwork.straight_road_network``, with our lane
+    width), from ``road_margin_m`` behind ``start_x_m`` to ``road_margin_m`` beyond the route end."""
+    w, n = config.lane_width_m, config.n_lanes
+    x0 = start_x_m - config.road_margin_m
+    length = config.route_length_m + 2 * config.road_margin_m
+    net = RoadNetwork()
+    for lane in range(n):
+        line_types = (
+            LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
+            LineType.CONTINUOUS_LINE if lane == n - 1 else LineType.NONE,
+        )
+        net.add_lane("0", "1", StraightLane([x0, lane * w], [x0 + length, lane * w], width=w, line_types=line_types,
+                                            speed_limit=config.vehicle.max_speed_mps))
+    return Road(network=net, np_random=np.random.RandomState(seed), record_history=False)
 
 
 @dataclass
@@ -540,13 +129,7 @@ class World:
 
     def __init__(self, config: WorldConfig, obstacles: Sequence[ObstacleSpec] = (), *, ego_lane: int = 0,
                  initial_speed_mps: float = 0.0, ego_x_m: float = 0.0, seed: int = 0) -> None:
-        if isinstance(ego_lane, bool) or not isinstance(ego_lane, (int, np.integer)) or not 0 <= ego_lane < config.n_lanes:
-            raise WorldError(f"ego_lane must be in [0, {config.n_lanes - 1}], got {ego_lane!r}")
-        _positive("initial_speed_mps", initial_speed_mps, allow_zero=True)
-        if initial_speed_mps > config.vehicle.max_speed_mps:
-            raise WorldError(
-                f"initial_speed_mps {initial_speed_mps!r} exceeds VehicleParams.max_speed_mps {config.vehicle.max_speed_mps!r}"
-            )
+        _check_start(config, ego_lane, initial_speed_mps)
         self.config = config
         self.t_s = 0.0
         self.tick = 0
@@ -558,36 +141,45 @@ class World:
         ids = [o.object_id for o in self.obstacles]
         if len(set(ids)) != len(ids):
             raise WorldError(f"obstacle object_id values must be unique, got {ids}")
+        self.road = _straight_road(config, self.start_x_m, seed)
+        self.ego = self._add_ego(ego_lane, initial_speed_mps)
+        self._he_obstacles: list[Obstacle] = [self._add_obstacle(spec) for spec in self.obstacles]
+        self._init_obstacle_state()
+        self.collided_ids: set[int] = set()
+        self.n_collisions = 0
+        self._next_frame_t = 0.0
+        self._control = Control()
+        self.brake = BrakeActuator(config.vehicle)
+        self._surface = None
+        self._lanes_cache: tuple[tuple, LaneEstimate] | None = None
+        # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
+        self._lane_sample_dx = np.arange(-config.lane_behind_m, config.lane_ahead_m + 1e-9, config.lane_sample_step_m)
+        self._boundary_y = config.road_left_y - np.arange(config.n_lanes + 1) * config.lane_width_m
 
-        w, n = config.lane_width_m, config.n_lanes
-        x0 = self.start_x_m - config.road_margin_m
-        length = config.route_length_m + 2 * config.road_margin_m
-        net = RoadNetwork()
-        for lane in range(n):  # as RoadNetwork.straight_road_network, with our lane width
-            line_types = (
-                LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
-                LineType.CONTINUOUS_LINE if lane == n - 1 else LineType.NONE,
-            )
-            net.add_lane("0", "1", StraightLane([x0, lane * w], [x0 + length, lane * w], width=w, line_types=line_types,
-                                                speed_limit=config.vehicle.max_speed_mps))
-        self.road = Road(network=net, np_random=np.random.RandomState(seed), record_history=False)
-        vp = config.vehicle
+    def _add_ego(self, ego_lane: int, initial_speed_mps: float) -> EgoVehicle:
+        """The ego centred in ``ego_lane`` with its sensor at ``start_x_m``, on the road."""
+        config, vp = self.config, self.config.vehicle
         center_x = self.start_x_m - self._x_offset
-        self.ego = EgoVehicle(self.road, [center_x, -config.lane_center_y(ego_lane)], 0.0, float(initial_speed_mps),
-                              length_m=vp.length_m, width_m=vp.width_m, max_speed_mps=vp.max_speed_mps,
-                              lane_width_m=w, n_lanes=n)
-        self.ego.check_collisions = False  # we detect contact ourselves (exact, no highway-env "impact" push)
-        self.road.vehicles.append(self.ego)
-        self._he_obstacles: list[Obstacle] = []
-        for spec in self.obstacles:
-            o = Obstacle(self.road, [spec.x_m, -spec.y_m], heading=-spec.yaw_rad)
-            o.LENGTH, o.WIDTH = spec.length_m, spec.width_m
-            o.diagonal = math.hypot(spec.length_m, spec.width_m)
-            o.check_collisions = False
-            o.height_m = spec.height_m  # our metadata: highway-env objects are 2D
-            o.object_id = spec.object_id
-            self.road.objects.append(o)
-            self._he_obstacles.append(o)
+        ego = EgoVehicle(self.road, [center_x, -config.lane_center_y(ego_lane)], 0.0, float(initial_speed_mps),
+                         length_m=vp.length_m, width_m=vp.width_m, max_speed_mps=vp.max_speed_mps,
+                         lane_width_m=config.lane_width_m, n_lanes=config.n_lanes)
+        ego.check_collisions = False  # we detect contact ourselves (exact, no highway-env "impact" push)
+        self.road.vehicles.append(ego)
+        return ego
+
+    def _add_obstacle(self, spec: ObstacleSpec) -> Obstacle:
+        """``spec`` as a highway-env :class:`Obstacle` on the road (drawn; our collision check)."""
+        o = Obstacle(self.road, [spec.x_m, -spec.y_m], heading=-spec.yaw_rad)
+        o.LENGTH, o.WIDTH = spec.length_m, spec.width_m
+        o.diagonal = math.hypot(spec.length_m, spec.width_m)
+        o.check_collisions = False
+        o.height_m = spec.height_m  # our metadata: highway-env objects are 2D
+        o.object_id = spec.object_id
+        self.road.objects.append(o)
+        return o
+
+    def _init_obstacle_state(self) -> None:
+        """The obstacles' per-tick state: corners, centres, bounding radii, velocities, reveal flags."""
         self._obstacle_corners = [o.corners() for o in self.obstacles]
         self._obstacle_centers = np.array([[o.x_m, o.y_m] for o in self.obstacles]).reshape(-1, 2)
         self._obstacle_radius = np.array([0.5 * math.hypot(o.length_m, o.width_m) for o in self.obstacles])
@@ -600,16 +192,6 @@ class World:
         #: object_id -> (t_s, sensor-to-footprint distance m) of the first frame that showed a
         #: hidden obstacle (the worst-case first detection's actual frame)
         self.first_frame_seen: dict[int, tuple[float, float]] = {}
-        self.collided_ids: set[int] = set()
-        self.n_collisions = 0
-        self._next_frame_t = 0.0
-        self._control = Control()
-        self.brake = BrakeActuator(vp)
-        self._surface = None
-        self._lanes_cache: tuple[tuple, LaneEstimate] | None = None
-        # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
-        self._lane_sample_dx = np.arange(-config.lane_behind_m, config.lane_ahead_m + 1e-9, config.lane_sample_step_m)
-        self._boundary_y = config.road_left_y - np.arange(config.n_lanes + 1) * config.lane_width_m
 
     # --- state --------------------------------------------------------------------------
     @property
@@ -630,7 +212,7 @@ class World:
     def ego_corners(self) -> np.ndarray:
         """(4, 2) ego footprint corners, world frame, m."""
         cx, cy = self.ego_center()
-        return _rect_corners(cx, cy, self.heading_rad, self.config.vehicle.length_m, self.config.vehicle.width_m)
+        return rect_corners(cx, cy, self.heading_rad, self.config.vehicle.length_m, self.config.vehicle.width_m)
 
     @property
     def progress_m(self) -> float:
@@ -853,7 +435,7 @@ class World:
             c = self._obstacle_centers[i] + self._obstacle_velocity[i] * dt
             self._obstacle_centers[i] = c
             o = self.obstacles[i]
-            self._obstacle_corners[i] = _rect_corners(float(c[0]), float(c[1]), o.yaw_rad, o.length_m, o.width_m)
+            self._obstacle_corners[i] = rect_corners(float(c[0]), float(c[1]), o.yaw_rad, o.length_m, o.width_m)
             self._he_obstacles[i].position = np.array([c[0], -c[1]])  # highway-env frame (drawing)
         if self._moving.size:
             self._obstacles_moved()
