@@ -31,9 +31,7 @@ from typing import Any
 
 from synsimplex.architectures import ARCHITECTURES
 from synsimplex.errors import Error
-
-INTERVENTION_LEVELS: tuple[str, ...] = ("none", "throttle_release", "brake", "speed_cap")
-BRANCHES: tuple[str, ...] = ("accepted", "recomputed", "fallback")
+from synsimplex.sim.episode_result import BRANCHES, INTERVENTION_LEVELS  # defined once (re-exported here)
 
 #: Table I row order (paper) extended with the S2M-only and both-links stacks.
 #: Table I order of the architectures (the registry's order)
@@ -71,12 +69,19 @@ def _number(record: Mapping, name: str, *, allow_none: bool = False) -> float | 
         if allow_none:
             return None
         raise MetricsError(f"record field {name!r} is missing (record {_where(record)})")
+    return _non_negative(record, repr(name), value, "a number", "finite and >= 0")
+
+
+def _non_negative(record: Mapping, label: str, value: Any, kind: str, bound: str) -> float:
+    """``value`` as a finite float >= 0, else MetricsError ``record field <label> must be <kind>``
+    (not a number) or ``... must be <bound>`` (out of range), naming the value and the record.
+    Unlike :func:`synsimplex.validation.check_real` it accepts numeric strings: runs.csv cells."""
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise MetricsError(f"record field {name!r} must be a number, got {value!r} (record {_where(record)})") from None
+        raise MetricsError(f"record field {label} must be {kind}, got {value!r} (record {_where(record)})") from None
     if not math.isfinite(number) or number < 0:
-        raise MetricsError(f"record field {name!r} must be finite and >= 0, got {value!r} (record {_where(record)})")
+        raise MetricsError(f"record field {label} must be {bound}, got {value!r} (record {_where(record)})")
     return number
 
 
@@ -98,13 +103,7 @@ def counts(record: Mapping, prefix: str) -> dict[str, float]:
         head = prefix + "_"
         items = ((k[len(head):], v) for k, v in record.items() if isinstance(k, str) and k.startswith(head))
     for name, value in items:
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise MetricsError(f"record field {prefix}.{name} must be a count, got {value!r} (record {_where(record)})") from None
-        if not math.isfinite(number) or number < 0:
-            raise MetricsError(f"record field {prefix}.{name} must be a count >= 0, got {value!r} (record {_where(record)})")
-        out[str(name)] = number
+        out[str(name)] = _non_negative(record, f"{prefix}.{name}", value, "a count", "a count >= 0")
     return out
 
 
