@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
+from synsimplex.sim import metrics
 from synsimplex.sim.metrics import MetricsError, counts, group_metrics, summarize
 
 
@@ -129,3 +131,25 @@ def test_occurred_share_from_flags_or_counts():
     assert m["occurred"]["throttle_release"] == pytest.approx(1 / 3)
     assert m["occurred"]["brake"] == pytest.approx(1 / 3)
     assert m["occurred"]["speed_cap"] == 0.0
+
+
+@pytest.mark.parametrize(
+    "record,message",
+    [
+        ({"time_s": "abc"}, "record field 'time_s' must be a number, got 'abc'"),
+        ({"time_s": -0.5}, "record field 'time_s' must be finite and >= 0, got -0.5"),
+        ({"interventions": {"brake": "x"}}, "record field interventions.brake must be a count, got 'x'"),
+        ({"interventions_brake": -1}, "record field interventions.brake must be a count >= 0, got -1"),
+        ({"branches": {"fallback": math.inf}}, "record field branches.fallback must be a count >= 0, got inf"),
+    ],
+)
+def test_number_and_count_errors_name_the_field_the_value_and_the_record(record, message):
+    """Numbers and counts share one check (metrics._non_negative); each keeps its own wording, and
+    a CSV cell ("3") still counts."""
+    row = {"experiment": "exp1", "architecture": "ml", "seed": 7, **record}
+    with pytest.raises(MetricsError, match=re.escape(f"{message} (record exp1/ml/7)")):
+        if "time_s" in record:
+            metrics._number(row, "time_s")
+        else:
+            counts(row, "interventions" if "interventions" in str(record) else "branches")
+    assert counts({"interventions_brake": "3"}, "interventions") == {"brake": 3.0}

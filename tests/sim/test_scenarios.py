@@ -232,3 +232,32 @@ def test_the_yaml_states_its_distributions():
     root = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
     raw = yaml.safe_load((root / "exp2_near_lane.yaml").read_text())
     assert raw["obstacles"][0]["inner_edge_offset_m"] == {"dist": "normal", "mean": 0.3, "std": 0.3, "low": -0.5, "high": 1.2}
+
+
+def test_support_validator_checks_every_value_a_distribution_gives_and_lets_none_pass():
+    from pydantic import ValidationError
+
+    from synsimplex.sim.distributions import FrozenModel, Number, support_validator
+
+    class Section(FrozenModel):
+        speed_mps: Number | None = None
+        _speed = support_validator("speed_mps", "section.speed_mps", lo=0.0, lo_open=True)
+
+    assert Section().speed_mps is None and Section(speed_mps=0.1).speed_mps == 0.1
+    with pytest.raises(ValidationError, match=re.escape("section.speed_mps must be > 0.0 for every value, but it can be -1.0")):
+        Section(speed_mps={"dist": "uniform", "low": -1.0, "high": 2.0})
+    with pytest.raises(ValidationError, match=re.escape("section.speed_mps must be > 0.0 for every value, but it can be 0.0")):
+        Section(speed_mps=0.0)  # the open bound itself
+
+
+def test_scenarios_and_their_draws_pickle_for_the_campaign_workers():
+    """The campaign's process pool (and Ray) ship ScenarioConfig / ScenarioInstance by pickle: the
+    classes' new homes (sim/scenario_config.py) must unpickle to equal objects."""
+    import pickle
+
+    from synsimplex.sim import scenario_config, scenarios
+
+    sc = load_scenario("exp2_near_lane", {"ego.cruise_speed_mps": "{dist: uniform, low: 21, high: 23}"})
+    inst = sc.sample(5)
+    assert scenarios.ScenarioConfig is scenario_config.ScenarioConfig
+    assert pickle.loads(pickle.dumps(sc)) == sc and pickle.loads(pickle.dumps(inst)) == inst
