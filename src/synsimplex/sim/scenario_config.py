@@ -34,7 +34,7 @@ class ScenarioError(Error, ValueError):
 
 
 class ScenarioConfig(FrozenModel):
-    """One scenario (see the module docstring and docs/simulator.md)."""
+    """One scenario (see :mod:`synsimplex.sim.scenarios` and docs/simulator.md)."""
 
     name: str
     experiment: str

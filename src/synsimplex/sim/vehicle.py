@@ -133,7 +133,7 @@ class EgoVehicle(Vehicle):
     """highway-env's kinematic bicycle with exact longitudinal integration and no reversing.
 
     The action is highway-env's ``{"acceleration": m/s², "steering": rad}`` (highway-env frame:
-    + steering = to the right). See the module docstring (:mod:`synsimplex.sim.vehicle`) for why ``step`` is overridden.
+    + steering = to the right). The module docstring says why ``step`` is overridden.
     """
 
     def __init__(self, road: Road, position, heading: float, speed: float, *, length_m: float, width_m: float,
