@@ -13,8 +13,19 @@ from hypothesis import strategies as st
 
 from synsimplex.lidar import detectability as D
 from synsimplex.lidar.detectability import DetectabilityError
+from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.raycast import facing_box
 from synsimplex.lidar.sensors import LidarSpec, get_sensor
+
+# the analysis is about a detector: its parameters are one DetectorConfig
+VERIFIED = DetectorConfig(ground_method="verified")
+SMOOTHED = DetectorConfig(ground_method="smoothed")
+#: VOD's one-column rule: any cluster (one pixel) counts
+ANY_CLUSTER = DetectorConfig(min_cluster_size=1)
+
+
+def _cfg(**fields) -> DetectorConfig:
+    return DetectorConfig(**fields)
 
 # stated tolerance of the Waymo cross-check: our LP bound vs the public VOD fit on 10–75 m
 WAYMO_LINE_TOL_M = 0.08
@@ -65,24 +76,25 @@ def test_required_height_by_hand(toy):
         z_second = H - x * math.tan((0.1, 0.0, -1)[g]) if g < 2 else math.inf
         alpha = math.atan2(z_first, x - rg[g])
         expect = z_first if alpha >= thr else z_second
-        got = float(D.required_height(toy, x, width_m=None, min_points=0))
+        got = float(D.required_height(toy, x, width_m=None, config=ANY_CLUSTER))
         # the analysed window is widened by 1 mm (float32 safety); away from a switch point the
         # value is the hit height at x + 1 mm at most
         assert got == pytest.approx(expect, abs=2e-3), x
         assert got >= expect - 1e-12
     # nearer than the first ground return: not covered
-    assert np.isinf(D.required_height(toy, 6.0, width_m=None, min_points=0))
+    assert np.isinf(D.required_height(toy, 6.0, width_m=None, config=ANY_CLUSTER))
     # 3 rows in one column at 8 m: the face rows -0.2, -0.1, 0 rad (α = 13.9° ≥ 10°), so the top
     # must reach the 0-rad beam at the sensor height; a 4th row does not exist
-    assert float(D.required_height(toy, 8.0, width_m=None, min_points=3)) == pytest.approx(2.0, abs=1e-9)
-    assert np.isinf(D.required_height(toy, 8.0, width_m=None, min_points=4))
+    assert float(D.required_height(toy, 8.0, width_m=None, config=_cfg(min_cluster_size=3))) == pytest.approx(2.0, abs=1e-9)
+    assert np.isinf(D.required_height(toy, 8.0, width_m=None, config=_cfg(min_cluster_size=4)))
 
 
 def test_matches_the_vod_rule_on_waymo(waymo):
     # VOD models the noise-free column scan: the verified rule
-    x = np.arange(D.coverage_start(waymo, "verified") + 0.005, 74.0, 0.0137)
+    x = np.arange(D.coverage_start(waymo, config=VERIFIED) + 0.005, 74.0, 0.0137)
     for thr in (0.01, 5.0, 10.0):
-        ours = D.required_height(waymo, x, ground_angle_deg=thr, width_m=None, min_points=0, ground_method="verified")
+        cfg = _cfg(ground_angle_deg=thr, min_cluster_size=1, ground_method="verified")
+        ours = D.required_height(waymo, x, config=cfg, width_m=None)
         vod = np.array([_vod_rule(waymo, xi, math.radians(thr)) for xi in x])
         assert np.all(ours >= vod - 1e-12)
         same = np.isclose(ours, vod, atol=2e-3)
@@ -92,9 +104,9 @@ def test_matches_the_vod_rule_on_waymo(waymo):
 
 def test_gap_differs_from_vod_only_where_the_ground_return_is_out_of_range(waymo):
     gap, thr = 0.271, math.radians(5.0)
-    x = np.arange(D.coverage_start(waymo, "verified") + 0.005, 74.0, 0.0213)
-    ours = D.required_height(waymo, x, ground_angle_deg=5.0, gap_m=gap, width_m=None, min_points=0,
-                             ground_method="verified")
+    x = np.arange(D.coverage_start(waymo, config=VERIFIED) + 0.005, 74.0, 0.0213)
+    cfg = _cfg(ground_angle_deg=5.0, min_cluster_size=1, ground_method="verified")
+    ours = D.required_height(waymo, x, config=cfg, gap_m=gap, width_m=None)
     vod = np.array([_vod_rule(waymo, xi, thr, gap) for xi in x])
     lower = ours < vod - 1e-9
     assert lower.any()
@@ -109,12 +121,13 @@ def test_gap_differs_from_vod_only_where_the_ground_return_is_out_of_range(waymo
 
 @pytest.mark.parametrize("case, gap", [("simple", 0.0), ("gap_0p271m", 0.271)])
 @pytest.mark.parametrize("thr, key", [(0.01, "alpha_0.01deg"), (5.0, "alpha_5deg"), (10.0, "alpha_10deg")])
-@pytest.mark.parametrize("width, min_points", [(None, 0), (1.8, 10)])
+@pytest.mark.parametrize("width, min_points", [(None, 1), (1.8, 10)])
 def test_waymo_reference_lines(waymo, waymo_reference, case, gap, thr, key, width, min_points):
     k_ref, b_ref = waymo_reference[case][key]
-    kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=width, min_points=min_points, ground_method="verified")
-    line = D.safe_line(waymo, D.coverage_start(waymo, "verified"), 74.9, **kw)
-    x = np.arange(D.coverage_start(waymo, "verified"), 74.9, 0.003)
+    cfg = _cfg(ground_angle_deg=thr, min_cluster_size=min_points, ground_method="verified")
+    kw = dict(config=cfg, gap_m=gap, width_m=width)
+    line = D.safe_line(waymo, D.coverage_start(waymo, config=VERIFIED), 74.9, **kw)
+    x = np.arange(D.coverage_start(waymo, config=VERIFIED), 74.9, 0.003)
     h = D.required_height(waymo, x, **kw)
     assert np.all(line.height(x) >= h)
     # VOD reports body height (top − gap); ours is top above ground
@@ -126,7 +139,7 @@ def test_waymo_reference_lines(waymo, waymo_reference, case, gap, thr, key, widt
 def test_the_public_waymo_line_is_not_a_bound(waymo, waymo_reference):
     k_ref, b_ref = waymo_reference["simple"]["alpha_10deg"]
     x = np.arange(10.0, 74.9, 0.002)
-    h = D.required_height(waymo, x, width_m=None, min_points=0, ground_method="verified")
+    h = D.required_height(waymo, x, width_m=None, config=_cfg(min_cluster_size=1, ground_method="verified"))
     excess = h - (k_ref * x + b_ref)
     assert excess.max() > 0.003  # docs/design.md: "rises above it by up to ~6 mm near 24 m"
 
@@ -135,10 +148,10 @@ def test_the_public_waymo_line_is_not_a_bound(waymo, waymo_reference):
 @pytest.mark.parametrize("method", ["verified", "smoothed"])
 def test_safe_line_bounds_h_req_between_grid_points(name, method):
     spec = get_sensor(name)
-    line = D.safe_line(spec, ground_method=method)
+    line = D.safe_line(spec, config=_cfg(ground_method=method))
     x = np.random.default_rng(3).uniform(line.x_min_m, line.x_max_m, 5000)
     x = np.concatenate((x, np.arange(line.x_min_m, line.x_max_m, 0.0037)))
-    h = D.required_height(spec, x, ground_method=method)
+    h = D.required_height(spec, x, config=_cfg(ground_method=method))
     assert np.all(np.isfinite(h))
     assert np.all(line.height(x) >= h)
     assert 0 <= line.mean_gap_m <= line.max_gap_m
@@ -167,9 +180,9 @@ def _hdl64_line(w: float):
 def test_cell_bounds_bound_dense_samples(name, method):
     spec = get_sensor(name)
     nodes = np.arange(3.2, 29.0, 0.05)
-    u = D._cell_bounds(spec, nodes, 10.0, method, 0.0, 1.8, 10, 10.0)
+    u = D._cell_bounds(spec, nodes, _cfg(ground_method=method), 0.0, 1.8)
     fine = np.linspace(0, 1, 41)[None, :] * 0.05 + nodes[:-1, None]
-    h = D.required_height(spec, fine, ground_method=method)
+    h = D.required_height(spec, fine, config=_cfg(ground_method=method))
     assert np.all(h.max(axis=1) <= u + 1e-12)
 
 
@@ -227,20 +240,20 @@ def test_min_width_and_rows():
     # a narrow obstacle far away needs more rows: h_req grows, and the one-column curve is below
     h_narrow = D.required_height(spec, 60.0, width_m=0.5)
     h_wide = D.required_height(spec, 60.0, width_m=2.5)
-    assert h_narrow > h_wide >= D.required_height(spec, 60.0, width_m=None, min_points=0)
+    assert h_narrow > h_wide >= D.required_height(spec, 60.0, width_m=None, config=ANY_CLUSTER)
 
 
 def test_smoothed_is_one_beam_higher_and_gap_adds_clearance():
     spec = get_sensor("hdl32")
     x = np.arange(4.0, 28.0, 0.01)
-    hv = D.required_height(spec, x, ground_method="verified")
-    hs = D.required_height(spec, x, ground_method="smoothed")
+    hv = D.required_height(spec, x, config=VERIFIED)
+    hs = D.required_height(spec, x, config=SMOOTHED)
     fin = np.isfinite(hs)
     assert np.all(hs[fin] > hv[fin])
     hg = D.required_height(spec, x, gap_m=0.3)
     assert np.all(hg[np.isfinite(hg)] >= 0.3)
     # stricter ground threshold → more faces swallowed → never lower
-    assert np.all(D.required_height(spec, x, ground_angle_deg=20.0) >= hv - 1e-12)
+    assert np.all(D.required_height(spec, x, config=_cfg(ground_angle_deg=20.0)) >= hv - 1e-12)
 
 
 def test_box_required_height_matches_canonical_curve():
@@ -258,7 +271,7 @@ def test_box_required_height_matches_canonical_curve():
     n = math.ceil(span / spec.azimuth_resolution_rad) - 1
     m = int(D.rows_needed(n, 10))
     rho = np.linspace(math.hypot(10, 1.1), math.hypot(10, 2.9), 4001)
-    per_column = D.required_height(spec, rho, width_m=None, min_points=m)
+    per_column = D.required_height(spec, rho, width_m=None, config=_cfg(min_cluster_size=m))
     assert per_column.max() <= got <= per_column.max() + 0.1  # + the shared-row (connectivity) rule
 
 
@@ -318,13 +331,9 @@ def test_v_max_safe_errors(args, kwargs, field):
     [
         (dict(x_m=-1.0), "x_m"),
         (dict(x_m=float("nan")), "x_m"),
-        (dict(x_m=10.0, ground_angle_deg=0.0), "ground_angle_deg"),
-        (dict(x_m=10.0, ground_angle_deg=95.0), "ground_angle_deg"),
-        (dict(x_m=10.0, ground_method="bfs"), "ground_method"),
         (dict(x_m=10.0, gap_m=-0.1), "gap_m"),
         (dict(x_m=10.0, width_m=0.0), "width_m"),
-        (dict(x_m=10.0, min_points=-1), "min_points"),
-        (dict(x_m=10.0, min_points=2.5), "min_points"),
+        (dict(x_m=10.0, config={"ground_method": "verified"}), "config must be a DetectorConfig"),
     ],
 )
 def test_required_height_errors(kwargs, field):
@@ -332,6 +341,26 @@ def test_required_height_errors(kwargs, field):
     x = kwargs.pop("x_m")
     with pytest.raises(DetectabilityError, match=field):
         D.required_height(spec, x, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "legacy, field",
+    [
+        (dict(ground_angle_deg=0.0), "ground_angle_deg must be in"),
+        (dict(ground_angle_deg=95.0), "ground_angle_deg must be in"),
+        (dict(ground_angle_deg=True), "ground_angle_deg must be a number"),
+        (dict(ground_method="bfs"), "ground_method must be one of"),
+        (dict(min_points=-1), "min_points must be an integer >= 0"),
+        (dict(min_points=2.5), "min_points must be an integer >= 0"),
+        (dict(beta_deg=float("nan")), "beta_deg must be finite"),
+    ],
+)
+def test_old_keywords_keep_their_messages(legacy, field):
+    # the deprecated keyword path checks each keyword with the message it always had
+    with pytest.raises(DetectabilityError, match=field):
+        D.required_height(get_sensor("hdl32"), 10.0, **legacy)
+    with pytest.raises(DetectabilityError, match=field):
+        D.analysis_config(**legacy)
 
 
 def test_safe_line_errors():
@@ -378,7 +407,7 @@ def test_cli_options_and_human_output(capsys, tmp_path):
     assert main(args) == 0
     doc = json.loads(capsys.readouterr().out)
     spec = get_sensor("hdl64", mount_height_m=1.9)
-    kw = dict(ground_angle_deg=5.0, width_m=1.0, min_points=5, gap_m=0.2)
+    kw = dict(config=_cfg(ground_angle_deg=5.0, min_cluster_size=5), width_m=1.0, gap_m=0.2)
     line = D.safe_line(spec, 6.0, 40.0, **kw)
     assert (doc["x_min"], doc["x_max"]) == (6.0, 40.0) and doc["k"] == pytest.approx(line.k)
     assert doc["v_max_safe"] == pytest.approx(D.v_max_safe(spec, 0.8, 6.0, 0.05, **kw).v_max_mps)
@@ -437,7 +466,73 @@ def test_config_gives_the_same_analysis_as_the_old_keywords():
         v_old = D.v_max_safe(spec, 1.0, 7.0, 0.01, ground_method="verified", ground_angle_deg=8.0, min_points=6,
                              beta_deg=9.0)
     assert D.v_max_safe(spec, 1.0, 7.0, 0.01, config=cfg).v_max_mps == v_old.v_max_mps
-    assert D.coverage_start(spec, config=DetectorConfig(ground_method="smoothed")) == D.coverage_start(spec, "smoothed")
+    with pytest.warns(DeprecationWarning, match=r"coverage_start\(ground_method"):  # the old positional method
+        old_start = D.coverage_start(spec, "smoothed")
+    assert D.coverage_start(spec, config=DetectorConfig(ground_method="smoothed")) == old_start
+
+
+_OLD = dict(ground_angle_deg=8.0, ground_method="verified", beta_deg=9.0, min_points=6)
+_NEW = DetectorConfig(ground_angle_deg=8.0, ground_method="verified", beta_deg=9.0, min_cluster_size=6)
+_BOX = facing_box(1.84, 0.0, 12.0, 0.5, 4.0, 1.8, 1.2, gap_m=0.1)
+#: every public analysis function that takes the detector, called with (spec, config keywords)
+_CALLS = {
+    "required_height": lambda s, **c: D.required_height(s, np.linspace(4.0, 30.0, 40), **c).tolist(),
+    "face_required_height": lambda s, **c: D.face_required_height(s, 10.0, 10.5, 12, **c),
+    "box_required_height": lambda s, **c: D.box_required_height(s, _BOX, **c),
+    "coverage_start": lambda s, **c: D.coverage_start(s, **c),
+    "safe_line": lambda s, **c: D.safe_line(s, **c).to_dict(),
+    "safe_lines": lambda s, **c: [p.to_dict() for p in D.safe_lines(s, pieces=2, **c)],
+    "line_range": lambda s, **c: D.line_range(s, **c),
+    "detection_range": lambda s, **c: D.detection_range(s, 0.8, **c),
+    "detection_distance": lambda s, **c: D.detection_distance(s, 0.8, **c),
+    "v_max_safe": lambda s, **c: D.v_max_safe(s, 1.0, 7.0, 0.01, **c).terms,
+}
+
+
+@pytest.mark.parametrize("name", sorted(_CALLS))
+def test_old_keywords_become_one_config_with_one_warning(name):
+    import warnings
+
+    spec = get_sensor("hdl32")
+    with warnings.catch_warnings(record=True) as old_warnings:
+        warnings.simplefilter("always")
+        old = _CALLS[name](spec, **_OLD)
+    # one warning at the caller's call, none from the analysis' own nested calls
+    assert [w.category for w in old_warnings] == [DeprecationWarning], [str(w.message) for w in old_warnings]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _CALLS[name](spec, config=_NEW) == old
+        # the keywords changed the analysis (not silently dropped): the defaults give another answer
+        assert name == "coverage_start" or _CALLS[name](spec, config=DetectorConfig()) != old
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(min_value=0, max_value=40), width=st.sampled_from([None, 1.8]))
+def test_old_min_points_zero_is_the_any_cluster_config(n, width):
+    # a cluster has one pixel or more: min_points 0 and 1 are one analysis, min_cluster_size=max(1, n)
+    spec = get_sensor("hdl64")
+    cfg = D.analysis_config(min_points=n)
+    assert cfg.min_cluster_size == max(1, n)
+    x = np.array([5.0, 12.0, 30.0])
+    with pytest.warns(DeprecationWarning):
+        old = D.required_height(spec, x, width_m=width, min_points=n)
+    np.testing.assert_array_equal(old, D.required_height(spec, x, width_m=width, config=cfg))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    key=st.sampled_from(["ground_angle_deg", "beta_deg", "min_points", "ground_method"]),
+    value=st.one_of(st.booleans(), st.text(max_size=4), st.just(float("nan")), st.floats(max_value=0.0),
+                    st.floats(min_value=90.0, allow_infinity=True), st.integers(max_value=-1)),
+)
+def test_analysis_config_names_the_keyword_and_value(key, value):
+    if key == "ground_method" and value in D.METHODS:
+        return
+    if key == "min_points" and isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+        return
+    with pytest.raises(DetectabilityError, match=key) as exc:
+        D.analysis_config(**{key: value})
+    assert repr(value) in str(exc.value) or "nan" in str(exc.value)
 
 
 def test_config_and_old_keywords_together_are_refused():

@@ -21,9 +21,9 @@ more face row, so its analysis starts one beam higher (docs/design.md item 2) �
 sweep found faces it floods entirely, only from the second ground return and (for boxes) only for
 faces centred on their line of sight; that envelope is empirical, the ``verified`` one is derived.
 
-**Cluster rule.** Depth clustering keeps clusters of ≥ ``min_points`` pixels. A face of width w
-whose nearest point is at distance x, perpendicular to the line of sight through its centre,
-spans the angle 2·atan(w / 2x); an open angular interval of that length contains at least
+**Cluster rule.** Depth clustering keeps clusters of ≥ ``min_points`` pixels (the config's
+``min_cluster_size``). A face of width w whose nearest point is at distance x, perpendicular to
+the line of sight through its centre, spans the angle 2·atan(w / 2x); an open angular interval of that length contains at least
 ``n = ceil(2·atan(w/2x) / Δφ) − 1`` column centres wherever the face sits (docs/design.md quotes
 ``2·floor(atan(w/2x)/Δφ) + 1``, which assumes a column centred on the face and over-counts by one
 for unlucky alignments). Each such column needs ``m = ceil(min_points / n)`` non-ground face rows.
@@ -45,9 +45,17 @@ Heights are **top above the ground** (m), also in the ``gap`` case (VOD reports 
 top − gap; ``docs/detectability.md`` compares like with like). Where no guarantee holds (nearer
 than the first ground return, beyond range, too few beams or columns left) the value is ``inf``.
 
+**Parameters.** Every analysis function takes the detector it is about as one
+:class:`~synsimplex.lidar.pipeline.DetectorConfig` (``config=``: ground angle and method, β,
+``min_cluster_size``; default ``DetectorConfig()``), plus the sensor spec and the obstacle model
+(``gap_m``, ``width_m``) and its own arguments. The old keywords (``ground_angle_deg``,
+``ground_method``, ``beta_deg``, ``min_points``) still work with a ``DeprecationWarning``; they
+become a DetectorConfig in one place, :func:`~synsimplex.lidar.detectability_args.resolve_config`
+(:func:`analysis_config` builds one from those names with their checks).
+
 **Where it lives.** This module is the public entry point and re-exports every name:
 ``detectability_args`` (constants, :class:`DetectabilityError`, argument checks, the ``config=``
-adapter), ``detectability_curve`` (column counts, h_req of a face / box, the near limit),
+resolution), ``detectability_curve`` (column counts, h_req of a face / box, the near limit),
 ``detectability_line`` (cell bounds, safe lines, d_det), ``detectability_speed`` (v_max_safe) and
 ``detectability_sweep`` (the ray-cast check of the guarantee).
 """
@@ -67,8 +75,8 @@ from synsimplex.lidar.column_model import (  # noqa: F401 - re-exported for the 
 )
 from synsimplex.lidar.detectability_args import (  # noqa: F401 - re-exported: one import path
     DEFAULT_FRONT_OVERHANG_M, DETECTOR_KEYWORDS, GRID_STEP_M, LINE_RANGE_MARGIN_M, METHODS,
-    PS_MARGIN, SMOOTHED_CENTRE_TOL, DetectabilityError, GroundMethod, _check_common, _config_kwargs,
-    _distances, _IN_ANALYSIS, _number, _params, accepts_detector_config,
+    PS_MARGIN, SMOOTHED_CENTRE_TOL, DetectabilityError, GroundMethod, _check_common, _distances, _number,
+    _params, accepts_detector_config, analysis_config, resolve_config,
 )
 from synsimplex.lidar.detectability_curve import (  # noqa: F401
     _face_window, _incidence_ok, _rows_at, box_required_height, column_count, coverage_start,
@@ -87,6 +95,7 @@ __all__ = [
     "PS_MARGIN",
     "SafeLine",
     "SafeSpeed",
+    "analysis_config",
     "box_required_height",
     "column_count",
     "coverage_start",

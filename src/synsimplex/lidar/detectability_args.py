@@ -1,6 +1,8 @@
 """Shared parts of the detectability analysis: its constants, its error type, the argument checks
-and the ``config=`` adapter that lets every analysis function take the detector's
-:class:`~synsimplex.lidar.pipeline.DetectorConfig`.
+and the one parameter object of the detector it analyses: every analysis function takes the
+detector's :class:`~synsimplex.lidar.pipeline.DetectorConfig` as ``config=``
+(:func:`accepts_detector_config`; the old keyword bundle is a deprecated path resolved in
+:func:`resolve_config`).
 
 docs/design.md §"LiDAR safety perception" ("Detectability"); the model is described in
 :mod:`synsimplex.lidar.detectability` and ``docs/detectability.md``.
@@ -8,7 +10,6 @@ docs/design.md §"LiDAR safety perception" ("Detectability"); the model is descr
 
 from __future__ import annotations
 
-import contextvars
 import functools
 import inspect
 import math
@@ -19,7 +20,9 @@ import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.lidar.column_model import NOISE_AWARE_TOL_M
+from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_integer, is_real
 
 GroundMethod = Literal["verified", "smoothed", "noise_aware"]
 METHODS = ("verified", "smoothed", "noise_aware")
@@ -41,59 +44,87 @@ class DetectabilityError(Error, ValueError):
 
 
 # --------------------------------------------------------------------------------------------
-# validation
-#: analysis keyword ← DetectorConfig field (the detector's own names)
+# the detector's parameters: one DetectorConfig
+#: the old analysis keyword ← the DetectorConfig field it stood for (the detector's own names)
 DETECTOR_KEYWORDS = {"ground_angle_deg": "ground_angle_deg", "ground_method": "ground_method",
                      "beta_deg": "beta_deg", "min_points": "min_cluster_size"}
-_IN_ANALYSIS = contextvars.ContextVar("synsimplex_detectability_nested", default=False)
 
 
-def accepts_detector_config(fn):
-    """Let an analysis function take the detector's :class:`~synsimplex.lidar.pipeline.DetectorConfig`
-    as ``config=`` (its ground angle, ground method, β threshold and minimum cluster size), so the
-    analysis cannot drift from the detector it is about. The old keywords (``ground_angle_deg``,
-    ``ground_method``, ``beta_deg``, ``min_points``) still work and raise a ``DeprecationWarning``
-    at the outermost call; passing both is an error naming the keywords."""
-    params = inspect.signature(fn).parameters
-    open_kw = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-    names = [k for k in DETECTOR_KEYWORDS if open_kw or k in params]
+def analysis_config(
+    ground_angle_deg: object = 10.0,
+    ground_method: object = "noise_aware",
+    beta_deg: object = 10.0,
+    min_points: object = 10,
+) -> DetectorConfig:
+    """The :class:`~synsimplex.lidar.pipeline.DetectorConfig` of the analysis' old keyword names,
+    checked with their messages (:class:`DetectabilityError` naming the keyword and the value).
 
-    @functools.wraps(fn)
-    def wrapper(*args: Any, config: Any = None, **kw: Any) -> Any:
-        outer = not _IN_ANALYSIS.get()
-        if config is not None:
-            _config_kwargs(fn.__name__, config, names, kw)
-        elif outer and any(k in kw for k in DETECTOR_KEYWORDS):
-            given = ", ".join(k for k in DETECTOR_KEYWORDS if k in kw)
-            warnings.warn(f"{fn.__name__}({given}=…) is deprecated: pass the detector's DetectorConfig as config=",
-                          DeprecationWarning, stacklevel=2)
-        token = _IN_ANALYSIS.set(True)
-        try:
-            return fn(*args, **kw)
-        finally:
-            _IN_ANALYSIS.reset(token)
-
-    return wrapper
+    ``min_points`` may be 0 (VOD's "any cluster"): a cluster has one pixel or more, so the analysis
+    of 0 is that of 1 and the config holds ``min_cluster_size=1``.
+    """
+    thr = _number("ground_angle_deg", ground_angle_deg)
+    if not 0.0 < thr < 90.0:
+        raise DetectabilityError(f"ground_angle_deg must be in (0, 90) degrees, got {ground_angle_deg!r}")
+    if ground_method not in METHODS:
+        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+    if not is_integer(min_points) or min_points < 0:
+        raise DetectabilityError(f"min_points must be an integer >= 0, got {min_points!r}")
+    b = _number("beta_deg", beta_deg)
+    if not 0.0 < b < 90.0:
+        raise DetectabilityError(f"beta_deg must be in (0, 90) degrees, got {beta_deg!r}")
+    return DetectorConfig(ground_angle_deg=thr, ground_method=ground_method, beta_deg=b,
+                          min_cluster_size=max(1, int(min_points)))
 
 
-def _config_kwargs(fname: str, config: Any, names: list[str], kw: dict) -> None:
-    from synsimplex.lidar.pipeline import DetectorConfig
-
+def resolve_config(fname: str, config: object, legacy: dict[str, Any]) -> DetectorConfig:
+    """The one place an analysis function's detector parameters are decided: ``config`` (a
+    :class:`~synsimplex.lidar.pipeline.DetectorConfig`; None = its defaults) or, deprecated, the
+    old keywords in ``legacy`` (:data:`DETECTOR_KEYWORDS`) turned into one by
+    :func:`analysis_config`. Both at once is an error naming the keywords; so is a
+    ``noise_aware`` config with another ground tolerance than the analysis models."""
+    if isinstance(config, str):  # the old positional ground method: coverage_start(spec, "verified")
+        config, legacy = None, {**legacy, "ground_method": config}
+    if legacy and config is not None:
+        raise DetectabilityError(f"{fname}: pass config= or {', '.join(k for k in DETECTOR_KEYWORDS if k in legacy)}, not both")
+    if legacy:
+        config = analysis_config(**legacy)
+    elif config is None:
+        config = DetectorConfig()
     if not isinstance(config, DetectorConfig):
         raise DetectabilityError(f"{fname} config must be a DetectorConfig, got {type(config).__name__}")
-    clash = [k for k in DETECTOR_KEYWORDS if k in kw]
-    if clash:
-        raise DetectabilityError(f"{fname}: pass config= or {', '.join(clash)}, not both")
     if config.ground_method == "noise_aware" and config.lowest_ground_tol_m != NOISE_AWARE_TOL_M:
         raise DetectabilityError(
             f"{fname}: the noise_aware analysis is for lowest_ground_tol_m = {NOISE_AWARE_TOL_M} m, "
             f"the config has {config.lowest_ground_tol_m!r}"
         )
-    kw.update({k: getattr(config, DETECTOR_KEYWORDS[k]) for k in names})
+    return config
+
+
+def accepts_detector_config(fn):
+    """Give an analysis function its detector parameters as one resolved ``config``
+    (:func:`resolve_config`), so the analysis cannot drift from the detector it is about. The old
+    keywords (``ground_angle_deg``, ``ground_method``, ``beta_deg``, ``min_points``) still work:
+    they raise a ``DeprecationWarning`` and become a DetectorConfig in that one place."""
+
+    signature = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kw: Any) -> Any:
+        legacy = {k: kw.pop(k) for k in DETECTOR_KEYWORDS if k in kw}
+        call = signature.bind(*args, **kw)
+        config = call.arguments.get("config")
+        call.arguments["config"] = resolve_config(fn.__name__, config, legacy)
+        if legacy or isinstance(config, str):
+            given = ", ".join(k for k in DETECTOR_KEYWORDS if k in legacy) or "ground_method"
+            warnings.warn(f"{fn.__name__}({given}=…) is deprecated: pass the detector's DetectorConfig as config=",
+                          DeprecationWarning, stacklevel=2)
+        return fn(*call.args, **call.kwargs)
+
+    return wrapper
 
 
 def _number(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if not is_real(value):
         raise DetectabilityError(f"{name} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
@@ -101,22 +132,11 @@ def _number(name: str, value: object) -> float:
     return v
 
 
-def _check_common(
-    spec: LidarSpec,
-    ground_angle_deg: float,
-    ground_method: str,
-    gap_m: float,
-    width_m: float | None,
-    min_points: int,
-    beta_deg: float,
-) -> None:
+def _check_common(spec: LidarSpec, gap_m: float, width_m: float | None) -> None:
+    """The sensor and the obstacle model (its ground clearance and face width, m) of an analysis
+    call; the detector's parameters are checked by :func:`resolve_config`."""
     if not isinstance(spec, LidarSpec):
         raise DetectabilityError(f"spec must be a LidarSpec, got {type(spec).__name__}")
-    thr = _number("ground_angle_deg", ground_angle_deg)
-    if not 0.0 < thr < 90.0:
-        raise DetectabilityError(f"ground_angle_deg must be in (0, 90) degrees, got {ground_angle_deg!r}")
-    if ground_method not in METHODS:
-        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
     g = _number("gap_m", gap_m)
     if g < 0:
         raise DetectabilityError(f"gap_m must be >= 0 m, got {gap_m!r}")
@@ -124,11 +144,6 @@ def _check_common(
         w = _number("width_m", width_m)
         if w <= 0:
             raise DetectabilityError(f"width_m must be > 0 m (or None for the one-column model), got {width_m!r}")
-    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 0:
-        raise DetectabilityError(f"min_points must be an integer >= 0, got {min_points!r}")
-    b = _number("beta_deg", beta_deg)
-    if not 0.0 < b < 90.0:
-        raise DetectabilityError(f"beta_deg must be in (0, 90) degrees, got {beta_deg!r}")
 
 
 def _distances(name: str, x: object) -> np.ndarray:
@@ -145,14 +160,16 @@ def _distances(name: str, x: object) -> np.ndarray:
     return arr
 
 
-def _params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg) -> dict:
+def _params(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: float | None) -> dict:
+    """The analysis parameters as reported in :class:`SafeLine` / :class:`SafeSpeed` (the old
+    keyword names: ``min_points`` is the config's ``min_cluster_size``)."""
     return {
         "sensor": spec.name,
         "mount_height_m": spec.mount_height_m,
-        "ground_angle_deg": float(ground_angle_deg),
-        "ground_method": ground_method,
+        "ground_angle_deg": float(config.ground_angle_deg),
+        "ground_method": config.ground_method,
         "gap_m": float(gap_m),
         "width_m": None if width_m is None else float(width_m),
-        "min_points": int(min_points),
-        "beta_deg": float(beta_deg),
+        "min_points": int(config.min_cluster_size),
+        "beta_deg": float(config.beta_deg),
     }

@@ -25,7 +25,9 @@ from synsimplex.lidar.detectability_args import (
     accepts_detector_config,
 )
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_integer
 
 
 # --------------------------------------------------------------------------------------------
@@ -61,9 +63,9 @@ def min_width(spec: LidarSpec, x_m: object, rows: int, min_points: int = 10) -> 
     column reach ``min_points`` pixels: w = 2x·tan(n·Δφ / 2) with n = ceil(min_points / rows)
     guaranteed columns (see :func:`column_count`; docs/design.md item 3). inf when impossible."""
     x = _distances("x_m", x_m)
-    if isinstance(rows, bool) or not isinstance(rows, (int, np.integer)) or rows < 1:
+    if not is_integer(rows) or rows < 1:
         raise DetectabilityError(f"rows must be an integer >= 1, got {rows!r}")
-    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 0:
+    if not is_integer(min_points) or min_points < 0:
         raise DetectabilityError(f"min_points must be an integer >= 0, got {min_points!r}")
     n_req = max(1, -(-int(min_points) // int(rows)))
     # ceil(span/Δφ) − 1 ≥ n_req  ⇔  span > n_req·Δφ
@@ -100,12 +102,9 @@ def required_height(
     spec: LidarSpec,
     x_m: object,
     *,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
+    config: DetectorConfig | None = None,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
-    min_points: int = 10,
-    beta_deg: float = 10.0,
 ) -> np.ndarray:
     """Required obstacle height h_req(x): top above the ground (m) that guarantees detection.
 
@@ -113,33 +112,32 @@ def required_height(
     guarantee true". An obstacle whose vertical face (width ``width_m``, perpendicular to the line
     of sight through its centre, bottom ``gap_m`` above flat ground) has its nearest point at
     horizontal distance x (m) from the sensor and its top at h ≥ h_req(x) is one cluster of
-    ≥ ``min_points`` pixels for the detector with these thresholds. ``width_m=None`` is VOD's
-    one-column model (``max(1, min_points)`` rows in one column; with ``min_points=0`` it is
+    ≥ ``config.min_cluster_size`` pixels for the detector ``config``. ``width_m=None`` is VOD's
+    one-column model (``min_cluster_size`` rows in one column; with ``min_cluster_size=1`` it is
     exactly VOD's "second / third beam" rule). inf where nothing is guaranteed.
 
     Args:
         spec: sensor (its mount height is H).
         x_m: distances, m (> 0), any shape.
-        ground_angle_deg: ground-removal threshold θ, degrees.
-        ground_method: ``"verified"`` or ``"smoothed"`` (one beam higher, covered from the second
-            ground return; an empirical envelope, see docs/detectability.md).
+        config: the detector (:class:`~synsimplex.lidar.pipeline.DetectorConfig`, default its
+            defaults): ground-removal threshold θ and method (``smoothed``: one beam higher,
+            covered from the second ground return, an empirical envelope, docs/detectability.md),
+            minimum cluster size, and the depth-clustering β (only the incidence check uses it).
         gap_m: ground clearance of the obstacle's bottom, m.
         width_m: face width, m, or None (one column).
-        min_points: the detector's minimum cluster size, pixels.
-        beta_deg: the depth-clustering threshold (only the incidence check uses it).
     """
-    _check_common(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    _check_common(spec, gap_m, width_m)
     x = _distances("x_m", x_m)
     shape = x.shape
     xf = x.ravel()
     if xf.size == 0:
         return x.copy()
-    geo = _geometry(spec, float(ground_angle_deg), float(gap_m), ground_method)
+    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
     w = None if width_m is None else float(width_m)
-    m = _rows_at(spec, xf, w, min_points)
+    m = _rows_at(spec, xf, w, config.min_cluster_size)
     connect = np.full(xf.shape, w is not None)
     h = _window_sup(geo, xf, _face_window(xf, w), m, connect)
-    h = np.where(_incidence_ok(xf, w, beta_deg), h, np.inf)
+    h = np.where(_incidence_ok(xf, w, config.beta_deg), h, np.inf)
     return h.reshape(shape)
 
 
@@ -150,26 +148,25 @@ def face_required_height(
     rho_far_m: float,
     n_cols: int,
     *,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
+    config: DetectorConfig | None = None,
     gap_m: float = 0.0,
-    min_points: int = 10,
 ) -> float:
     """Top height (m above ground) that guarantees detection of a general vertical face.
 
     The face is met by at least ``n_cols`` columns, all at horizontal ranges in
     [``rho_near_m``, ``rho_far_m``] (m); the caller checks the incidence (β criterion). Used for
-    boxes at a lateral offset or yawed (:func:`box_required_height`).
+    boxes at a lateral offset or yawed (:func:`box_required_height`). ``config``: the detector
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`).
     """
-    _check_common(spec, ground_angle_deg, ground_method, gap_m, None, min_points, 10.0)
+    _check_common(spec, gap_m, None)
     lo = _number("rho_near_m", rho_near_m)
     hi = _number("rho_far_m", rho_far_m)
     if lo <= 0 or hi < lo:
         raise DetectabilityError(f"need 0 < rho_near_m <= rho_far_m, got {rho_near_m!r}, {rho_far_m!r}")
     if int(n_cols) <= 0:
         return math.inf
-    geo = _geometry(spec, float(ground_angle_deg), float(gap_m), ground_method)
-    m = rows_needed(np.array([int(n_cols)]), min_points)
+    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
+    m = rows_needed(np.array([int(n_cols)]), config.min_cluster_size)
     return float(_window_sup(geo, np.array([lo]), np.array([hi]), m, np.array([int(n_cols) > 1]))[0])
 
 
@@ -178,21 +175,19 @@ def box_required_height(
     spec: LidarSpec,
     box: Any,
     *,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
-    min_points: int = 10,
-    beta_deg: float = 10.0,
+    config: DetectorConfig | None = None,
 ) -> float:
     """Guaranteed-detection top height (m above ground) for a :class:`~synsimplex.lidar.raycast.Box`
     of this footprint and bottom (sensor frame; any position and yaw).
 
     Each vertical face the sensor sees is analysed on its own (:func:`face_required_height` with
     its range window, its guaranteed column count and its ground clearance); a face is usable
-    only while its largest incidence angle stays below 90° − ``beta_deg`` (β criterion). The box
-    is guaranteed when its top (``box.z_max + H``) is at least the returned value (the minimum
-    over the visible faces). inf when no face qualifies.
+    only while its largest incidence angle stays below 90° − ``config.beta_deg`` (β criterion).
+    The box is guaranteed when its top (``box.z_max + H``) is at least the returned value (the
+    minimum over the visible faces) for the detector ``config``
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`). inf when no face qualifies.
     """
-    _check_common(spec, ground_angle_deg, ground_method, 0.0, None, min_points, beta_deg)
+    _check_common(spec, 0.0, None)
     corners = box.corners_xy()
     gap = box.z_min + spec.mount_height_m
     if gap < 0:
@@ -207,7 +202,7 @@ def box_required_height(
         if float(normal @ (-mid)) <= 0:  # the sensor is behind this face
             continue
         t_foot = -(p @ edge) / (length * length)
-        if ground_method == "smoothed" and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
+        if config.ground_method == "smoothed" and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
             # the smoothed remover's BFS can flood a face seen off-centre (the ground-to-face angle
             # sweeps across its columns): its envelope is only claimed for faces centred on the
             # line of sight (docs/detectability.md, "smoothed")
@@ -218,19 +213,9 @@ def box_required_height(
         span = abs(math.remainder(math.atan2(q[1], q[0]) - math.atan2(p[1], p[0]), 2 * math.pi))
         n = max(int(math.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12))) - 1, 0)
         incid = max(math.acos(min(1.0, abs(float(normal @ v)) / float(np.hypot(*v)))) for v in (p, q))
-        if n == 0 or 0.5 * math.pi - incid <= math.radians(beta_deg):
+        if n == 0 or 0.5 * math.pi - incid <= math.radians(config.beta_deg):
             continue
-        h = face_required_height(
-            spec,
-            rho_near,
-            rho_far,
-            n,
-            ground_angle_deg=ground_angle_deg,
-            ground_method=ground_method,
-            gap_m=gap,
-            min_points=min_points,
-        )
-        best = min(best, h)
+        best = min(best, face_required_height(spec, rho_near, rho_far, n, config=config, gap_m=gap))
     return best
 
 
@@ -251,17 +236,17 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
 
 
 @accepts_detector_config
-def coverage_start(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> float:
-    """Near limit x_min of the guarantee (m): the first ground return (of the lowest beam whose
-    ground return is within the range limits). Nearer obstacles have no ground return below them
-    in their columns and are not covered by the analysis. For ``smoothed`` it is the second
-    ground return (the lowest pixel of a column takes the α of the segment above it, so a single
-    ground return below a face can seed the BFS flood). Includes 2 mm for float32 rounding
-    (:data:`ROUNDING_M`)."""
-    if ground_method not in METHODS:
-        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+def coverage_start(spec: LidarSpec, config: DetectorConfig | None = None) -> float:
+    """Near limit x_min of the guarantee (m) for the detector ``config``
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`; only its ground method matters): the
+    first ground return (of the lowest beam whose ground return is within the range limits).
+    Nearer obstacles have no ground return below them in their columns and are not covered by
+    the analysis. For ``smoothed`` it is the second ground return (the lowest pixel of a column
+    takes the α of the segment above it, so a single ground return below a face can seed the BFS
+    flood). Includes 2 mm for float32 rounding (:data:`ROUNDING_M`). (A ground-method name in
+    place of ``config`` is the old, deprecated call.)"""
     geo = _geometry(spec, 10.0, 0.0, "verified")
-    need = 2 if ground_method == "smoothed" else 1
+    need = 2 if config.ground_method == "smoothed" else 1
     rho = np.sort(geo.rho_ground[geo.ground_valid])
     if rho.shape[0] < need:
         return math.inf

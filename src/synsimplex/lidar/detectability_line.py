@@ -17,7 +17,6 @@ from synsimplex.lidar.detectability_args import (
     GRID_STEP_M,
     LINE_RANGE_MARGIN_M,
     DetectabilityError,
-    GroundMethod,
     _check_common,
     _number,
     _params,
@@ -30,7 +29,9 @@ from synsimplex.lidar.detectability_curve import (
     coverage_start,
     required_height,
 )
+from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_integer
 
 
 # --------------------------------------------------------------------------------------------
@@ -43,24 +44,21 @@ def _grid(x_min: float, x_max: float, step: float) -> np.ndarray:
 def _cell_bounds(
     spec: LidarSpec,
     nodes: np.ndarray,
-    ground_angle_deg: float,
-    ground_method: str,
+    config: DetectorConfig,
     gap_m: float,
     width_m: float | None,
-    min_points: int,
-    beta_deg: float,
 ) -> np.ndarray:
     """U_i ≥ sup of h_req over [x_i, x_{i+1}] for consecutive grid nodes (exact up to the window
     union): the face ranges of every x in the cell lie in [x_i, far(x_{i+1})] and the rows needed
     grow with x (fewer columns), so the one-column supremum over that window with the rows of
     x_{i+1} bounds the whole cell."""
-    geo = _geometry(spec, float(ground_angle_deg), float(gap_m), ground_method)
+    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
     lo, hi = nodes[:-1], nodes[1:]
-    m = _rows_at(spec, hi, width_m, min_points)
+    m = _rows_at(spec, hi, width_m, config.min_cluster_size)
     connect = np.full(lo.shape, width_m is not None)
     u = _window_sup(geo, lo, _face_window(hi, width_m), m, connect)
     # incidence is largest at the near end of the cell
-    return np.where(_incidence_ok(lo, width_m, beta_deg), u, np.inf)
+    return np.where(_incidence_ok(lo, width_m, config.beta_deg), u, np.inf)
 
 
 @dataclass(frozen=True)
@@ -73,7 +71,8 @@ class SafeLine:
         x_min_m, x_max_m: the range where the bound holds, m.
         max_gap_m: largest (line − h_req) on the evaluation grid, m.
         mean_gap_m: mean (line − h_req) on the grid, m (what the fit minimises).
-        params: the analysis parameters (sensor, thresholds, gap, width, min_points, method).
+        params: the analysis parameters (sensor, the detector's thresholds, method and
+            ``min_points`` = its minimum cluster size, the obstacle's gap and width).
     """
 
     k: float
@@ -143,24 +142,22 @@ def safe_line(
     x_min_m: float | None = None,
     x_max_m: float | None = None,
     *,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
+    config: DetectorConfig | None = None,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
-    min_points: int = 10,
-    beta_deg: float = 10.0,
     step_m: float = GRID_STEP_M,
 ) -> SafeLine:
-    """The line y = kx + b on or above h_req(x) over [x_min_m, x_max_m] with the least mean gap.
+    """The line y = kx + b on or above h_req(x) over [x_min_m, x_max_m] with the least mean gap,
+    for the detector ``config`` (:class:`~synsimplex.lidar.pipeline.DetectorConfig`) and an
+    obstacle of ground clearance ``gap_m`` and face width ``width_m`` (:func:`required_height`).
 
     Guaranteed between grid points too: every cell's exact bound (``_cell_bounds``) is below the
     line at both cell ends, hence on the whole cell. Defaults: x_min = :func:`coverage_start`,
     x_max = :func:`line_range`'s far end. Raises :class:`DetectabilityError` when h_req is
     infinite somewhere in the range (no line can bound it).
     """
-    _check_common(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
-    kw = dict(ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
-              width_m=width_m, min_points=min_points, beta_deg=beta_deg)
+    _check_common(spec, gap_m, width_m)
+    kw = dict(config=config, gap_m=gap_m, width_m=width_m)
     if x_min_m is None or x_max_m is None:
         lo_d, hi_d = line_range(spec, **kw)
         x_min_m = lo_d if x_min_m is None else x_min_m
@@ -169,7 +166,7 @@ def safe_line(
     step = _number("step_m", step_m)
     if step <= 0:
         raise DetectabilityError(f"step_m must be > 0 m, got {step_m!r}")
-    start = coverage_start(spec, ground_method)
+    start = coverage_start(spec, config=config)
     if x0 < start - 1e-9:
         raise DetectabilityError(
             f"x_min_m={x0!r} is nearer than the first ground return ({start:.3f} m): not covered"
@@ -177,7 +174,7 @@ def safe_line(
     if not x1 > x0:
         raise DetectabilityError(f"x_max_m ({x1!r}) must be > x_min_m ({x0!r})")
     nodes = _grid(x0, x1, step)
-    bounds = _cell_bounds(spec, nodes, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    bounds = _cell_bounds(spec, nodes, config, gap_m, width_m)
     if not np.all(np.isfinite(bounds)):
         bad = float(nodes[:-1][~np.isfinite(bounds)][0])
         raise DetectabilityError(
@@ -194,7 +191,7 @@ def safe_line(
         x_max_m=float(x1),
         max_gap_m=float(np.max(gaps)),
         mean_gap_m=float(np.mean(gaps)),
-        params=_params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg),
+        params=_params(spec, config, gap_m, width_m),
     )
 
 
@@ -206,23 +203,28 @@ def safe_lines(
     *,
     pieces: int | None = None,
     breakpoints_m: Sequence[float] | None = None,
-    **kw: Any,
+    config: DetectorConfig | None = None,
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    step_m: float = GRID_STEP_M,
 ) -> list[SafeLine]:
-    """A piecewise-linear guaranteed bound: one :func:`safe_line` per sub-range.
+    """A piecewise-linear guaranteed bound: one :func:`safe_line` per sub-range (the detector
+    ``config``, the obstacle's ``gap_m`` / ``width_m`` and ``step_m`` as there).
 
     Give either ``pieces`` (equal sub-ranges of [x_min_m, x_max_m]) or ``breakpoints_m`` (the
     interior breakpoints, m). For sensors like the HDL-32E, where one line over the whole range
     is meaningless, this keeps the bound close to h_req.
     """
+    kw = dict(config=config, gap_m=gap_m, width_m=width_m)
     if x_min_m is None or x_max_m is None:
-        lo_d, hi_d = line_range(spec, **{k: v for k, v in kw.items() if k != "step_m"})
+        lo_d, hi_d = line_range(spec, **kw)
         x_min_m = lo_d if x_min_m is None else x_min_m
         x_max_m = hi_d if x_max_m is None else x_max_m
     x0, x1 = _number("x_min_m", x_min_m), _number("x_max_m", x_max_m)
     if (pieces is None) == (breakpoints_m is None):
         raise DetectabilityError("safe_lines needs exactly one of pieces= or breakpoints_m=")
     if pieces is not None:
-        if isinstance(pieces, bool) or not isinstance(pieces, (int, np.integer)) or pieces < 1:
+        if not is_integer(pieces) or pieces < 1:
             raise DetectabilityError(f"pieces must be an integer >= 1, got {pieces!r}")
         edges = list(np.linspace(x0, x1, int(pieces) + 1))
     else:
@@ -232,7 +234,7 @@ def safe_lines(
                 f"breakpoints_m must be increasing and inside ({x0}, {x1}), got {list(breakpoints_m)!r}"
             )
         edges = [x0, *inner, x1]
-    return [safe_line(spec, a, b, **kw) for a, b in zip(edges[:-1], edges[1:])]
+    return [safe_line(spec, a, b, step_m=step_m, **kw) for a, b in zip(edges[:-1], edges[1:])]
 
 
 @accepts_detector_config
@@ -240,23 +242,18 @@ def line_range(
     spec: LidarSpec,
     h_cap_m: float = 1.0,
     *,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
+    config: DetectorConfig | None = None,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
-    min_points: int = 10,
-    beta_deg: float = 10.0,
 ) -> tuple[float, float]:
     """Default range (m) where a single safe line is meaningful: from :func:`coverage_start` to
     the distance where h_req first exceeds ``h_cap_m`` (default 1 m: beyond it only tall
     obstacles are guaranteed, and a line summarising that is of little use), and at most
     :data:`LINE_RANGE_MARGIN_M` inside the sensor range (in the last centimetres before the range
     limit the low beams' face returns leave the range one by one and h_req shoots up; a line
-    pinned by them would be needlessly steep everywhere else)."""
-    x0, d = detection_range(
-        spec, h_cap_m, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
-        width_m=width_m, min_points=min_points, beta_deg=beta_deg,
-    )
+    pinned by them would be needlessly steep everywhere else). Detector ``config`` and obstacle
+    (``gap_m``, ``width_m``) as :func:`safe_line`."""
+    x0, d = detection_range(spec, h_cap_m, config=config, gap_m=gap_m, width_m=width_m)
     d = min(d, float(spec.max_range_m) - LINE_RANGE_MARGIN_M)
     if not d > x0:
         raise DetectabilityError(
@@ -270,31 +267,29 @@ def detection_range(
     spec: LidarSpec,
     h_min_m: float,
     *,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
+    config: DetectorConfig | None = None,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
-    min_points: int = 10,
-    beta_deg: float = 10.0,
     step_m: float = GRID_STEP_M,
 ) -> tuple[float, float]:
     """(x_min, d_det), m: every obstacle of top height ≥ ``h_min_m`` (and the stated width)
-    whose face is at a distance in [x_min, d_det] is guaranteed detected.
+    whose face is at a distance in [x_min, d_det] is guaranteed detected by the detector
+    ``config`` (:class:`~synsimplex.lidar.pipeline.DetectorConfig`).
 
     x_min is :func:`coverage_start`; d_det is the first grid node whose cell bound exceeds
     ``h_min_m`` (a lower bound on the exact value, within ``step_m``), so it is also limited by
     the sensor range. (x_min, x_min) when not even the first cell qualifies.
     """
-    _check_common(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
+    _check_common(spec, gap_m, width_m)
     h = _number("h_min_m", h_min_m)
     if h < 0:
         raise DetectabilityError(f"h_min_m must be >= 0 m, got {h_min_m!r}")
-    x0 = coverage_start(spec, ground_method)
+    x0 = coverage_start(spec, config=config)
     if not math.isfinite(x0):
         return (x0, x0)
     nodes = _grid(x0, float(spec.max_range_m), _number("step_m", step_m))
-    u = _cell_bounds(spec, nodes, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg)
-    if ground_method == "noise_aware":
+    u = _cell_bounds(spec, nodes, config, gap_m, width_m)
+    if config.ground_method == "noise_aware":
         # its guarantee may begin beyond the first ground return (a face pair closer than the
         # noise slack): x_min is the first node from which the cells are bounded
         ok = np.flatnonzero(np.isfinite(u))
@@ -307,8 +302,16 @@ def detection_range(
 
 
 @accepts_detector_config
-def detection_distance(spec: LidarSpec, h_min_m: float, **kw: Any) -> float:
+def detection_distance(
+    spec: LidarSpec,
+    h_min_m: float,
+    *,
+    config: DetectorConfig | None = None,
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+    step_m: float = GRID_STEP_M,
+) -> float:
     """d_det(h_min), m: the distance within which every obstacle of height ≥ ``h_min_m`` (and the
     stated width) is guaranteed detected (:func:`detection_range`; the near limit is
     :func:`coverage_start`)."""
-    return detection_range(spec, h_min_m, **kw)[1]
+    return detection_range(spec, h_min_m, config=config, gap_m=gap_m, width_m=width_m, step_m=step_m)[1]

@@ -11,12 +11,12 @@ from synsimplex.lidar.detectability_args import (
     DEFAULT_FRONT_OVERHANG_M,
     PS_MARGIN,
     DetectabilityError,
-    GroundMethod,
     _number,
     _params,
     accepts_detector_config,
 )
 from synsimplex.lidar.detectability_line import detection_range
+from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -71,30 +71,26 @@ def v_max_safe(
     latency_s: float,
     margin: tuple[float, float] = PS_MARGIN,
     *,
+    config: DetectorConfig | None = None,
     front_overhang_m: float = DEFAULT_FRONT_OVERHANG_M,
     include_period: bool = True,
-    ground_angle_deg: float = 10.0,
-    ground_method: GroundMethod = "noise_aware",
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
-    min_points: int = 10,
-    beta_deg: float = 10.0,
 ) -> SafeSpeed:
     """Largest speed at which the ego stops before any guaranteed-detected obstacle (m/s).
 
     v·τ + v²/(2a) ≤ adjust(d_det) − front_overhang, adjust(d) = scale·d − offset (``margin``,
     Perception Simplex: 0.95·d − 0.1), τ = LiDAR period (when ``include_period``) + ``latency_s``
     (processing + actuation, s), a = ``a_brake_mps2`` (guaranteed deceleration, m/s²), d_det =
-    :func:`detection_distance` for obstacles of top height ≥ ``h_min_m``. The guarantee assumes a
+    :func:`detection_distance` for obstacles of top height ≥ ``h_min_m`` (ground clearance
+    ``gap_m``, face width ``width_m``) and the detector ``config``
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`). The guarantee assumes a
     static obstacle that enters the covered band [x_min, d_det] from afar (it cannot appear
     nearer than x_min). Raises :class:`DetectabilityError` naming the field for bad input and
     when the result is not positive.
     """
     h, a, lat, (scale, offset), over = _speed_inputs(h_min_m, a_brake_mps2, latency_s, margin, front_overhang_m)
-    x0, d_det = detection_range(
-        spec, h, ground_angle_deg=ground_angle_deg, ground_method=ground_method, gap_m=gap_m,
-        width_m=width_m, min_points=min_points, beta_deg=beta_deg,
-    )
+    x0, d_det = detection_range(spec, h, config=config, gap_m=gap_m, width_m=width_m)
     period = spec.period_s if include_period else 0.0
     tau = period + lat
     adjusted = scale * d_det - offset
@@ -110,7 +106,7 @@ def v_max_safe(
         "latency_s": lat,
         "a_brake_mps2": a,
         "margin": {"scale": scale, "offset_m": offset},
-        **_params(spec, ground_angle_deg, ground_method, gap_m, width_m, min_points, beta_deg),
+        **_params(spec, config, gap_m, width_m),
         "h_min_m": h,
     }
     if not available > 0 or not d_det > x0:
