@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from synsimplex.commands import fail
+from synsimplex.commands._detector_args import add_command, add_detector_options, detector_config_from_args
 
 _EPILOG = """\
 examples:
@@ -37,30 +38,22 @@ annotations JSON is given or lies next to the scan as annotations.json.
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "detect",
+    p = add_command(
+        sub, "detect",
         help="detect obstacles in a LiDAR scan (KITTI, nuScenes, PCD, npy)",
         description="Run the verifiable LiDAR obstacle detector (range image -> angle-based ground "
         "removal -> depth clustering -> obstacle footprints) on one scan and report the obstacles.",
         epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("file", help="point file (.bin, .pcd.bin, .pcd, .npy)")
     p.add_argument("--sensor", required=True, help="sensor preset (see `synsimplex sensors`) or a YAML/JSON spec file")
     p.add_argument("--format", choices=["kitti", "nuscenes", "pcd", "npy"], help="override the format guessed from the suffix")
     p.add_argument("--mount-height", type=float, metavar="M", help="sensor height above the ground, m (default: the preset's)")
-    p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal angle threshold, degrees (default 10)")
-    p.add_argument(
-        "--ground-method",
-        choices=["verified", "smoothed"],
-        default="verified",
-        help="verified = raw angle, column scan, stops at the first obstacle pixel (the rule the detectability "
+    add_detector_options(
+        p, methods=("verified", "smoothed"),
+        method_help="verified = raw angle, column scan, stops at the first obstacle pixel (the rule the detectability "
         "guarantee is proven for; default); smoothed = PRBonn's Savitzky-Golay + BFS (cleaner on rough ground)",
     )
-    p.add_argument("--smooth-window", type=int, default=5, metavar="N", help="Savitzky-Golay window of the smoothed method (odd, default 5)")
-    p.add_argument("--beta", type=float, default=10.0, metavar="DEG", help="depth-clustering angle threshold, degrees (default 10)")
-    p.add_argument("--min-cluster", type=int, default=10, metavar="N", help="smallest obstacle, in returns (default 10)")
-    p.add_argument("--max-cluster", type=int, default=20000, metavar="N", help="largest obstacle, in returns (default 20000)")
     p.add_argument("--json", action="store_true", help="print the obstacles as JSON (the detect contract) instead of a table")
     p.add_argument("--image", metavar="PNG", help="bird's-eye picture path (default: <stem>-bev.png in --out or the cwd)")
     p.add_argument("--out", metavar="DIR", help="folder for the default picture")
@@ -150,18 +143,11 @@ def _detect(args: argparse.Namespace, scan: Path) -> tuple:
     """``(spec, config, cloud, detection)`` of the scan; SpecError, ConfigError or PointCloudError
     on a bad sensor, detector setting or file."""
     from synsimplex.lidar.io import read_points
-    from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
+    from synsimplex.lidar.pipeline import LidarDetector
     from synsimplex.lidar.sensors import get_sensor
 
     spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
-    config = DetectorConfig(
-        ground_angle_deg=args.ground_angle,
-        ground_method=args.ground_method,
-        beta_deg=args.beta,
-        smooth_window=args.smooth_window,
-        min_cluster_size=args.min_cluster,
-        max_cluster_size=args.max_cluster,
-    )
+    config = detector_config_from_args(args)
     cloud = read_points(scan, args.format)
     detector = LidarDetector(spec, config)
     # an untimed first pass compiles (or loads from numba's cache) only the kernels this

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from synsimplex.commands import fail
+from synsimplex.commands._detector_args import add_detector_options, detector_config_from_args
 
 DEFAULT_H_MIN_M = 1.0
 DEFAULT_A_BRAKE = 7.0
@@ -45,14 +46,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--sensor", required=True, help="preset name (see `synsimplex sensors`) or a YAML/JSON spec file")
-    p.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG", help="ground-removal threshold, deg (default 10)")
-    p.add_argument("--ground-method", choices=("noise_aware", "verified", "smoothed"), default="noise_aware",
-                   help="ground-removal method (default noise_aware: the column scan with the sensor's stated range-noise bound)")
+    add_detector_options(
+        p, methods=("noise_aware", "verified", "smoothed"),
+        method_help="ground-removal method (default noise_aware: the column scan with the sensor's stated range-noise bound)",
+        min_size_flag="--min-points", min_size_help="minimum cluster size, pixels (10)", runtime=False,
+    )
     p.add_argument("--width", type=_width, default=1.8, metavar="M",
                    help="obstacle face width, m (1.8), or 'none' for VOD's one-column model")
-    p.add_argument("--min-points", type=int, default=10, metavar="N", help="minimum cluster size, pixels (10)")
     p.add_argument("--gap", type=float, default=0.0, metavar="M", help="ground clearance of the obstacle bottom, m (default 0.0)")
-    p.add_argument("--beta", type=float, default=10.0, metavar="DEG", help="depth-clustering threshold, deg (default 10)")
     p.add_argument("--x-min", type=float, default=None, metavar="M", help="line range start (first ground return)")
     p.add_argument("--x-max", type=float, default=None, metavar="M", help="line range end (where h_req exceeds 1 m)")
     p.add_argument("--pieces", type=int, default=None, metavar="N", help="also fit N piecewise lines over the range")
@@ -76,14 +77,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _analysis_kw(args: argparse.Namespace) -> dict[str, Any]:
-    return dict(
-        ground_angle_deg=args.ground_angle,
-        ground_method=args.ground_method,
-        gap_m=args.gap,
-        width_m=args.width,
-        min_points=args.min_points,
-        beta_deg=args.beta,
-    )
+    """The analysis' keyword arguments: the detector's ``config`` (``--min-points 0``, VOD's
+    any-cluster model, is the analysis of 1) and the obstacle's ``gap_m`` and ``width_m``."""
+    config = detector_config_from_args(args, min_cluster_size=max(1, args.min_cluster_size))
+    return dict(config=config, gap_m=args.gap, width_m=args.width)
 
 
 def _finite_or_none(v: float) -> float | None:
@@ -96,7 +93,6 @@ def sweep_grid(spec, kw: dict[str, Any], x_min: float, x_max: float, n_dist: int
     import numpy as np
 
     from synsimplex.lidar import detectability as D
-    from synsimplex.lidar.pipeline import DetectorConfig
 
     width = kw["width_m"] if kw["width_m"] is not None else 1.8
     gap = kw["gap_m"]
@@ -111,13 +107,7 @@ def sweep_grid(spec, kw: dict[str, Any], x_min: float, x_max: float, n_dist: int
             rows.append((x, 0.0, 2.0, width, t - gap, gap))
             reqs.append(r)
     rows_a, reqs_a = np.array(rows), np.array(reqs)
-    cfg = DetectorConfig(
-        ground_angle_deg=kw["ground_angle_deg"],
-        ground_method=kw["ground_method"],
-        beta_deg=kw["beta_deg"],
-        min_cluster_size=max(1, kw["min_points"]),
-    )
-    found = D.sweep_detection(spec, rows_a, config=cfg)
+    found = D.sweep_detection(spec, rows_a, config=kw["config"])
     return rows_a, reqs_a, found
 
 
@@ -143,6 +133,7 @@ def vod_reference_table(spec, sensor_arg: str) -> tuple[list[dict[str, Any]], st
     import numpy as np
 
     from synsimplex.lidar import detectability as D
+    from synsimplex.lidar.pipeline import DetectorConfig
 
     ref = _reference_data(spec, sensor_arg)
     if ref is None:
@@ -166,15 +157,16 @@ def vod_reference_table(spec, sensor_arg: str) -> tuple[list[dict[str, Any]], st
             ref_y = k_ref * x + b_ref
             out: dict[str, Any] = {"case": case, "alpha_deg": thr, "gap_m": gap, "vod": [k_ref, b_ref]}
             cells = []
-            for label, w, mp in (("one_column", None, 0), ("w1.8_10pts", 1.8, 10)):
-                # VOD models the noise-free column scan: compare it with the verified rule
-                kw = dict(ground_angle_deg=thr, gap_m=gap, width_m=w, min_points=mp, ground_method="verified")
-                line = D.safe_line(spec, D.coverage_start(spec, "verified"), VOD_REFERENCE_X[1], **kw)
+            # VOD models the noise-free column scan: compare it with the verified rule
+            verified = DetectorConfig(ground_angle_deg=thr, ground_method="verified", min_cluster_size=1)
+            for label, w, mp in (("one_column", None, 1), ("w1.8_10pts", 1.8, 10)):
+                cfg = DetectorConfig(ground_angle_deg=thr, ground_method="verified", min_cluster_size=mp)
+                line = D.safe_line(spec, D.coverage_start(spec, config=cfg), VOD_REFERENCE_X[1], config=cfg,
+                                   gap_m=gap, width_m=w)
                 diff = float(np.max(np.abs(line.height(x) - gap - ref_y)))
                 out[label] = {"k": line.k, "b": line.b - gap, "max_abs_diff_m": diff}
                 cells.append(f"{line.k:.5f}, {line.b - gap:.4f} | {diff:.3f}")
-            h = D.required_height(spec, x, ground_angle_deg=thr, gap_m=gap, width_m=None, min_points=0,
-                                  ground_method="verified") - gap
+            h = D.required_height(spec, x, config=verified, gap_m=gap, width_m=None) - gap
             out["max_h_req_above_vod_m"] = float(np.max(h - ref_y))
             rows.append(out)
             lines.append(
@@ -199,6 +191,7 @@ def _reference_data(spec, sensor_arg: str) -> dict | None:
 
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.lidar import detectability as D
+    from synsimplex.lidar.pipeline import ConfigError
     from synsimplex.lidar.sensors import SpecError, get_sensor
 
     try:
@@ -208,7 +201,10 @@ def _run(args: argparse.Namespace) -> int:
     bad = _bad_argument(args)
     if bad:
         return fail(bad)
-    kw = _analysis_kw(args)
+    try:
+        kw = _analysis_kw(args)
+    except ConfigError as exc:
+        return fail(str(exc))
     try:
         line, pieces, speed = _line_and_speed(spec, args, kw)
     except D.DetectabilityError as exc:
@@ -221,7 +217,8 @@ def _run(args: argparse.Namespace) -> int:
         return fail(str(exc))
     terms["line"] = _line_terms(line, pieces)
     if args.width is not None:
-        terms["min_width_1_row_m"] = {f"{x:g}": float(D.min_width(spec, x, 1, args.min_points)) for x in (10.0, 30.0, 60.0)}
+        terms["min_width_1_row_m"] = {f"{x:g}": float(D.min_width(spec, x, 1, args.min_cluster_size))
+                                      for x in (10.0, 30.0, 60.0)}
     sweep = None
     if args.sweep or args.plot is not None:
         sweep = sweep_grid(spec, kw, line.x_min_m, line.x_max_m)
@@ -253,8 +250,8 @@ MIN_CURVE_STEP_M = 0.001
 
 def _bad_argument(args: argparse.Namespace) -> str | None:
     """The message for the first invalid analysis argument, else None."""
-    if args.min_points < 0:
-        return f"--min-points must be >= 0, got {args.min_points}"
+    if args.min_cluster_size < 0:
+        return f"--min-points must be >= 0, got {args.min_cluster_size}"
     if not (math.isfinite(args.curve_step) and args.curve_step >= MIN_CURVE_STEP_M):
         # checked before the curve is allocated: 1e-9 m asked for 191 GiB
         return f"--curve-step must be >= {MIN_CURVE_STEP_M} m (at most ~10^5 curve points per 100 m), got {args.curve_step}"
@@ -307,7 +304,7 @@ def _json_doc(spec: Any, kw: dict[str, Any], line: Any, speed: Any, terms: dict,
         "x_max": line.x_max_m,
         "curve": [[round(float(x), 4), _finite_or_none(round(float(h), 5))] for x, h in zip(xs, hs)],
         "v_max_safe": speed.v_max_mps,
-        "model": D.noise_road_model(spec, kw["ground_method"]),
+        "model": D.noise_road_model(spec, kw["config"].ground_method),
         "terms": terms,
     }
 
@@ -334,13 +331,15 @@ def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
 
     con = Console(width=120)
     w = "one column (VOD)" if kw["width_m"] is None else f"{kw['width_m']:g} m"
+    cfg = kw["config"]
     con.print(
         f"[bold]{spec.name}[/bold]: H = {spec.mount_height_m:g} m, {spec.n_beams} beams, {spec.n_cols} columns; "
-        f"ground {kw['ground_method']} {kw['ground_angle_deg']:g}°, width {w}, ≥ {kw['min_points']} points, gap {kw['gap_m']:g} m"
+        f"ground {cfg.ground_method} {cfg.ground_angle_deg:g}°, width {w}, ≥ {cfg.min_cluster_size} points, "
+        f"gap {kw['gap_m']:g} m"
     )
     from synsimplex.lidar.detectability import noise_road_model
 
-    con.print(noise_road_model(spec, kw["ground_method"]))
+    con.print(noise_road_model(spec, cfg.ground_method))
     con.print(
         f"safe line  y = {line.k:.5f}·x + {line.b:.4f}  on [{line.x_min_m:.2f}, {line.x_max_m:.2f}] m "
         f"(guaranteed bound; max gap {line.max_gap_m:.3f} m, mean {line.mean_gap_m:.3f} m)"
@@ -399,7 +398,8 @@ def _plot(path: Path, spec, kw, line, pieces, sweep) -> None:
     ax.set_xlabel("obstacle distance x (m)")
     ax.set_ylabel("obstacle top above ground (m)")
     w = "one column" if kw["width_m"] is None else f"w = {kw['width_m']:g} m"
-    ax.set_title(f"{spec.name}: {kw['ground_method']} {kw['ground_angle_deg']:g}°, {w}, ≥ {kw['min_points']} points")
+    cfg = kw["config"]
+    ax.set_title(f"{spec.name}: {cfg.ground_method} {cfg.ground_angle_deg:g}°, {w}, ≥ {cfg.min_cluster_size} points")
     ax.set_xlim(line.x_min_m, line.x_max_m)
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)

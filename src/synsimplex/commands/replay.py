@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from synsimplex.commands import fail
+from synsimplex.commands._detector_args import add_command
 
 _EPILOG = """\
 examples:
@@ -26,13 +27,12 @@ frames; nav_msgs/Odometry speed and a JSON ML topic /synsimplex/ml optional). --
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "replay",
+    p = add_command(
+        sub, "replay",
         help="run the safety layer open-loop over a recorded drive (JSONL, MCAP, rosbag2)",
         description="Replay a recorded drive through the safety layer, frame by frame, and say what it "
         "would have done (none / throttle release / brake) and why; optionally write a Foxglove MCAP.",
         epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("log", help="JSONL log, .mcap file, rosbag2 folder (MCAP or .db3 storage) or ROS 1 .bag")
     p.add_argument("--arch", choices=["ps", "ss-m2s", "ss"], default="ps",

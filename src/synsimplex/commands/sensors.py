@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from synsimplex.commands import fail
+from synsimplex.commands._detector_args import add_command
 
 _EPILOG = """\
 examples:
@@ -21,20 +22,19 @@ examples:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "sensors",
+    p = add_command(
+        sub, "sensors",
         help="list the built-in LiDAR presets, or fit a spec to a scan (sensors fit)",
         description="List the built-in LiDAR presets (beams, columns, mount height, range, rate) with the "
         "source of each beam table. Any command taking --sensor also accepts a YAML/JSON spec file; "
         "`sensors fit SCAN` writes one from a ring-labelled scan.",
         epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--json", action="store_true", help="print the presets as JSON")
     p.set_defaults(handler=_run)
     fit_sub = p.add_subparsers(dest="sensors_command", metavar="fit")
-    f = fit_sub.add_parser(
-        "fit",
+    f = add_command(
+        fit_sub, "fit",
         help="derive a sensor spec from a ring-labelled scan",
         description="Derive a sensor spec from a ring-labelled scan: the median inclination of each ring's "
         "returns (beam table), the median azimuth step between a ring's returns (columns), the lowest "
