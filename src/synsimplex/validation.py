@@ -33,6 +33,29 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, INTEGER_TYPES) and not isinstance(value, BOOL_TYPES)
 
 
+def is_finite_real(value: Any) -> bool:
+    """True for a real number (:func:`is_real`) that is neither NaN nor ±inf."""
+    return is_real(value) and math.isfinite(float(value))
+
+
+def check_positive_fields(
+    obj: Any, label: str, *, zero_ok: tuple[str, ...] = (), skip: tuple[str, ...] = (),
+    error: type[Exception] = ValueError,
+) -> None:
+    """Every field of the dataclass ``obj`` (but ``skip``) is a finite number > 0 (≥ 0 for the
+    names in ``zero_ok``); else ``error`` with ``"{label}.{name} must be a finite number, got …"``
+    or ``"{label}.{name} must be > 0, got …"``. For configs whose numbers are all sizes, gains
+    and durations (``control.*``, ``planner.*``)."""
+    for f in dataclasses.fields(obj):
+        if f.name in skip:
+            continue
+        value = getattr(obj, f.name)
+        if not is_finite_real(value):
+            raise error(f"{label}.{f.name} must be a finite number, got {value!r}")
+        if value < 0 or (value == 0 and f.name not in zero_ok):
+            raise error(f"{label}.{f.name} must be > 0, got {value!r}")
+
+
 def _kind(value: Any) -> str:
     return "a string" if isinstance(value, str) else f"a {type(value).__name__}"
 

@@ -302,16 +302,8 @@ def detection_range(
 
 
 @accepts_detector_config
-def detection_distance(
-    spec: LidarSpec,
-    h_min_m: float,
-    *,
-    config: DetectorConfig | None = None,
-    gap_m: float = 0.0,
-    width_m: float | None = 1.8,
-    step_m: float = GRID_STEP_M,
-) -> float:
+def detection_distance(spec: LidarSpec, h_min_m: float, **kw: Any) -> float:
     """d_det(h_min), m: the distance within which every obstacle of height ≥ ``h_min_m`` (and the
-    stated width) is guaranteed detected (:func:`detection_range`; the near limit is
-    :func:`coverage_start`)."""
-    return detection_range(spec, h_min_m, config=config, gap_m=gap_m, width_m=width_m, step_m=step_m)[1]
+    stated width) is guaranteed detected: :func:`detection_range`'s far end, with its keywords
+    (``config``, ``gap_m``, ``width_m``, ``step_m``); the near limit is :func:`coverage_start`."""
+    return detection_range(spec, h_min_m, **kw)[1]

@@ -23,6 +23,7 @@ from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.obstacles import Obstacle, extract_obstacles, group_at_kernel, obstacles_from_groups
 from synsimplex.lidar.range_image import RangeImage, project
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_finite_real, is_integer, is_real
 
 STAGES = ("projection", "ground", "clustering", "obstacles", "total")
 
@@ -32,14 +33,14 @@ class ConfigError(Error, ValueError):
 
 
 def _angle(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_real(value):
         raise ConfigError(f"DetectorConfig.{name} must be a number of degrees, got {value!r}")
     if not (math.isfinite(float(value)) and 0.0 < float(value) < 90.0):
         raise ConfigError(f"DetectorConfig.{name} must be in (0, 90) degrees, got {value!r}")
 
 
 def _posint(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_integer(value) or value < 1:
         raise ConfigError(f"DetectorConfig.{name} must be a positive integer, got {value!r}")
 
 
@@ -85,7 +86,7 @@ class DetectorConfig:
                 f"max_cluster_size ({self.max_cluster_size})"
             )
         tol = self.lowest_ground_tol_m
-        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol >= 0):
+        if not is_finite_real(tol) or tol < 0:
             raise ConfigError(f"DetectorConfig.lowest_ground_tol_m must be finite and >= 0, got {tol!r}")
 
 

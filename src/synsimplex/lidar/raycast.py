@@ -47,6 +47,7 @@ from synsimplex.lidar.raycast_kernels import (  # noqa: F401 - kernels re-export
 )
 from synsimplex.lidar.raycast_noise import with_bounded_range_noise
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_finite_real
 
 #: hit code of a ground return in :class:`RayCast.hit_id` (boxes are 0, 1, …; no return = -1)
 GROUND_HIT = -2
@@ -123,7 +124,7 @@ def _check_cast_args(spec: Any, noise_std_m: Any, dropout: Any, rng: Any) -> Non
     if not isinstance(spec, LidarSpec):
         raise RaycastError(f"spec must be a LidarSpec, got {type(spec).__name__}")
     for name, v, hi in (("noise_std_m", noise_std_m, math.inf), ("dropout", dropout, 1.0)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+        if not is_finite_real(v):
             raise RaycastError(f"{name} must be a finite number, got {v!r}")
         if v < 0 or v >= hi:
             raise RaycastError(f"{name} must be in [0, {hi}), got {v!r}")

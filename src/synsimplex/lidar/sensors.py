@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 from synsimplex.errors import Error
+from synsimplex.validation import is_finite_real, is_integer, is_real
 
 
 class SpecError(Error, ValueError):
@@ -110,7 +111,7 @@ class LidarSpec:
 
 
 def _finite_positive(name: str, value: Any, *, allow_zero: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if not is_real(value):
         raise SpecError(f"LidarSpec.{name} must be a number, got {value!r}")
     if not math.isfinite(float(value)) or (value < 0 if allow_zero else value <= 0):
         bound = ">= 0" if allow_zero else "> 0"
@@ -141,7 +142,7 @@ def _validate(spec: LidarSpec) -> None:
                 "LidarSpec.beam_inclinations_rad must be sorted from the highest beam down; "
                 f"index {i} ({beams[i]!r}) is above index {i - 1} ({beams[i - 1]!r})"
             )
-    if isinstance(spec.n_cols, bool) or not isinstance(spec.n_cols, (int, np.integer)) or spec.n_cols < 8:
+    if not is_integer(spec.n_cols) or spec.n_cols < 8:
         raise SpecError(f"LidarSpec.n_cols must be an integer >= 8, got {spec.n_cols!r}")
     if spec.n_cols > MAX_COLS or len(beams) > MAX_BEAMS or len(beams) * spec.n_cols > MAX_CELLS:
         # checked before any range image is allocated (a typo like n_cols: 1e9 would exhaust memory)
@@ -367,7 +368,7 @@ def _spec_beams(data: Mapping[str, Any], source: str) -> tuple[float, ...]:
         raise SpecError(f"{source}: {fname} must be a non-empty list, got {raw!r}")
     vals: list[float] = []
     for i, v in enumerate(raw):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        if not is_finite_real(v):
             raise SpecError(f"{source}: {fname}[{i}] must be a finite number, got {v!r}")
         vals.append(math.radians(v) if unit == "deg" else float(v))
     diffs = np.diff(vals)
@@ -391,7 +392,7 @@ def _spec_n_cols(data: Mapping[str, Any], source: str) -> Any:
         n_cols = data["horizontal_steps"]
     elif "azimuth_resolution_deg" in data:
         res = data["azimuth_resolution_deg"]
-        if isinstance(res, bool) or not isinstance(res, (int, float)) or not (0 < res <= 45):
+        if not is_real(res) or not (0 < res <= 45):
             raise SpecError(f"{source}: azimuth_resolution_deg must be in (0, 45], got {res!r}")
         n_cols = int(round(360.0 / res))
     else:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synsimplex.mission.types import Control, EgoState, Plan
+from synsimplex.validation import check_positive_fields
 
 
 @dataclass(frozen=True)
@@ -37,11 +38,7 @@ class ControllerConfig:
     coast_decel_mps2: float = 0.5
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"control.{name} must be a finite number, got {value!r}")
-            if value < 0 or (value == 0 and name != "coast_decel_mps2"):
-                raise ValueError(f"control.{name} must be > 0, got {value!r}")
+        check_positive_fields(self, "control", zero_ok=("coast_decel_mps2",))
 
 
 class PathSpeedController:

@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from synsimplex.mission.types import DetectedObject, LaneEstimate, Observation
+from synsimplex.validation import is_finite_real
 
 
 def _check(name: str, value: float, lo: float, hi: float = math.inf, *, hi_open: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and lo <= value
-    ok = ok and (value < hi if hi_open else value <= hi)
+    ok = is_finite_real(value) and lo <= value and (value < hi if hi_open else value <= hi)
     if not ok:
         raise ValueError(f"{name} must be a finite number in [{lo}, {hi}{')' if hi_open else ']'}, got {value!r}")
 

@@ -48,6 +48,7 @@ from synsimplex.mission.lane_geometry import (  # noqa: F401 - re-exported: the 
     obstacle_polygon,
 )
 from synsimplex.mission.types import EgoState, Guardrails, LaneEstimate, Plan
+from synsimplex.validation import check_positive_fields
 
 
 @dataclass(frozen=True)
@@ -78,17 +79,12 @@ class PlannerConfig:
     lane_keep_tolerance_m: float = 0.3
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if name == "evasive_lane_change_times_s":
-                vals = tuple(value)
-                object.__setattr__(self, name, tuple(float(v) for v in vals))
-                if any((not math.isfinite(v)) or v <= 0 for v in self.evasive_lane_change_times_s):
-                    raise ValueError(f"planner.{name} must hold positive durations, got {value!r}")
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"planner.{name} must be a finite number, got {value!r}")
-            if value < 0 or (value == 0 and name not in ("clearance_m", "rear_gap_m", "stop_gap_m", "lane_change_gain_mps2")):
-                raise ValueError(f"planner.{name} must be > 0, got {value!r}")
+        times = self.evasive_lane_change_times_s
+        object.__setattr__(self, "evasive_lane_change_times_s", tuple(float(v) for v in tuple(times)))
+        if any((not math.isfinite(v)) or v <= 0 for v in self.evasive_lane_change_times_s):
+            raise ValueError(f"planner.evasive_lane_change_times_s must hold positive durations, got {times!r}")
+        check_positive_fields(self, "planner", zero_ok=("clearance_m", "rear_gap_m", "stop_gap_m", "lane_change_gain_mps2"),
+                              skip=("evasive_lane_change_times_s",))
 
 
 # --------------------------------------------------------------------------------------------

@@ -7,8 +7,6 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Literal
 
-import numpy as np
-
 from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.safety.envelope import (
@@ -18,6 +16,7 @@ from synsimplex.safety.envelope import (
     PS_CONTACT_TOLERANCE_M,
     PS_COVERAGE_LIMIT,
 )
+from synsimplex.validation import is_integer, is_real
 
 # the architectures and their (use_lanes, use_s2m) flags are defined once, in synsimplex.architectures
 from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
@@ -29,7 +28,7 @@ class SafetyConfigError(Error, ValueError):
 
 
 def _num(name: str, value: Any, *, lo: float = 0.0, lo_open: bool = False, hi: float | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_real(value):
         raise SafetyConfigError(f"SafetyConfig.{name} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or ((v <= lo) if lo_open else (v < lo)) or (hi is not None and v > hi):
@@ -188,8 +187,7 @@ class SafetyConfig:
         if self.coverage_depth_tolerance_m is not None:
             _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
         _num("ver_step_m", self.ver_step_m, lo_open=True)
-        if isinstance(self.brake_latch_clear_frames, bool) or not isinstance(self.brake_latch_clear_frames, (int, np.integer)) \
-                or self.brake_latch_clear_frames < 0:
+        if not is_integer(self.brake_latch_clear_frames) or self.brake_latch_clear_frames < 0:
             raise SafetyConfigError(
                 f"SafetyConfig.brake_latch_clear_frames must be an integer >= 0, got {self.brake_latch_clear_frames!r}")
         _num("brake_latch_standstill_mps", self.brake_latch_standstill_mps)
@@ -197,8 +195,7 @@ class SafetyConfig:
             raise SafetyConfigError(f"SafetyConfig.health_check must be a bool, got {self.health_check!r}")
         _num("health_corridor_half_width_m", self.health_corridor_half_width_m, lo_open=True)
         _num("health_min_valid_share", self.health_min_valid_share, lo_open=True, hi=1.0)
-        if isinstance(self.health_max_dark_columns, bool) or not isinstance(self.health_max_dark_columns, (int, np.integer)) \
-                or self.health_max_dark_columns < 0:
+        if not is_integer(self.health_max_dark_columns) or self.health_max_dark_columns < 0:
             raise SafetyConfigError(
                 f"SafetyConfig.health_max_dark_columns must be an integer >= 0, got {self.health_max_dark_columns!r}")
         if self.health_max_range_noise_m is not None:
