@@ -177,92 +177,38 @@ def _data_json(name: str) -> dict[str, Any]:
 
 
 # --- presets ------------------------------------------------------------------------------
+def _radians(degs: Sequence[float]) -> tuple[float, ...]:
+    return tuple(math.radians(d) for d in degs)
+
+
+def _evenly_spaced_deg(top_deg: float, span_deg: float, n_beams: int) -> list[float]:
+    """``n_beams`` inclinations (deg, top beam first) evenly spaced from ``top_deg`` down over ``span_deg``."""
+    return [top_deg - i * (span_deg / (n_beams - 1)) for i in range(n_beams)]
+
+
 def _hdl64() -> LidarSpec:
     # KITTI's Velodyne HDL-64E: upper block 32 beams from +2.0° at 1/3° spacing,
     # lower block 32 beams from -8.83° at 1/2° spacing (the datasheet layout).
     upper = [2.0 - i / 3.0 for i in range(32)]
     lower = [-8.83 - 0.5 * i for i in range(32)]
-    return LidarSpec(
-        name="hdl64",
-        beam_inclinations_rad=tuple(math.radians(d) for d in upper + lower),
-        n_cols=2048,
-        mount_height_m=1.73,
-        max_range_m=120.0,
-        rotation_hz=10.0,
-        description="Velodyne HDL-64E as mounted on the KITTI car (1.73 m); 2048 azimuth columns",
-    )
-
-
-def _hdl32() -> LidarSpec:
-    # nuScenes LIDAR_TOP, Velodyne HDL-32E: +10.67° ... -30.67° at 4/3° spacing, 20 Hz,
-    # ~1084 returns per ring per sweep.
-    degs = [10.67 - i * (41.34 / 31.0) for i in range(32)]
-    return LidarSpec(
-        name="hdl32",
-        beam_inclinations_rad=tuple(math.radians(d) for d in degs),
-        n_cols=1084,
-        mount_height_m=1.84,
-        max_range_m=100.0,
-        min_range_m=1.0,
-        rotation_hz=20.0,
-        description="Velodyne HDL-32E as on the nuScenes car (LIDAR_TOP, 1.84 m, 20 Hz); 1084 columns",
-    )
-
-
-def _vlp16() -> LidarSpec:
-    degs = [15.0 - 2.0 * i for i in range(16)]
-    return LidarSpec(
-        name="vlp16",
-        beam_inclinations_rad=tuple(math.radians(d) for d in degs),
-        n_cols=1800,
-        mount_height_m=1.73,
-        max_range_m=100.0,
-        rotation_hz=10.0,
-        description="Velodyne VLP-16 (±15°, 2°), 0.2° azimuth at 10 Hz; mount height 1.73 m (KITTI-like)",
-    )
+    return LidarSpec(name="hdl64", beam_inclinations_rad=_radians(upper + lower), n_cols=2048, mount_height_m=1.73,
+                     max_range_m=120.0, description="Velodyne HDL-64E as mounted on the KITTI car (1.73 m); 2048 azimuth columns")
 
 
 def _waymo_top() -> LidarSpec:
     data = _data_json("waymo-top.json")
-    return LidarSpec(
-        name="waymo-top",
-        beam_inclinations_rad=_sorted_desc(data["beam_inclinations_rad"], "waymo-top.json beam_inclinations_rad"),
-        n_cols=2650,
-        mount_height_m=float(data["mount_height_m"]),
-        max_range_m=float(data["max_range_m"]),
-        rotation_hz=10.0,
-        description="Waymo Open Dataset TOP LiDAR (66 beams as listed by the VOD evaluation; 2650 columns, 2.184 m)",
-    )
-
-
-def _carla64() -> LidarSpec:
-    # CARLA leaderboard LiDAR: 64 channels, upper_fov 10°, lower_fov -30° (uniform, as CARLA
-    # spaces channels evenly), range 85 m, 10 Hz; 600k points/s -> ~938 per channel per turn.
-    degs = [10.0 - i * (40.0 / 63.0) for i in range(64)]
-    return LidarSpec(
-        name="carla-64",
-        beam_inclinations_rad=tuple(math.radians(d) for d in degs),
-        n_cols=938,
-        mount_height_m=2.5,
-        max_range_m=85.0,
-        rotation_hz=10.0,
-        description="CARLA leaderboard LiDAR (64 ch, +10°..-30°, 85 m, 10 Hz) at the TransFuser++ mount (2.5 m)",
-    )
+    beams = _sorted_desc(data["beam_inclinations_rad"], "waymo-top.json beam_inclinations_rad")
+    return LidarSpec(name="waymo-top", beam_inclinations_rad=beams, n_cols=2650, mount_height_m=float(data["mount_height_m"]),
+                     max_range_m=float(data["max_range_m"]),
+                     description="Waymo Open Dataset TOP LiDAR (66 beams as listed by the VOD evaluation; 2650 columns, 2.184 m)")
 
 
 def _apollo32() -> LidarSpec:
     data = _data_json("apollo-lgsvl-32.json")
-    return LidarSpec(
-        name="apollo-32",
-        beam_inclinations_rad=_sorted_desc(
-            [math.radians(d) for d in data["beam_inclinations_deg"]], "apollo-lgsvl-32.json beam_inclinations_deg"
-        ),
-        n_cols=int(data["horizontal_steps"]),
-        mount_height_m=1.84,
-        max_range_m=100.0,
-        rotation_hz=10.0,
-        description="Perception Simplex 32-beam configuration (Apollo 5.0 + LGSVL; HDL-32E table, 360 columns)",
-    )
+    beams = _sorted_desc(_radians(data["beam_inclinations_deg"]), "apollo-lgsvl-32.json beam_inclinations_deg")
+    return LidarSpec(name="apollo-32", beam_inclinations_rad=beams, n_cols=int(data["horizontal_steps"]), mount_height_m=1.84,
+                     max_range_m=100.0,
+                     description="Perception Simplex 32-beam configuration (Apollo 5.0 + LGSVL; HDL-32E table, 360 columns)")
 
 
 def _table_preset(file_name: str) -> LidarSpec:
@@ -282,34 +228,47 @@ def _pandar64() -> LidarSpec:
     return _table_preset("hesai-pandar64.json")
 
 
-def _ouster_os1(n_beams: int) -> LidarSpec:
-    # Ouster OS1 (Rev 7) datasheet: vertical field of view 45° (+22.5° .. -22.5°) with uniform
-    # beam spacing; 512 / 1024 / 2048 columns at 10 Hz (1024 x 10 is the factory default mode);
-    # range up to 200 m for bright targets, 100 m used here (a conservative figure for dark ones).
-    degs = [22.5 - i * (45.0 / (n_beams - 1)) for i in range(n_beams)]
-    return LidarSpec(
-        name=f"os1-{n_beams}",
-        beam_inclinations_rad=tuple(math.radians(d) for d in degs),
-        n_cols=1024,
-        mount_height_m=1.73,
-        max_range_m=100.0,
-        min_range_m=0.5,
-        rotation_hz=10.0,
-        description=f"Ouster OS1-{n_beams} (Rev 7 datasheet: uniform beams over +22.5°..-22.5°), 1024 columns at 10 Hz; "
-        "mount height 1.73 m (KITTI-like default; set --mount-height)",
-    )
+#: presets whose beams are evenly spaced by design: their LidarSpec fields, the beams as
+#: ``even_beams_deg`` = (top beam deg, span deg, number of beams) (:func:`_evenly_spaced_deg`)
+_EVENLY_SPACED_PRESETS: dict[str, dict[str, Any]] = {
+    # nuScenes LIDAR_TOP, Velodyne HDL-32E: +10.67° ... -30.67° at 4/3° spacing, 20 Hz, ~1084 returns per ring per sweep
+    "hdl32": {"even_beams_deg": (10.67, 41.34, 32), "n_cols": 1084, "mount_height_m": 1.84, "max_range_m": 100.0,
+              "min_range_m": 1.0, "rotation_hz": 20.0,
+              "description": "Velodyne HDL-32E as on the nuScenes car (LIDAR_TOP, 1.84 m, 20 Hz); 1084 columns"},
+    "vlp16": {"even_beams_deg": (15.0, 30.0, 16), "n_cols": 1800, "mount_height_m": 1.73, "max_range_m": 100.0,
+              "description": "Velodyne VLP-16 (±15°, 2°), 0.2° azimuth at 10 Hz; mount height 1.73 m (KITTI-like)"},
+    # CARLA leaderboard LiDAR: 64 channels, upper_fov 10°, lower_fov -30° (uniform, as CARLA spaces channels
+    # evenly), range 85 m, 10 Hz; 600k points/s -> ~938 per channel per turn
+    "carla-64": {"even_beams_deg": (10.0, 40.0, 64), "n_cols": 938, "mount_height_m": 2.5, "max_range_m": 85.0,
+                 "description": "CARLA leaderboard LiDAR (64 ch, +10°..-30°, 85 m, 10 Hz) at the TransFuser++ mount (2.5 m)"},
+    # Ouster OS1 (Rev 7) datasheet: vertical field of view 45° (+22.5° .. -22.5°) with uniform beam spacing;
+    # 512 / 1024 / 2048 columns at 10 Hz (1024 x 10 is the factory default mode); range up to 200 m for bright
+    # targets, 100 m used here (a conservative figure for dark ones)
+    **{f"os1-{n}": {"even_beams_deg": (22.5, 45.0, n), "n_cols": 1024, "mount_height_m": 1.73, "max_range_m": 100.0,
+                    "min_range_m": 0.5,
+                    "description": f"Ouster OS1-{n} (Rev 7 datasheet: uniform beams over +22.5°..-22.5°), 1024 columns "
+                                   "at 10 Hz; mount height 1.73 m (KITTI-like default; set --mount-height)"}
+       for n in (64, 128)},
+}
+
+
+def _evenly_spaced_preset(name: str) -> LidarSpec:
+    """The preset ``name`` of :data:`_EVENLY_SPACED_PRESETS`."""
+    fields = dict(_EVENLY_SPACED_PRESETS[name])
+    beams = _radians(_evenly_spaced_deg(*fields.pop("even_beams_deg")))
+    return LidarSpec(name=name, beam_inclinations_rad=beams, **fields)
 
 
 _PRESET_FACTORIES = {
     "hdl64": _hdl64,
-    "hdl32": _hdl32,
-    "vlp16": _vlp16,
+    "hdl32": lambda: _evenly_spaced_preset("hdl32"),
+    "vlp16": lambda: _evenly_spaced_preset("vlp16"),
     "vlp-32c": _vlp32c,
-    "os1-64": lambda: _ouster_os1(64),
-    "os1-128": lambda: _ouster_os1(128),
+    "os1-64": lambda: _evenly_spaced_preset("os1-64"),
+    "os1-128": lambda: _evenly_spaced_preset("os1-128"),
     "pandar64": _pandar64,
     "waymo-top": _waymo_top,
-    "carla-64": _carla64,
+    "carla-64": lambda: _evenly_spaced_preset("carla-64"),
     "apollo-32": _apollo32,
 }
 _CACHE: dict[str, LidarSpec] = {}
