@@ -37,14 +37,13 @@ annotations JSON is given or lies next to the scan as annotations.json.
 """
 
 
+_HELP = "detect obstacles in a LiDAR scan (KITTI, nuScenes, PCD, npy)"
+_DESCRIPTION = ("Run the verifiable LiDAR obstacle detector (range image -> angle-based ground removal -> depth "
+                "clustering -> obstacle footprints) on one scan and report the obstacles.")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = add_command(
-        sub, "detect",
-        help="detect obstacles in a LiDAR scan (KITTI, nuScenes, PCD, npy)",
-        description="Run the verifiable LiDAR obstacle detector (range image -> angle-based ground "
-        "removal -> depth clustering -> obstacle footprints) on one scan and report the obstacles.",
-        epilog=_EPILOG,
-    )
+    p = add_command(sub, "detect", help=_HELP, description=_DESCRIPTION, epilog=_EPILOG)
     p.add_argument("file", help="point file (.bin, .pcd.bin, .pcd, .npy)")
     p.add_argument("--sensor", required=True, help="sensor preset (see `synsimplex sensors`) or a YAML/JSON spec file")
     p.add_argument("--format", choices=["kitti", "nuscenes", "pcd", "npy"], help="override the format guessed from the suffix")

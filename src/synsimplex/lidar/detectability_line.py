@@ -203,21 +203,17 @@ def safe_lines(
     *,
     pieces: int | None = None,
     breakpoints_m: Sequence[float] | None = None,
-    config: DetectorConfig | None = None,
-    gap_m: float = 0.0,
-    width_m: float | None = 1.8,
-    step_m: float = GRID_STEP_M,
+    **kw: Any,
 ) -> list[SafeLine]:
-    """A piecewise-linear guaranteed bound: one :func:`safe_line` per sub-range (the detector
-    ``config``, the obstacle's ``gap_m`` / ``width_m`` and ``step_m`` as there).
+    """A piecewise-linear guaranteed bound: one :func:`safe_line` per sub-range, with its keywords
+    (the detector ``config``, the obstacle's ``gap_m`` / ``width_m``, ``step_m``).
 
     Give either ``pieces`` (equal sub-ranges of [x_min_m, x_max_m]) or ``breakpoints_m`` (the
     interior breakpoints, m). For sensors like the HDL-32E, where one line over the whole range
     is meaningless, this keeps the bound close to h_req.
     """
-    kw = dict(config=config, gap_m=gap_m, width_m=width_m)
     if x_min_m is None or x_max_m is None:
-        lo_d, hi_d = line_range(spec, **kw)
+        lo_d, hi_d = line_range(spec, **{k: v for k, v in kw.items() if k != "step_m"})
         x_min_m = lo_d if x_min_m is None else x_min_m
         x_max_m = hi_d if x_max_m is None else x_max_m
     x0, x1 = _number("x_min_m", x_min_m), _number("x_max_m", x_max_m)
@@ -234,7 +230,7 @@ def safe_lines(
                 f"breakpoints_m must be increasing and inside ({x0}, {x1}), got {list(breakpoints_m)!r}"
             )
         edges = [x0, *inner, x1]
-    return [safe_line(spec, a, b, step_m=step_m, **kw) for a, b in zip(edges[:-1], edges[1:])]
+    return [safe_line(spec, a, b, **kw) for a, b in zip(edges[:-1], edges[1:])]
 
 
 @accepts_detector_config
