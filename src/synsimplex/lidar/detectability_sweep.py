@@ -4,11 +4,14 @@ report which were found (docs/detectability.md, "Checking the guarantee").
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
 from synsimplex.lidar.sensors import LidarSpec
+
+if TYPE_CHECKING:
+    from synsimplex.lidar.pipeline import DetectorConfig
 
 
 # --------------------------------------------------------------------------------------------
@@ -17,7 +20,7 @@ def sweep_detection(
     spec: LidarSpec,
     obstacles: Sequence[Sequence[float]],
     *,
-    config: Any = None,
+    config: DetectorConfig | None = None,
     overlap_buffer_m: float = 0.02,
     range_noise_bound_m: float = 0.0,
     angle_noise_bound_rad: float = 0.0,
