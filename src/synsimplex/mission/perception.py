@@ -12,7 +12,7 @@ does not use obstacle detection), which is what makes lanes an admissible M2S in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -39,9 +39,8 @@ class ObstacleDetectorConfig:
     miss_probability: float = 0.0
 
     def __post_init__(self) -> None:
-        _check("perception.range_m", self.range_m, 0.0)
-        _check("perception.position_noise_std_m", self.position_noise_std_m, 0.0)
-        _check("perception.miss_probability", self.miss_probability, 0.0, 1.0)
+        for f in fields(self):  # sizes and a probability: all >= 0, miss_probability <= 1
+            _check(f"perception.{f.name}", getattr(self, f.name), 0.0, 1.0 if f.name == "miss_probability" else math.inf)
 
 
 class ObstacleDetector:
@@ -84,9 +83,8 @@ class LaneDetectorConfig:
     range_m: float = 100.0
 
     def __post_init__(self) -> None:
-        _check("lanes.offset_std_m", self.offset_std_m, 0.0)
-        _check("lanes.point_noise_std_m", self.point_noise_std_m, 0.0)
-        _check("lanes.range_m", self.range_m, 0.0)
+        for f in fields(self):  # every field a size >= 0 (m)
+            _check(f"lanes.{f.name}", getattr(self, f.name), 0.0)
 
 
 class LaneDetector:
