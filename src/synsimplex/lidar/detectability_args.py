@@ -106,19 +106,24 @@ def accepts_detector_config(fn):
     keywords (``ground_angle_deg``, ``ground_method``, ``beta_deg``, ``min_points``) still work:
     they raise a ``DeprecationWarning`` and become a DetectorConfig in that one place."""
 
-    signature = inspect.signature(fn)
+    params = inspect.signature(fn).parameters
+    # a config that may come positionally (coverage_start(spec, config)): its index, else None
+    slot = list(params).index("config") if "config" in params and \
+        params["config"].kind is inspect.Parameter.POSITIONAL_OR_KEYWORD else None
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kw: Any) -> Any:
         legacy = {k: kw.pop(k) for k in DETECTOR_KEYWORDS if k in kw}
-        call = signature.bind(*args, **kw)
-        config = call.arguments.get("config")
-        call.arguments["config"] = resolve_config(fn.__name__, config, legacy)
+        if slot is not None and len(args) > slot:
+            kw["config"], args = args[slot], args[:slot] + args[slot + 1:]
+        config = kw.get("config")
+        # resolved into the function's own config parameter, or its **kw (forwarded as config=)
+        kw["config"] = resolve_config(fn.__name__, config, legacy)
         if legacy or isinstance(config, str):
             given = ", ".join(k for k in DETECTOR_KEYWORDS if k in legacy) or "ground_method"
             warnings.warn(f"{fn.__name__}({given}=…) is deprecated: pass the detector's DetectorConfig as config=",
                           DeprecationWarning, stacklevel=2)
-        return fn(*call.args, **call.kwargs)
+        return fn(*args, **kw)
 
     return wrapper
 
