@@ -452,6 +452,34 @@ def test_cli_errors(capsys, args, message):
     assert err.startswith("error:") and message in err
 
 
+def test_cli_detect_and_detectability_build_the_detector_config_in_one_place():
+    from synsimplex.cli import build_parser
+    from synsimplex.commands._detector_args import detector_config_from_args
+
+    parser = build_parser()
+    detect = parser.parse_args(["detect", "scan.bin", "--sensor", "hdl32", "--ground-angle", "7", "--beta", "12",
+                                "--min-cluster", "4", "--max-cluster", "900", "--smooth-window", "7"])
+    assert detector_config_from_args(detect) == DetectorConfig(
+        ground_angle_deg=7.0, ground_method="verified", beta_deg=12.0, min_cluster_size=4, max_cluster_size=900,
+        smooth_window=7)
+    analysis = parser.parse_args(["detectability", "--sensor", "hdl32", "--ground-angle", "7", "--beta", "12",
+                                  "--min-points", "4"])
+    assert detector_config_from_args(analysis) == DetectorConfig(ground_angle_deg=7.0, beta_deg=12.0, min_cluster_size=4)
+    # each command keeps its own ground-method default (detect: verified, detectability: noise_aware)
+    assert parser.parse_args(["detectability", "--sensor", "hdl32"]).ground_method == "noise_aware"
+
+
+def test_cli_min_points_zero_is_the_any_cluster_analysis(capsys):
+    from synsimplex.cli import main
+
+    base = ["detectability", "--sensor", "hdl64", "--width", "none", "--ground-method", "verified", "--json"]
+    assert main([*base, "--min-points", "0"]) == 0
+    zero = json.loads(capsys.readouterr().out)
+    assert main([*base, "--min-points", "1"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert zero == one and zero["terms"]["min_points"] == 1  # 0 and 1 are one analysis; the config says 1
+
+
 # --- the detector's config as the analysis' parameters (issue 14) -----------------------------
 def test_config_gives_the_same_analysis_as_the_old_keywords():
     from synsimplex.lidar.pipeline import DetectorConfig
