@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 import sys
 import time
+
+from synsimplex.validation import is_integer
 from typing import IO, Any
 
 
@@ -54,7 +56,7 @@ class Progress:
 
     def __init__(self, total: int, label: str, unit: str = "", *, stream: IO[str] | None = None,
                  interval_s: float = 10.0, terminal: bool | None = None) -> None:
-        if isinstance(total, bool) or not isinstance(total, int) or total < 0:
+        if not is_integer(total) or total < 0:
             raise ValueError(f"Progress total must be an integer >= 0, got {total!r}")
         if not (isinstance(interval_s, (int, float)) and interval_s > 0):
             raise ValueError(f"Progress interval_s must be > 0 s, got {interval_s!r}")

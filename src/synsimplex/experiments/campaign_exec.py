@@ -13,6 +13,7 @@ from typing import Any
 
 from synsimplex.experiments.campaign_store import CampaignError
 from synsimplex.experiments.campaign_tasks import EpisodeTask, finish_record, warm_up
+from synsimplex.validation import is_integer
 
 
 EXECUTORS: tuple[str, ...] = ("process", "ray")
@@ -64,7 +65,7 @@ def check_executor(executor: str, jobs: int | None, address: str | None) -> None
     """Validate executor name and jobs (CampaignError naming the field)."""
     if executor not in EXECUTORS:
         raise CampaignError(f"executor: unknown executor {executor!r} (choose from {', '.join(EXECUTORS)})")
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+    if jobs is not None and (not is_integer(jobs) or jobs < 1):
         raise CampaignError(f"jobs must be an integer >= 1, got {jobs!r}")
     if address is not None and executor != "ray":
         raise CampaignError(f"address {address!r} is only used with executor 'ray' (got executor {executor!r})")

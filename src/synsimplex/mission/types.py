@@ -16,12 +16,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence, runtime_checkable
 
+from synsimplex.validation import is_finite_real
+
 Point2 = tuple[float, float]
 Polyline = tuple[Point2, ...]
 
 
 def _check_unit(name: str, value: float, lo: float, hi: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or not lo <= value <= hi:
+    if not is_finite_real(value) or not lo <= value <= hi:
         raise ValueError(f"{name} must be a finite number in [{lo}, {hi}], got {value!r}")
 
 

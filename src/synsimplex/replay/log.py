@@ -17,6 +17,7 @@ import numpy as np
 from synsimplex.errors import Error
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_finite_real
 
 LANE_ROLES = ("left", "ego", "right")
 DEFAULT_FRONT_OVERHANG_M = 2.4
@@ -110,7 +111,7 @@ class ReplayFrame:
 
 def number(value: Any, field: str, where: str, *, lo: float | None = None) -> float:
     """A finite real number (bool refused), optionally >= ``lo``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+    if not is_finite_real(value):
         raise ReplayLogError(f"{where}: {field} must be a finite number, got {value!r}")
     if lo is not None and float(value) < lo:
         raise ReplayLogError(f"{where}: {field} must be >= {lo:g}, got {value!r}")

@@ -33,6 +33,7 @@ from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Plan, Proposal, as_polyline
 from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
 from synsimplex.safety import SafetyConfig, SafetyLayer, SafetyStep, TrackedObstacle, is_critical
+from synsimplex.validation import is_finite_real
 
 REPLAY_ARCHITECTURES = ("ps", "ss-m2s", "ss")
 ML_THROTTLE = 0.3  # the "ML keeps driving" command; any throttle > 0 gives the same decisions
@@ -51,7 +52,7 @@ class ReplayConfig:
         if self.architecture not in REPLAY_ARCHITECTURES:
             raise ReplayLogError(f"--arch must be one of {', '.join(REPLAY_ARCHITECTURES)}, got {self.architecture!r}")
         v = self.speed_override_mps
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0):
+        if v is not None and (not is_finite_real(v) or v < 0):
             raise ReplayLogError(f"--speed must be a finite speed >= 0 m/s, got {v!r}")
 
 

@@ -8,7 +8,6 @@ Ego frame (docs/interfaces.md): origin on the ground under the LiDAR, x forward,
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -22,6 +21,7 @@ from synsimplex.safety.braking import (
     stopping_reach,
 )
 from synsimplex.safety.footprint import _swept_pairs, ego_poses_along_path, swept_first_hits
+from synsimplex.validation import is_finite_real
 
 
 class PlanCheck(NamedTuple):
@@ -112,7 +112,7 @@ def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_toler
     """Ver's checks of the plan itself (target speed, path): the failing PlanCheck, or the path
     (N, 2) with its first point moved onto the ego (a copy)."""
     target = plan.target_speed_mps
-    if isinstance(target, bool) or not isinstance(target, (int, float)) or not math.isfinite(target) or target < 0:
+    if not is_finite_real(target) or target < 0:
         return PlanCheck(False, f"plan target_speed_mps must be finite and >= 0, got {target!r}")
     if target > cap + speed_tolerance_mps:
         return PlanCheck(False, f"plan target speed {target:.2f} m/s exceeds the speed cap {cap:.2f} m/s")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from synsimplex.mission.types import EMERGENCY_BRAKE, Control, EgoState, Plan, Proposal
+from synsimplex.validation import is_finite_real
 
 
 def safe_proposal(control: Control, ego: EgoState, why: str) -> Proposal:
@@ -72,7 +73,7 @@ def control_problem(control: object) -> str | None:
         return f"control is a {type(control).__name__}, not a Control"
     for name, lo, hi in (("throttle", 0.0, 1.0), ("brake", 0.0, 1.0), ("steer", -1.0, 1.0)):
         v = getattr(control, name, None)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+        if not is_finite_real(v) or not lo <= v <= hi:
             return f"invalid control: {name} = {v!r} (must be finite in [{lo:g}, {hi:g}])"
     return None
 

@@ -8,12 +8,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import numpy as np
-
 from synsimplex.core.actions import Decision
 from synsimplex.mission.types import Control, EgoState, Guardrails, Proposal
 from synsimplex.safety.tracking import TrackedObstacle
 from synsimplex.safety.zones import Level, ZoneAssignment
+from synsimplex.validation import is_finite_real
 
 Branch = Literal["accepted", "recomputed", "fallback"]
 
@@ -139,7 +138,7 @@ def ego_problem(ego: Any) -> str | None:
         return f"ego must be an EgoState, got {type(ego).__name__}"
     for name in ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "front_overhang_m"):
         v = getattr(ego, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+        if not is_finite_real(v):
             return f"EgoState.{name} must be a finite number, got {v!r}"
     if ego.speed_mps < 0:
         return f"EgoState.speed_mps must be >= 0, got {ego.speed_mps!r}"
@@ -152,7 +151,7 @@ def ego_problem(ego: Any) -> str | None:
 
 def time_problem(t_s: Any, last_t_s: float | None) -> str | None:
     """Why the tick time ``t_s`` (s) cannot be used (None = valid): finite, not decreasing."""
-    if isinstance(t_s, bool) or not isinstance(t_s, (int, float, np.integer, np.floating)) or not math.isfinite(t_s):
+    if not is_finite_real(t_s):
         return f"t_s must be a finite number, got {t_s!r}"
     if last_t_s is not None and float(t_s) < last_t_s:
         return f"t_s must not decrease (got {t_s!r} after {last_t_s!r})"

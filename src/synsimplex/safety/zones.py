@@ -22,8 +22,6 @@ both PS and SS (paper §Application, "Lane-Detection Correctness").
 from __future__ import annotations
 
 import functools
-
-import math
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, Sequence, runtime_checkable
 
@@ -33,6 +31,7 @@ from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
 from synsimplex.mission.types import LaneEstimate
+from synsimplex.validation import is_finite_real
 
 Level = Literal["none", "throttle_release", "brake"]
 LEVELS: tuple[Level, ...] = ("none", "throttle_release", "brake")
@@ -193,7 +192,7 @@ class LaneZones:
     def __post_init__(self) -> None:
         for field_name in ("margin_m", "origin_tolerance_m"):
             v = getattr(self, field_name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if not is_finite_real(v) or v < 0:
                 raise ValueError(f"LaneZones.{field_name} must be finite and >= 0, got {v!r}")
 
     def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None) -> ZoneAssignment:

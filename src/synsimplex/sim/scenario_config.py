@@ -24,6 +24,7 @@ from synsimplex.sim.distributions import FrozenModel, draw
 from synsimplex.sim.scenario_placement import _check_obstacle, _place, _static_or_moving_away
 from synsimplex.sim.scenario_sections import EgoConfig, FaultConfig, LidarConfig, ObstacleConfig, RoadConfig, SimConfig
 from synsimplex.sim.world_config import LidarMountConfig, ObstacleSpec, WorldConfig
+from synsimplex.validation import is_integer
 
 FAULT_TYPES: tuple[str, ...] = ("replay", "drop", "none", "crash")
 PRESET_RATES_HZ: dict[str, float] = {"default": 10.0, "paper": 2.0}
@@ -144,7 +145,7 @@ class ScenarioConfig(FrozenModel):
 
     def sample(self, seed: int) -> "ScenarioInstance":
         """Draw the concrete scene for ``seed`` (documented order: ego, then each obstacle)."""
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        if not is_integer(seed) or seed < 0:
             raise ScenarioError(f"seed must be an integer >= 0, got {seed!r}")
         ss = np.random.SeedSequence([int(seed), 0x5C3A])
         s_scene, s_mission, s_world = ss.spawn(3)

@@ -13,6 +13,7 @@ import numpy as np
 
 from synsimplex.experiments.fault_regions.stats import StudyError
 from synsimplex.mission.types import Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
+from synsimplex.validation import is_finite_real
 
 LANE_FAULT_KINDS: tuple[str, ...] = ("shift", "drift", "heading")
 LANE_CHANNELS: tuple[str, ...] = ("m2s", "planner")
@@ -45,7 +46,7 @@ class LaneFault:
             raise StudyError(f"LaneFault.kind must be one of {', '.join(LANE_FAULT_KINDS)}, got {self.kind!r}")
         for name in ("offset_lanes", "rate_lanes_per_s", "onset_s", "heading_deg"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if not is_finite_real(v):
                 raise StudyError(f"LaneFault.{name} must be a finite number, got {v!r}")
         if self.onset_s < 0:
             raise StudyError(f"LaneFault.onset_s must be >= 0, got {self.onset_s!r}")
