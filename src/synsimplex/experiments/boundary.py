@@ -98,15 +98,20 @@ class DrawContext:
     width_m: float
     rate_hz: float
     ego_width_m: float
-    #: the guarantee's analysis: the LiDAR spec and the detector keywords of d_det (SafeSpeed terms)
+    #: the braking budget of v_max_safe: a (m/s²) and the distance margin adjust (scale, offset m);
+    #: τ, ramp and overhang below
+    a_brake_mps2: float
+    adjust: tuple[float, float]
+    #: the guarantee's analysis: the LiDAR spec, the detector's configuration and the obstacle model
+    #: (gap before the face, m; width, m) of d_det, as the SafeSpeed terms state them
     spec: Any = None
-    detect_kw: tuple = ()
+    detector: Any = None
+    detect_gap_m: float = 0.0
+    detect_width_m: float | None = 1.8
     d_det_m: float = math.nan
-    #: the braking budget of v_max_safe: τ (s), a (m/s²), ramp (s), adjust (scale, offset m), overhang (m)
+    #: τ (s), brake ramp (s)
     tau_s: float = 0.0
-    a_brake_mps2: float = 7.0
     ramp_s: float = 0.0
-    adjust: tuple[float, float] = (0.95, 0.1)
     front_overhang_m: float = 0.0
     #: the approach: control tick (s), obstacle start distance (m, bumper to rear face), its lateral offset (m)
     dt_s: float = 0.05
@@ -200,6 +205,8 @@ def mutants_help() -> str:
 def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     """The envelope of a draw: load the scenario with its plain overrides and read v_max_safe and
     the guarantee's terms (ScenarioError naming the field on a bad draw)."""
+    from synsimplex.lidar.detectability_args import analysis_config
+    from synsimplex.safety.braking import PS_ADJUST_OFFSET_M, PS_ADJUST_SCALE, PS_BRAKE_DECEL_MPS2
     from synsimplex.sim.scenarios import load_scenario
 
     sc = load_scenario(scenario, dict(pairs))
@@ -210,45 +217,42 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     return DrawContext(
         v_max_safe_mps=sc.v_max_safe_mps(), h_min_m=float(terms.get("h_min_m", sc.safety.get("h_min_m", 1.0))),
         width_m=float(terms.get("width_m") or 1.8), rate_hz=sc.rate_hz, ego_width_m=sc.ego.vehicle.width_m,
-        spec=sc.lidar_spec(), detect_kw=tuple((k, terms[k]) for k in _DETECT_KEYS if k in terms),
+        spec=sc.lidar_spec(), detector=analysis_config(**{k: terms[k] for k in _DETECTOR_KEYS if k in terms}),
+        detect_gap_m=float(terms.get("gap_m", 0.0)), detect_width_m=terms.get("width_m", 1.8),
         d_det_m=float(terms.get("d_det_m", math.nan)), tau_s=float(terms.get("tau_s", 0.0)),
-        a_brake_mps2=float(terms.get("a_brake_mps2", 7.0)), ramp_s=float(terms.get("brake_ramp_s", 0.0)),
-        adjust=(float(margin.get("scale", 0.95)), float(margin.get("offset_m", 0.1))),
+        a_brake_mps2=float(terms.get("a_brake_mps2", PS_BRAKE_DECEL_MPS2)), ramp_s=float(terms.get("brake_ramp_s", 0.0)),
+        adjust=(float(margin.get("scale", PS_ADJUST_SCALE)), float(margin.get("offset_m", PS_ADJUST_OFFSET_M))),
         front_overhang_m=float(terms.get("front_overhang_m", sc.front_overhang_m())), dt_s=sc.sim.dt_s,
         obstacle_distance_m=float(ob.distance_m) if ob is not None and isinstance(ob.distance_m, (int, float)) else math.nan,
         obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
     )
 
 
-#: the detector keywords of the guarantee (SafeSpeed terms) that d_det depends on
-_DETECT_KEYS = ("ground_angle_deg", "ground_method", "gap_m", "width_m", "min_points", "beta_deg")
+#: the SafeSpeed terms that state the detector configuration d_det was derived for
+_DETECTOR_KEYS = ("ground_angle_deg", "ground_method", "beta_deg", "min_points")
 
 
 @functools.lru_cache(maxsize=256)
-def _d_det(spec: Any, h_m: float, detect_kw: tuple) -> float:
-    import warnings
-
+def _d_det(spec: Any, h_m: float, detector: Any, gap_m: float, width_m: float | None) -> float:
     from synsimplex.lidar.detectability import detection_range
 
-    with warnings.catch_warnings():  # the keywords are the SafeSpeed terms the layer's analysis used
-        warnings.simplefilter("ignore", DeprecationWarning)
-        return float(detection_range(spec, float(h_m), **dict(detect_kw))[1])
+    return float(detection_range(spec, float(h_m), config=detector, gap_m=gap_m, width_m=width_m)[1])
 
 
 def detection_distance_of(ctx: DrawContext, h_m: float) -> float:
     """d_det (m) of an obstacle of top height ``h_m`` (m) for the draw's sensor and detector: the
     distance within which the guarantee promises detection (lidar/detectability.py
     ``detection_range``, the analysis behind the layer's v_max_safe)."""
-    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detect_kw)
+    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, ctx.detect_width_m)
 
 
 @functools.lru_cache(maxsize=64)
-def _cell_edge(spec: Any, h_min_m: float, detect_kw: tuple) -> float:
-    target = _d_det(spec, h_min_m, detect_kw)
+def _cell_edge(spec: Any, h_min_m: float, model: tuple) -> float:
+    target = _d_det(spec, h_min_m, *model)
     lo, hi = 0.0, h_min_m
     while hi - lo > 1e-5:  # d_det(h) is non-decreasing in h
         mid = 0.5 * (lo + hi)
-        if _d_det(spec, round(mid, 6), detect_kw) >= target:
+        if _d_det(spec, round(mid, 6), *model) >= target:
             hi = mid
         else:
             lo = mid
@@ -258,7 +262,7 @@ def _cell_edge(spec: Any, h_min_m: float, detect_kw: tuple) -> float:
 def cell_edge_height(ctx: DrawContext) -> float:
     """The smallest height (m, within 10 µm, rounded up) with d_det(h) = d_det(h_min): the height
     bound at its edge, with the same v_max_safe."""
-    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), ctx.detect_kw)
+    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), (ctx.detector, ctx.detect_gap_m, ctx.detect_width_m))
 
 
 def v_max_for_distance(ctx: DrawContext, d_det_m: float) -> float:
