@@ -1,8 +1,9 @@
 """Issue 12 "done when" on the shared real sweeps (experiments/real_data.py, docs/real-data.md):
 with the annotations as a perfect ML layer, no road-surface obstacle in the ego lane within the
 braking distance at 15 m/s under the default ground method, and recall of annotated objects
-(≥ 15 returns, ≤ 40 m) not below the verified rule's. The old verified rule (the mutant) fails
-the first check on every shared sweep."""
+(≥ 15 returns, ≤ 40 m) ≥ 0.95 and not below the verified rule's. The old verified rule (the
+mutant) fails the first check on every shared sweep; the noise-aware rule without its road-grade
+bound fails the recall on nuScenes."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pytest
 
 from synsimplex.experiments import real_data as RD
 from synsimplex.lidar.detectability import box_required_height
+from synsimplex.lidar.ground import ROAD_GRADE_CHANGE_BOUND as RD_GRADE_BOUND
 from synsimplex.lidar.obstacles import load_annotations
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.raycast import Box
@@ -50,22 +52,57 @@ def test_recall_does_not_drop(results, sweep):
     assert new.recall >= old.recall
 
 
-def test_recall_misses_lie_outside_the_envelope(results):
-    """Recall ≥ 0.95 holds on the KITTI sweeps; the nuScenes sweep has 8 of 9: the one box
-    missed (a car at 35.7 m, 15 returns on two beams) has h_req far above its height, so no
-    verified rule is obliged to find it (smoothed does)."""
+def test_recall_at_least_0_95_on_every_shared_sweep(results):
+    """Issue 12 "done when": recall of annotated objects (≥ 15 returns, ≤ 40 m) ≥ 0.95 on every
+    shared sweep under the default ground method (9 boxes on nuScenes, 3 on KITTI)."""
     for s in SWEEPS:
         r = results[(s.name, DEFAULT)]
-        if s.name.startswith("kitti"):
-            assert r.recall >= 0.95
-    nus = results[("nuscenes", DEFAULT)]
-    assert nus.n_recall_boxes == 9 and nus.recall == pytest.approx(8 / 9)
+        assert r.recall >= 0.95, f"{s.name}: recall {r.recall:.3f} of {r.n_recall_boxes} boxes"
+
+
+def _car_at_35_7_m():
     boxes, _ = load_annotations(str(SWEEPS[0].annotations))
-    car = next(b for b in boxes if b.label == "car" and abs(b.distance_m - 35.7) < 0.2)
+    return next(b for b in boxes if b.label == "car" and abs(b.distance_m - 35.7) < 0.2)
+
+
+def test_the_far_nuscenes_car_lies_outside_the_envelope():
+    """The car at 35.7 m (15 returns on two beams) is found although nothing obliges the
+    detector to: its h_req is far above its height (2.38 m vs 1.96 m measured). Found by the
+    road-grade bound of the noise-aware flat test (next test), not by the guarantee."""
+    car = _car_at_35_7_m()
     bottom = car.center_xyz[2] - car.size_xyz[2] / 2
     spec = get_sensor("hdl32").with_mount_height(-bottom)  # the box base as local ground
-    h_req = box_required_height(spec, Box(car.center_xyz, car.size_xyz, car.yaw_rad), ground_method=DEFAULT)
-    assert h_req > car.size_xyz[2] + 0.3  # measured: 2.38 m vs 1.96 m tall
+    h_req = box_required_height(spec, Box(car.center_xyz, car.size_xyz, car.yaw_rad), config=DetectorConfig())
+    assert h_req > car.size_xyz[2] + 0.3
+
+
+def _python_kernels(monkeypatch, grade_change_bound):
+    """Run the noise-aware column scan as plain Python (the kernels' own bodies, ``py_func``) with
+    the road model's grade-change bound set to ``grade_change_bound`` (inf: the bound removed)."""
+    from synsimplex.lidar import ground as G
+
+    for name in ("_flat", "_noise_slack", "_flat_within_noise", "_grade_upper", "verified_ground_columns",
+                 "verified_ground_kernel"):
+        kernel = getattr(G, name)
+        monkeypatch.setattr(G, name, getattr(kernel, "py_func", kernel))
+    monkeypatch.setattr(G, "ROAD_GRADE_CHANGE_BOUND", grade_change_bound)
+
+
+def test_far_car_needs_the_road_grade_bound(monkeypatch):
+    """Mutant: without the grade-change bound (the rise test of ``_flat_within_noise``) the
+    segment from the road at 25.4 m to the car's lowest returns at 35.8 m (1.2 m up: 6.7° < 10°)
+    passes as flat, the car keeps 7 non-ground returns (< min_cluster_size 10) and recall on
+    nuScenes falls to 8/9; the Python run with the stated bound reproduces the kernel's result."""
+    nus = SWEEPS[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kernel = RD.analyse(nus, DEFAULT)
+        _python_kernels(monkeypatch, RD_GRADE_BOUND)
+        same = RD.analyse(nus, DEFAULT)
+        _python_kernels(monkeypatch, float("inf"))
+        mutant = RD.analyse(nus, DEFAULT)
+    assert (same.recall, same.n_obstacles) == (kernel.recall, kernel.n_obstacles) == (1.0, kernel.n_obstacles)
+    assert mutant.n_recall_boxes == 9 and mutant.recall == pytest.approx(8 / 9)
 
 
 def test_lowest_brake_speed_is_the_critical_threshold():

@@ -67,6 +67,14 @@ DEFAULT_RANGE_NOISE_BOUND_M = 0.03
 #: stated bound on the inclination error of one return (rad), every sensor: 0.02° (a spinning
 #: LiDAR's laser elevation is fixed; this covers calibration residue, not a mis-set beam table)
 ANGLE_NOISE_BOUND_RAD = math.radians(0.02)
+#: ``noise_aware`` road model (docs/detectability.md "Noise and road model"): between two
+#: consecutive ground returns of a column the road's grade (Δz/Δρ, sensor frame) changes by at
+#: most this (the stated ±5 % grade change) ...
+ROAD_GRADE_CHANGE_BOUND = 0.05
+#: ... and the surface stays within ±0.1 m of that piecewise grade line (bumps, camber, ruts), so
+#: a ground return rises at most (s_prev + ROAD_GRADE_CHANGE_BOUND)·Δρ + this (m) above the
+#: previous one, s_prev the previous ground segment's grade, beyond their noise slack
+ROAD_ROUGHNESS_RISE_M = 0.2
 SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
 
 
@@ -94,12 +102,34 @@ def _noise_slack(z, rho, sigma, sigma_angle):
 
 
 @kernel
-def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle):
-    """Could the segment be flat (α < threshold) for some errors within the bounds on both
-    returns? |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks."""
+def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle, grade_prev=math.inf):
+    """Could the segment from the lower-row return (z0, ρ0) to the upper-row one (z1, ρ1) be road
+    for some errors within the bounds on both returns? Flat: |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ),
+    ε the two returns' worst-case slacks; and it rises no more than the road model allows after
+    a ground segment of grade ``grade_prev`` (inf: none known — the angle test alone):
+    (z1 − z0) − ε_z ≤ (grade_prev + ROAD_GRADE_CHANGE_BOUND)·(|Δρ| + ε_ρ) + ROAD_ROUGHNESS_RISE_M.
+    The second test only bites across long gaps between beams, where the angle test alone takes
+    a rise of tan(thr)·Δρ — 1.8 m over 10 m — for road (docs/detectability.md)."""
     ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
     ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
-    return abs(z1 - z0) - (ez0 + ez1) < tan_thr * (abs(rho1 - rho0) + er0 + er1)
+    run = abs(rho1 - rho0) + er0 + er1
+    dz = z1 - z0
+    slack_z = ez0 + ez1
+    if not abs(dz) - slack_z < tan_thr * run:
+        return False
+    return grade_prev == math.inf or dz - slack_z <= (grade_prev + ROAD_GRADE_CHANGE_BOUND) * run + ROAD_ROUGHNESS_RISE_M
+
+
+@kernel
+def _grade_upper(z0, rho0, z1, rho1, sigma, sigma_angle):
+    """The steepest grade (Δz/|Δρ|) the accepted ground segment could have within the noise
+    bounds; inf when its run could be 0 (then the next segment gets the angle test alone)."""
+    ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
+    ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
+    run = abs(rho1 - rho0) - (er0 + er1)
+    if run <= 1e-6:
+        return math.inf
+    return (z1 - z0 + ez0 + ez1) / run
 
 
 @kernel
@@ -139,6 +169,9 @@ def verified_ground_columns(
     # the flat test accepted on the walk from it (follows grades and a pitched mount)
     z_ref = np.full(n_sel, ground_z)
     anchored = np.zeros(n_sel, dtype=np.bool_)
+    # noise_aware: the steepest grade the last flat-accepted ground segment could have (inf after
+    # a height test: no segment yet) — bounds the next segment's rise (_flat_within_noise)
+    grade_prev = np.full(n_sel, math.inf)
     for r in range(n_rows - 1, -1, -1):
         for j in range(n_sel):
             c = columns[j]
@@ -158,14 +191,16 @@ def verified_ground_columns(
                 else:
                     low_row[j] = r
                     state[j] = 1
-            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if not restart
-                              else _flat_within_noise(z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle)):
+            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if not restart else _flat_within_noise(
+                    z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle, grade_prev[j])):
                 if st == 1:  # the lowest pixel is ground after all (flat to this one)
                     ground[low_row[j], c] = True
                     state[j] = 2
                 ground[r, c] = True
                 if anchored[j]:
                     z_ref[j] = z
+                if restart:
+                    grade_prev[j] = _grade_upper(z_prev[j], rho_prev[j], z, rho, sigma, sigma_angle)
             elif restart and abs(z - z_ref[j]) <= lowest_tol:
                 # noise_aware: a return at the local ground height restarts the walk above a
                 # stop (a self-return or a noisy pair below it). The reference stays where it
@@ -173,6 +208,7 @@ def verified_ground_columns(
                 ground[r, c] = True
                 state[j] = 2
                 anchored[j] = True
+                grade_prev[j] = math.inf
             else:
                 state[j] = 4 if restart else 3
                 continue
@@ -382,6 +418,8 @@ __all__ = [
     "DEFAULT_RANGE_NOISE_BOUND_M",
     "METHODS",
     "RANGE_NOISE_BOUND_M",
+    "ROAD_GRADE_CHANGE_BOUND",
+    "ROAD_ROUGHNESS_RISE_M",
     "angle_image_kernel",
     "ground_mask",
     "range_noise_bound_m",
