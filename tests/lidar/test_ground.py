@@ -231,3 +231,47 @@ def test_noise_aware_restart_removes_the_self_return_stop() -> None:
     g = ground_mask(ri, method="noise_aware")
     road = ri.valid & (ri.xyz[..., 2] < -H + 0.1)
     assert np.array_equal(g & road, road)
+
+
+def _far_face_column() -> PointCloud:
+    """One column of SMALL: the road on the beams −16°…−4° (ρ 5.2–21.5 m), then a face at 31 m
+    whose lowest return (0° beam) is 1.5 m above the road — 8.9° from the last road return, below
+    the 10° threshold — and one more face return on the +2° beam (the nuScenes car at 35.7 m)."""
+    H = SMALL.mount_height_m
+    pts = [[H / math.tan(-b), 0.0, -H] for b in SMALL.inclinations if b < math.radians(-3.0)]
+    pts += [[31.0, 0.0, 0.0], [31.0, 0.0, 31.0 * math.tan(math.radians(2.0))]]
+    return PointCloud(xyz=np.array(pts, np.float32))
+
+
+def test_noise_aware_rise_bound_keeps_a_far_face_off_the_ground() -> None:
+    """The angle test alone (verified) takes the face's lowest return for road across the 9.5 m
+    gap; the noise-aware road model does not (a rise of 1.5 m > (0 + 5 %)·9.5 m + 0.2 m)."""
+    ri = project(_far_face_column(), SMALL)
+    face = ri.valid & (ri.xyz[..., 2] > -SMALL.mount_height_m + 0.5)
+    assert face.sum() == 2
+    assert (ground_mask(ri, method="verified") & face).sum() == 1  # the mutant: the angle test alone
+    g = ground_mask(ri, method="noise_aware")
+    assert not (g & face).any()
+    assert np.array_equal(g, ri.valid & ~face)  # the road stays ground
+
+
+@pytest.mark.parametrize("slope_deg", [2.0, 6.0, 8.0])
+def test_noise_aware_rise_bound_follows_a_constant_grade(slope_deg: float) -> None:
+    """On a constant grade (up to 14 %, steeper than the 5 % grade change) every return is ground:
+    the rise bound grows with the previous segment's grade, so only a grade *change* counts."""
+    ri = project(cone_cloud(SMALL, slope_deg), SMALL)
+    assert np.array_equal(ground_mask(ri, method="noise_aware"), ri.valid)
+
+
+@pytest.mark.parametrize("sensor", ["hdl64", "hdl32", "vlp16"])
+def test_noise_aware_empty_road_with_a_grade_change_has_no_obstacle(sensor: str) -> None:
+    """Grade changes of 5 % (the stated model) and beyond, at 8 and 15 m, up or down: no obstacle
+    (the rise bound uses the previous segment's grade, and a sag's first segment stays within it)."""
+    from synsimplex.lidar.pipeline import LidarDetector
+    from synsimplex.lidar.road import GradeChange, simulate_on_road
+
+    spec = get_sensor(sensor)
+    det = LidarDetector(spec)
+    for slope in (-0.05, 0.05, 0.10, 0.15):
+        for at in (8.0, 15.0):
+            assert det.detect(simulate_on_road(spec, [], GradeChange(at, slope))).obstacles == [], (slope, at)
