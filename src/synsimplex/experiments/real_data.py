@@ -15,8 +15,9 @@ the obstacle's closest point, else the nominal plane): **overhead** lowest retur
 it (``proven`` when :func:`synsimplex.lidar.overhead.obstacle_overhead` proves ego height 1.6 m +
 0.3 m clearance); **road surface** top ≤ 0.15 m; **curb** top ≤ 0.35 m; **vegetation/other** the rest
 (poles, walls, bushes, unannotated objects — no semantics are available to split them).
-Obstacles nearer than the front overhang (2.4 m) lie on the ego itself (KITTI's car returns
-within 1.4–1.9 m: the hdl64 preset keeps them) and are counted apart as ``ego body``.
+Obstacles nearer than the front overhang (2.4 m) lie on the ego itself and are counted apart as
+``ego body``; the KITTI sweeps are read without their car's own returns
+(``lidar.vehicles.KITTI_PASSAT``: horizontal range < 2.4 m, :func:`~synsimplex.lidar.vehicles.drop_self_returns`).
 
 Data: nuScenes (CC BY-NC-SA 4.0) and KITTI (CC BY-NC-SA 3.0), non-commercial use only.
 Run: ``python -m synsimplex.experiments.real_data [--data DIR] [--json]``.
@@ -39,6 +40,7 @@ from synsimplex.lidar.obstacles import AnnotatedBox, covering_obstacle, load_ann
 from synsimplex.lidar.overhead import obstacle_overhead
 from synsimplex.lidar.pipeline import Detection, DetectorConfig, LidarDetector
 from synsimplex.lidar.sensors import get_sensor
+from synsimplex.lidar.vehicles import KITTI_PASSAT, RecordingVehicle, drop_self_returns
 from synsimplex.safety.coverage import is_seen
 from synsimplex.safety.envelope import is_critical
 from synsimplex.safety.layer import SafetyConfig
@@ -63,6 +65,7 @@ class Sweep:
     sensor: str
     annotations: Path
     forward_left: tuple[tuple[float, float], tuple[float, float]]  # (forward, left) as sensor (x, y) vectors
+    vehicle: RecordingVehicle | None = None  # its own returns are dropped before detection
 
 
 def shared_sweeps(data_dir: Path = DEFAULT_DATA) -> list[Sweep]:
@@ -74,7 +77,7 @@ def shared_sweeps(data_dir: Path = DEFAULT_DATA) -> list[Sweep]:
     for k in ("000000", "000001", "000002"):
         p = data_dir / "kitti-sample" / f"{k}.bin"
         if p.exists():  # KITTI velodyne: x forward, y left
-            out.append(Sweep(f"kitti-{k}", p, "hdl64", p.with_suffix(".json"), ((1, 0), (0, 1))))
+            out.append(Sweep(f"kitti-{k}", p, "hdl64", p.with_suffix(".json"), ((1, 0), (0, 1)), KITTI_PASSAT))
     return out
 
 
@@ -163,6 +166,8 @@ def analyse(sweep: Sweep, method: str, cfg: SafetyConfig | None = None) -> Sweep
     spec = get_sensor(sweep.sensor)
     tau = cfg.latency_s(spec)
     cloud = read_kitti_bin(sweep.points) if sweep.sensor == "hdl64" else read_points(sweep.points)
+    if sweep.vehicle is not None:
+        cloud = drop_self_returns(cloud, sweep.vehicle.self_return_m)
     boxes, _ = load_annotations(str(sweep.annotations))
     ml = [b.footprint() for b in boxes]
     det = LidarDetector(spec, DetectorConfig(ground_method=method)).detect(cloud)
