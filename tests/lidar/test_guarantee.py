@@ -19,7 +19,7 @@ import pytest
 from synsimplex.lidar import detectability as D
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.raycast import cast, facing_box
-from synsimplex.lidar.sensors import get_sensor
+from synsimplex.lidar.sensors import get_sensor, preset_names
 
 LENGTH_M = 2.0  # box length behind its face (also exercises rays that hit the box top)
 
@@ -191,3 +191,19 @@ def test_noise_aware_curve_needs_its_noise_terms():
     rows, req = _grid(spec, "verified", (1.0, 1.8), (0.0, 1.2), 10, HEIGHTS, seed=5, x_max=40.0)
     missed, _ = _check_noisy(spec, "noise_aware", rows, req, 0.02)
     assert missed.size > 0
+
+
+@pytest.mark.parametrize("name", preset_names())
+def test_noise_aware_guarantee_every_preset_out_to_its_line_range(name):
+    """Every preset of the registry (issue 12 item 3), boxes out to the 1.5 m line's range (not only
+    40 m: vlp-32c 101 m, hdl64 101 m), returns off by ±σ / ±0.02°: none on or above h_req missed,
+    and some just below it are (the sweep discriminates)."""
+    from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+
+    spec = get_sensor(name)
+    rows, req = _grid(spec, "noise_aware", (1.0, 1.8), (0.0, 1.2), 8, HEIGHTS, seed=5)
+    missed, found = _check_noisy(spec, "noise_aware", rows, req, range_noise_bound_m(spec), 0, ANGLE_NOISE_BOUND_RAD)
+    below = (rows[:, 4] + rows[:, 5]) < req
+    assert (~below).sum() > 50 and (below & ~found).any()
+    detail = [tuple(np.round(rows[i], 3)) + (round(float(req[i]), 3),) for i in missed[:5]]
+    assert missed.size == 0, f"{name}: {missed.size} guaranteed obstacles missed, e.g. {detail}"
