@@ -73,3 +73,24 @@ def test_verified_rule_turns_the_road_past_a_box_into_obstacles():
     far road the beams above it reach (pandar64: ρ 98–195 m) is left non-ground."""
     far = _phantoms(get_sensor("pandar64"), "verified")
     assert 146.8 in far and 195.1 in far
+
+
+@pytest.mark.parametrize(("name", "x_m", "h_m", "seed", "box_found"), [
+    ("os1-64", 4.0, 1.0, 0, True), ("os1-64", 4.0, 0.5, 1, True), ("os1-64", 4.0, 0.5, 2, True),
+    ("os1-128", 5.0, 0.3, 0, True), ("os1-128", 5.0, 0.3, 2, False),
+])
+def test_road_past_a_climbed_face_restarts_under_bounded_noise(name, x_m, h_m, seed, box_found):
+    """Dense beams: near the sensor a face's returns are closer together than the noise slack, so
+    the noisy flat test lets the walk climb the face and its restart reference climbs with it; the
+    road past the box then never restarted and turned into obstacles (before the second, noise-free
+    reference ``z_low`` in ground.py: os1-64 1–9 phantoms per scene, at up to 92.5 m; os1-128 1–2
+    next to the box). The os1-128 box (0.3 m at 5 m) lies in that sensor's blind zone (its 1.5 m
+    line starts at 8.4 m): seed 2 finds it neither way (the old near "detection" was the phantom)."""
+    spec = get_sensor(name)
+    box = facing_box(spec.mount_height_m, 0.0, x_m, 0.0, 2.0, 1.8, h_m)
+    near_box = box.footprint().buffer(0.5)
+    cloud = with_bounded_range_noise(simulate(spec, [box]), range_noise_bound_m(spec), np.random.default_rng(seed),
+                                     angle_bound_rad=ANGLE_NOISE_BOUND_RAD)
+    obstacles = LidarDetector(spec).detect(cloud).obstacles
+    assert any(o.footprint.intersects(near_box) for o in obstacles) == box_found
+    assert [round(o.distance_m, 1) for o in obstacles if not o.footprint.intersects(near_box)] == []

@@ -169,6 +169,12 @@ def verified_ground_columns(
     # the flat test accepted on the walk from it (follows grades and a pitched mount)
     z_ref = np.full(n_sel, ground_z)
     anchored = np.zeros(n_sel, dtype=np.bool_)
+    # noise_aware: a second restart reference (z_low at rho_low) that follows the same pixels only
+    # where they are flat to it without noise slack — it stays at the road where the noisy test let
+    # the walk climb a low face (dense beams: face pairs closer than the slack), so the road past
+    # that face restarts instead of turning into phantom obstacles
+    z_low = np.full(n_sel, ground_z)
+    rho_low = np.zeros(n_sel)
     # noise_aware: the steepest grade the last flat-accepted ground segment could have (inf after
     # a height test: no segment yet) — bounds the next segment's rise (_flat_within_noise)
     grade_prev = np.full(n_sel, math.inf)
@@ -188,6 +194,8 @@ def verified_ground_columns(
                     state[j] = 2
                     anchored[j] = True
                     z_ref[j] = z
+                    z_low[j] = z
+                    rho_low[j] = rho
                 else:
                     low_row[j] = r
                     state[j] = 1
@@ -199,9 +207,12 @@ def verified_ground_columns(
                 ground[r, c] = True
                 if anchored[j]:
                     z_ref[j] = z
+                    if restart and _flat(z_low[j], rho_low[j], z, rho, tan_thr):
+                        z_low[j] = z
+                        rho_low[j] = rho
                 if restart:
                     grade_prev[j] = _grade_upper(z_prev[j], rho_prev[j], z, rho, sigma, sigma_angle)
-            elif restart and abs(z - z_ref[j]) <= lowest_tol:
+            elif restart and (abs(z - z_ref[j]) <= lowest_tol or abs(z - z_low[j]) <= lowest_tol):
                 # noise_aware: a return at the local ground height restarts the walk above a
                 # stop (a self-return or a noisy pair below it). The reference stays where it
                 # was: chained restarts must not climb a face in steps of lowest_tol
