@@ -81,7 +81,7 @@ def _python_kernels(monkeypatch, grade_change_bound):
     the road model's grade-change bound set to ``grade_change_bound`` (inf: the bound removed)."""
     from synsimplex.lidar import ground as G
 
-    for name in ("_flat", "_noise_slack", "_flat_within_noise", "_grade_upper", "verified_ground_columns",
+    for name in ("_flat", "_noise_slack", "_flat_within_noise", "verified_ground_columns",
                  "verified_ground_kernel"):
         kernel = getattr(G, name)
         monkeypatch.setattr(G, name, getattr(kernel, "py_func", kernel))

@@ -104,32 +104,25 @@ def _noise_slack(z, rho, sigma, sigma_angle):
 @kernel
 def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle, grade_prev=math.inf):
     """Could the segment from the lower-row return (z0, ρ0) to the upper-row one (z1, ρ1) be road
-    for some errors within the bounds on both returns? Flat: |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ),
-    ε the two returns' worst-case slacks; and it rises no more than the road model allows after
-    a ground segment of grade ``grade_prev`` (inf: none known — the angle test alone):
-    (z1 − z0) − ε_z ≤ (grade_prev + ROAD_GRADE_CHANGE_BOUND)·(|Δρ| + ε_ρ) + ROAD_ROUGHNESS_RISE_M.
-    The second test only bites across long gaps between beams, where the angle test alone takes
-    a rise of tan(thr)·Δρ — 1.8 m over 10 m — for road (docs/detectability.md)."""
+    for some errors within the bounds on both returns? Returns (flat, steepest grade it could have).
+
+    Flat: |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks; and it rises no
+    more than the road model allows after a ground segment of grade ``grade_prev`` (inf: none known
+    — the angle test alone): (z1 − z0) − ε_z ≤ (grade_prev + ROAD_GRADE_CHANGE_BOUND)·(|Δρ| + ε_ρ) +
+    ROAD_ROUGHNESS_RISE_M. The second test only bites across long gaps between beams, where the
+    angle test alone takes a rise of tan(thr)·Δρ — 1.8 m over 10 m — for road (docs/detectability.md).
+    The grade, (z1 − z0 + ε_z) / (|Δρ| − ε_ρ) (inf when that run could be 0), is the next segment's
+    ``grade_prev`` when this one is accepted."""
     ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
     ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
-    run = abs(rho1 - rho0) + er0 + er1
+    drho = abs(rho1 - rho0)
+    run = drho + er0 + er1
     dz = z1 - z0
     slack_z = ez0 + ez1
-    if not abs(dz) - slack_z < tan_thr * run:
-        return False
-    return grade_prev == math.inf or dz - slack_z <= (grade_prev + ROAD_GRADE_CHANGE_BOUND) * run + ROAD_ROUGHNESS_RISE_M
-
-
-@kernel
-def _grade_upper(z0, rho0, z1, rho1, sigma, sigma_angle):
-    """The steepest grade (Δz/|Δρ|) the accepted ground segment could have within the noise
-    bounds; inf when its run could be 0 (then the next segment gets the angle test alone)."""
-    ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
-    ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
-    run = abs(rho1 - rho0) - (er0 + er1)
-    if run <= 1e-6:
-        return math.inf
-    return (z1 - z0 + ez0 + ez1) / run
+    flat = abs(dz) - slack_z < tan_thr * run and (
+        grade_prev == math.inf or dz - slack_z <= (grade_prev + ROAD_GRADE_CHANGE_BOUND) * run + ROAD_ROUGHNESS_RISE_M)
+    short = drho - (er0 + er1)
+    return flat, (dz + slack_z) / short if short > 1e-6 else math.inf
 
 
 @kernel
@@ -199,30 +192,37 @@ def verified_ground_columns(
                 else:
                     low_row[j] = r
                     state[j] = 1
-            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if not restart else _flat_within_noise(
-                    z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle, grade_prev[j])):
-                if st == 1:  # the lowest pixel is ground after all (flat to this one)
-                    ground[low_row[j], c] = True
-                    state[j] = 2
-                ground[r, c] = True
-                if anchored[j]:
-                    z_ref[j] = z
-                    if restart and _flat(z_low[j], rho_low[j], z, rho, tan_thr):
-                        z_low[j] = z
-                        rho_low[j] = rho
-                if restart:
-                    grade_prev[j] = _grade_upper(z_prev[j], rho_prev[j], z, rho, sigma, sigma_angle)
-            elif restart and (abs(z - z_ref[j]) <= lowest_tol or abs(z - z_low[j]) <= lowest_tol):
-                # noise_aware: a return at the local ground height restarts the walk above a
-                # stop (a self-return or a noisy pair below it). The reference stays where it
-                # was: chained restarts must not climb a face in steps of lowest_tol
-                ground[r, c] = True
-                state[j] = 2
-                anchored[j] = True
-                grade_prev[j] = math.inf
             else:
-                state[j] = 4 if restart else 3
-                continue
+                flat = False
+                grade = math.inf
+                if st != 4:  # st 1 or 2: the segment from the pixel below
+                    if restart:
+                        flat, grade = _flat_within_noise(
+                            z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle, grade_prev[j])
+                    else:
+                        flat = _flat(z_prev[j], rho_prev[j], z, rho, tan_thr)
+                if flat:
+                    if st == 1:  # the lowest pixel is ground after all (flat to this one)
+                        ground[low_row[j], c] = True
+                        state[j] = 2
+                    ground[r, c] = True
+                    if anchored[j]:
+                        z_ref[j] = z
+                        if restart and _flat(z_low[j], rho_low[j], z, rho, tan_thr):
+                            z_low[j] = z
+                            rho_low[j] = rho
+                    grade_prev[j] = grade
+                elif restart and (abs(z - z_ref[j]) <= lowest_tol or abs(z - z_low[j]) <= lowest_tol):
+                    # noise_aware: a return at the local ground height restarts the walk above a
+                    # stop (a self-return or a noisy pair below it). The reference stays where it
+                    # was: chained restarts must not climb a face in steps of lowest_tol
+                    ground[r, c] = True
+                    state[j] = 2
+                    anchored[j] = True
+                    grade_prev[j] = math.inf
+                else:
+                    state[j] = 4 if restart else 3
+                    continue
             z_prev[j] = z
             rho_prev[j] = rho
 
