@@ -14,10 +14,15 @@ Three variants:
 ``noise_aware`` (default; issue 12)
     The ``verified`` column scan below with its flat test made robust to the sensor's stated
     range / inclination error bounds (:data:`RANGE_NOISE_BOUND_M`, :data:`ANGLE_NOISE_BOUND_RAD`):
-    a segment is flat when it could be for some errors within the bounds; and after a stop a
-    return within ``lowest_tol`` of the walk's local ground reference restarts the walk (the
-    reference does not move on a restart, so restarts cannot climb a face). The detectability
-    analysis carries the same terms (docs/detectability.md).
+    a segment is flat when it could be for some errors within the bounds *and* it rises no more
+    than the stated road model allows after the previous ground segment (grade change ≤
+    :data:`ROAD_GRADE_CHANGE_BOUND`, roughness :data:`ROAD_ROUGHNESS_RISE_M`: it bites across long
+    gaps between beams, where 10° alone would take 1.8 m over 10 m for road); and after a stop a
+    return within ``lowest_tol`` of the walk's local ground reference — or of a second one that
+    follows the walk only where it is flat without noise slack — restarts the walk (neither
+    reference moves on a restart, so restarts cannot climb a face). The detectability analysis
+    carries the noise terms; the rise bound and the second reference only call more returns
+    non-ground or the road past a face ground, so it stays a valid bound (docs/detectability.md).
 
 ``verified`` (the noise-free rule the VOD detectability analysis models)
     Per column, scan upwards from the lowest valid pixel. The **lowest** valid pixel is ground when
