@@ -101,7 +101,8 @@ def test_far_car_needs_the_road_grade_bound(monkeypatch):
         same = RD.analyse(nus, DEFAULT)
         _python_kernels(monkeypatch, float("inf"))
         mutant = RD.analyse(nus, DEFAULT)
-    assert (same.recall, same.n_obstacles) == (kernel.recall, kernel.n_obstacles) == (1.0, kernel.n_obstacles)
+    assert kernel.recall == 1.0
+    assert (same.recall, same.n_obstacles) == (kernel.recall, kernel.n_obstacles)  # the Python run is the kernel
     assert mutant.n_recall_boxes == 9 and mutant.recall == pytest.approx(8 / 9)
 
 
