@@ -207,3 +207,18 @@ def test_noise_aware_guarantee_every_preset_out_to_its_line_range(name):
     assert (~below).sum() > 50 and (below & ~found).any()
     detail = [tuple(np.round(rows[i], 3)) + (round(float(req[i]), 3),) for i in missed[:5]]
     assert missed.size == 0, f"{name}: {missed.size} guaranteed obstacles missed, e.g. {detail}"
+
+
+@pytest.mark.parametrize("name", ["hdl32", "waymo-top", "pandar64"])
+def test_noise_aware_guarantee_with_ground_clearance(name):
+    """Boxes whose bottom is 0.271 m / 0.5 m above the road (a car's or a truck's clearance: the
+    beam below the face may pass under it and meet the road behind, as at the nuScenes car at
+    35.7 m), returns off by ±σ / ±0.02°: none on or above h_req missed."""
+    from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+
+    spec = get_sensor(name)
+    for gap in (0.271, 0.5):
+        rows, req = _grid(spec, "noise_aware", (1.8,), (0.0, -1.5), 10, HEIGHTS, gap=gap, seed=2)
+        missed, _ = _check_noisy(spec, "noise_aware", rows, req, range_noise_bound_m(spec), 0, ANGLE_NOISE_BOUND_RAD)
+        assert ((rows[:, 4] + rows[:, 5]) >= req).sum() > 50
+        assert missed.size == 0, f"{name} gap {gap}: {missed.size} guaranteed obstacles missed"
