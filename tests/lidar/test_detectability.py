@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from synsimplex.lidar.ground_methods import METHODS
 from synsimplex.lidar import detectability as D
 from synsimplex.lidar.detectability import DetectabilityError
 from synsimplex.lidar.pipeline import DetectorConfig
@@ -460,13 +461,15 @@ def test_cli_detect_and_detectability_build_the_detector_config_in_one_place():
     detect = parser.parse_args(["detect", "scan.bin", "--sensor", "hdl32", "--ground-angle", "7", "--beta", "12",
                                 "--min-cluster", "4", "--max-cluster", "900", "--smooth-window", "7"])
     assert detector_config_from_args(detect) == DetectorConfig(
-        ground_angle_deg=7.0, ground_method="verified", beta_deg=12.0, min_cluster_size=4, max_cluster_size=900,
-        smooth_window=7)
+        ground_angle_deg=7.0, beta_deg=12.0, min_cluster_size=4, max_cluster_size=900, smooth_window=7)
     analysis = parser.parse_args(["detectability", "--sensor", "hdl32", "--ground-angle", "7", "--beta", "12",
                                   "--min-points", "4"])
     assert detector_config_from_args(analysis) == DetectorConfig(ground_angle_deg=7.0, beta_deg=12.0, min_cluster_size=4)
-    # each command keeps its own ground-method default (detect: verified, detectability: noise_aware)
-    assert parser.parse_args(["detectability", "--sensor", "hdl32"]).ground_method == "noise_aware"
+    # both default to the detector's own default method and offer every registered one
+    for argv in (["detectability", "--sensor", "hdl32"], ["detect", "scan.bin", "--sensor", "hdl32"]):
+        assert parser.parse_args(argv).ground_method == DetectorConfig().ground_method
+        for method in METHODS:
+            assert parser.parse_args([*argv, "--ground-method", method]).ground_method == method
 
 
 def test_cli_min_points_zero_is_the_any_cluster_analysis(capsys):

@@ -21,19 +21,24 @@ def add_command(sub: Any, name: str, *, help: str, description: str, epilog: str
 def add_detector_options(
     parser: argparse.ArgumentParser,
     *,
-    methods: Sequence[str],
-    method_help: str,
+    methods: Sequence[str] | None = None,
+    method_help: str | None = None,
     min_size_flag: str = "--min-cluster",
     min_size_help: str = "smallest obstacle, in returns (default 10)",
     runtime: bool = True,
 ) -> None:
     """The detector's options: ``--ground-angle`` (deg), ``--ground-method`` (``methods``, the
-    first one the default), ``--beta`` (deg), the minimum cluster size (``min_size_flag``) and,
+    first one the default; None = every registered method, lidar/ground_methods.py, with its
+    summary as help), ``--beta`` (deg), the minimum cluster size (``min_size_flag``) and,
     with ``runtime`` (a detector that runs), ``--smooth-window`` and ``--max-cluster``. Defaults are
     :class:`~synsimplex.lidar.pipeline.DetectorConfig`'s (10°, 10°, 10 points, window 5, 20000)."""
     parser.add_argument("--ground-angle", type=float, default=10.0, metavar="DEG",
                         help="ground-removal angle threshold, degrees (default 10)")
-    parser.add_argument("--ground-method", choices=list(methods), default=methods[0], help=method_help)
+    from synsimplex.lidar.ground_methods import METHODS, methods_help
+
+    methods = METHODS if methods is None else methods
+    parser.add_argument("--ground-method", choices=list(methods), default=methods[0],
+                        help=methods_help() if method_help is None else method_help)
     if runtime:
         parser.add_argument("--smooth-window", type=int, default=5, metavar="N",
                             help="Savitzky-Golay window of the smoothed method (odd, default 5)")

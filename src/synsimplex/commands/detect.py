@@ -48,11 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensor", required=True, help="sensor preset (see `synsimplex sensors`) or a YAML/JSON spec file")
     p.add_argument("--format", choices=["kitti", "nuscenes", "pcd", "npy"], help="override the format guessed from the suffix")
     p.add_argument("--mount-height", type=float, metavar="M", help="sensor height above the ground, m (default: the preset's)")
-    add_detector_options(
-        p, methods=("verified", "smoothed"),
-        method_help="verified = raw angle, column scan, stops at the first obstacle pixel (the rule the detectability "
-        "guarantee is proven for; default); smoothed = PRBonn's Savitzky-Golay + BFS (cleaner on rough ground)",
-    )
+    add_detector_options(p)
     p.add_argument("--json", action="store_true", help="print the obstacles as JSON (the detect contract) instead of a table")
     p.add_argument("--image", metavar="PNG", help="bird's-eye picture path (default: <stem>-bev.png in --out or the cwd)")
     p.add_argument("--out", metavar="DIR", help="folder for the default picture")
@@ -66,6 +62,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--self-occlusion", type=float, default=0.0, metavar="M",
                    help="flat-ground distance the vehicle body hides from the sensor, m, not expected to return "
                         "(default 0; docs/safety.md \"Sensor health\")")
+    p.add_argument("--self-returns", default="0", metavar="M|VEHICLE",
+                   help="drop the recording car's own returns: those nearer than M metres of horizontal range, or "
+                        "a recording vehicle's stated radius (kitti: 2.4 m; lidar/vehicles.py); never more than the "
+                        "sensor-to-front-bumper distance (default 0: keep every return)")
     p.set_defaults(handler=_run)
 
 
@@ -135,7 +135,23 @@ def _bad_argument(args: argparse.Namespace) -> str | None:
                 f"{args.forward!r} / {args.self_occlusion!r}")
     if not (math.isfinite(args.view) and args.view > 0):
         return f"--view must be > 0 m, got {args.view!r}"
+    if self_return_radius(args.self_returns) is None:
+        return f"--self-returns must be a distance >= 0 m or a recording vehicle (kitti), got {args.self_returns!r}"
     return None
+
+
+def self_return_radius(value: str) -> float | None:
+    """``--self-returns``: a vehicle name's stated self-return radius or a distance (m, finite,
+    ≥ 0); None when it is neither."""
+    from synsimplex.lidar.vehicles import RECORDING_VEHICLES
+
+    if value in RECORDING_VEHICLES:
+        return RECORDING_VEHICLES[value].self_return_m
+    try:
+        radius = float(value)
+    except ValueError:
+        return None
+    return radius if math.isfinite(radius) and radius >= 0 else None
 
 
 def _detect(args: argparse.Namespace, scan: Path) -> tuple:
@@ -148,6 +164,11 @@ def _detect(args: argparse.Namespace, scan: Path) -> tuple:
     spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
     config = detector_config_from_args(args)
     cloud = read_points(scan, args.format)
+    radius = self_return_radius(args.self_returns)
+    if radius:
+        from synsimplex.lidar.vehicles import drop_self_returns
+
+        cloud = drop_self_returns(cloud, radius)
     detector = LidarDetector(spec, config)
     # an untimed first pass compiles (or loads from numba's cache) only the kernels this
     # configuration runs, so the reported timings exclude JIT / cache loading

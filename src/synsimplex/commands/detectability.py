@@ -47,9 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--sensor", required=True, help="preset name (see `synsimplex sensors`) or a YAML/JSON spec file")
     add_detector_options(
-        p, methods=("noise_aware", "verified", "smoothed"),
-        method_help="ground-removal method (default noise_aware: the column scan with the sensor's stated range-noise bound)",
-        min_size_flag="--min-points", min_size_help="minimum cluster size, pixels (10)", runtime=False,
+        p, min_size_flag="--min-points", min_size_help="minimum cluster size, pixels (10)", runtime=False,
     )
     p.add_argument("--width", type=_width, default=1.8, metavar="M",
                    help="obstacle face width, m (1.8), or 'none' for VOD's one-column model")

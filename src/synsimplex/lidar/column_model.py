@@ -14,6 +14,7 @@ from functools import lru_cache
 import numpy as np
 
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+from synsimplex.lidar.ground_methods import ground_method as registered_ground_method
 from synsimplex.lidar.sensors import LidarSpec
 
 #: ``noise_aware``: the lowest-pixel / restart tolerance the analysis assumes (DetectorConfig default)
@@ -84,7 +85,7 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         slant_g = np.where(down, H / np.where(down, -np.sin(beta), 1.0), np.inf)
     ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
     tan_thr = math.tan(math.radians(ground_angle_deg))
-    noisy = ground_method == "noise_aware"
+    noisy = registered_ground_method(ground_method).noise_bounds
     sigma = range_noise_bound_m(spec) if noisy else 0.0
     sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
     sinb = np.abs(np.sin(beta))
@@ -123,7 +124,7 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         ground_valid=ground_valid,
         rho_ground=rho_g,
         breakpoints=allb,
-        extra_rows=1 if ground_method == "smoothed" else 0,
+        extra_rows=registered_ground_method(ground_method).face_rows_lost,
         noise_m=sigma,
         angle_noise_rad=sig_a,
         sinb=sinb,

@@ -14,18 +14,17 @@ import functools
 import inspect
 import math
 import warnings
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.lidar.column_model import NOISE_AWARE_TOL_M
+from synsimplex.lidar.ground_methods import METHODS, GroundMethod  # noqa: F401  (re-exported)
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_integer, is_real
 
-GroundMethod = Literal["verified", "smoothed", "noise_aware"]
-METHODS = ("verified", "smoothed", "noise_aware")
 #: ``smoothed`` only: a face counts as centred on the line of sight when the perpendicular from
 #: the sensor meets it within this fraction of its width from its middle
 SMOOTHED_CENTRE_TOL = 0.05

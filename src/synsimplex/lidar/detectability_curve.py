@@ -25,6 +25,7 @@ from synsimplex.lidar.detectability_args import (
     accepts_detector_config,
 )
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+from synsimplex.lidar.ground_methods import ground_method as registered_ground_method
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_integer
@@ -202,7 +203,7 @@ def box_required_height(
         if float(normal @ (-mid)) <= 0:  # the sensor is behind this face
             continue
         t_foot = -(p @ edge) / (length * length)
-        if config.ground_method == "smoothed" and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
+        if registered_ground_method(config.ground_method).centred_faces_only and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
             # the smoothed remover's BFS can flood a face seen off-centre (the ground-to-face angle
             # sweeps across its columns): its envelope is only claimed for faces centred on the
             # line of sight (docs/detectability.md, "smoothed")
@@ -225,13 +226,10 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
     if ground_method not in METHODS:
         raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
     road = "flat ground z = -H (grade changes up to 5 % only with h_req + 0.4 m, ray-cast checked; no curbs)"
-    if ground_method == "noise_aware":
+    noise = registered_ground_method(ground_method).noise_model
+    if noise is None:  # the sensor's stated bounds
         noise = (f"range error |e| <= {range_noise_bound_m(spec):g} m and inclination error <= "
                  f"{math.degrees(ANGLE_NOISE_BOUND_RAD):g} deg per return (no azimuth error)")
-    elif ground_method == "verified":
-        noise = "noise-free returns"
-    else:
-        noise = "noise-free returns; empirical envelope (centred faces, from the 2nd ground return)"
     return f"model: {road}; {noise}; static obstacles with vertical faces"
 
 
@@ -246,7 +244,7 @@ def coverage_start(spec: LidarSpec, config: DetectorConfig | None = None) -> flo
     flood). Includes 2 mm for float32 rounding (:data:`ROUNDING_M`). (A ground-method name in
     place of ``config`` is the old, deprecated call.)"""
     geo = _geometry(spec, 10.0, 0.0, "verified")
-    need = 2 if config.ground_method == "smoothed" else 1
+    need = registered_ground_method(config.ground_method).coverage_ground_return
     rho = np.sort(geo.rho_ground[geo.ground_valid])
     if rho.shape[0] < need:
         return math.inf

@@ -52,17 +52,15 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Literal
 
 from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
+from synsimplex.lidar.ground_methods import METHODS, GroundMethod, ground_method
 from synsimplex.lidar.range_image import RangeImage, image_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
-GroundMethod = Literal["verified", "smoothed", "noise_aware"]
-METHODS = ("verified", "smoothed", "noise_aware")
 #: stated bound on the range error |e| of one return (m) per sensor preset, used by the
 #: ``noise_aware`` rule and its detectability analysis (datasheet accuracies: HDL-64E < 2 cm,
 #: HDL-32E / VLP-16 ±2 cm / ±3 cm); any other sensor: :data:`DEFAULT_RANGE_NOISE_BOUND_M`
@@ -384,7 +382,7 @@ def verified_kernel_args(
     sensor frame (m), the lowest-pixel tolerance (m), the range-noise bound σ (m), whether the walk
     restarts at the local ground height, and the angle-noise bound (rad) — the last three only for
     ``noise_aware`` (else 0, False, 0)."""
-    noisy = method == "noise_aware"
+    noisy = ground_method(method).noise_bounds
     return (math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m),
             range_noise_bound_m(spec) if noisy else 0.0, noisy, ANGLE_NOISE_BOUND_RAD if noisy else 0.0)
 
@@ -418,7 +416,7 @@ def ground_mask(
         )
     thr = math.radians(float(threshold_deg))
     rng, xyz = range_image.range_m, range_image.xyz
-    if method in ("verified", "noise_aware"):
+    if ground_method(method).column_scan:
         return verified_ground_kernel(
             rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m, method)
         )

@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.lidar.clustering import label_clusters, label_kernel_args, label_seeded_kernel
-from synsimplex.lidar.ground import METHODS, ground_mask, verified_ground_columns, verified_kernel_args
+from synsimplex.lidar.ground_methods import DEFAULT_METHOD, METHODS, GroundMethod, ground_method
+from synsimplex.lidar.ground import ground_mask, verified_ground_columns, verified_kernel_args
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.obstacles import Obstacle, extract_obstacles, group_at_kernel, obstacles_from_groups
 from synsimplex.lidar.range_image import RangeImage, project
@@ -63,7 +64,7 @@ class DetectorConfig:
     """
 
     ground_angle_deg: float = 10.0
-    ground_method: Literal["verified", "smoothed", "noise_aware"] = "noise_aware"
+    ground_method: GroundMethod = DEFAULT_METHOD
     beta_deg: float = 10.0
     smooth_window: int = 5
     min_cluster_size: int = 10
@@ -148,7 +149,7 @@ class LidarDetector:
         delta that still holds, the ``verified`` method, and a base whose every return is ground
         (nothing to cluster outside the changed columns). None = detect the whole frame."""
         delta = ri.delta
-        if delta is None or self.config.ground_method == "smoothed" or not delta.holds_for(ri):
+        if delta is None or not ground_method(self.config.ground_method).column_scan or not delta.holds_for(ri):
             return None
         entry = self._base_grounds.get(id(delta.base))
         if entry is None or entry[0] is not delta.base:
