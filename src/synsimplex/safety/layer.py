@@ -83,7 +83,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         config: :class:`SafetyConfig` (default: Perception Simplex).
         detector: anything with ``detect(cloud) -> Detection`` (``.obstacles`` with
             ``footprint``, ``z_max_m``, ``n_points``, ``label``); default
-            ``LidarDetector(spec)`` with the ``verified`` ground method.
+            ``LidarDetector(spec)`` with the default ``DetectorConfig()`` (ground method ``noise_aware``).
         zone_policy: override the zone policy (default from ``config.use_lanes``).
         clock: measures each frame's processing time (s, monotonic; default
             ``time.perf_counter``): a frame whose detection took longer than
