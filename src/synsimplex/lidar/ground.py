@@ -14,10 +14,15 @@ Three variants:
 ``noise_aware`` (default; issue 12)
     The ``verified`` column scan below with its flat test made robust to the sensor's stated
     range / inclination error bounds (:data:`RANGE_NOISE_BOUND_M`, :data:`ANGLE_NOISE_BOUND_RAD`):
-    a segment is flat when it could be for some errors within the bounds; and after a stop a
-    return within ``lowest_tol`` of the walk's local ground reference restarts the walk (the
-    reference does not move on a restart, so restarts cannot climb a face). The detectability
-    analysis carries the same terms (docs/detectability.md).
+    a segment is flat when it could be for some errors within the bounds *and* it rises no more
+    than the stated road model allows after the previous ground segment (grade change ≤
+    :data:`ROAD_GRADE_CHANGE_BOUND`, roughness :data:`ROAD_ROUGHNESS_RISE_M`: it bites across long
+    gaps between beams, where 10° alone would take 1.8 m over 10 m for road); and after a stop a
+    return within ``lowest_tol`` of the walk's local ground reference — or of a second one that
+    follows the walk only where it is flat without noise slack — restarts the walk (neither
+    reference moves on a restart, so restarts cannot climb a face). The detectability analysis
+    carries the noise terms; the rise bound and the second reference only call more returns
+    non-ground or the road past a face ground, so it stays a valid bound (docs/detectability.md).
 
 ``verified`` (the noise-free rule the VOD detectability analysis models)
     Per column, scan upwards from the lowest valid pixel. The **lowest** valid pixel is ground when
@@ -47,17 +52,15 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Literal
 
 from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
+from synsimplex.lidar.ground_methods import METHODS, GroundMethod, ground_method
 from synsimplex.lidar.range_image import RangeImage, pixel_of, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 
-GroundMethod = Literal["verified", "smoothed", "noise_aware"]
-METHODS = ("verified", "smoothed", "noise_aware")
 #: stated bound on the range error |e| of one return (m) per sensor preset, used by the
 #: ``noise_aware`` rule and its detectability analysis (datasheet accuracies: HDL-64E < 2 cm,
 #: HDL-32E / VLP-16 ±2 cm / ±3 cm); any other sensor: :data:`DEFAULT_RANGE_NOISE_BOUND_M`
@@ -67,6 +70,14 @@ DEFAULT_RANGE_NOISE_BOUND_M = 0.03
 #: stated bound on the inclination error of one return (rad), every sensor: 0.02° (a spinning
 #: LiDAR's laser elevation is fixed; this covers calibration residue, not a mis-set beam table)
 ANGLE_NOISE_BOUND_RAD = math.radians(0.02)
+#: ``noise_aware`` road model (docs/detectability.md "Noise and road model"): between two
+#: consecutive ground returns of a column the road's grade (Δz/Δρ, sensor frame) changes by at
+#: most this (the stated ±5 % grade change) ...
+ROAD_GRADE_CHANGE_BOUND = 0.05
+#: ... and the surface stays within ±0.1 m of that piecewise grade line (bumps, camber, ruts), so
+#: a ground return rises at most (s_prev + ROAD_GRADE_CHANGE_BOUND)·Δρ + this (m) above the
+#: previous one, s_prev the previous ground segment's grade, beyond their noise slack
+ROAD_ROUGHNESS_RISE_M = 0.2
 SMOOTHED_START_DEG = 30.0  # PRBonn's start threshold for the BFS seeds
 
 
@@ -94,12 +105,27 @@ def _noise_slack(z, rho, sigma, sigma_angle):
 
 
 @kernel
-def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle):
-    """Could the segment be flat (α < threshold) for some errors within the bounds on both
-    returns? |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks."""
+def _flat_within_noise(z0, rho0, z1, rho1, tan_thr, sigma, sigma_angle, grade_prev=math.inf):
+    """Could the segment from the lower-row return (z0, ρ0) to the upper-row one (z1, ρ1) be road
+    for some errors within the bounds on both returns? Returns (flat, steepest grade it could have).
+
+    Flat: |Δz| − ε_z < tan(thr)·(|Δρ| + ε_ρ), ε the two returns' worst-case slacks; and it rises no
+    more than the road model allows after a ground segment of grade ``grade_prev`` (inf: none known
+    — the angle test alone): (z1 − z0) − ε_z ≤ (grade_prev + ROAD_GRADE_CHANGE_BOUND)·(|Δρ| + ε_ρ) +
+    ROAD_ROUGHNESS_RISE_M. The second test only bites across long gaps between beams, where the
+    angle test alone takes a rise of tan(thr)·Δρ — 1.8 m over 10 m — for road (docs/detectability.md).
+    The grade, (z1 − z0 + ε_z) / (|Δρ| − ε_ρ) (inf when that run could be 0), is the next segment's
+    ``grade_prev`` when this one is accepted."""
     ez0, er0 = _noise_slack(z0, rho0, sigma, sigma_angle)
     ez1, er1 = _noise_slack(z1, rho1, sigma, sigma_angle)
-    return abs(z1 - z0) - (ez0 + ez1) < tan_thr * (abs(rho1 - rho0) + er0 + er1)
+    drho = abs(rho1 - rho0)
+    run = drho + er0 + er1
+    dz = z1 - z0
+    slack_z = ez0 + ez1
+    flat = abs(dz) - slack_z < tan_thr * run and (
+        grade_prev == math.inf or dz - slack_z <= (grade_prev + ROAD_GRADE_CHANGE_BOUND) * run + ROAD_ROUGHNESS_RISE_M)
+    short = drho - (er0 + er1)
+    return flat, (dz + slack_z) / short if short > 1e-6 else math.inf
 
 
 def verified_ground_kernel(range_m, xyz, tan_thr, ground_z, lowest_tol, sigma=0.0, restart=False, sigma_angle=0.0):
@@ -144,6 +170,15 @@ def verified_ground_columns(
     # the flat test accepted on the walk from it (follows grades and a pitched mount)
     z_ref = np.full(n_sel, ground_z)
     anchored = np.zeros(n_sel, dtype=np.bool_)
+    # noise_aware: a second restart reference (z_low at rho_low) that follows the same pixels only
+    # where they are flat to it without noise slack — it stays at the road where the noisy test let
+    # the walk climb a low face (dense beams: face pairs closer than the slack), so the road past
+    # that face restarts instead of turning into phantom obstacles
+    z_low = np.full(n_sel, ground_z)
+    rho_low = np.zeros(n_sel)
+    # noise_aware: the steepest grade the last flat-accepted ground segment could have (inf after
+    # a height test: no segment yet) — bounds the next segment's rise (_flat_within_noise)
+    grade_prev = np.full(n_sel, math.inf)
     for r in range(n_rows - 1, -1, -1):
         for j in range(n_sel):
             c = columns[j]
@@ -160,27 +195,42 @@ def verified_ground_columns(
                     state[j] = 2
                     anchored[j] = True
                     z_ref[j] = z
+                    z_low[j] = z
+                    rho_low[j] = rho
                 else:
                     low_row[j] = r
                     state[j] = 1
-            elif st != 4 and (_flat(z_prev[j], rho_prev[j], z, rho, tan_thr) if not restart
-                              else _flat_within_noise(z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle)):
-                if st == 1:  # the lowest pixel is ground after all (flat to this one)
-                    ground[low_row[j], c] = True
-                    state[j] = 2
-                ground[r, c] = True
-                if anchored[j]:
-                    z_ref[j] = z
-            elif restart and abs(z - z_ref[j]) <= lowest_tol:
-                # noise_aware: a return at the local ground height restarts the walk above a
-                # stop (a self-return or a noisy pair below it). The reference stays where it
-                # was: chained restarts must not climb a face in steps of lowest_tol
-                ground[r, c] = True
-                state[j] = 2
-                anchored[j] = True
             else:
-                state[j] = 4 if restart else 3
-                continue
+                flat = False
+                grade = math.inf
+                if st != 4:  # st 1 or 2: the segment from the pixel below
+                    if restart:
+                        flat, grade = _flat_within_noise(
+                            z_prev[j], rho_prev[j], z, rho, tan_thr, sigma, sigma_angle, grade_prev[j])
+                    else:
+                        flat = _flat(z_prev[j], rho_prev[j], z, rho, tan_thr)
+                if flat:
+                    if st == 1:  # the lowest pixel is ground after all (flat to this one)
+                        ground[low_row[j], c] = True
+                        state[j] = 2
+                    ground[r, c] = True
+                    if anchored[j]:
+                        z_ref[j] = z
+                        if restart and _flat(z_low[j], rho_low[j], z, rho, tan_thr):
+                            z_low[j] = z
+                            rho_low[j] = rho
+                    grade_prev[j] = grade
+                elif restart and (abs(z - z_ref[j]) <= lowest_tol or abs(z - z_low[j]) <= lowest_tol):
+                    # noise_aware: a return at the local ground height restarts the walk above a
+                    # stop (a self-return or a noisy pair below it). The reference stays where it
+                    # was: chained restarts must not climb a face in steps of lowest_tol
+                    ground[r, c] = True
+                    state[j] = 2
+                    anchored[j] = True
+                    grade_prev[j] = math.inf
+                else:
+                    state[j] = 4 if restart else 3
+                    continue
             z_prev[j] = z
             rho_prev[j] = rho
 
@@ -333,7 +383,7 @@ def verified_kernel_args(
     sensor frame (m), the lowest-pixel tolerance (m), the range-noise bound σ (m), whether the walk
     restarts at the local ground height, and the angle-noise bound (rad) — the last three only for
     ``noise_aware`` (else 0, False, 0)."""
-    noisy = method == "noise_aware"
+    noisy = ground_method(method).noise_bounds
     return (math.tan(math.radians(float(threshold_deg))), -float(spec.mount_height_m), float(lowest_tol_m),
             range_noise_bound_m(spec) if noisy else 0.0, noisy, ANGLE_NOISE_BOUND_RAD if noisy else 0.0)
 
@@ -367,7 +417,7 @@ def ground_mask(
         )
     thr = math.radians(float(threshold_deg))
     rng, xyz = range_image.range_m, range_image.xyz
-    if method in ("verified", "noise_aware"):
+    if ground_method(method).column_scan:
         return verified_ground_kernel(
             rng, xyz, *verified_kernel_args(range_image.spec, threshold_deg, lowest_tol_m, method)
         )
@@ -383,6 +433,8 @@ __all__ = [
     "DEFAULT_RANGE_NOISE_BOUND_M",
     "METHODS",
     "RANGE_NOISE_BOUND_M",
+    "ROAD_GRADE_CHANGE_BOUND",
+    "ROAD_ROUGHNESS_RISE_M",
     "angle_image_kernel",
     "ground_mask",
     "range_noise_bound_m",

@@ -12,17 +12,19 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.lidar.clustering import label_clusters, label_kernel_args, label_seeded_kernel
-from synsimplex.lidar.ground import METHODS, ground_mask, verified_ground_columns, verified_kernel_args
+from synsimplex.lidar.ground_methods import DEFAULT_METHOD, METHODS, GroundMethod, ground_method
+from synsimplex.lidar.ground import ground_mask, verified_ground_columns, verified_kernel_args
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.obstacles import Obstacle, extract_obstacles, group_at_kernel, obstacles_from_groups
 from synsimplex.lidar.range_image import RangeImage, project
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_finite_real, is_integer, is_real
 
 STAGES = ("projection", "ground", "clustering", "obstacles", "total")
 
@@ -32,14 +34,14 @@ class ConfigError(Error, ValueError):
 
 
 def _angle(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_real(value):
         raise ConfigError(f"DetectorConfig.{name} must be a number of degrees, got {value!r}")
     if not (math.isfinite(float(value)) and 0.0 < float(value) < 90.0):
         raise ConfigError(f"DetectorConfig.{name} must be in (0, 90) degrees, got {value!r}")
 
 
 def _posint(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_integer(value) or value < 1:
         raise ConfigError(f"DetectorConfig.{name} must be a positive integer, got {value!r}")
 
 
@@ -62,7 +64,7 @@ class DetectorConfig:
     """
 
     ground_angle_deg: float = 10.0
-    ground_method: Literal["verified", "smoothed", "noise_aware"] = "noise_aware"
+    ground_method: GroundMethod = DEFAULT_METHOD
     beta_deg: float = 10.0
     smooth_window: int = 5
     min_cluster_size: int = 10
@@ -85,7 +87,7 @@ class DetectorConfig:
                 f"max_cluster_size ({self.max_cluster_size})"
             )
         tol = self.lowest_ground_tol_m
-        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and tol >= 0):
+        if not is_finite_real(tol) or tol < 0:
             raise ConfigError(f"DetectorConfig.lowest_ground_tol_m must be finite and >= 0, got {tol!r}")
 
 
@@ -147,7 +149,7 @@ class LidarDetector:
         delta that still holds, the ``verified`` method, and a base whose every return is ground
         (nothing to cluster outside the changed columns). None = detect the whole frame."""
         delta = ri.delta
-        if delta is None or self.config.ground_method == "smoothed" or not delta.holds_for(ri):
+        if delta is None or not ground_method(self.config.ground_method).column_scan or not delta.holds_for(ri):
             return None
         entry = self._base_grounds.get(id(delta.base))
         if entry is None or entry[0] is not delta.base:
