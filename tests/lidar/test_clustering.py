@@ -213,3 +213,19 @@ def test_seeded_labelling_equals_the_plain_one_and_reports_a_component_it_cut() 
     assert covering[3]
     cut = label_seeded_kernel(rng, valid, *args, np.array([2, 8]))  # seeds in part of each component
     assert not cut[3]  # the components grew into columns outside the seeds: not the plain result's proof
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf, -0.5, -(2.0 ** -100)])
+def test_bad_range_names_the_first_bad_pixel(value) -> None:
+    """The range check (numpy min / max, then the index) catches NaN (min and max are NaN), +inf
+    (max), −inf and negatives (min), and names the first bad pixel in row-major order; −0.0 and
+    +0.0 are empty pixels, not errors."""
+    rng, valid = _image({(1, 1): 5.0})
+    bad = rng.copy()
+    bad[3, 7] = value  # a later bad pixel must not be the one named
+    bad[2, 300] = value
+    with pytest.raises(ClusteringError, match=rf"pixel \(2, 300\) is {value!r}"):
+        label_clusters(bad, valid, spec=SPEC)
+    zeros = rng.copy()
+    zeros[0, 0], zeros[0, 1] = -0.0, 0.0
+    label_clusters(zeros, valid, spec=SPEC)
