@@ -28,7 +28,7 @@ import pytest
 
 from synsimplex.lidar.detectability import box_required_height
 from synsimplex.lidar.io import read_points
-from synsimplex.lidar.obstacles import AnnotatedBox, covering_obstacle, load_annotations
+from synsimplex.lidar.annotated_boxes import AnnotatedBox, covering_obstacle, load_annotations
 from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
 from synsimplex.lidar.raycast import ground_box
 from synsimplex.lidar.sensors import LidarSpec, get_sensor

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from synsimplex.lidar.io import PointCloud, PointCloudError
-from synsimplex.lidar.obstacles import AnnotatedBox, covering_obstacle
+from synsimplex.lidar.annotated_boxes import AnnotatedBox, covering_obstacle
 from synsimplex.lidar.pipeline import STAGES, ConfigError, DetectorConfig, LidarDetector, time_detector
 from synsimplex.lidar.raycast import GROUND_HIT, cast, ground_box, simulate
 from synsimplex.lidar.sensors import get_sensor

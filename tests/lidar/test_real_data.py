@@ -14,7 +14,7 @@ import pytest
 from synsimplex.experiments import real_data as RD
 from synsimplex.lidar.detectability import box_required_height
 from synsimplex.lidar.ground import ROAD_GRADE_CHANGE_BOUND as RD_GRADE_BOUND
-from synsimplex.lidar.obstacles import load_annotations
+from synsimplex.lidar.annotated_boxes import load_annotations
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.raycast import Box
 from synsimplex.lidar.sensors import get_sensor

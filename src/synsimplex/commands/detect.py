@@ -93,7 +93,7 @@ def _default_annotations(scan: Path) -> Path | None:
 
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.lidar.io import PointCloudError
-    from synsimplex.lidar.obstacles import AnnotationError, covering_obstacle
+    from synsimplex.lidar.annotated_boxes import AnnotationError, covering_obstacle
     from synsimplex.lidar.pipeline import ConfigError
     from synsimplex.lidar.sensors import SpecError
 
@@ -178,7 +178,7 @@ def _detect(args: argparse.Namespace, scan: Path) -> tuple:
 
 def _annotation_boxes(args: argparse.Namespace, scan: Path) -> list:
     """The ground-truth boxes of ``--annotations`` (or the scan's default file), [] without one."""
-    from synsimplex.lidar.obstacles import load_annotations
+    from synsimplex.lidar.annotated_boxes import load_annotations
 
     ann_path = Path(args.annotations) if args.annotations else _default_annotations(scan)
     if ann_path is None:

@@ -36,7 +36,7 @@ import numpy as np
 from shapely.geometry import Polygon, box as shapely_box
 
 from synsimplex.lidar.io import read_kitti_bin, read_points
-from synsimplex.lidar.obstacles import AnnotatedBox, covering_obstacle, load_annotations
+from synsimplex.lidar.annotated_boxes import AnnotatedBox, covering_obstacle, load_annotations
 from synsimplex.lidar.overhead import obstacle_overhead
 from synsimplex.lidar.pipeline import Detection, DetectorConfig, LidarDetector
 from synsimplex.lidar.sensors import get_sensor

@@ -263,6 +263,20 @@ def column_of(xyz: np.ndarray, n_cols: int) -> np.ndarray:
     return np.where(col >= n_cols, 0, col)
 
 
+def _ring_indices(cloud: PointCloud, spec: LidarSpec, strict: bool, src: str) -> np.ndarray:
+    """The cloud's ring indices as int32 for the kernel (empty without a ring field); with
+    ``strict`` a ring outside the spec's beams is a :class:`PointCloudError` naming the point (else
+    the kernel drops and counts it as ``bad_ring``)."""
+    if cloud.ring is None:
+        return np.zeros(0, dtype=np.int32)
+    ring = np.ascontiguousarray(cloud.ring, dtype=np.int32)
+    if strict and ring.size and int(ring.max()) >= spec.n_beams:  # one max() pass on the good path
+        i = int(np.flatnonzero(ring >= spec.n_beams)[0])
+        raise PointCloudError(f"{src}: ring index {int(ring[i])} at point {i} is outside the sensor spec "
+                              f"{spec.name!r} (rings 0..{spec.n_beams - 1}); wrong --sensor?")
+    return ring
+
+
 def project(
     cloud: PointCloud,
     spec: LidarSpec,
@@ -290,41 +304,16 @@ def project(
     if len(cloud) == 0:
         raise PointCloudError(f"{src}: the point cloud is empty (0 points); nothing to project")
     n_beams = spec.n_beams
-    use_ring = cloud.ring is not None
-    if use_ring:
-        ring = np.ascontiguousarray(cloud.ring, dtype=np.int32)
-        # one max() pass; the kernel drops and counts bad rings itself
-        if on_bad_ring == "error" and ring.size and int(ring.max()) >= n_beams:
-            i = int(np.flatnonzero(ring >= n_beams)[0])
-            raise PointCloudError(
-                f"{src}: ring index {int(ring[i])} at point {i} is outside the sensor spec "
-                f"{spec.name!r} (rings 0..{n_beams - 1}); wrong --sensor?"
-            )
-    else:
-        ring = np.zeros(0, dtype=np.int32)
+    ring = _ring_indices(cloud, spec, on_bad_ring == "error", src)
     tan_mid, tan_top, tan_bottom = _beam_tables(tuple(spec.beam_inclinations_rad))
     n_cols = int(spec.n_cols)
     rng = np.zeros((n_beams, n_cols), dtype=np.float32)
     img = np.zeros((n_beams, n_cols, 3), dtype=np.float32)
     idx = np.full((n_beams, n_cols), -1, dtype=np.int32)
     counts = np.zeros(len(DROP_KEYS), dtype=np.int64)
-    _project_kernel(
-        cloud.xyz,
-        ring,
-        use_ring,
-        cloud.ring_order == "bottom_up",
-        tan_mid,
-        tan_top,
-        tan_bottom,
-        max(float(spec.min_range_m), MIN_VALID_RANGE_M),
-        float(spec.max_range_m),
-        _column_edges(n_cols),
-        _WEDGE_MARGIN_RAD,
-        rng,
-        img,
-        idx,
-        counts,
-    )
+    _project_kernel(cloud.xyz, ring, cloud.ring is not None, cloud.ring_order == "bottom_up", tan_mid, tan_top,
+                    tan_bottom, max(float(spec.min_range_m), MIN_VALID_RANGE_M), float(spec.max_range_m),
+                    _column_edges(n_cols), _WEDGE_MARGIN_RAD, rng, img, idx, counts)
     dropped = {k: int(v) for k, v in zip(DROP_KEYS, counts)}
     return RangeImage(range_m=rng, xyz=img, point_index=idx, spec=spec, dropped=dropped)
 
