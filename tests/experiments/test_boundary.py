@@ -20,14 +20,13 @@ def _spec(**kw):
 
 def _oracle_d_det(spec, h_m, terms) -> float:
     """d_det from the detectability analysis directly (the oracle of the reveal distance)."""
-    import warnings
-
     from synsimplex.lidar.detectability import detection_range
+    from synsimplex.lidar.pipeline import DetectorConfig
 
-    kw = {k: terms[k] for k in ("ground_angle_deg", "ground_method", "gap_m", "width_m", "min_points", "beta_deg")}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        return detection_range(spec, h_m, **kw)[1]
+    # the detector the terms state (min_points 0, VOD's any cluster, is a 1-pixel cluster)
+    detector = DetectorConfig(ground_angle_deg=terms["ground_angle_deg"], ground_method=terms["ground_method"],
+                              beta_deg=terms["beta_deg"], min_cluster_size=max(1, terms["min_points"]))
+    return detection_range(spec, h_m, config=detector, gap_m=terms["gap_m"], width_m=terms["width_m"])[1]
 
 
 @pytest.mark.slow

@@ -27,8 +27,11 @@ LENGTH_M = 2.0  # box length behind its face (also exercises rays that hit the b
 def _grid(spec, method, widths, offsets, n_dist, heights, gap=0.0, thr=10.0, seed=0, x_max=None):
     """Obstacle rows, their required heights, and the share of each class."""
     rng = np.random.default_rng(seed)
-    x0 = D.coverage_start(spec, method)
-    x1 = x_max if x_max is not None else D.line_range(spec, 1.5, ground_method=method)[1]
+    # the coverage start and the line range at the default threshold, h_req at ``thr``
+    at_default = DetectorConfig(ground_method=method)
+    cfg = DetectorConfig(ground_angle_deg=thr, ground_method=method)
+    x0 = D.coverage_start(spec, config=at_default)
+    x1 = x_max if x_max is not None else D.line_range(spec, 1.5, config=at_default)[1]
     rows, req = [], []
     H = spec.mount_height_m
     for w in widths:
@@ -38,7 +41,7 @@ def _grid(spec, method, widths, offsets, n_dist, heights, gap=0.0, thr=10.0, see
         for y0 in offsets:
             for x in xs:
                 probe = facing_box(H, 0.0, x, y0, LENGTH_M, w, 1.0, gap_m=gap)
-                h_top = D.box_required_height(spec, probe, ground_angle_deg=thr, ground_method=method)
+                h_top = D.box_required_height(spec, probe, config=cfg)
                 tops = [gap + h for h in heights]
                 if np.isfinite(h_top):
                     # on the curve (+1 mm) and just below it: the stringent cases
@@ -98,8 +101,8 @@ def test_smoothed_offset_faces_have_no_claim():
     spec = get_sensor("hdl64")
     H = spec.mount_height_m
     box = facing_box(H, 0.0, 3.8569, 1.9603, 0.5, 1.0, 1.5)
-    assert math.isinf(D.box_required_height(spec, box, ground_method="smoothed"))
-    assert D.box_required_height(spec, box, ground_method="verified") <= 0.3
+    assert math.isinf(D.box_required_height(spec, box, config=DetectorConfig(ground_method="smoothed")))
+    assert D.box_required_height(spec, box, config=DetectorConfig(ground_method="verified")) <= 0.3
     row = [(3.8569, 1.9603, 0.5, 1.0, 1.5, 0.0)]
     assert not D.sweep_detection(spec, row, config=DetectorConfig(ground_method="smoothed"))[0]
     assert D.sweep_detection(spec, row)[0]

@@ -53,7 +53,7 @@ def in_envelope(spec: LidarSpec, box: AnnotatedBox, method: str) -> tuple[bool, 
     local = spec.with_mount_height(base_h)
     # 1 µm clearance: ground_box's centre arithmetic may put the bottom a rounding error below z = −H
     gb = ground_box(base_h, box.center_xyz[0], box.center_xyz[1], *box.size_xyz, yaw_rad=box.yaw_rad, gap_m=1e-6)
-    h_req = box_required_height(local, gb, ground_method=method)
+    h_req = box_required_height(local, gb, config=DetectorConfig(ground_method=method))
     return box.size_xyz[2] >= h_req, float(h_req)
 
 
