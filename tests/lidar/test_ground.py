@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from synsimplex.lidar.ground import GroundError, ground_mask, savgol_coefficients
+from synsimplex.lidar.ground_methods import METHODS
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.range_image import project
 from synsimplex.lidar.raycast import GROUND_HIT, cast, ground_box, simulate
@@ -54,7 +55,7 @@ def _columns_are_prefixes(ground: np.ndarray, valid: np.ndarray) -> bool:
     return True
 
 
-@pytest.mark.parametrize("method", ["verified", "smoothed", "noise_aware"])
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("sensor", ["hdl64", "hdl32", "vlp16"])
 def test_flat_ground_is_all_ground(method: str, sensor: str) -> None:
     spec = get_sensor(sensor)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+from synsimplex.lidar.ground_methods import METHODS
 from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
 from synsimplex.lidar.raycast import GROUND_HIT, cast, facing_box, simulate, with_bounded_range_noise
 from synsimplex.lidar.sensors import get_sensor, preset_names
@@ -33,7 +34,7 @@ def test_flat_road_is_ground_out_to_max_range(name):
     reach = (inc < 0) & (spec.mount_height_m / np.sin(-np.minimum(inc, -1e-9)) <= spec.max_range_m)
     assert np.array_equal(ground_rows, reach)
     cloud = simulate(spec, [])
-    for method in ("noise_aware", "verified", "smoothed"):
+    for method in METHODS:  # every registered ground remover
         det = LidarDetector(spec, DetectorConfig(ground_method=method)).detect(cloud)
         ri = det.range_image
         assert ri.n_valid == int((rc.hit_id == GROUND_HIT).sum())
