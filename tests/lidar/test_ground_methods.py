@@ -71,6 +71,8 @@ def _column_scan(ri: RangeImage, noisy: bool) -> np.ndarray:
 
 
 def _savgol_bfs(ri: RangeImage) -> np.ndarray:
+    """PRBonn's rule at window 5: the Savitzky-Golay-smoothed α image, then the BFS from the start
+    angle, then the ground dilated vertically by (max(5 - 2, 3) - 1) // 2 = 1 row."""
     alpha = G.savgol_columns_kernel(ri.range_m, G.angle_image_kernel(ri.range_m, ri.xyz), G.savgol_coefficients(5))
     return G.smoothed_ground_kernel(ri.range_m, alpha, math.radians(10.0), math.radians(G.SMOOTHED_START_DEG), 1)
 
