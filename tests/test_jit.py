@@ -155,3 +155,39 @@ def test_kernel_groups_name_the_layer():
     assert kernel_group("synsimplex.lidar.raycast") == "LiDAR simulation"
     assert kernel_group("synsimplex.safety.envelope") == "safety-layer"
     assert kernel_group("synsimplex.mission.planner") == "planner"
+
+
+def _fake_dispatcher(index: Path):
+    from types import SimpleNamespace as NS
+
+    return NS(_cache=NS(_cache_file=NS(_index_path=str(index))))
+
+
+def test_background_compile_starts_only_on_a_cold_cache(tmp_path):
+    from synsimplex.jit import cache_is_cold, compile_in_background, wait_for_background
+
+    index = tmp_path / "k.nbi"
+    cold = _fake_dispatcher(index)
+    assert cache_is_cold(cold)
+    proc = compile_in_background("this", [cold])  # any module will do: it runs and exits
+    assert proc is not None
+    wait_for_background(cold)  # the first call of the kernel waits for its helper ...
+    assert proc.returncode == 0
+    wait_for_background(cold)  # ... once: later calls do not look again
+    index.write_bytes(b"")
+    assert not cache_is_cold(cold) and compile_in_background("this", [cold]) is None
+    # a numba without the known cache layout: never started (the caller compiles as before)
+    assert not cache_is_cold(object()) and compile_in_background("this", [object()]) is None
+
+
+@pytest.mark.slow
+def test_background_helper_caches_the_kernel_the_detector_then_loads(tmp_path):
+    """`python -m synsimplex.lidar.precompile` compiles the hull kernel with the detector's own
+    argument types: a detection on that cache compiles the other stage kernels but not it (with
+    other argument types numba would compile it again, and this test would fail)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
+    subprocess.run([sys.executable, "-m", "synsimplex.lidar.precompile"], env=env, check=True, timeout=300)
+    package = set(json.loads(_run(DEFAULT_PATH_COMPILES, tmp_path / "cache").stdout)["package"])
+    assert "synsimplex.lidar.obstacles._group_points_kernel" not in package
+    assert STAGE_KERNELS - {"synsimplex.lidar.obstacles._group_points_kernel"} <= package

@@ -12,6 +12,11 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
   unless ``NUMBA_CACHE_DIR`` names another. The choice is made once, when this module is
   imported, before any kernel is declared, and exported as ``NUMBA_CACHE_DIR`` so that spawned
   workers use the same directory;
+* **compiled in parallel on a cold cache** (:func:`compile_in_background`): a command may start a
+  second interpreter that compiles and caches the costliest kernel of its path while this one
+  compiles the others; the later call then loads it from the cache (docs/benchmarks.md
+  "Cold start"). Nothing changes when the cache is warm or the helper fails: the caller compiles
+  whatever is still missing itself;
 * **announced**: the first time a process really compiles (a cache miss) one of the package's
   kernels, one line goes to stderr, e.g. ``compiling LiDAR kernels (first run only)…``. Loading
   from the cache says nothing.
@@ -19,10 +24,12 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
 
 from __future__ import annotations
 
+import atexit
 import os
+import subprocess
 import sys
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -134,4 +141,61 @@ def kernel(fn: Callable | None = None, **options: Any) -> Any:
     return numba.njit(**options)(fn)
 
 
-__all__ = ["CACHE_DIR", "choose_cache_dir", "compiled_kernels", "kernel", "kernel_group", "user_cache_dir"]
+def cache_is_cold(dispatcher: Any) -> bool:
+    """True when numba's cache holds nothing for the kernel ``dispatcher`` yet (no index file).
+    False when it does, and when the cache layout is not the one this numba version is known to
+    use (then nothing is started: the caller just compiles as before)."""
+    try:
+        index = dispatcher._cache._cache_file._index_path  # numba.core.caching (0.57-0.61)
+    except AttributeError:
+        return False
+    return not os.path.exists(index)
+
+
+def compile_in_background(module: str, dispatchers: Sequence[Any]) -> subprocess.Popen | None:
+    """Start ``python -m module`` (which calls the kernels ``dispatchers`` once with the argument
+    types the caller will use, so that numba writes them to the cache) when any of them is cold,
+    and return the process; None when all are cached. The helper writes nothing but the cache,
+    and is stopped when this interpreter exits (numba replaces cache files atomically, so a
+    stopped helper leaves no partial entry)."""
+    if not any(cache_is_cold(d) for d in dispatchers):
+        return None
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", module], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, env=dict(os.environ))
+    except OSError:
+        return None
+    atexit.register(_stop, proc)
+    for d in dispatchers:
+        _PENDING[id(d)] = proc
+    return proc
+
+
+#: helper processes still compiling a kernel, by ``id`` of its dispatcher
+_PENDING: dict[int, subprocess.Popen] = {}
+
+
+def wait_for_background(dispatcher: Any, timeout_s: float = 60.0) -> None:
+    """Before the first call of a kernel a helper is compiling (:func:`compile_in_background`):
+    wait for the helper (at most ``timeout_s``), so that the call loads the cached kernel instead
+    of compiling it a second time. Returns at once when no helper compiles it (the usual case: one
+    dict lookup)."""
+    proc = _PENDING.pop(id(dispatcher), None)
+    if proc is not None:
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pass  # compile it here as usual
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+__all__ = ["CACHE_DIR", "cache_is_cold", "choose_cache_dir", "compile_in_background", "compiled_kernels", "kernel",
+           "kernel_group", "user_cache_dir", "wait_for_background"]

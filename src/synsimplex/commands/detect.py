@@ -157,10 +157,12 @@ def self_return_radius(value: str) -> float | None:
 def _detect(args: argparse.Namespace, scan: Path) -> tuple:
     """``(spec, config, cloud, detection)`` of the scan; SpecError, ConfigError or PointCloudError
     on a bad sensor, detector setting or file."""
+    from synsimplex.lidar import precompile
     from synsimplex.lidar.io import read_points
     from synsimplex.lidar.pipeline import LidarDetector
     from synsimplex.lidar.sensors import get_sensor
 
+    precompile.start()  # a cold cache: the hull kernel compiles beside this process (docs/benchmarks.md)
     spec = get_sensor(args.sensor, mount_height_m=args.mount_height)
     config = detector_config_from_args(args)
     cloud = read_points(scan, args.format)

@@ -99,6 +99,9 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.speed is not None and not (math.isfinite(args.speed) and args.speed >= 0):
         return fail(f"--speed must be a finite speed >= 0 m/s, got {args.speed!r}")
+    from synsimplex.lidar import precompile
+
+    precompile.start()  # a cold cache: the hull kernel compiles beside this process (docs/benchmarks.md)
     writer = None
     try:
         log = _open_log(args)

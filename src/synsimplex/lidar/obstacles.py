@@ -18,7 +18,7 @@ import math
 from typing import Any
 
 from synsimplex.errors import Error
-from synsimplex.jit import kernel
+from synsimplex.jit import kernel, wait_for_background
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -136,12 +136,14 @@ def group_kernel(labels: np.ndarray, xyz: np.ndarray) -> tuple:
     and the convex hull of (x, y) (Andrew's monotone chain, counter-clockwise, hull_offsets (K+1)
     into hull_xy (H, 2)). Also returns K and the smallest label (< 0 = invalid input; then
     nothing else is computed)."""
+    wait_for_background(_group_points_kernel)
     return _group_points_kernel(labels, xyz, _NO_INDICES, True)
 
 
 def group_at_kernel(labels: np.ndarray, xyz: np.ndarray, where: np.ndarray) -> tuple:
     """:func:`group_kernel` given ``where``: the flat indices of every labelled pixel, ascending
     (e.g. from :func:`synsimplex.lidar.clustering.label_seeded_kernel`); no pass over the image."""
+    wait_for_background(_group_points_kernel)  # a cold cache: lidar/precompile.py may be compiling it
     return _group_points_kernel(labels, xyz, where, False)
 
 
