@@ -52,7 +52,7 @@ def _new_outputs(before: set[str], after: set[str]) -> str:
     return ", ".join(tops) if tops else "—"
 
 
-def run_tour(commands: list[str], clone: Path) -> list[tuple[str, int, float, float, str]]:
+def run_tour(commands: list[str], clone: Path, logs: Path | None = None) -> list[tuple[str, int, float, float, str]]:
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(clone / "src"))
     env["NUMBA_CACHE_DIR"] = str(clone / ".numba-cache")
     bin_dir = Path(sys.executable).parent
@@ -65,6 +65,9 @@ def run_tour(commands: list[str], clone: Path) -> list[tuple[str, int, float, fl
         proc = subprocess.run(shlex.split(command), cwd=clone, env=env, capture_output=True, text=True, check=False)
         wall = time.perf_counter() - t0
         rows.append((command, proc.returncode, wall, load, _new_outputs(before, _snapshot(clone))))
+        if logs is not None:
+            name = re.sub(r"[^A-Za-z0-9]+", "_", command)[:80]
+            (logs / f"{len(rows):02d}_{name}.log").write_text(f"$ {command}\n{proc.stdout}\n--- stderr\n{proc.stderr}")
         print(f"{proc.returncode:>3} {wall:8.1f} s  load {load:4.1f}  {command}", flush=True)
         if proc.returncode not in (0, 1):
             print(proc.stderr[-2000:], file=sys.stderr)
@@ -76,6 +79,7 @@ def main() -> int:
     ap.add_argument("--only", nargs="*", default=[], help="run only commands containing one of these words")
     ap.add_argument("--skip", nargs="*", default=[], help="skip commands containing one of these words")
     ap.add_argument("--keep", action="store_true", help="keep the clone and print where it is")
+    ap.add_argument("--logs", type=Path, help="write each command's stdout and stderr to a file in this folder")
     args = ap.parse_args()
     commands = tour_commands(ROOT / "README.md")
     if args.only:
@@ -89,7 +93,9 @@ def main() -> int:
     print(f"fresh clone of {head.stdout.strip()} at {clone}; {os.cpu_count()} CPUs")
     warm = run_tour(["synsimplex detect ../shared/data/nuscenes-demo/LIDAR_TOP.pcd.bin --sensor hdl32"], clone)
     print(f"(warm-up above: compiles the LiDAR kernels into a fresh cache, {warm[0][2]:.1f} s)")
-    rows = run_tour(commands, clone)
+    if args.logs:
+        args.logs.mkdir(parents=True, exist_ok=True)
+    rows = run_tour(commands, clone, args.logs)
     print("\n| command | exit | wall (s) | load before | wrote |\n|---|--:|--:|--:|---|")
     for command, code, wall, load, wrote in rows:
         print(f"| `{command}` | {code} | {wall:.1f} | {load:.1f} | {wrote} |")
