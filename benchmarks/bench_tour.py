@@ -9,7 +9,8 @@ package in this venv is not what runs. A warm-up (``synsimplex detect`` on the n
 fills a fresh numba cache first, as the README's times are "after the first run has compiled the
 LiDAR kernels"; the warm-up's own time is printed too. Prints one row per command: exit code,
 wall time (s), the load average before it started, and the files it wrote. Exit 1 if any command
-exits other than as the README expects (0; 1 for ``graph check`` is a verdict, not a failure).
+exits other than as the README expects (:func:`expected_exits`: 0; ``graph check`` 0 or 1; a
+``campaign --mutate`` run 1, the collisions the mutant must let through).
 """
 
 from __future__ import annotations
@@ -43,8 +44,20 @@ def tour_commands(readme: Path) -> list[str]:
     return commands
 
 
+def expected_exits(command: str) -> tuple[int, ...]:
+    """The exit codes the README's tour promises for ``command``: a fault-graph check may say 1
+    (an inadmissible input); a mutant campaign must say 1 (it finds the collisions the removed
+    safeguard lets through: 0 would mean the evidence failed); everything else 0."""
+    if command.startswith("synsimplex graph check"):
+        return (0, 1)
+    if "--mutate" in command:
+        return (1,)
+    return (0,)
+
+
 def _snapshot(folder: Path) -> set[str]:
-    return {str(p.relative_to(folder)) for p in folder.rglob("*") if ".git" not in p.parts and ".venv" not in p.parts}
+    skip = {".git", ".venv", ".numba-cache"}  # the numba cache is this benchmark's own, not an output
+    return {str(p.relative_to(folder)) for p in folder.rglob("*") if not skip & set(p.parts)}
 
 
 def _new_outputs(before: set[str], after: set[str]) -> str:
@@ -99,7 +112,7 @@ def main() -> int:
     print("\n| command | exit | wall (s) | load before | wrote |\n|---|--:|--:|--:|---|")
     for command, code, wall, load, wrote in rows:
         print(f"| `{command}` | {code} | {wall:.1f} | {load:.1f} | {wrote} |")
-    failed = [c for c, code, *_ in rows if code != 0 and not (code == 1 and c.startswith("synsimplex graph check"))]
+    failed = [c for c, code, *_ in rows if code not in expected_exits(c)]
     if args.keep:
         print(f"clone kept at {clone}")
     else:

@@ -86,5 +86,4 @@ def test_quick_tour_command_runs(command, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)  # what the command writes lands here, as it would in the user's folder
     monkeypatch.setenv("MPLBACKEND", "Agg")
     code = main(argv)
-    expected = (0, 1) if command.startswith("synsimplex graph check") else (0,)
-    assert code in expected, capsys.readouterr().err[-1500:]
+    assert code in bench_tour.expected_exits(command), capsys.readouterr().err[-1500:]

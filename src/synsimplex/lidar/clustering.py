@@ -28,6 +28,7 @@ import numpy as np
 
 from synsimplex.lidar.range_image import RangeImage, pixel_of, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_integer, is_real
 
 
 class ClusteringError(Error, ValueError):
@@ -163,7 +164,7 @@ def _first_bad_range(range_m: np.ndarray) -> int:
 
 
 def _check_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_integer(value) or value < 1:
         raise ClusteringError(f"clustering {name} must be a positive integer, got {value!r}")
     return int(value)
 
@@ -202,7 +203,7 @@ def label_clusters(
         raise ClusteringError(
             f"clustering valid_mask must be a bool array of shape {rng.shape}, got {mask.dtype} {mask.shape}"
         )
-    if isinstance(beta_deg, bool) or not isinstance(beta_deg, (int, float, np.floating, np.integer)) or not (
+    if not is_real(beta_deg) or not (
         0.0 < float(beta_deg) < 90.0
     ):
         raise ClusteringError(f"clustering beta_deg must be in (0, 90) degrees, got {beta_deg!r}")

@@ -60,6 +60,7 @@ import numpy as np
 from synsimplex.lidar.ground_methods import METHODS, GroundMethod, ground_method
 from synsimplex.lidar.range_image import RangeImage, pixel_of, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_integer, is_real
 
 #: stated bound on the range error |e| of one return (m) per sensor preset, used by the
 #: ``noise_aware`` rule and its detectability analysis (datasheet accuracies: HDL-64E < 2 cm,
@@ -359,13 +360,13 @@ def savgol_coefficients(window: int) -> np.ndarray:
 
 
 def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: float) -> None:
-    if isinstance(threshold_deg, bool) or not isinstance(threshold_deg, (int, float, np.floating, np.integer)):
+    if not is_real(threshold_deg):
         raise GroundError(f"ground threshold_deg must be a number, got {threshold_deg!r}")
     if not (0.0 < float(threshold_deg) < 90.0):
         raise GroundError(f"ground threshold_deg must be in (0, 90) degrees, got {threshold_deg!r}")
     if method not in METHODS:
         raise GroundError(f"ground method must be one of {METHODS}, got {method!r}")
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 3 or window % 2 == 0:
+    if not is_integer(window) or window < 3 or window % 2 == 0:
         raise GroundError(f"ground window must be an odd integer >= 3, got {window!r}")
     if not (math.isfinite(float(lowest_tol_m)) and lowest_tol_m >= 0.0):
         raise GroundError(f"ground lowest_tol_m must be finite and >= 0, got {lowest_tol_m!r}")

@@ -36,6 +36,7 @@ import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_real
 
 
 SAME_PART_M = 0.5  # a return below within this horizontal distance of the part's depth is the part
@@ -64,7 +65,7 @@ class OverheadVerdict:
 
 
 def _finite(name: str, value: object, *, min_value: float | None = None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_real(value):
         raise OverheadError(f"overhead_clearance {name} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or (min_value is not None and v < min_value):

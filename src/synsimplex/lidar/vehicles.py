@@ -17,12 +17,12 @@ walk restarts on the road beyond them; docs/real-data.md).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from synsimplex.lidar.point_cloud import PointCloud, PointCloudError
+from synsimplex.validation import is_finite_real
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class RecordingVehicle:
     def __post_init__(self) -> None:
         for field_name in ("front_m", "self_return_m"):
             v = getattr(self, field_name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if not is_finite_real(v) or v < 0:
                 raise PointCloudError(f"RecordingVehicle.{field_name} must be a finite distance >= 0 m, got {v!r}")
         if self.self_return_m > self.front_m:
             raise PointCloudError(
@@ -78,7 +78,7 @@ def drop_self_returns(cloud: PointCloud, self_return_m: float) -> PointCloud:
     (m, ≥ 0; module docstring for why that is sound). Intensity and ring stay aligned; NaN
     returns are kept (the projection counts them)."""
     v = self_return_m
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v) or v < 0:
+    if not is_finite_real(v) or v < 0:
         raise PointCloudError(f"drop_self_returns: self_return_m must be a finite distance >= 0 m, got {v!r}")
     if not isinstance(cloud, PointCloud):
         raise PointCloudError(f"drop_self_returns needs a PointCloud, got {type(cloud).__name__}")

@@ -6,9 +6,8 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import numpy as np
-
 from synsimplex.errors import Error
+from synsimplex.validation import is_integer
 
 
 class StudyError(Error, ValueError):
@@ -21,7 +20,7 @@ def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float
     Returns ``(low, high)`` in [0, 1]; ``(0.0, 1.0)`` when ``n == 0`` (nothing known).
     Raises :class:`StudyError` for k outside [0, n] or a non-positive z.
     """
-    if isinstance(k, bool) or isinstance(n, bool) or not isinstance(k, (int, np.integer)) or not isinstance(n, (int, np.integer)):
+    if not (is_integer(k) and is_integer(n)):
         raise StudyError(f"wilson_interval needs integer counts, got k={k!r}, n={n!r}")
     if n < 0 or not 0 <= k <= max(n, 0):
         raise StudyError(f"wilson_interval needs 0 <= k <= n, got k={k!r}, n={n!r}")
