@@ -15,14 +15,12 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from synsimplex.architectures import LABELS as ARCH_LABELS  # display labels, defined once
-from synsimplex.experiments.campaign import publish
+from synsimplex.experiments.campaign_store import atomic_output
 from synsimplex.sim.metrics import ARCHITECTURE_ORDER, INTERVENTION_LEVELS
 
 
@@ -49,16 +47,8 @@ MARKERS_PER_LINE = 12  # markers along each line (staggered between architecture
 def atomic_savefig(fig, path: Path) -> Path:
     """Save ``fig`` to ``path`` through a temp file and an atomic rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_output(path, suffix=path.suffix) as tmp:  # the suffix tells savefig the format
         fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
@@ -245,17 +235,9 @@ def write_gif(frames: Sequence[Any], path: Path | str, *, fps: float = 10.0, tit
     if title is not None or captions is not None or legend:
         arrays = label_frames(arrays, title=title or "", captions=captions, legend=legend)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_output(path, suffix=".gif") as tmp:
         imageio.mimsave(tmp, [a[..., :3].astype(np.uint8) for a in arrays], format="GIF",
                         duration=1000.0 / fps, loop=0)
-        publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
