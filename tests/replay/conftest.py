@@ -22,86 +22,17 @@ EGO_LANES = [
     {"role": "right", "left": [[-5.0, -1.8], [80.0, -1.8]], "right": [[-5.0, -5.4], [80.0, -5.4]]},
 ]
 
-POINTCLOUD2_MSGDEF = """std_msgs/Header header
-uint32 height
-uint32 width
-sensor_msgs/PointField[] fields
-bool is_bigendian
-uint32 point_step
-uint32 row_step
-uint8[] data
-bool is_dense
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: sensor_msgs/PointField
-uint8 INT8    = 1
-uint8 UINT8   = 2
-uint8 INT16   = 3
-uint8 UINT16  = 4
-uint8 INT32   = 5
-uint8 UINT32  = 6
-uint8 FLOAT32 = 7
-uint8 FLOAT64 = 8
-string name
-uint32 offset
-uint8  datatype
-uint32 count
-"""
+def _msgdef(typename: str) -> str:
+    """The ROS 2 message definition text (with its dependencies) MCAP stores for ``typename``,
+    from rosbags' Humble type store (a dependency of synsimplex)."""
+    from rosbags.typesys import Stores, get_typestore
 
-ODOMETRY_MSGDEF = """std_msgs/Header header
-string child_frame_id
-geometry_msgs/PoseWithCovariance pose
-geometry_msgs/TwistWithCovariance twist
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/PoseWithCovariance
-geometry_msgs/Pose pose
-float64[36] covariance
-================================================================================
-MSG: geometry_msgs/Pose
-geometry_msgs/Point position
-geometry_msgs/Quaternion orientation
-================================================================================
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-================================================================================
-MSG: geometry_msgs/TwistWithCovariance
-geometry_msgs/Twist twist
-float64[36] covariance
-================================================================================
-MSG: geometry_msgs/Twist
-geometry_msgs/Vector3 linear
-geometry_msgs/Vector3 angular
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-"""
+    return get_typestore(Stores.ROS2_HUMBLE).generate_msgdef(typename, ros_version=2)[0]
 
-STRING_MSGDEF = "string data\n"
+
+POINTCLOUD2_MSGDEF = _msgdef("sensor_msgs/msg/PointCloud2")
+ODOMETRY_MSGDEF = _msgdef("nav_msgs/msg/Odometry")
+STRING_MSGDEF = _msgdef("std_msgs/msg/String")
 
 
 def lidar_box_to_ego(box: dict, pose: dict) -> dict:
