@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from synsimplex.errors import Error
+from synsimplex.lidar.road_model import DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, RoadModel
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.safety.envelope import (
     PS_ADJUST_OFFSET_M,
@@ -112,6 +113,11 @@ class SafetyConfig:
             by the ego's own body (hood, roof edges) and not expected, m; a per-vehicle
             calibration (0 = none, as in the simulator; a real roof-mounted sensor needs it: the
             nuScenes car hides its lowest six HDL-32E beams, docs/safety.md "Sensor health").
+        road_grade_max: the largest absolute road grade the guarantee covers, Δz/Δρ (default 0.06;
+            lidar/road_model.py): it enters h_req and the braking deceleration.
+        road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane,
+            Δz/Δρ; None = ``road_grade_max``.
+        road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -151,6 +157,9 @@ class SafetyConfig:
     health_self_occlusion_m: float = 0.0
     ego_height_m: float = 2.0
     overhead_clearance_m: float | None = 0.5
+    road_grade_max: float = DEFAULT_GRADE_MAX
+    road_relative_grade_max: float | None = None
+    road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -204,6 +213,16 @@ class SafetyConfig:
         _num("ego_height_m", self.ego_height_m, lo_open=True)
         if self.overhead_clearance_m is not None:
             _num("overhead_clearance_m", self.overhead_clearance_m)
+        _num("road_grade_max", self.road_grade_max, hi=0.5)
+        if self.road_relative_grade_max is not None:
+            _num("road_relative_grade_max", self.road_relative_grade_max, hi=1.0)
+        _num("road_pitch_tolerance_deg", self.road_pitch_tolerance_deg, hi=10.0)
+
+    @property
+    def road_model(self) -> RoadModel:
+        """The road the guarantee is stated for (lidar/road_model.py), from the ``road_*`` fields."""
+        return RoadModel(grade_max=self.road_grade_max, relative_grade_max=self.road_relative_grade_max,
+                         pitch_tolerance_rad=math.radians(self.road_pitch_tolerance_deg))
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":
