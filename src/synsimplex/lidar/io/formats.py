@@ -1,38 +1,6 @@
-"""Point-cloud container and readers (KITTI .bin, nuScenes .pcd.bin, PCD, .npy, CARLA buffers).
-
-All readers return a :class:`PointCloud` in the sensor frame of the file (x, y, z as stored,
-metres), except CARLA buffers, whose left-handed y axis is flipped to the right-handed
-convention (x forward, y left, z up). See docs/lidar.md ("Input formats") and docs/design.md
-§"LiDAR safety perception".
-
-Formats and their layouts (all little-endian):
-
-========== =================== ============================================================
-format     suffix              layout
-========== =================== ============================================================
-kitti      ``.bin``            float32 × 4 per point: x, y, z, intensity (no ring)
-nuscenes   ``.pcd.bin``        float32 × 5 per point: x, y, z, intensity, ring (0 = bottom beam)
-pcd        ``.pcd``            PCL PCD v0.7, ``DATA ascii`` or ``DATA binary`` (fields x y z
-                               [intensity|i] [ring]); ``binary_compressed`` is rejected
-npy        ``.npy``            (N, 3..5) numeric array: x, y, z [, intensity [, ring]]
-========== =================== ============================================================
-
-Bad input policy (decided per case, see docs/lidar.md):
-
-* unreadable / empty files, byte sizes that are not a multiple of the record size, wrong column
-  counts, non-numeric dtypes, malformed PCD headers, non-integer or negative ring values
-  → :class:`PointCloudError` naming the file, the field and the value;
-* PCD: x, y, z, intensity, ring with COUNT ≠ 1, and ascii values outside their integer type
-  (300 in a ``U 1`` field) → :class:`PointCloudError` naming the field;
-* a projection that loses more than :data:`DROP_WARN_SHARE` of the points (wrong format or
-  sensor) → :func:`drop_warnings` (the CLI prints them on stderr);
-* NaN/inf coordinates are kept *as stored* (organized clouds use NaN for "no return");
-  :func:`synsimplex.lidar.range_image.project` drops them and counts them as ``"nonfinite"``.
-
-Where it lives: the container and its error in ``point_cloud``, PCD in ``io_pcd``, ``.npy`` /
-arrays / CARLA buffers in ``io_arrays``; this module holds the KITTI and nuScenes readers, the
-format dispatch (:func:`read_points`), the drop warnings and the binary writers, and re-exports
-every name.
+"""KITTI and nuScenes binary readers, the format dispatch (:func:`read_points`), the drop
+warnings and the binary writers (docs/lidar.md, "Input formats"; the formats and the bad-input
+policy are listed in :mod:`synsimplex.lidar.io`).
 """
 
 from __future__ import annotations
@@ -42,15 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from synsimplex.lidar.io_arrays import from_array, from_carla_buffer, read_npy
-from synsimplex.lidar.io_pcd import (  # noqa: F401 - re-exported: one import path
-    _PCD_HEADER_KEYS, _PCD_SCALAR_FIELDS, _PCD_TYPES, _check_ascii_values, _parse_pcd_header, _pcd_ascii_table,
-    _pcd_point_count, _pcd_record, _pcd_table, read_pcd, write_pcd,
-)
-from synsimplex.lidar.point_cloud import (  # noqa: F401 - re-exported: one import path
-    FORMATS, _RING_ORDERS, PointCloud, PointCloudError, RingOrder, _as_float32, _read_bytes, _records,
-    _ring_to_int32,
-)
+from synsimplex.lidar.io.arrays import read_npy
+from synsimplex.lidar.io.pcd import read_pcd
+from synsimplex.lidar.io.point_cloud import FORMATS, PointCloud, PointCloudError, RingOrder, _read_bytes, _records
 
 
 # --- readers ------------------------------------------------------------------------------
@@ -90,12 +52,6 @@ def read_nuscenes_bin(path: str | os.PathLike[str]) -> PointCloud:
     """
     arr = _records(_read_bytes(path, "nuscenes"), 5, path, "nuscenes")
     return PointCloud(xyz=arr[:, :3], intensity=arr[:, 3], ring=arr[:, 4], ring_order="bottom_up", source=str(path))
-
-
-
-
-
-
 
 
 DROP_WARN_SHARE = 0.5
@@ -189,8 +145,6 @@ def write_nuscenes_bin(cloud: PointCloud, path: str | os.PathLike[str]) -> None:
     Path(path).write_bytes(_columns(cloud, with_ring=True).tobytes())
 
 
-
-
 def write_npy(cloud: PointCloud, path: str | os.PathLike[str]) -> None:
     """Write an (N, 4) or (N, 5) float32 array (x, y, z, intensity[, ring as stored])."""
     np.save(Path(path), _columns(cloud, with_ring=cloud.ring is not None), allow_pickle=False)
@@ -201,26 +155,3 @@ def ring_to_row(ring: np.ndarray, ring_order: RingOrder, n_beams: int) -> np.nda
     if ring_order == "bottom_up":
         return (n_beams - 1 - ring).astype(np.int32)
     return ring.astype(np.int32)
-
-
-__all__ = [
-    "DROP_WARN_SHARE",
-    "FORMATS",
-    "PointCloud",
-    "PointCloudError",
-    "detect_format",
-    "drop_warnings",
-    "from_array",
-    "from_carla_buffer",
-    "read_kitti_bin",
-    "read_npy",
-    "read_nuscenes_bin",
-    "read_pcd",
-    "read_points",
-    "ring_to_row",
-    "write_kitti_bin",
-    "write_npy",
-    "write_nuscenes_bin",
-    "write_pcd",
-]
-
