@@ -93,14 +93,10 @@ def _safety_layer(instance: ScenarioInstance, architecture: str):
 def _cached_layer(spec, config):
     """One SafetyLayer per (spec, config) and process, reset per episode: its v_max_safe (an exact
     detectability analysis, ~0.1-0.3 s) is then computed once, not once per episode."""
-    import inspect
-
     from synsimplex.safety.layer import SafetyLayer
 
-    if "clock" in inspect.signature(SafetyLayer).parameters:
-        # simulated time: the detector's processing time is not measured (it is not the vehicle's)
-        return SafetyLayer(spec, config, clock=None)
-    return SafetyLayer(spec, config)
+    # simulated time: the detector's processing time is not measured (it is not the vehicle's)
+    return SafetyLayer(spec, config, clock=None)
 
 
 class _FrameDelivery:

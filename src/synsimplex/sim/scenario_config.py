@@ -257,4 +257,4 @@ def _safe_speed(spec: LidarSpec, safety_items: tuple, front_overhang_m: float) -
     from synsimplex.safety.layer import SafetyConfig, SafetyLayer
 
     config = SafetyConfig.for_architecture("ps", **dict(safety_items))
-    return SafetyLayer(spec, config).safe_speed(front_overhang_m)
+    return SafetyLayer(spec, config, clock=None).safe_speed(front_overhang_m)  # simulated: no wall clock

@@ -90,7 +90,9 @@ def _zones_only_safety_layer(instance: Any, architecture: str) -> Any:
     config = SafetyConfig.for_architecture("ss-m2s", **instance.scenario.safety_overrides())
     key = (instance.world_config.lidar.spec, config)
     if key not in _ZONES_ONLY_LAYERS:
-        _ZONES_ONLY_LAYERS[key] = zones_only_layer_class()(instance.world_config.lidar.spec, config)
+        # simulated time, as the runner's own layer: a wall clock here made the ablation's figures
+        # depend on machine load (a slow tick measured as a stale frame; issue 21)
+        _ZONES_ONLY_LAYERS[key] = zones_only_layer_class()(instance.world_config.lidar.spec, config, clock=None)
     layer = _ZONES_ONLY_LAYERS[key]
     layer.reset()
     return layer
