@@ -122,7 +122,7 @@ def test_cli_overrides_are_validated(tmp_path):
 def test_malformed_and_missing_yaml(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("name: [unclosed\n")
-    with pytest.raises(CampaignError, match="not valid YAML"):
+    with pytest.raises(CampaignError, match="malformed YAML"):
         load_campaign_spec(p)
     p.write_text("- a\n- b\n")
     with pytest.raises(CampaignError, match="must be a mapping"):

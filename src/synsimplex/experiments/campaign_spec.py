@@ -293,21 +293,11 @@ def _as_text(value: Any) -> str:
 def load_campaign_spec(path: Path | str, **overrides: Any) -> CampaignSpec:
     """Read and validate a campaign spec YAML; ``overrides`` (non-None) replace top-level fields
     (the CLI's --jobs, --executor, --address). Raises CampaignError naming the field."""
-    import yaml
-
-    from synsimplex.sim.scenarios import strict_yaml_load
+    from synsimplex.safe_load import load_file
 
     path = Path(path)
-    try:
-        data = strict_yaml_load(path.read_text())
-    except FileNotFoundError:
-        raise CampaignError(f"campaign spec {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CampaignError(f"campaign spec {str(path)!r} cannot be read: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise CampaignError(f"campaign spec {str(path)!r} is not valid YAML: {exc}") from None
-    except ValueError as exc:
-        raise CampaignError(f"campaign spec {str(path)!r}: {exc}") from None
+    # the hardened reader: size, UTF-8, no aliases, depth, duplicate keys, integers; one line naming the file
+    data = load_file(path, "campaign spec", error=CampaignError)
     if not isinstance(data, dict):
         raise CampaignError(f"campaign spec {str(path)!r} must be a mapping, got {type(data).__name__}")
     data.update({k: v for k, v in overrides.items() if v is not None})

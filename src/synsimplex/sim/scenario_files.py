@@ -11,7 +11,6 @@ import functools
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
 from pydantic import ValidationError
 
 from synsimplex.lidar.sensors import SpecError
@@ -19,6 +18,7 @@ from synsimplex.sim.distributions import support
 from synsimplex.sim.scenario_config import ScenarioConfig, ScenarioError
 from synsimplex.sim.scenario_overrides import apply_overrides
 from synsimplex.sim.scenario_sections import VehicleConfig
+from synsimplex.safe_load import read_text
 from synsimplex.sim.strict_yaml import strict_yaml_load
 
 #: where scenario names are looked up (the repository's examples/scenarios, then the working dir)
@@ -157,14 +157,11 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     road, negative speeds or distances, and a sensor whose v_max_safe is not positive.
     """
     path = resolve_scenario_path(name_or_path)
+    text = read_text(path, "scenario", error=ScenarioError)  # size and UTF-8 checked (synsimplex.safe_load)
     try:
-        raw = copy.deepcopy(_parsed_text(path.read_text(encoding="utf-8")))
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: malformed YAML: {exc}") from None
-    except ValueError as exc:
+        raw = copy.deepcopy(_parsed_text(text))
+    except ValueError as exc:  # LoadError: one line naming the problem and line
         raise ScenarioError(f"{path}: {exc}") from None
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario {str(path)!r}: {exc.strerror}") from None
     if raw is None:
         raise ScenarioError(f"{path}: empty scenario file")
     if not isinstance(raw, dict):

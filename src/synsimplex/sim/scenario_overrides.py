@@ -6,25 +6,20 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Mapping, Union
 
-import yaml
 from pydantic import BaseModel
 
 from synsimplex.sim.scenario_config import ScenarioConfig, ScenarioError
-from synsimplex.sim.strict_yaml import _SAFE_LOADER, MAX_YAML_DEPTH, _depth
+from synsimplex.safe_load import load_yaml
 
 
 def _parse_value(text: Any) -> Any:
     if not isinstance(text, str):
         return text
-    try:
-        value = yaml.load(text, Loader=_SAFE_LOADER) if text.strip() else ""
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"cannot parse override value {text!r} as YAML: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(f"override value {text[:40]!r}… is nested more than {MAX_YAML_DEPTH} levels deep") from None
-    if isinstance(value, (dict, list)) and _depth(value, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
-        raise ScenarioError(f"override value {text[:40]!r}… is nested more than {MAX_YAML_DEPTH} levels deep")
-    return value
+    if not text.strip():
+        return ""
+    # the hardened reader (synsimplex.safe_load): no aliases, bounded depth and integers, one line
+    source = f"override value {text[:40]!r}" + ("…" if len(text) > 40 else "")
+    return load_yaml(text, source, error=ScenarioError)
 
 
 def _model_for(annotation: Any) -> list[Any]:

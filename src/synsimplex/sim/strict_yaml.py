@@ -1,5 +1,6 @@
-"""The YAML reader of scenario and campaign files: duplicate keys are an error (plain PyYAML keeps
-the last silently) and so is nesting deeper than :data:`MAX_YAML_DEPTH`."""
+"""The YAML reader of scenario and campaign files: :func:`synsimplex.safe_load.load_yaml` (duplicate
+keys, anchors/aliases, nesting deeper than :data:`MAX_YAML_DEPTH` and over-long integers refused
+before anything is built; one-line errors). The names below stay importable for older callers."""
 
 from __future__ import annotations
 
@@ -7,60 +8,24 @@ from typing import Any
 
 import yaml
 
+from synsimplex.safe_load import MAX_DEPTH, LoadError, depth_exceeds, load_yaml
+from synsimplex.safe_load import _construct_unique_mapping as _construct_unique_mapping  # noqa: F401 - re-export
+from synsimplex.safe_load import _UniqueKeyLoader as _UniqueKeyLoader  # noqa: F401 - re-export
 
-#: libyaml's safe loader when the wheel has it (the same YAML 1.1 resolution, ~10x faster: a
-#: 10,000-draw campaign parses 100,000 override values up front)
+#: libyaml's safe loader when the wheel has it (kept for callers that parse trusted snippets)
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
-
 #: deepest nesting of mappings/lists accepted in a scenario or campaign file (the shipped ones use 4)
-MAX_YAML_DEPTH = 32
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate mapping keys (plain PyYAML keeps the last silently)."""
-
-
-def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
-    loader.flatten_mapping(node)
-    out: dict = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        try:
-            duplicate = key in out
-        except TypeError:
-            raise yaml.constructor.ConstructorError(None, None, f"unhashable mapping key {key!r}",
-                                                    key_node.start_mark) from None
-        if duplicate:
-            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
-        out[key] = loader.construct_object(value_node, deep=deep)
-    return out
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+MAX_YAML_DEPTH = MAX_DEPTH
 
 
 def _depth(obj: Any, limit: int) -> int:
-    """Nesting depth of mappings/lists, counted up to ``limit + 1`` (iteratively: no recursion)."""
-    deepest, stack = 0, [(obj, 1)]
-    while stack:
-        node, d = stack.pop()
-        if isinstance(node, (dict, list, tuple)):
-            deepest = max(deepest, d)
-            if deepest > limit:
-                return deepest
-            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
-    return deepest
+    """``limit + 1`` when ``obj`` nests deeper than ``limit``, else a value <= ``limit`` (iterative)."""
+    return limit + 1 if depth_exceeds(obj, limit) else limit
 
 
-def strict_yaml_load(text: str) -> Any:
-    """Parse a scenario or campaign file: duplicate keys are an error (``yaml.YAMLError`` naming
-    the key and line), and so is nesting deeper than :data:`MAX_YAML_DEPTH` (``ValueError``; a
-    deeper document would exhaust the parser's recursion)."""
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
-    except RecursionError:
-        raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep") from None
-    if _depth(data, MAX_YAML_DEPTH) > MAX_YAML_DEPTH:
-        raise ValueError(f"nested more than {MAX_YAML_DEPTH} levels deep")
-    return data
+def strict_yaml_load(text: str, source: str = "") -> Any:
+    """Parse a scenario or campaign file under :mod:`synsimplex.safe_load`'s limits; a refusal is a
+    :class:`~synsimplex.safe_load.LoadError` (a ``ValueError``) with a one-line message naming the
+    problem and line (and ``source`` when given)."""
+    return load_yaml(text, source, error=LoadError)
