@@ -144,11 +144,11 @@ def load_json(text: str | bytes, source: str = "", *, error: type[Exception] = L
     except _Refused as exc:
         _raise(error, source, str(exc))
     except json.JSONDecodeError as exc:
-        _raise(error, source, f"not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})")
+        _raise(error, source, f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}")
     except RecursionError:
         _raise(error, source, f"nested more than {MAX_DEPTH} levels deep")
     except ValueError as exc:  # e.g. an integer literal past Python's digit limit
-        _raise(error, source, f"not valid JSON ({exc})")
+        _raise(error, source, f"malformed JSON ({exc})")
     if depth_exceeds(data):
         _raise(error, source, f"nested more than {MAX_DEPTH} levels deep")
     found = _find_long_int(data)

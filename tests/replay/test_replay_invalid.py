@@ -48,7 +48,7 @@ def _write(folder: Path, lines: list) -> Path:
 
 CASES = [
     ([], "the log is empty"),
-    (["{not json"], "line 1: not valid JSON"),
+    (["{not json"], "line 1: malformed JSON at line 1, column 2"),
     ([{}], "header lacks 'sensor'"),
     ([{"sensor": "nosuch"}], "line 1: sensor: unknown sensor 'nosuch'"),
     ([{"sensor": "hdl32", "extra": 1}], "header has unknown key(s) ['extra']"),

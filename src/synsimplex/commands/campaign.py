@@ -98,6 +98,7 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
                                trace_dir=(out / "traces") if spec.trace else None, progress=progress)
     except CampaignError as exc:
         status = 2 if ("needs Ray" in str(exc) or "cannot connect" in str(exc) or "already holds" in str(exc)) else 1
+        status = exc.exit_status or status  # a corrupt records.jsonl is bad input: 2 (issue 21)
         return fail(str(exc), status)
     wall = time.perf_counter() - t0
 

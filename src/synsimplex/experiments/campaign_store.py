@@ -12,10 +12,21 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 from synsimplex.errors import Error
+from synsimplex.safe_load import load_json, one_line
 
 
 class CampaignError(Error, RuntimeError):
     """A campaign cannot start or cannot go on; the message names the field, value or task."""
+
+    #: the CLI's exit status for this error (None: the command decides); 1 is a safety violation's
+    exit_status: int | None = None
+
+
+class CorruptRecordsError(CampaignError):
+    """The campaign folder's ``records.jsonl`` is corrupt (bad input: exit 2, never 1, which is
+    reserved for a safety violation; issue 21)."""
+
+    exit_status = 2
 
 
 class RecordStore:
@@ -50,13 +61,14 @@ class RecordStore:
             if last:  # no newline after it: torn (or empty tail)
                 break
             try:
-                rec = json.loads(line)
+                rec = load_json(line)  # the hardened reader: depth, duplicate keys, integers, UTF-8
                 if not isinstance(rec, dict) or "key" not in rec:
                     raise ValueError("not a record")
-            except ValueError:
+            except ValueError as exc:
                 if i == len(lines) - 2 and lines[-1] == b"":
                     break  # garbage in the very last line: treat as torn too
-                raise CampaignError(f"results file {self.path} is corrupt at line {i + 1}: {line[:80]!r}") from None
+                raise CorruptRecordsError(f"results file {self.path} is corrupt at line {i + 1}: {line[:80]!r} "
+                                          f"({one_line(str(exc), 120)})") from None
             records.append(rec)
             pos += len(line) + 1
         return records, pos

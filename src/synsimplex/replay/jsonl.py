@@ -17,12 +17,12 @@ memory at a time); :func:`count_frames` counts them for a progress bar.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import FORMATS, PointCloudError, read_points
 from synsimplex.lidar.sensors import SpecError, get_sensor
+from synsimplex.safe_load import iter_json_lines, load_json
 from synsimplex.replay.log import (
     ReplayFrame,
     ReplayHeader,
@@ -39,26 +39,20 @@ FRAME_KEYS = ("t", "points", "format", "ego", "ml")
 
 
 def _lines(path: Path) -> Iterator[tuple[int, str]]:
+    """Non-blank lines, each checked for size and UTF-8 (:func:`synsimplex.safe_load.iter_json_lines`)."""
+    if path.is_dir():
+        raise ReplayLogError(f"{str(path)!r} is a directory; a JSONL log is a file (an MCAP rosbag2 folder needs a .mcap inside)")
     try:
-        with path.open("r", encoding="utf-8") as fh:
-            for no, line in enumerate(fh, start=1):
-                if line.strip():
-                    yield no, line
-    except FileNotFoundError:
-        raise ReplayLogError(f"log file not found: {str(path)!r}") from None
-    except IsADirectoryError:
-        raise ReplayLogError(f"{str(path)!r} is a directory; a JSONL log is a file (an MCAP rosbag2 folder needs a .mcap inside)") from None
-    except UnicodeDecodeError as exc:
-        raise ReplayLogError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}): is it an MCAP file? (suffix .mcap)") from None
-    except OSError as exc:
-        raise ReplayLogError(f"cannot read log {str(path)!r}: {exc.strerror}") from None
+        yield from iter_json_lines(path, "log file", error=ReplayLogError)
+    except ReplayLogError as exc:
+        if "not UTF-8" in str(exc):
+            raise ReplayLogError(f"{exc}: is it an MCAP file? (suffix .mcap)") from None
+        raise
 
 
 def _json(line: str, where: str) -> Any:
-    try:
-        return json.loads(line)
-    except json.JSONDecodeError as exc:
-        raise ReplayLogError(f"{where}: not valid JSON ({exc.msg} at column {exc.colno})") from None
+    """One line under :mod:`synsimplex.safe_load`'s limits (depth, duplicate keys, integers)."""
+    return load_json(line, where, error=ReplayLogError)
 
 
 def parse_header(doc: Any, log_dir: Path, where: str) -> ReplayHeader:

@@ -9,8 +9,9 @@ Frames: ML geometry is in the **ego frame** (x forward, y left, z up, origin whe
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -26,6 +27,21 @@ DEFAULT_FRONT_OVERHANG_M = 2.4
 
 class ReplayLogError(Error, ValueError):
     """An invalid recorded drive; the message names where (line / message), the field and the value."""
+
+
+@contextmanager
+def decoder_errors(source: object, what: str) -> Iterator[None]:
+    """Turn whatever a third-party decoder raises on corrupt bytes (mcap, zstd/lz4, CDR, rosbags:
+    ``ZstdError``, ``UnicodeDecodeError``, ``struct.error``, ``KeyError``, …) into one
+    :class:`ReplayLogError` naming the file; our own errors pass unchanged (issue 21)."""
+    try:
+        yield
+    except ReplayLogError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the decoders' error types are not a documented set
+        from synsimplex.safe_load import one_line
+
+        raise ReplayLogError(one_line(f"{source}: not a readable {what} ({type(exc).__name__}: {exc})")) from None
 
 
 @dataclass(frozen=True)
@@ -238,6 +254,7 @@ __all__ = [
     "SensorToEgo",
     "Vehicle",
     "box_footprint",
+    "decoder_errors",
     "mapping",
     "number",
     "parse_ml",

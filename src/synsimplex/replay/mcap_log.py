@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import RingOrder
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, decoder_errors
 from synsimplex.replay.pointcloud2 import (  # noqa: F401  (MATCH_TOLERANCE_S, pointcloud2_to_cloud: re-exported)
     MATCH_TOLERANCE_S, ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, pointcloud2_to_cloud, speed_of,
 )
@@ -50,9 +50,9 @@ def _topics(files: list[Path]) -> dict[str, tuple[str, str, int]]:
     out: dict[str, tuple[str, str, int]] = {}
     for f in files:
         try:
-            with f.open("rb") as fh:
+            with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 summary = make_reader(fh).get_summary()
-        except (McapError, OSError, ValueError, EOFError) as exc:
+        except (McapError, OSError) as exc:
             raise ReplayLogError(f"{f}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
         if summary is None:
             raise ReplayLogError(f"{f}: MCAP file has no summary section (unfinished recording?); re-index it with `mcap recover`")
@@ -101,7 +101,7 @@ class McapLog:
 
         out = []
         for f in self.files:
-            with f.open("rb") as fh:
+            with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 if kind == "json":
                     for k, (_s, _c, message) in enumerate(reader.iter_messages(topics=[topic])):
@@ -122,7 +122,7 @@ class McapLog:
 
         k = 0
         for f in self.files:
-            with f.open("rb") as fh:
+            with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 for _schema, _channel, message, msg in reader.iter_decoded_messages(topics=[self.points_topic]):
                     yield message.log_time, msg, f"{f.name} message {k} on {self.points_topic}"

@@ -8,7 +8,6 @@ names (``msg.fields``, ``msg.header.stamp.sec`` …), whichever library decoded 
 from __future__ import annotations
 
 import bisect
-import json
 import math
 from typing import Any, Iterable, Iterator
 
@@ -65,10 +64,11 @@ def pointcloud2_to_cloud(msg: Any, where: str, ring_order: RingOrder) -> PointCl
 
 
 def ml_of(data: bytes, where: str) -> Any:
-    try:
-        doc = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReplayLogError(f"{where}: ML message is not valid JSON ({exc})") from None
+    from synsimplex.safe_load import load_json
+
+    # the hardened reader: size, depth, duplicate keys, integers checked before the parse is used
+    doc = load_json(data if isinstance(data, (str, bytes, bytearray)) else bytes(data), f"{where}: ML message",
+                    error=ReplayLogError)
     return parse_ml(doc, where)
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import RingOrder
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, decoder_errors
 from synsimplex.replay.pointcloud2 import ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, speed_of
 
 
@@ -54,7 +54,8 @@ class RosbagLog:
         from rosbags.typesys import Stores, get_typestore
 
         try:
-            with AnyReader([self.path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            with decoder_errors(self.path, "rosbag"), \
+                    AnyReader([self.path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
                 yield reader
         except (AnyReaderError, OSError) as exc:  # OSError: a rosbag2 folder without its metadata.yaml
             raise ReplayLogError(f"{self.path}: not a readable rosbag ({exc})") from None

@@ -6,16 +6,15 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import networkx as nx
-import yaml
 
 from synsimplex.core.faultgraph.values import Edge, GraphError
+from synsimplex.safe_load import load_json, load_yaml, read_text
 from synsimplex.validation import check_probability
 
 TOP_LEVEL_KEYS = ("nodes", "edges", "simplex", "m2s", "m2s_f", "assumed_fault_free", "name", "description")
@@ -63,28 +62,6 @@ def check_name(where: str, value: Any) -> str:
     if not value.strip():
         raise GraphError(f"{where} must be a non-empty node name, got {value!r}")
     return value
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate mapping keys (plain PyYAML keeps the last silently)."""
-
-
-def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-    loader.flatten_mapping(node)
-    out: dict[Any, Any] = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        try:
-            duplicate = key in out
-        except TypeError as exc:
-            raise GraphError(f"unhashable mapping key {key!r} at line {key_node.start_mark.line + 1}") from exc
-        if duplicate:
-            raise GraphError(f"duplicate key {key!r} at line {key_node.start_mark.line + 1}, column {key_node.start_mark.column + 1}")
-        out[key] = loader.construct_object(value_node, deep=deep)
-    return out
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
 
 
 def format_path(path: Sequence[str]) -> str:
@@ -310,27 +287,19 @@ def graph_arguments(data: Any, *, name: str = "") -> dict[str, Any]:
 
 
 def parse_yaml_text(text: str) -> Any:
-    """YAML text → Python data; duplicate keys and syntax errors are :class:`GraphError` with line
-    and column."""
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise GraphError(f"malformed YAML{where}: {exc.problem or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise GraphError(f"malformed YAML: {exc}") from exc
+    """YAML text → Python data through :func:`synsimplex.safe_load.load_yaml` (duplicate keys,
+    anchors/aliases, nesting, over-long integers, NUL and syntax errors are one-line
+    :class:`GraphError` with line and column)."""
+    data = load_yaml(text, error=GraphError)
     if data is None:
         raise GraphError("the graph file is empty")
     return data
 
 
 def parse_json_text(text: str) -> Any:
-    """JSON text → Python data; syntax errors are :class:`GraphError` with line and column."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise GraphError(f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from exc
+    """JSON text → Python data through :func:`synsimplex.safe_load.load_json` (duplicate keys,
+    nesting, over-long integers and syntax errors are one-line :class:`GraphError`)."""
+    return load_json(text, error=GraphError)
 
 
 def read_graph_file(p: Path) -> str:
@@ -339,7 +308,4 @@ def read_graph_file(p: Path) -> str:
         raise GraphError(f"graph file not found: {p}")
     if not p.is_file():
         raise GraphError(f"graph path is not a file: {p}")
-    try:
-        return p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise GraphError(f"cannot read graph file {p}: {exc}") from exc
+    return read_text(p, "graph file", error=GraphError)  # size and UTF-8 checked before the parse
