@@ -168,7 +168,16 @@ def _detect(args: argparse.Namespace, scan: Path) -> tuple:
     cloud = read_points(scan, args.format)
     radius = self_return_radius(args.self_returns)
     if radius:
+        from synsimplex.lidar.detectability_curve import coverage_start
+        from synsimplex.lidar.io import PointCloudError
         from synsimplex.lidar.vehicles import drop_self_returns
+
+        # issue 21: the help's cap, from the sensor: the bumper is not known here, the guarantee's near
+        # limit is — a larger radius would drop returns the detectability claim covers
+        near = coverage_start(spec, config)
+        if radius > near:
+            raise PointCloudError(f"--self-returns {radius:g} m exceeds {spec.name}'s first ground return "
+                                  f"({near:.2f} m, where the guarantee starts): it would drop covered returns")
 
         cloud = drop_self_returns(cloud, radius)
     detector = LidarDetector(spec, config)

@@ -63,7 +63,7 @@ def _is_mcap(path: Path) -> bool:
 def _open_log(args: argparse.Namespace):
     from synsimplex.lidar.sensors import SpecError, get_sensor
     from synsimplex.replay.jsonl import JsonlLog
-    from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
+    from synsimplex.replay.log import ReplayHeader, ReplayLogError, check_vehicle_bounds, parse_sensor_to_ego, parse_vehicle
 
     path = Path(args.log)
     if not _is_mcap(path):
@@ -86,6 +86,7 @@ def _open_log(args: argparse.Namespace):
     pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
     veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
     vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
+    check_vehicle_bounds(vehicle, pose, spec, "--vehicle-width/--vehicle-front")
     header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
     reader = RosbagLog if is_rosbag(path) else McapLog
     return reader(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,

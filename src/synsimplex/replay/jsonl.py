@@ -21,13 +21,16 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import FORMATS, PointCloudError, read_points
-from synsimplex.lidar.sensors import SpecError, get_sensor
+from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.safe_load import iter_json_lines, load_json
 from synsimplex.replay.log import (
     ReplayFrame,
     ReplayHeader,
     ReplayLogError,
+    check_frame_rings,
+    check_vehicle_bounds,
     mapping,
+    max_box_extent_m,
     number,
     parse_ml,
     parse_sensor_to_ego,
@@ -69,12 +72,15 @@ def parse_header(doc: Any, log_dir: Path, where: str) -> ReplayHeader:
     except SpecError as exc:
         raise ReplayLogError(f"{where}: sensor: {exc}") from None
     pose = parse_sensor_to_ego(doc.get("sensor_to_ego"), where)
-    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=parse_vehicle(doc.get("vehicle"), where, pose),
-                        source=str(log_dir))
+    vehicle = parse_vehicle(doc.get("vehicle"), where, pose)
+    check_vehicle_bounds(vehicle, pose, spec, where)  # bounds from the sensor, refused here (issue 21)
+    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(log_dir))
 
 
-def parse_frame(doc: Any, log_dir: Path, where: str) -> ReplayFrame:
-    """A frame line: reads its point file (errors name the line and the file)."""
+def parse_frame(doc: Any, log_dir: Path, where: str, *, spec: LidarSpec | None = None) -> ReplayFrame:
+    """A frame line: reads its point file (errors name the line and the file); with the header's
+    ``spec``, ML boxes and ring indices are bounded by the sensor (:func:`max_box_extent_m`,
+    :func:`check_frame_rings`)."""
     doc = mapping(doc, "frame", where, FRAME_KEYS)
     for key in ("t", "points"):
         if key not in doc:
@@ -91,11 +97,13 @@ def parse_frame(doc: Any, log_dir: Path, where: str) -> ReplayFrame:
         ego = mapping(doc["ego"], "ego", where, ("speed_mps",))
         if "speed_mps" in ego:
             speed = number(ego["speed_mps"], "ego.speed_mps", where, lo=0.0)
-    footprints, lanes = parse_ml(doc.get("ml"), where)
+    footprints, lanes = parse_ml(doc.get("ml"), where, max_extent_m=None if spec is None else max_box_extent_m(spec))
     try:
         cloud = read_points(log_dir / points, fmt)
     except PointCloudError as exc:
         raise ReplayLogError(f"{where}: points {points!r}: {exc}") from None
+    if spec is not None:
+        check_frame_rings(cloud, spec, f"{where}: points {points!r}")
     return ReplayFrame(t_s=t, cloud=cloud, speed_mps=speed, ml_footprints=footprints, lanes=lanes, where=where)
 
 
@@ -120,7 +128,7 @@ class JsonlLog:
         next(lines)  # the header
         for no, line in lines:
             where = f"{self.path.name} line {no}"
-            frame = parse_frame(_json(line, where), self.path.parent, where)
+            frame = parse_frame(_json(line, where), self.path.parent, where, spec=self.header.spec)
             if last_t is not None and not frame.t_s > last_t:
                 raise ReplayLogError(f"{where}: t must increase from frame to frame, got {frame.t_s!r} after {last_t!r}")
             last_t = frame.t_s

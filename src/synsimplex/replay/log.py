@@ -125,6 +125,81 @@ class ReplayFrame:
     where: str
 
 
+# --- header bounds (issue 21): each from the sensor the log declares, refused at the header ------------------
+#: share of the in-range downward beams a body may hide from the sensor: hiding more, the sensor-health
+#: check would vouch for the corridor from fewer than half of the beams that can see the road
+MAX_HIDDEN_BEAM_SHARE = 0.5
+
+
+def ground_hits_m(spec: LidarSpec) -> list[float]:
+    """Flat-ground hit distances (m, horizontal, ascending) of the sensor's downward beams whose
+    return is within its range limits (the beams the sensor-health corridor uses, lidar/health.py)."""
+    h = float(spec.mount_height_m)
+    out = []
+    for theta in spec.beam_inclinations_rad:
+        if theta < 0.0 and h > 0.0 and spec.min_range_m < h / math.sin(-theta) < spec.max_range_m:
+            out.append(h / math.tan(-theta))
+    return sorted(out)
+
+
+def max_self_occlusion_m(spec: LidarSpec) -> float:
+    """Largest flat-ground distance a vehicle body may hide (m): the ground hit of the beam that
+    leaves :data:`MAX_HIDDEN_BEAM_SHARE` of the in-range downward beams visible (HDL-32E at
+    1.84 m: 6.4 m; the nuScenes car hides ~4.2 m). 0 for a sensor with no such beam."""
+    hits = ground_hits_m(spec)
+    if not hits:
+        return 0.0
+    return hits[int(len(hits) * MAX_HIDDEN_BEAM_SHARE)]
+
+
+def max_front_overhang_m(spec: LidarSpec) -> float:
+    """Largest sensor → front-bumper distance (m): the sensor's ``max_range_m`` (a bumper beyond
+    it leaves nothing ahead of the vehicle the sensor can see)."""
+    return float(spec.max_range_m)
+
+
+def max_box_extent_m(spec: LidarSpec) -> float:
+    """Largest ML box side (m): the diameter of the sensor's view, 2 · ``max_range_m`` (a larger
+    box claims an object the sensor could not hold in one sweep; a 2e9 m box covers everything)."""
+    return 2.0 * float(spec.max_range_m)
+
+
+def check_vehicle_bounds(vehicle: "Vehicle", sensor: "SensorToEgo", spec: LidarSpec, where: str) -> None:
+    """Refuse a vehicle the sensor cannot serve (:func:`max_front_overhang_m`, width within the
+    same view, :func:`max_self_occlusion_m` on a declared self-occlusion), naming the field."""
+    overhang, limit = vehicle.front_overhang_m(sensor), max_front_overhang_m(spec)
+    if overhang > limit:
+        raise ReplayLogError(f"{where}: vehicle.front_m ({vehicle.front_m!r}) puts the front bumper {overhang:g} m "
+                             f"ahead of the sensor, beyond its max_range_m {limit:g} m ({spec.name})")
+    if vehicle.width_m > 2.0 * limit:
+        raise ReplayLogError(f"{where}: vehicle.width_m ({vehicle.width_m!r}) exceeds the sensor's view "
+                             f"(2 x max_range_m = {2.0 * limit:g} m, {spec.name})")
+    # the declared value only: the one derived from front_m (a bonnet-edge shadow) is the
+    # documented default and stays as it was
+    occl, occl_limit = vehicle.self_occlusion_m, max_self_occlusion_m(spec)
+    if occl is not None and occl > occl_limit:
+        raise ReplayLogError(
+            f"{where}: vehicle.self_occlusion_m ({occl!r}) would hide the flat ground beyond {occl_limit:.2f} m, where "
+            f"more than {MAX_HIDDEN_BEAM_SHARE:.0%} of {spec.name}'s in-range downward beams are hidden (docs/replay.md)")
+
+
+def check_frame_rings(cloud: PointCloud, spec: LidarSpec, where: str) -> None:
+    """A ring index must name one of the sensor's beams (0 .. n_beams − 1)."""
+    if cloud.ring is not None and len(cloud.ring):
+        top = int(cloud.ring.max())
+        if top >= spec.n_beams:
+            i = int(cloud.ring.argmax())
+            raise ReplayLogError(f"{where}: ring {top} (point {i}) names no beam of {spec.name} "
+                                 f"({spec.n_beams} beams: ring 0..{spec.n_beams - 1})")
+
+
+def checked_rings(frames: Iterator["ReplayFrame"], spec: LidarSpec) -> Iterator["ReplayFrame"]:
+    """``frames`` with :func:`check_frame_rings` applied to each (the MCAP / rosbag readers)."""
+    for frame in frames:
+        check_frame_rings(frame.cloud, spec, frame.where)
+        yield frame
+
+
 def number(value: Any, field: str, where: str, *, lo: float | None = None) -> float:
     """A finite real number (bool refused), optionally >= ``lo``."""
     if not is_finite_real(value):
@@ -158,8 +233,9 @@ def polyline(value: Any, field: str, where: str) -> np.ndarray:
     return np.array([vector(p, 2, f"{field}[{i}]", where) for i, p in enumerate(value)], dtype=np.float64)
 
 
-def box_footprint(box: Any, field: str, where: str) -> np.ndarray:
-    """Footprint (4, 2) of ``{"center_xyz", "size_xyz", "yaw"}`` (ego frame, m, rad)."""
+def box_footprint(box: Any, field: str, where: str, *, max_extent_m: float | None = None) -> np.ndarray:
+    """Footprint (4, 2) of ``{"center_xyz", "size_xyz", "yaw"}`` (ego frame, m, rad); each side at
+    most ``max_extent_m`` (:func:`max_box_extent_m`) when given."""
     box = mapping(box, field, where, ("center_xyz", "size_xyz", "yaw", "label", "id", "score"))
     for key in ("center_xyz", "size_xyz"):
         if key not in box:
@@ -168,6 +244,9 @@ def box_footprint(box: Any, field: str, where: str) -> np.ndarray:
     size = vector(box["size_xyz"], 3, f"{field}.size_xyz", where)
     if min(size) <= 0:
         raise ReplayLogError(f"{where}: {field}.size_xyz must be > 0 m each, got {list(size)}")
+    if max_extent_m is not None and max(size) > max_extent_m:
+        raise ReplayLogError(f"{where}: {field}.size_xyz {list(size)} has a side above {max_extent_m:g} m "
+                             "(2 x the sensor's max_range_m): no object the sensor can see")
     yaw = number(box.get("yaw", 0.0), f"{field}.yaw", where)
     hl, hw = size[0] / 2.0, size[1] / 2.0
     local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
@@ -175,8 +254,10 @@ def box_footprint(box: Any, field: str, where: str) -> np.ndarray:
     return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
 
 
-def parse_ml(ml: Any, where: str) -> tuple[tuple[np.ndarray, ...] | None, dict[str, tuple[np.ndarray, np.ndarray]] | None]:
-    """The ``ml`` field: ``{"obstacles": [box, ...], "lanes": [{"role", "left", "right"}, ...]}``.
+def parse_ml(ml: Any, where: str, *, max_extent_m: float | None = None,
+             ) -> tuple[tuple[np.ndarray, ...] | None, dict[str, tuple[np.ndarray, np.ndarray]] | None]:
+    """The ``ml`` field: ``{"obstacles": [box, ...], "lanes": [{"role", "left", "right"}, ...]}``
+    (box sides at most ``max_extent_m``, :func:`max_box_extent_m`, when given).
 
     Returns (footprints or None, lanes by role or None). Absent keys = the ML layer output nothing.
     """
@@ -188,7 +269,8 @@ def parse_ml(ml: Any, where: str) -> tuple[tuple[np.ndarray, ...] | None, dict[s
         obs = ml["obstacles"]
         if not isinstance(obs, list):
             raise ReplayLogError(f"{where}: ml.obstacles must be a list, got {obs!r}")
-        footprints = tuple(box_footprint(b, f"ml.obstacles[{i}]", where) for i, b in enumerate(obs))
+        footprints = tuple(box_footprint(b, f"ml.obstacles[{i}]", where, max_extent_m=max_extent_m)
+                           for i, b in enumerate(obs))
     lanes = None
     if "lanes" in ml and ml["lanes"] is not None:
         raw = ml["lanes"]
@@ -254,7 +336,14 @@ __all__ = [
     "SensorToEgo",
     "Vehicle",
     "box_footprint",
+    "check_frame_rings",
+    "checked_rings",
+    "check_vehicle_bounds",
     "decoder_errors",
+    "ground_hits_m",
+    "max_box_extent_m",
+    "max_front_overhang_m",
+    "max_self_occlusion_m",
     "mapping",
     "number",
     "parse_ml",

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import RingOrder
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, decoder_errors
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, checked_rings, decoder_errors, max_box_extent_m
 from synsimplex.replay.pointcloud2 import (  # noqa: F401  (MATCH_TOLERANCE_S, pointcloud2_to_cloud: re-exported)
     MATCH_TOLERANCE_S, ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, pointcloud2_to_cloud, speed_of,
 )
@@ -100,15 +100,16 @@ class McapLog:
         from mcap_ros2.decoder import DecoderFactory
 
         out = []
+        extent = max_box_extent_m(self.header.spec)
         for f in self.files:
             with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 if kind == "json":
                     for k, (_s, _c, message) in enumerate(reader.iter_messages(topics=[topic])):
-                        out.append((message.log_time, ml_of(message.data, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, ml_of(message.data, f"{f.name} message {k} on {topic}", max_extent_m=extent)))
                 elif kind == "string":
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
-                        out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}", max_extent_m=extent)))
                 else:
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
                         out.append((message.log_time, speed_of(msg, f"{f.name} message {k} on {topic}")))
@@ -129,8 +130,9 @@ class McapLog:
                     k += 1
 
     def __iter__(self) -> Iterator[ReplayFrame]:
-        return frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
-                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order)
+        frames = frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
+                                      self._side_channel(self.ml_topic, self.ml_kind), self.ring_order)
+        return checked_rings(frames, self.header.spec)
 
 
 __all__ = ["MATCH_TOLERANCE_S", "ML_TOPIC", "McapLog", "mcap_files", "pointcloud2_to_cloud"]

@@ -63,13 +63,13 @@ def pointcloud2_to_cloud(msg: Any, where: str, ring_order: RingOrder) -> PointCl
 
 
 
-def ml_of(data: bytes, where: str) -> Any:
+def ml_of(data: bytes, where: str, *, max_extent_m: float | None = None) -> Any:
     from synsimplex.safe_load import load_json
 
     # the hardened reader: size, depth, duplicate keys, integers checked before the parse is used
     doc = load_json(data if isinstance(data, (str, bytes, bytearray)) else bytes(data), f"{where}: ML message",
                     error=ReplayLogError)
-    return parse_ml(doc, where)
+    return parse_ml(doc, where, max_extent_m=max_extent_m)
 
 
 def speed_of(msg: Any, where: str) -> float:

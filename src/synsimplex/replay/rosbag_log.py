@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import RingOrder
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, decoder_errors
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, checked_rings, decoder_errors, max_box_extent_m
 from synsimplex.replay.pointcloud2 import ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, speed_of
 
 
@@ -84,8 +84,10 @@ class RosbagLog:
 
     def __iter__(self) -> Iterator[ReplayFrame]:
         odom = self._side_channel(self.odom_topic, speed_of)
-        ml = self._side_channel(self.ml_topic, lambda msg, where: ml_of(msg.data, where))
-        return frames_from_messages(self._messages(self.points_topic), odom, ml, self.ring_order)
+        extent = max_box_extent_m(self.header.spec)
+        ml = self._side_channel(self.ml_topic, lambda msg, where: ml_of(msg.data, where, max_extent_m=extent))
+        return checked_rings(frames_from_messages(self._messages(self.points_topic), odom, ml, self.ring_order),
+                             self.header.spec)
 
 
 __all__ = ["ML_TOPIC", "RosbagLog", "is_rosbag"]
