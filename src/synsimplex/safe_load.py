@@ -17,13 +17,16 @@ message is a single line naming the source, the problem and where:
   in ns or size is that large) are refused naming their key path (JSON: before Python converts them) — a 400-digit ``t`` made
   ``float()`` raise ``OverflowError`` downstream; floats beyond ±1.8e308 parse as ±inf, which the
   field checks refuse as not finite;
-* text: a file must be UTF-8; a control character (NUL) in YAML is one line naming its position.
+* text: a file must be UTF-8; a control character (NUL) in YAML is one line naming its position;
+* outputs (:func:`check_output_path`): a user-named output that is an input, lies inside an input
+  folder, or exists and is not a regular file (``/dev/full``) is refused before anything is written.
 
 This module imports no AV code (``core/`` uses it for graph files).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -302,7 +305,43 @@ def iter_json_lines(path: str | os.PathLike[str], what: str = "file", *,
         _raise(error, f"{what} {str(p)!r}", f"cannot be read: {exc.strerror or exc}")
 
 
+# --- output paths -----------------------------------------------------------------------------
+class OutputPathError(Error, OSError):
+    """An output path that would replace an input or something that is not a regular file (a
+    device node, a folder, a FIFO); an ``OSError``, so every command's "cannot write" path names it."""
+
+
+def _inside(child: Path, folder: Path) -> bool:
+    try:
+        child.resolve().relative_to(folder.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def check_output_path(path: str | os.PathLike[str], inputs: Any = (), option: str = "output") -> Path:
+    """``path`` as a :class:`~pathlib.Path` when it is safe to write (replace) a file there: it
+    does not exist or is a regular file (never a device such as ``/dev/full``, a FIFO or a
+    folder: a writer's temp-file-and-rename would replace the node itself), and it is none of
+    ``inputs`` nor inside an input folder (``replay drive.mcap --foxglove drive.mcap`` would
+    overwrite the recorded drive). Else :class:`OutputPathError` naming the option."""
+    p = Path(path)
+    if (p.exists() or p.is_symlink()) and not p.is_file():
+        raise OutputPathError(errno.EEXIST, f"{option} exists and is not a regular file (refusing to replace it)", str(p))
+    for src in inputs:
+        if src is None:
+            continue
+        s = Path(src)
+        same = p.exists() and s.exists() and os.path.samefile(p, s)
+        if same or p.resolve() == s.resolve():
+            raise OutputPathError(errno.EEXIST, f"{option} is the input {str(s)!r}: refusing to overwrite it", str(p))
+        if s.is_dir() and _inside(p, s):
+            raise OutputPathError(errno.EEXIST, f"{option} lies inside the input folder {str(s)!r}", str(p))
+    return p
+
+
 __all__ = [
-    "MAX_DEPTH", "MAX_DOCUMENT_BYTES", "MAX_INT_DIGITS", "LoadError", "depth_exceeds", "iter_json_lines",
+    "MAX_DEPTH", "MAX_DOCUMENT_BYTES", "MAX_INT_DIGITS", "LoadError", "OutputPathError", "check_output_path",
+    "depth_exceeds", "iter_json_lines",
     "load_file", "load_json", "load_yaml", "one_line", "read_text",
 ]

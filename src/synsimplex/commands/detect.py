@@ -118,10 +118,13 @@ def _run(args: argparse.Namespace) -> int:
     if not args.no_image and (not args.json or args.image or args.out):
         out = Path(args.image) if args.image else Path(args.out or ".") / f"{_stem(scan)}-bev.png"
         try:
+            from synsimplex.safe_load import check_output_path
+
+            check_output_path(out, (scan,), "--image")  # never the scan, never a device node (issue 21)
             out.parent.mkdir(parents=True, exist_ok=True)
             _draw_bev(out, detection, boxes, covered, args.view, title=f"{scan.name} ({spec.name}, {config.ground_method})")
         except OSError as exc:
-            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror}")
+            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror or exc}")
         print(f"bird's-eye view written to {out}", file=sys.stderr if args.json else sys.stdout)
     return 0
 

@@ -229,6 +229,9 @@ def _run(args: argparse.Namespace) -> int:
             return fail(str(exc))
         terms["vod_reference"] = vod_rows
     if args.plot is not None:
+        from synsimplex.safe_load import check_output_path
+
+        check_output_path(args.plot, (), "--plot")  # never a device node or a folder (issue 21)
         _plot(args.plot, spec, kw, line, pieces, sweep)
     if args.json:
         print(json.dumps(_json_doc(spec, kw, line, speed, terms, xs, hs), allow_nan=False))

@@ -108,6 +108,9 @@ def _run_check(args: argparse.Namespace) -> int:
 
     if args.plot:
         try:
+            from synsimplex.safe_load import check_output_path
+
+            check_output_path(args.plot, (args.graph,), "--plot")  # issue 21
             graph.plot(args.plot, report)
         except OSError as exc:
             return fail(f"--plot {args.plot}: cannot write the image ({exc})")

@@ -109,6 +109,11 @@ def _run(args: argparse.Namespace) -> int:
         runner = ReplayRunner(log.header, ReplayConfig(architecture=args.arch, speed_override_mps=args.speed))
         if args.foxglove:
             from synsimplex.replay.foxglove import FoxgloveWriter
+            from synsimplex.safe_load import check_output_path
+
+            # never the recorded drive itself, nor a device node (issue 21): refused before writing
+            bag = Path(args.log).parent if Path(args.log).suffix.lower() == ".db3" else None  # a rosbag2 folder
+            check_output_path(args.foxglove, (args.log, bag), "--foxglove")
 
             writer = FoxgloveWriter(args.foxglove, log.header, runner)
         results, warned = [], set()

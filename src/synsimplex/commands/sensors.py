@@ -101,6 +101,9 @@ def _run_fit(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         try:
+            from synsimplex.safe_load import check_output_path
+
+            check_output_path(out, (args.scan,), "--out")  # never the scan, never a device node (issue 21)
             tmp = out.with_name(out.name + ".tmp")
             tmp.write_text(text + "\n", encoding="utf-8")
             tmp.replace(out)

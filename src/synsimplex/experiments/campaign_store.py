@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 from synsimplex.errors import Error
-from synsimplex.safe_load import load_json, one_line
+from synsimplex.safe_load import check_output_path, load_json, one_line
 
 
 class CampaignError(Error, RuntimeError):
@@ -202,7 +202,7 @@ def atomic_output(path: Path, suffix: str = ".tmp") -> Iterator[str]:
     """A temp file's path in ``path``'s folder (created, with its parents) to write the output to;
     when the block ends it is published over ``path`` atomically (:func:`publish`), and removed
     if the block raises. Readers of ``path`` see the old file or the whole new one, never a part."""
-    path = Path(path)
+    path = check_output_path(path)  # never replace a device node, FIFO or folder (issue 21)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     os.close(fd)
