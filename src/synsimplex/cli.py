@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.handler(args) or 0)
+        return _run_handler(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
@@ -68,6 +68,24 @@ def main(argv: list[str] | None = None) -> int:
 
         where = exc.filename if exc.filename is not None else "a file"
         return fail(f"{args.command}: cannot use {str(where)!r}: {exc.strerror or exc}")
+
+
+def _run_handler(args: argparse.Namespace) -> int:
+    """The command's status; Python warnings (NumPy, UserWarning) raised meanwhile are held back
+    and printed afterwards, one line each, or dropped when the command refuses its input (exit 2:
+    stderr is then the one error line; issue 21)."""
+    import warnings
+
+    status = 2
+    with warnings.catch_warnings(record=True) as caught:  # the filters in force decide what is caught
+        try:
+            status = int(args.handler(args) or 0)
+        finally:
+            held = list(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
+    if status != 2:
+        for message in held:
+            print(f"warning: {message}", file=sys.stderr)
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover
