@@ -139,3 +139,7 @@
   make: [shuffled.bin]
   exit: 2
   stderr_contains: "--self-returns 1e+09 m exceeds hdl64's first ground return"
+- argv: [detect, "{tmp}/huge_count.pcd", --sensor, hdl32, --json]
+  make: [huge_count.pcd]
+  exit: 2
+  stderr_contains: "huge_count.pcd': COUNT of field 'rgb' is 1000000000000, more than the file's"

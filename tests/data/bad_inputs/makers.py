@@ -101,6 +101,10 @@ MAKERS = {
     "random.bag": lambda p: p.write_bytes(np.random.default_rng(1).bytes(3000)),
     # a campaign folder whose records.jsonl is corrupt before its last line
     "corrupt_campaign": lambda p: (p.mkdir(), (p / "records.jsonl").write_bytes(b"{not json\n" + b'{"key": "x"}\n')),
+    # a PCD header asking for a 1e12-value field in a 150-byte file (numpy: "dimension does not fit")
+    "huge_count.pcd": lambda p: p.write_bytes(b"VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\n"
+                                              b"COUNT 1 1 1 1000000000000\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n"
+                                              + bytes(16)),
     # a KITTI scan in no laser order: reading it warns (UserWarning) before anything else fails
     "shuffled.bin": lambda p: p.write_bytes(_small_cloud(512)[:, :4].tobytes()),
 }

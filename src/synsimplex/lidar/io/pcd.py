@@ -127,6 +127,28 @@ def _pcd_record(header: dict[str, list[str]], spath: str) -> tuple[np.dtype, lis
     return np.dtype(dtype_fields), names, counts
 
 
+def _check_header_sizes(header: dict[str, list[str]], n_bytes: int, spath: str) -> None:
+    """Bounds of the header's integers, checked before any is used (issue 21): none has more than
+    :data:`~synsimplex.safe_load.MAX_INT_DIGITS` digits, and no COUNT, WIDTH, HEIGHT or POINTS
+    exceeds the file's byte count (every point and every value takes at least one byte), so a
+    header cannot ask for an array the file could not fill."""
+    from synsimplex.safe_load import MAX_INT_DIGITS
+
+    fields = header.get("FIELDS", [])
+    for key in ("SIZE", "COUNT", "WIDTH", "HEIGHT", "POINTS"):
+        for i, text in enumerate(header.get(key, [])):
+            what = f"{key} of field {fields[i]!r}" if key in ("SIZE", "COUNT") and i < len(fields) else key
+            if len(text.lstrip("+-")) > MAX_INT_DIGITS:
+                raise PointCloudError(f"pcd file {spath!r}: {what} has {len(text)} digits ({text[:12]}…)")
+            try:
+                value = int(text)
+            except ValueError:
+                continue  # not an integer: the field's own check names it
+            if key != "SIZE" and value > n_bytes:
+                raise PointCloudError(f"pcd file {spath!r}: {what} is {value}, more than the file's "
+                                      f"{n_bytes} bytes can hold")
+
+
 def _pcd_point_count(header: dict[str, list[str]], spath: str) -> int:
     """POINTS (or WIDTH × HEIGHT) of a PCD header, checked against each other and > 0."""
     try:
@@ -180,6 +202,7 @@ def read_pcd(path: str | os.PathLike[str], *, ring_order: RingOrder = "bottom_up
     spath = str(path)
     data = _read_bytes(path, "pcd")
     header, offset = _parse_pcd_header(data, spath)
+    _check_header_sizes(header, len(data), spath)
     rec, names, counts = _pcd_record(header, spath)
     n_points = _pcd_point_count(header, spath)
     table = _pcd_table(data, offset, header, rec, names, counts, n_points, spath)
