@@ -126,8 +126,9 @@ def check_bool(name: str, value: Any, *, error: type[Exception] = Error) -> bool
 
 def read_mapping_file(path: Any, what: str, *, error: type[Exception] = Error) -> Any:
     """The parsed content of a YAML or JSON file (JSON by the ``.json`` suffix, else YAML); ``error``
-    naming the file when it cannot be read (``cannot read <what> 'path': reason``) or parsed
-    (``path: malformed JSON|YAML: parser message``). The caller validates the mapping."""
+    naming the file when it cannot be read (``cannot read <what> 'path': reason``) or parsed or
+    refused by :mod:`synsimplex.safe_load` (``path: malformed JSON|YAML at line …`` / ``path: nested
+    more than 32 levels deep`` / ``path: duplicate key …``). The caller validates the mapping."""
     from pathlib import Path
 
     p = Path(path)
@@ -135,16 +136,11 @@ def read_mapping_file(path: Any, what: str, *, error: type[Exception] = Error) -
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise error(f"cannot read {what} {str(p)!r}: {exc.strerror}") from None
-    try:
-        if p.suffix.lower() == ".json":
-            import json
+    # the hardened reader (issue 21): depth, aliases, duplicate keys, long integers; one line
+    from synsimplex.safe_load import load_json, load_yaml
 
-            return json.loads(text)
-        import yaml
-
-        return yaml.safe_load(text)
-    except Exception as exc:  # malformed file: name it and the parser's message
-        raise error(f"{p}: malformed {p.suffix.lstrip('.').upper() or 'YAML'}: {exc}") from None
+    loader = load_json if p.suffix.lower() == ".json" else load_yaml
+    return loader(text, str(p), error=error)
 
 
 def dataclass_kwargs(
