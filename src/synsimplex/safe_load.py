@@ -134,14 +134,20 @@ def _check_size(text: str | bytes, source: str, error: type[Exception]) -> None:
         _raise(error, source, f"{len(text)} bytes, more than the {MAX_DOCUMENT_BYTES // 2**20} MiB a document may have")
 
 
-def load_json(text: str | bytes, source: str = "", *, error: type[Exception] = LoadError) -> Any:
-    """JSON text (or UTF-8 bytes) → Python data under this module's limits; else ``error``."""
+def _as_text(text: str | bytes, source: str, error: type[Exception]) -> str:
+    """The document as text: size checked first, bytes decoded as UTF-8 (else ``error``)."""
     _check_size(text, source, error)
     if isinstance(text, (bytes, bytearray)):
         try:
-            text = bytes(text).decode("utf-8")
+            return bytes(text).decode("utf-8")
         except UnicodeDecodeError as exc:
             _raise(error, source, f"not UTF-8 text ({exc.reason} at byte {exc.start})")
+    return text  # type: ignore[return-value]
+
+
+def load_json(text: str | bytes, source: str = "", *, error: type[Exception] = LoadError) -> Any:
+    """JSON text (or UTF-8 bytes) → Python data under this module's limits; else ``error``."""
+    text = _as_text(text, source, error)
     try:
         data = json.loads(text, object_pairs_hook=_unique_object, parse_int=_bounded_int)
     except _Refused as exc:
@@ -229,12 +235,7 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
 
 def load_yaml(text: str | bytes, source: str = "", *, error: type[Exception] = LoadError) -> Any:
     """YAML text → Python data under this module's limits (safe tags only); else ``error``."""
-    _check_size(text, source, error)
-    if isinstance(text, (bytes, bytearray)):
-        try:
-            text = bytes(text).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            _raise(error, source, f"not UTF-8 text ({exc.reason} at byte {exc.start})")
+    text = _as_text(text, source, error)
     try:
         _check_events(text)
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
