@@ -143,3 +143,11 @@
   make: [huge_count.pcd]
   exit: 2
   stderr_contains: "huge_count.pcd': COUNT of field 'rgb' is 1000000000000, more than the file's"
+- argv: [paper, --runs, "1", --out, "{tmp}/corrupt_campaign", --resume]
+  make: [corrupt_campaign]
+  exit: 2
+  stderr_contains: "records.jsonl is corrupt at line 1"
+- argv: [study, regions, --runs, "1", --out, "{tmp}/corrupt_campaign"]
+  make: [corrupt_campaign]
+  exit: 2
+  stderr_contains: "records.jsonl is corrupt at line 1"

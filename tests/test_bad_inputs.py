@@ -44,4 +44,4 @@ def test_bad_input_gives_its_exit_status_and_message(case, tmp_path, monkeypatch
 
 #: progress output a run prints before it meets the bad input (a campaign's start line and bar,
 #: a kernel-compile notice) is not part of the error
-_PROGRESS = re.compile(r"^(compiling |[\w.-]+: (started, |\d+/\d+ episodes))")
+_PROGRESS = re.compile(r"^(compiling |[\w. -]+?: (started, |\d+/\d+ episodes))")

@@ -128,7 +128,7 @@ def _run(args: argparse.Namespace) -> int:
         with progress_bar(len(tasks), "paper") as progress:
             records = run_many(tasks, out=records_path, jobs=jobs, trace_dir=trace_dir, progress=progress)
     except CampaignError as exc:
-        return fail(str(exc), 1)
+        return fail(str(exc), exc.exit_status or 1)  # a corrupt records.jsonl is bad input: 2 (issue 21)
     episodes_wall = time.perf_counter() - t0
 
     gif_path = None if args.no_gif else _animation(out, tasks, write_gif)

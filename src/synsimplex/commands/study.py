@@ -148,6 +148,7 @@ def _run(args: argparse.Namespace) -> int:
                                trace_dir=(out / "traces") if args.trace else None, progress=progress, episode_fn=fn)
     except CampaignError as exc:
         status = 2 if "already holds" in str(exc) else 1
+        status = exc.exit_status or status  # a corrupt records.jsonl is bad input: 2 (issue 21)
         return fail(str(exc), status)
 
     meta = _study_meta(args, study, records, out, jobs, t0)
