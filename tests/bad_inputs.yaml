@@ -151,3 +151,7 @@
   make: [corrupt_campaign]
   exit: 2
   stderr_contains: "records.jsonl is corrupt at line 1"
+- argv: [replay, "{tmp}/front_40.jsonl", --no-progress]
+  make: [front_40.jsonl]
+  exit: 2
+  stderr_contains: "vehicle.front_m (--vehicle-front) puts the front bumper 39.1 m ahead of the sensor: the safety layer has no safe speed"

@@ -93,6 +93,23 @@ def _open_log(args: argparse.Namespace):
                   ring_order=args.ring_order)
 
 
+def _check_safe_speed(runner, log: str) -> None:
+    """The header's vehicle must leave the layer a positive v_max_safe (the bound on the
+    sensor-to-bumper distance that the detectability analysis itself sets: d_det beyond the
+    bumper; issue 21) — refused here, naming the field, rather than braking every frame with an
+    internal error. The value is cached in the layer: the run reuses it."""
+    from synsimplex.errors import Error
+    from synsimplex.replay.log import ReplayLogError
+    from synsimplex.safe_load import one_line
+
+    try:
+        runner.layer.safe_speed(runner.overhang_m)
+    except Error as exc:
+        raise ReplayLogError(one_line(
+            f"{log}: vehicle.front_m (--vehicle-front) puts the front bumper {runner.overhang_m:g} m ahead of the "
+            f"sensor: the safety layer has no safe speed there ({exc})", 400)) from None
+
+
 def _run(args: argparse.Namespace) -> int:
     from synsimplex.replay.log import ReplayLogError
     from synsimplex.replay.progress import FrameProgress
@@ -107,6 +124,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         log = _open_log(args)
         runner = ReplayRunner(log.header, ReplayConfig(architecture=args.arch, speed_override_mps=args.speed))
+        _check_safe_speed(runner, args.log)
         if args.foxglove:
             from synsimplex.replay.foxglove import FoxgloveWriter
             from synsimplex.safe_load import check_output_path

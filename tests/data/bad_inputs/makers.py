@@ -87,6 +87,7 @@ MAKERS = {
     "huge_t.jsonl": lambda p: _jsonl(p, HEADER, [json.dumps(_frame()).replace('"t": 0.0', '"t": ' + "9" * 400)]),
     "deep_ml.jsonl": lambda p: _jsonl(p, HEADER, [json.dumps(_frame())[:-1] + ', "ml": ' + "[" * 100_000 + "]" * 100_000 + "}"]),
     "front_1e9.jsonl": lambda p: _jsonl(p, {**HEADER, "vehicle": {"width_m": 1.73, "front_m": 1e9}}, [json.dumps(_frame())]),
+    "front_40.jsonl": lambda p: _jsonl(p, {**HEADER, "vehicle": {"width_m": 1.73, "front_m": 40}}, [json.dumps(_frame())]),
     "occlusion_40.jsonl": lambda p: _jsonl(p, {**HEADER, "vehicle": {"width_m": 1.73, "self_occlusion_m": 40}},
                                            [json.dumps(_frame())]),
     "box_2e9.jsonl": lambda p: _jsonl(p, HEADER, [json.dumps(_frame(ml={"obstacles": [
