@@ -79,7 +79,8 @@ _EPISODES = {e["name"]: e for e in golden.episodes()}
 _STORED = golden.load()
 #: one episode per architecture, the lane-fault regions and a campaign draw
 _PICKED = ("exp1_in_lane/ml/0", "exp1_in_lane/ps/0", "exp2_near_lane/ss-m2s/0", "s2m_planner/ss-s2m/0",
-           "exp1_in_lane/ss/1", "region_exp2/ss-m2s/0", "region_exp1/ss/0")
+           "exp1_in_lane/ss/1", "region_exp2/ss-m2s/0", "region_exp1/ss/0", "in-envelope-ss/ss/draw0",
+           "falsify-out-of-envelope/ss-m2s/draw1")
 
 
 @pytest.mark.parametrize("name", _PICKED)
