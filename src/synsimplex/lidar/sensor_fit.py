@@ -96,6 +96,7 @@ def fit_spec(
             rotation_hz=rotation_hz,
             description=f"fitted from {cloud.source}: {len(degs)} rings (median inclination each), {n_cols} columns "
             f"(median azimuth step), mount height {float(mount_height_m):.3f} m",
+            beam_table_source=f"fitted from scan: {cloud.source}",
         )
     except SpecError as exc:
         raise SpecError(f"{cloud.source}: the fitted spec is invalid ({exc}); is the ring field a laser index?") from None

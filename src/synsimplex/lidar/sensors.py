@@ -46,6 +46,10 @@ class LidarSpec:
         min_range_m: smallest valid range, m (returns from the ego body are dropped).
         rotation_hz: spin rate, Hz (one full sweep per 1/rotation_hz s).
         description: where the numbers come from.
+        beam_table_source: what the beam table is: ``"datasheet"`` (a preset), ``"spec file"``
+            (a hand-written spec), ``"unit calibration: FILE"`` (``sensors calibrate``, the unit's
+            own table) or ``"fitted from scan: FILE"`` (``sensors fit``); the guarantee printed for
+            a datasheet table holds for a unit with exactly that table (lidar/calibration.py).
     """
 
     name: str
@@ -56,6 +60,7 @@ class LidarSpec:
     min_range_m: float = 0.5
     rotation_hz: float = 10.0
     description: str = ""
+    beam_table_source: str = "datasheet"
 
     def __post_init__(self) -> None:
         beams = tuple(float(b) for b in self.beam_inclinations_rad)
@@ -107,6 +112,7 @@ class LidarSpec:
             "min_range_m": self.min_range_m,
             "rotation_hz": self.rotation_hz,
             "description": self.description,
+            "beam_table_source": self.beam_table_source,
         }
 
 
@@ -159,6 +165,8 @@ def _validate(spec: LidarSpec) -> None:
         )
     if not isinstance(spec.name, str) or not spec.name:
         raise SpecError(f"LidarSpec.name must be a non-empty string, got {spec.name!r}")
+    if not isinstance(spec.beam_table_source, str) or not spec.beam_table_source:
+        raise SpecError(f"LidarSpec.beam_table_source must be a non-empty string, got {spec.beam_table_source!r}")
 
 
 def _sorted_desc(values: Sequence[float], field_name: str) -> tuple[float, ...]:
@@ -310,6 +318,7 @@ _KNOWN_FIELDS = {
     "min_range_m",
     "rotation_hz",
     "description",
+    "beam_table_source",
 }
 
 
@@ -384,6 +393,7 @@ def spec_from_mapping(data: Mapping[str, Any], *, source: str = "spec") -> Lidar
         mount_height_m=data["mount_height_m"],
         max_range_m=data["max_range_m"],
         description=str(data.get("description", "")),
+        beam_table_source=str(data.get("beam_table_source", "spec file")),
     )
     for opt in ("min_range_m", "rotation_hz"):
         if opt in data:
