@@ -285,27 +285,58 @@ def test_obstacle_becomes_critical_between_frames():
 # --- speed cap ------------------------------------------------------------------------------------
 
 
+def _threshold(cap: float, dt: float = 0.05, dead: float = 0.1, ramp: float = 0.2, a: float = 7.0) -> float:
+    """The governor's threshold recomputed here: cap − g_down·dt − (g_down·dead + g_down²·ramp/(2a)),
+    g_down = gravity on the default 6 % downhill."""
+    g = 9.80665 * math.sin(math.atan(0.06))
+    return cap - g * dt - (g * dead + g * g * ramp / (2.0 * a))
+
+
 def test_speed_above_cap_is_limited():
     lay = layer("ps", [], speed_cap_mps=10.0)
     out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(control=Control(throttle=0.6), plan=straight_plan(12.0)))
     assert out.speed_capped and "speed_cap" in out.interventions and out.level == "none"
     assert out.control.throttle == 0.0
-    assert out.control.brake == pytest.approx(0.25 * (12.0 - 10.0 - 0.5))
+    hold = 9.80665 * math.sin(math.atan(0.06)) / 7.0  # holds the speed on the steepest downhill
+    assert out.control.brake == pytest.approx(hold + 0.25 * (12.0 - _threshold(10.0)))
     assert "speed_cap" in out.reason
-    # just above the cap: throttle released, no brake
-    out = lay.step(0.05, None, ego_state(10.2), proposal(control=Control(throttle=0.6), plan=straight_plan(10.0)))
-    assert out.control == Control(throttle=0.0, brake=0.0) and out.speed_capped
-    # below the cap with a plan within it: untouched
+    # just above the cap: a brake too (issue 18: not only above cap + 0.5 m/s)
+    out = lay.step(0.05, None, ego_state(10.01), proposal(control=Control(throttle=0.6), plan=straight_plan(10.0)))
+    assert out.control.throttle == 0.0 and out.control.brake > hold and out.speed_capped
+    # below the cap with a plan within it and room for a full tick of this throttle: untouched
     out = lay.step(0.1, None, ego_state(8.0), proposal(control=Control(throttle=0.6), plan=straight_plan(10.0)))
     assert not out.speed_capped and out.control.throttle == 0.6 and not out.interventions
 
 
-def test_plan_over_cap_near_cap_is_limited_and_reported():
+def test_throttle_is_limited_so_that_one_tick_cannot_cross_the_cap():
+    """Issue 18.6: the former limiter passed throttle 1.0 at v = cap − 0.01. Now the throttle is at
+    most (threshold − v)/(a_max·dt), a_max = 3 m/s² (SafetyConfig.max_accel_mps2), dt = 0.05 s."""
+    lay = layer("ps", [], speed_cap_mps=19.083)
+    out = lay.step(0.0, CLOUD, ego_state(19.073), proposal(control=Control(throttle=1.0), plan=straight_plan(25.0)))
+    assert out.speed_capped and out.control.throttle == 0.0 and out.control.brake > 0.0  # above the threshold
+    v = _threshold(19.083) - 0.06
+    out = lay.step(0.05, None, ego_state(v), proposal(control=Control(throttle=1.0), plan=straight_plan(25.0)))
+    assert out.speed_capped and out.control.brake == 0.0
+    assert out.control.throttle == pytest.approx(0.06 / (3.0 * 0.05))
+    assert "plan target" in out.reason
+    # a vehicle declaring twice the acceleration gets half the throttle
+    lay = layer("ps", [], speed_cap_mps=19.083, max_accel_mps2=6.0)
+    out = lay.step(0.0, CLOUD, ego_state(v), proposal(control=Control(throttle=1.0), plan=straight_plan(25.0)))
+    assert out.control.throttle == pytest.approx(0.06 / (6.0 * 0.05))
+
+
+def test_on_a_flat_road_model_the_threshold_is_the_cap():
+    lay = layer("ps", [], speed_cap_mps=10.0, road_grade_max=0.0)
+    out = lay.step(0.0, CLOUD, ego_state(9.97), proposal(control=Control(throttle=1.0), plan=straight_plan(14.0)))
+    assert out.control.throttle == pytest.approx(0.03 / 0.15) and out.control.brake == 0.0
+    out = lay.step(0.05, None, ego_state(10.0 + 1e-6), proposal(control=Control(throttle=1.0), plan=straight_plan(14.0)))
+    assert out.control.throttle == 0.0 and 0.0 < out.control.brake < 1e-3
+
+
+def test_plan_over_cap_is_reported_accelerating_allowed_when_there_is_room():
     lay = layer("ps", [], speed_cap_mps=10.0)
-    out = lay.step(0.0, CLOUD, ego_state(9.7), proposal(control=Control(throttle=0.6), plan=straight_plan(14.0)))
-    assert out.speed_capped and out.control.throttle == 0.0 and "plan target" in out.reason
-    out = lay.step(0.05, None, ego_state(5.0), proposal(control=Control(throttle=0.6), plan=straight_plan(14.0)))
-    assert not out.speed_capped and "plan target" in out.reason  # reported, accelerating allowed
+    out = lay.step(0.0, CLOUD, ego_state(5.0), proposal(control=Control(throttle=0.6), plan=straight_plan(14.0)))
+    assert not out.speed_capped and out.control.throttle == 0.6 and "plan target" in out.reason
 
 
 # --- S2M --------------------------------------------------------------------------------------------

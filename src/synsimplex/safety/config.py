@@ -19,6 +19,9 @@ from synsimplex.safety.envelope import (
 )
 from synsimplex.validation import is_integer, is_real
 
+#: a passenger car's full-throttle acceleration (0–100 km/h in ≈ 9 s), m/s²; = the simulator's vehicle
+DEFAULT_MAX_ACCEL_MPS2 = 3.0
+
 # the architectures and their (use_lanes, use_s2m) flags are defined once, in synsimplex.architectures
 from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
 from synsimplex.architectures import SAFETY_ARCHITECTURES  # noqa: E402
@@ -85,8 +88,10 @@ class SafetyConfig:
             (only ``speed_cap_mps`` if set).
         speed_cap_mps: explicit speed cap, m/s; it can only lower the cap: the cap in force is
             min(speed_cap_mps, v_max_safe) (v_max_safe from ``h_min_m``).
-        speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
-        speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
+        speed_cap_margin_mps: unused since issue 18 (the band above the cap in which the former
+            limiter only cut the throttle); kept so that existing scenario files load.
+        speed_cap_brake_gain_per_mps: the governor's brake command per m/s above its threshold
+            (1/(m/s)), on top of the brake that holds the speed on the steepest downhill.
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
         coverage_depth_tolerance_m: depth-aware coverage, m: an ML detection covers a verified
             obstacle only if its near range ≤ the obstacle's + this (default 1.0 m: the ML
@@ -118,6 +123,12 @@ class SafetyConfig:
         road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane,
             Δz/Δρ; None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
+        max_accel_mps2: the vehicle's acceleration at full throttle on a flat road, m/s² (throttle θ
+            gives at most θ times it); the speed governor keeps v + (θ·this + downhill)·dt ≤ cap
+            (response.SpeedGovernor). Default 3.0 m/s²: a passenger car's 0–100 km/h in ≈ 9 s, and
+            the simulator's ``VehicleParams.max_accel_mps2``, which a scenario passes here (the
+            layer's assumption = the vehicle's). Overestimating it only makes the governor cut
+            the throttle earlier.
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -160,6 +171,8 @@ class SafetyConfig:
     road_grade_max: float = DEFAULT_GRADE_MAX
     road_relative_grade_max: float | None = None
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
+    # speed-cap invariant / sound coverage (issue 18)
+    max_accel_mps2: float = DEFAULT_MAX_ACCEL_MPS2
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -217,6 +230,8 @@ class SafetyConfig:
         if self.road_relative_grade_max is not None:
             _num("road_relative_grade_max", self.road_relative_grade_max, hi=1.0)
         _num("road_pitch_tolerance_deg", self.road_pitch_tolerance_deg, hi=10.0)
+        # speed-cap invariant / sound coverage (issue 18)
+        _num("max_accel_mps2", self.max_accel_mps2, lo_open=True)
 
     @property
     def road_model(self) -> RoadModel:

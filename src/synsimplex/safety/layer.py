@@ -51,7 +51,14 @@ from synsimplex.safety.config import SAFETY_ARCHITECTURES, SafetyConfig, SafetyC
 from synsimplex.safety.envelope import critical_bands, speed_cap as v_max_safe_of
 from synsimplex.safety.latch import BrakeLatch
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
-from synsimplex.safety.response import control_problem, limit_speed, meets, response_control, safe_proposal
+from synsimplex.safety.response import (
+    SpeedGovernor,
+    control_problem,
+    limit_speed,
+    meets,
+    response_control,
+    safe_proposal,
+)
 from synsimplex.safety.tracking import Frame, TrackedObstacle, relative_transform
 from synsimplex.safety.step_types import (
     Assessment,
@@ -406,7 +413,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         proposal_used = None if decision.branch == "fallback" else chosen
         cfg = self.config
         capped, control, cap_note = limit_speed(chosen.control, float(tick.ego.speed_mps), (proposal_used or proposal).plan,
-                                                self.speed_cap_mps, cfg.speed_cap_margin_mps, cfg.speed_cap_brake_gain_per_mps)
+                                                self.governor())
         interventions = tuple(k for k in (level if level != "none" else None, "speed_cap" if capped else None) if k)
         tick.timing["decide"] = (time.perf_counter() - tick.t_decide0) * 1e3
         parts = [verdict.latched or self._explain(decision, level, assessment.critical, assessment.zones, verdict.s2m)]
@@ -437,10 +444,16 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
 
     # -- stage helpers -------------------------------------------------------------------------
 
-    def _limit_speed(self, control: Control, v: float, plan: Any) -> tuple[bool, Control, str]:
-        """:func:`~synsimplex.safety.response.limit_speed` with this layer's cap and settings."""
+    def governor(self) -> SpeedGovernor:
+        """The speed governor of the cap in force (docs/safety.md "Speed cap"): the control
+        period, the vehicle's full-throttle acceleration, the road model's downhill gravity and
+        the brake profile the braking zone assumes (one source each)."""
         cfg = self.config
-        return limit_speed(control, v, plan, self.speed_cap_mps, cfg.speed_cap_margin_mps, cfg.speed_cap_brake_gain_per_mps)
+        return SpeedGovernor(
+            cap_mps=float(self.speed_cap_mps), period_s=float(cfg.control_period_s),
+            accel_max_mps2=float(cfg.max_accel_mps2), downhill_mps2=cfg.road_model.downhill_decel_loss_mps2(),
+            brake_decel_mps2=float(cfg.a_brake_mps2), dead_time_s=float(cfg.actuator_dead_time_s),
+            ramp_s=float(cfg.brake_ramp_s), brake_gain_per_mps=float(cfg.speed_cap_brake_gain_per_mps))
 
     def _explain(self, decision: Decision, level: str, critical: tuple, zones: ZoneAssignment | None, s2m: bool) -> str:
         if s2m:

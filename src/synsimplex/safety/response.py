@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from synsimplex.mission.types import EMERGENCY_BRAKE, Control, EgoState, Plan, Proposal
 from synsimplex.validation import is_finite_real
@@ -39,30 +40,84 @@ def response_control(level: str, ml_control: Control | None) -> Control:
     return ml_control
 
 
-def limit_speed(
-    control: Control, v_mps: float, plan: Plan | None, cap_mps: float, margin_mps: float, brake_gain_per_mps: float
-) -> tuple[bool, Control, str]:
-    """Speed governor (docs/safety.md "Speed cap"): throttle 0 when v > cap (or the plan asks for
-    more than the cap and v ≥ cap − margin); above cap + margin a proportional brake
-    ``brake_gain_per_mps``·(v − cap − margin). Returns (engaged, the command, a note)."""
-    cap = cap_mps
-    if not math.isfinite(cap) or (control.throttle == 0.0 and control.brake >= 1.0):
-        return False, control, ""
+@dataclass(frozen=True)
+class SpeedGovernor:
+    """The speed cap as an invariant (docs/safety.md "Speed cap"; issue 18): from v ≤ cap the
+    driven speed stays ≤ cap, whatever the ML layer commands.
+
+    The vehicle the layer assumes: over one control period ``period_s`` a throttle θ ∈ [0, 1]
+    accelerates by at most θ·``accel_max_mps2`` plus ``downhill_mps2`` (gravity on the steepest
+    downhill of the road model), with no coasting deceleration counted; a brake command acts
+    after ``dead_time_s`` and ramps at ``brake_decel_mps2 / ramp_s`` (the brake profile of D_b).
+    A brake commanded at a tick start lets the speed rise by at most :attr:`brake_reserve_mps`
+    before its deceleration outweighs the downhill (0 on a flat road).
+
+    Rule, at speed v: the threshold v_thr = cap − downhill·period − reserve (= cap on a flat
+    road). The throttle is limited to θ ≤ (v_thr − v) / (accel_max·period), so the next tick
+    starts at ≤ v_thr + downhill·period; when that bound is negative (v > v_thr, in particular
+    whenever v > cap) the throttle is 0 and the brake at least
+    min(1, downhill/brake_decel + gain·(v − v_thr)): enough to hold the speed on the steepest
+    downhill, more the farther above. By induction over the ticks v ≤ cap: a tick that does not
+    brake ends ≤ v_thr + downhill·period = cap − reserve, and a brake started from there adds at
+    most the reserve.
+    """
+
+    cap_mps: float
+    period_s: float
+    accel_max_mps2: float
+    downhill_mps2: float
+    brake_decel_mps2: float
+    dead_time_s: float
+    ramp_s: float
+    brake_gain_per_mps: float
+
+    @property
+    def brake_reserve_mps(self) -> float:
+        """Largest speed rise after a brake command on the steepest downhill, m/s: the dead time
+        at g_down, then the ramp until its deceleration reaches g_down (g_down²·ramp / (2·a))."""
+        g = self.downhill_mps2
+        return g * self.dead_time_s + g * g * self.ramp_s / (2.0 * self.brake_decel_mps2)
+
+    @property
+    def threshold_mps(self) -> float:
+        """v_thr, m/s: above it the governor brakes; at or below it the throttle is limited so
+        that the next tick starts at ≤ v_thr + downhill·period."""
+        return self.cap_mps - self.downhill_mps2 * self.period_s - self.brake_reserve_mps
+
+    def throttle_limit(self, v_mps: float) -> float:
+        """Largest throttle that keeps v + (θ·accel_max + downhill)·period ≤ cap − reserve
+        (may be negative: then the governor brakes)."""
+        room = self.threshold_mps - v_mps
+        per_throttle = self.accel_max_mps2 * self.period_s
+        if per_throttle <= 0.0:  # a zero control period: no rise within a tick
+            return math.inf if room >= 0.0 else -math.inf
+        return room / per_throttle
+
+
+def limit_speed(control: Control, v_mps: float, plan: Plan | None, governor: SpeedGovernor) -> tuple[bool, Control, str]:
+    """Speed governor (docs/safety.md "Speed cap"): :class:`SpeedGovernor`'s rule on ``control``
+    at speed ``v_mps``. A full brake passes unchanged; a plan target above the cap is reported
+    in the note (the command is limited either way). Returns (engaged, the command, a note)."""
+    cap = governor.cap_mps
+    if not math.isfinite(cap) or control_problem(control) is not None or (control.throttle == 0.0 and control.brake >= 1.0):
+        return False, control, ""  # (an invalid command is left for the layer's check to turn into the brake)
     target = plan.target_speed_mps if plan is not None else 0.0
-    plan_over = target > cap
-    over = v_mps > cap or (plan_over and v_mps >= cap - margin_mps)
-    note = f"plan target {target:.2f} m/s > speed cap {cap:.2f} m/s" if plan_over else ""
-    if not over:
+    note = f"plan target {target:.2f} m/s > speed cap {cap:.2f} m/s" if target > cap else ""
+    limit = governor.throttle_limit(v_mps)
+    if limit >= control.throttle:
         return False, control, note
     brake = control.brake
-    if v_mps > cap + margin_mps:
-        brake = max(brake, min(1.0, brake_gain_per_mps * (v_mps - cap - margin_mps)))
-    new = Control(throttle=0.0, brake=brake, steer=control.steer)
+    if limit < 0.0:
+        hold = governor.downhill_mps2 / governor.brake_decel_mps2
+        excess = v_mps - governor.threshold_mps
+        brake = max(brake, min(1.0, hold + governor.brake_gain_per_mps * excess))
+    throttle = max(0.0, limit)
+    new = Control(throttle=throttle, brake=brake, steer=control.steer)
     if new == control:
         return False, control, note
-    msg = f"speed_cap: {v_mps:.2f} m/s vs cap {cap:.2f} m/s -> throttle 0" + (f", brake {brake:.2f}" if brake > control.brake else "")
+    msg = (f"speed_cap: {v_mps:.2f} m/s vs cap {cap:.2f} m/s (threshold {governor.threshold_mps:.2f}) "
+           f"-> throttle {throttle:.2f}" + (f", brake {brake:.2f}" if brake > control.brake else ""))
     return True, new, msg if not note else f"{msg} ({note})"
-
 
 
 def control_problem(control: object) -> str | None:
@@ -78,4 +133,4 @@ def control_problem(control: object) -> str | None:
     return None
 
 
-__all__ = ["control_problem", "limit_speed", "meets", "response_control", "safe_proposal"]
+__all__ = ["SpeedGovernor", "control_problem", "limit_speed", "meets", "response_control", "safe_proposal"]

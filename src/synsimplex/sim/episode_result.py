@@ -48,6 +48,9 @@ class EpisodeResult:
         control_passed_through: control ticks where the ML layer's own control was applied.
         stop_gap_m: footprint distance from the ego to the nearest obstacle at the end, m (the
             stop gap of a ``stopped`` episode; inf without obstacles; ``None`` in the record then).
+        max_speed_mps: the largest speed the ego drove, m/s (the initial speed and every tick end;
+            the speed is monotone within a tick whenever the brake is not building up), the speed
+            ``params["in_envelope"]`` is judged by (issue 18); NaN when not measured.
         timing_s: wall time by part, s: ``setup`` (scene, nominal record, layers), ``lidar``
             (ray casting), ``world`` (observe + step), ``mission``, ``safety``, ``trace``, ``render``.
     """
@@ -72,6 +75,7 @@ class EpisodeResult:
     control_overridden: int = 0
     control_passed_through: int = 0
     stop_gap_m: float = math.inf
+    max_speed_mps: float = math.nan
 
     def to_record(self) -> dict:
         """Flat row for runs.csv / campaign records: the scalar fields, ``interventions_<level>``,
@@ -89,6 +93,7 @@ class EpisodeResult:
             "control_overridden": int(self.control_overridden),
             "control_passed_through": int(self.control_passed_through),
             "stop_gap_m": round(float(self.stop_gap_m), 6) if math.isfinite(self.stop_gap_m) else None,
+            "max_speed_mps": round(float(self.max_speed_mps), 6) if math.isfinite(self.max_speed_mps) else None,
         }
         for level in INTERVENTION_LEVELS:
             rec[f"interventions_{level}"] = int(self.interventions.get(level, 0))
@@ -103,8 +108,13 @@ class EpisodeResult:
 
 
 
-def episode_params(instance: ScenarioInstance) -> dict:
-    """Sampled values, v_max_safe (and its terms, flattened as ``v_max_<term>``) and set-up names."""
+def episode_params(instance: ScenarioInstance, max_speed_driven_mps: float | None = None) -> dict:
+    """Sampled values, v_max_safe (and its terms, flattened as ``v_max_<term>``) and set-up names.
+
+    ``in_envelope`` is judged by the largest speed actually driven (``max_speed_driven_mps``,
+    issue 18: a cruise-speed parameter above v_max_safe that the speed cap holds down is inside
+    the envelope; an initial speed or a driven speed above it is not); without it (an episode
+    not run yet) by the speed parameters. ``in_envelope_by_parameters`` keeps the latter."""
     sc = instance.scenario
     params: dict[str, Any] = dict(instance.values)
     params.update({
@@ -116,7 +126,10 @@ def episode_params(instance: ScenarioInstance) -> dict:
         "v_max_safe_mps": instance.v_max_safe_mps,  # computed (issue 11), never the user cap below
         "speed_cap_mps": instance.user_speed_cap_mps,
         "sensor_healthy": instance.sensor_healthy,
-        "in_envelope": instance.in_envelope,
+        "in_envelope": (instance.in_envelope if max_speed_driven_mps is None
+                        else instance.in_envelope_at(float(max_speed_driven_mps))),
+        "in_envelope_by_parameters": instance.in_envelope,
+        "max_speed_driven_mps": None if max_speed_driven_mps is None else round(float(max_speed_driven_mps), 6),
         "cruise_exceeds_v_max_safe": instance.cruise_speed_mps > instance.v_max_safe_mps,
     })
     for k, v in instance.v_max_terms.items():

@@ -168,6 +168,7 @@ class Episode:
         self.frames: list | None = [] if render else None
         self.ml_faults = self.overridden = self.passed_through = 0
         self.braked = False  # a brake-level intervention happened (the "stopped" end needs one)
+        self.max_speed_mps = float(inst.initial_speed_mps)  # the fastest tick end driven (in_envelope, issue 18)
         self.last_control = Control()
         self.level = "none"  # the last tick's response level (colours the final frame)
         self.timing["setup"] = time.perf_counter() - self.wall0
@@ -303,6 +304,7 @@ class Episode:
         world = self.world
         world.apply(control)
         info = world.step()
+        self.max_speed_mps = max(self.max_speed_mps, float(world.ego.speed))
         self.timing["world"] += time.perf_counter() - t0
         if info.collided_ids:
             return "collision"
@@ -320,7 +322,7 @@ class Episode:
         world, inst = self.world, self.instance
         if self.frames is not None:
             self.frames.append(world.render(color=LEVEL_COLORS.get(self.level)))
-        params = episode_params(inst)
+        params = episode_params(inst, max_speed_driven_mps=self.max_speed_mps)
         for i, o in enumerate(inst.obstacles):  # worst-case first detection: the frame that first showed it
             if o.reveal_distance_m is not None:
                 seen = world.first_frame_seen.get(o.object_id)
@@ -336,7 +338,7 @@ class Episode:
             occurred={k: self.interventions[k] > 0 for k in INTERVENTION_LEVELS}, ml_faults=self.ml_faults,
             wall_s=time.perf_counter() - self.wall0, timing_s=self.timing,
             control_overridden=self.overridden, control_passed_through=self.passed_through,
-            stop_gap_m=world.distance_to_obstacles(),
+            stop_gap_m=world.distance_to_obstacles(), max_speed_mps=self.max_speed_mps,
         )
 
 

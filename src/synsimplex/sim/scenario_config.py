@@ -81,13 +81,16 @@ class ScenarioConfig(FrozenModel):
     def safety_overrides(self) -> dict[str, Any]:
         """``safety`` fields for :meth:`SafetyConfig.for_architecture`: the set-up's own timing
         (``control_period_s`` = ``sim.dt_s``; the brake actuator's ``actuator_dead_time_s`` and
-        ``brake_ramp_s`` from ``ego.vehicle``, the layer's assumption = the vehicle's), then the
+        ``brake_ramp_s`` and the full-throttle ``max_accel_mps2`` from ``ego.vehicle``, the layer's
+        assumption = the vehicle's), then the
         scenario's ``safety`` section, which wins (a mutant that lets the layer assume an ideal
         brake sets them there). A field the installed SafetyConfig does not have is left out."""
         vehicle = self.ego.vehicle
         timing = {"control_period_s": self.sim.dt_s, "actuator_dead_time_s": vehicle.brake_dead_time_s,
                   "brake_ramp_s": vehicle.brake_ramp_s}
-        merged = {**timing, **self.safety}
+        # the speed governor's vehicle: its full-throttle acceleration (issue 18)
+        vehicle_bounds = {"max_accel_mps2": vehicle.max_accel_mps2} if "max_accel_mps2" in _safety_config_fields() else {}
+        merged = {**timing, **vehicle_bounds, **self.safety}
         known = _safety_config_fields()
         if all(k in known for k in timing):
             return merged
@@ -196,12 +199,18 @@ class ScenarioInstance:
         noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
         the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
         the guarantee's noise model: Assumption "no sensor failure"), frames delivered within the
-        latency budget (:attr:`delivery_within_budget`)."""
+        latency budget (:attr:`delivery_within_budget`). The speeds are the drawn parameters
+        (cruise, initial); a run's record judges the speed driven instead (:meth:`in_envelope_at`)."""
+        return self.in_envelope_at(max(self.cruise_speed_mps, self.initial_speed_mps))
+
+    def in_envelope_at(self, max_speed_mps: float) -> bool:
+        """:attr:`in_envelope` with the ego's largest speed ``max_speed_mps`` (m/s; the speed an
+        episode actually drove, issue 18) in place of the speed parameters; 1e-9 m/s of float slack."""
         if not self.sensor_healthy:
             return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
         width = self.v_max_terms.get("width_m") or 0.0
-        speeds_ok = max(self.cruise_speed_mps, self.initial_speed_mps) <= self.v_max_safe_mps
+        speeds_ok = float(max_speed_mps) <= self.v_max_safe_mps + 1e-9
         lanes = (self.scenario.mission or {}).get("lanes", {}) or {}
         lanes_ok = float(lanes.get("offset_std_m", 0.0)) == 0.0 and float(lanes.get("point_noise_std_m", 0.0)) == 0.0
         obs_ok = all(o.height_m >= h_min and o.width_m >= width - 1e-9 for o in self.obstacles)

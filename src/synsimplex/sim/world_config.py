@@ -17,6 +17,7 @@ import numpy as np
 from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.mission.types import Control
+from synsimplex.safety.config import DEFAULT_MAX_ACCEL_MPS2
 from synsimplex.sim.geometry import rect_corners
 from synsimplex.validation import check_integer, check_real
 
@@ -44,7 +45,8 @@ class VehicleParams:
 
     Attributes:
         length_m, width_m: body footprint, m (the bicycle's wheelbase is ``length_m``, as highway-env).
-        max_accel_mps2: acceleration at full throttle, m/s² (> 0).
+        max_accel_mps2: acceleration at full throttle, m/s² (> 0); the scenario hands it to the
+            safety layer's speed governor (``SafetyConfig.max_accel_mps2``), and throttle θ gives θ times it.
         brake_decel_mps2: deceleration at full brake, m/s² — the guaranteed ``a_brake`` (paper: 7.0).
         coast_decel_mps2: deceleration with throttle and brake released while moving, m/s² (>= 0).
         max_steer_rad: front-wheel angle at ``steer = ±1``, rad.
@@ -61,7 +63,7 @@ class VehicleParams:
 
     length_m: float = 4.8
     width_m: float = 2.0
-    max_accel_mps2: float = 3.0
+    max_accel_mps2: float = DEFAULT_MAX_ACCEL_MPS2  # the safety layer's assumption (SafetyConfig.max_accel_mps2)
     brake_decel_mps2: float = 7.0
     coast_decel_mps2: float = 0.5
     max_steer_rad: float = 0.6
