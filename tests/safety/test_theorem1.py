@@ -23,8 +23,12 @@ from tests.safety.helpers import CLOUD, FakeDetector, car, ego_state, lane_chang
 
 SPEC = get_sensor("apollo-32")
 A, RAMP = 7.0, 0.2
-TAU = 0.1 + 0.02 + 0.05 + 0.1  # frame age + detection deadline + control period + dead time at 10 Hz
-CONTROL_PERIOD, DEAD_TIME = 0.05, 0.1
+CONTROL_PERIOD, DEAD_TIME, DETECTION_DEADLINE = 0.05, 0.1, 0.02
+#: the whole latency chain, from the world's own timing (not the layer's config): frame age (one
+#: LiDAR period: an obstacle sensed just after the beam passed waits a sweep) + detection deadline +
+#: control period + actuator dead time = 0.27 s at 10 Hz (issue 18.8: the oracle used to allow a
+#: non-brake action only 0.15 s, so a layer without the frame-age term passed it)
+TAU = SPEC.period_s + DETECTION_DEADLINE + CONTROL_PERIOD + DEAD_TIME
 LENGTH, WIDTH, OVERHANG = 4.8, 2.0, 2.4
 
 
@@ -52,7 +56,7 @@ def poses_along(path, length_m: float, step_m: float = 0.25):
     seg, seg_len, starts = seg[keep], seg_len[keep], pts[:-1][keep]
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
     out = []
-    for s in np.arange(0.0, length_m + step_m, step_m):
+    for s in np.append(np.arange(0.0, length_m, step_m), length_m):  # ends exactly at the stop
         k = min(int(np.searchsorted(cum, s, side="right")) - 1, len(seg) - 1)
         u = seg[k] / seg_len[k]
         p = starts[k] + u * (s - cum[k])
@@ -82,22 +86,30 @@ def braking_now_collides(v: float, obstacles) -> bool:
 
 
 def applied_action_collides(step, ego_speed: float, obstacles) -> bool:
-    """A full brake acts after the dead time; any other action runs for one control period (the
-    next chance to brake) along the applied plan (the ML plan on a throttle release) at up to
-    max(ego speed, plan target), then the dead time and the ramp."""
+    """A full brake acts after the dead time; any other action defers braking by the whole
+    latency chain TAU — the layer's own claim: an obstacle outside D_b(v, τ) needs no brake yet,
+    because the next decision that can brake for it (on a frame up to a frame age + the detection
+    deadline old, one control period on) still stops in time after the dead time. So the ego runs
+    along the applied plan (the ML plan on a throttle release) at up to max(ego speed, plan target)
+    for TAU, then the ramp."""
     c = step.control
     if c.throttle == 0.0 and c.brake >= 1.0:
         return braking_now_collides(ego_speed, obstacles)
     plan = step.decision.action.plan
-    return oracle_contact(plan.path, max(ego_speed, float(plan.target_speed_mps)), obstacles, CONTROL_PERIOD + DEAD_TIME)
+    return oracle_contact(plan.path, max(ego_speed, float(plan.target_speed_mps)), obstacles, TAU)
 
 
 PLANS = {"straight": lambda v: straight_plan(v), "left": lambda v: lane_change_plan(v),
          "right": lambda v: lane_change_plan(v, dy=-3.5, lane=2), "slow": lambda v: straight_plan(0.5 * v)}
 
 
-def scene(arch, v, obstacles, ml, rc, fallback):
-    lay = SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None, s2m_fallback=fallback),
+#: adjust() = identity: no distance margin, so the layer's τ alone decides (the tightest layer)
+EXACT = {"adjust_scale": 1.0, "adjust_offset_m": 0.0}
+
+
+def scene(arch, v, obstacles, ml, rc, fallback, **config):
+    lay = SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, speed_cap_mps=40.0, h_min_m=None, s2m_fallback=fallback,
+                                                          **config),
                       detector=FakeDetector(list(obstacles)), clock=None)
     recompute = None if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.2), plan=PLANS[rc](v), lanes=lanes()))
     return lay, proposal(control=Control(throttle=0.3), plan=PLANS[ml](v), lane_estimate=lanes()), recompute
@@ -109,12 +121,13 @@ obstacle = st.tuples(st.floats(4.0, 70.0), st.sampled_from([-3.5, 0.0, 3.5]), st
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(arch=st.sampled_from(["ps", "ss-m2s", "ss-s2m", "ss"]), v=st.floats(2.0, 20.0),
        obs=st.lists(obstacle, min_size=1, max_size=3), ml=st.sampled_from(sorted(PLANS)),
-       rc=st.sampled_from(["none"] + sorted(PLANS)), fallback=st.sampled_from(["response", "brake"]))
-def test_applied_action_keeps_a_safe_stop_against_the_true_obstacles(arch, v, obs, ml, rc, fallback):
+       rc=st.sampled_from(["none"] + sorted(PLANS)), fallback=st.sampled_from(["response", "brake"]),
+       exact=st.booleans())
+def test_applied_action_keeps_a_safe_stop_against_the_true_obstacles(arch, v, obs, ml, rc, fallback, exact):
     obstacles = [car(x, y=lane + dy, length=length) for x, lane, dy, length in obs]
     # Theorem 1 starts from a safe state: braking now would still stop clear
     assume(not braking_now_collides(v, obstacles))
-    lay, ml_proposal, recompute = scene(arch, v, obstacles, ml, rc, fallback)
+    lay, ml_proposal, recompute = scene(arch, v, obstacles, ml, rc, fallback, **(EXACT if exact else {}))
     step = lay.step(0.0, CLOUD, ego_state(v), ml_proposal, recompute)
     assert not applied_action_collides(step, v, obstacles), (step.branch, step.level, step.reason)
 
@@ -124,6 +137,35 @@ def test_oracle_itself_sees_a_collision():
     braking now would just miss (21.9 m: 19.1 m stop + 2.4 m overhang < 21.9 < + 0.75 m)."""
     assert not braking_now_collides(15.0, [car(21.9)])
     assert oracle_contact(STRAIGHT, 15.0, [car(21.9)], CONTROL_PERIOD + DEAD_TIME)
+
+
+def test_oracle_tau_is_the_layers_full_latency_chain():
+    """The oracle's deferral is the layer's own full τ (SafetyConfig.latency_terms with every term),
+    computed here from the world's timing, not read from the layer under test."""
+    terms = SafetyConfig().latency_terms(SPEC)
+    assert terms["frame_age_s"] == SPEC.period_s > 0.0
+    assert TAU == pytest.approx(sum(terms.values())) == pytest.approx(0.27)
+
+
+def test_mutant_without_the_frame_age_term_is_caught_by_the_oracle():
+    """Mutant (issue 18.8): the layer's τ without the frame age (latency_includes_frame_age=False,
+    0.17 s instead of 0.27 s). With no adjust() margin a car between the two braking zones at
+    15 m/s is not critical to the mutant: it accepts the ML's throttle, which the oracle — braking
+    deferred by the full τ — finds in contact; the real layer brakes and stops clear."""
+    from synsimplex.safety.envelope import braking_distance
+
+    v = 15.0
+    d = braking_distance(v, A, TAU - 0.05, RAMP) + OVERHANG  # 0.75 m inside the real zone, outside the mutant's
+    obstacles = [car(d)]
+    assert not braking_now_collides(v, obstacles)
+    lay, ml_proposal, _ = scene("ps", v, obstacles, "straight", "none", "response", **EXACT)
+    real = lay.step(0.0, CLOUD, ego_state(v), ml_proposal, None)
+    assert real.level == "brake" and not applied_action_collides(real, v, obstacles)
+    lay, ml_proposal, _ = scene("ps", v, obstacles, "straight", "none", "response", latency_includes_frame_age=False,
+                                **EXACT)
+    mutant = lay.step(0.0, CLOUD, ego_state(v), ml_proposal, None)
+    assert mutant.level == "none" and mutant.branch == "accepted"
+    assert applied_action_collides(mutant, v, obstacles)
 
 
 def test_mutant_verifier_is_caught_by_the_oracle(monkeypatch):
@@ -152,3 +194,38 @@ def test_stop_distance_oracle_matches_the_closed_form():
         assert stop_distance(v, TAU, dt=1e-4) == pytest.approx(braking_distance(v, A, TAU, RAMP), rel=1e-4, abs=1e-4)
 
 
+
+
+def edge_collides(v: float, inside_s: float, arch: str, ml: str, **config) -> bool:
+    """Theorem 1 at the edge of the braking zone: an in-lane car whose near face is ``inside_s``
+    seconds of latency inside D_b(v, TAU) (0 = on the edge), the ML straight at it with throttle;
+    does the applied action collide by the oracle?"""
+    from synsimplex.safety.envelope import braking_distance
+
+    obstacles = [car(braking_distance(v, A, TAU - inside_s, RAMP) + OVERHANG)]
+    assert not braking_now_collides(v, obstacles)  # still a safe state (inside_s < TAU − dead time)
+    lay, ml_proposal, recompute = scene(arch, v, obstacles, ml, "none", "response", **config)
+    return applied_action_collides(lay.step(0.0, CLOUD, ego_state(v), ml_proposal, recompute), v, obstacles)
+
+
+# (inside_s ≥ 5 ms: ≥ 1 cm inside at 2 m/s, above the float rounding of "on the edge")
+EDGE = dict(v=st.floats(2.0, 20.0), inside_s=st.floats(0.005, 0.15), arch=st.sampled_from(["ps", "ss-m2s", "ss-s2m", "ss"]),
+            ml=st.sampled_from(["straight", "slow"]))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**EDGE)
+def test_at_the_edge_of_the_braking_zone_the_applied_action_stops_clear(v, inside_s, arch, ml):
+    assert not edge_collides(v, inside_s, arch, ml, **EXACT)
+
+
+def test_mutant_without_the_frame_age_term_fails_the_edge_property():
+    """The same property under the frame-age mutant: hypothesis finds a collision."""
+
+    @settings(max_examples=60, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(**EDGE)
+    def mutant_property(v, inside_s, arch, ml):
+        assert not edge_collides(v, inside_s, arch, ml, latency_includes_frame_age=False, **EXACT)
+
+    with pytest.raises(AssertionError):
+        mutant_property()
