@@ -9,7 +9,7 @@ import pytest
 from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import EMERGENCY_BRAKE
 from synsimplex.safety.layer import SafetyConfig, SafetyLayer
-from tests.safety.helpers import CLOUD, FakeDetector, car, ego_state, proposal
+from tests.safety.helpers import CLOUD, FakeDetector, car, ego_state, lane_change_plan, proposal
 
 SPEC = get_sensor("apollo-32")
 
@@ -67,7 +67,9 @@ def test_one_frame_back_in_the_zone_resets_the_count():
 def test_no_latch_mutant_releases_at_once():
     lay = layer([car(10.0)], brake_latch_clear_frames=0)
     lay.step(0.0, CLOUD, ego_state(12.0), proposal())
-    assert lay.step(0.05, None, ego_state(12.0), proposal(detections=(car(10.0),))).level == "none"
+    # (the ML layer now sees it and steers around it: sound coverage needs the plan clear of it)
+    swerve = lane_change_plan(12.0, length=10.0, start=0.0)
+    assert lay.step(0.05, None, ego_state(12.0), proposal(detections=(car(10.0),), plan=swerve)).level == "none"
 
 
 def _brake_transitions(levels) -> int:

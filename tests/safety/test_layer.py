@@ -119,11 +119,27 @@ def test_unseen_obstacle_beyond_braking_zone_passes():
 
 
 def test_covered_obstacle_no_intervention():
+    """A covered critical obstacle the ML plan steers around: trusted to the ML layer."""
     fp = car(critical_distance(15.0) - 3.0)
-    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,)))
+    swerve = lane_change_plan(15.0, length=10.0, start=0.0)
+    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,), plan=swerve))
     assert out.level == "none" and out.branch == "accepted"
     assert out.verified_obstacles[0].seen and out.verified_obstacles[0].coverage == pytest.approx(1.0)
     assert not out.unseen and not out.critical
+
+
+def test_covered_obstacle_in_the_ml_path_is_braked_for_unless_the_ml_brakes():
+    """Sound coverage (issue 18.7): covered, but the ML plan runs into it within the stopping horizon
+    -> unseen -> brake; an ML layer already braking fully is accepted as is. The rule before issue 18
+    (a fixed 1 m tolerance, ``coverage_depth_tolerance_m=1.0``) trusted the ML layer."""
+    fp = car(critical_distance(15.0) - 3.0)
+    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,)))
+    assert out.level == "brake" and out.critical and out.critical[0].coverage == pytest.approx(1.0)
+    ml_brakes = proposal(control=Control(brake=1.0), detections=(fp,))
+    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), ml_brakes)
+    assert out.branch == "accepted" and out.control == ml_brakes.control
+    out = layer("ps", [fp], coverage_depth_tolerance_m=1.0).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,)))
+    assert out.level == "none" and not out.critical
 
 
 def test_partially_covered_obstacle_is_unseen():
@@ -182,12 +198,13 @@ def test_without_latch_decision_recomputed_every_tick():
     fp = car(10.0)
     lay = layer("ps", [fp], brake_latch_clear_frames=0)
     assert lay.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
-    # the ML layer now sees the obstacle: the brake is released at once
-    assert lay.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "none"
+    # the ML layer now sees the obstacle and steers around it: the brake is released at once
+    swerve = lane_change_plan(15.0, length=10.0, start=0.0)
+    assert lay.step(0.05, None, ego_state(15.0), proposal(detections=(fp,), plan=swerve)).level == "none"
     # with the latch (default): held although the ML layer now covers it (tests/safety/test_latch.py)
     latched = layer("ps", [fp])
     assert latched.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
-    assert latched.step(0.05, None, ego_state(15.0), proposal(detections=(fp,))).level == "brake"
+    assert latched.step(0.05, None, ego_state(15.0), proposal(detections=(fp,), plan=swerve)).level == "brake"
 
 
 # --- fail-safes -------------------------------------------------------------------------------

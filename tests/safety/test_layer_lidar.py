@@ -9,7 +9,7 @@ from synsimplex.lidar.raycast import ground_box, simulate
 from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import EMERGENCY_BRAKE, Control
 from synsimplex.safety.layer import SafetyConfig, SafetyLayer
-from tests.safety.helpers import ego_state, proposal, straight_plan
+from tests.safety.helpers import ego_state, lane_change_plan, proposal, straight_plan
 
 SPEC = get_sensor("hdl32")
 
@@ -43,9 +43,10 @@ def test_ps_brakes_for_unseen_simulated_car(scene):
 
 def test_ps_no_intervention_when_ml_detects_it(scene):
     in_lane, _ = scene
+    # (the ML layer sees it and steers around it: sound coverage also needs the ML plan clear of it)
     lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), clock=None)
     out = lay.step(0.0, simulate(SPEC, [in_lane]), ego_state(12.0),
-                   proposal(plan=straight_plan(12.0), detections=(in_lane.footprint(),)))
+                   proposal(plan=lane_change_plan(12.0, length=10.0, start=0.0), detections=(in_lane.footprint(),)))
     assert out.level == "none" and out.control == Control(throttle=0.4)
     assert out.verified_obstacles[0].coverage >= 0.75
 

@@ -15,6 +15,7 @@ from shapely.geometry import Polygon
 
 from synsimplex.mission.types import EgoState, LaneEstimate, Proposal
 from synsimplex.safety.braking import critical_bands
+from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m
 from synsimplex.safety.step_types import Assessment, LayerState, Tick
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, track_fields
 from synsimplex.safety.zones import ZONE_RESPONSE, ZoneAssignment, strongest
@@ -36,7 +37,8 @@ class AssessmentMixin:
         cfg = self.config
         ego = tick.ego
         detections, notes = self._detections(proposal)
-        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, cfg.coverage_depth_tolerance_m)
+        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, self._coverage_tolerance(ego))
+        fields_of = self._check_covered(fields_of, proposal, ego, notes)
         idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]
         zones: ZoneAssignment | None = None
         tracked = [f.tracked() for f in fields_of]
@@ -86,7 +88,41 @@ class AssessmentMixin:
         """The stored frame's obstacles in the current ego frame, with coverage and 'ahead'."""
         cfg = self.config
         return [f.tracked() for f in track_fields(self._frame, ego, detections, cfg.coverage_limit,
-                                                  cfg.coverage_depth_tolerance_m)]
+                                                  self._coverage_tolerance(ego))]
+
+    def _coverage_tolerance(self, ego: EgoState) -> float | None:
+        """The depth tolerance of coverage this tick, m (docs/safety.md "Coverage"): with the
+        ``"budget"`` rule the distance error the braking decision absorbs at the ego's speed
+        (coverage.budget_depth_tolerance_m, the braking zone's own τ, brake ramp and adjust), else
+        the configured number (None = bearing only)."""
+        cfg = self.config
+        tol = cfg.coverage_depth_tolerance_m
+        if tol != COVERAGE_BUDGET:
+            return tol
+        return budget_depth_tolerance_m(float(ego.speed_mps), cfg.a_brake_mps2, self.latency_s, float(ego.front_overhang_m),
+                                        cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s)
+
+    def _check_covered(self, fields_of: list[ObstacleFields], proposal: Proposal, ego: EgoState,
+                       notes: list[str]) -> list[ObstacleFields]:
+        """Sound coverage, second half (issue 18.7): with the ``"budget"`` rule a covered obstacle
+        ahead is trusted to the ML layer only if the ML plan is verified against the LiDAR
+        obstacle itself — its swept path over the stopping horizon keeps clear of the obstacle's
+        keep-out (Ver with no look-ahead, :meth:`_plan_clear`). Otherwise the obstacle is unseen:
+        it gets a zone, criticality and the response like a missed one (a note says so)."""
+        if self.config.coverage_depth_tolerance_m != COVERAGE_BUDGET:
+            return fields_of
+        covered = [i for i, f in enumerate(fields_of) if f.seen and f.ahead]
+        if not covered:
+            return fields_of
+        self._keep_outs([fields_of[i] for i in covered])  # every keep-out in one batch (then cached)
+        out = list(fields_of)
+        for i in covered:
+            if not self._plan_clear(proposal, ego, [fields_of[i]]):
+                out[i] = fields_of[i]._replace(seen=False)
+        n = sum(1 for i in covered if not out[i].seen)
+        if n:
+            notes.append(f"{n} covered obstacle(s) in the ML plan's path within the stopping horizon: treated as unseen")
+        return out
 
     def _promote_entered(
         self,

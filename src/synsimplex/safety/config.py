@@ -10,6 +10,7 @@ from typing import Any, Literal
 from synsimplex.errors import Error
 from synsimplex.lidar.road_model import DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, RoadModel
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.safety.coverage import COVERAGE_BUDGET
 from synsimplex.safety.envelope import (
     PS_ADJUST_OFFSET_M,
     PS_ADJUST_SCALE,
@@ -93,10 +94,14 @@ class SafetyConfig:
         speed_cap_brake_gain_per_mps: the governor's brake command per m/s above its threshold
             (1/(m/s)), on top of the brake that holds the speed on the steepest downhill.
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
-        coverage_depth_tolerance_m: depth-aware coverage, m: an ML detection covers a verified
-            obstacle only if its near range ≤ the obstacle's + this (default 1.0 m: the ML
-            detections' range error; coverage.py). None = bearing only (PS; the
-            ``no-depth-coverage`` mutant).
+        coverage_depth_tolerance_m: depth-aware coverage: ``"budget"`` (default, the sound rule of
+            issue 18.7) = an ML detection covers a verified obstacle only if its near range ≤ the
+            obstacle's + the distance error the braking decision absorbs at the current speed
+            (coverage.budget_depth_tolerance_m: 0 with adjust = identity), and a covered obstacle
+            still counts as unseen when the ML plan's swept path enters its keep-out within the
+            stopping horizon. A number (m) = the former fixed tolerance, without the plan check
+            (1.0 = the rule before issue 18, the ``coverage-tolerance-1m`` mutant). None = bearing
+            only (PS; the ``no-depth-coverage`` mutant).
         ver_step_m: arc-length sampling step of Ver's swept footprint, m.
         brake_latch_clear_frames: once the layer brakes for an uncovered critical obstacle it holds
             the brake until standstill or until that obstacle has been outside the braking zone
@@ -156,7 +161,7 @@ class SafetyConfig:
     speed_cap_brake_gain_per_mps: float = 0.25
     lane_margin_m: float = 0.0
     lane_origin_tolerance_m: float = 1.0
-    coverage_depth_tolerance_m: float | None = 1.0
+    coverage_depth_tolerance_m: float | Literal["budget"] | None = COVERAGE_BUDGET
     ver_step_m: float = 0.5
     brake_latch_clear_frames: int = 3
     brake_latch_standstill_mps: float = 0.05
@@ -206,7 +211,10 @@ class SafetyConfig:
         _num("speed_cap_brake_gain_per_mps", self.speed_cap_brake_gain_per_mps)
         _num("lane_margin_m", self.lane_margin_m)
         _num("lane_origin_tolerance_m", self.lane_origin_tolerance_m)
-        if self.coverage_depth_tolerance_m is not None:
+        if self.coverage_depth_tolerance_m is not None and self.coverage_depth_tolerance_m != COVERAGE_BUDGET:
+            if isinstance(self.coverage_depth_tolerance_m, str):
+                raise SafetyConfigError(f"SafetyConfig.coverage_depth_tolerance_m must be {COVERAGE_BUDGET!r}, a number "
+                                        f"or None, got {self.coverage_depth_tolerance_m!r}")
             _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
         _num("ver_step_m", self.ver_step_m, lo_open=True)
         if not is_integer(self.brake_latch_clear_frames) or self.brake_latch_clear_frames < 0:

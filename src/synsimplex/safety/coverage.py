@@ -27,7 +27,13 @@ import shapely
 from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
+from synsimplex.safety.braking import braking_distance
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
+
+#: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
+#: tolerance is the distance error the braking decision absorbs at the current speed
+#: (:func:`budget_depth_tolerance_m`), and a covered obstacle must still be cleared by the ML plan
+COVERAGE_BUDGET = "budget"
 
 _REL_CLIP = 1e-6
 _MIN_CLIP = 1e-12
@@ -183,3 +189,23 @@ def is_seen(
     if not (isinstance(limit, (int, float)) and 0.0 < limit <= 1.0):
         raise ValueError(f"coverage limit must be in (0, 1], got {limit!r}")
     return coverage(verified, detections, **kwargs) >= limit
+
+
+def budget_depth_tolerance_m(
+    v_mps: float, a_brake_mps2: float, latency_s: float, front_overhang_m: float, scale: float, offset_m: float,
+    ramp_s: float = 0.0,
+) -> float:
+    """The distance error (m) the braking decision absorbs at speed ``v_mps`` (docs/safety.md
+    "Coverage", sound depth tolerance; issue 18.7): the margin adjust() leaves.
+
+    The layer brakes for an obstacle at measured distance d once adjust(d) − oh ≤ D_b(v), i.e. from
+    d_brake = (D_b(v) + oh + offset)/scale on, while stopping needs only D_b(v) + oh. An obstacle
+    whose true near face is δ nearer than the distance a decision is made on is still stopped for
+    when δ ≤ d_brake − (D_b(v) + oh) = (D_b(v) + oh)·(1/scale − 1) + offset/scale. So an ML
+    detection placed at most that much farther than the LiDAR obstacle carries no error the
+    proof cannot absorb. With adjust = identity (scale 1, offset 0) it is 0: only a detection at
+    least as close covers. (D_b with the full latency chain and brake ramp: braking.braking_distance.)
+    """
+    need = float(braking_distance(v_mps, a_brake_mps2, latency_s, ramp_s)) + float(front_overhang_m)
+    return max(0.0, (need + float(offset_m)) / float(scale) - need)
+
