@@ -26,7 +26,8 @@ class TrackedObstacle:
         footprint: polygon, m (ego frame now).
         distance_m: horizontal distance sensor → footprint, m.
         coverage: by the ML detections, [0, 1].
-        seen: coverage ≥ coverage_limit.
+        seen: coverage ≥ coverage_limit (with the sound "budget" coverage rule also: the ML plan keeps
+            clear of it; safety/assessment.py).
         ahead: part of the footprint lies ahead of the front bumper (braking can matter).
         zone: 1, 2 or 3 for unseen obstacles (0 = seen, not classified).
         critical: unseen, ahead and within the braking zone.
