@@ -123,11 +123,12 @@ def _run_fit(args: argparse.Namespace) -> int:
         ref = get_sensor(args.compare) if args.compare else None
     except (PointCloudError, SpecError) as exc:
         return fail(str(exc))
-    return _emit(spec, args.out, ref)
+    return _emit(spec, args.out, ref, inputs=(args.scan,))
 
 
-def _emit(spec, out_path: str | None, ref) -> int:
-    """Print ``spec`` as JSON or write it to ``out_path``; compare its beams with ``ref``."""
+def _emit(spec, out_path: str | None, ref, inputs: tuple = ()) -> int:
+    """Print ``spec`` as JSON or write it to ``out_path`` (never one of ``inputs``, never a device
+    node: issue 21); compare its beams with ``ref``."""
     import numpy as np
 
     text = json.dumps(spec.to_dict(), indent=1)
@@ -136,12 +137,12 @@ def _emit(spec, out_path: str | None, ref) -> int:
         try:
             from synsimplex.safe_load import check_output_path
 
-            check_output_path(out, (args.scan,), "--out")  # never the scan, never a device node (issue 21)
+            check_output_path(out, inputs, "--out")
             tmp = out.with_name(out.name + ".tmp")
             tmp.write_text(text + "\n", encoding="utf-8")
             tmp.replace(out)
         except OSError as exc:
-            return fail(f"cannot write --out {str(out)!r}: {exc.strerror}")
+            return fail(f"cannot write --out {str(out)!r}: {exc.strerror or exc}")
         print(f"{spec.n_beams} beams, {spec.n_cols} columns, mount {spec.mount_height_m:.3f} m -> {out}", file=sys.stderr)
     else:
         print(text)
@@ -178,4 +179,4 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     if cal.max_vertical_offset_m > 0.0:
         print(f"note: per-beam vertical origin offsets up to {cal.max_vertical_offset_m:.3f} m are not modelled "
               "(one origin for every beam)", file=sys.stderr)
-    return _emit(cal.spec, args.out, ref)
+    return _emit(cal.spec, args.out, ref, inputs=(args.calibration,))
