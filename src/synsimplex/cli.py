@@ -17,6 +17,8 @@ COMMAND_MODULES = (
     "synsimplex.commands.detect",
     "synsimplex.commands.detectability",
     "synsimplex.commands.replay",
+    "synsimplex.commands.node",
+    "synsimplex.commands.play",
     "synsimplex.commands.graph",
     "synsimplex.commands.paper",
     "synsimplex.commands.run",

@@ -30,6 +30,7 @@ from synsimplex.replay.log import (
     mapping,
     number,
     parse_ml,
+    parse_ml_path,
     parse_sensor_to_ego,
     parse_vehicle,
 )
@@ -102,7 +103,8 @@ def parse_frame(doc: Any, log_dir: Path, where: str) -> ReplayFrame:
         cloud = read_points(log_dir / points, fmt)
     except PointCloudError as exc:
         raise ReplayLogError(f"{where}: points {points!r}: {exc}") from None
-    return ReplayFrame(t_s=t, cloud=cloud, speed_mps=speed, ml_footprints=footprints, lanes=lanes, where=where)
+    return ReplayFrame(t_s=t, cloud=cloud, speed_mps=speed, ml_footprints=footprints, lanes=lanes, where=where,
+                       path=parse_ml_path(doc.get("ml"), where))  # ml.path: issue 22
 
 
 class JsonlLog:

@@ -107,6 +107,8 @@ class ReplayFrame:
     ml_footprints: tuple[np.ndarray, ...] | None
     lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None
     where: str
+    # the ML layer's planned path (issue 22; additive): None = not logged (a straight path assumed)
+    path: "PlannedPath | None" = None
 
 
 def number(value: Any, field: str, where: str, *, lo: float | None = None) -> float:
@@ -166,7 +168,7 @@ def parse_ml(ml: Any, where: str) -> tuple[tuple[np.ndarray, ...] | None, dict[s
     """
     if ml is None:
         return None, None
-    ml = mapping(ml, "ml", where, ("obstacles", "lanes"))
+    ml = mapping(ml, "ml", where, ("obstacles", "lanes", "path"))  # path: parse_ml_path
     footprints = None
     if "obstacles" in ml:
         obs = ml["obstacles"]
@@ -229,8 +231,64 @@ def parse_vehicle(value: Any, where: str, sensor: SensorToEgo) -> Vehicle:
     return vehicle
 
 
+# -- the planned path (issue 22; additive) ---------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedPath:
+    """The ML layer's planned path: poses of the ego origin in the ego frame at the frame's time
+    (docs/replay.md "The planned path").
+
+    Attributes:
+        times_s: time of each pose after the frame, s (non-decreasing, from 0).
+        poses: (N, 3) x, y (m) and heading (rad, counter-clockwise from x) of the ego origin.
+    """
+
+    times_s: np.ndarray
+    poses: np.ndarray
+
+
+def path_from_xy(times_s: np.ndarray, xy: np.ndarray, yaw: np.ndarray | None) -> PlannedPath:
+    """A :class:`PlannedPath`; a missing heading is the path's tangent (the last segment's at the end)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    if yaw is None:
+        d = np.diff(xy, axis=0)
+        seg = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
+        yaw = np.concatenate([seg, seg[-1:]]) if len(seg) else np.zeros(len(xy))
+    return PlannedPath(times_s=np.asarray(times_s, dtype=np.float64), poses=np.column_stack([xy, yaw]))
+
+
+def parse_ml_path(ml: Any, where: str) -> PlannedPath | None:
+    """``ml.path``: ``[{"t": s, "xy": [x, y], "yaw": rad (optional)}, ...]`` (≥ 2 poses, ego
+    frame, t non-decreasing from ≥ 0); None when absent."""
+    if not isinstance(ml, Mapping) or ml.get("path") is None:
+        return None
+    raw = ml["path"]
+    if not isinstance(raw, list) or len(raw) < 2:
+        raise ReplayLogError(f"{where}: ml.path must be a list of at least 2 poses, got {raw!r}")
+    times, xy, yaws = [], [], []
+    for i, pose in enumerate(raw):
+        pose = mapping(pose, f"ml.path[{i}]", where, ("t", "xy", "yaw"))
+        for key in ("t", "xy"):
+            if key not in pose:
+                raise ReplayLogError(f"{where}: ml.path[{i}] lacks {key!r}")
+        t = number(pose["t"], f"ml.path[{i}].t", where, lo=0.0)
+        if times and t < times[-1]:
+            raise ReplayLogError(f"{where}: ml.path[{i}].t must not decrease, got {t!r} after {times[-1]!r}")
+        times.append(t)
+        xy.append(vector(pose["xy"], 2, f"ml.path[{i}].xy", where))
+        yaws.append(number(pose["yaw"], f"ml.path[{i}].yaw", where) if "yaw" in pose else None)
+    if any(y is None for y in yaws) and not all(y is None for y in yaws):
+        raise ReplayLogError(f"{where}: ml.path: give yaw for every pose or for none")
+    yaw = None if yaws[0] is None else np.array(yaws, dtype=np.float64)
+    return path_from_xy(np.array(times), np.array(xy), yaw)
+
+
 __all__ = [
     "DEFAULT_FRONT_OVERHANG_M",
+    "PlannedPath",
+    "parse_ml_path",
+    "path_from_xy",
     "LANE_ROLES",
     "ReplayFrame",
     "ReplayHeader",

@@ -8,9 +8,13 @@ Per frame, with the public :class:`~synsimplex.safety.SafetyLayer` API:
 * the ML obstacles and lanes (ego frame) are shifted by the sensor's position in the ego frame;
 * the ego is at the origin with the frame's speed (or ``--speed``); the front overhang is
   ``vehicle.front_m − sensor_to_ego.xyz[0]``;
-* the ML layer is taken to **keep driving** (throttle 0.3, no brake, straight path at its speed):
-  the decision is what the safety layer would have demanded (``none`` / ``throttle_release`` /
-  ``brake``). Every frame carries a new sweep, so stored obstacles are never moved by odometry.
+* the ML layer is taken to **keep driving** (throttle 0.3, no brake, at its speed) along its
+  logged planned path (``ml.path`` / the Trajectory topic: the path of the sensor, which is the
+  layer's reference point, :func:`plan_path_xy`), a straight path where none is logged: the
+  decision is what the safety layer would have demanded (``none`` / ``throttle_release`` /
+  ``brake``). The plan is the action Ver checks (``ss``: the ego's body swept along it; ``ss-m2s``:
+  zone-2/3 obstacles it enters become zone 1; ``ps`` uses no plan). Every frame carries a new
+  sweep, so stored obstacles are never moved by odometry.
 
 ``critical`` lists the verified obstacles ahead of the front bumper within the braking zone
 (adjust(d) − overhang ≤ D_b(v), envelope.py), covered by the ML layer or not: ``covered``
@@ -23,7 +27,7 @@ carries ``warnings``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -31,7 +35,7 @@ import numpy as np
 from synsimplex.lidar.io import PointCloud, drop_warnings
 from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Plan, Proposal, as_polyline
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
+from synsimplex.replay.log import PlannedPath, ReplayFrame, ReplayHeader, ReplayLogError
 from synsimplex.safety import SafetyConfig, SafetyLayer, SafetyStep, TrackedObstacle, is_critical
 from synsimplex.validation import is_finite_real
 
@@ -101,6 +105,8 @@ class FrameResult:
     ml_footprints: tuple[np.ndarray, ...] = ()
     lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
     warnings: tuple[str, ...] = ()
+    control: Control | None = None  # the layer's command (the node maps it onto the bus)
+    proposed: Control | None = None  # the ML command it judged
 
     @property
     def critical(self) -> tuple[ObstacleView, ...]:
@@ -155,8 +161,9 @@ class ReplayRunner:
         self.sensor_xy = np.array(header.sensor_to_ego.xyz[:2], dtype=np.float64)
         self.overhang_m = header.vehicle.front_overhang_m(header.sensor_to_ego)
 
-    def step(self, frame: ReplayFrame) -> FrameResult:
-        """Run the layer on one frame (raises :class:`ReplayLogError` only for a missing speed)."""
+    def step(self, frame: ReplayFrame, control: Control | None = None) -> FrameResult:
+        """Run the layer on one frame (raises :class:`ReplayLogError` only for a missing speed);
+        ``control`` = the ML's command (default: it keeps driving, throttle :data:`ML_THROTTLE`)."""
         v = self.config.speed_override_mps if self.config.speed_override_mps is not None else frame.speed_mps
         if v is None:
             raise ReplayLogError(f"{frame.where}: ego.speed_mps is missing; log it or pass --speed V (m/s)")
@@ -164,9 +171,11 @@ class ReplayRunner:
                        width_m=self.header.vehicle.width_m, front_overhang_m=self.overhang_m)
         cloud = self._aligned(frame.cloud)
         proposal = self._proposal(frame, float(v))
+        if control is not None:
+            proposal = replace(proposal, control=control)
         self.detector.last = None  # set again if the layer's detector runs on this frame
         step = self.layer.step(frame.t_s, cloud, ego, proposal)
-        return self._result(frame, float(v), step)
+        return replace(self._result(frame, float(v), step), control=step.control, proposed=proposal.control)
 
     def _aligned(self, cloud: PointCloud) -> PointCloud:
         xyz = cloud.xyz.astype(np.float64)
@@ -179,11 +188,19 @@ class ReplayRunner:
                      for i, fp in enumerate(frame.ml_footprints or ()))
         return Proposal(
             control=Control(throttle=ML_THROTTLE, brake=0.0, steer=0.0),
-            plan=Plan(target_speed_mps=v, target_lane=0, path=((0.0, 0.0), (max(3.0 * v, 1.0), 0.0))),
+            plan=self._plan(frame.path, v),
             detections=dets,
             lanes=self._lanes(frame.lanes),
             ego_speed_mps=v,
         )
+
+    def _plan(self, path: PlannedPath | None, v: float) -> Plan:
+        """The ML plan at speed ``v``: along the logged path, else straight ahead (3 s, ≥ 1 m)."""
+        if path is None:
+            return Plan(target_speed_mps=v, target_lane=0, path=((0.0, 0.0), (max(3.0 * v, 1.0), 0.0)))
+        xy = plan_path_xy(path, self.sensor_xy)
+        return Plan(target_speed_mps=v, target_lane=0, path=tuple(map(tuple, xy.tolist())),
+                    horizon_s=float(path.times_s[-1]) if len(path.times_s) else 3.0)
 
     def _lanes(self, lanes: dict[str, tuple[np.ndarray, np.ndarray]] | None) -> LaneEstimate | None:
         """Left-to-right boundaries: [left lane's left], ego left, ego right, [right lane's right]
@@ -253,6 +270,16 @@ class ReplayRunner:
         return ri.xyz[valid].astype(np.float32), cls
 
 
+def plan_path_xy(path: PlannedPath, sensor_xy: np.ndarray) -> np.ndarray:
+    """The sensor's path (N, 2) in the layer's frame (ego-aligned axes, origin at the sensor now)
+    from the ego origin's poses: p_i + R(yaw_i)·s − s, s = the sensor's position in the ego frame
+    (m). A turning ego carries its sensor around with it; the layer sweeps its body from there."""
+    x, y, yaw = path.poses[:, 0], path.poses[:, 1], path.poses[:, 2]
+    c, s = np.cos(yaw), np.sin(yaw)
+    sx, sy = float(sensor_xy[0]), float(sensor_xy[1])
+    return np.column_stack([x + c * sx - s * sy - sx, y + s * sx + c * sy - sy])
+
+
 def summarize(results: list[FrameResult]) -> dict[str, Any]:
     """The contract's ``summary`` (counts per decision) + ``first_brake_t`` (additive)."""
     counts = {d: sum(1 for r in results if r.decision == d) for d in DECISIONS}
@@ -260,4 +287,5 @@ def summarize(results: list[FrameResult]) -> dict[str, Any]:
     return {"frames": len(results), **counts, "first_brake_t": brakes[0] if brakes else None}
 
 
-__all__ = ["DECISIONS", "FrameResult", "ObstacleView", "REPLAY_ARCHITECTURES", "ReplayConfig", "ReplayRunner", "summarize"]
+__all__ = ["DECISIONS", "FrameResult", "ObstacleView", "REPLAY_ARCHITECTURES", "ReplayConfig", "ReplayRunner", "plan_path_xy",
+           "summarize"]
