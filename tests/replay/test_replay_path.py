@@ -105,3 +105,46 @@ def test_bad_paths_exit_2_naming_the_field(pole_log, capsys, bad, field):
     assert main(["replay", str(log), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "line 2" in err and field in err
+
+
+def _pole_mcap(path: Path, root: Path, trajectory: list[dict] | None) -> Path:
+    """The pole sweep as an MCAP (ROS 2 profile): PointCloud2, Odometry with the ego at
+    (100, 50) heading +y in the map, and Autoware's Trajectory in the map frame."""
+    from synsimplex.lidar.io import read_points
+    from synsimplex.replay.log import path_from_xy
+    from synsimplex.ros2 import convert
+    from synsimplex.ros2.cloud import cloud_message
+    from synsimplex.ros2.record import McapRecorder
+
+    ego = (100.0, 50.0, math.pi / 2)
+    c, s = math.cos(ego[2]), math.sin(ego[2])
+    rec = McapRecorder(path)
+    ns = 1_700_000_000 * 10**9
+    odom = convert.odometry_msg(ns, 15.0)
+    odom.pose.pose = convert.pose_msg(ego[0], ego[1], 0.0, ego[2])
+    rec.write("/odom", "nav_msgs/msg/Odometry", odom, ns)
+    if trajectory is not None:
+        xy = np.array([[ego[0] + c * p["xy"][0] - s * p["xy"][1], ego[1] + s * p["xy"][0] + c * p["xy"][1]] for p in trajectory])
+        plan = path_from_xy(np.array([p["t"] for p in trajectory]), xy, np.array([p["yaw"] + ego[2] for p in trajectory]))
+        rec.write("/planning/scenario_planning/trajectory", "autoware_planning_msgs/msg/Trajectory",
+                  convert.trajectory_msg(ns, plan, 15.0, "map"), ns)
+    rec.write("/points", "sensor_msgs/msg/PointCloud2", cloud_message(read_points(root / "pole.npy"), ns // 10**9, 0), ns)
+    rec.close()
+    return path
+
+
+@pytest.mark.parametrize("trajectory, expected", [(None, "brake"), ("turn", "none"), ("wide", "brake")])
+def test_mcap_trajectory_in_the_map_frame(pole_log, trajectory, expected):
+    from synsimplex.replay.mcap_log import McapLog
+
+    root = pole_log(None, "x.jsonl").parent
+    path = {None: None, "turn": arc(12.0, 40.0, 15.0), "wide": arc(300.0, 40.0, 15.0)}[trajectory]
+    log = _pole_mcap(root / f"pole-{trajectory}.mcap", root, path)
+    header = JsonlLog(pole_log(None, "h.jsonl")).header
+    reader = McapLog(log, header)
+    (frame,) = list(reader)
+    assert (frame.path is None) == (trajectory is None)
+    if path is not None:  # back in the ego frame: the logged poses
+        assert np.allclose(frame.path.poses[:, :2], [p["xy"] for p in path], atol=1e-9)
+    runner = ReplayRunner(header, ReplayConfig(architecture="ss"))
+    assert runner.step(frame).decision == expected

@@ -151,7 +151,7 @@ def test_map_frame_trajectory_is_moved_into_the_ego_frame():
     ego = (100.0, 50.0, math.pi / 2)  # the ego in the map, heading +y
     xy = np.array([[100.0, 50.0], [100.0, 60.0]])  # 10 m ahead of it, in map coordinates
     msg = convert.trajectory_msg(0, path_from_xy(np.array([0.0, 1.0]), xy, np.array([math.pi / 2] * 2)), 5.0, "map")
-    path = convert.trajectory_path(msg, convert.to_ego(ego), "t")
+    path = convert.trajectory_path(msg, ("map", ego), "t")
     assert np.allclose(path.poses, [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]], atol=1e-9)
 
 

@@ -28,6 +28,7 @@ from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
 from synsimplex.replay.pointcloud2 import (  # noqa: F401  (MATCH_TOLERANCE_S, pointcloud2_to_cloud: re-exported)
     MATCH_TOLERANCE_S, ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, pointcloud2_to_cloud, speed_of,
 )
+from synsimplex.replay.pointcloud2 import TRAJECTORY, TRAJECTORY_TOPIC, pose_of, trajectory_of  # issue 22: the planned path
 
 
 def mcap_files(path: Path) -> list[Path]:
@@ -87,6 +88,8 @@ class McapLog:
                                      "(message encoding json, or std_msgs/String holding the JSON text)")
         self._n_frames = topics[self.points_topic][2]
         self.ring_order = ring_order
+        # the planned path (issue 22; additive): Autoware's Trajectory topic, when logged
+        self.path_topic = TRAJECTORY_TOPIC if topics.get(TRAJECTORY_TOPIC, ("",))[0] in TRAJECTORY else None
 
     def count_frames(self) -> int:
         """PointCloud2 messages on the points topic (from the MCAP summary)."""
@@ -109,9 +112,10 @@ class McapLog:
                 elif kind == "string":
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
                         out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}")))
-                else:
+                else:  # "odom": the speed; "pose", "trajectory": the planned path's (issue 22)
+                    decode = {"odom": speed_of, "pose": pose_of, "trajectory": trajectory_of}[kind]
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
-                        out.append((message.log_time, speed_of(msg, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, decode(msg, f"{f.name} message {k} on {topic}")))
         out.sort(key=lambda p: p[0])
         return [p[0] for p in out], [p[1] for p in out]
 
@@ -129,8 +133,10 @@ class McapLog:
                     k += 1
 
     def __iter__(self) -> Iterator[ReplayFrame]:
+        paths = self._side_channel(self.path_topic, "trajectory")
+        poses = self._side_channel(self.odom_topic, "pose") if paths[0] else ([], [])
         return frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
-                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order)
+                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order, paths, poses)
 
 
 __all__ = ["MATCH_TOLERANCE_S", "ML_TOPIC", "McapLog", "mcap_files", "pointcloud2_to_cloud"]

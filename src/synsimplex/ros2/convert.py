@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from synsimplex.mission.types import Control
-from synsimplex.replay.log import PlannedPath, ReplayLogError, box_footprint, parse_ml, parse_ml_path, path_from_xy
+from synsimplex.replay.log import PlannedPath, ReplayLogError, box_footprint, parse_ml, parse_ml_path
+from synsimplex.replay.pointcloud2 import frame_path, trajectory_of, yaw_of
 from synsimplex.ros2.idl import idl_type
 
 Pose2 = tuple[float, float, float]  # x m, y m, yaw rad
@@ -36,11 +37,6 @@ def time_msg(ns: int) -> Any:
 
 def header(ns: int, frame_id: str) -> Any:
     return idl_type("std_msgs/msg/Header")(stamp=time_msg(ns), frame_id=frame_id)
-
-
-def yaw_of(q: Any) -> float:
-    """Heading (rad) of a quaternion (rotation about z)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 def quaternion(yaw: float) -> Any:
@@ -71,15 +67,12 @@ def to_ego(ego_pose: Pose2) -> Any:
         d = np.asarray(xy, dtype=np.float64) - (x0, y0)
         return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
 
-    apply.yaw = h  # type: ignore[attr-defined]
     return apply
 
 
-def _identity(xy: np.ndarray) -> np.ndarray:
+def identity(xy: np.ndarray) -> np.ndarray:
+    """The transform of ego-frame messages."""
     return np.asarray(xy, dtype=np.float64)
-
-
-_identity.yaw = 0.0  # type: ignore[attr-defined]
 
 
 def object_footprint(pose: Any, shape: Any, transform: Any, where: str) -> np.ndarray:
@@ -114,17 +107,10 @@ def objects_footprints(msg: Any, transform: Any, where: str) -> tuple[np.ndarray
     return tuple(out)
 
 
-def trajectory_path(msg: Any, transform: Any, where: str) -> PlannedPath | None:
-    """A Trajectory's poses (ego origin, ego frame) with their ``time_from_start``; None if < 2 points."""
-    pts = msg.points
-    if len(pts) < 2:
-        return None
-    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in pts], dtype=np.float64)
-    yaw = np.array([yaw_of(p.pose.orientation) for p in pts]) - transform.yaw
-    t = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in pts])
-    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(yaw)) and np.all(np.diff(t) >= 0)):
-        raise ReplayLogError(f"{where}: Trajectory has non-finite poses or decreasing time_from_start")
-    return path_from_xy(t - t[0], transform(xy), yaw)
+def trajectory_path(msg: Any, odom_pose: tuple[str, Pose2] | None, where: str) -> PlannedPath | None:
+    """A Trajectory in the ego frame (replay's rule, :func:`~synsimplex.replay.pointcloud2.frame_path`):
+    as is in ``base_link``, moved with the odometry pose ``(frame_id, pose)`` when in its frame."""
+    return frame_path(trajectory_of(msg, where), odom_pose, where)
 
 
 def ml_json(text: str, where: str) -> tuple[Any, Any, PlannedPath | None, int | None]:

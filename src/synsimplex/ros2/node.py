@@ -215,7 +215,7 @@ class SafetyNode:
         def transform(msg: Any) -> Any:
             fid = msg.header.frame_id
             if fid == self.params["frames.ego"] or fid == "":
-                return convert._identity
+                return convert.identity
             if fid == odom_frame:
                 return convert.to_ego(pose)
             raise ReplayLogError(f"bad input|{where}: frame_id {fid!r} is neither the ego frame nor the odometry's")
@@ -232,7 +232,8 @@ class SafetyNode:
             lanes, path = ml[1], ml[2]
         traj = self._match("trajectory", p.stamp_ns)
         if traj is not None:
-            path = convert.trajectory_path(traj, transform(traj), f"trajectory on {self.params.topic('trajectory')}") or path
+            where_t = f"trajectory on {self.params.topic('trajectory')}"
+            path = convert.trajectory_path(traj, None if odom_frame is None else (odom_frame, pose), where_t) or path
         ctl = self._match("control_in", p.stamp_ns)
         control, v_ml = None, speed
         if ctl is not None:
