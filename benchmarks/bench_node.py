@@ -10,12 +10,14 @@ object list (empty, or the 69 nuScenes annotations with --boxes), the ML command
 every 0.1 s, each stamped with the wall time of publication, and reads the node's decision
 records. Prints per case p50 / p99 / max of
 
-* ``command``: the node's own age of the frame when its command was ready (now − header.stamp,
-  the quantity its ``max_age.points_s`` check uses),
-* ``delivered``: decision record received here − header.stamp (+ DDS delivery back),
+* ``command``: the node's own age of the frame when its command was out (now − header.stamp, the
+  quantity its ``max_age.points_s`` check uses; queueing behind earlier frames included), over
+  every frame, judged or braked on as stale / late,
+* ``compute``: from taking the frame off the bus to its command (the layer + the node's work),
 
-and how many frames exceeded the declared frame deadline (the layer's, which the node brakes on).
-The node runs with ``max_age.points_s`` raised so that every frame is measured.
+and how many frames the node failed safe on as stale / late (``max_age.points_s`` = the layer's
+frame deadline, as deployed: a frame that misses it is braked on, not judged). ``--max-age S``
+raises it so that every frame is judged (then a node slower than 10 Hz queues: ``command`` grows).
 """
 
 from __future__ import annotations
@@ -71,15 +73,16 @@ def _percentiles(xs: list[float]) -> str:
     return f"p50 {np.percentile(a, 50):7.1f} ms  p99 {np.percentile(a, 99):7.1f} ms  max {a.max():7.1f} ms"
 
 
-def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: Path) -> dict:
+def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: Path, max_age: float | None) -> dict:
     from synsimplex.ros2 import convert
     from synsimplex.ros2.bus import Bus
     from synsimplex.ros2.cloud import cloud_message
     from synsimplex.ros2.params import load_params
 
     params = tmp / "bench.param.yaml"
-    params.write_text("synsimplex_node:\n  ros__parameters:\n    qos: {points_reliable: true}\n"
-                      "    max_age: {points_s: 1000.0}\n    sync: {wait_s: 1.0}\n")
+    age = "" if max_age is None else f"    max_age: {{points_s: {max_age}}}\n"
+    params.write_text("synsimplex_node:\n  ros__parameters:\n    qos: {points_reliable: true}\n" + age
+                      + "    sync: {wait_s: 1.0}\n")
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     hog_p = None
     if hog:
@@ -132,9 +135,10 @@ def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: P
     spec = get_sensor(CASES[case][1])
     deadline = SafetyConfig().deadline_s(spec)
     command = [d["age_s"] for _t, d in recs if "age_s" in d]
-    delivered = [(t - d["stamp_ns"]) / 1e9 for t, d in recs]
-    return {"case": case, "hog": hog, "frames": len(recs), "command": command, "delivered": delivered,
-            "deadline_s": deadline, "over": sum(1 for a in command if a > deadline)}
+    compute = [d["compute_s"] for _t, d in recs if "compute_s" in d]
+    failed = sum(1 for _t, d in recs if d["fault"] in ("points stale", "points late"))
+    return {"case": case, "hog": hog, "frames": len(recs), "command": command, "compute": compute,
+            "deadline_s": deadline, "failed_safe": failed}
 
 
 def main() -> int:
@@ -143,6 +147,7 @@ def main() -> int:
     ap.add_argument("--boxes", action="store_true", help="the 69 nuScenes annotations as ML objects")
     ap.add_argument("--cases", default="nuscenes,hdl64")
     ap.add_argument("--no-hog", action="store_true", help="only the quiet runs")
+    ap.add_argument("--max-age", type=float, help="the node's max_age.points_s, s (default: the frame deadline)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -151,11 +156,11 @@ def main() -> int:
         domain = 200 + os.getpid() % 30
         for case in args.cases.split(","):
             for hog in (False,) if args.no_hog else (False, True):
-                res = run_case(case, hog, args.frames, args.boxes, domain, tmp)
+                res = run_case(case, hog, args.frames, args.boxes, domain, tmp, args.max_age)
                 domain += 1
-                print(f"{case:9s} {'hog  ' if hog else 'quiet'} {res['frames']:4d} frames  command {_percentiles(res['command'])}"
-                      f"  | delivered {_percentiles(res['delivered'])}  | over the {res['deadline_s']:.2f} s frame deadline: "
-                      f"{res['over']}", flush=True)
+                print(f"{case:9s} {'hog  ' if hog else 'quiet'} {res['frames']:4d} frames | command "
+                      f"{_percentiles(res['command'])} | compute (judged) {_percentiles(res['compute'])} | failed safe as "
+                      f"stale/late (> {res['deadline_s']:.2f} s): {res['failed_safe']}", flush=True)
     return 0
 
 

@@ -162,20 +162,24 @@ class SafetyNode:
 
     # -- frames ------------------------------------------------------------------------------
 
-    def spin_once(self) -> None:
+    def spin_once(self) -> bool:
+        """Take what arrived, process the oldest ready frame (one per call, so that a stop
+        request is seen between frames), run the watchdog; True if a frame was processed."""
         self.drain()
         now = self.clock()
         self.pending.sort(key=lambda p: p.stamp_ns)
-        while self.pending and self._ready(self.pending[0], now):
+        done = False
+        if self.pending and self._ready(self.pending[0], now):
             p = self.pending.pop(0)
             try:
                 self.process(p)
             except Exception as exc:  # the node never raises at run time: it fails safe and says why
                 self.fail_safe("internal error", f"node error on a frame ({type(exc).__name__}: {exc}): emergency brake",
                                "frame", p.stamp_ns)
-            self.drain()
+            done = True
             now = self.clock()
         self.watchdog(now)
+        return done
 
     def process(self, p: Pending) -> None:
         """One frame: checks, the layer step, the outputs."""
@@ -183,7 +187,8 @@ class SafetyNode:
         age = p.arrival_s - p.stamp_ns / 1e9
         if age > self.max_age_s:
             return self.fail_safe("points stale", f"LiDAR frame {age:.3f} s old on arrival (> {self.max_age_s:g} s) "
-                                  f"on {self.params.topic('points')}: emergency brake", "frame", p.stamp_ns)
+                                  f"on {self.params.topic('points')}: emergency brake", "frame", p.stamp_ns,
+                                  self.clock() - p.stamp_ns / 1e9)
         try:
             frame, control, v_ml = self._frame(p, where)
         except ReplayLogError as exc:
@@ -194,8 +199,8 @@ class SafetyNode:
         age_done = self.clock() - p.stamp_ns / 1e9
         if age_done > self.max_age_s:
             return self.fail_safe("points late", f"command ready {age_done:.3f} s after the frame's stamp "
-                                  f"(> {self.max_age_s:g} s): emergency brake", "frame", p.stamp_ns)
-        self._publish_result(p, frame, result, v_ml, age_done)
+                                  f"(> {self.max_age_s:g} s): emergency brake", "frame", p.stamp_ns, age_done)
+        self._publish_result(p, frame, result, v_ml, age_done, self.clock() - p.arrival_s)
 
     def _frame(self, p: Pending, where: str) -> tuple[ReplayFrame, Control | None, float]:
         missing = [n for n in SIDE_CHANNELS if self.params.required(n) and self._match(n, p.stamp_ns) is None]
@@ -261,14 +266,15 @@ class SafetyNode:
         doc = {**doc, "source": source, "stamp_ns": stamp_ns, "frame_index": self.frames_done}
         self._publish("decision", convert.string_msg(json.dumps(doc)))
 
-    def _publish_result(self, p: Pending, frame: ReplayFrame, result: FrameResult, v_ml: float, age_s: float) -> None:
+    def _publish_result(self, p: Pending, frame: ReplayFrame, result: FrameResult, v_ml: float, age_s: float,
+                        compute_s: float) -> None:
         ctl = self._match("control_in", p.stamp_ns)
         if ctl is not None and result.control == result.proposed:
             cmd = ctl  # the layer let the ML's command through: forward it as sent
         else:
             cmd = self._command(result.control or EMERGENCY_BRAKE, v_ml)
         self._publish("control_out", cmd)
-        self._record({**result.to_dict(), "age_s": round(age_s, 4)}, "frame", p.stamp_ns)
+        self._record({**result.to_dict(), "age_s": round(age_s, 4), "compute_s": round(compute_s, 4)}, "frame", p.stamp_ns)
         self._publish("markers", obstacle_markers(p.stamp_ns, result, self.runner.sensor_xy, self.params["frames.ego"]))
         self.last_frame = FrameStatus(result.fault, result.reason, result.warnings, age_s, self.max_age_s, result.speed_mps,
                                       None if result.speed_cap_mps == float("inf") else result.speed_cap_mps,
@@ -279,12 +285,15 @@ class SafetyNode:
         self._diag_at = now
         self._publish("diagnostics", diagnostic_array(time.time_ns(), self.monitor, now, self.last_frame))
 
-    def fail_safe(self, fault: str, reason: str, source: str, stamp_ns: int | None) -> None:
-        """The brake command (−a_brake, velocity 0) and a decision record naming the fault."""
+    def fail_safe(self, fault: str, reason: str, source: str, stamp_ns: int | None, age_s: float | None = None) -> None:
+        """The brake command (−a_brake, velocity 0) and a decision record naming the fault
+        (``age_s``: the frame's age at this command, when it is a frame's)."""
         self._publish("control_out", self._command(EMERGENCY_BRAKE, 0.0))
         t = None if stamp_ns is None or self.first_stamp_ns is None else (stamp_ns - self.first_stamp_ns) / 1e9
-        self._record({"t": t, "decision": "brake", "obstacles": 0, "critical": [], "fault": fault, "reason": reason},
-                     source, stamp_ns)
+        doc = {"t": t, "decision": "brake", "obstacles": 0, "critical": [], "fault": fault, "reason": reason}
+        if age_s is not None:
+            doc["age_s"] = round(age_s, 4)
+        self._record(doc, source, stamp_ns)
         self._diagnostics(self.clock())
 
     def watchdog(self, now: float) -> None:
@@ -314,8 +323,8 @@ class SafetyNode:
         for c in conds:
             ws.attach(c)
         while not stop.is_set():
-            self.spin_once()
-            ws.wait(int(min(self.period_s, 0.05) * 1e9) if not self.pending else 5_000_000)
+            if not self.spin_once():  # nothing to process: sleep until a message or the next watchdog tick
+                ws.wait(int(min(self.period_s, 0.05) * 1e9) if not self.pending else 5_000_000)
 
     def shutdown(self) -> None:
         """A last brake command, then leave the bus."""
