@@ -187,3 +187,28 @@ def test_bad_domain_id_exits_2(monkeypatch, capsys):
     monkeypatch.setenv("ROS_DOMAIN_ID", "999")
     assert main(["node", "--sensor", "hdl32"]) == 2
     assert "ROS_DOMAIN_ID" in capsys.readouterr().err
+
+
+def test_recording_replays_to_the_same_decisions(sweep, tmp_path):
+    """--record: the node's inputs and outputs as MCAP (ROS 2 profile); `replay` on it gives the
+    node's decisions; its outputs are there for Foxglove."""
+    from mcap.reader import make_reader
+
+    from synsimplex.replay.mcap_log import McapLog
+    from synsimplex.replay.runner import ReplayConfig, ReplayRunner
+
+    out = tmp_path / "run.mcap"
+    node, bus, clock = _node(sweep, record=str(out))
+    for _ in range(3):
+        _feed(node, bus, clock, sweep)
+        node.spin_once()
+        clock.t += 0.1
+    node.shutdown()
+    decided = [r["decision"] for r in _records(bus, node) if r["source"] == "frame"]
+    header = node.runner.header
+    reader = McapLog(out, header, points_topic=node.params.topic("points"), odom_topic=node.params.topic("odom"))
+    runner = ReplayRunner(header, ReplayConfig())
+    assert [runner.step(f).decision for f in reader] == decided == ["none"] * 3
+    with out.open("rb") as fh:
+        topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
+    assert {node.params.topic(n) for n in ("control_out", "decision", "markers", "diagnostics", "objects")} <= topics
