@@ -13,10 +13,12 @@ records. Prints per case p50 / p99 / max of
 * ``command``: the node's own age of the frame when its command was out (now − header.stamp, the
   quantity its ``max_age.points_s`` check uses; queueing behind earlier frames included), over
   every frame, judged or braked on as stale / late,
-* ``compute``: from taking the frame off the bus to its command (the layer + the node's work),
+* ``compute``: from taking the frame off the bus to its command (the layer + the node's work), for
+  the frames that went through the layer (judged, or braked on as late),
 
-and how many frames the node failed safe on as stale / late (``max_age.points_s`` = the layer's
-frame deadline, as deployed: a frame that misses it is braked on, not judged). ``--max-age S``
+and how many frames the node failed safe on as stale / late (``max_age.points_s`` = τ's frame age +
+detection deadline, as deployed: a frame that misses it is braked on, not judged;
+``--detection-deadline S`` declares a longer detector deadline, which the node's default follows). ``--max-age S``
 raises it so that every frame is judged (then a node slower than 10 Hz queues: ``command`` grows).
 """
 
@@ -73,7 +75,8 @@ def _percentiles(xs: list[float]) -> str:
     return f"p50 {np.percentile(a, 50):7.1f} ms  p99 {np.percentile(a, 99):7.1f} ms  max {a.max():7.1f} ms"
 
 
-def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: Path, max_age: float | None) -> dict:
+def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: Path, max_age: float | None,
+             detection_deadline: float | None = None) -> dict:
     from synsimplex.ros2 import convert
     from synsimplex.ros2.bus import Bus
     from synsimplex.ros2.cloud import cloud_message
@@ -81,6 +84,8 @@ def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: P
 
     params = tmp / "bench.param.yaml"
     age = "" if max_age is None else f"    max_age: {{points_s: {max_age}}}\n"
+    if detection_deadline is not None:
+        age += f"    layer: {{detection_deadline_s: {detection_deadline}}}\n"
     params.write_text("synsimplex_node:\n  ros__parameters:\n    qos: {points_reliable: true}\n" + age
                       + "    sync: {wait_s: 1.0}\n")
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
@@ -88,12 +93,13 @@ def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: P
     if hog:
         hog_p = subprocess.Popen([sys.executable, "-c", "while True: pass"])
         os.sched_setaffinity(hog_p.pid, {max(os.sched_getaffinity(0))})
+    log = tmp / f"node-{case}-{hog}.log"
     node = subprocess.Popen([sys.executable, "-m", "synsimplex", "node", *CASES[case], "--params", str(params)],
-                            stderr=subprocess.PIPE, text=True, env=env)
+                            stderr=log.open("w"), env=env)
     try:
-        for line in node.stderr:
-            if "node ready" in line:
-                break
+        end = time.monotonic() + 300
+        while "node ready" not in log.read_text() and time.monotonic() < end and node.poll() is None:
+            time.sleep(0.2)
         os.environ["ROS_DOMAIN_ID"] = str(domain)
         bus = Bus()
         p = load_params(None)
@@ -125,6 +131,8 @@ def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: P
     finally:
         node.terminate()
         node.wait(timeout=60)
+        if os.environ.get("BENCH_NODE_LOG"):
+            print(log.read_text()[-3000:], file=sys.stderr)
         if hog_p is not None:
             hog_p.kill()
             hog_p.wait()
@@ -133,7 +141,9 @@ def run_case(case: str, hog: bool, frames: int, boxes: bool, domain: int, tmp: P
     from synsimplex.safety import SafetyConfig
 
     spec = get_sensor(CASES[case][1])
-    deadline = SafetyConfig().deadline_s(spec)
+    cfg = SafetyConfig() if detection_deadline is None else SafetyConfig(detection_deadline_s=detection_deadline)
+    terms = cfg.latency_terms(spec)
+    deadline = max_age if max_age is not None else terms["frame_age_s"] + terms["detection_deadline_s"]
     command = [d["age_s"] for _t, d in recs if "age_s" in d]
     compute = [d["compute_s"] for _t, d in recs if "compute_s" in d]
     failed = sum(1 for _t, d in recs if d["fault"] in ("points stale", "points late"))
@@ -147,7 +157,8 @@ def main() -> int:
     ap.add_argument("--boxes", action="store_true", help="the 69 nuScenes annotations as ML objects")
     ap.add_argument("--cases", default="nuscenes,hdl64")
     ap.add_argument("--no-hog", action="store_true", help="only the quiet runs")
-    ap.add_argument("--max-age", type=float, help="the node's max_age.points_s, s (default: the frame deadline)")
+    ap.add_argument("--max-age", type=float, help="the node's max_age.points_s, s (default: τ's frame age + detection deadline)")
+    ap.add_argument("--detection-deadline", type=float, help="the node's layer.detection_deadline_s, s (default SafetyConfig's)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -156,10 +167,10 @@ def main() -> int:
         domain = 200 + os.getpid() % 30
         for case in args.cases.split(","):
             for hog in (False,) if args.no_hog else (False, True):
-                res = run_case(case, hog, args.frames, args.boxes, domain, tmp, args.max_age)
+                res = run_case(case, hog, args.frames, args.boxes, domain, tmp, args.max_age, args.detection_deadline)
                 domain += 1
                 print(f"{case:9s} {'hog  ' if hog else 'quiet'} {res['frames']:4d} frames | command "
-                      f"{_percentiles(res['command'])} | compute (judged) {_percentiles(res['compute'])} | failed safe as "
+                      f"{_percentiles(res['command'])} | compute {_percentiles(res['compute'])} | failed safe as "
                       f"stale/late (> {res['deadline_s']:.2f} s): {res['failed_safe']}", flush=True)
     return 0
 

@@ -212,3 +212,21 @@ def test_recording_replays_to_the_same_decisions(sweep, tmp_path):
     with out.open("rb") as fh:
         topics = {c.topic for c in make_reader(fh).get_summary().channels.values()}
     assert {node.params.topic(n) for n in ("control_out", "decision", "markers", "diagnostics", "objects")} <= topics
+
+
+def test_frame_age_limit_is_the_latency_chains_budget(sweep):
+    """One source: the node's default max age is τ's frame age + detection deadline; declaring a
+    longer detector deadline moves both (a longer τ: the braking zone grows); a max age above
+    the budget is reported as not covered."""
+    node, _bus, _clock = _node(sweep)
+    terms = node.runner.layer.config.latency_terms(node.runner.header.spec)
+    assert node.max_age_s == pytest.approx(terms["frame_age_s"] + terms["detection_deadline_s"])
+    slow, _b, _c = _node(sweep, **{"layer.detection_deadline_s": 0.3})
+    assert slow.max_age_s == pytest.approx(terms["frame_age_s"] + 0.3)
+    assert slow.runner.layer.latency_s == pytest.approx(node.runner.layer.latency_s + 0.3 - terms["detection_deadline_s"])
+    loose, bus, clock = _node(sweep, **{"max_age.points_s": 5.0})
+    _feed(loose, bus, clock, sweep)
+    loose.spin_once()
+    status = {s.name: s for s in bus.writers[loose.params.topic("diagnostics")].sent[-1][1].status}
+    assert status["synsimplex: detection deadline"].level == 1
+    assert "not covered" in status["synsimplex: detection deadline"].message

@@ -47,10 +47,12 @@ DECISIONS = ("none", "throttle_release", "brake")
 @dataclass(frozen=True)
 class ReplayConfig:
     """Replay options: the safety architecture, and an optional what-if speed (m/s) replacing
-    every frame's ego speed."""
+    every frame's ego speed; ``detection_deadline_s`` (s) replaces SafetyConfig's declared
+    detector deadline (a term of τ: the live node's frame-age budget, docs/ros2.md)."""
 
     architecture: str = "ps"
     speed_override_mps: float | None = None
+    detection_deadline_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.architecture not in REPLAY_ARCHITECTURES:
@@ -152,7 +154,9 @@ class ReplayRunner:
         occlusion = header.vehicle.self_occlusion(header.sensor_to_ego, header.spec.mount_height_m)
         self.layer = SafetyLayer(
             header.spec,
-            SafetyConfig.for_architecture(self.config.architecture, health_self_occlusion_m=occlusion),
+            SafetyConfig.for_architecture(self.config.architecture, health_self_occlusion_m=occlusion,
+                                          **({} if self.config.detection_deadline_s is None
+                                             else {"detection_deadline_s": self.config.detection_deadline_s})),
             detector=self.detector,
             # offline: this machine's detection time says nothing about the vehicle's computer, so
             # the stale-frame check is off (the latency chain still budgets the declared deadline)

@@ -5,7 +5,8 @@ check, OK / WARN / ERROR with key/values, hardware_id ``synsimplex``:
 * ``synsimplex: sensor health`` — the layer's fail-safe on the last frame (``fault``: LiDAR
   health, detector error, no proposal …) and its projection warnings.
 * ``synsimplex: detection deadline`` — the last frame's age (now − header.stamp) when its command
-  was ready, against ``max_age.points_s``.
+  was ready, against ``max_age.points_s``; WARN when that limit exceeds the latency chain's budget
+  (τ's frame age + detection deadline): then the braking zone does not cover the frame's age.
 * ``synsimplex: validity domain`` — the ego speed against the speed cap v_max_safe (above it the
   detection guarantee does not hold: WARN, the layer caps the speed).
 """
@@ -35,6 +36,7 @@ class FrameStatus:
     speed_mps: float | None = None
     speed_cap_mps: float | None = None
     speed_capped: bool = False
+    age_budget_s: float = float("inf")
 
 
 def _status(level: int, name: str, message: str, values: dict[str, Any]) -> Any:
@@ -69,10 +71,13 @@ def frame_statuses(frame: FrameStatus | None) -> list[Any]:
               if frame.fault else _status(WARN if frame.warnings else OK, "sensor health",
                                           "; ".join(frame.warnings) or "ok", {"warnings": len(frame.warnings)}))
     late = frame.age_s is not None and frame.age_s > frame.max_age_s
-    deadline = _status(ERROR if late else OK, "detection deadline",
-                       f"frame age {frame.age_s:.3f} s {'>' if late else '<='} {frame.max_age_s:g} s"
-                       if frame.age_s is not None else "no age", {"age_s": "" if frame.age_s is None else f"{frame.age_s:.4f}",
-                                                                   "max_age_s": f"{frame.max_age_s:g}"})
+    over_budget = frame.max_age_s > frame.age_budget_s
+    text = f"frame age {frame.age_s:.3f} s {'>' if late else '<='} {frame.max_age_s:g} s" if frame.age_s is not None else "no age"
+    if over_budget:
+        text += f"; max_age.points_s above the latency chain's {frame.age_budget_s:g} s: not covered by the braking zone"
+    deadline = _status(ERROR if late else WARN if over_budget else OK, "detection deadline", text,
+                       {"age_s": "" if frame.age_s is None else f"{frame.age_s:.4f}", "max_age_s": f"{frame.max_age_s:g}",
+                        "budget_s": f"{frame.age_budget_s:g}"})
     cap = frame.speed_cap_mps
     over = frame.speed_capped or (cap is not None and frame.speed_mps is not None and frame.speed_mps > cap)
     domain = _status(WARN if over else OK, "validity domain",

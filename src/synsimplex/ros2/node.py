@@ -58,11 +58,15 @@ class SafetyNode:
                  log: Callable[[str], None] | None = None) -> None:
         self.params, self.bus, self.clock, self.ring_order = params, bus, clock, ring_order
         self.log = log or (lambda m: print(m, file=sys.stderr))
-        self.runner = ReplayRunner(header, ReplayConfig(architecture=architecture))
+        self.runner = ReplayRunner(header, ReplayConfig(architecture=architecture,
+                                                        detection_deadline_s=params["layer.detection_deadline_s"]))
         layer = self.runner.layer
         self.a_brake = float(layer.config.a_brake_mps2)  # the deceleration the braking zone assumes
         self.frame_deadline_s = float(layer.deadline_s)
-        self.max_age_s = params["max_age.points_s"] or self.frame_deadline_s
+        terms = layer.config.latency_terms(header.spec)
+        # the stamp-to-command time τ budgets (one source: the layer's latency terms)
+        self.age_budget_s = float(terms["frame_age_s"] + terms["detection_deadline_s"])
+        self.max_age_s = params["max_age.points_s"] or self.age_budget_s
         self.period_s = params["control_period_s"]
         types = {n: ty for n, _t, ty in (*INPUTS, *OUTPUTS)}
         self.types = types
@@ -199,7 +203,8 @@ class SafetyNode:
         age_done = self.clock() - p.stamp_ns / 1e9
         if age_done > self.max_age_s:
             return self.fail_safe("points late", f"command ready {age_done:.3f} s after the frame's stamp "
-                                  f"(> {self.max_age_s:g} s): emergency brake", "frame", p.stamp_ns, age_done)
+                                  f"(> {self.max_age_s:g} s): emergency brake", "frame", p.stamp_ns, age_done,
+                                  self.clock() - p.arrival_s)
         self._publish_result(p, frame, result, v_ml, age_done, self.clock() - p.arrival_s)
 
     def _frame(self, p: Pending, where: str) -> tuple[ReplayFrame, Control | None, float]:
@@ -278,21 +283,24 @@ class SafetyNode:
         self._publish("markers", obstacle_markers(p.stamp_ns, result, self.runner.sensor_xy, self.params["frames.ego"]))
         self.last_frame = FrameStatus(result.fault, result.reason, result.warnings, age_s, self.max_age_s, result.speed_mps,
                                       None if result.speed_cap_mps == float("inf") else result.speed_cap_mps,
-                                      result.speed_capped)
+                                      result.speed_capped, self.age_budget_s)
         self._diagnostics(self.clock())
 
     def _diagnostics(self, now: float) -> None:
         self._diag_at = now
         self._publish("diagnostics", diagnostic_array(time.time_ns(), self.monitor, now, self.last_frame))
 
-    def fail_safe(self, fault: str, reason: str, source: str, stamp_ns: int | None, age_s: float | None = None) -> None:
+    def fail_safe(self, fault: str, reason: str, source: str, stamp_ns: int | None, age_s: float | None = None,
+                  compute_s: float | None = None) -> None:
         """The brake command (−a_brake, velocity 0) and a decision record naming the fault
-        (``age_s``: the frame's age at this command, when it is a frame's)."""
+        (``age_s``: the frame's age at this command; ``compute_s``: its processing, when judged late)."""
         self._publish("control_out", self._command(EMERGENCY_BRAKE, 0.0))
         t = None if stamp_ns is None or self.first_stamp_ns is None else (stamp_ns - self.first_stamp_ns) / 1e9
         doc = {"t": t, "decision": "brake", "obstacles": 0, "critical": [], "fault": fault, "reason": reason}
         if age_s is not None:
             doc["age_s"] = round(age_s, 4)
+        if compute_s is not None:
+            doc["compute_s"] = round(compute_s, 4)
         self._record(doc, source, stamp_ns)
         self._diagnostics(self.clock())
 

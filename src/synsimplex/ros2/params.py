@@ -62,9 +62,13 @@ PARAMETERS: tuple[Param, ...] = (
     Param("timeout.control_in_s", 0.5, "s", "ML control silence before the fail-safe, s"),
     Param("timeout.trajectory_s", 1.0, "s", "planned-path silence (once seen), s; then a straight path"),
     Param("timeout.ml_s", 1.0, "s", "ML JSON silence (once seen), s; then no lanes"),
+    Param("layer.detection_deadline_s", None, "s",
+          "the detector deadline the layer's latency chain tau budgets, s (default SafetyConfig's): raise it to "
+          "the measured stamp-to-command p99 of the vehicle's computer (a longer braking zone, a lower speed cap)"),
     Param("max_age.points_s", None, "s",
           "a LiDAR frame older than this (now - header.stamp) when it arrives or when its command is ready "
-          "fails safe, s (default: the layer's frame deadline)"),
+          "fails safe, s (default: tau's frame age + detection deadline; above that: WARN, the latency chain "
+          "does not hold)"),
     Param("sync.wait_s", 0.1, "s", "how long a frame waits for its side-channel messages (by stamp), s"),
     Param("qos.points_reliable", False, "bool",
           "reliable LiDAR reader (default best effort: matches Autoware's sensor-data publishers and reliable ones)"),
