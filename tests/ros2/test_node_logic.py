@@ -230,3 +230,18 @@ def test_frame_age_limit_is_the_latency_chains_budget(sweep):
     status = {s.name: s for s in bus.writers[loose.params.topic("diagnostics")].sent[-1][1].status}
     assert status["synsimplex: detection deadline"].level == 1
     assert "not covered" in status["synsimplex: detection deadline"].message
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["play", "no-such-log.jsonl"], "no-such-log.jsonl"),
+    (["play", "x.jsonl", "--rate", "0"], "--rate"),
+    (["play", "x.jsonl", "--wait", "-1"], "--wait"),
+    (["play", "x.jsonl", "--only", "points,lidar"], "lidar"),
+    (["play", "x.mcap"], "--sensor"),
+])
+def test_play_bad_input_exits_2(capsys, argv, text, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "x.mcap").write_bytes(b"")
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert text in err and err.startswith("error:")
