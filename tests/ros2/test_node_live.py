@@ -154,3 +154,45 @@ def test_killed_lidar_publisher_fails_safe_naming_the_input(tmp_path, dds_env, s
     # the diagnostics say which input: the LiDAR's status is ERROR, naming its topic
     lidar_diag = [s for arr in listener.diagnostics for s in arr.status if s.name == "synsimplex: input points" and s.level == 2]
     assert lidar_diag and "/sensing/lidar/concatenated/pointcloud" in lidar_diag[-1].message
+
+
+def test_node_follows_the_planned_path_like_replay(tmp_path, dds_env):
+    """`--arch ss`, the pole 11.6 m ahead at 15 m/s: the planned path reaches the node as an Autoware
+    Trajectory (published by play from the log's ml.path); turning frames → none, the frame without a
+    path (straight judgement) → brake, as replay says."""
+    from synsimplex.lidar.raycast import Box, simulate
+    from synsimplex.lidar.sensors import get_sensor
+    from synsimplex.replay.jsonl import JsonlLog
+    from tests.replay.test_replay_path import POLE_X_M, SENSOR_XYZ, arc
+
+    spec = get_sensor("hdl64", mount_height_m=SENSOR_XYZ[2])
+    cloud = simulate(spec, [Box((POLE_X_M + 0.15, 0.0, -SENSOR_XYZ[2] + 1.0), (0.3, 0.3, 2.0), 0.0)])
+    np.save(tmp_path / "pole.npy", cloud.xyz.astype(np.float32))
+    header = {"sensor": "hdl64", "sensor_to_ego": {"xyz": SENSOR_XYZ, "yaw_deg": 0.0},
+              "vehicle": {"width_m": 1.8, "front_m": SENSOR_XYZ[0] + 2.4}}
+    turn = arc(12.0, 40.0, 15.0)
+    frames = [{"t": 0.5 * i, "points": "pole.npy", "ego": {"speed_mps": 15.0},
+               "ml": {"obstacles": [], **({"path": turn} if i < 2 else {})}} for i in range(3)]
+    log = tmp_path / "pole.jsonl"
+    log.write_text("\n".join(json.dumps(d) for d in [header, *frames]) + "\n")
+    reader = JsonlLog(log)
+    runner = ReplayRunner(reader.header, ReplayConfig(architecture="ss"))
+    expected = [runner.step(f).to_dict() for f in reader]
+    assert [d["decision"] for d in expected] == ["none", "none", "brake"]
+
+    params = params_file(tmp_path / "node.param.yaml", **LOADED)
+    node_args = ["node", "--arch", "ss", "--sensor", "hdl64", "--sensor-to-ego", *map(str, SENSOR_XYZ), "0",
+                 "--vehicle-width", "1.8", "--vehicle-front", str(SENSOR_XYZ[0] + 2.4), "--params", str(params)]
+    node = player = None
+    listener = Listener()
+    try:
+        node = start(node_args, tmp_path / "node.log")
+        wait_for_text(tmp_path / "node.log", "node ready", node, 300)
+        player = start(["play", str(log), "--wait", "120"], tmp_path / "play.log")
+        assert player.wait(timeout=300) == 0, (tmp_path / "play.log").read_text()
+        listener.wait(lambda: len(listener.records("frame")) >= 3, 300, "3 frame decisions")
+        got = listener.records("frame")
+    finally:
+        kill(player, node)
+        listener.close()
+    assert [_key(d) for d in got] == [_key(d) for d in expected]
