@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -245,3 +247,23 @@ def test_play_bad_input_exits_2(capsys, argv, text, tmp_path, monkeypatch):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert text in err and err.startswith("error:")
+
+
+def test_guard_brakes_while_the_loop_is_busy(sweep):
+    """No command for longer than the frame deadline (the loop stuck in a long frame) → the guard
+    thread's brake every control period; none while commands keep coming."""
+    node, bus, clock = _node(sweep)
+    node._last_command_s = clock.t
+    stop = threading.Event()
+    t = threading.Thread(target=node.guard, args=(stop,), daemon=True)
+    t.start()
+    try:
+        end = time.monotonic() + 30
+        while not node.busy_brakes and time.monotonic() < end:
+            clock.t += 0.01  # the loop published nothing: time passes
+            time.sleep(0.01)
+    finally:
+        stop.set()
+        t.join(timeout=10)
+    assert node.busy_brakes >= 1 and _brakes(bus, node)
+    assert clock.t - 1000.0 > node.frame_deadline_s  # not before the deadline (the injected clock)

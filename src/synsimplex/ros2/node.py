@@ -13,13 +13,16 @@ age now − header.stamp on arrival and when its command is ready (``max_age.poi
 Fail-safe (the guaranteed-deceleration brake, with a decision record whose ``fault`` and
 ``reason`` name the input): a required input silent past its timeout or with a stamp going
 backwards; a frame with no required side-channel message near its stamp; a stale or late frame.
-On stop (SIGINT / SIGTERM) a last brake command, then the node leaves the bus.
+While a frame takes longer than the frame deadline (the loop is busy in the layer), a guard
+thread publishes the brake every control period until the loop commands again. On stop (SIGINT /
+SIGTERM) a last brake command, then the node leaves the bus.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -89,6 +92,9 @@ class SafetyNode:
         self._watch_at = 0.0
         self._last_problems: tuple = ()
         self._diag_at = 0.0
+        self._lock = threading.Lock()  # the guard thread publishes too
+        self._last_command_s = clock()
+        self.busy_brakes = 0
         self.recorder = None
         if params["record"]:
             from synsimplex.ros2.record import McapRecorder
@@ -259,9 +265,20 @@ class SafetyNode:
     # -- outputs -----------------------------------------------------------------------------
 
     def _publish(self, name: str, sample: Any) -> None:
-        self.writers[name].write(sample)
-        if self.recorder is not None:
-            self.recorder.write(self.params.topic(name), self.types[name], sample, time.time_ns())
+        with self._lock:
+            self.writers[name].write(sample)
+            if name == "control_out":
+                self._last_command_s = self.clock()
+            if self.recorder is not None:
+                self.recorder.write(self.params.topic(name), self.types[name], sample, time.time_ns())
+
+    def guard(self, stop: Any) -> None:
+        """The busy-loop guard (a thread): no command for longer than the frame deadline → the
+        brake, every control period, until the loop commands again (counted in ``busy_brakes``)."""
+        while not stop.wait(self.period_s):
+            if self.clock() - self._last_command_s > self.frame_deadline_s:
+                self._publish("control_out", self._command(EMERGENCY_BRAKE, 0.0))
+                self.busy_brakes += 1
 
     def _command(self, control: Control, v_ml: float) -> Any:
         return convert.layer_to_control(control, v_ml, self.last_speed, time.time_ns(), self.params["vehicle.max_accel_mps2"],
@@ -330,9 +347,12 @@ class SafetyNode:
         conds = [ReadCondition(r, SampleState.Any | ViewState.Any | InstanceState.Any) for r in self.readers.values()]
         for c in conds:
             ws.attach(c)
+        guard = threading.Thread(target=self.guard, args=(stop,), name="synsimplex-guard", daemon=True)
+        guard.start()
         while not stop.is_set():
             if not self.spin_once():  # nothing to process: sleep until a message or the next watchdog tick
                 ws.wait(int(min(self.period_s, 0.05) * 1e9) if not self.pending else 5_000_000)
+        guard.join(timeout=5 * self.period_s + 1.0)
 
     def shutdown(self) -> None:
         """A last brake command, then leave the bus."""
