@@ -38,8 +38,9 @@ def add_sensor_options(p: argparse.ArgumentParser, *, required: bool) -> None:
                    help="which beam ring 0 is: bottom_up (Velodyne driver, default) or top_down (Ouster driver)")
 
 
-def header_from_args(args: argparse.Namespace):
-    """The ReplayHeader of the sensor / vehicle options (ReplayLogError naming the option)."""
+def header_from_args(args: argparse.Namespace, source: str = "bus"):
+    """The ReplayHeader of the sensor / vehicle options (ReplayLogError naming the option);
+    shared with ``replay`` and ``play`` for MCAP / bag input."""
     from synsimplex.lidar.sensors import SpecError, get_sensor
     from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
 
@@ -51,7 +52,7 @@ def header_from_args(args: argparse.Namespace):
     pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
     veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
     vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
-    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source="bus")
+    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=source)
 
 
 def remaps(values: list[str] | None) -> dict[str, str]:
