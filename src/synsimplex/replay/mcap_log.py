@@ -112,10 +112,9 @@ class McapLog:
                 elif kind == "string":
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
                         out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}")))
-                else:  # "odom": the speed; "pose", "trajectory": the planned path's (issue 22)
-                    decode = {"odom": speed_of, "pose": pose_of, "trajectory": trajectory_of}[kind]
+                else:
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
-                        out.append((message.log_time, decode(msg, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, speed_of(msg, f"{f.name} message {k} on {topic}")))
         out.sort(key=lambda p: p[0])
         return [p[0] for p in out], [p[1] for p in out]
 
@@ -133,10 +132,29 @@ class McapLog:
                     k += 1
 
     def __iter__(self) -> Iterator[ReplayFrame]:
-        paths = self._side_channel(self.path_topic, "trajectory")
-        poses = self._side_channel(self.odom_topic, "pose") if paths[0] else ([], [])
         return frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
-                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order, paths, poses)
+                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order, *self._path_channels())
+
+    def _path_channels(self) -> tuple[tuple[list[int], list[Any]], tuple[list[int], list[Any]]]:
+        """(trajectories, odometry poses) as (log times ns, values), time-sorted; both empty when
+        no Trajectory is logged (issue 22: the planned path)."""
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+
+        out: dict[str, list[tuple[int, Any]]] = {"trajectory": [], "pose": []}
+        if self.path_topic is None:
+            return ([], []), ([], [])
+        decode = {"trajectory": (self.path_topic, trajectory_of), "pose": (self.odom_topic, pose_of)}
+        for f in self.files:
+            for kind, (topic, fn) in decode.items():
+                if topic is None:
+                    continue
+                with f.open("rb") as fh:
+                    reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+                    for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
+                        out[kind].append((message.log_time, fn(msg, f"{f.name} message {k} on {topic}")))
+        pairs = [sorted(out[k], key=lambda p: p[0]) for k in ("trajectory", "pose")]
+        return tuple(([p[0] for p in v], [p[1] for p in v]) for v in pairs)  # type: ignore[return-value]
 
 
 __all__ = ["MATCH_TOLERANCE_S", "ML_TOPIC", "McapLog", "mcap_files", "pointcloud2_to_cloud"]
