@@ -61,8 +61,9 @@ def _is_mcap(path: Path) -> bool:
 
 
 def _open_log(args: argparse.Namespace):
+    from synsimplex.lidar.sensors import SpecError, get_sensor
     from synsimplex.replay.jsonl import JsonlLog
-    from synsimplex.replay.log import ReplayLogError
+    from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
 
     path = Path(args.log)
     if not _is_mcap(path):
@@ -77,9 +78,15 @@ def _open_log(args: argparse.Namespace):
         path = path.parent
     if not args.sensor:
         raise ReplayLogError("--sensor is required for MCAP / rosbag2 input (a preset name or a spec file)")
-    from synsimplex.commands.node import header_from_args  # the one reading of the sensor / vehicle options
-
-    header = header_from_args(args, source=str(path))
+    try:
+        spec = get_sensor(args.sensor)
+    except SpecError as exc:
+        raise ReplayLogError(f"--sensor: {exc}") from None
+    pose_doc = None if args.sensor_to_ego is None else {"xyz": args.sensor_to_ego[:3], "yaw_deg": args.sensor_to_ego[3]}
+    pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
+    veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
+    vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
+    header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
     reader = RosbagLog if is_rosbag(path) else McapLog
     return reader(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
                   ring_order=args.ring_order)
