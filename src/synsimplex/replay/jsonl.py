@@ -33,6 +33,7 @@ from synsimplex.replay.log import (
     max_box_extent_m,
     number,
     parse_ml,
+    parse_ml_path,
     parse_sensor_to_ego,
     parse_vehicle,
 )
@@ -104,7 +105,8 @@ def parse_frame(doc: Any, log_dir: Path, where: str, *, spec: LidarSpec | None =
         raise ReplayLogError(f"{where}: points {points!r}: {exc}") from None
     if spec is not None:
         check_frame_rings(cloud, spec, f"{where}: points {points!r}")
-    return ReplayFrame(t_s=t, cloud=cloud, speed_mps=speed, ml_footprints=footprints, lanes=lanes, where=where)
+    return ReplayFrame(t_s=t, cloud=cloud, speed_mps=speed, ml_footprints=footprints, lanes=lanes, where=where,
+                       path=parse_ml_path(doc.get("ml"), where))  # ml.path: issue 22
 
 
 class JsonlLog:
