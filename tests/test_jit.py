@@ -8,9 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from synsimplex.jit import choose_cache_dir, kernel_group, user_cache_dir
+from synsimplex.jit import choose_cache_dir, kernel, kernel_group, user_cache_dir
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -113,6 +114,37 @@ def test_second_process_loads_the_cache_and_compiles_nothing(tmp_path):
     assert "compiling" not in second.stderr  # the notice says only what really happens
 
 
+# both ray-cast paths (a point list; a noise-free organized frame with a box): the cast kernel
+RAYCAST = """
+import json
+from synsimplex.jit import compiled_kernels
+from synsimplex.lidar.boxes import Box
+from synsimplex.lidar.raycast import simulate, simulate_range_image
+from synsimplex.lidar.sensors import LidarSpec
+spec = LidarSpec(name="t", beam_inclinations_rad=(0.0, -0.1, -0.2), n_cols=16, mount_height_m=1.0, max_range_m=50.0)
+simulate(spec, ())
+simulate_range_image(spec, (Box((5.0, 0.0, 0.5), (1.0, 1.0, 1.0)),))
+print(json.dumps(compiled_kernels()))
+"""
+
+
+def test_second_process_loads_the_ray_cast_kernel(tmp_path):
+    """Issue 21: the cast kernel had array default arguments, which numba types by their id() (a
+    new one per process), so every run compiled it again and wrote one more .nbc file. Now the
+    second process compiles nothing, prints no notice and writes no cache file; both cast paths
+    share one specialisation (one .nbc for the kernel)."""
+    cache = tmp_path / "cache"
+    first = _run(RAYCAST, cache)
+    assert "synsimplex.lidar.raycast_kernels._cast_rays" in json.loads(first.stdout)
+    assert "compiling LiDAR simulation kernels (first run only)…" in first.stderr
+    files = sorted(p.name for p in cache.rglob("*.nbc"))
+    assert len([f for f in files if "_cast_rays" in f]) == 1, files
+    second = _run(RAYCAST, cache)
+    assert json.loads(second.stdout) == []
+    assert "compiling" not in second.stderr
+    assert sorted(p.name for p in cache.rglob("*.nbc")) == files
+
+
 def test_a_fresh_cache_dir_compiles_again(tmp_path):
     """The oracle of the test above can fail: another empty cache means another compile."""
     _run(ONE_KERNEL, tmp_path / "a")
@@ -191,3 +223,18 @@ def test_background_helper_caches_the_kernel_the_detector_then_loads(tmp_path):
     package = set(json.loads(_run(DEFAULT_PATH_COMPILES, tmp_path / "cache").stdout)["package"])
     assert "synsimplex.lidar.obstacles._group_points_kernel" not in package
     assert STAGE_KERNELS - {"synsimplex.lidar.obstacles._group_points_kernel"} <= package
+
+
+def test_a_kernel_with_an_array_default_is_refused():
+    """The safeguard behind test_second_process_loads_the_ray_cast_kernel, at declaration."""
+    def with_array_default(x, scratch=np.zeros(0)):
+        return x
+
+    def with_scalar_default(x, flag=False, limits=(0.0, 1.0)):
+        return x
+
+    with pytest.raises(TypeError, match="unhashable"):
+        kernel(with_array_default)
+    with pytest.raises(TypeError, match="unhashable"):
+        kernel(inline="always")(with_array_default)
+    assert kernel(with_scalar_default)(2) == 2

@@ -17,6 +17,9 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
   compiles the others; the later call then loads it from the cache (docs/benchmarks.md
   "Cold start"). Nothing changes when the cache is warm or the helper fails: the caller compiles
   whatever is still missing itself;
+* **cacheable**: a kernel's default argument values must be hashable (checked when it is declared):
+  numba keys an omitted unhashable default by its ``id()``, which differs per process, so the
+  cache would never hit;
 * **announced**: the first time a process really compiles (a cache miss) one of the package's
   kernels, one line goes to stderr, e.g. ``compiling LiDAR kernels (first run only)…``. Loading
   from the cache says nothing.
@@ -137,8 +140,23 @@ def kernel(fn: Callable | None = None, **options: Any) -> Any:
     module docstring). Use as ``@kernel`` or ``@kernel(inline="always")``."""
     options.setdefault("cache", True)
     if fn is None:
-        return numba.njit(**options)
+        return lambda f: kernel(f, **options)
+    _check_cacheable_defaults(fn)
     return numba.njit(**options)(fn)
+
+
+def _check_cacheable_defaults(fn: Callable) -> None:
+    """Refuse a kernel whose default argument values are unhashable (an array, a tuple of arrays):
+    numba types an omitted default by its ``id()`` when it cannot hash it, a new key in every
+    process, so the disk cache would never hit and each run would compile the kernel again
+    (issue 21: the ray-cast kernel did this)."""
+    for value in fn.__defaults__ or ():
+        try:
+            hash(value)
+        except TypeError:
+            raise TypeError(f"kernel {fn.__module__}.{fn.__qualname__}: default argument {value!r:.60} is "
+                            "unhashable, so numba's cache would miss in every process; pass it explicitly"
+                            ) from None
 
 
 def cache_is_cold(dispatcher: Any) -> bool:

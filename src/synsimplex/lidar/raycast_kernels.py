@@ -124,7 +124,21 @@ _NO_RANGE = np.zeros((0, 0))  # placeholders for the fused kernel's unused range
 _NO_ID = np.zeros((0, 0), dtype=np.int32)
 
 
-@kernel
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+# placeholders for the frame-only arguments of a plain cast, typed exactly as the frame path passes
+# them (read-only float64 factors, writable float32 / int8 frame arrays): both paths then share one
+# compiled specialisation of the kernel
+_NO_FACTORS = tuple(_read_only(np.zeros(0)) for _ in range(4))
+_NO_COLUMN_TRIG = (_read_only(np.zeros(0)), _read_only(np.zeros(0)))
+_NO_IMG_RANGE = np.zeros((0, 0), dtype=np.float32)
+_NO_IMG_XYZ = np.zeros((0, 0, 3), dtype=np.float32)
+_NO_IMG_OUTCOME = np.zeros((0, 0), dtype=np.int8)
+
+
 def _cast_kernel(
     incl: np.ndarray,
     n_cols: int,
@@ -136,14 +150,42 @@ def _cast_kernel(
     out_range: np.ndarray,
     out_id: np.ndarray,
     image: bool = False,
-    factors: tuple = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0)),
+    factors: tuple = _NO_FACTORS,
     image_limits: tuple = (0.0, 0.0),
-    img_range: np.ndarray = np.zeros((0, 0), dtype=np.float32),
-    img_xyz: np.ndarray = np.zeros((0, 0, 3), dtype=np.float32),
-    img_outcome: np.ndarray = np.zeros((0, 0), dtype=np.int8),
+    img_range: np.ndarray = _NO_IMG_RANGE,
+    img_xyz: np.ndarray = _NO_IMG_XYZ,
+    img_outcome: np.ndarray = _NO_IMG_OUTCOME,
     only_box_columns: bool = False,
-    column_trig: tuple = (np.zeros(0), np.zeros(0)),
-) -> None:
+    column_trig: tuple = _NO_COLUMN_TRIG,
+) -> np.ndarray:
+    """:func:`_cast_rays` with every argument passed. Why not default arguments on the kernel
+    itself: numba types an omitted array default by the ``id()`` of the array, which differs in
+    every process, so the on-disk cache never matched and each run compiled the kernel again
+    (issue 21; tests/test_jit.py checks that a second process loads it)."""
+    return _cast_rays(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
+                      image, factors, image_limits, img_range, img_xyz, img_outcome, only_box_columns, column_trig)
+
+
+@kernel
+def _cast_rays(
+    incl: np.ndarray,
+    n_cols: int,
+    boxes: np.ndarray,
+    mount_height: float,
+    use_ground: bool,
+    min_range: float,
+    max_range: float,
+    out_range: np.ndarray,
+    out_id: np.ndarray,
+    image: bool,
+    factors: tuple,
+    image_limits: tuple,
+    img_range: np.ndarray,
+    img_xyz: np.ndarray,
+    img_outcome: np.ndarray,
+    only_box_columns: bool,
+    column_trig: tuple,
+) -> np.ndarray:
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
     Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
