@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -237,4 +238,47 @@ def test_a_kernel_with_an_array_default_is_refused():
         kernel(with_array_default)
     with pytest.raises(TypeError, match="unhashable"):
         kernel(inline="always")(with_array_default)
-    assert kernel(with_scalar_default)(2) == 2
+    assert kernel(with_scalar_default, cache=False)(2) == 2
+
+
+# two spawn workers, each with its own empty cache (so both really compile), under a driver that
+# shares the compile notice with them (argv[1] == "share") or not
+POOL_NOTICE = """
+import multiprocessing as mp, os, sys
+
+
+def work(cache_dir):
+    os.environ["NUMBA_CACHE_DIR"] = cache_dir  # before the kernel is declared
+    from synsimplex.jit import compiled_kernels
+    from synsimplex.lidar.obstacles import _cross
+    _cross(0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+    sys.exit(0 if compiled_kernels() == ["synsimplex.lidar.obstacles._cross"] else 3)
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "share":
+        from synsimplex.jit import share_compile_notice_with_workers
+        share_compile_notice_with_workers()
+    ctx = mp.get_context("spawn")
+    workers = [ctx.Process(target=work, args=(os.path.join(sys.argv[2], str(i)),)) for i in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    print(os.getpid())
+    sys.exit(max(w.exitcode for w in workers))
+"""
+
+
+@pytest.mark.parametrize("share, notices", [("share", 1), ("own", 2)])
+def test_pool_workers_print_the_compile_notice_once(tmp_path, share, notices):
+    """Issue 21: a cold campaign printed the notice once per worker. With the driver sharing it,
+    once; without (the mutant), once per worker (both compile: the oracle can fail)."""
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_NOTICE)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
+    proc = subprocess.run([sys.executable, str(script), share, str(tmp_path / "caches")], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr  # both workers compiled the kernel
+    assert proc.stderr.count("compiling LiDAR kernels (first run only)…") == notices, proc.stderr
+    assert not list(Path(tempfile.gettempdir(), "synsimplex-compile-notices").glob(f"{int(proc.stdout)}-*"))

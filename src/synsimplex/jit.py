@@ -22,16 +22,20 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
   cache would never hit;
 * **announced**: the first time a process really compiles (a cache miss) one of the package's
   kernels, one line goes to stderr, e.g. ``compiling LiDAR kernels (first run only)…``. Loading
-  from the cache says nothing.
+  from the cache says nothing. A campaign's pool workers share one notice with their driver
+  (:func:`share_compile_notice_with_workers`).
 """
 
 from __future__ import annotations
 
 import atexit
+import multiprocessing
 import os
 import subprocess
 import sys
+import tempfile
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -99,9 +103,67 @@ def kernel_group(module: str) -> str:
     return "numba"
 
 
+#: environment variable naming the announcement shared by a process and its pool workers
+_NOTICE_KEY_ENV = "SYNSIMPLEX_COMPILE_NOTICE_KEY"
+_NOTICE_DIR = Path(tempfile.gettempdir()) / "synsimplex-compile-notices"
+
+
+def share_compile_notice_with_workers() -> None:
+    """Make the compile notice appear once for this process and the multiprocessing workers it
+    starts from now on, instead of once per worker (issue 21: a cold ``paper`` run printed it once
+    per worker): the first of them to compile a kernel group claims the notice with a file in the
+    temp directory (keyed by this process), the others stay silent; the files are removed when this
+    process exits. Call before starting the workers; idempotent."""
+    if _shared_notice_key() is not None:
+        return
+    key = f"{os.getpid()}-{time.time_ns()}"
+    os.environ[_NOTICE_KEY_ENV] = key
+    atexit.register(_remove_notice_claims, key)
+
+
+def _shared_notice_key() -> str | None:
+    """The shared-notice key this process takes part in: its own (it called
+    :func:`share_compile_notice_with_workers`), its multiprocessing parent's, or None. A process
+    started otherwise (``subprocess``) ignores an inherited key: it announces for itself."""
+    key = os.environ.get(_NOTICE_KEY_ENV)
+    if not key:
+        return None
+    owner = key.split("-", 1)[0]
+    parent = multiprocessing.parent_process()
+    if owner == str(os.getpid()) or (parent is not None and owner == str(parent.pid)):
+        return key
+    return None
+
+
+def _claim_notice(group: str) -> bool:
+    """True when this process should print the notice of ``group`` (it is the first of the
+    processes sharing its key, or shares none); an unwritable temp directory prints it."""
+    key = _shared_notice_key()
+    if key is None:
+        return True
+    try:
+        _NOTICE_DIR.mkdir(exist_ok=True)
+        fd = os.open(_NOTICE_DIR / f"{key}-{group.replace(' ', '_')}", os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return False
+    except OSError:
+        return True
+    os.close(fd)
+    return True
+
+
+def _remove_notice_claims(key: str) -> None:
+    for path in _NOTICE_DIR.glob(f"{key}-*"):
+        try:
+            path.unlink()
+        except OSError:
+            pass
+
+
 class _CompileNotice(event.Listener):
-    """Says once per process and kernel group, on stderr, that kernels are being compiled.
-    numba fires ``numba:compile`` only on a cache miss (a real compile), never on a cache load."""
+    """Says once per process and kernel group, on stderr, that kernels are being compiled (once
+    for a process and its workers: :func:`share_compile_notice_with_workers`). numba fires
+    ``numba:compile`` only on a cache miss (a real compile), never on a cache load."""
 
     def __init__(self) -> None:
         self.announced: set[str] = set()
@@ -119,6 +181,8 @@ class _CompileNotice(event.Listener):
             if group in self.announced:
                 return
             self.announced.add(group)
+        if not _claim_notice(group):
+            return
         print(f"compiling {group} kernels (first run only)…", file=sys.stderr, flush=True)
 
     def on_end(self, ev: event.Event) -> None:
@@ -216,4 +280,4 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 __all__ = ["CACHE_DIR", "cache_is_cold", "choose_cache_dir", "compile_in_background", "compiled_kernels", "kernel",
-           "kernel_group", "user_cache_dir", "wait_for_background"]
+           "kernel_group", "share_compile_notice_with_workers", "user_cache_dir", "wait_for_background"]

@@ -64,10 +64,18 @@ def test_campaign_command_end_to_end(tmp_path, capsys):
     rows = list(csv.DictReader((out / "runs.csv").read_text().splitlines()))
     assert len(rows) == 4
     assert yaml.safe_load((out / "spec.yaml").read_text())["name"] == "smoke"
-    # resumed: nothing to do, same records
+    assert summary["meta"]["episodes_run"] == 4 and summary["meta"]["episodes_resumed"] == 0
+    # resumed: nothing to do, same records, and the summary (its wall time) left as it was (issue 21)
     before = (out / "records.jsonl").read_bytes()
+    reports = {name: (out / name).read_bytes() for name in ("summary.json", "summary.md", "runs.csv")}
+    capsys.readouterr()
     assert main(["campaign", str(path), "--out", str(out), "--jobs", "1"]) == 0
     assert (out / "records.jsonl").read_bytes() == before
+    assert {name: (out / name).read_bytes() for name in reports} == reports
+    captured = capsys.readouterr()
+    assert "smoke: all 4 episodes were already done; summary left as written" in captured.out
+    assert "Collisions (2)" in captured.out  # the table is still printed
+    assert captured.err.splitlines() == ["smoke: resumed, all 4 episodes already done, nothing to run"]
     assert main(["campaign", str(path), "--out", str(out), "--no-resume"]) == 2
 
 

@@ -86,8 +86,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     from synsimplex.commands import fail
-    from synsimplex.experiments.campaign import CampaignError, atomic_write_text, default_jobs, progress_bar, run_many
-    from synsimplex.experiments.report import campaign_md, campaign_summary, write_campaign_report
+    from synsimplex.experiments.campaign import CampaignError, default_jobs, progress_bar, run_many
+    from synsimplex.experiments.report import campaign_md
 
     t0 = time.perf_counter()
     jobs = spec.jobs or default_jobs()
@@ -100,8 +100,52 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
         status = 2 if ("needs Ray" in str(exc) or "cannot connect" in str(exc) or "already holds" in str(exc)) else 1
         return fail(str(exc), status)
     wall = time.perf_counter() - t0
+    ran = len(records) - progress.resumed
 
+    summary = _finished_summary(out, len(records)) if ran == 0 else None
+    if summary is None:  # new episodes (or no summary yet): write the reports
+        _write_reports(spec, records, out, jobs, wall, ran)
+        summary = _finished_summary(out, len(records))
+    else:  # a finished campaign resumed: nothing ran, its reports (and wall time) stay as they were
+        print(f"{spec.name}: all {len(records)} episodes were already done; summary left as written "
+              f"({out / 'summary.json'})")
+    for line in boundary_lines(summary.get("boundary")):
+        print(line)
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    console = Console(width=140)
+    console.print(Markdown(campaign_md(summary)))
+    for line in end_reason_lines(records):
+        console.print(line, highlight=False)
+    unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}
+    if unsafe:
+        print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
+        return 1
+    return 0
+
+
+def _finished_summary(out: Path, n_records: int) -> dict | None:
+    """The summary.json a previous run wrote for exactly these ``n_records`` episodes (the
+    folder's spec is checked by CampaignFolder), else None (missing, unreadable or stale)."""
+    import json
+
+    try:
+        summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    meta = summary.get("meta") if isinstance(summary, dict) else None
+    return summary if isinstance(meta, dict) and meta.get("episodes") == n_records else None
+
+
+def _write_reports(spec, records: list[dict], out: Path, jobs: int, wall_s: float, ran: int) -> None:
+    """Write spec.yaml, summary.json / .md, runs.csv (and the boundary summary). ``wall_s`` and
+    the rate are this run's: ``ran`` new episodes, the rest resumed."""
     import yaml
+
+    from synsimplex.experiments.campaign import atomic_write_text
+    from synsimplex.experiments.report import write_campaign_report
 
     atomic_write_text(out / "spec.yaml", yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False))
     meta = {
@@ -113,26 +157,14 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
         "architectures": list(spec.architectures),
         "executor": spec.executor,
         "jobs": jobs,
-        "wall_s": round(wall, 2),
-        "episodes_per_s": round(len(records) / wall, 2) if wall > 0 else None,
+        "wall_s": round(wall_s, 2),
+        "episodes_per_s": round(ran / wall_s, 2) if wall_s > 0 and ran > 0 else None,
+        "episodes_run": ran,  # by this run (wall_s, episodes_per_s); the others were resumed
+        "episodes_resumed": len(records) - ran,
     }
     write_campaign_report(out, records, meta)
     if spec.boundary.active or spec.mutation is not None:
         _add_boundary_summary(out, spec, records)
-
-    from rich.console import Console
-    from rich.markdown import Markdown
-
-    summary = campaign_summary(records, meta)
-    console = Console(width=140)
-    console.print(Markdown(campaign_md(summary)))
-    for line in end_reason_lines(records):
-        console.print(line, highlight=False)
-    unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}
-    if unsafe:
-        print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
-        return 1
-    return 0
 
 
 def _add_boundary_summary(out: Path, spec, records: list[dict]) -> None:
@@ -149,11 +181,34 @@ def _add_boundary_summary(out: Path, spec, records: list[dict]) -> None:
     summary["boundary"] = {"mutation": spec.mutation, "mutation_description": mutant.description if mutant else None,
                            "tightness": tightness(records)}
     atomic_write_text(path, json.dumps(summary, indent=1, sort_keys=True) + "\n")
-    for arch, t in summary["boundary"]["tightness"].items():
-        gap = t["stop_gap_m"]
-        print(f"boundary{' (' + spec.mutation + ')' if spec.mutation else ''} {arch}: {t['collisions']}/{t['episodes']} "
-              f"collided; smallest v/v_max_safe collided {t['min_speed_ratio_collided']}; largest height deficit "
-              f"collided {t['max_height_deficit_collided_m']} m; stop gap m {gap}")
+
+
+def boundary_lines(boundary: dict | None) -> list[str]:
+    """One line per architecture of a boundary campaign's tightness (summary.json ``boundary``),
+    rounded for reading (the file keeps the full values); "n/a" where no episode gives a value."""
+    if not boundary:
+        return []
+    mutation = boundary.get("mutation")
+    lines = []
+    for arch, t in (boundary.get("tightness") or {}).items():
+        gap = t.get("stop_gap_m")
+        gap_txt = (f"median {_num(gap.get('median'), 2)} m (min {_num(gap.get('min'), 2)}, max "
+                   f"{_num(gap.get('max'), 2)}; {gap.get('n')} stopped)" if isinstance(gap, dict) else "n/a (none stopped)")
+        lines.append(f"boundary{' (' + mutation + ')' if mutation else ''} {arch}: {t['collisions']}/{t['episodes']} "
+                     f"collided; smallest v/v_max_safe collided {_num(t.get('min_speed_ratio_collided'), 3)}; "
+                     f"largest height deficit collided {_num(t.get('max_height_deficit_collided_m'), 3, ' m')}; "
+                     f"stop gap {gap_txt}")
+    return lines
+
+
+def _num(value: object, digits: int, unit: str = "") -> str:
+    """``value`` rounded to ``digits`` decimals (``-0.000`` as ``0.000``) with ``unit``; "n/a" when absent."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return "n/a"
+    text = f"{value:.{digits}f}"
+    if float(text) == 0.0:
+        text = f"{0.0:.{digits}f}"
+    return text + unit
 
 
 def end_reason_lines(records: list[dict]) -> list[str]:

@@ -181,8 +181,16 @@ class _Finisher:
         self.n_done = 0
 
     def report_reused(self, tasks: Sequence[EpisodeTask]) -> None:
-        """Progress once per record reused from the results file, in task order."""
+        """Progress once per record reused from the results file, in task order; a progress that
+        has ``resume`` (:class:`progress_bar`) hears of them all at once instead (so that they
+        do not count as this run's work: issue 21)."""
         if self.progress is None:
+            return
+        resume = getattr(self.progress, "resume", None)
+        if callable(resume):
+            reused = [self.done[t.key] for t in tasks if t.key in self.done]
+            self.n_done = len(reused)
+            resume(reused)
             return
         for task in tasks:
             if task.key in self.done:
@@ -206,6 +214,9 @@ def _dispatch(todo: Sequence[EpisodeTask], fn: EpisodeFn, trace_path: Path | Non
     """Run the ``todo`` episodes on the chosen executor, handing each record to ``finished``."""
     if not todo:
         return
+    from synsimplex.jit import share_compile_notice_with_workers
+
+    share_compile_notice_with_workers()  # a cold cache: one compile notice, not one per worker
     if executor == "ray":
         _run_ray(ray_mod, todo, fn, trace_path, finished, warm)
     elif jobs == 1:
@@ -232,21 +243,39 @@ class progress_bar:
 
         self.collisions = 0
         self.ml_collisions = 0
+        self.resumed = 0  # episodes a previous run had finished (resume())
         self._progress = Progress(total, label, "episodes", interval_s=interval_s, terminal=True if always else None)
 
-    def __enter__(self) -> ProgressFn:
-        self._progress.__enter__()
-        return self.update
+    def __enter__(self) -> progress_bar:
+        self._progress.defer_start().__enter__()  # the start line waits for resume(): how many are left
+        return self
+
+    def __call__(self, done: int, total: int, record: dict) -> None:
+        self.update(done, total, record)
+
+    def resume(self, records: Sequence[dict]) -> None:
+        """The episodes a previous run finished (run_many calls this once, before new work)."""
+        self.resumed = len(records)
+        for record in records:
+            self._count(record)
+        self._progress.note = self._note()
+        self._progress.resume(len(records))
 
     def update(self, done: int, total: int, record: dict) -> None:
+        self._count(record)
+        self._progress.update(done, total, note=self._note())
+
+    def _count(self, record: dict) -> None:
         if record.get("collided"):
             self.collisions += 1
             if record.get("architecture") == "ml":
                 self.ml_collisions += 1
-        note = ""
-        if self.collisions:  # ML alone is expected to collide (the injected fault); say which is which
-            note = f"{self.collisions - self.ml_collisions} collided under a safety layer, {self.ml_collisions} under ML"
-        self._progress.update(done, total, note=note)
+
+    def _note(self) -> str:
+        if not self.collisions:
+            return ""
+        # ML alone is expected to collide (the injected fault); say which is which
+        return f"{self.collisions - self.ml_collisions} collided under a safety layer, {self.ml_collisions} under ML"
 
     def __exit__(self, *exc) -> None:
         self._progress.__exit__(*exc)
