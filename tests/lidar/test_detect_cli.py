@@ -58,7 +58,9 @@ def test_table_picture_and_annotations(nuscenes_sweep: Path, capsys, tmp_path: P
     assert main(["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--out", str(tmp_path), "--rows", "5"]) == 0
     out = capsys.readouterr().out
     assert "obstacles in LIDAR_TOP.pcd.bin" in out and "distance m" in out
-    assert "annotated boxes covered by an obstacle" in out  # annotations.json next to the scan
+    # annotations.json next to the scan: what the count counts, and that real_data's recall differs (issue 21)
+    assert "annotated boxes covered: 13/69: every box in the file, at any distance" in " ".join(out.split())
+    assert "experiments/real_data.py" in out
     png = tmp_path / "LIDAR_TOP-bev.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # smoothed + explicit picture path + options
@@ -161,3 +163,16 @@ def test_json_health_verdict_blind_file_and_real_sweep(nuscenes_sweep: Path, cap
     assert main(base) == 0
     assert not json.loads(capsys.readouterr().out)["health"]["ok"]
     assert main([*base, "--self-occlusion", "-1"]) == 2
+
+
+def test_table_shows_the_sensor_health_verdict(nuscenes_sweep: Path, capsys) -> None:
+    """Issue 21: the README promises the verdict for the table too, not only with --json; it is
+    the JSON's verdict (healthy with the car's forward and self-occlusion, a dropout without)."""
+    base = ["detect", str(nuscenes_sweep), "--sensor", "hdl32", "--no-image", "--rows", "1", "--forward", "90"]
+    assert main([*base, "--self-occlusion", "5.4"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "sensor health: ok, braking corridor ahead (--forward 90 deg): 662/704 corridor cells valid" in out
+    assert main(base) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "sensor health: DROPOUT, braking corridor ahead (--forward 90 deg): dropout: 968/1860" in out
+    assert "a safety layer would brake" in out

@@ -114,7 +114,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_document(detection, len(cloud), health)))
     else:
-        _print_table(args, scan, spec, detection, boxes, covered)
+        _print_table(args, scan, spec, detection, boxes, covered, health)
     if not args.no_image and (not args.json or args.image or args.out):
         out = Path(args.image) if args.image else Path(args.out or ".") / f"{_stem(scan)}-bev.png"
         try:
@@ -220,7 +220,7 @@ def json_document(detection, n_points: int, health=None) -> dict:
     return doc
 
 
-def _print_table(args, scan, spec, detection, boxes, covered) -> None:
+def _print_table(args, scan, spec, detection, boxes, covered, health) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -255,9 +255,33 @@ def _print_table(args, scan, spec, detection, boxes, covered) -> None:
         f"{ri.shape[0]}x{ri.shape[1]} range image, {int(detection.ground.sum())} ground; dropped: {dropped or 'none'}"
     )
     console.print("timing ms: " + ", ".join(f"{k} {v:.2f}" for k, v in detection.timing_ms.items()))
+    console.print(health_line(health, args.forward), highlight=False)
     if boxes:
-        n_cov = sum(covered)
-        console.print(f"annotated boxes covered by an obstacle (>= 3 returns inside): {n_cov}/{len(boxes)}")
+        console.print(covered_line(sum(covered), len(boxes)), highlight=False)
+
+
+def health_line(health, forward_deg: float) -> str:
+    """The table's sensor-health verdict of the braking corridor (the ``--json`` ``health``;
+    docs/safety.md "Sensor health")."""
+    where = f"braking corridor ahead (--forward {forward_deg:g} deg)"
+    if health.ok:
+        return f"sensor health: ok, {where}: {health.reason}"
+    return (f"sensor health: {health.verdict.upper()}, {where}: {health.reason}; a safety layer would brake "
+            "(it cannot see the corridor)")
+
+
+def covered_line(n_covered: int, n_boxes: int) -> str:
+    """What the annotated-box count counts: every box of the file, at any distance and with any
+    number of annotated returns, covered = an obstacle holds >= COVER_MIN_POINTS of its returns
+    inside the box grown by COVER_MARGIN_M (lidar/annotated_boxes.py). The real-data recall
+    (experiments/real_data.py, docs/real-data.md) counts a subset: the boxes with enough annotated
+    returns, near enough, under the same covered test."""
+    from synsimplex.lidar.annotated_boxes import COVER_MARGIN_M, COVER_MIN_POINTS
+
+    return (f"annotated boxes covered: {n_covered}/{n_boxes}: every box in the file, at any distance and with any "
+            f"number of annotated returns; covered = an obstacle has >= {COVER_MIN_POINTS} returns inside the box "
+            f"grown by {COVER_MARGIN_M:g} m. The recall of experiments/real_data.py (docs/real-data.md) applies the "
+            "same test to a subset (boxes with enough annotated returns, near the sensor), so it reads higher.")
 
 
 def _draw_bev(path: Path, detection, boxes, covered, view_m: float, title: str) -> None:
