@@ -156,6 +156,22 @@ def test_table_output_and_progress_lines(nuscenes_log, capsys) -> None:
     assert "replay: 2/2 frames" in cap.err  # not a terminal: a plain progress line on stderr
 
 
+def test_table_prints_the_reason_whole(capsys) -> None:
+    """Issue 21: the table cut reasons mid-word ('ML control already respects the respons')."""
+    from types import SimpleNamespace
+
+    from synsimplex.commands.replay import _print_table
+
+    reason = ("ML control already respects the response: throttle released, no brake needed because the nearest "
+              "unseen obstacle lies beyond the braking distance at this speed (zone 2, 41.3 m)")
+    row = SimpleNamespace(t_s=0.0, speed_mps=10.0, decision="none", obstacles=(), critical=(), reason=reason)
+    args = SimpleNamespace(log="drive.jsonl", arch="ss", speed=None)
+    _print_table([row], {"frames": 1, "none": 1, "throttle_release": 0, "brake": 0}, args)
+    out = capsys.readouterr().out
+    why = [line.split("│")[-2].strip() for line in out.splitlines() if line.count("│") >= 7]
+    assert " ".join(w for w in why if w) == reason  # every word, whole, in order
+
+
 def test_wrong_format_in_a_log_warns_once(nuscenes_log, capsys) -> None:
     log = nuscenes_log(2, ml=False)
     log.write_text(log.read_text().replace('"format": "nuscenes"', '"format": "kitti"'))

@@ -152,15 +152,17 @@ def _print_table(results, summary, args) -> None:
     from rich.table import Table
 
     table = Table(title=f"replay of {args.log} ({args.arch}{f', what-if {args.speed:g} m/s' if args.speed is not None else ''})")
-    for col in ("t s", "speed m/s", "decision", "obstacles", "in braking zone", "why"):
+    for col in ("t s", "speed m/s", "decision", "obstacles", "in braking zone"):
         table.add_column(col)
+    # the reason in full, wrapped at word boundaries inside its column (never cut: issue 21)
+    table.add_column("why", ratio=1, min_width=30, overflow="fold")
     for r in results:
         crit = r.critical
         unseen = [o for o in crit if not o.covered]
         near = min(unseen or crit, key=lambda o: o.distance_m) if crit else None
         crit = "-" if near is None else (f"{len(unseen)} unseen, {len(crit) - len(unseen)} covered; nearest "
                                          f"{near.distance_m:.1f} m {'covered' if near.covered else f'zone {near.zone}'}")
-        table.add_row(f"{r.t_s:.2f}", f"{r.speed_mps:.1f}", r.decision, str(len(r.obstacles)), crit, r.reason[:70])
+        table.add_row(f"{r.t_s:.2f}", f"{r.speed_mps:.1f}", r.decision, str(len(r.obstacles)), crit, r.reason)
     console = Console(width=150)
     console.print(table)
     console.print(f"{summary['frames']} frames: none {summary['none']}, throttle release {summary['throttle_release']}, "
