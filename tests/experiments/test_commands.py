@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shlex
 from pathlib import Path
 
 import pytest
@@ -28,6 +29,24 @@ def test_run_errors_name_the_field(capsys):
     assert "distance_m" in capsys.readouterr().err
 
 
+def test_run_table_says_what_each_figure_is(capsys):
+    """Issue 21: `run` printed 'speed_cap_mps None' beside 'interventions … speed_cap 60' and an
+    unlabelled 'wall time 1.03 s' for a 6-s command."""
+    from types import SimpleNamespace
+
+    from synsimplex.commands.run import _print_record
+
+    record = {"end_reason": "stopped", "interventions_none": 242, "interventions_brake": 158,
+              "interventions_speed_cap": 60, "branches_accepted": 242, "param_v_max_safe_mps": 16.792,
+              "param_speed_cap_mps": None, "param_fault": None, "wall_s": 1.03}
+    _print_record(record, SimpleNamespace(scenario="s", arch="ss", seed=3, trace=None, gif=None))
+    out = " ".join(capsys.readouterr().out.replace("│", " ").split())
+    assert "interventions (control ticks) none 242, brake 158; speed_cap 60 (ticks the cap in force limited" in out
+    assert "speed_cap_mps none set (the cap in force is v_max_safe 16.792)" in out
+    assert "fault n/a" in out and "None" not in out
+    assert "wall time 1.03 s the episode; " in out and "the whole command so far" in out  # (Linux /proc)
+
+
 def test_reproduce_command_gives_the_same_episode(tmp_path, capsys):
     overrides = (("preset", "default"), ("obstacles.0.distance_m", "45.5"), ("ego.cruise_speed_mps", "17.25"))
     task = EpisodeTask("c", "exp1_in_lane", "ml", 5, overrides, resolved_fingerprint("exp1_in_lane", overrides))
@@ -41,6 +60,36 @@ def test_reproduce_command_gives_the_same_episode(tmp_path, capsys):
     assert record["param_obstacle0_distance_m"] == 45.5 and record["collided"]
     first = json.loads((tmp_path / record["trace_file"]).read_text())
     assert json.loads((tmp_path / "again.json").read_text())["trace"] == first["trace"]
+
+
+def _set_pairs(command: str) -> list[tuple[str, str]]:
+    words = shlex.split(command)
+    return [tuple(words[i + 1].split("=", 1)) for i, w in enumerate(words) if w == "--set"]
+
+
+@pytest.mark.slow
+def test_boundary_reproduce_commands_set_each_key_once_and_reproduce_the_record(tmp_path, capsys):
+    """Issue 21: a boundary campaign's (mutant's) reproduce commands set
+    obstacles.0.distance_m and safety.coverage_depth_tolerance_m twice. Each command now sets
+    every key once, to the value in force (what the episode applied), and reproduces it."""
+    from synsimplex.experiments.campaign import load_campaign_spec
+
+    spec = load_campaign_spec("examples/campaigns/boundary_ss.yaml", episodes=3, mutation="no-depth-coverage")
+    tasks = spec.tasks()
+    assert any(len({k for k, _ in t.overrides}) < len(t.overrides) for t in tasks)  # the case arises
+    for task in tasks:
+        pairs = _set_pairs(task.command())
+        keys = [k for k, _ in pairs]
+        assert len(keys) == len(set(keys)), task.command()
+        assert dict(pairs) == dict(task.overrides)  # the value in force, for every key
+    task = tasks[0]
+    (record,) = run_many([task], jobs=1, warm=False)
+    assert main([*shlex.split(task.command())[1:], "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert dict(_set_pairs(task.command()))["safety.coverage_depth_tolerance_m"] == "null"
+    for field in ("collided", "n_collisions", "time_s", "end_reason", "stop_gap_m", "interventions_brake",
+                  "param_obstacle0_distance_m", "param_cruise_speed_mps", "param_obstacle0_height_m"):
+        assert again[field] == record[field], field
 
 
 def test_campaign_command_end_to_end(tmp_path, capsys):
@@ -175,3 +224,21 @@ def test_help_default_check_can_fail():
     p.add_argument("--gap", type=float, default=0.0, help="ground clearance, m")
     p.add_argument("--step", type=float, default=0.1, help="spacing, m (0.1)")
     assert list(_options_hiding_their_default(p)) == [("", "--gap", 0.0)]
+
+
+def test_boundary_lines_round_for_reading_and_say_n_a():
+    """Issue 21: 'largest height deficit collided -0.0020000000000000018 m; stop gap m None'."""
+    from synsimplex.commands.campaign import boundary_lines
+
+    boundary = {"mutation": "no-depth-coverage", "tightness": {
+        "ss": {"episodes": 40, "collisions": 40, "min_speed_ratio_collided": 0.9712345,
+               "max_height_deficit_collided_m": -0.0020000000000000018, "stop_gap_m": None},
+        "ps": {"episodes": 5, "collisions": 0, "min_speed_ratio_collided": None, "max_height_deficit_collided_m": None,
+               "stop_gap_m": {"n": 5, "min": 0.41, "p05": 0.5, "median": 1.234, "max": 2.0, "p95": 1.9}}}}
+    assert boundary_lines(boundary) == [
+        "boundary (no-depth-coverage) ss: 40/40 collided; smallest v/v_max_safe collided 0.971; largest height "
+        "deficit collided -0.002 m; stop gap n/a (none stopped)",
+        "boundary (no-depth-coverage) ps: 0/5 collided; smallest v/v_max_safe collided n/a; largest height deficit "
+        "collided n/a; stop gap median 1.23 m (min 0.41, max 2.00; 5 stopped)",
+    ]
+    assert boundary_lines(None) == []

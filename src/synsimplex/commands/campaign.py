@@ -20,6 +20,10 @@ import time
 from pathlib import Path
 
 
+#: reproduce commands printed on the console (each fills several lines); summary.md lists them all
+CONSOLE_COMMANDS = 5
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "campaign",
@@ -116,7 +120,7 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     from rich.markdown import Markdown
 
     console = Console(width=140)
-    console.print(Markdown(campaign_md(summary)))
+    console.print(Markdown(campaign_md(summary, max_commands=CONSOLE_COMMANDS)))
     for line in end_reason_lines(records):
         console.print(line, highlight=False)
     unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}

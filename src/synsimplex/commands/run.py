@@ -169,16 +169,53 @@ def _print_record(record: dict, args: argparse.Namespace) -> None:
         if key in record:
             value = record[key]
             table.add_row(key, f"{value:.2f}" if isinstance(value, float) else str(value))
-    for prefix in ("interventions", "branches"):
+    for prefix, label in (("interventions", "interventions (control ticks)"), ("branches", "branches (control ticks)")):
         found = counts(record, prefix)
         if found:
-            table.add_row(prefix, ", ".join(f"{k} {v:g}" for k, v in found.items()))
+            text = ", ".join(f"{k} {v:g}" for k, v in found.items() if k != "speed_cap")
+            if "speed_cap" in found:  # not a level: the ticks where the cap in force limited the command
+                text += f"; speed_cap {found['speed_cap']:g} (ticks the cap in force limited the command)"
+            table.add_row(label, text)
     for k, v in record.items():  # the sampled scene and set-up (param_*), without the v_max_safe terms
         if k.startswith("param_") and (not k.startswith("param_v_max_") or k == "param_v_max_safe_mps"):
-            table.add_row(k[len("param_"):], f"{v:.3f}" if isinstance(v, float) else str(v))
-    table.add_row("wall time", f"{record['wall_s']:.2f} s")
+            table.add_row(k[len("param_"):], _param_text(k, v, record))
+    table.add_row("wall time", _wall_time_text(record["wall_s"]))
     if args.trace:
         table.add_row("trace", args.trace)
     if args.gif:
         table.add_row("gif", args.gif)
     Console(width=120, file=sys.stdout).print(table)
+
+
+def _param_text(key: str, value: object, record: dict) -> str:
+    """A record parameter for the table; an unset one says what applies instead of ``None``."""
+    if value is None:
+        if key == "param_speed_cap_mps":  # no explicit cap: the cap in force is v_max_safe (SafetyConfig)
+            v_max = record.get("param_v_max_safe_mps")
+            return "none set (the cap in force is v_max_safe" + (f" {v_max:.3f})" if isinstance(v_max, float) else ")")
+        return "n/a"
+    return f"{value:.3f}" if isinstance(value, float) else str(value)
+
+
+def _wall_time_text(episode_s: float) -> str:
+    """The episode's wall time (the record's ``wall_s``) and, where the OS tells, the whole
+    command's so far (start-up, imports and kernel loading included)."""
+    text = f"{episode_s:.2f} s the episode"
+    command_s = _process_elapsed_s()
+    if command_s is not None and command_s >= episode_s:
+        text += f"; {command_s:.2f} s the whole command so far (with start-up and kernel loading)"
+    return text
+
+
+def _process_elapsed_s() -> float | None:
+    """Wall time since this process started, s (Linux /proc; None elsewhere or when unreadable)."""
+    import os
+
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        with open("/proc/uptime", encoding="ascii") as f:
+            uptime_s = float(f.read().split()[0])
+        return uptime_s - int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22 of stat: start time, ticks
+    except (OSError, ValueError, IndexError):
+        return None

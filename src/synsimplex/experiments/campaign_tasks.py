@@ -52,9 +52,13 @@ class EpisodeTask:
         return f"{self.experiment}-{self.architecture}-{self.seed}"
 
     def command(self) -> str:
-        """The ``synsimplex run …`` command line that reproduces this episode exactly."""
+        """The ``synsimplex run …`` command line that reproduces this episode exactly: one
+        ``--set`` per key, with the value in force. The episode applies ``dict(overrides)`` (a later
+        value of a key replaces an earlier one, at the key's first position), and so does
+        ``run``: listing that dict's items gives the same scenario without a key set twice
+        (issue 21: a boundary draw's distance and a mutant's tolerance were listed twice)."""
         parts = ["synsimplex", "run", "--scenario", self.scenario, "--arch", self.architecture, "--seed", str(self.seed)]
-        for k, v in self.overrides:
+        for k, v in dict(self.overrides).items():
             parts += ["--set", f"{k}={v}"]
         return shlex.join(parts)
 

@@ -337,8 +337,9 @@ def campaign_summary(records: Sequence[Mapping[str, Any]], meta: Mapping[str, An
     return summary
 
 
-def campaign_md(summary: Mapping[str, Any]) -> str:
-    """Markdown text of a campaign's summary.md."""
+def campaign_md(summary: Mapping[str, Any], max_commands: int | None = None) -> str:
+    """Markdown text of a campaign's summary.md; ``max_commands`` (the console's) lists only the
+    first so many collisions' reproduce commands and points to summary.md for the rest."""
     meta = summary.get("meta", {})
     lines = [f"# Campaign {meta.get('name', '')}".rstrip(), ""]
     if meta:
@@ -361,9 +362,12 @@ def campaign_md(summary: Mapping[str, Any]) -> str:
     lines += ["", f"## Collisions ({len(coll)})", ""]
     if not coll:
         lines.append("None.")
-    for c in coll:
+    shown = coll if max_commands is None else coll[:max_commands]
+    for c in shown:
         lines.append(f"- **{ARCH_LABELS.get(c['architecture'], c['architecture'])}**, {c['envelope'].replace('_', ' ')}, "
                      f"seed {c['seed']}: `{c['command']}`")
+    if len(shown) < len(coll):
+        lines.append(f"- … and {len(coll) - len(shown)} more: every reproduce command is in summary.md")
     return "\n".join(lines) + "\n"
 
 
