@@ -50,8 +50,56 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def _either(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> argparse._SubParsersAction | None:
+    return next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+
+
+def check_options(parser: argparse.ArgumentParser, argv: list[str]) -> None:
+    """Before parsing: an unknown command or option is reported by the (sub)command it was given
+    to, with the closest of that command's own names (``difflib``), e.g. ``synsimplex
+    detectability: error: unrecognized option --plto; did you mean --plot?`` (argparse would
+    print the top-level usage, or first complain about a required option, and suggest nothing:
+    issue 21). Exits 2 as argparse does; returns when every option is known (abbreviations
+    included) and leaves the rest to argparse."""
+    import difflib
+
+    current, prog = parser, parser.prog
+    for token in argv:
+        if token == "--":
+            return
+        sub = _subparsers(current)
+        if not token.startswith("-") or token == "-" or _is_number(token):
+            if sub is not None and token in sub.choices:
+                current = sub.choices[token]
+            elif sub is not None and current is parser:  # the first word names the command
+                close = difflib.get_close_matches(token, list(sub.choices), n=3, cutoff=0.5)
+                hint = f"; did you mean {_either(close)}?" if close else f"; see `{prog} --help`"
+                parser.error(f"unknown command {token!r}{hint}")
+            continue
+        name = token.split("=", 1)[0]
+        known = list(current._option_string_actions)
+        if name in known or (name.startswith("--") and sum(k.startswith(name) for k in known) == 1):
+            continue  # (argparse accepts an unambiguous prefix)
+        close = difflib.get_close_matches(name, [k for k in known if k.startswith("--")], n=3, cutoff=0.6)
+        hint = f"; did you mean {_either(close)}?" if close else f"; see `{current.prog} --help`"
+        current.error(f"unrecognized option {name}{hint}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    check_options(parser, sys.argv[1:] if argv is None else list(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "handler", None):
         parser.print_help()
