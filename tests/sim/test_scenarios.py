@@ -261,3 +261,29 @@ def test_scenarios_and_their_draws_pickle_for_the_campaign_workers():
     inst = sc.sample(5)
     assert scenarios.ScenarioConfig is scenario_config.ScenarioConfig
     assert pickle.loads(pickle.dumps(sc)) == sc and pickle.loads(pickle.dumps(inst)) == inst
+
+
+
+@pytest.mark.parametrize("override, expected", [
+    ("ego.cruise_speed_mps=abc", "--set ego.cruise_speed_mps=abc: expected a number or a distribution "
+     "{dist: uniform, low, high} | {dist: normal, mean, std, low, high} | {dist: choice, values, weights}, got 'abc'"),
+    ("sim.end_when_passed=maybe", "--set sim.end_when_passed=maybe: expected true or false, got 'maybe'"),
+    ("fault.type=xx", "--set fault.type=xx: expected one of 'replay', 'drop', 'none', 'crash', got 'xx'"),
+    ("ego.cruise_speed_mps={dist: uniform, low: 1}", "(uniform.high: Field required)"),
+])
+def test_a_wrong_set_value_is_one_plain_line(override, expected):
+    """Issue 21: `--set ego.cruise_speed_mps=abc` printed pydantic's union internals
+    (`tagged-union[function-after[_order(), Uniform],…]`)."""
+    key, _, value = override.partition("=")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario("exp1_in_lane", {key: value})
+    message = str(exc.value)
+    assert expected in message and "\n" not in message
+    assert "tagged-union" not in message and "function-after" not in message
+
+
+def test_right_set_values_still_pass():
+    config = load_scenario("exp1_in_lane", {
+        "preset": "default", "ego.cruise_speed_mps": "{dist: uniform, low: 10, high: 12}",
+        "sim.end_when_passed": "true", "safety.coverage_depth_tolerance_m": "null", "obstacles.0.height_m": "1.2"})
+    assert config.sim.end_when_passed and config.obstacles[0].height_m == 1.2

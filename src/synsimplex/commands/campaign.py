@@ -196,8 +196,10 @@ def boundary_lines(boundary: dict | None) -> list[str]:
     lines = []
     for arch, t in (boundary.get("tightness") or {}).items():
         gap = t.get("stop_gap_m")
-        gap_txt = (f"median {_num(gap.get('median'), 2)} m (min {_num(gap.get('min'), 2)}, max "
-                   f"{_num(gap.get('max'), 2)}; {gap.get('n')} stopped)" if isinstance(gap, dict) else "n/a (none stopped)")
+        gap_txt = "n/a (none stopped)"
+        if isinstance(gap, dict):
+            gap_txt = (f"median {_num(gap.get('median'), 2)} m (min {_num(gap.get('min'), 2)}, max "
+                       f"{_num(gap.get('max'), 2)}; {gap.get('n')} stopped)")
         lines.append(f"boundary{' (' + mutation + ')' if mutation else ''} {arch}: {t['collisions']}/{t['episodes']} "
                      f"collided; smallest v/v_max_safe collided {_num(t.get('min_speed_ratio_collided'), 3)}; "
                      f"largest height deficit collided {_num(t.get('max_height_deficit_collided_m'), 3, ' m')}; "
