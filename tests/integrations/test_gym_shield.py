@@ -347,3 +347,29 @@ def test_mutant_passed_through_brake_read_as_emergency_is_caught(monkeypatch):
     s, dv = _hard_slower(SynergisticSimplexShield(highway()))
     assert s["level"] == "none" and s["modified"]
     assert dv <= 7.0 * 4 / 20.0 + 1e-9  # weakened to a_brake, which the test above rejects
+
+
+# --- gymnasium's own checks -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("env_id, action", [
+    ("highway-v0", "DiscreteMetaAction"), ("highway-v0", "ContinuousAction"),
+    ("highway-fast-v0", "DiscreteMetaAction"), ("merge-v0", "DiscreteMetaAction"), ("two-way-v0", "DiscreteMetaAction"),
+])
+def test_gymnasium_check_env_accepts_the_shield(env_id, action):
+    """Issue 21: check_env refused the shield ('does not inherit from
+    gymnasium.utils.RecordConstructorArgs, therefore, the wrapper cannot be recreated'), and so did
+    gym.make_vec and anything that rebuilds an env from its spec."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id, config={"action": {"type": action}, "duration": 3, "vehicles_count": 5})
+    shield = SynergisticSimplexShield(env, {"architecture": "ss", "sensor": "hdl64"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gymnasium's advice (unbounded Box, a wrapped env) is not a failure
+        check_env(shield, skip_render_check=True)
+    # the spec rebuilds the same shield, with the same configuration
+    again = gym.make(shield.spec)
+    assert isinstance(again, SynergisticSimplexShield) and again.config == shield.config
+    assert type(again.unwrapped) is type(shield.unwrapped)

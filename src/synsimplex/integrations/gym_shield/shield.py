@@ -79,7 +79,7 @@ from synsimplex.mission.types import Guardrails, Proposal
 from synsimplex.safety.layer import SafetyConfig, SafetyConfigError, SafetyLayer, SafetyStep
 
 
-class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper):
+class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Shield any policy on a highway-env environment with the Synergistic Simplex safety layer.
 
     Args:
@@ -101,7 +101,10 @@ class SynergisticSimplexShield(SceneMixin, ProposalMixin, InfoMixin, gym.Wrapper
         ml_detections: Callable[[Any], Sequence[Any]] | None = None,
         recompute: Callable[[Any, Guardrails], Any] | None = None,
     ) -> None:
-        super().__init__(env)
+        # recorded so that gymnasium can rebuild the wrapper from env.spec (check_env, make_vec, …)
+        gym.utils.RecordConstructorArgs.__init__(self, config=config, ml_detections=ml_detections,
+                                                 recompute=recompute)
+        gym.Wrapper.__init__(self, env)
         self.config = config if isinstance(config, ShieldConfig) else ShieldConfig.from_mapping(config)
         base = env.unwrapped
         self._kind = self._action_kind(base)
