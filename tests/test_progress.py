@@ -131,16 +131,20 @@ def test_plain_line_format_is_parseable():
     assert re.fullmatch(r"study regions: 5/20 episodes \(25\.0 %\), 0\.5 episodes/s, elapsed 0:00:10, eta 0:00:30", line)
 
 
+def _feed(progress: Progress, clock: FakeClock, dt_s: float, counts) -> None:
+    """Each count in turn, ``dt_s`` apart on the fake clock."""
+    for k in counts:
+        clock.t += dt_s
+        progress.update(k)
+
+
 def test_eta_leaves_out_a_compile_dominated_first_item(clock):
     """Issue 21: a cold `paper` run's first episode carries the JIT compile (here 300 s, then
     0.5 s each): its first line said eta 8:15:00 for a job that ends 50 s later."""
     out = io.StringIO()
     with Progress(100, "paper", "episodes", stream=out, interval_s=10.0) as p:
-        clock.t += 300.0
-        p.update(1)
-        for k in range(2, 101):
-            clock.t += 0.5
-            p.update(k)
+        _feed(p, clock, 300.0, [1])
+        _feed(p, clock, 0.5, range(2, 101))
     lines = out.getvalue().splitlines()
     assert lines[1] == "paper: 1/100 episodes (1.0 %), 0.00333 episodes/s, elapsed 0:05:00, eta ?"
     # 10 s later: 20 more at 2 episodes/s, the 79 left take 40 s (not 79 × 300 s / 21)
@@ -151,9 +155,7 @@ def test_eta_leaves_out_a_compile_dominated_first_item(clock):
 def test_eta_waits_for_a_few_items_over_a_window(clock):
     out = io.StringIO()
     with Progress(10, "x", "episodes", stream=out, interval_s=0.001) as p:
-        for k in range(1, 5):
-            clock.t += 2.0
-            p.update(k)
+        _feed(p, clock, 2.0, range(1, 5))
     lines = out.getvalue().splitlines()[1:]
     # items 2 and 3 (< 3 after the first) and item 4 at 6 s after the first: 3 items / 6 s
     assert [line.rsplit("eta ", 1)[1] for line in lines] == ["?", "?", "?", "0:00:12"]
@@ -170,9 +172,7 @@ def test_a_finished_resumed_job_says_so_and_reports_no_rate(clock):
     out = io.StringIO()
     with Progress(10, "c", "episodes", stream=out, interval_s=100.0).defer_start() as p:
         p.resume(6)
-        for k in range(7, 11):
-            clock.t += 5.0
-            p.update(k)
+        _feed(p, clock, 5.0, range(7, 11))
     lines = out.getvalue().splitlines()
     assert lines[0] == "c: resumed, 6 of 10 episodes already done, 4 to do"
     assert lines[1].startswith("c: 10/10 episodes (100.0 %), 0.2 episodes/s")  # 3 new after the first / 15 s

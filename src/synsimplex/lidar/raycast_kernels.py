@@ -139,31 +139,22 @@ _NO_IMG_XYZ = np.zeros((0, 0, 3), dtype=np.float32)
 _NO_IMG_OUTCOME = np.zeros((0, 0), dtype=np.int8)
 
 
-def _cast_kernel(
-    incl: np.ndarray,
-    n_cols: int,
-    boxes: np.ndarray,
-    mount_height: float,
-    use_ground: bool,
-    min_range: float,
-    max_range: float,
-    out_range: np.ndarray,
-    out_id: np.ndarray,
-    image: bool = False,
-    factors: tuple = _NO_FACTORS,
-    image_limits: tuple = (0.0, 0.0),
-    img_range: np.ndarray = _NO_IMG_RANGE,
-    img_xyz: np.ndarray = _NO_IMG_XYZ,
-    img_outcome: np.ndarray = _NO_IMG_OUTCOME,
-    only_box_columns: bool = False,
-    column_trig: tuple = _NO_COLUMN_TRIG,
-) -> np.ndarray:
-    """:func:`_cast_rays` with every argument passed. Why not default arguments on the kernel
-    itself: numba types an omitted array default by the ``id()`` of the array, which differs in
-    every process, so the on-disk cache never matched and each run compiled the kernel again
-    (issue 21; tests/test_jit.py checks that a second process loads it)."""
+#: the frame-only arguments of :func:`_cast_rays` for a plain cast (ranges and hit ids)
+_PLAIN_CAST = (False, _NO_FACTORS, (0.0, 0.0), _NO_IMG_RANGE, _NO_IMG_XYZ, _NO_IMG_OUTCOME, False, _NO_COLUMN_TRIG)
+
+
+def _cast_kernel(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
+                 *frame_args) -> np.ndarray:
+    """:func:`_cast_rays` with every argument passed: the nine of a plain cast, then either
+    nothing (the frame-only ones are filled with :data:`_PLAIN_CAST`) or all eight of a frame
+    cast. Why not default arguments on the kernel itself: numba types an omitted array default
+    by the ``id()`` of the array, which differs in every process, so the on-disk cache never
+    matched and each run compiled the kernel again (issue 21; tests/test_jit.py checks that a
+    second process loads it)."""
+    if frame_args and len(frame_args) != len(_PLAIN_CAST):
+        raise TypeError(f"_cast_kernel takes 9 or 17 arguments, got {9 + len(frame_args)}")
     return _cast_rays(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
-                      image, factors, image_limits, img_range, img_xyz, img_outcome, only_box_columns, column_trig)
+                      *(frame_args or _PLAIN_CAST))
 
 
 @kernel
