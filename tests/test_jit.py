@@ -256,6 +256,11 @@ def work(cache_dir):
 
 
 if __name__ == "__main__":
+    if sys.argv[3] == "driver-compiles-first":  # as paper's driver does while it builds the tasks
+        os.environ["NUMBA_CACHE_DIR"] = os.path.join(sys.argv[2], "driver")
+        from synsimplex.lidar.obstacles import _cross
+        _cross(0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+        del os.environ["NUMBA_CACHE_DIR"]
     if sys.argv[1] == "share":
         from synsimplex.jit import share_compile_notice_with_workers
         share_compile_notice_with_workers()
@@ -270,14 +275,16 @@ if __name__ == "__main__":
 """
 
 
-@pytest.mark.parametrize("share, notices", [("share", 1), ("own", 2)])
-def test_pool_workers_print_the_compile_notice_once(tmp_path, share, notices):
-    """Issue 21: a cold campaign printed the notice once per worker. With the driver sharing it,
-    once; without (the mutant), once per worker (both compile: the oracle can fail)."""
+@pytest.mark.parametrize("share, driver, notices", [
+    ("share", "-", 1), ("own", "-", 2), ("share", "driver-compiles-first", 1), ("own", "driver-compiles-first", 3)])
+def test_pool_workers_print_the_compile_notice_once(tmp_path, share, driver, notices):
+    """Issue 21: a cold campaign printed the notice once per worker (and paper's driver, which
+    compiles while it builds the tasks, once more). With the driver sharing it, once; without (the
+    mutant), once per process that compiled (all of them do: the oracle can fail)."""
     script = tmp_path / "pool.py"
     script.write_text(POOL_NOTICE)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
-    proc = subprocess.run([sys.executable, str(script), share, str(tmp_path / "caches")], env=env,
+    proc = subprocess.run([sys.executable, str(script), share, str(tmp_path / "caches"), driver], env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr  # both workers compiled the kernel
     assert proc.stderr.count("compiling LiDAR kernels (first run only)…") == notices, proc.stderr

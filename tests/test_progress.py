@@ -194,3 +194,12 @@ def test_campaign_progress_bar_hears_of_resumed_records_at_once(tmp_path, clock,
 
 def _fake(task, trace_dir):
     return {"collided": False, "architecture": task.architecture}
+
+
+def test_terminal_bar_resumes_without_counting_the_reused_items(clock):
+    out = io.StringIO()
+    with Progress(4, "bench", "cases", stream=out, terminal=True).defer_start() as p:
+        p.resume(3)
+        _feed(p, clock, 2.0, [4])
+    text = out.getvalue()
+    assert "4/4" in text and "started" not in text and "resumed" not in text

@@ -119,6 +119,10 @@ def share_compile_notice_with_workers() -> None:
     key = f"{os.getpid()}-{time.time_ns()}"
     os.environ[_NOTICE_KEY_ENV] = key
     atexit.register(_remove_notice_claims, key)
+    with COMPILE_NOTICE._lock:
+        announced = sorted(COMPILE_NOTICE.announced)
+    for group in announced:  # already said here (e.g. while the tasks were built): not again by a worker
+        _claim_notice(group)
 
 
 def _shared_notice_key() -> str | None:
