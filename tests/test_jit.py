@@ -6,11 +6,13 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from synsimplex.jit import choose_cache_dir, kernel_group, user_cache_dir
+from synsimplex.jit import choose_cache_dir, kernel, kernel_group, user_cache_dir
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -113,6 +115,37 @@ def test_second_process_loads_the_cache_and_compiles_nothing(tmp_path):
     assert "compiling" not in second.stderr  # the notice says only what really happens
 
 
+# both ray-cast paths (a point list; a noise-free organized frame with a box): the cast kernel
+RAYCAST = """
+import json
+from synsimplex.jit import compiled_kernels
+from synsimplex.lidar.boxes import Box
+from synsimplex.lidar.raycast import simulate, simulate_range_image
+from synsimplex.lidar.sensors import LidarSpec
+spec = LidarSpec(name="t", beam_inclinations_rad=(0.0, -0.1, -0.2), n_cols=16, mount_height_m=1.0, max_range_m=50.0)
+simulate(spec, ())
+simulate_range_image(spec, (Box((5.0, 0.0, 0.5), (1.0, 1.0, 1.0)),))
+print(json.dumps(compiled_kernels()))
+"""
+
+
+def test_second_process_loads_the_ray_cast_kernel(tmp_path):
+    """Issue 21: the cast kernel had array default arguments, which numba types by their id() (a
+    new one per process), so every run compiled it again and wrote one more .nbc file. Now the
+    second process compiles nothing, prints no notice and writes no cache file; both cast paths
+    share one specialisation (one .nbc for the kernel)."""
+    cache = tmp_path / "cache"
+    first = _run(RAYCAST, cache)
+    assert "synsimplex.lidar.raycast_kernels._cast_rays" in json.loads(first.stdout)
+    assert "compiling LiDAR simulation kernels (first run only)…" in first.stderr
+    files = sorted(p.name for p in cache.rglob("*.nbc"))
+    assert len([f for f in files if "_cast_rays" in f]) == 1, files
+    second = _run(RAYCAST, cache)
+    assert json.loads(second.stdout) == []
+    assert "compiling" not in second.stderr
+    assert sorted(p.name for p in cache.rglob("*.nbc")) == files
+
+
 def test_a_fresh_cache_dir_compiles_again(tmp_path):
     """The oracle of the test above can fail: another empty cache means another compile."""
     _run(ONE_KERNEL, tmp_path / "a")
@@ -191,3 +224,68 @@ def test_background_helper_caches_the_kernel_the_detector_then_loads(tmp_path):
     package = set(json.loads(_run(DEFAULT_PATH_COMPILES, tmp_path / "cache").stdout)["package"])
     assert "synsimplex.lidar.obstacles._group_points_kernel" not in package
     assert STAGE_KERNELS - {"synsimplex.lidar.obstacles._group_points_kernel"} <= package
+
+
+def test_a_kernel_with_an_array_default_is_refused():
+    """The safeguard behind test_second_process_loads_the_ray_cast_kernel, at declaration."""
+    def with_array_default(x, scratch=np.zeros(0)):
+        return x
+
+    def with_scalar_default(x, flag=False, limits=(0.0, 1.0)):
+        return x
+
+    with pytest.raises(TypeError, match="unhashable"):
+        kernel(with_array_default)
+    with pytest.raises(TypeError, match="unhashable"):
+        kernel(inline="always")(with_array_default)
+    assert kernel(with_scalar_default, cache=False)(2) == 2
+
+
+# two spawn workers, each with its own empty cache (so both really compile), under a driver that
+# shares the compile notice with them (argv[1] == "share") or not
+POOL_NOTICE = """
+import multiprocessing as mp, os, sys
+
+
+def work(cache_dir):
+    os.environ["NUMBA_CACHE_DIR"] = cache_dir  # before the kernel is declared
+    from synsimplex.jit import compiled_kernels
+    from synsimplex.lidar.obstacles import _cross
+    _cross(0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+    sys.exit(0 if compiled_kernels() == ["synsimplex.lidar.obstacles._cross"] else 3)
+
+
+if __name__ == "__main__":
+    if sys.argv[3] == "driver-compiles-first":  # as paper's driver does while it builds the tasks
+        os.environ["NUMBA_CACHE_DIR"] = os.path.join(sys.argv[2], "driver")
+        from synsimplex.lidar.obstacles import _cross
+        _cross(0.0, 0.0, 1.0, 0.0, 0.0, 1.0)
+        del os.environ["NUMBA_CACHE_DIR"]
+    if sys.argv[1] == "share":
+        from synsimplex.jit import share_compile_notice_with_workers
+        share_compile_notice_with_workers()
+    ctx = mp.get_context("spawn")
+    workers = [ctx.Process(target=work, args=(os.path.join(sys.argv[2], str(i)),)) for i in range(2)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    print(os.getpid())
+    sys.exit(max(w.exitcode for w in workers))
+"""
+
+
+@pytest.mark.parametrize("share, driver, notices", [
+    ("share", "-", 1), ("own", "-", 2), ("share", "driver-compiles-first", 1), ("own", "driver-compiles-first", 3)])
+def test_pool_workers_print_the_compile_notice_once(tmp_path, share, driver, notices):
+    """Issue 21: a cold campaign printed the notice once per worker (and paper's driver, which
+    compiles while it builds the tasks, once more). With the driver sharing it, once; without (the
+    mutant), once per process that compiled (all of them do: the oracle can fail)."""
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_NOTICE)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
+    proc = subprocess.run([sys.executable, str(script), share, str(tmp_path / "caches"), driver], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr  # both workers compiled the kernel
+    assert proc.stderr.count("compiling LiDAR kernels (first run only)…") == notices, proc.stderr
+    assert not list(Path(tempfile.gettempdir(), "synsimplex-compile-notices").glob(f"{int(proc.stdout)}-*"))

@@ -124,8 +124,41 @@ _NO_RANGE = np.zeros((0, 0))  # placeholders for the fused kernel's unused range
 _NO_ID = np.zeros((0, 0), dtype=np.int32)
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+# placeholders for the frame-only arguments of a plain cast, typed exactly as the frame path passes
+# them (read-only float64 factors, writable float32 / int8 frame arrays): both paths then share one
+# compiled specialisation of the kernel
+_NO_FACTORS = tuple(_read_only(np.zeros(0)) for _ in range(4))
+_NO_COLUMN_TRIG = (_read_only(np.zeros(0)), _read_only(np.zeros(0)))
+_NO_IMG_RANGE = np.zeros((0, 0), dtype=np.float32)
+_NO_IMG_XYZ = np.zeros((0, 0, 3), dtype=np.float32)
+_NO_IMG_OUTCOME = np.zeros((0, 0), dtype=np.int8)
+
+
+#: the frame-only arguments of :func:`_cast_rays` for a plain cast (ranges and hit ids)
+_PLAIN_CAST = (False, _NO_FACTORS, (0.0, 0.0), _NO_IMG_RANGE, _NO_IMG_XYZ, _NO_IMG_OUTCOME, False, _NO_COLUMN_TRIG)
+
+
+def _cast_kernel(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
+                 *frame_args) -> np.ndarray:
+    """:func:`_cast_rays` with every argument passed: the nine of a plain cast, then either
+    nothing (the frame-only ones are filled with :data:`_PLAIN_CAST`) or all eight of a frame
+    cast. Why not default arguments on the kernel itself: numba types an omitted array default
+    by the ``id()`` of the array, which differs in every process, so the on-disk cache never
+    matched and each run compiled the kernel again (issue 21; tests/test_jit.py checks that a
+    second process loads it)."""
+    if frame_args and len(frame_args) != len(_PLAIN_CAST):
+        raise TypeError(f"_cast_kernel takes 9 or 17 arguments, got {9 + len(frame_args)}")
+    return _cast_rays(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
+                      *(frame_args or _PLAIN_CAST))
+
+
 @kernel
-def _cast_kernel(
+def _cast_rays(
     incl: np.ndarray,
     n_cols: int,
     boxes: np.ndarray,
@@ -135,15 +168,15 @@ def _cast_kernel(
     max_range: float,
     out_range: np.ndarray,
     out_id: np.ndarray,
-    image: bool = False,
-    factors: tuple = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0)),
-    image_limits: tuple = (0.0, 0.0),
-    img_range: np.ndarray = np.zeros((0, 0), dtype=np.float32),
-    img_xyz: np.ndarray = np.zeros((0, 0, 3), dtype=np.float32),
-    img_outcome: np.ndarray = np.zeros((0, 0), dtype=np.int8),
-    only_box_columns: bool = False,
-    column_trig: tuple = (np.zeros(0), np.zeros(0)),
-) -> None:
+    image: bool,
+    factors: tuple,
+    image_limits: tuple,
+    img_range: np.ndarray,
+    img_xyz: np.ndarray,
+    img_outcome: np.ndarray,
+    only_box_columns: bool,
+    column_trig: tuple,
+) -> np.ndarray:
     """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
 
     Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
