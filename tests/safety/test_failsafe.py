@@ -166,13 +166,30 @@ def test_degraded_frames_brake(kw, verdict):
     assert out.control == EMERGENCY_BRAKE and out.fault == "lidar health" and lay.last_health.verdict == verdict
 
 
-@pytest.mark.parametrize("kw", [{}, {"dropout": 0.05}, {"noise_std_m": 0.03}])
+@pytest.mark.parametrize("kw", [{}, {"dropout": 0.05}, {"noise_std_m": 0.015}])
 def test_frames_within_the_noise_model_are_healthy(kw):
     box = ground_box(HDL32.mount_height_m, 40.0, 0.0, 4.5, 1.8, 1.5)
     frame = simulate_range_image(HDL32, [box], rng=np.random.default_rng(2), **kw)
     h = frame_health(frame)
     assert h.ok and h.verdict == "ok" and h.expected_cells > 100 and h.valid_share >= 0.9
-    assert h.range_noise_m is not None and h.range_noise_m < 0.05
+    assert h.range_noise_m is not None and h.range_noise_m < 0.02
+
+
+@pytest.mark.parametrize("sigma", [0.03, 0.05])
+def test_noise_above_the_proofs_bound_brakes(sigma):
+    """Issue 18 item 5: the σ the health check accepts is the bound the noise_aware derivation
+    uses (lidar.ground.range_noise_bound_m, 0.02 m for hdl32), not 5x it; the old 0.1 m limit
+    (mutant) lets σ 0.05 m through."""
+    from synsimplex.lidar.ground import range_noise_bound_m
+
+    frame = simulate_range_image(HDL32, [], rng=np.random.default_rng(5), noise_std_m=sigma)
+    cfg = SafetyConfig()
+    assert cfg.health_range_noise_limit_m(HDL32) == range_noise_bound_m(HDL32) == 0.02
+    lay = SafetyLayer(HDL32, cfg, clock=None)
+    out = lay.step(0.0, frame, ego_state(10.0), proposal(plan=straight_plan(10.0)))
+    assert out.control == EMERGENCY_BRAKE and lay.last_health.verdict == "noisy" and "0.02 m" in out.reason
+    mutant = SafetyLayer(HDL32, SafetyConfig(health_max_range_noise_m=0.1), clock=None)
+    assert mutant.step(0.0, frame, ego_state(10.0), proposal(plan=straight_plan(10.0))).level == "none"
 
 
 def test_health_thresholds_at_the_edge():

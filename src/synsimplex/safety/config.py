@@ -8,6 +8,8 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from synsimplex.errors import Error
+from synsimplex.lidar.ground import range_noise_bound_m
+from synsimplex.lidar.health.frame import DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MIN_BEAM_SHARE
 from synsimplex.lidar.road_model import DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, RoadModel
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.safety.envelope import (
@@ -103,8 +105,9 @@ class SafetyConfig:
         health_corridor_half_width_m: half-width of the corridor ahead whose cells must return, m.
         health_min_valid_share: smallest share of valid returns there, (0, 1].
         health_max_dark_columns: widest run of dark corridor columns accepted.
-        health_max_range_noise_m: largest range-noise σ accepted (the noise model the guarantee
-            assumes), m; None = not checked.
+        health_max_range_noise_m: largest range-noise σ accepted, m; None (default) = the bound the
+            detection guarantee's ``noise_aware`` derivation uses for the sensor
+            (``lidar.ground.range_noise_bound_m``: one threshold, one source); a number overrides it.
         ego_height_m: the ego's height above the ground incl. roof load and sensor, m (2.0).
         overhead_clearance_m: an obstacle part provably above ego_height_m + this (bridges, signs,
             canopy; lidar/overhead.py: the beam below its lowest return passed under it) is
@@ -118,6 +121,13 @@ class SafetyConfig:
         road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane,
             Δz/Δρ; None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
+        health_beam_check: run the per-beam conformance monitor (lidar/health: every beam that must
+            hit the modelled road in the corridor returns there, within the road model's range
+            interval or nearer); False = the corridor-wide tests only (the issue-18 mutant).
+        health_min_beam_share: a must-hit beam returning in fewer than this share of its corridor
+            cells is dead, (0, 1].
+        health_max_beam_off_share: largest share of a must-hit beam's corridor cells whose returns lie
+            where the road model allows none (beyond its far plane, or ground above its near plane).
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -153,13 +163,17 @@ class SafetyConfig:
     health_corridor_half_width_m: float = 1.5
     health_min_valid_share: float = 0.8
     health_max_dark_columns: int = 2
-    health_max_range_noise_m: float | None = 0.1
+    health_max_range_noise_m: float | None = None
     health_self_occlusion_m: float = 0.0
     ego_height_m: float = 2.0
     overhead_clearance_m: float | None = 0.5
     road_grade_max: float = DEFAULT_GRADE_MAX
     road_relative_grade_max: float | None = None
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
+    # per-beam monitor (issue 18)
+    health_beam_check: bool = True
+    health_min_beam_share: float = DEFAULT_MIN_BEAM_SHARE
+    health_max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -217,12 +231,23 @@ class SafetyConfig:
         if self.road_relative_grade_max is not None:
             _num("road_relative_grade_max", self.road_relative_grade_max, hi=1.0)
         _num("road_pitch_tolerance_deg", self.road_pitch_tolerance_deg, hi=10.0)
+        # per-beam monitor (issue 18)
+        if not isinstance(self.health_beam_check, bool):
+            raise SafetyConfigError(f"SafetyConfig.health_beam_check must be a bool, got {self.health_beam_check!r}")
+        _num("health_min_beam_share", self.health_min_beam_share, lo_open=True, hi=1.0)
+        _num("health_max_beam_off_share", self.health_max_beam_off_share, hi=1.0)
 
     @property
     def road_model(self) -> RoadModel:
         """The road the guarantee is stated for (lidar/road_model.py), from the ``road_*`` fields."""
         return RoadModel(grade_max=self.road_grade_max, relative_grade_max=self.road_relative_grade_max,
                          pitch_tolerance_rad=math.radians(self.road_pitch_tolerance_deg))
+
+    def health_range_noise_limit_m(self, spec: LidarSpec) -> float:
+        """The range-noise σ the health check accepts for ``spec``'s sensor, m:
+        ``health_max_range_noise_m``, else the detection guarantee's bound (``lidar.ground``)."""
+        v = self.health_max_range_noise_m
+        return range_noise_bound_m(spec) if v is None else float(v)
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":

@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import numpy as np
 from shapely.geometry import Polygon
 
 from synsimplex.lidar.health import FrameHealth, frame_health
@@ -75,10 +76,14 @@ class SensingMixin:
             frame = cloud if isinstance(cloud, RangeImage) else None
         if frame is None:
             return None
+        ground = getattr(detection, "ground", None)
         return frame_health(frame, corridor_half_width_m=cfg.health_corridor_half_width_m,
                             min_valid_share=cfg.health_min_valid_share, max_dark_columns=cfg.health_max_dark_columns,
-                            max_range_noise_m=cfg.health_max_range_noise_m,
-                            min_ground_distance_m=cfg.health_self_occlusion_m)
+                            max_range_noise_m=cfg.health_range_noise_limit_m(frame.spec),
+                            min_ground_distance_m=cfg.health_self_occlusion_m, road=cfg.road_model,
+                            beam_check=cfg.health_beam_check, min_beam_share=cfg.health_min_beam_share,
+                            max_beam_off_share=cfg.health_max_beam_off_share,
+                            ground=ground if isinstance(ground, np.ndarray) and ground.shape == frame.range_m.shape else None)
 
     def _check_health(self, tick: Tick) -> SafetyStep | None:
         """Stage "health": the last frame received was unhealthy (fault "lidar health") or stale

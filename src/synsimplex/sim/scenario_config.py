@@ -112,18 +112,14 @@ class ScenarioConfig(FrozenModel):
         return None if cap is None else float(cap)
 
     def range_noise_model_m(self) -> float:
-        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the
-        safety layer's ``health_max_range_noise_m`` when its SafetyConfig has one, else 0 (the
-        beam-geometry guarantee assumes exact ranges)."""
-        import dataclasses
-
+        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the σ the
+        safety layer's health check accepts (``SafetyConfig.health_range_noise_limit_m``: its
+        ``health_max_range_noise_m``, by default the sensor's bound the derivation uses)."""
         from synsimplex.safety.layer import SafetyConfig
 
-        known = {f.name: f for f in dataclasses.fields(SafetyConfig)}
-        if "health_max_range_noise_m" not in known:
-            return 0.0
-        value = self.safety.get("health_max_range_noise_m", known["health_max_range_noise_m"].default)
-        return 0.0 if value is None else float(value)
+        value = self.safety.get("health_max_range_noise_m")
+        return SafetyConfig(health_max_range_noise_m=None if value is None else float(value)) \
+            .health_range_noise_limit_m(self.lidar_spec())
 
     @property
     def sensor_healthy(self) -> bool:

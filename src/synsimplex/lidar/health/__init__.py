@@ -1,0 +1,26 @@
+"""LiDAR frame health and the per-beam conformance monitor (docs/safety.md "Sensor health").
+
+``from synsimplex.lidar.health import frame_health, FrameHealth, corridor_cells`` keeps working:
+:mod:`.frame` holds the verdict, :mod:`.corridor` the expected cells and must-hit beams,
+:mod:`.kernels` the one-pass counting kernel.
+"""
+
+from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
+from synsimplex.lidar.health.frame import (
+    DEFAULT_CORRIDOR_HALF_WIDTH_M,
+    DEFAULT_MAX_BEAM_OFF_SHARE,
+    DEFAULT_MAX_DARK_COLUMNS,
+    DEFAULT_MIN_BEAM_SHARE,
+    DEFAULT_MIN_VALID_SHARE,
+    SENSOR_BOUND,
+    BeamFault,
+    FrameHealth,
+    Verdict,
+    frame_health,
+)
+
+__all__ = [
+    "DEFAULT_CORRIDOR_HALF_WIDTH_M", "DEFAULT_MAX_BEAM_OFF_SHARE", "DEFAULT_MAX_DARK_COLUMNS", "DEFAULT_MIN_BEAM_SHARE",
+    "DEFAULT_MIN_VALID_SHARE", "RANGE_USE", "SENSOR_BOUND", "BeamFault", "CorridorTable", "FrameHealth", "Verdict",
+    "corridor_cells", "corridor_table", "frame_health",
+]

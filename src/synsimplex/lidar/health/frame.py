@@ -1,0 +1,275 @@
+"""LiDAR frame health: does this frame return what the sensor geometry and the modelled road must
+return where the braking corridor needs it? (paper Assumption "No Sensor Failure" turned into a
+run-time monitor of the validity domain; docs/safety.md "Sensor health"; docs/assurance.md).
+
+Two groups of tests on the corridor cells of :mod:`synsimplex.lidar.health.corridor`, counted in one
+kernel pass (:mod:`synsimplex.lidar.health.kernels`):
+
+* **the corridor as a whole** (issue 11): the share of expected cells holding a return
+  (``min_valid_share``), the widest dark azimuth gap (``max_dark_columns``), the range-noise σ
+  estimated from azimuth-adjacent returns of a beam (``max_range_noise_m``, by default the
+  sensor's stated bound the ``noise_aware`` derivation uses, ``lidar.ground.range_noise_bound_m``:
+  one threshold, one source);
+* **per beam** (the conformance monitor, issue 18): every beam that must hit the modelled road
+  (``lidar.road_model.RoadModel``: grade bound, pitch tolerance) is checked — a *dead beam*
+  returns in fewer than ``min_beam_share`` of its corridor cells; a beam is *off the model* when more
+  than ``max_beam_off_share`` of its cells return farther than the far plane of the road wedge
+  (+ the noise bound) along their own ray — no downward ray can pass through the road, so this is a
+  range that cannot be (max range written as "no return", a positive range bias, a range scale
+  > 1) — or, with the detector's ground mask, return *ground* nearer than the near plane
+  (− the noise bound): a road above any modelled road (a range scale < 1). Returns nearer than the
+  interval that are not ground are obstacles and always allowed.
+
+A frame that fails any test cannot support the detection guarantee there; the safety layer brakes
+(safety/sensing.py) with the reason naming the beam(s) and the test.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from synsimplex.lidar.ground import range_noise_bound_m
+from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
+from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS, corridor_health_kernel
+from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.road_model import RoadModel
+
+Verdict = Literal["ok", "blind", "dropout", "blackout", "dead_beam", "off_model", "noisy"]
+
+#: defaults of the health test (docs/safety.md "Sensor health" gives the reasoning)
+DEFAULT_CORRIDOR_HALF_WIDTH_M = 1.5  # ego half width (1.0 m) + 0.5 m: the swept corridor ahead
+DEFAULT_MIN_VALID_SHARE = 0.8  # below: dropout the guarantee's min-points count does not model
+DEFAULT_MAX_DARK_COLUMNS = 2  # a run of wider dark columns can hide a pedestrian-width gap
+#: a beam returning in fewer than half its corridor cells is dead (the shared real sweeps' must-hit
+#: beams return in ≥ 0.84 of theirs; a dead ring in 0)
+DEFAULT_MIN_BEAM_SHARE = 0.5
+#: a beam with more than this share of its corridor cells off the road model is out of the domain
+#: (the shared real sweeps have none; a stray multipath return does not trip it)
+DEFAULT_MAX_BEAM_OFF_SHARE = 0.1
+#: ``max_range_noise_m`` default: the sensor's stated range-noise bound (lidar.ground)
+SENSOR_BOUND = "sensor"
+#: kept for callers of the earlier module
+_MAD_TO_SIGMA = MAD_TO_SIGMA
+_MIN_NOISE_PAIRS = MIN_NOISE_PAIRS
+
+
+@dataclass(frozen=True)
+class BeamFault:
+    """One beam that fails a per-beam test: its row, inclination (deg), the test (``"dead"``,
+    ``"beyond"``: returns farther than the road model allows, ``"ground_high"``: ground above
+    it), its corridor cells and how many fail."""
+
+    row: int
+    inclination_deg: float
+    test: Literal["dead", "beyond", "ground_high"]
+    cells: int
+    count: int
+
+    def to_dict(self) -> dict:
+        return {"row": self.row, "inclination_deg": round(self.inclination_deg, 4), "test": self.test,
+                "cells": self.cells, "count": self.count}
+
+
+@dataclass(frozen=True)
+class FrameHealth:
+    """The health of one frame in the braking corridor (docs/safety.md "Sensor health").
+
+    Attributes:
+        verdict: ``"ok"``, or why the layer cannot see there: ``"blind"`` (no valid return in the
+            corridor), ``"dropout"`` (valid share below the threshold), ``"blackout"`` (a dark
+            azimuth gap), ``"dead_beam"`` (a must-hit beam returns too little), ``"off_model"``
+            (a must-hit beam returns where the road model allows nothing), ``"noisy"`` (range
+            noise above the model).
+        ok: verdict == "ok".
+        reason: one line naming the measured values and the thresholds (and the failing beams).
+        expected_cells: corridor cells the geometry must return.
+        valid_cells: of those, the cells holding a return.
+        valid_share: valid / expected (0 when nothing is expected).
+        dark_run_columns: widest run of adjacent corridor columns with no valid expected cell.
+        range_noise_m: robust range-noise estimate in the corridor, m (None: too few pairs).
+        dropped: drop counts per reason: the projection's (``nonfinite``, ``too_close``, ...)
+            plus ``corridor_missing`` = expected − valid.
+        beams_checked: beams held to the per-beam tests (must hit the modelled road).
+        beam_faults: the per-beam failures (empty when the per-beam check is off or all pass).
+        range_noise_limit_m: the noise σ accepted, m (None: not checked).
+    """
+
+    verdict: Verdict
+    ok: bool
+    reason: str
+    expected_cells: int
+    valid_cells: int
+    valid_share: float
+    dark_run_columns: int
+    range_noise_m: float | None
+    dropped: dict[str, int] = field(default_factory=dict)
+    beams_checked: int = 0
+    beam_faults: tuple[BeamFault, ...] = ()
+    range_noise_limit_m: float | None = None
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict (for ``synsimplex detect --json``; the first nine keys are the
+        issue-11 contract, the rest are added by the per-beam monitor)."""
+        return {
+            "verdict": self.verdict,
+            "ok": self.ok,
+            "reason": self.reason,
+            "expected_cells": self.expected_cells,
+            "valid_cells": self.valid_cells,
+            "valid_share": round(self.valid_share, 6),
+            "dark_run_columns": self.dark_run_columns,
+            "range_noise_m": None if self.range_noise_m is None else round(self.range_noise_m, 6),
+            "dropped": dict(self.dropped),
+            "beams_checked": self.beams_checked,
+            "beam_faults": [b.to_dict() for b in self.beam_faults],
+            "range_noise_limit_m": self.range_noise_limit_m,
+        }
+
+
+def _beam_faults(table: CorridorTable, counts: np.ndarray, incl: tuple[float, ...], min_beam_share: float,
+                 max_off_share: float) -> list[BeamFault]:
+    """The must-hit beams failing a per-beam test, from the kernel's counts."""
+    n = np.diff(table.seg_start)
+    out: list[BeamFault] = []
+    for s in np.flatnonzero(table.seg_must & (n > 0)).tolist():
+        row, cells = int(table.seg_row[s]), int(n[s])
+        deg = math.degrees(incl[row])
+        valid, beyond, high = (int(v) for v in counts[s])
+        if valid < min_beam_share * cells:
+            out.append(BeamFault(row, deg, "dead", cells, cells - valid))
+        if beyond > max_off_share * cells:
+            out.append(BeamFault(row, deg, "beyond", cells, beyond))
+        if high > max_off_share * cells:
+            out.append(BeamFault(row, deg, "ground_high", cells, high))
+    return out
+
+
+def _rows_text(faults: list[BeamFault]) -> str:
+    rows = [f.row for f in faults]
+    if len(rows) <= 6:
+        return ", ".join(str(r) for r in rows)
+    return f"{', '.join(str(r) for r in rows[:5])}, … ({len(rows)} beams)"
+
+
+_TEST_TEXT = {
+    "dead": "dead beam: returns in {ret} of {cells} corridor cells (need {share:.0%})",
+    "beyond": "returns beyond the road model (farther than any modelled road allows) in {bad} of {cells} corridor cells",
+    "ground_high": "ground above the road model (nearer than any modelled road allows) in {bad} of {cells} corridor cells",
+}
+
+
+def beam_fault_reason(faults: list[BeamFault], min_beam_share: float, road: RoadModel,
+                      noise_m: float) -> str:
+    """One line naming the failing beams per test (first beam's counts as the example)."""
+    parts = []
+    for test in ("dead", "beyond", "ground_high"):
+        fs = [f for f in faults if f.test == test]
+        if not fs:
+            continue
+        f0 = fs[0]
+        what = _TEST_TEXT[test].format(ret=f0.cells - f0.count, bad=f0.count, cells=f0.cells, share=min_beam_share)
+        parts.append(f"beam row {_rows_text(fs)} ({f0.inclination_deg:.2f}°…): {what}")
+    model = (f"road model: grade ≤ {road.relative_grade:.0%}, pitch ± {math.degrees(road.pitch_tolerance_rad):g}°, "
+             f"noise ± {noise_m:g} m")
+    return "; ".join(parts) + f" ({model})"
+
+
+def _noise_limit(frame: RangeImage, max_range_noise_m: float | str | None) -> float | None:
+    if isinstance(max_range_noise_m, str):
+        if max_range_noise_m != SENSOR_BOUND:
+            raise ValueError(f"max_range_noise_m must be a number, None or {SENSOR_BOUND!r}, got {max_range_noise_m!r}")
+        return range_noise_bound_m(frame.spec)
+    return None if max_range_noise_m is None else float(max_range_noise_m)
+
+
+def _verdict(expected: int, n_valid: int, share: float, dark: int, noise: float | None, faults: list[BeamFault],
+             min_valid_share: float, max_dark_columns: int, limit: float | None, beam_text) -> tuple[Verdict, str]:
+    what = f"{n_valid}/{expected} corridor cells valid ({share:.0%}, need {min_valid_share:.0%})"
+    if not expected:
+        return "blind", "no corridor cell is expected from this geometry (no downward beam in range)"
+    if n_valid == 0:
+        return "blind", f"blind frame: {what}"
+    if share < min_valid_share:
+        return "dropout", f"dropout: {what}"
+    if dark > max_dark_columns:
+        return "blackout", f"sector blackout: {dark} adjacent dark columns ahead (> {max_dark_columns}); {what}"
+    if any(f.test == "dead" for f in faults):
+        return "dead_beam", f"{beam_text()}; {what}"
+    if limit is not None and noise is not None and noise > limit:  # before off_model: noise also scatters far
+        return "noisy", f"range noise {noise:.3f} m > {limit:g} m (the noise bound of the detection guarantee); {what}"
+    if faults:
+        return "off_model", f"{beam_text()}; {what}"
+    return "ok", what
+
+
+def frame_health(
+    frame: RangeImage,
+    *,
+    corridor_half_width_m: float = DEFAULT_CORRIDOR_HALF_WIDTH_M,
+    min_valid_share: float = DEFAULT_MIN_VALID_SHARE,
+    max_dark_columns: int = DEFAULT_MAX_DARK_COLUMNS,
+    max_range_noise_m: float | str | None = SENSOR_BOUND,
+    min_ground_distance_m: float = 0.0,
+    forward_rad: float = 0.0,
+    road: RoadModel | None = None,
+    beam_check: bool = True,
+    min_beam_share: float = DEFAULT_MIN_BEAM_SHARE,
+    max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE,
+    ground: np.ndarray | None = None,
+) -> FrameHealth:
+    """Health of one organized frame in the braking corridor ahead (module docstring).
+
+    Args:
+        frame: the frame (a point cloud is first projected: ``lidar.range_image.project``; the
+            detector's ``Detection.range_image`` is that projection).
+        corridor_half_width_m: half-width w of the corridor ahead, m.
+        min_valid_share: smallest acceptable valid / expected share, in (0, 1].
+        max_dark_columns: widest acceptable run of dark corridor columns.
+        max_range_noise_m: largest acceptable range-noise σ, m; ``"sensor"`` (default) = the
+            sensor's stated bound (``lidar.ground.range_noise_bound_m``); None = not checked.
+        min_ground_distance_m: flat-ground hits nearer than this (m, horizontal) are hidden by
+            the ego's own body and not expected (:func:`corridor_cells`).
+        forward_rad: azimuth of the vehicle's forward direction in the frame, rad (0: the
+            frame's +x, as the safety layer's ego-aligned frames; nuScenes LIDAR_TOP: +π/2).
+        road: the road model of the per-beam tests (default ``RoadModel()``, the SafetyConfig default).
+        beam_check: run the per-beam conformance tests (False: the issue-11 corridor tests only).
+        min_beam_share: a must-hit beam returning in fewer than this share of its cells is dead.
+        max_beam_off_share: largest share of a must-hit beam's cells off the road model.
+        ground: the detector's (R, C) ground mask (enables the "ground above the model" test).
+    """
+    if not isinstance(frame, RangeImage):
+        raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
+    road = RoadModel() if road is None else road
+    spec = frame.spec
+    table = corridor_table(spec, float(corridor_half_width_m), float(min_ground_distance_m), road)
+    n_cols = int(spec.n_cols)
+    forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
+    limit = _noise_limit(frame, max_range_noise_m)
+    band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
+    counts = np.zeros((len(table.seg_row), 3), dtype=np.int64)
+    use_ground = ground is not None and beam_check
+    g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
+    must = table.seg_must if beam_check else np.zeros(len(table.seg_row), dtype=bool)
+    gamma = road.slope_bound_rad
+    n_pairs, noise, dark = corridor_health_kernel(
+        frame.range_m, frame.xyz, g, use_ground, table.rows, table.cols, table.seg_start, must, forward_col,
+        float(spec.mount_height_m), math.sin(gamma), math.cos(gamma), band, counts,
+        np.empty(max(table.n_cells, 1), dtype=np.float64), np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_))
+    expected, n_valid = table.n_cells, int(counts[:, 0].sum())
+    share = n_valid / expected if expected else 0.0
+    noise_m = None if noise < 0.0 else float(noise)
+    faults = _beam_faults(table, counts, spec.beam_inclinations_rad, min_beam_share, max_beam_off_share) if beam_check else []
+    dropped = {k: int(v) for k, v in frame.dropped.items()}
+    dropped["corridor_missing"] = expected - n_valid
+    verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, min_valid_share, max_dark_columns,
+                               limit, lambda: beam_fault_reason(faults, min_beam_share, road, band))
+    return FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
+                       int(must.sum()), tuple(faults), limit)
+
+
+__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "corridor_cells",
+           "frame_health"]

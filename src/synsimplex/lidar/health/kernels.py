@@ -1,0 +1,103 @@
+"""The frame-health kernel: one pass over the braking corridor's expected cells that counts, per
+beam, what the conformance monitor needs (docs/safety.md "Sensor health"; issue 18, issue 19).
+
+Pure function on arrays; the cell tables come from :mod:`synsimplex.lidar.health.corridor`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from synsimplex.jit import kernel
+
+#: robust σ from the median absolute first difference of i.i.d. noise: σ = MAD(Δr)·1.4826/√2
+MAD_TO_SIGMA = 1.4826 / math.sqrt(2.0)
+#: fewer neighbour pairs than this: no noise estimate
+MIN_NOISE_PAIRS = 20
+#: columns of the per-beam counts: valid returns, returns beyond the far plane, ground-labelled
+#: returns above the near plane
+COUNT_VALID, COUNT_BEYOND, COUNT_GROUND_HIGH = 0, 1, 2
+
+
+@kernel(inline="always")
+def plane_range(height_m, slope_sin, slope_cos, sin_t, cos_t):
+    """Slant range (m) at which a ray of inclination θ (given by sin θ, cos θ) from height H meets
+    the plane through (0, −H) with slope angle γ (sin γ, cos γ): H·cos γ / sin(γ − θ); inf where
+    it never does. The kernel form of ``lidar.road_model.plane_hit_range`` (tests check they agree)."""
+    s = slope_sin * cos_t - slope_cos * sin_t
+    if s > 0.0:
+        return height_m * slope_cos / s
+    return math.inf
+
+
+@kernel
+def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must,
+                           forward_col, height_m, sin_g, cos_g, noise_m, counts, diffs, used, lit):
+    """One pass over the corridor cells (``cell_rows``/``cell_cols``, grouped per beam by
+    ``seg_start``; columns relative to the forward column ``forward_col``).
+
+    Fills ``counts`` (n_beams_listed, 3) int64 (zeros on entry) per beam: valid returns; for the
+    beams flagged in ``seg_must`` (must hit the modelled road) also the returns farther than the far
+    plane (slope −γ) + ``noise_m`` along their own ray, and — when ``use_ground`` — the returns the
+    detector labelled ground that lie nearer than the near plane (slope +γ) − ``noise_m``.
+    ``used``/``lit`` (n_cols,) bool (False on entry) mark the corridor's columns and those with a
+    return; ``diffs`` (n_cells,) float64 receives the |Δr| of azimuth-adjacent valid pairs of a beam.
+
+    Returns (n_pairs, range-noise σ estimate in m or −1 with too few pairs, widest run of
+    adjacent dark corridor columns walked from behind the vehicle)."""
+    n_cols = range_m.shape[1]
+    n_pairs = 0
+    for s in range(seg_start.shape[0] - 1):
+        prev_ok = False
+        prev_r = 0.0
+        prev_c = -1
+        must = seg_must[s]
+        for i in range(seg_start[s], seg_start[s + 1]):
+            r = cell_rows[i]
+            c = (cell_cols[i] + forward_col) % n_cols
+            used[c] = True
+            rng = np.float64(range_m[r, c])
+            if not (rng > 0.0 and math.isfinite(rng)):
+                prev_ok = False
+                continue
+            lit[c] = True
+            counts[s, 0] += 1
+            if prev_ok and c != prev_c:
+                diffs[n_pairs] = abs(rng - prev_r)
+                n_pairs += 1
+            prev_ok, prev_r, prev_c = True, rng, c
+            if not must:
+                continue
+            x = np.float64(xyz[r, c, 0])
+            y = np.float64(xyz[r, c, 1])
+            z = np.float64(xyz[r, c, 2])
+            norm = math.sqrt(x * x + y * y + z * z)
+            if not norm > 0.0:
+                continue
+            sin_t = z / norm
+            cos_t = math.sqrt(x * x + y * y) / norm
+            if rng > plane_range(height_m, -sin_g, cos_g, sin_t, cos_t) + noise_m:
+                counts[s, 1] += 1
+            if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - noise_m:
+                counts[s, 2] += 1
+    noise = -1.0
+    if n_pairs >= MIN_NOISE_PAIRS:
+        noise = np.median(diffs[:n_pairs]) * MAD_TO_SIGMA
+    best = 0
+    run = 0
+    start = forward_col + n_cols // 2  # from behind, round to behind (ahead spans the 0 wrap)
+    for k in range(n_cols):
+        c = (start + k) % n_cols
+        if used[c] and not lit[c]:
+            run += 1
+            if run > best:
+                best = run
+        else:
+            run = 0
+    return n_pairs, noise, best
+
+
+__all__ = ["COUNT_BEYOND", "COUNT_GROUND_HIGH", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
+           "corridor_health_kernel", "plane_range"]
