@@ -43,6 +43,7 @@ class CorridorTable:
         seg_row: (B,) int64 the beam (row) of each group.
         seg_must: (B,) bool the beam must hit the modelled road (module docstring).
         seg_far_m: (B,) float64 the far end of the beam's ground interval at its table inclination, m.
+        seg_cos: (B,) float64 cos of each beam's table inclination.
     """
 
     rows: np.ndarray
@@ -51,6 +52,7 @@ class CorridorTable:
     seg_row: np.ndarray
     seg_must: np.ndarray
     seg_far_m: np.ndarray
+    seg_cos: np.ndarray
 
     @property
     def n_cells(self) -> int:
@@ -104,6 +106,7 @@ def corridor_table(spec: LidarSpec, half_width_m: float, min_ground_distance_m: 
         rows=_frozen(cat(rows)), cols=_frozen(cat(cols)), seg_start=_frozen(np.asarray(start, dtype=np.int64)),
         seg_row=_frozen(np.asarray(seg_row, dtype=np.int64)), seg_must=_frozen(np.asarray(must, dtype=bool)),
         seg_far_m=_frozen(np.asarray(seg_far, dtype=np.float64)),
+        seg_cos=_frozen(np.cos(incl[np.asarray(seg_row, dtype=np.int64)]) if seg_row else np.zeros(0)),
     )
 
 

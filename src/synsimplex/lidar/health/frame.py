@@ -34,7 +34,7 @@ import numpy as np
 
 from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
-from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS, corridor_health_kernel
+from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, corridor_health_kernel
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
 
@@ -50,6 +50,8 @@ DEFAULT_MIN_BEAM_SHARE = 0.5
 #: a beam with more than this share of its corridor cells off the road model is out of the domain
 #: (the shared real sweeps have none; a stray multipath return does not trip it)
 DEFAULT_MAX_BEAM_OFF_SHARE = 0.1
+#: a beam's shallower-supported cells below this count: too few to call it dead by support
+MIN_SUPPORTED_CELLS = 5
 #: ``max_range_noise_m`` default: the sensor's stated range-noise bound (lidar.ground)
 SENSOR_BOUND = "sensor"
 #: kept for callers of the earlier module
@@ -93,7 +95,7 @@ class FrameHealth:
         range_noise_m: robust range-noise estimate in the corridor, m (None: too few pairs).
         dropped: drop counts per reason: the projection's (``nonfinite``, ``too_close``, ...)
             plus ``corridor_missing`` = expected − valid.
-        beams_checked: beams held to the per-beam tests (must hit the modelled road).
+        beams_checked: corridor beams held to the per-beam tests (0 with the per-beam check off).
         beam_faults: the per-beam failures (empty when the per-beam check is off or all pass).
         range_noise_limit_m: the noise σ accepted, m (None: not checked).
     """
@@ -135,10 +137,15 @@ def _beam_faults(table: CorridorTable, counts: np.ndarray, incl: tuple[float, ..
     """The must-hit beams failing a per-beam test, from the kernel's counts."""
     n = np.diff(table.seg_start)
     out: list[BeamFault] = []
-    for s in np.flatnonzero(table.seg_must & (n > 0)).tolist():
+    for s in range(len(n)):
         row, cells = int(table.seg_row[s]), int(n[s])
         deg = math.degrees(incl[row])
-        valid, beyond, high = (int(v) for v in counts[s])
+        valid, beyond, high, supported, supported_valid = (int(v) for v in counts[s])
+        if supported >= MIN_SUPPORTED_CELLS and supported_valid < min_beam_share * supported:
+            out.append(BeamFault(row, deg, "dead", supported, supported - supported_valid))
+            continue
+        if not table.seg_must[s]:
+            continue
         if valid < min_beam_share * cells:
             out.append(BeamFault(row, deg, "dead", cells, cells - valid))
         if beyond > max_off_share * cells:
@@ -156,7 +163,7 @@ def _rows_text(faults: list[BeamFault]) -> str:
 
 
 _TEST_TEXT = {
-    "dead": "dead beam: returns in {ret} of {cells} corridor cells (need {share:.0%})",
+    "dead": "dead beam: returns in {ret} of {cells} corridor cells where it must (need {share:.0%})",
     "beyond": "returns beyond the road model (farther than any modelled road allows) in {bad} of {cells} corridor cells",
     "ground_high": "ground above the road model (nearer than any modelled road allows) in {bad} of {cells} corridor cells",
 }
@@ -250,15 +257,17 @@ def frame_health(
     forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
     limit = _noise_limit(frame, max_range_noise_m)
     band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
-    counts = np.zeros((len(table.seg_row), 3), dtype=np.int64)
+    counts = np.zeros((len(table.seg_row), N_COUNTS), dtype=np.int64)
     use_ground = ground is not None and beam_check
     g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
     must = table.seg_must if beam_check else np.zeros(len(table.seg_row), dtype=bool)
     gamma = road.slope_bound_rad
     n_pairs, noise, dark = corridor_health_kernel(
-        frame.range_m, frame.xyz, g, use_ground, table.rows, table.cols, table.seg_start, must, forward_col,
+        frame.range_m, frame.xyz, g, use_ground, table.rows, table.cols, table.seg_start, must,
+        table.seg_cos, float(spec.max_range_m) * RANGE_USE, forward_col,
         float(spec.mount_height_m), math.sin(gamma), math.cos(gamma), band, counts,
-        np.empty(max(table.n_cells, 1), dtype=np.float64), np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_))
+        np.empty(max(table.n_cells, 1), dtype=np.float64), np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_),
+        np.full(n_cols, np.inf))
     expected, n_valid = table.n_cells, int(counts[:, 0].sum())
     share = n_valid / expected if expected else 0.0
     noise_m = None if noise < 0.0 else float(noise)
@@ -268,7 +277,7 @@ def frame_health(
     verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, min_valid_share, max_dark_columns,
                                limit, lambda: beam_fault_reason(faults, min_beam_share, road, band))
     return FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
-                       int(must.sum()), tuple(faults), limit)
+                       len(table.seg_row) if beam_check else 0, tuple(faults), limit)
 
 
 __all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "corridor_cells",

@@ -17,8 +17,9 @@ MAD_TO_SIGMA = 1.4826 / math.sqrt(2.0)
 #: fewer neighbour pairs than this: no noise estimate
 MIN_NOISE_PAIRS = 20
 #: columns of the per-beam counts: valid returns, returns beyond the far plane, ground-labelled
-#: returns above the near plane
-COUNT_VALID, COUNT_BEYOND, COUNT_GROUND_HIGH = 0, 1, 2
+#: returns above the near plane, cells a shallower beam's return supports, of those the valid ones
+COUNT_VALID, COUNT_BEYOND, COUNT_GROUND_HIGH, COUNT_SUPPORTED, COUNT_SUPPORTED_VALID = 0, 1, 2, 3, 4
+N_COUNTS = 5
 
 
 @kernel(inline="always")
@@ -33,15 +34,21 @@ def plane_range(height_m, slope_sin, slope_cos, sin_t, cos_t):
 
 
 @kernel
-def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must,
-                           forward_col, height_m, sin_g, cos_g, noise_m, counts, diffs, used, lit):
+def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must, seg_cos,
+                           max_range_m, forward_col, height_m, sin_g, cos_g, noise_m, counts, diffs, used, lit,
+                           rho_above):
     """One pass over the corridor cells (``cell_rows``/``cell_cols``, grouped per beam by
     ``seg_start``; columns relative to the forward column ``forward_col``).
 
-    Fills ``counts`` (n_beams_listed, 3) int64 (zeros on entry) per beam: valid returns; for the
+    Fills ``counts`` (n_beams_listed, N_COUNTS) int64 (zeros on entry) per beam: valid returns; for the
     beams flagged in ``seg_must`` (must hit the modelled road) also the returns farther than the far
     plane (slope −γ) + ``noise_m`` along their own ray, and — when ``use_ground`` — the returns the
     detector labelled ground that lie nearer than the near plane (slope +γ) − ``noise_m``.
+    The beams are listed shallow to steep; a cell is *supported* when a shallower listed beam
+    returned in its column at a horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (θ: this beam's
+    inclination, ``seg_cos`` = cos θ): on any height-field terrain — road profile, obstacles
+    without overhang — the steeper ray then crosses the surface before ρ, so it must return there
+    (``rho_above`` (n_cols,) float64, inf on entry, keeps the nearest such ρ per column).
     ``used``/``lit`` (n_cols,) bool (False on entry) mark the corridor's columns and those with a
     return; ``diffs`` (n_cells,) float64 receives the |Δr| of azimuth-adjacent valid pairs of a beam.
 
@@ -58,12 +65,16 @@ def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_col
             r = cell_rows[i]
             c = (cell_cols[i] + forward_col) % n_cols
             used[c] = True
+            if rho_above[c] <= max_range_m * seg_cos[s]:
+                counts[s, 3] += 1
             rng = np.float64(range_m[r, c])
             if not (rng > 0.0 and math.isfinite(rng)):
                 prev_ok = False
                 continue
             lit[c] = True
             counts[s, 0] += 1
+            if rho_above[c] <= max_range_m * seg_cos[s]:
+                counts[s, 4] += 1
             if prev_ok and c != prev_c:
                 diffs[n_pairs] = abs(rng - prev_r)
                 n_pairs += 1
@@ -82,6 +93,13 @@ def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_col
                 counts[s, 1] += 1
             if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - noise_m:
                 counts[s, 2] += 1
+        for i in range(seg_start[s], seg_start[s + 1]):  # this beam now supports the steeper ones
+            r = cell_rows[i]
+            c = (cell_cols[i] + forward_col) % n_cols
+            if range_m[r, c] > 0.0 and math.isfinite(range_m[r, c]):
+                rho = math.sqrt(np.float64(xyz[r, c, 0]) ** 2 + np.float64(xyz[r, c, 1]) ** 2)
+                if rho < rho_above[c]:
+                    rho_above[c] = rho
     noise = -1.0
     if n_pairs >= MIN_NOISE_PAIRS:
         noise = np.median(diffs[:n_pairs]) * MAD_TO_SIGMA
@@ -99,5 +117,5 @@ def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_col
     return n_pairs, noise, best
 
 
-__all__ = ["COUNT_BEYOND", "COUNT_GROUND_HIGH", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
+__all__ = ["COUNT_BEYOND", "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "N_COUNTS", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
            "corridor_health_kernel", "plane_range"]
