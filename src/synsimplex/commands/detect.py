@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "verdict's braking corridor (default 0 = +x; nuScenes LIDAR_TOP: 90)")
     p.add_argument("--self-occlusion", type=float, default=0.0, metavar="M",
                    help="flat-ground distance the vehicle body hides from the sensor, m, not expected to return "
-                        "(default 0; docs/safety.md \"Sensor health\")")
+                        "(default 0, or the --self-returns vehicle's; docs/safety.md \"Sensor health\")")
     p.add_argument("--self-returns", default="0", metavar="M|VEHICLE",
                    help="drop the recording car's own returns: those nearer than M metres of horizontal range, or "
                         "a recording vehicle's stated radius (kitti: 2.4 m; lidar/vehicles.py); never more than the "
@@ -196,8 +196,12 @@ def _warn_and_assess(args: argparse.Namespace, scan: Path, spec, cloud, detectio
 
     for warning in drop_warnings(len(cloud), detection.range_image.dropped, scan.name, n_beams=spec.n_beams, ring=cloud.ring):
         print(f"warning: {warning}", file=sys.stderr)
+    from synsimplex.lidar.vehicles import RECORDING_VEHICLES
+
+    vehicle = RECORDING_VEHICLES.get(args.self_returns)  # a named car also states its body's occlusion
+    occlusion = max(args.self_occlusion, vehicle.self_occlusion_m if vehicle is not None else 0.0)
     health = frame_health(detection.range_image, forward_rad=math.radians(args.forward),
-                          min_ground_distance_m=args.self_occlusion)
+                          min_ground_distance_m=occlusion, ground=detection.ground)
     if not health.ok:
         print(f"warning: sensor health: {health.reason} (a safety layer would brake: it cannot see the "
               "braking corridor)", file=sys.stderr)

@@ -66,6 +66,7 @@ class Sweep:
     annotations: Path
     forward_left: tuple[tuple[float, float], tuple[float, float]]  # (forward, left) as sensor (x, y) vectors
     vehicle: RecordingVehicle | None = None  # its own returns are dropped before detection
+    self_occlusion_m: float | None = None  # sensor health (issue 18): None = the vehicle's
 
 
 def shared_sweeps(data_dir: Path = DEFAULT_DATA) -> list[Sweep]:
@@ -73,7 +74,9 @@ def shared_sweeps(data_dir: Path = DEFAULT_DATA) -> list[Sweep]:
     out = []
     nus = data_dir / "nuscenes-demo"
     if (nus / "LIDAR_TOP.pcd.bin").exists():  # nuScenes LIDAR_TOP: x right, y forward
-        out.append(Sweep("nuscenes", nus / "LIDAR_TOP.pcd.bin", "hdl32", nus / "annotations.json", ((0, 1), (-1, 0))))
+        # self-occlusion 5.4 m: the ray over the nuScenes car's bonnet (replay.log.Vehicle, README)
+        out.append(Sweep("nuscenes", nus / "LIDAR_TOP.pcd.bin", "hdl32", nus / "annotations.json", ((0, 1), (-1, 0)),
+                         self_occlusion_m=5.4))
     for k in ("000000", "000001", "000002"):
         p = data_dir / "kitti-sample" / f"{k}.bin"
         if p.exists():  # KITTI velodyne: x forward, y left
@@ -106,6 +109,7 @@ class SweepResult:
     recall: float = 1.0
     n_recall_boxes: int = 0
     ego_body: int = 0  # unexplained obstacles nearer than the front overhang (self-returns)
+    health: str = "ok"  # the sensor-health verdict of the braking corridor (lidar/health, issue 18)
 
     def lowest_brake(self, lane_only: bool) -> float:
         v = [a.brake_speed_mps for a in self.alarms if a.in_lane or not lane_only]
@@ -189,7 +193,21 @@ def analyse(sweep: Sweep, method: str, cfg: SafetyConfig | None = None) -> Sweep
         out.alarms.append(FalseAlarm(o.distance_m, kind, fl.intersects(lane), lowest_brake_speed(o.distance_m, cfg, tau),
                                      o.n_points, o.z_max_m - g, proven, is_seen(o.footprint, ml, cfg.coverage_limit)))
     out.recall, out.n_recall_boxes = _recall(boxes, det)
+    out.health = _health(sweep, det, cfg)
     return out
+
+
+def _health(sweep: Sweep, det: Detection, cfg: SafetyConfig) -> str:
+    """The safety layer's health verdict of the sweep's braking corridor (lidar/health)."""
+    from synsimplex.lidar.health import frame_health
+
+    occlusion = sweep.self_occlusion_m
+    if occlusion is None:
+        occlusion = sweep.vehicle.self_occlusion_m if sweep.vehicle is not None else 0.0
+    (fx, fy), _ = sweep.forward_left
+    h = frame_health(det.range_image, forward_rad=math.atan2(fy, fx), min_ground_distance_m=occlusion,
+                     road=cfg.road_model, ground=det.ground)
+    return h.verdict
 
 
 def run(data_dir: Path = DEFAULT_DATA) -> list[SweepResult]:
@@ -204,8 +222,8 @@ def _fmt_speed(v: float) -> str:
 def markdown(results: list[SweepResult]) -> str:
     """The docs/real-data.md tables."""
     lines = ["| sweep | ground | obstacles | unexplained ahead (lane) | " + " | ".join(f"{k} (lane)" for k in KINDS)
-             + " | proven overhead | ego body | PS brakes from | SS(M2S) brakes from | recall (boxes) |",
-             "|---|---|--:|--:|" + "--:|" * len(KINDS) + "--:|--:|---|---|---|"]
+             + " | proven overhead | ego body | PS brakes from | SS(M2S) brakes from | recall (boxes) | health |",
+             "|---|---|--:|--:|" + "--:|" * len(KINDS) + "--:|--:|---|---|---|---|"]
     for r in results:
         kinds = []
         for k in KINDS:
@@ -214,14 +232,14 @@ def markdown(results: list[SweepResult]) -> str:
         lane = sum(a.in_lane for a in r.alarms)
         lines.append(f"| {r.sweep} | {r.method} | {r.n_obstacles} | {len(r.alarms)} ({lane}) | " + " | ".join(kinds)
                      + f" | {sum(a.proven_overhead for a in r.alarms)} | {r.ego_body} | {_fmt_speed(r.lowest_brake(False))} | {_fmt_speed(r.lowest_brake(True))} | "
-                     f"{r.recall:.3f} ({r.n_recall_boxes}) |")
+                     f"{r.recall:.3f} ({r.n_recall_boxes}) | {r.health} |")
     return "\n".join(lines)
 
 
 def to_json(results: list[SweepResult]) -> list[dict]:
     """Plain records (alarms with distance, kind, lane flag, braking speed)."""
     return [{"sweep": r.sweep, "method": r.method, "obstacles": r.n_obstacles, "recall": r.recall,
-             "recall_boxes": r.n_recall_boxes, "ego_body": r.ego_body,
+             "recall_boxes": r.n_recall_boxes, "ego_body": r.ego_body, "health": r.health,
              "alarms": [vars(a) for a in r.alarms]} for r in results]
 
 

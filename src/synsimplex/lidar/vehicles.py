@@ -36,15 +36,19 @@ class RecordingVehicle:
         self_return_m: returns nearer than this horizontal range (m) are the car's own;
             0 ≤ self_return_m ≤ front_m.
         source: where the figures come from.
+        self_occlusion_m: the horizontal distance (m) within which the car's body hides the flat
+            ground from the sensor (its beams below the bonnet's edge return nothing ahead); the
+            sensor-health check does not expect ground returns nearer (SafetyConfig.health_self_occlusion_m).
     """
 
     name: str
     front_m: float
     self_return_m: float
     source: str
+    self_occlusion_m: float = 0.0  # issue 18: flat-ground distance its body hides (sensor health)
 
     def __post_init__(self) -> None:
-        for field_name in ("front_m", "self_return_m"):
+        for field_name in ("front_m", "self_return_m", "self_occlusion_m"):
             v = getattr(self, field_name)
             if not is_finite_real(v) or v < 0:
                 raise PointCloudError(f"RecordingVehicle.{field_name} must be a finite distance >= 0 m, got {v!r}")
@@ -55,6 +59,11 @@ class RecordingVehicle:
             )
 
 
+#: the Passat's bonnet leading edge as the shared sweeps show it (x ahead of the sensor, height
+#: above the road, m); the ray grazing it meets the flat road at 2.51·1.73/(1.73 − 0.82) = 4.77 m:
+#: straight ahead the HDL-64E's lasers below it (rows 57–63 of the hdl64 table, ≤ −20.6° measured)
+#: return nothing within ±10–20° of ahead on all three sweeps (issue 18 item 9: the 77 % "dropout")
+KITTI_BONNET_EDGE_X_M, KITTI_BONNET_EDGE_HEIGHT_M = 2.51, 0.82
 #: KITTI's VW Passat B6 with the HDL-64E on its roof rack at 1.73 m (Geiger et al., IJRR 2013).
 #: Measured on the shared kitti-sample sweeps (``python -m synsimplex.experiments.real_data``,
 #: docs/real-data.md): its own returns lie at ρ 1.37–2.08 m (000000: 1005 returns at azimuths
@@ -68,6 +77,7 @@ KITTI_PASSAT = RecordingVehicle(
     self_return_m=2.4,
     source="KITTI recording car (VW Passat B6, HDL-64E at 1.73 m); self returns measured at rho 1.37-2.08 m, "
     "bonnet edge at x 2.51 m on the shared kitti-sample sweeps",
+    self_occlusion_m=KITTI_BONNET_EDGE_X_M * 1.73 / (1.73 - KITTI_BONNET_EDGE_HEIGHT_M),
 )
 
 RECORDING_VEHICLES: dict[str, RecordingVehicle] = {KITTI_PASSAT.name: KITTI_PASSAT}
