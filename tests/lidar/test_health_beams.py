@@ -1,0 +1,147 @@
+"""The per-beam conformance monitor (issue 18; lidar/health; docs/safety.md "Sensor health").
+
+Each sensor fault of the issue puts the frame out of the domain, naming the beam(s) and the test;
+with the per-beam check off (the mutant) the same frame reads as healthy. The shared real sweeps
+(nuScenes HDL-32E, KITTI HDL-64E; CC BY-NC-SA, non-commercial) stay healthy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from synsimplex.lidar.boxes import ground_box
+from synsimplex.lidar.health import corridor_table, frame_health
+from synsimplex.lidar.health.kernels import plane_range
+from synsimplex.lidar.io import read_kitti_bin, read_points
+from synsimplex.lidar.pipeline import LidarDetector
+from synsimplex.lidar.raycast import simulate_range_image
+from synsimplex.lidar.road_model import RoadModel, ground_range_interval, plane_hit_range
+from synsimplex.lidar.sensors import get_sensor
+from synsimplex.lidar.vehicles import KITTI_PASSAT, drop_self_returns
+from synsimplex.sim.lidar_faults import SensorFault, apply_fault
+
+HDL32, CARLA64 = get_sensor("hdl32"), get_sensor("carla-64")
+
+
+def _frame(spec, x_m: float, fault: SensorFault | None = None, **kw):
+    """A simulated frame with a 4.5 x 1.8 x 1.0 m box whose rear face is x_m ahead of the sensor."""
+    box = ground_box(spec.mount_height_m, x_m + 2.25, 0.0, 4.5, 1.8, 1.0)
+    frame = simulate_range_image(spec, [box], rng=np.random.default_rng(0), **kw)
+    return apply_fault(frame, fault)
+
+
+def _health(frame, **kw):
+    det = LidarDetector(frame.spec).detect(frame)
+    return det, frame_health(det.range_image, ground=det.ground, **kw)
+
+
+def test_kernel_plane_range_is_the_road_models():
+    """The kernel's plane hit is lidar.road_model.plane_hit_range (one formula, two forms)."""
+    rng = np.random.default_rng(0)
+    for theta, gamma in zip(rng.uniform(-0.6, 0.1, 200), rng.uniform(-0.1, 0.1, 200)):
+        want = float(plane_hit_range(theta, 1.8, gamma))
+        got = plane_range(1.8, math.sin(gamma), math.cos(gamma), math.sin(theta), math.cos(theta))
+        assert got == pytest.approx(want, rel=1e-12) or (math.isinf(got) and math.isinf(want))
+
+
+def test_must_hit_beams_follow_the_road_model():
+    """A beam must hit the road when its interval's far end (raised half a beam spacing) lies within
+    range: the flat model holds more beams to it than the graded one."""
+    flat = corridor_table(HDL32, 1.5, 0.0, RoadModel.flat())
+    graded = corridor_table(HDL32, 1.5, 0.0, RoadModel())
+    assert graded.seg_must.sum() < flat.seg_must.sum()
+    _, far = ground_range_interval(np.asarray(HDL32.beam_inclinations_rad), HDL32.mount_height_m, RoadModel())
+    for row, must in zip(graded.seg_row, graded.seg_must):
+        if must:
+            assert far[row] < 0.9 * HDL32.max_range_m
+
+
+@pytest.mark.parametrize("spec, x_m, fault, verdict, test", [
+    (HDL32, 23.0, SensorFault(dead_rows=(10,)), "dead_beam", "dead"),
+    (CARLA64, 29.9, SensorFault(dead_rows=(21,)), "dead_beam", "dead"),
+    (CARLA64, 36.7, SensorFault(dead_rows=(22,)), "dead_beam", "dead"),
+    (CARLA64, 36.7, SensorFault(dead_rows=(20,)), "dead_beam", "dead"),
+    (HDL32, 23.0, SensorFault(max_range_sector_deg=20.0), "off_model", "beyond"),
+    (HDL32, 23.0, SensorFault(range_bias_m=3.0), "off_model", "beyond"),
+    (HDL32, 23.0, SensorFault(range_scale=1.3), "off_model", "beyond"),
+    (HDL32, 23.0, SensorFault(range_scale=0.7), "off_model", "ground_high"),
+])
+def test_each_fault_is_out_of_the_domain_and_the_mutant_passes_it(spec, x_m, fault, verdict, test):
+    _, h = _health(_frame(spec, x_m, fault))
+    assert not h.ok and h.verdict == verdict, h.reason
+    assert any(f.test == test for f in h.beam_faults)
+    if fault.dead_rows:
+        assert [f.row for f in h.beam_faults] == list(fault.dead_rows)
+        assert f"beam row {fault.dead_rows[0]} " in h.reason
+    _, mutant = _health(_frame(spec, x_m, fault), beam_check=False)
+    assert mutant.ok, mutant.reason  # the issue-11 corridor tests alone call it healthy
+
+
+@pytest.mark.parametrize("spec, x_m", [(HDL32, 23.0), (CARLA64, 29.9), (CARLA64, 36.7)])
+def test_intact_frames_are_healthy(spec, x_m):
+    det, h = _health(_frame(spec, x_m))
+    assert h.ok and h.beams_checked > 5 and not h.beam_faults, h.reason
+    assert any(abs(o.distance_m - x_m) < 0.5 for o in det.obstacles)
+
+
+def test_dead_beam_edge_of_the_share():
+    """Half the beam's cells dark still passes at min_beam_share 0.5; 60 % dark fails."""
+    frame = _frame(HDL32, 23.0)
+    rng = frame.range_m.copy()
+    table = corridor_table(HDL32, 1.5, 0.0, RoadModel())
+    cols = table.cols[table.rows == 20]
+    from dataclasses import replace
+
+    for dark_share, ok in ((0.4, True), (0.6, False)):
+        r = rng.copy()
+        r[20, cols[: int(round(dark_share * len(cols)))]] = 0.0
+        h = frame_health(replace(frame, range_m=r, delta=None))
+        assert h.ok is ok, (dark_share, h.reason)
+
+
+def _real(name):
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+    if name == "nuscenes":
+        return get_sensor("hdl32"), read_points(str(data / "nuscenes-demo" / "LIDAR_TOP.pcd.bin")), math.pi / 2, 5.4
+    cloud = drop_self_returns(read_kitti_bin(data / "kitti-sample" / f"{name}.bin"), KITTI_PASSAT.self_return_m)
+    return get_sensor("hdl64"), cloud, 0.0, KITTI_PASSAT.self_occlusion_m
+
+
+@pytest.mark.parametrize("name", ["nuscenes", "000000", "000001", "000002"])
+def test_shared_real_sweeps_are_healthy(name):
+    spec, cloud, forward, occlusion = _real(name)
+    det = LidarDetector(spec).detect(cloud)
+    h = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=occlusion, ground=det.ground)
+    assert h.ok and not h.beam_faults and h.beams_checked >= 10, h.reason
+
+
+def test_kitti_without_its_bonnet_occlusion_cries_wolf():
+    """Issue 18 item 9: the 77 % 'dropout' of an intact KITTI sweep was the bonnet hiding the
+    lowest lasers ahead; without the car's stated self-occlusion (mutant) it returns."""
+    spec, cloud, forward, _ = _real("000000")
+    det = LidarDetector(spec).detect(cloud)
+    h = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=0.0)
+    assert h.verdict == "dropout"
+
+
+def test_real_sweep_with_the_front_pushed_to_max_range_is_off_the_model():
+    """The nuScenes sweep with every return within ±20° of ahead moved to 95 m: the car at 35.8 m is
+    gone and the frame is out of the domain (beyond the road model)."""
+    spec, cloud, forward, occlusion = _real("nuscenes")
+    xyz = cloud.xyz.astype(np.float64)
+    bearing = np.degrees(np.arctan2(xyz[:, 1], xyz[:, 0])) - 90.0
+    ahead = np.abs(bearing) <= 20.0
+    r = np.linalg.norm(xyz, axis=1)
+    xyz[ahead] *= (95.0 / r[ahead])[:, None]
+    from synsimplex.lidar.point_cloud import PointCloud
+
+    faulty = PointCloud(xyz=xyz.astype(np.float32), ring=cloud.ring, ring_order=cloud.ring_order)
+    det = LidarDetector(spec).detect(faulty)
+    h = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=occlusion, ground=det.ground)
+    assert h.verdict == "off_model" and any(f.test == "beyond" for f in h.beam_faults), h.reason
+    mutant = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=occlusion, beam_check=False)
+    assert mutant.ok
