@@ -125,12 +125,14 @@ class ScenarioConfig(FrozenModel):
     def sensor_healthy(self) -> bool:
         """The LiDAR as the guarantee assumes it: no dropout and range noise within
         :meth:`range_noise_model_m` (issue 11: sensor health is part of the validity domain)."""
-        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m() \
+            and self.lidar.fault is None
 
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
-                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s)
+                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s,
+                                 fault=None if self.lidar.fault is None else self.lidar.fault.fault())
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)

@@ -53,6 +53,24 @@ class EgoConfig(FrozenModel):
     _initial = support_validator("initial_speed_mps", "ego.initial_speed_mps", lo=0.0)
 
 
+class LidarFaultConfig(FrozenModel):
+    """An injected sensor fault (``lidar.fault``; sim/lidar_faults.py, issue 18): dead beam rows,
+    every return within ±``max_range_sector_deg`` of ahead moved to ``max_range_m``, a range bias
+    (m) and a range scale."""
+
+    dead_rows: tuple[int, ...] = ()
+    max_range_sector_deg: float | None = Field(None, gt=0.0, le=180.0)
+    max_range_m: float = Field(95.0, gt=0.0)
+    range_bias_m: float = 0.0
+    range_scale: float = Field(1.0, gt=0.0)
+
+    def fault(self):
+        from synsimplex.sim.lidar_faults import SensorFault
+
+        return SensorFault(dead_rows=tuple(self.dead_rows), max_range_sector_deg=self.max_range_sector_deg,
+                           max_range_m=self.max_range_m, range_bias_m=self.range_bias_m, range_scale=self.range_scale)
+
+
 class LidarConfig(FrozenModel):
     """The safety layer's LiDAR on the ego (``rate_hz`` None = the preset's rate)."""
 
@@ -67,6 +85,8 @@ class LidarConfig(FrozenModel):
     #: organized frames (range images) rather than point clouds: identical episodes, faster
     #: (sim/world_config.py LidarMountConfig.organized)
     organized: bool = True
+    #: an injected sensor fault (None: a healthy sensor)
+    fault: LidarFaultConfig | None = None
 
 
 class ObstacleConfig(FrozenModel):

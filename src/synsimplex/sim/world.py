@@ -347,6 +347,10 @@ class World:
         sweep = simulate_range_image if lidar.organized else simulate
         cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
                       rng=self._rng, ground=True)
+        if lidar.fault is not None:  # an injected sensor fault (sim/lidar_faults.py)
+            from synsimplex.sim.lidar_faults import apply_fault
+
+            cloud = apply_fault(cloud, lidar.fault, lidar.spec.n_beams)
         for i, o in enumerate(self.obstacles):
             if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
                 self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))

@@ -9,6 +9,7 @@ value (checked with :mod:`synsimplex.validation`).
 
 from __future__ import annotations
 
+from typing import Any
 import math
 from dataclasses import dataclass, field
 
@@ -114,6 +115,7 @@ class LidarMountConfig:
     dropout: float = 0.0
     organized: bool = True
     phase_s: float = 0.0
+    fault: Any = None  # a sim.lidar_faults.SensorFault applied to every frame (issue 18); None = none
 
     @property
     def rate_hz(self) -> float:
