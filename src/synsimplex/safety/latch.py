@@ -8,9 +8,12 @@ critical obstacle, :class:`BrakeLatch` holds the brake until
 * standstill (speed ≤ ``standstill_mps``), or
 * the latched obstacle has been verifiably outside the braking zone *of the speed at which the
   latch engaged* (so the zone does not shrink as the car slows) for ``clear_frames`` consecutive
-  healthy LiDAR frames: in each such frame either a verified obstacle overlapping the latched
-  footprint is found and none of them is within that zone, or none is found although the latched
-  footprint lies where the detector guarantees detection (≥ x_min of the detectability analysis).
+  healthy, in-domain LiDAR frames (the sensor-health monitor passed them: lidar/health; a frame
+  it could not judge does not count and restarts the count): in each such frame either a verified
+  obstacle overlapping the latched footprint is found and none of them is within that zone, or
+  none is found although the latched footprint lies where the detector guarantees detection —
+  between x_min and d_det of the detectability analysis — and the latched obstacle was at least
+  h_min high (issue 18 item 11: a vanished obstacle the detector need not see is not "clear").
 
 The latched footprints are kept in the world frame (static-obstacle assumption, as between
 frames) and refreshed from the matching verified obstacles of each frame.
@@ -18,6 +21,7 @@ frames) and refreshed from the matching verified obstacles of each frame.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -46,6 +50,7 @@ class BrakeLatch:
         footprints_world: the latched obstacles' footprints, world frame (empty = not latched).
         v_latch_mps: ego speed when the latch engaged, m/s (fixes the zone).
         frames_clear: consecutive healthy frames with the obstacle outside that zone so far.
+        heights_m: height of each latched obstacle above the ground, m (nan = unknown).
     """
 
     clear_frames: int
@@ -53,24 +58,40 @@ class BrakeLatch:
     footprints_world: tuple[Polygon, ...] = ()
     v_latch_mps: float = 0.0
     frames_clear: int = 0
+    heights_m: tuple[float, ...] = ()  # the latched obstacles' heights above the ground (nan: unknown)
 
     @property
     def active(self) -> bool:
         """The brake is latched."""
         return bool(self.footprints_world)
 
-    def engage(self, footprints: Sequence[Polygon], ego: EgoState) -> None:
-        """Latch on these obstacles (ego frame now); an active latch keeps its speed and adds them."""
+    def engage(self, footprints: Sequence[Polygon], ego: EgoState, heights_m: Sequence[float] | None = None) -> None:
+        """Latch on these obstacles (ego frame now; ``heights_m`` their heights above the ground,
+        None = unknown); an active latch keeps its speed and adds them."""
         if self.clear_frames <= 0 or not footprints:
             return
         if not self.active:
-            self.v_latch_mps, self.frames_clear = float(ego.speed_mps), 0
+            self.v_latch_mps, self.frames_clear, self.heights_m = float(ego.speed_mps), 0, ()
         world = relative_transform(tuple(footprints), _pose(ego), _WORLD)
         self.footprints_world = tuple(self.footprints_world) + tuple(world)
+        hs = [math.nan] * len(footprints) if heights_m is None else [float(h) for h in heights_m]
+        self.heights_m = tuple(self.heights_m) + tuple(hs)
 
     def release(self) -> None:
         """Forget the latch."""
-        self.footprints_world, self.v_latch_mps, self.frames_clear = (), 0.0, 0
+        self.footprints_world, self.v_latch_mps, self.frames_clear, self.heights_m = (), 0.0, 0, ()
+
+    def _vanished_outside(self, now: Sequence[Polygon], band: tuple[float | None, float | None],
+                          h_min_m: float | None) -> bool:
+        """A vanished latched obstacle counts as outside only where the detector guarantees to see
+        it: every footprint within [x_min, d_det] and every latched height ≥ h_min."""
+        lo, hi = band
+        if lo is None or hi is None or h_min_m is None:
+            return False
+        if not all(h >= h_min_m for h in self.heights_m):  # (nan: unknown height, not ≥)
+            return False
+        origin = shapely.points(0.0, 0.0)
+        return all(lo <= shapely.distance(f, origin) <= hi for f in now)
 
     def update(
         self,
@@ -79,18 +100,26 @@ class BrakeLatch:
         verified: Sequence[TrackedObstacle],
         in_zone: Callable[[TrackedObstacle, float], bool],
         guaranteed_from_m: float | None,
+        guaranteed_to_m: float | None = None,
+        frame_in_domain: bool = False,
+        h_min_m: float | None = None,
     ) -> str | None:
         """Advance the latch at one tick; returns the release reason when it releases, else None.
 
         ``in_zone(obstacle, v)``: the obstacle is ahead and within the braking zone D_b(v);
-        ``guaranteed_from_m``: the distance (m) from which the detector guarantees detection
-        (None = unknown: a vanished obstacle never counts as outside)."""
+        ``guaranteed_from_m`` / ``guaranteed_to_m``: the band (m) in which the detector guarantees
+        detection of obstacles ≥ ``h_min_m`` (x_min, d_det; None = unknown: a vanished obstacle
+        never counts as outside); ``frame_in_domain``: the new frame passed the sensor-health
+        monitor (a frame it could not judge never counts as clear)."""
         if not self.active:
             return None
         if float(ego.speed_mps) <= self.standstill_mps:
             self.release()
             return f"latched brake released at standstill ({float(ego.speed_mps):.2f} m/s)"
         if not new_frame:
+            return None
+        if not frame_in_domain:
+            self.frames_clear = 0
             return None
         now = relative_transform(self.footprints_world, _WORLD, _pose(ego))
         union = shapely.union_all(now)
@@ -99,8 +128,7 @@ class BrakeLatch:
             inside = any(in_zone(o, self.v_latch_mps) for o in matches)
             self.footprints_world = tuple(relative_transform(tuple(o.footprint for o in matches), _pose(ego), _WORLD))
         else:  # vanished: outside only where the detector would have seen it
-            inside = guaranteed_from_m is None or any(
-                shapely.distance(f, shapely.points(0.0, 0.0)) < guaranteed_from_m for f in now)
+            inside = not self._vanished_outside(now, (guaranteed_from_m, guaranteed_to_m), h_min_m)
         self.frames_clear = 0 if inside else self.frames_clear + 1
         if self.frames_clear >= self.clear_frames:
             n = self.frames_clear

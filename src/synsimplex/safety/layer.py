@@ -271,9 +271,11 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
                                               cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s)[0][0]
 
         safe = self.v_max_safe(oh)
-        x_min = None if safe is None else float(safe.terms.get("x_min_m", math.nan))
-        note = self.latch.update(ego, tick.new_frame, assessment.tracked, in_zone,
-                                 x_min if x_min is not None and math.isfinite(x_min) else None)
+        band = [None if safe is None else float(safe.terms.get(k, math.nan)) for k in ("x_min_m", "d_det_m")]
+        x_min, d_det = (b if b is not None and math.isfinite(b) else None for b in band)
+        # issue 18 item 11: only a frame the health monitor judged in the domain can show "clear"
+        in_domain = tick.new_frame and self.last_health is not None and self.last_health.ok
+        note = self.latch.update(ego, tick.new_frame, assessment.tracked, in_zone, x_min, d_det, in_domain, cfg.h_min_m)
         tick.latch_note = note or ""
 
     def _latched(self, assessment: Assessment, proposal: Proposal) -> Verdict:
@@ -401,7 +403,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         decision, level = verdict.decision, verdict.level
         braking_for = [o for o in assessment.critical if ZONE_RESPONSE[o.zone] == "brake"]
         if level == "brake" and braking_for:  # an uncovered critical obstacle: latch the brake
-            self.latch.engage([o.footprint for o in braking_for], tick.ego)
+            self.latch.engage([o.footprint for o in braking_for], tick.ego, [o.height_m for o in braking_for])
         chosen: Proposal = decision.action
         proposal_used = None if decision.branch == "fallback" else chosen
         cfg = self.config
