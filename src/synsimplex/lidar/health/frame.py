@@ -17,8 +17,11 @@ kernel pass (:mod:`synsimplex.lidar.health.kernels`):
   (+ the noise bound) along their own ray — no downward ray can pass through the road, so this is a
   range that cannot be (max range written as "no return", a positive range bias, a range scale
   > 1) — or, with the detector's ground mask, return *ground* nearer than the near plane
-  (− the noise bound): a road above any modelled road (a range scale < 1). Returns nearer than the
-  interval that are not ground are obstacles and always allowed.
+  (− the noise bound) in at least half the must-hit beams: a road above any modelled road (a range
+  scale < 1). Returns nearer than the interval that are not ground are obstacles and always allowed.
+  A beam must also return where a *shallower* beam of the same column returned (the steeper ray
+  crosses any height-field surface first): a dead beam the road model lets pass over a falling road
+  is still caught wherever the beams above it see something.
 
 A frame that fails any test cannot support the detection guarantee there; the safety layer brakes
 (safety/sensing.py) with the reason naming the beam(s) and the test.
@@ -152,7 +155,18 @@ def _beam_faults(table: CorridorTable, counts: np.ndarray, incl: tuple[float, ..
             out.append(BeamFault(row, deg, "beyond", cells, beyond))
         if high > max_off_share * cells:
             out.append(BeamFault(row, deg, "ground_high", cells, high))
-    return out
+    return _widespread_ground_high(out, int(np.count_nonzero(table.seg_must & (n > 0))))
+
+
+def _widespread_ground_high(faults: list[BeamFault], n_must: int) -> list[BeamFault]:
+    """Keep the "ground above the model" faults only when at least half the must-hit beams show
+    them: a road above every modelled road (a range scale < 1) lifts them all, while the foot of an
+    obstacle a few metres ahead that the detector labels ground lifts only the steepest beams —
+    an obstacle, not a sensor fault (it was seen: the golden exp1 ss-s2m episode, 1.5 m short)."""
+    high = [f for f in faults if f.test == "ground_high"]
+    if 2 * len(high) >= max(n_must, 2):
+        return faults
+    return [f for f in faults if f.test != "ground_high"]
 
 
 def _rows_text(faults: list[BeamFault]) -> str:
