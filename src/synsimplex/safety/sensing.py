@@ -76,14 +76,16 @@ class SensingMixin:
             frame = cloud if isinstance(cloud, RangeImage) else None
         if frame is None:
             return None
+        kw = getattr(self, "_health_kw", None)
+        if kw is None or kw[0] is not frame.spec:  # the config is frozen: its health arguments once per spec
+            kw = self._health_kw = (frame.spec, dict(
+                corridor_half_width_m=cfg.health_corridor_half_width_m, min_valid_share=cfg.health_min_valid_share,
+                max_dark_columns=cfg.health_max_dark_columns, max_range_noise_m=cfg.health_range_noise_limit_m(frame.spec),
+                min_ground_distance_m=cfg.health_self_occlusion_m, road=cfg.road_model, beam_check=cfg.health_beam_check,
+                min_beam_share=cfg.health_min_beam_share, max_beam_off_share=cfg.health_max_beam_off_share))
         ground = getattr(detection, "ground", None)
-        return frame_health(frame, corridor_half_width_m=cfg.health_corridor_half_width_m,
-                            min_valid_share=cfg.health_min_valid_share, max_dark_columns=cfg.health_max_dark_columns,
-                            max_range_noise_m=cfg.health_range_noise_limit_m(frame.spec),
-                            min_ground_distance_m=cfg.health_self_occlusion_m, road=cfg.road_model,
-                            beam_check=cfg.health_beam_check, min_beam_share=cfg.health_min_beam_share,
-                            max_beam_off_share=cfg.health_max_beam_off_share,
-                            ground=ground if isinstance(ground, np.ndarray) and ground.shape == frame.range_m.shape else None)
+        ok_ground = isinstance(ground, np.ndarray) and ground.shape == frame.range_m.shape
+        return frame_health(frame, ground=ground if ok_ground else None, **kw[1])
 
     def _check_health(self, tick: Tick) -> SafetyStep | None:
         """Stage "health": the last frame received was unhealthy (fault "lidar health") or stale

@@ -37,7 +37,7 @@ import numpy as np
 
 from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
-from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, corridor_health_kernel
+from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, corridor_health_kernel, count_beam_faults
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
 
@@ -285,7 +285,10 @@ def frame_health(
     expected, n_valid = table.n_cells, int(counts[:, 0].sum())
     share = n_valid / expected if expected else 0.0
     noise_m = None if noise < 0.0 else float(noise)
-    faults = _beam_faults(table, counts, spec.beam_inclinations_rad, min_beam_share, max_beam_off_share) if beam_check else []
+    faults: list[BeamFault] = []
+    if beam_check and count_beam_faults(counts, table.seg_start, table.seg_must, float(min_beam_share),
+                                        float(max_beam_off_share), MIN_SUPPORTED_CELLS):
+        faults = _beam_faults(table, counts, spec.beam_inclinations_rad, min_beam_share, max_beam_off_share)
     dropped = {k: int(v) for k, v in frame.dropped.items()}
     dropped["corridor_missing"] = expected - n_valid
     verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, min_valid_share, max_dark_columns,
