@@ -71,12 +71,14 @@ def _episodes(args, before) -> None:
 
 
 def _report(name: str, times: dict) -> None:
-    det = sum(times["detect"])
-    line = f"{name}: detection {1e3 * det / len(times['detect']):.3f} ms/frame"
+    """Mean and median per frame (the median resists a loaded machine's outliers), as ratios."""
+    det, det_med = sum(times["detect"]), statistics.median(times["detect"])
+    line = f"{name}: detection {1e3 * det / len(times['detect']):.3f} ms/frame (median {1e3 * det_med:.3f})"
     for key in ("health", "before"):
         if times[key]:
-            h = sum(times[key])
-            line += f", health{' (before)' if key == 'before' else ''} {1e3 * h / len(times[key]):.3f} ms/frame = {h / det:.1%} of detection"
+            h, h_med = sum(times[key]), statistics.median(times[key])
+            line += (f"; health{' (before)' if key == 'before' else ''} {1e3 * h / len(times[key]):.3f} ms/frame"
+                     f" = {h / det:.1%} of detection (medians {h_med / det_med:.1%})")
     print(line)
 
 
