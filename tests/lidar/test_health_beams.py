@@ -145,3 +145,19 @@ def test_real_sweep_with_the_front_pushed_to_max_range_is_off_the_model():
     assert h.verdict == "off_model" and any(f.test == "beyond" for f in h.beam_faults), h.reason
     mutant = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=occlusion, beam_check=False)
     assert mutant.ok
+
+
+def test_incremental_health_of_delta_frames_equals_the_full_pass():
+    """Frames the ray caster derives from a base (FrameDelta) are judged from the base's cells with
+    only the changed columns redone: the very same health as the full pass, box by box."""
+    from dataclasses import replace
+
+    det = LidarDetector(CARLA64)
+    for x_m, fault in ((6.0, None), (12.0, None), (29.9, None), (45.0, None), (3.0, None)):
+        frame = _frame(CARLA64, x_m, fault)
+        assert frame.delta is not None and frame.delta.holds_for(frame)
+        d = det.detect(frame)
+        for kw in ({}, {"ground": d.ground}, {"forward_rad": 0.3}, {"beam_check": False}):
+            inc = frame_health(frame, **kw).to_dict()
+            full = frame_health(replace(frame, delta=None), **kw).to_dict()
+            assert inc == full, (x_m, kw)

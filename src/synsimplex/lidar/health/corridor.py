@@ -44,6 +44,7 @@ class CorridorTable:
         seg_must: (B,) bool the beam must hit the modelled road (module docstring).
         seg_far_m: (B,) float64 the far end of the beam's ground interval at its table inclination, m.
         seg_cos: (B,) float64 cos of each beam's table inclination.
+        cell_of: (B, n_cols) int32 the cell of each beam and relative column (−1: none).
     """
 
     rows: np.ndarray
@@ -53,6 +54,7 @@ class CorridorTable:
     seg_must: np.ndarray
     seg_far_m: np.ndarray
     seg_cos: np.ndarray
+    cell_of: np.ndarray
 
     @property
     def n_cells(self) -> int:
@@ -107,7 +109,16 @@ def corridor_table(spec: LidarSpec, half_width_m: float, min_ground_distance_m: 
         seg_row=_frozen(np.asarray(seg_row, dtype=np.int64)), seg_must=_frozen(np.asarray(must, dtype=bool)),
         seg_far_m=_frozen(np.asarray(seg_far, dtype=np.float64)),
         seg_cos=_frozen(np.cos(incl[np.asarray(seg_row, dtype=np.int64)]) if seg_row else np.zeros(0)),
+        cell_of=_frozen(_cell_map(cols, start, n_cols)),
     )
+
+
+def _cell_map(cols: list[np.ndarray], start: list[int], n_cols: int) -> np.ndarray:
+    """(B, n_cols) int32: the cell index of each beam and relative column, −1 where none."""
+    out = np.full((len(cols), n_cols), -1, dtype=np.int32)
+    for s, c in enumerate(cols):
+        out[s, c] = np.arange(start[s], start[s] + len(c), dtype=np.int32)
+    return out
 
 
 def corridor_cells(spec: LidarSpec, half_width_m: float, min_ground_distance_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,10 @@ import numpy as np
 
 from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
-from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, corridor_health_kernel, count_beam_faults
+from synsimplex.lidar.health.kernels import (
+    BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, count_beam_faults,
+    delta_cells_kernel,
+)
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
 
@@ -227,6 +230,38 @@ def _verdict(expected: int, n_valid: int, share: float, dark: int, noise: float 
     return "ok", what
 
 
+#: per-cell results of FrameDelta bases: key → (base, table, bits, pairs); a few bases per sensor
+_BASE_CELLS: dict[tuple, tuple] = {}
+
+
+def _delta_cells(frame: RangeImage, table: CorridorTable, ground: np.ndarray, use_ground: bool, cell_args: tuple,
+                 beam_check: bool) -> tuple[np.ndarray, np.ndarray] | None:
+    """The cell bits and pairs of a frame that is its FrameDelta base except in ``delta.columns``:
+    the base's (computed once) with those columns redone — the same result as the full pass, since
+    a cell depends only on its column and its beam neighbour's (tests/lidar/test_health_beams.py).
+    None when the frame carries no valid delta, or when the base has a cell whose ground-above-model
+    bit would depend on the ground mask (the base is then judged with every cell's own mask)."""
+    delta = frame.delta
+    if delta is None or not delta.holds_for(frame):
+        return None
+    base = delta.base
+    key = (id(base), id(table), cell_args[6], beam_check)  # cell_args[6]: forward column
+    entry = _BASE_CELLS.get(key)
+    if entry is None or entry[0] is not base or entry[1] is not table:
+        bits, pairs = np.empty(table.n_cells, dtype=np.uint8), np.empty(table.n_cells, dtype=np.float64)
+        every = np.ones(base.range_m.shape, dtype=np.bool_)  # ground anywhere: may a cell be "ground high"?
+        cells_kernel(base.range_m, base.xyz, every, True, *cell_args, bits, pairs, np.full(base.range_m.shape[1], np.inf))
+        independent = not (bits & BIT_GROUND_HIGH).any()  # then no ground mask sets that bit in the base
+        if len(_BASE_CELLS) >= 8:
+            _BASE_CELLS.clear()
+        entry = _BASE_CELLS[key] = (base, table, bits if independent else None, pairs)
+    if entry[2] is None:
+        return None
+    bits, pairs = entry[2].copy(), entry[3].copy()
+    delta_cells_kernel(frame.range_m, frame.xyz, ground, use_ground, *cell_args, delta.columns, table.cell_of, bits, pairs)
+    return bits, pairs
+
+
 def frame_health(
     frame: RangeImage,
     *,
@@ -271,17 +306,21 @@ def frame_health(
     forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
     limit = _noise_limit(frame, max_range_noise_m)
     band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
-    counts = np.zeros((len(table.seg_row), N_COUNTS), dtype=np.int64)
     use_ground = ground is not None and beam_check
     g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
     must = table.seg_must if beam_check else np.zeros(len(table.seg_row), dtype=bool)
     gamma = road.slope_bound_rad
-    n_pairs, noise, dark = corridor_health_kernel(
-        frame.range_m, frame.xyz, g, use_ground, table.rows, table.cols, table.seg_start, must,
-        table.seg_cos, float(spec.max_range_m) * RANGE_USE, forward_col,
-        float(spec.mount_height_m), math.sin(gamma), math.cos(gamma), band, counts,
-        np.empty(max(table.n_cells, 1), dtype=np.float64), np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_),
-        np.full(n_cols, np.inf))
+    geometry = (float(spec.max_range_m) * RANGE_USE, forward_col, float(spec.mount_height_m), math.sin(gamma),
+                math.cos(gamma), band)
+    cell_args = (table.rows, table.cols, table.seg_start, must, table.seg_cos, *geometry)
+    bits_pairs = _delta_cells(frame, table, g, use_ground, cell_args, beam_check)
+    if bits_pairs is None:
+        bits_pairs = np.empty(table.n_cells, dtype=np.uint8), np.empty(table.n_cells, dtype=np.float64)
+        cells_kernel(frame.range_m, frame.xyz, g, use_ground, *cell_args, *bits_pairs, np.full(n_cols, np.inf))
+    counts = np.zeros((len(table.seg_row), N_COUNTS), dtype=np.int64)
+    n_pairs, noise, dark = aggregate_kernel(*bits_pairs, table.cols, table.seg_start, forward_col, counts,
+                                            np.empty(max(table.n_cells, 1), dtype=np.float64),
+                                            np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_))
     expected, n_valid = table.n_cells, int(counts[:, 0].sum())
     share = n_valid / expected if expected else 0.0
     noise_m = None if noise < 0.0 else float(noise)

@@ -75,76 +75,146 @@ def _median(a):
     return 0.5 * (lower + upper)
 
 
-@kernel
-def corridor_health_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must, seg_cos,
-                           max_range_m, forward_col, height_m, sin_g, cos_g, noise_m, counts, diffs, used, lit,
-                           rho_above):
-    """One pass over the corridor cells (``cell_rows``/``cell_cols``, grouped per beam by
-    ``seg_start``; columns relative to the forward column ``forward_col``).
+#: per-cell result bits of :func:`cells_kernel`
+BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH, BIT_SUPPORTED, BIT_SUPPORTED_VALID = 1, 2, 4, 8, 16
 
-    Fills ``counts`` (n_beams_listed, N_COUNTS) int64 (zeros on entry) per beam: valid returns; for the
-    beams flagged in ``seg_must`` (must hit the modelled road) also the returns farther than the far
-    plane (slope −γ) + ``noise_m`` along their own ray, and — when ``use_ground`` — the returns the
-    detector labelled ground that lie nearer than the near plane (slope +γ) − ``noise_m``.
-    The beams are listed shallow to steep; a cell is *supported* when a shallower listed beam
-    returned in its column at a horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (θ: this beam's
-    inclination, ``seg_cos`` = cos θ): on any height-field terrain — road profile, obstacles
-    without overhang — the steeper ray then crosses the surface before ρ, so it must return there
-    (``rho_above`` (n_cols,) float64, inf on entry, keeps the nearest such ρ per column).
-    ``used``/``lit`` (n_cols,) bool (False on entry) mark the corridor's columns and those with a
-    return; ``diffs`` (n_cells,) float64 receives the |Δr| of azimuth-adjacent valid pairs of a beam.
 
-    Returns (n_pairs, range-noise σ estimate in m or −1 with too few pairs, widest run of
-    adjacent dark corridor columns walked from behind the vehicle)."""
+@kernel(inline="always")
+def _abs_col(rel, forward_col, n_cols):
+    c = rel + forward_col  # both in [0, n_cols): no division
+    if c >= n_cols:
+        c -= n_cols
+    return c
+
+
+@kernel(inline="always")
+def _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m, rho_above_c):
+    """One corridor cell's bits (BIT_*) and the horizontal range of its return (inf: none), given
+    the nearest return ρ of the shallower beams in its column (``rho_above_c``)."""
+    supported = rho_above_c <= reach
+    bits = BIT_SUPPORTED if supported else 0
+    rng = np.float64(range_m[r, c])
+    if not (rng > 0.0 and math.isfinite(rng)):
+        return bits, math.inf
+    bits |= BIT_VALID
+    if supported:
+        bits |= BIT_SUPPORTED_VALID
+    x = np.float64(xyz[r, c, 0])
+    y = np.float64(xyz[r, c, 1])
+    rho = math.sqrt(x * x + y * y)
+    if must:
+        sin_t = np.float64(xyz[r, c, 2]) / rng  # the cell value is the return's 3-D range
+        cos_t = rho / rng
+        if rng > plane_range(height_m, -sin_g, cos_g, sin_t, cos_t) + noise_m:
+            bits |= BIT_BEYOND
+        if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - noise_m:
+            bits |= BIT_GROUND_HIGH
+    return bits, rho
+
+
+@kernel(inline="always")
+def _pair(range_m, cell_rows, cell_cols, forward_col, i):
+    """|Δr| between corridor cell i and the one before it on its beam (the caller checks they are
+    on the same beam), NaN unless both hold a return."""
     n_cols = range_m.shape[1]
-    n_pairs = 0
+    a = np.float64(range_m[cell_rows[i], _abs_col(cell_cols[i], forward_col, n_cols)])
+    b = np.float64(range_m[cell_rows[i - 1], _abs_col(cell_cols[i - 1], forward_col, n_cols)])
+    if a > 0.0 and b > 0.0 and math.isfinite(a) and math.isfinite(b):
+        return abs(a - b)
+    return math.nan
+
+
+@kernel
+def cells_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must, seg_cos, max_range_m,
+                 forward_col, height_m, sin_g, cos_g, noise_m, bits, pairs, rho_above):
+    """One pass over the corridor cells (``cell_rows``/``cell_cols``, grouped per beam by
+    ``seg_start``, beams listed shallow to steep; columns relative to the forward column).
+
+    Writes each cell's ``bits`` (uint8, BIT_*): a return; for the beams flagged in ``seg_must``
+    (must hit the modelled road) a return farther than the far plane (slope −γ) + ``noise_m`` along
+    its own ray, and — with ``use_ground`` — a return the detector labelled ground nearer than the
+    near plane (+γ) − ``noise_m``; *supported*: a shallower listed beam returned in the column at a
+    horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (``seg_cos`` = cos θ) — on any height-field
+    terrain (road profile, obstacles without overhang) the steeper ray crosses the surface before ρ,
+    so it must return there (``rho_above`` (n_cols,), inf on entry, keeps the nearest ρ per column);
+    and whether that supported cell returned. ``pairs`` gets |Δr| to the previous cell of the beam
+    (NaN unless both returned)."""
+    n_cols = range_m.shape[1]
     for s in range(seg_start.shape[0] - 1):
-        prev_ok = False
-        prev_r = 0.0
-        prev_c = -1
-        must = seg_must[s]
         reach = max_range_m * seg_cos[s]
         for i in range(seg_start[s], seg_start[s + 1]):
             r = cell_rows[i]
-            c = cell_cols[i] + forward_col  # both in [0, n_cols): no division
-            if c >= n_cols:
-                c -= n_cols
-            used[c] = True
-            supported = rho_above[c] <= reach  # (checked before this beam updates the column)
-            if supported:
-                counts[s, 3] += 1
-            rng = np.float64(range_m[r, c])
-            if not (rng > 0.0 and math.isfinite(rng)):
-                prev_ok = False
-                continue
-            lit[c] = True
-            counts[s, 0] += 1
-            if supported:
-                counts[s, 4] += 1
-            if prev_ok and c != prev_c:
-                diffs[n_pairs] = abs(rng - prev_r)
-                n_pairs += 1
-            prev_ok, prev_r, prev_c = True, rng, c
-            x = np.float64(xyz[r, c, 0])
-            y = np.float64(xyz[r, c, 1])
-            rho = math.sqrt(x * x + y * y)
-            if rho < rho_above[c]:  # each column once per beam: this beam now supports the steeper ones
+            c = _abs_col(cell_cols[i], forward_col, n_cols)
+            b, rho = _cell(range_m, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
+                           noise_m, rho_above[c])
+            if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
                 rho_above[c] = rho
-            if not must:
+            bits[i] = b
+            pairs[i] = _pair(range_m, cell_rows, cell_cols, forward_col, i) if i > seg_start[s] else math.nan
+
+
+@kernel
+def delta_cells_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must, seg_cos,
+                       max_range_m, forward_col, height_m, sin_g, cos_g, noise_m, columns, cell_of, bits, pairs):
+    """:func:`cells_kernel` redone only in the frame columns ``columns`` (absolute), on ``bits`` /
+    ``pairs`` holding the results of a frame equal to this one outside them (a FrameDelta base):
+    a cell's bits depend only on its column (its own return and the shallower beams' there), its
+    pair on its column and the one before. ``cell_of`` (n_beams_listed, n_cols) maps a beam and a
+    relative column to its cell (−1: not a corridor cell)."""
+    n_cols = range_m.shape[1]
+    n_seg = seg_start.shape[0] - 1
+    for k in range(columns.shape[0]):
+        c = columns[k]
+        rel = c - forward_col
+        if rel < 0:
+            rel += n_cols
+        rho_above_c = math.inf
+        for s in range(n_seg):
+            i = cell_of[s, rel]
+            if i < 0:
                 continue
-            sin_t = np.float64(xyz[r, c, 2]) / rng  # the cell value is the return's 3-D range
-            cos_t = rho / rng
-            if rng > plane_range(height_m, -sin_g, cos_g, sin_t, cos_t) + noise_m:
-                counts[s, 1] += 1
-            if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - noise_m:
-                counts[s, 2] += 1
+            b, rho = _cell(range_m, xyz, ground, use_ground, cell_rows[i], c, seg_must[s], max_range_m * seg_cos[s],
+                           height_m, sin_g, cos_g, noise_m, rho_above_c)
+            rho_above_c = min(rho_above_c, rho)
+            bits[i] = b
+            for j in range(i, i + 2):  # the pairs this cell is part of (with the cell before, after)
+                if seg_start[s] < j < seg_start[s + 1]:
+                    pairs[j] = _pair(range_m, cell_rows, cell_cols, forward_col, j)
+
+
+@kernel
+def aggregate_kernel(bits, pairs, cell_cols, seg_start, forward_col, counts, diffs, used, lit):
+    """Per-beam counts (n_beams_listed, N_COUNTS) from the cell bits (zeros on entry), the noise σ
+    estimate over the pairs, and the widest run of adjacent dark corridor columns walked from behind
+    the vehicle (``used``/``lit`` (n_cols,) bool, False on entry; ``diffs`` scratch, n_cells).
+    Returns (n_pairs, σ in m or −1 with too few pairs, dark run)."""
+    n_cols = used.shape[0]
+    n_pairs = 0
+    for s in range(seg_start.shape[0] - 1):
+        for i in range(seg_start[s], seg_start[s + 1]):
+            b = bits[i]
+            c = _abs_col(cell_cols[i], forward_col, n_cols)
+            used[c] = True
+            if b & BIT_VALID:
+                lit[c] = True
+                counts[s, COUNT_VALID] += 1
+            if b & BIT_BEYOND:
+                counts[s, COUNT_BEYOND] += 1
+            if b & BIT_GROUND_HIGH:
+                counts[s, COUNT_GROUND_HIGH] += 1
+            if b & BIT_SUPPORTED:
+                counts[s, COUNT_SUPPORTED] += 1
+            if b & BIT_SUPPORTED_VALID:
+                counts[s, COUNT_SUPPORTED_VALID] += 1
+            if pairs[i] == pairs[i]:  # not NaN
+                diffs[n_pairs] = pairs[i]
+                n_pairs += 1
     noise = -1.0
     if n_pairs >= MIN_NOISE_PAIRS:
         noise = _median(diffs[:n_pairs]) * MAD_TO_SIGMA
     best = 0
     run = 0
-    start = forward_col + n_cols // 2  # from behind, round to behind (ahead spans the 0 wrap)
-    start = start % n_cols
+    start = (forward_col + n_cols // 2) % n_cols  # from behind, round to behind (ahead spans the 0 wrap)
     for k in range(n_cols):
         c = start + k
         if c >= n_cols:
@@ -173,5 +243,6 @@ def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share
     return n_fail
 
 
-__all__ = ["count_beam_faults", "COUNT_BEYOND", "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "N_COUNTS", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
-           "corridor_health_kernel", "plane_range"]
+__all__ = ["BIT_BEYOND", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
+           "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
+           "N_COUNTS", "aggregate_kernel", "cells_kernel", "count_beam_faults", "delta_cells_kernel", "plane_range"]
