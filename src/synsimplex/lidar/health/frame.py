@@ -38,8 +38,7 @@ import numpy as np
 from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
 from synsimplex.lidar.health.kernels import (
-    BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, count_beam_faults,
-    delta_cells_kernel,
+    BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, delta_cells_kernel,
 )
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
@@ -230,6 +229,21 @@ def _verdict(expected: int, n_valid: int, share: float, dark: int, noise: float 
     return "ok", what
 
 
+_TABLES: dict[tuple, tuple] = {}
+
+
+def _table(spec, half_width_m: float, min_ground_distance_m: float, road: RoadModel) -> CorridorTable:
+    """:func:`corridor_table`, looked up by the spec's identity (hashing a 64-beam spec per frame
+    costs more than the lookup)."""
+    key = (id(spec), half_width_m, min_ground_distance_m, road)
+    hit = _TABLES.get(key)
+    if hit is None or hit[0] is not spec:
+        if len(_TABLES) >= 32:
+            _TABLES.clear()
+        hit = _TABLES[key] = (spec, corridor_table(spec, half_width_m, min_ground_distance_m, road))
+    return hit[1]
+
+
 #: per-cell results of FrameDelta bases: key → (base, table, bits, pairs); a few bases per sensor
 _BASE_CELLS: dict[tuple, tuple] = {}
 
@@ -301,7 +315,7 @@ def frame_health(
         raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
     road = RoadModel() if road is None else road
     spec = frame.spec
-    table = corridor_table(spec, float(corridor_half_width_m), float(min_ground_distance_m), road)
+    table = _table(spec, float(corridor_half_width_m), float(min_ground_distance_m), road)
     n_cols = int(spec.n_cols)
     forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
     limit = _noise_limit(frame, max_range_noise_m)
@@ -318,15 +332,15 @@ def frame_health(
         bits_pairs = np.empty(table.n_cells, dtype=np.uint8), np.empty(table.n_cells, dtype=np.float64)
         cells_kernel(frame.range_m, frame.xyz, g, use_ground, *cell_args, *bits_pairs, np.full(n_cols, np.inf))
     counts = np.zeros((len(table.seg_row), N_COUNTS), dtype=np.int64)
-    n_pairs, noise, dark = aggregate_kernel(*bits_pairs, table.cols, table.seg_start, forward_col, counts,
-                                            np.empty(max(table.n_cells, 1), dtype=np.float64),
-                                            np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_))
+    n_pairs, noise, dark, n_fail = aggregate_kernel(
+        *bits_pairs, table.cols, table.seg_start, forward_col, counts, np.empty(max(table.n_cells, 1), dtype=np.float64),
+        np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_), must, float(min_beam_share),
+        float(max_beam_off_share), MIN_SUPPORTED_CELLS)
     expected, n_valid = table.n_cells, int(counts[:, 0].sum())
     share = n_valid / expected if expected else 0.0
     noise_m = None if noise < 0.0 else float(noise)
     faults: list[BeamFault] = []
-    if beam_check and count_beam_faults(counts, table.seg_start, table.seg_must, float(min_beam_share),
-                                        float(max_beam_off_share), MIN_SUPPORTED_CELLS):
+    if beam_check and n_fail:
         faults = _beam_faults(table, counts, spec.beam_inclinations_rad, min_beam_share, max_beam_off_share)
     dropped = {k: int(v) for k, v in frame.dropped.items()}
     dropped["corridor_missing"] = expected - n_valid

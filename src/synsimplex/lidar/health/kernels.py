@@ -183,11 +183,28 @@ def delta_cells_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, s
 
 
 @kernel
-def aggregate_kernel(bits, pairs, cell_cols, seg_start, forward_col, counts, diffs, used, lit):
+def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported):
+    """How many beams fail a per-beam test (the rules of ``health.frame._beam_faults``, which
+    lists them): the caller builds the list only when this is not 0 (the common, healthy frame)."""
+    n_fail = 0
+    for s in range(counts.shape[0]):
+        cells = seg_start[s + 1] - seg_start[s]
+        if counts[s, 3] >= min_supported and counts[s, 4] < min_beam_share * counts[s, 3]:
+            n_fail += 1
+        elif seg_must[s] and cells > 0 and (counts[s, 0] < min_beam_share * cells or counts[s, 1] > max_off_share * cells
+                                           or counts[s, 2] > max_off_share * cells):
+            n_fail += 1
+    return n_fail
+
+
+@kernel
+def aggregate_kernel(bits, pairs, cell_cols, seg_start, forward_col, counts, diffs, used, lit, seg_must,
+                     min_beam_share, max_off_share, min_supported):
     """Per-beam counts (n_beams_listed, N_COUNTS) from the cell bits (zeros on entry), the noise σ
     estimate over the pairs, and the widest run of adjacent dark corridor columns walked from behind
     the vehicle (``used``/``lit`` (n_cols,) bool, False on entry; ``diffs`` scratch, n_cells).
-    Returns (n_pairs, σ in m or −1 with too few pairs, dark run)."""
+    Returns (n_pairs, σ in m or −1 with too few pairs, dark run, beams failing a per-beam test:
+    :func:`count_beam_faults`)."""
     n_cols = used.shape[0]
     n_pairs = 0
     for s in range(seg_start.shape[0] - 1):
@@ -225,22 +242,8 @@ def aggregate_kernel(bits, pairs, cell_cols, seg_start, forward_col, counts, dif
                 best = run
         else:
             run = 0
-    return n_pairs, noise, best
-
-
-@kernel
-def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported):
-    """How many beams fail a per-beam test (the rules of ``health.frame._beam_faults``, which
-    lists them): the caller builds the list only when this is not 0 (the common, healthy frame)."""
-    n_fail = 0
-    for s in range(counts.shape[0]):
-        cells = seg_start[s + 1] - seg_start[s]
-        if counts[s, 3] >= min_supported and counts[s, 4] < min_beam_share * counts[s, 3]:
-            n_fail += 1
-        elif seg_must[s] and cells > 0 and (counts[s, 0] < min_beam_share * cells or counts[s, 1] > max_off_share * cells
-                                           or counts[s, 2] > max_off_share * cells):
-            n_fail += 1
-    return n_fail
+    return n_pairs, noise, best, count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share,
+                                                   min_supported)
 
 
 __all__ = ["BIT_BEYOND", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
