@@ -25,9 +25,9 @@ from synsimplex.sim.lidar_faults import SensorFault, apply_fault
 HDL32, CARLA64 = get_sensor("hdl32"), get_sensor("carla-64")
 
 
-def _frame(spec, x_m: float, fault: SensorFault | None = None, **kw):
+def _frame(spec, x_m: float, fault: SensorFault | None = None, y_m: float = 0.0, **kw):
     """A simulated frame with a 4.5 x 1.8 x 1.0 m box whose rear face is x_m ahead of the sensor."""
-    box = ground_box(spec.mount_height_m, x_m + 2.25, 0.0, 4.5, 1.8, 1.0)
+    box = ground_box(spec.mount_height_m, x_m + 2.25, y_m, 4.5, 1.8, 1.0)
     frame = simulate_range_image(spec, [box], rng=np.random.default_rng(0), **kw)
     return apply_fault(frame, fault)
 
@@ -153,11 +153,12 @@ def test_incremental_health_of_delta_frames_equals_the_full_pass():
     from dataclasses import replace
 
     det = LidarDetector(CARLA64)
-    for x_m, fault in ((6.0, None), (12.0, None), (29.9, None), (45.0, None), (3.0, None)):
-        frame = _frame(CARLA64, x_m, fault)
+    # boxes in the corridor, and beside it (y 5 m: no corridor cell changes, the base's health is reused)
+    for x_m, y_m in ((6.0, 0.0), (12.0, 0.0), (29.9, 0.0), (45.0, 0.0), (3.0, 0.0), (10.0, 5.0), (25.0, -6.0)):
+        frame = _frame(CARLA64, x_m, y_m=y_m)
         assert frame.delta is not None and frame.delta.holds_for(frame)
         d = det.detect(frame)
-        for kw in ({}, {"ground": d.ground}, {"forward_rad": 0.3}, {"beam_check": False}):
-            inc = frame_health(frame, **kw).to_dict()
+        for kw in ({}, {"ground": d.ground}, {"forward_rad": 0.3}, {"beam_check": False}, {"min_valid_share": 0.99}):
             full = frame_health(replace(frame, delta=None), **kw).to_dict()
-            assert inc == full, (x_m, kw)
+            for _ in range(2):  # the second call may take the cached base health
+                assert frame_health(frame, **kw).to_dict() == full, (x_m, y_m, kw)

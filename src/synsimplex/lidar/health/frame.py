@@ -30,7 +30,7 @@ A frame that fails any test cannot support the detection guarantee there; the sa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -38,7 +38,8 @@ import numpy as np
 from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
 from synsimplex.lidar.health.kernels import (
-    BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, delta_cells_kernel,
+    BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, corridor_unchanged,
+    delta_cells_kernel,
 )
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
@@ -319,6 +320,11 @@ def frame_health(
     n_cols = int(spec.n_cols)
     forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
     limit = _noise_limit(frame, max_range_noise_m)
+    key = _unchanged_key(frame, table, forward_col, (beam_check, min_valid_share, max_dark_columns, limit,
+                                                     min_beam_share, max_beam_off_share))
+    hit = _BASE_HEALTH.get(key) if key is not None else None
+    if hit is not None and hit[0] is frame.delta.base:
+        return _with_drops(hit[1], frame)
     band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
     use_ground = ground is not None and beam_check
     g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
@@ -329,6 +335,8 @@ def frame_health(
     cell_args = (table.rows, table.cols, table.seg_start, must, table.seg_cos, *geometry)
     bits_pairs = _delta_cells(frame, table, g, use_ground, cell_args, beam_check)
     if bits_pairs is None:
+        key = None  # judged on this frame's own cells: not the base's health
+
         bits_pairs = np.empty(table.n_cells, dtype=np.uint8), np.empty(table.n_cells, dtype=np.float64)
         cells_kernel(frame.range_m, frame.xyz, g, use_ground, *cell_args, *bits_pairs, np.full(n_cols, np.inf))
     counts = np.zeros((len(table.seg_row), N_COUNTS), dtype=np.int64)
@@ -346,8 +354,38 @@ def frame_health(
     dropped["corridor_missing"] = expected - n_valid
     verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, min_valid_share, max_dark_columns,
                                limit, lambda: beam_fault_reason(faults, min_beam_share, road, band))
-    return FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
-                       len(table.seg_row) if beam_check else 0, tuple(faults), limit)
+    out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
+                      len(table.seg_row) if beam_check else 0, tuple(faults), limit)
+    if key is not None:
+        if len(_BASE_HEALTH) >= 8:
+            _BASE_HEALTH.clear()
+        _BASE_HEALTH[key] = (frame.delta.base, out)
+    return out
+
+
+#: the health of FrameDelta bases, for derived frames whose changes miss every corridor cell
+_BASE_HEALTH: dict[tuple, tuple] = {}
+
+
+def _unchanged_key(frame: RangeImage, table: CorridorTable, forward_col: int, params: tuple) -> tuple | None:
+    """A cache key when ``frame`` is its FrameDelta base in every corridor cell (each corridor cell of a
+    changed column holds the base's return): its health is then the base's (but for the drop
+    counts), provided the base's cells do not depend on the ground mask (:func:`_delta_cells`); else None."""
+    delta = frame.delta
+    if delta is None or not delta.holds_for(frame):
+        return None
+    base = delta.base
+    if not corridor_unchanged(frame.range_m, frame.xyz, base.range_m, base.xyz, delta.columns, table.cell_of,
+                              table.rows, forward_col):
+        return None
+    return (id(base), id(table), forward_col, params)
+
+
+def _with_drops(health: FrameHealth, frame: RangeImage) -> FrameHealth:
+    """``health`` with ``frame``'s own drop counts (the corridor cells are the same)."""
+    dropped = {k: int(v) for k, v in frame.dropped.items()}
+    dropped["corridor_missing"] = health.expected_cells - health.valid_cells
+    return replace(health, dropped=dropped)
 
 
 __all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "corridor_cells",

@@ -183,6 +183,27 @@ def delta_cells_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, s
 
 
 @kernel
+def corridor_unchanged(range_m, xyz, base_range, base_xyz, columns, cell_of, cell_rows, forward_col):
+    """True when every corridor cell in the frame columns ``columns`` (absolute) holds the same
+    return (range and position) as in the base frame: the frame's corridor is then the base's."""
+    n_cols = range_m.shape[1]
+    for k in range(columns.shape[0]):
+        rel = columns[k] - forward_col
+        if rel < 0:
+            rel += n_cols
+        c = columns[k]
+        for s in range(cell_of.shape[0]):
+            i = cell_of[s, rel]
+            if i < 0:
+                continue
+            r = cell_rows[i]
+            if not (range_m[r, c] == base_range[r, c] and xyz[r, c, 0] == base_xyz[r, c, 0]
+                    and xyz[r, c, 1] == base_xyz[r, c, 1] and xyz[r, c, 2] == base_xyz[r, c, 2]):
+                return False
+    return True
+
+
+@kernel
 def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported):
     """How many beams fail a per-beam test (the rules of ``health.frame._beam_faults``, which
     lists them): the caller builds the list only when this is not 0 (the common, healthy frame)."""
@@ -248,4 +269,4 @@ def aggregate_kernel(bits, pairs, cell_cols, seg_start, forward_col, counts, dif
 
 __all__ = ["BIT_BEYOND", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
            "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
-           "N_COUNTS", "aggregate_kernel", "cells_kernel", "count_beam_faults", "delta_cells_kernel", "plane_range"]
+           "N_COUNTS", "aggregate_kernel", "cells_kernel", "corridor_unchanged", "count_beam_faults", "delta_cells_kernel", "plane_range"]
