@@ -118,10 +118,13 @@ def _run(args: argparse.Namespace) -> int:
     if not args.no_image and (not args.json or args.image or args.out):
         out = Path(args.image) if args.image else Path(args.out or ".") / f"{_stem(scan)}-bev.png"
         try:
+            from synsimplex.safe_load import check_output_path
+
+            check_output_path(out, (scan,), "--image")  # never the scan, never a device node (issue 21)
             out.parent.mkdir(parents=True, exist_ok=True)
             _draw_bev(out, detection, boxes, covered, args.view, title=f"{scan.name} ({spec.name}, {config.ground_method})")
         except OSError as exc:
-            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror}")
+            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror or exc}")
         print(f"bird's-eye view written to {out}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
@@ -168,7 +171,16 @@ def _detect(args: argparse.Namespace, scan: Path) -> tuple:
     cloud = read_points(scan, args.format)
     radius = self_return_radius(args.self_returns)
     if radius:
+        from synsimplex.lidar.detectability_curve import coverage_start
+        from synsimplex.lidar.io import PointCloudError
         from synsimplex.lidar.vehicles import drop_self_returns
+
+        # issue 21: the help's cap, from the sensor: the bumper is not known here, the guarantee's near
+        # limit is — a larger radius would drop returns the detectability claim covers
+        near = coverage_start(spec, config)
+        if radius > near:
+            raise PointCloudError(f"--self-returns {radius:g} m exceeds {spec.name}'s first ground return "
+                                  f"({near:.2f} m, where the guarantee starts): it would drop covered returns")
 
         cloud = drop_self_returns(cloud, radius)
     detector = LidarDetector(spec, config)

@@ -63,7 +63,7 @@ def _is_mcap(path: Path) -> bool:
 def _open_log(args: argparse.Namespace):
     from synsimplex.lidar.sensors import SpecError, get_sensor
     from synsimplex.replay.jsonl import JsonlLog
-    from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
+    from synsimplex.replay.log import ReplayHeader, ReplayLogError, check_vehicle_bounds, parse_sensor_to_ego, parse_vehicle
 
     path = Path(args.log)
     if not _is_mcap(path):
@@ -86,10 +86,28 @@ def _open_log(args: argparse.Namespace):
     pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
     veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
     vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
+    check_vehicle_bounds(vehicle, pose, spec, "--vehicle-width/--vehicle-front")
     header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
     reader = RosbagLog if is_rosbag(path) else McapLog
     return reader(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
                   ring_order=args.ring_order)
+
+
+def _check_safe_speed(runner, log: str) -> None:
+    """The header's vehicle must leave the layer a positive v_max_safe (the bound on the
+    sensor-to-bumper distance that the detectability analysis itself sets: d_det beyond the
+    bumper; issue 21) — refused here, naming the field, rather than braking every frame with an
+    internal error. The value is cached in the layer: the run reuses it."""
+    from synsimplex.errors import Error
+    from synsimplex.replay.log import ReplayLogError
+    from synsimplex.safe_load import one_line
+
+    try:
+        runner.layer.safe_speed(runner.overhang_m)
+    except Error as exc:
+        raise ReplayLogError(one_line(
+            f"{log}: vehicle.front_m (--vehicle-front) puts the front bumper {runner.overhang_m:g} m ahead of the "
+            f"sensor: the safety layer has no safe speed there ({exc})", 400)) from None
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -106,8 +124,14 @@ def _run(args: argparse.Namespace) -> int:
     try:
         log = _open_log(args)
         runner = ReplayRunner(log.header, ReplayConfig(architecture=args.arch, speed_override_mps=args.speed))
+        _check_safe_speed(runner, args.log)
         if args.foxglove:
             from synsimplex.replay.foxglove import FoxgloveWriter
+            from synsimplex.safe_load import check_output_path
+
+            # never the recorded drive itself, nor a device node (issue 21): refused before writing
+            bag = Path(args.log).parent if Path(args.log).suffix.lower() == ".db3" else None  # a rosbag2 folder
+            check_output_path(args.foxglove, (args.log, bag), "--foxglove")
 
             writer = FoxgloveWriter(args.foxglove, log.header, runner)
         results, warned = [], set()

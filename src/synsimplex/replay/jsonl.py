@@ -17,17 +17,20 @@ memory at a time); :func:`count_frames` counts them for a progress bar.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import FORMATS, PointCloudError, read_points
-from synsimplex.lidar.sensors import SpecError, get_sensor
+from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
+from synsimplex.safe_load import iter_json_lines, load_json
 from synsimplex.replay.log import (
     ReplayFrame,
     ReplayHeader,
     ReplayLogError,
+    check_frame_rings,
+    check_vehicle_bounds,
     mapping,
+    max_box_extent_m,
     number,
     parse_ml,
     parse_sensor_to_ego,
@@ -39,26 +42,20 @@ FRAME_KEYS = ("t", "points", "format", "ego", "ml")
 
 
 def _lines(path: Path) -> Iterator[tuple[int, str]]:
+    """Non-blank lines, each checked for size and UTF-8 (:func:`synsimplex.safe_load.iter_json_lines`)."""
+    if path.is_dir():
+        raise ReplayLogError(f"{str(path)!r} is a directory; a JSONL log is a file (an MCAP rosbag2 folder needs a .mcap inside)")
     try:
-        with path.open("r", encoding="utf-8") as fh:
-            for no, line in enumerate(fh, start=1):
-                if line.strip():
-                    yield no, line
-    except FileNotFoundError:
-        raise ReplayLogError(f"log file not found: {str(path)!r}") from None
-    except IsADirectoryError:
-        raise ReplayLogError(f"{str(path)!r} is a directory; a JSONL log is a file (an MCAP rosbag2 folder needs a .mcap inside)") from None
-    except UnicodeDecodeError as exc:
-        raise ReplayLogError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}): is it an MCAP file? (suffix .mcap)") from None
-    except OSError as exc:
-        raise ReplayLogError(f"cannot read log {str(path)!r}: {exc.strerror}") from None
+        yield from iter_json_lines(path, "log file", error=ReplayLogError)
+    except ReplayLogError as exc:
+        if "not UTF-8" in str(exc):
+            raise ReplayLogError(f"{exc}: is it an MCAP file? (suffix .mcap)") from None
+        raise
 
 
 def _json(line: str, where: str) -> Any:
-    try:
-        return json.loads(line)
-    except json.JSONDecodeError as exc:
-        raise ReplayLogError(f"{where}: not valid JSON ({exc.msg} at column {exc.colno})") from None
+    """One line under :mod:`synsimplex.safe_load`'s limits (depth, duplicate keys, integers)."""
+    return load_json(line, where, error=ReplayLogError)
 
 
 def parse_header(doc: Any, log_dir: Path, where: str) -> ReplayHeader:
@@ -75,12 +72,15 @@ def parse_header(doc: Any, log_dir: Path, where: str) -> ReplayHeader:
     except SpecError as exc:
         raise ReplayLogError(f"{where}: sensor: {exc}") from None
     pose = parse_sensor_to_ego(doc.get("sensor_to_ego"), where)
-    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=parse_vehicle(doc.get("vehicle"), where, pose),
-                        source=str(log_dir))
+    vehicle = parse_vehicle(doc.get("vehicle"), where, pose)
+    check_vehicle_bounds(vehicle, pose, spec, where)  # bounds from the sensor, refused here (issue 21)
+    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(log_dir))
 
 
-def parse_frame(doc: Any, log_dir: Path, where: str) -> ReplayFrame:
-    """A frame line: reads its point file (errors name the line and the file)."""
+def parse_frame(doc: Any, log_dir: Path, where: str, *, spec: LidarSpec | None = None) -> ReplayFrame:
+    """A frame line: reads its point file (errors name the line and the file); with the header's
+    ``spec``, ML boxes and ring indices are bounded by the sensor (:func:`max_box_extent_m`,
+    :func:`check_frame_rings`)."""
     doc = mapping(doc, "frame", where, FRAME_KEYS)
     for key in ("t", "points"):
         if key not in doc:
@@ -97,11 +97,13 @@ def parse_frame(doc: Any, log_dir: Path, where: str) -> ReplayFrame:
         ego = mapping(doc["ego"], "ego", where, ("speed_mps",))
         if "speed_mps" in ego:
             speed = number(ego["speed_mps"], "ego.speed_mps", where, lo=0.0)
-    footprints, lanes = parse_ml(doc.get("ml"), where)
+    footprints, lanes = parse_ml(doc.get("ml"), where, max_extent_m=None if spec is None else max_box_extent_m(spec))
     try:
         cloud = read_points(log_dir / points, fmt)
     except PointCloudError as exc:
         raise ReplayLogError(f"{where}: points {points!r}: {exc}") from None
+    if spec is not None:
+        check_frame_rings(cloud, spec, f"{where}: points {points!r}")
     return ReplayFrame(t_s=t, cloud=cloud, speed_mps=speed, ml_footprints=footprints, lanes=lanes, where=where)
 
 
@@ -126,7 +128,7 @@ class JsonlLog:
         next(lines)  # the header
         for no, line in lines:
             where = f"{self.path.name} line {no}"
-            frame = parse_frame(_json(line, where), self.path.parent, where)
+            frame = parse_frame(_json(line, where), self.path.parent, where, spec=self.header.spec)
             if last_t is not None and not frame.t_s > last_t:
                 raise ReplayLogError(f"{where}: t must increase from frame to frame, got {frame.t_s!r} after {last_t!r}")
             last_t = frame.t_s
