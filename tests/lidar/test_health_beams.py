@@ -140,7 +140,14 @@ def test_real_sweep_with_the_front_pushed_to_max_range_is_off_the_model():
     from synsimplex.lidar.point_cloud import PointCloud
 
     faulty = PointCloud(xyz=xyz.astype(np.float32), ring=cloud.ring, ring_order=cloud.ring_order)
+
+    def car_ahead(d):  # the annotated car 35.8 m ahead, as the detector sees it
+        return [o for o in d.obstacles if abs(o.distance_m - 35.8) < 0.5
+                and abs(math.degrees(math.atan2(o.closest_point[1], o.closest_point[0])) - 90.0) <= 20.0]
+
+    assert car_ahead(LidarDetector(spec).detect(cloud))
     det = LidarDetector(spec).detect(faulty)
+    assert not car_ahead(det)  # gone: only the monitor can tell
     h = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=occlusion, ground=det.ground)
     assert h.verdict == "off_model" and any(f.test == "beyond" for f in h.beam_faults), h.reason
     mutant = frame_health(det.range_image, forward_rad=forward, min_ground_distance_m=occlusion, beam_check=False)
