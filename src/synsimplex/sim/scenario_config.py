@@ -115,29 +115,27 @@ class ScenarioConfig(FrozenModel):
         return None if cap is None else float(cap)
 
     def range_noise_model_m(self) -> float:
-        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the
-        safety layer's ``health_max_range_noise_m`` when its SafetyConfig has one, else 0 (the
-        beam-geometry guarantee assumes exact ranges)."""
-        import dataclasses
-
+        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the σ the
+        safety layer's health check accepts (``SafetyConfig.health_range_noise_limit_m``: its
+        ``health_max_range_noise_m``, by default the sensor's bound the derivation uses)."""
         from synsimplex.safety.layer import SafetyConfig
 
-        known = {f.name: f for f in dataclasses.fields(SafetyConfig)}
-        if "health_max_range_noise_m" not in known:
-            return 0.0
-        value = self.safety.get("health_max_range_noise_m", known["health_max_range_noise_m"].default)
-        return 0.0 if value is None else float(value)
+        value = self.safety.get("health_max_range_noise_m")
+        return SafetyConfig(health_max_range_noise_m=None if value is None else float(value)) \
+            .health_range_noise_limit_m(self.lidar_spec())
 
     @property
     def sensor_healthy(self) -> bool:
         """The LiDAR as the guarantee assumes it: no dropout and range noise within
         :meth:`range_noise_model_m` (issue 11: sensor health is part of the validity domain)."""
-        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m() \
+            and self.lidar.fault is None
 
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
-                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s)
+                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s,
+                                 fault=None if self.lidar.fault is None else self.lidar.fault.fault())
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)
