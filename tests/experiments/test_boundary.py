@@ -40,6 +40,10 @@ def test_every_boundary_draw_is_in_its_own_envelope_at_its_edge_and_revealed_at_
         sc = load_scenario(spec.scenario, dict(pairs))
         inst = sc.sample(spec.seed + i)
         terms = inst.v_max_terms
+        ob = inst.obstacles[0]
+        if ob.width_m < terms["width_m"]:  # the pedestrian class, outside a car-sized guarantee
+            assert not inst.in_envelope and (ob.width_m, ob.height_m) == (0.5, 1.5)
+            continue
         assert inst.in_envelope, pairs
         # h_min lowered to its cell edge: the same d_det (so the same v_max_safe), 1 mm less is not
         h_min = terms["h_min_m"]
@@ -47,7 +51,6 @@ def test_every_boundary_draw_is_in_its_own_envelope_at_its_edge_and_revealed_at_
         assert _oracle_d_det(sc.lidar_spec(), h_min, terms) == terms["d_det_m"] == ctx.d_det_m
         assert _oracle_d_det(sc.lidar_spec(), h_min - 1e-3, terms) < terms["d_det_m"]
         assert 0.97 * ctx.v_max_safe_mps - 1e-3 <= inst.cruise_speed_mps <= ctx.v_max_safe_mps
-        ob = inst.obstacles[0]
         assert h_min <= ob.height_m <= h_min + 0.02 + 1e-3 and ob.width_m == 1.8
         # revealed at the guarantee's d_det of its own height (rounded up by < 1 mm: never later)
         d_det = _oracle_d_det(sc.lidar_spec(), ob.height_m, terms)
@@ -77,19 +80,17 @@ def test_mutants_run_the_same_draws_with_one_change():
             b = dict(b)
             changed = {k for k in set(b) | set(m) if b.get(k) != m.get(k)}
             placement = {"obstacles.0.distance_m"}  # the start distance that places the reveal after a frame
-            if name == "over-speed":
+            if name.startswith("over-speed"):
                 assert changed - placement == {"ego.cruise_speed_mps", "ego.initial_speed_mps", "safety.h_min_m"}
-                assert abs(float(m["ego.cruise_speed_mps"]) / float(b["ego.cruise_speed_mps"]) - 1.05) < 1e-3
+                ratio = MUTANTS[name].speed_ratio_scale
+                assert abs(float(m["ego.cruise_speed_mps"]) / float(b["ego.cruise_speed_mps"]) - ratio) < 1e-3
                 # the raised cap is above the over-speed ego (else the cap would slow it down)
                 h = float(m["safety.h_min_m"])
                 cap = v_max_for_distance(ctx, detection_distance_of(ctx, h))
                 assert cap >= OVER_SPEED_CAP_RATIO * ctx.v_max_safe_mps > float(m["ego.cruise_speed_mps"])
-            elif name == "under-height":
-                assert changed - placement == {"obstacles.0.height_m", "obstacles.0.reveal_distance_m"}
-                h_edge = float(b["safety.h_min_m"])
-                assert float(m["obstacles.0.height_m"]) == round(h_edge - 0.02, 3)
-                # revealed at the (shorter) guaranteed distance of its own height
-                assert float(m["obstacles.0.reveal_distance_m"]) < float(b["obstacles.0.reveal_distance_m"])
+            elif name in ("min-points-above-guarantee", "loose-ground-tolerance"):
+                # the running detector degraded; the claim (d_det, reveal, speed) untouched
+                assert len(changed) == 1 and next(iter(changed)).startswith("mutation.detector_"), changed
             elif MUTANTS[name].speed_from_layer:
                 # a safeguard removed; the speed ratio applies to the mutated layer's own v_max_safe
                 safety = {k for k in changed if k.startswith("safety.")}
@@ -98,6 +99,13 @@ def test_mutants_run_the_same_draws_with_one_change():
             else:
                 assert changed and all(k.startswith("safety.") for k in changed), changed
     assert dict(_spec(mutation="no-depth-coverage").draw(0))["safety.coverage_depth_tolerance_m"] == "null"
+    assert dict(_spec(mutation="coverage-tolerance-1m").draw(0))["safety.coverage_depth_tolerance_m"] == "1.0"
+    # min-points: one more than columns x rows the analysis guarantees at d_det (carla-64: 7 x 2, hdl64: 9 x 2)
+    for i in range(3):
+        pairs = dict(_spec(mutation="min-points-above-guarantee").draw(i))
+        expected = {"carla-64": "15", "hdl64": "19"}[pairs["lidar.sensor"]]
+        assert pairs["mutation.detector_min_cluster_size"] == expected
+    assert dict(_spec(mutation="loose-ground-tolerance").draw(0))["mutation.detector_lowest_ground_tol_m"] == "0.4"
 
 
 def test_an_unknown_mutant_and_bad_boundary_sections_are_refused():

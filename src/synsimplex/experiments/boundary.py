@@ -20,7 +20,20 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from pydantic import BaseModel, ConfigDict, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class ObstacleClass(BaseModel):
+    """An obstacle class of the boundary world: ``width_m`` / ``height_m`` None = the guarantee's
+    (its ``width_m`` term; h_min — at its cell edge with ``h_min_at_cell_edge`` — plus the drawn
+    margin); ``length_m`` None = the scenario's. Revealed at d_det of its own height and width."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(min_length=1)
+    width_m: float | None = Field(None, gt=0.0, le=5.0)
+    height_m: float | None = Field(None, gt=0.0, le=5.0)
+    length_m: float | None = Field(None, gt=0.0, le=20.0)
 
 
 class Boundary(BaseModel):
@@ -43,6 +56,10 @@ class Boundary(BaseModel):
         reveal_frame_lag_ratio: [min, max] of the time from the reveal to the first frame after
             it, as a share of the frame period (the worst frame phase is near 1); the obstacle's
             start distance is shifted (by less than one period of travel) to place it.
+        noise_patterns: bounded worst-case noise, one sign pattern per draw (field comment).
+        decoy_gap_m: intervals of the ML decoy's gap behind the missed obstacle, m.
+        obstacle_classes: the obstacle classes drawn (:class:`ObstacleClass`).
+        frame_delivery_at_budget: frame delivery delay = detection deadline + control period.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -55,6 +72,18 @@ class Boundary(BaseModel):
     h_min_at_cell_edge: bool = False
     reveal_at_detection_distance: bool = False
     reveal_frame_lag_ratio: tuple[float, float] | None = None
+    #: bounded worst-case LiDAR noise: one of these sign patterns per draw (lidar/noise_patterns.py
+    #: PATTERNS; ["all"] = every pattern) at the sensor's stated bounds, and the layer's
+    #: ``adjust_offset_m`` raised by the distance error they can cause (so adjust absorbs it)
+    noise_patterns: tuple[str, ...] | None = None
+    #: ML decoy gaps (``fault.decoy_gap_m``, m): an interval [lo, hi] drawn uniformly among these,
+    #: then the gap uniformly in it (e.g. [[0, 3], [15, 15]]); lo 0 is drawn as 1 mm (> 0)
+    decoy_gap_m: tuple[tuple[float, float], ...] | None = None
+    #: obstacle classes drawn uniformly (:class:`ObstacleClass`); None = the guarantee's own obstacle
+    obstacle_classes: tuple["ObstacleClass", ...] | None = None
+    #: frames delivered exactly at the budget: ``sim.frame_delivery_delay_s`` = detection deadline
+    #: + control period of the draw's τ (the layer's own terms)
+    frame_delivery_at_budget: bool = False
 
     @model_validator(mode="after")
     def _check(self) -> "Boundary":
@@ -82,7 +111,27 @@ class Boundary(BaseModel):
                 raise ValueError("give boundary.lidar_phase_ratio or boundary.reveal_frame_lag_ratio, not both")
             if self.ego_speed_ratio is None:
                 raise ValueError("boundary.reveal_frame_lag_ratio needs boundary.ego_speed_ratio (the approach speed)")
+        if self.noise_patterns is not None:
+            from synsimplex.lidar.noise_patterns import PATTERNS
+
+            bad = [p for p in self.noise_patterns if p not in PATTERNS and p != "all"]
+            if bad or not self.noise_patterns:
+                raise ValueError(f"boundary.noise_patterns: unknown pattern(s) {bad} (use 'all' or some of "
+                                 f"{', '.join(PATTERNS)})")
+        for lo, hi in self.decoy_gap_m or ():
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi <= 200.0):
+                raise ValueError(f"boundary.decoy_gap_m intervals need 0 <= min <= max <= 200 m, got [{lo}, {hi}]")
+        if self.decoy_gap_m is not None and not self.decoy_gap_m:
+            raise ValueError("boundary.decoy_gap_m needs at least one interval")
+        if self.obstacle_classes is not None and not self.obstacle_classes:
+            raise ValueError("boundary.obstacle_classes needs at least one class")
         return self
+
+    def patterns(self) -> tuple[str, ...]:
+        """The noise patterns drawn from (``all`` expanded)."""
+        from synsimplex.lidar.noise_patterns import PATTERNS
+
+        return PATTERNS if "all" in (self.noise_patterns or ()) else tuple(self.noise_patterns or ())
 
     @property
     def active(self) -> bool:
@@ -117,6 +166,8 @@ class DrawContext:
     dt_s: float = 0.05
     obstacle_distance_m: float = math.nan
     obstacle_lateral_offset_m: float = 0.0
+    #: what τ budgets from capture to the decision: detection deadline + control period, s
+    delivery_budget_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -161,6 +212,33 @@ def _no_depth_coverage(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     return {"safety.coverage_depth_tolerance_m": "null"}
 
 
+#: the depth tolerance of coverage before issue 18 (the ML detections' range error, m): a decoy
+#: whose near face lies within it of the missed obstacle's covers it
+OLD_COVERAGE_DEPTH_TOLERANCE_M = 1.0
+
+
+def _coverage_tolerance_1m(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    return {"safety.coverage_depth_tolerance_m": repr(OLD_COVERAGE_DEPTH_TOLERANCE_M)}
+
+
+def _min_points_above_guarantee(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    """The running detector keeps clusters of one more pixel than the guarantee's obstacle is
+    guaranteed to give at d_det (n columns × m rows, lidar/detectability_curve.py; the count the
+    analysis stated with ``min_points`` promises), while d_det and v_max_safe stay those of the
+    stated detector."""
+    from synsimplex.lidar.detectability_curve import column_count, rows_needed
+
+    n = int(column_count(ctx.spec, ctx.d_det_m, float(ctx.detect_width_m or ctx.width_m)))
+    m = int(rows_needed(n, int(ctx.detector.min_cluster_size)))
+    return {"mutation.detector_min_cluster_size": str(n * m + 1)}
+
+
+def _loose_ground_tolerance(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    """The running detector's lowest-pixel / restart ground tolerance doubled (0.4 m for the
+    0.2 m the analysis assumes): the face's bottom rows are called ground."""
+    return {"mutation.detector_lowest_ground_tol_m": repr(2.0 * float(ctx.detector.lowest_ground_tol_m))}
+
+
 #: the over-speed mutant's layer caps at least this much above the draw's v_max_safe
 OVER_SPEED_CAP_RATIO = 1.1
 
@@ -179,7 +257,7 @@ def _raised_cap(ctx: DrawContext, known: frozenset) -> dict[str, str]:
                      f"to {OVER_SPEED_CAP_RATIO} x {ctx.v_max_safe_mps:.2f} m/s")
 
 
-#: the mutants of ``synsimplex campaign … --mutate NAME``
+#: the mutants of ``synsimplex campaign … --mutate NAME`` (docs/experiments.md "Mutants": why each collides)
 MUTANTS: dict[str, Mutant] = {m.name: m for m in (
     Mutant("no-frame-latency", "the layer's latency τ leaves out the frame age (LiDAR period); speed from its own "
            "v_max_safe", _no_frame_latency, speed_from_layer=True),
@@ -189,11 +267,18 @@ MUTANTS: dict[str, Mutant] = {m.name: m for m in (
            _no_latency_chain, speed_from_layer=True),
     Mutant("no-depth-coverage", "coverage by bearing only: a decoy behind the missed obstacle covers it",
            _no_depth_coverage),
+    Mutant("coverage-tolerance-1m", "depth-aware coverage with the pre-issue-18 1.0 m tolerance: a decoy whose near "
+           "face is within 1 m of the missed obstacle's covers it", _coverage_tolerance_1m),
     Mutant("over-speed", "ego speed 1.05 x the drawn ratio of v_max_safe (envelope bound exceeded); the layer's "
            "cap raised above it (h_min up), so that the ego still runs over v_max_safe at the reveal",
            _raised_cap, speed_ratio_scale=1.05),
-    Mutant("under-height", "obstacle 2 cm below the guarantee's height bound (h_min, or its cell edge), revealed "
-           "at the guarantee's own d_det for that height (envelope bound exceeded)", height_margin_m=-0.02),
+    Mutant("over-speed-1.005", "ego speed 1.005 x the drawn ratio of v_max_safe, the layer's cap raised above it "
+           "(as over-speed): collides in the exact-budget run", _raised_cap, speed_ratio_scale=1.005),
+    Mutant("min-points-above-guarantee", "the running detector needs one pixel more than the guarantee's obstacle is "
+           "guaranteed at d_det (columns x rows + 1); the claim (d_det, v_max_safe, reveal) unchanged",
+           _min_points_above_guarantee),
+    Mutant("loose-ground-tolerance", "the running detector's lowest-pixel/restart ground tolerance doubled (0.4 m; "
+           "the analysis assumes 0.2 m); the claim unchanged", _loose_ground_tolerance),
 )}
 
 
@@ -225,6 +310,8 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
         front_overhang_m=float(terms.get("front_overhang_m", sc.front_overhang_m())), dt_s=sc.sim.dt_s,
         obstacle_distance_m=float(ob.distance_m) if ob is not None and isinstance(ob.distance_m, (int, float)) else math.nan,
         obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
+        delivery_budget_s=sum(float((terms.get("latency_terms") or {}).get(k, 0.0))
+                              for k in ("detection_deadline_s", "control_period_s")),
     )
 
 
@@ -239,11 +326,13 @@ def _d_det(spec: Any, h_m: float, detector: Any, gap_m: float, width_m: float | 
     return float(detection_range(spec, float(h_m), config=detector, gap_m=gap_m, width_m=width_m)[1])
 
 
-def detection_distance_of(ctx: DrawContext, h_m: float) -> float:
-    """d_det (m) of an obstacle of top height ``h_m`` (m) for the draw's sensor and detector: the
-    distance within which the guarantee promises detection (lidar/detectability.py
-    ``detection_range``, the analysis behind the layer's v_max_safe)."""
-    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, ctx.detect_width_m)
+def detection_distance_of(ctx: DrawContext, h_m: float, width_m: float | None = None) -> float:
+    """d_det (m) of an obstacle of top height ``h_m`` (m) and width ``width_m`` (m; None = the
+    guarantee's) for the draw's sensor and detector: the distance within which the guarantee
+    promises detection (lidar/detectability.py ``detection_range``, the analysis behind the layer's
+    v_max_safe)."""
+    width = ctx.detect_width_m if width_m is None else float(width_m)
+    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, width)
 
 
 @functools.lru_cache(maxsize=64)
@@ -312,13 +401,17 @@ def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutan
     ``speed_basis_mps``: the v_max_safe the speed ratio applies to (None: the draw's, ``ctx``)."""
     out: list[tuple[str, str]] = []
     scale = 10.0 ** decimals
-    width = ctx.width_m
+    classes = boundary.obstacle_classes
+    cls = classes[int(rng.integers(len(classes)))] if classes else None
+    width = cls.width_m if cls is not None and cls.width_m is not None else ctx.width_m
     h_ref = ctx.h_min_m
     if boundary.h_min_at_cell_edge:
         h_ref = math.ceil(cell_edge_height(ctx) * scale) / scale  # rounded up: d_det(h_ref) = d_det(h_min)
         out.append(("safety.h_min_m", repr(h_ref)))
-    if boundary.obstacle_min_width:
+    if boundary.obstacle_min_width or width != ctx.width_m:
         out.append(("obstacles.0.width_m", repr(math.ceil(width * scale) / scale)))
+    if cls is not None and cls.length_m is not None:
+        out.append(("obstacles.0.length_m", repr(cls.length_m)))
     v = math.nan
     if boundary.ego_speed_ratio is not None:
         ratio = float(rng.uniform(*boundary.ego_speed_ratio)) * (mutant.speed_ratio_scale if mutant else 1.0)
@@ -332,6 +425,9 @@ def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutan
             margin = mutant.height_margin_m
         h = h_ref + margin
         h = math.ceil(h * scale) / scale if margin >= 0 else math.floor(h * scale) / scale
+    if cls is not None and cls.height_m is not None:
+        h = cls.height_m
+    if boundary.obstacle_height_margin_m is not None or (cls is not None and cls.height_m is not None):
         out.append(("obstacles.0.height_m", repr(h)))
     if boundary.lidar_phase_ratio is not None:
         phase = float(rng.uniform(*boundary.lidar_phase_ratio)) / ctx.rate_hz
@@ -344,7 +440,7 @@ def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutan
         out.append(("obstacles.0.lateral_offset_m", repr(offset)))
     if boundary.reveal_at_detection_distance:
         # rounded up: revealed no later than the guarantee's distance (inside the envelope)
-        reveal = math.ceil(detection_distance_of(ctx, h) * scale) / scale
+        reveal = math.ceil(detection_distance_of(ctx, h, width) * scale) / scale
         out.append(("obstacles.0.reveal_distance_m", repr(reveal)))
         if boundary.reveal_frame_lag_ratio is not None:
             lag = float(rng.uniform(*boundary.reveal_frame_lag_ratio))
@@ -352,7 +448,39 @@ def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutan
             start = reveal_placement(ctx, v, reveal, gap, lag)
             # rounded up: the crossing comes later, so the lag only shrinks (by < 1e-4 s)
             out += [("lidar.phase_s", "0.0"), ("obstacles.0.distance_m", repr(math.ceil(start * scale) / scale))]
+    return out + world_pairs(boundary, ctx, rng, decimals)
+
+
+def world_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, decimals: int) -> list[tuple[str, str]]:
+    """The boundary world's draws after the obstacle's: the noise pattern, the decoy gap and the
+    frame delivery at the budget (in this order; the noise margin in ``adjust`` is set before the
+    draw's envelope is computed, :func:`noise_adjust_pairs`)."""
+    out: list[tuple[str, str]] = []
+    patterns = boundary.patterns()
+    if patterns:
+        out.append(("lidar.noise_pattern", patterns[int(rng.integers(len(patterns)))]))
+    if boundary.decoy_gap_m:
+        lo, hi = boundary.decoy_gap_m[int(rng.integers(len(boundary.decoy_gap_m)))]
+        gap = max(round(float(rng.uniform(lo, hi)), decimals), 10.0 ** -decimals)  # the decoy needs a gap > 0
+        out.append(("fault.decoy_gap_m", repr(gap)))
+    if boundary.frame_delivery_at_budget:
+        out.append(("sim.frame_delivery_delay_s", repr(round(ctx.delivery_budget_s, 9))))
     return out
+
+
+def noise_adjust_pairs(boundary: Boundary, ctx: DrawContext, decimals: int) -> list[tuple[str, str]]:
+    """With ``noise_patterns``: the layer's ``adjust_offset_m`` raised by the largest distance
+    error the bounded noise causes within d_det (lidar/noise_patterns.py ``noise_distance_offset_m``
+    at the sensor's stated bounds, rounded up), so that adjust absorbs the noise as the proof
+    needs (``ScenarioConfig.bounded_noise_absorbed`` labels it). Empty without noise."""
+    if not boundary.patterns():
+        return []
+    from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+    from synsimplex.lidar.noise_patterns import noise_distance_offset_m
+
+    scale = 10.0 ** decimals
+    extra = noise_distance_offset_m(range_noise_bound_m(ctx.spec), ANGLE_NOISE_BOUND_RAD, ctx.d_det_m)
+    return [("safety.adjust_offset_m", repr(math.ceil((ctx.adjust[1] + extra) * scale) / scale))]
 
 
 def tightness(records: list[Mapping[str, Any]]) -> dict[str, Any]:

@@ -227,13 +227,18 @@ class CampaignSpec(BaseModel):
     def draw_with_context(self, i: int) -> tuple[list[tuple[str, str]], Any]:
         """:meth:`draw` and the draw's envelope (:class:`~synsimplex.experiments.boundary.DrawContext`,
         None without a ``boundary`` section), computed from the unmutated draw."""
-        from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context
+        from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context, noise_adjust_pairs
         from synsimplex.sim.scenarios import _safety_config_fields
 
         pairs, rng = self._plain_draw(i)
         if not self.boundary.active and self.mutation is None:
             return pairs, None
         ctx = draw_context(self.scenario, pairs)
+        noise_margin = noise_adjust_pairs(self.boundary, ctx, self.decimals)
+        if noise_margin:  # the envelope with adjust absorbing the bounded noise (its v_max_safe)
+            keys = {k for k, _ in noise_margin}  # replaces a fixed ``set`` value in place (one key, one value)
+            pairs = [(k, v) for k, v in pairs if k not in keys] + noise_margin
+            ctx = draw_context(self.scenario, pairs)
         mutant = MUTANTS[self.mutation] if self.mutation is not None else None
         mutated = list(mutant.safety(ctx, _safety_config_fields()).items()) if mutant is not None else []
         basis = draw_context(self.scenario, pairs + mutated).v_max_safe_mps if mutant and mutant.speed_from_layer else None

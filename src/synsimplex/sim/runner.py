@@ -84,23 +84,43 @@ def _safety_layer(instance: ScenarioInstance, architecture: str):
     from synsimplex.safety.layer import SafetyConfig
 
     config = SafetyConfig.for_architecture(architecture, **instance.scenario.safety_overrides())
-    layer = _cached_layer(instance.world_config.lidar.spec, config)
+    mutated = tuple(sorted(instance.scenario.mutation.detector_changes().items()))
+    layer = _cached_layer(instance.world_config.lidar.spec, config, mutated)
     layer.reset()
     return layer
 
 
+class _MutatedDetector:
+    """A mutation switch (scenario ``mutation.detector_*``): runs a detector with other settings
+    while reporting the stated (default) DetectorConfig, from which the layer derives its
+    guarantee — a degraded detector behind an unchanged claim (experiments/boundary.py MUTANTS)."""
+
+    def __init__(self, spec, changes: tuple) -> None:
+        from dataclasses import replace
+
+        from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
+
+        self.config = DetectorConfig()
+        self._running = LidarDetector(spec, replace(self.config, **dict(changes)))
+
+    def detect(self, cloud):
+        return self._running.detect(cloud)
+
+
 @functools.lru_cache(maxsize=16)
-def _cached_layer(spec, config):
-    """One SafetyLayer per (spec, config) and process, reset per episode: its v_max_safe (an exact
-    detectability analysis, ~0.1-0.3 s) is then computed once, not once per episode."""
+def _cached_layer(spec, config, mutated_detector: tuple = ()):
+    """One SafetyLayer per (spec, config, detector mutation) and process, reset per episode: its
+    v_max_safe (an exact detectability analysis, ~0.1-0.3 s) is then computed once, not once per
+    episode."""
     import inspect
 
     from synsimplex.safety.layer import SafetyLayer
 
+    kw = {"detector": _MutatedDetector(spec, mutated_detector)} if mutated_detector else {}
     if "clock" in inspect.signature(SafetyLayer).parameters:
         # simulated time: the detector's processing time is not measured (it is not the vehicle's)
-        return SafetyLayer(spec, config, clock=None)
-    return SafetyLayer(spec, config)
+        return SafetyLayer(spec, config, clock=None, **kw)
+    return SafetyLayer(spec, config, **kw)
 
 
 class _FrameDelivery:

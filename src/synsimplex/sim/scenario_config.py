@@ -22,7 +22,8 @@ from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec, get_sensor
 from synsimplex.sim.distributions import FrozenModel, draw
 from synsimplex.sim.scenario_placement import _check_obstacle, _place, _static_or_moving_away
-from synsimplex.sim.scenario_sections import EgoConfig, FaultConfig, LidarConfig, ObstacleConfig, RoadConfig, SimConfig
+from synsimplex.sim.scenario_sections import (EgoConfig, FaultConfig, LidarConfig, MutationConfig, ObstacleConfig,
+                                             RoadConfig, SimConfig)
 from synsimplex.sim.world_config import LidarMountConfig, ObstacleSpec, WorldConfig
 from synsimplex.validation import is_integer
 
@@ -51,6 +52,8 @@ class ScenarioConfig(FrozenModel):
     fault: FaultConfig = FaultConfig()
     mission: dict[str, Any] = Field(default_factory=dict)
     sim: SimConfig = SimConfig()
+    #: mutation switches of the boundary campaign only (scenario_sections.py MutationConfig)
+    mutation: MutationConfig = MutationConfig()
 
     @model_validator(mode="after")
     def _consistent(self) -> "ScenarioConfig":
@@ -129,12 +132,33 @@ class ScenarioConfig(FrozenModel):
     def sensor_healthy(self) -> bool:
         """The LiDAR as the guarantee assumes it: no dropout and range noise within
         :meth:`range_noise_model_m` (issue 11: sensor health is part of the validity domain)."""
-        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+        return (self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+                and self.bounded_noise_absorbed())
+
+    def bounded_noise_absorbed(self) -> bool:
+        """``lidar.noise_pattern`` (bounded noise at the sensor's stated bounds, inside the
+        ``noise_aware`` model) is in the guarantee's domain when the layer's distance margin
+        absorbs it: scale·d − offset ≤ d − (σ + d·σ_a) for every d up to d_det (a linear bound:
+        checked at 0 and d_det; lidar/noise_patterns.py ``noise_distance_offset_m``)."""
+        if self.lidar.noise_pattern is None:
+            return True
+        from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+        from synsimplex.lidar.noise_patterns import noise_distance_offset_m
+
+        safe = self.safe_speed()
+        terms = {} if isinstance(safe, (int, float)) else dict(safe.terms)
+        margin = terms.get("margin") or {}
+        scale, offset = float(margin.get("scale", 1.0)), float(margin.get("offset_m", 0.0))
+        d_det = float(terms.get("d_det_m", 0.0) or 0.0)
+        sigma = range_noise_bound_m(self.lidar_spec())
+        return all(d - scale * d + offset >= noise_distance_offset_m(sigma, ANGLE_NOISE_BOUND_RAD, d) - 1e-9
+                   for d in (0.0, d_det))
 
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
-                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s)
+                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s,
+                                 noise_pattern=self.lidar.noise_pattern)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)

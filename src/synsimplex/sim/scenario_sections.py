@@ -67,6 +67,35 @@ class LidarConfig(FrozenModel):
     #: organized frames (range images) rather than point clouds: identical episodes, faster
     #: (sim/world_config.py LidarMountConfig.organized)
     organized: bool = True
+    #: bounded worst-case noise: every return's range off by ±σ and its inclination by ±σ_a (the
+    #: sensor's stated bounds, lidar/ground.py) with this sign pattern (lidar/noise_patterns.py
+    #: PATTERNS, e.g. "rows/rows-inv"); organized frames only; None = exact returns
+    noise_pattern: str | None = None
+
+    @field_validator("noise_pattern")
+    @classmethod
+    def _pattern(cls, v: str | None) -> str | None:
+        from synsimplex.lidar.noise_patterns import PATTERNS
+
+        if v is not None and v not in PATTERNS:
+            raise ValueError(f"unknown lidar.noise_pattern {v!r}; use one of {', '.join(PATTERNS)}")
+        return v
+
+
+class MutationConfig(FrozenModel):
+    """Mutation switches of the boundary campaign (experiments/boundary.py MUTANTS), never a
+    configuration to drive with: the detector that *runs* gets these DetectorConfig values while
+    the layer's guarantee (d_det, v_max_safe, the reveal) stays derived for the stated detector
+    (the default DetectorConfig). None = unchanged."""
+
+    detector_min_cluster_size: int | None = Field(None, ge=1)
+    detector_ground_angle_deg: float | None = Field(None, gt=0.0, lt=90.0)
+    detector_beta_deg: float | None = Field(None, gt=0.0, lt=90.0)
+    detector_lowest_ground_tol_m: float | None = Field(None, ge=0.0, le=5.0)
+
+    def detector_changes(self) -> dict[str, Any]:
+        """The DetectorConfig fields the mutation sets (field name without ``detector_``)."""
+        return {k.removeprefix("detector_"): v for k, v in self.model_dump().items() if v is not None}
 
 
 class ObstacleConfig(FrozenModel):

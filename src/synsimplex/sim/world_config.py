@@ -114,6 +114,9 @@ class LidarMountConfig:
     dropout: float = 0.0
     organized: bool = True
     phase_s: float = 0.0
+    #: bounded worst-case noise at the spec's stated bounds with this sign pattern
+    #: (lidar/noise_patterns.py); None = exact returns (besides ``noise_std_m``)
+    noise_pattern: str | None = None
 
     @property
     def rate_hz(self) -> float:
