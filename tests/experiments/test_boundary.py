@@ -13,9 +13,13 @@ SPEC = Path(__file__).resolve().parents[2] / "examples" / "campaigns" / "boundar
 
 
 def _spec(**kw):
+    return _spec_at(SPEC, **kw)
+
+
+def _spec_at(path, **kw):
     from synsimplex.experiments.campaign import load_campaign_spec
 
-    return load_campaign_spec(SPEC, **kw)
+    return load_campaign_spec(path, **kw)
 
 
 def _oracle_d_det(spec, h_m, terms) -> float:
@@ -129,23 +133,115 @@ def test_an_unknown_mutant_and_bad_boundary_sections_are_refused():
         spec_from_dict({**base, "set": {"preset": "default"}, "boundary": edge}).tasks(1)
 
 
+def _run(draw: int, mutation: str | None = None, spec_path: Path = SPEC) -> dict:
+    from synsimplex.experiments.campaign import load_campaign_spec, run_task
+
+    return run_task(load_campaign_spec(spec_path, mutation=mutation).tasks(draw + 1, resolve=False)[draw])
+
+
 @pytest.mark.slow
-def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_three_mutants():
-    # draw 4: carla-64 at 20 Hz, replay fault, 0.983 v_max_safe, revealed at d_det = 37.73 m
-    from synsimplex.experiments.campaign import run_task
-
-    def run(mutation):
-        task = _spec(mutation=mutation).tasks(5)[4]
-        return run_task(task)
-
-    base = run(None)
+def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_the_latency_and_speed_mutants():
+    # draw 4: carla-64 at 20 Hz, replay fault, the car class, decoy 15 m, revealed at d_det = 37.44 m
+    base = _run(4)
     assert base["param_in_envelope"] and base["param_sensor"] == "carla-64" and base["param_fault"] == "replay"
+    assert base["overrides"]["fault.decoy_gap_m"] == "15.0" and base["overrides"]["obstacles.0.width_m"] == "1.8"
     assert base["end_reason"] == "stopped" and not base["collided"]
-    assert 0.0 < base["stop_gap_m"] < 3.0  # at the edge: stops within 3 m (1.45 m measured)
+    assert 0.0 < base["stop_gap_m"] < 3.0  # at the edge: stops within 3 m (2.06 m measured)
     assert base["param_obstacle0_first_frame_distance_m"] <= base["param_obstacle0_reveal_distance_m"]
-    for mutation in ("under-height", "over-speed", "no-actuator-delay"):
-        record = run(mutation)
+    for mutation in ("over-speed", "no-actuator-delay", "no-latency-chain", "no-depth-coverage"):
+        record = _run(4, mutation)
         assert record["end_reason"] == "collision" and record["collided"], (mutation, record["end_reason"])
+
+
+def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutants_miss():
+    # the sign-pattern search (experiments/boundary_noise.py) on carla-64: the guarantee's car face
+    # (cell-edge h_min, 1.8 m) at exactly d_det gives the guaranteed 7 columns x 2 rows under every
+    # pattern, in every column alignment; the two detector mutants then miss it under every pattern
+    import numpy as np
+
+    from synsimplex.experiments.boundary import MUTANTS, cell_edge_height, draw_context
+    from synsimplex.experiments.boundary_noise import pattern_pixel_counts
+    from synsimplex.lidar.noise_patterns import PATTERNS
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    ctx = draw_context("exp1_in_lane", [("preset", "default"), ("lidar.sensor", "carla-64"), ("obstacles.0.distance_m", "100"),
+                                        ("safety.adjust_scale", "1.0"), ("safety.adjust_offset_m", "0.0")])
+    h, d = cell_edge_height(ctx), ctx.d_det_m
+    azimuths = np.arange(3) / 3 * ctx.spec.azimuth_resolution_rad
+    counts = pattern_pixel_counts(ctx.spec, d, h, 1.8, azimuth_rad=azimuths)
+    assert set(counts) == set(PATTERNS) and set(counts.values()) == {14}
+    for name in ("min-points-above-guarantee", "loose-ground-tolerance"):
+        changes = {k.removeprefix("mutation.detector_"): v for k, v in MUTANTS[name].safety(ctx, frozenset()).items()}
+        config = DetectorConfig(**{k: (int(v) if k == "min_cluster_size" else float(v)) for k, v in changes.items()})
+        missed = pattern_pixel_counts(ctx.spec, d, h, 1.8, azimuth_rad=azimuths, config=config)  # some alignment missed
+        assert set(missed.values()) == {0}, (name, missed)
+
+
+def test_the_detector_mutants_collide_where_the_boundary_draw_stops():
+    # draw 13: hdl64 at 20 Hz, replay, the car class, noise pattern cols/down, decoy 2.877 m (covers nothing)
+    base = _run(13)
+    assert base["param_in_envelope"] and base["overrides"]["lidar.noise_pattern"] == "cols/down"
+    assert base["end_reason"] == "stopped" and base["stop_gap_m"] > 0.0
+    for mutation in ("min-points-above-guarantee", "loose-ground-tolerance"):
+        record = _run(13, mutation)
+        # the claim is untouched: same reveal, same speed, only the running detector degraded
+        assert record["param_obstacle0_reveal_distance_m"] == base["param_obstacle0_reveal_distance_m"]
+        assert record["end_reason"] == "collision", (mutation, record["end_reason"])
+
+
+def test_coverage_with_the_old_1m_tolerance_collides_behind_a_near_decoy():
+    # draw 11: carla-64 at 10 Hz, replay, the car class, a decoy 1.055 m behind the missed obstacle
+    from synsimplex.experiments.boundary import OLD_COVERAGE_DEPTH_TOLERANCE_M
+    from synsimplex.safety.config import SafetyConfig
+
+    mutant = _run(11, "coverage-tolerance-1m")
+    assert mutant["param_in_envelope"] and mutant["overrides"]["fault.decoy_gap_m"] == "1.055"
+    assert mutant["end_reason"] == "collision"
+    base = _run(11)
+    # the layer's own coverage rule: while it is still the old tolerance (issue 18 item 7, before the
+    # sound rule lands) the base collides too; a sound rule must stop there
+    old_rule = SafetyConfig().coverage_depth_tolerance_m == OLD_COVERAGE_DEPTH_TOLERANCE_M
+    assert (base["end_reason"] == "collision") == old_rule, base["end_reason"]
+
+
+EXACT = SPEC.parent / "boundary_exact_budget.yaml"
+
+
+def test_exact_budget_run_stops_above_the_floor_and_over_speed_by_half_a_percent_collides():
+    # issue 18's exact-budget configuration: dt 0.01 s, delivery = deadline + control period, no
+    # coast, speed ratio 1.0, replay; draws 2 and 7 are carla-64 (10 / 20 Hz), draw 1 hdl64 20 Hz
+    from synsimplex.experiments.boundary import tightness
+
+    spec = _spec_at(EXACT)
+    pairs = dict(spec.draw(2))
+    assert pairs["sim.dt_s"] == "0.01" and pairs["sim.frame_delivery_delay_s"] == "0.03"
+    assert pairs["ego.vehicle.coast_decel_mps2"] == "0.0"
+    records = [_run(i, None, EXACT) for i in (2, 7)]
+    for r in records:
+        assert r["param_in_envelope"] and r["end_reason"] == "stopped" and 0.0 < r["stop_gap_m"] < 2.0
+        assert r["param_cruise_speed_mps"] / r["param_v_max_safe_envelope_mps"] > 0.9999
+    report = tightness(records)["ss"]
+    assert report["collisions"] == 0 and [g["draw"] for g in report["stop_gaps_m"]] == sorted(
+        (2, 7), key=lambda i: records[(2, 7).index(i)]["stop_gap_m"])
+    assert all(g["above_floor_m"] > 0.0 for g in report["stop_gaps_m"])
+    over = _run(1, "over-speed-1.005", EXACT)
+    assert over["end_reason"] == "collision" and not over["param_in_envelope"]
+
+
+@pytest.mark.slow
+def test_frame_age_dropped_collides_at_its_own_cap_and_is_given_back_by_tracking_at_the_true_cap():
+    # exact budget, draw 2 (carla-64 10 Hz): at the mutated layer's own v_max_safe it collides; at the
+    # true v_max_safe it stops, closer than the intact layer (docs/experiments.md "Mutants")
+    from synsimplex.experiments.boundary import MUTANTS, Mutant
+
+    assert _run(2, "no-frame-latency", EXACT)["end_reason"] == "collision"
+    true_cap = Mutant("t", "t", MUTANTS["no-frame-latency"].safety)
+    MUTANTS["no-frame-latency-true-cap"] = true_cap
+    try:
+        record = _run(2, "no-frame-latency-true-cap", EXACT)
+    finally:
+        del MUTANTS["no-frame-latency-true-cap"]
+    assert record["end_reason"] == "stopped" and 0.0 < record["stop_gap_m"] < _run(2, None, EXACT)["stop_gap_m"]
 
 
 def test_tightness_reads_the_envelope_not_the_mutated_layer():
