@@ -186,6 +186,7 @@ def test_the_detector_mutants_collide_where_the_boundary_draw_stops():
         record = _run(13, mutation)
         # the claim is untouched: same reveal, same speed, only the running detector degraded
         assert record["param_obstacle0_reveal_distance_m"] == base["param_obstacle0_reveal_distance_m"]
+        assert record["param_v_max_safe_mps"] == base["param_v_max_safe_mps"]  # the layer's claim too
         assert record["end_reason"] == "collision", (mutation, record["end_reason"])
 
 
@@ -205,6 +206,23 @@ def test_coverage_with_the_old_1m_tolerance_collides_behind_a_near_decoy():
 
 
 EXACT = SPEC.parent / "boundary_exact_budget.yaml"
+
+
+def test_a_noisy_draw_is_in_the_envelope_only_when_adjust_absorbs_the_noise():
+    from synsimplex.sim.scenarios import ScenarioError, load_scenario
+
+    pairs = dict(_spec().draw(0))
+    assert pairs["lidar.noise_pattern"] == "rows-inv/rows" and pairs["lidar.sensor"] == "hdl64"
+    # sigma 0.02 m + d_det 60.67 m x 0.02 deg = 0.0412 m, rounded up
+    assert pairs["safety.adjust_offset_m"] == "0.042"
+    assert load_scenario("exp1_in_lane", pairs).sample(0).in_envelope
+    short = {**pairs, "safety.adjust_offset_m": "0.04"}
+    assert not load_scenario("exp1_in_lane", short).sample(0).in_envelope
+    assert load_scenario("exp1_in_lane", {**short, "lidar.noise_pattern": None}).sample(0).in_envelope
+    with pytest.raises(ScenarioError, match="unknown lidar.noise_pattern 'sideways'"):
+        load_scenario("exp1_in_lane", {**pairs, "lidar.noise_pattern": "sideways"})
+    with pytest.raises(ScenarioError, match="detector_min_cluster_size"):
+        load_scenario("exp1_in_lane", {**pairs, "mutation.detector_min_cluster_size": "0"})
 
 
 def test_exact_budget_run_stops_above_the_floor_and_over_speed_by_half_a_percent_collides():
