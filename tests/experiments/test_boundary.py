@@ -124,7 +124,11 @@ def test_an_unknown_mutant_and_bad_boundary_sections_are_refused():
                      ({"reveal_at_detection_distance": True, "ego_speed_ratio": [0.97, 1.0],
                        "reveal_frame_lag_ratio": [0.0, 1.0]}, "below 1"),
                      ({"reveal_at_detection_distance": True, "ego_speed_ratio": [0.97, 1.0], "lidar_phase_ratio": [0, 0.5],
-                       "reveal_frame_lag_ratio": [0.0, 0.5]}, "not both")):
+                       "reveal_frame_lag_ratio": [0.0, 0.5]}, "not both"),
+                     ({"noise_patterns": ["near/sideways"]}, "unknown pattern"), ({"noise_patterns": []}, "unknown pattern"),
+                     ({"decoy_gap_m": [[3.0, 1.0]]}, "0 <= min <= max"), ({"decoy_gap_m": []}, "at least one interval"),
+                     ({"obstacle_classes": [{"name": "ped", "width_m": -1}]}, "width_m"),
+                     ({"obstacle_classes": []}, "at least one class")):
         with pytest.raises(CampaignError, match=msg):
             spec_from_dict({**base, "boundary": bad})
     # the reveal placement needs a fixed start distance (exp1_in_lane draws its own from a distribution)
@@ -139,8 +143,7 @@ def _run(draw: int, mutation: str | None = None, spec_path: Path = SPEC) -> dict
     return run_task(load_campaign_spec(spec_path, mutation=mutation).tasks(draw + 1, resolve=False)[draw])
 
 
-@pytest.mark.slow
-def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_the_latency_and_speed_mutants():
+def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_the_speed_and_coverage_mutants():
     # draw 4: carla-64 at 20 Hz, replay fault, the car class, decoy 15 m, revealed at d_det = 37.44 m
     base = _run(4)
     assert base["param_in_envelope"] and base["param_sensor"] == "carla-64" and base["param_fault"] == "replay"
@@ -148,7 +151,7 @@ def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_the_latenc
     assert base["end_reason"] == "stopped" and not base["collided"]
     assert 0.0 < base["stop_gap_m"] < 3.0  # at the edge: stops within 3 m (2.06 m measured)
     assert base["param_obstacle0_first_frame_distance_m"] <= base["param_obstacle0_reveal_distance_m"]
-    for mutation in ("over-speed", "no-actuator-delay", "no-latency-chain", "no-depth-coverage"):
+    for mutation in ("over-speed", "no-depth-coverage"):
         record = _run(4, mutation)
         assert record["end_reason"] == "collision" and record["collided"], (mutation, record["end_reason"])
 
@@ -221,6 +224,8 @@ def test_a_noisy_draw_is_in_the_envelope_only_when_adjust_absorbs_the_noise():
     assert load_scenario("exp1_in_lane", {**short, "lidar.noise_pattern": None}).sample(0).in_envelope
     with pytest.raises(ScenarioError, match="unknown lidar.noise_pattern 'sideways'"):
         load_scenario("exp1_in_lane", {**pairs, "lidar.noise_pattern": "sideways"})
+    with pytest.raises(ScenarioError, match="needs lidar.organized: true"):
+        load_scenario("exp1_in_lane", {**pairs, "lidar.organized": "false"})
     with pytest.raises(ScenarioError, match="detector_min_cluster_size"):
         load_scenario("exp1_in_lane", {**pairs, "mutation.detector_min_cluster_size": "0"})
 
@@ -246,13 +251,20 @@ def test_exact_budget_run_stops_above_the_floor_and_over_speed_by_half_a_percent
     assert over["end_reason"] == "collision" and not over["param_in_envelope"]
 
 
+def test_the_latency_mutants_collide_in_the_exact_budget_run():
+    # exact budget, draw 2 (carla-64 10 Hz; the base stops 1.75 m short): each latency mutant at its own cap
+    for mutation in ("no-frame-latency", "no-actuator-delay", "no-latency-chain"):
+        record = _run(2, mutation, EXACT)
+        assert record["end_reason"] == "collision", (mutation, record["end_reason"])
+
+
 @pytest.mark.slow
-def test_frame_age_dropped_collides_at_its_own_cap_and_is_given_back_by_tracking_at_the_true_cap():
-    # exact budget, draw 2 (carla-64 10 Hz): at the mutated layer's own v_max_safe it collides; at the
-    # true v_max_safe it stops, closer than the intact layer (docs/experiments.md "Mutants")
+def test_frame_age_dropped_at_the_true_cap_is_given_back_by_tracking():
+    # exact budget, draw 2 (carla-64 10 Hz): at its own v_max_safe the mutant collides (above); at the
+    # true v_max_safe it stops, closer than the intact layer: a measured limit of the closed loop, not a
+    # registered mutant (docs/experiments.md "Mutants")
     from synsimplex.experiments.boundary import MUTANTS, Mutant
 
-    assert _run(2, "no-frame-latency", EXACT)["end_reason"] == "collision"
     true_cap = Mutant("t", "t", MUTANTS["no-frame-latency"].safety)
     MUTANTS["no-frame-latency-true-cap"] = true_cap
     try:

@@ -81,6 +81,12 @@ class LidarConfig(FrozenModel):
             raise ValueError(f"unknown lidar.noise_pattern {v!r}; use one of {', '.join(PATTERNS)}")
         return v
 
+    @model_validator(mode="after")
+    def _pattern_needs_organized(self) -> "LidarConfig":
+        if self.noise_pattern is not None and not self.organized:
+            raise ValueError(f"lidar.noise_pattern {self.noise_pattern!r} needs lidar.organized: true (per-cell signs)")
+        return self
+
 
 class MutationConfig(FrozenModel):
     """Mutation switches of the boundary campaign (experiments/boundary.py MUTANTS), never a
