@@ -7,6 +7,10 @@ the obstacle height as a margin above the guarantee's height h_min, the narrowes
 guarantee covers, the LiDAR frame clock at a random phase and the obstacle's lateral overlap with
 the ego's path at the corridor's border. The values are resolved by :func:`boundary_pairs` after
 the spec's plain ranges and choices, from the same generator, so every mutant sees the same draws.
+Issue 18 makes the world as hard as the proof allows: bounded worst-case LiDAR noise with a sign
+pattern per draw (its distance error taken off in ``adjust``: :func:`noise_adjust_pairs`), ML
+decoys 0–3 m behind the missed obstacle, obstacle classes (a car face, a pedestrian-sized target)
+and, for the exact-budget run, frames delivered exactly at the budget (:func:`world_pairs`).
 
 A mutant (:data:`MUTANTS`, ``synsimplex campaign … --mutate NAME``) runs the same draws with one
 safeguard of the safety layer removed or one envelope bound exceeded; each must produce
@@ -18,7 +22,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -485,5 +489,6 @@ def noise_adjust_pairs(boundary: Boundary, ctx: DrawContext, decimals: int) -> l
     return [("safety.adjust_offset_m", repr(math.ceil((ctx.adjust[1] + extra) * scale) / scale))]
 
 
-__all__ = ["Boundary", "DrawContext", "MUTANTS", "Mutant", "boundary_pairs", "cell_edge_height", "detection_distance_of",
-           "draw_context", "frame_times_s", "mutants_help", "reveal_placement", "tightness", "v_max_for_distance"]
+__all__ = ["Boundary", "DrawContext", "MUTANTS", "Mutant", "OLD_COVERAGE_DEPTH_TOLERANCE_M", "ObstacleClass",
+           "boundary_pairs", "cell_edge_height", "detection_distance_of", "draw_context", "frame_times_s", "mutants_help",
+           "noise_adjust_pairs", "reveal_placement", "tightness", "v_max_for_distance", "world_pairs"]
