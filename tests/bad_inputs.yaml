@@ -47,3 +47,9 @@
 - argv: [detectability, --sensor, hdl32, --curve-step, "1e-9"]
   exit: 2
   stderr_contains: "--curve-step must be >= 0.001 m"
+- argv: [run, --scenario, exp1, --arch, ps, --set, lidar.noise_pattern=sideways/up]
+  exit: 2
+  stderr_contains: "unknown lidar.noise_pattern 'sideways/up'"
+- argv: [run, --scenario, exp1, --arch, ps, --set, lidar.noise_pattern=near/up, --set, lidar.organized=false]
+  exit: 2
+  stderr_contains: "lidar.noise_pattern 'near/up' needs lidar.organized: true"
