@@ -105,10 +105,12 @@ def test_mutants_run_the_same_draws_with_one_change():
     assert dict(_spec(mutation="no-depth-coverage").draw(0))["safety.coverage_depth_tolerance_m"] == "null"
     assert dict(_spec(mutation="coverage-tolerance-1m").draw(0))["safety.coverage_depth_tolerance_m"] == "1.0"
     # min-points: one more than columns x rows the analysis guarantees at d_det (carla-64: 7 x 2, hdl64: 9 x 2)
+    from synsimplex.lidar.detectability_curve import column_count, rows_needed
+
     for i in range(3):
-        pairs = dict(_spec(mutation="min-points-above-guarantee").draw(i))
-        expected = {"carla-64": "15", "hdl64": "19"}[pairs["lidar.sensor"]]
-        assert pairs["mutation.detector_min_cluster_size"] == expected
+        pairs, ctx = _spec(mutation="min-points-above-guarantee").draw_with_context(i)
+        n = int(column_count(ctx.spec, ctx.d_det_m, 1.8))
+        assert dict(pairs)["mutation.detector_min_cluster_size"] == str(n * int(rows_needed(n, 10)) + 1)
     assert dict(_spec(mutation="loose-ground-tolerance").draw(0))["mutation.detector_lowest_ground_tol_m"] == "0.4"
 
 
@@ -172,7 +174,12 @@ def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutan
     h, d = cell_edge_height(ctx), ctx.d_det_m
     azimuths = np.arange(3) / 3 * ctx.spec.azimuth_resolution_rad
     counts = pattern_pixel_counts(ctx.spec, d, h, 1.8, azimuth_rad=azimuths)
-    assert set(counts) == set(PATTERNS) and set(counts.values()) == {14}
+    # the analysis' worst case, n columns x m rows (7 x 2 = 14 on carla-64 at d_det 37.43 m)
+    from synsimplex.lidar.detectability_curve import column_count, rows_needed
+
+    n = int(column_count(ctx.spec, d, 1.8))
+    guaranteed = n * int(rows_needed(n, 10))
+    assert set(counts) == set(PATTERNS) and set(counts.values()) == {guaranteed}
     for name in ("min-points-above-guarantee", "loose-ground-tolerance"):
         changes = {k.removeprefix("mutation.detector_"): v for k, v in MUTANTS[name].safety(ctx, frozenset()).items()}
         config = DetectorConfig(**{k: (int(v) if k == "min_cluster_size" else float(v)) for k, v in changes.items()})
@@ -216,8 +223,9 @@ def test_a_noisy_draw_is_in_the_envelope_only_when_adjust_absorbs_the_noise():
 
     pairs = dict(_spec().draw(0))
     assert pairs["lidar.noise_pattern"] == "rows-inv/rows" and pairs["lidar.sensor"] == "hdl64"
-    # sigma 0.02 m + d_det 60.67 m x 0.02 deg = 0.0412 m, rounded up
-    assert pairs["safety.adjust_offset_m"] == "0.042"
+    # sigma 0.02 m + d_det x 0.02 deg (60.67 m on hdl64: 0.0412 m), rounded up to the mm
+    d_det = load_scenario("exp1_in_lane", pairs).safe_speed().terms["d_det_m"]
+    assert float(pairs["safety.adjust_offset_m"]) == math.ceil((0.02 + d_det * math.radians(0.02)) * 1000) / 1000
     assert load_scenario("exp1_in_lane", pairs).sample(0).in_envelope
     short = {**pairs, "safety.adjust_offset_m": "0.04"}
     assert not load_scenario("exp1_in_lane", short).sample(0).in_envelope
