@@ -155,3 +155,9 @@
   make: [front_40.jsonl]
   exit: 2
   stderr_contains: "vehicle.front_m (--vehicle-front) puts the front bumper 39.1 m ahead of the sensor: the safety layer has no safe speed"
+- argv: [run, --scenario, exp1, --arch, ps, --set, lidar.noise_pattern=sideways/up]
+  exit: 2
+  stderr_contains: "unknown lidar.noise_pattern 'sideways/up'"
+- argv: [run, --scenario, exp1, --arch, ps, --set, lidar.noise_pattern=near/up, --set, lidar.organized=false]
+  exit: 2
+  stderr_contains: "lidar.noise_pattern 'near/up' needs lidar.organized: true"

@@ -118,6 +118,9 @@ class LidarMountConfig:
     organized: bool = True
     phase_s: float = 0.0
     fault: Any = None  # a sim.lidar_faults.SensorFault applied to every frame (issue 18); None = none
+    #: bounded worst-case noise at the spec's stated bounds with this sign pattern
+    #: (lidar/noise_patterns.py); None = exact returns (besides ``noise_std_m``)
+    noise_pattern: str | None = None
 
     @property
     def rate_hz(self) -> float:
