@@ -157,6 +157,7 @@ class ScenarioConfig(FrozenModel):
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
                                  organized=self.lidar.organized, phase_s=self.lidar.phase_s,
+                                 fault=None if self.lidar.fault is None else self.lidar.fault.fault(),
                                  noise_pattern=self.lidar.noise_pattern)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
