@@ -24,6 +24,9 @@ set:
   fault.decoy_gap_m: 15.0           # the campaign's far decoy (issue 10.4): does not cover
   safety.adjust_scale: 1.0          # exact LiDAR and pose: no range-error margin
   safety.adjust_offset_m: 0.0
+  safety.road_grade_max: 0.0         # the simulated road is flat: the layer states the flat road model, so
+  safety.road_pitch_tolerance_deg: 0.0  #   v_max_safe and the speed governor leave no grade slack (the edge is exact;
+                                    #   graded roads: the ray-cast sweeps, docs/detectability.md)
 ranges:
   obstacle_distance_m: [80.0, 125.0]
 choices:

@@ -35,7 +35,7 @@ from typing import Literal
 
 import numpy as np
 
-from synsimplex.lidar.ground import range_noise_bound_m
+from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
 from synsimplex.lidar.health.kernels import (
     BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, corridor_unchanged,
@@ -202,11 +202,28 @@ def beam_fault_reason(faults: list[BeamFault], min_beam_share: float, road: Road
     return "; ".join(parts) + f" ({model})"
 
 
+def noise_estimate_limit_m(bound_m: float) -> float:
+    """The largest robust noise estimate (median |Δr| of azimuth neighbours · 1.4826/√2) that range
+    errors within the guarantee's bound |e| ≤ ``bound_m`` can produce on a smooth surface, m:
+    |Δe| ≤ 2·bound, so the estimate is ≤ 2·bound·1.4826/√2 ≈ 2.1·bound. A larger estimate cannot
+    come from noise inside the bound the derivation uses (one source: ``range_noise_bound_m``);
+    bounded worst-case noise with alternating signs reaches it and must pass (issue 18 item 5)."""
+    return 2.0 * float(bound_m) * MAD_TO_SIGMA
+
+
+def monitored_road(road: RoadModel) -> RoadModel:
+    """The wedge the per-beam tests use: the road model's, widened by the sensor's stated inclination
+    error bound (``lidar.ground.ANGLE_NOISE_BOUND_RAD``, the one the noise_aware derivation carries):
+    a return's ray is off its beam's by up to that angle, which moves its road hit like a pitch does;
+    without it bounded angle noise on a flat model reads as "beyond the road model"."""
+    return replace(road, pitch_tolerance_rad=float(road.pitch_tolerance_rad) + ANGLE_NOISE_BOUND_RAD)
+
+
 def _noise_limit(frame: RangeImage, max_range_noise_m: float | str | None) -> float | None:
     if isinstance(max_range_noise_m, str):
         if max_range_noise_m != SENSOR_BOUND:
             raise ValueError(f"max_range_noise_m must be a number, None or {SENSOR_BOUND!r}, got {max_range_noise_m!r}")
-        return range_noise_bound_m(frame.spec)
+        return noise_estimate_limit_m(range_noise_bound_m(frame.spec))
     return None if max_range_noise_m is None else float(max_range_noise_m)
 
 
@@ -314,7 +331,7 @@ def frame_health(
     """
     if not isinstance(frame, RangeImage):
         raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
-    road = RoadModel() if road is None else road
+    road = monitored_road(RoadModel() if road is None else road)
     spec = frame.spec
     table = _table(spec, float(corridor_half_width_m), float(min_ground_distance_m), road)
     n_cols = int(spec.n_cols)
@@ -388,5 +405,5 @@ def _with_drops(health: FrameHealth, frame: RangeImage) -> FrameHealth:
     return replace(health, dropped=dropped)
 
 
-__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "corridor_cells",
+__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "monitored_road", "noise_estimate_limit_m", "corridor_cells",
            "frame_health"]

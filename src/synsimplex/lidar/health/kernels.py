@@ -16,6 +16,10 @@ from synsimplex.jit import kernel
 MAD_TO_SIGMA = 1.4826 / math.sqrt(2.0)
 #: fewer neighbour pairs than this: no noise estimate
 MIN_NOISE_PAIRS = 20
+#: relative slack of the wedge tests: frames hold float32 ranges and directions (≈ 6e-8 relative
+#: rounding each) and the tilted-ray / tilted-plane equivalence differs by 1 − cos γ (≈ 1e-7 at
+#: 0.03°); without it a return exactly at the stated noise bound reads "beyond" by a few µm
+WEDGE_RELATIVE_SLACK = 1e-6
 #: columns of the per-beam counts: valid returns, returns beyond the far plane, ground-labelled
 #: returns above the near plane, cells a shallower beam's return supports, of those the valid ones
 COUNT_VALID, COUNT_BEYOND, COUNT_GROUND_HIGH, COUNT_SUPPORTED, COUNT_SUPPORTED_VALID = 0, 1, 2, 3, 4
@@ -105,9 +109,10 @@ def _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, 
     if must:
         sin_t = np.float64(xyz[r, c, 2]) / rng  # the cell value is the return's 3-D range
         cos_t = rho / rng
-        if rng > plane_range(height_m, -sin_g, cos_g, sin_t, cos_t) + noise_m:
+        slack = noise_m + WEDGE_RELATIVE_SLACK * rng
+        if rng > plane_range(height_m, -sin_g, cos_g, sin_t, cos_t) + slack:
             bits |= BIT_BEYOND
-        if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - noise_m:
+        if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - slack:
             bits |= BIT_GROUND_HIGH
     return bits, rho
 
