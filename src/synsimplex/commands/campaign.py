@@ -1,7 +1,7 @@
 """`synsimplex campaign`: a randomized falsification campaign from a spec YAML.
 
     synsimplex campaign SPEC.yaml --out DIR [--jobs J] [--executor process|ray] [--address A]
-                        [--episodes N] [--no-resume]
+                        [--episodes N] [--no-resume] [--mutate NAME] [--search METHOD [--search-batch N]]
 
 Draws ``episodes`` randomized scenarios from the spec's ranges (examples/campaigns/*.yaml,
 docs/experiments.md), runs each under every listed architecture, appends one fsync'ed JSON line
@@ -40,6 +40,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mutate", default=None, metavar="NAME", choices=sorted(MUTANTS),
                    help="run the same draws with one safeguard removed or one envelope bound exceeded (use its own "
                    f"--out): {mutants_help()}")
+    from synsimplex.experiments.search.methods import METHODS
+
+    p.add_argument("--search", default=None, metavar="METHOD", choices=sorted(METHODS),
+                   help="falsification by search (docs/experiments.md): instead of the spec's random draws, search its "
+                   "ranges, choices and boundary values for the least robustness (gap to the obstacle, m; < 0 = "
+                   "collision) inside the envelope, --episodes being the budget: "
+                   + "; ".join(f"{k}: {v}" for k, v in METHODS.items()))
+    p.add_argument("--search-batch", type=int, default=None, metavar="N",
+                   help="points per search generation, run in parallel (default 4 + 3 ln(dimensions))")
     p.set_defaults(handler=_run)
 
 
@@ -57,6 +66,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         spec = load_campaign_spec(args.spec, jobs=args.jobs, executor=args.executor, address=args.address,
                                   episodes=args.episodes, mutation=getattr(args, "mutate", None))
+        if getattr(args, "search", None):
+            return _run_search(args, spec)
         if spec.episodes >= 1000:  # resolving draws takes ~0.3 s per 1,000: say so before it starts
             from synsimplex.progress import status
 
@@ -86,8 +97,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     from synsimplex.commands import fail
-    from synsimplex.experiments.campaign import CampaignError, atomic_write_text, default_jobs, progress_bar, run_many
-    from synsimplex.experiments.report import campaign_md, campaign_summary, write_campaign_report
+    from synsimplex.experiments.campaign import CampaignError, default_jobs, progress_bar, run_many
 
     t0 = time.perf_counter()
     jobs = spec.jobs or default_jobs()
@@ -99,7 +109,13 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     except CampaignError as exc:
         status = 2 if ("needs Ray" in str(exc) or "cannot connect" in str(exc) or "already holds" in str(exc)) else 1
         return fail(str(exc), status)
-    wall = time.perf_counter() - t0
+    return _report(spec, records, out, time.perf_counter() - t0, jobs)
+
+
+def _report(spec, records: list, out: Path, wall: float, jobs: int, search: dict | None = None) -> int:
+    """Write the campaign's (and a search's) outputs and print its summary; the exit status."""
+    from synsimplex.experiments.campaign import atomic_write_text
+    from synsimplex.experiments.report import campaign_md, campaign_summary, write_campaign_report
 
     import yaml
 
@@ -119,6 +135,10 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     write_campaign_report(out, records, meta)
     if spec.boundary.active or spec.mutation is not None:
         _add_boundary_summary(out, spec, records)
+    if search is not None:
+        from synsimplex.experiments.search.summary import write_search_report
+
+        write_search_report(out, search)
 
     from rich.console import Console
     from rich.markdown import Markdown
@@ -128,11 +148,47 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     console.print(Markdown(campaign_md(summary)))
     for line in end_reason_lines(records):
         console.print(line, highlight=False)
+    if search is not None:
+        print(f"search {search['method']}: {search['episodes']} episodes, least robustness {search['min_value_m']} m, "
+              f"first counterexample at episode {search['first_counterexample_episode'] or '-'} "
+              f"({search['counterexamples']} in all); convergence plot {out / 'convergence.png'}")
     unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}
     if unsafe:
         print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
         return 1
     return 0
+
+
+def _run_search(args: argparse.Namespace, spec) -> int:
+    """``--search METHOD``: the search loop (experiments/search) in its own locked folder."""
+    from synsimplex.commands import fail
+    from synsimplex.experiments.campaign import CampaignError, CampaignFolder, default_jobs, progress_bar
+    from synsimplex.experiments.search import SearchSettings, run_search, search_digest
+    from synsimplex.experiments.search.driver import envelope_exempt
+    from synsimplex.experiments.search.summary import search_summary
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return fail(f"--out {str(out)!r} exists and is not a folder")
+    settings = SearchSettings(args.search, spec.episodes, args.search_batch)
+    jobs = spec.jobs or default_jobs()
+    try:
+        settings.check()
+        if spec.executor == "ray":
+            from synsimplex.experiments.campaign_exec import check_ray_available
+
+            check_ray_available(spec.address)
+        with CampaignFolder(out, search_digest(spec, settings)):
+            t0 = time.perf_counter()
+            with progress_bar(settings.budget, f"{spec.name} ({args.search})") as progress:
+                result = run_search(spec, settings, out, jobs=jobs, executor=spec.executor, address=spec.address,
+                                    resume=not args.no_resume, progress=progress)
+            summary = search_summary(result, args.search, settings.budget, envelope_exempt(spec))
+            return _report(spec, result.records, out, time.perf_counter() - t0, jobs, summary)
+    except CampaignError as exc:
+        return fail(str(exc), 1 if str(exc).startswith("episode ") else 2)  # a failed episode, else bad input
+    except OSError as exc:
+        return fail(f"--out {str(out)!r}: cannot write: {exc.strerror or exc}")
 
 
 def _add_boundary_summary(out: Path, spec, records: list[dict]) -> None:

@@ -28,6 +28,8 @@ RANGE_FIELDS: dict[str, tuple[str, float | None, bool]] = {
     "inner_edge_offset_m": ("obstacles.0.inner_edge_offset_m", None, False),
     "ego_speed_mps": ("ego.cruise_speed_mps", 0.0, True),
     "lidar_rate_hz": ("lidar.rate_hz", 0.0, True),
+    # added for falsification by search (issue 20): the decoy ML detection's gap behind the missed obstacle
+    "decoy_gap_m": ("fault.decoy_gap_m", 0.0, True),
 }
 
 
@@ -59,6 +61,8 @@ class Ranges(BaseModel):
     inner_edge_offset_m: tuple[float, float] | None = None
     ego_speed_mps: tuple[float, float] | None = None
     lidar_rate_hz: tuple[float, float] | None = None
+    #: the decoy detection's gap behind the missed obstacle, m (fault.decoy_gap_m; issue 20)
+    decoy_gap_m: tuple[float, float] | None = None
 
     @model_validator(mode="after")
     def _check(self) -> "Ranges":
@@ -224,13 +228,15 @@ class CampaignSpec(BaseModel):
         (relative to the draw's envelope) and the mutant's overrides."""
         return self.draw_with_context(i)[0]
 
-    def draw_with_context(self, i: int) -> tuple[list[tuple[str, str]], Any]:
+    def draw_with_context(self, i: int, rng: Any = None) -> tuple[list[tuple[str, str]], Any]:
         """:meth:`draw` and the draw's envelope (:class:`~synsimplex.experiments.boundary.DrawContext`,
-        None without a ``boundary`` section), computed from the unmutated draw."""
+        None without a ``boundary`` section), computed from the unmutated draw. ``rng``: the
+        generator the values are drawn from (default ``default_rng([seed, i])``; a search passes
+        one that places every value, experiments/search.py)."""
         from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context
         from synsimplex.sim.scenarios import _safety_config_fields
 
-        pairs, rng = self._plain_draw(i)
+        pairs, rng = self._plain_draw(i, rng)
         if not self.boundary.active and self.mutation is None:
             return pairs, None
         ctx = draw_context(self.scenario, pairs)
@@ -240,10 +246,10 @@ class CampaignSpec(BaseModel):
         pairs = pairs + boundary_pairs(self.boundary, ctx, rng, mutant, self.decimals, basis) + mutated
         return pairs, ctx
 
-    def _plain_draw(self, i: int) -> tuple[list[tuple[str, str]], Any]:
+    def _plain_draw(self, i: int, rng: Any = None) -> tuple[list[tuple[str, str]], Any]:
         import numpy as np
 
-        rng = np.random.default_rng([self.seed, i])
+        rng = np.random.default_rng([self.seed, i]) if rng is None else rng
         pairs = [(k, _as_text(v)) for k, v in self.set.items()]
         for name, (key, _, _) in RANGE_FIELDS.items():
             value = getattr(self.ranges, name)
@@ -261,25 +267,27 @@ class CampaignSpec(BaseModel):
         every draw is loaded through ``load_scenario`` (a bad key or value fails here, before
         anything runs) and its resolved configuration enters the task key."""
         n = self.episodes if episodes is None else episodes
-        out = []
-        for i in range(n):
-            try:
-                pairs, ctx = self.draw_with_context(i)
-                overrides = tuple(pairs)
-                digest = resolved_fingerprint(self.scenario, overrides) if resolve else ""
-            except (ValueError, KeyError, OSError) as exc:
-                shown = ", ".join(f"{k}={v}" for k, v in self._plain_draw(i)[0])
-                raise CampaignError(f"scenario {self.scenario!r} with draw {i} ({shown}): {exc}") from None
-            params: tuple[tuple[str, Any], ...] = (("draw", i),)
-            if ctx is not None:  # the draw's true envelope, whatever the mutant makes the layer assume
-                h_env = next((float(v) for k, v in pairs if k == "safety.h_min_m"), ctx.h_min_m) \
-                    if self.boundary.h_min_at_cell_edge else ctx.h_min_m
-                params += (("param_v_max_safe_envelope_mps", ctx.v_max_safe_mps), ("mutation", self.mutation),
-                           ("param_h_min_envelope_m", h_env))
-            for arch in self.architectures:
-                out.append(EpisodeTask(self.name, self.scenario, arch, self.seed + i, overrides, digest,
-                                       params=params))
-        return out
+        return [task for i in range(n) for task in self.draw_tasks(i, resolve=resolve)]
+
+    def draw_tasks(self, i: int, *, resolve: bool = True, rng: Any = None,
+                   params: tuple[tuple[str, Any], ...] = ()) -> list[EpisodeTask]:
+        """The tasks of draw ``i`` (one per architecture; see :meth:`tasks`), its values drawn from
+        ``rng`` (:meth:`draw_with_context`); ``params`` are added to every task's params."""
+        try:
+            pairs, ctx = self.draw_with_context(i, rng)
+            overrides = tuple(pairs)
+            digest = resolved_fingerprint(self.scenario, overrides) if resolve else ""
+        except (ValueError, KeyError, OSError) as exc:
+            shown = ", ".join(f"{k}={v}" for k, v in self._plain_draw(i)[0]) if rng is None else "searched values"
+            raise CampaignError(f"scenario {self.scenario!r} with draw {i} ({shown}): {exc}") from None
+        params = (("draw", i),) + tuple(params)
+        if ctx is not None:  # the draw's true envelope, whatever the mutant makes the layer assume
+            h_env = next((float(v) for k, v in pairs if k == "safety.h_min_m"), ctx.h_min_m) \
+                if self.boundary.h_min_at_cell_edge else ctx.h_min_m
+            params += (("param_v_max_safe_envelope_mps", ctx.v_max_safe_mps), ("mutation", self.mutation),
+                       ("param_h_min_envelope_m", h_env))
+        return [EpisodeTask(self.name, self.scenario, arch, self.seed + i, overrides, digest, params=params)
+                for arch in self.architectures]
 
 
 def _as_text(value: Any) -> str:

@@ -7,7 +7,7 @@ import hashlib
 import json
 import shlex
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -109,20 +109,24 @@ def _scenario_source(scenario: str):
     return cached[1]
 
 
-def run_task(task: EpisodeTask, trace_dir: Path | None = None) -> dict:
+def run_task(task: EpisodeTask, trace_dir: Path | None = None, *,
+             annotate: Callable[[Any], dict] | None = None) -> dict:
     """Run one episode with the real simulator and return its record (flat dict).
 
     The record is ``EpisodeResult.to_record()`` plus ``key``, ``experiment`` (the study key),
     ``scenario``, ``overrides``, ``command`` (reproduce line), ``wall_s`` and, when ``trace_dir``
-    is given, ``trace_file`` (the trace written there atomically as JSON).
+    is given, ``trace_file`` (the trace written there atomically as JSON). ``annotate(result)``
+    (the episode run with its trace) adds fields, e.g. the search's robustness.
     """
     from synsimplex.sim.runner import run_episode
     from synsimplex.sim.scenarios import load_scenario
 
     t0 = time.perf_counter()
     config = load_scenario(task.scenario, dict(task.overrides) if task.overrides else None)
-    result = run_episode(config, task.architecture, task.seed, trace=trace_dir is not None)
+    result = run_episode(config, task.architecture, task.seed, trace=trace_dir is not None or annotate is not None)
     record = dict(result.to_record())
+    if annotate is not None:
+        record.update(annotate(result))
     if trace_dir is not None and getattr(result, "trace", None) is not None:
         name = f"{task.trace_name}.json"
         atomic_write_text(Path(trace_dir) / name, json.dumps(trace_payload(task, result), default=_json_default))
