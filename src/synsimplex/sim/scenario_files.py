@@ -133,7 +133,8 @@ def _check_vehicle_and_mission(sc: ScenarioConfig, source: str) -> None:
     except WorldError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     try:
-        _check_mission(sc.model_dump_json(include={"mission", "ego"}))
+        # keyed on what the stack reads (mission + vehicle), not the ego's speeds: one build per campaign, not per draw
+        _check_mission(sc.model_dump_json(include={"mission": True, "ego": {"vehicle"}}))
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{source}: {exc}") from None
 
