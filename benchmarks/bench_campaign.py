@@ -8,6 +8,10 @@ episodes/s, per-core throughput, the projected wall time for 10,000 episodes on 
 the cores needed for 30 min; also the in-envelope collision count (must be 0 for ss).
 ``--full`` runs all 10,000. ``--engine-only`` replaces the simulator by a no-op episode to
 measure the engine's own overhead per episode (task dispatch, pickling, fsync'ed append).
+``--setup-only N`` times only the task list of N draws (validate + hash every draw, cold: the
+first draws pay for v_max_safe and the detection ranges, cached by their inputs afterwards) and
+then of N more draws (warm), and runs no episode; run it with ``PYTHONPATH`` on two checkouts
+back to back for a before/after (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -37,8 +41,11 @@ def main() -> int:
     ap.add_argument("--full", action="store_true", help="run 10,000 draws")
     ap.add_argument("--out", default=None, help="results folder (default: temporary)")
     ap.add_argument("--engine-only", action="store_true", help="no-op episodes: the engine's overhead alone")
+    ap.add_argument("--setup-only", type=int, default=None, metavar="N", help="time the task list of N draws only")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
+    if args.setup_only:
+        return setup_only(args.spec, args.setup_only)
 
     from synsimplex.experiments.campaign import default_jobs, load_campaign_spec, run_many
     from synsimplex.experiments.report import campaign_summary
@@ -84,6 +91,25 @@ def main() -> int:
     print(f"  results                               {out}")
     bad = {a: k for a, k in summary["in_envelope_collisions"].items() if k and a != "ml"}
     return 1 if bad else 0
+
+
+def setup_only(spec_path: str, n: int) -> int:
+    """Print the time to build the task list of n draws (cold) and of n other draws (the spec's seed + 1;
+    warm caches)."""
+    from synsimplex.experiments.campaign import load_campaign_spec
+
+    spec = load_campaign_spec(spec_path)
+    t0 = time.perf_counter()
+    spec.tasks(episodes=n)
+    cold = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    warm = spec.model_copy(update={"seed": spec.seed + 1}).tasks(episodes=n)
+    t_warm = time.perf_counter() - t1
+    print(f"bench_campaign --setup-only: {Path(spec_path).name}, {n} draws cold {cold:.2f} s "
+          f"({1000 * cold / n:.2f} ms/draw), {len(warm)} tasks of {n} other draws {t_warm:.2f} s "
+          f"({1000 * t_warm / n:.2f} ms/draw; 10,000 draws ~ {10_000 * t_warm / n:.1f} s), "
+          f"load average {os.getloadavg()[0]:.1f}")
+    return 0
 
 
 if __name__ == "__main__":
