@@ -71,12 +71,15 @@ def resolved_fingerprint(scenario: str, overrides: Sequence[tuple[str, str]] = (
     """Validate ``scenario`` + ``overrides`` exactly as ``load_scenario`` does (ScenarioError naming
     the key otherwise) and return :func:`fingerprint` over the name, the overrides and the
     scenario file's text (so editing the file changes every key that uses it)."""
-    import copy
+    import pickle
 
     from synsimplex.sim.scenarios import apply_overrides, scenario_from_mapping
 
     path, text, raw = _scenario_source(scenario)
-    data = apply_overrides(copy.deepcopy(raw), dict(overrides) if overrides else None)
+    # a deep copy of the parsed file (plain YAML types) by a pickle round trip: ~10x faster than
+    # copy.deepcopy, which was the largest single cost of a campaign's task list (issue 19)
+    data = apply_overrides(pickle.loads(pickle.dumps(raw, protocol=pickle.HIGHEST_PROTOCOL)),
+                           dict(overrides) if overrides else None)
     scenario_from_mapping(data, source=path.name)
     return fingerprint(scenario, overrides, text)
 
