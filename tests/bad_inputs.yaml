@@ -35,6 +35,12 @@
 - argv: [campaign, examples/campaigns/in_envelope_ss.yaml, --out, /proc/synsimplex-no-such-dir/c, --episodes, "1"]
   exit: 2
   stderr_contains: "--out '/proc/synsimplex-no-such-dir/c': cannot write there"
+- argv: [campaign, examples/campaigns/in_envelope_ss.yaml, --out, "{tmp}/c", --search, annealing]
+  exit: 2
+  stderr_contains: "--search: invalid choice: 'annealing'"
+- argv: [campaign, examples/campaigns/in_envelope_ss.yaml, --out, "{tmp}/c", --search, cma, --search-batch, "1"]
+  exit: 2
+  stderr_contains: "--search-batch must be an integer >= 2, got 1"
 - argv: [detectability, --sensor, hdl32, --plot, /proc/synsimplex-no-such-dir/out.png]
   exit: 2
   stderr_contains: "detectability: cannot use '/proc/synsimplex-no-such-dir"

@@ -163,7 +163,7 @@ def _run_search(args: argparse.Namespace, spec) -> int:
     """``--search METHOD``: the search loop (experiments/search) in its own locked folder."""
     from synsimplex.commands import fail
     from synsimplex.experiments.campaign import CampaignError, CampaignFolder, default_jobs, progress_bar
-    from synsimplex.experiments.search import SearchSettings, run_search, search_digest
+    from synsimplex.experiments.search import SearchSettings, run_search, search_digest, search_space
     from synsimplex.experiments.search.driver import envelope_exempt
     from synsimplex.experiments.search.summary import search_summary
 
@@ -174,6 +174,7 @@ def _run_search(args: argparse.Namespace, spec) -> int:
     jobs = spec.jobs or default_jobs()
     try:
         settings.check()
+        search_space(spec, probe=False)  # a spec that draws nothing: refused before the folder exists
         if spec.executor == "ray":
             from synsimplex.experiments.campaign_exec import check_ray_available
 
