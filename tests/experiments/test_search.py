@@ -146,3 +146,23 @@ def test_the_cli_search_writes_records_summary_and_convergence_plot(tmp_path):
     assert all(isinstance(r["robustness_m"], float) and r["command"].startswith("synsimplex run") for r in records)
     bad = subprocess.run(cmd[:-6] + ["--search", "simulated-annealing"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--search" in bad.stderr
+
+
+@pytest.mark.slow
+def test_a_search_on_ray_and_on_the_process_pool_runs_the_same_draws_as_in_process(tmp_path):
+    pytest.importorskip("ray")
+    import ray
+
+    spec = load_campaign_spec(IN_ENVELOPE)
+    ref = run_search(spec, SearchSettings("cma", 16, 4), tmp_path / "one", jobs=1, episode_fn=landscape_episode,
+                     warm=False)
+    try:
+        on_ray = run_search(spec, SearchSettings("cma", 16, 4), tmp_path / "ray", jobs=2, executor="ray",
+                            episode_fn=landscape_episode, warm=False)
+    finally:
+        ray.shutdown()
+    pool = run_search(spec, SearchSettings("cma", 16, 4), tmp_path / "pool", jobs=2, episode_fn=landscape_episode,
+                      warm=False)
+    keys = [r["key"] for r in ref.records]
+    assert [r["key"] for r in on_ray.records] == keys == [r["key"] for r in pool.records]
+    assert [ev.value for ev in on_ray.evaluations] == [ev.value for ev in ref.evaluations]
