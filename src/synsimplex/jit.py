@@ -17,18 +17,25 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
   compiles the others; the later call then loads it from the cache (docs/benchmarks.md
   "Cold start"). Nothing changes when the cache is warm or the helper fails: the caller compiles
   whatever is still missing itself;
+* **cacheable**: a kernel's default argument values must be hashable (checked when it is declared):
+  numba keys an omitted unhashable default by its ``id()``, which differs per process, so the
+  cache would never hit;
 * **announced**: the first time a process really compiles (a cache miss) one of the package's
   kernels, one line goes to stderr, e.g. ``compiling LiDAR kernels (first run only)…``. Loading
-  from the cache says nothing.
+  from the cache says nothing. A campaign's pool workers share one notice with their driver
+  (:func:`share_compile_notice_with_workers`).
 """
 
 from __future__ import annotations
 
 import atexit
+import multiprocessing
 import os
 import subprocess
 import sys
+import tempfile
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -96,9 +103,71 @@ def kernel_group(module: str) -> str:
     return "numba"
 
 
+#: environment variable naming the announcement shared by a process and its pool workers
+_NOTICE_KEY_ENV = "SYNSIMPLEX_COMPILE_NOTICE_KEY"
+_NOTICE_DIR = Path(tempfile.gettempdir()) / "synsimplex-compile-notices"
+
+
+def share_compile_notice_with_workers() -> None:
+    """Make the compile notice appear once for this process and the multiprocessing workers it
+    starts from now on, instead of once per worker (issue 21: a cold ``paper`` run printed it once
+    per worker): the first of them to compile a kernel group claims the notice with a file in the
+    temp directory (keyed by this process), the others stay silent; the files are removed when this
+    process exits. Call before starting the workers; idempotent."""
+    if _shared_notice_key() is not None:
+        return
+    key = f"{os.getpid()}-{time.time_ns()}"
+    os.environ[_NOTICE_KEY_ENV] = key
+    atexit.register(_remove_notice_claims, key)
+    with COMPILE_NOTICE._lock:
+        announced = sorted(COMPILE_NOTICE.announced)
+    for group in announced:  # already said here (e.g. while the tasks were built): not again by a worker
+        _claim_notice(group)
+
+
+def _shared_notice_key() -> str | None:
+    """The shared-notice key this process takes part in: its own (it called
+    :func:`share_compile_notice_with_workers`), its multiprocessing parent's, or None. A process
+    started otherwise (``subprocess``) ignores an inherited key: it announces for itself."""
+    key = os.environ.get(_NOTICE_KEY_ENV)
+    if not key:
+        return None
+    owner = key.split("-", 1)[0]
+    parent = multiprocessing.parent_process()
+    if owner == str(os.getpid()) or (parent is not None and owner == str(parent.pid)):
+        return key
+    return None
+
+
+def _claim_notice(group: str) -> bool:
+    """True when this process should print the notice of ``group`` (it is the first of the
+    processes sharing its key, or shares none); an unwritable temp directory prints it."""
+    key = _shared_notice_key()
+    if key is None:
+        return True
+    try:
+        _NOTICE_DIR.mkdir(exist_ok=True)
+        fd = os.open(_NOTICE_DIR / f"{key}-{group.replace(' ', '_')}", os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return False
+    except OSError:
+        return True
+    os.close(fd)
+    return True
+
+
+def _remove_notice_claims(key: str) -> None:
+    for path in _NOTICE_DIR.glob(f"{key}-*"):
+        try:
+            path.unlink()
+        except OSError:
+            pass
+
+
 class _CompileNotice(event.Listener):
-    """Says once per process and kernel group, on stderr, that kernels are being compiled.
-    numba fires ``numba:compile`` only on a cache miss (a real compile), never on a cache load."""
+    """Says once per process and kernel group, on stderr, that kernels are being compiled (once
+    for a process and its workers: :func:`share_compile_notice_with_workers`). numba fires
+    ``numba:compile`` only on a cache miss (a real compile), never on a cache load."""
 
     def __init__(self) -> None:
         self.announced: set[str] = set()
@@ -116,6 +185,8 @@ class _CompileNotice(event.Listener):
             if group in self.announced:
                 return
             self.announced.add(group)
+        if not _claim_notice(group):
+            return
         print(f"compiling {group} kernels (first run only)…", file=sys.stderr, flush=True)
 
     def on_end(self, ev: event.Event) -> None:
@@ -137,8 +208,23 @@ def kernel(fn: Callable | None = None, **options: Any) -> Any:
     module docstring). Use as ``@kernel`` or ``@kernel(inline="always")``."""
     options.setdefault("cache", True)
     if fn is None:
-        return numba.njit(**options)
+        return lambda f: kernel(f, **options)
+    _check_cacheable_defaults(fn)
     return numba.njit(**options)(fn)
+
+
+def _check_cacheable_defaults(fn: Callable) -> None:
+    """Refuse a kernel whose default argument values are unhashable (an array, a tuple of arrays):
+    numba types an omitted default by its ``id()`` when it cannot hash it, a new key in every
+    process, so the disk cache would never hit and each run would compile the kernel again
+    (issue 21: the ray-cast kernel did this)."""
+    for value in fn.__defaults__ or ():
+        try:
+            hash(value)
+        except TypeError:
+            raise TypeError(f"kernel {fn.__module__}.{fn.__qualname__}: default argument {value!r:.60} is "
+                            "unhashable, so numba's cache would miss in every process; pass it explicitly"
+                            ) from None
 
 
 def cache_is_cold(dispatcher: Any) -> bool:
@@ -198,4 +284,4 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 __all__ = ["CACHE_DIR", "cache_is_cold", "choose_cache_dir", "compile_in_background", "compiled_kernels", "kernel",
-           "kernel_group", "user_cache_dir", "wait_for_background"]
+           "kernel_group", "share_compile_notice_with_workers", "user_cache_dir", "wait_for_background"]

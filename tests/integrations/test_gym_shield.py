@@ -234,8 +234,12 @@ def test_blind_idm_collides_without_the_shield_and_stops_with_it(example, seed):
     assert not shielded.collided and shielded.end == "stopped"
     # the latched brake stops once, at the margin the envelope keeps against highway-env's ideal
     # brake: adjust(d) = 0.95 d - 0.1 plus the unused part of the latency chain (measured
-    # 5.7-6.6 m from ~20 m/s; it crept to 0.3-0.9 m while the brake pulsed, before the latch)
-    assert 0.0 < shielded.min_gap_m < 8.0
+    # 5.7-6.6 m from ~20 m/s; it crept to 0.3-0.9 m while the brake pulsed, before the latch).
+    # Since the speed cap became an invariant (issue 18.6: throttle held so one tick cannot cross
+    # the cap, a brake above the threshold) the IDM is held below the cap before the obstacle is
+    # seen and the stop starts slower: measured 8.26 m (seed 0) and 7.47 m (seed 1). The upper
+    # bound still fails a layer that brakes for nothing (it would stop tens of metres short).
+    assert 0.0 < shielded.min_gap_m < 9.0
 
 
 @pytest.mark.parametrize("seed", [1, 2, 4])
@@ -347,3 +351,29 @@ def test_mutant_passed_through_brake_read_as_emergency_is_caught(monkeypatch):
     s, dv = _hard_slower(SynergisticSimplexShield(highway()))
     assert s["level"] == "none" and s["modified"]
     assert dv <= 7.0 * 4 / 20.0 + 1e-9  # weakened to a_brake, which the test above rejects
+
+
+# --- gymnasium's own checks -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("env_id, action", [
+    ("highway-v0", "DiscreteMetaAction"), ("highway-v0", "ContinuousAction"),
+    ("highway-fast-v0", "DiscreteMetaAction"), ("merge-v0", "DiscreteMetaAction"), ("two-way-v0", "DiscreteMetaAction"),
+])
+def test_gymnasium_check_env_accepts_the_shield(env_id, action):
+    """Issue 21: check_env refused the shield ('does not inherit from
+    gymnasium.utils.RecordConstructorArgs, therefore, the wrapper cannot be recreated'), and so did
+    gym.make_vec and anything that rebuilds an env from its spec."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id, config={"action": {"type": action}, "duration": 3, "vehicles_count": 5})
+    shield = SynergisticSimplexShield(env, {"architecture": "ss", "sensor": "hdl64"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gymnasium's advice (unbounded Box, a wrapped env) is not a failure
+        check_env(shield, skip_render_check=True)
+    # the spec rebuilds the same shield, with the same configuration
+    again = gym.make(shield.spec)
+    assert isinstance(again, SynergisticSimplexShield) and again.config == shield.config
+    assert type(again.unwrapped) is type(shield.unwrapped)

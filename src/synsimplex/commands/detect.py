@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "verdict's braking corridor (default 0 = +x; nuScenes LIDAR_TOP: 90)")
     p.add_argument("--self-occlusion", type=float, default=0.0, metavar="M",
                    help="flat-ground distance the vehicle body hides from the sensor, m, not expected to return "
-                        "(default 0; docs/safety.md \"Sensor health\")")
+                        "(default 0, or the --self-returns vehicle's; docs/safety.md \"Sensor health\")")
     p.add_argument("--self-returns", default="0", metavar="M|VEHICLE",
                    help="drop the recording car's own returns: those nearer than M metres of horizontal range, or "
                         "a recording vehicle's stated radius (kitti: 2.4 m; lidar/vehicles.py); never more than the "
@@ -114,14 +114,17 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(json_document(detection, len(cloud), health)))
     else:
-        _print_table(args, scan, spec, detection, boxes, covered)
+        _print_table(args, scan, spec, detection, boxes, covered, health)
     if not args.no_image and (not args.json or args.image or args.out):
         out = Path(args.image) if args.image else Path(args.out or ".") / f"{_stem(scan)}-bev.png"
         try:
+            from synsimplex.safe_load import check_output_path
+
+            check_output_path(out, (scan,), "--image")  # never the scan, never a device node (issue 21)
             out.parent.mkdir(parents=True, exist_ok=True)
             _draw_bev(out, detection, boxes, covered, args.view, title=f"{scan.name} ({spec.name}, {config.ground_method})")
         except OSError as exc:
-            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror}")
+            return fail(f"cannot write the picture {str(out)!r}: {exc.strerror or exc}")
         print(f"bird's-eye view written to {out}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
@@ -168,7 +171,16 @@ def _detect(args: argparse.Namespace, scan: Path) -> tuple:
     cloud = read_points(scan, args.format)
     radius = self_return_radius(args.self_returns)
     if radius:
+        from synsimplex.lidar.detectability_curve import coverage_start
+        from synsimplex.lidar.io import PointCloudError
         from synsimplex.lidar.vehicles import drop_self_returns
+
+        # issue 21: the help's cap, from the sensor: the bumper is not known here, the guarantee's near
+        # limit is — a larger radius would drop returns the detectability claim covers
+        near = coverage_start(spec, config)
+        if radius > near:
+            raise PointCloudError(f"--self-returns {radius:g} m exceeds {spec.name}'s first ground return "
+                                  f"({near:.2f} m, where the guarantee starts): it would drop covered returns")
 
         cloud = drop_self_returns(cloud, radius)
     detector = LidarDetector(spec, config)
@@ -196,8 +208,12 @@ def _warn_and_assess(args: argparse.Namespace, scan: Path, spec, cloud, detectio
 
     for warning in drop_warnings(len(cloud), detection.range_image.dropped, scan.name, n_beams=spec.n_beams, ring=cloud.ring):
         print(f"warning: {warning}", file=sys.stderr)
+    from synsimplex.lidar.vehicles import RECORDING_VEHICLES
+
+    vehicle = RECORDING_VEHICLES.get(args.self_returns)  # a named car also states its body's occlusion
+    occlusion = max(args.self_occlusion, vehicle.self_occlusion_m if vehicle is not None else 0.0)
     health = frame_health(detection.range_image, forward_rad=math.radians(args.forward),
-                          min_ground_distance_m=args.self_occlusion)
+                          min_ground_distance_m=occlusion, ground=detection.ground)
     if not health.ok:
         print(f"warning: sensor health: {health.reason} (a safety layer would brake: it cannot see the "
               "braking corridor)", file=sys.stderr)
@@ -220,7 +236,7 @@ def json_document(detection, n_points: int, health=None) -> dict:
     return doc
 
 
-def _print_table(args, scan, spec, detection, boxes, covered) -> None:
+def _print_table(args, scan, spec, detection, boxes, covered, health) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -255,9 +271,33 @@ def _print_table(args, scan, spec, detection, boxes, covered) -> None:
         f"{ri.shape[0]}x{ri.shape[1]} range image, {int(detection.ground.sum())} ground; dropped: {dropped or 'none'}"
     )
     console.print("timing ms: " + ", ".join(f"{k} {v:.2f}" for k, v in detection.timing_ms.items()))
+    console.print(health_line(health, args.forward), highlight=False)
     if boxes:
-        n_cov = sum(covered)
-        console.print(f"annotated boxes covered by an obstacle (>= 3 returns inside): {n_cov}/{len(boxes)}")
+        console.print(covered_line(sum(covered), len(boxes)), highlight=False)
+
+
+def health_line(health, forward_deg: float) -> str:
+    """The table's sensor-health verdict of the braking corridor (the ``--json`` ``health``;
+    docs/safety.md "Sensor health")."""
+    where = f"braking corridor ahead (--forward {forward_deg:g} deg)"
+    if health.ok:
+        return f"sensor health: ok, {where}: {health.reason}"
+    return (f"sensor health: {health.verdict.upper()}, {where}: {health.reason}; a safety layer would brake "
+            "(it cannot see the corridor)")
+
+
+def covered_line(n_covered: int, n_boxes: int) -> str:
+    """What the annotated-box count counts: every box of the file, at any distance and with any
+    number of annotated returns, covered = an obstacle holds >= COVER_MIN_POINTS of its returns
+    inside the box grown by COVER_MARGIN_M (lidar/annotated_boxes.py). The real-data recall
+    (experiments/real_data.py, docs/real-data.md) counts a subset: the boxes with enough annotated
+    returns, near enough, under the same covered test."""
+    from synsimplex.lidar.annotated_boxes import COVER_MARGIN_M, COVER_MIN_POINTS
+
+    return (f"annotated boxes covered: {n_covered}/{n_boxes}: every box in the file, at any distance and with any "
+            f"number of annotated returns; covered = an obstacle has >= {COVER_MIN_POINTS} returns inside the box "
+            f"grown by {COVER_MARGIN_M:g} m. The recall of experiments/real_data.py (docs/real-data.md) applies the "
+            "same test to a subset (boxes with enough annotated returns, near the sensor), so it reads higher.")
 
 
 def _draw_bev(path: Path, detection, boxes, covered, view_m: float, title: str) -> None:

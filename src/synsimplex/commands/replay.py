@@ -63,7 +63,7 @@ def _is_mcap(path: Path) -> bool:
 def _open_log(args: argparse.Namespace):
     from synsimplex.lidar.sensors import SpecError, get_sensor
     from synsimplex.replay.jsonl import JsonlLog
-    from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
+    from synsimplex.replay.log import ReplayHeader, ReplayLogError, check_vehicle_bounds, parse_sensor_to_ego, parse_vehicle
 
     path = Path(args.log)
     if not _is_mcap(path):
@@ -86,10 +86,28 @@ def _open_log(args: argparse.Namespace):
     pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
     veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
     vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
+    check_vehicle_bounds(vehicle, pose, spec, "--vehicle-width/--vehicle-front")
     header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
     reader = RosbagLog if is_rosbag(path) else McapLog
     return reader(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
                   ring_order=args.ring_order)
+
+
+def _check_safe_speed(runner, log: str) -> None:
+    """The header's vehicle must leave the layer a positive v_max_safe (the bound on the
+    sensor-to-bumper distance that the detectability analysis itself sets: d_det beyond the
+    bumper; issue 21) — refused here, naming the field, rather than braking every frame with an
+    internal error. The value is cached in the layer: the run reuses it."""
+    from synsimplex.errors import Error
+    from synsimplex.replay.log import ReplayLogError
+    from synsimplex.safe_load import one_line
+
+    try:
+        runner.layer.safe_speed(runner.overhang_m)
+    except Error as exc:
+        raise ReplayLogError(one_line(
+            f"{log}: vehicle.front_m (--vehicle-front) puts the front bumper {runner.overhang_m:g} m ahead of the "
+            f"sensor: the safety layer has no safe speed there ({exc})", 400)) from None
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -106,8 +124,14 @@ def _run(args: argparse.Namespace) -> int:
     try:
         log = _open_log(args)
         runner = ReplayRunner(log.header, ReplayConfig(architecture=args.arch, speed_override_mps=args.speed))
+        _check_safe_speed(runner, args.log)
         if args.foxglove:
             from synsimplex.replay.foxglove import FoxgloveWriter
+            from synsimplex.safe_load import check_output_path
+
+            # never the recorded drive itself, nor a device node (issue 21): refused before writing
+            bag = Path(args.log).parent if Path(args.log).suffix.lower() == ".db3" else None  # a rosbag2 folder
+            check_output_path(args.foxglove, (args.log, bag), "--foxglove")
 
             writer = FoxgloveWriter(args.foxglove, log.header, runner)
         results, warned = [], set()
@@ -152,15 +176,17 @@ def _print_table(results, summary, args) -> None:
     from rich.table import Table
 
     table = Table(title=f"replay of {args.log} ({args.arch}{f', what-if {args.speed:g} m/s' if args.speed is not None else ''})")
-    for col in ("t s", "speed m/s", "decision", "obstacles", "in braking zone", "why"):
+    for col in ("t s", "speed m/s", "decision", "obstacles", "in braking zone"):
         table.add_column(col)
+    # the reason in full, wrapped at word boundaries inside its column (never cut: issue 21)
+    table.add_column("why", ratio=1, min_width=30, overflow="fold")
     for r in results:
         crit = r.critical
         unseen = [o for o in crit if not o.covered]
         near = min(unseen or crit, key=lambda o: o.distance_m) if crit else None
         crit = "-" if near is None else (f"{len(unseen)} unseen, {len(crit) - len(unseen)} covered; nearest "
                                          f"{near.distance_m:.1f} m {'covered' if near.covered else f'zone {near.zone}'}")
-        table.add_row(f"{r.t_s:.2f}", f"{r.speed_mps:.1f}", r.decision, str(len(r.obstacles)), crit, r.reason[:70])
+        table.add_row(f"{r.t_s:.2f}", f"{r.speed_mps:.1f}", r.decision, str(len(r.obstacles)), crit, r.reason)
     console = Console(width=150)
     console.print(table)
     console.print(f"{summary['frames']} frames: none {summary['none']}, throttle release {summary['throttle_release']}, "

@@ -233,13 +233,18 @@ class CampaignSpec(BaseModel):
         None without a ``boundary`` section), computed from the unmutated draw. ``rng``: the
         generator the values are drawn from (default ``default_rng([seed, i])``; a search passes
         one that places every value, experiments/search.py)."""
-        from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context
+        from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context, noise_adjust_pairs
         from synsimplex.sim.scenarios import _safety_config_fields
 
         pairs, rng = self._plain_draw(i, rng)
         if not self.boundary.active and self.mutation is None:
             return pairs, None
         ctx = draw_context(self.scenario, pairs)
+        noise_margin = noise_adjust_pairs(self.boundary, ctx, self.decimals)
+        if noise_margin:  # the envelope with adjust absorbing the bounded noise (its v_max_safe)
+            keys = {k for k, _ in noise_margin}  # replaces a fixed ``set`` value in place (one key, one value)
+            pairs = [(k, v) for k, v in pairs if k not in keys] + noise_margin
+            ctx = draw_context(self.scenario, pairs)
         mutant = MUTANTS[self.mutation] if self.mutation is not None else None
         mutated = list(mutant.safety(ctx, _safety_config_fields()).items()) if mutant is not None else []
         basis = draw_context(self.scenario, pairs + mutated).v_max_safe_mps if mutant and mutant.speed_from_layer else None
@@ -301,21 +306,11 @@ def _as_text(value: Any) -> str:
 def load_campaign_spec(path: Path | str, **overrides: Any) -> CampaignSpec:
     """Read and validate a campaign spec YAML; ``overrides`` (non-None) replace top-level fields
     (the CLI's --jobs, --executor, --address). Raises CampaignError naming the field."""
-    import yaml
-
-    from synsimplex.sim.scenarios import strict_yaml_load
+    from synsimplex.safe_load import load_file
 
     path = Path(path)
-    try:
-        data = strict_yaml_load(path.read_text())
-    except FileNotFoundError:
-        raise CampaignError(f"campaign spec {str(path)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CampaignError(f"campaign spec {str(path)!r} cannot be read: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise CampaignError(f"campaign spec {str(path)!r} is not valid YAML: {exc}") from None
-    except ValueError as exc:
-        raise CampaignError(f"campaign spec {str(path)!r}: {exc}") from None
+    # the hardened reader: size, UTF-8, no aliases, depth, duplicate keys, integers; one line naming the file
+    data = load_file(path, "campaign spec", error=CampaignError)
     if not isinstance(data, dict):
         raise CampaignError(f"campaign spec {str(path)!r} must be a mapping, got {type(data).__name__}")
     data.update({k: v for k, v in overrides.items() if v is not None})

@@ -24,10 +24,11 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from synsimplex.lidar.io import RingOrder
-from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError
+from synsimplex.replay.log import ReplayFrame, ReplayHeader, ReplayLogError, checked_rings, decoder_errors, max_box_extent_m
 from synsimplex.replay.pointcloud2 import (  # noqa: F401  (MATCH_TOLERANCE_S, pointcloud2_to_cloud: re-exported)
     MATCH_TOLERANCE_S, ML_TOPIC, ODOMETRY, POINTCLOUD2, STRING, frames_from_messages, ml_of, pick_topic, pointcloud2_to_cloud, speed_of,
 )
+from synsimplex.replay.pointcloud2 import TRAJECTORY, TRAJECTORY_TOPIC, pose_of, trajectory_of  # issue 22: the planned path
 
 
 def mcap_files(path: Path) -> list[Path]:
@@ -50,9 +51,9 @@ def _topics(files: list[Path]) -> dict[str, tuple[str, str, int]]:
     out: dict[str, tuple[str, str, int]] = {}
     for f in files:
         try:
-            with f.open("rb") as fh:
+            with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 summary = make_reader(fh).get_summary()
-        except (McapError, OSError, ValueError, EOFError) as exc:
+        except (McapError, OSError) as exc:
             raise ReplayLogError(f"{f}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
         if summary is None:
             raise ReplayLogError(f"{f}: MCAP file has no summary section (unfinished recording?); re-index it with `mcap recover`")
@@ -87,6 +88,8 @@ class McapLog:
                                      "(message encoding json, or std_msgs/String holding the JSON text)")
         self._n_frames = topics[self.points_topic][2]
         self.ring_order = ring_order
+        # the planned path (issue 22; additive): Autoware's Trajectory topic, when logged
+        self.path_topic = TRAJECTORY_TOPIC if topics.get(TRAJECTORY_TOPIC, ("",))[0] in TRAJECTORY else None
 
     def count_frames(self) -> int:
         """PointCloud2 messages on the points topic (from the MCAP summary)."""
@@ -100,15 +103,16 @@ class McapLog:
         from mcap_ros2.decoder import DecoderFactory
 
         out = []
+        extent = max_box_extent_m(self.header.spec)
         for f in self.files:
-            with f.open("rb") as fh:
+            with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 if kind == "json":
                     for k, (_s, _c, message) in enumerate(reader.iter_messages(topics=[topic])):
-                        out.append((message.log_time, ml_of(message.data, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, ml_of(message.data, f"{f.name} message {k} on {topic}", max_extent_m=extent)))
                 elif kind == "string":
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
-                        out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}")))
+                        out.append((message.log_time, ml_of(msg.data, f"{f.name} message {k} on {topic}", max_extent_m=extent)))
                 else:
                     for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
                         out.append((message.log_time, speed_of(msg, f"{f.name} message {k} on {topic}")))
@@ -122,15 +126,38 @@ class McapLog:
 
         k = 0
         for f in self.files:
-            with f.open("rb") as fh:
+            with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
                 reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 for _schema, _channel, message, msg in reader.iter_decoded_messages(topics=[self.points_topic]):
                     yield message.log_time, msg, f"{f.name} message {k} on {self.points_topic}"
                     k += 1
 
     def __iter__(self) -> Iterator[ReplayFrame]:
-        return frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
-                                    self._side_channel(self.ml_topic, self.ml_kind), self.ring_order)
+        frames = frames_from_messages(self._clouds(), self._side_channel(self.odom_topic, "odom"),
+                                      self._side_channel(self.ml_topic, self.ml_kind), self.ring_order,
+                                      *self._path_channels())
+        return checked_rings(frames, self.header.spec)
+
+    def _path_channels(self) -> tuple[tuple[list[int], list[Any]], tuple[list[int], list[Any]]]:
+        """(trajectories, odometry poses) as (log times ns, values), time-sorted; both empty when
+        no Trajectory is logged (issue 22: the planned path)."""
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+
+        out: dict[str, list[tuple[int, Any]]] = {"trajectory": [], "pose": []}
+        if self.path_topic is None:
+            return ([], []), ([], [])
+        decode = {"trajectory": (self.path_topic, trajectory_of), "pose": (self.odom_topic, pose_of)}
+        for f in self.files:
+            for kind, (topic, fn) in decode.items():
+                if topic is None:
+                    continue
+                with f.open("rb") as fh, decoder_errors(f, "MCAP file"):
+                    reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+                    for k, (_s, _c, message, msg) in enumerate(reader.iter_decoded_messages(topics=[topic])):
+                        out[kind].append((message.log_time, fn(msg, f"{f.name} message {k} on {topic}")))
+        pairs = [sorted(out[k], key=lambda p: p[0]) for k in ("trajectory", "pose")]
+        return tuple(([p[0] for p in v], [p[1] for p in v]) for v in pairs)  # type: ignore[return-value]
 
 
 __all__ = ["MATCH_TOLERANCE_S", "ML_TOPIC", "McapLog", "mcap_files", "pointcloud2_to_cloud"]

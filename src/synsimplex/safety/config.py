@@ -8,8 +8,11 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from synsimplex.errors import Error
+from synsimplex.lidar.ground import range_noise_bound_m
+from synsimplex.lidar.health.frame import DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MIN_BEAM_SHARE
 from synsimplex.lidar.road_model import DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, RoadModel
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.safety.coverage import COVERAGE_BUDGET
 from synsimplex.safety.envelope import (
     PS_ADJUST_OFFSET_M,
     PS_ADJUST_SCALE,
@@ -18,6 +21,9 @@ from synsimplex.safety.envelope import (
     PS_COVERAGE_LIMIT,
 )
 from synsimplex.validation import is_integer, is_real
+
+#: a passenger car's full-throttle acceleration (0–100 km/h in ≈ 9 s), m/s²; = the simulator's vehicle
+DEFAULT_MAX_ACCEL_MPS2 = 3.0
 
 # the architectures and their (use_lanes, use_s2m) flags are defined once, in synsimplex.architectures
 from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
@@ -85,13 +91,19 @@ class SafetyConfig:
             (only ``speed_cap_mps`` if set).
         speed_cap_mps: explicit speed cap, m/s; it can only lower the cap: the cap in force is
             min(speed_cap_mps, v_max_safe) (v_max_safe from ``h_min_m``).
-        speed_cap_margin_mps: above cap + margin the limiter brakes proportionally, m/s.
-        speed_cap_brake_gain_per_mps: brake command per m/s above cap + margin (1/(m/s)).
+        speed_cap_margin_mps: unused since issue 18 (the band above the cap in which the former
+            limiter only cut the throttle); kept so that existing scenario files load.
+        speed_cap_brake_gain_per_mps: the governor's brake command per m/s above its threshold
+            (1/(m/s)), on top of the brake that holds the speed on the steepest downhill.
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
-        coverage_depth_tolerance_m: depth-aware coverage, m: an ML detection covers a verified
-            obstacle only if its near range ≤ the obstacle's + this (default 1.0 m: the ML
-            detections' range error; coverage.py). None = bearing only (PS; the
-            ``no-depth-coverage`` mutant).
+        coverage_depth_tolerance_m: depth-aware coverage: ``"budget"`` (default, the sound rule of
+            issue 18.7) = an ML detection covers a verified obstacle only if its near range ≤ the
+            obstacle's + the distance error the braking decision absorbs at the current speed
+            (coverage.budget_depth_tolerance_m: 0 with adjust = identity), and a covered obstacle
+            still counts as unseen when the ML plan's swept path enters its keep-out within the
+            stopping horizon. A number (m) = the former fixed tolerance, without the plan check
+            (1.0 = the rule before issue 18, the ``coverage-tolerance-1m`` mutant). None = bearing
+            only (PS; the ``no-depth-coverage`` mutant).
         ver_step_m: arc-length sampling step of Ver's swept footprint, m.
         brake_latch_clear_frames: once the layer brakes for an uncovered critical obstacle it holds
             the brake until standstill or until that obstacle has been outside the braking zone
@@ -103,8 +115,9 @@ class SafetyConfig:
         health_corridor_half_width_m: half-width of the corridor ahead whose cells must return, m.
         health_min_valid_share: smallest share of valid returns there, (0, 1].
         health_max_dark_columns: widest run of dark corridor columns accepted.
-        health_max_range_noise_m: largest range-noise σ accepted (the noise model the guarantee
-            assumes), m; None = not checked.
+        health_max_range_noise_m: largest range-noise σ accepted, m; None (default) = the bound the
+            detection guarantee's ``noise_aware`` derivation uses for the sensor
+            (``lidar.ground.range_noise_bound_m``: one threshold, one source); a number overrides it.
         ego_height_m: the ego's height above the ground incl. roof load and sensor, m (2.0).
         overhead_clearance_m: an obstacle part provably above ego_height_m + this (bridges, signs,
             canopy; lidar/overhead.py: the beam below its lowest return passed under it) is
@@ -118,6 +131,19 @@ class SafetyConfig:
         road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane,
             Δz/Δρ; None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
+        max_accel_mps2: the vehicle's acceleration at full throttle on a flat road, m/s² (throttle θ
+            gives at most θ times it); the speed governor keeps v + (θ·this + downhill)·dt ≤ cap
+            (response.SpeedGovernor). Default 3.0 m/s²: a passenger car's 0–100 km/h in ≈ 9 s, and
+            the simulator's ``VehicleParams.max_accel_mps2``, which a scenario passes here (the
+            layer's assumption = the vehicle's). Overestimating it only makes the governor cut
+            the throttle earlier.
+        health_beam_check: run the per-beam conformance monitor (lidar/health: every beam that must
+            hit the modelled road in the corridor returns there, within the road model's range
+            interval or nearer); False = the corridor-wide tests only (the issue-18 mutant).
+        health_min_beam_share: a must-hit beam returning in fewer than this share of its corridor
+            cells is dead, (0, 1].
+        health_max_beam_off_share: largest share of a must-hit beam's corridor cells whose returns lie
+            where the road model allows none (beyond its far plane, or ground above its near plane).
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -145,7 +171,7 @@ class SafetyConfig:
     speed_cap_brake_gain_per_mps: float = 0.25
     lane_margin_m: float = 0.0
     lane_origin_tolerance_m: float = 1.0
-    coverage_depth_tolerance_m: float | None = 1.0
+    coverage_depth_tolerance_m: float | Literal["budget"] | None = COVERAGE_BUDGET
     ver_step_m: float = 0.5
     brake_latch_clear_frames: int = 3
     brake_latch_standstill_mps: float = 0.05
@@ -153,13 +179,19 @@ class SafetyConfig:
     health_corridor_half_width_m: float = 1.5
     health_min_valid_share: float = 0.8
     health_max_dark_columns: int = 2
-    health_max_range_noise_m: float | None = 0.1
+    health_max_range_noise_m: float | None = None
     health_self_occlusion_m: float = 0.0
     ego_height_m: float = 2.0
     overhead_clearance_m: float | None = 0.5
     road_grade_max: float = DEFAULT_GRADE_MAX
     road_relative_grade_max: float | None = None
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
+    # speed-cap invariant / sound coverage (issue 18)
+    max_accel_mps2: float = DEFAULT_MAX_ACCEL_MPS2
+    # per-beam monitor (issue 18)
+    health_beam_check: bool = True
+    health_min_beam_share: float = DEFAULT_MIN_BEAM_SHARE
+    health_max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -193,7 +225,10 @@ class SafetyConfig:
         _num("speed_cap_brake_gain_per_mps", self.speed_cap_brake_gain_per_mps)
         _num("lane_margin_m", self.lane_margin_m)
         _num("lane_origin_tolerance_m", self.lane_origin_tolerance_m)
-        if self.coverage_depth_tolerance_m is not None:
+        if self.coverage_depth_tolerance_m is not None and self.coverage_depth_tolerance_m != COVERAGE_BUDGET:
+            if isinstance(self.coverage_depth_tolerance_m, str):
+                raise SafetyConfigError(f"SafetyConfig.coverage_depth_tolerance_m must be {COVERAGE_BUDGET!r}, a number "
+                                        f"or None, got {self.coverage_depth_tolerance_m!r}")
             _num("coverage_depth_tolerance_m", self.coverage_depth_tolerance_m)
         _num("ver_step_m", self.ver_step_m, lo_open=True)
         if not is_integer(self.brake_latch_clear_frames) or self.brake_latch_clear_frames < 0:
@@ -217,12 +252,25 @@ class SafetyConfig:
         if self.road_relative_grade_max is not None:
             _num("road_relative_grade_max", self.road_relative_grade_max, hi=1.0)
         _num("road_pitch_tolerance_deg", self.road_pitch_tolerance_deg, hi=10.0)
+        # speed-cap invariant / sound coverage (issue 18)
+        _num("max_accel_mps2", self.max_accel_mps2, lo_open=True)
+        # per-beam monitor (issue 18)
+        if not isinstance(self.health_beam_check, bool):
+            raise SafetyConfigError(f"SafetyConfig.health_beam_check must be a bool, got {self.health_beam_check!r}")
+        _num("health_min_beam_share", self.health_min_beam_share, lo_open=True, hi=1.0)
+        _num("health_max_beam_off_share", self.health_max_beam_off_share, hi=1.0)
 
     @property
     def road_model(self) -> RoadModel:
         """The road the guarantee is stated for (lidar/road_model.py), from the ``road_*`` fields."""
         return RoadModel(grade_max=self.road_grade_max, relative_grade_max=self.road_relative_grade_max,
                          pitch_tolerance_rad=math.radians(self.road_pitch_tolerance_deg))
+
+    def health_range_noise_limit_m(self, spec: LidarSpec) -> float:
+        """The range-noise σ the health check accepts for ``spec``'s sensor, m:
+        ``health_max_range_noise_m``, else the detection guarantee's bound (``lidar.ground``)."""
+        v = self.health_max_range_noise_m
+        return range_noise_bound_m(spec) if v is None else float(v)
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":

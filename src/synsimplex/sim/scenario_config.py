@@ -22,7 +22,8 @@ from synsimplex.errors import Error
 from synsimplex.lidar.sensors import LidarSpec, get_sensor
 from synsimplex.sim.distributions import FrozenModel, draw
 from synsimplex.sim.scenario_placement import _check_obstacle, _place, _static_or_moving_away
-from synsimplex.sim.scenario_sections import EgoConfig, FaultConfig, LidarConfig, ObstacleConfig, RoadConfig, SimConfig
+from synsimplex.sim.scenario_sections import (EgoConfig, FaultConfig, LidarConfig, MutationConfig, ObstacleConfig,
+                                             RoadConfig, SimConfig)
 from synsimplex.sim.world_config import LidarMountConfig, ObstacleSpec, WorldConfig
 from synsimplex.validation import is_integer
 
@@ -51,6 +52,8 @@ class ScenarioConfig(FrozenModel):
     fault: FaultConfig = FaultConfig()
     mission: dict[str, Any] = Field(default_factory=dict)
     sim: SimConfig = SimConfig()
+    #: mutation switches of the boundary campaign only (scenario_sections.py MutationConfig)
+    mutation: MutationConfig = MutationConfig()
 
     @model_validator(mode="after")
     def _consistent(self) -> "ScenarioConfig":
@@ -81,13 +84,16 @@ class ScenarioConfig(FrozenModel):
     def safety_overrides(self) -> dict[str, Any]:
         """``safety`` fields for :meth:`SafetyConfig.for_architecture`: the set-up's own timing
         (``control_period_s`` = ``sim.dt_s``; the brake actuator's ``actuator_dead_time_s`` and
-        ``brake_ramp_s`` from ``ego.vehicle``, the layer's assumption = the vehicle's), then the
+        ``brake_ramp_s`` and the full-throttle ``max_accel_mps2`` from ``ego.vehicle``, the layer's
+        assumption = the vehicle's), then the
         scenario's ``safety`` section, which wins (a mutant that lets the layer assume an ideal
         brake sets them there). A field the installed SafetyConfig does not have is left out."""
         vehicle = self.ego.vehicle
         timing = {"control_period_s": self.sim.dt_s, "actuator_dead_time_s": vehicle.brake_dead_time_s,
                   "brake_ramp_s": vehicle.brake_ramp_s}
-        merged = {**timing, **self.safety}
+        # the speed governor's vehicle: its full-throttle acceleration (issue 18)
+        vehicle_bounds = {"max_accel_mps2": vehicle.max_accel_mps2} if "max_accel_mps2" in _safety_config_fields() else {}
+        merged = {**timing, **vehicle_bounds, **self.safety}
         known = _safety_config_fields()
         if all(k in known for k in timing):
             return merged
@@ -112,29 +118,47 @@ class ScenarioConfig(FrozenModel):
         return None if cap is None else float(cap)
 
     def range_noise_model_m(self) -> float:
-        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the
-        safety layer's ``health_max_range_noise_m`` when its SafetyConfig has one, else 0 (the
-        beam-geometry guarantee assumes exact ranges)."""
-        import dataclasses
-
+        """Largest LiDAR range-noise σ (m) the detection guarantee's noise model covers: the σ the
+        safety layer's health check accepts (``SafetyConfig.health_range_noise_limit_m``: its
+        ``health_max_range_noise_m``, by default the sensor's bound the derivation uses)."""
         from synsimplex.safety.layer import SafetyConfig
 
-        known = {f.name: f for f in dataclasses.fields(SafetyConfig)}
-        if "health_max_range_noise_m" not in known:
-            return 0.0
-        value = self.safety.get("health_max_range_noise_m", known["health_max_range_noise_m"].default)
-        return 0.0 if value is None else float(value)
+        value = self.safety.get("health_max_range_noise_m")
+        return SafetyConfig(health_max_range_noise_m=None if value is None else float(value)) \
+            .health_range_noise_limit_m(self.lidar_spec())
 
     @property
     def sensor_healthy(self) -> bool:
         """The LiDAR as the guarantee assumes it: no dropout and range noise within
         :meth:`range_noise_model_m` (issue 11: sensor health is part of the validity domain)."""
-        return self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+        return (self.lidar.dropout == 0.0 and self.lidar.noise_std_m <= self.range_noise_model_m()
+                and self.lidar.fault is None and self.bounded_noise_absorbed())
+
+    def bounded_noise_absorbed(self) -> bool:
+        """``lidar.noise_pattern`` (bounded noise at the sensor's stated bounds, inside the
+        ``noise_aware`` model) is in the guarantee's domain when the layer's distance margin
+        absorbs it: scale·d − offset ≤ d − (σ + d·σ_a) for every d up to d_det (a linear bound:
+        checked at 0 and d_det; lidar/noise_patterns.py ``noise_distance_offset_m``)."""
+        if self.lidar.noise_pattern is None:
+            return True
+        from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+        from synsimplex.lidar.noise_patterns import noise_distance_offset_m
+
+        safe = self.safe_speed()
+        terms = {} if isinstance(safe, (int, float)) else dict(safe.terms)
+        margin = terms.get("margin") or {}
+        scale, offset = float(margin.get("scale", 1.0)), float(margin.get("offset_m", 0.0))
+        d_det = float(terms.get("d_det_m", 0.0) or 0.0)
+        sigma = range_noise_bound_m(self.lidar_spec())
+        return all(d - scale * d + offset >= noise_distance_offset_m(sigma, ANGLE_NOISE_BOUND_RAD, d) - 1e-9
+                   for d in (0.0, d_det))
 
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
-                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s)
+                                 organized=self.lidar.organized, phase_s=self.lidar.phase_s,
+                                 fault=None if self.lidar.fault is None else self.lidar.fault.fault(),
+                                 noise_pattern=self.lidar.noise_pattern)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar)
@@ -196,12 +220,18 @@ class ScenarioInstance:
         noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
         the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
         the guarantee's noise model: Assumption "no sensor failure"), frames delivered within the
-        latency budget (:attr:`delivery_within_budget`)."""
+        latency budget (:attr:`delivery_within_budget`). The speeds are the drawn parameters
+        (cruise, initial); a run's record judges the speed driven instead (:meth:`in_envelope_at`)."""
+        return self.in_envelope_at(max(self.cruise_speed_mps, self.initial_speed_mps))
+
+    def in_envelope_at(self, max_speed_mps: float) -> bool:
+        """:attr:`in_envelope` with the ego's largest speed ``max_speed_mps`` (m/s; the speed an
+        episode actually drove, issue 18) in place of the speed parameters; 1e-9 m/s of float slack."""
         if not self.sensor_healthy:
             return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
         width = self.v_max_terms.get("width_m") or 0.0
-        speeds_ok = max(self.cruise_speed_mps, self.initial_speed_mps) <= self.v_max_safe_mps
+        speeds_ok = float(max_speed_mps) <= self.v_max_safe_mps + 1e-9
         lanes = (self.scenario.mission or {}).get("lanes", {}) or {}
         lanes_ok = float(lanes.get("offset_std_m", 0.0)) == 0.0 and float(lanes.get("point_noise_std_m", 0.0)) == 0.0
         obs_ok = all(o.height_m >= h_min and o.width_m >= width - 1e-9 for o in self.obstacles)
@@ -257,4 +287,4 @@ def _safe_speed(spec: LidarSpec, safety_items: tuple, front_overhang_m: float) -
     from synsimplex.safety.layer import SafetyConfig, SafetyLayer
 
     config = SafetyConfig.for_architecture("ps", **dict(safety_items))
-    return SafetyLayer(spec, config).safe_speed(front_overhang_m)
+    return SafetyLayer(spec, config, clock=None).safe_speed(front_overhang_m)  # simulated: no wall clock

@@ -53,6 +53,24 @@ class EgoConfig(FrozenModel):
     _initial = support_validator("initial_speed_mps", "ego.initial_speed_mps", lo=0.0)
 
 
+class LidarFaultConfig(FrozenModel):
+    """An injected sensor fault (``lidar.fault``; sim/lidar_faults.py, issue 18): dead beam rows,
+    every return within ±``max_range_sector_deg`` of ahead moved to ``max_range_m``, a range bias
+    (m) and a range scale."""
+
+    dead_rows: tuple[int, ...] = ()
+    max_range_sector_deg: float | None = Field(None, gt=0.0, le=180.0)
+    max_range_m: float = Field(95.0, gt=0.0)
+    range_bias_m: float = 0.0
+    range_scale: float = Field(1.0, gt=0.0)
+
+    def fault(self):
+        from synsimplex.sim.lidar_faults import SensorFault
+
+        return SensorFault(dead_rows=tuple(self.dead_rows), max_range_sector_deg=self.max_range_sector_deg,
+                           max_range_m=self.max_range_m, range_bias_m=self.range_bias_m, range_scale=self.range_scale)
+
+
 class LidarConfig(FrozenModel):
     """The safety layer's LiDAR on the ego (``rate_hz`` None = the preset's rate)."""
 
@@ -67,6 +85,43 @@ class LidarConfig(FrozenModel):
     #: organized frames (range images) rather than point clouds: identical episodes, faster
     #: (sim/world_config.py LidarMountConfig.organized)
     organized: bool = True
+    #: an injected sensor fault (None: a healthy sensor)
+    fault: LidarFaultConfig | None = None
+    #: bounded worst-case noise: every return's range off by ±σ and its inclination by ±σ_a (the
+    #: sensor's stated bounds, lidar/ground.py) with this sign pattern (lidar/noise_patterns.py
+    #: PATTERNS, e.g. "rows/rows-inv"); organized frames only; None = exact returns
+    noise_pattern: str | None = None
+
+    @field_validator("noise_pattern")
+    @classmethod
+    def _pattern(cls, v: str | None) -> str | None:
+        from synsimplex.lidar.noise_patterns import PATTERNS
+
+        if v is not None and v not in PATTERNS:
+            raise ValueError(f"unknown lidar.noise_pattern {v!r}; use one of {', '.join(PATTERNS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _pattern_needs_organized(self) -> "LidarConfig":
+        if self.noise_pattern is not None and not self.organized:
+            raise ValueError(f"lidar.noise_pattern {self.noise_pattern!r} needs lidar.organized: true (per-cell signs)")
+        return self
+
+
+class MutationConfig(FrozenModel):
+    """Mutation switches of the boundary campaign (experiments/boundary.py MUTANTS), never a
+    configuration to drive with: the detector that *runs* gets these DetectorConfig values while
+    the layer's guarantee (d_det, v_max_safe, the reveal) stays derived for the stated detector
+    (the default DetectorConfig). None = unchanged."""
+
+    detector_min_cluster_size: int | None = Field(None, ge=1)
+    detector_ground_angle_deg: float | None = Field(None, gt=0.0, lt=90.0)
+    detector_beta_deg: float | None = Field(None, gt=0.0, lt=90.0)
+    detector_lowest_ground_tol_m: float | None = Field(None, ge=0.0, le=5.0)
+
+    def detector_changes(self) -> dict[str, Any]:
+        """The DetectorConfig fields the mutation sets (field name without ``detector_``)."""
+        return {k.removeprefix("detector_"): v for k, v in self.model_dump().items() if v is not None}
 
 
 class ObstacleConfig(FrozenModel):

@@ -69,6 +69,8 @@ class SearchResult:
     batch: int
     evaluations: list[Evaluation] = field(default_factory=list)
     records: list[dict] = field(default_factory=list)
+    #: records taken from the results file (a previous run's), not run by this one
+    resumed: int = 0
 
 
 def search_digest(spec: Any, settings: SearchSettings) -> str:
@@ -126,9 +128,12 @@ def _loop(spec, settings, method, result, existing, finished, ex, fn, exempt) ->
         room = (settings.budget - len(result.records)) // n_arch
         batch = _batch_tasks(spec, settings.method, points[:room], len(result.evaluations), generation)
         tasks = [t for _, ts in batch for t in ts]
-        reused = [t for t in tasks if t.key in existing]
-        finished.done.update({t.key: existing[t.key] for t in reused})
-        finished.report_reused(reused)
+        for task in (t for t in tasks if t.key in existing):  # a previous run's: reported as done, not run
+            finished.done[task.key] = existing[task.key]
+            finished.n_done += 1
+            result.resumed += 1
+            if finished.progress is not None:
+                finished.progress(finished.n_done, finished.total, existing[task.key])
         ex.run([t for t in tasks if t.key not in existing], fn, finished)
         values = []
         for ev, ts in batch:
