@@ -1,7 +1,7 @@
 """`synsimplex campaign`: a randomized falsification campaign from a spec YAML.
 
     synsimplex campaign SPEC.yaml --out DIR [--jobs J] [--executor process|ray] [--address A]
-                        [--episodes N] [--no-resume]
+                        [--episodes N] [--no-resume] [--mutate NAME] [--search METHOD [--search-batch N]]
 
 Draws ``episodes`` randomized scenarios from the spec's ranges (examples/campaigns/*.yaml,
 docs/experiments.md), runs each under every listed architecture, appends one fsync'ed JSON line
@@ -44,6 +44,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mutate", default=None, metavar="NAME", choices=sorted(MUTANTS),
                    help="run the same draws with one safeguard removed or one envelope bound exceeded (use its own "
                    f"--out): {mutants_help()}")
+    from synsimplex.experiments.search.methods import METHODS
+
+    p.add_argument("--search", default=None, metavar="METHOD",  # checked by SearchSettings: one line on a bad name
+                   help="falsification by search (docs/experiments.md): instead of the spec's random draws, search its "
+                   "ranges, choices and boundary values for the least robustness (gap to the obstacle, m; < 0 = "
+                   "collision) inside the envelope, --episodes being the budget: "
+                   + "; ".join(f"{k}: {v}" for k, v in METHODS.items()))
+    p.add_argument("--search-batch", type=int, default=None, metavar="N",
+                   help="points per search generation, run in parallel (default 4 + 3 ln(dimensions))")
     p.set_defaults(handler=_run)
 
 
@@ -61,6 +70,8 @@ def _run(args: argparse.Namespace) -> int:
     try:
         spec = load_campaign_spec(args.spec, jobs=args.jobs, executor=args.executor, address=args.address,
                                   episodes=args.episodes, mutation=getattr(args, "mutate", None))
+        if getattr(args, "search", None):
+            return _run_search(args, spec)
         if spec.episodes >= 1000:  # resolving draws takes ~0.3 s per 1,000: say so before it starts
             from synsimplex.progress import status
 
@@ -91,7 +102,6 @@ def _run(args: argparse.Namespace) -> int:
 def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     from synsimplex.commands import fail
     from synsimplex.experiments.campaign import CampaignError, default_jobs, progress_bar, run_many
-    from synsimplex.experiments.report import campaign_md
 
     t0 = time.perf_counter()
     jobs = spec.jobs or default_jobs()
@@ -104,12 +114,21 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
         status = 2 if ("needs Ray" in str(exc) or "cannot connect" in str(exc) or "already holds" in str(exc)) else 1
         status = exc.exit_status or status  # a corrupt records.jsonl is bad input: 2 (issue 21)
         return fail(str(exc), status)
-    wall = time.perf_counter() - t0
-    ran = len(records) - progress.resumed
+    return _finish(spec, records, out, jobs, time.perf_counter() - t0, len(records) - progress.resumed)
 
-    summary = _finished_summary(out, len(records)) if ran == 0 else None
+
+def _finish(spec, records: list[dict], out: Path, jobs: int, wall: float, ran: int, search: dict | None = None) -> int:
+    """Write the reports (unless nothing ran and they exist; a search's always, with its own section)
+    and print the summary; the exit status."""
+    from synsimplex.experiments.report import campaign_md
+
+    summary = _finished_summary(out, len(records)) if ran == 0 and search is None else None
     if summary is None:  # new episodes (or no summary yet): write the reports
         _write_reports(spec, records, out, jobs, wall, ran)
+        if search is not None:
+            from synsimplex.experiments.search.summary import write_search_report
+
+            write_search_report(out, search)
         summary = _finished_summary(out, len(records))
     else:  # a finished campaign resumed: nothing ran, its reports (and wall time) stay as they were
         print(f"{spec.name}: all {len(records)} episodes were already done; summary left as written "
@@ -124,11 +143,50 @@ def _run_locked(args: argparse.Namespace, spec, tasks: list, out: Path) -> int:
     console.print(Markdown(campaign_md(summary, max_commands=CONSOLE_COMMANDS)))
     for line in end_reason_lines(records):
         console.print(line, highlight=False)
+    if search is not None:
+        print(f"search {search['method']}: {search['episodes']} episodes, least robustness {search['min_value_m']} m, "
+              f"first counterexample at episode {search['first_counterexample_episode'] or '-'} "
+              f"({search['counterexamples']} in all); convergence plot {out / 'convergence.png'}")
     unsafe = {a: n for a, n in summary["in_envelope_collisions"].items() if n and a != "ml"}
     if unsafe:
         print(f"SAFETY VIOLATION: in-envelope collisions under {unsafe}; see {out / 'summary.md'}")
         return 1
     return 0
+
+
+def _run_search(args: argparse.Namespace, spec) -> int:
+    """``--search METHOD``: the search loop (experiments/search) in its own locked folder."""
+    from synsimplex.commands import fail
+    from synsimplex.experiments.campaign import CampaignError, CampaignFolder, default_jobs, progress_bar
+    from synsimplex.experiments.search import SearchSettings, run_search, search_digest, search_space
+    from synsimplex.experiments.search.driver import envelope_exempt
+    from synsimplex.experiments.search.summary import search_summary
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        return fail(f"--out {str(out)!r} exists and is not a folder")
+    settings = SearchSettings(args.search, spec.episodes, args.search_batch)
+    jobs = spec.jobs or default_jobs()
+    try:
+        settings.check()
+        search_space(spec, probe=False)  # a spec that draws nothing: refused before the folder exists
+        if spec.executor == "ray":
+            from synsimplex.experiments.campaign_exec import check_ray_available
+
+            check_ray_available(spec.address)
+        with CampaignFolder(out, search_digest(spec, settings)):
+            t0 = time.perf_counter()
+            with progress_bar(settings.budget, f"{spec.name} ({args.search})") as progress:
+                result = run_search(spec, settings, out, jobs=jobs, executor=spec.executor, address=spec.address,
+                                    resume=not args.no_resume, progress=progress)
+            summary = search_summary(result, args.search, settings.budget, envelope_exempt(spec))
+            return _finish(spec, result.records, out, jobs, time.perf_counter() - t0,
+                           len(result.records) - result.resumed, summary)
+    except CampaignError as exc:
+        status = 1 if str(exc).startswith("episode ") else 2  # a failed episode, else bad input
+        return fail(str(exc), getattr(exc, "exit_status", None) or status)
+    except OSError as exc:
+        return fail(f"--out {str(out)!r}: cannot write: {exc.strerror or exc}")
 
 
 def _finished_summary(out: Path, n_records: int) -> dict | None:
