@@ -50,14 +50,15 @@ than the first ground return, beyond range, too few beams or columns left) the v
 ``min_cluster_size``; default ``DetectorConfig()``), plus the sensor spec and the obstacle model
 (``gap_m``, ``width_m``) and its own arguments. The old keywords (``ground_angle_deg``,
 ``ground_method``, ``beta_deg``, ``min_points``) still work with a ``DeprecationWarning``; they
-become a DetectorConfig in one place, :func:`~synsimplex.lidar.detectability_args.resolve_config`
+become a DetectorConfig in one place, :func:`~synsimplex.lidar.detectability.args.resolve_config`
 (:func:`analysis_config` builds one from those names with their checks).
 
-**Where it lives.** This module is the public entry point and re-exports every name:
-``detectability_args`` (constants, :class:`DetectabilityError`, argument checks, the ``config=``
-resolution), ``detectability_curve`` (column counts, h_req of a face / box, the near limit),
-``detectability_line`` (cell bounds, safe lines, d_det), ``detectability_speed`` (v_max_safe) and
-``detectability_sweep`` (the ray-cast check of the guarantee).
+**Where it lives.** This package's entry module re-exports every name: ``args`` (constants,
+:class:`DetectabilityError`, argument checks, the ``config=`` resolution), ``curve`` (column
+counts, h_req of a face / box, the near limit), ``line`` (cell bounds, safe lines, d_det),
+``speed`` (v_max_safe) and ``sweep`` (the ray-cast check of the guarantee). The old module paths
+``synsimplex.lidar.detectability_args`` / ``_curve`` / ``_line`` / ``_speed`` / ``_sweep`` are thin
+aliases of these modules (issue 18 moved the family into this folder).
 """
 
 from __future__ import annotations
@@ -73,21 +74,21 @@ from synsimplex.lidar.column_model import (  # noqa: F401 - re-exported for the 
     _window_sup,
     _z,
 )
-from synsimplex.lidar.detectability_args import (  # noqa: F401 - re-exported: one import path
+from synsimplex.lidar.detectability.args import (  # noqa: F401 - re-exported: one import path
     DEFAULT_FRONT_OVERHANG_M, DETECTOR_KEYWORDS, GRID_STEP_M, LINE_RANGE_MARGIN_M, METHODS,
     PS_MARGIN, SMOOTHED_CENTRE_TOL, DetectabilityError, GroundMethod, _check_common, _distances, _number,
     _params, accepts_detector_config, analysis_config, resolve_config,
 )
-from synsimplex.lidar.detectability_curve import (  # noqa: F401
+from synsimplex.lidar.detectability.curve import (  # noqa: F401
     _face_window, _incidence_ok, _rows_at, box_required_height, column_count, coverage_start,
     face_required_height, min_width, noise_road_model, required_height, rows_needed,
 )
-from synsimplex.lidar.detectability_line import (  # noqa: F401
+from synsimplex.lidar.detectability.line import (  # noqa: F401
     SafeLine, _cell_bounds, _fit_line, _grid, _upper_hull, detection_distance, detection_range,
     line_range, safe_line, safe_lines,
 )
-from synsimplex.lidar.detectability_speed import SafeSpeed, _speed_inputs, v_max_safe  # noqa: F401
-from synsimplex.lidar.detectability_sweep import sweep_detection
+from synsimplex.lidar.detectability.speed import SafeSpeed, _speed_inputs, v_max_safe  # noqa: F401
+from synsimplex.lidar.detectability.sweep import sweep_detection
 
 __all__ = [
     "DetectabilityError",

@@ -1,0 +1,251 @@
+"""The detectability curve h_req(x): column counts, rows per column, the required top height of a
+face or a box, the near limit of the guarantee and the noise / road model it holds under.
+
+Paper eq. "vod_obstacle_detection_requirement"; docs/design.md "Detectability" / "Making the
+guarantee true"; the derivation is in :mod:`synsimplex.lidar.detectability` and
+``docs/detectability.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from synsimplex.lidar.column_model import ROUNDING_M, _geometry, _window_sup
+from synsimplex.lidar.detectability.args import (
+    METHODS,
+    SMOOTHED_CENTRE_TOL,
+    DetectabilityError,
+    GroundMethod,
+    _check_common,
+    _distances,
+    _number,
+    accepts_detector_config,
+)
+from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
+from synsimplex.lidar.ground_methods import ground_method as registered_ground_method
+from synsimplex.lidar.pipeline import DetectorConfig
+from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.validation import is_integer
+
+
+# --------------------------------------------------------------------------------------------
+# columns and widths
+def column_count(spec: LidarSpec, x_m: object, width_m: float) -> np.ndarray:
+    """Columns guaranteed to hit a face of width ``width_m`` (m) at distance ``x_m`` (m).
+
+    The face (perpendicular to the line of sight through its centre) spans 2·atan(w / 2x) rad; an
+    open interval of that length contains at least ceil(span / Δφ) − 1 column centres, whatever
+    the face's azimuth. docs/design.md item 3's 2·floor(atan(w/2x)/Δφ) + 1 assumes a centred column.
+    """
+    x = _distances("x_m", x_m)
+    w = _number("width_m", width_m)
+    if w <= 0:
+        raise DetectabilityError(f"width_m must be > 0 m, got {width_m!r}")
+    span = 2.0 * np.arctan(w / (2.0 * x))
+    # the tiny shrink keeps a span of exactly n·Δφ (computed as n·Δφ + ε) at n − 1
+    n = np.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12)) - 1
+    return np.maximum(n, 0).astype(np.int64)
+
+
+def rows_needed(n_cols: object, min_points: int) -> np.ndarray:
+    """Non-ground face rows needed per column so that ``n_cols`` columns give ``min_points`` pixels
+    (at least one row; a cluster has one pixel or more)."""
+    n = np.asarray(n_cols, dtype=np.int64)
+    with np.errstate(divide="ignore"):
+        m = np.where(n > 0, -(-int(min_points) // np.maximum(n, 1)), np.iinfo(np.int64).max // 4)
+    return np.maximum(m, 1)
+
+
+def min_width(spec: LidarSpec, x_m: object, rows: int, min_points: int = 10) -> np.ndarray:
+    """Smallest face width (m) at distance ``x_m`` (m) for which ``rows`` non-ground rows per
+    column reach ``min_points`` pixels: w = 2x·tan(n·Δφ / 2) with n = ceil(min_points / rows)
+    guaranteed columns (see :func:`column_count`; docs/design.md item 3). inf when impossible."""
+    x = _distances("x_m", x_m)
+    if not is_integer(rows) or rows < 1:
+        raise DetectabilityError(f"rows must be an integer >= 1, got {rows!r}")
+    if not is_integer(min_points) or min_points < 0:
+        raise DetectabilityError(f"min_points must be an integer >= 0, got {min_points!r}")
+    n_req = max(1, -(-int(min_points) // int(rows)))
+    # ceil(span/Δφ) − 1 ≥ n_req  ⇔  span > n_req·Δφ
+    half = 0.5 * n_req * spec.azimuth_resolution_rad
+    if half >= math.pi / 2:
+        return np.full_like(x, np.inf)
+    # strictly more than the boundary value; nudge by a relative 1e-9
+    return 2.0 * x * math.tan(half) * (1.0 + 1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# the curve
+def _face_window(x: np.ndarray, width_m: float | None) -> np.ndarray:
+    if width_m is None:
+        return x.copy()
+    return np.sqrt(x * x + 0.25 * width_m * width_m)
+
+
+def _incidence_ok(x: np.ndarray, width_m: float | None, beta_deg: float) -> np.ndarray:
+    if width_m is None:
+        return np.ones_like(x, dtype=bool)
+    incidence = np.arctan(0.5 * width_m / x)
+    return (0.5 * math.pi - incidence) > math.radians(beta_deg)
+
+
+def _rows_at(spec: LidarSpec, x: np.ndarray, width_m: float | None, min_points: int) -> np.ndarray:
+    if width_m is None:
+        return np.full(x.shape, max(1, int(min_points)), dtype=np.int64)
+    return rows_needed(column_count(spec, x, width_m), min_points)
+
+
+@accepts_detector_config
+def required_height(
+    spec: LidarSpec,
+    x_m: object,
+    *,
+    config: DetectorConfig | None = None,
+    gap_m: float = 0.0,
+    width_m: float | None = 1.8,
+) -> np.ndarray:
+    """Required obstacle height h_req(x): top above the ground (m) that guarantees detection.
+
+    Paper eq. "vod_obstacle_detection_requirement"; docs/design.md "Detectability" / "Making the
+    guarantee true". An obstacle whose vertical face (width ``width_m``, perpendicular to the line
+    of sight through its centre, bottom ``gap_m`` above flat ground) has its nearest point at
+    horizontal distance x (m) from the sensor and its top at h ≥ h_req(x) is one cluster of
+    ≥ ``config.min_cluster_size`` pixels for the detector ``config``. ``width_m=None`` is VOD's
+    one-column model (``min_cluster_size`` rows in one column; with ``min_cluster_size=1`` it is
+    exactly VOD's "second / third beam" rule). inf where nothing is guaranteed.
+
+    Args:
+        spec: sensor (its mount height is H).
+        x_m: distances, m (> 0), any shape.
+        config: the detector (:class:`~synsimplex.lidar.pipeline.DetectorConfig`, default its
+            defaults): ground-removal threshold θ and method (``smoothed``: one beam higher,
+            covered from the second ground return, an empirical envelope, docs/detectability.md),
+            minimum cluster size, and the depth-clustering β (only the incidence check uses it).
+        gap_m: ground clearance of the obstacle's bottom, m.
+        width_m: face width, m, or None (one column).
+    """
+    _check_common(spec, gap_m, width_m)
+    x = _distances("x_m", x_m)
+    shape = x.shape
+    xf = x.ravel()
+    if xf.size == 0:
+        return x.copy()
+    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
+    w = None if width_m is None else float(width_m)
+    m = _rows_at(spec, xf, w, config.min_cluster_size)
+    connect = np.full(xf.shape, w is not None)
+    h = _window_sup(geo, xf, _face_window(xf, w), m, connect)
+    h = np.where(_incidence_ok(xf, w, config.beta_deg), h, np.inf)
+    return h.reshape(shape)
+
+
+@accepts_detector_config
+def face_required_height(
+    spec: LidarSpec,
+    rho_near_m: float,
+    rho_far_m: float,
+    n_cols: int,
+    *,
+    config: DetectorConfig | None = None,
+    gap_m: float = 0.0,
+) -> float:
+    """Top height (m above ground) that guarantees detection of a general vertical face.
+
+    The face is met by at least ``n_cols`` columns, all at horizontal ranges in
+    [``rho_near_m``, ``rho_far_m``] (m); the caller checks the incidence (β criterion). Used for
+    boxes at a lateral offset or yawed (:func:`box_required_height`). ``config``: the detector
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`).
+    """
+    _check_common(spec, gap_m, None)
+    lo = _number("rho_near_m", rho_near_m)
+    hi = _number("rho_far_m", rho_far_m)
+    if lo <= 0 or hi < lo:
+        raise DetectabilityError(f"need 0 < rho_near_m <= rho_far_m, got {rho_near_m!r}, {rho_far_m!r}")
+    if int(n_cols) <= 0:
+        return math.inf
+    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
+    m = rows_needed(np.array([int(n_cols)]), config.min_cluster_size)
+    return float(_window_sup(geo, np.array([lo]), np.array([hi]), m, np.array([int(n_cols) > 1]))[0])
+
+
+@accepts_detector_config
+def box_required_height(
+    spec: LidarSpec,
+    box: Any,
+    *,
+    config: DetectorConfig | None = None,
+) -> float:
+    """Guaranteed-detection top height (m above ground) for a :class:`~synsimplex.lidar.raycast.Box`
+    of this footprint and bottom (sensor frame; any position and yaw).
+
+    Each vertical face the sensor sees is analysed on its own (:func:`face_required_height` with
+    its range window, its guaranteed column count and its ground clearance); a face is usable
+    only while its largest incidence angle stays below 90° − ``config.beta_deg`` (β criterion).
+    The box is guaranteed when its top (``box.z_max + H``) is at least the returned value (the
+    minimum over the visible faces) for the detector ``config``
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`). inf when no face qualifies.
+    """
+    _check_common(spec, 0.0, None)
+    corners = box.corners_xy()
+    gap = box.z_min + spec.mount_height_m
+    if gap < 0:
+        raise DetectabilityError(f"box bottom is below the ground (gap {gap!r} m)")
+    best = math.inf
+    for i in range(4):
+        p, q = corners[i], corners[(i + 1) % 4]
+        edge = q - p
+        length = float(np.hypot(*edge))
+        normal = np.array([edge[1], -edge[0]]) / length  # outward for counter-clockwise corners
+        mid = 0.5 * (p + q)
+        if float(normal @ (-mid)) <= 0:  # the sensor is behind this face
+            continue
+        t_foot = -(p @ edge) / (length * length)
+        if registered_ground_method(config.ground_method).centred_faces_only and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
+            # the smoothed remover's BFS can flood a face seen off-centre (the ground-to-face angle
+            # sweeps across its columns): its envelope is only claimed for faces centred on the
+            # line of sight (docs/detectability.md, "smoothed")
+            continue
+        t = float(np.clip(t_foot, 0.0, 1.0))
+        rho_near = float(np.hypot(*(p + t * edge)))
+        rho_far = float(max(np.hypot(*p), np.hypot(*q)))
+        span = abs(math.remainder(math.atan2(q[1], q[0]) - math.atan2(p[1], p[0]), 2 * math.pi))
+        n = max(int(math.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12))) - 1, 0)
+        incid = max(math.acos(min(1.0, abs(float(normal @ v)) / float(np.hypot(*v)))) for v in (p, q))
+        if n == 0 or 0.5 * math.pi - incid <= math.radians(config.beta_deg):
+            continue
+        best = min(best, face_required_height(spec, rho_near, rho_far, n, config=config, gap_m=gap))
+    return best
+
+
+def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> str:
+    """The noise and road-geometry model a guarantee of ``ground_method`` holds under, one line
+    (printed next to every guarantee; docs/detectability.md, "Noise and road model")."""
+    if ground_method not in METHODS:
+        raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
+    road = "flat ground z = -H (grade changes up to 5 % only with h_req + 0.4 m, ray-cast checked; no curbs)"
+    noise = registered_ground_method(ground_method).noise_model
+    if noise is None:  # the sensor's stated bounds
+        noise = (f"range error |e| <= {range_noise_bound_m(spec):g} m and inclination error <= "
+                 f"{math.degrees(ANGLE_NOISE_BOUND_RAD):g} deg per return (no azimuth error)")
+    return f"model: {road}; {noise}; static obstacles with vertical faces"
+
+
+@accepts_detector_config
+def coverage_start(spec: LidarSpec, config: DetectorConfig | None = None) -> float:
+    """Near limit x_min of the guarantee (m) for the detector ``config``
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`; only its ground method matters): the
+    first ground return (of the lowest beam whose ground return is within the range limits).
+    Nearer obstacles have no ground return below them in their columns and are not covered by
+    the analysis. For ``smoothed`` it is the second ground return (the lowest pixel of a column
+    takes the α of the segment above it, so a single ground return below a face can seed the BFS
+    flood). Includes 2 mm for float32 rounding (:data:`ROUNDING_M`). (A ground-method name in
+    place of ``config`` is the old, deprecated call.)"""
+    geo = _geometry(spec, 10.0, 0.0, "verified")
+    need = registered_ground_method(config.ground_method).coverage_ground_return
+    rho = np.sort(geo.rho_ground[geo.ground_valid])
+    if rho.shape[0] < need:
+        return math.inf
+    return float(rho[need - 1]) + 2.0 * ROUNDING_M
