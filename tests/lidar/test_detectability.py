@@ -28,6 +28,16 @@ ANY_CLUSTER = DetectorConfig(min_cluster_size=1)
 def _cfg(**fields) -> DetectorConfig:
     return DetectorConfig(**fields)
 
+@pytest.fixture(autouse=True)
+def flat_road(monkeypatch):
+    """This file tests the flat-plane analysis (issue 18 kept its numbers exactly under
+    ``RoadModel.flat()``): analysis calls without ``road=`` and the command (``--flat``) are about
+    the plane z = −H here; the graded analysis is tested in test_graded.py."""
+    import synsimplex.lidar.detectability.curve as curve
+
+    monkeypatch.setattr(curve, "DEFAULT_ROAD", D.RoadModel.flat())
+
+
 # stated tolerance of the Waymo cross-check: our LP bound vs the public VOD fit on 10–75 m
 WAYMO_LINE_TOL_M = 0.08
 
@@ -379,7 +389,7 @@ def test_safe_line_errors():
 def test_cli_json_contract(capsys):
     from synsimplex.cli import main
 
-    assert main(["detectability", "--sensor", "hdl32", "--json"]) == 0
+    assert main(["detectability", "--sensor", "hdl32", "--flat", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms", "model"}
     assert "flat ground" in doc["model"] and "0.02 m" in doc["model"]  # the guarantee's noise and road model
@@ -392,11 +402,22 @@ def test_cli_json_contract(capsys):
     hs = np.array([p[1] for p in doc["curve"]], dtype=float)
     assert xs[0] == pytest.approx(doc["x_min"], abs=1e-3) and xs[-1] == pytest.approx(doc["x_max"], abs=1e-3)
     assert np.all(doc["k"] * xs + doc["b"] >= hs - 1e-4)
+    # one v_max_safe: the safety layer's (its latency chain and brake ramp, issue 18); Perception
+    # Simplex's τ = period + 0.01 s figure is kept only under its labelled key
+    from synsimplex.safety.config import SafetyConfig
+    from synsimplex.safety.envelope import speed_cap
+
+    cfg = SafetyConfig()
+    layer = speed_cap(spec, 1.0, 7.0, cfg.latency_s(spec), front_overhang_m=2.4, ramp_s=cfg.brake_ramp_s,
+                      latency_terms=cfg.latency_terms(spec), road=D.RoadModel.flat())
+    assert doc["v_max_safe"] == pytest.approx(layer.v_max_mps) == doc["terms"]["safety_layer"]["v_max_safe_mps"]
     v = D.v_max_safe(spec, 1.0, 7.0, 0.01)
-    assert doc["v_max_safe"] == pytest.approx(v.v_max_mps)
     t = doc["terms"]
-    assert t["tau_s"] == pytest.approx(spec.period_s + 0.01)
+    assert t["perception_simplex_latency_model"]["speed_mps"] == pytest.approx(v.v_max_mps)
+    assert t["perception_simplex_latency_model"]["tau_s"] == pytest.approx(spec.period_s + 0.01)
+    assert t["tau_s"] == pytest.approx(cfg.latency_s(spec))
     assert t["d_det_m"] == pytest.approx(v.terms["d_det_m"]) and t["h_min_m"] == 1.0
+    assert t["road_model"]["flat"]["d_det_m"] == t["road_model"]["graded"]["d_det_m"] == t["d_det_m"]
 
 
 def test_cli_options_and_human_output(capsys, tmp_path):
@@ -404,17 +425,19 @@ def test_cli_options_and_human_output(capsys, tmp_path):
 
     args = ["detectability", "--sensor", "hdl64", "--ground-angle", "5", "--width", "1.0", "--min-points", "5",
             "--gap", "0.2", "--x-min", "6", "--x-max", "40", "--h-min", "0.8", "--a-brake", "6",
-            "--latency", "0.05", "--mount-height", "1.9", "--json"]
+            "--latency", "0.05", "--mount-height", "1.9", "--flat", "--json"]
     assert main(args) == 0
     doc = json.loads(capsys.readouterr().out)
     spec = get_sensor("hdl64", mount_height_m=1.9)
     kw = dict(config=_cfg(ground_angle_deg=5.0, min_cluster_size=5), width_m=1.0, gap_m=0.2)
     line = D.safe_line(spec, 6.0, 40.0, **kw)
     assert (doc["x_min"], doc["x_max"]) == (6.0, 40.0) and doc["k"] == pytest.approx(line.k)
-    assert doc["v_max_safe"] == pytest.approx(D.v_max_safe(spec, 0.8, 6.0, 0.05, **kw).v_max_mps)
+    assert doc["terms"]["perception_simplex_latency_model"]["speed_mps"] == pytest.approx(
+        D.v_max_safe(spec, 0.8, 6.0, 0.05, **kw).v_max_mps)
+    assert doc["v_max_safe"] < doc["terms"]["perception_simplex_latency_model"]["speed_mps"]  # the longer chain
     assert doc["terms"]["mount_height_m"] == 1.9
     out_png = tmp_path / "out.png"
-    assert main(["detectability", "--sensor", "hdl32", "--plot", str(out_png), "--pieces", "3"]) == 0
+    assert main(["detectability", "--sensor", "hdl32", "--plot", str(out_png), "--pieces", "3", "--flat"]) == 0
     text = capsys.readouterr().out
     assert out_png.stat().st_size > 10_000
     assert "safe line" in text and "v_max_safe" in text and "piece" in text
@@ -424,7 +447,7 @@ def test_cli_options_and_human_output(capsys, tmp_path):
 def test_cli_vod_reference(capsys):
     from synsimplex.cli import main
 
-    assert main(["detectability", "--sensor", "waymo-top", "--x-max", "74.9", "--vod-reference", "--json"]) == 0
+    assert main(["detectability", "--sensor", "waymo-top", "--x-max", "74.9", "--vod-reference", "--flat", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["terms"]["vod_reference"]
     assert len(rows) == 6
     for r in rows:
@@ -475,7 +498,7 @@ def test_cli_detect_and_detectability_build_the_detector_config_in_one_place():
 def test_cli_min_points_zero_is_the_any_cluster_analysis(capsys):
     from synsimplex.cli import main
 
-    base = ["detectability", "--sensor", "hdl64", "--width", "none", "--ground-method", "verified", "--json"]
+    base = ["detectability", "--sensor", "hdl64", "--width", "none", "--ground-method", "verified", "--flat", "--json"]
     assert main([*base, "--min-points", "0"]) == 0
     zero = json.loads(capsys.readouterr().out)
     assert main([*base, "--min-points", "1"]) == 0

@@ -60,9 +60,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--a-brake", type=float, default=DEFAULT_A_BRAKE, metavar="MPS2",
                    help=f"guaranteed braking deceleration, m/s² ({DEFAULT_A_BRAKE})")
     p.add_argument("--latency", type=float, default=DEFAULT_LATENCY_S, metavar="S",
-                   help=f"processing + actuation latency, s ({DEFAULT_LATENCY_S}); the LiDAR period is added")
+                   help=f"Perception Simplex's processing + actuation latency, s ({DEFAULT_LATENCY_S}; the LiDAR "
+                        "period is added): only for terms.perception_simplex_latency_model — the printed "
+                        "v_max_safe uses the safety layer's latency chain")
     p.add_argument("--overhang", type=float, default=2.4, metavar="M", help="sensor to front bumper, m (2.4)")
     p.add_argument("--mount-height", type=float, default=None, metavar="M", help="override the sensor mount height")
+    from synsimplex.safety.config import SafetyConfig
+
+    road = SafetyConfig()
+    p.add_argument("--grade-max", type=float, default=road.road_grade_max, metavar="G",
+                   help=f"road model: largest absolute grade, Δz/Δρ ({road.road_grade_max:g}; it lowers a_brake downhill)")
+    p.add_argument("--relative-grade-max", type=float, default=road.road_relative_grade_max, metavar="G",
+                   help=f"road model: largest road slope relative to the sensor ({road.road_relative_grade_max:g})")
+    p.add_argument("--pitch-tolerance", type=float, default=road.road_pitch_tolerance_deg, metavar="DEG",
+                   help=f"road model: sensor mount / vehicle pitch tolerance, degrees ({road.road_pitch_tolerance_deg:g})")
+    p.add_argument("--flat", action="store_true",
+                   help="state the guarantee for the flat plane z = -H only (road model off; not what the layer uses)")
     p.add_argument("--curve-step", type=float, default=0.1, metavar="M", help="spacing of the printed curve, m (default 0.1)")
     p.add_argument("--sweep", action="store_true",
                    help="ray-cast a distance x height grid of boxes, run the detector and report misses/tightness")
@@ -78,7 +91,18 @@ def _analysis_kw(args: argparse.Namespace) -> dict[str, Any]:
     """The analysis' keyword arguments: the detector's ``config`` (``--min-points 0``, VOD's
     any-cluster model, is the analysis of 1) and the obstacle's ``gap_m`` and ``width_m``."""
     config = detector_config_from_args(args, min_cluster_size=max(1, args.min_cluster_size))
-    return dict(config=config, gap_m=args.gap, width_m=args.width)
+    return dict(config=config, gap_m=args.gap, width_m=args.width, road=_road(args))
+
+
+def _road(args: argparse.Namespace) -> Any:
+    """The road model of ``--grade-max`` / ``--relative-grade-max`` / ``--pitch-tolerance``
+    (SafetyConfig's defaults), or the flat plane with ``--flat``; RoadModelError names the field."""
+    from synsimplex.lidar.road_model import RoadModel
+
+    if args.flat:
+        return RoadModel.flat()
+    return RoadModel(grade_max=args.grade_max, relative_grade_max=args.relative_grade_max,
+                     pitch_tolerance_rad=math.radians(args.pitch_tolerance))
 
 
 def _finite_or_none(v: float) -> float | None:
@@ -199,20 +223,28 @@ def _run(args: argparse.Namespace) -> int:
     bad = _bad_argument(args)
     if bad:
         return fail(bad)
+    from synsimplex.lidar.road_model import RoadModelError
+
     try:
         kw = _analysis_kw(args)
-    except ConfigError as exc:
+    except (ConfigError, RoadModelError) as exc:
         return fail(str(exc))
     try:
         line, pieces, speed = _line_and_speed(spec, args, kw)
     except D.DetectabilityError as exc:
         return fail(str(exc))
     xs, hs = _required_height_curve(spec, kw, line, args.curve_step)
-    terms = dict(speed.terms)
     try:
-        terms["safety_layer"] = _safety_layer_terms(spec, args, kw)
+        layer = _safety_layer_speed(spec, args, kw)
+        road_terms = _road_terms(spec, args, kw, line)
     except (ValueError, D.DetectabilityError) as exc:
         return fail(str(exc))
+    # one v_max_safe per sensor and configuration: the safety layer's (its τ chain and brake ramp)
+    terms = dict(layer.terms)
+    terms["safety_layer"] = _layer_summary(layer)
+    terms["perception_simplex_latency_model"] = _ps_summary(speed)
+    terms["road_model"] = road_terms
+    speed = layer
     terms["line"] = _line_terms(line, pieces)
     if args.width is not None:
         terms["min_width_1_row_m"] = {f"{x:g}": float(D.min_width(spec, x, 1, args.min_cluster_size))
@@ -302,25 +334,60 @@ def _json_doc(spec: Any, kw: dict[str, Any], line: Any, speed: Any, terms: dict,
         "x_max": line.x_max_m,
         "curve": [[round(float(x), 4), _finite_or_none(round(float(h), 5))] for x, h in zip(xs, hs)],
         "v_max_safe": speed.v_max_mps,
-        "model": D.noise_road_model(spec, kw["config"].ground_method),
+        "model": D.noise_road_model(spec, kw["config"].ground_method, kw["road"]),
         "terms": terms,
     }
 
 
-def _safety_layer_terms(spec: Any, args: argparse.Namespace, kw: dict) -> dict:
+def _safety_layer_speed(spec: Any, args: argparse.Namespace, kw: dict) -> Any:
     """v_max_safe as the safety layer computes it (docs/safety.md "Latency chain and brake
     profile"): τ = frame age + detection deadline + control period + actuator dead time (each a
-    named term, SafetyConfig defaults), D_b for the brake ramp, with this command's h_min, a_brake
-    and overhang (``--latency`` is the Perception Simplex figure above, not part of this chain)."""
+    named term, SafetyConfig defaults), D_b for the brake ramp, with this command's h_min, a_brake,
+    overhang and road model — the one v_max_safe this command prints (``--latency`` only feeds the
+    Perception Simplex figure, ``terms.perception_simplex_latency_model``)."""
     from synsimplex.safety.config import SafetyConfig
     from synsimplex.safety.envelope import speed_cap
 
     cfg = SafetyConfig(a_brake_mps2=args.a_brake)
-    s = speed_cap(spec, args.h_min, cfg.a_brake_mps2, cfg.latency_s(spec), front_overhang_m=args.overhang,
-                  include_period=False, ramp_s=cfg.brake_ramp_s, latency_terms=cfg.latency_terms(spec), **kw)
+    return speed_cap(spec, args.h_min, cfg.a_brake_mps2, cfg.latency_s(spec), front_overhang_m=args.overhang,
+                     include_period=False, ramp_s=cfg.brake_ramp_s, latency_terms=cfg.latency_terms(spec), **kw)
+
+
+def _layer_summary(layer: Any) -> dict:
+    """``terms.safety_layer``: the layer's v_max_safe (= the top-level one) and its chain."""
     keep = ("tau_s", "latency_terms", "brake_ramp_s", "a_brake_mps2", "available_m", "latency_distance_m",
             "ramp_distance_m", "full_decel_distance_m", "braking_distance_m", "stops_during_ramp")
-    return {"v_max_safe_mps": s.v_max_mps, **{k: s.terms[k] for k in keep}}
+    return {"v_max_safe_mps": layer.v_max_mps, **{k: layer.terms[k] for k in keep}}
+
+
+def _ps_summary(speed: Any) -> dict:
+    """Perception Simplex's own latency model (τ = LiDAR period + ``--latency``, no brake ramp):
+    a comparison figure only, not a cap anything enforces."""
+    t = speed.terms
+    return {"note": "Perception Simplex's tau = LiDAR period + --latency, no brake ramp: for comparison, "
+                    "not the cap the safety layer enforces (that is the top-level v_max_safe)",
+            "speed_mps": speed.v_max_mps, "tau_s": t["tau_s"], "a_brake_mps2": t["a_brake_mps2"],
+            "braking_distance_m": t["braking_distance_m"]}
+
+
+def _road_terms(spec: Any, args: argparse.Namespace, kw: dict, line: Any) -> dict:
+    """The flat and the graded guarantee side by side (docs/detectability.md "Road model"): d_det,
+    x_min, the layer's v_max_safe and the safe line for the flat plane and for the road model."""
+    from synsimplex.lidar import detectability as D
+
+    out: dict[str, Any] = {"model": kw["road"].to_dict()}
+    for label, road in (("flat", D.RoadModel.flat()), ("graded", kw["road"])):
+        k = {**kw, "road": road}
+        sp = _safety_layer_speed(spec, args, k)
+        try:
+            ln = line if road == kw["road"] else D.safe_line(spec, args.x_min, args.x_max, **k)
+            line_terms: dict[str, Any] = {"k": ln.k, "b": ln.b, "x_min": ln.x_min_m, "x_max": ln.x_max_m}
+        except D.DetectabilityError as exc:
+            line_terms = {"error": str(exc)}
+        out[label] = {"d_det_m": sp.terms["d_det_m"], "x_min_m": sp.terms["x_min_m"],
+                      "v_max_safe_mps": sp.v_max_mps, "a_brake_mps2": sp.terms["a_brake_mps2"],
+                      "line": line_terms}
+    return out
 
 
 def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
@@ -337,7 +404,7 @@ def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
     )
     from synsimplex.lidar.detectability import noise_road_model
 
-    con.print(noise_road_model(spec, cfg.ground_method))
+    con.print(noise_road_model(spec, cfg.ground_method, kw["road"]))
     con.print(
         f"safe line  y = {line.k:.5f}·x + {line.b:.4f}  on [{line.x_min_m:.2f}, {line.x_max_m:.2f}] m "
         f"(guaranteed bound; max gap {line.max_gap_m:.3f} m, mean {line.mean_gap_m:.3f} m)"
@@ -347,11 +414,20 @@ def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
     t = speed.terms
     con.print(
         f"h_min {t['h_min_m']:g} m → guaranteed within [{t['x_min_m']:.2f}, {t['d_det_m']:.2f}] m; "
-        f"v_max_safe = [bold]{speed.v_max_mps:.2f} m/s[/bold] ({speed.v_max_mps * 3.6:.1f} km/h)"
+        f"v_max_safe = [bold]{speed.v_max_mps:.2f} m/s[/bold] ({speed.v_max_mps * 3.6:.1f} km/h; the safety layer's cap)"
     )
     con.print(
         f"  adjust(d_det) = {t['adjust_d_det_m']:.2f} m − overhang {t['front_overhang_m']:g} m = {t['available_m']:.2f} m; "
-        f"τ = {t['tau_s']:.3f} s (period {t['lidar_period_s']:.3f} + latency {t['latency_s']:.3f}); a = {t['a_brake_mps2']:g} m/s²"
+        f"τ = {t['tau_s']:.3f} s (frame age {t['lidar_period_s']:.3f} + chain {t['latency_s']:.3f}); "
+        f"a = {t['a_brake_mps2']:.3f} m/s² (nominal {t['a_brake_nominal_mps2']:g} less downhill "
+        f"{t['downhill_decel_loss_mps2']:.3f}), brake ramp {t['brake_ramp_s']:g} s"
+    )
+    r = terms["road_model"]
+    con.print(
+        f"  road: grade ≤ {r['model']['grade_max']:g}, relative slope ≤ ±{r['model']['slope_bound_deg']:.2f}° "
+        f"(relative grade {r['model']['relative_grade_max']:g} + pitch {r['model']['pitch_tolerance_deg']:g}°); "
+        f"flat plane: d_det {r['flat']['d_det_m']:.2f} m, v {r['flat']['v_max_safe_mps']:.2f} m/s → "
+        f"graded: d_det {r['graded']['d_det_m']:.2f} m, v {r['graded']['v_max_safe_mps']:.2f} m/s"
     )
     table = Table(title="h_req(x): top above ground, m")
     table.add_column("x m")

@@ -3,6 +3,17 @@
 the non-ground run a column holds at a face range ρ, and its exact supremum over a window of ρ.
 Split from ``detectability.py`` (issue 14); private to the analysis, which re-exports the names
 its tests use.
+
+**A road of constant relative slope** (issue 18; docs/detectability.md "Road model"): the road
+z = −H + s·ρ (sensor frame, s = tan of its slope relative to the sensor's horizontal plane, a
+grade or a pitch) is the flat model under the shear (ρ, z) → (ρ, z − s·ρ): heights above the road
+under the face are H + ρ·(tan β − s), ground returns at ρ_g = H / (s − tan β), while the ground
+rule still reads the sensor frame — the ground → face test compares |z' + s·(ρ − ρ_g)| with
+tanθ·|ρ − ρ_g|, the noise slacks use the sensor-frame heights, and the ``noise_aware`` restart
+references move: the last ground return (z' ≤ tol − s·(ρ − ρ_g)) and, when the lowest pixel is not
+within the tolerance of the plane z = −H (it is not "anchored", ``ground.py``), the plane itself:
+face returns within the tolerance of −H restart, a band around z' = −s·ρ. ``slope=0`` is the
+flat analysis exactly.
 """
 
 from __future__ import annotations
@@ -45,6 +56,8 @@ class _Geometry:
     angle_noise_rad: float = 0.0  # noise_aware: the inclination-error bound σ_a (rad)
     sinb: np.ndarray | None = None  # (R,) |sin| of the inclinations (noise slacks)
     restart_tol_m: float = -1.0  # noise_aware: face returns at most this high may restart as ground
+    slope: float = 0.0  # the road's slope relative to the sensor, Δz/Δρ (tanb is relative to the road)
+    plane_band: bool = False  # noise_aware, s < 0: the lowest pixel may be unanchored (plane restarts)
 
 
 def _pair_slack(sigma, sigma_a, tan_thr, sin_a, cos_a, rho_a, z_a, sin_b, cos_b, rho_b, z_b):
@@ -74,22 +87,27 @@ def _noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb) -> list[np.nd
                 pa / (tanb[:-1] - tanb[1:] - pb)]
 
 
-@lru_cache(maxsize=64)
-def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str) -> _Geometry:
+@lru_cache(maxsize=256)
+def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str,
+              slope: float = 0.0) -> _Geometry:
+    """The beam table and thresholds of one analysis on a road of constant relative slope
+    ``slope`` (Δz/Δρ, sensor frame; 0 = the flat plane z = −H), see the module docstring."""
     beta = spec.inclinations
-    tanb, cosb = np.tan(beta), np.cos(beta)
+    tan_s, cosb = np.tan(beta), np.cos(beta)
+    s = float(slope)
+    tanb = tan_s - s  # relative to the road: face heights H + ρ·tanb above the road under the face
     H = float(spec.mount_height_m)
-    down = beta < 0
+    down = tanb < 0
     with np.errstate(divide="ignore"):
         rho_g = np.where(down, H / np.where(down, -tanb, 1.0), np.inf)
-        slant_g = np.where(down, H / np.where(down, -np.sin(beta), 1.0), np.inf)
+        slant_g = rho_g / cosb
     ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
     tan_thr = math.tan(math.radians(ground_angle_deg))
     noisy = registered_ground_method(ground_method).noise_bounds
     sigma = range_noise_bound_m(spec) if noisy else 0.0
     sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
     sinb = np.abs(np.sin(beta))
-    atan_b = np.abs(tanb)
+    atan_b = np.abs(tan_s)
     bps: list[np.ndarray] = []
     with np.errstate(divide="ignore", invalid="ignore"):
         # a beam enters / leaves the face: z_i(ρ) = gap
@@ -102,15 +120,25 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         # α(ground return of beam g → face return of beam f) = θ, both branches of |ρ − ρ_g|:
         # H + ρ·tan β_f = tanθ·(ρ − ρ_g)  and  H + ρ·tan β_f = tanθ·(ρ_g − ρ)
         rg = rho_g[ground_valid][:, None]
-        tf = tanb[None, :]
-        # (noise_aware: H + ρ·tan β_f − slack(ρ) = ±tanθ·(ρ − ρ_g), slack = A + B·ρ, _pair_slack)
+        tf = tan_s[None, :]
+        # sensor-frame Δz = (H − s·ρ_g) + ρ·tan β_f (flat: H + ρ·tan β_f); the test's both signs of
+        # Δz and of ρ − ρ_g: a·Δz − slack(ρ) = b·tanθ·(ρ − ρ_g), slack = A + B·ρ (_pair_slack)
         sg, cg = sinb[ground_valid][:, None], cosb[ground_valid][:, None]
-        slack_a = _pair_slack(sigma, sig_a, tan_thr, sg, cg, rg, H, sinb[None, :], cosb[None, :], 0.0, 0.0)
+        zg = np.abs(H - s * rg)  # |z| of the ground return in the sensor frame
+        slack_a = _pair_slack(sigma, sig_a, tan_thr, sg, cg, rg, zg, sinb[None, :], cosb[None, :], 0.0, 0.0)
         slack_b = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, atan_b[None, :])
+        # (flat: Δz > 0 always, the a = +1 branches, in the flat analysis' own float operations)
         bps.append(((H - slack_a + tan_thr * rg) / (tan_thr - tf + slack_b)).ravel())
         bps.append(((tan_thr * rg - H + slack_a) / (tan_thr + tf - slack_b)).ravel())
+        if s != 0.0:
+            for b in (1.0, -1.0):
+                bps.append(((slack_a - b * tan_thr * rg - (H - s * rg)) / (tf - slack_b - b * tan_thr)).ravel())
+                bps.append(((slack_a - b * tan_thr * rg + (H - s * rg)) / (-tf - slack_b - b * tan_thr)).ravel())
+            bps.append(((s * rg - H) / tf).ravel())  # Δz = 0
         if noisy:
             bps.extend(_noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb))
+            if s != 0.0:
+                bps.extend(_slope_restart_breakpoints(H, s, sigma, sig_a, tanb, rho_g[ground_valid]))
     allb = np.concatenate(bps)
     allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
     return _Geometry(
@@ -129,16 +157,44 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         angle_noise_rad=sig_a,
         sinb=sinb,
         restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
+        slope=s,
+        plane_band=bool(noisy and s < 0.0 and _maybe_unanchored(H, s, sigma, rho_g[ground_valid])),
     )
 
 
-def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _maybe_unanchored(H: float, s: float, sigma: float, rho_valid: np.ndarray) -> bool:
+    """Can the lowest pixel of a column (the lowest beam's ground return, at the largest valid
+    ground-return row) miss the ``noise_aware`` plane test |z + H| ≤ tol (then the walk's restart
+    reference stays the plane z = −H)? Its height is −H + s·ρ_low, ± 2σ for noise."""
+    if rho_valid.size == 0:
+        return False
+    return abs(s) * float(np.min(rho_valid)) >= NOISE_AWARE_TOL_M - 2.0 * sigma
+
+
+def _slope_restart_breakpoints(H, s, sigma, sig_a, tanb, rho_valid) -> list[np.ndarray]:
+    """``noise_aware`` on a slope: ρ where a face return (H + ρ·tanb above the road) reaches a
+    restart edge — the ground-return reference's tol' + 2σ_a·ρ − s·(ρ − ρ_g), the plane's
+    ±tol' ± 2σ_a·ρ − s·ρ (tol' = tol + 2σ); all linear in ρ."""
+    base = NOISE_AWARE_TOL_M + 2.0 * sigma
+    t = tanb[None, :]
+    rg = rho_valid[:, None]
+    out = [((base + s * rg - H) / (t - 2.0 * sig_a + s)).ravel()]
+    for sign in (1.0, -1.0):
+        out.append((sign * base - H) / (tanb + s - sign * 2.0 * sig_a))
+    return out
+
+
+def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The one-column state at horizontal face ranges ``rho`` (n,).
 
     Returns (covered (n,) bool, start_row (n,) int, top_valid_row (n,) int): the row where the
     non-ground face run starts (after the method's extra row) and the highest valid face row.
     Rows are spec rows (0 = top beam); ``covered`` is False when there is no valid ground return
-    below the face or no valid face return.
+    below the face or no valid face return. ``plane`` (``noise_aware`` on a falling road, module
+    docstring): "" = the lowest pixel is anchored (the restart references are the ground returns
+    and a swallowed f1); "below" / "above" = it is not (the reference is the plane z = −H): no
+    restart below its band (the caller checks the run stays below it) / every face return up to
+    the band's top restarts.
     """
     n_rows = geo.tanb.shape[0]
     rows = np.arange(n_rows)
@@ -157,21 +213,32 @@ def _structure(geo: _Geometry, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         covered &= below_valid.sum(axis=1) >= 2
     gi = np.minimum(g, n_rows - 1)
     fi = np.maximum(f1, 0)
-    dz = z[np.arange(rho.shape[0]), fi]  # ground return at height 0
-    drho = np.abs(rho - geo.rho_ground[gi])
-    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ|; noise_aware: while it could be for
-    # some range errors within ±σ, worst case |Δz| − 4σ < tanθ·(|Δρ| + 4σ)
+    dz = z[np.arange(rho.shape[0]), fi]  # height above the road under the face (ground return: 0)
+    s = geo.slope
+    run = rho - geo.rho_ground[gi]
+    drho = np.abs(run)
+    # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ| (sensor frame: Δz = z' + s·Δρ);
+    # noise_aware: while it could be for some errors within the bounds (_pair_slack)
     sinb, sig, sig_a = geo.sinb, geo.noise_m, geo.angle_noise_rad
-    slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[gi], geo.cosb[gi], geo.rho_ground[gi], geo.height_m,
-                        sinb[fi], geo.cosb[fi], rho, np.abs(rho * geo.tanb[fi]))
-    swallowed = dz - slack < geo.tan_thr * drho
+    slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[gi], geo.cosb[gi], geo.rho_ground[gi],
+                        np.abs(geo.height_m - s * geo.rho_ground[gi]), sinb[fi], geo.cosb[fi], rho,
+                        np.abs(rho * (geo.tanb[fi] + s)))
+    swallowed = np.abs(dz + s * run) - slack < geo.tan_thr * drho
     start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
     if geo.restart_tol_m >= 0.0:
         # noise_aware restarts on face returns within the tolerance of the ground plane (their
         # noisy height included): the non-ground run starts at the lowest face row above it
         # the restart reference is the last ground pixel: a ground return (height 0) or the
         # swallowed first face return; heights compared with noise on both (restart_tol = tol + 2σ)
-        ref = np.where(swallowed, dz, 0.0)
+        # on a slope the ground-return reference sits s·(ρ − ρ_g) below / above the road under the
+        # face (sensor-frame heights are compared); a swallowed f1 may be z_ref while z_low stays
+        # at the ground return, so both count
+        ground_ref = -s * run
+        ref = np.where(swallowed, np.maximum(dz, ground_ref), ground_ref)
+        if plane == "below":  # unanchored, the run below the plane band: no restart there
+            ref = np.full(rho.shape, -np.inf)
+        elif plane == "above":  # unanchored: the plane z = −H is the reference, −s·ρ above the road
+            ref = -s * rho
         cut_h = geo.restart_tol_m + 2.0 * sig_a * rho + ref
         cut = np.where(face_valid & (z > cut_h[:, None]), rows, -1).max(axis=1)
         start = np.minimum(start, cut)
@@ -209,9 +276,27 @@ def _window_sup(
     ``rows_needed`` non-ground face rows (and, where ``connect``, a row shared by all columns).
 
     All arguments are (W,) arrays; returns (W,) heights, m (inf where no guarantee).
+
+    Where the lowest pixel may be unanchored (``geo.plane_band``: a road falling away, the plane
+    z = −H the restart reference, a band z' ∈ −s·ρ ± tol'), the worst of both cases: anchored, or
+    unanchored with the run wholly below the band — valid where it is below the band's lower edge
+    at the window's near end (the edge rises with ρ) — else above it (every face return up to the
+    band's top eaten).
     """
     lo = np.maximum(lo - ROUNDING_M, 1e-6)
     hi = hi + ROUNDING_M
+    anchored = _window_sup_at(geo, lo, hi, rows_needed, connect, "")
+    if not geo.plane_band:
+        return anchored
+    below = _window_sup_at(geo, lo, hi, rows_needed, connect, "below")
+    band_low = -geo.slope * lo - geo.restart_tol_m - 2.0 * geo.angle_noise_rad * lo
+    above = _window_sup_at(geo, lo, hi, rows_needed, connect, "above")
+    return np.maximum(anchored, np.where(below < band_low, below, above))
+
+
+def _window_sup_at(geo: _Geometry, lo: np.ndarray, hi: np.ndarray, rows_needed: np.ndarray,
+                   connect: np.ndarray, plane: str) -> np.ndarray:
+    """:func:`_window_sup` on the widened window [lo, hi] for one plane-band case."""
     bp = geo.breakpoints
     i0 = np.searchsorted(bp, lo, side="right")
     i1 = np.searchsorted(bp, hi, side="left")
@@ -233,7 +318,9 @@ def _window_sup(
     probe_win = np.concatenate((sub_win, win))
     left = np.concatenate((a, pts))
     right = np.concatenate((b, pts))
-    covered, start, top_valid = _structure(geo, probe_rho)
+    # neighbouring cells' windows overlap and share most probes: evaluate each distinct ρ once
+    uniq, inv = np.unique(probe_rho, return_inverse=True)
+    covered, start, top_valid = (a[inv] for a in _structure(geo, uniq, plane))
     m = rows_needed[probe_win]
     def_row = start - (m - 1)
     ok = covered & (def_row >= top_valid)

@@ -38,6 +38,12 @@ GRAVITY_MPS2 = 9.80665
 #: (4–6 %); 0.5° covers a braking dive and mount tolerance of a roof-mounted sensor
 DEFAULT_GRADE_MAX = 0.06
 DEFAULT_PITCH_TOLERANCE_DEG = 0.5
+#: the sensor rides on the vehicle, so a constant grade is no slope relative to it: only the
+#: grade change between the road under the ego and the road ahead is. 2 % is the chord slope
+#: over 40 m of a vertical curve with K = 10 m per % (crest / sag K of roads designed for
+#: ≥ 60 km/h are ≥ 11 / 18, AASHTO Green Book Tables 3-34/3-36); docs/detectability.md "Road model".
+#: Steeper grade changes put the ground returns outside the wedge: the per-beam monitor's case
+DEFAULT_RELATIVE_GRADE_MAX = 0.02
 
 
 class RoadModelError(Error, ValueError):
@@ -60,12 +66,13 @@ class RoadModel:
     Attributes:
         grade_max: largest absolute road grade, Δz/Δρ (≥ 0; default 0.06).
         relative_grade_max: largest road slope relative to the sensor's horizontal plane caused by
-            the road, Δz/Δρ; ``None`` = ``grade_max``.
+            the road (a grade change ahead; default 0.02), Δz/Δρ; ``None`` = ``grade_max`` (a
+            gravity-levelled sensor frame).
         pitch_tolerance_rad: sensor mount / vehicle pitch tolerance, rad (default 0.5°).
     """
 
     grade_max: float = DEFAULT_GRADE_MAX
-    relative_grade_max: float | None = None
+    relative_grade_max: float | None = DEFAULT_RELATIVE_GRADE_MAX
     pitch_tolerance_rad: float = math.radians(DEFAULT_PITCH_TOLERANCE_DEG)
 
     def __post_init__(self) -> None:
@@ -140,6 +147,7 @@ def ground_range_interval(inclination_rad: np.ndarray | float, mount_height_m: f
 __all__ = [
     "DEFAULT_GRADE_MAX",
     "DEFAULT_PITCH_TOLERANCE_DEG",
+    "DEFAULT_RELATIVE_GRADE_MAX",
     "GRAVITY_MPS2",
     "RoadModel",
     "RoadModelError",

@@ -286,8 +286,11 @@ def speed_cap(
     τ and the cap's τ are the same number — or, with ``include_period=True``, the processing +
     actuation part only and the spec's period is added. ``latency_terms`` (name → s, summing to τ)
     are added to the terms as ``latency_terms``; the terms also hold ``brake_ramp_s`` and the parts
-    of D_b(v_max) (:func:`braking_terms`). ``kwargs`` (ground angle/method, width, min points, β)
-    go to ``v_max_safe`` and must match the detector's configuration.
+    of D_b(v_max) (:func:`braking_terms`). ``kwargs`` (the detector ``config``, width, gap, the
+    ``road`` model) go to ``v_max_safe`` and must match the detector's configuration. On a graded
+    ``road`` (the default RoadModel; ``RoadModel.flat()`` = the flat analysis) d_det is the road's
+    worst case and D_b uses a_brake − g·sin(atan(grade_max)) (issue 18): the terms'
+    ``a_brake_mps2`` is that deceleration, ``a_brake_nominal_mps2`` the given one.
     """
     from synsimplex.lidar.detectability import SafeSpeed, v_max_safe
 
@@ -306,6 +309,7 @@ def speed_cap(
     )
     terms = dict(base.terms)
     tau = float(terms["tau_s"])
+    a = float(terms["a_brake_mps2"])  # less the road's downhill loss
     v = max_speed_within(float(terms["available_m"]), a, tau, ramp) if ramp > 0.0 else base.v_max_mps
     terms.update(braking_terms(v, a, tau, ramp))
     terms["brake_ramp_s"] = ramp

@@ -8,7 +8,9 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from synsimplex.errors import Error
-from synsimplex.lidar.road_model import DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, RoadModel
+from synsimplex.lidar.road_model import (
+    DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, DEFAULT_RELATIVE_GRADE_MAX, RoadModel,
+)
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.safety.envelope import (
     PS_ADJUST_OFFSET_M,
@@ -115,8 +117,8 @@ class SafetyConfig:
             nuScenes car hides its lowest six HDL-32E beams, docs/safety.md "Sensor health").
         road_grade_max: the largest absolute road grade the guarantee covers, Δz/Δρ (default 0.06;
             lidar/road_model.py): it enters h_req and the braking deceleration.
-        road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane,
-            Δz/Δρ; None = ``road_grade_max``.
+        road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane
+            (a grade change ahead), Δz/Δρ (default 0.02); None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
     """
 
@@ -158,7 +160,7 @@ class SafetyConfig:
     ego_height_m: float = 2.0
     overhead_clearance_m: float | None = 0.5
     road_grade_max: float = DEFAULT_GRADE_MAX
-    road_relative_grade_max: float | None = None
+    road_relative_grade_max: float | None = DEFAULT_RELATIVE_GRADE_MAX
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
 
     def __post_init__(self) -> None:

@@ -80,9 +80,11 @@ from synsimplex.lidar.detectability.args import (  # noqa: F401 - re-exported: o
     _params, accepts_detector_config, analysis_config, resolve_config,
 )
 from synsimplex.lidar.detectability.curve import (  # noqa: F401
-    _face_window, _incidence_ok, _rows_at, box_required_height, column_count, coverage_start,
-    face_required_height, min_width, noise_road_model, required_height, rows_needed,
+    ROAD_SLOPE_SAMPLES, _face_window, _graded_sup, _incidence_ok, _rows_at, box_required_height, column_count,
+    coverage_start, face_required_height, min_width, noise_road_model, required_height, resolve_road, road_slopes,
+    rows_needed,
 )
+from synsimplex.lidar.road_model import RoadModel  # noqa: F401 - the analysis' road parameter
 from synsimplex.lidar.detectability.line import (  # noqa: F401
     SafeLine, _cell_bounds, _fit_line, _grid, _upper_hull, detection_distance, detection_range,
     line_range, safe_line, safe_lines,
@@ -94,6 +96,7 @@ __all__ = [
     "DetectabilityError",
     "METHODS",
     "PS_MARGIN",
+    "RoadModel",
     "SafeLine",
     "SafeSpeed",
     "analysis_config",
@@ -106,6 +109,7 @@ __all__ = [
     "line_range",
     "min_width",
     "required_height",
+    "road_slopes",
     "rows_needed",
     "safe_line",
     "safe_lines",

@@ -164,9 +164,12 @@ def _distances(name: str, x: object) -> np.ndarray:
     return arr
 
 
-def _params(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: float | None) -> dict:
+def _params(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: float | None,
+            road: Any = None) -> dict:
     """The analysis parameters as reported in :class:`SafeLine` / :class:`SafeSpeed` (the old
-    keyword names: ``min_points`` is the config's ``min_cluster_size``)."""
+    keyword names: ``min_points`` is the config's ``min_cluster_size``); ``road`` (a RoadModel)
+    adds its terms under ``"road"``."""
+    extra = {} if road is None else {"road": road.to_dict()}
     return {
         "sensor": spec.name,
         "mount_height_m": spec.mount_height_m,
@@ -176,4 +179,5 @@ def _params(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: floa
         "width_m": None if width_m is None else float(width_m),
         "min_points": int(config.min_cluster_size),
         "beta_deg": float(config.beta_deg),
+        **extra,
     }

@@ -27,8 +27,57 @@ from synsimplex.lidar.detectability.args import (
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.ground_methods import ground_method as registered_ground_method
 from synsimplex.lidar.pipeline import DetectorConfig
+from synsimplex.lidar.road_model import RoadModel, RoadModelError
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_integer
+
+
+#: relative road slopes sampled in [−tan γ, tan γ] (odd: 0 is one of them; docs/detectability.md
+#: "Road model": the worst case is taken over these constant slopes, the ray-cast sweeps also
+#: try slopes between them and grade changes)
+ROAD_SLOPE_SAMPLES = 17
+
+
+# --------------------------------------------------------------------------------------------
+# the road
+#: the road an analysis call without ``road=`` is about: the graded default (a test of the flat
+#: analysis may set it to ``RoadModel.flat()``)
+DEFAULT_ROAD = RoadModel()
+
+
+def resolve_road(road: object) -> RoadModel:
+    """The analysis' road model: ``None`` = :data:`DEFAULT_ROAD`, the graded default
+    :class:`RoadModel` (6 % grade, 2 % relative grade, 0.5° pitch); :meth:`RoadModel.flat` = the
+    flat plane (the pre-issue-18 numbers exactly)."""
+    if road is None:
+        return DEFAULT_ROAD
+    if not isinstance(road, RoadModel):
+        raise DetectabilityError(f"road must be a RoadModel, got {type(road).__name__}")
+    return road
+
+
+def road_slopes(road: object) -> tuple[float, ...]:
+    """The constant relative slopes s (Δz/Δρ, sensor frame) the worst case is taken over:
+    (0,) for a flat model, else :data:`ROAD_SLOPE_SAMPLES` evenly spaced in [−tan γ, tan γ]
+    (γ = :attr:`RoadModel.slope_bound_rad`)."""
+    g = resolve_road(road).slope_bound_rad
+    if g == 0.0:
+        return (0.0,)
+    if g >= math.radians(40.0):
+        raise RoadModelError(f"RoadModel slope bound {math.degrees(g):.1f} deg is beyond any ground rule")
+    top = math.tan(g)
+    return tuple(float(v) for v in np.linspace(-top, top, ROAD_SLOPE_SAMPLES))
+
+
+def _graded_sup(road: object, window_m: np.ndarray, x_m: np.ndarray, one_slope) -> np.ndarray:
+    """max over :func:`road_slopes` of ``one_slope(s)`` (heights, m), plus |s|·(window − x): a
+    box standing on the road under its near face sits that much lower or higher at its far
+    columns."""
+    out = None
+    for s in road_slopes(road):
+        h = one_slope(s) + abs(s) * np.maximum(window_m - x_m, 0.0)
+        out = h if out is None else np.maximum(out, h)
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -106,6 +155,7 @@ def required_height(
     config: DetectorConfig | None = None,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
+    road: RoadModel | None = None,
 ) -> np.ndarray:
     """Required obstacle height h_req(x): top above the ground (m) that guarantees detection.
 
@@ -126,6 +176,9 @@ def required_height(
             minimum cluster size, and the depth-clustering β (only the incidence check uses it).
         gap_m: ground clearance of the obstacle's bottom, m.
         width_m: face width, m, or None (one column).
+        road: the road model (:class:`~synsimplex.lidar.road_model.RoadModel`; None = the graded
+            default): the worst case over constant relative slopes within ±γ (:func:`road_slopes`);
+            ``RoadModel.flat()`` is the flat plane z = −H.
     """
     _check_common(spec, gap_m, width_m)
     x = _distances("x_m", x_m)
@@ -133,11 +186,16 @@ def required_height(
     xf = x.ravel()
     if xf.size == 0:
         return x.copy()
-    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
     w = None if width_m is None else float(width_m)
     m = _rows_at(spec, xf, w, config.min_cluster_size)
     connect = np.full(xf.shape, w is not None)
-    h = _window_sup(geo, xf, _face_window(xf, w), m, connect)
+    window = _face_window(xf, w)
+
+    def one_slope(s: float) -> np.ndarray:
+        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
+        return _window_sup(geo, xf, window, m, connect)
+
+    h = _graded_sup(road, window, xf, one_slope)
     h = np.where(_incidence_ok(xf, w, config.beta_deg), h, np.inf)
     return h.reshape(shape)
 
@@ -151,13 +209,14 @@ def face_required_height(
     *,
     config: DetectorConfig | None = None,
     gap_m: float = 0.0,
+    road: RoadModel | None = None,
 ) -> float:
     """Top height (m above ground) that guarantees detection of a general vertical face.
 
     The face is met by at least ``n_cols`` columns, all at horizontal ranges in
     [``rho_near_m``, ``rho_far_m``] (m); the caller checks the incidence (β criterion). Used for
     boxes at a lateral offset or yawed (:func:`box_required_height`). ``config``: the detector
-    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`).
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`); ``road`` as :func:`required_height`.
     """
     _check_common(spec, gap_m, None)
     lo = _number("rho_near_m", rho_near_m)
@@ -166,9 +225,14 @@ def face_required_height(
         raise DetectabilityError(f"need 0 < rho_near_m <= rho_far_m, got {rho_near_m!r}, {rho_far_m!r}")
     if int(n_cols) <= 0:
         return math.inf
-    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
     m = rows_needed(np.array([int(n_cols)]), config.min_cluster_size)
-    return float(_window_sup(geo, np.array([lo]), np.array([hi]), m, np.array([int(n_cols) > 1]))[0])
+    lo_a, hi_a = np.array([lo]), np.array([hi])
+
+    def one_slope(s: float) -> np.ndarray:
+        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
+        return _window_sup(geo, lo_a, hi_a, m, np.array([int(n_cols) > 1]))
+
+    return float(_graded_sup(road, hi_a, lo_a, one_slope)[0])
 
 
 @accepts_detector_config
@@ -177,6 +241,7 @@ def box_required_height(
     box: Any,
     *,
     config: DetectorConfig | None = None,
+    road: RoadModel | None = None,
 ) -> float:
     """Guaranteed-detection top height (m above ground) for a :class:`~synsimplex.lidar.raycast.Box`
     of this footprint and bottom (sensor frame; any position and yaw).
@@ -186,7 +251,8 @@ def box_required_height(
     only while its largest incidence angle stays below 90° − ``config.beta_deg`` (β criterion).
     The box is guaranteed when its top (``box.z_max + H``) is at least the returned value (the
     minimum over the visible faces) for the detector ``config``
-    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`). inf when no face qualifies.
+    (:class:`~synsimplex.lidar.pipeline.DetectorConfig`) on the ``road`` (:func:`required_height`).
+    inf when no face qualifies.
     """
     _check_common(spec, 0.0, None)
     corners = box.corners_xy()
@@ -216,25 +282,33 @@ def box_required_height(
         incid = max(math.acos(min(1.0, abs(float(normal @ v)) / float(np.hypot(*v)))) for v in (p, q))
         if n == 0 or 0.5 * math.pi - incid <= math.radians(config.beta_deg):
             continue
-        best = min(best, face_required_height(spec, rho_near, rho_far, n, config=config, gap_m=gap))
+        best = min(best, face_required_height(spec, rho_near, rho_far, n, config=config, gap_m=gap, road=road))
     return best
 
 
-def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware") -> str:
-    """The noise and road-geometry model a guarantee of ``ground_method`` holds under, one line
-    (printed next to every guarantee; docs/detectability.md, "Noise and road model")."""
+def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware", road: RoadModel | None = None) -> str:
+    """The noise and road-geometry model a guarantee of ``ground_method`` on ``road`` (None = the
+    graded default) holds under, one line (printed next to every guarantee; docs/detectability.md,
+    "Noise and road model", "Road model")."""
     if ground_method not in METHODS:
         raise DetectabilityError(f"ground_method must be one of {METHODS}, got {ground_method!r}")
-    road = "flat ground z = -H (grade changes up to 5 % only with h_req + 0.4 m, ray-cast checked; no curbs)"
+    r = resolve_road(road)
+    if r.slope_bound_rad == 0.0:
+        road_text = "flat ground z = -H (no grade, no pitch; no curbs)"
+    else:
+        road_text = (f"road within +/-{math.degrees(r.slope_bound_rad):.2f} deg of the sensor's horizontal plane "
+                     f"(relative grade <= {r.relative_grade:g} + pitch <= {math.degrees(r.pitch_tolerance_rad):g} deg; "
+                     f"worst case over {ROAD_SLOPE_SAMPLES} constant slopes, grade changes ray-cast checked; no curbs)")
+    road_text += f", braking on grades <= {r.grade_max:g} (a_brake less {r.downhill_decel_loss_mps2():.3f} m/s^2)"
     noise = registered_ground_method(ground_method).noise_model
     if noise is None:  # the sensor's stated bounds
         noise = (f"range error |e| <= {range_noise_bound_m(spec):g} m and inclination error <= "
                  f"{math.degrees(ANGLE_NOISE_BOUND_RAD):g} deg per return (no azimuth error)")
-    return f"model: {road}; {noise}; static obstacles with vertical faces"
+    return f"model: {road_text}; {noise}; static obstacles with vertical faces"
 
 
 @accepts_detector_config
-def coverage_start(spec: LidarSpec, config: DetectorConfig | None = None) -> float:
+def coverage_start(spec: LidarSpec, config: DetectorConfig | None = None, road: RoadModel | None = None) -> float:
     """Near limit x_min of the guarantee (m) for the detector ``config``
     (:class:`~synsimplex.lidar.pipeline.DetectorConfig`; only its ground method matters): the
     first ground return (of the lowest beam whose ground return is within the range limits).
@@ -242,10 +316,14 @@ def coverage_start(spec: LidarSpec, config: DetectorConfig | None = None) -> flo
     the analysis. For ``smoothed`` it is the second ground return (the lowest pixel of a column
     takes the α of the segment above it, so a single ground return below a face can seed the BFS
     flood). Includes 2 mm for float32 rounding (:data:`ROUNDING_M`). (A ground-method name in
-    place of ``config`` is the old, deprecated call.)"""
-    geo = _geometry(spec, 10.0, 0.0, "verified")
+    place of ``config`` is the old, deprecated call.) On a graded ``road`` the farthest of that
+    return over the road's slopes (:func:`road_slopes`; a road falling away pushes it out)."""
     need = registered_ground_method(config.ground_method).coverage_ground_return
-    rho = np.sort(geo.rho_ground[geo.ground_valid])
-    if rho.shape[0] < need:
-        return math.inf
-    return float(rho[need - 1]) + 2.0 * ROUNDING_M
+    start = 0.0
+    for s in road_slopes(road):
+        geo = _geometry(spec, 10.0, 0.0, "verified", s)
+        rho = np.sort(geo.rho_ground[geo.ground_valid])
+        if rho.shape[0] < need:
+            return math.inf
+        start = max(start, float(rho[need - 1]))
+    return start + 2.0 * ROUNDING_M

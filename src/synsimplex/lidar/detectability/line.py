@@ -6,6 +6,7 @@ docs/design.md "Detectability"; ``docs/detectability.md`` ("Exactness", "The saf
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -24,12 +25,15 @@ from synsimplex.lidar.detectability.args import (
 )
 from synsimplex.lidar.detectability.curve import (
     _face_window,
+    _graded_sup,
     _incidence_ok,
     _rows_at,
     coverage_start,
     required_height,
+    resolve_road,
 )
 from synsimplex.lidar.pipeline import DetectorConfig
+from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_integer
 
@@ -47,16 +51,23 @@ def _cell_bounds(
     config: DetectorConfig,
     gap_m: float,
     width_m: float | None,
+    road: RoadModel | None = None,
 ) -> np.ndarray:
     """U_i ≥ sup of h_req over [x_i, x_{i+1}] for consecutive grid nodes (exact up to the window
     union): the face ranges of every x in the cell lie in [x_i, far(x_{i+1})] and the rows needed
     grow with x (fewer columns), so the one-column supremum over that window with the rows of
-    x_{i+1} bounds the whole cell."""
-    geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method)
+    x_{i+1} bounds the whole cell. On a graded ``road``: the worst of its slopes
+    (:func:`~synsimplex.lidar.detectability.curve.road_slopes`)."""
     lo, hi = nodes[:-1], nodes[1:]
     m = _rows_at(spec, hi, width_m, config.min_cluster_size)
     connect = np.full(lo.shape, width_m is not None)
-    u = _window_sup(geo, lo, _face_window(hi, width_m), m, connect)
+    window = _face_window(hi, width_m)
+
+    def one_slope(s: float) -> np.ndarray:
+        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
+        return _window_sup(geo, lo, window, m, connect)
+
+    u = _graded_sup(road, window, lo, one_slope)
     # incidence is largest at the near end of the cell
     return np.where(_incidence_ok(lo, width_m, config.beta_deg), u, np.inf)
 
@@ -146,6 +157,7 @@ def safe_line(
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     step_m: float = GRID_STEP_M,
+    road: RoadModel | None = None,
 ) -> SafeLine:
     """The line y = kx + b on or above h_req(x) over [x_min_m, x_max_m] with the least mean gap,
     for the detector ``config`` (:class:`~synsimplex.lidar.pipeline.DetectorConfig`) and an
@@ -154,10 +166,12 @@ def safe_line(
     Guaranteed between grid points too: every cell's exact bound (``_cell_bounds``) is below the
     line at both cell ends, hence on the whole cell. Defaults: x_min = :func:`coverage_start`,
     x_max = :func:`line_range`'s far end. Raises :class:`DetectabilityError` when h_req is
-    infinite somewhere in the range (no line can bound it).
+    infinite somewhere in the range (no line can bound it). ``road``: the road model
+    (:func:`~synsimplex.lidar.detectability.curve.required_height`; None = the graded default).
     """
     _check_common(spec, gap_m, width_m)
-    kw = dict(config=config, gap_m=gap_m, width_m=width_m)
+    road = resolve_road(road)
+    kw = dict(config=config, gap_m=gap_m, width_m=width_m, road=road)
     if x_min_m is None or x_max_m is None:
         lo_d, hi_d = line_range(spec, **kw)
         x_min_m = lo_d if x_min_m is None else x_min_m
@@ -166,7 +180,7 @@ def safe_line(
     step = _number("step_m", step_m)
     if step <= 0:
         raise DetectabilityError(f"step_m must be > 0 m, got {step_m!r}")
-    start = coverage_start(spec, config=config)
+    start = coverage_start(spec, config=config, road=road)
     if x0 < start - 1e-9:
         raise DetectabilityError(
             f"x_min_m={x0!r} is nearer than the first ground return ({start:.3f} m): not covered"
@@ -174,7 +188,7 @@ def safe_line(
     if not x1 > x0:
         raise DetectabilityError(f"x_max_m ({x1!r}) must be > x_min_m ({x0!r})")
     nodes = _grid(x0, x1, step)
-    bounds = _cell_bounds(spec, nodes, config, gap_m, width_m)
+    bounds = _cell_bounds(spec, nodes, config, gap_m, width_m, road)
     if not np.all(np.isfinite(bounds)):
         bad = float(nodes[:-1][~np.isfinite(bounds)][0])
         raise DetectabilityError(
@@ -191,7 +205,7 @@ def safe_line(
         x_max_m=float(x1),
         max_gap_m=float(np.max(gaps)),
         mean_gap_m=float(np.mean(gaps)),
-        params=_params(spec, config, gap_m, width_m),
+        params=_params(spec, config, gap_m, width_m, road),
     )
 
 
@@ -241,6 +255,7 @@ def line_range(
     config: DetectorConfig | None = None,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
+    road: RoadModel | None = None,
 ) -> tuple[float, float]:
     """Default range (m) where a single safe line is meaningful: from :func:`coverage_start` to
     the distance where h_req first exceeds ``h_cap_m`` (default 1 m: beyond it only tall
@@ -249,7 +264,7 @@ def line_range(
     limit the low beams' face returns leave the range one by one and h_req shoots up; a line
     pinned by them would be needlessly steep everywhere else). Detector ``config`` and obstacle
     (``gap_m``, ``width_m``) as :func:`safe_line`."""
-    x0, d = detection_range(spec, h_cap_m, config=config, gap_m=gap_m, width_m=width_m)
+    x0, d = detection_range(spec, h_cap_m, config=config, gap_m=gap_m, width_m=width_m, road=road)
     d = min(d, float(spec.max_range_m) - LINE_RANGE_MARGIN_M)
     if not d > x0:
         raise DetectabilityError(
@@ -267,6 +282,7 @@ def detection_range(
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
     step_m: float = GRID_STEP_M,
+    road: RoadModel | None = None,
 ) -> tuple[float, float]:
     """(x_min, d_det), m: every obstacle of top height ≥ ``h_min_m`` (and the stated width)
     whose face is at a distance in [x_min, d_det] is guaranteed detected by the detector
@@ -274,32 +290,56 @@ def detection_range(
 
     x_min is :func:`coverage_start`; d_det is the first grid node whose cell bound exceeds
     ``h_min_m`` (a lower bound on the exact value, within ``step_m``), so it is also limited by
-    the sensor range. (x_min, x_min) when not even the first cell qualifies.
+    the sensor range. (x_min, x_min) when not even the first cell qualifies. ``road``: the road
+    model (None = the graded default; ``RoadModel.flat()`` = the flat plane).
     """
     _check_common(spec, gap_m, width_m)
     h = _number("h_min_m", h_min_m)
     if h < 0:
         raise DetectabilityError(f"h_min_m must be >= 0 m, got {h_min_m!r}")
-    x0 = coverage_start(spec, config=config)
+    road = resolve_road(road)
+    return _detection_range_cached(spec, h, config, float(gap_m), None if width_m is None else float(width_m),
+                                   float(_number("step_m", step_m)), road)
+
+
+#: cells evaluated per block while scanning for d_det (the scan stops at the first cell above h)
+_SCAN_BLOCK = 400
+
+
+@functools.lru_cache(maxsize=512)
+def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, gap_m: float,
+                            width_m: float | None, step: float, road: RoadModel) -> tuple[float, float]:
+    """:func:`detection_range` on checked arguments, memoised (a pure function of frozen inputs;
+    the safety layer and the campaigns ask for the same few d_det many times). The cells are
+    scanned near to far in blocks and the scan stops at the first cell whose bound exceeds h."""
+    x0 = coverage_start(spec, config=config, road=road)
     if not math.isfinite(x0):
         return (x0, x0)
-    nodes = _grid(x0, float(spec.max_range_m), _number("step_m", step_m))
-    u = _cell_bounds(spec, nodes, config, gap_m, width_m)
-    if config.ground_method == "noise_aware":
-        # its guarantee may begin beyond the first ground return (a face pair closer than the
-        # noise slack): x_min is the first node from which the cells are bounded
-        ok = np.flatnonzero(np.isfinite(u))
-        if ok.size == 0:
-            return (x0, x0)
-        x0, nodes, u = float(nodes[ok[0]]), nodes[ok[0]:], u[ok[0]:]
-    bad = np.flatnonzero(~(u <= h))
-    d = float(nodes[-1]) if bad.size == 0 else float(nodes[bad[0]])
-    return (x0, d)
+    nodes = _grid(x0, float(spec.max_range_m), step)
+    first_ok = 0 if config.ground_method != "noise_aware" else None
+    for a in range(0, nodes.shape[0] - 1, _SCAN_BLOCK):
+        block = nodes[a:a + _SCAN_BLOCK + 1]
+        u = _cell_bounds(spec, block, config, gap_m, width_m, road)
+        if first_ok is None:
+            # noise_aware: its guarantee may begin beyond the first ground return (a face pair
+            # closer than the noise slack): x_min is the first node from which the cells are bounded
+            ok = np.flatnonzero(np.isfinite(u))
+            if ok.size == 0:
+                continue
+            first_ok = a + int(ok[0])
+            u = u[ok[0]:]
+            a = first_ok
+        bad = np.flatnonzero(~(u <= h))
+        if bad.size:
+            return (float(nodes[first_ok]), float(nodes[a + int(bad[0])]))
+    if first_ok is None:
+        return (x0, x0)
+    return (float(nodes[first_ok]), float(nodes[-1]))
 
 
 @accepts_detector_config
 def detection_distance(spec: LidarSpec, h_min_m: float, **kw: Any) -> float:
     """d_det(h_min), m: the distance within which every obstacle of height ≥ ``h_min_m`` (and the
     stated width) is guaranteed detected: :func:`detection_range`'s far end, with its keywords
-    (``config``, ``gap_m``, ``width_m``, ``step_m``); the near limit is :func:`coverage_start`."""
+    (``config``, ``gap_m``, ``width_m``, ``step_m``, ``road``); the near limit is :func:`coverage_start`."""
     return detection_range(spec, h_min_m, **kw)[1]

@@ -15,8 +15,10 @@ from synsimplex.lidar.detectability.args import (
     _params,
     accepts_detector_config,
 )
+from synsimplex.lidar.detectability.curve import resolve_road
 from synsimplex.lidar.detectability.line import detection_range
 from synsimplex.lidar.pipeline import DetectorConfig
+from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -29,8 +31,10 @@ class SafeSpeed:
     Attributes:
         v_max_mps: largest v with v·τ + v²/(2a) ≤ adjust(d_det) − front overhang, m/s.
         terms: d_det_m, x_min_m, adjust_d_det_m, front_overhang_m, available_m, tau_s and its
-            parts (lidar_period_s, latency_s), a_brake_mps2, h_min_m, width_m, min_points,
-            ground_angle_deg, ground_method, gap_m, margin (scale, offset_m), braking_distance_m.
+            parts (lidar_period_s, latency_s), a_brake_mps2 (the deceleration used: the given one
+            less the road's downhill loss), a_brake_nominal_mps2, downhill_decel_loss_mps2, road,
+            h_min_m, width_m, min_points, ground_angle_deg, ground_method, gap_m, margin (scale,
+            offset_m), braking_distance_m.
     """
 
     v_max_mps: float
@@ -76,6 +80,7 @@ def v_max_safe(
     include_period: bool = True,
     gap_m: float = 0.0,
     width_m: float | None = 1.8,
+    road: RoadModel | None = None,
 ) -> SafeSpeed:
     """Largest speed at which the ego stops before any guaranteed-detected obstacle (m/s).
 
@@ -86,11 +91,22 @@ def v_max_safe(
     ``gap_m``, face width ``width_m``) and the detector ``config``
     (:class:`~synsimplex.lidar.pipeline.DetectorConfig`). The guarantee assumes a
     static obstacle that enters the covered band [x_min, d_det] from afar (it cannot appear
-    nearer than x_min). Raises :class:`DetectabilityError` naming the field for bad input and
-    when the result is not positive.
+    nearer than x_min). On a graded ``road`` (:class:`~synsimplex.lidar.road_model.RoadModel`,
+    None = the graded default) d_det is the road's worst case and the braking term uses
+    a = ``a_brake_mps2`` − g·sin(atan(grade_max)) (gravity on the steepest downhill, issue 18);
+    ``RoadModel.flat()`` is the flat analysis. Raises :class:`DetectabilityError` naming the field
+    for bad input and when the result is not positive.
     """
-    h, a, lat, (scale, offset), over = _speed_inputs(h_min_m, a_brake_mps2, latency_s, margin, front_overhang_m)
-    x0, d_det = detection_range(spec, h, config=config, gap_m=gap_m, width_m=width_m)
+    h, a_nominal, lat, (scale, offset), over = _speed_inputs(h_min_m, a_brake_mps2, latency_s, margin,
+                                                             front_overhang_m)
+    road = resolve_road(road)
+    loss = road.downhill_decel_loss_mps2()
+    a = a_nominal - loss
+    if not a > 0:
+        raise DetectabilityError(
+            f"a_brake_mps2={a_nominal!r} m/s² does not exceed the downhill loss {loss:.3f} m/s² of "
+            f"grade_max={road.grade_max!r}: no braking guarantee")
+    x0, d_det = detection_range(spec, h, config=config, gap_m=gap_m, width_m=width_m, road=road)
     period = spec.period_s if include_period else 0.0
     tau = period + lat
     adjusted = scale * d_det - offset
@@ -105,8 +121,10 @@ def v_max_safe(
         "lidar_period_s": period,
         "latency_s": lat,
         "a_brake_mps2": a,
+        "a_brake_nominal_mps2": a_nominal,
+        "downhill_decel_loss_mps2": loss,
         "margin": {"scale": scale, "offset_m": offset},
-        **_params(spec, config, gap_m, width_m),
+        **_params(spec, config, gap_m, width_m, road),
         "h_min_m": h,
     }
     if not available > 0 or not d_det > x0:

@@ -25,6 +25,7 @@ def sweep_detection(
     range_noise_bound_m: float = 0.0,
     angle_noise_bound_rad: float = 0.0,
     seed: int = 0,
+    road: object = None,
 ) -> np.ndarray:
     """Ray-cast test obstacles and run the full detector; which ones are detected? (bool (N,))
 
@@ -36,6 +37,8 @@ def sweep_detection(
     ``config`` is a :class:`~synsimplex.lidar.pipeline.DetectorConfig` (default thresholds).
     ``range_noise_bound_m`` / ``angle_noise_bound_rad`` > 0 add a range / inclination error of
     ±bound (random signs, ``seed``) to every return (:func:`synsimplex.lidar.raycast.with_bounded_range_noise`).
+    ``road``: a :class:`~synsimplex.lidar.road.RoadProfile` / ``GradeChange`` to cast the ground on
+    (None: the flat plane); each box then stands on the road under its near face.
     """
     from synsimplex.lidar.pipeline import DetectorConfig, LidarDetector
     from synsimplex.lidar.raycast import pack_around, simulate, with_bounded_range_noise
@@ -45,7 +48,13 @@ def sweep_detection(
     found = np.zeros(rows.shape[0], dtype=bool)
     rng = np.random.default_rng(seed)
     for scene in pack_around(spec.mount_height_m, rows):
-        cloud = simulate(spec, [b for _, b in scene])
+        if road is not None:
+            from synsimplex.lidar.road import on_road, simulate_on_road
+
+            scene = [(i, on_road(b, road, spec.mount_height_m, rows[i, 0])) for i, b in scene]
+            cloud = simulate_on_road(spec, [b for _, b in scene], road)
+        else:
+            cloud = simulate(spec, [b for _, b in scene])
         if range_noise_bound_m > 0.0 or angle_noise_bound_rad > 0.0:
             cloud = with_bounded_range_noise(cloud, range_noise_bound_m, rng, angle_bound_rad=angle_noise_bound_rad)
         result = detector.detect(cloud)
