@@ -49,7 +49,8 @@ def test_no_road_surface_alarm_within_braking_distance_at_15_mps(results, sweep)
 def test_recall_does_not_drop(results, sweep):
     new, old = results[(sweep.name, DEFAULT)], results[(sweep.name, "verified")]
     assert new.n_recall_boxes == old.n_recall_boxes
-    assert new.recall >= old.recall
+    assert (new.recall is None) == (old.recall is None) == (new.n_recall_boxes == 0)
+    assert new.recall is None or new.recall >= old.recall
 
 
 def test_recall_at_least_0_95_on_every_shared_sweep(results):
@@ -57,7 +58,24 @@ def test_recall_at_least_0_95_on_every_shared_sweep(results):
     shared sweep under the default ground method (9 boxes on nuScenes, 3 on KITTI)."""
     for s in SWEEPS:
         r = results[(s.name, DEFAULT)]
-        assert r.recall >= 0.95, f"{s.name}: recall {r.recall:.3f} of {r.n_recall_boxes} boxes"
+        assert r.recall is None or r.recall >= 0.95, f"{s.name}: recall {r.recall:.3f} of {r.n_recall_boxes} boxes"
+
+
+def test_recall_over_no_box_prints_n_a_and_classes_add_up(results):
+    """Issue 18: a recall over zero boxes is n/a (it printed 1.000 (0)); per class the covered and
+    counted boxes add up to the overall recall, and the sparse table counts at least as many."""
+    assert RD._fmt_recall(None, 0) == "n/a (0)" and RD._fmt_recall(0.9, 10) == "0.900 (10)"
+    for (name, _), r in results.items():
+        n = sum(c for _, c in r.recall_by_class.values())
+        h = sum(c for c, _ in r.recall_by_class.values())
+        assert n == r.n_recall_boxes and (r.recall is None if n == 0 else r.recall == pytest.approx(h / n))
+        for c, (_, m) in r.recall_by_class.items():
+            assert r.sparse_by_class[c][1] >= m
+    text = RD.markdown(list(results.values())) + RD.class_markdown(list(results.values()))
+    assert "1.000 (0)" not in text and "n/a (0)" in text  # kitti-000001 has no qualifying box
+    assert RD.recall_class("Pedestrian") == "pedestrian" and RD.recall_class("cyclist") == "bicycle"
+    nus = results[("nuscenes", DEFAULT)]
+    assert nus.sparse_by_class["pedestrian"][1] >= 5  # the nuScenes sweep's pedestrians are counted
 
 
 def _car_at_35_7_m():

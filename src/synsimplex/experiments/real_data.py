@@ -8,7 +8,8 @@ PS's bearing coverage, ``synsimplex.safety.coverage``, is reported beside it), t
 brake for them open-loop (``synsimplex.safety.envelope.is_critical`` with the PS defaults: PS
 brakes for an unseen obstacle anywhere ahead, SS(M2S) only in the ego lane — zone 1). Recall:
 annotated boxes with ≥ 15 annotated returns within 40 m covered by an obstacle
-(``covering_obstacle``).
+(``covering_obstacle``), overall and per class (vehicle, pedestrian, bicycle, other:
+:data:`RECALL_CLASSES`); a recall over no box is ``n/a`` (issue 18).
 
 Kinds (height above the local ground = median z of the method's ground returns within 3 m of
 the obstacle's closest point, else the nominal plane): **overhead** lowest return ≥ 2.0 m above
@@ -103,8 +104,10 @@ class SweepResult:
     method: str
     n_obstacles: int
     alarms: list[FalseAlarm] = field(default_factory=list)
-    recall: float = 1.0
+    recall: float | None = None  # None: no annotated box qualifies (printed n/a, not 1.000)
     n_recall_boxes: int = 0
+    recall_by_class: dict = field(default_factory=dict)  # class → (covered, boxes)
+    sparse_by_class: dict = field(default_factory=dict)  # the same with ≥ SPARSE_MIN_POINTS returns
     ego_body: int = 0  # unexplained obstacles nearer than the front overhang (self-returns)
 
     def lowest_brake(self, lane_only: bool) -> float:
@@ -153,11 +156,39 @@ def _explained(o, boxes: list[AnnotatedBox]) -> bool:
     return any(np.count_nonzero(b.contains(o.points, EXPLAIN_MARGIN_M)) * 2 >= o.n_points for b in boxes)
 
 
-def _recall(boxes: list[AnnotatedBox], det: Detection) -> tuple[float, int]:
-    want = [b for b in boxes if b.label != "ignored" and b.valid and b.num_lidar_pts >= RECALL_MIN_POINTS
+#: the annotation label → the recall class it is counted in (nuScenes / KITTI names)
+RECALL_CLASSES = {"car": "vehicle", "truck": "vehicle", "bus": "vehicle", "construction_vehicle": "vehicle",
+                  "trailer": "vehicle", "van": "vehicle", "pedestrian": "pedestrian", "person_sitting": "pedestrian",
+                  "bicycle": "bicycle", "cyclist": "bicycle", "motorcycle": "bicycle"}
+CLASS_ORDER = ("vehicle", "pedestrian", "bicycle", "other")
+
+
+def recall_class(label: str) -> str:
+    """The recall class of an annotation label (:data:`RECALL_CLASSES`; anything else: "other")."""
+    return RECALL_CLASSES.get(label.lower(), "other")
+
+
+#: the per-class table also counts the sparse objects: every annotated box within 40 m with at
+#: least this many returns (pedestrians and bicycles rarely reach 15 on the shared sweeps)
+SPARSE_MIN_POINTS = 1
+
+
+def _recall_boxes(boxes: list[AnnotatedBox], min_points: int = RECALL_MIN_POINTS) -> list[AnnotatedBox]:
+    return [b for b in boxes if b.label != "ignored" and b.valid and b.num_lidar_pts >= min_points
             and b.distance_m <= RECALL_MAX_DIST_M]
-    hit = sum(covering_obstacle(b, det.obstacles) is not None for b in want)
-    return (hit / len(want) if want else 1.0), len(want)
+
+
+def _recall(boxes: list[AnnotatedBox], det: Detection,
+            min_points: int = RECALL_MIN_POINTS) -> tuple[float | None, int, dict[str, tuple[int, int]]]:
+    """(recall or None when no box qualifies, boxes counted, class → (covered, boxes))."""
+    want = _recall_boxes(boxes, min_points)
+    per: dict[str, list[int]] = {}
+    for b in want:
+        c = per.setdefault(recall_class(b.label), [0, 0])
+        c[0] += covering_obstacle(b, det.obstacles) is not None
+        c[1] += 1
+    hit = sum(h for h, _ in per.values())
+    return (hit / len(want) if want else None), len(want), {k: (h, n) for k, (h, n) in per.items()}
 
 
 def analyse(sweep: Sweep, method: str, cfg: SafetyConfig | None = None) -> SweepResult:
@@ -188,7 +219,8 @@ def analyse(sweep: Sweep, method: str, cfg: SafetyConfig | None = None) -> Sweep
             det.range_image, det.labels, o.label, EGO_HEIGHT_M, CLEARANCE_M).overhead
         out.alarms.append(FalseAlarm(o.distance_m, kind, fl.intersects(lane), lowest_brake_speed(o.distance_m, cfg, tau),
                                      o.n_points, o.z_max_m - g, proven, is_seen(o.footprint, ml, cfg.coverage_limit)))
-    out.recall, out.n_recall_boxes = _recall(boxes, det)
+    out.recall, out.n_recall_boxes, out.recall_by_class = _recall(boxes, det)
+    out.sparse_by_class = _recall(boxes, det, SPARSE_MIN_POINTS)[2]
     return out
 
 
@@ -214,7 +246,30 @@ def markdown(results: list[SweepResult]) -> str:
         lane = sum(a.in_lane for a in r.alarms)
         lines.append(f"| {r.sweep} | {r.method} | {r.n_obstacles} | {len(r.alarms)} ({lane}) | " + " | ".join(kinds)
                      + f" | {sum(a.proven_overhead for a in r.alarms)} | {r.ego_body} | {_fmt_speed(r.lowest_brake(False))} | {_fmt_speed(r.lowest_brake(True))} | "
-                     f"{r.recall:.3f} ({r.n_recall_boxes}) |")
+                     f"{_fmt_recall(r.recall, r.n_recall_boxes)} |")
+    return "\n".join(lines)
+
+
+def _fmt_recall(recall: float | None, n: int) -> str:
+    """``0.900 (10)``; ``n/a (0)`` for a recall over no box (not ``1.000 (0)``)."""
+    return f"n/a ({n})" if recall is None or n == 0 else f"{recall:.3f} ({n})"
+
+
+def class_markdown(results: list[SweepResult]) -> str:
+    """Recall per class, per sweep and method: of the boxes with ≥ 15 returns within 40 m, and (after
+    the slash) of every box with ≥ :data:`SPARSE_MIN_POINTS` return within 40 m."""
+    lines = ["| sweep | ground | " + " | ".join(f"{c} (≥ {RECALL_MIN_POINTS} / ≥ {SPARSE_MIN_POINTS} returns)"
+                                                 for c in CLASS_ORDER) + " |",
+             "|---|---|" + "---|" * len(CLASS_ORDER)]
+    for r in results:
+        cells = []
+        for c in CLASS_ORDER:
+            parts = []
+            for table in (r.recall_by_class, r.sparse_by_class):
+                h, n = table.get(c, (0, 0))
+                parts.append(_fmt_recall(h / n if n else None, n))
+            cells.append(" / ".join(parts))
+        lines.append(f"| {r.sweep} | {r.method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -222,6 +277,10 @@ def to_json(results: list[SweepResult]) -> list[dict]:
     """Plain records (alarms with distance, kind, lane flag, braking speed)."""
     return [{"sweep": r.sweep, "method": r.method, "obstacles": r.n_obstacles, "recall": r.recall,
              "recall_boxes": r.n_recall_boxes, "ego_body": r.ego_body,
+             "recall_by_class": {c: {"covered": h, "boxes": n, "recall": h / n if n else None}
+                                 for c, (h, n) in r.recall_by_class.items()},
+             "sparse_recall_by_class": {c: {"covered": h, "boxes": n, "recall": h / n if n else None}
+                                        for c, (h, n) in r.sparse_by_class.items()},
              "alarms": [vars(a) for a in r.alarms]} for r in results]
 
 
@@ -237,7 +296,12 @@ def main(argv: list[str] | None = None) -> int:
     if not results:
         print(f"error: --data {str(args.data)!r} holds no shared sweep (nuscenes-demo, kitti-sample)", file=sys.stderr)
         return 2
-    print(json.dumps(to_json(results), indent=1, default=float) if args.json else markdown(results))
+    if args.json:
+        print(json.dumps(to_json(results), indent=1, default=float))
+    else:
+        print(markdown(results))
+        print()
+        print(class_markdown(results))
     return 0
 
 
