@@ -32,7 +32,7 @@ GRADE_CHANGE_GAPS = {("vlp-32c", "crest at 10 m"), ("waymo-top", "sag at 20 m"),
 
 
 def _profiles_constant() -> dict[str, RoadProfile]:
-    # ±S: the sampled extremes; 0.37·S lies between two sampled slopes (9 samples: steps of S/4)
+    # ±S: the sampled extremes; 0.37·S lies between two sampled slopes (17 samples: steps of S/8)
     return {"+S": RoadProfile.constant(S), "-S": RoadProfile.constant(-S), "0.37S": RoadProfile.constant(0.37 * S)}
 
 

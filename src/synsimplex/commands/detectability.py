@@ -49,8 +49,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_detector_options(
         p, min_size_flag="--min-points", min_size_help="minimum cluster size, pixels (10)", runtime=False,
     )
-    p.add_argument("--width", type=_width, default=1.8, metavar="M",
-                   help="obstacle face width, m (1.8), or 'none' for VOD's one-column model")
+    from synsimplex.safety.config import DEFAULT_OBSTACLE_WIDTH_M
+
+    p.add_argument("--width", type=_width, default=DEFAULT_OBSTACLE_WIDTH_M, metavar="M",
+                   help=f"obstacle face width, m ({DEFAULT_OBSTACLE_WIDTH_M:g}: SafetyConfig.obstacle_width_m), "
+                        "or 'none' for VOD's one-column model")
     p.add_argument("--gap", type=float, default=0.0, metavar="M", help="ground clearance of the obstacle bottom, m (default 0.0)")
     p.add_argument("--x-min", type=float, default=None, metavar="M", help="line range start (first ground return)")
     p.add_argument("--x-max", type=float, default=None, metavar="M", help="line range end (where h_req exceeds 1 m)")

@@ -26,6 +26,10 @@ from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
 from synsimplex.architectures import SAFETY_ARCHITECTURES  # noqa: E402
 
 
+#: the obstacle model's default width (m): a passenger car (issue 18; docs/detectability.md)
+DEFAULT_OBSTACLE_WIDTH_M = 1.8
+
+
 class SafetyConfigError(Error, ValueError):
     """Invalid safety-layer configuration; the message names the field and the value."""
 
@@ -120,6 +124,13 @@ class SafetyConfig:
         road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane
             (a grade change ahead), Δz/Δρ (default 0.02); None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
+        obstacle_width_m: width of the smallest obstacle of interest, m (default 1.8: the
+            narrowest passenger car body is ≈ 1.6–1.7 m wide without mirrors, so 1.8 m is a
+            car, not a person: a pedestrian-sized target is 0.5 m × 1.5 m, docs/detectability.md
+            gives its d_det / v_max_safe per preset). With h_min_m it sets d_det and v_max_safe;
+            the face is assumed solid (a bicycle's wheels and frame are not: outside the
+            guarantee). Independent of the detector (its config is the detector's).
+        obstacle_gap_m: ground clearance of that obstacle's bottom, m (0: it stands on the road).
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -162,6 +173,10 @@ class SafetyConfig:
     road_grade_max: float = DEFAULT_GRADE_MAX
     road_relative_grade_max: float | None = DEFAULT_RELATIVE_GRADE_MAX
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
+    # obstacle model (issue 18): the smallest obstacle of interest is h_min_m tall, this wide and
+    # solid (every ray that meets its vertical face returns; docs/detectability.md "Obstacle model")
+    obstacle_width_m: float = DEFAULT_OBSTACLE_WIDTH_M
+    obstacle_gap_m: float = 0.0
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -219,6 +234,8 @@ class SafetyConfig:
         if self.road_relative_grade_max is not None:
             _num("road_relative_grade_max", self.road_relative_grade_max, hi=1.0)
         _num("road_pitch_tolerance_deg", self.road_pitch_tolerance_deg, hi=10.0)
+        _num("obstacle_width_m", self.obstacle_width_m, lo_open=True, hi=50.0)
+        _num("obstacle_gap_m", self.obstacle_gap_m, hi=5.0)
 
     @property
     def road_model(self) -> RoadModel:

@@ -167,7 +167,8 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
                 self.spec, cfg.h_min_m, cfg.a_brake_mps2, self.latency_s,
                 front_overhang_m=key, scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
                 include_period=False, ramp_s=cfg.brake_ramp_s, latency_terms=cfg.latency_terms(self.spec),
-                road=cfg.road_model, **kw,  # the graded guarantee of the road the config states (issue 18)
+                # the graded guarantee of the road and the obstacle the config states (issue 18)
+                road=cfg.road_model, width_m=cfg.obstacle_width_m, gap_m=cfg.obstacle_gap_m, **kw,
             )
         return self._safe_speed[key]
 
