@@ -56,7 +56,8 @@ become a DetectorConfig in one place, :func:`~synsimplex.lidar.detectability.arg
 **Where it lives.** This package's entry module re-exports every name: ``args`` (constants,
 :class:`DetectabilityError`, argument checks, the ``config=`` resolution), ``curve`` (column
 counts, h_req of a face / box, the near limit), ``line`` (cell bounds, safe lines, d_det),
-``speed`` (v_max_safe) and ``sweep`` (the ray-cast check of the guarantee). The old module paths
+``speed`` (v_max_safe), ``sweep`` (the ray-cast check of the guarantee) and ``robust`` (how
+fragile a chosen h_min is). The old module paths
 ``synsimplex.lidar.detectability_args`` / ``_curve`` / ``_line`` / ``_speed`` / ``_sweep`` are thin
 aliases of these modules (issue 18 moved the family into this folder).
 """
@@ -91,6 +92,7 @@ from synsimplex.lidar.detectability.line import (  # noqa: F401
 )
 from synsimplex.lidar.detectability.speed import SafeSpeed, _speed_inputs, v_max_safe  # noqa: F401
 from synsimplex.lidar.detectability.sweep import sweep_detection
+from synsimplex.lidar.detectability.robust import h_min_sensitivity, robust_h_min
 
 __all__ = [
     "DetectabilityError",
@@ -106,10 +108,12 @@ __all__ = [
     "detection_distance",
     "detection_range",
     "face_required_height",
+    "h_min_sensitivity",
     "line_range",
     "min_width",
     "required_height",
     "road_slopes",
+    "robust_h_min",
     "rows_needed",
     "safe_line",
     "safe_lines",

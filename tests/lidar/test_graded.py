@@ -1,0 +1,133 @@
+"""The graded analysis (issue 18; docs/detectability.md "Road model"): worst case over the road
+model's constant relative slopes, braking on the steepest downhill, one v_max_safe printed, the
+flat numbers kept under RoadModel.flat(), and h_min's sensitivity. The ray-cast evidence is in
+test_road.py."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from synsimplex.lidar import detectability as D
+from synsimplex.lidar.road_model import GRAVITY_MPS2, RoadModel
+from synsimplex.lidar.sensors import get_sensor
+from synsimplex.safety.config import SafetyConfig
+from synsimplex.safety.layer import SafetyLayer
+
+FLAT = RoadModel.flat()
+#: measured: the largest h_req a 65-slope grid finds above the 17-slope curve (carla-64 0.115 m,
+#: hdl32 0.048 m, hdl64 0.069 m), rounded up
+SAMPLING_GAP_M = 0.15
+
+
+@pytest.mark.parametrize("name", ["hdl64", "hdl32", "carla-64"])
+def test_graded_curve_is_the_worst_of_its_slopes_and_above_the_flat_one(name, monkeypatch):
+    spec = get_sensor(name)
+    xs = np.linspace(6.0, 30.0, 25)
+    graded, flat = D.required_height(spec, xs), D.required_height(spec, xs, road=FLAT)
+    assert np.all(graded >= flat) and np.any(graded > flat + 0.05)
+    assert D.coverage_start(spec) >= D.coverage_start(spec, road=FLAT)
+    assert D.detection_distance(spec, 1.0) <= D.detection_distance(spec, 1.0, road=FLAT)
+    # the worst case is taken over the sampled slopes: each one alone is below it
+    import synsimplex.lidar.detectability.curve as curve
+
+    slopes = D.road_slopes(RoadModel())
+    assert len(slopes) == curve.ROAD_SLOPE_SAMPLES and 0.0 in slopes
+    assert max(slopes) == pytest.approx(math.tan(RoadModel().slope_bound_rad))
+    worst = np.zeros_like(xs)
+    for s in slopes:
+        monkeypatch.setattr(curve, "road_slopes", lambda road, s=s: (s,))
+        one = D.required_height(spec, xs)
+        assert np.all(one <= graded + 1e-12)
+        worst = np.maximum(worst, one)
+    assert np.array_equal(worst, graded)
+
+
+@pytest.mark.parametrize("name", ["hdl32", "carla-64"])
+def test_the_slope_sampling_gap_is_what_the_docs_state(name, monkeypatch):
+    """The sup over slopes is sampled (ROAD_SLOPE_SAMPLES): a 4x denser grid finds h_req up to
+    SAMPLING_GAP_M higher between the samples (docs/detectability.md "Road model" states it;
+    the ray-cast sweeps try off-grid slopes). This pins the stated number."""
+    import synsimplex.lidar.detectability.curve as curve
+
+    spec = get_sensor(name)
+    x0, x1 = D.line_range(spec)
+    xs = np.linspace(x0 + 0.01, x1, 200)
+    coarse = D.required_height(spec, xs)
+    monkeypatch.setattr(curve, "ROAD_SLOPE_SAMPLES", 4 * (curve.ROAD_SLOPE_SAMPLES - 1) + 1)
+    dense = D.required_height(spec, xs)
+    assert np.all(dense >= coarse - 1e-12)
+    assert float(np.max(dense - coarse)) <= SAMPLING_GAP_M
+
+
+def test_flat_model_is_a_zero_slope_and_a_zero_loss():
+    assert D.road_slopes(FLAT) == (0.0,) and FLAT.downhill_decel_loss_mps2() == 0.0
+    cfg = SafetyConfig(road_grade_max=0.0, road_relative_grade_max=0.0, road_pitch_tolerance_deg=0.0)
+    assert cfg.road_model == FLAT
+    with pytest.raises(D.DetectabilityError, match="road"):
+        D.required_height(get_sensor("hdl32"), 10.0, road="flat")
+
+
+def test_v_max_safe_brakes_with_the_downhill_loss():
+    spec = get_sensor("carla-64")
+    road = RoadModel()
+    g = D.v_max_safe(spec, 1.0, 7.0, 0.01, road=road)
+    loss = GRAVITY_MPS2 * math.sin(math.atan(0.06))
+    assert g.terms["a_brake_mps2"] == pytest.approx(7.0 - loss) and g.terms["a_brake_nominal_mps2"] == 7.0
+    a, tau, room = g.terms["a_brake_mps2"], g.terms["tau_s"], g.terms["available_m"]
+    assert g.v_max_mps * tau + g.v_max_mps ** 2 / (2 * a) == pytest.approx(room)
+    # mutant: the flat braking term on the graded d_det is faster than the stated cap
+    only_grade = D.v_max_safe(spec, 1.0, 7.0, 0.01, road=RoadModel(grade_max=0.0))
+    assert only_grade.terms["d_det_m"] == g.terms["d_det_m"] and only_grade.v_max_mps > g.v_max_mps
+    with pytest.raises(D.DetectabilityError, match="downhill"):
+        D.v_max_safe(spec, 1.0, 0.5, 0.01, road=RoadModel(grade_max=0.06))
+
+
+def test_the_layer_uses_its_configs_road():
+    spec = get_sensor("carla-64")
+    graded = SafetyLayer(spec, SafetyConfig()).v_max_safe(2.4)
+    flat = SafetyLayer(spec, SafetyConfig(road_grade_max=0.0, road_relative_grade_max=0.0,
+                                          road_pitch_tolerance_deg=0.0)).v_max_safe(2.4)
+    assert graded.v_max_mps < flat.v_max_mps
+    assert graded.terms["d_det_m"] == D.detection_distance(spec, 1.0)
+    assert flat.terms["d_det_m"] == D.detection_distance(spec, 1.0, road=FLAT)
+    # the flat layer cap of issue 18's report (terms.safety_layer 19.08 m/s on carla-64)
+    assert flat.v_max_mps == pytest.approx(19.083, abs=1e-3)
+
+
+def test_cli_prints_one_v_max_safe_and_the_flat_and_graded_terms(capsys):
+    from synsimplex.cli import main
+
+    assert main(["detectability", "--sensor", "carla-64", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    t = doc["terms"]
+    r = t["road_model"]
+    assert r["model"] == RoadModel().to_dict()
+    assert r["graded"]["d_det_m"] < r["flat"]["d_det_m"] and r["graded"]["v_max_safe_mps"] < r["flat"]["v_max_safe_mps"]
+    assert r["graded"]["a_brake_mps2"] < r["flat"]["a_brake_mps2"] == 7.0
+    # one v_max_safe: the top-level one is the layer's, on the graded road
+    layer = SafetyLayer(get_sensor("carla-64"), SafetyConfig()).v_max_safe(2.4)
+    assert doc["v_max_safe"] == pytest.approx(layer.v_max_mps) == r["graded"]["v_max_safe_mps"]
+    assert t["safety_layer"]["v_max_safe_mps"] == doc["v_max_safe"]
+    assert "v_max_safe" not in t["perception_simplex_latency_model"] and "not the cap" in \
+        t["perception_simplex_latency_model"]["note"]
+    assert "road within" in doc["model"]
+    assert main(["detectability", "--sensor", "carla-64", "--grade-max", "-1"]) == 2
+    assert "grade_max" in capsys.readouterr().err
+
+
+def test_h_min_sensitivity_finds_the_cell_edge():
+    """carla-64's boundary h_min 0.983 m sits on a flat-analysis cell edge: 1 cm lower or 1 %
+    steeper costs metres of d_det; the graded analysis at that h_min is robust to both."""
+    spec = get_sensor("carla-64")
+    flat = D.h_min_sensitivity(spec, 0.983, road=FLAT)
+    assert flat["loss_lower_m"] > 3.0 and flat["loss_steeper_m"] > 3.0
+    graded = D.h_min_sensitivity(spec, 0.983)
+    assert graded["loss_lower_m"] < 1.0 and graded["loss_steeper_m"] < 1.0
+    pick = D.robust_h_min(spec, 0.983, tol_m=1.0, h_max_m=1.1)
+    assert pick["loss_lower_m"] <= 1.0 and pick["loss_steeper_m"] <= 1.0 and pick["h_min_m"] >= 0.983
+    with pytest.raises(D.DetectabilityError, match="dh_m"):
+        D.h_min_sensitivity(spec, 0.5, dh_m=0.6)
