@@ -111,7 +111,10 @@ def test_v_max_safe_terms_name_every_latency_term_and_the_profile():
     # the exact profile lowers v_max_safe against the ideal brake at the same tau
     ideal = SafetyLayer(SPEC, SafetyConfig(brake_ramp_s=0.0), detector=FakeDetector(), clock=None).safe_speed(2.4)
     assert ideal.v_max_mps > s.v_max_mps
-    assert simulated_stop(s.v_max_mps, 7.0, 0.27, 0.2) == pytest.approx(t["available_m"], rel=1e-4)
+    # the cap brakes with a_brake less the graded road's downhill loss (issue 18): 7.0 − 0.587 m/s²
+    a = 7.0 - SafetyConfig().road_model.downhill_decel_loss_mps2()
+    assert t["a_brake_mps2"] == pytest.approx(a)
+    assert simulated_stop(s.v_max_mps, a, 0.27, 0.2) == pytest.approx(t["available_m"], rel=1e-4)
 
 
 # --- stale frames ---------------------------------------------------------------------------------
