@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from synsimplex.safety.config import DEFAULT_OBSTACLE_WIDTH_M
 
     p.add_argument("--width", type=_width, default=DEFAULT_OBSTACLE_WIDTH_M, metavar="M",
-                   help=f"obstacle face width, m ({DEFAULT_OBSTACLE_WIDTH_M:g}: SafetyConfig.obstacle_width_m), "
+                   help=f"obstacle face width, m (default {DEFAULT_OBSTACLE_WIDTH_M:g}: SafetyConfig.obstacle_width_m), "
                         "or 'none' for VOD's one-column model")
     p.add_argument("--gap", type=float, default=0.0, metavar="M", help="ground clearance of the obstacle bottom, m (default 0.0)")
     p.add_argument("--x-min", type=float, default=None, metavar="M", help="line range start (first ground return)")
@@ -63,7 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--a-brake", type=float, default=DEFAULT_A_BRAKE, metavar="MPS2",
                    help=f"guaranteed braking deceleration, m/s² ({DEFAULT_A_BRAKE})")
     p.add_argument("--latency", type=float, default=DEFAULT_LATENCY_S, metavar="S",
-                   help=f"Perception Simplex's processing + actuation latency, s ({DEFAULT_LATENCY_S}; the LiDAR "
+                   help=f"Perception Simplex's processing + actuation latency, s (default {DEFAULT_LATENCY_S}; the LiDAR "
                         "period is added): only for terms.perception_simplex_latency_model — the printed "
                         "v_max_safe uses the safety layer's latency chain")
     p.add_argument("--overhang", type=float, default=2.4, metavar="M", help="sensor to front bumper, m (2.4)")
@@ -72,11 +72,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     road = SafetyConfig()
     p.add_argument("--grade-max", type=float, default=road.road_grade_max, metavar="G",
-                   help=f"road model: largest absolute grade, Δz/Δρ ({road.road_grade_max:g}; it lowers a_brake downhill)")
+                   help=f"road model: largest absolute grade, Δz/Δρ (default {road.road_grade_max:g}; it lowers a_brake downhill)")
     p.add_argument("--relative-grade-max", type=float, default=road.road_relative_grade_max, metavar="G",
-                   help=f"road model: largest road slope relative to the sensor ({road.road_relative_grade_max:g})")
+                   help=f"road model: largest road slope relative to the sensor (default {road.road_relative_grade_max:g})")
     p.add_argument("--pitch-tolerance", type=float, default=road.road_pitch_tolerance_deg, metavar="DEG",
-                   help=f"road model: sensor mount / vehicle pitch tolerance, degrees ({road.road_pitch_tolerance_deg:g})")
+                   help=f"road model: sensor mount / vehicle pitch tolerance, degrees (default {road.road_pitch_tolerance_deg:g})")
     p.add_argument("--flat", action="store_true",
                    help="state the guarantee for the flat plane z = -H only (road model off; not what the layer uses)")
     p.add_argument("--curve-step", type=float, default=0.1, metavar="M", help="spacing of the printed curve, m (default 0.1)")
