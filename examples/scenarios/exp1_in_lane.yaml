@@ -5,7 +5,7 @@ name: exp1_in_lane
 experiment: exp1
 description: >-
   Parked car in the ego lane 70-110 m ahead, missed by the ML layer (replayed obstacle-free actions);
-  ML cruise speed 19-23 m/s, above v_max_safe (18.3 m/s for carla-64 at 2 Hz, h_min 1.0 m).
+  ML cruise speed 19-23 m/s, above v_max_safe (14.65 m/s for carla-64 at 2 Hz, h_min 1.0 m, graded road model).
 preset: paper            # LiDAR frames at 2 Hz; load_scenario checks cruise speed > v_max_safe
 runs: 10                 # "Each configuration is evaluated over 10 runs"
 architectures: [ml, ps, ss-m2s, ss-s2m, ss]
