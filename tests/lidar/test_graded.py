@@ -131,3 +131,16 @@ def test_h_min_sensitivity_finds_the_cell_edge():
     assert pick["loss_lower_m"] <= 1.0 and pick["loss_steeper_m"] <= 1.0 and pick["h_min_m"] >= 0.983
     with pytest.raises(D.DetectabilityError, match="dh_m"):
         D.h_min_sensitivity(spec, 0.5, dh_m=0.6)
+
+
+def test_old_module_paths_are_the_moved_modules():
+    """The detectability family moved into lidar/detectability/ (issue 18); every old path is the
+    same module object, so imports and attribute patches keep working."""
+    import importlib
+
+    for name in ("args", "curve", "line", "speed", "sweep"):
+        old = importlib.import_module(f"synsimplex.lidar.detectability_{name}")
+        assert old is importlib.import_module(f"synsimplex.lidar.detectability.{name}")
+    from synsimplex.lidar.detectability_line import detection_range
+
+    assert detection_range is D.detection_range

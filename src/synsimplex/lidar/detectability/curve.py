@@ -298,7 +298,8 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
     else:
         road_text = (f"road within +/-{math.degrees(r.slope_bound_rad):.2f} deg of the sensor's horizontal plane "
                      f"(relative grade <= {r.relative_grade:g} + pitch <= {math.degrees(r.pitch_tolerance_rad):g} deg; "
-                     f"worst case over {ROAD_SLOPE_SAMPLES} constant slopes, grade changes ray-cast checked; no curbs)")
+                     f"worst case over {ROAD_SLOPE_SAMPLES} sampled constant slopes; grade changes ahead only ray-cast "
+                     f"checked, with stated exceptions (docs/detectability.md); no curbs)")
     road_text += f", braking on grades <= {r.grade_max:g} (a_brake less {r.downhill_decel_loss_mps2():.3f} m/s^2)"
     noise = registered_ground_method(ground_method).noise_model
     if noise is None:  # the sensor's stated bounds
