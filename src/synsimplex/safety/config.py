@@ -10,7 +10,9 @@ from typing import Any, Literal
 from synsimplex.errors import Error
 from synsimplex.lidar.ground import range_noise_bound_m
 from synsimplex.lidar.health.frame import DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MIN_BEAM_SHARE, noise_estimate_limit_m
-from synsimplex.lidar.road_model import DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, RoadModel
+from synsimplex.lidar.road_model import (
+    DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, DEFAULT_RELATIVE_GRADE_MAX, RoadModel,
+)
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.safety.coverage import COVERAGE_BUDGET
 from synsimplex.safety.envelope import (
@@ -28,6 +30,10 @@ DEFAULT_MAX_ACCEL_MPS2 = 3.0
 # the architectures and their (use_lanes, use_s2m) flags are defined once, in synsimplex.architectures
 from synsimplex.architectures import FLAGS as _ARCH_FLAGS  # noqa: E402
 from synsimplex.architectures import SAFETY_ARCHITECTURES  # noqa: E402
+
+
+#: the obstacle model's default width (m): a passenger car (issue 18; docs/detectability.md)
+DEFAULT_OBSTACLE_WIDTH_M = 1.8
 
 
 class SafetyConfigError(Error, ValueError):
@@ -128,8 +134,8 @@ class SafetyConfig:
             nuScenes car hides its lowest six HDL-32E beams, docs/safety.md "Sensor health").
         road_grade_max: the largest absolute road grade the guarantee covers, Δz/Δρ (default 0.06;
             lidar/road_model.py): it enters h_req and the braking deceleration.
-        road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane,
-            Δz/Δρ; None = ``road_grade_max``.
+        road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane
+            (a grade change ahead), Δz/Δρ (default 0.02); None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
         max_accel_mps2: the vehicle's acceleration at full throttle on a flat road, m/s² (throttle θ
             gives at most θ times it); the speed governor keeps v + (θ·this + downhill)·dt ≤ cap
@@ -144,6 +150,13 @@ class SafetyConfig:
             cells is dead, (0, 1].
         health_max_beam_off_share: largest share of a must-hit beam's corridor cells whose returns lie
             where the road model allows none (beyond its far plane, or ground above its near plane).
+        obstacle_width_m: width of the smallest obstacle of interest, m (default 1.8: the
+            narrowest passenger car body is ≈ 1.6–1.7 m wide without mirrors, so 1.8 m is a
+            car, not a person: a pedestrian-sized target is 0.5 m × 1.5 m, docs/detectability.md
+            gives its d_det / v_max_safe per preset). With h_min_m it sets d_det and v_max_safe;
+            the face is assumed solid (a bicycle's wheels and frame are not: outside the
+            guarantee). Independent of the detector (its config is the detector's).
+        obstacle_gap_m: ground clearance of that obstacle's bottom, m (0: it stands on the road).
     """
 
     a_brake_mps2: float = PS_BRAKE_DECEL_MPS2
@@ -184,7 +197,7 @@ class SafetyConfig:
     ego_height_m: float = 2.0
     overhead_clearance_m: float | None = 0.5
     road_grade_max: float = DEFAULT_GRADE_MAX
-    road_relative_grade_max: float | None = None
+    road_relative_grade_max: float | None = DEFAULT_RELATIVE_GRADE_MAX
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
     # speed-cap invariant / sound coverage (issue 18)
     max_accel_mps2: float = DEFAULT_MAX_ACCEL_MPS2
@@ -192,6 +205,10 @@ class SafetyConfig:
     health_beam_check: bool = True
     health_min_beam_share: float = DEFAULT_MIN_BEAM_SHARE
     health_max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE
+    # obstacle model (issue 18): the smallest obstacle of interest is h_min_m tall, this wide and
+    # solid (every ray that meets its vertical face returns; docs/detectability.md "Obstacle model")
+    obstacle_width_m: float = DEFAULT_OBSTACLE_WIDTH_M
+    obstacle_gap_m: float = 0.0
 
     def __post_init__(self) -> None:
         _num("a_brake_mps2", self.a_brake_mps2, lo_open=True)
@@ -259,6 +276,8 @@ class SafetyConfig:
             raise SafetyConfigError(f"SafetyConfig.health_beam_check must be a bool, got {self.health_beam_check!r}")
         _num("health_min_beam_share", self.health_min_beam_share, lo_open=True, hi=1.0)
         _num("health_max_beam_off_share", self.health_max_beam_off_share, hi=1.0)
+        _num("obstacle_width_m", self.obstacle_width_m, lo_open=True, hi=50.0)
+        _num("obstacle_gap_m", self.obstacle_gap_m, hi=5.0)
 
     @property
     def road_model(self) -> RoadModel:
