@@ -1,7 +1,7 @@
 """Closed-loop episode speed: simulated time / wall time (target >= 20x real time on one core).
 
     python benchmarks/bench_episode.py [--scenario exp2_near_lane] [--arch ss] [--rate 10] [--runs 3]
-                                       [--threads 1] [--set key=value ...]
+                                       [--threads 1] [--set key=value ...] [--stages]
 
 Runs ``run_episode`` (trace off, no rendering) after one warm-up episode (numba compilation, the
 v_max_safe analysis and the nominal replay record are cached per process) and prints, per
@@ -9,15 +9,123 @@ architecture, the real-time factor and where the wall time goes (ray casting, wo
 safety layer). ``--threads`` sets numba's thread count (1 = the "one core" figure).
 ``x cpu`` is simulated time / the process's CPU time: on a machine shared with other jobs it is
 the steadier estimate of the one-core figure (wall time then includes waiting for a core).
+
+``--stages`` adds, per safety architecture, where ``SafetyLayer.step`` spends its CPU time (process
+CPU time, so a loaded machine's waiting does not count): the stage methods of the layer are wrapped
+with timers for the timed runs (a few µs per call). "own logic" = the whole step minus the
+detector's ``detect`` and the ML layer's ``recompute`` (issue 19's target: own logic ≤ detection).
+Rows are inclusive; the indented rows are parts of the row above them (the plan check runs in both
+assess and decide, its row counts both).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import sys
 import time
+from collections import defaultdict
+from typing import Any, Callable, Iterator
+
+#: (row label, attribute of SafetyLayer or "module:function", indent) of the stage breakdown
+STAGES: tuple[tuple[str, str, int], ...] = (
+    ("step (whole)", "step", 0),
+    ("detection", "<detect>", 1),
+    ("frame health", "_frame_health", 1),
+    ("ingest", "_ingest", 1),
+    ("begin tick", "_begin_tick", 1),
+    ("assess", "_assess", 1),
+    ("track + coverage", "synsimplex.safety.assessment:track_fields", 2),
+    ("covered check", "_check_covered", 2),
+    ("zones", "_classify", 2),
+    ("criticality", "_criticality", 2),
+    ("promotion", "_promote_entered", 2),
+    ("latch", "_update_latch", 1),
+    ("decide", "_decide", 1),
+    ("S2M (Alg. 1)", "_s2m", 2),
+    ("ML recompute", "<recompute>", 3),
+    ("decide (latched)", "_latched", 1),
+    ("finish", "_finish", 1),
+    ("plan check (all)", "_plan_clear", 1),
+    ("keep-outs (all)", "_keep_outs", 1),
+)
+
+
+class StageTimer:
+    """Process CPU time (s) and calls per stage of ``SafetyLayer.step`` (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.cpu_s: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
+
+    def timed(self, key: str, fn: Callable) -> Callable:
+        clock = time.process_time
+
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.cpu_s[key] += clock() - t0
+                self.calls[key] += 1
+
+        return wrapper
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[None]:
+        """Wrap the stage methods for the duration of the block (restored afterwards)."""
+        import importlib
+
+        from synsimplex.safety.layer import SafetyLayer
+
+        undo = []
+        for _label, name, _indent in STAGES:
+            if name.startswith("<"):
+                continue
+            owner: Any = SafetyLayer
+            if ":" in name:
+                mod, attr = name.split(":")
+                owner = importlib.import_module(mod)
+            else:
+                attr = name
+            own = attr in vars(owner)  # False: a mixin's method (removed again, not restored)
+            orig = getattr(owner, attr)
+            undo.append((owner, attr, orig if own else None))
+            setattr(owner, attr, self.timed(name, self._step(orig) if name == "step" else orig))
+        try:
+            yield
+        finally:
+            for owner, attr, orig in reversed(undo):
+                if orig is None:
+                    delattr(owner, attr)
+                else:
+                    setattr(owner, attr, orig)
+
+    def _step(self, step: Callable) -> Callable:
+        """``step`` with the layer's detector and the recompute callable timed as well."""
+        def wrapped(layer: Any, t_s: Any, cloud: Any, ego: Any, proposal: Any, recompute: Any = None) -> Any:
+            det = layer.detector
+            if "detect" not in vars(det):  # instance attribute, once per (cached) layer
+                det.detect = self.timed("<detect>", type(det).detect.__get__(det))
+            if recompute is not None:
+                recompute = self.timed("<recompute>", recompute)
+            return step(layer, t_s, cloud, ego, proposal, recompute)
+
+        return wrapped
+
+    def report(self, frames: int, ticks: int) -> None:
+        own = self.cpu_s["step"] - self.cpu_s["<detect>"] - self.cpu_s["<recompute>"]
+        det = self.cpu_s["<detect>"]
+        print(f"  stage breakdown (CPU ms per episode-run total / per tick; {ticks} ticks, {frames} frames)")
+        for label, name, indent in STAGES:
+            key = name
+            cpu = self.cpu_s.get(key, 0.0)
+            print(f"  {'  ' * indent}{label:{24 - 2 * indent}s} {cpu * 1e3:9.1f} ms {cpu * 1e3 / max(ticks, 1):7.3f} ms/tick"
+                  f" {self.calls.get(key, 0):6d} calls")
+        print(f"  own logic (step - detection - recompute) {own * 1e3:.1f} ms = {own / det if det else float('nan'):.2f}x "
+              f"detection ({det * 1e3 / max(frames, 1):.3f} ms/frame)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3, help="timed episodes per architecture (seeds 0..runs-1)")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (default 1: one core)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--stages", action="store_true", help="CPU time per stage of SafetyLayer.step (timers on)")
     args = ap.parse_args(argv)
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -49,13 +158,15 @@ def main(argv: list[str] | None = None) -> int:
     for arch in args.arch.split(","):
         run_episode(sc, arch, 0, trace=False)  # warm-up: JIT, caches
         sims, walls, cpus, parts = [], [], [], []
-        for seed in range(args.runs):
-            t0, c0 = time.perf_counter(), time.process_time()
-            r = run_episode(sc, arch, seed, trace=False)
-            walls.append(time.perf_counter() - t0)
-            cpus.append(time.process_time() - c0)
-            sims.append(r.time_s)
-            parts.append(r.timing_s)
+        timer = StageTimer() if args.stages and arch != "ml" else None
+        with timer.installed() if timer is not None else contextlib.nullcontext():
+            for seed in range(args.runs):
+                t0, c0 = time.perf_counter(), time.process_time()
+                r = run_episode(sc, arch, seed, trace=False)
+                walls.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
+                sims.append(r.time_s)
+                parts.append(r.timing_s)
         sim, wall = sum(sims), sum(walls)
         share = {k: sum(p[k] for p in parts) / wall for k in ("lidar", "world", "mission", "safety")}
         frames = sum(int(s * sc.rate_hz) + 1 for s in sims) if arch != "ml" else 0
@@ -64,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{share['lidar']:6.0%} {share['world']:6.0%} {share['mission']:6.0%} {share['safety']:6.0%}"
               f" {sim / sum(cpus):6.1f}"
               f"  (median {statistics.median(s / w for s, w in zip(sims, walls)):.1f}x)")
+        if timer is not None:
+            timer.report(frames, timer.calls["step"])
     return 0
 
 
