@@ -27,7 +27,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
-from synsimplex.safety.braking import braking_distance
+from synsimplex.safety.braking import _db, braking_distance
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
@@ -206,6 +206,17 @@ def budget_depth_tolerance_m(
     proof cannot absorb. With adjust = identity (scale 1, offset 0) it is 0: only a detection at
     least as close covers. (D_b with the full latency chain and brake ramp: braking.braking_distance.)
     """
-    need = float(braking_distance(v_mps, a_brake_mps2, latency_s, ramp_s)) + float(front_overhang_m)
+    need = _braking_distance_m(v_mps, a_brake_mps2, latency_s, ramp_s) + float(front_overhang_m)
     return max(0.0, (need + float(offset_m)) / float(scale) - need)
+
+
+def _braking_distance_m(v: Any, a: Any, tau: Any, ramp: Any) -> float:
+    """float(braking_distance(v, a, τ, ramp)) (m): for plain floats that pass its checks its
+    scalar form (braking._db, the same operations in the same order: the same float) without the
+    numpy scalar arithmetic, which costs more than the rest of the tick's coverage; else the
+    validated public function (its errors)."""
+    if (type(v) is float and type(a) is float and type(tau) is float and type(ramp) is float
+            and 0.0 <= v < math.inf and 0.0 < a < math.inf and 0.0 <= tau < math.inf and 0.0 <= ramp < math.inf):
+        return _db(v, a, tau, ramp)
+    return float(braking_distance(v, a, tau, ramp))
 

@@ -139,6 +139,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         self.deadline_s = self.config.deadline_s(spec)
         self._safe_speed: dict[float, Any] = {}
         self.speed_cap_mps = math.inf
+        self._governor: tuple[SafetyConfig, float, SpeedGovernor] | None = None
         self.reset()
 
     def safe_speed(self, front_overhang_m: float) -> Any:
@@ -269,6 +270,9 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
     def _update_latch(self, tick: Tick, assessment: Assessment) -> None:
         """Stage "latch": release the latched brake at standstill or once its obstacle has been
         outside the braking zone (at the latch speed) for ``brake_latch_clear_frames`` frames."""
+        if not self.latch.active:  # (BrakeLatch.update does nothing then)
+            tick.latch_note = ""
+            return
         cfg = self.config
         ego = tick.ego
         oh = float(ego.front_overhang_m)
@@ -447,13 +451,19 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
     def governor(self) -> SpeedGovernor:
         """The speed governor of the cap in force (docs/safety.md "Speed cap"): the control
         period, the vehicle's full-throttle acceleration, the road model's downhill gravity and
-        the brake profile the braking zone assumes (one source each)."""
+        the brake profile the braking zone assumes (one source each). Built once per (frozen)
+        config and cap: the cap changes only with the ego's front overhang."""
         cfg = self.config
-        return SpeedGovernor(
+        cached = self._governor
+        if cached is not None and cached[0] is cfg and cached[1] == self.speed_cap_mps:
+            return cached[2]
+        gov = SpeedGovernor(
             cap_mps=float(self.speed_cap_mps), period_s=float(cfg.control_period_s),
             accel_max_mps2=float(cfg.max_accel_mps2), downhill_mps2=cfg.road_model.downhill_decel_loss_mps2(),
             brake_decel_mps2=float(cfg.a_brake_mps2), dead_time_s=float(cfg.actuator_dead_time_s),
             ramp_s=float(cfg.brake_ramp_s), brake_gain_per_mps=float(cfg.speed_cap_brake_gain_per_mps))
+        self._governor = (cfg, self.speed_cap_mps, gov)
+        return gov
 
     def _explain(self, decision: Decision, level: str, critical: tuple, zones: ZoneAssignment | None, s2m: bool) -> str:
         if s2m:

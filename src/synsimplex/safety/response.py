@@ -128,7 +128,8 @@ def control_problem(control: object) -> str | None:
         return f"control is a {type(control).__name__}, not a Control"
     for name, lo, hi in (("throttle", 0.0, 1.0), ("brake", 0.0, 1.0), ("steer", -1.0, 1.0)):
         v = getattr(control, name, None)
-        if not is_finite_real(v) or not lo <= v <= hi:
+        # (a plain float is the per-tick case: the same answer as is_finite_real without its type tests)
+        if not (math.isfinite(v) if type(v) is float else is_finite_real(v)) or not lo <= v <= hi:
             return f"invalid control: {name} = {v!r} (must be finite in [{lo:g}, {hi:g}])"
     return None
 

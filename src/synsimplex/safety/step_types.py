@@ -131,14 +131,19 @@ class Verdict:
     latched: str = ""
 
 
+#: the EgoState fields that must be finite numbers
+_EGO_NUMBERS = ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "front_overhang_m")
+
+
 def ego_problem(ego: Any) -> str | None:
     """Why ``ego`` cannot be trusted (None = valid): an :class:`EgoState` with finite pose, speed
     and body numbers, speed ≥ 0, length and width > 0, front overhang ≥ 0."""
     if not isinstance(ego, EgoState):
         return f"ego must be an EgoState, got {type(ego).__name__}"
-    for name in ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m", "front_overhang_m"):
+    for name in _EGO_NUMBERS:
         v = getattr(ego, name)
-        if not is_finite_real(v):
+        # (a plain float is the per-tick case: the same answer as is_finite_real without its type tests)
+        if not (math.isfinite(v) if type(v) is float else is_finite_real(v)):
             return f"EgoState.{name} must be a finite number, got {v!r}"
     if ego.speed_mps < 0:
         return f"EgoState.speed_mps must be >= 0, got {ego.speed_mps!r}"

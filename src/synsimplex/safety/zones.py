@@ -131,10 +131,21 @@ def lane_polygons(lanes: LaneEstimate, *, origin_tolerance_m: float = 1.0) -> La
     tick); an estimate with unhashable contents is simply built every time."""
     if not isinstance(lanes, LaneEstimate):
         raise LaneError(f"lanes must be a LaneEstimate, got {type(lanes).__name__}")
+    tol = float(origin_tolerance_m)
+    last = _LAST_LANES[0]
+    if last is not None and last[0] is lanes and last[1] == tol:
+        return last[2]  # the same (hashable, so immutable) estimate as last tick: no rehash
     try:
-        return _lane_polygons_cached(lanes, float(origin_tolerance_m))
+        out = _lane_polygons_cached(lanes, tol)
     except TypeError:  # unhashable boundaries (lists, arrays)
         return _build_lane_polygons(lanes, origin_tolerance_m)
+    _LAST_LANES[0] = (lanes, tol, out)  # (the estimate is held so that its identity stays unique)
+    return out
+
+
+#: the last hashable estimate of :func:`lane_polygons`, its tolerance and its polygons (an
+#: identity check is cheaper than hashing the boundaries again; errors are never stored)
+_LAST_LANES: list[tuple[LaneEstimate, float, LanePolygons] | None] = [None]
 
 
 @functools.lru_cache(maxsize=64)
