@@ -114,10 +114,9 @@ class AssessmentMixin:
         covered = [i for i, f in enumerate(fields_of) if f.seen and f.ahead]
         if not covered:
             return fields_of
-        self._keep_outs([fields_of[i] for i in covered])  # every keep-out in one batch (then cached)
         out = list(fields_of)
-        for i in covered:
-            if not self._plan_clear(proposal, ego, [fields_of[i]]):
+        for i, clear in zip(covered, self._plan_clear_each(proposal, ego, [fields_of[i] for i in covered])):
+            if not clear:
                 out[i] = fields_of[i]._replace(seen=False)
         n = sum(1 for i in covered if not out[i].seen)
         if n:
@@ -137,12 +136,10 @@ class AssessmentMixin:
         the ego's path: it becomes zone 1 (brake). The plan is the action under verification, not
         an M2S input, so this reads no further ML output (docs/safety.md "Zones")."""
         promoted = []
-        # keep-outs of every candidate in one batch (each _plan_clear below then hits the cache)
-        self._keep_outs([tracked[i] for i in idx_unseen if tracked[i].critical and tracked[i].zone in (2, 3)])
-        for i in idx_unseen:
-            o = tracked[i]
-            if o.critical and o.zone in (2, 3) and not self._plan_clear(proposal, ego, [o]):
-                tracked[i] = replace(o, zone=1)
+        candidates = [i for i in idx_unseen if tracked[i].critical and tracked[i].zone in (2, 3)]
+        for i, clear in zip(candidates, self._plan_clear_each(proposal, ego, [tracked[i] for i in candidates])):
+            if not clear:
+                tracked[i] = replace(tracked[i], zone=1)
                 promoted.append(i)
         if not promoted:
             return tracked, zones

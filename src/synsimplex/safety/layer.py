@@ -187,7 +187,8 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         self._frame: Frame | None = None
         self._last_t: float | None = None
         self._keep_out_cache: dict[int, tuple[Polygon, Polygon]] = {}
-        self._clear_cache: dict[int, tuple[Any, Any, dict[int, bool]]] = {}
+        self._clear_cache: dict[tuple, tuple[Any, Any, dict[int, bool]]] = {}
+        self._ver_geoms: dict[int, tuple[Polygon, Any]] = {}
         self._ver_numbers: tuple[Any, float, tuple[float, ...] | None] | None = None
         self._health_fault: tuple[str, str] | None = None  # (fault, reason) of the last frame
         self.latch = BrakeLatch(int(self.config.brake_latch_clear_frames), float(self.config.brake_latch_standstill_mps))
@@ -316,6 +317,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         self._last_t = t_s
         self._keep_out_cache = {}
         self._clear_cache = {}
+        self._ver_geoms = {}
         self.speed_cap_mps = self._cap_for(ego)
         return Tick(t_s, ego, {})
 

@@ -41,6 +41,7 @@ class VerificationMixin:
     speed_cap_mps: float
     _keep_out_cache: dict
     _clear_cache: dict
+    _ver_geoms: dict
     _ver_numbers: Any
 
     def _ver_constants(self) -> tuple[float, ...] | None:
@@ -95,50 +96,94 @@ class VerificationMixin:
         clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately).
 
         Ver's hits are per keep-out, so the verdict on a set is the AND of the verdicts on its
-        members: the plan's sweep and each keep-out's verdict are computed once per tick and
-        shared by every call (the zone promotion and the S2M response check)."""
+        members (:meth:`_plan_clear_each`)."""
+        return all(self._plan_clear_each(proposal, ego, obstacles))
+
+    def _plan_clear_each(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> list[bool]:
+        """:meth:`_plan_clear` of each obstacle alone, all in one batch. The plan's sweep and each
+        keep-out's verdict are computed once per tick and shared by every call (the covered check,
+        the zone promotion and the S2M response check); the sweep is keyed by the plan's path
+        object and target speed, its only inputs besides the tick's ego and numbers, so a capped
+        copy of the ML plan with the same target reuses it."""
         if not obstacles:
-            return True
-        cfg = self.config
+            return []
         polys = self._keep_outs(obstacles)
         nums = self._ver_fast(ego, math.inf, 0.0)
         if nums is None:
-            try:
-                ok, _why = verify_plan(
-                    proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
-                    lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
-                    scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                    ramp_s=cfg.brake_ramp_s,
-                )
-            except Exception:  # an unverifiable plan is not clear
-                return False
-            return bool(ok)
+            return [self._plan_clear_public(proposal, ego, [p]) for p in polys]
         try:
-            plan = proposal.plan
-            entry = self._clear_cache.get(id(plan))
-            if entry is None:
-                entry = (plan, self._clear_sweep(plan, ego, nums), {})
-                self._clear_cache[id(plan)] = entry  # the plan is held so that its id stays unique
+            entry = self._clear_entry(proposal.plan, ego, nums)
             _plan, pairs, verdicts = entry
             if pairs is None:  # the plan itself fails Ver (or cannot be verified)
-                return False
+                return [False] * len(polys)
             missing = list({id(p): p for p in polys if id(p) not in verdicts}.values())
             if missing:
-                geoms = []
-                for p in missing:
-                    try:
-                        geoms.append(as_keep_out_polygon(p, 0))
-                    except Exception:  # verify_plan raises on this keep-out: not clear
-                        verdicts[id(p)] = False
-                        geoms.append(None)
-                good = [(p, g) for p, g in zip(missing, geoms) if g is not None]
-                if good:
-                    hit = swept_first_hits(pairs, np.asarray([g for _p, g in good], dtype=object), nums[6]) >= 0
-                    for (p, _g), h in zip(good, hit):
-                        verdicts[id(p)] = not bool(h)
-            return all(verdicts[id(p)] for p in polys)
+                self._fill_verdicts(pairs, missing, verdicts, nums[6])
+            return [verdicts[id(p)] for p in polys]
+        except Exception:  # an unverifiable plan is not clear
+            return [False] * len(polys)
+
+    def _plan_clear_public(self, proposal: Proposal, ego: EgoState, polys: list[Polygon]) -> bool:
+        """:meth:`_plan_clear` through the public verify_plan (a config number fails its checks)."""
+        cfg = self.config
+        try:
+            ok, _why = verify_plan(
+                proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
+                lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
+                scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
+                ramp_s=cfg.brake_ramp_s,
+            )
         except Exception:  # an unverifiable plan is not clear
             return False
+        return bool(ok)
+
+    def _clear_entry(self, plan: Any, ego: EgoState, nums: tuple[float, ...]) -> tuple[Any, Any, dict[int, bool]]:
+        """The tick's (plan, sweep corner pairs or None, verdict per keep-out id) of this plan."""
+        target = getattr(plan, "target_speed_mps", None)
+        path = getattr(plan, "path", None)
+        key: tuple = (id(path), target) if type(target) in (float, int) else ("plan", id(plan))
+        entry = self._clear_cache.get(key)
+        if entry is None:
+            entry = (plan, self._clear_sweep(plan, ego, nums), {})
+            self._clear_cache[key] = entry  # the plan (and its path) is held so that the id stays unique
+        return entry
+
+    def _ver_geometry(self, poly: Any) -> Any:
+        """The keep-out as Ver checks it (:func:`as_keep_out_polygon`), or None where that raises;
+        once per keep-out per tick (the plan check and Algorithm 1's Ver share it)."""
+        hit = self._ver_geoms.get(id(poly))
+        if hit is None:
+            try:
+                geom = as_keep_out_polygon(poly, 0)
+            except Exception:
+                geom = None
+            hit = (poly, geom)  # the keep-out is held so that its id stays unique
+            self._ver_geoms[id(poly)] = hit
+        return hit[1]
+
+    def _fill_verdicts(self, pairs: np.ndarray, missing: list[Polygon], verdicts: dict[int, bool], tol: float) -> None:
+        """verdicts[id(p)] = the sweep keeps clear of keep-out p (farther than ``tol``), for every
+        p in ``missing``, with one first-hit search over all of them (its hits are per keep-out)."""
+        good = []
+        for p in missing:
+            g = self._ver_geometry(p)
+            if g is None:  # verify_plan raises on this keep-out: not clear
+                verdicts[id(p)] = False
+            else:
+                good.append((p, g))
+        if not good:
+            return
+        try:
+            hit = (swept_first_hits(pairs, np.asarray([g for _p, g in good], dtype=object), tol) >= 0).tolist()
+        except Exception:  # judge them one by one: a failing one is not clear
+            hit = []
+            for _p, g in good:
+                try:
+                    hit.append(bool(swept_first_hits(pairs, np.asarray([g], dtype=object), tol)[0] >= 0))
+                except Exception:
+                    hit.append(True)
+        for (p, _g), h in zip(good, hit):
+            verdicts[id(p)] = not h
 
     @staticmethod
     def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
@@ -178,10 +223,9 @@ class VerificationMixin:
         nums = self._ver_fast(ego, self.speed_cap_mps, lookahead)
         ver_polys = None
         if nums is not None:
-            try:
-                ver_polys = np.asarray([as_keep_out_polygon(p, i) for i, p in enumerate(polys)], dtype=object)
-            except Exception:  # verify_plan raises its own error on this keep-out (below)
-                ver_polys = None
+            geoms = [self._ver_geometry(p) for p in polys]
+            # (None: verify_plan raises its own error on this keep-out, below)
+            ver_polys = None if any(g is None for g in geoms) else np.asarray(geoms, dtype=object)
 
         def verify(_state: Any, action: Any) -> Check:
             if not isinstance(action, Proposal):
