@@ -49,6 +49,32 @@ def as_keep_out_polygon(obj: Any, index: int) -> Polygon:
 
 
 def _path_array(plan: Plan) -> np.ndarray:
+    """Plan.path as a validated (N, 2) float array (the caller must not write to it: it may be
+    the cached array of an immutable path, :func:`_is_immutable_polyline`)."""
+    path = plan.path
+    last = _LAST_PATH[0]
+    if last is not None and last[0] is path:
+        return last[1]
+    pts = _checked_path_array(plan)
+    if _is_immutable_polyline(path):
+        pts.setflags(write=False)
+        _LAST_PATH[0] = (path, pts)  # (the path is held so that its identity stays unique)
+    return pts
+
+
+#: the last immutable plan path :func:`_path_array` converted, and its array: the ML planner
+#: hands the same path object tick after tick (44 points in Exp 2), and converting a tuple of
+#: tuples costs more than Ver's pre-filtered search. Errors are never stored.
+_LAST_PATH: list[tuple[Any, np.ndarray] | None] = [None]
+
+
+def _is_immutable_polyline(path: Any) -> bool:
+    """A tuple of (x, y) tuples of plain numbers: its value cannot change while it is held."""
+    return type(path) is tuple and all(
+        type(p) is tuple and len(p) == 2 and type(p[0]) in (float, int) and type(p[1]) in (float, int) for p in path)
+
+
+def _checked_path_array(plan: Plan) -> np.ndarray:
     pts = np.asarray(plan.path, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
         raise ValueError(f"Plan.path must be an (N>=1, 2) polyline, got shape {pts.shape}")
