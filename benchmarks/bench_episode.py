@@ -15,7 +15,8 @@ CPU time, so a loaded machine's waiting does not count): the stage methods of th
 with timers for the timed runs (a few µs per call). "own logic" = the whole step minus the
 detector's ``detect`` and the ML layer's ``recompute`` (issue 19's target: own logic ≤ detection).
 Rows are inclusive; the indented rows are parts of the row above them (the plan check runs in both
-assess and decide, its row counts both).
+assess and decide, its rows count both; "batched" = every plan check where the layer has
+``_plan_clear_each``, of which ``_plan_clear`` is the part called one set at a time).
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ STAGES: tuple[tuple[str, str, int], ...] = (
     ("ML recompute", "<recompute>", 3),
     ("decide (latched)", "_latched", 1),
     ("finish", "_finish", 1),
-    ("plan check (all)", "_plan_clear", 1),
+    ("plan check (_plan_clear)", "_plan_clear", 1),
+    ("plan check (batched)", "_plan_clear_each", 1),
     ("keep-outs (all)", "_keep_outs", 1),
 )
 
@@ -90,6 +92,8 @@ class StageTimer:
                 owner = importlib.import_module(mod)
             else:
                 attr = name
+            if not hasattr(owner, attr):  # (an older tree without this stage: a row of zeros)
+                continue
             own = attr in vars(owner)  # False: a mixin's method (removed again, not restored)
             orig = getattr(owner, attr)
             undo.append((owner, attr, orig if own else None))
