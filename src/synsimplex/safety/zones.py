@@ -218,15 +218,30 @@ class LaneZones:
             return ZoneAssignment((), True, "lanes valid")
         geoms = np.asarray([shapely.buffer(f, self.margin_m) if self.margin_m > 0 else f for f in footprints], dtype=object)
         # one elementwise call: column 0 = the ego lane, then the adjacent lanes
-        inside = shapely.intersects(geoms[:, None], lp.ego_and_adjacent[None, :])
-        in_ego = inside[:, 0]
-        in_adj = inside[:, 1:].any(axis=1)
-        bounds = shapely.bounds(geoms)  # (n, 4): xmin, ymin, xmax, ymax
-        # Only the far end matters: the ego lane starts within origin_tolerance_m of the ego, so a
-        # footprint part behind the lanes' start is behind the front bumper (unreachable ahead).
-        beyond = bounds[:, 2] > lp.x_max_m
-        zones = np.where(in_ego | beyond, 1, np.where(in_adj, 2, 3))
+        inside = shapely.intersects(geoms[:, None], lp.ego_and_adjacent[None, :]).tolist()
+        x_max = shapely.bounds(geoms)[:, 2].tolist()  # (bounds: xmin, ymin, xmax, ymax)
+        # (plain lists: a handful of obstacles per tick, where numpy's per-call overhead dominates)
+        zones, beyond_only = _lane_zones(inside, x_max, lp.x_max_m)
         reason = "zones from ML lanes"
-        if np.any(beyond & ~in_ego):
+        if beyond_only:
             reason += f"; obstacle beyond the lane estimate (x > {lp.x_max_m:.1f} m) is zone 1"
-        return ZoneAssignment(tuple(zones.tolist()), True, reason)
+        return ZoneAssignment(zones, True, reason)
+
+
+def _lane_zones(inside: list[list[bool]], x_max_m: list[float], lanes_end_m: float) -> tuple[tuple[int, ...], bool]:
+    """Zone of each footprint from its lane hits (row: ego lane, then the adjacent lanes) and its
+    far end x (m): 1 = in the ego lane or beyond where the lanes are known, 2 = in an adjacent
+    lane, 3 = elsewhere; and whether some footprint is zone 1 only for reaching beyond.
+
+    Only the far end matters: the ego lane starts within origin_tolerance_m of the ego, so a
+    footprint part behind the lanes' start is behind the front bumper (unreachable ahead)."""
+    zones = []
+    beyond_only = False
+    for row, x in zip(inside, x_max_m):
+        beyond = x > lanes_end_m
+        if row[0] or beyond:
+            zones.append(1)
+            beyond_only = beyond_only or not row[0]
+        else:
+            zones.append(2 if any(row[1:]) else 3)
+    return tuple(zones), beyond_only
