@@ -139,9 +139,9 @@ class VerificationMixin:
 
     def _clear_entry(self, plan: Any, ego: EgoState, nums: tuple[float, ...]) -> tuple[Any, Any, dict[int, bool]]:
         """The tick's (plan, sweep corner pairs or None, verdict per keep-out id) of this plan."""
-        target = getattr(plan, "target_speed_mps", None)
-        path = getattr(plan, "path", None)
-        key: tuple = (id(path), target) if type(target) in (float, int) else ("plan", id(plan))
+        # (anything but a Plan with a plain-number target is keyed by itself: _clear_sweep judges it)
+        shared = isinstance(plan, Plan) and type(plan.target_speed_mps) in (float, int)
+        key: tuple = (id(plan.path), plan.target_speed_mps) if shared else ("plan", id(plan))
         entry = self._clear_cache.get(key)
         if entry is None:
             entry = (plan, self._clear_sweep(plan, ego, nums), {})
