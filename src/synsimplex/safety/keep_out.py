@@ -9,6 +9,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from synsimplex.jit import kernel
+
 
 def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Polygon:
     """Keep-out region of a verified obstacle (ego frame, m): the convex hull of the footprint and
@@ -33,17 +35,45 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
         return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
     pts, idx = shapely.get_coordinates(rings, return_index=True)
     if shadow_m > 0:
-        r = np.hypot(pts[:, 0], pts[:, 1])
-        r = np.where(r > 1e-9, r, 1.0)
         # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
-        order = np.argsort(np.concatenate([idx, idx]), kind="stable")
-        pts = np.vstack([pts, pts + pts / r[:, None] * shadow_m])[order]
-        idx = np.concatenate([idx, idx])[order]
+        pts, idx = _with_shadow(pts, idx, float(shadow_m))
     # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
     # the same coordinate list as for a multipoint, without building one Point per vertex)
     hulls = shapely.convex_hull(shapely.linestrings(pts, indices=idx))
     # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
     return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
+
+
+@kernel
+def _with_shadow(pts, idx, shadow_m):
+    """The vertices ``pts`` (N, 2) of the polygons ``idx`` (N, grouped by polygon, ascending) with,
+    after each polygon's own vertices, their copies pushed radially by ``shadow_m`` (m):
+    p + p/|p|·shadow (|p| ≤ 1e-9 counts as 1), the operations of :func:`keep_out_polygon` in its
+    order (x + (x / r)·shadow), so the same floats."""
+    n = pts.shape[0]
+    out = np.empty((2 * n, 2))
+    owner = np.empty(2 * n, dtype=idx.dtype)
+    row = 0
+    start = 0
+    while start < n:
+        end = start
+        while end < n and idx[end] == idx[start]:
+            end += 1
+        for i in range(start, end):
+            out[row, 0] = pts[i, 0]
+            out[row, 1] = pts[i, 1]
+            owner[row] = idx[i]
+            row += 1
+        for i in range(start, end):
+            r = np.hypot(pts[i, 0], pts[i, 1])
+            if not r > 1e-9:
+                r = 1.0
+            out[row, 0] = pts[i, 0] + pts[i, 0] / r * shadow_m
+            out[row, 1] = pts[i, 1] + pts[i, 1] / r * shadow_m
+            owner[row] = idx[i]
+            row += 1
+        start = end
+    return out, owner
 
 
 def polylines(polygons: Sequence[Polygon]) -> tuple:
