@@ -140,7 +140,7 @@
   stderr_contains: "records.jsonl is corrupt at line 1"
 - argv: [detect, ../shared/data/nuscenes-demo/LIDAR_TOP.pcd.bin, --sensor, hdl32, --self-returns, "1e9", --json]
   exit: 2
-  stderr_contains: "--self-returns 1e+09 m exceeds hdl32's first ground return (3.10 m"
+  stderr_contains: "--self-returns 1e+09 m exceeds hdl32's first ground return (3.26 m"
 - argv: [detect, "{tmp}/shuffled.bin", --sensor, hdl64, --self-returns, "1e9", --json]
   make: [shuffled.bin]
   exit: 2

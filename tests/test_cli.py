@@ -18,9 +18,10 @@ def _error(capsys, argv: list[str]) -> str:
 def test_a_flag_typo_is_suggested_from_the_subcommand_options(capsys):
     err = _error(capsys, ["detectability", "--plto", "x.png"])  # before the missing --sensor
     assert "usage: synsimplex detectability" in err
-    assert err.splitlines()[-1] == "synsimplex detectability: error: unrecognized option --plto; did you mean --plot?"
+    # the closest of detectability's own options first (--flat is one edit further)
+    assert err.splitlines()[-1].startswith("synsimplex detectability: error: unrecognized option --plto; did you mean --plot")
     err = _error(capsys, ["detectability", "--sensor", "hdl32", "--plto=x.png"])
-    assert err.endswith("did you mean --plot?\n")
+    assert "did you mean --plot" in err
     # run's own options, not detectability's: --seed exists only there
     assert "did you mean --seed" in _error(capsys, ["run", "--scenario", "s", "--arch", "ss", "--sed", "3"])
     # a nested command: its own options

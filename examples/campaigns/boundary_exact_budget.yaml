@@ -25,6 +25,7 @@ set:
   safety.adjust_scale: 1.0          # exact LiDAR and pose: no range-error margin
   safety.adjust_offset_m: 0.0
   safety.road_grade_max: 0.0         # the simulated road is flat: the layer states the flat road model, so
+  safety.road_relative_grade_max: 0.0
   safety.road_pitch_tolerance_deg: 0.0  #   v_max_safe and the speed governor leave no grade slack (the edge is exact;
                                     #   graded roads: the ray-cast sweeps, docs/detectability.md)
 ranges:

@@ -27,6 +27,7 @@ set:
   safety.adjust_offset_m: 0.0       #   (the default 0.95 d - 0.1 m would leave 2.0-3.2 m of slack at d_det);
                                     #   boundary.noise_patterns raises it by the noise's distance error
   safety.road_grade_max: 0.0         # the simulated road is flat: the layer states the flat road model, so
+  safety.road_relative_grade_max: 0.0
   safety.road_pitch_tolerance_deg: 0.0  #   v_max_safe and the speed governor leave no grade slack (the edge is exact;
                                     #   graded roads: the ray-cast sweeps, docs/detectability.md)
 ranges:

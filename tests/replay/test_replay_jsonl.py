@@ -4,6 +4,7 @@ sensor_to_ego transform, architectures, and the --speed what-if."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +84,10 @@ def _centroid_error_m(log_path: Path, lidar2ego: np.ndarray) -> float:
     runner = ReplayRunner(log.header)
     result = runner.step(frame)
     placed = np.array([Polygon(o.footprint_xy).centroid.coords[0] for o in result.obstacles])
+    if placed.size == 0:
+        # nothing placed: the frame was refused (a mount this far off puts the corridor's beams
+        # outside the road model, issue 18's per-beam monitor), as bad as any placement error
+        return math.inf
     # the replay's own detector (same ground method), run on the raw sweep in the sensor frame
     raw = runner.detector.inner.detect(frame.cloud).obstacles
     ref = np.array([o.footprint.centroid.coords[0] for o in raw if o.n_points >= 30])

@@ -161,7 +161,10 @@ def test_a_covered_obstacle_out_of_the_braking_zone_needs_no_intervention():
 #: `synsimplex run --scenario exp1_in_lane --arch ss --seed 0 ... --set fault.decoy_gap_m=G` of issue 18.7:
 #: an exact-budget boundary draw (adjust = identity, hdl64 at 10 Hz, replay fault, the obstacle revealed
 #: at d_det) with decoy ML detections G m behind the missed obstacle (enlarged 1.2×: DecoyDetections)
-ISSUE_18_7 = {"preset": "default", "sim.end_when_passed": "true", "sim.frame_delivery_delay_s": "0.05",
+ISSUE_18_7 = {"preset": "default", "safety.road_grade_max": "0.0", "safety.road_relative_grade_max": "0.0",
+              "safety.road_pitch_tolerance_deg": "0.0",
+              # the issue's figures are the flat analysis' (v_max_safe 25.32 m/s on hdl64): the simulated road is flat
+              "sim.end_when_passed": "true", "sim.frame_delivery_delay_s": "0.05",
               "safety.adjust_scale": "1.0", "safety.adjust_offset_m": "0.0", "lidar.sensor": "hdl64",
               "fault.type": "replay", "lidar.rate_hz": "10.0", "safety.h_min_m": "0.724", "obstacles.0.width_m": "1.8",
               "ego.cruise_speed_mps": "25.323", "ego.initial_speed_mps": "25.323", "obstacles.0.height_m": "0.741",

@@ -175,19 +175,23 @@ def test_frames_within_the_noise_model_are_healthy(kw):
     assert h.range_noise_m is not None and h.range_noise_m < 0.02
 
 
-@pytest.mark.parametrize("sigma", [0.03, 0.05])
+@pytest.mark.parametrize("sigma", [0.05, 0.08])
 def test_noise_above_the_proofs_bound_brakes(sigma):
-    """Issue 18 item 5: the σ the health check accepts is the bound the noise_aware derivation
-    uses (lidar.ground.range_noise_bound_m, 0.02 m for hdl32), not 5x it; the old 0.1 m limit
-    (mutant) lets σ 0.05 m through."""
+    """Issue 18 item 5: the noise the health check accepts follows from the bound the noise_aware
+    derivation uses (lidar.ground.range_noise_bound_m, |e| ≤ 0.02 m for hdl32): the largest robust
+    estimate errors within that bound can give, 2·0.02·1.4826/√2 = 0.042 m (alternating-sign noise
+    at the bound reaches it and must pass: test_boundary's noise patterns), not 0.1 m; σ 0.05 m (the
+    issue's reproduction) brakes, the old 0.1 m limit (mutant) lets it through."""
     from synsimplex.lidar.ground import range_noise_bound_m
+    from synsimplex.lidar.health import noise_estimate_limit_m
 
     frame = simulate_range_image(HDL32, [], rng=np.random.default_rng(5), noise_std_m=sigma)
     cfg = SafetyConfig()
-    assert cfg.health_range_noise_limit_m(HDL32) == range_noise_bound_m(HDL32) == 0.02
+    assert range_noise_bound_m(HDL32) == 0.02
+    assert cfg.health_range_noise_limit_m(HDL32) == noise_estimate_limit_m(0.02) == pytest.approx(0.0419, abs=1e-4)
     lay = SafetyLayer(HDL32, cfg, clock=None)
     out = lay.step(0.0, frame, ego_state(10.0), proposal(plan=straight_plan(10.0)))
-    assert out.control == EMERGENCY_BRAKE and lay.last_health.verdict == "noisy" and "0.02 m" in out.reason
+    assert out.control == EMERGENCY_BRAKE and lay.last_health.verdict == "noisy" and "0.0419 m" in out.reason
     mutant = SafetyLayer(HDL32, SafetyConfig(health_max_range_noise_m=0.1), clock=None)
     assert mutant.step(0.0, frame, ego_state(10.0), proposal(plan=straight_plan(10.0))).level == "none"
 

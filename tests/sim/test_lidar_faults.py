@@ -14,8 +14,11 @@ from synsimplex.cli import main
 BASE = ["--scenario", "exp1_in_lane", "--arch", "ps", "--seed", "0", "--set", "preset=default", "--set",
         "obstacles.0.height_m=1.0", "--set", "obstacles.0.lateral_offset_m=0", "--set", "obstacles.0.distance_m=60",
         "--json"]
-HDL32 = ["lidar.sensor=hdl32", "ego.cruise_speed_mps=16.2"]  # v_max_safe 16.25 m/s
-CARLA = ["lidar.sensor=carla-64", "ego.cruise_speed_mps=19.0"]  # v_max_safe 19.08 m/s
+#: the simulated road is flat: the layer states the flat road model (as the boundary specs do), so
+#: the ego drives at the edge of the flat analysis' v_max_safe, where a hidden box is hit
+FLAT = ["safety.road_grade_max=0", "safety.road_relative_grade_max=0", "safety.road_pitch_tolerance_deg=0"]
+HDL32 = ["lidar.sensor=hdl32", "ego.cruise_speed_mps=16.2", *FLAT]  # v_max_safe 16.25 m/s (flat)
+CARLA = ["lidar.sensor=carla-64", "ego.cruise_speed_mps=19.0", *FLAT]  # v_max_safe 19.08 m/s (flat)
 
 
 def _run(capsys, sets: list[str]) -> dict:

@@ -17,10 +17,12 @@ from synsimplex.lidar.health.frame import (
     FrameHealth,
     Verdict,
     frame_health,
+    monitored_road,
+    noise_estimate_limit_m,
 )
 
 __all__ = [
     "DEFAULT_CORRIDOR_HALF_WIDTH_M", "DEFAULT_MAX_BEAM_OFF_SHARE", "DEFAULT_MAX_DARK_COLUMNS", "DEFAULT_MIN_BEAM_SHARE",
     "DEFAULT_MIN_VALID_SHARE", "RANGE_USE", "SENSOR_BOUND", "BeamFault", "CorridorTable", "FrameHealth", "Verdict",
-    "corridor_cells", "corridor_table", "frame_health",
+    "corridor_cells", "corridor_table", "frame_health", "monitored_road", "noise_estimate_limit_m",
 ]

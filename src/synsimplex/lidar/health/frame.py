@@ -241,7 +241,8 @@ def _verdict(expected: int, n_valid: int, share: float, dark: int, noise: float 
     if any(f.test == "dead" for f in faults):
         return "dead_beam", f"{beam_text()}; {what}"
     if limit is not None and noise is not None and noise > limit:  # before off_model: noise also scatters far
-        return "noisy", f"range noise {noise:.3f} m > {limit:g} m (the noise bound of the detection guarantee); {what}"
+        return "noisy", (f"range noise {noise:.3f} m > {limit:.4f} m (the most that errors within the detection "
+                         f"guarantee's noise bound can give); {what}")
     if faults:
         return "off_model", f"{beam_text()}; {what}"
     return "ok", what
