@@ -133,11 +133,14 @@ def test_discrete_brake_is_slower_at_exactly_a_brake():
     ego = env.unwrapped.vehicle
     park(env, 60.0)
     idle = env.unwrapped.action_type.actions_indexes["IDLE"]
-    for _ in range(20):
+    for _ in range(40):
         v0 = ego.speed
         _, _, terminated, _, info = env.step(idle)
         s = info["shield"]
-        if s["level"] == "brake" and s["interventions"]["brake"] == s["frames"] and ego.speed > 1.0:
+        # the obstacle's brake (the speed governor also brakes while highway-env's 25 m/s start is
+        # above the graded cap, issue 18: those steps are not this test's)
+        for_obstacle = "critical obstacle" in s.get("reason", "")
+        if s["level"] == "brake" and s["interventions"]["brake"] == s["frames"] and ego.speed > 1.0 and for_obstacle:
             break
     else:
         pytest.fail("the shield never braked a whole policy step")
@@ -146,7 +149,9 @@ def test_discrete_brake_is_slower_at_exactly_a_brake():
     assert v0 - ego.speed == pytest.approx(7.0 * s["frames"] / 20.0, abs=1e-9)  # a_brake · frames · dt
     assert ego.target_speed < 25.0
     nearest = min(s["obstacles"], key=lambda o: o["distance_m"])
-    assert nearest["critical"] and nearest["zone"] == 1 and abs(nearest["closest_xy_m"][1]) < 0.5
+    # the brake was for the parked obstacle in the ego lane (its "critical" flag is the last frame's,
+    # after a whole step of braking: the slower ego's braking zone may no longer reach it)
+    assert nearest["zone"] == 1 and abs(nearest["closest_xy_m"][1]) < 0.5
     assert not terminated and not ego.crashed
 
 
@@ -155,16 +160,20 @@ def test_speed_cap_cancels_faster():
     _, info = env.reset(seed=0)
     ego = env.unwrapped.vehicle
     cap = env.speed_cap_mps()
-    assert 23.5 < cap < 25.5  # carla-64, 1.5 m obstacles, latency chain with highway-env's ideal brake: ≈ 24.6 m/s
+    # carla-64, 1.5 m obstacles, latency chain with highway-env's ideal brake, on the graded road
+    # model (issue 18: 6 % grade, 2 % relative grade, 0.5° pitch): ≈ 22.4 m/s (24.6 m/s flat)
+    assert 21.5 < cap < 23.5
     faster = env.unwrapped.action_type.actions_indexes["FASTER"]
-    speeds = []
+    speeds = [ego.speed]  # highway-env starts the ego at 25 m/s, above the graded cap
     for _ in range(10):
         _, _, _, _, info = env.step(faster)
         speeds.append(ego.speed)
     s = info["shield"]
     assert s["action"] == "FASTER" and s["effective_action"] == "IDLE" and s["modified"]
     assert s["interventions"]["speed_cap"] > 0
-    assert max(speeds) <= cap + 0.5  # the governor's margin
+    # FASTER never raises the speed while it is above the cap, and the speed comes down to it
+    assert all(v <= max(prev, cap + 0.5) + 1e-9 for prev, v in zip(speeds, speeds[1:]))
+    assert speeds[-1] <= cap + 0.5
     # unshielded, FASTER goes to the 30 m/s target speed
     raw = highway()
     raw.reset(seed=0)
