@@ -160,3 +160,22 @@ def test_cli_writes_a_loadable_spec_and_exits_2_on_bad_input(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "synsimplex", "sensors", "calibrate", str(tmp_path / "missing.json"),
                           "--mount-height", "1.7"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "missing.json" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_detectability_says_what_the_guarantee_rests_on(tmp_path):
+    """A preset's figures rest on the datasheet table (said, with the way out); a calibrated unit's
+    on its own file."""
+    pre = subprocess.run([sys.executable, "-m", "synsimplex", "detectability", "--sensor", "os1-64", "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert pre.returncode == 0, pre.stderr
+    doc = json.loads(pre.stdout)["beam_table"]
+    assert doc["datasheet"] and "sensors calibrate" in doc["note"]
+    out = tmp_path / "unit.json"
+    meta = _ouster_legacy(tmp_path, OS1_64_GEN1_DEG)
+    assert subprocess.run([sys.executable, "-m", "synsimplex", "sensors", "calibrate", str(meta), "--mount-height",
+                           "1.73", "--out", str(out)], capture_output=True, timeout=120).returncode == 0
+    unit = subprocess.run([sys.executable, "-m", "synsimplex", "detectability", "--sensor", str(out), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert unit.returncode == 0, unit.stderr
+    doc = json.loads(unit.stdout)["beam_table"]
+    assert not doc["datasheet"] and doc["source"].startswith("unit calibration")

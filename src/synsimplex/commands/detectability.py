@@ -332,6 +332,7 @@ def _line_terms(line: Any, pieces: list) -> dict[str, Any]:
 def _json_doc(spec: Any, kw: dict[str, Any], line: Any, speed: Any, terms: dict, xs, hs) -> dict[str, Any]:
     """The ``--json`` document: the line, the required-height curve, v_max_safe, the model, the terms."""
     from synsimplex.lidar import detectability as D
+    from synsimplex.lidar.calibration import basis_note, rests_on_datasheet
 
     return {
         "k": line.k,
@@ -342,6 +343,9 @@ def _json_doc(spec: Any, kw: dict[str, Any], line: Any, speed: Any, terms: dict,
         "v_max_safe": speed.v_max_mps,
         "model": D.noise_road_model(spec, kw["config"].ground_method, kw["road"]),
         "terms": terms,
+        # what the beam table (and so every figure above) rests on (issue 18 item 4)
+        "beam_table": {"source": spec.beam_table_source, "datasheet": rests_on_datasheet(spec),
+                       "note": basis_note(spec)},
     }
 
 
@@ -408,9 +412,11 @@ def _print_summary(spec, kw, line, pieces, speed, terms, xs, hs) -> None:
         f"ground {cfg.ground_method} {cfg.ground_angle_deg:g}°, width {w}, ≥ {cfg.min_cluster_size} points, "
         f"gap {kw['gap_m']:g} m"
     )
+    from synsimplex.lidar.calibration import basis_note, rests_on_datasheet
     from synsimplex.lidar.detectability import noise_road_model
 
     con.print(noise_road_model(spec, cfg.ground_method, kw["road"]))
+    con.print(("[yellow]" if rests_on_datasheet(spec) else "") + basis_note(spec), markup=True, highlight=False)
     con.print(
         f"safe line  y = {line.k:.5f}·x + {line.b:.4f}  on [{line.x_min_m:.2f}, {line.x_max_m:.2f}] m "
         f"(guaranteed bound; max gap {line.max_gap_m:.3f} m, mean {line.mean_gap_m:.3f} m)"
