@@ -39,20 +39,11 @@ def add_sensor_options(p: argparse.ArgumentParser, *, required: bool) -> None:
 
 
 def header_from_args(args: argparse.Namespace, source: str = "bus"):
-    """The ReplayHeader of the sensor / vehicle options (ReplayLogError naming the option);
-    shared with ``replay`` and ``play`` for MCAP / bag input."""
-    from synsimplex.lidar.sensors import SpecError, get_sensor
-    from synsimplex.replay.log import ReplayHeader, ReplayLogError, parse_sensor_to_ego, parse_vehicle
+    """The ReplayHeader of the sensor / vehicle options: ``replay``'s (commands/replay.py), with
+    its vehicle bounds (issue 21)."""
+    from synsimplex.commands.replay import header_from_args as _header
 
-    try:
-        spec = get_sensor(args.sensor)
-    except SpecError as exc:
-        raise ReplayLogError(f"--sensor: {exc}") from None
-    pose_doc = None if args.sensor_to_ego is None else {"xyz": args.sensor_to_ego[:3], "yaw_deg": args.sensor_to_ego[3]}
-    pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
-    veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
-    vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
-    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=source)
+    return _header(args, source)
 
 
 def remaps(values: list[str] | None) -> dict[str, str]:

@@ -60,10 +60,27 @@ def _is_mcap(path: Path) -> bool:
     return path.is_dir() or path.suffix.lower() in (".mcap", ".bag", ".db3")
 
 
-def _open_log(args: argparse.Namespace):
+def header_from_args(args: argparse.Namespace, source: str = "bus"):
+    """The ReplayHeader of the sensor / vehicle options (ReplayLogError naming the option and the
+    bound it breaks); shared by ``replay`` (MCAP / bag input), ``node`` and ``play``."""
     from synsimplex.lidar.sensors import SpecError, get_sensor
-    from synsimplex.replay.jsonl import JsonlLog
     from synsimplex.replay.log import ReplayHeader, ReplayLogError, check_vehicle_bounds, parse_sensor_to_ego, parse_vehicle
+
+    try:
+        spec = get_sensor(args.sensor)
+    except SpecError as exc:
+        raise ReplayLogError(f"--sensor: {exc}") from None
+    pose_doc = None if args.sensor_to_ego is None else {"xyz": args.sensor_to_ego[:3], "yaw_deg": args.sensor_to_ego[3]}
+    pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
+    veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
+    vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
+    check_vehicle_bounds(vehicle, pose, spec, "--vehicle-width/--vehicle-front")
+    return ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=source)
+
+
+def _open_log(args: argparse.Namespace):
+    from synsimplex.replay.jsonl import JsonlLog
+    from synsimplex.replay.log import ReplayLogError
 
     path = Path(args.log)
     if not _is_mcap(path):
@@ -78,16 +95,7 @@ def _open_log(args: argparse.Namespace):
         path = path.parent
     if not args.sensor:
         raise ReplayLogError("--sensor is required for MCAP / rosbag2 input (a preset name or a spec file)")
-    try:
-        spec = get_sensor(args.sensor)
-    except SpecError as exc:
-        raise ReplayLogError(f"--sensor: {exc}") from None
-    pose_doc = None if args.sensor_to_ego is None else {"xyz": args.sensor_to_ego[:3], "yaw_deg": args.sensor_to_ego[3]}
-    pose = parse_sensor_to_ego(pose_doc, "--sensor-to-ego")
-    veh_doc = {k: v for k, v in (("width_m", args.vehicle_width), ("front_m", args.vehicle_front)) if v is not None}
-    vehicle = parse_vehicle(veh_doc or None, "--vehicle-width/--vehicle-front", pose)
-    check_vehicle_bounds(vehicle, pose, spec, "--vehicle-width/--vehicle-front")
-    header = ReplayHeader(spec=spec, sensor_to_ego=pose, vehicle=vehicle, source=str(path))
+    header = header_from_args(args, str(path))
     reader = RosbagLog if is_rosbag(path) else McapLog
     return reader(path, header, points_topic=args.points_topic, odom_topic=args.odom_topic, ml_topic=args.ml_topic,
                   ring_order=args.ring_order)
