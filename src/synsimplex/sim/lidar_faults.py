@@ -127,4 +127,17 @@ def apply_fault(frame: RangeImage | PointCloud, fault: SensorFault | None, n_bea
     raise SensorFaultError(f"apply_fault needs a RangeImage or PointCloud, got {type(frame).__name__}")
 
 
-__all__ = ["SensorFault", "SensorFaultError", "apply_fault"]
+def as_delivered(frame: RangeImage | PointCloud, mount) -> RangeImage | PointCloud:
+    """``frame`` as the simulated sensor of ``mount`` (sim/world_config.py LidarMountConfig)
+    delivers it: bounded worst-case noise with ``mount.noise_pattern`` (lidar/noise_patterns.py),
+    then ``mount.fault`` on top (a malfunction of a sensor that also has its stated noise)."""
+    if mount.noise_pattern is not None:
+        from synsimplex.lidar.noise_patterns import with_stated_bounded_noise
+
+        frame = with_stated_bounded_noise(frame, mount.noise_pattern)
+    if mount.fault is not None:
+        frame = apply_fault(frame, mount.fault, mount.spec.n_beams)
+    return frame
+
+
+__all__ = ["SensorFault", "SensorFaultError", "apply_fault", "as_delivered"]

@@ -49,7 +49,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
-from synsimplex.lidar.noise_patterns import with_stated_bounded_noise
+from synsimplex.sim.lidar_faults import as_delivered
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Observation
 from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' home before the split)
@@ -348,12 +348,7 @@ class World:
         sweep = simulate_range_image if lidar.organized else simulate
         cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
                       rng=self._rng, ground=True)
-        if lidar.noise_pattern is not None:  # bounded worst-case noise (lidar/noise_patterns.py)
-            cloud = with_stated_bounded_noise(cloud, lidar.noise_pattern)
-        if lidar.fault is not None:  # an injected sensor fault (sim/lidar_faults.py)
-            from synsimplex.sim.lidar_faults import apply_fault
-
-            cloud = apply_fault(cloud, lidar.fault, lidar.spec.n_beams)
+        cloud = as_delivered(cloud, lidar)  # bounded worst-case noise, then an injected fault (sim/lidar_faults.py)
         for i, o in enumerate(self.obstacles):
             if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
                 self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
