@@ -391,7 +391,8 @@ def test_cli_json_contract(capsys):
 
     assert main(["detectability", "--sensor", "hdl32", "--flat", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms", "model"}
+    # the contract's keys plus the extensions: model (issue 12), beam_table (issue 18: what the figures rest on)
+    assert set(doc) == {"k", "b", "x_min", "x_max", "curve", "v_max_safe", "terms", "model", "beam_table"}
     assert "flat ground" in doc["model"] and "0.02 m" in doc["model"]  # the guarantee's noise and road model
     spec = get_sensor("hdl32")
     line = D.safe_line(spec)
