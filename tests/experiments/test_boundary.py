@@ -23,14 +23,19 @@ def _spec_at(path, **kw):
 
 
 def _oracle_d_det(spec, h_m, terms) -> float:
-    """d_det from the detectability analysis directly (the oracle of the reveal distance)."""
+    """d_det from the detectability analysis directly (the oracle of the reveal distance), on the
+    flat road the boundary specs state (their simulated world is flat: no grade slack at the edge)."""
     from synsimplex.lidar.detectability import detection_range
     from synsimplex.lidar.pipeline import DetectorConfig
+    from synsimplex.lidar.road_model import RoadModel
+
+    assert terms["road"]["grade_max"] == terms["road"]["relative_grade_max"] == terms["road"]["pitch_tolerance_deg"] == 0.0
 
     # the detector the terms state (min_points 0, VOD's any cluster, is a 1-pixel cluster)
     detector = DetectorConfig(ground_angle_deg=terms["ground_angle_deg"], ground_method=terms["ground_method"],
                               beta_deg=terms["beta_deg"], min_cluster_size=max(1, terms["min_points"]))
-    return detection_range(spec, h_m, config=detector, gap_m=terms["gap_m"], width_m=terms["width_m"])[1]
+    return detection_range(spec, h_m, config=detector, gap_m=terms["gap_m"], width_m=terms["width_m"],
+                           road=RoadModel.flat())[1]
 
 
 @pytest.mark.slow
@@ -169,8 +174,13 @@ def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutan
     from synsimplex.lidar.noise_patterns import PATTERNS
     from synsimplex.lidar.pipeline import DetectorConfig
 
+    # the flat road model of the flat simulated world (as the boundary specs state it): the edge
+    # carries no grade slack, so the guaranteed count is exactly what every pattern gives
     ctx = draw_context("exp1_in_lane", [("preset", "default"), ("lidar.sensor", "carla-64"), ("obstacles.0.distance_m", "100"),
-                                        ("safety.adjust_scale", "1.0"), ("safety.adjust_offset_m", "0.0")])
+                                        ("safety.adjust_scale", "1.0"), ("safety.adjust_offset_m", "0.0"),
+                                        ("safety.road_grade_max", "0.0"), ("safety.road_relative_grade_max", "0.0"),
+                                        ("safety.road_pitch_tolerance_deg", "0.0")])
+    assert ctx.road is not None and ctx.road.slope_bound_rad == 0.0
     h, d = cell_edge_height(ctx), ctx.d_det_m
     azimuths = np.arange(3) / 3 * ctx.spec.azimuth_resolution_rad
     counts = pattern_pixel_counts(ctx.spec, d, h, 1.8, azimuth_rad=azimuths)

@@ -174,6 +174,9 @@ class DrawContext:
     obstacle_lateral_offset_m: float = 0.0
     #: what τ budgets from capture to the decision: detection deadline + control period, s
     delivery_budget_s: float = 0.0
+    #: the road model the layer's d_det is stated for (lidar/road_model.py RoadModel, from the
+    #: terms' road_* fields; None = the analysis' graded default): every d_det here uses it
+    road: Any = None
 
 
 @dataclass(frozen=True)
@@ -318,7 +321,21 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
         obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
         delivery_budget_s=sum(float((terms.get("latency_terms") or {}).get(k, 0.0))
                               for k in ("detection_deadline_s", "control_period_s")),
+        road=_road_of(terms),
     )
+
+
+def _road_of(terms: dict) -> Any:
+    """The layer's road model from its SafeSpeed terms' ``road`` entry (None when the terms do not
+    state one: the analysis' graded default)."""
+    road = terms.get("road")
+    if not isinstance(road, dict) or "grade_max" not in road:
+        return None
+    from synsimplex.lidar.road_model import RoadModel
+
+    rel = road.get("relative_grade_max")
+    return RoadModel(grade_max=float(road["grade_max"]), relative_grade_max=None if rel is None else float(rel),
+                     pitch_tolerance_rad=math.radians(float(road.get("pitch_tolerance_deg", 0.0))))
 
 
 #: the SafeSpeed terms that state the detector configuration d_det was derived for
@@ -326,10 +343,10 @@ _DETECTOR_KEYS = ("ground_angle_deg", "ground_method", "beta_deg", "min_points")
 
 
 @functools.lru_cache(maxsize=256)
-def _d_det(spec: Any, h_m: float, detector: Any, gap_m: float, width_m: float | None) -> float:
+def _d_det(spec: Any, h_m: float, detector: Any, gap_m: float, width_m: float | None, road: Any = None) -> float:
     from synsimplex.lidar.detectability import detection_range
 
-    return float(detection_range(spec, float(h_m), config=detector, gap_m=gap_m, width_m=width_m)[1])
+    return float(detection_range(spec, float(h_m), config=detector, gap_m=gap_m, width_m=width_m, road=road)[1])
 
 
 def detection_distance_of(ctx: DrawContext, h_m: float, width_m: float | None = None) -> float:
@@ -338,7 +355,7 @@ def detection_distance_of(ctx: DrawContext, h_m: float, width_m: float | None = 
     promises detection (lidar/detectability.py ``detection_range``, the analysis behind the layer's
     v_max_safe)."""
     width = ctx.detect_width_m if width_m is None else float(width_m)
-    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, width)
+    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, width, ctx.road)
 
 
 @functools.lru_cache(maxsize=64)
@@ -357,7 +374,7 @@ def _cell_edge(spec: Any, h_min_m: float, model: tuple) -> float:
 def cell_edge_height(ctx: DrawContext) -> float:
     """The smallest height (m, within 10 µm, rounded up) with d_det(h) = d_det(h_min): the height
     bound at its edge, with the same v_max_safe."""
-    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), (ctx.detector, ctx.detect_gap_m, ctx.detect_width_m))
+    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), (ctx.detector, ctx.detect_gap_m, ctx.detect_width_m, ctx.road))
 
 
 def v_max_for_distance(ctx: DrawContext, d_det_m: float) -> float:
