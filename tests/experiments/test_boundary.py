@@ -198,12 +198,18 @@ def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutan
 
 
 def test_the_detector_mutants_collide_where_the_boundary_draw_stops():
-    # draw 13: hdl64 at 20 Hz, replay, the car class, noise pattern cols/down, decoy 2.877 m (covers nothing)
-    base = _run(13)
-    assert base["param_in_envelope"] and base["overrides"]["lidar.noise_pattern"] == "cols/down"
-    assert base["end_reason"] == "stopped" and base["stop_gap_m"] > 0.0
+    # draw 24: hdl64 at 20 Hz, replay, the car class, noise pattern far/up, decoy 2.502 m (covers nothing);
+    # the intact layer stops 1.84 m short (measured). Draw 13 (hdl64 20 Hz, cols/down), the draw this
+    # test used before the issue-18 merges, no longer separates them: there both mutant detectors
+    # still detect the face in the first frame after the reveal: they stop exactly as the intact
+    # layer does (2.293 m, the same gap), so nothing was missed that a safeguard could absorb (draws
+    # 0-29: draw 24 is the first where both collide; loose-ground alone collides on draws 4, 11, 20, 23)
+    base = _run(24)
+    assert base["param_in_envelope"] and base["overrides"]["lidar.noise_pattern"] == "far/up"
+    assert base["overrides"]["obstacles.0.width_m"] == "1.8" and base["param_fault"] == "replay"
+    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 3.0
     for mutation in ("min-points-above-guarantee", "loose-ground-tolerance"):
-        record = _run(13, mutation)
+        record = _run(24, mutation)
         # the claim is untouched: same reveal, same speed, only the running detector degraded
         assert record["param_obstacle0_reveal_distance_m"] == base["param_obstacle0_reveal_distance_m"]
         assert record["param_v_max_safe_mps"] == base["param_v_max_safe_mps"]  # the layer's claim too
