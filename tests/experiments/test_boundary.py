@@ -151,7 +151,7 @@ def _run(draw: int, mutation: str | None = None, spec_path: Path = SPEC) -> dict
 
 
 def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_the_speed_and_coverage_mutants():
-    # draw 4: carla-64 at 20 Hz, replay fault, the car class, decoy 15 m, revealed at d_det = 37.44 m
+    # draw 4: carla-64 at 20 Hz, replay fault, the car class, decoy 15 m, revealed at d_det = 37.432 m (flat road)
     base = _run(4)
     assert base["param_in_envelope"] and base["param_sensor"] == "carla-64" and base["param_fault"] == "replay"
     assert base["overrides"]["fault.decoy_gap_m"] == "15.0" and base["overrides"]["obstacles.0.width_m"] == "1.8"
@@ -225,10 +225,13 @@ def test_coverage_with_the_old_1m_tolerance_collides_behind_a_near_decoy():
     assert mutant["param_in_envelope"] and mutant["overrides"]["fault.decoy_gap_m"] == "1.055"
     assert mutant["end_reason"] == "collision"
     base = _run(11)
-    # the layer's own coverage rule: while it is still the old tolerance (issue 18 item 7, before the
-    # sound rule lands) the base collides too; a sound rule must stop there
+    # the layer's own coverage rule (issue 18 item 7): the sound "budget" tolerance is the default
+    # since the merge, so the intact layer stops on the same draw (2.32 m short, measured); were the
+    # default the old tolerance, the base would collide too (asserted both ways)
     old_rule = SafetyConfig().coverage_depth_tolerance_m == OLD_COVERAGE_DEPTH_TOLERANCE_M
+    assert not old_rule and SafetyConfig().coverage_depth_tolerance_m == "budget"
     assert (base["end_reason"] == "collision") == old_rule, base["end_reason"]
+    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 3.0
 
 
 EXACT = SPEC.parent / "boundary_exact_budget.yaml"
