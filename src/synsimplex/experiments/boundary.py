@@ -174,8 +174,7 @@ class DrawContext:
     obstacle_lateral_offset_m: float = 0.0
     #: what τ budgets from capture to the decision: detection deadline + control period, s
     delivery_budget_s: float = 0.0
-    #: the road model the layer's d_det is stated for (lidar/road_model.py RoadModel, from the
-    #: terms' road_* fields; None = the analysis' graded default): every d_det here uses it
+    #: the road model (lidar/road_model.py) the layer's d_det is stated for: every d_det here uses it
     road: Any = None
 
 
@@ -300,6 +299,7 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     """The envelope of a draw: load the scenario with its plain overrides and read v_max_safe and
     the guarantee's terms (ScenarioError naming the field on a bad draw)."""
     from synsimplex.lidar.detectability_args import analysis_config
+    from synsimplex.lidar.road_model import RoadModel
     from synsimplex.safety.braking import PS_ADJUST_OFFSET_M, PS_ADJUST_SCALE, PS_BRAKE_DECEL_MPS2
     from synsimplex.sim.scenarios import load_scenario
 
@@ -308,6 +308,7 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     terms = dict(safe.terms) if hasattr(safe, "terms") else {}
     margin = terms.get("margin") or {}
     ob = sc.obstacles[0] if sc.obstacles else None
+    road = terms.get("road") or {}  # the road model the layer's d_det is stated for
     return DrawContext(
         v_max_safe_mps=sc.v_max_safe_mps(), h_min_m=float(terms.get("h_min_m", sc.safety.get("h_min_m", 1.0))),
         width_m=float(terms.get("width_m") or 1.8), rate_hz=sc.rate_hz, ego_width_m=sc.ego.vehicle.width_m,
@@ -321,21 +322,9 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
         obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
         delivery_budget_s=sum(float((terms.get("latency_terms") or {}).get(k, 0.0))
                               for k in ("detection_deadline_s", "control_period_s")),
-        road=_road_of(terms),
+        road=RoadModel(float(road["grade_max"]), road.get("relative_grade_max"),  # None: the graded default
+                       math.radians(float(road.get("pitch_tolerance_deg", 0.0)))) if "grade_max" in road else None,
     )
-
-
-def _road_of(terms: dict) -> Any:
-    """The layer's road model from its SafeSpeed terms' ``road`` entry (None when the terms do not
-    state one: the analysis' graded default)."""
-    road = terms.get("road")
-    if not isinstance(road, dict) or "grade_max" not in road:
-        return None
-    from synsimplex.lidar.road_model import RoadModel
-
-    rel = road.get("relative_grade_max")
-    return RoadModel(grade_max=float(road["grade_max"]), relative_grade_max=None if rel is None else float(rel),
-                     pitch_tolerance_rad=math.radians(float(road.get("pitch_tolerance_deg", 0.0))))
 
 
 #: the SafeSpeed terms that state the detector configuration d_det was derived for
