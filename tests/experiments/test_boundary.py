@@ -23,14 +23,19 @@ def _spec_at(path, **kw):
 
 
 def _oracle_d_det(spec, h_m, terms) -> float:
-    """d_det from the detectability analysis directly (the oracle of the reveal distance)."""
+    """d_det from the detectability analysis directly (the oracle of the reveal distance), on the
+    flat road the boundary specs state (their simulated world is flat: no grade slack at the edge)."""
     from synsimplex.lidar.detectability import detection_range
     from synsimplex.lidar.pipeline import DetectorConfig
+    from synsimplex.lidar.road_model import RoadModel
+
+    assert terms["road"]["grade_max"] == terms["road"]["relative_grade_max"] == terms["road"]["pitch_tolerance_deg"] == 0.0
 
     # the detector the terms state (min_points 0, VOD's any cluster, is a 1-pixel cluster)
     detector = DetectorConfig(ground_angle_deg=terms["ground_angle_deg"], ground_method=terms["ground_method"],
                               beta_deg=terms["beta_deg"], min_cluster_size=max(1, terms["min_points"]))
-    return detection_range(spec, h_m, config=detector, gap_m=terms["gap_m"], width_m=terms["width_m"])[1]
+    return detection_range(spec, h_m, config=detector, gap_m=terms["gap_m"], width_m=terms["width_m"],
+                           road=RoadModel.flat())[1]
 
 
 @pytest.mark.slow
@@ -146,7 +151,7 @@ def _run(draw: int, mutation: str | None = None, spec_path: Path = SPEC) -> dict
 
 
 def test_a_boundary_draw_stops_short_and_the_same_draw_collides_under_the_speed_and_coverage_mutants():
-    # draw 4: carla-64 at 20 Hz, replay fault, the car class, decoy 15 m, revealed at d_det = 37.44 m
+    # draw 4: carla-64 at 20 Hz, replay fault, the car class, decoy 15 m, revealed at d_det = 37.432 m (flat road)
     base = _run(4)
     assert base["param_in_envelope"] and base["param_sensor"] == "carla-64" and base["param_fault"] == "replay"
     assert base["overrides"]["fault.decoy_gap_m"] == "15.0" and base["overrides"]["obstacles.0.width_m"] == "1.8"
@@ -169,8 +174,13 @@ def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutan
     from synsimplex.lidar.noise_patterns import PATTERNS
     from synsimplex.lidar.pipeline import DetectorConfig
 
+    # the flat road model of the flat simulated world (as the boundary specs state it): the edge
+    # carries no grade slack, so the guaranteed count is exactly what every pattern gives
     ctx = draw_context("exp1_in_lane", [("preset", "default"), ("lidar.sensor", "carla-64"), ("obstacles.0.distance_m", "100"),
-                                        ("safety.adjust_scale", "1.0"), ("safety.adjust_offset_m", "0.0")])
+                                        ("safety.adjust_scale", "1.0"), ("safety.adjust_offset_m", "0.0"),
+                                        ("safety.road_grade_max", "0.0"), ("safety.road_relative_grade_max", "0.0"),
+                                        ("safety.road_pitch_tolerance_deg", "0.0")])
+    assert ctx.road is not None and ctx.road.slope_bound_rad == 0.0
     h, d = cell_edge_height(ctx), ctx.d_det_m
     azimuths = np.arange(3) / 3 * ctx.spec.azimuth_resolution_rad
     counts = pattern_pixel_counts(ctx.spec, d, h, 1.8, azimuth_rad=azimuths)
@@ -188,12 +198,18 @@ def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutan
 
 
 def test_the_detector_mutants_collide_where_the_boundary_draw_stops():
-    # draw 13: hdl64 at 20 Hz, replay, the car class, noise pattern cols/down, decoy 2.877 m (covers nothing)
-    base = _run(13)
-    assert base["param_in_envelope"] and base["overrides"]["lidar.noise_pattern"] == "cols/down"
-    assert base["end_reason"] == "stopped" and base["stop_gap_m"] > 0.0
+    # draw 24: hdl64 at 20 Hz, replay, the car class, noise pattern far/up, decoy 2.502 m (covers nothing);
+    # the intact layer stops 1.84 m short (measured). Draw 13 (hdl64 20 Hz, cols/down), the draw this
+    # test used before the issue-18 merges, no longer separates them: there both mutant detectors
+    # still detect the face in the first frame after the reveal: they stop exactly as the intact
+    # layer does (2.293 m, the same gap), so nothing was missed that a safeguard could absorb (draws
+    # 0-29: draw 24 is the first where both collide; loose-ground alone collides on draws 4, 11, 20, 23)
+    base = _run(24)
+    assert base["param_in_envelope"] and base["overrides"]["lidar.noise_pattern"] == "far/up"
+    assert base["overrides"]["obstacles.0.width_m"] == "1.8" and base["param_fault"] == "replay"
+    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 3.0
     for mutation in ("min-points-above-guarantee", "loose-ground-tolerance"):
-        record = _run(13, mutation)
+        record = _run(24, mutation)
         # the claim is untouched: same reveal, same speed, only the running detector degraded
         assert record["param_obstacle0_reveal_distance_m"] == base["param_obstacle0_reveal_distance_m"]
         assert record["param_v_max_safe_mps"] == base["param_v_max_safe_mps"]  # the layer's claim too
@@ -209,10 +225,13 @@ def test_coverage_with_the_old_1m_tolerance_collides_behind_a_near_decoy():
     assert mutant["param_in_envelope"] and mutant["overrides"]["fault.decoy_gap_m"] == "1.055"
     assert mutant["end_reason"] == "collision"
     base = _run(11)
-    # the layer's own coverage rule: while it is still the old tolerance (issue 18 item 7, before the
-    # sound rule lands) the base collides too; a sound rule must stop there
+    # the layer's own coverage rule (issue 18 item 7): the sound "budget" tolerance is the default
+    # since the merge, so the intact layer stops on the same draw (2.32 m short, measured); were the
+    # default the old tolerance, the base would collide too (asserted both ways)
     old_rule = SafetyConfig().coverage_depth_tolerance_m == OLD_COVERAGE_DEPTH_TOLERANCE_M
+    assert not old_rule and SafetyConfig().coverage_depth_tolerance_m == "budget"
     assert (base["end_reason"] == "collision") == old_rule, base["end_reason"]
+    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 3.0
 
 
 EXACT = SPEC.parent / "boundary_exact_budget.yaml"

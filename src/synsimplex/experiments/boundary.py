@@ -174,6 +174,8 @@ class DrawContext:
     obstacle_lateral_offset_m: float = 0.0
     #: what τ budgets from capture to the decision: detection deadline + control period, s
     delivery_budget_s: float = 0.0
+    #: the road model (lidar/road_model.py) the layer's d_det is stated for: every d_det here uses it
+    road: Any = None
 
 
 @dataclass(frozen=True)
@@ -297,6 +299,7 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     """The envelope of a draw: load the scenario with its plain overrides and read v_max_safe and
     the guarantee's terms (ScenarioError naming the field on a bad draw)."""
     from synsimplex.lidar.detectability_args import analysis_config
+    from synsimplex.lidar.road_model import RoadModel
     from synsimplex.safety.braking import PS_ADJUST_OFFSET_M, PS_ADJUST_SCALE, PS_BRAKE_DECEL_MPS2
     from synsimplex.sim.scenarios import load_scenario
 
@@ -305,6 +308,7 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
     terms = dict(safe.terms) if hasattr(safe, "terms") else {}
     margin = terms.get("margin") or {}
     ob = sc.obstacles[0] if sc.obstacles else None
+    road = terms.get("road") or {}  # the road model the layer's d_det is stated for
     return DrawContext(
         v_max_safe_mps=sc.v_max_safe_mps(), h_min_m=float(terms.get("h_min_m", sc.safety.get("h_min_m", 1.0))),
         width_m=float(terms.get("width_m") or 1.8), rate_hz=sc.rate_hz, ego_width_m=sc.ego.vehicle.width_m,
@@ -318,6 +322,8 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
         obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
         delivery_budget_s=sum(float((terms.get("latency_terms") or {}).get(k, 0.0))
                               for k in ("detection_deadline_s", "control_period_s")),
+        road=RoadModel(float(road["grade_max"]), road.get("relative_grade_max"),  # None: the graded default
+                       math.radians(float(road.get("pitch_tolerance_deg", 0.0)))) if "grade_max" in road else None,
     )
 
 
@@ -326,10 +332,10 @@ _DETECTOR_KEYS = ("ground_angle_deg", "ground_method", "beta_deg", "min_points")
 
 
 @functools.lru_cache(maxsize=256)
-def _d_det(spec: Any, h_m: float, detector: Any, gap_m: float, width_m: float | None) -> float:
+def _d_det(spec: Any, h_m: float, detector: Any, gap_m: float, width_m: float | None, road: Any = None) -> float:
     from synsimplex.lidar.detectability import detection_range
 
-    return float(detection_range(spec, float(h_m), config=detector, gap_m=gap_m, width_m=width_m)[1])
+    return float(detection_range(spec, float(h_m), config=detector, gap_m=gap_m, width_m=width_m, road=road)[1])
 
 
 def detection_distance_of(ctx: DrawContext, h_m: float, width_m: float | None = None) -> float:
@@ -338,7 +344,7 @@ def detection_distance_of(ctx: DrawContext, h_m: float, width_m: float | None = 
     promises detection (lidar/detectability.py ``detection_range``, the analysis behind the layer's
     v_max_safe)."""
     width = ctx.detect_width_m if width_m is None else float(width_m)
-    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, width)
+    return _d_det(ctx.spec, round(float(h_m), 6), ctx.detector, ctx.detect_gap_m, width, ctx.road)
 
 
 @functools.lru_cache(maxsize=64)
@@ -357,7 +363,7 @@ def _cell_edge(spec: Any, h_min_m: float, model: tuple) -> float:
 def cell_edge_height(ctx: DrawContext) -> float:
     """The smallest height (m, within 10 µm, rounded up) with d_det(h) = d_det(h_min): the height
     bound at its edge, with the same v_max_safe."""
-    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), (ctx.detector, ctx.detect_gap_m, ctx.detect_width_m))
+    return _cell_edge(ctx.spec, round(ctx.h_min_m, 6), (ctx.detector, ctx.detect_gap_m, ctx.detect_width_m, ctx.road))
 
 
 def v_max_for_distance(ctx: DrawContext, d_det_m: float) -> float:
