@@ -30,3 +30,19 @@ def test_an_initial_speed_above_v_max_safe_is_out_of_the_envelope():
     sc = load_scenario("exp1_in_lane", {**OVER, "ego.initial_speed_mps": "21", "ego.cruise_speed_mps": "15"})
     r = run_episode(sc, "ps", 0, trace=False)
     assert r.max_speed_mps >= 21.0 > r.params["v_max_safe_mps"] and not r.params["in_envelope"]
+
+
+def test_an_obstacle_revealed_nearer_than_d_det_is_outside_the_envelope():
+    """The guarantee detects an obstacle of height ≥ h_min within d_det; one hidden until it is
+    nearer (``obstacles.0.reveal_distance_m`` < d_det) is not a counterexample (found after the
+    issue-18 merges: boundary draws revealed at the graded 32.10 m while the layer's flat d_det was
+    37.43 m were labelled in envelope). Revealed at d_det it is inside."""
+    from synsimplex.sim.scenarios import load_scenario
+
+    base = {"preset": "default", "lidar.sensor": "carla-64", "ego.cruise_speed_mps": "10.0",
+            "ego.initial_speed_mps": "10.0", "obstacles.0.height_m": "1.5", "obstacles.0.lateral_offset_m": "0"}
+    sc = load_scenario("exp1_in_lane", base)
+    d_det = sc.sample(0).v_max_terms["d_det_m"]
+    at = load_scenario("exp1_in_lane", {**base, "obstacles.0.reveal_distance_m": str(d_det + 1e-3)}).sample(0)
+    late = load_scenario("exp1_in_lane", {**base, "obstacles.0.reveal_distance_m": str(d_det - 0.5)}).sample(0)
+    assert at.in_envelope and not late.in_envelope

@@ -220,7 +220,8 @@ class ScenarioInstance:
         noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
         the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
         the guarantee's noise model: Assumption "no sensor failure"), frames delivered within the
-        latency budget (:attr:`delivery_within_budget`). The speeds are the drawn parameters
+        latency budget (:attr:`delivery_within_budget`), no obstacle revealed nearer than d_det.
+        The speeds are the drawn parameters
         (cruise, initial); a run's record judges the speed driven instead (:meth:`in_envelope_at`)."""
         return self.in_envelope_at(max(self.cruise_speed_mps, self.initial_speed_mps))
 
@@ -235,7 +236,11 @@ class ScenarioInstance:
         lanes = (self.scenario.mission or {}).get("lanes", {}) or {}
         lanes_ok = float(lanes.get("offset_std_m", 0.0)) == 0.0 and float(lanes.get("point_noise_std_m", 0.0)) == 0.0
         obs_ok = all(o.height_m >= h_min and o.width_m >= width - 1e-9 for o in self.obstacles)
-        return bool(speeds_ok and lanes_ok and obs_ok and self.delivery_within_budget
+        # an obstacle hidden until it is nearer than the layer's d_det is outside the guarantee
+        # (detected within d_det, Assumption "no occlusion"): a later reveal is not a counterexample
+        d_det = float(self.v_max_terms.get("d_det_m") or 0.0)
+        revealed_ok = all(o.reveal_distance_m is None or o.reveal_distance_m >= d_det - 1e-6 for o in self.obstacles)
+        return bool(speeds_ok and lanes_ok and obs_ok and revealed_ok and self.delivery_within_budget
                     and all(_static_or_moving_away(o) for o in self.obstacles))
 
     @property
