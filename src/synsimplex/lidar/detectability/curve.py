@@ -69,6 +69,22 @@ def road_slopes(road: object) -> tuple[float, ...]:
     return tuple(float(v) for v in np.linspace(-top, top, ROAD_SLOPE_SAMPLES))
 
 
+def _graded_window_sup(spec: LidarSpec, config: DetectorConfig, gap_m: float, road: object, x_eval: np.ndarray,
+                       x_face: np.ndarray, width_m: float | None) -> np.ndarray:
+    """The one-column required height from ``x_eval`` (m) over the face window and with the rows of
+    ``x_face`` (m), worst over the road's slopes (:func:`_graded_sup`); incidence not applied. h_req
+    takes x_face = x_eval; a cell bound takes the cell's near node and its far node's window and rows."""
+    m = _rows_at(spec, x_face, width_m, config.min_cluster_size)
+    connect = np.full(x_eval.shape, width_m is not None)
+    window = _face_window(x_face, width_m)
+
+    def one_slope(s: float) -> np.ndarray:
+        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
+        return _window_sup(geo, x_eval, window, m, connect)
+
+    return _graded_sup(road, window, x_eval, one_slope)
+
+
 def _graded_sup(road: object, window_m: np.ndarray, x_m: np.ndarray, one_slope) -> np.ndarray:
     """max over :func:`road_slopes` of ``one_slope(s)`` (heights, m), plus |s|·(window − x): a
     box standing on the road under its near face sits that much lower or higher at its far
@@ -187,15 +203,7 @@ def required_height(
     if xf.size == 0:
         return x.copy()
     w = None if width_m is None else float(width_m)
-    m = _rows_at(spec, xf, w, config.min_cluster_size)
-    connect = np.full(xf.shape, w is not None)
-    window = _face_window(xf, w)
-
-    def one_slope(s: float) -> np.ndarray:
-        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
-        return _window_sup(geo, xf, window, m, connect)
-
-    h = _graded_sup(road, window, xf, one_slope)
+    h = _graded_window_sup(spec, config, gap_m, road, xf, xf, w)
     h = np.where(_incidence_ok(xf, w, config.beta_deg), h, np.inf)
     return h.reshape(shape)
 

@@ -13,7 +13,6 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from synsimplex.lidar.column_model import _geometry, _window_sup
 from synsimplex.lidar.detectability.args import (
     GRID_STEP_M,
     LINE_RANGE_MARGIN_M,
@@ -24,10 +23,8 @@ from synsimplex.lidar.detectability.args import (
     accepts_detector_config,
 )
 from synsimplex.lidar.detectability.curve import (
-    _face_window,
-    _graded_sup,
+    _graded_window_sup,
     _incidence_ok,
-    _rows_at,
     coverage_start,
     required_height,
     resolve_road,
@@ -59,15 +56,7 @@ def _cell_bounds(
     x_{i+1} bounds the whole cell. On a graded ``road``: the worst of its slopes
     (:func:`~synsimplex.lidar.detectability.curve.road_slopes`)."""
     lo, hi = nodes[:-1], nodes[1:]
-    m = _rows_at(spec, hi, width_m, config.min_cluster_size)
-    connect = np.full(lo.shape, width_m is not None)
-    window = _face_window(hi, width_m)
-
-    def one_slope(s: float) -> np.ndarray:
-        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
-        return _window_sup(geo, lo, window, m, connect)
-
-    u = _graded_sup(road, window, lo, one_slope)
+    u = _graded_window_sup(spec, config, gap_m, road, lo, hi, width_m)
     # incidence is largest at the near end of the cell
     return np.where(_incidence_ok(lo, width_m, config.beta_deg), u, np.inf)
 
