@@ -8,8 +8,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 from synsimplex.errors import Error
-from synsimplex.lidar.ground import range_noise_bound_m
-from synsimplex.lidar.health.frame import DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MIN_BEAM_SHARE, noise_estimate_limit_m
+from synsimplex.lidar.health.frame import DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MIN_BEAM_SHARE, sensor_noise_limit_m
 from synsimplex.lidar.road_model import (
     DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, DEFAULT_RELATIVE_GRADE_MAX, RoadModel,
 )
@@ -288,9 +287,9 @@ class SafetyConfig:
     def health_range_noise_limit_m(self, spec: LidarSpec) -> float:
         """The range-noise σ the health check accepts for ``spec``'s sensor, m:
         ``health_max_range_noise_m``, else the largest estimate noise within the detection
-        guarantee's bound can produce (``lidar.health.noise_estimate_limit_m`` of ``lidar.ground``'s bound)."""
+        guarantee's bound can produce (``lidar.health.frame.sensor_noise_limit_m``)."""
         v = self.health_max_range_noise_m
-        return noise_estimate_limit_m(range_noise_bound_m(spec)) if v is None else float(v)
+        return sensor_noise_limit_m(spec) if v is None else float(v)
 
     @classmethod
     def for_architecture(cls, architecture: str, **overrides: Any) -> "SafetyConfig":

@@ -211,6 +211,12 @@ def noise_estimate_limit_m(bound_m: float) -> float:
     return 2.0 * float(bound_m) * MAD_TO_SIGMA
 
 
+def sensor_noise_limit_m(spec) -> float:
+    """The noise estimate the health check accepts for ``spec``'s sensor by default, m:
+    :func:`noise_estimate_limit_m` of the detection guarantee's bound (``lidar.ground``)."""
+    return noise_estimate_limit_m(range_noise_bound_m(spec))
+
+
 def monitored_road(road: RoadModel) -> RoadModel:
     """The wedge the per-beam tests use: the road model's, widened by the sensor's stated inclination
     error bound (``lidar.ground.ANGLE_NOISE_BOUND_RAD``, the one the noise_aware derivation carries):
@@ -223,7 +229,7 @@ def _noise_limit(frame: RangeImage, max_range_noise_m: float | str | None) -> fl
     if isinstance(max_range_noise_m, str):
         if max_range_noise_m != SENSOR_BOUND:
             raise ValueError(f"max_range_noise_m must be a number, None or {SENSOR_BOUND!r}, got {max_range_noise_m!r}")
-        return noise_estimate_limit_m(range_noise_bound_m(frame.spec))
+        return sensor_noise_limit_m(frame.spec)
     return None if max_range_noise_m is None else float(max_range_noise_m)
 
 
@@ -406,5 +412,5 @@ def _with_drops(health: FrameHealth, frame: RangeImage) -> FrameHealth:
     return replace(health, dropped=dropped)
 
 
-__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "monitored_road", "noise_estimate_limit_m", "corridor_cells",
+__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "monitored_road", "noise_estimate_limit_m", "sensor_noise_limit_m", "corridor_cells",
            "frame_health"]
