@@ -120,9 +120,10 @@ class SafetyConfig:
         health_corridor_half_width_m: half-width of the corridor ahead whose cells must return, m.
         health_min_valid_share: smallest share of valid returns there, (0, 1].
         health_max_dark_columns: widest run of dark corridor columns accepted.
-        health_max_range_noise_m: largest range-noise σ accepted, m; None (default) = the bound the
-            detection guarantee's ``noise_aware`` derivation uses for the sensor
-            (``lidar.ground.range_noise_bound_m``: one threshold, one source); a number overrides it.
+        health_max_range_noise_m: largest robust range-noise estimate accepted, m; None (default) =
+            the most that errors within the bound of the detection guarantee's ``noise_aware``
+            derivation (``lidar.ground.range_noise_bound_m``) can produce, 2·bound·1.4826/√2
+            (``lidar.health.frame.sensor_noise_limit_m``: one threshold, one source); a number overrides it.
         ego_height_m: the ego's height above the ground incl. roof load and sensor, m (2.0).
         overhead_clearance_m: an obstacle part provably above ego_height_m + this (bridges, signs,
             canopy; lidar/overhead.py: the beam below its lowest return passed under it) is
