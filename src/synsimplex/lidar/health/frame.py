@@ -30,6 +30,7 @@ A frame that fails any test cannot support the detection guarantee there; the sa
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -217,6 +218,7 @@ def sensor_noise_limit_m(spec) -> float:
     return noise_estimate_limit_m(range_noise_bound_m(spec))
 
 
+@lru_cache(maxsize=16)
 def monitored_road(road: RoadModel) -> RoadModel:
     """The wedge the per-beam tests use: the road model's, widened by the sensor's stated inclination
     error bound (``lidar.ground.ANGLE_NOISE_BOUND_RAD``, the one the noise_aware derivation carries):
