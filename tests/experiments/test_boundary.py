@@ -199,7 +199,8 @@ def test_every_noise_pattern_keeps_the_guarantee_at_d_det_and_the_detector_mutan
 
 def test_the_detector_mutants_collide_where_the_boundary_draw_stops():
     # draw 24: hdl64 at 20 Hz, replay, the car class, noise pattern far/up, decoy 2.502 m (covers nothing);
-    # the intact layer stops 1.84 m short (measured). Draw 13 (hdl64 20 Hz, cols/down), the draw this
+    # the intact layer stops 3.03 m short (measured; 1.84 m before the zone speed of issue 18).
+    # Draw 13 (hdl64 20 Hz, cols/down), the draw this
     # test used before the issue-18 merges, no longer separates them: there both mutant detectors
     # still detect the face in the first frame after the reveal: they stop exactly as the intact
     # layer does (2.293 m, the same gap), so nothing was missed that a safeguard could absorb (draws
@@ -207,7 +208,8 @@ def test_the_detector_mutants_collide_where_the_boundary_draw_stops():
     base = _run(24)
     assert base["param_in_envelope"] and base["overrides"]["lidar.noise_pattern"] == "far/up"
     assert base["overrides"]["obstacles.0.width_m"] == "1.8" and base["param_fault"] == "replay"
-    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 3.0
+    # (3.03 m since the braking zone evaluates D_b at the zone speed: the draw runs below its cap)
+    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 4.0
     for mutation in ("min-points-above-guarantee", "loose-ground-tolerance"):
         record = _run(24, mutation)
         # the claim is untouched: same reveal, same speed, only the running detector degraded
@@ -226,12 +228,13 @@ def test_coverage_with_the_old_1m_tolerance_collides_behind_a_near_decoy():
     assert mutant["end_reason"] == "collision"
     base = _run(11)
     # the layer's own coverage rule (issue 18 item 7): the sound "budget" tolerance is the default
-    # since the merge, so the intact layer stops on the same draw (2.32 m short, measured); were the
+    # since the merge, so the intact layer stops on the same draw (3.28 m short, measured); were the
     # default the old tolerance, the base would collide too (asserted both ways)
     old_rule = SafetyConfig().coverage_depth_tolerance_m == OLD_COVERAGE_DEPTH_TOLERANCE_M
     assert not old_rule and SafetyConfig().coverage_depth_tolerance_m == "budget"
     assert (base["end_reason"] == "collision") == old_rule, base["end_reason"]
-    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 3.0
+    # (3.28 m since the braking zone evaluates D_b at the zone speed: the draw runs below its cap)
+    assert base["end_reason"] == "stopped" and 0.0 < base["stop_gap_m"] < 4.0
 
 
 EXACT = SPEC.parent / "boundary_exact_budget.yaml"

@@ -246,9 +246,11 @@ def test_blind_idm_collides_without_the_shield_and_stops_with_it(example, seed):
     # 5.7-6.6 m from ~20 m/s; it crept to 0.3-0.9 m while the brake pulsed, before the latch).
     # Since the speed cap became an invariant (issue 18.6: throttle held so one tick cannot cross
     # the cap, a brake above the threshold) the IDM is held below the cap before the obstacle is
-    # seen and the stop starts slower: measured 8.26 m (seed 0) and 7.47 m (seed 1). The upper
-    # bound still fails a layer that brakes for nothing (it would stop tens of metres short).
-    assert 0.0 < shielded.min_gap_m < 9.0
+    # seen and the stop starts slower: measured 8.26 m (seed 0) and 7.47 m (seed 1). Since the one
+    # D_b of issue 18 (the default 6 % road model's downhill pull through the brake ramp, D_b at the
+    # zone speed v + (a_max + g)·dt + g·t_d) the zone is larger on this flat road: 11.45 m and
+    # 10.84 m. The upper bound still fails a layer that brakes for nothing (tens of metres short).
+    assert 0.0 < shielded.min_gap_m < 13.0
 
 
 @pytest.mark.parametrize("seed", [1, 2, 4])

@@ -76,12 +76,26 @@ def proposal(
     return Proposal(control=control, plan=plan or straight_plan(), detections=dets, lanes=lane_estimate or lanes())
 
 
-def critical_distance(speed: float, tau: float = 0.27, a: float = 7.0, overhang: float = 2.4, ramp: float = 0.2) -> float:
+#: gravity on the default road model's steepest downhill (6 %), m/s², and the defaults of the speed
+#: rise the braking zone allows before the brake acts (full throttle 3.0 m/s² + the pull over one
+#: 0.05 s control period, the pull over the 0.1 s dead time): an independent restatement
+G_DOWN_DEFAULT = 9.80665 * math.sin(math.atan(0.06))
+RISE_DEFAULT = (3.0 + G_DOWN_DEFAULT) * 0.05 + G_DOWN_DEFAULT * 0.1
+
+
+def critical_distance(speed: float, tau: float = 0.27, a: float = 7.0, overhang: float = 2.4, ramp: float = 0.2,
+                      g: float = G_DOWN_DEFAULT, rise: float | None = None) -> float:
     """Largest closest-point distance (m) at which an obstacle is critical, for the default latency
-    chain at 10 Hz (tau = 0.1 frame age + 0.02 detection + 0.05 control + 0.1 dead time) and a
-    0.2 s brake ramp: D_b = v tau + v^2/(2a) + v T/2 - a T^2/24 (stop after the ramp)."""
-    assert speed >= a * ramp / 2
-    d_b = speed * tau + speed**2 / (2 * a) + speed * ramp / 2 - a * ramp**2 / 24
+    chain at 10 Hz (tau = 0.1 frame age + 0.02 detection + 0.05 control + 0.1 dead time), a 0.2 s
+    brake ramp and the downhill pull g (m/s²) through it, at the zone speed v + rise (m/s; default:
+    the default config's, from g): D_b = v tau + v T + g T^2/2 − a T^2/6 + v1^2/(2(a − g)),
+    v1 = v + g T − a T/2 (stop after the ramp; g = 0: v tau + v^2/(2a) + v T/2 − a T^2/24)."""
+    if rise is None:
+        rise = (3.0 + g) * 0.05 + g * 0.1
+    v = speed + rise
+    v1 = v + g * ramp - a * ramp / 2
+    assert v1 >= 0
+    d_b = v * tau + v * ramp + g * ramp**2 / 2 - a * ramp**2 / 6 + v1**2 / (2 * (a - g))
     return (d_b + overhang + 0.1) / 0.95
 
 

@@ -26,17 +26,16 @@ from tests.safety.helpers import CLOUD, FakeDetector, car, critical_distance, eg
 SPEC = get_sensor("apollo-32")
 
 
-def simulated_stop(v0: float, a: float, tau: float, ramp: float, dt: float = 2e-5) -> float:
+def simulated_stop(v0: float, a: float, tau: float, ramp: float, dt: float = 2e-5, g: float = 0.0) -> float:
     """Oracle: distance to standstill by time-stepping the deceleration profile (constant speed
-    for tau, then decel a·t/ramp up to a), exact per step for piecewise-linear deceleration
-    (midpoint acceleration), independent of the closed form."""
+    for tau, then decel a·t/ramp up to a, less the downhill pull g), exact per step for
+    piecewise-linear deceleration (midpoint acceleration), independent of the closed form."""
     x = v0 * tau
     v, t = v0, 0.0
-    while v > 0.0:
-        a_mid = a if ramp == 0.0 else min(a, a * (t + dt / 2) / ramp)
-        a_start = a if ramp == 0.0 else min(a, a * t / ramp)
-        if v - a_mid * dt <= 0.0:  # last partial step: constant decel a_start..a_mid ~ a_mid
-            x += v * v / (2.0 * max(a_mid, 1e-12)) if a_start > 0 or a_mid > 0 else 0.0
+    while v > 0.0 or t == 0.0:  # (from standstill a downhill pull above the brake still moves the car)
+        a_mid = (a if ramp == 0.0 else min(a, a * (t + dt / 2) / ramp)) - g
+        if a_mid > 0.0 and v - a_mid * dt <= 0.0:  # last partial step
+            x += v * v / (2.0 * a_mid)
             break
         x += v * dt - 0.5 * a_mid * dt * dt
         v -= a_mid * dt
@@ -53,6 +52,39 @@ def test_braking_distance_matches_numeric_integration(v, a, tau, ramp):
     parts = braking_terms(v, a, tau, ramp)
     assert parts["braking_distance_m"] == pytest.approx(got, rel=1e-12, abs=1e-12)
     assert parts["stops_during_ramp"] == (ramp > 0 and v < a * ramp / 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(v=st.floats(0.0, 40.0), a=st.floats(2.0, 10.0), tau=st.floats(0.0, 0.5), ramp=st.floats(0.0, 0.6),
+       grade=st.floats(0.001, 0.15))
+def test_downhill_braking_distance_matches_numeric_integration(v, a, tau, ramp, grade):
+    """Issue 18: on a downhill gravity pulls through the whole profile (net a·t/T − g on the ramp,
+    a − g after it); the closed form and its inverse against the time-stepped oracle."""
+    g = 9.80665 * math.sin(math.atan(grade))
+    expected = simulated_stop(v, a, tau, ramp, g=g)
+    got = braking_distance(v, a, tau, ramp, downhill_mps2=g)
+    assert got == pytest.approx(expected, rel=1e-4, abs=2e-4)
+    assert braking_terms(v, a, tau, ramp, downhill_mps2=g)["braking_distance_m"] == pytest.approx(got, rel=1e-9, abs=1e-9)
+    if got > 0.01:
+        v_inv = max_speed_within(got, a, tau, ramp, downhill_mps2=g)
+        assert v_inv == pytest.approx(v, rel=1e-6, abs=1e-6)
+
+
+def test_downhill_gap_of_the_full_deceleration_only_rule_is_closed():
+    """Mutant (the rule before): a − g on the full deceleration only, a flat ramp to a − g. At the
+    hdl64 cap on the steepest 6 % downhill it is short of the oracle by ≈ 0.2 m; the one D_b is not."""
+    g = 9.80665 * math.sin(math.atan(0.06))
+    v, tau, ramp = 23.87, 0.27, 0.2
+    oracle = simulated_stop(v, 7.0, tau, ramp, g=g)
+    old_rule = braking_distance(v, 7.0 - g, tau, ramp)
+    assert oracle - old_rule > 0.15
+    assert braking_distance(v, 7.0, tau, ramp, downhill_mps2=g) == pytest.approx(oracle, rel=1e-5)
+
+
+@pytest.mark.parametrize("g", [7.0, 8.0, -0.1, math.nan])
+def test_a_downhill_pull_the_brake_cannot_beat_is_refused(g):
+    with pytest.raises(ValueError, match="downhill_mps2"):
+        braking_distance(10.0, 7.0, 0.27, 0.2, downhill_mps2=g)
 
 
 @settings(max_examples=30, deadline=None)
@@ -111,10 +143,11 @@ def test_v_max_safe_terms_name_every_latency_term_and_the_profile():
     # the exact profile lowers v_max_safe against the ideal brake at the same tau
     ideal = SafetyLayer(SPEC, SafetyConfig(brake_ramp_s=0.0), detector=FakeDetector(), clock=None).safe_speed(2.4)
     assert ideal.v_max_mps > s.v_max_mps
-    # the cap brakes with a_brake less the graded road's downhill loss (issue 18): 7.0 − 0.587 m/s²
-    a = 7.0 - SafetyConfig().road_model.downhill_decel_loss_mps2()
-    assert t["a_brake_mps2"] == pytest.approx(a)
-    assert simulated_stop(s.v_max_mps, a, 0.27, 0.2) == pytest.approx(t["available_m"], rel=1e-4)
+    # the cap brakes on the graded road's steepest downhill (issue 18): full deceleration 7.0 − 0.587
+    # m/s², and the pull acts through the dead time's ramp as well (the time-stepped oracle)
+    g = SafetyConfig().road_model.downhill_decel_loss_mps2()
+    assert t["a_brake_mps2"] == pytest.approx(7.0 - g)
+    assert simulated_stop(s.v_max_mps, 7.0, 0.27, 0.2, g=g) == pytest.approx(t["available_m"], rel=1e-4)
 
 
 # --- stale frames ---------------------------------------------------------------------------------

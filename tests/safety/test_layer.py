@@ -93,9 +93,9 @@ def test_speed_cap_from_detectability():
     # the cap satisfies its own equation: D_b(v_max) = adjust(d_det) - overhang
     from synsimplex.safety.envelope import braking_distance
 
-    # with a_brake less the graded road's downhill loss (issue 18)
-    a = 7.0 - SafetyConfig().road_model.downhill_decel_loss_mps2()
-    assert braking_distance(s.v_max_mps, a, 0.27, 0.2) == pytest.approx(s.terms["available_m"], rel=1e-9)
+    # with the graded road's downhill pull through the brake profile (issue 18)
+    g = SafetyConfig().road_model.downhill_decel_loss_mps2()
+    assert braking_distance(s.v_max_mps, 7.0, 0.27, 0.2, downhill_mps2=g) == pytest.approx(s.terms["available_m"], rel=1e-9)
     assert s.terms["braking_distance_m"] == pytest.approx(s.terms["available_m"], rel=1e-9)
 
 

@@ -104,7 +104,8 @@ PLANS = {"straight": lambda v: straight_plan(v), "left": lambda v: lane_change_p
 
 
 #: adjust() = identity: no distance margin, so the layer's τ alone decides (the tightest layer)
-EXACT = {"adjust_scale": 1.0, "adjust_offset_m": 0.0}
+#: and the flat road the oracle brakes on (no downhill pull in the layer's D_b: issue 18)
+EXACT = {"adjust_scale": 1.0, "adjust_offset_m": 0.0, "road_grade_max": 0.0}
 
 
 def scene(arch, v, obstacles, ml, rc, fallback, **config):

@@ -14,7 +14,7 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from synsimplex.mission.types import EgoState, LaneEstimate, Proposal
-from synsimplex.safety.braking import critical_bands
+from synsimplex.safety.braking import check_downhill, critical_bands, zone_speed_mps
 from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m
 from synsimplex.safety.step_types import Assessment, LayerState, Tick
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, track_fields
@@ -67,8 +67,10 @@ class AssessmentMixin:
         ahead = [o.distance_m for o in obstacles if o.ahead]
         if not ahead:
             return [(False, False)] * len(obstacles)
-        it = iter(critical_bands(ahead, v, cfg.a_brake_mps2, self.latency_s, float(ego.front_overhang_m), lookahead,
-                                 cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s))
+        g = self._downhill_mps2()
+        it = iter(critical_bands(ahead, self._zone_speed(v), cfg.a_brake_mps2, self.latency_s,
+                                 float(ego.front_overhang_m), lookahead, cfg.adjust_scale, cfg.adjust_offset_m,
+                                 cfg.brake_ramp_s, downhill_mps2=g))
         return [next(it) if o.ahead else (False, False) for o in obstacles]
 
     def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None) -> ZoneAssignment:
@@ -99,8 +101,31 @@ class AssessmentMixin:
         tol = cfg.coverage_depth_tolerance_m
         if tol != COVERAGE_BUDGET:
             return tol
-        return budget_depth_tolerance_m(float(ego.speed_mps), cfg.a_brake_mps2, self.latency_s, float(ego.front_overhang_m),
-                                        cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s)
+        return budget_depth_tolerance_m(self._zone_speed(float(ego.speed_mps)), cfg.a_brake_mps2, self.latency_s,
+                                        float(ego.front_overhang_m), cfg.adjust_scale, cfg.adjust_offset_m,
+                                        cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2())
+
+    def _downhill_mps2(self) -> float:
+        """The downhill pull g·sin(atan(grade_max)) of the config's road model (m/s², 0 on a flat
+        road model), which the one D_b of every braking decision counts (braking.braking_distance);
+        computed once per (frozen) config. An invalid one (≥ a_brake) raises in the criticality
+        test, which the layer turns into its fail-safe brake."""
+        cfg = self.config
+        cached = getattr(self, "_downhill_cache", None)
+        if cached is None or cached[0] is not cfg:
+            cached = (cfg, float(cfg.road_model.downhill_decel_loss_mps2()))
+            self._downhill_cache = cached
+        return cached[1]
+
+    def _zone_speed(self, v_mps: float) -> float:
+        """The speed D_b is evaluated at (braking.zone_speed_mps), m/s: ``v_mps`` raised by full
+        throttle plus the downhill pull g over one control period and by g over the actuator dead
+        time, at most to the speed cap in force. (The part of τ before this tick — frame age and
+        detection deadline — is past: the obstacle's distance is already the current one.)"""
+        cfg = self.config
+        g = self._downhill_mps2()
+        rise = (float(cfg.max_accel_mps2) + g) * float(cfg.control_period_s) + g * float(cfg.actuator_dead_time_s)
+        return zone_speed_mps(float(v_mps), float(self.speed_cap_mps), rise)
 
     def _check_covered(self, fields_of: list[ObstacleFields], proposal: Proposal, ego: EgoState,
                        notes: list[str]) -> list[ObstacleFields]:

@@ -194,6 +194,8 @@ def is_seen(
 def budget_depth_tolerance_m(
     v_mps: float, a_brake_mps2: float, latency_s: float, front_overhang_m: float, scale: float, offset_m: float,
     ramp_s: float = 0.0,
+    *,
+    downhill_mps2: float = 0.0,
 ) -> float:
     """The distance error (m) the braking decision absorbs at speed ``v_mps`` (docs/safety.md
     "Coverage", sound depth tolerance; issue 18.7): the margin adjust() leaves.
@@ -204,19 +206,21 @@ def budget_depth_tolerance_m(
     when δ ≤ d_brake − (D_b(v) + oh) = (D_b(v) + oh)·(1/scale − 1) + offset/scale. So an ML
     detection placed at most that much farther than the LiDAR obstacle carries no error the
     proof cannot absorb. With adjust = identity (scale 1, offset 0) it is 0: only a detection at
-    least as close covers. (D_b with the full latency chain and brake ramp: braking.braking_distance.)
+    least as close covers. (D_b with the full latency chain, brake ramp and downhill pull
+    ``downhill_mps2``, m/s²: braking.braking_distance.)
     """
-    need = _braking_distance_m(v_mps, a_brake_mps2, latency_s, ramp_s) + float(front_overhang_m)
+    need = _braking_distance_m(v_mps, a_brake_mps2, latency_s, ramp_s, downhill_mps2) + float(front_overhang_m)
     return max(0.0, (need + float(offset_m)) / float(scale) - need)
 
 
-def _braking_distance_m(v: Any, a: Any, tau: Any, ramp: Any) -> float:
+def _braking_distance_m(v: Any, a: Any, tau: Any, ramp: Any, g: Any = 0.0) -> float:
     """float(braking_distance(v, a, τ, ramp)) (m): for plain floats that pass its checks its
     scalar form (braking._db, the same operations in the same order: the same float) without the
     numpy scalar arithmetic, which costs more than the rest of the tick's coverage; else the
     validated public function (its errors)."""
     if (type(v) is float and type(a) is float and type(tau) is float and type(ramp) is float
-            and 0.0 <= v < math.inf and 0.0 < a < math.inf and 0.0 <= tau < math.inf and 0.0 <= ramp < math.inf):
-        return _db(v, a, tau, ramp)
-    return float(braking_distance(v, a, tau, ramp))
+            and 0.0 <= v < math.inf and 0.0 < a < math.inf and 0.0 <= tau < math.inf and 0.0 <= ramp < math.inf
+            and type(g) is float and 0.0 <= g < a):
+        return _db(v, a, tau, ramp, g)
+    return float(braking_distance(v, a, tau, ramp, downhill_mps2=g))
 

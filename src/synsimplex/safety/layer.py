@@ -278,11 +278,11 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
             return
         cfg = self.config
         ego = tick.ego
-        oh = float(ego.front_overhang_m)
+        oh, g = float(ego.front_overhang_m), self._downhill_mps2()
 
         def in_zone(o: TrackedObstacle, v: float) -> bool:
-            return o.ahead and critical_bands([o.distance_m], v, cfg.a_brake_mps2, self.latency_s, oh, 0.0,
-                                              cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s)[0][0]
+            return o.ahead and critical_bands([o.distance_m], self._zone_speed(v), cfg.a_brake_mps2, self.latency_s, oh, 0.0,
+                                              cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s, g)[0][0]
 
         safe = self.v_max_safe(oh)
         band = [None if safe is None else float(safe.terms.get(k, math.nan)) for k in ("x_min_m", "d_det_m")]

@@ -98,6 +98,7 @@ def verify_plan(
     path_start_tolerance_m: float = PATH_START_TOLERANCE_M,
     speed_tolerance_mps: float = SPEED_TOLERANCE_MPS,
     ramp_s: float = 0.0,
+    downhill_mps2: float = 0.0,
 ) -> PlanCheck:
     """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; docs/design.md "S2M").
 
@@ -107,8 +108,8 @@ def verify_plan(
     than ``contact_tolerance_m`` (m) away from every keep-out polygon (ego frame, m).
 
     The stopping horizon is :func:`stopping_horizon_m` at v = max(ego speed, plan target speed),
-    i.e. the arc length in which the ego could still have to stop (brake ramp ``ramp_s``, s),
-    plus ``lookahead_m`` (m).
+    i.e. the arc length in which the ego could still have to stop (brake ramp ``ramp_s``, s,
+    downhill pull ``downhill_mps2``, m/s²), plus ``lookahead_m`` (m).
     The path must start at the ego (its first point within ``path_start_tolerance_m`` of the
     origin, which then replaces it); a path that does not is rejected (not verifiable).
     The ego is assumed to track the plan between two ticks; the check is repeated every tick
@@ -126,7 +127,8 @@ def verify_plan(
     polygons = [as_keep_out_polygon(p, i) for i, p in enumerate(keep_out_polygons)]
     v = max(check_number("ego.speed_mps", ego.speed_mps), float(target))
     horizon = stopping_horizon_m(
-        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m, ramp_s=ramp_s
+        v, a_brake_mps2, latency_s, ego.front_overhang_m, lookahead_m, scale=scale, offset_m=offset_m, ramp_s=ramp_s,
+        downhill_mps2=downhill_mps2,
     )
     if not polygons:
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
@@ -198,9 +200,10 @@ def verify_plan_validated(
     s: float,
     o: float,
     ramp: float = 0.0,
+    g: float = 0.0,
 ) -> PlanCheck:
     """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
-    v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite) and converted the keep-outs
+    v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite; the downhill pull 0 ≤ g < a) and converted the keep-outs
     with :func:`as_keep_out_polygon` (object array): the same verdict and reason, without re-validating
     the same configuration numbers at every call (the safety layer runs Ver every tick)."""
     if not isinstance(plan, Plan):
@@ -210,7 +213,7 @@ def verify_plan_validated(
         return pts
     target = plan.target_speed_mps
     v = max(v_ego, float(target))
-    horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp), oh, s, o)
+    horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp, g), oh, s, o)
     if not len(polygons):
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
     poses, pairs = plan_sweep(pts, horizon, step, length_m, width_m, oh)

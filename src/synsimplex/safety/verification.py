@@ -8,6 +8,7 @@ the layer's ``config``, ``latency_s``, ``speed_cap_mps`` and per-tick caches).""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -21,6 +22,7 @@ from synsimplex.safety.envelope import (
     SPEED_TOLERANCE_MPS,
     as_keep_out_polygon,
     check_number,
+    check_downhill,
     plan_path,
     plan_sweep,
     stopping_horizon_from_reach,
@@ -61,6 +63,7 @@ class VerificationMixin:
                 check_number("scale", cfg.adjust_scale, lo_open=True),
                 check_number("offset_m", cfg.adjust_offset_m),
                 check_number("ramp_s", cfg.brake_ramp_s),
+                check_downhill(self._downhill_mps2(), cfg.a_brake_mps2),
             )
         except ValueError:
             consts = None
@@ -78,7 +81,17 @@ class VerificationMixin:
         # (ego speed: finite and >= 0 by _check_ego; cap: inf or finite)
         if not (oh >= 0.0 and 0.0 <= la < math.inf and cap >= 0.0):
             return None
-        return (float(cap), float(ego.speed_mps), oh, la) + consts
+        # D_b at the speed bound over τ (braking.zone_speed_mps), as the braking zone
+        return (float(cap), self._zone_speed(float(ego.speed_mps)), oh, la) + consts
+
+    def _zone_ego(self, ego: EgoState) -> EgoState:
+        """``ego`` at the speed Ver evaluates D_b at (the braking zone's speed bound,
+        braking.zone_speed_mps); an ego whose speed is not a finite number ≥ 0 is passed as it is,
+        for verify_plan to reject."""
+        v = ego.speed_mps
+        if type(v) is float and 0.0 <= v < math.inf:
+            return replace(ego, speed_mps=self._zone_speed(v))
+        return ego
 
     def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
         """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
@@ -128,10 +141,10 @@ class VerificationMixin:
         cfg = self.config
         try:
             ok, _why = verify_plan(
-                proposal.plan, ego, polys, math.inf, cfg.a_brake_mps2, self.latency_s,
+                proposal.plan, self._zone_ego(ego), polys, math.inf, cfg.a_brake_mps2, self.latency_s,
                 lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
                 scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                ramp_s=cfg.brake_ramp_s,
+                ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(),
             )
         except Exception:  # an unverifiable plan is not clear
             return False
@@ -189,14 +202,14 @@ class VerificationMixin:
     def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
         """The corner pairs of the plan's swept footprint over the stopping horizon with no
         look-ahead and no speed cap (verify_plan's steps), or None if the plan fails on its own."""
-        cap, v_ego, oh, la, a, tau, _tol, step, sc, off, ramp = nums
+        cap, v_ego, oh, la, a, tau, _tol, step, sc, off, ramp, g = nums
         if not isinstance(plan, Plan):
             raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
         pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
         if not isinstance(pts, np.ndarray):
             return None
         v = max(v_ego, float(plan.target_speed_mps))
-        horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp), oh, sc, off)
+        horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp, g), oh, sc, off)
         return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh)[1]
 
     def _s2m(
@@ -231,16 +244,17 @@ class VerificationMixin:
             if not isinstance(action, Proposal):
                 return Check(False, (Constraint("proposal", f"not a Proposal: {type(action).__name__}"),))
             if ver_polys is not None:
-                cap, v_ego, oh, la, a, tau, tol, step, sc, off, ramp = nums
+                cap, v_ego, oh, la, a, tau, tol, step, sc, off, ramp, g = nums
                 ok, why = verify_plan_validated(
-                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off, ramp
+                    action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off, ramp,
+                    g,
                 )
             else:
                 ok, why = verify_plan(
-                    action.plan, ego, polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
+                    action.plan, self._zone_ego(ego), polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
                     lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                    ramp_s=cfg.brake_ramp_s,
+                    ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(),
                 )
             return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
 
