@@ -161,7 +161,7 @@ class ScenarioConfig(FrozenModel):
                                  noise_pattern=self.lidar.noise_pattern)
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
-                           vehicle=self.ego.vehicle.params(), lidar=lidar)
+                           vehicle=self.ego.vehicle.params(), lidar=lidar, road_grade=self.road.grade)
 
     def without_obstacles(self) -> "ScenarioConfig":
         """The same scenario with no obstacles (the nominal run that the replay fault records)."""

@@ -21,6 +21,9 @@ class RoadConfig(FrozenModel):
     n_lanes: int = Field(3, ge=1, le=8)
     lane_width_m: float = Field(3.5, gt=0.0, le=10.0)
     route_length_m: float = Field(200.0, gt=0.0)
+    #: constant grade, Δz/Δx along the direction of travel (negative = downhill): gravity on the
+    #: ego's longitudinal motion (sim/vehicle.py; docs/simulator.md "Road grade and sensor pitch")
+    grade: float = Field(0.0, gt=-1.0, lt=1.0)
 
 
 class VehicleConfig(FrozenModel):

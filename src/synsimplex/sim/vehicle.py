@@ -17,6 +17,13 @@ for ``brake_dead_time_s``, then the brake deceleration ``d_brake`` rises linearl
 lower command) takes effect at once, and a new application after a full release pays the dead time
 again. Within a tick the deceleration profile is piecewise linear and integrated exactly
 (:func:`clip_profile`, :func:`integrate_profile`).
+
+Road grade (``WorldConfig.road_grade``, docs/simulator.md "Road grade and sensor pitch"): gravity
+adds the constant ``-g·sin(atan(grade))`` (g = lidar/road_model.py ``GRAVITY_MPS2``, the constant
+the safety layer's road model uses) to the actuator's clipped acceleration, so a tick's
+acceleration stays piecewise linear and its integration exact. The standstill clamp stays: a
+stopped car on a downhill moves only when the pull exceeds what the brake (and the clipped
+actuator) holds, and never rolls backwards uphill.
 """
 
 from __future__ import annotations
@@ -28,7 +35,34 @@ import numpy as np
 from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
+from synsimplex.lidar.road_model import GRAVITY_MPS2
 from synsimplex.sim.world_config import VehicleParams
+
+
+def gravity_acceleration_mps2(grade: float) -> float:
+    """Longitudinal acceleration gravity gives on a road of ``grade`` (Δz/Δx along the direction
+    of travel, negative = downhill), m/s²: −g·sin(atan(grade)) (docs/simulator.md "Road grade and
+    sensor pitch"; the downhill loss of lidar/road_model.py ``RoadModel.downhill_decel_loss_mps2``)."""
+    return -GRAVITY_MPS2 * math.sin(math.atan(float(grade)))
+
+
+def tick_acceleration(vp: VehicleParams, drive_mps2: float, brake: list[tuple[float, float]], speed_mps: float,
+                      gravity_mps2: float = 0.0) -> tuple[float, list[tuple[float, float]] | None]:
+    """The ego's longitudinal acceleration over one tick: ``(a, None)`` for a constant one (the
+    brake constant over the tick: released or fully built up), else ``(a at the tick start,
+    breakpoints)`` of the piecewise-linear profile. The actuator's part (throttle ``drive_mps2``
+    minus the brake profile ``brake`` minus the coast while moving) is clipped to the vehicle's
+    capability, then gravity's constant ``gravity_mps2`` is added (0: exactly the flat road's
+    arithmetic, not even a ``+ 0.0``)."""
+    if all(d == brake[0][1] for _, d in brake):
+        # a constant brake over the tick (released, or fully built up): the ideal-brake arithmetic
+        a = vp.total_acceleration(drive_mps2 - brake[0][1], speed_mps)
+        return (a + gravity_mps2 if gravity_mps2 != 0.0 else a), None
+    coast = vp.coast_decel_mps2 if speed_mps > 0.0 else 0.0
+    profile = clip_profile([(t, drive_mps2 - d - coast) for t, d in brake], -vp.brake_decel_mps2, vp.max_accel_mps2)
+    if gravity_mps2 != 0.0:
+        profile = [(t, a + gravity_mps2) for t, a in profile]
+    return profile[0][1], profile
 
 
 class BrakeActuator:
@@ -117,9 +151,11 @@ def integrate_profile(v0_mps: float, points: list[tuple[float, float]]) -> tuple
 
 
 def _first_stop(v: float, a0: float, j: float, h: float) -> float:
-    """First time in [0, h] (s) at which v + a0 t + j t²/2 reaches 0 (h if none, 0 if v <= 0)."""
+    """First time in [0, h] (s) at which v + a0 t + j t²/2 reaches 0 (h if none); from standstill
+    (v <= 0) 0, unless the acceleration starts positive and falls (a car pulled off a standstill
+    by gravity while its brake builds up): then the time it is back at rest, −2·a0 / j."""
     if v <= 0.0:
-        return 0.0
+        return min(h, -2.0 * a0 / j) if a0 > 0.0 and j < 0.0 else 0.0
     if abs(j) < 1e-12:
         return min(h, v / -a0) if a0 < 0.0 else h
     disc = a0 * a0 - 2.0 * j * v

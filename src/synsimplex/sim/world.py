@@ -59,7 +59,8 @@ from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' ho
     polygon_distance,
     rect_corners,
 )
-from synsimplex.sim.vehicle import BrakeActuator, EgoVehicle, _first_stop, clip_profile, integrate_profile  # noqa: F401
+from synsimplex.sim.vehicle import (BrakeActuator, EgoVehicle, _first_stop, clip_profile,  # noqa: F401
+                                    gravity_acceleration_mps2, integrate_profile, tick_acceleration)
 from synsimplex.sim.world_config import (  # noqa: F401
     OBSTACLE_KINDS,
     LidarMountConfig,
@@ -151,6 +152,7 @@ class World:
         self._next_frame_t = 0.0
         self._control = Control()
         self.brake = BrakeActuator(config.vehicle)
+        self._gravity_mps2 = gravity_acceleration_mps2(config.road_grade)  # -0.0 on the flat road: not added
         self._surface = None
         self._lanes_cache: tuple[tuple, LaneEstimate] | None = None
         # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
@@ -395,22 +397,14 @@ class World:
 
     # --- dynamics -----------------------------------------------------------------------
     def apply(self, control: Control) -> None:
-        """Set the actuator command held over the next tick (the brake through :class:`BrakeActuator`)."""
+        """Set the actuator command held over the next tick (the brake through :class:`BrakeActuator`;
+        on a graded road gravity's constant added: sim/vehicle.py ``tick_acceleration``)."""
         vp = self.config.vehicle
         self._control = control
-        speed = float(self.ego.speed)
-        drive = control.throttle * vp.max_accel_mps2
         brake = self.brake.profile(control.brake, self.t_s, self.config.dt_s)
+        a, self.ego.accel_profile = tick_acceleration(vp, control.throttle * vp.max_accel_mps2, brake,
+                                                      float(self.ego.speed), self._gravity_mps2)
         delta = control.steer * vp.max_steer_rad  # + = left (world frame)
-        if all(d == brake[0][1] for _, d in brake):
-            # a constant brake over the tick (released, or fully built up): the ideal-brake arithmetic
-            self.ego.accel_profile = None
-            a = vp.total_acceleration(drive - brake[0][1], speed)
-        else:
-            coast = vp.coast_decel_mps2 if speed > 0.0 else 0.0
-            self.ego.accel_profile = clip_profile([(t, drive - d - coast) for t, d in brake],
-                                                  -vp.brake_decel_mps2, vp.max_accel_mps2)
-            a = self.ego.accel_profile[0][1]
         self.ego.act({"acceleration": a, "steering": -delta})
 
     @property

@@ -204,6 +204,11 @@ class WorldConfig:
         lane_sample_step_m, lane_behind_m, lane_ahead_m: lane-boundary polylines of an observation
             (ego frame, from ``-lane_behind_m`` to ``lane_ahead_m`` every ``lane_sample_step_m``).
         render_size_px, render_scaling: off-screen frame size (w, h) in pixels and pixels per metre.
+        road_grade: the road's constant grade, Δz/Δx along the direction of travel (negative =
+            downhill, |grade| < 1; default 0 = flat): gravity's −g·sin(atan(grade)) acts on the
+            ego's longitudinal motion (sim/vehicle.py); the road stays straight in plan and x is
+            the distance along it. The ego and the obstacles stand on the same grade, so the
+            LiDAR sees no relative slope from it (that is ``LidarMountConfig.pitch_rad``).
     """
 
     n_lanes: int = 3
@@ -218,8 +223,11 @@ class WorldConfig:
     lane_ahead_m: float = 100.0
     render_size_px: tuple[int, int] = (720, 160)
     render_scaling: float = 5.0
+    road_grade: float = 0.0
 
     def __post_init__(self) -> None:
+        check_real("WorldConfig.road_grade", self.road_grade, lo=-1.0, hi=1.0, lo_open=True, hi_open=True,
+                   error=WorldError)
         check_integer("WorldConfig.n_lanes", self.n_lanes, lo=1, error=WorldError)
         for name in ("lane_width_m", "route_length_m", "dt_s", "lane_sample_step_m", "lane_ahead_m", "render_scaling"):
             _positive(f"WorldConfig.{name}", getattr(self, name))
