@@ -129,8 +129,14 @@ def apply_fault(frame: RangeImage | PointCloud, fault: SensorFault | None, n_bea
 
 def as_delivered(frame: RangeImage | PointCloud, mount) -> RangeImage | PointCloud:
     """``frame`` as the simulated sensor of ``mount`` (sim/world_config.py LidarMountConfig)
-    delivers it: bounded worst-case noise with ``mount.noise_pattern`` (lidar/noise_patterns.py),
-    then ``mount.fault`` on top (a malfunction of a sensor that also has its stated noise)."""
+    delivers it: a pitched sensor's cast reported at its nominal beam inclinations
+    (``mount.pitch_rad``; sim/lidar_pitch.py, the frame cast with ``cast_spec``), bounded
+    worst-case noise with ``mount.noise_pattern`` (lidar/noise_patterns.py), then ``mount.fault``
+    on top (a malfunction of a sensor that also has its stated noise)."""
+    if getattr(mount, "pitch_rad", 0.0) != 0.0:
+        from synsimplex.sim.lidar_pitch import as_reported
+
+        frame = as_reported(frame, mount.spec, mount.pitch_rad)
     if mount.noise_pattern is not None:
         from synsimplex.lidar.noise_patterns import with_stated_bounded_noise
 

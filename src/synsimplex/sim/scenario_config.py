@@ -11,6 +11,7 @@ the obstacle placement in :mod:`synsimplex.sim.scenario_placement`, the file loa
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -158,7 +159,7 @@ class ScenarioConfig(FrozenModel):
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
                                  organized=self.lidar.organized, phase_s=self.lidar.phase_s,
                                  fault=None if self.lidar.fault is None else self.lidar.fault.fault(),
-                                 noise_pattern=self.lidar.noise_pattern)
+                                 noise_pattern=self.lidar.noise_pattern, pitch_rad=math.radians(self.lidar.pitch_deg))
         return WorldConfig(n_lanes=self.road.n_lanes, lane_width_m=self.road.lane_width_m,
                            route_length_m=self.road.route_length_m, dt_s=self.sim.dt_s,
                            vehicle=self.ego.vehicle.params(), lidar=lidar, road_grade=self.road.grade)

@@ -94,6 +94,10 @@ class LidarConfig(FrozenModel):
     #: sensor's stated bounds, lidar/ground.py) with this sign pattern (lidar/noise_patterns.py
     #: PATTERNS, e.g. "rows/rows-inv"); organized frames only; None = exact returns
     noise_pattern: str | None = None
+    #: the sensor's pitch relative to the road ahead, ° (+ = nose down; mount pitch + the road's
+    #: relative grade ahead): the simulated rays leave pitched, the frame is reported at the
+    #: nominal beams (sim/lidar_pitch.py); the layer's own spec is not pitched
+    pitch_deg: float = Field(0.0, ge=-10.0, le=10.0)
 
     @field_validator("noise_pattern")
     @classmethod

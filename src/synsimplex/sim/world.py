@@ -50,6 +50,7 @@ from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
 from synsimplex.sim.lidar_faults import as_delivered
+from synsimplex.sim.lidar_pitch import cast_spec
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Observation
 from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' home before the split)
@@ -340,7 +341,8 @@ class World:
         """Ray-cast one sweep (ground + every box) in the sensor frame and schedule the next one.
 
         The sweep is an instantaneous snapshot at the current time (no motion distortion): a
-        :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`.
+        :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`;
+        a pitched sensor's rays are cast pitched and reported at the nominal beams (sim/lidar_pitch.py).
         """
         from synsimplex.lidar.raycast import simulate, simulate_range_image
 
@@ -348,9 +350,9 @@ class World:
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
         sweep = simulate_range_image if lidar.organized else simulate
-        cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
+        cloud = sweep(cast_spec(lidar.spec, lidar.pitch_rad), self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
                       rng=self._rng, ground=True)
-        cloud = as_delivered(cloud, lidar)  # bounded worst-case noise, then an injected fault (sim/lidar_faults.py)
+        cloud = as_delivered(cloud, lidar)  # pitch as reported, bounded noise, a fault (sim/lidar_faults.py)
         for i, o in enumerate(self.obstacles):
             if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
                 self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))

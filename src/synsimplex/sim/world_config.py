@@ -121,6 +121,12 @@ class LidarMountConfig:
     #: bounded worst-case noise at the spec's stated bounds with this sign pattern
     #: (lidar/noise_patterns.py); None = exact returns (besides ``noise_std_m``)
     noise_pattern: str | None = None
+    #: the sensor's pitch relative to the road ahead, rad (+ = nose down; mount pitch + relative
+    #: grade): simulated frames only, never the layer's spec (sim/lidar_pitch.py)
+    pitch_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_real("LidarMountConfig.pitch_rad", self.pitch_rad, lo=-0.2, hi=0.2, error=WorldError)
 
     @property
     def rate_hz(self) -> float:
