@@ -154,6 +154,27 @@ class ScenarioConfig(FrozenModel):
         return all(d - scale * d + offset >= noise_distance_offset_m(sigma, ANGLE_NOISE_BOUND_RAD, d) - 1e-9
                    for d in (0.0, d_det))
 
+    def road_model(self) -> Any:
+        """The road model the safety layer states (``SafetyConfig.road_model`` of this set-up's
+        safety fields, lidar/road_model.py): the bounds a graded world must stay within."""
+        items = {k: v for k, v in self.safety_overrides().items() if k != "speed_cap_mps"}
+        return _road_model(tuple(sorted(items.items(), key=lambda kv: kv[0])))
+
+    def road_envelope_violation(self) -> str | None:
+        """Why the simulated road is outside the layer's road model (None: inside): the grade
+        beyond ``grade_max``, or the LiDAR's pitch relative to the road ahead beyond the model's
+        ±γ = atan(relative_grade_max) + pitch_tolerance (docs/detectability.md "Road model")."""
+        if self.road.grade == 0.0 and self.lidar.pitch_deg == 0.0:
+            return None
+        road = self.road_model()
+        if abs(self.road.grade) > road.grade_max + 1e-12:
+            return f"road.grade {self.road.grade!r} beyond the layer's road_grade_max {road.grade_max!r}"
+        gamma_deg = math.degrees(road.slope_bound_rad)
+        if abs(self.lidar.pitch_deg) > gamma_deg + 1e-12:
+            return (f"lidar.pitch_deg {self.lidar.pitch_deg!r} beyond the layer's road model "
+                    f"±{gamma_deg:.6g}° (atan(road_relative_grade_max) + road_pitch_tolerance_deg)")
+        return None
+
     def world_config(self) -> WorldConfig:
         lidar = LidarMountConfig(spec=self.lidar_spec(), x_offset_m=self.lidar.x_offset_m,
                                  noise_std_m=self.lidar.noise_std_m, dropout=self.lidar.dropout,
@@ -187,12 +208,16 @@ class ScenarioConfig(FrozenModel):
         safe = self.safe_speed()
         v_max = float(safe) if isinstance(safe, (int, float)) else float(safe.v_max_mps)
         terms = {} if isinstance(safe, (int, float)) else dict(safe.terms)
+        road_violation = self.road_envelope_violation()
+        if self.road.grade != 0.0 or self.lidar.pitch_deg != 0.0:  # a graded world's records say why
+            values["road_envelope"] = road_violation or "in"
         return ScenarioInstance(
             scenario=self, seed=int(seed), cruise_speed_mps=cruise, initial_speed_mps=initial,
             obstacles=tuple(obstacles), world_config=self.world_config(), v_max_safe_mps=v_max,
             v_max_terms=terms, values=values,
             mission_seed=int(s_mission.generate_state(1)[0]), world_seed=int(s_world.generate_state(1)[0]),
             user_speed_cap_mps=self.user_speed_cap_mps, sensor_healthy=self.sensor_healthy,
+            road_violation=road_violation,
         )
 
 
@@ -213,6 +238,8 @@ class ScenarioInstance:
     world_seed: int = 0
     user_speed_cap_mps: float | None = None
     sensor_healthy: bool = True
+    #: why the road grade / LiDAR pitch is outside the layer's road model (None: inside)
+    road_violation: str | None = None
 
     @property
     def in_envelope(self) -> bool:
@@ -221,7 +248,8 @@ class ScenarioInstance:
         noise-free (the paper's Assumption 3), every obstacle parked or moving straight away along
         the road (Assumption "Static Obstacles"), a healthy LiDAR (no dropout, range noise within
         the guarantee's noise model: Assumption "no sensor failure"), frames delivered within the
-        latency budget (:attr:`delivery_within_budget`), no obstacle revealed nearer than d_det.
+        latency budget (:attr:`delivery_within_budget`), no obstacle revealed nearer than d_det,
+        the road grade and the LiDAR's pitch within the layer's road model (:attr:`road_violation`).
         The speeds are the drawn parameters
         (cruise, initial); a run's record judges the speed driven instead (:meth:`in_envelope_at`)."""
         return self.in_envelope_at(max(self.cruise_speed_mps, self.initial_speed_mps))
@@ -229,7 +257,7 @@ class ScenarioInstance:
     def in_envelope_at(self, max_speed_mps: float) -> bool:
         """:attr:`in_envelope` with the ego's largest speed ``max_speed_mps`` (m/s; the speed an
         episode actually drove, issue 18) in place of the speed parameters; 1e-9 m/s of float slack."""
-        if not self.sensor_healthy:
+        if not self.sensor_healthy or self.road_violation is not None:
             return False
         h_min = self.v_max_terms.get("h_min_m", 0.0)
         width = self.v_max_terms.get("width_m") or 0.0
@@ -286,6 +314,13 @@ def _safety_config_fields() -> frozenset[str]:
     from synsimplex.safety.layer import SafetyConfig
 
     return frozenset(f.name for f in dataclasses.fields(SafetyConfig))
+
+
+@functools.lru_cache(maxsize=64)
+def _road_model(safety_items: tuple) -> Any:
+    from synsimplex.safety.layer import SafetyConfig
+
+    return SafetyConfig.for_architecture("ps", **dict(safety_items)).road_model
 
 
 @functools.lru_cache(maxsize=64)
