@@ -97,27 +97,39 @@ def test_an_unorganized_pitched_frame_has_the_organized_frames_points():
     np.testing.assert_allclose(np.sort(pts, axis=0), np.sort(cloud.xyz, axis=0), atol=1e-4)
 
 
+def _layer_health(frame, spec):
+    """frame_health as the safety layer calls it (safety/sensing.py): the detector's ground labels,
+    the layer's road model, self-occlusion and noise limit."""
+    from synsimplex.lidar.pipeline import LidarDetector
+    from synsimplex.safety.layer import SafetyConfig
+
+    cfg = SafetyConfig()
+    det = LidarDetector(spec).detect(frame)
+    return frame_health(frame, ground=det.ground, road=cfg.road_model, min_ground_distance_m=cfg.health_self_occlusion_m,
+                        max_range_noise_m=cfg.health_range_noise_limit_m(spec))
+
+
 @pytest.mark.parametrize("sensor", ["carla-64", "hdl64", "hdl32"])
-def test_health_accepts_a_pitch_within_the_road_model_and_flags_a_nose_up_pitch_beyond_it(sensor):
-    """Within ±γ (both signs) healthy; nose up by 2.5–3° (the road ahead falls away beyond the
-    wedge) the per-beam monitor flags the ground beams (returns beyond the model, or none)."""
-    road = RoadModel()
+def test_health_accepts_a_pitch_within_the_road_model_and_flags_one_beyond_it(sensor):
+    """Within ±γ (both signs) healthy; beyond it flagged: nose up (the road ahead falls away) the
+    ground beams return beyond the wedge or not at all, nose down (it rises) the returns the
+    detector labels ground lie nearer than any modelled road ('ground above the road model')."""
+    spec, road = get_sensor(sensor), RoadModel()
     assert math.degrees(road.slope_bound_rad) == pytest.approx(GAMMA_DEG)
     for pitch in (GAMMA_DEG, -GAMMA_DEG, 0.0):
-        h = frame_health(_frame(sensor, pitch), road=road)
+        h = _layer_health(_frame(sensor, pitch), spec)
         assert h.ok, (pitch, h.reason)
-    for pitch in (-2.5, -3.0):
-        h = frame_health(_frame(sensor, pitch), road=road)
+    for pitch in (2.5, 3.0, -2.5, -3.0):
+        h = _layer_health(_frame(sensor, pitch), spec)
         assert not h.ok and h.verdict in ("off_model", "dead_beam"), (pitch, h.reason)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (reported, lidar/health is not this branch's): a ground return "
-                   "nearer than the wedge reads as an obstacle in the way, so a nose-down pitch beyond the road "
-                   "model (road rising ahead) passes the per-beam monitor; measured healthy up to 6°")
-@pytest.mark.parametrize("sensor", ["carla-64", "hdl64"])
-def test_health_flags_a_nose_down_pitch_beyond_the_road_model(sensor):
-    h = frame_health(_frame(sensor, 3.0), road=RoadModel())
-    assert not h.ok, h.reason
+def test_without_ground_labels_a_nose_down_pitch_beyond_the_model_reads_as_something_in_the_way():
+    """frame_health alone (no detector ground labels) takes a return nearer than the wedge for an
+    obstacle in the way, so it does not flag a road rising too steeply; the layer passes the
+    labels (previous test)."""
+    h = frame_health(_frame("hdl64", 3.0), road=RoadModel())
+    assert h.ok
 
 
 def test_the_pitch_is_a_scenario_option_and_bad_values_name_the_field():
