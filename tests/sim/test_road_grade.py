@@ -167,3 +167,22 @@ def test_the_grade_is_a_scenario_option_and_bad_grades_name_the_field():
         WorldConfig(road_grade=1.0)
     with pytest.raises(Exception, match="grade"):
         load_scenario("exp1_in_lane", {"road.grade": "-1.5"})
+
+
+def test_closed_loop_on_a_graded_road_with_a_pitched_sensor():
+    """Through the runner: the ego under the PS layer on a 5 % downhill with the sensor pitched
+    within the road model stops for the parked car and is labelled in the envelope; pitched beyond
+    the model the layer's monitor fails safe from the first frame (brake at t = 0) and the run is
+    labelled out, with the reason."""
+    from synsimplex.sim.runner import run_episode
+
+    base = {"preset": "default", "lidar.sensor": "hdl32", "ego.cruise_speed_mps": "12.0",
+            "ego.initial_speed_mps": "12.0", "obstacles.0.height_m": "1.5", "obstacles.0.lateral_offset_m": "0",
+            "sim.end_when_passed": "true", "road.grade": "-0.05"}
+    inside = run_episode(load_scenario("exp1_in_lane", {**base, "lidar.pitch_deg": "1.6"}), "ps", 0, trace=True)
+    assert inside.params["in_envelope"] and inside.params["road_envelope"] == "in"
+    assert not inside.collided and inside.end_reason == "stopped"
+    assert inside.trace["brake"][0] == 0.0  # a healthy first frame: no brake yet
+    beyond = run_episode(load_scenario("exp1_in_lane", {**base, "lidar.pitch_deg": "3.0"}), "ps", 0, trace=True)
+    assert not beyond.params["in_envelope"] and "pitch" in beyond.params["road_envelope"]
+    assert beyond.trace["brake"][0] == 1.0 and not beyond.collided
