@@ -89,3 +89,21 @@ def test_a_grade_or_pitch_beyond_the_layers_road_model_is_out_of_the_envelope_wi
 def test_a_flat_world_records_no_road_label():
     inst = load_scenario("exp1_in_lane", {"lidar.sensor": "hdl32"}).sample(0)
     assert inst.road_violation is None and "road_envelope" not in inst.values
+
+
+def test_the_search_finds_grade_and_pitch_as_its_last_dimensions_and_places_them():
+    """experiments/search makes every boundary range a dimension: the graded ranges are the last
+    two, and a search point moves exactly those keys (boundary_ss on its flat road model plus the
+    two ranges, so the draw stays cheap; the dimension list does not depend on the road model)."""
+    from synsimplex.experiments.campaign_spec import spec_from_dict
+    from synsimplex.experiments.search.space import search_space
+
+    data = load_file(REPO / "examples/campaigns/boundary_ss.yaml")
+    data["boundary"].update({"road_grade": [-0.06, 0.06], "lidar_pitch_deg": [-1.0, 1.0]})
+    spec = spec_from_dict(data)
+    dims = search_space(spec, probe=False)
+    assert [(d.low, d.high) for d in dims[-2:]] == [(-0.06, 0.06), (-1.0, 1.0)]
+    point = [0.5] * len(dims)
+    point[-2:] = [0.0, 1.0]
+    pairs = dict(spec.draw_with_context(0, UnitRng(point))[0])
+    assert (pairs["road.grade"], pairs["lidar.pitch_deg"]) == ("-0.06", "1.0")
