@@ -21,6 +21,9 @@ class RoadConfig(FrozenModel):
     n_lanes: int = Field(3, ge=1, le=8)
     lane_width_m: float = Field(3.5, gt=0.0, le=10.0)
     route_length_m: float = Field(200.0, gt=0.0)
+    #: constant grade, Δz/Δx along the direction of travel (negative = downhill): gravity on the
+    #: ego's longitudinal motion (sim/vehicle.py; docs/simulator.md "Road grade and sensor pitch")
+    grade: float = Field(0.0, gt=-1.0, lt=1.0)
 
 
 class VehicleConfig(FrozenModel):
@@ -91,6 +94,10 @@ class LidarConfig(FrozenModel):
     #: sensor's stated bounds, lidar/ground.py) with this sign pattern (lidar/noise_patterns.py
     #: PATTERNS, e.g. "rows/rows-inv"); organized frames only; None = exact returns
     noise_pattern: str | None = None
+    #: the sensor's pitch relative to the road ahead, ° (+ = nose down; mount pitch + the road's
+    #: relative grade ahead): the simulated rays leave pitched, the frame is reported at the
+    #: nominal beams (sim/lidar_pitch.py); the layer's own spec is not pitched
+    pitch_deg: float = Field(0.0, ge=-10.0, le=10.0)
 
     @field_validator("noise_pattern")
     @classmethod

@@ -50,6 +50,7 @@ from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
 from synsimplex.sim.lidar_faults import as_delivered
+from synsimplex.sim.lidar_pitch import cast_spec
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Observation
 from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' home before the split)
@@ -59,7 +60,8 @@ from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' ho
     polygon_distance,
     rect_corners,
 )
-from synsimplex.sim.vehicle import BrakeActuator, EgoVehicle, _first_stop, clip_profile, integrate_profile  # noqa: F401
+from synsimplex.sim.vehicle import (BrakeActuator, EgoVehicle, _first_stop, clip_profile,  # noqa: F401
+                                    gravity_acceleration_mps2, integrate_profile, tick_acceleration)
 from synsimplex.sim.world_config import (  # noqa: F401
     OBSTACLE_KINDS,
     LidarMountConfig,
@@ -151,6 +153,7 @@ class World:
         self._next_frame_t = 0.0
         self._control = Control()
         self.brake = BrakeActuator(config.vehicle)
+        self._gravity_mps2 = gravity_acceleration_mps2(config.road_grade)  # -0.0 on the flat road: not added
         self._surface = None
         self._lanes_cache: tuple[tuple, LaneEstimate] | None = None
         # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
@@ -338,7 +341,8 @@ class World:
         """Ray-cast one sweep (ground + every box) in the sensor frame and schedule the next one.
 
         The sweep is an instantaneous snapshot at the current time (no motion distortion): a
-        :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`.
+        :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`;
+        a pitched sensor's rays are cast pitched and reported at the nominal beams (sim/lidar_pitch.py).
         """
         from synsimplex.lidar.raycast import simulate, simulate_range_image
 
@@ -346,9 +350,9 @@ class World:
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
         sweep = simulate_range_image if lidar.organized else simulate
-        cloud = sweep(lidar.spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
+        cloud = sweep(cast_spec(lidar.spec, lidar.pitch_rad), self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
                       rng=self._rng, ground=True)
-        cloud = as_delivered(cloud, lidar)  # bounded worst-case noise, then an injected fault (sim/lidar_faults.py)
+        cloud = as_delivered(cloud, lidar)  # pitch as reported, bounded noise, a fault (sim/lidar_faults.py)
         for i, o in enumerate(self.obstacles):
             if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
                 self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
@@ -395,22 +399,14 @@ class World:
 
     # --- dynamics -----------------------------------------------------------------------
     def apply(self, control: Control) -> None:
-        """Set the actuator command held over the next tick (the brake through :class:`BrakeActuator`)."""
+        """Set the actuator command held over the next tick (the brake through :class:`BrakeActuator`;
+        on a graded road gravity's constant added: sim/vehicle.py ``tick_acceleration``)."""
         vp = self.config.vehicle
         self._control = control
-        speed = float(self.ego.speed)
-        drive = control.throttle * vp.max_accel_mps2
         brake = self.brake.profile(control.brake, self.t_s, self.config.dt_s)
+        a, self.ego.accel_profile = tick_acceleration(vp, control.throttle * vp.max_accel_mps2, brake,
+                                                      float(self.ego.speed), self._gravity_mps2)
         delta = control.steer * vp.max_steer_rad  # + = left (world frame)
-        if all(d == brake[0][1] for _, d in brake):
-            # a constant brake over the tick (released, or fully built up): the ideal-brake arithmetic
-            self.ego.accel_profile = None
-            a = vp.total_acceleration(drive - brake[0][1], speed)
-        else:
-            coast = vp.coast_decel_mps2 if speed > 0.0 else 0.0
-            self.ego.accel_profile = clip_profile([(t, drive - d - coast) for t, d in brake],
-                                                  -vp.brake_decel_mps2, vp.max_accel_mps2)
-            a = self.ego.accel_profile[0][1]
         self.ego.act({"acceleration": a, "steering": -delta})
 
     @property
