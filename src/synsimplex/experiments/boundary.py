@@ -92,6 +92,12 @@ def _no_frame_latency(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     return {"safety.lidar_period_s": "1e-06", "safety.frame_deadline_s": repr(2.0 / ctx.rate_hz + 0.05)}
 
 
+def _flat_zone_braking(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    # the braking decisions with the nominal a_brake at the current speed (the layer before the one
+    # downhill D_b); the cap stays graded, so the ego runs as fast as under the intact layer
+    return {"safety.decisions_use_graded_braking": "false"}
+
+
 def _no_actuator_delay(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     # the layer assumes an ideal brake; the vehicle keeps its dead time and ramp
     return {"safety.actuator_dead_time_s": "0.0", "safety.brake_ramp_s": "0.0"}
@@ -158,6 +164,9 @@ MUTANTS: dict[str, Mutant] = {m.name: m for m in (
            "speed from its own v_max_safe", _no_actuator_delay, speed_from_layer=True),
     Mutant("no-latency-chain", "no-frame-latency and no-actuator-delay together; speed from its own v_max_safe",
            _no_latency_chain, speed_from_layer=True),
+    Mutant("flat-zone-braking", "the braking zone, latch, coverage tolerance and Ver brake with the nominal a_brake "
+           "at the current speed (no downhill pull, no zone speed) while v_max_safe stays graded: on a downhill the "
+           "zone is too short by about v²/2·(1/(a − g) − 1/a)", _flat_zone_braking),
     Mutant("no-depth-coverage", "coverage by bearing only: a decoy behind the missed obstacle covers it",
            _no_depth_coverage),
     Mutant("coverage-tolerance-1m", "depth-aware coverage with the pre-issue-18 1.0 m tolerance: a decoy whose near "

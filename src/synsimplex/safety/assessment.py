@@ -113,7 +113,8 @@ class AssessmentMixin:
         cfg = self.config
         cached = getattr(self, "_downhill_cache", None)
         if cached is None or cached[0] is not cfg:
-            cached = (cfg, float(cfg.road_model.downhill_decel_loss_mps2()))
+            graded = cfg.decisions_use_graded_braking  # (False: the flat-zone-braking mutant)
+            cached = (cfg, float(cfg.road_model.downhill_decel_loss_mps2()) if graded else 0.0)
             self._downhill_cache = cached
         return cached[1]
 
@@ -123,6 +124,8 @@ class AssessmentMixin:
         time, at most to the speed cap in force. (The part of τ before this tick — frame age and
         detection deadline — is past: the obstacle's distance is already the current one.)"""
         cfg = self.config
+        if not cfg.decisions_use_graded_braking:  # the flat-zone-braking mutant: the current speed
+            return float(v_mps)
         g = self._downhill_mps2()
         rise = (float(cfg.max_accel_mps2) + g) * float(cfg.control_period_s) + g * float(cfg.actuator_dead_time_s)
         return zone_speed_mps(float(v_mps), float(self.speed_cap_mps), rise)

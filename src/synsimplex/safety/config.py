@@ -70,6 +70,11 @@ class SafetyConfig:
             ``a_brake_mps2`` over this time, s.
         latency_includes_frame_age: τ includes the LiDAR period (True). A mutation switch only
             (the campaign's ``no-frame-latency`` mutant): False drops that term and is unsafe.
+        decisions_use_graded_braking: the braking zone, latch release, coverage tolerance and Ver
+            use the one D_b with the road model's downhill pull, at the zone speed (True). A
+            mutation switch only (the campaign's ``flat-zone-braking`` mutant): False makes them
+            brake with the nominal a_brake at the current speed — the layer before issue 18's one
+            D_b — while v_max_safe stays graded; unsafe downhill.
             τ = frame age + detection deadline + control period + actuator dead time
             + control_latency_s (docs/safety.md "Latency chain and brake profile").
         coverage_limit: an obstacle is seen by the ML layer when its coverage ≥ this (PS: 0.75).
@@ -167,6 +172,7 @@ class SafetyConfig:
     actuator_dead_time_s: float = 0.1
     brake_ramp_s: float = 0.2
     latency_includes_frame_age: bool = True
+    decisions_use_graded_braking: bool = True
     coverage_limit: float = PS_COVERAGE_LIMIT
     adjust_scale: float = PS_ADJUST_SCALE
     adjust_offset_m: float = PS_ADJUST_OFFSET_M
@@ -215,6 +221,9 @@ class SafetyConfig:
         _num("control_latency_s", self.control_latency_s)
         for name in ("control_period_s", "detection_deadline_s", "actuator_dead_time_s", "brake_ramp_s"):
             _num(name, getattr(self, name))
+        if not isinstance(self.decisions_use_graded_braking, bool):
+            raise SafetyConfigError("SafetyConfig.decisions_use_graded_braking must be a bool, "
+                                    f"got {self.decisions_use_graded_braking!r}")
         if not isinstance(self.latency_includes_frame_age, bool):
             raise SafetyConfigError(
                 f"SafetyConfig.latency_includes_frame_age must be a bool, got {self.latency_includes_frame_age!r}")
