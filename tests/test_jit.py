@@ -136,7 +136,7 @@ def test_second_process_loads_the_ray_cast_kernel(tmp_path):
     share one specialisation (one .nbc for the kernel)."""
     cache = tmp_path / "cache"
     first = _run(RAYCAST, cache)
-    assert "synsimplex.lidar.raycast_kernels._cast_rays" in json.loads(first.stdout)
+    assert "synsimplex.lidar.raycast.kernels._cast_rays" in json.loads(first.stdout)
     assert "compiling LiDAR simulation kernels (first run only)…" in first.stderr
     files = sorted(p.name for p in cache.rglob("*.nbc"))
     assert len([f for f in files if "_cast_rays" in f]) == 1, files

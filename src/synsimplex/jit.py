@@ -47,8 +47,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 # what a kernel module's compile notice calls its kernels (the first matching prefix wins)
 _KERNEL_GROUPS = (
-    ("synsimplex.lidar.raycast", "LiDAR simulation"),
-    ("synsimplex.lidar.raycast_kernels", "LiDAR simulation"),
+    ("synsimplex.lidar.raycast", "LiDAR simulation"),  # (the package: raycast.kernels, .noise)
     ("synsimplex.lidar", "LiDAR"),
     ("synsimplex.safety", "safety-layer"),
     ("synsimplex.mission", "planner"),

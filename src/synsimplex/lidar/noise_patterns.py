@@ -3,7 +3,7 @@
 docs/detectability.md "Noise and road model": a range error |e| ≤ σ along each ray and an
 inclination error |δ| ≤ σ_a per return, no azimuth error).
 
-:func:`lidar.raycast_noise.with_bounded_range_noise` draws the signs at random; a random pattern
+:func:`lidar.raycast.noise.with_bounded_range_noise` draws the signs at random; a random pattern
 almost never lines up against the detector. Here every return's range error is ``s_r(row, col)·σ``
 and its inclination error ``s_a(row, col)·σ_a`` for a named pattern of signs (:data:`PATTERNS`):
 

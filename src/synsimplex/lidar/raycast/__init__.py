@@ -21,8 +21,9 @@ Optional Gaussian range noise (σ, m) and dropout (probability per return) use t
 The kernel is a numba loop over rays × boxes (slab intersection; per column only the boxes whose
 footprint's bearings cover its azimuth); there is no Python loop over rays.
 
-Where it lives: the kernels in ``raycast_kernels``, the bounded-error model in ``raycast_noise``;
-this module holds the public API (cast, simulate, simulate_range_image) and the organized-frame
+Where it lives (the ``lidar/raycast/`` package; the old module paths ``lidar.raycast_kernels`` and
+``lidar.raycast_noise`` are the same module objects): the kernels in ``raycast.kernels``, the
+bounded-error model in ``raycast.noise``; this package module holds the public API (cast, simulate, simulate_range_image) and the organized-frame
 buffer pool (kept here: its reuse test switches ``_CAN_REUSE`` on this module).
 """
 
@@ -40,12 +41,12 @@ import numpy as np
 
 from synsimplex.lidar.boxes import Box, RaycastError, boxes_in_sensor_frame, facing_box, ground_box, pack_around
 from synsimplex.lidar.io import PointCloud, PointCloudError
-from synsimplex.lidar.raycast_kernels import (  # noqa: F401 - kernels re-exported for the tests
+from synsimplex.lidar.raycast.kernels import (  # noqa: F401 - kernels re-exported for the tests
     CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel,
     _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel, _image_cell,
     _image_kernel, _number_returns,
 )
-from synsimplex.lidar.raycast_noise import with_bounded_range_noise
+from synsimplex.lidar.raycast.noise import with_bounded_range_noise
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_finite_real
 

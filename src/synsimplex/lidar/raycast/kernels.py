@@ -1,0 +1,411 @@
+"""The ray-caster's numba kernels: ray directions, the per-box bearing table, the fused cast
+(ranges and hit ids, or an organized frame's cells directly), the frame-cell writer and the
+return numbering. Pure functions on arrays; :mod:`synsimplex.lidar.raycast` orchestrates them.
+
+docs/design.md §"LiDAR safety perception" ("Simulated LiDAR"); the geometry and conventions are
+those of :mod:`synsimplex.lidar.raycast`.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+from synsimplex.jit import kernel
+import numpy as np
+
+
+@lru_cache(maxsize=16)
+def _direction_factors(incl_rad: tuple[float, ...], n_cols: int) -> tuple[np.ndarray, ...]:
+    """cos / sin of the beam inclinations and of the column-centre azimuths (read-only, cached):
+    a ray's direction is (cos_incl·cos_az, cos_incl·sin_az, sin_incl)."""
+    incl = np.asarray(incl_rad, dtype=np.float64)
+    az = (np.arange(n_cols) + 0.5) * (2.0 * math.pi / n_cols)
+    out = (np.cos(incl), np.sin(incl), np.cos(az), np.sin(az))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=16)
+def _directions(incl_rad: tuple[float, ...], n_cols: int) -> np.ndarray:
+    ce, se, ca, sa = _direction_factors(incl_rad, n_cols)
+    d = np.empty((ce.shape[0], n_cols, 3))
+    d[..., 0] = ce[:, None] * ca[None, :]
+    d[..., 1] = ce[:, None] * sa[None, :]
+    d[..., 2] = np.broadcast_to(se[:, None], (ce.shape[0], n_cols))
+    d.setflags(write=False)
+    return d
+
+
+@kernel
+def _box_table(boxes: np.ndarray) -> np.ndarray:
+    """Per box: cx, cy, cz, half length, half width, half height, cos yaw, sin yaw, azimuth of the
+    centre, and the azimuth interval [lo, hi] around it (rad, relative to the centre's azimuth)
+    that a ray must lie in to cross the footprint: the corners' extreme bearings when the sensor
+    is outside the footprint (a convex footprint then spans less than π), else everything; and
+    the interval of beam inclinations [lo, hi] (rad) that can reach the box (from the nearest and
+    farthest horizontal distance of its footprint and its bottom and top; everything when the
+    sensor is above or below the footprint)."""
+    n = boxes.shape[0]
+    out = np.empty((n, 13))
+    for b in range(n):
+        hl, hw, hh = 0.5 * boxes[b, 3], 0.5 * boxes[b, 4], 0.5 * boxes[b, 5]
+        cx, cy = boxes[b, 0], boxes[b, 1]
+        cb, sb = np.cos(boxes[b, 6]), np.sin(boxes[b, 6])
+        out[b, 0] = cx
+        out[b, 1] = cy
+        out[b, 2] = boxes[b, 2]
+        out[b, 3] = hl
+        out[b, 4] = hw
+        out[b, 5] = hh
+        out[b, 6] = cb
+        out[b, 7] = sb
+        az_c = np.arctan2(cy, cx)
+        out[b, 8] = az_c
+        out[b, 9] = -4.0  # every bearing deviates from az_c by less than π < 4
+        out[b, 10] = 4.0
+        out[b, 11] = -4.0  # every inclination lies in [-π/2, π/2]
+        out[b, 12] = 4.0
+        # the sensor (origin) in the box frame; clearly outside the footprint: the corner bearings
+        ox = -(cb * cx + sb * cy)
+        oy = -(-sb * cx + cb * cy)
+        if abs(ox) > hl * (1.0 + 1e-9) + 1e-9 or abs(oy) > hw * (1.0 + 1e-9) + 1e-9:
+            lo = np.inf
+            hi = -np.inf
+            rho_max = 0.0
+            for i in range(4):
+                u = hl if i < 2 else -hl
+                v = hw if i % 2 == 0 else -hw
+                px = cx + cb * u - sb * v
+                py = cy + sb * u + cb * v
+                dev = (np.arctan2(py, px) - az_c + np.pi) % (2.0 * np.pi) - np.pi
+                lo = min(lo, dev)
+                hi = max(hi, dev)
+                rho_max = max(rho_max, np.hypot(px, py))
+            out[b, 9] = lo - 1e-9  # rounding of atan2 and the wrap is ~1e-15 rad
+            out[b, 10] = hi + 1e-9
+            # nearest footprint point: the origin's distance to the rectangle (> 0 outside it)
+            rho_min = np.hypot(max(abs(ox) - hl, 0.0), max(abs(oy) - hw, 0.0))
+            z_lo = boxes[b, 2] - hh
+            z_hi = boxes[b, 2] + hh
+            if rho_min > 0.0:
+                e_lo = np.arctan2(z_lo, rho_min if z_lo < 0.0 else rho_max * (1.0 + 1e-9))
+                e_hi = np.arctan2(z_hi, rho_min if z_hi > 0.0 else rho_max * (1.0 + 1e-9))
+                out[b, 11] = e_lo - 1e-9
+                out[b, 12] = e_hi + 1e-9
+    return out
+
+
+@kernel
+def _column_trig_kernel(n_cols: int) -> tuple:
+    """cos and sin of the column-centre azimuths (c + ½)·2π/n_cols, as the cast kernel computes
+    them (numba's libm, which may differ from numpy's in the last bit: the cast keeps its own)."""
+    dphi = 2.0 * np.pi / n_cols
+    cos_az = np.empty(n_cols)
+    sin_az = np.empty(n_cols)
+    for c in range(n_cols):
+        az = (c + 0.5) * dphi
+        cos_az[c] = np.cos(az)
+        sin_az[c] = np.sin(az)
+    return cos_az, sin_az
+
+
+@lru_cache(maxsize=16)
+def _column_trig(n_cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_column_trig_kernel`, cached per column count (read-only)."""
+    out = _column_trig_kernel(n_cols)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+_NO_RANGE = np.zeros((0, 0))  # placeholders for the fused kernel's unused range / id outputs
+_NO_ID = np.zeros((0, 0), dtype=np.int32)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+# placeholders for the frame-only arguments of a plain cast, typed exactly as the frame path passes
+# them (read-only float64 factors, writable float32 / int8 frame arrays): both paths then share one
+# compiled specialisation of the kernel
+_NO_FACTORS = tuple(_read_only(np.zeros(0)) for _ in range(4))
+_NO_COLUMN_TRIG = (_read_only(np.zeros(0)), _read_only(np.zeros(0)))
+_NO_IMG_RANGE = np.zeros((0, 0), dtype=np.float32)
+_NO_IMG_XYZ = np.zeros((0, 0, 3), dtype=np.float32)
+_NO_IMG_OUTCOME = np.zeros((0, 0), dtype=np.int8)
+
+
+#: the frame-only arguments of :func:`_cast_rays` for a plain cast (ranges and hit ids)
+_PLAIN_CAST = (False, _NO_FACTORS, (0.0, 0.0), _NO_IMG_RANGE, _NO_IMG_XYZ, _NO_IMG_OUTCOME, False, _NO_COLUMN_TRIG)
+
+
+def _cast_kernel(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
+                 *frame_args) -> np.ndarray:
+    """:func:`_cast_rays` with every argument passed: the nine of a plain cast, then either
+    nothing (the frame-only ones are filled with :data:`_PLAIN_CAST`) or all eight of a frame
+    cast. Why not default arguments on the kernel itself: numba types an omitted array default
+    by the ``id()`` of the array, which differs in every process, so the on-disk cache never
+    matched and each run compiled the kernel again (issue 21; tests/test_jit.py checks that a
+    second process loads it)."""
+    if frame_args and len(frame_args) != len(_PLAIN_CAST):
+        raise TypeError(f"_cast_kernel takes 9 or 17 arguments, got {9 + len(frame_args)}")
+    return _cast_rays(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range, out_range, out_id,
+                      *(frame_args or _PLAIN_CAST))
+
+
+@kernel
+def _cast_rays(
+    incl: np.ndarray,
+    n_cols: int,
+    boxes: np.ndarray,
+    mount_height: float,
+    use_ground: bool,
+    min_range: float,
+    max_range: float,
+    out_range: np.ndarray,
+    out_id: np.ndarray,
+    image: bool,
+    factors: tuple,
+    image_limits: tuple,
+    img_range: np.ndarray,
+    img_xyz: np.ndarray,
+    img_outcome: np.ndarray,
+    only_box_columns: bool,
+    column_trig: tuple,
+) -> np.ndarray:
+    """Nearest hit per ray. boxes: (B, 7) rows cx, cy, cz, length, width, height, yaw.
+
+    Writes out_range (R, C) (0 = no return) and out_id (R, C) (box index, -2 ground, -1 none).
+    Per column only the boxes whose footprint's bearings cover the column's azimuth are tested.
+
+    With ``image`` (a noise-free sweep) it writes the organized frame instead: each cell through
+    :func:`_image_cell` exactly as :func:`_image_kernel` would from out_range, and its outcome
+    code (numbered afterwards by :func:`_number_returns`); out_range / out_id are not written.
+    ``only_box_columns``: only the columns some box may cross are cast; the others must already
+    hold the frame of the scene without boxes (every column of that frame is the same cast).
+    ``column_trig``: cos / sin of the column-centre azimuths from :func:`_column_trig_kernel`
+    (computed once per column count; empty = computed here, the same way).
+    Returns the cast columns (ascending).
+    """
+    n_rows = incl.shape[0]
+    n_boxes = boxes.shape[0]
+    table = _box_table(boxes)
+    dphi = 2.0 * np.pi / n_cols
+    if column_trig[0].shape[0] != n_cols:
+        column_trig = _column_trig_kernel(n_cols)
+    # per-beam cos/sin once (the same values the row loop would recompute for every column)
+    cos_incl = np.empty(n_rows)
+    sin_incl = np.empty(n_rows)
+    for r in range(n_rows):
+        cos_incl[r] = np.cos(incl[r])
+        sin_incl[r] = np.sin(incl[r])
+    # per column, the boxes whose footprint's bearings cover its azimuth (most columns have none);
+    # per box only the columns around its bearing interval are tested (one spare column each
+    # side against rounding of the index; the test itself is exact), boxes in index order
+    cand = np.empty((n_cols, max(n_boxes, 1)), dtype=np.int64)
+    n_cand = np.zeros(n_cols, dtype=np.int64)
+    # the inclination interval of a column's candidate boxes (only_box_columns: rows outside it
+    # cannot hit a box and keep the box-free frame's cell)
+    col_incl_lo = np.full(n_cols, np.inf)
+    col_incl_hi = np.full(n_cols, -np.inf)
+    cos_az, sin_az = column_trig
+    for b in range(n_boxes):
+        first = int(np.floor((table[b, 8] + table[b, 9]) / dphi - 0.5)) - 1
+        span = int(np.ceil((table[b, 10] - table[b, 9]) / dphi)) + 3
+        for i in range(min(span, n_cols)):
+            c = (first + i) % n_cols
+            az = (c + 0.5) * dphi
+            dev = (az - table[b, 8] + np.pi) % (2.0 * np.pi) - np.pi
+            if table[b, 9] <= dev <= table[b, 10]:
+                cand[c, n_cand[c]] = b
+                n_cand[c] += 1
+                col_incl_lo[c] = min(col_incl_lo[c], table[b, 11])
+                col_incl_hi[c] = max(col_incl_hi[c], table[b, 12])
+    # serial on purpose: one core already casts ~70 M rays/s, and a threaded kernel oversubscribes
+    # the cores when tests or campaigns run in parallel processes. Row-major order: the writes
+    # run along the output rows, and a row's ground range is one number.
+    # the columns to cast: all, or (only_box_columns) those with a candidate box
+    cast_cols = np.empty(n_cols, dtype=np.int64)
+    n_cast = 0
+    for c in range(n_cols):
+        if not only_box_columns or n_cand[c] > 0:
+            cast_cols[n_cast] = c
+            n_cast += 1
+    for r in range(n_rows):
+        ce = cos_incl[r]
+        dz = sin_incl[r]
+        ground = np.inf
+        if use_ground and dz < 0.0:
+            ground = mount_height / (-dz)
+        for j in range(n_cast):
+            c = cast_cols[j]
+            if only_box_columns and not (col_incl_lo[c] <= incl[r] <= col_incl_hi[c]):
+                continue  # this beam passes every box of the column: the box-free cell stands
+            best = ground
+            best_id = -2 if ground < np.inf else -1
+            dx = ce * cos_az[c]  # the ray direction (x, y); z is dz
+            dy = ce * sin_az[c]
+            for k in range(n_cand[c]):
+                b = cand[c, k]
+                cb = table[b, 6]
+                sb = table[b, 7]
+                # ray origin and direction in the box frame (origin at the box centre)
+                ox = -table[b, 0]
+                oy = -table[b, 1]
+                oz = -table[b, 2]
+                lo_x = cb * ox + sb * oy
+                lo_y = -sb * ox + cb * oy
+                ld_x = cb * dx + sb * dy
+                ld_y = -sb * dx + cb * dy
+                t_near = -np.inf
+                t_far = np.inf
+                hit = True
+                for axis in range(3):
+                    if axis == 0:
+                        o, d, h = lo_x, ld_x, table[b, 3]
+                    elif axis == 1:
+                        o, d, h = lo_y, ld_y, table[b, 4]
+                    else:
+                        o, d, h = oz, dz, table[b, 5]
+                    if d == 0.0:
+                        if o < -h or o > h:
+                            hit = False
+                            break
+                    else:
+                        t1 = (-h - o) / d
+                        t2 = (h - o) / d
+                        if t1 > t2:
+                            t1, t2 = t2, t1
+                        if t1 > t_near:
+                            t_near = t1
+                        if t2 < t_far:
+                            t_far = t2
+                        if t_near > t_far:
+                            hit = False
+                            break
+                if not hit or t_far < 0.0:
+                    continue
+                # from inside a box the ray leaves it at t_far; a sensor inside a box sees its wall
+                t_hit = t_near if t_near >= 0.0 else t_far
+                if t_hit < best:
+                    best = t_hit
+                    best_id = b
+            hit = best_id != -1 and min_range <= best <= max_range
+            if image:
+                img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, factors, image_limits,
+                                                img_range, img_xyz)
+            elif hit:
+                out_range[r, c] = best
+                out_id[r, c] = best_id
+            else:
+                out_range[r, c] = 0.0
+                out_id[r, c] = -1
+    return cast_cols[:n_cast]
+
+
+#: outcome codes of an organized-frame cell (:func:`_image_cell`)
+CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR = 0, 1, 2, 3
+
+
+@kernel(inline="always")
+def _image_cell(r, c, rr, hit, factors, limits, img_range, img_xyz):
+    """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m): the float32 point
+    along the ray, its 3-D range computed from that point exactly as the projection kernel does
+    (float64 sums, float32 result), the range limits applied to that value. Returns the cell's
+    outcome code (CELL_*)."""
+    img_range[r, c] = 0.0
+    img_xyz[r, c, 0] = 0.0
+    img_xyz[r, c, 1] = 0.0
+    img_xyz[r, c, 2] = 0.0
+    if not hit:
+        return 0
+    cos_incl, sin_incl, cos_az, sin_az = factors
+    px = np.float32((cos_incl[r] * cos_az[c]) * rr)
+    py = np.float32((cos_incl[r] * sin_az[c]) * rr)
+    pz = np.float32(sin_incl[r] * rr)
+    x = np.float64(px)
+    y = np.float64(py)
+    z = np.float64(pz)
+    rho = math.sqrt(x * x + y * y)
+    r3 = math.sqrt(rho * rho + z * z)
+    if r3 < limits[0]:
+        return 2
+    if r3 > limits[1]:
+        return 3
+    img_range[r, c] = np.float32(r3)
+    img_xyz[r, c, 0] = px
+    img_xyz[r, c, 1] = py
+    img_xyz[r, c, 2] = pz
+    return 1
+
+
+@kernel
+def _number_returns(outcome, index):
+    """point_index of every written cell in :func:`simulate` order (row by row, column by column,
+    counting every return, also those the range limits then drop); −1 elsewhere. Returns
+    (returns, too close, too far)."""
+    n_rows, n_cols = outcome.shape
+    k = 0
+    too_close = 0
+    too_far = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            o = outcome[r, c]
+            index[r, c] = k if o == 1 else -1
+            if o != 0:
+                k += 1
+                if o == 2:
+                    too_close += 1
+                elif o == 3:
+                    too_far += 1
+    return k, too_close, too_far
+
+
+@kernel
+def _gather_kernel(range_m: np.ndarray, hit_id: np.ndarray, dirs: np.ndarray, no_hit: int):
+    """The returns of a cast, row by row then column by column (``np.nonzero`` order): float32
+    points ``float32(direction · range)`` (the same products as ``RayCast.xyz``) and int32 rows."""
+    n_rows, n_cols = hit_id.shape
+    n = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if hit_id[r, c] != no_hit:
+                n += 1
+    xyz = np.empty((n, 3), dtype=np.float32)
+    rows = np.empty(n, dtype=np.int32)
+    k = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if hit_id[r, c] != no_hit:
+                rr = range_m[r, c]
+                xyz[k, 0] = np.float32(dirs[r, c, 0] * rr)
+                xyz[k, 1] = np.float32(dirs[r, c, 1] * rr)
+                xyz[k, 2] = np.float32(dirs[r, c, 2] * rr)
+                rows[k] = r
+                k += 1
+    return xyz, rows
+
+
+@kernel
+def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, min_range, max_range):
+    """Range image of a cast (:func:`_image_cell` per cell, :func:`_number_returns`); also the
+    number of returns and the too-close / too-far counts. The ray direction is rebuilt from its
+    row and column factors with the very products :func:`beam_directions` holds (a fraction of
+    the memory traffic of the (R, C, 3) table)."""
+    n_rows, n_cols = hit_id.shape
+    # every cell is written by _image_cell (empty ones with 0): no separate zero fill
+    rng = np.empty((n_rows, n_cols), dtype=np.float32)
+    img = np.empty((n_rows, n_cols, 3), dtype=np.float32)
+    idx = np.empty((n_rows, n_cols), dtype=np.int32)
+    outcome = np.empty((n_rows, n_cols), dtype=np.int8)
+    factors = (cos_incl, sin_incl, cos_az, sin_az)
+    limits = (min_range, max_range)
+    for r in range(n_rows):
+        for c in range(n_cols):
+            outcome[r, c] = _image_cell(r, c, range_m[r, c], hit_id[r, c] != no_hit, factors, limits, rng, img)
+    k, too_close, too_far = _number_returns(outcome, idx)
+    return rng, img, idx, k, too_close, too_far
