@@ -41,7 +41,6 @@ from synsimplex.safety.footprint import (
     _near_boxes,
     _poses_kernel,
     _rectangles_kernel,
-    _separated_on_part_axes,
     _swept_pairs,
     ego_poses_along_path,
     ego_rectangles,

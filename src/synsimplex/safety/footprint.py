@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import math
 
-from synsimplex.jit import kernel
 import numpy as np
 import shapely
+
+from synsimplex.jit import kernel
+from synsimplex.safety.clearance import first_certain_hits
 
 
 def ego_poses_along_path(
@@ -139,42 +141,56 @@ def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, fr
     return shapely.convex_hull(shapely.linestrings(_swept_pairs(poses, length_m, width_m, front_overhang_m)))
 
 
-#: slack (m) of Ver's pre-filters: a part whose projection (on x, y or the part's own axes) is
-#: farther than tolerance + this from a keep-out's cannot be within the tolerance (the rounding of
-#: the projected gaps is ~1e-13 m)
+#: slack (m) of Ver's box pre-filter: a part whose box is farther than tolerance + this from a
+#: keep-out's cannot be within the tolerance (the rounding of the box gaps is ~1e-13 m)
 _BBOX_SLACK_M = 1e-6
 
-#: Ver asks GEOS about the candidate (part, keep-out) pairs in row-major chunks of this many, then
-#: growing ×4, and stops once every keep-out has a hit (most candidates are hits)
+#: without finite coordinates, Ver asks GEOS about the candidate (part, keep-out) pairs in
+#: row-major chunks of this many, then growing ×4, and stops once every keep-out has a hit
 _FIRST_CHUNK = 8
 
 
 def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
     """first[k] = the smallest i with dwithin(hull(pairs[i]), polygons[k], tol), or -1 if none.
 
-    GEOS is asked only about candidate pairs: those whose bounding boxes come within tol + slack
-    and that are not separated by more than that along an edge direction of the part's
-    rectangles (a projection gap is a lower bound of the distance, so every other pair is farther
-    than tol apart). Candidates go in row-major order, in chunks, and stop once each keep-out has
-    its first hit, so the first hits are those of the full matrix."""
+    Only candidate pairs are judged: those whose bounding boxes come within tol + slack (a box
+    gap is a lower bound of the distance, so every other pair is farther than tol apart). With
+    finite coordinates one numba pass (:func:`~synsimplex.safety.clearance.first_certain_hits`)
+    decides every candidate whose verdict is certain under floating-point error and leaves the
+    rest (near-ties, degenerate parts, keep-outs with holes or several parts) to GEOS, in
+    row-major order; otherwise every candidate goes to GEOS (:func:`_geos_first_hits`). Either
+    way the first hits are those of GEOS on the full matrix."""
     pairs = np.ascontiguousarray(pairs, dtype=np.float64)
     limit = tol + _BBOX_SLACK_M
     near = _near_boxes(pairs, shapely.bounds(polygons), limit)
+    if not near.any():
+        return np.full(near.shape[1], -1, dtype=np.int64)
+    coords, owner = shapely.get_coordinates(polygons, return_index=True)
+    starts = np.searchsorted(owner, np.arange(len(polygons) + 1))
+    if not (np.isfinite(coords).all() and np.isfinite(pairs).all()):
+        return _geos_first_hits(pairs, polygons, near, tol)
+    # a single polygon without holes: its coordinates are its closed exterior ring
+    simple = (shapely.get_type_id(polygons) == 3) & (shapely.get_num_interior_rings(polygons) == 0)
+    first, amb_rows, amb_cols = first_certain_hits(pairs, near, coords, starts, simple, float(tol))
+    for r, c in zip(amb_rows.tolist(), amb_cols.tolist()):  # row-major: the first GEOS hit wins
+        if 0 <= first[c] < r:
+            continue
+        part = shapely.convex_hull(shapely.linestrings(pairs[r]))
+        if shapely.dwithin(part, polygons[c], tol):
+            first[c] = r
+    return first
+
+
+def _geos_first_hits(pairs: np.ndarray, polygons: np.ndarray, near: np.ndarray, tol: float) -> np.ndarray:
+    """:func:`swept_first_hits` by GEOS alone (non-finite coordinates): the candidates ``near`` go
+    to GEOS in row-major order, in chunks, and stop once each keep-out has its first hit."""
     first = np.full(near.shape[1], -1, dtype=np.int64)
     rows, cols = np.nonzero(near)  # row-major
-    if not rows.size:
-        return first
-    coords, owner = shapely.get_coordinates(polygons, return_index=True)
-    # the axis test needs finite points (NaN leaves every candidate to GEOS)
-    use_axes = bool(np.isfinite(coords).all() and np.isfinite(pairs).all())
-    starts = np.searchsorted(owner, np.arange(len(polygons) + 1))
     start, size, n = 0, _FIRST_CHUNK, len(rows)
     while start < n:
         r, c = rows[start:start + size], cols[start:start + size]
         start, size = start + size, 4 * size
         keep = first[c] < 0  # keep-outs without a hit so far
-        if use_axes:
-            keep &= ~_separated_on_part_axes(pairs, r, c, coords, starts, limit)
         r, c = r[keep], c[keep]
         if not r.size:
             continue
@@ -189,44 +205,6 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.
         if (first >= 0).all():
             break
     return first
-
-
-@kernel
-def _separated_on_part_axes(pairs, rows, cols, coords, starts, limit):
-    """sep[j]: part pairs[rows[j]] (its rectangles' corners, 4 per rectangle) and the keep-out
-    vertices coords[starts[k]:starts[k + 1]] (k = cols[j]) are more than ``limit`` apart along
-    an edge direction of one of the part's rectangles (finite points only)."""
-    out = np.zeros(rows.shape[0], dtype=np.bool_)
-    n_rect = pairs.shape[1] // 4
-    for j in range(rows.shape[0]):
-        pts = pairs[rows[j]]
-        q0, q1 = starts[cols[j]], starts[cols[j] + 1]
-        if q1 == q0:
-            continue
-        for rect in range(n_rect):
-            for a in range(2):  # edges (0, 1) and (1, 2) of the rectangle: both of its axes
-                ex = pts[4 * rect + a + 1, 0] - pts[4 * rect + a, 0]
-                ey = pts[4 * rect + a + 1, 1] - pts[4 * rect + a, 1]
-                norm = math.hypot(ex, ey)
-                if not norm > 0.0:
-                    continue
-                ux, uy = ex / norm, ey / norm
-                p_lo = p_hi = pts[0, 0] * ux + pts[0, 1] * uy
-                for m in range(1, pts.shape[0]):
-                    t = pts[m, 0] * ux + pts[m, 1] * uy
-                    p_lo = min(p_lo, t)
-                    p_hi = max(p_hi, t)
-                q_lo = q_hi = coords[q0, 0] * ux + coords[q0, 1] * uy
-                for m in range(q0 + 1, q1):
-                    t = coords[m, 0] * ux + coords[m, 1] * uy
-                    q_lo = min(q_lo, t)
-                    q_hi = max(q_hi, t)
-                if q_lo - p_hi > limit or p_lo - q_hi > limit:
-                    out[j] = True
-                    break
-            if out[j]:
-                break
-    return out
 
 
 @kernel
