@@ -169,3 +169,49 @@ def test_incremental_health_of_delta_frames_equals_the_full_pass():
             full = frame_health(replace(frame, delta=None), **kw).to_dict()
             for _ in range(2):  # the second call may take the cached base health
                 assert frame_health(frame, **kw).to_dict() == full, (x_m, y_m, kw)
+
+
+def _beam_faults_per_segment(table, counts, incl, min_beam_share, max_off_share):
+    """The formulation the vectorised _beam_faults replaced: one segment at a time in Python."""
+    from synsimplex.lidar.health.frame import MIN_SUPPORTED_CELLS, BeamFault, _widespread_ground_high
+
+    n = np.diff(table.seg_start)
+    out = []
+    for s in range(len(n)):
+        row, cells = int(table.seg_row[s]), int(n[s])
+        deg = math.degrees(incl[row])
+        valid, beyond, high, supported, supported_valid = (int(v) for v in counts[s])
+        if supported >= MIN_SUPPORTED_CELLS and supported_valid < min_beam_share * supported:
+            out.append(BeamFault(row, deg, "dead", supported, supported - supported_valid))
+            continue
+        if not table.seg_must[s]:
+            continue
+        if valid < min_beam_share * cells:
+            out.append(BeamFault(row, deg, "dead", cells, cells - valid))
+        if beyond > max_off_share * cells:
+            out.append(BeamFault(row, deg, "beyond", cells, beyond))
+        if high > max_off_share * cells:
+            out.append(BeamFault(row, deg, "ground_high", cells, high))
+    return _widespread_ground_high(out, int(np.count_nonzero(table.seg_must & (n > 0))))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_vectorised_beam_faults_equal_the_per_segment_loop(seed):
+    """Random per-beam counts (about the tests' edges: shares 0.5 ± a cell) on the carla-64 and
+    hdl32 tables: the same faults in the same order as the loop it replaced."""
+    from synsimplex.lidar.health.frame import _beam_faults
+
+    rng = np.random.default_rng(seed)
+    spec = get_sensor(("carla-64", "hdl32")[seed % 2])
+    table = corridor_table(spec, 1.5, 0.0, RoadModel())
+    n = np.diff(table.seg_start)
+    counts = np.empty((len(n), 5), dtype=np.int64)
+    for s, cells in enumerate(n.tolist()):
+        mid = cells // 2 + rng.integers(-1, 2, size=5)
+        pick = rng.random(5) < 0.5
+        counts[s] = np.clip(np.where(pick, mid, rng.integers(0, cells + 1, size=5)), 0, cells)
+    share, off = float(rng.choice([0.5, 0.3, 0.75])), float(rng.choice([0.5, 0.2, 0.1]))
+    incl = spec.beam_inclinations_rad
+    got = _beam_faults(table, counts, incl, share, off)
+    assert got == _beam_faults_per_segment(table, counts, incl, share, off)
+    assert seed % 5 or got  # (some draws fail beams: the comparison is not vacuous)

@@ -140,25 +140,30 @@ class FrameHealth:
 
 
 def _beam_faults(table: CorridorTable, counts: np.ndarray, incl: tuple[float, ...], min_beam_share: float,
-                 max_off_share: float) -> list[BeamFault]:
-    """The must-hit beams failing a per-beam test, from the kernel's counts."""
+                 max_beam_off_share: float) -> list[BeamFault]:
+    """The must-hit beams failing a per-beam test, from the kernel's counts (the tests on every
+    segment at once; a BeamFault only for the few that fail, in segment order)."""
     n = np.diff(table.seg_start)
+    valid, beyond, high, supported, supported_valid = counts[:, :5].T
+    # (int × float comparisons as in Python: the counts are exact in float64)
+    sup_dead = (supported >= MIN_SUPPORTED_CELLS) & (supported_valid < min_beam_share * supported)
+    must = table.seg_must & ~sup_dead
+    dead = must & (valid < min_beam_share * n)
+    far = must & (beyond > max_beam_off_share * n)
+    above = must & (high > max_beam_off_share * n)
     out: list[BeamFault] = []
-    for s in range(len(n)):
+    for s in np.flatnonzero(sup_dead | dead | far | above).tolist():
         row, cells = int(table.seg_row[s]), int(n[s])
         deg = math.degrees(incl[row])
-        valid, beyond, high, supported, supported_valid = (int(v) for v in counts[s])
-        if supported >= MIN_SUPPORTED_CELLS and supported_valid < min_beam_share * supported:
-            out.append(BeamFault(row, deg, "dead", supported, supported - supported_valid))
+        if sup_dead[s]:
+            out.append(BeamFault(row, deg, "dead", int(supported[s]), int(supported[s] - supported_valid[s])))
             continue
-        if not table.seg_must[s]:
-            continue
-        if valid < min_beam_share * cells:
-            out.append(BeamFault(row, deg, "dead", cells, cells - valid))
-        if beyond > max_off_share * cells:
-            out.append(BeamFault(row, deg, "beyond", cells, beyond))
-        if high > max_off_share * cells:
-            out.append(BeamFault(row, deg, "ground_high", cells, high))
+        if dead[s]:
+            out.append(BeamFault(row, deg, "dead", cells, cells - int(valid[s])))
+        if far[s]:
+            out.append(BeamFault(row, deg, "beyond", cells, int(beyond[s])))
+        if above[s]:
+            out.append(BeamFault(row, deg, "ground_high", cells, int(high[s])))
     return _widespread_ground_high(out, int(np.count_nonzero(table.seg_must & (n > 0))))
 
 
