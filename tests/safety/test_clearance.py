@@ -1,6 +1,7 @@
 """Ver's numba first-hit search (safety/clearance.py) against GEOS, the formulation it replaces:
 every certain verdict is GEOS's, near-ties are left to GEOS, and swept_first_hits returns the
-first hits of GEOS's dwithin on the full matrix."""
+first hits of GEOS's dwithin on the full matrix; and the batched keep-outs Ver checks against
+keep_out_polygon one by one."""
 
 from __future__ import annotations
 
@@ -136,3 +137,27 @@ def test_containment_either_way_is_a_hit():
         first, amb_rows, _ = first_certain_hits(pairs, near, coords, np.array([0, len(coords)]), np.array([True]), tol)
         assert first[0] == 0 and len(amb_rows) == 0  # decided by the kernel itself
         assert swept_first_hits(pairs, polys, tol).tolist() == [0] == _geos_first_hits(pairs, polys, tol).tolist()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    hulls=st.lists(st.tuples(st.integers(0, 10_000), st.integers(3, 12), st.floats(-5.0, 60.0), st.floats(-8.0, 8.0)),
+                   min_size=1, max_size=4),
+    margin=st.sampled_from([0.0, 0.2, 0.5]),
+    shadow=st.sampled_from([0.0, 5.0]),
+    same_size=st.booleans(),
+)
+def test_keep_out_polygons_equal_one_by_one(hulls, margin, shadow, same_size):
+    """The batched keep-outs (both the (k, n, 2) form of equal-size footprints and the indexed
+    form) are exactly keep_out_polygon of each footprint (the same coordinates)."""
+    from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons
+
+    fps = []
+    for seed, n, x, y in hulls:
+        pts = np.random.default_rng(seed).random((12 if same_size else n, 2)) * [4.0, 2.0] + [x, y]
+        fps.append(shapely.convex_hull(shapely.multipoints(pts)))
+    if same_size:  # hulls of one vertex count: the (k, n, 2) path
+        fps = [f for f in fps if len(f.exterior.coords) == len(fps[0].exterior.coords)]
+    got = keep_out_polygons(fps, margin, shadow)
+    want = [keep_out_polygon(f, margin, shadow) for f in fps]
+    assert [g.wkb for g in got] == [w.wkb for w in want]

@@ -38,8 +38,15 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
         # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
         pts, idx = _with_shadow(pts, idx, float(shadow_m))
     # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
-    # the same coordinate list as for a multipoint, without building one Point per vertex)
-    hulls = shapely.convex_hull(shapely.linestrings(pts, indices=idx))
+    # the same coordinate list as for a multipoint, without building one Point per vertex); with
+    # as many points per polygon (one footprint, or hulls of one size) the (k, n, 2) form builds
+    # the same linestrings without shapely's per-call grouping by index
+    k = len(footprints)
+    if len(pts) % k == 0 and (idx == np.repeat(np.arange(k), len(pts) // k)).all():
+        lines = shapely.linestrings(pts.reshape(k, len(pts) // k, 2))
+    else:
+        lines = shapely.linestrings(pts, indices=idx)
+    hulls = shapely.convex_hull(lines)
     # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
     return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
 
