@@ -31,7 +31,8 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     if not footprints:
         return []
     rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
-    if shapely.get_num_coordinates(rings).min() < 2:  # degenerate input: one by one
+    counts = shapely.get_num_coordinates(rings).tolist()
+    if min(counts) < 2:  # degenerate input: one by one
         return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
     pts, idx = shapely.get_coordinates(rings, return_index=True)
     if shadow_m > 0:
@@ -41,9 +42,8 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     # the same coordinate list as for a multipoint, without building one Point per vertex); with
     # as many points per polygon (one footprint, or hulls of one size) the (k, n, 2) form builds
     # the same linestrings without shapely's per-call grouping by index
-    k = len(footprints)
-    if len(pts) % k == 0 and (idx == np.repeat(np.arange(k), len(pts) // k)).all():
-        lines = shapely.linestrings(pts.reshape(k, len(pts) // k, 2))
+    if min(counts) == max(counts):
+        lines = shapely.linestrings(pts.reshape(len(counts), len(pts) // len(counts), 2))
     else:
         lines = shapely.linestrings(pts, indices=idx)
     hulls = shapely.convex_hull(lines)
