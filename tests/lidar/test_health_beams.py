@@ -215,3 +215,21 @@ def test_vectorised_beam_faults_equal_the_per_segment_loop(seed):
     got = _beam_faults(table, counts, incl, share, off)
     assert got == _beam_faults_per_segment(table, counts, incl, share, off)
     assert seed % 5 or got  # (some draws fail beams: the comparison is not vacuous)
+
+
+def test_reused_base_health_carries_each_frames_own_drop_counts():
+    """Frames beside the corridor reuse their base's health; one with the same drop counts as the
+    last returns that (immutable) health again, one with other counts gets its own — as the full
+    pass says for each."""
+    from dataclasses import replace
+
+    frame = _frame(CARLA64, 10.0, y_m=5.0)  # a box beside the corridor: no corridor cell changes
+    first = frame_health(frame)
+    again = frame_health(frame)
+    assert again is first and again.to_dict() == frame_health(replace(frame, delta=None)).to_dict()
+    other = replace(frame, dropped={**frame.dropped, "nonfinite": int(frame.dropped.get("nonfinite", 0)) + 7})
+    assert other.delta is not None and other.delta.holds_for(other)
+    h = frame_health(other)
+    assert h.dropped["nonfinite"] == first.dropped.get("nonfinite", 0) + 7
+    assert h.to_dict() == frame_health(replace(other, delta=None)).to_dict()
+    assert frame_health(frame).to_dict() == first.to_dict()  # and back

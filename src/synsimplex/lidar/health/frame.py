@@ -355,7 +355,9 @@ def frame_health(
                                                      min_beam_share, max_beam_off_share))
     hit = _BASE_HEALTH.get(key) if key is not None else None
     if hit is not None and hit[0] is frame.delta.base:
-        return _with_drops(hit[1], frame)
+        out = _with_drops(hit[2], frame)
+        hit[2] = out  # (the next derived frame with the same drop counts returns this one)
+        return out
     band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
     use_ground = ground is not None and beam_check
     g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
@@ -390,12 +392,13 @@ def frame_health(
     if key is not None:
         if len(_BASE_HEALTH) >= 8:
             _BASE_HEALTH.clear()
-        _BASE_HEALTH[key] = (frame.delta.base, out)
+        _BASE_HEALTH[key] = [frame.delta.base, out, out]
     return out
 
 
-#: the health of FrameDelta bases, for derived frames whose changes miss every corridor cell
-_BASE_HEALTH: dict[tuple, tuple] = {}
+#: the health of FrameDelta bases, for derived frames whose changes miss every corridor cell:
+#: key → [base, its health, the last health returned for a frame derived from it]
+_BASE_HEALTH: dict[tuple, list] = {}
 
 
 def _unchanged_key(frame: RangeImage, table: CorridorTable, forward_col: int, params: tuple) -> tuple | None:
@@ -413,9 +416,12 @@ def _unchanged_key(frame: RangeImage, table: CorridorTable, forward_col: int, pa
 
 
 def _with_drops(health: FrameHealth, frame: RangeImage) -> FrameHealth:
-    """``health`` with ``frame``'s own drop counts (the corridor cells are the same)."""
+    """``health`` with ``frame``'s own drop counts (the corridor cells are the same); ``health``
+    itself (an immutable value) when its drop counts are already those."""
     dropped = {k: int(v) for k, v in frame.dropped.items()}
     dropped["corridor_missing"] = health.expected_cells - health.valid_cells
+    if list(dropped.items()) == list(health.dropped.items()):  # (the same keys in the same order)
+        return health
     return replace(health, dropped=dropped)
 
 
