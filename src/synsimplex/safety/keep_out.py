@@ -47,8 +47,12 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     else:
         lines = shapely.linestrings(pts, indices=idx)
     hulls = shapely.convex_hull(lines)
-    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
-    return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
+    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used; the styles
+    # are shapely's defaults given as their enum values (no name lookup per call)
+    if margin_m > 0:
+        return list(shapely.buffer(hulls, margin_m, quad_segs=16, cap_style=shapely.BufferCapStyle.round,
+                                   join_style=shapely.BufferJoinStyle.round))
+    return list(hulls)
 
 
 @kernel
