@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from shapely.geometry import box
 
@@ -97,3 +98,57 @@ def test_strongest_response():
 def test_lane_zones_bad_config():
     with pytest.raises(ValueError, match="margin_m"):
         LaneZones(margin_m=-1.0)
+
+
+def _lane_polygons_per_lane(lanes, origin_tolerance_m):
+    """The formulation the batched build replaced: Polygon(ring) and its properties lane by lane."""
+    from shapely.geometry import Point, Polygon
+
+    from synsimplex.safety.zones import LaneError
+
+    arrays = [np.asarray(b, dtype=np.float64) for b in lanes.boundaries]
+    polys = []
+    for i in range(len(arrays) - 1):
+        poly = Polygon(np.vstack([arrays[i], arrays[i + 1][::-1]]))
+        if not poly.is_valid or poly.area <= 1e-6:
+            raise LaneError(f"lane {i} polygon is invalid or empty (boundaries {i} and {i + 1} cross or coincide)")
+        if poly.exterior.is_ccw:
+            raise LaneError(f"lane {i}: boundary {i} is not to the left of boundary {i + 1} (order must be left to right)")
+        polys.append(poly)
+    gap = polys[lanes.ego_lane].distance(Point(0.0, 0.0))
+    if gap > origin_tolerance_m:
+        raise LaneError(f"ego lane {lanes.ego_lane} is {gap:.2f} m from the ego (> {origin_tolerance_m} m): inconsistent")
+    near = [polys[i] for i in (lanes.ego_lane - 1, lanes.ego_lane, lanes.ego_lane + 1) if 0 <= i < len(polys)]
+    return [p.wkb for p in polys], max(p.bounds[0] for p in near), min(p.bounds[2] for p in near)
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_batched_lane_polygons_equal_the_per_lane_build(seed):
+    """Ragged boundaries (different lengths and ends), now and then swapped, crossing or far from the
+    ego: the same polygons and lane ends, or the same error, as the per-lane build."""
+    from synsimplex.safety.zones import LaneError, _build_lane_polygons
+
+    rng = np.random.default_rng(seed)
+    n_b = int(rng.integers(2, 6))
+    ys = 1.75 * (n_b - 1) - 3.5 * np.arange(n_b) + rng.normal(0.0, 0.05, n_b)
+    if seed % 7 == 3:
+        ys[[0, 1]] = ys[[1, 0]]  # swapped boundaries
+    if seed % 11 == 5:
+        ys += 9.0  # the ego lane far from the ego
+    bounds = []
+    for y in ys:
+        n = int(rng.integers(2, 14))
+        x = np.sort(rng.uniform(-10.0, 100.0, n)) if seed % 13 != 4 else np.linspace(-10.0, 100.0, n)
+        bounds.append(tuple(zip(x.tolist(), (y + 0.01 * rng.normal(size=n)).tolist())))
+    if seed % 17 == 8:
+        bounds[1] = tuple((x, y - 8.0) for x, y in bounds[1])  # crosses boundary 2
+    lanes = LaneEstimate(tuple(bounds), int(rng.integers(0, n_b - 1)))
+    try:
+        want = _lane_polygons_per_lane(lanes, 1.0)
+    except LaneError as exc:
+        with pytest.raises(LaneError) as got:
+            _build_lane_polygons(lanes, 1.0)
+        assert str(got.value) == str(exc)
+        return
+    got = _build_lane_polygons(lanes, 1.0)
+    assert ([p.wkb for p in got.lanes], got.x_min_m, got.x_max_m) == want

@@ -153,6 +153,9 @@ def _lane_polygons_cached(lanes: LaneEstimate, origin_tolerance_m: float) -> Lan
     return _build_lane_polygons(lanes, origin_tolerance_m)
 
 
+_SENSOR = Point(0.0, 0.0)  # the ego-frame origin (geometries are immutable)
+
+
 def _build_lane_polygons(lanes: LaneEstimate, origin_tolerance_m: float) -> LanePolygons:
     arrays = []
     for i, b in enumerate(lanes.boundaries):
@@ -165,24 +168,29 @@ def _build_lane_polygons(lanes: LaneEstimate, origin_tolerance_m: float) -> Lane
         if not np.all(np.isfinite(arr)):
             raise LaneError(f"lane boundary {i} has non-finite points")
         arrays.append(arr)
-    polys = []
-    for i in range(len(arrays) - 1):
-        ring = np.vstack([arrays[i], arrays[i + 1][::-1]])
-        poly = Polygon(ring)
-        if not poly.is_valid or poly.area <= 1e-6:
+    # the lane polygons, then each test on all of them in one call (the same rings as
+    # Polygon(ring) lane by lane, so the same polygons; the errors of the first failing lane)
+    rings = [np.vstack([arrays[i], arrays[i + 1][::-1]]) for i in range(len(arrays) - 1)]
+    geoms = np.empty(len(rings), dtype=object)
+    geoms[:] = [shapely.polygons(r) for r in rings]
+    valid, area = shapely.is_valid(geoms).tolist(), shapely.area(geoms).tolist()
+    ccw = shapely.is_ccw(shapely.get_exterior_ring(geoms)).tolist()
+    for i in range(len(rings)):
+        if not valid[i] or area[i] <= 1e-6:
             raise LaneError(f"lane {i} polygon is invalid or empty (boundaries {i} and {i + 1} cross or coincide)")
         # left boundary forward, right boundary back = clockwise; counter-clockwise = swapped boundaries
-        if poly.exterior.is_ccw:
+        if ccw[i]:
             raise LaneError(f"lane {i}: boundary {i} is not to the left of boundary {i + 1} (order must be left to right)")
-        polys.append(poly)
+    polys = geoms.tolist()
     ego = polys[lanes.ego_lane]
-    gap = ego.distance(Point(0.0, 0.0))
+    gap = ego.distance(_SENSOR)
     if gap > origin_tolerance_m:
         raise LaneError(f"ego lane {lanes.ego_lane} is {gap:.2f} m from the ego (> {origin_tolerance_m} m): inconsistent")
-    near = [polys[i] for i in (lanes.ego_lane - 1, lanes.ego_lane, lanes.ego_lane + 1) if 0 <= i < len(polys)]
+    near = [i for i in (lanes.ego_lane - 1, lanes.ego_lane, lanes.ego_lane + 1) if 0 <= i < len(polys)]
     # the lanes are only known up to where the shortest of the ego and adjacent lanes ends
-    x_max = min(p.bounds[2] for p in near)
-    x_min = max(p.bounds[0] for p in near)
+    box = shapely.bounds(geoms[near])
+    x_max = box[:, 2].min()
+    x_min = box[:, 0].max()
     return LanePolygons(tuple(polys), lanes.ego_lane, float(x_min), float(x_max))
 
 
