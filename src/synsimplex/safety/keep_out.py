@@ -31,17 +31,28 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     if not footprints:
         return []
     rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
-    if shapely.get_num_coordinates(rings).min() < 2:  # degenerate input: one by one
+    counts = shapely.get_num_coordinates(rings).tolist()
+    if min(counts) < 2:  # degenerate input: one by one
         return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
     pts, idx = shapely.get_coordinates(rings, return_index=True)
     if shadow_m > 0:
         # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
         pts, idx = _with_shadow(pts, idx, float(shadow_m))
     # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
-    # the same coordinate list as for a multipoint, without building one Point per vertex)
-    hulls = shapely.convex_hull(shapely.linestrings(pts, indices=idx))
-    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used
-    return list(shapely.buffer(hulls, margin_m, quad_segs=16) if margin_m > 0 else hulls)
+    # the same coordinate list as for a multipoint, without building one Point per vertex); with
+    # as many points per polygon (one footprint, or hulls of one size) the (k, n, 2) form builds
+    # the same linestrings without shapely's per-call grouping by index
+    if min(counts) == max(counts):
+        lines = shapely.linestrings(pts.reshape(len(counts), len(pts) // len(counts), 2))
+    else:
+        lines = shapely.linestrings(pts, indices=idx)
+    hulls = shapely.convex_hull(lines)
+    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used; the styles
+    # are shapely's defaults given as their enum values (no name lookup per call)
+    if margin_m > 0:
+        return list(shapely.buffer(hulls, margin_m, quad_segs=16, cap_style=shapely.BufferCapStyle.round,
+                                   join_style=shapely.BufferJoinStyle.round))
+    return list(hulls)
 
 
 @kernel

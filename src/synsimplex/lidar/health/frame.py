@@ -140,25 +140,30 @@ class FrameHealth:
 
 
 def _beam_faults(table: CorridorTable, counts: np.ndarray, incl: tuple[float, ...], min_beam_share: float,
-                 max_off_share: float) -> list[BeamFault]:
-    """The must-hit beams failing a per-beam test, from the kernel's counts."""
+                 max_beam_off_share: float) -> list[BeamFault]:
+    """The must-hit beams failing a per-beam test, from the kernel's counts (the tests on every
+    segment at once; a BeamFault only for the few that fail, in segment order)."""
     n = np.diff(table.seg_start)
+    valid, beyond, high, supported, supported_valid = counts[:, :5].T
+    # (int × float comparisons as in Python: the counts are exact in float64)
+    sup_dead = (supported >= MIN_SUPPORTED_CELLS) & (supported_valid < min_beam_share * supported)
+    must = table.seg_must & ~sup_dead
+    dead = must & (valid < min_beam_share * n)
+    far = must & (beyond > max_beam_off_share * n)
+    above = must & (high > max_beam_off_share * n)
     out: list[BeamFault] = []
-    for s in range(len(n)):
+    for s in np.flatnonzero(sup_dead | dead | far | above).tolist():
         row, cells = int(table.seg_row[s]), int(n[s])
         deg = math.degrees(incl[row])
-        valid, beyond, high, supported, supported_valid = (int(v) for v in counts[s])
-        if supported >= MIN_SUPPORTED_CELLS and supported_valid < min_beam_share * supported:
-            out.append(BeamFault(row, deg, "dead", supported, supported - supported_valid))
+        if sup_dead[s]:
+            out.append(BeamFault(row, deg, "dead", int(supported[s]), int(supported[s] - supported_valid[s])))
             continue
-        if not table.seg_must[s]:
-            continue
-        if valid < min_beam_share * cells:
-            out.append(BeamFault(row, deg, "dead", cells, cells - valid))
-        if beyond > max_off_share * cells:
-            out.append(BeamFault(row, deg, "beyond", cells, beyond))
-        if high > max_off_share * cells:
-            out.append(BeamFault(row, deg, "ground_high", cells, high))
+        if dead[s]:
+            out.append(BeamFault(row, deg, "dead", cells, cells - int(valid[s])))
+        if far[s]:
+            out.append(BeamFault(row, deg, "beyond", cells, int(beyond[s])))
+        if above[s]:
+            out.append(BeamFault(row, deg, "ground_high", cells, int(high[s])))
     return _widespread_ground_high(out, int(np.count_nonzero(table.seg_must & (n > 0))))
 
 
@@ -350,7 +355,9 @@ def frame_health(
                                                      min_beam_share, max_beam_off_share))
     hit = _BASE_HEALTH.get(key) if key is not None else None
     if hit is not None and hit[0] is frame.delta.base:
-        return _with_drops(hit[1], frame)
+        out = _with_drops(hit[2], frame)
+        hit[2] = out  # (the next derived frame with the same drop counts returns this one)
+        return out
     band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
     use_ground = ground is not None and beam_check
     g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
@@ -385,12 +392,13 @@ def frame_health(
     if key is not None:
         if len(_BASE_HEALTH) >= 8:
             _BASE_HEALTH.clear()
-        _BASE_HEALTH[key] = (frame.delta.base, out)
+        _BASE_HEALTH[key] = [frame.delta.base, out, out]
     return out
 
 
-#: the health of FrameDelta bases, for derived frames whose changes miss every corridor cell
-_BASE_HEALTH: dict[tuple, tuple] = {}
+#: the health of FrameDelta bases, for derived frames whose changes miss every corridor cell:
+#: key → [base, its health, the last health returned for a frame derived from it]
+_BASE_HEALTH: dict[tuple, list] = {}
 
 
 def _unchanged_key(frame: RangeImage, table: CorridorTable, forward_col: int, params: tuple) -> tuple | None:
@@ -408,9 +416,12 @@ def _unchanged_key(frame: RangeImage, table: CorridorTable, forward_col: int, pa
 
 
 def _with_drops(health: FrameHealth, frame: RangeImage) -> FrameHealth:
-    """``health`` with ``frame``'s own drop counts (the corridor cells are the same)."""
+    """``health`` with ``frame``'s own drop counts (the corridor cells are the same); ``health``
+    itself (an immutable value) when its drop counts are already those."""
     dropped = {k: int(v) for k, v in frame.dropped.items()}
     dropped["corridor_missing"] = health.expected_cells - health.valid_cells
+    if list(dropped.items()) == list(health.dropped.items()):  # (the same keys in the same order)
+        return health
     return replace(health, dropped=dropped)
 
 
