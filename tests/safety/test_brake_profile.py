@@ -198,3 +198,20 @@ def test_chain_fields_validated(field):
     with pytest.raises(SafetyConfigError, match="latency_includes_frame_age"):
         SafetyConfig(latency_includes_frame_age=1)
 
+
+
+@pytest.mark.parametrize("value", [1, 0, "false", None])
+def test_the_graded_braking_switch_must_be_a_bool(value):
+    from synsimplex.safety.config import SafetyConfigError
+
+    with pytest.raises(SafetyConfigError, match="decisions_use_graded_braking"):
+        SafetyConfig(decisions_use_graded_braking=value)
+
+
+def test_a_scenario_override_of_the_switch_is_parsed_and_a_bad_one_exits_with_the_field(tmp_path):
+    from synsimplex.sim.scenarios import ScenarioError, load_scenario
+
+    cfg = load_scenario("exp1_in_lane", {"safety.decisions_use_graded_braking": "false"})
+    assert SafetyConfig.for_architecture("ss", **cfg.safety_overrides()).decisions_use_graded_braking is False
+    with pytest.raises(ScenarioError, match="decisions_use_graded_braking"):
+        load_scenario("exp1_in_lane", {"safety.decisions_use_graded_braking": "maybe"})
