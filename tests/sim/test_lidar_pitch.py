@@ -87,6 +87,17 @@ def test_the_frame_delta_is_recomputed_against_the_reported_empty_road():
     assert (frame.range_m[:, delta.columns] != empty.range_m[:, delta.columns]).any()
 
 
+def test_the_delta_path_reports_the_same_coordinates_as_the_whole_image_recomputed():
+    """Only the delta's columns are recomputed (the rest copied from the reported base): the same
+    float32 coordinates, cell for cell, as recomputing every cell from the ranges."""
+    from synsimplex.sim.lidar_pitch import _nominal_xyz
+
+    for pitch in (1.0, -GAMMA_DEG):
+        frame = _frame("hdl64", pitch, [ObstacleSpec.of_kind("car", 25.0, 0.0), ObstacleSpec.of_kind("car", 40.0, 3.5, object_id=2)])
+        assert frame.delta is not None and frame.delta.holds_for(frame) and frame.delta.columns.size
+        np.testing.assert_array_equal(frame.xyz, _nominal_xyz(frame.spec, frame.range_m))
+
+
 def test_an_unorganized_pitched_frame_has_the_organized_frames_points():
     box = [ObstacleSpec.of_kind("car", 25.0, -3.5)]
     image = _frame("carla-64", -1.3, box)

@@ -40,12 +40,16 @@ def cast_spec(spec: LidarSpec, pitch_rad: float) -> LidarSpec:
     return spec.with_(beam_inclinations_rad=tuple(b - float(pitch_rad) for b in spec.beam_inclinations_rad))
 
 
-def _nominal_xyz(spec: LidarSpec, range_m: np.ndarray) -> np.ndarray:
-    """(R, C, 3) float32: each cell's range along its nominal beam direction (0 where empty)."""
+def _nominal_xyz(spec: LidarSpec, range_m: np.ndarray, columns: np.ndarray | None = None) -> np.ndarray:
+    """(R, C, 3) float32: each cell's range along its nominal beam direction (0 where empty); with
+    ``columns`` (K,) ``range_m`` is (R, K), those columns of the image (the same cell values)."""
     from synsimplex.lidar.raycast import beam_directions
 
+    dirs = beam_directions(spec)
+    if columns is not None:
+        dirs = dirs[:, columns]
     r = range_m.astype(np.float64)
-    xyz = (beam_directions(spec) * r[..., None]).astype(np.float32)
+    xyz = (dirs * r[..., None]).astype(np.float32)
     xyz[r <= 0.0] = 0.0
     return xyz
 
@@ -70,13 +74,18 @@ def _reported_image(frame: RangeImage, spec: LidarSpec) -> RangeImage:
     """The organized frame with its ranges and cells kept, the coordinates along ``spec``'s beams.
     A frame delta of the cast (only the box columns differ from the empty road) is carried over
     against the reported empty road: outside those columns the ranges are the base's, so the
-    recomputed coordinates are too, cell for cell."""
-    xyz = _nominal_xyz(spec, frame.range_m)
+    recomputed coordinates are too, cell for cell — so only the delta's columns are recomputed, the
+    rest copied from the reported base (the whole image took 6 ms per hdl64 frame, half a graded
+    boundary episode)."""
     delta = frame.delta
     if delta is None or not delta.holds_for(frame):
-        return replace(frame, xyz=xyz, spec=spec, delta=None)
-    xyz.setflags(write=False)
+        return replace(frame, xyz=_nominal_xyz(spec, frame.range_m), spec=spec, delta=None)
     base = _reported_base(delta.base, spec)
+    xyz = base.xyz.copy()
+    cols = np.asarray(delta.columns, dtype=np.int64)
+    if cols.size:
+        xyz[:, cols] = _nominal_xyz(spec, frame.range_m[:, cols], cols)
+    xyz.setflags(write=False)
     return replace(frame, xyz=xyz, spec=spec, delta=FrameDelta(base, delta.columns, frame.range_m, xyz))
 
 
