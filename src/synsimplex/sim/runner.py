@@ -166,10 +166,12 @@ class Episode:
 
     def __init__(self, scenario: ScenarioConfig, architecture: str, seed: int, *, trace: bool = True,
                  render: bool = False, mission: MissionLayer | None = None,
-                 on_tick: Callable[[dict], None] | None = None) -> None:
+                 on_tick: Callable[[dict], None] | None = None, on_step: Callable[..., None] | None = None) -> None:
         self.wall0 = time.perf_counter()
         self.timing = {k: 0.0 for k in TIMING_PARTS}
         self.architecture, self.seed, self.on_tick = architecture, int(seed), on_tick
+        # issue 20: on_step(layer, t_s, ego, proposal, SafetyStep) after each safety-layer step (a monitor)
+        self.on_step = on_step
         self.instance = inst = scenario.sample(seed)
         self.sim = inst.scenario.sim
         self.world = World(inst.world_config, inst.obstacles, ego_lane=inst.scenario.ego.lane,
@@ -273,6 +275,8 @@ class Episode:
                 except Exception:  # a crashing planner has no plan
                     return None
         step = self.safety.step(t_s, cloud, obs.ego, proposal, recompute)
+        if self.on_step is not None:
+            self.on_step(self.safety, t_s, obs.ego, proposal, step)
         self.interventions[step.level] += 1
         if "speed_cap" in step.interventions:
             self.interventions["speed_cap"] += 1
@@ -360,7 +364,8 @@ class Episode:
 
 def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace: bool = True,
                 render: bool = False, mission: MissionLayer | None = None,
-                on_tick: Callable[[dict], None] | None = None) -> EpisodeResult:
+                on_tick: Callable[[dict], None] | None = None,
+                on_step: Callable[..., None] | None = None) -> EpisodeResult:
     """Run one episode (see the module docstring for the protocol and :class:`Episode` for the stages).
 
     Args:
@@ -373,12 +378,16 @@ def run_episode(scenario: ScenarioConfig, architecture: str, seed: int, *, trace
             the safety response: green none, orange throttle release, red brake).
         mission: a custom ML layer instead of the reference stack with the scenario's fault.
         on_tick: called with each tick's trace row (for live displays and tests).
+        on_step: called as ``on_step(layer, t_s, ego, proposal, step)`` after each safety-layer
+            step (not under ``ml``): a requirement monitor reading the layer's verdict (issue 20,
+            experiments/search/soundness.py); it must not change them.
     """
     if architecture not in ARCHITECTURES:
         raise RunnerError(f"architecture must be one of {', '.join(ARCHITECTURES)}, got {architecture!r}")
     if not isinstance(scenario, ScenarioConfig):
         raise RunnerError(f"scenario must be a ScenarioConfig (use load_scenario), got {type(scenario).__name__}")
-    return Episode(scenario, architecture, seed, trace=trace, render=render, mission=mission, on_tick=on_tick).run()
+    return Episode(scenario, architecture, seed, trace=trace, render=render, mission=mission, on_tick=on_tick,
+                   on_step=on_step).run()
 
 
 __all__ = [
