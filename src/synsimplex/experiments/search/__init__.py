@@ -2,7 +2,8 @@
 
 ``synsimplex campaign SPEC --search METHOD`` searches a campaign spec's random values (ranges,
 choices, boundary section: :mod:`.space`) for the draws of least robustness (:mod:`.robustness`:
-the gap to the obstacle in metres, negative for a collision), with CMA-ES, TPE, Latin-hypercube
+the requirement always(gap > 0) and sound coverage (:mod:`.soundness`), in metres, negative for a
+collision or an unsound trust), with CMA-ES, TPE, Latin-hypercube
 batches or the campaign's own uniform draws (:mod:`.methods`), batch by batch on the campaign's
 executors, resumable in the campaign's record file (:mod:`.driver`); :mod:`.summary` writes the
 robustness found and the convergence plot.

@@ -36,7 +36,9 @@ def search_summary(result: Any, method: str, budget: int, exempt: bool) -> dict:
         recs = [by_key[k] for k in ev.keys]
         top.append({"draw": ev.index, "generation": ev.generation, "value_m": _num(ev.value),
                     "episodes": [{"architecture": r.get("architecture"), "robustness_m": r.get("robustness_m"),
-                                  "end_reason": r.get("end_reason"), "contact_speed_mps": r.get("contact_speed_mps"),
+                                  "gap_robustness_m": r.get("gap_robustness_m"),
+                                  "coverage_margin_m": r.get("coverage_margin_m"),
+                                  "coverage_depth_m": r.get("coverage_depth_m"), "end_reason": r.get("end_reason"), "contact_speed_mps": r.get("contact_speed_mps"),
                                   "in_envelope": r.get("param_in_envelope"), "command": r.get("command")}
                                  for r in recs]})
     n_ce = sum(1 for r in result.records if counts_as_counterexample(r, exempt))
@@ -62,10 +64,13 @@ def search_md(s: Mapping[str, Any]) -> str:
              f"least robustness {s['min_value_m']} m (negative = collision); first counterexample at episode "
              f"{s['first_counterexample_episode'] or '—'}; {s['counterexamples']} counterexamples_", "",
              "Dimensions: " + "; ".join(f"{d['label']} ({d['kind']} {d['low']:g}–{d['high']:g})" for d in s["dimensions"]),
-             "", "| draw | value, m | end | command |", "|--:|--:|:--|:--|"]
+             "", "Value = min(gap part, coverage part) (experiments/search/robustness.py; — = the part never applied)",
+             "", "| draw | value, m | gap part, m | coverage part, m | end | command |", "|--:|--:|--:|--:|:--|:--|"]
     for t in s["least_robust"]:
         for e in t["episodes"]:
-            lines.append(f"| {t['draw']} | {t['value_m']} | {e['end_reason']} | `{e['command']}` |")
+            gap, cov = (e.get(k) for k in ("gap_robustness_m", "coverage_margin_m"))
+            lines.append(f"| {t['draw']} | {t['value_m']} | {'—' if gap is None else gap} | {'—' if cov is None else cov} "
+                         f"| {e['end_reason']} | `{e['command']}` |")
     return "\n".join(lines) + "\n"
 
 
@@ -84,7 +89,7 @@ def convergence_figure(runs: Mapping[str, Sequence[Sequence[float | None]]], tit
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=8, color=colour, alpha=0.4)
     ax.axhline(0.0, color="k", lw=0.8, ls="--")
     ax.set_xlabel("episodes")
-    ax.set_ylabel("robustness, m (gap; < 0 = collision)")
+    ax.set_ylabel("robustness, m (min of gap and coverage parts; < 0 = violation)")
     ax.set_title(title or "falsification by search")
     ax.legend(loc="upper right", fontsize=8)
     return fig
