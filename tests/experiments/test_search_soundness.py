@@ -10,7 +10,7 @@ import random
 from types import SimpleNamespace
 
 import pytest
-from shapely.geometry import box
+from shapely.geometry import Point, box
 
 from synsimplex.experiments.campaign import load_campaign_spec
 from synsimplex.experiments.search.robustness import robustness_fields, run_search_task
@@ -55,13 +55,14 @@ def _layer(tol):
     return SimpleNamespace(config=cfg, latency_s=0.3)
 
 
-def _feed(monitor, layer, gaps, level="none"):
+def _feed(monitor, layer, gaps, lateral_m=0.0, speed_mps=15.0):
+    """Ticks with the obstacle 20 m ahead: in the braking zone at 15 m/s (D_b ≈ 21 m > 20 − 2.4)."""
     for k, gap in enumerate(gaps):
-        obstacle, dets = _scene(gap)
-        step = SimpleNamespace(level=level, verified_obstacles=[SimpleNamespace(footprint=obstacle, ahead=True,
-                                                                                seen=gap <= 1.0)])
-        ego = SimpleNamespace(speed_mps=15.0, front_overhang_m=2.4)
-        monitor(layer, 0.05 * k, ego, SimpleNamespace(detections=dets), step)
+        obstacle, dets = _scene(gap, lateral_m)
+        tracked = SimpleNamespace(footprint=obstacle, distance_m=obstacle.distance(Point(0.0, 0.0)), ahead=True,
+                                  seen=gap <= 1.0)
+        ego = SimpleNamespace(speed_mps=speed_mps, front_overhang_m=2.4, width_m=1.8)
+        monitor(layer, 0.05 * k, ego, SimpleNamespace(detections=dets), SimpleNamespace(verified_obstacles=[tracked]))
 
 
 def test_the_episode_value_is_the_least_part_over_the_ticks_and_matches_rtamt():
@@ -88,10 +89,14 @@ def test_the_episode_value_is_the_least_part_over_the_ticks_and_matches_rtamt():
     _feed(monitor, _layer("budget"), [0.5, 0.7])
     assert monitor.fields()["coverage_margin_m"] is None
     assert robustness_fields(_result(False, [1.0], [2.0]), monitor.fields())["robustness_m"] == 2.0
-    # brake ticks change no command: not counted
+    # no braking decision on it: beside the corridor, or outside the braking zone (at 3 m/s D_b ≈ 2 m)
+    for kw in ({"lateral_m": 3.0}, {"speed_mps": 3.0}):
+        monitor = CoverageTrustMonitor()
+        _feed(monitor, _layer(1.0), [0.5], **kw)
+        assert monitor.fields()["coverage_margin_m"] is None, kw
     monitor = CoverageTrustMonitor()
-    _feed(monitor, _layer(1.0), [0.5], level="brake")
-    assert monitor.fields()["coverage_margin_m"] is None
+    _feed(monitor, _layer(1.0), [0.5], lateral_m=1.5)  # its edge reaches 0.5 m into the corridor
+    assert monitor.fields()["coverage_margin_m"] == pytest.approx(-0.5, abs=0.01)  # (an oblique near point)
 
 
 def _decoy_task(gap_m: float, tolerance: str | None = None):

@@ -9,13 +9,14 @@ tol_sound(v) = (D_b(v) + oh)(1/scale − 1) + offset/scale (safety/coverage.py
 coverage limit within the depth tolerance *in force*, tol_in (the configured rule: the sound one,
 a fixed number such as the former 1.0 m, or None = bearing only).
 
-Per tick and per verified obstacle ahead of the bumper, δ* (m) is the obstacle's **coverage
+Per tick and per verified obstacle a braking decision is made on (ahead, in the ego's corridor,
+within the braking zone: :func:`braking_decision_obstacles`), δ* (m) is the obstacle's **coverage
 depth**: the least depth tolerance at which the tick's ML detections cover it — the depth excess
 (detection near range − obstacle near range) of the farthest detection the coverage needs; +inf
 when no tolerance makes it covered (the detections miss its bearing). The layer trusts it iff
 δ* ≤ tol_in (and, with the sound rule, the ML plan keeps clear of it). The requirement
 
-    G ∀o ahead:  ¬(tol_sound < δ*(o) ≤ tol_in)      ("never trusted on a depth error the brake does not absorb")
+    G ∀o in the braking decision:  ¬(tol_sound < δ*(o) ≤ tol_in)      ("never trusted on a depth error the brake does not absorb")
 
 has as its robustness the signed distance of δ* from the interval (tol_sound, tol_in]:
 ``δ* − tol_in`` beyond it (how much nearer the detection would have to be to be trusted
@@ -97,12 +98,32 @@ def tolerances_m(layer: Any, ego: Any) -> tuple[float, float]:
     return in_force, sound
 
 
+def braking_decision_obstacles(layer: Any, ego: Any, obstacles: Sequence[Any]) -> list[Any]:
+    """The verified obstacles a braking decision is made on this tick, the scope of tol_sound's
+    derivation (the error "the braking decision absorbs"): ahead of the bumper, reaching into the
+    ego's straight corridor (its width, ego frame), and critical by the layer's own test were they
+    unseen (safety/braking.py ``critical_bands``: adjust(d) − oh ≤ D_b(v), no look-ahead). An
+    obstacle beside the path, or not yet (or no longer: a stop in progress) within the braking
+    zone, is trusted with no decision at stake."""
+    from shapely.geometry import box
+
+    from synsimplex.safety.braking import critical_bands
+
+    cfg, half_w = layer.config, 0.5 * float(ego.width_m)
+    corridor = box(0.0, -half_w, 1.0e4, half_w)
+    path = [o for o in obstacles if o.ahead and o.footprint.intersects(corridor)]
+    if not path:
+        return []
+    crit = critical_bands([o.distance_m for o in path], float(ego.speed_mps), cfg.a_brake_mps2, layer.latency_s,
+                          float(ego.front_overhang_m), 0.0, cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s)
+    return [o for o, (critical, _) in zip(path, crit) if critical]
+
+
 class CoverageTrustMonitor:
-    """The runner's ``on_step`` observer (sim/runner.py ``Episode``): per safety-layer tick whose
-    response is not already the brake, the least :func:`trust_margin_m` over the verified
-    obstacles ahead; :meth:`fields` gives the episode's minimum and where it came. (On a brake
-    tick the trust changes no command: the layer applies its strongest response anyway, e.g. the
-    latched brake of a stop, during which a nearing decoy grows to cover the obstacle.)"""
+    """The runner's ``on_step`` observer (sim/runner.py ``Episode``): per safety-layer tick, the
+    least :func:`trust_margin_m` over the obstacles a braking decision is made on
+    (:func:`braking_decision_obstacles`); :meth:`fields` gives the episode's minimum and where it
+    came."""
 
     def __init__(self) -> None:
         self.ticks = 0
@@ -114,14 +135,10 @@ class CoverageTrustMonitor:
         tol_in, tol_sound = tolerances_m(layer, ego)
         if not tol_in > tol_sound:
             return  # the rule in force is sound: the part cannot be violated (+inf)
-        if step.level == "brake":
-            return  # the strongest response is applied whatever the layer trusts: the trust changes no command
         detections = _detection_footprints(proposal) if proposal is not None else []
         if not detections:
             return
-        for o in step.verified_obstacles:
-            if not o.ahead:
-                continue
+        for o in braking_decision_obstacles(layer, ego, step.verified_obstacles):
             delta = coverage_depth_m(o.footprint, detections, layer.config.coverage_limit)
             self.per_tick.append((float(t_s), delta, tol_in, tol_sound, bool(o.seen)))
             margin = trust_margin_m(delta, tol_in, tol_sound)
