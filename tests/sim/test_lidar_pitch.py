@@ -135,6 +135,43 @@ def test_health_accepts_a_pitch_within_the_road_model_and_flags_one_beyond_it(se
         assert not h.ok and h.verdict in ("off_model", "dead_beam"), (pitch, h.reason)
 
 
+@pytest.mark.parametrize("sensor", ["carla-64", "hdl64"])
+@pytest.mark.parametrize("pattern", ["rows-inv/rows", "far/down", "far/up", "near/up"])
+def test_a_pitch_at_the_bound_with_bounded_worst_case_noise_is_healthy(sensor, pattern):
+    """Issue 18 (found by the graded boundary campaign: 6 of 818 in-envelope stops 50-86 m short at
+    pitch −1.636°): a pitched sensor's road lies at the perpendicular distance H, farther along every
+    ray than the road sheared about the contact point by 1/cos γ, so the far plane of the wedge is
+    taken there (road_model.ground_range_interval)."""
+    spec = get_sensor(sensor)
+    for pitch in (-1.645, 1.645):
+        h = _layer_health(_frame_with_noise(sensor, pitch, pattern), spec)
+        assert h.ok, (pitch, h.reason)
+
+
+def test_mutant_the_sheared_far_plane_puts_a_pitched_return_beyond_the_model():
+    """The far plane through the contact point (the wedge before): hdl64's lowest beam at pitch
+    −1.636° with every range +σ lies beyond it (by ≈ 2.4 mm); the rotated far plane holds it."""
+    from synsimplex.lidar.ground import range_noise_bound_m
+    from synsimplex.lidar.health.frame import monitored_road
+    from synsimplex.lidar.road_model import ground_range_interval, plane_hit_range
+
+    spec = get_sensor("hdl64")
+    frame = _frame_with_noise("hdl64", -1.636, "far/down")
+    row, sigma, road = spec.n_beams - 2, range_noise_bound_m(spec), monitored_road(RoadModel())
+    col = 0  # straight ahead; the monitor tests each return along its own (noisy) ray
+    worst = float(frame.range_m[row, col])
+    x, y, z = (float(v) for v in frame.xyz[row, col])
+    incl = math.atan2(z, math.hypot(x, y))
+    sheared_far = float(plane_hit_range(incl, spec.mount_height_m, -road.slope_bound_rad)) + sigma
+    _near, far = ground_range_interval(np.array([incl]), spec.mount_height_m, road, sigma)
+    assert sheared_far < worst < float(far[0]), (sheared_far, worst, float(far[0]))
+
+
+def _frame_with_noise(sensor: str, pitch_deg: float, pattern: str):
+    mount = LidarMountConfig(get_sensor(sensor), organized=True, pitch_rad=math.radians(pitch_deg), noise_pattern=pattern)
+    return World(WorldConfig(lidar=mount), (), ego_lane=1, initial_speed_mps=10.0).lidar_frame()
+
+
 def test_without_ground_labels_a_nose_down_pitch_beyond_the_model_reads_as_something_in_the_way():
     """frame_health alone (no detector ground labels) takes a return nearer than the wedge for an
     obstacle in the way, so it does not flag a road rising too steeply; the layer passes the

@@ -137,10 +137,18 @@ def ground_range_interval(inclination_rad: np.ndarray | float, mount_height_m: f
     ``road`` (the wedge ±γ), widened by the range-noise bound ``range_noise_m``; ``far`` is ``inf``
     where the beam may pass over a falling road (γ ≥ −θ). A return nearer
     than ``near`` is something in the way; a return farther than ``far``, or none where ``far`` is
-    finite and within the sensor's range, is outside the model."""
+    finite and within the sensor's range, is outside the model.
+
+    The near plane is the road through the ground contact (0, −H) rising at γ (a relative grade
+    shears the road about the contact point). The far plane falls at γ at the perpendicular distance
+    H from the sensor, through (0, −H/cos γ): a pitched sensor rotates the road about *itself*, so its
+    road lies farther along every ray by 1/cos γ than the sheared one (4·10⁻⁴ at γ = 1.65°, 2.7 mm on
+    hdl64's lowest beam) — more than the noise slack of a return at the stated bound, so without it a
+    pitch inside the model with bounded noise read as "beyond the road model" (issue 18: 6 of 818
+    stops of the graded boundary campaign, at pitch −1.636°). The kernel form: lidar/health/kernels.py."""
     g = road.slope_bound_rad
     near = plane_hit_range(inclination_rad, mount_height_m, g) - float(range_noise_m)
-    far = plane_hit_range(inclination_rad, mount_height_m, -g) + float(range_noise_m)
+    far = plane_hit_range(inclination_rad, float(mount_height_m) / math.cos(g), -g) + float(range_noise_m)
     return np.maximum(near, 0.0), far
 
 

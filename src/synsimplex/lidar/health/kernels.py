@@ -110,7 +110,8 @@ def _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, 
         sin_t = np.float64(xyz[r, c, 2]) / rng  # the cell value is the return's 3-D range
         cos_t = rho / rng
         slack = noise_m + WEDGE_RELATIVE_SLACK * rng
-        if rng > plane_range(height_m, -sin_g, cos_g, sin_t, cos_t) + slack:
+        # the far plane at the perpendicular distance H (a pitched sensor's road; road_model.ground_range_interval)
+        if rng > plane_range(height_m / cos_g, -sin_g, cos_g, sin_t, cos_t) + slack:
             bits |= BIT_BEYOND
         if use_ground and ground[r, c] and rng < plane_range(height_m, sin_g, cos_g, sin_t, cos_t) - slack:
             bits |= BIT_GROUND_HIGH
