@@ -2,6 +2,9 @@
 # replay fault only, so every draw must brake and the robustness is the stop gap (a drop draw changes lane, and its pass
 # clearance is an easier slope for a search; docs/experiments.md "Falsification by search").
 #   synsimplex campaign examples/campaigns/search_layer_replay_ss.yaml --out campaigns/search-layer --search cma --episodes 300
+# Note: unlike boundary_ss.yaml this spec does not state the flat road model of the flat world, so the layer keeps its
+# graded default (a lower v_max_safe: slack at the flat world's edge). The graded world with the layer's default road
+# model is search_layer_graded_replay_ss.yaml; the measurements in docs/experiments.md are of this spec as it stands.
 name: search-layer-replay-ss
 scenario: exp1_in_lane          # parked vehicle in the ego lane, missed by the ML layer
 episodes: 300
