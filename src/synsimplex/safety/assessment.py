@@ -14,7 +14,7 @@ from typing import Any
 from shapely.geometry import Polygon
 
 from synsimplex.mission.types import EgoState, LaneEstimate, Proposal
-from synsimplex.safety.braking import check_downhill, critical_bands, zone_speed_mps
+from synsimplex.safety.braking import critical_bands, zone_speed_mps
 from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m
 from synsimplex.safety.step_types import Assessment, LayerState, Tick
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, track_fields
@@ -107,27 +107,35 @@ class AssessmentMixin:
 
     def _downhill_mps2(self) -> float:
         """The downhill pull g·sin(atan(grade_max)) of the config's road model (m/s², 0 on a flat
-        road model), which the one D_b of every braking decision counts (braking.braking_distance);
-        computed once per (frozen) config. An invalid one (≥ a_brake) raises in the criticality
-        test, which the layer turns into its fail-safe brake."""
+        road model), which the one D_b of every braking decision counts (braking.braking_distance).
+        An invalid one (≥ a_brake) raises in the criticality test, which the layer turns into its
+        fail-safe brake."""
+        return self._brake_chain()[1]
+
+    def _brake_chain(self) -> tuple[Any, float, float | None]:
+        """(config, downhill pull g in m/s², speed rise of the zone speed in m/s or None for the
+        current speed), derived once per (frozen) config: the rise is full throttle plus g over one
+        control period and g over the actuator dead time."""
         cfg = self.config
         cached = getattr(self, "_downhill_cache", None)
         if cached is None or cached[0] is not cfg:
-            graded = cfg.decisions_use_graded_braking  # (False: the flat-zone-braking mutant)
-            cached = (cfg, float(cfg.road_model.downhill_decel_loss_mps2()) if graded else 0.0)
+            if cfg.decisions_use_graded_braking:
+                g = float(cfg.road_model.downhill_decel_loss_mps2())
+                rise = (float(cfg.max_accel_mps2) + g) * float(cfg.control_period_s) + g * float(cfg.actuator_dead_time_s)
+                cached = (cfg, g, rise)
+            else:  # the flat-zone-braking mutant: nominal a_brake at the current speed
+                cached = (cfg, 0.0, None)
             self._downhill_cache = cached
-        return cached[1]
+        return cached
 
     def _zone_speed(self, v_mps: float) -> float:
-        """The speed D_b is evaluated at (braking.zone_speed_mps), m/s: ``v_mps`` raised by full
-        throttle plus the downhill pull g over one control period and by g over the actuator dead
-        time, at most to the speed cap in force. (The part of τ before this tick — frame age and
-        detection deadline — is past: the obstacle's distance is already the current one.)"""
-        cfg = self.config
-        if not cfg.decisions_use_graded_braking:  # the flat-zone-braking mutant: the current speed
+        """The speed D_b is evaluated at (braking.zone_speed_mps), m/s: ``v_mps`` raised by the
+        config's speed rise (:meth:`_brake_chain`), at most to the speed cap in force. (The part of
+        τ before this tick — frame age and detection deadline — is past: the obstacle's distance is
+        already the current one.)"""
+        rise = self._brake_chain()[2]
+        if rise is None:
             return float(v_mps)
-        g = self._downhill_mps2()
-        rise = (float(cfg.max_accel_mps2) + g) * float(cfg.control_period_s) + g * float(cfg.actuator_dead_time_s)
         return zone_speed_mps(float(v_mps), float(self.speed_cap_mps), rise)
 
     def _check_covered(self, fields_of: list[ObstacleFields], proposal: Proposal, ego: EgoState,
