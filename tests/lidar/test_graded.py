@@ -144,3 +144,26 @@ def test_old_module_paths_are_the_moved_modules():
     from synsimplex.lidar.detectability_line import detection_range
 
     assert detection_range is D.detection_range
+
+
+def test_d_det_shares_its_height_independent_scan_blocks_and_agrees_with_the_curve():
+    """d_det(h) of many heights reuses one set of memoised cell bounds (line.py ``_scan_block``);
+    each value must still be the first grid node whose cell bound exceeds h. Oracle: the bounds
+    computed afresh over the whole grid by ``_cell_bounds`` (no memo), for heights asked in
+    shuffled order so that a block memoised for one height and wrong for another is caught."""
+    from synsimplex.lidar.detectability import line
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    spec, cfg = get_sensor("carla-64"), DetectorConfig()
+    line._detection_range_cached.cache_clear()
+    line._scan_block.cache_clear()
+    heights = [0.9, 0.31, 1.7, 0.55, 1.2, 0.999, 2.5]
+    got = {h: D.detection_range(spec, h, config=cfg)[1] for h in heights}
+    assert line._scan_block.cache_info().hits > 0  # shared, not recomputed per height
+    x0 = D.coverage_start(spec, config=cfg)
+    nodes = line._grid(x0, float(spec.max_range_m), D.GRID_STEP_M)
+    bounds = line._cell_bounds(spec, nodes, cfg, 0.0, 1.8, RoadModel())
+    for h in heights:
+        bad = np.flatnonzero(~(bounds <= h))
+        want = float(nodes[bad[0]]) if bad.size else float(nodes[-1])
+        assert got[h] == want, h

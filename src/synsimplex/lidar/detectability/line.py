@@ -307,8 +307,7 @@ def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, g
     nodes = _grid(x0, float(spec.max_range_m), step)
     first_ok = 0 if config.ground_method != "noise_aware" else None
     for a in range(0, nodes.shape[0] - 1, _SCAN_BLOCK):
-        block = nodes[a:a + _SCAN_BLOCK + 1]
-        u = _cell_bounds(spec, block, config, gap_m, width_m, road)
+        u = _scan_block(spec, config, gap_m, width_m, step, road, a)
         if first_ok is None:
             # noise_aware: its guarantee may begin beyond the first ground return (a face pair
             # closer than the noise slack): x_min is the first node from which the cells are bounded
@@ -324,6 +323,20 @@ def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, g
     if first_ok is None:
         return (x0, x0)
     return (float(nodes[first_ok]), float(nodes[-1]))
+
+
+@functools.lru_cache(maxsize=256)
+def _scan_block(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: float | None, step: float,
+                road: RoadModel, a: int) -> np.ndarray:
+    """The cell bounds of scan block ``a`` (nodes a … a + :data:`_SCAN_BLOCK` of the d_det grid),
+    memoised: they do not depend on the height asked for, so every d_det(h) of one sensor,
+    detector, obstacle and road shares them (a boundary campaign asks for hundreds of heights;
+    each graded block costs ≈ 1 s). Read-only: the caller must not write into it."""
+    x0 = coverage_start(spec, config=config, road=road)
+    nodes = _grid(x0, float(spec.max_range_m), step)
+    u = _cell_bounds(spec, nodes[a:a + _SCAN_BLOCK + 1], config, gap_m, width_m, road)
+    u.setflags(write=False)
+    return u
 
 
 @accepts_detector_config
