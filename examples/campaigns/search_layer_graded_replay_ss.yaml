@@ -13,7 +13,6 @@ architectures: [ss]
 set:
   preset: default               # no "cruise above v_max_safe" requirement of the paper preset
   sim.end_when_passed: true     # stop once the obstacle is behind the ego: the outcome is settled
-  fault.decoy_gap_m: 15.0       # a decoy detection 15 m behind the missed obstacle
   sim.frame_delivery_delay_s: 0.05  # a frame reaches the layer one tick after capture: uses the deadline + control period of τ (0.07 s)
   safety.adjust_scale: 1.0          # no range-error margin: the simulated LiDAR and localisation are exact
   safety.adjust_offset_m: 0.0
@@ -32,6 +31,7 @@ boundary:
   reveal_at_detection_distance: true  # hidden from the LiDAR until within d_det of its height
   reveal_frame_lag_ratio: [0.0, 0.999]  # the first frame after the reveal comes 0-99.9 % of a period later
   noise_patterns: [all]               # one bounded worst-case sign pattern per draw (24)
+  decoy_gap_m: [[0.0, 3.0], [15.0, 15.0]]  # the decoy 0-3 m behind the missed obstacle (sound coverage at its edge), or 15 m
   road_grade: [-0.06, 0.06]           # the layer's road_grade_max (6 %), downhill and uphill
   lidar_pitch_deg: [-1.6458, 1.6458]  # atan(0.02) + 0.5 deg, rounded towards 0 (decimals 3)
 executor: process
