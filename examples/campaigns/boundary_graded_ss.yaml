@@ -45,7 +45,7 @@ boundary:
   reveal_frame_lag_ratio: [0.0, 0.999]  # the first frame after the reveal comes 0-99.9 % of a period later
   obstacle_classes:                   # drawn uniformly; each revealed at d_det of its own height and width
     - {name: car}                     #   the guarantee's width, h_min (cell edge) + 0-2 cm
-    - {name: pedestrian, width_m: 0.5, height_m: 1.5, length_m: 0.5}
+    - {name: pedestrian, width_m: 0.5, height_m: 1.5, length_m: 0.5, layer_model: true}  # stated as the layer's model for the draw
   noise_patterns: [all]               # one bounded worst-case sign pattern per draw (24)
   decoy_gap_m: [[0.0, 3.0], [15.0, 15.0]]  # the decoy 0-3 m behind the missed obstacle, or 15 m
   road_grade: [-0.06, 0.06]           # the layer's road_grade_max (6 %), downhill and uphill

@@ -300,15 +300,28 @@ def reveal_placement(ctx: DrawContext, v_mps: float, reveal_m: float, lateral_ga
     return along + v_mps * t_cross - ctx.front_overhang_m
 
 
+def draw_obstacle_class(boundary: Boundary, rng: Any) -> ObstacleClass | None:
+    """The draw's obstacle class (uniform over ``boundary.obstacle_classes``; None without
+    classes): the first boundary value drawn from ``rng``, before the envelope is computed, because
+    a class with ``layer_model`` changes it."""
+    classes = boundary.obstacle_classes
+    return classes[int(rng.integers(len(classes)))] if classes else None
+
+
 def boundary_pairs(boundary: Boundary, ctx: DrawContext, rng: Any, mutant: Mutant | None,
-                   decimals: int, speed_basis_mps: float | None = None) -> list[tuple[str, str]]:
+                   decimals: int, speed_basis_mps: float | None = None, *,
+                   cls: ObstacleClass | None = None) -> list[tuple[str, str]]:
     """The ``--set`` overrides of a draw's boundary values (and of its mutant), drawn from ``rng``
     in a fixed order whatever the mutant, so that every mutant runs the same draws.
-    ``speed_basis_mps``: the v_max_safe the speed ratio applies to (None: the draw's, ``ctx``)."""
+    ``speed_basis_mps``: the v_max_safe the speed ratio applies to (None: the draw's, ``ctx``).
+    ``cls``: the class :func:`draw_obstacle_class` drew (``ctx`` computed with its
+    :meth:`~ObstacleClass.layer_pairs`); drawn here when the spec has classes and none is given."""
     out: list[tuple[str, str]] = []
     scale = 10.0 ** decimals
-    classes = boundary.obstacle_classes
-    cls = classes[int(rng.integers(len(classes)))] if classes else None
+    if cls is None:
+        cls = draw_obstacle_class(boundary, rng)
+    if cls is not None and cls.layer_model:  # placed at the stated model's edge, like the guarantee's own
+        cls = ObstacleClass(name=cls.name, length_m=cls.length_m)
     width = cls.width_m if cls is not None and cls.width_m is not None else ctx.width_m
     h_ref = ctx.h_min_m
     if boundary.h_min_at_cell_edge:
@@ -404,5 +417,5 @@ def noise_adjust_pairs(boundary: Boundary, ctx: DrawContext, decimals: int) -> l
 
 
 __all__ = ["Boundary", "DrawContext", "MUTANTS", "Mutant", "OLD_COVERAGE_DEPTH_TOLERANCE_M", "ObstacleClass",
-           "boundary_pairs", "cell_edge_height", "detection_distance_of", "draw_context", "frame_times_s", "mutants_help",
+           "boundary_pairs", "cell_edge_height", "detection_distance_of", "draw_context", "draw_obstacle_class", "frame_times_s", "mutants_help",
            "noise_adjust_pairs", "reveal_placement", "road_pairs", "tightness", "v_max_for_distance", "world_pairs"]

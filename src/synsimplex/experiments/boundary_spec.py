@@ -14,7 +14,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class ObstacleClass(BaseModel):
     """An obstacle class of the boundary world: ``width_m`` / ``height_m`` None = the guarantee's
     (its ``width_m`` term; h_min — at its cell edge with ``h_min_at_cell_edge`` — plus the drawn
-    margin); ``length_m`` None = the scenario's. Revealed at d_det of its own height and width."""
+    margin); ``length_m`` None = the scenario's. Revealed at d_det of its own height and width.
+
+    ``layer_model``: the deployment states this class as the layer's obstacle model for the draw
+    (``safety.obstacle_width_m`` = ``width_m``, ``safety.h_min_m`` = ``height_m``), so the draw's
+    envelope — v_max_safe, d_det, the in-envelope label — is this class's own; the obstacle is then
+    placed at that model's edge like the guarantee's own obstacle (as wide as it, h_min at its cell
+    edge with ``h_min_at_cell_edge``, plus the drawn margin), not at ``height_m``. Without it a
+    class narrower than the layer's model is a draw outside the envelope (docs/experiments.md)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -22,6 +29,20 @@ class ObstacleClass(BaseModel):
     width_m: float | None = Field(None, gt=0.0, le=5.0)
     height_m: float | None = Field(None, gt=0.0, le=5.0)
     length_m: float | None = Field(None, gt=0.0, le=20.0)
+    layer_model: bool = False
+
+    @model_validator(mode="after")
+    def _model(self) -> "ObstacleClass":
+        if self.layer_model and (self.width_m is None or self.height_m is None):
+            raise ValueError(f"obstacle class {self.name!r}: layer_model needs width_m and height_m (the model stated)")
+        return self
+
+    def layer_pairs(self) -> list[tuple[str, str]]:
+        """The safety-layer overrides that state this class as the obstacle model (empty unless
+        ``layer_model``)."""
+        if not self.layer_model:
+            return []
+        return [("safety.obstacle_width_m", repr(self.width_m)), ("safety.h_min_m", repr(self.height_m))]
 
 
 class Boundary(BaseModel):

@@ -233,12 +233,17 @@ class CampaignSpec(BaseModel):
         None without a ``boundary`` section), computed from the unmutated draw. ``rng``: the
         generator the values are drawn from (default ``default_rng([seed, i])``; a search passes
         one that places every value, experiments/search.py)."""
-        from synsimplex.experiments.boundary import MUTANTS, boundary_pairs, draw_context, noise_adjust_pairs
+        from synsimplex.experiments.boundary import (MUTANTS, boundary_pairs, draw_context, draw_obstacle_class,
+                                                     noise_adjust_pairs)
         from synsimplex.sim.scenarios import _safety_config_fields
 
         pairs, rng = self._plain_draw(i, rng)
         if not self.boundary.active and self.mutation is None:
             return pairs, None
+        cls = draw_obstacle_class(self.boundary, rng)  # first: a class stating the layer's model moves the envelope
+        if cls is not None and cls.layer_model:
+            keys = {k for k, _ in cls.layer_pairs()}
+            pairs = [(k, v) for k, v in pairs if k not in keys] + cls.layer_pairs()
         ctx = draw_context(self.scenario, pairs)
         noise_margin = noise_adjust_pairs(self.boundary, ctx, self.decimals)
         if noise_margin:  # the envelope with adjust absorbing the bounded noise (its v_max_safe)
@@ -248,7 +253,11 @@ class CampaignSpec(BaseModel):
         mutant = MUTANTS[self.mutation] if self.mutation is not None else None
         mutated = list(mutant.safety(ctx, _safety_config_fields()).items()) if mutant is not None else []
         basis = draw_context(self.scenario, pairs + mutated).v_max_safe_mps if mutant and mutant.speed_from_layer else None
-        pairs = pairs + boundary_pairs(self.boundary, ctx, rng, mutant, self.decimals, basis) + mutated
+        drawn = boundary_pairs(self.boundary, ctx, rng, mutant, self.decimals, basis, cls=cls)
+        if cls is not None and cls.layer_model:  # h_min moved to its cell edge: one key, one value
+            moved = {k for k, _ in drawn} & {k for k, _ in cls.layer_pairs()}
+            pairs = [(k, v) for k, v in pairs if k not in moved]
+        pairs = pairs + drawn + mutated
         return pairs, ctx
 
     def _plain_draw(self, i: int, rng: Any = None) -> tuple[list[tuple[str, str]], Any]:
