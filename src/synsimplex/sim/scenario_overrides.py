@@ -17,9 +17,21 @@ def _parse_value(text: Any) -> Any:
         return text
     if not text.strip():
         return ""
+    cached = _SCALARS.get(text, _MISSING)
+    if cached is not _MISSING:
+        return cached
     # the hardened reader (synsimplex.safe_load): no aliases, bounded depth and integers, one line
     source = f"override value {text[:40]!r}" + ("…" if len(text) > 40 else "")
-    return load_yaml(text, source, error=ScenarioError)
+    value = load_yaml(text, source, error=ScenarioError)
+    if isinstance(value, (str, int, float, bool, type(None))) and len(_SCALARS) < _SCALARS_MAX:
+        _SCALARS[text] = value  # immutable: safe to share (a campaign parses the same values ~40x per draw)
+    return value
+
+
+#: parsed scalar override values by their text (a refused text raises before it is stored)
+_SCALARS: dict[str, Any] = {}
+_SCALARS_MAX = 65536
+_MISSING = object()
 
 
 def _model_for(annotation: Any) -> list[Any]:
