@@ -16,6 +16,8 @@
 #   grade over the whole +-6 % (gravity on the ego, sim/vehicle.py) and a LiDAR pitch relative to the
 #   road ahead over the whole +-(atan 2 % + 0.5 deg) = +-1.6458 deg (sim/lidar_pitch.py), both
 #   rounded towards 0 so that every draw stays inside the road model (docs/experiments.md).
+#   The pedestrian class is STATED as the layer's obstacle model for its draws (layer_model: true:
+#   safety.obstacle_width_m 0.5, h_min 1.5 m at its cell edge), so they are in the envelope too.
 #   synsimplex campaign examples/campaigns/boundary_graded_ss.yaml --out campaigns/boundary-graded --jobs 1
 name: boundary-graded-ss
 scenario: exp1_in_lane          # parked vehicle in the ego lane, missed by the ML layer
