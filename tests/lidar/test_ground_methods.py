@@ -247,7 +247,7 @@ def test_centred_faces_only_is_the_off_centre_face_the_detector_misses(method):
         assert D.box_required_height(spec, centred, config=cfg) <= h
 
 
-# --- mask() ----------------------------------------------------------------------------------------
+# --- remover_mask() -------------------------------------------------------------------------------
 CONFIGS = [DetectorConfig(), DetectorConfig(ground_angle_deg=7.0), DetectorConfig(smooth_window=9),
            DetectorConfig(lowest_ground_tol_m=0.05)]
 
@@ -257,11 +257,11 @@ def test_mask_is_ground_mask_with_the_configs_parameters(sweep, method):
     masks = []
     for base in CONFIGS:
         cfg = dataclasses.replace(base, ground_method=method)
-        mask = GM.GROUND_METHODS[method].mask(sweep, cfg)
+        mask = G.remover_mask(GM.GROUND_METHODS[method], sweep, cfg)
         np.testing.assert_array_equal(mask, G.ground_mask(sweep, cfg.ground_angle_deg, method, cfg.smooth_window,
                                                           lowest_tol_m=cfg.lowest_ground_tol_m))
         masks.append(mask)
-    # each parameter the method uses changes the mask (so one dropped by mask() would show above)
+    # each parameter the method uses changes the mask (so one dropped by remover_mask() would show above)
     uses = [True, not GM.GROUND_METHODS[method].column_scan, GM.GROUND_METHODS[method].column_scan]
     assert [not np.array_equal(m, masks[0]) for m in masks[1:]] == uses
 

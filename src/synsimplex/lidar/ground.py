@@ -52,12 +52,13 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 from synsimplex.errors import Error
 from synsimplex.jit import kernel
 import numpy as np
 
-from synsimplex.lidar.ground_methods import METHODS, GroundMethod, ground_method
+from synsimplex.lidar.ground_methods import METHODS, GroundMethod, GroundRemover, ground_method
 from synsimplex.lidar.range_image import RangeImage, pixel_of, unvisited_neighbour
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_integer, is_real
@@ -428,6 +429,15 @@ def ground_mask(
     return smoothed_ground_kernel(rng, alpha_s, thr, math.radians(SMOOTHED_START_DEG), dilate_rows)
 
 
+def remover_mask(remover: GroundRemover, range_image: RangeImage, config: Any) -> np.ndarray:
+    """Ground pixels, (R, C) bool, that ``remover`` (a ``ground_methods.GROUND_METHODS`` entry) gives
+    ``range_image`` under ``config`` (a ``DetectorConfig``: its threshold, window and lowest-pixel
+    tolerance). Here and not a method of the registry's entries, so the registry stays free of the
+    kernels (docs/lidar.md "Ground removal")."""
+    return ground_mask(range_image, config.ground_angle_deg, remover.name, config.smooth_window,
+                       lowest_tol_m=config.lowest_ground_tol_m)
+
+
 __all__ = [
     "GroundError",
     "ANGLE_NOISE_BOUND_RAD",
@@ -439,6 +449,7 @@ __all__ = [
     "angle_image_kernel",
     "ground_mask",
     "range_noise_bound_m",
+    "remover_mask",
     "savgol_coefficients",
     "savgol_columns_kernel",
     "smoothed_ground_kernel",

@@ -5,22 +5,18 @@ the command line (issue 14; docs/design.md "LiDAR safety perception"; the rules 
 Each method is a :class:`GroundRemover` — in the manner of depth_clustering's abstract stages: a
 name, the properties the rest of the package asks of a ground remover (does it decide a column by
 the column scan, does it use the sensor's noise bounds, how much of an obstacle face may it eat),
-and :meth:`GroundRemover.mask`, the ground mask of one range image. This module imports no numpy
-or numba, so the command line can list the methods without loading the kernels.
+and nothing more: the ground mask a remover gives is :func:`synsimplex.lidar.ground.remover_mask`,
+beside the kernels. This module imports no numpy or numba (and nothing of ``ground.py``, which
+reads its properties from here), so the command line can list the methods without loading the
+kernels.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Literal
 
 from synsimplex.errors import Error
-
-if TYPE_CHECKING:  # pragma: no cover
-    import numpy as np
-
-    from synsimplex.lidar.range_image import RangeImage
-
 
 #: a ground-method name (the keys of :data:`GROUND_METHODS`)
 GroundMethod = Literal["noise_aware", "verified", "smoothed"]
@@ -59,13 +55,6 @@ class GroundRemover:
     coverage_ground_return: int
     centred_faces_only: bool
     noise_model: str | None
-
-    def mask(self, range_image: RangeImage, config: Any) -> np.ndarray:
-        """Ground pixels of ``range_image`` under ``config`` (a ``DetectorConfig``): (R, C) bool."""
-        from synsimplex.lidar.ground import ground_mask
-
-        return ground_mask(range_image, config.ground_angle_deg, self.name, config.smooth_window,
-                           lowest_tol_m=config.lowest_ground_tol_m)
 
 
 #: the registry, default first (``DetectorConfig.ground_method``'s default)
