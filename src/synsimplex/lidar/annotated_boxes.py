@@ -16,7 +16,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
-from synsimplex.lidar.obstacles import Obstacle
+from synsimplex.lidar.verified_obstacle import Obstacle
 
 @dataclass(frozen=True)
 class AnnotatedBox:

@@ -13,56 +13,27 @@ by ``degenerate_buffer_m`` (default 5 cm) so that every footprint is a valid pol
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
-from typing import Any
 
 from synsimplex.errors import Error
 from synsimplex.jit import kernel, wait_for_background
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
-from shapely.geometry.polygon import orient
 
+# the annotation matching moved to annotated_boxes.py (which takes Obstacle from
+# verified_obstacle.py, not from here); its names stay importable from here
+from synsimplex.lidar.annotated_boxes import (  # noqa: F401  (re-exported)
+    COVER_MARGIN_M,
+    COVER_MIN_POINTS,
+    AnnotatedBox,
+    AnnotationError,
+    covering_obstacle,
+    load_annotations,
+)
 from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.verified_obstacle import Obstacle
 
 DEGENERATE_BUFFER_M = 0.05
-
-
-@dataclass(frozen=True, eq=False)
-class Obstacle:
-    """One verified obstacle in the sensor frame.
-
-    Attributes:
-        footprint: convex hull of the returns' (x, y), m (valid, area > 0).
-        z_min_m, z_max_m: lowest / highest return height, m (sensor frame).
-        n_points: number of returns (range-image pixels).
-        closest_point: (x, y, z) of the return nearest to the sensor horizontally, m.
-        distance_m: horizontal distance sensor → closest return, m.
-        points: (M, 3) float32 returns, m.
-        label: the cluster label in the range image.
-    """
-
-    footprint: Polygon
-    z_min_m: float
-    z_max_m: float
-    n_points: int
-    closest_point: tuple[float, float, float]
-    distance_m: float
-    points: np.ndarray
-    label: int
-
-    def to_dict(self) -> dict[str, Any]:
-        """The ``synsimplex detect --json`` obstacle record (docs/design.md "Contracts"): footprint
-        vertices counter-clockwise, not repeating the first one."""
-        ring = orient(self.footprint, 1.0).exterior.coords[:-1]
-        return {
-            "footprint": [[round(float(x), 4), round(float(y), 4)] for x, y in ring],
-            "z_min": round(self.z_min_m, 4),
-            "z_max": round(self.z_max_m, 4),
-            "points": self.n_points,
-            "distance": round(self.distance_m, 4),
-        }
 
 
 @kernel
@@ -390,18 +361,6 @@ def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERAT
             )
         )
     return out
-
-#: the annotation matching moved to lidar/annotated_boxes.py; these names stay importable from here
-_MOVED_TO_ANNOTATIONS = ("AnnotatedBox", "AnnotationError", "COVER_MARGIN_M", "COVER_MIN_POINTS", "covering_obstacle",
-                         "load_annotations")
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED_TO_ANNOTATIONS:  # loaded on use: annotated_boxes.py imports Obstacle from here
-        from synsimplex.lidar import annotated_boxes
-
-        return getattr(annotated_boxes, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [
