@@ -7,16 +7,24 @@ lateral offset or inner-edge offset).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from synsimplex.sim.distributions import Choice, draw, support
-from synsimplex.sim.scenario_sections import ObstacleConfig
+from synsimplex.sim.scenario_sections import EgoConfig, ObstacleConfig, RoadConfig
 from synsimplex.sim.world_config import OBSTACLE_KINDS, ObstacleSpec
 
-if TYPE_CHECKING:
-    from synsimplex.sim.scenario_config import ScenarioConfig
+
+class RoadAndEgo(Protocol):
+    """What placement reads of a scenario: its road and ego sections. A ``scenario_config.ScenarioConfig``
+    is one; named by this protocol, not imported, because that module imports this one."""
+
+    @property
+    def road(self) -> RoadConfig: ...
+
+    @property
+    def ego(self) -> EgoConfig: ...
 
 
 def _static_or_moving_away(o: ObstacleSpec) -> bool:
@@ -31,7 +39,7 @@ def _obstacle_size(ob: ObstacleConfig, kind: str) -> tuple[float, float, float]:
     return (ob.length_m or length, ob.width_m or width, ob.height_m or height)
 
 
-def _lateral_center_range(sc: ScenarioConfig, ob: ObstacleConfig, lane: int, width: float) -> tuple[float, float, str]:
+def _lateral_center_range(sc: RoadAndEgo, ob: ObstacleConfig, lane: int, width: float) -> tuple[float, float, str]:
     """World-y range of the obstacle centre over the lateral distribution's support."""
     w = sc.road.lane_width_m
     center = -lane * w
@@ -47,7 +55,7 @@ def _lateral_center_range(sc: ScenarioConfig, ob: ObstacleConfig, lane: int, wid
     return center + lo, center + hi, "lateral_offset_m"
 
 
-def _check_obstacle(sc: ScenarioConfig, i: int, ob: ObstacleConfig) -> None:
+def _check_obstacle(sc: RoadAndEgo, i: int, ob: ObstacleConfig) -> None:
     where = f"obstacles.{i}"
     lane = sc.ego.lane if ob.lane is None else ob.lane
     if lane >= sc.road.n_lanes:
@@ -76,7 +84,7 @@ def _check_obstacle(sc: ScenarioConfig, i: int, ob: ObstacleConfig) -> None:
         raise ValueError(f"{where}.yaw_rad must stay within ±pi/2, got support ({y_lo}, {y_hi})")
 
 
-def _place(sc: ScenarioConfig, ob: ObstacleConfig, rng: np.random.Generator, overhang: float, *,
+def _place(sc: RoadAndEgo, ob: ObstacleConfig, rng: np.random.Generator, overhang: float, *,
            object_id: int) -> tuple[ObstacleSpec, dict]:
     kind = str(draw(ob.kind, rng)) if isinstance(ob.kind, Choice) else ob.kind
     length, width, height = _obstacle_size(ob, kind)
