@@ -9,6 +9,7 @@ from typing import Any, Mapping
 
 from synsimplex.architectures import SAFETY_ARCHITECTURES
 from synsimplex.errors import Error
+from synsimplex.integrations.carla_shield.carla_lib import _carla
 from synsimplex.lidar.sensors import LidarSpec, SpecError, get_sensor
 from synsimplex.safety.envelope import PS_BRAKE_DECEL_MPS2
 from synsimplex.validation import check_integer, check_real, dataclass_kwargs, read_mapping_file
@@ -152,8 +153,6 @@ class CarlaShieldConfig:
     def lidar_transform(self) -> Any:
         """The LiDAR mounting as a ``carla.Transform`` (for spawning it outside the leaderboard:
         ``world.spawn_actor(bp, cfg.lidar_transform(), attach_to=hero)``). Needs ``carla``."""
-        from synsimplex.integrations.carla_shield.controls import _carla
-
         if _carla is None:
             raise CarlaAgentError("lidar_transform needs the carla package (pip install 'synergistic-simplex[carla]')")
         return _carla.Transform(

@@ -11,17 +11,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from synsimplex.integrations.carla_shield.carla_lib import HAVE_CARLA, _carla  # noqa: F401  (HAVE_CARLA re-exported)
 from synsimplex.integrations.carla_shield.config import CarlaAgentError
 from synsimplex.mission.types import Control
 from synsimplex.validation import check_real
-
-try:  # the CARLA client library is an optional extra
-    import carla as _carla  # type: ignore[import-not-found]
-except ImportError:  # pragma: no cover - exercised when the extra is absent
-    _carla = None
-
-HAVE_CARLA = _carla is not None
-"""Whether the ``carla`` client package is importable (extra ``carla``)."""
 
 
 @dataclass
