@@ -101,8 +101,11 @@ class SafetyConfig:
             (only ``speed_cap_mps`` if set).
         speed_cap_mps: explicit speed cap, m/s; it can only lower the cap: the cap in force is
             min(speed_cap_mps, v_max_safe) (v_max_safe from ``h_min_m``).
-        speed_cap_margin_mps: unused since issue 18 (the band above the cap in which the former
-            limiter only cut the throttle); kept so that existing scenario files load.
+        speed_cap_margin_mps: deprecated: **has no effect**. Nothing has read it since issue 18
+            (it was the band above the cap in which the former limiter only cut the throttle; the
+            governor's threshold does not use it). Still accepted and checked as a number >= 0,
+            without a warning, so that existing scenario / agent files and ``--set`` options load
+            (DESIGN.md Contracts: extend only).
         speed_cap_brake_gain_per_mps: the governor's brake command per m/s above its threshold
             (1/(m/s)), on top of the brake that holds the speed on the steepest downhill.
         lane_margin_m, lane_origin_tolerance_m: see :class:`~synsimplex.safety.zones.LaneZones`.
@@ -186,7 +189,7 @@ class SafetyConfig:
     frame_deadline_s: float | None = None
     h_min_m: float | None = 1.0
     speed_cap_mps: float | None = None
-    speed_cap_margin_mps: float = 0.5
+    speed_cap_margin_mps: float = 0.5  # deprecated, no effect (docstring)
     speed_cap_brake_gain_per_mps: float = 0.25
     lane_margin_m: float = 0.0
     lane_origin_tolerance_m: float = 1.0
@@ -247,7 +250,7 @@ class SafetyConfig:
             _num("h_min_m", self.h_min_m, lo_open=True)
         if self.speed_cap_mps is not None:
             _num("speed_cap_mps", self.speed_cap_mps, lo_open=True)
-        _num("speed_cap_margin_mps", self.speed_cap_margin_mps)
+        _num("speed_cap_margin_mps", self.speed_cap_margin_mps)  # deprecated, no effect: checked as before
         _num("speed_cap_brake_gain_per_mps", self.speed_cap_brake_gain_per_mps)
         _num("lane_margin_m", self.lane_margin_m)
         _num("lane_origin_tolerance_m", self.lane_origin_tolerance_m)
