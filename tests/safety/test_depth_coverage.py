@@ -145,7 +145,12 @@ def test_a_covered_obstacle_is_still_checked_against_the_ml_plan():
     old = exact_layer(1.0, target).step(0.0, CLOUD, ego_state(15.0), ml_straight)
     assert old.level == "none"
     ml_swerve = proposal(detections=(target,), plan=lane_change_plan(15.0, length=10.0, start=0.0))
+    # swerving around it inside D_b: the straight emergency stop from the next tick would hit it,
+    # so the swerve is not verifiable and the layer brakes (test_fallback_path.py) ...
     out = exact_layer(COVERAGE_BUDGET, target).step(0.0, CLOUD, ego_state(15.0), ml_swerve)
+    assert out.level == "brake" and out.critical
+    # ... and with Ver blind to the fallback's path (the mutant), the swerve is trusted
+    out = exact_layer(COVERAGE_BUDGET, target, ver_checks_fallback_path=False).step(0.0, CLOUD, ego_state(15.0), ml_swerve)
     assert out.level == "none" and out.verified_obstacles[0].seen and not out.critical
 
 

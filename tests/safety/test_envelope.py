@@ -130,11 +130,20 @@ def test_verify_plan_straight_blocked_and_clear():
 
 def test_verify_plan_lane_change_avoids_obstacle():
     car_ahead = box(20.0, -1.0, 24.5, 1.0)
+    # the swerve's own sweep is clear, but a_safe is the straight brake: from the next tick's pose
+    # it would stop in the car (inside D_b), so the swerve is not verifiable (test_fallback_path.py)
     ok, reason = verify_plan(lane_change(), EGO, [car_ahead], 30.0, 7.0, 0.11)
+    assert not ok and "straight emergency stop" in reason
+    ok, reason = verify_plan(lane_change(), EGO, [car_ahead], 30.0, 7.0, 0.11, fallback_after_s=None)  # the mutant
+    assert ok, reason
+    # beyond the brake's own stop, in the S2M look-ahead only: the swerve is verified
+    far = box(45.0, -1.0, 49.5, 1.0)
+    assert not verify_plan(straight(), EGO, [far], 30.0, 7.0, 0.11, lookahead_m=30.0).ok
+    ok, reason = verify_plan(lane_change(), EGO, [far], 30.0, 7.0, 0.11, lookahead_m=30.0)
     assert ok, reason
     # but not if the target lane is blocked too
     other = box(20.0, 2.5, 24.5, 4.5)
-    ok, _ = verify_plan(lane_change(), EGO, [car_ahead, other], 30.0, 7.0, 0.11)
+    ok, _ = verify_plan(lane_change(), EGO, [car_ahead, other], 30.0, 7.0, 0.11, fallback_after_s=None)
     assert not ok
 
 

@@ -63,9 +63,12 @@ def test_s2m_recompute_with_nan_throttle_is_not_applied():
     fp = car(critical_distance(12.0) - 2.0)
     nan_rc = lambda g: Proposal(control=forged(throttle=math.nan), plan=lane_change_plan(12.0), lanes=lanes())  # noqa: E731
     ok_rc = lambda g: Proposal(control=Control(throttle=0.2), plan=lane_change_plan(12.0), lanes=lanes())  # noqa: E731
-    good = fake_layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), ok_rc)
+    # (Ver blind to the fallback's path, so that a lane change inside D_b is verifiable: the subject
+    # is the recomputed control's check, not Ver; tests/safety/test_fallback_path.py)
+    kw = dict(ver_checks_fallback_path=False)
+    good = fake_layer("ss-s2m", [fp], **kw).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), ok_rc)
     assert good.branch == "recomputed"  # the same scene with a valid recomputation: applied
-    out = fake_layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), nan_rc)
+    out = fake_layer("ss-s2m", [fp], **kw).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), nan_rc)
     assert out.control == EMERGENCY_BRAKE and out.fault == "invalid control" and "throttle = nan" in out.reason
 
 

@@ -39,6 +39,10 @@ class JudgedDetector(FakeDetector):
 
 def layer(footprints, judged: bool = True, **kw) -> SafetyLayer:
     kw.setdefault("speed_cap_mps", 40.0)  # min(40, v_max_safe): x_min_m of the analysis is known
+    # the latch is the subject: its tests need an ML swerve inside D_b that counts as clear, which
+    # it does only with Ver blind to the fallback's straight stop (that check brakes for it on its
+    # own: tests/safety/test_fallback_path.py)
+    kw.setdefault("ver_checks_fallback_path", False)
     det = JudgedDetector(list(footprints)) if judged else FakeDetector(list(footprints))
     return SafetyLayer(SPEC, SafetyConfig(**kw), detector=det, clock=None)
 

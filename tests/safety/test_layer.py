@@ -124,7 +124,11 @@ def test_covered_obstacle_no_intervention():
     """A covered critical obstacle the ML plan steers around: trusted to the ML layer."""
     fp = car(critical_distance(15.0) - 3.0)
     swerve = lane_change_plan(15.0, length=10.0, start=0.0)
-    out = layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,), plan=swerve))
+    # inside D_b the straight emergency stop from the next tick would hit it: not verifiable, brake
+    # (test_fallback_path.py); with Ver blind to the fallback's path (the mutant) it is trusted
+    assert layer("ps", [fp]).step(0.0, CLOUD, ego_state(15.0), proposal(detections=(fp,), plan=swerve)).level == "brake"
+    out = layer("ps", [fp], ver_checks_fallback_path=False).step(0.0, CLOUD, ego_state(15.0),
+                                                                  proposal(detections=(fp,), plan=swerve))
     assert out.level == "none" and out.branch == "accepted"
     assert out.verified_obstacles[0].seen and out.verified_obstacles[0].coverage == pytest.approx(1.0)
     assert not out.unseen and not out.critical
@@ -198,13 +202,14 @@ def test_obstacle_behind_front_bumper_is_not_critical():
 
 def test_without_latch_decision_recomputed_every_tick():
     fp = car(10.0)
-    lay = layer("ps", [fp], brake_latch_clear_frames=0)
+    # (the latch is the subject: without the fallback-path check the swerve counts as clear)
+    lay = layer("ps", [fp], brake_latch_clear_frames=0, ver_checks_fallback_path=False)
     assert lay.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
     # the ML layer now sees the obstacle and steers around it: the brake is released at once
     swerve = lane_change_plan(15.0, length=10.0, start=0.0)
     assert lay.step(0.05, None, ego_state(15.0), proposal(detections=(fp,), plan=swerve)).level == "none"
     # with the latch (default): held although the ML layer now covers it (tests/safety/test_latch.py)
-    latched = layer("ps", [fp])
+    latched = layer("ps", [fp], ver_checks_fallback_path=False)
     assert latched.step(0.0, CLOUD, ego_state(15.0), proposal()).level == "brake"
     assert latched.step(0.05, None, ego_state(15.0), proposal(detections=(fp,), plan=swerve)).level == "brake"
 
@@ -385,6 +390,13 @@ def test_s2m_recompute_changes_lane_no_brake():
         sent.append(g)
         return Proposal(control=Control(throttle=0.2, steer=0.1), plan=lane_change_plan(12.0), lanes=lanes())
 
+    # critical (inside D_b): the lane change's straight emergency stop from the next tick would hit
+    # the car, so Ver refuses it and the layer brakes (test_fallback_path.py) ...
+    refused = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
+    assert refused.critical and refused.branch == "fallback" and refused.level == "brake"
+    # ... Algorithm 1 itself, with Ver blind to the fallback's path (the mutant): recomputed, applied
+    sent.clear()
+    lay = layer("ss-s2m", [fp], ver_checks_fallback_path=False)
     out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
     assert out.critical, "the obstacle must be critical for this test"
     assert out.branch == "recomputed" and out.level == "none"

@@ -44,9 +44,13 @@ def test_ps_brakes_for_unseen_simulated_car(scene):
 def test_ps_no_intervention_when_ml_detects_it(scene):
     in_lane, _ = scene
     # (the ML layer sees it and steers around it: sound coverage also needs the ML plan clear of it)
-    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), clock=None)
-    out = lay.step(0.0, simulate(SPEC, [in_lane]), ego_state(12.0),
-                   proposal(plan=lane_change_plan(12.0, length=10.0, start=0.0), detections=(in_lane.footprint(),)))
+    # (a swerve inside D_b is trusted only with Ver blind to the fallback's straight stop, which
+    # brakes for it on its own: tests/safety/test_fallback_path.py)
+    ml = proposal(plan=lane_change_plan(12.0, length=10.0, start=0.0), detections=(in_lane.footprint(),))
+    strict = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None), clock=None)
+    assert strict.step(0.0, simulate(SPEC, [in_lane]), ego_state(12.0), ml).level == "brake"
+    lay = SafetyLayer(SPEC, SafetyConfig(speed_cap_mps=40.0, h_min_m=None, ver_checks_fallback_path=False), clock=None)
+    out = lay.step(0.0, simulate(SPEC, [in_lane]), ego_state(12.0), ml)
     assert out.level == "none" and out.control == Control(throttle=0.4)
     assert out.verified_obstacles[0].coverage >= 0.75
 

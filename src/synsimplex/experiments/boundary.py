@@ -98,6 +98,11 @@ def _flat_zone_braking(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     return {"safety.decisions_use_graded_braking": "false"}
 
 
+def _no_fallback_path(ctx: DrawContext, known: frozenset) -> dict[str, str]:
+    # Ver judges a plan as if the brake followed its path; a_safe brakes with the wheel straight
+    return {"safety.ver_checks_fallback_path": "false"}
+
+
 def _no_actuator_delay(ctx: DrawContext, known: frozenset) -> dict[str, str]:
     # the layer assumes an ideal brake; the vehicle keeps its dead time and ramp
     return {"safety.actuator_dead_time_s": "0.0", "safety.brake_ramp_s": "0.0"}
@@ -167,6 +172,9 @@ MUTANTS: dict[str, Mutant] = {m.name: m for m in (
     Mutant("flat-zone-braking", "the braking zone, latch, coverage tolerance and Ver brake with the nominal a_brake "
            "at the current speed (no downhill pull, no zone speed) while v_max_safe stays graded: on a downhill the "
            "zone is too short by about v²/2·(1/(a − g) − 1/a)", _flat_zone_braking),
+    Mutant("no-fallback-path", "Ver checks the plan's own sweep only, not the straight emergency stop from the next "
+           "tick's pose: a lane change accepted inside D_b and refused a few ticks on leaves a straight brake into the "
+           "obstacle (the graded pilot's pedestrian draws under `drop`)", _no_fallback_path),
     Mutant("no-depth-coverage", "coverage by bearing only: a decoy behind the missed obstacle covers it",
            _no_depth_coverage),
     Mutant("coverage-tolerance-1m", "depth-aware coverage with the pre-issue-18 1.0 m tolerance: a decoy whose near "

@@ -70,6 +70,10 @@ class SafetyConfig:
             ``a_brake_mps2`` over this time, s.
         latency_includes_frame_age: τ includes the LiDAR period (True). A mutation switch only
             (the campaign's ``no-frame-latency`` mutant): False drops that term and is unsafe.
+        ver_checks_fallback_path: Ver also sweeps the fallback's own path — the straight emergency
+            stop from the plan's pose one control period on, at every heading between the ego's and
+            the path's (True; docs/safety.md "Ver(x, plan)"). A mutation switch only (the campaign's
+            ``no-fallback-path`` mutant): False verifies the plan as if the brake followed its path.
         decisions_use_graded_braking: the braking zone, latch release, coverage tolerance and Ver
             use the one D_b with the road model's downhill pull, at the zone speed (True). A
             mutation switch only (the campaign's ``flat-zone-braking`` mutant): False makes them
@@ -176,6 +180,7 @@ class SafetyConfig:
     brake_ramp_s: float = 0.2
     latency_includes_frame_age: bool = True
     decisions_use_graded_braking: bool = True
+    ver_checks_fallback_path: bool = True
     coverage_limit: float = PS_COVERAGE_LIMIT
     adjust_scale: float = PS_ADJUST_SCALE
     adjust_offset_m: float = PS_ADJUST_OFFSET_M
@@ -224,6 +229,9 @@ class SafetyConfig:
         _num("control_latency_s", self.control_latency_s)
         for name in ("control_period_s", "detection_deadline_s", "actuator_dead_time_s", "brake_ramp_s"):
             _num(name, getattr(self, name))
+        if not isinstance(self.ver_checks_fallback_path, bool):
+            raise SafetyConfigError("SafetyConfig.ver_checks_fallback_path must be a bool, "
+                                    f"got {self.ver_checks_fallback_path!r}")
         if not isinstance(self.decisions_use_graded_braking, bool):
             raise SafetyConfigError("SafetyConfig.decisions_use_graded_braking must be a bool, "
                                     f"got {self.decisions_use_graded_braking!r}")

@@ -8,6 +8,7 @@ Ego frame (docs/interfaces.md): origin on the ground under the LiDAR, x forward,
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -20,7 +21,7 @@ from synsimplex.safety.braking import (
     PS_CONTROL_LATENCY_S, SPEED_TOLERANCE_MPS, check_number, stopping_horizon_from_reach, stopping_horizon_m,
     stopping_reach,
 )
-from synsimplex.safety.footprint import _swept_pairs, ego_poses_along_path, swept_first_hits
+from synsimplex.safety.footprint import _swept_pairs, ego_poses_along_path, ego_rectangles, swept_first_hits
 from synsimplex.validation import is_finite_real
 
 
@@ -99,6 +100,7 @@ def verify_plan(
     speed_tolerance_mps: float = SPEED_TOLERANCE_MPS,
     ramp_s: float = 0.0,
     downhill_mps2: float = 0.0,
+    fallback_after_s: float | None = 0.0,
 ) -> PlanCheck:
     """Ver(x, plan) for the AV (paper §Method, Assumption 1 "Sound Verification"; docs/design.md "S2M").
 
@@ -114,6 +116,14 @@ def verify_plan(
     origin, which then replaces it); a path that does not is rejected (not verifiable).
     The ego is assumed to track the plan between two ticks; the check is repeated every tick
     from the ego's actual pose.
+
+    (3) The fallback's own path (Assumption 1 is about a_safe, not about the plan): a_safe is the
+    emergency brake with the wheel straight, so the ego keeps the heading it has when the brake
+    begins. Accepting the plan defers that brake to the next tick, ``fallback_after_s`` (s, the
+    control period) later, so the straight stops from the plan's pose there, at every heading
+    between the ego's and the path's (:func:`fallback_parts`), must keep clear too. None leaves the
+    fallback out (the ``SafetyConfig.ver_checks_fallback_path`` mutation switch); on a straight
+    plan the fallback lies inside the plan's own sweep, so the verdict is the plan's.
     """
     if not isinstance(plan, Plan):
         raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
@@ -132,7 +142,13 @@ def verify_plan(
     )
     if not polygons:
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    poses, pairs = plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, ego.front_overhang_m)
+    fallback = None
+    if fallback_after_s is not None:  # the brake's own stop: D_b without the S2M look-ahead
+        stop = horizon if lookahead_m == 0.0 else stopping_horizon_m(
+            v, a_brake_mps2, latency_s, ego.front_overhang_m, 0.0, scale=scale, offset_m=offset_m, ramp_s=ramp_s,
+            downhill_mps2=downhill_mps2)
+        fallback = (v * check_number("fallback_after_s", fallback_after_s), stop)
+    poses, pairs = plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, ego.front_overhang_m, fallback)
     return _swept_check(poses, pairs, np.asarray(polygons, dtype=object), tol, horizon, v)
 
 
@@ -159,11 +175,67 @@ def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_toler
 
 
 def plan_sweep(
-    pts: np.ndarray, horizon_m: float, step_m: float, length_m: float, width_m: float, front_overhang_m: float
+    pts: np.ndarray, horizon_m: float, step_m: float, length_m: float, width_m: float, front_overhang_m: float,
+    fallback: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Poses along the path over the horizon and the corner sets of their consecutive pairs."""
+    """Poses along the path over the horizon and the corner sets of their consecutive pairs, then
+    the straight fallback stops' (:func:`fallback_parts`) for ``fallback`` = (m of arc where the
+    next tick's brake can begin, the brake's own stopping horizon m: no look-ahead)."""
     poses = ego_poses_along_path(pts, horizon_m, step_m)
-    return poses, _swept_pairs(poses, length_m, width_m, front_overhang_m)
+    pairs = _swept_pairs(poses, length_m, width_m, front_overhang_m)
+    if fallback is None:
+        return poses, pairs
+    from_m, stop_m = fallback
+    extra = fallback_parts(poses, min(stop_m, horizon_m), from_m, length_m, width_m, front_overhang_m)
+    return poses, pairs if not len(extra) else np.concatenate([pairs if pairs.shape[1] == 8 else
+                                                               np.concatenate([pairs, pairs], axis=1), extra])
+
+
+#: the largest heading step (rad) between two sampled straight stops of the fallback
+FALLBACK_HEADING_STEP_RAD = 0.01
+
+
+def fallback_parts(poses: np.ndarray, horizon_m: float, from_m: float, length_m: float, width_m: float,
+                   front_overhang_m: float) -> np.ndarray:
+    """Corner sets (J, 8, 2) of the straight emergency stops begun at arc length ``from_m`` (m)
+    along the sampled path ``poses`` (x, y, heading; ego frame), each over the rest of the stopping
+    horizon (``horizon_m`` − ``from_m``: τ already counts the tick the brake waits), one per
+    heading from the ego's (0) to the path's there (Assumption 1 for a_safe = the brake with the
+    wheel straight: docs/safety.md "Ver(x, plan)").
+
+    Headings are sampled δ ≤ min(W / R, :data:`FALLBACK_HEADING_STEP_RAD`) apart (R: the farthest
+    body point from where the stop begins, W: the body width), so neighbouring stops overlap
+    across the heading; a stop between two samples differs from the nearer one by at most
+    e = (L + W)·δ/2 + R·δ²/8 at the body's ends and corners (a rotation by ≤ δ/2), and the sampled
+    bodies are grown by e on every side so that their union contains it
+    (``tests/safety/test_fallback_path.py`` checks this with shapely). One heading, no growth, on
+    a path that is straight there. Empty when ``from_m`` is at or beyond the horizon."""
+    rest = float(horizon_m) - float(from_m)
+    if not rest > 0.0:
+        return np.empty((0, 8, 2))
+    xy = poses[:, :2]
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T)))) if len(poses) > 1 else np.zeros(1)
+    i = int(np.searchsorted(arc, from_m, side="right")) - 1
+    i = min(max(i, 0), len(poses) - 1)
+    j = min(i + 1, len(poses) - 1)
+    span = arc[j] - arc[i]
+    t = 0.0 if span <= 0.0 else min(max((from_m - arc[i]) / span, 0.0), 1.0)
+    start = xy[i] + t * (xy[j] - xy[i])
+    heading = float(poses[j, 2] if t > 0.0 else poses[i, 2])
+    length, width = float(length_m), float(width_m)
+    reach = rest + float(front_overhang_m) + length + width
+    step = min(width / reach, FALLBACK_HEADING_STEP_RAD)
+    n = int(math.ceil(abs(heading) / step - 1e-12)) + 1 if heading != 0.0 else 1
+    grow = 0.0
+    if n > 1:
+        delta = abs(heading) / (n - 1)
+        grow = (length + width) * delta / 2.0 + reach * delta * delta / 8.0
+    psi = np.linspace(0.0, heading, n)
+    begin = np.column_stack((np.full(n, start[0]), np.full(n, start[1]), psi))
+    end = begin + np.column_stack((rest * np.cos(psi), rest * np.sin(psi), np.zeros(n)))
+    both = ego_rectangles(np.concatenate([begin, end]), length + 2.0 * grow, width + 2.0 * grow,
+                          float(front_overhang_m) + grow)
+    return np.concatenate([both[:n], both[n:]], axis=1)
 
 
 def _swept_check(
@@ -175,6 +247,9 @@ def _swept_check(
         # the first hit in row-major order: the earliest part, then the lowest keep-out index
         i = int(first[first >= 0].min())
         k = int(np.flatnonzero(first == i)[0])
+        if i >= max(len(poses) - 1, 1):  # one of the fallback's straight stops (plan_sweep's tail)
+            return PlanCheck(False, f"the straight emergency stop from the next tick's pose comes within {tol} m of "
+                                    f"keep-out #{k} (stopping horizon {horizon_m:.1f} m at {v:.1f} m/s)")
         x, y = poses[min(i + 1, len(poses) - 1), :2]
         return PlanCheck(
             False,
@@ -201,6 +276,7 @@ def verify_plan_validated(
     o: float,
     ramp: float = 0.0,
     g: float = 0.0,
+    fallback_after_s: float | None = 0.0,
 ) -> PlanCheck:
     """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
     v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite; the downhill pull 0 ≤ g < a) and converted the keep-outs
@@ -216,7 +292,11 @@ def verify_plan_validated(
     horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp, g), oh, s, o)
     if not len(polygons):
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    poses, pairs = plan_sweep(pts, horizon, step, length_m, width_m, oh)
+    fallback = None
+    if fallback_after_s is not None:  # the brake's own stop: D_b without the S2M look-ahead
+        stop = horizon if la == 0.0 else stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, 0.0, ramp, g), oh, s, o)
+        fallback = (v * fallback_after_s, stop)
+    poses, pairs = plan_sweep(pts, horizon, step, length_m, width_m, oh, fallback)
     return _swept_check(poses, pairs, polygons, tol, horizon, v)
 
 

@@ -64,11 +64,18 @@ class VerificationMixin:
                 check_number("offset_m", cfg.adjust_offset_m),
                 check_number("ramp_s", cfg.brake_ramp_s),
                 check_downhill(self._downhill_mps2(), cfg.a_brake_mps2),
+                self._fallback_after_s(),
             )
         except ValueError:
             consts = None
         self._ver_numbers = (cfg, self.latency_s, consts)
         return consts
+
+    def _fallback_after_s(self) -> float | None:
+        """When the brake can begin if Ver accepts this tick (s): the next tick, one control period
+        on (None: the fallback's own path left out, the ``ver_checks_fallback_path`` mutant)."""
+        cfg = self.config
+        return float(check_number("control_period_s", cfg.control_period_s)) if cfg.ver_checks_fallback_path else None
 
     def _ver_fast(self, ego: EgoState, cap: float, lookahead_m: float) -> tuple[float, ...] | None:
         """The validated numbers of one Ver call (cap, v_ego, oh, lookahead + the constants), or
@@ -144,7 +151,7 @@ class VerificationMixin:
                 proposal.plan, self._zone_ego(ego), polys, math.inf, cfg.a_brake_mps2, self.latency_s,
                 lookahead_m=0.0, contact_tolerance_m=cfg.contact_tolerance_m,
                 scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(),
+                ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(), fallback_after_s=self._fallback_after_s(),
             )
         except Exception:  # an unverifiable plan is not clear
             return False
@@ -202,7 +209,7 @@ class VerificationMixin:
     def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
         """The corner pairs of the plan's swept footprint over the stopping horizon with no
         look-ahead and no speed cap (verify_plan's steps), or None if the plan fails on its own."""
-        cap, v_ego, oh, la, a, tau, _tol, step, sc, off, ramp, g = nums
+        cap, v_ego, oh, la, a, tau, _tol, step, sc, off, ramp, g, after = nums
         if not isinstance(plan, Plan):
             raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
         pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
@@ -210,7 +217,7 @@ class VerificationMixin:
             return None
         v = max(v_ego, float(plan.target_speed_mps))
         horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp, g), oh, sc, off)
-        return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh)[1]
+        return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh, None if after is None else (v * after, horizon))[1]
 
     def _s2m(
         self,
@@ -244,17 +251,17 @@ class VerificationMixin:
             if not isinstance(action, Proposal):
                 return Check(False, (Constraint("proposal", f"not a Proposal: {type(action).__name__}"),))
             if ver_polys is not None:
-                cap, v_ego, oh, la, a, tau, tol, step, sc, off, ramp, g = nums
+                cap, v_ego, oh, la, a, tau, tol, step, sc, off, ramp, g, after = nums
                 ok, why = verify_plan_validated(
                     action.plan, v_ego, ego.length_m, ego.width_m, oh, ver_polys, cap, a, tau, la, tol, step, sc, off, ramp,
-                    g,
+                    g, after,
                 )
             else:
                 ok, why = verify_plan(
                     action.plan, self._zone_ego(ego), polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
                     lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
-                    ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(),
+                    ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(), fallback_after_s=self._fallback_after_s(),
                 )
             return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
 
