@@ -54,7 +54,12 @@ def test_the_graded_spec_is_boundary_ss_on_the_default_road_model_with_both_rang
     flat = load_file(REPO / "examples/campaigns/boundary_ss.yaml")
     assert not any(k.startswith("safety.road_") for k in graded["set"])
     assert {k: v for k, v in flat["set"].items() if not k.startswith("safety.road_")} == graded["set"]
-    assert {k: v for k, v in graded["boundary"].items() if k not in ("road_grade", "lidar_pitch_deg")} == flat["boundary"]
+    # the one other difference: the graded spec states its pedestrian class as the layer's model
+    # (layer_model: in the envelope; tests/experiments/test_layer_model_class.py)
+    stated = [{k: v for k, v in c.items() if k != "layer_model"} for c in graded["boundary"]["obstacle_classes"]]
+    assert [c.get("layer_model", False) for c in graded["boundary"]["obstacle_classes"]] == [False, True]
+    assert {**{k: v for k, v in graded["boundary"].items() if k not in ("road_grade", "lidar_pitch_deg")},
+            "obstacle_classes": stated} == flat["boundary"]
     road = RoadModel()  # the layer's default (SafetyConfig.road_model with no road_* set)
     assert graded["boundary"]["road_grade"] == [-road.grade_max, road.grade_max]
     lo, hi = graded["boundary"]["lidar_pitch_deg"]
