@@ -91,12 +91,53 @@ def applied_action_collides(step, ego_speed: float, obstacles) -> bool:
     because the next decision that can brake for it (on a frame up to a frame age + the detection
     deadline old, one control period on) still stops in time after the dead time. So the ego runs
     along the applied plan (the ML plan on a throttle release) at up to max(ego speed, plan target)
-    for TAU, then the ramp."""
+    for one control period; then a_safe, the emergency brake with the wheel STRAIGHT, keeps the
+    heading the ego has there — between its heading now and the path's (both tried) — for the rest
+    of TAU and the ramp (issue 18: an oracle braking along the plan's path missed a swerve that the
+    straight brake drives into)."""
     c = step.control
     if c.throttle == 0.0 and c.brake >= 1.0:
         return braking_now_collides(ego_speed, obstacles)
     plan = step.decision.action.plan
-    return oracle_contact(plan.path, max(ego_speed, float(plan.target_speed_mps)), obstacles, TAU)
+    v_run = max(ego_speed, float(plan.target_speed_mps))
+    first = poses_along(plan.path, v_run * CONTROL_PERIOD)
+    x, y, path_heading = first[-1]
+    rest = stop_distance(v_run, TAU - CONTROL_PERIOD)
+    for h in (0.0, path_heading):
+        straight = ((x, y), (x + math.cos(h), y + math.sin(h)))
+        stop = shapely.union_all([body(*p) for p in first] + [body(*p) for p in poses_along(straight, rest)])
+        if any(stop.intersects(o) for o in obstacles):
+            return True
+    return False
+
+
+def test_the_oracle_brakes_straight_after_one_control_period():
+    """The oracle's a_safe has teeth against a swerve: a lane change round a car inside D_b whose
+    own path is clear (braking along it would stop beside the car) touches it braking straight."""
+    v, obstacles = 15.0, [car(16.0)]
+    swerve = lane_change_plan(v, length=10.0, start=0.0)
+    assert not oracle_contact(swerve.path, v, obstacles, TAU)  # along the path: clear
+    class Step:  # the shape applied_action_collides reads
+        control = Control(throttle=0.3)
+        decision = type("D", (), {"action": Proposal(control=Control(throttle=0.3), plan=swerve)})()
+    assert applied_action_collides(Step, v, obstacles)
+
+
+def test_mutant_ver_blind_to_the_fallback_path_is_caught_by_the_oracle():
+    """Mutant: ver_checks_fallback_path=False. S2M's recomputed lane change round a car inside D_b
+    (braking now still stops clear) is accepted; the oracle's straight brake from the next tick
+    touches the car. The real layer refuses it and brakes."""
+    v = 15.0
+    obstacles = [car(22.5)]  # braking now stops 0.2-0.9 m short of it (22 and 23 m tried too)
+    assert not braking_now_collides(v, obstacles)
+    lay, ml_proposal, recompute = scene("ss-s2m", v, obstacles, "straight", "left", "response", **EXACT)
+    real = lay.step(0.0, CLOUD, ego_state(v), ml_proposal, recompute)
+    assert real.level == "brake" and not applied_action_collides(real, v, obstacles)
+    lay, ml_proposal, recompute = scene("ss-s2m", v, obstacles, "straight", "left", "response",
+                                        ver_checks_fallback_path=False, **EXACT)
+    mutant = lay.step(0.0, CLOUD, ego_state(v), ml_proposal, recompute)
+    assert mutant.branch == "recomputed" and mutant.level == "none"
+    assert applied_action_collides(mutant, v, obstacles)
 
 
 PLANS = {"straight": lambda v: straight_plan(v), "left": lambda v: lane_change_plan(v),
