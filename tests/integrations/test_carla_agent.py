@@ -352,11 +352,18 @@ def test_s2m_accepts_a_plan_that_keeps_out_of_the_obstacle():
             return self.plan
 
     # at 15 m/s the car ahead in the ego lane becomes critical (face 19.5 m away at the last
-    # tick); a plan swerving to the left lane passes Ver and the inner control is applied, a plan
-    # straight at it fails Ver and Algorithm 1 falls back to the brake
+    # tick); a plan swerving to the left lane keeps its own sweep clear, but the emergency brake
+    # (wheel straight) from the next tick's pose would stop in the car: Ver refuses it and the
+    # layer brakes (docs/safety.md "Ver(x, plan)"); with Ver blind to the fallback's path (the
+    # mutant) the swerve passes and the inner control is applied; a plan straight at it fails Ver
+    # either way and Algorithm 1 falls back to the brake
     swerve = Plan(target_speed_mps=15.0, target_lane=0,
                   path=((0.0, 0.0), (6.0, 1.0), (12.0, 3.5), (80.0, 3.5)), horizon_s=3.0)
-    ok = SafetyShieldAgent.around(Planner(throttle=0.3, steer=-0.1, plan=swerve), {"architecture": "ss-s2m"})
+    strict = SafetyShieldAgent.around(Planner(throttle=0.3, steer=-0.1, plan=swerve), {"architecture": "ss-s2m"})
+    out = drive(strict, [(24.0, 0.0)], speed=15.0)
+    assert strict.last_record.branch == "fallback" and (out.throttle, out.brake) == (0.0, 1.0)
+    ok = SafetyShieldAgent.around(Planner(throttle=0.3, steer=-0.1, plan=swerve),
+                                  {"architecture": "ss-s2m", "safety": {"ver_checks_fallback_path": False}})
     out = drive(ok, [(24.0, 0.0)], speed=15.0)
     assert any(crit for _, _, crit in ok.last_record.obstacles)
     assert ok.last_record.branch == "accepted" and out.brake == 0.0 and out.throttle == pytest.approx(0.3)

@@ -57,9 +57,9 @@ def pole_log(tmp_path_factory) -> callable:
     return make
 
 
-def _decide(log: Path, arch: str = "ss") -> tuple[str, str]:
+def _decide(log: Path, arch: str = "ss", speed_mps: float | None = None) -> tuple[str, str]:
     reader = JsonlLog(log)
-    runner = ReplayRunner(reader.header, ReplayConfig(architecture=arch))
+    runner = ReplayRunner(reader.header, ReplayConfig(architecture=arch, speed_override_mps=speed_mps))
     (result,) = [runner.step(f) for f in reader]
     return result.decision, result.reason
 
@@ -70,9 +70,20 @@ def test_straight_judgement_brakes_for_the_pole(pole_log):
 
 
 def test_turning_path_does_not_brake(pole_log):
-    decision, reason = _decide(pole_log(arc(12.0, 40.0, 15.0), "turn.jsonl"))
+    # at 6 m/s (what-if speed) the pole is in the S2M look-ahead only: the straight judgement
+    # releases the throttle, the planned turn round it is verified
+    decision, reason = _decide(pole_log(arc(12.0, 40.0, 15.0), "turn.jsonl"), speed_mps=6.0)
     assert decision == "none", reason
     assert "S2M accepted" in reason
+    assert _decide(pole_log(None, "straight6.jsonl"), speed_mps=6.0)[0] == "throttle_release"
+
+
+def test_a_turn_round_a_pole_inside_the_straight_stop_brakes(pole_log):
+    """At 15 m/s the pole (11.6 m) is inside the brake's own stop: a_safe brakes with the wheel
+    straight, so accepting the turn would leave a straight brake into the pole one tick on; Ver
+    refuses it (docs/safety.md "Ver(x, plan)") and the layer brakes."""
+    decision, reason = _decide(pole_log(arc(12.0, 40.0, 15.0), "turn15.jsonl"))
+    assert decision == "brake", reason
 
 
 def test_a_path_into_the_pole_still_brakes(pole_log):
@@ -133,7 +144,8 @@ def _pole_mcap(path: Path, root: Path, trajectory: list[dict] | None) -> Path:
     return path
 
 
-@pytest.mark.parametrize("trajectory, expected", [(None, "brake"), ("turn", "none"), ("wide", "brake")])
+# at 6 m/s (what-if speed): the pole is in the S2M look-ahead, beyond the brake's own stop
+@pytest.mark.parametrize("trajectory, expected", [(None, "throttle_release"), ("turn", "none"), ("wide", "throttle_release")])
 def test_mcap_trajectory_in_the_map_frame(pole_log, trajectory, expected):
     from synsimplex.replay.mcap_log import McapLog
 
@@ -146,5 +158,5 @@ def test_mcap_trajectory_in_the_map_frame(pole_log, trajectory, expected):
     assert (frame.path is None) == (trajectory is None)
     if path is not None:  # back in the ego frame: the logged poses
         assert np.allclose(frame.path.poses[:, :2], [p["xy"] for p in path], atol=1e-9)
-    runner = ReplayRunner(header, ReplayConfig(architecture="ss"))
+    runner = ReplayRunner(header, ReplayConfig(architecture="ss", speed_override_mps=6.0))
     assert runner.step(frame).decision == expected
