@@ -68,10 +68,14 @@ def _rings(geom: Any, what: str) -> list[np.ndarray]:
 def _to_geometry(geom: Any, what: str) -> Any:
     if isinstance(geom, shapely.Geometry):
         return geom
-    arr = _rings(geom, what)[0]
+    return _ring_geometry(_rings(geom, what)[0])
+
+
+def _ring_geometry(arr: np.ndarray) -> Any:
+    """The geometry of one validated vertex ring (K, 2): polygon (made valid), points or point."""
     if len(arr) >= 3:
-        poly = Polygon(arr)
-        return poly if poly.is_valid else shapely.make_valid(poly)
+        poly = shapely.polygons(shapely.linearrings(arr))  # = Polygon(arr) for a numeric array
+        return poly if shapely.is_valid(poly) else shapely.make_valid(poly)
     return shapely.multipoints(arr) if len(arr) > 1 else Point(arr[0])
 
 
@@ -95,14 +99,32 @@ def clip_front(ring: np.ndarray, u: np.ndarray, delta: float) -> np.ndarray:
 def projected_interval(geom: Any, u: np.ndarray, d: float, what: str = "polygon") -> tuple[float, float] | None:
     """Interval [t_min, t_max] (m) of the central projection of ``geom`` onto the line through
     d·u perpendicular to the line of sight u (unit vector); None if nothing is in front."""
+    return _interval_of_rings(_rings(geom, what), u, d)
+
+
+def _interval_of_rings(rings: Sequence[np.ndarray], u: np.ndarray, d: float) -> tuple[float, float] | None:
+    """:func:`projected_interval` of vertex rings (validated (K, 2) arrays). A ring wholly in front
+    (every vertex p·u ≥ δ, the common case) is its own clipped ring (clip_front keeps every vertex,
+    in order, and adds no crossing), so its p·u products are reused instead of clipping: the same
+    arrays, the same matrix products (a product's row does not depend on the rows beside it), the
+    same floats, at a third of the numpy calls."""
     n = np.array([-u[1], u[0]])
     delta = max(_REL_CLIP * d, _MIN_CLIP)
     lo, hi = math.inf, -math.inf
-    for ring in _rings(geom, what):
-        pts = clip_front(ring, u, delta) if len(ring) > 1 else ring[(ring @ u) >= delta]
+    for ring in rings:
+        if len(ring) > 1:
+            pu = ring @ u
+            if bool(((pu - delta) >= 0).all()):
+                pts = ring
+            else:
+                pts = clip_front(ring, u, delta)
+                pu = pts @ u
+        else:
+            pts = ring[(ring @ u) >= delta]
+            pu = pts @ u
         if len(pts) == 0:
             continue
-        t = d * (pts @ n) / (pts @ u)
+        t = d * (pts @ n) / pu
         lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
     return None if lo > hi else (lo, hi)
 
@@ -123,6 +145,66 @@ def _union_length(intervals: Iterable[tuple[float, float]]) -> float:
 
 
 _ORIGIN = Point(0.0, 0.0)  # the sensor, ego frame
+
+
+class _Detections:
+    """The ML detection footprints of one coverage question, validated once: their vertex rings
+    and (on first use) their near ranges from the sensor (GEOS distance, m), shared by every
+    verified obstacle of a tick (:func:`coverages`)."""
+
+    def __init__(self, detections: Sequence[Any]) -> None:
+        self.items = list(detections)
+        self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
+        self._near: list[float] | None = None
+
+    def near_m(self) -> list[float]:
+        if self._near is None:
+            self._near = [_ORIGIN.distance(det if isinstance(det, shapely.Geometry) else _ring_geometry(rings[0]))
+                          for det, rings in zip(self.items, self.rings)]
+        return self._near
+
+
+def _line_of_sight(s_geom: Any, closest_point: Sequence[float] | None) -> np.ndarray:
+    """The closest point c (x, y) of the verified footprint to the sensor (or the given one)."""
+    if closest_point is None:
+        return np.asarray(nearest_points(s_geom, Point(0.0, 0.0))[0].coords[0], dtype=np.float64)
+    c = np.asarray(closest_point, dtype=np.float64)[:2]
+    if c.shape != (2,) or not np.all(np.isfinite(c)):
+        raise ValueError(f"closest_point must be finite (x, y), got {closest_point!r}")
+    return c
+
+
+def _coverage_of(s_geom: Any, c: np.ndarray, dets: "_Detections | Sequence[Any]",
+                 depth_tolerance_m: float | None) -> float:
+    """:func:`coverage` of one verified footprint with closest point ``c``; ``dets`` prepared
+    (:class:`_Detections`) or raw (prepared here, after the early returns, as before)."""
+    d = float(np.hypot(c[0], c[1]))
+    if d <= 1e-9:
+        return 0.0
+    u = c / d
+    s_iv = projected_interval(s_geom, u, d, "verified footprint")
+    if s_iv is None:
+        return 0.0
+    s_lo, s_hi = s_iv
+    if not isinstance(dets, _Detections):
+        dets = _Detections(dets)
+    near = dets.near_m() if depth_tolerance_m is not None and dets.items else None
+    overlaps: list[tuple[float, float]] = []
+    for k, rings in enumerate(dets.rings):
+        # (1e-9 m: the rounding between GEOS's distance and the nearest point's norm)
+        if near is not None and near[k] > d + depth_tolerance_m + 1e-9:
+            continue
+        iv = _interval_of_rings(rings, u, d)
+        if iv is None:
+            continue
+        lo, hi = max(iv[0], s_lo), min(iv[1], s_hi)
+        if lo <= hi:
+            overlaps.append((lo, hi))
+    length = s_hi - s_lo
+    if length <= 1e-12 * max(1.0, d):
+        # point-like projection: seen iff some detection's interval contains it
+        return 1.0 if overlaps else 0.0
+    return float(min(1.0, max(0.0, _union_length(overlaps) / length)))
 
 
 def coverage(
@@ -146,37 +228,23 @@ def coverage(
     s_geom = _to_geometry(verified, "verified footprint")
     if s_geom.is_empty:
         raise ValueError("verified footprint is empty")
-    if closest_point is None:
-        c = np.asarray(nearest_points(s_geom, Point(0.0, 0.0))[0].coords[0], dtype=np.float64)
-    else:
-        c = np.asarray(closest_point, dtype=np.float64)[:2]
-        if c.shape != (2,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"closest_point must be finite (x, y), got {closest_point!r}")
-    d = float(np.hypot(c[0], c[1]))
-    if d <= 1e-9:
-        return 0.0
-    u = c / d
-    s_iv = projected_interval(s_geom, u, d, "verified footprint")
-    if s_iv is None:
-        return 0.0
-    s_lo, s_hi = s_iv
-    overlaps: list[tuple[float, float]] = []
-    for k, det in enumerate(detections):
-        what = f"detections[{k}]"
-        # (1e-9 m: the rounding between GEOS's distance and the nearest point's norm)
-        if depth_tolerance_m is not None and _ORIGIN.distance(_to_geometry(det, what)) > d + depth_tolerance_m + 1e-9:
-            continue
-        iv = projected_interval(det, u, d, what)
-        if iv is None:
-            continue
-        lo, hi = max(iv[0], s_lo), min(iv[1], s_hi)
-        if lo <= hi:
-            overlaps.append((lo, hi))
-    length = s_hi - s_lo
-    if length <= 1e-12 * max(1.0, d):
-        # point-like projection: seen iff some detection's interval contains it
-        return 1.0 if overlaps else 0.0
-    return float(min(1.0, max(0.0, _union_length(overlaps) / length)))
+    return _coverage_of(s_geom, _line_of_sight(s_geom, closest_point), detections, depth_tolerance_m)
+
+
+def coverages(verified: Sequence[Polygon], detections: Sequence[Any], *,
+              depth_tolerance_m: float | None = None) -> list[float]:
+    """``[coverage(s, detections, depth_tolerance_m=…) for s in verified]`` (the same floats) for
+    non-empty polygons ``verified``: the detections validated and their near ranges measured once,
+    the closest points of all footprints in one GEOS call (the tick's assess stage, tracking.py)."""
+    if not verified:
+        return []
+    geoms = np.asarray(verified, dtype=object)
+    if bool(shapely.is_empty(geoms).any()):
+        raise ValueError("verified footprint is empty")
+    # nearest_points(s, origin)[0] is the first point of shapely.shortest_line(s, origin)
+    closest = shapely.get_coordinates(shapely.shortest_line(geoms, _ORIGIN)).reshape(-1, 2, 2)[:, 0]
+    dets = _Detections(detections)
+    return [_coverage_of(g, closest[k], dets, depth_tolerance_m) for k, g in enumerate(verified)]
 
 
 def is_seen(

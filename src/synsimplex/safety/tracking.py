@@ -13,7 +13,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from synsimplex.mission.types import EgoState
-from synsimplex.safety.coverage import coverage as coverage_of
+from synsimplex.safety.coverage import coverages
 
 _ORIGIN = shapely.points(0.0, 0.0)  # the sensor, ego frame (geometries are immutable)
 
@@ -122,9 +122,10 @@ def track_fields(
     dist = shapely.distance(geoms, _ORIGIN).tolist()
     x_max = shapely.bounds(geoms)[:, 2].tolist()
     oh = ego.front_overhang_m
+    covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m) if detections else [0.0] * len(fps)
     out = []
     for k, fp in enumerate(fps):
-        cov = float(coverage_of(fp, detections, depth_tolerance_m=depth_tolerance_m)) if detections else 0.0
+        cov = covs[k]
         out.append(ObstacleFields(fp, dist[k], cov, bool(cov >= coverage_limit), bool(x_max[k] > oh),
                                   frame.heights_m[k], frame.n_points[k], frame.labels[k]))
     return out
