@@ -21,6 +21,7 @@ parities lines up any given pair. Rows are indexed as the spec's beams (row 0 = 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import replace
 
@@ -28,6 +29,7 @@ import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.raycast import pool as frame_pool
 
 
 class NoisePatternError(Error, ValueError):
@@ -66,6 +68,16 @@ def pattern_signs(pattern: str, shape: tuple[int, int]) -> tuple[np.ndarray, np.
     return np.asarray(_RANGE_SIGNS[r](shape), dtype=np.float64), np.asarray(_ANGLE_SIGNS[a](shape), dtype=np.float64)
 
 
+@functools.lru_cache(maxsize=16)
+def _frame_signs(pattern: str, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pattern_signs`, read-only, made once per pattern and frame shape (issue 19: two
+    full-frame arrays per frame cost more than the noise of a frame delta's columns)."""
+    s_r, s_a = (np.array(a) for a in pattern_signs(pattern, shape))
+    for a in (s_r, s_a):
+        a.setflags(write=False)
+    return s_r, s_a
+
+
 def _perturb(range_m: np.ndarray, xyz: np.ndarray, s_r: np.ndarray, s_a: np.ndarray,
              bound_m: float, angle_bound_rad: float) -> tuple[np.ndarray, np.ndarray]:
     """Range and xyz arrays (float32) with the signed errors applied to every valid cell."""
@@ -98,7 +110,7 @@ def with_patterned_noise(image: RangeImage, pattern: str, bound_m: float, angle_
     for name, v in (("bound_m", bound_m), ("angle_bound_rad", angle_bound_rad)):
         if not (math.isfinite(float(v)) and v >= 0.0):
             raise NoisePatternError(f"with_patterned_noise {name} must be finite and >= 0, got {v!r}")
-    s_r, s_a = pattern_signs(pattern, image.shape)
+    s_r, s_a = _frame_signs(str(pattern), image.shape)
     bound, angle = float(bound_m), float(angle_bound_rad)
     delta = image.delta
     if delta is None or not delta.holds_for(image):
@@ -115,12 +127,14 @@ def with_patterned_noise(image: RangeImage, pattern: str, bound_m: float, angle_
         cached = _NOISY_BASES[key] = (delta.base, replace(delta.base, range_m=base_r, xyz=base_xyz, delta=None))
     noisy_base = cached[1]
     cols = delta.columns
-    range_m, xyz = noisy_base.range_m.copy(), noisy_base.xyz.copy()
+    base_arrays = (noisy_base.range_m, noisy_base.xyz)
+    range_m, xyz = frame_pool.take("noise_patterns", base_arrays)  # = copies of the noisy base
     if len(cols):
         range_m[:, cols], xyz[:, cols] = _perturb(image.range_m[:, cols], image.xyz[:, cols], s_r[:, cols],
                                                   s_a[:, cols], bound, angle)
     for a in (range_m, xyz):
         a.setflags(write=False)
+    frame_pool.keep("noise_patterns", base_arrays, (range_m, xyz), cols)
     return replace(image, range_m=range_m, xyz=xyz, delta=FrameDelta(noisy_base, cols, range_m, xyz))
 
 

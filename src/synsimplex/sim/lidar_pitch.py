@@ -28,6 +28,7 @@ import numpy as np
 
 from synsimplex.lidar.point_cloud import PointCloud
 from synsimplex.lidar.range_image import FrameDelta, RangeImage
+from synsimplex.lidar.raycast import pool as frame_pool
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -81,11 +82,12 @@ def _reported_image(frame: RangeImage, spec: LidarSpec) -> RangeImage:
     if delta is None or not delta.holds_for(frame):
         return replace(frame, xyz=_nominal_xyz(spec, frame.range_m), spec=spec, delta=None)
     base = _reported_base(delta.base, spec)
-    xyz = base.xyz.copy()
+    (xyz,) = frame_pool.take("lidar_pitch", (base.xyz,))  # = a copy of the reported base's xyz
     cols = np.asarray(delta.columns, dtype=np.int64)
     if cols.size:
         xyz[:, cols] = _nominal_xyz(spec, frame.range_m[:, cols], cols)
     xyz.setflags(write=False)
+    frame_pool.keep("lidar_pitch", (base.xyz,), (xyz,), cols)
     return replace(frame, xyz=xyz, spec=spec, delta=FrameDelta(base, delta.columns, frame.range_m, xyz))
 
 

@@ -257,20 +257,28 @@ _CAN_REUSE = sys.implementation.name == "cpython" and getattr(sys, "_is_gil_enab
 
 def _frame_buffers(spec: LidarSpec, ground: bool, base, base_outcome: np.ndarray):
     """Writable range, xyz, outcome and point-index arrays for a new noise-free frame holding the
-    box-free frame: those of the previous frame of this sensor once nothing else refers to
+    box-free frame: those of an earlier frame of this sensor once nothing else refers to
     them any more (the frame, its views and its detection gone: then the pool's reference is
-    the only one left) with that frame's changed columns put back, else fresh copies."""
+    the only one left) with that frame's changed columns put back, else fresh copies. A few
+    frames are kept per sensor: a frame delivered one tick late (``sim.frame_delivery_delay_s``)
+    or a derived frame sharing its point index is still held when the next one is cast."""
     pool = getattr(_FRAME_POOL, "frames", None)
-    entry = pool.pop((spec, ground), None) if pool else None
-    # (getrefcount of entry[i]: the tuple's reference + the call's argument = 2 when unshared)
-    if (entry is not None and _CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
-            and sys.getrefcount(entry[2]) == 2 and sys.getrefcount(entry[3]) == 2):
-        rng_img, xyz, outcome, idx, columns = entry
-        for a in (rng_img, xyz, idx):
-            a.setflags(write=True)
-        _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns)
-        return rng_img, xyz, outcome, idx
+    entries = pool.get((spec, ground)) if pool else None
+    for i, entry in enumerate(entries or ()):
+        # (getrefcount of entry[i]: the tuple's reference + the call's argument = 2 when unshared)
+        if (_CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
+                and sys.getrefcount(entry[2]) == 2 and sys.getrefcount(entry[3]) == 2):
+            del entries[i]
+            rng_img, xyz, outcome, idx, columns = entry
+            for a in (rng_img, xyz, idx):
+                a.setflags(write=True)
+            _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns)
+            return rng_img, xyz, outcome, idx
     return base.range_m.copy(), base.xyz.copy(), base_outcome.copy(), np.empty(spec.shape, dtype=np.int32)
+
+
+#: frames kept per (sensor, ground) in the pool
+_FRAMES_PER_SENSOR = 3
 
 
 def _keep_frame_buffers(spec: LidarSpec, ground: bool, arrays: tuple) -> None:
@@ -278,9 +286,14 @@ def _keep_frame_buffers(spec: LidarSpec, ground: bool, arrays: tuple) -> None:
     pool = getattr(_FRAME_POOL, "frames", None)
     if pool is None:
         pool = _FRAME_POOL.frames = {}
-    if len(pool) >= 4:
-        pool.clear()
-    pool[(spec, ground)] = arrays
+    entries = pool.get((spec, ground))
+    if entries is None:
+        if len(pool) >= 4:
+            pool.clear()
+        entries = pool[(spec, ground)] = []
+    entries.append(arrays)
+    if len(entries) > _FRAMES_PER_SENSOR:
+        del entries[0]
 
 
 @kernel
