@@ -29,6 +29,7 @@ import numpy as np
 from synsimplex.lidar.point_cloud import PointCloud
 from synsimplex.lidar.range_image import FrameDelta, RangeImage
 from synsimplex.lidar.raycast import pool as frame_pool
+from synsimplex.jit import kernel
 from synsimplex.lidar.sensors import LidarSpec
 
 
@@ -53,6 +54,18 @@ def _nominal_xyz(spec: LidarSpec, range_m: np.ndarray, columns: np.ndarray | Non
     xyz = (dirs * r[..., None]).astype(np.float32)
     xyz[r <= 0.0] = 0.0
     return xyz
+
+
+@kernel
+def _nominal_columns_kernel(dirs, range_m, columns, xyz):
+    """xyz[:, c] = float32(dirs[:, c] · float64(range_m[:, c])) for c in ``columns`` (0 where the
+    range is ≤ 0): :func:`_nominal_xyz` of those columns written in place, the same floats."""
+    for r in range(range_m.shape[0]):
+        for j in range(columns.shape[0]):
+            c = columns[j]
+            d = np.float64(range_m[r, c])
+            for k in range(3):
+                xyz[r, c, k] = np.float32(0.0) if d <= 0.0 else np.float32(dirs[r, c, k] * d)
 
 
 #: the reported empty-road frame per cast base frame: (cast base, reported base)
@@ -85,7 +98,9 @@ def _reported_image(frame: RangeImage, spec: LidarSpec) -> RangeImage:
     (xyz,) = frame_pool.take("lidar_pitch", (base.xyz,))  # = a copy of the reported base's xyz
     cols = np.asarray(delta.columns, dtype=np.int64)
     if cols.size:
-        xyz[:, cols] = _nominal_xyz(spec, frame.range_m[:, cols], cols)
+        from synsimplex.lidar.raycast import beam_directions
+
+        _nominal_columns_kernel(beam_directions(spec), frame.range_m, cols, xyz)
     xyz.setflags(write=False)
     frame_pool.keep("lidar_pitch", (base.xyz,), (xyz,), cols)
     return replace(frame, xyz=xyz, spec=spec, delta=FrameDelta(base, delta.columns, frame.range_m, xyz))

@@ -20,6 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
+from synsimplex.jit import kernel
+
 #: reference counts are exact only on CPython with the GIL; elsewhere arrays are never reused
 CAN_REUSE = sys.implementation.name == "cpython" and getattr(sys, "_is_gil_enabled", lambda: True)()
 #: frames kept per key (a frame delivered one tick late is still held when the next one is made)
@@ -42,6 +44,21 @@ def _unshared(arrays: tuple[np.ndarray, ...]) -> bool:
     return all(sys.getrefcount(arrays[i]) == 2 for i in range(len(arrays)))
 
 
+def _cells(a: np.ndarray) -> np.ndarray:
+    """(R, C, k) view of a C-contiguous (R, C) or (R, C, k) frame array (one kernel for both)."""
+    return a.reshape(a.shape[0], a.shape[1], -1)
+
+
+@kernel
+def _restore_kernel(base, out, columns):
+    """out[:, columns] = base[:, columns] for (R, C, k) arrays."""
+    for r in range(out.shape[0]):
+        for j in range(columns.shape[0]):
+            c = columns[j]
+            for k in range(out.shape[2]):
+                out[r, c, k] = base[r, c, k]
+
+
 def take(key: object, base: Sequence[np.ndarray]) -> list[np.ndarray]:
     """Writable arrays equal to the ``base`` arrays (read-only; axis 1 = the frame's columns): an
     earlier frame's from the same base objects under ``key``, its changed columns restored, or
@@ -53,7 +70,9 @@ def take(key: object, base: Sequence[np.ndarray]) -> list[np.ndarray]:
                 del entries[i]
                 for a, b in zip(arrays, base):
                     a.setflags(write=True)
-                    if len(columns):
+                    if len(columns) and a.flags.c_contiguous:
+                        _restore_kernel(_cells(b), _cells(a), columns)
+                    elif len(columns):
                         a[:, columns] = b[:, columns]
                 return list(arrays)
     return [np.array(b, copy=True) for b in base]
