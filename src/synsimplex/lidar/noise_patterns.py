@@ -28,6 +28,7 @@ from dataclasses import replace
 import numpy as np
 
 from synsimplex.errors import Error
+from synsimplex.jit import kernel
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.raycast import pool as frame_pool
 
@@ -92,6 +93,31 @@ def _perturb(range_m: np.ndarray, xyz: np.ndarray, s_r: np.ndarray, s_a: np.ndar
     return d_new.astype(np.float32), out.astype(np.float32)
 
 
+@kernel
+def _perturb_columns_kernel(range_m, xyz, s_r, s_a, columns, bound_m, angle_bound_rad, out_range, out_xyz):
+    """:func:`_perturb` of the (R, C) frame's ``columns``, written into those columns of
+    ``out_range`` / ``out_xyz`` (the same operations per cell in the same order, libm's hypot,
+    atan2, cos and sin as numpy's: the same floats, tested bit for bit on every pattern)."""
+    for r in range(range_m.shape[0]):
+        for j in range(columns.shape[0]):
+            c = columns[j]
+            d0 = np.float64(range_m[r, c])
+            if not d0 > 0.0:  # an empty cell stays empty
+                out_range[r, c] = 0.0
+                for k in range(3):
+                    out_xyz[r, c, k] = 0.0
+                continue
+            x, y, z = np.float64(xyz[r, c, 0]), np.float64(xyz[r, c, 1]), np.float64(xyz[r, c, 2])
+            rho = math.hypot(x, y)
+            incl = math.atan2(z, rho) + s_a[r, c] * angle_bound_rad
+            d_new = max(d0 + s_r[r, c] * bound_m, 1e-3)
+            scale = d_new * math.cos(incl) / rho if rho > 0.0 else 0.0
+            out_range[r, c] = np.float32(d_new)
+            out_xyz[r, c, 0] = np.float32(x * scale)
+            out_xyz[r, c, 1] = np.float32(y * scale)
+            out_xyz[r, c, 2] = np.float32(d_new * math.sin(incl))
+
+
 #: the noisy empty-road frame per (base frame, pattern, bounds): (base, noisy base)
 _NOISY_BASES: dict[tuple, tuple[RangeImage, RangeImage]] = {}
 
@@ -129,9 +155,9 @@ def with_patterned_noise(image: RangeImage, pattern: str, bound_m: float, angle_
     cols = delta.columns
     base_arrays = (noisy_base.range_m, noisy_base.xyz)
     range_m, xyz = frame_pool.take("noise_patterns", base_arrays)  # = copies of the noisy base
-    if len(cols):
-        range_m[:, cols], xyz[:, cols] = _perturb(image.range_m[:, cols], image.xyz[:, cols], s_r[:, cols],
-                                                  s_a[:, cols], bound, angle)
+    if len(cols):  # (the frame's own columns, in place: _perturb of those columns)
+        _perturb_columns_kernel(image.range_m, image.xyz, s_r, s_a, np.asarray(cols, dtype=np.int64), bound, angle,
+                                range_m, xyz)
     for a in (range_m, xyz):
         a.setflags(write=False)
     frame_pool.keep("noise_patterns", base_arrays, (range_m, xyz), cols)
