@@ -96,3 +96,16 @@ def test_a_stream_of_derived_frames_equals_fresh_ones(stage):
         np.testing.assert_array_equal(rng, fresh.range_m)
         np.testing.assert_array_equal(xyz, fresh.xyz)
         np.testing.assert_array_equal(cols, fresh.delta.columns)
+
+
+def test_without_exact_reference_counts_every_frame_is_a_fresh_copy(monkeypatch):
+    """Where reference counts are not exact (not CPython, or free-threaded) nothing is reused."""
+    monkeypatch.setattr(pool, "CAN_REUSE", False)
+    pool.clear()
+    base = _base()
+    first = _derive(base, [1, 2], -1.0)
+    first_id = id(first[0])
+    del first
+    second = _derive(base, [4], -2.0)
+    assert id(second[0]) != first_id  # (the pool still holds the first arrays: their id is not reused)
+    np.testing.assert_array_equal(second[0][:, [1, 2]], base[0][:, [1, 2]])
