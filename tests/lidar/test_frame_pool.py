@@ -29,13 +29,19 @@ def _derive(base, cols, value):
     return rng, xyz
 
 
-def test_released_arrays_are_reused_with_the_changed_columns_restored():
+def _two_frames():
+    """A frame changed in columns 1, 2, released, then one changed in column 4: (base, the first
+    frame's range array id, the second frame)."""
     pool.clear()
     base = _base()
     first = _derive(base, [1, 2], -1.0)
     first_id = id(first[0])
     del first
-    second = _derive(base, [4], -2.0)
+    return base, first_id, _derive(base, [4], -2.0)
+
+
+def test_released_arrays_are_reused_with_the_changed_columns_restored():
+    base, first_id, second = _two_frames()
     if pool.CAN_REUSE:
         assert id(second[0]) == first_id  # nothing held the first frame: its arrays were reused
     want_rng = np.array(base[0])
@@ -101,11 +107,6 @@ def test_a_stream_of_derived_frames_equals_fresh_ones(stage):
 def test_without_exact_reference_counts_every_frame_is_a_fresh_copy(monkeypatch):
     """Where reference counts are not exact (not CPython, or free-threaded) nothing is reused."""
     monkeypatch.setattr(pool, "CAN_REUSE", False)
-    pool.clear()
-    base = _base()
-    first = _derive(base, [1, 2], -1.0)
-    first_id = id(first[0])
-    del first
-    second = _derive(base, [4], -2.0)
+    base, first_id, second = _two_frames()
     assert id(second[0]) != first_id  # (the pool still holds the first arrays: their id is not reused)
     np.testing.assert_array_equal(second[0][:, [1, 2]], base[0][:, [1, 2]])
