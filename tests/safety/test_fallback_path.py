@@ -76,7 +76,7 @@ def _straight_stop_hits(plan: Plan, ego: EgoState, keep_out: Polygon, tol: float
     """Independent oracle: the ego tracks the path for one control period, then brakes with the
     wheel straight at every heading between its own and the path's (50 of them): the distance it
     still travels is integrated in 1 ms steps (constant speed for τ − one period, then a), and the
-    body is placed every 0.25 m along the way."""
+    body is placed every 0.25 m along the way and at the stop."""
     v = max(ego.speed_mps, plan.target_speed_mps)
     travel, speed, t = 0.0, v, 0.0
     while speed > 0.0:
@@ -88,7 +88,7 @@ def _straight_stop_hits(plan: Plan, ego: EgoState, keep_out: Polygon, tol: float
     i = int(np.searchsorted(arc, v * PERIOD))
     x0, y0, heading = poses[min(i, len(poses) - 1)]
     for psi in np.linspace(0.0, heading, 50):
-        along = np.arange(0.0, travel + 0.25, 0.25)
+        along = np.append(np.arange(0.0, travel, 0.25), travel)  # ends exactly at the stop
         body = np.column_stack((x0 + along * math.cos(psi), y0 + along * math.sin(psi), np.full(along.shape, psi)))
         rects = ego_rectangles(body, ego.length_m, ego.width_m, ego.front_overhang_m)
         if any(Polygon(r).distance(keep_out) <= tol for r in rects):
