@@ -157,9 +157,10 @@ def test_killed_lidar_publisher_fails_safe_naming_the_input(tmp_path, dds_env, s
 
 
 def test_node_follows_the_planned_path_like_replay(tmp_path, dds_env):
-    """`--arch ss`, the pole 11.6 m ahead at 15 m/s: the planned path reaches the node as an Autoware
-    Trajectory (published by play from the log's ml.path); turning frames → none, the frame without a
-    path (straight judgement) → brake, as replay says."""
+    """`--arch ss`, the pole 11.6 m ahead at 6 m/s (in the S2M look-ahead, beyond the brake's own stop:
+    at 15 m/s a turn round it is refused, a_safe straightening the wheel): the planned path reaches the
+    node as an Autoware Trajectory (published by play from the log's ml.path); turning frames → none,
+    the frame without a path (straight judgement) → throttle release, as replay says."""
     from synsimplex.lidar.raycast import Box, simulate
     from synsimplex.lidar.sensors import get_sensor
     from synsimplex.replay.jsonl import JsonlLog
@@ -171,14 +172,14 @@ def test_node_follows_the_planned_path_like_replay(tmp_path, dds_env):
     header = {"sensor": "hdl64", "sensor_to_ego": {"xyz": SENSOR_XYZ, "yaw_deg": 0.0},
               "vehicle": {"width_m": 1.8, "front_m": SENSOR_XYZ[0] + 2.4}}
     turn = arc(12.0, 40.0, 15.0)
-    frames = [{"t": 0.5 * i, "points": "pole.npy", "ego": {"speed_mps": 15.0},
+    frames = [{"t": 0.5 * i, "points": "pole.npy", "ego": {"speed_mps": 6.0},
                "ml": {"obstacles": [], **({"path": turn} if i < 2 else {})}} for i in range(3)]
     log = tmp_path / "pole.jsonl"
     log.write_text("\n".join(json.dumps(d) for d in [header, *frames]) + "\n")
     reader = JsonlLog(log)
     runner = ReplayRunner(reader.header, ReplayConfig(architecture="ss"))
     expected = [runner.step(f).to_dict() for f in reader]
-    assert [d["decision"] for d in expected] == ["none", "none", "brake"]
+    assert [d["decision"] for d in expected] == ["none", "none", "throttle_release"]
 
     params = params_file(tmp_path / "node.param.yaml", **LOADED)
     node_args = ["node", "--arch", "ss", "--sensor", "hdl64", "--sensor-to-ego", *map(str, SENSOR_XYZ), "0",
