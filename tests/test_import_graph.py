@@ -31,12 +31,10 @@ MAX_LINES = 500
 LAYER = {"core": 1, "lidar": 2, "safety": 3, "mission": 4, "sim": 4, "experiments": 5, "integrations": 5,
          "commands": 5, "replay": 5, "ros2": 5, "cli": 6, "__main__": 6}
 
-#: upward edges that stand today and are not fixed yet: the safety layer takes the ML/safety
-#: interface types (Control, Plan, Proposal, EgoState, LaneEstimate, Guardrails) from
-#: mission/types.py. Each is listed so that no NEW one slips in; remove a row when it is fixed.
-KNOWN_UPWARD = frozenset((f"synsimplex.safety.{m}", "synsimplex.mission.types") for m in (
-    "assessment", "latch", "layer", "plan_verifier", "response", "sensing", "step_types", "tracking", "verification",
-    "zones"))
+#: upward edges that stand today and are not fixed yet (each listed so that no NEW one slips in;
+#: remove a row when it is fixed). None: the ten safety -> mission.types edges went when the
+#: ML/safety interface types moved to safety/interface.py (mission/types.py re-exports them).
+KNOWN_UPWARD: frozenset = frozenset()
 
 #: (lower, higher): cycles that were broken by moving the shared piece down; the lower module must
 #: not reach the higher one by any chain of imports

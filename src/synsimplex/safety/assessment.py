@@ -13,7 +13,7 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
-from synsimplex.mission.types import EgoState, LaneEstimate, Proposal
+from synsimplex.safety.interface import EgoState, LaneEstimate, Proposal
 from synsimplex.safety.braking import critical_bands, zone_speed_mps
 from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m
 from synsimplex.safety.step_types import Assessment, LayerState, Tick

@@ -28,7 +28,7 @@ from typing import Callable, Sequence
 import shapely
 from shapely.geometry import Polygon
 
-from synsimplex.mission.types import EgoState
+from synsimplex.safety.interface import EgoState
 from synsimplex.safety.tracking import TrackedObstacle, relative_transform
 
 _WORLD = (0.0, 0.0, 0.0)

@@ -39,7 +39,7 @@ from synsimplex.core.actions import Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
 from synsimplex.lidar.health import FrameHealth
 from synsimplex.lidar.sensors import LidarSpec
-from synsimplex.mission.types import (
+from synsimplex.safety.interface import (
     EMERGENCY_BRAKE,
     Control,
     EgoState,

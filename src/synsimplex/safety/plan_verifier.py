@@ -15,7 +15,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from synsimplex.mission.types import EgoState, Plan
+from synsimplex.safety.interface import EgoState, Plan
 from synsimplex.safety.braking import (
     PATH_START_TOLERANCE_M, PS_ADJUST_OFFSET_M, PS_ADJUST_SCALE, PS_BRAKE_DECEL_MPS2, PS_CONTACT_TOLERANCE_M,
     PS_CONTROL_LATENCY_S, SPEED_TOLERANCE_MPS, check_number, stopping_horizon_from_reach, stopping_horizon_m,

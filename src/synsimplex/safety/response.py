@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from synsimplex.mission.types import EMERGENCY_BRAKE, Control, EgoState, Plan, Proposal
+from synsimplex.safety.interface import EMERGENCY_BRAKE, Control, EgoState, Plan, Proposal
 from synsimplex.validation import is_finite_real
 
 

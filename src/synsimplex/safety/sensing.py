@@ -15,7 +15,7 @@ from shapely.geometry import Polygon
 from synsimplex.lidar.health import FrameHealth, frame_health
 from synsimplex.lidar.overhead import obstacle_overhead
 from synsimplex.lidar.range_image import RangeImage
-from synsimplex.mission.types import EgoState
+from synsimplex.safety.interface import EgoState
 from synsimplex.safety.step_types import SafetyStep, Tick
 from synsimplex.safety.tracking import Frame
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from synsimplex.core.actions import Decision
-from synsimplex.mission.types import Control, EgoState, Guardrails, Proposal
+from synsimplex.safety.interface import Control, EgoState, Guardrails, Proposal
 from synsimplex.safety.tracking import TrackedObstacle
 from synsimplex.safety.zones import Level, ZoneAssignment
 from synsimplex.validation import is_finite_real

@@ -12,7 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from synsimplex.mission.types import EgoState
+from synsimplex.safety.interface import EgoState
 from synsimplex.safety.coverage import coverages
 
 _ORIGIN = shapely.points(0.0, 0.0)  # the sensor, ego frame (geometries are immutable)

@@ -16,7 +16,7 @@ from shapely.geometry import Polygon
 
 from synsimplex.core.actions import Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
-from synsimplex.mission.types import EgoState, Guardrails, Plan, Proposal
+from synsimplex.safety.interface import EgoState, Guardrails, Plan, Proposal
 from synsimplex.safety.envelope import (
     PATH_START_TOLERANCE_M,
     SPEED_TOLERANCE_MPS,

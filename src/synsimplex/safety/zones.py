@@ -30,7 +30,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
-from synsimplex.mission.types import LaneEstimate
+from synsimplex.safety.interface import LaneEstimate
 from synsimplex.validation import is_finite_real
 
 Level = Literal["none", "throttle_release", "brake"]

@@ -1,0 +1,179 @@
+"""Value types exchanged between the ML (mission) layer, the safety layer and the simulator: the
+interface of the safety layer, so they live at its level (``synsimplex.mission.types`` re-exports
+them; every old import path works).
+
+Frames and units (used everywhere in mission/, safety/, sim/):
+  * **ego frame**: origin at the LiDAR's projection on the ground plane, x forward (m),
+    y to the left (m), z up; the same axes as the LiDAR sensor frame of `lidar/raycast.py`.
+  * speeds in m/s, accelerations in m/s², times in s, angles in rad.
+  * pedal commands are normalised: throttle and brake in [0, 1], steer in [-1, 1] (+ = left).
+
+These are plain frozen dataclasses so that a user's own ML stack can produce them without
+depending on the reference stack (paper §Application to AVs, "ML Layer").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence, runtime_checkable
+
+from synsimplex.validation import is_finite_real
+
+Point2 = tuple[float, float]
+Polyline = tuple[Point2, ...]
+
+
+def _check_unit(name: str, value: float, lo: float, hi: float) -> None:
+    if not is_finite_real(value) or not lo <= value <= hi:
+        raise ValueError(f"{name} must be a finite number in [{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class Control:
+    """Low-level command: throttle and brake in [0, 1], steer in [-1, 1] (+ = left)."""
+
+    throttle: float = 0.0
+    brake: float = 0.0
+    steer: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_unit("Control.throttle", self.throttle, 0.0, 1.0)
+        _check_unit("Control.brake", self.brake, 0.0, 1.0)
+        _check_unit("Control.steer", self.steer, -1.0, 1.0)
+
+
+EMERGENCY_BRAKE = Control(throttle=0.0, brake=1.0, steer=0.0)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the planner intends over its horizon.
+
+    Attributes:
+        target_speed_mps: commanded speed, m/s (>= 0).
+        target_lane: lane index the planner steers to (0 = leftmost lane of the road).
+        path: the intended path of the ego's reference point in the ego frame, m,
+            sampled at increasing arc length (at least the current point).
+        horizon_s: time the plan covers, s.
+    """
+
+    target_speed_mps: float
+    target_lane: int
+    path: Polyline = ((0.0, 0.0),)
+    horizon_s: float = 3.0
+
+
+@dataclass(frozen=True)
+class DetectedObject:
+    """An obstacle as the ML layer reports it: footprint polygon in the ego frame (m)."""
+
+    footprint: Polyline
+    label: str = "vehicle"
+    object_id: int = -1
+    confidence: float = 1.0
+
+
+@dataclass(frozen=True)
+class LaneEstimate:
+    """Lane boundaries in the ego frame, ordered from the leftmost (largest y) to the rightmost.
+
+    ``boundaries[i]`` and ``boundaries[i + 1]`` enclose lane ``i``; the ego drives in lane
+    ``ego_lane``. Each boundary is a polyline sampled ahead of (and slightly behind) the ego.
+    """
+
+    boundaries: tuple[Polyline, ...]
+    ego_lane: int
+
+    def __post_init__(self) -> None:
+        if len(self.boundaries) < 2:
+            raise ValueError(f"LaneEstimate.boundaries needs at least 2 polylines, got {len(self.boundaries)}")
+        if not 0 <= self.ego_lane < len(self.boundaries) - 1:
+            raise ValueError(
+                f"LaneEstimate.ego_lane must be in [0, {len(self.boundaries) - 2}], got {self.ego_lane!r}"
+            )
+
+    @property
+    def n_lanes(self) -> int:
+        return len(self.boundaries) - 1
+
+
+@dataclass(frozen=True)
+class EgoState:
+    """Ego kinematics in the world (road) frame: x along the road, y lateral (+ = left)."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    speed_mps: float
+    accel_mps2: float = 0.0
+    lane_index: int = 0
+    length_m: float = 4.8
+    width_m: float = 2.0
+    front_overhang_m: float = 2.4
+    """Distance from the LiDAR (ego-frame origin) forward to the front bumper, m."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the world hands the ML layer each control tick (ground truth, ego frame).
+
+    The reference perception turns ``objects`` and ``lanes`` into noisy detections; a user's
+    stack may ignore them and use the raw ``cloud`` (a :class:`synsimplex.lidar.io.PointCloud`, or a
+    :class:`synsimplex.lidar.range_image.RangeImage` from the simulator's organized LiDAR).
+    """
+
+    t_s: float
+    ego: EgoState
+    objects: tuple[DetectedObject, ...]
+    lanes: LaneEstimate
+    lane_width_m: float
+    n_lanes: int
+    cloud: object | None = None
+
+
+@dataclass(frozen=True)
+class Guardrails:
+    """S2M guardrails f_S2M(C_S) (paper §Method, Algorithm 1): verified constraints for the planner.
+
+    Attributes:
+        keep_out: polygons (ego frame, m) the ego's swept footprint must not overlap within
+            the stopping horizon — the verified obstacles not covered by ML detections.
+        speed_cap_mps: the planner must not command more than this, m/s.
+        reason: human-readable cause, for logs.
+    """
+
+    keep_out: tuple[Polyline, ...] = ()
+    speed_cap_mps: float = math.inf
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """One ML-layer output: the action plus the outputs it exposes to the safety layer (M2S)."""
+
+    control: Control
+    plan: Plan
+    detections: tuple[DetectedObject, ...] = ()
+    lanes: LaneEstimate | None = None
+    ego_speed_mps: float = 0.0
+    meta: dict = field(default_factory=dict, compare=False)
+
+
+@runtime_checkable
+class MissionLayer(Protocol):
+    """Any ML layer: proposes an action each tick and may replan under S2M guardrails."""
+
+    def reset(self, seed: int | None = None) -> None: ...
+
+    def step(self, observation: Observation) -> Proposal: ...
+
+    def recompute(self, observation: Observation, guardrails: Guardrails) -> Proposal | None: ...
+
+
+def as_polyline(points: Sequence[Sequence[float]]) -> Polyline:
+    """Convert any (N, 2) sequence to a tuple-of-tuples polyline (hashable, frozen)."""
+    return tuple((float(p[0]), float(p[1])) for p in points)
+
+__all__ = ["Control", "DetectedObject", "EMERGENCY_BRAKE", "EgoState", "Guardrails", "LaneEstimate", "MissionLayer",
+           "Observation", "Plan", "Point2", "Polyline", "Proposal", "as_polyline"]
