@@ -242,13 +242,11 @@ class CampaignSpec(BaseModel):
             return pairs, None
         cls = draw_obstacle_class(self.boundary, rng)  # first: a class stating the layer's model moves the envelope
         if cls is not None and cls.layer_model:
-            keys = {k for k, _ in cls.layer_pairs()}
-            pairs = [(k, v) for k, v in pairs if k not in keys] + cls.layer_pairs()
+            pairs = _replacing(pairs, cls.layer_pairs())
         ctx = draw_context(self.scenario, pairs)
         noise_margin = noise_adjust_pairs(self.boundary, ctx, self.decimals)
         if noise_margin:  # the envelope with adjust absorbing the bounded noise (its v_max_safe)
-            keys = {k for k, _ in noise_margin}  # replaces a fixed ``set`` value in place (one key, one value)
-            pairs = [(k, v) for k, v in pairs if k not in keys] + noise_margin
+            pairs = _replacing(pairs, noise_margin)
             ctx = draw_context(self.scenario, pairs)
         mutant = MUTANTS[self.mutation] if self.mutation is not None else None
         mutated = list(mutant.safety(ctx, _safety_config_fields()).items()) if mutant is not None else []
@@ -302,6 +300,13 @@ class CampaignSpec(BaseModel):
                        ("param_h_min_envelope_m", h_env))
         return [EpisodeTask(self.name, self.scenario, arch, self.seed + i, overrides, digest, params=params)
                 for arch in self.architectures]
+
+
+def _replacing(pairs: list[tuple[str, str]], new: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """``pairs`` with ``new`` appended and every earlier value of its keys dropped (one key, one
+    value: a boundary value replaces a fixed ``set`` one)."""
+    keys = {k for k, _ in new}
+    return [(k, v) for k, v in pairs if k not in keys] + list(new)
 
 
 def _as_text(value: Any) -> str:

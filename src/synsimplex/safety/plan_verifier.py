@@ -142,12 +142,11 @@ def verify_plan(
     )
     if not polygons:
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    fallback = None
-    if fallback_after_s is not None:  # the brake's own stop: D_b without the S2M look-ahead
-        stop = horizon if lookahead_m == 0.0 else stopping_horizon_m(
-            v, a_brake_mps2, latency_s, ego.front_overhang_m, 0.0, scale=scale, offset_m=offset_m, ramp_s=ramp_s,
-            downhill_mps2=downhill_mps2)
-        fallback = (v * check_number("fallback_after_s", fallback_after_s), stop)
+    # (every number below passed stopping_horizon_m's checks)
+    after = None if fallback_after_s is None else check_number("fallback_after_s", fallback_after_s)
+    fallback = fallback_window(v, after, horizon, float(lookahead_m), float(a_brake_mps2), float(latency_s),
+                               float(ego.front_overhang_m), float(ramp_s), float(downhill_mps2), float(scale),
+                               float(offset_m))
     poses, pairs = plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, ego.front_overhang_m, fallback)
     return _swept_check(poses, pairs, np.asarray(polygons, dtype=object), tol, horizon, v)
 
@@ -172,6 +171,19 @@ def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_toler
     pts = pts.copy()
     pts[0] = 0.0
     return pts
+
+
+def fallback_window(v: float, after_s: float | None, horizon_m: float, la: float, a: float, tau: float, oh: float,
+                    ramp: float, g: float, scale: float, offset_m: float) -> tuple[float, float] | None:
+    """:func:`plan_sweep`'s ``fallback`` for a Ver call on checked numbers (speed ``v`` m/s, the
+    plan's stopping horizon ``horizon_m`` with its look-ahead ``la`` m): (arc m where the next
+    tick's brake can begin, ``after_s`` s on; the brake's own stopping horizon m: D_b without the
+    S2M look-ahead), or None without the fallback check (``after_s`` None)."""
+    if after_s is None:
+        return None
+    stop = horizon_m if la == 0.0 else stopping_horizon_from_reach(
+        stopping_reach(v, a, tau, oh, 0.0, ramp, g), oh, scale, offset_m)
+    return (v * after_s, stop)
 
 
 def plan_sweep(
@@ -292,10 +304,7 @@ def verify_plan_validated(
     horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp, g), oh, s, o)
     if not len(polygons):
         return PlanCheck(True, f"no keep-out region; speed {target:.2f} <= cap {cap:.2f} m/s")
-    fallback = None
-    if fallback_after_s is not None:  # the brake's own stop: D_b without the S2M look-ahead
-        stop = horizon if la == 0.0 else stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, 0.0, ramp, g), oh, s, o)
-        fallback = (v * fallback_after_s, stop)
+    fallback = fallback_window(v, fallback_after_s, horizon, la, a, tau, oh, ramp, g, s, o)
     poses, pairs = plan_sweep(pts, horizon, step, length_m, width_m, oh, fallback)
     return _swept_check(poses, pairs, polygons, tol, horizon, v)
 

@@ -23,6 +23,7 @@ from synsimplex.safety.envelope import (
     as_keep_out_polygon,
     check_number,
     check_downhill,
+    fallback_window,
     plan_path,
     plan_sweep,
     stopping_horizon_from_reach,
@@ -217,7 +218,8 @@ class VerificationMixin:
             return None
         v = max(v_ego, float(plan.target_speed_mps))
         horizon = stopping_horizon_from_reach(stopping_reach(v, a, tau, oh, la, ramp, g), oh, sc, off)
-        return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh, None if after is None else (v * after, horizon))[1]
+        return plan_sweep(pts, horizon, step, ego.length_m, ego.width_m, oh,
+                          fallback_window(v, after, horizon, la, a, tau, oh, ramp, g, sc, off))[1]
 
     def _s2m(
         self,
