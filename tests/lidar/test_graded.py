@@ -63,6 +63,50 @@ def test_the_slope_sampling_gap_is_what_the_docs_state(name, monkeypatch):
     assert float(np.max(dense - coarse)) <= SAMPLING_GAP_M
 
 
+#: measured: the largest h_req a denser grade-change family (9 slopes, knots every 1 m) finds above
+#: the default one (5 slopes, 2 m) on the line range (carla-64 0.025 m, hdl32 0.057 m, hdl64
+#: 0.069 m), rounded up
+CHANGE_SAMPLING_GAP_M = 0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["hdl32", "carla-64", "hdl64"])
+def test_the_grade_change_sampling_gap_is_what_the_docs_state(name, monkeypatch):
+    """The sup over grade changes ahead is sampled too (ROAD_CHANGE_SLOPE_SAMPLES, ROAD_KNOT_STEP_M;
+    docs/detectability.md "Grade changes ahead"): the denser family contains the default one, so it
+    is never lower, and it is at most CHANGE_SAMPLING_GAP_M higher. Pins the stated number."""
+    import synsimplex.lidar.detectability.curve as curve
+
+    spec = get_sensor(name)
+    x0, x1 = D.line_range(spec)
+    xs = np.linspace(x0 + 0.01, x1, 120)
+    coarse = D.required_height(spec, xs)
+    monkeypatch.setattr(curve, "ROAD_CHANGE_SLOPE_SAMPLES", 2 * (curve.ROAD_CHANGE_SLOPE_SAMPLES - 1) + 1)
+    monkeypatch.setattr(curve, "ROAD_KNOT_STEP_M", curve.ROAD_KNOT_STEP_M / 2)
+    dense = D.required_height(spec, xs)
+    ok = np.isfinite(coarse)
+    assert np.all(dense[ok] >= coarse[ok] - 1e-12)
+    assert float(np.max(dense[ok] - coarse[ok])) <= CHANGE_SAMPLING_GAP_M
+
+
+def test_grade_changes_raise_the_curve_and_constant_slopes_only_is_the_old_analysis():
+    """The grade-change family only adds to the constant-slope worst case (noise_aware), and
+    ``grade_change_max=0`` is the constant-slope analysis exactly; verified states constant slopes."""
+    spec = get_sensor("carla-64")
+    xs = np.linspace(6.0, 30.0, 25)
+    full = D.required_height(spec, xs)
+    constant = D.required_height(spec, xs, road=RoadModel(grade_change_max=0.0))
+    assert np.all(full >= constant) and np.any(full > constant + 0.05)
+    assert D.road_changes(RoadModel(grade_change_max=0.0)) == () and D.road_changes(FLAT) == ()
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    verified = DetectorConfig(ground_method="verified")
+    np.testing.assert_array_equal(D.required_height(spec, xs, config=verified),
+                                  D.required_height(spec, xs, config=verified, road=RoadModel(grade_change_max=0.0)))
+    with pytest.raises(Exception, match="grade_change_max"):
+        RoadModel(grade_change_max=0.07)
+
+
 def test_flat_model_is_a_zero_slope_and_a_zero_loss():
     assert D.road_slopes(FLAT) == (0.0,) and FLAT.downhill_decel_loss_mps2() == 0.0
     cfg = SafetyConfig(road_grade_max=0.0, road_relative_grade_max=0.0, road_pitch_tolerance_deg=0.0)
@@ -121,14 +165,21 @@ def test_cli_prints_one_v_max_safe_and_the_flat_and_graded_terms(capsys):
 
 def test_h_min_sensitivity_finds_the_cell_edge():
     """carla-64's boundary h_min 0.983 m sits on a flat-analysis cell edge: 1 cm lower or 1 %
-    steeper costs metres of d_det; the graded analysis at that h_min is robust to both."""
+    steeper costs metres of d_det; the constant-slope analysis at that h_min is robust to both."""
     spec = get_sensor("carla-64")
     flat = D.h_min_sensitivity(spec, 0.983, road=FLAT)
     assert flat["loss_lower_m"] > 3.0 and flat["loss_steeper_m"] > 3.0
-    graded = D.h_min_sensitivity(spec, 0.983)
+    constant = RoadModel(grade_change_max=0.0)
+    graded = D.h_min_sensitivity(spec, 0.983, road=constant)
     assert graded["loss_lower_m"] < 1.0 and graded["loss_steeper_m"] < 1.0
-    pick = D.robust_h_min(spec, 0.983, tol_m=1.0, h_max_m=1.1)
+    pick = D.robust_h_min(spec, 0.983, tol_m=1.0, h_max_m=1.1, road=constant)
     assert pick["loss_lower_m"] <= 1.0 and pick["loss_steeper_m"] <= 1.0 and pick["h_min_m"] >= 0.983
+    # with crests and sags in the worst case (the default), 1 % more relative grade costs carla-64
+    # metres at every h up to 1.1 m (docs/detectability.md "Choosing h_min")
+    changes = D.h_min_sensitivity(spec, 0.983)
+    assert changes["loss_lower_m"] < 1.0 and changes["loss_steeper_m"] > 3.0
+    with pytest.raises(D.DetectabilityError, match="no h in"):
+        D.robust_h_min(spec, 0.983, tol_m=1.0, h_max_m=1.1)
     with pytest.raises(D.DetectabilityError, match="dh_m"):
         D.h_min_sensitivity(spec, 0.5, dh_m=0.6)
 

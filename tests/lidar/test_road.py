@@ -2,7 +2,8 @@
 "Road model"): the graded h_req(x) — the worst case over constant relative slopes within ±γ —
 holds on ray-cast graded roads for every preset over its whole line range with bounded worst-case
 noise; the flat curve used on those roads (the mutant) misses. Grade changes ahead (crests, sags)
-are checked by ray-casting only, and two presets are stated exceptions."""
+are in the worst case too (a sampled family of one-knot profiles); the curve of constant slopes
+only (the mutant) misses on three presets."""
 
 from __future__ import annotations
 
@@ -24,11 +25,11 @@ FLAT = D.RoadModel.flat()
 S = math.tan(ROAD.slope_bound_rad)
 #: grade changes the noise_aware walk's rise bound admits (ground.ROAD_GRADE_CHANGE_BOUND)
 CHANGE = min(2.0 * S, ROAD_GRADE_CHANGE_BOUND)
-#: stated exceptions (docs/detectability.md "Road model"): a grade change ahead moves the road's
-#: local plane off the ego's (the sensor sits higher or lower above it), which the constant-slope
-#: analysis does not model; on these presets and profiles a box on the graded curve is missed (measured: vlp-32c 29.5 m,
-#: waymo-top 25.6–31.3 m, hdl64 38.6 m)
-GRADE_CHANGE_GAPS = {("vlp-32c", "crest at 10 m"), ("waymo-top", "sag at 20 m"), ("hdl64", "crest at 20 m")}
+#: the analysis without grade changes ahead (constant slopes only): the mutant of the grade-change
+#: derivation; on these presets and profiles a box on its curve is missed (measured: vlp-32c 29.5 m,
+#: waymo-top 25.6–31.3 m, hdl64 38.6 m — the three exceptions stated before the derivation)
+CONSTANT_ONLY = D.RoadModel(grade_change_max=0.0)
+CONSTANT_ONLY_MISSES = {("vlp-32c", "crest at 10 m"), ("waymo-top", "sag at 20 m"), ("hdl64", "crest at 20 m")}
 
 
 def _profiles_constant() -> dict[str, RoadProfile]:
@@ -46,10 +47,23 @@ def _profiles_changes() -> dict[str, RoadProfile]:
     }
 
 
+def _profiles_off_grid() -> dict[str, RoadProfile]:
+    """Profiles the sampled family does not contain: a knot between the sampled knots with slopes
+    between the sampled ones, a crest followed by a sag, and a vertical curve (8 knots)."""
+    curve_knots = tuple(12.0 + 3.0 * i for i in range(8))
+    curve_slopes = tuple(S - CHANGE * i / 8 for i in range(9))
+    return {
+        "crest at 13.3 m, off-grid slopes": RoadProfile((13.3,), (0.6 * S, 0.6 * S - 0.9 * CHANGE)),
+        "sag at 27.1 m, off-grid slopes": RoadProfile((27.1,), (-0.7 * S, -0.7 * S + 0.8 * CHANGE)),
+        "crest at 12 m then sag at 30 m": RoadProfile((12.0, 30.0), (S, S - CHANGE, S - CHANGE / 2)),
+        "vertical crest curve 12-33 m": RoadProfile(curve_knots, curve_slopes),
+    }
+
+
 def _boxes_on_curve(spec, road, n: int, width_m: float = 1.8) -> list[tuple]:
     """``n`` facing boxes over the whole graded line range, their tops 1 mm above the curve of
     ``road`` (rows as sweep_detection takes them)."""
-    x0, x1 = D.line_range(spec, width_m=width_m)
+    x0, x1 = D.line_range(spec, width_m=width_m, road=road)
     xs = np.linspace(x0 + 0.01, x1, n)
     h = D.required_height(spec, xs, width_m=width_m, road=road)
     return [(float(x), 0.0, 2.0, width_m, float(t) + 0.001, 0.0) for x, t in zip(xs, h) if np.isfinite(t)]
@@ -102,16 +116,29 @@ def test_graded_curve_holds_on_constant_slopes_and_the_flat_curve_does_not(name)
 
 @pytest.mark.parametrize("name", preset_names())
 def test_grade_changes_ahead(name):
-    """Crests and sags within the walk's rise bound: no miss on the graded curve, except the stated
-    gaps, which do miss (so the docs' exception list is checked, not just written)."""
+    """Crests and sags within the model (slopes within ±γ, changes within the walk's rise bound):
+    no miss on the graded curve, which now takes the worst case over grade changes ahead too. The
+    mutant — the curve of constant slopes only — misses on the three presets it was known to."""
     spec = get_sensor(name)
     graded = _boxes_on_curve(spec, ROAD, 60)
     for label, profile in _profiles_changes().items():
-        missed = _missed(spec, graded, profile)
-        if (name, label) in GRADE_CHANGE_GAPS:
-            assert missed, (label, "a stated gap that no longer misses: update docs/detectability.md")
-        else:
-            assert missed == [], label
+        assert _missed(spec, graded, profile) == [], label
+    mutant = [label for label, profile in _profiles_changes().items() if (name, label) in CONSTANT_ONLY_MISSES]
+    if mutant:
+        constant_only = _boxes_on_curve(spec, CONSTANT_ONLY, 60)
+        for label in mutant:
+            assert _missed(spec, constant_only, _profiles_changes()[label]), (label, "the mutant should miss")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", preset_names())
+def test_grade_changes_off_the_sampled_family(name):
+    """Profiles between the sampled knots and slopes, two knots and a vertical curve: the sampled
+    worst case holds on them too (checked, not derived: docs/detectability.md "Grade changes ahead")."""
+    spec = get_sensor(name)
+    graded = _boxes_on_curve(spec, ROAD, 60)
+    for label, profile in _profiles_off_grid().items():
+        assert _missed(spec, graded, profile) == [], label
 
 
 @pytest.mark.slow

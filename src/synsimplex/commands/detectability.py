@@ -77,6 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"road model: largest road slope relative to the sensor (default {road.road_relative_grade_max:g})")
     p.add_argument("--pitch-tolerance", type=float, default=road.road_pitch_tolerance_deg, metavar="DEG",
                    help=f"road model: sensor mount / vehicle pitch tolerance, degrees (default {road.road_pitch_tolerance_deg:g})")
+    p.add_argument("--grade-change-max", type=float, default=road.road_grade_change_max, metavar="G",
+                   help="road model: largest slope change at a crest / sag ahead (default min(2 tan gamma, 0.05); 0 = none)")
     p.add_argument("--flat", action="store_true",
                    help="state the guarantee for the flat plane z = -H only (road model off; not what the layer uses)")
     p.add_argument("--curve-step", type=float, default=0.1, metavar="M", help="spacing of the printed curve, m (default 0.1)")
@@ -105,7 +107,7 @@ def _road(args: argparse.Namespace) -> Any:
     if args.flat:
         return RoadModel.flat()
     return RoadModel(grade_max=args.grade_max, relative_grade_max=args.relative_grade_max,
-                     pitch_tolerance_rad=math.radians(args.pitch_tolerance))
+                     pitch_tolerance_rad=math.radians(args.pitch_tolerance), grade_change_max=args.grade_change_max)
 
 
 def _finite_or_none(v: float) -> float | None:

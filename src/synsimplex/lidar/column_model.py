@@ -58,6 +58,16 @@ class _Geometry:
     restart_tol_m: float = -1.0  # noise_aware: face returns at most this high may restart as ground
     slope: float = 0.0  # the road's slope relative to the sensor, Δz/Δρ (tanb is relative to the road)
     plane_band: bool = False  # noise_aware, s < 0: the lowest pixel may be unanchored (plane restarts)
+    # a grade change (crest / sag) at ``knot_m`` before the face (:func:`_knot_geometry`); None = a
+    # constant slope. ``height_m`` is then the height H' of the sensor above the face's road line
+    # z = −H' + s·ρ continued back to ρ = 0, ``sensor_height_m`` the true H (the plane z = −H of
+    # the walk's restart test), ``ground_offset_m`` each beam's ground return above that line (m;
+    # 0 past the knot) and ``rho_hit`` its first ground hit (a beam stopped by the road before the
+    # face returns no face point, even where the continued line lies below it)
+    knot_m: float | None = None
+    sensor_height_m: float = 0.0
+    ground_offset_m: np.ndarray | None = None
+    rho_hit: np.ndarray | None = None
 
 
 def _pair_slack(sigma, sigma_a, tan_thr, sin_a, cos_a, rho_a, z_a, sin_b, cos_b, rho_b, z_b):
@@ -162,6 +172,88 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
     )
 
 
+def _knot_hits(tan_s: np.ndarray, H: float, s0: float, s1: float, knot_m: float):
+    """Each beam's first ground hit on the two-segment road through (0, −H): slope ``s0`` up to
+    ``knot_m``, ``s1`` beyond (sensor frame). Returns (ρ_hit, offset): the hit's horizontal range
+    (m, inf where the beam never meets the road) and its height above the far segment's line
+    continued back, (s0 − s1)·(ρ − knot) before the knot, 0 past it."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d0 = s0 - tan_s
+        rho0 = np.where(d0 > 0.0, H / np.where(d0 > 0.0, d0, 1.0), np.inf)
+        before = rho0 <= knot_m
+        lead = H + knot_m * (tan_s - s0)  # the beam's height above the road at the knot (> 0 if not before)
+        d1 = s1 - tan_s
+        rho1 = np.where(d1 > 0.0, knot_m + lead / np.where(d1 > 0.0, d1, 1.0), np.inf)
+    rho_hit = np.where(before, rho0, rho1)
+    offset = (s0 - s1) * (np.where(before, rho0, knot_m) - knot_m)
+    return rho_hit, offset
+
+
+@lru_cache(maxsize=512)
+def _knot_geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str,
+                   slope_before: float, slope_after: float, knot_m: float) -> _Geometry:
+    """The one-column geometry of a face *past* a grade change (docs/detectability.md "Road model",
+    "Grade changes ahead"): the road rises at ``slope_before`` from the ego's ground contact to
+    ``knot_m`` (m), then at ``slope_after`` (relative slopes Δz/Δρ, sensor frame; a crest when it
+    falls). The face stands on the far segment, so heights above the road under it are those of a
+    sensor at H' = H − (s0 − s1)·knot above that segment's line; the ground returns lie on the
+    actual road: before the knot they sit (s0 − s1)·(ρ_g − knot) off the line (``ground_offset_m``)
+    and a beam stopped there returns no face point. Every equation of :func:`_geometry` in its
+    general form (the ground return's sensor-frame depth −z_g instead of H − s·ρ_g); valid for
+    face ranges ρ ≥ knot only (the caller restricts the windows)."""
+    beta = spec.inclinations
+    tan_s, cosb = np.tan(beta), np.cos(beta)
+    s0, s1, k = float(slope_before), float(slope_after), float(knot_m)
+    H = float(spec.mount_height_m)
+    Hp = H - (s0 - s1) * k
+    tanb = tan_s - s1
+    rho_g, e = _knot_hits(tan_s, H, s0, s1, k)
+    slant_g = rho_g / cosb
+    ground_valid = np.isfinite(rho_g) & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
+    tan_thr = math.tan(math.radians(ground_angle_deg))
+    noisy = registered_ground_method(ground_method).noise_bounds
+    sigma = range_noise_bound_m(spec) if noisy else 0.0
+    sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
+    sinb = np.abs(np.sin(beta))
+    atan_b = np.abs(tan_s)
+    rg, ev = rho_g[ground_valid][:, None], e[ground_valid][:, None]
+    depth = Hp - s1 * rg - ev  # −z_g: the ground return's depth below the sensor, m
+    tf = tan_s[None, :]
+    sg, cg = sinb[ground_valid][:, None], cosb[ground_valid][:, None]
+    base = NOISE_AWARE_TOL_M + 2.0 * sigma
+    bps: list[np.ndarray] = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bps += [(gap_m - Hp) / tanb, spec.min_range_m * cosb, spec.max_range_m * cosb, rho_g]
+        slack_a = _pair_slack(sigma, sig_a, tan_thr, sg, cg, rg, np.abs(depth), sinb[None, :], cosb[None, :], 0.0, 0.0)
+        slack_b = _pair_slack(0.0, sig_a, tan_thr, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, atan_b[None, :])
+        for b in (1.0, -1.0):  # ± Δz (= depth + ρ·tan β_f) − slack = b·tanθ·(ρ − ρ_g)
+            bps.append(((slack_a - b * tan_thr * rg - depth) / (tf - slack_b - b * tan_thr)).ravel())
+            bps.append(((slack_a - b * tan_thr * rg + depth) / (-tf - slack_b - b * tan_thr)).ravel())
+        bps.append((-depth / tf).ravel())  # Δz = 0
+        if noisy:
+            bps.extend(_noise_breakpoints(Hp, tan_thr, sigma, sig_a, tanb, sinb, cosb))
+            # restart edges: the ground-return reference e − s1·(ρ − ρ_g) and the plane z = −H
+            t = tanb[None, :]
+            bps.append(((base + s1 * rg + ev - Hp) / (t - 2.0 * sig_a + s1)).ravel())
+            for sign in (1.0, -1.0):
+                bps.append((sign * base - H) / (tan_s - sign * 2.0 * sig_a))
+    allb = np.concatenate([np.ravel(b) for b in bps])
+    allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
+    low = np.flatnonzero(ground_valid)
+    # the lowest pixel: the lowest beam's ground return; unanchored if it can miss the plane test
+    unanchored = bool(low.size and abs(H + rho_g[low[-1]] * tan_s[low[-1]]) >= NOISE_AWARE_TOL_M - 2.0 * sigma)
+    return _Geometry(
+        height_m=Hp, gap_m=float(gap_m), tan_thr=tan_thr, tanb=tanb, cosb=cosb,
+        min_range_m=float(spec.min_range_m), max_range_m=float(spec.max_range_m),
+        ground_valid=ground_valid, rho_ground=rho_g, breakpoints=allb,
+        extra_rows=registered_ground_method(ground_method).face_rows_lost,
+        noise_m=sigma, angle_noise_rad=sig_a, sinb=sinb,
+        restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
+        slope=s1, plane_band=bool(noisy and unanchored),
+        knot_m=k, sensor_height_m=H, ground_offset_m=e, rho_hit=rho_g,
+    )
+
+
 def _maybe_unanchored(H: float, s: float, sigma: float, rho_valid: np.ndarray) -> bool:
     """Can the lowest pixel of a column (the lowest beam's ground return, at the largest valid
     ground-return row) miss the ``noise_aware`` plane test |z + H| ≤ tol (then the walk's restart
@@ -201,6 +293,8 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
     z = geo.height_m + rho[:, None] * geo.tanb[None, :]  # face height of every beam, m
     slant = rho[:, None] / geo.cosb[None, :]
     face = z >= geo.gap_m
+    if geo.rho_hit is not None:  # past a grade change: a beam the road stopped before ρ hits no face
+        face &= rho[:, None] <= geo.rho_hit[None, :]
     face_valid = face & (slant >= geo.min_range_m) & (slant <= geo.max_range_m)
     below_valid = ~face & geo.ground_valid[None, :]
     g = np.where(below_valid, rows, n_rows).min(axis=1)  # highest valid return below the face
@@ -220,10 +314,13 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
     # exactly ground.py's test: ground while |Δz| < tanθ·|Δρ| (sensor frame: Δz = z' + s·Δρ);
     # noise_aware: while it could be for some errors within the bounds (_pair_slack)
     sinb, sig, sig_a = geo.sinb, geo.noise_m, geo.angle_noise_rad
+    # the ground return's height above the face's road line (0 on a constant slope; a grade
+    # change before the face moves it by (s0 − s1)·(ρ_g − knot))
+    off = 0.0 if geo.ground_offset_m is None else geo.ground_offset_m[gi]
     slack = _pair_slack(sig, sig_a, geo.tan_thr, sinb[gi], geo.cosb[gi], geo.rho_ground[gi],
-                        np.abs(geo.height_m - s * geo.rho_ground[gi]), sinb[fi], geo.cosb[fi], rho,
+                        np.abs(geo.height_m - s * geo.rho_ground[gi] - off), sinb[fi], geo.cosb[fi], rho,
                         np.abs(rho * (geo.tanb[fi] + s)))
-    swallowed = np.abs(dz + s * run) - slack < geo.tan_thr * drho
+    swallowed = np.abs(dz + s * run - off) - slack < geo.tan_thr * drho
     start = np.where(swallowed, f1 - 1, f1) - geo.extra_rows
     if geo.restart_tol_m >= 0.0:
         # noise_aware restarts on face returns within the tolerance of the ground plane (their
@@ -233,12 +330,12 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
         # on a slope the ground-return reference sits s·(ρ − ρ_g) below / above the road under the
         # face (sensor-frame heights are compared); a swallowed f1 may be z_ref while z_low stays
         # at the ground return, so both count
-        ground_ref = -s * run
+        ground_ref = -s * run + off
         ref = np.where(swallowed, np.maximum(dz, ground_ref), ground_ref)
         if plane == "below":  # unanchored, the run below the plane band: no restart there
             ref = np.full(rho.shape, -np.inf)
         elif plane == "above":  # unanchored: the plane z = −H is the reference, −s·ρ above the road
-            ref = -s * rho
+            ref = -s * rho + _plane_offset(geo)
         cut_h = geo.restart_tol_m + 2.0 * sig_a * rho + ref
         cut = np.where(face_valid & (z > cut_h[:, None]), rows, -1).max(axis=1)
         start = np.minimum(start, cut)
@@ -258,6 +355,12 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
         covered &= ~eaten_face | (spacing > pair_slack)
     covered &= start >= top_valid
     return covered, start, top_valid
+
+
+def _plane_offset(geo: _Geometry) -> float:
+    """Height (m) of the plane z = −H above the face's road line at ρ = 0: H' − H past a grade
+    change, 0 on a constant slope."""
+    return 0.0 if geo.knot_m is None else geo.height_m - geo.sensor_height_m
 
 
 def _z(geo: _Geometry, row: np.ndarray, rho: np.ndarray) -> np.ndarray:
@@ -289,7 +392,7 @@ def _window_sup(
     if not geo.plane_band:
         return anchored
     below = _window_sup_at(geo, lo, hi, rows_needed, connect, "below")
-    band_low = -geo.slope * lo - geo.restart_tol_m - 2.0 * geo.angle_noise_rad * lo
+    band_low = -geo.slope * lo + _plane_offset(geo) - geo.restart_tol_m - 2.0 * geo.angle_noise_rad * lo
     above = _window_sup_at(geo, lo, hi, rows_needed, connect, "above")
     return np.maximum(anchored, np.where(below < band_low, below, above))
 

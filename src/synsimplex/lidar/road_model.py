@@ -11,6 +11,9 @@ and the run-time monitor share (one threshold, one source):
   plane* caused by the road (a grade change from the road under the ego to the road ahead, or a
   gravity-levelled sensor frame on a constant grade); default ``grade_max``.
 - ``pitch_tolerance_rad``: the mount / vehicle pitch tolerance on top of it.
+- ``grade_change_max``: the largest change of that relative slope at a crest or sag ahead
+  (default min(2·tan γ, the ``noise_aware`` walk's rise bound): any change between slopes within
+  ±γ the walk admits); 0 = constant slopes only.
 
 Together: the road ahead lies, at every horizontal range ρ, between the planes through the ego's
 ground contact (0, −H) with slope angles ±γ, γ = atan(relative_grade_max) + pitch_tolerance
@@ -31,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synsimplex.errors import Error
+from synsimplex.lidar.ground import ROAD_GRADE_CHANGE_BOUND
 
 #: standard gravity, m/s²
 GRAVITY_MPS2 = 9.80665
@@ -69,11 +73,15 @@ class RoadModel:
             the road (a grade change ahead; default 0.02), Δz/Δρ; ``None`` = ``grade_max`` (a
             gravity-levelled sensor frame).
         pitch_tolerance_rad: sensor mount / vehicle pitch tolerance, rad (default 0.5°).
+        grade_change_max: largest change of the relative slope at a crest or sag ahead, Δz/Δρ
+            (≤ the walk's rise bound 0.05); ``None`` = min(2·tan γ, 0.05), resolved at
+            construction; 0 = constant slopes only.
     """
 
     grade_max: float = DEFAULT_GRADE_MAX
     relative_grade_max: float | None = DEFAULT_RELATIVE_GRADE_MAX
     pitch_tolerance_rad: float = math.radians(DEFAULT_PITCH_TOLERANCE_DEG)
+    grade_change_max: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "grade_max", _check("grade_max", self.grade_max, 0.5))
@@ -82,11 +90,18 @@ class RoadModel:
                                _check("relative_grade_max", self.relative_grade_max, 1.0))
         object.__setattr__(self, "pitch_tolerance_rad",
                            _check("pitch_tolerance_rad", self.pitch_tolerance_rad, math.radians(10.0)))
+        if self.grade_change_max is None:  # the default, resolved so that equal models compare equal
+            change = min(2.0 * math.tan(self.slope_bound_rad), ROAD_GRADE_CHANGE_BOUND)
+        else:
+            # the analysis assumes the walk's rise bound holds between ground returns: beyond it a
+            # change is not derived (the per-beam monitor's case)
+            change = _check("grade_change_max", self.grade_change_max, ROAD_GRADE_CHANGE_BOUND)
+        object.__setattr__(self, "grade_change_max", change)
 
     @classmethod
     def flat(cls) -> "RoadModel":
         """The flat plane z = −H the original analysis assumes (no grade, no pitch)."""
-        return cls(grade_max=0.0, relative_grade_max=0.0, pitch_tolerance_rad=0.0)
+        return cls(grade_max=0.0, relative_grade_max=0.0, pitch_tolerance_rad=0.0, grade_change_max=0.0)
 
     @property
     def relative_grade(self) -> float:
@@ -97,6 +112,12 @@ class RoadModel:
     def slope_bound_rad(self) -> float:
         """γ: the road ahead lies within ±γ of the sensor's horizontal plane, rad."""
         return math.atan(self.relative_grade) + float(self.pitch_tolerance_rad)
+
+    @property
+    def grade_change_bound(self) -> float:
+        """The largest change of the relative slope at a knot ahead, Δz/Δρ: ``grade_change_max``,
+        default min(2·tan γ, ``ground.ROAD_GRADE_CHANGE_BOUND``)."""
+        return float(self.grade_change_max)
 
     @property
     def is_flat(self) -> bool:
@@ -115,6 +136,7 @@ class RoadModel:
             "relative_grade_max": self.relative_grade,
             "pitch_tolerance_deg": math.degrees(float(self.pitch_tolerance_rad)),
             "slope_bound_deg": math.degrees(self.slope_bound_rad),
+            "grade_change_max": self.grade_change_bound,
             "downhill_decel_loss_mps2": self.downhill_decel_loss_mps2(),
         }
 

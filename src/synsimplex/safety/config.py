@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 from synsimplex.errors import Error
 from synsimplex.lidar.health.frame import DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MIN_BEAM_SHARE, sensor_noise_limit_m
+from synsimplex.lidar.ground import ROAD_GRADE_CHANGE_BOUND
 from synsimplex.lidar.road_model import (
     DEFAULT_GRADE_MAX, DEFAULT_PITCH_TOLERANCE_DEG, DEFAULT_RELATIVE_GRADE_MAX, RoadModel,
 )
@@ -149,6 +150,9 @@ class SafetyConfig:
         road_relative_grade_max: the largest road slope relative to the sensor's horizontal plane
             (a grade change ahead), Δz/Δρ (default 0.02); None = ``road_grade_max``.
         road_pitch_tolerance_deg: mount / vehicle pitch tolerance, degrees (default 0.5).
+        road_grade_change_max: the largest change of the relative slope at a crest or sag ahead,
+            Δz/Δρ (default None = min(2·tan γ, the ground walk's 5 % rise bound); 0 = constant
+            slopes only; docs/detectability.md "Grade changes ahead").
         max_accel_mps2: the vehicle's acceleration at full throttle on a flat road, m/s² (throttle θ
             gives at most θ times it); the speed governor keeps v + (θ·this + downhill)·dt ≤ cap
             (response.SpeedGovernor). Default 3.0 m/s²: a passenger car's 0–100 km/h in ≈ 9 s, and
@@ -213,6 +217,7 @@ class SafetyConfig:
     road_grade_max: float = DEFAULT_GRADE_MAX
     road_relative_grade_max: float | None = DEFAULT_RELATIVE_GRADE_MAX
     road_pitch_tolerance_deg: float = DEFAULT_PITCH_TOLERANCE_DEG
+    road_grade_change_max: float | None = None
     # speed-cap invariant / sound coverage (issue 18)
     max_accel_mps2: float = DEFAULT_MAX_ACCEL_MPS2
     # per-beam monitor (issue 18)
@@ -289,6 +294,8 @@ class SafetyConfig:
         if self.road_relative_grade_max is not None:
             _num("road_relative_grade_max", self.road_relative_grade_max, hi=1.0)
         _num("road_pitch_tolerance_deg", self.road_pitch_tolerance_deg, hi=10.0)
+        if self.road_grade_change_max is not None:
+            _num("road_grade_change_max", self.road_grade_change_max, hi=ROAD_GRADE_CHANGE_BOUND)
         # speed-cap invariant / sound coverage (issue 18)
         _num("max_accel_mps2", self.max_accel_mps2, lo_open=True)
         # per-beam monitor (issue 18)
@@ -303,7 +310,8 @@ class SafetyConfig:
     def road_model(self) -> RoadModel:
         """The road the guarantee is stated for (lidar/road_model.py), from the ``road_*`` fields."""
         return RoadModel(grade_max=self.road_grade_max, relative_grade_max=self.road_relative_grade_max,
-                         pitch_tolerance_rad=math.radians(self.road_pitch_tolerance_deg))
+                         pitch_tolerance_rad=math.radians(self.road_pitch_tolerance_deg),
+                         grade_change_max=self.road_grade_change_max)
 
     def health_range_noise_limit_m(self, spec: LidarSpec) -> float:
         """The range-noise σ the health check accepts for ``spec``'s sensor, m:

@@ -81,9 +81,9 @@ from synsimplex.lidar.detectability.args import (  # noqa: F401 - re-exported: o
     _params, accepts_detector_config, analysis_config, resolve_config,
 )
 from synsimplex.lidar.detectability.curve import (  # noqa: F401
-    ROAD_SLOPE_SAMPLES, _face_window, _graded_sup, _incidence_ok, _rows_at, box_required_height, column_count,
-    coverage_start, face_required_height, min_width, noise_road_model, required_height, resolve_road, road_slopes,
-    rows_needed,
+    ROAD_CHANGE_SLOPE_SAMPLES, ROAD_KNOT_STEP_M, ROAD_SLOPE_SAMPLES, _face_window, _graded_sup, _incidence_ok,
+    _rows_at, box_required_height, column_count, coverage_start, face_required_height, min_width, noise_road_model,
+    required_height, resolve_road, road_changes, road_knots, road_slopes, rows_needed,
 )
 from synsimplex.lidar.road_model import RoadModel  # noqa: F401 - the analysis' road parameter
 from synsimplex.lidar.detectability.line import (  # noqa: F401
@@ -112,6 +112,8 @@ __all__ = [
     "line_range",
     "min_width",
     "required_height",
+    "road_changes",
+    "road_knots",
     "road_slopes",
     "robust_h_min",
     "rows_needed",

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from synsimplex.lidar.column_model import ROUNDING_M, _geometry, _window_sup
+from synsimplex.lidar.column_model import ROUNDING_M, _geometry, _knot_geometry, _window_sup
 from synsimplex.lidar.detectability.args import (
     METHODS,
     SMOOTHED_CENTRE_TOL,
@@ -36,6 +36,11 @@ from synsimplex.validation import is_integer
 #: "Road model": the worst case is taken over these constant slopes, the ray-cast sweeps also
 #: try slopes between them and grade changes)
 ROAD_SLOPE_SAMPLES = 17
+#: grade changes ahead (crests and sags, docs/detectability.md "Grade changes ahead"): the slopes
+#: before and after the knot from a grid of this many values in [−tan γ, tan γ] (odd: 0 is one),
+#: every pair that changes by at most the walk's rise bound, knots every ROAD_KNOT_STEP_M
+ROAD_CHANGE_SLOPE_SAMPLES = 5
+ROAD_KNOT_STEP_M = 2.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -69,6 +74,29 @@ def road_slopes(road: object) -> tuple[float, ...]:
     return tuple(float(v) for v in np.linspace(-top, top, ROAD_SLOPE_SAMPLES))
 
 
+def road_changes(road: object) -> tuple[tuple[float, float], ...]:
+    """The grade changes ahead the worst case is also taken over: (slope before, slope after) the
+    knot, relative slopes Δz/Δρ in [−tan γ, tan γ] from a grid of :data:`ROAD_CHANGE_SLOPE_SAMPLES`,
+    changing by at most :attr:`RoadModel.grade_change_bound` (default min(2·tan γ, the
+    ``noise_aware`` walk's rise bound)) — a crest when the slope falls, a sag when it rises; () for
+    a flat model or ``grade_change_max=0``. Each pair stands at knots every :data:`ROAD_KNOT_STEP_M` (:func:`road_knots`)."""
+    r = resolve_road(road)
+    g = r.slope_bound_rad
+    if g == 0.0 or r.grade_change_bound == 0.0:
+        return ()
+    road_slopes(road)  # the same refusal of a slope bound beyond any ground rule
+    top = math.tan(g)
+    change = r.grade_change_bound * (1.0 + 1e-12)
+    grid = [float(v) for v in np.linspace(-top, top, ROAD_CHANGE_SLOPE_SAMPLES)]
+    return tuple((a, b) for a in grid for b in grid if a != b and abs(a - b) <= change)
+
+
+def road_knots(x_far_m: float) -> np.ndarray:
+    """Knot distances (m) of the grade changes ahead of faces nearer than ``x_far_m``: every
+    :data:`ROAD_KNOT_STEP_M` from one step on (a change at the ego is a constant slope)."""
+    return np.arange(ROAD_KNOT_STEP_M, float(x_far_m), ROAD_KNOT_STEP_M)
+
+
 def _graded_window_sup(spec: LidarSpec, config: DetectorConfig, gap_m: float, road: object, x_eval: np.ndarray,
                        x_face: np.ndarray, width_m: float | None) -> np.ndarray:
     """The one-column required height from ``x_eval`` (m) over the face window and with the rows of
@@ -82,17 +110,37 @@ def _graded_window_sup(spec: LidarSpec, config: DetectorConfig, gap_m: float, ro
         geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
         return _window_sup(geo, x_eval, window, m, connect)
 
-    return _graded_sup(road, window, x_eval, one_slope)
+    def one_change(s0: float, s1: float, knot: float, i: np.ndarray) -> np.ndarray:
+        geo = _knot_geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s0, s1, knot)
+        return _window_sup(geo, x_eval[i], window[i], m[i], connect[i])
+
+    return _graded_sup(road, window, x_eval, one_slope, one_change if _derives_changes(config) else None)
 
 
-def _graded_sup(road: object, window_m: np.ndarray, x_m: np.ndarray, one_slope) -> np.ndarray:
+def _derives_changes(config: DetectorConfig) -> bool:
+    """Grade changes ahead are derived for the ``noise_aware`` walk (its rise bound is the change
+    bound); ``verified`` / ``smoothed`` state constant slopes only (docs/detectability.md)."""
+    return bool(registered_ground_method(config.ground_method).noise_bounds)
+
+
+def _graded_sup(road: object, window_m: np.ndarray, x_m: np.ndarray, one_slope, one_change=None) -> np.ndarray:
     """max over :func:`road_slopes` of ``one_slope(s)`` (heights, m), plus |s|·(window − x): a
     box standing on the road under its near face sits that much lower or higher at its far
-    columns."""
+    columns. With ``one_change(s0, s1, knot, i)`` (the heights of windows ``i``, a face past a
+    grade change) also the max over :func:`road_changes` at :func:`road_knots`, each on the
+    windows that start at or past its knot, plus max(|s0|, |s1|)·(window − x)."""
     out = None
     for s in road_slopes(road):
         h = one_slope(s) + abs(s) * np.maximum(window_m - x_m, 0.0)
         out = h if out is None else np.maximum(out, h)
+    changes = road_changes(road) if one_change is not None and x_m.size else ()
+    if changes:
+        stand = np.maximum(window_m - x_m, 0.0)
+        for knot in road_knots(float(np.max(x_m))):
+            i = np.flatnonzero(x_m >= knot)
+            for s0, s1 in changes:
+                h = one_change(s0, s1, float(knot), i) + max(abs(s0), abs(s1)) * stand[i]
+                out[i] = np.maximum(out[i], h)
     return out
 
 
@@ -236,11 +284,17 @@ def face_required_height(
     m = rows_needed(np.array([int(n_cols)]), config.min_cluster_size)
     lo_a, hi_a = np.array([lo]), np.array([hi])
 
+    conn = np.array([int(n_cols) > 1])
+
     def one_slope(s: float) -> np.ndarray:
         geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
-        return _window_sup(geo, lo_a, hi_a, m, np.array([int(n_cols) > 1]))
+        return _window_sup(geo, lo_a, hi_a, m, conn)
 
-    return float(_graded_sup(road, hi_a, lo_a, one_slope)[0])
+    def one_change(s0: float, s1: float, knot: float, i: np.ndarray) -> np.ndarray:
+        geo = _knot_geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s0, s1, knot)
+        return _window_sup(geo, lo_a[i], hi_a[i], m[i], conn[i])
+
+    return float(_graded_sup(road, hi_a, lo_a, one_slope, one_change if _derives_changes(config) else None)[0])
 
 
 @accepts_detector_config
@@ -306,8 +360,11 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
     else:
         road_text = (f"road within +/-{math.degrees(r.slope_bound_rad):.2f} deg of the sensor's horizontal plane "
                      f"(relative grade <= {r.relative_grade:g} + pitch <= {math.degrees(r.pitch_tolerance_rad):g} deg; "
-                     f"worst case over {ROAD_SLOPE_SAMPLES} sampled constant slopes; grade changes ahead only ray-cast "
-                     f"checked, with stated exceptions (docs/detectability.md); no curbs)")
+                     f"worst case over {ROAD_SLOPE_SAMPLES} sampled constant slopes"
+                     + (f" and, {ground_method}, crests / sags ahead changing the slope by <= {r.grade_change_bound:g} "
+                        f"(sampled one-knot profiles, docs/detectability.md)"
+                        if r.grade_change_bound > 0 and registered_ground_method(ground_method).noise_bounds
+                        else "; no grade change ahead") + "; no curbs)")
     road_text += f", braking on grades <= {r.grade_max:g} (a_brake less {r.downhill_decel_loss_mps2():.3f} m/s^2)"
     noise = registered_ground_method(ground_method).noise_model
     if noise is None:  # the sensor's stated bounds
