@@ -11,8 +11,11 @@
 #   overlapping the ego's path by only 5-50 cm, left or right; the ML fault active from t = 0 and a
 #   decoy ML detection 0-3 m (or 15 m) behind the missed obstacle on its bearing; the brake
 #   actuator on (0.1 s dead time, 0.2 s ramp).
-# GRADED: boundary_ss.yaml on a graded road. The layer states its DEFAULT road model (grade 6 %,
-#   relative grade 2 %, pitch tolerance 0.5 deg: safety.road_* not set), and every draw takes a road
+# GRADED: boundary_ss.yaml on a graded road. The layer states its default road model (grade 6 %,
+#   relative grade 2 %, pitch tolerance 0.5 deg) WITHOUT grade changes ahead
+#   (safety.road_grade_change_max 0): the simulated road has one constant grade per draw, so the
+#   constant-slope envelope is the true edge of this world (with crests and sags stated, the default,
+#   v_max_safe would be lower and every draw further inside its world's edge). Every draw takes a road
 #   grade over the whole +-6 % (gravity on the ego, sim/vehicle.py) and a LiDAR pitch relative to the
 #   road ahead over the whole +-(atan 2 % + 0.5 deg) = +-1.6458 deg (sim/lidar_pitch.py), both
 #   rounded towards 0 so that every draw stays inside the road model (docs/experiments.md).
@@ -31,6 +34,7 @@ set:
   safety.adjust_scale: 1.0          # no range-error margin: the simulated LiDAR and localisation are exact
   safety.adjust_offset_m: 0.0       #   (the default 0.95 d - 0.1 m would leave 2.0-3.2 m of slack at d_det);
                                     #   boundary.noise_patterns raises it by the noise's distance error
+  safety.road_grade_change_max: 0.0  # constant grades only in this world (see GRADED above)
 ranges:
   obstacle_distance_m: [80.0, 125.0]  # beyond every draw's braking distance at t = 0 (shifted < 3 m to place the reveal)
 choices:

@@ -8,7 +8,7 @@ experiment: crossing
 description: >-
   A car seen side-on (1.8 m along the road, 4.5 m across, 1.5 m high) starts in the lane right of the
   ego lane 25-90 m ahead, its left edge 0.5-2.5 m from the ego lane, and crosses to the left at
-  1-3 m/s; ego 10-16.5 m/s (<= v_max_safe); missed by the ML layer.
+  1-3 m/s; ego 10-15.4 m/s (<= v_max_safe); missed by the ML layer.
 preset: default
 runs: 30
 architectures: [ml, ps, ss-m2s, ss]
@@ -20,7 +20,7 @@ road:
 
 ego:
   lane: 1
-  cruise_speed_mps: {dist: uniform, low: 10.0, high: 16.5}   # v_max_safe 16.73 m/s at 10 Hz (graded road model, full latency chain, brake ramp; flat: 19.08)
+  cruise_speed_mps: {dist: uniform, low: 10.0, high: 15.4}   # v_max_safe 15.60 m/s at 10 Hz (graded road model with crests and sags, full latency chain, brake ramp; constant slopes only: 16.73; flat: 19.08)
   initial_speed_mps: null
   vehicle: {length_m: 4.8, width_m: 2.0, max_accel_mps2: 3.0, brake_decel_mps2: 7.0, coast_decel_mps2: 0.5}
 

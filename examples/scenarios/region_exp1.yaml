@@ -1,13 +1,13 @@
 # Fault-regions study, Exp 1 style (docs/beyond-the-paper.md): a parked vehicle in the ego lane.
 # Every premise of the guarantee holds for the scene itself (LiDAR at 10 Hz, ML cruise speed at or
-# below v_max_safe = 16.73 m/s for carla-64 at 10 Hz and h_min 1.0 m (graded road model), obstacle >= 1.0 m high and
+# below v_max_safe = 15.60 m/s for carla-64 at 10 Hz and h_min 1.0 m (graded road model with crests and sags), obstacle >= 1.0 m high and
 # >= 1.8 m wide); the study then injects the region's ML faults (obstacle missed and/or lanes wrong).
 #   synsimplex study regions --runs 30 --out results/regions
 name: region_exp1
 experiment: exp1
 description: >-
   Parked car/SUV/van in the ego lane 40-110 m ahead (centre within 0.4 m of the lane centre);
-  ML cruise 10-16.5 m/s (<= v_max_safe). The fault regions study decides what the ML layer misses.
+  ML cruise 10-15.4 m/s (<= v_max_safe). The fault regions study decides what the ML layer misses.
 preset: default          # LiDAR frames at 10 Hz, no "cruise above v_max_safe" requirement
 runs: 30
 architectures: [ml, ps, ss-m2s, ss]
@@ -19,7 +19,7 @@ road:
 
 ego:
   lane: 1
-  cruise_speed_mps: {dist: uniform, low: 10.0, high: 16.5}   # v_max_safe 16.73 m/s at 10 Hz (graded road model, full latency chain, brake ramp; flat: 19.08)
+  cruise_speed_mps: {dist: uniform, low: 10.0, high: 15.4}   # v_max_safe 15.60 m/s at 10 Hz (graded road model with crests and sags, full latency chain, brake ramp; constant slopes only: 16.73; flat: 19.08)
   initial_speed_mps: null
   vehicle: {length_m: 4.8, width_m: 2.0, max_accel_mps2: 3.0, brake_decel_mps2: 7.0, coast_decel_mps2: 0.5}
 

@@ -5,7 +5,7 @@ name: region_exp2
 experiment: exp2
 description: >-
   Parked car/SUV/van in the right adjacent lane 40-110 m ahead; its inner edge ~ Normal(0.3 m, 0.3 m)
-  from the lane boundary, truncated to [-0.5, 1.2] m (negative = encroaching); ML cruise 10-16.5 m/s.
+  from the lane boundary, truncated to [-0.5, 1.2] m (negative = encroaching); ML cruise 10-15.4 m/s.
 preset: default
 runs: 30
 architectures: [ml, ps, ss-m2s, ss]
@@ -17,7 +17,7 @@ road:
 
 ego:
   lane: 1
-  cruise_speed_mps: {dist: uniform, low: 10.0, high: 16.5}   # v_max_safe 16.73 m/s at 10 Hz (graded road model, full latency chain, brake ramp; flat: 19.08)
+  cruise_speed_mps: {dist: uniform, low: 10.0, high: 15.4}   # v_max_safe 15.60 m/s at 10 Hz (graded road model with crests and sags, full latency chain, brake ramp; constant slopes only: 16.73; flat: 19.08)
   initial_speed_mps: null
   vehicle: {length_m: 4.8, width_m: 2.0, max_accel_mps2: 3.0, brake_decel_mps2: 7.0, coast_decel_mps2: 0.5}
 

@@ -94,7 +94,7 @@ def test_boundary_reproduce_commands_set_each_key_once_and_reproduce_the_record(
 
 def test_campaign_command_end_to_end(tmp_path, capsys):
     spec = {"name": "smoke", "scenario": "exp1_in_lane", "episodes": 2, "seed": 11, "architectures": ["ml", "ps"],
-            "set": {"preset": "default"}, "ranges": {"ego_speed_mps": [12.0, 16.0], "obstacle_distance_m": [45.0, 60.0]},
+            "set": {"preset": "default"}, "ranges": {"ego_speed_mps": [12.0, 15.0], "obstacle_distance_m": [45.0, 60.0]},
             "choices": {"fault": ["replay"]}}
     path = tmp_path / "spec.yaml"
     path.write_text(yaml.safe_dump(spec))
@@ -104,7 +104,7 @@ def test_campaign_command_end_to_end(tmp_path, capsys):
     assert set(summary["by_architecture"]) == {"ml", "ps"}
     ps = summary["by_architecture"]["ps"]
     assert ps["all"]["runs"] == 2 and ps["all"]["collisions"] == 0
-    assert ps["in_envelope"]["runs"] == 2  # 12-16 m/s < v_max_safe, car 1.5 m high: inside the envelope
+    assert ps["in_envelope"]["runs"] == 2  # 12-15 m/s < v_max_safe (15.60), car 1.5 m high: inside the envelope
     assert summary["in_envelope_collisions"] == {"ml": 2, "ps": 0}
     commands = [c["command"] for c in summary["collisions"]]
     assert len(commands) == 2 and all(c.startswith("synsimplex run --scenario exp1_in_lane --arch ml --seed 1") for c in commands)

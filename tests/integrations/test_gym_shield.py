@@ -161,8 +161,9 @@ def test_speed_cap_cancels_faster():
     ego = env.unwrapped.vehicle
     cap = env.speed_cap_mps()
     # carla-64, 1.5 m obstacles, latency chain with highway-env's ideal brake, on the graded road
-    # model (issue 18: 6 % grade, 2 % relative grade, 0.5° pitch): ≈ 22.4 m/s (24.6 m/s flat)
-    assert 21.5 < cap < 23.5
+    # model (issue 18: 6 % grade, 2 % relative grade, 0.5° pitch, crests / sags ahead): ≈ 21.2 m/s
+    # (22.4 m/s with constant slopes only, 24.6 m/s flat)
+    assert 20.5 < cap < 22.0
     faster = env.unwrapped.action_type.actions_indexes["FASTER"]
     speeds = [ego.speed]  # highway-env starts the ego at 25 m/s, above the graded cap
     for _ in range(10):

@@ -131,7 +131,9 @@ DRAW_17 = {"preset": "default", "sim.end_when_passed": "true", "sim.frame_delive
            "obstacles.0.length_m": "0.5", "ego.cruise_speed_mps": "20.616", "ego.initial_speed_mps": "20.616",
            "obstacles.0.height_m": "1.514", "obstacles.0.lateral_offset_m": "0.999",
            "obstacles.0.reveal_distance_m": "44.726", "lidar.phase_s": "0.0", "lidar.noise_pattern": "far/rows-inv",
-           "fault.decoy_gap_m": "15.0", "road.grade": "-0.025", "lidar.pitch_deg": "0.729"}
+           "fault.decoy_gap_m": "15.0", "road.grade": "-0.025", "lidar.pitch_deg": "0.729",
+           # the campaign's world has one constant grade: its layer states no grade change ahead
+           "safety.road_grade_change_max": "0.0"}
 
 
 @pytest.mark.parametrize("checked", [True, False])

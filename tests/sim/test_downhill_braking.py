@@ -22,6 +22,8 @@ DRAW_94 = {
     "fault.type": "replay", "fault.decoy_gap_m": "15.0",
     "ego.cruise_speed_mps": "24.805", "ego.initial_speed_mps": "24.805",
     "road.grade": "-0.045", "lidar.pitch_deg": "-0.125",
+    # the campaign's world has one constant grade: its layer states no grade change ahead
+    "safety.road_grade_change_max": "0.0",
 }
 
 

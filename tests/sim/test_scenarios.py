@@ -163,8 +163,9 @@ def test_malformed_files(tmp_path):
 def test_in_envelope_flag():
     sc = load_scenario("exp1_in_lane")
     assert not sc.sample(0).in_envelope  # paper preset: cruise above v_max_safe
-    # 14 m/s: the graded v_max_safe at 2 Hz is 14.65 m/s (issue 18; the flat analysis gave > 15)
-    ok = load_scenario("exp1_in_lane", {"preset": "default", "lidar.rate_hz": "2", "ego.cruise_speed_mps": "14"})
+    # 13 m/s: the graded v_max_safe at 2 Hz is 13.55 m/s (issue 18, crests and sags included;
+    # constant slopes only 14.65, the flat analysis > 15)
+    ok = load_scenario("exp1_in_lane", {"preset": "default", "lidar.rate_hz": "2", "ego.cruise_speed_mps": "13"})
     assert ok.sample(0).in_envelope
     lanes = load_scenario("exp1_in_lane", {"preset": "default", "ego.cruise_speed_mps": "15",
                                            "mission.lanes.offset_std_m": "0.2"})

@@ -225,7 +225,8 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
         delivery_budget_s=sum(float((terms.get("latency_terms") or {}).get(k, 0.0))
                               for k in ("detection_deadline_s", "control_period_s")),
         road=RoadModel(float(road["grade_max"]), road.get("relative_grade_max"),  # None: the graded default
-                       math.radians(float(road.get("pitch_tolerance_deg", 0.0)))) if "grade_max" in road else None,
+                       math.radians(float(road.get("pitch_tolerance_deg", 0.0))),
+                       road.get("grade_change_max")) if "grade_max" in road else None,
     )
 
 
