@@ -310,12 +310,26 @@ def _db(v: float, a: float, tau: float, ramp: float, g: float = 0.0) -> float:
     """D_b(v) on validated floats (braking_distance's operations in its order: the same float);
     ``g`` the downhill pull, m/s²."""
     if g != 0.0:
-        return v * tau + float(_graded_ramp(v, a, ramp, g))
+        return v * tau + _graded_ramp_float(v, a, ramp, g)
     if ramp == 0.0:
         return v * tau + v * v / (2.0 * a)
     if v >= a * ramp / 2.0:
         return v * tau + (v * v / (2.0 * a) + v * ramp / 2.0 - a * ramp * ramp / 24.0)
     return v * tau + (2.0 / 3.0) * v * math.sqrt(2.0 * v * ramp / a)
+
+
+def _graded_ramp_float(v: float, a: float, ramp: float, g: float) -> float:
+    """:func:`_graded_ramp` of one float v (m/s), in plain float arithmetic (issue 19: numpy's
+    scalar operations cost ~11 us per D_b, ~600 times per campaign episode): the same operations
+    in the same order (numpy's scalar sqrt and power are libm's, as here), the branch np.where
+    picks, so the same float (tests/safety/test_braking_scalar.py)."""
+    if ramp <= 0.0:
+        return v * v / (2.0 * (a - g))
+    v1 = v + g * ramp - a * ramp / 2.0
+    if v1 > 0.0:
+        return v * ramp + g * ramp * ramp / 2.0 - a * ramp * ramp / 6.0 + max(v1, 0.0) ** 2 / (2.0 * (a - g))
+    t = (g + math.sqrt(g * g + 2.0 * a * max(v, 0.0) / ramp)) * ramp / a
+    return v * t + g * t * t / 2.0 - a * t ** 3 / (6.0 * ramp)
 
 
 def stopping_reach(v: float, a: float, tau: float, oh: float, la: float, ramp: float = 0.0, g: float = 0.0) -> float:
