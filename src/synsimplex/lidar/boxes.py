@@ -19,6 +19,8 @@ class RaycastError(Error, ValueError):
 
 
 def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
+    if type(value) is tuple and len(value) == n and all(type(v) is float and math.isfinite(v) for v in value):
+        return value  # already n finite floats (the simulator's boxes, every frame): as the path below returns them
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

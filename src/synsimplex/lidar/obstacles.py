@@ -340,7 +340,9 @@ def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERAT
         polys[full] = shapely.polygons(shapely.linearrings(hull_xy[sel], indices=ring_idx))
     thin = np.flatnonzero((n_hull < 3) | ~(shapely.area(np.where(n_hull >= 3, polys, None)) > 0.0))
     if thin.size:  # all at once: hull (a point or a segment) of each, buffered
-        sel = np.repeat(np.isin(np.arange(n_labels), thin), n_hull)
+        is_thin = np.zeros(n_labels, dtype=bool)  # = np.isin(np.arange(n_labels), thin), without its sort
+        is_thin[thin] = True
+        sel = np.repeat(is_thin, n_hull)
         points = shapely.multipoints(hull_xy[sel], indices=np.repeat(np.arange(thin.size), n_hull[thin]))
         polys[thin] = shapely.buffer(shapely.convex_hull(points), degenerate_buffer_m, quad_segs=4)
     out: list[Obstacle] = []

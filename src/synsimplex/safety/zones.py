@@ -157,6 +157,31 @@ _SENSOR = Point(0.0, 0.0)  # the ego-frame origin (geometries are immutable)
 
 
 def _build_lane_polygons(lanes: LaneEstimate, origin_tolerance_m: float) -> LanePolygons:
+    same = _equal_length_boundaries(lanes)
+    if same is not None:  # the world's estimate: every boundary as long, all finite (issue 19)
+        # ring i = boundary i then boundary i + 1 reversed, as the per-boundary path stacks them
+        geoms = shapely.polygons(np.concatenate([same[:-1], same[1:, ::-1]], axis=1))
+    else:
+        geoms = _checked_lane_geoms(lanes)
+    return _lane_polygons_of(lanes, geoms, origin_tolerance_m)
+
+
+def _equal_length_boundaries(lanes: LaneEstimate) -> np.ndarray | None:
+    """The boundaries as one (B, N, 2) float64 array when they are B ≥ 2 finite polylines of one
+    length N ≥ 2 (the same numbers as converting them one by one); None otherwise, where the
+    per-boundary checks of :func:`_checked_lane_geoms` name the first bad boundary."""
+    try:
+        arr = np.asarray(lanes.boundaries, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if arr.ndim != 3 or arr.shape[0] < 2 or arr.shape[1] < 2 or arr.shape[2] != 2 or not np.isfinite(arr).all():
+        return None
+    return arr
+
+
+def _checked_lane_geoms(lanes: LaneEstimate) -> np.ndarray:
+    """The lane polygons (object array) of an estimate checked boundary by boundary (LaneError
+    naming the first bad one)."""
     arrays = []
     for i, b in enumerate(lanes.boundaries):
         try:
@@ -173,9 +198,15 @@ def _build_lane_polygons(lanes: LaneEstimate, origin_tolerance_m: float) -> Lane
     rings = [np.vstack([arrays[i], arrays[i + 1][::-1]]) for i in range(len(arrays) - 1)]
     geoms = np.empty(len(rings), dtype=object)
     geoms[:] = [shapely.polygons(r) for r in rings]
+    return geoms
+
+
+def _lane_polygons_of(lanes: LaneEstimate, geoms: np.ndarray, origin_tolerance_m: float) -> LanePolygons:
+    """The :class:`LanePolygons` of the lane polygons ``geoms``, each test on all of them in one
+    call (LaneError for the first failing lane)."""
     valid, area = shapely.is_valid(geoms).tolist(), shapely.area(geoms).tolist()
     ccw = shapely.is_ccw(shapely.get_exterior_ring(geoms)).tolist()
-    for i in range(len(rings)):
+    for i in range(len(geoms)):
         if not valid[i] or area[i] <= 1e-6:
             raise LaneError(f"lane {i} polygon is invalid or empty (boundaries {i} and {i + 1} cross or coincide)")
         # left boundary forward, right boundary back = clockwise; counter-clockwise = swapped boundaries

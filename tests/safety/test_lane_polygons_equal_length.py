@@ -1,0 +1,58 @@
+"""Lane polygons of estimates whose boundaries all have one length (the simulated world's, built
+with one array and one shapely call, issue 19's fourth pass) equal the per-lane build, errors
+included; a non-finite point or a short boundary takes the checked path and its error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synsimplex.safety.interface import LaneEstimate
+from synsimplex.safety.zones import LaneError, _build_lane_polygons, _equal_length_boundaries
+from tests.safety.test_zones import _lane_polygons_per_lane
+
+
+def _estimate(seed: int) -> LaneEstimate:
+    rng = np.random.default_rng(1000 + seed)
+    n_b, n = int(rng.integers(2, 6)), int(rng.integers(2, 14))
+    ys = 1.75 * (n_b - 1) - 3.5 * np.arange(n_b) + rng.normal(0.0, 0.05, n_b)
+    if seed % 7 == 3:
+        ys[[0, 1]] = ys[[1, 0]]  # swapped boundaries
+    if seed % 11 == 5:
+        ys += 9.0  # the ego lane far from the ego
+    x = np.sort(rng.uniform(-10.0, 100.0, n))
+    heading = rng.normal(0.0, 0.02)  # a slightly turned ego: every boundary rotated
+    bounds = []
+    for y in ys:
+        yy = y + 0.01 * rng.normal(size=n)
+        xr, yr = x * np.cos(heading) - yy * np.sin(heading), x * np.sin(heading) + yy * np.cos(heading)
+        bounds.append(tuple(zip(xr.tolist(), yr.tolist())))
+    if seed % 17 == 8:
+        bounds[1] = tuple((px, py - 8.0) for px, py in bounds[1])  # crosses boundary 2
+    return LaneEstimate(tuple(bounds), int(rng.integers(0, n_b - 1)))
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_equal_length_estimate_equals_the_per_lane_build(seed):
+    lanes = _estimate(seed)
+    assert _equal_length_boundaries(lanes) is not None  # the one-call path is the one tested
+    try:
+        want = _lane_polygons_per_lane(lanes, 1.0)
+    except LaneError as exc:
+        with pytest.raises(LaneError) as got:
+            _build_lane_polygons(lanes, 1.0)
+        assert str(got.value) == str(exc)
+        return
+    got = _build_lane_polygons(lanes, 1.0)
+    assert ([p.wkb for p in got.lanes], got.x_min_m, got.x_max_m) == want
+
+
+@pytest.mark.parametrize("bad, match", [
+    (lambda b: (b[0], tuple((x, float("nan")) for x, _ in b[1])) + b[2:], "boundary 1 has non-finite points"),
+    (lambda b: (b[0][:1],) + b[1:], "boundary 0 must be an"),
+])
+def test_bad_equal_length_input_keeps_the_checked_error(bad, match):
+    lanes = _estimate(0)
+    lanes = LaneEstimate(bad(lanes.boundaries), lanes.ego_lane)
+    with pytest.raises(LaneError, match=match):
+        _build_lane_polygons(lanes, 1.0)
