@@ -157,26 +157,42 @@ _SENSOR = Point(0.0, 0.0)  # the ego-frame origin (geometries are immutable)
 
 
 def _build_lane_polygons(lanes: LaneEstimate, origin_tolerance_m: float) -> LanePolygons:
-    same = _equal_length_boundaries(lanes)
-    if same is not None:  # the world's estimate: every boundary as long, all finite (issue 19)
-        # ring i = boundary i then boundary i + 1 reversed, as the per-boundary path stacks them
-        geoms = shapely.polygons(np.concatenate([same[:-1], same[1:, ::-1]], axis=1))
+    arrays = _usable_boundaries(lanes)
+    if arrays is not None:  # (issue 19: one shapely call for every lane instead of one per lane)
+        geoms = _lane_geoms_of(arrays)
     else:
         geoms = _checked_lane_geoms(lanes)
     return _lane_polygons_of(lanes, geoms, origin_tolerance_m)
 
 
-def _equal_length_boundaries(lanes: LaneEstimate) -> np.ndarray | None:
-    """The boundaries as one (B, N, 2) float64 array when they are B ≥ 2 finite polylines of one
-    length N ≥ 2 (the same numbers as converting them one by one); None otherwise, where the
-    per-boundary checks of :func:`_checked_lane_geoms` name the first bad boundary."""
+def _usable_boundaries(lanes: LaneEstimate) -> list[np.ndarray] | None:
+    """The boundaries as float64 (N, 2) arrays when there are at least two and every one is a
+    finite polyline of N ≥ 2 points (the same arrays as :func:`_checked_lane_geoms` converts);
+    None otherwise, where that function's checks name the first bad boundary."""
     try:
-        arr = np.asarray(lanes.boundaries, dtype=np.float64)
+        arrays = [np.asarray(b, dtype=np.float64) for b in lanes.boundaries]
     except (TypeError, ValueError):
         return None
-    if arr.ndim != 3 or arr.shape[0] < 2 or arr.shape[1] < 2 or arr.shape[2] != 2 or not np.isfinite(arr).all():
+    if len(arrays) < 2 or any(a.ndim != 2 or a.shape[0] < 2 or a.shape[1] != 2 for a in arrays):
         return None
-    return arr
+    if not np.isfinite(np.concatenate(arrays)).all():
+        return None
+    return arrays
+
+
+def _lane_geoms_of(arrays: list[np.ndarray]) -> np.ndarray:
+    """Lane i's polygon for every i, from boundary i then boundary i + 1 reversed (the rings
+    :func:`_checked_lane_geoms` stacks), all in one ``shapely.from_ragged_array`` call: the same
+    coordinates, closed alike, so the same polygons (tests/safety/test_lane_polygons_equal_length.py)."""
+    parts: list[np.ndarray] = []
+    ring_ends = [0]
+    for left, right in zip(arrays[:-1], arrays[1:]):
+        parts += (left, right[::-1])
+        ring_ends.append(ring_ends[-1] + len(left) + len(right))
+    coords = np.concatenate(parts)
+    ring_offsets = np.asarray(ring_ends, dtype=np.int64)
+    return shapely.from_ragged_array(shapely.GeometryType.POLYGON, coords,
+                                     (ring_offsets, np.arange(len(ring_ends), dtype=np.int64)))
 
 
 def _checked_lane_geoms(lanes: LaneEstimate) -> np.ndarray:
@@ -219,9 +235,10 @@ def _lane_polygons_of(lanes: LaneEstimate, geoms: np.ndarray, origin_tolerance_m
         raise LaneError(f"ego lane {lanes.ego_lane} is {gap:.2f} m from the ego (> {origin_tolerance_m} m): inconsistent")
     near = [i for i in (lanes.ego_lane - 1, lanes.ego_lane, lanes.ego_lane + 1) if 0 <= i < len(polys)]
     # the lanes are only known up to where the shortest of the ego and adjacent lanes ends
-    box = shapely.bounds(geoms[near])
-    x_max = box[:, 2].min()
-    x_min = box[:, 0].max()
+    # (min / max of the same floats as numpy's, on the bounds rows as lists: a few lanes)
+    box = shapely.bounds(geoms).tolist()
+    x_max = min(box[i][2] for i in near)
+    x_min = max(box[i][0] for i in near)
     return LanePolygons(tuple(polys), lanes.ego_lane, float(x_min), float(x_max))
 
 

@@ -1,6 +1,8 @@
-"""Lane polygons of estimates whose boundaries all have one length (the simulated world's, built
-with one array and one shapely call, issue 19's fourth pass) equal the per-lane build, errors
-included; a non-finite point or a short boundary takes the checked path and its error."""
+"""Lane polygons built in one shapely call (issue 19's fourth pass: zones._lane_geoms_of) equal the
+per-lane build, errors included, for estimates whose boundaries all have one length (the simulated
+world's) and for ragged ones (the lane detector's, clipped at its range on a turned ego: also
+tests/safety/test_zones.py's ragged cases); a non-finite point or a short boundary takes the
+checked path and its error."""
 
 from __future__ import annotations
 
@@ -8,11 +10,11 @@ import numpy as np
 import pytest
 
 from synsimplex.safety.interface import LaneEstimate
-from synsimplex.safety.zones import LaneError, _build_lane_polygons, _equal_length_boundaries
+from synsimplex.safety.zones import LaneError, _build_lane_polygons, _usable_boundaries
 from tests.safety.test_zones import _lane_polygons_per_lane
 
 
-def _estimate(seed: int) -> LaneEstimate:
+def _estimate(seed: int, ragged: bool = False) -> LaneEstimate:
     rng = np.random.default_rng(1000 + seed)
     n_b, n = int(rng.integers(2, 6)), int(rng.integers(2, 14))
     ys = 1.75 * (n_b - 1) - 3.5 * np.arange(n_b) + rng.normal(0.0, 0.05, n_b)
@@ -26,16 +28,18 @@ def _estimate(seed: int) -> LaneEstimate:
     for y in ys:
         yy = y + 0.01 * rng.normal(size=n)
         xr, yr = x * np.cos(heading) - yy * np.sin(heading), x * np.sin(heading) + yy * np.cos(heading)
-        bounds.append(tuple(zip(xr.tolist(), yr.tolist())))
+        keep = len(xr) - int(rng.integers(0, len(xr) - 1)) if ragged else len(xr)  # clipped far ends
+        bounds.append(tuple(zip(xr[:keep].tolist(), yr[:keep].tolist())))
     if seed % 17 == 8:
         bounds[1] = tuple((px, py - 8.0) for px, py in bounds[1])  # crosses boundary 2
     return LaneEstimate(tuple(bounds), int(rng.integers(0, n_b - 1)))
 
 
+@pytest.mark.parametrize("ragged", [False, True])
 @pytest.mark.parametrize("seed", range(60))
-def test_equal_length_estimate_equals_the_per_lane_build(seed):
-    lanes = _estimate(seed)
-    assert _equal_length_boundaries(lanes) is not None  # the one-call path is the one tested
+def test_one_call_build_equals_the_per_lane_build(seed, ragged):
+    lanes = _estimate(seed, ragged)
+    assert _usable_boundaries(lanes) is not None  # the one-call path is the one tested
     try:
         want = _lane_polygons_per_lane(lanes, 1.0)
     except LaneError as exc:
