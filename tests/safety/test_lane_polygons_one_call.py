@@ -11,7 +11,7 @@ import pytest
 
 from synsimplex.safety.interface import LaneEstimate
 from synsimplex.safety.zones import LaneError, _build_lane_polygons, _usable_boundaries
-from tests.safety.test_zones import _lane_polygons_per_lane
+from tests.safety.test_zones import assert_build_equals_per_lane
 
 
 def _estimate(seed: int, ragged: bool = False) -> LaneEstimate:
@@ -40,15 +40,7 @@ def _estimate(seed: int, ragged: bool = False) -> LaneEstimate:
 def test_one_call_build_equals_the_per_lane_build(seed, ragged):
     lanes = _estimate(seed, ragged)
     assert _usable_boundaries(lanes) is not None  # the one-call path is the one tested
-    try:
-        want = _lane_polygons_per_lane(lanes, 1.0)
-    except LaneError as exc:
-        with pytest.raises(LaneError) as got:
-            _build_lane_polygons(lanes, 1.0)
-        assert str(got.value) == str(exc)
-        return
-    got = _build_lane_polygons(lanes, 1.0)
-    assert ([p.wkb for p in got.lanes], got.x_min_m, got.x_max_m) == want
+    assert_build_equals_per_lane(lanes)
 
 
 @pytest.mark.parametrize("bad, match", [

@@ -126,8 +126,6 @@ def _lane_polygons_per_lane(lanes, origin_tolerance_m):
 def test_batched_lane_polygons_equal_the_per_lane_build(seed):
     """Ragged boundaries (different lengths and ends), now and then swapped, crossing or far from the
     ego: the same polygons and lane ends, or the same error, as the per-lane build."""
-    from synsimplex.safety.zones import LaneError, _build_lane_polygons
-
     rng = np.random.default_rng(seed)
     n_b = int(rng.integers(2, 6))
     ys = 1.75 * (n_b - 1) - 3.5 * np.arange(n_b) + rng.normal(0.0, 0.05, n_b)
@@ -143,6 +141,13 @@ def test_batched_lane_polygons_equal_the_per_lane_build(seed):
     if seed % 17 == 8:
         bounds[1] = tuple((x, y - 8.0) for x, y in bounds[1])  # crosses boundary 2
     lanes = LaneEstimate(tuple(bounds), int(rng.integers(0, n_b - 1)))
+    assert_build_equals_per_lane(lanes)
+
+
+def assert_build_equals_per_lane(lanes):
+    """The layer's lane-polygon build gives the per-lane build's polygons and lane ends, or its error."""
+    from synsimplex.safety.zones import LaneError, _build_lane_polygons
+
     try:
         want = _lane_polygons_per_lane(lanes, 1.0)
     except LaneError as exc:
