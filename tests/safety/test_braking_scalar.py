@@ -42,3 +42,12 @@ def test_db_on_a_downhill_equals_braking_distance(v):
     a, tau, ramp, g = 6.0, 0.27, 0.35, 0.42
     assert _db(v, a, tau, ramp, g) == float(braking_distance(v, a, tau, ramp, downhill_mps2=g))
     assert math.isfinite(_db(v, a, tau, ramp, g))
+
+
+@pytest.mark.parametrize("v", [1e154, 1e200, 1.7e308])
+def test_db_past_the_float_range_equals_braking_distance(v):
+    # the float form's ** overflows (OverflowError) where numpy's gives inf: _db takes numpy's value
+    a, tau, ramp, g = 6.0, 0.27, 0.35, 0.42
+    with np.errstate(all="ignore"):
+        want = float(braking_distance(v, a, tau, ramp, downhill_mps2=g))
+        assert _db(v, a, tau, ramp, g) == want

@@ -310,7 +310,10 @@ def _db(v: float, a: float, tau: float, ramp: float, g: float = 0.0) -> float:
     """D_b(v) on validated floats (braking_distance's operations in its order: the same float);
     ``g`` the downhill pull, m/s²."""
     if g != 0.0:
-        return v * tau + _graded_ramp_float(v, a, ramp, g)
+        try:
+            return v * tau + _graded_ramp_float(v, a, ramp, g)
+        except OverflowError:  # a float ** past 1.8e308 raises where numpy gives inf: take numpy's value
+            return v * tau + float(_graded_ramp(v, a, ramp, g))
     if ramp == 0.0:
         return v * tau + v * v / (2.0 * a)
     if v >= a * ramp / 2.0:
@@ -322,7 +325,8 @@ def _graded_ramp_float(v: float, a: float, ramp: float, g: float) -> float:
     """:func:`_graded_ramp` of one float v (m/s), in plain float arithmetic (issue 19: numpy's
     scalar operations cost ~11 us per D_b, ~600 times per campaign episode): the same operations
     in the same order (numpy's scalar sqrt and power are libm's, as here), the branch np.where
-    picks, so the same float (tests/safety/test_braking_scalar.py)."""
+    picks, so the same float (tests/safety/test_braking_scalar.py); a power past the float range
+    raises OverflowError here (numpy: inf), which :func:`_db` answers with the numpy form."""
     if ramp <= 0.0:
         return v * v / (2.0 * (a - g))
     v1 = v + g * ramp - a * ramp / 2.0
