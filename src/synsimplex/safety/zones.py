@@ -183,7 +183,7 @@ def _usable_boundaries(lanes: LaneEstimate) -> list[np.ndarray] | None:
 def _lane_geoms_of(arrays: list[np.ndarray]) -> np.ndarray:
     """Lane i's polygon for every i, from boundary i then boundary i + 1 reversed (the rings
     :func:`_checked_lane_geoms` stacks), all in one ``shapely.from_ragged_array`` call: the same
-    coordinates, closed alike, so the same polygons (tests/safety/test_lane_polygons_equal_length.py)."""
+    coordinates, closed alike, so the same polygons (tests/safety/test_lane_polygons_one_call.py)."""
     parts: list[np.ndarray] = []
     ring_ends = [0]
     for left, right in zip(arrays[:-1], arrays[1:]):
