@@ -52,8 +52,11 @@ def test_bad_road_ranges_name_the_field(field, value):
 def test_the_graded_spec_is_boundary_ss_on_the_default_road_model_with_both_ranges_at_its_bounds():
     graded = load_file(REPO / "examples/campaigns/boundary_graded_ss.yaml")
     flat = load_file(REPO / "examples/campaigns/boundary_ss.yaml")
-    assert not any(k.startswith("safety.road_") for k in graded["set"])
-    assert {k: v for k, v in flat["set"].items() if not k.startswith("safety.road_")} == graded["set"]
+    # the one road setting: no grade change ahead (its world drives one constant grade per draw)
+    assert [k for k in graded["set"] if k.startswith("safety.road_")] == ["safety.road_grade_change_max"]
+    assert graded["set"]["safety.road_grade_change_max"] == 0.0
+    assert ({k: v for k, v in flat["set"].items() if not k.startswith("safety.road_")}
+            == {k: v for k, v in graded["set"].items() if not k.startswith("safety.road_")})
     # the one other difference: the graded spec states its pedestrian class as the layer's model
     # (layer_model: in the envelope; tests/experiments/test_layer_model_class.py)
     stated = [{k: v for k, v in c.items() if k != "layer_model"} for c in graded["boundary"]["obstacle_classes"]]
