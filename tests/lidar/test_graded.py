@@ -218,3 +218,18 @@ def test_d_det_shares_its_height_independent_scan_blocks_and_agrees_with_the_cur
         bad = np.flatnonzero(~(bounds <= h))
         want = float(nodes[bad[0]]) if bad.size else float(nodes[-1])
         assert got[h] == want, h
+
+
+def test_cli_grade_change_bound_is_stated_and_checked(capsys):
+    """``--grade-change-max 0`` states constant slopes only (the larger d_det of that analysis, the
+    bound in the printed model); a bound above the walk's 5 % is refused, exit 2, naming the field."""
+    from synsimplex.cli import main
+
+    assert main(["detectability", "--sensor", "hdl32", "--grade-change-max", "0", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["terms"]["road_model"]["model"]["grade_change_max"] == 0.0
+    constant = D.detection_range(get_sensor("hdl32"), 1.0, road=RoadModel(grade_change_max=0.0))[1]
+    assert doc["terms"]["d_det_m"] == pytest.approx(constant)
+    assert constant > D.detection_range(get_sensor("hdl32"), 1.0)[1]
+    assert main(["detectability", "--sensor", "hdl32", "--grade-change-max", "0.07", "--json"]) == 2
+    assert "grade_change_max" in capsys.readouterr().err
