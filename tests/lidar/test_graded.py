@@ -233,3 +233,11 @@ def test_cli_grade_change_bound_is_stated_and_checked(capsys):
     assert constant > D.detection_range(get_sensor("hdl32"), 1.0)[1]
     assert main(["detectability", "--sensor", "hdl32", "--grade-change-max", "0.07", "--json"]) == 2
     assert "grade_change_max" in capsys.readouterr().err
+
+
+def test_a_road_model_reads_back_from_its_printed_terms():
+    """``RoadModel.from_dict`` is the inverse of ``to_dict`` (the campaign rebuilds the layer's model
+    from its v_max_safe terms: a field it dropped would state another envelope)."""
+    for road in (RoadModel(), FLAT, RoadModel(grade_change_max=0.0), RoadModel(0.04, 0.03, math.radians(0.2), 0.01)):
+        back = RoadModel.from_dict(road.to_dict())
+        assert back.to_dict() == pytest.approx(road.to_dict()) and back.grade_change_max == road.grade_change_max

@@ -224,9 +224,7 @@ def draw_context(scenario: str, pairs: list[tuple[str, str]]) -> DrawContext:
         obstacle_lateral_offset_m=float(ob.lateral_offset_m) if ob is not None and isinstance(ob.lateral_offset_m, (int, float)) else 0.0,
         delivery_budget_s=sum(float((terms.get("latency_terms") or {}).get(k, 0.0))
                               for k in ("detection_deadline_s", "control_period_s")),
-        road=RoadModel(float(road["grade_max"]), road.get("relative_grade_max"),  # None: the graded default
-                       math.radians(float(road.get("pitch_tolerance_deg", 0.0))),
-                       road.get("grade_change_max")) if "grade_max" in road else None,
+        road=RoadModel.from_dict(road) if "grade_max" in road else None,  # None: the graded default
     )
 
 

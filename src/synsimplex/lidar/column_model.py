@@ -97,6 +97,34 @@ def _noise_breakpoints(H, tan_thr, sigma, sig_a, tanb, sinb, cosb) -> list[np.nd
                 pa / (tanb[:-1] - tanb[1:] - pb)]
 
 
+@dataclass(frozen=True, eq=False)
+class _Rule:
+    """The detector's thresholds one analysis reads (shared by every geometry of it)."""
+
+    tan_thr: float  # tan of the ground angle θ
+    noisy: bool  # the method's flat test allows the sensor's stated error bounds
+    sigma: float  # range-error bound σ, m (0 when not noisy)
+    sig_a: float  # inclination-error bound σ_a, rad (0 when not noisy)
+    sinb: np.ndarray  # (R,) |sin| of the inclinations (noise slacks)
+    extra_rows: int  # 1 for the smoothed method
+
+
+def _rule(spec: LidarSpec, ground_angle_deg: float, ground_method: str) -> _Rule:
+    method = registered_ground_method(ground_method)
+    noisy = bool(method.noise_bounds)
+    return _Rule(tan_thr=math.tan(math.radians(ground_angle_deg)), noisy=noisy,
+                 sigma=range_noise_bound_m(spec) if noisy else 0.0, sig_a=ANGLE_NOISE_BOUND_RAD if noisy else 0.0,
+                 sinb=np.abs(np.sin(spec.inclinations)), extra_rows=method.face_rows_lost)
+
+
+def _rule_fields(spec: LidarSpec, rule: _Rule, gap_m: float) -> dict:
+    """The :class:`_Geometry` fields every geometry of one analysis shares."""
+    return dict(gap_m=float(gap_m), tan_thr=rule.tan_thr, min_range_m=float(spec.min_range_m),
+                max_range_m=float(spec.max_range_m), extra_rows=rule.extra_rows, noise_m=rule.sigma,
+                angle_noise_rad=rule.sig_a, sinb=rule.sinb,
+                restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * rule.sigma if rule.noisy else -1.0)
+
+
 @lru_cache(maxsize=256)
 def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_method: str,
               slope: float = 0.0) -> _Geometry:
@@ -112,11 +140,8 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
         rho_g = np.where(down, H / np.where(down, -tanb, 1.0), np.inf)
         slant_g = rho_g / cosb
     ground_valid = down & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
-    tan_thr = math.tan(math.radians(ground_angle_deg))
-    noisy = registered_ground_method(ground_method).noise_bounds
-    sigma = range_noise_bound_m(spec) if noisy else 0.0
-    sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
-    sinb = np.abs(np.sin(beta))
+    rule = _rule(spec, ground_angle_deg, ground_method)
+    tan_thr, noisy, sigma, sig_a, sinb = rule.tan_thr, rule.noisy, rule.sigma, rule.sig_a, rule.sinb
     atan_b = np.abs(tan_s)
     bps: list[np.ndarray] = []
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -152,23 +177,9 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
     allb = np.concatenate(bps)
     allb = np.unique(allb[np.isfinite(allb) & (allb > 0)])
     return _Geometry(
-        height_m=H,
-        gap_m=float(gap_m),
-        tan_thr=tan_thr,
-        tanb=tanb,
-        cosb=cosb,
-        min_range_m=float(spec.min_range_m),
-        max_range_m=float(spec.max_range_m),
-        ground_valid=ground_valid,
-        rho_ground=rho_g,
-        breakpoints=allb,
-        extra_rows=registered_ground_method(ground_method).face_rows_lost,
-        noise_m=sigma,
-        angle_noise_rad=sig_a,
-        sinb=sinb,
-        restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
-        slope=s,
-        plane_band=bool(noisy and s < 0.0 and _maybe_unanchored(H, s, sigma, rho_g[ground_valid])),
+        height_m=H, tanb=tanb, cosb=cosb, ground_valid=ground_valid, rho_ground=rho_g, breakpoints=allb,
+        slope=s, plane_band=bool(noisy and s < 0.0 and _maybe_unanchored(H, s, sigma, rho_g[ground_valid])),
+        **_rule_fields(spec, rule, gap_m),
     )
 
 
@@ -210,11 +221,8 @@ def _knot_geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, groun
     rho_g, e = _knot_hits(tan_s, H, s0, s1, k)
     slant_g = rho_g / cosb
     ground_valid = np.isfinite(rho_g) & (slant_g >= spec.min_range_m) & (slant_g <= spec.max_range_m)
-    tan_thr = math.tan(math.radians(ground_angle_deg))
-    noisy = registered_ground_method(ground_method).noise_bounds
-    sigma = range_noise_bound_m(spec) if noisy else 0.0
-    sig_a = ANGLE_NOISE_BOUND_RAD if noisy else 0.0
-    sinb = np.abs(np.sin(beta))
+    rule = _rule(spec, ground_angle_deg, ground_method)
+    tan_thr, noisy, sigma, sig_a, sinb = rule.tan_thr, rule.noisy, rule.sigma, rule.sig_a, rule.sinb
     atan_b = np.abs(tan_s)
     rg, ev = rho_g[ground_valid][:, None], e[ground_valid][:, None]
     depth = Hp - s1 * rg - ev  # −z_g: the ground return's depth below the sensor, m
@@ -243,14 +251,10 @@ def _knot_geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, groun
     # the lowest pixel: the lowest beam's ground return; unanchored if it can miss the plane test
     unanchored = bool(low.size and abs(H + rho_g[low[-1]] * tan_s[low[-1]]) >= NOISE_AWARE_TOL_M - 2.0 * sigma)
     return _Geometry(
-        height_m=Hp, gap_m=float(gap_m), tan_thr=tan_thr, tanb=tanb, cosb=cosb,
-        min_range_m=float(spec.min_range_m), max_range_m=float(spec.max_range_m),
-        ground_valid=ground_valid, rho_ground=rho_g, breakpoints=allb,
-        extra_rows=registered_ground_method(ground_method).face_rows_lost,
-        noise_m=sigma, angle_noise_rad=sig_a, sinb=sinb,
-        restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * sigma if noisy else -1.0,
+        height_m=Hp, tanb=tanb, cosb=cosb, ground_valid=ground_valid, rho_ground=rho_g, breakpoints=allb,
         slope=s1, plane_band=bool(noisy and unanchored),
         knot_m=k, sensor_height_m=H, ground_offset_m=e, rho_hit=rho_g,
+        **_rule_fields(spec, rule, gap_m),
     )
 
 

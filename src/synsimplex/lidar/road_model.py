@@ -129,6 +129,13 @@ class RoadModel:
         g·sin(atan(grade_max)) (the braking term of D_b uses a_brake − this)."""
         return GRAVITY_MPS2 * math.sin(math.atan(float(self.grade_max)))
 
+    @classmethod
+    def from_dict(cls, terms: dict) -> "RoadModel":
+        """The model :meth:`to_dict` printed (its derived entries ignored)."""
+        return cls(grade_max=float(terms["grade_max"]), relative_grade_max=terms.get("relative_grade_max"),
+                   pitch_tolerance_rad=math.radians(float(terms.get("pitch_tolerance_deg", 0.0))),
+                   grade_change_max=terms.get("grade_change_max"))
+
     def to_dict(self) -> dict:
         """JSON-ready terms (for ``detectability --json``)."""
         return {

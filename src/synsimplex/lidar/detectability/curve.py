@@ -104,23 +104,28 @@ def _graded_window_sup(spec: LidarSpec, config: DetectorConfig, gap_m: float, ro
     takes x_face = x_eval; a cell bound takes the cell's near node and its far node's window and rows."""
     m = _rows_at(spec, x_face, width_m, config.min_cluster_size)
     connect = np.full(x_eval.shape, width_m is not None)
-    window = _face_window(x_face, width_m)
+    return _road_window_sup(spec, config, gap_m, road, x_eval, _face_window(x_face, width_m), m, connect)
+
+
+def _road_window_sup(spec: LidarSpec, config: DetectorConfig, gap_m: float, road: object, lo: np.ndarray,
+                     hi: np.ndarray, m: np.ndarray, connect: np.ndarray) -> np.ndarray:
+    """:func:`_graded_sup` of the one-column sup over the windows [lo, hi] (m) with ``m`` rows and
+    ``connect``: the road's constant slopes, and its grade changes where :func:`_derives_changes`."""
+    angle, gap, method = float(config.ground_angle_deg), float(gap_m), config.ground_method
 
     def one_slope(s: float) -> np.ndarray:
-        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
-        return _window_sup(geo, x_eval, window, m, connect)
+        return _window_sup(_geometry(spec, angle, gap, method, s), lo, hi, m, connect)
 
     def one_change(s0: float, s1: float, knot: float, i: np.ndarray) -> np.ndarray:
-        geo = _knot_geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s0, s1, knot)
-        return _window_sup(geo, x_eval[i], window[i], m[i], connect[i])
+        return _window_sup(_knot_geometry(spec, angle, gap, method, s0, s1, knot), lo[i], hi[i], m[i], connect[i])
 
-    return _graded_sup(road, window, x_eval, one_slope, one_change if _derives_changes(config) else None)
+    return _graded_sup(road, hi, lo, one_slope, one_change if _derives_changes(method) else None)
 
 
-def _derives_changes(config: DetectorConfig) -> bool:
+def _derives_changes(ground_method: str) -> bool:
     """Grade changes ahead are derived for the ``noise_aware`` walk (its rise bound is the change
     bound); ``verified`` / ``smoothed`` state constant slopes only (docs/detectability.md)."""
-    return bool(registered_ground_method(config.ground_method).noise_bounds)
+    return bool(registered_ground_method(ground_method).noise_bounds)
 
 
 def _graded_sup(road: object, window_m: np.ndarray, x_m: np.ndarray, one_slope, one_change=None) -> np.ndarray:
@@ -282,19 +287,8 @@ def face_required_height(
     if int(n_cols) <= 0:
         return math.inf
     m = rows_needed(np.array([int(n_cols)]), config.min_cluster_size)
-    lo_a, hi_a = np.array([lo]), np.array([hi])
-
-    conn = np.array([int(n_cols) > 1])
-
-    def one_slope(s: float) -> np.ndarray:
-        geo = _geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s)
-        return _window_sup(geo, lo_a, hi_a, m, conn)
-
-    def one_change(s0: float, s1: float, knot: float, i: np.ndarray) -> np.ndarray:
-        geo = _knot_geometry(spec, float(config.ground_angle_deg), float(gap_m), config.ground_method, s0, s1, knot)
-        return _window_sup(geo, lo_a[i], hi_a[i], m[i], conn[i])
-
-    return float(_graded_sup(road, hi_a, lo_a, one_slope, one_change if _derives_changes(config) else None)[0])
+    return float(_road_window_sup(spec, config, gap_m, road, np.array([lo]), np.array([hi]), m,
+                                  np.array([int(n_cols) > 1]))[0])
 
 
 @accepts_detector_config
@@ -363,7 +357,7 @@ def noise_road_model(spec: LidarSpec, ground_method: GroundMethod = "noise_aware
                      f"worst case over {ROAD_SLOPE_SAMPLES} sampled constant slopes"
                      + (f" and, {ground_method}, crests / sags ahead changing the slope by <= {r.grade_change_bound:g} "
                         f"(sampled one-knot profiles, docs/detectability.md)"
-                        if r.grade_change_bound > 0 and registered_ground_method(ground_method).noise_bounds
+                        if r.grade_change_bound > 0 and _derives_changes(ground_method)
                         else "; no grade change ahead") + "; no curbs)")
     road_text += f", braking on grades <= {r.grade_max:g} (a_brake less {r.downhill_decel_loss_mps2():.3f} m/s^2)"
     noise = registered_ground_method(ground_method).noise_model
