@@ -30,6 +30,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
+from synsimplex.safety import zone_kernels
 from synsimplex.safety.interface import LaneEstimate
 from synsimplex.validation import is_finite_real
 
@@ -153,6 +154,9 @@ def _lane_polygons_cached(lanes: LaneEstimate, origin_tolerance_m: float) -> Lan
     return _build_lane_polygons(lanes, origin_tolerance_m)
 
 
+#: a lane polygon must have more area than this, m² (else it is empty: LaneError)
+_MIN_LANE_AREA_M2 = 1e-6
+
 _SENSOR = Point(0.0, 0.0)  # the ego-frame origin (geometries are immutable)
 
 
@@ -223,7 +227,7 @@ def _lane_polygons_of(lanes: LaneEstimate, geoms: np.ndarray, origin_tolerance_m
     valid, area = shapely.is_valid(geoms).tolist(), shapely.area(geoms).tolist()
     ccw = shapely.is_ccw(shapely.get_exterior_ring(geoms)).tolist()
     for i in range(len(geoms)):
-        if not valid[i] or area[i] <= 1e-6:
+        if not valid[i] or area[i] <= _MIN_LANE_AREA_M2:
             raise LaneError(f"lane {i} polygon is invalid or empty (boundaries {i} and {i + 1} cross or coincide)")
         # left boundary forward, right boundary back = clockwise; counter-clockwise = swapped boundaries
         if ccw[i]:
@@ -266,22 +270,107 @@ class LaneZones:
         n = len(footprints)
         if lanes is None:
             return ZoneAssignment((1,) * n, False, "no ML lanes: PS fallback (zone 1 everywhere)")
+        certain = _certain_zones(footprints, lanes) if self.margin_m == 0 else None
+        if certain is not None:  # (issue 19: GEOS's answers without GEOS; else GEOS decides below)
+            return certain
         try:
             lp = lane_polygons(lanes, origin_tolerance_m=self.origin_tolerance_m)
         except LaneError as exc:
             return ZoneAssignment((1,) * n, False, f"invalid ML lanes ({exc}): PS fallback (zone 1 everywhere)")
         if n == 0:
             return ZoneAssignment((), True, "lanes valid")
+        return self._classify_geos(footprints, lp)
+
+    def _classify_geos(self, footprints: Sequence[Any], lp: LanePolygons) -> ZoneAssignment:
+        """The zones of ``footprints`` from GEOS's lane tests (the reference of :meth:`classify`)."""
         geoms = np.asarray([shapely.buffer(f, self.margin_m) if self.margin_m > 0 else f for f in footprints], dtype=object)
         # one elementwise call: column 0 = the ego lane, then the adjacent lanes
         inside = shapely.intersects(geoms[:, None], lp.ego_and_adjacent[None, :]).tolist()
         x_max = shapely.bounds(geoms)[:, 2].tolist()  # (bounds: xmin, ymin, xmax, ymax)
         # (plain lists: a handful of obstacles per tick, where numpy's per-call overhead dominates)
         zones, beyond_only = _lane_zones(inside, x_max, lp.x_max_m)
-        reason = "zones from ML lanes"
-        if beyond_only:
-            reason += f"; obstacle beyond the lane estimate (x > {lp.x_max_m:.1f} m) is zone 1"
-        return ZoneAssignment(zones, True, reason)
+        return ZoneAssignment(zones, True, _zones_reason(beyond_only, lp.x_max_m))
+
+
+@dataclass(frozen=True)
+class _LaneRings:
+    """An estimate's boundaries as one (P, 2) array with starts (B + 1), whether the zone kernels
+    certify the lanes usable (zone_kernels.lanes_certified) and where the ego and adjacent lanes
+    end (:attr:`LanePolygons.x_max_m`), m."""
+
+    coords: np.ndarray
+    starts: np.ndarray
+    certified: bool
+    x_max_m: float
+
+
+def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
+    """The :class:`_LaneRings` of a hashable estimate of numbers (cached like :func:`lane_polygons`:
+    identity, then value), else None."""
+    last = _LAST_RINGS[0]
+    if last is not None and last[0] is lanes:
+        return last[1]
+    try:
+        out = _lane_rings_cached(lanes)
+    except TypeError:  # unhashable boundaries: GEOS decides
+        return None
+    _LAST_RINGS[0] = (lanes, out)  # (the estimate is held so that its identity stays unique)
+    return out
+
+
+_LAST_RINGS: list[tuple[LaneEstimate, _LaneRings | None] | None] = [None]
+
+
+@functools.lru_cache(maxsize=64)
+def _lane_rings_cached(lanes: LaneEstimate) -> _LaneRings | None:
+    try:  # (boundaries of one length: one array; else one per boundary)
+        arr = np.asarray(lanes.boundaries, dtype=np.float64)
+        if arr.ndim != 3 or arr.shape[2] != 2:
+            raise ValueError
+        coords = arr.reshape(-1, 2)
+        starts = np.arange(0, arr.shape[0] * arr.shape[1] + 1, arr.shape[1], dtype=np.int64)
+    except (TypeError, ValueError):
+        arrays = _usable_boundaries(lanes)
+        if arrays is None:
+            return None
+        starts = np.zeros(len(arrays) + 1, dtype=np.int64)
+        starts[1:] = np.cumsum([len(a) for a in arrays])
+        coords = np.concatenate(arrays)
+    ok, x_max = zone_kernels.lanes_certified(coords, starts, int(lanes.ego_lane), _MIN_LANE_AREA_M2)
+    return _LaneRings(coords, starts, bool(ok), float(x_max))
+
+
+def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssignment | None:
+    """:meth:`LaneZones.classify` (margin 0) where the zone kernels are certain of every lane
+    test — the same zones and reason as GEOS's path; None elsewhere."""
+    if not isinstance(lanes, LaneEstimate):
+        return None
+    rings = _lane_rings(lanes)
+    if rings is None or not rings.certified:
+        return None
+    if len(footprints) == 0:
+        return ZoneAssignment((), True, "lanes valid")
+    try:
+        geoms = np.asarray(footprints, dtype=object)
+        if geoms.ndim != 1:
+            return None
+        types, holes = shapely.get_type_id(geoms), shapely.get_num_interior_rings(geoms)
+        counts, coords = shapely.get_num_coordinates(geoms), shapely.get_coordinates(geoms)
+    except (TypeError, ValueError):  # not geometries: GEOS's path says why
+        return None
+    hits, x_max = zone_kernels.footprint_lane_hits(coords, types, holes, counts, rings.coords, rings.starts,
+                                                   int(lanes.ego_lane))
+    if bool((hits == zone_kernels.UNCERTAIN).any()):
+        return None
+    zones, beyond_only = _lane_zones((hits == 1).tolist(), x_max.tolist(), rings.x_max_m)
+    return ZoneAssignment(zones, True, _zones_reason(beyond_only, rings.x_max_m))
+
+
+def _zones_reason(beyond_only: bool, lanes_end_m: float) -> str:
+    reason = "zones from ML lanes"
+    if beyond_only:
+        reason += f"; obstacle beyond the lane estimate (x > {lanes_end_m:.1f} m) is zone 1"
+    return reason
 
 
 def _lane_zones(inside: list[list[bool]], x_max_m: list[float], lanes_end_m: float) -> tuple[tuple[int, ...], bool]:
