@@ -20,8 +20,8 @@ W = 3.5
 
 
 def geos_classify(footprints, lanes) -> ZoneAssignment:
-    """LaneZones.classify as it was before the kernels: every lane test by GEOS."""
-    policy = LaneZones()
+    """LaneZones.classify as it was before the kernels: every lane test by GEOS, the zone rule in
+    plain Python (docs/safety.md "Zones")."""
     n = len(footprints)
     try:
         lp = lane_polygons(lanes)
@@ -29,7 +29,19 @@ def geos_classify(footprints, lanes) -> ZoneAssignment:
         return ZoneAssignment((1,) * n, False, f"invalid ML lanes ({exc}): PS fallback (zone 1 everywhere)")
     if n == 0:
         return ZoneAssignment((), True, "lanes valid")
-    return policy._classify_geos(footprints, lp)
+    zones, beyond_only = [], False
+    for fp in footprints:
+        row = [fp.intersects(lane) for lane in (lp.ego, *lp.adjacent)]
+        beyond = fp.bounds[2] > lp.x_max_m
+        if row[0] or beyond:
+            zones.append(1)
+            beyond_only = beyond_only or not row[0]
+        else:
+            zones.append(2 if any(row[1:]) else 3)
+    reason = "zones from ML lanes"
+    if beyond_only:
+        reason += f"; obstacle beyond the lane estimate (x > {lp.x_max_m:.1f} m) is zone 1"
+    return ZoneAssignment(tuple(zones), True, reason)
 
 
 def straight_lanes(n=3, ego=1, x0=-10.0, x1=100.0, step=10.0, dy=0.0, slope=0.0):
@@ -101,6 +113,30 @@ def test_ring_simple_only_for_valid_polygons(pts):
         a2, err = zk.ring_area2(r)
         assert abs(abs(a2) / 2.0 - poly.area) <= err
         assert (a2 > 0) == poly.exterior.is_ccw or abs(a2) <= err
+
+
+@settings(max_examples=400, deadline=None)
+@given(points)
+def test_ring_convex_only_for_valid_convex_polygons(pts):
+    """Random rings, convex hulls among them (in either orientation): certainly convex only where
+    GEOS calls the polygon valid and it equals its hull."""
+    for r in (np.asarray(pts, dtype=np.float64),
+              np.asarray(shapely.convex_hull(shapely.multipoints(pts)).exterior.coords, dtype=np.float64)[:-1]
+              if shapely.convex_hull(shapely.multipoints(pts)).geom_type == "Polygon" else np.zeros((0, 2))):
+        if zk.ring_convex(r):
+            poly = Polygon(r)
+            assert poly.is_valid and poly.convex_hull.equals(poly)
+            assert zk.ring_simple(r)
+
+
+def test_ring_convex_cases():
+    square = ring(box(0, 0, 1, 1))
+    assert zk.ring_convex(square) and zk.ring_convex(square[::-1].copy())
+    star = np.array([[math.cos(4 * math.pi * k / 5), math.sin(4 * math.pi * k / 5)] for k in range(5)])
+    assert not Polygon(star).is_valid and not zk.ring_convex(star)  # every turn alike, but it turns twice
+    assert not zk.ring_convex(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]]))  # collinear: not strictly
+    dent = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [2.0, 2.0], [0.0, 2.0]])
+    assert not zk.ring_convex(dent) and zk.ring_simple(dent)
 
 
 def test_ring_simple_cases():

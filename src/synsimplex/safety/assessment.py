@@ -8,17 +8,28 @@ the zones of the unseen ones (M2S: the lanes are the only ML output used), one c
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Any
 
 from shapely.geometry import Polygon
 
 from synsimplex.safety.interface import EgoState, LaneEstimate, Proposal
-from synsimplex.safety.braking import critical_bands, zone_speed_mps
-from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m
+from synsimplex.safety.braking import bands_of, critical_bands, zone_speed_mps
+from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m, plain_db
 from synsimplex.safety.step_types import Assessment, LayerState, Tick
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, track_fields
 from synsimplex.safety.zones import ZONE_RESPONSE, ZoneAssignment, strongest
+
+
+def _plain_nonnegative(*values: Any) -> bool:
+    """Is every value (a number or a list of numbers) a plain float in [0, inf) — what
+    braking.check_number accepts unchanged?"""
+    for v in values:
+        for x in (v if type(v) is list else (v,)):
+            if not (type(x) is float and 0.0 <= x < math.inf):
+                return False
+    return True
 
 
 class AssessmentMixin:
@@ -41,7 +52,8 @@ class AssessmentMixin:
         fields_of = self._check_covered(fields_of, proposal, ego, notes)
         idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]
         zones: ZoneAssignment | None = None
-        tracked = [f.tracked() for f in fields_of]
+        # (each TrackedObstacle built once: the unseen ones below, with their zone and criticality)
+        tracked: list[Any] = [f.tracked() if f.seen else None for f in fields_of]
         if idx_unseen:
             # the lanes are the only ML output used for zoning (the admissible M2S input)
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
@@ -68,9 +80,14 @@ class AssessmentMixin:
         if not ahead:
             return [(False, False)] * len(obstacles)
         g = self._downhill_mps2()
-        it = iter(critical_bands(ahead, self._zone_speed(v), cfg.a_brake_mps2, self.latency_s,
-                                 float(ego.front_overhang_m), lookahead, cfg.adjust_scale, cfg.adjust_offset_m,
-                                 cfg.brake_ramp_s, downhill_mps2=g))
+        zs, oh, s, off = self._zone_speed(v), float(ego.front_overhang_m), cfg.adjust_scale, cfg.adjust_offset_m
+        db = plain_db(zs, cfg.a_brake_mps2, self.latency_s, cfg.brake_ramp_s, g)
+        if db is not None and _plain_nonnegative(ahead, oh, lookahead, off) and type(s) is float and 0.0 < s < math.inf:
+            bands = bands_of(ahead, db, lookahead, s, off, oh)  # (critical_bands' checks all pass: its booleans)
+        else:  # (its errors: the layer's fail-safe brake says which number)
+            bands = critical_bands(ahead, zs, cfg.a_brake_mps2, self.latency_s, oh, lookahead, s, off, cfg.brake_ramp_s,
+                                   downhill_mps2=g)
+        it = iter(bands)
         return [next(it) if o.ahead else (False, False) for o in obstacles]
 
     def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None) -> ZoneAssignment:
@@ -101,9 +118,15 @@ class AssessmentMixin:
         tol = cfg.coverage_depth_tolerance_m
         if tol != COVERAGE_BUDGET:
             return tol
-        return budget_depth_tolerance_m(self._zone_speed(float(ego.speed_mps)), cfg.a_brake_mps2, self.latency_s,
-                                        float(ego.front_overhang_m), cfg.adjust_scale, cfg.adjust_offset_m,
-                                        cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2())
+        zs, oh, tau = self._zone_speed(float(ego.speed_mps)), float(ego.front_overhang_m), self.latency_s
+        # (the last answer again while its inputs are the same: a capped zone speed repeats tick after tick)
+        memo = getattr(self, "_tolerance_memo", None)
+        if memo is not None and memo[0] is cfg and memo[1] == (zs, oh, tau):
+            return memo[2]
+        out = budget_depth_tolerance_m(zs, cfg.a_brake_mps2, tau, oh, cfg.adjust_scale, cfg.adjust_offset_m,
+                                       cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2())
+        self._tolerance_memo = (cfg, (zs, oh, tau), out)
+        return out
 
     def _downhill_mps2(self) -> float:
         """The downhill pull g·sin(atan(grade_max)) of the config's road model (m/s², 0 on a flat

@@ -267,7 +267,13 @@ def critical_bands(
     s = check_number("scale", s, lo_open=True)
     o = check_number("offset_m", o)
     ramp_s = check_number("ramp_s", ramp_s)
-    db = _db(v, a, tau, ramp_s, check_downhill(downhill_mps2, a))
+    return bands_of(distances_m, _db(v, a, tau, ramp_s, check_downhill(downhill_mps2, a)), lookahead_m, s, o, oh)
+
+
+def bands_of(distances_m: Sequence[float], db: float, lookahead_m: float, s: float, o: float,
+             oh: float) -> list[tuple[bool, bool]]:
+    """:func:`critical_bands` on validated numbers with D_b = ``db`` (m) already computed (issue 19:
+    the safety layer's assess stage computes D_b once per tick): the same operations, the same booleans."""
     need, need_band = db + 0.0, db + lookahead_m
     out = []
     for d in distances_m:

@@ -283,12 +283,18 @@ def budget_depth_tolerance_m(
 
 def _braking_distance_m(v: Any, a: Any, tau: Any, ramp: Any, g: Any = 0.0) -> float:
     """float(braking_distance(v, a, τ, ramp)) (m): for plain floats that pass its checks its
-    scalar form (braking._db, the same operations in the same order: the same float) without the
-    numpy scalar arithmetic, which costs more than the rest of the tick's coverage; else the
-    validated public function (its errors)."""
+    scalar form (:func:`plain_db`) without the numpy scalar arithmetic, which costs more than the
+    rest of the tick's coverage; else the validated public function (its errors)."""
+    db = plain_db(v, a, tau, ramp, g)
+    return db if db is not None else float(braking_distance(v, a, tau, ramp, downhill_mps2=g))
+
+
+def plain_db(v: Any, a: Any, tau: Any, ramp: Any, g: Any = 0.0) -> float | None:
+    """D_b (m) by braking._db (braking_distance's operations in its order: the same float) when
+    every input is a plain float that passes braking_distance's checks; None otherwise."""
     if (type(v) is float and type(a) is float and type(tau) is float and type(ramp) is float
             and 0.0 <= v < math.inf and 0.0 < a < math.inf and 0.0 <= tau < math.inf and 0.0 <= ramp < math.inf
             and type(g) is float and 0.0 <= g < a):
         return _db(v, a, tau, ramp, g)
-    return float(braking_distance(v, a, tau, ramp, downhill_mps2=g))
+    return None
 

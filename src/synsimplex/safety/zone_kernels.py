@@ -105,6 +105,39 @@ def ring_simple(ring):
 
 
 @kernel
+def ring_convex(ring):
+    """Is the ring (M, 2) (implicitly closed) certainly a strictly convex simple polygon? Every
+    vertex turns the same certain way and the edges' direction turns once around: the sign of
+    their y-extent (exact: the sign of a float difference) changes exactly twice around the ring
+    (a star polygon turning k times changes it 2k times). O(M), where :func:`ring_simple` is
+    O(M²); False = not certain (ring_simple may still certify it)."""
+    m = ring.shape[0]
+    if m < 3:
+        return False
+    turn = 0
+    changes = 0
+    last = 0.0
+    for i in range(m):
+        i1, i2 = (i + 1) % m, (i + 2) % m
+        o = _orient(ring[i, 0], ring[i, 1], ring[i1, 0], ring[i1, 1], ring[i2, 0], ring[i2, 1])
+        if o == 0 or (turn != 0 and o != turn):
+            return False
+        turn = o
+        dy = ring[i1, 1] - ring[i, 1]
+        if dy != 0.0:
+            if last != 0.0 and (dy > 0.0) != (last > 0.0):
+                changes += 1
+            last = dy
+    for i in range(m):  # (the sign changes across the closure: from the last non-zero dy to the first)
+        dy = ring[(i + 1) % m, 1] - ring[i, 1]
+        if dy != 0.0:
+            if (dy > 0.0) != (last > 0.0):
+                changes += 1
+            break
+    return changes == 2
+
+
+@kernel
 def ring_area2(ring):
     """(twice the signed shoelace area (> 0 counter-clockwise), its rounding bound), m²."""
     m = ring.shape[0]
@@ -146,10 +179,16 @@ def polygons_intersect(f, g):
     not / do intersect (boundaries or interiors); 2: uncertain."""
     uncertain = False
     nf, ng = f.shape[0], g.shape[0]
-    for i in range(nf):
-        i1 = (i + 1) % nf
-        for j in range(ng):
-            j1 = (j + 1) % ng
+    fx0, fx1 = f[:, 0].min(), f[:, 0].max()
+    fy0, fy1 = f[:, 1].min(), f[:, 1].max()
+    for j in range(ng):
+        j1 = (j + 1) % ng
+        gx0, gx1 = min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0])
+        gy0, gy1 = min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
+        if gx1 < fx0 or fx1 < gx0 or gy1 < fy0 or fy1 < gy0:
+            continue  # (this edge's box is apart from f's box: apart from each of f's edges)
+        for i in range(nf):
+            i1 = (i + 1) % nf
             r = _segments(f[i, 0], f[i, 1], f[i1, 0], f[i1, 1], g[j, 0], g[j, 1], g[j1, 0], g[j1, 1])
             if r == 1:
                 return 1
@@ -222,31 +261,75 @@ def lane_ring(coords, starts, lane):
 
 
 @kernel
-def footprint_lane_hits(fp_coords, types, holes, counts, coords, starts, ego_lane):
-    """Per footprint k (closed ring: the next counts[k] rows of fp_coords, last = first) and lane
-    c of :func:`zoned_lanes`: 0 / 1 certainly disjoint / intersecting, 2 uncertain — also every
-    lane of a footprint that is not certainly a simple polygon (GEOS type id ``types[k]`` 3,
-    ``holes[k]`` 0, ≥ 4 finite coordinates); and each footprint's largest x, m."""
-    n_fp = counts.shape[0]
+def footprint_lane_hits(fp_coords, fp_index, holes, coords, starts, ego_lane):
+    """Per footprint k (its closed ring: the rows of fp_coords with fp_index k, in order, last =
+    first) and lane c of :func:`zoned_lanes`: 0 / 1 certainly disjoint / intersecting, 2 uncertain
+    — also every lane of a footprint that is not certainly a simple polygon (``holes[k]`` 0, ≥ 4
+    finite coordinates, a simple ring); and each footprint's largest x, m (NaN where uncertain)."""
+    n_fp = holes.shape[0]
     lanes = zoned_lanes(ego_lane, starts.shape[0] - 2)
-    hits = np.empty((n_fp, lanes.shape[0]), dtype=np.int8)
-    x_max = np.empty(n_fp)
+    hits = np.full((n_fp, lanes.shape[0]), UNCERTAIN, dtype=np.int8)
+    x_max = np.full(n_fp, np.nan)
     rings = [lane_ring(coords, starts, lanes[c]) for c in range(lanes.shape[0])]
     s = 0
     for k in range(n_fp):
-        e = s + counts[k]
+        e = s
+        while e < fp_index.shape[0] and fp_index[e] == k:
+            e += 1
         f = fp_coords[s:e - 1]
+        count = e - s
         s = e
-        simple = types[k] == 3 and holes[k] == 0 and counts[k] >= 4
-        if simple:
-            for q in range(f.shape[0]):
-                simple = simple and np.isfinite(f[q, 0]) and np.isfinite(f[q, 1])
-        x_max[k] = f[:, 0].max() if simple else np.nan
-        simple = simple and ring_simple(f)
+        if holes[k] != 0 or count < 4:
+            continue
+        finite = True
+        for q in range(f.shape[0]):
+            finite = finite and np.isfinite(f[q, 0]) and np.isfinite(f[q, 1])
+        if not finite or not (ring_convex(f) or ring_simple(f)):
+            continue
+        x_max[k] = f[:, 0].max()
         for c in range(lanes.shape[0]):
-            hits[k, c] = polygons_intersect(f, rings[c]) if simple else UNCERTAIN
+            hits[k, c] = polygons_intersect(f, rings[c])
     return hits, x_max
 
 
-__all__ = ["AREA_ERR", "ORIENT_ERR", "UNCERTAIN", "footprint_lane_hits", "lane_ring", "lanes_certified",
-           "point_in_ring", "polygons_intersect", "ring_area2", "ring_simple", "zoned_lanes"]
+@kernel
+def lane_zones(hits, x_max, lanes_end_m):
+    """Zone of each footprint from its lane hits (row k, nonzero = intersects: the ego lane, then
+    the adjacent lanes) and its far end x (m): 1 = in the ego lane or beyond where the lanes are
+    known (x > ``lanes_end_m``), 2 = in an adjacent lane, 3 = elsewhere; and whether some footprint
+    is zone 1 only for reaching beyond (docs/safety.md "Zones").
+
+    Only the far end matters: the ego lane starts within origin_tolerance_m of the ego, so a
+    footprint part behind the lanes' start is behind the front bumper (unreachable ahead)."""
+    zones = np.empty(hits.shape[0], dtype=np.int64)
+    beyond_only = False
+    for k in range(hits.shape[0]):
+        beyond = x_max[k] > lanes_end_m
+        if hits[k, 0] or beyond:
+            zones[k] = 1
+            beyond_only = beyond_only or not hits[k, 0]
+        else:
+            zones[k] = 3
+            for c in range(1, hits.shape[1]):
+                if hits[k, c]:
+                    zones[k] = 2
+    return zones, beyond_only
+
+
+@kernel
+def certain_lane_zones(fp_coords, fp_index, holes, coords, starts, ego_lane, lanes_end_m):
+    """(zones, status) of :func:`lane_zones` over :func:`footprint_lane_hits`: status 1 / 0 = some
+    footprint is / none is zone 1 only for reaching beyond ``lanes_end_m``; status -1 = some lane
+    test is uncertain (zones then meaningless: the caller asks GEOS)."""
+    hits, x_max = footprint_lane_hits(fp_coords, fp_index, holes, coords, starts, ego_lane)
+    for k in range(hits.shape[0]):
+        for c in range(hits.shape[1]):
+            if hits[k, c] == UNCERTAIN:
+                return np.zeros(0, dtype=np.int64), -1
+    zones, beyond_only = lane_zones(hits, x_max, lanes_end_m)
+    return zones, 1 if beyond_only else 0
+
+
+__all__ = ["AREA_ERR", "ORIENT_ERR", "UNCERTAIN", "certain_lane_zones", "footprint_lane_hits", "lane_ring", "lane_zones",
+           "lanes_certified", "point_in_ring", "polygons_intersect", "ring_area2", "ring_convex", "ring_simple",
+           "zoned_lanes"]

@@ -285,11 +285,10 @@ class LaneZones:
         """The zones of ``footprints`` from GEOS's lane tests (the reference of :meth:`classify`)."""
         geoms = np.asarray([shapely.buffer(f, self.margin_m) if self.margin_m > 0 else f for f in footprints], dtype=object)
         # one elementwise call: column 0 = the ego lane, then the adjacent lanes
-        inside = shapely.intersects(geoms[:, None], lp.ego_and_adjacent[None, :]).tolist()
-        x_max = shapely.bounds(geoms)[:, 2].tolist()  # (bounds: xmin, ymin, xmax, ymax)
-        # (plain lists: a handful of obstacles per tick, where numpy's per-call overhead dominates)
-        zones, beyond_only = _lane_zones(inside, x_max, lp.x_max_m)
-        return ZoneAssignment(zones, True, _zones_reason(beyond_only, lp.x_max_m))
+        inside = shapely.intersects(geoms[:, None], lp.ego_and_adjacent[None, :])
+        x_max = np.ascontiguousarray(shapely.bounds(geoms)[:, 2])  # (bounds: xmin, ymin, xmax, ymax)
+        zones, beyond_only = zone_kernels.lane_zones(inside, x_max, lp.x_max_m)
+        return ZoneAssignment(tuple(zones.tolist()), True, _zones_reason(bool(beyond_only), lp.x_max_m))
 
 
 @dataclass(frozen=True)
@@ -350,20 +349,15 @@ def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssign
         return None
     if len(footprints) == 0:
         return ZoneAssignment((), True, "lanes valid")
-    try:
-        geoms = np.asarray(footprints, dtype=object)
-        if geoms.ndim != 1:
-            return None
-        types, holes = shapely.get_type_id(geoms), shapely.get_num_interior_rings(geoms)
-        counts, coords = shapely.get_num_coordinates(geoms), shapely.get_coordinates(geoms)
-    except (TypeError, ValueError):  # not geometries: GEOS's path says why
+    if not all(type(f) is Polygon for f in footprints):  # (anything else: GEOS's path, its errors)
         return None
-    hits, x_max = zone_kernels.footprint_lane_hits(coords, types, holes, counts, rings.coords, rings.starts,
-                                                   int(lanes.ego_lane))
-    if bool((hits == zone_kernels.UNCERTAIN).any()):
+    geoms = np.asarray(footprints, dtype=object)
+    coords, index = shapely.get_coordinates(geoms, return_index=True)
+    zones, status = zone_kernels.certain_lane_zones(coords, index, shapely.get_num_interior_rings(geoms), rings.coords,
+                                                    rings.starts, int(lanes.ego_lane), rings.x_max_m)
+    if status < 0:  # some lane test is uncertain
         return None
-    zones, beyond_only = _lane_zones((hits == 1).tolist(), x_max.tolist(), rings.x_max_m)
-    return ZoneAssignment(zones, True, _zones_reason(beyond_only, rings.x_max_m))
+    return ZoneAssignment(tuple(zones.tolist()), True, _zones_reason(status == 1, rings.x_max_m))
 
 
 def _zones_reason(beyond_only: bool, lanes_end_m: float) -> str:
@@ -371,22 +365,3 @@ def _zones_reason(beyond_only: bool, lanes_end_m: float) -> str:
     if beyond_only:
         reason += f"; obstacle beyond the lane estimate (x > {lanes_end_m:.1f} m) is zone 1"
     return reason
-
-
-def _lane_zones(inside: list[list[bool]], x_max_m: list[float], lanes_end_m: float) -> tuple[tuple[int, ...], bool]:
-    """Zone of each footprint from its lane hits (row: ego lane, then the adjacent lanes) and its
-    far end x (m): 1 = in the ego lane or beyond where the lanes are known, 2 = in an adjacent
-    lane, 3 = elsewhere; and whether some footprint is zone 1 only for reaching beyond.
-
-    Only the far end matters: the ego lane starts within origin_tolerance_m of the ego, so a
-    footprint part behind the lanes' start is behind the front bumper (unreachable ahead)."""
-    zones = []
-    beyond_only = False
-    for row, x in zip(inside, x_max_m):
-        beyond = x > lanes_end_m
-        if row[0] or beyond:
-            zones.append(1)
-            beyond_only = beyond_only or not row[0]
-        else:
-            zones.append(2 if any(row[1:]) else 3)
-    return tuple(zones), beyond_only
