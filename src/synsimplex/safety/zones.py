@@ -22,6 +22,7 @@ both PS and SS (paper §Application, "Lane-Detection Correctness").
 from __future__ import annotations
 
 import functools
+import itertools
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, Sequence, runtime_checkable
 
@@ -322,19 +323,14 @@ _LAST_RINGS: list[tuple[LaneEstimate, _LaneRings | None] | None] = [None]
 
 @functools.lru_cache(maxsize=64)
 def _lane_rings_cached(lanes: LaneEstimate) -> _LaneRings | None:
-    try:  # (boundaries of one length: one array; else one per boundary)
-        arr = np.asarray(lanes.boundaries, dtype=np.float64)
-        if arr.ndim != 3 or arr.shape[2] != 2:
-            raise ValueError
-        coords = arr.reshape(-1, 2)
-        starts = np.arange(0, arr.shape[0] * arr.shape[1] + 1, arr.shape[1], dtype=np.int64)
+    try:  # (all points in one array, ragged boundaries too; anything but (x, y) numbers: GEOS's path)
+        coords = np.asarray([p for b in lanes.boundaries for p in b], dtype=np.float64)
+        lengths = [len(b) for b in lanes.boundaries]
     except (TypeError, ValueError):
-        arrays = _usable_boundaries(lanes)
-        if arrays is None:
-            return None
-        starts = np.zeros(len(arrays) + 1, dtype=np.int64)
-        starts[1:] = np.cumsum([len(a) for a in arrays])
-        coords = np.concatenate(arrays)
+        return None
+    if coords.ndim != 2 or coords.shape[1] != 2:
+        return None
+    starts = np.asarray([0, *itertools.accumulate(lengths)], dtype=np.int64)
     ok, x_max = zone_kernels.lanes_certified(coords, starts, int(lanes.ego_lane), _MIN_LANE_AREA_M2)
     return _LaneRings(coords, starts, bool(ok), float(x_max))
 
