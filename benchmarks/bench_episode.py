@@ -41,6 +41,7 @@ STAGES: tuple[tuple[str, str, int], ...] = (
     ("track + coverage", "synsimplex.safety.assessment:track_fields", 2),
     ("covered check", "_check_covered", 2),
     ("zones", "_classify", 2),
+    ("zone kernels", "synsimplex.safety.zones:_certain_zones", 3),
     ("criticality", "_criticality", 2),
     ("promotion", "_promote_entered", 2),
     ("latch", "_update_latch", 1),

@@ -269,6 +269,18 @@ def test_lane_zones_random_scenes_equal_geos(case, obstacles):
     assert_same_as_geos(fps, lanes)
 
 
+def test_ragged_and_unhashable_boundaries():
+    """Boundaries of different lengths and ends (a lane detector clipping at its range): certain and
+    GEOS's zones; boundaries as lists (unhashable: not cached) go to GEOS."""
+    b = straight_lanes().boundaries
+    ragged = LaneEstimate((b[0][:9], b[1], b[2][1:7] + ((80.0, b[2][0][1]),), b[3][:5]), 1)
+    fps = [box(20, -1, 24, 1), box(30, 2.0, 34, 4.0), box(60, -4.0, 64, -2.0), box(70, -1, 74, 1)]
+    assert_same_as_geos(fps, ragged, certain=True)
+    as_lists = LaneEstimate(tuple([list(p) for p in bound] for bound in b), 1)
+    assert _certain_zones(fps, as_lists) is None
+    assert LaneZones().classify(fps, as_lists) == geos_classify(fps, straight_lanes())
+
+
 def test_lanes_certified_x_max_is_geos():
     for lanes in (straight_lanes(), curved_lanes(), straight_lanes(n=4, ego=3, slope=0.02)):
         arr = np.asarray(lanes.boundaries, dtype=np.float64)
