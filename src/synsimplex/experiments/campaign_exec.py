@@ -13,6 +13,7 @@ from typing import Any
 
 from synsimplex.experiments.campaign_store import CampaignError
 from synsimplex.experiments.campaign_tasks import EpisodeTask, finish_record, warm_up
+from synsimplex.memo import export_memos, preload_memos
 from synsimplex.validation import is_integer
 
 
@@ -52,11 +53,14 @@ def die_with_parent(parent_pid: int) -> None:
         threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
-def _worker_init(warm: bool, parent_pid: int | None = None) -> None:
+def _worker_init(warm: bool, parent_pid: int | None = None, memos: dict | None = None) -> None:
+    """A worker's start: die with the driver, adopt the driver's analysis memos (the detectability
+    analyses its task list computed, synsimplex.memo), warm the kernels."""
     if parent_pid is not None:
         die_with_parent(parent_pid)
     os.environ.setdefault("MPLBACKEND", "Agg")
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    preload_memos(memos)
     if warm:
         warm_up()
 
@@ -87,8 +91,9 @@ def _call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None) -> dict:
                             f"  reproduce: {task.command()}") from exc
 
 
-def _pool_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None) -> dict:
+def _pool_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, memos: dict | None = None) -> dict:
     t0 = time.perf_counter()
+    preload_memos(memos)  # (a search's later generations: analyses its driver computed since the start)
     record = fn(task, trace_dir)
     if record.get("key") != task.key:
         record = finish_record(task, dict(record), time.perf_counter() - t0)
@@ -98,7 +103,7 @@ def _pool_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None) -> dict
 def _run_pool(todo, fn, trace_dir, finished, jobs, warm) -> None:
     ctx = mp.get_context("spawn")
     pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx,
-                                  initializer=_worker_init, initargs=(warm, os.getpid()))
+                                  initializer=_worker_init, initargs=(warm, os.getpid(), export_memos()))
     try:
         futures = {pool.submit(_pool_call, fn, task, trace_dir): task for task in todo}
         for fut in cf.as_completed(futures):
@@ -163,7 +168,8 @@ def _check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
 
 def _run_ray(ray, todo, fn, trace_dir, finished, warm) -> None:
     remote = ray.remote(_ray_call)
-    refs = {remote.remote(fn, task, trace_dir, warm): task for task in todo}
+    memos = ray.put(export_memos())  # one copy in the object store, adopted once per worker and batch
+    refs = {remote.remote(fn, task, trace_dir, warm, memos): task for task in todo}
     pending = list(refs)
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
@@ -179,7 +185,9 @@ def _run_ray(ray, todo, fn, trace_dir, finished, warm) -> None:
 _RAY_WARM = {"done": False}
 
 
-def _ray_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, warm: bool) -> dict:
+def _ray_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, warm: bool,
+              memos: dict | None = None) -> dict:
+    preload_memos(memos)
     if not _RAY_WARM["done"]:  # once per Ray worker process
         _worker_init(warm)
         _RAY_WARM["done"] = True

@@ -170,6 +170,7 @@ class _Executor:
         self.executor, self.jobs, self.address, self.warm = executor, jobs, address, warm
         self._pool: cf.ProcessPoolExecutor | None = None
         self._ray: Any = None
+        self._memos_sent: set[tuple[str, Any]] = set()  # (memo, key) the pool's workers were given
 
     def __enter__(self) -> "_Executor":
         from synsimplex.experiments.campaign_exec import _connect_ray, _worker_init
@@ -179,7 +180,8 @@ class _Executor:
             self._ray = _connect_ray(self.address, self.jobs)
         elif self.jobs > 1:
             self._pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=mp.get_context("spawn"),
-                                                initializer=_worker_init, initargs=(self.warm, os.getpid()))
+                                                initializer=_worker_init,
+                                                initargs=(self.warm, os.getpid(), self._new_memos()))
         elif self.warm:
             warm_up()
         return self
@@ -194,7 +196,8 @@ class _Executor:
         if self._ray is not None:
             _run_ray(self._ray, list(todo), fn, None, finished, self.warm)
         elif self._pool is not None:
-            futures = {self._pool.submit(_pool_call, fn, task, None): task for task in todo}
+            memos = self._new_memos() or None  # this generation's new analyses, to every worker
+            futures = {self._pool.submit(_pool_call, fn, task, None, memos): task for task in todo}
             for fut in cf.as_completed(futures):
                 try:
                     record = fut.result()
@@ -206,6 +209,18 @@ class _Executor:
         else:
             for task in todo:
                 finished(task, _call(fn, task, None))
+
+    def _new_memos(self) -> dict:
+        """The driver's memo entries (synsimplex.memo) not yet given to the pool's workers."""
+        from synsimplex.memo import export_memos
+
+        new: dict = {}
+        for name, entries in export_memos().items():
+            fresh = [(k, v) for k, v in entries if (name, k) not in self._memos_sent]
+            if fresh:
+                new[name] = fresh
+                self._memos_sent.update((name, k) for k, _ in fresh)
+        return new
 
     def __exit__(self, *exc: Any) -> None:
         if self._pool is not None:

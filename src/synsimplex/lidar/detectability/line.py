@@ -6,7 +6,6 @@ docs/design.md "Detectability"; ``docs/detectability.md`` ("Exactness", "The saf
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -32,6 +31,7 @@ from synsimplex.lidar.detectability.curve import (
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.memo import shared_memo
 from synsimplex.validation import is_integer
 
 
@@ -291,11 +291,16 @@ def detection_range(
                                    float(_number("step_m", step_m)), road)
 
 
+def _read_only(u: np.ndarray) -> np.ndarray:
+    u.setflags(write=False)
+    return u
+
+
 #: cells evaluated per block while scanning for d_det (the scan stops at the first cell above h)
 _SCAN_BLOCK = 400
 
 
-@functools.lru_cache(maxsize=512)
+@shared_memo(maxsize=512)  # a campaign's workers adopt the driver's entries (synsimplex.memo)
 def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, gap_m: float,
                             width_m: float | None, step: float, road: RoadModel) -> tuple[float, float]:
     """:func:`detection_range` on checked arguments, memoised (a pure function of frozen inputs;
@@ -325,7 +330,7 @@ def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, g
     return (float(nodes[first_ok]), float(nodes[-1]))
 
 
-@functools.lru_cache(maxsize=256)
+@shared_memo(maxsize=256, adopt=_read_only)
 def _scan_block(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: float | None, step: float,
                 road: RoadModel, a: int) -> np.ndarray:
     """The cell bounds of scan block ``a`` (nodes a … a + :data:`_SCAN_BLOCK` of the d_det grid),
