@@ -68,6 +68,10 @@ class _Geometry:
     sensor_height_m: float = 0.0
     ground_offset_m: np.ndarray | None = None
     rho_hit: np.ndarray | None = None
+    # (R,) the horizontal ranges whose slant range ρ / cos β lies within the range limits, exactly
+    # (:func:`_slant_limits`): the face test compares ρ with them instead of dividing every probe
+    rho_slant_lo: np.ndarray | None = None
+    rho_slant_hi: np.ndarray | None = None
 
 
 def _pair_slack(sigma, sigma_a, tan_thr, sin_a, cos_a, rho_a, z_a, sin_b, cos_b, rho_b, z_b):
@@ -119,10 +123,45 @@ def _rule(spec: LidarSpec, ground_angle_deg: float, ground_method: str) -> _Rule
 
 def _rule_fields(spec: LidarSpec, rule: _Rule, gap_m: float) -> dict:
     """The :class:`_Geometry` fields every geometry of one analysis shares."""
+    lo, hi = _slant_limits(spec)
     return dict(gap_m=float(gap_m), tan_thr=rule.tan_thr, min_range_m=float(spec.min_range_m),
+                rho_slant_lo=lo, rho_slant_hi=hi,
                 max_range_m=float(spec.max_range_m), extra_rows=rule.extra_rows, noise_m=rule.sigma,
                 angle_noise_rad=rule.sig_a, sinb=rule.sinb,
                 restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * rule.sigma if rule.noisy else -1.0)
+
+
+@lru_cache(maxsize=64)
+def _slant_limits(spec: LidarSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Per beam, the least and the largest float64 ρ ≥ 0 whose slant range ``ρ / cos β`` (numpy's
+    correctly rounded division) is ≥ ``min_range_m`` / ≤ ``max_range_m``. The division is monotone
+    in ρ, so ``lo ≤ ρ ≤ hi`` is exactly ``min_range_m ≤ ρ / cos β ≤ max_range_m``; found from
+    ``limit · cos β`` by stepping one ulp at a time (a few steps: the product is within ulps)."""
+    cosb = np.cos(spec.inclinations)
+    lo = _ulp_edge(float(spec.min_range_m), cosb, least=True)
+    hi = _ulp_edge(float(spec.max_range_m), cosb, least=False)
+    for a in (lo, hi):
+        a.setflags(write=False)
+    return lo, hi
+
+
+def _ulp_edge(limit: float, cosb: np.ndarray, least: bool) -> np.ndarray:
+    """least: the smallest ρ with ρ / cos β ≥ limit; else the largest ρ with ρ / cos β ≤ limit."""
+    x = limit * cosb
+    if not math.isfinite(limit):
+        return x
+    inside = (lambda v: v / cosb >= limit) if least else (lambda v: v / cosb <= limit)
+    toward_out = -np.inf if least else np.inf
+    for _ in range(64):  # move to the edge from whichever side x starts on
+        ok = inside(x)
+        out_step = np.nextafter(x, toward_out)
+        in_step = np.nextafter(x, -toward_out)
+        grow = ok & inside(out_step)  # still inside one ulp further out: not the edge yet
+        shrink = ~ok  # outside: step in
+        if not (grow.any() or shrink.any()):
+            return x
+        x = np.where(grow, out_step, np.where(shrink, in_step, x))
+    raise AssertionError("slant-range edge not found within 64 ulps")  # pragma: no cover
 
 
 @lru_cache(maxsize=256)
@@ -293,17 +332,20 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
     the band's top restarts.
     """
     n_rows = geo.tanb.shape[0]
-    rows = np.arange(n_rows)
     z = geo.height_m + rho[:, None] * geo.tanb[None, :]  # face height of every beam, m
-    slant = rho[:, None] / geo.cosb[None, :]
     face = z >= geo.gap_m
     if geo.rho_hit is not None:  # past a grade change: a beam the road stopped before ρ hits no face
         face &= rho[:, None] <= geo.rho_hit[None, :]
-    face_valid = face & (slant >= geo.min_range_m) & (slant <= geo.max_range_m)
+    r = rho[:, None]
+    if geo.rho_slant_lo is not None:  # min_range ≤ ρ / cos β ≤ max_range, without the divisions
+        face_valid = face & (r >= geo.rho_slant_lo[None, :]) & (r <= geo.rho_slant_hi[None, :])
+    else:
+        slant = r / geo.cosb[None, :]
+        face_valid = face & (slant >= geo.min_range_m) & (slant <= geo.max_range_m)
     below_valid = ~face & geo.ground_valid[None, :]
-    g = np.where(below_valid, rows, n_rows).min(axis=1)  # highest valid return below the face
-    f1 = np.where(face_valid, rows, -1).max(axis=1)  # lowest valid face return
-    top_valid = np.where(face_valid, rows, n_rows).min(axis=1)
+    g = _first_row(below_valid, n_rows)  # highest valid return below the face
+    f1 = _last_row(face_valid)  # lowest valid face return
+    top_valid = _first_row(face_valid, n_rows)
     covered = (g < n_rows) & (f1 >= 0)
     if geo.extra_rows:
         # smoothed: the lowest pixel takes the α of the segment above it, so with a single ground
@@ -341,7 +383,7 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
         elif plane == "above":  # unanchored: the plane z = −H is the reference, −s·ρ above the road
             ref = -s * rho + _plane_offset(geo)
         cut_h = geo.restart_tol_m + 2.0 * sig_a * rho + ref
-        cut = np.where(face_valid & (z > cut_h[:, None]), rows, -1).max(axis=1)
+        cut = _last_row(face_valid & (z > cut_h[:, None]))
         start = np.minimum(start, cut)
         covered &= cut >= 0
         # the run's first row s is compared by the flat test with the face row below it when that
@@ -359,6 +401,28 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
         covered &= ~eaten_face | (spacing > pair_slack)
     covered &= start >= top_valid
     return covered, start, top_valid
+
+
+# The beam reductions of _structure on (n, R) masks. They were min / max over an int64 copy
+# (np.where(mask, rows, …)); a boolean argmax and a max over a uint8 product give the same
+# integers with a fraction of the memory traffic (the cold graded analysis is mostly these).
+def _first_row(mask: np.ndarray, none: int) -> np.ndarray:
+    """Per row of ``mask`` (n, R): the first True column, ``none`` where there is none (int64)."""
+    i = mask.argmax(axis=1)
+    return np.where(mask[np.arange(mask.shape[0]), i], i, none)
+
+
+def _last_row(mask: np.ndarray) -> np.ndarray:
+    """Per row of ``mask`` (n, R): the last True column, −1 where there is none (int64)."""
+    n_cols = mask.shape[1]
+    if n_cols < 255:  # column numbers 1 … R fit a uint8
+        return (mask * _column_numbers(n_cols)).max(axis=1, initial=0).astype(np.int64) - 1
+    return np.where(mask, np.arange(n_cols), -1).max(axis=1, initial=-1)
+
+
+@lru_cache(maxsize=8)
+def _column_numbers(n_cols: int) -> np.ndarray:
+    return np.arange(1, n_cols + 1, dtype=np.uint8)
 
 
 def _plane_offset(geo: _Geometry) -> float:
