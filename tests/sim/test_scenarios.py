@@ -289,3 +289,32 @@ def test_right_set_values_still_pass():
         "preset": "default", "ego.cruise_speed_mps": "{dist: uniform, low: 10, high: 12}",
         "sim.end_when_passed": "true", "safety.coverage_depth_tolerance_m": "null", "obstacles.0.height_m": "1.2"})
     assert config.sim.end_when_passed and config.obstacles[0].height_m == 1.2
+
+
+_KEYS = ["ego.cruise_speed_mps", "sim.end_when_passed", "fault.type", "obstacles.0.height_m", "safety.h_min_m",
+         "sim.nosuchkey", "nosuch", "obstacles.x.height_m"]
+_VALUES = ["12.5", "1", "1.0", "true", "false", "null", "abc", "replay", "drop", "{dist: uniform, low: 1}", "[1, 2]", "3"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(pairs=st.lists(st.tuples(st.sampled_from(_KEYS), st.sampled_from(_VALUES)), min_size=1, max_size=8))
+def test_the_remembered_key_and_value_checks_refuse_what_a_fresh_check_refuses(pairs):
+    """apply_overrides remembers valid keys and scalar values that passed their type check (issue 19:
+    a campaign checks the same ones on every draw). Whatever was checked before, a value is refused
+    exactly when a fresh check (memos cleared) refuses it, with the same message."""
+    from synsimplex.sim import scenario_overrides as so
+
+    def outcome(key: str, value: str) -> str:
+        try:
+            so.apply_overrides({}, {key: value})
+            return "ok"
+        except ScenarioError as exc:
+            return str(exc)
+
+    remembered = [outcome(k, v) for k, v in pairs]
+    fresh = []
+    for k, v in pairs:
+        so._KEY_ANNOTATIONS.clear()
+        so._VALID_SCALARS.clear()
+        fresh.append(outcome(k, v))
+    assert remembered == fresh

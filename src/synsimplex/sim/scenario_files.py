@@ -6,8 +6,8 @@ the safety fields, v_max_safe, the vehicle and the ML layer), and :func:`load_sc
 
 from __future__ import annotations
 
-import copy
 import functools
+import pickle
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -160,7 +160,9 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     path = resolve_scenario_path(name_or_path)
     text = read_text(path, "scenario", error=ScenarioError)  # size and UTF-8 checked (synsimplex.safe_load)
     try:
-        raw = copy.deepcopy(_parsed_text(text))
+        # a copy of the parsed file (plain YAML types) by a pickle round trip: the same values,
+        # several times faster than copy.deepcopy (a campaign loads the scenario 3x per draw)
+        raw = pickle.loads(pickle.dumps(_parsed_text(text), protocol=pickle.HIGHEST_PROTOCOL))
     except ValueError as exc:  # LoadError: one line naming the problem and line
         raise ScenarioError(f"{path}: {exc}") from None
     if raw is None:

@@ -85,6 +85,22 @@ def _check_key(model: type[BaseModel], parts: list[str], full: str) -> Any:
 
 
 _ADAPTERS: dict[int, Any] = {}
+#: the field annotation each valid dotted key names (the model is fixed: a pure function of the key)
+_KEY_ANNOTATIONS: dict[str, Any] = {}
+#: (annotation, value type, value) of scalar values that passed _check_value
+_VALID_SCALARS: set[tuple[int, type, Any]] = set()
+
+
+def _check_value_once(annotation: Any, key: str, text: Any, value: Any) -> None:
+    """:func:`_check_value`, remembered for scalar values that passed (a campaign checks the same
+    few values of the same fields on every draw; a type check of an immutable value is pure)."""
+    scalar = isinstance(value, (str, int, float, bool, type(None)))
+    memo = (id(annotation), type(value), value) if scalar else None
+    if memo is not None and memo in _VALID_SCALARS:
+        return
+    _check_value(annotation, key, text, value)
+    if memo is not None and len(_VALID_SCALARS) < _SCALARS_MAX:
+        _VALID_SCALARS.add(memo)
 
 
 def _check_value(annotation: Any, key: str, text: Any, value: Any) -> None:
@@ -158,10 +174,14 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any] | None) -> dict:
         if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
             raise ScenarioError(f"--set: malformed key {key!r}")
         parts = key.split(".")
-        annotation = _check_key(ScenarioConfig, parts, key)
+        annotation = _KEY_ANNOTATIONS.get(key, _MISSING)
+        if annotation is _MISSING:
+            annotation = _check_key(ScenarioConfig, parts, key)
+            if len(_KEY_ANNOTATIONS) < _SCALARS_MAX:
+                _KEY_ANNOTATIONS[key] = annotation  # a valid key (a refused one raised)
         value = _parse_value(text)
         if annotation is not None:
-            _check_value(annotation, key, text, value)
+            _check_value_once(annotation, key, text, value)
         node: Any = data
         for j, part in enumerate(parts[:-1]):
             where = ".".join(parts[: j + 1])
