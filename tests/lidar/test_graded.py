@@ -197,6 +197,31 @@ def test_old_module_paths_are_the_moved_modules():
     assert detection_range is D.detection_range
 
 
+def test_d_det_is_one_memo_entry_for_every_spin_rate_and_the_same_as_computed_for_each():
+    """detection_range memoises on the sensor's geometry only (line._geometry_only): a campaign that
+    draws the frame rate asks once per sensor. Oracle: the cell bounds of each rate's own spec,
+    computed afresh (``_cell_bounds``, no memo), give the same d_det — the analysis reads no spin
+    rate, description or table source."""
+    from synsimplex.lidar.detectability import line
+    from synsimplex.lidar.pipeline import DetectorConfig
+
+    base, cfg = get_sensor("hdl32"), DetectorConfig()
+    specs = [base.with_(rotation_hz=hz, description=f"at {hz} Hz", beam_table_source=src)
+             for hz, src in ((10.0, "datasheet"), (20.0, "spec file"), (5.0, "unit calibration: x.xml"))]
+    line._detection_range_cached.cache_clear()
+    got = [D.detection_range(s, 1.0, config=cfg) for s in specs]
+    assert line._detection_range_cached.cache_info().misses == 1
+    assert len(set(got)) == 1
+    x0 = D.coverage_start(specs[1], config=cfg)
+    nodes = line._grid(x0, float(base.max_range_m), D.GRID_STEP_M)
+    bounds = line._cell_bounds(specs[1], nodes, cfg, 0.0, 1.8, RoadModel())
+    bad = np.flatnonzero(~(bounds <= 1.0))
+    assert got[1][1] == (float(nodes[bad[0]]) if bad.size else float(nodes[-1]))
+    other = base.with_(mount_height_m=base.mount_height_m + 0.1)  # geometry does make its own entry
+    D.detection_range(other, 1.0, config=cfg)
+    assert line._detection_range_cached.cache_info().misses == 2
+
+
 def test_d_det_shares_its_height_independent_scan_blocks_and_agrees_with_the_curve():
     """d_det(h) of many heights reuses one set of memoised cell bounds (line.py ``_scan_block``);
     each value must still be the first grid node whose cell bound exceeds h. Oracle: the bounds

@@ -287,8 +287,20 @@ def detection_range(
     if h < 0:
         raise DetectabilityError(f"h_min_m must be >= 0 m, got {h_min_m!r}")
     road = resolve_road(road)
-    return _detection_range_cached(spec, h, config, float(gap_m), None if width_m is None else float(width_m),
-                                   float(_number("step_m", step_m)), road)
+    return _detection_range_cached(_geometry_only(spec), h, config, float(gap_m),
+                                   None if width_m is None else float(width_m), float(_number("step_m", step_m)), road)
+
+
+@shared_memo(maxsize=64)
+def _geometry_only(spec: LidarSpec) -> LidarSpec:
+    """``spec`` with the fields the analysis does not read (spin rate, description, table source)
+    set to one value, so that one memo entry serves them all: a campaign that draws the frame rate
+    (the spin rate) asks for the same d_det at every rate. The beam table, columns, mount height,
+    range limits and the name (which states the sensor's noise bound) are kept."""
+    canonical = dict(rotation_hz=10.0, description="", beam_table_source="datasheet")
+    if all(getattr(spec, k) == v for k, v in canonical.items()):
+        return spec
+    return spec.with_(**canonical)
 
 
 def _read_only(u: np.ndarray) -> np.ndarray:
