@@ -107,3 +107,66 @@ def test_bad_input_names_the_field(field, kw) -> None:
     args.update(kw)
     with pytest.raises(oh.OverheadError, match=field):
         oh.overhead_clearance(**args)
+
+
+def _overhead_whole_image(range_image, labels, label, ego_height_m, clearance_m):
+    """obstacle_overhead as it was before issue 19's fifth pass: the horizontal ranges of the whole
+    image computed per obstacle (the oracle of the per-pixel form)."""
+    spec = range_image.spec
+    rows, cols = np.nonzero(labels == label)
+    h, incl = float(spec.mount_height_m), spec.beam_inclinations_rad
+    rho_img = np.hypot(range_image.xyz[..., 0], range_image.xyz[..., 1])
+    worst = None
+    for c in np.unique(cols):
+        in_col = rows[cols == c]
+        r_low = int(in_col.max())
+        rho = rho_img[in_col, c]
+        near, far = float(rho.min()), float(rho.max())
+        z_low = float(range_image.xyz[in_col, c, 2].min()) + h
+        while r_low + 1 < spec.n_beams and range_image.range_m[r_low + 1, c] > 0.0 and (
+                near - oh.SAME_PART_M <= rho_img[r_low + 1, c] <= far + oh.SAME_PART_M):
+            r_low += 1
+            near, far = min(near, float(rho_img[r_low, c])), max(far, float(rho_img[r_low, c]))
+            z_low = min(z_low, float(range_image.xyz[r_low, c, 2]) + h)
+        below = r_low + 1 if r_low + 1 < spec.n_beams else None
+        below_range = float(rho_img[below, c]) if below is not None and range_image.range_m[below, c] > 0.0 else None
+        v = oh.overhead_clearance(z_low, near, far, None if below is None else float(incl[below]), below_range, h,
+                                  ego_height_m, clearance_m)
+        if worst is None or v.underside_bound_m < worst.underside_bound_m or not v.overhead:
+            worst = v
+        if not v.overhead:
+            break
+    return worst
+
+
+@settings(max_examples=25, deadline=None)
+@given(x=st.floats(6.0, 30.0), y=st.floats(-4.0, 4.0), bottom=st.floats(0.3, 5.0), depth=st.floats(0.2, 3.0),
+       ego_h=st.floats(1.2, 2.5))
+def test_the_per_pixel_ranges_give_the_whole_image_verdicts(x, y, bottom, depth, ego_h) -> None:
+    """Every cluster of a ray-cast frame with a hanging box: the same verdict (flag, bound, reason)
+    as the whole-image form."""
+    spec = get_sensor("hdl32")
+    hanging = ground_box(spec.mount_height_m, x, y, depth, 2.0, 0.8, gap_m=bottom)
+    standing = ground_box(spec.mount_height_m, x + 8.0, -y, 1.0, 1.5, 1.2)
+    frame = simulate_range_image(spec, [hanging, standing])
+    det = LidarDetector(spec, DetectorConfig(min_cluster_size=3)).detect(frame)
+    assert det.obstacles
+    for o in det.obstacles:
+        got = oh.obstacle_overhead(det.range_image, det.labels, int(o.label), ego_h, 0.3)
+        want = _overhead_whole_image(det.range_image, det.labels, int(o.label), ego_h, 0.3)
+        assert got == want
+
+
+def test_the_per_pixel_ranges_give_the_whole_image_verdicts_on_the_nuscenes_sweep() -> None:
+    """The same on a real sweep (nuScenes, CC BY-NC-SA): ~100 clusters, some overhead."""
+    from pathlib import Path
+
+    from synsimplex.lidar.io import read_nuscenes_bin
+
+    path = Path(__file__).resolve().parents[3] / "shared" / "data" / "nuscenes-demo" / "LIDAR_TOP.pcd.bin"
+    spec = get_sensor("hdl32")
+    det = LidarDetector(spec, DetectorConfig()).detect(read_nuscenes_bin(path))
+    verdicts = [oh.obstacle_overhead(det.range_image, det.labels, int(o.label), 1.6, 0.3) for o in det.obstacles]
+    assert len(verdicts) > 50
+    assert verdicts == [_overhead_whole_image(det.range_image, det.labels, int(o.label), 1.6, 0.3)
+                        for o in det.obstacles]

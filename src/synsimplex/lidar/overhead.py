@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -146,27 +147,34 @@ def obstacle_overhead(
         raise OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
     h = float(spec.mount_height_m)
     incl = spec.beam_inclinations_rad
-    rho_img = np.hypot(range_image.xyz[..., 0], range_image.xyz[..., 1])
+    xyz = range_image.xyz
+
+    def rho_at(r: int, c: int) -> Any:  # horizontal range of one cell (the image's float type)
+        return np.hypot(xyz[r, c, 0], xyz[r, c, 1])
+
+    # horizontal ranges of the part's pixels only (was: of the whole image, once per obstacle)
+    rho_pix = np.hypot(xyz[rows, cols, 0], xyz[rows, cols, 1])
     worst: OverheadVerdict | None = None
     for c in np.unique(cols):
-        in_col = rows[cols == c]
+        here = cols == c
+        in_col = rows[here]
         r_low = int(in_col.max())  # rows run top-down: the largest row is the lowest beam
-        rho = rho_img[in_col, c]
+        rho = rho_pix[here]
         near, far = float(rho.min()), float(rho.max())
-        z_low = float(range_image.xyz[in_col, c, 2].min()) + h
+        z_low = float(xyz[in_col, c, 2].min()) + h
         # returns right below at the part's depth are the part too, whatever ground removal
         # made of them (the verified scan calls a hanging part's lowest return "flat" to the far
         # ground below it); absorbing them only lowers z_low
         while r_low + 1 < spec.n_beams and range_image.range_m[r_low + 1, c] > 0.0 and (
-            near - SAME_PART_M <= rho_img[r_low + 1, c] <= far + SAME_PART_M
+            near - SAME_PART_M <= rho_at(r_low + 1, c) <= far + SAME_PART_M
         ):
             r_low += 1
-            near, far = min(near, float(rho_img[r_low, c])), max(far, float(rho_img[r_low, c]))
-            z_low = min(z_low, float(range_image.xyz[r_low, c, 2]) + h)
+            near, far = min(near, float(rho_at(r_low, c))), max(far, float(rho_at(r_low, c)))
+            z_low = min(z_low, float(xyz[r_low, c, 2]) + h)
         below = r_low + 1 if r_low + 1 < spec.n_beams else None
         below_range = None
         if below is not None and range_image.range_m[below, c] > 0.0:
-            below_range = float(rho_img[below, c])
+            below_range = float(rho_at(below, c))
         v = overhead_clearance(
             z_low, near, far, None if below is None else float(incl[below]),
             below_range, h, ego_height_m, clearance_m,
