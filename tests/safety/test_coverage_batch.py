@@ -1,6 +1,7 @@
-"""safety/coverage.py speed paths (issue 19, third pass) give the very floats of the plain
-formulation: a ring wholly in front skips the clip (projected_interval), and ``coverages`` judges
-all verified obstacles of a tick with the detections prepared once."""
+"""safety/coverage.py speed paths give the very floats of the plain formulation: the projection
+kernel (issue 19, fifth pass: every line of sight and every ring of a tick in one numba call) and
+``coverages`` (all verified obstacles of a tick with the detections prepared once) against the
+module docstring's formula written out in numpy, clipping every ring first."""
 
 from __future__ import annotations
 
@@ -16,12 +17,12 @@ from synsimplex.safety.coverage import clip_front, coverage, coverages, projecte
 def _clipped_interval(ring: np.ndarray, u: np.ndarray, d: float) -> tuple[float, float] | None:
     """The oracle: every ring clipped to p·u ≥ δ first, then projected (the module docstring's
     formulation, without the wholly-in-front shortcut)."""
-    n = np.array([-u[1], u[0]])
     delta = max(1e-6 * d, 1e-12)
-    pts = clip_front(ring, u, delta) if len(ring) > 1 else ring[(ring @ u) >= delta]
+    dot_u = (lambda p: p[:, 0] * u[0] + p[:, 1] * u[1])  # written out: no BLAS, no fused multiply-add
+    pts = clip_front(ring, u, delta) if len(ring) > 1 else ring[dot_u(ring) >= delta]
     if len(pts) == 0:
         return None
-    t = d * (pts @ n) / (pts @ u)
+    t = d * (pts[:, 0] * (-u[1]) + pts[:, 1] * u[0]) / dot_u(pts)
     return float(t.min()), float(t.max())
 
 
@@ -41,7 +42,7 @@ def test_projected_interval_equals_clip_everything() -> None:
         u = c / d
         got = projected_interval(ring, u, d)
         assert got == _clipped_interval(ring, u, d)  # exact: the same floats
-        pu = ring @ u
+        pu = ring[:, 0] * u[0] + ring[:, 1] * u[1]
         in_front += bool((pu >= 1e-6 * d).all())
         straddling += bool((pu >= 1e-6 * d).any() and not (pu >= 1e-6 * d).all())
     assert in_front > 300 and straddling > 300  # both paths exercised
@@ -68,3 +69,90 @@ def test_coverages_of_the_sensor_inside_is_zero_and_empty_raises() -> None:
     with pytest.raises(ValueError, match="empty"):
         coverages([Polygon()], [det])
     assert math.isclose(coverages([Polygon(det)], [det])[0], 1.0)
+
+
+
+def _union(ivs):
+    total, cur = 0.0, None
+    for lo, hi in sorted(ivs):
+        if cur is None or lo > cur[1]:
+            if cur is not None:
+                total += cur[1] - cur[0]
+            cur = [lo, hi]
+        else:
+            cur[1] = max(cur[1], hi)
+    return total + (cur[1] - cur[0] if cur is not None else 0.0)
+
+
+def _coverage_one_by_one(s: Polygon, dets: list, tol: float | None) -> float:
+    """The oracle of ``coverages``: each detection's interval by clipping everything
+    (_clipped_interval), its near range by GEOS, the union by hand."""
+    from shapely import get_coordinates, make_valid, shortest_line
+    from shapely.geometry import MultiPoint, Point
+
+    c = get_coordinates(shortest_line(s, Point(0.0, 0.0)))[0]
+    d = float(np.hypot(c[0], c[1]))
+    if d <= 1e-9:  # the sensor inside: no line of sight, unseen
+        return 0.0
+    u = c / d
+    s_iv = _clipped_interval(np.asarray(s.exterior.coords)[:-1], u, d)
+    if s_iv is None:
+        return 0.0
+    overlaps = []
+    for ring in dets:
+        geom = Polygon(ring) if len(ring) >= 3 else (MultiPoint(ring) if len(ring) > 1 else Point(ring[0]))
+        if tol is not None and Point(0.0, 0.0).distance(geom if geom.is_valid else make_valid(geom)) > d + tol + 1e-9:
+            continue
+        iv = _clipped_interval(ring, u, d)
+        if iv is None:
+            continue
+        lo, hi = max(iv[0], s_iv[0]), min(iv[1], s_iv[1])
+        if lo <= hi:
+            overlaps.append((lo, hi))
+    length = s_iv[1] - s_iv[0]
+    if length <= 1e-12 * max(1.0, d):
+        return 1.0 if overlaps else 0.0
+    return float(min(1.0, max(0.0, _union(overlaps) / length)))
+
+
+def test_the_projection_kernel_is_each_rings_clipped_projection() -> None:
+    """coverage_kernels.projection_kernel: every group's interval for every line of sight at once,
+    equal to clipping and projecting each of its rings (points, segments, polygons; rings behind,
+    straddling or in front of the sensor's plane; groups of several rings or none)."""
+    from synsimplex.safety.coverage_kernels import projection_kernel, projection_numpy, stack_rings
+
+    rng = np.random.default_rng(23)
+    kinds = set()
+    for _ in range(300):
+        groups = [[_random_ring(rng) for _ in range(int(rng.integers(0, 3)))] for _ in range(int(rng.integers(0, 9)))]
+        c = rng.normal(0.0, 10.0, size=(4, 2))
+        d = np.hypot(c[:, 0], c[:, 1])
+        u = c / d[:, None]
+        lo, hi = projection_kernel(*stack_rings(groups), len(groups), u, d)
+        for s in range(4):
+            for k, rings in enumerate(groups):
+                ivs = [iv for iv in (_clipped_interval(r, u[s], float(d[s])) for r in rings) if iv is not None]
+                assert [projection_numpy(r, u[s], float(d[s])) for r in rings] == \
+                    [_clipped_interval(r, u[s], float(d[s])) for r in rings]
+                kinds.add((min(len(rings), 2), bool(ivs)))
+                if ivs:
+                    assert (float(lo[s, k]), float(hi[s, k])) == (min(a for a, _ in ivs), max(b for _, b in ivs))
+                else:
+                    assert lo[s, k] > hi[s, k]
+    assert {(0, False), (1, True), (2, True), (1, False)} <= kinds
+
+
+def test_coverages_equal_the_one_by_one_oracle_on_many_detections() -> None:
+    """A real sweep's shape of question (a dozen verified obstacles, tens of ML boxes around them,
+    some behind the sensor), with and without the depth tolerance: the oracle's floats."""
+    rng = np.random.default_rng(29)
+    for _ in range(60):
+        verified = []
+        while len(verified) < 12:
+            ring = _random_ring(rng)
+            if len(ring) >= 3 and Polygon(ring).is_valid and Polygon(ring).area > 0.01:
+                verified.append(Polygon(ring))
+        dets = [_random_ring(rng) for _ in range(int(rng.integers(0, 40)))]
+        for tol in (None, 0.0, 1.0):
+            want = [_coverage_one_by_one(s, dets, tol) for s in verified]
+            assert coverages(verified, dets, depth_tolerance_m=tol) == want

@@ -14,7 +14,9 @@ plane then projects to a very long (but finite) interval instead of a wrapped-ar
 
 coverage(S) = |∪_k (I_S ∩ I_k)| / |I_S| ∈ [0, 1]; S is *seen* by the ML layer when
 coverage ≥ 0.75 (Perception Simplex's limit). Only inner products are used: no slopes or
-intercepts, so vertical lines of sight and rotations of the scene are harmless.
+intercepts, so vertical lines of sight and rotations of the scene are harmless. Every inner
+product is written out (x·u_x + y·u_y, no BLAS), so the floats are the same on every machine; a
+tick's projections run in one numba call (coverage_kernels.py).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
 from synsimplex.safety.braking import _db, braking_distance
+from synsimplex.safety.coverage_kernels import MIN_CLIP, REL_CLIP, projection_kernel, projection_numpy, stack_rings
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
@@ -35,8 +38,8 @@ from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 #: (:func:`budget_depth_tolerance_m`), and a covered obstacle must still be cleared by the ML plan
 COVERAGE_BUDGET = "budget"
 
-_REL_CLIP = 1e-6
-_MIN_CLIP = 1e-12
+_REL_CLIP = REL_CLIP  # (the clip plane's offset; coverage_kernels.py)
+_MIN_CLIP = MIN_CLIP
 
 
 def _rings(geom: Any, what: str) -> list[np.ndarray]:
@@ -84,8 +87,8 @@ def clip_front(ring: np.ndarray, u: np.ndarray, delta: float) -> np.ndarray:
     (one Sutherland–Hodgman pass, vectorised). Returns the clipped vertices (possibly none)."""
     a = ring
     b = np.roll(ring, -1, axis=0)
-    fa = a @ u - delta
-    fb = b @ u - delta
+    fa = (a[:, 0] * u[0] + a[:, 1] * u[1]) - delta
+    fb = (b[:, 0] * u[0] + b[:, 1] * u[1]) - delta
     inside = fa >= 0
     crossing = (fa * fb) < 0
     frac = np.where(crossing, fa / np.where(crossing, fa - fb, 1.0), 0.0)
@@ -103,29 +106,13 @@ def projected_interval(geom: Any, u: np.ndarray, d: float, what: str = "polygon"
 
 
 def _interval_of_rings(rings: Sequence[np.ndarray], u: np.ndarray, d: float) -> tuple[float, float] | None:
-    """:func:`projected_interval` of vertex rings (validated (K, 2) arrays). A ring wholly in front
-    (every vertex p·u ≥ δ, the common case) is its own clipped ring (clip_front keeps every vertex,
-    in order, and adds no crossing), so its p·u products are reused instead of clipping: the same
-    arrays, the same matrix products (a product's row does not depend on the rows beside it), the
-    same floats, at a third of the numpy calls."""
-    n = np.array([-u[1], u[0]])
-    delta = max(_REL_CLIP * d, _MIN_CLIP)
+    """:func:`projected_interval` of vertex rings (validated (K, 2) arrays): the hull of each
+    ring's clipped projection (coverage_kernels.projection_numpy, the kernel's arithmetic)."""
     lo, hi = math.inf, -math.inf
     for ring in rings:
-        if len(ring) > 1:
-            pu = ring @ u
-            if bool(((pu - delta) >= 0).all()):
-                pts = ring
-            else:
-                pts = clip_front(ring, u, delta)
-                pu = pts @ u
-        else:
-            pts = ring[(ring @ u) >= delta]
-            pu = pts @ u
-        if len(pts) == 0:
-            continue
-        t = d * (pts @ n) / pu
-        lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
+        iv = projection_numpy(ring, u, d)
+        if iv is not None:
+            lo, hi = min(lo, iv[0]), max(hi, iv[1])
     return None if lo > hi else (lo, hi)
 
 
@@ -155,12 +142,23 @@ class _Detections:
     def __init__(self, detections: Sequence[Any]) -> None:
         self.items = list(detections)
         self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
-        self._near: list[float] | None = None
+        self._near: np.ndarray | None = None
+        self._stack: tuple | None = None
 
-    def near_m(self) -> list[float]:
+    def stack(self) -> tuple:
+        """Their rings stacked for :func:`~synsimplex.safety.coverage_kernels.projection_kernel`."""
+        if self._stack is None:
+            self._stack = stack_rings(self.rings)
+        return self._stack
+
+    def intervals(self, u: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi), (S, detections): every detection's interval for lines of sight ``u`` (S, 2)."""
+        return projection_kernel(*self.stack(), len(self.items), u, d)
+
+    def near_m(self) -> np.ndarray:
         if self._near is None:
-            self._near = [_ORIGIN.distance(det if isinstance(det, shapely.Geometry) else _ring_geometry(rings[0]))
-                          for det, rings in zip(self.items, self.rings)]
+            self._near = np.array([_ORIGIN.distance(det if isinstance(det, shapely.Geometry) else _ring_geometry(rings[0]))
+                                   for det, rings in zip(self.items, self.rings)], dtype=np.float64)
         return self._near
 
 
@@ -185,21 +183,23 @@ def _coverage_of(s_geom: Any, c: np.ndarray, dets: "_Detections | Sequence[Any]"
     s_iv = projected_interval(s_geom, u, d, "verified footprint")
     if s_iv is None:
         return 0.0
-    s_lo, s_hi = s_iv
     if not isinstance(dets, _Detections):
         dets = _Detections(dets)
-    near = dets.near_m() if depth_tolerance_m is not None and dets.items else None
-    overlaps: list[tuple[float, float]] = []
-    for k, rings in enumerate(dets.rings):
+    lo, hi = dets.intervals(u[None, :], np.array([d]))
+    return _covered_share(s_iv, d, lo[0], hi[0], dets, depth_tolerance_m)
+
+
+def _covered_share(s_iv: tuple[float, float], d: float, lo: np.ndarray, hi: np.ndarray, dets: "_Detections",
+                   depth_tolerance_m: float | None) -> float:
+    """|∪ (I_S ∩ I_k)| / |I_S| over the detections k that count (depth-aware: near range ≤ d + tol)."""
+    s_lo, s_hi = s_iv
+    keep = lo <= hi  # something of detection k in front
+    if depth_tolerance_m is not None and dets.items:
         # (1e-9 m: the rounding between GEOS's distance and the nearest point's norm)
-        if near is not None and near[k] > d + depth_tolerance_m + 1e-9:
-            continue
-        iv = _interval_of_rings(rings, u, d)
-        if iv is None:
-            continue
-        lo, hi = max(iv[0], s_lo), min(iv[1], s_hi)
-        if lo <= hi:
-            overlaps.append((lo, hi))
+        keep &= ~(dets.near_m() > d + depth_tolerance_m + 1e-9)
+    lo, hi = np.maximum(lo, s_lo), np.minimum(hi, s_hi)
+    keep &= lo <= hi
+    overlaps = list(zip(lo[keep].tolist(), hi[keep].tolist()))
     length = s_hi - s_lo
     if length <= 1e-12 * max(1.0, d):
         # point-like projection: seen iff some detection's interval contains it
@@ -244,7 +244,20 @@ def coverages(verified: Sequence[Polygon], detections: Sequence[Any], *,
     # nearest_points(s, origin)[0] is the first point of shapely.shortest_line(s, origin)
     closest = shapely.get_coordinates(shapely.shortest_line(geoms, _ORIGIN)).reshape(-1, 2, 2)[:, 0]
     dets = _Detections(detections)
-    return [_coverage_of(g, closest[k], dets, depth_tolerance_m) for k, g in enumerate(verified)]
+    d = np.hypot(closest[:, 0], closest[:, 1])
+    sight = d > 1e-9  # a footprint containing the sensor has no line of sight: coverage 0
+    u = np.where(sight[:, None], closest / np.where(sight, d, 1.0)[:, None], np.array([1.0, 0.0]))
+    d_los = np.where(sight, d, 1.0)
+    # every footprint's own interval (the diagonal) and every detection's, for all lines at once
+    s_lo, s_hi = projection_kernel(*stack_rings([_rings(g, "verified footprint") for g in verified]), len(verified),
+                                   u, d_los)
+    lo, hi = dets.intervals(u, d_los)
+    out = []
+    for k in range(len(verified)):
+        a, b = float(s_lo[k, k]), float(s_hi[k, k])
+        out.append(_covered_share((a, b), float(d[k]), lo[k], hi[k], dets, depth_tolerance_m)
+                   if sight[k] and a <= b else 0.0)
+    return out
 
 
 def is_seen(
