@@ -142,7 +142,8 @@ def obstacle_overhead(
     image and labels); the part is overhead only when **every** column is, and the verdict
     reported is the worst column's (lowest underside bound). Flat ground at −``spec.mount_height_m``."""
     spec: LidarSpec = range_image.spec
-    rows, cols = np.nonzero(labels == label)
+    # = np.nonzero(labels == label), row-major (a 1-D search is several times faster on a sweep)
+    rows, cols = np.divmod(np.flatnonzero(np.ravel(labels) == label), labels.shape[1])
     if rows.size == 0:
         raise OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
     h = float(spec.mount_height_m)
