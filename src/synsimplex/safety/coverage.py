@@ -30,7 +30,8 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
 from synsimplex.safety.braking import _db, braking_distance
-from synsimplex.safety.coverage_kernels import MIN_CLIP, REL_CLIP, projection_kernel, projection_numpy, stack_rings
+from synsimplex.safety.coverage_kernels import (MIN_CLIP, REL_CLIP, covered_share_kernel, projection_kernel,
+                                               projection_numpy, stack_rings)
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
@@ -116,21 +117,6 @@ def _interval_of_rings(rings: Sequence[np.ndarray], u: np.ndarray, d: float) -> 
     return None if lo > hi else (lo, hi)
 
 
-def _union_length(intervals: Iterable[tuple[float, float]]) -> float:
-    ivs = sorted(intervals)
-    total, cur_lo, cur_hi = 0.0, None, None
-    for lo, hi in ivs:
-        if cur_hi is None or lo > cur_hi:
-            if cur_hi is not None:
-                total += cur_hi - cur_lo
-            cur_lo, cur_hi = lo, hi
-        else:
-            cur_hi = max(cur_hi, hi)
-    if cur_hi is not None:
-        total += cur_hi - cur_lo
-    return total
-
-
 _ORIGIN = Point(0.0, 0.0)  # the sensor, ego frame
 
 
@@ -156,10 +142,34 @@ class _Detections:
         return projection_kernel(*self.stack(), len(self.items), u, d)
 
     def near_m(self) -> np.ndarray:
+        """Near range (m) of each detection from the sensor: GEOS's distance to its geometry (a
+        vertex list's :func:`_ring_geometry`), all in one call."""
         if self._near is None:
-            self._near = np.array([_ORIGIN.distance(det if isinstance(det, shapely.Geometry) else _ring_geometry(rings[0]))
-                                   for det, rings in zip(self.items, self.rings)], dtype=np.float64)
+            self._near = shapely.distance(_ORIGIN, _ring_geometries(self.items, self.rings)).astype(np.float64)
         return self._near
+
+
+def _ring_geometries(items: Sequence[Any], rings: Sequence[list[np.ndarray]]) -> np.ndarray:
+    """[g if a geometry else _ring_geometry(first ring)] for the detections, the polygons of ≥ 3
+    vertices built and checked in one GEOS call each (the same geometries)."""
+    out = np.empty(len(items), dtype=object)
+    poly_k = []
+    for k, (det, rs) in enumerate(zip(items, rings)):
+        if isinstance(det, shapely.Geometry):
+            out[k] = det
+        elif len(rs[0]) >= 3:
+            poly_k.append(k)
+        else:
+            out[k] = _ring_geometry(rs[0])
+    if poly_k:
+        coords = np.concatenate([rings[k][0] for k in poly_k], axis=0)
+        index = np.repeat(np.arange(len(poly_k)), [len(rings[k][0]) for k in poly_k])
+        polys = shapely.polygons(shapely.linearrings(coords, indices=index))
+        bad = ~shapely.is_valid(polys)
+        if bad.any():
+            polys[bad] = shapely.make_valid(polys[bad])
+        out[np.asarray(poly_k)] = polys
+    return out
 
 
 def _line_of_sight(s_geom: Any, closest_point: Sequence[float] | None) -> np.ndarray:
@@ -191,20 +201,17 @@ def _coverage_of(s_geom: Any, c: np.ndarray, dets: "_Detections | Sequence[Any]"
 
 def _covered_share(s_iv: tuple[float, float], d: float, lo: np.ndarray, hi: np.ndarray, dets: "_Detections",
                    depth_tolerance_m: float | None) -> float:
-    """|∪ (I_S ∩ I_k)| / |I_S| over the detections k that count (depth-aware: near range ≤ d + tol)."""
-    s_lo, s_hi = s_iv
-    keep = lo <= hi  # something of detection k in front
-    if depth_tolerance_m is not None and dets.items:
-        # (1e-9 m: the rounding between GEOS's distance and the nearest point's norm)
-        keep &= ~(dets.near_m() > d + depth_tolerance_m + 1e-9)
-    lo, hi = np.maximum(lo, s_lo), np.minimum(hi, s_hi)
-    keep &= lo <= hi
-    overlaps = list(zip(lo[keep].tolist(), hi[keep].tolist()))
-    length = s_hi - s_lo
-    if length <= 1e-12 * max(1.0, d):
-        # point-like projection: seen iff some detection's interval contains it
-        return 1.0 if overlaps else 0.0
-    return float(min(1.0, max(0.0, _union_length(overlaps) / length)))
+    """|∪ (I_S ∩ I_k)| / |I_S| over the detections k that count (depth-aware: near range ≤ d + tol)
+    for one line of sight (coverage_kernels.covered_share_kernel)."""
+    return float(_shares(np.array([s_iv[0]]), np.array([s_iv[1]]), np.array([d]), np.ones(1, dtype=np.bool_),
+                         lo[None, :], hi[None, :], dets, depth_tolerance_m)[0])
+
+
+def _shares(s_lo, s_hi, d, valid, lo, hi, dets: "_Detections", depth_tolerance_m: float | None) -> np.ndarray:
+    use_near = depth_tolerance_m is not None and bool(dets.items)
+    near = dets.near_m() if use_near else np.zeros(0)
+    return covered_share_kernel(s_lo, s_hi, d, valid, lo, hi, near, use_near,
+                                float(depth_tolerance_m) if use_near else 0.0)
 
 
 def coverage(
@@ -252,12 +259,8 @@ def coverages(verified: Sequence[Polygon], detections: Sequence[Any], *,
     s_lo, s_hi = projection_kernel(*stack_rings([_rings(g, "verified footprint") for g in verified]), len(verified),
                                    u, d_los)
     lo, hi = dets.intervals(u, d_los)
-    out = []
-    for k in range(len(verified)):
-        a, b = float(s_lo[k, k]), float(s_hi[k, k])
-        out.append(_covered_share((a, b), float(d[k]), lo[k], hi[k], dets, depth_tolerance_m)
-                   if sight[k] and a <= b else 0.0)
-    return out
+    own_lo, own_hi = np.diagonal(s_lo).copy(), np.diagonal(s_hi).copy()
+    return _shares(own_lo, own_hi, d, sight & (own_lo <= own_hi), lo, hi, dets, depth_tolerance_m).tolist()
 
 
 def is_seen(

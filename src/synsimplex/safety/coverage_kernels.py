@@ -68,6 +68,52 @@ def projection_kernel(verts, starts, lengths, group, n_groups, u, d):
     return lo, hi
 
 
+@kernel
+def covered_share_kernel(s_lo, s_hi, d, valid, lo, hi, near, use_near, tolerance_m):
+    """Coverage (S,) of each line of sight's own interval [s_lo, s_hi] by the groups' intervals
+    (lo, hi) (S, N): |∪_k (I_S ∩ I_k)| / |I_S| over the groups in front and, with ``use_near``,
+    whose near range ``near[k]`` ≤ d + tolerance + 1e-9 (depth-aware coverage); 0 where not
+    ``valid``; a point-like I_S is covered (1) or not (0). The union is merged in order of the
+    intervals' lower ends: each merged run adds its length once."""
+    n_lines, n = lo.shape
+    out = np.zeros(n_lines)
+    a = np.empty(n)
+    b = np.empty(n)
+    for s in range(n_lines):
+        if not valid[s]:
+            continue
+        m = 0
+        limit = d[s] + tolerance_m + 1e-9
+        for k in range(n):
+            if not lo[s, k] <= hi[s, k]:
+                continue
+            if use_near and near[k] > limit:
+                continue
+            x, y = max(lo[s, k], s_lo[s]), min(hi[s, k], s_hi[s])
+            if x <= y:
+                a[m], b[m] = x, y
+                m += 1
+        length = s_hi[s] - s_lo[s]
+        if length <= 1e-12 * max(1.0, d[s]):
+            out[s] = 1.0 if m > 0 else 0.0
+            continue
+        order = np.argsort(a[:m])  # ties on the lower end merge the same whatever their order
+        total = 0.0
+        cur_lo, cur_hi = 0.0, 0.0
+        for j in range(m):
+            x, y = a[order[j]], b[order[j]]
+            if j == 0 or x > cur_hi:
+                if j > 0:
+                    total += cur_hi - cur_lo
+                cur_lo, cur_hi = x, y
+            else:
+                cur_hi = max(cur_hi, y)
+        if m > 0:
+            total += cur_hi - cur_lo
+        out[s] = min(1.0, max(0.0, total / length))
+    return out
+
+
 def projection_numpy(ring: np.ndarray, u: np.ndarray, d: float) -> tuple[float, float] | None:
     """One ring's interval by the same arithmetic in numpy (None: nothing in front)."""
     delta = max(REL_CLIP * d, MIN_CLIP)
@@ -101,4 +147,4 @@ def stack_rings(rings_per_group: list) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return verts, starts, lengths, np.array([g for g, _ in flat], dtype=np.int64)
 
 
-__all__ = ["MIN_CLIP", "REL_CLIP", "projection_kernel", "projection_numpy", "stack_rings"]
+__all__ = ["MIN_CLIP", "REL_CLIP", "covered_share_kernel", "projection_kernel", "projection_numpy", "stack_rings"]
