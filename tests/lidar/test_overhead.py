@@ -170,3 +170,20 @@ def test_the_per_pixel_ranges_give_the_whole_image_verdicts_on_the_nuscenes_swee
     assert len(verdicts) > 50
     assert verdicts == [_overhead_whole_image(det.range_image, det.labels, int(o.label), 1.6, 0.3)
                         for o in det.obstacles]
+
+
+def test_the_batched_verdicts_are_the_one_by_one_verdicts() -> None:
+    """obstacles_overhead (the safety layer's ingest: every candidate of a frame in one pass) gives
+    each label obstacle_overhead's verdict, and a label with no pixel its error."""
+    signs = [ground_box(H, X_SIGN, y, SIGN_LENGTH, 3.0, 0.8, gap_m=gap) for y, gap in ((-8.0, 1.3), (0.0, 1.35), (8.0, 0.5))]
+    boxes = signs + [ground_box(H, 16.0, 4.0, 1.0, 1.5, 1.2)]
+    det = LidarDetector(SPEC, DetectorConfig(min_cluster_size=3)).detect(simulate_range_image(SPEC, boxes))
+    labels = [int(o.label) for o in det.obstacles]
+    assert len(labels) >= 3
+    missing = max(labels) + 7
+    got = oh.obstacles_overhead(det.range_image, det.labels, labels[::-1] + [missing], 0.8, 0.2)
+    for label in labels:
+        assert got[label] == oh.obstacle_overhead(det.range_image, det.labels, label, 0.8, 0.2)
+    assert isinstance(got[missing], oh.OverheadError)
+    assert any(v.overhead for k, v in got.items() if k != missing)  # both outcomes are exercised
+    assert not all(v.overhead for k, v in got.items() if k != missing)

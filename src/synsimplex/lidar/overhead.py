@@ -141,11 +141,40 @@ def obstacle_overhead(
     """:func:`overhead_clearance` for every column of cluster ``label`` of a detection (its range
     image and labels); the part is overhead only when **every** column is, and the verdict
     reported is the worst column's (lowest underside bound). Flat ground at −``spec.mount_height_m``."""
-    spec: LidarSpec = range_image.spec
     # = np.nonzero(labels == label), row-major (a 1-D search is several times faster on a sweep)
     rows, cols = np.divmod(np.flatnonzero(np.ravel(labels) == label), labels.shape[1])
     if rows.size == 0:
         raise OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
+    return _part_overhead(range_image, rows, cols, ego_height_m, clearance_m)
+
+
+def obstacles_overhead(range_image, labels: np.ndarray, wanted: list[int], ego_height_m: float,
+                       clearance_m: float) -> dict[int, OverheadVerdict | OverheadError]:
+    """:func:`obstacle_overhead` of each label in ``wanted``, the labels' pixels found in one pass
+    (a stable sort of the labelled pixels: each label's pixels row-major, as there). A label with
+    no pixel, or whose verdict raises an :class:`OverheadError`, maps to that error."""
+    flat = np.ravel(labels)
+    pix = np.flatnonzero(np.isin(flat, np.asarray(wanted, dtype=flat.dtype)))
+    order = np.argsort(flat[pix], kind="stable")
+    pix, lab = pix[order], flat[pix][order]
+    out: dict[int, OverheadVerdict | OverheadError] = {}
+    for label in wanted:
+        a, b = np.searchsorted(lab, label, side="left"), np.searchsorted(lab, label, side="right")
+        if a == b:
+            out[label] = OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
+            continue
+        rows, cols = np.divmod(pix[a:b], labels.shape[1])
+        try:
+            out[label] = _part_overhead(range_image, rows, cols, ego_height_m, clearance_m)
+        except OverheadError as exc:
+            out[label] = exc
+    return out
+
+
+def _part_overhead(range_image, rows: np.ndarray, cols: np.ndarray, ego_height_m: float,
+                   clearance_m: float) -> OverheadVerdict:
+    """:func:`obstacle_overhead` of the part whose pixels are (rows, cols), row-major."""
+    spec: LidarSpec = range_image.spec
     h = float(spec.mount_height_m)
     incl = spec.beam_inclinations_rad
     xyz = range_image.xyz
@@ -187,4 +216,5 @@ def obstacle_overhead(
     return worst
 
 
-__all__ = ["SAME_PART_M", "OverheadError", "OverheadVerdict", "obstacle_overhead", "overhead_clearance", "underside_bound_m"]
+__all__ = ["SAME_PART_M", "OverheadError", "OverheadVerdict", "obstacle_overhead", "obstacles_overhead", "overhead_clearance",
+           "underside_bound_m"]

@@ -13,7 +13,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from synsimplex.lidar.health import FrameHealth, frame_health
-from synsimplex.lidar.overhead import obstacle_overhead
+from synsimplex.lidar.overhead import obstacles_overhead
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.safety.interface import EgoState
 from synsimplex.safety.step_types import SafetyStep, Tick
@@ -107,35 +107,46 @@ class SensingMixin:
                               self._track(tick.ego, ()), tick.timing)
         return None
 
-    def _overhead(self, detection: Any, obstacle: Any, ground_z: float) -> bool:
-        """Is this part provably above the ego's swept volume (lidar/overhead.py)? Only parts
-        whose lowest return is already above ego height + clearance are examined (the proof
-        needs it); any doubt — no range image or labels, an error — means not overhead."""
+    def _overhead(self, detection: Any, ground_z: float) -> set[int]:
+        """The indices of the detection's obstacles that are provably above the ego's swept volume
+        (lidar/overhead.py), judged in one pass over the labels. Only parts whose lowest return is
+        already above ego height + clearance are examined (the proof needs it); any doubt — no
+        range image or labels, an error — means not overhead."""
         cfg = self.config
         if cfg.overhead_clearance_m is None:
-            return False
-        z_min = getattr(obstacle, "z_min_m", None)  # a custom detector need not report it
-        if z_min is None or not float(z_min) - ground_z >= cfg.ego_height_m + cfg.overhead_clearance_m:
-            return False
+            return set()
         frame, labels = getattr(detection, "range_image", None), getattr(detection, "labels", None)
         if not isinstance(frame, RangeImage) or labels is None:
-            return False
+            return set()
+        need = cfg.ego_height_m + cfg.overhead_clearance_m
+        wanted: dict[int, int] = {}  # obstacle index -> label
+        for k, o in enumerate(detection.obstacles):
+            z_min = getattr(o, "z_min_m", None)  # a custom detector need not report it
+            try:
+                if z_min is not None and float(z_min) - ground_z >= need:
+                    wanted[k] = int(o.label)
+            except Exception:  # cannot prove it: keep the part (fail safe)
+                continue
+        if not wanted:
+            return set()
         try:
-            return bool(obstacle_overhead(frame, labels, int(obstacle.label), cfg.ego_height_m,
-                                          cfg.overhead_clearance_m).overhead)
-        except Exception:  # cannot prove it: keep the part (fail safe)
-            return False
+            verdicts = obstacles_overhead(frame, labels, sorted(set(wanted.values())), cfg.ego_height_m,
+                                          cfg.overhead_clearance_m)
+        except Exception:  # cannot prove it: keep every part (fail safe)
+            return set()
+        return {k for k, label in wanted.items() if bool(getattr(verdicts.get(label), "overhead", False))}
 
     def _ingest(self, t_s: float, detection: Any, ego: EgoState) -> None:
         """Store a detection's obstacles as the current frame (with the ego pose and time),
         except the parts proven overhead (outside the ego's swept volume)."""
         ground_z = -float(self.spec.mount_height_m)
+        overhead = self._overhead(detection, ground_z)
         fps, hs, ns, ls = [], [], [], []
-        for o in detection.obstacles:
+        for k, o in enumerate(detection.obstacles):
             fp = o.footprint
             if not isinstance(fp, Polygon) or fp.is_empty:
                 raise ValueError(f"detector returned an obstacle without a polygon footprint: {fp!r}")
-            if self._overhead(detection, o, ground_z):
+            if k in overhead:
                 continue
             fps.append(fp)
             hs.append(float(o.z_max_m) - ground_z)
