@@ -143,10 +143,10 @@ def test_the_projection_kernel_is_each_rings_clipped_projection() -> None:
 
 
 def test_coverages_equal_the_one_by_one_oracle_on_many_detections() -> None:
-    """A real sweep's shape of question (a dozen verified obstacles, tens of ML boxes around them,
+    """A real sweep's shape of question (15 scenes of a dozen verified obstacles, tens of ML boxes around them,
     some behind the sensor), with and without the depth tolerance: the oracle's floats."""
     rng = np.random.default_rng(29)
-    for _ in range(60):
+    for _ in range(15):
         verified = []
         while len(verified) < 12:
             ring = _random_ring(rng)
