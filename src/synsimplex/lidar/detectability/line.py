@@ -6,7 +6,6 @@ docs/design.md "Detectability"; ``docs/detectability.md`` ("Exactness", "The saf
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -32,6 +31,7 @@ from synsimplex.lidar.detectability.curve import (
 from synsimplex.lidar.pipeline import DetectorConfig
 from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.memo import shared_memo
 from synsimplex.validation import is_integer
 
 
@@ -287,15 +287,32 @@ def detection_range(
     if h < 0:
         raise DetectabilityError(f"h_min_m must be >= 0 m, got {h_min_m!r}")
     road = resolve_road(road)
-    return _detection_range_cached(spec, h, config, float(gap_m), None if width_m is None else float(width_m),
-                                   float(_number("step_m", step_m)), road)
+    return _detection_range_cached(_geometry_only(spec), h, config, float(gap_m),
+                                   None if width_m is None else float(width_m), float(_number("step_m", step_m)), road)
+
+
+@shared_memo(maxsize=64)
+def _geometry_only(spec: LidarSpec) -> LidarSpec:
+    """``spec`` with the fields the analysis does not read (spin rate, description, table source)
+    set to one value, so that one memo entry serves them all: a campaign that draws the frame rate
+    (the spin rate) asks for the same d_det at every rate. The beam table, columns, mount height,
+    range limits and the name (which states the sensor's noise bound) are kept."""
+    canonical = dict(rotation_hz=10.0, description="", beam_table_source="datasheet")
+    if all(getattr(spec, k) == v for k, v in canonical.items()):
+        return spec
+    return spec.with_(**canonical)
+
+
+def _read_only(u: np.ndarray) -> np.ndarray:
+    u.setflags(write=False)
+    return u
 
 
 #: cells evaluated per block while scanning for d_det (the scan stops at the first cell above h)
 _SCAN_BLOCK = 400
 
 
-@functools.lru_cache(maxsize=512)
+@shared_memo(maxsize=512)  # a campaign's workers adopt the driver's entries (synsimplex.memo)
 def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, gap_m: float,
                             width_m: float | None, step: float, road: RoadModel) -> tuple[float, float]:
     """:func:`detection_range` on checked arguments, memoised (a pure function of frozen inputs;
@@ -325,7 +342,7 @@ def _detection_range_cached(spec: LidarSpec, h: float, config: DetectorConfig, g
     return (float(nodes[first_ok]), float(nodes[-1]))
 
 
-@functools.lru_cache(maxsize=256)
+@shared_memo(maxsize=256, adopt=_read_only)
 def _scan_block(spec: LidarSpec, config: DetectorConfig, gap_m: float, width_m: float | None, step: float,
                 road: RoadModel, a: int) -> np.ndarray:
     """The cell bounds of scan block ``a`` (nodes a … a + :data:`_SCAN_BLOCK` of the d_det grid),
