@@ -8,7 +8,6 @@ Ego frame (docs/interfaces.md): origin on the ground under the LiDAR, x forward,
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -21,7 +20,8 @@ from synsimplex.safety.braking import (
     PS_CONTROL_LATENCY_S, SPEED_TOLERANCE_MPS, check_number, stopping_horizon_from_reach, stopping_horizon_m,
     stopping_reach,
 )
-from synsimplex.safety.footprint import _swept_pairs, ego_poses_along_path, ego_rectangles, swept_first_hits
+from synsimplex.safety.footprint import swept_first_hits
+from synsimplex.safety.sweep_kernels import fallback_corners, sweep_pairs
 from synsimplex.validation import is_finite_real
 
 
@@ -192,15 +192,13 @@ def plan_sweep(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Poses along the path over the horizon and the corner sets of their consecutive pairs, then
     the straight fallback stops' (:func:`fallback_parts`) for ``fallback`` = (m of arc where the
-    next tick's brake can begin, the brake's own stopping horizon m: no look-ahead)."""
-    poses = ego_poses_along_path(pts, horizon_m, step_m)
-    pairs = _swept_pairs(poses, length_m, width_m, front_overhang_m)
-    if fallback is None:
-        return poses, pairs
-    from_m, stop_m = fallback
-    extra = fallback_parts(poses, min(stop_m, horizon_m), from_m, length_m, width_m, front_overhang_m)
-    return poses, pairs if not len(extra) else np.concatenate([pairs if pairs.shape[1] == 8 else
-                                                               np.concatenate([pairs, pairs], axis=1), extra])
+    next tick's brake can begin, the brake's own stopping horizon m: no look-ahead). One numba call
+    (:func:`~synsimplex.safety.sweep_kernels.sweep_pairs`: the same floats as the numpy steps)."""
+    horizon = float(horizon_m)
+    from_m, stop_m = (0.0, horizon) if fallback is None else (float(fallback[0]), min(float(fallback[1]), horizon))
+    return sweep_pairs(np.ascontiguousarray(pts, dtype=np.float64), horizon, float(step_m), float(length_m),
+                       float(width_m), float(front_overhang_m), fallback is not None, from_m, stop_m,
+                       FALLBACK_HEADING_STEP_RAD)
 
 
 #: the largest heading step (rad) between two sampled straight stops of the fallback
@@ -221,33 +219,10 @@ def fallback_parts(poses: np.ndarray, horizon_m: float, from_m: float, length_m:
     e = (L + W)·δ/2 + R·δ²/8 at the body's ends and corners (a rotation by ≤ δ/2), and the sampled
     bodies are grown by e on every side so that their union contains it
     (``tests/safety/test_fallback_path.py`` checks this with shapely). One heading, no growth, on
-    a path that is straight there. Empty when ``from_m`` is at or beyond the horizon."""
-    rest = float(horizon_m) - float(from_m)
-    if not rest > 0.0:
-        return np.empty((0, 8, 2))
-    xy = poses[:, :2]
-    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T)))) if len(poses) > 1 else np.zeros(1)
-    i = int(np.searchsorted(arc, from_m, side="right")) - 1
-    i = min(max(i, 0), len(poses) - 1)
-    j = min(i + 1, len(poses) - 1)
-    span = arc[j] - arc[i]
-    t = 0.0 if span <= 0.0 else min(max((from_m - arc[i]) / span, 0.0), 1.0)
-    start = xy[i] + t * (xy[j] - xy[i])
-    heading = float(poses[j, 2] if t > 0.0 else poses[i, 2])
-    length, width = float(length_m), float(width_m)
-    reach = rest + float(front_overhang_m) + length + width
-    step = min(width / reach, FALLBACK_HEADING_STEP_RAD)
-    n = int(math.ceil(abs(heading) / step - 1e-12)) + 1 if heading != 0.0 else 1
-    grow = 0.0
-    if n > 1:
-        delta = abs(heading) / (n - 1)
-        grow = (length + width) * delta / 2.0 + reach * delta * delta / 8.0
-    psi = np.linspace(0.0, heading, n)
-    begin = np.column_stack((np.full(n, start[0]), np.full(n, start[1]), psi))
-    end = begin + np.column_stack((rest * np.cos(psi), rest * np.sin(psi), np.zeros(n)))
-    both = ego_rectangles(np.concatenate([begin, end]), length + 2.0 * grow, width + 2.0 * grow,
-                          float(front_overhang_m) + grow)
-    return np.concatenate([both[:n], both[n:]], axis=1)
+    a path that is straight there. Empty when ``from_m`` is at or beyond the horizon. One numba call
+    (:func:`~synsimplex.safety.sweep_kernels.fallback_corners`: numpy's float operations in order)."""
+    return fallback_corners(np.ascontiguousarray(poses, dtype=np.float64), float(horizon_m), float(from_m),
+                            float(length_m), float(width_m), float(front_overhang_m), FALLBACK_HEADING_STEP_RAD)
 
 
 def _swept_check(
