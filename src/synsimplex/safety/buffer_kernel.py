@@ -1,0 +1,186 @@
+"""The round buffer of a convex keep-out hull without GEOS's noding (issue 19, fifth pass;
+docs/safety.md "Keep-outs", docs/benchmarks.md "Safety-layer stages per tick").
+
+A keep-out is ``buffer(hull, margin)`` (round joins, 16 segments a quadrant: shapely's defaults).
+For a strictly convex clockwise ring (GEOS's hulls) GEOS's buffer is its raw offset curve as it
+stands: every corner is an outside turn (a round fillet), the input simplifier deletes nothing (it
+deletes concave vertices only), and the curve does not cross itself, so noding and polygon building
+return it unchanged, from the same start point. :func:`round_buffers` builds that curve with the
+offset-curve generator's float operations in its order (offset segments, atan2 fillet angles,
+``(int)(angle / quantum + 0.5)`` segments, ``start + (−i)·inc`` with libm cos / sin snapped to 0
+below 5e-16, a corner whose offset ends are within 1e-3 × the distance left without a fillet, a
+point within 1e-4 × the distance of the last one dropped — the thresholds of the GEOS that shapely
+ships, 3.14, measured against it) and answers only where nothing can differ: a ring whose
+orientation is not certain under floating-point error, or with a distance or sine within 0.1 % of
+one of those thresholds, fewer than 3 vertices or counter-clockwise, is flagged and left to GEOS.
+``tests/safety/test_buffer_kernel.py`` checks the curves against GEOS's to the bit (on 5,800 campaign
+keep-outs all but 3 were answered, every one GEOS's)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from synsimplex.jit import kernel
+
+#: segments per quarter circle of the keep-outs' round joins (shapely's ``buffer`` default)
+QUAD_SEGS = 16
+#: a point closer than this × the distance to the last one is dropped (measured on GEOS 3.14: its
+#: offset-curve vertex snap, tests/safety/test_buffer_kernel.py)
+_SNAP_FACTOR = 1e-4
+#: an outside turn whose offset ends are closer than this × the distance gets no fillet
+_SEPARATION_FACTOR = 1e-3
+#: a fillet's sine or cosine below this is taken as 0 (GEOS's Angle::sinCosSnap)
+_ZERO_SNAP = 5e-16
+#: relative half-width of the bands around those thresholds where the kernel leaves the ring to
+#: GEOS (a distance there could round either way between the kernel's and GEOS's arithmetic)
+_BAND = 1e-3
+
+
+@kernel(inline="always")
+def _turn(ax, ay, bx, by, cx, cy):
+    """The orientation of a→b→c: -1 certainly clockwise, 1 certainly counter-clockwise, 0 unsure
+    (a bound 10× GEOS's orientation filter's: beyond it the sign is exact)."""
+    left = (ax - cx) * (by - cy)
+    right = (ay - cy) * (bx - cx)
+    det = left - right
+    bound = 1e-14 * (abs(left) + abs(right))
+    if det > bound:
+        return 1
+    if -det > bound:
+        return -1
+    return 0
+
+
+@kernel(inline="always")
+def _add(out, m, x, y, snap):
+    """GEOS's addPt: append (x, y) unless it is within ``snap`` of the last point. Returns the new
+    count, or -1 where the distance is too close to ``snap`` to be sure of GEOS's answer."""
+    if m > 0:
+        d = math.sqrt((x - out[m - 1, 0]) ** 2 + (y - out[m - 1, 1]) ** 2)
+        if d < (1.0 - _BAND) * snap:
+            return m
+        if d <= (1.0 + _BAND) * snap:
+            return -1
+    out[m, 0] = x
+    out[m, 1] = y
+    return m + 1
+
+
+@kernel(inline="always")
+def _snapped(v):
+    """GEOS's sinCosSnap of a fillet's sine or cosine: |v| < 5e-16 → 0; NaN near that bound (unsure)."""
+    if abs(v) < (1.0 - _BAND) * _ZERO_SNAP:
+        return 0.0
+    if abs(v) <= (1.0 + _BAND) * _ZERO_SNAP:
+        return math.nan
+    return v
+
+
+@kernel(inline="always")
+def _offset_end(ax, ay, bx, by, dist):
+    """The left offset by ``dist`` of the segment a→b: (p0x, p0y, p1x, p1y) (computeOffsetSegment)."""
+    dx = bx - ax
+    dy = by - ay
+    length = math.sqrt(dx * dx + dy * dy)
+    ux = dist * dx / length
+    uy = dist * dy / length
+    return ax - uy, ay + ux, bx - uy, by + ux
+
+
+@kernel
+def _ring_buffer(ring, dist, out):
+    """The buffer curve of the closed clockwise ring ``ring`` (n+1, 2) into ``out``; its point count,
+    or < 0 when GEOS's answer is not certain (see the module; the value says which check: -2 too few
+    vertices or no margin, -3 orientation, -4 fillet or not, -5 fillet count, -6 sine snap, -1 point
+    drop)."""
+    n = ring.shape[0] - 1
+    if n < 3 or not dist > 0.0:
+        return -2
+    for i in range(n):  # strictly convex and clockwise at every vertex, certainly
+        a = ring[(i + n - 1) % n]
+        c = ring[(i + 1) % n]
+        if _turn(a[0], a[1], ring[i, 0], ring[i, 1], c[0], c[1]) != -1:
+            return -3
+    quantum = math.pi / 2.0 / QUAD_SEGS
+    snap = dist * _SNAP_FACTOR
+    m = 0
+    for i in range(1, n + 1):
+        s0 = ring[(i + n - 2) % n]
+        s1 = ring[i - 1]
+        s2 = ring[i % n]
+        _a, _b, e0x, e0y = _offset_end(s0[0], s0[1], s1[0], s1[1], dist)  # offset0.p1
+        b0x, b0y, _c, _d = _offset_end(s1[0], s1[1], s2[0], s2[1], dist)  # offset1.p0
+        sep = math.sqrt((e0x - b0x) ** 2 + (e0y - b0y) ** 2)
+        if sep < (1.0 - _BAND) * _SEPARATION_FACTOR * dist:  # a nearly straight corner: its first offset end only
+            m = _add(out, m, e0x, e0y, snap)
+            if m < 0:
+                return -1
+            continue
+        if sep <= (1.0 + _BAND) * _SEPARATION_FACTOR * dist:  # (unsure which)
+            return -4
+        if i != 1:
+            m = _add(out, m, e0x, e0y, snap)
+            if m < 0:
+                return -1
+        m = _add(out, m, e0x, e0y, snap)
+        if m < 0:
+            return -1
+        start = math.atan2(e0y - s1[1], e0x - s1[0])
+        end = math.atan2(b0y - s1[1], b0x - s1[0])
+        if start <= end:  # clockwise
+            start += 2.0 * math.pi
+        total = abs(start - end)
+        steps = total / quantum + 0.5
+        n_seg = int(steps)
+        if steps - n_seg < 1e-9 or n_seg + 1 - steps < 1e-9:  # (a count on a near-tie)
+            return -5
+        if n_seg >= 1:
+            inc = total / n_seg
+            for k in range(n_seg):
+                angle = start + float(-k) * inc
+                c = _snapped(math.cos(angle))
+                s = _snapped(math.sin(angle))
+                if c != c or s != s:
+                    return -6
+                m = _add(out, m, s1[0] + dist * c, s1[1] + dist * s, snap)
+                if m < 0:
+                    return -1
+        m = _add(out, m, b0x, b0y, snap)
+        if m < 0:
+            return -1
+        m = _add(out, m, b0x, b0y, snap)
+        if m < 0:
+            return -1
+    if out[0, 0] != out[m - 1, 0] or out[0, 1] != out[m - 1, 1]:
+        out[m, 0] = out[0, 0]
+        out[m, 1] = out[0, 1]
+        m += 1
+    return m
+
+
+@kernel
+def round_buffers(coords, starts, dist):
+    """The buffer curves of the closed rings coords[starts[k]:starts[k + 1]] (m) by ``dist`` (m):
+    (points, their ring starts (K + 1), ok (K,)); a ring with ok False has no points (GEOS's)."""
+    n_k = starts.shape[0] - 1
+    ok = np.zeros(n_k, dtype=np.bool_)
+    # each vertex: its offset ends and at most one fillet point per quantum of its turn (≤ 2π)
+    cap = 0
+    for k in range(n_k):
+        cap += (starts[k + 1] - starts[k]) * (4 * QUAD_SEGS + 4) + 1
+    pts = np.empty((cap, 2))
+    out_starts = np.zeros(n_k + 1, dtype=np.int64)
+    row = 0
+    for k in range(n_k):
+        size = (starts[k + 1] - starts[k]) * (4 * QUAD_SEGS + 4) + 1
+        m = _ring_buffer(coords[starts[k]:starts[k + 1]], dist, pts[row:row + size])
+        if m > 0:
+            ok[k] = True
+            row += m
+        out_starts[k + 1] = row
+    return pts[:row].copy(), out_starts, ok
+
+
+__all__ = ["QUAD_SEGS", "round_buffers"]
