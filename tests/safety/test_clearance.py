@@ -15,7 +15,7 @@ from shapely import affinity
 from shapely.geometry import MultiPolygon, Polygon, box
 
 from synsimplex.safety.clearance import _hull_ccw, _pair_verdict, first_certain_hits
-from synsimplex.safety.footprint import _swept_pairs, ego_poses_along_path, swept_first_hits
+from synsimplex.safety.footprint import KeepOutArrays, _swept_pairs, ego_poses_along_path, swept_first_hits
 
 
 def _geos_first_hits(pairs, polygons, tol):
@@ -57,6 +57,12 @@ def test_swept_first_hits_equal_geos_on_the_full_matrix(turn, horizon, obstacles
     pairs = _sweep(turn, horizon)
     polys = np.asarray([_keep_out(*o) for o in obstacles], dtype=object)
     np.testing.assert_array_equal(swept_first_hits(pairs, polys, tol), _geos_first_hits(pairs, polys, tol))
+    # the keep-outs' arrays computed once (as the layer shares them within a tick): the same hits,
+    # for this sweep and for a second one checked against the same arrays
+    arrays = KeepOutArrays(polys)
+    np.testing.assert_array_equal(swept_first_hits(pairs, arrays, tol), _geos_first_hits(pairs, polys, tol))
+    other = _sweep(-turn, horizon)
+    np.testing.assert_array_equal(swept_first_hits(other, arrays, tol), _geos_first_hits(other, polys, tol))
     for geom in polys:
         if geom.geom_type == "Polygon" and not geom.interiors:
             _check_certain_verdicts(pairs, geom, tol)

@@ -150,7 +150,33 @@ _BBOX_SLACK_M = 1e-6
 _FIRST_CHUNK = 8
 
 
-def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.ndarray:
+class KeepOutArrays:
+    """What Ver's first-hit search needs of a set of keep-out geometries, computed once for every
+    sweep checked against the same set in a tick (:func:`keep_out_arrays`): the geometries (object
+    array), their bounds (K, 4), their coordinates with each one's start (K + 1), whether each is a
+    single polygon without holes, whether every coordinate is finite. ``len`` = K."""
+
+    __slots__ = ("geoms", "boxes", "coords", "starts", "simple", "finite")
+
+    def __init__(self, geoms: np.ndarray) -> None:
+        self.geoms = geoms
+        self.boxes = shapely.bounds(geoms)
+        self.coords, owner = shapely.get_coordinates(geoms, return_index=True)
+        self.starts = np.searchsorted(owner, np.arange(len(geoms) + 1))
+        # a single polygon without holes: its coordinates are its closed exterior ring
+        self.simple = (shapely.get_type_id(geoms) == 3) & (shapely.get_num_interior_rings(geoms) == 0)
+        self.finite = bool(np.isfinite(self.coords).all())
+
+    def __len__(self) -> int:
+        return len(self.geoms)
+
+
+def keep_out_arrays(polygons: np.ndarray | KeepOutArrays) -> KeepOutArrays:
+    """:class:`KeepOutArrays` of an object array of keep-out geometries (itself if it is one)."""
+    return polygons if isinstance(polygons, KeepOutArrays) else KeepOutArrays(np.asarray(polygons, dtype=object))
+
+
+def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, tol: float) -> np.ndarray:
     """first[k] = the smallest i with dwithin(hull(pairs[i]), polygons[k], tol), or -1 if none.
 
     Only candidate pairs are judged: those whose bounding boxes come within tol + slack (a box
@@ -159,24 +185,22 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray, tol: float) -> np.
     decides every candidate whose verdict is certain under floating-point error and leaves the
     rest (near-ties, degenerate parts, keep-outs with holes or several parts) to GEOS, in
     row-major order; otherwise every candidate goes to GEOS (:func:`_geos_first_hits`). Either
-    way the first hits are those of GEOS on the full matrix."""
+    way the first hits are those of GEOS on the full matrix. ``polygons`` may be given as their
+    :class:`KeepOutArrays` (the same answer, without recomputing them)."""
+    keep = keep_out_arrays(polygons)
     pairs = np.ascontiguousarray(pairs, dtype=np.float64)
     limit = tol + _BBOX_SLACK_M
-    near = _near_boxes(pairs, shapely.bounds(polygons), limit)
+    near = _near_boxes(pairs, keep.boxes, limit)
     if not near.any():
         return np.full(near.shape[1], -1, dtype=np.int64)
-    coords, owner = shapely.get_coordinates(polygons, return_index=True)
-    starts = np.searchsorted(owner, np.arange(len(polygons) + 1))
-    if not (np.isfinite(coords).all() and np.isfinite(pairs).all()):
-        return _geos_first_hits(pairs, polygons, near, tol)
-    # a single polygon without holes: its coordinates are its closed exterior ring
-    simple = (shapely.get_type_id(polygons) == 3) & (shapely.get_num_interior_rings(polygons) == 0)
-    first, amb_rows, amb_cols = first_certain_hits(pairs, near, coords, starts, simple, float(tol))
+    if not (keep.finite and np.isfinite(pairs).all()):
+        return _geos_first_hits(pairs, keep.geoms, near, tol)
+    first, amb_rows, amb_cols = first_certain_hits(pairs, near, keep.coords, keep.starts, keep.simple, float(tol))
     for r, c in zip(amb_rows.tolist(), amb_cols.tolist()):  # row-major: the first GEOS hit wins
         if 0 <= first[c] < r:
             continue
         part = shapely.convex_hull(shapely.linestrings(pairs[r]))
-        if shapely.dwithin(part, polygons[c], tol):
+        if shapely.dwithin(part, keep.geoms[c], tol):
             first[c] = r
     return first
 

@@ -51,28 +51,32 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     return _buffered(hulls, float(margin_m)) if margin_m > 0 else list(hulls)
 
 
+#: the kernel's thresholds are those measured on GEOS 3.14 (buffer_kernel.py): another GEOS buffers alone
+_KERNEL_GEOS = shapely.geos_version[:2] == (3, 14)
+
+
 def _buffered(hulls: np.ndarray, margin_m: float) -> list[Polygon]:
     """``buffer(hull, margin_m)`` of each hull as GEOS makes it: the convex polygons' curves from
     :func:`~synsimplex.safety.buffer_kernel.round_buffers` (the same coordinates), GEOS for the rest
     (degenerate hulls, and any ring the kernel is not certain of)."""
-    out = list(hulls)
-    polygon = np.flatnonzero(shapely.get_type_id(hulls) == 3)
-    ok = np.zeros(0, dtype=bool)
+    out: list = [None] * len(hulls)
+    polygon = np.flatnonzero(shapely.get_type_id(hulls) == 3) if _KERNEL_GEOS else ()
     if len(polygon):
         coords, idx = shapely.get_coordinates(shapely.get_exterior_ring(hulls[polygon]), return_index=True)
         pts, starts, ok = round_buffers(coords, np.searchsorted(idx, np.arange(len(polygon) + 1)), margin_m)
-        if ok.any():
+        n_ok = int(ok.sum())
+        if n_ok:
             made = shapely.from_ragged_array(shapely.GeometryType.POLYGON, pts,
-                                             (np.concatenate(([0], starts[1:][ok])), np.arange(int(ok.sum()) + 1)))
+                                             (np.concatenate(([0], starts[1:][ok])), np.arange(n_ok + 1)))
             for k, poly in zip(polygon[ok].tolist(), made):
                 out[k] = poly
-    rest = np.setdiff1d(np.arange(len(hulls)), polygon[ok])
-    if len(rest):
+    rest = [k for k, poly in enumerate(out) if poly is None]
+    if rest:
         # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used; the styles
         # are shapely's defaults given as their enum values (no name lookup per call)
-        for k, poly in zip(rest.tolist(), shapely.buffer(hulls[rest], margin_m, quad_segs=QUAD_SEGS,
-                                                         cap_style=shapely.BufferCapStyle.round,
-                                                         join_style=shapely.BufferJoinStyle.round)):
+        for k, poly in zip(rest, shapely.buffer(hulls[rest], margin_m, quad_segs=QUAD_SEGS,
+                                                cap_style=shapely.BufferCapStyle.round,
+                                                join_style=shapely.BufferJoinStyle.round)):
             out[k] = poly
     return out
 

@@ -20,7 +20,7 @@ from synsimplex.safety.braking import (
     PS_CONTROL_LATENCY_S, SPEED_TOLERANCE_MPS, check_number, stopping_horizon_from_reach, stopping_horizon_m,
     stopping_reach,
 )
-from synsimplex.safety.footprint import swept_first_hits
+from synsimplex.safety.footprint import KeepOutArrays, swept_first_hits
 from synsimplex.safety.sweep_kernels import fallback_corners, sweep_pairs
 from synsimplex.validation import is_finite_real
 
@@ -53,20 +53,23 @@ def _path_array(plan: Plan) -> np.ndarray:
     """Plan.path as a validated (N, 2) float array (the caller must not write to it: it may be
     the cached array of an immutable path, :func:`_is_immutable_polyline`)."""
     path = plan.path
-    last = _LAST_PATH[0]
-    if last is not None and last[0] is path:
-        return last[1]
+    for held, pts in _LAST_PATHS:
+        if held is path:
+            return pts
     pts = _checked_path_array(plan)
     if _is_immutable_polyline(path):
         pts.setflags(write=False)
-        _LAST_PATH[0] = (path, pts)  # (the path is held so that its identity stays unique)
+        # (the path is held so that its identity stays unique; the oldest of the few goes)
+        _LAST_PATHS[:] = [(path, pts)] + _LAST_PATHS[:_PATHS_KEPT - 1]
     return pts
 
 
-#: the last immutable plan path :func:`_path_array` converted, and its array: the ML planner
-#: hands the same path object tick after tick (44 points in Exp 2), and converting a tuple of
-#: tuples costs more than Ver's pre-filtered search. Errors are never stored.
-_LAST_PATH: list[tuple[Any, np.ndarray] | None] = [None]
+#: the last few immutable plan paths :func:`_path_array` converted, and their arrays, newest first: the
+#: ML planner hands the same path object tick after tick (44 points in Exp 2), and under S2M the
+#: recomputed plan's path alternates with it; converting a tuple of tuples costs more than Ver's
+#: pre-filtered search. Errors are never stored.
+_PATHS_KEPT = 4
+_LAST_PATHS: list[tuple[Any, np.ndarray]] = []
 
 
 def _is_immutable_polyline(path: Any) -> bool:
@@ -226,7 +229,7 @@ def fallback_parts(poses: np.ndarray, horizon_m: float, from_m: float, length_m:
 
 
 def _swept_check(
-    poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray, tol: float, horizon_m: float, v: float
+    poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, tol: float, horizon_m: float, v: float
 ) -> PlanCheck:
     """Ver's verdict on the swept footprint against the (non-empty) keep-out array."""
     first = swept_first_hits(pairs, polygons, tol)
@@ -252,7 +255,7 @@ def verify_plan_validated(
     length_m: float,
     width_m: float,
     oh: float,
-    polygons: np.ndarray,
+    polygons: np.ndarray | KeepOutArrays,
     cap: float,
     a: float,
     tau: float,
@@ -267,8 +270,9 @@ def verify_plan_validated(
 ) -> PlanCheck:
     """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
     v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite; the downhill pull 0 ≤ g < a) and converted the keep-outs
-    with :func:`as_keep_out_polygon` (object array): the same verdict and reason, without re-validating
-    the same configuration numbers at every call (the safety layer runs Ver every tick)."""
+    with :func:`as_keep_out_polygon` (object array, or its
+    :class:`~synsimplex.safety.footprint.KeepOutArrays`): the same verdict and reason, without
+    re-validating the same configuration numbers at every call (the safety layer runs Ver every tick)."""
     if not isinstance(plan, Plan):
         raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
     pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)

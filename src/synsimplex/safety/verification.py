@@ -32,6 +32,7 @@ from synsimplex.safety.envelope import (
     verify_plan,
     verify_plan_validated,
 )
+from synsimplex.safety.footprint import KeepOutArrays
 from synsimplex.safety.keep_out import keep_out_polygons, polylines
 from synsimplex.safety.tracking import TrackedObstacle
 
@@ -182,6 +183,17 @@ class VerificationMixin:
             self._ver_geoms[id(poly)] = hit
         return hit[1]
 
+    def _ver_arrays(self, geoms: list[Any]) -> KeepOutArrays:
+        """The first-hit search's arrays of these Ver geometries (:class:`KeepOutArrays`), once per
+        tick per set (the plan check and Algorithm 1's Ver check the same keep-outs; kept in the
+        per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held)."""
+        key = tuple(id(g) for g in geoms)
+        hit = self._ver_geoms.get(key)
+        if hit is None:
+            hit = (geoms, KeepOutArrays(np.asarray(geoms, dtype=object)))
+            self._ver_geoms[key] = hit
+        return hit[1]
+
     def _fill_verdicts(self, pairs: np.ndarray, missing: list[Polygon], verdicts: dict[int, bool], tol: float) -> None:
         """verdicts[id(p)] = the sweep keeps clear of keep-out p (farther than ``tol``), for every
         p in ``missing``, with one first-hit search over all of them (its hits are per keep-out)."""
@@ -195,7 +207,7 @@ class VerificationMixin:
         if not good:
             return
         try:
-            hit = (swept_first_hits(pairs, np.asarray([g for _p, g in good], dtype=object), tol) >= 0).tolist()
+            hit = (swept_first_hits(pairs, self._ver_arrays([g for _p, g in good]), tol) >= 0).tolist()
         except Exception:  # judge them one by one: a failing one is not clear
             hit = []
             for _p, g in good:
@@ -247,7 +259,7 @@ class VerificationMixin:
         if nums is not None:
             geoms = [self._ver_geometry(p) for p in polys]
             # (None: verify_plan raises its own error on this keep-out, below)
-            ver_polys = None if any(g is None for g in geoms) else np.asarray(geoms, dtype=object)
+            ver_polys = None if any(g is None for g in geoms) else self._ver_arrays(geoms)
 
         def verify(_state: Any, action: Any) -> Check:
             if not isinstance(action, Proposal):
