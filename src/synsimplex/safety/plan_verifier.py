@@ -53,14 +53,14 @@ def _path_array(plan: Plan) -> np.ndarray:
     """Plan.path as a validated (N, 2) float array (the caller must not write to it: it may be
     the cached array of an immutable path, :func:`_is_immutable_polyline`)."""
     path = plan.path
-    for held, pts in _LAST_PATHS:
+    for held, pts, _started in _LAST_PATHS:
         if held is path:
             return pts
     pts = _checked_path_array(plan)
     if _is_immutable_polyline(path):
         pts.setflags(write=False)
         # (the path is held so that its identity stays unique; the oldest of the few goes)
-        _LAST_PATHS[:] = [(path, pts)] + _LAST_PATHS[:_PATHS_KEPT - 1]
+        _LAST_PATHS[:] = [[path, pts, None]] + _LAST_PATHS[:_PATHS_KEPT - 1]
     return pts
 
 
@@ -69,7 +69,7 @@ def _path_array(plan: Plan) -> np.ndarray:
 #: recomputed plan's path alternates with it; converting a tuple of tuples costs more than Ver's
 #: pre-filtered search. Errors are never stored.
 _PATHS_KEPT = 4
-_LAST_PATHS: list[tuple[Any, np.ndarray]] = []
+_LAST_PATHS: list[list[Any]] = []  # [path, its array, the array started at the ego (or None)]
 
 
 def _is_immutable_polyline(path: Any) -> bool:
@@ -156,7 +156,8 @@ def verify_plan(
 
 def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_tolerance_mps: float) -> np.ndarray | PlanCheck:
     """Ver's checks of the plan itself (target speed, path): the failing PlanCheck, or the path
-    (N, 2) with its first point moved onto the ego (a copy)."""
+    (N, 2) with its first point moved onto the ego (a copy: the caller must not write to it, it may
+    be shared by the checks of the same immutable path, :func:`_started_at_ego`)."""
     target = plan.target_speed_mps
     if not is_finite_real(target) or target < 0:
         return PlanCheck(False, f"plan target_speed_mps must be finite and >= 0, got {target!r}")
@@ -166,11 +167,24 @@ def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_toler
         pts = _path_array(plan)
     except ValueError as exc:
         return PlanCheck(False, str(exc))
-    start_gap = float(np.hypot(*pts[0]))
+    start_gap = float(np.hypot(pts[0, 0], pts[0, 1]))
     if start_gap > path_start_tolerance_m:
         return PlanCheck(
             False, f"plan path starts {start_gap:.2f} m from the ego (> {path_start_tolerance_m} m): not verifiable"
         )
+    return _started_at_ego(pts)
+
+
+def _started_at_ego(pts: np.ndarray) -> np.ndarray:
+    """``pts`` with its first point set to (0, 0): a copy, or for a kept (read-only) path array the
+    copy made the first time, read-only too (:data:`_LAST_PATHS`)."""
+    if not pts.flags.writeable:
+        for entry in _LAST_PATHS:
+            if entry[1] is pts:
+                if entry[2] is None:
+                    entry[2] = _started_at_ego(pts.copy())
+                    entry[2].setflags(write=False)
+                return entry[2]
     pts = pts.copy()
     pts[0] = 0.0
     return pts
