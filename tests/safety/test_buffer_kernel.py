@@ -102,6 +102,10 @@ def test_typical_keep_outs_are_answered_and_edge_cases_left_to_geos():
         got = keep_out_polygons([fp, rotated], 0.4, 3.0)
         assert [g.wkb for g in got] == [keep_out_polygon(f, 0.4, 3.0).wkb for f in (fp, rotated)]
     assert keep_out_polygons([LineString([(0, 0), (1, 1)]).buffer(0.1)], 0.2, 0.0)[0].is_valid
+    # edges whose squared length underflows to 0 (GEOS divides by it): left to GEOS, no error
+    tiny = Polygon([(0.0, 0.0), (1e-170, 0.0), (1e-170, 1e-170)])
+    assert _kernel_rings(np.asarray([tiny], dtype=object), 0.3) == [None]
+    assert keep_out_polygons([tiny], 0.3, 0.0)[0].wkb == keep_out_polygon(tiny, 0.3, 0.0).wkb
 
 
 #: a campaign keep-out (a tracked footprint with rounded corners, turning in steps of π/8): one of its

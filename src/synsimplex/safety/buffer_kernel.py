@@ -103,6 +103,9 @@ def _ring_buffer(ring, dist, out):
         c = ring[(i + 1) % n]
         if _turn(a[0], a[1], ring[i, 0], ring[i, 1], c[0], c[1]) != -1:
             return -3
+        dx, dy = c[0] - ring[i, 0], c[1] - ring[i, 1]
+        if not 0.0 < dx * dx + dy * dy < math.inf:  # (an edge whose length underflows: GEOS divides by 0)
+            return -2
     quantum = math.pi / 2.0 / QUAD_SEGS
     snap = dist * _SNAP_FACTOR
     m = 0
@@ -120,10 +123,8 @@ def _ring_buffer(ring, dist, out):
             continue
         if sep <= (1.0 + _BAND) * _SEPARATION_FACTOR * dist:  # (unsure which)
             return -4
-        if i != 1:
-            m = _add(out, m, e0x, e0y, snap)
-            if m < 0:
-                return -1
+        # the offset end, the fillet from it, the next offset's start (GEOS adds each end twice, as
+        # the turn's and as the fillet's: the second, at distance 0, is always dropped)
         m = _add(out, m, e0x, e0y, snap)
         if m < 0:
             return -1
@@ -147,9 +148,6 @@ def _ring_buffer(ring, dist, out):
                 m = _add(out, m, s1[0] + dist * c, s1[1] + dist * s, snap)
                 if m < 0:
                     return -1
-        m = _add(out, m, b0x, b0y, snap)
-        if m < 0:
-            return -1
         m = _add(out, m, b0x, b0y, snap)
         if m < 0:
             return -1
