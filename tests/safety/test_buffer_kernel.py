@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from shapely import affinity
 from shapely.geometry import LineString, Point, Polygon, box
 
-from synsimplex.safety.buffer_kernel import round_buffers
+from synsimplex.safety.buffer_kernel import convex_hulls, round_buffers
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons
 
 
@@ -140,3 +140,45 @@ def test_a_wrong_kernel_fails_the_oracle():
     assert ring.tobytes() == _geos_ring(rotated, 0.3).tobytes()
     off = np.asarray(rotated.buffer(0.3, quad_segs=15).exterior.coords)
     assert off.shape != ring.shape or off.tobytes() != ring.tobytes()
+
+
+def _kernel_hull(points):
+    pts = np.ascontiguousarray(points, dtype=float)
+    out, starts, ok = convex_hulls(pts, np.array([0, len(pts)]))
+    return out[starts[0]:starts[1]] if ok[0] else None
+
+
+@settings(max_examples=400, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 60), scale=st.floats(1e-3, 20.0),
+       decimals=st.sampled_from([None, None, 0, 1]), repeat=st.booleans(), shadow=st.sampled_from([0.0, 5.0]))
+def test_every_answered_hull_is_geos_convex_hull_bit_for_bit(seed, n, scale, decimals, repeat, shadow):
+    """Random point sets, rounded (repeated and collinear points), with repeats, with shadow copies:
+    every hull the kernel answers is GEOS's (its vertices, clockwise, from the lowest point)."""
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 2)) * scale + rng.uniform(-60.0, 60.0, 2)
+    if decimals is not None:
+        pts = np.round(pts, decimals)
+    if repeat:
+        pts = np.vstack([pts, pts[: n // 2]])
+    if shadow:
+        r = np.hypot(pts[:, 0], pts[:, 1])[:, None]
+        pts = np.vstack([pts, pts + pts / np.where(r > 1e-9, r, 1.0) * shadow])
+    want = shapely.convex_hull(shapely.linestrings(pts))
+    got = _kernel_hull(pts)
+    if got is not None:
+        assert shapely.get_type_id(want) == 3
+        assert got.tobytes() == shapely.get_coordinates(want).tobytes()
+
+
+def test_typical_hulls_are_answered_and_degenerate_ones_left_to_geos():
+    """Teeth: a footprint with its shadow copies is answered (GEOS's ring); collinear or repeated-only
+    points (GEOS: a line or a point) and exactly collinear hull points are not."""
+    fp = np.array([(20.3, 2.1), (24.9, 2.7), (24.6, 4.4), (20.0, 3.9), (20.3, 2.1)])
+    pts = np.vstack([fp, fp + fp / np.hypot(fp[:, 0], fp[:, 1])[:, None] * 5.0])
+    got = _kernel_hull(pts)
+    assert got is not None and got.tobytes() == shapely.get_coordinates(shapely.convex_hull(shapely.linestrings(pts))).tobytes()
+    assert got[0, 1] == pts[:, 1].min()  # from the lowest point, clockwise (negative signed area)
+    assert np.sum(got[:-1, 0] * got[1:, 1] - got[1:, 0] * got[:-1, 1]) < 0
+    assert _kernel_hull([(0, 0), (1, 1), (2, 2), (3, 3)]) is None
+    assert _kernel_hull([(1, 1), (1, 1), (1, 1)]) is None
+    assert _kernel_hull([(0, 0), (1, 0), (2, 0), (1, 2)]) is None  # (1, 0) on the hull's edge

@@ -1,4 +1,4 @@
-"""The round buffer of a convex keep-out hull without GEOS's noding (issue 19, fifth pass;
+"""The keep-outs' convex hull and round buffer without GEOS (issue 19, fifth pass;
 docs/safety.md "Keep-outs", docs/benchmarks.md "Safety-layer stages per tick").
 
 A keep-out is ``buffer(hull, margin)`` (round joins, 16 segments a quadrant: shapely's defaults).
@@ -14,7 +14,13 @@ ships, 3.14, measured against it) and answers only where nothing can differ: a r
 orientation is not certain under floating-point error, or with a distance or sine within 0.1 % of
 one of those thresholds, fewer than 3 vertices or counter-clockwise, is flagged and left to GEOS.
 ``tests/safety/test_buffer_kernel.py`` checks the curves against GEOS's to the bit (on 5,800 campaign
-keep-outs all but 3 were answered, every one GEOS's)."""
+keep-outs all but 3 were answered, every one GEOS's).
+
+The hull itself (:func:`convex_hulls`): GEOS's ``convex_hull`` of a point set is its strict vertices
+(exact predicates), clockwise from the lowest point (the leftmost of the lowest), closed; Andrew's
+monotone chain with orientation tests that are certain under floating-point error gives the same
+vertices, read in GEOS's order. A set with an uncertain or exactly collinear orientation test, or
+fewer than 3 hull vertices (GEOS: a line or a point), is left to GEOS."""
 
 from __future__ import annotations
 
@@ -182,3 +188,69 @@ def round_buffers(coords, starts, dist):
 
 
 __all__ = ["QUAD_SEGS", "round_buffers"]
+
+
+@kernel
+def _hull_cw(pts, out):
+    """The convex hull of ``pts`` (N, 2) as GEOS's ``convex_hull`` gives it: its strict vertices
+    (collinear and repeated points dropped), clockwise, from the lowest point (the leftmost of the
+    lowest), closed, into ``out`` (N + 1, 2); the vertex count + 1, or -1 where an orientation test
+    is not certain (or exactly collinear) or fewer than 3 vertices remain (GEOS decides)."""
+    n = pts.shape[0]
+    order = np.arange(n)
+    for i in range(1, n):  # insertion sort by (x, y): a few dozen points
+        j = i
+        while j > 0 and (pts[order[j - 1], 0] > pts[order[j], 0]
+                         or (pts[order[j - 1], 0] == pts[order[j], 0] and pts[order[j - 1], 1] > pts[order[j], 1])):
+            order[j - 1], order[j] = order[j], order[j - 1]
+            j -= 1
+    chain = np.empty(2 * n + 1, dtype=np.int64)
+    m = 0
+    for step in range(2):  # Andrew's monotone chain: the lower hull left to right, the upper back
+        floor = 2 if step == 0 else m + 1
+        for jj in range(n if step == 0 else n - 1):
+            j = order[jj] if step == 0 else order[n - 2 - jj]
+            if m > 0 and pts[chain[m - 1], 0] == pts[j, 0] and pts[chain[m - 1], 1] == pts[j, 1]:
+                continue  # a repeated point
+            while m >= floor:
+                a, b = chain[m - 2], chain[m - 1]
+                turn = _turn(pts[a, 0], pts[a, 1], pts[b, 0], pts[b, 1], pts[j, 0], pts[j, 1])
+                if turn == 1:
+                    break
+                if turn == 0:
+                    return -1
+                m -= 1
+            chain[m] = j
+            m += 1
+    m -= 1  # (the upper chain ends on the first point)
+    if m < 3:
+        return -1
+    low = 0  # GEOS's start: the lowest point, the leftmost of those
+    for k in range(1, m):
+        p, q = chain[k], chain[low]
+        if pts[p, 1] < pts[q, 1] or (pts[p, 1] == pts[q, 1] and pts[p, 0] < pts[q, 0]):
+            low = k
+    for k in range(m + 1):  # counter-clockwise chain read backwards from the lowest point
+        idx = chain[(low - k) % m]
+        out[k, 0] = pts[idx, 0]
+        out[k, 1] = pts[idx, 1]
+    return m + 1
+
+
+@kernel
+def convex_hulls(pts, starts):
+    """:func:`_hull_cw` of each point group pts[starts[k]:starts[k + 1]]: (the hull rings' points, their
+    starts (K + 1), ok (K,)); a group with ok False has no points (GEOS's)."""
+    n_k = starts.shape[0] - 1
+    ok = np.zeros(n_k, dtype=np.bool_)
+    out = np.empty((pts.shape[0] + n_k, 2))
+    out_starts = np.zeros(n_k + 1, dtype=np.int64)
+    row = 0
+    for k in range(n_k):
+        size = starts[k + 1] - starts[k] + 1
+        m = _hull_cw(pts[starts[k]:starts[k + 1]], out[row:row + size])
+        if m > 0:
+            ok[k] = True
+            row += m
+        out_starts[k + 1] = row
+    return out[:row].copy(), out_starts, ok

@@ -10,7 +10,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from synsimplex.jit import kernel
-from synsimplex.safety.buffer_kernel import QUAD_SEGS, round_buffers
+from synsimplex.safety.buffer_kernel import QUAD_SEGS, convex_hulls, round_buffers
 
 
 def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Polygon:
@@ -27,8 +27,10 @@ def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Po
 
 
 def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> list[Polygon]:
-    """:func:`keep_out_polygon` of every footprint, with one vectorised shapely call per step
-    (same points in the same order per polygon, so the same hulls and buffers)."""
+    """:func:`keep_out_polygon` of every footprint, the hulls and buffers by the kernels of
+    safety/buffer_kernel.py where they are certain to give GEOS's coordinates, by one vectorised
+    shapely call per step otherwise (same points in the same order per polygon, so the same hulls
+    and buffers)."""
     if not footprints:
         return []
     rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
@@ -39,6 +41,12 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     if shadow_m > 0:
         # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
         pts, idx = _with_shadow(pts, idx, float(shadow_m))
+    if _KERNEL_GEOS:
+        out = _by_kernels(pts, np.searchsorted(idx, np.arange(len(counts) + 1)), float(margin_m))
+        if all(poly is not None for poly in out):
+            return out
+    else:
+        out = [None] * len(counts)
     # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
     # the same coordinate list as for a multipoint, without building one Point per vertex); with
     # as many points per polygon (one footprint, or hulls of one size) the (k, n, 2) form builds
@@ -48,7 +56,45 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     else:
         lines = shapely.linestrings(pts, indices=idx)
     hulls = shapely.convex_hull(lines)
-    return _buffered(hulls, float(margin_m)) if margin_m > 0 else list(hulls)
+    made = _buffered(hulls, float(margin_m)) if margin_m > 0 else list(hulls)
+    return [mine if mine is not None else theirs for mine, theirs in zip(out, made)]
+
+
+def _by_kernels(pts: np.ndarray, starts: np.ndarray, margin_m: float) -> list[Polygon | None]:
+    """The keep-outs of the point groups pts[starts[k]:starts[k + 1]] that the kernels are certain of
+    (:func:`~synsimplex.safety.buffer_kernel.convex_hulls`, then
+    :func:`~synsimplex.safety.buffer_kernel.round_buffers`: GEOS's hull and buffer coordinates), None
+    for the others; a hull whose buffer the kernel leaves to GEOS is buffered by GEOS."""
+    hull_pts, hull_starts, hull_ok = convex_hulls(pts, starts)
+    if not margin_m > 0:
+        return _ragged_polygons(hull_pts, hull_starts, hull_ok)
+    out = _ragged_polygons(*round_buffers(hull_pts, hull_starts, margin_m))  # (an empty ring is flagged)
+    unsure = [k for k, poly in enumerate(out) if poly is None and hull_ok[k]]
+    if unsure:
+        hulls = _ragged_polygons(hull_pts, hull_starts, hull_ok)
+        for k, poly in zip(unsure, _geos_buffers(np.asarray([hulls[k] for k in unsure], dtype=object), margin_m)):
+            out[k] = poly
+    return out
+
+
+def _ragged_polygons(pts: np.ndarray, starts: np.ndarray, ok: np.ndarray) -> list[Polygon | None]:
+    """Polygons of the closed rings pts[starts[k]:starts[k + 1]] where ``ok[k]`` (None elsewhere: no ring)."""
+    out: list = [None] * len(ok)
+    n_ok = int(ok.sum())
+    if n_ok:
+        made = shapely.from_ragged_array(shapely.GeometryType.POLYGON, pts,
+                                         (np.concatenate(([0], starts[1:][ok])), np.arange(n_ok + 1)))
+        for k, poly in zip(np.flatnonzero(ok).tolist(), made):
+            out[k] = poly
+    return out
+
+
+def _geos_buffers(hulls: np.ndarray, margin_m: float) -> np.ndarray:
+    """GEOS's ``buffer(hull, margin_m)`` of each hull (round joins and caps, :data:`QUAD_SEGS`)."""
+    # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used; the styles
+    # are shapely's defaults given as their enum values (no name lookup per call)
+    return shapely.buffer(hulls, margin_m, quad_segs=QUAD_SEGS, cap_style=shapely.BufferCapStyle.round,
+                          join_style=shapely.BufferJoinStyle.round)
 
 
 #: the kernel's thresholds are those measured on GEOS 3.14 (buffer_kernel.py): another GEOS buffers alone
@@ -63,20 +109,12 @@ def _buffered(hulls: np.ndarray, margin_m: float) -> list[Polygon]:
     polygon = np.flatnonzero(shapely.get_type_id(hulls) == 3) if _KERNEL_GEOS else ()
     if len(polygon):
         coords, idx = shapely.get_coordinates(shapely.get_exterior_ring(hulls[polygon]), return_index=True)
-        pts, starts, ok = round_buffers(coords, np.searchsorted(idx, np.arange(len(polygon) + 1)), margin_m)
-        n_ok = int(ok.sum())
-        if n_ok:
-            made = shapely.from_ragged_array(shapely.GeometryType.POLYGON, pts,
-                                             (np.concatenate(([0], starts[1:][ok])), np.arange(n_ok + 1)))
-            for k, poly in zip(polygon[ok].tolist(), made):
-                out[k] = poly
+        made = _ragged_polygons(*round_buffers(coords, np.searchsorted(idx, np.arange(len(polygon) + 1)), margin_m))
+        for k, poly in zip(polygon.tolist(), made):
+            out[k] = poly
     rest = [k for k, poly in enumerate(out) if poly is None]
     if rest:
-        # quad_segs=16: the default of Polygon.buffer, which the per-polygon version used; the styles
-        # are shapely's defaults given as their enum values (no name lookup per call)
-        for k, poly in zip(rest, shapely.buffer(hulls[rest], margin_m, quad_segs=QUAD_SEGS,
-                                                cap_style=shapely.BufferCapStyle.round,
-                                                join_style=shapely.BufferJoinStyle.round)):
+        for k, poly in zip(rest, _geos_buffers(hulls[rest], margin_m)):
             out[k] = poly
     return out
 
