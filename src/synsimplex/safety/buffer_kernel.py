@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from synsimplex.jit import kernel
+from synsimplex.safety.clearance import xy_order
 
 #: segments per quarter circle of the keep-outs' round joins (shapely's ``buffer`` default)
 QUAD_SEGS = 16
@@ -197,13 +198,7 @@ def _hull_cw(pts, out):
     lowest), closed, into ``out`` (N + 1, 2); the vertex count + 1, or -1 where an orientation test
     is not certain (or exactly collinear) or fewer than 3 vertices remain (GEOS decides)."""
     n = pts.shape[0]
-    order = np.arange(n)
-    for i in range(1, n):  # insertion sort by (x, y): a few dozen points
-        j = i
-        while j > 0 and (pts[order[j - 1], 0] > pts[order[j], 0]
-                         or (pts[order[j - 1], 0] == pts[order[j], 0] and pts[order[j - 1], 1] > pts[order[j], 1])):
-            order[j - 1], order[j] = order[j], order[j - 1]
-            j -= 1
+    order = xy_order(pts)
     chain = np.empty(2 * n + 1, dtype=np.int64)
     m = 0
     for step in range(2):  # Andrew's monotone chain: the lower hull left to right, the upper back

@@ -34,17 +34,25 @@ AMBIGUITY_REL = 1e-12
 
 
 @kernel
-def _hull_ccw(pts, out):
-    """Andrew's monotone chain: the convex hull of ``pts`` (N, 2) counter-clockwise into ``out``
-    (2N, 2) without collinear vertices; returns the vertex count (< 3: degenerate)."""
+def xy_order(pts):
+    """The indices of ``pts`` (N, 2) sorted by (x, y) (an insertion sort: a few dozen points)."""
     n = pts.shape[0]
     order = np.arange(n)
-    for i in range(1, n):  # insertion sort by (x, y): a handful of points
+    for i in range(1, n):
         j = i
         while j > 0 and (pts[order[j - 1], 0] > pts[order[j], 0]
                          or (pts[order[j - 1], 0] == pts[order[j], 0] and pts[order[j - 1], 1] > pts[order[j], 1])):
             order[j - 1], order[j] = order[j], order[j - 1]
             j -= 1
+    return order
+
+
+@kernel
+def _hull_ccw(pts, out):
+    """Andrew's monotone chain: the convex hull of ``pts`` (N, 2) counter-clockwise into ``out``
+    (2N, 2) without collinear vertices; returns the vertex count (< 3: degenerate)."""
+    n = pts.shape[0]
+    order = xy_order(pts)
     m = 0
     for step in range(2):  # the lower chain left to right, then the upper chain back
         floor = 2 if step == 0 else m + 1
