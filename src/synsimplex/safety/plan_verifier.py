@@ -8,7 +8,6 @@ Ego frame (docs/interfaces.md): origin on the ground under the LiDAR, x forward,
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -21,7 +20,8 @@ from synsimplex.safety.braking import (
     PS_CONTROL_LATENCY_S, SPEED_TOLERANCE_MPS, check_number, stopping_horizon_from_reach, stopping_horizon_m,
     stopping_reach,
 )
-from synsimplex.safety.footprint import _swept_pairs, ego_poses_along_path, ego_rectangles, swept_first_hits
+from synsimplex.safety.footprint import KeepOutArrays, swept_first_hits
+from synsimplex.safety.sweep_kernels import fallback_corners, sweep_pairs
 from synsimplex.validation import is_finite_real
 
 
@@ -53,20 +53,23 @@ def _path_array(plan: Plan) -> np.ndarray:
     """Plan.path as a validated (N, 2) float array (the caller must not write to it: it may be
     the cached array of an immutable path, :func:`_is_immutable_polyline`)."""
     path = plan.path
-    last = _LAST_PATH[0]
-    if last is not None and last[0] is path:
-        return last[1]
+    for held, pts, _started in _LAST_PATHS:
+        if held is path:
+            return pts
     pts = _checked_path_array(plan)
     if _is_immutable_polyline(path):
         pts.setflags(write=False)
-        _LAST_PATH[0] = (path, pts)  # (the path is held so that its identity stays unique)
+        # (the path is held so that its identity stays unique; the oldest of the few goes)
+        _LAST_PATHS[:] = [[path, pts, None]] + _LAST_PATHS[:_PATHS_KEPT - 1]
     return pts
 
 
-#: the last immutable plan path :func:`_path_array` converted, and its array: the ML planner
-#: hands the same path object tick after tick (44 points in Exp 2), and converting a tuple of
-#: tuples costs more than Ver's pre-filtered search. Errors are never stored.
-_LAST_PATH: list[tuple[Any, np.ndarray] | None] = [None]
+#: the last few immutable plan paths :func:`_path_array` converted, and their arrays, newest first: the
+#: ML planner hands the same path object tick after tick (44 points in Exp 2), and under S2M the
+#: recomputed plan's path alternates with it; converting a tuple of tuples costs more than Ver's
+#: pre-filtered search. Errors are never stored.
+_PATHS_KEPT = 4
+_LAST_PATHS: list[list[Any]] = []  # [path, its array, the array started at the ego (or None)]
 
 
 def _is_immutable_polyline(path: Any) -> bool:
@@ -153,7 +156,8 @@ def verify_plan(
 
 def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_tolerance_mps: float) -> np.ndarray | PlanCheck:
     """Ver's checks of the plan itself (target speed, path): the failing PlanCheck, or the path
-    (N, 2) with its first point moved onto the ego (a copy)."""
+    (N, 2) with its first point moved onto the ego (a copy: the caller must not write to it, it may
+    be shared by the checks of the same immutable path, :func:`_started_at_ego`)."""
     target = plan.target_speed_mps
     if not is_finite_real(target) or target < 0:
         return PlanCheck(False, f"plan target_speed_mps must be finite and >= 0, got {target!r}")
@@ -163,11 +167,24 @@ def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_toler
         pts = _path_array(plan)
     except ValueError as exc:
         return PlanCheck(False, str(exc))
-    start_gap = float(np.hypot(*pts[0]))
+    start_gap = float(np.hypot(pts[0, 0], pts[0, 1]))
     if start_gap > path_start_tolerance_m:
         return PlanCheck(
             False, f"plan path starts {start_gap:.2f} m from the ego (> {path_start_tolerance_m} m): not verifiable"
         )
+    return _started_at_ego(pts)
+
+
+def _started_at_ego(pts: np.ndarray) -> np.ndarray:
+    """``pts`` with its first point set to (0, 0): a copy, or for a kept (read-only) path array the
+    copy made the first time, read-only too (:data:`_LAST_PATHS`)."""
+    if not pts.flags.writeable:
+        for entry in _LAST_PATHS:
+            if entry[1] is pts:
+                if entry[2] is None:
+                    entry[2] = _started_at_ego(pts.copy())
+                    entry[2].setflags(write=False)
+                return entry[2]
     pts = pts.copy()
     pts[0] = 0.0
     return pts
@@ -192,15 +209,13 @@ def plan_sweep(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Poses along the path over the horizon and the corner sets of their consecutive pairs, then
     the straight fallback stops' (:func:`fallback_parts`) for ``fallback`` = (m of arc where the
-    next tick's brake can begin, the brake's own stopping horizon m: no look-ahead)."""
-    poses = ego_poses_along_path(pts, horizon_m, step_m)
-    pairs = _swept_pairs(poses, length_m, width_m, front_overhang_m)
-    if fallback is None:
-        return poses, pairs
-    from_m, stop_m = fallback
-    extra = fallback_parts(poses, min(stop_m, horizon_m), from_m, length_m, width_m, front_overhang_m)
-    return poses, pairs if not len(extra) else np.concatenate([pairs if pairs.shape[1] == 8 else
-                                                               np.concatenate([pairs, pairs], axis=1), extra])
+    next tick's brake can begin, the brake's own stopping horizon m: no look-ahead). One numba call
+    (:func:`~synsimplex.safety.sweep_kernels.sweep_pairs`: the same floats as the numpy steps)."""
+    horizon = float(horizon_m)
+    from_m, stop_m = (0.0, horizon) if fallback is None else (float(fallback[0]), min(float(fallback[1]), horizon))
+    return sweep_pairs(np.ascontiguousarray(pts, dtype=np.float64), horizon, float(step_m), float(length_m),
+                       float(width_m), float(front_overhang_m), fallback is not None, from_m, stop_m,
+                       FALLBACK_HEADING_STEP_RAD)
 
 
 #: the largest heading step (rad) between two sampled straight stops of the fallback
@@ -221,37 +236,14 @@ def fallback_parts(poses: np.ndarray, horizon_m: float, from_m: float, length_m:
     e = (L + W)·δ/2 + R·δ²/8 at the body's ends and corners (a rotation by ≤ δ/2), and the sampled
     bodies are grown by e on every side so that their union contains it
     (``tests/safety/test_fallback_path.py`` checks this with shapely). One heading, no growth, on
-    a path that is straight there. Empty when ``from_m`` is at or beyond the horizon."""
-    rest = float(horizon_m) - float(from_m)
-    if not rest > 0.0:
-        return np.empty((0, 8, 2))
-    xy = poses[:, :2]
-    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T)))) if len(poses) > 1 else np.zeros(1)
-    i = int(np.searchsorted(arc, from_m, side="right")) - 1
-    i = min(max(i, 0), len(poses) - 1)
-    j = min(i + 1, len(poses) - 1)
-    span = arc[j] - arc[i]
-    t = 0.0 if span <= 0.0 else min(max((from_m - arc[i]) / span, 0.0), 1.0)
-    start = xy[i] + t * (xy[j] - xy[i])
-    heading = float(poses[j, 2] if t > 0.0 else poses[i, 2])
-    length, width = float(length_m), float(width_m)
-    reach = rest + float(front_overhang_m) + length + width
-    step = min(width / reach, FALLBACK_HEADING_STEP_RAD)
-    n = int(math.ceil(abs(heading) / step - 1e-12)) + 1 if heading != 0.0 else 1
-    grow = 0.0
-    if n > 1:
-        delta = abs(heading) / (n - 1)
-        grow = (length + width) * delta / 2.0 + reach * delta * delta / 8.0
-    psi = np.linspace(0.0, heading, n)
-    begin = np.column_stack((np.full(n, start[0]), np.full(n, start[1]), psi))
-    end = begin + np.column_stack((rest * np.cos(psi), rest * np.sin(psi), np.zeros(n)))
-    both = ego_rectangles(np.concatenate([begin, end]), length + 2.0 * grow, width + 2.0 * grow,
-                          float(front_overhang_m) + grow)
-    return np.concatenate([both[:n], both[n:]], axis=1)
+    a path that is straight there. Empty when ``from_m`` is at or beyond the horizon. One numba call
+    (:func:`~synsimplex.safety.sweep_kernels.fallback_corners`: numpy's float operations in order)."""
+    return fallback_corners(np.ascontiguousarray(poses, dtype=np.float64), float(horizon_m), float(from_m),
+                            float(length_m), float(width_m), float(front_overhang_m), FALLBACK_HEADING_STEP_RAD)
 
 
 def _swept_check(
-    poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray, tol: float, horizon_m: float, v: float
+    poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, tol: float, horizon_m: float, v: float
 ) -> PlanCheck:
     """Ver's verdict on the swept footprint against the (non-empty) keep-out array."""
     first = swept_first_hits(pairs, polygons, tol)
@@ -277,7 +269,7 @@ def verify_plan_validated(
     length_m: float,
     width_m: float,
     oh: float,
-    polygons: np.ndarray,
+    polygons: np.ndarray | KeepOutArrays,
     cap: float,
     a: float,
     tau: float,
@@ -292,8 +284,9 @@ def verify_plan_validated(
 ) -> PlanCheck:
     """:func:`verify_plan` for a caller that has validated every number (floats: cap ≥ 0 or inf,
     v_ego, oh, la, tol, offset ≥ 0 finite; a, step, scale > 0 finite; the downhill pull 0 ≤ g < a) and converted the keep-outs
-    with :func:`as_keep_out_polygon` (object array): the same verdict and reason, without re-validating
-    the same configuration numbers at every call (the safety layer runs Ver every tick)."""
+    with :func:`as_keep_out_polygon` (object array, or its
+    :class:`~synsimplex.safety.footprint.KeepOutArrays`): the same verdict and reason, without
+    re-validating the same configuration numbers at every call (the safety layer runs Ver every tick)."""
     if not isinstance(plan, Plan):
         raise TypeError(f"verify_plan: plan must be a Plan, got {type(plan).__name__}")
     pts = plan_path(plan, cap, PATH_START_TOLERANCE_M, SPEED_TOLERANCE_MPS)
