@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from shapely.geometry import Polygon
 
-from synsimplex.lidar.health import FrameHealth, frame_health
+from synsimplex.lidar.health import FrameHealth, health_monitor
 from synsimplex.lidar.overhead import obstacle_overhead
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.safety.interface import EgoState
@@ -77,15 +77,17 @@ class SensingMixin:
         if frame is None:
             return None
         kw = getattr(self, "_health_kw", None)
-        if kw is None or kw[0] is not frame.spec:  # the config is frozen: its health arguments once per spec
-            kw = self._health_kw = (frame.spec, dict(
-                corridor_half_width_m=cfg.health_corridor_half_width_m, min_valid_share=cfg.health_min_valid_share,
-                max_dark_columns=cfg.health_max_dark_columns, max_range_noise_m=cfg.health_range_noise_limit_m(frame.spec),
-                min_ground_distance_m=cfg.health_self_occlusion_m, road=cfg.road_model, beam_check=cfg.health_beam_check,
-                min_beam_share=cfg.health_min_beam_share, max_beam_off_share=cfg.health_max_beam_off_share))
+        if kw is None or kw[0] is not frame.spec:  # the config is frozen: its monitor once per spec
+            kw = self._health_kw = (frame.spec, health_monitor(
+                frame.spec, corridor_half_width_m=float(cfg.health_corridor_half_width_m),
+                min_valid_share=cfg.health_min_valid_share, max_dark_columns=cfg.health_max_dark_columns,
+                max_range_noise_m=cfg.health_range_noise_limit_m(frame.spec),
+                min_ground_distance_m=float(cfg.health_self_occlusion_m), forward_rad=0.0, road=cfg.road_model,
+                beam_check=cfg.health_beam_check, min_beam_share=cfg.health_min_beam_share,
+                max_beam_off_share=cfg.health_max_beam_off_share))
         ground = getattr(detection, "ground", None)
         ok_ground = isinstance(ground, np.ndarray) and ground.shape == frame.range_m.shape
-        return frame_health(frame, ground=ground if ok_ground else None, **kw[1])
+        return kw[1](frame, ground if ok_ground else None)
 
     def _check_health(self, tick: Tick) -> SafetyStep | None:
         """Stage "health": the last frame received was unhealthy (fault "lidar health") or stale

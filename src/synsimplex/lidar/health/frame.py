@@ -3,7 +3,8 @@ return where the braking corridor needs it? (paper Assumption "No Sensor Failure
 run-time monitor of the validity domain; docs/safety.md "Sensor health"; docs/assurance.md).
 
 Two groups of tests on the corridor cells of :mod:`synsimplex.lidar.health.corridor`, counted in one
-kernel pass (:mod:`synsimplex.lidar.health.kernels`):
+kernel call per frame (:mod:`synsimplex.lidar.health.kernels`, called by the per-sensor monitor of
+:mod:`synsimplex.lidar.health.monitor`, whose ``frame_health`` runs them):
 
 * **the corridor as a whole** (issue 11): the share of expected cells holding a return
   (``min_valid_share``), the widest dark azimuth gap (``max_dark_columns``), the range-noise σ
@@ -37,12 +38,8 @@ from typing import Literal
 import numpy as np
 
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
-from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells, corridor_table
-from synsimplex.lidar.health.kernels import (
-    BIT_GROUND_HIGH, MAD_TO_SIGMA, MIN_NOISE_PAIRS, N_COUNTS, aggregate_kernel, cells_kernel, corridor_unchanged,
-    delta_cells_kernel,
-)
-from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.health.corridor import RANGE_USE, CorridorTable, corridor_cells
+from synsimplex.lidar.health.kernels import MAD_TO_SIGMA, MIN_NOISE_PAIRS
 from synsimplex.lidar.road_model import RoadModel
 
 Verdict = Literal["ok", "blind", "dropout", "blackout", "dead_beam", "off_model", "noisy"]
@@ -232,14 +229,6 @@ def monitored_road(road: RoadModel) -> RoadModel:
     return replace(road, pitch_tolerance_rad=float(road.pitch_tolerance_rad) + ANGLE_NOISE_BOUND_RAD)
 
 
-def _noise_limit(frame: RangeImage, max_range_noise_m: float | str | None) -> float | None:
-    if isinstance(max_range_noise_m, str):
-        if max_range_noise_m != SENSOR_BOUND:
-            raise ValueError(f"max_range_noise_m must be a number, None or {SENSOR_BOUND!r}, got {max_range_noise_m!r}")
-        return sensor_noise_limit_m(frame.spec)
-    return None if max_range_noise_m is None else float(max_range_noise_m)
-
-
 def _verdict(expected: int, n_valid: int, share: float, dark: int, noise: float | None, faults: list[BeamFault],
              min_valid_share: float, max_dark_columns: int, limit: float | None, beam_text) -> tuple[Verdict, str]:
     what = f"{n_valid}/{expected} corridor cells valid ({share:.0%}, need {min_valid_share:.0%})"
@@ -261,169 +250,5 @@ def _verdict(expected: int, n_valid: int, share: float, dark: int, noise: float 
     return "ok", what
 
 
-_TABLES: dict[tuple, tuple] = {}
-
-
-def _table(spec, half_width_m: float, min_ground_distance_m: float, road: RoadModel) -> CorridorTable:
-    """:func:`corridor_table`, looked up by the spec's identity (hashing a 64-beam spec per frame
-    costs more than the lookup)."""
-    key = (id(spec), half_width_m, min_ground_distance_m, road)
-    hit = _TABLES.get(key)
-    if hit is None or hit[0] is not spec:
-        if len(_TABLES) >= 32:
-            _TABLES.clear()
-        hit = _TABLES[key] = (spec, corridor_table(spec, half_width_m, min_ground_distance_m, road))
-    return hit[1]
-
-
-#: per-cell results of FrameDelta bases: key → (base, table, bits, pairs); a few bases per sensor
-_BASE_CELLS: dict[tuple, tuple] = {}
-
-
-def _delta_cells(frame: RangeImage, table: CorridorTable, ground: np.ndarray, use_ground: bool, cell_args: tuple,
-                 beam_check: bool) -> tuple[np.ndarray, np.ndarray] | None:
-    """The cell bits and pairs of a frame that is its FrameDelta base except in ``delta.columns``:
-    the base's (computed once) with those columns redone — the same result as the full pass, since
-    a cell depends only on its column and its beam neighbour's (tests/lidar/test_health_beams.py).
-    None when the frame carries no valid delta, or when the base has a cell whose ground-above-model
-    bit would depend on the ground mask (the base is then judged with every cell's own mask)."""
-    delta = frame.delta
-    if delta is None or not delta.holds_for(frame):
-        return None
-    base = delta.base
-    key = (id(base), id(table), cell_args[6], beam_check)  # cell_args[6]: forward column
-    entry = _BASE_CELLS.get(key)
-    if entry is None or entry[0] is not base or entry[1] is not table:
-        bits, pairs = np.empty(table.n_cells, dtype=np.uint8), np.empty(table.n_cells, dtype=np.float64)
-        every = np.ones(base.range_m.shape, dtype=np.bool_)  # ground anywhere: may a cell be "ground high"?
-        cells_kernel(base.range_m, base.xyz, every, True, *cell_args, bits, pairs, np.full(base.range_m.shape[1], np.inf))
-        independent = not (bits & BIT_GROUND_HIGH).any()  # then no ground mask sets that bit in the base
-        if len(_BASE_CELLS) >= 8:
-            _BASE_CELLS.clear()
-        entry = _BASE_CELLS[key] = (base, table, bits if independent else None, pairs)
-    if entry[2] is None:
-        return None
-    bits, pairs = entry[2].copy(), entry[3].copy()
-    delta_cells_kernel(frame.range_m, frame.xyz, ground, use_ground, *cell_args, delta.columns, table.cell_of, bits, pairs)
-    return bits, pairs
-
-
-def frame_health(
-    frame: RangeImage,
-    *,
-    corridor_half_width_m: float = DEFAULT_CORRIDOR_HALF_WIDTH_M,
-    min_valid_share: float = DEFAULT_MIN_VALID_SHARE,
-    max_dark_columns: int = DEFAULT_MAX_DARK_COLUMNS,
-    max_range_noise_m: float | str | None = SENSOR_BOUND,
-    min_ground_distance_m: float = 0.0,
-    forward_rad: float = 0.0,
-    road: RoadModel | None = None,
-    beam_check: bool = True,
-    min_beam_share: float = DEFAULT_MIN_BEAM_SHARE,
-    max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE,
-    ground: np.ndarray | None = None,
-) -> FrameHealth:
-    """Health of one organized frame in the braking corridor ahead (module docstring).
-
-    Args:
-        frame: the frame (a point cloud is first projected: ``lidar.range_image.project``; the
-            detector's ``Detection.range_image`` is that projection).
-        corridor_half_width_m: half-width w of the corridor ahead, m.
-        min_valid_share: smallest acceptable valid / expected share, in (0, 1].
-        max_dark_columns: widest acceptable run of dark corridor columns.
-        max_range_noise_m: largest acceptable range-noise σ, m; ``"sensor"`` (default) = the
-            sensor's stated bound (``lidar.ground.range_noise_bound_m``); None = not checked.
-        min_ground_distance_m: flat-ground hits nearer than this (m, horizontal) are hidden by
-            the ego's own body and not expected (:func:`corridor_cells`).
-        forward_rad: azimuth of the vehicle's forward direction in the frame, rad (0: the
-            frame's +x, as the safety layer's ego-aligned frames; nuScenes LIDAR_TOP: +π/2).
-        road: the road model of the per-beam tests (default ``RoadModel()``, the SafetyConfig default).
-        beam_check: run the per-beam conformance tests (False: the issue-11 corridor tests only).
-        min_beam_share: a must-hit beam returning in fewer than this share of its cells is dead.
-        max_beam_off_share: largest share of a must-hit beam's cells off the road model.
-        ground: the detector's (R, C) ground mask (enables the "ground above the model" test).
-    """
-    if not isinstance(frame, RangeImage):
-        raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
-    road = monitored_road(RoadModel() if road is None else road)
-    spec = frame.spec
-    table = _table(spec, float(corridor_half_width_m), float(min_ground_distance_m), road)
-    n_cols = int(spec.n_cols)
-    forward_col = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
-    limit = _noise_limit(frame, max_range_noise_m)
-    key = _unchanged_key(frame, table, forward_col, (beam_check, min_valid_share, max_dark_columns, limit,
-                                                     min_beam_share, max_beam_off_share))
-    hit = _BASE_HEALTH.get(key) if key is not None else None
-    if hit is not None and hit[0] is frame.delta.base:
-        out = _with_drops(hit[2], frame)
-        hit[2] = out  # (the next derived frame with the same drop counts returns this one)
-        return out
-    band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
-    use_ground = ground is not None and beam_check
-    g = np.asarray(ground, dtype=np.bool_) if use_ground else np.zeros((1, 1), dtype=np.bool_)
-    must = table.seg_must if beam_check else np.zeros(len(table.seg_row), dtype=bool)
-    gamma = road.slope_bound_rad
-    geometry = (float(spec.max_range_m) * RANGE_USE, forward_col, float(spec.mount_height_m), math.sin(gamma),
-                math.cos(gamma), band)
-    cell_args = (table.rows, table.cols, table.seg_start, must, table.seg_cos, *geometry)
-    bits_pairs = _delta_cells(frame, table, g, use_ground, cell_args, beam_check)
-    if bits_pairs is None:
-        key = None  # judged on this frame's own cells: not the base's health
-
-        bits_pairs = np.empty(table.n_cells, dtype=np.uint8), np.empty(table.n_cells, dtype=np.float64)
-        cells_kernel(frame.range_m, frame.xyz, g, use_ground, *cell_args, *bits_pairs, np.full(n_cols, np.inf))
-    counts = np.zeros((len(table.seg_row), N_COUNTS), dtype=np.int64)
-    n_pairs, noise, dark, n_fail = aggregate_kernel(
-        *bits_pairs, table.cols, table.seg_start, forward_col, counts, np.empty(max(table.n_cells, 1), dtype=np.float64),
-        np.zeros(n_cols, dtype=np.bool_), np.zeros(n_cols, dtype=np.bool_), must, float(min_beam_share),
-        float(max_beam_off_share), MIN_SUPPORTED_CELLS)
-    expected, n_valid = table.n_cells, int(counts[:, 0].sum())
-    share = n_valid / expected if expected else 0.0
-    noise_m = None if noise < 0.0 else float(noise)
-    faults: list[BeamFault] = []
-    if beam_check and n_fail:
-        faults = _beam_faults(table, counts, spec.beam_inclinations_rad, min_beam_share, max_beam_off_share)
-    dropped = {k: int(v) for k, v in frame.dropped.items()}
-    dropped["corridor_missing"] = expected - n_valid
-    verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, min_valid_share, max_dark_columns,
-                               limit, lambda: beam_fault_reason(faults, min_beam_share, road, band))
-    out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
-                      len(table.seg_row) if beam_check else 0, tuple(faults), limit)
-    if key is not None:
-        if len(_BASE_HEALTH) >= 8:
-            _BASE_HEALTH.clear()
-        _BASE_HEALTH[key] = [frame.delta.base, out, out]
-    return out
-
-
-#: the health of FrameDelta bases, for derived frames whose changes miss every corridor cell:
-#: key → [base, its health, the last health returned for a frame derived from it]
-_BASE_HEALTH: dict[tuple, list] = {}
-
-
-def _unchanged_key(frame: RangeImage, table: CorridorTable, forward_col: int, params: tuple) -> tuple | None:
-    """A cache key when ``frame`` is its FrameDelta base in every corridor cell (each corridor cell of a
-    changed column holds the base's return): its health is then the base's (but for the drop
-    counts), provided the base's cells do not depend on the ground mask (:func:`_delta_cells`); else None."""
-    delta = frame.delta
-    if delta is None or not delta.holds_for(frame):
-        return None
-    base = delta.base
-    if not corridor_unchanged(frame.range_m, frame.xyz, base.range_m, base.xyz, delta.columns, table.cell_of,
-                              table.rows, forward_col):
-        return None
-    return (id(base), id(table), forward_col, params)
-
-
-def _with_drops(health: FrameHealth, frame: RangeImage) -> FrameHealth:
-    """``health`` with ``frame``'s own drop counts (the corridor cells are the same); ``health``
-    itself (an immutable value) when its drop counts are already those."""
-    dropped = {k: int(v) for k, v in frame.dropped.items()}
-    dropped["corridor_missing"] = health.expected_cells - health.valid_cells
-    if list(dropped.items()) == list(health.dropped.items()):  # (the same keys in the same order)
-        return health
-    return replace(health, dropped=dropped)
-
-
-__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "monitored_road", "noise_estimate_limit_m", "sensor_noise_limit_m", "corridor_cells",
-           "frame_health"]
+__all__ = ["RANGE_USE", "BeamFault", "FrameHealth", "SENSOR_BOUND", "Verdict", "beam_fault_reason", "corridor_cells",
+           "monitored_road", "noise_estimate_limit_m", "sensor_noise_limit_m"]

@@ -1,7 +1,12 @@
-"""The frame-health kernel: one pass over the braking corridor's expected cells that counts, per
-beam, what the conformance monitor needs (docs/safety.md "Sensor health"; issue 18, issue 19).
+"""The frame-health kernels: one call per frame counts, per beam and corridor column, what the
+conformance monitor needs and reduces it to the verdict's numbers (docs/safety.md "Sensor health";
+issue 18, issue 19).
 
-Pure function on arrays; the cell tables come from :mod:`synsimplex.lidar.health.corridor`.
+:func:`frame_pass` walks every corridor cell of a frame; :func:`delta_pass` starts from a FrameDelta
+base's results and redoes only the changed columns, with the noise median found from the base's
+sorted pairs when the changes leave it in place. Pure functions on arrays; the cell tables come
+from :mod:`synsimplex.lidar.health.corridor`, the per-sensor tables of one call from
+:mod:`synsimplex.lidar.health.monitor`.
 """
 
 from __future__ import annotations
@@ -79,16 +84,13 @@ def _median(a):
     return 0.5 * (lower + upper)
 
 
-#: per-cell result bits of :func:`cells_kernel`
+#: a FrameDelta whose columns hold more than this share of the corridor cells takes the full pass
+#: (per cell looked at, the delta pass costs about 1.5× the full pass: measured, docs/benchmarks.md)
+DELTA_SHARE_MAX = 0.6
+#: per-cell result bits of :func:`frame_pass` / :func:`delta_pass`
 BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH, BIT_SUPPORTED, BIT_SUPPORTED_VALID = 1, 2, 4, 8, 16
 
 
-@kernel(inline="always")
-def _abs_col(rel, forward_col, n_cols):
-    c = rel + forward_col  # both in [0, n_cols): no division
-    if c >= n_cols:
-        c -= n_cols
-    return c
 
 
 @kernel(inline="always")
@@ -119,94 +121,14 @@ def _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, 
 
 
 @kernel(inline="always")
-def _pair(range_m, cell_rows, cell_cols, forward_col, i):
-    """|Δr| between corridor cell i and the one before it on its beam (the caller checks they are
-    on the same beam), NaN unless both hold a return."""
-    n_cols = range_m.shape[1]
-    a = np.float64(range_m[cell_rows[i], _abs_col(cell_cols[i], forward_col, n_cols)])
-    b = np.float64(range_m[cell_rows[i - 1], _abs_col(cell_cols[i - 1], forward_col, n_cols)])
+def _pair(range_m, r, c, c_prev):
+    """|Δr| between the returns of row ``r`` in columns ``c`` and ``c_prev``, NaN unless both
+    cells hold a return (a range > 0 and finite, as :func:`_cell`'s BIT_VALID)."""
+    a = np.float64(range_m[r, c])
+    b = np.float64(range_m[r, c_prev])
     if a > 0.0 and b > 0.0 and math.isfinite(a) and math.isfinite(b):
         return abs(a - b)
     return math.nan
-
-
-@kernel
-def cells_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must, seg_cos, max_range_m,
-                 forward_col, height_m, sin_g, cos_g, noise_m, bits, pairs, rho_above):
-    """One pass over the corridor cells (``cell_rows``/``cell_cols``, grouped per beam by
-    ``seg_start``, beams listed shallow to steep; columns relative to the forward column).
-
-    Writes each cell's ``bits`` (uint8, BIT_*): a return; for the beams flagged in ``seg_must``
-    (must hit the modelled road) a return farther than the far plane (slope −γ) + ``noise_m`` along
-    its own ray, and — with ``use_ground`` — a return the detector labelled ground nearer than the
-    near plane (+γ) − ``noise_m``; *supported*: a shallower listed beam returned in the column at a
-    horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (``seg_cos`` = cos θ) — on any height-field
-    terrain (road profile, obstacles without overhang) the steeper ray crosses the surface before ρ,
-    so it must return there (``rho_above`` (n_cols,), inf on entry, keeps the nearest ρ per column);
-    and whether that supported cell returned. ``pairs`` gets |Δr| to the previous cell of the beam
-    (NaN unless both returned)."""
-    n_cols = range_m.shape[1]
-    for s in range(seg_start.shape[0] - 1):
-        reach = max_range_m * seg_cos[s]
-        for i in range(seg_start[s], seg_start[s + 1]):
-            r = cell_rows[i]
-            c = _abs_col(cell_cols[i], forward_col, n_cols)
-            b, rho = _cell(range_m, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
-                           noise_m, rho_above[c])
-            if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
-                rho_above[c] = rho
-            bits[i] = b
-            pairs[i] = _pair(range_m, cell_rows, cell_cols, forward_col, i) if i > seg_start[s] else math.nan
-
-
-@kernel
-def delta_cells_kernel(range_m, xyz, ground, use_ground, cell_rows, cell_cols, seg_start, seg_must, seg_cos,
-                       max_range_m, forward_col, height_m, sin_g, cos_g, noise_m, columns, cell_of, bits, pairs):
-    """:func:`cells_kernel` redone only in the frame columns ``columns`` (absolute), on ``bits`` /
-    ``pairs`` holding the results of a frame equal to this one outside them (a FrameDelta base):
-    a cell's bits depend only on its column (its own return and the shallower beams' there), its
-    pair on its column and the one before. ``cell_of`` (n_beams_listed, n_cols) maps a beam and a
-    relative column to its cell (−1: not a corridor cell)."""
-    n_cols = range_m.shape[1]
-    n_seg = seg_start.shape[0] - 1
-    for k in range(columns.shape[0]):
-        c = columns[k]
-        rel = c - forward_col
-        if rel < 0:
-            rel += n_cols
-        rho_above_c = math.inf
-        for s in range(n_seg):
-            i = cell_of[s, rel]
-            if i < 0:
-                continue
-            b, rho = _cell(range_m, xyz, ground, use_ground, cell_rows[i], c, seg_must[s], max_range_m * seg_cos[s],
-                           height_m, sin_g, cos_g, noise_m, rho_above_c)
-            rho_above_c = min(rho_above_c, rho)
-            bits[i] = b
-            for j in range(i, i + 2):  # the pairs this cell is part of (with the cell before, after)
-                if seg_start[s] < j < seg_start[s + 1]:
-                    pairs[j] = _pair(range_m, cell_rows, cell_cols, forward_col, j)
-
-
-@kernel
-def corridor_unchanged(range_m, xyz, base_range, base_xyz, columns, cell_of, cell_rows, forward_col):
-    """True when every corridor cell in the frame columns ``columns`` (absolute) holds the same
-    return (range and position) as in the base frame: the frame's corridor is then the base's."""
-    n_cols = range_m.shape[1]
-    for k in range(columns.shape[0]):
-        rel = columns[k] - forward_col
-        if rel < 0:
-            rel += n_cols
-        c = columns[k]
-        for s in range(cell_of.shape[0]):
-            i = cell_of[s, rel]
-            if i < 0:
-                continue
-            r = cell_rows[i]
-            if not (range_m[r, c] == base_range[r, c] and xyz[r, c, 0] == base_xyz[r, c, 0]
-                    and xyz[r, c, 1] == base_xyz[r, c, 1] and xyz[r, c, 2] == base_xyz[r, c, 2]):
-                return False
-    return True
 
 
 @kernel
@@ -225,54 +147,268 @@ def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share
 
 
 @kernel
-def aggregate_kernel(bits, pairs, cell_cols, seg_start, forward_col, counts, diffs, used, lit, seg_must,
-                     min_beam_share, max_off_share, min_supported):
-    """Per-beam counts (n_beams_listed, N_COUNTS) from the cell bits (zeros on entry), the noise σ
-    estimate over the pairs, and the widest run of adjacent dark corridor columns walked from behind
-    the vehicle (``used``/``lit`` (n_cols,) bool, False on entry; ``diffs`` scratch, n_cells).
-    Returns (n_pairs, σ in m or −1 with too few pairs, dark run, beams failing a per-beam test:
-    :func:`count_beam_faults`)."""
-    n_cols = used.shape[0]
-    n_pairs = 0
-    for s in range(seg_start.shape[0] - 1):
-        for i in range(seg_start[s], seg_start[s + 1]):
-            b = bits[i]
-            c = _abs_col(cell_cols[i], forward_col, n_cols)
-            used[c] = True
-            if b & BIT_VALID:
-                lit[c] = True
-                counts[s, COUNT_VALID] += 1
-            if b & BIT_BEYOND:
-                counts[s, COUNT_BEYOND] += 1
-            if b & BIT_GROUND_HIGH:
-                counts[s, COUNT_GROUND_HIGH] += 1
-            if b & BIT_SUPPORTED:
-                counts[s, COUNT_SUPPORTED] += 1
-            if b & BIT_SUPPORTED_VALID:
-                counts[s, COUNT_SUPPORTED_VALID] += 1
-            if pairs[i] == pairs[i]:  # not NaN
-                diffs[n_pairs] = pairs[i]
-                n_pairs += 1
-    noise = -1.0
-    if n_pairs >= MIN_NOISE_PAIRS:
-        noise = _median(diffs[:n_pairs]) * MAD_TO_SIGMA
+def dark_run(col_valid, walk_cols, walk_k):
+    """The widest run of adjacent corridor columns without a valid cell (``col_valid`` (n_cols,)
+    the valid cells per column), walked from behind the vehicle round to behind: ``walk_cols`` are
+    the corridor's columns in that order, ``walk_k`` their steps from the start (a gap = a column
+    outside the corridor, which ends a run)."""
     best = 0
     run = 0
-    start = (forward_col + n_cols // 2) % n_cols  # from behind, round to behind (ahead spans the 0 wrap)
-    for k in range(n_cols):
-        c = start + k
-        if c >= n_cols:
-            c -= n_cols
-        if used[c] and not lit[c]:
+    prev = -2
+    for j in range(walk_cols.shape[0]):
+        k = walk_k[j]
+        if k != prev + 1:
+            run = 0
+        prev = k
+        if col_valid[walk_cols[j]] == 0:
             run += 1
             if run > best:
                 best = run
         else:
             run = 0
-    return n_pairs, noise, best, count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share,
-                                                   min_supported)
+    return best
+
+
+@kernel(inline="always")
+def _noise(diffs, n_pairs):
+    """The robust σ (m) of the ``n_pairs`` neighbour |Δr| in ``diffs`` (reordered); −1 with too few."""
+    if n_pairs < MIN_NOISE_PAIRS:
+        return -1.0
+    return _median(diffs[:n_pairs]) * MAD_TO_SIGMA
+
+
+@kernel
+def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos, max_range_m,
+               height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share, min_supported,
+               bits, pairs, rhos, counts, col_valid, rho_above, diffs):
+    """One pass over a frame's corridor cells (``cell_cols`` absolute frame columns, grouped per beam
+    by ``seg_start``, beams ``seg_row`` listed shallow to steep).
+
+    Writes each cell's ``bits`` (uint8, BIT_*): a return; for the beams flagged in ``seg_must``
+    (must hit the modelled road) a return farther than the far plane (slope −γ) + ``noise_m`` along
+    its own ray, and — with ``use_ground`` — a return the detector labelled ground nearer than the
+    near plane (+γ) − ``noise_m``; *supported*: a shallower listed beam returned in the column at a
+    horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (``seg_cos`` = cos θ) — on any height-field
+    terrain (road profile, obstacles without overhang) the steeper ray crosses the surface before ρ,
+    so it must return there; and whether that supported cell returned. ``pairs`` gets |Δr| to the
+    previous cell of the beam (NaN unless both returned), ``rhos`` the return's ρ (inf: none),
+    ``counts`` (n_beams_listed, N_COUNTS) the per-beam counts of the bits, ``col_valid`` (n_cols,)
+    int32 the valid cells per column; ``rho_above`` (n_cols,) and ``diffs`` (n_cells,) are scratch.
+
+    Returns (valid cells, pairs, noise σ in m or −1 with too few pairs, widest dark run:
+    :func:`dark_run`, beams failing a per-beam test: :func:`count_beam_faults`)."""
+    rho_above[:] = math.inf
+    col_valid[:] = 0
+    n_valid = 0
+    n_pairs = 0
+    for s in range(seg_start.shape[0] - 1):
+        r = seg_row[s]
+        must = seg_must[s]
+        reach = max_range_m * seg_cos[s]
+        n_ok = n_far = n_high = n_sup = n_sup_ok = 0
+        for i in range(seg_start[s], seg_start[s + 1]):
+            c = cell_cols[i]
+            b, rho = _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m,
+                           rho_above[c])
+            if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
+                rho_above[c] = rho
+            bits[i] = b
+            rhos[i] = rho
+            n_ok += b & BIT_VALID
+            n_far += (b & BIT_BEYOND) >> 1
+            n_high += (b & BIT_GROUND_HIGH) >> 2
+            n_sup += (b & BIT_SUPPORTED) >> 3
+            n_sup_ok += (b & BIT_SUPPORTED_VALID) >> 4
+            col_valid[c] += b & BIT_VALID
+            d = _pair(range_m, r, c, cell_cols[i - 1]) if i > seg_start[s] else math.nan
+            pairs[i] = d
+            if d == d:  # not NaN
+                diffs[n_pairs] = d
+                n_pairs += 1
+        counts[s, COUNT_VALID] = n_ok
+        counts[s, COUNT_BEYOND] = n_far
+        counts[s, COUNT_GROUND_HIGH] = n_high
+        counts[s, COUNT_SUPPORTED] = n_sup
+        counts[s, COUNT_SUPPORTED_VALID] = n_sup_ok
+        n_valid += n_ok
+    return (n_valid, n_pairs, _noise(diffs, n_pairs), dark_run(col_valid, walk_cols, walk_k),
+            count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported))
+
+
+@kernel(inline="always")
+def _rank_in_changed(base_sorted, removed, n_removed, added, n_added, k):
+    """The k-th smallest (0-based) of the multiset base_sorted − removed[:n_removed] + added[:n_added]
+    when it is the base's own k-th smallest value (the common case: a few changed pairs among many
+    equal ones), found by counting; NaN when it is not (the caller then selects over all pairs)."""
+    n = base_sorted.shape[0]
+    if n == 0:
+        return math.nan
+    v = base_sorted[min(max(k, 0), n - 1)]
+    less = np.searchsorted(base_sorted, v, side="left")
+    upto = np.searchsorted(base_sorted, v, side="right")
+    for j in range(n_removed):
+        if removed[j] < v:
+            less -= 1
+        if removed[j] <= v:
+            upto -= 1
+    for j in range(n_added):
+        if added[j] < v:
+            less += 1
+        if added[j] <= v:
+            upto += 1
+    if less <= k < upto:
+        return v
+    return math.nan
+
+
+@kernel(inline="always")
+def _changed_noise(base_pairs, base_sorted, n_changed, changed, removed, n_removed, added, n_added, pairs, diffs):
+    """The noise σ (m; −1 with too few pairs) of the base's pairs with ``changed[:n_changed]`` (cell
+    indices) now holding ``pairs[changed]`` — of which ``removed`` are the base values that left and
+    ``added`` the new ones (NaN: none, in neither list): from the base's sorted pairs when the
+    median's order statistics stay base values, else a selection over all current pairs (``diffs``
+    scratch). The same median either way: an order statistic is one value, however it is found."""
+    n_pairs = base_sorted.shape[0] - n_removed + n_added
+    if n_pairs < MIN_NOISE_PAIRS:
+        return n_pairs, -1.0
+    median = _rank_in_changed(base_sorted, removed, n_removed, added, n_added, n_pairs // 2)
+    if n_pairs % 2 == 0 and median == median:
+        median = 0.5 * (_rank_in_changed(base_sorted, removed, n_removed, added, n_added, n_pairs // 2 - 1) + median)
+    if median == median:
+        return n_pairs, median * MAD_TO_SIGMA
+    current = base_pairs.copy()
+    for q in range(n_changed):
+        current[changed[q]] = pairs[changed[q]]
+    n = 0
+    for i in range(current.shape[0]):
+        if current[i] == current[i]:
+            diffs[n] = current[i]
+            n += 1
+    return n_pairs, _noise(diffs, n)
+
+
+@kernel(inline="always")
+def _same_return(range_m, xyz, base_range, base_xyz, r, c):
+    """The cell holds the base's return (NaN anywhere: not the same, judged again)."""
+    return (range_m[r, c] == base_range[r, c] and xyz[r, c, 0] == base_xyz[r, c, 0]
+            and xyz[r, c, 1] == base_xyz[r, c, 1] and xyz[r, c, 2] == base_xyz[r, c, 2])
+
+
+@kernel(inline="always")
+def _recount(counts, col_valid, s, c, old, new):
+    """Move corridor cell bits ``old`` → ``new`` (beam segment ``s``, column ``c``) in the counts."""
+    counts[s, COUNT_VALID] += (new & BIT_VALID) - (old & BIT_VALID)
+    counts[s, COUNT_BEYOND] += ((new & BIT_BEYOND) - (old & BIT_BEYOND)) >> 1
+    counts[s, COUNT_GROUND_HIGH] += ((new & BIT_GROUND_HIGH) - (old & BIT_GROUND_HIGH)) >> 2
+    counts[s, COUNT_SUPPORTED] += ((new & BIT_SUPPORTED) - (old & BIT_SUPPORTED)) >> 3
+    counts[s, COUNT_SUPPORTED_VALID] += ((new & BIT_SUPPORTED_VALID) - (old & BIT_SUPPORTED_VALID)) >> 4
+    col_valid[c] += (new & BIT_VALID) - (old & BIT_VALID)
+
+
+@kernel(inline="always")
+def _redo_pairs(range_m, cell_rows, cell_cols, base_pairs, changed, n_changed, pairs, removed, added):
+    """The pairs ``changed[:n_changed]`` (distinct cell indices, each with the cell before it on
+    its beam) redone: ``pairs`` gets the new values, ``removed`` / ``added`` the base values that
+    left and the new ones (NaN: none). Returns the (removed, added) counts."""
+    n_removed = n_added = 0
+    for q in range(n_changed):
+        j = changed[q]
+        d = _pair(range_m, cell_rows[j], cell_cols[j], cell_cols[j - 1])
+        was = base_pairs[j]
+        pairs[j] = d
+        if d == was or (d != d and was != was):
+            continue
+        if was == was:
+            removed[n_removed] = was
+            n_removed += 1
+        if d == d:
+            added[n_added] = d
+            n_added += 1
+    return n_removed, n_added
+
+
+@kernel(inline="always")
+def _mark(marked, changed, n_changed, j):
+    """Add pair ``j`` to ``changed`` once (``marked`` flags the listed ones)."""
+    if marked[j]:
+        return n_changed
+    marked[j] = 1
+    changed[n_changed] = j
+    return n_changed + 1
+
+
+@kernel
+def delta_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos, max_range_m,
+               height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share, min_supported,
+               cell_rows, base_range, base_xyz, columns, col_start, col_cells, col_segs, base_bits, base_pairs,
+               base_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
+               added, diffs):
+    """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base (``base_range``,
+    ``base_xyz``) outside the frame columns ``columns`` (strictly increasing), from the base's
+    results (``base_bits``, ``base_pairs``, ``base_rhos``, ``base_counts``, ``base_col_valid`` and
+    ``base_sorted``: its non-NaN pairs, sorted). A cell's bits depend only on its column (its own
+    return and the shallower beams' there), its pair on its own and the previous cell's range: only
+    the cells of ``columns`` (``col_start`` (n_cols + 1,) into ``col_cells`` / ``col_segs``: each
+    column's cells and their beam segments, shallow to steep) are looked at, and of those only the
+    ones whose return differs from the base's are judged again (an unchanged one keeps its bits but
+    the shallower beams' support). Writes ``counts`` and ``col_valid`` as :func:`frame_pass` does;
+    ``changed``, ``pairs``, ``removed``, ``added``, ``diffs`` (n_cells,) scratch, ``marked``
+    (n_cells,) uint8 0 on entry and left so. Returns what
+    :func:`frame_pass` returns, the same values; valid cells −1 (nothing done) when ``columns`` is
+    not a strictly increasing list of the frame's columns, or holds more than DELTA_SHARE_MAX of
+    the corridor cells (the full pass is then the faster)."""
+    n_cols = col_valid.shape[0]
+    n_looked = 0
+    for k in range(columns.shape[0]):
+        if not (0 <= columns[k] < n_cols and (k == 0 or columns[k] > columns[k - 1])):
+            return -1, 0, -1.0, 0, 0  # the caller takes the full pass
+        n_looked += col_start[columns[k] + 1] - col_start[columns[k]]
+    if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:
+        return -1, 0, -1.0, 0, 0  # most cells to redo: the full pass is faster (docs/benchmarks.md)
+    counts[:, :] = base_counts
+    col_valid[:] = base_col_valid
+    n_changed = 0
+    keep = BIT_VALID | BIT_BEYOND | BIT_GROUND_HIGH
+    for k in range(columns.shape[0]):
+        c = columns[k]
+        rho_above_c = math.inf
+        for q in range(col_start[c], col_start[c + 1]):
+            i = col_cells[q]
+            s = col_segs[q]
+            r = seg_row[s]
+            reach = max_range_m * seg_cos[s]
+            old = np.int64(base_bits[i])
+            if _same_return(range_m, xyz, base_range, base_xyz, r, c):
+                # the base's judgement of this return (no mask makes it ground-high: FrameMonitor._base)
+                b = old & keep
+                if rho_above_c <= reach:
+                    b |= BIT_SUPPORTED | ((old & BIT_VALID) * BIT_SUPPORTED_VALID)
+                rho = base_rhos[i]
+            else:
+                b, rho = _cell(range_m, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
+                               noise_m, rho_above_c)
+                if not range_m[r, c] == base_range[r, c]:  # a new range: its pairs with the cells beside it
+                    if i > seg_start[s]:
+                        n_changed = _mark(marked, changed, n_changed, i)
+                    if i + 1 < seg_start[s + 1]:
+                        n_changed = _mark(marked, changed, n_changed, i + 1)
+            if rho < rho_above_c:
+                rho_above_c = rho
+            if b != old:
+                _recount(counts, col_valid, s, c, old, b)
+    for q in range(n_changed):
+        marked[changed[q]] = 0
+    n_removed, n_added = _redo_pairs(range_m, cell_rows, cell_cols, base_pairs, changed, n_changed, pairs, removed,
+                                     added)
+    n_valid = 0
+    for s in range(counts.shape[0]):
+        n_valid += counts[s, COUNT_VALID]
+    n_pairs, noise = _changed_noise(base_pairs, base_sorted, n_changed, changed, removed, n_removed, added, n_added,
+                                    pairs, diffs)
+    return (n_valid, n_pairs, noise, dark_run(col_valid, walk_cols, walk_k),
+            count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported))
 
 
 __all__ = ["BIT_BEYOND", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
            "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
-           "N_COUNTS", "aggregate_kernel", "cells_kernel", "corridor_unchanged", "count_beam_faults", "delta_cells_kernel", "plane_range"]
+           "N_COUNTS", "count_beam_faults", "dark_run", "delta_pass", "frame_pass", "plane_range"]

@@ -1,0 +1,251 @@
+"""The frame-health monitor of one sensor and one set of thresholds: everything a frame's check
+needs that does not depend on the frame, built once, and one kernel call per frame
+(docs/safety.md "Sensor health"; issue 19: the check ≤ 10 % of the detection's time).
+
+:class:`FrameMonitor` holds the corridor table in absolute frame columns, the must-hit beams, the
+wedge geometry, the dark-run walk and the scratch arrays; per FrameDelta base it keeps the base's
+per-cell results so that a derived frame redoes only its changed columns
+(:func:`~synsimplex.lidar.health.kernels.delta_pass`). :func:`frame_health` is the monitor looked
+up by its arguments; the safety layer keeps its monitor (safety/sensing.py).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from synsimplex.lidar.ground import range_noise_bound_m
+from synsimplex.lidar.health.corridor import RANGE_USE, corridor_table
+from synsimplex.lidar.health.frame import (
+    DEFAULT_CORRIDOR_HALF_WIDTH_M, DEFAULT_MAX_BEAM_OFF_SHARE, DEFAULT_MAX_DARK_COLUMNS, DEFAULT_MIN_BEAM_SHARE,
+    DEFAULT_MIN_VALID_SHARE, MIN_SUPPORTED_CELLS, SENSOR_BOUND, BeamFault, FrameHealth, _beam_faults, _verdict,
+    beam_fault_reason, monitored_road, sensor_noise_limit_m,
+)
+from synsimplex.lidar.health.kernels import BIT_GROUND_HIGH, N_COUNTS, delta_pass, frame_pass
+from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.road_model import RoadModel
+from synsimplex.lidar.sensors import LidarSpec
+
+
+def _noise_limit(spec: LidarSpec, max_range_noise_m: float | str | None) -> float | None:
+    if isinstance(max_range_noise_m, str):
+        if max_range_noise_m != SENSOR_BOUND:
+            raise ValueError(f"max_range_noise_m must be a number, None or {SENSOR_BOUND!r}, got {max_range_noise_m!r}")
+        return sensor_noise_limit_m(spec)
+    return None if max_range_noise_m is None else float(max_range_noise_m)
+
+
+def _walk(cols: np.ndarray, forward_col: int, n_cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """The corridor's columns in the dark-run walk's order (from behind the vehicle round to
+    behind: the corridor ahead spans the 0 wrap) and their steps from its start."""
+    start = (forward_col + n_cols // 2) % n_cols
+    k = np.unique((np.unique(cols) - start) % n_cols)
+    return np.ascontiguousarray((k + start) % n_cols, dtype=np.int64), k.astype(np.int64)
+
+
+def _column_cells(cols: np.ndarray, seg_start: np.ndarray, n_cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The corridor cells of each frame column, shallow beam to steep: (n_cols + 1,) starts into
+    the (n_cells,) cell indices and their beam segments (delta_pass's column walk)."""
+    seg = np.repeat(np.arange(len(seg_start) - 1), np.diff(seg_start))
+    cell = np.arange(len(cols))
+    order = np.lexsort((cell, seg, cols))
+    start = np.zeros(n_cols + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=n_cols), out=start[1:])
+    return start, np.ascontiguousarray(cell[order], dtype=np.int64), np.ascontiguousarray(seg[order], dtype=np.int64)
+
+
+class FrameMonitor:
+    """The health check of frames of ``spec`` with fixed thresholds (:func:`frame_health`'s
+    arguments but the frame and the ground mask). Not thread-safe: it reuses scratch arrays."""
+
+    def __init__(self, spec: LidarSpec, *, corridor_half_width_m: float = DEFAULT_CORRIDOR_HALF_WIDTH_M,
+                 min_valid_share: float = DEFAULT_MIN_VALID_SHARE, max_dark_columns: int = DEFAULT_MAX_DARK_COLUMNS,
+                 max_range_noise_m: float | str | None = SENSOR_BOUND, min_ground_distance_m: float = 0.0,
+                 forward_rad: float = 0.0, road: RoadModel | None = None, beam_check: bool = True,
+                 min_beam_share: float = DEFAULT_MIN_BEAM_SHARE,
+                 max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE) -> None:
+        self.spec = spec
+        self.road = road = monitored_road(RoadModel() if road is None else road)
+        self.table = t = corridor_table(spec, float(corridor_half_width_m), float(min_ground_distance_m), road)
+        n_cols = int(spec.n_cols)
+        self.forward_col = fwd = int(round(float(forward_rad) / (2.0 * math.pi / n_cols))) % n_cols
+        self.limit = _noise_limit(spec, max_range_noise_m)
+        self.min_valid_share, self.max_dark_columns = min_valid_share, max_dark_columns
+        self.beam_check, self.min_beam_share, self.max_beam_off_share = beam_check, min_beam_share, max_beam_off_share
+        self.band = range_noise_bound_m(spec)  # the noise bound widens the road wedge (one source)
+        n_seg = len(t.seg_row)
+        must = t.seg_must if beam_check else np.zeros(n_seg, dtype=bool)
+        cols = np.ascontiguousarray((t.cols + fwd) % n_cols, dtype=np.int64)
+        gamma = road.slope_bound_rad
+        self._table_args = (cols, t.seg_start, t.seg_row, must, t.seg_cos, float(spec.max_range_m) * RANGE_USE,
+                            float(spec.mount_height_m), math.sin(gamma), math.cos(gamma), self.band,
+                            *_walk(cols, fwd, n_cols), float(min_beam_share), float(max_beam_off_share),
+                            MIN_SUPPORTED_CELLS)
+        self.expected = n = t.n_cells
+        self.beams_checked = n_seg if beam_check else 0
+        self._columns = _column_cells(cols, t.seg_start, n_cols)
+        self._no_ground = np.zeros((1, 1), dtype=np.bool_)
+        self._bits, self._rhos, self._changed = np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n, dtype=np.int64)
+        self._marked = np.zeros(n, dtype=np.uint8)
+        self._scratch_cells = [np.empty(n)] + [np.empty(max(n, 1)) for _ in range(3)]  # pairs, removed, added, diffs
+        self._rho_above = np.empty(n_cols)
+        self._col_valid = np.empty(n_cols, dtype=np.int32)
+        self._bases: dict[int, tuple] = {}
+        self._last: tuple | None = None
+
+    def __call__(self, frame: RangeImage, ground: np.ndarray | None = None) -> FrameHealth:
+        """The health of ``frame`` (of this monitor's sensor; ``ground``: the detector's (R, C)
+        ground mask, which enables the "ground above the model" test)."""
+        if not isinstance(frame, RangeImage):
+            raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
+        if frame.spec is not self.spec and frame.spec != self.spec:
+            raise ValueError(f"frame of sensor {frame.spec.name!r} checked by the monitor of {self.spec.name!r}")
+        use_ground = ground is not None and self.beam_check
+        g = self._no_ground
+        if use_ground:
+            g = np.asarray(ground, dtype=np.bool_)
+            if g.shape != frame.range_m.shape:
+                raise ValueError(f"ground mask shape {g.shape} is not the frame's {frame.range_m.shape}")
+        counts = np.empty((len(self.table.seg_row), N_COUNTS), dtype=np.int64)
+        res = self._delta(frame, g, use_ground, counts)
+        if res is None:
+            pairs, _, _, diffs = self._scratch_cells
+            res = frame_pass(frame.range_m, frame.xyz, g, use_ground, *self._table_args, self._bits, pairs, self._rhos,
+                             counts, self._col_valid, self._rho_above, diffs)
+        return self._health(frame, res, counts)
+
+    def _delta(self, frame: RangeImage, g: np.ndarray, use_ground: bool, counts: np.ndarray) -> tuple | None:
+        """:func:`delta_pass`'s result for a frame carrying a FrameDelta that holds and a base whose
+        cells do not depend on the ground mask (:meth:`_base`); None: take the full pass."""
+        delta = frame.delta
+        if delta is None or not delta.holds_for(frame):
+            return None
+        base = delta.base
+        state = self._base(base)
+        if state is None:
+            return None
+        pairs, removed, added, diffs = self._scratch_cells
+        res = delta_pass(frame.range_m, frame.xyz, g, use_ground, *self._table_args, self.table.rows, base.range_m,
+                         base.xyz, delta.columns, *self._columns, *state, counts, self._col_valid, self._changed,
+                         self._marked, pairs, removed, added, diffs)
+        return None if res[0] < 0 else res
+
+    def _base(self, base: RangeImage) -> tuple | None:
+        """The base's per-cell results (bits, pairs, ρ, per-beam counts, valid cells per column, sorted pairs),
+        computed once with the ground mask True everywhere: when no cell then reads "ground above
+        the model", no mask can make one do so and the results hold for every frame derived from
+        the base; else None (those frames are judged on their own cells)."""
+        entry = self._bases.get(id(base))
+        if entry is None or entry[0] is not base:
+            n, n_cols = self.expected, self.spec.n_cols
+            bits, pairs, rhos, diffs = np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n), np.empty(max(n, 1))
+            counts = np.empty((len(self.table.seg_row), N_COUNTS), dtype=np.int64)
+            col_valid = np.empty(n_cols, dtype=np.int32)
+            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), True, *self._table_args,
+                       bits, pairs, rhos, counts, col_valid, np.empty(n_cols), diffs)
+            state = None
+            if not (bits & BIT_GROUND_HIGH).any():
+                state = (bits, pairs, rhos, counts, col_valid, np.sort(pairs[~np.isnan(pairs)]))
+            if len(self._bases) >= 8:  # bases are per sensor; a few at most
+                self._bases.clear()
+            entry = self._bases[id(base)] = (base, state)  # (holds the base: its id stays its own)
+        return entry[1]
+
+    def _health(self, frame: RangeImage, res: tuple, counts: np.ndarray) -> FrameHealth:
+        """The FrameHealth of the kernel's numbers; the last one again when they and the frame's
+        drop counts are the last frame's and no beam failed (an immutable value)."""
+        n_valid, _, noise, dark, n_fail = res
+        dropped = {k: int(v) for k, v in frame.dropped.items()}
+        dropped["corridor_missing"] = self.expected - n_valid
+        key = (n_valid, noise, dark, tuple(dropped.items())) if n_fail == 0 else None
+        last = self._last
+        if key is not None and last is not None and last[0] == key:
+            return last[1]
+        expected = self.expected
+        share = n_valid / expected if expected else 0.0
+        noise_m = None if noise < 0.0 else float(noise)
+        faults: list[BeamFault] = []
+        if self.beam_check and n_fail:
+            faults = _beam_faults(self.table, counts, self.spec.beam_inclinations_rad, self.min_beam_share,
+                                  self.max_beam_off_share)
+        verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, self.min_valid_share,
+                                   self.max_dark_columns, self.limit,
+                                   lambda: beam_fault_reason(faults, self.min_beam_share, self.road, self.band))
+        out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
+                          self.beams_checked, tuple(faults), self.limit)
+        self._last = (key, out)
+        return out
+
+
+@lru_cache(maxsize=32)
+def _monitor_of(spec: LidarSpec, road: RoadModel | None, params: tuple) -> FrameMonitor:
+    return FrameMonitor(spec, road=road, **dict(params))
+
+
+#: monitors by the identity of their spec and road model (hashing a 64-beam spec per frame costs
+#: more than the check): key → (spec, road, monitor)
+_MONITORS: dict[tuple, tuple] = {}
+
+
+def health_monitor(spec: LidarSpec, *, road: RoadModel | None = None, **params) -> FrameMonitor:
+    """The :class:`FrameMonitor` of ``spec`` with :func:`frame_health`'s keyword arguments (one
+    per distinct spec, road model and thresholds: its FrameDelta bases are shared)."""
+    items = tuple(sorted(params.items()))
+    key = (id(spec), id(road), items)
+    hit = _MONITORS.get(key)
+    if hit is None or hit[0] is not spec or hit[1] is not road:
+        if len(_MONITORS) >= 32:
+            _MONITORS.clear()
+        hit = _MONITORS[key] = (spec, road, _monitor_of(spec, road, items))
+    return hit[2]
+
+
+def frame_health(
+    frame: RangeImage,
+    *,
+    corridor_half_width_m: float = DEFAULT_CORRIDOR_HALF_WIDTH_M,
+    min_valid_share: float = DEFAULT_MIN_VALID_SHARE,
+    max_dark_columns: int = DEFAULT_MAX_DARK_COLUMNS,
+    max_range_noise_m: float | str | None = SENSOR_BOUND,
+    min_ground_distance_m: float = 0.0,
+    forward_rad: float = 0.0,
+    road: RoadModel | None = None,
+    beam_check: bool = True,
+    min_beam_share: float = DEFAULT_MIN_BEAM_SHARE,
+    max_beam_off_share: float = DEFAULT_MAX_BEAM_OFF_SHARE,
+    ground: np.ndarray | None = None,
+) -> FrameHealth:
+    """Health of one organized frame in the braking corridor ahead (lidar/health/frame.py's
+    module docstring; docs/safety.md "Sensor health").
+
+    Args:
+        frame: the frame (a point cloud is first projected: ``lidar.range_image.project``; the
+            detector's ``Detection.range_image`` is that projection).
+        corridor_half_width_m: half-width w of the corridor ahead, m.
+        min_valid_share: smallest acceptable valid / expected share, in (0, 1].
+        max_dark_columns: widest acceptable run of dark corridor columns.
+        max_range_noise_m: largest acceptable range-noise σ, m; ``"sensor"`` (default) = the
+            sensor's stated bound (``lidar.ground.range_noise_bound_m``); None = not checked.
+        min_ground_distance_m: flat-ground hits nearer than this (m, horizontal) are hidden by
+            the ego's own body and not expected (:func:`corridor_cells`).
+        forward_rad: azimuth of the vehicle's forward direction in the frame, rad (0: the
+            frame's +x, as the safety layer's ego-aligned frames; nuScenes LIDAR_TOP: +π/2).
+        road: the road model of the per-beam tests (default ``RoadModel()``, the SafetyConfig default).
+        beam_check: run the per-beam conformance tests (False: the issue-11 corridor tests only).
+        min_beam_share: a must-hit beam returning in fewer than this share of its cells is dead.
+        max_beam_off_share: largest share of a must-hit beam's cells off the road model.
+        ground: the detector's (R, C) ground mask (enables the "ground above the model" test).
+    """
+    if not isinstance(frame, RangeImage):
+        raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
+    monitor = health_monitor(
+        frame.spec, corridor_half_width_m=float(corridor_half_width_m), min_valid_share=min_valid_share,
+        max_dark_columns=max_dark_columns, max_range_noise_m=max_range_noise_m,
+        min_ground_distance_m=float(min_ground_distance_m), forward_rad=float(forward_rad), road=road,
+        beam_check=beam_check, min_beam_share=min_beam_share, max_beam_off_share=max_beam_off_share)
+    return monitor(frame, ground)
+
+
+__all__ = ["FrameMonitor", "frame_health", "health_monitor"]
