@@ -108,13 +108,20 @@ class FrameMonitor:
             g = np.asarray(ground, dtype=np.bool_)
             if g.shape != frame.range_m.shape:
                 raise ValueError(f"ground mask shape {g.shape} is not the frame's {frame.range_m.shape}")
+        res, counts = self.measure(frame, g, use_ground)
+        return self._health(frame, res, counts)
+
+    def measure(self, frame: RangeImage, ground: np.ndarray, use_ground: bool) -> tuple[tuple, np.ndarray]:
+        """The kernels' numbers for ``frame``: ((valid cells, neighbour pairs, noise σ m or −1,
+        dark run, failing beams), per-beam counts (n_beams_listed, N_COUNTS)); the delta pass
+        when the frame's FrameDelta allows it, else the full pass (the same numbers)."""
         counts = np.empty((len(self.table.seg_row), N_COUNTS), dtype=np.int64)
-        res = self._delta(frame, g, use_ground, counts)
+        res = self._delta(frame, ground, use_ground, counts)
         if res is None:
             pairs, _, _, diffs = self._scratch_cells
-            res = frame_pass(frame.range_m, frame.xyz, g, use_ground, *self._table_args, self._bits, pairs, self._rhos,
-                             counts, self._col_valid, self._rho_above, diffs)
-        return self._health(frame, res, counts)
+            res = frame_pass(frame.range_m, frame.xyz, ground, use_ground, *self._table_args, self._bits, pairs,
+                             self._rhos, counts, self._col_valid, self._rho_above, diffs)
+        return res, counts
 
     def _delta(self, frame: RangeImage, g: np.ndarray, use_ground: bool, counts: np.ndarray) -> tuple | None:
         """:func:`delta_pass`'s result for a frame carrying a FrameDelta that holds and a base whose
