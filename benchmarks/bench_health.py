@@ -39,7 +39,7 @@ def _episodes(args, before) -> None:
     sc = load_scenario(args.scenario, {"preset": "default", "lidar.rate_hz": str(args.rate)})
     times = {"detect": [], "health": [], "before": []}
     frames = []
-    orig_detect, orig_health = LidarDetector.detect, sensing.frame_health
+    orig_detect, orig_health = LidarDetector.detect, sensing.SensingMixin._frame_health
 
     def detect(self, cloud):
         t = time.perf_counter()
@@ -48,19 +48,19 @@ def _episodes(args, before) -> None:
         frames.append(out.range_image)
         return out
 
-    def health(frame, **kw):
+    def health(self, detection, cloud):  # the layer's health stage (its FrameMonitor call)
         t = time.perf_counter()
-        out = orig_health(frame, **kw)
+        out = orig_health(self, detection, cloud)
         times["health"].append(time.perf_counter() - t)
         return out
 
     run_episode(sc, args.arch, 0, trace=False)  # warm-up (JIT, caches)
-    LidarDetector.detect, sensing.frame_health = detect, health
+    LidarDetector.detect, sensing.SensingMixin._frame_health = detect, health
     try:
         for seed in range(args.runs):
             run_episode(sc, args.arch, seed, trace=False)
     finally:
-        LidarDetector.detect, sensing.frame_health = orig_detect, orig_health
+        LidarDetector.detect, sensing.SensingMixin._frame_health = orig_detect, orig_health
     if before is not None:
         before.frame_health(frames[0])
         for f in frames:
