@@ -84,9 +84,11 @@ def _median(a):
     return 0.5 * (lower + upper)
 
 
-#: a FrameDelta whose columns hold more than this share of the corridor cells takes the full pass
-#: (per cell looked at, the delta pass costs about 1.5× the full pass: measured, docs/benchmarks.md)
-DELTA_SHARE_MAX = 0.6
+#: a FrameDelta whose columns hold more than this share of the corridor cells takes the full pass:
+#: per changed cell the delta pass costs ~1.5× the full pass per cell, and in the in-envelope
+#: campaign's frames a delta over > 80 % of the cells changed 51–96 % of them (one over 60–80 %:
+#: 23–51 %; docs/benchmarks.md "Frame health, fifth pass")
+DELTA_SHARE_MAX = 0.8
 #: per-cell result bits of :func:`frame_pass` / :func:`delta_pass`
 BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH, BIT_SUPPORTED, BIT_SUPPORTED_VALID = 1, 2, 4, 8, 16
 
