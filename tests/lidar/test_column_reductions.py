@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from synsimplex.lidar import column_model as C
 from synsimplex.lidar.pipeline import DetectorConfig
-from synsimplex.lidar.sensors import LidarSpec, get_sensor
+from synsimplex.lidar.sensors import LidarSpec, get_sensor, horizontal_range_limits
 
 CFG = DetectorConfig()
 
@@ -40,7 +40,7 @@ inclinations = st.lists(st.floats(-0.6, 0.3, allow_nan=False), min_size=2, max_s
 def test_the_slant_edges_are_exactly_where_the_division_crosses_the_range_limits(incl, lo, hi):
     spec = LidarSpec("t", tuple(sorted(incl, reverse=True)), 360, 1.7, max_range_m=hi, min_range_m=lo)
     cosb = np.cos(spec.inclinations)
-    rho_lo, rho_hi = C._slant_limits(spec)
+    rho_lo, rho_hi = horizontal_range_limits(spec)
     assert np.all(rho_lo / cosb >= lo) and np.all(np.nextafter(rho_lo, -np.inf) / cosb < lo)
     assert np.all(rho_hi / cosb <= hi) and np.all(np.nextafter(rho_hi, np.inf) / cosb > hi)
 

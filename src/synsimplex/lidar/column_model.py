@@ -26,7 +26,7 @@ import numpy as np
 
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.ground_methods import ground_method as registered_ground_method
-from synsimplex.lidar.sensors import LidarSpec
+from synsimplex.lidar.sensors import LidarSpec, horizontal_range_limits
 
 #: ``noise_aware``: the lowest-pixel / restart tolerance the analysis assumes (DetectorConfig default)
 NOISE_AWARE_TOL_M = 0.2
@@ -69,7 +69,7 @@ class _Geometry:
     ground_offset_m: np.ndarray | None = None
     rho_hit: np.ndarray | None = None
     # (R,) the horizontal ranges whose slant range ρ / cos β lies within the range limits, exactly
-    # (:func:`_slant_limits`): the face test compares ρ with them instead of dividing every probe
+    # (sensors.horizontal_range_limits): the face test compares ρ with them instead of dividing every probe
     rho_slant_lo: np.ndarray | None = None
     rho_slant_hi: np.ndarray | None = None
 
@@ -123,45 +123,11 @@ def _rule(spec: LidarSpec, ground_angle_deg: float, ground_method: str) -> _Rule
 
 def _rule_fields(spec: LidarSpec, rule: _Rule, gap_m: float) -> dict:
     """The :class:`_Geometry` fields every geometry of one analysis shares."""
-    lo, hi = _slant_limits(spec)
-    return dict(gap_m=float(gap_m), tan_thr=rule.tan_thr, min_range_m=float(spec.min_range_m),
-                rho_slant_lo=lo, rho_slant_hi=hi,
-                max_range_m=float(spec.max_range_m), extra_rows=rule.extra_rows, noise_m=rule.sigma,
+    lo, hi = horizontal_range_limits(spec)
+    return dict(gap_m=float(gap_m), tan_thr=rule.tan_thr, min_range_m=float(spec.min_range_m), rho_slant_lo=lo,
+                rho_slant_hi=hi, max_range_m=float(spec.max_range_m), extra_rows=rule.extra_rows, noise_m=rule.sigma,
                 angle_noise_rad=rule.sig_a, sinb=rule.sinb,
                 restart_tol_m=NOISE_AWARE_TOL_M + 2.0 * rule.sigma if rule.noisy else -1.0)
-
-
-@lru_cache(maxsize=64)
-def _slant_limits(spec: LidarSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Per beam, the least and the largest float64 ρ ≥ 0 whose slant range ``ρ / cos β`` (numpy's
-    correctly rounded division) is ≥ ``min_range_m`` / ≤ ``max_range_m``. The division is monotone
-    in ρ, so ``lo ≤ ρ ≤ hi`` is exactly ``min_range_m ≤ ρ / cos β ≤ max_range_m``; found from
-    ``limit · cos β`` by stepping one ulp at a time (a few steps: the product is within ulps)."""
-    cosb = np.cos(spec.inclinations)
-    lo = _ulp_edge(float(spec.min_range_m), cosb, least=True)
-    hi = _ulp_edge(float(spec.max_range_m), cosb, least=False)
-    for a in (lo, hi):
-        a.setflags(write=False)
-    return lo, hi
-
-
-def _ulp_edge(limit: float, cosb: np.ndarray, least: bool) -> np.ndarray:
-    """least: the smallest ρ with ρ / cos β ≥ limit; else the largest ρ with ρ / cos β ≤ limit."""
-    x = limit * cosb
-    if not math.isfinite(limit):
-        return x
-    inside = (lambda v: v / cosb >= limit) if least else (lambda v: v / cosb <= limit)
-    toward_out = -np.inf if least else np.inf
-    for _ in range(64):  # move to the edge from whichever side x starts on
-        ok = inside(x)
-        out_step = np.nextafter(x, toward_out)
-        in_step = np.nextafter(x, -toward_out)
-        grow = ok & inside(out_step)  # still inside one ulp further out: not the edge yet
-        shrink = ~ok  # outside: step in
-        if not (grow.any() or shrink.any()):
-            return x
-        x = np.where(grow, out_step, np.where(shrink, in_step, x))
-    raise AssertionError("slant-range edge not found within 64 ulps")  # pragma: no cover
 
 
 @lru_cache(maxsize=256)
@@ -403,9 +369,8 @@ def _structure(geo: _Geometry, rho: np.ndarray, plane: str = "") -> tuple[np.nda
     return covered, start, top_valid
 
 
-# The beam reductions of _structure on (n, R) masks. They were min / max over an int64 copy
-# (np.where(mask, rows, …)); a boolean argmax and a max over a uint8 product give the same
-# integers with a fraction of the memory traffic (the cold graded analysis is mostly these).
+# _structure's beam reductions on (n, R) masks: the integers of a min / max over an int64 copy
+# (np.where(mask, rows, …)) at a fraction of the memory traffic (the cold analysis is mostly these)
 def _first_row(mask: np.ndarray, none: int) -> np.ndarray:
     """Per row of ``mask`` (n, R): the first True column, ``none`` where there is none (int64)."""
     i = mask.argmax(axis=1)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -280,6 +281,33 @@ _PRESET_FACTORIES = {
     "apollo-32": _apollo32,
 }
 _CACHE: dict[str, LidarSpec] = {}
+
+
+@lru_cache(maxsize=64)
+def horizontal_range_limits(spec: LidarSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Per beam (row order), the least and the largest float64 horizontal range ρ ≥ 0 (m) whose
+    slant range ``ρ / cos β`` (numpy's correctly rounded division) is ≥ ``min_range_m`` / ≤
+    ``max_range_m`` (the detectability analysis's face test, lidar/column_model.py). The division is monotone
+    in ρ, so ``lo ≤ ρ ≤ hi`` is exactly ``min_range_m ≤ ρ / cos β ≤ max_range_m``; found from
+    ``limit · cos β`` by stepping one ulp at a time (a few steps: the product is within ulps)."""
+    cosb = np.cos(spec.inclinations)
+    lo, hi = _ulp_edge(float(spec.min_range_m), cosb, True), _ulp_edge(float(spec.max_range_m), cosb, False)
+    lo.setflags(write=False)
+    hi.setflags(write=False)
+    return lo, hi
+
+
+def _ulp_edge(limit: float, cosb: np.ndarray, least: bool) -> np.ndarray:
+    """least: the smallest ρ with ρ / cos β ≥ limit; else the largest ρ with ρ / cos β ≤ limit."""
+    inside = (lambda v: v / cosb >= limit) if least else (lambda v: v / cosb <= limit)
+    x, out = limit * cosb, (-np.inf if least else np.inf)
+    for _ in range(64):  # step to the edge from whichever side x starts on, one ulp at a time
+        ok, out_step = inside(x), np.nextafter(x, out)
+        grow, shrink = ok & inside(out_step), ~ok  # inside one ulp further out / outside
+        if not (grow.any() or shrink.any()):
+            return x
+        x = np.where(grow, out_step, np.where(shrink, np.nextafter(x, -out), x))
+    raise AssertionError("slant-range edge not found within 64 ulps")  # pragma: no cover
 
 
 def preset_names() -> list[str]:
