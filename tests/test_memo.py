@@ -104,3 +104,18 @@ def test_campaign_workers_adopt_the_drivers_analyses_instead_of_recomputing_them
         assert (info.misses > 0) == own_blocks, info
         assert (info.preloaded > 0) != own_blocks, info
     assert line._scan_block.cache_info().currsize > 0
+
+
+def test_a_search_sends_each_generation_only_the_analyses_its_workers_were_not_given():
+    """experiments/search/driver._Executor: the pool's initializer gets the driver's memos, each later
+    batch the entries computed since (a searched dimension may move the analysis, e.g. the sensor)."""
+    from synsimplex.experiments.search.driver import _Executor
+
+    _registered.cache_clear()
+    _registered(10)
+    ex = _Executor("process", 2, None, False)
+    name = f"{__name__}._registered"
+    assert ex._new_memos()[name] == [((10,), 11)]
+    assert name not in ex._new_memos()  # nothing new since
+    _registered(20)
+    assert ex._new_memos()[name] == [((20,), 21)]
