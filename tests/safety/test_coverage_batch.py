@@ -128,7 +128,7 @@ def test_the_projection_kernel_is_each_rings_clipped_projection() -> None:
         c = rng.normal(0.0, 10.0, size=(4, 2))
         d = np.hypot(c[:, 0], c[:, 1])
         u = c / d[:, None]
-        lo, hi = projection_kernel(*stack_rings(groups), len(groups), u, d)
+        lo, hi = projection_kernel(*stack_rings(groups), len(groups), u, d, False)
         for s in range(4):
             for k, rings in enumerate(groups):
                 ivs = [iv for iv in (_clipped_interval(r, u[s], float(d[s])) for r in rings) if iv is not None]

@@ -30,8 +30,8 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
 from synsimplex.safety.braking import _db, braking_distance
-from synsimplex.safety.coverage_kernels import (MIN_CLIP, REL_CLIP, covered_share_kernel, projection_kernel,
-                                               projection_numpy, stack_rings)
+from synsimplex.safety.coverage_kernels import (MIN_CLIP, REL_CLIP, clip_front, covered_share_kernel,
+                                               projection_kernel, projection_numpy, stack_rings)
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
@@ -83,23 +83,6 @@ def _ring_geometry(arr: np.ndarray) -> Any:
     return shapely.multipoints(arr) if len(arr) > 1 else Point(arr[0])
 
 
-def clip_front(ring: np.ndarray, u: np.ndarray, delta: float) -> np.ndarray:
-    """Clip a closed ring (K, 2) (last vertex joined to the first) to the half-plane p·u ≥ delta
-    (one Sutherland–Hodgman pass, vectorised). Returns the clipped vertices (possibly none)."""
-    a = ring
-    b = np.roll(ring, -1, axis=0)
-    fa = (a[:, 0] * u[0] + a[:, 1] * u[1]) - delta
-    fb = (b[:, 0] * u[0] + b[:, 1] * u[1]) - delta
-    inside = fa >= 0
-    crossing = (fa * fb) < 0
-    frac = np.where(crossing, fa / np.where(crossing, fa - fb, 1.0), 0.0)
-    cross_pts = a + (b - a) * frac[:, None]
-    # keep order: for each edge, the start vertex if inside, then the crossing point if any
-    stacked = np.stack([a, cross_pts], axis=1).reshape(-1, 2)
-    mask = np.stack([inside, crossing], axis=1).reshape(-1)
-    return stacked[mask]
-
-
 def projected_interval(geom: Any, u: np.ndarray, d: float, what: str = "polygon") -> tuple[float, float] | None:
     """Interval [t_min, t_max] (m) of the central projection of ``geom`` onto the line through
     d·u perpendicular to the line of sight u (unit vector); None if nothing is in front."""
@@ -139,7 +122,7 @@ class _Detections:
 
     def intervals(self, u: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi), (S, detections): every detection's interval for lines of sight ``u`` (S, 2)."""
-        return projection_kernel(*self.stack(), len(self.items), u, d)
+        return projection_kernel(*self.stack(), len(self.items), u, d, False)
 
     def near_m(self) -> np.ndarray:
         """Near range (m) of each detection from the sensor: GEOS's distance to its geometry (a
@@ -182,29 +165,26 @@ def _line_of_sight(s_geom: Any, closest_point: Sequence[float] | None) -> np.nda
     return c
 
 
-def _coverage_of(s_geom: Any, c: np.ndarray, dets: "_Detections | Sequence[Any]",
-                 depth_tolerance_m: float | None) -> float:
-    """:func:`coverage` of one verified footprint with closest point ``c``; ``dets`` prepared
-    (:class:`_Detections`) or raw (prepared here, after the early returns, as before)."""
-    d = float(np.hypot(c[0], c[1]))
-    if d <= 1e-9:
-        return 0.0
-    u = c / d
-    s_iv = projected_interval(s_geom, u, d, "verified footprint")
-    if s_iv is None:
-        return 0.0
+def _coverage_rows(geoms: Sequence[Any], closest: np.ndarray, dets: "_Detections | Sequence[Any]",
+                   depth_tolerance_m: float | None) -> list[float]:
+    """:func:`coverage` of verified footprints ``geoms`` with closest points ``closest`` (S, 2), all
+    lines of sight at once; ``dets`` prepared (:class:`_Detections`) or raw (prepared here, only
+    when some footprint has a line of sight and something in front, as before)."""
+    d = np.hypot(closest[:, 0], closest[:, 1])
+    sight = d > 1e-9  # a footprint containing the sensor has no line of sight: coverage 0
+    u = np.where(sight[:, None], closest / np.where(sight, d, 1.0)[:, None], np.array([1.0, 0.0]))
+    d_los = np.where(sight, d, 1.0)
+    # each footprint's own interval along its own line of sight (the kernel's diagonal)
+    s_lo, s_hi = projection_kernel(*stack_rings([_rings(g, "verified footprint") for g in geoms]), len(geoms),
+                                   u, d_los, True)
+    own_lo, own_hi = np.diagonal(s_lo).copy(), np.diagonal(s_hi).copy()
+    valid = sight & (own_lo <= own_hi)
+    if not valid.any():
+        return [0.0] * len(geoms)
     if not isinstance(dets, _Detections):
         dets = _Detections(dets)
-    lo, hi = dets.intervals(u[None, :], np.array([d]))
-    return _covered_share(s_iv, d, lo[0], hi[0], dets, depth_tolerance_m)
-
-
-def _covered_share(s_iv: tuple[float, float], d: float, lo: np.ndarray, hi: np.ndarray, dets: "_Detections",
-                   depth_tolerance_m: float | None) -> float:
-    """|∪ (I_S ∩ I_k)| / |I_S| over the detections k that count (depth-aware: near range ≤ d + tol)
-    for one line of sight (coverage_kernels.covered_share_kernel)."""
-    return float(_shares(np.array([s_iv[0]]), np.array([s_iv[1]]), np.array([d]), np.ones(1, dtype=np.bool_),
-                         lo[None, :], hi[None, :], dets, depth_tolerance_m)[0])
+    lo, hi = dets.intervals(u, d_los)
+    return _shares(own_lo, own_hi, d, valid, lo, hi, dets, depth_tolerance_m).tolist()
 
 
 def _shares(s_lo, s_hi, d, valid, lo, hi, dets: "_Detections", depth_tolerance_m: float | None) -> np.ndarray:
@@ -235,7 +215,7 @@ def coverage(
     s_geom = _to_geometry(verified, "verified footprint")
     if s_geom.is_empty:
         raise ValueError("verified footprint is empty")
-    return _coverage_of(s_geom, _line_of_sight(s_geom, closest_point), detections, depth_tolerance_m)
+    return _coverage_rows([s_geom], _line_of_sight(s_geom, closest_point)[None, :], detections, depth_tolerance_m)[0]
 
 
 def coverages(verified: Sequence[Polygon], detections: Sequence[Any], *,
@@ -250,17 +230,7 @@ def coverages(verified: Sequence[Polygon], detections: Sequence[Any], *,
         raise ValueError("verified footprint is empty")
     # nearest_points(s, origin)[0] is the first point of shapely.shortest_line(s, origin)
     closest = shapely.get_coordinates(shapely.shortest_line(geoms, _ORIGIN)).reshape(-1, 2, 2)[:, 0]
-    dets = _Detections(detections)
-    d = np.hypot(closest[:, 0], closest[:, 1])
-    sight = d > 1e-9  # a footprint containing the sensor has no line of sight: coverage 0
-    u = np.where(sight[:, None], closest / np.where(sight, d, 1.0)[:, None], np.array([1.0, 0.0]))
-    d_los = np.where(sight, d, 1.0)
-    # every footprint's own interval (the diagonal) and every detection's, for all lines at once
-    s_lo, s_hi = projection_kernel(*stack_rings([_rings(g, "verified footprint") for g in verified]), len(verified),
-                                   u, d_los)
-    lo, hi = dets.intervals(u, d_los)
-    own_lo, own_hi = np.diagonal(s_lo).copy(), np.diagonal(s_hi).copy()
-    return _shares(own_lo, own_hi, d, sight & (own_lo <= own_hi), lo, hi, dets, depth_tolerance_m).tolist()
+    return _coverage_rows(verified, closest, _Detections(detections), depth_tolerance_m)
 
 
 def is_seen(

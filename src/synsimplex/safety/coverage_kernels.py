@@ -35,9 +35,10 @@ def _t(x, y, ux, uy, d):
 
 
 @kernel
-def projection_kernel(verts, starts, lengths, group, n_groups, u, d):
+def projection_kernel(verts, starts, lengths, group, n_groups, u, d, own_only):
     """(lo, hi), each (S, n_groups): every group's interval for every line of sight; lo > hi
-    (+inf, −inf) where nothing of the group is in front (module docstring)."""
+    (+inf, −inf) where nothing of the group is in front (module docstring). ``own_only``: line s
+    projects group s only (a polygon's own interval; the rest stay +inf, −inf)."""
     n_lines = u.shape[0]
     lo = np.full((n_lines, n_groups), np.inf)
     hi = np.full((n_lines, n_groups), -np.inf)
@@ -46,6 +47,8 @@ def projection_kernel(verts, starts, lengths, group, n_groups, u, d):
         delta = max(REL_CLIP * ds, MIN_CLIP)
         for r in range(starts.shape[0]):
             a0, k, g = starts[r], lengths[r], group[r]
+            if own_only and g != s:
+                continue
             r_lo, r_hi = np.inf, -np.inf
             for i in range(k):
                 xa, ya = verts[a0 + i, 0], verts[a0 + i, 1]
@@ -114,20 +117,26 @@ def covered_share_kernel(s_lo, s_hi, d, valid, lo, hi, near, use_near, tolerance
     return out
 
 
+def clip_front(ring: np.ndarray, u: np.ndarray, delta: float) -> np.ndarray:
+    """Clip a closed ring (K, 2) (last vertex joined to the first) to the half-plane p·u ≥ delta
+    (one Sutherland–Hodgman pass, vectorised). Returns the clipped vertices (possibly none)."""
+    a = ring
+    b = np.roll(ring, -1, axis=0)
+    fa = (a[:, 0] * u[0] + a[:, 1] * u[1]) - delta
+    fb = (b[:, 0] * u[0] + b[:, 1] * u[1]) - delta
+    inside = fa >= 0
+    crossing = (fa * fb) < 0
+    frac = np.where(crossing, fa / np.where(crossing, fa - fb, 1.0), 0.0)
+    cross_pts = a + (b - a) * frac[:, None]
+    # keep order: for each edge, the start vertex if inside, then the crossing point if any
+    stacked = np.stack([a, cross_pts], axis=1).reshape(-1, 2)
+    mask = np.stack([inside, crossing], axis=1).reshape(-1)
+    return stacked[mask]
+
+
 def projection_numpy(ring: np.ndarray, u: np.ndarray, d: float) -> tuple[float, float] | None:
     """One ring's interval by the same arithmetic in numpy (None: nothing in front)."""
-    delta = max(REL_CLIP * d, MIN_CLIP)
-    a = np.asarray(ring, dtype=np.float64)
-    fa = (a[:, 0] * u[0] + a[:, 1] * u[1]) - delta
-    pts = [a[fa >= 0.0]]
-    if len(a) > 1:
-        b = np.roll(a, -1, axis=0)
-        fb = (b[:, 0] * u[0] + b[:, 1] * u[1]) - delta
-        cross = fa * fb < 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = fa / (fa - fb)
-        pts.append(a[cross] + (b[cross] - a[cross]) * frac[cross][:, None])
-    p = np.concatenate(pts, axis=0)
+    p = clip_front(np.asarray(ring, dtype=np.float64), u, max(REL_CLIP * d, MIN_CLIP))
     if len(p) == 0:
         return None
     pu = p[:, 0] * u[0] + p[:, 1] * u[1]
@@ -147,4 +156,5 @@ def stack_rings(rings_per_group: list) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return verts, starts, lengths, np.array([g for g, _ in flat], dtype=np.int64)
 
 
-__all__ = ["MIN_CLIP", "REL_CLIP", "covered_share_kernel", "projection_kernel", "projection_numpy", "stack_rings"]
+__all__ = ["MIN_CLIP", "REL_CLIP", "clip_front", "covered_share_kernel", "projection_kernel", "projection_numpy",
+           "stack_rings"]
