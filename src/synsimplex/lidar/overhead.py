@@ -141,20 +141,19 @@ def obstacle_overhead(
     """:func:`overhead_clearance` for every column of cluster ``label`` of a detection (its range
     image and labels); the part is overhead only when **every** column is, and the verdict
     reported is the worst column's (lowest underside bound). Flat ground at −``spec.mount_height_m``."""
-    # = np.nonzero(labels == label), row-major (a 1-D search is several times faster on a sweep)
-    rows, cols = np.divmod(np.flatnonzero(np.ravel(labels) == label), labels.shape[1])
-    if rows.size == 0:
-        raise OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
-    return _part_overhead(range_image, rows, cols, ego_height_m, clearance_m)
+    verdict = obstacles_overhead(range_image, labels, [label], ego_height_m, clearance_m)[label]
+    if isinstance(verdict, OverheadError):
+        raise verdict
+    return verdict
 
 
 def obstacles_overhead(range_image, labels: np.ndarray, wanted: list[int], ego_height_m: float,
                        clearance_m: float) -> dict[int, OverheadVerdict | OverheadError]:
-    """:func:`obstacle_overhead` of each label in ``wanted``, the labels' pixels found in one pass
-    (a stable sort of the labelled pixels: each label's pixels row-major, as there). A label with
-    no pixel, or whose verdict raises an :class:`OverheadError`, maps to that error."""
+    """:func:`obstacle_overhead`'s verdict for each label in ``wanted``, the labels' pixels found in
+    one pass (a stable sort of the labelled pixels: each label's pixels in row-major order). A label
+    with no pixel, or whose verdict raises an :class:`OverheadError`, maps to that error."""
     flat = np.ravel(labels)
-    pix = np.flatnonzero(np.isin(flat, np.asarray(wanted, dtype=flat.dtype)))
+    pix = np.flatnonzero(np.isin(flat, np.asarray(wanted)))  # (no cast: a label 3.5 matches no pixel)
     order = np.argsort(flat[pix], kind="stable")
     pix, lab = pix[order], flat[pix][order]
     out: dict[int, OverheadVerdict | OverheadError] = {}
