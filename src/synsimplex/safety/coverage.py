@@ -22,7 +22,7 @@ tick's projections run in one numba call (coverage_kernels.py).
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import shapely
@@ -30,18 +30,14 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
 from synsimplex.safety.braking import _db, braking_distance
-from synsimplex.safety.coverage_kernels import (MIN_CLIP, REL_CLIP, clip_front, covered_share_kernel,
-                                               projection_kernel, projection_numpy, stack_rings)
+from synsimplex.safety.coverage_kernels import clip_front  # noqa: F401  (tests and callers import it from here)
+from synsimplex.safety.coverage_kernels import covered_share_kernel, projection_kernel, projection_numpy, stack_rings
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
 #: tolerance is the distance error the braking decision absorbs at the current speed
 #: (:func:`budget_depth_tolerance_m`), and a covered obstacle must still be cleared by the ML plan
 COVERAGE_BUDGET = "budget"
-
-_REL_CLIP = REL_CLIP  # (the clip plane's offset; coverage_kernels.py)
-_MIN_CLIP = MIN_CLIP
-
 
 def _rings(geom: Any, what: str) -> list[np.ndarray]:
     """Vertex arrays (K, 2) of a polygon-like input: shapely geometry or (K, 2) sequence."""

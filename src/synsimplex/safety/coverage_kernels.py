@@ -15,8 +15,6 @@ arithmetic in numpy, the form the tests hold the kernel to.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from synsimplex.jit import kernel
