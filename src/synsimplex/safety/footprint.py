@@ -143,7 +143,8 @@ def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, fr
 
 #: slack (m) of Ver's box pre-filter: a part whose box is farther than tolerance + this from a
 #: keep-out's cannot be within the tolerance (the rounding of the box gaps is ~1e-13 m)
-_BBOX_SLACK_M = 1e-6
+BBOX_SLACK_M = 1e-6
+_BBOX_SLACK_M = BBOX_SLACK_M  # (the former private name)
 
 #: without finite coordinates, Ver asks GEOS about the candidate (part, keep-out) pairs in
 #: row-major chunks of this many, then growing ×4, and stops once every keep-out has a hit
@@ -189,8 +190,8 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, to
     :class:`KeepOutArrays` (the same answer, without recomputing them)."""
     keep = keep_out_arrays(polygons)
     pairs = np.ascontiguousarray(pairs, dtype=np.float64)
-    limit = tol + _BBOX_SLACK_M
-    near = _near_boxes(pairs, keep.boxes, limit)
+    limit = tol + BBOX_SLACK_M
+    near = near_boxes(pairs, keep.boxes, limit)
     if not near.any():
         return np.full(near.shape[1], -1, dtype=np.int64)
     if not (keep.finite and np.isfinite(pairs).all()):
@@ -232,7 +233,7 @@ def _geos_first_hits(pairs: np.ndarray, polygons: np.ndarray, near: np.ndarray, 
 
 
 @kernel
-def _near_boxes(pairs, boxes, limit):
+def near_boxes(pairs, boxes, limit):
     """near[i, k]: the box of the points pairs[i] (P, N, 2) and boxes[k] (xmin, ymin, xmax, ymax)
     are not farther apart than ``limit`` along x or y (the gap of two boxes is a lower bound of the
     distance of anything inside them). NaN anywhere keeps the pair (left to GEOS)."""
@@ -264,3 +265,6 @@ def _near_boxes(pairs, boxes, limit):
                     far = True
             near[i, k] = nan or not far
     return near
+
+
+_near_boxes = near_boxes  # (the former private name)

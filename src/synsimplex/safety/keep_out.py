@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -151,6 +152,75 @@ def _with_shadow(pts, idx, shadow_m):
     return out, owner
 
 
+#: relative and absolute slack (m) of :func:`keep_out_boxes`: a GEOS round-buffer vertex lies at
+#: the margin from its centre up to a few ulps, so a far wider allowance keeps the box an outer bound
+_REACH_REL = 1e-6
+_REACH_ABS_M = 1e-6
+#: below this positive margin (m) :func:`keep_out_boxes` gives no box: GEOS buffers a polygon by a
+#: margin of 1e-299 m to an empty one
+BOX_MIN_MARGIN_M = 1e-3
+
+
+def keep_out_boxes(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> np.ndarray:
+    """(K, 4) boxes (xmin, ymin, xmax, ymax, m) that contain the keep-out of each footprint
+    (:func:`keep_out_polygon`) without building it: the box of the footprint's vertices and their
+    copies pushed radially by ``shadow_m`` — the hull's own points, so its box — grown by
+    ``margin_m`` (the round buffer's reach) plus a slack. A footprint without coordinates, or with
+    one that is not finite, gets a NaN box (whose keep-out is to be built and judged), and so does
+    every footprint under a margin in (0, :data:`BOX_MIN_MARGIN_M`), where GEOS's buffer can come
+    out empty (a keep-out Ver refuses, so not clear: the box would call it far). For Ver's
+    pre-filter (:meth:`~synsimplex.safety.verification.VerificationMixin._plan_clear_each`): a keep-out
+    whose box is far from a sweep is far from it."""
+    geoms = np.empty(len(footprints), dtype=object)
+    geoms[:] = list(footprints)
+    pts, idx = shapely.get_coordinates(geoms, return_index=True)
+    shadow = float(shadow_m) if shadow_m > 0 else 0.0
+    margin = float(margin_m) if margin_m > 0 else 0.0
+    if 0.0 < margin < BOX_MIN_MARGIN_M or not math.isfinite(margin + shadow):
+        return np.full((len(geoms), 4), np.nan)
+    return _keep_out_boxes(pts, idx, len(geoms), shadow, margin * (1.0 + _REACH_REL) + _REACH_ABS_M)
+
+
+@kernel
+def _keep_out_boxes(pts, idx, n, shadow_m, reach_m):
+    """boxes[k] of the points pts[idx == k] and their radially pushed copies (``p + p/|p|·shadow``,
+    |p| ≤ 1e-9 counts as 1, as :func:`_with_shadow`), grown by ``reach_m``; NaN where polygon k has
+    no point or a non-finite one."""
+    boxes = np.full((n, 4), np.nan)
+    seen = np.zeros(n, dtype=np.bool_)
+    bad = np.zeros(n, dtype=np.bool_)
+    for i in range(pts.shape[0]):
+        k = idx[i]
+        x, y = pts[i, 0], pts[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            bad[k] = True
+            continue
+        r = np.hypot(x, y)
+        if not r > 1e-9:
+            r = 1.0
+        xs = (x, x + x / r * shadow_m)
+        ys = (y, y + y / r * shadow_m)
+        for j in range(2):
+            if not seen[k]:
+                boxes[k, 0] = boxes[k, 2] = xs[j]
+                boxes[k, 1] = boxes[k, 3] = ys[j]
+                seen[k] = True
+            else:
+                boxes[k, 0] = min(boxes[k, 0], xs[j])
+                boxes[k, 2] = max(boxes[k, 2], xs[j])
+                boxes[k, 1] = min(boxes[k, 1], ys[j])
+                boxes[k, 3] = max(boxes[k, 3], ys[j])
+    for k in range(n):
+        if bad[k] or not seen[k]:
+            boxes[k, :] = np.nan
+        else:
+            boxes[k, 0] -= reach_m
+            boxes[k, 1] -= reach_m
+            boxes[k, 2] += reach_m
+            boxes[k, 3] += reach_m
+    return boxes
+
+
 def polylines(polygons: Sequence[Polygon]) -> tuple:
     """Exterior rings (without the closing vertex) as tuple-of-tuples polylines (= ``as_polyline``
     of each ring's coordinates), converted in one pass: the form of ``Guardrails.keep_out``."""
@@ -169,4 +239,4 @@ def polylines(polygons: Sequence[Polygon]) -> tuple:
     return tuple(out)
 
 
-__all__ = ["keep_out_polygon", "keep_out_polygons", "polylines"]
+__all__ = ["keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "polylines"]

@@ -32,8 +32,8 @@ from synsimplex.safety.envelope import (
     verify_plan,
     verify_plan_validated,
 )
-from synsimplex.safety.footprint import KeepOutArrays
-from synsimplex.safety.keep_out import keep_out_polygons, polylines
+from synsimplex.safety.footprint import BBOX_SLACK_M, KeepOutArrays, near_boxes
+from synsimplex.safety.keep_out import keep_out_boxes, keep_out_polygons, polylines
 from synsimplex.safety.tracking import TrackedObstacle
 
 
@@ -123,27 +123,45 @@ class VerificationMixin:
 
     def _plan_clear_each(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> list[bool]:
         """:meth:`_plan_clear` of each obstacle alone, all in one batch. The plan's sweep and each
-        keep-out's verdict are computed once per tick and shared by every call (the covered check,
+        obstacle's verdict are computed once per tick and shared by every call (the covered check,
         the zone promotion and the S2M response check); the sweep is keyed by the plan's path
         object and target speed, its only inputs besides the tick's ego and numbers, so a capped
-        copy of the ML plan with the same target reuses it."""
+        copy of the ML plan with the same target reuses it.
+
+        An obstacle whose keep-out box (:func:`~synsimplex.safety.keep_out.keep_out_boxes`, an outer
+        bound) is farther than Ver's box pre-filter reaches from every part of the sweep is clear
+        without its keep-out being built: Ver's own pre-filter would drop every pair of it
+        (:func:`~synsimplex.safety.footprint.swept_first_hits`), so the verdict is the same."""
         if not obstacles:
             return []
-        polys = self._keep_outs(obstacles)
         nums = self._ver_fast(ego, math.inf, 0.0)
         if nums is None:
-            return [self._plan_clear_public(proposal, ego, [p]) for p in polys]
+            return [self._plan_clear_public(proposal, ego, [p]) for p in self._keep_outs(obstacles)]
         try:
-            entry = self._clear_entry(proposal.plan, ego, nums)
-            _plan, pairs, verdicts = entry
-            if pairs is None:  # the plan itself fails Ver (or cannot be verified)
-                return [False] * len(polys)
-            missing = list({id(p): p for p in polys if id(p) not in verdicts}.values())
-            if missing:
-                self._fill_verdicts(pairs, missing, verdicts, nums[6])
-            return [verdicts[id(p)] for p in polys]
+            _plan, pairs, verdicts = self._clear_entry(proposal.plan, ego, nums)
         except Exception:  # an unverifiable plan is not clear
-            return [False] * len(polys)
+            return [False] * len(obstacles)
+        if pairs is None:  # the plan itself fails Ver (or cannot be verified)
+            return [False] * len(obstacles)
+        missing = list({id(o.footprint): o for o in obstacles if id(o.footprint) not in verdicts}.values())
+        if missing:
+            tol = nums[6]
+            cfg = self.config
+            try:
+                boxes = keep_out_boxes([o.footprint for o in missing], cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
+                far = (~near_boxes(np.ascontiguousarray(pairs, dtype=np.float64), boxes, tol + BBOX_SLACK_M)
+                       .any(axis=0)).tolist()
+            except Exception:  # judge them all by their keep-outs
+                far = [False] * len(missing)
+            near = []
+            for o, f in zip(missing, far):
+                if f:
+                    verdicts[id(o.footprint)] = (o.footprint, True)  # (held: the id stays unique)
+                else:
+                    near.append(o)
+            if near:
+                self._fill_verdicts(pairs, near, verdicts, tol)
+        return [verdicts[id(o.footprint)][1] for o in obstacles]
 
     def _plan_clear_public(self, proposal: Proposal, ego: EgoState, polys: list[Polygon]) -> bool:
         """:meth:`_plan_clear` through the public verify_plan (a config number fails its checks)."""
@@ -160,7 +178,7 @@ class VerificationMixin:
         return bool(ok)
 
     def _clear_entry(self, plan: Any, ego: EgoState, nums: tuple[float, ...]) -> tuple[Any, Any, dict[int, bool]]:
-        """The tick's (plan, sweep corner pairs or None, verdict per keep-out id) of this plan."""
+        """The tick's (plan, sweep corner pairs or None, {id(footprint): (footprint, clear)}) of this plan."""
         # (anything but a Plan with a plain-number target is keyed by itself: _clear_sweep judges it)
         shared = isinstance(plan, Plan) and type(plan.target_speed_mps) in (float, int)
         key: tuple = (id(plan.path), plan.target_speed_mps) if shared else ("plan", id(plan))
@@ -194,29 +212,36 @@ class VerificationMixin:
             self._ver_geoms[key] = hit
         return hit[1]
 
-    def _fill_verdicts(self, pairs: np.ndarray, missing: list[Polygon], verdicts: dict[int, bool], tol: float) -> None:
-        """verdicts[id(p)] = the sweep keeps clear of keep-out p (farther than ``tol``), for every
-        p in ``missing``, with one first-hit search over all of them (its hits are per keep-out)."""
+    def _fill_verdicts(self, pairs: np.ndarray, obstacles: list[TrackedObstacle], verdicts: dict, tol: float) -> None:
+        """verdicts[id(footprint)] = (footprint, the sweep keeps clear of its keep-out: farther than
+        ``tol``) for every obstacle, with one first-hit search over all of them (its hits are per
+        keep-out)."""
+        try:
+            polys = self._keep_outs(obstacles)
+        except Exception:  # a keep-out that cannot be built is not clear
+            for o in obstacles:
+                verdicts[id(o.footprint)] = (o.footprint, False)
+            return
         good = []
-        for p in missing:
+        for o, p in zip(obstacles, polys):
             g = self._ver_geometry(p)
             if g is None:  # verify_plan raises on this keep-out: not clear
-                verdicts[id(p)] = False
+                verdicts[id(o.footprint)] = (o.footprint, False)
             else:
-                good.append((p, g))
+                good.append((o, g))
         if not good:
             return
         try:
-            hit = (swept_first_hits(pairs, self._ver_arrays([g for _p, g in good]), tol) >= 0).tolist()
+            hit = (swept_first_hits(pairs, self._ver_arrays([g for _o, g in good]), tol) >= 0).tolist()
         except Exception:  # judge them one by one: a failing one is not clear
             hit = []
-            for _p, g in good:
+            for _o, g in good:
                 try:
                     hit.append(bool(swept_first_hits(pairs, np.asarray([g], dtype=object), tol)[0] >= 0))
                 except Exception:
                     hit.append(True)
-        for (p, _g), h in zip(good, hit):
-            verdicts[id(p)] = not h
+        for (o, _g), h in zip(good, hit):
+            verdicts[id(o.footprint)] = (o.footprint, not h)
 
     @staticmethod
     def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
