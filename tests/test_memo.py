@@ -119,3 +119,25 @@ def test_a_search_sends_each_generation_only_the_analyses_its_workers_were_not_g
     assert name not in ex._new_memos()  # nothing new since
     _registered(20)
     assert ex._new_memos()[name] == [((20,), 21)]
+
+
+def test_a_ray_worker_fetches_and_adopts_a_batch_of_analyses_once(monkeypatch):
+    """experiments/campaign_exec._ray_call: the driver's snapshot travels as (token, [object ref]);
+    a worker fetches it from the object store on the first call of a batch only (before: every call
+    unpickled and preloaded it). A new batch (token) is fetched again."""
+    import sys
+    import types
+
+    from synsimplex.experiments import campaign_exec
+
+    fetched = []
+    fake_ray = types.SimpleNamespace(get=lambda ref: fetched.append(ref) or export_memos())
+    monkeypatch.setitem(sys.modules, "ray", fake_ray)
+    monkeypatch.setattr(campaign_exec, "_RAY_ADOPTED", set())
+    monkeypatch.setattr(campaign_exec, "_RAY_WARM", {"done": True})
+    monkeypatch.setattr(campaign_exec, "_pool_call", lambda fn, task, trace_dir: {"ok": task})
+    for task in range(3):
+        assert campaign_exec._ray_call(None, task, None, False, ("batch-1", ["ref-1"])) == {"ok": task}
+    assert fetched == ["ref-1"]
+    campaign_exec._ray_call(None, 3, None, False, ("batch-2", ["ref-2"]))
+    assert fetched == ["ref-1", "ref-2"]

@@ -7,6 +7,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -168,7 +169,10 @@ def _check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
 
 def _run_ray(ray, todo, fn, trace_dir, finished, warm) -> None:
     remote = ray.remote(_ray_call)
-    memos = ray.put(export_memos())  # one copy in the object store, adopted once per worker and batch
+    # one copy in the object store, adopted once per worker and batch: the reference travels inside
+    # a list, so Ray does not fetch and unpickle it for every call, and a worker fetches it only for
+    # a batch whose token it has not seen
+    memos = (uuid.uuid4().hex, [ray.put(export_memos())])
     refs = {remote.remote(fn, task, trace_dir, warm, memos): task for task in todo}
     pending = list(refs)
     while pending:
@@ -183,11 +187,21 @@ def _run_ray(ray, todo, fn, trace_dir, finished, warm) -> None:
 
 
 _RAY_WARM = {"done": False}
+#: the memo batches (tokens) this Ray worker process has adopted
+_RAY_ADOPTED: set[str] = set()
 
 
 def _ray_call(fn: EpisodeFn, task: EpisodeTask, trace_dir: Path | None, warm: bool,
-              memos: dict | None = None) -> dict:
-    preload_memos(memos)
+              memos: tuple[str, list] | dict | None = None) -> dict:
+    if isinstance(memos, tuple):  # (token, [object ref]) from _run_ray
+        token, boxed = memos
+        if token not in _RAY_ADOPTED:
+            import ray
+
+            preload_memos(ray.get(boxed[0]))
+            _RAY_ADOPTED.add(token)
+    else:  # a snapshot itself (or none)
+        preload_memos(memos)
     if not _RAY_WARM["done"]:  # once per Ray worker process
         _worker_init(warm)
         _RAY_WARM["done"] = True
