@@ -12,8 +12,11 @@ the steadier estimate of the one-core figure (wall time then includes waiting fo
 
 ``--stages`` adds, per safety architecture, where ``SafetyLayer.step`` spends its CPU time (process
 CPU time, so a loaded machine's waiting does not count): the stage methods of the layer are wrapped
-with timers for the timed runs (a few µs per call). "own logic" = the whole step minus the
-detector's ``detect`` and the ML layer's ``recompute`` (issue 19's target: own logic ≤ detection).
+with timers (a few µs per call) for a second pass over the same episodes. "own logic" = the whole
+step minus the detector's ``detect`` and the ML layer's ``recompute`` (issue 19's target: own logic
+≤ detection), from the first pass, where only the step and the detector are timed (the ~20 stage
+timers of a tick would otherwise count as the layer's own cost); the line also gives the figure
+with every stage timed.
 Rows are inclusive; the indented rows are parts of the row above them (the plan check runs in both
 assess and decide, its rows count both; "batched" = every plan check where the layer has
 ``_plan_clear_each``, of which ``_plan_clear`` is the part called one set at a time).
@@ -52,16 +55,24 @@ STAGES: tuple[tuple[str, str, int], ...] = (
     ("finish", "_finish", 1),
     ("plan check (_plan_clear)", "_plan_clear", 1),
     ("plan check (batched)", "_plan_clear_each", 1),
-    ("keep-outs (all)", "_keep_outs", 1),
+    ("keep-outs (all)", "_keep_out_entries", 1),
 )
 
 
-class StageTimer:
-    """Process CPU time (s) and calls per stage of ``SafetyLayer.step`` (see the module docstring)."""
+#: the rows the headline needs: the whole step and the detector (the recompute is timed with the step)
+HEADLINE: tuple[tuple[str, str, int], ...] = STAGES[:2]
 
-    def __init__(self) -> None:
+
+class StageTimer:
+    """Process CPU time (s) and calls per stage of ``SafetyLayer.step`` (see the module docstring).
+    ``stages``: the rows to time (:data:`STAGES`; :data:`HEADLINE` for the own-logic figure alone,
+    without the other timers' own cost inside the step)."""
+
+    def __init__(self, stages: tuple[tuple[str, str, int], ...] = STAGES) -> None:
+        self.stages = stages
         self.cpu_s: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
+        self._detectors: list = []  # detectors whose detect this timer wrapped (unwrapped on exit)
 
     def timed(self, key: str, fn: Callable) -> Callable:
         clock = time.process_time
@@ -84,7 +95,7 @@ class StageTimer:
         from synsimplex.safety.layer import SafetyLayer
 
         undo = []
-        for _label, name, _indent in STAGES:
+        for _label, name, _indent in self.stages:
             if name.startswith("<"):
                 continue
             owner: Any = SafetyLayer
@@ -102,6 +113,9 @@ class StageTimer:
         try:
             yield
         finally:
+            for det in self._detectors:
+                vars(det).pop("detect", None)
+            self._detectors.clear()
             for owner, attr, orig in reversed(undo):
                 if orig is None:
                     delattr(owner, attr)
@@ -112,25 +126,36 @@ class StageTimer:
         """``step`` with the layer's detector and the recompute callable timed as well."""
         def wrapped(layer: Any, t_s: Any, cloud: Any, ego: Any, proposal: Any, recompute: Any = None) -> Any:
             det = layer.detector
-            if "detect" not in vars(det):  # instance attribute, once per (cached) layer
+            if "detect" not in vars(det):  # instance attribute, once per (cached) layer and timer
                 det.detect = self.timed("<detect>", type(det).detect.__get__(det))
+                self._detectors.append(det)
             if recompute is not None:
                 recompute = self.timed("<recompute>", recompute)
             return step(layer, t_s, cloud, ego, proposal, recompute)
 
         return wrapped
 
-    def report(self, frames: int, ticks: int) -> None:
-        own = self.cpu_s["step"] - self.cpu_s["<detect>"] - self.cpu_s["<recompute>"]
+    def own_and_detection_s(self) -> tuple[float, float]:
+        """(own logic = step − detection − recompute, detection), CPU s."""
         det = self.cpu_s["<detect>"]
+        return self.cpu_s["step"] - det - self.cpu_s["<recompute>"], det
+
+    def report(self, frames: int, ticks: int, headline: "StageTimer | None" = None) -> None:
+        """The breakdown; the own-logic line from ``headline`` (the same episodes run again with only
+        the step and the detector timed) when given, else from this run."""
+        own, det = self.own_and_detection_s()
         print(f"  stage breakdown (CPU ms per episode-run total / per tick; {ticks} ticks, {frames} frames)")
-        for label, name, indent in STAGES:
+        for label, name, indent in self.stages:
             key = name
             cpu = self.cpu_s.get(key, 0.0)
             print(f"  {'  ' * indent}{label:{24 - 2 * indent}s} {cpu * 1e3:9.1f} ms {cpu * 1e3 / max(ticks, 1):7.3f} ms/tick"
                   f" {self.calls.get(key, 0):6d} calls")
+        all_timed = f"{own * 1e3:.1f} ms = {own / det if det else float('nan'):.2f}x detection"
+        if headline is not None:
+            own, det = headline.own_and_detection_s()
         print(f"  own logic (step - detection - recompute) {own * 1e3:.1f} ms = {own / det if det else float('nan'):.2f}x "
-              f"detection ({det * 1e3 / max(frames, 1):.3f} ms/frame)")
+              f"detection ({det * 1e3 / max(frames, 1):.3f} ms/frame)"
+              + (f"  [timers on step and detect only; with every stage timed: {all_timed}]" if headline is not None else ""))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -164,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         run_episode(sc, arch, 0, trace=False)  # warm-up: JIT, caches
         sims, walls, cpus, parts = [], [], [], []
         timer = StageTimer() if args.stages and arch != "ml" else None
-        with timer.installed() if timer is not None else contextlib.nullcontext():
+        headline = StageTimer(HEADLINE) if timer is not None else None
+        with headline.installed() if headline is not None else contextlib.nullcontext():
             for seed in range(args.runs):
                 t0, c0 = time.perf_counter(), time.process_time()
                 r = run_episode(sc, arch, seed, trace=False)
@@ -172,6 +198,10 @@ def main(argv: list[str] | None = None) -> int:
                 cpus.append(time.process_time() - c0)
                 sims.append(r.time_s)
                 parts.append(r.timing_s)
+        if timer is not None:  # the same episodes again, every stage timed (the breakdown)
+            with timer.installed():
+                for seed in range(args.runs):
+                    run_episode(sc, arch, seed, trace=False)
         sim, wall = sum(sims), sum(walls)
         share = {k: sum(p[k] for p in parts) / wall for k in ("lidar", "world", "mission", "safety")}
         frames = sum(int(s * sc.rate_hz) + 1 for s in sims) if arch != "ml" else 0
@@ -181,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
               f" {sim / sum(cpus):6.1f}"
               f"  (median {statistics.median(s / w for s, w in zip(sims, walls)):.1f}x)")
         if timer is not None:
-            timer.report(frames, timer.calls["step"])
+            timer.report(frames, timer.calls["step"], headline)
     return 0
 
 

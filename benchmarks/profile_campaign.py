@@ -9,7 +9,8 @@ worker does (``run_task``: load the scenario, run the episode, stamp the record)
 episode: process CPU time, control ticks, CPU per tick and the runner's own split
 (``EpisodeResult.timing_s``: lidar = the ray cast, world, mission = the ML layer incl. the replay
 fault's nominal run, safety = ``SafetyLayer.step`` incl. detection). ``--stages`` adds the safety
-layer's stage breakdown (bench_episode.py's timers); ``--cprofile N`` adds the N functions with the
+layer's stage breakdown (bench_episode.py's timers, on a second run of each episode; the own-logic
+line from the first, where only the step and the detector are timed); ``--cprofile N`` adds the N functions with the
 most own time under cProfile (which roughly doubles the cost of Python-heavy code: compare rows
 with each other, not with the unprofiled figures). Run it with ``PYTHONPATH`` on two checkouts for
 a before/after; on a shared machine take ratios of runs made back to back.
@@ -51,11 +52,11 @@ def main() -> int:
     for task in tasks[:args.warm]:
         run_task(task)
     measured = tasks[args.warm:]
-    timer = None
+    timer = headline = None
     if args.stages:
-        from bench_episode import StageTimer
+        from bench_episode import HEADLINE, StageTimer
 
-        timer = StageTimer()
+        timer, headline = StageTimer(), StageTimer(HEADLINE)
     prof = cProfile.Profile() if args.cprofile else None
     parts: collections.Counter = collections.Counter()
     ticks = 0
@@ -65,14 +66,17 @@ def main() -> int:
         c0 = time.process_time()
         if prof is not None:
             prof.enable()
-        if timer is not None:
-            with timer.installed():
+        if headline is not None:
+            with headline.installed():
                 result = run_episode(config, task.architecture, task.seed, trace=False)
         else:
             result = run_episode(config, task.architecture, task.seed, trace=False)
         if prof is not None:
             prof.disable()
         cpu += time.process_time() - c0
+        if timer is not None:  # the same episode again, every stage timed (the breakdown)
+            with timer.installed():
+                run_episode(config, task.architecture, task.seed, trace=False)
         ticks += sum(result.interventions[k] for k in ("none", "throttle_release", "brake"))
         parts.update(result.timing_s)
     n = len(measured)
@@ -83,7 +87,7 @@ def main() -> int:
     print("  runner's split (wall ms per episode): " + ", ".join(f"{k} {1000 * v / n:.1f}" for k, v in parts.items()
                                                                  if v > 0.0))
     if timer is not None:
-        timer.report(timer.calls.get("<detect>", 0), ticks)  # (frames: the detector's calls)
+        timer.report(timer.calls.get("<detect>", 0), ticks, headline)  # (frames: the detector's calls)
     if prof is not None:
         pstats.Stats(prof).sort_stats("tottime").print_stats(args.cprofile)
     return 0
