@@ -100,3 +100,22 @@ def critical_distance(speed: float, tau: float = 0.27, a: float = 7.0, overhang:
 
 
 assert math.isfinite(critical_distance(15.0))
+
+
+def rotated_box(x: float, y: float, length: float, width: float, angle_rad: float) -> Polygon:
+    """A length × width footprint whose rear face is at x, centred at lateral y, turned by
+    ``angle_rad`` about its centroid (ego frame, m)."""
+    import shapely.affinity
+
+    return shapely.affinity.rotate(box(x, y - width / 2, x + length, y + width / 2), angle_rad, origin="centroid",
+                                   use_radians=True)
+
+
+def footprint_lists(max_size: int = 5):
+    """Hypothesis: lists of 1..max_size rotated footprints 0.05-6 m long, 0.05-3 m wide, within
+    -20..90 m ahead and ±12 m aside (the keep-out tests' obstacles)."""
+    from hypothesis import strategies as st
+
+    one = st.builds(rotated_box, st.floats(-20.0, 90.0), st.floats(-12.0, 12.0), st.floats(0.05, 6.0),
+                    st.floats(0.05, 3.0), st.floats(-math.pi, math.pi))
+    return st.lists(one, min_size=1, max_size=max_size)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
@@ -21,18 +20,10 @@ from synsimplex.mission.types import Control
 from synsimplex.safety import keep_out
 from synsimplex.safety.keep_out import BOX_MIN_MARGIN_M, keep_out_boxes, keep_out_polygon
 from synsimplex.safety.layer import SafetyConfig, SafetyLayer
-from tests.safety.helpers import FakeDetector, ego_state, lane_change_plan, proposal, straight_plan
+from tests.safety.helpers import FakeDetector, footprint_lists, ego_state, lane_change_plan, proposal, straight_plan
 
 
-def _footprint(x: float, y: float, length: float, width: float, angle_rad: float) -> Polygon:
-    return shapely.affinity.rotate(box(x, y - width / 2, x + length, y + width / 2), angle_rad, origin="centroid",
-                                   use_radians=True)
-
-
-footprints = st.lists(
-    st.builds(_footprint, st.floats(-20.0, 90.0), st.floats(-12.0, 12.0), st.floats(0.05, 6.0), st.floats(0.05, 3.0),
-              st.floats(-math.pi, math.pi)),
-    min_size=1, max_size=5)
+footprints = footprint_lists(5)
 
 
 def _inside(inner, outer) -> bool:

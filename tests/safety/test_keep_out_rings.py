@@ -7,27 +7,17 @@ last vertex is no mutant: a closed ring ends where it starts)."""
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
-import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import box
 
 from synsimplex.safety.footprint import KeepOutArrays
 from synsimplex.safety.keep_out import keep_out_polygons, keep_out_polygons_and_rings, polylines, polylines_of
+from tests.safety.helpers import footprint_lists
 
-
-def _footprint(x, y, length, width, angle_rad):
-    return shapely.affinity.rotate(box(x, y - width / 2, x + length, y + width / 2), angle_rad, origin="centroid",
-                                   use_radians=True)
-
-
-footprints = st.lists(
-    st.builds(_footprint, st.floats(-20.0, 90.0), st.floats(-12.0, 12.0), st.floats(0.05, 6.0), st.floats(0.05, 3.0),
-              st.floats(-math.pi, math.pi)),
-    min_size=1, max_size=6)
+footprints = footprint_lists(6)
 
 
 def _same_arrays(a: KeepOutArrays, b: KeepOutArrays) -> None:

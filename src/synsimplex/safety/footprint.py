@@ -194,20 +194,28 @@ def _ring_boxes(coords, starts):
     n = starts.shape[0] - 1
     boxes = np.empty((n, 4))
     for k in range(n):
-        lo_x = hi_x = coords[starts[k], 0]
-        lo_y = hi_y = coords[starts[k], 1]
-        for i in range(starts[k] + 1, starts[k + 1]):
-            x, y = coords[i, 0], coords[i, 1]
-            if x < lo_x or x != x:
-                lo_x = x
-            if x > hi_x or x != x:
-                hi_x = x
-            if y < lo_y or y != y:
-                lo_y = y
-            if y > hi_y or y != y:
-                hi_y = y
-        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = lo_x, lo_y, hi_x, hi_y
+        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = _xy_box(coords[starts[k]:starts[k + 1]])
     return boxes
+
+
+@kernel(inline="always")
+def _xy_box(xy):
+    """(xmin, ymin, xmax, ymax) of the points xy (N ≥ 1, 2). NaN sticks (as in numpy's min / max):
+    a NaN is never replaced, and always taken."""
+    lo_x = hi_x = xy[0, 0]
+    lo_y = hi_y = xy[0, 1]
+    for j in range(1, xy.shape[0]):
+        x = xy[j, 0]
+        y = xy[j, 1]
+        if x < lo_x or x != x:
+            lo_x = x
+        if x > hi_x or x != x:
+            hi_x = x
+        if y < lo_y or y != y:
+            lo_y = y
+        if y > hi_y or y != y:
+            hi_y = y
+    return lo_x, lo_y, hi_x, hi_y
 
 
 def keep_out_arrays(polygons: np.ndarray | KeepOutArrays) -> KeepOutArrays:
@@ -278,20 +286,7 @@ def near_boxes(pairs, boxes, limit):
     n_p, n_k = pairs.shape[0], boxes.shape[0]
     near = np.empty((n_p, n_k), dtype=np.bool_)
     for i in range(n_p):
-        lo_x = hi_x = pairs[i, 0, 0]
-        lo_y = hi_y = pairs[i, 0, 1]
-        for j in range(1, pairs.shape[1]):
-            x = pairs[i, j, 0]
-            y = pairs[i, j, 1]
-            # NaN sticks (as in numpy's min/max): a NaN is never replaced, and always taken
-            if x < lo_x or x != x:
-                lo_x = x
-            if x > hi_x or x != x:
-                hi_x = x
-            if y < lo_y or y != y:
-                lo_y = y
-            if y > hi_y or y != y:
-                hi_y = y
+        lo_x, lo_y, hi_x, hi_y = _xy_box(pairs[i])
         for k in range(n_k):
             gaps = (lo_x - boxes[k, 2], boxes[k, 0] - hi_x, lo_y - boxes[k, 3], boxes[k, 1] - hi_y)
             far = False
