@@ -12,6 +12,7 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
 from shapely.geometry import Polygon
 
 from synsimplex.safety.interface import EgoState, LaneEstimate, Proposal
@@ -32,6 +33,34 @@ def _plain_nonnegative(*values: Any) -> bool:
     return True
 
 
+def ml_footprints(proposal: Proposal) -> tuple[list[np.ndarray], list[str]]:
+    """The ML detections' footprints as (N ≥ 1, 2) float arrays of finite vertices, and a note for
+    each one that is not (left out: docs/safety.md "Fail-safes"). Footprints of one vertex count
+    (the common case: every box of a perception stack) are converted and checked in one call,
+    the rows of one array; anything else one by one."""
+    dets = proposal.detections or ()
+    if not dets:
+        return [], []
+    try:
+        stack = np.asarray([getattr(det, "footprint", det) for det in dets], dtype=np.float64)
+    except (TypeError, ValueError):  # ragged or not numbers: one by one says which
+        stack = None
+    if stack is not None and stack.ndim == 3 and stack.shape[1] >= 1 and stack.shape[2] == 2 \
+            and np.isfinite(stack).all():
+        return list(stack), []
+    good, bad = [], []
+    for k, det in enumerate(dets):
+        try:
+            pts = np.asarray(getattr(det, "footprint", det), dtype=np.float64)
+            if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 1 or not np.all(np.isfinite(pts)):
+                raise ValueError
+        except (TypeError, ValueError):
+            bad.append(f"detection {k} ignored (malformed footprint)")
+            continue
+        good.append(pts)
+    return good, bad
+
+
 class AssessmentMixin:
     """Stage "assess" of :class:`~synsimplex.safety.layer.SafetyLayer` and its helpers."""
 
@@ -47,7 +76,7 @@ class AssessmentMixin:
         those ahead of the front bumper, and the plan-path promotion (M2S)."""
         cfg = self.config
         ego = tick.ego
-        detections, notes = self._detections(proposal)
+        detections, notes = ml_footprints(proposal)
         fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, self._coverage_tolerance(ego))
         fields_of = self._check_covered(fields_of, proposal, ego, notes)
         idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]

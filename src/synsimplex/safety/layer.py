@@ -215,21 +215,6 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
             timing_ms=timing,
         )
 
-    @staticmethod
-    def _detections(proposal: Proposal) -> tuple[list[Any], list[str]]:
-        good, bad = [], []
-        for k, det in enumerate(proposal.detections or ()):
-            try:
-                pts = np.asarray(getattr(det, "footprint", det), dtype=np.float64)
-                if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 1 or not np.all(np.isfinite(pts)):
-                    raise ValueError
-            except (TypeError, ValueError):
-                bad.append(f"detection {k} ignored (malformed footprint)")
-                continue
-            good.append(pts)
-        return good, bad
-
-
     # -- the tick ----------------------------------------------------------------------------
 
     def step(
