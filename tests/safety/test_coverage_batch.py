@@ -156,3 +156,45 @@ def test_coverages_equal_the_one_by_one_oracle_on_many_detections() -> None:
         for tol in (None, 0.0, 1.0):
             want = [_coverage_one_by_one(s, dets, tol) for s in verified]
             assert coverages(verified, dets, depth_tolerance_m=tol) == want
+
+
+def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
+    """coverage._stack_polygons (the tracked footprints' exteriors in one GEOS call) and
+    _vertex_list_stack (the layer's float64 boxes checked in one call) give stack_rings of
+    :func:`_rings` one by one, array for array; other inputs (a MultiPolygon, lists, float32, an
+    empty polygon, a non-finite box) take the plain form, whose error names the bad box.
+    Mutants tried: keeping each ring's closing vertex (``keep[ends - 1] = False`` removed) and
+    the holes' vertices added (``get_rings`` for ``get_exterior_ring``): both fail here."""
+    from shapely.geometry import MultiPolygon
+
+    from synsimplex.safety.coverage import _Detections, _rings, _stack_polygons, _vertex_list_stack
+    from synsimplex.safety.coverage_kernels import stack_rings
+
+    def same(a, b) -> bool:
+        return all(x.dtype == y.dtype and np.array_equal(x, y) for x, y in zip(a, b))
+
+    rng = np.random.default_rng(31)
+    holed = Polygon([(0, 0), (9, 0), (9, 9), (0, 9)], [[(3, 3), (6, 3), (6, 6), (3, 6)]])
+    for _ in range(200):
+        polys = []
+        while len(polys) < int(rng.integers(1, 8)):
+            ring = _random_ring(rng)
+            if len(ring) >= 3 and Polygon(ring).is_valid:
+                polys.append(Polygon(ring))
+        if rng.random() < 0.3:
+            polys.insert(int(rng.integers(0, len(polys) + 1)), holed)
+        plain = stack_rings([_rings(g, "verified footprint") for g in polys])
+        assert same(_stack_polygons(polys), plain)
+        boxes = [_random_ring(rng) for _ in range(int(rng.integers(1, 9)))]
+        assert same(_vertex_list_stack(boxes), stack_rings([_rings(b, "b") for b in boxes]))
+        assert same(_Detections(boxes).stack(), stack_rings([[b] for b in boxes]))
+    multi = [MultiPolygon([Polygon([(0, 0), (1, 0), (1, 1)]), Polygon([(3, 0), (4, 0), (4, 1)])]), holed]
+    assert same(_stack_polygons(multi), stack_rings([_rings(g, "v") for g in multi]))
+    assert _stack_polygons([])[0].shape == (0, 2)
+    lists = [[[1.0, 2.0], [3.0, 4.0]]]
+    assert _vertex_list_stack(lists) is None and _vertex_list_stack([np.float32(lists[0])]) is None
+    assert same(_Detections(lists).stack(), stack_rings([[np.asarray(lists[0])]]))
+    bad = [np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([[1.0, math.nan], [3.0, 4.0]])]
+    assert _vertex_list_stack(bad) is None
+    with pytest.raises(ValueError, match=r"detections\[1\] has non-finite"):
+        _Detections(bad)

@@ -31,7 +31,8 @@ from shapely.ops import nearest_points
 
 from synsimplex.safety.braking import _db, braking_distance
 from synsimplex.safety.coverage_kernels import clip_front  # noqa: F401  (tests and callers import it from here)
-from synsimplex.safety.coverage_kernels import covered_share_kernel, projection_kernel, projection_numpy, stack_rings
+from synsimplex.safety.coverage_kernels import (covered_share_kernel, projection_kernel, projection_numpy, ring_starts,
+                                                stack_rings)
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
@@ -106,9 +107,12 @@ class _Detections:
 
     def __init__(self, detections: Sequence[Any]) -> None:
         self.items = list(detections)
-        self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
         self._near: np.ndarray | None = None
-        self._stack: tuple | None = None
+        self._stack: tuple | None = _vertex_list_stack(self.items)
+        if self._stack is not None:
+            self.rings = [[a] for a in self.items]
+        else:
+            self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
 
     def stack(self) -> tuple:
         """Their rings stacked for :func:`~synsimplex.safety.coverage_kernels.projection_kernel`."""
@@ -126,6 +130,38 @@ class _Detections:
         if self._near is None:
             self._near = shapely.distance(_ORIGIN, _ring_geometries(self.items, self.rings)).astype(np.float64)
         return self._near
+
+
+def _vertex_list_stack(items: list[Any]) -> tuple | None:
+    """``stack_rings([_rings(det, …) for det in items])`` of detections that are all float64
+    (K ≥ 1, 2) arrays (the layer's validated ML boxes: one ring each), their finiteness checked
+    in one call; None otherwise (then each is validated by :func:`_rings`, whose error names the
+    first bad one)."""
+    if not items or not all(type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 2
+                            and a.shape[0] >= 1 for a in items):
+        return None
+    verts = np.concatenate(items, axis=0)
+    if not bool(np.isfinite(verts).all()):
+        return None
+    lengths = np.array([a.shape[0] for a in items], dtype=np.int64)
+    return verts, ring_starts(lengths), lengths, np.arange(len(items), dtype=np.int64)
+
+
+def _stack_polygons(geoms: Sequence[Any]) -> tuple:
+    """``stack_rings([_rings(g, "verified footprint") for g in geoms])``: for non-empty shapely
+    Polygons (the tracked footprints) their exterior rings less the closing vertex, read in one GEOS
+    call; any other input by :func:`_rings` one by one."""
+    arr = np.asarray(geoms, dtype=object) if len(geoms) else np.zeros(0, dtype=object)
+    if arr.ndim != 1 or not all(isinstance(g, shapely.Geometry) for g in geoms) or not bool(
+            (shapely.get_type_id(arr) == 3).all()) or bool(shapely.is_empty(arr).any()):
+        return stack_rings([_rings(g, "verified footprint") for g in geoms])
+    coords, index = shapely.get_coordinates(shapely.get_exterior_ring(arr), return_index=True)
+    counts = np.bincount(index, minlength=len(arr))
+    ends = np.cumsum(counts)
+    keep = np.ones(len(coords), dtype=bool)
+    keep[ends - 1] = False  # each ring's closing vertex (a repeat of its first)
+    lengths = (counts - 1).astype(np.int64)
+    return np.ascontiguousarray(coords[keep]), ring_starts(lengths), lengths, np.arange(len(arr), dtype=np.int64)
 
 
 def _ring_geometries(items: Sequence[Any], rings: Sequence[list[np.ndarray]]) -> np.ndarray:
@@ -171,8 +207,7 @@ def _coverage_rows(geoms: Sequence[Any], closest: np.ndarray, dets: "_Detections
     u = np.where(sight[:, None], closest / np.where(sight, d, 1.0)[:, None], np.array([1.0, 0.0]))
     d_los = np.where(sight, d, 1.0)
     # each footprint's own interval along its own line of sight (the kernel's diagonal)
-    s_lo, s_hi = projection_kernel(*stack_rings([_rings(g, "verified footprint") for g in geoms]), len(geoms),
-                                   u, d_los, True)
+    s_lo, s_hi = projection_kernel(*_stack_polygons(geoms), len(geoms), u, d_los, True)
     own_lo, own_hi = np.diagonal(s_lo).copy(), np.diagonal(s_hi).copy()
     valid = sight & (own_lo <= own_hi)
     if not valid.any():

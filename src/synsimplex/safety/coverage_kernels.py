@@ -142,6 +142,11 @@ def projection_numpy(ring: np.ndarray, u: np.ndarray, d: float) -> tuple[float, 
     return float(t.min()), float(t.max())
 
 
+def ring_starts(lengths: np.ndarray) -> np.ndarray:
+    """The first vertex (int64) of each of consecutive rings of ``lengths`` vertices."""
+    return np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
+
+
 def stack_rings(rings_per_group: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(verts (V, 2), starts, lengths, group) of validated vertex rings per group (module docstring)."""
     flat = [(g, np.asarray(r, dtype=np.float64)) for g, rings in enumerate(rings_per_group) for r in rings]
@@ -149,10 +154,10 @@ def stack_rings(rings_per_group: list) -> tuple[np.ndarray, np.ndarray, np.ndarr
         empty = np.zeros(0, dtype=np.int64)
         return np.zeros((0, 2)), empty, empty, empty
     lengths = np.array([len(r) for _, r in flat], dtype=np.int64)
-    starts = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
+    starts = ring_starts(lengths)
     verts = np.ascontiguousarray(np.concatenate([r for _, r in flat], axis=0))
     return verts, starts, lengths, np.array([g for g, _ in flat], dtype=np.int64)
 
 
 __all__ = ["MIN_CLIP", "REL_CLIP", "clip_front", "covered_share_kernel", "projection_kernel", "projection_numpy",
-           "stack_rings"]
+           "ring_starts", "stack_rings"]
