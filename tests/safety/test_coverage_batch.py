@@ -163,11 +163,16 @@ def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
     _vertex_list_stack (the layer's float64 boxes checked in one call) give stack_rings of
     :func:`_rings` one by one, array for array; other inputs (a MultiPolygon, lists, float32, an
     empty polygon, a non-finite box) take the plain form, whose error names the bad box.
-    Mutants tried: keeping each ring's closing vertex (``keep[ends - 1] = False`` removed) and
-    the holes' vertices added (``get_rings`` for ``get_exterior_ring``): both fail here."""
+    The near ranges (GEOS distance, one call) are those of each box's :func:`_ring_geometry`.
+    Mutants tried: keeping each ring's closing vertex (``keep[ends - 1] = False`` removed), the
+    holes' vertices added (``get_rings`` for ``get_exterior_ring``) and the boxes' polygons not
+    made valid (``bad.any()`` → ``False``): each fails here."""
     from shapely.geometry import MultiPolygon
 
-    from synsimplex.safety.coverage import _Detections, _rings, _stack_polygons, _vertex_list_stack
+    import shapely
+    from shapely.geometry import Point
+
+    from synsimplex.safety.coverage import _Detections, _ring_geometry, _rings, _stack_polygons, _vertex_list_stack
     from synsimplex.safety.coverage_kernels import stack_rings
 
     def same(a, b) -> bool:
@@ -175,6 +180,7 @@ def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
 
     rng = np.random.default_rng(31)
     holed = Polygon([(0, 0), (9, 0), (9, 9), (0, 9)], [[(3, 3), (6, 3), (6, 6), (3, 6)]])
+    kinds = set()
     for _ in range(200):
         polys = []
         while len(polys) < int(rng.integers(1, 8)):
@@ -188,6 +194,14 @@ def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
         boxes = [_random_ring(rng) for _ in range(int(rng.integers(1, 9)))]
         assert same(_vertex_list_stack(boxes), stack_rings([_rings(b, "b") for b in boxes]))
         assert same(_Detections(boxes).stack(), stack_rings([[b] for b in boxes]))
+        # near ranges: GEOS's distance to each box's _ring_geometry (made valid), whatever the path
+        near = [float(shapely.distance(Point(0.0, 0.0), _ring_geometry(b))) for b in boxes]
+        assert _Detections(boxes).near_m().tolist() == near
+        big = [b for b in boxes if len(b) >= 3]  # (all polygons: the boxes' own stack)
+        if big:
+            assert _Detections(big).near_m().tolist() == [x for b, x in zip(boxes, near) if len(b) >= 3]
+            kinds.add(any(not Polygon(b).is_valid for b in big))
+    assert kinds == {False, True}  # valid and invalid (made valid) boxes both met
     multi = [MultiPolygon([Polygon([(0, 0), (1, 0), (1, 1)]), Polygon([(3, 0), (4, 0), (4, 1)])]), holed]
     assert same(_stack_polygons(multi), stack_rings([_rings(g, "v") for g in multi]))
     assert _stack_polygons([])[0].shape == (0, 2)

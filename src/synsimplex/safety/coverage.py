@@ -109,7 +109,8 @@ class _Detections:
         self.items = list(detections)
         self._near: np.ndarray | None = None
         self._stack: tuple | None = _vertex_list_stack(self.items)
-        if self._stack is not None:
+        self._boxes = self._stack is not None  # all float64 vertex arrays, one ring each
+        if self._boxes:
             self.rings = [[a] for a in self.items]
         else:
             self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
@@ -128,7 +129,12 @@ class _Detections:
         """Near range (m) of each detection from the sensor: GEOS's distance to its geometry (a
         vertex list's :func:`_ring_geometry`), all in one call."""
         if self._near is None:
-            self._near = shapely.distance(_ORIGIN, _ring_geometries(self.items, self.rings)).astype(np.float64)
+            verts, _starts, lengths, group = self.stack()
+            if self._boxes and bool((lengths >= 3).all()):  # (the boxes' polygons straight from their stack)
+                geoms = _valid_polygons(verts, np.repeat(group, lengths))
+            else:
+                geoms = _ring_geometries(self.items, self.rings)
+            self._near = shapely.distance(_ORIGIN, geoms).astype(np.float64)
         return self._near
 
 
@@ -179,12 +185,18 @@ def _ring_geometries(items: Sequence[Any], rings: Sequence[list[np.ndarray]]) ->
     if poly_k:
         coords = np.concatenate([rings[k][0] for k in poly_k], axis=0)
         index = np.repeat(np.arange(len(poly_k)), [len(rings[k][0]) for k in poly_k])
-        polys = shapely.polygons(shapely.linearrings(coords, indices=index))
-        bad = ~shapely.is_valid(polys)
-        if bad.any():
-            polys[bad] = shapely.make_valid(polys[bad])
-        out[np.asarray(poly_k)] = polys
+        out[np.asarray(poly_k)] = _valid_polygons(coords, index)
     return out
+
+
+def _valid_polygons(coords: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """The polygons of the rings ``coords`` (V, 2) grouped by ``index`` (≥ 3 vertices each), each
+    made valid where it is not (= :func:`_ring_geometry`), in one GEOS call each."""
+    polys = shapely.polygons(shapely.linearrings(coords, indices=index))
+    bad = ~shapely.is_valid(polys)
+    if bad.any():
+        polys[bad] = shapely.make_valid(polys[bad])
+    return polys
 
 
 def _line_of_sight(s_geom: Any, closest_point: Sequence[float] | None) -> np.ndarray:
