@@ -149,3 +149,47 @@ def test_an_image_the_kernel_does_not_take_is_judged_plainly() -> None:
         got = oh.obstacles_overhead(f, labels, [1, 2], ego_h, 0.3)
         for label in (1, 2):
             assert _got(got, label) == _oracle(f, labels, label, ego_h, 0.3)
+
+
+def test_part_pixels_are_each_labels_pixels_grouped_by_column() -> None:
+    """overhead_kernels.part_pixels against numpy: part p's pixels are np.nonzero(labels == label),
+    ordered by (column, row); labels outside the table or mapped to −1 belong to no part. Mutant
+    tried: the fill loop row-major (``for r`` outside ``for c``): fails here."""
+    from synsimplex.lidar.overhead_kernels import part_pixels
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        labels = rng.integers(-2, 9, size=(int(rng.integers(1, 7)), int(rng.integers(1, 9)))).astype(np.int32)
+        wanted = sorted(set(rng.integers(-3, 11, size=int(rng.integers(1, 5))).tolist()))
+        lo = wanted[0]
+        table = np.full(wanted[-1] - lo + 1, -1, dtype=np.int64)
+        table[np.asarray(wanted) - lo] = np.arange(len(wanted))
+        rows, cols, first, last = part_pixels(labels, table, lo)
+        assert len(rows) == int(np.isin(labels, wanted).sum())
+        for p, label in enumerate(wanted):
+            r, c = np.nonzero(labels == label)
+            order = np.lexsort((r, c))
+            assert rows[first[p]:last[p]].tolist() == r[order].tolist()
+            assert cols[first[p]:last[p]].tolist() == c[order].tolist()
+
+
+def test_the_kernels_horizontal_ranges_are_numpys_float32_hypot() -> None:
+    """The kernel's ρ (numba: the C library's hypotf) is numpy's float32 np.hypot value for value,
+    on random coordinates at every scale and on zeros, signed zeros, subnormals, huge values, inf
+    and NaN (the plain form and every oracle here use numpy's)."""
+    from synsimplex.lidar.overhead_kernels import horizontal_ranges
+
+    rng = np.random.default_rng(11)
+    n = 200_000
+    xy = (rng.normal(size=(n, 2)) * np.exp(rng.uniform(-30, 30, size=(n, 1)))).astype(np.float32)
+    special = np.array([0.0, -0.0, 1e-45, -1e-45, 1e-38, 3.4e38, -3.4e38, np.inf, -np.inf, np.nan, 1.0, 80.0],
+                       dtype=np.float32)
+    sx, sy = np.meshgrid(special, special)
+    xy = np.concatenate([xy, np.stack([sx.ravel(), sy.ravel()], axis=1)])
+    xyz = np.zeros((1, len(xy), 3), dtype=np.float32)
+    xyz[0, :, :2] = xy
+    got = horizontal_ranges(xyz, np.zeros(len(xy), dtype=np.int64), np.arange(len(xy), dtype=np.int64))
+    with np.errstate(over="ignore"):
+        want = np.hypot(xy[:, 0], xy[:, 1])
+    assert got.dtype == want.dtype == np.float32
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32)) or np.array_equal(got, want, equal_nan=True)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from synsimplex.errors import Error
-from synsimplex.lidar.overhead_kernels import worst_columns
+from synsimplex.lidar.overhead_kernels import part_pixels, worst_columns
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_real
 
@@ -160,75 +160,69 @@ def obstacle_overhead(
 
 def obstacles_overhead(range_image, labels: np.ndarray, wanted: list[int], ego_height_m: float,
                        clearance_m: float) -> dict[int, OverheadVerdict | OverheadError]:
-    """:func:`obstacle_overhead`'s verdict for each label in ``wanted``, the labels' pixels found in
-    one pass (a stable sort of the labelled pixels: each label's pixels in row-major order). A label
-    with no pixel, or whose verdict raises an :class:`OverheadError`, maps to that error. The
-    columns are searched for every part in one kernel call (overhead_kernels.py) where the image
-    is the documented float32 one and the scalar inputs are valid; else, and for a part holding a
-    non-finite value, one part at a time by :func:`_part_overhead` (the plain form)."""
-    flat = np.ravel(labels)
-    pix = np.flatnonzero(np.isin(flat, np.asarray(wanted)))  # (no cast: a label 3.5 matches no pixel)
-    order = np.argsort(flat[pix], kind="stable")
-    pix, lab = pix[order], flat[pix][order]
-    keys = np.asarray(wanted)
-    spans = dict(zip(wanted, zip(np.searchsorted(lab, keys, side="left").tolist(),
-                                 np.searchsorted(lab, keys, side="right").tolist())))
+    """:func:`obstacle_overhead`'s verdict for each label in ``wanted``; a label with no pixel, or
+    whose verdict raises an :class:`OverheadError`, maps to that error. Every part's pixels and
+    columns are searched in two kernel calls (overhead_kernels.py) where the image is the
+    documented float32 one with integer labels and the scalar inputs are valid; else, and for a
+    part holding a non-finite value, one part at a time by :func:`_part_overhead` (the plain
+    form)."""
+    fast = _batched_verdicts(range_image, labels, wanted, ego_height_m, clearance_m)
     out: dict[int, OverheadVerdict | OverheadError] = {}
-    found = [label for label in wanted if spans[label][0] < spans[label][1]]
     for label in wanted:
-        if label not in found:
-            out[label] = OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
-    fast = _batched_verdicts(range_image, labels.shape, pix, lab, [spans[label] for label in found], ego_height_m,
-                             clearance_m) if found else []
-    for label, verdict in zip(found, fast or [None] * len(found)):
-        if verdict is None:  # (the plain form: non-finite values, or an image the kernel does not take)
-            a, b = spans[label]
-            rows, cols = np.divmod(pix[a:b], labels.shape[1])
-            try:
-                verdict = _part_overhead(range_image, rows, cols, ego_height_m, clearance_m)
-            except OverheadError as exc:
-                verdict = exc
+        verdict = fast.get(label) if fast is not None else None
+        if verdict is None:  # (the plain form)
+            rows, cols = np.nonzero(np.asarray(labels) == label)
+            if len(rows) == 0:
+                verdict = OverheadError(f"obstacle_overhead: no pixel carries label {label!r}")
+            else:
+                try:
+                    verdict = _part_overhead(range_image, rows, cols, ego_height_m, clearance_m)
+                except OverheadError as exc:
+                    verdict = exc
         out[label] = verdict
     return out
 
 
-def _batched_verdicts(range_image, shape: tuple, pix: np.ndarray, lab: np.ndarray, spans: list[tuple[int, int]],
-                      ego_height_m: float, clearance_m: float) -> list[OverheadVerdict | None] | None:
-    """:func:`_part_overhead` of the parts whose (row-major) pixel indices are ``pix[a:b]`` for
-    each span (``lab``: their labels, sorted), by
+def _batched_verdicts(range_image, labels: Any, wanted: list[int], ego_height_m: float,
+                      clearance_m: float) -> dict[int, OverheadVerdict | None] | None:
+    """:func:`_part_overhead` of the parts labelled ``wanted`` by
+    :func:`~synsimplex.lidar.overhead_kernels.part_pixels`,
     :func:`~synsimplex.lidar.overhead_kernels.worst_columns` and the verdict of the column it names
-    (None for a part the kernel leaves to the plain form); None when the inputs are not the
-    kernel's (then every part takes the plain form)."""
+    (None for a part the kernel leaves to the plain form, or without a pixel); None when the
+    inputs are not the kernel's (then every part takes the plain form)."""
     spec: LidarSpec = range_image.spec
     xyz, range_m = range_image.xyz, range_image.range_m
     h = float(spec.mount_height_m)
     incl = np.asarray(spec.beam_inclinations_rad, dtype=np.float64)
-    scalars = (h, ego_height_m, clearance_m)
-    if (not all(type(x) is float and 0.0 <= x < math.inf for x in scalars)
+    keys = np.asarray(wanted)
+    if not (keys.ndim == 1 and keys.size and keys.dtype.kind in "iu" and isinstance(labels, np.ndarray)
+            and labels.ndim == 2 and labels.dtype.kind in "iu"):
+        return None
+    shape = labels.shape
+    lo, hi = int(keys.min()), int(keys.max())
+    if (hi - lo > 4 * labels.size + 1024  # (a sparse label range: not worth a table)
+            or not all(type(x) is float and 0.0 <= x < math.inf for x in (h, ego_height_m, clearance_m))
             or not (isinstance(xyz, np.ndarray) and xyz.dtype == np.float32 and xyz.shape == (*shape, 3))
             or not (isinstance(range_m, np.ndarray) and range_m.shape == shape and len(incl) == shape[0])
             or not bool(np.all(np.abs(incl) < 0.5 * math.pi))):
         return None
-    rows, cols = np.divmod(pix, shape[1])
-    by_col = np.lexsort((cols, lab))  # each label's pixels (the same spans) grouped by column, ascending
-    rows, cols = rows[by_col], cols[by_col]
-    used = np.unique(cols)
-    slot = np.full(shape[1], -1, dtype=np.int64)
-    slot[used] = np.arange(len(used))
-    rho = np.hypot(xyz[:, used, 0], xyz[:, used, 1])  # (R, K) float32, as _part_overhead's ranges
-    first, last = np.array(spans, dtype=np.int64).reshape(-1, 2).T
+    parts = list(dict.fromkeys(keys.tolist()))  # (each label once)
+    table = np.full(hi - lo + 1, -1, dtype=np.int64)
+    table[np.asarray(parts) - lo] = np.arange(len(parts))
+    rows, cols, first, last = part_pixels(labels, table, lo)
     tan_incl = np.array([math.tan(b) for b in incl.tolist()])
-    plain, fl, ix = worst_columns(first, last, rows, cols, slot, rho, np.ascontiguousarray(xyz), range_m, incl, tan_incl,
-                                  h, ego_height_m + clearance_m, SAME_PART_M)
-    out: list[OverheadVerdict | None] = []
-    for p, (z_low, near, far, below_rho) in enumerate(fl.tolist()):
-        if plain[p]:
-            out.append(None)
-            continue
-        below, has_rho = int(ix[p, 1]), bool(ix[p, 2])
-        # (overhead_clearance's checks hold by construction: finite, 0 <= near <= far, |beta| < pi/2)
-        out.append(_verdict(z_low, near, far, None if below < 0 else float(incl[below]), below_rho if has_rho else None,
-                            h, ego_height_m + clearance_m))
+    required = ego_height_m + clearance_m
+    plain, fl, ix = worst_columns(first, last, rows, cols, np.ascontiguousarray(xyz), range_m, incl, tan_incl, h,
+                                  required, SAME_PART_M)
+    out: dict[int, OverheadVerdict | None] = {}
+    for p, (label, (z_low, near, far, below_rho)) in enumerate(zip(parts, fl.tolist())):
+        if first[p] == last[p] or plain[p]:  # (no pixel: the plain search's error names the label as given)
+            out[label] = None
+        else:
+            below, has_rho = int(ix[p, 1]), bool(ix[p, 2])
+            # (overhead_clearance's checks hold by construction: finite, 0 <= near <= far, |beta| < pi/2)
+            out[label] = _verdict(z_low, near, far, None if below < 0 else float(incl[below]),
+                                  below_rho if has_rho else None, h, required)
     return out
 
 
