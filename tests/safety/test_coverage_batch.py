@@ -165,8 +165,9 @@ def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
     empty polygon, a non-finite box) take the plain form, whose error names the bad box.
     The near ranges (GEOS distance, one call) are those of each box's :func:`_ring_geometry`.
     Mutants tried: keeping each ring's closing vertex (``keep[ends - 1] = False`` removed), the
-    holes' vertices added (``get_rings`` for ``get_exterior_ring``) and the boxes' polygons not
-    made valid (``bad.any()`` → ``False``): each fails here."""
+    holes' vertices added (``get_rings`` for ``get_exterior_ring``, or the polygons read as they
+    are although one has a hole) and the boxes' polygons not made valid (``bad.any()`` →
+    ``False``): each fails here."""
     from shapely.geometry import MultiPolygon
 
     import shapely

@@ -156,12 +156,15 @@ def _vertex_list_stack(items: list[Any]) -> tuple | None:
 def _stack_polygons(geoms: Sequence[Any]) -> tuple:
     """``stack_rings([_rings(g, "verified footprint") for g in geoms])``: for non-empty shapely
     Polygons (the tracked footprints) their exterior rings less the closing vertex, read in one GEOS
-    call; any other input by :func:`_rings` one by one."""
+    call (of the polygons themselves when none has a hole); any other input by :func:`_rings` one
+    by one."""
     arr = np.asarray(geoms, dtype=object) if len(geoms) else np.zeros(0, dtype=object)
     if arr.ndim != 1 or not all(isinstance(g, shapely.Geometry) for g in geoms) or not bool(
             (shapely.get_type_id(arr) == 3).all()) or bool(shapely.is_empty(arr).any()):
         return stack_rings([_rings(g, "verified footprint") for g in geoms])
-    coords, index = shapely.get_coordinates(shapely.get_exterior_ring(arr), return_index=True)
+    # (a polygon without holes yields its exterior's coordinates: no ring geometry is built for it)
+    rings = shapely.get_exterior_ring(arr) if bool(shapely.get_num_interior_rings(arr).any()) else arr
+    coords, index = shapely.get_coordinates(rings, return_index=True)
     counts = np.bincount(index, minlength=len(arr))
     ends = np.cumsum(counts)
     keep = np.ones(len(coords), dtype=bool)
