@@ -32,6 +32,16 @@ def _random_ring(rng: np.random.Generator) -> np.ndarray:
     return centre + rng.normal(0.0, rng.uniform(0.1, 6.0), size=(k, 2))
 
 
+def _random_polygons(rng: np.random.Generator, below: int) -> list[Polygon]:
+    """Valid random polygons, drawn until their number reaches a count redrawn in [1, below) before each draw."""
+    polys: list[Polygon] = []
+    while len(polys) < int(rng.integers(1, below)):
+        ring = _random_ring(rng)
+        if len(ring) >= 3 and Polygon(ring).is_valid:
+            polys.append(Polygon(ring))
+    return polys
+
+
 def test_projected_interval_equals_clip_everything() -> None:
     rng = np.random.default_rng(19)
     in_front = straddling = 0
@@ -51,11 +61,7 @@ def test_projected_interval_equals_clip_everything() -> None:
 def test_coverages_equal_coverage_one_by_one() -> None:
     rng = np.random.default_rng(7)
     for _ in range(400):
-        verified = []
-        while len(verified) < int(rng.integers(1, 4)):
-            ring = _random_ring(rng)
-            if len(ring) >= 3 and Polygon(ring).is_valid:
-                verified.append(Polygon(ring))
+        verified = _random_polygons(rng, 4)
         dets = [_random_ring(rng) for _ in range(int(rng.integers(0, 4)))]
         for tol in (None, 0.0, 0.5):
             want = [coverage(s, dets, depth_tolerance_m=tol) for s in verified]
@@ -183,11 +189,7 @@ def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
     holed = Polygon([(0, 0), (9, 0), (9, 9), (0, 9)], [[(3, 3), (6, 3), (6, 6), (3, 6)]])
     kinds = set()
     for _ in range(200):
-        polys = []
-        while len(polys) < int(rng.integers(1, 8)):
-            ring = _random_ring(rng)
-            if len(ring) >= 3 and Polygon(ring).is_valid:
-                polys.append(Polygon(ring))
+        polys = _random_polygons(rng, 8)
         if rng.random() < 0.3:
             polys.insert(int(rng.integers(0, len(polys) + 1)), holed)
         plain = stack_rings([_rings(g, "verified footprint") for g in polys])
