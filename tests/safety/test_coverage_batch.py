@@ -215,3 +215,24 @@ def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
     assert _vertex_list_stack(bad) is None
     with pytest.raises(ValueError, match=r"detections\[1\] has non-finite"):
         _Detections(bad)
+
+
+def test_only_the_detections_that_meet_a_footprint_are_measured_and_a_touching_one_counts() -> None:
+    """coverage._shares measures the near range (GEOS) only of detections whose interval meets a
+    valid footprint's own one (the others get +inf, which the kernel cannot tell from "no
+    overlap"). A point-like own interval touched at its end by a near box is covered — with the
+    strict-overlap mutant (``<`` for ``<=`` in ``meets``) that box was not measured and the
+    coverage was 0; skipping every near range (``near_m`` of no detection) fails the random
+    oracle tests above."""
+    from synsimplex.safety.coverage import _Detections
+
+    radial = [(10.0, 0.0), (12.0, 0.0)]  # along the line of sight: its own interval is the point t = 0
+    near_box = np.array([[5.0, 0.0], [6.0, 0.0], [6.0, 1.0], [5.0, 1.0]])  # t in [0, 2]: touches t = 0
+    far_box = near_box + [15.0, 0.0]  # the same bearing, 20 m away: beyond d + tolerance
+    assert coverage(radial, [near_box], depth_tolerance_m=0.0) == 1.0
+    assert coverage(radial, [far_box], depth_tolerance_m=0.0) == 0.0
+    assert coverage(radial, [far_box]) == 1.0  # bearing only
+    dets = _Detections([near_box, far_box, near_box + [0.0, 40.0]])
+    full = dets.near_m()
+    part = dets.near_m(np.array([True, False, True]))
+    assert part[0] == full[0] and part[2] == full[2] and part[1] == math.inf

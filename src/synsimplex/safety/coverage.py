@@ -125,17 +125,28 @@ class _Detections:
         """(lo, hi), (S, detections): every detection's interval for lines of sight ``u`` (S, 2)."""
         return projection_kernel(*self.stack(), len(self.items), u, d, False)
 
-    def near_m(self) -> np.ndarray:
+    def near_m(self, among: np.ndarray | None = None) -> np.ndarray:
         """Near range (m) of each detection from the sensor: GEOS's distance to its geometry (a
-        vertex list's :func:`_ring_geometry`), all in one call."""
+        vertex list's :func:`_ring_geometry`), all in one call; with ``among`` (bool per
+        detection) only of those, +inf for the others (not cached)."""
+        if among is not None and not bool(among.all()):
+            out = np.full(len(self.items), np.inf)
+            if among.any():
+                out[among] = self._near_of(np.flatnonzero(among))
+            return out
         if self._near is None:
-            verts, _starts, lengths, group = self.stack()
-            if self._boxes and bool((lengths >= 3).all()):  # (the boxes' polygons straight from their stack)
-                geoms = _valid_polygons(verts, np.repeat(group, lengths))
-            else:
-                geoms = _ring_geometries(self.items, self.rings)
-            self._near = shapely.distance(_ORIGIN, geoms).astype(np.float64)
+            self._near = self._near_of(None)
         return self._near
+
+    def _near_of(self, which: np.ndarray | None) -> np.ndarray:
+        verts, _starts, lengths, group = self.stack()
+        if self._boxes and bool((lengths >= 3).all()):  # (the boxes' polygons straight from their stack)
+            geoms = _valid_polygons(verts, np.repeat(group, lengths))
+        else:
+            geoms = _ring_geometries(self.items, self.rings)
+        if which is not None:
+            geoms = geoms[which]
+        return shapely.distance(_ORIGIN, geoms).astype(np.float64)
 
 
 def _vertex_list_stack(items: list[Any]) -> tuple | None:
@@ -235,7 +246,10 @@ def _coverage_rows(geoms: Sequence[Any], closest: np.ndarray, dets: "_Detections
 
 def _shares(s_lo, s_hi, d, valid, lo, hi, dets: "_Detections", depth_tolerance_m: float | None) -> np.ndarray:
     use_near = depth_tolerance_m is not None and bool(dets.items)
-    near = dets.near_m() if use_near else np.zeros(0)
+    # a detection's near range matters only where its interval meets a valid footprint's own one
+    # (elsewhere the kernel adds nothing for it, whatever its range): GEOS measures only those
+    meets = ((lo <= hi) & (np.maximum(lo, s_lo[:, None]) <= np.minimum(hi, s_hi[:, None])) & valid[:, None]).any(axis=0)
+    near = dets.near_m(meets) if use_near else np.zeros(0)
     return covered_share_kernel(s_lo, s_hi, d, valid, lo, hi, near, use_near,
                                 float(depth_tolerance_m) if use_near else 0.0)
 
