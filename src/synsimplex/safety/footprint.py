@@ -143,7 +143,8 @@ def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, fr
 
 #: slack (m) of Ver's box pre-filter: a part whose box is farther than tolerance + this from a
 #: keep-out's cannot be within the tolerance (the rounding of the box gaps is ~1e-13 m)
-_BBOX_SLACK_M = 1e-6
+BBOX_SLACK_M = 1e-6
+_BBOX_SLACK_M = BBOX_SLACK_M  # (the former private name)
 
 #: without finite coordinates, Ver asks GEOS about the candidate (part, keep-out) pairs in
 #: row-major chunks of this many, then growing ×4, and stops once every keep-out has a hit
@@ -167,8 +168,54 @@ class KeepOutArrays:
         self.simple = (shapely.get_type_id(geoms) == 3) & (shapely.get_num_interior_rings(geoms) == 0)
         self.finite = bool(np.isfinite(self.coords).all())
 
+    @classmethod
+    def of_rings(cls, geoms: np.ndarray, rings: list[np.ndarray]) -> "KeepOutArrays":
+        """The arrays of single polygons without holes given with their closed exterior rings
+        (their own coordinates, :func:`~synsimplex.safety.keep_out.keep_out_polygons_and_rings`):
+        the same arrays as from the geometries, without reading them back out."""
+        out = cls.__new__(cls)
+        out.geoms = geoms
+        out.coords = np.concatenate(rings) if len(rings) > 1 else np.array(rings[0])
+        out.starts = np.zeros(len(rings) + 1, dtype=np.int64)
+        np.cumsum([len(r) for r in rings], out=out.starts[1:])
+        out.boxes = _ring_boxes(out.coords, out.starts)
+        out.simple = np.ones(len(rings), dtype=bool)
+        out.finite = bool(np.isfinite(out.coords).all())
+        return out
+
     def __len__(self) -> int:
         return len(self.geoms)
+
+
+@kernel
+def _ring_boxes(coords, starts):
+    """(K, 4) boxes (xmin, ymin, xmax, ymax) of coords[starts[k]:starts[k + 1]] (each non-empty,
+    finite or not: NaN sticks, as in numpy's min / max and GEOS's bounds of finite rings)."""
+    n = starts.shape[0] - 1
+    boxes = np.empty((n, 4))
+    for k in range(n):
+        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = _xy_box(coords[starts[k]:starts[k + 1]])
+    return boxes
+
+
+@kernel(inline="always")
+def _xy_box(xy):
+    """(xmin, ymin, xmax, ymax) of the points xy (N ≥ 1, 2). NaN sticks (as in numpy's min / max):
+    a NaN is never replaced, and always taken."""
+    lo_x = hi_x = xy[0, 0]
+    lo_y = hi_y = xy[0, 1]
+    for j in range(1, xy.shape[0]):
+        x = xy[j, 0]
+        y = xy[j, 1]
+        if x < lo_x or x != x:
+            lo_x = x
+        if x > hi_x or x != x:
+            hi_x = x
+        if y < lo_y or y != y:
+            lo_y = y
+        if y > hi_y or y != y:
+            hi_y = y
+    return lo_x, lo_y, hi_x, hi_y
 
 
 def keep_out_arrays(polygons: np.ndarray | KeepOutArrays) -> KeepOutArrays:
@@ -189,8 +236,8 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, to
     :class:`KeepOutArrays` (the same answer, without recomputing them)."""
     keep = keep_out_arrays(polygons)
     pairs = np.ascontiguousarray(pairs, dtype=np.float64)
-    limit = tol + _BBOX_SLACK_M
-    near = _near_boxes(pairs, keep.boxes, limit)
+    limit = tol + BBOX_SLACK_M
+    near = near_boxes(pairs, keep.boxes, limit)
     if not near.any():
         return np.full(near.shape[1], -1, dtype=np.int64)
     if not (keep.finite and np.isfinite(pairs).all()):
@@ -232,27 +279,14 @@ def _geos_first_hits(pairs: np.ndarray, polygons: np.ndarray, near: np.ndarray, 
 
 
 @kernel
-def _near_boxes(pairs, boxes, limit):
+def near_boxes(pairs, boxes, limit):
     """near[i, k]: the box of the points pairs[i] (P, N, 2) and boxes[k] (xmin, ymin, xmax, ymax)
     are not farther apart than ``limit`` along x or y (the gap of two boxes is a lower bound of the
     distance of anything inside them). NaN anywhere keeps the pair (left to GEOS)."""
     n_p, n_k = pairs.shape[0], boxes.shape[0]
     near = np.empty((n_p, n_k), dtype=np.bool_)
     for i in range(n_p):
-        lo_x = hi_x = pairs[i, 0, 0]
-        lo_y = hi_y = pairs[i, 0, 1]
-        for j in range(1, pairs.shape[1]):
-            x = pairs[i, j, 0]
-            y = pairs[i, j, 1]
-            # NaN sticks (as in numpy's min/max): a NaN is never replaced, and always taken
-            if x < lo_x or x != x:
-                lo_x = x
-            if x > hi_x or x != x:
-                hi_x = x
-            if y < lo_y or y != y:
-                lo_y = y
-            if y > hi_y or y != y:
-                hi_y = y
+        lo_x, lo_y, hi_x, hi_y = _xy_box(pairs[i])
         for k in range(n_k):
             gaps = (lo_x - boxes[k, 2], boxes[k, 0] - hi_x, lo_y - boxes[k, 3], boxes[k, 1] - hi_y)
             far = False
@@ -264,3 +298,6 @@ def _near_boxes(pairs, boxes, limit):
                     far = True
             near[i, k] = nan or not far
     return near
+
+
+_near_boxes = near_boxes  # (the former private name)

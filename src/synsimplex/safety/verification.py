@@ -32,8 +32,8 @@ from synsimplex.safety.envelope import (
     verify_plan,
     verify_plan_validated,
 )
-from synsimplex.safety.footprint import KeepOutArrays
-from synsimplex.safety.keep_out import keep_out_polygons, polylines
+from synsimplex.safety.footprint import BBOX_SLACK_M, KeepOutArrays, near_boxes
+from synsimplex.safety.keep_out import keep_out_boxes, keep_out_polygons_and_rings, polylines_of
 from synsimplex.safety.tracking import TrackedObstacle
 
 
@@ -105,13 +105,19 @@ class VerificationMixin:
     def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
         """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
         tick (cached by footprint object; the cache is cleared at every :meth:`step`)."""
+        return [poly for poly, _ring in self._keep_out_entries(obstacles)]
+
+    def _keep_out_entries(self, obstacles: Sequence[TrackedObstacle]) -> list[tuple[Polygon, np.ndarray | None]]:
+        """(keep-out polygon, its ring or None) of each obstacle (:meth:`_keep_outs`; the ring where
+        the kernels made it, :func:`~synsimplex.safety.keep_out.keep_out_polygons_and_rings`)."""
         cfg = self.config
         cache = self._keep_out_cache
         missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
         if missing:
-            for fp, poly in zip(missing, keep_out_polygons(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
-                cache[id(fp)] = (fp, poly)  # the footprint is held so that its id stays unique
-        return [cache[id(o.footprint)][1] for o in obstacles]
+            polys, rings = keep_out_polygons_and_rings(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
+            for fp, poly, ring in zip(missing, polys, rings):
+                cache[id(fp)] = (fp, poly, ring)  # the footprint is held so that its id stays unique
+        return [cache[id(o.footprint)][1:] for o in obstacles]
 
     def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
         """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
@@ -123,27 +129,45 @@ class VerificationMixin:
 
     def _plan_clear_each(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> list[bool]:
         """:meth:`_plan_clear` of each obstacle alone, all in one batch. The plan's sweep and each
-        keep-out's verdict are computed once per tick and shared by every call (the covered check,
+        obstacle's verdict are computed once per tick and shared by every call (the covered check,
         the zone promotion and the S2M response check); the sweep is keyed by the plan's path
         object and target speed, its only inputs besides the tick's ego and numbers, so a capped
-        copy of the ML plan with the same target reuses it."""
+        copy of the ML plan with the same target reuses it.
+
+        An obstacle whose keep-out box (:func:`~synsimplex.safety.keep_out.keep_out_boxes`, an outer
+        bound) is farther than Ver's box pre-filter reaches from every part of the sweep is clear
+        without its keep-out being built: Ver's own pre-filter would drop every pair of it
+        (:func:`~synsimplex.safety.footprint.swept_first_hits`), so the verdict is the same."""
         if not obstacles:
             return []
-        polys = self._keep_outs(obstacles)
         nums = self._ver_fast(ego, math.inf, 0.0)
         if nums is None:
-            return [self._plan_clear_public(proposal, ego, [p]) for p in polys]
+            return [self._plan_clear_public(proposal, ego, [p]) for p in self._keep_outs(obstacles)]
         try:
-            entry = self._clear_entry(proposal.plan, ego, nums)
-            _plan, pairs, verdicts = entry
-            if pairs is None:  # the plan itself fails Ver (or cannot be verified)
-                return [False] * len(polys)
-            missing = list({id(p): p for p in polys if id(p) not in verdicts}.values())
-            if missing:
-                self._fill_verdicts(pairs, missing, verdicts, nums[6])
-            return [verdicts[id(p)] for p in polys]
+            _plan, pairs, verdicts = self._clear_entry(proposal.plan, ego, nums)
         except Exception:  # an unverifiable plan is not clear
-            return [False] * len(polys)
+            return [False] * len(obstacles)
+        if pairs is None:  # the plan itself fails Ver (or cannot be verified)
+            return [False] * len(obstacles)
+        missing = list({id(o.footprint): o for o in obstacles if id(o.footprint) not in verdicts}.values())
+        if missing:
+            tol = nums[6]
+            cfg = self.config
+            try:
+                boxes = keep_out_boxes([o.footprint for o in missing], cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
+                far = (~near_boxes(np.ascontiguousarray(pairs, dtype=np.float64), boxes, tol + BBOX_SLACK_M)
+                       .any(axis=0)).tolist()
+            except Exception:  # judge them all by their keep-outs
+                far = [False] * len(missing)
+            near = []
+            for o, f in zip(missing, far):
+                if f:
+                    verdicts[id(o.footprint)] = (o.footprint, True)  # (held: the id stays unique)
+                else:
+                    near.append(o)
+            if near:
+                self._fill_verdicts(pairs, near, verdicts, tol)
+        return [verdicts[id(o.footprint)][1] for o in obstacles]
 
     def _plan_clear_public(self, proposal: Proposal, ego: EgoState, polys: list[Polygon]) -> bool:
         """:meth:`_plan_clear` through the public verify_plan (a config number fails its checks)."""
@@ -160,7 +184,7 @@ class VerificationMixin:
         return bool(ok)
 
     def _clear_entry(self, plan: Any, ego: EgoState, nums: tuple[float, ...]) -> tuple[Any, Any, dict[int, bool]]:
-        """The tick's (plan, sweep corner pairs or None, verdict per keep-out id) of this plan."""
+        """The tick's (plan, sweep corner pairs or None, {id(footprint): (footprint, clear)}) of this plan."""
         # (anything but a Plan with a plain-number target is keyed by itself: _clear_sweep judges it)
         shared = isinstance(plan, Plan) and type(plan.target_speed_mps) in (float, int)
         key: tuple = (id(plan.path), plan.target_speed_mps) if shared else ("plan", id(plan))
@@ -183,40 +207,55 @@ class VerificationMixin:
             self._ver_geoms[id(poly)] = hit
         return hit[1]
 
-    def _ver_arrays(self, geoms: list[Any]) -> KeepOutArrays:
+    def _ver_arrays(self, geoms: list[Any], rings: Sequence[np.ndarray | None] = ()) -> KeepOutArrays:
         """The first-hit search's arrays of these Ver geometries (:class:`KeepOutArrays`), once per
         tick per set (the plan check and Algorithm 1's Ver check the same keep-outs; kept in the
-        per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held)."""
+        per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held).
+        ``rings``: each geometry's closed ring where it is a kernel-made keep-out that Ver took as it
+        is (then the arrays are made from them)."""
         key = tuple(id(g) for g in geoms)
         hit = self._ver_geoms.get(key)
         if hit is None:
-            hit = (geoms, KeepOutArrays(np.asarray(geoms, dtype=object)))
+            arr = np.empty(len(geoms), dtype=object)
+            arr[:] = geoms
+            if geoms and len(rings) == len(geoms) and all(r is not None for r in rings):
+                hit = (geoms, KeepOutArrays.of_rings(arr, list(rings)))
+            else:
+                hit = (geoms, KeepOutArrays(arr))
             self._ver_geoms[key] = hit
         return hit[1]
 
-    def _fill_verdicts(self, pairs: np.ndarray, missing: list[Polygon], verdicts: dict[int, bool], tol: float) -> None:
-        """verdicts[id(p)] = the sweep keeps clear of keep-out p (farther than ``tol``), for every
-        p in ``missing``, with one first-hit search over all of them (its hits are per keep-out)."""
+    def _fill_verdicts(self, pairs: np.ndarray, obstacles: list[TrackedObstacle], verdicts: dict, tol: float) -> None:
+        """verdicts[id(footprint)] = (footprint, the sweep keeps clear of its keep-out: farther than
+        ``tol``) for every obstacle, with one first-hit search over all of them (its hits are per
+        keep-out)."""
+        try:
+            entries = self._keep_out_entries(obstacles)
+        except Exception:  # a keep-out that cannot be built is not clear
+            for o in obstacles:
+                verdicts[id(o.footprint)] = (o.footprint, False)
+            return
         good = []
-        for p in missing:
+        for o, (p, ring) in zip(obstacles, entries):
             g = self._ver_geometry(p)
             if g is None:  # verify_plan raises on this keep-out: not clear
-                verdicts[id(p)] = False
+                verdicts[id(o.footprint)] = (o.footprint, False)
             else:
-                good.append((p, g))
+                good.append((o, g, ring if g is p else None))
         if not good:
             return
         try:
-            hit = (swept_first_hits(pairs, self._ver_arrays([g for _p, g in good]), tol) >= 0).tolist()
+            arrays = self._ver_arrays([g for _o, g, _r in good], [r for _o, _g, r in good])
+            hit = (swept_first_hits(pairs, arrays, tol) >= 0).tolist()
         except Exception:  # judge them one by one: a failing one is not clear
             hit = []
-            for _p, g in good:
+            for _o, g, _r in good:
                 try:
                     hit.append(bool(swept_first_hits(pairs, np.asarray([g], dtype=object), tol)[0] >= 0))
                 except Exception:
                     hit.append(True)
-        for (p, _g), h in zip(good, hit):
-            verdicts[id(p)] = not h
+        for (o, _g, _r), h in zip(good, hit):
+            verdicts[id(o.footprint)] = (o.footprint, not h)
 
     @staticmethod
     def _clear_sweep(plan: Any, ego: EgoState, nums: tuple[float, ...]) -> np.ndarray | None:
@@ -247,9 +286,11 @@ class VerificationMixin:
         v = float(ego.speed_mps)
         lookahead = cfg.s2m_lookahead_s * v
         # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
-        polys = self._keep_outs(obstacles)
+        entries = self._keep_out_entries(obstacles)
+        polys = [p for p, _r in entries]
+        rings = [r for _p, r in entries]
         guardrails = Guardrails(
-            keep_out=polylines(polys),
+            keep_out=polylines_of(polys, rings),
             speed_cap_mps=self.speed_cap_mps,
             reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
@@ -259,7 +300,8 @@ class VerificationMixin:
         if nums is not None:
             geoms = [self._ver_geometry(p) for p in polys]
             # (None: verify_plan raises its own error on this keep-out, below)
-            ver_polys = None if any(g is None for g in geoms) else self._ver_arrays(geoms)
+            ver_polys = None if any(g is None for g in geoms) else self._ver_arrays(
+                geoms, [r if g is p else None for g, p, r in zip(geoms, polys, rings)])
 
         def verify(_state: Any, action: Any) -> Check:
             if not isinstance(action, Proposal):
