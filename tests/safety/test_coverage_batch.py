@@ -32,6 +32,16 @@ def _random_ring(rng: np.random.Generator) -> np.ndarray:
     return centre + rng.normal(0.0, rng.uniform(0.1, 6.0), size=(k, 2))
 
 
+def _random_polygons(rng: np.random.Generator, below: int) -> list[Polygon]:
+    """Valid random polygons, drawn until their number reaches a count redrawn in [1, below) before each draw."""
+    polys: list[Polygon] = []
+    while len(polys) < int(rng.integers(1, below)):
+        ring = _random_ring(rng)
+        if len(ring) >= 3 and Polygon(ring).is_valid:
+            polys.append(Polygon(ring))
+    return polys
+
+
 def test_projected_interval_equals_clip_everything() -> None:
     rng = np.random.default_rng(19)
     in_front = straddling = 0
@@ -51,11 +61,7 @@ def test_projected_interval_equals_clip_everything() -> None:
 def test_coverages_equal_coverage_one_by_one() -> None:
     rng = np.random.default_rng(7)
     for _ in range(400):
-        verified = []
-        while len(verified) < int(rng.integers(1, 4)):
-            ring = _random_ring(rng)
-            if len(ring) >= 3 and Polygon(ring).is_valid:
-                verified.append(Polygon(ring))
+        verified = _random_polygons(rng, 4)
         dets = [_random_ring(rng) for _ in range(int(rng.integers(0, 4)))]
         for tol in (None, 0.0, 0.5):
             want = [coverage(s, dets, depth_tolerance_m=tol) for s in verified]
@@ -156,3 +162,77 @@ def test_coverages_equal_the_one_by_one_oracle_on_many_detections() -> None:
         for tol in (None, 0.0, 1.0):
             want = [_coverage_one_by_one(s, dets, tol) for s in verified]
             assert coverages(verified, dets, depth_tolerance_m=tol) == want
+
+
+def test_the_batched_ring_stacks_are_the_plain_ones() -> None:
+    """coverage._stack_polygons (the tracked footprints' exteriors in one GEOS call) and
+    _vertex_list_stack (the layer's float64 boxes checked in one call) give stack_rings of
+    :func:`_rings` one by one, array for array; other inputs (a MultiPolygon, lists, float32, an
+    empty polygon, a non-finite box) take the plain form, whose error names the bad box.
+    The near ranges (GEOS distance, one call) are those of each box's :func:`_ring_geometry`.
+    Mutants tried: keeping each ring's closing vertex (``keep[ends - 1] = False`` removed), the
+    holes' vertices added (``get_rings`` for ``get_exterior_ring``, or the polygons read as they
+    are although one has a hole) and the boxes' polygons not made valid (``bad.any()`` →
+    ``False``): each fails here."""
+    from shapely.geometry import MultiPolygon
+
+    import shapely
+    from shapely.geometry import Point
+
+    from synsimplex.safety.coverage import _Detections, _ring_geometry, _rings, _stack_polygons, _vertex_list_stack
+    from synsimplex.safety.coverage_kernels import stack_rings
+
+    def same(a, b) -> bool:
+        return all(x.dtype == y.dtype and np.array_equal(x, y) for x, y in zip(a, b))
+
+    rng = np.random.default_rng(31)
+    holed = Polygon([(0, 0), (9, 0), (9, 9), (0, 9)], [[(3, 3), (6, 3), (6, 6), (3, 6)]])
+    kinds = set()
+    for _ in range(200):
+        polys = _random_polygons(rng, 8)
+        if rng.random() < 0.3:
+            polys.insert(int(rng.integers(0, len(polys) + 1)), holed)
+        plain = stack_rings([_rings(g, "verified footprint") for g in polys])
+        assert same(_stack_polygons(polys), plain)
+        boxes = [_random_ring(rng) for _ in range(int(rng.integers(1, 9)))]
+        assert same(_vertex_list_stack(boxes), stack_rings([_rings(b, "b") for b in boxes]))
+        assert same(_Detections(boxes).stack(), stack_rings([[b] for b in boxes]))
+        # near ranges: GEOS's distance to each box's _ring_geometry (made valid), whatever the path
+        near = [float(shapely.distance(Point(0.0, 0.0), _ring_geometry(b))) for b in boxes]
+        assert _Detections(boxes).near_m().tolist() == near
+        big = [b for b in boxes if len(b) >= 3]  # (all polygons: the boxes' own stack)
+        if big:
+            assert _Detections(big).near_m().tolist() == [x for b, x in zip(boxes, near) if len(b) >= 3]
+            kinds.add(any(not Polygon(b).is_valid for b in big))
+    assert kinds == {False, True}  # valid and invalid (made valid) boxes both met
+    multi = [MultiPolygon([Polygon([(0, 0), (1, 0), (1, 1)]), Polygon([(3, 0), (4, 0), (4, 1)])]), holed]
+    assert same(_stack_polygons(multi), stack_rings([_rings(g, "v") for g in multi]))
+    assert _stack_polygons([])[0].shape == (0, 2)
+    lists = [[[1.0, 2.0], [3.0, 4.0]]]
+    assert _vertex_list_stack(lists) is None and _vertex_list_stack([np.float32(lists[0])]) is None
+    assert same(_Detections(lists).stack(), stack_rings([[np.asarray(lists[0])]]))
+    bad = [np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([[1.0, math.nan], [3.0, 4.0]])]
+    assert _vertex_list_stack(bad) is None
+    with pytest.raises(ValueError, match=r"detections\[1\] has non-finite"):
+        _Detections(bad)
+
+
+def test_only_the_detections_that_meet_a_footprint_are_measured_and_a_touching_one_counts() -> None:
+    """coverage._shares measures the near range (GEOS) only of detections whose interval meets a
+    valid footprint's own one (the others get +inf, which the kernel cannot tell from "no
+    overlap"). A point-like own interval touched at its end by a near box is covered — with the
+    strict-overlap mutant (``<`` for ``<=`` in ``meets``) that box was not measured and the
+    coverage was 0; skipping every near range (``near_m`` of no detection) fails the random
+    oracle tests above."""
+    from synsimplex.safety.coverage import _Detections
+
+    radial = [(10.0, 0.0), (12.0, 0.0)]  # along the line of sight: its own interval is the point t = 0
+    near_box = np.array([[5.0, 0.0], [6.0, 0.0], [6.0, 1.0], [5.0, 1.0]])  # t in [0, 2]: touches t = 0
+    far_box = near_box + [15.0, 0.0]  # the same bearing, 20 m away: beyond d + tolerance
+    assert coverage(radial, [near_box], depth_tolerance_m=0.0) == 1.0
+    assert coverage(radial, [far_box], depth_tolerance_m=0.0) == 0.0
+    assert coverage(radial, [far_box]) == 1.0  # bearing only
+    dets = _Detections([near_box, far_box, near_box + [0.0, 40.0]])
+    full = dets.near_m()
+    part = dets.near_m(np.array([True, False, True]))
+    assert part[0] == full[0] and part[2] == full[2] and part[1] == math.inf

@@ -31,7 +31,8 @@ from shapely.ops import nearest_points
 
 from synsimplex.safety.braking import _db, braking_distance
 from synsimplex.safety.coverage_kernels import clip_front  # noqa: F401  (tests and callers import it from here)
-from synsimplex.safety.coverage_kernels import covered_share_kernel, projection_kernel, projection_numpy, stack_rings
+from synsimplex.safety.coverage_kernels import (covered_share_kernel, projection_kernel, projection_numpy, ring_starts,
+                                                stack_rings)
 from synsimplex.safety.envelope import PS_COVERAGE_LIMIT
 
 #: ``SafetyConfig.coverage_depth_tolerance_m`` value of the sound rule (issue 18.7): the depth
@@ -106,9 +107,13 @@ class _Detections:
 
     def __init__(self, detections: Sequence[Any]) -> None:
         self.items = list(detections)
-        self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
         self._near: np.ndarray | None = None
-        self._stack: tuple | None = None
+        self._stack: tuple | None = _vertex_list_stack(self.items)
+        self._boxes = self._stack is not None  # all float64 vertex arrays, one ring each
+        if self._boxes:
+            self.rings = [[a] for a in self.items]
+        else:
+            self.rings = [_rings(det, f"detections[{k}]") for k, det in enumerate(self.items)]
 
     def stack(self) -> tuple:
         """Their rings stacked for :func:`~synsimplex.safety.coverage_kernels.projection_kernel`."""
@@ -120,12 +125,63 @@ class _Detections:
         """(lo, hi), (S, detections): every detection's interval for lines of sight ``u`` (S, 2)."""
         return projection_kernel(*self.stack(), len(self.items), u, d, False)
 
-    def near_m(self) -> np.ndarray:
+    def near_m(self, among: np.ndarray | None = None) -> np.ndarray:
         """Near range (m) of each detection from the sensor: GEOS's distance to its geometry (a
-        vertex list's :func:`_ring_geometry`), all in one call."""
+        vertex list's :func:`_ring_geometry`), all in one call; with ``among`` (bool per
+        detection) only of those, +inf for the others (not cached)."""
+        if among is not None and not bool(among.all()):
+            out = np.full(len(self.items), np.inf)
+            if among.any():
+                out[among] = self._near_of(np.flatnonzero(among))
+            return out
         if self._near is None:
-            self._near = shapely.distance(_ORIGIN, _ring_geometries(self.items, self.rings)).astype(np.float64)
+            self._near = self._near_of(None)
         return self._near
+
+    def _near_of(self, which: np.ndarray | None) -> np.ndarray:
+        verts, _starts, lengths, group = self.stack()
+        if self._boxes and bool((lengths >= 3).all()):  # (the boxes' polygons straight from their stack)
+            geoms = _valid_polygons(verts, np.repeat(group, lengths))
+        else:
+            geoms = _ring_geometries(self.items, self.rings)
+        if which is not None:
+            geoms = geoms[which]
+        return shapely.distance(_ORIGIN, geoms).astype(np.float64)
+
+
+def _vertex_list_stack(items: list[Any]) -> tuple | None:
+    """``stack_rings([_rings(det, …) for det in items])`` of detections that are all float64
+    (K ≥ 1, 2) arrays (the layer's validated ML boxes: one ring each), their finiteness checked
+    in one call; None otherwise (then each is validated by :func:`_rings`, whose error names the
+    first bad one)."""
+    if not items or not all(type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 2
+                            and a.shape[0] >= 1 for a in items):
+        return None
+    verts = np.concatenate(items, axis=0)
+    if not bool(np.isfinite(verts).all()):
+        return None
+    lengths = np.array([a.shape[0] for a in items], dtype=np.int64)
+    return verts, ring_starts(lengths), lengths, np.arange(len(items), dtype=np.int64)
+
+
+def _stack_polygons(geoms: Sequence[Any]) -> tuple:
+    """``stack_rings([_rings(g, "verified footprint") for g in geoms])``: for non-empty shapely
+    Polygons (the tracked footprints) their exterior rings less the closing vertex, read in one GEOS
+    call (of the polygons themselves when none has a hole); any other input by :func:`_rings` one
+    by one."""
+    arr = np.asarray(geoms, dtype=object) if len(geoms) else np.zeros(0, dtype=object)
+    if arr.ndim != 1 or not all(isinstance(g, shapely.Geometry) for g in geoms) or not bool(
+            (shapely.get_type_id(arr) == 3).all()) or bool(shapely.is_empty(arr).any()):
+        return stack_rings([_rings(g, "verified footprint") for g in geoms])
+    # (a polygon without holes yields its exterior's coordinates: no ring geometry is built for it)
+    rings = shapely.get_exterior_ring(arr) if bool(shapely.get_num_interior_rings(arr).any()) else arr
+    coords, index = shapely.get_coordinates(rings, return_index=True)
+    counts = np.bincount(index, minlength=len(arr))
+    ends = np.cumsum(counts)
+    keep = np.ones(len(coords), dtype=bool)
+    keep[ends - 1] = False  # each ring's closing vertex (a repeat of its first)
+    lengths = (counts - 1).astype(np.int64)
+    return np.ascontiguousarray(coords[keep]), ring_starts(lengths), lengths, np.arange(len(arr), dtype=np.int64)
 
 
 def _ring_geometries(items: Sequence[Any], rings: Sequence[list[np.ndarray]]) -> np.ndarray:
@@ -143,12 +199,18 @@ def _ring_geometries(items: Sequence[Any], rings: Sequence[list[np.ndarray]]) ->
     if poly_k:
         coords = np.concatenate([rings[k][0] for k in poly_k], axis=0)
         index = np.repeat(np.arange(len(poly_k)), [len(rings[k][0]) for k in poly_k])
-        polys = shapely.polygons(shapely.linearrings(coords, indices=index))
-        bad = ~shapely.is_valid(polys)
-        if bad.any():
-            polys[bad] = shapely.make_valid(polys[bad])
-        out[np.asarray(poly_k)] = polys
+        out[np.asarray(poly_k)] = _valid_polygons(coords, index)
     return out
+
+
+def _valid_polygons(coords: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """The polygons of the rings ``coords`` (V, 2) grouped by ``index`` (≥ 3 vertices each), each
+    made valid where it is not (= :func:`_ring_geometry`), in one GEOS call each."""
+    polys = shapely.polygons(shapely.linearrings(coords, indices=index))
+    bad = ~shapely.is_valid(polys)
+    if bad.any():
+        polys[bad] = shapely.make_valid(polys[bad])
+    return polys
 
 
 def _line_of_sight(s_geom: Any, closest_point: Sequence[float] | None) -> np.ndarray:
@@ -171,8 +233,7 @@ def _coverage_rows(geoms: Sequence[Any], closest: np.ndarray, dets: "_Detections
     u = np.where(sight[:, None], closest / np.where(sight, d, 1.0)[:, None], np.array([1.0, 0.0]))
     d_los = np.where(sight, d, 1.0)
     # each footprint's own interval along its own line of sight (the kernel's diagonal)
-    s_lo, s_hi = projection_kernel(*stack_rings([_rings(g, "verified footprint") for g in geoms]), len(geoms),
-                                   u, d_los, True)
+    s_lo, s_hi = projection_kernel(*_stack_polygons(geoms), len(geoms), u, d_los, True)
     own_lo, own_hi = np.diagonal(s_lo).copy(), np.diagonal(s_hi).copy()
     valid = sight & (own_lo <= own_hi)
     if not valid.any():
@@ -185,7 +246,10 @@ def _coverage_rows(geoms: Sequence[Any], closest: np.ndarray, dets: "_Detections
 
 def _shares(s_lo, s_hi, d, valid, lo, hi, dets: "_Detections", depth_tolerance_m: float | None) -> np.ndarray:
     use_near = depth_tolerance_m is not None and bool(dets.items)
-    near = dets.near_m() if use_near else np.zeros(0)
+    # a detection's near range matters only where its interval meets a valid footprint's own one
+    # (elsewhere the kernel adds nothing for it, whatever its range): GEOS measures only those
+    meets = ((lo <= hi) & (np.maximum(lo, s_lo[:, None]) <= np.minimum(hi, s_hi[:, None])) & valid[:, None]).any(axis=0)
+    near = dets.near_m(meets) if use_near else np.zeros(0)
     return covered_share_kernel(s_lo, s_hi, d, valid, lo, hi, near, use_near,
                                 float(depth_tolerance_m) if use_near else 0.0)
 
