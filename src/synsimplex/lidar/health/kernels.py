@@ -340,11 +340,11 @@ def _mark(marked, changed, n_changed, j):
 
 
 @kernel
-def delta_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos, max_range_m,
-               height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share, min_supported,
-               cell_rows, base_range, base_xyz, columns, col_start, col_cells, col_segs, base_bits, base_pairs,
+def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+               max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
+               min_supported, cell_rows, base_range, base_xyz, col_start, col_cells, col_segs, base_bits, base_pairs,
                base_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
-               added, diffs):
+               added, diffs, bits, rhos, rho_above):
     """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base (``base_range``,
     ``base_xyz``) outside the frame columns ``columns`` (strictly increasing), from the base's
     results (``base_bits``, ``base_pairs``, ``base_rhos``, ``base_counts``, ``base_col_valid`` and
@@ -356,17 +356,21 @@ def delta_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
     the shallower beams' support). Writes ``counts`` and ``col_valid`` as :func:`frame_pass` does;
     ``changed``, ``pairs``, ``removed``, ``added``, ``diffs`` (n_cells,) scratch, ``marked``
     (n_cells,) uint8 0 on entry and left so. Returns what
-    :func:`frame_pass` returns, the same values; valid cells −1 (nothing done) when ``columns`` is
-    not a strictly increasing list of the frame's columns, or holds more than DELTA_SHARE_MAX of
-    the corridor cells (the full pass is then the faster)."""
+    :func:`frame_pass` returns, the same values; when ``columns`` hold more than DELTA_SHARE_MAX of
+    the corridor cells it runs :func:`frame_pass` itself (the faster then; ``bits``, ``rhos``
+    (n_cells,) and ``rho_above`` (n_cols,) its scratch: one kernel call per frame either way);
+    valid cells −1 (nothing done) when ``columns`` is not a strictly increasing list of the
+    frame's columns (the caller then takes the full pass)."""
     n_cols = col_valid.shape[0]
     n_looked = 0
     for k in range(columns.shape[0]):
         if not (0 <= columns[k] < n_cols and (k == 0 or columns[k] > columns[k - 1])):
             return -1, 0, -1.0, 0, 0  # the caller takes the full pass
         n_looked += col_start[columns[k] + 1] - col_start[columns[k]]
-    if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:
-        return -1, 0, -1.0, 0, 0  # most cells to redo: the full pass is faster (docs/benchmarks.md)
+    if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:  # most cells to redo: the full pass is faster
+        return frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+                          max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share,
+                          max_off_share, min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs)
     counts[:, :] = base_counts
     col_valid[:] = base_col_valid
     n_changed = 0

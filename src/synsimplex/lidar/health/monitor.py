@@ -87,11 +87,17 @@ class FrameMonitor:
         self.beams_checked = n_seg if beam_check else 0
         self._columns = _column_cells(cols, t.seg_start, n_cols)
         self._no_ground = np.zeros((1, 1), dtype=np.bool_)
-        self._bits, self._rhos, self._changed = np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n, dtype=np.int64)
-        self._marked = np.zeros(n, dtype=np.uint8)
-        self._scratch_cells = [np.empty(n)] + [np.empty(max(n, 1)) for _ in range(3)]  # pairs, removed, added, diffs
-        self._rho_above = np.empty(n_cols)
-        self._col_valid = np.empty(n_cols, dtype=np.int32)
+        self._counts = np.empty((n_seg, N_COUNTS), dtype=np.int64)  # (the last frame's, as measure returns them)
+        self._col_valid, self._rho_above = np.empty(n_cols, dtype=np.int32), np.empty(n_cols)
+        self._bits, self._rhos, self._pairs, self._diffs = (np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n),
+                                                            np.empty(max(n, 1)))
+        # frame_pass's arguments after the frame's (range_m, xyz, ground, use_ground), built once
+        self._full_args = (*self._table_args, self._bits, self._pairs, self._rhos, self._counts, self._col_valid,
+                           self._rho_above, self._diffs)
+        # delta_pass's scratch after the base's results: changed pairs, their marks, removed / added values
+        self._delta_scratch = (self._counts, self._col_valid, np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.uint8),
+                               self._pairs, np.empty(max(n, 1)), np.empty(max(n, 1)), self._diffs, self._bits,
+                               self._rhos, self._rho_above)
         self._bases: dict[int, tuple] = {}
         self._last: tuple | None = None
 
@@ -108,42 +114,35 @@ class FrameMonitor:
             g = np.asarray(ground, dtype=np.bool_)
             if g.shape != frame.range_m.shape:
                 raise ValueError(f"ground mask shape {g.shape} is not the frame's {frame.range_m.shape}")
-        res, counts = self.measure(frame, g, use_ground)
-        return self._health(frame, res, counts)
+        return self._health(frame, self._pass(frame, g, use_ground))
 
     def measure(self, frame: RangeImage, ground: np.ndarray, use_ground: bool) -> tuple[tuple, np.ndarray]:
         """The kernels' numbers for ``frame``: ((valid cells, neighbour pairs, noise σ m or −1,
-        dark run, failing beams), per-beam counts (n_beams_listed, N_COUNTS)); the delta pass
-        when the frame's FrameDelta allows it, else the full pass (the same numbers)."""
-        counts = np.empty((len(self.table.seg_row), N_COUNTS), dtype=np.int64)
-        res = self._delta(frame, ground, use_ground, counts)
-        if res is None:
-            pairs, _, _, diffs = self._scratch_cells
-            res = frame_pass(frame.range_m, frame.xyz, ground, use_ground, *self._table_args, self._bits, pairs,
-                             self._rhos, counts, self._col_valid, self._rho_above, diffs)
-        return res, counts
+        dark run, failing beams), per-beam counts (n_beams_listed, N_COUNTS), this monitor's
+        scratch: valid until its next call); the delta pass when the frame's FrameDelta allows
+        it, else the full pass (the same numbers)."""
+        return self._pass(frame, ground, use_ground), self._counts
 
-    def _delta(self, frame: RangeImage, g: np.ndarray, use_ground: bool, counts: np.ndarray) -> tuple | None:
-        """:func:`delta_pass`'s result for a frame carrying a FrameDelta that holds and a base whose
-        cells do not depend on the ground mask (:meth:`_base`); None: take the full pass."""
+    def _pass(self, frame: RangeImage, g: np.ndarray, use_ground: bool) -> tuple:
+        """One kernel call: :func:`delta_pass` for a frame carrying a FrameDelta that holds, from a
+        base whose cells do not depend on the ground mask (:meth:`_base`; it runs the full pass
+        itself when the delta covers most cells), else :func:`frame_pass`."""
         delta = frame.delta
-        if delta is None or not delta.holds_for(frame):
-            return None
-        base = delta.base
-        state = self._base(base)
-        if state is None:
-            return None
-        pairs, removed, added, diffs = self._scratch_cells
-        res = delta_pass(frame.range_m, frame.xyz, g, use_ground, *self._table_args, self.table.rows, base.range_m,
-                         base.xyz, delta.columns, *self._columns, *state, counts, self._col_valid, self._changed,
-                         self._marked, pairs, removed, added, diffs)
-        return None if res[0] < 0 else res
+        if delta is not None and delta.holds_for(frame):
+            base_args = self._base(delta.base)
+            if base_args is not None:
+                res = delta_pass(frame.range_m, frame.xyz, g, use_ground, delta.columns, *base_args)
+                if res[0] >= 0:
+                    return res
+        return frame_pass(frame.range_m, frame.xyz, g, use_ground, *self._full_args)
 
     def _base(self, base: RangeImage) -> tuple | None:
-        """The base's per-cell results (bits, pairs, ρ, per-beam counts, valid cells per column, sorted pairs),
-        computed once with the ground mask True everywhere: when no cell then reads "ground above
-        the model", no mask can make one do so and the results hold for every frame derived from
-        the base; else None (those frames are judged on their own cells)."""
+        """delta_pass's arguments after the columns for frames derived from ``base``: the tables,
+        the base's frame and per-cell results (bits, pairs, ρ, per-beam counts, valid cells per
+        column, sorted pairs), computed once with the ground mask True everywhere, and the scratch.
+        When no cell then reads "ground above the model", no mask can make one do so and the
+        results hold for every frame derived from the base; else None (those frames are judged on
+        their own cells)."""
         entry = self._bases.get(id(base))
         if entry is None or entry[0] is not base:
             n, n_cols = self.expected, self.spec.n_cols
@@ -152,37 +151,39 @@ class FrameMonitor:
             col_valid = np.empty(n_cols, dtype=np.int32)
             frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), True, *self._table_args,
                        bits, pairs, rhos, counts, col_valid, np.empty(n_cols), diffs)
-            state = None
+            args = None
             if not (bits & BIT_GROUND_HIGH).any():
-                state = (bits, pairs, rhos, counts, col_valid, np.sort(pairs[~np.isnan(pairs)]))
+                args = (*self._table_args, self.table.rows, base.range_m, base.xyz, *self._columns, bits, pairs, rhos,
+                        counts, col_valid, np.sort(pairs[~np.isnan(pairs)]), *self._delta_scratch)
             if len(self._bases) >= 8:  # bases are per sensor; a few at most
                 self._bases.clear()
-            entry = self._bases[id(base)] = (base, state)  # (holds the base: its id stays its own)
+            entry = self._bases[id(base)] = (base, args)  # (holds the base: its id stays its own)
         return entry[1]
 
-    def _health(self, frame: RangeImage, res: tuple, counts: np.ndarray) -> FrameHealth:
+    def _health(self, frame: RangeImage, res: tuple) -> FrameHealth:
         """The FrameHealth of the kernel's numbers; the last one again when they and the frame's
-        drop counts are the last frame's and no beam failed (an immutable value)."""
+        drop counts (in their order) are the last frame's and no beam failed (an immutable value)."""
         n_valid, _, noise, dark, n_fail = res
-        dropped = {k: int(v) for k, v in frame.dropped.items()}
-        dropped["corridor_missing"] = self.expected - n_valid
-        key = (n_valid, noise, dark, tuple(dropped.items())) if n_fail == 0 else None
+        raw = frame.dropped
         last = self._last
-        if key is not None and last is not None and last[0] == key:
-            return last[1]
+        if (n_fail == 0 and last is not None and last[0] == (n_valid, noise, dark) and last[1] == raw
+                and last[2] == list(raw)):
+            return last[3]
+        dropped = {k: int(v) for k, v in raw.items()}
+        dropped["corridor_missing"] = self.expected - n_valid
         expected = self.expected
         share = n_valid / expected if expected else 0.0
         noise_m = None if noise < 0.0 else float(noise)
         faults: list[BeamFault] = []
         if self.beam_check and n_fail:
-            faults = _beam_faults(self.table, counts, self.spec.beam_inclinations_rad, self.min_beam_share,
+            faults = _beam_faults(self.table, self._counts, self.spec.beam_inclinations_rad, self.min_beam_share,
                                   self.max_beam_off_share)
         verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, self.min_valid_share,
                                    self.max_dark_columns, self.limit,
                                    lambda: beam_fault_reason(faults, self.min_beam_share, self.road, self.band))
         out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
                           self.beams_checked, tuple(faults), self.limit)
-        self._last = (key, out)
+        self._last = None if n_fail else ((n_valid, noise, dark), dict(raw), list(raw), out)
         return out
 
 
