@@ -290,10 +290,11 @@ def _changed_noise(base_pairs, base_sorted, n_changed, changed, removed, n_remov
 
 
 @kernel(inline="always")
-def _same_return(range_m, xyz, base_range, base_xyz, r, c):
-    """The cell holds the base's return (NaN anywhere: not the same, judged again)."""
-    return (range_m[r, c] == base_range[r, c] and xyz[r, c, 0] == base_xyz[r, c, 0]
-            and xyz[r, c, 1] == base_xyz[r, c, 1] and xyz[r, c, 2] == base_xyz[r, c, 2])
+def _same_return(range_m, xyz, r, c, walk_range, walk_xyz, q):
+    """Cell (r, c) holds the base's return, which is entry ``q`` of the base's returns in column-walk
+    order (NaN anywhere: not the same, judged again)."""
+    return (range_m[r, c] == walk_range[q] and xyz[r, c, 0] == walk_xyz[q, 0]
+            and xyz[r, c, 1] == walk_xyz[q, 1] and xyz[r, c, 2] == walk_xyz[q, 2])
 
 
 @kernel(inline="always")
@@ -342,13 +343,16 @@ def _mark(marked, changed, n_changed, j):
 @kernel
 def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, seg_row, seg_must, seg_cos,
                max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
-               min_supported, cell_rows, base_range, base_xyz, col_start, col_cells, col_segs, base_bits, base_pairs,
-               base_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
+               min_supported, cell_rows, col_start, col_cells, col_segs, walk_range, walk_xyz, walk_bits, base_pairs,
+               walk_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
                added, diffs, bits, rhos, rho_above):
-    """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base (``base_range``,
-    ``base_xyz``) outside the frame columns ``columns`` (strictly increasing), from the base's
-    results (``base_bits``, ``base_pairs``, ``base_rhos``, ``base_counts``, ``base_col_valid`` and
-    ``base_sorted``: its non-NaN pairs, sorted). A cell's bits depend only on its column (its own
+    """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base outside the frame
+    columns ``columns`` (strictly increasing), from the base's results: per cell in column-walk
+    order (``col_cells``' order: each column's cells, shallow beam to steep) its return
+    (``walk_range`` (n_cells,) float32, ``walk_xyz`` (n_cells, 3) float32), bits (``walk_bits``) and
+    ρ (``walk_rhos``) — compact copies, read in order (the base frame itself is not in the cache
+    when the frame comes: issue 19, sixth pass) —; per cell its pair (``base_pairs``), and
+    ``base_counts``, ``base_col_valid``, ``base_sorted`` (its non-NaN pairs, sorted). A cell's bits depend only on its column (its own
     return and the shallower beams' there), its pair on its own and the previous cell's range: only
     the cells of ``columns`` (``col_start`` (n_cols + 1,) into ``col_cells`` / ``col_segs``: each
     column's cells and their beam segments, shallow to steep) are looked at, and of those only the
@@ -383,17 +387,17 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, 
             s = col_segs[q]
             r = seg_row[s]
             reach = max_range_m * seg_cos[s]
-            old = np.int64(base_bits[i])
-            if _same_return(range_m, xyz, base_range, base_xyz, r, c):
+            old = np.int64(walk_bits[q])
+            if _same_return(range_m, xyz, r, c, walk_range, walk_xyz, q):
                 # the base's judgement of this return (no mask makes it ground-high: FrameMonitor._base)
                 b = old & keep
                 if rho_above_c <= reach:
                     b |= BIT_SUPPORTED | ((old & BIT_VALID) * BIT_SUPPORTED_VALID)
-                rho = base_rhos[i]
+                rho = walk_rhos[q]
             else:
                 b, rho = _cell(range_m, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
                                noise_m, rho_above_c)
-                if not range_m[r, c] == base_range[r, c]:  # a new range: its pairs with the cells beside it
+                if not range_m[r, c] == walk_range[q]:  # a new range: its pairs with the cells beside it
                     if i > seg_start[s]:
                         n_changed = _mark(marked, changed, n_changed, i)
                     if i + 1 < seg_start[s + 1]:

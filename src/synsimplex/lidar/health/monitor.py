@@ -153,8 +153,11 @@ class FrameMonitor:
                        bits, pairs, rhos, counts, col_valid, np.empty(n_cols), diffs)
             args = None
             if not (bits & BIT_GROUND_HIGH).any():
-                args = (*self._table_args, self.table.rows, base.range_m, base.xyz, *self._columns, bits, pairs, rhos,
-                        counts, col_valid, np.sort(pairs[~np.isnan(pairs)]), *self._delta_scratch)
+                walk = self._columns[1]  # the cells in column-walk order: the base's returns, bits and ρ so
+                rows, cols = self.table.rows[walk], self._table_args[0][walk]
+                args = (*self._table_args, self.table.rows, *self._columns, np.ascontiguousarray(base.range_m[rows, cols]),
+                        np.ascontiguousarray(base.xyz[rows, cols]), bits[walk], pairs, rhos[walk], counts, col_valid,
+                        np.sort(pairs[~np.isnan(pairs)]), *self._delta_scratch)
             if len(self._bases) >= 8:  # bases are per sensor; a few at most
                 self._bases.clear()
             entry = self._bases[id(base)] = (base, args)  # (holds the base: its id stays its own)
