@@ -99,7 +99,9 @@ class FrameMonitor:
                                self._pairs, np.empty(max(n, 1)), np.empty(max(n, 1)), self._diffs, self._bits,
                                self._rhos, self._rho_above)
         self._bases: dict[int, tuple] = {}
+        # (valid cells, (noise, dark run) or None after a beam fault, raw drop counts, their keys, FrameHealth)
         self._last: tuple | None = None
+        self._verdicts: dict[tuple[int, int], tuple] = {}  # (valid cells, dark run) -> (verdict, reason)
 
     def __call__(self, frame: RangeImage, ground: np.ndarray | None = None) -> FrameHealth:
         """The health of ``frame`` (of this monitor's sensor; ``ground``: the detector's (R, C)
@@ -165,28 +167,44 @@ class FrameMonitor:
 
     def _health(self, frame: RangeImage, res: tuple) -> FrameHealth:
         """The FrameHealth of the kernel's numbers; the last one again when they and the frame's
-        drop counts (in their order) are the last frame's and no beam failed (an immutable value)."""
+        drop counts (in their order) are the last frame's and no beam failed (an immutable value).
+        Else the drop-count dict is the last one's when they are, and a frame with no beam fault
+        and no noise above the limit (its verdict then a function of valid cells and dark run
+        alone: :func:`~synsimplex.lidar.health.frame._verdict`) takes its verdict and reason from
+        :attr:`_verdicts` (the frames of a braking ego: each its own noise σ, few distinct counts)."""
         n_valid, _, noise, dark, n_fail = res
         raw = frame.dropped
         last = self._last
-        if (n_fail == 0 and last is not None and last[0] == (n_valid, noise, dark) and last[1] == raw
-                and last[2] == list(raw)):
-            return last[3]
-        dropped = {k: int(v) for k, v in raw.items()}
-        dropped["corridor_missing"] = self.expected - n_valid
+        same_drops = last is not None and last[0] == n_valid and last[2] == raw and last[3] == list(raw)
+        if same_drops and n_fail == 0 and last[1] == (noise, dark):  # (None after a beam fault)
+            return last[4]
         expected = self.expected
+        if same_drops:
+            dropped = last[4].dropped
+        else:
+            dropped = {k: int(v) for k, v in raw.items()}
+            dropped["corridor_missing"] = expected - n_valid
         share = n_valid / expected if expected else 0.0
         noise_m = None if noise < 0.0 else float(noise)
         faults: list[BeamFault] = []
         if self.beam_check and n_fail:
             faults = _beam_faults(self.table, self._counts, self.spec.beam_inclinations_rad, self.min_beam_share,
                                   self.max_beam_off_share)
-        verdict, reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, self.min_valid_share,
-                                   self.max_dark_columns, self.limit,
-                                   lambda: beam_fault_reason(faults, self.min_beam_share, self.road, self.band))
+        key = (n_valid, int(dark)) if not n_fail and (noise_m is None or self.limit is None or noise_m <= self.limit) \
+            else None
+        verdict_reason = self._verdicts.get(key) if key is not None else None
+        if verdict_reason is None:
+            verdict_reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, self.min_valid_share,
+                                      self.max_dark_columns, self.limit,
+                                      lambda: beam_fault_reason(faults, self.min_beam_share, self.road, self.band))
+            if key is not None:
+                if len(self._verdicts) >= 1024:
+                    self._verdicts.clear()
+                self._verdicts[key] = verdict_reason
+        verdict, reason = verdict_reason
         out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
                           self.beams_checked, tuple(faults), self.limit)
-        self._last = None if n_fail else ((n_valid, noise, dark), dict(raw), list(raw), out)
+        self._last = (n_valid, None if n_fail else (noise, dark), dict(raw), list(raw), out)
         return out
 
 
