@@ -180,9 +180,9 @@ def _noise(diffs, n_pairs):
 
 
 @kernel
-def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos, max_range_m,
-               height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share, min_supported,
-               bits, pairs, rhos, counts, col_valid, rho_above, diffs):
+def frame_pass(range_m, xyz, ground, use_ground, keep_cells, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+               max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
+               min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs):
     """One pass over a frame's corridor cells (``cell_cols`` absolute frame columns, grouped per beam
     by ``seg_start``, beams ``seg_row`` listed shallow to steep).
 
@@ -193,7 +193,10 @@ def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
     horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (``seg_cos`` = cos θ) — on any height-field
     terrain (road profile, obstacles without overhang) the steeper ray crosses the surface before ρ,
     so it must return there; and whether that supported cell returned. ``pairs`` gets |Δr| to the
-    previous cell of the beam (NaN unless both returned), ``rhos`` the return's ρ (inf: none),
+    previous cell of the beam (NaN unless both returned), ``rhos`` the return's ρ (inf: none) —
+    these three per-cell arrays only with ``keep_cells`` (a FrameDelta base's results; a frame
+    judged on its own needs only the counts, and writing 17 bytes per cell to arrays that are not
+    in the cache cost a third of the pass: docs/benchmarks.md, sixth pass) —,
     ``counts`` (n_beams_listed, N_COUNTS) the per-beam counts of the bits, ``col_valid`` (n_cols,)
     int32 the valid cells per column; ``rho_above`` (n_cols,) and ``diffs`` (n_cells,) are scratch.
 
@@ -214,8 +217,9 @@ def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
                            rho_above[c])
             if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
                 rho_above[c] = rho
-            bits[i] = b
-            rhos[i] = rho
+            if keep_cells:
+                bits[i] = b
+                rhos[i] = rho
             n_ok += b & BIT_VALID
             n_far += (b & BIT_BEYOND) >> 1
             n_high += (b & BIT_GROUND_HIGH) >> 2
@@ -223,7 +227,8 @@ def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
             n_sup_ok += (b & BIT_SUPPORTED_VALID) >> 4
             col_valid[c] += b & BIT_VALID
             d = _pair(range_m, r, c, cell_cols[i - 1]) if i > seg_start[s] else math.nan
-            pairs[i] = d
+            if keep_cells:
+                pairs[i] = d
             if d == d:  # not NaN
                 diffs[n_pairs] = d
                 n_pairs += 1
@@ -372,7 +377,7 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, 
             return -1, 0, -1.0, 0, 0  # the caller takes the full pass
         n_looked += col_start[columns[k] + 1] - col_start[columns[k]]
     if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:  # most cells to redo: the full pass is faster
-        return frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+        return frame_pass(range_m, xyz, ground, use_ground, False, cell_cols, seg_start, seg_row, seg_must, seg_cos,
                           max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share,
                           max_off_share, min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs)
     counts[:, :] = base_counts

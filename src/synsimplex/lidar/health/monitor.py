@@ -136,7 +136,7 @@ class FrameMonitor:
                 res = delta_pass(frame.range_m, frame.xyz, g, use_ground, delta.columns, *base_args)
                 if res[0] >= 0:
                     return res
-        return frame_pass(frame.range_m, frame.xyz, g, use_ground, *self._full_args)
+        return frame_pass(frame.range_m, frame.xyz, g, use_ground, False, *self._full_args)
 
     def _base(self, base: RangeImage) -> tuple | None:
         """delta_pass's arguments after the columns for frames derived from ``base``: the tables,
@@ -151,7 +151,7 @@ class FrameMonitor:
             bits, pairs, rhos, diffs = np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n), np.empty(max(n, 1))
             counts = np.empty((len(self.table.seg_row), N_COUNTS), dtype=np.int64)
             col_valid = np.empty(n_cols, dtype=np.int32)
-            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), True, *self._table_args,
+            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), True, True, *self._table_args,
                        bits, pairs, rhos, counts, col_valid, np.empty(n_cols), diffs)
             args = None
             if not (bits & BIT_GROUND_HIGH).any():
