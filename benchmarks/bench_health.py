@@ -2,12 +2,23 @@
 
     python benchmarks/bench_health.py [--scenario exp2_near_lane] [--arch ss] [--rate 10] [--runs 3]
                                       [--before /path/to/old/lidar/health.py]
+    python benchmarks/bench_health.py --record FILE [--spec examples/campaigns/in_envelope_ss.yaml]
+                                      [--warm 4] [--draws 12]
+    python benchmarks/bench_health.py --replay FILE [FILE ...] [--repeats 10]
 
 Runs closed-loop episodes (as benchmarks/bench_episode.py) with the safety layer's detector and
 health check timed per frame (``time.perf_counter`` around each call), then times the same
 health check on the shared real sweeps next to their detection. ``--before`` loads an earlier
 ``lidar/health.py`` (e.g. the main checkout's) and times it on the same frames, so the before /
 after ratio comes from one process on one machine load. Figures, not assertions.
+
+``--record`` runs a campaign spec's draws as a campaign worker does and pickles every frame the
+safety layer's FrameMonitor judged (with its ground mask, the monitor's arguments and the
+``repr`` of its FrameHealth; a few GB for 12 in-envelope draws); ``--replay`` judges those frames
+again with this checkout's FrameMonitor, alone, and prints the process CPU time per frame and how
+many FrameHealth reprs differ from the recorded ones (record with one checkout on ``PYTHONPATH``,
+replay with another: the steadiest before / after figure on a shared machine, and the equality of
+every verdict; issue 19, sixth pass).
 """
 
 from __future__ import annotations
@@ -115,6 +126,86 @@ def _real_sweeps(before, repeats: int) -> None:
         _report(name, times)
 
 
+def _record(args) -> None:
+    import pickle
+    from dataclasses import replace
+
+    import numpy as np
+
+    from synsimplex.experiments.campaign import load_campaign_spec
+    from synsimplex.experiments.campaign_tasks import run_task, warm_up
+    from synsimplex.lidar.health import monitor as health_monitor
+
+    tasks = load_campaign_spec(args.spec).tasks(episodes=args.warm + args.draws)
+    made, judged = {}, []
+    init, call = health_monitor.FrameMonitor.__init__, health_monitor.FrameMonitor.__call__
+
+    def recording_init(self, spec, **kw):
+        made[id(self)] = (spec, kw)
+        init(self, spec, **kw)
+
+    def recording_call(self, frame, ground=None):
+        out = call(self, frame, ground)
+        kept = replace(frame, point_index=np.zeros((0, 0), dtype=np.int32))  # (the monitor does not read it)
+        judged.append((id(self), kept, None if ground is None else np.array(ground), repr(out)))
+        return out
+
+    health_monitor.FrameMonitor.__init__ = recording_init
+    health_monitor._monitor_of.cache_clear()
+    health_monitor._MONITORS.clear()
+    warm_up()
+    for task in tasks[:args.warm]:
+        run_task(task)
+    health_monitor.FrameMonitor.__call__ = recording_call
+    try:
+        for task in tasks[args.warm:]:
+            run_task(task)
+    finally:
+        health_monitor.FrameMonitor.__init__, health_monitor.FrameMonitor.__call__ = init, call
+    with open(args.record, "wb") as fh:
+        pickle.dump(({k: made[k] for k in {j[0] for j in judged}}, judged), fh, protocol=pickle.HIGHEST_PROTOCOL)
+    print(f"recorded {len(judged)} frames of {args.draws} draws of {Path(args.spec).name} to {args.record}")
+
+
+def _read_only(frame, seen: set) -> None:
+    """Pickling makes arrays writable again: a FrameDelta holds only for read-only arrays."""
+    while frame is not None and id(frame) not in seen:
+        seen.add(id(frame))
+        arrays = [frame.range_m, frame.xyz] + ([frame.delta.range_m, frame.delta.xyz] if frame.delta else [])
+        for a in arrays:
+            a.flags.writeable = False
+        frame = frame.delta.base if frame.delta is not None else None
+
+
+def _replay(paths: list[str], repeats: int) -> None:
+    import pickle
+
+    from synsimplex.lidar.health import FrameMonitor
+
+    judged = []
+    for path in paths:
+        with open(path, "rb") as fh:
+            made, frames = pickle.load(fh)
+        monitors = {k: FrameMonitor(spec, **kw) for k, (spec, kw) in made.items()}
+        seen: set = set()
+        for key, frame, ground, recorded in frames:
+            _read_only(frame, seen)
+            judged.append((monitors[key], frame, ground, recorded))
+    cpu, differ = [], 0
+    for run in range(repeats + 1):  # (the first: kernels loaded, bases made: not timed)
+        for m in {id(j[0]): j[0] for j in judged}.values():
+            m._bases.clear()
+            m._last = None
+        c0 = time.process_time()
+        got = [m(frame, ground) for m, frame, ground, _ in judged]
+        cpu.append(time.process_time() - c0)
+        if run == 0:
+            differ = sum(repr(h) != j[3] for h, j in zip(got, judged))
+    per_frame = sorted(1e6 * c / len(judged) for c in cpu[1:])
+    print(f"{len(judged)} frames: CPU per frame {per_frame[0]:.1f} us (min), {statistics.median(per_frame):.1f} us "
+          f"(median of {repeats}); FrameHealth reprs differing from the recording: {differ}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="exp2_near_lane")
@@ -123,8 +214,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=10, help="timed detections per real sweep")
     ap.add_argument("--before", help="an earlier lidar/health.py to time on the same frames")
+    ap.add_argument("--record", metavar="FILE", help="pickle the frames the layer's monitor judges in --spec's draws")
+    ap.add_argument("--spec", default=str(Path(__file__).resolve().parents[1] / "examples" / "campaigns"
+                                          / "in_envelope_ss.yaml"))
+    ap.add_argument("--warm", type=int, default=4, help="--record: draws run first, not recorded")
+    ap.add_argument("--draws", type=int, default=12, help="--record: draws recorded")
+    ap.add_argument("--replay", nargs="+", metavar="FILE", help="judge recorded frames again, timed")
     args = ap.parse_args(argv)
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    if args.record:
+        _record(args)
+        return 0
+    if args.replay:
+        _replay(args.replay, max(args.repeats, 1))
+        return 0
     before = _load_before(args.before) if args.before else None
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     _episodes(args, before)
