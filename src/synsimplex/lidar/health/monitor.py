@@ -91,7 +91,7 @@ class FrameMonitor:
         self._col_valid, self._rho_above = np.empty(n_cols, dtype=np.int32), np.empty(n_cols)
         self._bits, self._rhos, self._pairs, self._diffs = (np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n),
                                                             np.empty(max(n, 1)))
-        # frame_pass's arguments after the frame's (range_m, xyz, ground, use_ground), built once
+        # frame_pass's arguments after (range_m, xyz, ground, use_ground, keep_cells), built once
         self._full_args = (*self._table_args, self._bits, self._pairs, self._rhos, self._counts, self._col_valid,
                            self._rho_above, self._diffs)
         # delta_pass's scratch after the base's results: changed pairs, their marks, removed / added values
