@@ -180,9 +180,9 @@ def _noise(diffs, n_pairs):
 
 
 @kernel
-def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos, max_range_m,
-               height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share, min_supported,
-               bits, pairs, rhos, counts, col_valid, rho_above, diffs):
+def frame_pass(range_m, xyz, ground, use_ground, keep_cells, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+               max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
+               min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs):
     """One pass over a frame's corridor cells (``cell_cols`` absolute frame columns, grouped per beam
     by ``seg_start``, beams ``seg_row`` listed shallow to steep).
 
@@ -193,7 +193,10 @@ def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
     horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (``seg_cos`` = cos θ) — on any height-field
     terrain (road profile, obstacles without overhang) the steeper ray crosses the surface before ρ,
     so it must return there; and whether that supported cell returned. ``pairs`` gets |Δr| to the
-    previous cell of the beam (NaN unless both returned), ``rhos`` the return's ρ (inf: none),
+    previous cell of the beam (NaN unless both returned), ``rhos`` the return's ρ (inf: none) —
+    these three per-cell arrays only with ``keep_cells`` (a FrameDelta base's results; a frame
+    judged on its own needs only the counts, and writing 17 bytes per cell to arrays that are not
+    in the cache cost a third of the pass: docs/benchmarks.md, sixth pass) —,
     ``counts`` (n_beams_listed, N_COUNTS) the per-beam counts of the bits, ``col_valid`` (n_cols,)
     int32 the valid cells per column; ``rho_above`` (n_cols,) and ``diffs`` (n_cells,) are scratch.
 
@@ -214,8 +217,9 @@ def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
                            rho_above[c])
             if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
                 rho_above[c] = rho
-            bits[i] = b
-            rhos[i] = rho
+            if keep_cells:
+                bits[i] = b
+                rhos[i] = rho
             n_ok += b & BIT_VALID
             n_far += (b & BIT_BEYOND) >> 1
             n_high += (b & BIT_GROUND_HIGH) >> 2
@@ -223,7 +227,8 @@ def frame_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
             n_sup_ok += (b & BIT_SUPPORTED_VALID) >> 4
             col_valid[c] += b & BIT_VALID
             d = _pair(range_m, r, c, cell_cols[i - 1]) if i > seg_start[s] else math.nan
-            pairs[i] = d
+            if keep_cells:
+                pairs[i] = d
             if d == d:  # not NaN
                 diffs[n_pairs] = d
                 n_pairs += 1
@@ -290,10 +295,11 @@ def _changed_noise(base_pairs, base_sorted, n_changed, changed, removed, n_remov
 
 
 @kernel(inline="always")
-def _same_return(range_m, xyz, base_range, base_xyz, r, c):
-    """The cell holds the base's return (NaN anywhere: not the same, judged again)."""
-    return (range_m[r, c] == base_range[r, c] and xyz[r, c, 0] == base_xyz[r, c, 0]
-            and xyz[r, c, 1] == base_xyz[r, c, 1] and xyz[r, c, 2] == base_xyz[r, c, 2])
+def _same_return(range_m, xyz, r, c, walk_range, walk_xyz, q):
+    """Cell (r, c) holds the base's return, which is entry ``q`` of the base's returns in column-walk
+    order (NaN anywhere: not the same, judged again)."""
+    return (range_m[r, c] == walk_range[q] and xyz[r, c, 0] == walk_xyz[q, 0]
+            and xyz[r, c, 1] == walk_xyz[q, 1] and xyz[r, c, 2] == walk_xyz[q, 2])
 
 
 @kernel(inline="always")
@@ -340,15 +346,18 @@ def _mark(marked, changed, n_changed, j):
 
 
 @kernel
-def delta_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, seg_must, seg_cos, max_range_m,
-               height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share, min_supported,
-               cell_rows, base_range, base_xyz, columns, col_start, col_cells, col_segs, base_bits, base_pairs,
-               base_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
-               added, diffs):
-    """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base (``base_range``,
-    ``base_xyz``) outside the frame columns ``columns`` (strictly increasing), from the base's
-    results (``base_bits``, ``base_pairs``, ``base_rhos``, ``base_counts``, ``base_col_valid`` and
-    ``base_sorted``: its non-NaN pairs, sorted). A cell's bits depend only on its column (its own
+def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+               max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
+               min_supported, cell_rows, col_start, col_cells, col_segs, walk_range, walk_xyz, walk_bits, base_pairs,
+               walk_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
+               added, diffs, bits, rhos, rho_above):
+    """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base outside the frame
+    columns ``columns`` (strictly increasing), from the base's results: per cell in column-walk
+    order (``col_cells``' order: each column's cells, shallow beam to steep) its return
+    (``walk_range`` (n_cells,) float32, ``walk_xyz`` (n_cells, 3) float32), bits (``walk_bits``) and
+    ρ (``walk_rhos``) — compact copies, read in order (the base frame itself is not in the cache
+    when the frame comes: issue 19, sixth pass) —; per cell its pair (``base_pairs``), and
+    ``base_counts``, ``base_col_valid``, ``base_sorted`` (its non-NaN pairs, sorted). A cell's bits depend only on its column (its own
     return and the shallower beams' there), its pair on its own and the previous cell's range: only
     the cells of ``columns`` (``col_start`` (n_cols + 1,) into ``col_cells`` / ``col_segs``: each
     column's cells and their beam segments, shallow to steep) are looked at, and of those only the
@@ -356,17 +365,21 @@ def delta_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
     the shallower beams' support). Writes ``counts`` and ``col_valid`` as :func:`frame_pass` does;
     ``changed``, ``pairs``, ``removed``, ``added``, ``diffs`` (n_cells,) scratch, ``marked``
     (n_cells,) uint8 0 on entry and left so. Returns what
-    :func:`frame_pass` returns, the same values; valid cells −1 (nothing done) when ``columns`` is
-    not a strictly increasing list of the frame's columns, or holds more than DELTA_SHARE_MAX of
-    the corridor cells (the full pass is then the faster)."""
+    :func:`frame_pass` returns, the same values; when ``columns`` hold more than DELTA_SHARE_MAX of
+    the corridor cells it runs :func:`frame_pass` itself (the faster then; ``bits``, ``rhos``
+    (n_cells,) and ``rho_above`` (n_cols,) its scratch: one kernel call per frame either way);
+    valid cells −1 (nothing done) when ``columns`` is not a strictly increasing list of the
+    frame's columns (the caller then takes the full pass)."""
     n_cols = col_valid.shape[0]
     n_looked = 0
     for k in range(columns.shape[0]):
         if not (0 <= columns[k] < n_cols and (k == 0 or columns[k] > columns[k - 1])):
             return -1, 0, -1.0, 0, 0  # the caller takes the full pass
         n_looked += col_start[columns[k] + 1] - col_start[columns[k]]
-    if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:
-        return -1, 0, -1.0, 0, 0  # most cells to redo: the full pass is faster (docs/benchmarks.md)
+    if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:  # most cells to redo: the full pass is faster
+        return frame_pass(range_m, xyz, ground, use_ground, False, cell_cols, seg_start, seg_row, seg_must, seg_cos,
+                          max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share,
+                          max_off_share, min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs)
     counts[:, :] = base_counts
     col_valid[:] = base_col_valid
     n_changed = 0
@@ -379,17 +392,17 @@ def delta_pass(range_m, xyz, ground, use_ground, cell_cols, seg_start, seg_row, 
             s = col_segs[q]
             r = seg_row[s]
             reach = max_range_m * seg_cos[s]
-            old = np.int64(base_bits[i])
-            if _same_return(range_m, xyz, base_range, base_xyz, r, c):
+            old = np.int64(walk_bits[q])
+            if _same_return(range_m, xyz, r, c, walk_range, walk_xyz, q):
                 # the base's judgement of this return (no mask makes it ground-high: FrameMonitor._base)
                 b = old & keep
                 if rho_above_c <= reach:
                     b |= BIT_SUPPORTED | ((old & BIT_VALID) * BIT_SUPPORTED_VALID)
-                rho = base_rhos[i]
+                rho = walk_rhos[q]
             else:
                 b, rho = _cell(range_m, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
                                noise_m, rho_above_c)
-                if not range_m[r, c] == base_range[r, c]:  # a new range: its pairs with the cells beside it
+                if not range_m[r, c] == walk_range[q]:  # a new range: its pairs with the cells beside it
                     if i > seg_start[s]:
                         n_changed = _mark(marked, changed, n_changed, i)
                     if i + 1 < seg_start[s + 1]:
