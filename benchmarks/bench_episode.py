@@ -55,7 +55,7 @@ STAGES: tuple[tuple[str, str, int], ...] = (
     ("finish", "_finish", 1),
     ("plan check (_plan_clear)", "_plan_clear", 1),
     ("plan check (batched)", "_plan_clear_each", 1),
-    ("keep-outs (all)", "_keep_out_entries", 1),
+    ("keep-outs (all)", "_keep_outs", 1),
 )
 
 

@@ -168,34 +168,8 @@ class KeepOutArrays:
         self.simple = (shapely.get_type_id(geoms) == 3) & (shapely.get_num_interior_rings(geoms) == 0)
         self.finite = bool(np.isfinite(self.coords).all())
 
-    @classmethod
-    def of_rings(cls, geoms: np.ndarray, rings: list[np.ndarray]) -> "KeepOutArrays":
-        """The arrays of single polygons without holes given with their closed exterior rings
-        (their own coordinates, :func:`~synsimplex.safety.keep_out.keep_out_polygons_and_rings`):
-        the same arrays as from the geometries, without reading them back out."""
-        out = cls.__new__(cls)
-        out.geoms = geoms
-        out.coords = np.concatenate(rings) if len(rings) > 1 else np.array(rings[0])
-        out.starts = np.zeros(len(rings) + 1, dtype=np.int64)
-        np.cumsum([len(r) for r in rings], out=out.starts[1:])
-        out.boxes = _ring_boxes(out.coords, out.starts)
-        out.simple = np.ones(len(rings), dtype=bool)
-        out.finite = bool(np.isfinite(out.coords).all())
-        return out
-
     def __len__(self) -> int:
         return len(self.geoms)
-
-
-@kernel
-def _ring_boxes(coords, starts):
-    """(K, 4) boxes (xmin, ymin, xmax, ymax) of coords[starts[k]:starts[k + 1]] (each non-empty,
-    finite or not: NaN sticks, as in numpy's min / max and GEOS's bounds of finite rings)."""
-    n = starts.shape[0] - 1
-    boxes = np.empty((n, 4))
-    for k in range(n):
-        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = _xy_box(coords[starts[k]:starts[k + 1]])
-    return boxes
 
 
 @kernel(inline="always")

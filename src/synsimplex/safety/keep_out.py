@@ -32,33 +32,22 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     safety/buffer_kernel.py where they are certain to give GEOS's coordinates, by one vectorised
     shapely call per step otherwise (same points in the same order per polygon, so the same hulls
     and buffers)."""
-    return keep_out_polygons_and_rings(footprints, margin_m, shadow_m)[0]
-
-
-def keep_out_polygons_and_rings(
-    footprints: Sequence[Polygon], margin_m: float, shadow_m: float
-) -> tuple[list[Polygon], list[np.ndarray | None]]:
-    """:func:`keep_out_polygons` and, for each keep-out the kernels made, its closed exterior ring
-    ((n, 2) read-only, the polygon's own coordinates: the same floats), None for one GEOS made. The
-    rings spare Ver and the guardrails reading the coordinates back out of the polygons
-    (:func:`polylines_of`, :meth:`~synsimplex.safety.footprint.KeepOutArrays.of_rings`)."""
     if not footprints:
-        return [], []
+        return []
     rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
     counts = shapely.get_num_coordinates(rings).tolist()
-    none: list = [None] * len(counts)
     if min(counts) < 2:  # degenerate input: one by one
-        return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints], none
+        return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
     pts, idx = shapely.get_coordinates(rings, return_index=True)
     if shadow_m > 0:
         # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
         pts, idx = _with_shadow(pts, idx, float(shadow_m))
     if _KERNEL_GEOS:
-        out, made_rings = _by_kernels(pts, np.searchsorted(idx, np.arange(len(counts) + 1)), float(margin_m))
+        out = _by_kernels(pts, np.searchsorted(idx, np.arange(len(counts) + 1)), float(margin_m))
         if all(poly is not None for poly in out):
-            return out, made_rings
+            return out
     else:
-        out, made_rings = list(none), none
+        out = [None] * len(counts)
     # a linestring is only a cheap container of the points for the hull (GEOS takes the hull of
     # the same coordinate list as for a multipoint, without building one Point per vertex); with
     # as many points per polygon (one footprint, or hulls of one size) the (k, n, 2) form builds
@@ -69,43 +58,36 @@ def keep_out_polygons_and_rings(
         lines = shapely.linestrings(pts, indices=idx)
     hulls = shapely.convex_hull(lines)
     made = _buffered(hulls, float(margin_m)) if margin_m > 0 else list(hulls)
-    return [mine if mine is not None else theirs for mine, theirs in zip(out, made)], made_rings
+    return [mine if mine is not None else theirs for mine, theirs in zip(out, made)]
 
 
-def _by_kernels(pts: np.ndarray, starts: np.ndarray, margin_m: float) -> tuple[list, list]:
+def _by_kernels(pts: np.ndarray, starts: np.ndarray, margin_m: float) -> list[Polygon | None]:
     """The keep-outs of the point groups pts[starts[k]:starts[k + 1]] that the kernels are certain of
     (:func:`~synsimplex.safety.buffer_kernel.convex_hulls`, then
     :func:`~synsimplex.safety.buffer_kernel.round_buffers`: GEOS's hull and buffer coordinates), None
-    for the others; a hull whose buffer the kernel leaves to GEOS is buffered by GEOS. With each, its
-    ring where the kernels made it (None where GEOS did)."""
+    for the others; a hull whose buffer the kernel leaves to GEOS is buffered by GEOS."""
     hull_pts, hull_starts, hull_ok = convex_hulls(pts, starts)
     if not margin_m > 0:
         return _ragged_polygons(hull_pts, hull_starts, hull_ok)
-    out, rings = _ragged_polygons(*round_buffers(hull_pts, hull_starts, margin_m))  # (an empty ring is flagged)
+    out = _ragged_polygons(*round_buffers(hull_pts, hull_starts, margin_m))  # (an empty ring is flagged)
     unsure = [k for k, poly in enumerate(out) if poly is None and hull_ok[k]]
     if unsure:
-        hulls = _ragged_polygons(hull_pts, hull_starts, hull_ok)[0]
+        hulls = _ragged_polygons(hull_pts, hull_starts, hull_ok)
         for k, poly in zip(unsure, _geos_buffers(np.asarray([hulls[k] for k in unsure], dtype=object), margin_m)):
             out[k] = poly
-    return out, rings
+    return out
 
 
-def _ragged_polygons(pts: np.ndarray, starts: np.ndarray, ok: np.ndarray) -> tuple[list, list]:
-    """Polygons of the closed rings pts[starts[k]:starts[k + 1]] where ``ok[k]`` (None elsewhere: no
-    ring), and those rings (read-only views)."""
+def _ragged_polygons(pts: np.ndarray, starts: np.ndarray, ok: np.ndarray) -> list[Polygon | None]:
+    """Polygons of the closed rings pts[starts[k]:starts[k + 1]] where ``ok[k]`` (None elsewhere: no ring)."""
     out: list = [None] * len(ok)
-    rings: list = [None] * len(ok)
     n_ok = int(ok.sum())
     if n_ok:
         made = shapely.from_ragged_array(shapely.GeometryType.POLYGON, pts,
                                          (np.concatenate(([0], starts[1:][ok])), np.arange(n_ok + 1)))
-        pts = pts.view()
-        pts.flags.writeable = False
-        bounds = starts.tolist()
         for k, poly in zip(np.flatnonzero(ok).tolist(), made):
             out[k] = poly
-            rings[k] = pts[bounds[k]:bounds[k + 1]]
-    return out, rings
+    return out
 
 
 def _geos_buffers(hulls: np.ndarray, margin_m: float) -> np.ndarray:
@@ -128,7 +110,7 @@ def _buffered(hulls: np.ndarray, margin_m: float) -> list[Polygon]:
     polygon = np.flatnonzero(shapely.get_type_id(hulls) == 3) if _KERNEL_GEOS else ()
     if len(polygon):
         coords, idx = shapely.get_coordinates(shapely.get_exterior_ring(hulls[polygon]), return_index=True)
-        made = _ragged_polygons(*round_buffers(coords, np.searchsorted(idx, np.arange(len(polygon) + 1)), margin_m))[0]
+        made = _ragged_polygons(*round_buffers(coords, np.searchsorted(idx, np.arange(len(polygon) + 1)), margin_m))
         for k, poly in zip(polygon.tolist(), made):
             out[k] = poly
     rest = [k for k, poly in enumerate(out) if poly is None]
@@ -239,19 +221,6 @@ def _keep_out_boxes(pts, idx, n, shadow_m, reach_m):
     return boxes
 
 
-def polylines_of(polygons: Sequence[Polygon], rings: Sequence[np.ndarray | None]) -> tuple:
-    """:func:`polylines` of keep-outs, from their rings (:func:`keep_out_polygons_and_rings`) where
-    every one has its ring — the polygons' own coordinates, so the same tuples — else from the
-    polygons."""
-    if any(r is None for r in rings) or len(rings) != len(polygons):
-        return polylines(polygons)
-    out = []
-    for ring in rings:
-        xs, ys = ring[:-1, 0].tolist(), ring[:-1, 1].tolist()  # (without the closing vertex)
-        out.append(tuple(zip(xs, ys)))
-    return tuple(out)
-
-
 def polylines(polygons: Sequence[Polygon]) -> tuple:
     """Exterior rings (without the closing vertex) as tuple-of-tuples polylines (= ``as_polyline``
     of each ring's coordinates), converted in one pass: the form of ``Guardrails.keep_out``."""
@@ -270,5 +239,4 @@ def polylines(polygons: Sequence[Polygon]) -> tuple:
     return tuple(out)
 
 
-__all__ = ["keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_polygons_and_rings", "polylines",
-           "polylines_of"]
+__all__ = ["keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "polylines"]

@@ -33,7 +33,7 @@ from synsimplex.safety.envelope import (
     verify_plan_validated,
 )
 from synsimplex.safety.footprint import BBOX_SLACK_M, KeepOutArrays, near_boxes
-from synsimplex.safety.keep_out import keep_out_boxes, keep_out_polygons_and_rings, polylines_of
+from synsimplex.safety.keep_out import keep_out_boxes, keep_out_polygons, polylines
 from synsimplex.safety.tracking import TrackedObstacle
 
 
@@ -105,19 +105,13 @@ class VerificationMixin:
     def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
         """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
         tick (cached by footprint object; the cache is cleared at every :meth:`step`)."""
-        return [poly for poly, _ring in self._keep_out_entries(obstacles)]
-
-    def _keep_out_entries(self, obstacles: Sequence[TrackedObstacle]) -> list[tuple[Polygon, np.ndarray | None]]:
-        """(keep-out polygon, its ring or None) of each obstacle (:meth:`_keep_outs`; the ring where
-        the kernels made it, :func:`~synsimplex.safety.keep_out.keep_out_polygons_and_rings`)."""
         cfg = self.config
         cache = self._keep_out_cache
         missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
         if missing:
-            polys, rings = keep_out_polygons_and_rings(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
-            for fp, poly, ring in zip(missing, polys, rings):
-                cache[id(fp)] = (fp, poly, ring)  # the footprint is held so that its id stays unique
-        return [cache[id(o.footprint)][1:] for o in obstacles]
+            for fp, poly in zip(missing, keep_out_polygons(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
+                cache[id(fp)] = (fp, poly)  # the footprint is held so that its id stays unique
+        return [cache[id(o.footprint)][1] for o in obstacles]
 
     def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
         """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
@@ -207,21 +201,14 @@ class VerificationMixin:
             self._ver_geoms[id(poly)] = hit
         return hit[1]
 
-    def _ver_arrays(self, geoms: list[Any], rings: Sequence[np.ndarray | None] = ()) -> KeepOutArrays:
+    def _ver_arrays(self, geoms: list[Any]) -> KeepOutArrays:
         """The first-hit search's arrays of these Ver geometries (:class:`KeepOutArrays`), once per
         tick per set (the plan check and Algorithm 1's Ver check the same keep-outs; kept in the
-        per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held).
-        ``rings``: each geometry's closed ring where it is a kernel-made keep-out that Ver took as it
-        is (then the arrays are made from them)."""
+        per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held)."""
         key = tuple(id(g) for g in geoms)
         hit = self._ver_geoms.get(key)
         if hit is None:
-            arr = np.empty(len(geoms), dtype=object)
-            arr[:] = geoms
-            if geoms and len(rings) == len(geoms) and all(r is not None for r in rings):
-                hit = (geoms, KeepOutArrays.of_rings(arr, list(rings)))
-            else:
-                hit = (geoms, KeepOutArrays(arr))
+            hit = (geoms, KeepOutArrays(np.asarray(geoms, dtype=object)))
             self._ver_geoms[key] = hit
         return hit[1]
 
@@ -230,31 +217,30 @@ class VerificationMixin:
         ``tol``) for every obstacle, with one first-hit search over all of them (its hits are per
         keep-out)."""
         try:
-            entries = self._keep_out_entries(obstacles)
+            polys = self._keep_outs(obstacles)
         except Exception:  # a keep-out that cannot be built is not clear
             for o in obstacles:
                 verdicts[id(o.footprint)] = (o.footprint, False)
             return
         good = []
-        for o, (p, ring) in zip(obstacles, entries):
+        for o, p in zip(obstacles, polys):
             g = self._ver_geometry(p)
             if g is None:  # verify_plan raises on this keep-out: not clear
                 verdicts[id(o.footprint)] = (o.footprint, False)
             else:
-                good.append((o, g, ring if g is p else None))
+                good.append((o, g))
         if not good:
             return
         try:
-            arrays = self._ver_arrays([g for _o, g, _r in good], [r for _o, _g, r in good])
-            hit = (swept_first_hits(pairs, arrays, tol) >= 0).tolist()
+            hit = (swept_first_hits(pairs, self._ver_arrays([g for _o, g in good]), tol) >= 0).tolist()
         except Exception:  # judge them one by one: a failing one is not clear
             hit = []
-            for _o, g, _r in good:
+            for _o, g in good:
                 try:
                     hit.append(bool(swept_first_hits(pairs, np.asarray([g], dtype=object), tol)[0] >= 0))
                 except Exception:
                     hit.append(True)
-        for (o, _g, _r), h in zip(good, hit):
+        for (o, _g), h in zip(good, hit):
             verdicts[id(o.footprint)] = (o.footprint, not h)
 
     @staticmethod
@@ -286,11 +272,9 @@ class VerificationMixin:
         v = float(ego.speed_mps)
         lookahead = cfg.s2m_lookahead_s * v
         # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
-        entries = self._keep_out_entries(obstacles)
-        polys = [p for p, _r in entries]
-        rings = [r for _p, r in entries]
+        polys = self._keep_outs(obstacles)
         guardrails = Guardrails(
-            keep_out=polylines_of(polys, rings),
+            keep_out=polylines(polys),
             speed_cap_mps=self.speed_cap_mps,
             reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
@@ -300,8 +284,7 @@ class VerificationMixin:
         if nums is not None:
             geoms = [self._ver_geometry(p) for p in polys]
             # (None: verify_plan raises its own error on this keep-out, below)
-            ver_polys = None if any(g is None for g in geoms) else self._ver_arrays(
-                geoms, [r if g is p else None for g, p, r in zip(geoms, polys, rings)])
+            ver_polys = None if any(g is None for g in geoms) else self._ver_arrays(geoms)
 
         def verify(_state: Any, action: Any) -> Check:
             if not isinstance(action, Proposal):
