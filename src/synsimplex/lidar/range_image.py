@@ -83,7 +83,10 @@ class RangeImage:
     Attributes:
         range_m: (R, C) float32 3-D range of the nearest return per cell, m; 0 = empty.
         xyz: (R, C, 3) float32 sensor-frame coordinates of that return, m (0 where empty).
-        point_index: (R, C) int32 index of that return in the source cloud; −1 = empty.
+        point_index: (R, C) int32 index of that return in the source cloud; −1 = empty. A
+            producer may pass instead a zero-argument function that returns it: it is then
+            called on the first read (the ray-caster's organized frames, whose consumers in a
+            closed loop rarely read the index; numbering a whole frame costs a pass over it).
         spec: the sensor geometry (rows = ``spec.beam_inclinations_rad``).
         dropped: point counts per drop reason (keys :data:`DROP_KEYS`).
         delta: set only by a frame's producer (the ray-caster's noise-free organized frames):
@@ -97,6 +100,21 @@ class RangeImage:
     spec: LidarSpec
     dropped: dict[str, int] = field(default_factory=dict)
     delta: FrameDelta | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if callable(self.point_index):  # numbered on the first read (__getattr__)
+            object.__setattr__(self, "_point_index_numbering", self.point_index)
+            object.__delattr__(self, "point_index")
+
+    def __getattr__(self, name: str):
+        # reached only when the normal lookup fails: the first read of a point index passed as its numbering
+        numbering = self.__dict__.get("_point_index_numbering") if name == "point_index" else None
+        if numbering is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        index = numbering()
+        object.__setattr__(self, "point_index", index)
+        object.__setattr__(self, "_point_index_numbering", None)  # releases what the numbering held
+        return index
 
     @property
     def valid(self) -> np.ndarray:

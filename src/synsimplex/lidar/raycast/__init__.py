@@ -33,7 +33,7 @@ import math
 import sys
 import threading
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import Any, Sequence
 
 from synsimplex.jit import kernel
@@ -43,8 +43,8 @@ from synsimplex.lidar.boxes import Box, RaycastError, boxes_in_sensor_frame, fac
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.raycast.kernels import (  # noqa: F401 - kernels re-exported for the tests
     CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel,
-    _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel, _image_cell,
-    _image_kernel, _number_returns,
+    _column_counts, _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel,
+    _image_cell, _image_kernel, _number_returns,
 )
 from synsimplex.lidar.raycast.noise import with_bounded_range_noise
 from synsimplex.lidar.sensors import LidarSpec
@@ -220,10 +220,10 @@ def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.
 
 @lru_cache(maxsize=16)
 def _empty_scene_frame(spec: LidarSpec, ground: bool):
-    """The organized frame of the sweep without boxes (read-only arrays, cached per sensor) and
-    its cell outcomes: the noise-free frame is the sensor-frame ground returns, the same for
-    every pose, so a frame with boxes only casts the columns they may cross on this frame
-    (:func:`_frame_buffers`)."""
+    """The organized frame of the sweep without boxes (read-only arrays, cached per sensor), its
+    cell outcomes and its counts (returns, too close, too far): the noise-free frame is the
+    sensor-frame ground returns, the same for every pose, so a frame with boxes only casts the
+    columns they may cross on this frame (:func:`_frame_buffers`)."""
     from synsimplex.lidar.range_image import RangeImage
 
     rows, cols = spec.shape
@@ -232,11 +232,28 @@ def _empty_scene_frame(spec: LidarSpec, ground: bool):
     outcome = np.empty((rows, cols), dtype=np.int8)
     _cast_frame(spec, np.zeros((0, 7)), ground, rng_img, xyz, outcome, only_box_columns=False)
     idx = np.empty(spec.shape, dtype=np.int32)
-    _, too_close, too_far = _number_returns(outcome, idx)
+    counts = _number_returns(outcome, idx)
     for a in (rng_img, xyz, outcome, idx):
         a.setflags(write=False)
     return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec,
-                      dropped=_frame_dropped(too_close, too_far)), outcome
+                      dropped=_frame_dropped(counts[1], counts[2])), outcome, counts
+
+
+def _numbered_returns(outcome: np.ndarray) -> np.ndarray:
+    """The read-only point index of an organized frame from its cell outcomes (:func:`_number_returns`):
+    a noise-free frame's ``point_index``, numbered when first read (``RangeImage.point_index``)."""
+    idx = np.empty(outcome.shape, dtype=np.int32)
+    _number_returns(outcome, idx)
+    idx.setflags(write=False)
+    return idx
+
+
+def _counts_after(base_counts: tuple, base_outcome: np.ndarray, outcome: np.ndarray,
+                  columns: np.ndarray) -> tuple[int, int, int]:
+    """(returns, too close, too far) of a frame that equals the box-free frame (counts
+    ``base_counts``) outside ``columns``: the base's counts with those columns' own swapped in."""
+    old, new = _column_counts(base_outcome, columns), _column_counts(outcome, columns)
+    return tuple(int(b - o + n) for b, o, n in zip(base_counts, old, new))
 
 
 def _frame_dropped(too_close: int, too_far: int) -> dict[str, int]:
@@ -256,25 +273,25 @@ _CAN_REUSE = sys.implementation.name == "cpython" and getattr(sys, "_is_gil_enab
 
 
 def _frame_buffers(spec: LidarSpec, ground: bool, base, base_outcome: np.ndarray):
-    """Writable range, xyz, outcome and point-index arrays for a new noise-free frame holding the
-    box-free frame: those of an earlier frame of this sensor once nothing else refers to
-    them any more (the frame, its views and its detection gone: then the pool's reference is
-    the only one left) with that frame's changed columns put back, else fresh copies. A few
-    frames are kept per sensor: a frame delivered one tick late (``sim.frame_delivery_delay_s``)
-    or a derived frame sharing its point index is still held when the next one is cast."""
+    """Writable range, xyz and outcome arrays for a new noise-free frame holding the box-free
+    frame: those of an earlier frame of this sensor once nothing else refers to them any more
+    (the frame, its views, its detection and its point-index numbering gone: then the pool's
+    reference is the only one left) with that frame's changed columns put back, else fresh
+    copies. A few frames are kept per sensor: a frame delivered one tick late
+    (``sim.frame_delivery_delay_s``) is still held when the next one is cast."""
     pool = getattr(_FRAME_POOL, "frames", None)
     entries = pool.get((spec, ground)) if pool else None
     for i, entry in enumerate(entries or ()):
         # (getrefcount of entry[i]: the tuple's reference + the call's argument = 2 when unshared)
         if (_CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
-                and sys.getrefcount(entry[2]) == 2 and sys.getrefcount(entry[3]) == 2):
+                and sys.getrefcount(entry[2]) == 2):
             del entries[i]
-            rng_img, xyz, outcome, idx, columns = entry
-            for a in (rng_img, xyz, idx):
+            rng_img, xyz, outcome, columns = entry
+            for a in (rng_img, xyz, outcome):
                 a.setflags(write=True)
             _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns)
-            return rng_img, xyz, outcome, idx
-    return base.range_m.copy(), base.xyz.copy(), base_outcome.copy(), np.empty(spec.shape, dtype=np.int32)
+            return rng_img, xyz, outcome
+    return base.range_m.copy(), base.xyz.copy(), base_outcome.copy()
 
 
 #: frames kept per (sensor, ground) in the pool
@@ -337,18 +354,20 @@ def simulate_range_image(
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
         delta = None
     else:  # noise-free: the cast writes the frame itself, on the box-free frame (_frame_buffers)
-        base, base_outcome = _empty_scene_frame(spec, bool(ground))
+        base, base_outcome, base_counts = _empty_scene_frame(spec, bool(ground))
         box_arr = _boxes_array(boxes)
-        rng_img, xyz, outcome, idx = _frame_buffers(spec, bool(ground), base, base_outcome)
+        rng_img, xyz, outcome = _frame_buffers(spec, bool(ground), base, base_outcome)
         columns = np.zeros(0, dtype=np.int64)
         if len(box_arr):  # only the columns a box may cross change
             columns = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True)
-        n_returns, too_close, too_far = _number_returns(outcome, idx)
-        # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for)
-        for a in (rng_img, xyz, idx):
+        n_returns, too_close, too_far = _counts_after(base_counts, base_outcome, outcome, columns)
+        # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
+        # outcomes stay those of this frame until its point index is numbered
+        for a in (rng_img, xyz, outcome):
             a.setflags(write=False)
-        _keep_frame_buffers(spec, bool(ground), (rng_img, xyz, outcome, idx, columns))
+        _keep_frame_buffers(spec, bool(ground), (rng_img, xyz, outcome, columns))
         delta = FrameDelta(base, columns, rng_img, xyz)
+        idx = partial(_numbered_returns, outcome)  # numbered when first read (most consumers never do)
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec,

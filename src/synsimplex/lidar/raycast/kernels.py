@@ -366,6 +366,26 @@ def _number_returns(outcome, index):
 
 
 @kernel
+def _column_counts(outcome, columns):
+    """(returns, too close, too far) among the cells of ``columns`` (every row): the counts
+    :func:`_number_returns` makes over a whole frame, restricted to those columns (a frame that
+    differs from another only there has the other's counts plus this difference)."""
+    k = 0
+    too_close = 0
+    too_far = 0
+    for r in range(outcome.shape[0]):
+        for j in range(columns.shape[0]):
+            o = outcome[r, columns[j]]
+            if o != 0:
+                k += 1
+                if o == 2:
+                    too_close += 1
+                elif o == 3:
+                    too_far += 1
+    return k, too_close, too_far
+
+
+@kernel
 def _gather_kernel(range_m: np.ndarray, hit_id: np.ndarray, dirs: np.ndarray, no_hit: int):
     """The returns of a cast, row by row then column by column (``np.nonzero`` order): float32
     points ``float32(direction · range)`` (the same products as ``RayCast.xyz``) and int32 rows."""
