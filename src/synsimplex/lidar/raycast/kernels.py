@@ -213,6 +213,10 @@ def _cast_rays(
     col_incl_lo = np.full(n_cols, np.inf)
     col_incl_hi = np.full(n_cols, -np.inf)
     cos_az, sin_az = column_trig
+    # the frame's own direction factors (numpy's trig, not the cast's) and range limits, bound once
+    # here: unpacked per ray inside _image_cell they cost reference-count updates on every cell
+    f_cos_incl, f_sin_incl, f_cos_az, f_sin_az = factors
+    lim_lo, lim_hi = image_limits
     for b in range(n_boxes):
         first = int(np.floor((table[b, 8] + table[b, 9]) / dphi - 0.5)) - 1
         span = int(np.ceil((table[b, 10] - table[b, 9]) / dphi)) + 3
@@ -261,33 +265,11 @@ def _cast_rays(
                 lo_y = -sb * ox + cb * oy
                 ld_x = cb * dx + sb * dy
                 ld_y = -sb * dx + cb * dy
-                t_near = -np.inf
-                t_far = np.inf
-                hit = True
-                for axis in range(3):
-                    if axis == 0:
-                        o, d, h = lo_x, ld_x, table[b, 3]
-                    elif axis == 1:
-                        o, d, h = lo_y, ld_y, table[b, 4]
-                    else:
-                        o, d, h = oz, dz, table[b, 5]
-                    if d == 0.0:
-                        if o < -h or o > h:
-                            hit = False
-                            break
-                    else:
-                        t1 = (-h - o) / d
-                        t2 = (h - o) / d
-                        if t1 > t2:
-                            t1, t2 = t2, t1
-                        if t1 > t_near:
-                            t_near = t1
-                        if t2 < t_far:
-                            t_far = t2
-                        if t_near > t_far:
-                            hit = False
-                            break
-                if not hit or t_far < 0.0:
+                # the slab of each axis in turn (_slab); the parameter interval stays empty once empty
+                t_near, t_far, inside_x = _slab(lo_x, ld_x, table[b, 3], -np.inf, np.inf)
+                t_near, t_far, inside_y = _slab(lo_y, ld_y, table[b, 4], t_near, t_far)
+                t_near, t_far, inside_z = _slab(oz, dz, table[b, 5], t_near, t_far)
+                if not (inside_x and inside_y and inside_z) or t_near > t_far or t_far < 0.0:
                     continue
                 # from inside a box the ray leaves it at t_far; a sensor inside a box sees its wall
                 t_hit = t_near if t_near >= 0.0 else t_far
@@ -296,8 +278,8 @@ def _cast_rays(
                     best_id = b
             hit = best_id != -1 and min_range <= best <= max_range
             if image:
-                img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, factors, image_limits,
-                                                img_range, img_xyz)
+                img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, f_cos_incl[r], f_sin_incl[r],
+                                                f_cos_az[c], f_sin_az[c], lim_lo, lim_hi, img_range, img_xyz)
             elif hit:
                 out_range[r, c] = best
                 out_id[r, c] = best_id
@@ -307,40 +289,63 @@ def _cast_rays(
     return cast_cols[:n_cast]
 
 
+@kernel(inline="always")
+def _slab(o, d, h, t_near, t_far):
+    """One axis of the slab test: the ray o + t·d (box frame, along this axis) against
+    [-h, h] narrows the parameter interval [t_near, t_far]; a ray parallel to the slab (d = 0)
+    leaves it as it is and is ``inside`` only when o lies in the slab. Written as selects rather
+    than swaps and early exits (the same values: no NaN arises for d ≠ 0), which spares the cast
+    a mispredicted branch or two per ray; an interval once empty (t_near > t_far) stays empty."""
+    if d == 0.0:
+        return t_near, t_far, not (o < -h or o > h)
+    t1 = (-h - o) / d
+    t2 = (h - o) / d
+    lo = t2 if t1 > t2 else t1
+    hi = t1 if t1 > t2 else t2
+    return (lo if lo > t_near else t_near), (hi if hi < t_far else t_far), True
+
+
 #: outcome codes of an organized-frame cell (:func:`_image_cell`)
 CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR = 0, 1, 2, 3
 
 
 @kernel(inline="always")
-def _image_cell(r, c, rr, hit, factors, limits, img_range, img_xyz):
-    """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m): the float32 point
+def _image_cell(r, c, rr, hit, cos_incl, sin_incl, cos_az, sin_az, lim_lo, lim_hi, img_range, img_xyz):
+    """Write cell (r, c) of an organized frame from a hit at range ``rr`` (m) along the ray of
+    direction factors cos / sin of its inclination and azimuth (:func:`_direction_factors`):
+    the values of :func:`_cell_values`. Returns the cell's outcome code (CELL_*)."""
+    outcome, rng, px, py, pz = _cell_values(rr, hit, cos_incl, sin_incl, cos_az, sin_az, lim_lo, lim_hi)
+    img_range[r, c] = rng
+    img_xyz[r, c, 0] = px
+    img_xyz[r, c, 1] = py
+    img_xyz[r, c, 2] = pz
+    return outcome
+
+
+@kernel(inline="always")
+def _cell_values(rr, hit, cos_incl, sin_incl, cos_az, sin_az, lim_lo, lim_hi):
+    """An organized frame's cell from a hit at range ``rr`` (m) along the ray of these direction
+    factors: (outcome code CELL_*, float32 range, float32 x, y, z). The point is the float32 point
     along the ray, its 3-D range computed from that point exactly as the projection kernel does
-    (float64 sums, float32 result), the range limits applied to that value. Returns the cell's
-    outcome code (CELL_*)."""
-    img_range[r, c] = 0.0
-    img_xyz[r, c, 0] = 0.0
-    img_xyz[r, c, 1] = 0.0
-    img_xyz[r, c, 2] = 0.0
+    (float64 sums, float32 result), the range limits [lim_lo, lim_hi] (m) applied to that value;
+    no return, or one the limits drop, is all zeros. Scalars in and out: no array is bound per
+    cell (numba updates the reference count of every array bound to a new name)."""
+    zero = np.float32(0.0)
     if not hit:
-        return 0
-    cos_incl, sin_incl, cos_az, sin_az = factors
-    px = np.float32((cos_incl[r] * cos_az[c]) * rr)
-    py = np.float32((cos_incl[r] * sin_az[c]) * rr)
-    pz = np.float32(sin_incl[r] * rr)
+        return 0, zero, zero, zero, zero
+    px = np.float32((cos_incl * cos_az) * rr)
+    py = np.float32((cos_incl * sin_az) * rr)
+    pz = np.float32(sin_incl * rr)
     x = np.float64(px)
     y = np.float64(py)
     z = np.float64(pz)
     rho = math.sqrt(x * x + y * y)
     r3 = math.sqrt(rho * rho + z * z)
-    if r3 < limits[0]:
-        return 2
-    if r3 > limits[1]:
-        return 3
-    img_range[r, c] = np.float32(r3)
-    img_xyz[r, c, 0] = px
-    img_xyz[r, c, 1] = py
-    img_xyz[r, c, 2] = pz
-    return 1
+    if r3 < lim_lo:
+        return 2, zero, zero, zero, zero
+    if r3 > lim_hi:
+        return 3, zero, zero, zero, zero
+    return 1, np.float32(r3), px, py, pz
 
 
 @kernel
@@ -422,10 +427,9 @@ def _image_kernel(range_m, hit_id, cos_incl, sin_incl, cos_az, sin_az, no_hit, m
     img = np.empty((n_rows, n_cols, 3), dtype=np.float32)
     idx = np.empty((n_rows, n_cols), dtype=np.int32)
     outcome = np.empty((n_rows, n_cols), dtype=np.int8)
-    factors = (cos_incl, sin_incl, cos_az, sin_az)
-    limits = (min_range, max_range)
     for r in range(n_rows):
         for c in range(n_cols):
-            outcome[r, c] = _image_cell(r, c, range_m[r, c], hit_id[r, c] != no_hit, factors, limits, rng, img)
+            outcome[r, c] = _image_cell(r, c, range_m[r, c], hit_id[r, c] != no_hit, cos_incl[r], sin_incl[r],
+                                        cos_az[c], sin_az[c], min_range, max_range, rng, img)
     k, too_close, too_far = _number_returns(outcome, idx)
     return rng, img, idx, k, too_close, too_far
