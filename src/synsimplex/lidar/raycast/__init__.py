@@ -42,7 +42,7 @@ import numpy as np
 from synsimplex.lidar.boxes import Box, RaycastError, boxes_in_sensor_frame, facing_box, ground_box, pack_around
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.raycast.kernels import (  # noqa: F401 - kernels re-exported for the tests
-    CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel,
+    CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel, _cast_rays,
     _column_counts, _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel,
     _image_cell, _image_kernel, _number_returns,
 )
@@ -209,13 +209,57 @@ def _frame_constants(spec: LidarSpec) -> tuple[tuple[np.ndarray, ...], tuple[flo
 
 
 def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.ndarray, xyz: np.ndarray,
-                outcome: np.ndarray, *, only_box_columns: bool) -> np.ndarray:
+                outcome: np.ndarray, *, only_box_columns: bool, constants: tuple | None = None) -> np.ndarray:
     """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`);
-    returns the cast columns."""
+    returns the cast columns. ``constants``: :func:`_frame_cast_constants` of (spec, ground), if at hand."""
+    incl, n_cols, mount, ground, min_r, max_r, factors, limits, trig = constants or _frame_cast_constants(spec, ground)
+    return _cast_rays(incl, n_cols, box_arr, mount, ground, min_r, max_r, _NO_RANGE, _NO_ID,
+                      True, factors, limits, rng_img, xyz, outcome, only_box_columns, trig)
+
+
+def _frame_cast_constants(spec: LidarSpec, ground: bool) -> tuple:
+    """The arguments of a sensor's organized-frame cast that do not change from frame to frame
+    (all but the boxes, the frame's arrays and ``only_box_columns``), in :func:`_cast_frame` order."""
     factors, limits = _frame_constants(spec)
-    return _cast_kernel(spec.inclinations, int(spec.n_cols), box_arr, float(spec.mount_height_m), ground,
-                        float(spec.min_range_m), float(spec.max_range_m), _NO_RANGE, _NO_ID,
-                        True, factors, limits, rng_img, xyz, outcome, only_box_columns, _column_trig(int(spec.n_cols)))
+    return (spec.inclinations, int(spec.n_cols), float(spec.mount_height_m), bool(ground),
+            float(spec.min_range_m), float(spec.max_range_m), factors, limits, _column_trig(int(spec.n_cols)))
+
+
+@dataclass(frozen=True, eq=False)
+class _FrameSetup:
+    """What every noise-free organized frame of one (sensor, ground) starts from: the box-free
+    frame (:func:`_empty_scene_frame`: frame, cell outcomes, counts), the constant cast arguments
+    (:func:`_frame_cast_constants`) and the drop counts' keys; looked up once per frame by the
+    spec's identity (:func:`_frame_setup`), not by hashing its beam table."""
+
+    base: Any
+    base_outcome: np.ndarray
+    base_counts: tuple
+    constants: tuple
+    drop_keys: tuple
+
+
+@lru_cache(maxsize=16)
+def _frame_setup_cached(spec: LidarSpec, ground: bool) -> _FrameSetup:
+    from synsimplex.lidar.range_image import DROP_KEYS
+
+    base, outcome, counts = _empty_scene_frame(spec, ground)
+    return _FrameSetup(base, outcome, tuple(int(v) for v in counts), _frame_cast_constants(spec, ground), DROP_KEYS)
+
+
+#: (spec, ground, setup) of the last :func:`_frame_setup` (a spec is frozen: the same object, the same setup)
+_last_setup: tuple | None = None
+
+
+def _frame_setup(spec: LidarSpec, ground: bool) -> _FrameSetup:
+    """:func:`_frame_setup_cached`, remembered for the last spec object (a campaign casts one sensor)."""
+    global _last_setup
+    last = _last_setup
+    if last is not None and last[0] is spec and last[1] == ground:
+        return last[2]
+    setup = _frame_setup_cached(spec, ground)
+    _last_setup = (spec, ground, setup)
+    return setup
 
 
 @lru_cache(maxsize=16)
@@ -252,15 +296,20 @@ def _counts_after(base_counts: tuple, base_outcome: np.ndarray, outcome: np.ndar
                   columns: np.ndarray) -> tuple[int, int, int]:
     """(returns, too close, too far) of a frame that equals the box-free frame (counts
     ``base_counts``) outside ``columns``: the base's counts with those columns' own swapped in."""
-    old, new = _column_counts(base_outcome, columns), _column_counts(outcome, columns)
-    return tuple(int(b - o + n) for b, o, n in zip(base_counts, old, new))
+    if not len(columns):
+        return base_counts
+    (b0, b1, b2), (o0, o1, o2) = base_counts, _column_counts(base_outcome, columns)
+    n0, n1, n2 = _column_counts(outcome, columns)
+    return b0 - o0 + n0, b1 - o1 + n1, b2 - o2 + n2
 
 
-def _frame_dropped(too_close: int, too_far: int) -> dict[str, int]:
-    """An organized frame's drop counts (``RangeImage.dropped``): only the range limits drop."""
-    from synsimplex.lidar.range_image import DROP_KEYS
+def _frame_dropped(too_close: int, too_far: int, keys: tuple | None = None) -> dict[str, int]:
+    """An organized frame's drop counts (``RangeImage.dropped``, ``keys`` = its DROP_KEYS if at
+    hand): only the range limits drop."""
+    if keys is None:
+        from synsimplex.lidar.range_image import DROP_KEYS as keys
 
-    dropped = dict.fromkeys(DROP_KEYS, 0)
+    dropped = dict.fromkeys(keys, 0)
     dropped["too_close"], dropped["out_of_range"] = int(too_close), int(too_far)
     return dropped
 
@@ -272,7 +321,7 @@ _FRAME_POOL = threading.local()
 _CAN_REUSE = sys.implementation.name == "cpython" and getattr(sys, "_is_gil_enabled", lambda: True)()
 
 
-def _frame_buffers(spec: LidarSpec, ground: bool, base, base_outcome: np.ndarray):
+def _frame_buffers(setup: _FrameSetup):
     """Writable range, xyz and outcome arrays for a new noise-free frame holding the box-free
     frame: those of an earlier frame of this sensor once nothing else refers to them any more
     (the frame, its views, its detection and its point-index numbering gone: then the pool's
@@ -280,7 +329,8 @@ def _frame_buffers(spec: LidarSpec, ground: bool, base, base_outcome: np.ndarray
     copies. A few frames are kept per sensor: a frame delivered one tick late
     (``sim.frame_delivery_delay_s``) is still held when the next one is cast."""
     pool = getattr(_FRAME_POOL, "frames", None)
-    entries = pool.get((spec, ground)) if pool else None
+    entries = pool.get(setup) if pool else None
+    base, base_outcome = setup.base, setup.base_outcome
     for i, entry in enumerate(entries or ()):
         # (getrefcount of entry[i]: the tuple's reference + the call's argument = 2 when unshared)
         if (_CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
@@ -298,16 +348,16 @@ def _frame_buffers(spec: LidarSpec, ground: bool, base, base_outcome: np.ndarray
 _FRAMES_PER_SENSOR = 3
 
 
-def _keep_frame_buffers(spec: LidarSpec, ground: bool, arrays: tuple) -> None:
+def _keep_frame_buffers(setup: _FrameSetup, arrays: tuple) -> None:
     """Hand a new frame's arrays (and its changed columns) to the pool (a few sensors per thread)."""
     pool = getattr(_FRAME_POOL, "frames", None)
     if pool is None:
         pool = _FRAME_POOL.frames = {}
-    entries = pool.get((spec, ground))
+    entries = pool.get(setup)
     if entries is None:
         if len(pool) >= 4:
             pool.clear()
-        entries = pool[(spec, ground)] = []
+        entries = pool[setup] = []
     entries.append(arrays)
     if len(entries) > _FRAMES_PER_SENSOR:
         del entries[0]
@@ -352,26 +402,28 @@ def simulate_range_image(
         rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
         factors, limits = _frame_constants(spec)
         rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
-        delta = None
+        delta = drop_keys = None
     else:  # noise-free: the cast writes the frame itself, on the box-free frame (_frame_buffers)
-        base, base_outcome, base_counts = _empty_scene_frame(spec, bool(ground))
+        setup = _frame_setup(spec, bool(ground))
+        drop_keys = setup.drop_keys
         box_arr = _boxes_array(boxes)
-        rng_img, xyz, outcome = _frame_buffers(spec, bool(ground), base, base_outcome)
+        rng_img, xyz, outcome = _frame_buffers(setup)
         columns = np.zeros(0, dtype=np.int64)
         if len(box_arr):  # only the columns a box may cross change
-            columns = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True)
-        n_returns, too_close, too_far = _counts_after(base_counts, base_outcome, outcome, columns)
+            columns = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True,
+                                  constants=setup.constants)
+        n_returns, too_close, too_far = _counts_after(setup.base_counts, setup.base_outcome, outcome, columns)
         # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
         # outcomes stay those of this frame until its point index is numbered
         for a in (rng_img, xyz, outcome):
             a.setflags(write=False)
-        _keep_frame_buffers(spec, bool(ground), (rng_img, xyz, outcome, columns))
-        delta = FrameDelta(base, columns, rng_img, xyz)
+        _keep_frame_buffers(setup, (rng_img, xyz, outcome, columns))
+        delta = FrameDelta(setup.base, columns, rng_img, xyz)
         idx = partial(_numbered_returns, outcome)  # numbered when first read (most consumers never do)
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec,
-                      dropped=_frame_dropped(too_close, too_far), delta=delta)
+                      dropped=_frame_dropped(too_close, too_far, drop_keys), delta=delta)
 
 
 __all__ = [
