@@ -44,6 +44,30 @@ class LaneLines:
 
     @classmethod
     def _fit(cls, lanes: LaneEstimate) -> "LaneLines":
+        """The least-squares fits; boundaries of one length (the world's) all at once, each
+        row reduced as :meth:`_fit_each` reduces it alone (the same sums: tested)."""
+        lengths = {len(poly) for poly in lanes.boundaries}
+        if len(lengths) != 1 or min(lengths) < 1:
+            return cls._fit_each(lanes)
+        p = np.array(lanes.boundaries, dtype=np.float64)
+        if p.ndim != 3 or p.shape[2] != 2:
+            return cls._fit_each(lanes)
+        add = np.add.reduce
+        x, y = np.ascontiguousarray(p[:, :, 0]), np.ascontiguousarray(p[:, :, 1])
+        n = x.shape[1]
+        xm, ym = add(x, axis=1) / n, add(y, axis=1) / n
+        dx = x - xm[:, None]
+        sxx = add(dx ** 2, axis=1)
+        b = np.zeros(len(sxx))
+        np.divide(add(dx * (y - ym[:, None]), axis=1), sxx, out=b, where=sxx > 1e-12)
+        a = ym - b * xm
+        a.setflags(write=False)
+        b.setflags(write=False)
+        return cls(a=a, b=b, ego_lane=lanes.ego_lane)
+
+    @classmethod
+    def _fit_each(cls, lanes: LaneEstimate) -> "LaneLines":
+        """:meth:`_fit` boundary by boundary (any lengths; the plain formulation)."""
         a = np.empty(len(lanes.boundaries))
         b = np.empty(len(lanes.boundaries))
         add = np.add.reduce  # what mean() and sum() reduce with, without their Python wrappers
