@@ -367,7 +367,8 @@ def _fresh_frame(spec, boxes):
 )
 def test_frames_built_in_reused_arrays_equal_fresh_ones(sensor, scenes):
     """A noise-free frame is built in the arrays of the previous one once nothing refers to those
-    any more (its changed columns put back first); every frame must equal a freshly built one."""
+    any more (the cells its cast wrote put back first); every frame must equal a freshly built one.
+    Mutant tried (issue 19, sixth pass): restoring one row fewer of the written rows fails here."""
     spec = get_sensor(sensor)
     H = spec.mount_height_m
     scenes = [[ground_box(H, x, y, ln, w, h, yaw_rad=yaw) for x, y, ln, w, h, yaw in sc] for sc in scenes]

@@ -211,7 +211,8 @@ def _frame_constants(spec: LidarSpec) -> tuple[tuple[np.ndarray, ...], tuple[flo
 def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.ndarray, xyz: np.ndarray,
                 outcome: np.ndarray, *, only_box_columns: bool, constants: tuple | None = None) -> np.ndarray:
     """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`);
-    returns the cast columns. ``constants``: :func:`_frame_cast_constants` of (spec, ground), if at hand."""
+    returns the cast columns and the rows written in each (see :func:`_cast_rays`). ``constants``:
+    :func:`_frame_cast_constants` of (spec, ground), if at hand."""
     incl, n_cols, mount, ground, min_r, max_r, factors, limits, trig = constants or _frame_cast_constants(spec, ground)
     return _cast_rays(incl, n_cols, box_arr, mount, ground, min_r, max_r, _NO_RANGE, _NO_ID,
                       True, factors, limits, rng_img, xyz, outcome, only_box_columns, trig)
@@ -336,10 +337,10 @@ def _frame_buffers(setup: _FrameSetup):
         if (_CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
                 and sys.getrefcount(entry[2]) == 2):
             del entries[i]
-            rng_img, xyz, outcome, columns = entry
+            rng_img, xyz, outcome, columns, written = entry
             for a in (rng_img, xyz, outcome):
                 a.setflags(write=True)
-            _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns)
+            _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns, written)
             return rng_img, xyz, outcome
     return base.range_m.copy(), base.xyz.copy(), base_outcome.copy()
 
@@ -364,11 +365,18 @@ def _keep_frame_buffers(setup: _FrameSetup, arrays: tuple) -> None:
 
 
 @kernel
-def _restore_columns(base_range, base_xyz, base_outcome, rng_img, xyz, outcome, columns):
-    """Copy the box-free frame's cells back into ``columns`` (all rows) of a frame's arrays."""
-    n_rows = rng_img.shape[0]
-    for r in range(n_rows):
+def _restore_columns(base_range, base_xyz, base_outcome, rng_img, xyz, outcome, columns, written):
+    """Copy the box-free frame's cells back into the cells a frame's cast wrote: in ``columns[j]``
+    the rows ``written[j, 0]`` to ``written[j, 1]`` (:func:`_cast_rays`)."""
+    first = rng_img.shape[0]
+    last = -1
+    for j in range(columns.shape[0]):
+        first = min(first, written[j, 0])
+        last = max(last, written[j, 1])
+    for r in range(first, last + 1):
         for j in range(columns.shape[0]):
+            if r < written[j, 0] or r > written[j, 1]:
+                continue
             c = columns[j]
             rng_img[r, c] = base_range[r, c]
             xyz[r, c, 0] = base_xyz[r, c, 0]
@@ -408,16 +416,16 @@ def simulate_range_image(
         drop_keys = setup.drop_keys
         box_arr = _boxes_array(boxes)
         rng_img, xyz, outcome = _frame_buffers(setup)
-        columns = np.zeros(0, dtype=np.int64)
+        columns, written = np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)
         if len(box_arr):  # only the columns a box may cross change
-            columns = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True,
+            columns, written = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True,
                                   constants=setup.constants)
         n_returns, too_close, too_far = _counts_after(setup.base_counts, setup.base_outcome, outcome, columns)
         # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
         # outcomes stay those of this frame until its point index is numbered
         for a in (rng_img, xyz, outcome):
             a.setflags(write=False)
-        _keep_frame_buffers(setup, (rng_img, xyz, outcome, columns))
+        _keep_frame_buffers(setup, (rng_img, xyz, outcome, columns, written))
         delta = FrameDelta(setup.base, columns, rng_img, xyz)
         idx = partial(_numbered_returns, outcome)  # numbered when first read (most consumers never do)
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed

@@ -189,7 +189,10 @@ def _cast_rays(
     hold the frame of the scene without boxes (every column of that frame is the same cast).
     ``column_trig``: cos / sin of the column-centre azimuths from :func:`_column_trig_kernel`
     (computed once per column count; empty = computed here, the same way).
-    Returns the cast columns (ascending).
+    Returns the cast columns (ascending) and, per cast column, the first and last row written
+    (first > last: none). With ``image`` and ``only_box_columns`` only the cells of rays that
+    meet a box are written: every other ray of the cast gives the box-free frame's cell, which
+    the cell already holds.
     """
     n_rows = incl.shape[0]
     n_boxes = boxes.shape[0]
@@ -239,6 +242,9 @@ def _cast_rays(
         if not only_box_columns or n_cand[c] > 0:
             cast_cols[n_cast] = c
             n_cast += 1
+    written = np.empty((n_cast, 2), dtype=np.int64)
+    written[:, 0] = n_rows
+    written[:, 1] = -1
     for r in range(n_rows):
         ce = cos_incl[r]
         dz = sin_incl[r]
@@ -276,8 +282,12 @@ def _cast_rays(
                 if t_hit < best:
                     best = t_hit
                     best_id = b
+            if only_box_columns and best_id < 0:
+                continue  # the ray meets no box: the box-free frame's cell (this very cast) stands
             hit = best_id != -1 and min_range <= best <= max_range
             if image:
+                written[j, 0] = min(written[j, 0], r)
+                written[j, 1] = r
                 img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, f_cos_incl[r], f_sin_incl[r],
                                                 f_cos_az[c], f_sin_az[c], lim_lo, lim_hi, img_range, img_xyz)
             elif hit:
@@ -286,7 +296,7 @@ def _cast_rays(
             else:
                 out_range[r, c] = 0.0
                 out_id[r, c] = -1
-    return cast_cols[:n_cast]
+    return cast_cols[:n_cast], written
 
 
 @kernel(inline="always")
