@@ -1,8 +1,8 @@
 """The noise-free organized frame's point index, numbered on first read (issue 19, sixth pass).
 
 ``simulate_range_image`` no longer numbers every return of a noise-free frame when it casts it:
-its counts (returns, too close, too far) are the box-free frame's with the changed columns'
-own swapped in (``raycast._counts_after``), and ``RangeImage.point_index`` is numbered when a
+its counts (returns, too close, too far) are the box-free frame's with the cells its cast
+wrote swapped in (``raycast._counts_after``), and ``RangeImage.point_index`` is numbered when a
 consumer first reads it. Oracles: the full-frame numbering ``_number_returns`` (random outcome
 images) and ``project(simulate(...))`` (random scenes).
 """
@@ -30,17 +30,25 @@ from synsimplex.lidar.sensors import get_sensor
     base=hnp.arrays(np.int8, st.tuples(st.integers(1, 6), st.integers(1, 12)), elements=st.integers(0, 3)),
     data=st.data(),
 )
-def test_counts_of_a_frame_changed_in_some_columns_equal_a_full_count(base, data):
-    """Mutants tried: the base's counts without subtracting its own in the changed columns
-    (``b + n``), and counting only returns (``o == 1``) in ``_column_counts``: both fail here."""
-    n_cols = base.shape[1]
+def test_counts_of_a_frame_changed_in_some_cells_equal_a_full_count(base, data):
+    """A frame that differs from the base only in the rows ``written[j]`` of ``columns[j]``: its
+    counts from the base's and the changed cells' equal a full count. Mutants tried: one written
+    row fewer in ``_changed_counts``, and counting only kept returns (``o == 1``) in
+    ``_outcome_counts``: both fail here."""
+    n_rows, n_cols = base.shape
     columns = np.array(sorted(data.draw(st.sets(st.integers(0, n_cols - 1)))), dtype=np.int64)
+    written = np.empty((len(columns), 2), dtype=np.int64)
     frame = base.copy()
-    for c in columns:
-        frame[:, c] = data.draw(hnp.arrays(np.int8, base.shape[0], elements=st.integers(0, 3)))
-    base_counts = raycast._number_returns(base, np.empty(base.shape, np.int32))
+    for j, c in enumerate(columns):
+        lo = data.draw(st.integers(0, n_rows))
+        hi = data.draw(st.integers(lo - 1, n_rows - 1))  # lo > hi: nothing written in this column
+        written[j] = lo, hi
+        if hi >= lo:
+            frame[lo:hi + 1, c] = data.draw(hnp.arrays(np.int8, hi - lo + 1, elements=st.integers(0, 3)))
+    base_counts = tuple(int(v) for v in raycast._number_returns(base, np.empty(base.shape, np.int32)))
     want = raycast._number_returns(frame, np.empty(base.shape, np.int32))
-    assert raycast._counts_after(base_counts, base, frame, columns) == tuple(int(v) for v in want)
+    got = raycast._counts_after(base_counts, base, frame, columns, written)
+    assert tuple(int(v) for v in got) == tuple(int(v) for v in want)
 
 
 _box = st.tuples(
@@ -71,8 +79,9 @@ def test_noise_free_frame_index_and_counts_equal_the_projected_cloud(sensor, par
 
 
 def test_a_sensor_inside_a_box_still_gives_an_empty_sweep():
-    """Every ray ends inside the box (its walls lie inside min range): the changed columns are all
-    of them and the swapped-in counts must reach 0 (the ``b + n`` mutant says the sweep has returns)."""
+    """Every ray ends inside the box (its walls lie inside min range): the cast writes every
+    cell and the swapped-in counts must reach 0 (a count that keeps the base's returns in the
+    written cells, e.g. ``b + n`` for ``b - o + n``, says the sweep has returns)."""
     spec = get_sensor("carla-64").with_(min_range_m=3.0)
     with pytest.raises(PointCloudError, match="empty"):
         simulate_range_image(spec, [ground_box(spec.mount_height_m, 0.0, 0.0, 2.0, 2.0, 4.0)])

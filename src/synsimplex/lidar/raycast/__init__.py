@@ -43,7 +43,7 @@ from synsimplex.lidar.boxes import Box, RaycastError, boxes_in_sensor_frame, fac
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.raycast.kernels import (  # noqa: F401 - kernels re-exported for the tests
     CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel, _cast_rays,
-    _column_counts, _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel,
+    _changed_counts, _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel,
     _image_cell, _image_kernel, _number_returns,
 )
 from synsimplex.lidar.raycast.noise import with_bounded_range_noise
@@ -293,15 +293,15 @@ def _numbered_returns(outcome: np.ndarray) -> np.ndarray:
     return idx
 
 
-def _counts_after(base_counts: tuple, base_outcome: np.ndarray, outcome: np.ndarray,
-                  columns: np.ndarray) -> tuple[int, int, int]:
+def _counts_after(base_counts: tuple, base_outcome: np.ndarray, outcome: np.ndarray, columns: np.ndarray,
+                  written: np.ndarray) -> tuple[int, int, int]:
     """(returns, too close, too far) of a frame that equals the box-free frame (counts
-    ``base_counts``) outside ``columns``: the base's counts with those columns' own swapped in."""
+    ``base_counts``) outside the cells its cast wrote (``columns``, ``written``: :func:`_cast_rays`):
+    the base's counts with those cells' own swapped in."""
     if not len(columns):
         return base_counts
-    (b0, b1, b2), (o0, o1, o2) = base_counts, _column_counts(base_outcome, columns)
-    n0, n1, n2 = _column_counts(outcome, columns)
-    return b0 - o0 + n0, b1 - o1 + n1, b2 - o2 + n2
+    (b0, b1, b2), (d0, d1, d2) = base_counts, _changed_counts(base_outcome, outcome, columns, written)
+    return b0 + d0, b1 + d1, b2 + d2
 
 
 def _frame_dropped(too_close: int, too_far: int, keys: tuple | None = None) -> dict[str, int]:
@@ -420,7 +420,7 @@ def simulate_range_image(
         if len(box_arr):  # only the columns a box may cross change
             columns, written = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True,
                                   constants=setup.constants)
-        n_returns, too_close, too_far = _counts_after(setup.base_counts, setup.base_outcome, outcome, columns)
+        n_returns, too_close, too_far = _counts_after(setup.base_counts, setup.base_outcome, outcome, columns, written)
         # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
         # outcomes stay those of this frame until its point index is numbered
         for a in (rng_img, xyz, outcome):

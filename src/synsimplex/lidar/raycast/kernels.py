@@ -380,24 +380,31 @@ def _number_returns(outcome, index):
     return k, too_close, too_far
 
 
+@kernel(inline="always")
+def _outcome_counts(o):
+    """What one cell of outcome code ``o`` adds to (returns, too close, too far): 0 or 1 each
+    (every written cell is a return, also those the range limits then drop: :func:`_number_returns`)."""
+    return (1 if o != 0 else 0), (1 if o == 2 else 0), (1 if o == 3 else 0)
+
+
 @kernel
-def _column_counts(outcome, columns):
-    """(returns, too close, too far) among the cells of ``columns`` (every row): the counts
-    :func:`_number_returns` makes over a whole frame, restricted to those columns (a frame that
-    differs from another only there has the other's counts plus this difference)."""
-    k = 0
-    too_close = 0
-    too_far = 0
-    for r in range(outcome.shape[0]):
-        for j in range(columns.shape[0]):
-            o = outcome[r, columns[j]]
-            if o != 0:
-                k += 1
-                if o == 2:
-                    too_close += 1
-                elif o == 3:
-                    too_far += 1
-    return k, too_close, too_far
+def _changed_counts(base_outcome, outcome, columns, written):
+    """How the counts :func:`_number_returns` makes over a whole frame (returns, too close, too
+    far) change from ``base_outcome`` to ``outcome`` when they differ only in the cells a cast
+    wrote: rows ``written[j, 0]`` to ``written[j, 1]`` of column ``columns[j]``
+    (:func:`_cast_rays`). Returns the three differences (new − base)."""
+    d_k = 0
+    d_close = 0
+    d_far = 0
+    for j in range(columns.shape[0]):
+        c = columns[j]
+        for r in range(written[j, 0], written[j, 1] + 1):
+            old_k, old_close, old_far = _outcome_counts(base_outcome[r, c])
+            new_k, new_close, new_far = _outcome_counts(outcome[r, c])
+            d_k += new_k - old_k
+            d_close += new_close - old_close
+            d_far += new_far - old_far
+    return d_k, d_close, d_far
 
 
 @kernel
