@@ -1,7 +1,7 @@
 """Where a campaign episode spends its CPU (issue 19's fourth pass): serial, in one process.
 
     python benchmarks/profile_campaign.py [--spec examples/campaigns/in_envelope_ss.yaml] [--draws 20]
-                                          [--warm 3] [--stages] [--cprofile 40]
+                                          [--warm 3] [--stages] [--cprofile 40] [--cpu-split]
 
 Runs the spec's first ``--warm`` draws (numba's cache, the layer and v_max_safe caches: what a
 campaign worker has after its first episode), then the next ``--draws`` draws exactly as a campaign
@@ -11,8 +11,10 @@ episode: process CPU time, control ticks, CPU per tick and the runner's own spli
 fault's nominal run, safety = ``SafetyLayer.step`` incl. detection). ``--stages`` adds the safety
 layer's stage breakdown (bench_episode.py's timers); ``--cprofile N`` adds the N functions with the
 most own time under cProfile (which roughly doubles the cost of Python-heavy code: compare rows
-with each other, not with the unprofiled figures). Run it with ``PYTHONPATH`` on two checkouts for
-a before/after; on a shared machine take ratios of runs made back to back.
+with each other, not with the unprofiled figures); ``--cpu-split`` times the runner's split in
+process CPU time instead of wall time (on a loaded machine the wall split is mostly waiting). Run
+it with ``PYTHONPATH`` on two checkouts for a before/after; on a shared machine take ratios of
+runs made back to back.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ def main() -> int:
     ap.add_argument("--warm", type=int, default=3)
     ap.add_argument("--stages", action="store_true", help="the safety layer's stage breakdown")
     ap.add_argument("--cprofile", type=int, default=0, metavar="N", help="top N functions by own time")
+    # (issue 19, sixth pass) the runner's clock made the process CPU clock: on a loaded machine a wall split is mostly waiting
+    ap.add_argument("--cpu-split", action="store_true", help="the runner's split in process CPU time, not wall time")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -45,6 +49,12 @@ def main() -> int:
     from synsimplex.sim.runner import run_episode
     from synsimplex.sim.scenarios import load_scenario
 
+    if args.cpu_split:
+        import types
+
+        from synsimplex.sim import runner
+
+        runner.time = types.SimpleNamespace(perf_counter=time.process_time)
     spec = load_campaign_spec(args.spec)
     tasks = spec.tasks(episodes=args.warm + args.draws)
     warm_up()
@@ -80,7 +90,7 @@ def main() -> int:
           f"draws, load average {os.getloadavg()[0]:.1f}")
     print(f"  CPU per episode {1000 * cpu / n:.1f} ms, {ticks / n:.0f} control ticks per episode, "
           f"{1000 * cpu / max(ticks, 1):.2f} ms per tick")
-    print("  runner's split (wall ms per episode): " + ", ".join(f"{k} {1000 * v / n:.1f}" for k, v in parts.items()
+    print(f"  runner's split ({'CPU' if args.cpu_split else 'wall'} ms per episode): " + ", ".join(f"{k} {1000 * v / n:.1f}" for k, v in parts.items()
                                                                  if v > 0.0))
     if timer is not None:
         timer.report(timer.calls.get("<detect>", 0), ticks)  # (frames: the detector's calls)

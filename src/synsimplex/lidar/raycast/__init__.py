@@ -211,7 +211,7 @@ def _frame_constants(spec: LidarSpec) -> tuple[tuple[np.ndarray, ...], tuple[flo
 def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.ndarray, xyz: np.ndarray,
                 outcome: np.ndarray, *, only_box_columns: bool, constants: tuple | None = None) -> np.ndarray:
     """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`);
-    returns the cast columns and the rows written in each (see :func:`_cast_rays`). ``constants``:
+    returns the columns it wrote a cell in and the rows written in each (see :func:`_cast_rays`). ``constants``:
     :func:`_frame_cast_constants` of (spec, ground), if at hand."""
     incl, n_cols, mount, ground, min_r, max_r, factors, limits, trig = constants or _frame_cast_constants(spec, ground)
     return _cast_rays(incl, n_cols, box_arr, mount, ground, min_r, max_r, _NO_RANGE, _NO_ID,
@@ -326,7 +326,7 @@ def _frame_buffers(setup: _FrameSetup):
     """Writable range, xyz and outcome arrays for a new noise-free frame holding the box-free
     frame: those of an earlier frame of this sensor once nothing else refers to them any more
     (the frame, its views, its detection and its point-index numbering gone: then the pool's
-    reference is the only one left) with that frame's changed columns put back, else fresh
+    reference is the only one left) with the cells that frame's cast wrote put back, else fresh
     copies. A few frames are kept per sensor: a frame delivered one tick late
     (``sim.frame_delivery_delay_s``) is still held when the next one is cast."""
     pool = getattr(_FRAME_POOL, "frames", None)
@@ -350,7 +350,7 @@ _FRAMES_PER_SENSOR = 3
 
 
 def _keep_frame_buffers(setup: _FrameSetup, arrays: tuple) -> None:
-    """Hand a new frame's arrays (and its changed columns) to the pool (a few sensors per thread)."""
+    """Hand a new frame's arrays (and the cells its cast wrote) to the pool (a few sensors per thread)."""
     pool = getattr(_FRAME_POOL, "frames", None)
     if pool is None:
         pool = _FRAME_POOL.frames = {}
@@ -417,9 +417,9 @@ def simulate_range_image(
         box_arr = _boxes_array(boxes)
         rng_img, xyz, outcome = _frame_buffers(setup)
         columns, written = np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)
-        if len(box_arr):  # only the columns a box may cross change
-            columns, written = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome, only_box_columns=True,
-                                  constants=setup.constants)
+        if len(box_arr):  # only cells of rays that meet a box change
+            columns, written = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome,
+                                           only_box_columns=True, constants=setup.constants)
         n_returns, too_close, too_far = _counts_after(setup.base_counts, setup.base_outcome, outcome, columns, written)
         # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
         # outcomes stay those of this frame until its point index is numbered
