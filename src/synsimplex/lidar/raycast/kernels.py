@@ -189,8 +189,8 @@ def _cast_rays(
     hold the frame of the scene without boxes (every column of that frame is the same cast).
     ``column_trig``: cos / sin of the column-centre azimuths from :func:`_column_trig_kernel`
     (computed once per column count; empty = computed here, the same way).
-    Returns the columns it wrote a cell in (ascending) and, per such column, the first and last
-    row written. With ``image`` and ``only_box_columns`` only the cells of rays that
+    Returns the cast columns (ascending) and, per cast column, the first and last row written
+    (first > last: none). With ``image`` and ``only_box_columns`` only the cells of rays that
     meet a box are written: every other ray of the cast gives the box-free frame's cell, which
     the cell already holds.
     """
@@ -285,9 +285,9 @@ def _cast_rays(
             if only_box_columns and best_id < 0:
                 continue  # the ray meets no box: the box-free frame's cell (this very cast) stands
             hit = best_id != -1 and min_range <= best <= max_range
-            written[j, 0] = min(written[j, 0], r)
-            written[j, 1] = r
             if image:
+                written[j, 0] = min(written[j, 0], r)
+                written[j, 1] = r
                 img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, f_cos_incl[r], f_sin_incl[r],
                                                 f_cos_az[c], f_sin_az[c], lim_lo, lim_hi, img_range, img_xyz)
             elif hit:
@@ -296,16 +296,7 @@ def _cast_rays(
             else:
                 out_range[r, c] = 0.0
                 out_id[r, c] = -1
-    # the columns with a written cell (only_box_columns: those where a ray met a box; the others
-    # are the box-free frame's, unchanged)
-    n_out = 0
-    for j in range(n_cast):
-        if written[j, 0] <= written[j, 1]:
-            cast_cols[n_out] = cast_cols[j]
-            written[n_out, 0] = written[j, 0]
-            written[n_out, 1] = written[j, 1]
-            n_out += 1
-    return cast_cols[:n_out], written[:n_out]
+    return cast_cols[:n_cast], written
 
 
 @kernel(inline="always")
