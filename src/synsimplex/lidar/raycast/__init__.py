@@ -211,7 +211,7 @@ def _frame_constants(spec: LidarSpec) -> tuple[tuple[np.ndarray, ...], tuple[flo
 def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.ndarray, xyz: np.ndarray,
                 outcome: np.ndarray, *, only_box_columns: bool, constants: tuple | None = None) -> np.ndarray:
     """Noise-free cast straight into an organized frame's arrays (see :func:`_cast_kernel`);
-    returns the columns it wrote a cell in and the rows written in each (see :func:`_cast_rays`). ``constants``:
+    returns the cast columns and the rows written in each (see :func:`_cast_rays`). ``constants``:
     :func:`_frame_cast_constants` of (spec, ground), if at hand."""
     incl, n_cols, mount, ground, min_r, max_r, factors, limits, trig = constants or _frame_cast_constants(spec, ground)
     return _cast_rays(incl, n_cols, box_arr, mount, ground, min_r, max_r, _NO_RANGE, _NO_ID,
