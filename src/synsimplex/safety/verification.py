@@ -118,10 +118,13 @@ class VerificationMixin:
         clear of the keep-outs of ``obstacles`` (the speed cap is enforced separately).
 
         Ver's hits are per keep-out, so the verdict on a set is the AND of the verdicts on its
-        members (:meth:`_plan_clear_each`)."""
-        return all(self._plan_clear_each(proposal, ego, obstacles))
+        members (:meth:`_plan_clear_each`). The layer asks it of the S2M obstacles, whose keep-outs
+        the guardrails need in the same tick: without the box pre-filter (it would only add its
+        own cost)."""
+        return all(self._plan_clear_each(proposal, ego, obstacles, prefilter=False))
 
-    def _plan_clear_each(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> list[bool]:
+    def _plan_clear_each(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle],
+                         prefilter: bool = True) -> list[bool]:
         """:meth:`_plan_clear` of each obstacle alone, all in one batch. The plan's sweep and each
         obstacle's verdict are computed once per tick and shared by every call (the covered check,
         the zone promotion and the S2M response check); the sweep is keyed by the plan's path
@@ -130,8 +133,8 @@ class VerificationMixin:
 
         An obstacle whose keep-out box (:func:`~synsimplex.safety.keep_out.keep_out_boxes`, an outer
         bound) is farther than Ver's box pre-filter reaches from every part of the sweep is clear
-        without its keep-out being built: Ver's own pre-filter would drop every pair of it
-        (:func:`~synsimplex.safety.footprint.swept_first_hits`), so the verdict is the same."""
+        without its keep-out being built (``prefilter``): Ver's own pre-filter would drop every pair
+        of it (:func:`~synsimplex.safety.footprint.swept_first_hits`), so the verdict is the same."""
         if not obstacles:
             return []
         nums = self._ver_fast(ego, math.inf, 0.0)
@@ -147,12 +150,14 @@ class VerificationMixin:
         if missing:
             tol = nums[6]
             cfg = self.config
-            try:
-                boxes = keep_out_boxes([o.footprint for o in missing], cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
-                far = (~near_boxes(np.ascontiguousarray(pairs, dtype=np.float64), boxes, tol + BBOX_SLACK_M)
-                       .any(axis=0)).tolist()
-            except Exception:  # judge them all by their keep-outs
-                far = [False] * len(missing)
+            far = [False] * len(missing)  # (without the pre-filter, or where it fails: judge them by their keep-outs)
+            if prefilter:
+                try:
+                    boxes = keep_out_boxes([o.footprint for o in missing], cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
+                    far = (~near_boxes(np.ascontiguousarray(pairs, dtype=np.float64), boxes, tol + BBOX_SLACK_M)
+                           .any(axis=0)).tolist()
+                except Exception:
+                    pass
             near = []
             for o, f in zip(missing, far):
                 if f:
