@@ -1,8 +1,7 @@
-"""The command check every returned command passes (safety/response.control_problem): its fast path
-for three plain floats gives the answer of the field-by-field check, the oracle below, on hostile
-values set behind the constructor's back (NaN, ±inf, out of range, ints, bools, numpy floats,
-strings, None). Mutants tried: the fast path without the steer bound, and without its type tests:
-both fail this test. (A stricter fast path is no mutant: what it refuses goes to the full check.)"""
+"""The command check every returned command passes (safety/response.control_problem) against the
+field-by-field oracle below, on hostile values set behind the constructor's back (NaN, ±inf, out of
+range, ints, bools, numpy floats, strings, None). Mutants tried: the steer bound left out, and a
+plain-float fast path without its type tests: both fail this test."""
 
 from __future__ import annotations
 
@@ -44,7 +43,7 @@ values = st.one_of(
 
 @settings(max_examples=600, deadline=None)
 @given(t=values, b=values, s=values)
-def test_the_fast_path_answers_as_the_field_by_field_check(t, b, s):
+def test_control_problem_answers_as_the_field_by_field_check(t, b, s):
     assert control_problem(_raw(t, b, s)) == _oracle(_raw(t, b, s))
 
 

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -72,14 +71,14 @@ class SpeedGovernor:
     ramp_s: float
     brake_gain_per_mps: float
 
-    @functools.cached_property
+    @property
     def brake_reserve_mps(self) -> float:
         """Largest speed rise after a brake command on the steepest downhill, m/s: the dead time
         at g_down, then the ramp until its deceleration reaches g_down (g_down²·ramp / (2·a))."""
         g = self.downhill_mps2
         return g * self.dead_time_s + g * g * self.ramp_s / (2.0 * self.brake_decel_mps2)
 
-    @functools.cached_property
+    @property
     def threshold_mps(self) -> float:
         """v_thr, m/s: above it the governor brakes; at or below it the throttle is limited so
         that the next tick starts at ≤ v_thr + downhill·period."""
@@ -125,11 +124,6 @@ def control_problem(control: object) -> str | None:
     """Why ``control`` may not reach the vehicle (None = valid): it must be a :class:`Control`
     with finite throttle and brake in [0, 1] and steer in [-1, 1] (docs/safety.md "Fail-safes").
     Checked on every command the layer returns, whatever branch produced it."""
-    if type(control) is Control:  # the per-tick case: three plain floats in range (NaN and ±inf fail a bound)
-        t, b, st = control.throttle, control.brake, control.steer
-        if (type(t) is float and type(b) is float and type(st) is float
-                and 0.0 <= t <= 1.0 and 0.0 <= b <= 1.0 and -1.0 <= st <= 1.0):
-            return None
     if not isinstance(control, Control):
         return f"control is a {type(control).__name__}, not a Control"
     for name, lo, hi in (("throttle", 0.0, 1.0), ("brake", 0.0, 1.0), ("steer", -1.0, 1.0)):
