@@ -1,7 +1,7 @@
 """The command check every returned command passes (safety/response.control_problem) against the
 field-by-field oracle below, on hostile values set behind the constructor's back (NaN, ±inf, out of
-range, ints, bools, numpy floats, strings, None). Mutants tried: the steer bound left out, and a
-plain-float fast path without its type tests: both fail this test."""
+range, ints, bools, numpy floats, strings, None). Mutants tried on control_problem: the finiteness
+test left out, and the steer bound widened to 9: both fail this test."""
 
 from __future__ import annotations
 
