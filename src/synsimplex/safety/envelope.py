@@ -36,10 +36,9 @@ from synsimplex.safety.braking import (
     stopping_horizon_m,
     stopping_reach,
 )
+from synsimplex.safety.footprint import near_boxes as _near_boxes  # (the former private name: tests)
 from synsimplex.safety.footprint import (
-    _BBOX_SLACK_M,
     _FIRST_CHUNK,
-    _near_boxes,
     _poses_kernel,
     _rectangles_kernel,
     _swept_pairs,

@@ -144,7 +144,6 @@ def swept_footprint_parts(poses: np.ndarray, length_m: float, width_m: float, fr
 #: slack (m) of Ver's box pre-filter: a part whose box is farther than tolerance + this from a
 #: keep-out's cannot be within the tolerance (the rounding of the box gaps is ~1e-13 m)
 BBOX_SLACK_M = 1e-6
-_BBOX_SLACK_M = BBOX_SLACK_M  # (the former private name)
 
 #: without finite coordinates, Ver asks GEOS about the candidate (part, keep-out) pairs in
 #: row-major chunks of this many, then growing ×4, and stops once every keep-out has a hit
@@ -272,6 +271,3 @@ def near_boxes(pairs, boxes, limit):
                     far = True
             near[i, k] = nan or not far
     return near
-
-
-_near_boxes = near_boxes  # (the former private name)
