@@ -92,16 +92,46 @@ DELTA_SHARE_MAX = 0.8
 #: per-cell result bits of :func:`frame_pass` / :func:`delta_pass`
 BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH, BIT_SUPPORTED, BIT_SUPPORTED_VALID = 1, 2, 4, 8, 16
 
-
+# The packed tables of one monitor (issue 19, seventh pass: numba's dispatch costs ~0.4 µs per array
+# argument, and the kernels took 35 arrays). ``tab_i`` (int64) starts with a header: min_supported,
+# then the N_INT + 1 bounds of its segments (absolute indices into ``tab_i``), then the N_FLOAT + 1
+# bounds of ``tab_f``'s segments (absolute indices into ``tab_f``); ``tab_f`` (float64) starts with
+# the F_SCALARS scalars. ``tab_u8`` holds the per-cell bits then the marks (n_cells each).
+#: int64 segments of ``tab_i``: the corridor table, the column walk, then scratch (counts flat,
+#: (n_beams_listed · N_COUNTS,); valid cells per column; changed pairs)
+(I_CELL_COLS, I_SEG_START, I_SEG_ROW, I_SEG_MUST, I_WALK_COLS, I_WALK_K, I_CELL_ROWS, I_COL_START, I_COL_CELLS,
+ I_COL_SEGS, I_COUNTS, I_COL_VALID, I_CHANGED) = range(13)
+N_INT = 13
+#: float64 segments of ``tab_f``: cos θ per beam, then scratch
+F_SEG_COS, F_RHO_ABOVE, F_DIFFS, F_PAIRS, F_REMOVED, F_ADDED, F_RHOS = range(7)
+N_FLOAT = 7
+#: the scalars at the start of ``tab_f``
+S_MAX_RANGE, S_HEIGHT, S_SIN_G, S_COS_G, S_NOISE, S_MIN_BEAM_SHARE, S_MAX_OFF_SHARE = range(7)
+F_SCALARS = 7
+#: header slots of ``tab_i`` before the segments
+I_HEADER = 1 + (N_INT + 1) + (N_FLOAT + 1)
 
 
 @kernel(inline="always")
-def _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m, rho_above_c):
+def _iseg(tab_i, j):
+    """Segment ``j`` (I_*) of the packed int64 table (a view)."""
+    return tab_i[tab_i[1 + j]:tab_i[2 + j]]
+
+
+@kernel(inline="always")
+def _fseg(tab_i, tab_f, j):
+    """Segment ``j`` (F_*) of the packed float64 table (a view)."""
+    return tab_f[tab_i[N_INT + 2 + j]:tab_i[N_INT + 3 + j]]
+
+
+@kernel(inline="always")
+def _cell(rng32, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m, rho_above_c):
     """One corridor cell's bits (BIT_*) and the horizontal range of its return (inf: none), given
-    the nearest return ρ of the shallower beams in its column (``rho_above_c``)."""
+    its range (``rng32`` = range_m[r, c]) and the nearest return ρ of the shallower beams in its
+    column (``rho_above_c``)."""
     supported = rho_above_c <= reach
     bits = BIT_SUPPORTED if supported else 0
-    rng = np.float64(range_m[r, c])
+    rng = np.float64(rng32)
     if not (rng > 0.0 and math.isfinite(rng)):
         return bits, math.inf
     bits |= BIT_VALID
@@ -136,14 +166,16 @@ def _pair(range_m, r, c, c_prev):
 @kernel
 def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported):
     """How many beams fail a per-beam test (the rules of ``health.frame._beam_faults``, which
-    lists them): the caller builds the list only when this is not 0 (the common, healthy frame)."""
+    lists them; ``counts`` flat, (n_beams_listed · N_COUNTS,)): the caller builds the list only
+    when this is not 0 (the common, healthy frame)."""
     n_fail = 0
-    for s in range(counts.shape[0]):
+    for s in range(seg_start.shape[0] - 1):
         cells = seg_start[s + 1] - seg_start[s]
-        if counts[s, 3] >= min_supported and counts[s, 4] < min_beam_share * counts[s, 3]:
+        k = s * N_COUNTS
+        if counts[k + 3] >= min_supported and counts[k + 4] < min_beam_share * counts[k + 3]:
             n_fail += 1
-        elif seg_must[s] and cells > 0 and (counts[s, 0] < min_beam_share * cells or counts[s, 1] > max_off_share * cells
-                                           or counts[s, 2] > max_off_share * cells):
+        elif seg_must[s] and cells > 0 and (counts[k] < min_beam_share * cells or counts[k + 1] > max_off_share * cells
+                                           or counts[k + 2] > max_off_share * cells):
             n_fail += 1
     return n_fail
 
@@ -179,29 +211,44 @@ def _noise(diffs, n_pairs):
     return _median(diffs[:n_pairs]) * MAD_TO_SIGMA
 
 
-@kernel
-def frame_pass(range_m, xyz, ground, use_ground, keep_cells, cell_cols, seg_start, seg_row, seg_must, seg_cos,
-               max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
-               min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs):
-    """One pass over a frame's corridor cells (``cell_cols`` absolute frame columns, grouped per beam
-    by ``seg_start``, beams ``seg_row`` listed shallow to steep).
+@kernel(inline="always")
+def _verdict_numbers(tab_i, tab_f, n_valid, n_pairs, diffs):
+    """(valid cells, pairs, noise σ m or −1, widest dark run, failing beams) from the counts and
+    valid cells per column in ``tab_i`` and the ``n_pairs`` pairs in ``diffs``."""
+    return (n_valid, n_pairs, _noise(diffs, n_pairs),
+            dark_run(_iseg(tab_i, I_COL_VALID), _iseg(tab_i, I_WALK_COLS), _iseg(tab_i, I_WALK_K)),
+            count_beam_faults(_iseg(tab_i, I_COUNTS), _iseg(tab_i, I_SEG_START), _iseg(tab_i, I_SEG_MUST),
+                              tab_f[S_MIN_BEAM_SHARE], tab_f[S_MAX_OFF_SHARE], tab_i[0]))
 
-    Writes each cell's ``bits`` (uint8, BIT_*): a return; for the beams flagged in ``seg_must``
-    (must hit the modelled road) a return farther than the far plane (slope −γ) + ``noise_m`` along
-    its own ray, and — with ``use_ground`` — a return the detector labelled ground nearer than the
-    near plane (+γ) − ``noise_m``; *supported*: a shallower listed beam returned in the column at a
-    horizontal range ρ with ρ / cos θ ≤ ``max_range_m`` (``seg_cos`` = cos θ) — on any height-field
-    terrain (road profile, obstacles without overhang) the steeper ray crosses the surface before ρ,
-    so it must return there; and whether that supported cell returned. ``pairs`` gets |Δr| to the
-    previous cell of the beam (NaN unless both returned), ``rhos`` the return's ρ (inf: none) —
-    these three per-cell arrays only with ``keep_cells`` (a FrameDelta base's results; a frame
-    judged on its own needs only the counts, and writing 17 bytes per cell to arrays that are not
-    in the cache cost a third of the pass: docs/benchmarks.md, sixth pass) —,
-    ``counts`` (n_beams_listed, N_COUNTS) the per-beam counts of the bits, ``col_valid`` (n_cols,)
-    int32 the valid cells per column; ``rho_above`` (n_cols,) and ``diffs`` (n_cells,) are scratch.
+
+@kernel
+def frame_pass(range_m, xyz, ground, use_ground, keep_cells, tab_i, tab_f, tab_u8):
+    """One pass over a frame's corridor cells (the segment I_CELL_COLS of the packed table
+    ``tab_i``: absolute frame columns, grouped per beam by I_SEG_START, beams I_SEG_ROW listed
+    shallow to steep; ``tab_f``, ``tab_u8``: the monitor's float64 table and uint8 scratch).
+
+    Writes each cell's bits (uint8, BIT_*, the first n_cells of ``tab_u8``): a return; for the
+    beams flagged in I_SEG_MUST (must hit the modelled road) a return farther than the far plane
+    (slope −γ) + the noise bound along its own ray, and — with ``use_ground`` — a return the
+    detector labelled ground nearer than the near plane (+γ) − the noise bound; *supported*: a
+    shallower listed beam returned in the column at a horizontal range ρ with ρ / cos θ ≤ the
+    range used (F_SEG_COS = cos θ) — on any height-field terrain (road profile, obstacles without
+    overhang) the steeper ray crosses the surface before ρ, so it must return there; and whether
+    that supported cell returned. F_PAIRS gets |Δr| to the previous cell of the beam (NaN unless
+    both returned), F_RHOS the return's ρ (inf: none) — these three per-cell outputs only with
+    ``keep_cells`` (a FrameDelta base's results; a frame judged on its own needs only the counts,
+    and writing 17 bytes per cell to arrays that are not in the cache cost a third of the pass:
+    docs/benchmarks.md, sixth pass) —, I_COUNTS the per-beam counts of the bits, I_COL_VALID
+    the valid cells per column; F_RHO_ABOVE and F_DIFFS are scratch.
 
     Returns (valid cells, pairs, noise σ in m or −1 with too few pairs, widest dark run:
     :func:`dark_run`, beams failing a per-beam test: :func:`count_beam_faults`)."""
+    cell_cols, seg_start, seg_row = _iseg(tab_i, I_CELL_COLS), _iseg(tab_i, I_SEG_START), _iseg(tab_i, I_SEG_ROW)
+    seg_must, counts, col_valid = _iseg(tab_i, I_SEG_MUST), _iseg(tab_i, I_COUNTS), _iseg(tab_i, I_COL_VALID)
+    seg_cos, rho_above, diffs = _fseg(tab_i, tab_f, F_SEG_COS), _fseg(tab_i, tab_f, F_RHO_ABOVE), _fseg(tab_i, tab_f, F_DIFFS)
+    pairs, rhos = _fseg(tab_i, tab_f, F_PAIRS), _fseg(tab_i, tab_f, F_RHOS)
+    max_range_m, height_m, noise_m = tab_f[S_MAX_RANGE], tab_f[S_HEIGHT], tab_f[S_NOISE]
+    sin_g, cos_g = tab_f[S_SIN_G], tab_f[S_COS_G]
     rho_above[:] = math.inf
     col_valid[:] = 0
     n_valid = 0
@@ -211,14 +258,16 @@ def frame_pass(range_m, xyz, ground, use_ground, keep_cells, cell_cols, seg_star
         must = seg_must[s]
         reach = max_range_m * seg_cos[s]
         n_ok = n_far = n_high = n_sup = n_sup_ok = 0
+        prev = math.nan  # the range of the beam's previous cell, when it returned (its pair: _pair)
         for i in range(seg_start[s], seg_start[s + 1]):
             c = cell_cols[i]
-            b, rho = _cell(range_m, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m,
+            rng32 = range_m[r, c]
+            b, rho = _cell(rng32, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m,
                            rho_above[c])
             if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
                 rho_above[c] = rho
             if keep_cells:
-                bits[i] = b
+                tab_u8[i] = b
                 rhos[i] = rho
             n_ok += b & BIT_VALID
             n_far += (b & BIT_BEYOND) >> 1
@@ -226,20 +275,26 @@ def frame_pass(range_m, xyz, ground, use_ground, keep_cells, cell_cols, seg_star
             n_sup += (b & BIT_SUPPORTED) >> 3
             n_sup_ok += (b & BIT_SUPPORTED_VALID) >> 4
             col_valid[c] += b & BIT_VALID
-            d = _pair(range_m, r, c, cell_cols[i - 1]) if i > seg_start[s] else math.nan
+            d = math.nan
+            if b & BIT_VALID:
+                rng = np.float64(rng32)
+                if prev == prev:  # (both returned: _pair's value)
+                    d = abs(rng - prev)
+                    diffs[n_pairs] = d
+                    n_pairs += 1
+                prev = rng
+            else:
+                prev = math.nan
             if keep_cells:
                 pairs[i] = d
-            if d == d:  # not NaN
-                diffs[n_pairs] = d
-                n_pairs += 1
-        counts[s, COUNT_VALID] = n_ok
-        counts[s, COUNT_BEYOND] = n_far
-        counts[s, COUNT_GROUND_HIGH] = n_high
-        counts[s, COUNT_SUPPORTED] = n_sup
-        counts[s, COUNT_SUPPORTED_VALID] = n_sup_ok
+        k = s * N_COUNTS
+        counts[k + COUNT_VALID] = n_ok
+        counts[k + COUNT_BEYOND] = n_far
+        counts[k + COUNT_GROUND_HIGH] = n_high
+        counts[k + COUNT_SUPPORTED] = n_sup
+        counts[k + COUNT_SUPPORTED_VALID] = n_sup_ok
         n_valid += n_ok
-    return (n_valid, n_pairs, _noise(diffs, n_pairs), dark_run(col_valid, walk_cols, walk_k),
-            count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported))
+    return _verdict_numbers(tab_i, tab_f, n_valid, n_pairs, diffs)
 
 
 @kernel(inline="always")
@@ -295,21 +350,23 @@ def _changed_noise(base_pairs, base_sorted, n_changed, changed, removed, n_remov
 
 
 @kernel(inline="always")
-def _same_return(range_m, xyz, r, c, walk_range, walk_xyz, q):
-    """Cell (r, c) holds the base's return, which is entry ``q`` of the base's returns in column-walk
-    order (NaN anywhere: not the same, judged again)."""
-    return (range_m[r, c] == walk_range[q] and xyz[r, c, 0] == walk_xyz[q, 0]
-            and xyz[r, c, 1] == walk_xyz[q, 1] and xyz[r, c, 2] == walk_xyz[q, 2])
+def _same_return(rng32, xyz, r, c, walk, q):
+    """Cell (r, c), range ``rng32``, holds the base's return, which is entry ``q`` of the base's
+    returns in column-walk order (``walk`` (n_cells, 4): range, x, y, z; NaN anywhere: not the
+    same, judged again)."""
+    return (rng32 == walk[q, 0] and xyz[r, c, 0] == walk[q, 1] and xyz[r, c, 1] == walk[q, 2]
+            and xyz[r, c, 2] == walk[q, 3])
 
 
 @kernel(inline="always")
 def _recount(counts, col_valid, s, c, old, new):
     """Move corridor cell bits ``old`` → ``new`` (beam segment ``s``, column ``c``) in the counts."""
-    counts[s, COUNT_VALID] += (new & BIT_VALID) - (old & BIT_VALID)
-    counts[s, COUNT_BEYOND] += ((new & BIT_BEYOND) - (old & BIT_BEYOND)) >> 1
-    counts[s, COUNT_GROUND_HIGH] += ((new & BIT_GROUND_HIGH) - (old & BIT_GROUND_HIGH)) >> 2
-    counts[s, COUNT_SUPPORTED] += ((new & BIT_SUPPORTED) - (old & BIT_SUPPORTED)) >> 3
-    counts[s, COUNT_SUPPORTED_VALID] += ((new & BIT_SUPPORTED_VALID) - (old & BIT_SUPPORTED_VALID)) >> 4
+    k = s * N_COUNTS
+    counts[k + COUNT_VALID] += (new & BIT_VALID) - (old & BIT_VALID)
+    counts[k + COUNT_BEYOND] += ((new & BIT_BEYOND) - (old & BIT_BEYOND)) >> 1
+    counts[k + COUNT_GROUND_HIGH] += ((new & BIT_GROUND_HIGH) - (old & BIT_GROUND_HIGH)) >> 2
+    counts[k + COUNT_SUPPORTED] += ((new & BIT_SUPPORTED) - (old & BIT_SUPPORTED)) >> 3
+    counts[k + COUNT_SUPPORTED_VALID] += ((new & BIT_SUPPORTED_VALID) - (old & BIT_SUPPORTED_VALID)) >> 4
     col_valid[c] += (new & BIT_VALID) - (old & BIT_VALID)
 
 
@@ -346,41 +403,48 @@ def _mark(marked, changed, n_changed, j):
 
 
 @kernel
-def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, seg_row, seg_must, seg_cos,
-               max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share, max_off_share,
-               min_supported, cell_rows, col_start, col_cells, col_segs, walk_range, walk_xyz, walk_bits, base_pairs,
-               walk_rhos, base_counts, base_col_valid, base_sorted, counts, col_valid, changed, marked, pairs, removed,
-               added, diffs, bits, rhos, rho_above):
+def delta_pass(range_m, xyz, ground, use_ground, columns, tab_i, tab_f, tab_u8, base_i, base_f, base_walk):
     """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base outside the frame
-    columns ``columns`` (strictly increasing), from the base's results: per cell in column-walk
-    order (``col_cells``' order: each column's cells, shallow beam to steep) its return
-    (``walk_range`` (n_cells,) float32, ``walk_xyz`` (n_cells, 3) float32), bits (``walk_bits``) and
-    ρ (``walk_rhos``) — compact copies, read in order (the base frame itself is not in the cache
-    when the frame comes: issue 19, sixth pass) —; per cell its pair (``base_pairs``), and
-    ``base_counts``, ``base_col_valid``, ``base_sorted`` (its non-NaN pairs, sorted). A cell's bits depend only on its column (its own
-    return and the shallower beams' there), its pair on its own and the previous cell's range: only
-    the cells of ``columns`` (``col_start`` (n_cols + 1,) into ``col_cells`` / ``col_segs``: each
-    column's cells and their beam segments, shallow to steep) are looked at, and of those only the
-    ones whose return differs from the base's are judged again (an unchanged one keeps its bits but
-    the shallower beams' support). Writes ``counts`` and ``col_valid`` as :func:`frame_pass` does;
-    ``changed``, ``pairs``, ``removed``, ``added``, ``diffs`` (n_cells,) scratch, ``marked``
-    (n_cells,) uint8 0 on entry and left so. Returns what
-    :func:`frame_pass` returns, the same values; when ``columns`` hold more than DELTA_SHARE_MAX of
-    the corridor cells it runs :func:`frame_pass` itself (the faster then; ``bits``, ``rhos``
-    (n_cells,) and ``rho_above`` (n_cols,) its scratch: one kernel call per frame either way);
-    valid cells −1 (nothing done) when ``columns`` is not a strictly increasing list of the
-    frame's columns (the caller then takes the full pass)."""
+    columns ``columns`` (strictly increasing), from the base's results: ``base_walk``
+    (n_cells, 4) float32 per cell in column-walk order (I_COL_CELLS' order: each column's cells,
+    shallow beam to steep) its return (range, x, y, z) — a compact copy, read in order (the base
+    frame itself is not in the cache when the frame comes: issue 19, sixth pass) —; ``base_i``
+    (int64): the base's counts (flat), valid cells per column, and per cell in column-walk order
+    its bits; ``base_f`` (float64): per cell its pair, per cell in column-walk order its ρ, then
+    its non-NaN pairs sorted. A cell's bits depend only on its column (its own return and the
+    shallower beams' there), its pair on its own and the previous cell's range: only the cells of
+    ``columns`` (I_COL_START (n_cols + 1,) into I_COL_CELLS / I_COL_SEGS: each column's cells and
+    their beam segments, shallow to steep) are looked at, and of those only the ones whose return
+    differs from the base's are judged again (an unchanged one keeps its bits but the shallower
+    beams' support). Writes the counts and valid cells per column as :func:`frame_pass` does;
+    I_CHANGED, F_PAIRS, F_REMOVED, F_ADDED, F_DIFFS scratch, the marks (``tab_u8``'s second
+    n_cells) 0 on entry and left so. Returns what :func:`frame_pass` returns, the same values;
+    when ``columns`` hold more than DELTA_SHARE_MAX of the corridor cells it runs
+    :func:`frame_pass` itself (the faster then: one kernel call per frame either way); valid cells
+    −1 (nothing done) when ``columns`` is not a strictly increasing list of the frame's columns
+    (the caller then takes the full pass)."""
+    col_start, col_valid = _iseg(tab_i, I_COL_START), _iseg(tab_i, I_COL_VALID)
     n_cols = col_valid.shape[0]
+    n_cells = tab_i[2 + I_CELL_COLS] - tab_i[1 + I_CELL_COLS]
     n_looked = 0
     for k in range(columns.shape[0]):
         if not (0 <= columns[k] < n_cols and (k == 0 or columns[k] > columns[k - 1])):
             return -1, 0, -1.0, 0, 0  # the caller takes the full pass
         n_looked += col_start[columns[k] + 1] - col_start[columns[k]]
-    if n_looked > DELTA_SHARE_MAX * cell_cols.shape[0]:  # most cells to redo: the full pass is faster
-        return frame_pass(range_m, xyz, ground, use_ground, False, cell_cols, seg_start, seg_row, seg_must, seg_cos,
-                          max_range_m, height_m, sin_g, cos_g, noise_m, walk_cols, walk_k, min_beam_share,
-                          max_off_share, min_supported, bits, pairs, rhos, counts, col_valid, rho_above, diffs)
-    counts[:, :] = base_counts
+    if n_looked > DELTA_SHARE_MAX * n_cells:  # most cells to redo: the full pass is faster
+        return frame_pass(range_m, xyz, ground, use_ground, False, tab_i, tab_f, tab_u8)
+    cell_cols, seg_start, seg_row = _iseg(tab_i, I_CELL_COLS), _iseg(tab_i, I_SEG_START), _iseg(tab_i, I_SEG_ROW)
+    seg_must, counts, changed = _iseg(tab_i, I_SEG_MUST), _iseg(tab_i, I_COUNTS), _iseg(tab_i, I_CHANGED)
+    col_cells, col_segs = _iseg(tab_i, I_COL_CELLS), _iseg(tab_i, I_COL_SEGS)
+    seg_cos = _fseg(tab_i, tab_f, F_SEG_COS)
+    max_range_m, height_m, noise_m = tab_f[S_MAX_RANGE], tab_f[S_HEIGHT], tab_f[S_NOISE]
+    sin_g, cos_g = tab_f[S_SIN_G], tab_f[S_COS_G]
+    marked = tab_u8[n_cells:]
+    n_counts = counts.shape[0]
+    base_counts, base_col_valid = base_i[:n_counts], base_i[n_counts:n_counts + n_cols]
+    walk_bits = base_i[n_counts + n_cols:]
+    base_pairs, walk_rhos, base_sorted = base_f[:n_cells], base_f[n_cells:2 * n_cells], base_f[2 * n_cells:]
+    counts[:] = base_counts
     col_valid[:] = base_col_valid
     n_changed = 0
     keep = BIT_VALID | BIT_BEYOND | BIT_GROUND_HIGH
@@ -392,17 +456,18 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, 
             s = col_segs[q]
             r = seg_row[s]
             reach = max_range_m * seg_cos[s]
-            old = np.int64(walk_bits[q])
-            if _same_return(range_m, xyz, r, c, walk_range, walk_xyz, q):
+            old = walk_bits[q]
+            rng32 = range_m[r, c]
+            if _same_return(rng32, xyz, r, c, base_walk, q):
                 # the base's judgement of this return (no mask makes it ground-high: FrameMonitor._base)
                 b = old & keep
                 if rho_above_c <= reach:
                     b |= BIT_SUPPORTED | ((old & BIT_VALID) * BIT_SUPPORTED_VALID)
                 rho = walk_rhos[q]
             else:
-                b, rho = _cell(range_m, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
+                b, rho = _cell(rng32, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
                                noise_m, rho_above_c)
-                if not range_m[r, c] == walk_range[q]:  # a new range: its pairs with the cells beside it
+                if not rng32 == base_walk[q, 0]:  # a new range: its pairs with the cells beside it
                     if i > seg_start[s]:
                         n_changed = _mark(marked, changed, n_changed, i)
                     if i + 1 < seg_start[s + 1]:
@@ -413,17 +478,19 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, cell_cols, seg_start, 
                 _recount(counts, col_valid, s, c, old, b)
     for q in range(n_changed):
         marked[changed[q]] = 0
-    n_removed, n_added = _redo_pairs(range_m, cell_rows, cell_cols, base_pairs, changed, n_changed, pairs, removed,
-                                     added)
+    pairs, removed, added = _fseg(tab_i, tab_f, F_PAIRS), _fseg(tab_i, tab_f, F_REMOVED), _fseg(tab_i, tab_f, F_ADDED)
+    diffs = _fseg(tab_i, tab_f, F_DIFFS)
+    n_removed, n_added = _redo_pairs(range_m, _iseg(tab_i, I_CELL_ROWS), cell_cols, base_pairs, changed, n_changed,
+                                     pairs, removed, added)
     n_valid = 0
-    for s in range(counts.shape[0]):
-        n_valid += counts[s, COUNT_VALID]
+    for s in range(seg_start.shape[0] - 1):
+        n_valid += counts[s * N_COUNTS + COUNT_VALID]
     n_pairs, noise = _changed_noise(base_pairs, base_sorted, n_changed, changed, removed, n_removed, added, n_added,
                                     pairs, diffs)
-    return (n_valid, n_pairs, noise, dark_run(col_valid, walk_cols, walk_k),
-            count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported))
+    return (n_valid, n_pairs, noise, dark_run(col_valid, _iseg(tab_i, I_WALK_COLS), _iseg(tab_i, I_WALK_K)),
+            count_beam_faults(counts, seg_start, seg_must, tab_f[S_MIN_BEAM_SHARE], tab_f[S_MAX_OFF_SHARE], tab_i[0]))
 
 
-__all__ = ["BIT_BEYOND", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
+__all__ = ["BIT_BEYOND", "F_SCALARS", "I_HEADER", "N_FLOAT", "N_INT", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
            "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
            "N_COUNTS", "count_beam_faults", "dark_run", "delta_pass", "frame_pass", "plane_range"]

@@ -23,7 +23,10 @@ from synsimplex.lidar.health.frame import (
     DEFAULT_MIN_VALID_SHARE, MIN_SUPPORTED_CELLS, SENSOR_BOUND, BeamFault, FrameHealth, _beam_faults, _verdict,
     beam_fault_reason, monitored_road, sensor_noise_limit_m,
 )
-from synsimplex.lidar.health.kernels import BIT_GROUND_HIGH, N_COUNTS, delta_pass, frame_pass
+from synsimplex.lidar.health.kernels import (
+    BIT_GROUND_HIGH, F_PAIRS, F_RHOS, F_SCALARS, I_CELL_ROWS, I_COL_CELLS, I_COL_VALID, I_COUNTS, I_HEADER, N_COUNTS,
+    N_FLOAT, N_INT, delta_pass, frame_pass,
+)
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
@@ -56,6 +59,19 @@ def _column_cells(cols: np.ndarray, seg_start: np.ndarray, n_cols: int) -> tuple
     return start, np.ascontiguousarray(cell[order], dtype=np.int64), np.ascontiguousarray(seg[order], dtype=np.int64)
 
 
+def _pack(ints: list[np.ndarray], floats: list[np.ndarray], min_supported: int,
+          scalars: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """The kernels' packed tables (the layout of ``kernels.I_HEADER``: one int64 and one float64
+    array instead of 20 arguments) and views of their segments, in the order given."""
+    assert len(ints) == N_INT and len(floats) == N_FLOAT and len(scalars) == F_SCALARS
+    i_bounds = I_HEADER + np.concatenate([[0], np.cumsum([len(a) for a in ints])])
+    f_bounds = F_SCALARS + np.concatenate([[0], np.cumsum([len(a) for a in floats])])
+    tab_i = np.concatenate([np.asarray(a, dtype=np.int64) for a in ([min_supported], i_bounds, f_bounds, *ints)])
+    tab_f = np.concatenate([np.asarray(a, dtype=np.float64) for a in (scalars, *floats)])
+    return (tab_i, tab_f, [tab_i[a:b] for a, b in zip(i_bounds[:-1], i_bounds[1:])],
+            [tab_f[a:b] for a, b in zip(f_bounds[:-1], f_bounds[1:])])
+
+
 class FrameMonitor:
     """The health check of frames of ``spec`` with fixed thresholds (:func:`frame_health`'s
     arguments but the frame and the ground mask). Not thread-safe: it reuses scratch arrays."""
@@ -79,25 +95,21 @@ class FrameMonitor:
         must = t.seg_must if beam_check else np.zeros(n_seg, dtype=bool)
         cols = np.ascontiguousarray((t.cols + fwd) % n_cols, dtype=np.int64)
         gamma = road.slope_bound_rad
-        self._table_args = (cols, t.seg_start, t.seg_row, must, t.seg_cos, float(spec.max_range_m) * RANGE_USE,
-                            float(spec.mount_height_m), math.sin(gamma), math.cos(gamma), self.band,
-                            *_walk(cols, fwd, n_cols), float(min_beam_share), float(max_beam_off_share),
-                            MIN_SUPPORTED_CELLS)
         self.expected = n = t.n_cells
         self.beams_checked = n_seg if beam_check else 0
-        self._columns = _column_cells(cols, t.seg_start, n_cols)
+        self._cols = cols
+        # the kernels' packed tables (kernels.I_* / F_* segments; scratch included), built once
+        self._tab_i, self._tab_f, segs, self._f_segs = _pack(
+            [cols, t.seg_start, t.seg_row, must, *_walk(cols, fwd, n_cols), t.rows, *_column_cells(cols, t.seg_start, n_cols),
+             np.zeros(n_seg * N_COUNTS), np.zeros(n_cols), np.zeros(n)],
+            [t.seg_cos, np.zeros(n_cols), np.zeros(max(n, 1)), np.zeros(n), np.zeros(max(n, 1)), np.zeros(max(n, 1)),
+             np.zeros(n)],
+            MIN_SUPPORTED_CELLS, (float(spec.max_range_m) * RANGE_USE, float(spec.mount_height_m), math.sin(gamma),
+                                  math.cos(gamma), self.band, float(min_beam_share), float(max_beam_off_share)))
+        self._tab_u8 = np.zeros(2 * n, dtype=np.uint8)  # the per-cell bits, then delta_pass's marks (0 between calls)
+        self._counts = segs[I_COUNTS].reshape(n_seg, N_COUNTS)  # (the last frame's, as measure returns them)
+        self._segs = segs
         self._no_ground = np.zeros((1, 1), dtype=np.bool_)
-        self._counts = np.empty((n_seg, N_COUNTS), dtype=np.int64)  # (the last frame's, as measure returns them)
-        self._col_valid, self._rho_above = np.empty(n_cols, dtype=np.int32), np.empty(n_cols)
-        self._bits, self._rhos, self._pairs, self._diffs = (np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n),
-                                                            np.empty(max(n, 1)))
-        # frame_pass's arguments after (range_m, xyz, ground, use_ground, keep_cells), built once
-        self._full_args = (*self._table_args, self._bits, self._pairs, self._rhos, self._counts, self._col_valid,
-                           self._rho_above, self._diffs)
-        # delta_pass's scratch after the base's results: changed pairs, their marks, removed / added values
-        self._delta_scratch = (self._counts, self._col_valid, np.empty(n, dtype=np.int64), np.zeros(n, dtype=np.uint8),
-                               self._pairs, np.empty(max(n, 1)), np.empty(max(n, 1)), self._diffs, self._bits,
-                               self._rhos, self._rho_above)
         self._bases: dict[int, tuple] = {}
         # (valid cells, (noise, dark run) or None after a beam fault, raw drop counts, their keys, FrameHealth)
         self._last: tuple | None = None
@@ -130,36 +142,37 @@ class FrameMonitor:
         base whose cells do not depend on the ground mask (:meth:`_base`; it runs the full pass
         itself when the delta covers most cells), else :func:`frame_pass`."""
         delta = frame.delta
+        tab_i, tab_f, tab_u8 = self._tab_i, self._tab_f, self._tab_u8
         if delta is not None and delta.holds_for(frame):
-            base_args = self._base(delta.base)
-            if base_args is not None:
-                res = delta_pass(frame.range_m, frame.xyz, g, use_ground, delta.columns, *base_args)
+            base = self._base(delta.base)
+            if base is not None:
+                res = delta_pass(frame.range_m, frame.xyz, g, use_ground, delta.columns, tab_i, tab_f, tab_u8, *base)
                 if res[0] >= 0:
                     return res
-        return frame_pass(frame.range_m, frame.xyz, g, use_ground, False, *self._full_args)
+        return frame_pass(frame.range_m, frame.xyz, g, use_ground, 0, tab_i, tab_f, tab_u8)
 
     def _base(self, base: RangeImage) -> tuple | None:
-        """delta_pass's arguments after the columns for frames derived from ``base``: the tables,
-        the base's frame and per-cell results (bits, pairs, ρ, per-beam counts, valid cells per
-        column, sorted pairs), computed once with the ground mask True everywhere, and the scratch.
-        When no cell then reads "ground above the model", no mask can make one do so and the
-        results hold for every frame derived from the base; else None (those frames are judged on
-        their own cells)."""
+        """delta_pass's arguments after the tables for frames derived from ``base``: the base's
+        per-cell results (counts, valid cells per column, bits; pairs, ρ, sorted pairs; its
+        returns in column-walk order), computed once with the ground mask True everywhere. When no
+        cell then reads "ground above the model", no mask can make one do so and the results hold
+        for every frame derived from the base; else None (those frames are judged on their own
+        cells)."""
         entry = self._bases.get(id(base))
         if entry is None or entry[0] is not base:
-            n, n_cols = self.expected, self.spec.n_cols
-            bits, pairs, rhos, diffs = np.empty(n, dtype=np.uint8), np.empty(n), np.empty(n), np.empty(max(n, 1))
-            counts = np.empty((len(self.table.seg_row), N_COUNTS), dtype=np.int64)
-            col_valid = np.empty(n_cols, dtype=np.int32)
-            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), True, True, *self._table_args,
-                       bits, pairs, rhos, counts, col_valid, np.empty(n_cols), diffs)
+            n, segs = self.expected, self._segs
+            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), 1, 1, self._tab_i,
+                       self._tab_f, self._tab_u8)
+            bits, pairs = self._tab_u8[:n], self._f_segs[F_PAIRS]
             args = None
             if not (bits & BIT_GROUND_HIGH).any():
-                walk = self._columns[1]  # the cells in column-walk order: the base's returns, bits and ρ so
-                rows, cols = self.table.rows[walk], self._table_args[0][walk]
-                args = (*self._table_args, self.table.rows, *self._columns, np.ascontiguousarray(base.range_m[rows, cols]),
-                        np.ascontiguousarray(base.xyz[rows, cols]), bits[walk], pairs, rhos[walk], counts, col_valid,
-                        np.sort(pairs[~np.isnan(pairs)]), *self._delta_scratch)
+                walk = segs[I_COL_CELLS]  # the cells in column-walk order: the base's returns, bits and ρ so
+                rows, cols = segs[I_CELL_ROWS][walk], self._cols[walk]
+                base_walk = np.empty((n, 4), dtype=np.float32)
+                base_walk[:, 0] = base.range_m[rows, cols]
+                base_walk[:, 1:] = base.xyz[rows, cols]
+                args = (np.concatenate([segs[I_COUNTS], segs[I_COL_VALID], bits[walk]]),
+                        np.concatenate([pairs, self._f_segs[F_RHOS][walk], np.sort(pairs[~np.isnan(pairs)])]), base_walk)
             if len(self._bases) >= 8:  # bases are per sensor; a few at most
                 self._bases.clear()
             entry = self._bases[id(base)] = (base, args)  # (holds the base: its id stays its own)
