@@ -96,15 +96,16 @@ BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH, BIT_SUPPORTED, BIT_SUPPORTED_VALID = 1, 
 # argument, and the kernels took 35 arrays). ``tab_i`` (int64) starts with a header: min_supported,
 # then the N_INT + 1 bounds of its segments (absolute indices into ``tab_i``), then the N_FLOAT + 1
 # bounds of ``tab_f``'s segments (absolute indices into ``tab_f``); ``tab_f`` (float64) starts with
-# the F_SCALARS scalars. ``tab_u8`` holds the per-cell bits then the marks (n_cells each).
+# the F_SCALARS scalars. ``tab_u8`` holds the per-cell bits, the marks (n_cells each), then one
+# beam's return bits (the longest beam's cells; F_BEAM_RHO their ρ).
 #: int64 segments of ``tab_i``: the corridor table, the column walk, then scratch (counts flat,
 #: (n_beams_listed · N_COUNTS,); valid cells per column; changed pairs)
 (I_CELL_COLS, I_SEG_START, I_SEG_ROW, I_SEG_MUST, I_WALK_COLS, I_WALK_K, I_CELL_ROWS, I_COL_START, I_COL_CELLS,
  I_COL_SEGS, I_COUNTS, I_COL_VALID, I_CHANGED) = range(13)
 N_INT = 13
 #: float64 segments of ``tab_f``: cos θ per beam, then scratch
-F_SEG_COS, F_RHO_ABOVE, F_DIFFS, F_PAIRS, F_REMOVED, F_ADDED, F_RHOS = range(7)
-N_FLOAT = 7
+F_SEG_COS, F_RHO_ABOVE, F_DIFFS, F_PAIRS, F_REMOVED, F_ADDED, F_RHOS, F_BEAM_RHO = range(8)
+N_FLOAT = 8
 #: the scalars at the start of ``tab_f``
 S_MAX_RANGE, S_HEIGHT, S_SIN_G, S_COS_G, S_NOISE, S_MIN_BEAM_SHARE, S_MAX_OFF_SHARE = range(7)
 F_SCALARS = 7
@@ -221,49 +222,100 @@ def _verdict_numbers(tab_i, tab_f, n_valid, n_pairs, diffs):
                               tab_f[S_MIN_BEAM_SHARE], tab_f[S_MAX_OFF_SHARE], tab_i[0]))
 
 
-@kernel
+@kernel(inline="always", error_model="numpy")
+def _beam_returns(range_m, xyz, ground, use_ground, r, cell_cols, i0, i1, must, num_far, num_near, sin_g, cos_g,
+                  noise_m, flags, rho_out):
+    """:func:`_cell`'s BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH and ρ (inf: no return) of the cells
+    ``i0:i1`` of beam row ``r`` into ``flags[:i1 - i0]`` / ``rho_out``: the same arithmetic
+    without a branch per cell (selects), so that the loop runs on vectors (issue 19, seventh
+    pass). ``num_far`` / ``num_near`` are :func:`plane_range`'s numerators (H / cos γ)·cos γ and
+    H·cos γ, computed as it does."""
+    if not must:
+        for i in range(i0, i1):
+            c = cell_cols[i]
+            rng = np.float64(range_m[r, c])
+            x = np.float64(xyz[r, c, 0])
+            y = np.float64(xyz[r, c, 1])
+            valid = (rng > 0.0) & (rng < math.inf)  # (> 0 and finite: NaN fails both)
+            rho = math.sqrt(x * x + y * y)
+            flags[i - i0] = np.uint8(valid)
+            rho_out[i - i0] = rho if valid else math.inf
+        return
+    for i in range(i0, i1):
+        c = cell_cols[i]
+        rng = np.float64(range_m[r, c])
+        x = np.float64(xyz[r, c, 0])
+        y = np.float64(xyz[r, c, 1])
+        valid = (rng > 0.0) & (rng < math.inf)
+        rho = math.sqrt(x * x + y * y)
+        sin_t = np.float64(xyz[r, c, 2]) / rng
+        cos_t = rho / rng
+        slack = noise_m + WEDGE_RELATIVE_SLACK * rng
+        s_far = -sin_g * cos_t - cos_g * sin_t
+        s_near = sin_g * cos_t - cos_g * sin_t
+        far = num_far / s_far if s_far > 0.0 else math.inf
+        near = num_near / s_near if s_near > 0.0 else math.inf
+        beyond = valid & (rng > far + slack)
+        high = valid & use_ground & ground[r, c] & (rng < near - slack) if use_ground else False
+        flags[i - i0] = np.uint8(valid) | (np.uint8(beyond) << 1) | (np.uint8(high) << 2)
+        rho_out[i - i0] = rho if valid else math.inf
+
+
+#: IEEE division (x / 0 = ±inf or NaN, no ZeroDivisionError check): _beam_returns divides before it
+#: selects, an empty cell's quotient is then not used; every other division is guarded as before
+_IEEE = "numpy"
+
+
+@kernel(error_model=_IEEE)
 def frame_pass(range_m, xyz, ground, use_ground, keep_cells, tab_i, tab_f, tab_u8):
     """One pass over a frame's corridor cells (the segment I_CELL_COLS of the packed table
     ``tab_i``: absolute frame columns, grouped per beam by I_SEG_START, beams I_SEG_ROW listed
     shallow to steep; ``tab_f``, ``tab_u8``: the monitor's float64 table and uint8 scratch).
 
-    Writes each cell's bits (uint8, BIT_*, the first n_cells of ``tab_u8``): a return; for the
-    beams flagged in I_SEG_MUST (must hit the modelled road) a return farther than the far plane
-    (slope −γ) + the noise bound along its own ray, and — with ``use_ground`` — a return the
-    detector labelled ground nearer than the near plane (+γ) − the noise bound; *supported*: a
-    shallower listed beam returned in the column at a horizontal range ρ with ρ / cos θ ≤ the
-    range used (F_SEG_COS = cos θ) — on any height-field terrain (road profile, obstacles without
-    overhang) the steeper ray crosses the surface before ρ, so it must return there; and whether
-    that supported cell returned. F_PAIRS gets |Δr| to the previous cell of the beam (NaN unless
-    both returned), F_RHOS the return's ρ (inf: none) — these three per-cell outputs only with
-    ``keep_cells`` (a FrameDelta base's results; a frame judged on its own needs only the counts,
-    and writing 17 bytes per cell to arrays that are not in the cache cost a third of the pass:
-    docs/benchmarks.md, sixth pass) —, I_COUNTS the per-beam counts of the bits, I_COL_VALID
-    the valid cells per column; F_RHO_ABOVE and F_DIFFS are scratch.
+    Finds each cell's bits (uint8, BIT_*, as :func:`_cell`: a return; for the beams flagged in
+    I_SEG_MUST (must hit the modelled road) a return farther than the far plane (slope −γ) + the
+    noise bound along its own ray, and — with ``use_ground`` — a return the detector labelled
+    ground nearer than the near plane (+γ) − the noise bound; *supported*: a shallower listed beam
+    returned in the column at a horizontal range ρ with ρ / cos θ ≤ the range used (F_SEG_COS =
+    cos θ) — on any height-field terrain (road profile, obstacles without overhang) the steeper
+    ray crosses the surface before ρ, so it must return there; and whether that supported cell
+    returned), beam by beam: first the returns' own bits (:func:`_beam_returns`), then the
+    support. With ``keep_cells`` (a FrameDelta base's results; a frame judged on its own needs
+    only the counts, and writing 17 bytes per cell to arrays that are not in the cache cost a
+    third of the pass: docs/benchmarks.md, sixth pass) the bits go to the first n_cells of
+    ``tab_u8``, |Δr| to the previous cell of the beam (NaN unless both returned) to F_PAIRS, ρ
+    (inf: none) to F_RHOS. Writes I_COUNTS the per-beam counts of the bits, I_COL_VALID the valid
+    cells per column; F_RHO_ABOVE, F_DIFFS, F_BEAM_RHO and the beam bits of ``tab_u8`` are scratch.
 
     Returns (valid cells, pairs, noise σ in m or −1 with too few pairs, widest dark run:
     :func:`dark_run`, beams failing a per-beam test: :func:`count_beam_faults`)."""
     cell_cols, seg_start, seg_row = _iseg(tab_i, I_CELL_COLS), _iseg(tab_i, I_SEG_START), _iseg(tab_i, I_SEG_ROW)
     seg_must, counts, col_valid = _iseg(tab_i, I_SEG_MUST), _iseg(tab_i, I_COUNTS), _iseg(tab_i, I_COL_VALID)
     seg_cos, rho_above, diffs = _fseg(tab_i, tab_f, F_SEG_COS), _fseg(tab_i, tab_f, F_RHO_ABOVE), _fseg(tab_i, tab_f, F_DIFFS)
-    pairs, rhos = _fseg(tab_i, tab_f, F_PAIRS), _fseg(tab_i, tab_f, F_RHOS)
+    pairs, rhos, beam_rho = _fseg(tab_i, tab_f, F_PAIRS), _fseg(tab_i, tab_f, F_RHOS), _fseg(tab_i, tab_f, F_BEAM_RHO)
+    n_cells = cell_cols.shape[0]
+    beam_bits = tab_u8[2 * n_cells:]
     max_range_m, height_m, noise_m = tab_f[S_MAX_RANGE], tab_f[S_HEIGHT], tab_f[S_NOISE]
     sin_g, cos_g = tab_f[S_SIN_G], tab_f[S_COS_G]
+    num_far, num_near = (height_m / cos_g) * cos_g, height_m * cos_g  # (plane_range's, as _cell calls it)
     rho_above[:] = math.inf
     col_valid[:] = 0
     n_valid = 0
     n_pairs = 0
     for s in range(seg_start.shape[0] - 1):
         r = seg_row[s]
-        must = seg_must[s]
+        i0, i1 = seg_start[s], seg_start[s + 1]
+        _beam_returns(range_m, xyz, ground, use_ground, r, cell_cols, i0, i1, seg_must[s], num_far, num_near, sin_g,
+                      cos_g, noise_m, beam_bits, beam_rho)
         reach = max_range_m * seg_cos[s]
         n_ok = n_far = n_high = n_sup = n_sup_ok = 0
         prev = math.nan  # the range of the beam's previous cell, when it returned (its pair: _pair)
-        for i in range(seg_start[s], seg_start[s + 1]):
+        for i in range(i0, i1):
             c = cell_cols[i]
-            rng32 = range_m[r, c]
-            b, rho = _cell(rng32, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m,
-                           rho_above[c])
+            b = np.int64(beam_bits[i - i0])
+            rho = beam_rho[i - i0]
+            if rho_above[c] <= reach:  # supported
+                b |= BIT_SUPPORTED | ((b & BIT_VALID) * BIT_SUPPORTED_VALID)
             if rho < rho_above[c]:  # each column once per beam: checked above, then this beam supports
                 rho_above[c] = rho
             if keep_cells:
@@ -277,7 +329,7 @@ def frame_pass(range_m, xyz, ground, use_ground, keep_cells, tab_i, tab_f, tab_u
             col_valid[c] += b & BIT_VALID
             d = math.nan
             if b & BIT_VALID:
-                rng = np.float64(rng32)
+                rng = np.float64(range_m[r, c])
                 if prev == prev:  # (both returned: _pair's value)
                     d = abs(rng - prev)
                     diffs[n_pairs] = d
@@ -402,7 +454,7 @@ def _mark(marked, changed, n_changed, j):
     return n_changed + 1
 
 
-@kernel
+@kernel(error_model=_IEEE)
 def delta_pass(range_m, xyz, ground, use_ground, columns, tab_i, tab_f, tab_u8, base_i, base_f, base_walk):
     """:func:`frame_pass`'s numbers for a frame equal to its FrameDelta base outside the frame
     columns ``columns`` (strictly increasing), from the base's results: ``base_walk``

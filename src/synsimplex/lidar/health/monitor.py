@@ -98,15 +98,17 @@ class FrameMonitor:
         self.expected = n = t.n_cells
         self.beams_checked = n_seg if beam_check else 0
         self._cols = cols
+        seg_max = int(np.diff(t.seg_start).max(initial=0))
         # the kernels' packed tables (kernels.I_* / F_* segments; scratch included), built once
         self._tab_i, self._tab_f, segs, self._f_segs = _pack(
             [cols, t.seg_start, t.seg_row, must, *_walk(cols, fwd, n_cols), t.rows, *_column_cells(cols, t.seg_start, n_cols),
              np.zeros(n_seg * N_COUNTS), np.zeros(n_cols), np.zeros(n)],
             [t.seg_cos, np.zeros(n_cols), np.zeros(max(n, 1)), np.zeros(n), np.zeros(max(n, 1)), np.zeros(max(n, 1)),
-             np.zeros(n)],
+             np.zeros(n), np.zeros(seg_max)],
             MIN_SUPPORTED_CELLS, (float(spec.max_range_m) * RANGE_USE, float(spec.mount_height_m), math.sin(gamma),
                                   math.cos(gamma), self.band, float(min_beam_share), float(max_beam_off_share)))
-        self._tab_u8 = np.zeros(2 * n, dtype=np.uint8)  # the per-cell bits, then delta_pass's marks (0 between calls)
+        # the per-cell bits, delta_pass's marks (0 between calls), one beam's bits
+        self._tab_u8 = np.zeros(2 * n + seg_max, dtype=np.uint8)
         self._counts = segs[I_COUNTS].reshape(n_seg, N_COUNTS)  # (the last frame's, as measure returns them)
         self._segs = segs
         self._no_ground = np.zeros((1, 1), dtype=np.bool_)
