@@ -97,15 +97,15 @@ BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH, BIT_SUPPORTED, BIT_SUPPORTED_VALID = 1, 
 # then the N_INT + 1 bounds of its segments (absolute indices into ``tab_i``), then the N_FLOAT + 1
 # bounds of ``tab_f``'s segments (absolute indices into ``tab_f``); ``tab_f`` (float64) starts with
 # the F_SCALARS scalars. ``tab_u8`` holds the per-cell bits, the marks (n_cells each), then one
-# beam's return bits (the longest beam's cells; F_BEAM_RHO their ρ).
+# beam's return bits (the longest beam's cells; F_BEAM_RHO their ρ, F_BEAM_RETURNS their range, x, y, z).
 #: int64 segments of ``tab_i``: the corridor table, the column walk, then scratch (counts flat,
 #: (n_beams_listed · N_COUNTS,); valid cells per column; changed pairs)
 (I_CELL_COLS, I_SEG_START, I_SEG_ROW, I_SEG_MUST, I_WALK_COLS, I_WALK_K, I_CELL_ROWS, I_COL_START, I_COL_CELLS,
  I_COL_SEGS, I_COUNTS, I_COL_VALID, I_CHANGED) = range(13)
 N_INT = 13
 #: float64 segments of ``tab_f``: cos θ per beam, then scratch
-F_SEG_COS, F_RHO_ABOVE, F_DIFFS, F_PAIRS, F_REMOVED, F_ADDED, F_RHOS, F_BEAM_RHO = range(8)
-N_FLOAT = 8
+F_SEG_COS, F_RHO_ABOVE, F_DIFFS, F_PAIRS, F_REMOVED, F_ADDED, F_RHOS, F_BEAM_RHO, F_BEAM_RETURNS = range(9)
+N_FLOAT = 9
 #: the scalars at the start of ``tab_f``
 S_MAX_RANGE, S_HEIGHT, S_SIN_G, S_COS_G, S_NOISE, S_MIN_BEAM_SHARE, S_MAX_OFF_SHARE = range(7)
 F_SCALARS = 7
@@ -224,41 +224,40 @@ def _verdict_numbers(tab_i, tab_f, n_valid, n_pairs, diffs):
 
 @kernel(inline="always", error_model="numpy")
 def _beam_returns(range_m, xyz, ground, use_ground, r, cell_cols, i0, i1, must, num_far, num_near, sin_g, cos_g,
-                  noise_m, flags, rho_out):
+                  noise_m, flags, rho_out, buf):
     """:func:`_cell`'s BIT_VALID, BIT_BEYOND, BIT_GROUND_HIGH and ρ (inf: no return) of the cells
-    ``i0:i1`` of beam row ``r`` into ``flags[:i1 - i0]`` / ``rho_out``: the same arithmetic
-    without a branch per cell (selects), so that the loop runs on vectors (issue 19, seventh
-    pass). ``num_far`` / ``num_near`` are :func:`plane_range`'s numerators (H / cos γ)·cos γ and
-    H·cos γ, computed as it does."""
-    if not must:
-        for i in range(i0, i1):
-            c = cell_cols[i]
-            rng = np.float64(range_m[r, c])
-            x = np.float64(xyz[r, c, 0])
-            y = np.float64(xyz[r, c, 1])
-            valid = (rng > 0.0) & (rng < math.inf)  # (> 0 and finite: NaN fails both)
-            rho = math.sqrt(x * x + y * y)
-            flags[i - i0] = np.uint8(valid)
-            rho_out[i - i0] = rho if valid else math.inf
-        return
-    for i in range(i0, i1):
-        c = cell_cols[i]
-        rng = np.float64(range_m[r, c])
-        x = np.float64(xyz[r, c, 0])
-        y = np.float64(xyz[r, c, 1])
-        valid = (rng > 0.0) & (rng < math.inf)
+    ``i0:i1`` of beam row ``r`` into ``flags[:i1 - i0]`` / ``rho_out``: the same arithmetic in
+    the same order, on the returns first copied to ``buf`` (4 × the longest beam: range, x, y, z;
+    float32 → float64 is exact) and without a branch per cell (selects, IEEE division), so that
+    the loop runs on vectors (issue 19, seventh pass: the frame's interleaved xyz kept it scalar).
+    ``num_far`` / ``num_near`` are :func:`plane_range`'s numerators (H / cos γ)·cos γ and
+    H·cos γ, computed as it does; ``flags`` holds the ground mask of the cells in between."""
+    n = i1 - i0
+    m = rho_out.shape[0]
+    for q in range(n):
+        c = cell_cols[i0 + q]
+        buf[q] = range_m[r, c]
+        buf[m + q] = xyz[r, c, 0]
+        buf[2 * m + q] = xyz[r, c, 1]
+        buf[3 * m + q] = xyz[r, c, 2]
+        flags[q] = ground[r, c] if (use_ground and must) else False
+    for q in range(n):
+        rng = buf[q]
+        x = buf[m + q]
+        y = buf[2 * m + q]
+        valid = (rng > 0.0) & (rng < math.inf)  # (> 0 and finite: NaN fails both)
         rho = math.sqrt(x * x + y * y)
-        sin_t = np.float64(xyz[r, c, 2]) / rng
+        sin_t = buf[3 * m + q] / rng  # the cell value is the return's 3-D range
         cos_t = rho / rng
         slack = noise_m + WEDGE_RELATIVE_SLACK * rng
         s_far = -sin_g * cos_t - cos_g * sin_t
         s_near = sin_g * cos_t - cos_g * sin_t
         far = num_far / s_far if s_far > 0.0 else math.inf
         near = num_near / s_near if s_near > 0.0 else math.inf
-        beyond = valid & (rng > far + slack)
-        high = valid & use_ground & ground[r, c] & (rng < near - slack) if use_ground else False
-        flags[i - i0] = np.uint8(valid) | (np.uint8(beyond) << 1) | (np.uint8(high) << 2)
-        rho_out[i - i0] = rho if valid else math.inf
+        beyond = valid & must & (rng > far + slack)
+        high = valid & (flags[q] != 0) & (rng < near - slack)
+        flags[q] = np.uint8(valid) | (np.uint8(beyond) << 1) | (np.uint8(high) << 2)
+        rho_out[q] = rho if valid else math.inf
 
 
 #: IEEE division (x / 0 = ±inf or NaN, no ZeroDivisionError check): _beam_returns divides before it
@@ -293,20 +292,23 @@ def frame_pass(range_m, xyz, ground, use_ground, keep_cells, tab_i, tab_f, tab_u
     seg_must, counts, col_valid = _iseg(tab_i, I_SEG_MUST), _iseg(tab_i, I_COUNTS), _iseg(tab_i, I_COL_VALID)
     seg_cos, rho_above, diffs = _fseg(tab_i, tab_f, F_SEG_COS), _fseg(tab_i, tab_f, F_RHO_ABOVE), _fseg(tab_i, tab_f, F_DIFFS)
     pairs, rhos, beam_rho = _fseg(tab_i, tab_f, F_PAIRS), _fseg(tab_i, tab_f, F_RHOS), _fseg(tab_i, tab_f, F_BEAM_RHO)
+    beam_buf = _fseg(tab_i, tab_f, F_BEAM_RETURNS)
     n_cells = cell_cols.shape[0]
     beam_bits = tab_u8[2 * n_cells:]
     max_range_m, height_m, noise_m = tab_f[S_MAX_RANGE], tab_f[S_HEIGHT], tab_f[S_NOISE]
     sin_g, cos_g = tab_f[S_SIN_G], tab_f[S_COS_G]
     num_far, num_near = (height_m / cos_g) * cos_g, height_m * cos_g  # (plane_range's, as _cell calls it)
-    rho_above[:] = math.inf
-    col_valid[:] = 0
+    walk_cols = _iseg(tab_i, I_WALK_COLS)
+    for j in range(walk_cols.shape[0]):  # (the corridor's columns: no other is read or written)
+        rho_above[walk_cols[j]] = math.inf
+        col_valid[walk_cols[j]] = 0
     n_valid = 0
     n_pairs = 0
     for s in range(seg_start.shape[0] - 1):
         r = seg_row[s]
         i0, i1 = seg_start[s], seg_start[s + 1]
         _beam_returns(range_m, xyz, ground, use_ground, r, cell_cols, i0, i1, seg_must[s], num_far, num_near, sin_g,
-                      cos_g, noise_m, beam_bits, beam_rho)
+                      cos_g, noise_m, beam_bits, beam_rho, beam_buf)
         reach = max_range_m * seg_cos[s]
         n_ok = n_far = n_high = n_sup = n_sup_ok = 0
         prev = math.nan  # the range of the beam's previous cell, when it returned (its pair: _pair)
@@ -497,7 +499,9 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, tab_i, tab_f, tab_u8, 
     walk_bits = base_i[n_counts + n_cols:]
     base_pairs, walk_rhos, base_sorted = base_f[:n_cells], base_f[n_cells:2 * n_cells], base_f[2 * n_cells:]
     counts[:] = base_counts
-    col_valid[:] = base_col_valid
+    walk_cols = _iseg(tab_i, I_WALK_COLS)
+    for j in range(walk_cols.shape[0]):  # (the corridor's columns: no other is read or written)
+        col_valid[walk_cols[j]] = base_col_valid[walk_cols[j]]
     n_changed = 0
     keep = BIT_VALID | BIT_BEYOND | BIT_GROUND_HIGH
     for k in range(columns.shape[0]):

@@ -104,7 +104,7 @@ class FrameMonitor:
             [cols, t.seg_start, t.seg_row, must, *_walk(cols, fwd, n_cols), t.rows, *_column_cells(cols, t.seg_start, n_cols),
              np.zeros(n_seg * N_COUNTS), np.zeros(n_cols), np.zeros(n)],
             [t.seg_cos, np.zeros(n_cols), np.zeros(max(n, 1)), np.zeros(n), np.zeros(max(n, 1)), np.zeros(max(n, 1)),
-             np.zeros(n), np.zeros(seg_max)],
+             np.zeros(n), np.zeros(seg_max), np.zeros(4 * seg_max)],
             MIN_SUPPORTED_CELLS, (float(spec.max_range_m) * RANGE_USE, float(spec.mount_height_m), math.sin(gamma),
                                   math.cos(gamma), self.band, float(min_beam_share), float(max_beam_off_share)))
         # the per-cell bits, delta_pass's marks (0 between calls), one beam's bits
