@@ -7,7 +7,9 @@ independent oracle's (tests/lidar/test_health_oracle.py).
 Mutants tried, each failing here: the verdict cache keyed on (valid cells, dark run) without the
 "no noise above the limit" condition (the noisy frame after a healthy one with the same counts
 reads "ok"); the base's bits copied in cell order beside its returns in column-walk order (the
-unchanged cells of a delta take another cell's judgement: the oracle disagrees); the last FrameHealth reused without comparing the drop counts' order.
+unchanged cells of a delta take another cell's judgement: the oracle disagrees); the last FrameHealth reused without comparing the drop counts' order;
+the beam faults kept per number of failing beams instead of per counts (seventh pass: the second dead beam's frame
+names the first one's row).
 """
 
 from __future__ import annotations
@@ -101,3 +103,22 @@ def test_a_delta_over_most_cells_is_one_kernel_call(monkeypatch):
     assert not calls
     assert repr(got) == repr(FrameMonitor(base.spec)(replace(frame, delta=None)))
     assert got == assert_agrees(frame)
+
+
+def test_frames_failing_in_other_beams_get_their_own_faults():
+    """Two frames each with one dead must-hit beam, another beam each (the same number of failing
+    beams), then the first again: each FrameHealth is a fresh monitor's (the beam faults and their
+    reason are kept per the kernel's per-beam counts, seventh pass), naming its own beam's row."""
+    base = _base("carla-64", None)
+    row = _must_row(base.spec)
+    frames = []
+    for dead in (row, row + 1, row):
+        a, x = base.range_m.copy(), base.xyz.copy()
+        a[dead], x[dead] = 0.0, 0.0
+        frames.append(_derived(base, a, x, range(base.spec.n_cols)))
+    monitor = FrameMonitor(base.spec)
+    got = [monitor(f) for f in frames]
+    for f, h, dead in zip(frames, got, (row, row + 1, row)):
+        assert repr(h) == repr(FrameMonitor(base.spec)(replace(f, delta=None)))
+        assert h.verdict == "dead_beam" and [b.row for b in h.beam_faults] == [dead], h.reason
+    assert got[0].reason != got[1].reason

@@ -59,6 +59,10 @@ def _column_cells(cols: np.ndarray, seg_start: np.ndarray, n_cols: int) -> tuple
     return start, np.ascontiguousarray(cell[order], dtype=np.int64), np.ascontiguousarray(seg[order], dtype=np.int64)
 
 
+def _no_text() -> str:
+    return ""
+
+
 def _pack(ints: list[np.ndarray], floats: list[np.ndarray], min_supported: int,
           scalars: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
     """The kernels' packed tables (the layout of ``kernels.I_HEADER``: one int64 and one float64
@@ -116,6 +120,7 @@ class FrameMonitor:
         # (valid cells, (noise, dark run) or None after a beam fault, raw drop counts, their keys, FrameHealth)
         self._last: tuple | None = None
         self._verdicts: dict[tuple[int, int], tuple] = {}  # (valid cells, dark run) -> (verdict, reason)
+        self._fault_cache: dict[bytes, tuple] = {}  # per-beam counts -> (beam faults, their reason text)
 
     def __call__(self, frame: RangeImage, ground: np.ndarray | None = None) -> FrameHealth:
         """The health of ``frame`` (of this monitor's sensor; ``ground``: the detector's (R, C)
@@ -180,6 +185,24 @@ class FrameMonitor:
             entry = self._bases[id(base)] = (base, args)  # (holds the base: its id stays its own)
         return entry[1]
 
+    def _faults(self, n_fail: int) -> tuple[tuple[BeamFault, ...], object]:
+        """The beam faults of the last pass's counts and a function giving their reason text
+        (:func:`~synsimplex.lidar.health.frame.beam_fault_reason`); both functions of the counts
+        alone, so kept per counts (a braking ego's frames fail with the same counts for ticks on
+        end: issue 19, seventh pass)."""
+        if not (self.beam_check and n_fail):
+            return (), _no_text
+        key = self._counts.tobytes()
+        hit = self._fault_cache.get(key)
+        if hit is None:
+            faults = tuple(_beam_faults(self.table, self._counts, self.spec.beam_inclinations_rad, self.min_beam_share,
+                                        self.max_beam_off_share))
+            text = beam_fault_reason(list(faults), self.min_beam_share, self.road, self.band)
+            if len(self._fault_cache) >= 256:
+                self._fault_cache.clear()
+            hit = self._fault_cache[key] = (faults, lambda: text)
+        return hit
+
     def _health(self, frame: RangeImage, res: tuple) -> FrameHealth:
         """The FrameHealth of the kernel's numbers; the last one again when they and the frame's
         drop counts (in their order) are the last frame's and no beam failed (an immutable value).
@@ -201,24 +224,20 @@ class FrameMonitor:
             dropped["corridor_missing"] = expected - n_valid
         share = n_valid / expected if expected else 0.0
         noise_m = None if noise < 0.0 else float(noise)
-        faults: list[BeamFault] = []
-        if self.beam_check and n_fail:
-            faults = _beam_faults(self.table, self._counts, self.spec.beam_inclinations_rad, self.min_beam_share,
-                                  self.max_beam_off_share)
+        faults, fault_text = self._faults(n_fail)
         key = (n_valid, int(dark)) if not n_fail and (noise_m is None or self.limit is None or noise_m <= self.limit) \
             else None
         verdict_reason = self._verdicts.get(key) if key is not None else None
         if verdict_reason is None:
             verdict_reason = _verdict(expected, n_valid, share, int(dark), noise_m, faults, self.min_valid_share,
-                                      self.max_dark_columns, self.limit,
-                                      lambda: beam_fault_reason(faults, self.min_beam_share, self.road, self.band))
+                                      self.max_dark_columns, self.limit, fault_text)
             if key is not None:
                 if len(self._verdicts) >= 1024:
                     self._verdicts.clear()
                 self._verdicts[key] = verdict_reason
         verdict, reason = verdict_reason
         out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
-                          self.beams_checked, tuple(faults), self.limit)
+                          self.beams_checked, faults, self.limit)
         self._last = (n_valid, None if n_fail else (noise, dark), dict(raw), list(raw), out)
         return out
 
