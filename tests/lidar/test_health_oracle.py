@@ -175,9 +175,9 @@ def _derived(base, rng_img, xyz, columns):
 @given(base=st.lists(st.sampled_from([0.0, 0.5, 1.0, 1.5, 2.0, 3.0]) | st.floats(0.0, 5.0), max_size=40),
        data=st.data())
 def test_the_median_from_the_base_is_the_median_or_nothing(base, data):
-    """The k-th smallest of base − removed + added read from the sorted base (kernels._rank_in_changed):
+    """The k-th smallest of base − removed + added read from the sorted base (delta._rank_in_changed):
     the order statistic np.sort gives, or NaN (the kernel then selects over every pair) — for every k."""
-    from synsimplex.lidar.health.kernels import _rank_in_changed
+    from synsimplex.lidar.health.delta import _rank_in_changed
 
     b = np.sort(np.asarray(base, dtype=np.float64))
     removed = np.asarray(data.draw(st.lists(st.sampled_from(range(len(b))), unique=True)) if len(b) else [], dtype=np.int64)

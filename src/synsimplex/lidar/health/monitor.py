@@ -5,7 +5,7 @@ needs that does not depend on the frame, built once, and one kernel call per fra
 :class:`FrameMonitor` holds the corridor table in absolute frame columns, the must-hit beams, the
 wedge geometry, the dark-run walk and the scratch arrays; per FrameDelta base it keeps the base's
 per-cell results so that a derived frame redoes only its changed columns
-(:func:`~synsimplex.lidar.health.kernels.delta_pass`). :func:`frame_health` is the monitor looked
+(:func:`~synsimplex.lidar.health.delta.delta_pass`). :func:`frame_health` is the monitor looked
 up by its arguments; the safety layer keeps its monitor (safety/sensing.py).
 """
 
@@ -25,8 +25,9 @@ from synsimplex.lidar.health.frame import (
 )
 from synsimplex.lidar.health.kernels import (
     BIT_GROUND_HIGH, F_PAIRS, F_RHOS, F_SCALARS, I_CELL_ROWS, I_COL_CELLS, I_COL_VALID, I_COUNTS, I_HEADER, N_COUNTS,
-    N_FLOAT, N_INT, delta_pass, frame_pass,
+    N_FLOAT, N_INT, frame_pass,
 )
+from synsimplex.lidar.health.delta import delta_pass
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
