@@ -169,7 +169,7 @@ class FrameMonitor:
         entry = self._bases.get(id(base))
         if entry is None or entry[0] is not base:
             n, segs = self.expected, self._segs
-            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), 1, 1, self._tab_i,
+            frame_pass(base.range_m, base.xyz, np.ones(base.range_m.shape, dtype=np.bool_), True, 1, self._tab_i,
                        self._tab_f, self._tab_u8)
             bits, pairs = self._tab_u8[:n], self._f_segs[F_PAIRS]
             args = None
