@@ -86,16 +86,18 @@ class AssessmentMixin:
         if idx_unseen:
             # the lanes are the only ML output used for zoning (the admissible M2S input)
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
-            zones = self._classify([fields_of[i].footprint for i in idx_unseen], lanes)
-            bands = self._criticality(ego, [fields_of[i] for i in idx_unseen])
-            for i, z, (crit, band) in zip(idx_unseen, zones.zones, bands):
-                tracked[i] = fields_of[i].tracked(int(z), crit, band)
+            unseen_fields = [fields_of[i] for i in idx_unseen]
+            zones = self._classify([f[0] for f in unseen_fields], lanes)
+            bands = self._criticality(ego, unseen_fields)
+            for i, f, z, (crit, band) in zip(idx_unseen, unseen_fields, zones.zones, bands):
+                tracked[i] = f.tracked(int(z), crit, band)
             if cfg.use_lanes:
                 tracked, zones = self._promote_entered(tracked, zones, idx_unseen, proposal, ego)
         tracked_t = tuple(tracked)
-        unseen = tuple(o for o in tracked_t if not o.seen)
-        critical = tuple(o for o in tracked_t if o.critical)
-        required = strongest([ZONE_RESPONSE[o.zone] for o in critical])
+        # (the unseen obstacles are those of idx_unseen, in order; only an unseen one is critical)
+        unseen = tuple([tracked_t[i] for i in idx_unseen])
+        critical = tuple([o for o in unseen if o.critical])
+        required = strongest([ZONE_RESPONSE[o.zone] for o in critical]) if critical else "none"
         state = LayerState(tick.t_s, ego, unseen, critical, required, self.speed_cap_mps)
         return Assessment(tracked_t, unseen, critical, zones, required, state, tuple(notes))
 

@@ -64,9 +64,19 @@ class ObstacleFields(NamedTuple):
     label: int
 
     def tracked(self, zone: int = 0, critical: bool = False, in_band: bool = False) -> TrackedObstacle:
-        """The :class:`TrackedObstacle` with this zone and criticality."""
-        return TrackedObstacle(self.footprint, self.distance_m, self.coverage, self.seen, self.ahead, zone, critical,
-                               in_band, self.height_m, self.n_points, self.label)
+        """The :class:`TrackedObstacle` with this zone and criticality: the instance the dataclass's
+        ``__init__`` makes (its fields in its ``__dict__``; TrackedObstacle has no ``__post_init__``),
+        filled in directly — the frozen ``__init__`` costs ~3 times as much, and the assess stage
+        builds one per obstacle per tick (issue 19; tests/safety/test_assess_stage_fast.py)."""
+        out = _new(TrackedObstacle)
+        d = out.__dict__
+        (d["footprint"], d["distance_m"], d["coverage"], d["seen"], d["ahead"], d["zone"], d["critical"], d["in_band"],
+         d["height_m"], d["n_points"], d["label"]) = (self[0], self[1], self[2], self[3], self[4], zone, critical, in_band,
+                                                      self[5], self[6], self[7])
+        return out
+
+
+_new = object.__new__
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,13 +132,14 @@ def track_fields(
     dist = shapely.distance(geoms, _ORIGIN).tolist()
     x_max = shapely.bounds(geoms)[:, 2].tolist()
     oh = ego.front_overhang_m
-    covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m) if detections else [0.0] * len(fps)
-    out = []
-    for k, fp in enumerate(fps):
-        cov = covs[k]
-        out.append(ObstacleFields(fp, dist[k], cov, bool(cov >= coverage_limit), bool(x_max[k] > oh),
-                                  frame.heights_m[k], frame.n_points[k], frame.labels[k]))
-    return out
+    if detections:
+        covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m)
+        return [ObstacleFields(fp, dist[k], covs[k], bool(covs[k] >= coverage_limit), bool(x_max[k] > oh),
+                               frame.heights_m[k], frame.n_points[k], frame.labels[k]) for k, fp in enumerate(fps)]
+    # no detection: coverage 0 (seen only with a limit ≤ 0, as coverage >= limit says)
+    seen = bool(0.0 >= coverage_limit)
+    return [ObstacleFields(fp, dist[k], 0.0, seen, bool(x_max[k] > oh), frame.heights_m[k], frame.n_points[k],
+                           frame.labels[k]) for k, fp in enumerate(fps)]
 
 
 __all__ = ["Frame", "ObstacleFields", "TrackedObstacle", "relative_transform", "track_fields"]

@@ -330,6 +330,109 @@ def certain_lane_zones(fp_coords, fp_index, holes, coords, starts, ego_lane, lan
     return zones, 1 if beyond_only else 0
 
 
+# -- the same answers with the lanes' rings prepared once per lane estimate (issue 19) ----------
+
+
+@kernel
+def zoned_lane_rings(coords, starts, ego_lane):
+    """The rings of :func:`zoned_lanes` (ego lane, then its neighbours) stacked, (R, 2); each ring's
+    first row (L + 1, the last = R); and each ring edge's box (R, 4: x_min, x_max, y_min, y_max of
+    the edge from row j to the next, the ring's last back to its first) — what
+    :func:`polygons_intersect` recomputes per footprint, built once per lane estimate."""
+    lanes = zoned_lanes(ego_lane, starts.shape[0] - 2)
+    total = 0
+    for c in range(lanes.shape[0]):
+        total += starts[lanes[c] + 2] - starts[lanes[c]]
+    rings = np.empty((total, 2))
+    ring_starts = np.empty(lanes.shape[0] + 1, dtype=np.int64)
+    boxes = np.empty((total, 4))
+    r = 0
+    for c in range(lanes.shape[0]):
+        g = lane_ring(coords, starts, lanes[c])
+        ng = g.shape[0]
+        ring_starts[c] = r
+        for j in range(ng):
+            j1 = (j + 1) % ng
+            rings[r + j, 0], rings[r + j, 1] = g[j, 0], g[j, 1]
+            boxes[r + j, 0], boxes[r + j, 1] = min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0])
+            boxes[r + j, 2], boxes[r + j, 3] = min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
+        r += ng
+    ring_starts[lanes.shape[0]] = r
+    return rings, ring_starts, boxes
+
+
+@kernel
+def polygons_intersect_boxed(f, fx0, fx1, fy0, fy1, g, boxes):
+    """:func:`polygons_intersect` (f, g) — the same comparisons in the same order, so the same
+    answer — with f's box (fx0, fx1, fy0, fy1) and g's edge boxes (:func:`zoned_lane_rings`)
+    given."""
+    uncertain = False
+    nf, ng = f.shape[0], g.shape[0]
+    for j in range(ng):
+        if boxes[j, 1] < fx0 or fx1 < boxes[j, 0] or boxes[j, 3] < fy0 or fy1 < boxes[j, 2]:
+            continue
+        j1 = j + 1 if j + 1 < ng else 0
+        for i in range(nf):
+            i1 = i + 1 if i + 1 < nf else 0
+            r = _segments(f[i, 0], f[i, 1], f[i1, 0], f[i1, 1], g[j, 0], g[j, 1], g[j1, 0], g[j1, 1])
+            if r == 1:
+                return 1
+            if r == 2:
+                uncertain = True
+    if uncertain:
+        return UNCERTAIN
+    inside = point_in_ring(f[0, 0], f[0, 1], g)
+    if inside != 0:
+        return inside
+    return point_in_ring(g[0, 0], g[0, 1], f)
+
+
+@kernel
+def ring_lane_zones(fp_coords, fp_index, holes, rings, ring_starts, boxes, lanes_end_m):
+    """:func:`certain_lane_zones` on the lanes prepared by :func:`zoned_lane_rings`: the same (zones,
+    status) — status −1 as soon as one lane test of one footprint is uncertain (the old kernel's
+    answer once every test is made), zones then empty (tests/safety/test_zone_rings.py)."""
+    n_fp = holes.shape[0]
+    n_lanes = ring_starts.shape[0] - 1
+    zones = np.empty(n_fp, dtype=np.int64)
+    beyond_only = False
+    s = 0
+    for k in range(n_fp):
+        e = s
+        while e < fp_index.shape[0] and fp_index[e] == k:
+            e += 1
+        f = fp_coords[s:e - 1]
+        count = e - s
+        s = e
+        if holes[k] != 0 or count < 4:
+            return zones[:0], -1
+        for q in range(f.shape[0]):
+            if not (np.isfinite(f[q, 0]) and np.isfinite(f[q, 1])):
+                return zones[:0], -1
+        if not (ring_convex(f) or ring_simple(f)):
+            return zones[:0], -1
+        fx0, fx1 = f[:, 0].min(), f[:, 0].max()
+        fy0, fy1 = f[:, 1].min(), f[:, 1].max()
+        ego_hit = False
+        side_hit = False
+        for c in range(n_lanes):
+            a, b = ring_starts[c], ring_starts[c + 1]
+            hit = polygons_intersect_boxed(f, fx0, fx1, fy0, fy1, rings[a:b], boxes[a:b])
+            if hit == UNCERTAIN:
+                return zones[:0], -1
+            if c == 0:
+                ego_hit = hit != 0
+            elif hit != 0:
+                side_hit = True
+        beyond = fx1 > lanes_end_m  # (lane_zones' rule)
+        if ego_hit or beyond:
+            zones[k] = 1
+            beyond_only = beyond_only or not ego_hit
+        else:
+            zones[k] = 2 if side_hit else 3
+    return zones, 1 if beyond_only else 0
+
+
 __all__ = ["AREA_ERR", "ORIENT_ERR", "UNCERTAIN", "certain_lane_zones", "footprint_lane_hits", "lane_ring", "lane_zones",
-           "lanes_certified", "point_in_ring", "polygons_intersect", "ring_area2", "ring_convex", "ring_simple",
-           "zoned_lanes"]
+           "lanes_certified", "point_in_ring", "polygons_intersect", "polygons_intersect_boxed", "ring_area2", "ring_convex",
+           "ring_lane_zones", "ring_simple", "zoned_lane_rings", "zoned_lanes"]

@@ -296,12 +296,14 @@ class LaneZones:
 class _LaneRings:
     """An estimate's boundaries as one (P, 2) array with starts (B + 1), whether the zone kernels
     certify the lanes usable (zone_kernels.lanes_certified) and where the ego and adjacent lanes
-    end (:attr:`LanePolygons.x_max_m`), m."""
+    end (:attr:`LanePolygons.x_max_m`), m; for certified lanes also the zoned lanes' rings, their
+    starts and edge boxes (zone_kernels.zoned_lane_rings: built once per estimate, not per tick)."""
 
     coords: np.ndarray
     starts: np.ndarray
     certified: bool
     x_max_m: float
+    zoned: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
@@ -332,7 +334,8 @@ def _lane_rings_cached(lanes: LaneEstimate) -> _LaneRings | None:
         return None
     starts = np.asarray([0, *itertools.accumulate(lengths)], dtype=np.int64)
     ok, x_max = zone_kernels.lanes_certified(coords, starts, int(lanes.ego_lane), _MIN_LANE_AREA_M2)
-    return _LaneRings(coords, starts, bool(ok), float(x_max))
+    zoned = zone_kernels.zoned_lane_rings(coords, starts, int(lanes.ego_lane)) if ok else None
+    return _LaneRings(coords, starts, bool(ok), float(x_max), zoned)
 
 
 def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssignment | None:
@@ -349,8 +352,9 @@ def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssign
         return None
     geoms = np.asarray(footprints, dtype=object)
     coords, index = shapely.get_coordinates(geoms, return_index=True)
-    zones, status = zone_kernels.certain_lane_zones(coords, index, shapely.get_num_interior_rings(geoms), rings.coords,
-                                                    rings.starts, int(lanes.ego_lane), rings.x_max_m)
+    # (zone_kernels.certain_lane_zones' answer, on the lanes' rings prepared once per estimate)
+    zones, status = zone_kernels.ring_lane_zones(coords, index, shapely.get_num_interior_rings(geoms), *rings.zoned,
+                                                 rings.x_max_m)
     if status < 0:  # some lane test is uncertain
         return None
     return ZoneAssignment(tuple(zones.tolist()), True, _zones_reason(status == 1, rings.x_max_m))
