@@ -20,7 +20,7 @@ from synsimplex.safety.braking import bands_of, critical_bands, zone_speed_mps
 from synsimplex.safety.coverage import COVERAGE_BUDGET, budget_depth_tolerance_m, plain_db
 from synsimplex.safety.step_types import Assessment, LayerState, Tick
 from synsimplex.safety.tracking import Frame, ObstacleFields, TrackedObstacle, track_fields
-from synsimplex.safety.zones import ZONE_RESPONSE, ZoneAssignment, strongest
+from synsimplex.safety.zones import ZONE_RESPONSE, LaneZones, ZoneAssignment, strongest
 
 
 def _plain_nonnegative(*values: Any) -> bool:
@@ -77,7 +77,8 @@ class AssessmentMixin:
         cfg = self.config
         ego = tick.ego
         detections, notes = ml_footprints(proposal)
-        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, self._coverage_tolerance(ego))
+        coords: list = []  # (the footprints' coordinates where tracking read them: the zones reuse them)
+        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, self._coverage_tolerance(ego), coords)
         fields_of = self._check_covered(fields_of, proposal, ego, notes)
         idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]
         zones: ZoneAssignment | None = None
@@ -87,7 +88,8 @@ class AssessmentMixin:
             # the lanes are the only ML output used for zoning (the admissible M2S input)
             lanes: LaneEstimate | None = proposal.lanes if cfg.use_lanes else None
             unseen_fields = [fields_of[i] for i in idx_unseen]
-            zones = self._classify([f[0] for f in unseen_fields], lanes)
+            zones = self._classify([f[0] for f in unseen_fields], lanes,
+                                   coords[0] if coords and len(idx_unseen) == len(fields_of) else None)
             bands = self._criticality(ego, unseen_fields)
             for i, f, z, (crit, band) in zip(idx_unseen, unseen_fields, zones.zones, bands):
                 tracked[i] = f.tracked(int(z), crit, band)
@@ -121,11 +123,16 @@ class AssessmentMixin:
         it = iter(bands)
         return [next(it) if o.ahead else (False, False) for o in obstacles]
 
-    def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None) -> ZoneAssignment:
+    def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None,
+                  coordinates: tuple[np.ndarray, np.ndarray] | None = None) -> ZoneAssignment:
         """The zone policy's answer; any failure of the policy (or a wrong answer length) falls
-        back to Perception Simplex zones (everything zone 1) — the safe default."""
+        back to Perception Simplex zones (everything zone 1) — the safe default. ``coordinates``
+        (the footprints' own, from tracking) go to :class:`LaneZones` only."""
         try:
-            zones = self.zone_policy.classify(footprints, lanes)
+            if coordinates is not None and type(self.zone_policy) is LaneZones:
+                zones = self.zone_policy.classify(footprints, lanes, coordinates)
+            else:
+                zones = self.zone_policy.classify(footprints, lanes)
             if len(zones.zones) != len(footprints) or any(z not in ZONE_RESPONSE for z in zones.zones):
                 raise ValueError(f"returned zones {zones.zones!r} for {len(footprints)} obstacles")
             return zones

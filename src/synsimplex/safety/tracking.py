@@ -14,6 +14,7 @@ from shapely.geometry import Polygon
 
 from synsimplex.safety.interface import EgoState
 from synsimplex.safety.coverage import coverages
+from synsimplex.safety.tracking_kernels import ring_measures
 
 _ORIGIN = shapely.points(0.0, 0.0)  # the sensor, ego frame (geometries are immutable)
 
@@ -122,15 +123,16 @@ def track_fields(
     detections: Sequence[Any],
     coverage_limit: float,
     depth_tolerance_m: float | None,
+    coords_out: list | None = None,
 ) -> list[ObstacleFields]:
     """The stored frame's obstacles in the current ego frame, with their coverage by the ML
-    ``detections`` (coverage.py) and whether they reach ahead of the front bumper."""
+    ``detections`` (coverage.py) and whether they reach ahead of the front bumper (``coords_out``:
+    :func:`_measures`)."""
     if frame is None or not frame.footprints:
         return []
     fps = relative_transform(frame.footprints, frame.pose, (ego.x_m, ego.y_m, ego.heading_rad))
     geoms = np.asarray(fps, dtype=object)
-    dist = shapely.distance(geoms, _ORIGIN).tolist()
-    x_max = shapely.bounds(geoms)[:, 2].tolist()
+    dist, x_max = _measures(fps, geoms, coords_out)
     oh = ego.front_overhang_m
     if detections:
         covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m)
@@ -140,6 +142,23 @@ def track_fields(
     seen = bool(0.0 >= coverage_limit)
     return [ObstacleFields(fp, dist[k], 0.0, seen, bool(x_max[k] > oh), frame.heights_m[k], frame.n_points[k],
                            frame.labels[k]) for k, fp in enumerate(fps)]
+
+
+def _measures(fps: list[Any], geoms: np.ndarray,
+              coords_out: list | None = None) -> tuple[list[float], list[float]]:
+    """``shapely.distance(geoms, origin)`` and ``shapely.bounds(geoms)[:, 2]`` as lists (m): for
+    polygons without holes by tracking_kernels.ring_measures (the same floats, one numba call), where
+    it is certain; else by GEOS. With ``coords_out`` (a list) the footprints' coordinates and index
+    (``shapely.get_coordinates(geoms, return_index=True)``, polygons without holes) are appended to
+    it where the kernel measured them (the zones reuse them: zones.LaneZones.classify)."""
+    if all(type(f) is Polygon for f in fps):
+        coords, index = shapely.get_coordinates(geoms, return_index=True)
+        dist, x_max, ok = ring_measures(coords, index, shapely.get_num_interior_rings(geoms))
+        if ok:
+            if coords_out is not None:
+                coords_out.append((coords, index))
+            return dist.tolist(), x_max.tolist()
+    return shapely.distance(geoms, _ORIGIN).tolist(), shapely.bounds(geoms)[:, 2].tolist()
 
 
 __all__ = ["Frame", "ObstacleFields", "TrackedObstacle", "relative_transform", "track_fields"]

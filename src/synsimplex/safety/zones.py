@@ -267,11 +267,15 @@ class LaneZones:
             if not is_finite_real(v) or v < 0:
                 raise ValueError(f"LaneZones.{field_name} must be finite and >= 0, got {v!r}")
 
-    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None) -> ZoneAssignment:
+    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None,
+                 coordinates: tuple[np.ndarray, np.ndarray] | None = None) -> ZoneAssignment:
+        """The zones of ``footprints``; ``coordinates``: their ``shapely.get_coordinates(...,
+        return_index=True)`` when the caller has them (plain polygons without holes, as the
+        assess stage's tracking reads them), else read here."""
         n = len(footprints)
         if lanes is None:
             return ZoneAssignment((1,) * n, False, "no ML lanes: PS fallback (zone 1 everywhere)")
-        certain = _certain_zones(footprints, lanes) if self.margin_m == 0 else None
+        certain = _certain_zones(footprints, lanes, coordinates) if self.margin_m == 0 else None
         if certain is not None:  # (issue 19: GEOS's answers without GEOS; else GEOS decides below)
             return certain
         try:
@@ -338,9 +342,11 @@ def _lane_rings_cached(lanes: LaneEstimate) -> _LaneRings | None:
     return _LaneRings(coords, starts, bool(ok), float(x_max), zoned)
 
 
-def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssignment | None:
+def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate,
+                   coordinates: tuple[np.ndarray, np.ndarray] | None = None) -> ZoneAssignment | None:
     """:meth:`LaneZones.classify` (margin 0) where the zone kernels are certain of every lane
-    test — the same zones and reason as GEOS's path; None elsewhere."""
+    test — the same zones and reason as GEOS's path; None elsewhere. ``coordinates``: the
+    footprints' (coords, index), polygons without holes (tests/safety/test_tracking_kernels.py)."""
     if not isinstance(lanes, LaneEstimate):
         return None
     rings = _lane_rings(lanes)
@@ -350,11 +356,14 @@ def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssign
         return ZoneAssignment((), True, "lanes valid")
     if not all(type(f) is Polygon for f in footprints):  # (anything else: GEOS's path, its errors)
         return None
-    geoms = np.asarray(footprints, dtype=object)
-    coords, index = shapely.get_coordinates(geoms, return_index=True)
+    if coordinates is None:
+        geoms = np.asarray(footprints, dtype=object)
+        coords, index = shapely.get_coordinates(geoms, return_index=True)
+        holes = shapely.get_num_interior_rings(geoms)
+    else:
+        (coords, index), holes = coordinates, np.zeros(len(footprints), dtype=np.int64)
     # (zone_kernels.certain_lane_zones' answer, on the lanes' rings prepared once per estimate)
-    zones, status = zone_kernels.ring_lane_zones(coords, index, shapely.get_num_interior_rings(geoms), *rings.zoned,
-                                                 rings.x_max_m)
+    zones, status = zone_kernels.ring_lane_zones(coords, index, holes, *rings.zoned, rings.x_max_m)
     if status < 0:  # some lane test is uncertain
         return None
     return ZoneAssignment(tuple(zones.tolist()), True, _zones_reason(status == 1, rings.x_max_m))
