@@ -20,7 +20,9 @@ from shapely.geometry import box
 from synsimplex.lidar.sensors import get_sensor
 from synsimplex.safety.layer import SafetyConfig, SafetyLayer
 from synsimplex.safety.tracking import ObstacleFields, TrackedObstacle
+from synsimplex.safety.braking import is_critical
 from tests.safety.helpers import CLOUD, FakeDetector, car, ego_state, lanes, proposal, straight_plan
+from tests.safety.test_assessment_fast import _Assess, _config
 
 SPEC = get_sensor("apollo-32")
 num = st.floats(allow_nan=False)
@@ -72,3 +74,29 @@ def test_unseen_and_critical_are_the_old_filters(obstacles, v, arch, moved_m):
         assert out.unseen == tuple(o for o in out.verified_obstacles if not o.seen)
         assert out.critical == tuple(o for o in out.verified_obstacles if o.critical)
         assert all(not o.seen for o in out.critical)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([5.0, 12.0, 12.0, 19.5, 30.0]), st.integers(0, 2)), min_size=2, max_size=12),
+       st.lists(st.floats(0.0, 80.0), min_size=1, max_size=4))
+def test_criticality_memo_follows_speed_and_config(ticks, distances):
+    """One layer over a run of ticks whose speeds repeat (a capped zone speed) and whose config
+    changes: every tick's criticality is is_critical's (the D_b memo keyed by the zone speed, τ, g
+    and the config). Mutant tried: the memo keyed by the config alone (failed here)."""
+    configs = [_config(brake_ramp_s=0.2), _config(brake_ramp_s=0.2, road_grade_max=0.06), _config(use_s2m=True)]
+    layer = _Assess(configs[0], 0.27, 20.0)
+    fields = [type("F", (), {"distance_m": d, "ahead": True})() for d in distances]
+    for v, c in ticks:
+        layer.config = configs[c]
+        cfg = layer.config
+        ego = ego_state(v)
+        oh = ego.front_overhang_m
+        got = layer._criticality(ego, fields, layer._zone_speed(v) if c != 2 else None)
+        zs, g = layer._zone_speed(v), layer._downhill_mps2()
+        la = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
+        want = [(bool(is_critical(d, zs, cfg.a_brake_mps2, 0.27, oh, 0.0, scale=cfg.adjust_scale,
+                                  offset_m=cfg.adjust_offset_m, ramp_s=cfg.brake_ramp_s, downhill_mps2=g)),
+                 bool(is_critical(d, zs, cfg.a_brake_mps2, 0.27, oh, la, scale=cfg.adjust_scale,
+                                  offset_m=cfg.adjust_offset_m, ramp_s=cfg.brake_ramp_s, downhill_mps2=g)))
+                for d in distances]
+        assert got == want

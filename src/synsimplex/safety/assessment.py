@@ -78,7 +78,10 @@ class AssessmentMixin:
         ego = tick.ego
         detections, notes = ml_footprints(proposal)
         coords: list = []  # (the footprints' coordinates where tracking read them: the zones reuse them)
-        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, self._coverage_tolerance(ego), coords)
+        # (the tick's zone speed, for the coverage tolerance and the criticality, where the first needs it)
+        zs = self._zone_speed(float(ego.speed_mps)) if cfg.coverage_depth_tolerance_m == COVERAGE_BUDGET else None
+        fields_of = track_fields(self._frame, ego, detections, cfg.coverage_limit, self._coverage_tolerance(ego, zs),
+                                 coords)
         fields_of = self._check_covered(fields_of, proposal, ego, notes)
         idx_unseen = [i for i, f in enumerate(fields_of) if not f.seen]
         zones: ZoneAssignment | None = None
@@ -90,7 +93,7 @@ class AssessmentMixin:
             unseen_fields = [fields_of[i] for i in idx_unseen]
             zones = self._classify([f[0] for f in unseen_fields], lanes,
                                    coords[0] if coords and len(idx_unseen) == len(fields_of) else None)
-            bands = self._criticality(ego, unseen_fields)
+            bands = self._criticality(ego, unseen_fields, zs)
             for i, f, z, (crit, band) in zip(idx_unseen, unseen_fields, zones.zones, bands):
                 tracked[i] = f.tracked(int(z), crit, band)
             if cfg.use_lanes:
@@ -103,9 +106,11 @@ class AssessmentMixin:
         state = LayerState(tick.t_s, ego, unseen, critical, required, self.speed_cap_mps)
         return Assessment(tracked_t, unseen, critical, zones, required, state, tuple(notes))
 
-    def _criticality(self, ego: EgoState, obstacles: list[ObstacleFields]) -> list[tuple[bool, bool]]:
+    def _criticality(self, ego: EgoState, obstacles: list[ObstacleFields],
+                     zs: float | None = None) -> list[tuple[bool, bool]]:
         """(critical, in band) of each obstacle: ahead of the front bumper and within the braking
-        zone D_b(v) (and + the S2M look-ahead band); obstacles not ahead are neither."""
+        zone D_b(v) (and + the S2M look-ahead band); obstacles not ahead are neither. ``zs``: the
+        tick's :meth:`_zone_speed` of the ego's speed when the caller has it."""
         cfg = self.config
         v = float(ego.speed_mps)
         lookahead = cfg.s2m_lookahead_s * v if cfg.use_s2m else 0.0
@@ -113,8 +118,10 @@ class AssessmentMixin:
         if not ahead:
             return [(False, False)] * len(obstacles)
         g = self._downhill_mps2()
-        zs, oh, s, off = self._zone_speed(v), float(ego.front_overhang_m), cfg.adjust_scale, cfg.adjust_offset_m
-        db = plain_db(zs, cfg.a_brake_mps2, self.latency_s, cfg.brake_ramp_s, g)
+        if zs is None:
+            zs = self._zone_speed(v)
+        oh, s, off = float(ego.front_overhang_m), cfg.adjust_scale, cfg.adjust_offset_m
+        db = self._plain_db(zs, g)
         if db is not None and _plain_nonnegative(ahead, oh, lookahead, off) and type(s) is float and 0.0 < s < math.inf:
             bands = bands_of(ahead, db, lookahead, s, off, oh)  # (critical_bands' checks all pass: its booleans)
         else:  # (its errors: the layer's fail-safe brake says which number)
@@ -122,6 +129,18 @@ class AssessmentMixin:
                                    downhill_mps2=g)
         it = iter(bands)
         return [next(it) if o.ahead else (False, False) for o in obstacles]
+
+    def _plain_db(self, zs: float, g: float) -> float | None:
+        """plain_db(zs, a_brake, τ, ramp, g) of the config (m), the last answer again while the
+        zone speed and τ are the same (a capped zone speed repeats tick after tick; the rest is the
+        frozen config's, g derived from it)."""
+        cfg, tau = self.config, self.latency_s
+        memo = getattr(self, "_db_memo", None)
+        if memo is not None and memo[0] is cfg and memo[1] == (zs, tau, g):
+            return memo[2]
+        db = plain_db(zs, cfg.a_brake_mps2, tau, cfg.brake_ramp_s, g)
+        self._db_memo = (cfg, (zs, tau, g), db)
+        return db
 
     def _classify(self, footprints: list[Polygon], lanes: LaneEstimate | None,
                   coordinates: tuple[np.ndarray, np.ndarray] | None = None) -> ZoneAssignment:
@@ -147,16 +166,19 @@ class AssessmentMixin:
         return [f.tracked() for f in track_fields(self._frame, ego, detections, cfg.coverage_limit,
                                                   self._coverage_tolerance(ego))]
 
-    def _coverage_tolerance(self, ego: EgoState) -> float | None:
+    def _coverage_tolerance(self, ego: EgoState, zs: float | None = None) -> float | None:
         """The depth tolerance of coverage this tick, m (docs/safety.md "Coverage"): with the
         ``"budget"`` rule the distance error the braking decision absorbs at the ego's speed
         (coverage.budget_depth_tolerance_m, the braking zone's own τ, brake ramp and adjust), else
-        the configured number (None = bearing only)."""
+        the configured number (None = bearing only). ``zs``: the tick's :meth:`_zone_speed` of the
+        ego's speed when the caller has it."""
         cfg = self.config
         tol = cfg.coverage_depth_tolerance_m
         if tol != COVERAGE_BUDGET:
             return tol
-        zs, oh, tau = self._zone_speed(float(ego.speed_mps)), float(ego.front_overhang_m), self.latency_s
+        if zs is None:
+            zs = self._zone_speed(float(ego.speed_mps))
+        oh, tau = float(ego.front_overhang_m), self.latency_s
         # (the last answer again while its inputs are the same: a capped zone speed repeats tick after tick)
         memo = getattr(self, "_tolerance_memo", None)
         if memo is not None and memo[0] is cfg and memo[1] == (zs, oh, tau):
