@@ -248,17 +248,23 @@ obstacle = st.tuples(st.floats(-5.0, 110.0), st.floats(-9.0, 9.0), st.floats(0.2
                      st.floats(-math.pi, math.pi), st.booleans())
 
 
-@settings(max_examples=300, deadline=None)
-@given(lane_case, st.lists(obstacle, max_size=8))
-def test_lane_zones_random_scenes_equal_geos(case, obstacles):
-    """Random straight or bent lanes (sometimes with the ego beside its lane) and rotated boxes,
-    some snapped onto a boundary's sample points: the zones and reason are GEOS's."""
+def case_lanes(case):
+    """(boundaries, LaneEstimate) of a :data:`lane_case` draw: straight or bent boundaries W apart."""
     n_b, n_pts, bend, slope, shift, ego = case
     ego = min(ego, n_b - 2)
     xs = np.linspace(-10.0, 100.0, n_pts)
     top = W / 2.0 + ego * W + shift
     bounds = tuple(tuple(zip(xs.tolist(), (top - i * W + slope * xs + bend * xs * xs).tolist())) for i in range(n_b))
-    lanes = LaneEstimate(bounds, ego)
+    return bounds, LaneEstimate(bounds, ego)
+
+
+@settings(max_examples=300, deadline=None)
+@given(lane_case, st.lists(obstacle, max_size=8))
+def test_lane_zones_random_scenes_equal_geos(case, obstacles):
+    """Random straight or bent lanes (sometimes with the ego beside its lane) and rotated boxes,
+    some snapped onto a boundary's sample points: the zones and reason are GEOS's."""
+    bounds, lanes = case_lanes(case)
+    n_b, n_pts = case[0], case[1]
     fps = []
     for cx, cy, length, width, yaw, snap in obstacles:
         if snap:  # a corner exactly on a boundary sample point

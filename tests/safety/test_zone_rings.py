@@ -1,11 +1,14 @@
 """The zone kernels on lane rings prepared once per lane estimate (zone_kernels.zoned_lane_rings,
-polygons_intersect_boxed, ring_lane_zones; issue 19) against the kernels they replace on the
-layer's path (certain_lane_zones, polygons_intersect): the same answers, uncertain ones included,
-on random scenes with touching and collinear cases. The old kernels are themselves held to GEOS
-(tests/safety/test_zone_kernels.py), and LaneZones.classify still is here.
+polygons_intersect_boxed, ring_lane_zones; issue 19) against the kernel they replace on the
+layer's path (certain_lane_zones) and the edge boxes against numpy's: the same answers, uncertain
+ones included, on random scenes with touching and collinear cases. The kernels are held to GEOS
+in tests/safety/test_zone_kernels.py (polygons_intersect is polygons_intersect_boxed with boxes
+made on the spot), and LaneZones.classify still is here.
 
-Mutants tried (each failed these tests): the edge-box test ``boxes[j, 1] <= fx0`` instead of ``<``
-(touching boxes skipped: test_polygons_intersect_boxed_is_polygons_intersect); the ring closure
+Mutants tried (each failed these tests or test_zone_kernels.py's): the edge-box test
+``boxes[j, 1] <= fx0`` instead of ``<`` (touching boxes skipped:
+test_polygons_intersect_is_geos_where_certain); the lanes' edge boxes of the wrong edge (ring row
+j − 1 to j: test_zoned_lane_rings_are_lane_rings, test_ring_lane_zones_is_certain_lane_zones); the ring closure
 dropped (``j1 = j + 1`` without the wrap to 0, the last edge of each ring then wrong:
 test_ring_lane_zones_is_certain_lane_zones); "zone 1 only for reaching beyond" set for every obstacle
 reaching beyond, in the ego lane or not (``beyond_only or beyond``: the status, hence the reason,
@@ -21,10 +24,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
-from synsimplex.mission.types import LaneEstimate
 from synsimplex.safety import zone_kernels as zk
 from synsimplex.safety.zones import LaneZones, _lane_rings
-from tests.safety.test_zone_kernels import W, curved_lanes, geos_classify, rect, ring, straight_lanes
+from tests.safety.test_zone_kernels import case_lanes, curved_lanes, geos_classify, lane_case, rect, ring, straight_lanes
 
 coord = st.floats(-20.0, 20.0, allow_nan=False).map(lambda v: round(v, 1))  # a coarse grid: many ties
 points = st.lists(st.tuples(coord, coord), min_size=3, max_size=9)
@@ -61,8 +63,6 @@ def _certain_lane_zones_old(footprints, lanes):
     return rings, old, new
 
 
-lane_case = st.tuples(st.integers(2, 5), st.integers(2, 14), st.floats(-0.004, 0.004), st.floats(-0.05, 0.05),
-                      st.floats(-2.5, 2.5), st.integers(0, 3))
 obstacle = st.tuples(st.floats(-5.0, 110.0), st.floats(-9.0, 9.0), st.floats(0.2, 6.0), st.floats(0.2, 3.0),
                      st.floats(-math.pi, math.pi), st.integers(0, 2))
 
@@ -73,12 +73,8 @@ def test_ring_lane_zones_is_certain_lane_zones(case, obstacles):
     """Random straight or bent lanes and rotated boxes, some with a corner on a boundary point,
     some bow ties (not simple): the same status and, where certain, the same zones; and
     LaneZones.classify is GEOS's."""
-    n_b, n_pts, bend, slope, shift, ego = case
-    ego = min(ego, n_b - 2)
-    xs = np.linspace(-10.0, 100.0, n_pts)
-    top = W / 2.0 + ego * W + shift
-    bounds = tuple(tuple(zip(xs.tolist(), (top - i * W + slope * xs + bend * xs * xs).tolist())) for i in range(n_b))
-    lanes = LaneEstimate(bounds, ego)
+    bounds, lanes = case_lanes(case)
+    n_b, n_pts = case[0], case[1]
     fps = []
     for cx, cy, length, width, yaw, kind in obstacles:
         if kind == 1:  # a corner exactly on a boundary sample point

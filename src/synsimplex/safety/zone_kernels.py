@@ -176,27 +176,39 @@ def point_in_ring(px, py, ring):
 @kernel
 def polygons_intersect(f, g):
     """0 / 1: the simple polygons with rings f and g (each (M, 2), implicitly closed) certainly do
-    not / do intersect (boundaries or interiors); 2: uncertain."""
-    uncertain = False
-    nf, ng = f.shape[0], g.shape[0]
-    fx0, fx1 = f[:, 0].min(), f[:, 0].max()
-    fy0, fy1 = f[:, 1].min(), f[:, 1].max()
+    not / do intersect (boundaries or interiors); 2: uncertain. (:func:`polygons_intersect_boxed`
+    with f's box and g's edge boxes: g's edges whose box is apart from f's box are apart from each
+    of f's edges; the others are tested against every edge of f; where the boundaries are
+    certainly disjoint, one polygon contains the other or none.)"""
+    ng = g.shape[0]
+    boxes = np.empty((ng, 4))
     for j in range(ng):
         j1 = (j + 1) % ng
-        gx0, gx1 = min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0])
-        gy0, gy1 = min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
-        if gx1 < fx0 or fx1 < gx0 or gy1 < fy0 or fy1 < gy0:
-            continue  # (this edge's box is apart from f's box: apart from each of f's edges)
-        for i in range(nf):
-            i1 = (i + 1) % nf
-            r = _segments(f[i, 0], f[i, 1], f[i1, 0], f[i1, 1], g[j, 0], g[j, 1], g[j1, 0], g[j1, 1])
-            if r == 1:
-                return 1
-            if r == 2:
-                uncertain = True
-    if uncertain:
-        return UNCERTAIN
-    # the boundaries are disjoint: they intersect iff one contains (any vertex of) the other
+        boxes[j, 0], boxes[j, 1] = min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0])
+        boxes[j, 2], boxes[j, 3] = min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
+    return polygons_intersect_boxed(f, f[:, 0].min(), f[:, 0].max(), f[:, 1].min(), f[:, 1].max(), g, boxes)
+
+
+@kernel(inline="always")
+def _edge_vs_ring(f, ax, ay, bx, by):
+    """Segment a–b against the edges of ring f in order: 1 at the first certain crossing, else 2 if
+    some pair is uncertain, else 0 (certainly apart from all)."""
+    nf = f.shape[0]
+    out = 0
+    for i in range(nf):
+        i1 = i + 1 if i + 1 < nf else 0
+        r = _segments(f[i, 0], f[i, 1], f[i1, 0], f[i1, 1], ax, ay, bx, by)
+        if r == 1:
+            return 1
+        if r == 2:
+            out = 2
+    return out
+
+
+@kernel(inline="always")
+def _contained(f, g):
+    """For simple polygons f and g whose boundaries are certainly disjoint: they intersect iff one
+    contains (any vertex of) the other (0 / 1, 2 uncertain)."""
     inside = point_in_ring(f[0, 0], f[0, 1], g)
     if inside != 0:
         return inside
@@ -260,6 +272,23 @@ def lane_ring(coords, starts, lane):
     return ring
 
 
+@kernel(inline="always")
+def _footprint_ring(fp_coords, fp_index, holes, s, k):
+    """Footprint k's ring (its rows from ``s`` with fp_index k, less the closing one), the next
+    footprint's first row, and whether it is certainly a simple polygon: no hole, ≥ 4 finite
+    coordinates, a convex or simple ring."""
+    e = s
+    while e < fp_index.shape[0] and fp_index[e] == k:
+        e += 1
+    f = fp_coords[s:e - 1]
+    if holes[k] != 0 or e - s < 4:
+        return f, e, False
+    for q in range(f.shape[0]):
+        if not (np.isfinite(f[q, 0]) and np.isfinite(f[q, 1])):
+            return f, e, False
+    return f, e, ring_convex(f) or ring_simple(f)
+
+
 @kernel
 def footprint_lane_hits(fp_coords, fp_index, holes, coords, starts, ego_lane):
     """Per footprint k (its closed ring: the rows of fp_coords with fp_index k, in order, last =
@@ -273,18 +302,8 @@ def footprint_lane_hits(fp_coords, fp_index, holes, coords, starts, ego_lane):
     rings = [lane_ring(coords, starts, lanes[c]) for c in range(lanes.shape[0])]
     s = 0
     for k in range(n_fp):
-        e = s
-        while e < fp_index.shape[0] and fp_index[e] == k:
-            e += 1
-        f = fp_coords[s:e - 1]
-        count = e - s
-        s = e
-        if holes[k] != 0 or count < 4:
-            continue
-        finite = True
-        for q in range(f.shape[0]):
-            finite = finite and np.isfinite(f[q, 0]) and np.isfinite(f[q, 1])
-        if not finite or not (ring_convex(f) or ring_simple(f)):
+        f, s, simple = _footprint_ring(fp_coords, fp_index, holes, s, k)
+        if not simple:
             continue
         x_max[k] = f[:, 0].max()
         for c in range(lanes.shape[0]):
@@ -363,28 +382,23 @@ def zoned_lane_rings(coords, starts, ego_lane):
 
 @kernel
 def polygons_intersect_boxed(f, fx0, fx1, fy0, fy1, g, boxes):
-    """:func:`polygons_intersect` (f, g) — the same comparisons in the same order, so the same
-    answer — with f's box (fx0, fx1, fy0, fy1) and g's edge boxes (:func:`zoned_lane_rings`)
-    given."""
+    """:func:`polygons_intersect` (f, g) with f's box (fx0, fx1, fy0, fy1) and g's edge boxes given
+    (``boxes`` (M, 4): x_min, x_max, y_min, y_max of edge j → j + 1; :func:`zoned_lane_rings` makes
+    the lanes' once per estimate)."""
     uncertain = False
-    nf, ng = f.shape[0], g.shape[0]
+    ng = g.shape[0]
     for j in range(ng):
         if boxes[j, 1] < fx0 or fx1 < boxes[j, 0] or boxes[j, 3] < fy0 or fy1 < boxes[j, 2]:
             continue
         j1 = j + 1 if j + 1 < ng else 0
-        for i in range(nf):
-            i1 = i + 1 if i + 1 < nf else 0
-            r = _segments(f[i, 0], f[i, 1], f[i1, 0], f[i1, 1], g[j, 0], g[j, 1], g[j1, 0], g[j1, 1])
-            if r == 1:
-                return 1
-            if r == 2:
-                uncertain = True
+        r = _edge_vs_ring(f, g[j, 0], g[j, 1], g[j1, 0], g[j1, 1])
+        if r == 1:
+            return 1
+        if r == 2:
+            uncertain = True
     if uncertain:
         return UNCERTAIN
-    inside = point_in_ring(f[0, 0], f[0, 1], g)
-    if inside != 0:
-        return inside
-    return point_in_ring(g[0, 0], g[0, 1], f)
+    return _contained(f, g)
 
 
 @kernel
@@ -398,18 +412,8 @@ def ring_lane_zones(fp_coords, fp_index, holes, rings, ring_starts, boxes, lanes
     beyond_only = False
     s = 0
     for k in range(n_fp):
-        e = s
-        while e < fp_index.shape[0] and fp_index[e] == k:
-            e += 1
-        f = fp_coords[s:e - 1]
-        count = e - s
-        s = e
-        if holes[k] != 0 or count < 4:
-            return zones[:0], -1
-        for q in range(f.shape[0]):
-            if not (np.isfinite(f[q, 0]) and np.isfinite(f[q, 1])):
-                return zones[:0], -1
-        if not (ring_convex(f) or ring_simple(f)):
+        f, s, simple = _footprint_ring(fp_coords, fp_index, holes, s, k)
+        if not simple:
             return zones[:0], -1
         fx0, fx1 = f[:, 0].min(), f[:, 0].max()
         fy0, fy1 = f[:, 1].min(), f[:, 1].max()
