@@ -46,11 +46,13 @@ coord = st.floats(-30.0, 30.0, allow_nan=False)
 grid = st.floats(-6.0, 6.0, allow_nan=False).map(lambda v: round(v, 0))  # the sensor on edges and corners
 
 
+@pytest.mark.filterwarnings("ignore:divide by zero encountered", "ignore:invalid value encountered")
 @settings(max_examples=500, deadline=None)
 @given(st.lists(st.tuples(coord, coord), min_size=3, max_size=14), st.floats(0.01, 1e3), st.floats(-200.0, 200.0),
        st.floats(-200.0, 200.0), st.booleans())
 def test_ring_measures_is_geos(pts, scale, dx, dy, hull):
-    """Random rings (raw: often self-intersecting; or their hulls), scaled and moved: GEOS's floats."""
+    """Random rings (raw: often self-intersecting; or their hulls), scaled and moved: GEOS's floats
+    (tiny rings whose |b − a|² underflows to 0 too: GEOS divides by zero there as the kernel does)."""
     arr = np.asarray(pts) * (scale / 30.0) + (dx, dy)
     poly = shapely.convex_hull(shapely.multipoints(arr)) if hull else Polygon(arr)
     if poly.geom_type != "Polygon" or poly.is_empty:
