@@ -14,6 +14,7 @@ from shapely.geometry import Polygon
 
 from synsimplex.safety.interface import EgoState
 from synsimplex.safety.coverage import coverages
+from synsimplex.safety.tracking_kernels import ring_measures
 
 _ORIGIN = shapely.points(0.0, 0.0)  # the sensor, ego frame (geometries are immutable)
 
@@ -64,9 +65,19 @@ class ObstacleFields(NamedTuple):
     label: int
 
     def tracked(self, zone: int = 0, critical: bool = False, in_band: bool = False) -> TrackedObstacle:
-        """The :class:`TrackedObstacle` with this zone and criticality."""
-        return TrackedObstacle(self.footprint, self.distance_m, self.coverage, self.seen, self.ahead, zone, critical,
-                               in_band, self.height_m, self.n_points, self.label)
+        """The :class:`TrackedObstacle` with this zone and criticality: the instance the dataclass's
+        ``__init__`` makes (its fields in its ``__dict__``; TrackedObstacle has no ``__post_init__``),
+        filled in directly — the frozen ``__init__`` costs ~3 times as much, and the assess stage
+        builds one per obstacle per tick (issue 19; tests/safety/test_assess_stage_fast.py)."""
+        out = _new(TrackedObstacle)
+        d = out.__dict__
+        (d["footprint"], d["distance_m"], d["coverage"], d["seen"], d["ahead"], d["zone"], d["critical"], d["in_band"],
+         d["height_m"], d["n_points"], d["label"]) = (self[0], self[1], self[2], self[3], self[4], zone, critical, in_band,
+                                                      self[5], self[6], self[7])
+        return out
+
+
+_new = object.__new__
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,23 +123,42 @@ def track_fields(
     detections: Sequence[Any],
     coverage_limit: float,
     depth_tolerance_m: float | None,
+    coords_out: list | None = None,
 ) -> list[ObstacleFields]:
     """The stored frame's obstacles in the current ego frame, with their coverage by the ML
-    ``detections`` (coverage.py) and whether they reach ahead of the front bumper."""
+    ``detections`` (coverage.py) and whether they reach ahead of the front bumper (``coords_out``:
+    :func:`_measures`)."""
     if frame is None or not frame.footprints:
         return []
     fps = relative_transform(frame.footprints, frame.pose, (ego.x_m, ego.y_m, ego.heading_rad))
     geoms = np.asarray(fps, dtype=object)
-    dist = shapely.distance(geoms, _ORIGIN).tolist()
-    x_max = shapely.bounds(geoms)[:, 2].tolist()
+    dist, x_max = _measures(fps, geoms, coords_out)
     oh = ego.front_overhang_m
-    covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m) if detections else [0.0] * len(fps)
-    out = []
-    for k, fp in enumerate(fps):
-        cov = covs[k]
-        out.append(ObstacleFields(fp, dist[k], cov, bool(cov >= coverage_limit), bool(x_max[k] > oh),
-                                  frame.heights_m[k], frame.n_points[k], frame.labels[k]))
-    return out
+    if detections:
+        covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m)
+        return [ObstacleFields(fp, dist[k], covs[k], bool(covs[k] >= coverage_limit), bool(x_max[k] > oh),
+                               frame.heights_m[k], frame.n_points[k], frame.labels[k]) for k, fp in enumerate(fps)]
+    # no detection: coverage 0 (seen only with a limit ≤ 0, as coverage >= limit says)
+    seen = bool(0.0 >= coverage_limit)
+    return [ObstacleFields(fp, dist[k], 0.0, seen, bool(x_max[k] > oh), frame.heights_m[k], frame.n_points[k],
+                           frame.labels[k]) for k, fp in enumerate(fps)]
+
+
+def _measures(fps: list[Any], geoms: np.ndarray,
+              coords_out: list | None = None) -> tuple[list[float], list[float]]:
+    """``shapely.distance(geoms, origin)`` and ``shapely.bounds(geoms)[:, 2]`` as lists (m): for
+    polygons without holes by tracking_kernels.ring_measures (the same floats, one numba call), where
+    it is certain; else by GEOS. With ``coords_out`` (a list) the footprints' coordinates and index
+    (``shapely.get_coordinates(geoms, return_index=True)``, polygons without holes) are appended to
+    it where the kernel measured them (the zones reuse them: zones.LaneZones.classify)."""
+    if all(type(f) is Polygon for f in fps):
+        coords, index = shapely.get_coordinates(geoms, return_index=True)
+        dist, x_max, ok = ring_measures(coords, index, shapely.get_num_interior_rings(geoms))
+        if ok:
+            if coords_out is not None:
+                coords_out.append((coords, index))
+            return dist.tolist(), x_max.tolist()
+    return shapely.distance(geoms, _ORIGIN).tolist(), shapely.bounds(geoms)[:, 2].tolist()
 
 
 __all__ = ["Frame", "ObstacleFields", "TrackedObstacle", "relative_transform", "track_fields"]

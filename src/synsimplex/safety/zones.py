@@ -267,11 +267,15 @@ class LaneZones:
             if not is_finite_real(v) or v < 0:
                 raise ValueError(f"LaneZones.{field_name} must be finite and >= 0, got {v!r}")
 
-    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None) -> ZoneAssignment:
+    def classify(self, footprints: Sequence[Any], lanes: LaneEstimate | None,
+                 coordinates: tuple[np.ndarray, np.ndarray] | None = None) -> ZoneAssignment:
+        """The zones of ``footprints``; ``coordinates``: their ``shapely.get_coordinates(...,
+        return_index=True)`` when the caller has them (plain polygons without holes, as the
+        assess stage's tracking reads them), else read here."""
         n = len(footprints)
         if lanes is None:
             return ZoneAssignment((1,) * n, False, "no ML lanes: PS fallback (zone 1 everywhere)")
-        certain = _certain_zones(footprints, lanes) if self.margin_m == 0 else None
+        certain = _certain_zones(footprints, lanes, coordinates) if self.margin_m == 0 else None
         if certain is not None:  # (issue 19: GEOS's answers without GEOS; else GEOS decides below)
             return certain
         try:
@@ -296,12 +300,14 @@ class LaneZones:
 class _LaneRings:
     """An estimate's boundaries as one (P, 2) array with starts (B + 1), whether the zone kernels
     certify the lanes usable (zone_kernels.lanes_certified) and where the ego and adjacent lanes
-    end (:attr:`LanePolygons.x_max_m`), m."""
+    end (:attr:`LanePolygons.x_max_m`), m; for certified lanes also the zoned lanes' rings, their
+    starts and edge boxes (zone_kernels.zoned_lane_rings: built once per estimate, not per tick)."""
 
     coords: np.ndarray
     starts: np.ndarray
     certified: bool
     x_max_m: float
+    zoned: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
@@ -332,12 +338,15 @@ def _lane_rings_cached(lanes: LaneEstimate) -> _LaneRings | None:
         return None
     starts = np.asarray([0, *itertools.accumulate(lengths)], dtype=np.int64)
     ok, x_max = zone_kernels.lanes_certified(coords, starts, int(lanes.ego_lane), _MIN_LANE_AREA_M2)
-    return _LaneRings(coords, starts, bool(ok), float(x_max))
+    zoned = zone_kernels.zoned_lane_rings(coords, starts, int(lanes.ego_lane)) if ok else None
+    return _LaneRings(coords, starts, bool(ok), float(x_max), zoned)
 
 
-def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssignment | None:
+def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate,
+                   coordinates: tuple[np.ndarray, np.ndarray] | None = None) -> ZoneAssignment | None:
     """:meth:`LaneZones.classify` (margin 0) where the zone kernels are certain of every lane
-    test — the same zones and reason as GEOS's path; None elsewhere."""
+    test — the same zones and reason as GEOS's path; None elsewhere. ``coordinates``: the
+    footprints' (coords, index), polygons without holes (tests/safety/test_tracking_kernels.py)."""
     if not isinstance(lanes, LaneEstimate):
         return None
     rings = _lane_rings(lanes)
@@ -347,10 +356,14 @@ def _certain_zones(footprints: Sequence[Any], lanes: LaneEstimate) -> ZoneAssign
         return ZoneAssignment((), True, "lanes valid")
     if not all(type(f) is Polygon for f in footprints):  # (anything else: GEOS's path, its errors)
         return None
-    geoms = np.asarray(footprints, dtype=object)
-    coords, index = shapely.get_coordinates(geoms, return_index=True)
-    zones, status = zone_kernels.certain_lane_zones(coords, index, shapely.get_num_interior_rings(geoms), rings.coords,
-                                                    rings.starts, int(lanes.ego_lane), rings.x_max_m)
+    if coordinates is None:
+        geoms = np.asarray(footprints, dtype=object)
+        coords, index = shapely.get_coordinates(geoms, return_index=True)
+        holes = shapely.get_num_interior_rings(geoms)
+    else:
+        (coords, index), holes = coordinates, np.zeros(len(footprints), dtype=np.int64)
+    # (zone_kernels.certain_lane_zones' answer, on the lanes' rings prepared once per estimate)
+    zones, status = zone_kernels.ring_lane_zones(coords, index, holes, *rings.zoned, rings.x_max_m)
     if status < 0:  # some lane test is uncertain
         return None
     return ZoneAssignment(tuple(zones.tolist()), True, _zones_reason(status == 1, rings.x_max_m))
