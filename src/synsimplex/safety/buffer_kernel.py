@@ -188,7 +188,7 @@ def round_buffers(coords, starts, dist):
     return pts[:row].copy(), out_starts, ok
 
 
-__all__ = ["QUAD_SEGS", "round_buffers"]
+__all__ = ["QUAD_SEGS", "certainly_simple_convex", "convex_hulls", "round_buffers"]
 
 
 @kernel
@@ -249,3 +249,46 @@ def convex_hulls(pts, starts):
             row += m
         out_starts[k + 1] = row
     return out[:row].copy(), out_starts, ok
+
+
+#: |total turning − one revolution| (rad) below which a ring whose turns all have one sign winds once
+#: (the next possible total is two revolutions: the float error of the sum is ~1e-13 rad)
+_WINDING_TOL_RAD = 1e-6
+
+
+@kernel
+def certainly_simple_convex(coords, starts):
+    """ok[k]: the closed ring coords[starts[k]:starts[k + 1]] is certainly a simple convex polygon, so
+    GEOS's ``is_valid`` holds for the polygon of it: finite, closed, at least 3 vertices, every vertex a
+    turn of the same certain sign (:func:`_turn`: exact beyond its bound, so no repeated or collinear
+    vertex), and the turns add up to one revolution (a polygon whose turns all have one sign and add
+    up to ±2π is convex and simple; one that winds twice, a pentagram, adds up to ±4π). False says
+    only "not certain" (for shapely's ``is_valid`` to decide). Lets the layer skip ``is_valid`` on
+    the kernels' keep-outs (docs/safety.md "Keep-outs")."""
+    n_k = starts.shape[0] - 1
+    ok = np.zeros(n_k, dtype=np.bool_)
+    for k in range(n_k):
+        r0 = starts[k]
+        n = starts[k + 1] - r0 - 1
+        if n < 3 or coords[r0, 0] != coords[r0 + n, 0] or coords[r0, 1] != coords[r0 + n, 1]:
+            continue
+        sign = 0
+        total = 0.0
+        good = True
+        for i in range(n):
+            ax, ay = coords[r0 + (i + n - 1) % n, 0], coords[r0 + (i + n - 1) % n, 1]
+            bx, by = coords[r0 + i, 0], coords[r0 + i, 1]
+            cx, cy = coords[r0 + (i + 1) % n, 0], coords[r0 + (i + 1) % n, 1]
+            if not (math.isfinite(bx) and math.isfinite(by)):
+                good = False
+                break
+            turn = _turn(ax, ay, bx, by, cx, cy)
+            if turn == 0 or (sign != 0 and turn != sign):
+                good = False
+                break
+            sign = turn
+            ux, uy, vx, vy = bx - ax, by - ay, cx - bx, cy - by
+            # (the turn's magnitude from atan2, its sign the certain one: a near-reversal's ±π cannot flip)
+            total += turn * abs(math.atan2(ux * vy - uy * vx, ux * vx + uy * vy))
+        ok[k] = good and abs(abs(total) - 2.0 * math.pi) < _WINDING_TOL_RAD
+    return ok

@@ -154,12 +154,18 @@ class KeepOutArrays:
     """What Ver's first-hit search needs of a set of keep-out geometries, computed once for every
     sweep checked against the same set in a tick (:func:`keep_out_arrays`): the geometries (object
     array), their bounds (K, 4), their coordinates with each one's start (K + 1), whether each is a
-    single polygon without holes, whether every coordinate is finite. ``len`` = K."""
+    single polygon without holes, whether every coordinate is finite. ``len`` = K.
 
-    __slots__ = ("geoms", "boxes", "coords", "starts", "simple", "finite")
+    :meth:`from_rings` makes them from closed rings that are certainly simple polygons (the
+    layer's keep-outs, :func:`~synsimplex.safety.keep_out.keep_out_rings`) without shapely: the
+    same arrays as of their polygons, whose ``geoms`` are built only if GEOS is asked about one
+    (an ambiguous pair)."""
+
+    __slots__ = ("_geoms", "_rings", "boxes", "coords", "starts", "simple", "finite")
 
     def __init__(self, geoms: np.ndarray) -> None:
-        self.geoms = geoms
+        self._geoms = geoms
+        self._rings = None
         self.boxes = shapely.bounds(geoms)
         self.coords, owner = shapely.get_coordinates(geoms, return_index=True)
         self.starts = np.searchsorted(owner, np.arange(len(geoms) + 1))
@@ -167,8 +173,38 @@ class KeepOutArrays:
         self.simple = (shapely.get_type_id(geoms) == 3) & (shapely.get_num_interior_rings(geoms) == 0)
         self.finite = bool(np.isfinite(self.coords).all())
 
+    @classmethod
+    def from_rings(cls, rings: list[np.ndarray]) -> "KeepOutArrays":
+        """The arrays of the polygons of these closed rings ((n + 1, 2) float arrays, each certainly
+        a simple polygon: :func:`~synsimplex.safety.buffer_kernel.certainly_simple_convex`): their
+        bounds are the rings' (GEOS's envelope of a polygon is its exterior's min / max), their
+        coordinates the rings', each a single polygon without holes."""
+        self = cls.__new__(cls)
+        self._geoms = None
+        self._rings = rings
+        self.coords = rings[0] if len(rings) == 1 else np.concatenate(rings)
+        self.starts = np.zeros(len(rings) + 1, dtype=np.int64)
+        np.cumsum([len(r) for r in rings], out=self.starts[1:])
+        self.boxes, self.finite = _ring_boxes(self.coords, self.starts)
+        self.simple = np.ones(len(rings), dtype=np.bool_)
+        return self
+
+    @property
+    def geoms(self) -> np.ndarray:
+        """The geometries (object array); of rings, their polygons (built on first use)."""
+        if self._geoms is None:
+            self._geoms = _ring_polygons(self._rings)
+        return self._geoms
+
     def __len__(self) -> int:
-        return len(self.geoms)
+        return len(self.starts) - 1
+
+
+def _ring_polygons(rings: list[np.ndarray]) -> np.ndarray:
+    """Polygons (object array) whose exteriors are these closed rings (their coordinates as given)."""
+    out = np.empty(len(rings), dtype=object)
+    out[:] = [shapely.polygons(r) for r in rings]
+    return out
 
 
 @kernel(inline="always")
@@ -189,6 +225,22 @@ def _xy_box(xy):
         if y > hi_y or y != y:
             hi_y = y
     return lo_x, lo_y, hi_x, hi_y
+
+
+@kernel
+def _ring_boxes(coords, starts):
+    """(boxes (K, 4): xmin, ymin, xmax, ymax of each ring coords[starts[k]:starts[k + 1]] (≥ 1 point),
+    every coordinate finite)."""
+    n_k = starts.shape[0] - 1
+    boxes = np.empty((n_k, 4))
+    finite = True
+    for k in range(n_k):
+        lo_x, lo_y, hi_x, hi_y = _xy_box(coords[starts[k]:starts[k + 1]])
+        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = lo_x, lo_y, hi_x, hi_y
+    for q in range(coords.shape[0]):
+        if not (math.isfinite(coords[q, 0]) and math.isfinite(coords[q, 1])):
+            finite = False
+    return boxes, finite
 
 
 def keep_out_arrays(polygons: np.ndarray | KeepOutArrays) -> KeepOutArrays:

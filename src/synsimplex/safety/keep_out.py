@@ -11,7 +11,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from synsimplex.jit import kernel
-from synsimplex.safety.buffer_kernel import QUAD_SEGS, convex_hulls, round_buffers
+from synsimplex.safety.buffer_kernel import QUAD_SEGS, certainly_simple_convex, convex_hulls, round_buffers
 
 
 def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Polygon:
@@ -34,14 +34,10 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     and buffers)."""
     if not footprints:
         return []
-    rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
-    counts = shapely.get_num_coordinates(rings).tolist()
-    if min(counts) < 2:  # degenerate input: one by one
+    prepared = _hull_points(footprints, float(shadow_m))
+    if prepared is None:  # degenerate input: one by one
         return [keep_out_polygon(fp, margin_m, shadow_m) for fp in footprints]
-    pts, idx = shapely.get_coordinates(rings, return_index=True)
-    if shadow_m > 0:
-        # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
-        pts, idx = _with_shadow(pts, idx, float(shadow_m))
+    pts, idx, counts = prepared
     if _KERNEL_GEOS:
         out = _by_kernels(pts, np.searchsorted(idx, np.arange(len(counts) + 1)), float(margin_m))
         if all(poly is not None for poly in out):
@@ -61,15 +57,64 @@ def keep_out_polygons(footprints: Sequence[Polygon], margin_m: float, shadow_m: 
     return [mine if mine is not None else theirs for mine, theirs in zip(out, made)]
 
 
+def keep_out_rings(footprints: Sequence[Polygon], margin_m: float, shadow_m: float) -> list[np.ndarray | Polygon]:
+    """:func:`keep_out_polygons` without building the polygons the layer does not need: per
+    footprint, a keep-out the kernels make (GEOS's coordinates, as in :func:`keep_out_polygons`)
+    whose ring is certainly a simple convex polygon
+    (:func:`~synsimplex.safety.buffer_kernel.certainly_simple_convex`, so valid: what
+    ``as_keep_out_polygon`` would return unchanged) comes as that closed ring, an (n + 1, 2)
+    read-only float array (the Polygon's exterior coordinates, bit for bit); every other keep-out
+    as its Polygon from :func:`keep_out_polygons`. For the layer's Ver and guardrails
+    (:class:`~synsimplex.safety.verification.VerificationMixin`; docs/safety.md "Keep-outs")."""
+    out: list = [None] * len(footprints)
+    prepared = _hull_points(footprints, float(shadow_m)) if footprints and _KERNEL_GEOS else None
+    if prepared is not None:
+        pts, idx, counts = prepared
+        _hulls, (ring_pts, ring_starts, ok) = _kernel_rings(pts, np.searchsorted(idx, np.arange(len(counts) + 1)),
+                                                            float(margin_m))
+        ring_pts.setflags(write=False)
+        simple = certainly_simple_convex(ring_pts, ring_starts) & ok
+        for k in np.flatnonzero(simple).tolist():
+            out[k] = ring_pts[ring_starts[k]:ring_starts[k + 1]]
+    rest = [k for k, ring in enumerate(out) if ring is None]
+    if rest:
+        for k, poly in zip(rest, keep_out_polygons([footprints[k] for k in rest], margin_m, shadow_m)):
+            out[k] = poly
+    return out
+
+
+def _hull_points(footprints: Sequence[Polygon], shadow_m: float) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
+    """The points whose hull is each footprint's keep-out (its exterior ring's vertices, then with a
+    shadow their pushed copies, :func:`_with_shadow`), their footprint indices and the ring sizes;
+    None when a ring has fewer than 2 coordinates (degenerate input)."""
+    rings = shapely.get_exterior_ring(np.asarray(footprints, dtype=object))
+    counts = shapely.get_num_coordinates(rings).tolist()
+    if min(counts) < 2:
+        return None
+    pts, idx = shapely.get_coordinates(rings, return_index=True)
+    if shadow_m > 0:
+        # per polygon: its vertices, then their pushed copies (the per-polygon vstack order)
+        pts, idx = _with_shadow(pts, idx, shadow_m)
+    return pts, idx, counts
+
+
+def _kernel_rings(pts: np.ndarray, starts: np.ndarray, margin_m: float) -> tuple[tuple, tuple]:
+    """(hulls, keep-outs) of the point groups pts[starts[k]:starts[k + 1]] as the kernels make them,
+    each (points, ring starts, ok): :func:`~synsimplex.safety.buffer_kernel.convex_hulls`, and those
+    buffered by :func:`~synsimplex.safety.buffer_kernel.round_buffers` (the hulls themselves without
+    a margin)."""
+    hulls = convex_hulls(pts, starts)
+    return hulls, (round_buffers(hulls[0], hulls[1], margin_m) if margin_m > 0 else hulls)
+
+
 def _by_kernels(pts: np.ndarray, starts: np.ndarray, margin_m: float) -> list[Polygon | None]:
     """The keep-outs of the point groups pts[starts[k]:starts[k + 1]] that the kernels are certain of
-    (:func:`~synsimplex.safety.buffer_kernel.convex_hulls`, then
-    :func:`~synsimplex.safety.buffer_kernel.round_buffers`: GEOS's hull and buffer coordinates), None
-    for the others; a hull whose buffer the kernel leaves to GEOS is buffered by GEOS."""
-    hull_pts, hull_starts, hull_ok = convex_hulls(pts, starts)
+    (:func:`_kernel_rings`: GEOS's hull and buffer coordinates), None for the others; a hull whose
+    buffer the kernel leaves to GEOS is buffered by GEOS."""
+    (hull_pts, hull_starts, hull_ok), rings = _kernel_rings(pts, starts, margin_m)
+    out = _ragged_polygons(*rings)  # (an empty ring is flagged)
     if not margin_m > 0:
-        return _ragged_polygons(hull_pts, hull_starts, hull_ok)
-    out = _ragged_polygons(*round_buffers(hull_pts, hull_starts, margin_m))  # (an empty ring is flagged)
+        return out
     unsure = [k for k, poly in enumerate(out) if poly is None and hull_ok[k]]
     if unsure:
         hulls = _ragged_polygons(hull_pts, hull_starts, hull_ok)
@@ -239,4 +284,17 @@ def polylines(polygons: Sequence[Polygon]) -> tuple:
     return tuple(out)
 
 
-__all__ = ["keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "polylines"]
+def ring_polylines(keep_outs: Sequence[np.ndarray | Polygon]) -> tuple:
+    """:func:`polylines` of :func:`keep_out_rings`' keep-outs, in order: a closed ring gives the
+    polyline of the polygon whose exterior it is (the same floats, without the closing vertex), a
+    Polygon its :func:`polylines`."""
+    out: list = []
+    for item in keep_outs:
+        if isinstance(item, np.ndarray):
+            out.append(tuple(zip(item[:-1, 0].tolist(), item[:-1, 1].tolist())))
+        else:
+            out.extend(polylines([item]))
+    return tuple(out)
+
+
+__all__ = ["keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_polylines"]

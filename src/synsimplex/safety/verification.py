@@ -12,6 +12,7 @@ from dataclasses import replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
+import shapely
 from shapely.geometry import Polygon
 
 from synsimplex.core.actions import Check, Constraint, Decision
@@ -33,7 +34,7 @@ from synsimplex.safety.envelope import (
     verify_plan_validated,
 )
 from synsimplex.safety.footprint import BBOX_SLACK_M, KeepOutArrays, near_boxes
-from synsimplex.safety.keep_out import keep_out_boxes, keep_out_polygons, polylines
+from synsimplex.safety.keep_out import keep_out_boxes, keep_out_rings, ring_polylines
 from synsimplex.safety.tracking import TrackedObstacle
 
 
@@ -102,16 +103,23 @@ class VerificationMixin:
             return replace(ego, speed_mps=self._zone_speed(v))
         return ego
 
-    def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[Polygon]:
-        """Keep-out polygons of ``obstacles`` (:func:`keep_out_polygon`), each computed once per
-        tick (cached by footprint object; the cache is cleared at every :meth:`step`)."""
+    def _keep_outs(self, obstacles: Sequence[TrackedObstacle]) -> list[np.ndarray | Polygon]:
+        """Keep-outs of ``obstacles`` (:func:`keep_out_polygon`) as :func:`keep_out_rings` gives
+        them (the kernels' closed ring where it is certainly a simple polygon, else the Polygon),
+        each computed once per tick (cached by footprint object; the cache is cleared at every
+        :meth:`step`)."""
         cfg = self.config
         cache = self._keep_out_cache
         missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
         if missing:
-            for fp, poly in zip(missing, keep_out_polygons(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
-                cache[id(fp)] = (fp, poly)  # the footprint is held so that its id stays unique
+            for fp, item in zip(missing, keep_out_rings(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
+                cache[id(fp)] = (fp, item)  # the footprint is held so that its id stays unique
         return [cache[id(o.footprint)][1] for o in obstacles]
+
+    @staticmethod
+    def _polygons(keep_outs: Sequence[np.ndarray | Polygon]) -> list[Polygon]:
+        """The keep-out polygons of :meth:`_keep_outs`' keep-outs (a ring's polygon has it as its exterior)."""
+        return [shapely.polygons(k) if isinstance(k, np.ndarray) else k for k in keep_outs]
 
     def _plan_clear(self, proposal: Proposal, ego: EgoState, obstacles: Sequence[TrackedObstacle]) -> bool:
         """Ver with no look-ahead: the ML plan's swept footprint over the stopping horizon keeps
@@ -139,7 +147,7 @@ class VerificationMixin:
             return []
         nums = self._ver_fast(ego, math.inf, 0.0)
         if nums is None:
-            return [self._plan_clear_public(proposal, ego, [p]) for p in self._keep_outs(obstacles)]
+            return [self._plan_clear_public(proposal, ego, [p]) for p in self._polygons(self._keep_outs(obstacles))]
         try:
             _plan, pairs, verdicts = self._clear_entry(proposal.plan, ego, nums)
         except Exception:  # an unverifiable plan is not clear
@@ -195,7 +203,11 @@ class VerificationMixin:
 
     def _ver_geometry(self, poly: Any) -> Any:
         """The keep-out as Ver checks it (:func:`as_keep_out_polygon`), or None where that raises;
-        once per keep-out per tick (the plan check and Algorithm 1's Ver share it)."""
+        once per keep-out per tick (the plan check and Algorithm 1's Ver share it). A ring of
+        :func:`keep_out_rings` is itself: its polygon is valid (certainly simple), so
+        as_keep_out_polygon would return it unchanged."""
+        if isinstance(poly, np.ndarray):
+            return poly
         hit = self._ver_geoms.get(id(poly))
         if hit is None:
             try:
@@ -213,9 +225,16 @@ class VerificationMixin:
         key = tuple(id(g) for g in geoms)
         hit = self._ver_geoms.get(key)
         if hit is None:
-            hit = (geoms, KeepOutArrays(np.asarray(geoms, dtype=object)))
+            hit = (geoms, self._arrays_of(geoms))
             self._ver_geoms[key] = hit
         return hit[1]
+
+    def _arrays_of(self, geoms: list[Any]) -> KeepOutArrays:
+        """:class:`KeepOutArrays` of Ver geometries: straight from the rings where every one is a
+        ring (:meth:`KeepOutArrays.from_rings`), else of their polygons."""
+        if all(isinstance(g, np.ndarray) for g in geoms):
+            return KeepOutArrays.from_rings(geoms)
+        return KeepOutArrays(np.asarray(self._polygons(geoms), dtype=object))
 
     def _fill_verdicts(self, pairs: np.ndarray, obstacles: list[TrackedObstacle], verdicts: dict, tol: float) -> None:
         """verdicts[id(footprint)] = (footprint, the sweep keeps clear of its keep-out: farther than
@@ -242,7 +261,7 @@ class VerificationMixin:
             hit = []
             for _o, g in good:
                 try:
-                    hit.append(bool(swept_first_hits(pairs, np.asarray([g], dtype=object), tol)[0] >= 0))
+                    hit.append(bool(swept_first_hits(pairs, self._arrays_of([g]), tol)[0] >= 0))
                 except Exception:
                     hit.append(True)
         for (o, _g), h in zip(good, hit):
@@ -279,7 +298,7 @@ class VerificationMixin:
         # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
         polys = self._keep_outs(obstacles)
         guardrails = Guardrails(
-            keep_out=polylines(polys),
+            keep_out=ring_polylines(polys),
             speed_cap_mps=self.speed_cap_mps,
             reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
@@ -302,7 +321,7 @@ class VerificationMixin:
                 )
             else:
                 ok, why = verify_plan(
-                    action.plan, self._zone_ego(ego), polys, self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
+                    action.plan, self._zone_ego(ego), self._polygons(polys), self.speed_cap_mps, cfg.a_brake_mps2, self.latency_s,
                     lookahead_m=lookahead, contact_tolerance_m=cfg.contact_tolerance_m,
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
                     ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(), fallback_after_s=self._fallback_after_s(),
