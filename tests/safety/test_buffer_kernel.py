@@ -182,3 +182,22 @@ def test_typical_hulls_are_answered_and_degenerate_ones_left_to_geos():
     assert _kernel_hull([(0, 0), (1, 1), (2, 2), (3, 3)]) is None
     assert _kernel_hull([(1, 1), (1, 1), (1, 1)]) is None
     assert _kernel_hull([(0, 0), (1, 0), (2, 0), (1, 2)]) is None  # (1, 0) on the hull's edge
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 200), decimals=st.integers(0, 2), signed_zeros=st.booleans())
+def test_the_hull_s_merge_sort_is_the_insertion_sort_s_order(seed, n, decimals, signed_zeros):
+    """_hull_cw's point order (two stable merge sorts) is xy_order's (a stable insertion sort) on
+    points with many ties, ±0.0 (equal, different bits) and infinities: so the hull reads the same
+    points in the same order. Mutant tried: ``kind="quicksort"`` (not stable: fails on the ties)."""
+    from synsimplex.safety.buffer_kernel import _sorted_by_xy
+    from synsimplex.safety.clearance import xy_order
+
+    rng = np.random.default_rng(seed)
+    pts = np.round(rng.normal(size=(n, 2)) * 2.0, decimals)
+    if signed_zeros:
+        zero = pts == 0.0
+        pts[zero] = np.where(rng.random(int(zero.sum())) < 0.5, -0.0, 0.0)
+    if seed % 5 == 0:
+        pts[rng.integers(0, n)] = [math.inf, -math.inf]
+    assert _sorted_by_xy(pts).tolist() == xy_order(pts).tolist()

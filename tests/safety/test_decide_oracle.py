@@ -94,3 +94,13 @@ def test_decide_checks_are_the_public_ver_on_geos_keep_outs(fps, v, target, cap,
         assert verdict.ok == want.ok
         if not want.ok:
             assert verdict.violated[0].description == want.reason
+
+
+@settings(max_examples=500, deadline=None)
+@given(x=st.floats(allow_nan=True, allow_infinity=True))
+def test_a_reason_s_coordinates_read_the_same_as_python_floats(x):
+    """Ver's reason formats the hit's pose as Python floats (``.tolist()``) where it formatted numpy's:
+    the same text for every float."""
+    import numpy as np
+
+    assert f"{np.float64(x):.1f}" == f"{x:.1f}"

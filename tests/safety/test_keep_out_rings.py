@@ -4,8 +4,8 @@ keep-out (``keep_out_polygon``, the oracle) to the bit and valid by shapely's ``
 first-hit search's arrays and the guardrail polylines made from the rings are those of the
 polygons. Mutants tried: ``certainly_simple_convex`` without the winding test (the pentagram test
 and the random-ring test fail: a ring that winds twice has turns of one sign), without the
-same-sign test (the random-ring test fails: a self-crossing ring whose turns' magnitudes, signed
-by the last turn, add up to one revolution), and ``from_rings`` with the box of the first ring's
+same-sign test (the random-ring test fails: a self-crossing ring whose edge directions pass
+from the upper to the lower half-plane once), and ``from_rings`` with the box of the first ring's
 points only (the rings' arrays test fails)."""
 
 from __future__ import annotations

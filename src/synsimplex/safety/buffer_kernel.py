@@ -192,13 +192,24 @@ __all__ = ["QUAD_SEGS", "certainly_simple_convex", "convex_hulls", "round_buffer
 
 
 @kernel
+def _sorted_by_xy(pts):
+    """The indices of ``pts`` (N, 2) sorted by (x, y), points that compare equal in their input
+    order: :func:`~synsimplex.safety.clearance.xy_order`'s order (a stable insertion sort), by two
+    stable merge sorts (y, then x) for the keep-outs' ~90 points (insertion sort: N²/4 swaps)."""
+    if pts.shape[0] <= 16:
+        return xy_order(pts)
+    order = np.argsort(pts[:, 1], kind="mergesort")
+    return order[np.argsort(pts[:, 0][order], kind="mergesort")]
+
+
+@kernel
 def _hull_cw(pts, out):
     """The convex hull of ``pts`` (N, 2) as GEOS's ``convex_hull`` gives it: its strict vertices
     (collinear and repeated points dropped), clockwise, from the lowest point (the leftmost of the
     lowest), closed, into ``out`` (N + 1, 2); the vertex count + 1, or -1 where an orientation test
     is not certain (or exactly collinear) or fewer than 3 vertices remain (GEOS decides)."""
     n = pts.shape[0]
-    order = xy_order(pts)
+    order = _sorted_by_xy(pts)
     chain = np.empty(2 * n + 1, dtype=np.int64)
     m = 0
     for step in range(2):  # Andrew's monotone chain: the lower hull left to right, the upper back
@@ -251,9 +262,10 @@ def convex_hulls(pts, starts):
     return out[:row].copy(), out_starts, ok
 
 
-#: |total turning − one revolution| (rad) below which a ring whose turns all have one sign winds once
-#: (the next possible total is two revolutions: the float error of the sum is ~1e-13 rad)
-_WINDING_TOL_RAD = 1e-6
+@kernel(inline="always")
+def _upper(dx, dy):
+    """The direction (dx, dy) lies in the half-open upper half-plane of angles [0, π)."""
+    return dy > 0.0 or (dy == 0.0 and dx > 0.0)
 
 
 @kernel
@@ -261,10 +273,15 @@ def certainly_simple_convex(coords, starts):
     """ok[k]: the closed ring coords[starts[k]:starts[k + 1]] is certainly a simple convex polygon, so
     GEOS's ``is_valid`` holds for the polygon of it: finite, closed, at least 3 vertices, every vertex a
     turn of the same certain sign (:func:`_turn`: exact beyond its bound, so no repeated or collinear
-    vertex), and the turns add up to one revolution (a polygon whose turns all have one sign and add
-    up to ±2π is convex and simple; one that winds twice, a pentagram, adds up to ±4π). False says
-    only "not certain" (for shapely's ``is_valid`` to decide). Lets the layer skip ``is_valid`` on
-    the kernels' keep-outs (docs/safety.md "Keep-outs")."""
+    vertex), and the edge directions wind once: a polygon whose turns all have one sign is convex
+    and simple exactly when its total turning is one revolution (a pentagram's is two).
+
+    The winding is counted exactly: each turn rotates the edge direction by less than π (its
+    sign is certain), always the same way, so the directions go round k times and pass from the
+    upper half-plane of angles [0, π) to the lower one exactly k times; the half-plane of a
+    direction is the signs of its coordinate differences, which floating-point subtraction gets
+    right. False says only "not certain" (for shapely's ``is_valid`` to decide). Lets the layer skip
+    ``is_valid`` on the kernels' keep-outs (docs/safety.md "Keep-outs")."""
     n_k = starts.shape[0] - 1
     ok = np.zeros(n_k, dtype=np.bool_)
     for k in range(n_k):
@@ -273,7 +290,7 @@ def certainly_simple_convex(coords, starts):
         if n < 3 or coords[r0, 0] != coords[r0 + n, 0] or coords[r0, 1] != coords[r0 + n, 1]:
             continue
         sign = 0
-        total = 0.0
+        passes = 0
         good = True
         for i in range(n):
             ax, ay = coords[r0 + (i + n - 1) % n, 0], coords[r0 + (i + n - 1) % n, 1]
@@ -287,8 +304,7 @@ def certainly_simple_convex(coords, starts):
                 good = False
                 break
             sign = turn
-            ux, uy, vx, vy = bx - ax, by - ay, cx - bx, cy - by
-            # (the turn's magnitude from atan2, its sign the certain one: a near-reversal's ±π cannot flip)
-            total += turn * abs(math.atan2(ux * vy - uy * vx, ux * vx + uy * vy))
-        ok[k] = good and abs(abs(total) - 2.0 * math.pi) < _WINDING_TOL_RAD
+            if _upper(bx - ax, by - ay) and not _upper(cx - bx, cy - by):
+                passes += 1
+        ok[k] = good and passes == 1
     return ok

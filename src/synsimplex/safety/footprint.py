@@ -261,13 +261,10 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, to
     :class:`KeepOutArrays` (the same answer, without recomputing them)."""
     keep = keep_out_arrays(polygons)
     pairs = np.ascontiguousarray(pairs, dtype=np.float64)
-    limit = tol + BBOX_SLACK_M
-    near = near_boxes(pairs, keep.boxes, limit)
-    if not near.any():
-        return np.full(near.shape[1], -1, dtype=np.int64)
-    if not (keep.finite and np.isfinite(pairs).all()):
+    status, first, near, amb_rows, amb_cols = _first_hits_kernel(
+        pairs, keep.boxes, keep.coords, keep.starts, keep.simple, keep.finite, float(tol), tol + BBOX_SLACK_M)
+    if status == _NOT_FINITE:
         return _geos_first_hits(pairs, keep.geoms, near, tol)
-    first, amb_rows, amb_cols = first_certain_hits(pairs, near, keep.coords, keep.starts, keep.simple, float(tol))
     for r, c in zip(amb_rows.tolist(), amb_cols.tolist()):  # row-major: the first GEOS hit wins
         if 0 <= first[c] < r:
             continue
@@ -275,6 +272,33 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, to
         if shapely.dwithin(part, keep.geoms[c], tol):
             first[c] = r
     return first
+
+
+#: :func:`_first_hits_kernel`'s status: no candidate pair, a non-finite coordinate (GEOS decides), the kernel's hits
+_NO_CANDIDATE, _NOT_FINITE, _SEARCHED = 0, 1, 2
+
+
+@kernel
+def _first_hits_kernel(pairs, boxes, coords, starts, simple, coords_finite, tol, limit):
+    """:func:`swept_first_hits`' numba part in one call: the box pre-filter (:func:`near_boxes` with
+    ``limit``), then, with every coordinate finite, :func:`~synsimplex.safety.clearance.first_certain_hits`.
+    Returns (status, first, near, ambiguous rows, ambiguous cols); status :data:`_NO_CANDIDATE`
+    (first all -1), :data:`_NOT_FINITE` (first all -1: GEOS is to decide every candidate) or
+    :data:`_SEARCHED`."""
+    near = near_boxes(pairs, boxes, limit)
+    none = np.full(near.shape[1], -1, dtype=np.int64)
+    empty = np.empty(0, dtype=np.int64)
+    if not near.any():
+        return _NO_CANDIDATE, none, near, empty, empty
+    finite = coords_finite
+    for i in range(pairs.shape[0]):
+        for j in range(pairs.shape[1]):
+            if not (math.isfinite(pairs[i, j, 0]) and math.isfinite(pairs[i, j, 1])):
+                finite = False
+    if not finite:
+        return _NOT_FINITE, none, near, empty, empty
+    first, amb_rows, amb_cols = first_certain_hits(pairs, near, coords, starts, simple, tol)
+    return _SEARCHED, first, near, amb_rows, amb_cols
 
 
 def _geos_first_hits(pairs: np.ndarray, polygons: np.ndarray, near: np.ndarray, tol: float) -> np.ndarray:

@@ -246,15 +246,17 @@ def _swept_check(
     poses: np.ndarray, pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, tol: float, horizon_m: float, v: float
 ) -> PlanCheck:
     """Ver's verdict on the swept footprint against the (non-empty) keep-out array."""
-    first = swept_first_hits(pairs, polygons, tol)
-    if (first >= 0).any():
+    first = swept_first_hits(pairs, polygons, tol).tolist()
+    hits = [f for f in first if f >= 0]
+    if hits:
         # the first hit in row-major order: the earliest part, then the lowest keep-out index
-        i = int(first[first >= 0].min())
-        k = int(np.flatnonzero(first == i)[0])
+        i = min(hits)
+        k = first.index(i)
         if i >= max(len(poses) - 1, 1):  # one of the fallback's straight stops (plan_sweep's tail)
             return PlanCheck(False, f"the straight emergency stop from the next tick's pose comes within {tol} m of "
                                     f"keep-out #{k} (stopping horizon {horizon_m:.1f} m at {v:.1f} m/s)")
-        x, y = poses[min(i + 1, len(poses) - 1), :2]
+        # (as Python floats: their "{:.1f}" is numpy's, tests/safety/test_decide_oracle.py)
+        x, y = poses[min(i + 1, len(poses) - 1), :2].tolist()
         return PlanCheck(
             False,
             f"swept footprint within {tol} m of keep-out #{k} near ({x:.1f}, {y:.1f}) m "
