@@ -57,8 +57,13 @@ def main() -> int:
         run_task(task)
 
     decides, checks = [], []
-    orig_decide, orig_each = SafetyLayer._decide, SafetyLayer._plan_clear_each
+    orig_decide, orig_each, orig_s2m = SafetyLayer._decide, SafetyLayer._plan_clear_each, SafetyLayer._s2m
     inside = [False]
+    s2m_calls = [0]
+
+    def rec_s2m(self, *a):
+        s2m_calls[0] += 1
+        return orig_s2m(self, *a)
 
     def rec_decide(self, assessment, proposal, recompute):
         answers = []
@@ -68,12 +73,13 @@ def main() -> int:
             return answers[-1]
 
         snap = _snapshot(self)
+        before = s2m_calls[0]
         inside[0] = True
         try:
             out = orig_decide(self, assessment, proposal, None if recompute is None else rc)
         finally:
             inside[0] = False
-        decides.append((self, assessment, proposal, recompute is not None, answers, snap))
+        decides.append((self, assessment, proposal, recompute is not None, answers, snap, s2m_calls[0] > before))
         return out
 
     def rec_each(self, proposal, ego, obstacles, prefilter=True):
@@ -81,15 +87,17 @@ def main() -> int:
             checks.append((self, proposal, ego, list(obstacles), prefilter, _snapshot(self)))
         return orig_each(self, proposal, ego, obstacles, prefilter)
 
-    SafetyLayer._decide, SafetyLayer._plan_clear_each = rec_decide, rec_each
+    SafetyLayer._decide, SafetyLayer._plan_clear_each, SafetyLayer._s2m = rec_decide, rec_each, rec_s2m
     try:
         for task in tasks[args.warm:]:
             run_task(task)
     finally:
-        SafetyLayer._decide, SafetyLayer._plan_clear_each = orig_decide, orig_each
+        SafetyLayer._decide, SafetyLayer._plan_clear_each, SafetyLayer._s2m = orig_decide, orig_each, orig_s2m
 
-    def replay_decides():
-        for layer, assessment, proposal, has_rc, answers, snap in decides:
+    def replay_decides(s2m=None):
+        for layer, assessment, proposal, has_rc, answers, snap, was_s2m in decides:
+            if s2m is not None and was_s2m != s2m:
+                continue
             _restore(layer, snap)
             it = iter(answers)
             layer._decide(assessment, proposal, (lambda _g, it=it: next(it)) if has_rc else None)
@@ -101,14 +109,15 @@ def main() -> int:
 
     def restore_only():
         for rec in decides:
-            _restore(rec[0], rec[-1])
+            _restore(rec[0], rec[5])
         for rec in checks:
             _restore(rec[0], rec[-1])
 
     clock = time.process_time
     best: dict[str, float] = {}
     for _ in range(args.repeat):
-        for name, fn in (("restore", restore_only), ("decide", replay_decides), ("checks", replay_checks)):
+        for name, fn in (("restore", restore_only), ("decide", replay_decides), ("checks", replay_checks),
+                         ("s2m", lambda: replay_decides(True)), ("ps", lambda: replay_decides(False))):
             t0 = clock()
             fn()
             best[name] = min(best.get(name, float("inf")), clock() - t0)
@@ -118,6 +127,11 @@ def main() -> int:
     print(f"  cache restores alone  {1000 * best['restore']:8.1f} ms  ({n_d + n_c} restores; included below)")
     print(f"  decide                {1000 * best['decide']:8.1f} ms  {1e6 * best['decide'] / max(n_d, 1):7.1f} us/call"
           f"  {n_d} calls")
+    n_s = sum(rec[-1] for rec in decides)
+    print(f"    of which with S2M   {1000 * best['s2m']:8.1f} ms  {1e6 * best['s2m'] / max(n_s, 1):7.1f} us/call"
+          f"  {n_s} calls")
+    print(f"    without S2M         {1000 * best['ps']:8.1f} ms  {1e6 * best['ps'] / max(n_d - n_s, 1):7.1f} us/call"
+          f"  {n_d - n_s} calls")
     print(f"  assess's plan checks  {1000 * best['checks']:8.1f} ms  {1e6 * best['checks'] / max(n_c, 1):7.1f} us/call"
           f"  {n_c} calls")
     if args.cprofile:

@@ -126,7 +126,7 @@ def test_a_far_keep_out_is_not_built(monkeypatch):
     """The point of the filter: an obstacle far beside the plan costs no keep-out; one on the path
     still gets its keep-out and is not clear."""
     built = []
-    real = keep_out.keep_out_rings
+    real = keep_out.keep_out_batch
 
     def counting(fps, margin, shadow):
         built.extend(fps)
@@ -134,7 +134,7 @@ def test_a_far_keep_out_is_not_built(monkeypatch):
 
     import synsimplex.safety.verification as verification
 
-    monkeypatch.setattr(verification, "keep_out_rings", counting)
+    monkeypatch.setattr(verification, "keep_out_batch", counting)
     lay = _layer()
     ego = ego_state(10.0)
     prop = proposal(control=Control(throttle=0.3), plan=straight_plan(10.0))

@@ -5,8 +5,8 @@ first-hit search's arrays and the guardrail polylines made from the rings are th
 polygons. Mutants tried: ``certainly_simple_convex`` without the winding test (the pentagram test
 and the random-ring test fail: a ring that winds twice has turns of one sign), without the
 same-sign test (the random-ring test fails: a self-crossing ring whose edge directions pass
-from the upper to the lower half-plane once), and ``from_rings`` with the box of the first ring's
-points only (the rings' arrays test fails)."""
+from the upper to the lower half-plane once), and ``ring_boxes`` (both ``from_rings`` and the
+keep-out kernel's batch use it) with every box that of the first ring (the arrays test fails)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,9 @@ from shapely.geometry import Polygon, box
 
 from synsimplex.safety.buffer_kernel import certainly_simple_convex
 from synsimplex.safety.footprint import KeepOutArrays
-from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, keep_out_rings, polylines, ring_polylines
+from synsimplex.safety.keep_out import (
+    keep_out_batch, keep_out_polygon, keep_out_polygons, keep_out_rings, polylines, ring_polylines,
+)
 from tests.safety.helpers import footprint_lists
 
 
@@ -103,17 +105,18 @@ def test_typical_keep_outs_are_rings_and_a_degenerate_hull_is_a_polygon():
 @settings(max_examples=150, deadline=None)
 @given(fps=footprint_lists(4), margin=st.sampled_from([0.0, 0.2]), shadow=st.sampled_from([0.0, 5.0]))
 def test_arrays_and_polylines_of_rings_are_those_of_the_polygons(fps, margin, shadow):
-    items = keep_out_rings(fps, margin, shadow)
+    items, batch = keep_out_batch(fps, margin, shadow)
     polys = keep_out_polygons(fps, margin, shadow)
     assert ring_polylines(items) == polylines(polys)
     rings = [r for r in items if isinstance(r, np.ndarray)]
+    assert (batch is not None) == (len(rings) == len(items))
     if not rings:
         return
-    mine = KeepOutArrays.from_rings(rings)
     theirs = KeepOutArrays(np.asarray([shapely.polygons(r) for r in rings], dtype=object))
-    assert len(mine) == len(theirs) == len(rings)
-    for name in ("boxes", "coords", "starts", "simple"):
-        a, b = getattr(mine, name), getattr(theirs, name)
-        assert a.shape == b.shape and a.tobytes() == b.astype(a.dtype).tobytes(), name
-    assert mine.finite is theirs.finite is True
-    assert [g.wkb for g in mine.geoms] == [g.wkb for g in theirs.geoms]
+    for mine in [KeepOutArrays.from_rings(rings)] + ([batch] if batch is not None else []):
+        assert len(mine) == len(theirs) == len(rings)
+        for name in ("boxes", "coords", "starts", "simple"):
+            a, b = getattr(mine, name), getattr(theirs, name)
+            assert a.shape == b.shape and a.tobytes() == b.astype(a.dtype).tobytes(), name
+        assert mine.finite is theirs.finite is True
+        assert [g.wkb for g in mine.geoms] == [g.wkb for g in theirs.geoms]

@@ -179,13 +179,21 @@ class KeepOutArrays:
         a simple polygon: :func:`~synsimplex.safety.buffer_kernel.certainly_simple_convex`): their
         bounds are the rings' (GEOS's envelope of a polygon is its exterior's min / max), their
         coordinates the rings', each a single polygon without holes."""
+        coords = rings[0] if len(rings) == 1 else np.concatenate(rings)
+        starts = np.zeros(len(rings) + 1, dtype=np.int64)
+        np.cumsum([len(r) for r in rings], out=starts[1:])
+        return cls.from_ring_batch(coords, starts, ring_boxes(coords, starts)[0], rings)
+
+    @classmethod
+    def from_ring_batch(cls, coords: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
+                        rings: list[np.ndarray]) -> "KeepOutArrays":
+        """:meth:`from_rings` of rings[k] = coords[starts[k]:starts[k + 1]] given with their
+        :func:`ring_boxes` (the keep-out kernel's arrays as they come)."""
         self = cls.__new__(cls)
         self._geoms = None
         self._rings = rings
-        self.coords = rings[0] if len(rings) == 1 else np.concatenate(rings)
-        self.starts = np.zeros(len(rings) + 1, dtype=np.int64)
-        np.cumsum([len(r) for r in rings], out=self.starts[1:])
-        self.boxes, self.finite = _ring_boxes(self.coords, self.starts)
+        self.coords, self.starts, self.boxes = coords, starts, boxes
+        self.finite = bool(np.isfinite(boxes).all())  # (a box is NaN or infinite where a coordinate is)
         self.simple = np.ones(len(rings), dtype=np.bool_)
         return self
 
@@ -228,15 +236,16 @@ def _xy_box(xy):
 
 
 @kernel
-def _ring_boxes(coords, starts):
-    """(boxes (K, 4): xmin, ymin, xmax, ymax of each ring coords[starts[k]:starts[k + 1]] (≥ 1 point),
-    every coordinate finite)."""
+def ring_boxes(coords, starts):
+    """(boxes (K, 4): xmin, ymin, xmax, ymax of each ring coords[starts[k]:starts[k + 1]], NaN for a
+    ring without points; every coordinate finite)."""
     n_k = starts.shape[0] - 1
-    boxes = np.empty((n_k, 4))
-    finite = True
+    boxes = np.full((n_k, 4), np.nan)
     for k in range(n_k):
-        lo_x, lo_y, hi_x, hi_y = _xy_box(coords[starts[k]:starts[k + 1]])
-        boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = lo_x, lo_y, hi_x, hi_y
+        if starts[k + 1] > starts[k]:
+            lo_x, lo_y, hi_x, hi_y = _xy_box(coords[starts[k]:starts[k + 1]])
+            boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = lo_x, lo_y, hi_x, hi_y
+    finite = True
     for q in range(coords.shape[0]):
         if not (math.isfinite(coords[q, 0]) and math.isfinite(coords[q, 1])):
             finite = False

@@ -12,6 +12,7 @@ from shapely.geometry import Polygon
 
 from synsimplex.jit import kernel
 from synsimplex.safety.buffer_kernel import QUAD_SEGS, certainly_simple_convex, convex_hulls, round_buffers
+from synsimplex.safety.footprint import KeepOutArrays, ring_boxes
 
 
 def keep_out_polygon(footprint: Polygon, margin_m: float, shadow_m: float) -> Polygon:
@@ -66,21 +67,58 @@ def keep_out_rings(footprints: Sequence[Polygon], margin_m: float, shadow_m: flo
     read-only float array (the Polygon's exterior coordinates, bit for bit); every other keep-out
     as its Polygon from :func:`keep_out_polygons`. For the layer's Ver and guardrails
     (:class:`~synsimplex.safety.verification.VerificationMixin`; docs/safety.md "Keep-outs")."""
+    return keep_out_batch(footprints, margin_m, shadow_m)[0]
+
+
+def keep_out_batch(footprints: Sequence[Polygon], margin_m: float,
+                   shadow_m: float) -> tuple[list[np.ndarray | Polygon], KeepOutArrays | None]:
+    """(:func:`keep_out_rings` of the footprints, and where every one is a ring the
+    :class:`~synsimplex.safety.footprint.KeepOutArrays` of them all — those of
+    :meth:`~synsimplex.safety.footprint.KeepOutArrays.from_rings`, straight from the kernel's arrays —
+    else None). The footprints' coordinates come in one shapely call where each is a polygon
+    without holes (its coordinates are then its exterior ring's), and the shadow, hull, buffer,
+    validity proof and boxes in one numba call (:func:`_keep_out_kernel`)."""
     out: list = [None] * len(footprints)
-    prepared = _hull_points(footprints, float(shadow_m)) if footprints and _KERNEL_GEOS else None
-    if prepared is not None:
-        pts, idx, counts = prepared
-        _hulls, (ring_pts, ring_starts, ok) = _kernel_rings(pts, np.searchsorted(idx, np.arange(len(counts) + 1)),
-                                                            float(margin_m))
-        ring_pts.setflags(write=False)
-        simple = certainly_simple_convex(ring_pts, ring_starts) & ok
-        for k in np.flatnonzero(simple).tolist():
-            out[k] = ring_pts[ring_starts[k]:ring_starts[k + 1]]
+    arrays = None
+    if footprints and _KERNEL_GEOS:
+        geoms = np.empty(len(footprints), dtype=object)
+        geoms[:] = list(footprints)
+        if (shapely.get_type_id(geoms) == 3).all() and not shapely.get_num_interior_rings(geoms).any():
+            pts, idx = shapely.get_coordinates(geoms, return_index=True)
+            ring_pts, ring_starts, ok, boxes = _keep_out_kernel(pts, idx, len(geoms), float(shadow_m), float(margin_m))
+            ring_pts.setflags(write=False)
+            bounds = ring_starts.tolist()
+            for k in np.flatnonzero(ok).tolist():
+                out[k] = ring_pts[bounds[k]:bounds[k + 1]]
+            if ok.all():
+                arrays = KeepOutArrays.from_ring_batch(ring_pts, ring_starts, boxes, list(out))
     rest = [k for k, ring in enumerate(out) if ring is None]
     if rest:
         for k, poly in zip(rest, keep_out_polygons([footprints[k] for k in rest], margin_m, shadow_m)):
             out[k] = poly
-    return out
+    return out, arrays
+
+
+@kernel
+def _keep_out_kernel(pts, idx, n, shadow_m, margin_m):
+    """The keep-out rings of the n point groups pts[idx == k] (idx ascending; a footprint's vertices)
+    as :func:`_by_kernels` makes them: the shadow copies (:func:`_with_shadow`, with ``shadow_m`` > 0),
+    the hull (:func:`~synsimplex.safety.buffer_kernel.convex_hulls`), the round buffer
+    (:func:`~synsimplex.safety.buffer_kernel.round_buffers`, with ``margin_m`` > 0). Returns (ring
+    points, ring starts (n + 1), ok (n,): made and certainly simple
+    (:func:`~synsimplex.safety.buffer_kernel.certainly_simple_convex`), boxes (n, 4): each ring's
+    bounds, NaN where it has no point)."""
+    if shadow_m > 0:
+        pts, idx = _with_shadow(pts, idx, shadow_m)
+    starts = np.searchsorted(idx, np.arange(n + 1))
+    hull_pts, hull_starts, hull_ok = convex_hulls(pts, starts)
+    if margin_m > 0:
+        ring_pts, ring_starts, ok = round_buffers(hull_pts, hull_starts, margin_m)
+    else:
+        ring_pts, ring_starts, ok = hull_pts, hull_starts, hull_ok
+    ok = ok & certainly_simple_convex(ring_pts, ring_starts)
+    boxes, _finite = ring_boxes(ring_pts, ring_starts)
+    return ring_pts, ring_starts, ok, boxes
 
 
 def _hull_points(footprints: Sequence[Polygon], shadow_m: float) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
@@ -297,4 +335,4 @@ def ring_polylines(keep_outs: Sequence[np.ndarray | Polygon]) -> tuple:
     return tuple(out)
 
 
-__all__ = ["keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_polylines"]
+__all__ = ["keep_out_batch", "keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_polylines"]

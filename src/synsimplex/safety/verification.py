@@ -34,7 +34,7 @@ from synsimplex.safety.envelope import (
     verify_plan_validated,
 )
 from synsimplex.safety.footprint import BBOX_SLACK_M, KeepOutArrays, near_boxes
-from synsimplex.safety.keep_out import keep_out_boxes, keep_out_rings, ring_polylines
+from synsimplex.safety.keep_out import keep_out_batch, keep_out_boxes, ring_polylines
 from synsimplex.safety.tracking import TrackedObstacle
 
 
@@ -112,8 +112,11 @@ class VerificationMixin:
         cache = self._keep_out_cache
         missing = [o.footprint for o in obstacles if id(o.footprint) not in cache]
         if missing:
-            for fp, item in zip(missing, keep_out_rings(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)):
+            items, arrays = keep_out_batch(missing, cfg.keep_out_margin_m, cfg.keep_out_shadow_m)
+            for fp, item in zip(missing, items):
                 cache[id(fp)] = (fp, item)  # the footprint is held so that its id stays unique
+            if arrays is not None:  # the search's arrays of this set, as _ver_arrays keys them (rings are themselves)
+                self._ver_geoms[tuple(id(k) for k in items)] = (items, arrays)
         return [cache[id(o.footprint)][1] for o in obstacles]
 
     @staticmethod
