@@ -189,7 +189,8 @@ def test_typical_hulls_are_answered_and_degenerate_ones_left_to_geos():
 def test_the_hull_s_merge_sort_is_the_insertion_sort_s_order(seed, n, decimals, signed_zeros):
     """_hull_cw's point order (two stable merge sorts) is xy_order's (a stable insertion sort) on
     points with many ties, ±0.0 (equal, different bits) and infinities: so the hull reads the same
-    points in the same order. Mutant tried: ``kind="quicksort"`` (not stable: fails on the ties)."""
+    points in the same order. Mutants tried: two ``np.argsort(kind="quicksort")`` passes (not stable),
+    the merge taking the right one on a tie (not stable): both fail on the ties."""
     from synsimplex.safety.buffer_kernel import _sorted_by_xy
     from synsimplex.safety.clearance import xy_order
 

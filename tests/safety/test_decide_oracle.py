@@ -104,3 +104,4 @@ def test_a_reason_s_coordinates_read_the_same_as_python_floats(x):
     import numpy as np
 
     assert f"{np.float64(x):.1f}" == f"{x:.1f}"
+

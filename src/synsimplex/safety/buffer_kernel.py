@@ -191,15 +191,49 @@ def round_buffers(coords, starts, dist):
 __all__ = ["QUAD_SEGS", "certainly_simple_convex", "convex_hulls", "round_buffers"]
 
 
+@kernel(inline="always")
+def _after(pts, a, b):
+    """Point a comes after point b in (x, y) order (xy_order's swap test)."""
+    return pts[a, 0] > pts[b, 0] or (pts[a, 0] == pts[b, 0] and pts[a, 1] > pts[b, 1])
+
+
+#: run length of :func:`_sorted_by_xy`'s insertion-sorted runs
+_RUN = 8
+
+
 @kernel
 def _sorted_by_xy(pts):
     """The indices of ``pts`` (N, 2) sorted by (x, y), points that compare equal in their input
-    order: :func:`~synsimplex.safety.clearance.xy_order`'s order (a stable insertion sort), by two
-    stable merge sorts (y, then x) for the keep-outs' ~90 points (insertion sort: N²/4 swaps)."""
-    if pts.shape[0] <= 16:
+    order: :func:`~synsimplex.safety.clearance.xy_order`'s order (a stable insertion sort: N²/4
+    swaps for the keep-outs' ~100 points), by a stable bottom-up merge sort of insertion-sorted
+    runs with the same comparison (a stable sort's order is unique; a NaN point, which makes the
+    comparison no order, is left to GEOS by :func:`_hull_cw` whatever the order)."""
+    n = pts.shape[0]
+    if n <= 2 * _RUN:
         return xy_order(pts)
-    order = np.argsort(pts[:, 1], kind="mergesort")
-    return order[np.argsort(pts[:, 0][order], kind="mergesort")]
+    src = np.arange(n)
+    for lo in range(0, n, _RUN):
+        for i in range(lo + 1, min(lo + _RUN, n)):
+            j = i
+            while j > lo and _after(pts, src[j - 1], src[j]):
+                src[j - 1], src[j] = src[j], src[j - 1]
+                j -= 1
+    dst = np.empty(n, dtype=src.dtype)
+    width = _RUN
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+            i, j = lo, mid
+            for k in range(lo, hi):  # the left one unless the right one comes strictly before it
+                if i < mid and (j >= hi or not _after(pts, src[i], src[j])):
+                    dst[k] = src[i]
+                    i += 1
+                else:
+                    dst[k] = src[j]
+                    j += 1
+        src, dst = dst, src
+        width *= 2
+    return src
 
 
 @kernel

@@ -139,8 +139,9 @@ class VerificationMixin:
         """:meth:`_plan_clear` of each obstacle alone, all in one batch. The plan's sweep and each
         obstacle's verdict are computed once per tick and shared by every call (the covered check,
         the zone promotion and the S2M response check); the sweep is keyed by the plan's path
-        object and target speed, its only inputs besides the tick's ego and numbers, so a capped
-        copy of the ML plan with the same target reuses it.
+        object and, for a valid target, the speed v = max(v_ego, target) (else the target), its
+        only inputs besides the tick's ego and numbers, so a capped copy of the ML plan with the
+        same v reuses it.
 
         An obstacle whose keep-out box (:func:`~synsimplex.safety.keep_out.keep_out_boxes`, an outer
         bound) is farther than Ver's box pre-filter reaches from every part of the sweep is clear
@@ -198,6 +199,11 @@ class VerificationMixin:
         # (anything but a Plan with a plain-number target is keyed by itself: _clear_sweep judges it)
         shared = isinstance(plan, Plan) and type(plan.target_speed_mps) in (float, int)
         key: tuple = (id(plan.path), plan.target_speed_mps) if shared else ("plan", id(plan))
+        target = plan.target_speed_mps if shared else None
+        if type(target) is float and 0.0 <= target < math.inf:
+            # a valid target enters the sweep only through v = max(v_ego, target) (the cap is inf):
+            # the ML plan and its capped copy share it where their v is the same (an ego faster than both)
+            key = (id(plan.path), "v", max(nums[1], target))
         entry = self._clear_cache.get(key)
         if entry is None:
             entry = (plan, self._clear_sweep(plan, ego, nums), {})
