@@ -120,3 +120,23 @@ def test_arrays_and_polylines_of_rings_are_those_of_the_polygons(fps, margin, sh
             assert a.shape == b.shape and a.tobytes() == b.astype(a.dtype).tobytes(), name
         assert mine.finite is theirs.finite is True
         assert [g.wkb for g in mine.geoms] == [g.wkb for g in theirs.geoms]
+
+
+def test_a_footprint_with_a_hole_or_of_another_type_takes_the_geos_path():
+    """Only a plain Polygon without holes has its exterior as its coordinates: anything else in the
+    batch sends the batch to keep_out_polygons (the same keep-outs, or the same error: a
+    MultiPolygon has no exterior, and the layer's plan check calls such an obstacle not clear).
+    Mutant tried: the fast path without the holes check (the holed footprint's keep-out differs)."""
+    import pytest
+    from shapely.geometry import MultiPolygon
+
+    holed = box(10.0, -2.0, 14.0, 2.0).difference(box(11.0, -1.0, 12.0, 1.0))
+    fps = [box(10.0, 5.0, 12.0, 6.0), holed]
+    items, batch = keep_out_batch(fps, 0.2, 5.0)
+    assert batch is None and isinstance(items[1], Polygon)
+    assert [k.wkb for k in items] == [keep_out_polygon(fp, 0.2, 5.0).wkb for fp in fps]
+    multi = [box(10.0, 5.0, 12.0, 6.0), MultiPolygon([box(20.0, 3.0, 21.0, 4.0), box(22.0, 3.0, 23.0, 4.0)])]
+    with pytest.raises(AttributeError):
+        keep_out_polygons(multi, 0.2, 5.0)
+    with pytest.raises(AttributeError):
+        keep_out_batch(multi, 0.2, 5.0)

@@ -83,7 +83,8 @@ def keep_out_batch(footprints: Sequence[Polygon], margin_m: float,
     if footprints and _KERNEL_GEOS:
         geoms = np.empty(len(footprints), dtype=object)
         geoms[:] = list(footprints)
-        if (shapely.get_type_id(geoms) == 3).all() and not shapely.get_num_interior_rings(geoms).any():
+        # (a Polygon by its exact type: shapely's type-id call costs more than the check of the holes)
+        if all(type(fp) is Polygon for fp in footprints) and not shapely.get_num_interior_rings(geoms).any():
             pts, idx = shapely.get_coordinates(geoms, return_index=True)
             ring_pts, ring_starts, ok, boxes = _keep_out_kernel(pts, idx, len(geoms), float(shadow_m), float(margin_m))
             ring_pts.setflags(write=False)
