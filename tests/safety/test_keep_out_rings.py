@@ -140,3 +140,27 @@ def test_a_footprint_with_a_hole_or_of_another_type_takes_the_geos_path():
         keep_out_polygons(multi, 0.2, 5.0)
     with pytest.raises(AttributeError):
         keep_out_batch(multi, 0.2, 5.0)
+
+
+def test_a_non_finite_or_degenerate_footprint_is_left_to_geos_as_before():
+    """A sliver (collinear) and a zero-size footprint: no ring, each keep-out keep_out_polygons' own
+    (the batch mate keeps its ring); a NaN vertex: GEOS's error, as from keep_out_polygons (the
+    layer's plan check calls such an obstacle not clear)."""
+    import pytest
+    from shapely.errors import GEOSException
+
+    sliver = Polygon([(10.0, 0.0), (11.0, 0.0), (12.0, 0.0)])
+    point = Polygon([(10.0, 0.0), (10.0, 0.0), (10.0, 0.0)])
+    good = box(10.0, 5.0, 12.0, 6.0)
+    for odd in (sliver, point):
+        fps = [good, odd]
+        items, batch = keep_out_batch(fps, 0.2, 5.0)
+        want = keep_out_polygons(fps, 0.2, 5.0)
+        assert batch is None and isinstance(items[0], np.ndarray) and not isinstance(items[1], np.ndarray)
+        assert items[0].tobytes() == np.asarray(want[0].exterior.coords).tobytes()
+        assert items[1].wkb == want[1].wkb
+    with np.errstate(invalid="ignore"):
+        nan_fp = Polygon([(10.0, 0.0), (11.0, math.nan), (11.0, 1.0)])
+        for fn in (keep_out_polygons, keep_out_batch):
+            with pytest.raises(GEOSException):
+                fn([good, nan_fp], 0.2, 5.0)
