@@ -20,10 +20,9 @@ from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import Control, Plan, Proposal
 from synsimplex.safety.envelope import verify_plan
 from synsimplex.safety.keep_out import keep_out_polygon, polylines
-from synsimplex.safety.layer import SafetyConfig, SafetyLayer
+from synsimplex.safety.layer import EMERGENCY_BRAKE, SafetyConfig, SafetyLayer
 from synsimplex.safety.response import safe_proposal
 from synsimplex.safety.step_types import LayerState
-from synsimplex.safety.layer import EMERGENCY_BRAKE
 from tests.safety.helpers import FakeDetector, ego_state, footprint_lists, lane_change_plan, proposal, straight_plan
 
 SPEC = get_sensor("apollo-32")
