@@ -188,7 +188,52 @@ def round_buffers(coords, starts, dist):
     return pts[:row].copy(), out_starts, ok
 
 
-__all__ = ["QUAD_SEGS", "round_buffers"]
+__all__ = ["QUAD_SEGS", "certainly_simple_convex", "convex_hulls", "round_buffers"]
+
+
+@kernel(inline="always")
+def _after(pts, a, b):
+    """Point a comes after point b in (x, y) order (xy_order's swap test)."""
+    return pts[a, 0] > pts[b, 0] or (pts[a, 0] == pts[b, 0] and pts[a, 1] > pts[b, 1])
+
+
+#: run length of :func:`_sorted_by_xy`'s insertion-sorted runs
+_RUN = 8
+
+
+@kernel
+def _sorted_by_xy(pts):
+    """The indices of ``pts`` (N, 2) sorted by (x, y), points that compare equal in their input
+    order: :func:`~synsimplex.safety.clearance.xy_order`'s order (a stable insertion sort: N²/4
+    swaps for the keep-outs' ~100 points), by a stable bottom-up merge sort of insertion-sorted
+    runs with the same comparison (a stable sort's order is unique; a NaN point, which makes the
+    comparison no order, is left to GEOS by :func:`_hull_cw` whatever the order)."""
+    n = pts.shape[0]
+    if n <= 2 * _RUN:
+        return xy_order(pts)
+    src = np.arange(n)
+    for lo in range(0, n, _RUN):
+        for i in range(lo + 1, min(lo + _RUN, n)):
+            j = i
+            while j > lo and _after(pts, src[j - 1], src[j]):
+                src[j - 1], src[j] = src[j], src[j - 1]
+                j -= 1
+    dst = np.empty(n, dtype=src.dtype)
+    width = _RUN
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+            i, j = lo, mid
+            for k in range(lo, hi):  # the left one unless the right one comes strictly before it
+                if i < mid and (j >= hi or not _after(pts, src[i], src[j])):
+                    dst[k] = src[i]
+                    i += 1
+                else:
+                    dst[k] = src[j]
+                    j += 1
+        src, dst = dst, src
+        width *= 2
+    return src
 
 
 @kernel
@@ -198,7 +243,7 @@ def _hull_cw(pts, out):
     lowest), closed, into ``out`` (N + 1, 2); the vertex count + 1, or -1 where an orientation test
     is not certain (or exactly collinear) or fewer than 3 vertices remain (GEOS decides)."""
     n = pts.shape[0]
-    order = xy_order(pts)
+    order = _sorted_by_xy(pts)
     chain = np.empty(2 * n + 1, dtype=np.int64)
     m = 0
     for step in range(2):  # Andrew's monotone chain: the lower hull left to right, the upper back
@@ -249,3 +294,51 @@ def convex_hulls(pts, starts):
             row += m
         out_starts[k + 1] = row
     return out[:row].copy(), out_starts, ok
+
+
+@kernel(inline="always")
+def _upper(dx, dy):
+    """The direction (dx, dy) lies in the half-open upper half-plane of angles [0, π)."""
+    return dy > 0.0 or (dy == 0.0 and dx > 0.0)
+
+
+@kernel
+def certainly_simple_convex(coords, starts):
+    """ok[k]: the closed ring coords[starts[k]:starts[k + 1]] is certainly a simple convex polygon, so
+    GEOS's ``is_valid`` holds for the polygon of it: finite, closed, at least 3 vertices, every vertex a
+    turn of the same certain sign (:func:`_turn`: exact beyond its bound, so no repeated or collinear
+    vertex), and the edge directions wind once: a polygon whose turns all have one sign is convex
+    and simple exactly when its total turning is one revolution (a pentagram's is two).
+
+    The winding is counted exactly: each turn rotates the edge direction by less than π (its
+    sign is certain), always the same way, so the directions go round k times and pass from the
+    upper half-plane of angles [0, π) to the lower one exactly k times; the half-plane of a
+    direction is the signs of its coordinate differences, which floating-point subtraction gets
+    right. False says only "not certain" (for shapely's ``is_valid`` to decide). Lets the layer skip
+    ``is_valid`` on the kernels' keep-outs (docs/safety.md "Keep-outs")."""
+    n_k = starts.shape[0] - 1
+    ok = np.zeros(n_k, dtype=np.bool_)
+    for k in range(n_k):
+        r0 = starts[k]
+        n = starts[k + 1] - r0 - 1
+        if n < 3 or coords[r0, 0] != coords[r0 + n, 0] or coords[r0, 1] != coords[r0 + n, 1]:
+            continue
+        sign = 0
+        passes = 0
+        good = True
+        for i in range(n):
+            ax, ay = coords[r0 + (i + n - 1) % n, 0], coords[r0 + (i + n - 1) % n, 1]
+            bx, by = coords[r0 + i, 0], coords[r0 + i, 1]
+            cx, cy = coords[r0 + (i + 1) % n, 0], coords[r0 + (i + 1) % n, 1]
+            if not (math.isfinite(bx) and math.isfinite(by)):
+                good = False
+                break
+            turn = _turn(ax, ay, bx, by, cx, cy)
+            if turn == 0 or (sign != 0 and turn != sign):
+                good = False
+                break
+            sign = turn
+            if _upper(bx - ax, by - ay) and not _upper(cx - bx, cy - by):
+                passes += 1
+        ok[k] = good and passes == 1
+    return ok

@@ -154,12 +154,18 @@ class KeepOutArrays:
     """What Ver's first-hit search needs of a set of keep-out geometries, computed once for every
     sweep checked against the same set in a tick (:func:`keep_out_arrays`): the geometries (object
     array), their bounds (K, 4), their coordinates with each one's start (K + 1), whether each is a
-    single polygon without holes, whether every coordinate is finite. ``len`` = K."""
+    single polygon without holes, whether every coordinate is finite. ``len`` = K.
 
-    __slots__ = ("geoms", "boxes", "coords", "starts", "simple", "finite")
+    :meth:`from_rings` makes them from closed rings that are certainly simple polygons (the
+    layer's keep-outs, :func:`~synsimplex.safety.keep_out.keep_out_rings`) without shapely: the
+    same arrays as of their polygons, whose ``geoms`` are built only if GEOS is asked about one
+    (an ambiguous pair)."""
+
+    __slots__ = ("_geoms", "_rings", "boxes", "coords", "starts", "simple", "finite")
 
     def __init__(self, geoms: np.ndarray) -> None:
-        self.geoms = geoms
+        self._geoms = geoms
+        self._rings = None
         self.boxes = shapely.bounds(geoms)
         self.coords, owner = shapely.get_coordinates(geoms, return_index=True)
         self.starts = np.searchsorted(owner, np.arange(len(geoms) + 1))
@@ -167,8 +173,46 @@ class KeepOutArrays:
         self.simple = (shapely.get_type_id(geoms) == 3) & (shapely.get_num_interior_rings(geoms) == 0)
         self.finite = bool(np.isfinite(self.coords).all())
 
+    @classmethod
+    def from_rings(cls, rings: list[np.ndarray]) -> "KeepOutArrays":
+        """The arrays of the polygons of these closed rings ((n + 1, 2) float arrays, each certainly
+        a simple polygon: :func:`~synsimplex.safety.buffer_kernel.certainly_simple_convex`): their
+        bounds are the rings' (GEOS's envelope of a polygon is its exterior's min / max), their
+        coordinates the rings', each a single polygon without holes."""
+        coords = rings[0] if len(rings) == 1 else np.concatenate(rings)
+        starts = np.zeros(len(rings) + 1, dtype=np.int64)
+        np.cumsum([len(r) for r in rings], out=starts[1:])
+        return cls.from_ring_batch(coords, starts, ring_boxes(coords, starts)[0], rings)
+
+    @classmethod
+    def from_ring_batch(cls, coords: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
+                        rings: list[np.ndarray]) -> "KeepOutArrays":
+        """:meth:`from_rings` of rings[k] = coords[starts[k]:starts[k + 1]] given with their
+        :func:`ring_boxes` (the keep-out kernel's arrays as they come)."""
+        self = cls.__new__(cls)
+        self._geoms = None
+        self._rings = rings
+        self.coords, self.starts, self.boxes = coords, starts, boxes
+        self.finite = bool(np.isfinite(boxes).all())  # (a box is NaN or infinite where a coordinate is)
+        self.simple = np.ones(len(rings), dtype=np.bool_)
+        return self
+
+    @property
+    def geoms(self) -> np.ndarray:
+        """The geometries (object array); of rings, their polygons (built on first use)."""
+        if self._geoms is None:
+            self._geoms = _ring_polygons(self._rings)
+        return self._geoms
+
     def __len__(self) -> int:
-        return len(self.geoms)
+        return len(self.starts) - 1
+
+
+def _ring_polygons(rings: list[np.ndarray]) -> np.ndarray:
+    """Polygons (object array) whose exteriors are these closed rings (their coordinates as given)."""
+    out = np.empty(len(rings), dtype=object)
+    out[:] = [shapely.polygons(r) for r in rings]
+    return out
 
 
 @kernel(inline="always")
@@ -191,6 +235,23 @@ def _xy_box(xy):
     return lo_x, lo_y, hi_x, hi_y
 
 
+@kernel
+def ring_boxes(coords, starts):
+    """(boxes (K, 4): xmin, ymin, xmax, ymax of each ring coords[starts[k]:starts[k + 1]], NaN for a
+    ring without points; every coordinate finite)."""
+    n_k = starts.shape[0] - 1
+    boxes = np.full((n_k, 4), np.nan)
+    for k in range(n_k):
+        if starts[k + 1] > starts[k]:
+            lo_x, lo_y, hi_x, hi_y = _xy_box(coords[starts[k]:starts[k + 1]])
+            boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = lo_x, lo_y, hi_x, hi_y
+    finite = True
+    for q in range(coords.shape[0]):
+        if not (math.isfinite(coords[q, 0]) and math.isfinite(coords[q, 1])):
+            finite = False
+    return boxes, finite
+
+
 def keep_out_arrays(polygons: np.ndarray | KeepOutArrays) -> KeepOutArrays:
     """:class:`KeepOutArrays` of an object array of keep-out geometries (itself if it is one)."""
     return polygons if isinstance(polygons, KeepOutArrays) else KeepOutArrays(np.asarray(polygons, dtype=object))
@@ -209,13 +270,10 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, to
     :class:`KeepOutArrays` (the same answer, without recomputing them)."""
     keep = keep_out_arrays(polygons)
     pairs = np.ascontiguousarray(pairs, dtype=np.float64)
-    limit = tol + BBOX_SLACK_M
-    near = near_boxes(pairs, keep.boxes, limit)
-    if not near.any():
-        return np.full(near.shape[1], -1, dtype=np.int64)
-    if not (keep.finite and np.isfinite(pairs).all()):
+    status, first, near, amb_rows, amb_cols = _first_hits_kernel(
+        pairs, keep.boxes, keep.coords, keep.starts, keep.simple, keep.finite, float(tol), tol + BBOX_SLACK_M)
+    if status == _NOT_FINITE:
         return _geos_first_hits(pairs, keep.geoms, near, tol)
-    first, amb_rows, amb_cols = first_certain_hits(pairs, near, keep.coords, keep.starts, keep.simple, float(tol))
     for r, c in zip(amb_rows.tolist(), amb_cols.tolist()):  # row-major: the first GEOS hit wins
         if 0 <= first[c] < r:
             continue
@@ -223,6 +281,33 @@ def swept_first_hits(pairs: np.ndarray, polygons: np.ndarray | KeepOutArrays, to
         if shapely.dwithin(part, keep.geoms[c], tol):
             first[c] = r
     return first
+
+
+#: :func:`_first_hits_kernel`'s status: no candidate pair, a non-finite coordinate (GEOS decides), the kernel's hits
+_NO_CANDIDATE, _NOT_FINITE, _SEARCHED = 0, 1, 2
+
+
+@kernel
+def _first_hits_kernel(pairs, boxes, coords, starts, simple, coords_finite, tol, limit):
+    """:func:`swept_first_hits`' numba part in one call: the box pre-filter (:func:`near_boxes` with
+    ``limit``), then, with every coordinate finite, :func:`~synsimplex.safety.clearance.first_certain_hits`.
+    Returns (status, first, near, ambiguous rows, ambiguous cols); status :data:`_NO_CANDIDATE`
+    (first all -1), :data:`_NOT_FINITE` (first all -1: GEOS is to decide every candidate) or
+    :data:`_SEARCHED`."""
+    near = near_boxes(pairs, boxes, limit)
+    none = np.full(near.shape[1], -1, dtype=np.int64)
+    empty = np.empty(0, dtype=np.int64)
+    if not near.any():
+        return _NO_CANDIDATE, none, near, empty, empty
+    finite = coords_finite
+    for i in range(pairs.shape[0]):
+        for j in range(pairs.shape[1]):
+            if not (math.isfinite(pairs[i, j, 0]) and math.isfinite(pairs[i, j, 1])):
+                finite = False
+    if not finite:
+        return _NOT_FINITE, none, near, empty, empty
+    first, amb_rows, amb_cols = first_certain_hits(pairs, near, coords, starts, simple, tol)
+    return _SEARCHED, first, near, amb_rows, amb_cols
 
 
 def _geos_first_hits(pairs: np.ndarray, polygons: np.ndarray, near: np.ndarray, tol: float) -> np.ndarray:
