@@ -199,11 +199,11 @@ def _replay(paths: list[str], repeats: int) -> None:
         c0 = time.process_time()
         got = [m(frame, ground) for m, frame, ground, _ in judged]
         cpu.append(time.process_time() - c0)
-        if run == 0:
-            differ = sum(repr(h) != j[3] for h, j in zip(got, judged))
+        # every run: the later ones judge with the monitors' caches warm (verdicts, beam faults)
+        differ += sum(repr(h) != j[3] for h, j in zip(got, judged))
     per_frame = sorted(1e6 * c / len(judged) for c in cpu[1:])
     print(f"{len(judged)} frames: CPU per frame {per_frame[0]:.1f} us (min), {statistics.median(per_frame):.1f} us "
-          f"(median of {repeats}); FrameHealth reprs differing from the recording: {differ}")
+          f"(median of {repeats}); FrameHealth reprs differing from the recording, over all {repeats + 1} runs: {differ}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -72,7 +72,7 @@ class FrameDelta:
         return (
             frame.range_m is self.range_m and frame.xyz is self.xyz
             and not self.range_m.flags.writeable and not self.xyz.flags.writeable
-            and frame.spec == self.base.spec
+            and (frame.spec is self.base.spec or frame.spec == self.base.spec)  # (== compares every field)
         )
 
 

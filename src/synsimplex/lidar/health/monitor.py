@@ -33,6 +33,9 @@ from synsimplex.lidar.road_model import RoadModel
 from synsimplex.lidar.sensors import LidarSpec
 
 
+_BOOL = np.dtype(np.bool_)
+
+
 def _noise_limit(spec: LidarSpec, max_range_noise_m: float | str | None) -> float | None:
     if isinstance(max_range_noise_m, str):
         if max_range_noise_m != SENSOR_BOUND:
@@ -128,15 +131,16 @@ class FrameMonitor:
         ground mask, which enables the "ground above the model" test)."""
         if not isinstance(frame, RangeImage):
             raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
-        if frame.spec is not self.spec and frame.spec != self.spec:
-            raise ValueError(f"frame of sensor {frame.spec.name!r} checked by the monitor of {self.spec.name!r}")
-        use_ground = ground is not None and self.beam_check
-        g = self._no_ground
-        if use_ground:
-            g = np.asarray(ground, dtype=np.bool_)
-            if g.shape != frame.range_m.shape:
-                raise ValueError(f"ground mask shape {g.shape} is not the frame's {frame.range_m.shape}")
-        return self._health(frame, self._pass(frame, g, use_ground))
+        spec = frame.spec
+        if spec is not self.spec and spec != self.spec:
+            raise ValueError(f"frame of sensor {spec.name!r} checked by the monitor of {self.spec.name!r}")
+        if ground is None or not self.beam_check:
+            return self._health(frame, self._pass(frame, self._no_ground, False))
+        # (np.asarray's own dtype resolution costs more than the test that it has nothing to do)
+        g = ground if ground.__class__ is np.ndarray and ground.dtype is _BOOL else np.asarray(ground, dtype=np.bool_)
+        if g.shape != frame.range_m.shape:
+            raise ValueError(f"ground mask shape {g.shape} is not the frame's {frame.range_m.shape}")
+        return self._health(frame, self._pass(frame, g, True))
 
     def measure(self, frame: RangeImage, ground: np.ndarray, use_ground: bool) -> tuple[tuple, np.ndarray]:
         """The kernels' numbers for ``frame``: ((valid cells, neighbour pairs, noise σ m or −1,
