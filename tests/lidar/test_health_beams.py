@@ -233,3 +233,50 @@ def test_reused_base_health_carries_each_frames_own_drop_counts():
     assert h.dropped["nonfinite"] == first.dropped.get("nonfinite", 0) + 7
     assert h.to_dict() == frame_health(replace(other, delta=None)).to_dict()
     assert frame_health(frame).to_dict() == first.to_dict()  # and back
+
+
+def _surviving(table, counts, share, off):
+    from synsimplex.lidar.health.frame import MIN_SUPPORTED_CELLS
+    from synsimplex.lidar.health.kernels import surviving_beam_faults
+
+    return surviving_beam_faults(np.ascontiguousarray(counts, dtype=np.int64).ravel(), table.seg_start.astype(np.int64),
+                                 table.seg_must.astype(np.int64), share, off, MIN_SUPPORTED_CELLS)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_surviving_beam_faults_is_zero_exactly_when_none_is_listed(seed):
+    """The monitor judges a frame with failing beams as one without any when the kernel says no
+    fault survives (issue 19, eighth pass): on random counts about the tests' edges — few of them
+    failing, so that both answers occur — and on healthy counts with ground-high beams in fewer
+    than, exactly and more than half the must-hit beams, 0 exactly when _beam_faults lists none.
+    Mutants: the widespread filter dropped, its ≥ as >, the beyond test left out: each fails here."""
+    from synsimplex.lidar.health.frame import _beam_faults
+
+    rng = np.random.default_rng(seed)
+    spec = get_sensor(("carla-64", "hdl32")[seed % 2])
+    table = corridor_table(spec, 1.5, 0.0, RoadModel())
+    n = np.diff(table.seg_start)
+    share, off = float(rng.choice([0.5, 0.3])), float(rng.choice([0.2, 0.1]))
+    incl = spec.beam_inclinations_rad
+    healthy = np.zeros((len(n), 5), dtype=np.int64)
+    healthy[:, 0] = n  # every cell valid, none beyond or ground-high, no support counted
+    must = np.flatnonzero(table.seg_must & (n > 0))
+    cases = []
+    for n_high in (1, len(must) // 2 - 1, (len(must) + 1) // 2, len(must)):  # < half, (exactly) half, all
+        c = healthy.copy()
+        c[rng.permutation(must)[:max(n_high, 0)], 2] = n[must].max()
+        cases.append(c)
+    for _ in range(20):
+        c = healthy.copy()
+        for s in rng.choice(len(n), size=int(rng.integers(1, 4)), replace=False):  # a few beams near their edges
+            cells = int(n[s])
+            c[s] = np.clip(cells // 2 + rng.integers(-2, 3, size=5), 0, cells)
+            c[s, 1:3] = np.where(rng.random(2) < 0.5, 0, c[s, 1:3])
+        cases.append(c)
+    answers = set()
+    for c in cases:
+        listed = _beam_faults(table, c, incl, share, off)
+        got = _surviving(table, c, share, off)
+        assert (got == 0) == (not listed), (seed, listed, got)
+        answers.add(got == 0)
+    assert answers == {True, False}  # (both answers occur: the comparison is not vacuous)

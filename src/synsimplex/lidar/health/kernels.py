@@ -137,6 +137,33 @@ def count_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share
 
 
 @kernel
+def surviving_beam_faults(counts, seg_start, seg_must, min_beam_share, max_off_share, min_supported):
+    """0 exactly when ``health.frame._beam_faults`` lists no fault for these counts (its rules,
+    with its "ground above the model only when widespread" filter), else a positive count: a
+    frame whose failing beams are only a few ground-high ones (an obstacle's foot the detector
+    labels ground) is judged without building the list (issue 19, eighth pass: 6 % of the
+    in-envelope frames, each ~50 µs in numpy)."""
+    n_other = 0  # beams with a dead / beyond fault
+    n_high = 0  # ground-high faults
+    n_must = 0  # must-hit beams with corridor cells
+    for s in range(seg_start.shape[0] - 1):
+        cells = seg_start[s + 1] - seg_start[s]
+        k = s * N_COUNTS
+        if seg_must[s] and cells > 0:
+            n_must += 1
+        if counts[k + 3] >= min_supported and counts[k + 4] < min_beam_share * counts[k + 3]:
+            n_other += 1  # dead by support: listed whatever the beam's other counts
+        elif seg_must[s]:
+            if counts[k] < min_beam_share * cells or counts[k + 1] > max_off_share * cells:
+                n_other += 1
+            if counts[k + 2] > max_off_share * cells:
+                n_high += 1
+    if 2 * n_high >= max(n_must, 2):
+        return n_other + n_high
+    return n_other
+
+
+@kernel
 def dark_run(col_valid, walk_cols, walk_k):
     """The widest run of adjacent corridor columns without a valid cell (``col_valid`` (n_cols,)
     the valid cells per column), walked from behind the vehicle round to behind: ``walk_cols`` are
@@ -308,4 +335,4 @@ def frame_pass(range_m, xyz, ground, use_ground, keep_cells, tab_i, tab_f, tab_u
 
 __all__ = ["BIT_BEYOND", "F_SCALARS", "I_HEADER", "N_FLOAT", "N_INT", "BIT_GROUND_HIGH", "BIT_SUPPORTED", "BIT_SUPPORTED_VALID", "BIT_VALID", "COUNT_BEYOND",
            "COUNT_GROUND_HIGH", "COUNT_SUPPORTED", "COUNT_SUPPORTED_VALID", "COUNT_VALID", "MAD_TO_SIGMA", "MIN_NOISE_PAIRS",
-           "N_COUNTS", "count_beam_faults", "dark_run", "frame_pass", "plane_range"]
+           "N_COUNTS", "count_beam_faults", "dark_run", "frame_pass", "plane_range", "surviving_beam_faults"]

@@ -24,8 +24,8 @@ from synsimplex.lidar.health.frame import (
     beam_fault_reason, monitored_road, sensor_noise_limit_m,
 )
 from synsimplex.lidar.health.kernels import (
-    BIT_GROUND_HIGH, F_PAIRS, F_RHOS, F_SCALARS, I_CELL_ROWS, I_COL_CELLS, I_COL_VALID, I_COUNTS, I_HEADER, N_COUNTS,
-    N_FLOAT, N_INT, frame_pass,
+    BIT_GROUND_HIGH, F_PAIRS, F_RHOS, F_SCALARS, I_CELL_ROWS, I_COL_CELLS, I_COL_VALID, I_COUNTS, I_HEADER, I_SEG_MUST,
+    I_SEG_START, N_COUNTS, N_FLOAT, N_INT, frame_pass, surviving_beam_faults,
 )
 from synsimplex.lidar.health.delta import delta_pass
 from synsimplex.lidar.range_image import RangeImage
@@ -65,6 +65,9 @@ def _column_cells(cols: np.ndarray, seg_start: np.ndarray, n_cols: int) -> tuple
 
 def _no_text() -> str:
     return ""
+
+
+_NO_FAULTS = ((), _no_text)  # (beam faults, their reason text) of a frame without any
 
 
 def _pack(ints: list[np.ndarray], floats: list[np.ndarray], min_supported: int,
@@ -197,6 +200,10 @@ class FrameMonitor:
         end: issue 19, seventh pass)."""
         if not (self.beam_check and n_fail):
             return (), _no_text
+        segs = self._segs
+        if not surviving_beam_faults(segs[I_COUNTS], segs[I_SEG_START], segs[I_SEG_MUST], self.min_beam_share,
+                                     self.max_beam_off_share, MIN_SUPPORTED_CELLS):
+            return (), _no_text  # (the list would be empty: only a few ground-high beams failed)
         key = self._counts.tobytes()
         hit = self._fault_cache.get(key)
         if hit is None:
@@ -210,16 +217,18 @@ class FrameMonitor:
 
     def _health(self, frame: RangeImage, res: tuple) -> FrameHealth:
         """The FrameHealth of the kernel's numbers; the last one again when they and the frame's
-        drop counts (in their order) are the last frame's and no beam failed (an immutable value).
-        Else the drop-count dict is the last one's when they are, and a frame with no beam fault
-        and no noise above the limit (its verdict then a function of valid cells and dark run
+        drop counts (in their order) are the last frame's and no beam fault is listed (an immutable
+        value; a frame whose failing beams are only a few ground-high ones lists none:
+        :func:`~synsimplex.lidar.health.kernels.surviving_beam_faults`). Else the drop-count dict is
+        the last one's when they are, and a frame with no beam fault listed and no noise above the limit (its verdict then a function of valid cells and dark run
         alone: :func:`~synsimplex.lidar.health.frame._verdict`) takes its verdict and reason from
         :attr:`_verdicts` (the frames of a braking ego: each its own noise σ, few distinct counts)."""
         n_valid, _, noise, dark, n_fail = res
         raw = frame.dropped
         last = self._last
         same_drops = last is not None and last[0] == n_valid and last[2] == raw and last[3] == list(raw)
-        if same_drops and n_fail == 0 and last[1] == (noise, dark):  # (None after a beam fault)
+        faults, fault_text = self._faults(n_fail) if n_fail else _NO_FAULTS
+        if same_drops and not faults and last[1] == (noise, dark):  # (None after a beam fault)
             return last[4]
         expected = self.expected
         if same_drops:
@@ -229,8 +238,7 @@ class FrameMonitor:
             dropped["corridor_missing"] = expected - n_valid
         share = n_valid / expected if expected else 0.0
         noise_m = None if noise < 0.0 else float(noise)
-        faults, fault_text = self._faults(n_fail)
-        key = (n_valid, int(dark)) if not n_fail and (noise_m is None or self.limit is None or noise_m <= self.limit) \
+        key = (n_valid, int(dark)) if not faults and (noise_m is None or self.limit is None or noise_m <= self.limit) \
             else None
         verdict_reason = self._verdicts.get(key) if key is not None else None
         if verdict_reason is None:
@@ -243,7 +251,7 @@ class FrameMonitor:
         verdict, reason = verdict_reason
         out = FrameHealth(verdict, verdict == "ok", reason, expected, n_valid, share, int(dark), noise_m, dropped,
                           self.beams_checked, faults, self.limit)
-        self._last = (n_valid, None if n_fail else (noise, dark), dict(raw), list(raw), out)
+        self._last = (n_valid, None if faults else (noise, dark), dict(raw), list(raw), out)
         return out
 
 
