@@ -27,8 +27,10 @@ from synsimplex.lidar.health.kernels import (
 #: a FrameDelta whose columns hold more than this share of the corridor cells takes the full pass:
 #: per changed cell the delta pass costs ~1.5× the full pass per cell, and in the in-envelope
 #: campaign's frames a delta over > 80 % of the cells changed 51–96 % of them (one over 60–80 %:
-#: 23–51 %; docs/benchmarks.md "Frame health, fifth pass")
-DELTA_SHARE_MAX = 0.8
+#: 23–51 %; docs/benchmarks.md "Frame health, fifth pass"); since the full pass runs on vectors
+#: (seventh pass) it is also the faster over 70–80 % (eighth pass: 141 vs 95 µs, the same frames
+#: at load 2.7, the two in alternating order; 60–70 %: even)
+DELTA_SHARE_MAX = 0.7
 
 @kernel(inline="always")
 def _cell(rng32, xyz, ground, use_ground, r, c, must, reach, height_m, sin_g, cos_g, noise_m, rho_above_c):
