@@ -12,7 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from synsimplex.jit import choose_cache_dir, kernel, kernel_group, user_cache_dir
+from synsimplex.jit import (
+    STAMP_PREFIX, choose_cache_dir, kernel, kernel_group, remove_other_stamps, source_stamp, stamped_cache_dir,
+    user_cache_dir,
+)
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -161,7 +164,7 @@ def test_verified_path_does_not_import_scipy_signal():
 
 
 def test_cache_dir_next_to_sources_when_writable(tmp_path):
-    assert choose_cache_dir(tmp_path, env={}) is None
+    assert choose_cache_dir(tmp_path, env={}) == tmp_path / "__pycache__" / "numba"
 
 
 def test_read_only_install_caches_in_the_user_cache_dir(tmp_path, monkeypatch):
@@ -169,11 +172,94 @@ def test_read_only_install_caches_in_the_user_cache_dir(tmp_path, monkeypatch):
     monkeypatch.setattr("synsimplex.jit.os.access", lambda path, mode: path != tmp_path)
     env = {"HOME": str(tmp_path / "home"), "XDG_CACHE_HOME": str(tmp_path / "xdg")}
     assert choose_cache_dir(tmp_path, env=env) == tmp_path / "xdg" / "synsimplex" / "numba"
-    assert choose_cache_dir(tmp_path / "writable", env=env) is None
+    assert choose_cache_dir(tmp_path / "writable", env=env) == tmp_path / "writable" / "__pycache__" / "numba"
 
 
 def test_numba_cache_dir_wins(tmp_path):
     assert choose_cache_dir(tmp_path, env={"NUMBA_CACHE_DIR": "/x/y"}) == Path("/x/y")
+    # a stamped folder exported by a synsimplex parent process: its root, whatever the stamp
+    assert choose_cache_dir(tmp_path, env={"NUMBA_CACHE_DIR": f"/x/y/{STAMP_PREFIX}0123"}) == Path("/x/y")
+
+
+def test_source_stamp_moves_with_any_file_of_the_package(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("A = 1\n")
+    (pkg / "sub" / "table.json").write_text("[1]\n")
+    first = source_stamp(pkg)
+    (pkg / "__pycache__").mkdir()
+    (pkg / "__pycache__" / "a.nbi").write_text("x")  # the cache itself does not count
+    assert source_stamp(pkg) == first
+    (pkg / "sub" / "table.json").write_text("[2, 3]\n")  # a data file a module may load at import
+    second = source_stamp(pkg)
+    assert second != first
+    os.utime(pkg / "a.py", ns=(1, 1))  # same size, another modification time (a checkout)
+    assert source_stamp(pkg) not in (first, second)
+    assert stamped_cache_dir(tmp_path, pkg).name == STAMP_PREFIX + source_stamp(pkg)
+
+
+def test_other_stamps_are_removed(tmp_path):
+    keep, old, other = tmp_path / f"{STAMP_PREFIX}new", tmp_path / f"{STAMP_PREFIX}old", tmp_path / "someone-else"
+    for d in (keep, old, other):
+        d.mkdir()
+    remove_other_stamps(keep)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([keep.name, other.name])
+
+
+# a kernel calling a kernel of another file: a.py is never edited, b.py is
+STALE_A = """
+from synsimplex.jit import kernel
+from b import step
+
+
+@kernel
+def twice(x):
+    return 2 * step(x)
+"""
+STALE_B = """
+from synsimplex.jit import kernel
+
+
+@kernel
+def step(x):
+    return x + {add}
+"""
+# argv: the package folder, the cache root, "stamped" (synsimplex.jit's rule) or "plain" (the mutant: one folder)
+STALE_RUN = """
+import sys
+from pathlib import Path
+import numba
+from synsimplex.jit import stamped_cache_dir
+pkg, root = Path(sys.argv[1]), Path(sys.argv[2])
+numba.config.CACHE_DIR = str(stamped_cache_dir(root, pkg) if sys.argv[3] == "stamped" else root)
+sys.path.insert(0, str(pkg))
+from a import twice
+print(twice(1))
+"""
+
+
+@pytest.mark.parametrize("rule, second", [("stamped", 2 * (1 + 20)), ("plain", 2 * (1 + 1))])
+def test_a_callee_changed_in_another_file_is_recompiled(tmp_path, rule, second):
+    """numba keys a kernel's cache by its own file only (numba/numba#9483): after b.py changes, a.py's
+    cached ``twice`` still holds the old ``step``. Under synsimplex.jit's stamped cache folder the
+    second run compiles again and gives the new answer; under one plain folder (the mutant, numba's
+    default) it loads the stale machine code: the oracle can fail."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "a.py").write_text(STALE_A)
+    (pkg / "b.py").write_text(STALE_B.format(add=1))
+    (tmp_path / "run.py").write_text(STALE_RUN)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, (str(SRC), os.environ.get("PYTHONPATH")))))
+
+    def run() -> int:
+        proc = subprocess.run([sys.executable, str(tmp_path / "run.py"), str(pkg), str(tmp_path / "cache"), rule],
+                              env=env, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return int(proc.stdout.strip())
+
+    assert run() == 2 * (1 + 1)
+    (pkg / "b.py").write_text(STALE_B.format(add=20))
+    assert run() == second
 
 
 def test_user_cache_dir_per_platform(tmp_path):

@@ -7,11 +7,17 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
   types of that call; a command compiles only the kernels it runs;
 * **cached**: the machine code is written to numba's cache and loaded by every later process
   (campaign workers included: they import the same modules and find the same cache files).
-  The cache lives next to the sources (``__pycache__``) when that is writable; otherwise (a
-  read-only install) in the user cache directory, ``<platform cache dir>/synsimplex/numba``,
-  unless ``NUMBA_CACHE_DIR`` names another. The choice is made once, when this module is
+  The cache root is the package's own ``__pycache__/numba`` when the package directory is
+  writable; otherwise (a read-only install) the user cache directory,
+  ``<platform cache dir>/synsimplex/numba``, unless ``NUMBA_CACHE_DIR`` names another. Under the
+  root the cache lives in a folder named by a stamp of the package's files
+  (:func:`source_stamp`), so that a change to any of them starts a cold cache: numba keys a
+  kernel's cache by its own source file only (numba/numba#9483), and a kernel whose callee in
+  another file, or a module constant it captured, had changed would otherwise load stale machine
+  code. Folders of other stamps are removed. The choice is made once, when this module is
   imported, before any kernel is declared, and exported as ``NUMBA_CACHE_DIR`` so that spawned
-  workers use the same directory;
+  workers use the same folder (numba's setting is process-wide: other packages' kernels declared
+  afterwards cache there too);
 * **compiled in parallel on a cold cache** (:func:`compile_in_background`): a command may start a
   second interpreter that compiles and caches the costliest kernel of its path while this one
   compiles the others; the later call then loads it from the cache (docs/benchmarks.md
@@ -29,8 +35,10 @@ Every numba kernel of the package is declared with :func:`kernel` (``@kernel`` o
 from __future__ import annotations
 
 import atexit
+import hashlib
 import multiprocessing
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -71,23 +79,60 @@ def user_cache_dir(env: Mapping[str, str] | None = None, platform: str | None = 
     return base / "synsimplex" / "numba"
 
 
-def choose_cache_dir(package_dir: Path, env: Mapping[str, str] | None = None) -> Path | None:
-    """Where numba should cache the package's kernels: ``None`` = next to the sources (numba's
-    default, the package directory is writable), else a user directory. ``NUMBA_CACHE_DIR``,
-    when set, is numba's own setting and wins (returned as is)."""
+def choose_cache_dir(package_dir: Path, env: Mapping[str, str] | None = None) -> Path:
+    """The root of the package's numba cache: ``NUMBA_CACHE_DIR`` when set (numba's own setting; a
+    stamped folder a synsimplex parent process exported counts as its root), else
+    ``package_dir/__pycache__/numba`` when the package directory is writable (next to the sources),
+    else the user cache directory (:func:`user_cache_dir`)."""
     env = os.environ if env is None else env
     if env.get("NUMBA_CACHE_DIR"):
-        return Path(env["NUMBA_CACHE_DIR"])
+        chosen = Path(env["NUMBA_CACHE_DIR"])
+        return chosen.parent if chosen.name.startswith(STAMP_PREFIX) else chosen
     if os.access(package_dir, os.W_OK):
-        return None
+        return package_dir / "__pycache__" / "numba"
     return user_cache_dir(env)
 
 
-def _configure_cache() -> Path | None:
-    chosen = choose_cache_dir(PACKAGE_DIR)
-    if chosen is not None and not os.environ.get("NUMBA_CACHE_DIR"):
-        os.environ["NUMBA_CACHE_DIR"] = str(chosen)  # inherited by spawned campaign workers
-        numba.config.CACHE_DIR = str(chosen)  # read by numba's cache locator when a kernel is declared
+#: the name prefix of a cache folder stamped with the package's files (:func:`stamped_cache_dir`)
+STAMP_PREFIX = "synsimplex-src-"
+
+
+def source_stamp(package_dir: Path) -> str:
+    """A digest of every file of the package outside ``__pycache__`` (relative path, size and
+    modification time in ns: what numba compares for a kernel's own file, for all of them). Any
+    edit, checkout or reinstall changes it."""
+    digest = hashlib.sha1()
+    for path in sorted(package_dir.rglob("*")):
+        rel = path.relative_to(package_dir)
+        if "__pycache__" in rel.parts or not path.is_file():
+            continue
+        st = path.stat()
+        digest.update(f"{rel.as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return digest.hexdigest()[:16]
+
+
+def stamped_cache_dir(root: Path, package_dir: Path) -> Path:
+    """The cache folder of the package's current files under ``root`` (:func:`source_stamp`)."""
+    return Path(root) / f"{STAMP_PREFIX}{source_stamp(package_dir)}"
+
+
+def remove_other_stamps(folder: Path) -> None:
+    """Remove the stamped cache folders beside ``folder`` but itself (caches of older sources:
+    never loaded again). A process still running on older sources then compiles what it misses."""
+    try:
+        siblings = list(folder.parent.iterdir())
+    except OSError:
+        return
+    for path in siblings:
+        if path.name.startswith(STAMP_PREFIX) and path.name != folder.name and path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _configure_cache() -> Path:
+    chosen = stamped_cache_dir(choose_cache_dir(PACKAGE_DIR), PACKAGE_DIR)
+    os.environ["NUMBA_CACHE_DIR"] = str(chosen)  # inherited by spawned campaign workers
+    numba.config.CACHE_DIR = str(chosen)  # read by numba's cache locator when a kernel is declared
+    remove_other_stamps(chosen)
     return chosen
 
 
@@ -282,5 +327,6 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.kill()
 
 
-__all__ = ["CACHE_DIR", "cache_is_cold", "choose_cache_dir", "compile_in_background", "compiled_kernels", "kernel",
-           "kernel_group", "share_compile_notice_with_workers", "user_cache_dir", "wait_for_background"]
+__all__ = ["CACHE_DIR", "STAMP_PREFIX", "cache_is_cold", "choose_cache_dir", "compile_in_background", "compiled_kernels",
+           "kernel", "kernel_group", "remove_other_stamps", "share_compile_notice_with_workers", "source_stamp",
+           "stamped_cache_dir", "user_cache_dir", "wait_for_background"]
