@@ -182,7 +182,7 @@ class KeepOutArrays:
         coords = rings[0] if len(rings) == 1 else np.concatenate(rings)
         starts = np.zeros(len(rings) + 1, dtype=np.int64)
         np.cumsum([len(r) for r in rings], out=starts[1:])
-        return cls.from_ring_batch(coords, starts, ring_boxes(coords, starts)[0], rings)
+        return cls.from_ring_batch(coords, starts, ring_boxes(coords, starts), rings)
 
     @classmethod
     def from_ring_batch(cls, coords: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
@@ -237,19 +237,15 @@ def _xy_box(xy):
 
 @kernel
 def ring_boxes(coords, starts):
-    """(boxes (K, 4): xmin, ymin, xmax, ymax of each ring coords[starts[k]:starts[k + 1]], NaN for a
-    ring without points; every coordinate finite)."""
+    """Boxes (K, 4): xmin, ymin, xmax, ymax of each ring coords[starts[k]:starts[k + 1]], NaN for a
+    ring without points (a box is NaN or infinite where a coordinate is: :meth:`KeepOutArrays.from_ring_batch`)."""
     n_k = starts.shape[0] - 1
     boxes = np.full((n_k, 4), np.nan)
     for k in range(n_k):
         if starts[k + 1] > starts[k]:
             lo_x, lo_y, hi_x, hi_y = _xy_box(coords[starts[k]:starts[k + 1]])
             boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = lo_x, lo_y, hi_x, hi_y
-    finite = True
-    for q in range(coords.shape[0]):
-        if not (math.isfinite(coords[q, 0]) and math.isfinite(coords[q, 1])):
-            finite = False
-    return boxes, finite
+    return boxes
 
 
 def keep_out_arrays(polygons: np.ndarray | KeepOutArrays) -> KeepOutArrays:

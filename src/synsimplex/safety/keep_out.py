@@ -118,7 +118,7 @@ def _keep_out_kernel(pts, idx, n, shadow_m, margin_m):
     else:
         ring_pts, ring_starts, ok = hull_pts, hull_starts, hull_ok
     ok = ok & certainly_simple_convex(ring_pts, ring_starts)
-    boxes, _finite = ring_boxes(ring_pts, ring_starts)
+    boxes = ring_boxes(ring_pts, ring_starts)
     return ring_pts, ring_starts, ok, boxes
 
 

@@ -134,14 +134,9 @@ def track_fields(
     geoms = np.asarray(fps, dtype=object)
     dist, x_max = _measures(fps, geoms, coords_out)
     oh = ego.front_overhang_m
-    if detections:
-        covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m)
-        return [ObstacleFields(fp, dist[k], covs[k], bool(covs[k] >= coverage_limit), bool(x_max[k] > oh),
-                               frame.heights_m[k], frame.n_points[k], frame.labels[k]) for k, fp in enumerate(fps)]
-    # no detection: coverage 0 (seen only with a limit ≤ 0, as coverage >= limit says)
-    seen = bool(0.0 >= coverage_limit)
-    return [ObstacleFields(fp, dist[k], 0.0, seen, bool(x_max[k] > oh), frame.heights_m[k], frame.n_points[k],
-                           frame.labels[k]) for k, fp in enumerate(fps)]
+    covs = coverages(fps, detections, depth_tolerance_m=depth_tolerance_m) if detections else [0.0] * len(fps)
+    return [ObstacleFields(fp, dist[k], covs[k], bool(covs[k] >= coverage_limit), bool(x_max[k] > oh),
+                           frame.heights_m[k], frame.n_points[k], frame.labels[k]) for k, fp in enumerate(fps)]
 
 
 def _measures(fps: list[Any], geoms: np.ndarray,
