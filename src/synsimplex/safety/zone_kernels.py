@@ -173,6 +173,13 @@ def point_in_ring(px, py, ring):
     return 1 if inside else 0
 
 
+@kernel(inline="always")
+def _edge_box(g, j):
+    """(x_min, x_max, y_min, y_max) of ring g's edge from row j to the next (the last back to the first)."""
+    j1 = (j + 1) % g.shape[0]
+    return min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0]), min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
+
+
 @kernel
 def polygons_intersect(f, g):
     """0 / 1: the simple polygons with rings f and g (each (M, 2), implicitly closed) certainly do
@@ -183,9 +190,7 @@ def polygons_intersect(f, g):
     ng = g.shape[0]
     boxes = np.empty((ng, 4))
     for j in range(ng):
-        j1 = (j + 1) % ng
-        boxes[j, 0], boxes[j, 1] = min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0])
-        boxes[j, 2], boxes[j, 3] = min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
+        boxes[j, 0], boxes[j, 1], boxes[j, 2], boxes[j, 3] = _edge_box(g, j)
     return polygons_intersect_boxed(f, f[:, 0].min(), f[:, 0].max(), f[:, 1].min(), f[:, 1].max(), g, boxes)
 
 
@@ -371,10 +376,8 @@ def zoned_lane_rings(coords, starts, ego_lane):
         ng = g.shape[0]
         ring_starts[c] = r
         for j in range(ng):
-            j1 = (j + 1) % ng
             rings[r + j, 0], rings[r + j, 1] = g[j, 0], g[j, 1]
-            boxes[r + j, 0], boxes[r + j, 1] = min(g[j, 0], g[j1, 0]), max(g[j, 0], g[j1, 0])
-            boxes[r + j, 2], boxes[r + j, 3] = min(g[j, 1], g[j1, 1]), max(g[j, 1], g[j1, 1])
+            boxes[r + j, 0], boxes[r + j, 1], boxes[r + j, 2], boxes[r + j, 3] = _edge_box(g, j)
         r += ng
     ring_starts[lanes.shape[0]] = r
     return rings, ring_starts, boxes
@@ -408,32 +411,23 @@ def ring_lane_zones(fp_coords, fp_index, holes, rings, ring_starts, boxes, lanes
     answer once every test is made), zones then empty (tests/safety/test_zone_rings.py)."""
     n_fp = holes.shape[0]
     n_lanes = ring_starts.shape[0] - 1
-    zones = np.empty(n_fp, dtype=np.int64)
-    beyond_only = False
+    hits = np.empty((n_fp, n_lanes), dtype=np.int8)
+    x_max = np.empty(n_fp)
     s = 0
     for k in range(n_fp):
         f, s, simple = _footprint_ring(fp_coords, fp_index, holes, s, k)
         if not simple:
-            return zones[:0], -1
+            return np.zeros(0, dtype=np.int64), -1
         fx0, fx1 = f[:, 0].min(), f[:, 0].max()
         fy0, fy1 = f[:, 1].min(), f[:, 1].max()
-        ego_hit = False
-        side_hit = False
+        x_max[k] = fx1
         for c in range(n_lanes):
             a, b = ring_starts[c], ring_starts[c + 1]
             hit = polygons_intersect_boxed(f, fx0, fx1, fy0, fy1, rings[a:b], boxes[a:b])
             if hit == UNCERTAIN:
-                return zones[:0], -1
-            if c == 0:
-                ego_hit = hit != 0
-            elif hit != 0:
-                side_hit = True
-        beyond = fx1 > lanes_end_m  # (lane_zones' rule)
-        if ego_hit or beyond:
-            zones[k] = 1
-            beyond_only = beyond_only or not ego_hit
-        else:
-            zones[k] = 2 if side_hit else 3
+                return np.zeros(0, dtype=np.int64), -1
+            hits[k, c] = hit
+    zones, beyond_only = lane_zones(hits, x_max, lanes_end_m)
     return zones, 1 if beyond_only else 0
 
 
