@@ -10,11 +10,19 @@ same; the ML layer's ``recompute`` answers are recorded and replayed. Then it re
 call ``--repeat`` times with the caches restored as recorded and prints the minimum over the repeats
 of the total process CPU time (ms) and per call (µs): decide, and assess's plan checks. Run it with
 ``PYTHONPATH`` on two checkouts, back to back, for a before/after (the same draws, the same calls).
+
+``--outcomes FILE`` compares what every call decided (:func:`_outcome`: the branch, the action, the
+level, the guardrails, every Ver verdict with its reason, the faults; floats by their repr, so bit
+for bit) with FILE, or writes FILE where it does not exist: run it first with ``PYTHONPATH`` on the
+base tree, then on the changed one (this script from either tree). The first replay is checked
+against the recorded run as well. Exit status 1 where an outcome differs.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
 import sys
 import time
@@ -36,12 +44,47 @@ def _restore(layer, snap):
     layer._ver_geoms = dict(geoms)
 
 
+def _outcome(verdict) -> str:
+    """A digest of what one ``_decide`` call decided (the Verdict's decision, level, guardrails,
+    S2M flag; the Decision's branch, action, verdicts, faults, reason): sha1 of their reprs."""
+    d = verdict.decision
+    g = verdict.guardrails
+    a = d.action
+    parts = (d.branch, repr(getattr(a, "control", a)), repr(getattr(a, "plan", None)), repr(getattr(a, "meta", None)),
+             verdict.level, verdict.s2m, d.reason, d.faults,
+             [(v.subject, v.ok, v.violated, v.error) for v in d.verdicts],
+             None if g is None else (g.keep_out, g.speed_cap_mps, g.reason),
+             None if d.constraints_sent is None else d.constraints_sent.keep_out,
+             repr(getattr(d.recomputed, "plan", None)))
+    return hashlib.sha1(repr(parts).encode()).hexdigest()
+
+
+def _compare_outcomes(path: str, recorded: list[str], replayed: list[str]) -> int:
+    """Write or compare the outcome digests (``--outcomes``); 1 where one differs."""
+    status = 0
+    if replayed != recorded:
+        bad = sum(a != b for a, b in zip(recorded, replayed)) + abs(len(recorded) - len(replayed))
+        print(f"  outcomes: the replay differs from the recorded run in {bad} of {len(recorded)} calls")
+        status = 1
+    out = Path(path)
+    if not out.exists():
+        out.write_text(json.dumps(recorded))
+        print(f"  outcomes: {len(recorded)} written to {out}")
+        return status
+    base = json.loads(out.read_text())
+    same = sum(a == b for a, b in zip(base, recorded))
+    print(f"  outcomes: {same} of {len(base)} calls as in {out} ({len(recorded)} calls here)"
+          + ("" if same == len(base) == len(recorded) else "  ** DIFFERENT **"))
+    return status if same == len(base) == len(recorded) else 1
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--spec", default=str(REPO / "examples" / "campaigns" / "in_envelope_ss.yaml"))
     ap.add_argument("--draws", type=int, default=6)
     ap.add_argument("--warm", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--outcomes", metavar="FILE", help="compare every call's outcome with FILE (written if absent)")
     ap.add_argument("--cprofile", type=int, default=0, metavar="N", help="then one replay under cProfile: top N by own time")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
@@ -57,6 +100,7 @@ def main() -> int:
         run_task(task)
 
     decides, checks = [], []
+    recorded: list[str] = []
     orig_decide, orig_each, orig_s2m = SafetyLayer._decide, SafetyLayer._plan_clear_each, SafetyLayer._s2m
     inside = [False]
     s2m_calls = [0]
@@ -80,6 +124,7 @@ def main() -> int:
         finally:
             inside[0] = False
         decides.append((self, assessment, proposal, recompute is not None, answers, snap, s2m_calls[0] > before))
+        recorded.append(_outcome(out))
         return out
 
     def rec_each(self, proposal, ego, obstacles, prefilter=True):
@@ -94,13 +139,15 @@ def main() -> int:
     finally:
         SafetyLayer._decide, SafetyLayer._plan_clear_each, SafetyLayer._s2m = orig_decide, orig_each, orig_s2m
 
-    def replay_decides(s2m=None):
+    def replay_decides(s2m=None, outcomes=None):
         for layer, assessment, proposal, has_rc, answers, snap, was_s2m in decides:
             if s2m is not None and was_s2m != s2m:
                 continue
             _restore(layer, snap)
             it = iter(answers)
-            layer._decide(assessment, proposal, (lambda _g, it=it: next(it)) if has_rc else None)
+            out = layer._decide(assessment, proposal, (lambda _g, it=it: next(it)) if has_rc else None)
+            if outcomes is not None:
+                outcomes.append(_outcome(out))
 
     def replay_checks():
         for layer, proposal, ego, obstacles, prefilter, snap in checks:
@@ -113,6 +160,11 @@ def main() -> int:
         for rec in checks:
             _restore(rec[0], rec[-1])
 
+    status = 0
+    if args.outcomes:
+        replayed: list[str] = []
+        replay_decides(outcomes=replayed)
+        status = _compare_outcomes(args.outcomes, recorded, replayed)
     clock = time.process_time
     best: dict[str, float] = {}
     for _ in range(args.repeat):
@@ -141,7 +193,7 @@ def main() -> int:
         prof = cProfile.Profile()
         prof.runcall(replay_decides)
         pstats.Stats(prof).sort_stats("tottime").print_stats(args.cprofile)
-    return 0
+    return status
 
 
 if __name__ == "__main__":

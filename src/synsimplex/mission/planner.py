@@ -237,7 +237,8 @@ class Planner:
         """Plan under S2M guardrails: keep-out polygons as obstacles, speed capped; None if no safe plan."""
         cfg = self.config
         lines = LaneLines.from_estimate(lanes)
-        keep_out = [obstacle_polygon(np.asarray(p, dtype=np.float64)) for p in guardrails.keep_out if len(p)]
+        # (the arrays of the polylines: the safety layer's come as arrays, without the tuples, issue 19)
+        keep_out = [obstacle_polygon(p) for p in guardrails.keep_out_arrays if len(p)]
         polys = [obstacle_polygon(p) for p in objects] + keep_out
         target = self._current_target(lines)
         cap = guardrails.speed_cap_mps if math.isfinite(guardrails.speed_cap_mps) else math.inf

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Any, Protocol, Sequence, runtime_checkable
+
+import numpy as np
 
 from synsimplex.validation import is_finite_real
 
@@ -143,9 +145,55 @@ class Guardrails:
         reason: human-readable cause, for logs.
     """
 
-    keep_out: tuple[Polyline, ...] = ()
+    keep_out: tuple[Polyline, ...] = field(default_factory=tuple)  # (a factory: no class attribute, see __getattr__)
     speed_cap_mps: float = math.inf
     reason: str = ""
+
+    # (issue 19, dec8) the safety layer's keep-outs come as arrays: their polylines are made only when
+    # ``keep_out`` is read, and a planner can read the arrays themselves (``keep_out_arrays``)
+    @classmethod
+    def of_arrays(cls, keep_out_xy: Sequence[np.ndarray], speed_cap_mps: float = math.inf,
+                  reason: str = "") -> "Guardrails":
+        """Guardrails whose keep-outs are given as (n, 2) float arrays (ego frame, m; no closing
+        vertex): ``keep_out`` is their polylines (the same floats: ``as_polyline`` of each), made on
+        its first read; :attr:`keep_out_arrays` is the arrays (read-only: an array that is not is
+        copied first). Equal to ``Guardrails(keep_out=<those polylines>, ...)``."""
+        arrays = tuple(_read_only_xy(a, k) for k, a in enumerate(keep_out_xy))
+        self = cls.__new__(cls)
+        object.__setattr__(self, "speed_cap_mps", speed_cap_mps)
+        object.__setattr__(self, "reason", reason)
+        object.__setattr__(self, "_keep_out_xy", arrays)
+        return self
+
+    def __getattr__(self, name: str) -> Any:
+        # reached only for an attribute the instance does not hold: ``keep_out`` of :meth:`of_arrays`
+        if name == "keep_out":
+            xy = self.__dict__.get("_keep_out_xy")
+            if xy is not None:
+                value = tuple(tuple(zip(a[:, 0].tolist(), a[:, 1].tolist())) for a in xy)
+                object.__setattr__(self, "keep_out", value)
+                return value
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def keep_out_arrays(self) -> tuple[np.ndarray, ...]:
+        """The keep-outs as float arrays (``np.asarray(p, dtype=float64)`` of each polyline of
+        ``keep_out``; those :meth:`of_arrays` was given, without building the polylines). The
+        caller must not write to them."""
+        xy = self.__dict__.get("_keep_out_xy")
+        if xy is not None:
+            return xy
+        return tuple(np.asarray(p, dtype=np.float64) for p in self.keep_out)
+
+
+def _read_only_xy(xy: Any, index: int) -> np.ndarray:
+    """``xy`` as a read-only (n, 2) float64 array (itself where it is one)."""
+    if not (isinstance(xy, np.ndarray) and xy.dtype == np.float64 and not xy.flags.writeable):
+        xy = np.array(xy, dtype=np.float64)
+        xy.setflags(write=False)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"Guardrails.of_arrays: keep_out_xy[{index}] must be an (n, 2) array, got shape {xy.shape}")
+    return xy
 
 
 @dataclass(frozen=True)

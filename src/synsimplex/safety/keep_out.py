@@ -336,4 +336,18 @@ def ring_polylines(keep_outs: Sequence[np.ndarray | Polygon]) -> tuple:
     return tuple(out)
 
 
-__all__ = ["keep_out_batch", "keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_polylines"]
+def ring_arrays(keep_outs: Sequence[np.ndarray | Polygon]) -> list[np.ndarray]:
+    """:func:`ring_polylines` of the keep-outs as (n, 2) float arrays, in order (issue 19, dec8:
+    ``Guardrails.of_arrays``): a closed ring gives itself without the closing vertex (a view: a
+    kernel's ring is read-only), a Polygon the arrays of its :func:`polylines` (none without an
+    exterior ring) — the same floats as ``ring_polylines``."""
+    out: list = []
+    for item in keep_outs:
+        if isinstance(item, np.ndarray):
+            out.append(item[:-1])
+        else:
+            out.extend(np.array(line, dtype=np.float64).reshape(-1, 2) for line in polylines([item]))
+    return out
+
+
+__all__ = ["keep_out_batch", "keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_arrays", "ring_polylines"]

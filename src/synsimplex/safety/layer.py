@@ -354,6 +354,12 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         # with Ver; zone-3 obstacles are never keep-outs and need no response)
         if cfg.use_s2m and any(o.in_band for o in s2m_obstacles):
             a_safe = safe_proposal(EMERGENCY_BRAKE, ego, "a_safe")
+            decision, guardrails = self._s2m(assessment.state, proposal, recompute, s2m_obstacles, a_safe)
+            if decision.branch != "fallback":
+                return Verdict(decision, "none", guardrails, True)
+            # a_safe is a function of the tick's inputs alone (not of Ver's or the ML layer's answers),
+            # so it is worked out only where Algorithm 1 falls back to it: the same action as
+            # if it had been handed to select_action (issue 19)
             if cfg.s2m_fallback == "brake":
                 s2m_safe, s2m_level = a_safe, "brake"
             elif not self._plan_clear(proposal, ego, s2m_obstacles):
@@ -362,8 +368,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
                 s2m_safe, s2m_level = a_safe, "brake"
             else:  # "response": what the layer does without S2M, itself verified
                 s2m_safe, s2m_level = self._verified_response(required, proposal, ego, s2m_obstacles, a_safe)
-            decision, guardrails = self._s2m(assessment.state, proposal, recompute, s2m_obstacles, s2m_safe)
-            return Verdict(decision, s2m_level if decision.branch == "fallback" else "none", guardrails, True)
+            return Verdict(replace(decision, action=s2m_safe), s2m_level, guardrails, True)
         safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
 
         def verify_response(_state: LayerState, action: Any) -> Check:

@@ -34,7 +34,7 @@ from synsimplex.safety.envelope import (
     verify_plan_validated,
 )
 from synsimplex.safety.footprint import BBOX_SLACK_M, KeepOutArrays, near_boxes
-from synsimplex.safety.keep_out import keep_out_batch, keep_out_boxes, ring_polylines
+from synsimplex.safety.keep_out import keep_out_batch, keep_out_boxes, ring_arrays
 from synsimplex.safety.tracking import TrackedObstacle
 
 
@@ -306,8 +306,9 @@ class VerificationMixin:
         lookahead = cfg.s2m_lookahead_s * v
         # keep-outs: every unseen zone-1/2 obstacle (Ver only looks within its stopping horizon)
         polys = self._keep_outs(obstacles)
-        guardrails = Guardrails(
-            keep_out=ring_polylines(polys),
+        # (the keep-outs' polylines, Guardrails.keep_out, are made only when read: issue 19, dec8)
+        guardrails = Guardrails.of_arrays(
+            ring_arrays(polys),
             speed_cap_mps=self.speed_cap_mps,
             reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
