@@ -14,31 +14,19 @@ fails on each), the fallback's level reported as "none" (the level assert fails)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import Control, Plan, Proposal
-from synsimplex.safety.envelope import verify_plan
 from synsimplex.safety.keep_out import keep_out_polygon, polylines
 from synsimplex.safety.layer import EMERGENCY_BRAKE, SafetyConfig, SafetyLayer
 from synsimplex.safety.response import response_control, safe_proposal
 from synsimplex.safety.step_types import Assessment, LayerState
-from tests.safety.helpers import FakeDetector, ego_state, footprint_lists, lane_change_plan, proposal, straight_plan
-
-SPEC = get_sensor("apollo-32")
-
-
-@dataclass
-class _Obstacle:
-    """What the decide stage reads of an obstacle."""
-
-    footprint: object
-    in_band: bool = True
-    zone: int = 1
+from tests.safety.helpers import FakeDetector, ego_state, footprint_lists, proposal
+from tests.safety.test_decide_oracle import SPEC, _Obstacle, _oracle, _plan
 
 
 def _layer(cap: float, fallback: str) -> SafetyLayer:
@@ -47,18 +35,8 @@ def _layer(cap: float, fallback: str) -> SafetyLayer:
 
 
 def _ver(lay: SafetyLayer, plan: Plan, ego, fps, cap: float, lookahead_m: float) -> bool:
-    """The public Ver on GEOS's keep-outs (the oracle)."""
-    cfg = lay.config
-    polys = [keep_out_polygon(fp, cfg.keep_out_margin_m, cfg.keep_out_shadow_m) for fp in fps]
-    return verify_plan(
-        plan, lay._zone_ego(ego), polys, cap, cfg.a_brake_mps2, lay.latency_s, lookahead_m=lookahead_m,
-        contact_tolerance_m=cfg.contact_tolerance_m, scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m,
-        step_m=cfg.ver_step_m, ramp_s=cfg.brake_ramp_s, downhill_mps2=lay._downhill_mps2(),
-        fallback_after_s=lay._fallback_after_s()).ok
-
-
-def _plan(kind: int, v: float, dy: float) -> Plan:
-    return [straight_plan(v), lane_change_plan(v, dy=dy), lane_change_plan(v, dy=-dy, start=4.0)][kind]
+    """The public Ver on GEOS's keep-outs (the oracle, test_decide_oracle's)."""
+    return _oracle(lay, plan, ego, fps, cap, lookahead_m).ok
 
 
 def _expected(lay, ego, fps, ml, other, mode, required, cap_now, lookahead):

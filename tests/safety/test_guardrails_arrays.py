@@ -9,6 +9,7 @@ value test fails)."""
 
 from __future__ import annotations
 
+import copy
 import math
 import pickle
 from dataclasses import replace
@@ -20,6 +21,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from shapely.geometry import Polygon
 
+from synsimplex.core.actions import to_jsonable
 from synsimplex.mission.types import Guardrails, as_polyline
 from synsimplex.safety.keep_out import keep_out_batch, ring_arrays, ring_polylines
 from tests.safety.helpers import footprint_lists
@@ -40,6 +42,8 @@ def test_of_arrays_is_the_value_of_its_polylines(xy, cap, writeable):
         np.testing.assert_array_equal(a, b, strict=True)
         assert not a.flags.writeable
     assert pickle.loads(pickle.dumps(Guardrails.of_arrays(xy, cap, "why"))) == eager
+    assert copy.deepcopy(Guardrails.of_arrays(xy, cap, "why")) == eager
+    assert to_jsonable(Guardrails.of_arrays(xy, cap, "why")) == to_jsonable(eager)  # (a Decision's record)
     assert replace(Guardrails.of_arrays(xy, cap, "why"), reason="other") == replace(eager, reason="other")
     for a in given_xy:  # a writeable array is copied: writing to it later changes nothing
         if a.flags.writeable and a.size:
