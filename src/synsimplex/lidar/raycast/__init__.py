@@ -44,7 +44,7 @@ from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.raycast.kernels import (  # noqa: F401 - kernels re-exported for the tests
     CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel, _cast_rays,
     _changed_counts, _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel,
-    _image_cell, _image_kernel, _number_returns,
+    _frame_cast_kernel, _image_cell, _image_kernel, _number_returns, _restore_columns,
 )
 from synsimplex.lidar.raycast.noise import with_bounded_range_noise
 from synsimplex.lidar.sensors import LidarSpec
@@ -218,6 +218,16 @@ def _cast_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool, rng_img: np.
                       True, factors, limits, rng_img, xyz, outcome, only_box_columns, trig)
 
 
+def _frame_cast(base_range: np.ndarray, base_xyz: np.ndarray, base_outcome: np.ndarray, restore_columns: np.ndarray,
+                restore_written: np.ndarray, box_arr: np.ndarray, rng_img: np.ndarray, xyz: np.ndarray,
+                outcome: np.ndarray, constants: tuple) -> tuple:
+    """:func:`_frame_cast_kernel` with the sensor's constant cast arguments (:func:`_frame_cast_constants`)
+    spread: (cast columns, rows written, change of returns, too close, too far)."""
+    incl, n_cols, mount, ground, min_r, max_r, factors, limits, trig = constants
+    return _frame_cast_kernel(base_range, base_xyz, base_outcome, restore_columns, restore_written, incl, n_cols,
+                              box_arr, mount, ground, min_r, max_r, factors, limits, rng_img, xyz, outcome, trig)
+
+
 def _frame_cast_constants(spec: LidarSpec, ground: bool) -> tuple:
     """The arguments of a sensor's organized-frame cast that do not change from frame to frame
     (all but the boxes, the frame's arrays and ``only_box_columns``), in :func:`_cast_frame` order."""
@@ -297,7 +307,8 @@ def _counts_after(base_counts: tuple, base_outcome: np.ndarray, outcome: np.ndar
                   written: np.ndarray) -> tuple[int, int, int]:
     """(returns, too close, too far) of a frame that equals the box-free frame (counts
     ``base_counts``) outside the cells its cast wrote (``columns``, ``written``: :func:`_cast_rays`):
-    the base's counts with those cells' own swapped in."""
+    the base's counts with those cells' own swapped in (what :func:`_frame_cast_kernel` adds to
+    the base's counts inside its call, from the same :func:`_changed_counts`)."""
     if not len(columns):
         return base_counts
     (b0, b1, b2), (d0, d1, d2) = base_counts, _changed_counts(base_outcome, outcome, columns, written)
@@ -323,15 +334,15 @@ _CAN_REUSE = sys.implementation.name == "cpython" and getattr(sys, "_is_gil_enab
 
 
 def _frame_buffers(setup: _FrameSetup):
-    """Writable range, xyz and outcome arrays for a new noise-free frame holding the box-free
-    frame: those of an earlier frame of this sensor once nothing else refers to them any more
-    (the frame, its views, its detection and its point-index numbering gone: then the pool's
-    reference is the only one left) with the cells that frame's cast wrote put back, else fresh
-    copies. A few frames are kept per sensor: a frame delivered one tick late
-    (``sim.frame_delivery_delay_s``) is still held when the next one is cast."""
+    """Writable range, xyz and outcome arrays for a new noise-free frame, and the cells in them
+    that still differ from the box-free frame (columns, rows written: :func:`_cast_rays`), which
+    the frame's cast puts back first (:func:`_frame_cast`): those of an earlier frame of this
+    sensor once nothing else refers to them any more (the frame, its views, its detection and
+    its point-index numbering gone: then the pool's reference is the only one left), else fresh
+    copies of the box-free frame (nothing to put back). A few frames are kept per sensor: a frame
+    delivered one tick late (``sim.frame_delivery_delay_s``) is still held when the next one is cast."""
     pool = getattr(_FRAME_POOL, "frames", None)
     entries = pool.get(setup) if pool else None
-    base, base_outcome = setup.base, setup.base_outcome
     for i, entry in enumerate(entries or ()):
         # (getrefcount of entry[i]: the tuple's reference + the call's argument = 2 when unshared)
         if (_CAN_REUSE and sys.getrefcount(entry[0]) == 2 and sys.getrefcount(entry[1]) == 2
@@ -340,9 +351,14 @@ def _frame_buffers(setup: _FrameSetup):
             rng_img, xyz, outcome, columns, written = entry
             for a in (rng_img, xyz, outcome):
                 a.setflags(write=True)
-            _restore_columns(base.range_m, base.xyz, base_outcome, rng_img, xyz, outcome, columns, written)
-            return rng_img, xyz, outcome
-    return base.range_m.copy(), base.xyz.copy(), base_outcome.copy()
+            return rng_img, xyz, outcome, columns, written
+    base = setup.base
+    return base.range_m.copy(), base.xyz.copy(), setup.base_outcome.copy(), _NO_COLUMNS, _NO_WRITTEN
+
+
+#: "no cells to put back" (a fresh copy of the box-free frame; no box cast)
+_NO_COLUMNS = np.zeros(0, dtype=np.int64)
+_NO_WRITTEN = np.zeros((0, 2), dtype=np.int64)
 
 
 #: frames kept per (sensor, ground) in the pool
@@ -362,27 +378,6 @@ def _keep_frame_buffers(setup: _FrameSetup, arrays: tuple) -> None:
     entries.append(arrays)
     if len(entries) > _FRAMES_PER_SENSOR:
         del entries[0]
-
-
-@kernel
-def _restore_columns(base_range, base_xyz, base_outcome, rng_img, xyz, outcome, columns, written):
-    """Copy the box-free frame's cells back into the cells a frame's cast wrote: in ``columns[j]``
-    the rows ``written[j, 0]`` to ``written[j, 1]`` (:func:`_cast_rays`)."""
-    first = rng_img.shape[0]
-    last = -1
-    for j in range(columns.shape[0]):
-        first = min(first, written[j, 0])
-        last = max(last, written[j, 1])
-    for r in range(first, last + 1):
-        for j in range(columns.shape[0]):
-            if r < written[j, 0] or r > written[j, 1]:
-                continue
-            c = columns[j]
-            rng_img[r, c] = base_range[r, c]
-            xyz[r, c, 0] = base_xyz[r, c, 0]
-            xyz[r, c, 1] = base_xyz[r, c, 1]
-            xyz[r, c, 2] = base_xyz[r, c, 2]
-            outcome[r, c] = base_outcome[r, c]
 
 
 def simulate_range_image(
@@ -415,12 +410,14 @@ def simulate_range_image(
         setup = _frame_setup(spec, bool(ground))
         drop_keys = setup.drop_keys
         box_arr = _boxes_array(boxes)
-        rng_img, xyz, outcome = _frame_buffers(setup)
-        columns, written = np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)
-        if len(box_arr):  # only cells of rays that meet a box change
-            columns, written = _cast_frame(spec, box_arr, bool(ground), rng_img, xyz, outcome,
-                                           only_box_columns=True, constants=setup.constants)
-        n_returns, too_close, too_far = _counts_after(setup.base_counts, setup.base_outcome, outcome, columns, written)
+        rng_img, xyz, outcome, *restore = _frame_buffers(setup)
+        # one kernel call: the earlier frame's cells put back, the cells of rays that meet a box
+        # cast, the counts' change (as _counts_after: tested)
+        columns, written, d_returns, d_close, d_far = _frame_cast(
+            setup.base.range_m, setup.base.xyz, setup.base_outcome, *restore, box_arr, rng_img, xyz, outcome,
+            setup.constants)
+        (b_returns, b_close, b_far) = setup.base_counts
+        n_returns, too_close, too_far = b_returns + d_returns, b_close + d_close, b_far + d_far
         # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
         # outcomes stay those of this frame until its point index is numbered
         for a in (rng_img, xyz, outcome):
