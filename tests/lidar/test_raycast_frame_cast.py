@@ -1,6 +1,6 @@
 """The noise-free organized frame in one kernel call (issue 19, eighth pass: the loop).
 
-``simulate_range_image`` builds a noise-free frame with ``raycast.kernels._frame_cast_kernel``:
+``simulate_range_image`` builds a noise-free frame with ``raycast.frame_kernels._frame_cast_kernel``:
 the cells an earlier frame's cast wrote put back in its reused arrays, the box columns cast, the
 change of the counts, in one dispatch. The oracle is the point cloud of the same scene projected
 into a frame (``project(simulate(...))``: another kernel, no frame reuse, counts from a full
@@ -20,14 +20,13 @@ left out (``0`` instead of ``d_k``).
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from synsimplex.lidar.io import PointCloudError
 from synsimplex.lidar.range_image import project
 from synsimplex.lidar.raycast import _boxes_array, _frame_cast_constants, ground_box, simulate, simulate_range_image
-from synsimplex.lidar.raycast.kernels import _cast_rays, _frame_cast_kernel, _number_returns
+from synsimplex.lidar.raycast.frame_kernels import _frame_cast_kernel
+from synsimplex.lidar.raycast.kernels import _cast_rays, _number_returns
 from synsimplex.lidar.sensors import get_sensor
 
 _box = st.tuples(
@@ -48,12 +47,9 @@ def test_frames_cast_in_released_arrays_equal_the_projected_cloud(sensor, min_ra
     for params in scenes:
         boxes = [ground_box(H, x, y, ln, w, h, yaw_rad=yaw) for x, y, ln, w, h, yaw in params]
         cloud = simulate(spec, boxes)
-        if len(cloud) == 0:
-            with pytest.raises(PointCloudError, match="empty"):
-                simulate_range_image(spec, boxes)
+        if len(cloud) == 0:  # (the empty sweep's error: test_frame_point_index.py)
             continue
-        frame = simulate_range_image(spec, boxes)
-        want = project(cloud, spec)
+        frame, want = simulate_range_image(spec, boxes), project(cloud, spec)
         assert frame.dropped == want.dropped
         np.testing.assert_array_equal(frame.range_m, want.range_m)
         np.testing.assert_array_equal(frame.xyz, want.xyz)

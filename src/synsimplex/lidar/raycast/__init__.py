@@ -44,8 +44,9 @@ from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.raycast.kernels import (  # noqa: F401 - kernels re-exported for the tests
     CELL_EMPTY, CELL_RETURN, CELL_TOO_CLOSE, CELL_TOO_FAR, _NO_ID, _NO_RANGE, _box_table, _cast_kernel, _cast_rays,
     _changed_counts, _column_trig, _column_trig_kernel, _direction_factors, _directions, _gather_kernel,
-    _frame_cast_kernel, _image_cell, _image_kernel, _number_returns, _restore_columns,
+    _image_cell, _image_kernel, _number_returns,
 )
+from synsimplex.lidar.raycast.frame_kernels import _frame_cast_kernel, _restore_columns  # noqa: F401
 from synsimplex.lidar.raycast.noise import with_bounded_range_noise
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_finite_real

@@ -242,6 +242,19 @@ def _cast_rays(
         if not only_box_columns or n_cand[c] > 0:
             cast_cols[n_cast] = c
             n_cast += 1
+    # per box, the sensor (every ray's origin) in the box frame, and (set per row below) the row's
+    # z slab: the same numbers for every ray of the box / of the row, so computed once, not per ray
+    n_b = max(n_boxes, 1)
+    box_origin = np.empty((n_b, 3))
+    for b in range(n_boxes):
+        ox = -table[b, 0]
+        oy = -table[b, 1]
+        box_origin[b, 0] = table[b, 6] * ox + table[b, 7] * oy
+        box_origin[b, 1] = -table[b, 7] * ox + table[b, 6] * oy
+        box_origin[b, 2] = -table[b, 2]
+    z_near = np.empty(n_b)
+    z_far = np.empty(n_b)
+    z_inside = np.empty(n_b, dtype=np.bool_)
     written = np.empty((n_cast, 2), dtype=np.int64)
     written[:, 0] = n_rows
     written[:, 1] = -1
@@ -251,6 +264,8 @@ def _cast_rays(
         ground = np.inf
         if use_ground and dz < 0.0:
             ground = mount_height / (-dz)
+        for b in range(n_boxes):  # the z slab from an unbounded interval: its own [lo, hi] (_slab)
+            z_near[b], z_far[b], z_inside[b] = _slab(box_origin[b, 2], dz, table[b, 5], -np.inf, np.inf)
         for j in range(n_cast):
             c = cast_cols[j]
             if only_box_columns and not (col_incl_lo[c] <= incl[r] <= col_incl_hi[c]):
@@ -263,19 +278,20 @@ def _cast_rays(
                 b = cand[c, k]
                 cb = table[b, 6]
                 sb = table[b, 7]
-                # ray origin and direction in the box frame (origin at the box centre)
-                ox = -table[b, 0]
-                oy = -table[b, 1]
-                oz = -table[b, 2]
-                lo_x = cb * ox + sb * oy
-                lo_y = -sb * ox + cb * oy
+                # ray origin (per box) and direction in the box frame (origin at the box centre)
+                lo_x = box_origin[b, 0]
+                lo_y = box_origin[b, 1]
                 ld_x = cb * dx + sb * dy
                 ld_y = -sb * dx + cb * dy
                 # the slab of each axis in turn (_slab); the parameter interval stays empty once empty
                 t_near, t_far, inside_x = _slab(lo_x, ld_x, table[b, 3], -np.inf, np.inf)
                 t_near, t_far, inside_y = _slab(lo_y, ld_y, table[b, 4], t_near, t_far)
-                t_near, t_far, inside_z = _slab(oz, dz, table[b, 5], t_near, t_far)
-                if not (inside_x and inside_y and inside_z) or t_near > t_far or t_far < 0.0:
+                if not z_inside[b]:
+                    continue
+                # the row's z slab narrows the interval as _slab would (its lo / hi against t_near / t_far)
+                t_near = z_near[b] if z_near[b] > t_near else t_near
+                t_far = z_far[b] if z_far[b] < t_far else t_far
+                if not (inside_x and inside_y) or t_near > t_far or t_far < 0.0:
                     continue
                 # from inside a box the ray leaves it at t_far; a sensor inside a box sees its wall
                 t_hit = t_near if t_near >= 0.0 else t_far
@@ -297,49 +313,6 @@ def _cast_rays(
                 out_range[r, c] = 0.0
                 out_id[r, c] = -1
     return cast_cols[:n_cast], written
-
-
-@kernel
-def _restore_columns(base_range, base_xyz, base_outcome, rng_img, xyz, outcome, columns, written):
-    """Copy the box-free frame's cells back into the cells a frame's cast wrote: in ``columns[j]``
-    the rows ``written[j, 0]`` to ``written[j, 1]`` (:func:`_cast_rays`)."""
-    first = rng_img.shape[0]
-    last = -1
-    for j in range(columns.shape[0]):
-        first = min(first, written[j, 0])
-        last = max(last, written[j, 1])
-    for r in range(first, last + 1):
-        for j in range(columns.shape[0]):
-            if r < written[j, 0] or r > written[j, 1]:
-                continue
-            c = columns[j]
-            rng_img[r, c] = base_range[r, c]
-            xyz[r, c, 0] = base_xyz[r, c, 0]
-            xyz[r, c, 1] = base_xyz[r, c, 1]
-            xyz[r, c, 2] = base_xyz[r, c, 2]
-            outcome[r, c] = base_outcome[r, c]
-
-
-@kernel
-def _frame_cast_kernel(base_range, base_xyz, base_outcome, restore_columns, restore_written, incl, n_cols, boxes,
-                       mount_height, use_ground, min_range, max_range, factors, image_limits, img_range, img_xyz,
-                       img_outcome, column_trig):
-    """A noise-free organized frame of ``boxes`` in one call, on arrays that hold the box-free
-    frame (``base_*``) except in the cells ``restore_columns`` / ``restore_written`` (those an
-    earlier frame's cast wrote; none for a fresh copy): :func:`_restore_columns` puts those back,
-    :func:`_cast_rays` casts only the columns a box may cross (``only_box_columns``) and
-    :func:`_changed_counts` gives the change of (returns, too close, too far) from the box-free
-    frame's counts. Returns (cast columns, rows written, the three changes): the very calls
-    ``simulate_range_image`` made one by one, without a dispatch and a Python round trip each."""
-    _restore_columns(base_range, base_xyz, base_outcome, img_range, img_xyz, img_outcome, restore_columns,
-                     restore_written)
-    if boxes.shape[0] == 0:  # the box-free frame itself: nothing cast, no change
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64), 0, 0, 0
-    columns, written = _cast_rays(incl, n_cols, boxes, mount_height, use_ground, min_range, max_range,
-                                  np.zeros((0, 0)), np.zeros((0, 0), dtype=np.int32), True, factors, image_limits,
-                                  img_range, img_xyz, img_outcome, True, column_trig)
-    d_k, d_close, d_far = _changed_counts(base_outcome, img_outcome, columns, written)
-    return columns, written, d_k, d_close, d_far
 
 
 @kernel(inline="always")
