@@ -22,8 +22,8 @@ The kernel is a numba loop over rays × boxes (slab intersection; per column onl
 footprint's bearings cover its azimuth); there is no Python loop over rays.
 
 Where it lives (the ``lidar/raycast/`` package; the old module paths ``lidar.raycast_kernels`` and
-``lidar.raycast_noise`` are the same module objects): the kernels in ``raycast.kernels``, the
-bounded-error model in ``raycast.noise``; this package module holds the public API (cast, simulate, simulate_range_image) and the organized-frame
+``lidar.raycast_noise`` are the same module objects): the kernels in ``raycast.kernels`` (a noise-free
+frame's one-call cast on reused arrays in ``raycast.frame_kernels``), the bounded-error model in ``raycast.noise``; this package module holds the public API (cast, simulate, simulate_range_image) and the organized-frame
 buffer pool (kept here: its reuse test switches ``_CAN_REUSE`` on this module).
 """
 
