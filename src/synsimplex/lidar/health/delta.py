@@ -228,7 +228,6 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, tab_i, tab_f, tab_u8, 
         c = columns[k]
         rho_above_c = math.inf
         for q in range(col_start[c], col_start[c + 1]):
-            i = col_cells[q]
             s = col_segs[q]
             r = seg_row[s]
             reach = max_range_m * seg_cos[s]
@@ -244,6 +243,7 @@ def delta_pass(range_m, xyz, ground, use_ground, columns, tab_i, tab_f, tab_u8, 
                 b, rho = _cell(rng32, xyz, ground, use_ground, r, c, seg_must[s], reach, height_m, sin_g, cos_g,
                                noise_m, rho_above_c)
                 if not rng32 == base_walk[q, 0]:  # a new range: its pairs with the cells beside it
+                    i = col_cells[q]  # (read here only: most cells keep their range)
                     if i > seg_start[s]:
                         n_changed = _mark(marked, changed, n_changed, i)
                     if i + 1 < seg_start[s + 1]:

@@ -131,19 +131,39 @@ class FrameMonitor:
 
     def __call__(self, frame: RangeImage, ground: np.ndarray | None = None) -> FrameHealth:
         """The health of ``frame`` (of this monitor's sensor; ``ground``: the detector's (R, C)
-        ground mask, which enables the "ground above the model" test)."""
-        if not isinstance(frame, RangeImage):
+        ground mask, which enables the "ground above the model" test). The common frame's path
+        in one function — the argument checks, :meth:`_pass`'s delta pass from a known base, and
+        :meth:`_health`'s "the last FrameHealth again" — the rest in those methods (issue 19,
+        fh9: the Python around the kernel was a quarter of the stage in the campaign loop)."""
+        if frame.__class__ is not RangeImage and not isinstance(frame, RangeImage):
             raise TypeError(f"frame_health needs a RangeImage, got {type(frame).__name__}")
         spec = frame.spec
         if spec is not self.spec and spec != self.spec:
             raise ValueError(f"frame of sensor {spec.name!r} checked by the monitor of {self.spec.name!r}")
+        range_m = frame.range_m
         if ground is None or not self.beam_check:
-            return self._health(frame, self._pass(frame, self._no_ground, False))
-        # (np.asarray's own dtype resolution costs more than the test that it has nothing to do)
-        g = ground if ground.__class__ is np.ndarray and ground.dtype is _BOOL else np.asarray(ground, dtype=np.bool_)
-        if g.shape != frame.range_m.shape:
-            raise ValueError(f"ground mask shape {g.shape} is not the frame's {frame.range_m.shape}")
-        return self._health(frame, self._pass(frame, g, True))
+            g, use_ground = self._no_ground, False
+        else:
+            # (np.asarray's own dtype resolution costs more than the test that it has nothing to do)
+            g = ground if ground.__class__ is np.ndarray and ground.dtype is _BOOL else np.asarray(ground, dtype=np.bool_)
+            if g.shape != range_m.shape:
+                raise ValueError(f"ground mask shape {g.shape} is not the frame's {range_m.shape}")
+            use_ground = True
+        delta = frame.delta
+        entry = self._bases.get(id(delta.base)) if delta is not None else None
+        if entry is None or entry[0] is not delta.base or entry[1] is None or not delta.holds_for(frame):
+            res = self._pass(frame, g, use_ground)  # (no delta, a new base, or one without a delta pass)
+        else:
+            res = delta_pass(range_m, frame.xyz, g, use_ground, delta.columns, self._tab_i, self._tab_f, self._tab_u8,
+                             *entry[1])
+            if res[0] < 0:
+                res = frame_pass(range_m, frame.xyz, g, use_ground, 0, self._tab_i, self._tab_f, self._tab_u8)
+        last = self._last
+        if not res[4] and last is not None and last[0] == res[0] and last[1] == (res[2], res[3]):
+            raw = frame.dropped
+            if last[2] == raw and last[3] == list(raw):
+                return last[4]  # (_health's first test, for a frame with no failing beam)
+        return self._health(frame, res)
 
     def measure(self, frame: RangeImage, ground: np.ndarray, use_ground: bool) -> tuple[tuple, np.ndarray]:
         """The kernels' numbers for ``frame``: ((valid cells, neighbour pairs, noise σ m or −1,
