@@ -5,6 +5,7 @@
     python benchmarks/bench_health.py --record FILE [--spec examples/campaigns/in_envelope_ss.yaml]
                                       [--warm 4] [--draws 12]
     python benchmarks/bench_health.py --replay FILE [FILE ...] [--repeats 10]
+    python benchmarks/bench_health.py --twin /path/to/other/lidar/health/monitor.py [--spec ...] [--warm 4] [--draws 12]
 
 Runs closed-loop episodes (as benchmarks/bench_episode.py) with the safety layer's detector and
 health check timed per frame (``time.perf_counter`` around each call), then times the same
@@ -19,6 +20,14 @@ again with this checkout's FrameMonitor, alone, and prints the process CPU time 
 many FrameHealth reprs differ from the recorded ones (record with one checkout on ``PYTHONPATH``,
 replay with another: the steadiest before / after figure on a shared machine, and the equality of
 every verdict; issue 19, sixth pass).
+
+``--twin`` runs the spec's draws as ``--record`` does, and has every frame the layer's monitor
+judges judged as well by the FrameMonitor of another checkout's ``lidar/health/monitor.py`` (its
+imports resolve to this checkout's kernels: for a change in the monitor, not in the kernels'
+signatures), the two in alternating order: the one called first meets the caches as the campaign
+loop leaves them (the stage's real cost), the second finds them warm. Prints the medians per
+order and how many FrameHealth reprs differ (issue 19, fh9: in the loop a frame's check costs
+2–3× its replayed figure, so a replay alone misjudges what the loop pays).
 """
 
 from __future__ import annotations
@@ -126,6 +135,28 @@ def _real_sweeps(before, repeats: int) -> None:
         _report(name, times)
 
 
+def _run_draws(args, tasks, on_init, on_call) -> None:
+    """Run ``tasks`` as a campaign worker does with FrameMonitor's ``__init__`` replaced by
+    ``on_init`` throughout and ``__call__`` by ``on_call`` after the first ``args.warm`` (restored
+    afterwards)."""
+    from synsimplex.experiments.campaign_tasks import run_task, warm_up
+    from synsimplex.lidar.health import monitor as health_monitor
+
+    init, call = health_monitor.FrameMonitor.__init__, health_monitor.FrameMonitor.__call__
+    health_monitor.FrameMonitor.__init__ = on_init
+    health_monitor._monitor_of.cache_clear()
+    health_monitor._MONITORS.clear()
+    warm_up()
+    for task in tasks[:args.warm]:
+        run_task(task)
+    health_monitor.FrameMonitor.__call__ = on_call
+    try:
+        for task in tasks[args.warm:]:
+            run_task(task)
+    finally:
+        health_monitor.FrameMonitor.__init__, health_monitor.FrameMonitor.__call__ = init, call
+
+
 def _record(args) -> None:
     import pickle
     from dataclasses import replace
@@ -133,7 +164,6 @@ def _record(args) -> None:
     import numpy as np
 
     from synsimplex.experiments.campaign import load_campaign_spec
-    from synsimplex.experiments.campaign_tasks import run_task, warm_up
     from synsimplex.lidar.health import monitor as health_monitor
 
     tasks = load_campaign_spec(args.spec).tasks(episodes=args.warm + args.draws)
@@ -150,21 +180,49 @@ def _record(args) -> None:
         judged.append((id(self), kept, None if ground is None else np.array(ground), repr(out)))
         return out
 
-    health_monitor.FrameMonitor.__init__ = recording_init
-    health_monitor._monitor_of.cache_clear()
-    health_monitor._MONITORS.clear()
-    warm_up()
-    for task in tasks[:args.warm]:
-        run_task(task)
-    health_monitor.FrameMonitor.__call__ = recording_call
-    try:
-        for task in tasks[args.warm:]:
-            run_task(task)
-    finally:
-        health_monitor.FrameMonitor.__init__, health_monitor.FrameMonitor.__call__ = init, call
+    _run_draws(args, tasks, recording_init, recording_call)
     with open(args.record, "wb") as fh:
         pickle.dump(({k: made[k] for k in {j[0] for j in judged}}, judged), fh, protocol=pickle.HIGHEST_PROTOCOL)
     print(f"recorded {len(judged)} frames of {args.draws} draws of {Path(args.spec).name} to {args.record}")
+
+
+def _twin(args) -> None:
+    import collections
+
+    from synsimplex.experiments.campaign import load_campaign_spec
+    from synsimplex.lidar.health import monitor as health_monitor
+
+    other = _load_before(args.twin)
+    tasks = load_campaign_spec(args.spec).tasks(episodes=args.warm + args.draws)
+    made, twins, times = {}, {}, collections.defaultdict(list)
+    init, call = health_monitor.FrameMonitor.__init__, health_monitor.FrameMonitor.__call__
+    clock, flip, differ = time.perf_counter_ns, [0], [0]
+
+    def recording_init(self, spec, **kw):
+        made[id(self)] = (self, spec, kw)
+        init(self, spec, **kw)
+
+    def twin_call(self, frame, ground=None):
+        twin = twins.get(id(self))
+        if twin is None:
+            _, spec, kw = made[id(self)]
+            twin = twins[id(self)] = other.FrameMonitor(spec, **kw)
+        flip[0] ^= 1
+        first, second = ((twin, "other"), (self, "this")) if flip[0] else ((self, "this"), (twin, "other"))
+        out = {}
+        for (m, name), order in ((first, "first"), (second, "second")):
+            t = clock()
+            out[name] = call(m, frame, ground) if m is self else m(frame, ground)
+            times[(name, order)].append(clock() - t)
+        differ[0] += repr(out["this"]) != repr(out["other"])
+        return out["this"]
+
+    _run_draws(args, tasks, recording_init, twin_call)
+    n = len(times[("this", "first")]) + len(times[("this", "second")])
+    line = ", ".join(f"{name} {order} {statistics.median(times[(name, order)]) / 1e3:.1f}"
+                     for name in ("this", "other") for order in ("first", "second") if times[(name, order)])
+    print(f"{n} frames of {args.draws} draws of {Path(args.spec).name}, load {os.getloadavg()[0]:.1f}: median us per "
+          f"monitor call: {line}; FrameHealth reprs differing: {differ[0]}")
 
 
 def _read_only(frame, seen: set) -> None:
@@ -220,6 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warm", type=int, default=4, help="--record: draws run first, not recorded")
     ap.add_argument("--draws", type=int, default=12, help="--record: draws recorded")
     ap.add_argument("--replay", nargs="+", metavar="FILE", help="judge recorded frames again, timed")
+    ap.add_argument("--twin", metavar="MONITOR_PY", help="judge --spec's frames with another monitor.py too, in turn")
     args = ap.parse_args(argv)
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     if args.record:
@@ -227,6 +286,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.replay:
         _replay(args.replay, max(args.repeats, 1))
+        return 0
+    if args.twin:
+        _twin(args)
         return 0
     before = _load_before(args.before) if args.before else None
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
