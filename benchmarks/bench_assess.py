@@ -15,28 +15,24 @@ back to back, for a before/after (the same draws, the same calls).
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import os
 import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from bench_decide import _restore as _restore_caches, _snapshot as _snapshot_caches, replay_parser
 
 
 def _snapshot(layer):
-    """The layer's state that ``_assess`` reads (the plan check's verdict dicts copied too)."""
-    clear = {k: (e[0], e[1], dict(e[2])) for k, e in layer._clear_cache.items()}
-    return (layer._frame, layer.speed_cap_mps, layer.latency_s, dict(layer._keep_out_cache), clear,
-            dict(layer._ver_geoms))
+    """The layer's state that ``_assess`` reads: the stored frame, the speed cap, τ and the plan
+    check's per-tick caches (bench_decide's copy of them)."""
+    return layer._frame, layer.speed_cap_mps, layer.latency_s, _snapshot_caches(layer)
 
 
 def _restore(layer, snap):
-    layer._frame, layer.speed_cap_mps, layer.latency_s, ko, clear, geoms = snap
-    layer._keep_out_cache = dict(ko)
-    layer._clear_cache = {k: (e[0], e[1], dict(e[2])) for k, e in clear.items()}
-    layer._ver_geoms = dict(geoms)
+    layer._frame, layer.speed_cap_mps, layer.latency_s, caches = snap
+    _restore_caches(layer, caches)
 
 
 def _digest(assessments) -> str:
@@ -85,12 +81,7 @@ def record(spec_path: str, warm: int, draws: int) -> tuple[list, list]:
 
 
 def replay(calls: list, out: list | None = None) -> None:
-    """Every recorded ``_assess`` call again, the layer's state restored first (answers to ``out``);
-    the frame cache of branch as8 (tracking._LAST_FRAME, where a tree has it) is emptied first."""
-    from synsimplex.safety import tracking
-
-    if hasattr(tracking, "_LAST_FRAME"):
-        tracking._LAST_FRAME[0] = None
+    """Every recorded ``_assess`` call again, the layer's state restored first (answers to ``out``)."""
     for layer, tick, proposal, snap in calls:
         _restore(layer, snap)
         a = layer._assess(tick, proposal)
@@ -99,13 +90,7 @@ def replay(calls: list, out: list | None = None) -> None:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--spec", default=str(REPO / "examples" / "campaigns" / "in_envelope_ss.yaml"))
-    ap.add_argument("--draws", type=int, default=6)
-    ap.add_argument("--warm", type=int, default=2)
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--cprofile", type=int, default=0, metavar="N",
-                    help="then one replay under cProfile: top N by own time")
+    ap = replay_parser(__doc__)
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
 

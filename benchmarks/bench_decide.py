@@ -78,14 +78,21 @@ def _compare_outcomes(path: str, recorded: list[str], replayed: list[str]) -> in
     return status if same == len(base) == len(recorded) else 1
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def replay_parser(doc: str) -> argparse.ArgumentParser:
+    """The options of a stage replay benchmark (this one, bench_assess.py): the spec, its draws,
+    the warm-up draws, the replays and a cProfile of one replay."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--spec", default=str(REPO / "examples" / "campaigns" / "in_envelope_ss.yaml"))
     ap.add_argument("--draws", type=int, default=6)
     ap.add_argument("--warm", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--outcomes", metavar="FILE", help="compare every call's outcome with FILE (written if absent)")
     ap.add_argument("--cprofile", type=int, default=0, metavar="N", help="then one replay under cProfile: top N by own time")
+    return ap
+
+
+def main() -> int:
+    ap = replay_parser(__doc__)
+    ap.add_argument("--outcomes", metavar="FILE", help="compare every call's outcome with FILE (written if absent)")
     args = ap.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
 
