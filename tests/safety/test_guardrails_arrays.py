@@ -1,9 +1,10 @@
 """Guardrails whose keep-outs come as arrays (issue 19, dec8): ``Guardrails.of_arrays`` is the same
 value as ``Guardrails(keep_out=<the polylines>)`` — ``keep_out`` made on its first read, equal,
 hashing and printing alike, pickled and ``replace``-d as one — and the layer's ``ring_arrays`` of
-its keep-outs (kernel rings, GEOS polygons, a degenerate one) are ``ring_polylines``' floats to the
-bit (tests/mission/test_planner_guardrail_arrays.py: the planner replans the same under either). Oracle: the tuples built by ``as_polyline`` /
-``ring_polylines`` (the form the guardrails had). Mutants tried: ``ring_arrays`` with each ring's
+its keep-outs (kernel rings, GEOS polygons, a degenerate one) are the floats of GEOS's exterior rings
+of their polygons, to the bit (tests/mission/test_planner_guardrail_arrays.py: the planner replans the
+same under either). Oracle: the tuples built by ``as_polyline`` / ``polylines`` of the keep-outs' GEOS
+polygons (the form the guardrails had). Mutants tried: ``ring_arrays`` with each ring's
 closing vertex kept (the ring test fails), ``of_arrays``' polylines with x and y swapped (the
 value test fails)."""
 
@@ -16,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -23,7 +25,7 @@ from shapely.geometry import Polygon
 
 from synsimplex.core.actions import to_jsonable
 from synsimplex.mission.types import Guardrails, as_polyline
-from synsimplex.safety.keep_out import keep_out_batch, ring_arrays, ring_polylines
+from synsimplex.safety.keep_out import keep_out_batch, polylines, ring_arrays
 from tests.safety.helpers import footprint_lists
 
 _xy = arrays(np.float64, st.tuples(st.integers(0, 6), st.just(2)),
@@ -71,17 +73,23 @@ def test_of_arrays_refuses_what_is_not_an_n_by_2_array_and_the_default_is_empty(
 
 @settings(max_examples=120, deadline=None)
 @given(fps=footprint_lists(4), margin=st.sampled_from([0.0, 0.2]), shadow=st.sampled_from([0.0, 5.0]))
-def test_ring_arrays_are_the_floats_of_ring_polylines(fps, margin, shadow):
+def test_ring_arrays_are_the_floats_of_the_keep_outs_polylines(fps, margin, shadow):
     items, _batch = keep_out_batch(fps, margin, shadow)
-    _same(ring_arrays(items), ring_polylines(items))
+    _same(ring_arrays(items), _geos_polylines(items))
 
 
 def test_ring_arrays_of_geos_polygons_and_a_degenerate_one():
     square = Polygon([(10.0, -1.0), (12.0, -1.0), (12.0, 1.0), (10.0, 1.0)])
     items = [np.asarray(square.exterior.coords), square, Polygon(), square.buffer(0.5)]
     got = ring_arrays(items)
-    assert len(got) == 3  # (an empty polygon has no polyline, as ring_polylines)
-    _same(got, ring_polylines(items))
+    assert len(got) == 3  # (an empty polygon has no polyline)
+    _same(got, _geos_polylines(items))
+
+
+def _geos_polylines(items: list) -> tuple:
+    """The oracle: :func:`polylines` (GEOS's exterior rings) of each keep-out's polygon, a ring's
+    being the polygon it is the exterior of."""
+    return polylines([shapely.polygons(k) if isinstance(k, np.ndarray) else k for k in items])
 
 
 def _same(got: list[np.ndarray], want: tuple) -> None:

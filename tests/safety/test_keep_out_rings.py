@@ -20,8 +20,9 @@ from shapely.geometry import Polygon, box
 
 from synsimplex.safety.buffer_kernel import certainly_simple_convex
 from synsimplex.safety.footprint import KeepOutArrays
+from synsimplex.safety.interface import Guardrails
 from synsimplex.safety.keep_out import (
-    keep_out_batch, keep_out_polygon, keep_out_polygons, keep_out_rings, polylines, ring_polylines,
+    keep_out_batch, keep_out_polygon, keep_out_polygons, keep_out_rings, polylines, ring_arrays,
 )
 from tests.safety.helpers import footprint_lists
 
@@ -107,7 +108,7 @@ def test_typical_keep_outs_are_rings_and_a_degenerate_hull_is_a_polygon():
 def test_arrays_and_polylines_of_rings_are_those_of_the_polygons(fps, margin, shadow):
     items, batch = keep_out_batch(fps, margin, shadow)
     polys = keep_out_polygons(fps, margin, shadow)
-    assert ring_polylines(items) == polylines(polys)
+    assert Guardrails.of_arrays(ring_arrays(items)).keep_out == polylines(polys)  # (the layer's guardrails)
     rings = [r for r in items if isinstance(r, np.ndarray)]
     assert (batch is not None) == (len(rings) == len(items))
     if not rings:

@@ -323,24 +323,11 @@ def polylines(polygons: Sequence[Polygon]) -> tuple:
     return tuple(out)
 
 
-def ring_polylines(keep_outs: Sequence[np.ndarray | Polygon]) -> tuple:
-    """:func:`polylines` of :func:`keep_out_rings`' keep-outs, in order: a closed ring gives the
-    polyline of the polygon whose exterior it is (the same floats, without the closing vertex), a
-    Polygon its :func:`polylines`."""
-    out: list = []
-    for item in keep_outs:
-        if isinstance(item, np.ndarray):
-            out.append(tuple(zip(item[:-1, 0].tolist(), item[:-1, 1].tolist())))
-        else:
-            out.extend(polylines([item]))
-    return tuple(out)
-
-
 def ring_arrays(keep_outs: Sequence[np.ndarray | Polygon]) -> list[np.ndarray]:
-    """:func:`ring_polylines` of the keep-outs as (n, 2) float arrays, in order (issue 19, dec8:
-    ``Guardrails.of_arrays``): a closed ring gives itself without the closing vertex (a view: a
-    kernel's ring is read-only), a Polygon the arrays of its :func:`polylines` (none without an
-    exterior ring) — the same floats as ``ring_polylines``."""
+    """The polylines of :func:`keep_out_rings`' keep-outs as (n, 2) float arrays, in order, for
+    ``Guardrails.of_arrays`` (issue 19, dec8): a closed ring gives itself without the closing vertex
+    (a view: a kernel's ring is read-only; the floats of :func:`polylines` of the polygon whose
+    exterior it is), a Polygon the arrays of its :func:`polylines` (none without an exterior ring)."""
     out: list = []
     for item in keep_outs:
         if isinstance(item, np.ndarray):
@@ -350,4 +337,4 @@ def ring_arrays(keep_outs: Sequence[np.ndarray | Polygon]) -> list[np.ndarray]:
     return out
 
 
-__all__ = ["keep_out_batch", "keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_arrays", "ring_polylines"]
+__all__ = ["keep_out_batch", "keep_out_boxes", "keep_out_polygon", "keep_out_polygons", "keep_out_rings", "polylines", "ring_arrays"]
