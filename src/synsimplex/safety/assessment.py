@@ -117,18 +117,26 @@ class AssessmentMixin:
         ahead = [o.distance_m for o in obstacles if o.ahead]
         if not ahead:
             return [(False, False)] * len(obstacles)
-        g = self._downhill_mps2()
         if zs is None:
             zs = self._zone_speed(v)
-        oh, s, off = float(ego.front_overhang_m), cfg.adjust_scale, cfg.adjust_offset_m
-        db = self._plain_db(zs, g)
-        if db is not None and _plain_nonnegative(ahead, oh, lookahead, off) and type(s) is float and 0.0 < s < math.inf:
-            bands = bands_of(ahead, db, lookahead, s, off, oh)  # (critical_bands' checks all pass: its booleans)
-        else:  # (its errors: the layer's fail-safe brake says which number)
-            bands = critical_bands(ahead, zs, cfg.a_brake_mps2, self.latency_s, oh, lookahead, s, off, cfg.brake_ramp_s,
-                                   downhill_mps2=g)
-        it = iter(bands)
+        it = iter(self._bands(ahead, zs, float(ego.front_overhang_m), lookahead))
         return [next(it) if o.ahead else (False, False) for o in obstacles]
+
+    def _bands(self, distances_m: list[float], zs: float, oh: float, lookahead_m: float) -> list[tuple[bool, bool]]:
+        """``critical_bands(distances_m, zs, …, oh, lookahead_m, …)`` of the config (the one
+        criticality test: (within D_b(zs), within D_b(zs) + look-ahead) per distance, m): by
+        ``bands_of`` on the tick's memoised D_b where every number is a plain valid float (the same
+        booleans), else ``critical_bands`` itself (its errors: the layer's fail-safe brake says
+        which number). Also the latch's zone test (layer.py)."""
+        cfg = self.config
+        g = self._downhill_mps2()
+        s, off = cfg.adjust_scale, cfg.adjust_offset_m
+        db = self._plain_db(zs, g)
+        if db is not None and _plain_nonnegative(distances_m, oh, lookahead_m, off) and type(s) is float \
+                and 0.0 < s < math.inf:
+            return bands_of(distances_m, db, lookahead_m, s, off, oh)  # (critical_bands' checks all pass)
+        return critical_bands(distances_m, zs, cfg.a_brake_mps2, self.latency_s, oh, lookahead_m, s, off,
+                              cfg.brake_ramp_s, downhill_mps2=g)
 
     def _plain_db(self, zs: float, g: float) -> float | None:
         """plain_db(zs, a_brake, τ, ramp, g) of the config (m), the last answer again while the

@@ -48,7 +48,7 @@ from synsimplex.safety.interface import (
     Proposal,
 )
 from synsimplex.safety.config import SAFETY_ARCHITECTURES, SafetyConfig, SafetyConfigError
-from synsimplex.safety.envelope import critical_bands, speed_cap as v_max_safe_of
+from synsimplex.safety.envelope import speed_cap as v_max_safe_of
 from synsimplex.safety.latch import BrakeLatch
 from synsimplex.safety.keep_out import keep_out_polygon, keep_out_polygons, polylines as _polylines
 from synsimplex.safety.response import (
@@ -140,6 +140,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         self._safe_speed: dict[float, Any] = {}
         self.speed_cap_mps = math.inf
         self._governor: tuple[SafetyConfig, float, SpeedGovernor] | None = None
+        self._cap_memo: tuple[SafetyConfig, float, float] | None = None  # (config, overhang m, cap m/s): _cap_for
         self.reset()
 
     def safe_speed(self, front_overhang_m: float) -> Any:
@@ -181,8 +182,19 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         return self._safe_speed[key]
 
     def _cap_for(self, ego: EgoState) -> float:
-        s = self.safe_speed(ego.front_overhang_m)
-        return float(s) if isinstance(s, (int, float)) else float(s.v_max_mps)
+        """The speed cap in force for ``ego`` (m/s): :meth:`safe_speed` of its front overhang as a
+        float. A function of the (frozen) config and the overhang alone (v_max_safe is kept per
+        overhang), so the last answer is kept with the config and the overhang (a plain float) it
+        was made for: one comparison per tick instead of two lookups and a conversion (issue 19;
+        tests/safety/test_begin_tick_fast.py)."""
+        oh = ego.front_overhang_m
+        memo = self._cap_memo
+        if memo is not None and memo[0] is self.config and type(oh) is float and memo[1] == oh:
+            return memo[2]
+        s = self.safe_speed(oh)
+        cap = float(s) if isinstance(s, (int, float)) else float(s.v_max_mps)
+        self._cap_memo = (self.config, oh, cap) if type(oh) is float else None
+        return cap
 
     def reset(self) -> None:
         """Forget the stored frame (a new episode)."""
@@ -263,11 +275,11 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
             return
         cfg = self.config
         ego = tick.ego
-        oh, g = float(ego.front_overhang_m), self._downhill_mps2()
+        oh = float(ego.front_overhang_m)
+        self._downhill_mps2()  # (an invalid road model raises here, before the latch moves: as before)
 
-        def in_zone(o: TrackedObstacle, v: float) -> bool:
-            return o.ahead and critical_bands([o.distance_m], self._zone_speed(v), cfg.a_brake_mps2, self.latency_s, oh, 0.0,
-                                              cfg.adjust_scale, cfg.adjust_offset_m, cfg.brake_ramp_s, g)[0][0]
+        def in_zone(o: TrackedObstacle, v: float) -> bool:  # (critical_bands with no look-ahead: assessment._bands)
+            return o.ahead and self._bands([o.distance_m], self._zone_speed(v), oh, 0.0)[0][0]
 
         safe = self.v_max_safe(oh)
         band = [None if safe is None else float(safe.terms.get(k, math.nan)) for k in ("x_min_m", "d_det_m")]

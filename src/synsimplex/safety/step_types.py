@@ -138,6 +138,8 @@ _EGO_NUMBERS = ("x_m", "y_m", "heading_rad", "speed_mps", "length_m", "width_m",
 def ego_problem(ego: Any) -> str | None:
     """Why ``ego`` cannot be trusted (None = valid): an :class:`EgoState` with finite pose, speed
     and body numbers, speed ≥ 0, length and width > 0, front overhang ≥ 0."""
+    if type(ego) is EgoState and _plain_valid(ego):
+        return None  # (the per-tick case; anything else is judged field by field below)
     if not isinstance(ego, EgoState):
         return f"ego must be an EgoState, got {type(ego).__name__}"
     for name in _EGO_NUMBERS:
@@ -154,8 +156,23 @@ def ego_problem(ego: Any) -> str | None:
     return None
 
 
+def _plain_valid(ego: EgoState) -> bool:
+    """An EgoState of plain floats that :func:`ego_problem` accepts, in one expression: every
+    number a ``float`` whose sum is finite (a non-finite term makes the sum inf or NaN; a sum that
+    overflows only sends the ego to the field-by-field checks), then the same sign tests. False
+    says nothing: the caller runs those checks (issue 19; tests/safety/test_begin_tick_fast.py)."""
+    x, y, h, v, length, width, oh = (ego.x_m, ego.y_m, ego.heading_rad, ego.speed_mps, ego.length_m, ego.width_m,
+                                     ego.front_overhang_m)
+    return (type(x) is float and type(y) is float and type(h) is float and type(v) is float
+            and type(length) is float and type(width) is float and type(oh) is float
+            and math.isfinite(x + y + h + v + length + width + oh)
+            and v >= 0 and length > 0 and width > 0 and oh >= 0)
+
+
 def time_problem(t_s: Any, last_t_s: float | None) -> str | None:
     """Why the tick time ``t_s`` (s) cannot be used (None = valid): finite, not decreasing."""
+    if type(t_s) is float and math.isfinite(t_s) and (last_t_s is None or not t_s < last_t_s):
+        return None  # (the per-tick case: a plain float, is_finite_real's answer without its type tests)
     if not is_finite_real(t_s):
         return f"t_s must be a finite number, got {t_s!r}"
     if last_t_s is not None and float(t_s) < last_t_s:
