@@ -335,3 +335,20 @@ def test_theorem1_property_finds_each_mutant(monkeypatch, kind):
     )
     decision, safe_set = _run_case(case)
     assert decision.action not in safe_set
+
+
+def test_decision_with_action_is_dataclasses_replace():
+    """Issue 19, dec10: ``Decision.with_action`` (the safety layer's fallback) is
+    ``dataclasses.replace(d, action=...)`` field for field. Mutant tried: a field left at its
+    default (timing_s): this test fails."""
+    import dataclasses
+
+    from synsimplex.core.actions import Constraint, Decision, Verdict
+
+    d = Decision(branch="fallback", action="a", constraints_sent=("g",),
+                 verdicts=(Verdict("proposal", False, 0.1, (Constraint("c"),), None),), elapsed_s=0.25,
+                 proposal="p", recomputed="r", faults=("f",), timing_s={"verify": 0.1}, reason="why")
+    got, want = d.with_action("b"), dataclasses.replace(d, action="b")
+    assert got == want and type(got) is Decision
+    assert [getattr(got, f.name) for f in dataclasses.fields(Decision)] == [
+        getattr(want, f.name) for f in dataclasses.fields(Decision)]

@@ -165,3 +165,32 @@ def test_a_non_finite_or_degenerate_footprint_is_left_to_geos_as_before():
         for fn in (keep_out_polygons, keep_out_batch):
             with pytest.raises(GEOSException):
                 fn([good, nan_fp], 0.2, 5.0)
+
+
+def test_the_kernel_sees_a_possible_hole_and_a_ring_through_its_own_start_keeps_its_ring():
+    """Issue 19, dec10: the keep-out kernel flags a footprint whose first coordinate comes back before
+    its last (a closed exterior ring followed by a hole's), and only then is shapely asked about holes.
+    A ring that passes through its own start again has no hole: its keep-out is still the kernel's ring,
+    GEOS's to the bit. Mutants tried: the flag never raised (the holed footprint's keep-out differs:
+    test_a_footprint_with_a_hole_or_of_another_type_takes_the_geos_path fails), a flagged batch sent to
+    GEOS without asking shapely (the through-start ring comes as a Polygon: this test fails), the flag
+    raised on every footprint (the plain batch's state: this test fails)."""
+    from synsimplex.safety.keep_out import _ALL_RINGS, _MAYBE_HOLES, _keep_out_kernel
+    from tests.safety.helpers import rotated_box
+
+    def state(fps):
+        geoms = np.empty(len(fps), dtype=object)
+        geoms[:] = fps
+        pts, idx = shapely.get_coordinates(geoms, return_index=True)
+        return _keep_out_kernel(pts, idx, len(fps), 5.0, 0.2)[4]
+
+    plain = [box(10.0, 5.0, 12.0, 6.0), rotated_box(10.0, 2.0, 4.0, 1.8, 0.3)]
+    holed = box(10.0, -2.0, 14.0, 2.0).difference(box(11.0, -1.0, 12.0, 1.0))
+    through_start = Polygon([(10.0, 0.0), (14.0, -1.0), (12.5, 2.0), (10.0, 0.0), (8.0, 2.5), (6.5, -1.5)])
+    assert state(plain) == _ALL_RINGS
+    assert state([plain[0], holed]) == _MAYBE_HOLES
+    assert state([plain[0], through_start]) == _MAYBE_HOLES
+    items, batch = keep_out_batch([plain[0], through_start], 0.2, 5.0)
+    assert batch is not None and all(isinstance(k, np.ndarray) for k in items)
+    for item, fp in zip(items, [plain[0], through_start]):
+        assert item.tobytes() == np.asarray(keep_out_polygon(fp, 0.2, 5.0).exterior.coords).tobytes()

@@ -125,6 +125,13 @@ class Decision(Generic[A]):
     timing_s: dict[str, float] = field(default_factory=dict)
     reason: str = ""
 
+    def with_action(self, action: Any) -> "Decision[Any]":
+        """This decision with ``action`` as its action: ``dataclasses.replace(self, action=action)``
+        without its per-field lookups (issue 19, dec10: the safety layer's fallback puts its
+        verified a_safe in)."""
+        return Decision(self.branch, action, self.constraints_sent, self.verdicts, self.elapsed_s, self.proposal,
+                        self.recomputed, self.faults, self.timing_s, self.reason)
+
     def to_dict(self, encode: Callable[[Any], Any] | None = None) -> dict[str, Any]:
         """JSON-ready view; ``encode`` turns actions and guardrails into JSON values
         (default: :func:`to_jsonable`)."""

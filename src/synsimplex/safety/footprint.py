@@ -186,15 +186,19 @@ class KeepOutArrays:
 
     @classmethod
     def from_ring_batch(cls, coords: np.ndarray, starts: np.ndarray, boxes: np.ndarray,
-                        rings: list[np.ndarray]) -> "KeepOutArrays":
+                        rings: list[np.ndarray], simple: np.ndarray | None = None,
+                        finite: bool | None = None) -> "KeepOutArrays":
         """:meth:`from_rings` of rings[k] = coords[starts[k]:starts[k + 1]] given with their
-        :func:`ring_boxes` (the keep-out kernel's arrays as they come)."""
+        :func:`ring_boxes` (the keep-out kernel's arrays as they come). A caller that knows them may
+        pass ``simple``, a boolean array of len(rings) all True (the array is kept), and ``finite``,
+        whether every box is finite (issue 19, dec10: the keep-out kernel's)."""
         self = cls.__new__(cls)
         self._geoms = None
         self._rings = rings
         self.coords, self.starts, self.boxes = coords, starts, boxes
-        self.finite = bool(np.isfinite(boxes).all())  # (a box is NaN or infinite where a coordinate is)
-        self.simple = np.ones(len(rings), dtype=np.bool_)
+        # (a box is NaN or infinite where a coordinate is)
+        self.finite = bool(np.isfinite(boxes).all()) if finite is None else finite
+        self.simple = np.ones(len(rings), dtype=np.bool_) if simple is None else simple
         return self
 
     @property

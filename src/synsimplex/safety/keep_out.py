@@ -80,24 +80,36 @@ def keep_out_batch(footprints: Sequence[Polygon], margin_m: float,
     validity proof and boxes in one numba call (:func:`_keep_out_kernel`)."""
     out: list = [None] * len(footprints)
     arrays = None
-    if footprints and _KERNEL_GEOS:
+    if footprints and _KERNEL_GEOS and all(type(fp) is Polygon for fp in footprints):
+        # (a Polygon by its exact type: shapely's type-id call costs more than the check of the types)
         geoms = np.empty(len(footprints), dtype=object)
         geoms[:] = list(footprints)
-        # (a Polygon by its exact type: shapely's type-id call costs more than the check of the holes)
-        if all(type(fp) is Polygon for fp in footprints) and not shapely.get_num_interior_rings(geoms).any():
-            pts, idx = shapely.get_coordinates(geoms, return_index=True)
-            ring_pts, ring_starts, ok, boxes = _keep_out_kernel(pts, idx, len(geoms), float(shadow_m), float(margin_m))
+        pts, idx = shapely.get_coordinates(geoms, return_index=True)
+        ring_pts, ring_starts, ok, boxes, state = _keep_out_kernel(pts, idx, len(geoms), float(shadow_m), float(margin_m))
+        # (the kernel sees a hole where a footprint's first coordinate comes back before its last one,
+        # a closed exterior ring followed by more; only then is shapely asked: a ring that touches its
+        # own start is no hole, and its coordinates are then its exterior's)
+        if state != _MAYBE_HOLES or not shapely.get_num_interior_rings(geoms).any():
             ring_pts.setflags(write=False)
             bounds = ring_starts.tolist()
-            for k in np.flatnonzero(ok).tolist():
-                out[k] = ring_pts[bounds[k]:bounds[k + 1]]
-            if ok.all():
-                arrays = KeepOutArrays.from_ring_batch(ring_pts, ring_starts, boxes, list(out))
+            if state == _ALL_RINGS:
+                out = [ring_pts[bounds[k]:bounds[k + 1]] for k in range(len(out))]
+                arrays = KeepOutArrays.from_ring_batch(ring_pts, ring_starts, boxes, out, ok, state == _ALL_RINGS)
+            else:
+                for k in np.flatnonzero(ok).tolist():
+                    out[k] = ring_pts[bounds[k]:bounds[k + 1]]
+                if ok.all():
+                    arrays = KeepOutArrays.from_ring_batch(ring_pts, ring_starts, boxes, list(out))
     rest = [k for k, ring in enumerate(out) if ring is None]
     if rest:
         for k, poly in zip(rest, keep_out_polygons([footprints[k] for k in rest], margin_m, shadow_m)):
             out[k] = poly
     return out, arrays
+
+
+#: :func:`_keep_out_kernel`'s state: every ring made and its box finite; not every one (or a box not
+#: finite); a footprint's first coordinate comes back before its last (a hole, or a ring through its start)
+_ALL_RINGS, _SOME_RINGS, _MAYBE_HOLES = 0, 1, 2
 
 
 @kernel
@@ -108,7 +120,15 @@ def _keep_out_kernel(pts, idx, n, shadow_m, margin_m):
     (:func:`~synsimplex.safety.buffer_kernel.round_buffers`, with ``margin_m`` > 0). Returns (ring
     points, ring starts (n + 1), ok (n,): made and certainly simple
     (:func:`~synsimplex.safety.buffer_kernel.certainly_simple_convex`), boxes (n, 4): each ring's
-    bounds, NaN where it has no point)."""
+    bounds, NaN where it has no point, state): :data:`_MAYBE_HOLES` where a group's first point comes
+    back before its last (its coordinates may hold a hole after a closed exterior ring), else
+    :data:`_ALL_RINGS` where every ring is ok and every box finite, else :data:`_SOME_RINGS`."""
+    raw = np.searchsorted(idx, np.arange(n + 1))
+    maybe_holes = False
+    for k in range(n):
+        for i in range(raw[k] + 1, raw[k + 1] - 1):
+            if pts[i, 0] == pts[raw[k], 0] and pts[i, 1] == pts[raw[k], 1]:
+                maybe_holes = True
     if shadow_m > 0:
         pts, idx = _with_shadow(pts, idx, shadow_m)
     starts = np.searchsorted(idx, np.arange(n + 1))
@@ -119,7 +139,8 @@ def _keep_out_kernel(pts, idx, n, shadow_m, margin_m):
         ring_pts, ring_starts, ok = hull_pts, hull_starts, hull_ok
     ok = ok & certainly_simple_convex(ring_pts, ring_starts)
     boxes = ring_boxes(ring_pts, ring_starts)
-    return ring_pts, ring_starts, ok, boxes
+    state = _ALL_RINGS if ok.all() and np.isfinite(boxes).all() else _SOME_RINGS
+    return ring_pts, ring_starts, ok, boxes, _MAYBE_HOLES if maybe_holes else state
 
 
 def _hull_points(footprints: Sequence[Polygon], shadow_m: float) -> tuple[np.ndarray, np.ndarray, list[int]] | None:

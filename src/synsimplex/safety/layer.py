@@ -368,7 +368,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
                 s2m_safe, s2m_level = a_safe, "brake"
             else:  # "response": what the layer does without S2M, itself verified
                 s2m_safe, s2m_level = self._verified_response(required, proposal, ego, s2m_obstacles, a_safe)
-            return Verdict(replace(decision, action=s2m_safe), s2m_level, guardrails, True)
+            return Verdict(decision.with_action(s2m_safe), s2m_level, guardrails, True)
         safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
 
         def verify_response(_state: LayerState, action: Any) -> Check:

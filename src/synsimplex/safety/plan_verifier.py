@@ -51,25 +51,37 @@ def as_keep_out_polygon(obj: Any, index: int) -> Polygon:
 
 def _path_array(plan: Plan) -> np.ndarray:
     """Plan.path as a validated (N, 2) float array (the caller must not write to it: it may be
-    the cached array of an immutable path, :func:`_is_immutable_polyline`)."""
+    the cached array of an immutable path, :func:`_is_immutable_polyline`).
+
+    A tuple path's array is kept from its first conversion and proven immutable only when the same
+    path object comes back (issue 19, dec10: the recomputed plan's path is new at every tick and
+    mostly checked once): a tuple's items cannot be replaced, so a path that is an immutable
+    polyline when it comes back was that same value when it was converted, and the kept array is
+    its own; one that is not (a tuple of lists, say, whose values may have changed) is dropped
+    and converted again."""
     path = plan.path
-    for held, pts, _started in _LAST_PATHS:
-        if held is path:
-            return pts
+    for k, entry in enumerate(_LAST_PATHS):
+        if entry[0] is path:
+            if entry[3] or _is_immutable_polyline(path):
+                entry[3] = True
+                return entry[1]
+            del _LAST_PATHS[k]  # (not immutable: its values may have changed since)
+            return _checked_path_array(plan)
     pts = _checked_path_array(plan)
-    if _is_immutable_polyline(path):
+    if type(path) is tuple:
         pts.setflags(write=False)
         # (the path is held so that its identity stays unique; the oldest of the few goes)
-        _LAST_PATHS[:] = [[path, pts, None]] + _LAST_PATHS[:_PATHS_KEPT - 1]
+        _LAST_PATHS[:] = [[path, pts, None, False]] + _LAST_PATHS[:_PATHS_KEPT - 1]
     return pts
 
 
-#: the last few immutable plan paths :func:`_path_array` converted, and their arrays, newest first: the
+#: the last few tuple plan paths :func:`_path_array` converted, and their arrays, newest first: the
 #: ML planner hands the same path object tick after tick (44 points in Exp 2), and under S2M the
 #: recomputed plan's path alternates with it; converting a tuple of tuples costs more than Ver's
 #: pre-filtered search. Errors are never stored.
 _PATHS_KEPT = 4
-_LAST_PATHS: list[list[Any]] = []  # [path, its array, the array started at the ego (or None)]
+#: [path, its array, the array started at the ego (or None), proven an immutable polyline]
+_LAST_PATHS: list[list[Any]] = []
 
 
 def _is_immutable_polyline(path: Any) -> bool:
@@ -82,7 +94,7 @@ def _checked_path_array(plan: Plan) -> np.ndarray:
     pts = np.asarray(plan.path, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
         raise ValueError(f"Plan.path must be an (N>=1, 2) polyline, got shape {pts.shape}")
-    if not np.all(np.isfinite(pts)):
+    if not np.isfinite(pts).all():
         raise ValueError(f"Plan.path has non-finite points: {plan.path!r}")
     return pts
 

@@ -116,7 +116,7 @@ class VerificationMixin:
             for fp, item in zip(missing, items):
                 cache[id(fp)] = (fp, item)  # the footprint is held so that its id stays unique
             if arrays is not None:  # the search's arrays of this set, as _ver_arrays keys them (rings are themselves)
-                self._ver_geoms[tuple(id(k) for k in items)] = (items, arrays)
+                self._ver_geoms[tuple(map(id, items))] = (items, arrays)
         return [cache[id(o.footprint)][1] for o in obstacles]
 
     @staticmethod
@@ -231,7 +231,7 @@ class VerificationMixin:
         """The first-hit search's arrays of these Ver geometries (:class:`KeepOutArrays`), once per
         tick per set (the plan check and Algorithm 1's Ver check the same keep-outs; kept in the
         per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held)."""
-        key = tuple(id(g) for g in geoms)
+        key = tuple(map(id, geoms))
         hit = self._ver_geoms.get(key)
         if hit is None:
             hit = (geoms, self._arrays_of(geoms))
