@@ -352,3 +352,39 @@ def test_decision_with_action_is_dataclasses_replace():
     assert got == want and type(got) is Decision
     assert [getattr(got, f.name) for f in dataclasses.fields(Decision)] == [
         getattr(want, f.name) for f in dataclasses.fields(Decision)]
+
+
+def test_verdict_and_decision_construct_as_their_generated_dataclasses():
+    """Issue 19, dec10: Verdict's and Decision's explicit ``__init__`` (faster than a frozen
+    dataclass's) takes the parameters, defaults and values of the ``__init__`` dataclasses would
+    generate from their fields (a reference class made from the same fields), a fresh dict for an
+    omitted ``timing_s``, and there is no ``__post_init__`` it would skip. Mutants tried: two fields'
+    values swapped in Decision's, Verdict's ``violated`` default (None): this test fails."""
+    import dataclasses
+    import inspect
+
+    from synsimplex.core.actions import Decision, Verdict
+
+    for cls, args in ((Verdict, ("proposal", True, 0.5, ("c",), "e")),
+                      (Decision, ("accepted", "a", "g", ("v",), 0.25, "p", "r", ("f",), {"t": 1.0}, "why"))):
+        fields = [(f.name, f.type, f) for f in dataclasses.fields(cls)]
+        ref = dataclasses.make_dataclass("Ref" + cls.__name__, fields, frozen=True)
+        mine, theirs = inspect.signature(cls.__init__), inspect.signature(ref.__init__)
+        assert list(mine.parameters) == list(theirs.parameters)
+        for name, p in theirs.parameters.items():
+            q = mine.parameters[name]
+            assert q.kind == p.kind
+            if p.default is not inspect.Parameter.empty and p.default is not dataclasses.MISSING and name != "timing_s":
+                assert q.default == p.default, name
+        assert not hasattr(cls, "__post_init__")
+        n_req = sum(f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+                    for f in dataclasses.fields(cls))
+        for k in range(n_req, len(args) + 1):
+            a, b = cls(*args[:k]), ref(*args[:k])
+            assert dataclasses.astuple(a) == dataclasses.astuple(b), (cls.__name__, k)
+            kw = {f.name: v for f, v in zip(dataclasses.fields(cls), args[:k])}
+            assert dataclasses.astuple(cls(**kw)) == dataclasses.astuple(b)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            cls(*args).ok = False
+    d1, d2 = Decision("accepted", "a", None, (), 0.0), Decision("accepted", "a", None, (), 0.0)
+    assert d1.timing_s == {} and d1.timing_s is not d2.timing_s and d1 == d2

@@ -75,7 +75,16 @@ class Check:
         return self.ok
 
 
-@dataclass(frozen=True)
+#: the answer "verified, nothing violated": one shared instance (a Check is frozen), for verifiers
+#: that answer it every tick (issue 19, dec10)
+CHECK_OK = Check(True)
+
+
+#: the default of a field with a default factory in the explicit ``__init__`` below
+_FACTORY: Any = object()
+
+
+@dataclass(frozen=True, init=False)
 class Verdict:
     """One recorded verifier call Ver(x, a).
 
@@ -94,8 +103,17 @@ class Verdict:
     violated: tuple[Constraint, ...] = ()
     error: str | None = None
 
+    # (issue 19, dec10) the dataclass's own __init__, written out: a frozen dataclass's generated one
+    # sets each field through object.__setattr__, ~3x the cost, and Algorithm 1 makes one to three
+    # Verdicts and Decisions per tick. The same parameters, defaults and values
+    # (tests/core/test_arbiter.py checks them against the generated ones); no __post_init__.
+    def __init__(self, subject: Subject, ok: bool, elapsed_s: float, violated: tuple[Constraint, ...] = (),
+                 error: str | None = None) -> None:
+        d = self.__dict__
+        d["subject"], d["ok"], d["elapsed_s"], d["violated"], d["error"] = subject, ok, elapsed_s, violated, error
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, init=False)
 class Decision(Generic[A]):
     """Outcome of one call of Algorithm 1 (:func:`synsimplex.core.arbiter.select_action`).
 
@@ -124,6 +142,16 @@ class Decision(Generic[A]):
     faults: tuple[str, ...] = ()
     timing_s: dict[str, float] = field(default_factory=dict)
     reason: str = ""
+
+    # (issue 19, dec10) written out, as Verdict's: ``timing_s`` omitted is a new dict
+    def __init__(self, branch: Branch, action: A, constraints_sent: Any, verdicts: tuple[Verdict, ...],
+                 elapsed_s: float, proposal: A | None = None, recomputed: A | None = None, faults: tuple[str, ...] = (),
+                 timing_s: dict[str, float] = _FACTORY, reason: str = "") -> None:
+        d = self.__dict__
+        d["branch"], d["action"], d["constraints_sent"], d["verdicts"], d["elapsed_s"] = (
+            branch, action, constraints_sent, verdicts, elapsed_s)
+        d["proposal"], d["recomputed"], d["faults"], d["reason"] = proposal, recomputed, faults, reason
+        d["timing_s"] = {} if timing_s is _FACTORY else timing_s
 
     def with_action(self, action: Any) -> "Decision[Any]":
         """This decision with ``action`` as its action: ``dataclasses.replace(self, action=action)``

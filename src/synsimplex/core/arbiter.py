@@ -98,7 +98,8 @@ def _run_verify(
             faults.append(f"{error} (for the {subject}); treated as not verified")
     dt = time.perf_counter() - t0
     timing["verify"] = timing.get("verify", 0.0) + dt
-    return Verdict(subject=subject, ok=ok, elapsed_s=dt, violated=violated, error=error)
+    # (positional: a frozen dataclass's keyword call costs more; the fields' order of Verdict)
+    return Verdict(subject, ok, dt, violated, error)
 
 
 def select_action(
@@ -245,17 +246,12 @@ class _Selection:
         if branch == "fallback" and self.check_safe_action:
             if not self.verify(action, "safe_action").ok:
                 self.faults.append("a_safe failed Ver(x, a_safe): Assumption 2 (a_safe in S(x)) may not hold")
+        # (positional, in the fields' order of Decision: branch, action, constraints_sent, verdicts,
+        # elapsed_s, proposal, recomputed, faults, timing_s, reason; a keyword call costs more)
         return Decision(
-            branch=branch,  # type: ignore[arg-type]
-            action=action,
-            constraints_sent=guardrails,
-            verdicts=tuple(self.verdicts),
-            elapsed_s=time.perf_counter() - self.t_start,
-            proposal=self.a_m,
-            recomputed=recomputed,
-            faults=tuple(self.faults),
-            timing_s=self.timing,
-            reason=reason,
+            branch,  # type: ignore[arg-type]
+            action, guardrails, tuple(self.verdicts), time.perf_counter() - self.t_start, self.a_m, recomputed,
+            tuple(self.faults), self.timing, reason,
         )
 
 

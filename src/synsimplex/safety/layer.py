@@ -35,7 +35,7 @@ from typing import Any, Callable
 import numpy as np
 from shapely.geometry import Polygon
 
-from synsimplex.core.actions import Check, Constraint, Decision
+from synsimplex.core.actions import CHECK_OK, Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
 from synsimplex.lidar.health import FrameHealth
 from synsimplex.lidar.sensors import LidarSpec
@@ -375,7 +375,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
             if not isinstance(action, Proposal):
                 return Check(False)
             if meets(action.control, required):
-                return Check(True)
+                return CHECK_OK
             return Check(False, (Constraint("braking_zone", f"unseen critical obstacle requires {required}", required),))
 
         decision = select_action(assessment.state, proposal, verify_response, None, safe)

@@ -179,7 +179,9 @@ def plan_path(plan: Plan, cap: float, path_start_tolerance_m: float, speed_toler
         pts = _path_array(plan)
     except ValueError as exc:
         return PlanCheck(False, str(exc))
-    start_gap = float(np.hypot(pts[0, 0], pts[0, 1]))
+    x0, y0 = pts[0].tolist()
+    # (hypot(±0, ±0) = 0: the usual path starts at the ego, and numpy's scalar hypot costs more)
+    start_gap = 0.0 if x0 == 0.0 and y0 == 0.0 else float(np.hypot(x0, y0))
     if start_gap > path_start_tolerance_m:
         return PlanCheck(
             False, f"plan path starts {start_gap:.2f} m from the ego (> {path_start_tolerance_m} m): not verifiable"

@@ -15,7 +15,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from synsimplex.core.actions import Check, Constraint, Decision
+from synsimplex.core.actions import CHECK_OK, Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
 from synsimplex.safety.interface import EgoState, Guardrails, Plan, Proposal
 from synsimplex.safety.envelope import (
@@ -336,7 +336,7 @@ class VerificationMixin:
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
                     ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(), fallback_after_s=self._fallback_after_s(),
                 )
-            return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
+            return CHECK_OK if ok else Check(False, (Constraint("ver_plan", why),))
 
         rc = None if recompute is None else (lambda _s, g: recompute(g))
         decision = select_action(state, proposal, verify, rc, a_safe, lambda _s, _a: guardrails)
