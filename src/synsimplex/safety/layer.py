@@ -352,7 +352,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         s2m_obstacles = [o for o in assessment.unseen if o.zone in (1, 2)]
         # (critical ⊂ in_band, so with S2M every critical zone-1/2 obstacle goes through Algorithm 1
         # with Ver; zone-3 obstacles are never keep-outs and need no response)
-        if cfg.use_s2m and any(o.in_band for o in s2m_obstacles):
+        if cfg.use_s2m and any([o.in_band for o in s2m_obstacles]):
             a_safe = safe_proposal(EMERGENCY_BRAKE, ego, "a_safe")
             decision, guardrails = self._s2m(assessment.state, proposal, recompute, s2m_obstacles, a_safe)
             if decision.branch != "fallback":

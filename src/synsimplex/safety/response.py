@@ -13,11 +13,10 @@ from synsimplex.validation import is_finite_real
 def safe_proposal(control: Control, ego: EgoState, why: str) -> Proposal:
     """A proposal of the safety layer itself (a_safe): ``control`` with a stand-still plan in the
     ego's lane (target speed 0 m/s, the path = the ego's own position)."""
-    return Proposal(
-        control=control,
-        plan=Plan(target_speed_mps=0.0, target_lane=int(ego.lane_index), path=((0.0, 0.0),), horizon_s=0.0),
-        meta={"source": "safety", "why": why},
-    )
+    # (positional, in the fields' order — Plan: target speed, lane, path, horizon; Proposal: control,
+    # plan, detections, lanes, ego speed, meta —: a frozen dataclass's keyword call costs more, issue 19)
+    return Proposal(control, Plan(0.0, int(ego.lane_index), ((0.0, 0.0),), 0.0), (), None, 0.0,
+                    {"source": "safety", "why": why})
 
 
 def meets(control: Control, level: str) -> bool:

@@ -309,8 +309,8 @@ class VerificationMixin:
         # (the keep-outs' polylines, Guardrails.keep_out, are made only when read: issue 19, dec8)
         guardrails = Guardrails.of_arrays(
             ring_arrays(polys),
-            speed_cap_mps=self.speed_cap_mps,
-            reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
+            self.speed_cap_mps,  # (speed_cap_mps, reason)
+            f"{sum([o.in_band for o in obstacles])} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
 
         nums = self._ver_fast(ego, self.speed_cap_mps, lookahead)
