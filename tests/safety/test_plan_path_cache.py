@@ -35,3 +35,16 @@ def test_ver_judges_the_changed_path_and_keeps_an_immutable_paths_array():
     frozen = Plan(target_speed_mps=10.0, target_lane=0, path=((0.0, 0.0), (10.0, 0.0), (30.0, 0)))
     first = pv._path_array(frozen)
     assert pv._path_array(frozen) is first and not first.flags.writeable  # (the fast path has teeth)
+
+
+def test_a_path_that_does_not_start_at_the_ego_is_not_verifiable():
+    """Ver's start check (plan_path) with its (±0, ±0) shortcut (issue 19, dec10): a path from -0.0 or
+    within 0.5 m is checked, one from 0.6 m away is rejected with the numpy hypot's gap. Mutant
+    tried: the gap always 0 (the shortcut taken for every path): this test fails."""
+    ego = EgoState(x_m=0.0, y_m=0.0, heading_rad=0.0, speed_mps=5.0)
+    for start, ok in (((-0.0, 0.0), True), ((0.0, -0.0), True), ((0.3, 0.4), True), ((0.36, 0.48), False)):
+        plan = Plan(target_speed_mps=5.0, target_lane=0, path=(start, (10.0, 0.0), (30.0, 0.0)))
+        check = pv.verify_plan(plan, ego, [box(50.0, 5.0, 51.0, 6.0)], 20.0)
+        assert check.ok is ok, (start, check.reason)
+        if not ok:
+            assert check.reason == "plan path starts 0.60 m from the ego (> 0.5 m): not verifiable"
