@@ -35,7 +35,7 @@ from typing import Any, Callable
 import numpy as np
 from shapely.geometry import Polygon
 
-from synsimplex.core.actions import Check, Constraint, Decision
+from synsimplex.core.actions import CHECK_OK, Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
 from synsimplex.lidar.health import FrameHealth
 from synsimplex.lidar.sensors import LidarSpec
@@ -364,7 +364,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         s2m_obstacles = [o for o in assessment.unseen if o.zone in (1, 2)]
         # (critical ⊂ in_band, so with S2M every critical zone-1/2 obstacle goes through Algorithm 1
         # with Ver; zone-3 obstacles are never keep-outs and need no response)
-        if cfg.use_s2m and any(o.in_band for o in s2m_obstacles):
+        if cfg.use_s2m and any([o.in_band for o in s2m_obstacles]):
             a_safe = safe_proposal(EMERGENCY_BRAKE, ego, "a_safe")
             decision, guardrails = self._s2m(assessment.state, proposal, recompute, s2m_obstacles, a_safe)
             if decision.branch != "fallback":
@@ -380,14 +380,14 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
                 s2m_safe, s2m_level = a_safe, "brake"
             else:  # "response": what the layer does without S2M, itself verified
                 s2m_safe, s2m_level = self._verified_response(required, proposal, ego, s2m_obstacles, a_safe)
-            return Verdict(replace(decision, action=s2m_safe), s2m_level, guardrails, True)
+            return Verdict(decision.with_action(s2m_safe), s2m_level, guardrails, True)
         safe = safe_proposal(response_control(required, proposal.control), ego, f"zone response: {required}")
 
         def verify_response(_state: LayerState, action: Any) -> Check:
             if not isinstance(action, Proposal):
                 return Check(False)
             if meets(action.control, required):
-                return Check(True)
+                return CHECK_OK
             return Check(False, (Constraint("braking_zone", f"unseen critical obstacle requires {required}", required),))
 
         decision = select_action(assessment.state, proposal, verify_response, None, safe)

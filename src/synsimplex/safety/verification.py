@@ -15,7 +15,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from synsimplex.core.actions import Check, Constraint, Decision
+from synsimplex.core.actions import CHECK_OK, Check, Constraint, Decision
 from synsimplex.core.arbiter import select_action
 from synsimplex.safety.interface import EgoState, Guardrails, Plan, Proposal
 from synsimplex.safety.envelope import (
@@ -116,7 +116,7 @@ class VerificationMixin:
             for fp, item in zip(missing, items):
                 cache[id(fp)] = (fp, item)  # the footprint is held so that its id stays unique
             if arrays is not None:  # the search's arrays of this set, as _ver_arrays keys them (rings are themselves)
-                self._ver_geoms[tuple(id(k) for k in items)] = (items, arrays)
+                self._ver_geoms[tuple(map(id, items))] = (items, arrays)
         return [cache[id(o.footprint)][1] for o in obstacles]
 
     @staticmethod
@@ -231,7 +231,7 @@ class VerificationMixin:
         """The first-hit search's arrays of these Ver geometries (:class:`KeepOutArrays`), once per
         tick per set (the plan check and Algorithm 1's Ver check the same keep-outs; kept in the
         per-tick ``_ver_geoms`` under the tuple of the geometries' ids, with the geometries held)."""
-        key = tuple(id(g) for g in geoms)
+        key = tuple(map(id, geoms))
         hit = self._ver_geoms.get(key)
         if hit is None:
             hit = (geoms, self._arrays_of(geoms))
@@ -309,8 +309,8 @@ class VerificationMixin:
         # (the keep-outs' polylines, Guardrails.keep_out, are made only when read: issue 19, dec8)
         guardrails = Guardrails.of_arrays(
             ring_arrays(polys),
-            speed_cap_mps=self.speed_cap_mps,
-            reason=f"{sum(o.in_band for o in obstacles)} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
+            self.speed_cap_mps,  # (speed_cap_mps, reason)
+            f"{sum([o.in_band for o in obstacles])} unseen verified obstacle(s) within the braking zone + {cfg.s2m_lookahead_s:g} s look-ahead",
         )
 
         nums = self._ver_fast(ego, self.speed_cap_mps, lookahead)
@@ -336,7 +336,7 @@ class VerificationMixin:
                     scale=cfg.adjust_scale, offset_m=cfg.adjust_offset_m, step_m=cfg.ver_step_m,
                     ramp_s=cfg.brake_ramp_s, downhill_mps2=self._downhill_mps2(), fallback_after_s=self._fallback_after_s(),
                 )
-            return Check(True) if ok else Check(False, (Constraint("ver_plan", why),))
+            return CHECK_OK if ok else Check(False, (Constraint("ver_plan", why),))
 
         rc = None if recompute is None else (lambda _s, g: recompute(g))
         decision = select_action(state, proposal, verify, rc, a_safe, lambda _s, _a: guardrails)
