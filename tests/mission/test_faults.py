@@ -189,3 +189,25 @@ def test_decoys_sit_behind_the_hidden_obstacle_on_its_bearing_and_span_its_angle
     assert proposal.control == DropDetections(ReferenceStack(), [3]).step(obs).control  # the ML's control is its own
     with pytest.raises(ValueError, match="gap_m"):
         DecoyDetections(ReferenceStack(), gap_m=0.0)
+
+
+def test_blinded_observation_is_replace_field_for_field():
+    """The blinded stacks' observation (faults._with_objects, issue 19 loop10: the constructor
+    instead of dataclasses.replace) equals ``replace(observation, objects=...)`` in every field
+    of Observation, whatever fields it has. Mutant caught (tried): a field left at its default
+    (``cloud`` not passed on)."""
+    from dataclasses import fields, replace
+
+    from synsimplex.mission.faults import _with_objects
+    from synsimplex.mission.types import Observation
+
+    world = World(load_scenario("exp1_in_lane").sample(0).world_config,
+                  (ObstacleSpec.of_kind("car", 30.0, 0.0, object_id=7),), ego_lane=0, initial_speed_mps=10.0)
+    obs = replace(world.observe(), cloud=object())
+    for objects in ((), obs.objects):
+        got, want = _with_objects(obs, objects), replace(obs, objects=objects)
+        assert type(got) is Observation
+        for f in fields(Observation):
+            assert getattr(got, f.name) is getattr(want, f.name), f.name
+    blind = DropDetections(ReferenceStack(), [7])._filter(obs)
+    assert blind.objects == () and blind.cloud is obs.cloud and blind.ego is obs.ego

@@ -41,6 +41,17 @@ import numpy as np
 from synsimplex.mission.types import DetectedObject, Guardrails, LaneEstimate, MissionLayer, Observation, Proposal
 
 
+def _with_objects(observation: Observation, objects: tuple[DetectedObject, ...]) -> Observation:
+    """``replace(observation, objects=objects)``; for an :class:`Observation` itself (every tick
+    of a blinded stack) its constructor called with the fields in hand, without ``replace``'s
+    per-field introspection (the same fields: tested against ``replace`` over ``fields(Observation)``)."""
+    if type(observation) is Observation:
+        o = observation
+        return Observation(t_s=o.t_s, ego=o.ego, objects=objects, lanes=o.lanes, lane_width_m=o.lane_width_m,
+                           n_lanes=o.n_lanes, cloud=o.cloud)
+    return replace(observation, objects=objects)
+
+
 class MLCrash(RuntimeError):
     """Raised by :class:`CrashAfter`: the injected ML-layer failure."""
 
@@ -98,7 +109,7 @@ class ReplayFault:
             objects = tuple(o for o in observation.objects if o.object_id in seen)
         else:
             objects = tuple(o for o in observation.objects if o.object_id not in self.hidden_object_ids)
-        return replace(observation, objects=objects)
+        return _with_objects(observation, objects)
 
     def _append(self, more: Sequence[RecordedProposal]) -> None:
         times = [float(r.t_s) for r in more]
@@ -150,8 +161,8 @@ class DropDetections:
 
     def _filter(self, observation: Observation) -> Observation:
         if self.object_ids is None:
-            return replace(observation, objects=())
-        return replace(observation, objects=tuple(o for o in observation.objects if o.object_id not in self.object_ids))
+            return _with_objects(observation, ())
+        return _with_objects(observation, tuple(o for o in observation.objects if o.object_id not in self.object_ids))
 
     def reset(self, seed: int | None = None) -> None:
         self.stack.reset(seed)
