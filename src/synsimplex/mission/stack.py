@@ -17,6 +17,7 @@ second perception draw, so the noise sequence does not depend on the architectur
 from __future__ import annotations
 
 import copy
+import functools
 from dataclasses import fields
 from typing import Any, Mapping
 
@@ -37,12 +38,35 @@ _SECTIONS: dict[str, type] = {
 
 def _section_defaults(cls: type) -> dict[str, Any]:
     inst = cls()
-    return {f.name: copy.deepcopy(getattr(inst, f.name)) for f in fields(cls)}
+    return {f.name: _copy_config(getattr(inst, f.name)) for f in fields(cls)}
+
+
+#: the leaf types ``copy.deepcopy`` hands back as they are (immutable atoms)
+_ATOMS = frozenset({int, float, bool, str, type(None)})
+
+
+def _copy_config(value: Any) -> Any:
+    """``copy.deepcopy`` of a config tree, without its per-node memo and dispatch (issue 19: the
+    stack's set-up merged its configs through ~600 deep copies per episode): plain dicts rebuilt
+    level by level, atoms and tuples of atoms shared (as deepcopy shares them), anything else
+    deep-copied. Equal to deepcopy, no mutable part shared with ``value`` (tested)."""
+    kind = type(value)
+    if kind is dict:
+        return {k: _copy_config(v) for k, v in value.items()}
+    if kind in _ATOMS or (kind is tuple and all(type(v) in _ATOMS for v in value)):
+        return value
+    return copy.deepcopy(value)
+
+
+@functools.lru_cache(maxsize=1)
+def _default_config_template() -> dict[str, dict[str, Any]]:
+    """:meth:`ReferenceStack.default_config` built once (never handed out: it is copied)."""
+    return {name: _section_defaults(cls) for name, cls in _SECTIONS.items()}
 
 
 def merge_config(base: Mapping[str, Any], update: Mapping[str, Any] | None, *, where: str = "mission") -> dict:
     """Deep-merge ``update`` into a copy of ``base``; keys absent from ``base`` raise ValueError."""
-    out = copy.deepcopy(dict(base))
+    out = {k: _copy_config(v) for k, v in base.items()}
     for key, value in (update or {}).items():
         if key not in out:
             raise ValueError(f"{where}: unknown key {key!r}; known: {sorted(out)}")
@@ -82,7 +106,7 @@ class ReferenceStack:
     @staticmethod
     def default_config() -> dict[str, dict[str, Any]]:
         """All parameters with their defaults, by section (a fresh dict)."""
-        return {name: _section_defaults(cls) for name, cls in _SECTIONS.items()}
+        return _copy_config(_default_config_template())
 
     def reset(self, seed: int | None = None) -> None:
         ss = np.random.SeedSequence(seed)

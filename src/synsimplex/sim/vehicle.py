@@ -209,13 +209,15 @@ class EgoVehicle(Vehicle):
         beta = math.atan(0.5 * math.tan(delta))
         dpsi = dist * math.sin(beta) / (0.5 * self.LENGTH)
         mid = self.heading + 0.5 * dpsi + beta
-        # = position + dist * [cos, sin] element by element (one array instead of three)
-        px, py = self.position
-        self.position = np.array([px + dist * math.cos(mid), py + dist * math.sin(mid)])
+        # = position + dist * [cos, sin] element by element (one array instead of three), in
+        # Python floats: the same doubles as numpy's scalars, without their per-operation cost
+        px, py = self.position.tolist()
+        y1 = py + dist * math.sin(mid)
+        self.position = np.array([px + dist * math.cos(mid), y1])
         self.heading += dpsi
         self.speed = v1
         self.last_accel_mps2 = (v1 - v0) / dt
-        lane = int(math.floor((self.position[1] + 0.5 * self._lane_width) / self._lane_width))
+        lane = int(math.floor((y1 + 0.5 * self._lane_width) / self._lane_width))
         lane = min(max(lane, 0), self._n_lanes - 1)
         self.lane_index = ("0", "1", lane)
         self.lane = self.road.network.graph["0"]["1"][lane]

@@ -205,7 +205,8 @@ class World:
 
     def ego_center(self) -> tuple[float, float]:
         """World position of the ego's vehicle centre, m."""
-        return float(self.ego.position[0]), -float(self.ego.position[1])
+        x, y = self.ego.position.tolist()  # (the floats of the array's two elements)
+        return x, -y
 
     def sensor_xy(self) -> tuple[float, float]:
         """World position of the ego-frame origin (the LiDAR's ground projection), m."""
@@ -232,15 +233,16 @@ class World:
         ego = self.ego
         h = -float(ego.heading)
         # sensor_xy() inlined (the same operations)
-        x = float(ego.position[0]) + self._x_offset * math.cos(h)
-        y = -float(ego.position[1]) + self._x_offset * math.sin(h)
+        px, py = ego.position.tolist()
+        x = px + self._x_offset * math.cos(h)
+        y = -py + self._x_offset * math.sin(h)
         vp = self.config.vehicle
         return EgoState(
             x_m=x,
             y_m=y,
             heading_rad=h,
-            speed_mps=float(self.ego.speed),
-            accel_mps2=float(self.ego.last_accel_mps2),
+            speed_mps=float(ego.speed),
+            accel_mps2=float(ego.last_accel_mps2),
             lane_index=self.config.lane_of(y),
             length_m=vp.length_m,
             width_m=vp.width_m,
@@ -429,14 +431,15 @@ class World:
 
     def _move_obstacles(self, dt: float) -> None:
         """Advance the moving obstacles by their constant velocity over ``dt`` s."""
+        if not self._moving.size:
+            return
         for i in self._moving:
             c = self._obstacle_centers[i] + self._obstacle_velocity[i] * dt
             self._obstacle_centers[i] = c
             o = self.obstacles[i]
             self._obstacle_corners[i] = rect_corners(float(c[0]), float(c[1]), o.yaw_rad, o.length_m, o.width_m)
             self._he_obstacles[i].position = np.array([c[0], -c[1]])  # highway-env frame (drawing)
-        if self._moving.size:
-            self._obstacles_moved()
+        self._obstacles_moved()
 
     def _obstacles_moved(self) -> None:
         """Refresh what derives from the obstacles' current corners and centres: every corner as an
