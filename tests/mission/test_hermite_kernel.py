@@ -21,7 +21,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from synsimplex.mission.planner import _hermite_samples
+from synsimplex.mission.planner import _hermite_path
 from tests.mission.test_planner import _reference_hermite_path
 
 _signed = st.one_of(st.sampled_from([0.0, -0.0]), st.floats(-6.0, 6.0, allow_nan=False))
@@ -29,7 +29,7 @@ _signed = st.one_of(st.sampled_from([0.0, -0.0]), st.floats(-6.0, 6.0, allow_nan
 
 def _assert_law(length, step, c, m, l_lc):
     want_xy, want_heads = _reference_hermite_path(length, step, c, m, l_lc)
-    got = _hermite_samples(length, step, c, m, l_lc)
+    got = _hermite_path.__wrapped__(length, step, c, m, l_lc, math.copysign(1.0, c), math.copysign(1.0, m))
     assert got.xy.tobytes() == want_xy.tobytes()
     assert got.headings.tobytes() == want_heads.tobytes()
     assert got.polyline == tuple((float(px), float(py)) for px, py in want_xy)
@@ -49,36 +49,3 @@ def test_the_blend_end_on_a_sample_and_signed_zero_poses():
         for m in (0.0, -0.0, 0.02, -0.02):
             for l_lc in (12.0, 13.0, 40.0):
                 _assert_law(40.0, 2.0, c, m, l_lc)
-
-
-def _lengths_around_sample_counts(step):
-    """Path lengths on both sides of every count change (a count changes where length + 1e-9
-    crosses a multiple of ``step``), the planner's minimum (40 m) and speed-driven lengths."""
-    out = [40.0, 41.3, 48.0, 55.5, 60.0, 79.99, 80.0]
-    for k in (20, 21, 30, 40):
-        edge = k * step - 1e-9
-        out += [edge, math.nextafter(edge, 0.0), math.nextafter(edge, math.inf), k * step, k * step + 1e-6,
-                k * step - 1e-6, k * step + 0.5 * step]
-    return out
-
-
-@settings(max_examples=60, deadline=None)
-@given(step=st.sampled_from([0.5, 1.0, 2.0, 2.5, 0.1]), c=_signed, m=st.floats(-0.3, 0.3),
-       l_lc=st.floats(0.5, 160.0), order=st.randoms(use_true_random=False))
-def test_paths_cached_by_sample_count_are_each_lengths_own_path(step, c, m, l_lc, order):
-    """``_hermite_path`` keys its cache by the sample count, not the length (issue 19, loop10):
-    every length, asked for in any order after others of the same count, must get exactly the
-    path the law gives for that length itself. Mutants caught (tried by hand): the count as
-    ``floor`` instead of ``ceil`` and the count without the ``+ 1e-9`` (both share a path between
-    lengths whose sample counts differ)."""
-    from synsimplex.mission import planner
-
-    lengths = _lengths_around_sample_counts(step)
-    order.shuffle(lengths)
-    planner._HERMITE_CACHE.clear()
-    for length in lengths:
-        want_xy, want_heads = _reference_hermite_path(length, step, c, m, l_lc)
-        got = planner._hermite_path(length, step, c, m, l_lc, math.copysign(1.0, c), math.copysign(1.0, m))
-        assert got.xy.tobytes() == want_xy.tobytes()
-        assert got.headings.tobytes() == want_heads.tobytes()
-        assert got.length_m == (float(np.hypot(*(want_xy[-1] - want_xy[0]))) if len(want_xy) > 1 else 0.0)

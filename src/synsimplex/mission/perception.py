@@ -100,11 +100,6 @@ class LaneDetector:
         # (config, lanes, any point beyond range) of the last estimate: the world hands over the
         # same estimate object while the ego's lateral pose is unchanged
         self._last_range_check: tuple | None = None
-        # (config, lanes, clipped estimate) of the last noise-free clipped detection: a function of
-        # the (immutable) input alone, so the same input object gets the same output object back
-        # (issue 19: it was rebuilt every tick while the ego's heading is not 0, and every cache
-        # downstream that keys on the estimate's identity missed)
-        self._last_clipped: tuple | None = None
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -133,21 +128,6 @@ class LaneDetector:
         clipped = self._beyond_range(lanes)
         if not noisy and not clipped:
             return lanes
-        if not noisy:
-            last = self._last_clipped
-            if last is not None and last[1] is lanes and last[0] is cfg:
-                return last[2]
-        estimate = self._clip_and_perturb(lanes, clipped)
-        if not noisy:
-            # remembered only for an input _beyond_range found hashable (immutable) just now
-            check = self._last_range_check
-            self._last_clipped = (cfg, lanes, estimate) if check is not None and check[1] is lanes else None
-        return estimate
-
-    def _clip_and_perturb(self, lanes: LaneEstimate, clipped: bool) -> LaneEstimate:
-        """The estimate :meth:`detect` reports for ``lanes``: points beyond ``range_m`` dropped
-        (with ``clipped``), then the frame's offset and the points' jitter drawn and added."""
-        cfg = self.config
         offset = self._rng.normal(0.0, cfg.offset_std_m) if cfg.offset_std_m > 0.0 else 0.0
         out = []
         for b in lanes.boundaries:

@@ -29,6 +29,7 @@ the ego is in the target lane; a plan chosen under guardrails is committed the s
 
 from __future__ import annotations
 
+import functools
 
 import math
 from dataclasses import dataclass, field
@@ -129,31 +130,11 @@ class _PathSamples:
         return self._polyline
 
 
-#: _hermite_path's samples by (sample count, step, c, m, l_lc, signs); cleared when full
-_HERMITE_CACHE: dict[tuple, _PathSamples] = {}
-_HERMITE_CACHE_MAX = 1024
-
-
+@functools.lru_cache(maxsize=1024)
 def _hermite_path(length_m: float, step_m: float, c: float, m: float, l_lc: float, c_sign: float,
                   m_sign: float) -> _PathSamples:
-    """:func:`_hermite_samples`, shared read-only, cached by the number of samples instead of
-    ``length_m`` (issue 19: the path's length follows the speed, so a braking or accelerating
-    ego asked for a new path every tick). The samples are ``np.arange(0.0, length_m + 1e-9,
-    step_m)``, whose i-th value numpy computes as ``0.0 + i * step_m`` for every stop: lengths
-    with one count give the same arrays (tested against the uncached path over many lengths).
-    The count is numpy's, ``ceil((stop - start) / step)``."""
-    key = (math.ceil((length_m + 1e-9) / step_m), step_m, c, m, l_lc, c_sign, m_sign)
-    samples = _HERMITE_CACHE.get(key)
-    if samples is None:
-        if len(_HERMITE_CACHE) >= _HERMITE_CACHE_MAX:
-            _HERMITE_CACHE.clear()
-        samples = _HERMITE_CACHE[key] = _hermite_samples(length_m, step_m, c, m, l_lc)
-    return samples
-
-
-def _hermite_samples(length_m: float, step_m: float, c: float, m: float, l_lc: float) -> _PathSamples:
     """Cubic Hermite blend from the ego pose onto the centre line ``y = c + m x`` over ``l_lc`` m,
-    then along it, sampled every ``step_m`` m up to ``length_m``.
+    then along it, sampled every ``step_m`` m up to ``length_m`` (the signs are cache-key only).
 
     numpy keeps the sample positions, the cube ``u**3`` and the arctan (its power and arctan
     loops, whatever they are on this machine); the blend's plain arithmetic between them is one
