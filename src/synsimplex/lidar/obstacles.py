@@ -9,6 +9,10 @@ Degenerate hulls: when a cluster's (x, y) are collinear or coincide (e.g. a thin
 one column, or a wall segment seen edge-on), the hull is a line or a point. It is then buffered
 by ``degenerate_buffer_m`` (default 5 cm) so that every footprint is a valid polygon with area
 > 0; this only grows a footprint, which keeps it conservative for the safety layer.
+
+The footprints are GEOS's polygons (:func:`geos_footprints`); :mod:`synsimplex.lidar.footprints`
+computes their rings without GEOS wherever its answer is certain (nearly all of them), and one
+``shapely.from_ragged_array`` call wraps them.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from synsimplex.lidar.annotated_boxes import (  # noqa: F401  (re-exported)
     covering_obstacle,
     load_annotations,
 )
+from synsimplex.lidar.footprints import KERNEL_GEOS, QUAD_SEGS, footprint_rings
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.verified_obstacle import Obstacle
 
@@ -321,43 +326,45 @@ def extract_obstacles(
 def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERATE_BUFFER_M) -> list[Obstacle]:
     """The :class:`Obstacle` list of a :func:`group_kernel` / :func:`group_at_kernel` result
     (what :func:`extract_obstacles` returns; raises ``ValueError`` on negative or non-consecutive
-    labels). ``degenerate_buffer_m`` as there, not checked here."""
+    labels). ``degenerate_buffer_m`` as there, not checked here.
+
+    The footprints are :func:`geos_footprints`' polygons: the rings come from
+    :func:`synsimplex.lidar.footprints.footprint_rings` (GEOS's coordinates, computed without it
+    where certain) in one ``shapely.from_ragged_array`` call, and GEOS makes the rest."""
     n_labels, smallest, offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = grouped
     if smallest < 0:
         raise ValueError(f"obstacle labels must be >= 0, got {int(smallest)}")
     if n_labels == 0:
         return []
     n_labels = int(n_labels)
-    n_hull = np.diff(hull_off)
-    if (np.diff(offsets) == 0).any():
-        k = int(np.flatnonzero(np.diff(offsets) == 0)[0])
-        raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {k + 1} has no pixel")
-    polys = np.empty(n_labels, dtype=object)
-    full = np.flatnonzero(n_hull >= 3)
-    if full.size:
-        sel = np.repeat(n_hull >= 3, n_hull)
-        ring_idx = np.repeat(np.arange(full.size), n_hull[full])
-        polys[full] = shapely.polygons(shapely.linearrings(hull_xy[sel], indices=ring_idx))
-    thin = np.flatnonzero((n_hull < 3) | ~(shapely.area(np.where(n_hull >= 3, polys, None)) > 0.0))
-    if thin.size:  # all at once: hull (a point or a segment) of each, buffered
-        is_thin = np.zeros(n_labels, dtype=bool)  # = np.isin(np.arange(n_labels), thin), without its sort
-        is_thin[thin] = True
-        sel = np.repeat(is_thin, n_hull)
-        points = shapely.multipoints(hull_xy[sel], indices=np.repeat(np.arange(thin.size), n_hull[thin]))
-        polys[thin] = shapely.buffer(shapely.convex_hull(points), degenerate_buffer_m, quad_segs=4)
+    if KERNEL_GEOS:
+        coords, ring_off, geom_off, status, first_empty = footprint_rings(
+            offsets, hull_xy, hull_off, float(degenerate_buffer_m))
+        if first_empty:
+            raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {first_empty} has no pixel")
+        polys = shapely.from_ragged_array(shapely.GeometryType.POLYGON, coords, (ring_off, geom_off))
+        unsure = np.flatnonzero(status)  # (rare: an area or a buffer point GEOS decides)
+        if unsure.size:
+            polys[unsure] = geos_footprints(hull_xy, hull_off, unsure, degenerate_buffer_m)
+    else:  # another GEOS: its own answers throughout
+        if (np.diff(offsets) == 0).any():
+            k = int(np.flatnonzero(np.diff(offsets) == 0)[0])
+            raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {k + 1} has no pixel")
+        polys = geos_footprints(hull_xy, hull_off, np.arange(n_labels), degenerate_buffer_m)
+    # Python numbers once per array (tolist: the same values as float() / int() of each element)
+    offs, zmin, zmax, dists = offsets.tolist(), z_min.tolist(), z_max.tolist(), dist.tolist()
+    nearest = pts[closest].tolist()
     out: list[Obstacle] = []
     for k in range(n_labels):
-        a, b = int(offsets[k]), int(offsets[k + 1])
-        poly = polys[k]
-        cp = pts[int(closest[k])]
+        a, b = offs[k], offs[k + 1]
         out.append(
             Obstacle(
-                footprint=poly,
-                z_min_m=float(z_min[k]),
-                z_max_m=float(z_max[k]),
+                footprint=polys[k],
+                z_min_m=zmin[k],
+                z_max_m=zmax[k],
                 n_points=b - a,
-                closest_point=(float(cp[0]), float(cp[1]), float(cp[2])),
-                distance_m=float(dist[k]),
+                closest_point=tuple(nearest[k]),
+                distance_m=dists[k],
                 points=pts[a:b],
                 label=k + 1,
             )
@@ -365,10 +372,32 @@ def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERAT
     return out
 
 
+def geos_footprints(hull_xy: np.ndarray, hull_offsets: np.ndarray, which: np.ndarray,
+                    degenerate_buffer_m: float = DEGENERATE_BUFFER_M) -> np.ndarray:
+    """The footprints of the clusters ``which`` (ascending indices) by GEOS alone: the polygon of
+    each hull with 3 or more vertices whose area is > 0, else ``buffer(convex_hull(points),
+    degenerate_buffer_m, quad_segs=4)`` of its hull's points (a point or a segment). What
+    :func:`~synsimplex.lidar.footprints.footprint_rings` reproduces (its tests' oracle)."""
+    n_hull = np.diff(hull_offsets)[which]
+    rows = np.repeat(hull_offsets[which] - np.cumsum(n_hull) + n_hull, n_hull) + np.arange(int(n_hull.sum()))
+    xy = hull_xy[rows]
+    polys = np.empty(which.size, dtype=object)
+    full = n_hull >= 3
+    if full.any():
+        ring_idx = np.repeat(np.arange(int(full.sum())), n_hull[full])
+        polys[full] = shapely.polygons(shapely.linearrings(xy[np.repeat(full, n_hull)], indices=ring_idx))
+    thin = ~full | ~(shapely.area(np.where(full, polys, None)) > 0.0)
+    if thin.any():  # all at once: hull (a point or a segment) of each, buffered
+        points = shapely.multipoints(xy[np.repeat(thin, n_hull)], indices=np.repeat(np.arange(int(thin.sum())), n_hull[thin]))
+        polys[thin] = shapely.buffer(shapely.convex_hull(points), degenerate_buffer_m, quad_segs=QUAD_SEGS)
+    return polys
+
+
 __all__ = [
     "DEGENERATE_BUFFER_M",
     "Obstacle",
     "extract_obstacles",
+    "geos_footprints",
     "group_at_kernel",
     "group_kernel",
     "obstacles_from_groups",
