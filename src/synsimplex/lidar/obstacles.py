@@ -163,15 +163,24 @@ def _group_points_kernel(labels, xyz, where, scan_image):
         offsets[k] = offsets[k - 1] + counts[k]
     total = offsets[n_labels]
     pts = np.empty((total, 3), dtype=np.float32)
+    pt_col = np.empty(total, dtype=np.int64)  # each grouped point's column
+    # the last point kept of each column, and the label (1-based) it belongs to (0 = none yet)
+    col_stamp = np.zeros(n_cols, dtype=np.int64)
+    col_last = np.zeros(n_cols, dtype=np.int64)
     fill = np.empty(n_labels, dtype=np.int64)  # loops, not slices / copies / masks: they compile slowly
     for k in range(n_labels):
         fill[k] = offsets[k]
+    r = 0
+    row_start = 0
     for j in range(n_lab_px):
         i = where[j]
         lab = flat[i]
-        r = i // n_cols
-        c = i - r * n_cols
+        while i - row_start >= n_cols:  # (where ascends: the row only moves forward)
+            r += 1
+            row_start += n_cols
+        c = i - row_start
         q = fill[lab - 1]
+        pt_col[q] = c
         pts[q, 0] = xyz[r, c, 0]
         pts[q, 1] = xyz[r, c, 1]
         pts[q, 2] = xyz[r, c, 2]
@@ -189,69 +198,114 @@ def _group_points_kernel(labels, xyz, where, scan_image):
         zmn = np.inf
         zmx = -np.inf
         best = np.inf
+        best_sq = np.inf  # best's square: sqrt is monotone, so a square >= it gives no closer point
         bi = a
-        for j in range(a, b):
-            z = np.float64(pts[j, 2])
-            zmn = min(zmn, z)
-            zmx = max(zmx, z)
-            x = np.float64(pts[j, 0])
-            y = np.float64(pts[j, 1])
-            d = math.sqrt(x * x + y * y)
-            if d < best:
-                best = d
-                bi = j
-        z_min[k] = zmn
-        z_max[k] = zmx
-        closest[k] = bi
-        dist[k] = best
-        # Akl–Toussaint: points strictly inside the octagon of the 8 extreme points (min/max of
-        # x, y, x+y, x−y) cannot be hull vertices; the survivors go to the monotone chain
         m_all = b - a
         xs_all = np.empty(m_all, dtype=np.float64)
         ys_all = np.empty(m_all, dtype=np.float64)
         keep = np.empty(m_all, dtype=np.bool_)
+        # a copy of an earlier point of its column (a vertical face: the beams of one column
+        # return the same float32 (x, y)); finite and nonzero, so equal means the same bits
+        copy = np.empty(m_all, dtype=np.bool_)
+        # Akl–Toussaint's 8 extreme points (min/max of x, y, x+y, x−y), found in the same pass:
+        # their index and the value compared (the same sums the former separate pass formed)
+        e0 = e1 = e2 = e3 = e4 = e5 = e6 = e7 = 0
+        v0 = v2 = v4 = v6 = 0.0
+        v1 = v3 = v5 = v7 = 0.0
         for j in range(m_all):
-            xs_all[j] = pts[a + j, 0]
-            ys_all[j] = pts[a + j, 1]
+            z = np.float64(pts[a + j, 2])
+            zmn = min(zmn, z)
+            zmx = max(zmx, z)
+            x = np.float64(pts[a + j, 0])
+            y = np.float64(pts[a + j, 1])
+            xs_all[j] = x
+            ys_all[j] = y
             keep[j] = True
+            c = pt_col[a + j]
+            same = False
+            if col_stamp[c] == k + 1:
+                p = col_last[c]
+                same = (pts[p, 0] == pts[a + j, 0] and pts[p, 1] == pts[a + j, 1] and x != 0.0 and y != 0.0
+                        and abs(x) < np.inf and abs(y) < np.inf)
+            copy[j] = same
+            if not same:
+                col_stamp[c] = k + 1
+                col_last[c] = a + j
+            s = x * x + y * y
+            if s < best_sq:
+                d = math.sqrt(s)
+                if d < best:
+                    best = d
+                    best_sq = s
+                    bi = a + j
+            if j == 0:
+                v0 = v4 = x
+                v2 = v6 = y
+                v1 = v5 = x + y
+                v3 = x - y
+                v7 = y - x
+                continue
+            if x < v0:
+                e0, v0 = j, x
+            if x + y < v1:
+                e1, v1 = j, x + y
+            if y < v2:
+                e2, v2 = j, y
+            if x - y > v3:
+                e3, v3 = j, x - y
+            if x > v4:
+                e4, v4 = j, x
+            if x + y > v5:
+                e5, v5 = j, x + y
+            if y > v6:
+                e6, v6 = j, y
+            if y - x > v7:
+                e7, v7 = j, y - x
+        z_min[k] = zmn
+        z_max[k] = zmx
+        closest[k] = bi
+        dist[k] = best
+        # points strictly inside the octagon of the extremes cannot be hull vertices; the
+        # survivors go to the monotone chain
         if m_all > 16:
-            ext = np.zeros(8, dtype=np.int64)
-            for j in range(m_all):
-                x = xs_all[j]
-                y = ys_all[j]
-                if x < xs_all[ext[0]]:
-                    ext[0] = j
-                if x + y < xs_all[ext[1]] + ys_all[ext[1]]:
-                    ext[1] = j
-                if y < ys_all[ext[2]]:
-                    ext[2] = j
-                if x - y > xs_all[ext[3]] - ys_all[ext[3]]:
-                    ext[3] = j
-                if x > xs_all[ext[4]]:
-                    ext[4] = j
-                if x + y > xs_all[ext[5]] + ys_all[ext[5]]:
-                    ext[5] = j
-                if y > ys_all[ext[6]]:
-                    ext[6] = j
-                if y - x > ys_all[ext[7]] - xs_all[ext[7]]:
-                    ext[7] = j
-            # the extremes in this order run counter-clockwise around the cloud
-            for j in range(m_all):
-                inside = True
-                edges = 0
-                for e in range(8):
-                    p0 = ext[e]
-                    p1 = ext[(e + 1) % 8]
-                    if p0 == p1:
-                        continue
-                    edges += 1
-                    if _cross(xs_all[p0], ys_all[p0], xs_all[p1], ys_all[p1], xs_all[j], ys_all[j]) <= 0.0:
-                        inside = False
-                        break
-                keep[j] = not (inside and edges > 0)  # all extremes at one index: nothing is inside
+            ext = (e0, e1, e2, e3, e4, e5, e6, e7)  # counter-clockwise around the cloud
+            ox = np.empty(8, dtype=np.float64)
+            oy = np.empty(8, dtype=np.float64)
+            ex = np.empty(8, dtype=np.float64)
+            ey = np.empty(8, dtype=np.float64)
+            edges = 0
+            for e in range(8):
+                p0 = ext[e]
+                p1 = ext[(e + 1) % 8]
+                if p0 == p1:
+                    continue
+                ox[edges] = xs_all[p0]
+                oy[edges] = ys_all[p0]
+                ex[edges] = xs_all[p1] - xs_all[p0]  # _cross's (ax − ox), (ay − oy)
+                ey[edges] = ys_all[p1] - ys_all[p0]
+                edges += 1
+            if edges > 0:  # (all extremes at one index: nothing is inside)
+                for j in range(m_all):
+                    xj = xs_all[j]
+                    yj = ys_all[j]
+                    inside = True
+                    for e in range(edges):
+                        if ex[e] * (yj - oy[e]) - ey[e] * (xj - ox[e]) <= 0.0:
+                            inside = False
+                            break
+                    keep[j] = not inside
+        # the survivors without the copies: Andrew's chain pops a point for an equal one that
+        # follows it in the sort (their turn is exactly 0) and the hull is made of coordinates,
+        # so it is the same — except for a single distinct point, whose copies the chain keeps
         m = 0
+        m_distinct = 0
         for j in range(m_all):
             m += keep[j]
+            m_distinct += keep[j] and not copy[j]
+        if m_distinct >= 2:
+            for j in range(m_all):
+                keep[j] = keep[j] and not copy[j]
+            m = m_distinct
         xs = np.empty(m, dtype=np.float64)
         ys = np.empty(m, dtype=np.float64)
         m = 0
