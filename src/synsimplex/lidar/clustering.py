@@ -55,8 +55,20 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
     :func:`label_seeded_kernel` seeded from every column (a plain function, so that a cold start
     compiles one labelling kernel, not two)."""
     labels, n_clusters, _, _ = label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size,
-                                                   max_size, _all_columns(int(range_m.shape[1])))
+                                                   max_size, _all_columns(int(range_m.shape[1])), True)
     return labels, n_clusters
+
+
+@kernel(inline="always")
+def _with_room(queue, tail, limit):
+    """``queue`` with room for one more entry after ``tail`` (a copy twice as long, at most
+    ``limit``, when it is full)."""
+    if tail < queue.shape[0]:
+        return queue
+    grown = np.empty(2 * tail + 1 if 2 * tail + 1 < limit else limit, dtype=np.int64)
+    for i in range(tail):
+        grown[i] = queue[i]
+    return grown
 
 
 @functools.lru_cache(maxsize=16)
@@ -68,7 +80,8 @@ def _all_columns(n_cols: int) -> np.ndarray:
 
 
 @kernel
-def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size, seed_columns):
+def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size, seed_columns,
+                        valid_when=True):
     """:func:`label_kernel` with components started only from pixels in ``seed_columns``
     (ascending; all columns = the plain labelling). Returns (labels, n_clusters, labelled,
     complete): the flat indices of the seed columns' pixels that keep a label, ascending, and
@@ -78,24 +91,32 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
     a range > 0) lies in those columns: seeds are then met in the same row-major order, and the
     breadth-first growth never depends on where it started. ``complete`` False proves that this
     premise failed (a component reached outside); True is necessary, not sufficient.
+
+    A pixel takes part where ``valid`` equals ``valid_when`` (and its range is > 0): the detector
+    passes its ground mask with False, instead of a negated copy of it (issue 19, det10). The
+    queue and the component sizes are sized by the seed columns' pixels (every component starts
+    in them), the queue grown if a component reaches beyond them, instead of two whole-image
+    arrays per call (~27 µs of allocation for a 64 × 2048 image).
     """
     n_rows, n_cols = range_m.shape
     raw = np.zeros((n_rows, n_cols), dtype=np.int32)
     # one queue for all components: queue[start:tail] is a finished component, so the labelled
     # pixels are queue[:tail] and the renumbering visits only them
-    queue = np.empty(n_rows * n_cols, dtype=np.int64)
-    sizes = np.empty(n_rows * n_cols + 1, dtype=np.int64)  # sizes[lab] is set when lab is done
+    n_seed_cols = seed_columns.shape[0]
+    n_seed_px = n_rows * n_seed_cols  # every component starts at one of these: labels ≤ n_seed_px
+    queue = np.empty(n_seed_px, dtype=np.int64)
+    sizes = np.empty(n_seed_px + 1, dtype=np.int64)  # sizes[lab] is set when lab is done
     n_raw = 0
     tail = 0
-    n_seed_cols = seed_columns.shape[0]
     for r0 in range(n_rows):
         for j0 in range(n_seed_cols):
             c0 = seed_columns[j0]
-            if raw[r0, c0] != 0 or not valid[r0, c0] or range_m[r0, c0] <= 0.0:
+            if raw[r0, c0] != 0 or valid[r0, c0] != valid_when or range_m[r0, c0] <= 0.0:
                 continue
             n_raw += 1
             lab = n_raw
             raw[r0, c0] = lab
+            queue = _with_room(queue, tail, n_rows * n_cols)
             start = tail
             head = tail
             queue[tail] = r0 * n_cols + c0
@@ -106,7 +127,7 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                 d = np.float64(range_m[r, c])
                 for k in range(4):
                     rr, cc, fresh = unvisited_neighbour(r, c, k, raw, range_m)
-                    if not fresh or not valid[rr, cc]:
+                    if not fresh or valid[rr, cc] != valid_when:
                         continue
                     if k == 0:
                         s = sin_v[rr]
@@ -118,6 +139,7 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                         s = sin_h
                         co = cos_h
                     if _same(d, np.float64(range_m[rr, cc]), s, co, tan_thr):
+                        queue = _with_room(queue, tail, n_rows * n_cols)  # (a component beyond the seeds)
                         raw[rr, cc] = lab
                         queue[tail] = rr * n_cols + cc
                         tail += 1

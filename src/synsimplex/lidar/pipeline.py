@@ -198,7 +198,8 @@ class LidarDetector:
                 ri.range_m, ri.xyz, tan_thr, ground_z, tol, columns, ground, sigma, restart, sigma_angle
             )
             t2 = time.perf_counter()
-            labels, _, labelled, complete = label_seeded_kernel(ri.range_m, ~ground, *self._label_args, columns)
+            # the ground mask itself, read as "cluster where not ground" (no negated copy)
+            labels, _, labelled, complete = label_seeded_kernel(ri.range_m, ground, *self._label_args, columns, False)
             t3 = time.perf_counter()
             if complete:  # (else the premise failed: a cluster left the columns; redo it all)
                 obstacles = obstacles_from_groups(group_at_kernel(labels, ri.xyz, labelled))
