@@ -1,8 +1,9 @@
 """label_seeded_kernel's seed-sized queue (issue 19, det10: the queue and the sizes sized by the seed
-columns' pixels, the queue grown when a component reaches beyond them) and its ``valid_when``
-(the detector hands its ground mask with False instead of a negated copy), against the plain
-labelling (``label_kernel``: every column a seed): a component that reaches far beyond its seed
-columns is the plain labelling's component, numbered in the seeds' scan order."""
+columns' pixels; more labelled pixels than those columns hold stop it with complete False) and its
+``valid_when`` (the detector hands its ground mask with False instead of a negated copy), against
+the plain labelling (``label_kernel``: every column a seed): a component that reaches beyond its
+seed columns within their room is the plain labelling's component, numbered in the seeds' scan
+order, and complete is False whenever a label lies outside the seed columns."""
 
 from __future__ import annotations
 
@@ -44,7 +45,8 @@ def _expected(plain: np.ndarray, seeds: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", range(12))
-@pytest.mark.parametrize("seeds", [[0], [31], [5, 6], [0, 63], [10, 20, 30, 40]])
+@pytest.mark.parametrize("seeds", [[0], [31], [5, 6], [0, 63], [10, 20, 30, 40], list(range(0, 64, 2)),
+                                   list(range(8, 56))])
 def test_components_beyond_the_seed_columns_are_the_plain_ones(seed, seeds):
     rng_m, ground = _image(seed)
     args = label_kernel_args(SPEC, 10.0, 1, 10000)
@@ -52,10 +54,13 @@ def test_components_beyond_the_seed_columns_are_the_plain_ones(seed, seeds):
     cols = np.array(seeds, dtype=np.int64)
     labels, n, kept, complete = label_seeded_kernel(rng_m, ground, *args, cols, False)
     want = _expected(plain, cols)
-    assert (labels == want).all() and n == want.max()
-    flat = labels.ravel()
     in_seeds = np.zeros(labels.shape, dtype=bool)
     in_seeds[:, cols] = True
+    if (want != 0).sum() > in_seeds.sum():  # more than the seed columns hold: stopped
+        assert (n, kept.size, complete) == (0, 0, False)
+        return
+    assert (labels == want).all() and n == want.max()
+    flat = labels.ravel()
     assert kept.tolist() == np.flatnonzero(in_seeds.ravel() & (flat != 0)).tolist()
     assert complete == (not (labels[~in_seeds] != 0).any())
     # the same with the negated mask and valid_when True (the former call)
@@ -64,12 +69,15 @@ def test_components_beyond_the_seed_columns_are_the_plain_ones(seed, seeds):
 
 
 def test_a_component_much_larger_than_the_seed_columns_is_labelled_whole():
-    """One smooth surface over the whole image seeded from one column: the queue must grow from
-    one column's pixels to the whole image's."""
+    """One smooth surface over the whole image seeded from one column: more labelled pixels than
+    the column holds stop the labelling, complete False (the detector then labels the whole image);
+    seeded from every column it is one cluster."""
     n_rows, n_cols = SPEC.shape
     rng_m = np.full((n_rows, n_cols), 12.0, dtype=np.float32)
     ground = np.zeros((n_rows, n_cols), dtype=bool)
     labels, n, kept, complete = label_seeded_kernel(rng_m, ground, *label_kernel_args(SPEC, 10.0, 1, 10000),
                                                     np.array([7], dtype=np.int64), False)
-    assert n == 1 and (labels == 1).all() and not complete
-    assert kept.tolist() == [r * n_cols + 7 for r in range(n_rows)]
+    assert (n, kept.size, complete) == (0, 0, False)
+    labels, n, kept, complete = label_seeded_kernel(rng_m, ground, *label_kernel_args(SPEC, 10.0, 1, 10000),
+                                                    np.arange(n_cols, dtype=np.int64), False)
+    assert n == 1 and (labels == 1).all() and complete and kept.size == labels.size

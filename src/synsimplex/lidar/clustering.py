@@ -59,18 +59,6 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
     return labels, n_clusters
 
 
-@kernel(inline="always")
-def _with_room(queue, tail, limit):
-    """``queue`` with room for one more entry after ``tail`` (a copy twice as long, at most
-    ``limit``, when it is full)."""
-    if tail < queue.shape[0]:
-        return queue
-    grown = np.empty(2 * tail + 1 if 2 * tail + 1 < limit else limit, dtype=np.int64)
-    for i in range(tail):
-        grown[i] = queue[i]
-    return grown
-
-
 @functools.lru_cache(maxsize=16)
 def _all_columns(n_cols: int) -> np.ndarray:
     """0..n_cols−1 as int64 (cached: one per image width). Left writable — numba types a
@@ -95,8 +83,11 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
     A pixel takes part where ``valid`` equals ``valid_when`` (and its range is > 0): the detector
     passes its ground mask with False, instead of a negated copy of it (issue 19, det10). The
     queue and the component sizes are sized by the seed columns' pixels (every component starts
-    in them), the queue grown if a component reaches beyond them, instead of two whole-image
-    arrays per call (~27 µs of allocation for a 64 × 2048 image).
+    in them) instead of two whole-image arrays per call (~27 µs of allocation for a 64 × 2048
+    image): when more pixels get a label than those columns hold, some lie outside them, so the
+    premise has failed and the labelling stops there — (labels so far, 0, no pixels, False). (A
+    queue grown instead doubled the labelling's time: numba updates the reference count of an
+    array variable reassigned in the loop at every push.)
     """
     n_rows, n_cols = range_m.shape
     raw = np.zeros((n_rows, n_cols), dtype=np.int32)
@@ -116,7 +107,8 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
             n_raw += 1
             lab = n_raw
             raw[r0, c0] = lab
-            queue = _with_room(queue, tail, n_rows * n_cols)
+            if tail == n_seed_px:  # (more labelled pixels than the seed columns hold: see below)
+                return raw, 0, queue[:0].copy(), False
             start = tail
             head = tail
             queue[tail] = r0 * n_cols + c0
@@ -139,7 +131,8 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                         s = sin_h
                         co = cos_h
                     if _same(d, np.float64(range_m[rr, cc]), s, co, tan_thr):
-                        queue = _with_room(queue, tail, n_rows * n_cols)  # (a component beyond the seeds)
+                        if tail == n_seed_px:  # (see below)
+                            return raw, 0, queue[:0].copy(), False
                         raw[rr, cc] = lab
                         queue[tail] = rr * n_cols + cc
                         tail += 1
