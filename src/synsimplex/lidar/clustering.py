@@ -55,7 +55,7 @@ def label_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, 
     :func:`label_seeded_kernel` seeded from every column (a plain function, so that a cold start
     compiles one labelling kernel, not two)."""
     labels, n_clusters, _, _ = label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size,
-                                                   max_size, _all_columns(int(range_m.shape[1])))
+                                                   max_size, _all_columns(int(range_m.shape[1])), True)
     return labels, n_clusters
 
 
@@ -68,7 +68,8 @@ def _all_columns(n_cols: int) -> np.ndarray:
 
 
 @kernel
-def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size, seed_columns):
+def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min_size, max_size, seed_columns,
+                        valid_when=True):
     """:func:`label_kernel` with components started only from pixels in ``seed_columns``
     (ascending; all columns = the plain labelling). Returns (labels, n_clusters, labelled,
     complete): the flat indices of the seed columns' pixels that keep a label, ascending, and
@@ -78,24 +79,36 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
     a range > 0) lies in those columns: seeds are then met in the same row-major order, and the
     breadth-first growth never depends on where it started. ``complete`` False proves that this
     premise failed (a component reached outside); True is necessary, not sufficient.
+
+    A pixel takes part where ``valid`` equals ``valid_when`` (and its range is > 0): the detector
+    passes its ground mask with False, instead of a negated copy of it (issue 19, det10). The
+    queue and the component sizes are sized by the seed columns' pixels (every component starts
+    in them) instead of two whole-image arrays per call (~27 µs of allocation for a 64 × 2048
+    image): when more pixels get a label than those columns hold, some lie outside them, so the
+    premise has failed and the labelling stops there — (labels so far, 0, no pixels, False). (A
+    queue grown instead doubled the labelling's time: numba updates the reference count of an
+    array variable reassigned in the loop at every push.)
     """
     n_rows, n_cols = range_m.shape
     raw = np.zeros((n_rows, n_cols), dtype=np.int32)
     # one queue for all components: queue[start:tail] is a finished component, so the labelled
     # pixels are queue[:tail] and the renumbering visits only them
-    queue = np.empty(n_rows * n_cols, dtype=np.int64)
-    sizes = np.empty(n_rows * n_cols + 1, dtype=np.int64)  # sizes[lab] is set when lab is done
+    n_seed_cols = seed_columns.shape[0]
+    n_seed_px = n_rows * n_seed_cols  # every component starts at one of these: labels ≤ n_seed_px
+    queue = np.empty(n_seed_px, dtype=np.int64)
+    sizes = np.empty(n_seed_px + 1, dtype=np.int64)  # sizes[lab] is set when lab is done
     n_raw = 0
     tail = 0
-    n_seed_cols = seed_columns.shape[0]
     for r0 in range(n_rows):
         for j0 in range(n_seed_cols):
             c0 = seed_columns[j0]
-            if raw[r0, c0] != 0 or not valid[r0, c0] or range_m[r0, c0] <= 0.0:
+            if raw[r0, c0] != 0 or valid[r0, c0] != valid_when or range_m[r0, c0] <= 0.0:
                 continue
             n_raw += 1
             lab = n_raw
             raw[r0, c0] = lab
+            if tail == n_seed_px:  # (more labelled pixels than the seed columns hold: see below)
+                return raw, 0, queue[:0].copy(), False
             start = tail
             head = tail
             queue[tail] = r0 * n_cols + c0
@@ -106,7 +119,7 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                 d = np.float64(range_m[r, c])
                 for k in range(4):
                     rr, cc, fresh = unvisited_neighbour(r, c, k, raw, range_m)
-                    if not fresh or not valid[rr, cc]:
+                    if not fresh or valid[rr, cc] != valid_when:
                         continue
                     if k == 0:
                         s = sin_v[rr]
@@ -118,6 +131,8 @@ def label_seeded_kernel(range_m, valid, sin_v, cos_v, sin_h, cos_h, tan_thr, min
                         s = sin_h
                         co = cos_h
                     if _same(d, np.float64(range_m[rr, cc]), s, co, tan_thr):
+                        if tail == n_seed_px:  # (see below)
+                            return raw, 0, queue[:0].copy(), False
                         raw[rr, cc] = lab
                         queue[tail] = rr * n_cols + cc
                         tail += 1

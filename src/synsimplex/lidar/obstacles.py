@@ -9,6 +9,10 @@ Degenerate hulls: when a cluster's (x, y) are collinear or coincide (e.g. a thin
 one column, or a wall segment seen edge-on), the hull is a line or a point. It is then buffered
 by ``degenerate_buffer_m`` (default 5 cm) so that every footprint is a valid polygon with area
 > 0; this only grows a footprint, which keeps it conservative for the safety layer.
+
+The footprints are GEOS's polygons (:func:`geos_footprints`); :mod:`synsimplex.lidar.footprints`
+computes their rings without GEOS wherever its answer is certain (nearly all of them), and one
+``shapely.from_ragged_array`` call wraps them.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from synsimplex.lidar.annotated_boxes import (  # noqa: F401  (re-exported)
     covering_obstacle,
     load_annotations,
 )
+from synsimplex.lidar.footprints import KERNEL_GEOS, QUAD_SEGS, footprint_rings
 from synsimplex.lidar.range_image import RangeImage
 from synsimplex.lidar.verified_obstacle import Obstacle
 
@@ -158,15 +163,24 @@ def _group_points_kernel(labels, xyz, where, scan_image):
         offsets[k] = offsets[k - 1] + counts[k]
     total = offsets[n_labels]
     pts = np.empty((total, 3), dtype=np.float32)
+    pt_col = np.empty(total, dtype=np.int64)  # each grouped point's column
+    # the last point kept of each column, and the label (1-based) it belongs to (0 = none yet)
+    col_stamp = np.zeros(n_cols, dtype=np.int64)
+    col_last = np.zeros(n_cols, dtype=np.int64)
     fill = np.empty(n_labels, dtype=np.int64)  # loops, not slices / copies / masks: they compile slowly
     for k in range(n_labels):
         fill[k] = offsets[k]
+    r = 0
+    row_start = 0
     for j in range(n_lab_px):
         i = where[j]
         lab = flat[i]
-        r = i // n_cols
-        c = i - r * n_cols
+        while i - row_start >= n_cols:  # (where ascends: the row only moves forward)
+            r += 1
+            row_start += n_cols
+        c = i - row_start
         q = fill[lab - 1]
+        pt_col[q] = c
         pts[q, 0] = xyz[r, c, 0]
         pts[q, 1] = xyz[r, c, 1]
         pts[q, 2] = xyz[r, c, 2]
@@ -184,69 +198,114 @@ def _group_points_kernel(labels, xyz, where, scan_image):
         zmn = np.inf
         zmx = -np.inf
         best = np.inf
+        best_sq = np.inf  # best's square: sqrt is monotone, so a square >= it gives no closer point
         bi = a
-        for j in range(a, b):
-            z = np.float64(pts[j, 2])
-            zmn = min(zmn, z)
-            zmx = max(zmx, z)
-            x = np.float64(pts[j, 0])
-            y = np.float64(pts[j, 1])
-            d = math.sqrt(x * x + y * y)
-            if d < best:
-                best = d
-                bi = j
-        z_min[k] = zmn
-        z_max[k] = zmx
-        closest[k] = bi
-        dist[k] = best
-        # Akl–Toussaint: points strictly inside the octagon of the 8 extreme points (min/max of
-        # x, y, x+y, x−y) cannot be hull vertices; the survivors go to the monotone chain
         m_all = b - a
         xs_all = np.empty(m_all, dtype=np.float64)
         ys_all = np.empty(m_all, dtype=np.float64)
         keep = np.empty(m_all, dtype=np.bool_)
+        # a copy of an earlier point of its column (a vertical face: the beams of one column
+        # return the same float32 (x, y)); finite and nonzero, so equal means the same bits
+        copy = np.empty(m_all, dtype=np.bool_)
+        # Akl–Toussaint's 8 extreme points (min/max of x, y, x+y, x−y), found in the same pass:
+        # their index and the value compared (the same sums the former separate pass formed)
+        e0 = e1 = e2 = e3 = e4 = e5 = e6 = e7 = 0
+        v0 = v2 = v4 = v6 = 0.0
+        v1 = v3 = v5 = v7 = 0.0
         for j in range(m_all):
-            xs_all[j] = pts[a + j, 0]
-            ys_all[j] = pts[a + j, 1]
+            z = np.float64(pts[a + j, 2])
+            zmn = min(zmn, z)
+            zmx = max(zmx, z)
+            x = np.float64(pts[a + j, 0])
+            y = np.float64(pts[a + j, 1])
+            xs_all[j] = x
+            ys_all[j] = y
             keep[j] = True
+            c = pt_col[a + j]
+            same = False
+            if col_stamp[c] == k + 1:
+                p = col_last[c]
+                same = (pts[p, 0] == pts[a + j, 0] and pts[p, 1] == pts[a + j, 1] and x != 0.0 and y != 0.0
+                        and abs(x) < np.inf and abs(y) < np.inf)
+            copy[j] = same
+            if not same:
+                col_stamp[c] = k + 1
+                col_last[c] = a + j
+            s = x * x + y * y
+            if s < best_sq:
+                d = math.sqrt(s)
+                if d < best:
+                    best = d
+                    best_sq = s
+                    bi = a + j
+            if j == 0:
+                v0 = v4 = x
+                v2 = v6 = y
+                v1 = v5 = x + y
+                v3 = x - y
+                v7 = y - x
+                continue
+            if x < v0:
+                e0, v0 = j, x
+            if x + y < v1:
+                e1, v1 = j, x + y
+            if y < v2:
+                e2, v2 = j, y
+            if x - y > v3:
+                e3, v3 = j, x - y
+            if x > v4:
+                e4, v4 = j, x
+            if x + y > v5:
+                e5, v5 = j, x + y
+            if y > v6:
+                e6, v6 = j, y
+            if y - x > v7:
+                e7, v7 = j, y - x
+        z_min[k] = zmn
+        z_max[k] = zmx
+        closest[k] = bi
+        dist[k] = best
+        # points strictly inside the octagon of the extremes cannot be hull vertices; the
+        # survivors go to the monotone chain
         if m_all > 16:
-            ext = np.zeros(8, dtype=np.int64)
-            for j in range(m_all):
-                x = xs_all[j]
-                y = ys_all[j]
-                if x < xs_all[ext[0]]:
-                    ext[0] = j
-                if x + y < xs_all[ext[1]] + ys_all[ext[1]]:
-                    ext[1] = j
-                if y < ys_all[ext[2]]:
-                    ext[2] = j
-                if x - y > xs_all[ext[3]] - ys_all[ext[3]]:
-                    ext[3] = j
-                if x > xs_all[ext[4]]:
-                    ext[4] = j
-                if x + y > xs_all[ext[5]] + ys_all[ext[5]]:
-                    ext[5] = j
-                if y > ys_all[ext[6]]:
-                    ext[6] = j
-                if y - x > ys_all[ext[7]] - xs_all[ext[7]]:
-                    ext[7] = j
-            # the extremes in this order run counter-clockwise around the cloud
-            for j in range(m_all):
-                inside = True
-                edges = 0
-                for e in range(8):
-                    p0 = ext[e]
-                    p1 = ext[(e + 1) % 8]
-                    if p0 == p1:
-                        continue
-                    edges += 1
-                    if _cross(xs_all[p0], ys_all[p0], xs_all[p1], ys_all[p1], xs_all[j], ys_all[j]) <= 0.0:
-                        inside = False
-                        break
-                keep[j] = not (inside and edges > 0)  # all extremes at one index: nothing is inside
+            ext = (e0, e1, e2, e3, e4, e5, e6, e7)  # counter-clockwise around the cloud
+            ox = np.empty(8, dtype=np.float64)
+            oy = np.empty(8, dtype=np.float64)
+            ex = np.empty(8, dtype=np.float64)
+            ey = np.empty(8, dtype=np.float64)
+            edges = 0
+            for e in range(8):
+                p0 = ext[e]
+                p1 = ext[(e + 1) % 8]
+                if p0 == p1:
+                    continue
+                ox[edges] = xs_all[p0]
+                oy[edges] = ys_all[p0]
+                ex[edges] = xs_all[p1] - xs_all[p0]  # _cross's (ax − ox), (ay − oy)
+                ey[edges] = ys_all[p1] - ys_all[p0]
+                edges += 1
+            if edges > 0:  # (all extremes at one index: nothing is inside)
+                for j in range(m_all):
+                    xj = xs_all[j]
+                    yj = ys_all[j]
+                    inside = True
+                    for e in range(edges):
+                        if ex[e] * (yj - oy[e]) - ey[e] * (xj - ox[e]) <= 0.0:
+                            inside = False
+                            break
+                    keep[j] = not inside
+        # the survivors without the copies: Andrew's chain pops a point for an equal one that
+        # follows it in the sort (their turn is exactly 0) and the hull is made of coordinates,
+        # so it is the same — except for a single distinct point, whose copies the chain keeps
         m = 0
+        m_distinct = 0
         for j in range(m_all):
             m += keep[j]
+            m_distinct += keep[j] and not copy[j]
+        if m_distinct >= 2:
+            for j in range(m_all):
+                keep[j] = keep[j] and not copy[j]
+            m = m_distinct
         xs = np.empty(m, dtype=np.float64)
         ys = np.empty(m, dtype=np.float64)
         m = 0
@@ -321,43 +380,45 @@ def extract_obstacles(
 def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERATE_BUFFER_M) -> list[Obstacle]:
     """The :class:`Obstacle` list of a :func:`group_kernel` / :func:`group_at_kernel` result
     (what :func:`extract_obstacles` returns; raises ``ValueError`` on negative or non-consecutive
-    labels). ``degenerate_buffer_m`` as there, not checked here."""
+    labels). ``degenerate_buffer_m`` as there, not checked here.
+
+    The footprints are :func:`geos_footprints`' polygons: the rings come from
+    :func:`synsimplex.lidar.footprints.footprint_rings` (GEOS's coordinates, computed without it
+    where certain) in one ``shapely.from_ragged_array`` call, and GEOS makes the rest."""
     n_labels, smallest, offsets, pts, z_min, z_max, closest, dist, hull_xy, hull_off = grouped
     if smallest < 0:
         raise ValueError(f"obstacle labels must be >= 0, got {int(smallest)}")
     if n_labels == 0:
         return []
     n_labels = int(n_labels)
-    n_hull = np.diff(hull_off)
-    if (np.diff(offsets) == 0).any():
-        k = int(np.flatnonzero(np.diff(offsets) == 0)[0])
-        raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {k + 1} has no pixel")
-    polys = np.empty(n_labels, dtype=object)
-    full = np.flatnonzero(n_hull >= 3)
-    if full.size:
-        sel = np.repeat(n_hull >= 3, n_hull)
-        ring_idx = np.repeat(np.arange(full.size), n_hull[full])
-        polys[full] = shapely.polygons(shapely.linearrings(hull_xy[sel], indices=ring_idx))
-    thin = np.flatnonzero((n_hull < 3) | ~(shapely.area(np.where(n_hull >= 3, polys, None)) > 0.0))
-    if thin.size:  # all at once: hull (a point or a segment) of each, buffered
-        is_thin = np.zeros(n_labels, dtype=bool)  # = np.isin(np.arange(n_labels), thin), without its sort
-        is_thin[thin] = True
-        sel = np.repeat(is_thin, n_hull)
-        points = shapely.multipoints(hull_xy[sel], indices=np.repeat(np.arange(thin.size), n_hull[thin]))
-        polys[thin] = shapely.buffer(shapely.convex_hull(points), degenerate_buffer_m, quad_segs=4)
+    if KERNEL_GEOS:
+        coords, ring_off, geom_off, status, first_empty = footprint_rings(
+            offsets, hull_xy, hull_off, float(degenerate_buffer_m))
+        if first_empty:
+            raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {first_empty} has no pixel")
+        polys = shapely.from_ragged_array(shapely.GeometryType.POLYGON, coords, (ring_off, geom_off))
+        unsure = np.flatnonzero(status)  # (rare: an area or a buffer point GEOS decides)
+        if unsure.size:
+            polys[unsure] = geos_footprints(hull_xy, hull_off, unsure, degenerate_buffer_m)
+    else:  # another GEOS: its own answers throughout
+        if (np.diff(offsets) == 0).any():
+            k = int(np.flatnonzero(np.diff(offsets) == 0)[0])
+            raise ValueError(f"obstacle labels must be consecutive 1..{n_labels}; label {k + 1} has no pixel")
+        polys = geos_footprints(hull_xy, hull_off, np.arange(n_labels), degenerate_buffer_m)
+    # Python numbers once per array (tolist: the same values as float() / int() of each element)
+    offs, zmin, zmax, dists = offsets.tolist(), z_min.tolist(), z_max.tolist(), dist.tolist()
+    nearest = pts[closest].tolist()
     out: list[Obstacle] = []
     for k in range(n_labels):
-        a, b = int(offsets[k]), int(offsets[k + 1])
-        poly = polys[k]
-        cp = pts[int(closest[k])]
+        a, b = offs[k], offs[k + 1]
         out.append(
             Obstacle(
-                footprint=poly,
-                z_min_m=float(z_min[k]),
-                z_max_m=float(z_max[k]),
+                footprint=polys[k],
+                z_min_m=zmin[k],
+                z_max_m=zmax[k],
                 n_points=b - a,
-                closest_point=(float(cp[0]), float(cp[1]), float(cp[2])),
-                distance_m=float(dist[k]),
+                closest_point=tuple(nearest[k]),
+                distance_m=dists[k],
                 points=pts[a:b],
                 label=k + 1,
             )
@@ -365,10 +426,32 @@ def obstacles_from_groups(grouped: tuple, degenerate_buffer_m: float = DEGENERAT
     return out
 
 
+def geos_footprints(hull_xy: np.ndarray, hull_offsets: np.ndarray, which: np.ndarray,
+                    degenerate_buffer_m: float = DEGENERATE_BUFFER_M) -> np.ndarray:
+    """The footprints of the clusters ``which`` (ascending indices) by GEOS alone: the polygon of
+    each hull with 3 or more vertices whose area is > 0, else ``buffer(convex_hull(points),
+    degenerate_buffer_m, quad_segs=4)`` of its hull's points (a point or a segment). What
+    :func:`~synsimplex.lidar.footprints.footprint_rings` reproduces (its tests' oracle)."""
+    n_hull = np.diff(hull_offsets)[which]
+    rows = np.repeat(hull_offsets[which] - np.cumsum(n_hull) + n_hull, n_hull) + np.arange(int(n_hull.sum()))
+    xy = hull_xy[rows]
+    polys = np.empty(which.size, dtype=object)
+    full = n_hull >= 3
+    if full.any():
+        ring_idx = np.repeat(np.arange(int(full.sum())), n_hull[full])
+        polys[full] = shapely.polygons(shapely.linearrings(xy[np.repeat(full, n_hull)], indices=ring_idx))
+    thin = ~full | ~(shapely.area(np.where(full, polys, None)) > 0.0)
+    if thin.any():  # all at once: hull (a point or a segment) of each, buffered
+        points = shapely.multipoints(xy[np.repeat(thin, n_hull)], indices=np.repeat(np.arange(int(thin.sum())), n_hull[thin]))
+        polys[thin] = shapely.buffer(shapely.convex_hull(points), degenerate_buffer_m, quad_segs=QUAD_SEGS)
+    return polys
+
+
 __all__ = [
     "DEGENERATE_BUFFER_M",
     "Obstacle",
     "extract_obstacles",
+    "geos_footprints",
     "group_at_kernel",
     "group_kernel",
     "obstacles_from_groups",
