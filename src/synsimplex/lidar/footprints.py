@@ -79,8 +79,9 @@ def _add(out, m, x, y, dist):
 
 
 @kernel(inline="always")
-def _snapped(v):
-    """Angle::sinCosSnap: |v| < 5e-16 → 0; NaN near that bound (unsure)."""
+def sin_cos_snapped(v):
+    """GEOS's Angle::sinCosSnap of a fillet's sine or cosine: |v| < 5e-16 → 0; NaN near that bound
+    (unsure). Shared with the keep-outs' buffers (safety/buffer_kernel.py)."""
     if abs(v) < (1.0 - _BAND) * _ZERO_SNAP:
         return 0.0
     if abs(v) <= (1.0 + _BAND) * _ZERO_SNAP:
@@ -100,8 +101,8 @@ def _fillet(out, m, px, py, start, end, dist):
     inc = total / n_seg
     for i in range(n_seg):
         angle = start + float(-i) * inc
-        c = _snapped(math.cos(angle))
-        s = _snapped(math.sin(angle))
+        c = sin_cos_snapped(math.cos(angle))
+        s = sin_cos_snapped(math.sin(angle))
         if c != c or s != s:
             return -1
         m = _add(out, m, px + dist * c, py + dist * s, dist)

@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from synsimplex.jit import kernel
+from synsimplex.lidar.footprints import sin_cos_snapped  # (GEOS's sinCosSnap: one copy, the detector's)
 from synsimplex.safety.clearance import xy_order
 
 #: segments per quarter circle of the keep-outs' round joins (shapely's ``buffer`` default)
@@ -38,8 +39,6 @@ QUAD_SEGS = 16
 _SNAP_FACTOR = 1e-4
 #: an outside turn whose offset ends are closer than this × the distance gets no fillet
 _SEPARATION_FACTOR = 1e-3
-#: a fillet's sine or cosine below this is taken as 0 (GEOS's Angle::sinCosSnap)
-_ZERO_SNAP = 5e-16
 #: relative half-width of the bands around those thresholds where the kernel leaves the ring to
 #: GEOS (a distance there could round either way between the kernel's and GEOS's arithmetic)
 _BAND = 1e-3
@@ -73,16 +72,6 @@ def _add(out, m, x, y, snap):
     out[m, 0] = x
     out[m, 1] = y
     return m + 1
-
-
-@kernel(inline="always")
-def _snapped(v):
-    """GEOS's sinCosSnap of a fillet's sine or cosine: |v| < 5e-16 → 0; NaN near that bound (unsure)."""
-    if abs(v) < (1.0 - _BAND) * _ZERO_SNAP:
-        return 0.0
-    if abs(v) <= (1.0 + _BAND) * _ZERO_SNAP:
-        return math.nan
-    return v
 
 
 @kernel(inline="always")
@@ -148,8 +137,8 @@ def _ring_buffer(ring, dist, out):
             inc = total / n_seg
             for k in range(n_seg):
                 angle = start + float(-k) * inc
-                c = _snapped(math.cos(angle))
-                s = _snapped(math.sin(angle))
+                c = sin_cos_snapped(math.cos(angle))
+                s = sin_cos_snapped(math.sin(angle))
                 if c != c or s != s:
                     return -6
                 m = _add(out, m, s1[0] + dist * c, s1[1] + dist * s, snap)
