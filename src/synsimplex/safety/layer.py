@@ -182,10 +182,8 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         return self._safe_speed[key]
 
     def _cap_for(self, ego: EgoState) -> float:
-        """The speed cap in force for ``ego`` (m/s): :meth:`safe_speed` of its front overhang as a
-        float. A function of the (frozen) config and the overhang alone (v_max_safe is kept per
-        overhang), so the last answer is kept with the config and the overhang (a plain float) it
-        was made for: one comparison per tick instead of two lookups and a conversion (issue 19;
+        """The speed cap for ``ego`` (m/s): :meth:`safe_speed` of its front overhang, a function of the
+        (frozen) config and the overhang alone, so kept with the two it was made for (issue 19;
         tests/safety/test_begin_tick_fast.py)."""
         oh = ego.front_overhang_m
         memo = self._cap_memo
