@@ -90,6 +90,19 @@ def sin_cos_snapped(v):
 
 
 @kernel(inline="always")
+def fillet_point(px, py, start, inc, k, dist):
+    """Point ``k`` of GEOS's addDirectedFillet about (px, py) at ``dist`` (m): the angle
+    ``start + (−k)·inc`` (rad), its cosine and sine snapped (:func:`sin_cos_snapped`); (NaN, NaN)
+    where a snap is unsure. Shared with the keep-outs' buffers (safety/buffer_kernel.py)."""
+    angle = start + float(-k) * inc
+    c = sin_cos_snapped(math.cos(angle))
+    s = sin_cos_snapped(math.sin(angle))
+    if c != c or s != s:
+        return math.nan, math.nan
+    return px + dist * c, py + dist * s
+
+
+@kernel(inline="always")
 def _fillet(out, m, px, py, start, end, dist):
     """addDirectedFillet, clockwise, about (px, py) from angle ``start`` to ``end`` (rad), the end
     excluded. The new count, or -1 (unsure)."""
@@ -100,12 +113,10 @@ def _fillet(out, m, px, py, start, end, dist):
         return -1
     inc = total / n_seg
     for i in range(n_seg):
-        angle = start + float(-i) * inc
-        c = sin_cos_snapped(math.cos(angle))
-        s = sin_cos_snapped(math.sin(angle))
-        if c != c or s != s:
+        x, y = fillet_point(px, py, start, inc, i, dist)
+        if x != x:
             return -1
-        m = _add(out, m, px + dist * c, py + dist * s, dist)
+        m = _add(out, m, x, y, dist)
         if m < 0:
             return -1
     return m

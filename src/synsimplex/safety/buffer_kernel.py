@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from synsimplex.jit import kernel
-from synsimplex.lidar.footprints import sin_cos_snapped  # (GEOS's sinCosSnap: one copy, the detector's)
+from synsimplex.lidar.footprints import fillet_point  # (GEOS's fillet points: one copy, the detector's)
 from synsimplex.safety.clearance import xy_order
 
 #: segments per quarter circle of the keep-outs' round joins (shapely's ``buffer`` default)
@@ -136,12 +136,10 @@ def _ring_buffer(ring, dist, out):
         if n_seg >= 1:
             inc = total / n_seg
             for k in range(n_seg):
-                angle = start + float(-k) * inc
-                c = sin_cos_snapped(math.cos(angle))
-                s = sin_cos_snapped(math.sin(angle))
-                if c != c or s != s:
+                x, y = fillet_point(s1[0], s1[1], start, inc, k, dist)
+                if x != x:
                     return -6
-                m = _add(out, m, s1[0] + dist * c, s1[1] + dist * s, snap)
+                m = _add(out, m, x, y, snap)
                 if m < 0:
                     return -1
         m = _add(out, m, b0x, b0y, snap)
