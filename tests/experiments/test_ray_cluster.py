@@ -26,6 +26,8 @@ ROOT = Path(__file__).resolve().parents[2]
 RAY_EXE = Path(sys.executable).with_name("ray")
 HEAD_START_S = 90.0  # bound on the head coming up
 CAMPAIGN_S = 240.0  # bound on the campaign (workers load or compile the kernels once)
+# (a bound on a hang, not a timing: the unreachable-address run fails in a few seconds on a quiet
+# machine, and took 60 s — the old bound — under a load of 6 on 2 cores)
 
 pytestmark = pytest.mark.slow
 
@@ -121,7 +123,7 @@ def test_unreachable_cluster_is_a_clear_error(tmp_path):
     out = tmp_path / "camp"
     cmd = [sys.executable, "-m", "synsimplex", "campaign", str(ROOT / "examples" / "campaigns" / "in_envelope_ss.yaml"),
            "--episodes", "2", "--executor", "ray", "--address", f"127.0.0.1:{port}", "--out", str(out)]
-    proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=CAMPAIGN_S, cwd=tmp_path)
     assert proc.returncode == 2
     assert f"cannot connect to Ray at '127.0.0.1:{port}'" in proc.stderr
     assert not (out / "records.jsonl").exists()

@@ -123,9 +123,14 @@ def _obstacle(d: float, ahead: bool) -> TrackedObstacle:
     return TrackedObstacle(box(d, -1, d + 1, 1), d, 0.0, False, ahead, 1, True, True, 1.0, 10, 1)
 
 
+#: road grades of the latch-zone test: flat, one inside, the default bound (0.06) and beyond it (each distinct
+#: grade costs a graded v_max_safe derivation, ~1 s: a float per example made this test 84 s)
+_GRADES = (0.0, 0.02, 0.06, 0.08)
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 80.0), st.booleans()), min_size=1, max_size=4), st.floats(0.5, 20.0),
-       st.floats(0.0, 20.0), st.floats(0.0, 3.0), st.floats(0.0, 0.08))
+       st.floats(0.0, 20.0), st.floats(0.0, 3.0), st.sampled_from(_GRADES))
 def test_latch_zone_is_critical_bands_at_the_latch_speed(obstacles, v_latch, v_now, oh, grade):
     layer = _layer(road_grade_max=grade)
     layer.latch.footprints_world, layer.latch.v_latch_mps = (_obstacle(1.0, True).footprint,), v_latch
