@@ -118,3 +118,26 @@ def test_layer_cases_certain_and_geos():
         assert s_old >= 0 and s_new == s_old and z_new.tolist() == z_old.tolist()
         assert LaneZones().classify(fps, lanes) == geos_classify(fps, lanes)
     assert LaneZones().classify(fps, straight_lanes()).zones == (1, 2, 2, 3, 1, 1, 1)
+
+
+def test_equal_estimate_reuses_the_held_rings_and_an_odd_one_takes_the_cache_path():
+    """_lane_rings' value shortcut (issue 19, own11): a new LaneEstimate equal to the held one gets the
+    held rings (what the lru_cache answers for an equal key); one that is not equal gets its own; one
+    whose points are numpy arrays (its comparison with the held tuples raises, its hash too) gets the
+    cache path's answer, None (GEOS decides), not an error. Mutant tried: the shortcut without the
+    equality test (identity dropped, any estimate taken as the held one): the second assertion fails."""
+    from synsimplex.safety.interface import LaneEstimate
+    from synsimplex.safety.zones import _same_lanes
+
+    base = straight_lanes()
+    held = _lane_rings(base)
+    twin = LaneEstimate(tuple(tuple((float(x), float(y)) for x, y in b) for b in base.boundaries), base.ego_lane)
+    assert twin is not base and twin == base and _same_lanes(base, twin)
+    assert _lane_rings(twin) is held
+    shifted = LaneEstimate(tuple(tuple((x, y + 0.5) for x, y in b) for b in base.boundaries), base.ego_lane)
+    got = _lane_rings(shifted)
+    assert got is not held and not np.array_equal(got.coords, held.coords)
+    _lane_rings(base)
+    odd = LaneEstimate(tuple(tuple(np.array(p) for p in b) for b in base.boundaries), base.ego_lane)
+    assert not _same_lanes(base, odd)
+    assert _lane_rings(odd) is None

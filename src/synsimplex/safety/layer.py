@@ -416,15 +416,14 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
         """Stage "finish": the speed cap on the chosen control (on the plan whose control is
         applied; the ML's own plan on a fallback), interventions and the reason."""
         decision, level = verdict.decision, verdict.level
-        braking_for = [o for o in assessment.critical if ZONE_RESPONSE[o.zone] == "brake"]
-        if level == "brake" and braking_for:  # an uncovered critical obstacle: latch the brake
+        braking_for = [o for o in assessment.critical if ZONE_RESPONSE[o.zone] == "brake"] if level == "brake" else ()
+        if braking_for:  # an uncovered critical obstacle: latch the brake
             self.latch.engage([o.footprint for o in braking_for], tick.ego, [o.height_m for o in braking_for])
         chosen: Proposal = decision.action
         proposal_used = None if decision.branch == "fallback" else chosen
-        cfg = self.config
         capped, control, cap_note = limit_speed(chosen.control, float(tick.ego.speed_mps), (proposal_used or proposal).plan,
                                                 self.governor())
-        interventions = tuple(k for k in (level if level != "none" else None, "speed_cap" if capped else None) if k)
+        interventions = ((level,) if level != "none" else ()) + (("speed_cap",) if capped else ())
         tick.timing["decide"] = (time.perf_counter() - tick.t_decide0) * 1e3
         parts = [verdict.latched or self._explain(decision, level, assessment.critical, assessment.zones, verdict.s2m)]
         if tick.latch_note:
@@ -449,7 +448,7 @@ class SafetyLayer(SensingMixin, AssessmentMixin, VerificationMixin):
             fault=None,
             zones=assessment.zones,
             timing_ms=tick.timing,
-            override=control != proposal.control,
+            override=control is not proposal.control and control != proposal.control,  # (eq is reflexive)
         )
 
     # -- stage helpers -------------------------------------------------------------------------

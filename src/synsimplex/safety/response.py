@@ -123,6 +123,12 @@ def control_problem(control: object) -> str | None:
     """Why ``control`` may not reach the vehicle (None = valid): it must be a :class:`Control`
     with finite throttle and brake in [0, 1] and steer in [-1, 1] (docs/safety.md "Fail-safes").
     Checked on every command the layer returns, whatever branch produced it."""
+    if type(control) is Control:  # (the per-tick case, twice a tick: plain floats in range, in one test)
+        t, b, s = control.throttle, control.brake, control.steer
+        # (a NaN fails every comparison and an infinity the range: the loop's answer, None)
+        if type(t) is float and type(b) is float and type(s) is float \
+                and 0.0 <= t <= 1.0 and 0.0 <= b <= 1.0 and -1.0 <= s <= 1.0:
+            return None
     if not isinstance(control, Control):
         return f"control is a {type(control).__name__}, not a Control"
     for name, lo, hi in (("throttle", 0.0, 1.0), ("brake", 0.0, 1.0), ("steer", -1.0, 1.0)):

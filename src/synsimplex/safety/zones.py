@@ -314,7 +314,10 @@ def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
     """The :class:`_LaneRings` of a hashable estimate of numbers (cached like :func:`lane_polygons`:
     identity, then value), else None."""
     last = _LAST_RINGS[0]
-    if last is not None and last[0] is lanes:
+    # (the last estimate again, or one equal to it: the lru_cache's answer for an equal key, without
+    # hashing every boundary point — the ML layer's lanes are a new object of the same value tick
+    # after tick; anything but a plain LaneEstimate goes through the cache)
+    if last is not None and (last[0] is lanes or _same_lanes(last[0], lanes)):
         return last[1]
     try:
         out = _lane_rings_cached(lanes)
@@ -325,6 +328,17 @@ def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
 
 
 _LAST_RINGS: list[tuple[LaneEstimate, _LaneRings | None] | None] = [None]
+
+
+def _same_lanes(held: LaneEstimate, lanes: Any) -> bool:
+    """Is ``lanes`` a plain LaneEstimate equal to the held (hashable) one, as the cache's key
+    comparison would find it? False where a comparison raises (the cache's path decides)."""
+    if type(lanes) is not LaneEstimate or type(held) is not LaneEstimate:
+        return False
+    try:
+        return bool(held.ego_lane == lanes.ego_lane and held.boundaries == lanes.boundaries)
+    except Exception:
+        return False
 
 
 @functools.lru_cache(maxsize=64)
