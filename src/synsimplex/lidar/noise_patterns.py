@@ -29,7 +29,7 @@ import numpy as np
 
 from synsimplex.errors import Error
 from synsimplex.jit import kernel
-from synsimplex.lidar.range_image import RangeImage
+from synsimplex.lidar.range_image import RangeImage, replaced_frame
 from synsimplex.lidar.raycast import pool as frame_pool
 
 
@@ -141,7 +141,7 @@ def with_patterned_noise(image: RangeImage, pattern: str, bound_m: float, angle_
     delta = image.delta
     if delta is None or not delta.holds_for(image):
         range_m, xyz = _perturb(image.range_m, image.xyz, s_r, s_a, bound, angle)
-        return replace(image, range_m=range_m, xyz=xyz, delta=None)
+        return replaced_frame(image, range_m=range_m, xyz=xyz, delta=None)
     key = (id(delta.base), pattern, bound, angle)
     cached = _NOISY_BASES.get(key)
     if cached is None or cached[0] is not delta.base:
@@ -161,7 +161,7 @@ def with_patterned_noise(image: RangeImage, pattern: str, bound_m: float, angle_
     for a in (range_m, xyz):
         a.setflags(write=False)
     frame_pool.keep("noise_patterns", base_arrays, (range_m, xyz), cols)
-    return replace(image, range_m=range_m, xyz=xyz, delta=FrameDelta(noisy_base, cols, range_m, xyz))
+    return replaced_frame(image, range_m=range_m, xyz=xyz, delta=FrameDelta(noisy_base, cols, range_m, xyz))
 
 
 def with_stated_bounded_noise(image: RangeImage, pattern: str) -> RangeImage:

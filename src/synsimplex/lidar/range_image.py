@@ -131,6 +131,18 @@ class RangeImage:
         return int(np.count_nonzero(self.range_m))
 
 
+def replaced_frame(frame: RangeImage, **changes) -> RangeImage:
+    """``dataclasses.replace(frame, **changes)`` that leaves a point index not yet numbered (passed
+    as its numbering, :class:`RangeImage`) pending in the new frame: ``replace`` reads every field,
+    which would number a whole frame (a pass over its cells) that its consumers may never read."""
+    from dataclasses import replace
+
+    numbering = frame.__dict__.get("_point_index_numbering")
+    if numbering is not None and "point_index" not in changes:
+        changes["point_index"] = numbering
+    return replace(frame, **changes)
+
+
 #: a column guess is accepted when the point's bearing lies this far (rad) inside the guessed
 #: column's wedge; every rounding error of the exact rule (atan2, mod 2π, scaling, the wedge test
 #: itself) is below 1e-13 rad, so an accepted guess is the column atan2 gives

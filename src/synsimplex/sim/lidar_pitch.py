@@ -27,7 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 from synsimplex.lidar.point_cloud import PointCloud
-from synsimplex.lidar.range_image import FrameDelta, RangeImage
+from synsimplex.lidar.range_image import FrameDelta, RangeImage, replaced_frame
 from synsimplex.lidar.raycast import pool as frame_pool
 from synsimplex.jit import kernel
 from synsimplex.lidar.sensors import LidarSpec
@@ -93,7 +93,7 @@ def _reported_image(frame: RangeImage, spec: LidarSpec) -> RangeImage:
     boundary episode)."""
     delta = frame.delta
     if delta is None or not delta.holds_for(frame):
-        return replace(frame, xyz=_nominal_xyz(spec, frame.range_m), spec=spec, delta=None)
+        return replaced_frame(frame, xyz=_nominal_xyz(spec, frame.range_m), spec=spec, delta=None)
     base = _reported_base(delta.base, spec)
     (xyz,) = frame_pool.take("lidar_pitch", (base.xyz,))  # = a copy of the reported base's xyz
     cols = np.asarray(delta.columns, dtype=np.int64)
@@ -103,7 +103,7 @@ def _reported_image(frame: RangeImage, spec: LidarSpec) -> RangeImage:
         _nominal_columns_kernel(beam_directions(spec), frame.range_m, cols, xyz)
     xyz.setflags(write=False)
     frame_pool.keep("lidar_pitch", (base.xyz,), (xyz,), cols)
-    return replace(frame, xyz=xyz, spec=spec, delta=FrameDelta(base, delta.columns, frame.range_m, xyz))
+    return replaced_frame(frame, xyz=xyz, spec=spec, delta=FrameDelta(base, delta.columns, frame.range_m, xyz))
 
 
 def _reported_cloud(cloud: PointCloud, spec: LidarSpec) -> PointCloud:

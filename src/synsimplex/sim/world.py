@@ -49,6 +49,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.raycast import simulate, simulate_box_array_frame, simulate_range_image
 from synsimplex.sim.lidar_faults import as_delivered
 from synsimplex.sim.lidar_pitch import cast_spec
 from synsimplex.lidar.range_image import RangeImage
@@ -159,6 +160,8 @@ class World:
         # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
         self._lane_sample_dx = np.arange(-config.lane_behind_m, config.lane_ahead_m + 1e-9, config.lane_sample_step_m)
         self._boundary_y = config.road_left_y - np.arange(config.n_lanes + 1) * config.lane_width_m
+        #: the spec the LiDAR's rays are cast with (pitched: sim/lidar_pitch.py), one object per world
+        self._cast_spec = cast_spec(config.lidar.spec, config.lidar.pitch_rad) if config.lidar is not None else None
 
     def _add_ego(self, ego_lane: int, initial_speed_mps: float) -> EgoVehicle:
         """The ego centred in ``ego_lane`` with its sensor at ``start_x_m``, on the road."""
@@ -193,6 +196,7 @@ class World:
         self._moving = np.flatnonzero(np.any(self._obstacle_velocity != 0.0, axis=1))
         #: per obstacle: visible to the LiDAR (no reveal distance, or revealed); see ObstacleSpec
         self._revealed = [o.reveal_distance_m is None for o in self.obstacles]
+        self._hidden_obstacles = not all(self._revealed)
         #: object_id -> (t_s, sensor-to-footprint distance m) of the first frame that showed a
         #: hidden obstacle (the worst-case first detection's actual frame)
         self.first_frame_seen: dict[int, tuple[float, float]] = {}
@@ -326,18 +330,21 @@ class World:
         :class:`synsimplex.lidar.raycast.Box` es in the sensor frame."""
         from synsimplex.lidar.raycast import Box
 
+        return [Box(center_xyz=row[:3], size_xyz=row[3:6], yaw_rad=row[6]) for row in self._lidar_box_rows()]
+
+    def _lidar_box_rows(self) -> list[tuple[float, ...]]:
+        """:meth:`lidar_boxes` as rows (cx, cy, cz, length, width, height, yaw), m and rad: the
+        ray-caster's box-array layout (``simulate_box_array_frame``), the same floats."""
         lidar = self.config.lidar
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
+        if not self.obstacles:
+            return []
         mount = lidar.spec.mount_height_m
         h = self.heading_rad
-        centers = self._to_ego_frame_list(self._center_points) if self.obstacles else []
-        visible = self.lidar_visible() if self.obstacles else []
-        return [
-            Box(center_xyz=(c[0], c[1], 0.5 * o.height_m - mount),
-                size_xyz=(o.length_m, o.width_m, o.height_m), yaw_rad=o.yaw_rad - h)
-            for o, c, seen in zip(self.obstacles, centers, visible) if seen
-        ]
+        centers = self._to_ego_frame_list(self._center_points)
+        return [(c[0], c[1], 0.5 * o.height_m - mount, o.length_m, o.width_m, o.height_m, o.yaw_rad - h)
+                for o, c, seen in zip(self.obstacles, centers, self.lidar_visible()) if seen]
 
     def lidar_frame(self) -> PointCloud | RangeImage:
         """Ray-cast one sweep (ground + every box) in the sensor frame and schedule the next one.
@@ -346,24 +353,33 @@ class World:
         :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`;
         a pitched sensor's rays are cast pitched and reported at the nominal beams (sim/lidar_pitch.py).
         """
-        from synsimplex.lidar.raycast import simulate, simulate_range_image
-
         lidar = self.config.lidar
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
-        sweep = simulate_range_image if lidar.organized else simulate
-        cloud = sweep(cast_spec(lidar.spec, lidar.pitch_rad), self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
-                      rng=self._rng, ground=True)
+        spec = self._cast_spec
+        if lidar.organized and not (lidar.noise_std_m > 0 or lidar.dropout > 0):
+            # noise-free (simulate_range_image's own branch): the boxes as an array, no Box objects
+            boxes = np.array(self._lidar_box_rows(), dtype=np.float64).reshape(-1, 7)
+            cloud = simulate_box_array_frame(spec, boxes, ground=True)
+        else:
+            sweep = simulate_range_image if lidar.organized else simulate
+            cloud = sweep(spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
+                          rng=self._rng, ground=True)
         cloud = as_delivered(cloud, lidar)  # pitch as reported, bounded noise, a fault (sim/lidar_faults.py)
-        for i, o in enumerate(self.obstacles):
-            if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
-                self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
+        if self._hidden_obstacles:
+            self._note_first_frames()
         period = 1.0 / lidar.rate_hz
         if self._next_frame_t == 0.0 and lidar.phase_s > 0.0:
             self._next_frame_t = float(lidar.phase_s)  # the frame at t = 0 taken: the clock starts at the phase
         while self._next_frame_t <= self.t_s + 1e-9:
             self._next_frame_t += period
         return cloud
+
+    def _note_first_frames(self) -> None:
+        """Record the first frame that shows each hidden obstacle (:attr:`first_frame_seen`)."""
+        for i, o in enumerate(self.obstacles):
+            if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
+                self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
 
     # --- observation --------------------------------------------------------------------
     def observe(self, cloud: PointCloud | RangeImage | None = None) -> Observation:

@@ -399,33 +399,60 @@ def simulate_range_image(
     frame an organized driver (ring and azimuth index per return) hands the detector.
     Arguments as :func:`cast`.
     """
-    from synsimplex.lidar.range_image import FrameDelta, RangeImage
-
     _check_cast_args(spec, noise_std_m, dropout, rng)
-    if noise_std_m > 0 or dropout > 0:  # cast, perturb the ranges, then lay out the frame
-        rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
-        factors, limits = _frame_constants(spec)
-        rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
-        delta = drop_keys = None
-    else:  # noise-free: the cast writes the frame itself, on the box-free frame (_frame_buffers)
-        setup = _frame_setup(spec, bool(ground))
-        drop_keys = setup.drop_keys
-        box_arr = _boxes_array(boxes)
-        rng_img, xyz, outcome, *restore = _frame_buffers(setup)
-        # one kernel call: the earlier frame's cells put back, the cells of rays that meet a box
-        # cast, the counts' change (as _counts_after: tested)
-        columns, written, d_returns, d_close, d_far = _frame_cast(
-            setup.base.range_m, setup.base.xyz, setup.base_outcome, *restore, box_arr, rng_img, xyz, outcome,
-            setup.constants)
-        (b_returns, b_close, b_far) = setup.base_counts
-        n_returns, too_close, too_far = b_returns + d_returns, b_close + d_close, b_far + d_far
-        # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
-        # outcomes stay those of this frame until its point index is numbered
-        for a in (rng_img, xyz, outcome):
-            a.setflags(write=False)
-        _keep_frame_buffers(setup, (rng_img, xyz, outcome, columns, written))
-        delta = FrameDelta(setup.base, columns, rng_img, xyz)
-        idx = partial(_numbered_returns, outcome)  # numbered when first read (most consumers never do)
+    if not (noise_std_m > 0 or dropout > 0):  # noise-free: the cast writes the frame itself (_box_frame)
+        return _box_frame(spec, _boxes_array(boxes), bool(ground))
+    # cast, perturb the ranges, then lay out the frame
+    rng_out, ids = _cast_ranges(spec, boxes, noise_std_m, dropout, rng, ground)
+    factors, limits = _frame_constants(spec)
+    rng_img, xyz, idx, n_returns, too_close, too_far = _image_kernel(rng_out, ids, *factors, NO_HIT, *limits)
+    return _checked_frame(spec, rng_img, xyz, idx, n_returns, too_close, too_far, None, None)
+
+
+def simulate_box_array_frame(spec: LidarSpec, box_arr: np.ndarray, *, ground: bool = True):
+    """:func:`simulate_range_image` of ``spec`` without noise, the boxes given as a (B, 7) float64
+    array of rows cx, cy, cz, length, width, height, yaw (m, rad; sensor frame, as
+    :class:`Box`) instead of Box objects: the same frame, array for array (tested), for a
+    simulator that holds its obstacles as numbers already (sim/world.py, every frame).
+    RaycastError for another shape, a non-finite value or a size <= 0 m (what a Box refuses)."""
+    if not isinstance(spec, LidarSpec):
+        raise RaycastError(f"spec must be a LidarSpec, got {type(spec).__name__}")
+    if (not isinstance(box_arr, np.ndarray) or box_arr.dtype != np.float64 or box_arr.ndim != 2
+            or box_arr.shape[1] != 7):
+        raise RaycastError(f"box_arr must be a (B, 7) float64 array, got {getattr(box_arr, 'shape', box_arr)!r}")
+    if not (np.isfinite(box_arr).all() and (box_arr[:, 3:6] > 0.0).all()):
+        raise RaycastError(f"box_arr must be finite with sizes > 0 m, got {box_arr.tolist()!r}")
+    return _box_frame(spec, box_arr, bool(ground))
+
+
+def _box_frame(spec: LidarSpec, box_arr: np.ndarray, ground: bool):
+    """The noise-free organized frame of the boxes ``box_arr`` (:func:`_boxes_array` rows), cast on
+    the box-free frame's arrays (:func:`_frame_buffers`)."""
+    from synsimplex.lidar.range_image import FrameDelta
+
+    setup = _frame_setup(spec, ground)
+    rng_img, xyz, outcome, *restore = _frame_buffers(setup)
+    # one kernel call: the earlier frame's cells put back, the cells of rays that meet a box
+    # cast, the counts' change (as _counts_after: tested)
+    columns, written, d_returns, d_close, d_far = _frame_cast(
+        setup.base.range_m, setup.base.xyz, setup.base_outcome, *restore, box_arr, rng_img, xyz, outcome,
+        setup.constants)
+    (b_returns, b_close, b_far) = setup.base_counts
+    # read-only, so that the delta claim below keeps holding (FrameDelta.holds_for) and the
+    # outcomes stay those of this frame until its point index is numbered
+    for a in (rng_img, xyz, outcome):
+        a.setflags(write=False)
+    _keep_frame_buffers(setup, (rng_img, xyz, outcome, columns, written))
+    idx = partial(_numbered_returns, outcome)  # numbered when first read (most consumers never do)
+    return _checked_frame(spec, rng_img, xyz, idx, b_returns + d_returns, b_close + d_close, b_far + d_far,
+                          setup.drop_keys, FrameDelta(setup.base, columns, rng_img, xyz))
+
+
+def _checked_frame(spec: LidarSpec, rng_img, xyz, idx, n_returns: int, too_close: int, too_far: int,
+                   drop_keys: tuple | None, delta):
+    """The :class:`RangeImage` of a cast frame; PointCloudError when it has no return."""
+    from synsimplex.lidar.range_image import RangeImage
+
     if n_returns == 0:  # as project() does for an empty cloud: a sensor that returns nothing has failed
         raise PointCloudError(f"raycast:{spec.name}: the point cloud is empty (0 points); nothing to project")
     return RangeImage(range_m=rng_img, xyz=xyz, point_index=idx, spec=spec,
@@ -446,5 +473,6 @@ __all__ = [
     "ground_box",
     "pack_around",
     "simulate",
+    "simulate_box_array_frame",
     "simulate_range_image",
 ]

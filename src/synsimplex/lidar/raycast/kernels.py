@@ -157,7 +157,11 @@ def _cast_kernel(incl, n_cols, boxes, mount_height, use_ground, min_range, max_r
                       *(frame_args or _PLAIN_CAST))
 
 
-@kernel
+#: a ray whose cell the cast leaves as it is (in :func:`_cast_rays`' per-row hit ids)
+_SKIP = -3
+
+
+@kernel(error_model="numpy")  # (every division's divisor is checked non-zero first: no ZeroDivisionError test)
 def _cast_rays(
     incl: np.ndarray,
     n_cols: int,
@@ -258,6 +262,11 @@ def _cast_rays(
     written = np.empty((n_cast, 2), dtype=np.int64)
     written[:, 0] = n_rows
     written[:, 1] = -1
+    # per row, the nearest hit of every cast column's ray first (row_best, row_id; _SKIP: the cell
+    # stands), then the cells written: two short loops, so that the long dependency chains of the
+    # slab test (divisions) and of the cell (two square roots) of neighbouring rays overlap
+    row_best = np.empty(max(n_cast, 1))
+    row_id = np.empty(max(n_cast, 1), dtype=np.int64)
     for r in range(n_rows):
         ce = cos_incl[r]
         dz = sin_incl[r]
@@ -269,7 +278,8 @@ def _cast_rays(
         for j in range(n_cast):
             c = cast_cols[j]
             if only_box_columns and not (col_incl_lo[c] <= incl[r] <= col_incl_hi[c]):
-                continue  # this beam passes every box of the column: the box-free cell stands
+                row_id[j] = _SKIP  # this beam passes every box of the column: the box-free cell stands
+                continue
             best = ground
             best_id = -2 if ground < np.inf else -1
             dx = ce * cos_az[c]  # the ray direction (x, y); z is dz
@@ -298,13 +308,22 @@ def _cast_rays(
                 if t_hit < best:
                     best = t_hit
                     best_id = b
-            if only_box_columns and best_id < 0:
-                continue  # the ray meets no box: the box-free frame's cell (this very cast) stands
+            row_best[j] = best
+            # only_box_columns: a ray that meets no box gives the box-free frame's cell (this very cast)
+            row_id[j] = _SKIP if only_box_columns and best_id < 0 else best_id
+        fc_incl = f_cos_incl[r] if image else 0.0
+        fs_incl = f_sin_incl[r] if image else 0.0
+        for j in range(n_cast):
+            best_id = row_id[j]
+            if best_id == _SKIP:
+                continue
+            c = cast_cols[j]
+            best = row_best[j]
             hit = best_id != -1 and min_range <= best <= max_range
             if image:
                 written[j, 0] = min(written[j, 0], r)
                 written[j, 1] = r
-                img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, f_cos_incl[r], f_sin_incl[r],
+                img_outcome[r, c] = _image_cell(r, c, best if hit else 0.0, hit, fc_incl, fs_incl,
                                                 f_cos_az[c], f_sin_az[c], lim_lo, lim_hi, img_range, img_xyz)
             elif hit:
                 out_range[r, c] = best
