@@ -91,3 +91,28 @@ def test_a_scenario_carries_the_reveal_distance_and_the_record_the_first_frame()
     assert load_scenario("exp1_in_lane").sample(0).obstacles[0].reveal_distance_m is None
     with pytest.raises(ScenarioError, match="reveal_distance_m"):
         load_scenario("exp1_in_lane", {"obstacles.0.reveal_distance_m": "-3"})
+
+
+def test_the_reveal_pre_check_never_changes_the_exact_rule():
+    """``lidar_visible`` skips the exact footprint distance while the obstacle's centre is farther
+    than reveal distance + bounding radius (issue 19): tick for tick it must reveal exactly when
+    shapely's point-to-polygon distance (the oracle) first comes within the reveal distance, for
+    obstacles ahead, beside and turned, the sensor passing just inside and just outside."""
+    import shapely
+
+    outcomes = set()
+    for y, yaw, reveal in ((LANE_1_Y, 0.0, 12.0), (LANE_1_Y - 3.0, 0.7, 3.0), (LANE_1_Y + 2.6, -1.2, 1.7),
+                           (LANE_1_Y - 4.2, 0.3, 2.0)):
+        car = ObstacleSpec(40.0, y, 4.5, 1.8, 1.5, yaw_rad=yaw, reveal_distance_m=reveal)
+        mount = LidarMountConfig(get_sensor("carla-64").with_(rotation_hz=20.0))
+        w = World(WorldConfig(lidar=mount), [car], ego_lane=1, initial_speed_mps=15.0)
+        footprint = shapely.Polygon(car.corners())
+        revealed = False
+        for _ in range(70):
+            sx, sy = w.sensor_xy()
+            revealed = revealed or shapely.distance(shapely.Point(sx, sy), footprint) <= reveal + 1e-9
+            assert w.lidar_visible() == [revealed]
+            w.apply(Control(throttle=0.0))
+            w.step()
+        outcomes.add(revealed)
+    assert outcomes == {True, False}  # revealed on the way, and passed just too far to be

@@ -320,8 +320,18 @@ class World:
     def lidar_visible(self) -> list[bool]:
         """Which obstacles the LiDAR can see now: those without a reveal distance, and those whose
         footprint has come within it of the sensor (then for good: the occlusion is released)."""
+        if not self._hidden_obstacles:
+            return list(self._revealed)
+        sx, sy = self.sensor_xy()
         for i, o in enumerate(self.obstacles):
-            if not self._revealed[i] and self.sensor_distance_to(i) <= o.reveal_distance_m:
+            if self._revealed[i]:
+                continue
+            # the footprint lies within its bounding radius of its centre: while the centre is farther
+            # than reveal distance + radius (1 µm spare for rounding) the exact distance is too
+            cx, cy = self._center_points[i]
+            if math.hypot(cx - sx, cy - sy) > o.reveal_distance_m + self._radius_list[i] + 1e-6:
+                continue
+            if self.sensor_distance_to(i) <= o.reveal_distance_m:
                 self._revealed[i] = True
         return list(self._revealed)
 

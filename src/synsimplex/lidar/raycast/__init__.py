@@ -420,8 +420,9 @@ def simulate_box_array_frame(spec: LidarSpec, box_arr: np.ndarray, *, ground: bo
     if (not isinstance(box_arr, np.ndarray) or box_arr.dtype != np.float64 or box_arr.ndim != 2
             or box_arr.shape[1] != 7):
         raise RaycastError(f"box_arr must be a (B, 7) float64 array, got {getattr(box_arr, 'shape', box_arr)!r}")
-    if not (np.isfinite(box_arr).all() and (box_arr[:, 3:6] > 0.0).all()):
-        raise RaycastError(f"box_arr must be finite with sizes > 0 m, got {box_arr.tolist()!r}")
+    rows = box_arr.tolist()  # (a few boxes: plain floats check faster than numpy's reductions)
+    if not all(math.isfinite(v) for row in rows for v in row) or not all(v > 0.0 for row in rows for v in row[3:6]):
+        raise RaycastError(f"box_arr must be finite with sizes > 0 m, got {rows!r}")
     return _box_frame(spec, box_arr, bool(ground))
 
 
