@@ -12,7 +12,8 @@ Where the pieces live (this module re-exports every name it exported before the 
 :mod:`synsimplex.sim.world_config` (the frozen set-up: ``VehicleParams``, ``LidarMountConfig``,
 ``ObstacleSpec``, ``WorldConfig``, ``WorldError``, ``OBSTACLE_KINDS``),
 :mod:`synsimplex.sim.vehicle` (the bicycle with exact longitudinal integration and the brake
-actuator), :mod:`synsimplex.sim.geometry` (footprints, overlap, distances) and here the
+actuator), :mod:`synsimplex.sim.geometry` (footprints, overlap, distances), :mod:`synsimplex.sim.road` (the
+straight road and the start checks) and here the
 :class:`World` itself (state, frames, LiDAR glue, observation, the tick, collisions, rendering).
 
 Obstacles are parked by default; an :class:`ObstacleSpec` with ``speed_mps > 0`` moves at that
@@ -44,8 +45,6 @@ from typing import Sequence
 
 import numpy as np
 
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
@@ -63,6 +62,7 @@ from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' ho
 )
 from synsimplex.sim.vehicle import (BrakeActuator, EgoVehicle, _first_stop, clip_profile,  # noqa: F401
                                     gravity_acceleration_mps2, integrate_profile, tick_acceleration)
+from synsimplex.sim.road import _check_start, _straight_road
 from synsimplex.sim.world_config import (  # noqa: F401
     OBSTACLE_KINDS,
     LidarMountConfig,
@@ -72,7 +72,6 @@ from synsimplex.sim.world_config import (  # noqa: F401
     WorldError,
     _positive,
 )
-from synsimplex.validation import check_integer
 
 
 #: the old private name of :func:`synsimplex.sim.geometry.rect_corners`
@@ -81,33 +80,6 @@ _rect_corners = rect_corners
 #: up to this many points, ``World.to_ego_frame`` transforms in plain floats (numpy's per-call
 #: overhead dominates for an obstacle's corners); the results are the same either way
 _SCALAR_TRANSFORM_MAX_POINTS = 32
-
-
-def _check_start(config: WorldConfig, ego_lane: int, initial_speed_mps: float) -> None:
-    """WorldError unless the ego starts in a lane of the road at a speed in [0, max_speed_mps]."""
-    check_integer("ego_lane", ego_lane, lo=0, hi=config.n_lanes - 1, error=WorldError)
-    _positive("initial_speed_mps", initial_speed_mps, allow_zero=True)
-    if initial_speed_mps > config.vehicle.max_speed_mps:
-        raise WorldError(
-            f"initial_speed_mps {initial_speed_mps!r} exceeds VehicleParams.max_speed_mps {config.vehicle.max_speed_mps!r}"
-        )
-
-
-def _straight_road(config: WorldConfig, start_x_m: float, seed: int) -> Road:
-    """The straight road (as highway-env's ``RoadNetwork.straight_road_network``, with our lane
-    width), from ``road_margin_m`` behind ``start_x_m`` to ``road_margin_m`` beyond the route end."""
-    w, n = config.lane_width_m, config.n_lanes
-    x0 = start_x_m - config.road_margin_m
-    length = config.route_length_m + 2 * config.road_margin_m
-    net = RoadNetwork()
-    for lane in range(n):
-        line_types = (
-            LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
-            LineType.CONTINUOUS_LINE if lane == n - 1 else LineType.NONE,
-        )
-        net.add_lane("0", "1", StraightLane([x0, lane * w], [x0 + length, lane * w], width=w, line_types=line_types,
-                                            speed_limit=config.vehicle.max_speed_mps))
-    return Road(network=net, np_random=np.random.RandomState(seed), record_history=False)
 
 
 @dataclass
