@@ -12,7 +12,8 @@ Where the pieces live (this module re-exports every name it exported before the 
 :mod:`synsimplex.sim.world_config` (the frozen set-up: ``VehicleParams``, ``LidarMountConfig``,
 ``ObstacleSpec``, ``WorldConfig``, ``WorldError``, ``OBSTACLE_KINDS``),
 :mod:`synsimplex.sim.vehicle` (the bicycle with exact longitudinal integration and the brake
-actuator), :mod:`synsimplex.sim.geometry` (footprints, overlap, distances) and here the
+actuator), :mod:`synsimplex.sim.geometry` (footprints, overlap, distances), :mod:`synsimplex.sim.road` (the
+straight road and the start checks) and here the
 :class:`World` itself (state, frames, LiDAR glue, observation, the tick, collisions, rendering).
 
 Obstacles are parked by default; an :class:`ObstacleSpec` with ``speed_mps > 0`` moves at that
@@ -44,11 +45,10 @@ from typing import Sequence
 
 import numpy as np
 
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.objects import Obstacle
 
 from synsimplex.lidar.io import PointCloud
+from synsimplex.lidar.raycast import simulate, simulate_box_array_frame, simulate_range_image
 from synsimplex.sim.lidar_faults import as_delivered
 from synsimplex.sim.lidar_pitch import cast_spec
 from synsimplex.lidar.range_image import RangeImage
@@ -62,6 +62,7 @@ from synsimplex.sim.geometry import (  # noqa: F401  (re-exported: the names' ho
 )
 from synsimplex.sim.vehicle import (BrakeActuator, EgoVehicle, _first_stop, clip_profile,  # noqa: F401
                                     gravity_acceleration_mps2, integrate_profile, tick_acceleration)
+from synsimplex.sim.road import _check_start, _straight_road
 from synsimplex.sim.world_config import (  # noqa: F401
     OBSTACLE_KINDS,
     LidarMountConfig,
@@ -71,7 +72,6 @@ from synsimplex.sim.world_config import (  # noqa: F401
     WorldError,
     _positive,
 )
-from synsimplex.validation import check_integer
 
 
 #: the old private name of :func:`synsimplex.sim.geometry.rect_corners`
@@ -80,33 +80,6 @@ _rect_corners = rect_corners
 #: up to this many points, ``World.to_ego_frame`` transforms in plain floats (numpy's per-call
 #: overhead dominates for an obstacle's corners); the results are the same either way
 _SCALAR_TRANSFORM_MAX_POINTS = 32
-
-
-def _check_start(config: WorldConfig, ego_lane: int, initial_speed_mps: float) -> None:
-    """WorldError unless the ego starts in a lane of the road at a speed in [0, max_speed_mps]."""
-    check_integer("ego_lane", ego_lane, lo=0, hi=config.n_lanes - 1, error=WorldError)
-    _positive("initial_speed_mps", initial_speed_mps, allow_zero=True)
-    if initial_speed_mps > config.vehicle.max_speed_mps:
-        raise WorldError(
-            f"initial_speed_mps {initial_speed_mps!r} exceeds VehicleParams.max_speed_mps {config.vehicle.max_speed_mps!r}"
-        )
-
-
-def _straight_road(config: WorldConfig, start_x_m: float, seed: int) -> Road:
-    """The straight road (as highway-env's ``RoadNetwork.straight_road_network``, with our lane
-    width), from ``road_margin_m`` behind ``start_x_m`` to ``road_margin_m`` beyond the route end."""
-    w, n = config.lane_width_m, config.n_lanes
-    x0 = start_x_m - config.road_margin_m
-    length = config.route_length_m + 2 * config.road_margin_m
-    net = RoadNetwork()
-    for lane in range(n):
-        line_types = (
-            LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED,
-            LineType.CONTINUOUS_LINE if lane == n - 1 else LineType.NONE,
-        )
-        net.add_lane("0", "1", StraightLane([x0, lane * w], [x0 + length, lane * w], width=w, line_types=line_types,
-                                            speed_limit=config.vehicle.max_speed_mps))
-    return Road(network=net, np_random=np.random.RandomState(seed), record_history=False)
 
 
 @dataclass
@@ -159,6 +132,8 @@ class World:
         # the lane-boundary sampling offsets along the road and the boundaries' world y, m (fixed)
         self._lane_sample_dx = np.arange(-config.lane_behind_m, config.lane_ahead_m + 1e-9, config.lane_sample_step_m)
         self._boundary_y = config.road_left_y - np.arange(config.n_lanes + 1) * config.lane_width_m
+        #: the spec the LiDAR's rays are cast with (pitched: sim/lidar_pitch.py), one object per world
+        self._cast_spec = cast_spec(config.lidar.spec, config.lidar.pitch_rad) if config.lidar is not None else None
 
     def _add_ego(self, ego_lane: int, initial_speed_mps: float) -> EgoVehicle:
         """The ego centred in ``ego_lane`` with its sensor at ``start_x_m``, on the road."""
@@ -193,6 +168,7 @@ class World:
         self._moving = np.flatnonzero(np.any(self._obstacle_velocity != 0.0, axis=1))
         #: per obstacle: visible to the LiDAR (no reveal distance, or revealed); see ObstacleSpec
         self._revealed = [o.reveal_distance_m is None for o in self.obstacles]
+        self._hidden_obstacles = not all(self._revealed)
         #: object_id -> (t_s, sensor-to-footprint distance m) of the first frame that showed a
         #: hidden obstacle (the worst-case first detection's actual frame)
         self.first_frame_seen: dict[int, tuple[float, float]] = {}
@@ -316,8 +292,18 @@ class World:
     def lidar_visible(self) -> list[bool]:
         """Which obstacles the LiDAR can see now: those without a reveal distance, and those whose
         footprint has come within it of the sensor (then for good: the occlusion is released)."""
+        if not self._hidden_obstacles:
+            return list(self._revealed)
+        sx, sy = self.sensor_xy()
         for i, o in enumerate(self.obstacles):
-            if not self._revealed[i] and self.sensor_distance_to(i) <= o.reveal_distance_m:
+            if self._revealed[i]:
+                continue
+            # the footprint lies within its bounding radius of its centre: while the centre is farther
+            # than reveal distance + radius (1 µm spare for rounding) the exact distance is too
+            cx, cy = self._center_points[i]
+            if math.hypot(cx - sx, cy - sy) > o.reveal_distance_m + self._radius_list[i] + 1e-6:
+                continue
+            if self.sensor_distance_to(i) <= o.reveal_distance_m:
                 self._revealed[i] = True
         return list(self._revealed)
 
@@ -326,18 +312,21 @@ class World:
         :class:`synsimplex.lidar.raycast.Box` es in the sensor frame."""
         from synsimplex.lidar.raycast import Box
 
+        return [Box(center_xyz=row[:3], size_xyz=row[3:6], yaw_rad=row[6]) for row in self._lidar_box_rows()]
+
+    def _lidar_box_rows(self) -> list[tuple[float, ...]]:
+        """:meth:`lidar_boxes` as rows (cx, cy, cz, length, width, height, yaw), m and rad: the
+        ray-caster's box-array layout (``simulate_box_array_frame``), the same floats."""
         lidar = self.config.lidar
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
+        if not self.obstacles:
+            return []
         mount = lidar.spec.mount_height_m
         h = self.heading_rad
-        centers = self._to_ego_frame_list(self._center_points) if self.obstacles else []
-        visible = self.lidar_visible() if self.obstacles else []
-        return [
-            Box(center_xyz=(c[0], c[1], 0.5 * o.height_m - mount),
-                size_xyz=(o.length_m, o.width_m, o.height_m), yaw_rad=o.yaw_rad - h)
-            for o, c, seen in zip(self.obstacles, centers, visible) if seen
-        ]
+        centers = self._to_ego_frame_list(self._center_points)
+        return [(c[0], c[1], 0.5 * o.height_m - mount, o.length_m, o.width_m, o.height_m, o.yaw_rad - h)
+                for o, c, seen in zip(self.obstacles, centers, self.lidar_visible()) if seen]
 
     def lidar_frame(self) -> PointCloud | RangeImage:
         """Ray-cast one sweep (ground + every box) in the sensor frame and schedule the next one.
@@ -346,24 +335,33 @@ class World:
         :class:`RangeImage` when ``config.lidar.organized`` (default), else a :class:`PointCloud`;
         a pitched sensor's rays are cast pitched and reported at the nominal beams (sim/lidar_pitch.py).
         """
-        from synsimplex.lidar.raycast import simulate, simulate_range_image
-
         lidar = self.config.lidar
         if lidar is None:
             raise WorldError("this world has no LiDAR (WorldConfig.lidar is None)")
-        sweep = simulate_range_image if lidar.organized else simulate
-        cloud = sweep(cast_spec(lidar.spec, lidar.pitch_rad), self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
-                      rng=self._rng, ground=True)
+        spec = self._cast_spec
+        if lidar.organized and not (lidar.noise_std_m > 0 or lidar.dropout > 0):
+            # noise-free (simulate_range_image's own branch): the boxes as an array, no Box objects
+            boxes = np.array(self._lidar_box_rows(), dtype=np.float64).reshape(-1, 7)
+            cloud = simulate_box_array_frame(spec, boxes, ground=True)
+        else:
+            sweep = simulate_range_image if lidar.organized else simulate
+            cloud = sweep(spec, self.lidar_boxes(), noise_std_m=lidar.noise_std_m, dropout=lidar.dropout,
+                          rng=self._rng, ground=True)
         cloud = as_delivered(cloud, lidar)  # pitch as reported, bounded noise, a fault (sim/lidar_faults.py)
-        for i, o in enumerate(self.obstacles):
-            if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
-                self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
+        if self._hidden_obstacles:
+            self._note_first_frames()
         period = 1.0 / lidar.rate_hz
         if self._next_frame_t == 0.0 and lidar.phase_s > 0.0:
             self._next_frame_t = float(lidar.phase_s)  # the frame at t = 0 taken: the clock starts at the phase
         while self._next_frame_t <= self.t_s + 1e-9:
             self._next_frame_t += period
         return cloud
+
+    def _note_first_frames(self) -> None:
+        """Record the first frame that shows each hidden obstacle (:attr:`first_frame_seen`)."""
+        for i, o in enumerate(self.obstacles):
+            if o.reveal_distance_m is not None and self._revealed[i] and o.object_id not in self.first_frame_seen:
+                self.first_frame_seen[o.object_id] = (self.t_s, self.sensor_distance_to(i))
 
     # --- observation --------------------------------------------------------------------
     def observe(self, cloud: PointCloud | RangeImage | None = None) -> Observation:
