@@ -42,6 +42,9 @@ _SCENARIO_EPISODES: tuple[tuple[str, tuple[str, ...], tuple[int, ...]], ...] = (
 _CAMPAIGN_EPISODES: tuple[tuple[str, tuple[int, ...]], ...] = (
     ("in_envelope_ss.yaml", (0, 1, 2, 3, 4, 5)),
     ("falsify_out_of_envelope.yaml", (0, 1)),
+    # the validity-domain boundary world (grades, pitched sensors, patterned noise, decoys): the
+    # frames of sim/lidar_pitch.py and lidar/noise_patterns.py, which no entry above casts
+    ("boundary_graded_ss.yaml", (0, 1, 2, 3)),
 )
 
 
