@@ -1,8 +1,8 @@
 """Golden episodes: a fixed set of closed-loop episodes and one digest each.
 
 The set covers the paper's scenarios under all five architectures, the beyond-the-paper
-scenarios (crossing, moving away, fault regions) and draws of the in-envelope and
-out-of-envelope campaigns. An episode's digest hashes its outcome record (wall times aside) and
+scenarios (crossing, moving away, fault regions) and draws of the in-envelope, the
+out-of-envelope and the graded boundary campaigns. An episode's digest hashes its outcome record (wall times aside) and
 its whole per-tick trace, floats written with 12 significant digits, so any change of outcome or
 trajectory changes it. ``tests/sim/test_golden_episodes.py`` compares every episode with
 ``golden_episodes.json`` and names the ones that differ.
