@@ -1,10 +1,11 @@
 """The planner's path samples from one numba pass (issue 19, eighth pass: the loop).
 
-``planner._hermite_path`` leaves the sample positions, the cube and the arctan to numpy and
-computes the blend's plain arithmetic in ``_hermite_blend_kernel``. The oracle is the path law
-written as plain numpy expressions (``tests/mission/test_planner.py``'s reference, every power
-recomputed per term): the samples, headings, polyline and length must be the same floats, byte
-for byte, over random poses, on both sides of the blend's end and at signed zeros.
+``planner._hermite_path`` leaves the sample positions to numpy, the cube and the arctan to libm
+(``synsimplex.libm``) and computes the blend's plain arithmetic in ``_hermite_blend_kernel``. The
+oracle is the path law written as plain numpy expressions with ``math.pow`` / ``math.atan`` per
+element (``tests/mission/test_planner.py``'s reference, every power recomputed per term): the
+samples, headings, polyline and length must be the same floats, byte for byte, over random poses,
+on both sides of the blend's end and at signed zeros.
 
 Mutants this catches (each tried by hand): ``u**3`` as ``u * u * u`` (another rounding); ``e``
 with ``h10 * (l_lc * -m)``, ``y`` as ``c + (m x + e)``, ``3u² − 4u + 1`` as ``1 + 3u² − 4u``

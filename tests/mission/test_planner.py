@@ -210,14 +210,18 @@ def test_first_overlap_agrees_with_shapely(points, heading, px, py, hw):
 
 
 def _reference_hermite_path(length, step, c, m, l_lc):
-    """The path law as first written (u powers recomputed per term): the cache must match it bit for bit."""
+    """The path law as first written (u powers recomputed per term): the cache must match it bit for
+    bit. The cube and the arctan are libm's (``math``), element by element: numpy's own loops for
+    them differ in the last bits on an AVX-512 CPU (docs/simulator.md "Determinism across CPUs")."""
     x = np.arange(0.0, length + 1e-9, step)
     u = np.clip(x / l_lc, 0.0, 1.0)
-    h00 = 2 * u**3 - 3 * u**2 + 1
-    h10 = u**3 - 2 * u**2 + u
+    u3 = np.array([math.pow(v, 3.0) for v in u.tolist()], dtype=np.float64)
+    h00 = 2 * u3 - 3 * u**2 + 1
+    h10 = u3 - 2 * u**2 + u
     e = h00 * (-c) + h10 * l_lc * (-m)
     de = ((6 * u**2 - 6 * u) * (-c) / l_lc + (3 * u**2 - 4 * u + 1) * (-m)) * (x < l_lc)
-    return np.stack([x, c + m * x + e], axis=1), np.arctan(m + de)
+    return (np.stack([x, c + m * x + e], axis=1),
+            np.array([math.atan(v) for v in (m + de).tolist()], dtype=np.float64))
 
 
 @pytest.mark.parametrize("length, c, m, l_lc", [

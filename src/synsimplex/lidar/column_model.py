@@ -24,6 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.lidar.ground import ANGLE_NOISE_BOUND_RAD, range_noise_bound_m
 from synsimplex.lidar.ground_methods import ground_method as registered_ground_method
 from synsimplex.lidar.sensors import LidarSpec, horizontal_range_limits
@@ -136,7 +137,7 @@ def _geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, ground_met
     """The beam table and thresholds of one analysis on a road of constant relative slope
     ``slope`` (Δz/Δρ, sensor frame; 0 = the flat plane z = −H), see the module docstring."""
     beta = spec.inclinations
-    tan_s, cosb = np.tan(beta), np.cos(beta)
+    tan_s, cosb = libm.tan(beta), np.cos(beta)
     s = float(slope)
     tanb = tan_s - s  # relative to the road: face heights H + ρ·tanb above the road under the face
     H = float(spec.mount_height_m)
@@ -218,7 +219,7 @@ def _knot_geometry(spec: LidarSpec, ground_angle_deg: float, gap_m: float, groun
     general form (the ground return's sensor-frame depth −z_g instead of H − s·ρ_g); valid for
     face ranges ρ ≥ knot only (the caller restricts the windows)."""
     beta = spec.inclinations
-    tan_s, cosb = np.tan(beta), np.cos(beta)
+    tan_s, cosb = libm.tan(beta), np.cos(beta)
     s0, s1, k = float(slope_before), float(slope_after), float(knot_m)
     H = float(spec.mount_height_m)
     Hp = H - (s0 - s1) * k

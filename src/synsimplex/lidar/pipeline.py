@@ -233,7 +233,7 @@ def warm_kernels(methods: Sequence[str] = METHODS) -> None:
     ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
     pts = []
     for inc in spec.beam_inclinations_rad:
-        d = 1.0 / max(np.tan(-inc), 0.05) if inc < 0 else 5.0
+        d = 1.0 / max(math.tan(-inc), 0.05) if inc < 0 else 5.0
         pts.append(np.c_[d * np.cos(inc) * np.cos(ang), d * np.cos(inc) * np.sin(ang), d * np.sin(inc) * np.ones(16)])
     xyz = np.vstack(pts).astype(np.float32)
     for ring in (None, np.repeat(np.arange(4), 16)):

@@ -40,6 +40,7 @@ from typing import Literal
 from synsimplex.jit import kernel
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.sensors import LidarSpec
 
@@ -279,7 +280,7 @@ def _beam_tables(incl_rad: tuple[float, ...]) -> tuple[np.ndarray, float, float]
     bottom = max(incl[-1] - 0.5 * (incl[-2] - incl[-1]), -half)
     tan_top = math.inf if top >= half else math.tan(top)
     tan_bottom = -math.inf if bottom <= -half else math.tan(bottom)
-    tan_mid = np.tan(0.5 * (incl[:-1] + incl[1:]))
+    tan_mid = libm.tan(0.5 * (incl[:-1] + incl[1:]))
     tan_mid.setflags(write=False)
     return tan_mid, float(tan_top), float(tan_bottom)
 
@@ -287,7 +288,7 @@ def _beam_tables(incl_rad: tuple[float, ...]) -> tuple[np.ndarray, float, float]
 def column_of(xyz: np.ndarray, n_cols: int) -> np.ndarray:
     """Azimuth column of each point (same rule as :func:`project`): ⌊(atan2(y, x) mod 2π)·n_cols/2π⌋."""
     p = np.asarray(xyz, dtype=np.float64)
-    az = np.arctan2(p[:, 1], p[:, 0])
+    az = libm.atan2(p[:, 1], p[:, 0])
     az = np.where(az < 0.0, az + 2.0 * math.pi, az)
     col = (az * (n_cols / (2.0 * math.pi))).astype(np.int64)
     return np.where(col >= n_cols, 0, col)

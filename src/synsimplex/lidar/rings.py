@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synsimplex import libm
+
 KITTI_N_LASERS = 64  # KITTI's Velodyne HDL-64E
 MAX_BACKSTEP_RAD = math.radians(5.0)  # a laser's azimuth never runs back by more than this
 
@@ -46,7 +48,7 @@ class RingRecovery:
 
 def _segment_starts(xyz: np.ndarray) -> np.ndarray:
     """Indices where a new laser segment starts: 0 and every azimuth drop of more than π."""
-    az = np.mod(np.arctan2(xyz[:, 1].astype(np.float64), xyz[:, 0].astype(np.float64)), 2.0 * math.pi)
+    az = np.mod(libm.atan2(xyz[:, 1].astype(np.float64), xyz[:, 0].astype(np.float64)), 2.0 * math.pi)
     step = np.diff(az)
     return np.r_[0, np.flatnonzero(step < -math.pi) + 1], step
 
@@ -73,7 +75,7 @@ def recover_rings_from_order(xyz: np.ndarray, n_beams: int = KITTI_N_LASERS) -> 
             None, n_seg, f"azimuth runs back by {math.degrees(-step[i]):.1f} deg inside a laser at point {i + 1}"
         )
     ring = np.repeat(np.arange(n_seg, dtype=np.int32), np.diff(np.r_[starts, n]))
-    inc = np.arctan2(xyz[:, 2].astype(np.float64), np.hypot(xyz[:, 0], xyz[:, 1]).astype(np.float64))
+    inc = libm.atan2(xyz[:, 2].astype(np.float64), np.hypot(xyz[:, 0], xyz[:, 1]).astype(np.float64))
     med = np.array([np.median(inc[a:b]) for a, b in zip(starts, np.r_[starts[1:], n])])
     if (np.diff(med) > 0).any():
         k = int(np.flatnonzero(np.diff(med) > 0)[0])

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.lidar.io import PointCloud, PointCloudError
 from synsimplex.lidar.sensors import LidarSpec, SpecError
 
@@ -29,7 +30,7 @@ MIN_RETURNS_PER_RING = 20  # fewer returns than this: the ring's median is not a
 def ring_inclinations_deg(cloud: PointCloud) -> dict[int, float]:
     """Median inclination (deg) of every ring with at least :data:`MIN_RETURNS_PER_RING` finite returns."""
     ring, xyz = _finite_ring_points(cloud)
-    incl = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
+    incl = np.degrees(libm.atan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
     out: dict[int, float] = {}
     for r in np.unique(ring):
         sel = incl[ring == r]
@@ -41,7 +42,7 @@ def ring_inclinations_deg(cloud: PointCloud) -> dict[int, float]:
 def azimuth_columns(cloud: PointCloud) -> int:
     """Columns over 360° from the median azimuth step between consecutive returns of a ring."""
     ring, xyz = _finite_ring_points(cloud)
-    az = np.arctan2(xyz[:, 1], xyz[:, 0])
+    az = libm.atan2(xyz[:, 1], xyz[:, 0])
     steps = []
     for r in np.unique(ring):
         a = np.sort(az[ring == r])

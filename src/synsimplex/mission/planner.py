@@ -37,6 +37,7 @@ from typing import Sequence
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.jit import kernel
 from synsimplex.mission.lane_geometry import (  # noqa: F401 - re-exported: the planner's geometry
     LaneLines,
@@ -136,15 +137,16 @@ def _hermite_path(length_m: float, step_m: float, c: float, m: float, l_lc: floa
     """Cubic Hermite blend from the ego pose onto the centre line ``y = c + m x`` over ``l_lc`` m,
     then along it, sampled every ``step_m`` m up to ``length_m`` (the signs are cache-key only).
 
-    numpy keeps the sample positions, the cube ``u**3`` and the arctan (its power and arctan
-    loops, whatever they are on this machine); the blend's plain arithmetic between them is one
-    pass of :func:`_hermite_blend_kernel` (issue 19: it was ~25 small numpy operations)."""
+    numpy keeps the sample positions; the cube ``u**3`` and the arctan are libm's
+    (:mod:`synsimplex.libm`: numpy's power and arctan loops differ in the last bits on AVX-512 CPUs);
+    the blend's plain arithmetic between them is one pass of :func:`_hermite_blend_kernel` (issue
+    19: it was ~25 small numpy operations)."""
     x = np.arange(0.0, length_m + 1e-9, step_m)
     # = clip(x / l_lc, 0, 1): x >= +0 and l_lc > 0, so only the upper bound can apply
     u = np.minimum(x / l_lc, 1.0)
-    u3 = u**3
+    u3 = libm.power(u, 3.0)
     xy, slope = _hermite_blend_kernel(x, u, u3, float(c), float(m), float(l_lc))
-    headings = np.arctan(slope)
+    headings = libm.atan(slope)
     xy.setflags(write=False)
     headings.setflags(write=False)
     length = float(np.hypot(*(xy[-1] - xy[0]))) if len(xy) > 1 else 0.0

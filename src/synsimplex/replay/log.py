@@ -15,6 +15,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.errors import Error
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.sensors import LidarSpec
@@ -351,7 +352,7 @@ def path_from_xy(times_s: np.ndarray, xy: np.ndarray, yaw: np.ndarray | None) ->
     xy = np.asarray(xy, dtype=np.float64)
     if yaw is None:
         d = np.diff(xy, axis=0)
-        seg = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
+        seg = libm.atan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
         yaw = np.concatenate([seg, seg[-1:]]) if len(seg) else np.zeros(len(xy))
     return PlannedPath(times_s=np.asarray(times_s, dtype=np.float64), poses=np.column_stack([xy, yaw]))
 

@@ -15,6 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from synsimplex import libm
+
 
 #: Perception Simplex override-decision numbers (apollo-lgsvl-32.json "override_decision").
 PS_BRAKE_DECEL_MPS2 = 7.0
@@ -126,7 +128,7 @@ def _graded_ramp(v: Any, a: float, ramp: float, g: float) -> Any:
     full = v * ramp + g * ramp * ramp / 2.0 - a * ramp * ramp / 6.0 + np.maximum(v1, 0.0) ** 2 / (2.0 * (a - g))
     # standstill inside the ramp: a·t²/(2T) − g·t − v = 0
     t = (g + np.sqrt(g * g + 2.0 * a * np.maximum(v, 0.0) / ramp)) * ramp / a
-    in_ramp = v * t + g * t * t / 2.0 - a * t ** 3 / (6.0 * ramp)
+    in_ramp = v * t + g * t * t / 2.0 - a * libm.power(t, 3.0) / (6.0 * ramp)
     return np.where(v1 > 0.0, full, in_ramp)
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.errors import Error
 from synsimplex.lidar.point_cloud import PointCloud
 from synsimplex.lidar.range_image import RangeImage
@@ -66,7 +67,7 @@ def _new_ranges(xyz: np.ndarray, fault: SensorFault) -> np.ndarray:
     r = np.sqrt((p * p).sum(axis=1))
     out = r * float(fault.range_scale) + float(fault.range_bias_m)
     if fault.max_range_sector_deg is not None:
-        az = np.degrees(np.arctan2(p[:, 1], p[:, 0]))
+        az = np.degrees(libm.atan2(p[:, 1], p[:, 0]))
         out = np.where(np.abs(az) <= float(fault.max_range_sector_deg), float(fault.max_range_m), out)
     return out
 

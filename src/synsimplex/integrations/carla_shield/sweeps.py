@@ -11,6 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.integrations.carla_shield.config import CarlaAgentError
 from synsimplex.lidar.io import PointCloud
 from synsimplex.validation import check_integer
@@ -41,7 +42,7 @@ def azimuth_coverage(xyz: np.ndarray, sector_deg: float = 10.0) -> np.ndarray:
     n_sectors = int(math.ceil(360.0 / sector_deg - 1e-9))
     a = np.asarray(xyz, dtype=np.float64)
     finite = np.isfinite(a).all(axis=1)
-    az = np.degrees(np.arctan2(a[finite, 1], a[finite, 0])) % 360.0
+    az = np.degrees(libm.atan2(a[finite, 1], a[finite, 0])) % 360.0
     idx = np.minimum((az / sector_deg).astype(np.int64), n_sectors - 1)
     covered = np.zeros(n_sectors, dtype=bool)
     covered[idx] = True

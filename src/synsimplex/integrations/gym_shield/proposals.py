@@ -10,6 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.integrations.gym_shield.actions import continuous_action, discrete_action
 from synsimplex.integrations.gym_shield.frames import _he_points_to_ego, _lane_id
 from synsimplex.integrations.gym_shield.hook import unshielded_class
@@ -77,7 +78,7 @@ class ProposalMixin:
         tau = float(getattr(view, "TAU_LATERAL", 0.6))
         length = max(v * cfg.plan_horizon_s, 10.0)
         ds = np.linspace(0.0, length, 41)
-        r = np.sign(r0) * np.maximum(abs(r0) * np.exp(-ds / (v * tau)), abs(r0) - ds)
+        r = np.sign(r0) * np.maximum(abs(r0) * libm.exp(-ds / (v * tau)), abs(r0) - ds)
         pts = np.array([lane.position(s0 + d, ri) for d, ri in zip(ds, r)])
         pts[0] = np.asarray(view.position, dtype=np.float64)
         return pts

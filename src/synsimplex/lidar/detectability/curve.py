@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.lidar.column_model import ROUNDING_M, _geometry, _knot_geometry, _window_sup
 from synsimplex.lidar.detectability.args import (
     METHODS,
@@ -162,7 +163,7 @@ def column_count(spec: LidarSpec, x_m: object, width_m: float) -> np.ndarray:
     w = _number("width_m", width_m)
     if w <= 0:
         raise DetectabilityError(f"width_m must be > 0 m, got {width_m!r}")
-    span = 2.0 * np.arctan(w / (2.0 * x))
+    span = 2.0 * libm.atan(w / (2.0 * x))
     # the tiny shrink keeps a span of exactly n·Δφ (computed as n·Δφ + ε) at n − 1
     n = np.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12)) - 1
     return np.maximum(n, 0).astype(np.int64)
@@ -206,7 +207,7 @@ def _face_window(x: np.ndarray, width_m: float | None) -> np.ndarray:
 def _incidence_ok(x: np.ndarray, width_m: float | None, beta_deg: float) -> np.ndarray:
     if width_m is None:
         return np.ones_like(x, dtype=bool)
-    incidence = np.arctan(0.5 * width_m / x)
+    incidence = libm.atan(0.5 * width_m / x)
     return (0.5 * math.pi - incidence) > math.radians(beta_deg)
 
 

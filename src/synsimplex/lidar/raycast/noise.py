@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from synsimplex import libm
 from synsimplex.lidar.boxes import RaycastError
 from synsimplex.lidar.io import PointCloud
 
@@ -31,7 +32,7 @@ def with_bounded_range_noise(
 
     d = np.linalg.norm(xyz, axis=1)
     rho = np.hypot(xyz[:, 0], xyz[:, 1])
-    incl = np.arctan2(xyz[:, 2], rho) + draw(float(angle_bound_rad))
+    incl = libm.atan2(xyz[:, 2], rho) + draw(float(angle_bound_rad))
     d_new = np.maximum(d + draw(float(bound_m)), 0.0)
     scale = np.where(rho > 0, d_new * np.cos(incl) / np.where(rho > 0, rho, 1.0), 0.0)
     out = np.c_[xyz[:, 0] * scale, xyz[:, 1] * scale, d_new * np.sin(incl)]
