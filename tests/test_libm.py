@@ -8,7 +8,7 @@ Found on an AVX-512 host (issue 19, eleventh session): numpy's SVML loops for ``
 * every function of :mod:`synsimplex.libm` equals the C library's own function (called through
   ``ctypes``: an oracle that is neither numpy nor numba) bit for bit, float64 and float32;
 * the package calls none of numpy's dispatched functions outside a numba kernel (an AST scan; the
-  mutant — the planner's ``np.arctan`` back — fails it on any CPU);
+  mutant — ``np.arctan2`` back in the range image's column rule — fails it on any CPU);
 * on a CPU with AVX-512, the golden episodes give the stored digests with numpy's AVX-512 loops
   switched off too (a second interpreter with ``NPY_DISABLE_CPU_FEATURES``): the same numbers
   with and without them. Skipped, saying so, on a CPU without AVX-512 (both runs would be one).
@@ -138,11 +138,13 @@ def test_the_scan_finds_a_call_and_skips_a_kernel():
            "@kernel(inline='always')\ndef k2(a):\n    return np.tan(a)\n"
            "def fine(a):\n    return np.sin(a) + np.hypot(a, a)\n")
     assert dispatched_calls(src) == [(4, "arctan")]
-    planner = (SRC / "mission" / "planner.py").read_text()
-    assert not dispatched_calls(planner)
-    mutant = planner.replace("libm.atan(slope)", "np.arctan(slope)")  # the defect as found
-    assert mutant != planner and dispatched_calls(mutant) == [(planner[:planner.index("libm.atan(slope)")].count("\n") + 1,
-                                                                "arctan")]
+    # the defect as found was the planner's np.arctan (now libm's atan inside its kernel); a mutant
+    # of another site: the range image's column rule
+    module = (SRC / "lidar" / "range_image.py").read_text()
+    site = "libm.atan2(p[:, 1], p[:, 0])"
+    assert not dispatched_calls(module) and module.count(site) == 1
+    mutant = module.replace(site, "np.arctan2(p[:, 1], p[:, 0])")
+    assert dispatched_calls(mutant) == [(module[:module.index(site)].count("\n") + 1, "arctan2")]
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The planner's path samples from one numba pass (issue 19, eighth pass: the loop).
 
-``planner._hermite_path`` leaves the sample positions to numpy, the cube and the arctan to libm
-(``synsimplex.libm``) and computes the blend's plain arithmetic in ``_hermite_blend_kernel``. The
+``planner._hermite_path`` leaves the sample positions to numpy and computes the blend — its plain
+arithmetic, the cube and the heading's arctan, those two through libm — in ``_hermite_blend_kernel``. The
 oracle is the path law written as plain numpy expressions with ``math.pow`` / ``math.atan`` per
 element (``tests/mission/test_planner.py``'s reference, every power recomputed per term): the
 samples, headings, polyline and length must be the same floats, byte for byte, over random poses,

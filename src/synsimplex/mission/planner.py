@@ -37,7 +37,6 @@ from typing import Sequence
 
 import numpy as np
 
-from synsimplex import libm
 from synsimplex.jit import kernel
 from synsimplex.mission.lane_geometry import (  # noqa: F401 - re-exported: the planner's geometry
     LaneLines,
@@ -137,16 +136,14 @@ def _hermite_path(length_m: float, step_m: float, c: float, m: float, l_lc: floa
     """Cubic Hermite blend from the ego pose onto the centre line ``y = c + m x`` over ``l_lc`` m,
     then along it, sampled every ``step_m`` m up to ``length_m`` (the signs are cache-key only).
 
-    numpy keeps the sample positions; the cube ``u**3`` and the arctan are libm's
-    (:mod:`synsimplex.libm`: numpy's power and arctan loops differ in the last bits on AVX-512 CPUs);
-    the blend's plain arithmetic between them is one pass of :func:`_hermite_blend_kernel` (issue
-    19: it was ~25 small numpy operations)."""
+    numpy keeps the sample positions; the blend — its plain arithmetic, the cube ``u**3`` and the
+    heading's arctan, those two libm's (numpy's power and arctan loops differ in the last bits on
+    AVX-512 CPUs: docs/simulator.md "Determinism across CPUs") — is one pass of
+    :func:`_hermite_blend_kernel` (issue 19: it was ~25 small numpy operations)."""
     x = np.arange(0.0, length_m + 1e-9, step_m)
     # = clip(x / l_lc, 0, 1): x >= +0 and l_lc > 0, so only the upper bound can apply
     u = np.minimum(x / l_lc, 1.0)
-    u3 = libm.power(u, 3.0)
-    xy, slope = _hermite_blend_kernel(x, u, u3, float(c), float(m), float(l_lc))
-    headings = libm.atan(slope)
+    xy, headings = _hermite_blend_kernel(x, u, float(c), float(m), float(l_lc))
     xy.setflags(write=False)
     headings.setflags(write=False)
     length = float(np.hypot(*(xy[-1] - xy[0]))) if len(xy) > 1 else 0.0
@@ -154,33 +151,34 @@ def _hermite_path(length_m: float, step_m: float, c: float, m: float, l_lc: floa
 
 
 @kernel
-def _hermite_blend_kernel(x: np.ndarray, u: np.ndarray, u3: np.ndarray, c: float, m: float,
+def _hermite_blend_kernel(x: np.ndarray, u: np.ndarray, c: float, m: float,
                           l_lc: float) -> tuple[np.ndarray, np.ndarray]:
-    """The blend of :func:`_hermite_path` at the samples ``x`` (m; ``u`` = min(x / l_lc, 1),
-    ``u3`` = u**3): the points (N, 2) and the slope m + de/dx whose arctan is the heading. Every
-    value is the very float the numpy expressions give, operation for operation in their order:
+    """The blend of :func:`_hermite_path` at the samples ``x`` (m; ``u`` = min(x / l_lc, 1)): the
+    points (N, 2) and the headings arctan(m + de/dx) (rad; libm's ``atan``, and u³ libm's
+    ``pow(u, 3.0)``). Every value is the very float the numpy expressions give, operation for
+    operation in their order:
     h00 = 2u³ − 3u² + 1, h10 = u³ − 2u² + u, e = h00·(−c) + h10·l_lc·(−m) (the offset from the
     centre line), y = (c + m x) + e; de = ((6u² − 6u)·(−c)/l_lc + (3u² − 4u + 1)·(−m)) times
     1.0 inside the blend (x < l_lc), else times 0.0 (a signed zero, as numpy's bool product)."""
     n = x.shape[0]
     xy = np.empty((n, 2))
-    slope = np.empty(n)
+    headings = np.empty(n)
     nc = -c
     nm = -m
     for i in range(n):
         xi = x[i]
         ui = u[i]
         u2 = ui * ui  # numpy's u**2 is its square: one product
-        v3 = u3[i]
+        v3 = math.pow(ui, 3.0)  # (libm's, as numpy's u**3 without AVX-512; not u·u·u: another rounding)
         h00 = 2.0 * v3 - 3.0 * u2 + 1.0
         h10 = v3 - 2.0 * u2 + ui
         e = h00 * nc + h10 * l_lc * nm
         inside = 1.0 if xi < l_lc else 0.0
         de = ((6.0 * u2 - 6.0 * ui) * nc / l_lc + (3.0 * u2 - 4.0 * ui + 1.0) * nm) * inside
-        slope[i] = m + de
+        headings[i] = math.atan(m + de)
         xy[i, 0] = xi
         xy[i, 1] = (c + m * xi) + e
-    return xy, slope
+    return xy, headings
 
 
 @dataclass
