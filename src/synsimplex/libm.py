@@ -1,21 +1,23 @@
-"""Transcendental functions on arrays with the C library's results on every CPU (docs/design.md
-"Determinism").
+"""Transcendental functions on arrays with the C library's results on every CPU (docs/simulator.md
+"Determinism across CPUs").
 
 numpy dispatches ``arctan2``, ``arctan``, ``arcsin``, ``arccos``, ``tan``, ``exp``, ``log``,
 ``power`` (``a ** 3`` included) and a dozen more to SVML loops on CPUs with AVX-512, whose last
-bits differ from libm's — the functions ``math`` and numba kernels call — in 0.01–20 % of the
-values (numpy 2.4; ``sin``, ``cos``, ``sqrt``, ``hypot`` and the reductions do not differ). A
-simulated episode is then not a function of its inputs alone: one golden episode's planner
-headings (``np.arctan``) moved in the last bit on an AVX-512 host and its digest changed (issue 19,
-eleventh session). On CPUs without AVX-512, numpy's loops give libm's values exactly, so these
-functions are what numpy computes there, on every CPU.
+bits differ from libm's — the functions ``math`` and numba kernels call — in 0.01–40 % of the
+values (numpy 2.4.6, 20,000 random values each: arctan2 7.7 %, its float32 loop 39 %, log 0.015 %;
+``sin``, ``cos``, ``sqrt``, ``hypot`` and the reductions do not differ). A simulated episode is
+then not a function of its inputs alone: one golden episode's planner headings (``np.arctan``)
+moved in the last bit on an AVX-512 host and its digest changed (issue 19, eleventh session). On
+CPUs without AVX-512, numpy's loops give libm's values exactly, so these functions are what numpy
+computes there, on every CPU.
 
 Each takes array-likes of real numbers and returns a new array of their (broadcast) shape, float32
 when every array argument is float32 (libm's ``atanf``, ``atan2f``, …: what numpy computes for them
 without AVX-512), else float64; the work is one numba loop per call (:func:`synsimplex.jit.kernel`),
-element by element through libm. For one number use ``math`` itself. ``tests/test_libm.py`` holds every function to ``math``
-bit for bit and checks that the package calls none of numpy's dispatched functions outside a
-numba kernel.
+element by element through libm — a few µs a call, ~20 µs for :func:`power` of a scalar exponent
+(broadcast): inside a kernel, call ``math`` there instead. For one number use ``math`` itself.
+``tests/test_libm.py`` holds every function to the C library's own (through ``ctypes``) bit for
+bit and checks that the package calls none of numpy's dispatched functions outside a numba kernel.
 """
 
 from __future__ import annotations
@@ -28,10 +30,11 @@ import numpy as np
 from synsimplex.jit import kernel
 
 #: numpy's float64 ufuncs whose AVX-512 loops differ from libm (numpy 2.4.6 on an AVX-512 host,
-#: 10^5 random values each): the package calls them only inside numba kernels, else through here
+#: 10^5 random values each; tanh and float_power did not): the package calls them only inside numba
+#: kernels, else through here
 SVML_DISPATCHED = frozenset({
     "arccos", "arccosh", "arcsin", "arcsinh", "arctan", "arctan2", "arctanh", "cbrt", "cosh", "exp", "exp2",
-    "expm1", "log", "log10", "log1p", "log2", "power", "float_power", "sinh", "tan", "tanh",
+    "expm1", "log", "log10", "log1p", "log2", "power", "sinh", "tan",
 })
 
 
