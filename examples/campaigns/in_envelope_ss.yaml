@@ -1,7 +1,10 @@
 # Issue 5 acceptance campaign: in-envelope episodes under SS (both links) must never collide.
 # In-envelope (sim/scenarios.py ScenarioInstance.in_envelope): ego speed <= v_max_safe, obstacle
 # height >= h_min (1.0 m) and width >= the 1.8 m the detectability guarantee assumes, noise-free lanes.
-# v_max_safe with LiDAR frames at 10-20 Hz: carla-64 20.9-21.2 m/s, hdl64 27.1-27.5 m/s.
+# v_max_safe with LiDAR frames at 10-20 Hz (records of the 10,000-draw run of 2026-12-25, main 0aac4f5): carla-64
+# 15.6-15.9 m/s, hdl64 22.2-22.5 m/s (on 2026-12-17: 20.9-21.2 and 27.1-27.5). The ego speeds below reach 20.5 m/s,
+# so 1,618 of those 10,000 draws (carla-64 only) cruise above v_max_safe: the records label them out of the
+# envelope (param_in_envelope false) and they are outside the in-envelope claim (none collided either).
 #   synsimplex campaign examples/campaigns/in_envelope_ss.yaml --out campaigns/in-envelope
 #   (--episodes 10000 for the full acceptance run; benchmarks/bench_campaign.py for the timing)
 name: in-envelope-ss
