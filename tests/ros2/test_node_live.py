@@ -130,11 +130,19 @@ def test_killed_lidar_publisher_fails_safe_naming_the_input(tmp_path, dds_env, s
         lidar.wait(timeout=30)
         n_frames = len(listener.records("frame"))
         def failed_safe_after_frames() -> bool:
-            recs = listener.records()
-            last = max(i for i, d in enumerate(recs) if d["source"] == "frame")
-            return any(d["fault"] == "points timeout" for d in recs[last + 1:])
+            # the fail-safe record, a command after it and the LiDAR's ERROR diagnostics: each arrives on
+            # its own topic, so wait for all three (waiting for the record alone raced the command: seen
+            # once, 2026-12-25, in a suite on an empty numba cache — 'after' was empty)
+            seen = list(listener.events)
+            decisions = [k for k, (kind, d) in enumerate(seen) if kind == "decision"]
+            last = max(k for k in decisions if seen[k][1]["source"] == "frame")
+            fail = next((k for k in decisions if k > last and seen[k][1]["fault"] == "points timeout"), None)
+            diag = any(st.name == "synsimplex: input points" and st.level == 2
+                       for arr in list(listener.diagnostics) for st in arr.status)
+            return fail is not None and diag and any(kind == "control" for kind, _ in seen[fail + 1:])
 
-        listener.wait(failed_safe_after_frames, 120, "the LiDAR timeout fail-safe after the last frame")
+        listener.wait(failed_safe_after_frames, 120,
+                      "the LiDAR timeout fail-safe after the last frame, a command after it and its diagnostics")
         events = list(listener.events)
     finally:
         kill(lidar, rest, node)
