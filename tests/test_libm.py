@@ -62,7 +62,12 @@ def _reference(c_name: str, n_args: int, args: list[np.ndarray]) -> np.ndarray:
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
-    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    """The same dtype, shape and bits, a NaN matching any NaN (its payload is not a result: a digest
+    writes every NaN as 'nan')."""
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    nan_a, nan_b = np.isnan(a), np.isnan(b)
+    return bool((nan_a == nan_b).all()) and a[~nan_a].tobytes() == b[~nan_b].tobytes()
 
 
 _floats64 = st.floats(allow_nan=True, allow_infinity=True, width=64)
