@@ -187,3 +187,34 @@ def test_golden_episodes_are_the_same_without_numpy_s_avx512_loops():
     same = json.loads(child.stdout.strip().splitlines()[-1])
     changed = [name for name, ok in same.items() if not ok]
     assert len(same) > 40 and not changed, f"digest differs with numpy's AVX-512 loops off ({targets}): {changed}"
+
+
+#: numpy ufuncs and the C library's function of the same value (CPython's math.hypot is its own
+#: algorithm, not libm's: the oracle is the C function through ctypes)
+_LIBM_OF = {"sin": "sin", "cos": "cos", "sqrt": "sqrt", "hypot": "hypot", "tanh": "tanh", "arctan2": "atan2",
+            "arctan": "atan", "tan": "tan", "exp": "exp", "log": "log", "arcsin": "asin", "arccos": "acos",
+            "sinh": "sinh", "cosh": "cosh", "log1p": "log1p", "expm1": "expm1", "log10": "log10", "log2": "log2",
+            "cbrt": "cbrt"}
+
+
+def _numpy_names_called(numpy_names: frozenset[str]) -> set[str]:
+    return {name for p in SRC.rglob("*.py") for _, name in dispatched_calls(p.read_text(), numpy_names)}
+
+
+def test_numpy_functions_the_package_calls_outside_kernels_give_libm_s_values_on_this_cpu():
+    """The other side of SVML_DISPATCHED: every numpy function with a libm counterpart that the
+    package still calls outside a kernel (np.sin, np.cos, np.hypot, np.sqrt …) gives libm's value on
+    this CPU, element for element, over 20,000 random values — on an AVX-512 CPU the claim that
+    those loops are not SVML's; and every name in SVML_DISPATCHED that differs here is one the
+    scan above keeps out of the package."""
+    called = _numpy_names_called(frozenset(_LIBM_OF))
+    assert called >= {"sin", "cos", "sqrt", "hypot"}  # (the scan sees the package's calls at all)
+    assert not called & libm.SVML_DISPATCHED
+    rng = np.random.default_rng(3)
+    x, y = rng.uniform(-60.0, 60.0, 20_000), rng.uniform(-60.0, 60.0, 20_000)
+    for name in sorted(called):
+        fn = getattr(np, name)
+        ref = _c_function(_LIBM_OF[name], fn.nin, False)
+        args = (x, y) if fn.nin == 2 else ((np.abs(x),) if name in ("sqrt", "log", "log10", "log2") else (x / 60.0,))
+        want = np.array([ref(*(float(a) for a in v)) for v in zip(*args)], dtype=np.float64)
+        assert _same_bits(fn(*args), want), f"np.{name} differs from libm on this CPU: add it to SVML_DISPATCHED"
