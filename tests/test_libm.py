@@ -218,3 +218,15 @@ def test_numpy_functions_the_package_calls_outside_kernels_give_libm_s_values_on
         args = (x, y) if fn.nin == 2 else ((np.abs(x),) if name in ("sqrt", "log", "log10", "log2") else (x / 60.0,))
         want = np.array([ref(*(float(a) for a in v)) for v in zip(*args)], dtype=np.float64)
         assert _same_bits(fn(*args), want), f"np.{name} differs from libm on this CPU: add it to SVML_DISPATCHED"
+
+
+def test_no_kernel_asks_numba_for_fastmath():
+    """numba keeps IEEE order (no reassociation, no contraction to FMA) unless a kernel asks for
+    ``fastmath``: then its sums could differ between CPUs of different vector widths
+    (docs/simulator.md "Determinism across CPUs")."""
+    asked = [f"{p.relative_to(SRC)}:{node.lineno}" for p in sorted(SRC.rglob("*.py"))
+             for node in ast.walk(ast.parse(p.read_text()))
+             if isinstance(node, ast.keyword) and node.arg == "fastmath"]
+    assert not asked, asked
+    assert any(isinstance(n, ast.keyword) and n.arg == "fastmath"
+               for n in ast.walk(ast.parse("@kernel(fastmath=True)\ndef k(a):\n    return a\n")))  # (the scan's own test)
