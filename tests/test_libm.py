@@ -94,6 +94,8 @@ def test_typical_values_a_cube_and_a_python_exponent():
     u = np.linspace(0.0, 1.0, 101)
     assert _same_bits(libm.power(u, 3.0), np.array([math.pow(v, 3.0) for v in u]))
     assert libm.power(np.float32([2.0]), 3.0).dtype == np.float32  # a Python number does not widen
+    for exponent in (3.0, 3, np.float64(3.0), np.float32(3.0)):  # numpy's own result type, a numpy scalar widening
+        assert libm.power(np.float32([2.0]), exponent).dtype == np.power(np.float32([2.0]), exponent).dtype
     assert libm.atan2(np.float64([1.0]), np.float32([1.0])).dtype == np.float64
     assert libm.tan([]).shape == (0,) and libm.atan(0.5).shape == ()
     ro = np.arange(6.0).reshape(2, 3)

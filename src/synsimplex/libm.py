@@ -70,8 +70,9 @@ def _pow_loop(a, p, out):
 
 def _dtype(*values: Any) -> type:
     """numpy's result type of these functions: float32 when every array argument is float32 (a
-    Python number does not count, as in numpy), else float64."""
-    arrays = [v for v in values if not isinstance(v, (int, float))]
+    Python int or float does not count, as in numpy; a numpy scalar does: np.float64(3.0) makes
+    float64), else float64."""
+    arrays = [v for v in values if type(v) not in (int, float)]
     if arrays and all(getattr(v, "dtype", None) == np.float32 for v in arrays):
         return np.float32
     return np.float64
