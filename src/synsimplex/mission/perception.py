@@ -112,6 +112,11 @@ class LaneDetector:
         last = self._last_range_check
         if last is not None and last[1] is lanes and last[0] is cfg:
             return last[2]
+        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+        if held is not None:  # (immutable: LaneEstimate.of_points; the same comparison on the array)
+            clipped = bool((held[0][:, 0] > cfg.range_m).any())
+            self._last_range_check = (cfg, lanes, clipped)
+            return clipped
         clipped = any(p[0] > cfg.range_m for b in lanes.boundaries for p in b)
         try:
             hash(lanes)
@@ -129,6 +134,9 @@ class LaneDetector:
         if not noisy and not clipped:
             return lanes
         offset = self._rng.normal(0.0, cfg.offset_std_m) if cfg.offset_std_m > 0.0 else 0.0
+        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+        if held is not None and (np.diff(held[1]) > 0).all():
+            return self._detect_points(lanes, held, clipped, offset)
         out = []
         for b in lanes.boundaries:
             pts = np.asarray(b, dtype=np.float64)
@@ -140,3 +148,25 @@ class LaneDetector:
                 pts[:, 1] += self._rng.normal(0.0, cfg.point_noise_std_m, size=pts.shape[0])
             out.append(tuple(map(tuple, pts.tolist())))
         return LaneEstimate(boundaries=tuple(out), ego_lane=lanes.ego_lane)
+
+    def _detect_points(self, lanes: LaneEstimate, held: tuple[np.ndarray, np.ndarray], clipped: bool,
+                       offset: float) -> LaneEstimate:
+        """:meth:`detect`'s estimate of lanes given as points (LaneEstimate.of_points; no empty
+        boundary): the same steps on slices of the array (the polylines' floats), the same draws in
+        the same order, and the result as points too (tests/mission/test_lane_points.py)."""
+        cfg = self.config
+        xy, starts = held
+        out = []
+        ends = [0]
+        bounds = starts.tolist()
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            src = xy[a:b]
+            pts = src[src[:, 0] <= cfg.range_m] if clipped else src.copy()
+            if pts.shape[0] < 2:
+                pts = src[:2].copy()
+            pts[:, 1] += offset
+            if cfg.point_noise_std_m > 0.0:
+                pts[:, 1] += self._rng.normal(0.0, cfg.point_noise_std_m, size=pts.shape[0])
+            out.append(pts)
+            ends.append(ends[-1] + pts.shape[0])
+        return LaneEstimate.of_points(np.concatenate(out), ends, lanes.ego_lane)

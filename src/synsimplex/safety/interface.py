@@ -99,6 +99,41 @@ class LaneEstimate:
     def n_lanes(self) -> int:
         return len(self.boundaries) - 1
 
+    # (issue 19) an estimate may carry its points as one array: the safety layer's zone kernels then
+    # read them without converting (and hashing) the polylines back, once per new estimate
+    @classmethod
+    def of_points(cls, points: Any, starts: Any, ego_lane: int) -> "LaneEstimate":
+        """The estimate whose boundary ``i`` is ``points[starts[i]:starts[i + 1]]`` (ego frame, m):
+        ``points`` (P, 2) numbers, ``starts`` B + 1 integers rising from 0 to P. ``boundaries``
+        are their polylines (the same floats, as ``as_polyline`` of each slice) and
+        :meth:`point_arrays` gives the arrays (read-only copies). Equal to (and hashed as)
+        ``LaneEstimate(boundaries=<those polylines>, ego_lane=ego_lane)``."""
+        xy = np.array(points, dtype=np.float64)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"LaneEstimate.of_points: points must be an (n, 2) array, got shape {xy.shape}")
+        st = np.array(starts)
+        if (st.ndim != 1 or st.dtype.kind not in "iu" or len(st) < 1 or st[0] != 0 or st[-1] != len(xy)
+                or (np.diff(st) < 0).any()):
+            raise ValueError(f"LaneEstimate.of_points: starts must be integers rising from 0 to {len(xy)}, got {starts!r}")
+        st = st.astype(np.int64)
+        rows, bounds = xy.tolist(), st.tolist()
+        self = cls(boundaries=tuple(tuple(map(tuple, rows[a:b])) for a, b in zip(bounds[:-1], bounds[1:])),
+                   ego_lane=ego_lane)
+        xy.setflags(write=False)
+        st.setflags(write=False)
+        object.__setattr__(self, "_points", (xy, st))
+        return self
+
+    def point_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(points (P, 2) float64, starts (B + 1,) int64) of an estimate made by :meth:`of_points`
+        (boundary ``i`` is ``points[starts[i]:starts[i + 1]]``; read-only: the caller must not
+        write to them), else None (a plain estimate's points are its polylines; so are those of
+        a copy or an unpickled estimate, whose arrays come back writeable)."""
+        held = self.__dict__.get("_points")
+        if held is None or held[0].flags.writeable or held[1].flags.writeable:
+            return None
+        return held
+
 
 @dataclass(frozen=True)
 class EgoState:

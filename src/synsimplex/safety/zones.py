@@ -314,10 +314,18 @@ def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
     """The :class:`_LaneRings` of a hashable estimate of numbers (cached like :func:`lane_polygons`:
     identity, then value), else None."""
     last = _LAST_RINGS[0]
-    # (the last estimate again, or one equal to it: the lru_cache's answer for an equal key, without
-    # hashing every boundary point — the ML layer's lanes are a new object of the same value tick
-    # after tick; anything but a plain LaneEstimate goes through the cache)
-    if last is not None and (last[0] is lanes or _same_lanes(last[0], lanes)):
+    if last is not None and last[0] is lanes:
+        return last[1]
+    held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+    if held is not None and len(held[0]):  # (issue 19) the estimate's own arrays: nothing converted or hashed
+        # (writeable copies: the kernels' argument types are those of the converted polylines)
+        out = _rings_of(np.array(held[0]), np.array(held[1]), lanes.ego_lane)
+        _LAST_RINGS[0] = (lanes, out)
+        return out
+    # (one equal to the last: the lru_cache's answer for an equal key, without hashing every
+    # boundary point — the ML layer's lanes are a new object of the same value tick after tick;
+    # anything but a plain LaneEstimate goes through the cache)
+    if last is not None and _same_lanes(last[0], lanes):
         return last[1]
     try:
         out = _lane_rings_cached(lanes)
@@ -350,9 +358,13 @@ def _lane_rings_cached(lanes: LaneEstimate) -> _LaneRings | None:
         return None
     if coords.ndim != 2 or coords.shape[1] != 2:
         return None
-    starts = np.asarray([0, *itertools.accumulate(lengths)], dtype=np.int64)
-    ok, x_max = zone_kernels.lanes_certified(coords, starts, int(lanes.ego_lane), _MIN_LANE_AREA_M2)
-    zoned = zone_kernels.zoned_lane_rings(coords, starts, int(lanes.ego_lane)) if ok else None
+    return _rings_of(coords, np.asarray([0, *itertools.accumulate(lengths)], dtype=np.int64), lanes.ego_lane)
+
+
+def _rings_of(coords: np.ndarray, starts: np.ndarray, ego_lane: int) -> _LaneRings:
+    """The :class:`_LaneRings` of boundaries ``coords[starts[i]:starts[i + 1]]`` ((P, 2) float64, m)."""
+    ok, x_max = zone_kernels.lanes_certified(coords, starts, int(ego_lane), _MIN_LANE_AREA_M2)
+    zoned = zone_kernels.zoned_lane_rings(coords, starts, int(ego_lane)) if ok else None
     return _LaneRings(coords, starts, bool(ok), float(x_max), zoned)
 
 

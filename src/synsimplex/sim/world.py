@@ -392,8 +392,9 @@ class World:
         c, s = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
         lx = c * dx[None, :] + s * dy[:, None]
         ly = -s * dx[None, :] + c * dy[:, None]
-        boundaries = tuple(tuple(zip(bx, by)) for bx, by in zip(lx.tolist(), ly.tolist()))
-        lanes = LaneEstimate(boundaries=boundaries, ego_lane=ego.lane_index)
+        # (the points as one array too: the safety layer's zone kernels read them, LaneEstimate.of_points)
+        lanes = LaneEstimate.of_points(np.stack((lx, ly), axis=-1).reshape(-1, 2),
+                                       np.arange(lx.shape[0] + 1) * lx.shape[1], ego.lane_index)
         self._lanes_cache = (key, lanes)
         return lanes
 
