@@ -7,7 +7,9 @@ as the oracle (the world's formula as it was; the detector's tuple path, kept fo
 Mutants tried (each fails here): the detector's points path without the common offset, or
 without its "fewer than 2 points left: the first two" rule (test_detector_points_path_is_the_tuple_path);
 of_points leaving its arrays writeable (point_arrays then takes them for copies: every of_points test);
-the world's starts one short (test_world_lanes_are_the_former_polylines, at construction)."""
+the world's starts one short (test_world_lanes_are_the_former_polylines, at construction); the
+planner's fit of the points reading each boundary's points in reverse, in the batched or in the
+one-by-one branch (other sums: test_lane_fits_of_points_are_the_polylines_fits)."""
 
 from __future__ import annotations
 
@@ -135,3 +137,23 @@ def test_detector_points_path_is_the_tuple_path(y, heading, cfg, behind_m, seed)
         got, want = a.detect(observation(lanes)), b.detect(observation(plain))
         assert bits(got.boundaries) == bits(want.boundaries) and got.ego_lane == want.ego_lane
         assert got is lanes or got.point_arrays() is not None
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-3.0, 3.0), st.floats(-0.2, 0.2), detector_cfg, st.integers(0, 2**16))
+def test_lane_fits_of_points_are_the_polylines_fits(y, heading, cfg, seed):
+    """The planner's boundary fits (LaneLines.from_estimate) of a points estimate — the world's
+    (one length: the batched fit) and the detector's clipped copies (lengths differ: one by
+    one) — equal the fits of its plain twin bit for bit."""
+    from synsimplex.mission.lane_geometry import LaneLines
+
+    world = World(WorldConfig(n_lanes=3), (), ego_lane=1, initial_speed_mps=10.0)
+    lanes = world._lanes_seen_from(replace(world.ego_state(), y_m=y, heading_rad=heading))
+    offset, jitter, range_m = cfg
+    noisy = LaneDetector(LaneDetectorConfig(offset_std_m=offset, point_noise_std_m=jitter, range_m=range_m),
+                         seed=seed).detect(observation(lanes))
+    for est in (lanes, noisy):
+        got = LaneLines.from_estimate(est)
+        want = LaneLines._fit(LaneEstimate(est.boundaries, est.ego_lane))
+        assert got.a.tobytes() == want.a.tobytes() and got.b.tobytes() == want.b.tobytes()
+        assert got.ego_lane == want.ego_lane

@@ -35,6 +35,11 @@ class LaneLines:
         last = _last_lane_lines
         if last is not None and last[1] is lanes and last[0] is cls:
             return last[2]  # the same (hashable, so immutable) estimate object as last time: no re-hash
+        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+        if held is not None and (np.diff(held[1]) > 0).all():  # (issue 19) its own arrays: nothing hashed
+            lines = cls._fit_points(lanes.ego_lane, *held)
+            _last_lane_lines = (cls, lanes, lines)
+            return lines
         try:
             lines = _lane_lines_cached(cls, lanes)
         except TypeError:  # unhashable boundaries (lists, arrays)
@@ -52,6 +57,22 @@ class LaneLines:
         p = np.array(lanes.boundaries, dtype=np.float64)
         if p.ndim != 3 or p.shape[2] != 2:
             return cls._fit_each(lanes)
+        return cls._fit_rows(p, lanes.ego_lane)
+
+    @classmethod
+    def _fit_points(cls, ego_lane: int, xy: np.ndarray, starts: np.ndarray) -> "LaneLines":
+        """:meth:`_fit` of boundaries given as ``xy[starts[j]:starts[j + 1]]`` (LaneEstimate.of_points;
+        none empty): the same arrays as the polylines' conversion, so the same sums
+        (tests/mission/test_lane_points.py)."""
+        lengths = np.diff(starts)
+        if (lengths == lengths[0]).all():
+            return cls._fit_rows(xy.reshape(len(lengths), int(lengths[0]), 2), ego_lane)
+        bounds = starts.tolist()
+        return cls._fit_arrays([xy[a:b] for a, b in zip(bounds[:-1], bounds[1:])], ego_lane)
+
+    @classmethod
+    def _fit_rows(cls, p: np.ndarray, ego_lane: int) -> "LaneLines":
+        """The fits of the boundaries ``p[j]`` ((B, n, 2) float64), all at once."""
         add = np.add.reduce
         x, y = np.ascontiguousarray(p[:, :, 0]), np.ascontiguousarray(p[:, :, 1])
         n = x.shape[1]
@@ -63,16 +84,20 @@ class LaneLines:
         a = ym - b * xm
         a.setflags(write=False)
         b.setflags(write=False)
-        return cls(a=a, b=b, ego_lane=lanes.ego_lane)
+        return cls(a=a, b=b, ego_lane=ego_lane)
 
     @classmethod
     def _fit_each(cls, lanes: LaneEstimate) -> "LaneLines":
         """:meth:`_fit` boundary by boundary (any lengths; the plain formulation)."""
-        a = np.empty(len(lanes.boundaries))
-        b = np.empty(len(lanes.boundaries))
+        return cls._fit_arrays([np.asarray(poly, dtype=np.float64) for poly in lanes.boundaries], lanes.ego_lane)
+
+    @classmethod
+    def _fit_arrays(cls, polys: list[np.ndarray], ego_lane: int) -> "LaneLines":
+        """The fit of each (n, 2) float64 array of ``polys``, one by one."""
+        a = np.empty(len(polys))
+        b = np.empty(len(polys))
         add = np.add.reduce  # what mean() and sum() reduce with, without their Python wrappers
-        for j, poly in enumerate(lanes.boundaries):
-            p = np.asarray(poly, dtype=np.float64)
+        for j, p in enumerate(polys):
             x, y = p[:, 0], p[:, 1]
             n = len(x)
             xm, ym = add(x) / n, add(y) / n
@@ -82,7 +107,7 @@ class LaneLines:
             a[j] = ym - b[j] * xm
         a.setflags(write=False)
         b.setflags(write=False)
-        return cls(a=a, b=b, ego_lane=lanes.ego_lane)
+        return cls(a=a, b=b, ego_lane=ego_lane)
 
     @property
     def n_lanes(self) -> int:
