@@ -7,6 +7,8 @@ as the oracle (the world's formula as it was; the detector's tuple path, kept fo
 Mutants tried (each fails here): the detector's points path without the common offset, or
 without its "fewer than 2 points left: the first two" rule (test_detector_points_path_is_the_tuple_path);
 of_points leaving its arrays writeable (point_arrays then takes them for copies: every of_points test);
+point_arrays without its check that the polylines are still the ones made from the arrays
+(test_of_points_arrays_are_frozen);
 the world's starts one short (test_world_lanes_are_the_former_polylines, at construction); the
 planner's fit of the points reading each boundary's points in reverse, in the batched or in the
 one-by-one branch (other sums: test_lane_fits_of_points_are_the_polylines_fits)."""
@@ -69,6 +71,10 @@ def test_of_points_arrays_are_frozen():
     # a copy or an unpickled estimate is the plain estimate (its arrays come back writeable: not trusted)
     for other in (pickle.loads(pickle.dumps(est)), copy.deepcopy(est), replace(est, ego_lane=0)):
         assert other == est and other.point_arrays() is None
+    # nor are the arrays trusted once the polylines were swapped under them (the frozen class bypassed)
+    swapped = LaneEstimate.of_points(xy, [0, 2, 4], 0)
+    object.__setattr__(swapped, "boundaries", (((9.0, 9.0),), ((8.0, 8.0),)))
+    assert swapped.point_arrays() is None
 
 
 @pytest.mark.parametrize("points, starts, field", [

@@ -121,18 +121,20 @@ class LaneEstimate:
                    ego_lane=ego_lane)
         xy.setflags(write=False)
         st.setflags(write=False)
-        object.__setattr__(self, "_points", (xy, st))
+        object.__setattr__(self, "_points", (xy, st, self.boundaries))
         return self
 
     def point_arrays(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(points (P, 2) float64, starts (B + 1,) int64) of an estimate made by :meth:`of_points`
         (boundary ``i`` is ``points[starts[i]:starts[i + 1]]``; read-only: the caller must not
         write to them), else None (a plain estimate's points are its polylines; so are those of
-        a copy or an unpickled estimate, whose arrays come back writeable)."""
+        a copy or an unpickled estimate, whose arrays come back writeable, and of one whose
+        ``boundaries`` are no longer the polylines made from them)."""
         held = self.__dict__.get("_points")
-        if held is None or held[0].flags.writeable or held[1].flags.writeable:
+        if (held is None or len(held) != 3 or held[2] is not self.boundaries or held[0].flags.writeable
+                or held[1].flags.writeable):
             return None
-        return held
+        return held[0], held[1]
 
 
 @dataclass(frozen=True)
