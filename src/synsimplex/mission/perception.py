@@ -105,14 +105,13 @@ class LaneDetector:
     def reset(self, seed: int | None = None) -> None:
         self._rng = np.random.default_rng(seed)
 
-    def _beyond_range(self, lanes: LaneEstimate) -> bool:
+    def _beyond_range(self, lanes: LaneEstimate, held: tuple[np.ndarray, np.ndarray] | None) -> bool:
         """Does any boundary point of ``lanes`` lie farther ahead than ``range_m``? Remembered for
-        the last hashable (immutable) estimate object."""
+        the last hashable (immutable) estimate object (``held``: its point arrays, or None)."""
         cfg = self.config
         last = self._last_range_check
         if last is not None and last[1] is lanes and last[0] is cfg:
             return last[2]
-        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
         if held is not None:  # (immutable: LaneEstimate.of_points; the same comparison on the array)
             clipped = bool((held[0][:, 0] > cfg.range_m).any())
             self._last_range_check = (cfg, lanes, clipped)
@@ -130,11 +129,11 @@ class LaneDetector:
         cfg = self.config
         lanes = observation.lanes
         noisy = cfg.offset_std_m > 0.0 or cfg.point_noise_std_m > 0.0
-        clipped = self._beyond_range(lanes)
+        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+        clipped = self._beyond_range(lanes, held)
         if not noisy and not clipped:
             return lanes
         offset = self._rng.normal(0.0, cfg.offset_std_m) if cfg.offset_std_m > 0.0 else 0.0
-        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
         if held is not None and (np.diff(held[1]) > 0).all():
             return self._detect_points(lanes, held, clipped, offset)
         out = []

@@ -312,7 +312,8 @@ class _LaneRings:
 
 def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
     """The :class:`_LaneRings` of a hashable estimate of numbers (cached like :func:`lane_polygons`:
-    identity, then value), else None."""
+    identity, then value), or of one that holds its points (``LaneEstimate.point_arrays``: made from
+    them, without converting or hashing the polylines), else None."""
     last = _LAST_RINGS[0]
     if last is not None and last[0] is lanes:
         return last[1]
