@@ -1,7 +1,7 @@
 """Closed-loop episode speed: simulated time / wall time (target >= 20x real time on one core).
 
     python benchmarks/bench_episode.py [--scenario exp2_near_lane] [--arch ss] [--rate 10] [--runs 3]
-                                       [--threads 1] [--set key=value ...] [--stages]
+                                       [--threads 1] [--set key=value ...] [--stages] [--by-kind]
 
 Runs ``run_episode`` (trace off, no rendering) after one warm-up episode (numba compilation, the
 v_max_safe analysis and the nominal replay record are cached per process) and prints, per
@@ -17,6 +17,9 @@ step minus the detector's ``detect`` and the ML layer's ``recompute`` (issue 19'
 ≤ detection), from the first pass, where only the step and the detector are timed (the ~20 stage
 timers of a tick would otherwise count as the layer's own cost); the line also gives the figure
 with every stage timed.
+``--by-kind`` adds a further pass that times each tick's own logic whole and sorts it by kind of
+tick (no obstacle / obstacles / S2M, with or without a new frame: ``tick_kinds.py``), against the
+detection per tick: what the empty tick costs, and where the own logic goes.
 Rows are inclusive; the indented rows are parts of the row above them (the plan check runs in both
 assess and decide, its rows count both; "batched" = every plan check where the layer has
 ``_plan_clear_each``, of which ``_plan_clear`` is the part called one set at a time).
@@ -167,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="numba threads (default 1: one core)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--stages", action="store_true", help="CPU time per stage of SafetyLayer.step (timers on)")
+    ap.add_argument("--by-kind", action="store_true",
+                    help="own logic per tick by kind of tick (no obstacle / obstacles / S2M), a further pass")
     args = ap.parse_args(argv)
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -202,6 +207,14 @@ def main(argv: list[str] | None = None) -> int:
             with timer.installed():
                 for seed in range(args.runs):
                     run_episode(sc, arch, seed, trace=False)
+        kinds = None
+        if args.by_kind and arch != "ml":  # and again, each tick timed whole (tick_kinds.py)
+            from tick_kinds import TickKinds
+
+            kinds = TickKinds()
+            with kinds.installed():
+                for seed in range(args.runs):
+                    run_episode(sc, arch, seed, trace=False)
         sim, wall = sum(sims), sum(walls)
         share = {k: sum(p[k] for p in parts) / wall for k in ("lidar", "world", "mission", "safety")}
         frames = sum(int(s * sc.rate_hz) + 1 for s in sims) if arch != "ml" else 0
@@ -212,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
               f"  (median {statistics.median(s / w for s, w in zip(sims, walls)):.1f}x)")
         if timer is not None:
             timer.report(frames, timer.calls["step"], headline)
+        if kinds is not None:
+            kinds.report()
     return 0
 
 

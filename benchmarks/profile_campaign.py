@@ -1,7 +1,7 @@
 """Where a campaign episode spends its CPU (issue 19's fourth pass): serial, in one process.
 
     python benchmarks/profile_campaign.py [--spec examples/campaigns/in_envelope_ss.yaml] [--draws 20]
-                                          [--warm 3] [--stages] [--cprofile 40] [--cpu-split]
+                                          [--warm 3] [--stages] [--by-kind] [--cprofile 40] [--cpu-split]
 
 Runs the spec's first ``--warm`` draws (numba's cache, the layer and v_max_safe caches: what a
 campaign worker has after its first episode), then the next ``--draws`` draws exactly as a campaign
@@ -10,7 +10,8 @@ episode: process CPU time, control ticks, CPU per tick and the runner's own spli
 (``EpisodeResult.timing_s``: lidar = the ray cast, world, mission = the ML layer incl. the replay
 fault's nominal run, safety = ``SafetyLayer.step`` incl. detection). ``--stages`` adds the safety
 layer's stage breakdown (bench_episode.py's timers, on a second run of each episode; the own-logic
-line from the first, where only the step and the detector are timed); ``--cprofile N`` adds the N functions with the
+line from the first, where only the step and the detector are timed); ``--by-kind`` adds the own
+logic per tick by kind of tick (``tick_kinds.py``, a further run of each episode); ``--cprofile N`` adds the N functions with the
 most own time under cProfile (which roughly doubles the cost of Python-heavy code: compare rows
 with each other, not with the unprofiled figures); ``--cpu-split`` times the runner's split in
 process CPU time instead of wall time (on a loaded machine the wall split is mostly waiting). Run
@@ -39,6 +40,7 @@ def main() -> int:
     ap.add_argument("--draws", type=int, default=20)
     ap.add_argument("--warm", type=int, default=3)
     ap.add_argument("--stages", action="store_true", help="the safety layer's stage breakdown")
+    ap.add_argument("--by-kind", action="store_true", help="own logic per tick by kind of tick (tick_kinds.py)")
     ap.add_argument("--cprofile", type=int, default=0, metavar="N", help="top N functions by own time")
     # (issue 19, sixth pass) the runner's clock made the process CPU clock: on a loaded machine a wall split is mostly waiting
     ap.add_argument("--cpu-split", action="store_true", help="the runner's split in process CPU time, not wall time")
@@ -67,6 +69,11 @@ def main() -> int:
         from bench_episode import HEADLINE, StageTimer
 
         timer, headline = StageTimer(), StageTimer(HEADLINE)
+    kinds = None
+    if args.by_kind:
+        from tick_kinds import TickKinds
+
+        kinds = TickKinds()
     prof = cProfile.Profile() if args.cprofile else None
     parts: collections.Counter = collections.Counter()
     ticks = 0
@@ -87,6 +94,9 @@ def main() -> int:
         if timer is not None:  # the same episode again, every stage timed (the breakdown)
             with timer.installed():
                 run_episode(config, task.architecture, task.seed, trace=False)
+        if kinds is not None:  # and again, each tick timed whole
+            with kinds.installed():
+                run_episode(config, task.architecture, task.seed, trace=False)
         ticks += sum(result.interventions[k] for k in ("none", "throttle_release", "brake"))
         parts.update(result.timing_s)
     n = len(measured)
@@ -98,6 +108,8 @@ def main() -> int:
                                                                  if v > 0.0))
     if timer is not None:
         timer.report(timer.calls.get("<detect>", 0), ticks, headline)  # (frames: the detector's calls)
+    if kinds is not None:
+        kinds.report()
     if prof is not None:
         pstats.Stats(prof).sort_stats("tottime").print_stats(args.cprofile)
     return 0
