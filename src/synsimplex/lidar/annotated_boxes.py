@@ -16,6 +16,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
+from synsimplex.planar import rows_dot, rows_times
 from synsimplex.lidar.verified_obstacle import Obstacle
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class AnnotatedBox:
         hl, hw = 0.5 * self.size_xyz[0], 0.5 * self.size_xyz[1]
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-        return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+        return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
 
     def footprint(self) -> Polygon:
         """Footprint polygon (sensor frame x, y), m."""
@@ -73,7 +74,7 @@ class AnnotatedBox:
         if n == 0.0:
             return float(max(self.size_xyz[:2]))
         perp = np.array([-cy / n, cx / n])
-        proj = self.corners_xy() @ perp
+        proj = rows_dot(self.corners_xy(), perp)
         return float(proj.max() - proj.min())
 
 

@@ -12,6 +12,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from synsimplex.errors import Error
+from synsimplex.planar import rows_times
 
 
 class RaycastError(Error, ValueError):
@@ -75,8 +76,7 @@ class Box:
         hl, hw = 0.5 * self.size_xyz[0], 0.5 * self.size_xyz[1]
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-        rot = np.array([[c, -s], [s, c]])
-        return local @ rot.T + np.array([cx, cy])
+        return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
 
     def footprint(self):
         """The footprint as a shapely Polygon (sensor frame x, y)."""

@@ -17,6 +17,7 @@ import numpy as np
 
 from synsimplex import libm
 from synsimplex.errors import Error
+from synsimplex.planar import rows_times
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_finite_real
@@ -254,7 +255,7 @@ def box_footprint(box: Any, field: str, where: str, *, max_extent_m: float | Non
     hl, hw = size[0] / 2.0, size[1] / 2.0
     local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
     c, s = math.cos(yaw), math.sin(yaw)
-    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+    return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
 
 
 def parse_ml(ml: Any, where: str, *, max_extent_m: float | None = None,

@@ -12,6 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from synsimplex.planar import rows_times
 from synsimplex.safety.interface import EgoState
 from synsimplex.safety.coverage import coverages
 from synsimplex.safety.tracking_kernels import ring_measures
@@ -112,9 +113,10 @@ def relative_transform(
     c1, s1 = math.cos(h1), math.sin(h1)
     dx, dy = x0 - x1, y0 - y1
     tx, ty = c1 * dx + s1 * dy, -s1 * dx + c1 * dy
-    rot = np.array([[c, -s], [s, c]])
+    # (R(dh)ᵀ on the right of the rows: p·R(dh)ᵀ + t; planar.rows_times: the same floats on every CPU)
+    rot_t = np.array([[c, s], [-s, c]])
     shift = np.array([tx, ty])
-    return list(shapely.transform(np.asarray(footprints, dtype=object), lambda xy: xy @ rot.T + shift))
+    return list(shapely.transform(np.asarray(footprints, dtype=object), lambda xy: rows_times(xy, rot_t, shift)))
 
 
 def track_fields(

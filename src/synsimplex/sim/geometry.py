@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from synsimplex.planar import rows_times
+
 
 def rect_corners(cx: float, cy: float, yaw: float, length: float, width: float) -> np.ndarray:
     """(4, 2) corners of a ``length`` x ``width`` box (m) centred at (cx, cy) with heading ``yaw``
@@ -15,8 +17,7 @@ def rect_corners(cx: float, cy: float, yaw: float, length: float, width: float) 
     c, s = math.cos(yaw), math.sin(yaw)
     hl, hw = 0.5 * length, 0.5 * width
     local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + np.array([cx, cy])
+    return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
 
 
 def convex_overlap(a: np.ndarray, b: np.ndarray) -> bool:
@@ -24,8 +25,8 @@ def convex_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     for poly in (a, b):
         edges = np.roll(poly, -1, axis=0) - poly
         normals = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
-        pa = a @ normals.T
-        pb = b @ normals.T
+        pa = rows_times(a, normals.T)  # (planar.rows_times: a @ normals.T with the same floats on every CPU)
+        pb = rows_times(b, normals.T)
         if np.any(pa.max(axis=0) < pb.min(axis=0)) or np.any(pb.max(axis=0) < pa.min(axis=0)):
             return False
     return True

@@ -323,9 +323,10 @@ def box_required_height(
         length = float(np.hypot(*edge))
         normal = np.array([edge[1], -edge[0]]) / length  # outward for counter-clockwise corners
         mid = 0.5 * (p + q)
-        if float(normal @ (-mid)) <= 0:  # the sensor is behind this face
+        # (2-vector dot products as plain arithmetic: numpy's ``@`` calls BLAS, whose kernel differs by CPU)
+        if float(normal[0] * -mid[0] + normal[1] * -mid[1]) <= 0:  # the sensor is behind this face
             continue
-        t_foot = -(p @ edge) / (length * length)
+        t_foot = -(p[0] * edge[0] + p[1] * edge[1]) / (length * length)
         if registered_ground_method(config.ground_method).centred_faces_only and abs(t_foot - 0.5) > SMOOTHED_CENTRE_TOL:
             # the smoothed remover's BFS can flood a face seen off-centre (the ground-to-face angle
             # sweeps across its columns): its envelope is only claimed for faces centred on the
@@ -336,7 +337,8 @@ def box_required_height(
         rho_far = float(max(np.hypot(*p), np.hypot(*q)))
         span = abs(math.remainder(math.atan2(q[1], q[0]) - math.atan2(p[1], p[0]), 2 * math.pi))
         n = max(int(math.ceil(span / spec.azimuth_resolution_rad * (1.0 - 1e-12))) - 1, 0)
-        incid = max(math.acos(min(1.0, abs(float(normal @ v)) / float(np.hypot(*v)))) for v in (p, q))
+        incid = max(math.acos(min(1.0, abs(float(normal[0] * v[0] + normal[1] * v[1])) / float(np.hypot(*v))))
+                    for v in (p, q))
         if n == 0 or 0.5 * math.pi - incid <= math.radians(config.beta_deg):
             continue
         best = min(best, face_required_height(spec, rho_near, rho_far, n, config=config, gap_m=gap, road=road))
