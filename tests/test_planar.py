@@ -22,6 +22,7 @@ import ast
 import ctypes
 import ctypes.util
 import json
+import math
 import os
 import subprocess
 import sys
@@ -33,7 +34,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from synsimplex.planar import fma, rows_dot, rows_times
+from synsimplex.planar import box_corners, fma, rows_dot, rows_times
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src" / "synsimplex"
@@ -73,6 +74,18 @@ def test_rows_dot_is_the_c_library_s_fma_row_by_row(xy, v):
     got = rows_dot(xy, v)
     want = np.array([_c_fma(x, v[0], y * v[1]) for x, y in xy])
     assert _bits(got) == _bits(want)
+
+
+@settings(max_examples=150, deadline=None)
+@given(cx=_coords, cy=_coords, yaw=st.floats(-10.0, 10.0), length=st.floats(1e-3, 50.0), width=st.floats(1e-3, 50.0))
+def test_box_corners_are_the_local_corners_times_the_rotation(cx, cy, yaw, length, width):
+    """The one box-corner definition (sim, LiDAR, annotated and replay boxes) = rows_times of the
+    local corners, counter-clockwise from front-left, by R(yaw)ᵀ plus the centre."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    hl, hw = 0.5 * length, 0.5 * width
+    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+    want = rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))
+    assert _bits(box_corners(cx, cy, yaw, length, width)) == _bits(want)
 
 
 def test_fma_rounds_once_and_inputs_are_checked():

@@ -17,6 +17,8 @@ recorded on, and the same everywhere:
 * :func:`rows_times` — ``xy @ m + t`` for (N, 2) rows and a 2 × K matrix (OpenBLAS's gemm:
   ``fma(y, m[1, j], x · m[0, j])``, then ``+ t[j]`` as numpy adds);
 * :func:`rows_dot` — ``xy @ v`` for a 2-vector (OpenBLAS's gemv: ``fma(x, v[0], y · v[1])``);
+* :func:`box_corners` — a box's four corners, ``local @ R(yaw)ᵀ + centre`` (the simulator's
+  obstacles and ego, the LiDAR and annotated boxes, the replay log's boxes: one definition);
 * :func:`fma` — the fused multiply-add itself, for kernels.
 
 A dot product of two 2-vectors (numpy: ``x0·y0 + x1·y1``, two roundings and a sum on every CPU
@@ -27,6 +29,7 @@ OpenBLAS's FMA kernel, and checks that the package uses no ``@`` and no BLAS cal
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -71,6 +74,27 @@ def _rows_dot(xy, v0, v1, out):
         out[i] = _llvm_fma(xy[i, 0], v0, xy[i, 1] * v1)
 
 
+@kernel
+def _box_corners(cx, cy, c, s, hl, hw, out):
+    # (the corners (±hl, ±hw) counter-clockwise from front-left, each row as _rows_times makes it
+    # with m = R(yaw)ᵀ = [[c, s], [−s, c]] and t = the centre)
+    for i in range(4):
+        x = hl if i == 0 or i == 3 else -hl
+        y = hw if i < 2 else -hw
+        out[i, 0] = _llvm_fma(y, -s, x * c) + cx
+        out[i, 1] = _llvm_fma(y, c, x * s) + cy
+
+
+def box_corners(cx: float, cy: float, yaw_rad: float, length_m: float, width_m: float) -> np.ndarray:
+    """The (4, 2) corners (m) of a ``length_m`` × ``width_m`` box centred at (``cx``, ``cy``) with
+    heading ``yaw_rad`` (rad), counter-clockwise from the front-left corner: the local corners
+    (±length/2, ±width/2) · R(yaw)ᵀ + centre, as :func:`rows_times` computes it."""
+    out = np.empty((4, 2))
+    _box_corners(float(cx), float(cy), math.cos(yaw_rad), math.sin(yaw_rad), 0.5 * float(length_m),
+                 0.5 * float(width_m), out)
+    return out
+
+
 def _rows(xy: Any) -> np.ndarray:
     a = np.ascontiguousarray(xy, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != 2:
@@ -104,4 +128,4 @@ def rows_dot(xy: Any, v: Any) -> np.ndarray:
     return out
 
 
-__all__ = ["fma", "rows_dot", "rows_times"]
+__all__ = ["box_corners", "fma", "rows_dot", "rows_times"]

@@ -16,7 +16,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
-from synsimplex.planar import rows_dot, rows_times
+from synsimplex.planar import box_corners, rows_dot
 from synsimplex.lidar.verified_obstacle import Obstacle
 
 @dataclass(frozen=True)
@@ -42,10 +42,7 @@ class AnnotatedBox:
     def corners_xy(self) -> np.ndarray:
         """Footprint corners (4, 2), m, counter-clockwise."""
         cx, cy, _ = self.center_xyz
-        hl, hw = 0.5 * self.size_xyz[0], 0.5 * self.size_xyz[1]
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-        return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
+        return box_corners(cx, cy, self.yaw_rad, self.size_xyz[0], self.size_xyz[1])
 
     def footprint(self) -> Polygon:
         """Footprint polygon (sensor frame x, y), m."""

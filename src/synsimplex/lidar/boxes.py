@@ -12,7 +12,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from synsimplex.errors import Error
-from synsimplex.planar import rows_times
+from synsimplex.planar import box_corners
 
 
 class RaycastError(Error, ValueError):
@@ -73,10 +73,7 @@ class Box:
     def corners_xy(self) -> np.ndarray:
         """The footprint's four corners (x, y), m, counter-clockwise, shape (4, 2)."""
         cx, cy, _ = self.center_xyz
-        hl, hw = 0.5 * self.size_xyz[0], 0.5 * self.size_xyz[1]
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-        return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
+        return box_corners(cx, cy, self.yaw_rad, self.size_xyz[0], self.size_xyz[1])
 
     def footprint(self):
         """The footprint as a shapely Polygon (sensor frame x, y)."""

@@ -17,7 +17,7 @@ import numpy as np
 
 from synsimplex import libm
 from synsimplex.errors import Error
-from synsimplex.planar import rows_times
+from synsimplex.planar import box_corners
 from synsimplex.lidar.io import PointCloud
 from synsimplex.lidar.sensors import LidarSpec
 from synsimplex.validation import is_finite_real
@@ -252,10 +252,7 @@ def box_footprint(box: Any, field: str, where: str, *, max_extent_m: float | Non
         raise ReplayLogError(f"{where}: {field}.size_xyz {list(size)} has a side above {max_extent_m:g} m "
                              "(2 x the sensor's max_range_m): no object the sensor can see")
     yaw = number(box.get("yaw", 0.0), f"{field}.yaw", where)
-    hl, hw = size[0] / 2.0, size[1] / 2.0
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    c, s = math.cos(yaw), math.sin(yaw)
-    return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
+    return box_corners(cx, cy, yaw, size[0], size[1])
 
 
 def parse_ml(ml: Any, where: str, *, max_extent_m: float | None = None,

@@ -4,20 +4,15 @@ per-tick path."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from synsimplex.planar import rows_times
+from synsimplex.planar import box_corners, rows_times
 
 
 def rect_corners(cx: float, cy: float, yaw: float, length: float, width: float) -> np.ndarray:
     """(4, 2) corners of a ``length`` x ``width`` box (m) centred at (cx, cy) with heading ``yaw``
     (rad), counter-clockwise from the front-left corner."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    hl, hw = 0.5 * length, 0.5 * width
-    local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-    return rows_times(local, np.array([[c, s], [-s, c]]), np.array([cx, cy]))  # local · R(yaw)ᵀ + centre
+    return box_corners(cx, cy, yaw, length, width)
 
 
 def convex_overlap(a: np.ndarray, b: np.ndarray) -> bool:
