@@ -17,6 +17,9 @@ recorded on, and the same everywhere:
 * :func:`rows_times` — ``xy @ m + t`` for (N, 2) rows and a 2 × K matrix (OpenBLAS's gemm:
   ``fma(y, m[1, j], x · m[0, j])``, then ``+ t[j]`` as numpy adds);
 * :func:`rows_dot` — ``xy @ v`` for a 2-vector (OpenBLAS's gemv: ``fma(x, v[0], y · v[1])``);
+  (numpy's ``@`` with a single row or a single column calls gemv too, whose order differs from
+  gemm's: :func:`rows_times` keeps gemm's whatever the shape; the package's uses have ≥ 4 rows and
+  ≥ 2 columns, where the two agree with numpy);
 * :func:`box_corners` — a box's four corners, ``local @ R(yaw)ᵀ + centre`` (the simulator's
   obstacles and ego, the LiDAR and annotated boxes, the replay log's boxes: one definition);
 * :func:`fma` — the fused multiply-add itself, for kernels.
