@@ -163,10 +163,13 @@ def test_the_functions_are_numpy_s_matmul_under_openblas_s_fma_kernel():
 # no @ and no BLAS call in the package
 # --------------------------------------------------------------------------------------------
 _BLAS_CALLS = frozenset({"dot", "matmul", "inner", "vdot", "tensordot", "einsum", "outer", "kron"})
+#: scipy functions that solve through LAPACK (the Savitzky–Golay taps were scipy's savgol_coeffs)
+_LAPACK_NAMES = frozenset({"savgol_coeffs", "savgol_filter", "lstsq", "solve", "inv", "pinv"})
 
 
 def blas_uses(source: str) -> list[tuple[int, str]]:
-    """(line, what) of every ``@`` / ``@=`` and every ``np.<BLAS function>`` or ``.dot(`` call."""
+    """(line, what) of every ``@`` / ``@=``, every ``np.<BLAS function>`` or ``.dot(`` call, and every
+    import of a LAPACK solver (scipy.linalg, numpy.linalg, savgol_coeffs, lstsq, …)."""
     found = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, (ast.BinOp, ast.AugAssign)) and isinstance(node.op, ast.MatMult):
@@ -176,6 +179,10 @@ def blas_uses(source: str) -> list[tuple[int, str]]:
             found.append((node.lineno, node.attr))
         elif isinstance(node, ast.Attribute) and node.attr == "linalg":
             found.append((node.lineno, "linalg"))
+        elif isinstance(node, ast.ImportFrom) and node.module and (
+                node.module.startswith(("scipy.linalg", "numpy.linalg"))
+                or any(a.name in _LAPACK_NAMES for a in node.names)):
+            found.append((node.lineno, node.module))
     return sorted(found)
 
 
@@ -197,6 +204,8 @@ def test_the_scan_finds_the_mutant():
     assert blas_uses("def f(xy, rot, shift):\n    return xy @ rot.T + shift\n") == [(2, "@")]
     assert blas_uses("import numpy as np\nv = np.dot(a, b)\nw = a.dot(b)\nz = np.linalg.norm(a)\n") == [
         (2, "dot"), (3, "dot"), (4, "linalg")]
+    assert blas_uses("def taps(w):\n    from scipy.signal import savgol_coeffs\n    return savgol_coeffs(w, 2)\n") == [
+        (2, "scipy.signal")]
 
 
 # --------------------------------------------------------------------------------------------

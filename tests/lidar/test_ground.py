@@ -154,8 +154,19 @@ def test_verified_invariants_on_random_clouds(xyz: np.ndarray, thr: float) -> No
 
 
 def test_savgol_taps_match_prbonn() -> None:
-    np.testing.assert_allclose(savgol_coefficients(5), np.array([-3, 12, 17, 12, -3]) / 35.0, atol=1e-12)
-    np.testing.assert_allclose(savgol_coefficients(7), np.array([-2, 3, 6, 7, 6, 3, -2]) / 21.0, atol=1e-12)
+    """The taps are the doubles nearest PRBonn's fractions (each rounded once: the same on every CPU,
+    which scipy's least-squares taps are not), and scipy's to a few ulps for every window."""
+    from fractions import Fraction
+
+    from scipy.signal import savgol_coeffs
+
+    for window, (ints, den) in {5: ([-3, 12, 17, 12, -3], 35), 7: ([-2, 3, 6, 7, 6, 3, -2], 21),
+                                9: ([-21, 14, 39, 54, 59, 54, 39, 14, -21], 231)}.items():
+        assert savgol_coefficients(window).tolist() == [float(Fraction(k, den)) for k in ints]
+    for window in range(3, 42, 2):
+        taps = savgol_coefficients(window)
+        np.testing.assert_allclose(taps, savgol_coeffs(window, 2), rtol=0, atol=4e-15)
+        assert not taps.flags.writeable and taps.shape == (window,)
 
 
 def test_smoothed_on_a_street_scene() -> None:

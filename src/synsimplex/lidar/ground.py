@@ -51,6 +51,7 @@ Three variants:
 from __future__ import annotations
 
 import functools
+from fractions import Fraction
 import math
 from typing import Any
 
@@ -348,15 +349,21 @@ def smoothed_ground_kernel(range_m, alpha_s, thr, start_thr, dilate_rows):
 
 @functools.lru_cache(maxsize=16)
 def _savgol_cached(window: int) -> np.ndarray:
-    from scipy.signal import savgol_coeffs
-
-    taps = np.asarray(savgol_coeffs(window, 2), dtype=np.float64)
+    # the closed form of the quadratic fit's centre value, in exact fractions, each rounded once:
+    # scipy's savgol_coeffs solves a least-squares system through LAPACK, whose last bits follow the
+    # CPU's BLAS kernel (window 5 differs between OpenBLAS's SkylakeX and Zen kernels; docs/simulator.md
+    # "Determinism across CPUs")
+    m = (window - 1) // 2
+    den = (2 * m - 1) * (2 * m + 1) * (2 * m + 3)
+    taps = np.array([float(Fraction(3 * (3 * m * m + 3 * m - 1 - 5 * i * i), den)) for i in range(-m, m + 1)])
     taps.setflags(write=False)
     return taps
 
 
 def savgol_coefficients(window: int) -> np.ndarray:
-    """Quadratic Savitzky–Golay smoothing taps (PRBonn: window 5 → [−3, 12, 17, 12, −3]/35)."""
+    """Quadratic Savitzky–Golay smoothing taps of an odd ``window`` ≥ 3 (PRBonn: window 5 →
+    [−3, 12, 17, 12, −3]/35): c_i = 3(3m² + 3m − 1 − 5i²) / ((2m − 1)(2m + 1)(2m + 3)) for
+    i = −m … m, m = (window − 1)/2 (Savitzky & Golay 1964), each the double nearest the fraction."""
     return _savgol_cached(int(window))
 
 
