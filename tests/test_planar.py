@@ -239,8 +239,8 @@ steps = []
 def on_step(layer, t_s, ego, proposal, step):
     steps.append([repr(t_s), repr(step.control), step.branch, repr(step.speed_cap_mps),
                   [o.footprint.wkt for o in step.verified_obstacles]])
-r = run_episode(load_scenario(task.scenario, dict(task.overrides)), task.architecture, task.seed, trace=True,
-                on_step=on_step)
+r = run_episode(load_scenario(task.scenario, dict(task.overrides) if task.overrides else None), task.architecture,
+                task.seed, trace=True, on_step=on_step)
 rec = {k: v for k, v in r.to_record().items() if k != "wall_s"}
 digest = hashlib.sha256(json.dumps(canon([r.trace, rec, steps]), sort_keys=True, default=repr).encode()).hexdigest()
 print(json.dumps({"digest": digest, "numpy_plain": plain}))
