@@ -40,6 +40,8 @@ spec = LidarSpec(name="t", beam_inclinations_rad=(0.0, -0.1, -0.2), n_cols=16, m
 ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
 xyz = np.vstack([np.c_[5 * np.cos(ang), 5 * np.sin(ang), np.full(16, z)] for z in (0.0, -0.5, -1.0)])
 cloud = PointCloud(xyz=xyz.astype(np.float32), ring=None, ring_order="top_down", source="test")
+if sys.argv[2:] == ["control"]:  # the probe's own check: a path that does import it
+    import scipy.signal
 LidarDetector(spec, DetectorConfig(ground_method=sys.argv[1], min_cluster_size=1)).detect(cloud)
 print(json.dumps({"scipy.signal": "scipy.signal" in sys.modules}))
 """
@@ -159,8 +161,11 @@ def test_a_fresh_cache_dir_compiles_again(tmp_path):
 def test_verified_path_does_not_import_scipy_signal():
     # the project's own cache (filled by the rest of the suite or a first run)
     assert json.loads(_run(VERIFIED_PATH, None, "verified").stdout) == {"scipy.signal": False}
-    # and the smoothed method, which needs Savitzky-Golay taps, does import it (the check can fail)
-    assert json.loads(_run(VERIFIED_PATH, None, "smoothed").stdout) == {"scipy.signal": True}
+    # nor the smoothed method: its Savitzky-Golay taps are the closed form's fractions (89009f9;
+    # scipy's savgol_coeffs solved through LAPACK, CPU-dependent)
+    assert json.loads(_run(VERIFIED_PATH, None, "smoothed").stdout) == {"scipy.signal": False}
+    # the check can fail: a path that imports it is seen
+    assert json.loads(_run(VERIFIED_PATH, None, "verified", "control").stdout) == {"scipy.signal": True}
 
 
 def test_cache_dir_next_to_sources_when_writable(tmp_path):
