@@ -143,12 +143,20 @@ print(json.dumps(bad))
 """
 
 
-def _run(code: str, coretype: str, timeout: float = 600) -> str:
+def _start(code: str, coretype: str) -> subprocess.Popen:
     env = {**os.environ, "OPENBLAS_CORETYPE": coretype}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=REPO,
-                         timeout=timeout)
-    assert out.returncode == 0, out.stderr[-2000:]
-    return out.stdout.strip().splitlines()[-1]
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=REPO)
+
+
+def _last_line(proc: subprocess.Popen, timeout: float = 600) -> str:
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err[-2000:]
+    return out.strip().splitlines()[-1]
+
+
+def _run(code: str, coretype: str) -> str:
+    return _last_line(_start(code, coretype))
 
 
 @pytest.mark.skipif(not _openblas(), reason="numpy is not built on OpenBLAS")
@@ -211,10 +219,14 @@ def test_the_scan_finds_the_mutant():
 # --------------------------------------------------------------------------------------------
 # whole episodes under both kernels
 # --------------------------------------------------------------------------------------------
-_EPISODE_DIGEST = r"""
+#: examples/campaigns/in_envelope_ss.yaml's draw 3 (seed 3; ``CampaignSpec.tasks``' overrides for it)
+_DRAW_3 = {"preset": "default", "sim.end_when_passed": "true", "obstacles.0.distance_m": "102.648",
+           "obstacles.0.height_m": "2.721", "obstacles.0.width_m": "2.057", "obstacles.0.lateral_offset_m": "-0.147",
+           "ego.cruise_speed_mps": "10.337", "lidar.sensor": "hdl64", "fault.type": "drop", "lidar.rate_hz": "10.0"}
+
+_EPISODE_DIGEST = "DRAW_3 = " + repr(_DRAW_3) + r"""
 import hashlib, json
 import numpy as np
-from synsimplex.experiments.campaign import load_campaign_spec
 from synsimplex.sim.runner import run_episode
 from synsimplex.sim.scenarios import load_scenario
 
@@ -234,13 +246,11 @@ def canon(v):
 rng = np.random.default_rng(0)
 xy, m = rng.normal(0.0, 40.0, (64, 2)), rng.normal(0.0, 1.0, (2, 2))
 plain = bool((xy @ m == xy[:, :1] * m[0] + xy[:, 1:] * m[1]).all())
-task = load_campaign_spec("examples/campaigns/in_envelope_ss.yaml").tasks(episodes=4)[3]
 steps = []
 def on_step(layer, t_s, ego, proposal, step):
     steps.append([repr(t_s), repr(step.control), step.branch, repr(step.speed_cap_mps),
                   [o.footprint.wkt for o in step.verified_obstacles]])
-r = run_episode(load_scenario(task.scenario, dict(task.overrides) if task.overrides else None), task.architecture,
-                task.seed, trace=True, on_step=on_step)
+r = run_episode(load_scenario("exp1_in_lane", DRAW_3), "ss", 3, trace=True, on_step=on_step)
 rec = {k: v for k, v in r.to_record().items() if k != "wall_s"}
 digest = hashlib.sha256(json.dumps(canon([r.trace, rec, steps]), sort_keys=True, default=repr).encode()).hexdigest()
 print(json.dumps({"digest": digest, "numpy_plain": plain}))
@@ -251,11 +261,11 @@ print(json.dumps({"digest": digest, "numpy_plain": plain}))
 @pytest.mark.skipif(not _openblas(), reason="numpy is not built on OpenBLAS")
 @pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="no AVX2 + FMA CPU: no FMA kernel to compare with")
 def test_an_episode_is_the_same_under_openblas_s_fma_and_non_fma_kernels():
-    """In-envelope draw 3 (carla-64 behind a parked car, S2M): its trace, record and every step's
+    """In-envelope draw 3 (hdl64, a parked car missed by the ML layer): its trace, record and every step's
     control and footprints, floats by repr. Before synsimplex.planar (at da89276: ``@`` in the frame
     transform and the box corners) the two digests differed."""
-    fma_run = json.loads(_run(_EPISODE_DIGEST, "Haswell"))
-    plain_run = json.loads(_run(_EPISODE_DIGEST, "Sandybridge"))
+    runs = [_start(_EPISODE_DIGEST, kernel) for kernel in ("Haswell", "Sandybridge")]  # (side by side)
+    fma_run, plain_run = (json.loads(_last_line(p)) for p in runs)
     # (the two kernels really differ: else the comparison would prove nothing)
     assert fma_run["numpy_plain"] is False and plain_run["numpy_plain"] is True
     assert fma_run["digest"] == plain_run["digest"]
