@@ -10,8 +10,9 @@ differed). Four checks:
   library's ``fma`` composed as the docstring says (through ``ctypes``: neither numpy nor numba);
 * they equal numpy's ``@`` under OpenBLAS's FMA kernel (a second interpreter with
   ``OPENBLAS_CORETYPE=Haswell``) — why the golden episodes did not move;
-* the package uses no ``@`` and no BLAS function of numpy (an AST scan: the mutant, ``xy @ rot.T``
-  back in the safety layer's frame transform, fails it on any CPU);
+* the package uses no ``@``, no BLAS function of numpy and no LAPACK solver (an AST scan: the
+  mutant, ``xy @ rot.T`` back in the safety layer's frame transform, fails it on any CPU; so would
+  scipy's ``savgol_coeffs`` back in the ground methods' taps);
 * whole episodes are bit for bit the same under OpenBLAS's FMA and non-FMA kernels (two
   interpreters; before this module the draw used here differed).
 """
