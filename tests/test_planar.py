@@ -112,14 +112,14 @@ def _openblas() -> bool:
     return "openblas" in str(blas.get("name", "")).lower()
 
 
-def _cpu_flags() -> set[str]:
+def _fma_cpu() -> bool:
+    """Does this CPU have AVX2 and FMA (OpenBLAS's Haswell kernel can run)? numpy's own CPU
+    features, as tests/test_libm.py reads them."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                return set(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return set()
+        found = np._core._multiarray_umath.__cpu_features__
+    except AttributeError:  # another numpy layout: cannot tell
+        return False
+    return bool(found.get("AVX2") and found.get("FMA3"))
 
 
 _AGAINST_NUMPY = r"""
@@ -161,7 +161,7 @@ def _run(code: str, coretype: str) -> str:
 
 
 @pytest.mark.skipif(not _openblas(), reason="numpy is not built on OpenBLAS")
-@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="no AVX2 + FMA CPU: OpenBLAS's Haswell kernel cannot run")
+@pytest.mark.skipif(not _fma_cpu(), reason="no AVX2 + FMA CPU: OpenBLAS's Haswell kernel cannot run")
 def test_the_functions_are_numpy_s_matmul_under_openblas_s_fma_kernel():
     """What the golden episodes were recorded with: numpy's ``@`` of (N ≥ 2, 2) rows by a (2, K ≥ 2)
     matrix (gemm), by a 2-vector (gemv), and the 2-vector dot product (plain arithmetic)."""
@@ -260,7 +260,7 @@ print(json.dumps({"digest": digest, "numpy_plain": plain}))
 
 @pytest.mark.slow
 @pytest.mark.skipif(not _openblas(), reason="numpy is not built on OpenBLAS")
-@pytest.mark.skipif(not {"avx2", "fma"} <= _cpu_flags(), reason="no AVX2 + FMA CPU: no FMA kernel to compare with")
+@pytest.mark.skipif(not _fma_cpu(), reason="no AVX2 + FMA CPU: no FMA kernel to compare with")
 def test_an_episode_is_the_same_under_openblas_s_fma_and_non_fma_kernels():
     """In-envelope draw 3 (hdl64, a parked car missed by the ML layer): its trace, record and every step's
     control and footprints, floats by repr. Before synsimplex.planar (at da89276: ``@`` in the frame

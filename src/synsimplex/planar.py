@@ -68,13 +68,13 @@ def _rows_times(xy, m, t, out):
         x = xy[i, 0]
         y = xy[i, 1]
         for j in range(m.shape[1]):
-            out[i, j] = _llvm_fma(y, m[1, j], x * m[0, j]) + t[j]
+            out[i, j] = fma(y, m[1, j], x * m[0, j]) + t[j]
 
 
 @kernel
 def _rows_dot(xy, v0, v1, out):
     for i in range(xy.shape[0]):
-        out[i] = _llvm_fma(xy[i, 0], v0, xy[i, 1] * v1)
+        out[i] = fma(xy[i, 0], v0, xy[i, 1] * v1)
 
 
 @kernel
@@ -84,8 +84,8 @@ def _box_corners(cx, cy, c, s, hl, hw, out):
     for i in range(4):
         x = hl if i == 0 or i == 3 else -hl
         y = hw if i < 2 else -hw
-        out[i, 0] = _llvm_fma(y, -s, x * c) + cx
-        out[i, 1] = _llvm_fma(y, c, x * s) + cy
+        out[i, 0] = fma(y, -s, x * c) + cx
+        out[i, 1] = fma(y, c, x * s) + cy
 
 
 def box_corners(cx: float, cy: float, yaw_rad: float, length_m: float, width_m: float) -> np.ndarray:

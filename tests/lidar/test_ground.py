@@ -167,6 +167,9 @@ def test_savgol_taps_match_prbonn() -> None:
         taps = savgol_coefficients(window)
         np.testing.assert_allclose(taps, savgol_coeffs(window, 2), rtol=0, atol=4e-15)
         assert not taps.flags.writeable and taps.shape == (window,)
+    for bad in (4, 1, 2.5, True):  # an even window would give window - 1 taps: refused, as ground_mask refuses it
+        with pytest.raises(GroundError, match="odd integer >= 3"):
+            savgol_coefficients(bad)
 
 
 def test_smoothed_on_a_street_scene() -> None:

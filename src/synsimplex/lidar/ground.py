@@ -364,6 +364,8 @@ def savgol_coefficients(window: int) -> np.ndarray:
     """Quadratic Savitzky–Golay smoothing taps of an odd ``window`` ≥ 3 (PRBonn: window 5 →
     [−3, 12, 17, 12, −3]/35): c_i = 3(3m² + 3m − 1 − 5i²) / ((2m − 1)(2m + 1)(2m + 3)) for
     i = −m … m, m = (window − 1)/2 (Savitzky & Golay 1964), each the double nearest the fraction."""
+    if not is_integer(window) or window < 3 or window % 2 == 0:  # (an even one would give window − 1 taps)
+        raise GroundError(f"ground window must be an odd integer >= 3, got {window!r}")
     return _savgol_cached(int(window))
 
 

@@ -1,6 +1,6 @@
 """Footprint geometry of the closed-loop world (docs/simulator.md "Frames"): boxes as convex
-polygons, their overlap (the collision check) and distances. numpy only, no shapely in the
-per-tick path."""
+polygons, their overlap (the collision check) and distances. numpy and synsimplex.planar's kernels
+(no BLAS: the same floats on every CPU), no shapely in the per-tick path."""
 
 from __future__ import annotations
 
