@@ -27,7 +27,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synsimplex.mission.perception import LaneDetector, LaneDetectorConfig
-from synsimplex.mission.types import EgoState, LaneEstimate, Observation
+from synsimplex.mission.types import EgoState, LaneEstimate, Observation, held_point_arrays
 from synsimplex.sim.world import World, WorldConfig
 
 
@@ -75,6 +75,26 @@ def test_of_points_arrays_are_frozen():
     swapped = LaneEstimate.of_points(xy, [0, 2, 4], 0)
     object.__setattr__(swapped, "boundaries", (((9.0, 9.0),), ((8.0, 8.0),)))
     assert swapped.point_arrays() is None
+
+
+def test_held_point_arrays_is_the_readers_one_test():
+    """What zones, the lane lines and the lane detector take as the estimate's arrays: those of a
+    plain of_points estimate only; ``every_boundary`` also refuses one with an empty boundary
+    (the readers then go through the polylines)."""
+    xy = np.array([[0.0, 1.0], [5.0, 1.0], [0.0, -1.0], [5.0, -1.0]])
+    est = LaneEstimate.of_points(xy, [0, 2, 4], 0)
+    got = held_point_arrays(est, every_boundary=True)
+    assert got is not None and got[0].tobytes() == xy.tobytes() and got[1].tolist() == [0, 2, 4]
+    assert held_point_arrays(LaneEstimate(est.boundaries, 0)) is None  # plain: its polylines
+
+    class Relabelled(LaneEstimate):  # a subclass may read its boundaries otherwise: not trusted
+        pass
+
+    sub = Relabelled.of_points(xy, [0, 2, 4], 0)
+    assert sub.point_arrays() is not None and held_point_arrays(sub) is None
+    assert held_point_arrays("lanes") is None
+    gap = LaneEstimate.of_points(xy, [0, 0, 2, 4], 1)  # boundary 0 holds no point
+    assert held_point_arrays(gap) is not None and held_point_arrays(gap, every_boundary=True) is None
 
 
 @pytest.mark.parametrize("points, starts, field", [

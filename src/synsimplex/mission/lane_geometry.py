@@ -16,7 +16,7 @@ from synsimplex.jit import kernel
 import numpy as np
 import shapely
 
-from synsimplex.mission.types import LaneEstimate
+from synsimplex.mission.types import LaneEstimate, held_point_arrays
 
 
 @dataclass(frozen=True)
@@ -35,8 +35,8 @@ class LaneLines:
         last = _last_lane_lines
         if last is not None and last[1] is lanes and last[0] is cls:
             return last[2]  # the same (hashable, so immutable) estimate object as last time: no re-hash
-        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
-        if held is not None and (np.diff(held[1]) > 0).all():  # (issue 19) its own arrays: nothing hashed
+        held = held_point_arrays(lanes, every_boundary=True)
+        if held is not None:  # (issue 19) its own arrays: nothing hashed
             lines = cls._fit_points(lanes.ego_lane, *held)
             _last_lane_lines = (cls, lanes, lines)
             return lines

@@ -16,7 +16,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from synsimplex.mission.types import DetectedObject, LaneEstimate, Observation
+from synsimplex.mission.types import (DetectedObject, LaneEstimate, Observation, boundaries_hold_points,
+                                      held_point_arrays)
 from synsimplex.validation import is_finite_real
 
 
@@ -129,12 +130,12 @@ class LaneDetector:
         cfg = self.config
         lanes = observation.lanes
         noisy = cfg.offset_std_m > 0.0 or cfg.point_noise_std_m > 0.0
-        held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+        held = held_point_arrays(lanes)
         clipped = self._beyond_range(lanes, held)
         if not noisy and not clipped:
             return lanes
         offset = self._rng.normal(0.0, cfg.offset_std_m) if cfg.offset_std_m > 0.0 else 0.0
-        if held is not None and (np.diff(held[1]) > 0).all():
+        if held is not None and boundaries_hold_points(held[1]):
             return self._detect_points(lanes, held, clipped, offset)
         out = []
         for b in lanes.boundaries:

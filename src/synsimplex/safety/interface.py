@@ -137,6 +137,25 @@ class LaneEstimate:
         return held[0], held[1]
 
 
+def held_point_arrays(lanes: Any, *, every_boundary: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+    """The read-only (points, starts) of a plain :class:`LaneEstimate` made by
+    :meth:`LaneEstimate.of_points`, else None: a subclass or any other object is read through its
+    ``boundaries``, as are estimates :meth:`LaneEstimate.point_arrays` refuses. ``every_boundary``:
+    also None unless every boundary holds at least one point (``starts`` strictly rising). The one
+    test the lane readers (zones, lane lines, the lane detector) make before taking the arrays."""
+    if type(lanes) is not LaneEstimate:
+        return None
+    held = lanes.point_arrays()
+    if held is None or (every_boundary and not boundaries_hold_points(held[1])):
+        return None
+    return held
+
+
+def boundaries_hold_points(starts: np.ndarray) -> bool:
+    """Does every boundary of ``starts`` (a :meth:`LaneEstimate.point_arrays` index) hold a point?"""
+    return bool((np.diff(starts) > 0).all())
+
+
 @dataclass(frozen=True)
 class EgoState:
     """Ego kinematics in the world (road) frame: x along the road, y lateral (+ = left)."""
@@ -261,4 +280,5 @@ def as_polyline(points: Sequence[Sequence[float]]) -> Polyline:
     return tuple((float(p[0]), float(p[1])) for p in points)
 
 __all__ = ["Control", "DetectedObject", "EMERGENCY_BRAKE", "EgoState", "Guardrails", "LaneEstimate", "MissionLayer",
-           "Observation", "Plan", "Point2", "Polyline", "Proposal", "as_polyline"]
+           "Observation", "Plan", "Point2", "Polyline", "Proposal", "as_polyline",
+           "boundaries_hold_points", "held_point_arrays"]

@@ -32,7 +32,7 @@ from shapely.geometry import Point, Polygon
 
 from synsimplex.errors import Error
 from synsimplex.safety import zone_kernels
-from synsimplex.safety.interface import LaneEstimate
+from synsimplex.safety.interface import LaneEstimate, held_point_arrays
 from synsimplex.validation import is_finite_real
 
 Level = Literal["none", "throttle_release", "brake"]
@@ -317,7 +317,7 @@ def _lane_rings(lanes: LaneEstimate) -> _LaneRings | None:
     last = _LAST_RINGS[0]
     if last is not None and last[0] is lanes:
         return last[1]
-    held = lanes.point_arrays() if type(lanes) is LaneEstimate else None
+    held = held_point_arrays(lanes)
     if held is not None and len(held[0]):  # (issue 19) the estimate's own arrays: nothing converted or hashed
         # (writeable copies: the kernels' argument types are those of the converted polylines)
         out = _rings_of(np.array(held[0]), np.array(held[1]), lanes.ego_lane)
