@@ -8,7 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from shapely.geometry import Polygon, box
 
+from synsimplex.lidar.sensors import get_sensor
 from synsimplex.mission.types import Control, DetectedObject, EgoState, LaneEstimate, Plan, Proposal, as_polyline
+from synsimplex.safety.layer import SafetyConfig, SafetyLayer
 
 LANE_W = 3.5
 
@@ -119,3 +121,15 @@ def footprint_lists(max_size: int = 5):
     one = st.builds(rotated_box, st.floats(-20.0, 90.0), st.floats(-12.0, 12.0), st.floats(0.05, 6.0),
                     st.floats(0.05, 3.0), st.floats(-math.pi, math.pi))
     return st.lists(one, min_size=1, max_size=max_size)
+
+
+SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.02 + 0.05 + 0.1 s, brake ramp 0.2 s
+FAST_CAP = 40.0  # a speed cap far above the test speeds, with h_min_m=None (the cap has its own tests)
+
+
+def fake_layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
+    """A layer of ``arch`` on SPEC whose detector returns ``footprints`` (FakeDetector), with the
+    user cap FAST_CAP alone (a user cap can only lower v_max_safe; h_min_m=None)."""
+    overrides.setdefault("speed_cap_mps", FAST_CAP)
+    overrides.setdefault("h_min_m", None)
+    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)), clock=None)

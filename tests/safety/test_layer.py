@@ -1,4 +1,5 @@
-"""Tests of safety/layer.py: every branch of the safety layer with synthetic inputs."""
+"""Tests of safety/layer.py: every branch of the safety layer with synthetic inputs (S2M in
+test_layer_s2m.py, the hypothesis properties in test_layer_properties.py)."""
 
 from __future__ import annotations
 
@@ -6,40 +7,24 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
-from hypothesis import strategies as st
-from shapely.geometry import Polygon, box
+from shapely.geometry import box
 
-from synsimplex.lidar.sensors import get_sensor
-from synsimplex.mission.types import EMERGENCY_BRAKE, Control, Guardrails, Proposal
-from synsimplex.safety.layer import (
-    SafetyConfig,
-    SafetyConfigError,
-    SafetyLayer,
-    keep_out_polygon,
-    relative_transform,
-)
+from synsimplex.mission.types import EMERGENCY_BRAKE, Control, Proposal
+from synsimplex.safety.layer import SafetyConfig, SafetyConfigError, SafetyLayer, relative_transform
 from tests.safety.helpers import (
     CLOUD,
+    FAST_CAP,
     FakeDetector,
+    SPEC,
     car,
     critical_distance,
     ego_state,
+    fake_layer as layer,
     lane_change_plan,
     lanes,
     proposal,
     straight_plan,
 )
-
-SPEC = get_sensor("apollo-32")  # 10 Hz: tau = 0.1 + 0.02 + 0.05 + 0.1 s, brake ramp 0.2 s
-FAST_CAP = 40.0  # a speed cap far above the test speeds, with h_min_m=None (the cap has its own tests)
-
-
-def layer(arch: str = "ps", footprints=(), **overrides) -> SafetyLayer:
-    overrides.setdefault("speed_cap_mps", FAST_CAP)
-    # a user cap can only lower v_max_safe: these tests use the user cap alone
-    overrides.setdefault("h_min_m", None)
-    return SafetyLayer(SPEC, SafetyConfig.for_architecture(arch, **overrides), detector=FakeDetector(list(footprints)), clock=None)
 
 
 # --- config -------------------------------------------------------------------------------------
@@ -214,6 +199,28 @@ def test_without_latch_decision_recomputed_every_tick():
     assert latched.step(0.05, None, ego_state(15.0), proposal(detections=(fp,), plan=swerve)).level == "brake"
 
 
+def test_broken_zone_policy_falls_back_to_ps():
+    class Broken:
+        name = "broken"
+
+        def classify(self, footprints, lanes):
+            raise RuntimeError("boom")
+
+    class Short:
+        name = "short"
+
+        def classify(self, footprints, lanes):
+            from synsimplex.safety.zones import ZoneAssignment
+
+            return ZoneAssignment((), True, "forgot")
+
+    for policy in (Broken(), Short()):
+        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP, h_min_m=None),
+                          detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy, clock=None)
+        out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
+        assert out.level == "brake" and "PS fallback" in out.zones.reason
+
+
 # --- fail-safes -------------------------------------------------------------------------------
 
 
@@ -361,288 +368,6 @@ def test_plan_over_cap_is_reported_accelerating_allowed_when_there_is_room():
     lay = layer("ps", [], speed_cap_mps=10.0)
     out = lay.step(0.0, CLOUD, ego_state(5.0), proposal(control=Control(throttle=0.6), plan=straight_plan(14.0)))
     assert not out.speed_capped and out.control.throttle == 0.6 and "plan target" in out.reason
-
-
-# --- S2M --------------------------------------------------------------------------------------------
-
-
-def in_lane_obstacle_s2m():
-    # 15 m/s, 2 s look-ahead: in band up to ~53 m; critical below ~22 m
-    return car(35.0)
-
-
-def test_s2m_triggers_before_critical_and_accepts_clear_plan():
-    lay = layer("ss-s2m", [in_lane_obstacle_s2m()])
-    calls = []
-    out = lay.step(0.0, CLOUD, ego_state(15.0), proposal(plan=lane_change_plan(15.0, length=25.0)),
-                   recompute=lambda g: calls.append(g))
-    assert not out.critical and out.unseen[0].in_band
-    assert out.branch == "accepted" and out.level == "none" and not calls
-    assert isinstance(out.guardrails, Guardrails) and len(out.guardrails.keep_out) == 1
-
-
-def test_s2m_recompute_changes_lane_no_brake():
-    fp = car(critical_distance(12.0) - 2.0)  # critical at 12 m/s
-    lay = layer("ss-s2m", [fp])
-    sent = []
-
-    def recompute(g: Guardrails):
-        sent.append(g)
-        return Proposal(control=Control(throttle=0.2, steer=0.1), plan=lane_change_plan(12.0), lanes=lanes())
-
-    # critical (inside D_b): the lane change's straight emergency stop from the next tick would hit
-    # the car, so Ver refuses it and the layer brakes (test_fallback_path.py) ...
-    refused = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
-    assert refused.critical and refused.branch == "fallback" and refused.level == "brake"
-    # ... Algorithm 1 itself, with Ver blind to the fallback's path (the mutant): recomputed, applied
-    sent.clear()
-    lay = layer("ss-s2m", [fp], ver_checks_fallback_path=False)
-    out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
-    assert out.critical, "the obstacle must be critical for this test"
-    assert out.branch == "recomputed" and out.level == "none"
-    assert out.control == Control(throttle=0.2, steer=0.1)
-    assert out.proposal_used.plan.target_lane == 0
-    assert sent and sent[0] is out.guardrails and sent[0].speed_cap_mps == FAST_CAP
-    # the keep-out covers the footprint plus margin and the occluded shadow
-    assert Polygon(sent[0].keep_out[0]).contains(fp.buffer(0.1))
-
-
-@pytest.mark.parametrize("recompute", [None, lambda g: None, lambda g: 1 / 0])
-def test_s2m_no_recomputation_falls_back_to_brake(recompute):
-    fp = car(critical_distance(12.0) - 2.0)
-    out = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), recompute)
-    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE and out.level == "brake"
-
-
-def test_s2m_recomputed_plan_still_colliding_falls_back():
-    fp = car(critical_distance(12.0) - 2.0)
-    still = lambda g: Proposal(control=Control(throttle=0.1), plan=straight_plan(8.0))  # noqa: E731
-    out = layer("ss-s2m", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), still)
-    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
-    assert out.decision.recomputed is not None
-    assert not out.decision.verdicts[-1].ok
-
-
-def test_s2m_recompute_into_blocked_lane_falls_back():
-    fps = [car(critical_distance(12.0) - 2.0), car(12.0, y=3.5)]
-    lc = lambda g: Proposal(control=Control(throttle=0.2), plan=lane_change_plan(12.0))  # noqa: E731
-    out = layer("ss-s2m", fps).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), lc)
-    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
-
-
-def test_s2m_speed_cap_in_ver():
-    fp = car(30.0)
-    faster = lambda g: Proposal(control=Control(throttle=0.2), plan=lane_change_plan(25.0))  # noqa: E731
-    out = layer("ss-s2m", [fp], speed_cap_mps=14.0).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), faster)
-    assert out.branch == "fallback"
-    assert "speed cap" in out.decision.verdicts[-1].violated[0].description
-
-
-def test_ss_zone_3_not_a_keep_out_and_zone_2_only_if_entered():
-    far_side = car(20.0, y=8.0)  # zone 3
-    left = car(20.0, y=3.5)  # zone 2, not critical at 12 m/s (critical within 18.1 m)
-    lay = layer("ss", [far_side, left])
-    out = lay.step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)))
-    assert out.branch == "accepted" and out.level == "none"  # straight plan does not enter the left lane
-    assert len(out.guardrails.keep_out) == 1  # only the zone-2 obstacle
-    entering = proposal(plan=lane_change_plan(12.0))
-    out = lay.step(0.05, None, ego_state(12.0), entering, recompute=lambda g: None)
-    # default fallback "response": the zone-2 car is not critical yet and the ML path keeps clear
-    # of it over the stopping horizon: a_safe = throttle release on that path (verified)
-    assert out.branch == "fallback" and out.control == Control(throttle=0.0, brake=entering.control.brake,
-                                                               steer=entering.control.steer)
-    strict = layer("ss", [far_side, left], s2m_fallback="brake")
-    out = strict.step(0.0, CLOUD, ego_state(12.0), entering, recompute=lambda g: None)
-    assert out.branch == "fallback" and out.control == EMERGENCY_BRAKE
-
-
-@pytest.mark.parametrize("arch", ["ss-m2s", "ss"])
-def test_m2s_zone_2_obstacle_in_the_ml_path_is_zone_1(arch):
-    """M2S zones assume the ego keeps its lane: a critical adjacent-lane obstacle that the ML
-    plan steers into must get the zone-1 response (brake), not a throttle release."""
-    left = car(critical_distance(12.0) - 2.0, y=3.5)  # zone 2 (left lane), critical
-    straight = layer(arch, [left]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), lambda g: None)
-    # M2S alone: throttle release; with S2M too, Ver accepts a plan that keeps clear of the car
-    assert straight.level == ("throttle_release" if arch == "ss-m2s" else "none") and straight.control.brake == 0.0
-    entering = layer(arch, [left]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=lane_change_plan(12.0)), lambda g: None)
-    assert entering.level == "brake" and entering.control == EMERGENCY_BRAKE
-    assert [o.zone for o in entering.critical] == [1]
-
-
-def test_ss_zone_1_critical_brakes_when_recompute_fails():
-    fp = car(critical_distance(12.0) - 2.0)
-    out = layer("ss", [fp]).step(0.0, CLOUD, ego_state(12.0), proposal(plan=straight_plan(12.0)), lambda g: None)
-    assert out.level == "brake" and out.control == EMERGENCY_BRAKE
-
-
-def test_keep_out_polygon_shadow():
-    fp = box(20.0, -1.0, 20.1, 1.0)  # the visible rear face only
-    ko = keep_out_polygon(fp, 0.0, 5.0)
-    assert ko.bounds[2] == pytest.approx(25.1, abs=0.1)
-    assert ko.contains(box(20.5, -0.8, 24.5, 0.8))
-
-
-# --- properties ---------------------------------------------------------------------------------------
-
-def obstacle_boxes(x_max: float = 80.0):
-    return st.builds(
-        lambda x, y, length, width: box(x, y - width / 2, x + length, y + width / 2),
-        st.floats(2.5, x_max), st.floats(-1.6, 1.6), st.floats(0.3, 6.0), st.floats(0.3, 2.5),
-    )
-
-
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    arch=st.sampled_from(["ps", "ss-m2s"]),
-    v=st.floats(0.5, 30.0),
-    fp=obstacle_boxes(),
-    throttle=st.floats(0.0, 1.0),
-    steer=st.floats(-1.0, 1.0),
-)
-def test_unseen_in_lane_critical_obstacle_always_brakes(arch, v, fp, throttle, steer):
-    """PS and M2S: an unseen obstacle in the ego lane within the braking zone => full brake."""
-    from synsimplex.safety.envelope import is_critical
-
-    lay = layer(arch, [fp])
-    ml = proposal(control=Control(throttle=throttle, steer=steer), plan=straight_plan(v))
-    out = lay.step(0.0, CLOUD, ego_state(v), ml)
-    o = out.verified_obstacles[0]
-    event(f"critical={o.critical}")
-    if o.ahead and is_critical(o.distance_m, v, 7.0, 0.11, 2.4):
-        assert o.critical and o.zone == 1  # in-lane obstacles are zone 1 under both policies
-        assert out.control.brake == 1.0 and out.control.throttle == 0.0
-
-
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    arch=st.sampled_from(["ss-s2m", "ss"]),
-    v=st.floats(0.5, 30.0),
-    fps=st.lists(obstacle_boxes(40.0), min_size=1, max_size=2),
-    ml_change=st.booleans(),
-    rc=st.sampled_from(["none", "straight", "left", "right"]),
-    fallback=st.sampled_from(["brake", "response"]),
-)
-def test_s2m_never_drives_into_a_critical_obstacle(arch, v, fps, ml_change, rc, fallback):
-    """S2M (Theorem 1 instance): unless the layer brakes fully, the applied plan passes Ver and
-    its swept footprint over the stopping horizon keeps the contact tolerance from every unseen
-    zone-1/2 obstacle — over the horizon plus the look-ahead band with the "brake" fallback, over
-    the stopping horizon itself (PS's criterion) with the "response" fallback."""
-    from synsimplex.safety.envelope import ego_poses_along_path, stopping_horizon_m, swept_footprint_parts, verify_plan
-
-    plans = {"straight": straight_plan(v), "left": lane_change_plan(v), "right": lane_change_plan(v, dy=-3.5, lane=2)}
-    lay = layer(arch, fps, s2m_fallback=fallback)
-    ml = proposal(plan=plans["left"] if ml_change else plans["straight"])
-    recompute = (lambda g: None) if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.1), plan=plans[rc]))
-    out = lay.step(0.0, CLOUD, ego_state(v), ml, recompute)
-    event(f"branch={out.branch} level={out.level} guardrails={out.guardrails is not None}")
-    if out.control.brake == 1.0:
-        return
-    if out.guardrails is None:  # S2M not triggered: nothing unseen in the band
-        assert not any(o.in_band and o.zone == 1 for o in out.verified_obstacles)
-        return
-    plan = (out.proposal_used or ml).plan  # a "response" fallback applies the ML's own plan
-    ego = ego_state(v)
-    keep_outs = [Polygon(k) for k in out.guardrails.keep_out]
-    lookahead = 2.0 * v if fallback == "brake" or out.branch != "fallback" else 0.0
-    assert verify_plan(plan, ego, keep_outs, FAST_CAP, 7.0, 0.11, lookahead_m=lookahead).ok
-    horizon = stopping_horizon_m(max(v, plan.target_speed_mps), 7.0, 0.11, 2.4, lookahead)
-    swept = swept_footprint_parts(ego_poses_along_path(np.asarray(plan.path), horizon, 0.5), 4.8, 2.0, 2.4)
-    for o in out.verified_obstacles:
-        if o.zone in (1, 2):
-            assert not any(p.distance(o.footprint) <= 0.1 for p in swept)
-
-
-def test_s2m_fallback_in_band_before_critical():
-    fp = in_lane_obstacle_s2m()  # in the look-ahead band, not critical
-    ml = proposal(control=Control(throttle=0.3), plan=straight_plan(15.0))
-    brake = layer("ss-s2m", [fp], s2m_fallback="brake").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
-    assert not brake.critical and brake.branch == "fallback" and brake.control == EMERGENCY_BRAKE
-    resp = layer("ss-s2m", [fp], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None)
-    # "response": nothing is critical yet; a_safe must itself pass Ver's criterion, so it is a
-    # throttle release on the ML path (never the ML control that just failed Ver) — a real override
-    assert resp.branch == "fallback" and resp.level == "throttle_release" and resp.control == Control(throttle=0.0)
-    assert resp.override and resp.decision.action.plan.path == ml.plan.path
-    # ... and once critical it brakes like PS
-    crit = layer("ss-s2m", [car(critical_distance(15.0) - 1.0)], s2m_fallback="response")
-    assert crit.step(0.0, CLOUD, ego_state(15.0), ml, lambda g: None).control == EMERGENCY_BRAKE
-
-
-def test_s2m_fallback_response_under_ss_brakes_when_the_ml_plan_enters_a_critical_zone_2_car():
-    left = car(12.0, y=3.5)  # zone 2, critical at 15 m/s
-    entering = proposal(control=Control(throttle=0.3, steer=0.2), plan=lane_change_plan(15.0))
-    out = layer("ss", [left], s2m_fallback="response").step(0.0, CLOUD, ego_state(15.0), entering, lambda g: None)
-    # a throttle release would let the ego steer into the car: only the brake is in S(x)
-    assert out.branch == "fallback" and out.level == "brake" and out.control == EMERGENCY_BRAKE
-    keeping = proposal(control=Control(throttle=0.3, steer=0.0), plan=straight_plan(15.0))
-    out = layer("ss-m2s", [left]).step(0.0, CLOUD, ego_state(15.0), keeping, lambda g: None)
-    assert out.level == "throttle_release" and out.control == Control(throttle=0.0, brake=0.0, steer=0.0)
-    with pytest.raises(SafetyConfigError, match="s2m_fallback"):
-        SafetyConfig(s2m_fallback="coast")
-
-
-def test_broken_zone_policy_falls_back_to_ps():
-    class Broken:
-        name = "broken"
-
-        def classify(self, footprints, lanes):
-            raise RuntimeError("boom")
-
-    class Short:
-        name = "short"
-
-        def classify(self, footprints, lanes):
-            from synsimplex.safety.zones import ZoneAssignment
-
-            return ZoneAssignment((), True, "forgot")
-
-    for policy in (Broken(), Short()):
-        lay = SafetyLayer(SPEC, SafetyConfig.for_architecture("ss-m2s", speed_cap_mps=FAST_CAP, h_min_m=None),
-                          detector=FakeDetector([car(12.0, y=3.5)]), zone_policy=policy, clock=None)
-        out = lay.step(0.0, CLOUD, ego_state(15.0), proposal())
-        assert out.level == "brake" and "PS fallback" in out.zones.reason
-
-
-def _step_record(out):
-    """What a tick decided, as comparable values (the obstacles by their fields)."""
-    d = out.decision
-    verdicts = () if d is None else tuple((v.subject, v.ok, v.violated, v.error) for v in d.verdicts)
-    obstacles = tuple((o.footprint.wkb, o.distance_m, o.zone, o.critical, o.in_band) for o in out.verified_obstacles)
-    return (out.control, out.level, out.branch, out.reason, out.guardrails, verdicts,
-            None if d is None else d.faults, obstacles, out.zones)
-
-
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    arch=st.sampled_from(["ss-s2m", "ss"]),
-    v=st.floats(0.5, 30.0),
-    fps=st.lists(obstacle_boxes(40.0), min_size=1, max_size=3),
-    side=st.lists(st.tuples(st.floats(5.0, 40.0), st.sampled_from([-3.5, 3.5])), max_size=2),
-    ml=st.sampled_from(["straight", "left", "right", "far start"]),
-    rc=st.sampled_from(["none", "straight", "left", "right", "fast"]),
-    fallback=st.sampled_from(["brake", "response"]),
-    cap=st.sampled_from([FAST_CAP, 14.0]),
-)
-def test_validated_ver_path_decides_as_public_verify_plan(arch, v, fps, side, ml, rc, fallback, cap):
-    """The layer's Ver calls on validated numbers (the plan's sweep and each keep-out's verdict
-    shared within a tick) give the same ticks as calling the public verify_plan every time."""
-    from synsimplex.mission.types import Plan
-
-    plans = {
-        "straight": straight_plan(v), "left": lane_change_plan(v), "right": lane_change_plan(v, dy=-3.5, lane=2),
-        "fast": straight_plan(25.0), "far start": Plan(v, 1, ((1.0, 0.0), (50.0, 0.0))),
-    }
-    footprints = list(fps) + [car(x, y=y) for x, y in side]
-    recompute = (lambda g: None) if rc == "none" else (lambda g: Proposal(control=Control(throttle=0.1), plan=plans[rc]))
-    records = []
-    for fast in (True, False):
-        lay = layer(arch, footprints, s2m_fallback=fallback, speed_cap_mps=cap)
-        if not fast:
-            lay._ver_fast = lambda *a, **k: None  # every Ver call through verify_plan
-        ticks = [lay.step(0.0, CLOUD, ego_state(v), proposal(plan=plans[ml]), recompute)]
-        ticks.append(lay.step(0.05, None, ego_state(v, x=v * 0.05), proposal(plan=plans[ml]), recompute))
-        records.append([_step_record(t) for t in ticks])
-        event(f"branch={ticks[0].branch} level={ticks[0].level}")
-    assert records[0] == records[1]
 
 
 def test_negative_front_overhang_fails_safe():
