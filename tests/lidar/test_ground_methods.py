@@ -30,17 +30,9 @@ from synsimplex.lidar.pipeline import ConfigError, DetectorConfig
 from synsimplex.lidar.range_image import RangeImage, project
 from synsimplex.lidar.raycast import facing_box, simulate, with_bounded_range_noise
 from synsimplex.lidar.sensors import get_sensor
+from tests.lidar.flat_road import flat_road  # noqa: F401  (autouse: the analysis properties are stated on the flat plane)
 
 HDL32 = get_sensor("hdl32")
-
-
-@pytest.fixture(autouse=True)
-def flat_road(monkeypatch):
-    """The ground methods' analysis properties are stated on the flat plane (issue 18 made the
-    graded road the analysis default; RoadModel.flat() keeps these numbers exactly)."""
-    import synsimplex.lidar.detectability.curve as curve
-
-    monkeypatch.setattr(curve, "DEFAULT_ROAD", D.RoadModel.flat())
 SWEEP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "nuscenes-demo" / "LIDAR_TOP.pcd.bin"
 #: a wall this far (m, horizontal) replaces one column's returns in the column-dependence test
 WALL_M = 4.0
