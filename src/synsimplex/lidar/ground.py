@@ -364,9 +364,14 @@ def savgol_coefficients(window: int) -> np.ndarray:
     """Quadratic Savitzky–Golay smoothing taps of an odd ``window`` ≥ 3 (PRBonn: window 5 →
     [−3, 12, 17, 12, −3]/35): c_i = 3(3m² + 3m − 1 − 5i²) / ((2m − 1)(2m + 1)(2m + 3)) for
     i = −m … m, m = (window − 1)/2 (Savitzky & Golay 1964), each the double nearest the fraction."""
-    if not is_integer(window) or window < 3 or window % 2 == 0:  # (an even one would give window − 1 taps)
-        raise GroundError(f"ground window must be an odd integer >= 3, got {window!r}")
+    _check_window(window)
     return _savgol_cached(int(window))
+
+
+def _check_window(window: Any) -> None:
+    """GroundError unless ``window`` is an odd integer ≥ 3 (an even one would give window − 1 taps)."""
+    if not is_integer(window) or window < 3 or window % 2 == 0:
+        raise GroundError(f"ground window must be an odd integer >= 3, got {window!r}")
 
 
 def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: float) -> None:
@@ -376,8 +381,7 @@ def _check_params(threshold_deg: float, method: str, window: int, lowest_tol_m: 
         raise GroundError(f"ground threshold_deg must be in (0, 90) degrees, got {threshold_deg!r}")
     if method not in METHODS:
         raise GroundError(f"ground method must be one of {METHODS}, got {method!r}")
-    if not is_integer(window) or window < 3 or window % 2 == 0:
-        raise GroundError(f"ground window must be an odd integer >= 3, got {window!r}")
+    _check_window(window)
     if not (math.isfinite(float(lowest_tol_m)) and lowest_tol_m >= 0.0):
         raise GroundError(f"ground lowest_tol_m must be finite and >= 0, got {lowest_tol_m!r}")
 
