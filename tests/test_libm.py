@@ -33,6 +33,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from synsimplex import libm
+from tests.numpy_cpu import cpu_dispatch, cpu_features
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src" / "synsimplex"
@@ -158,13 +159,9 @@ def test_the_scan_finds_a_call_and_skips_a_kernel():
 # the golden episodes with and without numpy's AVX-512 loops
 # --------------------------------------------------------------------------------------------
 def _avx512_dispatch() -> list[str]:
-    """The AVX-512 targets numpy dispatches to on this CPU (empty: none)."""
-    try:
-        umath = np._core._multiarray_umath
-        found, dispatch = umath.__cpu_features__, umath.__cpu_dispatch__
-    except AttributeError:  # another numpy layout: cannot tell
-        return []
-    return [t for t in dispatch if found.get(t) and (t.startswith("AVX512") or t == "X86_V4")]
+    """The AVX-512 targets numpy dispatches to on this CPU (empty: none, or cannot tell)."""
+    found = cpu_features()
+    return [t for t in cpu_dispatch() if found.get(t) and (t.startswith("AVX512") or t == "X86_V4")]
 
 
 _GOLDEN_IN_CHILD = """

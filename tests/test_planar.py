@@ -36,6 +36,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from synsimplex.planar import box_corners, fma, rows_dot, rows_times
+from tests.numpy_cpu import cpu_features
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src" / "synsimplex"
@@ -114,11 +115,8 @@ def _openblas() -> bool:
 
 def _fma_cpu() -> bool:
     """Does this CPU have AVX2 and FMA (OpenBLAS's Haswell kernel can run)? numpy's own CPU
-    features, as tests/test_libm.py reads them."""
-    try:
-        found = np._core._multiarray_umath.__cpu_features__
-    except AttributeError:  # another numpy layout: cannot tell
-        return False
+    features (False where it cannot tell)."""
+    found = cpu_features()
     return bool(found.get("AVX2") and found.get("FMA3"))
 
 
